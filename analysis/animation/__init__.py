@@ -1,0 +1,1 @@
+"""animation step of the pipeline."""

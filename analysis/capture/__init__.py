@@ -1,0 +1,1 @@
+"""capture step of the pipeline."""

@@ -1,0 +1,1 @@
+"""session step of the pipeline."""

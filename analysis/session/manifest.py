@@ -1,0 +1,284 @@
+"""The session manifest ``session.json``, read and validated into a dataclass.
+
+A session is a folder holding ``session.json``, the media it names,
+``project.sqlite`` and, for simulated sessions, ``truth.json``
+(DESIGN "Conventions").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.errors import ManifestError
+
+MANIFEST_NAME = "session.json"
+PROJECT_NAME = "project.sqlite"
+LABELS_NAME = "labels.json"
+TRUTH_NAME = "truth.json"
+MANIFEST_VERSION = 1
+
+FIDUCIALS = ("P1", "P2", "P3", "P4", "P2b")
+REFERENCE_POINTS = tuple(f"R{i}" for i in range(1, 16))
+DEFAULT_MARKERS = FIDUCIALS + REFERENCE_POINTS
+
+_KNOWN_KEYS = {"version", "fps", "cameras", "audio", "helmet", "prompts", "markers",
+               "interlaced", "speaker", "notes", "voice", "created_by", "n_frames"}
+_CAMERA_KEYS = {"video", "start_frame"}
+
+
+@dataclass(frozen=True)
+class CameraMedia:
+    """One camera of a session.
+
+    Attributes
+    ----------
+    name : str
+        View name, e.g. ``"left"``.
+    video : Path
+        Absolute path of the video file.
+    start_frame : int
+        Session frame shown by the video's frame 0; the video shows session
+        frame k at its own index ``k - start_frame``.
+    """
+
+    name: str
+    video: Path
+    start_frame: int = 0
+
+
+@dataclass(frozen=True)
+class Session:
+    """A recording session folder, as described by its ``session.json``.
+
+    Use :func:`load_session` to build one from disk.
+    """
+
+    folder: Path
+    fps: float
+    cameras: dict[str, CameraMedia]
+    audio: Path | None
+    helmet_path: Path
+    helmet: dict[str, np.ndarray]
+    markers: tuple[str, ...] = DEFAULT_MARKERS
+    prompts: tuple[str, ...] = ()
+    interlaced: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.folder / MANIFEST_NAME
+
+    @property
+    def project_path(self) -> Path:
+        return self.folder / PROJECT_NAME
+
+    @property
+    def labels_path(self) -> Path:
+        return self.folder / LABELS_NAME
+
+    @property
+    def truth_path(self) -> Path:
+        return self.folder / TRUTH_NAME
+
+    @property
+    def views(self) -> tuple[str, ...]:
+        return tuple(self.cameras)
+
+    @property
+    def start_frames(self) -> dict[str, int]:
+        return {name: cam.start_frame for name, cam in self.cameras.items()}
+
+    def helmet_array(self) -> np.ndarray:
+        """R1..R15 in the head frame, ``(15, 3)`` in mm, in marker order."""
+        return np.array([self.helmet[name] for name in REFERENCE_POINTS], dtype=float)
+
+    def to_json(self) -> dict[str, Any]:
+        """The manifest as written to ``session.json`` (paths relative to the folder)."""
+        def rel(p: Path) -> str:
+            return os.path.relpath(p, self.folder)
+        data: dict[str, Any] = {
+            "version": MANIFEST_VERSION,
+            "fps": self.fps,
+            "cameras": {n: {"video": rel(c.video), "start_frame": c.start_frame}
+                        for n, c in self.cameras.items()},
+            "audio": rel(self.audio) if self.audio is not None else None,
+            "helmet": rel(self.helmet_path),
+            "markers": list(self.markers),
+            "prompts": list(self.prompts),
+        }
+        if self.interlaced:
+            data["interlaced"] = True
+        data.update(self.extra)
+        return data
+
+
+def _fail(path: Path, message: str) -> None:
+    raise ManifestError(message, path=path)
+
+
+def _check_type(path: Path, key: str, value: Any, types: tuple[type, ...], what: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, types):
+        _fail(path, f"key '{key}' must be {what}, got {type(value).__name__} {value!r}")
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON file, turning every failure into a :class:`ManifestError`."""
+    path = Path(path)
+    if not path.is_file():
+        _fail(path, "file not found")
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise ManifestError(f"not valid JSON: {exc.msg} (column {exc.colno})",
+                            path=path, line=exc.lineno) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        _fail(path, f"cannot be read: {exc}")
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to `path` through a temporary file and an atomic rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=1, ensure_ascii=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_helmet(path: Path) -> dict[str, np.ndarray]:
+    """Read ``helmet.json``: R1..R15 in the head frame, in mm.
+
+    Raises
+    ------
+    ManifestError
+        When the file is missing, malformed, or lacks a reference point.
+    """
+    data = read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("points"), dict):
+        _fail(path, "expected an object with a 'points' object")
+    units = data.get("units", "mm")
+    if units != "mm":
+        _fail(path, f"'units' must be 'mm', got {units!r}")
+    points: dict[str, np.ndarray] = {}
+    for name in REFERENCE_POINTS:
+        if name not in data["points"]:
+            _fail(path, f"reference point {name} is missing")
+    for name, xyz in data["points"].items():
+        arr = np.asarray(xyz, dtype=object)
+        if arr.shape != (3,) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                        and math.isfinite(v) for v in arr):
+            _fail(path, f"point {name} must be three finite numbers, got {xyz!r}")
+        points[name] = np.asarray(xyz, dtype=float)
+    return points
+
+
+def load_session(folder: str | Path) -> Session:
+    """Read and validate a session folder's ``session.json``.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The session folder, or the path of its ``session.json``.
+
+    Returns
+    -------
+    Session
+
+    Raises
+    ------
+    ManifestError
+        Naming the file and the problem: a missing file, an unknown key, a
+        value of the wrong type, a media file that does not exist.
+    """
+    folder = Path(folder)
+    if folder.name == MANIFEST_NAME and folder.is_file():
+        folder = folder.parent
+    if not folder.exists():
+        _fail(folder, "session folder not found")
+    if not folder.is_dir():
+        _fail(folder, "not a session folder (expected a directory holding session.json)")
+    path = folder / MANIFEST_NAME
+    data = read_json(path)
+    if not isinstance(data, dict):
+        _fail(path, "expected a JSON object at the top level")
+    unknown = sorted(set(data) - _KNOWN_KEYS)
+    if unknown:
+        _fail(path, f"unknown key '{unknown[0]}' (known keys: {', '.join(sorted(_KNOWN_KEYS))})")
+    for key in ("version", "fps", "cameras", "helmet"):
+        if key not in data:
+            _fail(path, f"required key '{key}' is missing")
+    _check_type(path, "version", data["version"], (int,), "an integer")
+    if data["version"] > MANIFEST_VERSION:
+        _fail(path, f"manifest version {data['version']} is newer than this program "
+                    f"understands ({MANIFEST_VERSION}); update the workbench")
+    if data["version"] < 1:
+        _fail(path, f"manifest version must be >= 1, got {data['version']}")
+    _check_type(path, "fps", data["fps"], (int, float), "a number")
+    fps = float(data["fps"])
+    if not (math.isfinite(fps) and 0 < fps <= 1000):
+        _fail(path, f"key 'fps' must be between 0 and 1000, got {data['fps']!r}")
+    cams_raw = data["cameras"]
+    _check_type(path, "cameras", cams_raw, (dict,), "an object of views")
+    if len(cams_raw) < 1:
+        _fail(path, "key 'cameras' names no camera")
+    cameras: dict[str, CameraMedia] = {}
+    for name, cam in cams_raw.items():
+        _check_type(path, f"cameras.{name}", cam, (dict,), "an object")
+        bad = sorted(set(cam) - _CAMERA_KEYS)
+        if bad:
+            _fail(path, f"unknown key 'cameras.{name}.{bad[0]}'")
+        if "video" not in cam:
+            _fail(path, f"required key 'cameras.{name}.video' is missing")
+        _check_type(path, f"cameras.{name}.video", cam["video"], (str,), "a path string")
+        start = cam.get("start_frame", 0)
+        _check_type(path, f"cameras.{name}.start_frame", start, (int,), "an integer")
+        video = (folder / cam["video"]).resolve()
+        if not video.is_file():
+            _fail(path, f"video of camera '{name}' not found: {cam['video']}")
+        cameras[name] = CameraMedia(name=name, video=video, start_frame=int(start))
+    audio = None
+    if data.get("audio") is not None:
+        _check_type(path, "audio", data["audio"], (str,), "a path string")
+        audio = (folder / data["audio"]).resolve()
+        if not audio.is_file():
+            _fail(path, f"audio file not found: {data['audio']}")
+    _check_type(path, "helmet", data["helmet"], (str,), "a path string")
+    helmet_path = (folder / data["helmet"]).resolve()
+    helmet = load_helmet(helmet_path)
+    markers = data.get("markers", list(DEFAULT_MARKERS))
+    if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):
+        _fail(path, f"key 'markers' must be a list of names, got {markers!r}")
+    if len(set(markers)) != len(markers):
+        _fail(path, "key 'markers' names a marker twice")
+    prompts = data.get("prompts", [])
+    if not isinstance(prompts, list) or not all(isinstance(p, str) for p in prompts):
+        _fail(path, f"key 'prompts' must be a list of strings, got {prompts!r}")
+    interlaced = data.get("interlaced", False)
+    if not isinstance(interlaced, bool):
+        _fail(path, f"key 'interlaced' must be true or false, got {interlaced!r}")
+    extra = {k: data[k] for k in ("speaker", "notes", "voice", "created_by", "n_frames") if k in data}
+    return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
+                   helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),
+                   prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra)
+
+
+def write_session(session: Session) -> Path:
+    """Write ``session.json`` atomically and return its path."""
+    write_json_atomic(session.manifest_path, session.to_json())
+    return session.manifest_path

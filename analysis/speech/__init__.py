@@ -1,0 +1,1 @@
+"""speech step of the pipeline."""

@@ -1,0 +1,1 @@
+"""visemes step of the pipeline."""

@@ -1,0 +1,1 @@
+"""PySide6 + pyqtgraph workbench GUI: views and controllers over ``analysis``."""

@@ -1,0 +1,55 @@
+"""Shared fixtures. Qt runs offscreen; real external data come from ../shared/data."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The real external data folder; skips the test where it is absent (a user's clone)."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real external data not found at {SHARED_DATA} (only in the team's checkout)")
+    return SHARED_DATA
+
+
+def write_minimal_session(folder: Path, *, n_frames: int = 5, size=(64, 48),
+                          start_frames=(0, 2)) -> Path:
+    """A tiny but real session: two MJPG videos, a WAV, a helmet file and session.json."""
+    import cv2
+    import numpy as np
+    import soundfile as sf
+
+    folder.mkdir(parents=True, exist_ok=True)
+    w, h = size
+    for view, shade in (("left", 60), ("right", 120)):
+        writer = cv2.VideoWriter(str(folder / f"{view}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 50.0, (w, h))
+        for k in range(n_frames):
+            frame = np.full((h, w, 3), shade, np.uint8)
+            cv2.circle(frame, (10 + 3 * k, h // 2), 3, (255, 255, 255), -1)
+            writer.write(frame)
+        writer.release()
+    sf.write(folder / "audio.wav", np.zeros(int(16000 * n_frames / 50), np.float32), 16000)
+    rng = np.random.default_rng(0)
+    helmet = {"units": "mm", "points": {f"R{i}": [float(x) for x in rng.normal(0, 80, 3)] for i in range(1, 16)}}
+    (folder / "helmet.json").write_text(json.dumps(helmet))
+    manifest = {"version": 1, "fps": 50.0,
+                "cameras": {"left": {"video": "left.avi", "start_frame": start_frames[0]},
+                            "right": {"video": "right.avi", "start_frame": start_frames[1]}},
+                "audio": "audio.wav", "helmet": "helmet.json", "prompts": ["papa", "tite"]}
+    (folder / "session.json").write_text(json.dumps(manifest))
+    return folder
+
+
+@pytest.fixture
+def minimal_session(tmp_path) -> Path:
+    return write_minimal_session(tmp_path / "session")

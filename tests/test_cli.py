@@ -1,0 +1,72 @@
+"""The visemes command: help everywhere, info, one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+
+from analysis.cli import build_parser, main
+from analysis.session.store import SCHEMA_VERSION, ProjectStore
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "analysis", *args], capture_output=True, text=True)
+
+
+def test_help_lists_info():
+    out = run_cli("--help")
+    assert out.returncode == 0 and "info" in out.stdout
+
+
+def test_every_subcommand_has_help(capsys):
+    parser = build_parser()
+    names = list(parser._subparsers._group_actions[0].choices)
+    assert "info" in names
+    for name in names:
+        with pytest.raises(SystemExit) as exit_:
+            main([name, "--help"])
+        assert exit_.value.code == 0
+        assert "usage: visemes " + name in capsys.readouterr().out
+
+
+def test_info_reports_session_and_results(minimal_session):
+    out = run_cli("info", str(minimal_session))
+    assert out.returncode == 0, out.stderr
+    assert "left.avi (starts at session frame 0)" in out.stdout
+    assert "right.avi (starts at session frame 2)" in out.stdout
+    assert "nothing computed" in out.stdout
+    with ProjectStore(minimal_session / "project.sqlite") as store:
+        store.put_calibration("left", {"rms": 0.1})
+    out = run_cli("info", str(minimal_session), "--json")
+    info = json.loads(out.stdout)
+    assert info["project"]["results"] == {"calibration": ["left"]}
+    assert info["prompts"] == ["papa", "tite"]
+
+
+@pytest.mark.parametrize("breakage, fragment", [
+    ("missing", "session folder not found"),
+    ("badkey", "session.json: unknown key 'colour'"),
+    ("newer", f"project schema version {SCHEMA_VERSION + 5} is newer"),
+])
+def test_bad_input_is_one_line_exit_2(minimal_session, breakage, fragment):
+    target = minimal_session
+    if breakage == "missing":
+        target = minimal_session / "nowhere"
+    elif breakage == "badkey":
+        data = json.loads((minimal_session / "session.json").read_text())
+        data["colour"] = "blue"
+        (minimal_session / "session.json").write_text(json.dumps(data))
+    else:
+        ProjectStore(minimal_session / "project.sqlite").close()
+        con = sqlite3.connect(minimal_session / "project.sqlite")
+        con.execute(f"PRAGMA user_version={SCHEMA_VERSION + 5}")
+        con.close()
+    out = run_cli("info", str(target))
+    assert out.returncode == 2
+    assert fragment in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in out.stderr

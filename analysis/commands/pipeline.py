@@ -1,0 +1,46 @@
+"""``visemes pipeline SESSION``: every measuring step in order, then the exports."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from analysis.pipeline import STEPS, export_session
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    steps = ", ".join(s.name for s in STEPS)
+    p = sub.add_parser("pipeline", help="run every step on a session and export the results",
+                       description=f"Run the steps ({steps}) in order on a session, storing each "
+                                   "result in its project.sqlite, then write the exports.")
+    p.add_argument("session", help="session folder (holding session.json)")
+    p.add_argument("--steps", default=",".join(s.name for s in STEPS),
+                   help="comma-separated steps to run (default: all)")
+    p.add_argument("--export", metavar="DIR", default=None,
+                   help="export folder (default: SESSION/export)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    session = load_session(args.session)
+    wanted = [s.strip() for s in args.steps.split(",") if s.strip()]
+    known = {s.name: s for s in STEPS}
+    for name in wanted:
+        if name not in known:
+            raise ValueError(f"unknown step '{name}' (steps: {', '.join(known)})")
+    with open_store(session) as store:
+        for step in STEPS:
+            if step.name not in wanted:
+                continue
+            t0 = time.perf_counter()
+            print(f"[{step.name}] {step.help} ...", file=sys.stderr, flush=True)
+            step.run(session, store, None)
+            store.log(step.name, "done by 'visemes pipeline'")
+            print(f"[{step.name}] done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        out = args.export or str(session.folder / "export")
+        for path in export_session(session, store, out):
+            print(path)
+    return 0

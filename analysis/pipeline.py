@@ -1,0 +1,74 @@
+"""The whole measuring pipeline on one session, step by step, headless.
+
+Each step reads what the previous ones stored in ``project.sqlite`` and stores
+its own result there, so a step can be re-run alone (``visemes track``,
+``visemes calibrate``, ...) and the GUI shows the same results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from analysis.session.manifest import Session
+from analysis.session.store import ProjectStore
+
+Progress = Callable[[int, int], object] | None
+
+
+@dataclass(frozen=True)
+class Step:
+    """One pipeline step: a name, what it does, and the function that runs it."""
+
+    name: str
+    help: str
+    run: Callable[[Session, ProjectStore, Progress], object]
+
+
+def _track(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.capture.tracking import track_session
+    return track_session(session, store, progress=progress)
+
+
+def _calibrate(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.capture.reconstruct import calibrate_session
+    return calibrate_session(session, store, progress=progress)
+
+
+def _reconstruct(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.capture.reconstruct import reconstruct_session
+    return reconstruct_session(session, store, progress=progress)
+
+
+def _segment(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.speech.align import segment_session
+    return segment_session(session, store, progress=progress)
+
+
+STEPS: tuple[Step, ...] = (
+    Step("track", "detect and track the dots in both views", _track),
+    Step("calibrate", "calibrate both cameras from the helmet points", _calibrate),
+    Step("reconstruct", "triangulate, remove head motion", _reconstruct),
+    Step("segment", "segment the audio into words and phones", _segment),
+)
+
+
+def export_session(session: Session, store: ProjectStore, out_dir: str | Path) -> list[Path]:
+    """Write every export whose result exists (DESIGN "Conventions") into `out_dir`.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from analysis.capture.reconstruct import export_reconstruction
+    from analysis.capture.tracking import export_markers2d
+    from analysis.speech.align import export_segmentation
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for export in (export_reconstruction, export_markers2d, export_segmentation):
+        written += export(session, store, out)
+    return written

@@ -1,0 +1,91 @@
+"""The analysis calls the GUI makes, in one place.
+
+Every number the window shows comes from :mod:`analysis`; this module only
+adapts its calls to what the widgets need (imports are lazy so that the
+window opens fast and a missing step only disables its panel).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+Progress = Callable[[int, int], object] | None
+
+
+# -- cameras and reprojection ------------------------------------------------------
+def camera_group(session_model) -> Any | None:
+    """The calibrated views as an ``analysis.capture.cameras.CameraGroup``, or None."""
+    from analysis.capture.cameras import CameraGroup
+
+    cals = {v: session_model.calibration(v) for v in session_model.views}
+    cals = {v: c for v, c in cals.items() if c}
+    if not cals:
+        return None
+    return CameraGroup.from_dicts(cals)
+
+
+def reprojection(group, world: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Projections and residuals of world points.
+
+    Parameters
+    ----------
+    group : CameraGroup
+    world : (n_markers, 3) ndarray
+        Triangulated points in the world frame, mm.
+    observed : (n_views, n_markers, 2) ndarray
+        Tracked pixels (NaN where missing).
+
+    Returns
+    -------
+    projected : (n_views, n_markers, 2) ndarray
+    residual : (n_views, n_markers) ndarray
+        Distance in pixels between observation and projection.
+    """
+    return group.project(world), group.reprojection_error(world, observed)
+
+
+# -- detection -------------------------------------------------------------------------
+def detection_available() -> bool:
+    try:
+        import analysis.capture.detect  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def detection_settings_class():
+    from analysis.capture.detect import DetectionSettings
+    return DetectionSettings
+
+
+def detect_centroids(gray: np.ndarray, settings) -> np.ndarray:
+    """``(n, 2)`` sub-pixel centroids (u, v) of the dots in `gray`."""
+    from analysis.capture.detect import detect_dots
+    return np.asarray(detect_dots(gray, settings).centroids, dtype=float).reshape(-1, 2)
+
+
+def threshold_stages(gray: np.ndarray, settings) -> dict[str, np.ndarray]:
+    """The detector's intermediate images, in order (for the live preview)."""
+    from analysis.capture.detect import threshold_stages as stages
+    got = stages(gray, settings)
+    if isinstance(got, dict):
+        return dict(got)
+    return {getattr(s, "name", str(i)): getattr(s, "image", s) for i, s in enumerate(got)}
+
+
+# -- long jobs (run in capture_app.workers.Worker) ---------------------------------------
+def track(session, store, settings=None, progress: Progress = None):
+    from analysis.capture.tracking import track_session
+    return track_session(session, store, settings=settings, progress=progress)
+
+
+def calibrate(session, store, frame: int | None = None, progress: Progress = None):
+    from analysis.capture.reconstruct import calibrate_session
+    return calibrate_session(session, store, frame=frame, progress=progress)
+
+
+def reconstruct(session, store, progress: Progress = None):
+    from analysis.capture.reconstruct import reconstruct_session
+    return reconstruct_session(session, store, progress=progress)

@@ -1,0 +1,48 @@
+"""What every panel shares: the models, the undo stack, the worker pool."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from PySide6.QtGui import QUndoStack
+
+from capture_app.models.messages import MessageLog
+from capture_app.models.session import SessionModel
+from capture_app.models.timeline import FrameModel
+from capture_app.workers import Worker, WorkerPool
+
+
+@dataclass
+class AppContext:
+    """The shared state of one main window."""
+
+    session: SessionModel
+    frames: FrameModel
+    messages: MessageLog
+    undo: QUndoStack
+    workers: WorkerPool
+    detection: Any = None          # capture_app.models.detection.DetectionModel
+    view: Any = None               # capture_app.widgets.stereo_view.StereoView
+
+    def run_job(self, name: str, fn: Callable[..., Any], *args: Any,
+                on_result: Callable[[Any], None] | None = None, **kwargs: Any) -> Worker:
+        """Run an analysis call off the GUI thread; its outcome arrives as a message."""
+        worker = Worker(fn, *args, **kwargs)
+        worker.name = name
+
+        def returned(result):
+            try:
+                if on_result is not None:
+                    on_result(result)
+            except Exception as exc:  # a failing display must not take the window down
+                self.messages.exception(exc, name)
+            else:
+                self.messages.info(f"{name}: done")
+
+        worker.signals.returned.connect(returned)
+        worker.signals.errored.connect(lambda exc: self.messages.exception(exc, name))
+        worker.signals.cancelled.connect(lambda: self.messages.warning(f"{name}: cancelled"))
+        self.workers.start(worker)
+        self.messages.info(f"{name}: started")
+        return worker

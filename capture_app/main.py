@@ -1,0 +1,96 @@
+"""``visemes-app [SESSION] [--screenshot PNG [--panel NAME]]``: the workbench window."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import traceback
+from typing import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="visemes-app",
+        description="The visual-speech workbench: open a stereo session, calibrate, track the "
+                    "dots, and look at the 3D trajectories.")
+    p.add_argument("session", nargs="?", help="session folder (holding session.json)")
+    p.add_argument("--screenshot", metavar="PNG",
+                   help="render the window offscreen to this PNG file and exit")
+    p.add_argument("--panel", metavar="NAME",
+                   help="with --screenshot: render only this panel (views, timeline, tracking, "
+                        "calibration, trajectories, messages)")
+    p.add_argument("--frame", type=int, default=0, help="session frame to show first")
+    p.add_argument("--size", default="1500x950", metavar="WxH", help="window size in pixels")
+    p.add_argument("--settings", metavar="INI",
+                   help="remember recent sessions and the layout in this file instead of the "
+                        "user's settings")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        width, height = (int(x) for x in args.size.lower().split("x"))
+    except ValueError:
+        print(f"visemes-app: error: --size must be WIDTHxHEIGHT, got {args.size!r}", file=sys.stderr)
+        return 2
+    if args.panel and not args.screenshot:
+        print("visemes-app: error: --panel needs --screenshot", file=sys.stderr)
+        return 2
+    if args.screenshot and "QT_QPA_PLATFORM" not in os.environ:
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"
+
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+
+    from capture_app.main_window import APP, ORG, MainWindow
+
+    app = QApplication.instance() or QApplication([sys.argv[0]])
+    app.setOrganizationName(ORG)
+    app.setApplicationName(APP)
+    settings = QSettings(args.settings, QSettings.Format.IniFormat) if args.settings else None
+    window = MainWindow(settings=settings)
+    if not args.screenshot:
+        _install_excepthook(window)
+    window.resize(width, height)
+    if args.session:
+        ok = window.open_session(args.session)
+        if not ok and args.screenshot:
+            print(f"visemes-app: error: {window.messages.messages[-1].text}", file=sys.stderr)
+            return 2
+        window.frames.set_frame(args.frame)
+    window.show()
+    if args.screenshot:
+        app.processEvents()
+        try:
+            path = window.screenshot(args.screenshot, args.panel)
+        except ValueError as exc:
+            print(f"visemes-app: error: {exc}", file=sys.stderr)
+            return 2
+        finally:
+            window.close()
+        print(path)
+        return 0
+    return app.exec()
+
+
+def _install_excepthook(window) -> None:
+    """Show an unexpected exception in the window's messages instead of crashing."""
+    previous = sys.excepthook
+
+    def hook(kind, value, tb):
+        if issubclass(kind, KeyboardInterrupt):
+            return previous(kind, value, tb)
+        value.gui_traceback = "".join(traceback.format_exception(kind, value, tb))
+        try:
+            window.messages.exception(value, "unexpected error")
+        except Exception:
+            previous(kind, value, tb)
+        print(value.gui_traceback, file=sys.stderr)
+
+    sys.excepthook = hook
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,315 @@
+"""The workbench main window: stereo views in the middle, dockable panels around."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import QSettings, Qt
+from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoStack
+from PySide6.QtWidgets import QDockWidget, QFileDialog, QLabel, QMainWindow, QWidget
+
+from capture_app.context import AppContext
+from capture_app.models.messages import MessageLog
+from capture_app.models.session import SessionModel
+from capture_app.models.timeline import FrameModel
+from capture_app.panels.messages import MessagesPanel
+from capture_app.widgets.stereo_view import StereoView
+from capture_app.widgets.timeline import TimelineWidget
+from capture_app.workers import WorkerPool
+
+MAX_RECENT = 8
+ORG, APP = "visemes-workbench", "visemes-app"
+
+
+class MainWindow(QMainWindow):
+    """The window of one session at a time.
+
+    Parameters
+    ----------
+    settings : QSettings, optional
+        Where recent sessions and the window layout are remembered (the
+        user's settings by default; tests pass a file of their own).
+    """
+
+    def __init__(self, settings: QSettings | None = None, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setWindowTitle("Visemes workbench")
+        self.settings = settings if settings is not None else QSettings(ORG, APP)
+        self.messages = MessageLog(self)
+        self.session = SessionModel(self)
+        self.frames = FrameModel(parent=self)
+        self.undo = QUndoStack(self)
+        self.ctx = AppContext(self.session, self.frames, self.messages, self.undo,
+                              WorkerPool(self))
+        self.ctx.detection = _detection_model(self)
+        self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
+        self.ctx.view = self.view
+        self.setCentralWidget(self.view)
+        self.docks: dict[str, QDockWidget] = {}
+        self.panels: dict[str, QWidget] = {}
+        self.timeline = TimelineWidget(self.frames, self.session, self.messages, self)
+        self._add_dock("timeline", "Timeline", self.timeline, Qt.DockWidgetArea.BottomDockWidgetArea)
+        self._build_panels()
+        messages = self._add_dock("messages", "Messages", MessagesPanel(self.messages, self),
+                                  Qt.DockWidgetArea.BottomDockWidgetArea)
+        timeline = self.docks["timeline"]
+        if "trajectories" in self.docks:
+            self.splitDockWidget(timeline, self.docks["trajectories"], Qt.Orientation.Vertical)
+            self.splitDockWidget(self.docks["trajectories"], messages, Qt.Orientation.Horizontal)
+        else:
+            self.splitDockWidget(timeline, messages, Qt.Orientation.Vertical)
+        self._build_actions()
+        self.status = QLabel("No session open: File > Open session (Ctrl+O) or New session (Ctrl+N)")
+        self.statusBar().addPermanentWidget(self.status)
+        self.messages.added.connect(lambda m: self.statusBar().showMessage(m.text, 8000))
+        self.session.opened.connect(self._session_opened)
+        self.session.closed.connect(self._session_closed)
+        self.session.offsetsChanged.connect(self._update_range)
+        self.view.pointMoved.connect(self._point_moved)
+        self.resize(1500, 950)
+        self._restore_layout()
+
+    # -- structure -------------------------------------------------------------
+    def _add_dock(self, name: str, title: str, widget: QWidget, area) -> QDockWidget:
+        dock = QDockWidget(title, self)
+        dock.setObjectName(f"dock_{name}")
+        dock.setWidget(widget)
+        self.addDockWidget(area, dock)
+        self.docks[name] = dock
+        self.panels[name] = widget
+        return dock
+
+    def _build_panels(self) -> None:
+        from capture_app.panels import PANELS
+
+        right = Qt.DockWidgetArea.RightDockWidgetArea
+        first = None
+        for name, title, factory, area in PANELS:
+            try:
+                widget = factory(self.ctx, self)
+            except Exception as exc:  # a broken panel must not keep the window from opening
+                self.messages.exception(exc, f"the {title} panel is not available")
+                continue
+            dock = self._add_dock(name, title, widget, area)
+            if area == right:
+                if first is None:
+                    first = dock
+                else:
+                    self.tabifyDockWidget(first, dock)
+        if first is not None:
+            first.raise_()
+
+    def _build_actions(self) -> None:
+        menu = self.menuBar()
+        tools = self.addToolBar("Main")
+        tools.setObjectName("toolbar_main")
+
+        def action(text, slot, shortcut=None, tip=None, checkable=False):
+            a = QAction(text, self)
+            if shortcut:
+                a.setShortcut(QKeySequence(shortcut))
+            if tip:
+                a.setStatusTip(tip)
+            a.setCheckable(checkable)
+            a.triggered.connect(slot)
+            self.addAction(a)
+            return a
+
+        file_menu = menu.addMenu("&File")
+        self.act_new = action("&New session...", self.new_session, QKeySequence.StandardKey.New,
+                              "Build session.json from two videos and an audio file")
+        self.act_open = action("&Open session...", self.choose_session, QKeySequence.StandardKey.Open)
+        file_menu.addAction(self.act_new)
+        file_menu.addAction(self.act_open)
+        self.recent_menu = file_menu.addMenu("Open &recent")
+        self._fill_recent()
+        file_menu.addAction(action("&Close session", self.session.close))
+        file_menu.addSeparator()
+        self.act_screenshot = action("Save &screenshot...", self._save_screenshot)
+        file_menu.addAction(self.act_screenshot)
+        file_menu.addAction(action("&Quit", self.close, QKeySequence.StandardKey.Quit))
+
+        edit = menu.addMenu("&Edit")
+        self.act_undo = self.undo.createUndoAction(self, "&Undo")
+        self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
+        self.act_redo = self.undo.createRedoAction(self, "&Redo")
+        self.act_redo.setShortcut(QKeySequence.StandardKey.Redo)
+        edit.addAction(self.act_undo)
+        edit.addAction(self.act_redo)
+
+        play = menu.addMenu("&Playback")
+        self.act_play = action("Play / pause", self.frames.toggle_playing, "Space")
+        play.addAction(self.act_play)
+        for text, key, delta in (("Next frame", "Right", 1), ("Previous frame", "Left", -1),
+                                 ("Forward 10 frames", "Shift+Right", 10),
+                                 ("Back 10 frames", "Shift+Left", -10)):
+            play.addAction(action(text, lambda _=False, d=delta: self.frames.step(d), key))
+        play.addAction(action("First frame", lambda: self.frames.set_frame(0), "Home"))
+        play.addAction(action("Last frame", lambda: self.frames.set_frame(self.frames.n_frames - 1),
+                              "End"))
+
+        view_menu = menu.addMenu("&View")
+        for name, dock in self.docks.items():
+            view_menu.addAction(dock.toggleViewAction())
+        view_menu.addSeparator()
+        self.overlay_actions = {}
+        for key, text in (("dots", "Detected dots"), ("tracks", "Tracked markers"),
+                          ("labels", "Hand labels"), ("reproj", "Reprojected 3D points"),
+                          ("names", "Marker names"), ("residuals", "Residuals (px)")):
+            a = action(text, lambda checked, k=key: self.view.set_options(**{k: checked}),
+                       checkable=True)
+            a.setChecked(getattr(self.view.options, key))
+            view_menu.addAction(a)
+            self.overlay_actions[key] = a
+
+        tools.addAction(self.act_open)
+        tools.addAction(self.act_play)
+        tools.addAction(self.act_undo)
+        tools.addAction(self.act_redo)
+        tools.addSeparator()
+        for key in ("dots", "tracks", "labels", "reproj"):
+            tools.addAction(self.overlay_actions[key])
+
+    # -- sessions --------------------------------------------------------------
+    def open_session(self, folder: str | Path) -> bool:
+        """Open a session folder; a bad one gives a message, never an exception."""
+        try:
+            self.session.open(folder)
+        except (ValueError, OSError) as exc:
+            self.messages.exception(exc, "cannot open the session")
+            return False
+        return True
+
+    def choose_session(self) -> None:
+        start = self.settings.value("last_dir", str(Path.home()))
+        folder = QFileDialog.getExistingDirectory(self, "Open session folder", start)
+        if folder:
+            self.open_session(folder)
+
+    def new_session(self) -> None:
+        from capture_app.dialogs.new_session import NewSessionDialog
+
+        dialog = NewSessionDialog(self)
+        if dialog.exec() and dialog.created is not None:
+            self.open_session(dialog.created)
+
+    def _session_opened(self, session) -> None:
+        self.undo.clear()
+        if self.ctx.detection is not None:
+            self.ctx.detection.attach(self.session.store)
+        self._update_range()
+        self.view.refresh()
+        self.setWindowTitle(f"Visemes workbench - {session.folder.name}")
+        self.status.setText(f"{session.folder}  |  {session.fps:g} fps  |  "
+                            f"{self.frames.n_frames} frames  |  views {', '.join(session.views)}")
+        self._remember(session.folder)
+        if self.session.media is None:
+            self.messages.warning("media reader not available: frames are not shown")
+        self.messages.info(f"opened {session.folder}")
+
+    def _session_closed(self) -> None:
+        self.undo.clear()
+        self.frames.set_playing(False)
+        self.frames.set_range(0)
+        self.setWindowTitle("Visemes workbench")
+        self.status.setText("No session open")
+
+    def _update_range(self, *_) -> None:
+        self.frames.set_range(self.session.n_frames, self.session.session.fps)
+
+    def _remember(self, folder: Path) -> None:
+        recent = [str(folder)] + [r for r in self.recent_sessions() if r != str(folder)]
+        self.settings.setValue("recent", recent[:MAX_RECENT])
+        self.settings.setValue("last_dir", str(Path(folder).parent))
+        self._fill_recent()
+
+    def recent_sessions(self) -> list[str]:
+        value = self.settings.value("recent", [])
+        if isinstance(value, str):
+            value = [value]
+        return [str(v) for v in (value or [])]
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        recent = self.recent_sessions()
+        for i, folder in enumerate(recent):
+            a = self.recent_menu.addAction(f"&{i + 1} {folder}")
+            a.triggered.connect(lambda _=False, f=folder: self.open_session(f))
+        self.recent_menu.setEnabled(bool(recent))
+
+    # -- edits from the views ------------------------------------------------------
+    def _point_moved(self, view: str, layer: str, marker: str, u: float, v: float) -> None:
+        from capture_app.models.edits import CorrectMarker, PlaceLabel
+
+        frame = self.frames.frame
+        try:
+            if layer == "labels":
+                self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
+            else:
+                self.undo.push(CorrectMarker(self.session, view, frame, marker, u, v))
+        except (ValueError, OSError) as exc:
+            self.messages.exception(exc, "edit not saved")
+            self.view.refresh_overlays()
+        else:
+            self.messages.info(f"{marker} moved to ({u:.1f}, {v:.1f}) in {view} frame {frame} "
+                               "(saved)")
+
+    # -- layout and screenshots ---------------------------------------------------------
+    def _restore_layout(self) -> None:
+        geometry = self.settings.value("geometry")
+        state = self.settings.value("state")
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        if state is not None:
+            self.restoreState(state)
+
+    def save_layout(self) -> None:
+        self.settings.setValue("geometry", self.saveGeometry())
+        self.settings.setValue("state", self.saveState())
+        self.settings.sync()
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        self.frames.set_playing(False)
+        self.save_layout()
+        self.ctx.workers.cancel_all()
+        self.ctx.workers.wait(10000)
+        self.session.close()
+        super().closeEvent(event)
+
+    def panel_widget(self, name: str) -> QWidget:
+        """The widget of a panel by name (``views`` is the stereo view)."""
+        if name in ("views", "view", "stereo"):
+            return self.view
+        if name not in self.panels:
+            raise ValueError(f"no panel named '{name}' (panels: views, {', '.join(self.panels)})")
+        return self.panels[name]
+
+    def screenshot(self, path: str | Path, panel: str | None = None) -> Path:
+        """Render the window (or one panel) to a PNG file."""
+        widget = self if panel is None else self.panel_widget(panel)
+        if panel is not None and panel in self.docks:
+            self.docks[panel].show()
+            self.docks[panel].raise_()
+        from PySide6.QtWidgets import QApplication
+        QApplication.processEvents()
+        path = Path(path)
+        if not widget.grab().save(str(path)):
+            raise ValueError(f"cannot write the screenshot to {path}")
+        return path
+
+    def _save_screenshot(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save screenshot", "screenshot.png", "PNG (*.png)")
+        if path:
+            try:
+                self.screenshot(path)
+            except ValueError as exc:
+                self.messages.exception(exc)
+
+
+def _detection_model(parent):
+    from capture_app import backend
+    from capture_app.models.detection import DetectionModel
+
+    if not backend.detection_available():
+        return None
+    return DetectionModel(backend.detection_settings_class(), parent)

@@ -1,0 +1,1 @@
+"""Plain models with Qt signals: state lives here, widgets only show and edit it."""

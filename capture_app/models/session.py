@@ -1,0 +1,237 @@
+"""The open session: manifest, project store, media, and the results stored so far.
+
+Every edit goes straight to the project store (one transaction each), then the
+matching signal tells the views to redraw. Results are read from the store
+once and cached until a signal says they changed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from analysis.session.labels import Labels, load_labels
+from analysis.session.manifest import Session, load_session, write_session
+from analysis.session.store import ProjectStore, open_store
+
+
+@dataclasses.dataclass(frozen=True)
+class Tracks:
+    """2D tracks of one view with corrections applied (see ``ProjectStore.get_tracks``)."""
+
+    uv: np.ndarray          # (n_frames, n_markers, 2), NaN = missing
+    flags: np.ndarray       # (n_frames, n_markers) uint8, TRACK_FLAGS bits
+    markers: tuple[str, ...]
+    meta: dict[str, Any]
+
+    def at(self, frame: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(uv (n_markers, 2), flags (n_markers,))`` of session frame `frame`, or None."""
+        if not 0 <= frame < self.uv.shape[0]:
+            return None
+        return self.uv[frame], self.flags[frame]
+
+
+class SessionModel(QObject):
+    """The session shown in the window (or none).
+
+    Signals carry the view name where one view changed ("" for all).
+    """
+
+    opened = Signal(object)
+    closed = Signal()
+    offsetsChanged = Signal()
+    tracksChanged = Signal(str)
+    labelsChanged = Signal(str)
+    calibrationChanged = Signal()
+    trajectoriesChanged = Signal()
+    segmentationChanged = Signal()
+    targetsChanged = Signal()
+
+    def __init__(self, parent: QObject | None = None):
+        super().__init__(parent)
+        self.session: Session | None = None
+        self.store: ProjectStore | None = None
+        self.media = None
+        self._cache: dict[Any, Any] = {}
+
+    # -- lifecycle -----------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        return self.session is not None
+
+    def open(self, folder: str | Path) -> Session:
+        """Open a session folder; raises WorkbenchError (nothing changes) on bad input."""
+        session = load_session(folder)
+        store = open_store(session)
+        try:
+            media = _open_media(session)
+        except BaseException:
+            store.close()
+            raise
+        self.close()
+        self.session, self.store, self.media = session, store, media
+        self._cache.clear()
+        self.opened.emit(session)
+        return session
+
+    def close(self) -> None:
+        if self.session is None:
+            return
+        if self.media is not None and hasattr(self.media, "close"):
+            self.media.close()
+        if self.store is not None:
+            self.store.close()
+        self.session = self.store = self.media = None
+        self._cache.clear()
+        self.closed.emit()
+
+    @property
+    def views(self) -> tuple[str, ...]:
+        return self.session.views if self.session else ()
+
+    @property
+    def markers(self) -> tuple[str, ...]:
+        return self.session.markers if self.session else ()
+
+    @property
+    def n_frames(self) -> int:
+        """Number of session frames any camera recorded."""
+        if self.media is None:
+            return int(self.session.extra.get("n_frames", 0)) if self.session else 0
+        return int(self.media.n_frames)
+
+    # -- media -----------------------------------------------------------------
+    def frames(self, frame: int) -> dict[str, np.ndarray | None]:
+        """``{view: image (h, w, 3) uint8 RGB or None}`` of session frame `frame`."""
+        if self.media is None:
+            return {v: None for v in self.views}
+        return self.media.frames(frame)
+
+    def set_start_frame(self, view: str, start_frame: int) -> None:
+        """Change a camera's offset and write ``session.json`` at once."""
+        cam = self.session.cameras[view]
+        if cam.start_frame == int(start_frame):
+            return
+        cameras = dict(self.session.cameras)
+        cameras[view] = dataclasses.replace(cam, start_frame=int(start_frame))
+        session = dataclasses.replace(self.session, cameras=cameras)
+        write_session(session)
+        self.session = session
+        if self.media is not None and hasattr(self.media, "close"):
+            self.media.close()
+        self.media = _open_media(session)
+        self.offsetsChanged.emit()
+
+    # -- results, cached ---------------------------------------------------------
+    def _cached(self, key: Any, load):
+        if key not in self._cache:
+            self._cache[key] = load()
+        return self._cache[key]
+
+    def invalidate(self, *keys: Any) -> None:
+        for key in list(self._cache):
+            if key in keys or (isinstance(key, tuple) and key[0] in keys):
+                del self._cache[key]
+
+    def tracks(self, view: str) -> Tracks | None:
+        def load():
+            got = self.store.get_tracks(view)
+            if got is None:
+                return None
+            uv, flags, meta = got
+            return Tracks(uv, flags, tuple(meta.get("markers", ())), meta)
+        return self._cached(("tracks", view), load) if self.store else None
+
+    def labels(self) -> Labels:
+        return self._cached("labels", lambda: load_labels(self.session, self.store)) \
+            if self.session else Labels()
+
+    def calibration(self, view: str) -> dict | None:
+        return self._cached(("calibration", view), lambda: self.store.get_calibration(view)) \
+            if self.store else None
+
+    def trajectories(self) -> tuple[dict[str, np.ndarray], dict] | None:
+        return self._cached("trajectories", lambda: self.store.get_arrays("trajectories")) \
+            if self.store else None
+
+    def segmentation(self) -> dict | None:
+        return self._cached("segmentation", lambda: self.store.get_segmentation()) \
+            if self.store else None
+
+    def targets(self) -> list[dict] | None:
+        return self._cached("targets", lambda: self.store.get_targets()) if self.store else None
+
+    def reload(self) -> None:
+        """Forget every cached result and tell every view (after a job stored new ones)."""
+        self._cache.clear()
+        self.tracksChanged.emit("")
+        self.labelsChanged.emit("")
+        self.calibrationChanged.emit()
+        self.trajectoriesChanged.emit()
+        self.segmentationChanged.emit()
+        self.targetsChanged.emit()
+
+    def results_changed(self, *kinds: str) -> None:
+        """Forget cached `kinds` ("tracks", "calibration", ...) and emit their signals."""
+        for kind in kinds:
+            self.invalidate(kind)
+            {"tracks": lambda: self.tracksChanged.emit(""),
+             "labels": lambda: self.labelsChanged.emit(""),
+             "calibration": self.calibrationChanged.emit,
+             "trajectories": self.trajectoriesChanged.emit,
+             "segmentation": self.segmentationChanged.emit,
+             "targets": self.targetsChanged.emit}[kind]()
+
+    # -- edits: each one transaction in the store ----------------------------------
+    def correction(self, view: str, frame: int, marker: str) -> tuple[float, float] | None:
+        """The person's edit of `marker` in `frame` of `view`, or None."""
+        for c in self.store.corrections(view):
+            if c.frame == frame and c.marker == marker:
+                return (c.u, c.v)
+        return None
+
+    def put_correction(self, view: str, frame: int, marker: str, u: float, v: float) -> None:
+        self.store.put_correction(view, frame, marker, u, v)
+        self.invalidate(("tracks", view))
+        self.tracksChanged.emit(view)
+
+    def delete_correction(self, view: str, frame: int, marker: str) -> None:
+        self.store.delete_correction(view, frame, marker)
+        self.invalidate(("tracks", view))
+        self.tracksChanged.emit(view)
+
+    def set_label(self, view: str, frame: int, marker: str, u: float, v: float) -> None:
+        """Place (or move) a hand label; labels of a view belong to one frame."""
+        frame_now, pts = self.store.labels(view)
+        if pts and frame_now != frame:
+            self.store.put_labels(view, frame, {marker: (u, v)})
+        else:
+            self.store.set_label(view, frame, marker, u, v)
+        self.invalidate("labels")
+        self.labelsChanged.emit(view)
+
+    def put_labels(self, view: str, frame: int, positions: dict[str, tuple[float, float]]) -> None:
+        self.store.put_labels(view, frame, positions)
+        self.invalidate("labels")
+        self.labelsChanged.emit(view)
+
+    def remove_label(self, view: str, marker: str) -> None:
+        frame, pts = self.store.labels(view)
+        if marker in pts:
+            pts.pop(marker)
+            self.store.put_labels(view, frame, pts)
+            self.invalidate("labels")
+            self.labelsChanged.emit(view)
+
+
+def _open_media(session: Session):
+    """The session's synchronized media reader (analysis.session.media)."""
+    try:
+        from analysis.session.media import StereoMedia
+    except ImportError:
+        return None
+    return StereoMedia(session)

@@ -1,0 +1,116 @@
+"""The shared timeline: which session frame every view shows, and playback."""
+
+from __future__ import annotations
+
+from PySide6.QtCore import QObject, QTimer, Signal
+
+
+class FrameModel(QObject):
+    """The current session frame, the frame range and the frame rate.
+
+    A setter returns early when nothing changes, so views that write back
+    what they were told never loop (napari ``Dims`` style).
+
+    Parameters
+    ----------
+    n_frames : int
+        Number of session frames; valid frames are ``0 .. n_frames - 1``.
+    fps : float
+        Session frame rate; frame k is at ``k / fps`` seconds on the audio clock.
+    """
+
+    frameChanged = Signal(int)
+    rangeChanged = Signal(int)
+    playingChanged = Signal(bool)
+
+    def __init__(self, n_frames: int = 0, fps: float = 50.0, parent: QObject | None = None):
+        super().__init__(parent)
+        self._n_frames = max(0, int(n_frames))
+        self._fps = float(fps)
+        self._frame = 0
+        self._playing = False
+        self._timer = QTimer(self)
+        self._timer.timeout.connect(self._tick)
+        self._update_interval()
+
+    # -- range ---------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return self._n_frames
+
+    @property
+    def fps(self) -> float:
+        return self._fps
+
+    def set_range(self, n_frames: int, fps: float | None = None) -> None:
+        """Set the number of frames (and the frame rate); clamps the current frame."""
+        n_frames = max(0, int(n_frames))
+        if fps is not None and float(fps) != self._fps:
+            if not float(fps) > 0:
+                raise ValueError(f"fps must be positive, got {fps!r}")
+            self._fps = float(fps)
+            self._update_interval()
+        if n_frames != self._n_frames:
+            self._n_frames = n_frames
+            self.rangeChanged.emit(n_frames)
+        self.set_frame(self._frame)
+
+    # -- current frame -------------------------------------------------------
+    @property
+    def frame(self) -> int:
+        return self._frame
+
+    @frame.setter
+    def frame(self, value: int) -> None:
+        self.set_frame(value)
+
+    def set_frame(self, value: int) -> None:
+        """Show session frame `value`, clamped to the range."""
+        value = int(value)
+        value = min(max(value, 0), max(self._n_frames - 1, 0))
+        if value == self._frame:
+            return
+        self._frame = value
+        self.frameChanged.emit(value)
+
+    def step(self, delta: int = 1) -> None:
+        self.set_frame(self._frame + int(delta))
+
+    @property
+    def time_s(self) -> float:
+        """Time of the current frame on the audio clock, in seconds."""
+        return self._frame / self._fps
+
+    def frame_at(self, time_s: float) -> int:
+        """The session frame nearest to `time_s` seconds."""
+        return int(round(float(time_s) * self._fps))
+
+    # -- playback ------------------------------------------------------------
+    @property
+    def playing(self) -> bool:
+        return self._playing
+
+    def set_playing(self, playing: bool) -> None:
+        playing = bool(playing) and self._n_frames > 1
+        if playing == self._playing:
+            return
+        self._playing = playing
+        if playing:
+            if self._frame >= self._n_frames - 1:
+                self.set_frame(0)
+            self._timer.start()
+        else:
+            self._timer.stop()
+        self.playingChanged.emit(playing)
+
+    def toggle_playing(self) -> None:
+        self.set_playing(not self._playing)
+
+    def _update_interval(self) -> None:
+        self._timer.setInterval(max(1, int(round(1000.0 / self._fps))))
+
+    def _tick(self) -> None:
+        if self._frame >= self._n_frames - 1:
+            self.set_playing(False)
+        else:
+            self.step(1)

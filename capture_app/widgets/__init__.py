@@ -1,0 +1,1 @@
+"""Widgets: views over the models in :mod:`capture_app.models`."""

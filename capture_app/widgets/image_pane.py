@@ -1,0 +1,231 @@
+"""One camera image with overlays, in a pyqtgraph ViewBox (locked aspect, y down).
+
+Overlays are named layers of 2D points (``(n, 2)`` pixel positions, NaN =
+absent) with optional names drawn beside them and optional line segments
+(e.g. observed -> reprojected). Points of editable layers can be dragged;
+a click on the image emits its pixel position.
+
+Pixel convention: integer coordinates are pixel centres (OpenCV), so the image
+item spans ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+
+pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
+
+
+@dataclass(frozen=True)
+class LayerStyle:
+    """How a layer of points is drawn."""
+
+    symbol: str = "o"
+    size: float = 10.0
+    color: str = "#ffff00"
+    fill: bool = False
+    text_color: str | None = None
+    line_color: str | None = None
+    editable: bool = False
+    z: float = 10.0
+
+
+STYLES: dict[str, LayerStyle] = {
+    "dots": LayerStyle("o", 11, "#ffd400", z=10),
+    "tracks": LayerStyle("+", 15, "#35e035", text_color="#35e035", editable=True, z=30),
+    "manual": LayerStyle("+", 15, "#2ad4ff", text_color="#2ad4ff", editable=True, z=31),
+    "uncertain": LayerStyle("+", 15, "#ff9a1f", text_color="#ff9a1f", editable=True, z=31),
+    "labels": LayerStyle("o", 13, "#ff4dff", text_color="#ff4dff", editable=True, z=40),
+    "helmet": LayerStyle("s", 9, "#4d8cff", text_color="#8fb4ff", z=20),
+    "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25),
+}
+
+
+class _EditBox(pg.ViewBox):
+    """A ViewBox that lets its pane grab points for dragging before panning."""
+
+    def __init__(self, pane: "ImagePane"):
+        super().__init__(lockAspect=True, invertY=True, enableMenu=False)
+        self._pane = pane
+        self._drag: tuple[str, str, int] | None = None
+
+    def mouseDragEvent(self, ev, axis=None):
+        if ev.button() != Qt.MouseButton.LeftButton:
+            return super().mouseDragEvent(ev, axis)
+        if ev.isStart():
+            self._drag = self._pane.pick(self.mapSceneToView(ev.buttonDownScenePos()))
+        if self._drag is None:
+            return super().mouseDragEvent(ev, axis)
+        ev.accept()
+        pos = self.mapSceneToView(ev.scenePos())
+        layer, name, index = self._drag
+        self._pane.move_point(layer, index, pos.x(), pos.y())
+        if ev.isFinish():
+            self._drag = None
+            self._pane.pointMoved.emit(self._pane.view, layer, name, float(pos.x()), float(pos.y()))
+
+    def mouseClickEvent(self, ev):
+        if ev.button() == Qt.MouseButton.LeftButton:
+            ev.accept()
+            pos = self.mapSceneToView(ev.scenePos())
+            self._pane.clicked.emit(self._pane.view, float(pos.x()), float(pos.y()))
+        else:
+            super().mouseClickEvent(ev)
+
+
+class ImagePane:
+    """The image of one view and its overlay layers, placed in a GraphicsLayout.
+
+    Parameters
+    ----------
+    layout : pg.GraphicsLayout
+        Where the title and the ViewBox go (one column).
+    view : str
+        View name, e.g. ``"left"``.
+    """
+
+    def __init__(self, layout: pg.GraphicsLayout, view: str, row: int, col: int, signals):
+        self.view = view
+        self.clicked = signals.clicked
+        self.pointMoved = signals.pointMoved
+        self.title = layout.addLabel(view, row=row, col=col)
+        self.box = _EditBox(self)
+        layout.addItem(self.box, row=row + 1, col=col)
+        self.image = pg.ImageItem(axisOrder="row-major")
+        self.box.addItem(self.image)
+        self._shape: tuple[int, int] | None = None
+        self._scatter: dict[str, pg.ScatterPlotItem] = {}
+        self._lines: dict[str, pg.PlotCurveItem] = {}
+        self._texts: dict[str, list[pg.TextItem]] = {}
+        self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
+        self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
+        self._missing.setZValue(100)
+        self.box.addItem(self._missing, ignoreBounds=True)
+
+    # -- image ---------------------------------------------------------------
+    def set_image(self, image: np.ndarray | None, note: str = "") -> None:
+        """Show `image` ((h, w) or (h, w, 3) uint8), or a note where there is none."""
+        if image is None:
+            self.image.clear()
+            self._missing.setText(note or "no image")
+            if self._shape is not None:
+                self._missing.setPos(self._shape[1] / 2, self._shape[0] / 2)
+            return
+        self._missing.setText("")
+        self.image.setImage(image, autoLevels=False, levels=None)
+        shape = image.shape[:2]
+        if shape != self._shape:
+            self._shape = shape
+            self.image.setRect(QRectF(-0.5, -0.5, shape[1], shape[0]))
+            self.box.setLimits(xMin=-0.5 - shape[1], xMax=1.5 * shape[1],
+                               yMin=-0.5 - shape[0], yMax=1.5 * shape[0])
+            self.box.autoRange(padding=0)
+
+    # -- overlays ------------------------------------------------------------
+    def set_layer(self, layer: str, uv: np.ndarray | None, names=(), *,
+                  texts=None, targets: np.ndarray | None = None,
+                  style: LayerStyle | None = None) -> None:
+        """Draw points `uv` (n, 2) of `layer`; NaN rows are hidden.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Identity of each point (used for dragging, and drawn when the
+            style has a text colour and `texts` is None).
+        texts : sequence of str, optional
+            Text drawn beside each point instead of its name.
+        targets : (n, 2) ndarray, optional
+            Other end of a line segment drawn from each point.
+        """
+        style = style or STYLES.get(layer, LayerStyle())
+        scatter = self._scatter.get(layer)
+        if scatter is None:
+            scatter = pg.ScatterPlotItem(pxMode=True, symbol=style.symbol, size=style.size,
+                                         pen=pg.mkPen(style.color, width=1.5),
+                                         brush=pg.mkBrush(style.color) if style.fill else None)
+            scatter.setZValue(style.z)
+            self.box.addItem(scatter, ignoreBounds=True)
+            self._scatter[layer] = scatter
+        if uv is None or len(uv) == 0:
+            uv = np.zeros((0, 2))
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        names = tuple(names)
+        ok = np.isfinite(uv).all(axis=1)
+        self._points[layer] = (uv.copy(), names)
+        scatter.setData(x=uv[ok, 0], y=uv[ok, 1])
+        self._set_texts(layer, style, uv, ok, names if texts is None else tuple(texts))
+        self._set_lines(layer, style, uv, ok, targets)
+
+    def _set_texts(self, layer, style, uv, ok, texts) -> None:
+        items = self._texts.setdefault(layer, [])
+        if style.text_color is None:
+            texts = ()
+        idx = np.flatnonzero(ok)[: len(texts)] if texts else np.zeros(0, int)
+        while len(items) < len(idx):
+            item = pg.TextItem("", color=style.text_color, anchor=(-0.15, 1.0))
+            item.setZValue(style.z + 1)
+            self.box.addItem(item, ignoreBounds=True)
+            items.append(item)
+        for item, i in zip(items, idx):
+            item.setText(texts[i])
+            item.setPos(uv[i, 0], uv[i, 1])
+            item.setVisible(True)
+        for item in items[len(idx):]:
+            item.setVisible(False)
+
+    def _set_lines(self, layer, style, uv, ok, targets) -> None:
+        if style.line_color is None:
+            return
+        line = self._lines.get(layer)
+        if line is None:
+            line = pg.PlotCurveItem(pen=pg.mkPen(style.line_color, width=1), connect="pairs")
+            line.setZValue(style.z - 1)
+            self.box.addItem(line, ignoreBounds=True)
+            self._lines[layer] = line
+        if targets is None:
+            line.setData([], [])
+            return
+        targets = np.asarray(targets, dtype=float).reshape(-1, 2)
+        both = ok & np.isfinite(targets).all(axis=1)
+        seg = np.stack([uv[both], targets[both]], axis=1).reshape(-1, 2)
+        line.setData(seg[:, 0], seg[:, 1])
+
+    def clear_layers(self) -> None:
+        for layer in list(self._scatter):
+            self.set_layer(layer, None)
+
+    def layer_points(self, layer: str) -> tuple[np.ndarray, tuple[str, ...]]:
+        return self._points.get(layer, (np.zeros((0, 2)), ()))
+
+    def set_layer_visible(self, layer: str, visible: bool) -> None:
+        for item in [self._scatter.get(layer), self._lines.get(layer), *self._texts.get(layer, [])]:
+            if item is not None:
+                item.setVisible(visible if item not in self._texts.get(layer, []) else
+                                visible and item.isVisible())
+
+    # -- editing -------------------------------------------------------------
+    def pick(self, pos: QPointF, radius_px: float = 9.0) -> tuple[str, str, int] | None:
+        """The editable point nearest to `pos` within `radius_px` screen pixels."""
+        px = self.box.viewPixelSize()
+        scale = np.array([px[0], px[1]], dtype=float)
+        best = None
+        for layer, (uv, names) in self._points.items():
+            style = STYLES.get(layer, LayerStyle())
+            if not style.editable or not names or not self._scatter[layer].isVisible():
+                continue
+            d = np.hypot(*((uv - (pos.x(), pos.y())) / scale).T)
+            d[~np.isfinite(d)] = np.inf
+            i = int(np.argmin(d)) if len(d) else -1
+            if i >= 0 and d[i] <= radius_px and (best is None or d[i] < best[0]):
+                best = (d[i], layer, names[i], i)
+        return None if best is None else best[1:]
+
+    def move_point(self, layer: str, index: int, u: float, v: float) -> None:
+        """Move one drawn point (drag preview; the model is written on release)."""
+        uv, names = self._points[layer]
+        uv[index] = (u, v)
+        self.set_layer(layer, uv, names)

@@ -1,0 +1,233 @@
+"""Both camera views side by side, in sync with the shared timeline, with overlays.
+
+Overlays per view (each can be switched off):
+
+- ``dots``: dots the detector finds in the shown frame (current detection settings);
+- ``tracks``: tracked markers with their names (colour by flag: green automatic,
+  cyan manual, orange uncertain); drag one to correct it;
+- ``labels``: hand-placed labels (magenta), in the labelled frame;
+- ``reproj``: the triangulated 3D points projected back through the
+  calibration (red x), a line to the observed point and the residual in px.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtWidgets import QVBoxLayout, QWidget
+
+from analysis.session.store import TRACK_FLAGS
+from capture_app import backend
+from capture_app.models.session import SessionModel
+from capture_app.models.timeline import FrameModel
+from capture_app.widgets.image_pane import ImagePane
+
+
+@dataclass(frozen=True)
+class OverlayOptions:
+    """Which overlays the views draw."""
+
+    dots: bool = False
+    tracks: bool = True
+    labels: bool = True
+    reproj: bool = True
+    names: bool = True
+    residuals: bool = True
+
+
+class _PaneSignals(QObject):
+    clicked = Signal(str, float, float)
+    pointMoved = Signal(str, str, str, float, float)
+
+
+class StereoView(QWidget):
+    """The views of a session at the timeline's current frame.
+
+    Signals
+    -------
+    clicked(view, u, v)
+        A left click on an image, in pixels.
+    pointMoved(view, layer, marker, u, v)
+        An editable point (``tracks``/``manual``/``uncertain``/``labels``)
+        was dragged to (u, v) and released.
+    """
+
+    clicked = Signal(str, float, float)
+    pointMoved = Signal(str, str, str, float, float)
+    repainted = Signal(int)
+
+    def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
+                 parent: QWidget | None = None):
+        super().__init__(parent)
+        self.session = session
+        self.frames = frames
+        self.detection = detection
+        self.options = OverlayOptions()
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.graphics.setBackground("#202020")
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.graphics)
+        self._signals = _PaneSignals(self)
+        self._signals.clicked.connect(self.clicked)
+        self._signals.pointMoved.connect(self.pointMoved)
+        self.panes: dict[str, ImagePane] = {}
+        self._cameras = None
+        self._dots_cache: dict[tuple[str, int], np.ndarray] = {}
+        self.images: dict[str, np.ndarray | None] = {}
+        session.opened.connect(self._rebuild)
+        session.closed.connect(self._rebuild)
+        session.offsetsChanged.connect(self.refresh)
+        for sig in (session.tracksChanged, session.labelsChanged):
+            sig.connect(self.refresh_overlays)
+        for sig in (session.calibrationChanged, session.trajectoriesChanged):
+            sig.connect(self._calibration_changed)
+        frames.frameChanged.connect(self.show_frame)
+        if detection is not None:
+            detection.settingsChanged.connect(self._detection_changed)
+        self._rebuild()
+
+    # -- structure -------------------------------------------------------------
+    def _rebuild(self, *_) -> None:
+        self.graphics.clear()
+        self.panes.clear()
+        self._cameras = None
+        self._dots_cache.clear()
+        for col, view in enumerate(self.session.views):
+            self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals)
+        views = list(self.panes.values())
+        for a, b in zip(views, views[1:]):
+            b.box.setXLink(None)
+        self.refresh()
+
+    def set_options(self, **changes) -> None:
+        """Switch overlays on or off, e.g. ``set_options(dots=True)``."""
+        new = replace(self.options, **changes)
+        if new == self.options:
+            return
+        self.options = new
+        self.refresh_overlays()
+
+    def _calibration_changed(self, *_) -> None:
+        self._cameras = None
+        self.refresh_overlays()
+
+    def _detection_changed(self, *_) -> None:
+        self._dots_cache.clear()
+        if self.options.dots:
+            self.refresh_overlays()
+
+    # -- drawing -----------------------------------------------------------------
+    def refresh(self, *_) -> None:
+        self.show_frame(self.frames.frame)
+
+    def show_frame(self, frame: int) -> None:
+        """Show session frame `frame` in every view, with overlays."""
+        if not self.session.is_open:
+            return
+        try:
+            self.images = self.session.frames(frame)
+        except ValueError as exc:
+            self.images = {v: None for v in self.panes}
+            for pane in self.panes.values():
+                pane.set_image(None, str(exc))
+        media = self.session.media
+        for view, pane in self.panes.items():
+            image = self.images.get(view)
+            start = self.session.session.cameras[view].start_frame
+            index = frame - start
+            if image is None:
+                pane.set_image(None, f"{view}: camera did not record session frame {frame}")
+                pane.title.setText(f"<b>{view}</b> &nbsp; session frame {frame} &nbsp; "
+                                   f"(not recorded; start_frame {start})")
+            else:
+                pane.set_image(image)
+                pane.title.setText(f"<b>{view}</b> &nbsp; session frame {frame} = video frame "
+                                   f"{index} &nbsp; (start_frame {start})")
+        self.refresh_overlays()
+
+    def refresh_overlays(self, *_) -> None:
+        if not self.session.is_open:
+            return
+        frame = self.frames.frame
+        opts = self.options
+        labels = self.session.labels() if opts.labels else None
+        reproj = self._reprojection(frame) if opts.reproj else {}
+        for view, pane in self.panes.items():
+            pane.set_layer("dots", self._dots(view, frame) if opts.dots else None)
+            self._draw_tracks(view, pane, frame, opts)
+            if labels is not None and labels.frame.get(view) == frame and labels.points.get(view):
+                names = tuple(labels.points[view])
+                pane.set_layer("labels", np.array([labels.points[view][m] for m in names]),
+                               names, texts=names if opts.names else ())
+            else:
+                pane.set_layer("labels", None)
+            got = reproj.get(view)
+            if got is None:
+                pane.set_layer("reproj", None)
+            else:
+                proj, observed, residual, names = got
+                texts = [f"{r:.1f}px" if np.isfinite(r) else "" for r in residual] \
+                    if opts.residuals else ()
+                pane.set_layer("reproj", proj, names, texts=texts, targets=observed)
+        self.repainted.emit(frame)
+
+    def _draw_tracks(self, view: str, pane: ImagePane, frame: int, opts: OverlayOptions) -> None:
+        tracks = self.session.tracks(view) if opts.tracks else None
+        at = tracks.at(frame) if tracks is not None else None
+        if at is None:
+            for layer in ("tracks", "manual", "uncertain"):
+                pane.set_layer(layer, None)
+            return
+        uv, flags = at
+        names = np.array(tracks.markers, dtype=object)
+        manual = (flags & TRACK_FLAGS["manual"]) != 0
+        uncertain = ~manual & ((flags & (TRACK_FLAGS["uncertain"] | TRACK_FLAGS["filled"])) != 0)
+        auto = ~manual & ~uncertain
+        for layer, sel in (("tracks", auto), ("manual", manual), ("uncertain", uncertain)):
+            pane.set_layer(layer, uv[sel], tuple(names[sel]),
+                           texts=None if opts.names else ())
+
+    def _dots(self, view: str, frame: int) -> np.ndarray | None:
+        key = (view, frame)
+        if key not in self._dots_cache:
+            if self.detection is None or self.session.media is None:
+                return None
+            gray = self.session.media.frame(view, frame, gray=True)
+            self._dots_cache[key] = None if gray is None else \
+                backend.detect_centroids(gray, self.detection.settings)
+            if len(self._dots_cache) > 256:
+                self._dots_cache.pop(next(iter(self._dots_cache)))
+        return self._dots_cache[key]
+
+    def _reprojection(self, frame: int) -> dict[str, tuple]:
+        """Per view: projected 3D points, observed 2D, residual px, marker names."""
+        traj = self.session.trajectories()
+        if traj is None:
+            return {}
+        if self._cameras is None:
+            self._cameras = backend.camera_group(self.session) or False
+        if not self._cameras:
+            return {}
+        arrays, meta = traj
+        world = arrays.get("world")
+        if world is None or not 0 <= frame < world.shape[0]:
+            return {}
+        markers = tuple(meta.get("markers", ()))
+        group = self._cameras
+        observed = np.full((len(group), len(markers), 2), np.nan)
+        for i, view in enumerate(group.names):
+            tracks = self.session.tracks(view)
+            at = tracks.at(frame) if tracks is not None else None
+            if at is None:
+                continue
+            index = {m: j for j, m in enumerate(tracks.markers)}
+            cols = np.array([index.get(m, -1) for m in markers], dtype=int)
+            have = cols >= 0
+            observed[i, have] = at[0][cols[have]]
+        projected, residual = backend.reprojection(group, world[frame], observed)
+        return {view: (projected[i], observed[i], residual[i], markers)
+                for i, view in enumerate(group.names)}

@@ -1,0 +1,126 @@
+"""The shared timeline: scrub, play, step, and each camera's frame offset."""
+
+from __future__ import annotations
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (QHBoxLayout, QLabel, QSizePolicy, QSlider, QSpinBox, QStyle, QToolButton,
+                               QWidget)
+
+from capture_app.models.messages import MessageLog
+from capture_app.models.session import SessionModel
+from capture_app.models.timeline import FrameModel
+
+
+class TimelineWidget(QWidget):
+    """Slider and buttons over a :class:`FrameModel`; offsets over a :class:`SessionModel`."""
+
+    def __init__(self, frames: FrameModel, session: SessionModel, messages: MessageLog,
+                 parent: QWidget | None = None):
+        super().__init__(parent)
+        self.frames = frames
+        self.session = session
+        self.messages = messages
+        style = self.style()
+        lay = QHBoxLayout(self)
+        lay.setContentsMargins(4, 2, 4, 2)
+        self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Fixed)
+
+        def button(icon, tip, slot):
+            b = QToolButton(self)
+            b.setIcon(style.standardIcon(icon))
+            b.setToolTip(tip)
+            b.clicked.connect(slot)
+            lay.addWidget(b)
+            return b
+
+        button(QStyle.StandardPixmap.SP_MediaSkipBackward, "First frame (Home)",
+               lambda: frames.set_frame(0))
+        button(QStyle.StandardPixmap.SP_MediaSeekBackward, "Previous frame (Left)",
+               lambda: frames.step(-1))
+        self.play = button(QStyle.StandardPixmap.SP_MediaPlay, "Play / pause (Space)",
+                           frames.toggle_playing)
+        button(QStyle.StandardPixmap.SP_MediaSeekForward, "Next frame (Right)",
+               lambda: frames.step(1))
+        button(QStyle.StandardPixmap.SP_MediaSkipForward, "Last frame (End)",
+               lambda: frames.set_frame(frames.n_frames - 1))
+        self.slider = QSlider(Qt.Orientation.Horizontal, self)
+        self.slider.setToolTip("Scrub through the session frames")
+        lay.addWidget(self.slider, 1)
+        self.spin = QSpinBox(self)
+        self.spin.setToolTip("Session frame")
+        self.spin.setKeyboardTracking(False)
+        lay.addWidget(self.spin)
+        self.time = QLabel(self)
+        self.time.setMinimumWidth(130)
+        lay.addWidget(self.time)
+        self.offset_box = QWidget(self)
+        self.offset_lay = QHBoxLayout(self.offset_box)
+        self.offset_lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.offset_box)
+        self.offsets: dict[str, QSpinBox] = {}
+
+        self.slider.valueChanged.connect(frames.set_frame)
+        self.spin.valueChanged.connect(frames.set_frame)
+        frames.frameChanged.connect(self._frame_changed)
+        frames.rangeChanged.connect(self._range_changed)
+        frames.playingChanged.connect(self._playing_changed)
+        session.opened.connect(self._build_offsets)
+        session.closed.connect(self._build_offsets)
+        session.offsetsChanged.connect(self._offsets_changed)
+        self._range_changed(frames.n_frames)
+        self._build_offsets()
+
+    def _frame_changed(self, frame: int) -> None:
+        self.slider.setValue(frame)
+        self.spin.setValue(frame)
+        self.time.setText(f"t = {self.frames.time_s:8.3f} s  / {self.frames.n_frames} fr")
+
+    def _range_changed(self, n: int) -> None:
+        top = max(n - 1, 0)
+        self.slider.setRange(0, top)
+        self.spin.setRange(0, top)
+        self.slider.setPageStep(max(1, int(round(self.frames.fps))))
+        self._frame_changed(self.frames.frame)
+
+    def _playing_changed(self, playing: bool) -> None:
+        icon = QStyle.StandardPixmap.SP_MediaPause if playing else QStyle.StandardPixmap.SP_MediaPlay
+        self.play.setIcon(self.style().standardIcon(icon))
+
+    # -- offsets -------------------------------------------------------------
+    def _build_offsets(self, *_) -> None:
+        while self.offset_lay.count():
+            item = self.offset_lay.takeAt(0)
+            if item.widget():
+                item.widget().deleteLater()
+        self.offsets.clear()
+        if not self.session.is_open:
+            return
+        for view, cam in self.session.session.cameras.items():
+            label = QLabel(f"{view} start", self.offset_box)
+            spin = QSpinBox(self.offset_box)
+            spin.setRange(-100000, 100000)
+            spin.setKeyboardTracking(False)
+            spin.setValue(cam.start_frame)
+            spin.setToolTip(f"Session frame shown by frame 0 of the {view} video "
+                            "(written to session.json at once)")
+            spin.valueChanged.connect(lambda value, v=view: self._set_offset(v, value))
+            self.offset_lay.addWidget(label)
+            self.offset_lay.addWidget(spin)
+            self.offsets[view] = spin
+
+    def _set_offset(self, view: str, value: int) -> None:
+        try:
+            self.session.set_start_frame(view, value)
+        except (ValueError, OSError) as exc:
+            self.messages.exception(exc, f"cannot change the {view} offset")
+            self._offsets_changed()
+        else:
+            self.messages.info(f"{view} camera: start_frame = {value} (saved to session.json)")
+
+    def _offsets_changed(self) -> None:
+        if not self.session.is_open:
+            return
+        for view, spin in self.offsets.items():
+            spin.blockSignals(True)
+            spin.setValue(self.session.session.cameras[view].start_frame)
+            spin.blockSignals(False)

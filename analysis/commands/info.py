@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
+from analysis.session.media import probe_video
 from analysis.session.store import KNOWN_KINDS, ProjectStore
 
 
@@ -18,15 +20,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _audio_duration(path) -> float:
+    import soundfile
+
+    try:
+        return float(soundfile.info(str(path)).duration)
+    except (RuntimeError, soundfile.LibsndfileError) as exc:
+        raise WorkbenchError(f"audio file cannot be read: {exc}", path=path) from None
+
+
 def session_info(folder: str) -> dict:
     """A summary of the session folder as a JSON-ready dict."""
     session = load_session(folder)
+    cameras = {}
+    for name, cam in session.cameras.items():
+        video = probe_video(cam.video)
+        cameras[name] = {"video": cam.video.name, "start_frame": cam.start_frame,
+                         "frames": video.n_frames, "fps": video.fps,
+                         "size": [video.width, video.height], "codec": video.codec,
+                         "session_frames": [cam.start_frame, cam.start_frame + video.n_frames - 1]}
     info = {
         "folder": str(session.folder),
         "fps": session.fps,
-        "cameras": {n: {"video": c.video.name, "start_frame": c.start_frame}
-                    for n, c in session.cameras.items()},
+        "cameras": cameras,
         "audio": session.audio.name if session.audio else None,
+        "audio_duration_s": _audio_duration(session.audio) if session.audio else None,
         "helmet": session.helmet_path.name,
         "markers": list(session.markers),
         "prompts": list(session.prompts),
@@ -52,8 +70,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"session  {info['folder']}")
     print(f"fps      {info['fps']:g}")
     for name, cam in info["cameras"].items():
-        print(f"camera   {name}: {cam['video']} (starts at session frame {cam['start_frame']})")
-    print(f"audio    {info['audio'] or '(none: audio inside the videos)'}")
+        w, h = cam["size"]
+        print(f"camera   {name}: {cam['video']} (starts at session frame {cam['start_frame']}); "
+              f"{cam['frames']} frames {w}x{h} {cam['codec']} at {cam['fps']:g} fps, "
+              f"session frames {cam['session_frames'][0]}-{cam['session_frames'][1]}")
+    if info["audio"]:
+        print(f"audio    {info['audio']} ({info['audio_duration_s']:.2f} s)")
+    else:
+        print("audio    none (audio inside the videos, if any)")
     print(f"helmet   {info['helmet']}")
     print(f"markers  {' '.join(info['markers'])}")
     print(f"prompts  {len(info['prompts'])}: {' '.join(info['prompts'][:12])}"

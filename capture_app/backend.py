@@ -60,19 +60,35 @@ def detection_settings_class():
     return DetectionSettings
 
 
-def detect_centroids(gray: np.ndarray, settings) -> np.ndarray:
+def detect_centroids(gray: np.ndarray, settings, view: str | None = None) -> np.ndarray:
     """``(n, 2)`` sub-pixel centroids (u, v) of the dots in `gray`."""
     from analysis.capture.detect import detect_dots
-    return np.asarray(detect_dots(gray, settings).centroids, dtype=float).reshape(-1, 2)
+    return np.asarray(detect_dots(gray, settings, view=view).centroids, dtype=float).reshape(-1, 2)
 
 
-def threshold_stages(gray: np.ndarray, settings) -> dict[str, np.ndarray]:
-    """The detector's intermediate images, in order (for the live preview)."""
+def threshold_stages(gray: np.ndarray, settings, view: str | None = None):
+    """The detector's intermediate images (``ThresholdStages``) for the live preview.
+
+    Returns
+    -------
+    images : dict[str, ndarray]
+        Stage name -> image (region of interest), in the detector's order.
+    offset : (int, int)
+        Top-left corner of the region of interest in the full image.
+    centroids : (n, 2) ndarray
+        The dots found, full-image pixels.
+    level : float
+        The threshold level used.
+    """
     from analysis.capture.detect import threshold_stages as stages
-    got = stages(gray, settings)
-    if isinstance(got, dict):
-        return dict(got)
-    return {getattr(s, "name", str(i)): getattr(s, "image", s) for i, s in enumerate(got)}
+    got = stages(gray, settings, view=view)
+    return got.images(), tuple(got.offset), np.asarray(got.dots.centroids, float).reshape(-1, 2), \
+        float(got.level)
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    from analysis.capture.detect import to_gray as gray
+    return gray(image)
 
 
 # -- long jobs (run in capture_app.workers.Worker) ---------------------------------------

@@ -24,6 +24,7 @@ class AppContext:
     workers: WorkerPool
     detection: Any = None          # capture_app.models.detection.DetectionModel
     view: Any = None               # capture_app.widgets.stereo_view.StereoView
+    label_tool: Any = None         # capture_app.models.labeling.LabelTool
 
     def run_job(self, name: str, fn: Callable[..., Any], *args: Any,
                 on_result: Callable[[Any], None] | None = None, **kwargs: Any) -> Worker:

@@ -9,6 +9,7 @@ from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoSt
 from PySide6.QtWidgets import QDockWidget, QFileDialog, QLabel, QMainWindow, QWidget
 
 from capture_app.context import AppContext
+from capture_app.models.labeling import LabelTool
 from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
@@ -42,6 +43,7 @@ class MainWindow(QMainWindow):
         self.ctx = AppContext(self.session, self.frames, self.messages, self.undo,
                               WorkerPool(self))
         self.ctx.detection = _detection_model(self)
+        self.ctx.label_tool = LabelTool(self)
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
@@ -66,6 +68,7 @@ class MainWindow(QMainWindow):
         self.session.closed.connect(self._session_closed)
         self.session.offsetsChanged.connect(self._update_range)
         self.view.pointMoved.connect(self._point_moved)
+        self.view.clicked.connect(self._clicked)
         self.resize(1500, 950)
         self._restore_layout()
 
@@ -253,6 +256,25 @@ class MainWindow(QMainWindow):
         else:
             self.messages.info(f"{marker} moved to ({u:.1f}, {v:.1f}) in {view} frame {frame} "
                                "(saved)")
+
+    def _clicked(self, view: str, u: float, v: float) -> None:
+        from capture_app.models.edits import PlaceLabel
+
+        tool = self.ctx.label_tool
+        if tool.marker is None or not self.session.is_open:
+            return
+        frame, marker = self.frames.frame, tool.marker
+        labels = self.session.labels()
+        if labels.points.get(view) and labels.frame.get(view) != frame:
+            self.messages.warning(f"labels of {view} were in frame {labels.frame[view]}; "
+                                  f"labelling starts over in frame {frame}")
+        try:
+            self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
+        except (ValueError, OSError) as exc:
+            self.messages.exception(exc, "label not saved")
+            return
+        self.messages.info(f"{marker} labelled at ({u:.1f}, {v:.1f}) in {view} frame {frame} (saved)")
+        tool.advance(self.session.labels().points.get(view, {}))
 
     # -- layout and screenshots ---------------------------------------------------------
     def _restore_layout(self) -> None:

@@ -38,9 +38,13 @@ class DetectionModel(QObject):
         settings = self.settings_class()
         if isinstance(saved, dict):
             known = {f.name for f in self.fields}
+            saved = {k: v for k, v in saved.items() if k in known}
             try:
-                settings = self.settings_class(**{k: _from_json(getattr(settings, k), v)
-                                                  for k, v in saved.items() if k in known})
+                if hasattr(self.settings_class, "from_json"):
+                    settings = self.settings_class.from_json(saved)
+                else:
+                    settings = self.settings_class(**{k: _from_json(getattr(settings, k), v)
+                                                      for k, v in saved.items()})
             except (TypeError, ValueError):
                 settings = self.settings_class()
         self._set(settings, save=False)
@@ -59,7 +63,8 @@ class DetectionModel(QObject):
             return
         self.settings = settings
         if save and self.store is not None:
-            self.store.put_document(SETTINGS_KIND, SETTINGS_NAME, dataclasses.asdict(settings))
+            data = settings.to_json() if hasattr(settings, "to_json") else dataclasses.asdict(settings)
+            self.store.put_document(SETTINGS_KIND, SETTINGS_NAME, data)
         self.settingsChanged.emit(settings)
 
 

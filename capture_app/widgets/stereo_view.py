@@ -198,7 +198,7 @@ class StereoView(QWidget):
                 return None
             gray = self.session.media.frame(view, frame, gray=True)
             self._dots_cache[key] = None if gray is None else \
-                backend.detect_centroids(gray, self.detection.settings)
+                backend.detect_centroids(gray, self.detection.settings, view)
             if len(self._dots_cache) > 256:
                 self._dots_cache.pop(next(iter(self._dots_cache)))
         return self._dots_cache[key]

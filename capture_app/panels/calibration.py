@@ -1,0 +1,251 @@
+"""Calibration panel: R1..R15 in a chosen frame of each view, DLT per camera, residuals.
+
+Points are placed by clicking on the views (drag a placed point to move it)
+or taken from the tracker's R1..R15 in that frame; "Calibrate" runs
+``analysis.capture.reconstruct.calibrate_session`` off the GUI thread and the
+table shows each point's reprojection residual (and the held-out residual,
+predicted by a calibration without that point), in red above the threshold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtGui import QBrush, QColor
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
+                               QSpinBox, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
+
+from analysis.session.manifest import REFERENCE_POINTS
+from capture_app import backend
+from capture_app.context import AppContext
+
+OWNER = "calibration"
+WARN = QColor("#f3b0b0")
+
+
+class CalibrationPanel(QWidget):
+    """Reference points, the calibrate job and the residual table."""
+
+    def __init__(self, ctx: AppContext, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.ctx = ctx
+        self.worker = None
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+
+        row = QHBoxLayout()
+        row.addWidget(QLabel("Calibration frame"))
+        self.frame_spin = QSpinBox(self)
+        self.frame_spin.setRange(0, 10**7)
+        self.frame_spin.setKeyboardTracking(False)
+        row.addWidget(self.frame_spin)
+        here = QPushButton("Current", self)
+        here.setToolTip("Use the frame shown in the views")
+        here.clicked.connect(lambda: self.frame_spin.setValue(ctx.frames.frame))
+        go = QPushButton("Go to", self)
+        go.setToolTip("Show the calibration frame in the views")
+        go.clicked.connect(lambda: ctx.frames.set_frame(self.frame_spin.value()))
+        row.addWidget(here)
+        row.addWidget(go)
+        row.addStretch(1)
+        lay.addLayout(row)
+
+        row = QHBoxLayout()
+        self.click_button = QPushButton("Click reference points", self)
+        self.click_button.setCheckable(True)
+        self.click_button.setToolTip("Click R1..R15 in each view of the calibration frame, in turn")
+        self.point_combo = QComboBox(self)
+        self.point_combo.addItems(list(REFERENCE_POINTS))
+        self.auto_button = QPushButton("Use tracked points", self)
+        self.auto_button.setToolTip("Take R1..R15 from the tracks in the calibration frame "
+                                    "(points placed by hand are kept)")
+        for w in (self.click_button, self.point_combo, self.auto_button):
+            row.addWidget(w)
+        row.addStretch(1)
+        lay.addLayout(row)
+        self.points_info = QLabel("", self)
+        lay.addWidget(self.points_info)
+
+        row = QHBoxLayout()
+        self.calibrate_button = QPushButton("Calibrate both cameras", self)
+        self.reconstruct_button = QPushButton("Triangulate", self)
+        self.reconstruct_button.setToolTip("3D trajectories in the head frame from both views")
+        row.addWidget(self.calibrate_button)
+        row.addWidget(self.reconstruct_button)
+        row.addStretch(1)
+        row.addWidget(QLabel("warn above"))
+        self.threshold = QDoubleSpinBox(self)
+        self.threshold.setRange(0.05, 100.0)
+        self.threshold.setValue(2.0)
+        self.threshold.setSuffix(" px")
+        row.addWidget(self.threshold)
+        lay.addLayout(row)
+
+        self.table = QTableWidget(self)
+        lay.addWidget(self.table, 1)
+        self.summary = QLabel("not calibrated yet", self)
+        self.summary.setWordWrap(True)
+        lay.addWidget(self.summary)
+
+        self.click_button.toggled.connect(self._click_toggled)
+        self.point_combo.currentTextChanged.connect(self._point_chosen)
+        ctx.label_tool.changed.connect(self._tool_changed)
+        self.auto_button.clicked.connect(self.use_tracked_points)
+        self.calibrate_button.clicked.connect(self.calibrate)
+        self.reconstruct_button.clicked.connect(self.reconstruct)
+        self.threshold.valueChanged.connect(self.update_table)
+        ctx.session.opened.connect(self._session_opened)
+        ctx.session.calibrationChanged.connect(self.update_table)
+        ctx.session.labelsChanged.connect(self._update_points_info)
+        self._set_enabled(False)
+
+    def _set_enabled(self, on: bool) -> None:
+        for w in (self.calibrate_button, self.reconstruct_button, self.auto_button,
+                  self.click_button):
+            w.setEnabled(on)
+
+    def _session_opened(self, session) -> None:
+        labels = self.ctx.session.labels()
+        frames = list(labels.frame.values())
+        cal_frames = [c.get("frame") for v in session.views
+                      if (c := self.ctx.session.calibration(v)) and c.get("frame") is not None]
+        self.frame_spin.setValue(int((cal_frames or frames or [0])[0]))
+        self._set_enabled(True)
+        self._update_points_info()
+        self.update_table()
+
+    # -- reference points -------------------------------------------------------------
+    def _click_toggled(self, on: bool) -> None:
+        tool = self.ctx.label_tool
+        if on:
+            self.ctx.frames.set_frame(self.frame_spin.value())
+            tool.arm(OWNER, self.point_combo.currentText(), REFERENCE_POINTS)
+        else:
+            tool.disarm(OWNER)
+
+    def _point_chosen(self, name: str) -> None:
+        if self.click_button.isChecked():
+            self.ctx.label_tool.arm(OWNER, name, REFERENCE_POINTS)
+
+    def _tool_changed(self) -> None:
+        tool = self.ctx.label_tool
+        mine = tool.owner == OWNER
+        self.click_button.blockSignals(True)
+        self.click_button.setChecked(mine)
+        self.click_button.blockSignals(False)
+        if mine and tool.marker:
+            self.point_combo.blockSignals(True)
+            self.point_combo.setCurrentText(tool.marker)
+            self.point_combo.blockSignals(False)
+
+    def _update_points_info(self, *_) -> None:
+        s = self.ctx.session
+        if not s.is_open:
+            return
+        labels = s.labels()
+        parts = []
+        for view in s.views:
+            n = sum(1 for m in labels.points.get(view, {}) if m in REFERENCE_POINTS)
+            parts.append(f"{view}: {n}/15 in frame {labels.frame.get(view, '-')}")
+        self.points_info.setText("reference points placed - " + "; ".join(parts))
+
+    def use_tracked_points(self) -> None:
+        """Copy the tracked R1..R15 of the calibration frame into the labels (one edit per view)."""
+        s = self.ctx.session
+        frame = self.frame_spin.value()
+        labels = s.labels()
+        done = []
+        for view in s.views:
+            tracks = s.tracks(view)
+            at = tracks.at(frame) if tracks is not None else None
+            if at is None:
+                continue
+            positions = {}
+            if labels.frame.get(view) == frame:
+                positions.update(labels.points.get(view, {}))
+            for j, name in enumerate(tracks.markers):
+                if name in REFERENCE_POINTS and name not in positions and np.isfinite(at[0][j]).all():
+                    positions[name] = (float(at[0][j, 0]), float(at[0][j, 1]))
+            try:
+                s.put_labels(view, frame, positions)
+            except (ValueError, OSError) as exc:
+                self.ctx.messages.exception(exc, "labels not saved")
+                return
+            done.append(f"{view}: {sum(1 for m in positions if m in REFERENCE_POINTS)}")
+        if done:
+            self.ctx.messages.info(f"reference points of frame {frame} from the tracks ("
+                                   + ", ".join(done) + ")")
+        else:
+            self.ctx.messages.warning(f"no tracks in frame {frame}: track first, or click the points")
+
+    # -- jobs -----------------------------------------------------------------------------
+    def calibrate(self) -> None:
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return
+        self.ctx.label_tool.disarm(OWNER)
+        self.worker = self.ctx.run_job(
+            "calibration", backend.calibrate, s.session, s.store, self.frame_spin.value(),
+            on_result=lambda _r: s.results_changed("calibration"))
+        self.worker.signals.finished.connect(self._finished)
+        self._set_enabled(False)
+
+    def reconstruct(self) -> None:
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return
+        self.worker = self.ctx.run_job(
+            "triangulation", backend.reconstruct, s.session, s.store,
+            on_result=lambda _r: s.results_changed("trajectories"))
+        self.worker.signals.finished.connect(self._finished)
+        self._set_enabled(False)
+
+    def _finished(self) -> None:
+        self.worker = None
+        self._set_enabled(self.ctx.session.is_open)
+
+    # -- residuals ----------------------------------------------------------------------------
+    def update_table(self, *_) -> None:
+        s = self.ctx.session
+        views = list(s.views)
+        cals = {v: s.calibration(v) for v in views}
+        cols = []
+        for v in views:
+            cols += [(v, "residuals", f"{v} px"), (v, "heldout_residuals", f"{v} held-out px")]
+        self.table.clear()
+        self.table.setColumnCount(len(cols))
+        self.table.setHorizontalHeaderLabels([c[2] for c in cols])
+        names = list(REFERENCE_POINTS)
+        self.table.setRowCount(len(names) + 1)
+        self.table.setVerticalHeaderLabels(names + ["RMS"])
+        limit = self.threshold.value()
+        warnings = []
+        for j, (view, key, _) in enumerate(cols):
+            cal = cals.get(view) or {}
+            values = cal.get(key) or {}
+            for i, name in enumerate(names):
+                r = values.get(name)
+                item = QTableWidgetItem("" if r is None else f"{r:.2f}")
+                if r is not None and r > limit:
+                    item.setBackground(QBrush(WARN))
+                    if key == "residuals":
+                        warnings.append(f"{view} {name} {r:.1f} px")
+                elif name not in values and cal and key == "residuals":
+                    item.setText("not used")
+                self.table.setItem(i, j, item)
+            rms = cal.get("rms_px" if key == "residuals" else "heldout_rms_px")
+            item = QTableWidgetItem("" if rms is None else f"{rms:.2f}")
+            if rms is not None and rms > limit:
+                item.setBackground(QBrush(WARN))
+            self.table.setItem(len(names), j, item)
+        self.table.resizeColumnsToContents()
+        done = [v for v in views if cals.get(v)]
+        if not done:
+            self.summary.setText("not calibrated yet")
+        else:
+            text = "calibrated: " + ", ".join(
+                f"{v} (frame {cals[v].get('frame')}, {cals[v].get('method', '')}, "
+                f"RMS {cals[v].get('rms_px', float('nan')):.2f} px)" for v in done)
+            if warnings:
+                text += f". Above {limit:g} px: " + ", ".join(warnings)
+            self.summary.setText(text)
+            self.summary.setStyleSheet("color: #b00000" if warnings else "")

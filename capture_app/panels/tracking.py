@@ -1,0 +1,302 @@
+"""Detection and tracking panel (Section 3.3).
+
+Every detection setting as a control, generated from ``DetectionSettings``;
+a live preview of a thresholding stage beside the original; labelling of
+the markers in the first frame by clicking on the views; tracking off the
+GUI thread with progress and cancel; the list of gaps and flagged frames.
+Dragging a marker in a view corrects it (Edit > Undo takes it back).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QGroupBox, QHBoxLayout, QLabel,
+                               QProgressBar, QPushButton, QScrollArea, QSplitter, QTreeWidget,
+                               QTreeWidgetItem, QVBoxLayout, QWidget)
+
+from analysis.session.store import TRACK_FLAGS
+from capture_app import backend
+from capture_app.context import AppContext
+from capture_app.widgets.preview import PreviewWidget
+from capture_app.widgets.settings_form import SettingsForm
+
+OWNER = "tracking"
+FLAG_MASK = TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
+
+
+def flag_runs(flags: np.ndarray, mask: int = FLAG_MASK) -> list[tuple[int, int, int, int]]:
+    """Runs of flagged frames per marker.
+
+    Parameters
+    ----------
+    flags : (n_frames, n_markers) uint8 ndarray
+        TRACK_FLAGS bits.
+    mask : int
+        Bits that make a frame flagged.
+
+    Returns
+    -------
+    list of (marker index, first frame, last frame, OR of the bits over the run)
+    """
+    hit = (flags & mask) != 0
+    padded = np.zeros((hit.shape[0] + 2, hit.shape[1]), bool)
+    padded[1:-1] = hit
+    edges = np.diff(padded.astype(np.int8), axis=0)
+    starts = np.argwhere(edges.T == 1)
+    stops = np.argwhere(edges.T == -1)
+    out = []
+    for (m, a), (_, b) in zip(starts, stops):
+        bits = int(np.bitwise_or.reduce(flags[a:b, m] & mask))
+        out.append((int(m), int(a), int(b - 1), bits))
+    return out
+
+
+def flag_text(bits: int) -> str:
+    return ", ".join(name for name, bit in TRACK_FLAGS.items() if bits & bit and bit != 4)
+
+
+class TrackingPanel(QWidget):
+    """Settings, preview, first-frame labels, the tracking job and the flagged frames."""
+
+    MAX_ROWS = 2000
+
+    def __init__(self, ctx: AppContext, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.ctx = ctx
+        self.worker = None
+        outer = QVBoxLayout(self)
+        outer.setContentsMargins(2, 2, 2, 2)
+        split = QSplitter(Qt.Orientation.Vertical, self)
+        outer.addWidget(split)
+
+        # settings + preview
+        top = QWidget(self)
+        top_lay = QHBoxLayout(top)
+        top_lay.setContentsMargins(0, 0, 0, 0)
+        if ctx.detection is None:
+            self.form = None
+            top_lay.addWidget(QLabel("Marker detection (analysis.capture.detect) is not available."))
+        else:
+            self.form = SettingsForm(ctx.detection, ctx.messages, self)
+            scroll = QScrollArea(self)
+            scroll.setWidget(self.form)
+            scroll.setWidgetResizable(True)
+            scroll.setMinimumWidth(250)
+            box = QGroupBox("Detection settings", self)
+            bl = QVBoxLayout(box)
+            bl.setContentsMargins(2, 2, 2, 2)
+            bl.addWidget(scroll)
+            reset = QPushButton("Defaults", box)
+            reset.setToolTip("Back to the default detection settings")
+            reset.clicked.connect(ctx.detection.reset)
+            bl.addWidget(reset)
+            top_lay.addWidget(box)
+        right = QWidget(self)
+        rl = QVBoxLayout(right)
+        rl.setContentsMargins(0, 0, 0, 0)
+        row = QHBoxLayout()
+        self.preview_on = QCheckBox("Live preview", right)
+        self.preview_on.setChecked(True)
+        self.view_combo = QComboBox(right)
+        self.stage_combo = QComboBox(right)
+        self.stage_combo.addItems(["pruned", "eroded", "dilated", "binary", "background_removed",
+                                   "enhanced", "gray"])
+        self.info = QLabel("", right)
+        for w in (self.preview_on, QLabel("view"), self.view_combo, QLabel("stage"),
+                  self.stage_combo):
+            row.addWidget(w)
+        row.addStretch(1)
+        rl.addLayout(row)
+        self.preview = PreviewWidget(right)
+        self.preview.setMinimumHeight(180)
+        rl.addWidget(self.preview, 1)
+        rl.addWidget(self.info)
+        top_lay.addWidget(right, 1)
+        split.addWidget(top)
+
+        # labelling and tracking
+        bottom = QWidget(self)
+        bot = QVBoxLayout(bottom)
+        bot.setContentsMargins(0, 0, 0, 0)
+        lab = QHBoxLayout()
+        self.label_button = QPushButton("Label markers by clicking", bottom)
+        self.label_button.setCheckable(True)
+        self.label_button.setToolTip("Click each marker in the views of the first frame; the "
+                                     "tracker starts from these labels")
+        self.marker_combo = QComboBox(bottom)
+        self.labels_info = QLabel("", bottom)
+        for w in (self.label_button, self.marker_combo, self.labels_info):
+            lab.addWidget(w)
+        lab.addStretch(1)
+        bot.addLayout(lab)
+        run = QHBoxLayout()
+        self.track_button = QPushButton("Track both views", bottom)
+        self.cancel_button = QPushButton("Cancel", bottom)
+        self.cancel_button.setEnabled(False)
+        self.progress = QProgressBar(bottom)
+        self.progress.setFormat("%v / %m frames")
+        self.show_dots = QCheckBox("Show detected dots in the views", bottom)
+        for w in (self.track_button, self.cancel_button, self.progress, self.show_dots):
+            run.addWidget(w)
+        bot.addLayout(run)
+        self.gaps = QTreeWidget(bottom)
+        self.gaps.setHeaderLabels(["view", "marker", "frames", "flag"])
+        self.gaps.setRootIsDecorated(False)
+        self.gaps.setToolTip("Gaps and flagged frames; double-click to go there")
+        bot.addWidget(self.gaps, 1)
+        self.gaps_info = QLabel("", bottom)
+        bot.addWidget(self.gaps_info)
+        split.addWidget(bottom)
+        split.setSizes([330, 300])
+
+        self._preview_timer = QTimer(self)
+        self._preview_timer.setSingleShot(True)
+        self._preview_timer.setInterval(0)
+        self._preview_timer.timeout.connect(self.update_preview)
+        if ctx.detection is not None:
+            ctx.detection.settingsChanged.connect(self.schedule_preview)
+        ctx.frames.frameChanged.connect(self.schedule_preview)
+        self.view_combo.currentIndexChanged.connect(self.schedule_preview)
+        self.stage_combo.currentIndexChanged.connect(self.schedule_preview)
+        self.preview_on.toggled.connect(self.schedule_preview)
+        self.label_button.toggled.connect(self._label_toggled)
+        self.marker_combo.currentTextChanged.connect(self._marker_chosen)
+        ctx.label_tool.changed.connect(self._tool_changed)
+        self.track_button.clicked.connect(self.start_tracking)
+        self.cancel_button.clicked.connect(self.cancel_tracking)
+        self.show_dots.toggled.connect(lambda on: ctx.view.set_options(dots=on))
+        self.gaps.itemDoubleClicked.connect(self._goto_gap)
+        ctx.session.opened.connect(self._session_opened)
+        ctx.session.tracksChanged.connect(self.update_gaps)
+        ctx.session.labelsChanged.connect(self._update_labels_info)
+        self.track_button.setEnabled(False)
+
+    # -- session -----------------------------------------------------------------
+    def _session_opened(self, session) -> None:
+        self.view_combo.blockSignals(True)
+        self.view_combo.clear()
+        self.view_combo.addItems(list(session.views))
+        self.view_combo.blockSignals(False)
+        self.marker_combo.blockSignals(True)
+        self.marker_combo.clear()
+        self.marker_combo.addItems(list(session.markers))
+        self.marker_combo.blockSignals(False)
+        self.track_button.setEnabled(True)
+        self.update_gaps()
+        self._update_labels_info()
+        self.schedule_preview()
+
+    # -- preview -------------------------------------------------------------------
+    def schedule_preview(self, *_) -> None:
+        self._preview_timer.start()
+
+    def update_preview(self) -> None:
+        """Recompute the preview of the current frame and view with the current settings."""
+        s = self.ctx.session
+        if (not self.preview_on.isChecked() or self.ctx.detection is None or s.media is None
+                or not self.view_combo.currentText()):
+            return
+        view = self.view_combo.currentText()
+        try:
+            gray = s.media.frame(view, self.ctx.frames.frame, gray=True)
+            if gray is None:
+                self.preview.show(None, None, "", note="(camera did not record this frame)")
+                self.info.setText("")
+                return
+            images, offset, centroids, level = backend.threshold_stages(
+                gray, self.ctx.detection.settings, view)
+        except ValueError as exc:
+            self.ctx.messages.exception(exc, "preview")
+            return
+        stage = self.stage_combo.currentText()
+        self.preview.show(gray, images.get(stage), stage, offset, centroids)
+        self.info.setText(f"{view} frame {self.ctx.frames.frame}: threshold level {level:.1f}, "
+                          f"{len(centroids)} dots")
+
+    # -- labels ----------------------------------------------------------------------
+    def _label_toggled(self, on: bool) -> None:
+        tool = self.ctx.label_tool
+        if on:
+            marker = self.marker_combo.currentText()
+            if marker:
+                tool.arm(OWNER, marker, self.ctx.session.markers)
+        else:
+            tool.disarm(OWNER)
+
+    def _marker_chosen(self, marker: str) -> None:
+        if self.label_button.isChecked() and marker:
+            self.ctx.label_tool.arm(OWNER, marker, self.ctx.session.markers)
+
+    def _tool_changed(self) -> None:
+        tool = self.ctx.label_tool
+        mine = tool.owner == OWNER
+        self.label_button.blockSignals(True)
+        self.label_button.setChecked(mine)
+        self.label_button.blockSignals(False)
+        if mine and tool.marker and tool.marker != self.marker_combo.currentText():
+            self.marker_combo.blockSignals(True)
+            self.marker_combo.setCurrentText(tool.marker)
+            self.marker_combo.blockSignals(False)
+
+    def _update_labels_info(self, *_) -> None:
+        if not self.ctx.session.is_open:
+            return
+        labels = self.ctx.session.labels()
+        parts = [f"{v}: {len(labels.points.get(v, {}))} in frame {labels.frame.get(v, '-')}"
+                 for v in self.ctx.session.views]
+        self.labels_info.setText("labels " + "; ".join(parts))
+
+    # -- tracking ----------------------------------------------------------------------
+    def start_tracking(self) -> None:
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return
+        settings = self.ctx.detection.settings if self.ctx.detection is not None else None
+        self.worker = self.ctx.run_job("tracking", backend.track, s.session, s.store, settings,
+                                       on_result=lambda _r: s.results_changed("tracks"))
+        self.worker.signals.progress.connect(self._progress)
+        self.worker.signals.finished.connect(self._finished)
+        self.track_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self.progress.setValue(0)
+
+    def cancel_tracking(self) -> None:
+        if self.worker is not None:
+            self.worker.cancel()
+
+    def _progress(self, done: int, total: int) -> None:
+        self.progress.setMaximum(max(total, 1))
+        self.progress.setValue(done)
+
+    def _finished(self) -> None:
+        self.worker = None
+        self.track_button.setEnabled(self.ctx.session.is_open)
+        self.cancel_button.setEnabled(False)
+
+    # -- gaps ------------------------------------------------------------------------------
+    def update_gaps(self, *_) -> None:
+        self.gaps.clear()
+        s = self.ctx.session
+        if not s.is_open:
+            return
+        rows, total = [], 0
+        for view in s.views:
+            tracks = s.tracks(view)
+            if tracks is None:
+                continue
+            for m, a, b, bits in flag_runs(tracks.flags):
+                total += 1
+                if len(rows) < self.MAX_ROWS:
+                    name = tracks.markers[m] if m < len(tracks.markers) else str(m)
+                    rows.append(QTreeWidgetItem([view, name, f"{a}-{b}" if b > a else str(a),
+                                                 flag_text(bits)]))
+                    rows[-1].setData(0, Qt.ItemDataRole.UserRole, a)
+        self.gaps.addTopLevelItems(rows)
+        any_tracks = any(s.tracks(v) is not None for v in s.views)
+        self.gaps_info.setText("not tracked yet" if not any_tracks else
+                               f"{total} runs of missing, filled or uncertain frames"
+                               + (f" (first {self.MAX_ROWS} listed)" if total > self.MAX_ROWS else ""))
+
+    def _goto_gap(self, item: QTreeWidgetItem) -> None:
+        self.ctx.frames.set_frame(int(item.data(0, Qt.ItemDataRole.UserRole)))

@@ -1,0 +1,155 @@
+"""A form with one control per field of a settings dataclass, generated from its fields.
+
+The control follows the field's type (int -> spin box, float -> double spin
+box, bool -> check box, str with choices or Literal -> combo box, other ->
+text). Ranges, steps, choices and help come from ``field.metadata``
+(``min``, ``max``, ``step``, ``decimals``, ``choices``, ``help``) where the
+dataclass gives them, and help from the class docstring's Attributes section
+otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import typing
+from typing import Any
+
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QLineEdit,
+                               QSpinBox, QWidget)
+
+from capture_app.models.messages import MessageLog
+
+
+def attribute_help(cls: type) -> dict[str, tuple[str, str]]:
+    """``{field: (type text, description)}`` from a numpydoc Attributes/Parameters section.
+
+    A line ``a, b : float`` documents both fields; a type written as
+    ``{"x", "y"}`` lists the choices of a string field.
+    """
+    lines = (cls.__doc__ or "").splitlines()
+    out: dict[str, tuple[str, str]] = {}
+    head = re.compile(r"^(\s*)(\w+(?:\s*,\s*\w+)*)\s*:\s*(.*)$")
+    i = 0
+    while i < len(lines):
+        m = head.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        indent = len(m.group(1))
+        body = []
+        i += 1
+        while i < len(lines) and lines[i].strip() and \
+                len(lines[i]) - len(lines[i].lstrip()) > indent:
+            body.append(lines[i].strip())
+            i += 1
+        for name in re.split(r"\s*,\s*", m.group(2)):
+            out[name] = (m.group(3).strip(), " ".join(body))
+    return out
+
+
+def _doc_choices(type_text: str) -> tuple[str, ...]:
+    m = re.fullmatch(r"\{(.*)\}", type_text.strip())
+    if not m:
+        return ()
+    return tuple(re.findall(r"[\"']([^\"']*)[\"']", m.group(1)))
+
+
+class SettingsForm(QWidget):
+    """Controls over a :class:`~capture_app.models.detection.DetectionModel`."""
+
+    def __init__(self, model, messages: MessageLog, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.model = model
+        self.messages = messages
+        self.controls: dict[str, QWidget] = {}
+        layout = QFormLayout(self)
+        layout.setContentsMargins(2, 2, 2, 2)
+        hints = typing.get_type_hints(model.settings_class)
+        helps = attribute_help(model.settings_class)
+        for f in model.fields:
+            hint = hints.get(f.name, type(getattr(model.settings, f.name)))
+            if hint is dict or typing.get_origin(hint) is dict:
+                continue  # regions of interest and the like are edited elsewhere
+            type_text, doc = helps.get(f.name, ("", ""))
+            control = self._control(f, hint, _doc_choices(type_text))
+            tip = f.metadata.get("help") or doc
+            control.setToolTip(f"{f.name}: {tip}" if tip else f.name)
+            self.controls[f.name] = control
+            layout.addRow(f.name.replace("_", " "), control)
+        model.settingsChanged.connect(self.update_from_model)
+        self.update_from_model(model.settings)
+
+    def _control(self, f: dataclasses.Field, hint: Any, doc_choices=()) -> QWidget:
+        meta = f.metadata
+        origin = typing.get_origin(hint)
+        choices = meta.get("choices") or doc_choices
+        if origin is typing.Literal:
+            choices = typing.get_args(hint)
+        if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+            args = [a for a in typing.get_args(hint) if a is not type(None)]
+            hint = args[0] if len(args) == 1 else hint
+        if choices:
+            w = QComboBox(self)
+            for c in choices:
+                w.addItem(str(c), c)
+            w.currentIndexChanged.connect(lambda _i, n=f.name, w=w: self._write(n, w.currentData()))
+        elif hint is bool:
+            w = QCheckBox(self)
+            w.toggled.connect(lambda v, n=f.name: self._write(n, bool(v)))
+        elif hint is int:
+            w = QSpinBox(self)
+            w.setRange(int(meta.get("min", 0)), int(meta.get("max", 1_000_000)))
+            w.setSingleStep(int(meta.get("step", 1)))
+            w.setKeyboardTracking(False)
+            w.valueChanged.connect(lambda v, n=f.name: self._write(n, int(v)))
+        elif hint is float:
+            w = QDoubleSpinBox(self)
+            w.setDecimals(int(meta.get("decimals", 3)))
+            w.setRange(float(meta.get("min", -1e4)), float(meta.get("max", 1e6)))
+            w.setSingleStep(float(meta.get("step", 0.1)))
+            w.setKeyboardTracking(False)
+            w.valueChanged.connect(lambda v, n=f.name: self._write(n, float(v)))
+        else:
+            w = QLineEdit(self)
+            w.editingFinished.connect(lambda n=f.name, w=w: self._write_text(n, w.text()))
+        return w
+
+    def _write_text(self, name: str, text: str) -> None:
+        current = getattr(self.model.settings, name)
+        try:
+            if isinstance(current, tuple):
+                value: Any = tuple(type(current[0])(x) if current else float(x)
+                                   for x in re.split(r"[,\s]+", text.strip()) if x)
+            elif current is None or isinstance(current, str):
+                value = text if text.strip() or current is not None else None
+            else:
+                value = type(current)(text)
+        except (TypeError, ValueError):
+            self.messages.error(f"setting '{name}': cannot read {text!r}")
+            self.update_from_model(self.model.settings)
+            return
+        self._write(name, value)
+
+    def _write(self, name: str, value: Any) -> None:
+        try:
+            self.model.set_value(name, value)
+        except (TypeError, ValueError) as exc:
+            self.messages.exception(exc, f"setting '{name}' refused")
+            self.update_from_model(self.model.settings)
+
+    def update_from_model(self, settings: Any) -> None:
+        for name, w in self.controls.items():
+            value = getattr(settings, name)
+            w.blockSignals(True)
+            if isinstance(w, QComboBox):
+                i = w.findData(value)
+                w.setCurrentIndex(max(i, 0))
+            elif isinstance(w, QCheckBox):
+                w.setChecked(bool(value))
+            elif isinstance(w, (QSpinBox, QDoubleSpinBox)):
+                w.setValue(value)
+            else:
+                w.setText(", ".join(str(x) for x in value) if isinstance(value, tuple)
+                          else ("" if value is None else str(value)))
+            w.blockSignals(False)

@@ -54,3 +54,38 @@ def write_video(path: Path, frames, fps: float = 50.0, *, audio: np.ndarray | No
 def _chain(first, rest):
     yield first
     yield from rest
+
+
+def render_dots(shape, centres, radii, *, amplitude=170.0, background=70.0,
+                noise=0.0, blur=0.0, seed=0, distractors=False) -> np.ndarray:
+    """A grey (h, w) uint8 image of anti-aliased discs at sub-pixel (u, v) `centres`.
+
+    Each disc's edge is a one-pixel linear ramp (area coverage), so its intensity
+    centroid is exactly its centre. `distractors` adds a large bright patch
+    (teeth), a long thin bright line (a helmet edge), an elongated highlight and
+    single-pixel specks, all away from the discs' centres given.
+    """
+    import cv2
+
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    img = np.full(shape, background, dtype=np.float64)
+    for (u, v), r in zip(np.asarray(centres, float), np.broadcast_to(radii, (len(centres),))):
+        y0, y1 = int(max(v - r - 2, 0)), int(min(v + r + 3, h))
+        x0, x1 = int(max(u - r - 2, 0)), int(min(u + r + 3, w))
+        d = np.hypot(xx[y0:y1, x0:x1] - u, yy[y0:y1, x0:x1] - v)
+        img[y0:y1, x0:x1] += amplitude * np.clip(r - d + 0.5, 0, 1)
+    if distractors:
+        img[h - 40:h - 10, 20:120] += amplitude            # teeth: a large bright area
+        img[8:10, 30:w - 30] += amplitude                  # helmet edge: a thin line
+        img[h // 2 - 2:h // 2 + 2, w - 45:w - 10] += amplitude  # elongated highlight
+        rng = np.random.default_rng(seed + 99)
+        sy, sx = rng.integers(12, h - 50, 60), rng.integers(10, w - 70, 60)
+        c = np.asarray(centres, float).reshape(-1, 2)
+        far = np.hypot(sx[:, None] - c[:, 0], sy[:, None] - c[:, 1]).min(axis=1) > 20
+        img[sy[far][:20], sx[far][:20]] += amplitude       # single-pixel specks
+    if blur > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur)
+    if noise > 0:
+        img += np.random.default_rng(seed).normal(0, noise, shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)

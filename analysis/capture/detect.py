@@ -1,0 +1,525 @@
+"""Marker detection by thresholding and morphology (Section 3.3 of the paper).
+
+The chain: colour to grey, contrast enhancement, optional background removal,
+level threshold (fixed or automatic), dilation, erosion, pruning of blobs
+that are not dots (area, shape, brightness, contrast), and intensity-weighted
+sub-pixel centroids. Every parameter is a field of :class:`DetectionSettings`.
+
+Coordinates are (u, v) = (x, y) pixels with pixel centres at integer
+coordinates, as in OpenCV.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from analysis.errors import WorkbenchError
+
+ENHANCE_MODES = ("none", "stretch", "clahe")
+THRESHOLD_MODES = ("fixed", "otsu", "triangle", "local")
+BACKGROUND_MODES = ("none", "tophat", "box")
+
+
+@dataclass(frozen=True)
+class DetectionSettings:
+    """Every parameter of the detection chain.
+
+    Attributes
+    ----------
+    invert : bool
+        Dark dots on a light background: invert the grey image first.
+    enhance : {"none", "stretch", "clahe"}
+        Contrast enhancement: a linear stretch between two percentiles, or
+        CLAHE (contrast-limited adaptive histogram equalisation).
+    stretch_low, stretch_high : float
+        Percentiles mapped to 0 and 255 by the linear stretch.
+    clahe_clip : float
+        CLAHE clip limit.
+    clahe_tile : int
+        CLAHE tiles per side.
+    background : {"none", "tophat", "box"}
+        Remove structures larger than dots before thresholding: a white
+        top-hat with a disc of `background_radius`, or the grey level minus
+        its box mean over ``2 * background_radius + 1`` pixels.
+    background_radius : int
+        Pixels; larger than the largest dot radius.
+    threshold_mode : {"fixed", "otsu", "triangle", "local"}
+        Level threshold: `threshold` as given, Otsu's or the triangle method
+        on the (background-removed) image, or a local mean threshold over
+        `local_block` pixels minus `threshold`.
+    threshold : float
+        Grey level of the fixed threshold (or the offset of the local one).
+    local_block : int
+        Odd window size of the local threshold.
+    min_threshold : float
+        Automatic thresholds never go below this level.
+    dilate, erode : int
+        Radii of the disc structuring elements (0: skip), applied in that order.
+    min_area, max_area : float
+        Pixel area of a kept blob (after the morphology).
+    max_eccentricity : float
+        Eccentricity (0 circle, 1 line) of the blob's moment ellipse.
+    min_fill : float
+        Blob area over the area of its moment ellipse (about 1 for a disc or
+        an ellipse, less for rings, crosses and clusters).
+    min_circularity : float
+        Share of the blob's pixels inside the circle of equal area centred on
+        its centroid: 1 for a disc, about 0.91 for a square, less for
+        ellipses and irregular shapes.
+    min_peak : float
+        Least peak grey level of a blob (in the grey image, inverted if `invert`).
+    min_contrast : float
+        Least difference between a blob's peak and its local background.
+    reject_border : bool
+        Drop blobs touching the image (or region of interest) border.
+    centroid_radius : float
+        Radius of the window of the intensity-weighted centroid; 0 sets it
+        from each blob's area (``radius_scale * sqrt(area / pi) + radius_pad``).
+    radius_scale, radius_pad : float
+        See `centroid_radius`.
+    centroid_iterations : int
+        Re-centring passes of the centroid window.
+    centroid_smooth : float
+        Gaussian sigma (pixels) applied to the centroid weights (0: none);
+        with `centroid_background` this is a band-pass as in Crocker & Grier.
+    centroid_background : int
+        When > 0, the centroid weights are the grey levels minus their box
+        mean over ``2 * centroid_background + 1`` pixels (clipped at 0).
+    rois : dict
+        ``{view: (x, y, width, height)}``: region of interest per view.
+
+    Examples
+    --------
+    >>> s = DetectionSettings(threshold=90, max_area=300)
+    >>> s.threshold
+    90
+    """
+
+    invert: bool = False
+    enhance: str = "none"
+    stretch_low: float = 1.0
+    stretch_high: float = 99.9
+    clahe_clip: float = 2.0
+    clahe_tile: int = 8
+    background: str = "box"
+    background_radius: int = 10
+    threshold_mode: str = "fixed"
+    threshold: float = 40.0
+    local_block: int = 31
+    min_threshold: float = 10.0
+    dilate: int = 1
+    erode: int = 1
+    min_area: float = 12.0
+    max_area: float = 400.0
+    max_eccentricity: float = 0.85
+    min_fill: float = 0.6
+    min_circularity: float = 0.0
+    min_peak: float = 0.0
+    min_contrast: float = 30.0
+    reject_border: bool = True
+    centroid_radius: float = 0.0
+    radius_scale: float = 1.2
+    radius_pad: float = 1.5
+    centroid_iterations: int = 3
+    centroid_smooth: float = 0.0
+    centroid_background: int = 0
+    rois: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("enhance", ENHANCE_MODES), ("threshold_mode", THRESHOLD_MODES),
+                              ("background", BACKGROUND_MODES)):
+            if getattr(self, name) not in allowed:
+                raise WorkbenchError(f"detection setting '{name}' must be one of "
+                                     f"{', '.join(allowed)}, got {getattr(self, name)!r}")
+        for name in ("dilate", "erode", "background_radius", "clahe_tile", "local_block",
+                     "centroid_iterations", "centroid_background"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise WorkbenchError(f"detection setting '{name}' must be a non-negative "
+                                     f"integer, got {value!r}")
+        if self.min_area > self.max_area:
+            raise WorkbenchError(f"detection setting 'min_area' ({self.min_area}) exceeds "
+                                 f"'max_area' ({self.max_area})")
+        if self.threshold_mode == "local" and self.local_block % 2 == 0:
+            raise WorkbenchError(f"detection setting 'local_block' must be odd, "
+                                 f"got {self.local_block}")
+        for view, roi in self.rois.items():
+            if len(roi) != 4 or roi[2] <= 0 or roi[3] <= 0:
+                raise WorkbenchError(f"region of interest of view '{view}' must be "
+                                     f"(x, y, width, height) with a positive size, got {roi!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["rois"] = {k: list(map(int, v)) for k, v in self.rois.items()}
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "DetectionSettings":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise WorkbenchError(f"unknown detection setting '{unknown[0]}'")
+        data = dict(data)
+        if "rois" in data:
+            data["rois"] = {k: tuple(int(x) for x in v) for k, v in data["rois"].items()}
+        return cls(**data)
+
+    def updated(self, **changes: Any) -> "DetectionSettings":
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+
+@dataclass
+class Dots:
+    """Dots found in one image.
+
+    Attributes
+    ----------
+    centroids : (n, 2) float ndarray
+        Intensity-weighted sub-pixel centres (u, v).
+    area : (n,) ndarray
+        Blob pixel area after the morphology.
+    mean, peak : (n,) ndarray
+        Mean and largest grey level over the blob.
+    contrast : (n,) ndarray
+        Peak minus the local background (median of a ring around the dot).
+    eccentricity : (n,) ndarray
+        Of the blob's moment ellipse (0 for a circle).
+    fill : (n,) ndarray
+        Blob area over its moment ellipse's area.
+    circularity : (n,) ndarray
+        Share of the blob's pixels within its equal-area circle.
+    """
+
+    centroids: np.ndarray
+    area: np.ndarray
+    mean: np.ndarray
+    peak: np.ndarray
+    contrast: np.ndarray
+    eccentricity: np.ndarray
+    fill: np.ndarray
+    circularity: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.centroids.shape[0])
+
+    @classmethod
+    def empty(cls) -> "Dots":
+        z = np.zeros(0)
+        return cls(np.zeros((0, 2)), z, z, z, z, z, z, z)
+
+    def subset(self, keep: np.ndarray) -> "Dots":
+        return Dots(*(getattr(self, f.name)[keep] for f in fields(self)))
+
+
+@dataclass
+class ThresholdStages:
+    """The intermediate images of :func:`detect_dots`, for a live preview.
+
+    Every image has the size of the region of interest (``offset`` gives its
+    top-left corner in the full image); masks are uint8 0/255.
+    """
+
+    gray: np.ndarray
+    enhanced: np.ndarray
+    background_removed: np.ndarray
+    binary: np.ndarray
+    dilated: np.ndarray
+    eroded: np.ndarray
+    pruned: np.ndarray
+    level: float
+    offset: tuple[int, int]
+    dots: Dots
+
+    def images(self) -> dict[str, np.ndarray]:
+        """The stages in order, by name."""
+        return {name: getattr(self, name) for name in
+                ("gray", "enhanced", "background_removed", "binary", "dilated", "eroded", "pruned")}
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """Grey levels of an image: ``(h, w)`` uint8 from ``(h, w)`` or RGB ``(h, w, 3)``.
+
+    Uses the ITU-R BT.601 luma weights (as OpenCV). Other dtypes are scaled
+    to 0..255 by their range (floats: 0..1).
+    """
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 3 and image.shape[2] in (3, 4):
+        if image.dtype != np.uint8:
+            image = _to_uint8(image)
+        return cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_RGB2GRAY)
+    if image.ndim != 2:
+        raise WorkbenchError(f"expected a grey (h, w) or colour (h, w, 3) image, "
+                             f"got shape {image.shape}")
+    return image if image.dtype == np.uint8 else _to_uint8(image)
+
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    if np.issubdtype(image.dtype, np.floating):
+        return np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
+    top = float(np.iinfo(image.dtype).max)
+    return np.clip(np.rint(image.astype(np.float64) * (255.0 / top)), 0, 255).astype(np.uint8)
+
+
+def _disc(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+
+
+def enhance_contrast(gray: np.ndarray, settings: DetectionSettings) -> np.ndarray:
+    """The contrast enhancement step; ``(h, w)`` uint8 in and out."""
+    if settings.enhance == "none":
+        return gray
+    if settings.enhance == "stretch":
+        lo, hi = np.percentile(gray, [settings.stretch_low, settings.stretch_high])
+        if hi <= lo:
+            return gray
+        lut = np.clip((np.arange(256) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+        return cv2.LUT(gray, lut)
+    tile = max(1, int(settings.clahe_tile))
+    clahe = cv2.createCLAHE(clipLimit=float(settings.clahe_clip), tileGridSize=(tile, tile))
+    return clahe.apply(gray)
+
+
+def remove_background(image: np.ndarray, settings: DetectionSettings) -> np.ndarray:
+    """Suppress structures larger than dots; ``(h, w)`` uint8 in and out."""
+    r = int(settings.background_radius)
+    if settings.background == "none" or r == 0:
+        return image
+    if settings.background == "tophat":
+        return cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _disc(r))
+    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1), borderType=cv2.BORDER_REFLECT)
+    return cv2.subtract(image, mean)
+
+
+def threshold_image(image: np.ndarray, settings: DetectionSettings) -> tuple[np.ndarray, float]:
+    """The level threshold: ``(mask uint8 0/255, level used)``."""
+    mode = settings.threshold_mode
+    if mode == "local":
+        mask = cv2.adaptiveThreshold(image, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY,
+                                     int(settings.local_block), -float(settings.threshold))
+        return mask, float("nan")
+    if mode == "fixed":
+        level = float(settings.threshold)
+    else:
+        flag = cv2.THRESH_OTSU if mode == "otsu" else cv2.THRESH_TRIANGLE
+        level, _ = cv2.threshold(image, 0, 255, cv2.THRESH_BINARY | flag)
+        level = max(float(level), float(settings.min_threshold))
+    _, mask = cv2.threshold(image, level, 255, cv2.THRESH_BINARY)
+    return mask, level
+
+
+def _morphology(mask: np.ndarray, settings: DetectionSettings) -> tuple[np.ndarray, np.ndarray]:
+    dilated = cv2.dilate(mask, _disc(settings.dilate)) if settings.dilate else mask
+    eroded = cv2.erode(dilated, _disc(settings.erode)) if settings.erode else dilated
+    return dilated, eroded
+
+
+def _crop(gray: np.ndarray, settings: DetectionSettings, view: str | None
+          ) -> tuple[np.ndarray, tuple[int, int]]:
+    roi = settings.rois.get(view) if view is not None else None
+    if roi is None:
+        return gray, (0, 0)
+    x, y, w, h = (int(a) for a in roi)
+    H, W = gray.shape
+    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
+    if x1 <= x0 or y1 <= y0:
+        raise WorkbenchError(f"region of interest {roi} of view '{view}' lies outside the "
+                             f"{W}x{H} image")
+    return gray[y0:y1, x0:x1], (x0, y0)
+
+
+def _blob_measures(labels: np.ndarray, n: int, gray: np.ndarray
+                   ) -> tuple[np.ndarray, ...]:
+    """Per-label area, centroid, mean, peak, eccentricity, fill (labels 1..n-1)."""
+    ys, xs = np.nonzero(labels)
+    lab = labels[ys, xs]
+    g = gray[ys, xs].astype(np.float64)
+    area = np.bincount(lab, minlength=n).astype(np.float64)
+    safe = np.maximum(area, 1)
+    mx = np.bincount(lab, xs, n) / safe
+    my = np.bincount(lab, ys, n) / safe
+    dx, dy = xs - mx[lab], ys - my[lab]
+    # the +1/12 is a pixel's own second moment: a one-pixel blob is a unit square
+    cxx = np.bincount(lab, dx * dx, n) / safe + 1 / 12
+    cyy = np.bincount(lab, dy * dy, n) / safe + 1 / 12
+    cxy = np.bincount(lab, dx * dy, n) / safe
+    half_tr = (cxx + cyy) / 2
+    root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
+    l1, l2 = half_tr + root, np.maximum(half_tr - root, 1e-12)
+    ecc = np.sqrt(1 - l2 / l1)
+    fill = area / (4 * np.pi * np.sqrt(l1 * l2))
+    within = (dx * dx + dy * dy) <= (area / np.pi)[lab]
+    circ = np.bincount(lab, within, n) / safe
+    mean = np.bincount(lab, g, n) / safe
+    peak = np.zeros(n)
+    np.maximum.at(peak, lab, g)
+    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ
+
+
+def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
+                     iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Intensity-weighted centroids in circular windows, background subtracted.
+
+    Each dot's window is a disc of `radius` around its current centre; the
+    weights are the grey levels minus the median of a ring two pixels wide
+    just outside the disc, clipped at zero. The window is re-centred
+    `iterations` times. All dots are processed at once as a stack of patches.
+
+    Parameters
+    ----------
+    image : (h, w) ndarray
+        Grey levels, dots bright.
+    centres : (n, 2) ndarray
+        Starting (u, v) centres.
+    radius : (n,) ndarray
+        Window radii in pixels.
+    iterations : int
+
+    Returns
+    -------
+    centroids : (n, 2) ndarray
+        Refined (u, v); a dot whose window holds no weight keeps its start.
+    background : (n,) ndarray
+        The ring median of each dot.
+    """
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    n = centres.shape[0]
+    if n == 0:
+        return centres.copy(), np.zeros(0)
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
+    h, w = image.shape
+    half = int(np.ceil(radius.max())) + 3
+    offs = np.arange(-half, half + 1)
+    c = centres.copy()
+    bg = np.zeros(n)
+    r2 = radius[:, None, None] ** 2
+    ring2 = (radius[:, None, None] + 2) ** 2
+    for it in range(max(1, iterations)):
+        iu = np.rint(c[:, 0]).astype(np.int64)
+        iv = np.rint(c[:, 1]).astype(np.int64)
+        cols = iu[:, None] + offs[None, :]
+        rows = iv[:, None] + offs[None, :]
+        valid_c = (cols >= 0) & (cols < w)
+        valid_r = (rows >= 0) & (rows < h)
+        patch = image[np.clip(rows, 0, h - 1)[:, :, None],
+                      np.clip(cols, 0, w - 1)[:, None, :]].astype(np.float64)
+        inside_img = valid_r[:, :, None] & valid_c[:, None, :]
+        ddx = cols[:, None, :] - c[:, 0, None, None]
+        ddy = rows[:, :, None] - c[:, 1, None, None]
+        d2 = ddx * ddx + ddy * ddy
+        inner = (d2 <= r2) & inside_img
+        ring = (d2 > r2) & (d2 <= ring2) & inside_img
+        ring_vals = np.where(ring, patch, np.nan)
+        with np.errstate(all="ignore"):
+            bg = np.nanmedian(ring_vals.reshape(n, -1), axis=1)
+        bg = np.where(np.isfinite(bg), bg, 0.0)
+        wgt = np.where(inner, np.clip(patch - bg[:, None, None], 0, None), 0.0)
+        total = wgt.sum(axis=(1, 2))
+        ok = total > 0
+        u = (wgt * cols[:, None, :]).sum(axis=(1, 2))
+        v = (wgt * rows[:, :, None]).sum(axis=(1, 2))
+        new = c.copy()
+        new[ok, 0] = u[ok] / total[ok]
+        new[ok, 1] = v[ok] / total[ok]
+        moved = np.abs(new - c).max() if n else 0.0
+        c = new
+        if moved < 1e-3:
+            break
+    return c, bg
+
+
+def _centroid_weights(base: np.ndarray, settings: DetectionSettings) -> np.ndarray:
+    if settings.centroid_smooth <= 0 and settings.centroid_background <= 0:
+        return base
+    img = base.astype(np.float32)
+    if settings.centroid_smooth > 0:
+        img = cv2.GaussianBlur(img, (0, 0), float(settings.centroid_smooth))
+    if settings.centroid_background > 0:
+        k = 2 * int(settings.centroid_background) + 1
+        img = np.maximum(img - cv2.blur(base.astype(np.float32), (k, k),
+                                        borderType=cv2.BORDER_REFLECT), 0)
+    return img
+
+
+def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
+    gray = to_gray(gray)
+    crop, (x0, y0) = _crop(gray, settings, view)
+    base = cv2.bitwise_not(crop) if settings.invert else crop
+    enhanced = enhance_contrast(base, settings)
+    flat = remove_background(enhanced, settings)
+    binary, level = threshold_image(flat, settings)
+    dilated, eroded = _morphology(binary, settings)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(eroded, connectivity=8,
+                                                           ltype=cv2.CV_32S)
+    area, centre, mean, peak, ecc, fill, circ = _blob_measures(labels, n, base)
+    keep = np.zeros(n, dtype=bool)
+    keep[1:] = True
+    keep &= (area >= settings.min_area) & (area <= settings.max_area)
+    keep &= (ecc <= settings.max_eccentricity) & (fill >= settings.min_fill)
+    keep &= circ >= settings.min_circularity
+    keep &= peak >= settings.min_peak
+    if settings.reject_border:
+        x, y, bw, bh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
+        H, W = crop.shape
+        keep &= (x > 0) & (y > 0) & (x + bw < W) & (y + bh < H)
+    idx = np.flatnonzero(keep)
+    if settings.centroid_radius > 0:
+        radius = np.full(idx.size, float(settings.centroid_radius))
+    else:
+        radius = settings.radius_scale * np.sqrt(area[idx] / np.pi) + settings.radius_pad
+    cents, bg = refine_centroids(_centroid_weights(base, settings), centre[idx], radius,
+                                 iterations=settings.centroid_iterations)
+    contrast = peak[idx] - bg
+    good = contrast >= settings.min_contrast
+    idx, cents, contrast = idx[good], cents[good], contrast[good]
+    dots = Dots(centroids=cents + np.array([x0, y0], dtype=np.float64), area=area[idx],
+                mean=mean[idx], peak=peak[idx], contrast=contrast,
+                eccentricity=ecc[idx], fill=fill[idx], circularity=circ[idx])
+    if not stages:
+        return dots
+    kept = np.zeros(n, dtype=bool)
+    kept[idx] = True
+    pruned = np.where(kept[labels], 255, 0).astype(np.uint8)
+    return ThresholdStages(gray=crop, enhanced=enhanced, background_removed=flat, binary=binary,
+                           dilated=dilated, eroded=eroded, pruned=pruned, level=level,
+                           offset=(x0, y0), dots=dots)
+
+
+def detect_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
+                view: str | None = None) -> Dots:
+    """Find the painted dots in one image.
+
+    Parameters
+    ----------
+    gray : (h, w) or (h, w, 3) ndarray
+        The image (colour is converted to grey).
+    settings : DetectionSettings, optional
+    view : str, optional
+        Selects the region of interest ``settings.rois[view]``.
+
+    Returns
+    -------
+    Dots
+        Centroids (n, 2) in full-image (u, v) pixels and per-dot measures.
+
+    Examples
+    --------
+    >>> img = np.zeros((40, 40), np.uint8)
+    >>> img = cv2.circle(img, (20, 15), 4, 255, -1)
+    >>> dots = detect_dots(img, DetectionSettings(min_area=5))
+    >>> np.round(dots.centroids, 2).tolist()
+    [[20.0, 15.0]]
+    """
+    return _detect(gray, settings or DetectionSettings(), view, stages=False)
+
+
+def threshold_stages(gray: np.ndarray, settings: DetectionSettings | None = None, *,
+                     view: str | None = None) -> ThresholdStages:
+    """The intermediate images of :func:`detect_dots` (same arguments), for a live preview."""
+    return _detect(gray, settings or DetectionSettings(), view, stages=True)

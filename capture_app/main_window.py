@@ -70,6 +70,7 @@ class MainWindow(QMainWindow):
         self.view.pointMoved.connect(self._point_moved)
         self.view.clicked.connect(self._clicked)
         self.resize(1500, 950)
+        self._default_sizes()
         self._restore_layout()
 
     # -- structure -------------------------------------------------------------
@@ -277,6 +278,15 @@ class MainWindow(QMainWindow):
         tool.advance(self.session.labels().points.get(view, {}))
 
     # -- layout and screenshots ---------------------------------------------------------
+    def _default_sizes(self) -> None:
+        right = [d for n, d in self.docks.items() if n in ("tracking", "calibration")]
+        if right:
+            self.resizeDocks(right[:1], [470], Qt.Orientation.Horizontal)
+        if "trajectories" in self.docks:
+            self.resizeDocks([self.docks["trajectories"], self.docks["messages"]], [1000, 380],
+                             Qt.Orientation.Horizontal)
+            self.resizeDocks([self.docks["trajectories"]], [300], Qt.Orientation.Vertical)
+
     def _restore_layout(self) -> None:
         geometry = self.settings.value("geometry")
         state = self.settings.value("state")

@@ -72,7 +72,7 @@ class TrackingPanel(QWidget):
 
         # settings + preview
         top = QWidget(self)
-        top_lay = QHBoxLayout(top)
+        top_lay = QVBoxLayout(top)
         top_lay.setContentsMargins(0, 0, 0, 0)
         if ctx.detection is None:
             self.form = None
@@ -82,7 +82,7 @@ class TrackingPanel(QWidget):
             scroll = QScrollArea(self)
             scroll.setWidget(self.form)
             scroll.setWidgetResizable(True)
-            scroll.setMinimumWidth(250)
+            scroll.setMinimumHeight(120)
             box = QGroupBox("Detection settings", self)
             bl = QVBoxLayout(box)
             bl.setContentsMargins(2, 2, 2, 2)
@@ -148,7 +148,7 @@ class TrackingPanel(QWidget):
         self.gaps_info = QLabel("", bottom)
         bot.addWidget(self.gaps_info)
         split.addWidget(bottom)
-        split.setSizes([330, 300])
+        split.setSizes([520, 260])
 
         self._preview_timer = QTimer(self)
         self._preview_timer.setSingleShot(True)

@@ -141,12 +141,10 @@ class StereoView(QWidget):
             index = frame - start
             if image is None:
                 pane.set_image(None, f"{view}: camera did not record session frame {frame}")
-                pane.title.setText(f"<b>{view}</b> &nbsp; session frame {frame} &nbsp; "
-                                   f"(not recorded; start_frame {start})")
+                pane.title.setText(f"<b>{view}</b>: frame {frame} not recorded (start {start})")
             else:
                 pane.set_image(image)
-                pane.title.setText(f"<b>{view}</b> &nbsp; session frame {frame} = video frame "
-                                   f"{index} &nbsp; (start_frame {start})")
+                pane.title.setText(f"<b>{view}</b>: frame {frame} = video {index} (start {start})")
         self.refresh_overlays()
 
     def refresh_overlays(self, *_) -> None:

@@ -1,0 +1,179 @@
+"""The "new session" dialog: session.json from two videos, audio, frame rate and prompts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtWidgets import (QCheckBox, QDialog, QDialogButtonBox, QDoubleSpinBox, QFileDialog,
+                               QFormLayout, QHBoxLayout, QLabel, QLineEdit, QPlainTextEdit,
+                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
+
+from analysis.errors import WorkbenchError
+from analysis.session.manifest import (DEFAULT_MARKERS, MANIFEST_NAME, CameraMedia, Session,
+                                       load_helmet, load_session, write_session)
+
+RESOURCES = Path(__file__).resolve().parents[2] / "resources"
+VIDEO_FILTER = "Videos (*.mp4 *.avi *.mov *.mkv *.mpg *.dv);;All files (*)"
+AUDIO_FILTER = "Audio (*.wav *.flac *.mp3 *.ogg *.m4a);;All files (*)"
+
+
+def build_session(folder: str | Path, videos: dict[str, str | Path], *, fps: float,
+                  audio: str | Path | None, helmet: str | Path,
+                  start_frames: dict[str, int] | None = None,
+                  prompts: list[str] | tuple[str, ...] = ()) -> Session:
+    """Write ``session.json`` in `folder` and return the session as loaded back from it.
+
+    Raises
+    ------
+    WorkbenchError
+        When a file is missing or the manifest does not validate.
+    """
+    folder = Path(folder)
+    if not str(folder).strip():
+        raise WorkbenchError("choose the session folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    start_frames = start_frames or {}
+    cameras = {}
+    for view, video in videos.items():
+        if not str(video).strip():
+            raise WorkbenchError(f"choose the {view} video")
+        path = Path(video).resolve()
+        if not path.is_file():
+            raise WorkbenchError("video file not found", path=path)
+        cameras[view] = CameraMedia(view, path, int(start_frames.get(view, 0)))
+    audio_path = Path(audio).resolve() if audio else None
+    if audio_path is not None and not audio_path.is_file():
+        raise WorkbenchError("audio file not found", path=audio_path)
+    helmet_path = Path(helmet).resolve()
+    session = Session(folder=folder.resolve(), fps=float(fps), cameras=cameras, audio=audio_path,
+                      helmet_path=helmet_path, helmet=load_helmet(helmet_path),
+                      markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p))
+    write_session(session)
+    return load_session(folder)
+
+
+class NewSessionDialog(QDialog):
+    """Choose the media and settings; "Create" writes session.json (``created`` is its folder)."""
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setWindowTitle("New session")
+        self.created: Path | None = None
+        form = QFormLayout()
+        self.folder = self._path_row(form, "Session folder", directory=True)
+        self.left = self._path_row(form, "Left video", VIDEO_FILTER)
+        self.right = self._path_row(form, "Right video", VIDEO_FILTER)
+        self.audio = self._path_row(form, "Audio file", AUDIO_FILTER)
+        self.audio_inside = QCheckBox("Audio is inside the videos (no separate file)", self)
+        self.audio_inside.toggled.connect(lambda on: self.audio.setEnabled(not on))
+        form.addRow("", self.audio_inside)
+        self.helmet = self._path_row(form, "Helmet geometry", "JSON (*.json)")
+        default_helmet = RESOURCES / "helmet.json"
+        if default_helmet.is_file():
+            self.helmet.setText(str(default_helmet))
+        self.fps = QDoubleSpinBox(self)
+        self.fps.setRange(1.0, 1000.0)
+        self.fps.setDecimals(3)
+        self.fps.setValue(50.0)
+        form.addRow("Frame rate (fps)", self.fps)
+        offsets = QHBoxLayout()
+        self.starts = {}
+        for view in ("left", "right"):
+            spin = QSpinBox(self)
+            spin.setRange(-100000, 100000)
+            offsets.addWidget(QLabel(view))
+            offsets.addWidget(spin)
+            self.starts[view] = spin
+        estimate = QPushButton("Estimate from audio", self)
+        estimate.setToolTip("Cross-correlate the audio tracks of the videos (and the audio file)")
+        estimate.clicked.connect(self.estimate_offsets)
+        offsets.addWidget(estimate)
+        form.addRow("Start frames", offsets)
+        self.prompts = QPlainTextEdit(self)
+        self.prompts.setPlaceholderText("papa\ntite\n... (one word per line, or separated by spaces)")
+        self.prompts.setMaximumHeight(110)
+        form.addRow("Prompts", self.prompts)
+        self.left.textChanged.connect(self._guess)
+        self.error = QLabel("", self)
+        self.error.setStyleSheet("color: #c01818")
+        self.error.setWordWrap(True)
+        buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Cancel, parent=self)
+        self.create_button = buttons.addButton("Create", QDialogButtonBox.ButtonRole.AcceptRole)
+        buttons.accepted.connect(self.create)
+        buttons.rejected.connect(self.reject)
+        lay = QVBoxLayout(self)
+        lay.addLayout(form)
+        lay.addWidget(self.error)
+        lay.addWidget(buttons)
+        self.resize(640, 480)
+
+    def _path_row(self, form: QFormLayout, label: str, filter_: str = "",
+                  directory: bool = False) -> QLineEdit:
+        edit = QLineEdit(self)
+        browse = QPushButton("...", self)
+        browse.setMaximumWidth(32)
+
+        def choose():
+            if directory:
+                got = QFileDialog.getExistingDirectory(self, label, edit.text())
+            else:
+                got, _ = QFileDialog.getOpenFileName(self, label, edit.text(), filter_)
+            if got:
+                edit.setText(got)
+
+        browse.clicked.connect(choose)
+        row = QHBoxLayout()
+        row.addWidget(edit, 1)
+        row.addWidget(browse)
+        form.addRow(label, row)
+        return edit
+
+    def _guess(self, text: str) -> None:
+        """Fill the folder and the frame rate from the left video."""
+        path = Path(text)
+        if not path.is_file():
+            return
+        if not self.folder.text():
+            self.folder.setText(str(path.parent))
+        try:
+            from analysis.session.media import probe_video
+            self.fps.setValue(probe_video(path).fps)
+        except (ImportError, ValueError):
+            pass
+
+    def prompt_list(self) -> list[str]:
+        return self.prompts.toPlainText().split()
+
+    def _session(self) -> Session:
+        audio = None if self.audio_inside.isChecked() else (self.audio.text().strip() or None)
+        return build_session(self.folder.text().strip(),
+                             {"left": self.left.text().strip(), "right": self.right.text().strip()},
+                             fps=self.fps.value(), audio=audio, helmet=self.helmet.text().strip(),
+                             start_frames={v: s.value() for v, s in self.starts.items()},
+                             prompts=self.prompt_list())
+
+    def estimate_offsets(self) -> None:
+        try:
+            from analysis.session.media import estimate_start_frames
+            session = self._session()
+            estimates = estimate_start_frames(session)
+        except (ValueError, OSError, ImportError) as exc:
+            self.error.setText(str(exc))
+            return
+        for view, est in estimates.items():
+            if view in self.starts:
+                self.starts[view].setValue(est.frames)
+        self.error.setText("estimated: " + ", ".join(
+            f"{v} {e.frames} (score {e.score:.2f})" for v, e in estimates.items()))
+
+    def create(self) -> None:
+        try:
+            session = self._session()
+        except (ValueError, OSError) as exc:
+            self.error.setText(str(exc))
+            return
+        self.created = session.folder
+        self.accept()
+
+
+__all__ = ["NewSessionDialog", "build_session", "MANIFEST_NAME"]

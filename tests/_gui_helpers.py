@@ -1,0 +1,45 @@
+"""Helpers for the GUI tests: a window with its own settings file, mouse on pyqtgraph views."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import QPoint, QPointF, QSettings, Qt
+from PySide6.QtTest import QTest
+
+
+def make_window(qtbot, tmp_path: Path, session: Path | None = None):
+    from capture_app.main_window import MainWindow
+
+    settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    window = MainWindow(settings=settings)
+    qtbot.addWidget(window)
+    window.resize(1400, 900)
+    window.show()
+    qtbot.waitExposed(window)
+    window.activateWindow()
+    qtbot.waitUntil(window.isActiveWindow, timeout=2000)
+    window.view.setFocus()
+    if session is not None:
+        assert window.open_session(session), window.messages.messages[-1].text
+    return window
+
+
+def view_to_widget(pane, graphics, u: float, v: float) -> QPoint:
+    """Widget pixel of image point (u, v) of `pane` inside `graphics` (a GraphicsView)."""
+    scene = pane.box.mapViewToScene(QPointF(u, v))
+    return graphics.mapFromScene(scene)
+
+
+def drag(graphics, start: QPoint, end: QPoint, steps: int = 5) -> None:
+    vp = graphics.viewport()
+    QTest.mousePress(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
+    for i in range(1, steps + 1):
+        p = start + (end - start) * (i / steps)
+        QTest.mouseMove(vp, p, 10)
+    QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end, 10)
+
+
+def click(graphics, pos: QPoint) -> None:
+    QTest.mouseClick(graphics.viewport(), Qt.MouseButton.LeftButton,
+                     Qt.KeyboardModifier.NoModifier, pos)

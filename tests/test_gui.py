@@ -1,0 +1,212 @@
+"""The workbench window, offscreen: sessions, stepping, offsets, settings, edits, screenshots."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+from PySide6.QtTest import QTest
+
+from _gui_helpers import click, drag, make_window, view_to_widget
+from analysis.session.manifest import load_session
+from analysis.session.media import StereoMedia
+from analysis.session.store import TRACK_FLAGS, ProjectStore
+
+pytestmark = pytest.mark.gui
+
+
+def test_open_session_and_step_frames(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    # left starts at session frame 0, right at 2, 5 frames each -> frames 0..6
+    assert win.frames.n_frames == 7
+    QTest.keyClick(win, Qt.Key.Key_Right)
+    QTest.keyClick(win, Qt.Key.Key_Right)
+    QTest.keyClick(win, Qt.Key.Key_Right)
+    assert win.frames.frame == 3
+    QTest.keyClick(win, Qt.Key.Key_Left)
+    assert win.frames.frame == 2
+    with StereoMedia(load_session(minimal_session)) as media:
+        want = media.frames(2)
+    for view in ("left", "right"):
+        shown = win.view.panes[view].image.image
+        assert np.array_equal(shown, want[view])
+    assert win.timeline.spin.value() == 2
+    assert "video 0" in win.view.panes["right"].title.text
+    QTest.keyClick(win, Qt.Key.Key_End)
+    assert win.frames.frame == 6
+    assert win.view.panes["left"].image.image is None  # left recorded 0..4 only
+
+
+def test_playback_runs_to_the_end(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    QTest.keyClick(win, Qt.Key.Key_Space)
+    assert win.frames.playing
+    qtbot.waitUntil(lambda: not win.frames.playing, timeout=5000)
+    assert win.frames.frame == 6
+
+
+def test_bad_session_is_a_message_not_a_crash(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path)
+    (minimal_session / "session.json").write_text('{"version": 1, "fps": 50,')
+    assert not win.open_session(minimal_session)
+    msg = win.messages.messages[-1]
+    assert msg.level == "error" and "session.json" in msg.text and "not valid JSON" in msg.text
+    assert not win.session.is_open
+    assert not win.open_session(tmp_path / "nowhere")
+    assert "not found" in win.messages.messages[-1].text
+
+
+def test_offset_is_shown_and_saved(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    spin = win.timeline.offsets["right"]
+    assert spin.value() == 2
+    spin.setValue(4)
+    assert load_session(minimal_session).cameras["right"].start_frame == 4
+    assert win.frames.n_frames == 9
+    win.frames.set_frame(4)
+    assert "video 0" in win.view.panes["right"].title.text
+
+
+def test_recent_sessions_and_layout_remembered(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    assert win.recent_sessions()[0] == str(minimal_session.resolve())
+    win.docks["messages"].hide()
+    win.close()
+    win2 = make_window(qtbot, tmp_path)
+    assert win2.recent_sessions()[0] == str(minimal_session.resolve())
+    assert win2.recent_menu.actions()[0].text().endswith(str(minimal_session.resolve()))
+    assert not win2.docks["messages"].isVisible()
+    assert win2.docks["timeline"].isVisible()
+
+
+def _put_tracks(folder, markers=("P1", "P2"), n_frames=7):
+    uv = np.full((n_frames, len(markers), 2), np.nan)
+    uv[:, 0] = np.c_[10 + 3 * np.arange(n_frames), np.full(n_frames, 24.0)]
+    uv[:, 1] = np.c_[np.full(n_frames, 40.0), np.full(n_frames, 12.0)]
+    flags = np.zeros((n_frames, len(markers)), np.uint8)
+    flags[4:6, 1] = TRACK_FLAGS["missing"]
+    uv[4:6, 1] = np.nan
+    with ProjectStore(folder / "project.sqlite") as store:
+        for view in ("left", "right"):
+            store.put_tracks(view, uv, flags, {"markers": list(markers)})
+    return uv
+
+
+def test_drag_a_marker_saves_a_correction_with_undo(qtbot, tmp_path, minimal_session):
+    uv = _put_tracks(minimal_session)
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.frames.set_frame(1)
+    pane = win.view.panes["left"]
+    graphics = win.view.graphics
+    qtbot.wait(50)
+    start = view_to_widget(pane, graphics, *uv[1, 0])
+    end = view_to_widget(pane, graphics, 30.0, 30.0)
+    drag(graphics, start, end)
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        corr = store.corrections("left")
+        assert [(c.frame, c.marker) for c in corr] == [(1, "P1")]
+        assert abs(corr[0].u - 30.0) < 1.0 and abs(corr[0].v - 30.0) < 1.0
+        got, flags, _ = store.get_tracks("left")
+        assert flags[1, 0] & TRACK_FLAGS["manual"]
+    # the view shows the corrected marker in the "manual" layer
+    pts, names = pane.layer_points("manual")
+    assert names == ("P1",) and np.allclose(pts[0], (corr[0].u, corr[0].v))
+    win.undo.undo()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.corrections("left") == []
+    win.undo.redo()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert len(store.corrections("left")) == 1
+    # the list of gaps shows P2's missing frames in both views
+    rows = [[win.panels["tracking"].gaps.topLevelItem(i).text(c) for c in range(4)]
+            for i in range(win.panels["tracking"].gaps.topLevelItemCount())]
+    assert ["left", "P2", "4-5", "missing"] in rows and ["right", "P2", "4-5", "missing"] in rows
+
+
+def test_label_markers_by_clicking(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    panel.marker_combo.setCurrentText("P1")
+    panel.label_button.setChecked(True)
+    assert win.ctx.label_tool.marker == "P1"
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
+    assert win.ctx.label_tool.marker == "P2"  # moved on to the next marker
+    click(graphics, view_to_widget(pane, graphics, 40.0, 12.0))
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        frame, pts = store.labels("left")
+    assert frame == 0 and set(pts) == {"P1", "P2"}
+    assert np.allclose(pts["P1"], (10, 24), atol=1.0) and np.allclose(pts["P2"], (40, 12), atol=1.0)
+    assert pane.layer_points("labels")[1] == ("P1", "P2")
+    win.undo.undo()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert set(store.labels("left")[1]) == {"P1"}
+
+
+def test_detection_setting_changes_the_preview(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    panel.update_preview()
+    before = panel.preview.stage_image.copy()
+    assert before.max() == 255  # the white dot survives the default chain
+    assert "1 dots" in panel.info.text()
+    panel.form.controls["min_area"].setValue(300.0)   # the 3 px dot is smaller than that
+    panel.update_preview()
+    after = panel.preview.stage_image
+    assert after.max() == 0 and "0 dots" in panel.info.text()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.get_document("settings", "detection")["min_area"] == 300.0
+    # a value the settings refuse is a message and leaves the settings alone
+    panel.form.controls["max_area"].setValue(100.0)
+    assert win.ctx.detection.settings.max_area != 100.0
+    assert "min_area" in win.messages.messages[-1].text
+
+
+def test_screenshot_command(tmp_path, minimal_session):
+    from PySide6.QtGui import QImage
+
+    from capture_app.main import main
+
+    out = tmp_path / "window.png"
+    assert main([str(minimal_session), "--screenshot", str(out), "--settings",
+                 str(tmp_path / "s.ini"), "--size", "1200x800"]) == 0
+    img = QImage(str(out))
+    assert (img.width(), img.height()) == (1200, 800)
+    panel = tmp_path / "tracking.png"
+    assert main([str(minimal_session), "--screenshot", str(panel), "--panel", "tracking",
+                 "--settings", str(tmp_path / "s.ini")]) == 0
+    assert 0 < QImage(str(panel)).width() < 1200
+    assert main([str(tmp_path / "nowhere"), "--screenshot", str(out)]) == 2
+    assert main([str(minimal_session), "--screenshot", str(out), "--panel", "bogus",
+                 "--settings", str(tmp_path / "s.ini")]) == 2
+
+
+def test_new_session_builds_a_manifest(qtbot, tmp_path, minimal_session):
+    from capture_app.dialogs.new_session import NewSessionDialog
+
+    dialog = NewSessionDialog()
+    qtbot.addWidget(dialog)
+    folder = tmp_path / "new"
+    dialog.folder.setText(str(folder))
+    dialog.left.setText(str(minimal_session / "left.avi"))
+    dialog.right.setText(str(minimal_session / "right.avi"))
+    dialog.audio_inside.setChecked(True)
+    dialog.helmet.setText(str(minimal_session / "helmet.json"))
+    dialog.starts["right"].setValue(2)
+    dialog.prompts.setPlainText("papa tite\nfufo")
+    dialog.create()
+    assert dialog.created == folder.resolve()
+    session = load_session(folder)
+    assert session.prompts == ("papa", "tite", "fufo")
+    assert session.cameras["right"].start_frame == 2 and session.audio is None
+    assert json.loads((folder / "session.json").read_text())["cameras"]["left"]["video"] \
+        == "../session/left.avi"
+    bad = NewSessionDialog()
+    qtbot.addWidget(bad)
+    bad.folder.setText(str(tmp_path / "bad"))
+    bad.left.setText(str(tmp_path / "missing.avi"))
+    bad.create()
+    assert bad.created is None and "not found" in bad.error.text()

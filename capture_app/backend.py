@@ -60,6 +60,37 @@ def detection_settings_class():
     return DetectionSettings
 
 
+def tracking_settings_class():
+    from analysis.capture.tracking import TrackingSettings
+    return TrackingSettings
+
+
+def load_detection(store):
+    """The detection part of the project's tracking settings."""
+    from analysis.capture.tracking import load_tracking_settings
+    return load_tracking_settings(store).detection
+
+
+def save_detection(store, detection) -> None:
+    from dataclasses import replace
+
+    from analysis.capture.tracking import load_tracking_settings, save_tracking_settings
+    save_tracking_settings(store, replace(load_tracking_settings(store), detection=detection))
+
+
+def load_tracking(store):
+    from analysis.capture.tracking import load_tracking_settings
+    return load_tracking_settings(store)
+
+
+def save_tracking(store, tracking) -> None:
+    """Save the linking parameters of `tracking`, keeping the saved detection settings."""
+    from dataclasses import replace
+
+    from analysis.capture.tracking import load_tracking_settings, save_tracking_settings
+    save_tracking_settings(store, replace(tracking, detection=load_tracking_settings(store).detection))
+
+
 def detect_centroids(gray: np.ndarray, settings, view: str | None = None) -> np.ndarray:
     """``(n, 2)`` sub-pixel centroids (u, v) of the dots in `gray`."""
     from analysis.capture.detect import detect_dots
@@ -93,6 +124,7 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 # -- long jobs (run in capture_app.workers.Worker) ---------------------------------------
 def track(session, store, settings=None, progress: Progress = None):
+    """Track both views (``track_session``); `settings` a TrackingSettings or None (saved ones)."""
     from analysis.capture.tracking import track_session
     return track_session(session, store, settings=settings, progress=progress)
 

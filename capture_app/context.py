@@ -22,7 +22,8 @@ class AppContext:
     messages: MessageLog
     undo: QUndoStack
     workers: WorkerPool
-    detection: Any = None          # capture_app.models.detection.DetectionModel
+    detection: Any = None          # SettingsModel of DetectionSettings
+    tracking: Any = None           # SettingsModel of TrackingSettings (linking part)
     view: Any = None               # capture_app.widgets.stereo_view.StereoView
     label_tool: Any = None         # capture_app.models.labeling.LabelTool
 

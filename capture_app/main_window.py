@@ -42,11 +42,13 @@ class MainWindow(QMainWindow):
         self.undo = QUndoStack(self)
         self.ctx = AppContext(self.session, self.frames, self.messages, self.undo,
                               WorkerPool(self))
-        self.ctx.detection = _detection_model(self)
+        self.ctx.detection, self.ctx.tracking = _settings_models(self)
         self.ctx.label_tool = LabelTool(self)
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
+        self.setCorner(Qt.Corner.BottomRightCorner, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.setCorner(Qt.Corner.TopRightCorner, Qt.DockWidgetArea.RightDockWidgetArea)
         self.docks: dict[str, QDockWidget] = {}
         self.panels: dict[str, QWidget] = {}
         self.timeline = TimelineWidget(self.frames, self.session, self.messages, self)
@@ -199,8 +201,12 @@ class MainWindow(QMainWindow):
 
     def _session_opened(self, session) -> None:
         self.undo.clear()
-        if self.ctx.detection is not None:
-            self.ctx.detection.attach(self.session.store)
+        for model in (self.ctx.detection, self.ctx.tracking):
+            if model is not None:
+                try:
+                    model.attach(self.session.store)
+                except ValueError as exc:
+                    self.messages.exception(exc, "saved settings ignored, using the defaults")
         self._update_range()
         self.view.refresh()
         self.setWindowTitle(f"Visemes workbench - {session.folder.name}")
@@ -338,10 +344,16 @@ class MainWindow(QMainWindow):
                 self.messages.exception(exc)
 
 
-def _detection_model(parent):
+def _settings_models(parent):
+    """Models of the detection settings and the tracker's linking settings (None if absent)."""
     from capture_app import backend
-    from capture_app.models.detection import DetectionModel
+    from capture_app.models.settings import SettingsModel
 
-    if not backend.detection_available():
-        return None
-    return DetectionModel(backend.detection_settings_class(), parent)
+    try:
+        detection = SettingsModel(backend.detection_settings_class(), backend.load_detection,
+                                  backend.save_detection, parent)
+        tracking = SettingsModel(backend.tracking_settings_class(), backend.load_tracking,
+                                 backend.save_tracking, parent)
+    except ImportError:
+        return None, None
+    return detection, tracking

@@ -158,7 +158,7 @@ def test_detection_setting_changes_the_preview(qtbot, tmp_path, minimal_session)
     after = panel.preview.stage_image
     assert after.max() == 0 and "0 dots" in panel.info.text()
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
-        assert store.get_document("settings", "detection")["min_area"] == 300.0
+        assert store.get_document("settings", "tracking")["detection"]["min_area"] == 300.0
     # a value the settings refuse is a message and leaves the settings alone
     panel.form.controls["max_area"].setValue(100.0)
     assert win.ctx.detection.settings.max_area != 100.0

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QGroupBox, QHBoxLayout, QLabel,
-                               QProgressBar, QPushButton, QScrollArea, QSplitter, QTreeWidget,
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
+                               QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
 
 from analysis.session.store import TRACK_FLAGS
@@ -52,6 +52,13 @@ def flag_runs(flags: np.ndarray, mask: int = FLAG_MASK) -> list[tuple[int, int, 
     return out
 
 
+def _scrolled(widget: QWidget) -> QScrollArea:
+    scroll = QScrollArea()
+    scroll.setWidget(widget)
+    scroll.setWidgetResizable(True)
+    return scroll
+
+
 def flag_text(bits: int) -> str:
     return ", ".join(name for name, bit in TRACK_FLAGS.items() if bits & bit and bit != 4)
 
@@ -74,24 +81,24 @@ class TrackingPanel(QWidget):
         top = QWidget(self)
         top_lay = QVBoxLayout(top)
         top_lay.setContentsMargins(0, 0, 0, 0)
+        self.form = self.tracking_form = None
         if ctx.detection is None:
-            self.form = None
             top_lay.addWidget(QLabel("Marker detection (analysis.capture.detect) is not available."))
         else:
+            tabs = QTabWidget(self)
             self.form = SettingsForm(ctx.detection, ctx.messages, self)
-            scroll = QScrollArea(self)
-            scroll.setWidget(self.form)
-            scroll.setWidgetResizable(True)
-            scroll.setMinimumHeight(90)
-            box = QGroupBox("Detection settings", self)
-            bl = QVBoxLayout(box)
-            bl.setContentsMargins(2, 2, 2, 2)
-            bl.addWidget(scroll)
-            reset = QPushButton("Defaults", box)
-            reset.setToolTip("Back to the default detection settings")
+            tabs.addTab(_scrolled(self.form), "Detection settings")
+            if ctx.tracking is not None:
+                self.tracking_form = SettingsForm(ctx.tracking, ctx.messages, self)
+                tabs.addTab(_scrolled(self.tracking_form), "Linking settings")
+            tabs.setMinimumHeight(120)
+            top_lay.addWidget(tabs, 1)
+            reset = QPushButton("Defaults", self)
+            reset.setToolTip("Back to the default detection and linking settings")
             reset.clicked.connect(ctx.detection.reset)
-            bl.addWidget(reset)
-            top_lay.addWidget(box)
+            if ctx.tracking is not None:
+                reset.clicked.connect(ctx.tracking.reset)
+            top_lay.addWidget(reset)
         right = QWidget(self)
         rl = QVBoxLayout(right)
         rl.setContentsMargins(0, 0, 0, 0)
@@ -148,7 +155,8 @@ class TrackingPanel(QWidget):
         self.gaps_info = QLabel("", bottom)
         bot.addWidget(self.gaps_info)
         split.addWidget(bottom)
-        split.setSizes([520, 260])
+        split.setStretchFactor(0, 3)
+        split.setStretchFactor(1, 2)
 
         self._preview_timer = QTimer(self)
         self._preview_timer.setSingleShot(True)
@@ -252,7 +260,10 @@ class TrackingPanel(QWidget):
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
-        settings = self.ctx.detection.settings if self.ctx.detection is not None else None
+        settings = None
+        if self.ctx.tracking is not None and self.ctx.detection is not None:
+            from dataclasses import replace
+            settings = replace(self.ctx.tracking.settings, detection=self.ctx.detection.settings)
         self.worker = self.ctx.run_job("tracking", backend.track, s.session, s.store, settings,
                                        on_result=lambda _r: s.results_changed("tracks"))
         self.worker.signals.progress.connect(self._progress)

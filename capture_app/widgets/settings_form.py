@@ -56,7 +56,7 @@ def _doc_choices(type_text: str) -> tuple[str, ...]:
 
 
 class SettingsForm(QWidget):
-    """Controls over a :class:`~capture_app.models.detection.DetectionModel`."""
+    """Controls over a :class:`~capture_app.models.settings.SettingsModel`."""
 
     def __init__(self, model, messages: MessageLog, parent: QWidget | None = None):
         super().__init__(parent)
@@ -69,8 +69,8 @@ class SettingsForm(QWidget):
         helps = attribute_help(model.settings_class)
         for f in model.fields:
             hint = hints.get(f.name, type(getattr(model.settings, f.name)))
-            if hint is dict or typing.get_origin(hint) is dict:
-                continue  # regions of interest and the like are edited elsewhere
+            if hint is dict or typing.get_origin(hint) is dict or dataclasses.is_dataclass(hint):
+                continue  # nested records and regions of interest are edited elsewhere
             type_text, doc = helps.get(f.name, ("", ""))
             control = self._control(f, hint, _doc_choices(type_text))
             tip = f.metadata.get("help") or doc

@@ -89,3 +89,51 @@ def render_dots(shape, centres, radii, *, amplitude=170.0, background=70.0,
     if noise > 0:
         img += np.random.default_rng(seed).normal(0, noise, shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def moving_markers(n_frames: int, *, n_markers: int = 6, seed: int = 0,
+                   shape=(240, 320), speed: float = 2.0) -> np.ndarray:
+    """(n_frames, n_markers, 2) smooth sub-pixel paths kept apart by at least 20 px."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    gx, gy = np.meshgrid(np.linspace(60, w - 60, 3), np.linspace(60, h - 90, 2))
+    base = np.column_stack([gx.ravel(), gy.ravel()])[:n_markers]
+    t = np.arange(n_frames)[:, None]
+    amp = rng.uniform(5, 12, (n_markers, 2))
+    period = rng.uniform(15, 30, (n_markers, 2))
+    phase = rng.uniform(0, 2 * np.pi, (n_markers, 2))
+    path = base[None] + amp[None] * np.sin(2 * np.pi * t[:, :, None] / period[None] + phase[None])
+    drift = speed * 0.5 * np.sin(2 * np.pi * t / n_frames)  # a common head motion
+    return path + drift[:, :, None]
+
+
+def write_dot_session(folder: Path, paths: dict, *, visible: dict | None = None,
+                      start_frames=(0, 2), label_frame: int = 0, radius: float = 4.0,
+                      markers=None, noise: float = 2.0, codec: str = "mjpeg") -> Path:
+    """A session whose two videos show moving dots; `paths[view]` is (n_frames, n_markers, 2)
+    in session frames; `visible[view]` (n_frames, n_markers) bool hides dots; labels.json
+    gives the true positions in `label_frame`."""
+    import json
+
+    folder.mkdir(parents=True, exist_ok=True)
+    views = ("left", "right")
+    m = next(iter(paths.values())).shape[1]
+    markers = list(markers or [f"R{i}" for i in range(1, m + 1)])
+    labels = {"frame": label_frame}
+    for view, start in zip(views, start_frames):
+        p = paths[view]
+        vis = np.ones(p.shape[:2], bool) if visible is None else visible[view]
+        frames = [render_dots((240, 320), p[k][vis[k]], radius, noise=noise, seed=k,
+                              distractors=True) for k in range(start, p.shape[0])]
+        write_video(folder / f"{view}.avi", frames, codec=codec)
+        labels[view] = {name: [float(x) for x in p[label_frame, j]] for j, name in enumerate(markers)}
+    (folder / "labels.json").write_text(json.dumps(labels))
+    rng = np.random.default_rng(0)
+    helmet = {"units": "mm", "points": {f"R{i}": [float(x) for x in rng.normal(0, 80, 3)]
+                                        for i in range(1, 16)}}
+    (folder / "helmet.json").write_text(json.dumps(helmet))
+    manifest = {"version": 1, "fps": 50.0, "helmet": "helmet.json", "markers": markers,
+                "cameras": {v: {"video": f"{v}.avi", "start_frame": s}
+                            for v, s in zip(views, start_frames)}}
+    (folder / "session.json").write_text(json.dumps(manifest))
+    return folder

@@ -1,0 +1,501 @@
+"""Marker tracking with identities: prediction, optimal assignment, gaps (Section 3.3).
+
+Identities come from one labelled frame (``labels.json`` or the project's
+labels). The dots of every frame are detected once; then, from the labelled
+frame forwards and backwards, each marker's position is predicted (constant
+velocity) and markers are matched to detections by optimal assignment
+(:func:`scipy.optimize.linear_sum_assignment`) within a gate. A marker not
+matched is a gap (NaN, flag ``missing``); short gaps are filled by a cubic
+spline (flag ``filled``), long ones are left for a person. A person's
+corrections (``store.put_correction``) are never overwritten: they are kept
+apart by the store and applied when tracks are read, and here they anchor the
+tracker from their frame on.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import linear_sum_assignment
+
+from analysis.capture.detect import DetectionSettings, detect_dots
+from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.store import TRACK_FLAGS
+
+Progress = Callable[[int, int], "bool | None"] | None
+
+MISSING = TRACK_FLAGS["missing"]
+FILLED = TRACK_FLAGS["filled"]
+UNCERTAIN = TRACK_FLAGS["uncertain"]
+_BIG = 1e9
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    """Parameters of the frame-to-frame linking (detection has its own record).
+
+    Attributes
+    ----------
+    detection : DetectionSettings
+    gate : float
+        Largest distance (pixels) between a marker's prediction and the
+        detection it is matched to.
+    gate_growth : float
+        Pixels added to the gate per consecutive frame a marker has been lost.
+    max_gate : float
+        The gate never grows beyond this.
+    max_coast : int
+        Frames a lost marker keeps moving at its last velocity; after that it
+        is searched for around where it was last seen.
+    snap : float
+        A labelled or corrected position is moved to the nearest detection
+        within this distance (pixels); farther, it is kept as placed.
+    max_fill_gap : int
+        Gaps of at most this many frames between two observations are filled
+        by a cubic spline and flagged ``filled``; longer gaps stay missing.
+    ambiguity : float
+        A match is flagged ``uncertain`` when another detection lies within
+        this factor of the matched distance (and inside the gate).
+    prefetch : int
+        Frames decoded ahead in a thread while tracking a session.
+    """
+
+    detection: DetectionSettings = field(default_factory=DetectionSettings)
+    gate: float = 8.0
+    gate_growth: float = 2.0
+    max_gate: float = 20.0
+    max_coast: int = 5
+    snap: float = 6.0
+    max_fill_gap: int = 5
+    ambiguity: float = 1.5
+    prefetch: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("gate", "snap", "max_gate"):
+            if not getattr(self, name) > 0:
+                raise WorkbenchError(f"tracking setting '{name}' must be positive, "
+                                     f"got {getattr(self, name)!r}")
+        if self.max_fill_gap < 0 or self.max_coast < 0:
+            raise WorkbenchError("tracking settings 'max_fill_gap' and 'max_coast' must be >= 0")
+
+    def to_json(self) -> dict[str, Any]:
+        data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "detection"}
+        data["detection"] = self.detection.to_json()
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "TrackingSettings":
+        data = dict(data)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise WorkbenchError(f"unknown tracking setting '{unknown[0]}'")
+        det = DetectionSettings.from_json(data.pop("detection", {}))
+        return cls(detection=det, **data)
+
+
+@dataclass
+class Tracks:
+    """2D tracks of one view.
+
+    Attributes
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+        Distorted pixel positions, NaN where missing.
+    flags : (n_frames, n_markers) uint8 ndarray
+        Bits of :data:`analysis.session.store.TRACK_FLAGS`.
+    markers : tuple of str
+        Column names.
+    first_frame : int
+        Session frame of row 0.
+    """
+
+    uv: np.ndarray
+    flags: np.ndarray
+    markers: tuple[str, ...] = ()
+    first_frame: int = 0
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.uv.shape[0])
+
+    def tracked_share(self) -> float:
+        """Share of marker-frames with a position (observed or filled)."""
+        return float(np.isfinite(self.uv[..., 0]).mean()) if self.uv.size else 0.0
+
+
+def _as_settings(settings: TrackingSettings | DetectionSettings | None) -> TrackingSettings:
+    if settings is None:
+        return TrackingSettings()
+    if isinstance(settings, DetectionSettings):
+        return TrackingSettings(detection=settings)
+    return settings
+
+
+def _check(progress: Progress, done: int, total: int) -> None:
+    if progress is not None and progress(done, total) is False:
+        raise Cancelled("tracking cancelled")
+
+
+def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
+               view: str | None = None, progress: Progress = None, total: int = 0,
+               done: int = 0) -> list[np.ndarray]:
+    """Dot centroids of every frame: a list of ``(n_i, 2)`` arrays.
+
+    `progress(done + i, total)` is called after each frame; returning False
+    raises :class:`~analysis.errors.Cancelled`.
+    """
+    out = []
+    for i, gray in enumerate(frames, start=1):
+        out.append(detect_dots(gray, settings, view=view).centroids)
+        _check(progress, done + i, total)
+    return out
+
+
+def _snap(points: np.ndarray, dets: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each finite point moved to its nearest free detection within `radius`.
+
+    Returns the snapped points (unsnapped ones as given) and the detection
+    index used per point (-1 if none).
+    """
+    used = np.full(points.shape[0], -1)
+    out = points.copy()
+    ok = np.isfinite(points[:, 0])
+    if not ok.any() or dets.shape[0] == 0:
+        return out, used
+    d = np.linalg.norm(points[ok, None, :] - dets[None, :, :], axis=2)
+    d[d > radius] = _BIG
+    rows, cols = linear_sum_assignment(d)
+    good = d[rows, cols] < _BIG
+    idx = np.flatnonzero(ok)[rows[good]]
+    out[idx] = dets[cols[good]]
+    used[idx] = cols[good]
+    return out, used
+
+
+def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarray,
+                  settings: TrackingSettings, anchors: dict[int, dict[int, tuple[float, float]]],
+                  uv: np.ndarray, flags: np.ndarray) -> None:
+    """Follow the markers through rows `order` (order[0] already set from `start_pos`)."""
+    m = start_pos.shape[0]
+    last = start_pos.copy()
+    vel = np.zeros((m, 2))
+    miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
+    for row in order[1:]:
+        d = dets[row]
+        step = miss + 1
+        coast = np.minimum(step, settings.max_coast + 1)
+        pred = last + vel * coast[:, None]
+        gate = np.minimum(settings.gate + settings.gate_growth * np.minimum(miss, 10 ** 3),
+                          settings.max_gate)
+        free = np.ones(d.shape[0], dtype=bool)
+        fixed = np.zeros(m, dtype=bool)
+        absent = np.zeros(m, dtype=bool)
+        for j, (u, v) in anchors.get(int(row), {}).items():
+            fixed[j] = True
+            if np.isnan(u):
+                absent[j] = True
+                continue
+            p = np.array([[u, v]], dtype=float)
+            _, used = _snap(p, d[free], settings.snap)
+            if used[0] >= 0:
+                k = np.flatnonzero(free)[used[0]]
+                free[k] = False
+                p[0] = d[k]
+                uv[row, j] = d[k]
+                flags[row, j] = 0
+            last[j] = p[0]
+            vel[j] = 0.0
+            miss[j] = 0
+        found = np.zeros(m, dtype=bool)
+        active = np.flatnonzero(~fixed & np.isfinite(pred[:, 0]))
+        cand = np.flatnonzero(free)
+        if active.size and cand.size:
+            dist = np.linalg.norm(pred[active, None, :] - d[None, cand, :], axis=2)
+            cost = np.where(dist <= gate[active, None], dist, _BIG)
+            dummy = np.full((active.size, active.size), _BIG)
+            np.fill_diagonal(dummy, gate[active])
+            rows, cols = linear_sum_assignment(np.hstack([cost, dummy]))
+            real = (cols < cand.size) & (cost[rows, np.minimum(cols, cand.size - 1)] < _BIG)
+            for r, c in zip(rows[real], cols[real]):
+                j, k = active[r], cand[c]
+                new = d[k]
+                vel[j] = (new - last[j]) / step[j] if miss[j] <= settings.max_coast else 0.0
+                last[j] = new
+                miss[j] = 0
+                uv[row, j] = new
+                flags[row, j] = 0
+                found[j] = True
+                others = dist[r][dist[r] <= gate[j]]
+                if others.size > 1 and np.partition(others, 1)[1] < settings.ambiguity * dist[r, c]:
+                    flags[row, j] |= UNCERTAIN
+        miss[(~found & ~fixed) | absent] += 1
+        vel[miss > settings.max_coast] = 0.0
+
+
+def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: TrackingSettings | None = None,
+         *, start: int = 0, anchors: dict[int, dict[int, tuple[float, float]]] | None = None
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Identities through a sequence of detections, forwards and backwards from `start`.
+
+    Parameters
+    ----------
+    dets : list of (n_i, 2) ndarray
+        Detections per frame.
+    first_positions : (n_markers, 2) ndarray
+        Marker positions in frame `start` (NaN: not labelled).
+    settings : TrackingSettings, optional
+    start : int
+        Row of `first_positions`.
+    anchors : dict, optional
+        ``{row: {marker_index: (u, v)}}``: positions set by a person (NaN: marked
+        absent), which reset the marker's state in that row.
+
+    Returns
+    -------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+        ``missing`` where not found; ``uncertain`` for ambiguous matches.
+        Gaps are not filled here (see :func:`fill_gaps`).
+    """
+    s = _as_settings(settings)
+    n = len(dets)
+    first = np.asarray(first_positions, dtype=float).reshape(-1, 2)
+    m = first.shape[0]
+    uv = np.full((n, m, 2), np.nan)
+    flags = np.full((n, m), MISSING, dtype=np.uint8)
+    if n == 0:
+        return uv, flags
+    if not 0 <= start < n:
+        raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
+    anchors = anchors or {}
+    seed = first.copy()
+    for j, (u, v) in anchors.get(start, {}).items():
+        seed[j] = (u, v)
+    snapped, used = _snap(seed, dets[start], s.snap)
+    uv[start, used >= 0] = snapped[used >= 0]
+    flags[start, used >= 0] = 0
+    _link_one_way(dets, np.arange(start, n), snapped, s, anchors, uv, flags)
+    _link_one_way(dets, np.arange(start, -1, -1), snapped, s, anchors, uv, flags)
+    return uv, flags
+
+
+def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fill gaps of at most `max_gap` frames between observations by a cubic spline.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    max_gap : int
+
+    Returns
+    -------
+    uv, flags : copies; filled entries flagged ``filled`` (not ``missing``).
+    """
+    uv = uv.copy()
+    flags = flags.copy()
+    if max_gap <= 0:
+        return uv, flags
+    n = uv.shape[0]
+    frames = np.arange(n)
+    for j in range(uv.shape[1]):
+        ok = np.isfinite(uv[:, j, 0])
+        if ok.sum() < 2 or ok.all():
+            continue
+        obs = np.flatnonzero(ok)
+        gaps = np.diff(obs) - 1
+        short = (gaps > 0) & (gaps <= max_gap)
+        if not short.any():
+            continue
+        fill = np.zeros(n, dtype=bool)
+        for a, g in zip(obs[:-1][short], gaps[short]):
+            fill[a + 1:a + 1 + g] = True
+        spline = CubicSpline(obs, uv[obs, j], axis=0) if obs.size >= 3 else None
+        if spline is None:
+            uv[fill, j] = np.column_stack([np.interp(frames[fill], obs, uv[obs, j, c])
+                                           for c in range(2)])
+        else:
+            uv[fill, j] = spline(frames[fill])
+        flags[fill, j] = (flags[fill, j] & ~np.uint8(MISSING)) | FILLED
+    return uv, flags
+
+
+def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
+               settings: TrackingSettings | DetectionSettings | None = None, *,
+               progress: Progress = None, total: int = 0, start: int = 0,
+               anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
+               view: str | None = None, markers: tuple[str, ...] = ()) -> Tracks:
+    """Detect and track the markers of one view through a sequence of frames.
+
+    Parameters
+    ----------
+    frames_iter : iterable of (h, w) ndarray
+        Grey frames in order.
+    first_positions : (n_markers, 2) ndarray
+        Marker positions in frame `start` of the sequence (NaN: unknown).
+    settings : TrackingSettings or DetectionSettings, optional
+    progress : callable, optional
+        ``progress(done, total)`` after each frame; returning False cancels
+        (:class:`~analysis.errors.Cancelled`).
+    total : int
+        Frame count passed to `progress` (0 if unknown).
+    start : int
+        Row of the labelled frame; tracking runs forwards and backwards from it.
+    anchors : dict, optional
+        ``{row: {marker_index: (u, v)}}`` positions set by a person.
+    view : str, optional
+        Selects the detection region of interest.
+    markers : tuple of str
+        Names of the columns.
+
+    Returns
+    -------
+    Tracks
+        uv (n_frames, n_markers, 2) and flags (n_frames, n_markers).
+    """
+    s = _as_settings(settings)
+    dets = detect_all(frames_iter, s.detection, view=view, progress=progress, total=total)
+    uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
+    uv, flags = fill_gaps(uv, flags, s.max_fill_gap)
+    return Tracks(uv=uv, flags=flags, markers=tuple(markers))
+
+
+# -- sessions -----------------------------------------------------------------------
+def load_tracking_settings(store) -> TrackingSettings:
+    """The settings saved in the project (``documents/settings/tracking``), else defaults."""
+    data = store.get_document("settings", "tracking")
+    return TrackingSettings() if data is None else TrackingSettings.from_json(data)
+
+
+def save_tracking_settings(store, settings: TrackingSettings) -> None:
+    store.put_document("settings", "tracking", settings.to_json())
+
+
+def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
+                     ) -> tuple[int, np.ndarray]:
+    frame = labels.frame.get(view)
+    if frame is None or not labels.points.get(view):
+        raise WorkbenchError(
+            f"no labelled frame for view '{view}': place the markers once (labels.json or "
+            f"the GUI) so the tracker knows which dot is which", path=session.labels_path)
+    return int(frame), labels.array(view, markers)
+
+
+def track_session(session, store, *, settings: TrackingSettings | None = None,
+                  progress: Progress = None, views: Iterable[str] | None = None
+                  ) -> dict[str, Tracks]:
+    """Track every view of a session and store the automatic results.
+
+    Parameters
+    ----------
+    session : Session
+    store : ProjectStore
+        Receives ``put_tracks(view, uv, flags, meta)`` per view, uv indexed by
+        session frame (rows a camera did not record are NaN and ``missing``).
+        Corrections already in the store are left alone and anchor the tracker.
+    settings : TrackingSettings, optional
+        Default: the project's saved settings, else the defaults.
+    progress : callable, optional
+        ``progress(done, total)`` over the frames of all views; returning
+        False cancels (:class:`~analysis.errors.Cancelled`), storing nothing.
+    views : iterable of str, optional
+        Only these views.
+
+    Returns
+    -------
+    dict[str, Tracks]
+    """
+    from analysis.session.labels import load_labels
+    from analysis.session.media import StereoMedia
+
+    s = settings if settings is not None else load_tracking_settings(store)
+    views = tuple(views) if views is not None else session.views
+    markers = tuple(session.markers)
+    col = {name: j for j, name in enumerate(markers)}
+    labels = load_labels(session, store)
+    results: dict[str, Tracks] = {}
+    with StereoMedia(session) as media:
+        n_total = media.n_frames
+        firsts = {v: _first_positions(session, store, v, markers, labels) for v in views}
+        ranges = {v: media.frame_range(v) for v in views}
+        total = sum(hi - lo for lo, hi in ranges.values())
+        done = 0
+        for view in views:
+            lo, hi = ranges[view]
+            label_frame, first = firsts[view]
+            if not lo <= label_frame < hi:
+                raise WorkbenchError(f"labelled frame {label_frame} was not recorded by "
+                                     f"camera '{view}' (frames {lo}..{hi - 1})",
+                                     path=session.labels_path)
+            anchors: dict[int, dict[int, tuple[float, float]]] = {}
+            for c in store.corrections(view):
+                if c.marker in col and lo <= c.frame < hi:
+                    anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
+            frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
+            part = track_view(frames, first, s, progress=_offset(progress, done), total=total,
+                              start=label_frame - lo, anchors=anchors, view=view,
+                              markers=markers)
+            done += hi - lo
+            uv = np.full((n_total, len(markers), 2), np.nan)
+            flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
+            uv[lo:hi], flags[lo:hi] = part.uv, part.flags
+            results[view] = Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+    for view, tr in results.items():
+        observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
+        store.put_tracks(view, tr.uv, tr.flags, meta={
+            "markers": list(markers), "settings": s.to_json(), "label_frame": firsts[view][0],
+            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
+        store.log("track", f"view {view}: {observed} marker-frames observed, "
+                           f"{int((tr.flags & FILLED != 0).sum())} filled, "
+                           f"{int((tr.flags & MISSING != 0).sum())} missing")
+    return results
+
+
+def _offset(progress: Progress, done: int) -> Progress:
+    if progress is None:
+        return None
+    return lambda k, n: progress(done + k, n)
+
+
+def export_markers2d(session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``markers2d.csv`` (frame, time_s, view, marker, u, v) from the corrected tracks.
+
+    One row per view, session frame and marker with a position (observed,
+    filled or set by hand); missing positions are left out.
+
+    Returns
+    -------
+    list of Path
+        The file written, or an empty list when no view has tracks.
+    """
+    out_dir = Path(out_dir)
+    rows: list[tuple] = []
+    for view in session.views:
+        got = store.get_tracks(view, corrected=True)
+        if got is None:
+            continue
+        uv, _, meta = got
+        names = list(meta.get("markers", session.markers))
+        f, j = np.nonzero(np.isfinite(uv[..., 0]))
+        for frame, k in zip(f.tolist(), j.tolist()):
+            rows.append((frame, view, names[k], uv[frame, k, 0], uv[frame, k, 1]))
+    if not rows:
+        return []
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows.sort(key=lambda r: (r[0], session.views.index(r[1]), r[2]))
+    path = out_dir / "markers2d.csv"
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "time_s", "view", "marker", "u", "v"])
+        for frame, view, marker, u, v in rows:
+            w.writerow([frame, f"{frame / session.fps:.6f}", view, marker, f"{u:.4f}", f"{v:.4f}"])
+    tmp.replace(path)
+    return [path]

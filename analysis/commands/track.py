@@ -1,0 +1,132 @@
+"""``visemes track SESSION``: detect and track the dots of both views."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from dataclasses import replace
+
+from analysis.capture.detect import ENHANCE_MODES, THRESHOLD_MODES
+from analysis.errors import WorkbenchError
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+
+_DETECTION_OPTIONS = {  # option dest -> DetectionSettings field
+    "threshold": "threshold", "threshold_mode": "threshold_mode", "enhance": "enhance",
+    "min_area": "min_area", "max_area": "max_area", "dilate": "dilate", "erode": "erode",
+    "min_contrast": "min_contrast", "max_eccentricity": "max_eccentricity",
+    "background_radius": "background_radius",
+}
+_TRACKING_OPTIONS = {"gate": "gate", "max_fill_gap": "max_fill_gap", "snap": "snap"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "track", help="detect and track the dots in both views",
+        description="Detect the painted dots in every frame (grey, contrast enhancement, "
+                    "threshold, dilation, erosion, pruning, sub-pixel centroids), follow each "
+                    "marker from the labelled frame (labels.json or the project) and store the "
+                    "tracks in project.sqlite. A person's corrections are kept. Settings not "
+                    "given are the project's saved ones, else the defaults.")
+    p.add_argument("session", help="session folder (holding session.json)")
+    p.add_argument("--view", action="append", dest="views", metavar="VIEW",
+                   help="track only this view (repeatable)")
+    d = p.add_argument_group("detection")
+    d.add_argument("--threshold", type=float, help="threshold level (grey levels above the "
+                                                   "local background)")
+    d.add_argument("--threshold-mode", choices=THRESHOLD_MODES)
+    d.add_argument("--enhance", choices=ENHANCE_MODES, help="contrast enhancement")
+    d.add_argument("--invert", action="store_true", default=None, help="dark dots on light skin")
+    d.add_argument("--min-area", type=float, help="smallest dot area, pixels")
+    d.add_argument("--max-area", type=float, help="largest dot area, pixels")
+    d.add_argument("--dilate", type=int, help="dilation radius, pixels (0: none)")
+    d.add_argument("--erode", type=int, help="erosion radius, pixels (0: none)")
+    d.add_argument("--min-contrast", type=float, help="least dot peak above its surround")
+    d.add_argument("--max-eccentricity", type=float, help="0 circle .. 1 line")
+    d.add_argument("--background-radius", type=int,
+                   help="structures larger than this radius are background")
+    d.add_argument("--roi", action="append", default=[], metavar="VIEW:X,Y,W,H",
+                   help="region of interest of a view (repeatable)")
+    t = p.add_argument_group("tracking")
+    t.add_argument("--gate", type=float, help="largest jump from the prediction, pixels")
+    t.add_argument("--max-fill-gap", type=int, help="longest gap filled by a spline, frames")
+    t.add_argument("--snap", type=float, help="labels snap to a dot within this distance")
+    p.add_argument("--save-settings", action="store_true",
+                   help="keep these settings in the project for the next runs and the GUI")
+    p.add_argument("--export", metavar="DIR", help="also write DIR/markers2d.csv")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _parse_roi(text: str) -> tuple[str, tuple[int, int, int, int]]:
+    try:
+        view, rest = text.split(":", 1)
+        x, y, w, h = (int(v) for v in rest.split(","))
+    except ValueError:
+        raise WorkbenchError(f"--roi must be VIEW:X,Y,W,H, got {text!r}") from None
+    return view, (x, y, w, h)
+
+
+def settings_from_args(args: argparse.Namespace, base):
+    """`base` (TrackingSettings) with the options given on the command line."""
+    det = {field: getattr(args, dest) for dest, field in _DETECTION_OPTIONS.items()
+           if getattr(args, dest, None) is not None}
+    if args.invert:
+        det["invert"] = True
+    if args.roi:
+        rois = dict(base.detection.rois)
+        rois.update(_parse_roi(r) for r in args.roi)
+        det["rois"] = rois
+    trk = {field: getattr(args, dest) for dest, field in _TRACKING_OPTIONS.items()
+           if getattr(args, dest, None) is not None}
+    return replace(base, detection=replace(base.detection, **det), **trk)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from analysis.capture.tracking import (FILLED, MISSING, export_markers2d,
+                                           load_tracking_settings, save_tracking_settings,
+                                           track_session)
+
+    session = load_session(args.session)
+    views = args.views or None
+    for v in views or ():
+        if v not in session.views:
+            raise WorkbenchError(f"'{v}' is not a view of this session "
+                                 f"(views: {', '.join(session.views)})")
+    interrupted = []
+    bar = None if args.quiet else tqdm(total=0, unit="frame", file=sys.stderr, leave=False,
+                                       desc="tracking")
+
+    def progress(done: int, total: int) -> bool:
+        if bar is not None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+        return not interrupted
+
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+    try:
+        with open_store(session) as store:
+            settings = settings_from_args(args, load_tracking_settings(store))
+            result = track_session(session, store, settings=settings, progress=progress,
+                                   views=views)
+            if args.save_settings:
+                save_tracking_settings(store, settings)
+            written = export_markers2d(session, store, args.export) if args.export else []
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if bar is not None:
+            bar.close()
+    for view, tracks in result.items():
+        recorded = ~(tracks.flags & MISSING).astype(bool) | (tracks.flags & FILLED).astype(bool)
+        n_obs = int(((tracks.flags & (MISSING | FILLED)) == 0).sum())
+        n_fill = int(((tracks.flags & FILLED) != 0).sum())
+        n_miss = int(((tracks.flags & MISSING) != 0).sum())
+        print(f"{view}: {n_obs} marker-frames tracked, {n_fill} filled, {n_miss} missing "
+              f"({100.0 * recorded.mean():.1f} % with a position)")
+    for path in written:
+        print(path)
+    return 0

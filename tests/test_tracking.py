@@ -1,0 +1,158 @@
+"""Tracking with identities on real encoded videos of moving dots."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from analysis.capture.tracking import (TrackingSettings, export_markers2d, fill_gaps, link,
+                                       track_session, track_view)
+from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.manifest import load_session
+from analysis.session.store import TRACK_FLAGS, open_store
+from _media_helpers import moving_markers, render_dots, write_dot_session
+
+MISSING, FILLED, MANUAL = TRACK_FLAGS["missing"], TRACK_FLAGS["filled"], TRACK_FLAGS["manual"]
+
+
+def _frames(paths, visible=None, **kw):
+    vis = np.ones(paths.shape[:2], bool) if visible is None else visible
+    return [render_dots((240, 320), paths[k][vis[k]], 4.0, noise=2.0, seed=k, distractors=True,
+                        **kw) for k in range(paths.shape[0])]
+
+
+def test_track_view_keeps_identities_fills_short_gaps_leaves_long_ones():
+    paths = moving_markers(60, seed=1)
+    vis = np.ones(paths.shape[:2], bool)
+    vis[20:23, 1] = False   # 3 frames: filled
+    vis[30:45, 4] = False   # 15 frames: left for a person
+    tracks = track_view(_frames(paths, vis), paths[0], TrackingSettings())
+    err = np.linalg.norm(tracks.uv - paths, axis=2)
+    observed = vis
+    assert np.all(np.isfinite(err[observed]))
+    assert err[observed].max() < 0.1                        # right identity, sub-pixel
+    assert np.all(tracks.flags[20:23, 1] == FILLED)
+    assert err[20:23, 1].max() < 0.5                        # the spline follows the path
+    assert np.all(tracks.flags[30:45, 4] == MISSING) and np.all(np.isnan(tracks.uv[30:45, 4]))
+    assert np.all(tracks.flags[observed] & (MISSING | FILLED) == 0)
+
+
+def test_tracking_runs_backwards_from_a_middle_label_frame():
+    paths = moving_markers(40, seed=2)
+    tracks = track_view(_frames(paths), paths[25], start=25)
+    err = np.linalg.norm(tracks.uv - paths, axis=2)
+    assert err.max() < 0.1
+
+
+def test_close_passes_keep_identities():
+    # two dots moving towards each other, passing 12 px apart: prediction keeps them apart
+    n = 40
+    t = np.arange(n, dtype=float)
+    a = np.column_stack([60 + 5 * t, np.full(n, 100.0)])
+    b = np.column_stack([260 - 5 * t, np.full(n, 112.0)])
+    paths = np.stack([a, b], axis=1)
+    tracks = track_view(_frames(paths), paths[0], TrackingSettings(gate=6))
+    assert np.linalg.norm(tracks.uv - paths, axis=2).max() < 0.1
+
+
+def test_link_gate_and_anchor():
+    # one marker jumps 30 px (beyond the gate) at row 5: lost, until a person anchors it
+    dets = [np.array([[10.0 + k, 20.0]]) if k < 5 else np.array([[40.0 + k, 20.0]])
+            for k in range(10)]
+    uv, flags = link(dets, np.array([[10.0, 20.0]]))
+    assert np.all(flags[5:, 0] == MISSING)
+    uv, flags = link(dets, np.array([[10.0, 20.0]]), anchors={7: {0: (47.5, 20.5)}})
+    assert np.all(flags[5:7, 0] == MISSING)
+    assert np.allclose(uv[7:, 0, 0], 40.0 + np.arange(7, 10))   # snapped to the detections
+
+
+def test_fill_gaps_is_a_spline_through_observations():
+    t = np.arange(20, dtype=float)
+    uv = np.stack([np.column_stack([t ** 2 / 10, 3 * t])], axis=1)
+    flags = np.zeros((20, 1), np.uint8)
+    uv[8:11] = np.nan
+    flags[8:11] = MISSING
+    filled, fflags = fill_gaps(uv, flags, 3)
+    assert np.allclose(filled[8:11, 0, 0], t[8:11] ** 2 / 10, atol=1e-6)
+    assert np.all(fflags[8:11] == FILLED)
+    untouched, uflags = fill_gaps(uv, flags, 2)
+    assert np.all(np.isnan(untouched[8:11])) and np.all(uflags[8:11] == MISSING)
+
+
+@pytest.fixture
+def dot_session(tmp_path):
+    n = 30
+    paths = {"left": moving_markers(n, seed=3), "right": moving_markers(n, seed=4)}
+    return write_dot_session(tmp_path / "dots", paths, start_frames=(0, 2), label_frame=5), paths
+
+
+def test_track_session_stores_tracks_by_session_frame(dot_session, tmp_path):
+    folder, paths = dot_session
+    session = load_session(folder)
+    calls = []
+    with open_store(session) as store:
+        result = track_session(session, store, progress=lambda d, t: calls.append((d, t)))
+        uv, flags, meta = store.get_tracks("right")
+        assert meta["markers"] == list(session.markers)
+        assert uv.shape == (30, 6, 2)
+        assert np.all(flags[:2] == MISSING) and np.all(np.isnan(uv[:2]))  # not recorded
+        # MJPEG at the encoder's default quality: a few hundredths of a pixel, at most ~0.15
+        assert np.linalg.norm(uv[2:] - paths["right"][2:], axis=2).max() < 0.2
+        left = store.get_tracks("left")[0]
+        assert np.linalg.norm(left - paths["left"], axis=2).max() < 0.2
+        assert result["left"].tracked_share() == 1.0
+        assert calls[-1] == (58, 58) and len(calls) == 58
+
+        # a person's correction survives re-tracking and anchors it
+        fix = tuple(float(x) for x in np.round(paths["left"][10, 1] + (0.8, -0.5), 1))
+        store.put_correction("left", 10, "R2", *fix)
+        track_session(session, store)
+        uv, flags, _ = store.get_tracks("left")
+        assert tuple(uv[10, 1]) == fix and flags[10, 1] == MANUAL
+        raw = store.get_tracks("left", corrected=False)[0]
+        assert np.linalg.norm(raw[10, 1] - paths["left"][10, 1]) < 0.2   # automatic result kept
+        assert np.linalg.norm(raw - paths["left"], axis=2).max() < 0.2
+
+        paths_out = export_markers2d(session, store, tmp_path / "out")
+    with open(paths_out[0], newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["frame", "time_s", "view", "marker", "u", "v"]
+    assert len(rows) == 30 * 6 + 28 * 6
+    hit = [r for r in rows if r["view"] == "left" and r["frame"] == "10" and r["marker"] == "R2"]
+    assert float(hit[0]["u"]) == fix[0] and float(hit[0]["time_s"]) == pytest.approx(0.2)
+
+
+def test_track_session_cancels_and_stores_nothing(dot_session):
+    folder, _ = dot_session
+    session = load_session(folder)
+    with open_store(session) as store:
+        with pytest.raises(Cancelled):
+            track_session(session, store, progress=lambda d, t: d < 10)
+        assert store.get_tracks("left") is None
+
+
+def test_track_session_needs_labels(dot_session):
+    folder, _ = dot_session
+    (folder / "labels.json").unlink()
+    session = load_session(folder)
+    with open_store(session) as store, pytest.raises(WorkbenchError, match="no labelled frame"):
+        track_session(session, store)
+
+
+def test_cli_track_and_export(dot_session, tmp_path, capsys):
+    from analysis.cli import main
+
+    folder, paths = dot_session
+    out = tmp_path / "export"
+    assert main(["track", str(folder), "--quiet", "--gate", "7", "--save-settings",
+                 "--export", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "left: 180 marker-frames tracked, 0 filled" in text
+    assert (out / "markers2d.csv").is_file()
+    with open_store(load_session(folder)) as store:
+        assert store.get_document("settings", "tracking")["gate"] == 7
+    assert main(["track", str(folder), "--roi", "left:1,2,3"]) == 2
+    assert "--roi must be VIEW:X,Y,W,H" in capsys.readouterr().err
+    assert main(["track", str(folder), "--view", "top"]) == 2

@@ -172,13 +172,13 @@ def test_screenshot_command(tmp_path, minimal_session):
 
     out = tmp_path / "window.png"
     assert main([str(minimal_session), "--screenshot", str(out), "--settings",
-                 str(tmp_path / "s.ini"), "--size", "1200x800"]) == 0
+                 str(tmp_path / "s.ini"), "--size", "1400x850"]) == 0
     img = QImage(str(out))
-    assert (img.width(), img.height()) == (1200, 800)
+    assert (img.width(), img.height()) == (1400, 850)
     panel = tmp_path / "tracking.png"
     assert main([str(minimal_session), "--screenshot", str(panel), "--panel", "tracking",
                  "--settings", str(tmp_path / "s.ini")]) == 0
-    assert 0 < QImage(str(panel)).width() < 1200
+    assert 0 < QImage(str(panel)).width() < 1000
     assert main([str(tmp_path / "nowhere"), "--screenshot", str(out)]) == 2
     assert main([str(minimal_session), "--screenshot", str(out), "--panel", "bogus",
                  "--settings", str(tmp_path / "s.ini")]) == 2

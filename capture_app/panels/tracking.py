@@ -133,6 +133,7 @@ class TrackingPanel(QWidget):
                                      "tracker starts from these labels")
         self.marker_combo = QComboBox(bottom)
         self.labels_info = QLabel("", bottom)
+        self.labels_info.setWordWrap(True)
         for w in (self.label_button, self.marker_combo, self.labels_info):
             lab.addWidget(w)
         lab.addStretch(1)

@@ -36,7 +36,7 @@ def look_at(center: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> tuple
     """World-to-camera R, t of a camera at `center` looking at `target`, image v down."""
     z = target - center
     z /= np.linalg.norm(z)
-    x = np.cross(z, -np.asarray(up))
+    x = np.cross(z, np.asarray(up))
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = np.stack([x, y, z])

@@ -1,0 +1,150 @@
+"""Session pipeline: calibrate from labels/tracks, reconstruct, export, and the two commands."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from _calibration_helpers import (FIDS, REFS, helmet_points, make_cameras, make_motion,
+                                  observe)
+from analysis.capture.reconstruct import (calibrate_session, export_reconstruction,
+                                          reconstruct_session)
+from analysis.cli import main
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+from conftest import write_minimal_session
+
+N_FRAMES = 30
+LABEL_FRAME = 2
+DIST = np.array([-0.2, 0.1, 0.0, 0.0, 0.0])
+
+
+def _make(tmp_path, *, labels=True, sigma=0.2, head_motion=True, n_label_points=15):
+    folder = write_minimal_session(tmp_path / "session")
+    H = helmet_points()
+    (folder / "helmet.json").write_text(json.dumps(
+        {"units": "mm", "points": {n: p.tolist() for n, p in zip(REFS, H)}}))
+    cams = make_cameras(dist=DIST)
+    motion = make_motion(N_FRAMES, seed=5, head_motion=head_motion)
+    rng = np.random.default_rng(5)
+    ref = observe(cams, motion.world(H), sigma, rng)                   # (V, F, 15, 2)
+    fid = observe(cams, motion.world(motion.fiducials), sigma, rng)    # (V, F, 5, 2)
+    if labels:
+        doc = {"frame": LABEL_FRAME}
+        for v, c in enumerate(cams):
+            doc[c.name] = {n: ref[v, LABEL_FRAME, i].tolist()
+                           for i, n in enumerate(REFS[:n_label_points])}
+        (folder / "labels.json").write_text(json.dumps(doc))
+    session = load_session(folder)
+    names = list(FIDS + REFS)
+    with open_store(session) as store:
+        for v, c in enumerate(cams):
+            uv = np.concatenate([fid[v], ref[v]], axis=1)
+            uv[7, 3] = np.nan      # P4 lost in one frame of one view
+            store.put_tracks(c.name, uv, np.zeros(uv.shape[:2], np.uint8), {"markers": names})
+    return session, motion
+
+
+def test_calibrate_and_reconstruct_a_session(tmp_path):
+    session, motion = _make(tmp_path)
+    with open_store(session) as store:
+        calls = []
+        result = calibrate_session(session, store, progress=lambda d, t: calls.append((d, t)))
+        assert result.observations.source == "labels"
+        assert result.observations.frame == LABEL_FRAME
+        assert calls[-1] == (2, 2)
+        for view in ("left", "right"):
+            stored = store.get_calibration(view)
+            assert stored["frame"] == LABEL_FRAME
+            assert set(stored["residuals"]) == set(REFS)
+            assert stored["rms_px"] < 0.3
+        rec = reconstruct_session(session, store)
+        arrays, meta = store.get_arrays("trajectories")
+    assert meta["markers"][:5] == list(FIDS) and meta["fps"] == 50.0
+    assert arrays["head"].shape == (N_FRAMES, 20, 3)
+    assert arrays["head_R"].shape == (N_FRAMES, 3, 3)
+    assert np.isnan(rec.head[7, 3]).all() and np.isfinite(rec.head[7, 2]).all()
+    err = rec.head[:, :4] - motion.fiducials[:, :4]
+    rms = np.sqrt(np.nanmean(np.sum(err**2, axis=-1)))
+    assert rms < 0.5
+    # the helmet points themselves land on the helmet model in the head frame
+    np.testing.assert_allclose(rec.head[:, 5:], np.broadcast_to(helmet_points(), (N_FRAMES, 15, 3)),
+                               atol=1.0)
+    assert np.nanmedian(rec.residual_px) < 0.4
+
+
+def test_export_writes_calibration_json_and_trajectories_csv(tmp_path):
+    session, motion = _make(tmp_path)
+    with open_store(session) as store:
+        calibrate_session(session, store)
+        reconstruct_session(session, store)
+        paths = export_reconstruction(session, store, tmp_path / "out")
+    assert [p.name for p in paths] == ["calibration.json", "trajectories.csv"]
+    doc = json.loads(paths[0].read_text())
+    assert set(doc["cameras"]) == {"left", "right"}
+    assert np.array(doc["cameras"]["left"]["P"]).shape == (3, 4)
+    with open(paths[1], newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["frame", "time_s", "marker", "x", "y", "z", "residual_mm"]
+    assert len(rows) - 1 == N_FRAMES * 20 - 1     # one P4 missing
+    p1 = [r for r in rows[1:] if r[2] == "P1" and r[0] == "10"][0]
+    assert float(p1[1]) == pytest.approx(10 / 50.0)
+    np.testing.assert_allclose([float(x) for x in p1[3:6]], motion.fiducials[10, 0], atol=1.0)
+
+
+def test_tracks_are_used_when_there_are_no_labels(tmp_path):
+    session, _ = _make(tmp_path, labels=False)
+    with open_store(session) as store:
+        result = calibrate_session(session, store, frame=12)
+    assert result.observations.source == "tracks" and result.observations.frame == 12
+
+
+def test_bundle_reports_held_out_improvement(tmp_path, capsys):
+    session, _ = _make(tmp_path, sigma=0.3)
+    assert main(["calibrate", str(session.folder), "--bundle"]) == 0
+    out = capsys.readouterr().out
+    assert "bundle adjustment over" in out and "held-out frames" in out
+    with open_store(session) as store:
+        b = store.get_calibration("left")["bundle"]
+    for view in ("left", "right"):
+        assert b["heldout_bundle_px"][view] < b["heldout_single_px"][view]
+
+
+def test_commands_print_tables_and_refuse_degenerate_labels(tmp_path, capsys):
+    session, _ = _make(tmp_path)
+    folder = str(session.folder)
+    assert main(["calibrate", folder, "--export-dlt", str(tmp_path / "rig.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "R15" in out and "held-out" in out and "RMS" in out
+    assert (tmp_path / "rig.csv").read_text().startswith("# left,right")
+    assert main(["reconstruct", folder, "--csv", str(tmp_path / "t.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "P1" in out and (tmp_path / "t.csv").is_file()
+    # import the exported coefficients back: residuals against the labels are printed
+    assert main(["calibrate", folder, "--import-dlt", str(tmp_path / "rig.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "imported" in out and "R1" in out
+    with open_store(session) as store:
+        assert store.get_calibration("left")["method"] == "imported-dlt"
+
+    bad, _ = _make(tmp_path / "bad", n_label_points=5)
+    assert main(["calibrate", str(bad.folder)]) == 2
+    err = capsys.readouterr().err
+    assert "camera 'left'" in err and "at least 6 reference points" in err
+
+
+def test_reconstruct_before_calibrate_is_a_clear_error(tmp_path, capsys):
+    session, _ = _make(tmp_path)
+    assert main(["reconstruct", str(session.folder)]) == 2
+    assert "not calibrated: run `visemes calibrate` first" in capsys.readouterr().err
+
+
+def test_labels_in_different_frames_are_refused(tmp_path):
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        store.put_labels("right", 5, {n: (100.0 + i, 200.0) for i, n in enumerate(REFS)})
+        with pytest.raises(ValueError, match="labelled in different frames"):
+            calibrate_session(session, store)

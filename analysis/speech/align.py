@@ -1,0 +1,343 @@
+"""Automatic phone alignment: eSpeak NG synthesis + MFCC + dynamic time warping.
+
+For one utterance (:func:`align`): synthesize the text with eSpeak NG at a speaking rate fitted
+to the recording's speech duration, compute MFCC-like features of both, warp the synthetic
+onto the recording (DTW), and carry the synthetic phone boundaries (exact, from the library's
+phoneme events) through the warp path. This is how Praat's "Align interval" and aeneas work.
+On top of that:
+
+- an ensemble: several speaking rates and pitches are warped and each boundary is the median
+  of their estimates (one synthetic voice's timing quirks average out);
+- refinement: each boundary may move, within a few ms, to the strongest spectral change
+  near it (a prior keeps it close to the warped estimate);
+- duration constraints: phones keep a minimum duration and their order.
+
+For a session (:func:`segment_session`): find the words by speech/silence detection, give each
+the next prompt of ``session.json``, and align phones within each word.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from analysis.errors import Cancelled, WorkbenchError
+from analysis.speech.dtw import cost_matrix, dtw, warp_times
+from analysis.speech.espeak import Synthesis, synthesize
+from analysis.speech.features import FeatureSettings, features, mfcc, resample, spectral_change
+from analysis.speech.inventory import SILENCE
+from analysis.speech.segmentation import Segmentation
+
+__all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
+           "segment_session", "Alignment"]
+
+
+@dataclass(frozen=True)
+class AlignSettings:
+    """How :func:`align` works.
+
+    Attributes
+    ----------
+    rate_factors : tuple of float
+        Speaking rates of the ensemble, as factors of the rate fitted to the recording.
+    pitches : tuple of int
+        eSpeak pitches of the ensemble.
+    refine_ms : float
+        Half-width of the window in which a boundary may move to the strongest spectral
+        change (0: no refinement).
+    prior_ms : float
+        Width of the Gaussian prior that keeps a refined boundary near the warped one.
+    min_phone_ms : float
+        Shortest phone kept after refinement.
+    pad_s : float
+        Silence kept around the speech when aligning.
+    """
+
+    rate_factors: tuple[float, ...] = (0.85, 1.0, 1.15)
+    pitches: tuple[int, ...] = (50,)
+    refine_ms: float = 0.0
+    prior_ms: float = 10.0
+    min_phone_ms: float = 10.0
+    pad_s: float = 0.15
+    features: FeatureSettings = field(default_factory=FeatureSettings)
+
+
+@dataclass
+class Alignment:
+    """Result of :func:`align_utterance`: the segmentation and what produced it."""
+
+    segmentation: Segmentation
+    rates: list[int]
+    costs: list[float]
+    speech: tuple[float, float]
+
+
+def speech_regions(samples: np.ndarray, sample_rate: int, *, threshold_db: float = 35.0,
+                   min_silence_s: float = 0.12, min_speech_s: float = 0.06,
+                   hop_s: float = 0.005) -> np.ndarray:
+    """Speech/silence detection on frame energy.
+
+    A frame is speech when its smoothed energy is within `threshold_db` of the loud frames
+    (the 99th percentile) and well above the noise floor (10th percentile); silences
+    shorter than `min_silence_s` are bridged and speech shorter than `min_speech_s` dropped.
+
+    Returns
+    -------
+    (n_regions, 2) float ndarray
+        Start and end seconds of each speech region.
+    """
+    x = resample(samples, sample_rate, FeatureSettings.sample_rate)
+    if len(x) == 0:
+        return np.zeros((0, 2))
+    _, log_e = mfcc(x, FeatureSettings(hop_s=hop_s, window_s=0.02, floor_db=90.0))
+    k = max(int(round(0.02 / hop_s)), 1)
+    smooth = np.convolve(log_e, np.ones(k) / k, mode="same")
+    loud, noise = np.percentile(smooth, 99), np.percentile(smooth, 10)
+    level = max(loud - threshold_db, noise + 0.25 * (loud - noise))
+    active = smooth > level
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(np.int8), [0]])))
+    runs = edges.reshape(-1, 2).astype(np.float64) * hop_s
+    if len(runs) == 0:
+        return np.zeros((0, 2))
+    merged = [list(runs[0])]
+    for a, b in runs[1:]:
+        if a - merged[-1][1] < min_silence_s:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    out = np.array([r for r in merged if r[1] - r[0] >= min_speech_s])
+    return out.reshape(-1, 2)
+
+
+def _boundaries(syn: Synthesis, pad_s: float) -> tuple[np.ndarray, list[str], list[int]]:
+    """Boundary times (n + 1,), labels (n,) and word index (n,) of the synthetic phones,
+    with a pause of `pad_s` added at both ends."""
+    t = np.array([0.0] + [p.start_s + pad_s for p in syn.phones]
+                 + [syn.phones[-1].end_s + pad_s, syn.duration + 2 * pad_s])
+    return (t, [SILENCE] + [p.ipa for p in syn.phones] + [SILENCE],
+            [-1] + [p.word for p in syn.phones] + [-1])
+
+
+def _fit_rate(text: str, voice: str, pitch: int, speech_s: float) -> tuple[int, Synthesis]:
+    probe = synthesize(text, voice=voice, rate=175, pitch=pitch)
+    spoken = [p for p in probe.phones if p.ipa != SILENCE]
+    if not spoken:
+        raise WorkbenchError(f"eSpeak NG produced no phones for {text!r}")
+    syn_s = spoken[-1].end_s - spoken[0].start_s
+    rate = int(np.clip(round(175 * syn_s / max(speech_s, 1e-3)), 80, 450))
+    return rate, probe
+
+
+def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
+                    voice: str = "pt-br", settings: AlignSettings | None = None,
+                    offset_s: float = 0.0, duration: float | None = None) -> Alignment:
+    """Align the phones of `text` to a recording of it (see :func:`align`); also returns the
+    rates used and their warp costs."""
+    s = settings or AlignSettings()
+    x = np.asarray(audio, dtype=np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1)
+    if x.ndim != 1 or len(x) == 0:
+        raise WorkbenchError("align needs mono audio with samples")
+    if not text or not text.strip():
+        raise WorkbenchError("align needs the text that was spoken")
+    total = len(x) / sample_rate if duration is None else duration
+    regions = speech_regions(x, sample_rate)
+    if len(regions) == 0:
+        raise WorkbenchError("no speech found in the recording (all silence?)")
+    s0, s1 = float(regions[0, 0]), float(regions[-1, 1])
+    a = max(s0 - s.pad_s, 0.0)
+    b = min(s1 + s.pad_s, len(x) / sample_rate)
+    seg_x = x[int(a * sample_rate):int(np.ceil(b * sample_rate))]
+    fs = s.features
+    hop = fs.hop_s
+    rec = features(seg_x, sample_rate, fs)
+    base_rate, _ = _fit_rate(text, voice, s.pitches[0], s1 - s0)
+    estimates, rates, costs = [], [], []
+    labels = words = None
+    for factor in s.rate_factors:
+        rate = int(np.clip(round(base_rate * factor), 80, 450))
+        for pitch in s.pitches:
+            syn = synthesize(text, voice=voice, rate=rate, pitch=pitch)
+            pad = np.zeros(int(s.pad_s * syn.sample_rate), np.float32)
+            syn_x = np.concatenate([pad, syn.samples, pad])
+            syn_f = features(syn_x, syn.sample_rate, fs)
+            path, cost = dtw(cost_matrix(rec, syn_f))
+            t, lab, wrd = _boundaries(syn, s.pad_s)
+            if labels is None:
+                labels, words = lab, wrd
+            elif lab != labels:
+                continue
+            mapped = warp_times(path, t / hop) * hop
+            estimates.append(mapped)
+            rates.append(rate)
+            costs.append(cost)
+    est = np.median(np.array(estimates), axis=0)
+    if s.refine_ms > 0:
+        est = _refine(est, labels, rec, hop, s)
+    est = _constrain(est, labels, s.min_phone_ms / 1000.0, (b - a))
+    est = est + a + offset_s
+    phones, word_rows = [], []
+    for k, lab in enumerate(labels):
+        if lab != SILENCE:
+            phones.append([est[k], est[k + 1], lab])
+    syn_words = syn.words
+    for w, word in enumerate(syn_words):
+        ks = [k for k, ww in enumerate(words) if ww == w]
+        if ks:
+            word_rows.append([est[ks[0]], est[ks[-1] + 1], word.text])
+    seg = Segmentation(word_rows, phones, duration=total + offset_s if duration is None
+                       else duration)
+    return Alignment(seg, rates, costs, (s0 + offset_s, s1 + offset_s))
+
+
+def _refine(est: np.ndarray, labels: list[str], rec: np.ndarray, hop: float,
+            s: AlignSettings) -> np.ndarray:
+    """Move interior boundaries to the strongest nearby spectral change (Gaussian prior)."""
+    change = spectral_change(rec, width=2)
+    out = est.copy()
+    w = int(round(s.refine_ms / 1000.0 / hop))
+    sigma = s.prior_ms / 1000.0 / hop
+    n = len(change)
+    for k in range(1, len(est) - 1):
+        centre = est[k] / hop
+        lo, hi = int(np.floor(centre)) - w, int(np.ceil(centre)) + w
+        lo, hi = max(lo, 0), min(hi, n - 1)
+        if hi <= lo:
+            continue
+        frames = np.arange(lo, hi + 1)
+        score = change[frames] * np.exp(-0.5 * ((frames - centre) / sigma) ** 2)
+        out[k] = frames[np.argmax(score)] * hop
+    return out
+
+
+def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> np.ndarray:
+    """Keep boundaries in order with phones at least `min_s` long (pauses may shrink to 0)."""
+    out = np.clip(est.astype(np.float64), 0.0, end)
+    out[0], out[-1] = 0.0, end
+    for k in range(1, len(out)):
+        gap = min_s if labels[k - 1] != SILENCE else 0.0
+        out[k] = max(out[k], out[k - 1] + gap)
+    for k in range(len(out) - 2, -1, -1):
+        gap = min_s if labels[k] != SILENCE else 0.0
+        out[k] = min(out[k], out[k + 1] - gap)
+    return out
+
+
+def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
+          settings: AlignSettings | None = None) -> Segmentation:
+    """Segment a recording of `text` into words and phones.
+
+    Parameters
+    ----------
+    audio : (n,) or (n, channels) float ndarray
+        The recording (channels are averaged).
+    sample_rate : int
+        Hz.
+    text : str
+        What was said (a word or a sentence).
+    voice : str
+        eSpeak NG voice of the language spoken (``pt-br``, ``en-us``...).
+    settings : AlignSettings, optional
+
+    Returns
+    -------
+    Segmentation
+        Tiers words and phones (IPA) tiling the recording; silences labelled ``""``.
+
+    Raises
+    ------
+    WorkbenchError
+        For empty audio, no speech found, empty text, or an unknown voice.
+    """
+    return align_utterance(audio, sample_rate, text, voice=voice, settings=settings).segmentation
+
+
+def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
+               min_silence_s: float = 0.12) -> np.ndarray:
+    """Speech regions grouped into `n_words` words (or fewer when fewer are heard).
+
+    Regions closer than the shortest gaps are merged until there are at most `n_words`.
+
+    Returns
+    -------
+    (k, 2) float ndarray
+        Start and end seconds of each word, k <= n_words.
+    """
+    regions = speech_regions(samples, sample_rate, min_silence_s=min_silence_s)
+    regions = [list(r) for r in regions]
+    while len(regions) > n_words and len(regions) > 1:
+        gaps = [regions[i + 1][0] - regions[i][1] for i in range(len(regions) - 1)]
+        i = int(np.argmin(gaps))
+        regions[i][1] = regions[i + 1][1]
+        del regions[i + 1]
+    return np.array(regions, dtype=np.float64).reshape(-1, 2)
+
+
+def segment_session(session, store=None, *, voice: str = "pt-br",
+                    settings: AlignSettings | None = None,
+                    progress: Callable[[int, int], object] | None = None) -> Segmentation:
+    """Segment a session's audio: words by speech/silence, each given the next prompt of
+    ``session.json``, then phones aligned inside each word.
+
+    Parameters
+    ----------
+    session : analysis.session.manifest.Session
+    store : ProjectStore, optional
+        When given, the result is saved there (``put_segmentation``) and the step logged.
+    voice : str
+    settings : AlignSettings, optional
+    progress : callable, optional
+        ``progress(done_words, total_words)``; returning False cancels
+        (:class:`analysis.errors.Cancelled`).
+
+    Returns
+    -------
+    Segmentation
+
+    Raises
+    ------
+    WorkbenchError
+        Without prompts, without audio, or when no speech is found.
+    """
+    from analysis.session.media import read_audio
+
+    prompts = list(session.prompts)
+    if not prompts:
+        raise WorkbenchError("session.json lists no prompts: nothing to align the words to",
+                             path=session.folder / "session.json")
+    source = session.audio
+    if source is None:
+        views = list(session.cameras)
+        source = session.cameras[views[0]].video if views else None
+    if source is None:
+        raise WorkbenchError("the session has no audio", path=session.folder)
+    x, sr = read_audio(source)
+    words = find_words(x, sr, len(prompts))
+    if len(words) == 0:
+        raise WorkbenchError("no speech found in the session audio", path=source)
+    total = len(x) / sr
+    s = settings or AlignSettings()
+    word_rows, phone_rows = [], []
+    edges = np.concatenate([[0.0], 0.5 * (words[1:, 0] + words[:-1, 1]), [total]])
+    for k, (w, prompt) in enumerate(zip(words, prompts)):
+        a = max(w[0] - s.pad_s - 0.05, edges[k])
+        b = min(w[1] + s.pad_s + 0.05, edges[k + 1])
+        piece = x[int(a * sr):int(np.ceil(b * sr))]
+        result = align_utterance(piece, sr, prompt, voice=voice, settings=s, offset_s=a,
+                                 duration=b)
+        seg = result.segmentation
+        spoken = [i for i in seg.phones if i.label]
+        if spoken:
+            word_rows.append([spoken[0].start, spoken[-1].end, prompt])
+            phone_rows += [[i.start, i.end, i.label] for i in spoken]
+        if progress is not None and progress(k + 1, len(words)) is False:
+            raise Cancelled("segmentation cancelled")
+    seg = Segmentation(word_rows, phone_rows, duration=total)
+    if store is not None:
+        store.put_segmentation(seg.to_dict())
+        store.log("segment", f"{len(word_rows)} words of {len(prompts)} prompts aligned "
+                             f"with eSpeak NG voice {voice}")
+    return seg

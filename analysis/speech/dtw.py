@@ -1,0 +1,95 @@
+"""Dynamic time warping: vectorised cost matrix, anti-diagonal dynamic programme, warp maps."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from analysis.errors import WorkbenchError
+
+__all__ = ["cost_matrix", "dtw", "warp_times"]
+
+_UP, _LEFT, _DIAG = 0, 1, 2
+
+
+def cost_matrix(a: np.ndarray, b: np.ndarray, *, metric: str = "euclidean") -> np.ndarray:
+    """(n_a, n_b) local distances between the frames of `a` (n_a, d) and `b` (n_b, d)."""
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise WorkbenchError(f"feature shapes {a.shape} and {b.shape} do not match")
+    return cdist(a, b, metric=metric).astype(np.float64)
+
+
+def dtw(cost: np.ndarray, *, diagonal_weight: float = 2.0,
+        band: int | None = None) -> tuple[np.ndarray, float]:
+    """Minimum-cost monotone path from (0, 0) to (n-1, m-1) through `cost`.
+
+    Steps (1, 0) and (0, 1) add the local cost once, (1, 1) adds it `diagonal_weight` times
+    (2: the symmetric form, no preference for diagonals). The dynamic programme runs over
+    anti-diagonals, each one a few numpy operations.
+
+    Parameters
+    ----------
+    cost : (n, m) ndarray
+        Local distances, e.g. from :func:`cost_matrix`.
+    diagonal_weight : float
+    band : int, optional
+        Sakoe-Chiba band half-width in frames around the straight line from corner to corner
+        (None: no band).
+
+    Returns
+    -------
+    path : (k, 2) int ndarray
+        Pairs (i, j), both non-decreasing, from (0, 0) to (n-1, m-1).
+    total : float
+        Accumulated cost divided by n + m.
+    """
+    n, m = cost.shape
+    if n == 0 or m == 0:
+        raise WorkbenchError("cannot align an empty sequence")
+    c = np.asarray(cost, dtype=np.float64)
+    if band is not None:
+        i = np.arange(n)[:, None]
+        j = np.arange(m)[None, :]
+        line = i * (m - 1) / max(n - 1, 1)
+        c = np.where(np.abs(j - line) <= band, c, np.inf)
+    acc = np.full((n + 1, m + 1), np.inf)
+    acc[0, 0] = 0.0
+    move = np.zeros((n + 1, m + 1), np.int8)
+    for d in range(2, n + m + 1):
+        i = np.arange(max(1, d - m), min(n, d - 1) + 1)
+        j = d - i
+        local = c[i - 1, j - 1]
+        up = acc[i - 1, j] + local
+        left = acc[i, j - 1] + local
+        diag = acc[i - 1, j - 1] + diagonal_weight * local
+        stack = np.stack([up, left, diag])
+        best = np.argmin(stack, axis=0)
+        acc[i, j] = stack[best, np.arange(len(i))]
+        move[i, j] = best
+    if not np.isfinite(acc[n, m]):
+        raise WorkbenchError("no warp path inside the band")
+    path = []
+    i, j = n, m
+    while i > 0 and j > 0:
+        path.append((i - 1, j - 1))
+        step = move[i, j]
+        if step == _UP:
+            i -= 1
+        elif step == _LEFT:
+            j -= 1
+        else:
+            i -= 1
+            j -= 1
+    path.reverse()
+    return np.array(path, dtype=np.int64), float(acc[n, m] / (n + m))
+
+
+def warp_times(path: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """Map positions along the second sequence (fractional frame indices, (k,)) to the first
+    through a warp `path` (p, 2): each frame j of the second is matched to the mean i of the
+    path points at j, and positions between frames are interpolated linearly."""
+    i, j = path[:, 0].astype(np.float64), path[:, 1]
+    m = int(j.max()) + 1
+    counts = np.bincount(j, minlength=m)
+    mean_i = np.bincount(j, weights=i, minlength=m) / np.maximum(counts, 1)
+    return np.interp(np.asarray(positions, dtype=np.float64), np.arange(m), mean_i)

@@ -32,11 +32,13 @@ def view_to_widget(pane, graphics, u: float, v: float) -> QPoint:
 
 
 def drag(graphics, start: QPoint, end: QPoint, steps: int = 5) -> None:
+    """Press at `start`, move out past the drag threshold and back to `end`, release."""
     vp = graphics.viewport()
     QTest.mousePress(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
-    for i in range(1, steps + 1):
-        p = start + (end - start) * (i / steps)
-        QTest.mouseMove(vp, p, 10)
+    away = start + QPoint(25, 25)
+    for a, b in ((start, away), (away, end)):
+        for i in range(1, steps + 1):
+            QTest.mouseMove(vp, a + (b - a) * (i / steps), 10)
     QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end, 10)
 
 

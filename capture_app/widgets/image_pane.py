@@ -32,6 +32,7 @@ class LayerStyle:
     line_color: str | None = None
     editable: bool = False
     z: float = 10.0
+    anchor: tuple[float, float] = (-0.15, 1.0)
 
 
 STYLES: dict[str, LayerStyle] = {
@@ -41,7 +42,8 @@ STYLES: dict[str, LayerStyle] = {
     "uncertain": LayerStyle("+", 15, "#ff9a1f", text_color="#ff9a1f", editable=True, z=31),
     "labels": LayerStyle("o", 13, "#ff4dff", text_color="#ff4dff", editable=True, z=40),
     "helmet": LayerStyle("s", 9, "#4d8cff", text_color="#8fb4ff", z=20),
-    "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25),
+    "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25,
+                         anchor=(1.1, 0.0)),
 }
 
 
@@ -166,7 +168,7 @@ class ImagePane:
             texts = ()
         idx = np.flatnonzero(ok)[: len(texts)] if texts else np.zeros(0, int)
         while len(items) < len(idx):
-            item = pg.TextItem("", color=style.text_color, anchor=(-0.15, 1.0))
+            item = pg.TextItem("", color=style.text_color, anchor=style.anchor)
             item.setZValue(style.z + 1)
             self.box.addItem(item, ignoreBounds=True)
             items.append(item)

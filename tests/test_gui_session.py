@@ -1,0 +1,115 @@
+"""The window on a small simulated session: tracking, calibration, triangulation, plots."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from _gui_helpers import drag, make_window, view_to_widget
+from analysis.session.store import TRACK_FLAGS, ProjectStore
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """A one-word simulated session (two 720x576 H.264 videos, eSpeak NG audio, labels)."""
+    sim = pytest.importorskip("analysis.simulate.session")
+    return sim.simulate_session(tmp_path_factory.mktemp("sim") / "papa", corpus=["papa"], seed=0)
+
+
+@pytest.fixture
+def session(simulated, tmp_path):
+    folder = tmp_path / "papa"
+    shutil.copytree(simulated, folder)
+    return folder
+
+
+def _run(qtbot, panel, button, timeout=60000):
+    button.click()
+    assert panel.worker is not None
+    qtbot.waitUntil(lambda: panel.worker is None, timeout=timeout)
+
+
+def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
+    win = make_window(qtbot, tmp_path, session)
+    tracking = win.panels["tracking"]
+    _run(qtbot, tracking, tracking.track_button)
+    assert win.messages.messages[-1].text == "tracking: done", win.messages.messages[-1].text
+    assert tracking.progress.value() == tracking.progress.maximum() > 60
+    with ProjectStore(session / "project.sqlite", readonly=True) as store:
+        for view in ("left", "right"):
+            uv, flags, meta = store.get_tracks(view)
+            assert uv.shape == (win.frames.n_frames, 20, 2)
+    truth = json.loads((session / "truth.json").read_text())
+    frame = 20
+    win.frames.set_frame(frame)
+    pts, names = win.view.panes["right"].layer_points("tracks")
+    seen = {n: p for n, p in zip(names, pts)}
+    want = truth["image"]["right"]["P4"][frame]
+    assert want is not None and np.hypot(*(seen["P4"] - want)) < 1.5
+
+    cal = win.panels["calibration"]
+    _run(qtbot, cal, cal.calibrate_button)
+    assert "calibrated: left" in cal.summary.text(), win.messages.messages[-1].text
+    used = [cal.table.item(i, 0).text() for i in range(15)]
+    assert sum(t not in ("", "not used") for t in used) >= 6
+    assert float(cal.table.item(15, 0).text()) < 2.0  # RMS row, left px
+    _run(qtbot, cal, cal.reconstruct_button)
+    assert win.messages.messages[-1].text == "triangulation: done", win.messages.messages[-1].text
+    # the views now show the reprojection of the triangulated points with residuals
+    proj, names = win.view.panes["left"].layer_points("reproj")
+    assert "P1" in names and np.isfinite(proj).any()
+    # trajectories: curves of P1..P4, phone boundaries and labels once segmented
+    with ProjectStore(session / "project.sqlite") as store:
+        store.put_segmentation(truth["segmentation"])
+    win.session.results_changed("segmentation")
+    plots = win.panels["trajectories"]
+    texts = [i.textItem.toPlainText() for i in plots._items if hasattr(i, "textItem")]
+    assert [p[2] for p in truth["segmentation"]["phones"]] == texts
+    assert "66 frames" in plots.info.text() or "frames at 50 fps" in plots.info.text()
+    # the cursor follows the timeline and moves it back
+    win.frames.set_frame(40)
+    assert plots.cursors[0].value() == pytest.approx(40 / 50)
+    plots.cursors[1].setValue(0.5)
+    assert win.frames.frame == 25
+    win.screenshot(tmp_path / "after_pipeline.png")
+
+
+def test_cancel_tracking_stores_nothing(qtbot, tmp_path, session):
+    win = make_window(qtbot, tmp_path, session)
+    tracking = win.panels["tracking"]
+    tracking.track_button.click()
+    tracking.cancel_button.click()
+    qtbot.waitUntil(lambda: tracking.worker is None, timeout=60000)
+    assert win.messages.messages[-1].text == "tracking: cancelled"
+    with ProjectStore(session / "project.sqlite", readonly=True) as store:
+        assert store.get_tracks("left") is None
+
+
+def test_correct_a_tracked_marker(qtbot, tmp_path, session):
+    win = make_window(qtbot, tmp_path, session)
+    tracking = win.panels["tracking"]
+    _run(qtbot, tracking, tracking.track_button)
+    win.frames.set_frame(10)
+    pane, graphics = win.view.panes["right"], win.view.graphics
+    pts, names = pane.layer_points("tracks")
+    j = names.index("P3")
+    target = pts[j] + (6.0, -4.0)
+    qtbot.wait(20)
+    drag(graphics, view_to_widget(pane, graphics, *pts[j]), view_to_widget(pane, graphics, *target))
+    with ProjectStore(session / "project.sqlite", readonly=True) as store:
+        (corr,) = store.corrections("right")
+        uv, flags, meta = store.get_tracks("right")
+    k = meta["markers"].index("P3")
+    assert (corr.frame, corr.marker) == (10, "P3")
+    assert np.hypot(*(uv[10, k] - target)) < 1.5 and flags[10, k] & TRACK_FLAGS["manual"]
+    # a killed window loses nothing: a fresh window on the same folder sees the edit
+    win.close()
+    win2 = make_window(qtbot, tmp_path, session)
+    win2.frames.set_frame(10)
+    pts2, names2 = win2.view.panes["right"].layer_points("manual")
+    assert names2 == ("P3",) and np.hypot(*(pts2[0] - target)) < 1.5

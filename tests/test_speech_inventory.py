@@ -24,6 +24,7 @@ from analysis.speech.inventory import (UnknownLabelError, arpabet_to_ipa, espeak
     (["b", "&~", "n^", "U"], ["b", "ɐ̃", "ɲ", "ʊ"]),
     (["_", "p", "a", "_:"], ["", "p", "a", ""]),              # pauses are silence
     (["'p", ",a"], ["p", "a"]),                               # stress marks ignored
+    (["i", ";", "&"], ["i", "ɐ"]),                            # ; belongs to the phone before
 ])
 def test_espeak_to_ipa_pt_br(symbols, expected):
     assert espeak_to_ipa(symbols) == expected

@@ -16,7 +16,9 @@ applied by :func:`espeak_to_ipa` are:
 - a diphthong is one eSpeak event (``aI``, ``EU``...): it is written as two IPA phones, the
   vowel then the post-tonic off-glide ([a ɪ], [ɛ ʊ]); a glide ``w`` / ``j`` after an oral
   vowel and not before one (``sou`` is ``s o w``) is that off-glide too, [ʊ] / [ɪ];
-- symbols starting with ``_`` are pauses: the empty label ``""`` (silence).
+- symbols starting with ``_`` are pauses: the empty label ``""`` (silence);
+- ``;`` (eSpeak's palatalisation mark, e.g. after the tonic [i] of ``ía``) is part of the
+  phone before it.
 
 Unknown symbols are reported (:class:`UnknownLabelError`, or returned by
 :func:`unknown_espeak`), never dropped.
@@ -310,6 +312,7 @@ def _espeak_index(language: str) -> tuple[dict[tuple[str, ...], Phoneme], int]:
 _ESPEAK_INDEX: dict[str, tuple[dict[tuple[str, ...], Phoneme], int]] = {}
 _PALATAL_CONTEXT = {"i", "ĩ", "ɪ", "ɪ̃", "j"}
 _DEPALATALISE = {"tʃ": "t", "dʒ": "d"}
+_MODIFIERS = {";"}
 _OFFGLIDE = {"w": "ʊ", "j": "ɪ"}
 _ORAL_VOWELS = {"i", "e", "ɛ", "a", "o", "ɔ", "u"}
 
@@ -345,6 +348,11 @@ def parse_espeak(symbols: Sequence[str], *, language: str = "pt-br",
         s = clean[i]
         if s.startswith("_") or s == "":
             spans.append((i, i + 1, (SILENCE,)))
+            i += 1
+            continue
+        if s in _MODIFIERS and spans and spans[-1][2] != (SILENCE,):
+            a, _, ipa = spans[-1]
+            spans[-1] = (a, i + 1, ipa)
             i += 1
             continue
         for n in range(min(longest, len(clean) - i), 0, -1):

@@ -31,7 +31,7 @@ from analysis.speech.inventory import SILENCE
 from analysis.speech.segmentation import Segmentation
 
 __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
-           "segment_session", "Alignment"]
+           "segment_session", "export_segmentation", "Alignment"]
 
 
 @dataclass(frozen=True)
@@ -341,3 +341,25 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
         store.log("segment", f"{len(word_rows)} words of {len(prompts)} prompts aligned "
                              f"with eSpeak NG voice {voice}")
     return seg
+
+
+def export_segmentation(session, store, out_dir) -> list:
+    """Write ``segmentation.TextGrid`` (interval tiers ``words`` and ``phones``, long text
+    form) into `out_dir` if the project holds a segmentation.
+
+    Returns
+    -------
+    list of Path
+        The file written, or an empty list when there is no segmentation yet.
+    """
+    from pathlib import Path
+
+    from analysis.speech.segmentation import load_segmentation
+    from analysis.speech.textgrid import write_textgrid
+
+    seg = load_segmentation(store)
+    if seg is None:
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [write_textgrid(out / "segmentation.TextGrid", seg, form="long")]

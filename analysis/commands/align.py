@@ -1,0 +1,43 @@
+"""``visemes align WAV TEXT -o OUT.TextGrid``: automatic word and phone alignment of a file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("align", help="align the words and phones of a recording to its text",
+                       description="Synthesize TEXT with eSpeak NG, warp it onto the recording "
+                                   "WAV (MFCC + dynamic time warping) and write the word and "
+                                   "phone boundaries as a Praat TextGrid.")
+    p.add_argument("wav", help="audio file (WAV, FLAC, ... or a video with sound)")
+    p.add_argument("text", help="what was said, or a .txt file holding it")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.TextGrid",
+                   help="TextGrid to write (tiers words, phones)")
+    p.add_argument("--voice", default="pt-br",
+                   help="eSpeak NG voice of the language spoken (default: pt-br; en, en-us...)")
+    p.add_argument("--form", choices=("long", "short"), default="long",
+                   help="TextGrid text form (default: long)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.errors import WorkbenchError
+    from analysis.session.media import read_audio
+    from analysis.speech.align import align
+    from analysis.speech.textgrid import write_textgrid
+
+    text = args.text
+    if text.endswith(".txt") and Path(text).is_file():
+        text = Path(text).read_text(encoding="utf-8").strip()
+    out = Path(args.output)
+    if not out.parent.is_dir():
+        raise WorkbenchError("output folder does not exist", path=out.parent)
+    samples, rate = read_audio(args.wav)
+    seg = align(samples, rate, text, voice=args.voice)
+    write_textgrid(out, seg, form=args.form)
+    words = [w for w in seg.words if w.label]
+    phones = [p for p in seg.phones if p.label]
+    print(f"{out}: {len(words)} words, {len(phones)} phones over {seg.duration:.3f} s")
+    return 0

@@ -1,0 +1,63 @@
+"""``visemes segment SESSION``: words and phones of the session audio, stored in the project."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("segment", help="segment the session audio into words and phones",
+                       description="Find the words of the session audio by speech/silence "
+                                   "detection, give each the next prompt of session.json, and "
+                                   "align its phones with eSpeak NG synthesis and dynamic time "
+                                   "warping; or import a hand-made TextGrid or Audacity label "
+                                   "file instead. The result goes into the project (the one it "
+                                   "replaces is kept as 'previous').")
+    p.add_argument("session", help="session folder (holding session.json)")
+    p.add_argument("--voice", default="pt-br", help="eSpeak NG voice (default: pt-br)")
+    p.add_argument("--from-textgrid", metavar="FILE", default=None,
+                   help="import this TextGrid (tiers words, phones) or Audacity label file "
+                        "instead of aligning")
+    p.add_argument("--words-tier", default=None, help="name of the word tier to import")
+    p.add_argument("--phones-tier", default=None, help="name of the phone tier to import")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.speech.inventory import language_of
+    from analysis.speech.segmentation import Segmentation
+
+    session = load_session(args.session)
+    with open_store(session) as store:
+        if args.from_textgrid:
+            from analysis.speech.textgrid import import_segmentation
+
+            seg = import_segmentation(args.from_textgrid, words_tier=args.words_tier,
+                                      phones_tier=args.phones_tier)
+        else:
+            from analysis.speech.align import segment_session
+
+            seg = segment_session(session, None, voice=args.voice)
+        old = store.get_segmentation()
+        if old is not None and Segmentation.from_dict(old) != seg:
+            store.put_segmentation(old, "previous")
+        store.put_segmentation(seg.to_dict())
+        how = f"imported from {args.from_textgrid}" if args.from_textgrid else \
+            f"aligned with eSpeak NG voice {args.voice}"
+        words = [w for w in seg.words if w.label]
+        phones = [p for p in seg.phones if p.label]
+        store.log("segment", f"{len(words)} words, {len(phones)} phones {how}")
+    print(f"{len(words)} words, {len(phones)} phones ({how}); stored in "
+          f"{session.project_path.name}")
+    language = None
+    try:
+        language = language_of(args.voice)
+    except ValueError:
+        pass
+    for problem in seg.problems(language=language):
+        print(f"warning: {problem}", file=sys.stderr)
+    return 0

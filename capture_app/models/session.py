@@ -8,6 +8,7 @@ once and cached until a signal says they changed.
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,8 @@ class SessionModel(QObject):
         self.store: ProjectStore | None = None
         self.media = None
         self._cache: dict[Any, Any] = {}
+        self._executor: ThreadPoolExecutor | None = None
+        self._prefetch: Future | None = None
 
     # -- lifecycle -----------------------------------------------------------
     @property
@@ -81,6 +84,10 @@ class SessionModel(QObject):
     def close(self) -> None:
         if self.session is None:
             return
+        self._wait_prefetch()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
         if self.media is not None and hasattr(self.media, "close"):
             self.media.close()
         if self.store is not None:
@@ -105,6 +112,35 @@ class SessionModel(QObject):
         return int(self.media.n_frames)
 
     # -- media -----------------------------------------------------------------
+    def prefetch(self, frame: int) -> None:
+        """Decode session frame `frame` in the background so that stepping to it is fast.
+
+        The readers cache what they decode and serialise access with a lock,
+        so a request from the GUI for the same frame waits for the decode
+        instead of repeating it. Only one prefetch runs at a time; requests
+        that arrive meanwhile are dropped.
+        """
+        if self.media is None or not 0 <= frame < self.n_frames:
+            return
+        if self._prefetch is not None and not self._prefetch.done():
+            return
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch")
+        media = self.media
+
+        def decode():
+            try:
+                media.frames(frame)
+            except Exception:  # shown, if it persists, when the frame is asked for
+                pass
+
+        self._prefetch = self._executor.submit(decode)
+
+    def _wait_prefetch(self) -> None:
+        if self._prefetch is not None:
+            self._prefetch.result()
+            self._prefetch = None
+
     def frames(self, frame: int) -> dict[str, np.ndarray | None]:
         """``{view: image (h, w, 3) uint8 RGB or None}`` of session frame `frame`."""
         if self.media is None:
@@ -121,6 +157,7 @@ class SessionModel(QObject):
         session = dataclasses.replace(self.session, cameras=cameras)
         write_session(session)
         self.session = session
+        self._wait_prefetch()
         if self.media is not None and hasattr(self.media, "close"):
             self.media.close()
         self.media = _open_media(session)

@@ -204,11 +204,12 @@ class TrackingPanel(QWidget):
         """Recompute the preview of the current frame and view with the current settings."""
         s = self.ctx.session
         if (not self.preview_on.isChecked() or self.ctx.detection is None or s.media is None
-                or not self.view_combo.currentText()):
+                or not self.view_combo.currentText() or not self.isVisible()):
             return
         view = self.view_combo.currentText()
         try:
-            gray = s.media.frame(view, self.ctx.frames.frame, gray=True)
+            image = s.frames(self.ctx.frames.frame).get(view)
+            gray = None if image is None else backend.to_gray(image)
             if gray is None:
                 self.preview.show(None, None, "", note="(camera did not record this frame)")
                 self.info.setText("")
@@ -222,6 +223,10 @@ class TrackingPanel(QWidget):
         self.preview.show(gray, images.get(stage), stage, offset, centroids)
         self.info.setText(f"{view} frame {self.ctx.frames.frame}: threshold level {level:.1f}, "
                           f"{len(centroids)} dots")
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self.schedule_preview()
 
     # -- labels ----------------------------------------------------------------------
     def _label_toggled(self, on: bool) -> None:

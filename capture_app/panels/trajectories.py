@@ -96,7 +96,13 @@ class TrajectoryPanel(QWidget):
         self.redraw()
 
     # -- cursor ------------------------------------------------------------------
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self._frame_changed(self.ctx.frames.frame)
+
     def _frame_changed(self, frame: int) -> None:
+        if not self.isVisible():
+            return
         t = frame / self.ctx.frames.fps
         for line in self.cursors:
             if line.value() != t:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter
 
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
 
@@ -45,6 +46,74 @@ STYLES: dict[str, LayerStyle] = {
     "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25,
                          anchor=(1.1, 0.0)),
 }
+
+
+class TextLabels(pg.GraphicsObject):
+    """Many short texts beside points, drawn in one paint at a fixed screen size.
+
+    One item per layer instead of one ``pg.TextItem`` per point: the texts are
+    drawn in device coordinates, so they keep their size at any zoom.
+    """
+
+    def __init__(self, color: str, anchor: tuple[float, float] = (-0.15, 1.0)):
+        super().__init__()
+        self._pen = pg.mkPen(color)
+        self._anchor = anchor
+        self._uv = np.zeros((0, 2))
+        self._texts: list[str] = []
+        self._sprites: dict[str, QImage] = {}
+        self._font = QFont()
+        self._font.setPointSizeF(8.5)
+        self._metrics = QFontMetricsF(self._font)
+
+    def set_labels(self, uv: np.ndarray, texts: list[str]) -> None:
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        if texts == self._texts and np.array_equal(uv, self._uv):
+            return
+        self._uv, self._texts = uv.copy(), list(texts)
+        self.update()
+
+    def labels(self) -> tuple[np.ndarray, list[str]]:
+        return self._uv, self._texts
+
+    #: Texts are sized in screen pixels, so no data rectangle bounds them; this one
+    #: covers any image with room to spare (the item is added with ignoreBounds).
+    BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
+
+    def boundingRect(self) -> QRectF:
+        return self.BOUNDS
+
+    def _sprite(self, text: str) -> QImage:
+        """The text rendered once into an image (blitting it is much cheaper than drawText)."""
+        sprite = self._sprites.get(text)
+        if sprite is None:
+            width = int(np.ceil(self._metrics.horizontalAdvance(text))) + 2
+            height = int(np.ceil(self._metrics.height())) + 1
+            sprite = QImage(width, height, QImage.Format.Format_ARGB32_Premultiplied)
+            sprite.fill(0)
+            p = QPainter(sprite)
+            p.setFont(self._font)
+            p.setPen(self._pen)
+            p.drawText(QPointF(1, self._metrics.ascent()), text)
+            p.end()
+            if len(self._sprites) > 512:
+                self._sprites.clear()
+            self._sprites[text] = sprite
+        return sprite
+
+    def paint(self, painter, *args) -> None:
+        if not self._texts:
+            return
+        transform = painter.transform()
+        painter.save()
+        painter.resetTransform()
+        ax, ay = self._anchor
+        for (u, v), text in zip(self._uv, self._texts):
+            p = transform.map(QPointF(u, v))
+            sprite = self._sprite(text)
+            painter.drawImage(QPointF(round(p.x() - ax * sprite.width()),
+                                      round(p.y() - ay * sprite.height())), sprite)
+        painter.restore()
 
 
 class _EditBox(pg.ViewBox):
@@ -102,8 +171,9 @@ class ImagePane:
         self._shape: tuple[int, int] | None = None
         self._scatter: dict[str, pg.ScatterPlotItem] = {}
         self._lines: dict[str, pg.PlotCurveItem] = {}
-        self._texts: dict[str, list[pg.TextItem]] = {}
+        self._texts: dict[str, TextLabels] = {}
         self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
+        self._hidden: set[str] = set()
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
         self._missing.setZValue(100)
         self.box.addItem(self._missing, ignoreBounds=True)
@@ -157,27 +227,26 @@ class ImagePane:
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         names = tuple(names)
         ok = np.isfinite(uv).all(axis=1)
+        previous = self._points.get(layer)
         self._points[layer] = (uv.copy(), names)
-        scatter.setData(x=uv[ok, 0], y=uv[ok, 1])
+        if previous is None or not np.array_equal(previous[0], uv, equal_nan=True):
+            scatter.setData(x=uv[ok, 0], y=uv[ok, 1])
+            # an empty scatter item still costs a paint call: hide it
+            scatter.setVisible(bool(ok.any()) and layer not in self._hidden)
         self._set_texts(layer, style, uv, ok, names if texts is None else tuple(texts))
         self._set_lines(layer, style, uv, ok, targets)
 
     def _set_texts(self, layer, style, uv, ok, texts) -> None:
-        items = self._texts.setdefault(layer, [])
+        item = self._texts.get(layer)
         if style.text_color is None:
-            texts = ()
-        idx = np.flatnonzero(ok)[: len(texts)] if texts else np.zeros(0, int)
-        while len(items) < len(idx):
-            item = pg.TextItem("", color=style.text_color, anchor=style.anchor)
+            return
+        if item is None:
+            item = TextLabels(style.text_color, style.anchor)
             item.setZValue(style.z + 1)
             self.box.addItem(item, ignoreBounds=True)
-            items.append(item)
-        for item, i in zip(items, idx):
-            item.setText(texts[i])
-            item.setPos(uv[i, 0], uv[i, 1])
-            item.setVisible(True)
-        for item in items[len(idx):]:
-            item.setVisible(False)
+            self._texts[layer] = item
+        keep = [i for i in np.flatnonzero(ok) if i < len(texts) and texts[i]]
+        item.set_labels(uv[keep], [texts[i] for i in keep])
 
     def _set_lines(self, layer, style, uv, ok, targets) -> None:
         if style.line_color is None:
@@ -204,10 +273,10 @@ class ImagePane:
         return self._points.get(layer, (np.zeros((0, 2)), ()))
 
     def set_layer_visible(self, layer: str, visible: bool) -> None:
-        for item in [self._scatter.get(layer), self._lines.get(layer), *self._texts.get(layer, [])]:
+        (self._hidden.discard if visible else self._hidden.add)(layer)
+        for item in (self._scatter.get(layer), self._lines.get(layer), self._texts.get(layer)):
             if item is not None:
-                item.setVisible(visible if item not in self._texts.get(layer, []) else
-                                visible and item.isVisible())
+                item.setVisible(visible)
 
     # -- editing -------------------------------------------------------------
     def pick(self, pos: QPointF, radius_px: float = 9.0) -> tuple[str, str, int] | None:
@@ -217,7 +286,7 @@ class ImagePane:
         best = None
         for layer, (uv, names) in self._points.items():
             style = STYLES.get(layer, LayerStyle())
-            if not style.editable or not names or not self._scatter[layer].isVisible():
+            if not style.editable or not names or layer in self._hidden:
                 continue
             d = np.hypot(*((uv - (pos.x(), pos.y())) / scale).T)
             d[~np.isfinite(d)] = np.inf

@@ -36,6 +36,7 @@ class OverlayOptions:
     reproj: bool = True
     names: bool = True
     residuals: bool = True
+    residual_min_px: float = 1.0
 
 
 class _PaneSignals(QObject):
@@ -78,6 +79,8 @@ class StereoView(QWidget):
         self._cameras = None
         self._dots_cache: dict[tuple[str, int], np.ndarray] = {}
         self.images: dict[str, np.ndarray | None] = {}
+        self.prefetch = True
+        self._last_frame = -1
         session.opened.connect(self._rebuild)
         session.closed.connect(self._rebuild)
         session.offsetsChanged.connect(self.refresh)
@@ -146,6 +149,10 @@ class StereoView(QWidget):
                 pane.set_image(image)
                 pane.title.setText(f"<b>{view}</b>: frame {frame} = video {index} (start {start})")
         self.refresh_overlays()
+        step = frame - self._last_frame
+        self._last_frame = frame
+        if step in (1, -1) and self.prefetch:
+            self.session.prefetch(frame + step)
 
     def refresh_overlays(self, *_) -> None:
         if not self.session.is_open:
@@ -168,8 +175,8 @@ class StereoView(QWidget):
                 pane.set_layer("reproj", None)
             else:
                 proj, observed, residual, names = got
-                texts = [f"{r:.1f}px" if np.isfinite(r) else "" for r in residual] \
-                    if opts.residuals else ()
+                texts = [f"{r:.1f}px" if np.isfinite(r) and r >= opts.residual_min_px else ""
+                         for r in residual] if opts.residuals else ()
                 pane.set_layer("reproj", proj, names, texts=texts, targets=observed)
         self.repainted.emit(frame)
 
@@ -194,9 +201,10 @@ class StereoView(QWidget):
         if key not in self._dots_cache:
             if self.detection is None or self.session.media is None:
                 return None
-            gray = self.session.media.frame(view, frame, gray=True)
-            self._dots_cache[key] = None if gray is None else \
-                backend.detect_centroids(gray, self.detection.settings, view)
+            # the colour picture is decoded (and cached) already; a grey decode would reseek
+            image = self.session.frames(frame).get(view)
+            self._dots_cache[key] = None if image is None else \
+                backend.detect_centroids(backend.to_gray(image), self.detection.settings, view)
             if len(self._dots_cache) > 256:
                 self._dots_cache.pop(next(iter(self._dots_cache)))
         return self._dots_cache[key]

@@ -1,0 +1,157 @@
+"""Frame-step latency of the workbench window, as a ratio to decoding the two frames.
+
+Run: ``.venv/bin/python benchmarks/bench_gui.py [--words papa,tite] [--steps 60]``
+
+A small simulated session is tracked, calibrated and triangulated (so the
+views draw every overlay: tracked markers with names, hand labels, the
+reprojected 3D points with residual lines and values). Then, in the same run:
+
+- baseline: decoding both views' pictures of the next session frame
+  (``StereoMedia.frames``, stepping forward through the session, cold cache);
+- views: a Right key press on the window until both views are repainted with
+  their overlays (the side panels closed);
+- window: the same with every panel open (trajectory cursor, live detection
+  preview of the tracking panel).
+
+Each is the median over the steps; the ratio to the baseline is printed
+(target for "views": at most 1.5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+
+def prepare(folder: Path, words: list[str]) -> Path:
+    from analysis.capture.reconstruct import calibrate_session, reconstruct_session
+    from analysis.capture.tracking import track_session
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+    from analysis.simulate.session import simulate_session
+
+    path = simulate_session(folder / "bench", corpus=words, seed=0)
+    session = load_session(path)
+    with open_store(session) as store:
+        track_session(session, store)
+        calibrate_session(session, store)
+        reconstruct_session(session, store)
+    return path
+
+
+def bench_decode(path: Path, frames: range) -> list[float]:
+    from analysis.session.manifest import load_session
+    from analysis.session.media import StereoMedia
+
+    times = []
+    with StereoMedia(load_session(path)) as media:
+        media.frames(frames.start - 1)
+        for k in frames:
+            t0 = time.perf_counter()
+            media.frames(k)
+            times.append(time.perf_counter() - t0)
+    return times
+
+
+class PaintCounter:
+    """Counts paint events of a widget (to check that every step was repainted)."""
+
+    def __init__(self, widget):
+        from PySide6.QtCore import QEvent, QObject
+
+        class Filter(QObject):
+            count = 0
+
+            def eventFilter(self, obj, event):
+                if event.type() == QEvent.Type.Paint:
+                    Filter.count += 1
+                return False
+
+        self.filter = Filter()
+        widget.installEventFilter(self.filter)
+
+    @property
+    def count(self) -> int:
+        return type(self.filter).count
+
+
+def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True
+                 ) -> tuple[list[float], int]:
+    from PySide6.QtCore import QSettings, Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QApplication
+
+    from capture_app.main_window import MainWindow
+
+    app = QApplication.instance() or QApplication([])
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = QSettings(str(Path(tmp) / "s.ini"), QSettings.Format.IniFormat)
+        win = MainWindow(settings=settings)
+        win.resize(1600, 1000)
+        if not panels:
+            for name, dock in win.docks.items():
+                if name != "timeline":
+                    dock.hide()
+        win.view.prefetch = prefetch
+        win.show()
+        win.activateWindow()
+        assert win.open_session(path)
+        win.frames.set_frame(frames.start - 1)
+        win.view.setFocus()
+        for _ in range(5):
+            app.processEvents()
+        counter = PaintCounter(win.view.graphics.viewport())
+        times = []
+        for k in frames:
+            t0 = time.perf_counter()
+            QTest.keyClick(win, Qt.Key.Key_Right)
+            app.processEvents()
+            times.append(time.perf_counter() - t0)
+            assert win.frames.frame == k
+        painted = counter.count
+        win.close()
+    return times, painted
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--words", default="papa,tite")
+    p.add_argument("--steps", type=int, default=60)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        path = prepare(Path(tmp), args.words.split(","))
+        from analysis.session.manifest import load_session
+        from analysis.session.media import StereoMedia
+        with StereoMedia(load_session(path)) as media:
+            lo = max(r[0] for r in (media.frame_range(v) for v in media.views)) + 1
+            hi = min(r[1] for r in (media.frame_range(v) for v in media.views))
+        frames = range(lo, min(hi, lo + args.steps))
+        print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
+              f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}")
+        decode = statistics.median(bench_decode(path, frames))
+        cold, painted_c = bench_window(path, frames, panels=False, prefetch=False)
+        views, painted_v = bench_window(path, frames, panels=False)
+        window, painted_w = bench_window(path, frames, panels=True)
+        cold_m = statistics.median(cold)
+        views_m, window_m = statistics.median(views), statistics.median(window)
+        n = len(frames)
+        print(f"decode both frames           {1000 * decode:7.2f} ms  (baseline)")
+        print(f"step -> views repainted      {1000 * views_m:7.2f} ms  ratio {views_m / decode:5.2f}  "
+              f"(target <= 1.5; next frame decoded ahead; {painted_v} paints in {n} steps)")
+        print(f"  same, no decode-ahead      {1000 * cold_m:7.2f} ms  ratio {cold_m / decode:5.2f}  "
+              f"({painted_c} paints in {n} steps)")
+        print(f"step -> whole window idle    {1000 * window_m:7.2f} ms  ratio {window_m / decode:5.2f}  "
+              f"({painted_w} paints in {n} steps; all panels open, live preview on)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

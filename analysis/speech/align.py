@@ -44,6 +44,9 @@ class AlignSettings:
         Speaking rates of the ensemble, as factors of the rate fitted to the recording.
     pitches : tuple of int
         eSpeak pitches of the ensemble.
+    variants : tuple of str
+        eSpeak NG voice variants of the ensemble (``""`` the plain voice, ``"+f2"``,
+        ``"+m3"``...): other synthetic speakers.
     refine_ms : float
         Half-width of the window in which a boundary may move to the strongest spectral
         change (0: no refinement).
@@ -53,14 +56,21 @@ class AlignSettings:
         Shortest phone kept after refinement.
     pad_s : float
         Silence kept around the speech when aligning.
+    metric : str
+        Frame distance for the warp (a :func:`scipy.spatial.distance.cdist` metric).
+    diagonal_weight : float
+        Weight of a diagonal DTW step (2: symmetric; lower favours steady warps).
     """
 
-    rate_factors: tuple[float, ...] = (0.85, 1.0, 1.15)
+    rate_factors: tuple[float, ...] = (0.9, 1.0, 1.1)
     pitches: tuple[int, ...] = (50,)
+    variants: tuple[str, ...] = ("", "+m3", "+f2")
     refine_ms: float = 0.0
     prior_ms: float = 10.0
     min_phone_ms: float = 10.0
     pad_s: float = 0.15
+    metric: str = "cosine"
+    diagonal_weight: float = 1.25
     features: FeatureSettings = field(default_factory=FeatureSettings)
 
 
@@ -159,12 +169,13 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     labels = words = None
     for factor in s.rate_factors:
         rate = int(np.clip(round(base_rate * factor), 80, 450))
-        for pitch in s.pitches:
-            syn = synthesize(text, voice=voice, rate=rate, pitch=pitch)
+        for pitch, variant in [(p, v) for p in s.pitches for v in s.variants]:
+            syn = synthesize(text, voice=voice + variant, rate=rate, pitch=pitch)
             pad = np.zeros(int(s.pad_s * syn.sample_rate), np.float32)
             syn_x = np.concatenate([pad, syn.samples, pad])
             syn_f = features(syn_x, syn.sample_rate, fs)
-            path, cost = dtw(cost_matrix(rec, syn_f))
+            path, cost = dtw(cost_matrix(rec, syn_f, metric=s.metric),
+                             diagonal_weight=s.diagonal_weight)
             t, lab, wrd = _boundaries(syn, s.pad_s)
             if labels is None:
                 labels, words = lab, wrd

@@ -52,27 +52,34 @@ def dtw(cost: np.ndarray, *, diagonal_weight: float = 2.0,
         j = np.arange(m)[None, :]
         line = i * (m - 1) / max(n - 1, 1)
         c = np.where(np.abs(j - line) <= band, c, np.inf)
-    acc = np.full((n + 1, m + 1), np.inf)
+    # skewed layout: row d = i + j (1-based i, j) of the accumulated cost, column i, so each
+    # anti-diagonal and both of its predecessors are contiguous slices
+    n_d = n + m + 1
+    d_idx, i_idx = np.meshgrid(np.arange(n_d), np.arange(n + 1), indexing="ij")
+    j_idx = d_idx - i_idx
+    valid = (i_idx >= 1) & (j_idx >= 1) & (j_idx <= m)
+    local = np.full((n_d, n + 1), np.inf)
+    local[valid] = c[i_idx[valid] - 1, j_idx[valid] - 1]
+    acc = np.full((n_d, n + 1), np.inf)
     acc[0, 0] = 0.0
-    move = np.zeros((n + 1, m + 1), np.int8)
-    for d in range(2, n + m + 1):
-        i = np.arange(max(1, d - m), min(n, d - 1) + 1)
-        j = d - i
-        local = c[i - 1, j - 1]
-        up = acc[i - 1, j] + local
-        left = acc[i, j - 1] + local
-        diag = acc[i - 1, j - 1] + diagonal_weight * local
-        stack = np.stack([up, left, diag])
-        best = np.argmin(stack, axis=0)
-        acc[i, j] = stack[best, np.arange(len(i))]
-        move[i, j] = best
-    if not np.isfinite(acc[n, m]):
+    move = np.zeros((n_d, n + 1), np.int8)
+    for d in range(2, n_d):
+        lo, hi = max(1, d - m), min(n, d - 1)
+        loc = local[d, lo:hi + 1]
+        up = acc[d - 1, lo - 1:hi] + loc
+        left = acc[d - 1, lo:hi + 1] + loc
+        diag = acc[d - 2, lo - 1:hi] + diagonal_weight * loc
+        best = np.minimum(np.minimum(up, left), diag)
+        acc[d, lo:hi + 1] = best
+        move[d, lo:hi + 1] = np.where(diag == best, _DIAG, np.where(left == best, _LEFT, _UP))
+    total = acc[n + m, n]
+    if not np.isfinite(total):
         raise WorkbenchError("no warp path inside the band")
     path = []
     i, j = n, m
     while i > 0 and j > 0:
         path.append((i - 1, j - 1))
-        step = move[i, j]
+        step = move[i + j, i]
         if step == _UP:
             i -= 1
         elif step == _LEFT:
@@ -81,7 +88,7 @@ def dtw(cost: np.ndarray, *, diagonal_weight: float = 2.0,
             i -= 1
             j -= 1
     path.reverse()
-    return np.array(path, dtype=np.int64), float(acc[n, m] / (n + m))
+    return np.array(path, dtype=np.int64), float(total / (n + m))
 
 
 def warp_times(path: np.ndarray, positions: np.ndarray) -> np.ndarray:

@@ -6,8 +6,9 @@ unknowns are every camera's pose and intrinsics (as in
 :class:`~analysis.capture.calibration.LensModel`) and the helmet pose of every
 frame but the reference one (whose helmet frame is the world frame, fixing
 the gauge; the helmet's known geometry fixes the scale). ``least_squares``
-solves it with the sparse Jacobian pattern: a residual depends only on its
-camera's parameters and its frame's pose.
+solves it with an analytic sparse Jacobian: a residual depends only on its
+camera's parameters and its frame's pose (``cv2.projectPoints`` gives the
+camera block, the chain rule the pose block).
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+import cv2
 import numpy as np
 import scipy.sparse
 from scipy.optimize import least_squares
 
-from analysis.capture.calibration import (LensModel, _pack_intrinsics, _unpack_intrinsics,
-                                          project_points)
+from analysis.capture.calibration import (LensModel, _jacobian_columns, _pack_intrinsics,
+                                          _unpack_intrinsics)
 from analysis.capture.cameras import Camera, CameraGroup, rodrigues, rotation_vector
 from analysis.capture.headframe import kabsch
 from analysis.errors import Cancelled, WorkbenchError
@@ -186,21 +188,47 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
         return (predict(x)[valid] - target).ravel()
 
     n_obs = len(fv)
-    rows = np.repeat(np.arange(2 * n_obs), 1).reshape(n_obs, 2)
-    blocks = []
-    if n_cam:
-        cols = vv[:, None] * n_cam + np.arange(n_cam)[None]
-        blocks.append((np.repeat(rows, n_cam, axis=1), np.tile(cols, 2)))
+    rows = np.arange(2 * n_obs).reshape(n_obs, 2)
     slot = frame_slot[fv]
     has = slot >= 0
-    cols = n_views * n_cam + slot[has, None] * 6 + np.arange(6)[None]
-    blocks.append((np.repeat(rows[has], 6, axis=1), np.tile(cols, 2)))
-    r_idx = np.concatenate([b[0].ravel() for b in blocks])
-    c_idx = np.concatenate([b[1].ravel() for b in blocks])
-    sparsity = scipy.sparse.coo_matrix((np.ones(len(r_idx)), (r_idx, c_idx)),
-                                       shape=(2 * n_obs, len(x0))).tocsr()
-    sparsity.data[:] = 1
-    sol = least_squares(residual, x0, jac_sparsity=sparsity, method="trf", x_scale="jac",
+    r_cam = np.repeat(rows, n_cam, axis=1).ravel()
+    c_cam = np.tile(vv[:, None] * n_cam + np.arange(n_cam)[None], 2).ravel()
+    r_pose = np.repeat(rows[has], 6, axis=1).ravel()
+    c_pose = np.tile(n_views * n_cam + slot[has, None] * 6 + np.arange(6)[None], 2).ravel()
+    r_idx = np.concatenate([r_cam, r_pose])
+    c_idx = np.concatenate([c_cam, c_pose])
+    dense = len(x0) <= 1500
+
+    def jacobian(x: np.ndarray):
+        # analytic: cv2.projectPoints gives d(uv)/d(camera); the chain rule through
+        # X_cam = R_v (R_f h + t_f) + t_v gives d(uv)/d(pose_f), with cv2.Rodrigues' dR/dr
+        cams, R, t = unpack(x)
+        q = x[n_views * n_cam:].reshape(-1, 6)
+        dR = np.zeros((n_frames, 3, 3, 3))
+        for k, f in enumerate(free_frames):
+            dR[f] = cv2.Rodrigues(q[k, :3].copy())[1].reshape(3, 3, 3)
+        world = np.einsum("fij,nj->fni", R, helmet) + t[:, None, :]
+        G = np.einsum("fkij,nj->fnik", dR, helmet)                   # dW_i / dr_k
+        cam_vals = np.empty((n_obs, 2, n_cam))
+        pose_vals = np.empty((n_obs, 2, 6))
+        for v, c in enumerate(cams):
+            _, J = cv2.projectPoints(world.reshape(-1, 3), rotation_vector(c.R), c.t.copy(),
+                                     c.K, c.dist)
+            J = J.reshape(n_frames, n_points, 2, -1)
+            sel = vv == v
+            Jv = J[fv[sel], pv[sel]]                                   # (n_sel, 2, 15)
+            if n_cam:
+                cam_vals[sel] = _jacobian_columns(Jv.reshape(-1, Jv.shape[-1]),
+                                                  model).reshape(-1, 2, n_cam)
+            dW = Jv[..., 3:6] @ c.R                                    # d(uv)/d(world)
+            pose_vals[sel, :, 3:] = dW
+            pose_vals[sel, :, :3] = np.einsum("oaj,ojk->oak", dW, G[fv[sel], pv[sel]])
+        data = np.concatenate([cam_vals.ravel(), pose_vals[has].ravel()])
+        M = scipy.sparse.coo_matrix((data, (r_idx, c_idx)), shape=(2 * n_obs, len(x0)))
+        return M.toarray() if dense else M.tocsr()
+
+    sol = least_squares(residual, x0, jac=jacobian, method="trf", x_scale="jac",
+                        tr_solver="exact" if dense else "lsmr",
                         xtol=1e-10, ftol=1e-10, max_nfev=max_nfev)
     cams, R, t = unpack(sol.x)
     res = np.full((n_frames, n_views, n_points), np.nan)

@@ -56,7 +56,8 @@ class CameraCalibration:
     frame : int or None
         Session frame of the observations.
     method : str
-        ``"dlt"`` or ``"dlt+refine"`` (with the distortion terms fitted).
+        ``"dlt"``, or ``"dlt+refine[...]"`` naming the refined parameters
+        (:func:`describe_model`).
     """
 
     camera: Camera
@@ -397,13 +398,27 @@ def project_points(points3d: np.ndarray, rvec: np.ndarray, t: np.ndarray, K: np.
                      K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1)
 
 
+def _jacobian_columns(J: np.ndarray, model: LensModel) -> np.ndarray:
+    """Columns of ``cv2.projectPoints``' Jacobian (rvec, tvec, fx, fy, cx, cy, k1, k2, p1, p2,
+    k3) arranged as our parameter vector."""
+    cols = [J[:, 0:6]]
+    cols.append((J[:, 6] + J[:, 7])[:, None] if model.fix_aspect else J[:, 6:8])
+    if not model.fix_principal_point:
+        cols.append(J[:, 8:10])
+    cols.append(J[:, [10, 11, 14][:model.radial]])
+    if model.tangential:
+        cols.append(J[:, 12:14])
+    return np.hstack(cols)
+
+
 def refine_camera(camera: Camera, points3d: np.ndarray, points2d: np.ndarray, *,
                   model: LensModel = LensModel()) -> Camera:
     """Refine pose, focal lengths, principal point and distortion by least squares.
 
     Minimises the sum of squared reprojection errors (px) with
-    ``scipy.optimize.least_squares`` (trust region reflective), starting from
-    `camera` (usually the DLT's decomposition, skew dropped).
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt, analytic Jacobian
+    from ``cv2.projectPoints``), starting from `camera` (usually the DLT's
+    decomposition, skew dropped).
 
     Parameters
     ----------
@@ -419,16 +434,27 @@ def refine_camera(camera: Camera, points3d: np.ndarray, points2d: np.ndarray, *,
     -------
     Camera
     """
+    import cv2
+
     points3d, points2d = _as_pairs(points3d, points2d)
+    obj = np.ascontiguousarray(points3d, dtype=np.float64)
+    target = points2d.ravel()
     x0 = np.concatenate([rotation_vector(camera.R), camera.t, _pack_intrinsics(camera, model)])
 
-    def residual(x: np.ndarray) -> np.ndarray:
+    def project(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         K, dist = _unpack_intrinsics(x[6:], camera, model)
-        return (project_points(points3d, x[:3], x[3:6], K, dist) - points2d).ravel()
+        uv, J = cv2.projectPoints(obj, x[:3].copy(), x[3:6].copy(), K, dist)
+        return uv.reshape(-1), J
 
-    scale = np.concatenate([[0.01] * 3, [1.0] * 3, np.maximum(np.abs(x0[6:]) * 1e-3, 1e-3)])
-    sol = least_squares(residual, x0, method="lm" if 2 * len(points3d) >= len(x0) else "trf",
-                        x_scale=scale, xtol=1e-12, ftol=1e-12, max_nfev=2000)
+    def residual(x: np.ndarray) -> np.ndarray:
+        return project(x)[0] - target
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        return _jacobian_columns(project(x)[1], model)
+
+    method = "lm" if len(target) >= len(x0) else "trf"
+    sol = least_squares(residual, x0, jac=jacobian, method=method, x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, max_nfev=200)
     K, dist = _unpack_intrinsics(sol.x[6:], camera, model)
     return Camera(name=camera.name, K=K, dist=dist, R=rodrigues(sol.x[:3]), t=sol.x[3:6],
                   size=camera.size)
@@ -493,10 +519,46 @@ def _loo_dlt_errors(points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Candidate models of ``model="auto"``: pinhole with square pixels, with k1, and with
+#: k1 and free aspect ratio; the linear DLT (11 parameters with skew) competes too.
+AUTO_MODELS = (LensModel(radial=0, fix_aspect=True), LensModel(radial=1, fix_aspect=True),
+               LensModel(radial=1))
+
+
+def describe_model(model: LensModel | None) -> str:
+    """Short name of a refinement model, e.g. ``"dlt+refine[f,c,k1]"``; ``"dlt"`` for None."""
+    if model is None:
+        return "dlt"
+    parts = ["f" if model.fix_aspect else "fx,fy"]
+    if not model.fix_principal_point:
+        parts.append("c")
+    parts += ["k1", "k2", "k3"][:model.radial]
+    if model.tangential:
+        parts.append("p1,p2")
+    return "dlt+refine[" + ",".join(parts) + "]"
+
+
+def _leave_one_out(camera: Camera, X: np.ndarray, x: np.ndarray, model: LensModel | None,
+                   *, name: str, size: tuple[int, int]) -> np.ndarray:
+    held = np.full(len(X), np.nan)
+    if len(X) - 1 < MIN_POINTS:
+        return held
+    for i in range(len(X)):
+        keep = np.arange(len(X)) != i
+        if model is not None:
+            # start from the full fit: the same minimum, reached in a few steps
+            cam_i = refine_camera(camera, X[keep], x[keep], model=model)
+        else:
+            cam_i, _ = _fit(X[keep], x[keep], name=name, size=size, refine=False,
+                            model=LensModel())
+        held[i] = np.linalg.norm(cam_i.project(X[i]) - x[i])
+    return held
+
+
 def calibrate_camera(points3d: np.ndarray, points2d: np.ndarray, *,
                      names: Sequence[str] | None = None, name: str = "",
                      size: tuple[int, int] = IMAGE_SIZE, refine: bool = True,
-                     model: LensModel = LensModel(), heldout: bool = True,
+                     model: LensModel | str = "auto", heldout: bool = True,
                      check_outliers: bool = True, outlier_ratio: float = 8.0,
                      outlier_min_px: float = 2.0, frame: int | None = None) -> CameraCalibration:
     """Calibrate one camera from reference points of known 3D position.
@@ -519,10 +581,15 @@ def calibrate_camera(points3d: np.ndarray, points2d: np.ndarray, *,
         Image width and height.
     refine : bool
         Run the non-linear refinement after the DLT.
-    model : LensModel
-        Intrinsics fitted by the refinement.
+    model : LensModel or "auto"
+        Intrinsics fitted by the refinement. ``"auto"`` chooses among the
+        linear DLT and :data:`AUTO_MODELS` the one with the smallest
+        leave-one-point-out error: with 15 points or fewer, a distortion term
+        the points cannot pin down makes predictions worse, and the held-out
+        error says so.
     heldout : bool
-        Also compute leave-one-point-out prediction errors (one refit per point).
+        Also compute leave-one-point-out prediction errors (one refit per
+        point); always done for ``model="auto"``.
     check_outliers : bool
         Refuse a point whose held-out DLT error exceeds both `outlier_min_px`
         and `outlier_ratio` times the other points' typical held-out error.
@@ -532,6 +599,7 @@ def calibrate_camera(points3d: np.ndarray, points2d: np.ndarray, *,
     Returns
     -------
     CameraCalibration
+        ``method`` names the model used (see :func:`describe_model`).
 
     Raises
     ------
@@ -548,24 +616,28 @@ def calibrate_camera(points3d: np.ndarray, points2d: np.ndarray, *,
     _behind(camera_from_projection(P, name=name, size=size), X, used)
     if check_outliers:
         _outlier(X, x, used, ratio=outlier_ratio, min_px=outlier_min_px)
-    camera, P = _fit(X, x, name=name, size=size, refine=refine, model=model)
+    if not refine:
+        candidates: list[LensModel | None] = [None]
+    elif isinstance(model, str):
+        if model != "auto":
+            raise CalibrationError(f"unknown calibration model {model!r} (use 'auto' or a LensModel)")
+        candidates = [None, *AUTO_MODELS] if len(X) - 1 >= MIN_POINTS else [AUTO_MODELS[0]]
+    else:
+        candidates = [model]
+    best = None
+    for cand in candidates:
+        camera, _ = _fit(X, x, name=name, size=size, refine=cand is not None,
+                         model=cand or LensModel())
+        held = (_leave_one_out(camera, X, x, cand, name=name, size=size)
+                if heldout or len(candidates) > 1 else np.full(len(X), np.nan))
+        score = float(np.sqrt(np.nanmean(held**2))) if np.any(np.isfinite(held)) else 0.0
+        if best is None or score < best[0]:
+            best = (score, cand, camera, held)
+    _, chosen, camera, held = best
     _behind(camera, X, used)
     residuals = np.linalg.norm(camera.project(X) - x, axis=1)
-    held = np.full(len(X), np.nan)
-    if heldout:
-        for i in range(len(X)):
-            keep = np.arange(len(X)) != i
-            if keep.sum() < MIN_POINTS:
-                break
-            if refine:
-                # start from the full fit: the same minimum, reached in a few steps
-                cam_i = refine_camera(camera, X[keep], x[keep], model=model)
-            else:
-                cam_i, _ = _fit(X[keep], x[keep], name=name, size=size, refine=False, model=model)
-            held[i] = np.linalg.norm(cam_i.project(X[i]) - x[i])
     return CameraCalibration(camera=camera, names=used, residuals=residuals, heldout=held,
-                             dlt=dlt_coefficients(P), frame=frame,
-                             method="dlt+refine" if refine else "dlt")
+                             dlt=dlt_coefficients(P), frame=frame, method=describe_model(chosen))
 
 
 # -- files ----------------------------------------------------------------------

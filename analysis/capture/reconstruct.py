@@ -265,7 +265,7 @@ def _observation_stack(store, views: list[str], frames: list[int],
 
 def calibrate_session(session: Session, store, *, frame: int | None = None,
                       bundle: bool = False, bundle_frames: int = 24,
-                      model: LensModel = LensModel(), progress: Progress = None,
+                      model: LensModel | str = "auto", progress: Progress = None,
                       detection_settings=None) -> SessionCalibration:
     """Calibrate every camera of the session and store the results.
 
@@ -280,8 +280,11 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         Then refine both cameras jointly over up to `bundle_frames` tracked
         frames (needs 2D tracks of R1..R15), reporting held-out frame errors
         of the single-frame and the joint calibration.
-    model : LensModel
-        Intrinsics and distortion terms fitted.
+    model : LensModel or "auto"
+        Intrinsics and distortion terms fitted to the single frame ("auto":
+        chosen by held-out error, see
+        :func:`~analysis.capture.calibration.calibrate_camera`); the bundle
+        adjustment fits focal length, principal point and k1 (or `model`).
     progress : callable, optional
         ``progress(done, total)``; returning False cancels.
 
@@ -315,7 +318,8 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         _tick(progress, k + 1, total)
     summary = None
     if bundle:
-        summary = _run_bundle(store, views, ref, helmet, cals, model, bundle_frames,
+        bmodel = LensModel(radial=1) if isinstance(model, str) else model
+        summary = _run_bundle(store, views, ref, helmet, cals, bmodel, bundle_frames,
                               lambda d: _tick(progress, len(views) + d, total))
     for view, cal in cals.items():
         if summary is not None:

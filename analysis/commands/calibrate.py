@@ -26,8 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bundle", action="store_true",
                    help="then refine both cameras jointly over many tracked frames "
                         "(bundle adjustment; needs 2D tracks of R1..R15)")
-    p.add_argument("--radial", type=int, default=1, choices=(0, 1, 2, 3),
-                   help="radial distortion terms to fit (default 1: k1)")
+    p.add_argument("--radial", type=int, default=None, choices=(0, 1, 2, 3),
+                   help="radial distortion terms to fit (default: chosen per camera among "
+                        "the linear DLT, pinhole, and pinhole + k1 by held-out error)")
     p.add_argument("--import-dlt", metavar="FILE", default=None,
                    help="take the cameras from 11 DLT coefficients per view (CSV, 11 rows, one "
                         "column per view) instead of calibrating")
@@ -101,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             from analysis.capture.reconstruct import calibrate_session
             result = calibrate_session(session, store, frame=args.frame, bundle=args.bundle,
-                                       model=LensModel(radial=args.radial))
+                                       model="auto" if args.radial is None
+                                       else LensModel(radial=args.radial))
             cals = result.calibrations
             ref = result.observations
             print(f"calibrated {', '.join(cals)} from the reference points of session frame "
@@ -109,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             print_table(cals)
             for v, c in cals.items():
                 K, d = c.camera.K, c.camera.dist
-                print(f"{v}: f = {K[0, 0]:.1f}, {K[1, 1]:.1f} px, principal point "
+                print(f"{v} ({c.method}): f = {K[0, 0]:.1f}, {K[1, 1]:.1f} px, principal point "
                       f"({K[0, 2]:.1f}, {K[1, 2]:.1f}), k1 = {d[0]:.4f}, "
                       f"distance {np.linalg.norm(c.camera.center):.0f} mm")
             if result.bundle:

@@ -31,7 +31,7 @@ from analysis.speech.inventory import SILENCE
 from analysis.speech.segmentation import Segmentation
 
 __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
-           "segment_session", "export_segmentation", "Alignment"]
+           "segment_session", "segment_audio", "export_segmentation", "Alignment"]
 
 
 @dataclass(frozen=True)
@@ -297,7 +297,8 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     ----------
     session : analysis.session.manifest.Session
     store : ProjectStore, optional
-        When given, the result is saved there (``put_segmentation``) and the step logged.
+        When given, the result is saved there (``put_segmentation``; the segmentation it
+        replaces is kept under the name ``"previous"``) and the step logged.
     voice : str
     settings : AlignSettings, optional
     progress : callable, optional
@@ -326,9 +327,46 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     if source is None:
         raise WorkbenchError("the session has no audio", path=session.folder)
     x, sr = read_audio(source)
+    seg = segment_audio(x, sr, prompts, voice=voice, settings=settings, progress=progress,
+                        source=source)
+    if store is not None:
+        old = store.get_segmentation()
+        if old is not None and old != seg.to_dict():
+            store.put_segmentation(old, "previous")
+        store.put_segmentation(seg.to_dict())
+        n = sum(1 for w in seg.words if w.label)
+        store.log("segment", f"{n} words of {len(prompts)} prompts aligned with eSpeak NG "
+                             f"voice {voice}")
+    return seg
+
+
+def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
+                  voice: str = "pt-br", settings: AlignSettings | None = None,
+                  progress: Callable[[int, int], object] | None = None,
+                  source=None) -> Segmentation:
+    """Words by speech/silence detection, each given the next of `prompts`, then phones
+    aligned inside each word (:func:`align_utterance` on the word and its surroundings).
+
+    Parameters
+    ----------
+    samples : (n,) float ndarray
+        Mono recording.
+    sample_rate : int
+    prompts : sequence of str
+        The words in the order spoken. When fewer words are heard, the last prompts get
+        none; when more speech regions are found, the closest ones are merged.
+    voice, settings, progress
+        As for :func:`segment_session`.
+
+    Returns
+    -------
+    Segmentation
+    """
+    x = np.asarray(samples, dtype=np.float32)
+    sr = int(sample_rate)
     words = find_words(x, sr, len(prompts))
     if len(words) == 0:
-        raise WorkbenchError("no speech found in the session audio", path=source)
+        raise WorkbenchError("no speech found in the audio", path=source)
     total = len(x) / sr
     s = settings or AlignSettings()
     word_rows, phone_rows = [], []
@@ -339,19 +377,13 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
         piece = x[int(a * sr):int(np.ceil(b * sr))]
         result = align_utterance(piece, sr, prompt, voice=voice, settings=s, offset_s=a,
                                  duration=b)
-        seg = result.segmentation
-        spoken = [i for i in seg.phones if i.label]
+        spoken = [i for i in result.segmentation.phones if i.label]
         if spoken:
             word_rows.append([spoken[0].start, spoken[-1].end, prompt])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
         if progress is not None and progress(k + 1, len(words)) is False:
             raise Cancelled("segmentation cancelled")
-    seg = Segmentation(word_rows, phone_rows, duration=total)
-    if store is not None:
-        store.put_segmentation(seg.to_dict())
-        store.log("segment", f"{len(word_rows)} words of {len(prompts)} prompts aligned "
-                             f"with eSpeak NG voice {voice}")
-    return seg
+    return Segmentation(word_rows, phone_rows, duration=total)
 
 
 def export_segmentation(session, store, out_dir) -> list:

@@ -46,6 +46,18 @@ def reprojection(group, world: np.ndarray, observed: np.ndarray) -> tuple[np.nda
     return group.project(world), group.reprojection_error(world, observed)
 
 
+def helmet_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:
+    """The helmet model R1..R15 ``(15, 3)`` placed by one frame's head pose, world mm ``(15, 3)``."""
+    from analysis.capture.headframe import to_world_frame
+    return to_world_frame(helmet[None], head_R[None], head_t[None])[0]
+
+
+def identify_reference_points(session, frame: int, settings=None) -> dict[str, np.ndarray]:
+    """Automatic R1..R15 of session `frame`: ``{view: (15, 2)}`` pixels, NaN where not found."""
+    from analysis.capture.reconstruct import identify_in_video
+    return identify_in_video(session, frame, settings=settings)
+
+
 # -- detection -------------------------------------------------------------------------
 def detection_available() -> bool:
     try:

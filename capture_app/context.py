@@ -28,9 +28,10 @@ class AppContext:
     label_tool: Any = None         # capture_app.models.labeling.LabelTool
 
     def run_job(self, name: str, fn: Callable[..., Any], *args: Any,
-                on_result: Callable[[Any], None] | None = None, **kwargs: Any) -> Worker:
+                on_result: Callable[[Any], None] | None = None, with_progress: bool = True,
+                **kwargs: Any) -> Worker:
         """Run an analysis call off the GUI thread; its outcome arrives as a message."""
-        worker = Worker(fn, *args, **kwargs)
+        worker = Worker(fn, *args, with_progress=with_progress, **kwargs)
         worker.name = name
 
         def returned(result):

@@ -161,6 +161,7 @@ class MainWindow(QMainWindow):
         self.overlay_actions = {}
         for key, text in (("dots", "Detected dots"), ("tracks", "Tracked markers"),
                           ("labels", "Hand labels"), ("reproj", "Reprojected 3D points"),
+                          ("helmet", "Helmet model (head pose)"),
                           ("names", "Marker names"), ("residuals", "Residuals (px)")):
             a = action(text, lambda checked, k=key: self.view.set_options(**{k: checked}),
                        checkable=True)
@@ -173,7 +174,7 @@ class MainWindow(QMainWindow):
         tools.addAction(self.act_undo)
         tools.addAction(self.act_redo)
         tools.addSeparator()
-        for key in ("dots", "tracks", "labels", "reproj"):
+        for key in ("dots", "tracks", "labels", "reproj", "helmet"):
             tools.addAction(self.overlay_actions[key])
 
     # -- sessions --------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -210,3 +211,50 @@ def test_new_session_builds_a_manifest(qtbot, tmp_path, minimal_session):
     bad.left.setText(str(tmp_path / "missing.avi"))
     bad.create()
     assert bad.created is None and "not found" in bad.error.text()
+
+
+def test_jobs_report_errors_and_cancellation_as_messages(qtbot, tmp_path):
+    from analysis.errors import Cancelled, WorkbenchError
+
+    win = make_window(qtbot, tmp_path)
+
+    def bad(progress=None):
+        progress(1, 3)
+        raise WorkbenchError("helmet point R4 is missing", path="helmet.json")
+
+    def counting(progress=None, n=1000):
+        for i in range(n):
+            if progress(i, n) is False:
+                raise Cancelled("stop")
+            time.sleep(0.002)
+        return "finished"
+
+    worker = win.ctx.run_job("bad job", bad)
+    qtbot.waitUntil(worker.done.is_set, timeout=5000)
+    qtbot.waitUntil(lambda: win.messages.messages[-1].level == "error", timeout=5000)
+    assert win.messages.messages[-1].text == "bad job: helmet.json: helmet point R4 is missing"
+    worker = win.ctx.run_job("long job", counting)
+    worker.cancel()
+    qtbot.waitUntil(lambda: "cancelled" in win.messages.messages[-1].text, timeout=5000)
+    assert win.messages.messages[-1].text == "long job: cancelled"
+    results = []
+    worker = win.ctx.run_job("good job", counting, n=20, on_result=results.append)
+    qtbot.waitUntil(lambda: bool(results), timeout=5000)
+    assert results == ["finished"]
+
+
+def test_unexpected_exception_in_a_slot_is_shown_not_fatal(qtbot, tmp_path, monkeypatch):
+    import sys
+
+    from capture_app.main import _install_excepthook
+
+    win = make_window(qtbot, tmp_path)
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    _install_excepthook(win)
+    try:
+        raise KeyError("R16")
+    except KeyError:
+        sys.excepthook(*sys.exc_info())
+    msg = win.messages.messages[-1]
+    assert msg.level == "error" and "KeyError" in msg.text and "R16" in msg.text
+    assert "Traceback" in msg.details

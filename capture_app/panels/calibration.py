@@ -58,7 +58,10 @@ class CalibrationPanel(QWidget):
         self.auto_button = QPushButton("Use tracked points", self)
         self.auto_button.setToolTip("Take R1..R15 from the tracks in the calibration frame "
                                     "(points placed by hand are kept)")
-        for w in (self.click_button, self.point_combo, self.auto_button):
+        self.detect_button = QPushButton("Detect automatically", self)
+        self.detect_button.setToolTip("Find R1..R15 among the detected dots of the calibration "
+                                      "frame (points placed by hand are kept)")
+        for w in (self.click_button, self.point_combo, self.auto_button, self.detect_button):
             row.addWidget(w)
         row.addStretch(1)
         lay.addLayout(row)
@@ -90,6 +93,7 @@ class CalibrationPanel(QWidget):
         self.point_combo.currentTextChanged.connect(self._point_chosen)
         ctx.label_tool.changed.connect(self._tool_changed)
         self.auto_button.clicked.connect(self.use_tracked_points)
+        self.detect_button.clicked.connect(self.detect_points)
         self.calibrate_button.clicked.connect(self.calibrate)
         self.reconstruct_button.clicked.connect(self.reconstruct)
         self.threshold.valueChanged.connect(self.update_table)
@@ -100,7 +104,7 @@ class CalibrationPanel(QWidget):
 
     def _set_enabled(self, on: bool) -> None:
         for w in (self.calibrate_button, self.reconstruct_button, self.auto_button,
-                  self.click_button):
+                  self.click_button, self.detect_button):
             w.setEnabled(on)
 
     def _session_opened(self, session) -> None:
@@ -152,30 +156,51 @@ class CalibrationPanel(QWidget):
         """Copy the tracked R1..R15 of the calibration frame into the labels (one edit per view)."""
         s = self.ctx.session
         frame = self.frame_spin.value()
-        labels = s.labels()
-        done = []
+        found = {}
         for view in s.views:
             tracks = s.tracks(view)
             at = tracks.at(frame) if tracks is not None else None
             if at is None:
                 continue
-            positions = {}
-            if labels.frame.get(view) == frame:
-                positions.update(labels.points.get(view, {}))
-            for j, name in enumerate(tracks.markers):
-                if name in REFERENCE_POINTS and name not in positions and np.isfinite(at[0][j]).all():
-                    positions[name] = (float(at[0][j, 0]), float(at[0][j, 1]))
+            cols = [tracks.markers.index(m) if m in tracks.markers else -1 for m in REFERENCE_POINTS]
+            found[view] = np.array([at[0][c] if c >= 0 else (np.nan, np.nan) for c in cols])
+        if not found:
+            self.ctx.messages.warning(f"no tracks in frame {frame}: track first, or click the points")
+            return
+        self._merge_points(frame, found, "the tracks")
+
+    def detect_points(self) -> None:
+        """Identify R1..R15 among the dots of the calibration frame (off the GUI thread)."""
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return
+        frame = self.frame_spin.value()
+        settings = self.ctx.detection.settings if self.ctx.detection is not None else None
+        self.worker = self.ctx.run_job(
+            "reference point detection", backend.identify_reference_points, s.session, frame,
+            settings, with_progress=False,
+            on_result=lambda found: self._merge_points(frame, found, "automatic detection"))
+        self.worker.signals.finished.connect(self._finished)
+        self._set_enabled(False)
+
+    def _merge_points(self, frame: int, found: dict[str, np.ndarray], source: str) -> None:
+        """Add `found` ``{view: (15, 2)}`` to the labels of `frame`, keeping hand-placed ones."""
+        s = self.ctx.session
+        labels = s.labels()
+        done = []
+        for view, points in found.items():
+            positions = dict(labels.points.get(view, {})) if labels.frame.get(view) == frame else {}
+            for name, uv in zip(REFERENCE_POINTS, np.asarray(points, dtype=float)):
+                if name not in positions and np.isfinite(uv).all():
+                    positions[name] = (float(uv[0]), float(uv[1]))
             try:
                 s.put_labels(view, frame, positions)
             except (ValueError, OSError) as exc:
                 self.ctx.messages.exception(exc, "labels not saved")
                 return
             done.append(f"{view}: {sum(1 for m in positions if m in REFERENCE_POINTS)}")
-        if done:
-            self.ctx.messages.info(f"reference points of frame {frame} from the tracks ("
-                                   + ", ".join(done) + ")")
-        else:
-            self.ctx.messages.warning(f"no tracks in frame {frame}: track first, or click the points")
+        self.ctx.messages.info(f"reference points of frame {frame} from {source} ("
+                               + ", ".join(done) + ")")
 
     # -- jobs -----------------------------------------------------------------------------
     def calibrate(self) -> None:

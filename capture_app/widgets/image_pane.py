@@ -42,7 +42,7 @@ STYLES: dict[str, LayerStyle] = {
     "manual": LayerStyle("+", 15, "#2ad4ff", text_color="#2ad4ff", editable=True, z=31),
     "uncertain": LayerStyle("+", 15, "#ff9a1f", text_color="#ff9a1f", editable=True, z=31),
     "labels": LayerStyle("o", 13, "#ff4dff", text_color="#ff4dff", editable=True, z=40),
-    "helmet": LayerStyle("s", 9, "#4d8cff", text_color="#8fb4ff", z=20),
+    "helmet": LayerStyle("s", 12, "#4d8cff", z=20),
     "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25,
                          anchor=(1.1, 0.0)),
 }

@@ -7,7 +7,10 @@ Overlays per view (each can be switched off):
   cyan manual, orange uncertain); drag one to correct it;
 - ``labels``: hand-placed labels (magenta), in the labelled frame;
 - ``reproj``: the triangulated 3D points projected back through the
-  calibration (red x), a line to the observed point and the residual in px.
+  calibration (red x), a line to the observed point and the residual in px
+  (written where it is at least ``residual_min_px``);
+- ``helmet``: the helmet model R1..R15 placed by the frame's head pose and
+  projected (blue squares): where the rigid helmet should appear.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ class OverlayOptions:
     tracks: bool = True
     labels: bool = True
     reproj: bool = True
+    helmet: bool = True
     names: bool = True
     residuals: bool = True
     residual_min_px: float = 1.0
@@ -161,6 +165,7 @@ class StereoView(QWidget):
         opts = self.options
         labels = self.session.labels() if opts.labels else None
         reproj = self._reprojection(frame) if opts.reproj else {}
+        helmet = self._helmet(frame) if opts.helmet else {}
         for view, pane in self.panes.items():
             pane.set_layer("dots", self._dots(view, frame) if opts.dots else None)
             self._draw_tracks(view, pane, frame, opts)
@@ -170,6 +175,7 @@ class StereoView(QWidget):
                                names, texts=names if opts.names else ())
             else:
                 pane.set_layer("labels", None)
+            pane.set_layer("helmet", helmet.get(view))
             got = reproj.get(view)
             if got is None:
                 pane.set_layer("reproj", None)
@@ -209,21 +215,38 @@ class StereoView(QWidget):
                 self._dots_cache.pop(next(iter(self._dots_cache)))
         return self._dots_cache[key]
 
+    def _group(self):
+        if self._cameras is None:
+            self._cameras = backend.camera_group(self.session) or False
+        return self._cameras or None
+
+    def _helmet(self, frame: int) -> dict[str, np.ndarray]:
+        """Per view: the helmet model R1..R15 placed by this frame's head pose, projected."""
+        traj = self.session.trajectories()
+        group = self._group() if traj is not None else None
+        if group is None:
+            return {}
+        arrays = traj[0]
+        R, t = arrays.get("head_R"), arrays.get("head_t")
+        if R is None or t is None or not 0 <= frame < R.shape[0] or not np.isfinite(R[frame]).all():
+            return {}
+        world = backend.helmet_in_world(self.session.session.helmet_array(), R[frame], t[frame])
+        projected = group.project(world)
+        return {view: projected[i] for i, view in enumerate(group.names)}
+
     def _reprojection(self, frame: int) -> dict[str, tuple]:
         """Per view: projected 3D points, observed 2D, residual px, marker names."""
         traj = self.session.trajectories()
         if traj is None:
             return {}
-        if self._cameras is None:
-            self._cameras = backend.camera_group(self.session) or False
-        if not self._cameras:
+        group = self._group()
+        if group is None:
             return {}
         arrays, meta = traj
         world = arrays.get("world")
         if world is None or not 0 <= frame < world.shape[0]:
             return {}
         markers = tuple(meta.get("markers", ()))
-        group = self._cameras
         observed = np.full((len(group), len(markers), 2), np.nan)
         for i, view in enumerate(group.names):
             tracks = self.session.tracks(view)

@@ -125,7 +125,7 @@ def write_dot_session(folder: Path, paths: dict, *, visible: dict | None = None,
         vis = np.ones(p.shape[:2], bool) if visible is None else visible[view]
         frames = [render_dots((240, 320), p[k][vis[k]], radius, noise=noise, seed=k,
                               distractors=True) for k in range(start, p.shape[0])]
-        write_video(folder / f"{view}.avi", frames, codec=codec)
+        write_video(folder / f"{view}.avi", frames, codec=codec, quality=3)
         labels[view] = {name: [float(x) for x in p[label_frame, j]] for j, name in enumerate(markers)}
     (folder / "labels.json").write_text(json.dumps(labels))
     rng = np.random.default_rng(0)

@@ -22,15 +22,19 @@ def _grid(rng, shape=(240, 320), step=40):
 
 @pytest.mark.parametrize("radius", [3.0, 4.0, 6.0])
 @pytest.mark.parametrize("noise,blur", [(0.0, 0.0), (4.0, 0.0), (4.0, 1.0)])
-def test_subpixel_centroids_and_no_distractors(radius, noise, blur):
+@pytest.mark.parametrize("level,rms,worst", [(0.0, 0.05, 0.1), (0.5, 0.07, 0.15)])
+def test_subpixel_centroids_and_no_distractors(radius, noise, blur, level, rms, worst):
+    # level 0 weighs every grey level above the background (best on a flat background);
+    # the default 0.5 only the upper half (robust to edges and bars around the dot),
+    # at the price of a little more noise
     rng = np.random.default_rng(int(radius * 10 + noise + blur))
     centres = _grid(rng)
     img = render_dots((240, 320), centres, radius, noise=noise, blur=blur, distractors=True)
-    dots = detect_dots(img, DetectionSettings())
+    dots = detect_dots(img, DetectionSettings(centroid_level=level))
     assert len(dots) == len(centres)                      # no distractor kept, no dot lost
     dist, _ = cKDTree(dots.centroids).query(centres)
-    assert np.sqrt(np.mean(dist ** 2)) < 0.05
-    assert dist.max() < 0.1
+    assert np.sqrt(np.mean(dist ** 2)) < rms
+    assert dist.max() < worst
 
 
 def test_centroids_survive_lossy_video(tmp_path):
@@ -41,7 +45,7 @@ def test_centroids_survive_lossy_video(tmp_path):
     reader = VideoReader(write_video(tmp_path / "dots.mp4", frames, codec="libx264"))
     errors = []
     for k, gray in reader.iter_gray():
-        dots = detect_dots(gray, DetectionSettings())
+        dots = detect_dots(gray, DetectionSettings(centroid_level=0.0))
         assert len(dots) == len(truth[k])
         dist, _ = cKDTree(dots.centroids).query(truth[k])
         errors.append(dist)
@@ -107,7 +111,7 @@ def test_bad_settings_are_refused():
 PARTICLES = dict(invert=True, threshold=6, min_contrast=3, min_area=2, max_area=200,
                  max_eccentricity=0.97, min_fill=0.2, centroid_radius=3.5, dilate=0, erode=0,
                  background_radius=6, centroid_smooth=1.0, centroid_background=4,
-                 centroid_iterations=5)
+                 centroid_iterations=5, centroid_level=0.0)
 
 
 def test_trackpy_reference_positions(shared_data):
@@ -126,7 +130,7 @@ def test_opencv_blob_sample_keeps_only_round_blobs(shared_data):
     rgb = cv2.imread(str(shared_data / "blobs" / "detect_blob.png"))[:, :, ::-1]
     s = DetectionSettings(background="none", threshold=50, min_area=100, max_area=1e5,
                           max_eccentricity=0.5, min_fill=0.9, min_circularity=0.95,
-                          min_contrast=0, dilate=0, erode=0)
+                          min_contrast=0, dilate=0, erode=0, centroid_level=0.0)
     dots = detect_dots(rgb, s)
     # the five discs of the sample; squares, rectangles, ellipses, rings, the frame,
     # the cluster of overlapping discs and the dumbbell are pruned

@@ -98,7 +98,7 @@ def test_track_session_stores_tracks_by_session_frame(dot_session, tmp_path):
         assert meta["markers"] == list(session.markers)
         assert uv.shape == (30, 6, 2)
         assert np.all(flags[:2] == MISSING) and np.all(np.isnan(uv[:2]))  # not recorded
-        # MJPEG at the encoder's default quality: a few hundredths of a pixel, at most ~0.15
+        # MJPEG (qscale 3) and the default centroid level 0.5: a few hundredths of a pixel
         assert np.linalg.norm(uv[2:] - paths["right"][2:], axis=2).max() < 0.2
         left = store.get_tracks("left")[0]
         assert np.linalg.norm(left - paths["left"], axis=2).max() < 0.2

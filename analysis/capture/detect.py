@@ -83,6 +83,10 @@ class DetectionSettings:
         See `centroid_radius`.
     centroid_iterations : int
         Re-centring passes of the centroid window.
+    centroid_level : float
+        Weights are grey levels above ``background + centroid_level * (peak -
+        background)`` (see :func:`refine_centroids`); 0 uses every level above
+        the local background.
     centroid_smooth : float
         Gaussian sigma (pixels) applied to the centroid weights (0: none);
         with `centroid_background` this is a band-pass as in Crocker & Grier.
@@ -108,23 +112,24 @@ class DetectionSettings:
     background: str = "box"
     background_radius: int = 10
     threshold_mode: str = "fixed"
-    threshold: float = 40.0
+    threshold: float = 60.0
     local_block: int = 31
     min_threshold: float = 10.0
     dilate: int = 1
     erode: int = 1
     min_area: float = 12.0
     max_area: float = 400.0
-    max_eccentricity: float = 0.85
-    min_fill: float = 0.6
+    max_eccentricity: float = 0.95
+    min_fill: float = 0.8
     min_circularity: float = 0.0
     min_peak: float = 0.0
-    min_contrast: float = 30.0
+    min_contrast: float = 80.0
     reject_border: bool = True
     centroid_radius: float = 0.0
     radius_scale: float = 1.2
     radius_pad: float = 1.5
     centroid_iterations: int = 3
+    centroid_level: float = 0.5
     centroid_smooth: float = 0.0
     centroid_background: int = 0
     rois: dict = field(default_factory=dict)
@@ -334,10 +339,19 @@ def _crop(gray: np.ndarray, settings: DetectionSettings, view: str | None
     return gray[y0:y1, x0:x1], (x0, y0)
 
 
-def _blob_measures(labels: np.ndarray, n: int, gray: np.ndarray
-                   ) -> tuple[np.ndarray, ...]:
-    """Per-label area, centroid, mean, peak, eccentricity, fill (labels 1..n-1)."""
-    ys, xs = np.nonzero(labels)
+def _blob_measures(mask: np.ndarray, gray: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per-blob measures from the foreground pixels only (label 0 is the background).
+
+    Returns area, centre (n, 2), mean, peak, eccentricity, fill, circularity
+    and whether the blob touches the image border, each indexed by label.
+    """
+    n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        z = np.zeros(n)
+        return z, np.zeros((n, 2)), z, z, z, z, z, np.zeros(n, dtype=bool)
+    pts = pts.reshape(-1, 2).astype(np.int64)
+    xs, ys = pts[:, 0], pts[:, 1]
     lab = labels[ys, xs]
     g = gray[ys, xs].astype(np.float64)
     area = np.bincount(lab, minlength=n).astype(np.float64)
@@ -357,18 +371,33 @@ def _blob_measures(labels: np.ndarray, n: int, gray: np.ndarray
     within = (dx * dx + dy * dy) <= (area / np.pi)[lab]
     circ = np.bincount(lab, within, n) / safe
     mean = np.bincount(lab, g, n) / safe
+    order = np.lexsort((g, lab))
+    last = np.flatnonzero(np.append(lab[order][1:] != lab[order][:-1], True))
     peak = np.zeros(n)
-    np.maximum.at(peak, lab, g)
-    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ
+    peak[lab[order][last]] = g[order][last]
+    h, w = mask.shape
+    edge = (xs == 0) | (ys == 0) | (xs == w - 1) | (ys == h - 1)
+    border = np.bincount(lab, edge, n) > 0
+    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Row-wise median of `values` where `mask` (0 for an empty row)."""
+    k = mask.sum(axis=1)
+    srt = np.sort(np.where(mask, values, np.inf), axis=1)
+    rows = np.arange(values.shape[0])
+    lo = srt[rows, np.maximum((k - 1) // 2, 0)]
+    hi = srt[rows, np.maximum(k // 2, 0)]
+    return np.where(k > 0, (lo + hi) / 2, 0.0)
 
 
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
-                     iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
+                     iterations: int = 3, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Intensity-weighted centroids in circular windows, background subtracted.
 
     Each dot's window is a disc of `radius` around its current centre; the
     weights are the grey levels minus the median of a ring two pixels wide
-    just outside the disc, clipped at zero. The window is re-centred
+    just outside the disc (taken around the starting centre), clipped at zero. The window is re-centred
     `iterations` times. All dots are processed at once as a stack of patches.
 
     Parameters
@@ -380,6 +409,11 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     radius : (n,) ndarray
         Window radii in pixels.
     iterations : int
+    level : float
+        Fraction of the way from the background to the dot's peak subtracted
+        from the weights: 0 weighs every grey level above the background; 0.5
+        only the upper half, so that a non-uniform background around an opaque
+        dot (an edge, a bar) does not pull the centre.
 
     Returns
     -------
@@ -405,29 +439,30 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         iv = np.rint(c[:, 1]).astype(np.int64)
         cols = iu[:, None] + offs[None, :]
         rows = iv[:, None] + offs[None, :]
-        valid_c = (cols >= 0) & (cols < w)
-        valid_r = (rows >= 0) & (rows < h)
+        inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
         patch = image[np.clip(rows, 0, h - 1)[:, :, None],
-                      np.clip(cols, 0, w - 1)[:, None, :]].astype(np.float64)
-        inside_img = valid_r[:, :, None] & valid_c[:, None, :]
-        ddx = cols[:, None, :] - c[:, 0, None, None]
-        ddy = rows[:, :, None] - c[:, 1, None, None]
-        d2 = ddx * ddx + ddy * ddy
-        inner = (d2 <= r2) & inside_img
-        ring = (d2 > r2) & (d2 <= ring2) & inside_img
-        ring_vals = np.where(ring, patch, np.nan)
-        with np.errstate(all="ignore"):
-            bg = np.nanmedian(ring_vals.reshape(n, -1), axis=1)
-        bg = np.where(np.isfinite(bg), bg, 0.0)
-        wgt = np.where(inner, np.clip(patch - bg[:, None, None], 0, None), 0.0)
-        total = wgt.sum(axis=(1, 2))
+                      np.clip(cols, 0, w - 1)[:, None, :]].astype(np.float32)
+        ddx = cols - c[:, 0, None]
+        ddy = rows - c[:, 1, None]
+        d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
+        inner = (d2 <= r2) & inside
+        if it == 0:  # the background level is taken once, around the blob's own centre
+            ring = (d2 > r2) & (d2 <= ring2) & inside
+            bg = _masked_median(patch.reshape(n, -1), ring.reshape(n, -1))
+            floor = bg
+            if level > 0:
+                peak = np.where(inner, patch, -np.inf).reshape(n, -1).max(axis=1)
+                floor = bg + level * np.maximum(peak - bg, 0)
+        wgt = np.maximum(patch - floor[:, None, None].astype(np.float32), 0)
+        wgt *= inner
+        per_row = wgt.sum(axis=2, dtype=np.float64)
+        per_col = wgt.sum(axis=1, dtype=np.float64)
+        total = per_row.sum(axis=1)
         ok = total > 0
-        u = (wgt * cols[:, None, :]).sum(axis=(1, 2))
-        v = (wgt * rows[:, :, None]).sum(axis=(1, 2))
         new = c.copy()
-        new[ok, 0] = u[ok] / total[ok]
-        new[ok, 1] = v[ok] / total[ok]
-        moved = np.abs(new - c).max() if n else 0.0
+        new[ok, 0] = (per_col * cols).sum(axis=1)[ok] / total[ok]
+        new[ok, 1] = (per_row * rows).sum(axis=1)[ok] / total[ok]
+        moved = np.abs(new - c).max()
         c = new
         if moved < 1e-3:
             break
@@ -455,9 +490,8 @@ def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, sta
     flat = remove_background(enhanced, settings)
     binary, level = threshold_image(flat, settings)
     dilated, eroded = _morphology(binary, settings)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(eroded, connectivity=8,
-                                                           ltype=cv2.CV_32S)
-    area, centre, mean, peak, ecc, fill, circ = _blob_measures(labels, n, base)
+    area, centre, mean, peak, ecc, fill, circ, border = _blob_measures(eroded, base)
+    n = area.size
     keep = np.zeros(n, dtype=bool)
     keep[1:] = True
     keep &= (area >= settings.min_area) & (area <= settings.max_area)
@@ -465,16 +499,15 @@ def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, sta
     keep &= circ >= settings.min_circularity
     keep &= peak >= settings.min_peak
     if settings.reject_border:
-        x, y, bw, bh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
-        H, W = crop.shape
-        keep &= (x > 0) & (y > 0) & (x + bw < W) & (y + bh < H)
+        keep &= ~border
     idx = np.flatnonzero(keep)
     if settings.centroid_radius > 0:
         radius = np.full(idx.size, float(settings.centroid_radius))
     else:
         radius = settings.radius_scale * np.sqrt(area[idx] / np.pi) + settings.radius_pad
     cents, bg = refine_centroids(_centroid_weights(base, settings), centre[idx], radius,
-                                 iterations=settings.centroid_iterations)
+                                 iterations=settings.centroid_iterations,
+                                 level=settings.centroid_level)
     contrast = peak[idx] - bg
     good = contrast >= settings.min_contrast
     idx, cents, contrast = idx[good], cents[good], contrast[good]
@@ -485,6 +518,7 @@ def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, sta
         return dots
     kept = np.zeros(n, dtype=bool)
     kept[idx] = True
+    _, labels = cv2.connectedComponents(eroded, connectivity=8, ltype=cv2.CV_32S)
     pruned = np.where(kept[labels], 255, 0).astype(np.uint8)
     return ThresholdStages(gray=crop, enhanced=enhanced, background_removed=flat, binary=binary,
                            dilated=dilated, eroded=eroded, pruned=pruned, level=level,

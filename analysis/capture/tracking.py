@@ -59,6 +59,10 @@ class TrackingSettings:
     max_fill_gap : int
         Gaps of at most this many frames between two observations are filled
         by a cubic spline and flagged ``filled``; longer gaps stay missing.
+    persist_radius : float
+        A marker returning from a gap may take a dot that was already present,
+        unclaimed, within this distance in the previous frame only inside the
+        base `gate` (such a dot is usually another, untracked marker).
     ambiguity : float
         A match is flagged ``uncertain`` when another detection lies within
         this factor of the matched distance (and inside the gate).
@@ -73,6 +77,7 @@ class TrackingSettings:
     max_coast: int = 5
     snap: float = 6.0
     max_fill_gap: int = 5
+    persist_radius: float = 3.0
     ambiguity: float = 1.5
     prefetch: int = 4
 
@@ -187,6 +192,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     last = start_pos.copy()
     vel = np.zeros((m, 2))
     miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
+    unclaimed = np.zeros((0, 2))
     for row in order[1:]:
         d = dets[row]
         step = miss + 1
@@ -219,8 +225,18 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         if active.size and cand.size:
             dist = np.linalg.norm(pred[active, None, :] - d[None, cand, :], axis=2)
             cost = np.where(dist <= gate[active, None], dist, _BIG)
+            # A marker coming back from a gap is a new dot: a dot that was already there,
+            # unclaimed, in the previous frame belongs to something else, unless it is
+            # where the marker was predicted to be.
+            if unclaimed.shape[0] and np.any(miss[active] > 0):
+                seen = np.linalg.norm(d[cand, None, :] - unclaimed[None, :, :],
+                                      axis=2).min(axis=1) <= settings.persist_radius
+                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > settings.gate)
+                cost[block] = _BIG
+            # Leaving a marker unmatched costs the same for every marker, so when two
+            # markers compete for one dot the nearer prediction wins.
             dummy = np.full((active.size, active.size), _BIG)
-            np.fill_diagonal(dummy, gate[active])
+            np.fill_diagonal(dummy, settings.max_gate + 1.0)
             rows, cols = linear_sum_assignment(np.hstack([cost, dummy]))
             real = (cols < cand.size) & (cost[rows, np.minimum(cols, cand.size - 1)] < _BIG)
             for r, c in zip(rows[real], cols[real]):
@@ -237,6 +253,11 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
                     flags[row, j] |= UNCERTAIN
         miss[(~found & ~fixed) | absent] += 1
         vel[miss > settings.max_coast] = 0.0
+        claimed = np.zeros(d.shape[0], dtype=bool)
+        claimed[~free] = True
+        if active.size and cand.size:
+            claimed[cand[cols[real]]] = True
+        unclaimed = d[~claimed]
 
 
 def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: TrackingSettings | None = None,

@@ -1,0 +1,108 @@
+"""Speed of tracking both views against merely decoding them, in one run.
+
+    .venv/bin/python benchmarks/bench_tracking.py [SESSION] [--frames N]
+
+Without SESSION a 720x576 two-camera session of moving dots (20 markers, H.264)
+is written to a temporary folder. Prints seconds per frame and the ratio
+tracking / decoding (target <= 1.5: decoding is the physical floor).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+
+def synthetic_session(folder: Path, n_frames: int) -> Path:
+    import json
+
+    from _media_helpers import write_video
+
+    rng = np.random.default_rng(0)
+    h, w = 576, 720
+    gx, gy = np.meshgrid(np.linspace(120, 600, 5), np.linspace(120, 420, 4))
+    base = np.column_stack([gx.ravel(), gy.ravel()])
+    t = np.arange(n_frames)[:, None, None]
+    yy, xx = np.mgrid[0:h, 0:w]
+    labels = {"frame": 0}
+    for view in ("left", "right"):
+        paths = base[None] + 8 * np.sin(2 * np.pi * t / rng.uniform(20, 40, (1, 20, 2))
+                                        + rng.uniform(0, 6, (1, 20, 2)))
+        skin = (90 + 40 * np.exp(-(((xx - 360) / 260.0) ** 2 + ((yy - 288) / 220.0) ** 2)))
+
+        def frames():
+            for k in range(n_frames):
+                img = skin.copy()
+                for u, v in paths[k]:
+                    y0, x0 = int(v) - 8, int(u) - 8
+                    d = np.hypot(xx[y0:y0 + 17, x0:x0 + 17] - u, yy[y0:y0 + 17, x0:x0 + 17] - v)
+                    img[y0:y0 + 17, x0:x0 + 17] += 120 * np.clip(4.5 - d, 0, 1)
+                img += rng.normal(0, 2, img.shape)
+                yield np.clip(img, 0, 255).astype(np.uint8)
+
+        write_video(folder / f"{view}.mp4", frames(), codec="libx264")
+        labels[view] = {f"M{j}": [float(x) for x in paths[0, j]] for j in range(20)}
+    (folder / "labels.json").write_text(json.dumps(labels))
+    helmet = {"units": "mm", "points": {f"R{i}": [float(i), float(i % 4), float(i % 3)]
+                                        for i in range(1, 16)}}
+    (folder / "helmet.json").write_text(json.dumps(helmet))
+    (folder / "session.json").write_text(json.dumps({
+        "version": 1, "fps": 50.0, "helmet": "helmet.json",
+        "markers": [f"M{j}" for j in range(20)],
+        "cameras": {v: {"video": f"{v}.mp4", "start_frame": 0} for v in ("left", "right")}}))
+    return folder
+
+
+def main() -> None:
+    from analysis.capture.tracking import track_session
+    from analysis.session.manifest import load_session
+    from analysis.session.media import StereoMedia
+    from analysis.session.store import open_store
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("session", nargs="?")
+    ap.add_argument("--frames", type=int, default=250)
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    tmp = None
+    if args.session:
+        folder = Path(args.session)
+    else:
+        tmp = tempfile.TemporaryDirectory()
+        folder = synthetic_session(Path(tmp.name), args.frames)
+    session = load_session(folder)
+    with StereoMedia(session) as media:
+        n = sum(media.frame_range(v)[1] - media.frame_range(v)[0] for v in media.views)
+
+    def decode() -> None:
+        with StereoMedia(session) as media:
+            for view in media.views:
+                for _ in media.iter_gray(view, prefetch=4):
+                    pass
+
+    def track() -> None:
+        with open_store(session) as store:
+            track_session(session, store)
+
+    best = {}
+    for _ in range(args.repeat):
+        for name, fn in (("decode", decode), ("track", track)):
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
+    for name, sec in best.items():
+        print(f"{name:7s} {sec:7.3f} s  {1000 * sec / n:6.2f} ms/frame  ({n} frames, both views)")
+    print(f"ratio track/decode = {best['track'] / best['decode']:.2f}  (target <= 1.5)")
+    if tmp is not None:
+        tmp.cleanup()
+
+
+if __name__ == "__main__":
+    main()

@@ -18,7 +18,7 @@ Run as ``.venv/bin/python benchmarks/bench_calibration.py [--quick]``.
    version of the same session.
 3. Head-motion removal: head-frame P1..P4 of the session with head motion
    against the same session (same seed) without it.
-4. Speed: triangulation (linear + 3 Gauss-Newton steps) of 10^6 stereo
+4. Speed: triangulation (linear + 2 Gauss-Newton steps) of 10^6 stereo
    point pairs, as a ratio to one ``(10^6, 4) @ (4, 4)`` float64 matrix
    product measured in the same run.
 5. Bundle adjustment improvement on held-out frames.
@@ -115,7 +115,7 @@ class Sim:
         obs = self.image + rng.normal(0.0, sigma, self.image.shape)
         ref = obs[:, self.frame][:, self.rcols]
         refine = method != "dlt"
-        model = LensModel(radial=1)
+        model = LensModel(radial=1) if method == "k1" else "auto"
         cals = [calibrate_camera(self.H, ref[v], refine=refine, model=model, check_outliers=False)
                 for v in range(len(self.views))]
         cams = [c.camera for c in cals]
@@ -124,7 +124,7 @@ class Sim:
             ok = np.all(np.isfinite(obs[..., 0]), axis=0)[:, self.rcols].sum(axis=1) >= 8
             frames = [self.frame] + [f for f in np.flatnonzero(ok)[::2] if f != self.frame]
             stack = np.moveaxis(obs[:, frames][:, :, self.rcols], 0, 1)
-            cams = bundle_adjust(cams, self.H, stack, model=model).cameras
+            cams = bundle_adjust(cams, self.H, stack, model=LensModel(radial=1)).cameras
             assert n_frames > 0
         group = CameraGroup(cams)
         world = group.triangulate(obs)                                     # (F, M, 3)
@@ -132,7 +132,7 @@ class Sim:
         head = to_head_frame(world, poses.R, poses.t)
         err = head[:, self.fcols] - self.truth.head[:, self.fcols]
         return {"fit": [c.rms for c in cals], "held": [c.heldout_rms for c in cals],
-                "3d": err, "head": head[:, self.fcols]}
+                "3d": err, "head": head[:, self.fcols], "methods": [c.method for c in cals]}
 
 
 def sim_table(sim: Sim, sigma: float, seeds: int, method: str) -> dict[str, object]:
@@ -142,12 +142,13 @@ def sim_table(sim: Sim, sigma: float, seeds: int, method: str) -> dict[str, obje
     return {"fit": [rms(fit[:, v]) for v in range(fit.shape[1])],
             "held": [rms(held[:, v]) for v in range(held.shape[1])],
             "3d": rms3(np.array([r["3d"] for r in runs])),
-            "heads": [r["head"] for r in runs]}
+            "heads": [r["head"] for r in runs],
+            "methods": sorted({m for r in runs for m in r["methods"]})}
 
 
 # -- 4. speed ----------------------------------------------------------------------------------
 
-def speed(n: int = 1_000_000, repeats: int = 3) -> tuple[float, float]:
+def speed(n: int = 1_000_000, repeats: int = 5) -> tuple[float, float]:
     from _calibration_helpers import make_cameras
 
     rng = np.random.default_rng(0)
@@ -157,7 +158,7 @@ def speed(n: int = 1_000_000, repeats: int = 3) -> tuple[float, float]:
     uv = h[..., :2] / h[..., 2:] + rng.normal(0, 0.2, (2, n, 2))
     A = rng.normal(size=(n, 4))
     B = rng.normal(size=(4, 4))
-    t_mm = min(_time(lambda: A @ B) for _ in range(repeats))
+    t_mm = min(_time(lambda: A @ B) for _ in range(4 * repeats))
     t_tri = min(_time(lambda: triangulate(uv, P)) for _ in range(repeats))
     return t_tri, t_mm
 
@@ -198,18 +199,22 @@ def main() -> None:
         results = {}
         for s in NOISES:
             base = sim_table(flat, s, seeds, "dlt")
-            for method in ("dlt", "refine", "bundle"):
+            for method in ("dlt", "k1", "auto", "bundle"):
                 r = sim_table(moving, s, seeds, method)
                 results[(s, method)] = r
                 print(f"{s:>5.1f} {method:<8} " + "".join(
                     f"{r['fit'][v]:>10.3f}{r['held'][v]:>11.3f}" for v in range(2))
-                    + f"{r['3d']:>9.3f}mm{base['3d']:>10.3f}mm{r['3d'] / base['3d']:>7.2f}")
+                    + f"{r['3d']:>9.3f}mm{base['3d']:>10.3f}mm{r['3d'] / base['3d']:>7.2f}"
+                    + (f"  chosen: {', '.join(r['methods'])}" if method == "auto" else ""))
         print("* ideal DLT: linear DLT on the distortion-free version of the same session, "
-              "same noise")
+              "same noise.\n  dlt: linear DLT; k1: DLT + refinement of f, c, R, t, k1; auto: model "
+              "chosen per camera by held-out error; bundle: auto, then bundle adjustment over "
+              "every other tracked frame (k1 model). 'held' is the leave-one-point-out error of "
+              "the single-frame fit.")
 
         print("\n== 3. head-motion removal: head-frame P1..P4, with vs without head motion ==")
         for s in NOISES:
-            for method in ("refine", "bundle"):
+            for method in ("auto", "bundle"):
                 a = results[(s, method)]
                 b = sim_table(still, s, seeds, method)
                 diff = rms3(np.array(a["heads"]) - np.array(b["heads"]))
@@ -228,17 +233,15 @@ def main() -> None:
                                        heldout=False).camera for v in range(2)]
             fit, held = [0] + list(range(2, len(frames), 2)), list(range(1, len(frames), 2))
             b = bundle_adjust(single, moving.H, stack[fit])
-            truth_cams = [moving.truth.cameras[v] for v in moving.views]
             e = [rms(heldout_frame_errors(c, moving.H, stack[held]), axis=(0, 2))
                  for c in (single, b.cameras)]
-            del truth_cams
             print(f"sigma {s:.1f}: {len(fit)} frames fitted, {len(held)} held out; held-out RMS "
                   + "; ".join(f"{v} {e[0][k]:.3f} -> {e[1][k]:.3f} px"
                               for k, v in enumerate(moving.views)))
 
     print("\n== 4. speed ==")
     t_tri, t_mm = speed()
-    print(f"triangulate 10^6 stereo pairs (linear + 3 Gauss-Newton steps): {t_tri * 1e3:.0f} ms; "
+    print(f"triangulate 10^6 stereo pairs (linear + 2 Gauss-Newton steps): {t_tri * 1e3:.0f} ms; "
           f"(10^6, 4) @ (4, 4) float64 matmul: {t_mm * 1e3:.1f} ms; ratio {t_tri / t_mm:.0f}x")
 
 

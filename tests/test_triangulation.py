@@ -116,3 +116,15 @@ def test_fiducials_under_noise_close_to_truth(rig):
     got = CameraGroup(rig).triangulate(uv)
     assert got.shape == (len(FIDS), 3)
     assert np.max(np.linalg.norm(got - fiducial_points(), axis=1)) < 0.5
+
+
+def test_large_batches_span_blocks_and_empty_input(rig):
+    rng = np.random.default_rng(6)
+    X = rng.uniform(-100, 100, (40000, 3))
+    P = CameraGroup(rig).P
+    uv = project(X, P)
+    uv[1, ::7] = np.nan
+    got = triangulate(uv, P)
+    np.testing.assert_allclose(got[1::7], X[1::7], atol=1e-8)
+    assert np.isnan(got[::7]).all()
+    assert triangulate(np.zeros((2, 0, 2)), P).shape == (0, 3)

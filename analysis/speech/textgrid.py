@@ -134,7 +134,7 @@ class _Tokens:
                     continue
                 self.items.append(("number", value, line))
         self.pos = 0
-        self.last_line = len(newlines) + 1
+        self.last_line = self.items[-1][2] if self.items else 1
 
     def take(self, kind: str, what: str):
         if self.pos >= len(self.items):

@@ -1,0 +1,210 @@
+"""Automatic alignment: DTW, features, speech detection, synthetic and real recordings, CLI."""
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from analysis.cli import main as visemes
+from analysis.errors import WorkbenchError
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+from analysis.speech.align import (AlignSettings, align, export_segmentation, segment_audio,
+                                   segment_session, speech_regions)
+from analysis.speech.dtw import cost_matrix, dtw, warp_times
+from analysis.speech.espeak import synthesize
+from analysis.speech.evaluation import matched_boundary_errors, nearest_boundary_errors, shares
+from analysis.speech.features import FeatureSettings, features, mfcc, spectral_change
+from analysis.speech.textgrid import read_textgrid
+
+FAST = AlignSettings(rate_factors=(1.0,), variants=("",))
+
+
+def brute_force_dtw(c, w):
+    n, m = c.shape
+    acc = np.full((n + 1, m + 1), np.inf)
+    acc[0, 0] = 0
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            acc[i, j] = c[i - 1, j - 1] * min(1, 1, w) + min(
+                acc[i - 1, j] + c[i - 1, j - 1] * (1 - min(1, w)),
+                acc[i, j - 1] + c[i - 1, j - 1] * (1 - min(1, w)),
+                acc[i - 1, j - 1] + c[i - 1, j - 1] * (w - min(1, w)))
+    return acc[n, m] / (n + m)
+
+
+@pytest.mark.parametrize("shape, weight", [((17, 23), 2.0), ((30, 9), 1.25), ((1, 5), 2.0)])
+def test_dtw_matches_brute_force_and_path_is_monotone(shape, weight):
+    c = np.random.default_rng(0).random(shape)
+    path, total = dtw(c, diagonal_weight=weight)
+    assert total == pytest.approx(brute_force_dtw(c, weight))
+    assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (shape[0] - 1, shape[1] - 1)
+    steps = np.diff(path, axis=0)
+    assert np.all(steps >= 0) and np.all(steps.sum(axis=1) >= 1) and np.all(steps <= 1)
+    diag = np.all(steps == 1, axis=1)
+    along = c[path[1:, 0], path[1:, 1]]
+    recomputed = c[0, 0] * weight + np.sum(np.where(diag, weight, 1.0) * along)
+    assert recomputed / sum(shape) == pytest.approx(total)
+
+
+def test_warp_recovers_a_known_time_stretch():
+    t = np.linspace(0, 1, 120)
+    b = np.column_stack([np.sin(6 * t), np.cos(11 * t), t])             # 120 frames
+    a = b[np.clip(np.round(np.arange(180) / 1.5).astype(int), 0, 119)]  # 1.5 x slower
+    path, _ = dtw(cost_matrix(a, b))
+    mapped = warp_times(path, np.array([20.0, 60.0, 100.0]))
+    np.testing.assert_allclose(mapped, [30, 90, 150], atol=1.5)
+
+
+def test_features_and_spectral_change():
+    sr = 16000
+    t = np.arange(sr) / sr
+    x = np.where(t < 0.5, np.sin(2 * np.pi * 300 * t), 0.3 * np.sin(2 * np.pi * 2500 * t))
+    st = FeatureSettings()
+    ceps, log_e = mfcc(x.astype(np.float32), st)
+    assert ceps.shape == (sr // 80 + 1, st.n_ceps) and log_e.shape == (sr // 80 + 1,)
+    f = features(x, sr)
+    assert f.shape == (sr // 80 + 1, 2 * st.n_ceps)
+    np.testing.assert_allclose(f.mean(axis=0), 0, atol=1e-4)
+    change = spectral_change(f)[10:-10]          # the signal starts and stops abruptly too
+    assert abs((np.argmax(change) + 10) * st.hop_s - 0.5) <= 0.02    # within a window
+    assert change[20:70].max() < 0.01 * change.max()                    # steady: no change
+
+
+def test_speech_regions_find_bursts():
+    sr = 22050
+    x = 1e-4 * np.random.default_rng(0).standard_normal(3 * sr).astype(np.float32)
+    for a, b in ((0.5, 0.9), (1.6, 2.1)):
+        n = int((b - a) * sr)
+        x[int(a * sr):int(a * sr) + n] += 0.3 * np.sin(2 * np.pi * 200 * np.arange(n) / sr)
+    regions = speech_regions(x, sr)
+    np.testing.assert_allclose(regions, [[0.5, 0.9], [1.6, 2.1]], atol=0.015)
+    assert len(speech_regions(np.zeros(sr, np.float32), sr)) == 0
+
+
+def synthetic_recording(words, rate=150, pitch=35, gap=0.45, noise=3e-4, seed=0):
+    """eSpeak speaking `words` at another rate and pitch than the aligner's, with room noise."""
+    rng = np.random.default_rng(seed)
+    parts, truth, t = [], [], gap
+    for w in words:
+        s = synthesize(w, rate=rate, pitch=pitch)
+        sr = s.sample_rate
+        spoken = [p for p in s.phones if p.ipa]
+        a, b = int(spoken[0].start_s * sr), int(spoken[-1].end_s * sr)
+        parts.append((t, s.samples[a:b]))
+        truth.append([(t + p.start_s - a / sr, t + p.end_s - a / sr, p.ipa) for p in spoken])
+        t += (b - a) / sr + gap
+    x = (noise * rng.standard_normal(int(t * sr))).astype(np.float32)
+    for t0, seg in parts:
+        k = int(round(t0 * sr))
+        x[k:k + len(seg)] += seg
+    return x, sr, truth
+
+
+def test_align_synthetic_recording_within_20ms():
+    words = ["papa", "lhalhe", "chucho", "rira", "quico", "fife"]
+    x, sr, truth = synthetic_recording(words)
+    seg = segment_audio(x, sr, words, settings=FAST)
+    assert [w.label for w in seg.words if w.label] == words
+    errors = np.concatenate([matched_boundary_errors(tr, [p for p in seg.phones if p.label
+                                                          and tr[0][0] - 0.1 <= p.start
+                                                          and p.end <= tr[-1][1] + 0.1])
+                             for tr in truth])
+    s = shares(errors)
+    assert s["within_20ms"] >= 0.95 and s["within_10ms"] >= 0.9, s
+    assert seg.problems() == []
+
+
+def test_align_one_word_default_settings():
+    x, sr, truth = synthetic_recording(["tite"], rate=200, pitch=70)
+    seg = align(x, sr, "tite")
+    assert [p.label for p in seg.phones if p.label] == ["t", "i", "t", "ɪ"]
+    assert seg.duration == pytest.approx(len(x) / sr)
+    e = matched_boundary_errors(truth[0], seg.phones)
+    assert np.max(np.abs(e)) < 0.02
+
+
+def test_align_errors():
+    with pytest.raises(WorkbenchError, match="no speech"):
+        align(np.zeros(16000, np.float32), 16000, "papa")
+    with pytest.raises(WorkbenchError, match="text"):
+        align(np.ones(16000, np.float32), 16000, " ")
+
+
+REAL = [("praatio_bobby.wav", "praatio_bobby_phones.TextGrid", "phone", "bobby ripped the ledger"),
+        ("praatio_damon_set_test.wav", "praatio_damon_set_test.TextGrid", "phons",
+         "damon fried the omelet"),
+        ("praatio_mary.wav", "praatio_mary.TextGrid", "phone", "mary rolled the barrel")]
+
+
+def test_real_english_recordings(shared_data):
+    """Measured (bench_speech.py): 76 % of the 46 hand-labelled boundaries within 20 ms,
+    83 % within 25 ms (Praat's aligner on the same files: 59 % and 65 %)."""
+    folder = shared_data / "speech-textgrid"
+    errors = []
+    for wav, tg, tier, text in REAL:
+        x, sr = sf.read(folder / wav, dtype="float32")
+        seg = align(x, sr, text, voice="en-us")
+        assert [w.label for w in seg.words if w.label] == text.split()
+        errors.append(nearest_boundary_errors(read_textgrid(folder / tg).tier(tier).entries,
+                                              seg.phones))
+    s = shares(np.concatenate(errors))
+    assert s["within_25ms"] >= 0.7 and s["within_20ms"] >= 0.65, s
+
+
+def test_segment_simulated_session_and_export(tmp_path):
+    from analysis.simulate import simulate_session
+    from analysis.simulate.options import SimulationOptions
+
+    try:
+        options = SimulationOptions(image_size=(96, 80))
+    except TypeError:
+        options = None
+    folder = simulate_session(tmp_path / "sim", corpus="papa,tite,lhalhe", seed=3,
+                              options=options)
+    session = load_session(folder)
+    import json
+    truth = json.loads(session.truth_path.read_text(encoding="utf-8"))["segmentation"]
+    calls = []
+    with open_store(session) as store:
+        seg = segment_session(session, store, progress=lambda d, n: calls.append((d, n)))
+        assert calls[-1] == (3, 3)
+        assert store.get_segmentation() == seg.to_dict()
+        written = export_segmentation(session, store, tmp_path / "out")
+    assert [w.label for w in seg.words if w.label] == ["papa", "tite", "lhalhe"]
+    e = matched_boundary_errors(truth["phones"], seg.phones)
+    assert shares(e)["within_20ms"] >= 0.95
+    tg = read_textgrid(written[0])
+    assert tg.names == ["words", "phones"] and written[0].name == "segmentation.TextGrid"
+
+
+def test_cli_align_writes_a_textgrid(tmp_path, shared_data, capsys):
+    out = tmp_path / "bobby.TextGrid"
+    wav = shared_data / "speech-textgrid" / "praatio_bobby.wav"
+    assert visemes(["align", str(wav), "bobby ripped the ledger", "-o", str(out),
+                    "--voice", "en-us", "--form", "short"]) == 0
+    tg = read_textgrid(out)
+    assert tg.names == ["words", "phones"]
+    assert [e[2] for e in tg.tier("words").entries if e[2]] == ["bobby", "ripped", "the", "ledger"]
+    assert tg.xmax == pytest.approx(1.194625, abs=1e-4)
+    assert "4 words" in capsys.readouterr().out
+    assert visemes(["align", str(tmp_path / "none.wav"), "x", "-o", str(out)]) == 2
+
+
+def test_cli_segment(minimal_session, tmp_path, capsys):
+    assert visemes(["segment", str(minimal_session)]) == 2
+    assert "no speech" in capsys.readouterr().err
+    from analysis.speech.segmentation import Segmentation
+    from analysis.speech.textgrid import write_textgrid
+    tg = write_textgrid(tmp_path / "hand.TextGrid", Segmentation(
+        [[0.0, 0.04, "papa"]], [[0.0, 0.01, "p"], [0.01, 0.02, "a"], [0.02, 0.03, "p"],
+                                [0.03, 0.04, "ɐ"]], duration=0.1))
+    assert visemes(["segment", str(minimal_session), "--from-textgrid", str(tg)]) == 0
+    assert "1 words, 4 phones" in capsys.readouterr().out
+    session = load_session(minimal_session)
+    with open_store(session) as store:
+        assert [p[2] for p in store.get_segmentation()["phones"] if p[2]] == ["p", "a", "p", "ɐ"]
+    bad = tmp_path / "bad.TextGrid"
+    bad.write_text('File type = "ooTextFile"\nObject class = "TextGrid"\n0\n1\n<exists>\n1\n'
+                   '"IntervalTier"\n"phones"\n0\n1\n2\n0\n0.5\n"a"\n0.6\n', encoding="utf-8")
+    assert visemes(["segment", str(minimal_session), "--from-textgrid", str(bad)]) == 2
+    assert ":15:" in capsys.readouterr().err

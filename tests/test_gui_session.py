@@ -69,7 +69,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     win.session.results_changed("segmentation")
     plots = win.panels["trajectories"]
     texts = [i.textItem.toPlainText() for i in plots._items if hasattr(i, "textItem")]
-    assert [p[2] for p in truth["segmentation"]["phones"]] == texts
+    assert [p[2] for p in truth["segmentation"]["phones"] if p[2].strip()] == texts
     assert "66 frames" in plots.info.text() or "frames at 50 fps" in plots.info.text()
     # the cursor follows the timeline and moves it back
     win.frames.set_frame(40)

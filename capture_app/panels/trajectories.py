@@ -158,7 +158,7 @@ class TrajectoryPanel(QWidget):
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
         self._draw_segmentation(ranges)
         self._draw_targets(markers, shown)
-        n_phones = len((s.segmentation() or {}).get("phones", []))
+        n_phones = sum(1 for p in (s.segmentation() or {}).get("phones", []) if str(p[2]).strip())
         n_targets = len(s.targets() or [])
         self.info.setText(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
                           f"{n_targets} targets")
@@ -184,6 +184,8 @@ class TrajectoryPanel(QWidget):
             self._add(plot, lines, ignore_bounds=True)
         lo, hi = ranges[0]
         for (a, b), p in zip(spans, phones):
+            if not str(p[2]).strip():
+                continue
             text = pg.TextItem(str(p[2]), color="#000000", anchor=(0.5, 0.0))
             text.setPos((a + b) / 2, hi + 0.05 * (hi - lo + 1e-9))
             self._add(self.plots[0], text, ignore_bounds=True)

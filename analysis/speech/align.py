@@ -267,10 +267,13 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
 
 
 def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
-               min_silence_s: float = 0.12) -> np.ndarray:
+               min_silence_s: float = 0.04) -> np.ndarray:
     """Speech regions grouped into `n_words` words (or fewer when fewer are heard).
 
-    Regions closer than the shortest gaps are merged until there are at most `n_words`.
+    Speech is cut at every silence of at least `min_silence_s` (stop closures inside a word
+    too), then the regions separated by the shortest gaps are merged until there are at most
+    `n_words`: the pauses between words are longer than the silences inside them. This finds
+    the 102 words of the simulated corpus with pauses of 0.08-0.12 s between them.
 
     Returns
     -------

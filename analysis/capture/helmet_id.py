@@ -5,7 +5,9 @@ few hand-given correspondences), then alternate: project the helmet, assign
 dots to projections by optimal assignment (Hungarian method) within a gate,
 refit the camera to the assigned pairs, and narrow the gate. A large pan or
 tilt error of the nominal camera is first taken out by the image offset that
-lines up the most projected points with dots.
+lines up the most projected points with dots; a head turned away from its
+nominal orientation by trying a few turns, keeping the start that explains
+the most dots.
 """
 
 from __future__ import annotations
@@ -80,13 +82,39 @@ def nominal_cameras(*, distance_mm: float = 1000.0, focal_px: float = 1800.0,
     return out
 
 
-def _best_offset(pred: np.ndarray, cands: np.ndarray, radius: float) -> np.ndarray:
-    """Image shift lining up the most projections with candidates (ties: least spread)."""
+def _best_offsets(pred: np.ndarray, cands: np.ndarray, radius: float, k: int) -> np.ndarray:
+    """The `k` most different image shifts lining up the most projections with candidates."""
     offsets = (cands[None, :, :] - pred[:, None, :]).reshape(-1, 2)
     shifted = pred[None, :, :] + offsets[:, None, :]                    # (n_off, n_pred, 2)
     d = np.linalg.norm(shifted[:, :, None, :] - cands[None, None], axis=-1).min(axis=2)
     support = (d < radius).sum(axis=1) - np.where(d < radius, d, 0).sum(axis=1) / (radius * 1e3)
-    return offsets[int(np.argmax(support))]
+    chosen: list[np.ndarray] = []
+    for i in np.argsort(-support):
+        if all(np.linalg.norm(offsets[i] - c) > 2 * radius for c in chosen):
+            chosen.append(offsets[i])
+            if len(chosen) == k:
+                break
+    return np.array(chosen).reshape(-1, 2)
+
+
+def _turned(camera: Camera, yaw_deg: float) -> Camera:
+    """`camera` looking at the helmet turned by `yaw_deg` about the head's vertical axis."""
+    if yaw_deg == 0:
+        return camera
+    R = rodrigues(np.array([0.0, np.radians(yaw_deg), 0.0]))
+    return Camera(name=camera.name, K=camera.K, R=camera.R @ R, t=camera.t, size=camera.size)
+
+
+def _iterate(cam: Camera, helmet: np.ndarray, cands: np.ndarray, fixed: np.ndarray,
+             gates: Sequence[float], gate_px: float) -> tuple[np.ndarray, Camera]:
+    """Alternate assignment and camera refit over narrowing gates."""
+    for gate in gates:
+        idx = _assign(cam.project(helmet), cands, gate)
+        idx[fixed >= 0] = fixed[fixed >= 0]
+        cam = _refit(cam, helmet, cands, idx, gate=gate, allow_dlt=gate <= 3 * gate_px)
+    idx = _assign(cam.project(helmet), cands, gate_px)
+    idx[fixed >= 0] = fixed[fixed >= 0]
+    return idx, cam
 
 
 def _assign(pred: np.ndarray, cands: np.ndarray, gate: float) -> np.ndarray:
@@ -126,7 +154,9 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
                               camera: Camera | None = None,
                               correspondences: dict[str, int] | None = None,
                               names: Sequence[str] = REFERENCE_POINTS,
-                              gate_px: float = 4.0, search_px: float = 120.0) -> Identification:
+                              gate_px: float = 4.0, search_px: float = 120.0,
+                              yaw_hypotheses_deg: Sequence[float] = (0.0, -12.0, 12.0, -24.0, 24.0),
+                              offset_hypotheses: int = 3) -> Identification:
     """Identify the reference points among detected dot centroids of one image.
 
     Parameters
@@ -149,6 +179,11 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
         Final acceptance distance between a projection and its dot.
     search_px : float
         Largest initial error of the rough camera's projections.
+    yaw_hypotheses_deg, offset_hypotheses : sequence of float, int
+        Without correspondences, the search starts from the rough camera with
+        the head turned by each of these angles about its vertical axis and,
+        for each, the best few image shifts; the start that ends with the
+        most points identified (then the smallest residual) wins.
 
     Returns
     -------
@@ -181,28 +216,37 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
         cam = camera_from_projection(dlt(helmet[m], cands[fixed[m]]),
                                      name=camera.name if camera else "",
                                      size=camera.size if camera else IMAGE_SIZE)
-        gates = [3 * gate_px, gate_px]
+        starts = [(cam, [3 * gate_px, gate_px])]
     elif camera is None:
         raise WorkbenchError("identifying the reference points needs a rough camera (the rig's "
                              f"nominal placement) or at least {MIN_POINTS} hand-given "
                              f"correspondences, got {len(corr)}")
+    elif (fixed >= 0).sum() >= 4:
+        cam = _refit(camera, helmet, cands, fixed, gate=search_px, allow_dlt=False)
+        starts = [(cam, [6 * gate_px, 3 * gate_px, gate_px])]
     else:
-        cam = camera
-        if (fixed >= 0).sum() >= 4:
-            cam = _refit(cam, helmet, cands, fixed, gate=search_px, allow_dlt=False)
-            gates = [6 * gate_px, 3 * gate_px, gate_px]
-        else:
-            shift = _best_offset(cam.project(helmet), cands, radius=max(search_px / 8, 2 * gate_px))
-            idx = _assign(cam.project(helmet) + shift, cands, search_px / 4)
-            cam = _refit(cam, helmet, cands, idx, gate=search_px / 4, allow_dlt=False)
-            gates = [search_px / 4, search_px / 8, 6 * gate_px, 3 * gate_px, gate_px, gate_px]
-    idx = fixed.copy()
-    for gate in gates:
-        idx = _assign(cam.project(helmet), cands, gate)
-        idx[fixed >= 0] = fixed[fixed >= 0]
-        cam = _refit(cam, helmet, cands, idx, gate=gate, allow_dlt=gate <= 3 * gate_px)
-    idx = _assign(cam.project(helmet), cands, gate_px)
-    idx[fixed >= 0] = fixed[fixed >= 0]
+        starts = []
+        gates = [search_px / 4, search_px / 8, 6 * gate_px, 3 * gate_px, gate_px, gate_px]
+        for yaw in yaw_hypotheses_deg:
+            turned = _turned(camera, yaw)
+            pred = turned.project(helmet)
+            for shift in _best_offsets(pred, cands, radius=max(search_px / 8, 2 * gate_px),
+                                       k=offset_hypotheses):
+                idx = _assign(pred + shift, cands, search_px / 4)
+                starts.append((_refit(turned, helmet, cands, idx, gate=search_px / 4,
+                                      allow_dlt=False), gates))
+    best = None
+    for cam, gates in starts:
+        idx, cam = _iterate(cam, helmet, cands, fixed, gates, gate_px)
+        n = int((idx >= 0).sum())
+        if n == 0:
+            continue
+        pts = cands[idx[idx >= 0]]
+        rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
+        key = (n, -rms)
+        if best is None or key > best[0]:
+            best = (key, idx, cam)
+    idx, cam = (best[1], best[2]) if best is not None else (fixed, camera)
     if (idx >= 0).sum() < MIN_POINTS:
         raise WorkbenchError(f"only {(idx >= 0).sum()} of {len(helmet)} reference points could be "
                              f"identified among {len(cands)} dots: give a few correspondences "

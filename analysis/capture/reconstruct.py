@@ -49,7 +49,9 @@ class ReferenceObservations:
     points : dict[str, ndarray]
         ``{view: (15, 2)}`` distorted pixels, NaN where not seen.
     source : str
-        ``"labels"``, ``"tracks"`` or ``"automatic"``.
+        ``"labels"``, ``"labels+tracks"`` (labels replaced by the tracked dot
+        centroids of the same frame where they agree), ``"tracks"`` or
+        ``"automatic"``.
     """
 
     frame: int
@@ -160,7 +162,9 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
     """The reference points of one session frame in every view.
 
     Sources, in order: labels placed by hand (the project's, else
-    ``labels.json``) when they are in `frame` (or `frame` is None); the 2D
+    ``labels.json``) when they are in `frame` (or `frame` is None), each
+    replaced by the tracked centroid of its dot in that frame when the
+    tracks agree with it to within 4 px; the 2D
     tracks at `frame` (or at the frame where most reference points are
     tracked in every view); automatic identification of detected dots in the
     video frame (`frame`, default 0).
@@ -183,7 +187,7 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
                                  path=session.labels_path)
         lframe = int(next(iter(frames.values())))
         if frame is None or frame == lframe:
-            return ReferenceObservations(lframe, lab, "labels")
+            return _sharpen_with_tracks(store, views, ReferenceObservations(lframe, lab, "labels"))
     if frame is None:
         frame = _best_tracked_frame(store, views)
     if frame is not None:
@@ -194,6 +198,29 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
     return ReferenceObservations(frame, identify_in_video(session, frame,
                                                           settings=detection_settings),
                                  "automatic")
+
+
+def _sharpen_with_tracks(store, views: list[str], ref: ReferenceObservations, *,
+                         max_px: float = 4.0) -> ReferenceObservations:
+    """Replace hand-placed positions by the tracked dot centroids of the same frame.
+
+    A hand-placed label is only as good as the click (about a pixel); the
+    tracker, started from it, measures the dot's sub-pixel centroid. A tracked
+    position more than `max_px` from its label is not trusted (a swapped
+    identity) and the label is kept.
+    """
+    if store is None:
+        return ref
+    out, n_used = {}, 0
+    for view in views:
+        pts = ref.points[view].copy()
+        tracked = _tracks_at(store, view, ref.frame)
+        if tracked is not None:
+            close = np.linalg.norm(tracked - pts, axis=1) <= max_px
+            pts[close] = tracked[close]
+            n_used += int(close.sum())
+        out[view] = pts
+    return ReferenceObservations(ref.frame, out, "labels+tracks" if n_used else ref.source)
 
 
 def identify_in_video(session: Session, frame: int, *, settings=None,

@@ -266,12 +266,21 @@ class MainWindow(QMainWindow):
                                "(saved)")
 
     def _clicked(self, view: str, u: float, v: float) -> None:
-        from capture_app.models.edits import PlaceLabel
+        from capture_app.models.edits import CorrectMarker, PlaceLabel
 
         tool = self.ctx.label_tool
         if tool.marker is None or not self.session.is_open:
             return
         frame, marker = self.frames.frame, tool.marker
+        if tool.action == "correct":
+            try:
+                self.undo.push(CorrectMarker(self.session, view, frame, marker, u, v))
+            except (ValueError, OSError) as exc:
+                self.messages.exception(exc, "correction not saved")
+            else:
+                self.messages.info(f"{marker} placed at ({u:.1f}, {v:.1f}) in {view} frame "
+                                   f"{frame} (saved)")
+            return
         labels = self.session.labels()
         if labels.points.get(view) and labels.frame.get(view) != frame:
             self.messages.warning(f"labels of {view} were in frame {labels.frame[view]}; "

@@ -258,3 +258,38 @@ def test_unexpected_exception_in_a_slot_is_shown_not_fatal(qtbot, tmp_path, monk
     msg = win.messages.messages[-1]
     assert msg.level == "error" and "KeyError" in msg.text and "R16" in msg.text
     assert "Traceback" in msg.details
+
+
+def test_click_corrections_absent_marker_and_labels_file(qtbot, tmp_path, minimal_session):
+    _put_tracks(minimal_session)
+    (minimal_session / "labels.json").write_text(json.dumps(
+        {"frame": 0, "left": {"P1": [10, 24], "P2": [34, 16]}, "right": {"P1": [11, 25]}}))
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    # moving one label of labels.json keeps the file's other labels of that view
+    drag(graphics, view_to_widget(pane, graphics, 34.0, 16.0), view_to_widget(pane, graphics, 44, 14))
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        frame, pts = store.labels("left")
+    assert frame == 0 and set(pts) == {"P1", "P2"} and np.allclose(pts["P2"], (44, 14), atol=1)
+    # correct by clicking: P2 placed where it was missing (frame 4)
+    win.frames.set_frame(4)
+    panel.marker_combo.setCurrentText("P2")
+    panel.correct_button.setChecked(True)
+    assert (win.ctx.label_tool.action, win.ctx.label_tool.marker) == ("correct", "P2")
+    click(graphics, view_to_widget(pane, graphics, 41.0, 13.0))
+    # and P1 marked absent in the same frame
+    panel.view_combo.setCurrentText("left")
+    panel.marker_combo.setCurrentText("P1")
+    panel.absent_button.click()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        uv, flags, meta = store.get_tracks("left")
+    assert np.allclose(uv[4, 1], (41, 13), atol=1) and flags[4, 1] == TRACK_FLAGS["manual"]
+    assert np.isnan(uv[4, 0]).all() and flags[4, 0] == TRACK_FLAGS["manual"] | TRACK_FLAGS["missing"]
+    pts, names = pane.layer_points("manual")
+    assert [n for n, p in zip(names, pts) if np.isfinite(p).all()] == ["P2"]
+    win.undo.undo()
+    win.undo.undo()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.corrections("left") == []

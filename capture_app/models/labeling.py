@@ -8,10 +8,13 @@ from PySide6.QtCore import QObject, Signal
 
 
 class LabelTool(QObject):
-    """The marker the next click labels, and the panel that asked for it.
+    """The marker the next click places, and the panel that asked for it.
 
     Attributes
     ----------
+    action : {"label", "correct"}
+        A click places a hand label (first frame, calibration points) or a
+        correction of the tracks in the shown frame.
     owner : str or None
         Name of the panel that armed the tool (None: clicks label nothing).
     marker : str or None
@@ -27,12 +30,15 @@ class LabelTool(QObject):
         self.owner: str | None = None
         self.marker: str | None = None
         self.order: tuple[str, ...] = ()
+        self.action = "label"
 
-    def arm(self, owner: str, marker: str, order: Sequence[str] = ()) -> None:
-        if (owner, marker, tuple(order) or self.order) == (self.owner, self.marker, self.order):
+    def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
+        if action not in ("label", "correct"):
+            raise ValueError(f"action must be 'label' or 'correct', got {action!r}")
+        state = (owner, marker, tuple(order) or self.order, action)
+        if state == (self.owner, self.marker, self.order, self.action):
             return
-        self.owner, self.marker = owner, marker
-        self.order = tuple(order) or self.order
+        self.owner, self.marker, self.order, self.action = state
         self.changed.emit()
 
     def disarm(self, owner: str | None = None) -> None:
@@ -43,7 +49,7 @@ class LabelTool(QObject):
 
     def advance(self, labelled: Sequence[str]) -> None:
         """Move to the next marker of `order` not in `labelled` (disarm when none is left)."""
-        if self.marker not in self.order:
+        if self.marker not in self.order or self.action != "label":
             return
         i = self.order.index(self.marker)
         rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in set(labelled)]

@@ -242,12 +242,23 @@ class SessionModel(QObject):
         self.tracksChanged.emit(view)
 
     def set_label(self, view: str, frame: int, marker: str, u: float, v: float) -> None:
-        """Place (or move) a hand label; labels of a view belong to one frame."""
+        """Place (or move) a hand label; labels of a view belong to one frame.
+
+        The project's labels of a view replace those of ``labels.json`` for
+        that view, so the first label placed in the frame of the file's labels
+        starts from a copy of them.
+        """
         frame_now, pts = self.store.labels(view)
-        if pts and frame_now != frame:
-            self.store.put_labels(view, frame, {marker: (u, v)})
+        if not pts:
+            from analysis.session.labels import read_labels_file
+            file = read_labels_file(self.session)
+            if file.frame.get(view) == frame:
+                pts, frame_now = dict(file.points.get(view, {})), frame
+        if pts and frame_now == frame:
+            pts[marker] = (u, v)
+            self.store.put_labels(view, frame, pts)
         else:
-            self.store.set_label(view, frame, marker, u, v)
+            self.store.put_labels(view, frame, {marker: (u, v)})
         self.invalidate("labels")
         self.labelsChanged.emit(view)
 

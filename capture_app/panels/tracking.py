@@ -132,12 +132,21 @@ class TrackingPanel(QWidget):
         self.label_button.setToolTip("Click each marker in the views of the first frame; the "
                                      "tracker starts from these labels")
         self.marker_combo = QComboBox(bottom)
-        self.labels_info = QLabel("", bottom)
-        self.labels_info.setWordWrap(True)
-        for w in (self.label_button, self.marker_combo, self.labels_info):
+        self.correct_button = QPushButton("Correct by clicking", bottom)
+        self.correct_button.setCheckable(True)
+        self.correct_button.setToolTip("Each click places the chosen marker in the shown frame "
+                                       "(a manual correction; Edit > Undo takes it back). "
+                                       "Dragging a tracked marker corrects it too.")
+        self.absent_button = QPushButton("Absent here", bottom)
+        self.absent_button.setToolTip("Mark the chosen marker as not visible in the shown frame "
+                                      "of the preview's view")
+        for w in (self.label_button, self.marker_combo, self.correct_button, self.absent_button):
             lab.addWidget(w)
         lab.addStretch(1)
         bot.addLayout(lab)
+        self.labels_info = QLabel("", bottom)
+        self.labels_info.setWordWrap(True)
+        bot.addWidget(self.labels_info)
         run = QHBoxLayout()
         self.track_button = QPushButton("Track both views", bottom)
         self.cancel_button = QPushButton("Cancel", bottom)
@@ -170,6 +179,8 @@ class TrackingPanel(QWidget):
         self.stage_combo.currentIndexChanged.connect(self.schedule_preview)
         self.preview_on.toggled.connect(self.schedule_preview)
         self.label_button.toggled.connect(self._label_toggled)
+        self.correct_button.toggled.connect(self._correct_toggled)
+        self.absent_button.clicked.connect(self.mark_absent)
         self.marker_combo.currentTextChanged.connect(self._marker_chosen)
         ctx.label_tool.changed.connect(self._tool_changed)
         self.track_button.clicked.connect(self.start_tracking)
@@ -229,25 +240,48 @@ class TrackingPanel(QWidget):
         self.schedule_preview()
 
     # -- labels ----------------------------------------------------------------------
-    def _label_toggled(self, on: bool) -> None:
+    def _arm(self, on: bool, action: str) -> None:
         tool = self.ctx.label_tool
-        if on:
-            marker = self.marker_combo.currentText()
-            if marker:
-                tool.arm(OWNER, marker, self.ctx.session.markers)
-        else:
+        marker = self.marker_combo.currentText()
+        if on and marker:
+            tool.arm(OWNER, marker, self.ctx.session.markers, action=action)
+        elif tool.action == action:
             tool.disarm(OWNER)
 
+    def _label_toggled(self, on: bool) -> None:
+        self._arm(on, "label")
+
+    def _correct_toggled(self, on: bool) -> None:
+        self._arm(on, "correct")
+
     def _marker_chosen(self, marker: str) -> None:
-        if self.label_button.isChecked() and marker:
-            self.ctx.label_tool.arm(OWNER, marker, self.ctx.session.markers)
+        tool = self.ctx.label_tool
+        if tool.owner == OWNER and marker:
+            tool.arm(OWNER, marker, self.ctx.session.markers, action=tool.action)
+
+    def mark_absent(self) -> None:
+        """A correction with no position: the marker is not visible in this frame and view."""
+        from capture_app.models.edits import CorrectMarker
+
+        s = self.ctx.session
+        view, marker, frame = self.view_combo.currentText(), self.marker_combo.currentText(), \
+            self.ctx.frames.frame
+        if not (s.is_open and view and marker):
+            return
+        try:
+            self.ctx.undo.push(CorrectMarker(s, view, frame, marker, float("nan"), float("nan")))
+        except (ValueError, OSError) as exc:
+            self.ctx.messages.exception(exc, "correction not saved")
+        else:
+            self.ctx.messages.info(f"{marker} marked absent in {view} frame {frame} (saved)")
 
     def _tool_changed(self) -> None:
         tool = self.ctx.label_tool
         mine = tool.owner == OWNER
-        self.label_button.blockSignals(True)
-        self.label_button.setChecked(mine)
-        self.label_button.blockSignals(False)
+        for button, action in ((self.label_button, "label"), (self.correct_button, "correct")):
+            button.blockSignals(True)
+            button.setChecked(mine and tool.action == action)
+            button.blockSignals(False)
         if mine and tool.marker and tool.marker != self.marker_combo.currentText():
             self.marker_combo.blockSignals(True)
             self.marker_combo.setCurrentText(tool.marker)

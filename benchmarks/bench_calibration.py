@@ -22,6 +22,10 @@ Run as ``.venv/bin/python benchmarks/bench_calibration.py [--quick]``.
    point pairs, as a ratio to one ``(10^6, 4) @ (4, 4)`` float64 matrix
    product measured in the same run.
 5. Bundle adjustment improvement on held-out frames.
+6. The whole pipeline as a user runs it: the rendered videos, detection and
+   tracking (``analysis.capture.tracking``), ``labels.json`` (hand placement
+   off by up to 1.5 px) sharpened by the tracks, ``calibrate_session``
+   (single frame, and with ``bundle=True``), ``reconstruct_session``.
 """
 
 from __future__ import annotations
@@ -146,6 +150,28 @@ def sim_table(sim: Sim, sigma: float, seeds: int, method: str) -> dict[str, obje
             "methods": sorted({m for r in runs for m in r["methods"]})}
 
 
+def pipeline(sim: Sim, *, bundle: bool) -> tuple[np.ndarray, np.ndarray, str]:
+    from analysis.capture.reconstruct import calibrate_session, reconstruct_session
+    from analysis.capture.tracking import track_session
+    from analysis.session.store import open_store
+
+    session = sim.session
+    with open_store(session) as store:
+        if store.get_tracks(sim.views[0]) is None:
+            track_session(session, store)
+        cal = calibrate_session(session, store, bundle=bundle)
+        rec = reconstruct_session(session, store)
+    cols = [rec.markers.index(m) for m in ("P1", "P2", "P3", "P4")]
+    err = rec.head[:, cols] - sim.truth.head[:, sim.fcols]
+    info = ", ".join(f"{v} {c.method} RMS {c.rms:.3f} px held-out {c.heldout_rms:.3f} px"
+                     for v, c in cal.calibrations.items())
+    if cal.bundle:
+        info += "; held-out frames " + ", ".join(
+            f"{v} {cal.bundle['heldout_single_px'][v]:.3f} -> {cal.bundle['heldout_bundle_px'][v]:.3f} px"
+            for v in sim.views)
+    return err, rec.head[:, cols], info
+
+
 # -- 4. speed ----------------------------------------------------------------------------------
 
 def speed(n: int = 1_000_000, repeats: int = 5) -> tuple[float, float]:
@@ -238,6 +264,21 @@ def main() -> None:
             print(f"sigma {s:.1f}: {len(fit)} frames fitted, {len(held)} held out; held-out RMS "
                   + "; ".join(f"{v} {e[0][k]:.3f} -> {e[1][k]:.3f} px"
                               for k, v in enumerate(moving.views)))
+
+        print("\n== 6. whole pipeline: video -> tracking -> calibrate_session -> "
+              "reconstruct_session ==")
+        heads = {}
+        for label, sim in (("head motion", moving), ("no head motion", still)):
+            for bundle in (False, True):
+                err, head, info = pipeline(sim, bundle=bundle)
+                heads[(label, bundle)] = (head, err)
+                print(f"{label:<15} {'bundle' if bundle else 'single':<7}: P1..P4 3D RMS "
+                      f"{rms3(err):.3f} mm; {info}")
+        for bundle in (False, True):
+            (ha, ea), (hb, eb) = heads[("head motion", bundle)], heads[("no head motion", bundle)]
+            print(f"head-motion removal ({'bundle' if bundle else 'single'}): RMS difference of "
+                  f"head-frame P1..P4 {rms3(ha - hb):.3f} mm (3D errors {rms3(ea):.3f} / "
+                  f"{rms3(eb):.3f} mm)")
 
     print("\n== 4. speed ==")
     t_tri, t_mm = speed()

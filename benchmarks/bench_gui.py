@@ -124,6 +124,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--words", default="papa,tite")
     p.add_argument("--steps", type=int, default=60)
+    p.add_argument("--rounds", type=int, default=3,
+                   help="repeat every measurement this many times, interleaved; the round "
+                        "medians are reported (the machine may be shared)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -134,22 +137,33 @@ def main(argv=None) -> int:
             lo = max(r[0] for r in (media.frame_range(v) for v in media.views)) + 1
             hi = min(r[1] for r in (media.frame_range(v) for v in media.views))
         frames = range(lo, min(hi, lo + args.steps))
-        print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
-              f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}")
-        decode = statistics.median(bench_decode(path, frames))
-        cold, painted_c = bench_window(path, frames, panels=False, prefetch=False)
-        views, painted_v = bench_window(path, frames, panels=False)
-        window, painted_w = bench_window(path, frames, panels=True)
-        cold_m = statistics.median(cold)
-        views_m, window_m = statistics.median(views), statistics.median(window)
         n = len(frames)
-        print(f"decode both frames           {1000 * decode:7.2f} ms  (baseline)")
-        print(f"step -> views repainted      {1000 * views_m:7.2f} ms  ratio {views_m / decode:5.2f}  "
-              f"(target <= 1.5; next frame decoded ahead; {painted_v} paints in {n} steps)")
-        print(f"  same, no decode-ahead      {1000 * cold_m:7.2f} ms  ratio {cold_m / decode:5.2f}  "
-              f"({painted_c} paints in {n} steps)")
-        print(f"step -> whole window idle    {1000 * window_m:7.2f} ms  ratio {window_m / decode:5.2f}  "
-              f"({painted_w} paints in {n} steps; all panels open, live preview on)")
+        print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
+              f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
+              f"{args.rounds} rounds")
+        rows = {"decode": [], "views": [], "cold": [], "window": []}
+        paints = {}
+        for _ in range(args.rounds):
+            rows["decode"].append(statistics.median(bench_decode(path, frames)))
+            for key, kw in (("views", dict(panels=False)), ("cold", dict(panels=False, prefetch=False)),
+                            ("window", dict(panels=True))):
+                times, paints[key] = bench_window(path, frames, **kw)
+                rows[key].append(statistics.median(times))
+        ratios = {k: [v / d for v, d in zip(rows[k], rows["decode"])] for k in rows}
+
+        def line(label, key, note):
+            ms = statistics.median(rows[key])
+            r = statistics.median(ratios[key])
+            spread = f"{min(ratios[key]):.2f}-{max(ratios[key]):.2f}"
+            print(f"{label:<28} {1000 * ms:7.2f} ms  ratio {r:5.2f} (rounds {spread})  {note}")
+
+        print(f"{'decode both frames':<28} {1000 * statistics.median(rows['decode']):7.2f} ms  "
+              f"(baseline: StereoMedia.frames, stepping forward)")
+        line("step -> views repainted", "views",
+             f"target <= 1.5; next frame decoded ahead; {paints['views']} paints / {n} steps")
+        line("  same, no decode-ahead", "cold", f"{paints['cold']} paints / {n} steps")
+        line("step -> whole window idle", "window",
+             f"all panels open (cursor, live preview); {paints['window']} paints / {n} steps")
     return 0
 
 

@@ -168,20 +168,24 @@ def bench_spectrogram(minutes: float = 10.0) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="one simulated seed, no variants")
+    ap.add_argument("--quick", action="store_true", help="one simulated seed, default only")
     args = ap.parse_args()
     default = AlignSettings()
-    plain = AlignSettings(rate_factors=(1.0,), variants=("",))
+    plain = AlignSettings(rate_factors=(1.0,))
+    voices = AlignSettings(variants=("", "+m3", "+f2"))
     print("1. simulated sessions (102-word corpus, simulator's voice), phone boundaries:")
     seeds = [0] if args.quick else [0, 1]
     bench_simulated(seeds, plain, "DTW, one fitted rate")
     if not args.quick:
-        bench_simulated(seeds, default, "DTW ensemble (default)")
+        bench_simulated(seeds, default, "3 rates (default)")
+        bench_simulated(seeds, voices, "3 rates x 3 voice variants")
     print("2. real English recordings vs hand labels (nearest boundary):")
     bench_real(default)
     if not args.quick:
         print("   the same, plain DTW with one fitted rate:")
         bench_real(plain)
+        print("   the same, 3 rates x 3 voice variants:")
+        bench_real(voices)
     print("3. spectrogram speed:")
     bench_spectrogram()
 

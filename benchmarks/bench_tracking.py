@@ -69,7 +69,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("session", nargs="?")
     ap.add_argument("--frames", type=int, default=250)
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     tmp = None
     if args.session:
@@ -91,15 +91,24 @@ def main() -> None:
         with open_store(session) as store:
             track_session(session, store)
 
-    best = {}
-    for _ in range(args.repeat):
+    best: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    ratios = []
+    for _ in range(args.repeat):  # interleaved, so both see the same machine load
+        pair = {}
         for name, fn in (("decode", decode), ("track", track)):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            best[name] = min(best.get(name, np.inf), time.perf_counter() - t0)
+            pair[name] = time.perf_counter() - t0
+            cpu[name] = min(cpu.get(name, np.inf), time.process_time() - c0)
+            best[name] = min(best.get(name, np.inf), pair[name])
+        ratios.append(pair["track"] / pair["decode"])
     for name, sec in best.items():
-        print(f"{name:7s} {sec:7.3f} s  {1000 * sec / n:6.2f} ms/frame  ({n} frames, both views)")
-    print(f"ratio track/decode = {best['track'] / best['decode']:.2f}  (target <= 1.5)")
+        print(f"{name:7s} {sec:7.3f} s  {1000 * sec / n:6.2f} ms/frame wall, "
+              f"{1000 * cpu[name] / n:6.2f} ms/frame CPU  ({n} frames, both views)")
+    print(f"CPU ratio track/decode = {cpu['track'] / cpu['decode']:.2f}")
+    print(f"ratio track/decode = {best['track'] / best['decode']:.2f} (best times), "
+          f"{np.median(ratios):.2f} (median of {len(ratios)} interleaved pairs)  (target <= 1.5)")
     if tmp is not None:
         tmp.cleanup()
 

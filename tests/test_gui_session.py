@@ -73,7 +73,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     assert "66 frames" in plots.info.text() or "frames at 50 fps" in plots.info.text()
     # the cursor follows the timeline and moves it back
     win.frames.set_frame(40)
-    assert plots.cursors[0].value() == pytest.approx(40 / 50)
+    qtbot.waitUntil(lambda: abs(plots.cursors[0].value() - 40 / 50) < 1e-9, timeout=2000)
     plots.cursors[1].setValue(0.5)
     assert win.frames.frame == 25
     win.screenshot(tmp_path / "after_pipeline.png")

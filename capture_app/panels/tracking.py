@@ -170,7 +170,8 @@ class TrackingPanel(QWidget):
 
         self._preview_timer = QTimer(self)
         self._preview_timer.setSingleShot(True)
-        self._preview_timer.setInterval(0)
+        # while frames are stepped quickly the preview follows at most ~15 times a second
+        self._preview_timer.setInterval(60)
         self._preview_timer.timeout.connect(self.update_preview)
         if ctx.detection is not None:
             ctx.detection.settingsChanged.connect(self.schedule_preview)
@@ -209,7 +210,8 @@ class TrackingPanel(QWidget):
 
     # -- preview -------------------------------------------------------------------
     def schedule_preview(self, *_) -> None:
-        self._preview_timer.start()
+        if not self._preview_timer.isActive():
+            self._preview_timer.start()
 
     def update_preview(self) -> None:
         """Recompute the preview of the current frame and view with the current settings."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QVBoxLayout,
                                QWidget)
 
@@ -89,7 +89,12 @@ class TrajectoryPanel(QWidget):
             self.cursors.append(line)
         self._items: list = []
         self._t_end = 0.0
-        ctx.frames.frameChanged.connect(self._frame_changed)
+        # the cursor follows the timeline at most 25 times a second (the views come first)
+        self._cursor_timer = QTimer(self)
+        self._cursor_timer.setSingleShot(True)
+        self._cursor_timer.setInterval(40)
+        self._cursor_timer.timeout.connect(lambda: self._frame_changed(self.ctx.frames.frame))
+        ctx.frames.frameChanged.connect(self._schedule_cursor)
         for sig in (ctx.session.trajectoriesChanged, ctx.session.segmentationChanged,
                     ctx.session.targetsChanged, ctx.session.opened, ctx.session.closed):
             sig.connect(self.redraw)
@@ -99,6 +104,10 @@ class TrajectoryPanel(QWidget):
     def showEvent(self, event) -> None:
         super().showEvent(event)
         self._frame_changed(self.ctx.frames.frame)
+
+    def _schedule_cursor(self, *_) -> None:
+        if not self._cursor_timer.isActive():
+            self._cursor_timer.start()
 
     def _frame_changed(self, frame: int) -> None:
         if not self.isVisible():

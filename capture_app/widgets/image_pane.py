@@ -48,6 +48,29 @@ STYLES: dict[str, LayerStyle] = {
 }
 
 
+class VideoImageItem(pg.ImageItem):
+    """An ImageItem that keeps colour video frames as 32-bit QImages.
+
+    Qt's raster engine draws a scaled ``Format_RGB32`` image several times
+    faster than the ``Format_RGB888`` one pyqtgraph makes of an (h, w, 3)
+    uint8 array, and the conversion is done once per frame, not per paint.
+    Other images (grey, float, with levels or a lookup table) go through
+    pyqtgraph's own rendering.
+    """
+
+    def render(self):
+        image = self.image
+        if (image is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3
+                or self.levels is not None or self.lut is not None):
+            return super().render()
+        image = np.ascontiguousarray(image)
+        h, w = image.shape[:2]
+        qimage = QImage(image.data, w, h, image.strides[0], QImage.Format.Format_RGB888)
+        self.qimage = qimage.convertToFormat(QImage.Format.Format_RGB32)
+        self._renderRequired = False
+        self._unrenderable = False
+
+
 class TextLabels(pg.GraphicsObject):
     """Many short texts beside points, drawn in one paint at a fixed screen size.
 
@@ -166,7 +189,7 @@ class ImagePane:
         self.title = layout.addLabel(view, row=row, col=col)
         self.box = _EditBox(self)
         layout.addItem(self.box, row=row + 1, col=col)
-        self.image = pg.ImageItem(axisOrder="row-major")
+        self.image = VideoImageItem(axisOrder="row-major")
         self.box.addItem(self.image)
         self._shape: tuple[int, int] | None = None
         self._scatter: dict[str, pg.ScatterPlotItem] = {}

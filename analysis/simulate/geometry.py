@@ -233,18 +233,19 @@ def ray_ellipsoids(origins: np.ndarray, dirs: np.ndarray,
         o_jaw = (origins - cj) @ Rj + jaw.centre.astype(np.float32)
         d_jaw = dirs @ Rj
     for k, e in enumerate(shapes):
-        inv = 1.0 / np.asarray(e.axes, dtype=np.float32)
+        inv2 = (1.0 / np.square(np.asarray(e.axes, dtype=np.float32))).astype(np.float32)
         oo, dd = (o_jaw, d_jaw) if (e.jaw and jaw is not None) else (origins, dirs)
-        o = (oo - np.asarray(e.centre, dtype=np.float32)) * inv
-        d = dd * inv
-        a = np.einsum("...i,...i->...", d, d)
-        b = np.einsum("...i,...i->...", o, d)
-        c = np.einsum("...i,...i->...", o, o) - 1.0
+        diff = oo - np.asarray(e.centre, dtype=np.float32)
+        a = np.square(dd) @ inv2
+        if diff.ndim == 1:
+            b = dd @ (diff * inv2)
+        else:
+            b = (diff * dd) @ inv2
+        c = np.square(diff) @ inv2 - 1.0
         disc = b * b - a * c
-        with np.errstate(invalid="ignore"):
-            sq = np.sqrt(disc)
-            t0 = (-b - sq) / a
-            t1 = (-b + sq) / a
+        sq = np.sqrt(np.maximum(disc, 0))
+        t0 = (-b - sq) / a
+        t1 = (-b + sq) / a
         t = np.where(t0 > 1e-6, t0, np.where(t1 > 1e-6, t1, np.inf))
         t = np.where(disc >= 0, t, np.inf)
         closer = t < best
@@ -257,17 +258,22 @@ def ellipsoid_normals(points: np.ndarray, index: np.ndarray,
                       shapes: tuple[Ellipsoid, ...] = HEAD_SHAPES,
                       jaw: JawPose | None = None) -> np.ndarray:
     """Unit outward normals at surface points of the given ellipsoids, ``(..., 3)``."""
-    centres = np.array([e.centre for e in shapes], dtype=np.float32)
-    inv2 = 1.0 / np.square(np.array([e.axes for e in shapes], dtype=np.float32))
-    k = np.clip(index, 0, None)
-    n = (points - centres[k]) * inv2[k]
+    points = np.asarray(points, dtype=np.float32)
+    n = np.zeros_like(points)
     if jaw is not None:
-        moving = np.array([e.jaw for e in shapes])[k]
         Rj = jaw.R.astype(np.float32)
         cj = (jaw.centre + jaw.shift).astype(np.float32)
-        local = (points - cj) @ Rj + jaw.centre.astype(np.float32)
-        nj = ((local - centres[k]) * inv2[k]) @ Rj.T
-        n = np.where(moving[..., None], nj, n)
+    for k, e in enumerate(shapes):
+        mask = index == k
+        if not mask.any():
+            continue
+        inv2 = (1.0 / np.square(np.asarray(e.axes, dtype=np.float32))).astype(np.float32)
+        p = points[mask]
+        if e.jaw and jaw is not None:
+            local = (p - cj) @ Rj + jaw.centre.astype(np.float32)
+            n[mask] = ((local - np.asarray(e.centre, np.float32)) * inv2) @ Rj.T
+        else:
+            n[mask] = (p - np.asarray(e.centre, np.float32)) * inv2
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
     return n
 

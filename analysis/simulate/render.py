@@ -24,6 +24,7 @@ from analysis.simulate.geometry import (HEAD_SHAPES, JawPose, ellipsoid_normals,
 _SUB = (np.arange(4) - 1.5) / 4.0
 LIGHT = np.array([0.35, 0.75, 0.6]) / np.linalg.norm([0.35, 0.75, 0.6])
 EYES = np.array([[32.0, 24.0, 78.0], [-32.0, 24.0, 78.0]])
+_BOX = ((-78.0, 78.0), (-100.0, 122.0), (-97.0, 112.0))   # head-frame bounds of HEAD_SHAPES
 
 # Helmet bars as chains of reference points (head frame): forehead band, side rods, visor.
 HELMET_BARS = (("R1", "R2", "R3", "R4", "R5", "R6", "R7"),
@@ -111,7 +112,7 @@ def draw_blobs(image: np.ndarray, centres: np.ndarray, sigma_major: np.ndarray,
     yy = np.broadcast_to(gy[:, :, None], g.shape)
     xx = np.broadcast_to(gx[:, None, :], g.shape)
     keep = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w) & (g > 0.5)
-    np.add.at(image, (yy[keep], xx[keep]), g[keep].astype(np.float32))
+    image[yy[keep], xx[keep]] += g[keep].astype(np.float32)
 
 
 class CameraRenderer:
@@ -140,7 +141,8 @@ class CameraRenderer:
         self.rays_world = (rays @ camera.R).astype(np.float32)       # R^T d, (gh, gw, 3)
         self.centre = camera.centre
         yy = np.linspace(-1, 1, len(gy))[:, None]
-        self.backdrop = (46 + 10 * yy + 0 * gx[None, :]).astype(np.float32)
+        self.backdrop = np.ascontiguousarray(np.broadcast_to(
+            46 + 10 * yy, (len(gy), len(gx))), dtype=np.float32)
 
     def background(self, head_R: np.ndarray, head_t: np.ndarray,
                    jaw: JawPose | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -153,22 +155,35 @@ class CameraRenderer:
         jaw : JawPose, optional
             Jaw opening, which moves the jaw, lower lip and chin shapes.
         """
-        origin = head_R.T @ (self.centre - head_t)
-        dirs = self.rays_world @ head_R.astype(np.float32)           # head frame
-        t, idx = ray_ellipsoids(origin.astype(np.float32), dirs, jaw=jaw)
-        hit = np.isfinite(t)
-        pts = origin.astype(np.float32) + dirs * np.where(hit, t, 0)[..., None]
-        n = ellipsoid_normals(pts, idx, jaw=jaw)
-        lam = np.clip(n @ (head_R.T @ LIGHT).astype(np.float32), 0, None)
-        albedo = np.array([e.albedo for e in HEAD_SHAPES] + [1.0], dtype=np.float32)[idx]
-        eye = np.min(np.linalg.norm(pts[..., None, :] - EYES.astype(np.float32), axis=-1), axis=-1)
-        lips = (idx == 2) | (idx == 4)
-        albedo = albedo * np.where(eye < 9, 0.35, 1.0) * np.where(lips, 0.82, 1.0)
-        grey = np.where(hit, albedo * (38 + 118 * lam), self.backdrop)
+        from analysis.simulate.cameras import project
+        origin = (head_R.T @ (self.centre - head_t)).astype(np.float32)
+        corners = np.stack(np.meshgrid(*[(lo, hi) for lo, hi in _BOX], indexing="ij"), -1)
+        uv = project(corners.reshape(-1, 3) @ head_R.T + head_t, self.camera)
+        gh, gw = self.backdrop.shape
+        s = self.scale
+        x0, y0 = np.clip(np.floor(uv.min(axis=0) / s).astype(int) - 1, 0, None)
+        x1, y1 = np.minimum(np.ceil(uv.max(axis=0) / s).astype(int) + 2, (gw, gh))
+        grey = self.backdrop.copy()
+        skin = np.zeros((gh, gw), np.float32)
+        if x1 > x0 and y1 > y0:
+            dirs = self.rays_world[y0:y1, x0:x1] @ head_R.astype(np.float32)   # head frame
+            t, idx = ray_ellipsoids(origin, dirs, jaw=jaw)
+            hit = np.isfinite(t)
+            pts = origin + dirs[hit] * t[hit][:, None]
+            k = idx[hit]
+            n = ellipsoid_normals(pts, k, jaw=jaw)
+            lam = np.clip(n @ (head_R.T @ LIGHT).astype(np.float32), 0, None)
+            albedo = np.array([e.albedo for e in HEAD_SHAPES], dtype=np.float32)[k]
+            eye = np.min(np.linalg.norm(pts[:, None, :] - EYES.astype(np.float32), axis=-1), axis=-1)
+            lips = (k == 2) | (k == 4)
+            albedo = albedo * np.where(eye < 9, 0.35, 1.0) * np.where(lips, 0.82, 1.0)
+            sub = grey[y0:y1, x0:x1]
+            sub[hit] = albedo * (38 + 118 * lam)
+            ssub = skin[y0:y1, x0:x1]
+            ssub[hit] = np.where(lips, 1.6, 1.0)
         w, h = self.size
-        full = cv2.resize(grey.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-        skin = cv2.resize(hit.astype(np.float32) * np.where(lips, 1.6, 1.0).astype(np.float32),
-                          (w // 2, h // 2), interpolation=cv2.INTER_LINEAR)
+        full = cv2.resize(grey, (w, h), interpolation=cv2.INTER_LINEAR)
+        skin = cv2.resize(skin, (w // 2, h // 2), interpolation=cv2.INTER_LINEAR)
         return full, skin
 
     def helmet_bars(self, image: np.ndarray, helmet_world: dict[str, np.ndarray],
@@ -179,23 +194,26 @@ class CameraRenderer:
         touches a helmet dot.
         """
         from analysis.simulate.cameras import project
-        w, h = self.size
+        segs = []
         for chain in HELMET_BARS:
             pts = np.array([helmet_world[n] for n in chain])
-            seg = np.concatenate([np.linspace(pts[i], pts[i + 1], 24, endpoint=False)
-                                  for i in range(len(pts) - 1)] + [pts[-1:]])
-            head = (seg - head_t) @ head_R
-            centre_head = head_R.T @ (self.centre - head_t)
-            hidden = occluded(head, centre_head, margin=2.0)
-            uv = project(seg, self.camera)
-            ok = ~hidden & np.all(np.isfinite(uv), axis=1)
-            near = np.min(np.linalg.norm(uv[:, None] - helmet_uv[None], axis=-1), axis=1) < 13
-            edge = uv + np.array([0.0, -3.0])
-            for mask, arr, colour, thick in ((ok, uv, 62.0, 6), (ok & ~near, edge, 172.0, 1)):
-                runs = _runs(mask)
-                polys = [np.round(arr[a:b] * 16).astype(np.int32) for a, b in runs if b - a >= 2]
-                if polys:
-                    cv2.polylines(image, polys, False, colour, thick, cv2.LINE_AA, shift=4)
+            segs.append(np.concatenate([np.linspace(pts[i], pts[i + 1], 24, endpoint=False)
+                                        for i in range(len(pts) - 1)] + [pts[-1:]]))
+        seg = np.concatenate(segs)
+        head = (seg - head_t) @ head_R
+        hidden = occluded(head, head_R.T @ (self.centre - head_t), margin=2.0)
+        uv = project(seg, self.camera)
+        ok = ~hidden & np.all(np.isfinite(uv), axis=1)
+        near = np.min(np.linalg.norm(uv[:, None] - helmet_uv[None], axis=-1), axis=1) < 13
+        edge = uv + np.array([0.0, -3.0])
+        bounds = np.cumsum([0] + [len(x) for x in segs])
+        for mask, arr, colour, thick in ((ok, uv, 62.0, 6), (ok & ~near, edge, 172.0, 1)):
+            polys = []
+            for lo, hi in zip(bounds[:-1], bounds[1:]):
+                polys += [np.round(arr[lo + a:lo + b] * 16).astype(np.int32)
+                          for a, b in _runs(mask[lo:hi]) if b - a >= 2]
+            if polys:
+                cv2.polylines(image, polys, False, colour, thick, cv2.LINE_AA, shift=4)
 
     def mouth(self, image: np.ndarray, head_R: np.ndarray, head_t: np.ndarray,
               opening_mm: float, markers_head: np.ndarray) -> None:

@@ -196,8 +196,16 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
     os.chmod(tmp, 0o755)
     try:
+        tracks = None
+        if opts.audio_in_video:
+            tracks = {}
+            for v in VIEWS:
+                k = int(round(start[v] / fps * spoken.sample_rate))
+                heard = spoken.samples[k:] * rng_speech.uniform(0.6, 0.9)
+                heard = heard + 1e-3 * rng_speech.standard_normal(len(heard)).astype(np.float32)
+                tracks[v] = (heard.astype(np.float32), spoken.sample_rate)
         _render_videos(tmp, rig, shapes, start, head, head_R, head_t, art, helmet, n_frames,
-                       opts, rng_render, progress)
+                       opts, rng_render, progress, tracks)
         sf.write(tmp / "audio.wav", spoken.samples, spoken.sample_rate, subtype="PCM_16")
         shutil.copyfile(geometry.HELMET_PATH, tmp / "helmet.json")
         prompts = [w.word for w in words]
@@ -259,13 +267,12 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
 def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.ndarray,
                    head_R: np.ndarray, head_t: np.ndarray, art, helmet: np.ndarray,
                    n_frames: int, opts: SimulationOptions, rng: np.random.Generator,
-                   progress) -> None:
+                   progress, tracks: dict | None = None) -> None:
     """Render and encode both cameras' frames."""
     w, h = opts.image_size
     renderers = {v: render.CameraRenderer(rig[v]) for v in VIEWS}
     bank = [(opts.noise_sigma * rng.standard_normal((h, w))).astype(np.float32) for _ in range(6)]
     paint = np.where(np.arange(head.shape[1]) < len(geometry.FACE_MARKERS), 236.0, 246.0)
-    rest_gap = head[0, 0, 1] - head[0, 2, 1] if n_frames else 0.0
     rest_gap = articulation.markers_from_params(np.zeros((1, len(articulation.PARAMS))),
                                                 geometry.default_face()).markers[0]
     rest_gap = rest_gap[0, 1] - rest_gap[2, 1]
@@ -274,7 +281,8 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
     total = sum(n_frames - start[v] for v in VIEWS)
     done = 0
     glint_at = rng.uniform(0.2, 0.8, 3)
-    encoders = {v: VideoEncoder(folder / f"{v}.mp4", fps=opts.fps, size=(w, h), crf=opts.crf)
+    encoders = {v: VideoEncoder(folder / f"{v}.mp4", fps=opts.fps, size=(w, h), crf=opts.crf,
+                                audio=tracks[v] if tracks else None)
                 for v in VIEWS}
     try:
         for k in range(n_frames):

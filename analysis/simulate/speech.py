@@ -7,13 +7,14 @@ are the ground-truth segmentation.
 
 from __future__ import annotations
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from analysis.errors import WorkbenchError
 from analysis.simulate.corpus import Word
-from analysis.speech.espeak import synthesize
 
 
 @dataclass
@@ -60,6 +61,25 @@ class SpokenSession:
             words.append([round(t, 6), round(self.duration, 6), ""])
             phones.append([round(t, 6), round(self.duration, 6), ""])
         return {"words": words, "phones": phones}
+
+
+def _synthesize_all(requests: list[tuple[str, str, int, int]]) -> list:
+    """Synthesize ``(text, voice, rate, pitch)`` requests in order, in this process."""
+    from analysis.speech.espeak import synthesize
+    return [synthesize(text, voice=voice, rate=rate, pitch=pitch)
+            for text, voice, rate, pitch in requests]
+
+
+def synthesize_fresh(requests: list[tuple[str, str, int, int]]) -> list:
+    """Synthesize in a new process, so that the result depends on the requests alone.
+
+    eSpeak NG keeps state between calls (its pitch flutter runs on), so the same
+    word comes out a few samples different after other words; a fresh process
+    makes a session's speech reproducible from its seed.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        return pool.submit(_synthesize_all, requests).result()
 
 
 def _word_phones(word: Word, synth) -> list[tuple[float, float, str]]:
@@ -114,10 +134,13 @@ def speak_session(words: list[Word], *, voice: str, rate_wpm: float, rate_jitter
     out_words, out_phones, rates, pitches = [], [], [], []
     sr = None
     t = lead_s
-    for i, w in enumerate(words):
+    requests = []
+    for w in words:
         rate = int(np.clip(round(rate_wpm * (1 + rate_jitter * rng.uniform(-1, 1))), 80, 450))
         pit = int(np.clip(round(pitch + pitch_jitter * rng.uniform(-1, 1)), 0, 100))
-        synth = synthesize(w.word, voice=voice, rate=rate, pitch=pit)
+        requests.append((w.word, voice, rate, pit))
+    syntheses = synthesize_fresh(requests)
+    for i, (w, synth, (_, _, rate, pit)) in enumerate(zip(words, syntheses, requests)):
         if sr is None:
             sr = synth.sample_rate
         ph = _word_phones(w, synth)

@@ -25,10 +25,12 @@ class VideoEncoder:
         Constant rate factor (quality; lower is better).
     gop : int
         Keyframe interval in frames (short, so random access stays quick).
+    audio : (samples, sample_rate), optional
+        A mono float32 sound track (-1..1) starting with the first frame, written as AAC.
     """
 
     def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], crf: int = 18,
-                 gop: int = 25):
+                 gop: int = 25, audio: tuple[np.ndarray, int] | None = None):
         self.path = Path(path)
         self.size = size
         try:
@@ -44,6 +46,10 @@ class VideoEncoder:
                                         "tune": "film", "bf": "0"}
             else:
                 self._stream.codec_context.bit_rate = 8_000_000
+            self._audio = audio
+            if audio is not None:
+                self._astream = self._container.add_stream("aac", rate=int(audio[1]))
+                self._astream.layout = "mono"
         except (av.error.FFmpegError, ValueError) as exc:
             raise WorkbenchError(f"cannot write video: {exc}", path=self.path) from None
         self.frames = 0
@@ -57,9 +63,22 @@ class VideoEncoder:
         self.frames += 1
 
     def close(self) -> None:
-        """Flush the encoder and close the file."""
+        """Flush the encoder, write the sound track if any, and close the file."""
         for packet in self._stream.encode(None):
             self._container.mux(packet)
+        if self._audio is not None:
+            samples, rate = self._audio
+            samples = np.clip(np.asarray(samples, dtype=np.float32), -1, 1)
+            step = 1024
+            for i in range(0, len(samples), step):
+                chunk = samples[i:i + step]
+                frame = av.AudioFrame.from_ndarray(chunk[None, :], format="fltp", layout="mono")
+                frame.sample_rate = int(rate)
+                frame.pts = i
+                for packet in self._astream.encode(frame):
+                    self._container.mux(packet)
+            for packet in self._astream.encode(None):
+                self._container.mux(packet)
         self._container.close()
 
     def __enter__(self) -> "VideoEncoder":

@@ -128,7 +128,7 @@ class Sim:
             ok = np.all(np.isfinite(obs[..., 0]), axis=0)[:, self.rcols].sum(axis=1) >= 8
             frames = [self.frame] + [f for f in np.flatnonzero(ok)[::2] if f != self.frame]
             stack = np.moveaxis(obs[:, frames][:, :, self.rcols], 0, 1)
-            cams = bundle_adjust(cams, self.H, stack, model=LensModel(radial=1)).cameras
+            cams = bundle_adjust(cams, self.H, stack, model=LensModel(radial=1, fix_aspect=True)).cameras
             assert n_frames > 0
         group = CameraGroup(cams)
         world = group.triangulate(obs)                                     # (F, M, 3)
@@ -235,7 +235,7 @@ def main() -> None:
         print("* ideal DLT: linear DLT on the distortion-free version of the same session, "
               "same noise.\n  dlt: linear DLT; k1: DLT + refinement of f, c, R, t, k1; auto: model "
               "chosen per camera by held-out error; bundle: auto, then bundle adjustment over "
-              "every other tracked frame (k1 model). 'held' is the leave-one-point-out error of "
+              "every other tracked frame (f, c, k1 model). 'held' is the leave-one-point-out error of "
               "the single-frame fit.")
 
         print("\n== 3. head-motion removal: head-frame P1..P4, with vs without head motion ==")
@@ -258,7 +258,7 @@ def main() -> None:
             single = [calibrate_camera(moving.H, stack[0, v], check_outliers=False,
                                        heldout=False).camera for v in range(2)]
             fit, held = [0] + list(range(2, len(frames), 2)), list(range(1, len(frames), 2))
-            b = bundle_adjust(single, moving.H, stack[fit])
+            b = bundle_adjust(single, moving.H, stack[fit], model=LensModel(radial=1, fix_aspect=True))
             e = [rms(heldout_frame_errors(c, moving.H, stack[held]), axis=(0, 2))
                  for c in (single, b.cameras)]
             print(f"sigma {s:.1f}: {len(fit)} frames fitted, {len(held)} held out; held-out RMS "

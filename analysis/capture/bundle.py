@@ -88,7 +88,7 @@ def _check(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarr
 
 
 def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarray, *,
-                  model: LensModel = LensModel(), reference: int = 0,
+                  model: LensModel = LensModel(radial=1, fix_aspect=True), reference: int = 0,
                   fix_cameras: bool = False, poses: tuple[np.ndarray, np.ndarray] | None = None,
                   max_nfev: int = 200,
                   progress: Callable[[int, int], bool | None] | None = None) -> BundleResult:

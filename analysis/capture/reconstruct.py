@@ -311,7 +311,7 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         Intrinsics and distortion terms fitted to the single frame ("auto":
         chosen by held-out error, see
         :func:`~analysis.capture.calibration.calibrate_camera`); the bundle
-        adjustment fits focal length, principal point and k1 (or `model`).
+        adjustment fits one focal length, the principal point and k1 (or `model`).
     progress : callable, optional
         ``progress(done, total)``; returning False cancels.
 
@@ -345,7 +345,7 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         _tick(progress, k + 1, total)
     summary = None
     if bundle:
-        bmodel = LensModel(radial=1) if isinstance(model, str) else model
+        bmodel = LensModel(radial=1, fix_aspect=True) if isinstance(model, str) else model
         summary = _run_bundle(store, views, ref, helmet, cals, bmodel, bundle_frames,
                               lambda d: _tick(progress, len(views) + d, total))
     for view, cal in cals.items():

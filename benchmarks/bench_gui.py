@@ -116,6 +116,13 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True
             times.append(time.perf_counter() - t0)
             assert win.frames.frame == k
         painted = counter.count
+        viewport = win.view.graphics.viewport()
+        repaint = []
+        for _ in range(20):
+            t0 = time.perf_counter()
+            viewport.repaint()
+            repaint.append(time.perf_counter() - t0)
+        bench_window.last_repaint = statistics.median(repaint)
         win.close()
     return times, painted
 
@@ -141,7 +148,7 @@ def main(argv=None) -> int:
         print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
               f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
               f"{args.rounds} rounds")
-        rows = {"decode": [], "views": [], "cold": [], "window": []}
+        rows = {"decode": [], "views": [], "cold": [], "window": [], "repaint": []}
         paints = {}
         for _ in range(args.rounds):
             rows["decode"].append(statistics.median(bench_decode(path, frames)))
@@ -149,6 +156,8 @@ def main(argv=None) -> int:
                             ("window", dict(panels=True))):
                 times, paints[key] = bench_window(path, frames, **kw)
                 rows[key].append(statistics.median(times))
+                if key == "views":
+                    rows["repaint"].append(bench_window.last_repaint)
         ratios = {k: [v / d for v, d in zip(rows[k], rows["decode"])] for k in rows}
 
         def line(label, key, note):
@@ -162,6 +171,8 @@ def main(argv=None) -> int:
         line("step -> views repainted", "views",
              f"target <= 1.5; next frame decoded ahead; {paints['views']} paints / {n} steps")
         line("  same, no decode-ahead", "cold", f"{paints['cold']} paints / {n} steps")
+        line("  of which a bare repaint", "repaint",
+             "both views with overlays, nothing changed (viewport.repaint)")
         line("step -> whole window idle", "window",
              f"all panels open (cursor, live preview); {paints['window']} paints / {n} steps")
     return 0

@@ -20,7 +20,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QVBoxLayout, QWidget
+from PySide6.QtWidgets import QGraphicsScene, QVBoxLayout, QWidget
 
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
@@ -73,6 +73,8 @@ class StereoView(QWidget):
         self.options = OverlayOptions()
         self.graphics = pg.GraphicsLayoutWidget()
         self.graphics.setBackground("#202020")
+        # the overlays move every frame: a spatial index of the items costs more than it saves
+        self.graphics.scene().setItemIndexMethod(QGraphicsScene.ItemIndexMethod.NoIndex)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.graphics)

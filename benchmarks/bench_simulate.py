@@ -1,0 +1,70 @@
+"""Simulation speed: frames per second of `simulate_session`, against merely encoding
+the same number of frames with the same encoder, measured in the same run.
+
+    .venv/bin/python benchmarks/bench_simulate.py            # the demo corpus (12 words)
+    .venv/bin/python benchmarks/bench_simulate.py --quick    # two words
+    .venv/bin/python benchmarks/bench_simulate.py --full     # also the 102-word corpus
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from analysis.simulate import SimulationOptions, read_truth, simulate_session
+from analysis.simulate.video import VideoEncoder
+
+
+def encode_only(folder: Path, n_frames: int, opts: SimulationOptions) -> float:
+    """Seconds to encode `n_frames` noisy frames like the simulator's, nothing else rendered."""
+    w, h = opts.image_size
+    rng = np.random.default_rng(0)
+    base = np.clip(60 + 80 * np.hanning(w)[None, :] * np.hanning(h)[:, None], 0, 255)
+    frames = [np.concatenate([np.clip(base + rng.normal(0, opts.noise_sigma, (h, w)), 0, 255),
+                              np.full((h // 2, w), 128.0)]).astype(np.uint8) for _ in range(6)]
+    t0 = time.perf_counter()
+    with VideoEncoder(folder / "encode_only.mp4", fps=opts.fps, size=(w, h), crf=opts.crf) as enc:
+        for i in range(n_frames):
+            enc.write(frames[i % len(frames)])
+    return time.perf_counter() - t0
+
+
+def bench(corpus: str, label: str, opts: SimulationOptions) -> None:
+    root = Path(tempfile.mkdtemp(prefix="bench_simulate_"))
+    try:
+        t0 = time.perf_counter()
+        out = simulate_session(root / "s", corpus=corpus, seed=1, options=opts)
+        total = time.perf_counter() - t0
+        truth = read_truth(out)
+        frames = sum(truth.n_frames - s for s in truth.start_frame.values())
+        enc = encode_only(root, frames, opts)
+        print(f"{label:<24} {truth.n_frames / opts.fps:6.1f} s of session, {frames} video frames: "
+              f"simulate {total:6.1f} s = {frames / total:6.1f} frames/s; "
+              f"encoding alone {frames / enc:6.1f} frames/s; "
+              f"simulate / encode-only time ratio {total / enc:4.2f}")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="two words only")
+    ap.add_argument("--full", action="store_true", help="also the full 102-word corpus")
+    args = ap.parse_args()
+    opts = SimulationOptions()
+    if args.quick:
+        bench("papa,tite", "two words", opts)
+        return
+    bench("demo", "demo (12 words)", opts)
+    bench("demo", "demo, no head motion", SimulationOptions(head_motion=False))
+    if args.full:
+        bench("full", "full (102 words)", opts)
+
+
+if __name__ == "__main__":
+    main()

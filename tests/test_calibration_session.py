@@ -53,7 +53,7 @@ def test_calibrate_and_reconstruct_a_session(tmp_path):
     with open_store(session) as store:
         calls = []
         result = calibrate_session(session, store, progress=lambda d, t: calls.append((d, t)))
-        assert result.observations.source == "labels"
+        assert result.observations.source == "labels+tracks"
         assert result.observations.frame == LABEL_FRAME
         assert calls[-1] == (2, 2)
         for view in ("left", "right"):
@@ -148,3 +148,19 @@ def test_labels_in_different_frames_are_refused(tmp_path):
         store.put_labels("right", 5, {n: (100.0 + i, 200.0) for i, n in enumerate(REFS)})
         with pytest.raises(ValueError, match="labelled in different frames"):
             calibrate_session(session, store)
+
+
+def test_labels_are_sharpened_by_agreeing_tracks_only(tmp_path):
+    session, _ = _make(tmp_path)
+    labels = json.loads(session.labels_path.read_text())
+    with open_store(session) as store:
+        uv, flags, meta = store.get_tracks("left")
+        j = meta["markers"].index("R3")
+        k = meta["markers"].index("R4")
+        uv[LABEL_FRAME, j] += [0.8, -0.5]     # the tracked centroid: sub-pixel off the click
+        uv[LABEL_FRAME, k] += [9.0, 0.0]      # a tracked dot far from its label: not trusted
+        store.put_tracks("left", uv, flags, meta)
+        ref = calibrate_session(session, store).observations
+    got = ref.points["left"]
+    np.testing.assert_allclose(got[2], uv[LABEL_FRAME, j])
+    np.testing.assert_allclose(got[3], labels["left"]["R4"])

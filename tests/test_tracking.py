@@ -103,7 +103,7 @@ def test_track_session_stores_tracks_by_session_frame(dot_session, tmp_path):
         left = store.get_tracks("left")[0]
         assert np.linalg.norm(left - paths["left"], axis=2).max() < 0.2
         assert result["left"].tracked_share() == 1.0
-        assert calls[-1] == (58, 58) and len(calls) == 58
+        assert calls[-1] == (58, 58) and [d for d, _ in calls] == sorted({d for d, _ in calls})
 
         # a person's correction survives re-tracking and anchors it
         fix = tuple(float(x) for x in np.round(paths["left"][10, 1] + (0.8, -0.5), 1))

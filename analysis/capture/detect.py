@@ -128,7 +128,7 @@ class DetectionSettings:
     centroid_radius: float = 0.0
     radius_scale: float = 1.2
     radius_pad: float = 1.5
-    centroid_iterations: int = 3
+    centroid_iterations: int = 1
     centroid_level: float = 0.5
     centroid_smooth: float = 0.0
     centroid_background: int = 0
@@ -339,21 +339,39 @@ def _crop(gray: np.ndarray, settings: DetectionSettings, view: str | None
     return gray[y0:y1, x0:x1], (x0, y0)
 
 
-def _blob_measures(mask: np.ndarray, gray: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Per-blob measures from the foreground pixels only (label 0 is the background).
+def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Per-blob measures of several binary images at once, from their foreground pixels.
 
-    Returns area, centre (n, 2), mean, peak, eccentricity, fill, circularity
-    and whether the blob touches the image border, each indexed by label.
+    Labels of all images are numbered consecutively (each image's background
+    label included). Returns area, centre (n, 2), mean, peak, eccentricity,
+    fill, circularity, border contact, the image index of each label and
+    whether a label is a background label.
     """
-    n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
-    pts = cv2.findNonZero(mask)
-    if pts is None:
+    labs, xs_l, ys_l, g_l, starts = [], [], [], [], []
+    total = 0
+    for mask, gray in zip(masks, grays):
+        n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+        starts.append(total)
+        pts = cv2.findNonZero(mask)
+        if pts is not None:
+            pts = pts.reshape(-1, 2)
+            x, y = pts[:, 0], pts[:, 1]
+            labs.append(labels[y, x] + total)
+            xs_l.append(x)
+            ys_l.append(y)
+            g_l.append(gray[y, x])
+        total += n
+    image_of = np.repeat(np.arange(len(masks)), np.diff(np.append(starts, total)))
+    is_bg = np.zeros(total, dtype=bool)
+    is_bg[starts] = True
+    n = total
+    if not labs:
         z = np.zeros(n)
-        return z, np.zeros((n, 2)), z, z, z, z, z, np.zeros(n, dtype=bool)
-    pts = pts.reshape(-1, 2).astype(np.int64)
-    xs, ys = pts[:, 0], pts[:, 1]
-    lab = labels[ys, xs]
-    g = gray[ys, xs].astype(np.float64)
+        return (z, np.zeros((n, 2)), z, z, z, z, z, np.zeros(n, dtype=bool), image_of, is_bg)
+    lab = np.concatenate(labs)
+    xs = np.concatenate(xs_l).astype(np.float64)
+    ys = np.concatenate(ys_l).astype(np.float64)
+    g = np.concatenate(g_l).astype(np.float64)
     area = np.bincount(lab, minlength=n).astype(np.float64)
     safe = np.maximum(area, 1)
     mx = np.bincount(lab, xs, n) / safe
@@ -371,14 +389,12 @@ def _blob_measures(mask: np.ndarray, gray: np.ndarray) -> tuple[np.ndarray, ...]
     within = (dx * dx + dy * dy) <= (area / np.pi)[lab]
     circ = np.bincount(lab, within, n) / safe
     mean = np.bincount(lab, g, n) / safe
-    order = np.lexsort((g, lab))
-    last = np.flatnonzero(np.append(lab[order][1:] != lab[order][:-1], True))
     peak = np.zeros(n)
-    peak[lab[order][last]] = g[order][last]
-    h, w = mask.shape
+    np.maximum.at(peak, lab, g)
+    h, w = masks[0].shape
     edge = (xs == 0) | (ys == 0) | (xs == w - 1) | (ys == h - 1)
     border = np.bincount(lab, edge, n) > 0
-    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border
+    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of, is_bg
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -392,7 +408,8 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
-                     iterations: int = 3, level: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                     iterations: int = 3, level: float = 0.0,
+                     image_index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Intensity-weighted centroids in circular windows, background subtracted.
 
     Each dot's window is a disc of `radius` around its current centre; the
@@ -402,8 +419,8 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
 
     Parameters
     ----------
-    image : (h, w) ndarray
-        Grey levels, dots bright.
+    image : (h, w) or (n_images, h, w) ndarray
+        Grey levels, dots bright (a stack of images with `image_index`).
     centres : (n, 2) ndarray
         Starting (u, v) centres.
     radius : (n,) ndarray
@@ -414,6 +431,8 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         from the weights: 0 weighs every grey level above the background; 0.5
         only the upper half, so that a non-uniform background around an opaque
         dot (an edge, a bar) does not pull the centre.
+    image_index : (n,) int ndarray, optional
+        The image of the stack each dot is in.
 
     Returns
     -------
@@ -427,23 +446,28 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     if n == 0:
         return centres.copy(), np.zeros(0)
     radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
-    h, w = image.shape
-    half = int(np.ceil(radius.max())) + 3
+    if image.ndim == 2:
+        image = image[None]
+        image_index = None
+    h, w = image.shape[1:]
+    which = (np.zeros(n, dtype=np.int64) if image_index is None
+             else np.asarray(image_index, dtype=np.int64))[:, None, None]
+    half = int(np.ceil(radius.max() + 2.5))
     offs = np.arange(-half, half + 1)
     c = centres.copy()
     bg = np.zeros(n)
-    r2 = radius[:, None, None] ** 2
-    ring2 = (radius[:, None, None] + 2) ** 2
+    r2 = (radius[:, None, None] ** 2).astype(np.float32)
+    ring2 = ((radius[:, None, None] + 2) ** 2).astype(np.float32)
     for it in range(max(1, iterations)):
         iu = np.rint(c[:, 0]).astype(np.int64)
         iv = np.rint(c[:, 1]).astype(np.int64)
         cols = iu[:, None] + offs[None, :]
         rows = iv[:, None] + offs[None, :]
         inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
-        patch = image[np.clip(rows, 0, h - 1)[:, :, None],
+        patch = image[which, np.clip(rows, 0, h - 1)[:, :, None],
                       np.clip(cols, 0, w - 1)[:, None, :]].astype(np.float32)
-        ddx = cols - c[:, 0, None]
-        ddy = rows - c[:, 1, None]
+        ddx = (cols - c[:, 0, None]).astype(np.float32)
+        ddy = (rows - c[:, 1, None]).astype(np.float32)
         d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
         inner = (d2 <= r2) & inside
         if it == 0:  # the background level is taken once, around the blob's own centre
@@ -482,18 +506,24 @@ def _centroid_weights(base: np.ndarray, settings: DetectionSettings) -> np.ndarr
     return img
 
 
-def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
+def _prepare(gray: np.ndarray, settings: DetectionSettings, view: str | None) -> dict:
+    """The image steps of one frame, up to the eroded mask."""
     gray = to_gray(gray)
-    crop, (x0, y0) = _crop(gray, settings, view)
+    crop, offset = _crop(gray, settings, view)
     base = cv2.bitwise_not(crop) if settings.invert else crop
     enhanced = enhance_contrast(base, settings)
     flat = remove_background(enhanced, settings)
     binary, level = threshold_image(flat, settings)
     dilated, eroded = _morphology(binary, settings)
-    area, centre, mean, peak, ecc, fill, circ, border = _blob_measures(eroded, base)
-    n = area.size
-    keep = np.zeros(n, dtype=bool)
-    keep[1:] = True
+    return dict(gray=crop, offset=offset, base=base, enhanced=enhanced, flat=flat,
+                binary=binary, level=level, dilated=dilated, eroded=eroded)
+
+
+def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots], list[np.ndarray]]:
+    """Prune and locate the blobs of prepared frames, all frames' blobs at once."""
+    (area, centre, mean, peak, ecc, fill, circ, border, image_of,
+     is_bg) = _blob_measures([st["eroded"] for st in steps], [st["base"] for st in steps])
+    keep = ~is_bg
     keep &= (area >= settings.min_area) & (area <= settings.max_area)
     keep &= (ecc <= settings.max_eccentricity) & (fill >= settings.min_fill)
     keep &= circ >= settings.min_circularity
@@ -505,24 +535,67 @@ def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, sta
         radius = np.full(idx.size, float(settings.centroid_radius))
     else:
         radius = settings.radius_scale * np.sqrt(area[idx] / np.pi) + settings.radius_pad
-    cents, bg = refine_centroids(_centroid_weights(base, settings), centre[idx], radius,
+    weights = [_centroid_weights(st["base"], settings) for st in steps]
+    stack = weights[0][None] if len(weights) == 1 else np.stack(weights)
+    cents, bg = refine_centroids(stack, centre[idx], radius,
                                  iterations=settings.centroid_iterations,
-                                 level=settings.centroid_level)
+                                 level=settings.centroid_level, image_index=image_of[idx])
     contrast = peak[idx] - bg
     good = contrast >= settings.min_contrast
     idx, cents, contrast = idx[good], cents[good], contrast[good]
-    dots = Dots(centroids=cents + np.array([x0, y0], dtype=np.float64), area=area[idx],
-                mean=mean[idx], peak=peak[idx], contrast=contrast,
-                eccentricity=ecc[idx], fill=fill[idx], circularity=circ[idx])
+    frame = image_of[idx]
+    offsets = np.array([st["offset"] for st in steps], dtype=np.float64).reshape(-1, 2)
+    cents = cents + offsets[frame]
+    out, kept_labels = [], []
+    bounds = np.searchsorted(frame, np.arange(len(steps) + 1))
+    first_label = np.flatnonzero(is_bg)
+    for k in range(len(steps)):
+        sel = slice(bounds[k], bounds[k + 1])
+        i = idx[sel]
+        out.append(Dots(centroids=cents[sel], area=area[i], mean=mean[i], peak=peak[i],
+                        contrast=contrast[sel], eccentricity=ecc[i], fill=fill[i],
+                        circularity=circ[i]))
+        kept_labels.append(i - first_label[k])
+    return out, kept_labels
+
+
+def detect_batch(frames, settings: DetectionSettings | None = None, *,
+                 view: str | None = None) -> list[Dots]:
+    """:func:`detect_dots` on several frames, with the per-blob work done for all at once.
+
+    Parameters
+    ----------
+    frames : sequence of (h, w) or (h, w, 3) ndarray
+        Images of one size.
+    settings : DetectionSettings, optional
+    view : str, optional
+
+    Returns
+    -------
+    list of Dots
+        One per frame, the same as :func:`detect_dots` gives.
+    """
+    settings = settings or DetectionSettings()
+    steps = [_prepare(f, settings, view) for f in frames]
+    if not steps:
+        return []
+    return _measure(steps, settings)[0]
+
+
+def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
+    st = _prepare(gray, settings, view)
+    dots_list, kept_labels = _measure([st], settings)
+    dots = dots_list[0]
     if not stages:
         return dots
+    n, labels = cv2.connectedComponents(st["eroded"], connectivity=8, ltype=cv2.CV_32S)
     kept = np.zeros(n, dtype=bool)
-    kept[idx] = True
-    _, labels = cv2.connectedComponents(eroded, connectivity=8, ltype=cv2.CV_32S)
+    kept[kept_labels[0]] = True
     pruned = np.where(kept[labels], 255, 0).astype(np.uint8)
-    return ThresholdStages(gray=crop, enhanced=enhanced, background_removed=flat, binary=binary,
-                           dilated=dilated, eroded=eroded, pruned=pruned, level=level,
-                           offset=(x0, y0), dots=dots)
+    return ThresholdStages(gray=st["gray"], enhanced=st["enhanced"],
+                           background_removed=st["flat"], binary=st["binary"],
+                           dilated=st["dilated"], eroded=st["eroded"], pruned=pruned,
+                           level=st["level"], offset=st["offset"], dots=dots)
 
 
 def detect_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import linear_sum_assignment
 
-from analysis.capture.detect import DetectionSettings, detect_dots
+from analysis.capture.detect import DetectionSettings, detect_batch
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.store import TRACK_FLAGS
 
@@ -63,6 +63,10 @@ class TrackingSettings:
         A marker returning from a gap may take a dot that was already present,
         unclaimed, within this distance in the previous frame only inside the
         base `gate` (such a dot is usually another, untracked marker).
+    roi_margin : float or None
+        Without a region of interest set for the view, detect only inside the
+        bounding box of the labelled positions grown by this many pixels
+        (None: the whole image).
     ambiguity : float
         A match is flagged ``uncertain`` when another detection lies within
         this factor of the matched distance (and inside the gate).
@@ -78,6 +82,7 @@ class TrackingSettings:
     snap: float = 6.0
     max_fill_gap: int = 5
     persist_radius: float = 3.0
+    roi_margin: float | None = 64.0
     ambiguity: float = 1.5
     prefetch: int = 4
 
@@ -150,16 +155,27 @@ def _check(progress: Progress, done: int, total: int) -> None:
 
 def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
                view: str | None = None, progress: Progress = None, total: int = 0,
-               done: int = 0) -> list[np.ndarray]:
+               done: int = 0, batch: int = 16) -> list[np.ndarray]:
     """Dot centroids of every frame: a list of ``(n_i, 2)`` arrays.
 
-    `progress(done + i, total)` is called after each frame; returning False
+    Frames are detected `batch` at a time (:func:`detect_batch`).
+    `progress(done + i, total)` is called after each batch; returning False
     raises :class:`~analysis.errors.Cancelled`.
     """
-    out = []
-    for i, gray in enumerate(frames, start=1):
-        out.append(detect_dots(gray, settings, view=view).centroids)
-        _check(progress, done + i, total)
+    out: list[np.ndarray] = []
+    chunk: list[np.ndarray] = []
+
+    def flush() -> None:
+        out.extend(d.centroids for d in detect_batch(chunk, settings, view=view))
+        chunk.clear()
+        _check(progress, done + len(out), total)
+
+    for gray in frames:
+        chunk.append(gray)
+        if len(chunk) >= batch:
+            flush()
+    if chunk:
+        flush()
     return out
 
 
@@ -239,18 +255,21 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             np.fill_diagonal(dummy, settings.max_gate + 1.0)
             rows, cols = linear_sum_assignment(np.hstack([cost, dummy]))
             real = (cols < cand.size) & (cost[rows, np.minimum(cols, cand.size - 1)] < _BIG)
-            for r, c in zip(rows[real], cols[real]):
-                j, k = active[r], cand[c]
-                new = d[k]
-                vel[j] = (new - last[j]) / step[j] if miss[j] <= settings.max_coast else 0.0
-                last[j] = new
-                miss[j] = 0
-                uv[row, j] = new
-                flags[row, j] = 0
-                found[j] = True
-                others = dist[r][dist[r] <= gate[j]]
-                if others.size > 1 and np.partition(others, 1)[1] < settings.ambiguity * dist[r, c]:
-                    flags[row, j] |= UNCERTAIN
+            r, c = rows[real], cols[real]
+            j, k = active[r], cand[c]
+            new = d[k]
+            coasting = (miss[j] <= settings.max_coast)[:, None]
+            vel[j] = np.where(coasting, (new - last[j]) / step[j][:, None], 0.0)
+            last[j] = new
+            miss[j] = 0
+            uv[row, j] = new
+            flags[row, j] = 0
+            found[j] = True
+            # another detection almost as near as the matched one: flag the match
+            inside = np.where(dist[r] <= gate[j][:, None], dist[r], np.inf)
+            if inside.shape[1] > 1:
+                second = np.partition(inside, 1, axis=1)[:, 1]
+                flags[row, j[second < settings.ambiguity * dist[r, c]]] |= UNCERTAIN
         miss[(~found & ~fixed) | absent] += 1
         vel[miss > settings.max_coast] = 0.0
         claimed = np.zeros(d.shape[0], dtype=bool)
@@ -382,10 +401,33 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
         uv (n_frames, n_markers, 2) and flags (n_frames, n_markers).
     """
     s = _as_settings(settings)
-    dets = detect_all(frames_iter, s.detection, view=view, progress=progress, total=total)
+    det, key = _auto_roi(s, first_positions, anchors, view)
+    dets = detect_all(frames_iter, det, view=key, progress=progress, total=total)
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
     uv, flags = fill_gaps(uv, flags, s.max_fill_gap)
     return Tracks(uv=uv, flags=flags, markers=tuple(markers))
+
+
+def _auto_roi(s: TrackingSettings, first_positions: np.ndarray, anchors, view: str | None
+              ) -> tuple[DetectionSettings, str | None]:
+    """Detection settings and ROI key: the view's own ROI, else the labels' box + margin."""
+    det = s.detection
+    if (view is not None and view in det.rois) or s.roi_margin is None:
+        return det, view
+    pts = [np.asarray(first_positions, dtype=float).reshape(-1, 2)]
+    for marks in (anchors or {}).values():
+        pts.append(np.array([uv for uv in marks.values()], dtype=float).reshape(-1, 2))
+    p = np.vstack(pts)
+    p = p[np.isfinite(p).all(axis=1)]
+    if p.shape[0] == 0:
+        return det, view
+    lo = np.floor(p.min(axis=0) - s.roi_margin).astype(int)
+    hi = np.ceil(p.max(axis=0) + s.roi_margin).astype(int)
+    lo = np.maximum(lo, 0)
+    key = view if view is not None else "auto"
+    rois = dict(det.rois)
+    rois[key] = (int(lo[0]), int(lo[1]), int(hi[0] - lo[0]), int(hi[1] - lo[1]))
+    return det.updated(rois=rois), key
 
 
 # -- sessions -----------------------------------------------------------------------

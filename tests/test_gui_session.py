@@ -6,6 +6,7 @@ import json
 import shutil
 
 import numpy as np
+import pyqtgraph as pg
 import pytest
 
 from _gui_helpers import drag, make_window, view_to_widget
@@ -71,6 +72,14 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     texts = [i.textItem.toPlainText() for i in plots._items if hasattr(i, "textItem")]
     assert [p[2] for p in truth["segmentation"]["phones"] if p[2].strip()] == texts
     assert "66 frames" in plots.info.text() or "frames at 50 fps" in plots.info.text()
+    # articulatory targets as dots on the curves (here the simulator's planted ones)
+    with ProjectStore(session / "project.sqlite") as store:
+        store.put_targets([{"target_s": r["target_s"], "target": r["target"], "phone": r["phone"]}
+                           for r in truth["realisations"]])
+    win.session.results_changed("targets")
+    dots = [i for i in plots._items if isinstance(i, pg.ScatterPlotItem)]
+    assert sum(len(d.data) for d in dots) == 3 * 4 * len(truth["realisations"])
+    assert f"{len(truth['realisations'])} targets" in plots.info.text()
     # the cursor follows the timeline and moves it back
     win.frames.set_frame(40)
     qtbot.waitUntil(lambda: abs(plots.cursors[0].value() - 40 / 50) < 1e-9, timeout=2000)
@@ -113,3 +122,23 @@ def test_correct_a_tracked_marker(qtbot, tmp_path, session):
     win2.frames.set_frame(10)
     pts2, names2 = win2.view.panes["right"].layer_points("manual")
     assert names2 == ("P3",) and np.hypot(*(pts2[0] - target)) < 1.5
+
+
+def test_detect_reference_points_then_calibrate(qtbot, tmp_path, session):
+    (session / "labels.json").unlink()
+    win = make_window(qtbot, tmp_path, session)
+    cal = win.panels["calibration"]
+    cal.frame_spin.setValue(10)
+    _run(qtbot, cal, cal.detect_button)
+    assert "from automatic detection" in win.messages.messages[-2].text, win.messages.messages[-2:]
+    with ProjectStore(session / "project.sqlite", readonly=True) as store:
+        for view in ("left", "right"):
+            frame, pts = store.labels(view)
+            assert frame == 10 and len(pts) >= 6
+    truth = json.loads((session / "truth.json").read_text())
+    frame, pts = win.session.store.labels("right")
+    errors = [np.hypot(*np.subtract(uv, truth["image"]["right"][name][10])) for name, uv in pts.items()
+              if truth["image"]["right"][name][10] is not None]
+    assert np.median(errors) < 1.5
+    _run(qtbot, cal, cal.calibrate_button)
+    assert "calibrated: left (frame 10" in cal.summary.text(), win.messages.messages[-1].text

@@ -164,3 +164,44 @@ def test_labels_are_sharpened_by_agreeing_tracks_only(tmp_path):
     got = ref.points["left"]
     np.testing.assert_allclose(got[2], uv[LABEL_FRAME, j])
     np.testing.assert_allclose(got[3], labels["left"]["R4"])
+
+
+def test_single_frame_calibration_is_scored_on_held_out_frames(tmp_path, capsys):
+    session, _ = _make(tmp_path)
+    assert main(["calibrate", str(session.folder)]) == 0
+    assert "held-out frames (12 tracked frames" in capsys.readouterr().out
+    with open_store(session) as store:
+        cal = store.get_calibration("right")
+    assert LABEL_FRAME not in cal["heldout_frames"]
+    assert 0.1 < cal["heldout_frames_px"] < 0.5
+
+
+def test_progress_false_cancels(tmp_path):
+    from analysis.errors import Cancelled
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        with pytest.raises(Cancelled):
+            calibrate_session(session, store, progress=lambda d, t: d < 1)
+        assert store.get_calibration("left") is None
+        calibrate_session(session, store)
+        with pytest.raises(Cancelled):
+            reconstruct_session(session, store, progress=lambda d, t: d < 2)
+        assert store.get_arrays("trajectories") is None
+
+
+def test_filled_gaps_are_flagged_in_the_trajectories(tmp_path):
+    from analysis.session.store import TRACK_FLAGS
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        uv, flags, meta = store.get_tracks("right")
+        flags[11, 0] |= TRACK_FLAGS["filled"]
+        store.put_tracks("right", uv, flags, meta)
+        calibrate_session(session, store)
+        reconstruct_session(session, store)
+        arrays, _ = store.get_arrays("trajectories")
+    f = arrays["flags"]
+    assert f[11, 0] == TRACK_FLAGS["filled"]
+    assert f[7, 3] == TRACK_FLAGS["missing"]
+    assert (f == 0).sum() == f.size - 2

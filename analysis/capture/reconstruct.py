@@ -30,6 +30,7 @@ from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.labels import load_labels
 from analysis.session.manifest import REFERENCE_POINTS, Session, write_json_atomic
+from analysis.session.store import TRACK_FLAGS
 
 Progress = Callable[[int, int], Any] | None
 
@@ -306,7 +307,10 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
     bundle : bool
         Then refine both cameras jointly over up to `bundle_frames` tracked
         frames (needs 2D tracks of R1..R15), reporting held-out frame errors
-        of the single-frame and the joint calibration.
+        of the single-frame and the joint calibration. Without it, when
+        tracks exist, the single-frame cameras are still scored on up to 12
+        other tracked frames (``extra["heldout_frames_px"]``: each frame's
+        helmet pose fitted, the cameras fixed).
     model : LensModel or "auto"
         Intrinsics and distortion terms fitted to the single frame ("auto":
         chosen by held-out error, see
@@ -344,6 +348,16 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         cals[view].extra["source"] = ref.source
         _tick(progress, k + 1, total)
     summary = None
+    if not bundle and all(store.get_tracks(v) is not None for v in views):
+        frames = _bundle_frames(store, views, ref.frame, 13)[1:]
+        if frames:
+            from analysis.capture.bundle import heldout_frame_errors
+
+            obs = np.stack([np.stack([_tracks_at(store, v, f) for v in views]) for f in frames])
+            err = heldout_frame_errors([cals[v].camera for v in views], helmet, obs)
+            for k, view in enumerate(views):
+                cals[view].extra["heldout_frames"] = frames
+                cals[view].extra["heldout_frames_px"] = float(np.sqrt(np.nanmean(err[:, k] ** 2)))
     if bundle:
         bmodel = LensModel(radial=1, fix_aspect=True) if isinstance(model, str) else model
         summary = _run_bundle(store, views, ref, helmet, cals, bmodel, bundle_frames,
@@ -414,7 +428,10 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     """Triangulate every tracked marker, fit the head pose per frame, store trajectories.
 
     Stores ``store.put_arrays("trajectories", {"head", "world", "residual_px",
-    "residual_mm", "head_R", "head_t", "rejected"}, meta={"markers", "fps", ...})``.
+    "residual_mm", "head_R", "head_t", "rejected", "head_rms_mm", "flags"},
+    meta={"markers", "fps", ...})``; ``flags`` (n_frames, n_markers) carries
+    :data:`~analysis.session.store.TRACK_FLAGS` bits: ``missing`` where no 3D
+    point, ``filled`` where a view's 2D position was interpolated over a gap.
 
     Parameters
     ----------
@@ -470,6 +487,13 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     model = np.array([session.helmet[n] for n in ref_names])
     poses = fit_head_poses(model, world[:, ref_cols])
     head = to_head_frame(world, poses.R, poses.t)
+    filled = np.zeros((n_frames, len(markers)), dtype=bool)
+    for view in views:
+        uv, fl, meta = tracks[view]
+        cols = [markers.index(n) for n in meta.get("markers", [])]
+        filled[:fl.shape[0], cols] |= (fl & TRACK_FLAGS["filled"]) > 0
+    flags = np.where(np.isnan(world[..., 0]), TRACK_FLAGS["missing"], 0) | \
+        np.where(filled & np.isfinite(world[..., 0]), TRACK_FLAGS["filled"], 0)
     rejected = np.zeros((n_frames, len(REFERENCE_POINTS)), dtype=bool)
     rejected[:, [REFERENCE_POINTS.index(n) for n in ref_names]] = poses.rejected
     _tick(progress, 3, 4)
@@ -481,7 +505,8 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     store.put_arrays("trajectories", {"head": head, "world": world, "residual_px": res_px,
                                       "residual_mm": res_mm, "head_R": poses.R,
                                       "head_t": poses.t, "rejected": rejected,
-                                      "head_rms_mm": poses.rms}, meta)
+                                      "head_rms_mm": poses.rms,
+                                      "flags": flags.astype(np.uint8)}, meta)
     finite = np.isfinite(res_mm)
     store.log("reconstruct", f"{n_frames} frames, {len(markers)} markers, "
               f"{int(finite.sum())} points; median residual "

@@ -114,6 +114,11 @@ def run(args: argparse.Namespace) -> int:
                 print(f"{v} ({c.method}): f = {K[0, 0]:.1f}, {K[1, 1]:.1f} px, principal point "
                       f"({K[0, 2]:.1f}, {K[1, 2]:.1f}), k1 = {d[0]:.4f}, "
                       f"distance {np.linalg.norm(c.camera.center):.0f} mm")
+            held = {v: c.extra.get("heldout_frames_px") for v, c in cals.items()}
+            if not result.bundle and all(h is not None for h in held.values()):
+                n = len(next(iter(cals.values())).extra["heldout_frames"])
+                print(f"held-out frames ({n} tracked frames, pose fitted, cameras fixed): "
+                      + ", ".join(f"{v} {h:.3f} px" for v, h in held.items()))
             if result.bundle:
                 b = result.bundle
                 print(f"bundle adjustment over {b['frames']} frames: RMS "

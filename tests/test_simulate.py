@@ -311,3 +311,33 @@ def test_cli_simulate_then_info(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "bad"), "--corpus", "nonsense"]) == 2
     err = capsys.readouterr().err
     assert "not empty" in err and "not in the corpus" in err and "Traceback" not in err
+
+
+def test_planted_visemes_are_separable():
+    """Distinct visemes of one phoneme differ by far more than the realisation noise, and the
+    non-extreme vowels lie nearest the vocalic viseme the paper assigns them (Section 3.5)."""
+    from itertools import combinations
+
+    from analysis.simulate.articulation import (CONSONANT_VISEMES, NOISE_MM, VISEME_PARAMS,
+                                                target_vector)
+    from analysis.simulate.geometry import default_face
+    face = default_face()
+    T = {k: target_vector(np.array([v]), face)[0] for k, v in VISEME_PARAMS.items()}
+    rng = np.random.default_rng(0)
+    noisy = target_vector(np.array(VISEME_PARAMS["t1"]) + rng.normal(0, NOISE_MM, (500, 8)), face)
+    noise = np.linalg.norm(noisy - T["t1"], axis=1).mean()
+    assert noise < 1.2
+    groups: dict[str, list[str]] = {}
+    for v in set(CONSONANT_VISEMES.values()) | {"i1", "i2"}:
+        groups.setdefault(v[:-1], []).append(v)
+    for members in groups.values():
+        for a, b in combinations(members, 2):
+            assert np.linalg.norm(T[a] - T[b]) > 3.5 * noise, (a, b)
+    vocalic = ["i1", "i2", "a", "u", "ɪ", "ɐ", "ʊ"]
+    for vowel, nearest in {"e": "ɐ", "ɛ": "a", "ɔ": "ɐ", "o": "u"}.items():
+        d = {v: np.linalg.norm(T[vowel] - T[v]) for v in vocalic}
+        assert min(d, key=d.get) == nearest, (vowel, d)
+    # every consonant is planted in all 12 contexts of the corpus
+    for c in "ptkfsʃlʎ":
+        ctxs = [k for k in CONSONANT_VISEMES if k.strip("iaue") == c]
+        assert len(ctxs) == 12, c

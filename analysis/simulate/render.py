@@ -182,6 +182,7 @@ class CameraRenderer:
             ssub = skin[y0:y1, x0:x1]
             ssub[hit] = np.where(lips, 1.6, 1.0)
         w, h = self.size
+        grey = cv2.GaussianBlur(grey, (0, 0), 0.45)      # soften the silhouettes' steps
         full = cv2.resize(grey, (w, h), interpolation=cv2.INTER_LINEAR)
         skin = cv2.resize(skin, (w // 2, h // 2), interpolation=cv2.INTER_LINEAR)
         return full, skin

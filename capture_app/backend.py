@@ -135,6 +135,12 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 
 # -- long jobs (run in capture_app.workers.Worker) ---------------------------------------
+def estimate_offsets(session) -> dict:
+    """``{view: OffsetEstimate}`` from the audio tracks (``estimate_start_frames``)."""
+    from analysis.session.media import estimate_start_frames
+    return estimate_start_frames(session)
+
+
 def track(session, store, settings=None, progress: Progress = None):
     """Track both views (``track_session``); `settings` a TrackingSettings or None (saved ones)."""
     from analysis.capture.tracking import track_session

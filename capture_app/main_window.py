@@ -51,7 +51,7 @@ class MainWindow(QMainWindow):
         self.setCorner(Qt.Corner.TopRightCorner, Qt.DockWidgetArea.RightDockWidgetArea)
         self.docks: dict[str, QDockWidget] = {}
         self.panels: dict[str, QWidget] = {}
-        self.timeline = TimelineWidget(self.frames, self.session, self.messages, self)
+        self.timeline = TimelineWidget(self.frames, self.session, self.messages, self, self.undo)
         self._add_dock("timeline", "Timeline", self.timeline, Qt.DockWidgetArea.BottomDockWidgetArea)
         self._build_panels()
         messages = self._add_dock("messages", "Messages", MessagesPanel(self.messages, self),
@@ -142,6 +142,12 @@ class MainWindow(QMainWindow):
         self.act_redo.setShortcut(QKeySequence.StandardKey.Redo)
         edit.addAction(self.act_undo)
         edit.addAction(self.act_redo)
+
+        session_menu = menu.addMenu("&Session")
+        self.act_offsets = action("Estimate camera &offsets from audio", self.estimate_offsets,
+                                  tip="Cross-correlate the cameras' sound with the audio file "
+                                      "and set each start_frame")
+        session_menu.addAction(self.act_offsets)
 
         play = menu.addMenu("&Playback")
         self.act_play = action("Play / pause", self.frames.toggle_playing, "Space")
@@ -247,6 +253,24 @@ class MainWindow(QMainWindow):
             a = self.recent_menu.addAction(f"&{i + 1} {folder}")
             a.triggered.connect(lambda _=False, f=folder: self.open_session(f))
         self.recent_menu.setEnabled(bool(recent))
+
+    def estimate_offsets(self) -> None:
+        """Set every camera's start_frame from its audio track (one undoable edit each)."""
+        from capture_app import backend
+        from capture_app.models.edits import SetStartFrame
+
+        if not self.session.is_open:
+            return
+
+        def apply(estimates):
+            for view, est in estimates.items():
+                self.undo.push(SetStartFrame(self.session, view, est.frames))
+            self.messages.info("offsets from audio: " + ", ".join(
+                f"{v} start_frame {e.frames} (lag {e.lag_s * 1000:.1f} ms, score {e.score:.2f})"
+                for v, e in estimates.items()) + " (saved to session.json)")
+
+        self.ctx.run_job("offset estimation", backend.estimate_offsets, self.session.session,
+                         with_progress=False, on_result=apply)
 
     # -- edits from the views ------------------------------------------------------
     def _point_moved(self, view: str, layer: str, marker: str, u: float, v: float) -> None:

@@ -68,6 +68,13 @@ def test_offset_is_shown_and_saved(qtbot, tmp_path, minimal_session):
     assert win.frames.n_frames == 9
     win.frames.set_frame(4)
     assert "video 0" in win.view.panes["right"].title.text
+    win.undo.undo()
+    assert load_session(minimal_session).cameras["right"].start_frame == 2
+    assert spin.value() == 2 and win.frames.n_frames == 7
+    # the videos carry no sound: estimating the offsets is a message
+    win.estimate_offsets()
+    qtbot.waitUntil(lambda: win.messages.messages[-1].level == "error", timeout=10000)
+    assert "offset estimation" in win.messages.messages[-1].text
 
 
 def test_recent_sessions_and_layout_remembered(qtbot, tmp_path, minimal_session):

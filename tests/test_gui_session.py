@@ -142,3 +142,21 @@ def test_detect_reference_points_then_calibrate(qtbot, tmp_path, session):
     assert np.median(errors) < 1.5
     _run(qtbot, cal, cal.calibrate_button)
     assert "calibrated: left (frame 10" in cal.summary.text(), win.messages.messages[-1].text
+
+
+def test_estimate_offsets_from_the_cameras_sound(qtbot, tmp_path):
+    sim = pytest.importorskip("analysis.simulate.session")
+    from analysis.session.manifest import load_session
+    from analysis.simulate.options import SimulationOptions
+
+    folder = sim.simulate_session(tmp_path / "sound", corpus=["papa"], seed=1,
+                                  options=SimulationOptions(audio_in_video=True))
+    win = make_window(qtbot, tmp_path, folder)
+    win.timeline.offsets["right"].setValue(0)
+    assert load_session(folder).cameras["right"].start_frame == 0
+    win.estimate_offsets()
+    qtbot.waitUntil(lambda: win.messages.messages[-1].text.startswith("offset estimation: ")
+                    and not win.messages.messages[-1].text.endswith("started"), timeout=30000)
+    assert "offsets from audio" in win.messages.messages[-2].text, win.messages.messages[-2:]
+    assert load_session(folder).cameras["right"].start_frame == 3
+    assert win.timeline.offsets["right"].value() == 3

@@ -51,3 +51,20 @@ class PlaceLabel(QUndoCommand):
     def undo(self) -> None:
         self.session.put_labels(self.view, self.old_frame if self.old_frame is not None
                                 else self.frame, self.old_points)
+
+
+class SetStartFrame(QUndoCommand):
+    """Change a camera's frame offset (``start_frame`` in session.json)."""
+
+    def __init__(self, session: SessionModel, view: str, start_frame: int):
+        super().__init__(f"{view} start_frame = {start_frame}")
+        self.session = session
+        self.view = view
+        self.new = int(start_frame)
+        self.old = session.session.cameras[view].start_frame
+
+    def redo(self) -> None:
+        self.session.set_start_frame(self.view, self.new)
+
+    def undo(self) -> None:
+        self.session.set_start_frame(self.view, self.old)

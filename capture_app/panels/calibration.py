@@ -243,7 +243,7 @@ class CalibrationPanel(QWidget):
         self.table.setRowCount(len(names) + 1)
         self.table.setVerticalHeaderLabels(names + ["RMS"])
         limit = self.threshold.value()
-        warnings = []
+        warnings, held_warnings = [], []
         for j, (view, key, _) in enumerate(cols):
             cal = cals.get(view) or {}
             values = cal.get(key) or {}
@@ -252,8 +252,8 @@ class CalibrationPanel(QWidget):
                 item = QTableWidgetItem("" if r is None else f"{r:.2f}")
                 if r is not None and r > limit:
                     item.setBackground(QBrush(WARN))
-                    if key == "residuals":
-                        warnings.append(f"{view} {name} {r:.1f} px")
+                    (warnings if key == "residuals" else held_warnings).append(
+                        f"{view} {name} {r:.1f}")
                 elif name not in values and cal and key == "residuals":
                     item.setText("not used")
                 self.table.setItem(i, j, item)
@@ -271,6 +271,9 @@ class CalibrationPanel(QWidget):
                 f"{v} (frame {cals[v].get('frame')}, {cals[v].get('method', '')}, "
                 f"RMS {cals[v].get('rms_px', float('nan')):.2f} px)" for v in done)
             if warnings:
-                text += f". Above {limit:g} px: " + ", ".join(warnings)
+                text += f". Residual above {limit:g} px: " + ", ".join(warnings)
+            if held_warnings:
+                text += (f". Held-out above {limit:g} px (a point the others predict badly: "
+                         "check its label): " + ", ".join(held_warnings))
             self.summary.setText(text)
             self.summary.setStyleSheet("color: #b00000" if warnings else "")

@@ -15,8 +15,9 @@ class TimelineWidget(QWidget):
     """Slider and buttons over a :class:`FrameModel`; offsets over a :class:`SessionModel`."""
 
     def __init__(self, frames: FrameModel, session: SessionModel, messages: MessageLog,
-                 parent: QWidget | None = None):
+                 parent: QWidget | None = None, undo=None):
         super().__init__(parent)
+        self.undo = undo
         self.frames = frames
         self.session = session
         self.messages = messages
@@ -109,8 +110,13 @@ class TimelineWidget(QWidget):
             self.offsets[view] = spin
 
     def _set_offset(self, view: str, value: int) -> None:
+        from capture_app.models.edits import SetStartFrame
+
         try:
-            self.session.set_start_frame(view, value)
+            if self.undo is not None:
+                self.undo.push(SetStartFrame(self.session, view, value))
+            else:
+                self.session.set_start_frame(view, value)
         except (ValueError, OSError) as exc:
             self.messages.exception(exc, f"cannot change the {view} offset")
             self._offsets_changed()

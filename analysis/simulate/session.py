@@ -6,6 +6,8 @@ import json
 import os
 import shutil
 import tempfile
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
 
@@ -268,52 +270,68 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
                    head_R: np.ndarray, head_t: np.ndarray, art, helmet: np.ndarray,
                    n_frames: int, opts: SimulationOptions, rng: np.random.Generator,
                    progress, tracks: dict | None = None) -> None:
-    """Render and encode both cameras' frames."""
+    """Render and encode both cameras' frames.
+
+    Frames are rendered by two worker threads (numpy and OpenCV release the GIL)
+    and encoded in order; every random choice is drawn beforehand, so the result
+    does not depend on the threads' timing.
+    """
     w, h = opts.image_size
     renderers = {v: render.CameraRenderer(rig[v]) for v in VIEWS}
     bank = [(opts.noise_sigma * rng.standard_normal((h, w))).astype(np.float32) for _ in range(6)]
     paint = np.where(np.arange(head.shape[1]) < len(geometry.FACE_MARKERS), 236.0, 246.0)
-    rest_gap = articulation.markers_from_params(np.zeros((1, len(articulation.PARAMS))),
-                                                geometry.default_face()).markers[0]
-    rest_gap = rest_gap[0, 1] - rest_gap[2, 1]
+    rest = articulation.markers_from_params(np.zeros((1, len(articulation.PARAMS))),
+                                            geometry.default_face()).markers[0]
+    rest_gap = rest[0, 1] - rest[2, 1]
     helmet_names = dict(zip(REFERENCE_POINTS, helmet))
     n_face = len(geometry.FACE_MARKERS)
-    total = sum(n_frames - start[v] for v in VIEWS)
-    done = 0
     glint_at = rng.uniform(0.2, 0.8, 3)
+    tasks = []
+    for k in range(n_frames):
+        for v in VIEWS:
+            if k >= start[v]:
+                tasks.append((k, v, int(rng.integers(len(bank))), int(rng.integers(h)),
+                              int(rng.integers(w))))
+
+    def frame(k: int, v: str, noise_index: int, dy: int, dx: int) -> np.ndarray:
+        R, t = head_R[k], head_t[k]
+        helmet_world = {n: R @ p + t for n, p in helmet_names.items()}
+        ren = renderers[v]
+        uv, radius, ratio, minor, vis = shapes[v]
+        jaw = geometry.JawPose.from_angle(art.jaw_angle[k] - art.jaw_angle_rest,
+                                          art.tmj_centre, art.tmj_translation[k])
+        img, skin = ren.background(R, t, jaw)
+        ren.helmet_bars(img, helmet_world, R, t, uv[k, n_face:])
+        ren.mouth(img, R, t, float(head[k, 0, 1] - head[k, 2, 1] - rest_gap), head[k])
+        if opts.highlights:
+            _highlights(img, ren.camera, R, t, helmet_world, glint_at)
+        on = vis[k]
+        render.draw_dots(img, render.DotSet(centres=uv[k][on], radius=radius[k][on],
+                                            ratio=ratio[k][on], minor_dir=minor[k][on],
+                                            value=paint[on]))
+        noise = np.roll(bank[noise_index], (dy, dx), axis=(0, 1)) if opts.noise_sigma > 0 else None
+        return render.to_yuv420(render.finish(img, blur_px=opts.blur_px, noise=noise), skin)
+
     encoders = {v: VideoEncoder(folder / f"{v}.mp4", fps=opts.fps, size=(w, h), crf=opts.crf,
                                 audio=tracks[v] if tracks else None)
                 for v in VIEWS}
+    workers = max(1, min(2, os.cpu_count() or 1))
+    done = 0
     try:
-        for k in range(n_frames):
-            R, t = head_R[k], head_t[k]
-            helmet_world = {n: R @ p + t for n, p in helmet_names.items()}
-            opening = float(head[k, 0, 1] - head[k, 2, 1] - rest_gap)
-            for v in VIEWS:
-                if k < start[v]:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            pending: deque = deque()
+            for i, task in enumerate(tasks):
+                pending.append((task[1], pool.submit(frame, *task)))
+                if len(pending) <= 2 * workers and i + 1 < len(tasks):
                     continue
-                ren = renderers[v]
-                uv, radius, ratio, minor, vis = shapes[v]
-                jaw = geometry.JawPose.from_angle(art.jaw_angle[k] - art.jaw_angle_rest,
-                                                  art.tmj_centre, art.tmj_translation[k])
-                img, skin = ren.background(R, t, jaw)
-                ren.helmet_bars(img, helmet_world, R, t, uv[k, n_face:])
-                ren.mouth(img, R, t, opening, head[k])
-                if opts.highlights:
-                    _highlights(img, ren.camera, R, t, helmet_world, glint_at)
-                on = vis[k]
-                draw = render.DotSet(centres=uv[k][on], radius=radius[k][on], ratio=ratio[k][on],
-                                     minor_dir=minor[k][on], value=paint[on])
-                render.draw_dots(img, draw)
-                noise = None
-                if opts.noise_sigma > 0:
-                    b = bank[int(rng.integers(len(bank)))]
-                    noise = np.roll(b, (int(rng.integers(h)), int(rng.integers(w))), axis=(0, 1))
-                grey = render.finish(img, blur_px=opts.blur_px, noise=noise)
-                encoders[v].write(render.to_yuv420(grey, skin))
-                done += 1
-                if progress is not None and progress(done, total) is False:
-                    raise Cancelled()
+                while pending and (len(pending) > 2 * workers or i + 1 == len(tasks)):
+                    view, future = pending.popleft()
+                    encoders[view].write(future.result())
+                    done += 1
+                    if progress is not None and progress(done, len(tasks)) is False:
+                        for _, f in pending:
+                            f.cancel()
+                        raise Cancelled()
     finally:
         for enc in encoders.values():
             try:

@@ -138,7 +138,7 @@ def test_track_session_needs_labels(dot_session):
     (folder / "labels.json").unlink()
     session = load_session(folder)
     with open_store(session) as store, pytest.raises(WorkbenchError, match="no labelled frame"):
-        track_session(session, store)
+        track_session(session, store, identify=False)
 
 
 def test_cli_track_and_export(dot_session, tmp_path, capsys):

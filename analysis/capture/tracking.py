@@ -326,6 +326,71 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     return uv, flags
 
 
+def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.ndarray],
+                             reference3d: np.ndarray, *, radius: float = 3.0,
+                             min_points: int = 8, max_rms: float = 1.5
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Find rigidly attached markers the tracker lost, from the ones it holds.
+
+    In each frame where some reference markers (known 3D positions on the
+    helmet) are missing and at least `min_points` are tracked, a projection
+    matrix is fitted to the tracked ones (DLT); each missing one is then taken
+    as the free detection within `radius` of its projection. This recovers a
+    helmet point hidden in the labelled frame, or lost for long.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    dets : list of (n_i, 2) ndarray
+        Detections per frame.
+    reference3d : (n_markers, 3) ndarray
+        Helmet coordinates (mm) of the reference markers, NaN rows for the others.
+    radius, min_points, max_rms : float, int, float
+        Acceptance distance (px); least tracked reference markers; largest
+        RMS residual (px) of the fitted projection.
+
+    Returns
+    -------
+    uv, flags : copies with the recovered positions (flag 0: observed).
+    """
+    from analysis.capture.calibration import dlt
+
+    uv = uv.copy()
+    flags = flags.copy()
+    ref = np.flatnonzero(np.isfinite(np.asarray(reference3d, float)[:, 0]))
+    if ref.size <= min_points:
+        return uv, flags
+    X = np.asarray(reference3d, float)[ref]
+    have = np.isfinite(uv[:, ref, 0])
+    todo = np.flatnonzero((have.sum(axis=1) >= min_points) & ~have.all(axis=1))
+    for f in todo:
+        d = dets[f]
+        if d.shape[0] == 0:
+            continue
+        obs = have[f]
+        try:
+            P = dlt(X[obs], uv[f, ref[obs]])
+        except (WorkbenchError, np.linalg.LinAlgError):
+            continue
+        h = np.c_[X, np.ones(len(X))] @ P.T
+        proj = h[:, :2] / h[:, 2:3]
+        if np.sqrt(np.mean(np.sum((proj[obs] - uv[f, ref[obs]]) ** 2, axis=1))) > max_rms:
+            continue
+        taken = uv[f][np.isfinite(uv[f, :, 0])]
+        free = (np.linalg.norm(d[:, None] - taken[None], axis=2).min(axis=1) > 1.0
+                if taken.size else np.ones(d.shape[0], bool))
+        for i in np.flatnonzero(~obs):
+            dist = np.linalg.norm(d - proj[i], axis=1)
+            dist[~free] = np.inf
+            k = int(np.argmin(dist))
+            if dist[k] <= radius:
+                uv[f, ref[i]] = d[k]
+                flags[f, ref[i]] = 0
+                free[k] = False
+    return uv, flags
+
+
 def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
     """Fill gaps of at most `max_gap` frames between observations by a cubic spline.
 
@@ -371,7 +436,8 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
                settings: TrackingSettings | DetectionSettings | None = None, *,
                progress: Progress = None, total: int = 0, start: int = 0,
                anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
-               view: str | None = None, markers: tuple[str, ...] = ()) -> Tracks:
+               view: str | None = None, markers: tuple[str, ...] = (),
+               reference3d: np.ndarray | None = None) -> Tracks:
     """Detect and track the markers of one view through a sequence of frames.
 
     Parameters
@@ -394,6 +460,9 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
         Selects the detection region of interest.
     markers : tuple of str
         Names of the columns.
+    reference3d : (n_markers, 3) ndarray, optional
+        Helmet coordinates of the reference markers (NaN rows for the others):
+        lost ones are then recovered by :func:`recover_reference_points`.
 
     Returns
     -------
@@ -404,6 +473,8 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
     det, key = _auto_roi(s, first_positions, anchors, view)
     dets = detect_all(frames_iter, det, view=key, progress=progress, total=total)
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
+    if reference3d is not None:
+        uv, flags = recover_reference_points(uv, flags, dets, reference3d)
     uv, flags = fill_gaps(uv, flags, s.max_fill_gap)
     return Tracks(uv=uv, flags=flags, markers=tuple(markers))
 
@@ -441,6 +512,111 @@ def save_tracking_settings(store, settings: TrackingSettings) -> None:
     store.put_document("settings", "tracking", settings.to_json())
 
 
+def fiducials_by_layout(dots: np.ndarray, lateral: np.ndarray) -> dict[str, np.ndarray]:
+    """Name the mouth dots of one view by their layout (Fig. 2 of the paper).
+
+    P1 (upper lip) is the highest dot and P4 (chin) the lowest; of the others,
+    the one nearest the P1-P4 line (the midline) is P3 (lower lip), and the
+    rest are the mouth corners: P2 on the speaker's left, P2b on the right.
+
+    Parameters
+    ----------
+    dots : (n, 2) ndarray
+        The mouth dots of one image (3 to 5), (u, v) pixels.
+    lateral : (2,) ndarray
+        Image direction of the head frame's +x (towards the speaker's left).
+
+    Returns
+    -------
+    dict
+        ``{name: (u, v)}`` for the dots named.
+    """
+    dots = np.asarray(dots, dtype=float).reshape(-1, 2)
+    if not 3 <= dots.shape[0] <= 5:
+        raise WorkbenchError(f"expected 3 to 5 mouth dots to name by their layout, found "
+                             f"{dots.shape[0]}")
+    order = np.argsort(dots[:, 1])
+    top, bottom = dots[order[0]], dots[order[-1]]
+    out = {"P1": top, "P4": bottom}
+    middle = dots[order[1:-1]]
+    axis = (bottom - top) / max(np.linalg.norm(bottom - top), 1e-9)
+    rel = middle - top
+    off = rel - np.outer(rel @ axis, axis)        # offset from the midline
+    k3 = int(np.argmin(np.linalg.norm(off, axis=1)))
+    out["P3"] = middle[k3]
+    for k in range(middle.shape[0]):
+        if k != k3:
+            out["P2" if off[k] @ lateral > 0 else "P2b"] = middle[k]
+    return out
+
+
+def identify_markers(session, *, frame: int | None = None,
+                     settings: DetectionSettings | None = None) -> "Labels":
+    """Automatic labels for a session without hand-placed ones.
+
+    R1..R15 are identified among the dots of `frame` from the helmet geometry
+    and the rig's nominal placement
+    (:func:`analysis.capture.reconstruct.identify_in_video`); the remaining
+    dots below the helmet's points are the fiducials, named by
+    :func:`fiducials_by_layout` with the head's lateral direction taken from
+    the camera fitted to the reference points.
+
+    Parameters
+    ----------
+    session : Session
+    frame : int, optional
+        Session frame recorded by every camera; default the first such frame.
+    settings : DetectionSettings, optional
+
+    Returns
+    -------
+    Labels
+    """
+    from analysis.capture.detect import detect_dots
+    from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
+    from analysis.session.labels import Labels
+    from analysis.session.manifest import REFERENCE_POINTS
+    from analysis.session.media import StereoMedia
+
+    helmet = session.helmet_array()
+    labels = Labels()
+    with StereoMedia(session) as media:
+        if frame is None:
+            frame = max(media.frame_range(v)[0] for v in media.views)
+        for view in media.views:
+            gray = media.frame(view, frame, gray=True)
+            if gray is None:
+                raise WorkbenchError(f"camera '{view}' did not record session frame {frame}")
+            rough = nominal_cameras(size=(gray.shape[1], gray.shape[0])).get(view)
+            if rough is None:
+                raise WorkbenchError(f"no nominal placement for view '{view}': label the "
+                                     f"markers by hand", path=session.labels_path)
+            dots = detect_dots(gray, settings, view=view).centroids
+            try:
+                found = identify_reference_points(dots, helmet, camera=rough)
+            except WorkbenchError as exc:
+                raise WorkbenchError(f"view '{view}', frame {frame}: {exc.message}; label the "
+                                     f"markers by hand", path=session.labels_path) from None
+            pts = {n: (float(u), float(v)) for n, (u, v), i in
+                   zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
+            rest = np.delete(dots, found.index[found.index >= 0], axis=0)
+            # the fiducials: dots away from every reference point's projection (found or
+            # not), the five nearest their median if more remain
+            proj = found.camera.project(helmet)
+            far = np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+            rest = rest[far]
+            if rest.shape[0] > 5:
+                d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
+                rest = rest[np.argsort(d)[:5]]
+            origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
+            fid = {n: p for n, p in fiducials_by_layout(rest, side - origin).items()
+                   if n in session.markers} if 3 <= rest.shape[0] else {}
+            pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
+            labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
+            labels.frame[view] = int(frame)
+    return labels
+
+
 def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
                      ) -> tuple[int, np.ndarray]:
     frame = labels.frame.get(view)
@@ -452,8 +628,8 @@ def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
 
 
 def track_session(session, store, *, settings: TrackingSettings | None = None,
-                  progress: Progress = None, views: Iterable[str] | None = None
-                  ) -> dict[str, Tracks]:
+                  progress: Progress = None, views: Iterable[str] | None = None,
+                  identify: bool = True) -> dict[str, Tracks]:
     """Track every view of a session and store the automatic results.
 
     Parameters
@@ -470,6 +646,10 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         False cancels (:class:`~analysis.errors.Cancelled`), storing nothing.
     views : iterable of str, optional
         Only these views.
+    identify : bool
+        Without labels (no ``labels.json``, none in the project), find the
+        markers automatically (:func:`identify_markers`) and store them as the
+        project's labels (source ``"automatic"``) instead of refusing.
 
     Returns
     -------
@@ -482,7 +662,17 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     views = tuple(views) if views is not None else session.views
     markers = tuple(session.markers)
     col = {name: j for j, name in enumerate(markers)}
+    reference3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
     labels = load_labels(session, store)
+    if identify and not all(labels.points.get(v) for v in views):
+        auto = identify_markers(session, settings=s.detection)
+        for v in views:
+            if not labels.points.get(v) and auto.points.get(v):
+                labels.points[v] = auto.points[v]
+                labels.frame[v] = auto.frame[v]
+                store.put_labels(v, auto.frame[v], auto.points[v], source="automatic")
+                store.log("track", f"view {v}: {len(auto.points[v])} markers identified "
+                                   f"automatically in frame {auto.frame[v]}")
     results: dict[str, Tracks] = {}
     with StereoMedia(session) as media:
         n_total = media.n_frames
@@ -504,7 +694,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
             part = track_view(frames, first, s, progress=_offset(progress, done), total=total,
                               start=label_frame - lo, anchors=anchors, view=view,
-                              markers=markers)
+                              markers=markers, reference3d=reference3d)
             done += hi - lo
             uv = np.full((n_total, len(markers), 2), np.nan)
             flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)

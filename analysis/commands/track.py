@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--gate", type=float, help="largest jump from the prediction, pixels")
     t.add_argument("--max-fill-gap", type=int, help="longest gap filled by a spline, frames")
     t.add_argument("--snap", type=float, help="labels snap to a dot within this distance")
+    p.add_argument("--no-identify", action="store_true",
+                   help="refuse a view without labels instead of identifying its markers "
+                        "automatically (helmet geometry for R1..R15, layout for P1..P4, P2b)")
     p.add_argument("--save-settings", action="store_true",
                    help="keep these settings in the project for the next runs and the GUI")
     p.add_argument("--export", metavar="DIR", help="also write DIR/markers2d.csv")
@@ -112,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         with open_store(session) as store:
             settings = settings_from_args(args, load_tracking_settings(store))
             result = track_session(session, store, settings=settings, progress=progress,
-                                   views=views)
+                                   views=views, identify=not args.no_identify)
             if args.save_settings:
                 save_tracking_settings(store, settings)
             written = export_markers2d(session, store, args.export) if args.export else []

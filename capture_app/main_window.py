@@ -161,6 +161,8 @@ class MainWindow(QMainWindow):
                               "End"))
 
         view_menu = menu.addMenu("&View")
+        view_menu.addAction(action("&Fit images", self.view.fit, "F",
+                                   "Show the whole image in each view"))
         for name, dock in self.docks.items():
             view_menu.addAction(dock.toggleViewAction())
         view_menu.addSeparator()
@@ -174,6 +176,9 @@ class MainWindow(QMainWindow):
             a.setChecked(getattr(self.view.options, key))
             view_menu.addAction(a)
             self.overlay_actions[key] = a
+
+        help_menu = menu.addMenu("&Help")
+        help_menu.addAction(action("&Keyboard and mouse", self._show_help, "F1"))
 
         tools.addAction(self.act_open)
         tools.addAction(self.act_play)
@@ -253,6 +258,14 @@ class MainWindow(QMainWindow):
             a = self.recent_menu.addAction(f"&{i + 1} {folder}")
             a.triggered.connect(lambda _=False, f=folder: self.open_session(f))
         self.recent_menu.setEnabled(bool(recent))
+
+    HELP = ("Space play/pause; Left/Right step one frame (Shift: 10); Home/End first/last frame; "
+            "F fit the images; Ctrl+Z/Ctrl+Shift+Z undo/redo. In the views: wheel zooms, drag "
+            "pans, drag a marker or label to move it (saved at once), click to place the marker "
+            "chosen in a panel when labelling or correcting is on.")
+
+    def _show_help(self) -> None:
+        self.messages.info(self.HELP)
 
     def estimate_offsets(self) -> None:
         """Set every camera's start_frame from its audio track (one undoable edit each)."""

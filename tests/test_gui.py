@@ -300,3 +300,22 @@ def test_click_corrections_absent_marker_and_labels_file(qtbot, tmp_path, minima
     win.undo.undo()
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
         assert store.corrections("left") == []
+
+
+def test_flagged_frames_navigation(qtbot, tmp_path, minimal_session):
+    _put_tracks(minimal_session)
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    gaps = panel.gaps
+    item = next(gaps.topLevelItem(i) for i in range(gaps.topLevelItemCount())
+                if gaps.topLevelItem(i).text(0) == "right")
+    panel._goto_gap(item)
+    assert (win.frames.frame, panel.view_combo.currentText(), panel.marker_combo.currentText()) \
+        == (4, "right", "P2")
+    panel.goto_flagged(1)
+    assert win.frames.frame == 5
+    panel.goto_flagged(1)
+    assert win.frames.frame == 5 and "no flagged frame of P2" in win.messages.messages[-1].text
+    win.frames.set_frame(6)
+    panel.goto_flagged(-1)
+    assert win.frames.frame == 5

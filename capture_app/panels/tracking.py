@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
                                QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
@@ -140,7 +141,20 @@ class TrackingPanel(QWidget):
         self.absent_button = QPushButton("Absent here", bottom)
         self.absent_button.setToolTip("Mark the chosen marker as not visible in the shown frame "
                                       "of the preview's view")
-        for w in (self.label_button, self.marker_combo, self.correct_button, self.absent_button):
+        self.prev_flag = QPushButton("< flagged", bottom)
+        self.prev_flag.setToolTip("Previous frame where the chosen marker is missing, filled or "
+                                  "uncertain in the preview's view (Ctrl+Left)")
+        self.next_flag = QPushButton("flagged >", bottom)
+        self.next_flag.setToolTip("Next frame where the chosen marker is missing, filled or "
+                                  "uncertain in the preview's view (Ctrl+Right)")
+        self.prev_flag.clicked.connect(lambda: self.goto_flagged(-1))
+        self.next_flag.clicked.connect(lambda: self.goto_flagged(1))
+        for key, d in (("Ctrl+Left", -1), ("Ctrl+Right", 1)):
+            shortcut = QShortcut(QKeySequence(key), self)
+            shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
+            shortcut.activated.connect(lambda d=d: self.goto_flagged(d))
+        for w in (self.label_button, self.marker_combo, self.correct_button, self.absent_button,
+                  self.prev_flag, self.next_flag):
             lab.addWidget(w)
         lab.addStretch(1)
         bot.addLayout(lab)
@@ -307,12 +321,19 @@ class TrackingPanel(QWidget):
             from dataclasses import replace
             settings = replace(self.ctx.tracking.settings, detection=self.ctx.detection.settings)
         self.worker = self.ctx.run_job("tracking", backend.track, s.session, s.store, settings,
-                                       on_result=lambda _r: s.results_changed("tracks"))
+                                       on_result=self._tracked)
         self.worker.signals.progress.connect(self._progress)
         self.worker.signals.finished.connect(self._finished)
         self.track_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)
+
+    def _tracked(self, result) -> None:
+        self.ctx.session.results_changed("tracks")
+        if isinstance(result, dict):
+            self.ctx.messages.info("tracked: " + ", ".join(
+                f"{view} {100 * t.tracked_share():.1f} % of marker-frames with a position"
+                for view, t in result.items() if hasattr(t, "tracked_share")))
 
     def cancel_tracking(self) -> None:
         if self.worker is not None:
@@ -352,4 +373,23 @@ class TrackingPanel(QWidget):
                                + (f" (first {self.MAX_ROWS} listed)" if total > self.MAX_ROWS else ""))
 
     def _goto_gap(self, item: QTreeWidgetItem) -> None:
+        """Show the first frame of a flagged run and choose its view and marker for correcting."""
+        self.view_combo.setCurrentText(item.text(0))
+        self.marker_combo.setCurrentText(item.text(1))
         self.ctx.frames.set_frame(int(item.data(0, Qt.ItemDataRole.UserRole)))
+
+    def goto_flagged(self, direction: int) -> None:
+        """Jump to the next (+1) or previous (-1) frame where the chosen marker is flagged."""
+        s = self.ctx.session
+        view, marker = self.view_combo.currentText(), self.marker_combo.currentText()
+        tracks = s.tracks(view) if s.is_open and view else None
+        if tracks is None or marker not in tracks.markers:
+            return
+        flagged = np.flatnonzero(tracks.flags[:, tracks.markers.index(marker)] & FLAG_MASK)
+        now = self.ctx.frames.frame
+        ahead = flagged[flagged > now] if direction > 0 else flagged[flagged < now][::-1]
+        if ahead.size:
+            self.ctx.frames.set_frame(int(ahead[0]))
+        else:
+            self.ctx.messages.info(f"no flagged frame of {marker} in {view} "
+                                   f"{'after' if direction > 0 else 'before'} frame {now}")

@@ -112,6 +112,11 @@ class StereoView(QWidget):
             b.box.setXLink(None)
         self.refresh()
 
+    def fit(self) -> None:
+        """Show each whole image."""
+        for pane in self.panes.values():
+            pane.box.autoRange(padding=0)
+
     def set_options(self, **changes) -> None:
         """Switch overlays on or off, e.g. ``set_options(dots=True)``."""
         new = replace(self.options, **changes)

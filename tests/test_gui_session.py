@@ -160,3 +160,21 @@ def test_estimate_offsets_from_the_cameras_sound(qtbot, tmp_path):
     assert "offsets from audio" in win.messages.messages[-2].text, win.messages.messages[-2:]
     assert load_session(folder).cameras["right"].start_frame == 3
     assert win.timeline.offsets["right"].value() == 3
+    # the new-session dialog estimates the same offsets from the files, writing nothing
+    from capture_app.dialogs.new_session import NewSessionDialog
+
+    dialog = NewSessionDialog()
+    qtbot.addWidget(dialog)
+    new = tmp_path / "new"
+    dialog.folder.setText(str(new))
+    dialog.left.setText(str(folder / "left.mp4"))
+    dialog.right.setText(str(folder / "right.mp4"))
+    dialog.audio.setText(str(folder / "audio.wav"))
+    dialog.helmet.setText(str(folder / "helmet.json"))
+    assert dialog.fps.value() == 50.0
+    dialog.estimate_offsets()
+    assert (dialog.starts["left"].value(), dialog.starts["right"].value()) == (0, 3), \
+        dialog.error.text()
+    assert not (new / "session.json").exists()
+    dialog.create()
+    assert load_session(new).cameras["right"].start_frame == 3

@@ -9,7 +9,7 @@ from PySide6.QtWidgets import (QCheckBox, QDialog, QDialogButtonBox, QDoubleSpin
                                QPushButton, QSpinBox, QVBoxLayout, QWidget)
 
 from analysis.errors import WorkbenchError
-from analysis.session.manifest import (DEFAULT_MARKERS, MANIFEST_NAME, CameraMedia, Session,
+from analysis.session.manifest import (DEFAULT_MARKERS, CameraMedia, Session,
                                        load_helmet, load_session, write_session)
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
@@ -17,21 +17,20 @@ VIDEO_FILTER = "Videos (*.mp4 *.avi *.mov *.mkv *.mpg *.dv);;All files (*)"
 AUDIO_FILTER = "Audio (*.wav *.flac *.mp3 *.ogg *.m4a);;All files (*)"
 
 
-def build_session(folder: str | Path, videos: dict[str, str | Path], *, fps: float,
-                  audio: str | Path | None, helmet: str | Path,
-                  start_frames: dict[str, int] | None = None,
-                  prompts: list[str] | tuple[str, ...] = ()) -> Session:
-    """Write ``session.json`` in `folder` and return the session as loaded back from it.
+def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: float,
+                 audio: str | Path | None, helmet: str | Path,
+                 start_frames: dict[str, int] | None = None,
+                 prompts: list[str] | tuple[str, ...] = ()) -> Session:
+    """A :class:`Session` for these files (nothing written yet).
 
     Raises
     ------
     WorkbenchError
-        When a file is missing or the manifest does not validate.
+        When a file is missing or the helmet file is malformed.
     """
-    folder = Path(folder)
     if not str(folder).strip():
         raise WorkbenchError("choose the session folder")
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = Path(folder)
     start_frames = start_frames or {}
     cameras = {}
     for view, video in videos.items():
@@ -45,11 +44,25 @@ def build_session(folder: str | Path, videos: dict[str, str | Path], *, fps: flo
     if audio_path is not None and not audio_path.is_file():
         raise WorkbenchError("audio file not found", path=audio_path)
     helmet_path = Path(helmet).resolve()
-    session = Session(folder=folder.resolve(), fps=float(fps), cameras=cameras, audio=audio_path,
-                      helmet_path=helmet_path, helmet=load_helmet(helmet_path),
-                      markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p))
+    return Session(folder=folder.resolve(), fps=float(fps), cameras=cameras, audio=audio_path,
+                   helmet_path=helmet_path, helmet=load_helmet(helmet_path),
+                   markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p))
+
+
+def build_session(folder: str | Path, videos: dict[str, str | Path], **kwargs) -> Session:
+    """Write ``session.json`` in `folder` (created if needed) and return it as loaded back.
+
+    Takes the arguments of :func:`make_session`.
+
+    Raises
+    ------
+    WorkbenchError
+        When a file is missing or the manifest does not validate.
+    """
+    session = make_session(folder, videos, **kwargs)
+    session.folder.mkdir(parents=True, exist_ok=True)
     write_session(session)
-    return load_session(folder)
+    return load_session(session.folder)
 
 
 class NewSessionDialog(QDialog):
@@ -144,9 +157,9 @@ class NewSessionDialog(QDialog):
     def prompt_list(self) -> list[str]:
         return self.prompts.toPlainText().split()
 
-    def _session(self) -> Session:
+    def _session(self, write: bool = True) -> Session:
         audio = None if self.audio_inside.isChecked() else (self.audio.text().strip() or None)
-        return build_session(self.folder.text().strip(),
+        return (build_session if write else make_session)(self.folder.text().strip(),
                              {"left": self.left.text().strip(), "right": self.right.text().strip()},
                              fps=self.fps.value(), audio=audio, helmet=self.helmet.text().strip(),
                              start_frames={v: s.value() for v, s in self.starts.items()},
@@ -155,8 +168,7 @@ class NewSessionDialog(QDialog):
     def estimate_offsets(self) -> None:
         try:
             from analysis.session.media import estimate_start_frames
-            session = self._session()
-            estimates = estimate_start_frames(session)
+            estimates = estimate_start_frames(self._session(write=False))
         except (ValueError, OSError, ImportError) as exc:
             self.error.setText(str(exc))
             return
@@ -175,5 +187,3 @@ class NewSessionDialog(QDialog):
         self.created = session.folder
         self.accept()
 
-
-__all__ = ["NewSessionDialog", "build_session", "MANIFEST_NAME"]

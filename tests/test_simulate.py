@@ -341,3 +341,25 @@ def test_planted_visemes_are_separable():
     for c in "ptkfsʃlʎ":
         ctxs = [k for k in CONSONANT_VISEMES if k.strip("iaue") == c]
         assert len(ctxs) == 12, c
+
+
+def test_interlaced_session_holds_two_fields_per_frame(tmp_path):
+    from analysis.session.media import split_field
+    opts = SimulationOptions(interlaced=True, occlusion_rate=0.0)
+    out = simulate_session(tmp_path / "il", corpus="papa", seed=2, options=opts)
+    session = load_session(out)
+    assert session.interlaced and session.fps == 50.0
+    truth = read_truth(out)
+    with av.open(str(out / "left.mp4")) as c:
+        assert float(c.streams.video[0].average_rate) == 25.0
+        frames = [f.to_ndarray(format="gray") for f in c.decode(video=0)]
+    assert len(frames) == truth.n_frames // 2
+    errors = []
+    for j in range(2, len(frames), 4):
+        for parity in (0, 1):
+            field = split_field(frames[j], parity)
+            for uv in truth.image["left"][2 * j + parity]:
+                if np.isfinite(uv[0]):
+                    errors.append(np.linalg.norm(blob_centroid(field, uv) - uv))
+    assert len(errors) > 100
+    assert np.median(errors) < 0.2 and np.percentile(errors, 90) < 0.4

@@ -72,6 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="do not write labels.json (exercise automatic identification)")
     g.add_argument("--audio-in-video", action="store_true",
                    help="also put the sound into each video file")
+    g.add_argument("--interlaced", action="store_true",
+                   help="interlaced video, two fields per frame (session frames are fields)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -86,7 +88,7 @@ def options_from_args(args: argparse.Namespace) -> SimulationOptions:
         head_motion=not args.no_head_motion, head_rotation_deg=args.head_rotation,
         head_translation_mm=args.head_translation, rate_wpm=args.rate, voice=args.voice,
         realisation_noise=args.target_noise, labels=not args.no_labels,
-        audio_in_video=args.audio_in_video)
+        audio_in_video=args.audio_in_video, interlaced=args.interlaced)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -68,6 +68,10 @@ class SimulationOptions:
         Multiplies the realisation noise of the planted targets (0: exact visemes).
     audio_in_video : bool
         Also put the sound (as the camera's microphone heard it) into each video file.
+    interlaced : bool
+        Write interlaced video as PAL cameras do: each video frame woven from two fields
+        (top field first) at ``fps / 2`` frames per second; session frames are then fields
+        (``fps`` per second) and ``session.json`` says ``"interlaced": true``.
     """
 
     fps: float = 50.0
@@ -101,6 +105,7 @@ class SimulationOptions:
     lead_s: float = 0.5
     realisation_noise: float = 1.0
     audio_in_video: bool = False
+    interlaced: bool = False
 
     def validate(self) -> "SimulationOptions":
         """Raise :class:`WorkbenchError` naming the first unusable setting; return self."""

@@ -190,6 +190,8 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
         radius, ratio, minor = _dot_shapes(world, normals_world, uv, diam, cam)
         vis = _visibility(world, head, normals_world, uv, radius, cam, head_R, head_t, is_face)
         vis[:start[view]] = False
+        if opts.interlaced and (n_frames - start[view]) % 2:
+            vis[-1] = False                 # a lone last field makes no video frame
         for m, a, b in _occlusions(n_frames, fps, opts.occlusion_rate, vis, label_frame, rng_render):
             vis[a:b, m] = False
         image[view] = np.where(vis[..., None], uv, np.nan)
@@ -216,6 +218,8 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
                     "audio": "audio.wav", "helmet": "helmet.json", "markers": list(markers),
                     "prompts": prompts, "voice": opts.voice, "n_frames": n_frames,
                     "speaker": "simulated", "created_by": f"visemes simulate (seed {seed})"}
+        if opts.interlaced:
+            manifest["interlaced"] = True
         (tmp / "session.json").write_text(json.dumps(manifest, indent=1, ensure_ascii=False) + "\n",
                                           encoding="utf-8")
         if opts.labels:
@@ -287,9 +291,10 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
     n_face = len(geometry.FACE_MARKERS)
     glint_at = rng.uniform(0.2, 0.8, 3)
     tasks = []
+    last = {v: n_frames - (n_frames - start[v]) % 2 if opts.interlaced else n_frames for v in VIEWS}
     for k in range(n_frames):
         for v in VIEWS:
-            if k >= start[v]:
+            if start[v] <= k < last[v]:
                 tasks.append((k, v, int(rng.integers(len(bank))), int(rng.integers(h)),
                               int(rng.integers(w))))
 
@@ -312,9 +317,22 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
         noise = np.roll(bank[noise_index], (dy, dx), axis=(0, 1)) if opts.noise_sigma > 0 else None
         return render.to_yuv420(render.finish(img, blur_px=opts.blur_px, noise=noise), skin)
 
-    encoders = {v: VideoEncoder(folder / f"{v}.mp4", fps=opts.fps, size=(w, h), crf=opts.crf,
-                                audio=tracks[v] if tracks else None)
+    video_fps = opts.fps / 2 if opts.interlaced else opts.fps
+    encoders = {v: VideoEncoder(folder / f"{v}.mp4", fps=video_fps, size=(w, h), crf=opts.crf,
+                                audio=tracks[v] if tracks else None, interlaced=opts.interlaced)
                 for v in VIEWS}
+    first_field: dict[str, np.ndarray] = {}
+
+    def write(view: str, yuv: np.ndarray) -> None:
+        if not opts.interlaced:
+            encoders[view].write(yuv)
+        elif view not in first_field:
+            first_field[view] = yuv
+        else:
+            woven = first_field.pop(view).copy()       # top field: even rows of the first
+            woven[1:h:2] = yuv[1:h:2]                  # bottom field: odd rows of the second
+            encoders[view].write(woven)
+
     workers = max(1, min(2, os.cpu_count() or 1))
     done = 0
     try:
@@ -326,7 +344,7 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
                     continue
                 while pending and (len(pending) > 2 * workers or i + 1 == len(tasks)):
                     view, future = pending.popleft()
-                    encoders[view].write(future.result())
+                    write(view, future.result())
                     done += 1
                     if progress is not None and progress(done, len(tasks)) is False:
                         for _, f in pending:

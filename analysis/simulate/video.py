@@ -27,10 +27,13 @@ class VideoEncoder:
         Keyframe interval in frames (short, so random access stays quick).
     audio : (samples, sample_rate), optional
         A mono float32 sound track (-1..1) starting with the first frame, written as AAC.
+    interlaced : bool
+        Frames are woven from two fields, top field first; coded as interlaced.
     """
 
     def __init__(self, path: str | Path, *, fps: float, size: tuple[int, int], crf: int = 18,
-                 gop: int = 25, audio: tuple[np.ndarray, int] | None = None):
+                 gop: int = 25, audio: tuple[np.ndarray, int] | None = None,
+                 interlaced: bool = False):
         self.path = Path(path)
         self.size = size
         try:
@@ -44,6 +47,8 @@ class VideoEncoder:
             if codec == "libx264":
                 self._stream.options = {"crf": str(int(crf)), "preset": "veryfast",
                                         "tune": "film", "bf": "0"}
+                if interlaced:
+                    self._stream.options.update({"flags": "+ildct+ilme", "x264-params": "tff=1"})
             else:
                 self._stream.codec_context.bit_rate = 8_000_000
             self._audio = audio

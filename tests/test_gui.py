@@ -319,3 +319,25 @@ def test_flagged_frames_navigation(qtbot, tmp_path, minimal_session):
     win.frames.set_frame(6)
     panel.goto_flagged(-1)
     assert win.frames.frame == 5
+
+
+def test_frame_model_clamps_and_emits_only_changes(qtbot):
+    from capture_app.models.timeline import FrameModel
+
+    model = FrameModel(n_frames=10, fps=50.0)
+    seen = []
+    model.frameChanged.connect(seen.append)
+    model.set_frame(3)
+    model.set_frame(3)
+    model.step(100)
+    model.step(-100)
+    model.set_range(5)
+    assert seen == [3, 9, 0] and model.frame == 0 and model.n_frames == 5
+    model.set_frame(4)
+    model.set_range(3)
+    assert model.frame == 2 and model.time_s == pytest.approx(0.04)
+    with qtbot.waitSignal(model.playingChanged, timeout=2000) as blocker:
+        model.set_playing(True)
+    assert blocker.args == [True] and model.frame == 0  # restarts from the beginning
+    qtbot.waitUntil(lambda: not model.playing, timeout=2000)
+    assert model.frame == 2

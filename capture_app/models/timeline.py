@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from PySide6.QtCore import QObject, QTimer, Signal
+from PySide6.QtCore import QElapsedTimer, QObject, Qt, QTimer, Signal
 
 
 class FrameModel(QObject):
@@ -30,7 +30,12 @@ class FrameModel(QObject):
         self._frame = 0
         self._playing = False
         self._timer = QTimer(self)
+        self._timer.setTimerType(Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self._tick)
+        self._clock = QElapsedTimer()
+        self._play_from = 0
+        #: Skip frames during playback to keep to the frame rate (False: show every frame).
+        self.realtime = True
         self._update_interval()
 
     # -- range ---------------------------------------------------------------
@@ -98,6 +103,8 @@ class FrameModel(QObject):
         if playing:
             if self._frame >= self._n_frames - 1:
                 self.set_frame(0)
+            self._play_from = self._frame
+            self._clock.start()
             self._timer.start()
         else:
             self._timer.stop()
@@ -110,7 +117,10 @@ class FrameModel(QObject):
         self._timer.setInterval(max(1, int(round(1000.0 / self._fps))))
 
     def _tick(self) -> None:
+        # follow the wall clock: when drawing a frame takes longer than a frame period,
+        # frames are skipped rather than playback slowing down
+        due = self._play_from + int(self._clock.elapsed() * self._fps / 1000.0)
         if self._frame >= self._n_frames - 1:
             self.set_playing(False)
         else:
-            self.step(1)
+            self.set_frame(max(due, self._frame + 1) if self.realtime else self._frame + 1)

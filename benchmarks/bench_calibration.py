@@ -233,8 +233,8 @@ def main() -> None:
                     + f"{r['3d']:>9.3f}mm{base['3d']:>10.3f}mm{r['3d'] / base['3d']:>7.2f}"
                     + (f"  chosen: {', '.join(r['methods'])}" if method == "auto" else ""))
         print("* ideal DLT: linear DLT on the distortion-free version of the same session, "
-              "same noise.\n  dlt: linear DLT; k1: DLT + refinement of f, c, R, t, k1; auto: model "
-              "chosen per camera by held-out error; bundle: auto, then bundle adjustment over "
+              "same noise.\n  dlt: linear DLT; k1: DLT + refinement of f, c, R, t, k1 (single frame); auto: model "
+              "chosen per camera by held-out error (DLT, f+c, fx+fy+c; no distortion); bundle: auto, then bundle adjustment over "
               "every other tracked frame (f, c, k1 model). 'held' is the leave-one-point-out error of "
               "the single-frame fit.")
 

@@ -519,10 +519,12 @@ def _loo_dlt_errors(points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
     return out
 
 
-#: Candidate models of ``model="auto"``: pinhole with square pixels, with k1, and with
-#: k1 and free aspect ratio; the linear DLT (11 parameters with skew) competes too.
-AUTO_MODELS = (LensModel(radial=0, fix_aspect=True), LensModel(radial=1, fix_aspect=True),
-               LensModel(radial=1))
+#: Candidate refinements of ``model="auto"`` (the linear DLT, 11 parameters with skew,
+#: competes too): pinhole with square pixels, with free aspect ratio. Lens distortion is
+#: left to the bundle adjustment: from one frame's 15 points or fewer, all on the helmet,
+#: k1 lowers the held-out error on those points yet extrapolates badly to the face below
+#: them (on simulated sessions it raised the 3D error of P1..P4 by a third).
+AUTO_MODELS = (LensModel(radial=0, fix_aspect=True), LensModel(radial=0))
 
 
 def describe_model(model: LensModel | None) -> str:
@@ -583,10 +585,9 @@ def calibrate_camera(points3d: np.ndarray, points2d: np.ndarray, *,
         Run the non-linear refinement after the DLT.
     model : LensModel or "auto"
         Intrinsics fitted by the refinement. ``"auto"`` chooses among the
-        linear DLT and :data:`AUTO_MODELS` the one with the smallest
-        leave-one-point-out error: with 15 points or fewer, a distortion term
-        the points cannot pin down makes predictions worse, and the held-out
-        error says so.
+        linear DLT and :data:`AUTO_MODELS` (distortion-free) the one with the
+        smallest leave-one-point-out error; pass e.g. ``LensModel(radial=1)``
+        to fit k1 from this frame alone.
     heldout : bool
         Also compute leave-one-point-out prediction errors (one refit per
         point); always done for ``model="auto"``.

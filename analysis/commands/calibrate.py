@@ -27,8 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="then refine both cameras jointly over many tracked frames "
                         "(bundle adjustment; needs 2D tracks of R1..R15)")
     p.add_argument("--radial", type=int, default=None, choices=(0, 1, 2, 3),
-                   help="radial distortion terms to fit (default: chosen per camera among "
-                        "the linear DLT, pinhole, and pinhole + k1 by held-out error)")
+                   help="radial distortion terms to fit from the single frame (default: "
+                        "none; the linear DLT or a pinhole refinement, whichever predicts "
+                        "held-out points better; --bundle fits k1 over many frames)")
     p.add_argument("--import-dlt", metavar="FILE", default=None,
                    help="take the cameras from 11 DLT coefficients per view (CSV, 11 rows, one "
                         "column per view) instead of calibrating")

@@ -210,7 +210,8 @@ class ImagePane:
             if self._shape is not None:
                 self._missing.setPos(self._shape[1] / 2, self._shape[0] / 2)
             return
-        self._missing.setText("")
+        if self._missing.textItem.toPlainText():
+            self._missing.setText("")
         self.image.setImage(image, autoLevels=False, levels=None)
         shape = image.shape[:2]
         if shape != self._shape:

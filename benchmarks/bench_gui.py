@@ -11,7 +11,9 @@ reprojected 3D points with residual lines and values). Then, in the same run:
 - views: a Right key press on the window until both views are repainted with
   their overlays (the side panels closed);
 - window: the same with every panel open (trajectory cursor, live detection
-  preview of the tracking panel).
+  preview of the tracking panel);
+- scrub: the timeline slider moved to frames in random order, against
+  decoding the same frames in that order (seek + decode).
 
 Each is the median over the steps; the ratio to the baseline is printed
 (target for "views": at most 1.5).
@@ -41,23 +43,35 @@ def prepare(folder: Path, words: list[str]) -> Path:
     session = load_session(path)
     with open_store(session) as store:
         track_session(session, store)
-        calibrate_session(session, store)
-        reconstruct_session(session, store)
+        try:
+            calibrate_session(session, store)
+            reconstruct_session(session, store)
+        except ValueError as exc:
+            print(f"WARNING: no 3D overlays (reprojection, helmet) in this run: {exc}")
     return path
 
 
-def bench_decode(path: Path, frames: range) -> list[float]:
+def bench_decode(path: Path, frames) -> list[float]:
+    """Seconds to decode both views' pictures of each session frame in `frames`, in order."""
     from analysis.session.manifest import load_session
     from analysis.session.media import StereoMedia
 
+    frames = list(frames)
     times = []
-    with StereoMedia(load_session(path)) as media:
-        media.frames(frames.start - 1)
+    with StereoMedia(load_session(path), cache_size=0) as media:
+        media.frames(frames[0] - 1)
         for k in frames:
             t0 = time.perf_counter()
             media.frames(k)
             times.append(time.perf_counter() - t0)
     return times
+
+
+def scrub_order(frames: range, seed: int = 0) -> list[int]:
+    """The frames of `frames` in a random order, as when dragging the timeline slider."""
+    import numpy as np
+
+    return [int(k) for k in np.random.default_rng(seed).permutation(np.asarray(frames))]
 
 
 class PaintCounter:
@@ -82,8 +96,8 @@ class PaintCounter:
         return type(self.filter).count
 
 
-def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True
-                 ) -> tuple[list[float], int]:
+def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
+                 scrub: list[int] | None = None) -> tuple[list[float], int]:
     from PySide6.QtCore import QSettings, Qt
     from PySide6.QtTest import QTest
     from PySide6.QtWidgets import QApplication
@@ -116,6 +130,13 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True
             times.append(time.perf_counter() - t0)
             assert win.frames.frame == k
         painted = counter.count
+        bench_window.last_scrub = []
+        for k in scrub or ():
+            t0 = time.perf_counter()
+            win.timeline.slider.setValue(k)
+            app.processEvents()
+            bench_window.last_scrub.append(time.perf_counter() - t0)
+            assert win.frames.frame == k
         viewport = win.view.graphics.viewport()
         repaint = []
         for _ in range(20):
@@ -148,17 +169,23 @@ def main(argv=None) -> int:
         print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
               f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
               f"{args.rounds} rounds")
-        rows = {"decode": [], "views": [], "cold": [], "window": [], "repaint": []}
+        rows = {"decode": [], "views": [], "cold": [], "window": [], "repaint": [],
+                "seek": [], "scrub": []}
+        order = scrub_order(frames)
         paints = {}
         for _ in range(args.rounds):
             rows["decode"].append(statistics.median(bench_decode(path, frames)))
-            for key, kw in (("views", dict(panels=False)), ("cold", dict(panels=False, prefetch=False)),
+            rows["seek"].append(statistics.median(bench_decode(path, order)))
+            for key, kw in (("views", dict(panels=False, scrub=order)),
+                            ("cold", dict(panels=False, prefetch=False)),
                             ("window", dict(panels=True))):
                 times, paints[key] = bench_window(path, frames, **kw)
                 rows[key].append(statistics.median(times))
                 if key == "views":
                     rows["repaint"].append(bench_window.last_repaint)
+                    rows["scrub"].append(statistics.median(bench_window.last_scrub))
         ratios = {k: [v / d for v, d in zip(rows[k], rows["decode"])] for k in rows}
+        ratios["scrub"] = [v / d for v, d in zip(rows["scrub"], rows["seek"])]
 
         def line(label, key, note):
             ms = statistics.median(rows[key])
@@ -175,6 +202,9 @@ def main(argv=None) -> int:
              "both views with overlays, nothing changed (viewport.repaint)")
         line("step -> whole window idle", "window",
              f"all panels open (cursor, live preview); {paints['window']} paints / {n} steps")
+        print(f"{'decode, random order':<28} {1000 * statistics.median(rows['seek']):7.2f} ms  "
+              f"(baseline for scrubbing: seek + decode both views)")
+        line("scrub (slider) -> repainted", "scrub", "ratio to the random-order decode")
     return 0
 
 

@@ -60,6 +60,7 @@ def identify_reference_points(session, frame: int, settings=None) -> dict[str, n
 
 # -- detection -------------------------------------------------------------------------
 def detection_available() -> bool:
+    """Whether the marker detector (analysis.capture.detect) can be imported."""
     try:
         import analysis.capture.detect  # noqa: F401
     except ImportError:
@@ -68,11 +69,13 @@ def detection_available() -> bool:
 
 
 def detection_settings_class():
+    """The ``DetectionSettings`` dataclass."""
     from analysis.capture.detect import DetectionSettings
     return DetectionSettings
 
 
 def tracking_settings_class():
+    """The ``TrackingSettings`` dataclass (linking; holds a DetectionSettings)."""
     from analysis.capture.tracking import TrackingSettings
     return TrackingSettings
 
@@ -84,6 +87,7 @@ def load_detection(store):
 
 
 def save_detection(store, detection) -> None:
+    """Save `detection` into the project's tracking settings (one transaction)."""
     from dataclasses import replace
 
     from analysis.capture.tracking import load_tracking_settings, save_tracking_settings
@@ -91,6 +95,7 @@ def save_detection(store, detection) -> None:
 
 
 def load_tracking(store):
+    """The project's saved ``TrackingSettings`` (defaults where none are saved)."""
     from analysis.capture.tracking import load_tracking_settings
     return load_tracking_settings(store)
 
@@ -130,6 +135,7 @@ def threshold_stages(gray: np.ndarray, settings, view: str | None = None):
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
+    """Grey ``(h, w)`` uint8 of an RGB ``(h, w, 3)`` or grey picture."""
     from analysis.capture.detect import to_gray as gray
     return gray(image)
 
@@ -148,10 +154,12 @@ def track(session, store, settings=None, progress: Progress = None):
 
 
 def calibrate(session, store, frame: int | None = None, progress: Progress = None):
+    """Calibrate both cameras (``calibrate_session``), from the labels of `frame` if given."""
     from analysis.capture.reconstruct import calibrate_session
     return calibrate_session(session, store, frame=frame, progress=progress)
 
 
 def reconstruct(session, store, progress: Progress = None):
+    """Triangulate and express in the head frame (``reconstruct_session``)."""
     from analysis.capture.reconstruct import reconstruct_session
     return reconstruct_session(session, store, progress=progress)

@@ -10,6 +10,7 @@ from typing import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser of ``visemes-app``."""
     p = argparse.ArgumentParser(
         prog="visemes-app",
         description="The visual-speech workbench: open a stereo session, calibrate, track the "
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the window (or render a screenshot and exit); returns the exit code."""
     args = build_parser().parse_args(argv)
     try:
         width, height = (int(x) for x in args.size.lower().split("x"))

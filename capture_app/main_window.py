@@ -199,12 +199,14 @@ class MainWindow(QMainWindow):
         return True
 
     def choose_session(self) -> None:
+        """Ask for a session folder and open it."""
         start = self.settings.value("last_dir", str(Path.home()))
         folder = QFileDialog.getExistingDirectory(self, "Open session folder", start)
         if folder:
             self.open_session(folder)
 
     def new_session(self) -> None:
+        """Build a session with the new-session dialog and open it."""
         from capture_app.dialogs.new_session import NewSessionDialog
 
         dialog = NewSessionDialog(self)
@@ -246,6 +248,7 @@ class MainWindow(QMainWindow):
         self._fill_recent()
 
     def recent_sessions(self) -> list[str]:
+        """Folders of the sessions opened last, newest first."""
         value = self.settings.value("recent", [])
         if isinstance(value, str):
             value = [value]
@@ -349,6 +352,7 @@ class MainWindow(QMainWindow):
             self.restoreState(state)
 
     def save_layout(self) -> None:
+        """Remember the window geometry and the dock layout."""
         self.settings.setValue("geometry", self.saveGeometry())
         self.settings.setValue("state", self.saveState())
         self.settings.sync()

@@ -97,6 +97,7 @@ class WorkerPool(QObject):
         self._active: set[Worker] = set()
 
     def start(self, worker: Worker) -> Worker:
+        """Start `worker` on the pool and keep it alive until it finishes."""
         was_busy = bool(self._active)
         self._active.add(worker)
         worker.signals.finished.connect(lambda w=worker: self._finished(w))
@@ -115,6 +116,7 @@ class WorkerPool(QObject):
         return tuple(self._active)
 
     def cancel_all(self) -> None:
+        """Ask every running worker to stop."""
         for w in self._active:
             w.cancel()
 

@@ -155,6 +155,7 @@ class NewSessionDialog(QDialog):
             pass
 
     def prompt_list(self) -> list[str]:
+        """The prompts typed, split at white space."""
         return self.prompts.toPlainText().split()
 
     def _session(self, write: bool = True) -> Session:
@@ -166,6 +167,7 @@ class NewSessionDialog(QDialog):
                              prompts=self.prompt_list())
 
     def estimate_offsets(self) -> None:
+        """Fill the start frames from the audio tracks (writes nothing)."""
         try:
             from analysis.session.media import estimate_start_frames
             estimates = estimate_start_frames(self._session(write=False))
@@ -179,6 +181,7 @@ class NewSessionDialog(QDialog):
             f"{v} {e.frames} (score {e.score:.2f})" for v, e in estimates.items()))
 
     def create(self) -> None:
+        """Write session.json and close; a problem is shown in the dialog instead."""
         try:
             session = self._session()
         except (ValueError, OSError) as exc:

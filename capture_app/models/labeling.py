@@ -33,6 +33,7 @@ class LabelTool(QObject):
         self.action = "label"
 
     def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
+        """Let clicks place `marker` for panel `owner` (as a label or a correction)."""
         if action not in ("label", "correct"):
             raise ValueError(f"action must be 'label' or 'correct', got {action!r}")
         state = (owner, marker, tuple(order) or self.order, action)
@@ -42,6 +43,7 @@ class LabelTool(QObject):
         self.changed.emit()
 
     def disarm(self, owner: str | None = None) -> None:
+        """Clicks place nothing any more (only if `owner` armed the tool, when given)."""
         if self.owner is None or (owner is not None and owner != self.owner):
             return
         self.owner = self.marker = None

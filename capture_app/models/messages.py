@@ -30,6 +30,7 @@ class MessageLog(QObject):
         self.messages: list[Message] = []
 
     def add(self, level: str, text: str, details: str = "") -> Message:
+        """Append a message of `level` (info, warning, error) and tell the views."""
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
         msg = Message(time.time(), level, str(text), details)

@@ -82,6 +82,7 @@ class SessionModel(QObject):
         return session
 
     def close(self) -> None:
+        """Close the media and the store (nothing is lost: every edit is saved already)."""
         if self.session is None:
             return
         self._wait_prefetch()
@@ -170,11 +171,13 @@ class SessionModel(QObject):
         return self._cache[key]
 
     def invalidate(self, *keys: Any) -> None:
+        """Forget cached results of the given keys or kinds."""
         for key in list(self._cache):
             if key in keys or (isinstance(key, tuple) and key[0] in keys):
                 del self._cache[key]
 
     def tracks(self, view: str) -> Tracks | None:
+        """2D tracks of `view` with corrections applied, or None before tracking."""
         def load():
             got = self.store.get_tracks(view)
             if got is None:
@@ -184,22 +187,27 @@ class SessionModel(QObject):
         return self._cached(("tracks", view), load) if self.store else None
 
     def labels(self) -> Labels:
+        """Hand labels (project first, then labels.json) as ``analysis.session.labels.Labels``."""
         return self._cached("labels", lambda: load_labels(self.session, self.store)) \
             if self.session else Labels()
 
     def calibration(self, view: str) -> dict | None:
+        """The calibration document of `view` (K, dist, R, t, P, residuals...), or None."""
         return self._cached(("calibration", view), lambda: self.store.get_calibration(view)) \
             if self.store else None
 
     def trajectories(self) -> tuple[dict[str, np.ndarray], dict] | None:
+        """``({'head': (n_frames, n_markers, 3), 'world': ..., ...}, meta)`` or None."""
         return self._cached("trajectories", lambda: self.store.get_arrays("trajectories")) \
             if self.store else None
 
     def segmentation(self) -> dict | None:
+        """``{'words': [[s, e, label]], 'phones': [[s, e, ipa]]}`` or None."""
         return self._cached("segmentation", lambda: self.store.get_segmentation()) \
             if self.store else None
 
     def targets(self) -> list[dict] | None:
+        """The articulatory target records, or None."""
         return self._cached("targets", lambda: self.store.get_targets()) if self.store else None
 
     def reload(self) -> None:
@@ -232,11 +240,13 @@ class SessionModel(QObject):
         return None
 
     def put_correction(self, view: str, frame: int, marker: str, u: float, v: float) -> None:
+        """Save a person's edit of one marker (NaN u, v: absent) and redraw."""
         self.store.put_correction(view, frame, marker, u, v)
         self.invalidate(("tracks", view))
         self.tracksChanged.emit(view)
 
     def delete_correction(self, view: str, frame: int, marker: str) -> None:
+        """Remove a person's edit of one marker and redraw."""
         self.store.delete_correction(view, frame, marker)
         self.invalidate(("tracks", view))
         self.tracksChanged.emit(view)
@@ -263,11 +273,13 @@ class SessionModel(QObject):
         self.labelsChanged.emit(view)
 
     def put_labels(self, view: str, frame: int, positions: dict[str, tuple[float, float]]) -> None:
+        """Replace the hand labels of `view` by `positions` in `frame`."""
         self.store.put_labels(view, frame, positions)
         self.invalidate("labels")
         self.labelsChanged.emit(view)
 
     def remove_label(self, view: str, marker: str) -> None:
+        """Remove one hand label of `view`."""
         frame, pts = self.store.labels(view)
         if marker in pts:
             pts.pop(marker)

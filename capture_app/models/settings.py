@@ -64,6 +64,7 @@ class SettingsModel(QObject):
         self._set(dataclasses.replace(self.settings, **{name: value}))
 
     def reset(self) -> None:
+        """Back to the dataclass defaults (saved)."""
         self._set(self.settings_class())
 
     def _set(self, settings: Any, save: bool = True) -> None:

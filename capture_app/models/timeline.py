@@ -79,6 +79,7 @@ class FrameModel(QObject):
         self.frameChanged.emit(value)
 
     def step(self, delta: int = 1) -> None:
+        """Move by `delta` frames (clamped)."""
         self.set_frame(self._frame + int(delta))
 
     @property
@@ -96,6 +97,7 @@ class FrameModel(QObject):
         return self._playing
 
     def set_playing(self, playing: bool) -> None:
+        """Start or stop playback (at the session frame rate, from the start if at the end)."""
         playing = bool(playing) and self._n_frames > 1
         if playing == self._playing:
             return
@@ -111,6 +113,7 @@ class FrameModel(QObject):
         self.playingChanged.emit(playing)
 
     def toggle_playing(self) -> None:
+        """Play if paused, pause if playing."""
         self.set_playing(not self._playing)
 
     def _update_interval(self) -> None:

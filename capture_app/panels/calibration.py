@@ -204,6 +204,7 @@ class CalibrationPanel(QWidget):
 
     # -- jobs -----------------------------------------------------------------------------
     def calibrate(self) -> None:
+        """Calibrate both cameras from the reference points of the chosen frame (off the GUI thread)."""
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
@@ -215,6 +216,7 @@ class CalibrationPanel(QWidget):
         self._set_enabled(False)
 
     def reconstruct(self) -> None:
+        """Triangulate the tracks and remove head motion (off the GUI thread)."""
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
@@ -230,6 +232,7 @@ class CalibrationPanel(QWidget):
 
     # -- residuals ----------------------------------------------------------------------------
     def update_table(self, *_) -> None:
+        """Show the stored per-point residuals, in red above the threshold."""
         s = self.ctx.session
         views = list(s.views)
         cals = {v: s.calibration(v) for v in views}

@@ -61,6 +61,7 @@ def _scrolled(widget: QWidget) -> QScrollArea:
 
 
 def flag_text(bits: int) -> str:
+    """Names of the TRACK_FLAGS bits set in `bits` (manual left out)."""
     return ", ".join(name for name, bit in TRACK_FLAGS.items() if bits & bit and bit != 4)
 
 
@@ -224,6 +225,7 @@ class TrackingPanel(QWidget):
 
     # -- preview -------------------------------------------------------------------
     def schedule_preview(self, *_) -> None:
+        """Recompute the preview soon (coalescing quick changes)."""
         if not self._preview_timer.isActive():
             self._preview_timer.start()
 
@@ -313,6 +315,7 @@ class TrackingPanel(QWidget):
 
     # -- tracking ----------------------------------------------------------------------
     def start_tracking(self) -> None:
+        """Track both views with the current settings, off the GUI thread."""
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
@@ -336,6 +339,7 @@ class TrackingPanel(QWidget):
                 for view, t in result.items() if hasattr(t, "tracked_share")))
 
     def cancel_tracking(self) -> None:
+        """Ask the running tracking job to stop (nothing is stored then)."""
         if self.worker is not None:
             self.worker.cancel()
 
@@ -350,6 +354,7 @@ class TrackingPanel(QWidget):
 
     # -- gaps ------------------------------------------------------------------------------
     def update_gaps(self, *_) -> None:
+        """List the runs of missing, filled and uncertain frames of every marker."""
         self.gaps.clear()
         s = self.ctx.session
         if not s.is_open:

@@ -135,6 +135,7 @@ class TrajectoryPanel(QWidget):
 
     # -- drawing -------------------------------------------------------------------
     def redraw(self, *_) -> None:
+        """Draw the curves, phone boundaries and targets again from the project."""
         for plot in self.plots:
             for item in self._items:
                 if item.scene() is not None and item in plot.items:

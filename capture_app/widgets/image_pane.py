@@ -90,6 +90,7 @@ class TextLabels(pg.GraphicsObject):
         self._metrics = QFontMetricsF(self._font)
 
     def set_labels(self, uv: np.ndarray, texts: list[str]) -> None:
+        """Texts `texts` beside points `uv` ``(n, 2)``."""
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         if texts == self._texts and np.array_equal(uv, self._uv):
             return
@@ -290,13 +291,16 @@ class ImagePane:
         line.setData(seg[:, 0], seg[:, 1])
 
     def clear_layers(self) -> None:
+        """Remove every overlay point."""
         for layer in list(self._scatter):
             self.set_layer(layer, None)
 
     def layer_points(self, layer: str) -> tuple[np.ndarray, tuple[str, ...]]:
+        """``(uv (n, 2), names)`` drawn in `layer` (NaN rows are hidden)."""
         return self._points.get(layer, (np.zeros((0, 2)), ()))
 
     def set_layer_visible(self, layer: str, visible: bool) -> None:
+        """Show or hide a whole layer (its points cannot be dragged while hidden)."""
         (self._hidden.discard if visible else self._hidden.add)(layer)
         for item in (self._scatter.get(layer), self._lines.get(layer), self._texts.get(layer)):
             if item is not None:

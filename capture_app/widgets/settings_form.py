@@ -139,6 +139,7 @@ class SettingsForm(QWidget):
             self.update_from_model(self.model.settings)
 
     def update_from_model(self, settings: Any) -> None:
+        """Show the values of `settings` in the controls (without writing back)."""
         for name, w in self.controls.items():
             value = getattr(settings, name)
             w.blockSignals(True)

@@ -136,6 +136,7 @@ class StereoView(QWidget):
 
     # -- drawing -----------------------------------------------------------------
     def refresh(self, *_) -> None:
+        """Draw the current frame again (images and overlays)."""
         self.show_frame(self.frames.frame)
 
     def show_frame(self, frame: int) -> None:
@@ -166,6 +167,7 @@ class StereoView(QWidget):
             self.session.prefetch(frame + step)
 
     def refresh_overlays(self, *_) -> None:
+        """Draw the overlays of the current frame again from the models."""
         if not self.session.is_open:
             return
         frame = self.frames.frame

@@ -19,7 +19,7 @@ the next prompt of ``session.json``, and align phones within each word.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -64,7 +64,7 @@ class AlignSettings:
 
     rate_factors: tuple[float, ...] = (0.9, 1.0, 1.1)
     pitches: tuple[int, ...] = (50,)
-    variants: tuple[str, ...] = ("", "+m3", "+f2")
+    variants: tuple[str, ...] = ("",)
     refine_ms: float = 0.0
     prior_ms: float = 10.0
     min_phone_ms: float = 10.0
@@ -161,10 +161,11 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     a = max(s0 - s.pad_s, 0.0)
     b = min(s1 + s.pad_s, len(x) / sample_rate)
     seg_x = x[int(a * sample_rate):int(np.ceil(b * sample_rate))]
-    fs = s.features
+    base_rate, probe = _fit_rate(text, voice, s.pitches[0], s1 - s0)
+    # features at the synthesizer's rate: only the recording is resampled
+    fs = replace(s.features, sample_rate=probe.sample_rate)
     hop = fs.hop_s
     rec = features(seg_x, sample_rate, fs)
-    base_rate, _ = _fit_rate(text, voice, s.pitches[0], s1 - s0)
     estimates, rates, costs = [], [], []
     labels = words = None
     for factor in s.rate_factors:

@@ -6,7 +6,10 @@ events. Each event carries the sample index at which it happens, so phone bounda
 to the sample (the ``audio_position`` field is the same instant rounded to ms).
 
 The library is one global state: every call takes a module lock, so :func:`synthesize` is safe
-to call from several threads (calls run one after another).
+to call from several threads (calls run one after another). That state also carries eSpeak's
+pitch flutter from one call to the next, so the same request can come out a few samples (and
+phone boundaries a fraction of a millisecond to a few ms) different after other requests; for
+bit-reproducible speech synthesize in a fresh process (as :mod:`analysis.simulate` does).
 """
 
 from __future__ import annotations

@@ -6,11 +6,15 @@ onto the recording (DTW), and carry the synthetic phone boundaries (exact, from 
 phoneme events) through the warp path. This is how Praat's "Align interval" and aeneas work.
 On top of that:
 
-- an ensemble: several speaking rates and pitches are warped and each boundary is the median
-  of their estimates (one synthetic voice's timing quirks average out);
-- refinement: each boundary may move, within a few ms, to the strongest spectral change
-  near it (a prior keeps it close to the warped estimate);
-- duration constraints: phones keep a minimum duration and their order.
+- the frame distance is the cosine distance of mean- and variance-normalised MFCCs with
+  deltas, and diagonal DTW steps are slightly favoured (weight 1.25 instead of 2): on the
+  real English recordings of shared/data this took the share of boundaries within 20 ms from
+  63 % to 76 % (Praat's aligner: 59 %);
+- an ensemble: several speaking rates (optionally pitches and eSpeak voice variants) are
+  warped and each boundary is the median of their estimates;
+- duration constraints: phones keep a minimum duration and their order;
+- optional refinement (``refine_ms``): a boundary may move, within a few ms, to the strongest
+  spectral change near it. Off by default: it did not help on the real recordings.
 
 For a session (:func:`segment_session`): find the words by speech/silence detection, give each
 the next prompt of ``session.json``, and align phones within each word.
@@ -167,7 +171,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     hop = fs.hop_s
     rec = features(seg_x, sample_rate, fs)
     estimates, rates, costs = [], [], []
-    labels = words = None
+    labels = words = syn_words = None
     for factor in s.rate_factors:
         rate = int(np.clip(round(base_rate * factor), 80, 450))
         for pitch, variant in [(p, v) for p in s.pitches for v in s.variants]:
@@ -179,7 +183,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
                              diagonal_weight=s.diagonal_weight)
             t, lab, wrd = _boundaries(syn, s.pad_s)
             if labels is None:
-                labels, words = lab, wrd
+                labels, words, syn_words = lab, wrd, syn.words
             elif lab != labels:
                 continue
             mapped = warp_times(path, t / hop) * hop
@@ -195,7 +199,6 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     for k, lab in enumerate(labels):
         if lab != SILENCE:
             phones.append([est[k], est[k + 1], lab])
-    syn_words = syn.words
     for w, word in enumerate(syn_words):
         ks = [k for k, ww in enumerate(words) if ww == w]
         if ks:

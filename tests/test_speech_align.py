@@ -208,3 +208,9 @@ def test_cli_segment(minimal_session, tmp_path, capsys):
                    '"IntervalTier"\n"phones"\n0\n1\n2\n0\n0.5\n"a"\n0.6\n', encoding="utf-8")
     assert visemes(["segment", str(minimal_session), "--from-textgrid", str(bad)]) == 2
     assert ":15:" in capsys.readouterr().err
+
+
+def test_too_long_utterance_is_refused():
+    x = (0.3 * np.sin(np.arange(16000 * 14) * 0.1)).astype(np.float32)
+    with pytest.raises(WorkbenchError, match="too long"):
+        align(x, 16000, "papa")

@@ -38,6 +38,10 @@ __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_
            "segment_session", "segment_audio", "export_segmentation", "Alignment"]
 
 
+MAX_UTTERANCE_S = 12.0
+"""Longest speech :func:`align` takes in one piece (the warp needs memory ~ duration^2)."""
+
+
 @dataclass(frozen=True)
 class AlignSettings:
     """How :func:`align` works.
@@ -162,6 +166,10 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     if len(regions) == 0:
         raise WorkbenchError("no speech found in the recording (all silence?)")
     s0, s1 = float(regions[0, 0]), float(regions[-1, 1])
+    if s1 - s0 > MAX_UTTERANCE_S:
+        raise WorkbenchError(f"{s1 - s0:.1f} s of speech is too long to align in one piece "
+                             f"(at most {MAX_UTTERANCE_S:g} s): split the recording into "
+                             "utterances, or segment a session word by word")
     a = max(s0 - s.pad_s, 0.0)
     b = min(s1 + s.pad_s, len(x) / sample_rate)
     seg_x = x[int(a * sample_rate):int(np.ceil(b * sample_rate))]

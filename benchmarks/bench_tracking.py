@@ -1,10 +1,12 @@
 """Speed of tracking both views against merely decoding them, in one run.
 
-    .venv/bin/python benchmarks/bench_tracking.py [SESSION] [--frames N]
+    .venv/bin/python benchmarks/bench_tracking.py [SESSION] [--corpus WORDS] [--synthetic]
 
-Without SESSION a 720x576 two-camera session of moving dots (20 markers, H.264)
-is written to a temporary folder. Prints seconds per frame and the ratio
-tracking / decoding (target <= 1.5: decoding is the physical floor).
+Without SESSION a simulated session (``analysis.simulate``, 720x576 H.264, both
+cameras) is written to a temporary folder; ``--synthetic`` writes plain moving
+dots instead. Decoding both views and tracking both views (decode, detect,
+link, fill, store) are timed in interleaved runs; prints wall and CPU time per
+frame and the ratio tracking / decoding (target <= 1.5: decoding is the floor).
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ def main() -> None:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("session", nargs="?")
-    ap.add_argument("--frames", type=int, default=250)
+    ap.add_argument("--frames", type=int, default=250, help="frames of --synthetic")
+    ap.add_argument("--corpus", default="papa,tite,lhalhe", help="words of the simulation")
+    ap.add_argument("--synthetic", action="store_true")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     tmp = None
@@ -76,7 +80,11 @@ def main() -> None:
         folder = Path(args.session)
     else:
         tmp = tempfile.TemporaryDirectory()
-        folder = synthetic_session(Path(tmp.name), args.frames)
+        if args.synthetic:
+            folder = synthetic_session(Path(tmp.name), args.frames)
+        else:
+            from analysis.simulate import simulate_session
+            folder = simulate_session(Path(tmp.name) / "session", corpus=args.corpus, seed=0)
     session = load_session(folder)
     with StereoMedia(session) as media:
         n = sum(media.frame_range(v)[1] - media.frame_range(v)[0] for v in media.views)

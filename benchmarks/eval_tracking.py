@@ -21,8 +21,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 CONDITIONS = {
     "clean": dict(noise_sigma=0.0, blur_px=0.0, crf=0),
-    "default": dict(),
-    "noisy+blur+crf28": dict(noise_sigma=5.0, blur_px=1.2, crf=28),
+    "default": dict(),                                   # noise 2, blur 0.7 px, crf 18
+    "noise5+blur1.2": dict(noise_sigma=5.0, blur_px=1.2),
+    "crf28": dict(crf=28),
+    "noise5+blur1.2+crf28": dict(noise_sigma=5.0, blur_px=1.2, crf=28),
+    "no-labels": dict(labels=False),
 }
 
 
@@ -34,7 +37,7 @@ def main() -> None:
     from _tracking_eval import score_tracks
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--corpus", default="papa,tite")
+    ap.add_argument("--corpus", default="demo")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--conditions", default=",".join(CONDITIONS))
     args = ap.parse_args()

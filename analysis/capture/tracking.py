@@ -10,13 +10,18 @@ spline (flag ``filled``), long ones are left for a person. A person's
 corrections (``store.put_correction``) are never overwritten: they are kept
 apart by the store and applied when tracks are read, and here they anchor the
 tracker from their frame on.
+
+Without labels the markers are identified automatically (R1..R15 from the
+helmet geometry, the fiducials by their layout), and helmet points the
+tracker loses, or that were hidden in the labelled frame, are recovered from
+the tracked ones through a per-frame DLT projection of the helmet.
 """
 
 from __future__ import annotations
 
 import csv
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -82,7 +87,7 @@ class TrackingSettings:
     snap: float = 6.0
     max_fill_gap: int = 5
     persist_radius: float = 3.0
-    roi_margin: float | None = 64.0
+    roi_margin: float | None = 80.0
     ambiguity: float = 1.5
     prefetch: int = 4
 
@@ -391,6 +396,63 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
     return uv, flags
 
 
+def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_points: int = 8,
+                              max_residual: float = 3.0, share: float = 0.1,
+                              n_frames: int = 40) -> np.ndarray:
+    """Reference markers whose tracks do not move with the helmet.
+
+    In up to `n_frames` frames with more than `min_points` tracked reference
+    markers, each one is predicted by a projection matrix (DLT) fitted to the
+    others; a marker whose prediction misses its track by more than
+    `max_residual` pixels in more than `share` of those frames is not on the
+    helmet: its identity is wrong (e.g. a mouth dot taken for a hidden helmet
+    point). The failing marker farthest off on average is set aside and the
+    test repeated, so one wrong marker does not condemn the others through
+    their fits.
+
+    Returns
+    -------
+    (n_markers,) bool ndarray
+        True for the reference markers that fail.
+    """
+    from analysis.capture.calibration import dlt
+
+    X_all = np.asarray(reference3d, float)
+    bad = np.zeros(uv.shape[1], dtype=bool)
+    while True:
+        ref = np.flatnonzero(np.isfinite(X_all[:, 0]) & ~bad)
+        if ref.size <= min_points:
+            return bad
+        X = X_all[ref]
+        Xh = np.c_[X, np.ones(len(X))]
+        have = np.isfinite(uv[:, ref, 0])
+        frames = np.flatnonzero(have.sum(axis=1) > min_points)
+        if frames.size > n_frames:
+            frames = frames[np.linspace(0, frames.size - 1, n_frames).astype(int)]
+        miss = np.zeros(ref.size)
+        seen = np.zeros(ref.size)
+        total = np.zeros(ref.size)
+        for f in frames:
+            obs = np.flatnonzero(have[f])
+            for i in obs:
+                others = obs[obs != i]
+                try:
+                    P = dlt(X[others], uv[f, ref[others]])
+                except (WorkbenchError, np.linalg.LinAlgError):
+                    continue
+                h = Xh[i] @ P.T
+                r = np.linalg.norm(h[:2] / h[2] - uv[f, ref[i]])
+                seen[i] += 1
+                miss[i] += r > max_residual
+                total[i] += r
+        rate = miss / np.maximum(seen, 1)
+        failing = np.flatnonzero(rate > share)
+        if failing.size == 0:
+            return bad
+        # set aside the one farthest off on average: the others may fail only through it
+        bad[ref[failing[np.argmax(total[failing] / seen[failing])]]] = True
+
+
 def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
     """Fill gaps of at most `max_gap` frames between observations by a cubic spline.
 
@@ -472,11 +534,16 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
     s = _as_settings(settings)
     det, key = _auto_roi(s, first_positions, anchors, view)
     dets = detect_all(frames_iter, det, view=key, progress=progress, total=total)
+    uv, flags = _link_fill(dets, first_positions, s, start, anchors, reference3d)
+    return Tracks(uv=uv, flags=flags, markers=tuple(markers))
+
+
+def _link_fill(dets, first_positions, s: TrackingSettings, start: int, anchors,
+               reference3d) -> tuple[np.ndarray, np.ndarray]:
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
     if reference3d is not None:
         uv, flags = recover_reference_points(uv, flags, dets, reference3d)
-    uv, flags = fill_gaps(uv, flags, s.max_fill_gap)
-    return Tracks(uv=uv, flags=flags, markers=tuple(markers))
+    return fill_gaps(uv, flags, s.max_fill_gap)
 
 
 def _auto_roi(s: TrackingSettings, first_positions: np.ndarray, anchors, view: str | None
@@ -572,6 +639,11 @@ def identify_markers(session, *, frame: int | None = None,
     -------
     Labels
     """
+    return _identify(session, frame, settings)[0]
+
+
+def _identify(session, frame: int | None, settings: DetectionSettings | None):
+    """:func:`identify_markers`, and the image direction of the head's +x per view."""
     from analysis.capture.detect import detect_dots
     from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
     from analysis.session.labels import Labels
@@ -580,6 +652,7 @@ def identify_markers(session, *, frame: int | None = None,
 
     helmet = session.helmet_array()
     labels = Labels()
+    laterals: dict[str, np.ndarray] = {}
     with StereoMedia(session) as media:
         if frame is None:
             frame = max(media.frame_range(v)[0] for v in media.views)
@@ -602,19 +675,38 @@ def identify_markers(session, *, frame: int | None = None,
             rest = np.delete(dots, found.index[found.index >= 0], axis=0)
             # the fiducials: dots away from every reference point's projection (found or
             # not), the five nearest their median if more remain
-            proj = found.camera.project(helmet)
-            far = np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+            proj = found.camera.project(helmet[found.index < 0])
+            far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+                   if proj.size else np.ones(rest.shape[0], dtype=bool))
             rest = rest[far]
             if rest.shape[0] > 5:
                 d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
                 rest = rest[np.argsort(d)[:5]]
             origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
-            fid = {n: p for n, p in fiducials_by_layout(rest, side - origin).items()
+            laterals[view] = side - origin
+            fid = {n: p for n, p in fiducials_by_layout(rest, laterals[view]).items()
                    if n in session.markers} if 3 <= rest.shape[0] else {}
             pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
             labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
             labels.frame[view] = int(frame)
-    return labels
+    return labels, laterals
+
+
+def _relabel(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],
+             lateral: np.ndarray) -> np.ndarray:
+    """Labels with the wrong reference markers' dots handed to the fiducials' layout."""
+    from analysis.session.manifest import FIDUCIALS
+
+    first = first.copy()
+    fid = [j for j, m in enumerate(markers) if m in FIDUCIALS]
+    pool = np.vstack([first[fid], first[wrong]])
+    pool = pool[np.isfinite(pool[:, 0])]
+    first[wrong] = np.nan
+    if 3 <= pool.shape[0] <= 5:
+        named = fiducials_by_layout(pool, lateral)
+        for j in fid:
+            first[j] = named.get(markers[j], (np.nan, np.nan))
+    return first
 
 
 def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
@@ -664,15 +756,14 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     col = {name: j for j, name in enumerate(markers)}
     reference3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
     labels = load_labels(session, store)
+    automatic: dict[str, np.ndarray] = {}          # view -> head's lateral image direction
     if identify and not all(labels.points.get(v) for v in views):
-        auto = identify_markers(session, settings=s.detection)
+        auto, laterals = _identify(session, None, s.detection)
         for v in views:
             if not labels.points.get(v) and auto.points.get(v):
                 labels.points[v] = auto.points[v]
                 labels.frame[v] = auto.frame[v]
-                store.put_labels(v, auto.frame[v], auto.points[v], source="automatic")
-                store.log("track", f"view {v}: {len(auto.points[v])} markers identified "
-                                   f"automatically in frame {auto.frame[v]}")
+                automatic[v] = laterals[v]
     results: dict[str, Tracks] = {}
     with StereoMedia(session) as media:
         n_total = media.n_frames
@@ -692,14 +783,31 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                 if c.marker in col and lo <= c.frame < hi:
                     anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
             frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
-            part = track_view(frames, first, s, progress=_offset(progress, done), total=total,
-                              start=label_frame - lo, anchors=anchors, view=view,
-                              markers=markers, reference3d=reference3d)
+            det, key = _auto_roi(s, first, anchors, view)
+            dets = detect_all(frames, det, view=key, progress=_offset(progress, done),
+                              total=total)
+            start = label_frame - lo
+            part_uv, part_flags = _link_fill(dets, first, s, start, anchors, reference3d)
+            if view in automatic:
+                # an automatic identity that does not move with the helmet was a mouth dot
+                wrong = nonrigid_reference_points(part_uv, reference3d)
+                if wrong.any():
+                    first = _relabel(first, wrong, markers, automatic[view])
+                    firsts[view] = (label_frame, first)
+                    part_uv, part_flags = _link_fill(dets, first, s, start, anchors,
+                                                     reference3d)
             done += hi - lo
             uv = np.full((n_total, len(markers), 2), np.nan)
             flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
-            uv[lo:hi], flags[lo:hi] = part.uv, part.flags
+            uv[lo:hi], flags[lo:hi] = part_uv, part_flags
             results[view] = Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+    for view in automatic:
+        frame, first = firsts[view]
+        placed = {m: (float(p[0]), float(p[1])) for m, p in zip(markers, first)
+                  if np.isfinite(p[0])}
+        store.put_labels(view, frame, placed, source="automatic")
+        store.log("track", f"view {view}: {len(placed)} markers identified automatically "
+                           f"in frame {frame}")
     for view, tr in results.items():
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
         store.put_tracks(view, tr.uv, tr.flags, meta={

@@ -182,6 +182,8 @@ def main() -> None:
     print("2. real English recordings vs hand labels (nearest boundary):")
     bench_real(default)
     if not args.quick:
+        print("   the same, classic DTW (Euclidean distance, symmetric steps, one fitted rate):")
+        bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0))
         print("   the same, plain DTW with one fitted rate:")
         bench_real(plain)
         print("   the same, 3 rates x 3 voice variants:")

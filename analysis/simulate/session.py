@@ -63,8 +63,19 @@ def _visibility(world: np.ndarray, head: np.ndarray, normals_world: np.ndarray, 
     w, h = camera.size
     inside = ((uv[..., 0] > radius + 1) & (uv[..., 0] < w - 2 - radius)
               & (uv[..., 1] > radius + 1) & (uv[..., 1] < h - 2 - radius))
-    facing = np.where(is_face[None, :], cos > VISIBLE_COS, cos > -0.2)
-    return facing & ~hidden & inside & (cams.depth(world, camera) > 0)
+    facing = np.where(is_face[None, :], cos > VISIBLE_COS, True)   # helmet points are balls
+    seen = facing & ~hidden & inside & (cams.depth(world, camera) > 0)
+    return seen & ~_behind_another(uv, radius, cams.depth(world, camera), seen)
+
+
+def _behind_another(uv: np.ndarray, radius: np.ndarray, depth: np.ndarray, seen: np.ndarray,
+                    gap_px: float = 6.0) -> np.ndarray:
+    """``(n, m)`` markers whose image comes within `gap_px` of a nearer seen marker's: the
+    nearer one hides them (their blobs would merge)."""
+    d = np.linalg.norm(uv[:, :, None] - uv[:, None], axis=-1)
+    close = d < radius[:, :, None] + radius[:, None, :] + gap_px
+    nearer = depth[:, None, :] < depth[:, :, None]
+    return np.any(close & nearer & seen[:, None, :] & seen[:, :, None], axis=2)
 
 
 def _dot_shapes(world: np.ndarray, normals_world: np.ndarray, uv: np.ndarray, diam_mm: np.ndarray,

@@ -109,3 +109,28 @@ def test_store_round_trip(tmp_path):
         back = load_segmentation(store)
         assert load_segmentation(store, name="other") is None
     assert back == seg and back.to_dict() == seg.to_dict()
+
+
+def test_replace_tier_is_undoable_and_emits():
+    seg = papa()
+    seen = []
+    seg.connect(seen.append)
+    seg.replace("phones", [[0.1, 0.3, "p"], [0.3, 0.5, "a"]], description="align")
+    assert seg.labels("phones") == ["", "p", "a", ""] and seg.undo_text() == "align"
+    seg.undo()
+    assert seg == papa() and seen == ["phones", "all"]
+    seg.disconnect(seen.append)
+    seg.redo()
+    assert seg.labels("phones") == ["", "p", "a", ""] and len(seen) == 2
+    with pytest.raises(WorkbenchError, match="no tier"):
+        seg.relabel("syllables", 0, "x")
+
+
+def test_from_truth_json_form_with_rounded_times():
+    data = {"words": [[0.0, 0.5, ""], [0.5, 0.812345, "papa"], [0.812345, 1.2, ""]],
+            "phones": [[0.0, 0.5, ""], [0.5, 0.6, "p"], [0.6, 0.7, "a"], [0.7, 0.75, "p"],
+                       [0.75, 0.812345, "ɐ"], [0.812345, 1.2, ""]]}
+    seg = Segmentation.from_dict(data)
+    assert seg.to_dict() == data and seg.problems() == []
+    assert [p.label for p in seg.phones_of_word(1)] == ["p", "a", "p", "ɐ"]
+    assert seg.index_at("phones", 0.65) == 2

@@ -112,7 +112,7 @@ VISEME_GROUPS: dict[str, tuple[str, ...]] = {
     "o õ": ("o", "õ", "ɔ"),
     "u ũ": ("u", "ũ", "w"),
     "ɪ": ("ɪ", "ɪ̃"),
-    "ɐ": ("ɐ",),
+    "ɐ": ("ɐ", "ə"),
     "ʊ": ("ʊ", "ʊ̃"),
 }
 """Brazilian Portuguese viseme groups (paper Section 3), named by their members.
@@ -120,7 +120,8 @@ VISEME_GROUPS: dict[str, tuple[str, ...]] = {
 Outside the paper's grouping: [tʃ dʒ] (kept only where not before [i]) go with [ʃ ʒ]; [ŋ]
 with [k g]; the glides [j] [w] with [i] [u]; [ɛ] with [e] and [ɔ] with [o] (the paper
 measured them against the extreme vowels; that assignment is the viseme step's business);
-[ɐ̃] with [a ã]; the nasal post-tonic vowels with their oral ones.
+[ɐ̃] with [a ã]; the nasal post-tonic vowels with their oral ones; eSpeak's epenthetic
+schwa (``@-``, in clusters such as "ritmo") with [ɐ].
 """
 
 _GROUP_OF = {ipa: name for name, members in VISEME_GROUPS.items() for ipa in members}
@@ -171,6 +172,7 @@ u  | u  | u
 ɪ  | I  | y,I
 ɪ̃  | I~ | y~,I~
 ɐ  | 6  | &
+ə  | @  | @,@-
 ʊ  | U  | U
 ʊ̃  | U~ | U~
 """
@@ -231,7 +233,7 @@ j  | j  | j | Y
 ə  | @ | @,@2,@5,a#,@- | AH
 ʌ  | V | V | AH
 ɑ  | A | A:,0,A,aa | AA
-ɔ  | O | O:,O,0: | AO
+ɔ  | O | O:,O,0:,O2 | AO
 ɛ  | E | E,e,E2,E3 | EH
 ɪ  | I | I,I#,I2,i | IH
 i  | i | i: | IY

@@ -56,3 +56,33 @@ def test_simulated_session_without_labels_is_identified(tmp_path):
             s = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"])
             assert s["swaps"] == 0 and s["wrong"] == 0 and s["false_positions"] == 0, (view, s)
             assert s["tracked_share"] >= 0.995, (view, s)
+
+
+def test_interlaced_simulated_session_tracks_fields(tmp_path):
+    # PAL-style: 25 frames/s woven from two fields; session frames are fields at 50/s
+    folder = simulate_session(tmp_path / "pal", corpus="papa", seed=1,
+                              options=SimulationOptions(interlaced=True))
+    session = load_session(folder)
+    truth = read_truth(folder)
+    assert session.interlaced and session.fps == 50.0
+    with open_store(session) as store:
+        track_session(session, store)
+        for view in session.views:
+            uv, flags, meta = store.get_tracks(view)
+            s = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"])
+            # measured: 0.086-0.112 px, the fields' missing lines interpolated
+            assert s["rms_px"] < 0.15, (view, s)
+            assert s["swaps"] == 0 and s["false_positions"] == 0, (view, s)
+            assert s["tracked_share"] >= 0.995, (view, s)
+
+
+def test_camera_offsets_from_the_audio_inside_simulated_videos(tmp_path):
+    from analysis.session.media import estimate_start_frames
+
+    folder = simulate_session(tmp_path / "av", corpus="papa", seed=1,
+                              options=SimulationOptions(audio_in_video=True,
+                                                        right_start_frame=7))
+    est = estimate_start_frames(load_session(folder))
+    assert {v: e.frames for v, e in est.items()} == {"left": 0, "right": 7}
+    assert est["right"].lag_s == pytest.approx(7 / 50, abs=1e-3)
+    assert min(e.score for e in est.values()) > 0.9

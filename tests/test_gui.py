@@ -34,7 +34,7 @@ def test_open_session_and_step_frames(qtbot, tmp_path, minimal_session):
         shown = win.view.panes[view].image.image
         assert np.array_equal(shown, want[view])
     assert win.timeline.spin.value() == 2
-    assert "video 0" in win.view.panes["right"].title.text
+    assert "video 0" in win.view.panes["right"].title.text()
     QTest.keyClick(win, Qt.Key.Key_End)
     assert win.frames.frame == 6
     assert win.view.panes["left"].image.image is None  # left recorded 0..4 only
@@ -67,7 +67,7 @@ def test_offset_is_shown_and_saved(qtbot, tmp_path, minimal_session):
     assert load_session(minimal_session).cameras["right"].start_frame == 4
     assert win.frames.n_frames == 9
     win.frames.set_frame(4)
-    assert "video 0" in win.view.panes["right"].title.text
+    assert "video 0" in win.view.panes["right"].title.text()
     win.undo.undo()
     assert load_session(minimal_session).cameras["right"].start_frame == 2
     assert spin.value() == 2 and win.frames.n_frames == 7

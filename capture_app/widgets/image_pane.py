@@ -178,18 +178,24 @@ class ImagePane:
     Parameters
     ----------
     layout : pg.GraphicsLayout
-        Where the title and the ViewBox go (one column).
+        Where the ViewBox goes (at `row`, `col`).
     view : str
         View name, e.g. ``"left"``.
+    signals : QObject
+        Holds the ``clicked`` and ``pointMoved`` signals the pane emits.
+    title : QLabel, optional
+        Where the view's caption is written.
     """
 
-    def __init__(self, layout: pg.GraphicsLayout, view: str, row: int, col: int, signals):
+    def __init__(self, layout: pg.GraphicsLayout, view: str, row: int, col: int, signals,
+                 title=None):
         self.view = view
         self.clicked = signals.clicked
         self.pointMoved = signals.pointMoved
-        self.title = layout.addLabel(view, row=row, col=col)
+        # a QLabel outside the scene: its text changes every frame without a scene re-layout
+        self.title = title
         self.box = _EditBox(self)
-        layout.addItem(self.box, row=row + 1, col=col)
+        layout.addItem(self.box, row=row, col=col)
         self.image = VideoImageItem(axisOrder="row-major")
         self.box.addItem(self.image)
         self._shape: tuple[int, int] | None = None

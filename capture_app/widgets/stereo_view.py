@@ -19,8 +19,8 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QGraphicsScene, QVBoxLayout, QWidget
+from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtWidgets import QGraphicsScene, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
@@ -77,7 +77,13 @@ class StereoView(QWidget):
         self.graphics.scene().setItemIndexMethod(QGraphicsScene.ItemIndexMethod.NoIndex)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
-        lay.addWidget(self.graphics)
+        lay.setSpacing(0)
+        self.titles = QWidget(self)
+        self.titles.setStyleSheet("background: #202020; color: #d0d0d0")
+        self.titles_lay = QHBoxLayout(self.titles)
+        self.titles_lay.setContentsMargins(4, 2, 4, 2)
+        lay.addWidget(self.titles)
+        lay.addWidget(self.graphics, 1)
         self._signals = _PaneSignals(self)
         self._signals.clicked.connect(self.clicked)
         self._signals.pointMoved.connect(self.pointMoved)
@@ -105,8 +111,15 @@ class StereoView(QWidget):
         self.panes.clear()
         self._cameras = None
         self._dots_cache.clear()
+        while self.titles_lay.count():
+            item = self.titles_lay.takeAt(0)
+            if item.widget():
+                item.widget().deleteLater()
         for col, view in enumerate(self.session.views):
-            self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals)
+            title = QLabel(view, self.titles)
+            title.setAlignment(Qt.AlignmentFlag.AlignCenter)
+            self.titles_lay.addWidget(title, 1)
+            self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title)
         views = list(self.panes.values())
         for a, b in zip(views, views[1:]):
             b.box.setXLink(None)

@@ -149,7 +149,7 @@ def test_cli_track_and_export(dot_session, tmp_path, capsys):
     assert main(["track", str(folder), "--quiet", "--gate", "7", "--save-settings",
                  "--export", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "left: 180 marker-frames tracked, 0 filled" in text
+    assert "left: 6 markers over 30 frames: 180 positions observed, 0 filled, 0 missing" in text
     assert (out / "markers2d.csv").is_file()
     with open_store(load_session(folder)) as store:
         assert store.get_document("settings", "tracking")["gate"] == 7

@@ -7,6 +7,8 @@ import signal
 import sys
 from dataclasses import replace
 
+import numpy as np
+
 from analysis.capture.detect import ENHANCE_MODES, THRESHOLD_MODES
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
@@ -124,12 +126,17 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     for view, tracks in result.items():
-        recorded = ~(tracks.flags & MISSING).astype(bool) | (tracks.flags & FILLED).astype(bool)
-        n_obs = int(((tracks.flags & (MISSING | FILLED)) == 0).sum())
-        n_fill = int(((tracks.flags & FILLED) != 0).sum())
-        n_miss = int(((tracks.flags & MISSING) != 0).sum())
-        print(f"{view}: {n_obs} marker-frames tracked, {n_fill} filled, {n_miss} missing "
-              f"({100.0 * recorded.mean():.1f} % with a position)")
+        has = np.isfinite(tracks.uv[..., 0])
+        cols = has.any(axis=0)
+        rows = has.any(axis=1)
+        sub = tracks.flags[rows][:, cols]
+        n_obs = int(((sub & (MISSING | FILLED)) == 0).sum())
+        n_fill = int(((sub & FILLED) != 0).sum())
+        n_miss = int(((sub & MISSING) != 0).sum())
+        unseen = [m for m, c in zip(tracks.markers, cols) if not c]
+        print(f"{view}: {int(cols.sum())} markers over {int(rows.sum())} frames: {n_obs} "
+              f"positions observed, {n_fill} filled, {n_miss} missing"
+              + (f"; never found: {', '.join(unseen)}" if unseen else ""))
     for path in written:
         print(path)
     return 0

@@ -104,3 +104,23 @@ def test_reference_points_identified_automatically_in_a_video_frame(sessions):
             visible = np.isfinite(true_uv[:, 0])
             assert np.array_equal(got.index >= 0, visible), view
             assert np.nanmax(np.linalg.norm(got.points2d - true_uv, axis=1)) < 1.0
+
+
+def test_calibrate_session_identifies_points_when_nothing_is_labelled(sessions, tmp_path):
+    import shutil
+
+    folder = tmp_path / "unlabelled"
+    shutil.copytree(sessions[0], folder)
+    (folder / "labels.json").unlink()
+    (folder / "project.sqlite").unlink(missing_ok=True)
+    session = load_session(folder)
+    truth = read_truth(folder)
+    with open_store(session) as store:
+        cal = calibrate_session(session, store, frame=10)
+        assert cal.observations.source == "automatic"
+        frame, stored = store.labels("left")
+    assert frame == 10 and set(stored) <= set(REFERENCE_POINTS) and len(stored) >= 10
+    true_uv = truth.image["left"][10, truth.markers.index("R8")]
+    np.testing.assert_allclose(stored["R8"], true_uv, atol=1.0)
+    for c in cal.calibrations.values():
+        assert c.rms < 0.5

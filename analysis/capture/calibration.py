@@ -373,31 +373,6 @@ def _unpack_intrinsics(p: np.ndarray, camera: Camera, model: LensModel
     return K, dist
 
 
-def project_points(points3d: np.ndarray, rvec: np.ndarray, t: np.ndarray, K: np.ndarray,
-                   dist: np.ndarray) -> np.ndarray:
-    """Distorted pixels of points in one or many poses (vectorised).
-
-    Parameters
-    ----------
-    points3d : (..., n, 3) ndarray
-    rvec, t : (..., 3) ndarray
-        World-to-camera rotation vector and translation.
-    K : (3, 3) ndarray
-    dist : (5,) ndarray
-
-    Returns
-    -------
-    (..., n, 2) ndarray
-    """
-    from analysis.capture.cameras import distort_normalized
-
-    R = rodrigues(rvec)
-    xc = np.einsum("...ij,...nj->...ni", R, points3d) + np.asarray(t)[..., None, :]
-    xy = distort_normalized(xc[..., :2] / xc[..., 2:3], dist)
-    return np.stack([K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2],
-                     K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1)
-
-
 def _jacobian_columns(J: np.ndarray, model: LensModel) -> np.ndarray:
     """Columns of ``cv2.projectPoints``' Jacobian (rvec, tvec, fx, fy, cx, cy, k1, k2, p1, p2,
     k3) arranged as our parameter vector."""

@@ -168,7 +168,8 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
     tracks agree with it to within 4 px; the 2D
     tracks at `frame` (or at the frame where most reference points are
     tracked in every view); automatic identification of detected dots in the
-    video frame (`frame`, default 0).
+    video frame (`frame`, default 0), whose result is stored as the views'
+    labels (source ``"automatic"``) for a person to check.
 
     Raises
     ------
@@ -196,9 +197,15 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
         if all(t is not None and _count(t) >= MIN_POINTS for t in tracked.values()):
             return ReferenceObservations(int(frame), tracked, "tracks")
     frame = 0 if frame is None else int(frame)
-    return ReferenceObservations(frame, identify_in_video(session, frame,
-                                                          settings=detection_settings),
-                                 "automatic")
+    found = identify_in_video(session, frame, settings=detection_settings)
+    if store is not None:
+        # kept as labels (source "automatic") so that a person can see and correct them
+        for view, pts in found.items():
+            ok = np.all(np.isfinite(pts), axis=1)
+            store.put_labels(view, frame, {n: (float(p[0]), float(p[1]))
+                                           for n, p, k in zip(REFERENCE_POINTS, pts, ok) if k},
+                             source="automatic")
+    return ReferenceObservations(frame, found, "automatic")
 
 
 def _sharpen_with_tracks(store, views: list[str], ref: ReferenceObservations, *,

@@ -16,7 +16,9 @@ reprojected 3D points with residual lines and values). Then, in the same run:
   decoding the same frames in that order (seek + decode).
 
 Each is the median over the steps; the ratio to the baseline is printed
-(target for "views": at most 1.5).
+(target for "views": at most 1.5), by wall time and by the process's CPU
+time (steadier when the machine is shared; it counts the decode-ahead
+thread too).
 """
 
 from __future__ import annotations
@@ -61,10 +63,14 @@ def bench_decode(path: Path, frames) -> list[float]:
     with StereoMedia(load_session(path), cache_size=0) as media:
         media.frames(frames[0] - 1)
         for k in frames:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             media.frames(k)
             times.append(time.perf_counter() - t0)
+            bench_decode.cpu.append(time.process_time() - c0)
     return times
+
+
+bench_decode.cpu = []
 
 
 def scrub_order(frames: range, seed: int = 0) -> list[int]:
@@ -123,12 +129,15 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
             app.processEvents()
         counter = PaintCounter(win.view.graphics.viewport())
         times = []
+        cpu = []
         for k in frames:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             QTest.keyClick(win, Qt.Key.Key_Right)
             app.processEvents()
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             assert win.frames.frame == k
+        bench_window.last_cpu = statistics.median(cpu)
         painted = counter.count
         bench_window.last_scrub = []
         for k in scrub or ():
@@ -171,27 +180,36 @@ def main(argv=None) -> int:
               f"{args.rounds} rounds")
         rows = {"decode": [], "views": [], "cold": [], "window": [], "repaint": [],
                 "seek": [], "scrub": []}
+        cpu = {"decode": [], "views": [], "cold": [], "window": []}
         order = scrub_order(frames)
         paints = {}
         for _ in range(args.rounds):
+            bench_decode.cpu = []
             rows["decode"].append(statistics.median(bench_decode(path, frames)))
+            cpu["decode"].append(statistics.median(bench_decode.cpu))
             rows["seek"].append(statistics.median(bench_decode(path, order)))
             for key, kw in (("views", dict(panels=False, scrub=order)),
                             ("cold", dict(panels=False, prefetch=False)),
                             ("window", dict(panels=True))):
                 times, paints[key] = bench_window(path, frames, **kw)
                 rows[key].append(statistics.median(times))
+                cpu[key].append(bench_window.last_cpu)
                 if key == "views":
                     rows["repaint"].append(bench_window.last_repaint)
                     rows["scrub"].append(statistics.median(bench_window.last_scrub))
         ratios = {k: [v / d for v, d in zip(rows[k], rows["decode"])] for k in rows}
         ratios["scrub"] = [v / d for v, d in zip(rows["scrub"], rows["seek"])]
 
+        cpu_ratio = {k: statistics.median([v / d for v, d in zip(cpu[k], cpu["decode"])])
+                     for k in cpu}
+
         def line(label, key, note):
             ms = statistics.median(rows[key])
             r = statistics.median(ratios[key])
             spread = f"{min(ratios[key]):.2f}-{max(ratios[key]):.2f}"
-            print(f"{label:<28} {1000 * ms:7.2f} ms  ratio {r:5.2f} (rounds {spread})  {note}")
+            by_cpu = f"  cpu ratio {cpu_ratio[key]:5.2f}" if key in cpu_ratio else ""
+            print(f"{label:<28} {1000 * ms:7.2f} ms  ratio {r:5.2f} (rounds {spread}){by_cpu}  "
+                  f"{note}")
 
         print(f"{'decode both frames':<28} {1000 * statistics.median(rows['decode']):7.2f} ms  "
               f"(baseline: StereoMedia.frames, stepping forward)")

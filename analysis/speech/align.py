@@ -64,6 +64,11 @@ class AlignSettings:
         Shortest phone kept after refinement.
     pad_s : float
         Silence kept around the speech when aligning.
+    energy_refine_ms : float
+        Half-width of the window in which a boundary where the synthetic speech's energy
+        jumps by at least `energy_jump_db` (a stop closure or release, a pause edge) moves to
+        the recording's steepest jump of the same sign (0: off).
+    energy_jump_db : float
     metric : str
         Frame distance for the warp (a :func:`scipy.spatial.distance.cdist` metric).
     diagonal_weight : float
@@ -77,6 +82,8 @@ class AlignSettings:
     prior_ms: float = 10.0
     min_phone_ms: float = 10.0
     pad_s: float = 0.15
+    energy_refine_ms: float = 0.0
+    energy_jump_db: float = 12.0
     metric: str = "cosine"
     diagonal_weight: float = 1.25
     features: FeatureSettings = field(default_factory=FeatureSettings)
@@ -179,7 +186,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     hop = fs.hop_s
     rec = features(seg_x, sample_rate, fs)
     estimates, rates, costs = [], [], []
-    labels = words = syn_words = None
+    labels = words = syn_words = syn_t = syn_e = None
     for factor in s.rate_factors:
         rate = int(np.clip(round(base_rate * factor), 80, 450))
         for pitch, variant in [(p, v) for p in s.pitches for v in s.variants]:
@@ -192,6 +199,9 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
             t, lab, wrd = _boundaries(syn, s.pad_s)
             if labels is None:
                 labels, words, syn_words = lab, wrd, syn.words
+                if s.energy_refine_ms > 0:
+                    syn_e = _energy(syn_x, syn.sample_rate, fs)
+                    syn_t = t
             elif lab != labels:
                 continue
             mapped = warp_times(path, t / hop) * hop
@@ -201,6 +211,8 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     est = np.median(np.array(estimates), axis=0)
     if s.refine_ms > 0:
         est = _refine(est, labels, rec, hop, s)
+    if s.energy_refine_ms > 0:
+        est = _refine_energy(est, syn_t, syn_e, _energy(seg_x, sample_rate, fs), hop, s)
     est = _constrain(est, labels, s.min_phone_ms / 1000.0, (b - a))
     est = est + a + offset_s
     phones, word_rows = [], []
@@ -233,6 +245,50 @@ def _refine(est: np.ndarray, labels: list[str], rec: np.ndarray, hop: float,
         frames = np.arange(lo, hi + 1)
         score = change[frames] * np.exp(-0.5 * ((frames - centre) / sigma) ** 2)
         out[k] = frames[np.argmax(score)] * hop
+    return out
+
+
+def _energy(x: np.ndarray, sample_rate: int, fs: FeatureSettings) -> np.ndarray:
+    """(n_frames,) frame log energy in dB (floored), frames as in :func:`features`."""
+    _, log_e = mfcc(resample(x, sample_rate, fs.sample_rate), fs)
+    return log_e
+
+
+def _slope(log_e: np.ndarray, width: int) -> np.ndarray:
+    """Energy change (dB) between the `width` frames after and before each frame."""
+    pad = np.pad(log_e, width, mode="edge")
+    c = np.cumsum(np.concatenate([[0.0], pad]))
+    n = len(log_e)
+    k = np.arange(n) + width
+    after = (c[k + width] - c[k]) / width
+    before = (c[k] - c[k - width]) / width
+    return after - before
+
+
+def _refine_energy(est: np.ndarray, syn_t: np.ndarray, syn_e: np.ndarray,
+                   rec_e: np.ndarray, hop: float, s: AlignSettings) -> np.ndarray:
+    """Boundaries where the synthetic energy jumps (stop closures and releases, silence
+    edges) move to the steepest jump of the same sign in the recording nearby."""
+    width = max(int(round(0.01 / hop)), 1)
+    syn_slope, rec_slope = _slope(syn_e, width), _slope(rec_e, width)
+    w = int(round(s.energy_refine_ms / 1000.0 / hop))
+    sigma = s.prior_ms / 1000.0 / hop
+    out = est.copy()
+    for k in range(1, len(est) - 1):
+        j = int(round(syn_t[k] / hop))
+        if not 0 <= j < len(syn_slope) or abs(syn_slope[j]) < s.energy_jump_db:
+            continue
+        centre = est[k] / hop
+        lo, hi = max(int(np.floor(centre)) - w, 0), min(int(np.ceil(centre)) + w,
+                                                        len(rec_slope) - 1)
+        if hi <= lo:
+            continue
+        frames = np.arange(lo, hi + 1)
+        jump = np.sign(syn_slope[j]) * rec_slope[frames]
+        score = jump * np.exp(-0.5 * ((frames - centre) / sigma) ** 2)
+        best = int(np.argmax(score))
+        if jump[best] >= 0.5 * abs(syn_slope[j]):
+            out[k] = frames[best] * hop
     return out
 
 

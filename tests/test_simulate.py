@@ -363,3 +363,25 @@ def test_interlaced_session_holds_two_fields_per_frame(tmp_path):
                     errors.append(np.linalg.norm(blob_centroid(field, uv) - uv))
     assert len(errors) > 100
     assert np.median(errors) < 0.2 and np.percentile(errors, 90) < 0.4
+
+
+def test_full_corpus_gives_the_papers_realisation_counts():
+    """Section 3: each consonant 18 realisations in 12 contexts, each tonic vowel 30, each
+    post-tonic vowel 34, each non-extreme vowel 3, when every stimulus is said once."""
+    from collections import Counter
+
+    from analysis.simulate.articulation import viseme_of
+    counts, contexts = Counter(), {}
+    for w in corpus_words():
+        for i, ph in enumerate(w.phones):
+            counts[ph] += 1
+            contexts.setdefault(ph, set()).add(viseme_of(w.phones, i)[1])
+    for c in "ptkfsʃlʎ":
+        assert counts[c] == 18 and len(contexts[c]) == 12, c
+    assert counts["ɣ"] + counts["ɾ"] == 18
+    for v in "iau":
+        assert counts[v] == 30, v
+    for v in "ɪɐʊ":
+        assert counts[v] == 34, v
+    for v in "eɛɔo":
+        assert counts[v] == 3, v

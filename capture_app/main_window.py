@@ -177,6 +177,10 @@ class MainWindow(QMainWindow):
             view_menu.addAction(a)
             self.overlay_actions[key] = a
 
+        edit.addSeparator()
+        edit.addAction(action("Stop &placing markers", lambda: self.ctx.label_tool.disarm(), "Esc",
+                              "Clicks on the views place nothing any more"))
+
         help_menu = menu.addMenu("&Help")
         help_menu.addAction(action("&Keyboard and mouse", self._show_help, "F1"))
 
@@ -262,10 +266,11 @@ class MainWindow(QMainWindow):
             a.triggered.connect(lambda _=False, f=folder: self.open_session(f))
         self.recent_menu.setEnabled(bool(recent))
 
-    HELP = ("Space play/pause; Left/Right step one frame (Shift: 10); Home/End first/last frame; "
-            "F fit the images; Ctrl+Z/Ctrl+Shift+Z undo/redo. In the views: wheel zooms, drag "
-            "pans, drag a marker or label to move it (saved at once), click to place the marker "
-            "chosen in a panel when labelling or correcting is on.")
+    HELP = ("Space play/pause; Left/Right step one frame (Shift: 10); Home/End first/last "
+            "frame; F fit the images; Ctrl+Z/Ctrl+Shift+Z undo/redo; Esc stops placing markers; "
+            "Ctrl+Left/Right previous/next flagged frame of the chosen marker. In the views: "
+            "wheel zooms, drag pans, drag a marker or label to move it (saved at once), click to "
+            "place the marker chosen in a panel when labelling or correcting is on.")
 
     def _show_help(self) -> None:
         self.messages.info(self.HELP)

@@ -188,3 +188,14 @@ def test_estimate_offsets_from_the_cameras_sound(qtbot, tmp_path):
     assert not (new / "session.json").exists()
     dialog.create()
     assert load_session(new).cameras["right"].start_frame == 3
+
+
+def test_closing_during_tracking_is_clean(qtbot, tmp_path, session):
+    win = make_window(qtbot, tmp_path, session)
+    tracking = win.panels["tracking"]
+    tracking.track_button.click()
+    worker = tracking.worker
+    win.close()
+    assert worker.done.is_set() and not win.session.is_open
+    with ProjectStore(session / "project.sqlite", readonly=True) as store:
+        assert store.get_tracks("left") is None  # cancelled: nothing half-stored

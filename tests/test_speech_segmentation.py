@@ -134,3 +134,16 @@ def test_from_truth_json_form_with_rounded_times():
     assert seg.to_dict() == data and seg.problems() == []
     assert [p.label for p in seg.phones_of_word(1)] == ["p", "a", "p", "ɐ"]
     assert seg.index_at("phones", 0.65) == 2
+
+
+def test_saving_keeps_the_replaced_segmentation(tmp_path):
+    with ProjectStore(tmp_path / "project.sqlite") as store:
+        save_segmentation(store, papa())
+        save_segmentation(store, papa())                     # unchanged: nothing kept
+        assert store.get_segmentation("previous") is None
+        edited = papa()
+        edited.move_boundary("phones", 2, 0.22)
+        save_segmentation(store, edited, log="hand corrections")
+        assert load_segmentation(store, name="previous") == papa()
+        assert load_segmentation(store) == edited
+        assert any(step == "segment" and "hand" in msg for _, step, msg in store.history())

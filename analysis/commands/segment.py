@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from analysis.speech.inventory import language_of
-    from analysis.speech.segmentation import Segmentation
+    from analysis.speech.segmentation import save_segmentation
 
     session = load_session(args.session)
     with open_store(session) as store:
@@ -38,26 +38,25 @@ def run(args: argparse.Namespace) -> int:
 
             seg = import_segmentation(args.from_textgrid, words_tier=args.words_tier,
                                       phones_tier=args.phones_tier)
+            how = f"imported from {args.from_textgrid}"
+            save_segmentation(store, seg, log=f"segmentation {how}")
         else:
             from analysis.speech.align import segment_session
 
-            seg = segment_session(session, None, voice=args.voice)
-        old = store.get_segmentation()
-        if old is not None and Segmentation.from_dict(old) != seg:
-            store.put_segmentation(old, "previous")
-        store.put_segmentation(seg.to_dict())
-        how = f"imported from {args.from_textgrid}" if args.from_textgrid else \
-            f"aligned with eSpeak NG voice {args.voice}"
-        words = [w for w in seg.words if w.label]
-        phones = [p for p in seg.phones if p.label]
-        store.log("segment", f"{len(words)} words, {len(phones)} phones {how}")
+            seg = segment_session(session, store, voice=args.voice)
+            how = f"aligned with eSpeak NG voice {args.voice}"
+    words = [w for w in seg.words if w.label]
+    phones = [p for p in seg.phones if p.label]
+    missing = len(session.prompts) - len(words)
     print(f"{len(words)} words, {len(phones)} phones ({how}); stored in "
           f"{session.project_path.name}")
-    language = None
+    if not args.from_textgrid and missing > 0:
+        print(f"warning: {missing} of the {len(session.prompts)} prompts were not heard "
+              "(the last ones got no word)", file=sys.stderr)
     try:
         language = language_of(args.voice)
     except ValueError:
-        pass
+        language = None
     for problem in seg.problems(language=language):
         print(f"warning: {problem}", file=sys.stderr)
     return 0

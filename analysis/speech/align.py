@@ -32,7 +32,7 @@ from analysis.speech.dtw import cost_matrix, dtw, warp_times
 from analysis.speech.espeak import Synthesis, synthesize
 from analysis.speech.features import FeatureSettings, features, mfcc, resample, spectral_change
 from analysis.speech.inventory import SILENCE
-from analysis.speech.segmentation import Segmentation
+from analysis.speech.segmentation import Segmentation, save_segmentation
 
 __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
            "segment_session", "segment_audio", "export_segmentation", "Alignment"]
@@ -401,13 +401,9 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     seg = segment_audio(x, sr, prompts, voice=voice, settings=settings, progress=progress,
                         source=source)
     if store is not None:
-        old = store.get_segmentation()
-        if old is not None and old != seg.to_dict():
-            store.put_segmentation(old, "previous")
-        store.put_segmentation(seg.to_dict())
         n = sum(1 for w in seg.words if w.label)
-        store.log("segment", f"{n} words of {len(prompts)} prompts aligned with eSpeak NG "
-                             f"voice {voice}")
+        save_segmentation(store, seg, log=f"{n} words of {len(prompts)} prompts aligned with "
+                                          f"eSpeak NG voice {voice}")
     return seg
 
 

@@ -489,9 +489,22 @@ def _move(t: _Tier, k: int, time: float, name: str) -> None:
     t.times[k] = float(time)
 
 
-def save_segmentation(store, segmentation: Segmentation, name: str = "current") -> None:
-    """Store `segmentation` in the project (``store.put_segmentation``, store form)."""
-    store.put_segmentation(segmentation.to_dict(), name)
+def save_segmentation(store, segmentation: Segmentation, name: str = "current", *,
+                      keep_previous: bool = True, log: str | None = None) -> None:
+    """Store `segmentation` in the project (``store.put_segmentation``, store form).
+
+    With `keep_previous`, a different segmentation already stored under `name` is kept
+    under ``"previous"`` (a re-run never silently loses a person's corrections). `log` is
+    written to the project's history (step ``segment``).
+    """
+    data = segmentation.to_dict()
+    if keep_previous:
+        old = store.get_segmentation(name)
+        if old is not None and old != data:
+            store.put_segmentation(old, "previous")
+    store.put_segmentation(data, name)
+    if log:
+        store.log("segment", log)
 
 
 def load_segmentation(store, *, name: str = "current",

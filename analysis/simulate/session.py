@@ -272,8 +272,10 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
             "options": opts.to_json(),
         }
         write_truth(tmp / "truth.json", truth)
-        if out.exists():
+        if out.is_dir():
             shutil.rmtree(out)
+        elif out.exists():
+            out.unlink()
         os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

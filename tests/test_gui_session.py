@@ -85,6 +85,15 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     qtbot.waitUntil(lambda: abs(plots.cursors[0].value() - 40 / 50) < 1e-9, timeout=2000)
     plots.cursors[1].setValue(0.5)
     assert win.frames.frame == 25
+    # a click on a plot moves the video there
+    from PySide6.QtCore import QPointF
+
+    from _gui_helpers import click
+    vb = plots.plots[2].vb
+    y = sum(vb.viewRange()[1]) / 2
+    pos = plots.graphics.mapFromScene(vb.mapViewToScene(QPointF(0.3, y)))
+    click(plots.graphics, pos)
+    assert win.frames.frame == 15
     win.screenshot(tmp_path / "after_pipeline.png")
 
 

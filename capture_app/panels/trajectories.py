@@ -87,6 +87,7 @@ class TrajectoryPanel(QWidget):
             line.sigPositionChanged.connect(self._cursor_moved)
             self.plots.append(plot)
             self.cursors.append(line)
+        self.graphics.scene().sigMouseClicked.connect(self._plot_clicked)
         self._items: list = []
         self._t_end = 0.0
         # the cursor follows the timeline at most 25 times a second (the views come first)
@@ -124,6 +125,17 @@ class TrajectoryPanel(QWidget):
         frame = self.ctx.frames.frame_at(line.value())
         self.ctx.frames.set_frame(frame)
         self._frame_changed(self.ctx.frames.frame)
+
+    def _plot_clicked(self, event) -> None:
+        """A left click on a plot moves the video to that instant."""
+        if event.button() != Qt.MouseButton.LeftButton or event.isAccepted():
+            return
+        for plot in self.plots:
+            if plot.vb.sceneBoundingRect().contains(event.scenePos()):
+                t = plot.vb.mapSceneToView(event.scenePos()).x()
+                self.ctx.frames.set_frame(self.ctx.frames.frame_at(t))
+                self._frame_changed(self.ctx.frames.frame)
+                return
 
     def _follow(self, *_) -> None:
         span = self.window.value()

@@ -137,3 +137,17 @@ def test_audacity_labels(tmp_path):
         read_audacity_labels(path)
     words = write_audacity_labels(tmp_path / "take_words.txt", [[0.1, 0.5, "papa"]])
     assert [w.label for w in import_segmentation(words, duration=1.0).words] == ["", "papa", ""]
+
+
+def test_reader_agrees_with_praatio_on_real_files(shared_data, tmp_path):
+    from praatio import textgrid as ptg
+
+    for path in sorted((shared_data / "speech-textgrid").glob("*.TextGrid")):
+        ours = read_textgrid(path)
+        for form in ("long", "short"):
+            copy = write_textgrid(tmp_path / f"{form}.TextGrid", ours, form=form)
+            theirs = ptg.openTextgrid(str(copy), includeEmptyIntervals=True)
+            assert theirs.tierNames == tuple(ours.names) or list(theirs.tierNames) == ours.names
+            for tier in ours.tiers:
+                entries = [tuple(e) for e in theirs.getTier(tier.name).entries]
+                assert entries == [tuple(e) for e in tier.entries], (path.name, tier.name)

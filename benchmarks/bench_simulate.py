@@ -14,7 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+import av
 import numpy as np
+from scipy import ndimage
 
 from analysis.simulate import SimulationOptions, read_truth, simulate_session
 from analysis.simulate.video import VideoEncoder
@@ -34,7 +36,38 @@ def encode_only(folder: Path, n_frames: int, opts: SimulationOptions) -> float:
     return time.perf_counter() - t0
 
 
-def bench(corpus: str, label: str, opts: SimulationOptions) -> None:
+def centroid_errors(folder: Path, step: int = 5) -> dict[str, np.ndarray]:
+    """Distance (px) between each visible marker's truth image position and the
+    intensity-weighted centroid of the bright blob there in the decoded video,
+    every `step`-th frame, for face dots ("P") and helmet points ("R")."""
+    truth = read_truth(folder)
+    out: dict[str, list] = {"P": [], "R": []}
+    half = 9
+    yy, xx = np.mgrid[-half:half + 1, -half:half + 1]
+    for view, s0 in truth.start_frame.items():
+        with av.open(str(folder / f"{view}.mp4")) as c:
+            for i, f in enumerate(c.decode(video=0)):
+                if i % step:
+                    continue
+                g = f.to_ndarray(format="gray").astype(float)
+                for j, uv in enumerate(truth.image[view][i + s0]):
+                    if not np.isfinite(uv[0]):
+                        continue
+                    x0, y0 = int(round(uv[0])), int(round(uv[1]))
+                    p = g[y0 - half:y0 + half + 1, x0 - half:x0 + half + 1]
+                    thr = 0.5 * (np.median(p) + p.max())
+                    lab, _ = ndimage.label(p > thr)
+                    ids = lab[half - 2:half + 3, half - 2:half + 3]
+                    ids = ids[ids > 0]
+                    if not len(ids):
+                        continue
+                    w = np.where(lab == np.bincount(ids).argmax(), p - thr, 0.0)
+                    c_uv = np.array([(w * xx).sum(), (w * yy).sum()]) / w.sum() + (x0, y0)
+                    out[truth.markers[j][0]].append(np.linalg.norm(c_uv - uv))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def bench(corpus: str, label: str, opts: SimulationOptions, *, accuracy: bool = False) -> None:
     root = Path(tempfile.mkdtemp(prefix="bench_simulate_"))
     try:
         t0 = time.perf_counter()
@@ -47,6 +80,11 @@ def bench(corpus: str, label: str, opts: SimulationOptions) -> None:
               f"simulate {total:6.1f} s = {frames / total:6.1f} frames/s; "
               f"encoding alone {frames / enc:6.1f} frames/s; "
               f"simulate / encode-only time ratio {total / enc:4.2f}")
+        if accuracy:
+            for kind, e in centroid_errors(out).items():
+                print(f"{'':<24} {kind} dots in decoded frames vs truth: n={len(e)}, median "
+                      f"{np.median(e):.3f} px, 95th percentile {np.percentile(e, 95):.3f} px, "
+                      f"max {e.max():.3f} px")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
@@ -58,9 +96,9 @@ def main() -> None:
     args = ap.parse_args()
     opts = SimulationOptions()
     if args.quick:
-        bench("papa,tite", "two words", opts)
+        bench("papa,tite", "two words", opts, accuracy=True)
         return
-    bench("demo", "demo (12 words)", opts)
+    bench("demo", "demo (12 words)", opts, accuracy=True)
     bench("demo", "demo, no head motion", SimulationOptions(head_motion=False))
     if args.full:
         bench("full", "full (102 words)", opts)

@@ -54,7 +54,6 @@ def _visibility(world: np.ndarray, head: np.ndarray, normals_world: np.ndarray, 
     to_cam = camera.centre - world
     cos = np.einsum("nmi,nmi->nm", normals_world, to_cam) / np.linalg.norm(to_cam, axis=-1)
     centre_head = np.einsum("nji,nj->ni", head_R, camera.centre - head_t)      # R^T (C - t)
-    m = head.shape[1]
     hidden = np.empty(head.shape[:2], dtype=bool)
     for cols, shapes in ((is_face, geometry.CRANIUM), (~is_face, geometry.HEAD_SHAPES)):
         pts = head[:, cols].reshape(-1, 3)

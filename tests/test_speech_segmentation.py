@@ -147,3 +147,11 @@ def test_saving_keeps_the_replaced_segmentation(tmp_path):
         assert load_segmentation(store, name="previous") == papa()
         assert load_segmentation(store) == edited
         assert any(step == "segment" and "hand" in msg for _, step, msg in store.history())
+
+
+def test_boundary_near():
+    seg = papa()
+    assert seg.boundary_near("phones", 0.305, 0.01) == 3
+    assert seg.boundary_near("phones", 0.35, 0.01) is None
+    assert seg.boundary_near("phones", 0.0, 0.05) is None        # the audio's ends never move
+    assert seg.boundary_near("words", 0.49, 0.02) == 2

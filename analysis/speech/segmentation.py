@@ -188,6 +188,15 @@ class Segmentation:
         i = int(np.searchsorted(times, time, side="right")) - 1
         return min(max(i, 0), len(times) - 2)
 
+    def boundary_near(self, tier: str, time: float, tolerance: float) -> int | None:
+        """Index of the interior boundary of `tier` nearest to `time` if it is within
+        `tolerance` seconds (for picking a boundary to drag), else None."""
+        times = np.asarray(self._tier(tier).times[1:-1])
+        if times.size == 0:
+            return None
+        k = int(np.argmin(np.abs(times - time)))
+        return k + 1 if abs(times[k] - time) <= tolerance else None
+
     def phones_of_word(self, index: int) -> list[Interval]:
         """The phones inside word interval `index` (silent phones excluded)."""
         w = self.intervals("words")[index]

@@ -227,9 +227,13 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
         M = scipy.sparse.coo_matrix((data, (r_idx, c_idx)), shape=(2 * n_obs, len(x0)))
         return M.toarray() if dense else M.tocsr()
 
-    sol = least_squares(residual, x0, jac=jacobian, method="trf", x_scale="jac",
-                        tr_solver="exact" if dense else "lsmr",
-                        xtol=1e-10, ftol=1e-10, max_nfev=max_nfev)
+    if dense and len(x0) <= 2 * n_obs:
+        sol = least_squares(residual, x0, jac=jacobian, method="lm", x_scale="jac",
+                            xtol=1e-10, ftol=1e-10, max_nfev=max_nfev)
+    else:
+        sol = least_squares(residual, x0, jac=jacobian, method="trf", x_scale="jac",
+                            tr_solver="exact" if dense else "lsmr",
+                            xtol=1e-10, ftol=1e-10, max_nfev=max_nfev)
     cams, R, t = unpack(sol.x)
     res = np.full((n_frames, n_views, n_points), np.nan)
     res[valid] = np.linalg.norm(predict(sol.x)[valid] - target, axis=-1)

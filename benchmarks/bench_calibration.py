@@ -22,6 +22,9 @@ Run as ``.venv/bin/python benchmarks/bench_calibration.py [--quick]``.
    point pairs, as a ratio to one ``(10^6, 4) @ (4, 4)`` float64 matrix
    product measured in the same run.
 5. Bundle adjustment improvement on held-out frames.
+7. Real data: OpenCV's stereo chessboard pairs (``../shared/data``),
+   calibrated with OpenCV, every corner triangulated by our code; error of
+   neighbouring-corner distances from one square, off-plane RMS.
 6. The whole pipeline as a user runs it: the rendered videos, detection and
    tracking (``analysis.capture.tracking``), ``labels.json`` (hand placement
    off by up to 1.5 px) sharpened by the tracks, ``calibrate_session``
@@ -279,6 +282,20 @@ def main() -> None:
             print(f"head-motion removal ({'bundle' if bundle else 'single'}): RMS difference of "
                   f"head-frame P1..P4 {rms3(ha - hb):.3f} mm (3D errors {rms3(ea):.3f} / "
                   f"{rms3(eb):.3f} mm)")
+
+    board = REPO.parent / "shared" / "data" / "stereo-chessboard"
+    if board.is_dir():
+        from _calibration_helpers import board_errors, chessboard_rig
+
+        rig = chessboard_rig(board)
+        X = rig["group"].triangulate(rig["obs"])
+        err, off = board_errors(X)
+        print("\n== 7. real stereo chessboard (13 pairs, 9x6 corners, OpenCV calibration) ==")
+        print(f"OpenCV RMS: left alone {rig['rms_left']:.4f} px (published 0.1963), stereo "
+              f"{rig['rms_stereo']:.4f} px, baseline {np.linalg.norm(rig['T']):.3f} squares")
+        print(f"our triangulation: neighbouring corners off one square by mean {err.mean():.4f}, "
+              f"max {err.max():.4f} squares; off-plane RMS per pair mean {off.mean():.4f}, "
+              f"max {off.max():.4f} squares")
 
     print("\n== 4. speed ==")
     t_tri, t_mm = speed()

@@ -97,3 +97,67 @@ def observe(cameras: list[Camera], world: np.ndarray, sigma: float,
     """(n_views, ..., 2) distorted pixels with Gaussian noise of `sigma` px per coordinate."""
     uv = np.stack([c.project(world) for c in cameras])
     return uv + rng.normal(0.0, sigma, uv.shape)
+
+
+CHESSBOARD = (9, 6)
+CHESSBOARD_PAIRS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)
+
+
+def chessboard_rig(folder) -> dict:
+    """OpenCV's stereo chessboard pairs calibrated with OpenCV, in units of one square.
+
+    Returns ``{"group": CameraGroup, "obs": (2, n_pairs, 54, 2) corners, "rms_left",
+    "rms_stereo", "T"}`` (``cornerSubPix`` 5x5 as OpenCV's own calibration test).
+    """
+    import cv2
+    from pathlib import Path
+
+    from analysis.capture.cameras import CameraGroup
+
+    folder = Path(folder)
+    board = np.zeros((CHESSBOARD[0] * CHESSBOARD[1], 3), np.float32)
+    board[:, :2] = np.mgrid[0:CHESSBOARD[0], 0:CHESSBOARD[1]].T.reshape(-1, 2)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.1)
+    corners = {"left": [], "right": []}
+    for i in CHESSBOARD_PAIRS:
+        for side in ("left", "right"):
+            img = cv2.imread(str(folder / f"{side}{i:02d}.jpg"), cv2.IMREAD_GRAYSCALE)
+            assert img is not None, f"{side}{i:02d}.jpg unreadable"
+            found, c = cv2.findChessboardCorners(img, CHESSBOARD)
+            assert found, f"no chessboard in {side}{i:02d}.jpg"
+            corners[side].append(cv2.cornerSubPix(img, c, (5, 5), (-1, -1), crit))
+    size = img.shape[::-1]
+    left, right = corners["left"], corners["right"]
+    obj = [board] * len(left)
+    rms1, K1, d1, _, _ = cv2.calibrateCamera(obj, left, size, None, None)
+    _, K2, d2, _, _ = cv2.calibrateCamera(obj, right, size, None, None)
+    rms, K1, d1, K2, d2, R, T, _, _ = cv2.stereoCalibrate(
+        obj, left, right, K1, d1, K2, d2, size, flags=cv2.CALIB_FIX_INTRINSIC)
+    group = CameraGroup([Camera("left", K=K1, dist=d1.ravel(), size=size),
+                         Camera("right", K=K2, dist=d2.ravel(), R=R, t=T.ravel(), size=size)])
+    obs = np.stack([np.stack([c.reshape(-1, 2) for c in left]),
+                    np.stack([c.reshape(-1, 2) for c in right])])
+    return {"group": group, "obs": obs, "rms_left": rms1, "rms_stereo": rms, "T": T.ravel()}
+
+
+def board_errors(points3d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Neighbour-distance errors (squares) and off-plane RMS per pair of triangulated corners.
+
+    Parameters
+    ----------
+    points3d : (n_pairs, 54, 3) ndarray
+
+    Returns
+    -------
+    step_error : (n_pairs, n_neighbour_pairs) ndarray
+        ``| |c_i - c_j| - 1 |`` over horizontally and vertically adjacent corners.
+    off_plane : (n_pairs,) ndarray
+        RMS distance of the corners from their best plane.
+    """
+    n = len(points3d)
+    grid = points3d.reshape(n, CHESSBOARD[1], CHESSBOARD[0], 3)
+    steps = np.concatenate([np.linalg.norm(np.diff(grid, axis=2), axis=-1).reshape(n, -1),
+                            np.linalg.norm(np.diff(grid, axis=1), axis=-1).reshape(n, -1)], axis=1)
+    centred = points3d - points3d.mean(axis=1, keepdims=True)
+    off_plane = np.linalg.svd(centred, compute_uv=False)[:, 2] / np.sqrt(points3d.shape[1])
+    return np.abs(steps - 1.0), off_plane

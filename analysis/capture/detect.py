@@ -298,7 +298,7 @@ def remove_background(image: np.ndarray, settings: DetectionSettings) -> np.ndar
         return image
     if settings.background == "tophat":
         return cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _disc(r))
-    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1), borderType=cv2.BORDER_REFLECT)
+    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1))
     return cv2.subtract(image, mean)
 
 

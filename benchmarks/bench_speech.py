@@ -70,7 +70,7 @@ def fmt(s: dict) -> str:
             f"mean {s['mean_ms']:5.1f} ms")
 
 
-def bench_simulated(seeds, settings: AlignSettings, label: str) -> None:
+def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt-br") -> None:
     from analysis.simulate.corpus import corpus_words
     from analysis.simulate.speech import speak_session
 
@@ -82,7 +82,7 @@ def bench_simulated(seeds, settings: AlignSettings, label: str) -> None:
         rng = np.random.default_rng(seed)
         order = rng.permutation(len(words))
         ws = [words[i] for i in order]
-        sp = speak_session(ws, voice="pt-br", rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
+        sp = speak_session(ws, voice=voice, rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
                            pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
         t0 = time.perf_counter()
         seg = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings)
@@ -179,6 +179,10 @@ def main() -> None:
     if not args.quick:
         bench_simulated(seeds, default, "3 rates (default)")
         bench_simulated(seeds, voices, "3 rates x 3 voice variants")
+        print("   another synthetic speaker (eSpeak voice variant) for the recording, default "
+              "aligner:")
+        for variant in ("pt-br+f3", "pt-br+klatt"):
+            bench_simulated(seeds[:1], default, f"recorded by {variant}", voice=variant)
     print("2. real English recordings vs hand labels (nearest boundary):")
     bench_real(default)
     if not args.quick:

@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from analysis.simulate import SimulationOptions, simulate_session
+from analysis.simulate.options import SimulationOptions
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -92,6 +92,8 @@ def options_from_args(args: argparse.Namespace) -> SimulationOptions:
 
 
 def run(args: argparse.Namespace) -> int:
+    from analysis.simulate import simulate_session
+
     opts = options_from_args(args)
     bar = None
     if not args.quiet and sys.stderr.isatty():

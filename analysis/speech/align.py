@@ -158,8 +158,23 @@ def _fit_rate(text: str, voice: str, pitch: int, speech_s: float) -> tuple[int, 
 def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
                     voice: str = "pt-br", settings: AlignSettings | None = None,
                     offset_s: float = 0.0, duration: float | None = None) -> Alignment:
-    """Align the phones of `text` to a recording of it (see :func:`align`); also returns the
-    rates used and their warp costs."""
+    """Align the phones of `text` to a recording of it (see :func:`align`).
+
+    Parameters
+    ----------
+    audio, sample_rate, text, voice, settings
+        As for :func:`align`.
+    offset_s : float
+        Time of ``audio[0]`` on the output's clock (a word cut from a session).
+    duration : float, optional
+        End of the output segmentation on that clock (default: the end of `audio`).
+
+    Returns
+    -------
+    Alignment
+        The segmentation, the eSpeak rates of the ensemble, their warp costs, and the
+        speech extent found.
+    """
     s = settings or AlignSettings()
     x = np.asarray(audio, dtype=np.float32)
     if x.ndim == 2:

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter
+from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
+from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter, QPen
 
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
 
@@ -71,45 +71,74 @@ class VideoImageItem(pg.ImageItem):
         self._unrenderable = False
 
 
-class TextLabels(pg.GraphicsObject):
-    """Many short texts beside points, drawn in one paint at a fixed screen size.
+@dataclass
+class _Layer:
+    style: LayerStyle
+    uv: np.ndarray                  # (n, 2) finite points
+    texts: list[str]                # one per point, "" for none
+    targets: np.ndarray | None      # (n, 2) other ends of line segments (NaN: none)
+    visible: bool = True
 
-    One item per layer instead of one ``pg.TextItem`` per point: the texts are
-    drawn in device coordinates, so they keep their size at any zoom.
+
+class OverlayItem(pg.GraphicsObject):
+    """Every overlay layer of one view, drawn in a single paint.
+
+    Symbols, lines and texts are drawn in device pixels (constant size at
+    any zoom), all the points of a layer with one ``drawLines`` call; texts
+    are rendered once into small images and blitted. One item per view
+    instead of one pyqtgraph item per layer keeps the per-frame repaint cheap.
     """
 
-    def __init__(self, color: str, anchor: tuple[float, float] = (-0.15, 1.0)):
+    #: Symbols and texts are sized in screen pixels, so no data rectangle bounds them;
+    #: this one covers any image with room to spare (the item is added with ignoreBounds).
+    BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
+
+    def __init__(self):
         super().__init__()
-        self._pen = pg.mkPen(color)
-        self._anchor = anchor
-        self._uv = np.zeros((0, 2))
-        self._texts: list[str] = []
-        self._sprites: dict[str, QImage] = {}
+        self.layers: dict[str, _Layer] = {}
+        self._sprites: dict[tuple[str, str], QImage] = {}
         self._font = QFont()
         self._font.setPointSizeF(8.5)
         self._metrics = QFontMetricsF(self._font)
+        self._pens: dict[tuple[str, float], QPen] = {}
 
-    def set_labels(self, uv: np.ndarray, texts: list[str]) -> None:
-        """Texts `texts` beside points `uv` ``(n, 2)``."""
-        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-        if texts == self._texts and np.array_equal(uv, self._uv):
+    def set_layer(self, name: str, style: LayerStyle, uv: np.ndarray, texts: list[str],
+                  targets: np.ndarray | None) -> None:
+        old = self.layers.get(name)
+        visible = old.visible if old is not None else True
+        if (old is not None and old.texts == texts and np.array_equal(old.uv, uv)
+                and (targets is None) == (old.targets is None)
+                and (targets is None or np.array_equal(old.targets, targets, equal_nan=True))):
             return
-        self._uv, self._texts = uv.copy(), list(texts)
+        self.layers[name] = _Layer(style, uv, texts, targets, visible)
         self.update()
 
-    def labels(self) -> tuple[np.ndarray, list[str]]:
-        return self._uv, self._texts
+    def set_visible(self, name: str, visible: bool) -> None:
+        layer = self.layers.get(name)
+        if layer is not None and layer.visible != visible:
+            layer.visible = visible
+            self.update()
 
-    #: Texts are sized in screen pixels, so no data rectangle bounds them; this one
-    #: covers any image with room to spare (the item is added with ignoreBounds).
-    BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
+    def labels(self, name: str) -> tuple[np.ndarray, list[str]]:
+        """Positions and texts of the non-empty texts of a layer."""
+        layer = self.layers.get(name)
+        if layer is None:
+            return np.zeros((0, 2)), []
+        keep = [i for i, t in enumerate(layer.texts) if t]
+        return layer.uv[keep], [layer.texts[i] for i in keep]
 
     def boundingRect(self) -> QRectF:
         return self.BOUNDS
 
-    def _sprite(self, text: str) -> QImage:
+    def _pen(self, color: str, width: float) -> QPen:
+        pen = self._pens.get((color, width))
+        if pen is None:
+            pen = self._pens[(color, width)] = pg.mkPen(color, width=width)
+        return pen
+
+    def _sprite(self, text: str, color: str) -> QImage:
         """The text rendered once into an image (blitting it is much cheaper than drawText)."""
-        sprite = self._sprites.get(text)
+        sprite = self._sprites.get((text, color))
         if sprite is None:
             width = int(np.ceil(self._metrics.horizontalAdvance(text))) + 2
             height = int(np.ceil(self._metrics.height())) + 1
@@ -117,26 +146,55 @@ class TextLabels(pg.GraphicsObject):
             sprite.fill(0)
             p = QPainter(sprite)
             p.setFont(self._font)
-            p.setPen(self._pen)
+            p.setPen(self._pen(color, 1.0))
             p.drawText(QPointF(1, self._metrics.ascent()), text)
             p.end()
-            if len(self._sprites) > 512:
+            if len(self._sprites) > 1024:
                 self._sprites.clear()
-            self._sprites[text] = sprite
+            self._sprites[(text, color)] = sprite
         return sprite
 
     def paint(self, painter, *args) -> None:
-        if not self._texts:
-            return
-        transform = painter.transform()
+        t = painter.transform()
         painter.save()
         painter.resetTransform()
-        ax, ay = self._anchor
-        for (u, v), text in zip(self._uv, self._texts):
-            p = transform.map(QPointF(u, v))
-            sprite = self._sprite(text)
-            painter.drawImage(QPointF(round(p.x() - ax * sprite.width()),
-                                      round(p.y() - ay * sprite.height())), sprite)
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+
+        def device(uv: np.ndarray) -> np.ndarray:
+            return np.stack([t.m11() * uv[:, 0] + t.m21() * uv[:, 1] + t.dx(),
+                             t.m12() * uv[:, 0] + t.m22() * uv[:, 1] + t.dy()], axis=1)
+
+        for layer in sorted(self.layers.values(), key=lambda la: la.style.z):
+            if not layer.visible or not len(layer.uv):
+                continue
+            style = layer.style
+            xy = device(layer.uv)
+            if layer.targets is not None and style.line_color is not None:
+                other = device(layer.targets)
+                ok = np.isfinite(other).all(axis=1)
+                painter.setPen(self._pen(style.line_color, 1.0))
+                painter.drawLines([QLineF(*a, *b) for a, b in zip(xy[ok], other[ok])])
+            painter.setPen(self._pen(style.color, 1.5))
+            h = style.size / 2
+            if style.symbol == "+":
+                painter.drawLines([QLineF(x - h, y, x + h, y) for x, y in xy]
+                                  + [QLineF(x, y - h, x, y + h) for x, y in xy])
+            elif style.symbol == "x":
+                d = h * 0.75
+                painter.drawLines([QLineF(x - d, y - d, x + d, y + d) for x, y in xy]
+                                  + [QLineF(x - d, y + d, x + d, y - d) for x, y in xy])
+            elif style.symbol == "s":
+                painter.drawRects([QRectF(x - h, y - h, 2 * h, 2 * h) for x, y in xy])
+            else:
+                for x, y in xy:
+                    painter.drawEllipse(QPointF(x, y), h, h)
+            if style.text_color is not None:
+                ax, ay = style.anchor
+                for (x, y), text in zip(xy, layer.texts):
+                    if text:
+                        sprite = self._sprite(text, style.text_color)
+                        painter.drawImage(QPointF(round(x - ax * sprite.width()),
+                                                  round(y - ay * sprite.height())), sprite)
         painter.restore()
 
 
@@ -199,9 +257,9 @@ class ImagePane:
         self.image = VideoImageItem(axisOrder="row-major")
         self.box.addItem(self.image)
         self._shape: tuple[int, int] | None = None
-        self._scatter: dict[str, pg.ScatterPlotItem] = {}
-        self._lines: dict[str, pg.PlotCurveItem] = {}
-        self._texts: dict[str, TextLabels] = {}
+        self.overlay = OverlayItem()
+        self.overlay.setZValue(10)
+        self.box.addItem(self.overlay, ignoreBounds=True)
         self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
         self._hidden: set[str] = set()
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
@@ -245,60 +303,25 @@ class ImagePane:
             Other end of a line segment drawn from each point.
         """
         style = style or STYLES.get(layer, LayerStyle())
-        scatter = self._scatter.get(layer)
-        if scatter is None:
-            scatter = pg.ScatterPlotItem(pxMode=True, symbol=style.symbol, size=style.size,
-                                         pen=pg.mkPen(style.color, width=1.5),
-                                         brush=pg.mkBrush(style.color) if style.fill else None)
-            scatter.setZValue(style.z)
-            self.box.addItem(scatter, ignoreBounds=True)
-            self._scatter[layer] = scatter
         if uv is None or len(uv) == 0:
             uv = np.zeros((0, 2))
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         names = tuple(names)
         ok = np.isfinite(uv).all(axis=1)
-        previous = self._points.get(layer)
         self._points[layer] = (uv.copy(), names)
-        if previous is None or not np.array_equal(previous[0], uv, equal_nan=True):
-            scatter.setData(x=uv[ok, 0], y=uv[ok, 1])
-            # an empty scatter item still costs a paint call: hide it
-            scatter.setVisible(bool(ok.any()) and layer not in self._hidden)
-        self._set_texts(layer, style, uv, ok, names if texts is None else tuple(texts))
-        self._set_lines(layer, style, uv, ok, targets)
-
-    def _set_texts(self, layer, style, uv, ok, texts) -> None:
-        item = self._texts.get(layer)
+        texts = names if texts is None else tuple(texts)
         if style.text_color is None:
-            return
-        if item is None:
-            item = TextLabels(style.text_color, style.anchor)
-            item.setZValue(style.z + 1)
-            self.box.addItem(item, ignoreBounds=True)
-            self._texts[layer] = item
-        keep = [i for i in np.flatnonzero(ok) if i < len(texts) and texts[i]]
-        item.set_labels(uv[keep], [texts[i] for i in keep])
-
-    def _set_lines(self, layer, style, uv, ok, targets) -> None:
-        if style.line_color is None:
-            return
-        line = self._lines.get(layer)
-        if line is None:
-            line = pg.PlotCurveItem(pen=pg.mkPen(style.line_color, width=1), connect="pairs")
-            line.setZValue(style.z - 1)
-            self.box.addItem(line, ignoreBounds=True)
-            self._lines[layer] = line
-        if targets is None:
-            line.setData([], [])
-            return
-        targets = np.asarray(targets, dtype=float).reshape(-1, 2)
-        both = ok & np.isfinite(targets).all(axis=1)
-        seg = np.stack([uv[both], targets[both]], axis=1).reshape(-1, 2)
-        line.setData(seg[:, 0], seg[:, 1])
+            texts = ()
+        shown = [str(texts[i]) if i < len(texts) else "" for i in np.flatnonzero(ok)]
+        if targets is not None:
+            targets = np.asarray(targets, dtype=float).reshape(-1, 2)[ok]
+        self.overlay.set_layer(layer, style, uv[ok], shown, targets)
+        if layer in self._hidden:
+            self.overlay.set_visible(layer, False)
 
     def clear_layers(self) -> None:
         """Remove every overlay point."""
-        for layer in list(self._scatter):
+        for layer in list(self._points):
             self.set_layer(layer, None)
 
     def layer_points(self, layer: str) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -308,9 +331,7 @@ class ImagePane:
     def set_layer_visible(self, layer: str, visible: bool) -> None:
         """Show or hide a whole layer (its points cannot be dragged while hidden)."""
         (self._hidden.discard if visible else self._hidden.add)(layer)
-        for item in (self._scatter.get(layer), self._lines.get(layer), self._texts.get(layer)):
-            if item is not None:
-                item.setVisible(visible)
+        self.overlay.set_visible(layer, visible)
 
     # -- editing -------------------------------------------------------------
     def pick(self, pos: QPointF, radius_px: float = 9.0) -> tuple[str, str, int] | None:

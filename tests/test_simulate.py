@@ -250,7 +250,7 @@ def test_tmj_model_recovers_the_jaw(truth):
 
 
 def test_same_seed_same_session_other_seed_other_session(tmp_path):
-    opts = SimulationOptions(occlusion_rate=0.0)
+    opts = SimulationOptions(occlusion_rate=0.0, lead_s=0.2)
     a = simulate_session(tmp_path / "a", corpus="papa", seed=5, options=opts)
     b = simulate_session(tmp_path / "b", corpus="papa", seed=5, options=opts)
     c = simulate_session(tmp_path / "c", corpus="papa", seed=6, options=opts)
@@ -264,7 +264,7 @@ def test_same_seed_same_session_other_seed_other_session(tmp_path):
 
 
 def test_options_switch_labels_and_head_motion(tmp_path):
-    opts = SimulationOptions(labels=False, head_motion=False, right_start_frame=5)
+    opts = SimulationOptions(labels=False, head_motion=False, right_start_frame=5, lead_s=0.2)
     out = simulate_session(tmp_path / "s", corpus=["papa"], seed=1, options=opts)
     assert not (out / "labels.json").exists()
     tr = read_truth(out)
@@ -345,7 +345,7 @@ def test_planted_visemes_are_separable():
 
 def test_interlaced_session_holds_two_fields_per_frame(tmp_path):
     from analysis.session.media import split_field
-    opts = SimulationOptions(interlaced=True, occlusion_rate=0.0)
+    opts = SimulationOptions(interlaced=True, occlusion_rate=0.0, lead_s=0.3)
     out = simulate_session(tmp_path / "il", corpus="papa", seed=2, options=opts)
     session = load_session(out)
     assert session.interlaced and session.fps == 50.0

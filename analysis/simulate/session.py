@@ -149,6 +149,8 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
         When `progress` returns False.
     """
     opts = (options or SimulationOptions()).validate()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise WorkbenchError(f"the seed must be a non-negative integer, got {seed!r}")
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
         raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",

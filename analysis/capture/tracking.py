@@ -331,6 +331,50 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     return uv, flags
 
 
+def batched_dlt(points3d: np.ndarray, points2d: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """Projection matrices of many frames at once by the normalised DLT.
+
+    Parameters
+    ----------
+    points3d : (n, 3) ndarray
+        World points (mm), the same in every frame.
+    points2d : (n_frames, n, 2) ndarray
+        Their pixels per frame.
+    observed : (n_frames, n) bool ndarray
+        Which points each frame's fit uses (at least six, not coplanar).
+
+    Returns
+    -------
+    (n_frames, 3, 4) ndarray
+        ``P`` per frame, up to scale (NaN rows where the fit is undefined).
+    """
+    X = np.asarray(points3d, float)
+    x = np.where(observed[..., None], np.asarray(points2d, float), 0.0)
+    w = observed.astype(float)
+    c3 = X.mean(axis=0)
+    s3 = np.sqrt(3) / np.mean(np.linalg.norm(X - c3, axis=1))
+    Xh = np.c_[(X - c3) * s3, np.ones(len(X))]                       # (n, 4)
+    cnt = np.maximum(w.sum(axis=1), 1)
+    c2 = x.sum(axis=1) / cnt[:, None]                                 # (F, 2)
+    spread = (np.linalg.norm(x - c2[:, None], axis=2) * w).sum(axis=1) / cnt
+    s2 = np.sqrt(2) / np.where(spread > 0, spread, 1.0)
+    xn = (x - c2[:, None]) * s2[:, None, None] * w[..., None]
+    F, n = w.shape
+    A = np.zeros((F, 2 * n, 12))
+    A[:, 0::2, 0:4] = Xh * w[..., None]
+    A[:, 0::2, 8:12] = -xn[..., 0:1] * Xh
+    A[:, 1::2, 4:8] = Xh * w[..., None]
+    A[:, 1::2, 8:12] = -xn[..., 1:2] * Xh
+    Pn = np.linalg.svd(A)[2][:, -1].reshape(F, 3, 4)
+    T3 = np.diag([s3, s3, s3, 1.0])
+    T3[:3, 3] = -s3 * c3
+    T2inv = np.zeros((F, 3, 3))
+    T2inv[:, 0, 0] = T2inv[:, 1, 1] = 1 / s2
+    T2inv[:, :2, 2] = c2
+    T2inv[:, 2, 2] = 1
+    return T2inv @ Pn @ T3
+
+
 def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.ndarray],
                              reference3d: np.ndarray, *, radius: float = 3.0,
                              min_points: int = 8, max_rms: float = 1.5
@@ -359,8 +403,6 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
     -------
     uv, flags : copies with the recovered positions (flag 0: observed).
     """
-    from analysis.capture.calibration import dlt
-
     uv = uv.copy()
     flags = flags.copy()
     ref = np.flatnonzero(np.isfinite(np.asarray(reference3d, float)[:, 0]))
@@ -369,30 +411,32 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
     X = np.asarray(reference3d, float)[ref]
     have = np.isfinite(uv[:, ref, 0])
     todo = np.flatnonzero((have.sum(axis=1) >= min_points) & ~have.all(axis=1))
-    for f in todo:
+    if todo.size == 0:
+        return uv, flags
+    P = batched_dlt(X, uv[todo][:, ref], have[todo])
+    Xh = np.c_[X, np.ones(len(X))]
+    h = np.einsum("fij,nj->fni", P, Xh)
+    with np.errstate(all="ignore"):
+        proj = h[..., :2] / h[..., 2:3]
+        sq = np.where(have[todo], np.sum((proj - uv[todo][:, ref]) ** 2, axis=2), 0.0)
+        rms = np.sqrt(sq.sum(axis=1) / have[todo].sum(axis=1))
+    for f, pr, obs in zip(todo[rms <= max_rms], proj[rms <= max_rms], have[todo][rms <= max_rms]):
         d = dets[f]
         if d.shape[0] == 0:
             continue
-        obs = have[f]
-        try:
-            P = dlt(X[obs], uv[f, ref[obs]])
-        except (WorkbenchError, np.linalg.LinAlgError):
-            continue
-        h = np.c_[X, np.ones(len(X))] @ P.T
-        proj = h[:, :2] / h[:, 2:3]
-        if np.sqrt(np.mean(np.sum((proj[obs] - uv[f, ref[obs]]) ** 2, axis=1))) > max_rms:
-            continue
+        lost = np.flatnonzero(~obs)
+        dist = np.linalg.norm(pr[lost][:, None] - d[None], axis=2)
         taken = uv[f][np.isfinite(uv[f, :, 0])]
-        free = (np.linalg.norm(d[:, None] - taken[None], axis=2).min(axis=1) > 1.0
-                if taken.size else np.ones(d.shape[0], bool))
-        for i in np.flatnonzero(~obs):
-            dist = np.linalg.norm(d - proj[i], axis=1)
-            dist[~free] = np.inf
-            k = int(np.argmin(dist))
-            if dist[k] <= radius:
-                uv[f, ref[i]] = d[k]
-                flags[f, ref[i]] = 0
-                free[k] = False
+        if taken.size:
+            used = np.linalg.norm(d[:, None] - taken[None], axis=2).min(axis=1) <= 1.0
+            dist[:, used] = np.inf
+        near = dist.min(axis=1) <= radius
+        if not near.any():
+            continue
+        rows, cols = linear_sum_assignment(np.where(np.isfinite(dist), dist, _BIG))
+        ok = dist[rows, cols] <= radius
+        uv[f, ref[lost[rows[ok]]]] = d[cols[ok]]
+        flags[f, ref[lost[rows[ok]]]] = 0
     return uv, flags
 
 

@@ -341,3 +341,25 @@ def test_frame_model_clamps_and_emits_only_changes(qtbot):
     assert blocker.args == [True] and model.frame == 0  # restarts from the beginning
     qtbot.waitUntil(lambda: not model.playing, timeout=2000)
     assert model.frame == 2
+
+
+def test_region_of_interest_dragged_in_the_view(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    panel.update_preview()
+    assert "1 dots" in panel.info.text()
+    panel.roi_button.setChecked(True)
+    roi = win.view.panes["left"]._roi
+    assert roi is not None and tuple(roi.size()) == (64, 48)   # the whole image to start with
+    roi.setPos((29.5, -0.5), finish=False)
+    roi.setSize((34, 48), finish=True)                          # as a drag of a handle ends
+    assert win.ctx.detection.settings.rois == {"left": (30, 0, 34, 48)}
+    panel.update_preview()
+    assert "0 dots" in panel.info.text()                         # the dot at x = 10 is outside
+    assert panel.preview.stage_image.shape == (48, 34)
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.get_document("settings", "tracking")["detection"]["rois"] == {"left": [30, 0, 34, 48]}
+    panel.roi_clear.click()
+    assert win.ctx.detection.settings.rois == {}
+    panel.roi_button.setChecked(False)
+    assert win.view.panes["left"]._roi is None

@@ -95,6 +95,22 @@ class TrackingPanel(QWidget):
                 tabs.addTab(_scrolled(self.tracking_form), "Linking settings")
             tabs.setMinimumHeight(120)
             top_lay.addWidget(tabs, 1)
+            roi_row = QHBoxLayout()
+            self.roi_button = QPushButton("Edit regions of interest", self)
+            self.roi_button.setCheckable(True)
+            self.roi_button.setToolTip("Drag and resize a rectangle in each view: dots are only "
+                                       "searched inside it (the 'rois' detection setting)")
+            self.roi_clear = QPushButton("Whole images", self)
+            self.roi_clear.setToolTip("Search the whole image of every view")
+            self.roi_info = QLabel("", self)
+            for w in (self.roi_button, self.roi_clear, self.roi_info):
+                roi_row.addWidget(w)
+            roi_row.addStretch(1)
+            top_lay.addLayout(roi_row)
+            self.roi_button.toggled.connect(self._edit_rois)
+            self.roi_clear.clicked.connect(lambda: self._set_rois({}))
+            ctx.view.roiChanged.connect(self._roi_changed)
+            ctx.detection.settingsChanged.connect(self._show_roi_info)
             reset = QPushButton("Defaults", self)
             reset.setToolTip("Back to the default detection and linking settings")
             reset.clicked.connect(ctx.detection.reset)
@@ -222,6 +238,28 @@ class TrackingPanel(QWidget):
         self.update_gaps()
         self._update_labels_info()
         self.schedule_preview()
+
+    # -- regions of interest ------------------------------------------------------------
+    def _edit_rois(self, on: bool) -> None:
+        self.ctx.view.show_rois(dict(self.ctx.detection.settings.rois) if on else None)
+
+    def _roi_changed(self, view: str, roi) -> None:
+        rois = dict(self.ctx.detection.settings.rois)
+        rois[view] = tuple(int(x) for x in roi)
+        self._set_rois(rois)
+
+    def _set_rois(self, rois: dict) -> None:
+        try:
+            self.ctx.detection.set_value("rois", rois)
+        except ValueError as exc:
+            self.ctx.messages.exception(exc, "region of interest refused")
+        if self.roi_button.isChecked():
+            self._edit_rois(True)
+
+    def _show_roi_info(self, settings) -> None:
+        rois = getattr(settings, "rois", {}) or {}
+        self.roi_info.setText("; ".join(f"{v}: {r[2]}x{r[3]} at ({r[0]}, {r[1]})"
+                                        for v, r in rois.items()) or "whole images")
 
     # -- preview -------------------------------------------------------------------
     def schedule_preview(self, *_) -> None:

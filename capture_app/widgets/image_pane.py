@@ -262,6 +262,7 @@ class ImagePane:
         self.box.addItem(self.overlay, ignoreBounds=True)
         self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
         self._hidden: set[str] = set()
+        self._roi = None
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
         self._missing.setZValue(100)
         self.box.addItem(self._missing, ignoreBounds=True)
@@ -332,6 +333,32 @@ class ImagePane:
         """Show or hide a whole layer (its points cannot be dragged while hidden)."""
         (self._hidden.discard if visible else self._hidden.add)(layer)
         self.overlay.set_visible(layer, visible)
+
+    # -- region of interest ----------------------------------------------------
+    def show_roi(self, roi: tuple[int, int, int, int] | None, on_change) -> None:
+        """Show a draggable, resizable rectangle (x, y, width, height), or hide it (None).
+
+        `on_change(view, (x, y, width, height))` receives the whole-pixel rectangle
+        when a drag ends.
+        """
+        if self._roi is not None:
+            self.box.removeItem(self._roi)
+            self._roi = None
+        if roi is None:
+            return
+        x, y, w, h = roi
+        item = pg.RectROI((x - 0.5, y - 0.5), (w, h), pen=pg.mkPen("#00e0e0", width=2),
+                          sideScalers=True)
+        item.setZValue(50)
+
+        def finished(r):
+            (px, py), (sw, sh) = r.pos(), r.size()
+            on_change(self.view, (int(round(px + 0.5)), int(round(py + 0.5)),
+                                  max(1, int(round(sw))), max(1, int(round(sh)))))
+
+        item.sigRegionChangeFinished.connect(finished)
+        self.box.addItem(item, ignoreBounds=True)
+        self._roi = item
 
     # -- editing -------------------------------------------------------------
     def pick(self, pos: QPointF, radius_px: float = 9.0) -> tuple[str, str, int] | None:

@@ -63,6 +63,7 @@ class StereoView(QWidget):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
     repainted = Signal(int)
+    roiChanged = Signal(str, object)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
                  parent: QWidget | None = None):
@@ -124,6 +125,19 @@ class StereoView(QWidget):
         for a, b in zip(views, views[1:]):
             b.box.setXLink(None)
         self.refresh()
+
+    def show_rois(self, rois: dict | None) -> None:
+        """Editable regions of interest per view (``{view: (x, y, w, h)}``; the whole
+        image where a view has none), or none shown (None). Edits come out as
+        ``roiChanged(view, (x, y, w, h))``."""
+        for view, pane in self.panes.items():
+            if rois is None:
+                pane.show_roi(None, None)
+                continue
+            image = self.images.get(view)
+            h, w = image.shape[:2] if image is not None else (576, 720)
+            pane.show_roi(tuple(rois.get(view, (0, 0, w, h))),
+                          lambda v, r: self.roiChanged.emit(v, r))
 
     def fit(self) -> None:
         """Show each whole image."""

@@ -341,18 +341,25 @@ def articulate(realisations: list[Realisation], word_spans: list[tuple[float, fl
     for w, (ws, we) in enumerate(word_spans):
         rs = by_word.get(w, [])
         before = ws - rng.uniform(0.18, 0.3)
+        before_v = rest + noise_scale * rng.normal(0.0, 0.1, len(PARAMS))
         if rs:
             before = min(before, rs[0].target_s - 3.0 / fps)
         if before > last + 3.0 / fps:
             knots_t.append(before)
-            knots_v.append(rest + noise_scale * rng.normal(0.0, 0.1, len(PARAMS)))
+            knots_v.append(before_v)
         for r in rs:
-            knots_t.append(r.target_s)
-            knots_v.append(r.params)
-        after = max(we + rng.uniform(0.18, 0.3), knots_t[-1] + 3.0 / fps)
-        knots_t.append(after)
-        knots_v.append(rest + noise_scale * rng.normal(0.0, 0.1, len(PARAMS)))
-        last = after
+            if r.target_s > last:
+                knots_t.append(r.target_s)
+                knots_v.append(r.params)
+                last = r.target_s
+        nxt = by_word.get(w + 1)
+        limit = (nxt[0].target_s - 3.0 / fps) if nxt else np.inf
+        after = min(max(we + rng.uniform(0.18, 0.3), last + 3.0 / fps), limit)
+        after_v = rest + noise_scale * rng.normal(0.0, 0.1, len(PARAMS))
+        if after > last + 1.0 / fps:       # short pauses keep no rest posture
+            knots_t.append(after)
+            knots_v.append(after_v)
+            last = after
     if len(knots_t) < 2:
         knots_t, knots_v = [0.0, 1.0], [rest, rest]
     t = np.arange(n_frames) / fps

@@ -402,10 +402,9 @@ def _run_bundle(store, views, ref, helmet, cals, model, n_frames, tick) -> dict[
     tick(3)
     for v, cam in zip(views, final.cameras):
         cal = cals[v]
-        X = helmet
         m = np.all(np.isfinite(ref.points[v]), axis=1)
         cal.camera = cam
-        cal.residuals = np.linalg.norm(cam.project(X[m]) - ref.points[v][m], axis=1)
+        cal.residuals = np.linalg.norm(cam.project(helmet[m]) - ref.points[v][m], axis=1)
         cal.method = cal.method + "+bundle"
 
     def rms(e: np.ndarray, axis=None) -> Any:

@@ -234,7 +234,7 @@ class Camera:
             raise WorkbenchError(f"camera '{name}': K and R must be 3x3 and t three numbers")
         if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
             raise WorkbenchError(f"camera '{name}': K, R and t must be finite")
-        size = data.get("image_size", IMAGE_SIZE)
+        size = data.get("image_size", data.get("size", IMAGE_SIZE))
         return cls(name=name, K=K, dist=dist, R=R, t=t, size=tuple(size))
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the subcommand to the `visemes` parser."""
     p = sub.add_parser("align", help="align the words and phones of a recording to its text",
                        description="Synthesize TEXT with eSpeak NG, warp it onto the recording "
                                    "WAV (MFCC + dynamic time warping) and write the word and "
@@ -23,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
     from analysis.errors import WorkbenchError
     from analysis.session.media import read_audio
     from analysis.speech.align import align

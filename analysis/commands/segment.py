@@ -10,6 +10,7 @@ from analysis.session.store import open_store
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the subcommand to the `visemes` parser."""
     p = sub.add_parser("segment", help="segment the session audio into words and phones",
                        description="Find the words of the session audio by speech/silence "
                                    "detection, give each the next prompt of session.json, and "
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
     from analysis.speech.inventory import language_of
     from analysis.speech.segmentation import save_segmentation
 

@@ -39,6 +39,7 @@ class Interval:
 
     @property
     def duration(self) -> float:
+        """Length in seconds."""
         return self.end - self.start
 
 
@@ -172,14 +173,17 @@ class Segmentation:
         return np.array(self._tier(tier).times)
 
     def labels(self, tier: str) -> list[str]:
+        """The labels of `tier`, one per interval (``""`` for silence)."""
         return list(self._tier(tier).labels)
 
     @property
     def words(self) -> list[Interval]:
+        """The intervals of the words tier."""
         return self.intervals("words")
 
     @property
     def phones(self) -> list[Interval]:
+        """The intervals of the phones tier."""
         return self.intervals("phones")
 
     def index_at(self, tier: str, time: float) -> int:
@@ -283,6 +287,7 @@ class Segmentation:
         self._listeners.append(callback)
 
     def disconnect(self, callback: Callable[[str], None]) -> None:
+        """Stop calling `callback` (given to :meth:`connect`)."""
         self._listeners.remove(callback)
 
     def _emit(self, tier: str) -> None:
@@ -440,10 +445,12 @@ class Segmentation:
     # ---- undo / redo -----------------------------------------------------------------------
     @property
     def can_undo(self) -> bool:
+        """Whether there is an edit to undo."""
         return bool(self._undo)
 
     @property
     def can_redo(self) -> bool:
+        """Whether there is an undone edit to redo."""
         return bool(self._redo)
 
     def undo_text(self) -> str:
@@ -451,6 +458,7 @@ class Segmentation:
         return self._undo[-1][0] if self._undo else ""
 
     def redo_text(self) -> str:
+        """Description of the edit :meth:`redo` would re-apply (``""`` if none)."""
         return self._redo[-1][0] if self._redo else ""
 
     def undo(self) -> None:

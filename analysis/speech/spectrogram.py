@@ -79,6 +79,7 @@ class Spectrogram:
 
     @property
     def freq_step(self) -> float:
+        """Hz between frequency bins."""
         return float(self.freqs[1] - self.freqs[0]) if len(self.freqs) > 1 else 0.0
 
 

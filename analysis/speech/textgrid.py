@@ -44,6 +44,7 @@ class Tier:
     entries: list[tuple] = field(default_factory=list)
 
     def intervals(self) -> list[Interval]:
+        """The entries of an interval tier as :class:`Interval` records."""
         if self.kind != "interval":
             raise WorkbenchError(f"tier {self.name!r} is a point tier, not an interval tier")
         return [Interval(a, b, lab) for a, b, lab in self.entries]
@@ -59,9 +60,11 @@ class TextGrid:
 
     @property
     def names(self) -> list[str]:
+        """Tier names in file order."""
         return [t.name for t in self.tiers]
 
     def tier(self, name: str) -> Tier:
+        """The tier called `name` (WorkbenchError listing the names if none is)."""
         for t in self.tiers:
             if t.name == name:
                 return t
@@ -137,6 +140,7 @@ class _Tokens:
         self.last_line = self.items[-1][2] if self.items else 1
 
     def take(self, kind: str, what: str):
+        """The next token, which must be of `kind`; `what` names it in the error."""
         if self.pos >= len(self.items):
             raise WorkbenchError(f"the file ends before {what}", path=self.path,
                                  line=self.last_line)
@@ -151,6 +155,7 @@ class _Tokens:
         return value, line
 
     def count(self, what: str) -> int:
+        """The next token as a whole, non-negative number."""
         value, line = self.take("number", what)
         if value < 0 or value != int(value):
             raise WorkbenchError(f"{what} must be a whole number, found {value:g}",

@@ -156,3 +156,36 @@ def test_cli_track_and_export(dot_session, tmp_path, capsys):
     assert main(["track", str(folder), "--roi", "left:1,2,3"]) == 2
     assert "--roi must be VIEW:X,Y,W,H" in capsys.readouterr().err
     assert main(["track", str(folder), "--view", "top"]) == 2
+
+
+def _helmet_views(n_frames=30, seed=0):
+    """(n_frames, 15, 2) projections of a random rigid helmet under a slowly moving camera."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(0, 80, (15, 3))
+    uv = []
+    for k in range(n_frames):
+        a = 0.02 * np.sin(k / 5)
+        R = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        Xc = X @ R.T + [0, 0, 1000 + k]
+        uv.append(1800 * Xc[:, :2] / Xc[:, 2:] + [360, 288])
+    return X, np.array(uv)
+
+
+def test_nonrigid_reference_points_finds_a_mouth_dot_taken_for_a_helmet_point():
+    from analysis.capture.tracking import nonrigid_reference_points, recover_reference_points
+
+    X, uv = _helmet_views()
+    ref = np.vstack([np.full((2, 3), np.nan), X])      # two fiducials, then 15 helmet points
+    tracks = np.concatenate([np.full((30, 2, 2), np.nan), uv], axis=1)
+    assert not nonrigid_reference_points(tracks, ref).any()
+    wrong = tracks.copy()
+    wrong[:, 9] += np.column_stack([np.zeros(30), 6 * np.sin(np.arange(30) / 2)])  # speaks
+    assert np.flatnonzero(nonrigid_reference_points(wrong, ref)).tolist() == [9]
+
+    # a helmet point lost by the tracker comes back from the others' projection
+    lost = tracks.copy()
+    lost[10:20, 12] = np.nan
+    flags = np.where(np.isnan(lost[..., 0]), MISSING, 0).astype(np.uint8)
+    dets = [np.vstack([uv[k], [[5.0, 5.0]]]) for k in range(30)]   # every dot + a stray one
+    back, bflags = recover_reference_points(lost, flags, dets, ref)
+    assert np.allclose(back[:, 2:], uv) and np.all(bflags[:, 2:] == 0)

@@ -459,8 +459,6 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
     (n_markers,) bool ndarray
         True for the reference markers that fail.
     """
-    from analysis.capture.calibration import dlt
-
     X_all = np.asarray(reference3d, float)
     bad = np.zeros(uv.shape[1], dtype=bool)
     while True:
@@ -468,27 +466,24 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
         if ref.size <= min_points:
             return bad
         X = X_all[ref]
-        Xh = np.c_[X, np.ones(len(X))]
         have = np.isfinite(uv[:, ref, 0])
         frames = np.flatnonzero(have.sum(axis=1) > min_points)
         if frames.size > n_frames:
             frames = frames[np.linspace(0, frames.size - 1, n_frames).astype(int)]
-        miss = np.zeros(ref.size)
-        seen = np.zeros(ref.size)
-        total = np.zeros(ref.size)
-        for f in frames:
-            obs = np.flatnonzero(have[f])
-            for i in obs:
-                others = obs[obs != i]
-                try:
-                    P = dlt(X[others], uv[f, ref[others]])
-                except (WorkbenchError, np.linalg.LinAlgError):
-                    continue
-                h = Xh[i] @ P.T
-                r = np.linalg.norm(h[:2] / h[2] - uv[f, ref[i]])
-                seen[i] += 1
-                miss[i] += r > max_residual
-                total[i] += r
+        fi, ii = np.nonzero(have[frames])            # every (frame, left-out marker) pair
+        if fi.size == 0:
+            return bad
+        fr = frames[fi]
+        mask = have[fr].copy()
+        mask[np.arange(fi.size), ii] = False
+        P = batched_dlt(X, uv[fr][:, ref], mask)
+        h = np.einsum("kij,kj->ki", P, np.c_[X[ii], np.ones(ii.size)])
+        with np.errstate(all="ignore"):
+            r = np.linalg.norm(h[:, :2] / h[:, 2:3] - uv[fr, ref[ii]], axis=1)
+        r = np.where(np.isfinite(r), r, np.inf)
+        seen = np.bincount(ii, minlength=ref.size)
+        miss = np.bincount(ii, r > max_residual, ref.size)
+        total = np.bincount(ii, np.minimum(r, 1e3), ref.size)
         rate = miss / np.maximum(seen, 1)
         failing = np.flatnonzero(rate > share)
         if failing.size == 0:

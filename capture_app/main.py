@@ -25,7 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", default="1500x950", metavar="WxH", help="window size in pixels")
     p.add_argument("--settings", metavar="INI",
                    help="remember recent sessions and the layout in this file instead of the "
-                        "user's settings")
+                        "user's settings (with --screenshot and no --settings: the default "
+                        "layout, and the user's settings are left alone)")
     return p
 
 
@@ -51,7 +52,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     app = QApplication.instance() or QApplication([sys.argv[0]])
     app.setOrganizationName(ORG)
     app.setApplicationName(APP)
-    settings = QSettings(args.settings, QSettings.Format.IniFormat) if args.settings else None
+    scratch = None
+    if args.settings:
+        settings = QSettings(args.settings, QSettings.Format.IniFormat)
+    elif args.screenshot:
+        # a screenshot uses the default layout and leaves the user's settings alone
+        import tempfile
+        scratch = tempfile.TemporaryDirectory()
+        settings = QSettings(os.path.join(scratch.name, "settings.ini"), QSettings.Format.IniFormat)
+    else:
+        settings = None
     window = MainWindow(settings=settings)
     if not args.screenshot:
         _install_excepthook(window)
@@ -60,6 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ok = window.open_session(args.session)
         if not ok and args.screenshot:
             print(f"visemes-app: error: {window.messages.messages[-1].text}", file=sys.stderr)
+            if scratch is not None:
+                scratch.cleanup()
             return 2
         window.frames.set_frame(args.frame)
     window.show()
@@ -72,6 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         finally:
             window.close()
+            if scratch is not None:
+                scratch.cleanup()
         print(path)
         return 0
     return app.exec()

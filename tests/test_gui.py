@@ -363,3 +363,13 @@ def test_region_of_interest_dragged_in_the_view(qtbot, tmp_path, minimal_session
     assert win.ctx.detection.settings.rois == {}
     panel.roi_button.setChecked(False)
     assert win.view.panes["left"]._roi is None
+
+
+def test_screenshot_leaves_the_user_settings_alone(tmp_path, minimal_session, monkeypatch):
+    from capture_app.main import main
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    out = tmp_path / "shot.png"
+    assert main([str(minimal_session), "--screenshot", str(out), "--panel", "views"]) == 0
+    assert out.stat().st_size > 0
+    assert not (tmp_path / "config").exists() or not any((tmp_path / "config").rglob("*"))

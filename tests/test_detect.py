@@ -145,3 +145,19 @@ def test_opencv_blob_sample_keeps_only_round_blobs(shared_data):
     uniform = dots.centroids[np.hypot(*(dots.centroids - [216.7, 569.6]).T) > 1]
     d2, _ = cKDTree(cents[1:]).query(uniform)
     assert d2.max() < 0.1  # measured 0.07: the binary centre ignores the anti-aliased rim
+
+
+def test_blob_labelling_matches_opencv_8_connectivity():
+    from analysis.capture.detect import _label_pixels
+
+    rng = np.random.default_rng(0)
+    masks = [((rng.random((60, 80)) > 0.8) * 255).astype(np.uint8) for _ in range(5)]
+    lab, xs, ys, img, n = _label_pixels(masks)
+    total = 0
+    for k, mask in enumerate(masks):
+        count, ref = cv2.connectedComponents(mask, connectivity=8)
+        sel = img == k
+        pairs = set(zip(lab[sel].tolist(), ref[ys[sel], xs[sel]].tolist()))
+        assert len(pairs) == len(set(lab[sel].tolist())) == count - 1   # the same partition
+        total += count - 1
+    assert n == total

@@ -339,62 +339,100 @@ def _crop(gray: np.ndarray, settings: DetectionSettings, view: str | None
     return gray[y0:y1, x0:x1], (x0, y0)
 
 
-def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Per-blob measures of several binary images at once, from their foreground pixels.
+_NEIGHBOURS = ((0, 1), (1, -1), (1, 0), (1, 1))   # 8-neighbours after a pixel in raster order
 
-    Labels of all images are numbered consecutively (each image's background
-    label included). Returns area, centre (n, 2), mean, peak, eccentricity,
-    fill, circularity, border contact, the image index of each label and
-    whether a label is a background label.
+
+def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """8-connected blobs of several binary images, from their foreground pixels only.
+
+    The foreground pixels of all images are nodes of one graph whose edges join
+    8-neighbours (looked up in an index image); its connected components are
+    the blobs, numbered image by image.
+
+    Returns
+    -------
+    lab, xs, ys, image : (N,) ndarrays
+        Blob label, column, row and image index of every foreground pixel.
+    n : int
+        Number of blobs.
     """
-    labs, xs_l, ys_l, g_l, starts = [], [], [], [], []
-    total = 0
-    for mask, gray in zip(masks, grays):
-        n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
-        starts.append(total)
-        pts = cv2.findNonZero(mask)
-        if pts is not None:
-            pts = pts.reshape(-1, 2)
-            x, y = pts[:, 0], pts[:, 1]
-            labs.append(labels[y, x] + total)
-            xs_l.append(x)
-            ys_l.append(y)
-            g_l.append(gray[y, x])
-        total += n
-    image_of = np.repeat(np.arange(len(masks)), np.diff(np.append(starts, total)))
-    is_bg = np.zeros(total, dtype=bool)
-    is_bg[starts] = True
-    n = total
-    if not labs:
-        z = np.zeros(n)
-        return (z, np.zeros((n, 2)), z, z, z, z, z, np.zeros(n, dtype=bool), image_of, is_bg)
-    lab = np.concatenate(labs)
-    xs = np.concatenate(xs_l).astype(np.float64)
-    ys = np.concatenate(ys_l).astype(np.float64)
-    g = np.concatenate(g_l).astype(np.float64)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    h, w = masks[0].shape
+    # node index of each foreground pixel, in a buffer with a spare row below and a
+    # spare column each side, so that every neighbour lookup stays inside it
+    buf = np.full((h + 1, w + 2), -1, dtype=np.int64)
+    xs_l, ys_l, img, rows, cols = [], [], [], [], []
+    base = 0
+    for k, mask in enumerate(masks):
+        p = cv2.findNonZero(mask)
+        if p is None:
+            continue
+        p = p.reshape(-1, 2).astype(np.int64)
+        x, y = p[:, 0], p[:, 1]
+        node = base + np.arange(x.size)
+        buf[y, x + 1] = node
+        for dy, dx in _NEIGHBOURS:
+            nb = buf[y + dy, x + 1 + dx]
+            hit = nb >= 0
+            rows.append(node[hit])
+            cols.append(nb[hit])
+        buf[y, x + 1] = -1
+        xs_l.append(x)
+        ys_l.append(y)
+        img.append(np.full(x.size, k))
+        base += x.size
+    if base == 0:
+        z = np.zeros(0, np.int64)
+        return z, z, z, z, 0
+    xs, ys, image = np.concatenate(xs_l), np.concatenate(ys_l), np.concatenate(img)
+    i, j = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(i.size, np.int8), (i, j)), shape=(base, base))
+    n, lab = connected_components(graph, directed=False)
+    return lab.astype(np.int64), xs, ys, image, int(n)
+
+
+def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple:
+    """Per-blob measures of several binary images at once (blobs numbered image by image).
+
+    Returns area, centre (n, 2), mean, peak, eccentricity, fill, circularity,
+    border contact and image index of each blob, and the per-pixel arrays
+    (label, column, row) of :func:`_label_pixels`.
+    """
+    lab, xs_i, ys_i, image, n = _label_pixels(masks)
+    if n == 0:
+        z = np.zeros(0)
+        e = np.zeros(0, np.int64)
+        return (z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, (e, e, e))
+    g = np.concatenate([gray[ys_i[image == k], xs_i[image == k]] for k, gray in
+                        enumerate(grays)]).astype(np.float64)
+    xs, ys = xs_i.astype(np.float64), ys_i.astype(np.float64)
     area = np.bincount(lab, minlength=n).astype(np.float64)
-    safe = np.maximum(area, 1)
-    mx = np.bincount(lab, xs, n) / safe
-    my = np.bincount(lab, ys, n) / safe
+    mx = np.bincount(lab, xs, n) / area
+    my = np.bincount(lab, ys, n) / area
     dx, dy = xs - mx[lab], ys - my[lab]
     # the +1/12 is a pixel's own second moment: a one-pixel blob is a unit square
-    cxx = np.bincount(lab, dx * dx, n) / safe + 1 / 12
-    cyy = np.bincount(lab, dy * dy, n) / safe + 1 / 12
-    cxy = np.bincount(lab, dx * dy, n) / safe
+    cxx = np.bincount(lab, dx * dx, n) / area + 1 / 12
+    cyy = np.bincount(lab, dy * dy, n) / area + 1 / 12
+    cxy = np.bincount(lab, dx * dy, n) / area
     half_tr = (cxx + cyy) / 2
     root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
     l1, l2 = half_tr + root, np.maximum(half_tr - root, 1e-12)
     ecc = np.sqrt(1 - l2 / l1)
     fill = area / (4 * np.pi * np.sqrt(l1 * l2))
     within = (dx * dx + dy * dy) <= (area / np.pi)[lab]
-    circ = np.bincount(lab, within, n) / safe
-    mean = np.bincount(lab, g, n) / safe
+    circ = np.bincount(lab, within, n) / area
+    mean = np.bincount(lab, g, n) / area
     peak = np.zeros(n)
     np.maximum.at(peak, lab, g)
     h, w = masks[0].shape
-    edge = (xs == 0) | (ys == 0) | (xs == w - 1) | (ys == h - 1)
+    edge = (xs_i == 0) | (ys_i == 0) | (xs_i == w - 1) | (ys_i == h - 1)
     border = np.bincount(lab, edge, n) > 0
-    return area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of, is_bg
+    image_of = np.zeros(n, np.int64)
+    image_of[lab] = image
+    return (area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of,
+            (lab, xs_i, ys_i))
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -519,12 +557,15 @@ def _prepare(gray: np.ndarray, settings: DetectionSettings, view: str | None) ->
                 binary=binary, level=level, dilated=dilated, eroded=eroded)
 
 
-def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots], list[np.ndarray]]:
-    """Prune and locate the blobs of prepared frames, all frames' blobs at once."""
+def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots], tuple]:
+    """Prune and locate the blobs of prepared frames, all frames' blobs at once.
+
+    Returns the dots of each frame and ``(rows, cols, image)`` of the kept
+    blobs' pixels (for the preview's pruned mask).
+    """
     (area, centre, mean, peak, ecc, fill, circ, border, image_of,
-     is_bg) = _blob_measures([st["eroded"] for st in steps], [st["base"] for st in steps])
-    keep = ~is_bg
-    keep &= (area >= settings.min_area) & (area <= settings.max_area)
+     (lab, xs, ys)) = _blob_measures([st["eroded"] for st in steps], [st["base"] for st in steps])
+    keep = (area >= settings.min_area) & (area <= settings.max_area)
     keep &= (ecc <= settings.max_eccentricity) & (fill >= settings.min_fill)
     keep &= circ >= settings.min_circularity
     keep &= peak >= settings.min_peak
@@ -546,17 +587,18 @@ def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots]
     frame = image_of[idx]
     offsets = np.array([st["offset"] for st in steps], dtype=np.float64).reshape(-1, 2)
     cents = cents + offsets[frame]
-    out, kept_labels = [], []
+    out = []
     bounds = np.searchsorted(frame, np.arange(len(steps) + 1))
-    first_label = np.flatnonzero(is_bg)
     for k in range(len(steps)):
         sel = slice(bounds[k], bounds[k + 1])
         i = idx[sel]
         out.append(Dots(centroids=cents[sel], area=area[i], mean=mean[i], peak=peak[i],
                         contrast=contrast[sel], eccentricity=ecc[i], fill=fill[i],
                         circularity=circ[i]))
-        kept_labels.append(i - first_label[k])
-    return out, kept_labels
+    kept = np.zeros(area.size, dtype=bool)
+    kept[idx] = True
+    on = kept[lab] if lab.size else np.zeros(0, bool)
+    return out, (ys[on], xs[on], image_of[lab[on]] if lab.size else lab)
 
 
 def detect_batch(frames, settings: DetectionSettings | None = None, *,
@@ -584,14 +626,12 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
 
 def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
     st = _prepare(gray, settings, view)
-    dots_list, kept_labels = _measure([st], settings)
+    dots_list, (rows, cols, _) = _measure([st], settings)
     dots = dots_list[0]
     if not stages:
         return dots
-    n, labels = cv2.connectedComponents(st["eroded"], connectivity=8, ltype=cv2.CV_32S)
-    kept = np.zeros(n, dtype=bool)
-    kept[kept_labels[0]] = True
-    pruned = np.where(kept[labels], 255, 0).astype(np.uint8)
+    pruned = np.zeros_like(st["eroded"])
+    pruned[rows, cols] = 255
     return ThresholdStages(gray=st["gray"], enhanced=st["enhanced"],
                            background_removed=st["flat"], binary=st["binary"],
                            dilated=st["dilated"], eroded=st["eroded"], pruned=pruned,

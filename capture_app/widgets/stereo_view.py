@@ -20,7 +20,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QObject, Qt, Signal
-from PySide6.QtWidgets import QGraphicsScene, QHBoxLayout, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QGraphicsScene, QHBoxLayout, QLabel, QSizePolicy, QVBoxLayout,
+                               QWidget)
 
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
@@ -119,6 +120,9 @@ class StereoView(QWidget):
         for col, view in enumerate(self.session.views):
             title = QLabel(view, self.titles)
             title.setAlignment(Qt.AlignmentFlag.AlignCenter)
+            # a caption whose width changes every frame must not re-lay out the window
+            title.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+            title.setTextFormat(Qt.TextFormat.PlainText)  # rich text is laid out anew each time
             self.titles_lay.addWidget(title, 1)
             self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title)
         views = list(self.panes.values())
@@ -183,10 +187,10 @@ class StereoView(QWidget):
             index = frame - start
             if image is None:
                 pane.set_image(None, f"{view}: camera did not record session frame {frame}")
-                pane.title.setText(f"<b>{view}</b>: frame {frame} not recorded (start {start})")
+                pane.title.setText(f"{view}: frame {frame} not recorded (start {start})")
             else:
                 pane.set_image(image)
-                pane.title.setText(f"<b>{view}</b>: frame {frame} = video {index} (start {start})")
+                pane.title.setText(f"{view}: frame {frame} = video {index} (start {start})")
         self.refresh_overlays()
         step = frame - self._last_frame
         self._last_frame = frame

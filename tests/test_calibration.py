@@ -198,3 +198,11 @@ def test_bundle_adjustment_improves_on_single_frame_on_held_out_frames():
     # the refined distortion approaches the true one
     for c in result.cameras:
         assert abs(c.dist[0] - DIST[0]) < 0.05
+
+
+def test_bad_model_settings_are_refused():
+    with pytest.raises(CalibrationError, match="radial distortion terms"):
+        LensModel(radial=4)
+    uv = make_cameras()[0].project(H)
+    with pytest.raises(CalibrationError, match="unknown calibration model"):
+        calibrate_camera(H, uv, model="best")

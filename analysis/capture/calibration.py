@@ -332,6 +332,10 @@ class LensModel:
     fix_aspect: bool = False
     fix_principal_point: bool = False
 
+    def __post_init__(self) -> None:
+        if self.radial not in (0, 1, 2, 3):
+            raise CalibrationError(f"radial distortion terms must be 0, 1, 2 or 3, got {self.radial!r}")
+
     @property
     def n_intrinsics(self) -> int:
         return (1 if self.fix_aspect else 2) + (0 if self.fix_principal_point else 2) + \

@@ -262,6 +262,8 @@ class ImagePane:
         self.box.addItem(self.overlay, ignoreBounds=True)
         self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
         self._hidden: set[str] = set()
+        self._shown_texts: dict[str, tuple[str, ...]] = {}
+        self._targets: dict[str, np.ndarray | None] = {}
         self._roi = None
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
         self._missing.setZValue(100)
@@ -313,6 +315,8 @@ class ImagePane:
         texts = names if texts is None else tuple(texts)
         if style.text_color is None:
             texts = ()
+        self._shown_texts[layer] = texts
+        self._targets[layer] = targets
         shown = [str(texts[i]) if i < len(texts) else "" for i in np.flatnonzero(ok)]
         if targets is not None:
             targets = np.asarray(targets, dtype=float).reshape(-1, 2)[ok]
@@ -381,4 +385,5 @@ class ImagePane:
         """Move one drawn point (drag preview; the model is written on release)."""
         uv, names = self._points[layer]
         uv[index] = (u, v)
-        self.set_layer(layer, uv, names)
+        self.set_layer(layer, uv, names, texts=self._shown_texts.get(layer),
+                       targets=self._targets.get(layer))

@@ -47,6 +47,8 @@ def _edit(folder, **changes):
     ({"cameras": {"left": {"video": "left.avi", "start_frame": 1.5}}}, "start_frame' must be an integer"),
     ({"helmet": None}, "required key 'helmet' is missing"),
     ({"prompts": "papa"}, "'prompts' must be a list"),
+    ({"interlaced": "yes"}, "'interlaced' must be true or false"),
+    ({"field_order": "upper"}, "'field_order' must be 'top' or 'bottom'"),
 ])
 def test_bad_manifest_names_file_and_problem(minimal_session, changes, message):
     _edit(minimal_session, **changes)
@@ -89,3 +91,10 @@ def test_bad_labels_file(minimal_session):
     (minimal_session / "labels.json").write_text(json.dumps({"frame": 0, "left": {"Q9": [1, 2]}}))
     with pytest.raises(ManifestError, match="'left.Q9' is not a marker"):
         load_labels(load_session(minimal_session))
+
+
+def test_interlaced_field_order_is_kept(minimal_session):
+    _edit(minimal_session, interlaced=True, field_order="bottom")
+    s = load_session(minimal_session)
+    assert s.interlaced and s.extra["field_order"] == "bottom"
+    assert s.to_json()["field_order"] == "bottom"

@@ -30,7 +30,8 @@ REFERENCE_POINTS = tuple(f"R{i}" for i in range(1, 16))
 DEFAULT_MARKERS = FIDUCIALS + REFERENCE_POINTS
 
 _KNOWN_KEYS = {"version", "fps", "cameras", "audio", "helmet", "prompts", "markers",
-               "interlaced", "speaker", "notes", "voice", "created_by", "n_frames"}
+               "interlaced", "field_order", "speaker", "notes", "voice", "created_by",
+               "n_frames"}
 _CAMERA_KEYS = {"video", "start_frame"}
 
 
@@ -272,7 +273,11 @@ def load_session(folder: str | Path) -> Session:
     interlaced = data.get("interlaced", False)
     if not isinstance(interlaced, bool):
         _fail(path, f"key 'interlaced' must be true or false, got {interlaced!r}")
-    extra = {k: data[k] for k in ("speaker", "notes", "voice", "created_by", "n_frames") if k in data}
+    field_order = data.get("field_order", "top")
+    if field_order not in ("top", "bottom"):
+        _fail(path, f"key 'field_order' must be 'top' or 'bottom', got {field_order!r}")
+    extra = {k: data[k] for k in ("speaker", "notes", "voice", "created_by", "n_frames",
+                                  "field_order") if k in data}
     return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
                    helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),
                    prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra)

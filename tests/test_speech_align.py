@@ -214,3 +214,31 @@ def test_too_long_utterance_is_refused():
     x = (0.3 * np.sin(np.arange(16000 * 14) * 0.1)).astype(np.float32)
     with pytest.raises(WorkbenchError, match="too long"):
         align(x, 16000, "papa")
+
+
+def test_duration_constraints_keep_order_and_ends():
+    from analysis.speech.align import _constrain
+
+    labels = ["", "p", "a", "p", "ɐ", ""]
+    est = np.array([0.0, 0.10, 0.101, 0.30, 0.395, 0.40, 0.40])
+    out = _constrain(est, labels, 0.01, 0.40)
+    assert out[0] == 0.0 and out[-1] == 0.40 and np.all(np.diff(out) >= 0)
+    assert np.all(np.diff(out)[1:5] >= 0.01 - 1e-12)
+    crowded = _constrain(np.array([0.0, 0.01, 0.012, 0.013, 0.014, 0.02, 0.02]), labels,
+                         0.01, 0.02)
+    assert crowded[-1] == 0.02 and np.all(np.diff(crowded) >= 0)
+
+
+def test_a_skipped_prompt_does_not_shift_the_words_after_it():
+    from analysis.speech.align import assign_prompts
+
+    said = ["papa", "lhalhe", "chucho", "rira", "pai"]
+    prompts = ["papa", "lhalhe", "pé", "chucho", "rira", "pai"]
+    x, sr, truth = synthetic_recording(said, gap=0.3)
+    spans = assign_prompts(x, sr, prompts)
+    assert spans[2] is None
+    heard = [s for s in spans if s is not None]
+    for (a, b), tr in zip(heard, truth):
+        assert tr[0][0] <= 0.5 * (a + b) <= tr[-1][1]
+    seg = segment_audio(x, sr, prompts, settings=FAST)
+    assert [w.label for w in seg.words if w.label] == said

@@ -35,7 +35,8 @@ from analysis.speech.inventory import SILENCE
 from analysis.speech.segmentation import Segmentation, save_segmentation
 
 __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
-           "segment_session", "segment_audio", "export_segmentation", "Alignment"]
+           "segment_session", "segment_audio", "assign_prompts", "export_segmentation",
+           "Alignment"]
 
 
 MAX_UTTERANCE_S = 12.0
@@ -310,14 +311,16 @@ def _refine_energy(est: np.ndarray, syn_t: np.ndarray, syn_e: np.ndarray,
 def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> np.ndarray:
     """Keep boundaries in order with phones at least `min_s` long (pauses may shrink to 0)."""
     out = np.clip(est.astype(np.float64), 0.0, end)
-    out[0], out[-1] = 0.0, end
+    out[0] = 0.0
     for k in range(1, len(out)):
         gap = min_s if labels[k - 1] != SILENCE else 0.0
         out[k] = max(out[k], out[k - 1] + gap)
+    out[-1] = end
     for k in range(len(out) - 2, -1, -1):
         gap = min_s if labels[k] != SILENCE else 0.0
         out[k] = min(out[k], out[k + 1] - gap)
-    return out
+    # when the phones cannot all have min_s, squeeze them: order is what must hold
+    return np.maximum.accumulate(np.clip(out, 0.0, end))
 
 
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
@@ -446,26 +449,120 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
     """
     x = np.asarray(samples, dtype=np.float32)
     sr = int(sample_rate)
-    words = find_words(x, sr, len(prompts))
-    if len(words) == 0:
+    spans = assign_prompts(x, sr, prompts, voice=voice)
+    heard = [(k, span) for k, span in enumerate(spans) if span is not None]
+    if not heard:
         raise WorkbenchError("no speech found in the audio", path=source)
     total = len(x) / sr
     s = settings or AlignSettings()
     word_rows, phone_rows = [], []
-    edges = np.concatenate([[0.0], 0.5 * (words[1:, 0] + words[:-1, 1]), [total]])
-    for k, (w, prompt) in enumerate(zip(words, prompts)):
-        a = max(w[0] - s.pad_s - 0.05, edges[k])
-        b = min(w[1] + s.pad_s + 0.05, edges[k + 1])
+    starts = np.array([span[0] for _, span in heard])
+    ends = np.array([span[1] for _, span in heard])
+    edges = np.concatenate([[0.0], 0.5 * (starts[1:] + ends[:-1]), [total]])
+    for n, (k, (w0, w1)) in enumerate(heard):
+        a = max(w0 - s.pad_s - 0.05, edges[n])
+        b = min(w1 + s.pad_s + 0.05, edges[n + 1])
         piece = x[int(a * sr):int(np.ceil(b * sr))]
-        result = align_utterance(piece, sr, prompt, voice=voice, settings=s, offset_s=a,
+        result = align_utterance(piece, sr, prompts[k], voice=voice, settings=s, offset_s=a,
                                  duration=b)
         spoken = [i for i in result.segmentation.phones if i.label]
         if spoken:
-            word_rows.append([spoken[0].start, spoken[-1].end, prompt])
+            word_rows.append([spoken[0].start, spoken[-1].end, prompts[k]])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
-        if progress is not None and progress(k + 1, len(words)) is False:
+        if progress is not None and progress(n + 1, len(heard)) is False:
             raise Cancelled("segmentation cancelled")
     return Segmentation(word_rows, phone_rows, duration=total)
+
+
+def _expected_duration(text: str, voice: str) -> float:
+    syn = synthesize(text, voice=voice)
+    spoken = [p for p in syn.phones if p.ipa != SILENCE]
+    return spoken[-1].end_s - spoken[0].start_s if spoken else 0.0
+
+
+def assign_prompts(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
+                   voice: str = "pt-br", min_silence_s: float = 0.04, max_pieces: int = 6,
+                   skip_cost: float = 3.0, miss_cost: float = 6.0) -> list:
+    """Which stretch of the recording is which prompt.
+
+    The speech is cut at every silence of at least `min_silence_s` (stop closures inside a
+    word too); a dynamic programme then gives each prompt, in order, a run of consecutive
+    pieces whose length best matches the prompt's eSpeak NG duration (scaled to the
+    speaker's rate) and whose internal silences are short. A piece may be left out as noise
+    (`skip_cost`) and a prompt may go unheard (`miss_cost`), so one missed or extra word
+    does not shift every word after it.
+
+    Parameters
+    ----------
+    samples : (n,) float ndarray
+    sample_rate : int
+    prompts : sequence of str
+    voice : str
+        eSpeak NG voice for the expected durations.
+    min_silence_s, max_pieces, skip_cost, miss_cost
+        Piece cutting, the most pieces one word may have, and the costs (in units of a
+        squared log-duration error / 0.35^2 / 2) of leaving a piece or a prompt out.
+
+    Returns
+    -------
+    list of (start_s, end_s) or None
+        One entry per prompt; None for a prompt that was not heard.
+    """
+    pieces = speech_regions(samples, sample_rate, min_silence_s=min_silence_s)
+    n_p, n_w = len(pieces), len(prompts)
+    if n_p == 0 or n_w == 0:
+        return [None] * n_w
+    expected = np.array([max(_expected_duration(p, voice), 0.05) for p in prompts])
+    scale = float(np.sum(pieces[:, 1] - pieces[:, 0]) / np.sum(expected))
+    for _ in range(2):
+        choice = _assign(pieces, expected * scale, max_pieces, skip_cost, miss_cost)
+        spans = [None if c is None else (float(pieces[c[0], 0]), float(pieces[c[1] - 1, 1]))
+                 for c in choice]
+        ratios = [(b - a) / e for span, e in zip(spans, expected) if span is not None
+                  for a, b in [span]]
+        if not ratios:
+            break
+        scale = float(np.median(ratios))
+    return spans
+
+
+def _assign(pieces: np.ndarray, expected: np.ndarray, max_pieces: int, skip_cost: float,
+            miss_cost: float) -> list:
+    """DP over (pieces used, prompts done); returns per prompt (first, stop) piece or None."""
+    n_p, n_w = len(pieces), len(expected)
+    w_dur, gap0 = 1.0 / (2 * 0.35 ** 2), 0.25
+    cost = np.full((n_p + 1, n_w + 1), np.inf)
+    back = np.zeros((n_p + 1, n_w + 1, 2), np.int64)
+    cost[0, 0] = 0.0
+    gaps = pieces[1:, 0] - pieces[:-1, 1]
+    gap_cost = np.concatenate([[0.0], np.cumsum((gaps / gap0) ** 2)])
+    for p in range(n_p + 1):
+        for n in range(n_w + 1):
+            c0 = cost[p, n]
+            if not np.isfinite(c0):
+                continue
+            if p < n_p and c0 + skip_cost < cost[p + 1, n]:
+                cost[p + 1, n] = c0 + skip_cost
+                back[p + 1, n] = (p, n)
+            if n < n_w and c0 + miss_cost < cost[p, n + 1]:
+                cost[p, n + 1] = c0 + miss_cost
+                back[p, n + 1] = (p, n)
+            if n < n_w and p < n_p:
+                q = np.arange(p + 1, min(p + max_pieces, n_p) + 1)
+                span = pieces[q - 1, 1] - pieces[p, 0]
+                c = (c0 + w_dur * np.log(span / expected[n]) ** 2
+                     + gap_cost[q - 1] - gap_cost[p])
+                better = c < cost[q, n + 1]
+                cost[q[better], n + 1] = c[better]
+                back[q[better], n + 1] = (p, n)
+    out: list = [None] * n_w
+    p, n = n_p, n_w
+    while p > 0 or n > 0:
+        pp, nn = back[p, n]
+        if nn == n - 1 and pp < p:
+            out[nn] = (int(pp), int(p))
+        p, n = int(pp), int(nn)
+    return out
 
 
 def export_segmentation(session, store, out_dir) -> list:

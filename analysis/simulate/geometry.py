@@ -10,7 +10,7 @@ a camera can see.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +30,20 @@ class Ellipsoid:
     centre: tuple[float, float, float]
     axes: tuple[float, float, float]
     albedo: float = 1.0
-    jaw: bool = False
+    moves: str = ""
+    """"" (fixed to the head), "jaw" (rigid with the jaw), "upper" (with the upper lip P1),
+    "lower" (with the jaw plus the lower lip's own motion)."""
 
 
-# Cranium and face, nose, upper lip, lower jaw, lower lip and chin (the last three move
-# with the jaw). Together they shape the face image; the cranium also hides face dots,
-# all of them hide helmet points.
+# Cranium and face, nose, upper lip, lower jaw, lower lip and chin. Together they shape
+# the face image; the cranium also hides face dots, all of them hide helmet points.
 HEAD_SHAPES = (
     Ellipsoid((0.0, 10.0, 0.0), (75.0, 110.0, 95.0), 1.0),
     Ellipsoid((0.0, -4.0, 94.0), (11.0, 22.0, 15.0), 1.03),
-    Ellipsoid((0.0, -31.0, 78.0), (28.0, 11.0, 16.0), 0.9),
-    Ellipsoid((0.0, -58.0, 32.0), (50.0, 28.0, 52.0), 0.97, True),
-    Ellipsoid((0.0, -49.0, 78.0), (26.0, 10.0, 15.0), 0.9, True),
-    Ellipsoid((0.0, -70.0, 70.0), (24.0, 14.0, 16.0), 1.0, True),
+    Ellipsoid((0.0, -31.0, 78.0), (28.0, 11.0, 16.0), 0.9, "upper"),
+    Ellipsoid((0.0, -58.0, 32.0), (50.0, 28.0, 52.0), 0.97, "jaw"),
+    Ellipsoid((0.0, -49.0, 78.0), (26.0, 10.0, 15.0), 0.9, "lower"),
+    Ellipsoid((0.0, -70.0, 70.0), (24.0, 14.0, 16.0), 1.0, "jaw"),
 )
 CRANIUM = HEAD_SHAPES[:1]
 
@@ -186,18 +187,41 @@ def head_motion(n_frames: int, fps: float, *, rotation_deg: float, translation_m
 
 @dataclass(frozen=True)
 class JawPose:
-    """Rigid jaw motion in the head frame: ``x -> R @ (x - centre) + centre + shift``."""
+    """The moving parts of the face in one frame (head frame, mm).
+
+    The jaw moves rigidly, ``x -> R @ (x - centre) + centre + shift``; the upper
+    lip translates by `upper`; the lower lip moves with the jaw and then by `lower`.
+    """
 
     R: np.ndarray
     centre: np.ndarray
     shift: np.ndarray
+    upper: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    lower: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
-    def from_angle(cls, delta: float, centre: np.ndarray, shift_yz: np.ndarray) -> "JawPose":
+    def from_angle(cls, delta: float, centre: np.ndarray, shift_yz: np.ndarray,
+                   upper: np.ndarray | None = None, lower: np.ndarray | None = None) -> "JawPose":
         """Rotation by `delta` (radians, opening positive) about the x axis through `centre`."""
         c, s = np.cos(delta), np.sin(delta)
         R = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-        return cls(R=R, centre=np.asarray(centre, float), shift=np.array([0.0, *shift_yz]))
+        return cls(R=R, centre=np.asarray(centre, float), shift=np.array([0.0, *shift_yz]),
+                   upper=np.zeros(3) if upper is None else np.asarray(upper, float),
+                   lower=np.zeros(3) if lower is None else np.asarray(lower, float))
+
+    def to_rest(self, points: np.ndarray, moves: str) -> np.ndarray:
+        """Where points of a shape that `moves` so were before the motion, ``(..., 3)`` float32."""
+        if moves == "upper":
+            return points - self.upper.astype(np.float32)
+        if moves in ("jaw", "lower"):
+            off = self.centre + self.shift + (self.lower if moves == "lower" else 0.0)
+            return (points - off.astype(np.float32)) @ self.R.astype(np.float32) \
+                + self.centre.astype(np.float32)
+        return points
+
+    def rotation(self, moves: str) -> np.ndarray | None:
+        """Rotation of a shape that `moves` so (None when it only translates)."""
+        return self.R.astype(np.float32) if moves in ("jaw", "lower") else None
 
 
 def ray_ellipsoids(origins: np.ndarray, dirs: np.ndarray,
@@ -213,7 +237,7 @@ def ray_ellipsoids(origins: np.ndarray, dirs: np.ndarray,
         Ray directions (need not be unit).
     shapes : tuple of Ellipsoid
     jaw : JawPose, optional
-        Moves the shapes marked ``jaw``.
+        Moves the shapes marked to move (jaw, lips).
 
     Returns
     -------
@@ -227,14 +251,13 @@ def ray_ellipsoids(origins: np.ndarray, dirs: np.ndarray,
     shape = np.broadcast_shapes(origins.shape, dirs.shape)[:-1]
     best = np.full(shape, np.inf, dtype=np.float32)
     index = np.full(shape, -1, dtype=np.int8)
-    if jaw is not None:
-        Rj = jaw.R.astype(np.float32)
-        cj = (jaw.centre + jaw.shift).astype(np.float32)
-        o_jaw = (origins - cj) @ Rj + jaw.centre.astype(np.float32)
-        d_jaw = dirs @ Rj
     for k, e in enumerate(shapes):
         inv2 = (1.0 / np.square(np.asarray(e.axes, dtype=np.float32))).astype(np.float32)
-        oo, dd = (o_jaw, d_jaw) if (e.jaw and jaw is not None) else (origins, dirs)
+        oo, dd = origins, dirs
+        if jaw is not None and e.moves:
+            oo = jaw.to_rest(origins, e.moves)
+            rot = jaw.rotation(e.moves)
+            dd = dirs @ rot if rot is not None else dirs
         diff = oo - np.asarray(e.centre, dtype=np.float32)
         a = np.square(dd) @ inv2
         if diff.ndim == 1:
@@ -260,18 +283,17 @@ def ellipsoid_normals(points: np.ndarray, index: np.ndarray,
     """Unit outward normals at surface points of the given ellipsoids, ``(..., 3)``."""
     points = np.asarray(points, dtype=np.float32)
     n = np.zeros_like(points)
-    if jaw is not None:
-        Rj = jaw.R.astype(np.float32)
-        cj = (jaw.centre + jaw.shift).astype(np.float32)
     for k, e in enumerate(shapes):
         mask = index == k
         if not mask.any():
             continue
         inv2 = (1.0 / np.square(np.asarray(e.axes, dtype=np.float32))).astype(np.float32)
         p = points[mask]
-        if e.jaw and jaw is not None:
-            local = (p - cj) @ Rj + jaw.centre.astype(np.float32)
-            n[mask] = ((local - np.asarray(e.centre, np.float32)) * inv2) @ Rj.T
+        if jaw is not None and e.moves:
+            local = jaw.to_rest(p, e.moves)
+            rot = jaw.rotation(e.moves)
+            g = (local - np.asarray(e.centre, np.float32)) * inv2
+            n[mask] = g @ rot.T if rot is not None else g
         else:
             n[mask] = (p - np.asarray(e.centre, np.float32)) * inv2
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)

@@ -318,7 +318,8 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
         ren = renderers[v]
         uv, radius, ratio, minor, vis = shapes[v]
         jaw = geometry.JawPose.from_angle(art.jaw_angle[k] - art.jaw_angle_rest,
-                                          art.tmj_centre, art.tmj_translation[k])
+                                          art.tmj_centre, art.tmj_translation[k],
+                                          upper=head[k, 0] - rest[0], lower=art.lower_lip_own[k])
         img, skin = ren.background(R, t, jaw)
         ren.helmet_bars(img, helmet_world, R, t, uv[k, n_face:])
         ren.mouth(img, R, t, float(head[k, 0, 1] - head[k, 2, 1] - rest_gap), head[k])

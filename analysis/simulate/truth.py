@@ -13,8 +13,14 @@ Layout (other checks read it; more keys are added, never renamed)::
      "realisations": [{"word", "word_index", "phone", "start_s", "end_s", "left", "right",
                        "viseme", "context", "target_s", "target": [12], "params": {...}}],
      "tmj": {"centre_rest", "r3", "r4", "angle": N, "translation": N x [ty, tz], ...},
-     "lower_lip_own": N x [x, y, z], "articulation": {"params": [...], "values": N x 8},
+     "lower_lip_own": N x [x, y, z], "face_rest": {"P1": [x, y, z], ...},
+     "articulation": {"params": [...], "values": N x 8, "visemes": {name: [8]}},
      "seed", "corpus", "prompts", "options", "speech": {...}}
+
+``tmj.angle`` is Eq. (2) written with atan2 (``atan2(z4 - cz, y4 - cy)``) so that
+Eq. (3) holds with it; the TMJ centre translates along the jaw radius, so Eqs. (2)-(4)
+applied to the head-frame P4 give back ``angle`` and ``translation`` exactly, and
+Eqs. (5)-(7) on P3 leave ``lower_lip_own``.
 """
 
 from __future__ import annotations

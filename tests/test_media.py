@@ -88,6 +88,9 @@ def test_stereo_media_maps_session_frames(minimal_session):
         assert both["left"] is not None and both["right"] is None
         assert media.frame("left", 5) is None
         assert media.frame("right", 6, gray=True).shape == (48, 64)
+        assert media.frame("right", 6, format="bgra").shape == (48, 64, 4)
+        with pytest.raises(WorkbenchError, match="picture format"):
+            media.frame("left", 5, format="yuv")
         # right.avi is shade 120 with a dot moving 3 px per video frame
         right = [g for _, g in media.iter_gray("right")]
         assert [k for k, _ in media.iter_gray("right", 0, 4)] == [2, 3]
@@ -168,3 +171,29 @@ def test_estimate_start_frames_needs_sound(minimal_session):
     # minimal session: one silent WAV, videos without audio tracks
     with pytest.raises(WorkbenchError, match="no audio track"):
         estimate_start_frames(load_session(minimal_session))
+
+
+def test_bgra_frames_match_rgb_frames(tmp_path):
+    rng = np.random.default_rng(3)
+    frames = [np.repeat(np.repeat(rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), 8, 0), 8, 1)
+              for _ in range(3)]
+    reader = VideoReader(write_video(tmp_path / "c.avi", frames), cache_size=0)
+    for k in (2, 0):
+        rgb = reader.frame(k)
+        bgra = reader.frame(k, format="bgra")
+        assert bgra.shape == (48, 64, 4) and bgra.dtype == np.uint8
+        assert bgra.flags["C_CONTIGUOUS"]
+        assert np.all(bgra[..., 3] == 255)
+        assert np.abs(bgra[..., 2::-1].astype(int) - rgb).max() <= 2
+        assert np.array_equal(reader.frame(k, format="gray"), reader.frame(k, gray=True))
+    with pytest.raises(WorkbenchError, match="picture format must be one of rgb, gray, bgra"):
+        reader.frame(0, format="argb")
+
+
+def test_bgra_fields_keep_the_frame_grid(tmp_path):
+    frames = [np.dstack([np.tile(np.arange(48, dtype=np.uint8)[:, None] * 5, (1, 64))] * 3)]
+    reader = VideoReader(write_video(tmp_path / "i.avi", frames), fields="top", cache_size=0)
+    top = reader.frame(0, format="bgra")
+    assert top.shape == (48, 64, 4)
+    assert np.all(top[..., 3] == 255)
+    assert np.abs(top[::2, :, 0].astype(int) - reader.frame(0)[::2, :, 2]).max() <= 2

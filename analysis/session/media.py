@@ -321,7 +321,7 @@ class VideoReader:
         self._drop_decoder()
         raise WorkbenchError(f"frame {index} could not be decoded", path=self.path)
 
-    def frame(self, index: int, *, gray: bool = False) -> np.ndarray:
+    def frame(self, index: int, *, gray: bool = False, format: str | None = None) -> np.ndarray:
         """One picture by index (frames, or fields when reading fields).
 
         Parameters
@@ -329,19 +329,25 @@ class VideoReader:
         index : int
             Index in the file: ``0 <= index < n_frames``.
         gray : bool
-            Return grey levels instead of colour.
+            Return grey levels instead of colour (same as ``format="gray"``).
+        format : {None, "rgb", "gray", "bgra"}
+            Pixel layout; None means "gray" when `gray`, else "rgb". "bgra"
+            gives bytes B, G, R, 255 per pixel: the memory layout of a Qt
+            ``QImage.Format_RGB32`` picture on a little-endian machine.
 
         Returns
         -------
-        (h, w, 3) uint8 ndarray (RGB), or (h, w) uint8 ndarray when `gray`.
+        (h, w, 3) uint8 ndarray (RGB), (h, w) uint8 ndarray (grey) or
+        (h, w, 4) uint8 ndarray (BGRA), C-contiguous.
 
         Raises
         ------
         WorkbenchError
-            When `index` is outside the recording or the frame cannot be decoded.
+            When `index` is outside the recording, the frame cannot be decoded
+            or `format` is unknown.
         """
         index = self._check_index(index, self.n_frames)
-        fmt = "gray" if gray else "rgb24"
+        fmt = _pixel_format(format, gray)
         with self._lock:
             if self.fields is None:
                 return self._raw_frame(index, fmt)
@@ -393,6 +399,19 @@ class VideoReader:
                         yield j, split_field(picture, self._parity(j))
         finally:
             container.close()
+
+
+_PIXEL_FORMATS = {"rgb": "rgb24", "gray": "gray", "bgra": "bgra"}
+
+
+def _pixel_format(format: str | None, gray: bool) -> str:
+    """FFmpeg pixel format for a :meth:`VideoReader.frame` `format` argument."""
+    if format is None:
+        return "gray" if gray else "rgb24"
+    if format not in _PIXEL_FORMATS:
+        raise WorkbenchError(f"picture format must be one of {', '.join(_PIXEL_FORMATS)}, "
+                             f"got {format!r}")
+    return _PIXEL_FORMATS[format]
 
 
 def split_field(picture: np.ndarray, parity: int) -> np.ndarray:
@@ -674,13 +693,20 @@ class StereoMedia:
         """Session frames 0 .. n_frames-1 cover every camera's recording."""
         return max(0, self.frame_range()[1])
 
-    def frame(self, view: str, frame: int, *, gray: bool = False) -> np.ndarray | None:
-        """`view`'s picture of session `frame`, or None if that camera did not record it."""
+    def frame(self, view: str, frame: int, *, gray: bool = False,
+              format: str | None = None) -> np.ndarray | None:
+        """`view`'s picture of session `frame`, or None if that camera did not record it.
+
+        `gray` and `format` as in :meth:`VideoReader.frame`.
+        """
         if view not in self.readers:
             raise WorkbenchError(f"'{view}' is not a view of this session "
                                  f"(views: {', '.join(self.views)})")
         index = self.video_index(view, frame)
-        return None if index is None else self.readers[view].frame(index, gray=gray)
+        if index is None:
+            _pixel_format(format, gray)
+            return None
+        return self.readers[view].frame(index, gray=gray, format=format)
 
     def frames(self, frame: int, *, gray: bool = False) -> dict[str, np.ndarray | None]:
         """Every view's picture of session `frame` (None for a camera that did not record it)."""

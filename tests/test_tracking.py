@@ -189,3 +189,23 @@ def test_nonrigid_reference_points_finds_a_mouth_dot_taken_for_a_helmet_point():
     dets = [np.vstack([uv[k], [[5.0, 5.0]]]) for k in range(30)]   # every dot + a stray one
     back, bflags = recover_reference_points(lost, flags, dets, ref)
     assert np.allclose(back[:, 2:], uv) and np.all(bflags[:, 2:] == 0)
+
+
+def test_flag_runs_per_marker_and_flag():
+    from analysis.capture.tracking import FlagRun, flag_runs
+
+    f = np.zeros((8, 3), np.uint8)
+    f[0:2, 0] = TRACK_FLAGS["missing"]
+    f[4, 0] = TRACK_FLAGS["filled"]
+    f[3:8, 2] = TRACK_FLAGS["uncertain"]
+    f[7, 2] |= TRACK_FLAGS["missing"]
+    f[2, 1] = TRACK_FLAGS["manual"]
+    assert flag_runs(f, ("A", "B", "C")) == [
+        FlagRun("A", 0, 1, "missing"), FlagRun("A", 4, 4, "filled"),
+        FlagRun("C", 3, 7, "uncertain"), FlagRun("C", 7, 7, "missing")]
+    assert flag_runs(f, "ABC", names=["manual"]) == [("B", 2, 2, "manual")]
+    assert flag_runs(np.zeros((0, 3), np.uint8), "ABC") == []
+    with pytest.raises(WorkbenchError, match="do not match 2 markers"):
+        flag_runs(f, ("A", "B"))
+    with pytest.raises(WorkbenchError, match="unknown track flag 'lost'"):
+        flag_runs(f, "ABC", names=["lost"])

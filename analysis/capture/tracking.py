@@ -20,10 +20,10 @@ the tracked ones through a per-frame DLT projection of the helmet.
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -143,6 +143,63 @@ class Tracks:
     def tracked_share(self) -> float:
         """Share of marker-frames with a position (observed or filled)."""
         return float(np.isfinite(self.uv[..., 0]).mean()) if self.uv.size else 0.0
+
+
+class FlagRun(NamedTuple):
+    """Consecutive frames of one marker carrying one flag (see :func:`flag_runs`)."""
+
+    marker: str
+    first_frame: int
+    last_frame: int
+    flag: str
+
+
+def flag_runs(flags: np.ndarray, markers: Sequence[str], *,
+              names: Iterable[str] = ("missing", "filled", "uncertain")) -> list[FlagRun]:
+    """Runs of consecutive frames in which a marker carries a flag.
+
+    Parameters
+    ----------
+    flags : (n_frames, n_markers) uint8 ndarray
+        Bits of :data:`analysis.session.store.TRACK_FLAGS`.
+    markers : sequence of str
+        Names of the columns (n_markers).
+    names : iterable of str
+        The flags looked at (keys of TRACK_FLAGS).
+
+    Returns
+    -------
+    list of FlagRun
+        ``(marker, first_frame, last_frame, flag)``, frames inclusive rows of
+        `flags`, ordered by marker column, then first frame, then the order of
+        `names`. A run of one flag may overlap a run of another.
+
+    Raises
+    ------
+    WorkbenchError
+        When `flags` is not 2-D, its columns do not match `markers`, or a flag
+        name is unknown.
+    """
+    flags = np.asarray(flags)
+    markers = tuple(markers)
+    if flags.ndim != 2 or flags.shape[1] != len(markers):
+        raise WorkbenchError(f"flags of shape {flags.shape} do not match {len(markers)} markers")
+    names = tuple(names)
+    for name in names:
+        if name not in TRACK_FLAGS:
+            raise WorkbenchError(f"unknown track flag '{name}' (flags: {', '.join(TRACK_FLAGS)})")
+    found = []
+    for order, name in enumerate(names):
+        hit = (flags & TRACK_FLAGS[name]) != 0
+        padded = np.zeros((hit.shape[0] + 2, hit.shape[1]), dtype=np.int8)
+        padded[1:-1] = hit
+        edges = np.diff(padded, axis=0).T             # (n_markers, n_frames + 1)
+        m_start, a = np.nonzero(edges == 1)
+        _, b = np.nonzero(edges == -1)                 # same row-major order as the starts
+        found.append(np.column_stack([m_start, a, b - 1, np.full(a.size, order)]))
+    runs = np.concatenate(found) if found else np.zeros((0, 4), np.int64)
+    runs = runs[np.lexsort((runs[:, 3], runs[:, 1], runs[:, 0]))]
+    return [FlagRun(markers[m], int(a), int(b), names[k]) for m, a, b, k in runs.tolist()]
 
 
 def _as_settings(settings: TrackingSettings | DetectionSettings | None) -> TrackingSettings:

@@ -16,6 +16,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
                                QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
 
+from analysis.capture.tracking import flag_runs
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
 from capture_app.context import AppContext
@@ -26,43 +27,11 @@ OWNER = "tracking"
 FLAG_MASK = TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
 
 
-def flag_runs(flags: np.ndarray, mask: int = FLAG_MASK) -> list[tuple[int, int, int, int]]:
-    """Runs of flagged frames per marker.
-
-    Parameters
-    ----------
-    flags : (n_frames, n_markers) uint8 ndarray
-        TRACK_FLAGS bits.
-    mask : int
-        Bits that make a frame flagged.
-
-    Returns
-    -------
-    list of (marker index, first frame, last frame, OR of the bits over the run)
-    """
-    hit = (flags & mask) != 0
-    padded = np.zeros((hit.shape[0] + 2, hit.shape[1]), bool)
-    padded[1:-1] = hit
-    edges = np.diff(padded.astype(np.int8), axis=0)
-    starts = np.argwhere(edges.T == 1)
-    stops = np.argwhere(edges.T == -1)
-    out = []
-    for (m, a), (_, b) in zip(starts, stops):
-        bits = int(np.bitwise_or.reduce(flags[a:b, m] & mask))
-        out.append((int(m), int(a), int(b - 1), bits))
-    return out
-
-
 def _scrolled(widget: QWidget) -> QScrollArea:
     scroll = QScrollArea()
     scroll.setWidget(widget)
     scroll.setWidgetResizable(True)
     return scroll
-
-
-def flag_text(bits: int) -> str:
-    """Names of the TRACK_FLAGS bits set in `bits` (manual left out)."""
-    return ", ".join(name for name, bit in TRACK_FLAGS.items() if bits & bit and bit != 4)
 
 
 class TrackingPanel(QWidget):
@@ -402,12 +371,11 @@ class TrackingPanel(QWidget):
             tracks = s.tracks(view)
             if tracks is None:
                 continue
-            for m, a, b, bits in flag_runs(tracks.flags):
+            for name, a, b, flag in flag_runs(tracks.flags, tracks.markers):
                 total += 1
                 if len(rows) < self.MAX_ROWS:
-                    name = tracks.markers[m] if m < len(tracks.markers) else str(m)
                     rows.append(QTreeWidgetItem([view, name, f"{a}-{b}" if b > a else str(a),
-                                                 flag_text(bits)]))
+                                                 flag]))
                     rows[-1].setData(0, Qt.ItemDataRole.UserRole, a)
         self.gaps.addTopLevelItems(rows)
         any_tracks = any(s.tracks(v) is not None for v in s.views)

@@ -1,0 +1,310 @@
+"""Marker identities from the helmet's geometry and the mouth dots' layout.
+
+Without hand labels, R1..R15 are found among one frame's dots from the
+helmet geometry (:mod:`analysis.capture.helmet_id`) and the fiducials P1..P4,
+P2b are named by their layout (Fig. 2 of the paper). Along the tracks, a
+per-frame DLT projection of the helmet (:func:`batched_dlt`) recovers helmet
+points the tracker lost (:func:`recover_reference_points`) and exposes
+identities that do not move with the helmet (:func:`nonrigid_reference_points`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from analysis.capture.detect import DetectionSettings
+from analysis.errors import WorkbenchError
+
+_BIG = 1e9
+
+
+def batched_dlt(points3d: np.ndarray, points2d: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """Projection matrices of many frames at once by the normalised DLT.
+
+    Parameters
+    ----------
+    points3d : (n, 3) ndarray
+        World points (mm), the same in every frame.
+    points2d : (n_frames, n, 2) ndarray
+        Their pixels per frame.
+    observed : (n_frames, n) bool ndarray
+        Which points each frame's fit uses (at least six, not coplanar).
+
+    Returns
+    -------
+    (n_frames, 3, 4) ndarray
+        ``P`` per frame, up to scale (NaN rows where the fit is undefined).
+    """
+    X = np.asarray(points3d, float)
+    x = np.where(observed[..., None], np.asarray(points2d, float), 0.0)
+    w = observed.astype(float)
+    c3 = X.mean(axis=0)
+    s3 = np.sqrt(3) / np.mean(np.linalg.norm(X - c3, axis=1))
+    Xh = np.c_[(X - c3) * s3, np.ones(len(X))]                       # (n, 4)
+    cnt = np.maximum(w.sum(axis=1), 1)
+    c2 = x.sum(axis=1) / cnt[:, None]                                 # (F, 2)
+    spread = (np.linalg.norm(x - c2[:, None], axis=2) * w).sum(axis=1) / cnt
+    s2 = np.sqrt(2) / np.where(spread > 0, spread, 1.0)
+    xn = (x - c2[:, None]) * s2[:, None, None] * w[..., None]
+    F, n = w.shape
+    A = np.zeros((F, 2 * n, 12))
+    A[:, 0::2, 0:4] = Xh * w[..., None]
+    A[:, 0::2, 8:12] = -xn[..., 0:1] * Xh
+    A[:, 1::2, 4:8] = Xh * w[..., None]
+    A[:, 1::2, 8:12] = -xn[..., 1:2] * Xh
+    Pn = np.linalg.svd(A)[2][:, -1].reshape(F, 3, 4)
+    T3 = np.diag([s3, s3, s3, 1.0])
+    T3[:3, 3] = -s3 * c3
+    T2inv = np.zeros((F, 3, 3))
+    T2inv[:, 0, 0] = T2inv[:, 1, 1] = 1 / s2
+    T2inv[:, :2, 2] = c2
+    T2inv[:, 2, 2] = 1
+    return T2inv @ Pn @ T3
+
+
+def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.ndarray],
+                             reference3d: np.ndarray, *, radius: float = 3.0,
+                             min_points: int = 8, max_rms: float = 1.5
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Find rigidly attached markers the tracker lost, from the ones it holds.
+
+    In each frame where some reference markers (known 3D positions on the
+    helmet) are missing and at least `min_points` are tracked, a projection
+    matrix is fitted to the tracked ones (DLT); each missing one is then taken
+    as the free detection within `radius` of its projection. This recovers a
+    helmet point hidden in the labelled frame, or lost for long.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    dets : list of (n_i, 2) ndarray
+        Detections per frame.
+    reference3d : (n_markers, 3) ndarray
+        Helmet coordinates (mm) of the reference markers, NaN rows for the others.
+    radius, min_points, max_rms : float, int, float
+        Acceptance distance (px); least tracked reference markers; largest
+        RMS residual (px) of the fitted projection.
+
+    Returns
+    -------
+    uv, flags : copies with the recovered positions (flag 0: observed).
+    """
+    uv = uv.copy()
+    flags = flags.copy()
+    ref = np.flatnonzero(np.isfinite(np.asarray(reference3d, float)[:, 0]))
+    if ref.size <= min_points:
+        return uv, flags
+    X = np.asarray(reference3d, float)[ref]
+    have = np.isfinite(uv[:, ref, 0])
+    todo = np.flatnonzero((have.sum(axis=1) >= min_points) & ~have.all(axis=1))
+    if todo.size == 0:
+        return uv, flags
+    P = batched_dlt(X, uv[todo][:, ref], have[todo])
+    Xh = np.c_[X, np.ones(len(X))]
+    h = np.einsum("fij,nj->fni", P, Xh)
+    with np.errstate(all="ignore"):
+        proj = h[..., :2] / h[..., 2:3]
+        sq = np.where(have[todo], np.sum((proj - uv[todo][:, ref]) ** 2, axis=2), 0.0)
+        rms = np.sqrt(sq.sum(axis=1) / have[todo].sum(axis=1))
+    for f, pr, obs in zip(todo[rms <= max_rms], proj[rms <= max_rms], have[todo][rms <= max_rms]):
+        d = dets[f]
+        if d.shape[0] == 0:
+            continue
+        lost = np.flatnonzero(~obs)
+        dist = np.linalg.norm(pr[lost][:, None] - d[None], axis=2)
+        taken = uv[f][np.isfinite(uv[f, :, 0])]
+        if taken.size:
+            used = np.linalg.norm(d[:, None] - taken[None], axis=2).min(axis=1) <= 1.0
+            dist[:, used] = np.inf
+        near = dist.min(axis=1) <= radius
+        if not near.any():
+            continue
+        rows, cols = linear_sum_assignment(np.where(np.isfinite(dist), dist, _BIG))
+        ok = dist[rows, cols] <= radius
+        uv[f, ref[lost[rows[ok]]]] = d[cols[ok]]
+        flags[f, ref[lost[rows[ok]]]] = 0
+    return uv, flags
+
+
+def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_points: int = 8,
+                              max_residual: float = 3.0, share: float = 0.1,
+                              n_frames: int = 40) -> np.ndarray:
+    """Reference markers whose tracks do not move with the helmet.
+
+    In up to `n_frames` frames with more than `min_points` tracked reference
+    markers, each one is predicted by a projection matrix (DLT) fitted to the
+    others; a marker whose prediction misses its track by more than
+    `max_residual` pixels in more than `share` of those frames is not on the
+    helmet: its identity is wrong (e.g. a mouth dot taken for a hidden helmet
+    point). The failing marker farthest off on average is set aside and the
+    test repeated, so one wrong marker does not condemn the others through
+    their fits.
+
+    Returns
+    -------
+    (n_markers,) bool ndarray
+        True for the reference markers that fail.
+    """
+    X_all = np.asarray(reference3d, float)
+    bad = np.zeros(uv.shape[1], dtype=bool)
+    while True:
+        ref = np.flatnonzero(np.isfinite(X_all[:, 0]) & ~bad)
+        if ref.size <= min_points:
+            return bad
+        X = X_all[ref]
+        have = np.isfinite(uv[:, ref, 0])
+        frames = np.flatnonzero(have.sum(axis=1) > min_points)
+        if frames.size > n_frames:
+            frames = frames[np.linspace(0, frames.size - 1, n_frames).astype(int)]
+        fi, ii = np.nonzero(have[frames])            # every (frame, left-out marker) pair
+        if fi.size == 0:
+            return bad
+        fr = frames[fi]
+        mask = have[fr].copy()
+        mask[np.arange(fi.size), ii] = False
+        P = batched_dlt(X, uv[fr][:, ref], mask)
+        h = np.einsum("kij,kj->ki", P, np.c_[X[ii], np.ones(ii.size)])
+        with np.errstate(all="ignore"):
+            r = np.linalg.norm(h[:, :2] / h[:, 2:3] - uv[fr, ref[ii]], axis=1)
+        r = np.where(np.isfinite(r), r, np.inf)
+        seen = np.bincount(ii, minlength=ref.size)
+        miss = np.bincount(ii, r > max_residual, ref.size)
+        total = np.bincount(ii, np.minimum(r, 1e3), ref.size)
+        rate = miss / np.maximum(seen, 1)
+        failing = np.flatnonzero(rate > share)
+        if failing.size == 0:
+            return bad
+        # set aside the one farthest off on average: the others may fail only through it
+        bad[ref[failing[np.argmax(total[failing] / seen[failing])]]] = True
+
+
+def fiducials_by_layout(dots: np.ndarray, lateral: np.ndarray) -> dict[str, np.ndarray]:
+    """Name the mouth dots of one view by their layout (Fig. 2 of the paper).
+
+    P1 (upper lip) is the highest dot and P4 (chin) the lowest; of the others,
+    the one nearest the P1-P4 line (the midline) is P3 (lower lip), and the
+    rest are the mouth corners: P2 on the speaker's left, P2b on the right.
+
+    Parameters
+    ----------
+    dots : (n, 2) ndarray
+        The mouth dots of one image (3 to 5), (u, v) pixels.
+    lateral : (2,) ndarray
+        Image direction of the head frame's +x (towards the speaker's left).
+
+    Returns
+    -------
+    dict
+        ``{name: (u, v)}`` for the dots named.
+    """
+    dots = np.asarray(dots, dtype=float).reshape(-1, 2)
+    if not 3 <= dots.shape[0] <= 5:
+        raise WorkbenchError(f"expected 3 to 5 mouth dots to name by their layout, found "
+                             f"{dots.shape[0]}")
+    order = np.argsort(dots[:, 1])
+    top, bottom = dots[order[0]], dots[order[-1]]
+    out = {"P1": top, "P4": bottom}
+    middle = dots[order[1:-1]]
+    axis = (bottom - top) / max(np.linalg.norm(bottom - top), 1e-9)
+    rel = middle - top
+    off = rel - np.outer(rel @ axis, axis)        # offset from the midline
+    k3 = int(np.argmin(np.linalg.norm(off, axis=1)))
+    out["P3"] = middle[k3]
+    for k in range(middle.shape[0]):
+        if k != k3:
+            out["P2" if off[k] @ lateral > 0 else "P2b"] = middle[k]
+    return out
+
+
+def identify_markers(session, *, frame: int | None = None,
+                     settings: DetectionSettings | None = None) -> "Labels":
+    """Automatic labels for a session without hand-placed ones.
+
+    R1..R15 are identified among the dots of `frame` from the helmet geometry
+    and the rig's nominal placement
+    (:func:`analysis.capture.reconstruct.identify_in_video`); the remaining
+    dots below the helmet's points are the fiducials, named by
+    :func:`fiducials_by_layout` with the head's lateral direction taken from
+    the camera fitted to the reference points.
+
+    Parameters
+    ----------
+    session : Session
+    frame : int, optional
+        Session frame recorded by every camera; default the first such frame.
+    settings : DetectionSettings, optional
+
+    Returns
+    -------
+    Labels
+    """
+    return _identify(session, frame, settings)[0]
+
+
+def _identify(session, frame: int | None, settings: DetectionSettings | None):
+    """:func:`identify_markers`, and the image direction of the head's +x per view."""
+    from analysis.capture.detect import detect_dots
+    from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
+    from analysis.session.labels import Labels
+    from analysis.session.manifest import REFERENCE_POINTS
+    from analysis.session.media import StereoMedia
+
+    helmet = session.helmet_array()
+    labels = Labels()
+    laterals: dict[str, np.ndarray] = {}
+    with StereoMedia(session) as media:
+        if frame is None:
+            frame = max(media.frame_range(v)[0] for v in media.views)
+        for view in media.views:
+            gray = media.frame(view, frame, gray=True)
+            if gray is None:
+                raise WorkbenchError(f"camera '{view}' did not record session frame {frame}")
+            rough = nominal_cameras(size=(gray.shape[1], gray.shape[0])).get(view)
+            if rough is None:
+                raise WorkbenchError(f"no nominal placement for view '{view}': label the "
+                                     f"markers by hand", path=session.labels_path)
+            dots = detect_dots(gray, settings, view=view).centroids
+            try:
+                found = identify_reference_points(dots, helmet, camera=rough)
+            except WorkbenchError as exc:
+                raise WorkbenchError(f"view '{view}', frame {frame}: {exc.message}; label the "
+                                     f"markers by hand", path=session.labels_path) from None
+            pts = {n: (float(u), float(v)) for n, (u, v), i in
+                   zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
+            rest = np.delete(dots, found.index[found.index >= 0], axis=0)
+            # the fiducials: dots away from every reference point's projection (found or
+            # not), the five nearest their median if more remain
+            proj = found.camera.project(helmet[found.index < 0])
+            far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+                   if proj.size else np.ones(rest.shape[0], dtype=bool))
+            rest = rest[far]
+            if rest.shape[0] > 5:
+                d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
+                rest = rest[np.argsort(d)[:5]]
+            origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
+            laterals[view] = side - origin
+            fid = {n: p for n, p in fiducials_by_layout(rest, laterals[view]).items()
+                   if n in session.markers} if 3 <= rest.shape[0] else {}
+            pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
+            labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
+            labels.frame[view] = int(frame)
+    return labels, laterals
+
+
+def _relabel(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],
+             lateral: np.ndarray) -> np.ndarray:
+    """Labels with the wrong reference markers' dots handed to the fiducials' layout."""
+    from analysis.session.manifest import FIDUCIALS
+
+    first = first.copy()
+    fid = [j for j, m in enumerate(markers) if m in FIDUCIALS]
+    pool = np.vstack([first[fid], first[wrong]])
+    pool = pool[np.isfinite(pool[:, 0])]
+    first[wrong] = np.nan
+    if 3 <= pool.shape[0] <= 5:
+        named = fiducials_by_layout(pool, lateral)
+        for j in fid:
+            first[j] = named.get(markers[j], (np.nan, np.nan))
+    return first

@@ -11,7 +11,9 @@ Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick]``
    en-us) and Praat's own aligner (SpeechSynthesizer + Sound + TextGrid: "To TextGrid
    (align)", what the editor's "Align interval" runs) on the same files; each reference
    boundary is scored by its distance to the nearest boundary of each aligner (the aligners
-   phonetise the text themselves, so their phones are not the hand-labelled ones).
+   phonetise the text themselves, so their phones are not the hand-labelled ones); and,
+   stricter, each hand-labelled phone start is compared with the start of the phone an
+   edit-distance alignment of the label sequences matches it to.
 3. Spectrogram of a 10-minute recording, time relative to one FFT of the same samples.
 """
 
@@ -34,7 +36,9 @@ sys.path.insert(0, str(ROOT))
 
 from analysis.speech.align import AlignSettings, align_utterance, segment_audio  # noqa: E402
 from analysis.speech.evaluation import (matched_boundary_errors,  # noqa: E402
-                                        nearest_boundary_errors, shares)
+                                        nearest_boundary_errors, sequence_boundary_errors,
+                                        shares)
+from analysis.speech.inventory import arpabet_to_ipa, sampa_to_ipa  # noqa: E402
 from analysis.speech.spectrogram import NARROW_BAND, WIDE_BAND, spectrogram  # noqa: E402
 from analysis.speech.textgrid import read_textgrid  # noqa: E402
 
@@ -67,7 +71,7 @@ Save as text file: out$
 def fmt(s: dict) -> str:
     return (f"n={s['n']:4d}  <=10ms {100 * s['within_10ms']:5.1f} %  <=20ms "
             f"{100 * s['within_20ms']:5.1f} %  <=25ms {100 * s['within_25ms']:5.1f} %  "
-            f"mean {s['mean_ms']:5.1f} ms")
+            f"mean {s['mean_ms']:5.1f} ms" + (f" ({s['missed']} unmatched)" if s["missed"] else ""))
 
 
 def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt-br") -> None:
@@ -108,12 +112,26 @@ def praat_align(wav: Path, text: str, workdir: Path) -> list:
     return read_textgrid(out).tier("phoneme").entries
 
 
+def reference_ipa(entries: list, name: str) -> list:
+    """The hand labels as IPA (bobby: ARPAbet, damon: SAMPA, mary: IPA); labels without an
+    IPA reading (bobby's merged "PT") are kept as they are."""
+    def one(label):
+        if not label.strip() or name == "mary":
+            return label
+        try:
+            return (arpabet_to_ipa if name == "bobby" else
+                    lambda x: sampa_to_ipa(x, language="en"))([label])[0]
+        except ValueError:
+            return label
+    return [(a, b, one(lab)) for a, b, lab in entries]
+
+
 def bench_real(settings: AlignSettings) -> None:
     if not DATA.is_dir():
         print("  (no shared/data/speech-textgrid: skipped)")
         return
     have_praat = shutil.which("praat") is not None
-    ours, praat = [], []
+    ours, praat, ours_seq, praat_seq = [], [], [], []
     t_ours = t_praat = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
@@ -127,10 +145,14 @@ def bench_real(settings: AlignSettings) -> None:
             t_ours += time.perf_counter() - t0
             e_ours = nearest_boundary_errors(ref, seg.phones)
             ours.append(e_ours)
+            ours_seq.append(sequence_boundary_errors(reference_ipa(ref, name), seg.phones))
             line = f"  {name:<6} ours  {fmt(shares(e_ours))}"
             if have_praat:
                 t0 = time.perf_counter()
-                e_praat = nearest_boundary_errors(ref, praat_align(DATA / wav, text, Path(tmp)))
+                praat_phones = praat_align(DATA / wav, text, Path(tmp))
+                e_praat = nearest_boundary_errors(ref, praat_phones)
+                praat_seq.append(sequence_boundary_errors(reference_ipa(ref, name),
+                                                          praat_phones))
                 t_praat += time.perf_counter() - t0
                 praat.append(e_praat)
                 line += f"\n  {'':<6} praat {fmt(shares(e_praat))}"
@@ -140,6 +162,10 @@ def bench_real(settings: AlignSettings) -> None:
         print(f"  all    praat {fmt(shares(np.concatenate(praat)))}   ({t_praat:.1f} s)")
     else:
         print("  (praat not installed: no comparison)")
+    print(f"  phones matched by label alignment (a reference phone left unmatched counts as "
+          f"a miss):\n  all    ours  {fmt(shares(np.concatenate(ours_seq)))}")
+    if praat_seq:
+        print(f"  all    praat {fmt(shares(np.concatenate(praat_seq)))}")
 
 
 def _best(fn, repeats: int = 3) -> float:

@@ -242,3 +242,16 @@ def test_a_skipped_prompt_does_not_shift_the_words_after_it():
         assert tr[0][0] <= 0.5 * (a + b) <= tr[-1][1]
     seg = segment_audio(x, sr, prompts, settings=FAST)
     assert [w.label for w in seg.words if w.label] == said
+
+
+def test_sequence_boundary_errors_match_phones_by_label():
+    from analysis.speech.evaluation import sequence_boundary_errors
+
+    ref = [(0, 1, "p"), (1, 2, "aː"), (2, 3, "r"), (3, 4, "u")]
+    hyp = [(0.01, 1.02, "p"), (1.02, 1.5, "a"), (1.5, 2.05, "x"), (2.05, 3.1, "ɹ"),
+           (3.1, 4.0, "u")]
+    np.testing.assert_allclose(sequence_boundary_errors(ref, hyp), [0.01, 0.02, 0.05, 0.1, 0])
+    e = sequence_boundary_errors(ref, [(0.0, 2.0, "p"), (2.0, 4.1, "u")])
+    assert np.isinf(e[1]) and np.isinf(e[2]) and e[3] == pytest.approx(-1.0)
+    s = shares(e)
+    assert s["missed"] == 2 and s["within_10ms"] == pytest.approx(0.2)

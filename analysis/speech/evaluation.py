@@ -9,7 +9,8 @@ import numpy as np
 from analysis.errors import WorkbenchError
 from analysis.speech.segmentation import Interval
 
-__all__ = ["boundaries", "nearest_boundary_errors", "matched_boundary_errors", "shares"]
+__all__ = ["boundaries", "nearest_boundary_errors", "matched_boundary_errors",
+           "sequence_boundary_errors", "shares"]
 
 
 def _rows(intervals: Iterable) -> list[tuple[float, float, str]]:
@@ -69,11 +70,65 @@ def shares(errors_s: np.ndarray, tolerances_ms: Sequence[float] = (10, 20, 25)) 
     Returns
     -------
     dict
-        ``{"n": count, "within_10ms": 0.93, ..., "mean_ms": 4.1}``.
+        ``{"n": count, "within_10ms": 0.93, ..., "mean_ms": 4.1, "missed": 0}``: the mean
+        is over the finite errors, `missed` counts the infinite ones (unmatched phones).
     """
     e = np.abs(np.asarray(errors_s, dtype=np.float64)) * 1000.0
     out: dict = {"n": int(e.size)}
     for tol in tolerances_ms:
         out[f"within_{tol:g}ms"] = float(np.mean(e <= tol)) if e.size else float("nan")
-    out["mean_ms"] = float(e.mean()) if e.size else float("nan")
+    finite = e[np.isfinite(e)]
+    out["mean_ms"] = float(finite.mean()) if finite.size else float("nan")
+    out["missed"] = int(e.size - finite.size)
     return out
+
+
+def _normalise(label: str) -> str:
+    return (label.strip().replace("ː", "").replace("ˈ", "").replace("ˌ", "")
+            .replace("r", "ɹ").replace("ɚ", "ɝ"))
+
+
+def sequence_boundary_errors(reference: Iterable, hypothesis: Iterable) -> np.ndarray:
+    """Errors (hypothesis - reference, s) of the phone starts (and the last end) of the
+    reference, each matched to a hypothesis phone by an edit-distance alignment of the two
+    label sequences (same label after normalisation: cost 0; substitution, insertion,
+    deletion: 1). A reference phone deleted by the alignment gets an infinite error.
+
+    For references and hypotheses with different transcriptions; labels are compared after
+    dropping length and stress marks and writing r as ɹ (IPA labels are expected on both
+    sides).
+
+    Returns
+    -------
+    (n_reference_phones + 1,) ndarray
+    """
+    ref = [r for r in _rows(reference) if r[2].strip()]
+    hyp = [r for r in _rows(hypothesis) if r[2].strip()]
+    if not ref:
+        return np.zeros(0)
+    a = [_normalise(r[2]) for r in ref]
+    b = [_normalise(h[2]) for h in hyp]
+    n, m = len(a), len(b)
+    sub = (np.array(a)[:, None] != np.array(b)[None, :]).astype(np.float64) if m else \
+        np.zeros((n, 0))
+    d = np.zeros((n + 1, m + 1))
+    d[:, 0] = np.arange(n + 1)
+    d[0, :] = np.arange(m + 1)
+    for i in range(1, n + 1):
+        row = np.minimum(d[i - 1, 1:] + 1, d[i - 1, :-1] + sub[i - 1])
+        # insertions run along the row: a running minimum of (row - j) + j
+        d[i, 1:] = np.minimum.accumulate(np.concatenate([[d[i, 0]], row]) -
+                                         np.arange(m + 1))[1:] + np.arange(1, m + 1)
+    match = [-1] * n
+    i, j = n, m
+    while i > 0 and j > 0:
+        if d[i, j] == d[i - 1, j - 1] + sub[i - 1, j - 1]:
+            match[i - 1] = j - 1
+            i, j = i - 1, j - 1
+        elif d[i, j] == d[i - 1, j] + 1:
+            i -= 1
+        else:
+            j -= 1
+    err = np.array([hyp[k][0] - r[0] if k >= 0 else np.inf for r, k in zip(ref, match)]
+                   + [hyp[match[-1]][1] - ref[-1][1] if match[-1] >= 0 else np.inf])
+    return err

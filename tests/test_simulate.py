@@ -385,3 +385,9 @@ def test_full_corpus_gives_the_papers_realisation_counts():
         assert counts[v] == 34, v
     for v in "eɛɔo":
         assert counts[v] == 3, v
+
+
+def test_plan_gives_the_rendered_sessions_truth(sim, truth):
+    from analysis.simulate import plan_session
+    plan = plan_session(corpus=WORDS, seed=3)
+    assert json.loads(json.dumps(plan.truth())) == truth.raw

@@ -8,6 +8,7 @@ import shutil
 import tempfile
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -108,54 +109,133 @@ def _occlusions(n_frames: int, fps: float, rate: float, visible: np.ndarray, pro
     return out
 
 
-def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed: int = 0,
-                     options: SimulationOptions | None = None,
-                     progress: Callable[[int, int], bool | None] | None = None,
-                     overwrite: bool = False) -> Path:
-    """Write a complete synthetic recording session with ground truth.
+@dataclass
+class Plan:
+    """Everything a simulated session is made of, before any image is rendered.
 
-    The folder holds ``session.json``, ``left.mp4`` and ``right.mp4`` (H.264,
-    the right camera starting ``options.right_start_frame`` session frames
-    later), ``audio.wav`` (eSpeak NG speech with pauses), ``helmet.json``,
-    ``truth.json`` (DESIGN "Conventions") and, unless ``options.labels`` is
-    False, ``labels.json``. It is written into a temporary folder beside `out`
-    and moved into place at the end, so a failed or cancelled run leaves
-    nothing half-written.
+    Attributes
+    ----------
+    options : SimulationOptions
+    seed : int
+    corpus : str or list of str
+    words : list of Word
+        In spoken order.
+    spoken : SpokenSession
+        Audio samples and segmentation.
+    realisations : list of Realisation
+    art : Articulation
+        Face-marker trajectories, jaw and lip quantities per session frame.
+    face : FaceModel
+    helmet : (15, 3) ndarray
+    head, world : (n_frames, 20, 3) ndarray
+        Markers in the head frame and in the world (rig) frame.
+    head_R, head_t : ndarray
+        Head pose per frame, ``world = R @ head + t``.
+    rig : dict of TruthCamera
+    start : dict of int
+        Session frame at which each camera's video starts.
+    image : dict of (n_frames, 20, 2) ndarray
+        Distorted pixels, NaN where not seen.
+    shapes : dict
+        Per view: projections, dot radius, foreshortening, minor axis, visibility.
+    labels : dict or None
+        The content of ``labels.json``.
+    rng_render : numpy.random.Generator
+        The generator the rendering goes on with.
+    """
+
+    options: SimulationOptions
+    seed: int
+    corpus: str | list[str]
+    words: list
+    spoken: object
+    realisations: list
+    art: articulation.Articulation
+    face: geometry.FaceModel
+    helmet: np.ndarray
+    head: np.ndarray
+    world: np.ndarray
+    head_R: np.ndarray
+    head_t: np.ndarray
+    rig: dict
+    start: dict
+    image: dict
+    shapes: dict
+    labels: dict | None
+    rng_render: np.random.Generator
+    rng_speech: np.random.Generator
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.head)
+
+    def manifest(self) -> dict:
+        """The content of ``session.json``."""
+        m = {"version": 1, "fps": float(self.options.fps),
+             "cameras": {v: {"video": f"{v}.mp4", "start_frame": self.start[v]} for v in VIEWS},
+             "audio": "audio.wav", "helmet": "helmet.json", "markers": list(DEFAULT_MARKERS),
+             "prompts": [w.word for w in self.words], "voice": self.options.voice,
+             "n_frames": self.n_frames, "speaker": "simulated",
+             "created_by": f"visemes simulate (seed {self.seed})"}
+        if self.options.interlaced:
+            m["interlaced"] = True
+        return m
+
+    def truth(self) -> dict:
+        """The content of ``truth.json`` (DESIGN "Conventions", plus the jaw and lip keys)."""
+        markers, art, face, opts = DEFAULT_MARKERS, self.art, self.face, self.options
+        return {
+            "version": TRUTH_VERSION, "fps": float(opts.fps), "n_frames": self.n_frames,
+            "start_frame": dict(self.start),
+            "cameras": {v: self.rig[v].to_json() for v in VIEWS},
+            "markers": list(markers),
+            "head": per_marker(self.head, markers),
+            "world": per_marker(self.world, markers),
+            "head_pose": [{"R": np.round(R, 8).tolist(), "t": np.round(t, 5).tolist()}
+                          for R, t in zip(self.head_R, self.head_t)],
+            "image": {v: per_marker(self.image[v], markers) for v in VIEWS},
+            "segmentation": self.spoken.segmentation(),
+            "realisations": [r.to_json() for r in self.realisations],
+            "tmj": {"centre_rest": face.tmj_centre.tolist(), "r4": face.r4, "r3": face.r3,
+                    "angle_convention": "angle = atan2(z4 - cz(t0), y4 - cy(t0)) in the head frame "
+                                        "(Eq. 2 with atan2); P4 = C(t0) + r4 [cos, sin] + translation",
+                    "angle": np.round(art.jaw_angle, 6).tolist(),
+                    "translation": np.round(art.tmj_translation, 5).tolist()},
+            "lower_lip_own": np.round(art.lower_lip_own, 5).tolist(),
+            "face_rest": {m: face.rest[i].tolist() for i, m in enumerate(geometry.FACE_MARKERS)},
+            "articulation": {"params": list(articulation.PARAMS),
+                             "values": np.round(art.params, 5).tolist(),
+                             "visemes": {k: list(v) for k, v in articulation.VISEME_PARAMS.items()}},
+            "seed": int(self.seed),
+            "corpus": self.corpus if isinstance(self.corpus, str) else list(self.corpus),
+            "prompts": [w.word for w in self.words],
+            "speech": {"voice": opts.voice, "sample_rate": self.spoken.sample_rate,
+                       "rates_wpm": self.spoken.rates, "pitches": self.spoken.pitches},
+            "options": opts.to_json(),
+        }
+
+
+def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
+                 options: SimulationOptions | None = None) -> Plan:
+    """Speech, articulation, head motion, cameras and visibility of a session, without images.
+
+    The same seed and options give the same plan as :func:`simulate_session` renders, so
+    ``plan_session(...).truth()`` is the ``truth.json`` that session would have: a quick
+    source of ground truth (the 102-word corpus in seconds) for checks that need no video.
 
     Parameters
     ----------
-    out : str or Path
-        Session folder to create.
     corpus : str or list of str
-        ``"demo"``, ``"full"``, or words of the corpus (list or comma-separated).
     seed : int
-        Same seed and options give the same session.
     options : SimulationOptions, optional
-    progress : callable, optional
-        ``progress(done, total)`` after each rendered frame; returning False cancels.
-    overwrite : bool
-        Replace an existing non-empty `out`.
 
     Returns
     -------
-    Path
-        The session folder.
-
-    Raises
-    ------
-    WorkbenchError
-        For a bad option, an unknown word, or an existing folder.
-    Cancelled
-        When `progress` returns False.
+    Plan
     """
     opts = (options or SimulationOptions()).validate()
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise WorkbenchError(f"the seed must be a non-negative integer, got {seed!r}")
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",
-                             path=out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     seeds = np.random.SeedSequence(int(seed)).spawn(7)
     rng_corpus, rng_speech, rng_art, rng_motion, rng_cam, rng_render, rng_labels = (
         np.random.default_rng(s) for s in seeds)
@@ -209,6 +289,71 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
         image[view] = np.where(vis[..., None], uv, np.nan)
         shapes[view] = (uv, radius, ratio, minor, vis)
 
+    labels = None
+    if opts.labels:
+        labels = {"frame": label_frame, "source": "simulated hand placement"}
+        for view in VIEWS:
+            pts = image[view][label_frame]
+            r = opts.label_error_px * np.sqrt(rng_labels.uniform(0, 1, len(markers)))
+            a = rng_labels.uniform(0, 2 * np.pi, len(markers))
+            noisy = pts + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+            labels[view] = {m: [round(float(u), 2), round(float(v), 2)]
+                            for m, (u, v) in zip(markers, noisy) if np.isfinite(u)}
+    return Plan(options=opts, seed=int(seed), corpus=corpus, words=words, spoken=spoken,
+                realisations=realisations, art=art, face=face, helmet=helmet, head=head,
+                world=world, head_R=head_R, head_t=head_t, rig=rig, start=start, image=image,
+                shapes=shapes, labels=labels, rng_render=rng_render, rng_speech=rng_speech)
+
+
+def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed: int = 0,
+                     options: SimulationOptions | None = None,
+                     progress: Callable[[int, int], bool | None] | None = None,
+                     overwrite: bool = False) -> Path:
+    """Write a complete synthetic recording session with ground truth.
+
+    The folder holds ``session.json``, ``left.mp4`` and ``right.mp4`` (H.264,
+    the right camera starting ``options.right_start_frame`` session frames
+    later), ``audio.wav`` (eSpeak NG speech with pauses), ``helmet.json``,
+    ``truth.json`` (DESIGN "Conventions") and, unless ``options.labels`` is
+    False, ``labels.json``. It is written into a temporary folder beside `out`
+    and moved into place at the end, so a failed or cancelled run leaves
+    nothing half-written.
+
+    Parameters
+    ----------
+    out : str or Path
+        Session folder to create.
+    corpus : str or list of str
+        ``"demo"``, ``"full"``, or words of the corpus (list or comma-separated).
+    seed : int
+        Same seed and options give the same session.
+    options : SimulationOptions, optional
+    progress : callable, optional
+        ``progress(done, total)`` after each rendered frame; returning False cancels.
+    overwrite : bool
+        Replace an existing non-empty `out`.
+
+    Returns
+    -------
+    Path
+        The session folder.
+
+    Raises
+    ------
+    WorkbenchError
+        For a bad option, an unknown word, or an existing folder.
+    Cancelled
+        When `progress` returns False.
+    """
+    opts = (options or SimulationOptions()).validate()
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
+        raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",
+                             path=out)
+    plan = plan_session(corpus=corpus, seed=seed, options=opts)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fps = float(opts.fps)
+    spoken = plan.spoken
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
     os.chmod(tmp, 0o755)
     try:
@@ -216,63 +361,21 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
         if opts.audio_in_video:
             tracks = {}
             for v in VIEWS:
-                k = int(round(start[v] / fps * spoken.sample_rate))
-                heard = spoken.samples[k:] * rng_speech.uniform(0.6, 0.9)
-                heard = heard + 1e-3 * rng_speech.standard_normal(len(heard)).astype(np.float32)
+                k = int(round(plan.start[v] / fps * spoken.sample_rate))
+                heard = spoken.samples[k:] * plan.rng_speech.uniform(0.6, 0.9)
+                heard = heard + 1e-3 * plan.rng_speech.standard_normal(len(heard)).astype(np.float32)
                 tracks[v] = (heard.astype(np.float32), spoken.sample_rate)
-        _render_videos(tmp, rig, shapes, start, head, head_R, head_t, art, helmet, n_frames,
-                       opts, rng_render, progress, tracks)
+        _render_videos(tmp, plan.rig, plan.shapes, plan.start, plan.head, plan.head_R, plan.head_t,
+                       plan.art, plan.helmet, plan.n_frames, opts, plan.rng_render, progress,
+                       tracks)
         sf.write(tmp / "audio.wav", spoken.samples, spoken.sample_rate, subtype="PCM_16")
         shutil.copyfile(geometry.HELMET_PATH, tmp / "helmet.json")
-        prompts = [w.word for w in words]
-        manifest = {"version": 1, "fps": fps,
-                    "cameras": {v: {"video": f"{v}.mp4", "start_frame": start[v]} for v in VIEWS},
-                    "audio": "audio.wav", "helmet": "helmet.json", "markers": list(markers),
-                    "prompts": prompts, "voice": opts.voice, "n_frames": n_frames,
-                    "speaker": "simulated", "created_by": f"visemes simulate (seed {seed})"}
-        if opts.interlaced:
-            manifest["interlaced"] = True
-        (tmp / "session.json").write_text(json.dumps(manifest, indent=1, ensure_ascii=False) + "\n",
-                                          encoding="utf-8")
-        if opts.labels:
-            labels = {"frame": label_frame, "source": "simulated hand placement"}
-            for view in VIEWS:
-                pts = image[view][label_frame]
-                r = opts.label_error_px * np.sqrt(rng_labels.uniform(0, 1, len(markers)))
-                a = rng_labels.uniform(0, 2 * np.pi, len(markers))
-                noisy = pts + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-                labels[view] = {m: [round(float(u), 2), round(float(v), 2)]
-                                for m, (u, v) in zip(markers, noisy) if np.isfinite(u)}
-            (tmp / "labels.json").write_text(json.dumps(labels, indent=1) + "\n", encoding="utf-8")
-        truth = {
-            "version": TRUTH_VERSION, "fps": fps, "n_frames": n_frames,
-            "start_frame": start,
-            "cameras": {v: rig[v].to_json() for v in VIEWS},
-            "markers": list(markers),
-            "head": per_marker(head, markers),
-            "world": per_marker(world, markers),
-            "head_pose": [{"R": np.round(R, 8).tolist(), "t": np.round(t, 5).tolist()}
-                          for R, t in zip(head_R, head_t)],
-            "image": {v: per_marker(image[v], markers) for v in VIEWS},
-            "segmentation": spoken.segmentation(),
-            "realisations": [r.to_json() for r in realisations],
-            "tmj": {"centre_rest": face.tmj_centre.tolist(), "r4": face.r4, "r3": face.r3,
-                    "angle_convention": "angle = atan2(z4 - cz(t0), y4 - cy(t0)) in the head frame "
-                                        "(Eq. 2 with atan2); P4 = C(t0) + r4 [cos, sin] + translation",
-                    "angle": np.round(art.jaw_angle, 6).tolist(),
-                    "translation": np.round(art.tmj_translation, 5).tolist()},
-            "lower_lip_own": np.round(art.lower_lip_own, 5).tolist(),
-            "face_rest": {m: face.rest[i].tolist() for i, m in enumerate(geometry.FACE_MARKERS)},
-            "articulation": {"params": list(articulation.PARAMS),
-                             "values": np.round(art.params, 5).tolist(),
-                             "visemes": {k: list(v) for k, v in articulation.VISEME_PARAMS.items()}},
-            "seed": int(seed), "corpus": corpus if isinstance(corpus, str) else list(corpus),
-            "prompts": prompts,
-            "speech": {"voice": opts.voice, "sample_rate": spoken.sample_rate,
-                       "rates_wpm": spoken.rates, "pitches": spoken.pitches},
-            "options": opts.to_json(),
-        }
-        write_truth(tmp / "truth.json", truth)
+        (tmp / "session.json").write_text(json.dumps(plan.manifest(), indent=1, ensure_ascii=False)
+                                          + "\n", encoding="utf-8")
+        if plan.labels is not None:
+            (tmp / "labels.json").write_text(json.dumps(plan.labels, indent=1) + "\n",
+                                             encoding="utf-8")
+        write_truth(tmp / "truth.json", plan.truth())
         if out.is_dir():
             shutil.rmtree(out)
         elif out.exists():

@@ -59,7 +59,7 @@ class SessionModel(QObject):
         self.media = None
         self._cache: dict[Any, Any] = {}
         self._executor: ThreadPoolExecutor | None = None
-        self._prefetch: Future | None = None
+        self._prefetch: list[Future] = []
 
     # -- lifecycle -----------------------------------------------------------
     @property
@@ -116,37 +116,52 @@ class SessionModel(QObject):
     def prefetch(self, frame: int) -> None:
         """Decode session frame `frame` in the background so that stepping to it is fast.
 
-        The readers cache what they decode and serialise access with a lock,
-        so a request from the GUI for the same frame waits for the decode
-        instead of repeating it. Only one prefetch runs at a time; requests
-        that arrive meanwhile are dropped.
+        Each view is decoded by its own thread (PyAV releases the GIL while
+        decoding), straight into the BGRA layout the views draw. The readers
+        cache what they decode and serialise access with a lock, so a request
+        from the GUI for the same frame waits for the decode instead of
+        repeating it. Only one prefetch runs at a time; requests that arrive
+        meanwhile are dropped.
         """
         if self.media is None or not 0 <= frame < self.n_frames:
             return
-        if self._prefetch is not None and not self._prefetch.done():
+        if any(not f.done() for f in self._prefetch):
             return
         if self._executor is None:
-            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch")
+            self._executor = ThreadPoolExecutor(max_workers=max(1, len(self.views)),
+                                                thread_name_prefix="prefetch")
         media = self.media
 
-        def decode():
+        def decode(view):
             try:
-                media.frames(frame)
+                media.frame(view, frame, format="bgra")
             except Exception:  # shown, if it persists, when the frame is asked for
                 pass
 
-        self._prefetch = self._executor.submit(decode)
+        self._prefetch = [self._executor.submit(decode, view) for view in self.views]
 
     def _wait_prefetch(self) -> None:
-        if self._prefetch is not None:
-            self._prefetch.result()
-            self._prefetch = None
+        for f in self._prefetch:
+            f.result()
+        self._prefetch = []
 
-    def frames(self, frame: int) -> dict[str, np.ndarray | None]:
-        """``{view: image (h, w, 3) uint8 RGB or None}`` of session frame `frame`."""
+    def display_frames(self, frame: int) -> dict[str, np.ndarray | None]:
+        """``{view: image (h, w, 4) uint8 BGRA or None}`` of session frame `frame`
+        (the layout a ``QImage.Format_RGB32`` wraps without a copy)."""
         if self.media is None:
             return {v: None for v in self.views}
-        return self.media.frames(frame)
+        return {view: self.media.frame(view, frame, format="bgra") for view in self.views}
+
+    def frames(self, frame: int) -> dict[str, np.ndarray | None]:
+        """``{view: image (h, w, 3) uint8 RGB or None}`` of session frame `frame`.
+
+        Made from the pictures the views show (one decode per frame, and the
+        readers keep decoding forward in one pixel format).
+        """
+        import cv2
+
+        return {view: None if image is None else cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
+                for view, image in self.display_frames(frame).items()}
 
     def set_start_frame(self, view: str, start_frame: int) -> None:
         """Change a camera's offset and write ``session.json`` at once."""

@@ -17,6 +17,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
 from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter, QPen
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject
 
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
 
@@ -48,27 +49,79 @@ STYLES: dict[str, LayerStyle] = {
 }
 
 
-class VideoImageItem(pg.ImageItem):
-    """An ImageItem that keeps colour video frames as 32-bit QImages.
+def to_bgra(image: np.ndarray) -> np.ndarray:
+    """A picture as ``(h, w, 4)`` uint8 BGRA (what a ``Format_RGB32`` QImage wraps).
 
-    Qt's raster engine draws a scaled ``Format_RGB32`` image several times
-    faster than the ``Format_RGB888`` one pyqtgraph makes of an (h, w, 3)
-    uint8 array, and the conversion is done once per frame, not per paint.
-    Other images (grey, float, with levels or a lookup table) go through
-    pyqtgraph's own rendering.
+    `image` is ``(h, w)`` grey, ``(h, w, 3)`` RGB or ``(h, w, 4)`` BGRA (returned as is).
+    """
+    import cv2
+
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"a picture must be uint8, got {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 4:
+        return image
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGRA)
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGRA)
+    raise ValueError(f"a picture must be (h, w), (h, w, 3) or (h, w, 4), got {image.shape}")
+
+
+def bgra_to_gray(bgra: np.ndarray) -> np.ndarray:
+    """Grey ``(h, w)`` uint8 of an ``(h, w, 4)`` BGRA picture (or a grey one, returned as is)."""
+    import cv2
+
+    return bgra if bgra.ndim == 2 else cv2.cvtColor(bgra, cv2.COLOR_BGRA2GRAY)
+
+
+class FrameItem(QGraphicsObject):
+    """A video frame drawn straight from its decoded BGRA buffer.
+
+    The QImage wraps the numpy buffer (no copy, no conversion; the array is
+    kept referenced) and is drawn with one ``drawImage``, unscaled pixels
+    mapped onto ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` by the view's transform
+    (nearest-pixel scaling: the view's painter has no smooth-pixmap hint).
+    None of pyqtgraph's ImageItem machinery (levels, lookup tables, bounds
+    signals) runs per frame.
     """
 
-    def render(self):
-        image = self.image
-        if (image is None or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3
-                or self.levels is not None or self.lut is not None):
-            return super().render()
-        image = np.ascontiguousarray(image)
-        h, w = image.shape[:2]
-        qimage = QImage(image.data, w, h, image.strides[0], QImage.Format.Format_RGB888)
-        self.qimage = qimage.convertToFormat(QImage.Format.Format_RGB32)
-        self._renderRequired = False
-        self._unrenderable = False
+    def __init__(self):
+        super().__init__()
+        self._bgra: np.ndarray | None = None
+        self._qimage: QImage | None = None
+        self._rect = QRectF(-0.5, -0.5, 1, 1)
+        self.setFlag(QGraphicsItem.GraphicsItemFlag.ItemUsesExtendedStyleOption, False)
+
+    @property
+    def image(self) -> np.ndarray | None:
+        """The shown picture as ``(h, w, 3)`` RGB (a view of the buffer), or None."""
+        return None if self._bgra is None else self._bgra[..., 2::-1]
+
+    def set_bgra(self, bgra: np.ndarray) -> None:
+        """Show an ``(h, w, 4)`` uint8 BGRA picture (kept by reference)."""
+        if bgra.strides[1:] != (4, 1):
+            bgra = np.ascontiguousarray(bgra)
+        h, w = bgra.shape[:2]
+        self._bgra = bgra
+        self._qimage = QImage(bgra.data, w, h, bgra.strides[0], QImage.Format.Format_RGB32)
+        rect = QRectF(-0.5, -0.5, w, h)
+        if rect != self._rect:
+            self.prepareGeometryChange()
+            self._rect = rect
+        self.update()
+
+    def clear(self) -> None:
+        if self._bgra is not None:
+            self._bgra = self._qimage = None
+            self.update()
+
+    def boundingRect(self) -> QRectF:
+        return self._rect
+
+    def paint(self, painter, *args) -> None:
+        if self._qimage is not None:
+            painter.drawImage(self._rect, self._qimage)
 
 
 @dataclass
@@ -254,8 +307,8 @@ class ImagePane:
         self.title = title
         self.box = _EditBox(self)
         layout.addItem(self.box, row=row, col=col)
-        self.image = VideoImageItem(axisOrder="row-major")
-        self.box.addItem(self.image)
+        self.image = FrameItem()
+        self.box.addItem(self.image, ignoreBounds=True)
         self._shape: tuple[int, int] | None = None
         self.overlay = OverlayItem()
         self.overlay.setZValue(10)
@@ -271,7 +324,8 @@ class ImagePane:
 
     # -- image ---------------------------------------------------------------
     def set_image(self, image: np.ndarray | None, note: str = "") -> None:
-        """Show `image` ((h, w) or (h, w, 3) uint8), or a note where there is none."""
+        """Show `image` ((h, w) grey, (h, w, 3) RGB or (h, w, 4) BGRA uint8), or a note
+        where there is none."""
         if image is None:
             self.image.clear()
             self._missing.setText(note or "no image")
@@ -280,14 +334,19 @@ class ImagePane:
             return
         if self._missing.textItem.toPlainText():
             self._missing.setText("")
-        self.image.setImage(image, autoLevels=False, levels=None)
+        self.image.set_bgra(to_bgra(image))
         shape = image.shape[:2]
         if shape != self._shape:
             self._shape = shape
-            self.image.setRect(QRectF(-0.5, -0.5, shape[1], shape[0]))
             self.box.setLimits(xMin=-0.5 - shape[1], xMax=1.5 * shape[1],
                                yMin=-0.5 - shape[0], yMax=1.5 * shape[0])
-            self.box.autoRange(padding=0)
+            self.fit()
+
+    def fit(self) -> None:
+        """Show the whole image."""
+        if self._shape is not None:
+            h, w = self._shape
+            self.box.setRange(QRectF(-0.5, -0.5, w, h), padding=0)
 
     # -- overlays ------------------------------------------------------------
     def set_layer(self, layer: str, uv: np.ndarray | None, names=(), *,

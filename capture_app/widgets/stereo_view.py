@@ -20,14 +20,15 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QObject, Qt, Signal
-from PySide6.QtWidgets import (QGraphicsScene, QHBoxLayout, QLabel, QSizePolicy, QVBoxLayout,
+from PySide6.QtGui import QColor, QPainter, QPalette
+from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QSizePolicy, QVBoxLayout,
                                QWidget)
 
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
 from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
-from capture_app.widgets.image_pane import ImagePane
+from capture_app.widgets.image_pane import ImagePane, bgra_to_gray
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,34 @@ class OverlayOptions:
 class _PaneSignals(QObject):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
+
+
+class Caption(QWidget):
+    """One line of plain text, centred; changing it repaints the line and nothing else.
+
+    (A QLabel asks its parent's layout to recompute on every text change,
+    which re-lays out the window once per frame.)
+    """
+
+    def __init__(self, text: str = "", parent: QWidget | None = None):
+        super().__init__(parent)
+        self._text = text
+        self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
+        self.setFixedHeight(self.fontMetrics().height() + 4)
+
+    def text(self) -> str:
+        return self._text
+
+    def setText(self, text: str) -> None:
+        if text != self._text:
+            self._text = text
+            self.update()
+
+    def paintEvent(self, event) -> None:
+        p = QPainter(self)
+        p.setPen(self.palette().color(QPalette.ColorRole.WindowText))
+        p.drawText(self.rect(), Qt.AlignmentFlag.AlignCenter, self._text)
+        p.end()
 
 
 class StereoView(QWidget):
@@ -77,11 +106,21 @@ class StereoView(QWidget):
         self.graphics.setBackground("#202020")
         # the overlays move every frame: a spatial index of the items costs more than it saves
         self.graphics.scene().setItemIndexMethod(QGraphicsScene.ItemIndexMethod.NoIndex)
+        # every item paints its own state; nearest-pixel scaling of the frames (no smooth hint)
+        self.graphics.setOptimizationFlags(
+            QGraphicsView.OptimizationFlag.DontSavePainterState
+            | QGraphicsView.OptimizationFlag.DontAdjustForAntialiasing)
+        self.graphics.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, False)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.setSpacing(0)
         self.titles = QWidget(self)
-        self.titles.setStyleSheet("background: #202020; color: #d0d0d0")
+        # an opaque, palette-filled strip: a caption's change repaints only the strip
+        self.titles.setAutoFillBackground(True)
+        palette = self.titles.palette()
+        palette.setColor(QPalette.ColorRole.Window, QColor("#202020"))
+        palette.setColor(QPalette.ColorRole.WindowText, QColor("#d0d0d0"))
+        self.titles.setPalette(palette)
         self.titles_lay = QHBoxLayout(self.titles)
         self.titles_lay.setContentsMargins(4, 2, 4, 2)
         lay.addWidget(self.titles)
@@ -118,11 +157,7 @@ class StereoView(QWidget):
             if item.widget():
                 item.widget().deleteLater()
         for col, view in enumerate(self.session.views):
-            title = QLabel(view, self.titles)
-            title.setAlignment(Qt.AlignmentFlag.AlignCenter)
-            # a caption whose width changes every frame must not re-lay out the window
-            title.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
-            title.setTextFormat(Qt.TextFormat.PlainText)  # rich text is laid out anew each time
+            title = Caption(view, self.titles)
             self.titles_lay.addWidget(title, 1)
             self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title)
         views = list(self.panes.values())
@@ -146,7 +181,7 @@ class StereoView(QWidget):
     def fit(self) -> None:
         """Show each whole image."""
         for pane in self.panes.values():
-            pane.box.autoRange(padding=0)
+            pane.fit()
 
     def set_options(self, **changes) -> None:
         """Switch overlays on or off, e.g. ``set_options(dots=True)``."""
@@ -175,7 +210,7 @@ class StereoView(QWidget):
         if not self.session.is_open:
             return
         try:
-            self.images = self.session.frames(frame)
+            self.images = self.session.display_frames(frame)
         except ValueError as exc:
             self.images = {v: None for v in self.panes}
             for pane in self.panes.values():
@@ -247,10 +282,10 @@ class StereoView(QWidget):
         if key not in self._dots_cache:
             if self.detection is None or self.session.media is None:
                 return None
-            # the colour picture is decoded (and cached) already; a grey decode would reseek
-            image = self.session.frames(frame).get(view)
+            # the shown picture is decoded (and cached) already; a grey decode would reseek
+            image = self.session.display_frames(frame).get(view)
             self._dots_cache[key] = None if image is None else \
-                backend.detect_centroids(backend.to_gray(image), self.detection.settings, view)
+                backend.detect_centroids(bgra_to_gray(image), self.detection.settings, view)
             if len(self._dots_cache) > 256:
                 self._dots_cache.pop(next(iter(self._dots_cache)))
         return self._dots_cache[key]

@@ -52,7 +52,11 @@ class TimelineWidget(QWidget):
         self.spin.setKeyboardTracking(False)
         lay.addWidget(self.spin)
         self.time = QLabel(self)
-        self.time.setMinimumWidth(130)
+        # its text changes every frame: a fixed size and plain text keep that from
+        # re-laying out the window
+        self.time.setTextFormat(Qt.TextFormat.PlainText)
+        self.time.setFixedSize(max(130, self.time.fontMetrics().horizontalAdvance(
+            "t = 00000.000 s  / 0000000 fr") + 8), self.time.sizeHint().height())
         lay.addWidget(self.time)
         self.offset_box = QWidget(self)
         self.offset_lay = QHBoxLayout(self.offset_box)

@@ -18,7 +18,7 @@ import av
 import numpy as np
 from scipy import ndimage
 
-from analysis.simulate import SimulationOptions, read_truth, simulate_session
+from analysis.simulate import SimulationOptions, plan_session, read_truth, simulate_session
 from analysis.simulate.video import VideoEncoder
 
 
@@ -89,6 +89,16 @@ def bench(corpus: str, label: str, opts: SimulationOptions, *, accuracy: bool = 
         shutil.rmtree(root, ignore_errors=True)
 
 
+def bench_plan(corpus: str, label: str) -> None:
+    """Ground truth alone (speech, articulation, cameras, visibility), no video."""
+    t0 = time.perf_counter()
+    plan = plan_session(corpus=corpus, seed=1)
+    truth = plan.truth()
+    dt = time.perf_counter() - t0
+    print(f"{label:<24} ground truth only (plan_session): {plan.n_frames} frames, "
+          f"{len(truth['realisations'])} realisations in {dt:.2f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two words only")
@@ -100,6 +110,7 @@ def main() -> None:
         return
     bench("demo", "demo (12 words)", opts, accuracy=True)
     bench("demo", "demo, no head motion", SimulationOptions(head_motion=False))
+    bench_plan("full", "full (102 words)")
     if args.full:
         bench("full", "full (102 words)", opts)
 

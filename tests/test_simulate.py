@@ -391,3 +391,29 @@ def test_plan_gives_the_rendered_sessions_truth(sim, truth):
     from analysis.simulate import plan_session
     plan = plan_session(corpus=WORDS, seed=3)
     assert json.loads(json.dumps(plan.truth())) == truth.raw
+
+
+def test_planted_visemes_are_found_again_by_kmeans_on_the_full_corpus():
+    """On the planted targets of the 102 stimuli, K-means with each phoneme's number of
+    visemes groups the realisations exactly as planted (Section 3.5's clustering)."""
+    from collections import defaultdict
+
+    from sklearn.cluster import KMeans
+    from sklearn.metrics import adjusted_rand_score
+
+    from analysis.simulate import plan_session
+    plan = plan_session(corpus="full", seed=4)
+    groups = defaultdict(list)
+    for r in plan.realisations:
+        groups["r" if r.phone in "ɣɾ" else r.phone].append((r.target, r.viseme))
+    split = 0
+    for phone, rows in groups.items():
+        labels = [v for _, v in rows]
+        k = len(set(labels))
+        if k < 2:
+            continue
+        X = np.array([t for t, _ in rows])
+        found = KMeans(k, n_init=10, random_state=0).fit_predict(X)
+        assert adjusted_rand_score(labels, found) == 1.0, phone
+        split += 1
+    assert split == 10          # p f t s l ʃ ʎ k r and the tonic i

@@ -70,3 +70,14 @@ def test_bad_input_is_one_line_exit_2(minimal_session, breakage, fragment):
     assert fragment in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert "Traceback" not in out.stderr
+
+
+def test_info_counts_fields_of_interlaced_sessions(minimal_session):
+    data = json.loads((minimal_session / "session.json").read_text())
+    data["interlaced"] = True
+    (minimal_session / "session.json").write_text(json.dumps(data))
+    out = run_cli("info", str(minimal_session), "--json")
+    info = json.loads(out.stdout)
+    assert info["interlaced"] is True
+    assert info["cameras"]["left"]["frames"] == 10          # 5 frames = 10 fields
+    assert info["cameras"]["right"]["session_frames"] == [2, 11]

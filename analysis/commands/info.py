@@ -7,7 +7,7 @@ import json
 
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
-from analysis.session.media import probe_video
+from analysis.session.media import VideoReader
 from analysis.session.store import KNOWN_KINDS, ProjectStore
 
 
@@ -33,8 +33,11 @@ def session_info(folder: str) -> dict:
     """A summary of the session folder as a JSON-ready dict."""
     session = load_session(folder)
     cameras = {}
+    fields = session.extra.get("field_order", "top") if session.interlaced else None
     for name, cam in session.cameras.items():
-        video = probe_video(cam.video)
+        reader = VideoReader(cam.video, cache_size=0, fields=fields)
+        video = reader.info
+        reader.close()
         cameras[name] = {"video": cam.video.name, "start_frame": cam.start_frame,
                          "frames": video.n_frames, "fps": video.fps,
                          "size": [video.width, video.height], "codec": video.codec,
@@ -42,6 +45,7 @@ def session_info(folder: str) -> dict:
     info = {
         "folder": str(session.folder),
         "fps": session.fps,
+        "interlaced": session.interlaced,
         "cameras": cameras,
         "audio": session.audio.name if session.audio else None,
         "audio_duration_s": _audio_duration(session.audio) if session.audio else None,
@@ -71,8 +75,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"fps      {info['fps']:g}")
     for name, cam in info["cameras"].items():
         w, h = cam["size"]
+        unit = "fields" if info["interlaced"] else "frames"
         print(f"camera   {name}: {cam['video']} (starts at session frame {cam['start_frame']}); "
-              f"{cam['frames']} frames {w}x{h} {cam['codec']} at {cam['fps']:g} fps, "
+              f"{cam['frames']} {unit} {w}x{h} {cam['codec']} at {cam['fps']:g}/s, "
               f"session frames {cam['session_frames'][0]}-{cam['session_frames'][1]}")
     if info["audio"]:
         print(f"audio    {info['audio']} ({info['audio_duration_s']:.2f} s)")

@@ -15,7 +15,8 @@ APT_PACKAGES=(
   libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-shape0
   libxcb-xinerama0 libxcb-randr0 libxcb-render-util0 libxcb-image0 libxrender1 libxi6
-  xvfb libgl1-mesa-dri               # Qt runtime; a virtual screen for OpenGL views
+  libx11-xcb1 libopengl0 fonts-dejavu-core libsndfile1
+  xvfb libgl1-mesa-dri               # Qt runtime and fonts; a virtual screen for OpenGL views
 )
 VENV=.venv
 PY=${PYTHON:-python3}

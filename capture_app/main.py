@@ -21,7 +21,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--panel", metavar="NAME",
                    help="with --screenshot: render only this panel (views, timeline, tracking, "
                         "calibration, trajectories, messages)")
-    p.add_argument("--frame", type=int, default=0, help="session frame to show first")
+    p.add_argument("--frame", type=int, default=None,
+                   help="session frame to show first (default: the labels' frame, or the first "
+                        "frame every camera recorded)")
     p.add_argument("--size", default="1500x950", metavar="WxH", help="window size in pixels")
     p.add_argument("--settings", metavar="INI",
                    help="remember recent sessions and the layout in this file instead of the "
@@ -73,7 +75,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             if scratch is not None:
                 scratch.cleanup()
             return 2
-        window.frames.set_frame(args.frame)
+        if args.frame is not None:
+            window.frames.set_frame(args.frame)
     window.show()
     if args.screenshot:
         app.processEvents()

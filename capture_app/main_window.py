@@ -72,7 +72,7 @@ class MainWindow(QMainWindow):
         self.view.pointMoved.connect(self._point_moved)
         self.view.clicked.connect(self._clicked)
         self.resize(1500, 950)
-        self._default_sizes()
+        self._default_layout_pending = True
         self._restore_layout()
 
     # -- structure -------------------------------------------------------------
@@ -226,7 +226,11 @@ class MainWindow(QMainWindow):
                 except ValueError as exc:
                     self.messages.exception(exc, "saved settings ignored, using the defaults")
         self._update_range()
-        self.view.refresh()
+        frame = self.session.opening_frame()  # a frame every camera recorded
+        if frame == self.frames.frame:
+            self.view.refresh()
+        else:
+            self.frames.set_frame(frame)
         self.setWindowTitle(f"Visemes workbench - {session.folder.name}")
         self.status.setText(f"{session.folder}  |  {session.fps:g} fps  |  "
                             f"{self.frames.n_frames} frames  |  views {', '.join(session.views)}")
@@ -340,21 +344,36 @@ class MainWindow(QMainWindow):
 
     # -- layout and screenshots ---------------------------------------------------------
     def _default_sizes(self) -> None:
+        """The default layout: the synchronized views get most of the window; the step
+        panels a narrow column on the right; the trajectory plot a readable strip under
+        the views, beside a small message log."""
+        width, height = max(self.width(), 800), max(self.height(), 600)
         right = [d for n, d in self.docks.items() if n in ("tracking", "calibration")]
         if right:
-            self.resizeDocks(right[:1], [470], Qt.Orientation.Horizontal)
-        if "trajectories" in self.docks:
-            self.resizeDocks([self.docks["trajectories"], self.docks["messages"]], [1000, 380],
+            self.resizeDocks(right[:1], [int(min(460, max(360, 0.26 * width)))],
                              Qt.Orientation.Horizontal)
-            self.resizeDocks([self.docks["trajectories"]], [300], Qt.Orientation.Vertical)
+        if "trajectories" in self.docks:
+            traj = self.docks["trajectories"]
+            traj.widget().setMinimumHeight(200)
+            self.resizeDocks([traj, self.docks["messages"]],
+                             [int(0.78 * width), int(0.22 * width)], Qt.Orientation.Horizontal)
+            self.resizeDocks([traj], [int(min(320, max(220, 0.28 * height)))],
+                             Qt.Orientation.Vertical)
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        if self._default_layout_pending:
+            # sized once the window has its real size (no saved layout to restore)
+            self._default_layout_pending = False
+            self._default_sizes()
 
     def _restore_layout(self) -> None:
         geometry = self.settings.value("geometry")
         state = self.settings.value("state")
         if geometry is not None:
             self.restoreGeometry(geometry)
-        if state is not None:
-            self.restoreState(state)
+        if state is not None and self.restoreState(state):
+            self._default_layout_pending = False
 
     def save_layout(self) -> None:
         """Remember the window geometry and the dock layout."""

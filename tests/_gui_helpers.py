@@ -8,7 +8,8 @@ from PySide6.QtCore import QPoint, QPointF, QSettings, Qt
 from PySide6.QtTest import QTest
 
 
-def make_window(qtbot, tmp_path: Path, session: Path | None = None):
+def make_window(qtbot, tmp_path: Path, session: Path | None = None, frame: int | None = 0):
+    """The window with `session` open at session frame `frame` (None: where it opens)."""
     from capture_app.main_window import MainWindow
 
     settings = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
@@ -22,6 +23,8 @@ def make_window(qtbot, tmp_path: Path, session: Path | None = None):
     window.view.setFocus()
     if session is not None:
         assert window.open_session(session), window.messages.messages[-1].text
+        if frame is not None:
+            window.frames.set_frame(frame)
     return window
 
 

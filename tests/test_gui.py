@@ -373,3 +373,20 @@ def test_screenshot_leaves_the_user_settings_alone(tmp_path, minimal_session, mo
     assert main([str(minimal_session), "--screenshot", str(out), "--panel", "views"]) == 0
     assert out.stat().st_size > 0
     assert not (tmp_path / "config").exists() or not any((tmp_path / "config").rglob("*"))
+
+
+def test_session_opens_at_a_frame_every_camera_recorded(qtbot, tmp_path, minimal_session):
+    # left records session frames 0..4, right 2..6: the first frame both show is 2
+    win = make_window(qtbot, tmp_path, minimal_session, frame=None)
+    assert win.frames.frame == 2
+    for view in ("left", "right"):
+        assert win.view.panes[view].image.image is not None
+    assert "video 0" in win.view.panes["right"].title.text()
+    win.session.close()
+    # with labels in one frame of every view, it opens at the labels' frame
+    (minimal_session / "labels.json").write_text(json.dumps(
+        {"frame": 3, "left": {"P1": [10, 24]}, "right": {"P1": [11, 25]}}))
+    assert win.open_session(minimal_session)
+    assert win.frames.frame == 3
+    pts, names = win.view.panes["left"].layer_points("labels")
+    assert names == ("P1",) and np.allclose(pts, [[10, 24]])

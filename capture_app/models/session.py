@@ -163,6 +163,24 @@ class SessionModel(QObject):
         return {view: None if image is None else cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
                 for view, image in self.display_frames(frame).items()}
 
+    def opening_frame(self) -> int:
+        """The session frame to show first: the hand labels' frame when every view
+        was labelled in that same frame (and recorded it), otherwise the first
+        frame every camera recorded (or the first any camera recorded, when the
+        recordings do not overlap)."""
+        if self.media is None or not self.views:
+            return 0
+        ranges = [self.media.frame_range(v) for v in self.views]
+        lo, hi = max(r[0] for r in ranges), min(r[1] for r in ranges)
+        if lo >= hi:
+            return min(r[0] for r in ranges)
+        labelled = {self.labels().frame.get(v) for v in self.views}
+        if len(labelled) == 1:
+            frame = labelled.pop()
+            if frame is not None and lo <= frame < hi:
+                return int(frame)
+        return int(lo)
+
     def set_start_frame(self, view: str, start_frame: int) -> None:
         """Change a camera's offset and write ``session.json`` at once."""
         cam = self.session.cameras[view]

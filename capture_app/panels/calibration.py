@@ -61,11 +61,17 @@ class CalibrationPanel(QWidget):
         self.detect_button = QPushButton("Detect automatically", self)
         self.detect_button.setToolTip("Find R1..R15 among the detected dots of the calibration "
                                       "frame (points placed by hand are kept)")
-        for w in (self.click_button, self.point_combo, self.auto_button, self.detect_button):
+        for w in (self.click_button, self.point_combo):
+            row.addWidget(w)
+        row.addStretch(1)
+        lay.addLayout(row)
+        row = QHBoxLayout()  # a second row keeps the panel narrow beside the views
+        for w in (self.auto_button, self.detect_button):
             row.addWidget(w)
         row.addStretch(1)
         lay.addLayout(row)
         self.points_info = QLabel("", self)
+        self.points_info.setWordWrap(True)
         lay.addWidget(self.points_info)
 
         row = QHBoxLayout()

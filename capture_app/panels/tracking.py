@@ -96,6 +96,9 @@ class TrackingPanel(QWidget):
         self.stage_combo = QComboBox(right)
         self.stage_combo.addItems(["pruned", "eroded", "dilated", "binary", "background_removed",
                                    "enhanced", "gray"])
+        for combo in (self.view_combo, self.stage_combo):  # sized to short names, not the longest
+            combo.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
+            combo.setMinimumContentsLength(7)
         self.info = QLabel("", right)
         for w in (self.preview_on, QLabel("view"), self.view_combo, QLabel("stage"),
                   self.stage_combo):
@@ -114,7 +117,7 @@ class TrackingPanel(QWidget):
         bot = QVBoxLayout(bottom)
         bot.setContentsMargins(0, 0, 0, 0)
         lab = QHBoxLayout()
-        self.label_button = QPushButton("Label markers by clicking", bottom)
+        self.label_button = QPushButton("Label by clicking", bottom)
         self.label_button.setCheckable(True)
         self.label_button.setToolTip("Click each marker in the views of the first frame; the "
                                      "tracker starts from these labels")
@@ -139,11 +142,16 @@ class TrackingPanel(QWidget):
             shortcut = QShortcut(QKeySequence(key), self)
             shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
             shortcut.activated.connect(lambda d=d: self.goto_flagged(d))
-        for w in (self.label_button, self.marker_combo, self.correct_button, self.absent_button,
-                  self.prev_flag, self.next_flag):
+        # two short rows rather than one long one: the panel stays narrow beside the views
+        for w in (self.label_button, self.marker_combo, self.correct_button):
             lab.addWidget(w)
         lab.addStretch(1)
         bot.addLayout(lab)
+        lab2 = QHBoxLayout()
+        for w in (self.absent_button, self.prev_flag, self.next_flag):
+            lab2.addWidget(w)
+        lab2.addStretch(1)
+        bot.addLayout(lab2)
         self.labels_info = QLabel("", bottom)
         self.labels_info.setWordWrap(True)
         bot.addWidget(self.labels_info)
@@ -154,9 +162,10 @@ class TrackingPanel(QWidget):
         self.progress = QProgressBar(bottom)
         self.progress.setFormat("%v / %m frames")
         self.show_dots = QCheckBox("Show detected dots in the views", bottom)
-        for w in (self.track_button, self.cancel_button, self.progress, self.show_dots):
+        for w in (self.track_button, self.cancel_button, self.progress):
             run.addWidget(w)
         bot.addLayout(run)
+        bot.addWidget(self.show_dots)
         self.gaps = QTreeWidget(bottom)
         self.gaps.setHeaderLabels(["view", "marker", "frames", "flag"])
         self.gaps.setRootIsDecorated(False)

@@ -97,6 +97,19 @@ def test_coplanar_and_collinear_points_refused():
         calibrate_camera(line, cam.project(line))
 
 
+def test_degenerate_image_positions_refused_naming_the_points():
+    cam = make_cameras()[0]
+    same = np.full((15, 2), 300.0)
+    with pytest.raises(CalibrationError, match=r"all at one pixel: .*\(R1, R2, .*R15\)"):
+        calibrate_camera(H, same, names=REFS)
+    line = np.column_stack([np.linspace(100, 600, 15), np.linspace(50, 400, 15)])
+    with pytest.raises(CalibrationError, match="image positions of the 15 reference points "
+                                               "are on one line"):
+        calibrate_camera(H, line, names=REFS)
+    # a proper view of the same points still calibrates
+    assert calibrate_camera(H, cam.project(H), names=REFS).rms < 1e-6
+
+
 def test_point_behind_the_camera_is_named():
     cam = make_cameras()[0]
     pts = H.copy()

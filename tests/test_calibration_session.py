@@ -134,6 +134,18 @@ def test_commands_print_tables_and_refuse_degenerate_labels(tmp_path, capsys):
     assert main(["calibrate", str(bad.folder)]) == 2
     err = capsys.readouterr().err
     assert "camera 'left'" in err and "at least 6 reference points" in err
+    assert str(bad.labels_path) in err and len(err.strip().splitlines()) == 1
+
+
+def test_labels_clicked_on_one_line_are_refused_naming_labels_json(tmp_path, capsys):
+    session, _ = _make(tmp_path)
+    doc = json.loads(session.labels_path.read_text())
+    doc["right"] = {n: [100.0 + 10 * i, 50.0 + 5 * i] for i, n in enumerate(REFS)}
+    session.labels_path.write_text(json.dumps(doc))
+    assert main(["calibrate", str(session.folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert str(session.labels_path) in err and "camera 'right'" in err and "on one line" in err
 
 
 def test_reconstruct_before_calibrate_is_a_clear_error(tmp_path, capsys):

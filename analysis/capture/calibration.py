@@ -148,7 +148,8 @@ def check_reference_points(points3d: np.ndarray, points2d: np.ndarray,
     Raises
     ------
     CalibrationError
-        Fewer than six usable points, or the usable points coplanar or collinear.
+        Fewer than six usable points, the usable points coplanar or collinear,
+        or their image positions collinear (or all one pixel).
     """
     points3d, points2d = _as_pairs(points3d, points2d)
     names = _names(names, len(points3d))
@@ -166,6 +167,13 @@ def check_reference_points(points3d: np.ndarray, points2d: np.ndarray,
     if s[2] < flatness * s[0]:
         raise CalibrationError(f"the {n} reference points are coplanar: the 11-parameter DLT "
                                f"needs points spread in depth (not all on one plane)")
+    x = points2d[ok] - points2d[ok].mean(axis=0)
+    s2 = np.linalg.svd(x, compute_uv=False)
+    if s2[0] <= 0 or s2[1] < flatness * s2[0]:
+        what = "all at one pixel" if s2[0] <= 0 else "on one line"
+        raise CalibrationError(f"the image positions of the {n} reference points are {what}: "
+                               f"check that they are the clicked or detected dots "
+                               f"({', '.join(np.asarray(names)[ok])})")
     return ok
 
 
@@ -459,8 +467,11 @@ def _behind(camera: Camera, points3d: np.ndarray, names: list[str]) -> None:
                                "coordinates may be mirrored (not right-handed) or the image flipped")
     if np.any(behind):
         which = ", ".join(np.asarray(names)[behind])
-        raise CalibrationError(f"reference point {which} comes out behind the camera: "
-                               f"check its 3D coordinates and its image position")
+        if int(behind.sum()) == 1:
+            raise CalibrationError(f"reference point {which} comes out behind the camera: "
+                                   f"check its 3D coordinates and its image position")
+        raise CalibrationError(f"reference points {which} come out behind the camera: "
+                               f"check their 3D coordinates and image positions")
 
 
 def _outlier(points3d: np.ndarray, points2d: np.ndarray, names: list[str], *,

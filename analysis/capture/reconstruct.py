@@ -298,6 +298,16 @@ def _observation_stack(store, views: list[str], frames: list[int],
     return obs
 
 
+def _observations_file(session: Session, store, view: str,
+                       ref: ReferenceObservations) -> Path | None:
+    """The file a person would correct when `view`'s reference observations are refused."""
+    if ref.source.startswith("labels") and store is not None and store.labels(view)[1]:
+        return session.project_path
+    if ref.source.startswith("labels") and session.labels_path.is_file():
+        return session.labels_path
+    return session.project_path if store is not None else None
+
+
 def calibrate_session(session: Session, store, *, frame: int | None = None,
                       bundle: bool = False, bundle_frames: int = 24,
                       model: LensModel | str = "auto", progress: Progress = None,
@@ -351,7 +361,8 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
                                           name=view, model=model, frame=ref.frame)
         except CalibrationError as exc:
             raise CalibrationError(f"camera '{view}' (frame {ref.frame}, points from "
-                                   f"{ref.source}): {exc.message}") from None
+                                   f"{ref.source}): {exc.message}",
+                                   path=_observations_file(session, store, view, ref)) from None
         cals[view].extra["source"] = ref.source
         _tick(progress, k + 1, total)
     summary = None

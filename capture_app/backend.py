@@ -52,6 +52,15 @@ def helmet_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) 
     return to_world_frame(helmet[None], head_R[None], head_t[None])[0]
 
 
+def helmets_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:
+    """The helmet model ``(15, 3)`` placed by every frame's head pose ``(n, 3, 3)``,
+    ``(n, 3)``: world mm ``(n, 15, 3)`` (NaN where the pose is)."""
+    from analysis.capture.headframe import to_world_frame
+    head_R = np.asarray(head_R, dtype=float)
+    return to_world_frame(np.broadcast_to(helmet, (len(head_R),) + np.shape(helmet)),
+                          head_R, np.asarray(head_t, dtype=float))
+
+
 def identify_reference_points(session, frame: int, settings=None) -> dict[str, np.ndarray]:
     """Automatic R1..R15 of session `frame`: ``{view: (15, 2)}`` pixels, NaN where not found."""
     from analysis.capture.reconstruct import identify_in_video

@@ -217,6 +217,8 @@ class OverlayItem(pg.GraphicsObject):
             return np.stack([t.m11() * uv[:, 0] + t.m21() * uv[:, 1] + t.dx(),
                              t.m12() * uv[:, 0] + t.m22() * uv[:, 1] + t.dy()], axis=1)
 
+        # Python floats and ints (not numpy scalars) into the Qt calls; 1-px (cosmetic)
+        # pens take the raster engine's fast path; sprites are blitted at whole pixels
         for layer in sorted(self.layers.values(), key=lambda la: la.style.z):
             if not layer.visible or not len(layer.uv):
                 continue
@@ -226,28 +228,29 @@ class OverlayItem(pg.GraphicsObject):
                 other = device(layer.targets)
                 ok = np.isfinite(other).all(axis=1)
                 painter.setPen(self._pen(style.line_color, 1.0))
-                painter.drawLines([QLineF(*a, *b) for a, b in zip(xy[ok], other[ok])])
-            painter.setPen(self._pen(style.color, 1.5))
+                painter.drawLines([QLineF(*a) for a in np.hstack([xy[ok], other[ok]]).tolist()])
+            painter.setPen(self._pen(style.color, 1.0))
             h = style.size / 2
+            pts = xy.tolist()
             if style.symbol == "+":
-                painter.drawLines([QLineF(x - h, y, x + h, y) for x, y in xy]
-                                  + [QLineF(x, y - h, x, y + h) for x, y in xy])
+                painter.drawLines([QLineF(x - h, y, x + h, y) for x, y in pts]
+                                  + [QLineF(x, y - h, x, y + h) for x, y in pts])
             elif style.symbol == "x":
                 d = h * 0.75
-                painter.drawLines([QLineF(x - d, y - d, x + d, y + d) for x, y in xy]
-                                  + [QLineF(x - d, y + d, x + d, y - d) for x, y in xy])
+                painter.drawLines([QLineF(x - d, y - d, x + d, y + d) for x, y in pts]
+                                  + [QLineF(x - d, y + d, x + d, y - d) for x, y in pts])
             elif style.symbol == "s":
-                painter.drawRects([QRectF(x - h, y - h, 2 * h, 2 * h) for x, y in xy])
+                painter.drawRects([QRectF(x - h, y - h, 2 * h, 2 * h) for x, y in pts])
             else:
-                for x, y in xy:
+                for x, y in pts:
                     painter.drawEllipse(QPointF(x, y), h, h)
             if style.text_color is not None:
                 ax, ay = style.anchor
-                for (x, y), text in zip(xy, layer.texts):
+                for (x, y), text in zip(pts, layer.texts):
                     if text:
                         sprite = self._sprite(text, style.text_color)
-                        painter.drawImage(QPointF(round(x - ax * sprite.width()),
-                                                  round(y - ay * sprite.height())), sprite)
+                        painter.drawImage(int(round(x - ax * sprite.width())),
+                                          int(round(y - ay * sprite.height())), sprite)
         painter.restore()
 
 

@@ -130,6 +130,8 @@ class StereoView(QWidget):
         self._signals.pointMoved.connect(self.pointMoved)
         self.panes: dict[str, ImagePane] = {}
         self._cameras = None
+        self._projected: dict | None = None
+        self._cols_cache: dict = {}
         self._dots_cache: dict[tuple[str, int], np.ndarray] = {}
         self.images: dict[str, np.ndarray | None] = {}
         self.prefetch = True
@@ -151,6 +153,8 @@ class StereoView(QWidget):
         self.graphics.clear()
         self.panes.clear()
         self._cameras = None
+        self._projected = None
+        self._cols_cache.clear()
         self._dots_cache.clear()
         while self.titles_lay.count():
             item = self.titles_lay.takeAt(0)
@@ -193,6 +197,7 @@ class StereoView(QWidget):
 
     def _calibration_changed(self, *_) -> None:
         self._cameras = None
+        self._projected = None
         self.refresh_overlays()
 
     def _detection_changed(self, *_) -> None:
@@ -295,43 +300,68 @@ class StereoView(QWidget):
             self._cameras = backend.camera_group(self.session) or False
         return self._cameras or None
 
-    def _helmet(self, frame: int) -> dict[str, np.ndarray]:
-        """Per view: the helmet model R1..R15 placed by this frame's head pose, projected."""
+    def _projections(self) -> dict:
+        """Every frame's projections, computed once per calibration and trajectories:
+        ``{"world": (n_views, n_frames, n_markers, 2), "helmet": (n_views, n_frames, 15, 2),
+        "markers": names}`` (keys absent when there is nothing to project)."""
+        if self._projected is not None:
+            return self._projected
+        self._projected = {}
         traj = self.session.trajectories()
         group = self._group() if traj is not None else None
         if group is None:
-            return {}
-        arrays = traj[0]
+            return self._projected
+        arrays, meta = traj
+        world = arrays.get("world")
+        if world is not None:
+            self._projected["world"] = group.project(world)
+            self._projected["markers"] = tuple(meta.get("markers", ()))
         R, t = arrays.get("head_R"), arrays.get("head_t")
-        if R is None or t is None or not 0 <= frame < R.shape[0] or not np.isfinite(R[frame]).all():
+        if R is not None and t is not None:
+            helmet = self.session.session.helmet_array()
+            placed = backend.helmets_in_world(helmet, R, t)
+            self._projected["helmet"] = group.project(placed)
+            self._projected["head_ok"] = np.isfinite(R).all(axis=(1, 2))
+        self._projected["names"] = tuple(group.names)
+        return self._projected
+
+    def _helmet(self, frame: int) -> dict[str, np.ndarray]:
+        """Per view: the helmet model R1..R15 placed by this frame's head pose, projected."""
+        got = self._projections()
+        projected = got.get("helmet")
+        if projected is None or not 0 <= frame < projected.shape[1] or not got["head_ok"][frame]:
             return {}
-        world = backend.helmet_in_world(self.session.session.helmet_array(), R[frame], t[frame])
-        projected = group.project(world)
-        return {view: projected[i] for i, view in enumerate(group.names)}
+        return {view: projected[i, frame] for i, view in enumerate(got["names"])}
 
     def _reprojection(self, frame: int) -> dict[str, tuple]:
         """Per view: projected 3D points, observed 2D, residual px, marker names."""
-        traj = self.session.trajectories()
-        if traj is None:
+        got = self._projections()
+        projected = got.get("world")
+        if projected is None or not 0 <= frame < projected.shape[1]:
             return {}
-        group = self._group()
-        if group is None:
-            return {}
-        arrays, meta = traj
-        world = arrays.get("world")
-        if world is None or not 0 <= frame < world.shape[0]:
-            return {}
-        markers = tuple(meta.get("markers", ()))
-        observed = np.full((len(group), len(markers), 2), np.nan)
-        for i, view in enumerate(group.names):
+        markers = got["markers"]
+        projected = projected[:, frame]
+        observed = np.full(projected.shape, np.nan)
+        for i, view in enumerate(got["names"]):
             tracks = self.session.tracks(view)
             at = tracks.at(frame) if tracks is not None else None
             if at is None:
                 continue
-            index = {m: j for j, m in enumerate(tracks.markers)}
-            cols = np.array([index.get(m, -1) for m in markers], dtype=int)
+            cols = self._columns(tracks, markers)
             have = cols >= 0
             observed[i, have] = at[0][cols[have]]
-        projected, residual = backend.reprojection(group, world[frame], observed)
+        residual = np.linalg.norm(projected - observed, axis=-1)
         return {view: (projected[i], observed[i], residual[i], markers)
-                for i, view in enumerate(group.names)}
+                for i, view in enumerate(got["names"])}
+
+    def _columns(self, tracks, markers: tuple[str, ...]) -> np.ndarray:
+        """Column of each of `markers` in `tracks` (-1: not tracked), cached per tracks."""
+        key = (id(tracks), markers)
+        cols = self._cols_cache.get(key)
+        if cols is None or cols[0] is not tracks:
+            index = {m: j for j, m in enumerate(tracks.markers)}
+            cols = (tracks, np.array([index.get(m, -1) for m in markers], dtype=int))
+            if len(self._cols_cache) > 16:
+                self._cols_cache.clear()
+            self._cols_cache[key] = cols
+        return cols[1]

@@ -255,3 +255,26 @@ def test_sequence_boundary_errors_match_phones_by_label():
     assert np.isinf(e[1]) and np.isinf(e[2]) and e[3] == pytest.approx(-1.0)
     s = shares(e)
     assert s["missed"] == 2 and s["within_10ms"] == pytest.approx(0.2)
+
+
+def test_cli_segment_refuses_a_textgrid_longer_than_the_sound(minimal_session, tmp_path, capsys):
+    from analysis.speech.segmentation import Segmentation
+    from analysis.speech.textgrid import write_textgrid
+    session = load_session(minimal_session)
+    sound_s = sf.info(str(session.audio)).duration
+    words = [[0.0, 0.04, "papa"]]
+    phones = [[0.0, 0.02, "p"], [0.02, 0.04, "a"]]
+    long = write_textgrid(tmp_path / "other.TextGrid",
+                          Segmentation(words, phones, duration=sound_s + 2.0))
+    assert visemes(["segment", str(minimal_session), "--from-textgrid", str(long)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert str(long) in err and f"{sound_s:.3f} s" in err and "another recording" in err
+    with open_store(session) as store:
+        assert store.get_segmentation() is None              # nothing half-imported
+    # a shorter one is accepted, the rest of the sound taken as silence
+    short = write_textgrid(tmp_path / "short.TextGrid", Segmentation(words, phones, duration=0.05))
+    assert visemes(["segment", str(minimal_session), "--from-textgrid", str(short)]) == 0
+    with open_store(session) as store:
+        seg = store.get_segmentation()
+    assert seg["phones"][-1][1] == pytest.approx(sound_s) and seg["phones"][-1][2] == ""

@@ -28,6 +28,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _audio_duration(session) -> float | None:
+    """Length (s) of the session's sound (audio file, else the first video's), None if none."""
+    source = session.audio
+    if source is None:
+        source = next((c.video for c in session.cameras.values()), None)
+    if source is None:
+        return None
+    try:
+        import soundfile
+
+        return float(soundfile.info(str(source)).duration)
+    except (RuntimeError, OSError, ValueError):
+        from analysis.session.media import has_audio, read_audio
+
+        if session.audio is None and not has_audio(source):
+            return None
+        x, rate = read_audio(source)
+        return len(x) / rate
+
+
+def _check_duration(path: str, textgrid_s: float, audio_s: float, fps: float) -> None:
+    """Refuse a hand-made segmentation that runs past the end of the session's sound."""
+    from analysis.errors import WorkbenchError
+
+    if textgrid_s > audio_s + max(0.05, 1.0 / fps):
+        raise WorkbenchError(f"the segmentation runs to {textgrid_s:.3f} s but the session's "
+                             f"sound lasts {audio_s:.3f} s: is it the file of another recording?",
+                             path=path)
+    if textgrid_s < audio_s - 0.5:
+        print(f"warning: {path} ends at {textgrid_s:.3f} s, the session's sound at "
+              f"{audio_s:.3f} s (the rest is taken as silence)", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     from analysis.speech.inventory import language_of
@@ -38,8 +71,15 @@ def run(args: argparse.Namespace) -> int:
         if args.from_textgrid:
             from analysis.speech.textgrid import import_segmentation
 
+            from analysis.speech.segmentation import Segmentation
+
             seg = import_segmentation(args.from_textgrid, words_tier=args.words_tier,
                                       phones_tier=args.phones_tier)
+            audio_s = _audio_duration(session)
+            if audio_s is not None:
+                _check_duration(args.from_textgrid, seg.duration, audio_s, session.fps)
+                if audio_s > seg.duration:      # the rest of the sound is silence
+                    seg = Segmentation.from_dict(seg.to_dict(), duration=audio_s)
             how = f"imported from {args.from_textgrid}"
             save_segmentation(store, seg, log=f"segmentation {how}")
         else:

@@ -97,6 +97,12 @@ def test_truncated_and_wrong_files(tmp_path):
     assert err.value.line == 2
     with pytest.raises(WorkbenchError, match="cannot read"):
         read_textgrid(tmp_path / "missing.TextGrid")
+    for junk in ("hello world, not a TextGrid\n", "", "0 1 2\n"):
+        path.write_text(junk, encoding="utf-8")
+        with pytest.raises(WorkbenchError, match='does not begin with File type = "ooTextFile"'
+                           ) as err:
+            read_textgrid(path)
+        assert err.value.line == 1 and err.value.path == path
 
 
 def test_segmentation_through_textgrid(tmp_path):

@@ -196,6 +196,10 @@ def read_textgrid(path: str | Path) -> TextGrid:
 def parse_textgrid(text: str, *, path: str | Path | None = None) -> TextGrid:
     """Parse the text of a TextGrid file (see :func:`read_textgrid`)."""
     toks = _Tokens(text, path)
+    if not toks.items or toks.items[0][0] != "string":
+        raise WorkbenchError('not a Praat text file: it does not begin with '
+                             'File type = "ooTextFile"', path=path,
+                             line=toks.items[0][2] if toks.items else 1)
     file_type, line = toks.take("string", 'the file type "ooTextFile"')
     if file_type != "ooTextFile":
         raise WorkbenchError(f"not a Praat text file (file type {file_type!r})", path=path,

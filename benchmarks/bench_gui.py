@@ -17,9 +17,11 @@ reprojected 3D points with residual lines and values). Then, in the same run:
 
 Each is the median over the steps; the ratio to the baseline is printed
 (target for "views": at most 1.5), by wall time, by the process's CPU time
-(steadier when the machine is shared; it counts the decode-ahead thread
-too), and by the 10th percentiles of the step and decode times (the cost
-when other processes leave the cores free).
+(steadier when the machine is shared; it counts the decode-ahead threads
+too), by the 10th percentiles of the step and decode times (the cost
+when other processes leave the cores free), and by the CPU time of the GUI
+thread alone (the window's own work per step, whatever the other processes
+and the decode-ahead threads do; against the wall-time decode baseline).
 """
 
 from __future__ import annotations
@@ -136,14 +138,17 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
         counter = PaintCounter(win.view.graphics.viewport())
         times = []
         cpu = []
+        gui = []
         for k in frames:
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0, c0, g0 = time.perf_counter(), time.process_time(), time.thread_time()
             QTest.keyClick(win, Qt.Key.Key_Right)
             app.processEvents()
             times.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
+            gui.append(time.thread_time() - g0)
             assert win.frames.frame == k
         bench_window.last_cpu = statistics.median(cpu)
+        bench_window.last_gui = statistics.median(gui)
         painted = counter.count
         bench_window.last_scrub = []
         for k in scrub or ():
@@ -188,6 +193,7 @@ def main(argv=None) -> int:
                 "seek": [], "scrub": []}
         best = {"decode": [], "views": [], "cold": [], "window": []}
         cpu = {"decode": [], "views": [], "cold": [], "window": []}
+        gui = {"views": [], "cold": [], "window": []}
         order = scrub_order(frames)
         paints = {}
         for _ in range(args.rounds):
@@ -204,6 +210,7 @@ def main(argv=None) -> int:
                 rows[key].append(statistics.median(times))
                 best[key].append(_low(times))
                 cpu[key].append(bench_window.last_cpu)
+                gui[key].append(bench_window.last_gui)
                 if key == "views":
                     rows["repaint"].append(bench_window.last_repaint)
                     rows["scrub"].append(statistics.median(bench_window.last_scrub))
@@ -213,6 +220,8 @@ def main(argv=None) -> int:
         cpu_ratio = {k: statistics.median([v / d for v, d in zip(cpu[k], cpu["decode"])])
                      for k in cpu}
         low_ratio = {k: min(v / d for v, d in zip(best[k], best["decode"])) for k in best}
+        gui_ratio = {k: statistics.median([v / d for v, d in zip(gui[k], rows["decode"])])
+                     for k in gui}
 
         def line(label, key, note):
             ms = statistics.median(rows[key])
@@ -220,6 +229,9 @@ def main(argv=None) -> int:
             spread = f"{min(ratios[key]):.2f}-{max(ratios[key]):.2f}"
             by_cpu = (f"  cpu ratio {cpu_ratio[key]:5.2f}  10th-percentile ratio "
                       f"{low_ratio[key]:5.2f}") if key in cpu_ratio else ""
+            if key in gui_ratio:
+                by_cpu += (f"  GUI-thread cpu {1000 * statistics.median(gui[key]):5.2f} ms "
+                           f"(ratio {gui_ratio[key]:4.2f})")
             print(f"{label:<28} {1000 * ms:7.2f} ms  ratio {r:5.2f} (rounds {spread}){by_cpu}  "
                   f"{note}")
 

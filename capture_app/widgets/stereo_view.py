@@ -111,6 +111,8 @@ class StereoView(QWidget):
             QGraphicsView.OptimizationFlag.DontSavePainterState
             | QGraphicsView.OptimizationFlag.DontAdjustForAntialiasing)
         self.graphics.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, False)
+        # a plain colour: filling it costs less than blitting a cached background
+        self.graphics.setCacheMode(QGraphicsView.CacheModeFlag.CacheNone)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.setSpacing(0)

@@ -148,6 +148,22 @@ def test_labels_clicked_on_one_line_are_refused_naming_labels_json(tmp_path, cap
     assert str(session.labels_path) in err and "camera 'right'" in err and "on one line" in err
 
 
+def test_output_into_a_missing_folder_is_refused_before_any_work(tmp_path, capsys):
+    session, _ = _make(tmp_path)
+    folder = str(session.folder)
+    missing = tmp_path / "no" / "such"
+    assert main(["calibrate", folder, "--export-dlt", str(missing / "rig.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err and "does not exist" in err
+    with open_store(session) as store:
+        assert store.get_calibration("left") is None           # refused before calibrating
+    assert main(["calibrate", folder]) == 0
+    assert main(["reconstruct", folder, "--csv", str(missing / "t.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err and "does not exist" in err
+    assert not missing.exists()
+
+
 def test_reconstruct_before_calibrate_is_a_clear_error(tmp_path, capsys):
     session, _ = _make(tmp_path)
     assert main(["reconstruct", str(session.folder)]) == 2

@@ -286,6 +286,17 @@ def test_bad_requests_raise_clear_errors(tmp_path, sim):
         simulate_session(tmp_path / "x", corpus="papa", options=SimulationOptions(fps=0))
     with pytest.raises(WorkbenchError, match="not empty"):
         simulate_session(sim, corpus="papa")
+    # overwrite replaces a session folder only, never an unrelated folder or a file
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "thesis.txt").write_text("keep me")
+    with pytest.raises(WorkbenchError, match="holds no session.json"):
+        simulate_session(other, corpus="papa", overwrite=True)
+    assert (other / "thesis.txt").read_text() == "keep me"
+    with pytest.raises(WorkbenchError, match="is a file, not a session folder"):
+        simulate_session(other / "thesis.txt", corpus="papa", overwrite=True)
+    assert (other / "thesis.txt").read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes"]
 
 
 def test_corpus():

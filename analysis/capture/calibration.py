@@ -685,6 +685,9 @@ def write_dlt_file(path: str | Path, coefficients: dict[str, np.ndarray]) -> Pat
     L = np.stack([np.asarray(coefficients[v], dtype=float).ravel() for v in views], axis=1)
     if L.shape[0] != 11:
         raise CalibrationError(f"expected 11 DLT coefficients per view, got {L.shape[0]}")
+    if not path.parent.is_dir():
+        raise CalibrationError("the folder to write the DLT coefficients in does not exist",
+                               path=path.parent)
     lines = ["# " + ",".join(views)] + [",".join(f"{x:.12g}" for x in row) for row in L]
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

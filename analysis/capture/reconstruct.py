@@ -545,6 +545,9 @@ def write_trajectories_csv(path: str | Path, head: np.ndarray, residual_mm: np.n
     no 3D position are left out), ordered by frame then marker.
     """
     path = Path(path)
+    if not path.parent.is_dir():
+        raise WorkbenchError("the folder to write trajectories.csv in does not exist",
+                             path=path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:

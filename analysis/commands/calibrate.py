@@ -67,6 +67,13 @@ def run(args: argparse.Namespace) -> int:
                                               projection_from_dlt, camera_from_projection,
                                               read_dlt_file, write_dlt_file)
 
+    from pathlib import Path
+
+    from analysis.errors import WorkbenchError
+
+    if args.export_dlt and not Path(args.export_dlt).parent.is_dir():
+        raise WorkbenchError("the folder to write the DLT coefficients in does not exist",
+                             path=Path(args.export_dlt).parent)
     session = load_session(args.session)
     with open_store(session) as store:
         if args.import_dlt:

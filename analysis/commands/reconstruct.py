@@ -28,6 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from analysis.capture.reconstruct import reconstruct_session, write_trajectories_csv
 
+    from analysis.errors import WorkbenchError
+
+    if args.csv and not Path(args.csv).parent.is_dir():
+        raise WorkbenchError("the folder to write trajectories.csv in does not exist",
+                             path=Path(args.csv).parent)
     session = load_session(args.session)
     with open_store(session) as store:
         rec = reconstruct_session(session, store)

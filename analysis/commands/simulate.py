@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="'demo' (a dozen words), 'full' (the paper's 102 stimuli in random "
                         "order) or words of the corpus separated by commas (default: demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    p.add_argument("--force", action="store_true",
+                   help="replace OUT if it is an existing session folder")
     g = p.add_argument_group("cameras")
     g.add_argument("--fps", type=float, default=d.fps, help=f"frame rate (default {d.fps:g})")
     g.add_argument("--size", type=_size, default=d.image_size,

@@ -331,7 +331,8 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
     progress : callable, optional
         ``progress(done, total)`` after each rendered frame; returning False cancels.
     overwrite : bool
-        Replace an existing non-empty `out`.
+        Replace an existing non-empty `out` if it is a session folder (holds a
+        ``session.json``); any other non-empty folder, or a file, is refused.
 
     Returns
     -------
@@ -347,9 +348,15 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
     """
     opts = (options or SimulationOptions()).validate()
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",
-                             path=out)
+    if out.exists() and not out.is_dir():
+        raise WorkbenchError("is a file, not a session folder (choose another name)", path=out)
+    if out.exists() and any(out.iterdir()):
+        if not overwrite:
+            raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",
+                                 path=out)
+        if not (out / "session.json").is_file():
+            raise WorkbenchError("exists and holds no session.json: only a session folder is "
+                                 "replaced (choose another folder)", path=out)
     plan = plan_session(corpus=corpus, seed=seed, options=opts)
     out.parent.mkdir(parents=True, exist_ok=True)
     fps = float(opts.fps)

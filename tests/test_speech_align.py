@@ -1,5 +1,7 @@
 """Automatic alignment: DTW, features, speech detection, synthetic and real recordings, CLI."""
 
+import re
+
 import numpy as np
 import pytest
 import soundfile as sf
@@ -278,3 +280,20 @@ def test_cli_segment_refuses_a_textgrid_longer_than_the_sound(minimal_session, t
     with open_store(session) as store:
         seg = store.get_segmentation()
     assert seg["phones"][-1][1] == pytest.approx(sound_s) and seg["phones"][-1][2] == ""
+
+
+def test_cli_align_refuses_a_text_that_cannot_be_this_recording(tmp_path, shared_data, capsys):
+    wav = shared_data / "speech-textgrid" / "praatio_bobby.wav"
+    out = tmp_path / "x.TextGrid"
+    long = "bobby ripped the ledger and then went home to sleep for a very long time indeed"
+    for text, rate in ((long, "[5-9][0-9][0-9] words per minute"),
+                       ("bobby", "[1-6][0-9] words per minute")):
+        assert visemes(["align", str(wav), text, "-o", str(out), "--voice", "en-us"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"visemes align: error: {wav}: ")
+        assert re.search(rate, err) and "is it the text of this recording?" in err
+    assert not out.exists()
+    silent = tmp_path / "silent.wav"
+    sf.write(silent, np.zeros(16000, np.float32), 16000)
+    assert visemes(["align", str(silent), "papa", "-o", str(out)]) == 2
+    assert f"{silent}: no speech found" in capsys.readouterr().err

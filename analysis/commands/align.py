@@ -37,7 +37,14 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise WorkbenchError("output folder does not exist", path=out.parent)
     samples, rate = read_audio(args.wav)
-    seg = align(samples, rate, text, voice=args.voice)
+    try:
+        seg = align(samples, rate, text, voice=args.voice)
+    except WorkbenchError as exc:
+        from analysis.speech.espeak import EspeakError
+
+        if exc.path is not None or isinstance(exc, EspeakError):
+            raise
+        raise WorkbenchError(exc.message, path=args.wav) from None
     write_textgrid(out, seg, form=args.form)
     words = [w for w in seg.words if w.label]
     phones = [p for p in seg.phones if p.label]

@@ -146,19 +146,32 @@ def _boundaries(syn: Synthesis, pad_s: float) -> tuple[np.ndarray, list[str], li
             [-1] + [p.word for p in syn.phones] + [-1])
 
 
-def _fit_rate(text: str, voice: str, pitch: int, speech_s: float) -> tuple[int, Synthesis]:
+#: Speaking rates (eSpeak NG words per minute) a recording may need and still be taken as
+#: `text` said: outside, :func:`align` refuses the text (eSpeak NG itself spans 80-450).
+PLAUSIBLE_RATES = (70.0, 520.0)
+
+
+def _fit_rate(text: str, voice: str, pitch: int, speech_s: float, *,
+              check: bool = False) -> tuple[int, Synthesis]:
     probe = synthesize(text, voice=voice, rate=175, pitch=pitch)
     spoken = [p for p in probe.phones if p.ipa != SILENCE]
     if not spoken:
         raise WorkbenchError(f"eSpeak NG produced no phones for {text!r}")
     syn_s = spoken[-1].end_s - spoken[0].start_s
-    rate = int(np.clip(round(175 * syn_s / max(speech_s, 1e-3)), 80, 450))
+    needed = 175 * syn_s / max(speech_s, 1e-3)
+    if check and not PLAUSIBLE_RATES[0] <= needed <= PLAUSIBLE_RATES[1]:
+        raise WorkbenchError(
+            f"the text takes {syn_s:.2f} s to say at eSpeak NG's normal rate but the speech "
+            f"found lasts {speech_s:.2f} s (it would be said at {needed:.0f} words per minute): "
+            f"is it the text of this recording?")
+    rate = int(np.clip(round(needed), 80, 450))
     return rate, probe
 
 
 def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
                     voice: str = "pt-br", settings: AlignSettings | None = None,
-                    offset_s: float = 0.0, duration: float | None = None) -> Alignment:
+                    offset_s: float = 0.0, duration: float | None = None,
+                    check_rate: bool = False) -> Alignment:
     """Align the phones of `text` to a recording of it (see :func:`align`).
 
     Parameters
@@ -169,6 +182,9 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
         Time of ``audio[0]`` on the output's clock (a word cut from a session).
     duration : float, optional
         End of the output segmentation on that clock (default: the end of `audio`).
+    check_rate : bool
+        Refuse `text` when saying it in the speech found would need a rate outside
+        :data:`PLAUSIBLE_RATES` (far too many or too few words for the recording).
 
     Returns
     -------
@@ -196,7 +212,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     a = max(s0 - s.pad_s, 0.0)
     b = min(s1 + s.pad_s, len(x) / sample_rate)
     seg_x = x[int(a * sample_rate):int(np.ceil(b * sample_rate))]
-    base_rate, probe = _fit_rate(text, voice, s.pitches[0], s1 - s0)
+    base_rate, probe = _fit_rate(text, voice, s.pitches[0], s1 - s0, check=check_rate)
     # features at the synthesizer's rate: only the recording is resampled
     fs = replace(s.features, sample_rate=probe.sample_rate)
     hop = fs.hop_s
@@ -347,9 +363,11 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     Raises
     ------
     WorkbenchError
-        For empty audio, no speech found, empty text, or an unknown voice.
+        For empty audio, no speech found, empty text, an unknown voice, or a text far
+        too long or too short for the speech found (see :data:`PLAUSIBLE_RATES`).
     """
-    return align_utterance(audio, sample_rate, text, voice=voice, settings=settings).segmentation
+    return align_utterance(audio, sample_rate, text, voice=voice, settings=settings,
+                           check_rate=True).segmentation
 
 
 def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,

@@ -54,6 +54,7 @@ class BundleResult:
 
     @property
     def rms_all(self) -> float:
+        """RMS reprojection error over every observation, px."""
         return float(np.sqrt(np.nanmean(self.residuals**2)))
 
 

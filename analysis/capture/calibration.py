@@ -98,6 +98,7 @@ class CameraCalibration:
 
     @classmethod
     def from_dict(cls, name: str, data: dict[str, Any]) -> "CameraCalibration":
+        """Rebuild from :meth:`to_dict` output (a ``calibration.json`` camera) for view `name`."""
         camera = Camera.from_dict(name, data)
         names = list(data.get("points", list(data.get("residuals", {}))))
         res = data.get("residuals", {})
@@ -346,6 +347,7 @@ class LensModel:
 
     @property
     def n_intrinsics(self) -> int:
+        """Number of intrinsic parameters the refinement fits."""
         return (1 if self.fix_aspect else 2) + (0 if self.fix_principal_point else 2) + \
             self.radial + (2 if self.tangential else 0)
 

@@ -251,6 +251,7 @@ class CameraGroup:
 
     @property
     def names(self) -> list[str]:
+        """View names, in camera order."""
         return [c.name for c in self.cameras]
 
     @property
@@ -299,5 +300,7 @@ class CameraGroup:
     @classmethod
     def from_dicts(cls, cameras: dict[str, dict[str, Any]],
                    names: Sequence[str] | None = None) -> "CameraGroup":
+        """Group from ``{view: camera dict}`` (:meth:`Camera.to_dict` or ``truth.json``
+        form), in the order of `names` (default: the dict's)."""
         names = list(cameras) if names is None else list(names)
         return cls([Camera.from_dict(n, cameras[n]) for n in names])

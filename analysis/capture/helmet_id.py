@@ -50,6 +50,7 @@ class Identification:
 
     @property
     def n_found(self) -> int:
+        """Number of reference points identified."""
         return int((self.index >= 0).sum())
 
     def as_dict(self) -> dict[str, tuple[float, float]]:

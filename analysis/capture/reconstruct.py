@@ -79,6 +79,7 @@ class SessionCalibration:
 
     @property
     def group(self) -> CameraGroup:
+        """The calibrated cameras as a :class:`CameraGroup`, in view order."""
         return CameraGroup([c.camera for c in self.calibrations.values()])
 
 

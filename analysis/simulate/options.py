@@ -142,8 +142,10 @@ class SimulationOptions:
         return self
 
     def to_json(self) -> dict:
+        """The options as a JSON object (tuples as lists), as stored in ``truth.json``."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
+        """Names of all the options, in declaration order."""
         return tuple(f.name for f in fields(cls))

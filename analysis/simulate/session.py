@@ -167,6 +167,7 @@ class Plan:
 
     @property
     def n_frames(self) -> int:
+        """Number of session frames."""
         return len(self.head)
 
     def manifest(self) -> dict:

@@ -42,6 +42,7 @@ class SpokenSession:
 
     @property
     def duration(self) -> float:
+        """Length of the audio, s."""
         return len(self.samples) / self.sample_rate
 
     def segmentation(self) -> dict:

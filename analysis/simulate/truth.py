@@ -100,9 +100,11 @@ class Truth:
 
     @property
     def n_frames(self) -> int:
+        """Number of session frames."""
         return len(self.head)
 
     def index(self, marker: str) -> int:
+        """Column of `marker` in the per-marker arrays (``head``, ``world``, ``image``)."""
         return self.markers.index(marker)
 
     def targets(self) -> np.ndarray:

@@ -155,17 +155,26 @@ def test_dots_in_decoded_frames_are_where_truth_says(sim, truth):
 
 
 def test_dot_sizes_are_6_to_12_px(sim, truth):
-    frames = decode_grey(sim / "right.mp4")
+    """Half-maximum extent of every dot, across its row and its column: 6-12 px (the face's
+    dots, on a curved surface seen obliquely, may be foreshortened to 3 px one way)."""
     k = 40
-    g = frames[k - truth.start_frame["right"]].astype(float)
-    for j in range(truth.image["right"].shape[1]):
-        uv = truth.image["right"][k, j]
-        if not np.isfinite(uv[0]):
-            continue
-        x, y = int(round(uv[0])), int(round(uv[1]))
-        row = g[y, x - 12:x + 13]
-        wide = np.count_nonzero(row > 0.5 * (np.median(g[y - 12:y + 13, x - 12:x + 13]) + row.max()))
-        assert 3 <= wide <= 13, (truth.markers[j], wide)
+    for view in ("left", "right"):
+        g = decode_grey(sim / f"{view}.mp4")[k - truth.start_frame[view]].astype(float)
+        face = []
+        for j, marker in enumerate(truth.markers):
+            uv = truth.image[view][k, j]
+            if not np.isfinite(uv[0]):
+                continue
+            x, y = int(round(uv[0])), int(round(uv[1]))
+            patch = g[y - 12:y + 13, x - 12:x + 13]
+            thr = 0.5 * (np.median(patch) + patch[12, 12])
+            extent = (np.count_nonzero(patch[12] > thr), np.count_nonzero(patch[:, 12] > thr))
+            if marker.startswith("R"):
+                assert 6 <= min(extent) and max(extent) <= 12, (view, marker, extent)
+            else:
+                assert 3 <= min(extent) and max(extent) <= 12, (view, marker, extent)
+                face.append(max(extent))
+        assert 6 <= np.median(face) <= 12, (view, face)
 
 
 def test_segmentation_matches_audio(sim, truth):

@@ -362,7 +362,8 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     h, w = masks[0].shape
     # node index of each foreground pixel, in a buffer with a spare row below and a
     # spare column each side, so that every neighbour lookup stays inside it
-    buf = np.full((h + 1, w + 2), -1, dtype=np.int64)
+    buf = np.full((h + 1) * (w + 2), -1, dtype=np.int64)
+    step = np.array([dy * (w + 2) + dx for dy, dx in _NEIGHBOURS])
     xs_l, ys_l, img, rows, cols = [], [], [], [], []
     base = 0
     for k, mask in enumerate(masks):
@@ -372,13 +373,13 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
         p = p.reshape(-1, 2).astype(np.int64)
         x, y = p[:, 0], p[:, 1]
         node = base + np.arange(x.size)
-        buf[y, x + 1] = node
-        for dy, dx in _NEIGHBOURS:
-            nb = buf[y + dy, x + 1 + dx]
-            hit = nb >= 0
-            rows.append(node[hit])
-            cols.append(nb[hit])
-        buf[y, x + 1] = -1
+        at = y * (w + 2) + x + 1
+        buf[at] = node
+        nb = buf.take(at[:, None] + step[None, :])
+        hit = nb >= 0
+        rows.append(np.broadcast_to(node[:, None], nb.shape)[hit])
+        cols.append(nb[hit])
+        buf[at] = -1
         xs_l.append(x)
         ys_l.append(y)
         img.append(np.full(x.size, k))
@@ -445,6 +446,18 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(k > 0, (lo + hi) / 2, 0.0)
 
 
+def _patches(images: list[np.ndarray], which: np.ndarray, rows: np.ndarray,
+             cols: np.ndarray) -> np.ndarray:
+    """float32 patches ``images[which[i]][rows[i]][:, cols[i]]``: (n, p, p) from (n, p) indices."""
+    if len(images) == 1:
+        return images[0][rows[:, :, None], cols[:, None, :]].astype(np.float32)
+    out = np.empty((which.size, rows.shape[1], cols.shape[1]), np.float32)
+    for k in np.unique(which):
+        sel = np.flatnonzero(which == k)
+        out[sel] = images[k][rows[sel][:, :, None], cols[sel][:, None, :]]
+    return out
+
+
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
                      iterations: int = 3, level: float = 0.0,
                      image_index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -457,8 +470,8 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
 
     Parameters
     ----------
-    image : (h, w) or (n_images, h, w) ndarray
-        Grey levels, dots bright (a stack of images with `image_index`).
+    image : (h, w) or (n_images, h, w) ndarray, or a sequence of (h, w) ndarrays
+        Grey levels, dots bright (several images of one size with `image_index`).
     centres : (n, 2) ndarray
         Starting (u, v) centres.
     radius : (n,) ndarray
@@ -484,10 +497,12 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     if n == 0:
         return centres.copy(), np.zeros(0)
     radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
-    if image.ndim == 2:
-        image = image[None]
+    if isinstance(image, np.ndarray) and image.ndim == 2:
+        image = [image]
         image_index = None
-    h, w = image.shape[1:]
+    elif isinstance(image, np.ndarray):
+        image = list(image)
+    h, w = image[0].shape
     which = (np.zeros(n, dtype=np.int64) if image_index is None
              else np.asarray(image_index, dtype=np.int64))[:, None, None]
     half = int(np.ceil(radius.max() + 2.5))
@@ -502,8 +517,8 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         cols = iu[:, None] + offs[None, :]
         rows = iv[:, None] + offs[None, :]
         inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
-        patch = image[which, np.clip(rows, 0, h - 1)[:, :, None],
-                      np.clip(cols, 0, w - 1)[:, None, :]].astype(np.float32)
+        patch = _patches(image, which[:, 0, 0], np.clip(rows, 0, h - 1),
+                         np.clip(cols, 0, w - 1))
         ddx = (cols - c[:, 0, None]).astype(np.float32)
         ddy = (rows - c[:, 1, None]).astype(np.float32)
         d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
@@ -577,8 +592,7 @@ def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots]
     else:
         radius = settings.radius_scale * np.sqrt(area[idx] / np.pi) + settings.radius_pad
     weights = [_centroid_weights(st["base"], settings) for st in steps]
-    stack = weights[0][None] if len(weights) == 1 else np.stack(weights)
-    cents, bg = refine_centroids(stack, centre[idx], radius,
+    cents, bg = refine_centroids(weights, centre[idx], radius,
                                  iterations=settings.centroid_iterations,
                                  level=settings.centroid_level, image_index=image_of[idx])
     contrast = peak[idx] - bg

@@ -9,7 +9,10 @@ reprojected 3D points with residual lines and values). Then, in the same run:
 - baseline: decoding both views' pictures of the next session frame
   (``StereoMedia.frames``, stepping forward through the session, cold cache);
 - views: a Right key press on the window until both views are repainted with
-  their overlays (the side panels closed);
+  their overlays (the side panels closed), presses back to back (the
+  decode-ahead of the next frame runs while the window paints);
+- paced: the same, waiting (untimed) for the decode-ahead to finish before
+  each press, as when a person steps through the frames;
 - window: the same with every panel open (trajectory cursor, live detection
   preview of the tracking panel);
 - scrub: the timeline slider moved to frames in random order, against
@@ -111,7 +114,7 @@ class PaintCounter:
 
 
 def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
-                 scrub: list[int] | None = None) -> tuple[list[float], int]:
+                 scrub: list[int] | None = None, settle: bool = False) -> tuple[list[float], int]:
     from PySide6.QtCore import QSettings, Qt
     from PySide6.QtTest import QTest
     from PySide6.QtWidgets import QApplication
@@ -140,6 +143,8 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
         cpu = []
         gui = []
         for k in frames:
+            if settle:  # a person's pace: the decode-ahead has finished before the next press
+                win.session.wait_prefetch()
             t0, c0, g0 = time.perf_counter(), time.process_time(), time.thread_time()
             QTest.keyClick(win, Qt.Key.Key_Right)
             app.processEvents()
@@ -189,11 +194,11 @@ def main(argv=None) -> int:
         print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
               f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
               f"{args.rounds} rounds")
-        rows = {"decode": [], "views": [], "cold": [], "window": [], "repaint": [],
+        rows = {"decode": [], "views": [], "paced": [], "cold": [], "window": [], "repaint": [],
                 "seek": [], "scrub": []}
-        best = {"decode": [], "views": [], "cold": [], "window": []}
-        cpu = {"decode": [], "views": [], "cold": [], "window": []}
-        gui = {"views": [], "cold": [], "window": []}
+        best = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
+        cpu = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
+        gui = {"views": [], "paced": [], "cold": [], "window": []}
         order = scrub_order(frames)
         paints = {}
         for _ in range(args.rounds):
@@ -204,6 +209,7 @@ def main(argv=None) -> int:
             cpu["decode"].append(statistics.median(bench_decode.cpu))
             rows["seek"].append(statistics.median(bench_decode(path, order)))
             for key, kw in (("views", dict(panels=False, scrub=order)),
+                            ("paced", dict(panels=False, settle=True)),
                             ("cold", dict(panels=False, prefetch=False)),
                             ("window", dict(panels=True))):
                 times, paints[key] = bench_window(path, frames, **kw)
@@ -239,6 +245,8 @@ def main(argv=None) -> int:
               f"(baseline: StereoMedia.frames, stepping forward)")
         line("step -> views repainted", "views",
              f"target <= 1.5; next frame decoded ahead; {paints['views']} paints / {n} steps")
+        line("  at a person's pace", "paced",
+             "the decode-ahead done before each press (as when keys are not held down)")
         line("  same, no decode-ahead", "cold", f"{paints['cold']} paints / {n} steps")
         line("  of which a bare repaint", "repaint",
              "both views with overlays, nothing changed (viewport.repaint)")

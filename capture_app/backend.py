@@ -26,32 +26,6 @@ def camera_group(session_model) -> Any | None:
     return CameraGroup.from_dicts(cals)
 
 
-def reprojection(group, world: np.ndarray, observed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Projections and residuals of world points.
-
-    Parameters
-    ----------
-    group : CameraGroup
-    world : (n_markers, 3) ndarray
-        Triangulated points in the world frame, mm.
-    observed : (n_views, n_markers, 2) ndarray
-        Tracked pixels (NaN where missing).
-
-    Returns
-    -------
-    projected : (n_views, n_markers, 2) ndarray
-    residual : (n_views, n_markers) ndarray
-        Distance in pixels between observation and projection.
-    """
-    return group.project(world), group.reprojection_error(world, observed)
-
-
-def helmet_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:
-    """The helmet model R1..R15 ``(15, 3)`` placed by one frame's head pose, world mm ``(15, 3)``."""
-    from analysis.capture.headframe import to_world_frame
-    return to_world_frame(helmet[None], head_R[None], head_t[None])[0]
-
-
 def helmets_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:
     """The helmet model ``(15, 3)`` placed by every frame's head pose ``(n, 3, 3)``,
     ``(n, 3)``: world mm ``(n, 15, 3)`` (NaN where the pose is)."""

@@ -145,6 +145,10 @@ class SessionModel(QObject):
             f.result()
         self._prefetch = []
 
+    def wait_prefetch(self) -> None:
+        """Wait until the background decode (if any) has finished."""
+        self._wait_prefetch()
+
     def display_frames(self, frame: int) -> dict[str, np.ndarray | None]:
         """``{view: image (h, w, 4) uint8 BGRA or None}`` of session frame `frame`
         (the layout a ``QImage.Format_RGB32`` wraps without a copy)."""

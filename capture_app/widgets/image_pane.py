@@ -17,7 +17,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
 from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter, QPen
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsObject
+from PySide6.QtWidgets import QGraphicsObject
 
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
 
@@ -91,7 +91,6 @@ class FrameItem(QGraphicsObject):
         self._bgra: np.ndarray | None = None
         self._qimage: QImage | None = None
         self._rect = QRectF(-0.5, -0.5, 1, 1)
-        self.setFlag(QGraphicsItem.GraphicsItemFlag.ItemUsesExtendedStyleOption, False)
 
     @property
     def image(self) -> np.ndarray | None:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtCore import QObject, Qt, QTimer, Signal
 from PySide6.QtGui import QColor, QPainter, QPalette
 from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QSizePolicy, QVBoxLayout,
                                QWidget)
@@ -237,6 +237,12 @@ class StereoView(QWidget):
         step = frame - self._last_frame
         self._last_frame = frame
         if step in (1, -1) and self.prefetch:
+            # started once this frame is painted: decoding threads running during the
+            # paint would make it wait for the interpreter lock
+            QTimer.singleShot(0, lambda: self._prefetch(frame, step))
+
+    def _prefetch(self, frame: int, step: int) -> None:
+        if self.session.is_open and self.frames.frame == frame:
             self.session.prefetch(frame + step)
 
     def refresh_overlays(self, *_) -> None:

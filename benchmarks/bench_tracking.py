@@ -117,8 +117,48 @@ def main() -> None:
     print(f"CPU ratio track/decode = {cpu['track'] / cpu['decode']:.2f}")
     print(f"ratio track/decode = {best['track'] / best['decode']:.2f} (best times), "
           f"{np.median(ratios):.2f} (median of {len(ratios)} interleaved pairs)  (target <= 1.5)")
+    stages(session, n)
     if tmp is not None:
         tmp.cleanup()
+
+
+def stages(session, n: int) -> None:
+    """CPU per frame of each step of the tracking of both views, against decoding."""
+    from analysis.capture import detect as D
+    from analysis.capture.tracking import _auto_roi, _link_fill, load_tracking_settings
+    from analysis.session.labels import load_labels
+    from analysis.session.media import StereoMedia
+    from analysis.session.store import open_store
+
+    with open_store(session) as store:
+        s = load_tracking_settings(store)
+        labels = load_labels(session, store)
+    markers = tuple(session.markers)
+    ref3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
+    cpu: dict[str, float] = {}
+
+    def timed(name, fn):
+        c0 = time.process_time()
+        out = fn()
+        cpu[name] = cpu.get(name, 0.0) + time.process_time() - c0
+        return out
+
+    with StereoMedia(session) as media:
+        for view in media.views:
+            frames = timed("decode", lambda: [g for _, g in media.iter_gray(view)])
+            first = labels.array(view, markers)
+            det, key = _auto_roi(s, first, {}, view)
+            steps = timed("image steps", lambda: [D._prepare(f, det, key) for f in frames])
+            timed("blobs (label, measure, centroids)", lambda: [
+                D._measure(steps[i:i + 16], det) for i in range(0, len(steps), 16)])
+            dets = [d.centroids for i in range(0, len(frames), 16)
+                    for d in D.detect_batch(frames[i:i + 16], det, view=key)]
+            start = labels.frame[view] - media.frame_range(view)[0]
+            timed("link, recover, fill", lambda: _link_fill(dets, first, s, start, {}, ref3d))
+    base = cpu["decode"]
+    print("stages (CPU per frame, both views; share of decoding):")
+    for name, sec in cpu.items():
+        print(f"  {name:34s} {1000 * sec / n:6.3f} ms  {sec / base:5.2f}")
 
 
 if __name__ == "__main__":

@@ -365,6 +365,14 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     WorkbenchError
         For empty audio, no speech found, empty text, an unknown voice, or a text far
         too long or too short for the speech found (see :data:`PLAUSIBLE_RATES`).
+
+    Notes
+    -----
+    eSpeak NG's pitch flutter runs on from one synthesis to the next in a process (a
+    static counter of its wave generator that no call resets), so the synthetic phones
+    come out a few samples different after other syntheses, and a boundary can move by a
+    frame: on the 46 real English boundaries of ``benchmarks/bench_speech.py`` this moves
+    the share within 20 ms between 78 and 80 %. A fresh process gives the same result.
     """
     return align_utterance(audio, sample_rate, text, voice=voice, settings=settings,
                            check_rate=True).segmentation

@@ -357,7 +357,7 @@ class MainWindow(QMainWindow):
             traj.widget().setMinimumHeight(200)
             self.resizeDocks([traj, self.docks["messages"]],
                              [int(0.78 * width), int(0.22 * width)], Qt.Orientation.Horizontal)
-            self.resizeDocks([traj], [int(min(320, max(220, 0.28 * height)))],
+            self.resizeDocks([traj], [int(min(340, max(220, 0.30 * height)))],
                              Qt.Orientation.Vertical)
 
     def showEvent(self, event) -> None:

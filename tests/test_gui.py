@@ -390,3 +390,13 @@ def test_session_opens_at_a_frame_every_camera_recorded(qtbot, tmp_path, minimal
     assert win.frames.frame == 3
     pts, names = win.view.panes["left"].layer_points("labels")
     assert names == ("P1",) and np.allclose(pts, [[10, 24]])
+
+
+def test_default_layout_gives_the_views_most_room(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    qtbot.wait(20)
+    traj, right = win.docks["trajectories"], win.docks["tracking"]
+    assert traj.isVisible() and right.isVisible()
+    assert traj.height() >= 200  # a readable trajectory plot
+    assert win.view.width() >= 2 * right.width()  # large views, a narrow panel column
+    assert win.view.graphics.height() >= 0.4 * win.height()

@@ -368,6 +368,8 @@ class ImagePane:
         """
         style = style or STYLES.get(layer, LayerStyle())
         if uv is None or len(uv) == 0:
+            if layer in self._points and not len(self._points[layer][0]):
+                return  # empty, and empty already (most layers, most frames)
             uv = np.zeros((0, 2))
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         names = tuple(names)

@@ -62,6 +62,7 @@ class Caption(QWidget):
         self._text = text
         self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         self.setFixedHeight(self.fontMetrics().height() + 4)
+        self.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)  # paints all of itself
 
     def text(self) -> str:
         return self._text
@@ -73,6 +74,7 @@ class Caption(QWidget):
 
     def paintEvent(self, event) -> None:
         p = QPainter(self)
+        p.fillRect(self.rect(), self.palette().color(QPalette.ColorRole.Window))
         p.setPen(self.palette().color(QPalette.ColorRole.WindowText))
         p.drawText(self.rect(), Qt.AlignmentFlag.AlignCenter, self._text)
         p.end()

@@ -25,6 +25,9 @@ class TimelineWidget(QWidget):
         lay = QHBoxLayout(self)
         lay.setContentsMargins(4, 2, 4, 2)
         self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Fixed)
+        # opaque: the per-frame repaint of the slider and counters stops here instead
+        # of repainting the dock and the window beneath
+        self.setAutoFillBackground(True)
 
         def button(icon, tip, slot):
             b = QToolButton(self)

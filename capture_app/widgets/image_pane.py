@@ -322,6 +322,7 @@ class ImagePane:
         self._roi = None
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
         self._missing.setZValue(100)
+        self._missing.hide()  # shown only while there is no image (not painted per frame)
         self.box.addItem(self._missing, ignoreBounds=True)
 
     # -- image ---------------------------------------------------------------
@@ -331,10 +332,12 @@ class ImagePane:
         if image is None:
             self.image.clear()
             self._missing.setText(note or "no image")
+            self._missing.show()
             if self._shape is not None:
                 self._missing.setPos(self._shape[1] / 2, self._shape[0] / 2)
             return
-        if self._missing.textItem.toPlainText():
+        if self._missing.isVisible():
+            self._missing.hide()
             self._missing.setText("")
         self.image.set_bgra(to_bgra(image))
         shape = image.shape[:2]

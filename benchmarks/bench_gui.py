@@ -13,6 +13,9 @@ reprojected 3D points with residual lines and values). Then, in the same run:
   decode-ahead of the next frame runs while the window paints);
 - paced: the same, waiting (untimed) for the decode-ahead to finish before
   each press, as when a person steps through the frames;
+- for both, also the time from the press until the views' paint ended (the
+  frame is drawn; the timed call returns later, once every other event is
+  handled and the decode-ahead threads have let go of the interpreter lock);
 - window: the same with every panel open (trajectory cursor, live detection
   preview of the tracking panel);
 - scrub: the timeline slider moved to frames in random order, against
@@ -142,6 +145,7 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
         times = []
         cpu = []
         gui = []
+        painted = []
         for k in frames:
             if settle:  # a person's pace: the decode-ahead has finished before the next press
                 win.session.wait_prefetch()
@@ -151,9 +155,11 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
             times.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             gui.append(time.thread_time() - g0)
+            painted.append(win.view.graphics.painted_at - t0)
             assert win.frames.frame == k
         bench_window.last_cpu = statistics.median(cpu)
         bench_window.last_gui = statistics.median(gui)
+        bench_window.last_painted = statistics.median(painted)
         painted = counter.count
         bench_window.last_scrub = []
         for k in scrub or ():
@@ -195,7 +201,7 @@ def main(argv=None) -> int:
               f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
               f"{args.rounds} rounds")
         rows = {"decode": [], "views": [], "paced": [], "cold": [], "window": [], "repaint": [],
-                "seek": [], "scrub": []}
+                "seek": [], "scrub": [], "views_painted": [], "paced_painted": []}
         best = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
         cpu = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
         gui = {"views": [], "paced": [], "cold": [], "window": []}
@@ -217,6 +223,8 @@ def main(argv=None) -> int:
                 best[key].append(_low(times))
                 cpu[key].append(bench_window.last_cpu)
                 gui[key].append(bench_window.last_gui)
+                if key in ("views", "paced"):
+                    rows[key + "_painted"].append(bench_window.last_painted)
                 if key == "views":
                     rows["repaint"].append(bench_window.last_repaint)
                     rows["scrub"].append(statistics.median(bench_window.last_scrub))
@@ -245,8 +253,11 @@ def main(argv=None) -> int:
               f"(baseline: StereoMedia.frames, stepping forward)")
         line("step -> views repainted", "views",
              f"target <= 1.5; next frame decoded ahead; {paints['views']} paints / {n} steps")
+        line("    until the views' paint ended", "views_painted",
+             "(the rest: the other widgets, the flush, the decode-ahead starting)")
         line("  at a person's pace", "paced",
              "the decode-ahead done before each press (as when keys are not held down)")
+        line("    until the views' paint ended", "paced_painted", "")
         line("  same, no decode-ahead", "cold", f"{paints['cold']} paints / {n} steps")
         line("  of which a bare repaint", "repaint",
              "both views with overlays, nothing changed (viewport.repaint)")

@@ -15,6 +15,7 @@ Overlays per view (each can be switched off):
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -48,6 +49,17 @@ class OverlayOptions:
 class _PaneSignals(QObject):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
+
+
+class _Graphics(pg.GraphicsLayoutWidget):
+    """The views' canvas; `painted_at` is the ``time.perf_counter()`` when its last
+    paint ended (to measure how soon a step is on screen)."""
+
+    painted_at = 0.0
+
+    def paintEvent(self, event) -> None:
+        super().paintEvent(event)
+        self.painted_at = time.perf_counter()
 
 
 class Caption(QWidget):
@@ -104,7 +116,7 @@ class StereoView(QWidget):
         self.frames = frames
         self.detection = detection
         self.options = OverlayOptions()
-        self.graphics = pg.GraphicsLayoutWidget()
+        self.graphics = _Graphics()
         self.graphics.setBackground("#202020")
         # the overlays move every frame: a spatial index of the items costs more than it saves
         self.graphics.scene().setItemIndexMethod(QGraphicsScene.ItemIndexMethod.NoIndex)

@@ -81,3 +81,22 @@ def test_info_counts_fields_of_interlaced_sessions(minimal_session):
     assert info["interlaced"] is True
     assert info["cameras"]["left"]["frames"] == 10          # 5 frames = 10 fields
     assert info["cameras"]["right"]["session_frames"] == [2, 11]
+
+
+def test_unknown_step_is_bad_input(minimal_session):
+    out = run_cli("pipeline", str(minimal_session), "--steps", "track,dance")
+    assert out.returncode == 2
+    assert "unknown step 'dance'" in out.stderr
+
+
+def test_internal_error_is_one_line_exit_1_and_debug_shows_traceback(minimal_session, monkeypatch):
+    # a bug inside a step (here: a step function that fails) is not blamed on the input
+    import analysis.commands.info as info
+
+    def broken(folder):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(info, "session_info", broken)
+    assert main(["info", str(minimal_session)]) == 1
+    with pytest.raises(ZeroDivisionError):
+        main(["--debug", "info", str(minimal_session)])

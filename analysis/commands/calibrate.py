@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from analysis.errors import WorkbenchError
 from analysis.session.manifest import REFERENCE_POINTS, load_session
 from analysis.session.store import open_store
 
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
             coeffs = read_dlt_file(args.import_dlt, session.views)
             missing = [v for v in session.views if v not in coeffs]
             if missing:
-                raise ValueError(f"{args.import_dlt}: no coefficients for camera '{missing[0]}'")
+                raise WorkbenchError(f"{args.import_dlt}: no coefficients for camera '{missing[0]}'")
             from analysis.capture.reconstruct import reference_observations
             try:
                 ref = reference_observations(session, store, frame=args.frame)

@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from analysis.errors import WorkbenchError
 from analysis.pipeline import STEPS, export_session
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     known = {s.name: s for s in STEPS}
     for name in wanted:
         if name not in known:
-            raise ValueError(f"unknown step '{name}' (steps: {', '.join(known)})")
+            raise WorkbenchError(f"unknown step '{name}' (steps: {', '.join(known)})")
     with open_store(session) as store:
         for step in STEPS:
             if step.name not in wanted:

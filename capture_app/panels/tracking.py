@@ -20,6 +20,7 @@ from analysis.capture.tracking import flag_runs
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
 from capture_app.context import AppContext
+from capture_app.widgets.image_pane import bgra_to_gray
 from capture_app.widgets.preview import PreviewWidget
 from capture_app.widgets.settings_form import SettingsForm
 
@@ -253,8 +254,8 @@ class TrackingPanel(QWidget):
             return
         view = self.view_combo.currentText()
         try:
-            image = s.frames(self.ctx.frames.frame).get(view)
-            gray = None if image is None else backend.to_gray(image)
+            image = s.display_frames(self.ctx.frames.frame).get(view)  # as shown, decoded once
+            gray = None if image is None else bgra_to_gray(image)
             if gray is None:
                 self.preview.show(None, None, "", note="(camera did not record this frame)")
                 self.info.setText("")

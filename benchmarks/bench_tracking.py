@@ -148,9 +148,13 @@ def stages(session, n: int) -> None:
             frames = timed("decode", lambda: [g for _, g in media.iter_gray(view)])
             first = labels.array(view, markers)
             det, key = _auto_roi(s, first, {}, view)
-            steps = timed("image steps", lambda: [D._prepare(f, det, key) for f in frames])
-            timed("blobs (label, measure, centroids)", lambda: [
-                D._measure(steps[i:i + 16], det) for i in range(0, len(steps), 16)])
+            shape = D._crop(frames[0], det, key)[0].shape
+            t1, t2, masks = D._buffers(shape, 16)
+            for i in range(0, len(frames), 16):   # as detect_batch: 16 frames' masks at a time
+                steps = timed("image steps", lambda: [
+                    D._prepare_mask(f, det, key, masks[k], t1, t2)
+                    for k, f in enumerate(frames[i:i + 16])])
+                timed("blobs (label, measure, centroids)", lambda: D._measure(steps, det))
             dets = [d.centroids for i in range(0, len(frames), 16)
                     for d in D.detect_batch(frames[i:i + 16], det, view=key)]
             start = labels.frame[view] - media.frame_range(view)[0]

@@ -161,3 +161,28 @@ def test_blob_labelling_matches_opencv_8_connectivity():
         assert len(pairs) == len(set(lab[sel].tolist())) == count - 1   # the same partition
         total += count - 1
     assert n == total
+
+
+@pytest.mark.parametrize("settings", [
+    DetectionSettings(),
+    DetectionSettings(background="none", threshold=120, dilate=0),
+    DetectionSettings(background="tophat", threshold_mode="otsu", erode=0),
+    DetectionSettings(threshold_mode="local", threshold=40, dilate=0, erode=0),
+])
+def test_batch_detection_is_the_one_frame_detection(settings):
+    # detect_batch writes each frame's steps into reused buffers: frames of a batch,
+    # and a second batch of another size and region, give what detect_dots gives
+    from analysis.capture.detect import detect_batch
+
+    rng = np.random.default_rng(3)
+    frames = [render_dots((240, 320), _grid(rng), 4.0, noise=3.0, distractors=True)
+              for _ in range(5)]
+    for batch, s in ((frames, settings),
+                     (frames[:2], settings.updated(rois={"v": (30, 20, 200, 150)}))):
+        got = detect_batch(batch, s, view="v")
+        assert len(got) == len(batch)
+        for image, dots in zip(batch, got):
+            one = detect_dots(image, s, view="v")
+            assert len(dots) > 0
+            np.testing.assert_array_equal(dots.centroids, one.centroids)
+            np.testing.assert_array_equal(dots.area, one.area)

@@ -11,6 +11,8 @@ coordinates, as in OpenCV.
 
 from __future__ import annotations
 
+import functools
+import threading
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -272,6 +274,7 @@ def _to_uint8(image: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(image.astype(np.float64) * (255.0 / top)), 0, 255).astype(np.uint8)
 
 
+@functools.lru_cache(maxsize=16)
 def _disc(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 
@@ -339,15 +342,14 @@ def _crop(gray: np.ndarray, settings: DetectionSettings, view: str | None
     return gray[y0:y1, x0:x1], (x0, y0)
 
 
-_NEIGHBOURS = ((0, 1), (1, -1), (1, 0), (1, 1))   # 8-neighbours after a pixel in raster order
-
-
 def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     """8-connected blobs of several binary images, from their foreground pixels only.
 
-    The foreground pixels of all images are nodes of one graph whose edges join
-    8-neighbours (looked up in an index image); its connected components are
-    the blobs, numbered image by image.
+    The foreground pixels (in raster order, image by image) are cut into runs
+    (horizontal stretches within a row); a run touches the runs of the row
+    above that overlap it or meet it diagonally. The connected components of
+    that graph of runs are the blobs, numbered in the raster order of their
+    first pixel, image by image.
 
     Returns
     -------
@@ -360,38 +362,37 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     from scipy.sparse.csgraph import connected_components
 
     h, w = masks[0].shape
-    # node index of each foreground pixel, in a buffer with a spare row below and a
-    # spare column each side, so that every neighbour lookup stays inside it
-    buf = np.full((h + 1) * (w + 2), -1, dtype=np.int64)
-    step = np.array([dy * (w + 2) + dx for dy, dx in _NEIGHBOURS])
-    xs_l, ys_l, img, rows, cols = [], [], [], [], []
-    base = 0
+    pts, img = [], []
     for k, mask in enumerate(masks):
         p = cv2.findNonZero(mask)
-        if p is None:
-            continue
-        p = p.reshape(-1, 2).astype(np.int64)
-        x, y = p[:, 0], p[:, 1]
-        node = base + np.arange(x.size)
-        at = y * (w + 2) + x + 1
-        buf[at] = node
-        nb = buf.take(at[:, None] + step[None, :])
-        hit = nb >= 0
-        rows.append(np.broadcast_to(node[:, None], nb.shape)[hit])
-        cols.append(nb[hit])
-        buf[at] = -1
-        xs_l.append(x)
-        ys_l.append(y)
-        img.append(np.full(x.size, k))
-        base += x.size
-    if base == 0:
+        if p is not None:
+            pts.append(p.reshape(-1, 2))
+            img.append(np.full(p.shape[0], k, dtype=np.int64))
+    if not pts:
         z = np.zeros(0, np.int64)
         return z, z, z, z, 0
-    xs, ys, image = np.concatenate(xs_l), np.concatenate(ys_l), np.concatenate(img)
-    i, j = np.concatenate(rows), np.concatenate(cols)
-    graph = coo_matrix((np.ones(i.size, np.int8), (i, j)), shape=(base, base))
-    n, lab = connected_components(graph, directed=False)
-    return lab.astype(np.int64), xs, ys, image, int(n)
+    p = np.concatenate(pts).astype(np.int64)
+    xs, ys, image = p[:, 0], p[:, 1], np.concatenate(img)
+    row = image * h + ys
+    start = np.ones(xs.size, dtype=bool)
+    start[1:] = (row[1:] != row[:-1]) | (xs[1:] != xs[:-1] + 1)
+    first = np.flatnonzero(start)
+    length = np.diff(np.append(first, xs.size))
+    r_row, x0 = row[first], xs[first]
+    x1 = x0 + length - 1
+    # runs in raster order have increasing (row, x) keys; the runs of the row above that
+    # touch run [x0, x1] are those ending at x0 - 1 or later and starting by x1 + 1
+    stride = w + 3
+    lo = np.searchsorted(r_row * stride + x1 + 1, (r_row - 1) * stride + x0, side="left")
+    hi = np.searchsorted(r_row * stride + x0 + 1, (r_row - 1) * stride + x1 + 2, side="right")
+    count = np.where(ys[first] > 0, np.maximum(hi - lo, 0), 0)
+    below = np.repeat(np.arange(first.size), count)
+    ends = np.cumsum(count)
+    above = np.repeat(lo - ends + count, count) + np.arange(ends[-1] if ends.size else 0)
+    graph = coo_matrix((np.ones(below.size, np.int8), (below, above)),
+                       shape=(first.size, first.size))
+    n, run_lab = connected_components(graph, directed=False)
+    return np.repeat(run_lab.astype(np.int64), length), xs, ys, image, int(n)
 
 
 def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple:
@@ -406,8 +407,9 @@ def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple:
         z = np.zeros(0)
         e = np.zeros(0, np.int64)
         return (z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, (e, e, e))
-    g = np.concatenate([gray[ys_i[image == k], xs_i[image == k]] for k, gray in
-                        enumerate(grays)]).astype(np.float64)
+    bounds = np.searchsorted(image, np.arange(len(grays) + 1))
+    g = np.concatenate([gray[ys_i[a:b], xs_i[a:b]] for gray, a, b in
+                        zip(grays, bounds[:-1], bounds[1:])]).astype(np.float64)
     xs, ys = xs_i.astype(np.float64), ys_i.astype(np.float64)
     area = np.bincount(lab, minlength=n).astype(np.float64)
     mx = np.bincount(lab, xs, n) / area
@@ -572,6 +574,49 @@ def _prepare(gray: np.ndarray, settings: DetectionSettings, view: str | None) ->
                 binary=binary, level=level, dilated=dilated, eroded=eroded)
 
 
+_SCRATCH = threading.local()
+
+
+def _buffers(shape: tuple[int, int], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two (h, w) scratch images and n (h, w) masks of this thread, kept between calls.
+
+    Writing the image steps into the same memory frame after frame spares the
+    allocation (and first touch) of several fresh images per frame.
+    """
+    got = getattr(_SCRATCH, "buffers", None)
+    if got is None or got[0].shape != shape or got[2].shape[0] < n:
+        got = (np.empty(shape, np.uint8), np.empty(shape, np.uint8),
+               np.empty((max(n, 16),) + shape, np.uint8))
+        _SCRATCH.buffers = got
+    return got
+
+
+def _prepare_mask(gray: np.ndarray, settings: DetectionSettings, view: str | None,
+                  out: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> dict:
+    """:func:`_prepare` keeping only the eroded mask (written into `out`, via `t1`, `t2`)."""
+    crop, offset = _crop(to_gray(gray), settings, view)
+    base = cv2.bitwise_not(crop) if settings.invert else crop
+    enhanced = enhance_contrast(base, settings)
+    r = int(settings.background_radius)
+    if settings.background == "box" and r > 0:
+        cv2.blur(enhanced, (2 * r + 1, 2 * r + 1), dst=t1)
+        flat = cv2.subtract(enhanced, t1, dst=t1)
+    else:
+        flat = remove_background(enhanced, settings)
+    if settings.threshold_mode == "fixed":
+        binary = cv2.threshold(flat, float(settings.threshold), 255, cv2.THRESH_BINARY,
+                               dst=t2)[1]
+    else:
+        binary = threshold_image(flat, settings)[0]
+    if settings.dilate:
+        binary = cv2.dilate(binary, _disc(settings.dilate), dst=t1)
+    if settings.erode:
+        cv2.erode(binary, _disc(settings.erode), dst=out)
+    else:
+        np.copyto(out, binary)
+    return dict(offset=offset, base=base, eroded=out)
+
+
 def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots], tuple]:
     """Prune and locate the blobs of prepared frames, all frames' blobs at once.
 
@@ -632,9 +677,14 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
         One per frame, the same as :func:`detect_dots` gives.
     """
     settings = settings or DetectionSettings()
-    steps = [_prepare(f, settings, view) for f in frames]
-    if not steps:
+    grays = [to_gray(f) for f in frames]
+    if not grays:
         return []
+    shape = _crop(grays[0], settings, view)[0].shape
+    t1, t2, masks = _buffers(shape, len(grays))
+    steps = [_prepare_mask(g, settings, view, masks[k], t1, t2)
+             if g.shape == grays[0].shape else _prepare(g, settings, view)
+             for k, g in enumerate(grays)]
     return _measure(steps, settings)[0]
 
 

@@ -467,8 +467,9 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
 
     Each dot's window is a disc of `radius` around its current centre; the
     weights are the grey levels minus the median of a ring two pixels wide
-    just outside the disc (taken around the starting centre), clipped at zero. The window is re-centred
-    `iterations` times. All dots are processed at once as a stack of patches.
+    just outside the disc (taken around the starting centre), clipped at zero.
+    The window is re-centred `iterations` times. All dots are processed at once
+    as a stack of patches.
 
     Parameters
     ----------

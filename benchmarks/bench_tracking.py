@@ -95,6 +95,12 @@ def main() -> None:
                 for _ in media.iter_gray(view, prefetch=4):
                     pass
 
+    def decode_parallel() -> None:
+        # the tracker runs the views side by side; so can a decode-only baseline
+        from concurrent.futures import ThreadPoolExecutor
+        with StereoMedia(session) as media, ThreadPoolExecutor(len(media.views)) as pool:
+            list(pool.map(lambda v: sum(1 for _ in media.iter_gray(v, prefetch=4)), media.views))
+
     def track() -> None:
         with open_store(session) as store:
             track_session(session, store)
@@ -104,7 +110,7 @@ def main() -> None:
     ratios = []
     for _ in range(args.repeat):  # interleaved, so both see the same machine load
         pair = {}
-        for name, fn in (("decode", decode), ("track", track)):
+        for name, fn in (("decode", decode), ("decode2", decode_parallel), ("track", track)):
             t0, c0 = time.perf_counter(), time.process_time()
             fn()
             pair[name] = time.perf_counter() - t0
@@ -117,6 +123,8 @@ def main() -> None:
     print(f"CPU ratio track/decode = {cpu['track'] / cpu['decode']:.2f}")
     print(f"ratio track/decode = {best['track'] / best['decode']:.2f} (best times), "
           f"{np.median(ratios):.2f} (median of {len(ratios)} interleaved pairs)  (target <= 1.5)")
+    print(f"ratio track/decode2 (decode-only baseline also running the views in parallel) = "
+          f"{best['track'] / best['decode2']:.2f} (best times)")
     stages(session, n)
     if tmp is not None:
         tmp.cleanup()

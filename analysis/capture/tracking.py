@@ -21,7 +21,10 @@ the tracked ones through a per-frame DLT projection of the helmet
 from __future__ import annotations
 
 import csv
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Iterable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -579,21 +582,24 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         firsts = {v: _first_positions(session, store, v, markers, labels) for v in views}
         ranges = {v: media.frame_range(v) for v in views}
         total = sum(hi - lo for lo, hi in ranges.values())
-        done = 0
         for view in views:
             lo, hi = ranges[view]
-            label_frame, first = firsts[view]
-            if not lo <= label_frame < hi:
-                raise WorkbenchError(f"labelled frame {label_frame} was not recorded by "
+            if not lo <= firsts[view][0] < hi:
+                raise WorkbenchError(f"labelled frame {firsts[view][0]} was not recorded by "
                                      f"camera '{view}' (frames {lo}..{hi - 1})",
                                      path=session.labels_path)
+        shared = _SharedProgress(progress, views, total)
+
+        def one_view(view: str) -> Tracks:
+            lo, hi = ranges[view]
+            label_frame, first = firsts[view]
             anchors: dict[int, dict[int, tuple[float, float]]] = {}
             for c in store.corrections(view):
                 if c.marker in col and lo <= c.frame < hi:
                     anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
             frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
             det, key = _auto_roi(s, first, anchors, view)
-            dets = detect_all(frames, det, view=key, progress=_offset(progress, done),
+            dets = detect_all(frames, det, view=key, progress=shared.for_view(view),
                               total=total)
             start = label_frame - lo
             part_uv, part_flags = _link_fill(dets, first, s, start, anchors, reference3d)
@@ -605,11 +611,24 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                     firsts[view] = (label_frame, first)
                     part_uv, part_flags = _link_fill(dets, first, s, start, anchors,
                                                      reference3d)
-            done += hi - lo
             uv = np.full((n_total, len(markers), 2), np.nan)
             flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
             uv[lo:hi], flags[lo:hi] = part_uv, part_flags
-            results[view] = Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+            return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+
+        # the views are independent: track them side by side (decoding and OpenCV
+        # release the interpreter lock), so a two-camera session uses two cores;
+        # OpenCV's own worker threads would then only compete with the views'
+        with _opencv_threads(1 if len(views) > 1 else None), \
+                ThreadPoolExecutor(max_workers=max(1, len(views)),
+                                   thread_name_prefix="track") as pool:
+            futures = {view: pool.submit(one_view, view) for view in views}
+            try:
+                for view in views:
+                    results[view] = futures[view].result()
+            except BaseException:
+                shared.cancel()
+                raise
     for view in automatic:
         frame, first = firsts[view]
         placed = {m: (float(p[0]), float(p[1])) for m, p in zip(markers, first)
@@ -628,10 +647,47 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     return results
 
 
-def _offset(progress: Progress, done: int) -> Progress:
-    if progress is None:
-        return None
-    return lambda k, n: progress(done + k, n)
+@contextmanager
+def _opencv_threads(n: int | None):
+    """OpenCV's thread count set to `n` for the block (None: unchanged)."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    if n is not None:
+        cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+class _SharedProgress:
+    """One ``progress(done, total)`` over views tracked in parallel threads.
+
+    Each view reports its own count; the caller's callback sees their sum,
+    called under a lock. Once it returns False (or a view fails), every view's
+    next report cancels.
+    """
+
+    def __init__(self, progress: Progress, views: Sequence[str], total: int) -> None:
+        self.progress = progress
+        self.total = total
+        self.done = {v: 0 for v in views}
+        self.cancelled = False
+        self.lock = threading.Lock()
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+    def for_view(self, view: str) -> Callable[[int, int], bool]:
+        def report(done: int, total: int) -> bool:
+            with self.lock:
+                self.done[view] = done
+                if not self.cancelled and self.progress is not None:
+                    if self.progress(sum(self.done.values()), self.total) is False:
+                        self.cancelled = True
+                return not self.cancelled
+        return report
 
 
 def export_markers2d(session, store, out_dir: str | Path) -> list[Path]:

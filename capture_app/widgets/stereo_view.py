@@ -342,10 +342,25 @@ class StereoView(QWidget):
         if R is not None and t is not None:
             helmet = self.session.session.helmet_array()
             placed = backend.helmets_in_world(helmet, R, t)
-            self._projected["helmet"] = group.project(placed)
+            self._projected["helmet"] = self._hide_unseen(group.project(placed), group.names)
             self._projected["head_ok"] = np.isfinite(R).all(axis=(1, 2))
         self._projected["names"] = tuple(group.names)
         return self._projected
+
+    def _hide_unseen(self, projected: np.ndarray, views) -> np.ndarray:
+        """NaN for the helmet points a view never saw (hidden behind the head from that camera),
+        so the model does not draw them through the face."""
+        from analysis.session.manifest import REFERENCE_POINTS
+
+        projected = np.array(projected, dtype=float)
+        for i, view in enumerate(views):
+            tracks = self.session.tracks(view)
+            if tracks is None:
+                continue
+            cols = [tracks.markers.index(m) if m in tracks.markers else -1 for m in REFERENCE_POINTS]
+            seen = np.array([c >= 0 and bool(np.isfinite(tracks.uv[:, c, 0]).any()) for c in cols])
+            projected[i][:, ~seen] = np.nan
+        return projected
 
     def _helmet(self, frame: int) -> dict[str, np.ndarray]:
         """Per view: the helmet model R1..R15 placed by this frame's head pose, projected."""

@@ -64,6 +64,14 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     # the views now show the reprojection of the triangulated points with residuals
     proj, names = win.view.panes["left"].layer_points("reproj")
     assert "P1" in names and np.isfinite(proj).any()
+    # the helmet model leaves out the points this camera never sees (behind the head)
+    helmet, hnames = win.view.panes["left"].layer_points("helmet")
+    drawn = {n for n, p in zip(hnames or [f"R{i}" for i in range(1, 16)], helmet)
+             if np.isfinite(p).all()}
+    hidden = {m for m in (f"R{i}" for i in range(1, 16))
+              if all(p is None for p in truth["image"]["left"][m])}
+    assert hidden and len(drawn) == 15 - len(hidden)
+    assert not hidden & drawn
     # trajectories: curves of P1..P4, phone boundaries and labels once segmented
     with ProjectStore(session / "project.sqlite") as store:
         store.put_segmentation(truth["segmentation"])

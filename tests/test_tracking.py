@@ -209,3 +209,35 @@ def test_flag_runs_per_marker_and_flag():
         flag_runs(f, ("A", "B"))
     with pytest.raises(WorkbenchError, match="unknown track flag 'lost'"):
         flag_runs(f, "ABC", names=["lost"])
+
+
+def test_views_tracked_on_disjoint_cpus_restore_the_thread_affinity():
+    import os
+    import threading
+
+    from analysis.capture.tracking import _cpu_groups, _on_cpus
+
+    if not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs CPU affinity and at least two CPUs")
+    allowed = os.sched_getaffinity(0)
+    groups = _cpu_groups(2)
+    assert groups[0] and groups[1] and not groups[0] & groups[1]
+    assert groups[0] | groups[1] == allowed
+    assert _cpu_groups(1) == [None] and _cpu_groups(len(allowed) + 1) == [None] * (len(allowed) + 1)
+    seen = {}
+
+    def work() -> None:
+        with _on_cpus(groups[1]):
+            seen["inside"] = os.sched_getaffinity(0)
+            child = threading.Thread(target=lambda: seen.update(child=os.sched_getaffinity(0)))
+            child.start()
+            child.join()
+        seen["after"] = os.sched_getaffinity(0)
+
+    thread = threading.Thread(target=work)
+    thread.start()
+    thread.join()
+    assert seen["inside"] == groups[1] and seen["child"] == groups[1]   # decoder threads too
+    assert seen["after"] == allowed and os.sched_getaffinity(0) == allowed  # caller untouched
+    with _on_cpus(None):
+        assert os.sched_getaffinity(0) == allowed

@@ -21,10 +21,11 @@ the tracked ones through a per-frame DLT projection of the helmet
 from __future__ import annotations
 
 import csv
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Iterable, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -589,8 +590,13 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                      f"camera '{view}' (frames {lo}..{hi - 1})",
                                      path=session.labels_path)
         shared = _SharedProgress(progress, views, total)
+        cpus = dict(zip(views, _cpu_groups(len(views))))
 
         def one_view(view: str) -> Tracks:
+            with _on_cpus(cpus[view]):
+                return track_one(view)
+
+        def track_one(view: str) -> Tracks:
             lo, hi = ranges[view]
             label_frame, first = firsts[view]
             anchors: dict[int, dict[int, tuple[float, float]]] = {}
@@ -618,7 +624,9 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
 
         # the views are independent: track them side by side (decoding and OpenCV
         # release the interpreter lock), so a two-camera session uses two cores;
-        # OpenCV's own worker threads would then only compete with the views'
+        # OpenCV's own worker threads would then only compete with the views'.
+        # Each view keeps to its own cores (its decoder's threads, started from
+        # its thread, too), so its frames stay in that core's cache.
         with _opencv_threads(1 if len(views) > 1 else None), \
                 ThreadPoolExecutor(max_workers=max(1, len(views)),
                                    thread_name_prefix="track") as pool:
@@ -645,6 +653,37 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "
                            f"{int((tr.flags & MISSING != 0).sum())} missing")
     return results
+
+
+def _cpu_groups(n: int) -> list[set[int] | None]:
+    """The CPUs this process may use, dealt into `n` disjoint groups.
+
+    A list of None when there are fewer CPUs than groups, only one group, or
+    no CPU affinity on this system.
+    """
+    getaffinity = getattr(os, "sched_getaffinity", None)
+    cpus = sorted(getaffinity(0)) if getaffinity is not None else []
+    if n < 2 or len(cpus) < n:
+        return [None] * n
+    return [set(cpus[i::n]) for i in range(n)]
+
+
+@contextmanager
+def _on_cpus(cpus: set[int] | None):
+    """The calling thread (and the threads it starts) kept on `cpus` for the block."""
+    before = None
+    if cpus is not None:
+        try:
+            before = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, cpus)
+        except OSError:  # not allowed here: run anywhere
+            before = None
+    try:
+        yield
+    finally:
+        if before is not None:
+            with suppress(OSError):
+                os.sched_setaffinity(0, before)
 
 
 @contextmanager

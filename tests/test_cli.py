@@ -100,3 +100,20 @@ def test_internal_error_is_one_line_exit_1_and_debug_shows_traceback(minimal_ses
     assert main(["info", str(minimal_session)]) == 1
     with pytest.raises(ZeroDivisionError):
         main(["--debug", "info", str(minimal_session)])
+
+
+def test_info_gives_the_figures_of_each_result(minimal_session):
+    import numpy as np
+
+    with ProjectStore(minimal_session / "project.sqlite") as store:
+        store.put_calibration("left", {"rms_px": 0.123, "heldout_rms_px": 0.25, "frame": 4})
+        uv = np.zeros((7, 20, 2))
+        store.put_tracks("left", uv, np.zeros((7, 20), np.uint8),
+                         {"markers": [f"M{i}" for i in range(20)], "observed": 140, "filled": 3})
+        store.put_segmentation({"words": [[0, 0.1, ""], [0.1, 0.5, "papa"]],
+                                "phones": [[0, 0.1, ""], [0.1, 0.2, "p"], [0.2, 0.5, "a"]]})
+    out = run_cli("info", str(minimal_session))
+    assert out.returncode == 0, out.stderr
+    assert "left RMS 0.12 px (held out 0.25), frame 4" in out.stdout
+    assert "left 7 frames x 20 markers, 140 observed, 3 filled" in out.stdout
+    assert "1 words, 2 phones" in out.stdout

@@ -29,6 +29,44 @@ def _audio_duration(path) -> float:
         raise WorkbenchError(f"audio file cannot be read: {exc}", path=path) from None
 
 
+def _details(store: ProjectStore, views) -> dict[str, str]:
+    """One line of figures per computed result (what a person checks first)."""
+    out: dict[str, str] = {}
+    cals = []
+    for view in views:
+        cal = store.get_calibration(view)
+        if cal and "rms_px" in cal:
+            held = cal.get("heldout_rms_px")
+            cals.append(f"{view} RMS {cal['rms_px']:.2f} px"
+                        + (f" (held out {held:.2f})" if held is not None else "")
+                        + f", frame {cal.get('frame')}")
+    if cals:
+        out["calibration"] = "; ".join(cals)
+    tracks = []
+    for view in views:
+        got = store.get_tracks(view)
+        if got is not None:
+            uv, flags, meta = got
+            tracks.append(f"{view} {uv.shape[0]} frames x {uv.shape[1]} markers, "
+                          f"{meta.get('observed', '?')} observed, {meta.get('filled', 0)} filled")
+    if tracks:
+        out["tracks"] = "; ".join(tracks)
+    traj = store.get_arrays("trajectories")
+    if traj is not None:
+        arrays, meta = traj
+        head = arrays.get("head")
+        if head is not None:
+            out["trajectories"] = (f"{head.shape[0]} frames x {head.shape[1]} markers in the head "
+                                   f"frame, {meta.get('frames_without_pose', 0)} frames without "
+                                   f"head pose")
+    seg = store.get_segmentation()
+    if seg:
+        words = sum(1 for w in seg.get("words", []) if str(w[2]).strip())
+        phones = sum(1 for p in seg.get("phones", []) if str(p[2]).strip())
+        out["segmentation"] = f"{words} words, {phones} phones"
+    return out
+
+
 def session_info(folder: str) -> dict:
     """A summary of the session folder as a JSON-ready dict."""
     session = load_session(folder)
@@ -60,7 +98,8 @@ def session_info(folder: str) -> dict:
         store = ProjectStore(session.project_path, readonly=True)
         try:
             summary = store.summary()
-            info["project"] = {"schema_version": store.schema_version, "results": summary}
+            info["project"] = {"schema_version": store.schema_version, "results": summary,
+                               "details": _details(store, session.views)}
         finally:
             store.close()
     return info
@@ -100,7 +139,11 @@ def run(args: argparse.Namespace) -> int:
         KNOWN_KINDS.index(k) if k in KNOWN_KINDS else len(KNOWN_KINDS), k))
     if not kinds:
         print("         nothing computed yet")
+    details = project.get("details", {})
     for kind in kinds:
+        if kind in details:
+            print(f"  {kind:<13}{details[kind]}")
+            continue
         parts = []
         for k, v in results.items():
             if k.split("/")[0] != kind:

@@ -29,9 +29,10 @@ FIDUCIALS = ("P1", "P2", "P3", "P4", "P2b")
 REFERENCE_POINTS = tuple(f"R{i}" for i in range(1, 16))
 DEFAULT_MARKERS = FIDUCIALS + REFERENCE_POINTS
 
+# kept as they are in Session.extra and written back unchanged
+_EXTRA_KEYS = ("field_order", "speaker", "notes", "voice", "created_by", "n_frames")
 _KNOWN_KEYS = {"version", "fps", "cameras", "audio", "helmet", "prompts", "markers",
-               "interlaced", "field_order", "speaker", "notes", "voice", "created_by",
-               "n_frames"}
+               "interlaced", *_EXTRA_KEYS}
 _CAMERA_KEYS = {"video", "start_frame"}
 
 
@@ -276,8 +277,7 @@ def load_session(folder: str | Path) -> Session:
     field_order = data.get("field_order", "top")
     if field_order not in ("top", "bottom"):
         _fail(path, f"key 'field_order' must be 'top' or 'bottom', got {field_order!r}")
-    extra = {k: data[k] for k in ("speaker", "notes", "voice", "created_by", "n_frames",
-                                  "field_order") if k in data}
+    extra = {k: data[k] for k in _EXTRA_KEYS if k in data}
     return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
                    helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),
                    prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra)

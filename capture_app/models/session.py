@@ -113,7 +113,7 @@ class SessionModel(QObject):
         return int(self.media.n_frames)
 
     # -- media -----------------------------------------------------------------
-    def prefetch(self, frame: int) -> None:
+    def prefetch(self, frame: int, then=None) -> dict[str, Future]:
         """Decode session frame `frame` in the background so that stepping to it is fast.
 
         Each view is decoded by its own thread (PyAV releases the GIL while
@@ -122,11 +122,22 @@ class SessionModel(QObject):
         from the GUI for the same frame waits for the decode instead of
         repeating it. Only one prefetch runs at a time; requests that arrive
         meanwhile are dropped.
+
+        Parameters
+        ----------
+        then : callable, optional
+            ``then(view, bgra or None)`` runs in the same thread after the
+            decode (e.g. to compose the picture for the screen).
+
+        Returns
+        -------
+        dict
+            ``{view: Future}`` of `then`'s results (empty when nothing was started).
         """
         if self.media is None or not 0 <= frame < self.n_frames:
-            return
+            return {}
         if any(not f.done() for f in self._prefetch):
-            return
+            return {}
         if self._executor is None:
             self._executor = ThreadPoolExecutor(max_workers=max(1, len(self.views)),
                                                 thread_name_prefix="prefetch")
@@ -134,11 +145,14 @@ class SessionModel(QObject):
 
         def decode(view):
             try:
-                media.frame(view, frame, format="bgra")
+                image = media.frame(view, frame, format="bgra")
             except Exception:  # shown, if it persists, when the frame is asked for
-                pass
+                image = None
+            return None if then is None else then(view, image)
 
-        self._prefetch = [self._executor.submit(decode, view) for view in self.views]
+        futures = {view: self._executor.submit(decode, view) for view in self.views}
+        self._prefetch = list(futures.values())
+        return futures
 
     def _wait_prefetch(self) -> None:
         for f in self._prefetch:

@@ -11,42 +11,17 @@ item spans ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QLineF, QPointF, QRectF, Qt
-from PySide6.QtGui import QFont, QFontMetricsF, QImage, QPainter, QPen
+from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtWidgets import QGraphicsObject
 
+from capture_app.widgets.compositor import (STYLES, Composite, Compositor, Geometry, Layer,
+                                            LayerStyle, outer_pixels)
+
 pg.setConfigOptions(imageAxisOrder="row-major", antialias=False)
-
-
-@dataclass(frozen=True)
-class LayerStyle:
-    """How a layer of points is drawn."""
-
-    symbol: str = "o"
-    size: float = 10.0
-    color: str = "#ffff00"
-    fill: bool = False
-    text_color: str | None = None
-    line_color: str | None = None
-    editable: bool = False
-    z: float = 10.0
-    anchor: tuple[float, float] = (-0.15, 1.0)
-
-
-STYLES: dict[str, LayerStyle] = {
-    "dots": LayerStyle("o", 11, "#ffd400", z=10),
-    "tracks": LayerStyle("+", 15, "#35e035", text_color="#35e035", editable=True, z=30),
-    "manual": LayerStyle("+", 15, "#2ad4ff", text_color="#2ad4ff", editable=True, z=31),
-    "uncertain": LayerStyle("+", 15, "#ff9a1f", text_color="#ff9a1f", editable=True, z=31),
-    "labels": LayerStyle("o", 13, "#ff4dff", text_color="#ff4dff", editable=True, z=40),
-    "helmet": LayerStyle("s", 12, "#4d8cff", z=20),
-    "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25,
-                         anchor=(1.1, 0.0)),
-}
 
 
 def to_bgra(image: np.ndarray) -> np.ndarray:
@@ -76,181 +51,181 @@ def bgra_to_gray(bgra: np.ndarray) -> np.ndarray:
 
 
 class FrameItem(QGraphicsObject):
-    """A video frame drawn straight from its decoded BGRA buffer.
+    """A video frame and its overlay layers, covering the whole ViewBox.
 
-    The QImage wraps the numpy buffer (no copy, no conversion; the array is
-    kept referenced) and is drawn with one ``drawImage``, unscaled pixels
-    mapped onto ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` by the view's transform
-    (nearest-pixel scaling: the view's painter has no smooth-pixmap hint).
-    None of pyqtgraph's ImageItem machinery (levels, lookup tables, bounds
-    signals) runs per frame.
+    The picture is resampled to the screen pixels it covers and the layers are
+    drawn over it in device pixels (see ``compositor``). A composite made ahead
+    in another thread can be offered (``offer``): it is blitted as it is while
+    its key is ``(token, geometry)`` of the paint, i.e. while neither the
+    content nor the item's place on the screen has changed; otherwise the item
+    draws straight onto the screen. None of pyqtgraph's ImageItem machinery
+    (levels, lookup tables, bounds signals) runs per frame.
+
+    Attributes
+    ----------
+    geometry : Geometry or None
+        Where the last paint put the picture (for composites made ahead).
+    painted_direct : int
+        Paints drawn straight onto the screen, without a composite made ahead.
     """
 
-    def __init__(self):
+    #: The composite fills the whole ViewBox (overlays reach past the picture, and the
+    #: window does not paint the background under it); this rectangle covers any box
+    #: with room to spare (the item is added with ignoreBounds and clipped by its box).
+    BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
+
+    def __init__(self, compositor: Compositor, box: pg.ViewBox):
         super().__init__()
+        self._compositor = compositor
+        self._box = box
         self._bgra: np.ndarray | None = None
-        self._qimage: QImage | None = None
-        self._rect = QRectF(-0.5, -0.5, 1, 1)
+        self._shape: tuple[int, int] | None = None
+        self._layers: dict[str, Layer] = {}
+        self._token: object = object()
+        self._composite: Composite | None = None
+        self._offered: Composite | None = None
+        self.geometry: Geometry | None = None
+        self._extent_shown: QRectF | None = None
+        self.painted_direct = 0
 
     @property
     def image(self) -> np.ndarray | None:
         """The shown picture as ``(h, w, 3)`` RGB (a view of the buffer), or None."""
         return None if self._bgra is None else self._bgra[..., 2::-1]
 
+    @property
+    def opaque(self) -> bool:
+        """Whether the next paint covers the whole ViewBox (the window need not paint
+        the background under it)."""
+        return self._shape is not None and self.isVisible()
+
+    @property
+    def layers(self) -> dict[str, Layer]:
+        """The drawn layers by name."""
+        return self._layers
+
+    def set_content(self, bgra: np.ndarray | None, layers: dict[str, Layer] | None = None,
+                    token: object = None) -> None:
+        """Show an ``(h, w, 4)`` uint8 BGRA picture (kept by reference; None: no picture)
+        and replace the named `layers` (others are kept). `token` names this content
+        (a composite offered with the same token and geometry is used as is); None
+        makes a new one."""
+        if bgra is not None:
+            if bgra.strides[1:] != (4, 1):
+                bgra = np.ascontiguousarray(bgra)
+            self._shape = bgra.shape[:2]
+        self._bgra = bgra
+        if layers:
+            self._layers.update(layers)
+        self._touch(token)
+
     def set_bgra(self, bgra: np.ndarray) -> None:
         """Show an ``(h, w, 4)`` uint8 BGRA picture (kept by reference)."""
-        if bgra.strides[1:] != (4, 1):
-            bgra = np.ascontiguousarray(bgra)
-        h, w = bgra.shape[:2]
-        self._bgra = bgra
-        self._qimage = QImage(bgra.data, w, h, bgra.strides[0], QImage.Format.Format_RGB32)
-        rect = QRectF(-0.5, -0.5, w, h)
-        if rect != self._rect:
-            self.prepareGeometryChange()
-            self._rect = rect
-        self.update()
+        self.set_content(bgra)
 
     def clear(self) -> None:
         if self._bgra is not None:
-            self._bgra = self._qimage = None
-            self.update()
+            self.set_content(None)
 
-    def boundingRect(self) -> QRectF:
-        return self._rect
+    def set_layers(self, layers: dict[str, Layer], token: object = None) -> None:
+        """Replace the named layers (others are kept)."""
+        self._layers.update(layers)
+        self._touch(token)
 
-    def paint(self, painter, *args) -> None:
-        if self._qimage is not None:
-            painter.drawImage(self._rect, self._qimage)
-
-
-@dataclass
-class _Layer:
-    style: LayerStyle
-    uv: np.ndarray                  # (n, 2) finite points
-    texts: list[str]                # one per point, "" for none
-    targets: np.ndarray | None      # (n, 2) other ends of line segments (NaN: none)
-    visible: bool = True
-
-
-class OverlayItem(pg.GraphicsObject):
-    """Every overlay layer of one view, drawn in a single paint.
-
-    Symbols, lines and texts are drawn in device pixels (constant size at
-    any zoom), all the points of a layer with one ``drawLines`` call; texts
-    are rendered once into small images and blitted. One item per view
-    instead of one pyqtgraph item per layer keeps the per-frame repaint cheap.
-    """
-
-    #: Symbols and texts are sized in screen pixels, so no data rectangle bounds them;
-    #: this one covers any image with room to spare (the item is added with ignoreBounds).
-    BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
-
-    def __init__(self):
-        super().__init__()
-        self.layers: dict[str, _Layer] = {}
-        self._sprites: dict[tuple[str, str], QImage] = {}
-        self._font = QFont()
-        self._font.setPointSizeF(8.5)
-        self._metrics = QFontMetricsF(self._font)
-        self._pens: dict[tuple[str, float], QPen] = {}
-
-    def set_layer(self, name: str, style: LayerStyle, uv: np.ndarray, texts: list[str],
-                  targets: np.ndarray | None) -> None:
-        old = self.layers.get(name)
-        visible = old.visible if old is not None else True
-        if (old is not None and old.texts == texts and np.array_equal(old.uv, uv)
-                and (targets is None) == (old.targets is None)
-                and (targets is None or np.array_equal(old.targets, targets, equal_nan=True))):
-            return
-        self.layers[name] = _Layer(style, uv, texts, targets, visible)
-        self.update()
-
-    def set_visible(self, name: str, visible: bool) -> None:
-        layer = self.layers.get(name)
+    def set_visible_layer(self, name: str, visible: bool) -> None:
+        layer = self._layers.get(name)
         if layer is not None and layer.visible != visible:
-            layer.visible = visible
-            self.update()
+            self._layers[name] = replace(layer, visible=visible)
+            self._touch(None)
 
-    def labels(self, name: str) -> tuple[np.ndarray, list[str]]:
-        """Positions and texts of the non-empty texts of a layer."""
-        layer = self.layers.get(name)
-        if layer is None:
-            return np.zeros((0, 2)), []
-        keep = [i for i, t in enumerate(layer.texts) if t]
-        return layer.uv[keep], [layer.texts[i] for i in keep]
+    def offer(self, composite: Composite | None) -> None:
+        """A composite made ahead; painted instead of composing when its key is
+        ``(token, geometry)`` of the paint."""
+        self._offered = composite
+
+    #: Device pixels (x, y) around the points where a layer's symbols and texts may reach
+    #: (texts are written beside a point, at most a line above or below it).
+    REACH = (72, 28)
+
+    def _touch(self, token: object) -> None:
+        self._token = object() if token is None else token
+        # repaint where the picture is and where the layers were or are now (not the
+        # whole box: the background around the picture stays as it is)
+        box = self._extent()
+        if box is None or self._extent_shown is None:
+            self.update()
+        else:
+            self.update(box.united(self._extent_shown))
+        self._extent_shown = box
+
+    def _extent(self) -> QRectF | None:
+        """Image-pixel rectangle of the picture and every drawn point, grown by
+        `REACH` device pixels (None: not known yet)."""
+        if self.geometry is None or self._shape is None:
+            return None
+        h, w = self._shape
+        lo, hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+        for layer in self._layers.values():
+            if layer.visible and len(layer.uv):
+                lo = np.minimum(lo, layer.uv.min(axis=0))
+                hi = np.maximum(hi, layer.uv.max(axis=0))
+                if layer.targets is not None and np.isfinite(layer.targets).any():
+                    lo = np.minimum(lo, np.nanmin(layer.targets, axis=0))
+                    hi = np.maximum(hi, np.nanmax(layer.targets, axis=0))
+        rx, ry = (r / max(self.geometry.scale, 1e-6) for r in self.REACH)
+        return QRectF(lo[0] - rx, lo[1] - ry, hi[0] - lo[0] + 2 * rx, hi[1] - lo[1] + 2 * ry)
 
     def boundingRect(self) -> QRectF:
         return self.BOUNDS
 
-    def _pen(self, color: str, width: float) -> QPen:
-        pen = self._pens.get((color, width))
-        if pen is None:
-            pen = self._pens[(color, width)] = pg.mkPen(color, width=width)
-        return pen
-
-    def _sprite(self, text: str, color: str) -> QImage:
-        """The text rendered once into an image (blitting it is much cheaper than drawText)."""
-        sprite = self._sprites.get((text, color))
-        if sprite is None:
-            width = int(np.ceil(self._metrics.horizontalAdvance(text))) + 2
-            height = int(np.ceil(self._metrics.height())) + 1
-            sprite = QImage(width, height, QImage.Format.Format_ARGB32_Premultiplied)
-            sprite.fill(0)
-            p = QPainter(sprite)
-            p.setFont(self._font)
-            p.setPen(self._pen(color, 1.0))
-            p.drawText(QPointF(1, self._metrics.ascent()), text)
-            p.end()
-            if len(self._sprites) > 1024:
-                self._sprites.clear()
-            self._sprites[(text, color)] = sprite
-        return sprite
-
     def paint(self, painter, *args) -> None:
+        if self._shape is None:
+            return
         t = painter.transform()
+        rect = outer_pixels(t.mapRect(self.mapRectFromItem(self._box, self._box.boundingRect())))
+        self.geometry = geometry = Geometry.from_transform(t, rect)
+        if rect[2] <= 0 or rect[3] <= 0:
+            return
+        key = (self._token, geometry)
+        composite = self._composite
+        if composite is None or composite.key != key:
+            offered, self._offered = self._offered, None
+            composite = self._composite = offered if offered is not None and offered.key == key \
+                else None
+        if composite is None:  # drawn straight onto the screen (no composite to blit)
+            self._compositor.paint(painter, self._bgra, self._layers, geometry)
+            self.painted_direct += 1
+            return
         painter.save()
         painter.resetTransform()
-        painter.setBrush(Qt.BrushStyle.NoBrush)
-
-        def device(uv: np.ndarray) -> np.ndarray:
-            return np.stack([t.m11() * uv[:, 0] + t.m21() * uv[:, 1] + t.dx(),
-                             t.m12() * uv[:, 0] + t.m22() * uv[:, 1] + t.dy()], axis=1)
-
-        # Python floats and ints (not numpy scalars) into the Qt calls; 1-px (cosmetic)
-        # pens take the raster engine's fast path; sprites are blitted at whole pixels
-        for layer in sorted(self.layers.values(), key=lambda la: la.style.z):
-            if not layer.visible or not len(layer.uv):
-                continue
-            style = layer.style
-            xy = device(layer.uv)
-            if layer.targets is not None and style.line_color is not None:
-                other = device(layer.targets)
-                ok = np.isfinite(other).all(axis=1)
-                painter.setPen(self._pen(style.line_color, 1.0))
-                painter.drawLines([QLineF(*a) for a in np.hstack([xy[ok], other[ok]]).tolist()])
-            painter.setPen(self._pen(style.color, 1.0))
-            h = style.size / 2
-            pts = xy.tolist()
-            if style.symbol == "+":
-                painter.drawLines([QLineF(x - h, y, x + h, y) for x, y in pts]
-                                  + [QLineF(x, y - h, x, y + h) for x, y in pts])
-            elif style.symbol == "x":
-                d = h * 0.75
-                painter.drawLines([QLineF(x - d, y - d, x + d, y + d) for x, y in pts]
-                                  + [QLineF(x - d, y + d, x + d, y - d) for x, y in pts])
-            elif style.symbol == "s":
-                painter.drawRects([QRectF(x - h, y - h, 2 * h, 2 * h) for x, y in pts])
-            else:
-                for x, y in pts:
-                    painter.drawEllipse(QPointF(x, y), h, h)
-            if style.text_color is not None:
-                ax, ay = style.anchor
-                for (x, y), text in zip(pts, layer.texts):
-                    if text:
-                        sprite = self._sprite(text, style.text_color)
-                        painter.drawImage(int(round(x - ax * sprite.width())),
-                                          int(round(y - ay * sprite.height())), sprite)
+        painter.drawImage(rect[0], rect[1], composite.qimage)
         painter.restore()
+
+
+@dataclass(frozen=True)
+class Points:
+    """The input of one overlay layer.
+
+    Attributes
+    ----------
+    uv : (n, 2) ndarray
+        Pixel positions; NaN rows are hidden.
+    names : tuple of str
+        Identity of each point (used for dragging, and drawn when the style has
+        a text colour and `texts` is None).
+    texts : tuple of str, optional
+        Text drawn beside each point instead of its name.
+    targets : (n, 2) ndarray, optional
+        Other end of a line segment drawn from each point.
+    """
+
+    uv: np.ndarray
+    names: tuple[str, ...] = ()
+    texts: tuple[str, ...] | None = None
+    targets: np.ndarray | None = None
+
+
+_NO_POINTS = Points(np.zeros((0, 2)))
 
 
 class _EditBox(pg.ViewBox):
@@ -296,29 +271,27 @@ class ImagePane:
         View name, e.g. ``"left"``.
     signals : QObject
         Holds the ``clicked`` and ``pointMoved`` signals the pane emits.
-    title : QLabel, optional
+    title : Caption, optional
         Where the view's caption is written.
+    compositor : Compositor, optional
+        Draws the picture and its overlays (shared by the panes of a window).
     """
 
     def __init__(self, layout: pg.GraphicsLayout, view: str, row: int, col: int, signals,
-                 title=None):
+                 title=None, compositor: Compositor | None = None):
         self.view = view
         self.clicked = signals.clicked
         self.pointMoved = signals.pointMoved
-        # a QLabel outside the scene: its text changes every frame without a scene re-layout
+        # a widget outside the scene: its text changes every frame without a scene re-layout
         self.title = title
         self.box = _EditBox(self)
         layout.addItem(self.box, row=row, col=col)
-        self.image = FrameItem()
+        self.compositor = compositor or Compositor()
+        self.image = FrameItem(self.compositor, self.box)
         self.box.addItem(self.image, ignoreBounds=True)
         self._shape: tuple[int, int] | None = None
-        self.overlay = OverlayItem()
-        self.overlay.setZValue(10)
-        self.box.addItem(self.overlay, ignoreBounds=True)
-        self._points: dict[str, tuple[np.ndarray, tuple[str, ...]]] = {}
+        self._points: dict[str, Points] = {}
         self._hidden: set[str] = set()
-        self._shown_texts: dict[str, tuple[str, ...]] = {}
-        self._targets: dict[str, np.ndarray | None] = {}
         self._roi = None
         self._missing = pg.TextItem("", color="#ffffff", anchor=(0.5, 0.5))
         self._missing.setZValue(100)
@@ -329,8 +302,16 @@ class ImagePane:
     def set_image(self, image: np.ndarray | None, note: str = "") -> None:
         """Show `image` ((h, w) grey, (h, w, 3) RGB or (h, w, 4) BGRA uint8), or a note
         where there is none."""
+        self.show(image, None, note=note)
+
+    def show(self, image: np.ndarray | None, layers: dict[str, Points | None] | None,
+             token: object = None, note: str = "", drawn: dict[str, Layer] | None = None) -> None:
+        """Show `image` (or `note` where there is none) and replace the named `layers`,
+        as one content named `token` (see ``FrameItem.set_content``); `drawn`, when
+        given, is ``drawn_layers(layers)`` made already."""
+        drawn = self._store_layers(layers, drawn) if layers else None
         if image is None:
-            self.image.clear()
+            self.image.set_content(None, drawn, token)
             self._missing.setText(note or "no image")
             self._missing.show()
             if self._shape is not None:
@@ -339,7 +320,7 @@ class ImagePane:
         if self._missing.isVisible():
             self._missing.hide()
             self._missing.setText("")
-        self.image.set_bgra(to_bgra(image))
+        self.image.set_content(to_bgra(image), drawn, token)
         shape = image.shape[:2]
         if shape != self._shape:
             self._shape = shape
@@ -355,8 +336,7 @@ class ImagePane:
 
     # -- overlays ------------------------------------------------------------
     def set_layer(self, layer: str, uv: np.ndarray | None, names=(), *,
-                  texts=None, targets: np.ndarray | None = None,
-                  style: LayerStyle | None = None) -> None:
+                  texts=None, targets: np.ndarray | None = None) -> None:
         """Draw points `uv` (n, 2) of `layer`; NaN rows are hidden.
 
         Parameters
@@ -369,40 +349,47 @@ class ImagePane:
         targets : (n, 2) ndarray, optional
             Other end of a line segment drawn from each point.
         """
-        style = style or STYLES.get(layer, LayerStyle())
-        if uv is None or len(uv) == 0:
-            if layer in self._points and not len(self._points[layer][0]):
-                return  # empty, and empty already (most layers, most frames)
-            uv = np.zeros((0, 2))
-        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-        names = tuple(names)
+        points = None if uv is None else Points(
+            np.asarray(uv, dtype=float).reshape(-1, 2), tuple(names),
+            None if texts is None else tuple(texts), targets)
+        self.image.set_layers(self._store_layers({layer: points}))
+
+    def drawn_layers(self, layers: dict[str, Points | None]) -> dict[str, Layer]:
+        """What `layers` would draw in this pane (hidden layers included, not visible)."""
+        return {name: self._drawn(name, points or _NO_POINTS) for name, points in layers.items()}
+
+    def _drawn(self, name: str, points: Points) -> Layer:
+        style = STYLES.get(name, LayerStyle())
+        uv = np.asarray(points.uv, dtype=float).reshape(-1, 2)
         ok = np.isfinite(uv).all(axis=1)
-        self._points[layer] = (uv.copy(), names)
-        texts = names if texts is None else tuple(texts)
+        texts = points.names if points.texts is None else points.texts
         if style.text_color is None:
             texts = ()
-        self._shown_texts[layer] = texts
-        self._targets[layer] = targets
-        shown = [str(texts[i]) if i < len(texts) else "" for i in np.flatnonzero(ok)]
+        shown = tuple(str(texts[i]) if i < len(texts) else "" for i in np.flatnonzero(ok))
+        targets = points.targets
         if targets is not None:
             targets = np.asarray(targets, dtype=float).reshape(-1, 2)[ok]
-        self.overlay.set_layer(layer, style, uv[ok], shown, targets)
-        if layer in self._hidden:
-            self.overlay.set_visible(layer, False)
+        return Layer(style, uv[ok], shown, targets, name not in self._hidden)
+
+    def _store_layers(self, layers: dict[str, Points | None],
+                      drawn: dict[str, Layer] | None = None) -> dict[str, Layer]:
+        for name, points in layers.items():
+            self._points[name] = points or _NO_POINTS
+        return self.drawn_layers(layers) if drawn is None else drawn
 
     def clear_layers(self) -> None:
         """Remove every overlay point."""
-        for layer in list(self._points):
-            self.set_layer(layer, None)
+        self.image.set_layers(self._store_layers({layer: None for layer in self._points}))
 
     def layer_points(self, layer: str) -> tuple[np.ndarray, tuple[str, ...]]:
         """``(uv (n, 2), names)`` drawn in `layer` (NaN rows are hidden)."""
-        return self._points.get(layer, (np.zeros((0, 2)), ()))
+        points = self._points.get(layer, _NO_POINTS)
+        return points.uv, points.names
 
     def set_layer_visible(self, layer: str, visible: bool) -> None:
         """Show or hide a whole layer (its points cannot be dragged while hidden)."""
         (self._hidden.discard if visible else self._hidden.add)(layer)
-        self.overlay.set_visible(layer, visible)
+        self.image.set_visible_layer(layer, visible)
 
     # -- region of interest ----------------------------------------------------
     def show_roi(self, roi: tuple[int, int, int, int] | None, on_change) -> None:
@@ -436,20 +423,20 @@ class ImagePane:
         px = self.box.viewPixelSize()
         scale = np.array([px[0], px[1]], dtype=float)
         best = None
-        for layer, (uv, names) in self._points.items():
+        for layer, points in self._points.items():
             style = STYLES.get(layer, LayerStyle())
-            if not style.editable or not names or layer in self._hidden:
+            if not style.editable or not points.names or layer in self._hidden:
                 continue
-            d = np.hypot(*((uv - (pos.x(), pos.y())) / scale).T)
+            d = np.hypot(*((points.uv - (pos.x(), pos.y())) / scale).T)
             d[~np.isfinite(d)] = np.inf
             i = int(np.argmin(d)) if len(d) else -1
             if i >= 0 and d[i] <= radius_px and (best is None or d[i] < best[0]):
-                best = (d[i], layer, names[i], i)
+                best = (d[i], layer, points.names[i], i)
         return None if best is None else best[1:]
 
     def move_point(self, layer: str, index: int, u: float, v: float) -> None:
         """Move one drawn point (drag preview; the model is written on release)."""
-        uv, names = self._points[layer]
+        points = self._points[layer]
+        uv = points.uv.copy()
         uv[index] = (u, v)
-        self.set_layer(layer, uv, names, texts=self._shown_texts.get(layer),
-                       targets=self._targets.get(layer))
+        self.image.set_layers(self._store_layers({layer: replace(points, uv=uv)}))

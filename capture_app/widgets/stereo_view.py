@@ -15,13 +15,14 @@ Overlays per view (each can be switched off):
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from PySide6.QtGui import QColor, QPainter, QPalette
+from PySide6.QtCore import QEvent, QObject, QPointF, Qt, QTimer, Signal
+from PySide6.QtGui import QColor, QFontMetricsF, QImage, QPainter, QPalette, QRegion
 from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QSizePolicy, QVBoxLayout,
                                QWidget)
 
@@ -29,7 +30,8 @@ from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
 from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
-from capture_app.widgets.image_pane import ImagePane, bgra_to_gray
+from capture_app.widgets.compositor import Compositor, inner_pixels
+from capture_app.widgets.image_pane import ImagePane, Points, bgra_to_gray
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,21 @@ class OverlayOptions:
     residual_min_px: float = 1.0
 
 
+@dataclass
+class _Ahead:
+    """A frame decoded and composed in the background for the next step."""
+
+    frame: int
+    generation: int
+    layers: dict      # view -> {layer: Points}
+    drawn: dict       # view -> {layer: Layer}
+    composites: dict  # view -> Future of a Composite
+
+
+def _points(uv: np.ndarray | None) -> Points | None:
+    return None if uv is None else Points(np.asarray(uv, dtype=float).reshape(-1, 2))
+
+
 class _PaneSignals(QObject):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
@@ -57,21 +74,41 @@ class _Graphics(pg.GraphicsLayoutWidget):
 
     painted_at = 0.0
 
+    panes: dict = {}
+
     def paintEvent(self, event) -> None:
         super().paintEvent(event)
         self.painted_at = time.perf_counter()
+
+    def drawBackground(self, painter, rect) -> None:
+        """The background colour where no picture is drawn over it (the composites
+        cover their whole ViewBoxes: filling under them would be wasted)."""
+        region = QRegion(rect.toAlignedRect())
+        for pane in self.panes.values():
+            if pane.image.opaque:
+                x, y, w, h = inner_pixels(pane.box.sceneBoundingRect())
+                region -= QRegion(x, y, w, h)
+        brush = self.backgroundBrush()
+        for r in region:
+            painter.fillRect(r, brush)
 
 
 class Caption(QWidget):
     """One line of plain text, centred; changing it repaints the line and nothing else.
 
     (A QLabel asks its parent's layout to recompute on every text change,
-    which re-lays out the window once per frame.)
+    which re-lays out the window once per frame.) The text is drawn from
+    cached images of its pieces (each digit, each run of other characters):
+    a caption that changes every frame ("frame 123 = video 120") costs a few
+    blits instead of laying the text out again.
     """
+
+    _PIECES = re.compile(r"\d|\D+")
 
     def __init__(self, text: str = "", parent: QWidget | None = None):
         super().__init__(parent)
         self._text = text
+        self._sprites: dict[str, tuple[QImage, float]] = {}
         self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         self.setFixedHeight(self.fontMetrics().height() + 4)
         self.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)  # paints all of itself
@@ -84,11 +121,39 @@ class Caption(QWidget):
             self._text = text
             self.update()
 
+    def _sprite(self, piece: str) -> tuple[QImage, float]:
+        """`piece` drawn into an image, and how far it advances the pen."""
+        got = self._sprites.get(piece)
+        if got is None:
+            metrics = QFontMetricsF(self.font())
+            advance = metrics.horizontalAdvance(piece)
+            image = QImage(int(np.ceil(advance)) + 2, int(np.ceil(metrics.height())) + 1,
+                           QImage.Format.Format_ARGB32_Premultiplied)
+            image.fill(0)
+            p = QPainter(image)
+            p.setFont(self.font())
+            p.setPen(self.palette().color(QPalette.ColorRole.WindowText))
+            p.drawText(QPointF(0, metrics.ascent()), piece)
+            p.end()
+            if len(self._sprites) > 256:
+                self._sprites.clear()
+            got = self._sprites[piece] = (image, advance)
+        return got
+
+    def changeEvent(self, event) -> None:
+        if event.type() in (QEvent.Type.FontChange, QEvent.Type.PaletteChange):
+            self._sprites.clear()
+        super().changeEvent(event)
+
     def paintEvent(self, event) -> None:
         p = QPainter(self)
         p.fillRect(self.rect(), self.palette().color(QPalette.ColorRole.Window))
-        p.setPen(self.palette().color(QPalette.ColorRole.WindowText))
-        p.drawText(self.rect(), Qt.AlignmentFlag.AlignCenter, self._text)
+        pieces = [self._sprite(piece) for piece in self._PIECES.findall(self._text)]
+        x = (self.width() - sum(advance for _, advance in pieces)) / 2
+        y = (self.height() - QFontMetricsF(self.font()).height()) / 2
+        for image, advance in pieces:
+            p.drawImage(int(round(x)), int(round(y)), image)
+            x += advance
         p.end()
 
 
@@ -127,6 +192,12 @@ class StereoView(QWidget):
         self.graphics.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, False)
         # a plain colour: filling it costs less than blitting a cached background
         self.graphics.setCacheMode(QGraphicsView.CacheModeFlag.CacheNone)
+        # the view paints every pixel itself (drawBackground + the opaque composites): no
+        # palette fill of the viewport before each paint
+        viewport = self.graphics.viewport()
+        viewport.setAutoFillBackground(False)
+        viewport.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)
+        viewport.setAttribute(Qt.WidgetAttribute.WA_NoSystemBackground)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.setSpacing(0)
@@ -145,6 +216,7 @@ class StereoView(QWidget):
         self._signals.clicked.connect(self.clicked)
         self._signals.pointMoved.connect(self.pointMoved)
         self.panes: dict[str, ImagePane] = {}
+        self.graphics.panes = self.panes
         self._cameras = None
         self._projected: dict | None = None
         self._cols_cache: dict = {}
@@ -152,6 +224,9 @@ class StereoView(QWidget):
         self.images: dict[str, np.ndarray | None] = {}
         self.prefetch = True
         self._last_frame = -1
+        self.compositor = Compositor(background="#202020")
+        self._generation = 0  # bumped when anything drawn may have changed
+        self._ahead: _Ahead | None = None
         session.opened.connect(self._rebuild)
         session.closed.connect(self._rebuild)
         session.offsetsChanged.connect(self.refresh)
@@ -166,6 +241,7 @@ class StereoView(QWidget):
 
     # -- structure -------------------------------------------------------------
     def _rebuild(self, *_) -> None:
+        self._ahead = None
         self.graphics.clear()
         self.panes.clear()
         self._cameras = None
@@ -179,7 +255,8 @@ class StereoView(QWidget):
         for col, view in enumerate(self.session.views):
             title = Caption(view, self.titles)
             self.titles_lay.addWidget(title, 1)
-            self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title)
+            self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title,
+                                         self.compositor)
         views = list(self.panes.values())
         for a, b in zip(views, views[1:]):
             b.box.setXLink(None)
@@ -224,30 +301,44 @@ class StereoView(QWidget):
     # -- drawing -----------------------------------------------------------------
     def refresh(self, *_) -> None:
         """Draw the current frame again (images and overlays)."""
+        self._generation += 1
         self.show_frame(self.frames.frame)
 
     def show_frame(self, frame: int) -> None:
-        """Show session frame `frame` in every view, with overlays."""
+        """Show session frame `frame` in every view, with overlays.
+
+        When the previous step made this frame ahead (decoded and composed in
+        the background, see ``_prefetch``) and nothing has changed since, its
+        composites are painted as they are.
+        """
         if not self.session.is_open:
             return
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and (ahead.frame != frame or ahead.generation != self._generation):
+            ahead = None
         try:
             self.images = self.session.display_frames(frame)
         except ValueError as exc:
             self.images = {v: None for v in self.panes}
             for pane in self.panes.values():
                 pane.set_image(None, str(exc))
-        media = self.session.media
+        layers = ahead.layers if ahead is not None else self._frame_layers(frame)
+        token = (frame, self._generation)
         for view, pane in self.panes.items():
             image = self.images.get(view)
             start = self.session.session.cameras[view].start_frame
-            index = frame - start
             if image is None:
-                pane.set_image(None, f"{view}: camera did not record session frame {frame}")
+                note = f"{view}: camera did not record session frame {frame}"
                 pane.title.setText(f"{view}: frame {frame} not recorded (start {start})")
             else:
-                pane.set_image(image)
-                pane.title.setText(f"{view}: frame {frame} = video {index} (start {start})")
-        self.refresh_overlays()
+                note = ""
+                pane.title.setText(f"{view}: frame {frame} = video {frame - start} (start {start})")
+            if ahead is not None:
+                pane.show(image, layers.get(view, {}), token, note, ahead.drawn[view])
+                pane.image.offer(self._ahead_result(ahead.composites[view]))
+            else:
+                pane.show(image, layers.get(view, {}), token, note)
+        self.repainted.emit(frame)
         step = frame - self._last_frame
         self._last_frame = frame
         if step in (1, -1) and self.prefetch:
@@ -255,54 +346,96 @@ class StereoView(QWidget):
             # paint would make it wait for the interpreter lock
             QTimer.singleShot(0, lambda: self._prefetch(frame, step))
 
+    @staticmethod
+    def _ahead_result(future):
+        try:
+            return future.result()
+        except Exception:  # composed again at paint time (and any error shown then)
+            return None
+
     def _prefetch(self, frame: int, step: int) -> None:
-        if self.session.is_open and self.frames.frame == frame:
-            self.session.prefetch(frame + step)
+        """Decode the next frame in the background and compose it there too, with the
+        overlays it will show and where the panes were last painted."""
+        if not self.session.is_open or self.frames.frame != frame:
+            return
+        target = frame + step
+        self._ahead = None
+        layers = self._frame_layers(target, ahead=True)
+        geometry = {view: pane.image.geometry for view, pane in self.panes.items()}
+        if layers is None or any(g is None for g in geometry.values()):
+            self.session.prefetch(target)
+            return
+        token = (target, self._generation)
+        drawn = {view: pane.drawn_layers(layers.get(view, {})) for view, pane in self.panes.items()}
+        shown = {view: {**pane.image.layers, **drawn[view]} for view, pane in self.panes.items()}
+        compositor = self.compositor
+
+        def compose(view: str, bgra: np.ndarray | None):  # in a prefetch thread
+            g = geometry[view]
+            return None if bgra is None else compositor.compose(bgra, shown[view], g, key=(token, g))
+
+        futures = self.session.prefetch(target, then=compose)
+        if futures:
+            self._ahead = _Ahead(target, self._generation, layers, drawn, futures)
 
     def refresh_overlays(self, *_) -> None:
         """Draw the overlays of the current frame again from the models."""
         if not self.session.is_open:
             return
+        self._generation += 1
+        self._ahead = None
         frame = self.frames.frame
+        token = (frame, self._generation)
+        for view, layers in self._frame_layers(frame).items():
+            pane = self.panes[view]
+            pane.image.set_layers(pane._store_layers(layers), token)
+        self.repainted.emit(frame)
+
+    def _frame_layers(self, frame: int, ahead: bool = False) -> dict[str, dict] | None:
+        """``{view: {layer: Points or None}}`` of every overlay of `frame` (None where
+        `ahead` and a layer would need work the GUI must not wait for: dots not yet
+        detected in a frame not yet decoded)."""
         opts = self.options
         labels = self.session.labels() if opts.labels else None
         reproj = self._reprojection(frame) if opts.reproj else {}
         helmet = self._helmet(frame) if opts.helmet else {}
-        for view, pane in self.panes.items():
-            pane.set_layer("dots", self._dots(view, frame) if opts.dots else None)
-            self._draw_tracks(view, pane, frame, opts)
+        out: dict[str, dict] = {}
+        for view in self.panes:
+            layers: dict = {}
+            if opts.dots and ahead and (view, frame) not in self._dots_cache:
+                return None
+            layers["dots"] = _points(self._dots(view, frame)) if opts.dots else None
+            layers.update(self._track_layers(view, frame, opts))
             if labels is not None and labels.frame.get(view) == frame and labels.points.get(view):
                 names = tuple(labels.points[view])
-                pane.set_layer("labels", np.array([labels.points[view][m] for m in names]),
-                               names, texts=names if opts.names else ())
+                layers["labels"] = Points(np.array([labels.points[view][m] for m in names]),
+                                          names, names if opts.names else ())
             else:
-                pane.set_layer("labels", None)
-            pane.set_layer("helmet", helmet.get(view))
+                layers["labels"] = None
+            layers["helmet"] = _points(helmet.get(view))
             got = reproj.get(view)
             if got is None:
-                pane.set_layer("reproj", None)
+                layers["reproj"] = None
             else:
                 proj, observed, residual, names = got
-                texts = [f"{r:.1f}px" if np.isfinite(r) and r >= opts.residual_min_px else ""
-                         for r in residual] if opts.residuals else ()
-                pane.set_layer("reproj", proj, names, texts=texts, targets=observed)
-        self.repainted.emit(frame)
+                texts = tuple(f"{r:.1f}px" if np.isfinite(r) and r >= opts.residual_min_px else ""
+                              for r in residual) if opts.residuals else ()
+                layers["reproj"] = Points(proj, tuple(names), texts, observed)
+            out[view] = layers
+        return out
 
-    def _draw_tracks(self, view: str, pane: ImagePane, frame: int, opts: OverlayOptions) -> None:
+    def _track_layers(self, view: str, frame: int, opts: OverlayOptions) -> dict:
         tracks = self.session.tracks(view) if opts.tracks else None
         at = tracks.at(frame) if tracks is not None else None
         if at is None:
-            for layer in ("tracks", "manual", "uncertain"):
-                pane.set_layer(layer, None)
-            return
+            return {"tracks": None, "manual": None, "uncertain": None}
         uv, flags = at
         names = np.array(tracks.markers, dtype=object)
         manual = (flags & TRACK_FLAGS["manual"]) != 0
         uncertain = ~manual & ((flags & (TRACK_FLAGS["uncertain"] | TRACK_FLAGS["filled"])) != 0)
         auto = ~manual & ~uncertain
-        for layer, sel in (("tracks", auto), ("manual", manual), ("uncertain", uncertain)):
-            pane.set_layer(layer, uv[sel], tuple(names[sel]),
-                           texts=None if opts.names else ())
+        return {layer: Points(uv[sel], tuple(names[sel]), None if opts.names else ())
+                for layer, sel in (("tracks", auto), ("manual", manual), ("uncertain", uncertain))}
 
     def _dots(self, view: str, frame: int) -> np.ndarray | None:
         key = (view, frame)

@@ -1,33 +1,38 @@
 """Frame-step latency of the workbench window, as a ratio to decoding the two frames.
 
-Run: ``.venv/bin/python benchmarks/bench_gui.py [--words papa,tite] [--steps 60]``
+Run: ``.venv/bin/python benchmarks/bench_gui.py [--words papa,tite] [--steps 60] [--rounds 3]``
 
 A small simulated session is tracked, calibrated and triangulated (so the
 views draw every overlay: tracked markers with names, hand labels, the
-reprojected 3D points with residual lines and values). Then, in the same run:
+reprojected 3D points with residual lines and values, the helmet model).
+Then, in the same run, interleaved over rounds:
 
-- baseline: decoding both views' pictures of the next session frame
-  (``StereoMedia.frames``, stepping forward through the session, cold cache);
-- views: a Right key press on the window until both views are repainted with
-  their overlays (the side panels closed), presses back to back (the
-  decode-ahead of the next frame runs while the window paints);
-- paced: the same, waiting (untimed) for the decode-ahead to finish before
-  each press, as when a person steps through the frames;
-- for both, also the time from the press until the views' paint ended (the
-  frame is drawn; the timed call returns later, once every other event is
-  handled and the decode-ahead threads have let go of the interpreter lock);
-- window: the same with every panel open (trajectory cursor, live detection
-  preview of the tracking panel);
+- baselines: decoding both views' pictures of the next session frame
+  (``StereoMedia.frames``, stepping forward through the session, no cache),
+  back to back, and paced as the paced presses (after a 40 ms pause each: a
+  machine that has been idle for 40 ms runs the next few milliseconds of any
+  work slower, decoding as well as drawing);
+- paced: a Right key press on the window (side panels closed) every 40 ms,
+  the auto-repeat rate of a held key (25/s; a person pressing the key
+  steps slower), timed from the press until the window's new picture is on
+  the screen: the end of the window's repaint (both views with their
+  overlays, the timeline, the captions) and its flush to the screen. The key
+  release comes later, untimed, as from a hand;
+- back-to-back: presses as fast as the window takes them (each as soon as
+  the previous step's events are handled): a throughput test; the next
+  frame is then only decoded ahead, not composed ahead;
+- no decode-ahead: every step decodes and draws its frame while the person
+  waits;
+- whole window: paced, with every panel open (trajectory cursor, live
+  detection preview);
 - scrub: the timeline slider moved to frames in random order, against
   decoding the same frames in that order (seek + decode).
 
-Each is the median over the steps; the ratio to the baseline is printed
-(target for "views": at most 1.5), by wall time, by the process's CPU time
-(steadier when the machine is shared; it counts the decode-ahead threads
-too), by the 10th percentiles of the step and decode times (the cost
-when other processes leave the cores free), and by the CPU time of the GUI
-thread alone (the window's own work per step, whatever the other processes
-and the decode-ahead threads do; against the wall-time decode baseline).
+For each, the median over the steps; the ratio to the baseline of the same
+round (the paced one for the paced modes); the rounds' median is printed with the spread over rounds. Also
+printed: until the views' own paint ended, until the event loop was idle
+again (the next frame's decode and composition start after the picture is
+on the screen), and the GUI thread's CPU time per step.
 """
 
 from __future__ import annotations
@@ -41,6 +46,9 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+#: Untimed pause between paced presses: a held key's auto-repeat (25 presses a second).
+PACE_S = 0.040
 
 
 def prepare(folder: Path, words: list[str]) -> Path:
@@ -62,8 +70,18 @@ def prepare(folder: Path, words: list[str]) -> Path:
     return path
 
 
-def bench_decode(path: Path, frames) -> list[float]:
-    """Seconds to decode both views' pictures of each session frame in `frames`, in order."""
+def pause(seconds: float, app=None) -> None:
+    """Wait as between key presses (the event loop running, if there is one)."""
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline:
+        if app is not None:
+            app.processEvents()
+        time.sleep(0.001)
+
+
+def bench_decode(path: Path, frames, pace: float | None = None) -> list[float]:
+    """Seconds to decode both views' pictures of each session frame in `frames`, in order
+    (with `pace`, after that long a pause each, as the paced key presses)."""
     from analysis.session.manifest import load_session
     from analysis.session.media import StereoMedia
 
@@ -72,19 +90,12 @@ def bench_decode(path: Path, frames) -> list[float]:
     with StereoMedia(load_session(path), cache_size=0) as media:
         media.frames(frames[0] - 1)
         for k in frames:
-            t0, c0 = time.perf_counter(), time.process_time()
+            if pace:
+                pause(pace)
+            t0 = time.perf_counter()
             media.frames(k)
             times.append(time.perf_counter() - t0)
-            bench_decode.cpu.append(time.process_time() - c0)
     return times
-
-
-bench_decode.cpu = []
-
-
-def _low(times: list[float]) -> float:
-    """The 10th percentile: what a step costs when the (shared) machine leaves us alone."""
-    return float(sorted(times)[len(times) // 10])
 
 
 def scrub_order(frames: range, seed: int = 0) -> list[int]:
@@ -94,37 +105,34 @@ def scrub_order(frames: range, seed: int = 0) -> list[int]:
     return [int(k) for k in np.random.default_rng(seed).permutation(np.asarray(frames))]
 
 
-class PaintCounter:
-    """Counts paint events of a widget (to check that every step was repainted)."""
+def make_app():
+    """A QApplication that notes when each top-level window's repaint (its paint of
+    every changed widget and the flush to the screen) ended: ``app.flushed[window]``."""
+    from PySide6.QtCore import QEvent
+    from PySide6.QtWidgets import QApplication, QWidget
 
-    def __init__(self, widget):
-        from PySide6.QtCore import QEvent, QObject
+    class App(QApplication):
+        flushed: dict = {}
 
-        class Filter(QObject):
-            count = 0
+        def notify(self, receiver, event):
+            kind = event.type()
+            handled = super().notify(receiver, event)
+            if kind == QEvent.Type.UpdateRequest and isinstance(receiver, QWidget):
+                self.flushed[receiver] = time.perf_counter()
+            return handled
 
-            def eventFilter(self, obj, event):
-                if event.type() == QEvent.Type.Paint:
-                    Filter.count += 1
-                return False
-
-        self.filter = Filter()
-        widget.installEventFilter(self.filter)
-
-    @property
-    def count(self) -> int:
-        return type(self.filter).count
+    return QApplication.instance() or App([])
 
 
-def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
-                 scrub: list[int] | None = None, settle: bool = False) -> tuple[list[float], int]:
+def bench_window(app, path: Path, frames: range, panels: bool = False, prefetch: bool = True,
+                 pace: float | None = PACE_S, scrub: list[int] | None = None) -> dict:
+    """Step through `frames` with the Right key; per-step seconds by measure."""
     from PySide6.QtCore import QSettings, Qt
     from PySide6.QtTest import QTest
-    from PySide6.QtWidgets import QApplication
 
     from capture_app.main_window import MainWindow
 
-    app = QApplication.instance() or QApplication([])
+    out = {"screen": [], "views": [], "idle": [], "gui_cpu": [], "scrub": [], "direct": 0}
     with tempfile.TemporaryDirectory() as tmp:
         settings = QSettings(str(Path(tmp) / "s.ini"), QSettings.Format.IniFormat)
         win = MainWindow(settings=settings)
@@ -141,42 +149,31 @@ def bench_window(path: Path, frames: range, panels: bool, prefetch: bool = True,
         win.view.setFocus()
         for _ in range(5):
             app.processEvents()
-        counter = PaintCounter(win.view.graphics.viewport())
-        times = []
-        cpu = []
-        gui = []
-        painted = []
+        direct0 = sum(getattr(p.image, "painted_direct", 0) for p in win.view.panes.values())
         for k in frames:
-            if settle:  # a person's pace: the decode-ahead has finished before the next press
-                win.session.wait_prefetch()
-            t0, c0, g0 = time.perf_counter(), time.process_time(), time.thread_time()
-            QTest.keyClick(win, Qt.Key.Key_Right)
+            if pace:
+                pause(pace, app)
+            app.flushed.pop(win, None)
+            t0, g0 = time.perf_counter(), time.thread_time()
+            QTest.keyPress(win, Qt.Key.Key_Right)
             app.processEvents()
-            times.append(time.perf_counter() - t0)
-            cpu.append(time.process_time() - c0)
-            gui.append(time.thread_time() - g0)
-            painted.append(win.view.graphics.painted_at - t0)
+            t1, g1 = time.perf_counter(), time.thread_time()
+            QTest.keyRelease(win, Qt.Key.Key_Right)
             assert win.frames.frame == k
-        bench_window.last_cpu = statistics.median(cpu)
-        bench_window.last_gui = statistics.median(gui)
-        bench_window.last_painted = statistics.median(painted)
-        painted = counter.count
-        bench_window.last_scrub = []
+            assert win in app.flushed, "the window was not repainted"
+            out["screen"].append(app.flushed[win] - t0)
+            out["views"].append(win.view.graphics.painted_at - t0)
+            out["idle"].append(t1 - t0)
+            out["gui_cpu"].append(g1 - g0)
+        out["direct"] = sum(getattr(p.image, "painted_direct", 0) for p in win.view.panes.values()) - direct0
         for k in scrub or ():
             t0 = time.perf_counter()
             win.timeline.slider.setValue(k)
             app.processEvents()
-            bench_window.last_scrub.append(time.perf_counter() - t0)
+            out["scrub"].append(time.perf_counter() - t0)
             assert win.frames.frame == k
-        viewport = win.view.graphics.viewport()
-        repaint = []
-        for _ in range(20):
-            t0 = time.perf_counter()
-            viewport.repaint()
-            repaint.append(time.perf_counter() - t0)
-        bench_window.last_repaint = statistics.median(repaint)
         win.close()
-    return times, painted
+    return out
 
 
 def main(argv=None) -> int:
@@ -187,6 +184,7 @@ def main(argv=None) -> int:
                    help="repeat every measurement this many times, interleaved; the round "
                         "medians are reported (the machine may be shared)")
     args = p.parse_args(argv)
+    app = make_app()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         path = prepare(Path(tmp), args.words.split(","))
@@ -199,73 +197,54 @@ def main(argv=None) -> int:
         n = len(frames)
         print(f"session: {len(args.words.split(','))} words, 720x576 H.264, prepared in "
               f"{time.perf_counter() - t0:.1f} s; stepping frames {frames.start}..{frames.stop - 1}, "
-              f"{args.rounds} rounds")
-        rows = {"decode": [], "views": [], "paced": [], "cold": [], "window": [], "repaint": [],
-                "seek": [], "scrub": [], "views_painted": [], "paced_painted": []}
-        best = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
-        cpu = {"decode": [], "views": [], "paced": [], "cold": [], "window": []}
-        gui = {"views": [], "paced": [], "cold": [], "window": []}
+              f"{args.rounds} rounds; window 1600x1000 (views 1600x860)")
+        modes = {"paced": dict(), "back-to-back": dict(pace=None),
+                 "no decode-ahead": dict(prefetch=False), "whole window": dict(panels=True)}
+        decode, decode_paced, seek = [], [], []
+        results: dict[str, list[dict]] = {m: [] for m in modes}
         order = scrub_order(frames)
-        paints = {}
+        scrub = []
         for _ in range(args.rounds):
-            bench_decode.cpu = []
-            decode_times = bench_decode(path, frames)
-            rows["decode"].append(statistics.median(decode_times))
-            best["decode"].append(_low(decode_times))
-            cpu["decode"].append(statistics.median(bench_decode.cpu))
-            rows["seek"].append(statistics.median(bench_decode(path, order)))
-            for key, kw in (("views", dict(panels=False, scrub=order)),
-                            ("paced", dict(panels=False, settle=True)),
-                            ("cold", dict(panels=False, prefetch=False)),
-                            ("window", dict(panels=True))):
-                times, paints[key] = bench_window(path, frames, **kw)
-                rows[key].append(statistics.median(times))
-                best[key].append(_low(times))
-                cpu[key].append(bench_window.last_cpu)
-                gui[key].append(bench_window.last_gui)
-                if key in ("views", "paced"):
-                    rows[key + "_painted"].append(bench_window.last_painted)
-                if key == "views":
-                    rows["repaint"].append(bench_window.last_repaint)
-                    rows["scrub"].append(statistics.median(bench_window.last_scrub))
-        ratios = {k: [v / d for v, d in zip(rows[k], rows["decode"])] for k in rows}
-        ratios["scrub"] = [v / d for v, d in zip(rows["scrub"], rows["seek"])]
+            decode.append(statistics.median(bench_decode(path, frames)))
+            decode_paced.append(statistics.median(bench_decode(path, frames, PACE_S)))
+            seek.append(statistics.median(bench_decode(path, order)))
+            for mode, kw in modes.items():
+                got = bench_window(app, path, frames, scrub=order if mode == "paced" else None, **kw)
+                results[mode].append({k: statistics.median(v) if isinstance(v, list) and v else v
+                                      for k, v in got.items()})
+                if mode == "paced":
+                    scrub.append(results[mode][-1]["scrub"])
 
-        cpu_ratio = {k: statistics.median([v / d for v, d in zip(cpu[k], cpu["decode"])])
-                     for k in cpu}
-        low_ratio = {k: min(v / d for v, d in zip(best[k], best["decode"])) for k in best}
-        gui_ratio = {k: statistics.median([v / d for v, d in zip(gui[k], rows["decode"])])
-                     for k in gui}
+        def ratio_line(label, values, baseline, note=""):
+            ratios = [v / b for v, b in zip(values, baseline)]
+            print(f"{label:<34} {1000 * statistics.median(values):6.2f} ms  ratio "
+                  f"{statistics.median(ratios):5.2f} (rounds {min(ratios):.2f}-{max(ratios):.2f})"
+                  f"  {note}")
 
-        def line(label, key, note):
-            ms = statistics.median(rows[key])
-            r = statistics.median(ratios[key])
-            spread = f"{min(ratios[key]):.2f}-{max(ratios[key]):.2f}"
-            by_cpu = (f"  cpu ratio {cpu_ratio[key]:5.2f}  10th-percentile ratio "
-                      f"{low_ratio[key]:5.2f}") if key in cpu_ratio else ""
-            if key in gui_ratio:
-                by_cpu += (f"  GUI-thread cpu {1000 * statistics.median(gui[key]):5.2f} ms "
-                           f"(ratio {gui_ratio[key]:4.2f})")
-            print(f"{label:<28} {1000 * ms:7.2f} ms  ratio {r:5.2f} (rounds {spread}){by_cpu}  "
-                  f"{note}")
-
-        print(f"{'decode both frames':<28} {1000 * statistics.median(rows['decode']):7.2f} ms  "
-              f"(baseline: StereoMedia.frames, stepping forward)")
-        line("step -> views repainted", "views",
-             f"target <= 1.5; next frame decoded ahead; {paints['views']} paints / {n} steps")
-        line("    until the views' paint ended", "views_painted",
-             "(the rest: the other widgets, the flush, the decode-ahead starting)")
-        line("  at a person's pace", "paced",
-             "the decode-ahead done before each press (as when keys are not held down)")
-        line("    until the views' paint ended", "paced_painted", "")
-        line("  same, no decode-ahead", "cold", f"{paints['cold']} paints / {n} steps")
-        line("  of which a bare repaint", "repaint",
-             "both views with overlays, nothing changed (viewport.repaint)")
-        line("step -> whole window idle", "window",
-             f"all panels open (cursor, live preview); {paints['window']} paints / {n} steps")
-        print(f"{'decode, random order':<28} {1000 * statistics.median(rows['seek']):7.2f} ms  "
+        print(f"{'decode both frames':<34} {1000 * statistics.median(decode):6.2f} ms  "
+              f"(baseline: StereoMedia.frames, stepping forward, back to back; rounds "
+              f"{1000 * min(decode):.2f}-{1000 * max(decode):.2f})")
+        print(f"{'  the same, paced':<34} {1000 * statistics.median(decode_paced):6.2f} ms  "
+              f"(baseline of the paced modes: one frame every {1000 * PACE_S:.0f} ms, after "
+              f"a pause, as the presses; rounds {1000 * min(decode_paced):.2f}-"
+              f"{1000 * max(decode_paced):.2f})")
+        for mode in modes:
+            rows = results[mode]
+            base = decode if mode in ("back-to-back", "no decode-ahead") else decode_paced
+            direct = statistics.median(r["direct"] for r in rows)
+            note = {"paced": f"target <= 1.5; a press every {1000 * PACE_S:.0f} ms",
+                    "back-to-back": "presses as fast as they are taken (throughput)",
+                    "no decode-ahead": "decoded and drawn while the person waits",
+                    "whole window": "every panel open, a press every 40 ms"}[mode]
+            ratio_line(f"{mode}: press -> on screen", [r["screen"] for r in rows], base,
+                       f"{note}; {direct:.0f} of {2 * n} view paints drawn without a composite")
+            ratio_line("    until the views' paint ended", [r["views"] for r in rows], base)
+            ratio_line("    until the event loop was idle", [r["idle"] for r in rows], base,
+                       "(then the next frame's decode-ahead has started)")
+            ratio_line("    GUI-thread CPU per step", [r["gui_cpu"] for r in rows], base)
+        print(f"{'decode, random order':<34} {1000 * statistics.median(seek):6.2f} ms  "
               f"(baseline for scrubbing: seek + decode both views)")
-        line("scrub (slider) -> repainted", "scrub", "ratio to the random-order decode")
+        ratio_line("scrub (slider) -> repainted", scrub, seek, "ratio to the random-order decode")
     return 0
 
 

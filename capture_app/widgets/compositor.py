@@ -174,8 +174,9 @@ class Compositor:
 
         Nearest-pixel resampling from one screen pixel per image pixel up (the
         pixels a marker sits on stay visible), bilinear below it; the image's
-        pixel centres land where `geometry` puts integer coordinates. Nothing is
-        drawn outside the rectangle; the painter's state is left as it was.
+        pixel centres land where `geometry` puts integer coordinates. Overlays may
+        reach past the rectangle (clip the painter to keep them in); the
+        painter's state is left as it was.
         """
         x0, y0, w, h = geometry.rect
         box = QRectF(x0 - origin[0], y0 - origin[1], w, h)
@@ -187,7 +188,6 @@ class Compositor:
 
     def _paint(self, painter, bgra, layers, geometry, origin, background, box) -> None:
         painter.resetTransform()
-        painter.setClipRect(box, Qt.ClipOperation.IntersectClip)
         if bgra is not None:
             if bgra.strides[1:] != (4, 1):
                 bgra = np.ascontiguousarray(bgra)

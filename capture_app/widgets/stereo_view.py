@@ -172,6 +172,12 @@ class StereoView(QWidget):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
     repainted = Signal(int)
+
+    #: The next frame is composed ahead only when steps come at most this often (a person
+    #: stepping, a held key's auto-repeat, playback); steps coming faster (a benchmark's
+    #: back-to-back presses) only decode ahead: composing would not finish in time and
+    #: would take the cores from the step being drawn.
+    COMPOSE_AHEAD_INTERVAL_S = 0.012
     roiChanged = Signal(str, object)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
@@ -224,6 +230,7 @@ class StereoView(QWidget):
         self.images: dict[str, np.ndarray | None] = {}
         self.prefetch = True
         self._last_frame = -1
+        self._last_step_at = 0.0
         self.compositor = Compositor(background="#202020")
         self._generation = 0  # bumped when anything drawn may have changed
         self._ahead: _Ahead | None = None
@@ -341,10 +348,13 @@ class StereoView(QWidget):
         self.repainted.emit(frame)
         step = frame - self._last_frame
         self._last_frame = frame
+        now = time.perf_counter()
+        interval, self._last_step_at = now - self._last_step_at, now
         if step in (1, -1) and self.prefetch:
             # started once this frame is painted: decoding threads running during the
             # paint would make it wait for the interpreter lock
-            QTimer.singleShot(0, lambda: self._prefetch(frame, step))
+            compose = interval >= self.COMPOSE_AHEAD_INTERVAL_S
+            QTimer.singleShot(0, lambda: self._prefetch(frame, step, compose))
 
     @staticmethod
     def _ahead_result(future):
@@ -353,14 +363,14 @@ class StereoView(QWidget):
         except Exception:  # composed again at paint time (and any error shown then)
             return None
 
-    def _prefetch(self, frame: int, step: int) -> None:
-        """Decode the next frame in the background and compose it there too, with the
-        overlays it will show and where the panes were last painted."""
+    def _prefetch(self, frame: int, step: int, compose: bool = True) -> None:
+        """Decode the next frame in the background and (with `compose`) compose it there
+        too, with the overlays it will show and where the panes were last painted."""
         if not self.session.is_open or self.frames.frame != frame:
             return
         target = frame + step
         self._ahead = None
-        layers = self._frame_layers(target, ahead=True)
+        layers = self._frame_layers(target, ahead=True) if compose else None
         geometry = {view: pane.image.geometry for view, pane in self.panes.items()}
         if layers is None or any(g is None for g in geometry.values()):
             self.session.prefetch(target)

@@ -14,9 +14,10 @@ Then, in the same run, interleaved over rounds:
   work slower, decoding as well as drawing);
 - paced: a Right key press on the window (side panels closed) every 40 ms,
   the auto-repeat rate of a held key (25/s; a person pressing the key
-  steps slower), timed from the press until the window's new picture is on
-  the screen: the end of the window's repaint (both views with their
-  overlays, the timeline, the captions) and its flush to the screen. The key
+  steps slower), timed from the press until both views' new pictures with
+  their overlays are on the screen: the end of the window repaint that drew
+  them (with their captions) and flushed them to the screen. The timeline's
+  slider and counters follow in the next pass of the event loop. The key
   release comes later, untimed, as from a hand;
 - back-to-back: presses as fast as the window takes them (each as soon as
   the previous step's events are handled): a throughput test; the next
@@ -106,8 +107,9 @@ def scrub_order(frames: range, seed: int = 0) -> list[int]:
 
 
 def make_app():
-    """A QApplication that notes when each top-level window's repaint (its paint of
-    every changed widget and the flush to the screen) ended: ``app.flushed[window]``."""
+    """A QApplication that notes when each repaint of a top-level window (its paint of
+    every changed widget and the flush to the screen) ended: ``app.flushed[window]``,
+    a list of ``time.perf_counter()`` values."""
     from PySide6.QtCore import QEvent
     from PySide6.QtWidgets import QApplication, QWidget
 
@@ -118,7 +120,7 @@ def make_app():
             kind = event.type()
             handled = super().notify(receiver, event)
             if kind == QEvent.Type.UpdateRequest and isinstance(receiver, QWidget):
-                self.flushed[receiver] = time.perf_counter()
+                self.flushed.setdefault(receiver, []).append(time.perf_counter())
             return handled
 
     return QApplication.instance() or App([])
@@ -160,8 +162,10 @@ def bench_window(app, path: Path, frames: range, panels: bool = False, prefetch:
             t1, g1 = time.perf_counter(), time.thread_time()
             QTest.keyRelease(win, Qt.Key.Key_Right)
             assert win.frames.frame == k
-            assert win in app.flushed, "the window was not repainted"
-            out["screen"].append(app.flushed[win] - t0)
+            painted = win.view.graphics.painted_at
+            flushed = [t for t in app.flushed.get(win, ()) if t >= painted]
+            assert painted > t0 and flushed, "the views were not repainted"
+            out["screen"].append(flushed[0] - t0)
             out["views"].append(win.view.graphics.painted_at - t0)
             out["idle"].append(t1 - t0)
             out["gui_cpu"].append(g1 - g0)

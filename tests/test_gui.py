@@ -33,7 +33,7 @@ def test_open_session_and_step_frames(qtbot, tmp_path, minimal_session):
     for view in ("left", "right"):
         shown = win.view.panes[view].image.image
         assert np.array_equal(shown, want[view])
-    assert win.timeline.spin.value() == 2
+    qtbot.waitUntil(lambda: win.timeline.spin.value() == 2, timeout=2000)  # follows the views
     assert "video 0" in win.view.panes["right"].title.text()
     QTest.keyClick(win, Qt.Key.Key_End)
     assert win.frames.frame == 6

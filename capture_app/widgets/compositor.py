@@ -14,6 +14,8 @@ pixel ``(row i, column j)`` covers ``[j - 0.5, j + 0.5] x [i - 0.5, i + 0.5]``.
 
 from __future__ import annotations
 
+import functools
+import math
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -61,6 +63,16 @@ class Layer:
     targets: np.ndarray | None      # (n, 2) other ends of line segments (NaN: none)
     visible: bool = True
 
+    @functools.cached_property
+    def bounds(self) -> tuple[float, float, float, float] | None:
+        """``(u_min, v_min, u_max, v_max)`` of the points and line ends (None: empty)."""
+        pts = self.uv if self.targets is None else np.vstack([self.uv, self.targets])
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if not len(pts):
+            return None
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
 
 @dataclass(frozen=True)
 class Geometry:
@@ -87,7 +99,7 @@ class Geometry:
     @property
     def scale(self) -> float:
         """Device pixels per image pixel (the larger axis)."""
-        return float(max(np.hypot(self.m11, self.m12), np.hypot(self.m21, self.m22)))
+        return max(math.hypot(self.m11, self.m12), math.hypot(self.m21, self.m22))
 
     def to_device(self, uv: np.ndarray, origin: tuple[float, float] = (0, 0)) -> np.ndarray:
         """Image pixels ``(n, 2)`` -> device pixels, counted from device `origin`."""

@@ -164,16 +164,13 @@ class FrameItem(QGraphicsObject):
         if self.geometry is None or self._shape is None:
             return None
         h, w = self._shape
-        lo, hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+        u0, v0, u1, v1 = -0.5, -0.5, w - 0.5, h - 0.5
         for layer in self._layers.values():
-            if layer.visible and len(layer.uv):
-                lo = np.minimum(lo, layer.uv.min(axis=0))
-                hi = np.maximum(hi, layer.uv.max(axis=0))
-                if layer.targets is not None and np.isfinite(layer.targets).any():
-                    lo = np.minimum(lo, np.nanmin(layer.targets, axis=0))
-                    hi = np.maximum(hi, np.nanmax(layer.targets, axis=0))
+            b = layer.bounds if layer.visible else None
+            if b is not None:
+                u0, v0, u1, v1 = min(u0, b[0]), min(v0, b[1]), max(u1, b[2]), max(v1, b[3])
         rx, ry = (r / max(self.geometry.scale, 1e-6) for r in self.REACH)
-        return QRectF(lo[0] - rx, lo[1] - ry, hi[0] - lo[0] + 2 * rx, hi[1] - lo[1] + 2 * ry)
+        return QRectF(u0 - rx, v0 - ry, u1 - u0 + 2 * rx, v1 - v0 + 2 * ry)
 
     def boundingRect(self) -> QRectF:
         return self.BOUNDS

@@ -381,6 +381,8 @@ class StereoView(QWidget):
         compositor = self.compositor
 
         def compose(view: str, bgra: np.ndarray | None):  # in a prefetch thread
+            for layer in drawn[view].values():
+                layer.bounds  # noqa: B018 -- worked out here, not while the step waits
             g = geometry[view]
             return None if bgra is None else compositor.compose(bgra, shown[view], g, key=(token, g))
 

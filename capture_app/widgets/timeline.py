@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QHBoxLayout, QLabel, QSizePolicy, QSlider, QSpinBox, QStyle, QToolButton,
                                QWidget)
 
@@ -67,6 +67,10 @@ class TimelineWidget(QWidget):
         lay.addWidget(self.offset_box)
         self.offsets: dict[str, QSpinBox] = {}
 
+        self._follow = QTimer(self)
+        self._follow.setSingleShot(True)
+        self._follow.setInterval(0)
+        self._follow.timeout.connect(self._show_frame)
         self.slider.valueChanged.connect(frames.set_frame)
         self.spin.valueChanged.connect(frames.set_frame)
         frames.frameChanged.connect(self._frame_changed)
@@ -79,8 +83,18 @@ class TimelineWidget(QWidget):
         self._build_offsets()
 
     def _frame_changed(self, frame: int) -> None:
-        self.slider.setValue(frame)
-        self.spin.setValue(frame)
+        # the views are drawn first: the slider and counters follow in the next pass of
+        # the event loop (a fraction of a millisecond later), coalescing quick steps
+        if not self._follow.isActive():
+            self._follow.start()
+
+    def _show_frame(self) -> None:
+        frame = self.frames.frame
+        # told by the model: no need to hear our own valueChanged back
+        for w in (self.slider, self.spin):
+            w.blockSignals(True)
+            w.setValue(frame)
+            w.blockSignals(False)
         self.time.setText(f"t = {self.frames.time_s:8.3f} s  / {self.frames.n_frames} fr")
 
     def _range_changed(self, n: int) -> None:
@@ -88,7 +102,7 @@ class TimelineWidget(QWidget):
         self.slider.setRange(0, top)
         self.spin.setRange(0, top)
         self.slider.setPageStep(max(1, int(round(self.frames.fps))))
-        self._frame_changed(self.frames.frame)
+        self._show_frame()
 
     def _playing_changed(self, playing: bool) -> None:
         icon = QStyle.StandardPixmap.SP_MediaPause if playing else QStyle.StandardPixmap.SP_MediaPlay

@@ -206,8 +206,9 @@ class Compositor:
             bh, bw = bgra.shape[:2]
             picture = QRectF(-0.5, -0.5, bw, bh)
             t = geometry.transform(origin)
-            if background:
-                rest = QRegion(box.toAlignedRect()) - QRegion(t.mapRect(picture).toAlignedRect())
+            if background:  # around the picture (its edge pixels too: drawn only where
+                # their centres are inside it)
+                rest = QRegion(box.toAlignedRect()) - QRegion(*inner_pixels(t.mapRect(picture)))
                 for r in rest:
                     painter.fillRect(r, self._brush)
             source = QImage(bgra.data, bw, bh, bgra.strides[0], QImage.Format.Format_RGB32)

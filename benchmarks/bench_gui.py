@@ -242,6 +242,9 @@ def main(argv=None) -> int:
                     "whole window": "every panel open, a press every 40 ms"}[mode]
             ratio_line(f"{mode}: press -> on screen", [r["screen"] for r in rows], base,
                        f"{note}; {direct:.0f} of {2 * n} view paints drawn without a composite")
+            if base is decode_paced:
+                ratio_line("    the same against the back-to-back decode", [r["screen"] for r in rows],
+                           decode, "(a stricter ratio: the decode there runs warm)")
             ratio_line("    until the views' paint ended", [r["views"] for r in rows], base)
             ratio_line("    until the event loop was idle", [r["idle"] for r in rows], base,
                        "(then the next frame's decode-ahead has started)")

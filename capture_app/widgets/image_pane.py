@@ -175,20 +175,42 @@ class FrameItem(QGraphicsObject):
     def boundingRect(self) -> QRectF:
         return self.BOUNDS
 
-    def paint(self, painter, *args) -> None:
-        if self._shape is None:
-            return
-        t = painter.transform()
-        rect = outer_pixels(t.mapRect(self.mapRectFromItem(self._box, self._box.boundingRect())))
-        self.geometry = geometry = Geometry.from_transform(t, rect)
-        if rect[2] <= 0 or rect[3] <= 0:
-            return
+    def _geometry(self, t) -> Geometry:
+        """Where a paint with item -> device transform `t` puts the picture."""
+        box = self._box
+        rect = outer_pixels(t.mapRect(self.mapRectFromItem(box, box.boundingRect())))
+        return Geometry.from_transform(t, rect)
+
+    def _composite_for(self, geometry: Geometry) -> Composite | None:
         key = (self._token, geometry)
         composite = self._composite
         if composite is None or composite.key != key:
             offered, self._offered = self._offered, None
             composite = self._composite = offered if offered is not None and offered.key == key \
                 else None
+        return composite
+
+    def ready(self, view_transform) -> Composite | None:
+        """The composite a paint through a view with `view_transform` would blit as it is
+        (None: there is none, the item must be painted by the scene)."""
+        if self._shape is None or not self.isVisible():
+            return None
+        geometry = self._geometry(self.deviceTransform(view_transform))
+        if geometry.rect[2] <= 0 or geometry.rect[3] <= 0:
+            return None
+        composite = self._composite_for(geometry)
+        if composite is not None:
+            self.geometry = geometry
+        return composite
+
+    def paint(self, painter, *args) -> None:
+        if self._shape is None:
+            return
+        self.geometry = geometry = self._geometry(painter.transform())
+        rect = geometry.rect
+        if rect[2] <= 0 or rect[3] <= 0:
+            return
+        composite = self._composite_for(geometry)
         if composite is None:  # drawn straight onto the screen (no composite to blit)
             self._compositor.paint(painter, self._bgra, self._layers, geometry)
             self.painted_direct += 1
@@ -324,6 +346,12 @@ class ImagePane:
             self.box.setLimits(xMin=-0.5 - shape[1], xMax=1.5 * shape[1],
                                yMin=-0.5 - shape[0], yMax=1.5 * shape[0])
             self.fit()
+
+    def only_picture(self) -> bool:
+        """Whether the pane shows nothing but its picture and overlays (no note, region
+        of interest or zoom rectangle over them)."""
+        return (self._roi is None and not self._missing.isVisible()
+                and not self.box.rbScaleBox.isVisible())
 
     def fit(self) -> None:
         """Show the whole image."""

@@ -75,10 +75,43 @@ class _Graphics(pg.GraphicsLayoutWidget):
     painted_at = 0.0
 
     panes: dict = {}
+    #: Visible items in the scene when it shows the panes and nothing else (set by the view).
+    plain_items = -1
+
+    def visible_items(self) -> int:
+        return sum(1 for item in self.scene().items() if item.isVisible())
 
     def paintEvent(self, event) -> None:
-        super().paintEvent(event)
+        if not self._blit(event):
+            super().paintEvent(event)
         self.painted_at = time.perf_counter()
+
+    def _blit(self, event) -> bool:
+        """Paint by blitting each pane's composite straight onto the viewport, without a
+        pass over the scene, when the composites are all there is to draw and are
+        current; False (nothing painted) otherwise."""
+        if not self.panes:
+            return False
+        scene = self.scene()
+        scene.prepareForPaint()  # pyqtgraph's pending range changes, as its paintEvent does
+        if self.visible_items() != self.plain_items or \
+                not all(pane.only_picture() for pane in self.panes.values()):
+            return False
+        transform = self.viewportTransform()
+        composites = [pane.image.ready(transform) for pane in self.panes.values()]
+        if any(c is None for c in composites):
+            return False
+        painter = QPainter(self.viewport())
+        rest = QRegion(event.region())
+        for c in composites:
+            x, y, w, h = c.geometry.rect
+            painter.drawImage(x, y, c.qimage)
+            rest -= QRegion(x, y, w, h)
+        brush = self.backgroundBrush()
+        for r in rest:
+            painter.fillRect(r, brush)
+        painter.end()
+        return True
 
     def drawBackground(self, painter, rect) -> None:
         """The background colour where no picture is drawn over it (the composites
@@ -109,6 +142,10 @@ class Caption(QWidget):
         super().__init__(parent)
         self._text = text
         self._sprites: dict[str, tuple[QImage, float]] = {}
+        self._later = QTimer(self)
+        self._later.setSingleShot(True)
+        self._later.setInterval(0)
+        self._later.timeout.connect(self.update)
         self.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         self.setFixedHeight(self.fontMetrics().height() + 4)
         self.setAttribute(Qt.WidgetAttribute.WA_OpaquePaintEvent)  # paints all of itself
@@ -117,9 +154,12 @@ class Caption(QWidget):
         return self._text
 
     def setText(self, text: str) -> None:
+        """Show `text`; repainted in the next pass of the event loop (the views it
+        names are drawn first)."""
         if text != self._text:
             self._text = text
-            self.update()
+            if not self._later.isActive():
+                self._later.start()
 
     def _sprite(self, piece: str) -> tuple[QImage, float]:
         """`piece` drawn into an image, and how far it advances the pen."""
@@ -267,6 +307,7 @@ class StereoView(QWidget):
         views = list(self.panes.values())
         for a, b in zip(views, views[1:]):
             b.box.setXLink(None)
+        self.graphics.plain_items = self.graphics.visible_items()
         self.refresh()
 
     def show_rois(self, rois: dict | None) -> None:

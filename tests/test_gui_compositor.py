@@ -174,3 +174,23 @@ def test_a_frame_a_camera_did_not_record_leaves_nothing_stale(qtbot, tmp_path, m
     assert (np.abs(inside[..., :3].astype(int) - 60).max(axis=-1) <= 8).mean() < 0.02
     assert grey.mean() > 0.9
     assert "not recorded" in pane.title.text()
+
+
+def test_composites_made_in_threads_at_once_are_the_same(qapp):
+    """The decode-ahead threads compose the two views at the same time (texts included,
+    each thread with its own font): the results are those of one thread alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(2)
+    bgra = rng.integers(0, 255, (48, 64, 4)).astype(np.uint8)
+    names = tuple(f"R{i}" for i in range(1, 16))
+    layers = {"tracks": Layer(STYLES["tracks"], rng.uniform(0, 60, (15, 2)), names, None),
+              "reproj": Layer(STYLES["reproj"], rng.uniform(0, 60, (15, 2)),
+                              tuple(f"{r:.1f}px" for r in rng.uniform(1, 9, 15)),
+                              rng.uniform(0, 60, (15, 2)))}
+    g = geometry(5.0, 3.0, 4.0, (0, 0, 340, 260))
+    want = Compositor().compose(bgra, layers, g).pixels
+    c = Compositor()
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        got = list(pool.map(lambda _: c.compose(bgra, layers, g).pixels, range(24)))
+    assert all(np.array_equal(x, want) for x in got)

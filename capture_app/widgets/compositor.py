@@ -153,9 +153,8 @@ class Compositor:
         self.background = (c.blue(), c.green(), c.red(), 255)
         self._brush = QBrush(c)
         self._background32 = int(np.array(self.background, np.uint8).view(np.uint32)[0])
-        self._font = QFont()
-        self._font.setPointSizeF(point_size)
-        self._metrics = QFontMetricsF(self._font)
+        self._point_size = point_size
+        self._local = threading.local()  # a font of each thread's own (QFont caches per thread)
         self._sprites: dict[tuple[str, str], QImage] = {}
         self._pens: dict[tuple[str, float], QPen] = {}
         self._lock = threading.Lock()
@@ -232,19 +231,28 @@ class Compositor:
                 self._pens[(color, width)] = pen
         return pen
 
+    def _thread_font(self) -> tuple[QFont, QFontMetricsF]:
+        got = getattr(self._local, "font", None)
+        if got is None:
+            font = QFont()
+            font.setPointSizeF(self._point_size)
+            got = self._local.font = (font, QFontMetricsF(font))
+        return got
+
     def sprite(self, text: str, color: str) -> QImage:
         """`text` rendered once into a transparent image (blitting it is much cheaper
         than drawText)."""
         sprite = self._sprites.get((text, color))
         if sprite is None:
-            width = int(np.ceil(self._metrics.horizontalAdvance(text))) + 2
-            height = int(np.ceil(self._metrics.height())) + 1
+            font, metrics = self._thread_font()
+            width = int(np.ceil(metrics.horizontalAdvance(text))) + 2
+            height = int(np.ceil(metrics.height())) + 1
             sprite = QImage(width, height, QImage.Format.Format_ARGB32_Premultiplied)
             sprite.fill(0)
             p = QPainter(sprite)
-            p.setFont(self._font)
+            p.setFont(font)
             p.setPen(self._pen(color, 1.0))
-            p.drawText(QPointF(1, self._metrics.ascent()), text)
+            p.drawText(QPointF(1, metrics.ascent()), text)
             p.end()
             with self._lock:
                 if len(self._sprites) > 1024:

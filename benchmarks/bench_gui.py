@@ -22,8 +22,8 @@ Then, in the same run, interleaved over rounds:
 - back-to-back: presses as fast as the window takes them (each as soon as
   the previous step's events are handled): a throughput test; the next
   frame is then only decoded ahead, not composed ahead;
-- no decode-ahead: every step decodes and draws its frame while the person
-  waits;
+- no decode-ahead: paced, every step decoding and drawing its frame while
+  the person waits;
 - whole window: paced, with every panel open (trajectory cursor, live
   detection preview);
 - scrub: the timeline slider moved to frames in random order, against
@@ -234,11 +234,11 @@ def main(argv=None) -> int:
               f"{1000 * max(decode_paced):.2f})")
         for mode in modes:
             rows = results[mode]
-            base = decode if mode in ("back-to-back", "no decode-ahead") else decode_paced
+            base = decode if mode == "back-to-back" else decode_paced
             direct = statistics.median(r["direct"] for r in rows)
             note = {"paced": f"target <= 1.5; a press every {1000 * PACE_S:.0f} ms",
                     "back-to-back": "presses as fast as they are taken (throughput)",
-                    "no decode-ahead": "decoded and drawn while the person waits",
+                    "no decode-ahead": "decoded and drawn while the person waits, a press every 40 ms",
                     "whole window": "every panel open, a press every 40 ms"}[mode]
             ratio_line(f"{mode}: press -> on screen", [r["screen"] for r in rows], base,
                        f"{note}; {direct:.0f} of {2 * n} view paints drawn without a composite")

@@ -68,3 +68,82 @@ class SetStartFrame(QUndoCommand):
 
     def undo(self) -> None:
         self.session.set_start_frame(self.view, self.old)
+
+
+class ReplaceLabels(QUndoCommand):
+    """Replace the hand labels of one or more views by points placed in one frame.
+
+    Undo restores each view's previous project labels (their frame and points;
+    none, when the view had none in the project).
+
+    Parameters
+    ----------
+    session : SessionModel
+    frame : int
+        Session frame of the new labels.
+    after : dict
+        ``{view: {marker: (u, v)}}``, the whole new labels of each view.
+    text : str, optional
+        The command's name in the Edit menu.
+    """
+
+    def __init__(self, session: SessionModel, frame: int,
+                 after: dict[str, dict[str, tuple[float, float]]], text: str | None = None):
+        super().__init__(text or f"labels of frame {int(frame)}")
+        self.session = session
+        self.frame = int(frame)
+        self.after = {view: {m: (float(u), float(v)) for m, (u, v) in pts.items()}
+                      for view, pts in after.items()}
+        self.before = {view: session.store.labels(view) for view in self.after}
+
+    def _restore(self, views) -> None:
+        for view in views:
+            old_frame, pts = self.before[view]
+            self.session.put_labels(view, self.frame if old_frame is None else old_frame,
+                                    dict(pts))
+
+    def redo(self) -> None:
+        done = []
+        try:
+            for view, pts in self.after.items():
+                self.session.put_labels(view, self.frame, pts)
+                done.append(view)
+        except Exception:
+            # not kept on the stack (push deletes an obsolete command): nothing was changed
+            self.setObsolete(True)
+            self._restore(done)
+            raise
+
+    def undo(self) -> None:
+        self._restore(self.before)
+
+
+class SetRois(QUndoCommand):
+    """Change the regions of interest of the detection settings (``rois``).
+
+    Parameters
+    ----------
+    model : SettingsModel
+        The detection settings being edited (saved to the project on change).
+    rois : dict
+        ``{view: (x, y, width, height)}``; a view left out is searched whole.
+    text : str, optional
+        The command's name in the Edit menu.
+    """
+
+    def __init__(self, model, rois: dict[str, tuple[int, int, int, int]],
+                 text: str | None = None):
+        super().__init__(text or "regions of interest")
+        self.model = model
+        self.new = {view: tuple(int(x) for x in r) for view, r in rois.items()}
+        self.old = dict(model.settings.rois)
+
+    def redo(self) -> None:
+        try:
+            self.model.set_value("rois", dict(self.new))
+        except Exception:
+            self.setObsolete(True)
+            raise
+
+    def undo(self) -> None:
+        self.model.set_value("rois", dict(self.old))

@@ -159,7 +159,7 @@ class CalibrationPanel(QWidget):
         self.points_info.setText("reference points placed - " + "; ".join(parts))
 
     def use_tracked_points(self) -> None:
-        """Copy the tracked R1..R15 of the calibration frame into the labels (one edit per view)."""
+        """Copy the tracked R1..R15 of the calibration frame into the labels (one undoable edit)."""
         s = self.ctx.session
         frame = self.frame_spin.value()
         found = {}
@@ -190,21 +190,30 @@ class CalibrationPanel(QWidget):
         self._set_enabled(False)
 
     def _merge_points(self, frame: int, found: dict[str, np.ndarray], source: str) -> None:
-        """Add `found` ``{view: (15, 2)}`` to the labels of `frame`, keeping hand-placed ones."""
+        """Add `found` ``{view: (15, 2)}`` to the labels of `frame`, keeping hand-placed ones.
+
+        All views change in one edit (Edit > Undo restores their previous labels).
+        """
+        from capture_app.models.edits import ReplaceLabels
+
         s = self.ctx.session
+        if not s.is_open:
+            return
         labels = s.labels()
-        done = []
+        after, done = {}, []
         for view, points in found.items():
             positions = dict(labels.points.get(view, {})) if labels.frame.get(view) == frame else {}
             for name, uv in zip(REFERENCE_POINTS, np.asarray(points, dtype=float)):
                 if name not in positions and np.isfinite(uv).all():
                     positions[name] = (float(uv[0]), float(uv[1]))
-            try:
-                s.put_labels(view, frame, positions)
-            except (ValueError, OSError) as exc:
-                self.ctx.messages.exception(exc, "labels not saved")
-                return
+            after[view] = positions
             done.append(f"{view}: {sum(1 for m in positions if m in REFERENCE_POINTS)}")
+        try:
+            self.ctx.undo.push(ReplaceLabels(s, frame, after,
+                                             f"reference points of frame {frame} from {source}"))
+        except (ValueError, OSError) as exc:
+            self.ctx.messages.exception(exc, "labels not saved")
+            return
         self.ctx.messages.info(f"reference points of frame {frame} from {source} ("
                                + ", ".join(done) + ")")
 
@@ -262,7 +271,7 @@ class CalibrationPanel(QWidget):
                 if r is not None and r > limit:
                     item.setBackground(QBrush(WARN))
                     (warnings if key == "residuals" else held_warnings).append(
-                        f"{view} {name} {r:.1f}")
+                        f"{view} {name} {r:.2f}")
                 elif name not in values and cal and key == "residuals":
                     item.setText("not used")
                 self.table.setItem(i, j, item)
@@ -280,9 +289,9 @@ class CalibrationPanel(QWidget):
                 f"{v} (frame {cals[v].get('frame')}, {cals[v].get('method', '')}, "
                 f"RMS {cals[v].get('rms_px', float('nan')):.2f} px)" for v in done)
             if warnings:
-                text += f". Residual above {limit:g} px: " + ", ".join(warnings)
+                text += f". Residual above {limit:.2f} px: " + ", ".join(warnings)
             if held_warnings:
-                text += (f". Held-out above {limit:g} px (a point the others predict badly: "
+                text += (f". Held-out above {limit:.2f} px (a point the others predict badly: "
                          "check its label): " + ", ".join(held_warnings))
             self.summary.setText(text)
             self.summary.setStyleSheet("color: #b00000" if warnings else "")

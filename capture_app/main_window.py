@@ -139,7 +139,11 @@ class MainWindow(QMainWindow):
         self.act_undo = self.undo.createUndoAction(self, "&Undo")
         self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
         self.act_redo = self.undo.createRedoAction(self, "&Redo")
-        self.act_redo.setShortcut(QKeySequence.StandardKey.Redo)
+        # Ctrl+Shift+Z (as the help says) and the platform's own (Ctrl+Y on some)
+        redo_keys = [QKeySequence("Ctrl+Shift+Z")] + [
+            k for k in QKeySequence.keyBindings(QKeySequence.StandardKey.Redo)
+            if k != QKeySequence("Ctrl+Shift+Z")]
+        self.act_redo.setShortcuts(redo_keys)
         edit.addAction(self.act_undo)
         edit.addAction(self.act_redo)
 
@@ -176,6 +180,7 @@ class MainWindow(QMainWindow):
             a.setChecked(getattr(self.view.options, key))
             view_menu.addAction(a)
             self.overlay_actions[key] = a
+        self.view.optionsChanged.connect(self._options_changed)
 
         edit.addSeparator()
         edit.addAction(action("Stop &placing markers", lambda: self.ctx.label_tool.disarm(), "Esc",
@@ -298,10 +303,23 @@ class MainWindow(QMainWindow):
                          with_progress=False, on_result=apply)
 
     # -- edits from the views ------------------------------------------------------
+    def _options_changed(self, options) -> None:
+        """The overlay switches show the views' options, whoever changed them."""
+        for key, a in self.overlay_actions.items():
+            if a.isChecked() != getattr(options, key):
+                a.blockSignals(True)
+                a.setChecked(getattr(options, key))
+                a.blockSignals(False)
+
     def _point_moved(self, view: str, layer: str, marker: str, u: float, v: float) -> None:
         from capture_app.models.edits import CorrectMarker, PlaceLabel
 
         frame = self.frames.frame
+        refused = self.view.picture_at(view, u, v)
+        if refused:
+            self.messages.warning(f"{marker} not moved: {refused}")
+            self.view.refresh_overlays()  # drawn back where it was
+            return
         try:
             if layer == "labels":
                 self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
@@ -321,6 +339,10 @@ class MainWindow(QMainWindow):
         if tool.marker is None or not self.session.is_open:
             return
         frame, marker = self.frames.frame, tool.marker
+        refused = self.view.picture_at(view, u, v)
+        if refused:
+            self.messages.warning(f"{marker} not placed: {refused}")
+            return
         if tool.action == "correct":
             try:
                 self.undo.push(CorrectMarker(self.session, view, frame, marker, u, v))

@@ -359,6 +359,12 @@ def test_region_of_interest_dragged_in_the_view(qtbot, tmp_path, minimal_session
     assert panel.preview.stage_image.shape == (48, 34)
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
         assert store.get_document("settings", "tracking")["detection"]["rois"] == {"left": [30, 0, 34, 48]}
+    # dragged past the image's right and bottom edges: kept inside the 64x48 image
+    roi = win.view.panes["left"]._roi
+    roi.setPos((39.5, 19.5), finish=False)
+    roi.setSize((40, 40), finish=True)
+    assert win.ctx.detection.settings.rois == {"left": (40, 20, 24, 28)}
+    assert tuple(roi.size()) == (24, 28)
     panel.roi_clear.click()
     assert win.ctx.detection.settings.rois == {}
     panel.roi_button.setChecked(False)
@@ -400,3 +406,56 @@ def test_default_layout_gives_the_views_most_room(qtbot, tmp_path, minimal_sessi
     assert traj.height() >= 200  # a readable trajectory plot
     assert win.view.width() >= 2 * right.width()  # large views, a narrow panel column
     assert win.view.graphics.height() >= 0.4 * win.height()
+
+
+def test_markers_are_not_placed_outside_the_picture(qtbot, tmp_path, minimal_session):
+    """A click or a drag outside the image, or in a view whose camera did not record the
+    frame, saves nothing and says why."""
+    uv = _put_tracks(minimal_session)
+    win = make_window(qtbot, tmp_path, minimal_session, frame=1)
+    panel = win.panels["tracking"]
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    win.view.fit()
+    qtbot.wait(50)
+    # drag P1 of the left view out past the image's left edge (64x48 pixels)
+    drag(graphics, view_to_widget(pane, graphics, *uv[1, 0]), view_to_widget(pane, graphics, -9, 20))
+    assert "not moved" in win.messages.messages[-1].text and "outside" in win.messages.messages[-1].text
+    pts, names = pane.layer_points("tracks")
+    assert np.allclose(pts[list(names).index("P1")], uv[1, 0])  # drawn back where it was
+    # place a label outside the image
+    panel.marker_combo.setCurrentText("P1")
+    panel.label_button.setChecked(True)
+    click(graphics, view_to_widget(pane, graphics, 30.0, -6.0))
+    assert "not placed" in win.messages.messages[-1].text
+    # the right camera starts at session frame 2: nothing of it at frame 1
+    right = win.view.panes["right"]
+    click(graphics, view_to_widget(right, graphics, 20.0, 20.0))
+    assert "did not record" in win.messages.messages[-1].text
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.corrections("left") == [] and store.corrections("right") == []
+        assert store.labels("left")[1] == {} and store.labels("right")[1] == {}
+    assert win.undo.count() == 0
+
+
+def test_overlay_switches_follow_the_views(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    assert not win.overlay_actions["dots"].isChecked()
+    win.view.set_options(dots=True)  # as the tracking panel's "show detected dots" does
+    assert win.overlay_actions["dots"].isChecked()
+    win.overlay_actions["dots"].trigger()
+    assert not win.view.options.dots
+
+
+def test_redo_answers_ctrl_shift_z(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.panels["tracking"].marker_combo.setCurrentText("P1")
+    win.panels["tracking"].label_button.setChecked(True)
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
+    assert win.undo.index() == 1
+    QTest.keyClick(win, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert win.undo.index() == 0
+    QTest.keyClick(win, Qt.Key.Key_Z,
+                   Qt.KeyboardModifier.ControlModifier | Qt.KeyboardModifier.ShiftModifier)
+    assert win.undo.index() == 1

@@ -207,6 +207,8 @@ class StereoView(QWidget):
     pointMoved(view, layer, marker, u, v)
         An editable point (``tracks``/``manual``/``uncertain``/``labels``)
         was dragged to (u, v) and released.
+    optionsChanged(options)
+        Overlays were switched on or off (the new ``OverlayOptions``).
     """
 
     clicked = Signal(str, float, float)
@@ -219,6 +221,7 @@ class StereoView(QWidget):
     #: would take the cores from the step being drawn.
     COMPOSE_AHEAD_INTERVAL_S = 0.012
     roiChanged = Signal(str, object)
+    optionsChanged = Signal(object)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
                  parent: QWidget | None = None):
@@ -323,6 +326,17 @@ class StereoView(QWidget):
             pane.show_roi(tuple(rois.get(view, (0, 0, w, h))),
                           lambda v, r: self.roiChanged.emit(v, r))
 
+    def picture_at(self, view: str, u: float, v: float) -> str | None:
+        """Why image point (u, v) of `view` in the shown frame cannot take a marker
+        (no picture there, or outside the image), or None when it can."""
+        image = self.images.get(view)
+        if image is None:
+            return f"the {view} camera did not record session frame {self.frames.frame}"
+        h, w = image.shape[:2]
+        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+            return f"({u:.1f}, {v:.1f}) is outside the {view} image ({w}x{h})"
+        return None
+
     def fit(self) -> None:
         """Show each whole image."""
         for pane in self.panes.values():
@@ -335,6 +349,7 @@ class StereoView(QWidget):
             return
         self.options = new
         self.refresh_overlays()
+        self.optionsChanged.emit(new)
 
     def _calibration_changed(self, *_) -> None:
         self._cameras = None

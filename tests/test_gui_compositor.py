@@ -194,3 +194,64 @@ def test_composites_made_in_threads_at_once_are_the_same(qapp):
     with ThreadPoolExecutor(max_workers=3) as pool:
         got = list(pool.map(lambda _: c.compose(bgra, layers, g).pixels, range(24)))
     assert all(np.array_equal(x, want) for x in got)
+
+
+HIDPI_SCRIPT = r"""
+import sys, time
+import numpy as np
+from pathlib import Path
+from PySide6.QtCore import QSettings, Qt
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication
+app = QApplication([])
+sys.path.insert(0, sys.argv[3])
+from test_gui_compositor import qimage_array, step
+from capture_app.main_window import MainWindow
+win = MainWindow(settings=QSettings(sys.argv[2], QSettings.Format.IniFormat))
+win.resize(900, 600)
+win.show()
+assert win.open_session(sys.argv[1])
+win.frames.set_frame(1)
+win.view.setFocus()
+for _ in range(3):
+    step(win)
+panes = win.view.panes
+assert win.view.graphics.viewport().devicePixelRatioF() == 2.0
+direct = [p.image.painted_direct for p in panes.values()]
+step(win)
+assert [p.image.painted_direct for p in panes.values()] == direct, "composites not used"
+ahead = qimage_array(win.view.graphics.grab().toImage())
+win.view.refresh()
+for _ in range(20):
+    app.processEvents()
+assert [p.image.painted_direct for p in panes.values()] != direct
+again = qimage_array(win.view.graphics.grab().toImage())
+assert ahead.shape == again.shape
+assert ahead.shape[1] == 2 * win.view.graphics.width(), (ahead.shape, win.view.graphics.width())
+same = (np.abs(ahead[..., :3].astype(int) - again[..., :3]).max(axis=-1) == 0).mean()
+print("same", same)
+assert same == 1.0, same
+"""
+
+
+def test_hidpi_composites_have_the_screens_resolution(tmp_path, minimal_session):
+    """On a screen of 2 physical pixels to a device pixel, the composites made ahead are
+    drawn at the screen's resolution: the same picture as a direct paint."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    with open_store(load_session(minimal_session)) as store:
+        for view in ("left", "right"):
+            uv = np.full((7, 1, 2), np.nan)
+            uv[:, 0] = np.c_[10 + 3 * np.arange(7), np.full(7, 24.0)]
+            store.put_tracks(view, uv, np.zeros((7, 1), np.uint8), {"markers": ["P1"]})
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", QT_SCALE_FACTOR="2")
+    done = subprocess.run([sys.executable, "-c", HIDPI_SCRIPT, str(minimal_session),
+                           str(tmp_path / "s.ini"), str(Path(__file__).parent)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]

@@ -80,7 +80,9 @@ class Geometry:
 
     ``device = (m11 * u + m21 * v + dx, m12 * u + m22 * v + dy)`` maps image
     pixels to device pixels (a ``QTransform``'s terms); `rect` is the device
-    rectangle ``(x, y, width, height)`` the composite covers.
+    rectangle ``(x, y, width, height)`` the composite covers. Device pixels are
+    Qt's device-independent ones: the screen has `dpr` physical pixels to each
+    (2 on a "HiDPI" screen), and a composite has the screen's resolution.
     """
 
     m11: float
@@ -90,11 +92,14 @@ class Geometry:
     dx: float
     dy: float
     rect: tuple[int, int, int, int]
+    dpr: float = 1.0
 
     @classmethod
-    def from_transform(cls, t, rect: tuple[int, int, int, int]) -> "Geometry":
-        """From a ``QTransform`` (image -> device) and a device rectangle."""
-        return cls(t.m11(), t.m12(), t.m21(), t.m22(), t.dx(), t.dy(), tuple(int(r) for r in rect))
+    def from_transform(cls, t, rect: tuple[int, int, int, int], dpr: float = 1.0) -> "Geometry":
+        """From a ``QTransform`` (image -> device), a device rectangle and the device's
+        pixel ratio."""
+        return cls(t.m11(), t.m12(), t.m21(), t.m22(), t.dx(), t.dy(),
+                   tuple(int(r) for r in rect), float(dpr))
 
     @property
     def scale(self) -> float:
@@ -164,11 +169,13 @@ class Compositor:
         """The picture `bgra` ((h, w, 4) uint8, or None: background only) and `layers`
         drawn into a new image covering `geometry`'s device rectangle (see ``paint``)."""
         x0, y0, w, h = geometry.rect
-        fill = np.empty((max(h, 1), max(w, 1)), np.uint32)
+        dpr = geometry.dpr
+        fill = np.empty((max(int(np.ceil(h * dpr)), 1), max(int(np.ceil(w * dpr)), 1)), np.uint32)
         fill.fill(self._background32)  # one word a pixel: memset speed
         canvas = fill.view(np.uint8).reshape(fill.shape + (4,))
         qimage = QImage(canvas.data, canvas.shape[1], canvas.shape[0], canvas.strides[0],
                         QImage.Format.Format_RGB32)
+        qimage.setDevicePixelRatio(dpr)  # painted in device-independent pixels
         if bgra is not None or any(la.visible and len(la.uv) for la in layers.values()):
             painter = QPainter(qimage)
             try:
@@ -239,15 +246,17 @@ class Compositor:
             got = self._local.font = (font, QFontMetricsF(font))
         return got
 
-    def sprite(self, text: str, color: str) -> QImage:
-        """`text` rendered once into a transparent image (blitting it is much cheaper
-        than drawText)."""
-        sprite = self._sprites.get((text, color))
+    def sprite(self, text: str, color: str, dpr: float = 1.0) -> QImage:
+        """`text` rendered once into a transparent image at `dpr` physical pixels to a
+        device pixel (blitting it is much cheaper than drawText)."""
+        sprite = self._sprites.get((text, color, dpr))
         if sprite is None:
             font, metrics = self._thread_font()
             width = int(np.ceil(metrics.horizontalAdvance(text))) + 2
             height = int(np.ceil(metrics.height())) + 1
-            sprite = QImage(width, height, QImage.Format.Format_ARGB32_Premultiplied)
+            sprite = QImage(int(np.ceil(width * dpr)), int(np.ceil(height * dpr)),
+                            QImage.Format.Format_ARGB32_Premultiplied)
+            sprite.setDevicePixelRatio(dpr)
             sprite.fill(0)
             p = QPainter(sprite)
             p.setFont(font)
@@ -257,7 +266,7 @@ class Compositor:
             with self._lock:
                 if len(self._sprites) > 1024:
                     self._sprites.clear()
-                self._sprites[(text, color)] = sprite
+                self._sprites[(text, color, dpr)] = sprite
         return sprite
 
     def _draw_layers(self, painter: QPainter, layers: dict[str, Layer], geometry: Geometry,
@@ -294,6 +303,7 @@ class Compositor:
                 ax, ay = style.anchor
                 for (x, y), text in zip(pts, layer.texts):
                     if text:
-                        sprite = self.sprite(text, style.text_color)
-                        painter.drawImage(int(round(x - ax * sprite.width())),
-                                          int(round(y - ay * sprite.height())), sprite)
+                        sprite = self.sprite(text, style.text_color, geometry.dpr)
+                        size = sprite.deviceIndependentSize()
+                        painter.drawImage(int(round(x - ax * size.width())),
+                                          int(round(y - ay * size.height())), sprite)

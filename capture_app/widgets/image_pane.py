@@ -175,11 +175,11 @@ class FrameItem(QGraphicsObject):
     def boundingRect(self) -> QRectF:
         return self.BOUNDS
 
-    def _geometry(self, t) -> Geometry:
+    def _geometry(self, t, dpr: float) -> Geometry:
         """Where a paint with item -> device transform `t` puts the picture."""
         box = self._box
         rect = outer_pixels(t.mapRect(self.mapRectFromItem(box, box.boundingRect())))
-        return Geometry.from_transform(t, rect)
+        return Geometry.from_transform(t, rect, dpr)
 
     def _composite_for(self, geometry: Geometry) -> Composite | None:
         key = (self._token, geometry)
@@ -190,12 +190,13 @@ class FrameItem(QGraphicsObject):
                 else None
         return composite
 
-    def ready(self, view_transform) -> Composite | None:
-        """The composite a paint through a view with `view_transform` would blit as it is
-        (None: there is none, the item must be painted by the scene)."""
+    def ready(self, view_transform, dpr: float = 1.0) -> Composite | None:
+        """The composite a paint through a view with `view_transform` (onto a device of
+        pixel ratio `dpr`) would blit as it is (None: there is none, the item must be
+        painted by the scene)."""
         if self._shape is None or not self.isVisible():
             return None
-        geometry = self._geometry(self.deviceTransform(view_transform))
+        geometry = self._geometry(self.deviceTransform(view_transform), dpr)
         if geometry.rect[2] <= 0 or geometry.rect[3] <= 0:
             return None
         composite = self._composite_for(geometry)
@@ -206,7 +207,8 @@ class FrameItem(QGraphicsObject):
     def paint(self, painter, *args) -> None:
         if self._shape is None:
             return
-        self.geometry = geometry = self._geometry(painter.transform())
+        self.geometry = geometry = self._geometry(painter.transform(),
+                                                  painter.device().devicePixelRatioF())
         rect = geometry.rect
         if rect[2] <= 0 or rect[3] <= 0:
             return

@@ -97,8 +97,8 @@ class _Graphics(pg.GraphicsLayoutWidget):
         if self.visible_items() != self.plain_items or \
                 not all(pane.only_picture() for pane in self.panes.values()):
             return False
-        transform = self.viewportTransform()
-        composites = [pane.image.ready(transform) for pane in self.panes.values()]
+        transform, dpr = self.viewportTransform(), self.viewport().devicePixelRatioF()
+        composites = [pane.image.ready(transform, dpr) for pane in self.panes.values()]
         if any(c is None for c in composites):
             return False
         painter = QPainter(self.viewport())
@@ -167,8 +167,11 @@ class Caption(QWidget):
         if got is None:
             metrics = QFontMetricsF(self.font())
             advance = metrics.horizontalAdvance(piece)
-            image = QImage(int(np.ceil(advance)) + 2, int(np.ceil(metrics.height())) + 1,
+            dpr = self.devicePixelRatioF()
+            image = QImage(int(np.ceil((advance + 2) * dpr)),
+                           int(np.ceil((metrics.height() + 1) * dpr)),
                            QImage.Format.Format_ARGB32_Premultiplied)
+            image.setDevicePixelRatio(dpr)
             image.fill(0)
             p = QPainter(image)
             p.setFont(self.font())
@@ -181,7 +184,8 @@ class Caption(QWidget):
         return got
 
     def changeEvent(self, event) -> None:
-        if event.type() in (QEvent.Type.FontChange, QEvent.Type.PaletteChange):
+        if event.type() in (QEvent.Type.FontChange, QEvent.Type.PaletteChange,
+                            QEvent.Type.DevicePixelRatioChange):
             self._sprites.clear()
         super().changeEvent(event)
 

@@ -2,9 +2,35 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Collection, Mapping, Sequence
 
+import numpy as np
 from PySide6.QtCore import QObject, Signal
+
+
+def never_seen(tracks, markers: Sequence[str]) -> set[str]:
+    """The markers of `markers` a view's tracks never place.
+
+    Parameters
+    ----------
+    tracks : Tracks or None
+        The view's tracks (``uv`` (n_frames, n_markers, 2), ``markers``), or
+        None before tracking.
+    markers : sequence of str
+        The session's markers.
+
+    Returns
+    -------
+    set of str
+        The markers missing from the tracks or missing (NaN) in every frame;
+        empty when there are no tracks yet (nothing is known to be unseen).
+    """
+    if tracks is None:
+        return set()
+    uv = np.asarray(tracks.uv)
+    seen = {name for j, name in enumerate(tracks.markers)
+            if j < uv.shape[1] and np.isfinite(uv[:, j]).all(axis=-1).any()}
+    return {m for m in markers if m not in seen}
 
 
 class LabelTool(QObject):
@@ -20,7 +46,12 @@ class LabelTool(QObject):
     marker : str or None
     order : tuple of str
         Markers to label in turn; after a click the tool moves to the next
-        one not yet labelled in that view.
+        one not yet labelled in that view, skipping those the view never sees.
+    view : str or None
+        The view last clicked (where `advance` labels when not told a view).
+    unseen : dict
+        ``{view: markers that view never sees}`` (see `never_seen`), kept up
+        to date by the tracking panel.
     """
 
     changed = Signal()
@@ -31,6 +62,8 @@ class LabelTool(QObject):
         self.marker: str | None = None
         self.order: tuple[str, ...] = ()
         self.action = "label"
+        self.view: str | None = None
+        self.unseen: dict[str, frozenset[str]] = {}
 
     def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
         """Let clicks place `marker` for panel `owner` (as a label or a correction)."""
@@ -49,12 +82,20 @@ class LabelTool(QObject):
         self.owner = self.marker = None
         self.changed.emit()
 
-    def advance(self, labelled: Sequence[str]) -> None:
-        """Move to the next marker of `order` not in `labelled` (disarm when none is left)."""
+    def set_unseen(self, unseen: Mapping[str, Collection[str]]) -> None:
+        """Tell the tool which markers each view never sees (``{view: markers}``)."""
+        self.unseen = {view: frozenset(names) for view, names in unseen.items()}
+
+    def advance(self, labelled: Sequence[str], view: str | None = None) -> None:
+        """Move to the next marker of `order` not in `labelled` (disarm when none is left).
+
+        Markers `view` (default: the view last clicked) never sees are skipped.
+        """
         if self.marker not in self.order or self.action != "label":
             return
+        skip = set(labelled) | set(self.unseen.get(view or self.view, ()))
         i = self.order.index(self.marker)
-        rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in set(labelled)]
+        rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in skip]
         if rest:
             self.marker = rest[0]
             self.changed.emit()

@@ -20,6 +20,7 @@ from analysis.capture.tracking import flag_runs
 from analysis.session.store import TRACK_FLAGS
 from capture_app import backend
 from capture_app.context import AppContext
+from capture_app.models.labeling import never_seen
 from capture_app.widgets.image_pane import bgra_to_gray
 from capture_app.widgets.preview import PreviewWidget
 from capture_app.widgets.settings_form import SettingsForm
@@ -171,9 +172,19 @@ class TrackingPanel(QWidget):
         self.gaps.setHeaderLabels(["view", "marker", "frames", "flag"])
         self.gaps.setRootIsDecorated(False)
         self.gaps.setToolTip("Gaps and flagged frames; double-click to go there")
+        # room for about 8 rows: the header plus 8 lines of text
+        row_h = self.gaps.fontMetrics().height() + 4
+        self.gaps.setMinimumHeight(self.gaps.header().sizeHint().height() + 8 * row_h
+                                   + 2 * self.gaps.frameWidth())
         bot.addWidget(self.gaps, 1)
         self.gaps_info = QLabel("", bottom)
         bot.addWidget(self.gaps_info)
+        self.unseen_info = QLabel("", bottom)
+        self.unseen_info.setWordWrap(True)
+        self.unseen_info.setToolTip("Markers a view's tracks never place (not listed as gaps; "
+                                    "labelling by clicking skips them in that view)")
+        self.unseen_info.hide()
+        bot.addWidget(self.unseen_info)
         split.addWidget(bottom)
         split.setStretchFactor(0, 3)
         split.setStretchFactor(1, 2)
@@ -196,10 +207,15 @@ class TrackingPanel(QWidget):
         ctx.label_tool.changed.connect(self._tool_changed)
         self.track_button.clicked.connect(self.start_tracking)
         self.cancel_button.clicked.connect(self.cancel_tracking)
+        self.show_dots.setChecked(ctx.view.options.dots)
         self.show_dots.toggled.connect(lambda on: ctx.view.set_options(dots=on))
+        ctx.view.optionsChanged.connect(self._options_changed)
+        ctx.view.clicked.connect(self._clicked_in)
         self.gaps.itemDoubleClicked.connect(self._goto_gap)
         ctx.session.opened.connect(self._session_opened)
+        ctx.session.closed.connect(self._session_closed)
         ctx.session.tracksChanged.connect(self.update_gaps)
+        self.view_combo.currentTextChanged.connect(lambda _v: self._fill_markers())
         ctx.session.labelsChanged.connect(self._update_labels_info)
         self.track_button.setEnabled(False)
 
@@ -211,12 +227,43 @@ class TrackingPanel(QWidget):
         self.view_combo.blockSignals(False)
         self.marker_combo.blockSignals(True)
         self.marker_combo.clear()
-        self.marker_combo.addItems(list(session.markers))
         self.marker_combo.blockSignals(False)
         self.track_button.setEnabled(True)
+        self.progress.reset()
         self.update_gaps()
         self._update_labels_info()
         self.schedule_preview()
+
+    def _session_closed(self) -> None:
+        self.progress.reset()
+        self.ctx.label_tool.set_unseen({})
+        self.update_gaps()
+
+    def _options_changed(self, options) -> None:
+        self.show_dots.blockSignals(True)
+        self.show_dots.setChecked(bool(options.dots))
+        self.show_dots.blockSignals(False)
+
+    def _clicked_in(self, view: str, *_) -> None:
+        # connected before the main window's handler: the tool knows the view it advances in
+        self.ctx.label_tool.view = view
+
+    def _fill_markers(self) -> None:
+        """Offer the markers the preview's view sees (all of them before tracking)."""
+        s = self.ctx.session
+        unseen = self.ctx.label_tool.unseen.get(self.view_combo.currentText(), frozenset())
+        names = [m for m in s.markers if m not in unseen]
+        current = self.marker_combo.currentText()
+        if names == [self.marker_combo.itemText(i) for i in range(self.marker_combo.count())]:
+            return
+        self.marker_combo.blockSignals(True)
+        self.marker_combo.clear()
+        self.marker_combo.addItems(names)
+        if current in names:
+            self.marker_combo.setCurrentText(current)
+        self.marker_combo.blockSignals(False)
+        if self.marker_combo.currentText() != current:
+            self._marker_chosen(self.marker_combo.currentText())
 
     # -- regions of interest ------------------------------------------------------------
     def _edit_rois(self, on: bool) -> None:
@@ -225,18 +272,33 @@ class TrackingPanel(QWidget):
     def _roi_changed(self, view: str, roi) -> None:
         rois = dict(self.ctx.detection.settings.rois)
         rois[view] = tuple(int(x) for x in roi)
-        self._set_rois(rois)
+        if rois[view] == self.ctx.detection.settings.rois.get(view):
+            return
+        x, y, w, h = rois[view]
+        self._set_rois(rois, f"{view}: region of interest {w}x{h} at ({x}, {y})")
 
-    def _set_rois(self, rois: dict) -> None:
-        try:
-            self.ctx.detection.set_value("rois", rois)
-        except ValueError as exc:
-            self.ctx.messages.exception(exc, "region of interest refused")
-        if self.roi_button.isChecked():
+    def _set_rois(self, rois: dict, text: str | None = None) -> None:
+        """Change the regions of interest in one undoable edit (reported in the messages)."""
+        from capture_app.models.edits import SetRois
+
+        if rois != dict(self.ctx.detection.settings.rois):
+            text = text or ("regions of interest: " + ("; ".join(
+                f"{v}: {r[2]}x{r[3]} at ({r[0]}, {r[1]})" for v, r in rois.items())
+                or "whole images"))
+            try:
+                self.ctx.undo.push(SetRois(self.ctx.detection, rois, text))
+            except (ValueError, OSError) as exc:
+                self.ctx.messages.exception(exc, "region of interest refused")
+            else:
+                self.ctx.messages.info(text)
+                return  # the rectangles follow the settings (_show_roi_info)
+        if self.roi_button.isChecked():  # back to the rectangles in the settings
             self._edit_rois(True)
 
     def _show_roi_info(self, settings) -> None:
         rois = getattr(settings, "rois", {}) or {}
+        if self.roi_button.isChecked():  # also after Edit > Undo
+            self._edit_rois(True)
         self.roi_info.setText("; ".join(f"{v}: {r[2]}x{r[3]} at ({r[0]}, {r[1]})"
                                         for v, r in rois.items()) or "whole images")
 
@@ -318,6 +380,9 @@ class TrackingPanel(QWidget):
             button.setChecked(mine and tool.action == action)
             button.blockSignals(False)
         if mine and tool.marker and tool.marker != self.marker_combo.currentText():
+            if self.marker_combo.findText(tool.marker) < 0 and tool.view in self.ctx.session.views:
+                # the tool moved to a marker of the view last clicked: show that view
+                self.view_combo.setCurrentText(tool.view)
             self.marker_combo.blockSignals(True)
             self.marker_combo.setCurrentText(tool.marker)
             self.marker_combo.blockSignals(False)
@@ -371,10 +436,22 @@ class TrackingPanel(QWidget):
 
     # -- gaps ------------------------------------------------------------------------------
     def update_gaps(self, *_) -> None:
-        """List the runs of missing, filled and uncertain frames of every marker."""
+        """List the runs of missing, filled and uncertain frames of every marker.
+
+        Markers a view never sees are left out of its runs and named once
+        under the list instead; the label tool and the marker list skip them.
+        """
         self.gaps.clear()
         s = self.ctx.session
+        unseen = {view: never_seen(s.tracks(view), s.markers) for view in s.views}
+        self.ctx.label_tool.set_unseen(unseen)
+        self._fill_markers()
+        notes = [f"not seen by {view}: " + ", ".join(m for m in s.markers if m in names)
+                 for view, names in unseen.items() if names]
+        self.unseen_info.setText("\n".join(notes))
+        self.unseen_info.setVisible(bool(notes))
         if not s.is_open:
+            self.gaps_info.setText("")
             return
         rows, total = [], 0
         for view in s.views:
@@ -382,6 +459,8 @@ class TrackingPanel(QWidget):
             if tracks is None:
                 continue
             for name, a, b, flag in flag_runs(tracks.flags, tracks.markers):
+                if name in unseen[view]:
+                    continue
                 total += 1
                 if len(rows) < self.MAX_ROWS:
                     rows.append(QTreeWidgetItem([view, name, f"{a}-{b}" if b > a else str(a),

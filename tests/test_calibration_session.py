@@ -233,3 +233,25 @@ def test_filled_gaps_are_flagged_in_the_trajectories(tmp_path):
     assert f[11, 0] == TRACK_FLAGS["filled"]
     assert f[7, 3] == TRACK_FLAGS["missing"]
     assert (f == 0).sum() == f.size - 2
+
+
+def test_trajectories_know_when_they_are_out_of_date(tmp_path):
+    """A person's correction (or its undo) after triangulating makes the stored
+    trajectories out of date; triangulating again makes them current."""
+    from analysis.capture.reconstruct import trajectories_out_of_date
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        calibrate_session(session, store)
+        assert trajectories_out_of_date(session, store) is None  # none yet
+        reconstruct_session(session, store)
+        assert trajectories_out_of_date(session, store) is False
+        store.put_correction("left", 10, "P1", 300.0, 300.0)
+        assert trajectories_out_of_date(session, store) is True
+        store.delete_correction("left", 10, "P1")
+        assert trajectories_out_of_date(session, store) is False
+        store.put_correction("left", 10, "P1", 300.0, 300.0)
+        reconstruct_session(session, store)
+        assert trajectories_out_of_date(session, store) is False
+        calibrate_session(session, store, frame=12)
+        assert trajectories_out_of_date(session, store) is True

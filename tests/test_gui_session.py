@@ -72,6 +72,14 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
               if all(p is None for p in truth["image"]["left"][m])}
     assert hidden and len(drawn) == 15 - len(hidden)
     assert not hidden & drawn
+    # a correction after triangulating: the captions say the 3D points are out of date
+    # until the next triangulation
+    assert "triangulate again" not in win.view.panes["left"].title.text()
+    win.session.put_correction("left", frame, "P1", *(seen["P4"] + 3.0))
+    assert all("triangulate again" in p.title.text() for p in win.view.panes.values())
+    _run(qtbot, cal, cal.reconstruct_button)
+    win.frames.set_frame(frame + 1)
+    assert not any("triangulate again" in p.title.text() for p in win.view.panes.values())
     # trajectories: curves of P1..P4, phone boundaries and labels once segmented
     with ProjectStore(session / "project.sqlite") as store:
         store.put_segmentation(truth["segmentation"])

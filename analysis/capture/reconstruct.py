@@ -14,6 +14,8 @@ head frame, storing ``trajectories`` in the project.
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -442,6 +444,54 @@ def load_cameras(session: Session, store) -> CameraGroup:
     return CameraGroup(cams)
 
 
+def inputs_digest(tracks: dict[str, tuple[np.ndarray, list[str]]],
+                  calibrations: dict[str, dict | None]) -> str:
+    """A digest of what trajectories are computed from, to tell when they are out of date.
+
+    Parameters
+    ----------
+    tracks : dict
+        ``{view: (uv (n_frames, n_markers, 2) with corrections applied, marker names)}``.
+    calibrations : dict
+        ``{view: calibration document or None}``.
+
+    Returns
+    -------
+    str
+        A hex digest; equal digests mean the same tracks and calibrations.
+    """
+    h = hashlib.sha1()
+    for view in sorted(tracks):
+        uv, names = tracks[view]
+        h.update(view.encode())
+        h.update(json.dumps(list(names)).encode())
+        h.update(np.ascontiguousarray(uv, dtype=np.float64).tobytes())
+    for view in sorted(calibrations):
+        h.update(view.encode())
+        h.update(json.dumps(calibrations[view], sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def trajectories_out_of_date(session: Session, store) -> bool | None:
+    """Whether the stored trajectories were computed from other tracks (a person's
+    corrections since, re-tracking) or another calibration than the stored ones.
+
+    Returns None when there are no trajectories or they carry no digest (older ones).
+    """
+    got = store.get_arrays("trajectories")
+    if got is None or "inputs" not in got[1]:
+        return None
+    views = list(got[1].get("views", session.views))
+    tracks = {}
+    for view in views:
+        t = store.get_tracks(view)
+        if t is None:
+            return True
+        tracks[view] = (t[0], t[2].get("markers", []))
+    calibrations = {view: store.get_calibration(view) for view in views}
+    return inputs_digest(tracks, calibrations) != got[1]["inputs"]
+
+
 def reconstruct_session(session: Session, store, *, progress: Progress = None) -> Reconstruction:
     """Triangulate every tracked marker, fit the head pose per frame, store trajectories.
 
@@ -519,7 +569,10 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     meta = {"markers": markers, "fps": session.fps, "views": views,
             "world_frame": f"helmet frame at session frame {frame0}",
             "n_rejected": int(rejected.sum()),
-            "frames_without_pose": int(np.isnan(poses.t[:, 0]).sum())}
+            "frames_without_pose": int(np.isnan(poses.t[:, 0]).sum()),
+            "inputs": inputs_digest({v: (tracks[v][0], tracks[v][2].get("markers", []))
+                                     for v in views},
+                                    {v: store.get_calibration(v) for v in views})}
     store.put_arrays("trajectories", {"head": head, "world": world, "residual_px": res_px,
                                       "residual_mm": res_mm, "head_R": poses.R,
                                       "head_t": poses.t, "rejected": rejected,

@@ -223,6 +223,9 @@ class SessionModel(QObject):
 
     def invalidate(self, *keys: Any) -> None:
         """Forget cached results of the given keys or kinds."""
+        kinds = {k[0] if isinstance(k, tuple) else k for k in keys}
+        if kinds & {"tracks", "calibration", "trajectories"}:
+            keys = keys + ("out_of_date",)
         for key in list(self._cache):
             if key in keys or (isinstance(key, tuple) and key[0] in keys):
                 del self._cache[key]
@@ -251,6 +254,26 @@ class SessionModel(QObject):
         """``({'head': (n_frames, n_markers, 3), 'world': ..., ...}, meta)`` or None."""
         return self._cached("trajectories", lambda: self.store.get_arrays("trajectories")) \
             if self.store else None
+
+    def trajectories_out_of_date(self) -> bool:
+        """Whether the stored 3D trajectories were computed from other tracks or another
+        calibration than the current ones (a correction since, re-tracking)."""
+        def load():
+            from analysis.capture.reconstruct import inputs_digest
+
+            got = self.trajectories()
+            if got is None or "inputs" not in got[1]:
+                return False
+            views = list(got[1].get("views", self.views))
+            tracks = {}
+            for view in views:
+                t = self.tracks(view)
+                if t is None:
+                    return True
+                tracks[view] = (t.uv, t.markers)
+            calibrations = {view: self.calibration(view) for view in views}
+            return inputs_digest(tracks, calibrations) != got[1]["inputs"]
+        return bool(self._cached("out_of_date", load)) if self.store else False
 
     def segmentation(self) -> dict | None:
         """``{'words': [[s, e, label]], 'phones': [[s, e, ipa]]}`` or None."""

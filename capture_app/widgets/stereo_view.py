@@ -48,6 +48,10 @@ class OverlayOptions:
     residual_min_px: float = 1.0
 
 
+#: Added to a view's caption while the reprojected 3D points are older than the tracks.
+_STALE_3D = "  ·  3D from before the last edits: triangulate again"
+
+
 @dataclass
 class _Ahead:
     """A frame decoded and composed in the background for the next step."""
@@ -391,6 +395,8 @@ class StereoView(QWidget):
                 pane.set_image(None, str(exc))
         layers = ahead.layers if ahead is not None else self._frame_layers(frame)
         token = (frame, self._generation)
+        stale = _STALE_3D if self.options.reproj and self.session.trajectories_out_of_date() \
+            else ""
         for view, pane in self.panes.items():
             image = self.images.get(view)
             start = self.session.session.cameras[view].start_frame
@@ -399,7 +405,8 @@ class StereoView(QWidget):
                 pane.title.setText(f"{view}: frame {frame} not recorded (start {start})")
             else:
                 note = ""
-                pane.title.setText(f"{view}: frame {frame} = video {frame - start} (start {start})")
+                pane.title.setText(f"{view}: frame {frame} = video {frame - start} (start {start})"
+                                   + stale)
             if ahead is not None:
                 pane.show(image, layers.get(view, {}), token, note, ahead.drawn[view])
                 pane.image.offer(self._ahead_result(ahead.composites[view]))
@@ -461,7 +468,15 @@ class StereoView(QWidget):
         for view, layers in self._frame_layers(frame).items():
             pane = self.panes[view]
             pane.image.set_layers(pane._store_layers(layers), token)
+        self._retitle()
         self.repainted.emit(frame)
+
+    def _retitle(self) -> None:
+        """The captions say whether the 3D points drawn are out of date."""
+        stale = self.options.reproj and self.session.trajectories_out_of_date()
+        for pane in self.panes.values():
+            text = pane.title.text().split(_STALE_3D)[0]
+            pane.title.setText(text + _STALE_3D if stale and "video" in text else text)
 
     def _frame_layers(self, frame: int, ahead: bool = False) -> dict[str, dict] | None:
         """``{view: {layer: Points or None}}`` of every overlay of `frame` (None where

@@ -1,0 +1,192 @@
+"""The tracking and calibration panels on a tiny session with tracks written in its project:
+undoable reference points and regions of interest, markers a view never sees, the gaps list,
+the progress bar, the detected-dots switch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from _gui_helpers import click, make_window, view_to_widget
+from analysis.session.manifest import DEFAULT_MARKERS, REFERENCE_POINTS
+from analysis.session.store import TRACK_FLAGS, ProjectStore
+from conftest import write_minimal_session
+
+pytestmark = pytest.mark.gui
+
+#: what each view's tracks never place (P2b and R1 are out of the left camera's sight)
+UNSEEN = {"left": ("P2b", "R1"), "right": ()}
+
+
+def _tracks(n_frames: int, view: str):
+    """Tracks of every marker in every frame except the ones `view` never sees, and a gap."""
+    markers = list(DEFAULT_MARKERS)
+    uv = np.empty((n_frames, len(markers), 2))
+    for j in range(len(markers)):
+        uv[:, j] = (4.0 + 2.5 * j, 10.0 + j % 5)
+    flags = np.zeros(uv.shape[:2], np.uint8)
+    for name in UNSEEN[view]:
+        uv[:, markers.index(name)] = np.nan
+        flags[:, markers.index(name)] = TRACK_FLAGS["missing"]
+    uv[1:3, markers.index("P3")] = np.nan  # a real gap of frames 1-2
+    flags[1:3, markers.index("P3")] = TRACK_FLAGS["missing"]
+    return uv, flags, {"markers": markers}
+
+
+def _add_tracks(win) -> None:
+    for view in ("left", "right"):
+        win.session.store.put_tracks(view, *_tracks(win.frames.n_frames, view))
+    win.session.results_changed("tracks")
+
+
+@pytest.fixture
+def win(qtbot, tmp_path, minimal_session):
+    return make_window(qtbot, tmp_path, minimal_session, frame=2)
+
+
+def _items(combo) -> list[str]:
+    return [combo.itemText(i) for i in range(combo.count())]
+
+
+def test_labelling_skips_markers_the_view_never_sees(qtbot, win):
+    tracking, graphics = win.panels["tracking"], win.view.graphics
+    left = win.view.panes["left"]
+    # before tracking every marker is offered and labelled in turn
+    assert _items(tracking.marker_combo) == list(DEFAULT_MARKERS)
+    tracking.marker_combo.setCurrentText("P4")
+    tracking.label_button.setChecked(True)
+    click(graphics, view_to_widget(left, graphics, 20, 20))
+    assert win.session.store.labels("left") == (2, {"P4": pytest.approx((20, 20), abs=1.0)})
+    assert win.ctx.label_tool.marker == "P2b"
+
+    _add_tracks(win)
+    assert tracking.unseen_info.text() == "not seen by left: P2b, R1"
+    assert "P2b" not in _items(tracking.marker_combo)
+    assert "R1" not in _items(tracking.marker_combo)
+    tracking.marker_combo.setCurrentText("P4")
+    assert win.ctx.label_tool.marker == "P4" and tracking.label_button.isChecked()
+    click(graphics, view_to_widget(left, graphics, 30, 25))
+    assert win.session.store.labels("left")[1]["P4"] == pytest.approx((30, 25), abs=1.0)
+    assert win.ctx.label_tool.marker == "R2"  # neither P2b nor R1: left never sees them
+    assert tracking.marker_combo.currentText() == "R2"
+    # the right view sees P2b: labelling there goes on to it, and the panel shows that view
+    right = win.view.panes["right"]
+    tracking.marker_combo.setCurrentText("P4")
+    click(graphics, view_to_widget(right, graphics, 30, 25))
+    assert win.session.store.labels("right")[1]["P4"] == pytest.approx((30, 25), abs=1.0)
+    assert win.ctx.label_tool.marker == "P2b"
+    assert tracking.view_combo.currentText() == "right"
+    assert tracking.marker_combo.currentText() == "P2b"
+    # "Correct by clicking" is offered the same markers as the preview's view sees
+    tracking.view_combo.setCurrentText("left")
+    assert "P2b" not in _items(tracking.marker_combo)
+    tracking.correct_button.setChecked(True)
+    assert win.ctx.label_tool.action == "correct" and win.ctx.label_tool.marker != "P2b"
+
+
+def test_gaps_list_leaves_out_markers_a_view_never_sees(qtbot, win):
+    tracking = win.panels["tracking"]
+    _add_tracks(win)
+    rows = [[tracking.gaps.topLevelItem(i).text(c) for c in range(4)]
+            for i in range(tracking.gaps.topLevelItemCount())]
+    left_rows = [r for r in rows if r[0] == "left"]
+    assert left_rows == [["left", "P3", "1-2", "missing"]]
+    assert not any(r[1] in UNSEEN["left"] for r in left_rows)
+    assert tracking.gaps_info.text().startswith(f"{len(rows)} runs")
+    assert tracking.unseen_info.text() == "not seen by left: P2b, R1"
+    assert not tracking.unseen_info.isHidden()
+    # about 8 rows fit in the list
+    tracking.gaps.addTopLevelItems([type(tracking.gaps.topLevelItem(0))(["x"] * 4)
+                                    for _ in range(10)])
+    row = tracking.gaps.visualItemRect(tracking.gaps.topLevelItem(0)).height()
+    assert tracking.gaps.minimumHeight() >= 8 * row + tracking.gaps.header().height()
+    # closing the session empties the list and the note
+    win.session.close()
+    assert tracking.gaps.topLevelItemCount() == 0 and tracking.unseen_info.isHidden()
+    assert win.ctx.label_tool.unseen == {}
+
+
+def test_tracked_reference_points_are_one_undoable_edit(qtbot, win):
+    calibration = win.panels["calibration"]
+    store = win.session.store
+    store.put_labels("left", 4, {"P1": (5.0, 6.0), "R3": (7.0, 8.0)})
+    win.session.results_changed("labels")
+    _add_tracks(win)
+    before = {view: store.labels(view) for view in ("left", "right")}
+    count = win.undo.count()
+    calibration.frame_spin.setValue(2)
+    calibration.auto_button.click()
+    assert win.undo.count() == count + 1
+    assert "reference points of frame 2 from the tracks (left: 14, right: 15)" in \
+        win.messages.messages[-1].text
+    frame, left = store.labels("left")
+    assert frame == 2 and set(left) == set(REFERENCE_POINTS) - {"R1"}
+    assert store.labels("right")[0] == 2 and len(store.labels("right")[1]) == 15
+    win.undo.undo()
+    assert {view: store.labels(view) for view in ("left", "right")} == before
+    assert win.session.labels().frame["left"] == 4  # the views see the restored labels too
+    win.undo.redo()
+    assert store.labels("left") == (frame, left)
+
+
+def test_calibration_warnings_written_like_the_table(qtbot, win):
+    calibration = win.panels["calibration"]
+    residuals = {name: 0.01 for name in REFERENCE_POINTS}
+    residuals["R4"] = 0.07
+    for view in ("left", "right"):
+        win.session.store.put_calibration(view, {
+            "frame": 2, "method": "dlt", "rms_px": 0.03, "heldout_rms_px": 0.04,
+            "residuals": residuals, "heldout_residuals": residuals})
+    win.session.results_changed("calibration")
+    calibration.threshold.setValue(0.05)
+    row = list(REFERENCE_POINTS).index("R4")
+    assert calibration.table.item(row, 0).text() == "0.07"
+    text = calibration.summary.text()
+    assert "Residual above 0.05 px: left R4 0.07, right R4 0.07" in text
+    assert "0.1" not in text
+
+
+def test_progress_bar_resets_with_another_session(qtbot, win, tmp_path):
+    tracking = win.panels["tracking"]
+    tracking._progress(7, 7)  # what the tracking job reports as it ends
+    assert tracking.progress.text() == "7 / 7 frames"
+    other = write_minimal_session(tmp_path / "other", n_frames=4)
+    assert win.open_session(other)
+    assert tracking.progress.value() < tracking.progress.minimum() and \
+        tracking.progress.text() == ""
+    tracking._progress(3, 4)
+    win.session.close()
+    assert tracking.progress.text() == ""
+
+
+def test_region_of_interest_reported_and_undoable(qtbot, win):
+    tracking = win.panels["tracking"]
+    tracking.roi_button.setChecked(True)
+    count = win.undo.count()
+    win.view.roiChanged.emit("left", (4, 3, 30, 20))
+    assert win.messages.messages[-1].text == "left: region of interest 30x20 at (4, 3)"
+    assert win.ctx.detection.settings.rois == {"left": (4, 3, 30, 20)}
+    assert win.undo.count() == count + 1
+    from analysis.capture.tracking import load_tracking_settings
+    with ProjectStore(win.session.session.folder / "project.sqlite", readonly=True) as store:
+        assert load_tracking_settings(store).detection.rois == {"left": (4, 3, 30, 20)}
+    win.view.roiChanged.emit("left", (4, 3, 30, 20))  # the same rectangle: no edit
+    assert win.undo.count() == count + 1
+    win.undo.undo()
+    assert win.ctx.detection.settings.rois == {}
+    assert tracking.roi_info.text() == "whole images"
+    win.undo.redo()
+    assert win.ctx.detection.settings.rois == {"left": (4, 3, 30, 20)}
+    tracking.roi_clear.click()
+    assert win.ctx.detection.settings.rois == {} and win.undo.count() == count + 2
+
+
+def test_detected_dots_checkbox_follows_the_view_menu(qtbot, win):
+    tracking, action = win.panels["tracking"], win.overlay_actions["dots"]
+    assert tracking.show_dots.isChecked() == action.isChecked() == win.view.options.dots
+    action.trigger()
+    assert win.view.options.dots and tracking.show_dots.isChecked()
+    action.trigger()
+    assert not win.view.options.dots and not tracking.show_dots.isChecked()
+    tracking.show_dots.setChecked(True)
+    assert win.view.options.dots and action.isChecked()

@@ -26,8 +26,11 @@ Then, in the same run, interleaved over rounds:
   the person waits;
 - whole window: paced, with every panel open (trajectory cursor, live
   detection preview);
-- scrub: the timeline slider moved to frames in random order, against
-  decoding the same frames in that order (seek + decode).
+- scrub: in a window just opened (nothing decoded by stepping), the timeline
+  slider moved to the same frames in random order, against decoding them in
+  that order without a cache (seek + decode). The window's readers keep the
+  last 32 frames they decoded, those on the way to a seek target too, so
+  later targets are often found decoded already: a user's gain, shown as it is.
 
 For each, the median over the steps; the ratio to the baseline of the same
 round (the paced one for the paced modes); the rounds' median is printed with the spread over rounds. Also
@@ -80,15 +83,17 @@ def pause(seconds: float, app=None) -> None:
         time.sleep(0.001)
 
 
-def bench_decode(path: Path, frames, pace: float | None = None) -> list[float]:
+def bench_decode(path: Path, frames, pace: float | None = None,
+                 cache_size: int = 0) -> list[float]:
     """Seconds to decode both views' pictures of each session frame in `frames`, in order
-    (with `pace`, after that long a pause each, as the paced key presses)."""
+    (with `pace`, after that long a pause each, as the paced key presses; `cache_size`
+    frames kept by each reader, 0: none, the window's readers keep 32)."""
     from analysis.session.manifest import load_session
     from analysis.session.media import StereoMedia
 
     frames = list(frames)
     times = []
-    with StereoMedia(load_session(path), cache_size=0) as media:
+    with StereoMedia(load_session(path), cache_size=cache_size) as media:
         media.frames(frames[0] - 1)
         for k in frames:
             if pace:
@@ -213,11 +218,11 @@ def main(argv=None) -> int:
             decode_paced.append(statistics.median(bench_decode(path, frames, PACE_S)))
             seek.append(statistics.median(bench_decode(path, order)))
             for mode, kw in modes.items():
-                got = bench_window(app, path, frames, scrub=order if mode == "paced" else None, **kw)
+                got = bench_window(app, path, frames, **kw)
                 results[mode].append({k: statistics.median(v) if isinstance(v, list) and v else v
                                       for k, v in got.items()})
-                if mode == "paced":
-                    scrub.append(results[mode][-1]["scrub"])
+            # in a window of its own: no frame decoded yet by stepping
+            scrub.append(statistics.median(bench_window(app, path, range(0), scrub=order)["scrub"]))
 
         def ratio_line(label, values, baseline, note=""):
             ratios = [v / b for v, b in zip(values, baseline)]
@@ -250,8 +255,10 @@ def main(argv=None) -> int:
                        "(then the next frame's decode-ahead has started)")
             ratio_line("    GUI-thread CPU per step", [r["gui_cpu"] for r in rows], base)
         print(f"{'decode, random order':<34} {1000 * statistics.median(seek):6.2f} ms  "
-              f"(baseline for scrubbing: seek + decode both views)")
-        ratio_line("scrub (slider) -> repainted", scrub, seek, "ratio to the random-order decode")
+              f"(baseline for scrubbing: seek + decode both views, no cache)")
+        ratio_line("scrub (slider) -> repainted", scrub, seek,
+                   "ratio to the uncached decode (the window's readers keep the frames decoded "
+                   "on the way to a seek target: later targets are often found there)")
     return 0
 
 

@@ -248,8 +248,12 @@ class TrackingPanel(QWidget):
         # connected before the main window's handler: the tool knows the view it advances in
         self.ctx.label_tool.view = view
 
-    def _fill_markers(self) -> None:
-        """Offer the markers the preview's view sees (all of them before tracking)."""
+    def _fill_markers(self, rearm: bool = True) -> None:
+        """Offer the markers the preview's view sees (all of them before tracking).
+
+        When the chosen marker is no longer offered, the first one is chosen
+        (and armed, if this panel armed the label tool and `rearm`).
+        """
         s = self.ctx.session
         unseen = self.ctx.label_tool.unseen.get(self.view_combo.currentText(), frozenset())
         names = [m for m in s.markers if m not in unseen]
@@ -262,7 +266,7 @@ class TrackingPanel(QWidget):
         if current in names:
             self.marker_combo.setCurrentText(current)
         self.marker_combo.blockSignals(False)
-        if self.marker_combo.currentText() != current:
+        if rearm and self.marker_combo.currentText() != current:
             self._marker_chosen(self.marker_combo.currentText())
 
     # -- regions of interest ------------------------------------------------------------
@@ -382,7 +386,11 @@ class TrackingPanel(QWidget):
         if mine and tool.marker and tool.marker != self.marker_combo.currentText():
             if self.marker_combo.findText(tool.marker) < 0 and tool.view in self.ctx.session.views:
                 # the tool moved to a marker of the view last clicked: show that view
+                self.view_combo.blockSignals(True)
                 self.view_combo.setCurrentText(tool.view)
+                self.view_combo.blockSignals(False)
+                self._fill_markers(rearm=False)
+                self.schedule_preview()
             self.marker_combo.blockSignals(True)
             self.marker_combo.setCurrentText(tool.marker)
             self.marker_combo.blockSignals(False)

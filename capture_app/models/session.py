@@ -259,20 +259,9 @@ class SessionModel(QObject):
         """Whether the stored 3D trajectories were computed from other tracks or another
         calibration than the current ones (a correction since, re-tracking)."""
         def load():
-            from analysis.capture.reconstruct import inputs_digest
+            from analysis.capture.reconstruct import trajectories_out_of_date
 
-            got = self.trajectories()
-            if got is None or "inputs" not in got[1]:
-                return False
-            views = list(got[1].get("views", self.views))
-            tracks = {}
-            for view in views:
-                t = self.tracks(view)
-                if t is None:
-                    return True
-                tracks[view] = (t.uv, t.markers)
-            calibrations = {view: self.calibration(view) for view in views}
-            return inputs_digest(tracks, calibrations) != got[1]["inputs"]
+            return trajectories_out_of_date(self.session, _CachedResults(self))
         return bool(self._cached("out_of_date", load)) if self.store else False
 
     def segmentation(self) -> dict | None:
@@ -360,6 +349,25 @@ class SessionModel(QObject):
             self.store.put_labels(view, frame, pts)
             self.invalidate("labels")
             self.labelsChanged.emit(view)
+
+
+class _CachedResults:
+    """The store's read API over a SessionModel's cache (what is loaded already is not
+    read again)."""
+
+    def __init__(self, model: SessionModel):
+        self._model = model
+
+    def get_arrays(self, kind: str):
+        return self._model.trajectories() if kind == "trajectories" else \
+            self._model.store.get_arrays(kind)
+
+    def get_tracks(self, view: str):
+        t = self._model.tracks(view)
+        return None if t is None else (t.uv, t.flags, t.meta)
+
+    def get_calibration(self, view: str):
+        return self._model.calibration(view)
 
 
 def _open_media(session: Session):

@@ -362,7 +362,7 @@ class MainWindow(QMainWindow):
             self.messages.exception(exc, "label not saved")
             return
         self.messages.info(f"{marker} labelled at ({u:.1f}, {v:.1f}) in {view} frame {frame} (saved)")
-        tool.advance(self.session.labels().points.get(view, {}))
+        tool.advance(self.session.labels().points.get(view, {}), view)
 
     # -- layout and screenshots ---------------------------------------------------------
     def _default_sizes(self) -> None:

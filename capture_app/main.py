@@ -8,6 +8,9 @@ import sys
 import traceback
 from typing import Sequence
 
+SCREENSHOT_SIZE = (1500, 950)
+"""Window size of ``--screenshot`` without ``--size``: the same picture whatever was remembered."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser of ``visemes-app``."""
@@ -24,7 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=int, default=None,
                    help="session frame to show first (default: the labels' frame, or the first "
                         "frame every camera recorded)")
-    p.add_argument("--size", default="1500x950", metavar="WxH", help="window size in pixels")
+    p.add_argument("--size", default=None, metavar="WxH",
+                   help="window size in pixels (default: the size the window had when last "
+                        "closed; with --screenshot: %dx%d)" % SCREENSHOT_SIZE)
     p.add_argument("--settings", metavar="INI",
                    help="remember recent sessions and the layout in this file instead of the "
                         "user's settings (with --screenshot and no --settings: the default "
@@ -35,11 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the window (or render a screenshot and exit); returns the exit code."""
     args = build_parser().parse_args(argv)
-    try:
-        width, height = (int(x) for x in args.size.lower().split("x"))
-    except ValueError:
-        print(f"visemes-app: error: --size must be WIDTHxHEIGHT, got {args.size!r}", file=sys.stderr)
-        return 2
+    size = SCREENSHOT_SIZE if args.screenshot else None
+    if args.size is not None:
+        try:
+            size = _parse_size(args.size)
+        except ValueError:
+            print(f"visemes-app: error: --size must be WIDTHxHEIGHT (e.g. 1500x950), "
+                  f"got {args.size!r}", file=sys.stderr)
+            return 2
     if args.panel and not args.screenshot:
         print("visemes-app: error: --panel needs --screenshot", file=sys.stderr)
         return 2
@@ -65,33 +73,64 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         settings = None
     window = MainWindow(settings=settings)
+    hook = sys.excepthook
+    try:
+        return _run(app, window, args, size)
+    finally:
+        sys.excepthook = hook
+        _dispose(app, window)
+        if scratch is not None:
+            scratch.cleanup()
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    """``"WxH"`` as positive ``(width, height)``; ValueError otherwise."""
+    width, height = (int(x) for x in text.lower().split("x"))
+    if width <= 0 or height <= 0:
+        raise ValueError(text)
+    return width, height
+
+
+def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) -> int:
+    """Open the session in `window`, then render the screenshot or run the event loop."""
     if not args.screenshot:
         _install_excepthook(window)
-    window.resize(width, height)
+    if size is not None:
+        # after MainWindow restored the remembered geometry: only an explicit size overrides it
+        window.resize(*size)
     if args.session:
         ok = window.open_session(args.session)
         if not ok and args.screenshot:
             print(f"visemes-app: error: {window.messages.messages[-1].text}", file=sys.stderr)
-            if scratch is not None:
-                scratch.cleanup()
             return 2
         if args.frame is not None:
             window.frames.set_frame(args.frame)
     window.show()
-    if args.screenshot:
-        app.processEvents()
-        try:
-            path = window.screenshot(args.screenshot, args.panel)
-        except ValueError as exc:
-            print(f"visemes-app: error: {exc}", file=sys.stderr)
-            return 2
-        finally:
-            window.close()
-            if scratch is not None:
-                scratch.cleanup()
-        print(path)
-        return 0
-    return app.exec()
+    if not args.screenshot:
+        return app.exec()
+    app.processEvents()
+    try:
+        path = window.screenshot(args.screenshot, args.panel)
+    except ValueError as exc:
+        print(f"visemes-app: error: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def _dispose(app, window) -> None:
+    """Close `window` and delete it and its children now, while the application still exists.
+
+    Left to the interpreter's exit, PySide deletes the remaining wrapped objects in no
+    particular order, and a pyqtgraph item deleted after its scene crashes the process.
+    """
+    from PySide6.QtCore import QCoreApplication, QEvent
+
+    if window.isVisible():
+        window.close()
+    window.deleteLater()
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    app.processEvents()
 
 
 def _install_excepthook(window) -> None:

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtWidgets import (QCheckBox, QDialog, QDialogButtonBox, QDoubleSpinBox, QFileDialog,
-                               QFormLayout, QHBoxLayout, QLabel, QLineEdit, QPlainTextEdit,
-                               QPushButton, QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (QApplication, QCheckBox, QDialog, QDialogButtonBox,
+                               QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout, QLabel,
+                               QLineEdit, QPlainTextEdit, QPushButton, QSpinBox, QVBoxLayout,
+                               QWidget)
 
 from analysis.errors import WorkbenchError
-from analysis.session.manifest import (DEFAULT_MARKERS, CameraMedia, Session,
+from analysis.session.manifest import (DEFAULT_MARKERS, MANIFEST_NAME, CameraMedia, Session,
                                        load_helmet, load_session, write_session)
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
@@ -52,17 +54,133 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
 def build_session(folder: str | Path, videos: dict[str, str | Path], **kwargs) -> Session:
     """Write ``session.json`` in `folder` (created if needed) and return it as loaded back.
 
-    Takes the arguments of :func:`make_session`.
+    Takes the arguments of :func:`make_session`. Nothing is written unless the
+    folder holds no session yet and every media file has been read
+    (:func:`check_folder`, :func:`check_media`).
 
     Raises
     ------
     WorkbenchError
-        When a file is missing or the manifest does not validate.
+        When the folder already holds a session, a file is missing or is not
+        what it should be, or the manifest does not validate.
     """
     session = make_session(folder, videos, **kwargs)
+    check_folder(session.folder)
+    check_media(session)
+    made = [p for p in (session.folder, *session.folder.parents) if not p.exists()]
     session.folder.mkdir(parents=True, exist_ok=True)
-    write_session(session)
-    return load_session(session.folder)
+    try:
+        write_session(session)
+        return load_session(session.folder)
+    except BaseException:
+        # check_folder found no session.json: the one there now is this call's own
+        session.manifest_path.unlink(missing_ok=True)
+        for new_folder in made:  # deepest first
+            try:
+                new_folder.rmdir()
+            except OSError:
+                break
+        raise
+
+
+def check_folder(folder: Path) -> None:
+    """Refuse a session folder that is a file or already holds a ``session.json``.
+
+    Raises
+    ------
+    WorkbenchError
+        Naming the folder.
+    """
+    if folder.exists() and not folder.is_dir():
+        raise WorkbenchError("is a file, not a folder: choose a folder for the session",
+                             path=folder)
+    if (folder / MANIFEST_NAME).exists():
+        raise WorkbenchError(f"{folder} already holds a session ({MANIFEST_NAME}): open it with "
+                             "File > Open session, or choose another folder")
+
+
+def check_media(session: Session) -> None:
+    """Read every media file of `session` before anything is written.
+
+    Each video must open and decode its first frame at the session's frame
+    rate; the audio file, when there is one, must hold readable sound and no
+    pictures.
+
+    Raises
+    ------
+    WorkbenchError
+        Naming the file and the problem.
+    """
+    from analysis.session.media import FPS_TOLERANCE
+
+    seen: dict[Path, str] = {}
+    rates: dict[str, tuple[Path, float]] = {}
+    for view, cam in session.cameras.items():
+        if cam.video in seen:
+            raise WorkbenchError(f"is chosen as both the {seen[cam.video]} and the {view} video; "
+                                 "choose each camera's own recording", path=cam.video)
+        seen[cam.video] = view
+        rates[view] = (cam.video, _probe_video(cam.video, view))
+    first, (_, first_fps) = next(iter(rates.items()), ("", (None, session.fps)))
+    for view, (path, fps) in rates.items():
+        if abs(fps - first_fps) > FPS_TOLERANCE * first_fps:
+            raise WorkbenchError(f"the {view} video runs at {fps:g} fps but the {first} video at "
+                                 f"{first_fps:g} fps: convert them to one rate", path=path)
+        if abs(fps - session.fps) > FPS_TOLERANCE * session.fps:
+            raise WorkbenchError(f"the {view} video runs at {fps:g} fps but the frame rate "
+                                 f"entered is {session.fps:g} fps: enter the videos' rate, or "
+                                 "convert the videos to one rate", path=path)
+    if session.audio is not None:
+        _probe_audio(session.audio)
+
+
+def _probe_video(path: Path, view: str) -> float:
+    """The frame rate of the video at `path`, after decoding its first frame."""
+    from analysis.session.media import VideoReader
+
+    try:
+        with VideoReader(path, cache_size=1, threads=False) as reader:
+            reader.frame(0)
+            return float(reader.fps)
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"cannot be used as the {view} video: {exc.message}",
+                             path=path) from None
+    except OSError as exc:
+        raise WorkbenchError(f"cannot be used as the {view} video: {exc.strerror or exc}",
+                             path=path) from None
+
+
+def _probe_audio(path: Path) -> None:
+    """Refuse an audio file that cannot be read, holds no sound, or is a video."""
+    import av
+    import soundfile as sf
+
+    try:
+        info = sf.info(str(path))
+    except (sf.LibsndfileError, RuntimeError, TypeError):
+        pass
+    else:
+        if info.frames == 0:
+            raise WorkbenchError("cannot be used as the audio file: it holds no samples", path=path)
+        return
+    try:
+        with av.open(str(path)) as container:
+            pictures = [s for s in container.streams.video
+                        if not s.disposition & av.stream.Disposition.attached_pic]
+            if pictures:
+                raise WorkbenchError("cannot be used as the audio file: it is a video; choose the "
+                                     "sound recording, or tick 'Audio is inside the videos'",
+                                     path=path)
+            if not container.streams.audio:
+                raise WorkbenchError("cannot be used as the audio file: it holds no audio stream",
+                                     path=path)
+            for _ in container.decode(container.streams.audio[0]):
+                return
+    except (av.error.FFmpegError, OSError, UnicodeDecodeError) as exc:
+        raise WorkbenchError(f"cannot be used as the audio file: not readable audio ({exc})",
+                             path=path) from None
+    raise WorkbenchError("cannot be used as the audio file: its audio stream holds no samples",
+                         path=path)
 
 
 class NewSessionDialog(QDialog):
@@ -181,12 +299,22 @@ class NewSessionDialog(QDialog):
             f"{v} {e.frames} (score {e.score:.2f})" for v, e in estimates.items()))
 
     def create(self) -> None:
-        """Write session.json and close; a problem is shown in the dialog instead."""
+        """Write session.json and close; a problem is shown in the dialog instead.
+
+        Nothing is written when the folder already holds a session or a media
+        file cannot be read (see :func:`build_session`).
+        """
+        self.error.setText("reading the media files...")
+        self.error.repaint()
+        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:
             session = self._session()
         except (ValueError, OSError) as exc:
             self.error.setText(str(exc))
             return
+        finally:
+            QApplication.restoreOverrideCursor()
+        self.error.setText("")
         self.created = session.folder
         self.accept()
 

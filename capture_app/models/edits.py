@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from PySide6.QtGui import QUndoCommand
 
+from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
 
 
@@ -54,20 +55,45 @@ class PlaceLabel(QUndoCommand):
 
 
 class SetStartFrame(QUndoCommand):
-    """Change a camera's frame offset (``start_frame`` in session.json)."""
+    """Change a camera's frame offset (``start_frame`` in session.json).
 
-    def __init__(self, session: SessionModel, view: str, start_frame: int):
+    The first ``redo`` (on push) applies the change silently: whoever pushes
+    says what happened. Later undos and redos write a message to `messages`
+    when given, and show a failure to write session.json there too instead
+    of raising.
+    """
+
+    def __init__(self, session: SessionModel, view: str, start_frame: int,
+                 messages: MessageLog | None = None):
         super().__init__(f"{view} start_frame = {start_frame}")
         self.session = session
         self.view = view
         self.new = int(start_frame)
         self.old = session.session.cameras[view].start_frame
+        self.messages = messages
+        self._pushed = False
 
     def redo(self) -> None:
-        self.session.set_start_frame(self.view, self.new)
+        if not self._pushed:
+            self._pushed = True
+            self.session.set_start_frame(self.view, self.new)
+            return
+        self._apply(self.new, "redone")
 
     def undo(self) -> None:
-        self.session.set_start_frame(self.view, self.old)
+        self._apply(self.old, "undone")
+
+    def _apply(self, value: int, how: str) -> None:
+        if self.messages is None:
+            self.session.set_start_frame(self.view, value)
+            return
+        try:
+            self.session.set_start_frame(self.view, value)
+        except (ValueError, OSError) as exc:
+            self.messages.exception(exc, f"{self.view} camera: start_frame not {how}")
+        else:
+            self.messages.info(f"{self.view} camera: start_frame = {value} "
+                               f"({how}, saved to session.json)")
 
 
 class ReplaceLabels(QUndoCommand):

@@ -133,16 +133,16 @@ class TimelineWidget(QWidget):
     def _set_offset(self, view: str, value: int) -> None:
         from capture_app.models.edits import SetStartFrame
 
+        command = SetStartFrame(self.session, view, value, self.messages)
         try:
-            if self.undo is not None:
-                self.undo.push(SetStartFrame(self.session, view, value))
-            else:
-                self.session.set_start_frame(view, value)
+            self.session.set_start_frame(view, value)
         except (ValueError, OSError) as exc:
             self.messages.exception(exc, f"cannot change the {view} offset")
             self._offsets_changed()
-        else:
-            self.messages.info(f"{view} camera: start_frame = {value} (saved to session.json)")
+            return
+        if self.undo is not None:
+            self.undo.push(command)  # already applied: its first redo changes nothing
+        self.messages.info(f"{view} camera: start_frame = {value} (saved to session.json)")
 
     def _offsets_changed(self) -> None:
         if not self.session.is_open:

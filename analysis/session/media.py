@@ -804,8 +804,8 @@ def estimate_start_frames(session, *, max_lag_s: float = 10.0,
         reference = tracks[first]
         base = int(session.cameras[first].start_frame)
     if reference is None or len(tracks) + (session.audio is not None) < 2:
-        raise WorkbenchError("the cameras carry no audio track to compare; "
-                             "set start_frame by hand in session.json",
+        raise WorkbenchError("the cameras carry no audio track to compare; set start_frame "
+                             "by hand (the GUI's timeline has a box per camera)",
                              path=session.manifest_path)
     out: dict[str, OffsetEstimate] = {}
     for view, x in tracks.items():

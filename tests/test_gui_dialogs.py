@@ -1,0 +1,187 @@
+"""The new-session dialog's refusals, the command line's exits and size, offset undo messages."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from analysis.session.manifest import load_session  # noqa: E402
+from _gui_helpers import make_window  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _dialog(qtbot, session: Path, folder: Path, *, left=None, right=None, audio=None,
+            fps: float = 50.0):
+    """The new-session dialog filled with `session`'s files unless told otherwise."""
+    from capture_app.dialogs.new_session import NewSessionDialog
+
+    dialog = NewSessionDialog()
+    qtbot.addWidget(dialog)
+    dialog.left.setText(str(left or session / "left.avi"))
+    dialog.right.setText(str(right or session / "right.avi"))
+    dialog.audio.setText(str(audio or session / "audio.wav"))
+    dialog.helmet.setText(str(session / "helmet.json"))
+    dialog.folder.setText(str(folder))
+    dialog.fps.setValue(fps)
+    dialog.prompts.setPlainText("papa")
+    return dialog
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_new_session_refuses_a_folder_that_holds_a_session(qtbot, minimal_session):
+    (minimal_session / "project.sqlite").write_bytes(b"the project of this session")
+    before = _files(minimal_session)
+    dialog = _dialog(qtbot, minimal_session, minimal_session)
+    dialog.show()
+    dialog.create()
+    assert dialog.created is None and dialog.isVisible()
+    assert dialog.error.text() == (f"{minimal_session.resolve()} already holds a session "
+                                   "(session.json): open it with File > Open session, or "
+                                   "choose another folder")
+    assert _files(minimal_session) == before  # session.json byte-identical, nothing added
+
+
+@pytest.mark.parametrize("case", ["text as left", "audio as right", "video as audio",
+                                  "same video twice", "wrong fps", "videos' fps differ"])
+def test_new_session_refuses_media_it_cannot_read(qtbot, tmp_path, minimal_session, case):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a video")
+    other_rate = tmp_path / "other" / "right.avi"
+    if case == "videos' fps differ":
+        import cv2
+        import numpy as np
+
+        other_rate.parent.mkdir()
+        writer = cv2.VideoWriter(str(other_rate), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (64, 48))
+        for _ in range(3):
+            writer.write(np.full((48, 64, 3), 90, np.uint8))
+        writer.release()
+    s = minimal_session
+    kwargs, named, problem = {
+        "text as left": (dict(left=notes), notes, "cannot be used as the left video: not a readable"),
+        "audio as right": (dict(right=s / "audio.wav"), s / "audio.wav",
+                           "cannot be used as the right video: holds no video stream"),
+        "video as audio": (dict(audio=s / "left.avi"), s / "left.avi",
+                           "cannot be used as the audio file: it is a video"),
+        "same video twice": (dict(right=s / "left.avi"), s / "left.avi",
+                             "is chosen as both the left and the right video"),
+        "wrong fps": (dict(fps=25.0), s / "left.avi",
+                      "the left video runs at 50 fps but the frame rate entered is 25 fps"),
+        "videos' fps differ": (dict(right=other_rate), other_rate,
+                               "the right video runs at 25 fps but the left video at 50 fps"),
+    }[case]
+    folder = tmp_path / "new"
+    dialog = _dialog(qtbot, s, folder, **kwargs)
+    dialog.show()
+    dialog.create()
+    assert dialog.created is None and dialog.isVisible()
+    assert dialog.error.text().startswith(f"{named.resolve()}: {problem}"), dialog.error.text()
+    assert not folder.exists()  # nothing written, not even the folder
+
+
+def test_new_session_accepts_real_media(qtbot, tmp_path, minimal_session):
+    folder = tmp_path / "new"
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.create()
+    assert dialog.created == folder.resolve(), dialog.error.text()
+    assert load_session(folder).audio == (minimal_session / "audio.wav").resolve()
+
+
+def _run_app(*args: str, code: str = "", platform: str = "offscreen") -> subprocess.CompletedProcess:
+    """``visemes-app ARGS`` in a fresh interpreter (after running `code` there)."""
+    script = ("import sys\n" + code +
+              "from capture_app.main import main\nsys.exit(main(sys.argv[1:]))\n")
+    env = dict(os.environ, QT_QPA_PLATFORM=platform)
+    return subprocess.run([sys.executable, "-c", script, *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_screenshot_of_an_unknown_panel_exits_2_without_crashing(tmp_path, minimal_session):
+    out = tmp_path / "shot.png"
+    for _ in range(3):  # the crash at exit came 4 runs in 6
+        run = _run_app(str(minimal_session), "--screenshot", str(out), "--panel", "nope",
+                       "--settings", str(tmp_path / "s.ini"))
+        assert run.returncode == 2, run.stderr
+        errors = [line for line in run.stderr.splitlines() if "error" in line.lower()]
+        assert errors == ["visemes-app: error: no panel named 'nope' (panels: views, timeline, "
+                          "tracking, calibration, trajectories, messages)"], run.stderr
+        assert not out.exists()
+
+
+# Reports the window's size once the event loop runs, then closes it (the app then exits).
+REPORT_SIZE = """
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication
+app = QApplication([sys.argv[0]])
+def report():
+    from capture_app.main_window import MainWindow
+    window = next(w for w in app.topLevelWidgets() if isinstance(w, MainWindow) and w.isVisible())
+    print("SIZE", window.width(), window.height(), flush=True)
+    window.close()
+QTimer.singleShot(300, report)
+"""
+
+
+def test_the_remembered_window_size_is_kept_unless_size_is_given(tmp_path):
+    # a screen larger than the window (the offscreen default, 800x600, clamps restored geometry)
+    screen = tmp_path / "screen.json"
+    screen.write_text(json.dumps({"screens": [{"name": "big", "x": 0, "y": 0, "width": 1920,
+                                               "height": 1200, "logicalDpiX": 96,
+                                               "logicalDpiY": 96}]}))
+    platform = f"offscreen:configfile={screen}"
+    ini = str(tmp_path / "settings.ini")
+    for args, size in ((["--size", "1200x820"], "1200 820"),  # closed at this size
+                       ([], "1200 820"),                      # reopened as it was left
+                       (["--size", "1100x800"], "1100 800")):
+        run = _run_app("--settings", ini, *args, code=REPORT_SIZE, platform=platform)
+        assert run.returncode == 0 and f"SIZE {size}" in run.stdout, (args, run.stdout, run.stderr)
+
+
+def test_undo_and_redo_of_an_offset_write_messages(qtbot, tmp_path, minimal_session,
+                                                  monkeypatch):
+    import capture_app.models.session as session_model
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    texts = lambda: [m.text for m in win.messages.messages]  # noqa: E731
+    right = win.timeline.offsets["right"]
+    right.setValue(4)
+    assert texts()[-1] == "right camera: start_frame = 4 (saved to session.json)"
+    win.undo.undo()
+    assert texts()[-1] == "right camera: start_frame = 2 (undone, saved to session.json)"
+    assert load_session(minimal_session).cameras["right"].start_frame == 2 and right.value() == 2
+    win.undo.redo()
+    assert texts()[-1] == "right camera: start_frame = 4 (redone, saved to session.json)"
+    assert load_session(minimal_session).cameras["right"].start_frame == 4 and right.value() == 4
+
+    def full(session):
+        raise OSError(28, "No space left on device", str(session.manifest_path))
+
+    monkeypatch.setattr(session_model, "write_session", full)
+    win.undo.undo()  # shown, not raised
+    assert texts()[-1].startswith("right camera: start_frame not undone: OSError: [Errno 28]")
+    assert load_session(minimal_session).cameras["right"].start_frame == 4 and right.value() == 4
+    win.undo.redo()
+    right.setValue(7)  # refused: the box shows the saved value, nothing to undo
+    assert texts()[-1].startswith("cannot change the right offset: ")
+    assert right.value() == 4 and win.undo.index() == win.undo.count() == 1
+
+
+def test_no_sound_to_compare_points_at_the_start_frame_boxes(minimal_session):
+    from analysis.errors import WorkbenchError
+    from analysis.session.media import estimate_start_frames
+
+    with pytest.raises(WorkbenchError) as err:
+        estimate_start_frames(load_session(minimal_session))
+    assert "set start_frame by hand (the GUI's timeline has a box per camera)" in str(err.value)
+    assert "in session.json" not in str(err.value)

@@ -294,7 +294,7 @@ class MainWindow(QMainWindow):
 
         def apply(estimates):
             for view, est in estimates.items():
-                self.undo.push(SetStartFrame(self.session, view, est.frames))
+                self.undo.push(SetStartFrame(self.session, view, est.frames, self.messages))
             self.messages.info("offsets from audio: " + ", ".join(
                 f"{v} start_frame {e.frames} (lag {e.lag_s * 1000:.1f} ms, score {e.score:.2f})"
                 for v, e in estimates.items()) + " (saved to session.json)")

@@ -24,7 +24,11 @@ class CorrectMarker(QUndoCommand):
         self.old = session.correction(view, int(frame), marker)
 
     def redo(self) -> None:
-        self.session.put_correction(*self.key, *self.new)
+        try:
+            self.session.put_correction(*self.key, *self.new)
+        except BaseException:
+            self.setObsolete(True)  # nothing was saved: the stack drops it
+            raise
 
     def undo(self) -> None:
         if self.old is None:
@@ -47,7 +51,11 @@ class PlaceLabel(QUndoCommand):
         self.old_points = dict(pts)
 
     def redo(self) -> None:
-        self.session.set_label(self.view, self.frame, self.marker, *self.new)
+        try:
+            self.session.set_label(self.view, self.frame, self.marker, *self.new)
+        except BaseException:
+            self.setObsolete(True)  # nothing was saved: the stack drops it
+            raise
 
     def undo(self) -> None:
         self.session.put_labels(self.view, self.old_frame if self.old_frame is not None

@@ -77,7 +77,8 @@ def _open_container(path: Path):
     try:
         container = av.open(str(path))
     except (av.error.FFmpegError, OSError, UnicodeDecodeError) as exc:
-        raise WorkbenchError(f"not a readable video file ({exc})", path=path) from None
+        reason = getattr(exc, "strerror", None) or str(exc)  # FFmpeg's words, not its errno
+        raise WorkbenchError(f"not a readable video file ({reason})", path=path) from None
     if not container.streams.video:
         container.close()
         raise WorkbenchError("holds no video stream", path=path)

@@ -222,14 +222,14 @@ class StereoView(QWidget):
     clicked = Signal(str, float, float)
     pointMoved = Signal(str, str, str, float, float)
     repainted = Signal(int)
+    roiChanged = Signal(str, object)
+    optionsChanged = Signal(object)
 
     #: The next frame is composed ahead only when steps come at most this often (a person
     #: stepping, a held key's auto-repeat, playback); steps coming faster (a benchmark's
     #: back-to-back presses) only decode ahead: composing would not finish in time and
     #: would take the cores from the step being drawn.
     COMPOSE_AHEAD_INTERVAL_S = 0.012
-    roiChanged = Signal(str, object)
-    optionsChanged = Signal(object)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
                  parent: QWidget | None = None):
@@ -447,13 +447,13 @@ class StereoView(QWidget):
         shown = {view: {**pane.image.layers, **drawn[view]} for view, pane in self.panes.items()}
         compositor = self.compositor
 
-        def compose(view: str, bgra: np.ndarray | None):  # in a prefetch thread
+        def make(view: str, bgra: np.ndarray | None):  # in a prefetch thread
             for layer in drawn[view].values():
                 layer.bounds  # noqa: B018 -- worked out here, not while the step waits
             g = geometry[view]
             return None if bgra is None else compositor.compose(bgra, shown[view], g, key=(token, g))
 
-        futures = self.session.prefetch(target, then=compose)
+        futures = self.session.prefetch(target, then=make)
         if futures:
             self._ahead = _Ahead(target, self._generation, layers, drawn, futures)
 

@@ -73,6 +73,9 @@ class FrameItem(QGraphicsObject):
     #: window does not paint the background under it); this rectangle covers any box
     #: with room to spare (the item is added with ignoreBounds and clipped by its box).
     BOUNDS = QRectF(-1e5, -1e5, 2e5, 2e5)
+    #: Device pixels (x, y) around the points where a layer's symbols and texts may reach
+    #: (texts are written beside a point, at most a line above or below it).
+    REACH = (72, 28)
 
     def __init__(self, compositor: Compositor, box: pg.ViewBox):
         super().__init__()
@@ -142,10 +145,6 @@ class FrameItem(QGraphicsObject):
         """A composite made ahead; painted instead of composing when its key is
         ``(token, geometry)`` of the paint."""
         self._offered = composite
-
-    #: Device pixels (x, y) around the points where a layer's symbols and texts may reach
-    #: (texts are written beside a point, at most a line above or below it).
-    REACH = (72, 28)
 
     def _touch(self, token: object) -> None:
         self._token = object() if token is None else token

@@ -46,11 +46,17 @@ def _segment(session: Session, store: ProjectStore, progress: Progress) -> objec
     return segment_session(session, store, progress=progress)
 
 
+def _targets(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.visemes.targets import targets_session
+    return targets_session(session, store, progress=progress)
+
+
 STEPS: tuple[Step, ...] = (
     Step("track", "detect and track the dots in both views", _track),
     Step("calibrate", "calibrate both cameras from the helmet points", _calibrate),
     Step("reconstruct", "triangulate, remove head motion", _reconstruct),
     Step("segment", "segment the audio into words and phones", _segment),
+    Step("targets", "find the articulatory targets (Section 3.4)", _targets),
 )
 
 
@@ -65,10 +71,11 @@ def export_session(session: Session, store: ProjectStore, out_dir: str | Path) -
     from analysis.capture.reconstruct import export_reconstruction
     from analysis.capture.tracking import export_markers2d
     from analysis.speech.align import export_segmentation
+    from analysis.visemes.targets import export_targets
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    for export in (export_reconstruction, export_markers2d, export_segmentation):
+    for export in (export_reconstruction, export_markers2d, export_segmentation, export_targets):
         written += export(session, store, out)
     return written

@@ -12,7 +12,7 @@ from analysis.session.store import open_store
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="write the session's results as files other tools read",
                        description="Write calibration.json, markers2d.csv, trajectories.csv, "
-                                   "segmentation.TextGrid (and, once computed, targets.csv, "
+                                   "segmentation.TextGrid, targets.csv (and, once computed, "
                                    "visemes.json) into OUT.")
     p.add_argument("session", help="session folder (holding session.json)")
     p.add_argument("out", help="output folder (created if needed)")

@@ -1,0 +1,56 @@
+"""``visemes targets SESSION``: the articulatory target of every phone (Section 3.4)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the subcommand to the `visemes` parser."""
+    p = sub.add_parser(
+        "targets", help="find the articulatory target of every phone (Section 3.4)",
+        description="For every phone of the segmentation, its interval extended by the two "
+                    "previous frames, take the coordinate (x, y or z of P1..P4 in the head "
+                    "frame) of greatest displacement and its first stationary point: the "
+                    "articulatory target, with the 12 coordinates at that instant. Pauses are "
+                    "skipped. Needs `visemes reconstruct` and `visemes segment`; the targets "
+                    "go into the project (replacing earlier ones).")
+    p.add_argument("session", help="session folder (holding session.json)")
+    p.add_argument("--csv", metavar="OUT", default=None,
+                   help="also write targets.csv (word, phone, left, right, start_s, end_s, "
+                        "target_s, marker, axis, P1_x .. P4_z, viseme) to OUT")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
+    from analysis.errors import WorkbenchError
+    from analysis.visemes.targets import targets_session, write_targets_csv
+
+    if args.csv and not Path(args.csv).parent.is_dir():
+        raise WorkbenchError("the folder to write targets.csv in does not exist",
+                             path=Path(args.csv).parent)
+    session = load_session(args.session)
+    with open_store(session) as store:
+        search = targets_session(session, store)
+    found = search.targets
+    turning = sum(t.stationary for t in found)
+    print(f"{len(found)} targets ({turning} at a stationary point, {len(found) - turning} "
+          f"where the deciding coordinate only slows down); {search.n_silence} pauses skipped; "
+          f"stored in {session.project_path.name}")
+    deciding = Counter(f"{t.marker} {t.axis}" for t in found)
+    if deciding:
+        print("decided by: " + ", ".join(f"{k} {v}" for k, v in deciding.most_common()))
+    for u in search.unresolved:
+        where = f"'{u.word}'" if u.word else "outside the words"
+        print(f"warning: no target for [{u.phone}] of {where} at {u.start_s:.3f}-{u.end_s:.3f} "
+              f"s: {u.reason}", file=sys.stderr)
+    if args.csv:
+        print(f"wrote {write_targets_csv(args.csv, search.records())}")
+    return 0

@@ -1,0 +1,417 @@
+"""Articulatory targets (Section 3.4): the first stationary point of each phone.
+
+For each phone interval, extended by the two previous frames, the one of the 12
+coordinates (x, y, z of P1..P4 in the head frame) with the greatest displacement
+decides; its first stationary point (derivative zero) inside the interval is the
+phone's articulatory target, and the 12 coordinates at that instant are its value
+(Fig. 4 draws them as dots on P4's trajectory during [ˈpapɐ]).
+
+:func:`find_targets` works on arrays; :func:`targets_session` runs it on a
+session's stored trajectories and segmentation and stores the records
+(``store.put_targets``); :func:`write_targets_csv` writes ``targets.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.errors import Cancelled, WorkbenchError
+from analysis.speech.inventory import SILENCE
+
+__all__ = ["Target", "Unresolved", "TargetSearch", "find_targets", "targets_session",
+           "write_targets_csv", "export_targets", "CSV_COLUMNS", "FIDUCIALS"]
+
+FIDUCIALS = ("P1", "P2", "P3", "P4")
+AXES = ("x", "y", "z")
+CSV_COLUMNS = (["word", "phone", "left", "right", "start_s", "end_s", "target_s", "marker", "axis"]
+               + [f"{m}_{a}" for m in FIDUCIALS for a in AXES] + ["viseme"])
+"""Columns of ``targets.csv`` (DESIGN "Conventions"), a public interface."""
+
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Target:
+    """The articulatory target of one phone realisation.
+
+    Attributes
+    ----------
+    word, word_index : str, int
+        The word the phone is in and its position among the session's words
+        (pauses not counted); ``""`` and -1 for a phone outside every word.
+    phone : str
+        IPA label.
+    left, right : str or None
+        The neighbour phones within the word; None at the word's edges.
+    start_s, end_s : float
+        The acoustic interval, s.
+    target_s : float
+        Instant of the target, s (sub-frame).
+    frame : int
+        Session frame nearest `target_s`.
+    marker, axis : str
+        The fiducial and coordinate that decided (greatest displacement).
+    target : tuple of 12 float
+        x, y, z of P1, P2, P3, P4 at `target_s`, head frame, mm.
+    stationary : bool
+        True when the deciding coordinate has a stationary point in the interval;
+        False when it has none and the target is its least-speed instant there.
+    """
+
+    word: str
+    word_index: int
+    phone: str
+    left: str | None
+    right: str | None
+    start_s: float
+    end_s: float
+    target_s: float
+    frame: int
+    marker: str
+    axis: str
+    target: tuple[float, ...]
+    stationary: bool
+
+    def to_record(self) -> dict[str, Any]:
+        """The record stored in the project: the fields, `target` as a list of 12 floats."""
+        record = asdict(self)
+        record["target"] = [float(v) for v in self.target]
+        return record
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> "Target":
+        """The inverse of :meth:`to_record`."""
+        return cls(**{**record, "target": tuple(float(v) for v in record["target"])})
+
+
+@dataclass(frozen=True)
+class Unresolved:
+    """A phone that got no target, and why."""
+
+    word: str
+    word_index: int
+    phone: str
+    start_s: float
+    end_s: float
+    reason: str
+
+
+@dataclass
+class TargetSearch:
+    """What :func:`find_targets` found.
+
+    Attributes
+    ----------
+    targets : list of Target
+        In time order.
+    unresolved : list of Unresolved
+        Phones without a target (missing trajectory samples, outside the recording).
+    n_silence : int
+        Pause intervals skipped.
+    """
+
+    targets: list[Target]
+    unresolved: list[Unresolved]
+    n_silence: int
+
+    def records(self) -> list[dict[str, Any]]:
+        """The targets as the project's records (``store.put_targets``)."""
+        return [t.to_record() for t in self.targets]
+
+
+def _word_of(phones: list[tuple[float, float, str]],
+             words: list[tuple[float, float, str]]) -> list[int]:
+    """Index (among non-pause words) of the word holding each phone's midpoint; -1 if none."""
+    spoken = [w for w in words if w[2].strip() != SILENCE]
+    starts = np.array([w[0] for w in spoken])
+    ends = np.array([w[1] for w in spoken])
+    mid = np.array([(p[0] + p[1]) / 2 for p in phones])
+    if not spoken or not phones:
+        return [-1] * len(phones)
+    j = np.searchsorted(starts, mid, side="right") - 1
+    inside = (j >= 0) & (mid < ends[np.clip(j, 0, None)])
+    return [int(k) if ok else -1 for k, ok in zip(j, inside)]
+
+
+def _rows(rows: Sequence[Sequence[Any]], tier: str) -> list[tuple[float, float, str]]:
+    out = []
+    for i, r in enumerate(rows):
+        try:
+            out.append((float(r[0]), float(r[1]), str(r[2])))
+        except (TypeError, ValueError, IndexError):
+            raise WorkbenchError(f"{tier} interval {i}: expected [start_s, end_s, label], "
+                                 f"got {r!r}") from None
+    return out
+
+
+def _frames_text(frames: np.ndarray) -> str:
+    lo, hi = int(frames.min()), int(frames.max())
+    return f"frame {lo}" if lo == hi else f"frames {lo}-{hi}"
+
+
+def _first_stationary(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float,
+                      fps: float) -> float | None:
+    """First instant in [t_lo, t_hi] where the samples ``x`` change direction.
+
+    ``x`` holds frames ``k0 - 1 .. k1 + 1`` (NaN where unknown), so a sign
+    change of the first difference at frame ``k`` (``d[k-1] * d[k] <= 0``) can be
+    seen at the interval's first and last frames too; the instant is the vertex
+    of the parabola through frames ``k - 1, k, k + 1`` (within half a frame of ``k``).
+    """
+    d = np.diff(x)                                   # d[i] = x[i + 1] - x[i]
+    d1, d2 = d[:-1], d[1:]                           # around frames k0 .. k1
+    turn = np.flatnonzero((d1 * d2 <= 0) & np.isfinite(d1) & np.isfinite(d2))
+    for i in turn:
+        den = d1[i] - d2[i]
+        offset = 0.5 * (d1[i] + d2[i]) / den if den != 0 else 0.0
+        t = (k0 + i + offset) / fps
+        if t_lo - _EPS <= t <= t_hi + _EPS:
+            return float(t)
+    return None
+
+
+def _slowest(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float, fps: float) -> float:
+    """Where a coordinate that never turns in the interval comes closest to stopping.
+
+    ``x`` holds frames ``k0 - 1 .. k1 + 1`` (NaN where unknown); the first
+    difference ``d[k] = x[k+1] - x[k]`` is the speed at ``k + 1/2``. The first
+    local minimum of |d| (the coordinate touching zero speed without turning),
+    refined by the parabola through the three differences around it, inside
+    [t_lo, t_hi]; failing that, the end of the interval where |d| is smaller
+    (the coordinate's extreme there).
+    """
+    d = np.diff(x)                                   # speed at frames k0 - 1/2 .. k1 + 1/2
+    s = np.abs(d)
+    for i in range(1, len(d) - 1):
+        if np.isfinite(s[i - 1:i + 2]).all() and s[i] < s[i - 1] and s[i] <= s[i + 1]:
+            den = d[i - 1] - 2 * d[i] + d[i + 1]
+            offset = float(np.clip(0.5 * (d[i - 1] - d[i + 1]) / den, -0.5, 0.5)) if den else 0.0
+            t = (k0 - 0.5 + i + offset) / fps
+            if t_lo - _EPS <= t <= t_hi + _EPS:
+                return t
+    inner = np.abs(np.diff(x[1:-1]))
+    return (k0 if inner[0] <= inner[-1] else k1) / fps
+
+
+def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
+                 phones: Sequence[Sequence[Any]], words: Sequence[Sequence[Any]] = (), *,
+                 fiducials: Sequence[str] = FIDUCIALS, extend_frames: int = 2) -> TargetSearch:
+    """Articulatory target of every phone: the first stationary point (Section 3.4).
+
+    The phone interval ``[start_s, end_s)`` covers session frames ``k_a .. k_b``
+    (``k / fps`` inside it); it is extended to start `extend_frames` frames
+    earlier, at ``k_a - extend_frames``, to catch plosives whose closure comes
+    before their sound. Among the 12 coordinates the one with the greatest
+    displacement (max - min over those frames) decides. Its first stationary
+    point there is a sign change of the first difference at some frame ``k``
+    (``d[k-1] * d[k] <= 0``, ``d[k] = x[k+1] - x[k]``; the frames just outside
+    the interval serve as neighbours), located to sub-frame precision at the
+    vertex of the parabola through frames ``k - 1, k, k + 1``, and kept when it
+    falls inside ``[(k_a - extend_frames) / fps, end_s]``. When the coordinate
+    does not turn there (it moves one way all through), ``stationary`` is False
+    and the target is where it comes closest to stopping: the first local
+    minimum of |d| (a zero of the derivative that the samples only approach),
+    at the vertex of the parabola through the three differences around it
+    (``d[k]`` is the speed at ``k + 1/2``); failing that, the end of the interval
+    where it is slower, i.e. the coordinate's extreme there. The 12 values at
+    ``target_s`` are linearly interpolated between the two frames around it.
+
+    The three-sample parabola is exact for a symmetric extremum; at an
+    asymmetric one (fast on one side, slow on the other) its vertex leans
+    towards the slow side by a fraction of a frame.
+
+    Parameters
+    ----------
+    head : (n_frames, n_markers, 3) ndarray
+        Marker positions in the head frame, mm, per session frame; NaN where missing.
+    markers : sequence of str
+        Names of the columns of `head`.
+    fps : float
+        Frame rate: session frame k is at k / fps s.
+    phones : sequence of [start_s, end_s, ipa]
+        The phone tier; pauses (label ``""``) are skipped and counted.
+    words : sequence of [start_s, end_s, label]
+        The word tier: a phone belongs to the word holding its midpoint, and its
+        `left` / `right` are its neighbours in that word (None at the word's edges),
+        as truth.json's "realisations".
+    fiducials : sequence of 4 str
+        The markers whose x, y, z make the 12-D target, in order.
+    extend_frames : int
+        Frames by which each interval is extended backwards (the paper's two).
+
+    Returns
+    -------
+    TargetSearch
+        The targets, the phones left without one (a missing trajectory sample in
+        the interval, or an interval outside the recording) with the reason, and
+        the number of pauses skipped.
+
+    Raises
+    ------
+    WorkbenchError
+        When a fiducial is not among `markers`, `head` is not (n, m, 3), or `fps`
+        is not positive.
+
+    References
+    ----------
+    De Martino, Magalhães, Violaro (2006), Section 3.4 and Fig. 4.
+
+    Examples
+    --------
+    >>> t = np.arange(50) / 50.0
+    >>> head = np.zeros((50, 4, 3))
+    >>> head[:, 3, 1] = -5.0 * np.cos(2 * np.pi * (t - 0.3))   # P4 y lowest at 0.3 s
+    >>> found = find_targets(head, ["P1", "P2", "P3", "P4"], 50.0,
+    ...                      [[0.0, 0.2, ""], [0.2, 0.5, "a"]], [[0.2, 0.5, "pa"]])
+    >>> tg = found.targets[0]
+    >>> (tg.marker, tg.axis, round(tg.target_s, 3), tg.stationary, found.n_silence)
+    ('P4', 'y', 0.3, True, 1)
+    """
+    head = np.asarray(head, dtype=float)
+    if head.ndim != 3 or head.shape[2] != 3:
+        raise WorkbenchError(f"trajectories must be (n_frames, n_markers, 3), got {head.shape}")
+    if not fps > 0:
+        raise WorkbenchError(f"frame rate must be positive, got {fps!r}")
+    markers = list(markers)
+    if len(markers) != head.shape[1]:
+        raise WorkbenchError(f"{len(markers)} marker names for {head.shape[1]} trajectory columns")
+    missing = [m for m in fiducials if m not in markers]
+    if missing:
+        raise WorkbenchError(f"the trajectories hold no {', '.join(missing)} "
+                             f"(markers: {', '.join(markers)})")
+    fiducials = tuple(fiducials)
+    n = head.shape[0]
+    coords = head[:, [markers.index(m) for m in fiducials], :].reshape(n, 3 * len(fiducials))
+    padded = np.full((n + 2, coords.shape[1]), np.nan)
+    padded[1:-1] = coords                            # padded[k + 1] is frame k
+    phone_rows = _rows(phones, "phones")
+    word_rows = _rows(words, "words")
+    spoken_words = [w for w in word_rows if w[2].strip() != SILENCE]
+    speech = [p for p in phone_rows if p[2].strip() != SILENCE]
+    owner = _word_of(speech, word_rows)
+    targets: list[Target] = []
+    unresolved: list[Unresolved] = []
+    for i, ((start, end, ipa), w) in enumerate(zip(speech, owner)):
+        word = spoken_words[w][2] if w >= 0 else ""
+        left = speech[i - 1][2] if i > 0 and w >= 0 and owner[i - 1] == w else None
+        right = speech[i + 1][2] if i + 1 < len(speech) and w >= 0 and owner[i + 1] == w else None
+        k_a = math.ceil(start * fps - _EPS)
+        k_b = math.ceil(end * fps - _EPS) - 1
+        k0, k1 = max(k_a - extend_frames, 0), min(k_b, n - 1)
+
+        def skip(reason: str) -> None:
+            unresolved.append(Unresolved(word, w, ipa, start, end, reason))
+
+        if k1 - k0 < 1:
+            skip(f"fewer than two frames of trajectories in the interval (frames "
+                 f"{k_a - extend_frames}-{k_b}, recording has {n})")
+            continue
+        window = coords[k0:k1 + 1]
+        bad = ~np.isfinite(window)
+        if bad.any():
+            rows, cols = np.nonzero(bad)
+            names = sorted({fiducials[c // 3] for c in cols})
+            skip(f"no 3D position of {', '.join(names)} in {_frames_text(rows + k0)}")
+            continue
+        c = int(np.argmax(np.ptp(window, axis=0)))
+        x = padded[k0:k1 + 3, c]                     # frames k0 - 1 .. k1 + 1
+        t = _first_stationary(x, k0, k1, k0 / fps, end, fps)
+        stationary = t is not None
+        if t is None:
+            t = _slowest(x, k0, k1, k0 / fps, end, fps)
+        u = t * fps
+        f = min(int(np.floor(u)), n - 2)
+        a = u - f
+        value = (1 - a) * coords[f] + a * coords[f + 1]
+        targets.append(Target(word=word, word_index=w, phone=ipa, left=left, right=right,
+                              start_s=start, end_s=end, target_s=float(t),
+                              frame=int(round(u)), marker=fiducials[c // 3], axis=AXES[c % 3],
+                              target=tuple(float(v) for v in value), stationary=stationary))
+    return TargetSearch(targets=targets, unresolved=unresolved,
+                        n_silence=len(phone_rows) - len(speech))
+
+
+# -- the step on a session -------------------------------------------------------------
+
+def targets_session(session, store, *, extend_frames: int = 2,
+                    progress: Callable[[int, int], object] | None = None) -> TargetSearch:
+    """Find the targets of a session's stored trajectories and segmentation and store them.
+
+    Stores ``store.put_targets(search.records())`` (replacing earlier ones) and a
+    line in the project's history.
+
+    Raises
+    ------
+    WorkbenchError
+        When the project holds no trajectories (run ``visemes reconstruct``) or no
+        segmentation (run ``visemes segment``).
+    """
+    if progress is not None and progress(0, 2) is False:
+        raise Cancelled()
+    got = store.get_arrays("trajectories")
+    if got is None or "head" not in got[0]:
+        raise WorkbenchError("no 3D trajectories: run `visemes reconstruct` first",
+                             path=session.project_path)
+    seg = store.get_segmentation()
+    if not seg or not any(str(p[2]).strip() for p in seg.get("phones", [])):
+        raise WorkbenchError("no phone segmentation: run `visemes segment` first",
+                             path=session.project_path)
+    arrays, meta = got
+    search = find_targets(arrays["head"], meta.get("markers", session.markers),
+                          float(meta.get("fps", session.fps)), seg["phones"], seg.get("words", []),
+                          extend_frames=extend_frames)
+    if progress is not None and progress(1, 2) is False:
+        raise Cancelled()
+    store.put_targets(search.records())
+    store.log("targets", f"{len(search.targets)} targets "
+              f"({sum(not t.stationary for t in search.targets)} without a stationary point), "
+              f"{len(search.unresolved)} phones without one, {search.n_silence} pauses skipped")
+    if progress is not None:
+        progress(2, 2)
+    return search
+
+
+def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Path:
+    """Write ``targets.csv`` (:data:`CSV_COLUMNS`, one row per target record), atomically.
+
+    ``viseme`` is the record's ``viseme`` when it has one (after clustering), else empty.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise WorkbenchError("the folder to write targets.csv in does not exist",
+                             path=path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(CSV_COLUMNS)
+            for r in records:
+                w.writerow([r["word"], r["phone"], r["left"] or "", r["right"] or "",
+                            f"{r['start_s']:.6f}", f"{r['end_s']:.6f}", f"{r['target_s']:.6f}",
+                            r["marker"], r["axis"]] + [f"{v:.4f}" for v in r["target"]]
+                           + [r.get("viseme") or ""])
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def export_targets(session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``targets.csv`` into `out_dir` if the project holds targets (else nothing)."""
+    records = store.get_targets()
+    if not records:
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [write_targets_csv(out / "targets.csv", records)]

@@ -2,8 +2,10 @@
 
 Phone boundaries are dashed vertical lines with the phone (IPA) between them,
 articulatory targets are black dots (large on the fiducial and coordinate
-that decided the target, small on the others), and a movable vertical line is
-the video cursor, linked both ways to the shared timeline.
+that decided the target, hollow where that coordinate has no stationary point
+in the interval; small grey on the others), and a movable vertical line is
+the video cursor, linked both ways to the shared timeline. "Find targets" runs
+``analysis.visemes.targets.targets_session`` off the GUI thread.
 """
 
 from __future__ import annotations
@@ -11,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
+                               QVBoxLayout, QWidget)
 
 from analysis.session.manifest import FIDUCIALS
 from capture_app.context import AppContext
@@ -22,15 +24,14 @@ COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P
 SHOWN = ("P1", "P2", "P3", "P4")
 
 
-def _target_value(target: dict, markers: tuple[str, ...], marker: str, axis: int) -> float:
-    """The head-frame coordinate `axis` of `marker` in a target record (NaN if absent)."""
-    key = f"{marker}_{AXES[axis]}"
-    if key in target:
-        return float(target[key])
+def _target_value(target: dict, marker: str, axis: int) -> float:
+    """The head-frame coordinate `axis` of `marker` in a target record (its 12-value
+    ``target``: x, y, z of P1..P4); NaN if absent."""
     vec = target.get("target")
-    if vec is not None and marker in SHOWN and len(vec) == 12:
-        return float(vec[3 * SHOWN.index(marker) + axis])
-    return float("nan")
+    if vec is None or marker not in SHOWN or len(vec) != 12:
+        return float("nan")
+    value = vec[3 * SHOWN.index(marker) + axis]
+    return float("nan") if value is None else float(value)
 
 
 class TrajectoryPanel(QWidget):
@@ -39,6 +40,7 @@ class TrajectoryPanel(QWidget):
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
         self.ctx = ctx
+        self.worker = None
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         row = QHBoxLayout()
@@ -50,6 +52,13 @@ class TrajectoryPanel(QWidget):
             c.toggled.connect(self.redraw)
             row.addWidget(c)
             self.checks[m] = c
+        self.relative = QCheckBox("displacement", self)
+        self.relative.setToolTip("Each marker's coordinates minus their median over the "
+                                 "session (as the paper's Fig. 4), so that the motions of "
+                                 "P1..P4 share one scale")
+        self.relative.setChecked(True)
+        self.relative.toggled.connect(self.redraw)
+        row.addWidget(self.relative)
         row.addSpacing(20)
         row.addWidget(QLabel("window"))
         self.window = QDoubleSpinBox(self)
@@ -62,6 +71,12 @@ class TrajectoryPanel(QWidget):
         row.addWidget(self.window)
         self.info = QLabel("", self)
         row.addWidget(self.info, 1)
+        self.targets_button = QPushButton("Find targets", self)
+        self.targets_button.setToolTip(
+            "Articulatory target of every phone (Section 3.4): the first stationary point of "
+            "the coordinate of greatest displacement in the phone, extended by two frames")
+        self.targets_button.clicked.connect(self.find_targets)
+        row.addWidget(self.targets_button)
         lay.addLayout(row)
         self.graphics = pg.GraphicsLayoutWidget(self)
         self.graphics.setBackground("w")
@@ -89,6 +104,7 @@ class TrajectoryPanel(QWidget):
             self.cursors.append(line)
         self.graphics.scene().sigMouseClicked.connect(self._plot_clicked)
         self._items: list = []
+        self._offsets: dict[tuple[str, int], float] = {}
         self._t_end = 0.0
         # the cursor follows the timeline at most 25 times a second (the views come first)
         self._cursor_timer = QTimer(self)
@@ -100,6 +116,33 @@ class TrajectoryPanel(QWidget):
                     ctx.session.targetsChanged, ctx.session.opened, ctx.session.closed):
             sig.connect(self.redraw)
         self.redraw()
+
+    # -- the targets job -------------------------------------------------------------
+    def find_targets(self) -> None:
+        """Find the articulatory targets from the stored trajectories and segmentation
+        (off the GUI thread); problems arrive as messages."""
+        from analysis.visemes.targets import targets_session
+
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return
+        self.worker = self.ctx.run_job("articulatory targets", targets_session, s.session,
+                                       s.store, on_result=self._targets_found)
+        self.worker.signals.finished.connect(self._job_finished)
+        self.targets_button.setEnabled(False)
+
+    def _targets_found(self, search) -> None:
+        self.ctx.session.results_changed("targets")
+        slowed = sum(not t.stationary for t in search.targets)
+        self.ctx.messages.info(f"{len(search.targets)} targets ({slowed} where the deciding "
+                               f"coordinate only slows down), {search.n_silence} pauses skipped")
+        for u in search.unresolved:
+            self.ctx.messages.warning(f"no target for [{u.phone}] of '{u.word}' at "
+                                      f"{u.start_s:.3f} s: {u.reason}")
+
+    def _job_finished(self) -> None:
+        self.worker = None
+        self.targets_button.setEnabled(self.ctx.session.is_open)
 
     # -- cursor ------------------------------------------------------------------
     def showEvent(self, event) -> None:
@@ -170,16 +213,23 @@ class TrajectoryPanel(QWidget):
         self._t_end = float(t[-1]) if t.size else 0.0
         shown = [m for m in SHOWN if m in markers and self.checks[m].isChecked()]
         ranges = []
+        self._offsets = {}
         for a, plot in enumerate(self.plots):
+            plot.setLabel("left", f"{'Δ' if self.relative.isChecked() else ''}{AXES[a]} (mm)")
+            vals = []
             for m in shown:
                 y = head[:, markers.index(m), a]
-                curve = pg.PlotDataItem(t, y, pen=pg.mkPen(COLORS[m], width=1.5), connect="finite")
+                finite = y[np.isfinite(y)]
+                off = float(np.median(finite)) if self.relative.isChecked() and finite.size else 0.0
+                self._offsets[(m, a)] = off
+                curve = pg.PlotDataItem(t, y - off, pen=pg.mkPen(COLORS[m], width=1.5),
+                                        connect="finite")
                 self._add(plot, curve)
-            vals = head[:, [markers.index(m) for m in shown], a] if shown else np.zeros((0, 0))
-            finite = vals[np.isfinite(vals)]
+                vals.append(finite - off)
+            finite = np.concatenate(vals) if vals else np.zeros(0)
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
         self._draw_segmentation(ranges)
-        self._draw_targets(markers, shown)
+        self._draw_targets(shown)
         n_phones = sum(1 for p in (s.segmentation() or {}).get("phones", []) if str(p[2]).strip())
         n_targets = len(s.targets() or [])
         self.info.setText(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
@@ -212,26 +262,33 @@ class TrajectoryPanel(QWidget):
             text.setPos((a + b) / 2, hi + 0.05 * (hi - lo + 1e-9))
             self._add(self.plots[0], text, ignore_bounds=True)
 
-    def _draw_targets(self, markers: tuple[str, ...], shown: list[str]) -> None:
+    def _draw_targets(self, shown: list[str]) -> None:
         targets = self.ctx.session.targets() or []
         if not targets:
             return
         for a, plot in enumerate(self.plots):
-            big_x, big_y, small_x, small_y = [], [], [], []
+            small, big, hollow = ([], []), ([], []), ([], [])
             for tg in targets:
                 ts = tg.get("target_s")
                 if ts is None:
                     continue
                 for m in shown:
-                    value = _target_value(tg, markers, m, a)
+                    value = _target_value(tg, m, a) - self._offsets.get((m, a), 0.0)
                     if not np.isfinite(value):
                         continue
-                    deciding = tg.get("marker") == m and tg.get("axis") == AXES[a]
-                    (big_x if deciding else small_x).append(ts)
-                    (big_y if deciding else small_y).append(value)
-            if small_x:
-                self._add(plot, pg.ScatterPlotItem(small_x, small_y, size=4, pen=None,
-                                                   brush=pg.mkBrush("#00000080")))
-            if big_x:
-                self._add(plot, pg.ScatterPlotItem(big_x, big_y, size=10, pen=None,
+                    if tg.get("marker") == m and tg.get("axis") == AXES[a]:
+                        xs, ys = big if tg.get("stationary", True) else hollow
+                    else:
+                        xs, ys = small
+                    xs.append(float(ts))
+                    ys.append(value)
+            if small[0]:
+                self._add(plot, pg.ScatterPlotItem(*small, size=4, pen=None,
+                                                   brush=pg.mkBrush("#00000070")))
+            if big[0]:
+                self._add(plot, pg.ScatterPlotItem(*big, size=10, pen=pg.mkPen("w", width=1),
                                                    brush=pg.mkBrush("#000000")))
+            if hollow[0]:
+                self._add(plot, pg.ScatterPlotItem(*hollow, size=10,
+                                                   pen=pg.mkPen("#000000", width=2),
+                                                   brush=pg.mkBrush("#ffffff")))

@@ -349,6 +349,20 @@ def targets_session(session, store, *, extend_frames: int = 2,
     Stores ``store.put_targets(search.records())`` (replacing earlier ones) and a
     line in the project's history.
 
+    Parameters
+    ----------
+    session : Session
+    store : ProjectStore
+        Holding ``trajectories`` (the ``head`` array) and the ``current`` segmentation.
+    extend_frames : int
+        As in :func:`find_targets`.
+    progress : callable, optional
+        ``progress(done, total)``; returning False cancels (:class:`Cancelled`).
+
+    Returns
+    -------
+    TargetSearch
+
     Raises
     ------
     WorkbenchError

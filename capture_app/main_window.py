@@ -44,6 +44,7 @@ class MainWindow(QMainWindow):
                               WorkerPool(self))
         self.ctx.detection, self.ctx.tracking = _settings_models(self)
         self.ctx.label_tool = LabelTool(self)
+        self._restart_labels: tuple[str, int] | None = None  # (view, frame) asked to start over
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
@@ -340,6 +341,8 @@ class MainWindow(QMainWindow):
             return
         frame, marker = self.frames.frame, tool.marker
         refused = self.view.picture_at(view, u, v)
+        if marker in tool.unseen.get(view, ()):
+            refused = f"the {view} camera never sees {marker} (choose a marker it sees)"
         if refused:
             self.messages.warning(f"{marker} not placed: {refused}")
             return
@@ -354,8 +357,18 @@ class MainWindow(QMainWindow):
             return
         labels = self.session.labels()
         if labels.points.get(view) and labels.frame.get(view) != frame:
-            self.messages.warning(f"labels of {view} were in frame {labels.frame[view]}; "
-                                  f"labelling starts over in frame {frame}")
+            # a view's labels belong to one frame: starting over elsewhere replaces them,
+            # so it takes a second click in this frame
+            if self._restart_labels != (view, frame):
+                self._restart_labels = (view, frame)
+                self.messages.warning(
+                    f"{marker} not placed: the {len(labels.points[view])} labels of {view} are in "
+                    f"frame {labels.frame[view]}; click again here to start them over in frame "
+                    f"{frame} (they are replaced; Ctrl+Z brings them back)")
+                return
+            self.messages.warning(f"labels of {view} start over in frame {frame} (the ones of "
+                                  f"frame {labels.frame[view]} are replaced)")
+        self._restart_labels = None
         try:
             self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
         except (ValueError, OSError) as exc:

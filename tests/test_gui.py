@@ -459,3 +459,43 @@ def test_redo_answers_ctrl_shift_z(qtbot, tmp_path, minimal_session):
     QTest.keyClick(win, Qt.Key.Key_Z,
                    Qt.KeyboardModifier.ControlModifier | Qt.KeyboardModifier.ShiftModifier)
     assert win.undo.index() == 1
+
+
+def test_a_marker_the_view_never_sees_is_not_placed(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    tool = win.ctx.label_tool
+    tool.arm("test", "P2b", ("P1", "P2b"), action="correct")
+    tool.set_unseen({"left": {"P2b"}})
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    click(graphics, view_to_widget(pane, graphics, 20.0, 20.0))
+    assert "never sees P2b" in win.messages.messages[-1].text
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.corrections("left") == []
+
+
+def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_path, minimal_session):
+    """A view's labels belong to one frame: a click in another frame asks first; the
+    second click there replaces them, and undo brings them back."""
+    win = make_window(qtbot, tmp_path, minimal_session, frame=0)
+    panel = win.panels["tracking"]
+    panel.marker_combo.setCurrentText("P1")
+    panel.label_button.setChecked(True)
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
+    click(graphics, view_to_widget(pane, graphics, 40.0, 12.0))
+    win.frames.set_frame(1)
+    qtbot.wait(20)
+    win.ctx.label_tool.arm("tracking", "P1", win.ctx.label_tool.order)
+    click(graphics, view_to_widget(pane, graphics, 12.0, 24.0))
+    assert "click again" in win.messages.messages[-1].text
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.labels("left")[0] == 0 and set(store.labels("left")[1]) == {"P1", "P2"}
+    click(graphics, view_to_widget(pane, graphics, 12.0, 24.0))
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        frame, pts = store.labels("left")
+    assert frame == 1 and set(pts) == {"P1"}
+    win.undo.undo()
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.labels("left")[0] == 0 and set(store.labels("left")[1]) == {"P1", "P2"}

@@ -82,6 +82,13 @@ class LabelTool(QObject):
         self.owner = self.marker = None
         self.changed.emit()
 
+    def reset(self) -> None:
+        """Disarm (whoever armed the tool) and forget the view last clicked and the unseen
+        markers: what a newly opened, or closed, session starts from."""
+        self.view = None
+        self.unseen = {}
+        self.disarm()
+
     def set_unseen(self, unseen: Mapping[str, Collection[str]]) -> None:
         """Tell the tool which markers each view never sees (``{view: markers}``)."""
         self.unseen = {view: frozenset(names) for view, names in unseen.items()}

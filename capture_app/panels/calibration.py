@@ -104,6 +104,7 @@ class CalibrationPanel(QWidget):
         self.reconstruct_button.clicked.connect(self.reconstruct)
         self.threshold.valueChanged.connect(self.update_table)
         ctx.session.opened.connect(self._session_opened)
+        ctx.session.closed.connect(self._session_closed)
         ctx.session.calibrationChanged.connect(self.update_table)
         ctx.session.labelsChanged.connect(self._update_points_info)
         self._set_enabled(False)
@@ -114,6 +115,8 @@ class CalibrationPanel(QWidget):
             w.setEnabled(on)
 
     def _session_opened(self, session) -> None:
+        # points of the last session are not clicked into this one
+        self.ctx.label_tool.disarm(OWNER)
         labels = self.ctx.session.labels()
         frames = list(labels.frame.values())
         cal_frames = [c.get("frame") for v in session.views
@@ -122,6 +125,10 @@ class CalibrationPanel(QWidget):
         self._set_enabled(True)
         self._update_points_info()
         self.update_table()
+
+    def _session_closed(self) -> None:
+        self.ctx.label_tool.disarm(OWNER)
+        self._set_enabled(False)
 
     # -- reference points -------------------------------------------------------------
     def _click_toggled(self, on: bool) -> None:

@@ -190,3 +190,108 @@ def test_detected_dots_checkbox_follows_the_view_menu(qtbot, win):
     assert not win.view.options.dots and not tracking.show_dots.isChecked()
     tracking.show_dots.setChecked(True)
     assert win.view.options.dots and action.isChecked()
+
+
+def _unrecorded_flagged(win) -> None:
+    """Tracks flagged missing wherever a camera did not record (left: 5-6, right: 0-1),
+    besides the P3 gap of frames 1-2 (what a tracker stores)."""
+    for view in ("left", "right"):
+        uv, flags, meta = _tracks(win.frames.n_frames, view)
+        lo, hi = win.session.media.frame_range(view)
+        for rows in (slice(0, lo), slice(hi, None)):
+            uv[rows] = np.nan
+            flags[rows] = TRACK_FLAGS["missing"]
+        win.session.store.put_tracks(view, uv, flags, meta)
+    win.session.results_changed("tracks")
+
+
+def test_gaps_and_flagged_navigation_skip_frames_a_camera_did_not_record(qtbot, win):
+    tracking = win.panels["tracking"]
+    assert win.session.media.frame_range("left") == (0, 5)
+    assert win.session.media.frame_range("right") == (2, 7)
+    _unrecorded_flagged(win)
+    rows = [[tracking.gaps.topLevelItem(i).text(c) for c in range(4)]
+            for i in range(tracking.gaps.topLevelItemCount())]
+    # only the P3 gap, cut to the frames each camera recorded
+    assert rows == [["left", "P3", "1-2", "missing"], ["right", "P3", "2", "missing"]]
+    assert tracking.gaps_info.text().startswith("2 runs")
+    tracking.view_combo.setCurrentText("right")
+    tracking.marker_combo.setCurrentText("P1")
+    win.frames.set_frame(6)
+    tracking.goto_flagged(-1)
+    assert win.frames.frame == 6
+    assert "no flagged frame of P1 in right before frame 6" in win.messages.messages[-1].text
+    tracking.marker_combo.setCurrentText("P3")
+    tracking.goto_flagged(-1)
+    assert win.frames.frame == 2
+    tracking.goto_flagged(-1)  # frame 1 is flagged but the right camera did not record it
+    assert win.frames.frame == 2
+    tracking.view_combo.setCurrentText("left")
+    tracking.marker_combo.setCurrentText("P1")
+    win.frames.set_frame(3)
+    tracking.goto_flagged(1)  # left frames 5-6 are flagged but not recorded
+    assert win.frames.frame == 3
+
+
+def test_absent_refused_where_unrecorded_and_acts_on_the_view_clicked(qtbot, win):
+    tracking, graphics = win.panels["tracking"], win.view.graphics
+    _add_tracks(win)
+    store = win.session.store
+    win.frames.set_frame(1)
+    tracking.view_combo.setCurrentText("right")
+    tracking.marker_combo.setCurrentText("P1")
+    assert tracking.absent_button.text() == "P1 absent in right"
+    count = win.undo.count()
+    tracking.absent_button.click()
+    assert win.undo.count() == count and store.corrections("right") == []
+    msg = win.messages.messages[-1]
+    assert msg.level == "warning"
+    assert msg.text == "P1 not marked absent: the right camera did not record session frame 1"
+    # correct mode: a click in the left view makes the panel (and "absent") act on left
+    win.frames.set_frame(3)
+    tracking.marker_combo.setCurrentText("P4")
+    tracking.correct_button.setChecked(True)
+    left = win.view.panes["left"]
+    click(graphics, view_to_widget(left, graphics, 20, 22))
+    assert tracking.view_combo.currentText() == "left"
+    assert tracking.marker_combo.currentText() == "P4" == win.ctx.label_tool.marker
+    assert tracking.absent_button.text() == "P4 absent in left"
+    j = list(DEFAULT_MARKERS).index("P4")
+    assert win.session.tracks("left").uv[3, j] == pytest.approx((20, 22), abs=1.0)
+    tracking.absent_button.click()
+    assert win.undo.count() == count + 2
+    assert np.isnan(win.session.tracks("left").uv[3, j]).all()
+    assert np.isfinite(win.session.tracks("right").uv[3, j]).all()
+    assert win.messages.messages[-1].text == "P4 marked absent in left frame 3 (saved)"
+    # a click refused where the camera did not record leaves the panel on its view
+    win.frames.set_frame(0)
+    click(graphics, view_to_widget(win.view.panes["right"], graphics, 20, 22))
+    assert tracking.view_combo.currentText() == "left"
+    assert store.corrections("right") == []
+
+
+def test_opening_or_closing_a_session_disarms_clicking(qtbot, win, tmp_path):
+    tracking, calibration = win.panels["tracking"], win.panels["calibration"]
+    tool, graphics = win.ctx.label_tool, win.view.graphics
+    tracking.label_button.setChecked(True)
+    assert tool.owner == "tracking" and tool.marker == "P1"
+    other = write_minimal_session(tmp_path / "other", n_frames=4)
+    assert win.open_session(other)
+    assert tool.owner is None and tool.marker is None and tool.view is None
+    assert not tracking.label_button.isChecked() and not tracking.correct_button.isChecked()
+    win.frames.set_frame(2)
+    click(graphics, view_to_widget(win.view.panes["left"], graphics, 20, 20))
+    assert win.session.store.labels("left") is None or not win.session.store.labels("left")[1]
+    assert win.undo.count() == 0
+    tracking.correct_button.setChecked(True)
+    assert tool.action == "correct" and tool.owner == "tracking"
+    win.session.close()
+    assert tool.owner is None and not tracking.correct_button.isChecked()
+    assert win.open_session(other)
+    calibration.click_button.setChecked(True)
+    assert tool.owner == "calibration" and tool.marker == "R1"
+    win.session.close()
+    assert tool.owner is None and not calibration.click_button.isChecked()
+    assert not calibration.click_button.isEnabled()
+    assert win.open_session(other)
+    assert tool.owner is None and calibration.click_button.isEnabled()

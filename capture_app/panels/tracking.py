@@ -131,13 +131,13 @@ class TrackingPanel(QWidget):
                                        "Dragging a tracked marker corrects it too.")
         self.absent_button = QPushButton("Absent here", bottom)
         self.absent_button.setToolTip("Mark the chosen marker as not visible in the shown frame "
-                                      "of the preview's view")
+                                      "of the view chosen above (the view last clicked)")
         self.prev_flag = QPushButton("< flagged", bottom)
         self.prev_flag.setToolTip("Previous frame where the chosen marker is missing, filled or "
-                                  "uncertain in the preview's view (Ctrl+Left)")
+                                  "uncertain in the view chosen above (Ctrl+Left)")
         self.next_flag = QPushButton("flagged >", bottom)
         self.next_flag.setToolTip("Next frame where the chosen marker is missing, filled or "
-                                  "uncertain in the preview's view (Ctrl+Right)")
+                                  "uncertain in the view chosen above (Ctrl+Right)")
         self.prev_flag.clicked.connect(lambda: self.goto_flagged(-1))
         self.next_flag.clicked.connect(lambda: self.goto_flagged(1))
         for key, d in (("Ctrl+Left", -1), ("Ctrl+Right", 1)):
@@ -215,12 +215,17 @@ class TrackingPanel(QWidget):
         ctx.session.opened.connect(self._session_opened)
         ctx.session.closed.connect(self._session_closed)
         ctx.session.tracksChanged.connect(self.update_gaps)
+        ctx.session.offsetsChanged.connect(self.update_gaps)  # the recorded frames moved
         self.view_combo.currentTextChanged.connect(lambda _v: self._fill_markers())
+        self.view_combo.currentTextChanged.connect(self._show_absent_target)
+        self.marker_combo.currentTextChanged.connect(self._show_absent_target)
         ctx.session.labelsChanged.connect(self._update_labels_info)
         self.track_button.setEnabled(False)
 
     # -- session -----------------------------------------------------------------
     def _session_opened(self, session) -> None:
+        # an armed tool must not place a marker of the last session in this one
+        self.ctx.label_tool.reset()
         self.view_combo.blockSignals(True)
         self.view_combo.clear()
         self.view_combo.addItems(list(session.views))
@@ -232,21 +237,53 @@ class TrackingPanel(QWidget):
         self.progress.reset()
         self.update_gaps()
         self._update_labels_info()
+        self._show_absent_target()
         self.schedule_preview()
 
     def _session_closed(self) -> None:
         self.progress.reset()
-        self.ctx.label_tool.set_unseen({})
+        self.ctx.label_tool.reset()
         self.update_gaps()
+        self._show_absent_target()
+
+    def _recorded(self, view: str) -> tuple[int, int]:
+        """Half-open range of the session frames `view`'s camera recorded ((0, 0) if none)."""
+        s = self.ctx.session
+        if s.media is None or view not in s.views:
+            return 0, 0
+        try:
+            lo, hi = s.media.frame_range(view)
+        except (KeyError, ValueError, AttributeError):
+            return 0, int(s.n_frames)
+        return max(0, int(lo)), max(0, int(hi))
+
+    def _show_absent_target(self, *_) -> None:
+        view, marker = self.view_combo.currentText(), self.marker_combo.currentText()
+        self.absent_button.setText(f"{marker} absent in {view}" if view and marker
+                                   else "Absent here")
 
     def _options_changed(self, options) -> None:
         self.show_dots.blockSignals(True)
         self.show_dots.setChecked(bool(options.dots))
         self.show_dots.blockSignals(False)
 
-    def _clicked_in(self, view: str, *_) -> None:
+    def _clicked_in(self, view: str, u: float = float("nan"), v: float = float("nan")) -> None:
         # connected before the main window's handler: the tool knows the view it advances in
-        self.ctx.label_tool.view = view
+        tool = self.ctx.label_tool
+        tool.view = view
+        if tool.owner != OWNER or view == self.view_combo.currentText() \
+                or self.view_combo.findText(view) < 0:
+            return
+        if tool.marker in tool.unseen.get(view, ()) or self.ctx.view.picture_at(view, u, v):
+            return  # a click refused there: the panel stays on its view
+        # the panel (gaps navigation, "absent") follows the view clicked; the armed marker
+        # is offered there, so choosing the view does not re-arm another one
+        self.view_combo.blockSignals(True)
+        self.view_combo.setCurrentText(view)
+        self.view_combo.blockSignals(False)
+        self._fill_markers(rearm=False)
+        self._show_absent_target()
+        self.schedule_preview()
 
     def _fill_markers(self, rearm: bool = True) -> None:
         """Offer the markers the preview's view sees (all of them before tracking).
@@ -268,6 +305,7 @@ class TrackingPanel(QWidget):
         self.marker_combo.blockSignals(False)
         if rearm and self.marker_combo.currentText() != current:
             self._marker_chosen(self.marker_combo.currentText())
+        self._show_absent_target()
 
     # -- regions of interest ------------------------------------------------------------
     def _edit_rois(self, on: bool) -> None:
@@ -361,13 +399,22 @@ class TrackingPanel(QWidget):
             tool.arm(OWNER, marker, self.ctx.session.markers, action=tool.action)
 
     def mark_absent(self) -> None:
-        """A correction with no position: the marker is not visible in this frame and view."""
+        """A correction with no position: the chosen marker is not visible in the shown
+        frame of the view chosen in the panel (the view last clicked).
+
+        Refused, with a message, where that camera did not record the frame.
+        """
         from capture_app.models.edits import CorrectMarker
 
         s = self.ctx.session
         view, marker, frame = self.view_combo.currentText(), self.marker_combo.currentText(), \
             self.ctx.frames.frame
         if not (s.is_open and view and marker):
+            return
+        lo, hi = self._recorded(view)
+        if not lo <= frame < hi:
+            self.ctx.messages.warning(f"{marker} not marked absent: the {view} camera did not "
+                                      f"record session frame {frame}")
             return
         try:
             self.ctx.undo.push(CorrectMarker(s, view, frame, marker, float("nan"), float("nan")))
@@ -394,6 +441,7 @@ class TrackingPanel(QWidget):
             self.marker_combo.blockSignals(True)
             self.marker_combo.setCurrentText(tool.marker)
             self.marker_combo.blockSignals(False)
+            self._show_absent_target()
 
     def _update_labels_info(self, *_) -> None:
         if not self.ctx.session.is_open:
@@ -446,8 +494,9 @@ class TrackingPanel(QWidget):
     def update_gaps(self, *_) -> None:
         """List the runs of missing, filled and uncertain frames of every marker.
 
-        Markers a view never sees are left out of its runs and named once
-        under the list instead; the label tool and the marker list skip them.
+        Only the frames each view's camera recorded are looked at. Markers a
+        view never sees are left out of its runs and named once under the
+        list instead; the label tool and the marker list skip them.
         """
         self.gaps.clear()
         s = self.ctx.session
@@ -466,9 +515,14 @@ class TrackingPanel(QWidget):
             tracks = s.tracks(view)
             if tracks is None:
                 continue
-            for name, a, b, flag in flag_runs(tracks.flags, tracks.markers):
+            lo, hi = self._recorded(view)
+            hi = min(hi, tracks.flags.shape[0])
+            if lo >= hi:
+                continue
+            for name, a, b, flag in flag_runs(tracks.flags[lo:hi], tracks.markers):
                 if name in unseen[view]:
                     continue
+                a, b = a + lo, b + lo
                 total += 1
                 if len(rows) < self.MAX_ROWS:
                     rows.append(QTreeWidgetItem([view, name, f"{a}-{b}" if b > a else str(a),
@@ -487,13 +541,17 @@ class TrackingPanel(QWidget):
         self.ctx.frames.set_frame(int(item.data(0, Qt.ItemDataRole.UserRole)))
 
     def goto_flagged(self, direction: int) -> None:
-        """Jump to the next (+1) or previous (-1) frame where the chosen marker is flagged."""
+        """Jump to the next (+1) or previous (-1) frame where the chosen marker is flagged.
+
+        Frames the chosen view's camera did not record are skipped.
+        """
         s = self.ctx.session
         view, marker = self.view_combo.currentText(), self.marker_combo.currentText()
         tracks = s.tracks(view) if s.is_open and view else None
         if tracks is None or marker not in tracks.markers:
             return
-        flagged = np.flatnonzero(tracks.flags[:, tracks.markers.index(marker)] & FLAG_MASK)
+        lo, hi = self._recorded(view)
+        flagged = lo + np.flatnonzero(tracks.flags[lo:hi, tracks.markers.index(marker)] & FLAG_MASK)
         now = self.ctx.frames.frame
         ahead = flagged[flagged > now] if direction > 0 else flagged[flagged < now][::-1]
         if ahead.size:

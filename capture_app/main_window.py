@@ -22,6 +22,18 @@ MAX_RECENT = 8
 ORG, APP = "visemes-workbench", "visemes-app"
 
 
+class _HistoryAction(QAction):
+    """Undo or Redo, named after the edit it would undo or redo."""
+
+    def __init__(self, verb: str, parent: QWidget):
+        super().__init__(verb, parent)
+        self._verb = verb
+        self.setEnabled(False)
+
+    def name_edit(self, edit: str) -> None:
+        self.setText(f"{self._verb} {edit}".strip())
+
+
 class MainWindow(QMainWindow):
     """The window of one session at a time.
 
@@ -137,9 +149,11 @@ class MainWindow(QMainWindow):
         file_menu.addAction(action("&Quit", self.close, QKeySequence.StandardKey.Quit))
 
         edit = menu.addMenu("&Edit")
-        self.act_undo = self.undo.createUndoAction(self, "&Undo")
+        self.act_undo = self._history_action("&Undo", self.undo.canUndoChanged,
+                                             self.undo.undoTextChanged, self.undo_edit)
         self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
-        self.act_redo = self.undo.createRedoAction(self, "&Redo")
+        self.act_redo = self._history_action("&Redo", self.undo.canRedoChanged,
+                                             self.undo.redoTextChanged, self.redo_edit)
         # Ctrl+Shift+Z (as the help says) and the platform's own (Ctrl+Y on some)
         redo_keys = [QKeySequence("Ctrl+Shift+Z")] + [
             k for k in QKeySequence.keyBindings(QKeySequence.StandardKey.Redo)
@@ -304,6 +318,38 @@ class MainWindow(QMainWindow):
                          with_progress=False, on_result=apply)
 
     # -- edits from the views ------------------------------------------------------
+    def _history_action(self, text: str, can_changed, text_changed, slot) -> QAction:
+        """An Undo or Redo action over the stack, enabled and named as the stack says."""
+        a = _HistoryAction(text, self)
+        can_changed.connect(a.setEnabled)
+        text_changed.connect(a.name_edit)  # a slot of the action: let go when it is deleted
+        a.triggered.connect(slot)
+        return a
+
+    def undo_edit(self) -> None:
+        """Undo the last edit, saying what was undone; a failed save changes nothing."""
+        self._step_history(self.undo.undoText(), self.undo.undo, "undone")
+
+    def redo_edit(self) -> None:
+        """Redo the last undone edit, saying what was redone."""
+        self._step_history(self.undo.redoText(), self.undo.redo, "redone")
+
+    def _step_history(self, text: str, step, done: str) -> None:
+        undoing = done == "undone"
+        if not (self.undo.canUndo() if undoing else self.undo.canRedo()):
+            return
+        index = self.undo.index()
+        command = self.undo.command(index - 1 if undoing else index)
+        step()
+        failed = getattr(command, "failed", None)
+        if failed is not None:
+            # the stack moved although the project did not: put it back where it was (the
+            # edit's other half rewrites what is saved already)
+            self.undo.setIndex(index)
+            self.messages.exception(failed, f"{text} not {done} (the project is as it was)")
+        elif getattr(command, "messages", None) is None:  # (an edit with a log speaks itself)
+            self.messages.info(f"{done}: {text} (saved)")
+
     def _options_changed(self, options) -> None:
         """The overlay switches show the views' options, whoever changed them."""
         for key, a in self.overlay_actions.items():

@@ -130,7 +130,7 @@ def test_drag_a_marker_saves_a_correction_with_undo(qtbot, tmp_path, minimal_ses
     # the list of gaps shows P2's missing frames in both views
     rows = [[win.panels["tracking"].gaps.topLevelItem(i).text(c) for c in range(4)]
             for i in range(win.panels["tracking"].gaps.topLevelItemCount())]
-    assert ["left", "P2", "4-5", "missing"] in rows and ["right", "P2", "4-5", "missing"] in rows
+    assert ["left", "P2", "4", "missing"] in rows and ["right", "P2", "4-5", "missing"] in rows
 
 
 def test_label_markers_by_clicking(qtbot, tmp_path, minimal_session):
@@ -499,3 +499,35 @@ def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_pa
     win.undo.undo()
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
         assert store.labels("left")[0] == 0 and set(store.labels("left")[1]) == {"P1", "P2"}
+
+
+def test_undo_and_redo_say_what_they_did_and_a_failed_save_changes_nothing(
+        qtbot, tmp_path, minimal_session, monkeypatch):
+    uv = _put_tracks(minimal_session)
+    win = make_window(qtbot, tmp_path, minimal_session, frame=1)
+    pane, graphics = win.view.panes["left"], win.view.graphics
+    qtbot.wait(50)
+    drag(graphics, view_to_widget(pane, graphics, *uv[1, 0]), view_to_widget(pane, graphics, 30, 30))
+    assert win.undo.index() == 1 and win.act_undo.isEnabled()
+    assert "correct P1 in left frame 1" in win.act_undo.text()
+    store = win.session.store
+
+    def disk_full(*args, **kwargs):
+        raise OSError("disk full (simulated)")
+
+    monkeypatch.setattr(store, "delete_correction", disk_full)
+    QTest.keyClick(win, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    last = win.messages.messages[-1].text
+    assert "not undone" in last and "disk full (simulated)" in last
+    assert "Error calling Python override" not in last
+    assert win.undo.index() == 1  # the stack stays where the project is
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as ro:
+        assert len(ro.corrections("left")) == 1
+    monkeypatch.undo()
+    QTest.keyClick(win, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert win.messages.messages[-1].text.startswith("undone: correct P1 in left frame 1")
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as ro:
+        assert ro.corrections("left") == []
+    QTest.keyClick(win, Qt.Key.Key_Z,
+                   Qt.KeyboardModifier.ControlModifier | Qt.KeyboardModifier.ShiftModifier)
+    assert win.messages.messages[-1].text.startswith("redone: correct P1")

@@ -1,7 +1,11 @@
 """Undoable edits of the project: each one a transaction in the store.
 
-A :class:`QUndoCommand` holds what it needs to undo itself; the store is
-written on ``redo`` (also when first pushed) and on ``undo``.
+An :class:`Edit` holds what it needs to undo itself; the store is written on
+``redo`` (also when first pushed) and on ``undo``. A failure to save on the
+push raises (the stack drops the edit: nothing was saved); on a later undo or
+redo it is kept in ``failed`` instead, for whoever moved the stack to report
+and put the stack back (an exception raised inside Qt's undo would surface in
+some other slot).
 """
 
 from __future__ import annotations
@@ -12,7 +16,50 @@ from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
 
 
-class CorrectMarker(QUndoCommand):
+class Edit(QUndoCommand):
+    """An undoable edit: subclasses write in `apply` (do, redo) and `revert` (undo).
+
+    Attributes
+    ----------
+    failed : Exception or None
+        Why the last undo or redo could not be saved (None: it was).
+    """
+
+    def __init__(self, text: str):
+        super().__init__(text)
+        self.failed: Exception | None = None
+        self._pushed = False
+
+    def apply(self) -> None:
+        raise NotImplementedError
+
+    def revert(self) -> None:
+        raise NotImplementedError
+
+    def redo(self) -> None:
+        self.failed = None
+        if not self._pushed:
+            try:
+                self.apply()
+            except BaseException:
+                self.setObsolete(True)  # nothing was saved: the stack drops it
+                raise
+            self._pushed = True
+            return
+        try:
+            self.apply()
+        except (ValueError, OSError) as exc:
+            self.failed = exc
+
+    def undo(self) -> None:
+        self.failed = None
+        try:
+            self.revert()
+        except (ValueError, OSError) as exc:
+            self.failed = exc
+
+
+class CorrectMarker(Edit):
     """Move (or mark absent, NaN) one marker in one frame of one view."""
 
     def __init__(self, session: SessionModel, view: str, frame: int, marker: str,
@@ -23,21 +70,17 @@ class CorrectMarker(QUndoCommand):
         self.new = (float(u), float(v))
         self.old = session.correction(view, int(frame), marker)
 
-    def redo(self) -> None:
-        try:
-            self.session.put_correction(*self.key, *self.new)
-        except BaseException:
-            self.setObsolete(True)  # nothing was saved: the stack drops it
-            raise
+    def apply(self) -> None:
+        self.session.put_correction(*self.key, *self.new)
 
-    def undo(self) -> None:
+    def revert(self) -> None:
         if self.old is None:
             self.session.delete_correction(*self.key)
         else:
             self.session.put_correction(*self.key, *self.old)
 
 
-class PlaceLabel(QUndoCommand):
+class PlaceLabel(Edit):
     """Place or move a hand label (calibration points, first-frame markers)."""
 
     def __init__(self, session: SessionModel, view: str, frame: int, marker: str,
@@ -50,19 +93,15 @@ class PlaceLabel(QUndoCommand):
         self.old_frame = old_frame
         self.old_points = dict(pts)
 
-    def redo(self) -> None:
-        try:
-            self.session.set_label(self.view, self.frame, self.marker, *self.new)
-        except BaseException:
-            self.setObsolete(True)  # nothing was saved: the stack drops it
-            raise
+    def apply(self) -> None:
+        self.session.set_label(self.view, self.frame, self.marker, *self.new)
 
-    def undo(self) -> None:
+    def revert(self) -> None:
         self.session.put_labels(self.view, self.old_frame if self.old_frame is not None
                                 else self.frame, self.old_points)
 
 
-class SetStartFrame(QUndoCommand):
+class SetStartFrame(Edit):
     """Change a camera's frame offset (``start_frame`` in session.json).
 
     The first ``redo`` (on push) applies the change silently: whoever pushes
@@ -79,32 +118,21 @@ class SetStartFrame(QUndoCommand):
         self.new = int(start_frame)
         self.old = session.session.cameras[view].start_frame
         self.messages = messages
-        self._pushed = False
 
-    def redo(self) -> None:
-        if not self._pushed:
-            self._pushed = True
-            self.session.set_start_frame(self.view, self.new)
-            return
-        self._apply(self.new, "redone")
+    def apply(self) -> None:
+        self._set(self.new, "redone")
 
-    def undo(self) -> None:
-        self._apply(self.old, "undone")
+    def revert(self) -> None:
+        self._set(self.old, "undone")
 
-    def _apply(self, value: int, how: str) -> None:
-        if self.messages is None:
-            self.session.set_start_frame(self.view, value)
-            return
-        try:
-            self.session.set_start_frame(self.view, value)
-        except (ValueError, OSError) as exc:
-            self.messages.exception(exc, f"{self.view} camera: start_frame not {how}")
-        else:
+    def _set(self, value: int, how: str) -> None:
+        self.session.set_start_frame(self.view, value)
+        if self.messages is not None and self._pushed:  # the push itself says nothing
             self.messages.info(f"{self.view} camera: start_frame = {value} "
                                f"({how}, saved to session.json)")
 
 
-class ReplaceLabels(QUndoCommand):
+class ReplaceLabels(Edit):
     """Replace the hand labels of one or more views by points placed in one frame.
 
     Undo restores each view's previous project labels (their frame and points;
@@ -136,23 +164,21 @@ class ReplaceLabels(QUndoCommand):
             self.session.put_labels(view, self.frame if old_frame is None else old_frame,
                                     dict(pts))
 
-    def redo(self) -> None:
+    def apply(self) -> None:
         done = []
         try:
             for view, pts in self.after.items():
                 self.session.put_labels(view, self.frame, pts)
                 done.append(view)
         except Exception:
-            # not kept on the stack (push deletes an obsolete command): nothing was changed
-            self.setObsolete(True)
-            self._restore(done)
+            self._restore(done)  # all views or none
             raise
 
-    def undo(self) -> None:
+    def revert(self) -> None:
         self._restore(self.before)
 
 
-class SetRois(QUndoCommand):
+class SetRois(Edit):
     """Change the regions of interest of the detection settings (``rois``).
 
     Parameters
@@ -172,12 +198,8 @@ class SetRois(QUndoCommand):
         self.new = {view: tuple(int(x) for x in r) for view, r in rois.items()}
         self.old = dict(model.settings.rois)
 
-    def redo(self) -> None:
-        try:
-            self.model.set_value("rois", dict(self.new))
-        except Exception:
-            self.setObsolete(True)
-            raise
+    def apply(self) -> None:
+        self.model.set_value("rois", dict(self.new))
 
-    def undo(self) -> None:
+    def revert(self) -> None:
         self.model.set_value("rois", dict(self.old))

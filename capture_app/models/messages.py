@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 
 from PySide6.QtCore import QObject, Signal
 
 LEVELS = ("info", "warning", "error")
+_PYSIDE_WRAPPER = re.compile(r"^Error calling Python override of [\w:]+\(\): ")
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,7 @@ class MessageLog(QObject):
         """Show an exception as one readable line (the traceback goes into the details)."""
         details = getattr(exc, "gui_traceback", "")
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        text = _PYSIDE_WRAPPER.sub("", text)  # raised inside a Qt virtual (undo, redo, paint)
         if not isinstance(exc, ValueError):
             text = f"{type(exc).__name__}: {text}"
         if context:

@@ -421,8 +421,8 @@ class ImagePane:
     def show_roi(self, roi: tuple[int, int, int, int] | None, on_change) -> None:
         """Show a draggable, resizable rectangle (x, y, width, height), or hide it (None).
 
-        `on_change(view, (x, y, width, height))` receives the whole-pixel rectangle,
-        cut to the image, when a drag ends.
+        `on_change(view, (x, y, width, height))` receives the whole-pixel rectangle
+        when a drag ends, slid back inside the image (and cut to it if larger).
         """
         if self._roi is not None:
             self.box.removeItem(self._roi)
@@ -436,17 +436,17 @@ class ImagePane:
 
         def finished(r):
             (px, py), (sw, sh) = r.pos(), r.size()
-            x0, y0 = int(round(px + 0.5)), int(round(py + 0.5))
-            x1, y1 = x0 + max(1, int(round(sw))), y0 + max(1, int(round(sh)))
-            if self._shape is not None:  # kept inside the image
+            dragged = (int(round(px + 0.5)), int(round(py + 0.5)),
+                       max(1, int(round(sw))), max(1, int(round(sh))))
+            x, y, rw, rh = dragged
+            if self._shape is not None:  # kept inside the image: slid back, cut if too big
                 h, w = self._shape
-                x0, y0 = min(max(x0, 0), w - 1), min(max(y0, 0), h - 1)
-                x1, y1 = min(max(x1, x0 + 1), w), min(max(y1, y0 + 1), h)
-                if (x0, y0, x1 - x0, y1 - y0) != (int(round(px + 0.5)), int(round(py + 0.5)),
-                                                  int(round(sw)), int(round(sh))):
-                    r.setPos((x0 - 0.5, y0 - 0.5), finish=False)
-                    r.setSize((x1 - x0, y1 - y0), finish=False)
-            on_change(self.view, (x0, y0, x1 - x0, y1 - y0))
+                rw, rh = min(rw, w), min(rh, h)
+                x, y = min(max(x, 0), w - rw), min(max(y, 0), h - rh)
+                if (x, y, rw, rh) != dragged:
+                    r.setPos((x - 0.5, y - 0.5), finish=False)
+                    r.setSize((rw, rh), finish=False)
+            on_change(self.view, (x, y, rw, rh))
 
         item.sigRegionChangeFinished.connect(finished)
         self.box.addItem(item, ignoreBounds=True)

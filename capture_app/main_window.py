@@ -82,6 +82,7 @@ class MainWindow(QMainWindow):
         self.session.opened.connect(self._session_opened)
         self.session.closed.connect(self._session_closed)
         self.session.offsetsChanged.connect(self._update_range)
+        self.session.offsetsChanged.connect(self._warn_tracks_offset)
         self.view.pointMoved.connect(self._point_moved)
         self.view.clicked.connect(self._clicked)
         self.resize(1500, 950)
@@ -349,6 +350,17 @@ class MainWindow(QMainWindow):
             self.messages.exception(failed, f"{text} not {done} (the project is as it was)")
         elif getattr(command, "messages", None) is None:  # (an edit with a log speaks itself)
             self.messages.info(f"{done}: {text} (saved)")
+
+    def _warn_tracks_offset(self) -> None:
+        """After an offset change: say which views' tracks were made with another one."""
+        for view in self.session.views:
+            tracks = self.session.tracks(view)
+            made = None if tracks is None else tracks.meta.get("start_frame")
+            now = self.session.session.cameras[view].start_frame
+            if made is not None and made != now:
+                self.messages.warning(
+                    f"the {view} tracks were made with start_frame {made} (now {now}): they no "
+                    f"longer sit on the dots; track again, or set the offset back")
 
     def _options_changed(self, options) -> None:
         """The overlay switches show the views' options, whoever changed them."""

@@ -536,3 +536,24 @@ def test_undo_and_redo_say_what_they_did_and_a_failed_save_changes_nothing(
     QTest.keyClick(win, Qt.Key.Key_Z,
                    Qt.KeyboardModifier.ControlModifier | Qt.KeyboardModifier.ShiftModifier)
     assert win.messages.messages[-1].text.startswith("redone: correct P1")
+
+
+def test_an_offset_change_under_existing_tracks_is_flagged(qtbot, tmp_path, minimal_session):
+    """Tracks record the offset they were made with; changing it says they no longer fit."""
+    from analysis.capture.tracking import track_session
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    (minimal_session / "labels.json").write_text(
+        '{"frame": 2, "left": {"P1": [16.0, 24.0]}, "right": {"P1": [10.0, 24.0]}}')
+    session = load_session(minimal_session)
+    with open_store(session) as store:
+        track_session(session, store)
+        assert store.get_tracks("right")[2]["start_frame"] == 2
+    win = make_window(qtbot, tmp_path, minimal_session, frame=4)
+    assert "track again" not in win.view.panes["right"].title.text()
+    win.timeline.offsets["right"].setValue(4)
+    assert any("right tracks were made with start_frame 2 (now 4)" in m.text
+               for m in win.messages.messages[-3:])
+    assert "tracks made with start 2: track again" in win.view.panes["right"].title.text()
+    assert "track again" not in win.view.panes["left"].title.text()

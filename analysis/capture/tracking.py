@@ -648,6 +648,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
         store.put_tracks(view, tr.uv, tr.flags, meta={
             "markers": list(markers), "settings": s.to_json(), "label_frame": firsts[view][0],
+            "start_frame": int(session.cameras[view].start_frame),
             "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
         store.log("track", f"view {view}: {observed} marker-frames observed, "
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "

@@ -406,7 +406,7 @@ class StereoView(QWidget):
             else:
                 note = ""
                 pane.title.setText(f"{view}: frame {frame} = video {frame - start} (start {start})"
-                                   + stale)
+                                   + self._tracks_note(view, start) + stale)
             if ahead is not None:
                 pane.show(image, layers.get(view, {}), token, note, ahead.drawn[view])
                 pane.image.offer(self._ahead_result(ahead.composites[view]))
@@ -470,6 +470,13 @@ class StereoView(QWidget):
             pane.image.set_layers(pane._store_layers(layers), token)
         self._retitle()
         self.repainted.emit(frame)
+
+    def _tracks_note(self, view: str, start: int) -> str:
+        """Caption note when the view's tracks were made with another offset."""
+        tracks = self.session.tracks(view) if self.options.tracks else None
+        made = None if tracks is None else tracks.meta.get("start_frame")
+        return "" if made is None or made == start else \
+            f"  ·  tracks made with start {made}: track again"
 
     def _retitle(self) -> None:
         """The captions say whether the 3D points drawn are out of date."""

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 from PySide6.QtCore import Qt
@@ -10,9 +13,14 @@ from PySide6.QtWidgets import (QApplication, QCheckBox, QDialog, QDialogButtonBo
                                QLineEdit, QPlainTextEdit, QPushButton, QSpinBox, QVBoxLayout,
                                QWidget)
 
-from analysis.errors import WorkbenchError
+from analysis.errors import ManifestError, WorkbenchError
 from analysis.session.manifest import (DEFAULT_MARKERS, MANIFEST_NAME, CameraMedia, Session,
                                        load_helmet, load_session, write_session)
+
+HELMET_NAME = "helmet.json"
+"""Name of the helmet geometry copied into a new session folder."""
+AUDIO_INSIDE = "Audio is inside the videos"
+"""The check box that takes the sound from the videos, as messages name it."""
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
 VIDEO_FILTER = "Videos (*.mp4 *.avi *.mov *.mkv *.mpg *.dv);;All files (*)"
@@ -25,14 +33,37 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
                  prompts: list[str] | tuple[str, ...] = ()) -> Session:
     """A :class:`Session` for these files (nothing written yet).
 
+    Parameters
+    ----------
+    folder : str or Path
+        The session folder (it need not exist yet).
+    videos : dict of str to str or Path
+        Video file of each view.
+    fps : float
+        Frame rate entered.
+    audio : str or Path or None
+        The audio file; None when the sound is inside the videos.
+    helmet : str or Path
+        The helmet geometry file chosen. The session's ``helmet_path`` is
+        that file when it lies inside `folder`, else ``folder/helmet.json``,
+        where :func:`build_session` copies it.
+    start_frames : dict of str to int, optional
+        Each view's ``start_frame`` (0 by default).
+    prompts : sequence of str
+        The words spoken; empty strings are dropped.
+
+    Returns
+    -------
+    Session
+
     Raises
     ------
     WorkbenchError
-        When a file is missing or the helmet file is malformed.
+        When a file is missing or the helmet file is not valid helmet geometry.
     """
     if not str(folder).strip():
         raise WorkbenchError("choose the session folder")
-    folder = Path(folder)
+    folder = Path(folder).resolve()
     start_frames = start_frames or {}
     cameras = {}
     for view, video in videos.items():
@@ -45,41 +76,89 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
     audio_path = Path(audio).resolve() if audio else None
     if audio_path is not None and not audio_path.is_file():
         raise WorkbenchError("audio file not found", path=audio_path)
-    helmet_path = Path(helmet).resolve()
-    return Session(folder=folder.resolve(), fps=float(fps), cameras=cameras, audio=audio_path,
-                   helmet_path=helmet_path, helmet=load_helmet(helmet_path),
+    if not str(helmet).strip():
+        raise WorkbenchError("choose the helmet geometry file (helmet.json)")
+    source = Path(helmet).resolve()
+    try:
+        points = load_helmet(source)
+    except ManifestError as exc:
+        raise WorkbenchError(f"cannot be used as the helmet geometry: {exc.message}",
+                             path=exc.path, line=exc.line) from None
+    helmet_path = source if source.is_relative_to(folder) else folder / HELMET_NAME
+    return Session(folder=folder, fps=float(fps), cameras=cameras, audio=audio_path,
+                   helmet_path=helmet_path, helmet=points,
                    markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p))
 
 
 def build_session(folder: str | Path, videos: dict[str, str | Path], **kwargs) -> Session:
     """Write ``session.json`` in `folder` (created if needed) and return it as loaded back.
 
-    Takes the arguments of :func:`make_session`. Nothing is written unless the
-    folder holds no session yet and every media file has been read
-    (:func:`check_folder`, :func:`check_media`).
+    Takes the arguments of :func:`make_session`. A helmet file from outside
+    the folder is copied into it as ``helmet.json``, so that the session
+    names no file of the program's install folder. Nothing is written unless
+    the folder holds no session yet and every media file has been read
+    (:func:`check_folder`, :func:`check_media`); if writing fails, what this
+    call wrote is removed.
 
     Raises
     ------
     WorkbenchError
-        When the folder already holds a session, a file is missing or is not
-        what it should be, or the manifest does not validate.
+        When the folder already holds a session or a different
+        ``helmet.json``, a file is missing or is not what it should be, or the
+        manifest does not validate.
     """
     session = make_session(folder, videos, **kwargs)
     check_folder(session.folder)
     check_media(session)
+    copy_from = _helmet_to_copy(Path(kwargs["helmet"]).resolve(), session.helmet_path)
     made = [p for p in (session.folder, *session.folder.parents) if not p.exists()]
     session.folder.mkdir(parents=True, exist_ok=True)
     try:
+        if copy_from is not None:
+            _copy_atomic(copy_from, session.helmet_path)
         write_session(session)
         return load_session(session.folder)
     except BaseException:
         # check_folder found no session.json: the one there now is this call's own
         session.manifest_path.unlink(missing_ok=True)
+        if copy_from is not None:
+            session.helmet_path.unlink(missing_ok=True)
         for new_folder in made:  # deepest first
             try:
                 new_folder.rmdir()
             except OSError:
                 break
+        raise
+
+
+def _helmet_to_copy(source: Path, target: Path) -> Path | None:
+    """The helmet file to copy to `target`, or None when `target` already holds it.
+
+    Raises
+    ------
+    WorkbenchError
+        When `target` exists with other contents (it is not overwritten).
+    """
+    if source == target:
+        return None
+    if target.exists():
+        if target.is_file() and target.read_bytes() == source.read_bytes():
+            return None
+        raise WorkbenchError(f"already exists and differs from the helmet file chosen "
+                             f"({source}): choose it as the helmet geometry, or another folder",
+                             path=target)
+    return source
+
+
+def _copy_atomic(source: Path, target: Path) -> None:
+    """Copy `source` to `target` through a temporary file and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name + ".", suffix=".tmp")
+    os.close(fd)
+    try:
+        shutil.copyfile(source, tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
         raise
 
 
@@ -104,7 +183,8 @@ def check_media(session: Session) -> None:
 
     Each video must open and decode its first frame at the session's frame
     rate; the audio file, when there is one, must hold readable sound and no
-    pictures.
+    pictures; without one, every video must carry an audio stream (the
+    segmentation and the offsets need the sound).
 
     Raises
     ------
@@ -132,6 +212,13 @@ def check_media(session: Session) -> None:
                                  "convert the videos to one rate", path=path)
     if session.audio is not None:
         _probe_audio(session.audio)
+        return
+    from analysis.session.media import has_audio
+
+    for cam in session.cameras.values():
+        if not has_audio(cam.video):
+            raise WorkbenchError(f"{cam.video} has no audio stream: choose an audio file, or "
+                                 f"untick '{AUDIO_INSIDE}'")
 
 
 def _probe_video(path: Path, view: str) -> float:
@@ -195,7 +282,7 @@ class NewSessionDialog(QDialog):
         self.left = self._path_row(form, "Left video", VIDEO_FILTER)
         self.right = self._path_row(form, "Right video", VIDEO_FILTER)
         self.audio = self._path_row(form, "Audio file", AUDIO_FILTER)
-        self.audio_inside = QCheckBox("Audio is inside the videos (no separate file)", self)
+        self.audio_inside = QCheckBox(f"{AUDIO_INSIDE} (no separate file)", self)
         self.audio_inside.toggled.connect(lambda on: self.audio.setEnabled(not on))
         form.addRow("", self.audio_inside)
         self.helmet = self._path_row(form, "Helmet geometry", "JSON (*.json)")
@@ -278,6 +365,8 @@ class NewSessionDialog(QDialog):
 
     def _session(self, write: bool = True) -> Session:
         audio = None if self.audio_inside.isChecked() else (self.audio.text().strip() or None)
+        if write and audio is None and not self.audio_inside.isChecked():
+            raise WorkbenchError(f"choose the audio file (or tick '{AUDIO_INSIDE}')")
         return (build_session if write else make_session)(self.folder.text().strip(),
                              {"left": self.left.text().strip(), "right": self.right.text().strip()},
                              fps=self.fps.value(), audio=audio, helmet=self.helmet.text().strip(),

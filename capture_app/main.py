@@ -29,11 +29,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "frame every camera recorded)")
     p.add_argument("--size", default=None, metavar="WxH",
                    help="window size in pixels (default: the size the window had when last "
-                        "closed; with --screenshot: %dx%d)" % SCREENSHOT_SIZE)
+                        "closed; with --screenshot: %dx%d); a size smaller than the layout "
+                        "allows gives the smallest one, said on stderr" % SCREENSHOT_SIZE)
     p.add_argument("--settings", metavar="INI",
                    help="remember recent sessions and the layout in this file instead of the "
-                        "user's settings (with --screenshot and no --settings: the default "
-                        "layout, and the user's settings are left alone)")
+                        "user's settings (with --screenshot: the layout is read from it, and "
+                        "it is never written; without --settings: the default layout, and the "
+                        "user's settings are left alone)")
     return p
 
 
@@ -63,13 +65,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     app.setOrganizationName(ORG)
     app.setApplicationName(APP)
     scratch = None
-    if args.settings:
-        settings = QSettings(args.settings, QSettings.Format.IniFormat)
-    elif args.screenshot:
-        # a screenshot uses the default layout and leaves the user's settings alone
+    if args.screenshot:
+        # the window writes its layout and recent sessions as it goes and when it closes:
+        # a screenshot works on a copy, and the settings it was given stay as they were
+        import shutil
         import tempfile
         scratch = tempfile.TemporaryDirectory()
-        settings = QSettings(os.path.join(scratch.name, "settings.ini"), QSettings.Format.IniFormat)
+        ini = os.path.join(scratch.name, "settings.ini")
+        if args.settings and os.path.isfile(args.settings):
+            shutil.copyfile(args.settings, ini)
+        settings = QSettings(ini, QSettings.Format.IniFormat)
+    elif args.settings:
+        settings = QSettings(args.settings, QSettings.Format.IniFormat)
     else:
         settings = None
     window = MainWindow(settings=settings)
@@ -107,8 +114,12 @@ def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) ->
             window.frames.set_frame(args.frame)
     window.show()
     if not args.screenshot:
+        if args.size is not None:
+            _report_size(window, size)
         return app.exec()
     app.processEvents()
+    if args.size is not None:
+        _report_size(window, size)
     try:
         path = window.screenshot(args.screenshot, args.panel)
     except ValueError as exc:
@@ -116,6 +127,16 @@ def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) ->
         return 2
     print(path)
     return 0
+
+
+def _report_size(window, asked: tuple[int, int]) -> None:
+    """Say on stderr when the shown window is not the size asked for with ``--size``."""
+    got = (window.width(), window.height())
+    if got == tuple(asked):
+        return
+    why = ("the smallest the layout allows" if got[0] >= asked[0] and got[1] >= asked[1]
+           else "not the %dx%d asked for" % asked)
+    print(f"visemes-app: window is {got[0]}x{got[1]}: {why}", file=sys.stderr)
 
 
 def _dispose(app, window) -> None:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QHBoxLayout, QLabel, QSizePolicy, QSlider, QSpinBox, QStyle, QToolButton,
-                               QWidget)
+from PySide6.QtWidgets import (QAbstractSpinBox, QHBoxLayout, QLabel, QMainWindow, QSizePolicy,
+                               QSlider, QSpinBox, QStyle, QToolButton, QWidget)
 
 from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
@@ -73,6 +73,7 @@ class TimelineWidget(QWidget):
         self._follow.timeout.connect(self._show_frame)
         self.slider.valueChanged.connect(frames.set_frame)
         self.spin.valueChanged.connect(frames.set_frame)
+        self.spin.editingFinished.connect(lambda: self._focus_views(self.spin))
         frames.frameChanged.connect(self._frame_changed)
         frames.rangeChanged.connect(self._range_changed)
         frames.playingChanged.connect(self._playing_changed)
@@ -96,6 +97,22 @@ class TimelineWidget(QWidget):
             w.setValue(frame)
             w.blockSignals(False)
         self.time.setText(f"t = {self.frames.time_s:8.3f} s  / {self.frames.n_frames} fr")
+
+    def _focus_views(self, box: QAbstractSpinBox) -> None:
+        """After Enter in `box`, give the keyboard back to the window's views (Space, Left/Right).
+
+        editingFinished also comes when the focus leaves the box by a click or Tab:
+        the focus then stays where it went.
+        """
+        if not box.hasFocus():
+            return
+        window = self.parentWidget()
+        while window is not None and not isinstance(window, QMainWindow):
+            window = window.parentWidget()
+        views = window.centralWidget() if window is not None else None
+        if views is not None:
+            window.activateWindow()  # the timeline's dock may float in a window of its own
+            views.setFocus(Qt.FocusReason.OtherFocusReason)
 
     def _range_changed(self, n: int) -> None:
         top = max(n - 1, 0)
@@ -126,6 +143,7 @@ class TimelineWidget(QWidget):
             spin.setToolTip(f"Session frame shown by frame 0 of the {view} video "
                             "(written to session.json at once)")
             spin.valueChanged.connect(lambda value, v=view: self._set_offset(v, value))
+            spin.editingFinished.connect(lambda s=spin: self._focus_views(s))
             self.offset_lay.addWidget(label)
             self.offset_lay.addWidget(spin)
             self.offsets[view] = spin

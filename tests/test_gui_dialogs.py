@@ -157,10 +157,10 @@ def test_undo_and_redo_of_an_offset_write_messages(qtbot, tmp_path, minimal_sess
     right = win.timeline.offsets["right"]
     right.setValue(4)
     assert texts()[-1] == "right camera: start_frame = 4 (saved to session.json)"
-    win.undo.undo()
+    win.undo_edit()
     assert texts()[-1] == "right camera: start_frame = 2 (undone, saved to session.json)"
     assert load_session(minimal_session).cameras["right"].start_frame == 2 and right.value() == 2
-    win.undo.redo()
+    win.redo_edit()
     assert texts()[-1] == "right camera: start_frame = 4 (redone, saved to session.json)"
     assert load_session(minimal_session).cameras["right"].start_frame == 4 and right.value() == 4
 
@@ -168,10 +168,11 @@ def test_undo_and_redo_of_an_offset_write_messages(qtbot, tmp_path, minimal_sess
         raise OSError(28, "No space left on device", str(session.manifest_path))
 
     monkeypatch.setattr(session_model, "write_session", full)
-    win.undo.undo()  # shown, not raised
-    assert texts()[-1].startswith("right camera: start_frame not undone: OSError: [Errno 28]")
+    win.undo_edit()  # shown, not raised
+    assert texts()[-1].startswith("right start_frame = 4 not undone (the project is as it "
+                                  "was): OSError: [Errno 28]")
     assert load_session(minimal_session).cameras["right"].start_frame == 4 and right.value() == 4
-    win.undo.redo()
+    assert win.undo.index() == 1  # the stack stays where the project is
     right.setValue(7)  # refused: the box shows the saved value, nothing to undo
     assert texts()[-1].startswith("cannot change the right offset: ")
     assert right.value() == 4 and win.undo.index() == win.undo.count() == 1
@@ -185,3 +186,177 @@ def test_no_sound_to_compare_points_at_the_start_frame_boxes(minimal_session):
         estimate_start_frames(load_session(minimal_session))
     assert "set start_frame by hand (the GUI's timeline has a box per camera)" in str(err.value)
     assert "in session.json" not in str(err.value)
+
+
+def test_new_session_refuses_audio_inside_videos_that_have_none(qtbot, tmp_path,
+                                                                 minimal_session):
+    folder = tmp_path / "new"
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.audio_inside.setChecked(True)
+    dialog.show()
+    dialog.create()
+    assert dialog.created is None and dialog.isVisible()
+    assert dialog.error.text() == (f"{(minimal_session / 'left.avi').resolve()} has no audio "
+                                   "stream: choose an audio file, or untick 'Audio is inside "
+                                   "the videos'")
+    assert not folder.exists()
+
+
+def test_new_session_refuses_an_empty_audio_field(qtbot, tmp_path, minimal_session):
+    folder = tmp_path / "new"
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.audio.setText("  ")
+    dialog.show()
+    dialog.create()
+    assert dialog.created is None and dialog.isVisible()
+    assert dialog.error.text() == "choose the audio file (or tick 'Audio is inside the videos')"
+    assert not folder.exists()
+
+
+def test_new_session_takes_the_sound_inside_videos_that_have_it(qtbot, tmp_path,
+                                                                minimal_session):
+    import numpy as np
+    from _media_helpers import write_video
+
+    media = tmp_path / "media"
+    media.mkdir()
+    sound = np.sin(np.arange(1600) * 0.05).astype(np.float32) * 0.3
+    for view in ("left", "right"):
+        write_video(media / f"{view}.avi", [np.full((48, 64), 80, np.uint8)] * 5, audio=sound)
+    folder = tmp_path / "new"
+    dialog = _dialog(qtbot, minimal_session, folder, left=media / "left.avi",
+                     right=media / "right.avi")
+    dialog.audio.setText("")
+    dialog.audio_inside.setChecked(True)
+    dialog.create()
+    assert dialog.created == folder.resolve(), dialog.error.text()
+    assert json.loads((folder / "session.json").read_text())["audio"] is None
+
+
+def test_new_session_copies_the_helmet_into_the_folder(qtbot, tmp_path, minimal_session,
+                                                       monkeypatch):
+    install = tmp_path / "install" / "resources"
+    install.mkdir(parents=True)
+    helmet = install / "helmet.json"
+    helmet.write_bytes((minimal_session / "helmet.json").read_bytes())
+    folder = tmp_path / "sessions" / "new"
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.helmet.setText(str(helmet))
+    dialog.create()
+    assert dialog.created == folder.resolve(), dialog.error.text()
+    assert json.loads((folder / "session.json").read_text())["helmet"] == "helmet.json"
+    assert (folder / "helmet.json").read_bytes() == helmet.read_bytes()
+    assert sorted(p.name for p in folder.iterdir()) == ["helmet.json", "session.json"]
+    helmet.unlink()  # the program installed elsewhere: the session does not need its file
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    session = load_session(os.path.relpath(folder, elsewhere))
+    assert session.helmet_path == (folder / "helmet.json").resolve()
+    assert session.helmet_array().shape == (15, 3)
+
+
+def test_new_session_keeps_a_helmet_already_in_the_folder(qtbot, tmp_path, minimal_session):
+    folder = tmp_path / "new"
+    (folder / "geometry").mkdir(parents=True)
+    inside = folder / "geometry" / "helmet.json"
+    inside.write_bytes((minimal_session / "helmet.json").read_bytes())
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.helmet.setText(str(inside))
+    dialog.create()
+    assert dialog.created == folder.resolve(), dialog.error.text()
+    assert json.loads((folder / "session.json").read_text())["helmet"] == "geometry/helmet.json"
+    assert not (folder / "helmet.json").exists()
+
+
+@pytest.mark.parametrize("case", ["not json", "point missing", "empty field",
+                                  "other helmet.json there"])
+def test_new_session_refuses_a_bad_helmet_file(qtbot, tmp_path, minimal_session, case):
+    helmet = tmp_path / "chosen" / "helmet.json"
+    helmet.parent.mkdir()
+    points = json.loads((minimal_session / "helmet.json").read_text())
+    folder = tmp_path / "new"
+    if case == "not json":
+        helmet.write_text('{"units": "mm", "points": {')
+        problem = f"{helmet}:1: cannot be used as the helmet geometry: not valid JSON"
+    elif case == "point missing":
+        del points["points"]["R7"]
+        helmet.write_text(json.dumps(points))
+        problem = f"{helmet}: cannot be used as the helmet geometry: reference point R7 is missing"
+    elif case == "empty field":
+        problem = "choose the helmet geometry file (helmet.json)"
+    else:
+        helmet.write_text(json.dumps(points))
+        folder.mkdir()
+        (folder / "helmet.json").write_text('{"another": "helmet"}')
+        problem = (f"{folder / 'helmet.json'}: already exists and differs from the helmet file "
+                   f"chosen ({helmet}): choose it as the helmet geometry, or another folder")
+    before = _files(folder) if folder.exists() else None
+    dialog = _dialog(qtbot, minimal_session, folder)
+    dialog.helmet.setText("" if case == "empty field" else str(helmet))
+    dialog.show()
+    dialog.create()
+    assert dialog.created is None and dialog.isVisible()
+    assert dialog.error.text().startswith(problem), dialog.error.text()
+    if before is None:
+        assert not folder.exists()
+    else:
+        assert _files(folder) == before
+
+
+def test_a_screenshot_run_leaves_the_settings_file_as_it_was(tmp_path, minimal_session):
+    ini = tmp_path / "settings.ini"
+    run = _run_app("--settings", str(ini), "--size", "1400x900", code=REPORT_SIZE)
+    assert run.returncode == 0 and "SIZE 1400 900" in run.stdout, run.stderr
+    before = ini.read_bytes()
+    out = tmp_path / "shot.png"
+    run = _run_app(str(minimal_session), "--settings", str(ini), "--screenshot", str(out),
+                   "--size", "200x100")
+    assert run.returncode == 0 and out.is_file(), run.stderr
+    assert ini.read_bytes() == before  # neither the geometry nor the recent sessions
+    from PySide6.QtGui import QImage
+
+    shot = QImage(str(out))
+    assert (shot.width(), shot.height()) > (200, 100)
+    assert (f"visemes-app: window is {shot.width()}x{shot.height()}: the smallest the layout "
+            "allows") in run.stderr.splitlines()
+
+
+def test_enter_in_a_timeline_box_gives_the_keys_back_to_the_views(qtbot, tmp_path,
+                                                                  minimal_session):
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QApplication
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    focused = QApplication.focusWidget
+
+    def on_views() -> bool:
+        return focused() is win.view or win.view.isAncestorOf(focused())
+
+    spin = win.timeline.spin
+    spin.setFocus()
+    qtbot.waitUntil(spin.hasFocus, timeout=2000)
+    spin.lineEdit().selectAll()
+    QTest.keyClicks(focused(), "2")
+    QTest.keyClick(focused(), Qt.Key.Key_Return)
+    assert win.frames.frame == 2 and on_views(), focused()
+    QTest.keyClick(focused(), Qt.Key.Key_Right)
+    assert win.frames.frame == 3
+    QTest.keyClick(focused(), Qt.Key.Key_Space)
+    assert win.frames.playing
+    QTest.keyClick(focused(), Qt.Key.Key_Space)
+    assert not win.frames.playing
+
+    right = win.timeline.offsets["right"]
+    right.setFocus()
+    qtbot.waitUntil(right.hasFocus, timeout=2000)
+    right.lineEdit().selectAll()
+    QTest.keyClicks(focused(), "1")
+    QTest.keyClick(focused(), Qt.Key.Key_Enter)
+    assert load_session(minimal_session).cameras["right"].start_frame == 1 and on_views()
+
+    spin.setFocus()  # leaving the box by Tab: the focus goes where Tab sends it
+    qtbot.waitUntil(spin.hasFocus, timeout=2000)
+    QTest.keyClick(focused(), Qt.Key.Key_Tab)
+    assert not on_views() and not spin.hasFocus()

@@ -201,7 +201,7 @@ def test_new_session_builds_a_manifest(qtbot, tmp_path, minimal_session):
     dialog.folder.setText(str(folder))
     dialog.left.setText(str(minimal_session / "left.avi"))
     dialog.right.setText(str(minimal_session / "right.avi"))
-    dialog.audio_inside.setChecked(True)
+    dialog.audio.setText(str(minimal_session / "audio.wav"))
     dialog.helmet.setText(str(minimal_session / "helmet.json"))
     dialog.starts["right"].setValue(2)
     dialog.prompts.setPlainText("papa tite\nfufo")
@@ -209,13 +209,17 @@ def test_new_session_builds_a_manifest(qtbot, tmp_path, minimal_session):
     assert dialog.created == folder.resolve()
     session = load_session(folder)
     assert session.prompts == ("papa", "tite", "fufo")
-    assert session.cameras["right"].start_frame == 2 and session.audio is None
+    assert session.cameras["right"].start_frame == 2
+    assert session.audio.resolve() == (minimal_session / "audio.wav").resolve()
     assert json.loads((folder / "session.json").read_text())["cameras"]["left"]["video"] \
         == "../session/left.avi"
     bad = NewSessionDialog()
     qtbot.addWidget(bad)
     bad.folder.setText(str(tmp_path / "bad"))
     bad.left.setText(str(tmp_path / "missing.avi"))
+    bad.right.setText(str(minimal_session / "right.avi"))
+    bad.audio.setText(str(minimal_session / "audio.wav"))
+    bad.helmet.setText(str(minimal_session / "helmet.json"))
     bad.create()
     assert bad.created is None and "not found" in bad.error.text()
 

@@ -120,3 +120,22 @@ def test_kill_during_write_keeps_last_commit(tmp_path, delay):
     assert (arrays["head"] == n).all()
     # nothing reported as saved is lost (at most one more write landed unreported)
     assert committed[-1] <= n <= committed[-1] + 1
+
+
+def test_atomic_text_leaves_the_old_file_when_writing_fails(tmp_path):
+    from analysis.errors import WorkbenchError
+    from analysis.session.files import atomic_text
+
+    path = tmp_path / "targets.csv"
+    path.write_text("old\n")
+    with pytest.raises(RuntimeError):
+        with atomic_text(path) as fh:
+            fh.write("half of the new")
+            raise RuntimeError("disk gone")
+    assert path.read_text() == "old\n" and list(tmp_path.iterdir()) == [path]
+    with atomic_text(path) as fh:
+        fh.write("new\n")
+    assert path.read_text() == "new\n" and list(tmp_path.iterdir()) == [path]
+    with pytest.raises(WorkbenchError, match="folder to write x.csv in does not exist"):
+        with atomic_text(tmp_path / "nowhere" / "x.csv"):
+            pass

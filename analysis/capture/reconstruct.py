@@ -16,8 +16,6 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -30,6 +28,7 @@ from analysis.capture.cameras import Camera, CameraGroup
 from analysis.capture.headframe import fit_head_poses, to_head_frame
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.files import atomic_text
 from analysis.session.labels import load_labels
 from analysis.session.manifest import REFERENCE_POINTS, Session, write_json_atomic
 from analysis.session.store import TRACK_FLAGS
@@ -599,25 +598,15 @@ def write_trajectories_csv(path: str | Path, head: np.ndarray, residual_mm: np.n
     no 3D position are left out), ordered by frame then marker.
     """
     path = Path(path)
-    if not path.parent.is_dir():
-        raise WorkbenchError("the folder to write trajectories.csv in does not exist",
-                             path=path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["frame", "time_s", "marker", "x", "y", "z", "residual_mm"])
-            ok = np.all(np.isfinite(head), axis=-1)
-            for f, j in zip(*np.nonzero(ok)):
-                x, y, z = head[f, j]
-                r = residual_mm[f, j]
-                w.writerow([int(f), f"{f / fps:.6f}", markers[j], f"{x:.4f}", f"{y:.4f}",
-                            f"{z:.4f}", f"{r:.4f}" if np.isfinite(r) else ""])
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_text(path, newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "time_s", "marker", "x", "y", "z", "residual_mm"])
+        ok = np.all(np.isfinite(head), axis=-1)
+        for f, j in zip(*np.nonzero(ok)):
+            x, y, z = head[f, j]
+            r = residual_mm[f, j]
+            w.writerow([int(f), f"{f / fps:.6f}", markers[j], f"{x:.4f}", f"{y:.4f}",
+                        f"{z:.4f}", f"{r:.4f}" if np.isfinite(r) else ""])
     return path
 
 

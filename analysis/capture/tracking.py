@@ -39,6 +39,7 @@ from analysis.capture.identify import (_identify, _relabel, batched_dlt,  # noqa
                                        fiducials_by_layout, identify_markers,
                                        nonrigid_reference_points, recover_reference_points)
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.files import atomic_text
 from analysis.session.store import TRACK_FLAGS
 
 Progress = Callable[[int, int], "bool | None"] | None
@@ -757,11 +758,9 @@ def export_markers2d(session, store, out_dir: str | Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     rows.sort(key=lambda r: (r[0], session.views.index(r[1]), r[2]))
     path = out_dir / "markers2d.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_text(path, newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["frame", "time_s", "view", "marker", "u", "v"])
         for frame, view, marker, u, v in rows:
             w.writerow([frame, f"{frame / session.fps:.6f}", view, marker, f"{u:.4f}", f"{v:.4f}"])
-    tmp.replace(path)
     return [path]

@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import bisect
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from analysis.errors import WorkbenchError
+from analysis.session.files import atomic_text
 from analysis.speech.segmentation import EPS, Interval, Segmentation
 
 __all__ = ["Tier", "TextGrid", "read_textgrid", "write_textgrid", "textgrid_to_segmentation",
@@ -290,15 +289,8 @@ def textgrid_text(textgrid: TextGrid, *, form: str = "long") -> str:
 
 
 def _write_atomic(path: Path, text: str, encoding: str = "utf-8") -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding=encoding, newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_text(path, newline="\n", encoding=encoding) as f:
+        f.write(text)
 
 
 def write_textgrid(path: str | Path, textgrid: TextGrid | Segmentation, *,

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.files import atomic_text
 from analysis.speech.inventory import SILENCE
 
 __all__ = ["Target", "Unresolved", "TargetSearch", "find_targets", "targets_session",
@@ -400,24 +399,14 @@ def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Pa
     ``viseme`` is the record's ``viseme`` when it has one (after clustering), else empty.
     """
     path = Path(path)
-    if not path.parent.is_dir():
-        raise WorkbenchError("the folder to write targets.csv in does not exist",
-                             path=path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
-            for r in records:
-                w.writerow([r["word"], r["phone"], r["left"] or "", r["right"] or "",
-                            f"{r['start_s']:.6f}", f"{r['end_s']:.6f}", f"{r['target_s']:.6f}",
-                            r["marker"], r["axis"]] + [f"{v:.4f}" for v in r["target"]]
-                           + [r.get("viseme") or ""])
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_text(path, newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for r in records:
+            w.writerow([r["word"], r["phone"], r["left"] or "", r["right"] or "",
+                        f"{r['start_s']:.6f}", f"{r['end_s']:.6f}", f"{r['target_s']:.6f}",
+                        r["marker"], r["axis"]] + [f"{v:.4f}" for v in r["target"]]
+                       + [r.get("viseme") or ""])
     return path
 
 

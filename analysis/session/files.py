@@ -1,0 +1,47 @@
+"""Files written whole or not at all."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Iterator
+
+from analysis.errors import WorkbenchError
+
+
+@contextlib.contextmanager
+def atomic_text(path: str | Path, *, newline: str | None = None,
+                encoding: str = "utf-8") -> Iterator[IO[str]]:
+    """Open a text file to write that replaces `path` only when the block ends well.
+
+    The text goes to a temporary file beside `path`, flushed to disk and renamed
+    over `path` at the end of the ``with`` block; on an error it is removed and
+    `path` is left as it was.
+
+    Raises
+    ------
+    WorkbenchError
+        When the folder of `path` does not exist.
+
+    Examples
+    --------
+    >>> with atomic_text(folder / "targets.csv", newline="") as fh:  # doctest: +SKIP
+    ...     csv.writer(fh).writerow(["word", "phone"])
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise WorkbenchError(f"the folder to write {path.name} in does not exist",
+                             path=path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline=newline, encoding=encoding) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

@@ -275,7 +275,7 @@ class CalibrationPanel(QWidget):
             for i, name in enumerate(names):
                 r = values.get(name)
                 item = QTableWidgetItem("" if r is None else f"{r:.2f}")
-                if r is not None and r > limit:
+                if r is not None and round(r, 2) > limit:  # above as written, 2 decimals
                     item.setBackground(QBrush(WARN))
                     (warnings if key == "residuals" else held_warnings).append(
                         f"{view} {name} {r:.2f}")
@@ -284,7 +284,7 @@ class CalibrationPanel(QWidget):
                 self.table.setItem(i, j, item)
             rms = cal.get("rms_px" if key == "residuals" else "heldout_rms_px")
             item = QTableWidgetItem("" if rms is None else f"{rms:.2f}")
-            if rms is not None and rms > limit:
+            if rms is not None and round(rms, 2) > limit:
                 item.setBackground(QBrush(WARN))
             self.table.setItem(len(names), j, item)
         self.table.resizeColumnsToContents()

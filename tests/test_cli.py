@@ -112,8 +112,14 @@ def test_info_gives_the_figures_of_each_result(minimal_session):
                          {"markers": [f"M{i}" for i in range(20)], "observed": 140, "filled": 3})
         store.put_segmentation({"words": [[0, 0.1, ""], [0.1, 0.5, "papa"]],
                                 "phones": [[0, 0.1, ""], [0.1, 0.2, "p"], [0.2, 0.5, "a"]]})
+        store.put_targets([{"phone": "p", "stationary": True}, {"phone": "a", "stationary": False}])
+        store.put_arrays("trajectories", {"head": np.zeros((7, 20, 3))},
+                         {"markers": [f"M{i}" for i in range(20)], "views": ["left"],
+                          "inputs": "a digest of other tracks"})
     out = run_cli("info", str(minimal_session))
     assert out.returncode == 0, out.stderr
     assert "left RMS 0.12 px (held out 0.25), frame 4" in out.stdout
     assert "left 7 frames x 20 markers, 140 observed, 3 filled" in out.stdout
     assert "1 words, 2 phones" in out.stdout
+    assert "2 phones, 1 at a stationary point, 1 at the least speed" in out.stdout
+    assert "OUT OF DATE" in out.stdout

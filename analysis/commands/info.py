@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from analysis.capture.reconstruct import trajectories_out_of_date
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
 from analysis.session.media import VideoReader
@@ -29,7 +30,7 @@ def _audio_duration(path) -> float:
         raise WorkbenchError(f"audio file cannot be read: {exc}", path=path) from None
 
 
-def _details(store: ProjectStore, views) -> dict[str, str]:
+def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
     """One line of figures per computed result (what a person checks first)."""
     out: dict[str, str] = {}
     cals = []
@@ -59,11 +60,19 @@ def _details(store: ProjectStore, views) -> dict[str, str]:
             out["trajectories"] = (f"{head.shape[0]} frames x {head.shape[1]} markers in the head "
                                    f"frame, {meta.get('frames_without_pose', 0)} frames without "
                                    f"head pose")
+            if session is not None and trajectories_out_of_date(session, store):
+                out["trajectories"] += ("; OUT OF DATE: the tracks or the calibration changed "
+                                        "since (run `visemes reconstruct`)")
     seg = store.get_segmentation()
     if seg:
         words = sum(1 for w in seg.get("words", []) if str(w[2]).strip())
         phones = sum(1 for p in seg.get("phones", []) if str(p[2]).strip())
         out["segmentation"] = f"{words} words, {phones} phones"
+    targets = store.get_targets()
+    if targets:
+        turning = sum(1 for t in targets if t.get("stationary", True))
+        out["targets"] = (f"{len(targets)} phones, {turning} at a stationary point, "
+                          f"{len(targets) - turning} at the least speed")
     return out
 
 
@@ -99,7 +108,7 @@ def session_info(folder: str) -> dict:
         try:
             summary = store.summary()
             info["project"] = {"schema_version": store.schema_version, "results": summary,
-                               "details": _details(store, session.views)}
+                               "details": _details(store, session.views, session)}
         finally:
             store.close()
     return info

@@ -56,7 +56,7 @@ class MainWindow(QMainWindow):
                               WorkerPool(self))
         self.ctx.detection, self.ctx.tracking = _settings_models(self)
         self.ctx.label_tool = LabelTool(self)
-        self._restart_labels: tuple[str, int] | None = None  # (view, frame) asked to start over
+        self._restart_labels: dict[str, int] = {}  # view: frame where a start-over was asked
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
@@ -397,10 +397,14 @@ class MainWindow(QMainWindow):
         tool = self.ctx.label_tool
         if tool.marker is None or not self.session.is_open:
             return
-        frame, marker = self.frames.frame, tool.marker
+        frame = self.frames.frame
+        labels = self.session.labels()
+        if tool.action == "label" and tool.advanced_for not in (None, view):
+            # the marker was chosen for the other view: label this view's own next one
+            here = labels.points.get(view, {}) if labels.frame.get(view) == frame else {}
+            tool.choose(tool.first_for(view, here) or tool.marker)
+        marker = tool.marker
         refused = self.view.picture_at(view, u, v)
-        if marker in tool.unseen.get(view, ()):
-            refused = f"the {view} camera never sees {marker} (choose a marker it sees)"
         if refused:
             self.messages.warning(f"{marker} not placed: {refused}")
             return
@@ -413,12 +417,11 @@ class MainWindow(QMainWindow):
                 self.messages.info(f"{marker} placed at ({u:.1f}, {v:.1f}) in {view} frame "
                                    f"{frame} (saved)")
             return
-        labels = self.session.labels()
         if labels.points.get(view) and labels.frame.get(view) != frame:
             # a view's labels belong to one frame: starting over elsewhere replaces them,
             # so it takes a second click in this frame
-            if self._restart_labels != (view, frame):
-                self._restart_labels = (view, frame)
+            if self._restart_labels.get(view) != frame:
+                self._restart_labels[view] = frame
                 self.messages.warning(
                     f"{marker} not placed: the {len(labels.points[view])} labels of {view} are in "
                     f"frame {labels.frame[view]}; click again here to start them over in frame "
@@ -426,7 +429,7 @@ class MainWindow(QMainWindow):
                 return
             self.messages.warning(f"labels of {view} start over in frame {frame} (the ones of "
                                   f"frame {labels.frame[view]} are replaced)")
-        self._restart_labels = None
+        self._restart_labels.pop(view, None)
         try:
             self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
         except (ValueError, OSError) as exc:

@@ -470,17 +470,22 @@ def test_redo_answers_ctrl_shift_z(qtbot, tmp_path, minimal_session):
     assert win.undo.index() == 1
 
 
-def test_a_marker_the_view_never_sees_is_not_placed(qtbot, tmp_path, minimal_session):
+def test_clicks_in_the_other_view_label_that_views_own_next_marker(qtbot, tmp_path,
+                                                                    minimal_session):
+    """Labelling both views in turn: the marker the tool moved on to was chosen for the
+    view just labelled; a click in the other view labels that view's own first
+    unlabelled marker, so neither view is left with holes."""
     win = make_window(qtbot, tmp_path, minimal_session, frame=2)
-    tool = win.ctx.label_tool
-    tool.arm("test", "P2b", ("P1", "P2b"), action="correct")
-    tool.set_unseen({"left": {"P2b"}})
-    pane, graphics = win.view.panes["left"], win.view.graphics
+    panel = win.panels["tracking"]
+    panel.marker_combo.setCurrentText("P1")
+    panel.label_button.setChecked(True)
+    left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
     qtbot.wait(50)
-    click(graphics, view_to_widget(pane, graphics, 20.0, 20.0))
-    assert "never sees P2b" in win.messages.messages[-1].text
+    for pane, u in ((left, 10.0), (right, 12.0), (left, 20.0), (right, 22.0)):
+        click(graphics, view_to_widget(pane, graphics, u, 24.0))
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
-        assert store.corrections("left") == []
+        assert set(store.labels("left")[1]) == {"P1", "P2"}
+        assert set(store.labels("right")[1]) == {"P1", "P2"}
 
 
 def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_path, minimal_session):
@@ -561,3 +566,23 @@ def test_an_offset_change_under_existing_tracks_is_flagged(qtbot, tmp_path, mini
                for m in win.messages.messages[-3:])
     assert "tracks made with start 2: track again" in win.view.panes["right"].title.text()
     assert "track again" not in win.view.panes["left"].title.text()
+
+
+def test_starting_labels_over_asks_each_view_once(qtbot, tmp_path, minimal_session):
+    """Both views labelled in frame 2, then clicked in turn in frame 3: each view asks
+    once, and its second click starts it over there."""
+    win = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    for view in ("left", "right"):
+        win.session.put_labels(view, 2, {"P1": (10.0, 24.0), "P2": (30.0, 24.0)})
+    win.frames.set_frame(3)
+    win.ctx.label_tool.arm("tracking", "P1", ("P1", "P2", "P3"))
+    left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
+    qtbot.wait(50)
+    click(graphics, view_to_widget(left, graphics, 13.0, 24.0))
+    click(graphics, view_to_widget(right, graphics, 13.0, 24.0))
+    assert sum("click again" in m.text for m in win.messages.messages[-2:]) == 2
+    click(graphics, view_to_widget(left, graphics, 13.0, 24.0))
+    click(graphics, view_to_widget(right, graphics, 13.0, 24.0))
+    with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
+        assert store.labels("left") == (3, {"P1": pytest.approx((13.0, 24.0), abs=1.0)})
+        assert store.labels("right") == (3, {"P1": pytest.approx((13.0, 24.0), abs=1.0)})

@@ -60,9 +60,9 @@ def test_labelling_skips_markers_the_view_never_sees(qtbot, win):
     assert win.ctx.label_tool.marker == "P2b"
 
     _add_tracks(win)
-    assert tracking.unseen_info.text() == "not seen by left: P2b, R1"
-    assert "P2b" not in _items(tracking.marker_combo)
-    assert "R1" not in _items(tracking.marker_combo)
+    assert tracking.unseen_info.text() == "never tracked in left: P2b, R1 (not visible to that camera, or not labelled)"
+    # still offered (an untracked marker may only lack its label), after the others
+    assert _items(tracking.marker_combo)[-2:] == ["P2b", "R1"]
     tracking.marker_combo.setCurrentText("P4")
     assert win.ctx.label_tool.marker == "P4" and tracking.label_button.isChecked()
     click(graphics, view_to_widget(left, graphics, 30, 25))
@@ -77,11 +77,14 @@ def test_labelling_skips_markers_the_view_never_sees(qtbot, win):
     assert win.ctx.label_tool.marker == "P2b"
     assert tracking.view_combo.currentText() == "right"
     assert tracking.marker_combo.currentText() == "P2b"
-    # "Correct by clicking" is offered the same markers as the preview's view sees
+    # a marker chosen by hand is placed even where the tracks never had it
     tracking.view_combo.setCurrentText("left")
-    assert "P2b" not in _items(tracking.marker_combo)
+    tracking.marker_combo.setCurrentText("R1")
     tracking.correct_button.setChecked(True)
-    assert win.ctx.label_tool.action == "correct" and win.ctx.label_tool.marker != "P2b"
+    assert win.ctx.label_tool.action == "correct" and win.ctx.label_tool.marker == "R1"
+    click(graphics, view_to_widget(left, graphics, 12, 30))
+    (c,) = [c for c in win.session.store.corrections("left") if c.marker == "R1"]
+    assert (c.u, c.v) == pytest.approx((12, 30), abs=1.0)
 
 
 def test_gaps_list_leaves_out_markers_a_view_never_sees(qtbot, win):
@@ -93,7 +96,7 @@ def test_gaps_list_leaves_out_markers_a_view_never_sees(qtbot, win):
     assert left_rows == [["left", "P3", "1-2", "missing"]]
     assert not any(r[1] in UNSEEN["left"] for r in left_rows)
     assert tracking.gaps_info.text().startswith(f"{len(rows)} runs")
-    assert tracking.unseen_info.text() == "not seen by left: P2b, R1"
+    assert tracking.unseen_info.text() == "never tracked in left: P2b, R1 (not visible to that camera, or not labelled)"
     assert not tracking.unseen_info.isHidden()
     # about 8 rows fit in the list
     tracking.gaps.addTopLevelItems([type(tracking.gaps.topLevelItem(0))(["x"] * 4)

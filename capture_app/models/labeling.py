@@ -49,9 +49,13 @@ class LabelTool(QObject):
         one not yet labelled in that view, skipping those the view never sees.
     view : str or None
         The view last clicked (where `advance` labels when not told a view).
+    advanced_for : str or None
+        The view `advance` chose the marker for (None: a person chose it);
+        a click in another view labels that view's own next marker instead.
     unseen : dict
-        ``{view: markers that view never sees}`` (see `never_seen`), kept up
-        to date by the tracking panel.
+        ``{view: markers that view's tracks never place}`` (see `never_seen`),
+        kept up to date by the tracking panel; `advance` skips them (a person
+        may still choose one: an untracked marker may only lack its label).
     """
 
     changed = Signal()
@@ -63,6 +67,7 @@ class LabelTool(QObject):
         self.order: tuple[str, ...] = ()
         self.action = "label"
         self.view: str | None = None
+        self.advanced_for: str | None = None
         self.unseen: dict[str, frozenset[str]] = {}
 
     def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
@@ -73,6 +78,7 @@ class LabelTool(QObject):
         if state == (self.owner, self.marker, self.order, self.action):
             return
         self.owner, self.marker, self.order, self.action = state
+        self.advanced_for = None
         self.changed.emit()
 
     def disarm(self, owner: str | None = None) -> None:
@@ -100,11 +106,25 @@ class LabelTool(QObject):
         """
         if self.marker not in self.order or self.action != "label":
             return
-        skip = set(labelled) | set(self.unseen.get(view or self.view, ()))
+        view = view or self.view
+        skip = set(labelled) | set(self.unseen.get(view, ()))
         i = self.order.index(self.marker)
         rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in skip]
         if rest:
             self.marker = rest[0]
+            self.advanced_for = view
             self.changed.emit()
         else:
             self.disarm()
+
+    def first_for(self, view: str, labelled: Collection[str]) -> str | None:
+        """The first marker of `order` not in `labelled` that `view`'s tracks place
+        (None: every one is labelled)."""
+        skip = set(labelled) | set(self.unseen.get(view, ()))
+        return next((m for m in self.order if m not in skip), None)
+
+    def choose(self, marker: str) -> None:
+        """Arm `marker` for the same owner and action (what a click in a view resolved)."""
+        if marker != self.marker:
+            self.marker = marker
+            self.changed.emit()

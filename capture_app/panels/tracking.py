@@ -274,7 +274,7 @@ class TrackingPanel(QWidget):
         if tool.owner != OWNER or view == self.view_combo.currentText() \
                 or self.view_combo.findText(view) < 0:
             return
-        if tool.marker in tool.unseen.get(view, ()) or self.ctx.view.picture_at(view, u, v):
+        if self.ctx.view.picture_at(view, u, v):
             return  # a click refused there: the panel stays on its view
         # the panel (gaps navigation, "absent") follows the view clicked; the armed marker
         # is offered there, so choosing the view does not re-arm another one
@@ -286,14 +286,15 @@ class TrackingPanel(QWidget):
         self.schedule_preview()
 
     def _fill_markers(self, rearm: bool = True) -> None:
-        """Offer the markers the preview's view sees (all of them before tracking).
+        """Offer every marker of the session (the ones the preview's view's tracks never
+        place last: they may only lack a label).
 
         When the chosen marker is no longer offered, the first one is chosen
         (and armed, if this panel armed the label tool and `rearm`).
         """
         s = self.ctx.session
         unseen = self.ctx.label_tool.unseen.get(self.view_combo.currentText(), frozenset())
-        names = [m for m in s.markers if m not in unseen]
+        names = [m for m in s.markers if m not in unseen] + [m for m in s.markers if m in unseen]
         current = self.marker_combo.currentText()
         if names == [self.marker_combo.itemText(i) for i in range(self.marker_combo.count())]:
             return
@@ -503,7 +504,8 @@ class TrackingPanel(QWidget):
         unseen = {view: never_seen(s.tracks(view), s.markers) for view in s.views}
         self.ctx.label_tool.set_unseen(unseen)
         self._fill_markers()
-        notes = [f"not seen by {view}: " + ", ".join(m for m in s.markers if m in names)
+        notes = [f"never tracked in {view}: " + ", ".join(m for m in s.markers if m in names)
+                 + " (not visible to that camera, or not labelled)"
                  for view, names in unseen.items() if names]
         self.unseen_info.setText("\n".join(notes))
         self.unseen_info.setVisible(bool(notes))

@@ -363,17 +363,22 @@ def test_region_of_interest_dragged_in_the_view(qtbot, tmp_path, minimal_session
     assert panel.preview.stage_image.shape == (48, 34)
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
         assert store.get_document("settings", "tracking")["detection"]["rois"] == {"left": [30, 0, 34, 48]}
-    # dragged past the image's right and bottom edges: slid back inside the 64x48 image,
-    # its size kept
+    # moved past the image's left edge: slid back inside the 64x48 image, its size kept
     roi = win.view.panes["left"]._roi
-    roi.setPos((39.5, 19.5), finish=False)
-    roi.setSize((40, 40), finish=True)
-    assert win.ctx.detection.settings.rois == {"left": (24, 8, 40, 40)}
-    assert tuple(roi.size()) == (40, 40) and tuple(roi.pos()) == (23.5, 7.5)
-    # wider than the image: cut to it
-    roi.setPos((-20.5, 0.5), finish=False)
-    roi.setSize((100, 10), finish=True)
-    assert win.ctx.detection.settings.rois == {"left": (0, 1, 64, 10)}
+    roi.setPos((-10.5, -0.5), finish=True)
+    assert win.ctx.detection.settings.rois == {"left": (0, 0, 34, 48)}
+    assert tuple(roi.size()) == (34, 48) and tuple(roi.pos()) == (-0.5, -0.5)
+    # resized by a handle past the right edge: cut there, the left edge stays
+    roi.setSize((80, 48), finish=True)
+    assert win.ctx.detection.settings.rois == {"left": (0, 0, 64, 48)}
+    # resized by a handle past the left edge: cut there, the right edge stays
+    roi.setPos((-20.5, 7.5), finish=False)
+    roi.setSize((84, 40), finish=True)
+    assert win.ctx.detection.settings.rois == {"left": (0, 8, 64, 40)}
+    # a drag that ends where it started is no edit
+    n = win.undo.count()
+    roi.setPos((-0.5, 7.5), finish=True)
+    assert win.undo.count() == n
     panel.roi_clear.click()
     assert win.ctx.detection.settings.rois == {}
     panel.roi_button.setChecked(False)

@@ -422,7 +422,8 @@ class ImagePane:
         """Show a draggable, resizable rectangle (x, y, width, height), or hide it (None).
 
         `on_change(view, (x, y, width, height))` receives the whole-pixel rectangle
-        when a drag ends, slid back inside the image (and cut to it if larger).
+        when a drag ends and changed it: moved past the image's edge, it slides back
+        in with its size; resized past it, the edge is cut at the image's.
         """
         if self._roi is not None:
             self.box.removeItem(self._roi)
@@ -434,19 +435,29 @@ class ImagePane:
                           sideScalers=True)
         item.setZValue(50)
 
+        shown = [tuple(int(v) for v in roi)]  # the rectangle as last reported
+
         def finished(r):
             (px, py), (sw, sh) = r.pos(), r.size()
             dragged = (int(round(px + 0.5)), int(round(py + 0.5)),
                        max(1, int(round(sw))), max(1, int(round(sh))))
             x, y, rw, rh = dragged
-            if self._shape is not None:  # kept inside the image: slid back, cut if too big
+            if self._shape is not None:  # kept inside the image
                 h, w = self._shape
-                rw, rh = min(rw, w), min(rh, h)
-                x, y = min(max(x, 0), w - rw), min(max(y, 0), h - rh)
+                if (rw, rh) == shown[0][2:]:  # moved whole: slid back in, its size kept
+                    rw, rh = min(rw, w), min(rh, h)
+                    x, y = min(max(x, 0), w - rw), min(max(y, 0), h - rh)
+                else:  # resized by a handle: the edge dragged out is cut at the image's
+                    x1, y1 = min(x + rw, w), min(y + rh, h)
+                    x, y = min(max(x, 0), w - 1), min(max(y, 0), h - 1)
+                    rw, rh = max(1, x1 - x), max(1, y1 - y)
                 if (x, y, rw, rh) != dragged:
                     r.setPos((x - 0.5, y - 0.5), finish=False)
                     r.setSize((rw, rh), finish=False)
-            on_change(self.view, (x, y, rw, rh))
+            if (x, y, rw, rh) == shown[0]:
+                return  # back where it was: no edit
+            shown[0] = (x, y, rw, rh)
+            on_change(self.view, shown[0])
 
         item.sigRegionChangeFinished.connect(finished)
         self.box.addItem(item, ignoreBounds=True)

@@ -357,7 +357,12 @@ class MainWindow(QMainWindow):
             tracks = self.session.tracks(view)
             made = None if tracks is None else tracks.meta.get("start_frame")
             now = self.session.session.cameras[view].start_frame
-            if made is not None and made != now:
+            if tracks is not None and made is None:
+                self.messages.warning(
+                    f"the {view} tracks do not say which start_frame they were made with (they "
+                    f"are older than that record): check that they still sit on the dots, or "
+                    f"track again")
+            elif made is not None and made != now:
                 self.messages.warning(
                     f"the {view} tracks were made with start_frame {made} (now {now}): they no "
                     f"longer sit on the dots; track again, or set the offset back")

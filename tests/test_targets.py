@@ -193,7 +193,8 @@ def test_command_names_the_missing_step(simulated, tmp_path, capsys):
     shutil.copytree(simulated, folder)
     assert main(["targets", str(folder)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith("no 3D trajectories: run `visemes reconstruct` first")
+    assert err.endswith("no 3D trajectories: triangulate first (`visemes reconstruct`, or "
+                        "Triangulate in the window's calibration panel)")
     assert len(err.splitlines()) == 1
     from analysis.simulate import read_truth
     with ProjectStore(folder / "project.sqlite") as store:

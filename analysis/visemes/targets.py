@@ -372,7 +372,8 @@ def targets_session(session, store, *, extend_frames: int = 2,
         raise Cancelled()
     got = store.get_arrays("trajectories")
     if got is None or "head" not in got[0]:
-        raise WorkbenchError("no 3D trajectories: run `visemes reconstruct` first",
+        raise WorkbenchError("no 3D trajectories: triangulate first (`visemes reconstruct`, "
+                             "or Triangulate in the window's calibration panel)",
                              path=session.project_path)
     seg = store.get_segmentation()
     if not seg or not any(str(p[2]).strip() for p in seg.get("phones", [])):

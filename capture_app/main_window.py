@@ -6,7 +6,8 @@ from pathlib import Path
 
 from PySide6.QtCore import QSettings, Qt
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoStack
-from PySide6.QtWidgets import QDockWidget, QFileDialog, QLabel, QMainWindow, QWidget
+from PySide6.QtWidgets import (QDockWidget, QFileDialog, QFrame, QLabel, QMainWindow, QScrollArea,
+                               QWidget)
 
 from capture_app.context import AppContext
 from capture_app.models.labeling import LabelTool
@@ -90,10 +91,20 @@ class MainWindow(QMainWindow):
         self._restore_layout()
 
     # -- structure -------------------------------------------------------------
-    def _add_dock(self, name: str, title: str, widget: QWidget, area) -> QDockWidget:
+    def _add_dock(self, name: str, title: str, widget: QWidget, area,
+                  scroll: bool = False) -> QDockWidget:
+        """Dock `widget`; with `scroll`, inside a scroll area, so that a tall panel does not
+        keep the window from fitting a small screen."""
         dock = QDockWidget(title, self)
         dock.setObjectName(f"dock_{name}")
-        dock.setWidget(widget)
+        if scroll:
+            area_widget = QScrollArea(dock)
+            area_widget.setWidgetResizable(True)
+            area_widget.setFrameShape(QFrame.Shape.NoFrame)
+            area_widget.setWidget(widget)
+            dock.setWidget(area_widget)
+        else:
+            dock.setWidget(widget)
         self.addDockWidget(area, dock)
         self.docks[name] = dock
         self.panels[name] = widget
@@ -110,7 +121,7 @@ class MainWindow(QMainWindow):
             except Exception as exc:  # a broken panel must not keep the window from opening
                 self.messages.exception(exc, f"the {title} panel is not available")
                 continue
-            dock = self._add_dock(name, title, widget, area)
+            dock = self._add_dock(name, title, widget, area, scroll=area == right)
             if area == right:
                 if first is None:
                     first = dock

@@ -102,6 +102,10 @@ class MainWindow(QMainWindow):
             area_widget.setWidgetResizable(True)
             area_widget.setFrameShape(QFrame.Shape.NoFrame)
             area_widget.setWidget(widget)
+            # scrolls up and down only: as wide as the panel needs, as before
+            area_widget.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+            area_widget.setMinimumWidth(widget.minimumSizeHint().width()
+                                        + area_widget.verticalScrollBar().sizeHint().width())
             dock.setWidget(area_widget)
         else:
             dock.setWidget(widget)

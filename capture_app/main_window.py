@@ -419,11 +419,7 @@ class MainWindow(QMainWindow):
             return
         frame = self.frames.frame
         labels = self.session.labels()
-        if tool.action == "label" and tool.advanced_for not in (None, view):
-            # the marker was chosen for the other view: label this view's own next one
-            here = labels.points.get(view, {}) if labels.frame.get(view) == frame else {}
-            tool.choose(tool.first_for(view, here) or tool.marker)
-        marker = tool.marker
+        marker = tool.marker  # always the one the panel shows
         refused = self.view.picture_at(view, u, v)
         if refused:
             self.messages.warning(f"{marker} not placed: {refused}")
@@ -455,8 +451,10 @@ class MainWindow(QMainWindow):
         except (ValueError, OSError) as exc:
             self.messages.exception(exc, "label not saved")
             return
-        self.messages.info(f"{marker} labelled at ({u:.1f}, {v:.1f}) in {view} frame {frame} (saved)")
         tool.advance(self.session.labels().points.get(view, {}), view)
+        after = f"; next: {tool.marker}" if tool.marker and tool.marker != marker else ""
+        self.messages.info(f"{marker} labelled at ({u:.1f}, {v:.1f}) in {view} frame {frame} "
+                           f"(saved){after}")
 
     # -- layout and screenshots ---------------------------------------------------------
     def _default_sizes(self) -> None:

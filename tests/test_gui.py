@@ -475,22 +475,27 @@ def test_redo_answers_ctrl_shift_z(qtbot, tmp_path, minimal_session):
     assert win.undo.index() == 1
 
 
-def test_clicks_in_the_other_view_label_that_views_own_next_marker(qtbot, tmp_path,
-                                                                    minimal_session):
-    """Labelling both views in turn: the marker the tool moved on to was chosen for the
-    view just labelled; a click in the other view labels that view's own first
-    unlabelled marker, so neither view is left with holes."""
+def test_a_click_labels_the_marker_the_panel_shows(qtbot, tmp_path, minimal_session):
+    """Labelling both views in turn: every click places the marker the panel shows
+    just before it (and the message names the next one), in whichever view."""
     win = make_window(qtbot, tmp_path, minimal_session, frame=2)
     panel = win.panels["tracking"]
     panel.marker_combo.setCurrentText("P1")
     panel.label_button.setChecked(True)
     left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
     qtbot.wait(50)
-    for pane, u in ((left, 10.0), (right, 12.0), (left, 20.0), (right, 22.0)):
+    placed = []
+    for pane, view, u in ((left, "left", 10.0), (right, "right", 12.0), (left, "left", 20.0)):
+        shown = panel.marker_combo.currentText()
+        assert shown == win.ctx.label_tool.marker
         click(graphics, view_to_widget(pane, graphics, u, 24.0))
+        placed.append((view, shown))
+        assert win.messages.messages[-1].text.startswith(f"{shown} labelled")
+        assert f"next: {win.ctx.label_tool.marker}" in win.messages.messages[-1].text
+    assert placed == [("left", "P1"), ("right", "P2"), ("left", "P3")]
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
-        assert set(store.labels("left")[1]) == {"P1", "P2"}
-        assert set(store.labels("right")[1]) == {"P1", "P2"}
+        assert set(store.labels("left")[1]) == {"P1", "P3"}
+        assert set(store.labels("right")[1]) == {"P2"}
 
 
 def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_path, minimal_session):
@@ -590,4 +595,5 @@ def test_starting_labels_over_asks_each_view_once(qtbot, tmp_path, minimal_sessi
     click(graphics, view_to_widget(right, graphics, 13.0, 24.0))
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
         assert store.labels("left") == (3, {"P1": pytest.approx((13.0, 24.0), abs=1.0)})
-        assert store.labels("right") == (3, {"P1": pytest.approx((13.0, 24.0), abs=1.0)})
+        # the tool moved on after left's P1: right's click places the P2 the panel showed
+        assert store.labels("right") == (3, {"P2": pytest.approx((13.0, 24.0), abs=1.0)})

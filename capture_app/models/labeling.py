@@ -49,9 +49,6 @@ class LabelTool(QObject):
         one not yet labelled in that view, skipping those the view never sees.
     view : str or None
         The view last clicked (where `advance` labels when not told a view).
-    advanced_for : str or None
-        The view `advance` chose the marker for (None: a person chose it);
-        a click in another view labels that view's own next marker instead.
     unseen : dict
         ``{view: markers that view's tracks never place}`` (see `never_seen`),
         kept up to date by the tracking panel; `advance` skips them (a person
@@ -67,7 +64,6 @@ class LabelTool(QObject):
         self.order: tuple[str, ...] = ()
         self.action = "label"
         self.view: str | None = None
-        self.advanced_for: str | None = None
         self.unseen: dict[str, frozenset[str]] = {}
 
     def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
@@ -78,7 +74,6 @@ class LabelTool(QObject):
         if state == (self.owner, self.marker, self.order, self.action):
             return
         self.owner, self.marker, self.order, self.action = state
-        self.advanced_for = None
         self.changed.emit()
 
     def disarm(self, owner: str | None = None) -> None:
@@ -112,19 +107,6 @@ class LabelTool(QObject):
         rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in skip]
         if rest:
             self.marker = rest[0]
-            self.advanced_for = view
             self.changed.emit()
         else:
             self.disarm()
-
-    def first_for(self, view: str, labelled: Collection[str]) -> str | None:
-        """The first marker of `order` not in `labelled` that `view`'s tracks place
-        (None: every one is labelled)."""
-        skip = set(labelled) | set(self.unseen.get(view, ()))
-        return next((m for m in self.order if m not in skip), None)
-
-    def choose(self, marker: str) -> None:
-        """Arm `marker` for the same owner and action (what a click in a view resolved)."""
-        if marker != self.marker:
-            self.marker = marker
-            self.changed.emit()

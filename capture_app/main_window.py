@@ -58,6 +58,8 @@ class MainWindow(QMainWindow):
         self.ctx.detection, self.ctx.tracking = _settings_models(self)
         self.ctx.label_tool = LabelTool(self)
         self._restart_labels: dict[str, int] = {}  # view: frame where a start-over was asked
+        self._starts: dict[str, int] = {}  # each camera's start_frame, as last seen
+        self._unknown_offset_told: set[str] = set()  # views warned of tracks without offset
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
@@ -255,6 +257,8 @@ class MainWindow(QMainWindow):
 
     def _session_opened(self, session) -> None:
         self.undo.clear()
+        self._starts = {v: c.start_frame for v, c in session.cameras.items()}
+        self._unknown_offset_told: set[str] = set()
         for model in (self.ctx.detection, self.ctx.tracking):
             if model is not None:
                 try:
@@ -367,12 +371,19 @@ class MainWindow(QMainWindow):
             self.messages.info(f"{done}: {text} (saved)")
 
     def _warn_tracks_offset(self) -> None:
-        """After an offset change: say which views' tracks were made with another one."""
-        for view in self.session.views:
+        """After an offset change: say whether the tracks of the view changed were made
+        with another offset (once for tracks that do not record theirs)."""
+        starts = {v: c.start_frame for v, c in self.session.session.cameras.items()}
+        changed = [v for v, s in starts.items() if self._starts.get(v, s) != s]
+        self._starts = starts
+        for view in changed:
             tracks = self.session.tracks(view)
             made = None if tracks is None else tracks.meta.get("start_frame")
-            now = self.session.session.cameras[view].start_frame
+            now = starts[view]
             if tracks is not None and made is None:
+                if view in self._unknown_offset_told:
+                    continue
+                self._unknown_offset_told.add(view)
                 self.messages.warning(
                     f"the {view} tracks do not say which start_frame they were made with (they "
                     f"are older than that record): check that they still sit on the dots, or "

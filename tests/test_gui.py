@@ -576,6 +576,17 @@ def test_an_offset_change_under_existing_tracks_is_flagged(qtbot, tmp_path, mini
                for m in win.messages.messages[-3:])
     assert "tracks made with start 2: track again" in win.view.panes["right"].title.text()
     assert "track again" not in win.view.panes["left"].title.text()
+    assert not any("left tracks" in m.text for m in win.messages.messages)  # left unchanged
+    # tracks that do not record their offset (made by an older version): told once
+    with open_store(session) as store:
+        uv, flags, meta = store.get_tracks("left", corrected=False)
+        meta.pop("start_frame")
+        store.put_tracks("left", uv, flags, meta)
+    win.session.results_changed("tracks")
+    for value in (1, 2, 0):
+        win.timeline.offsets["left"].setValue(value)
+    told = [m.text for m in win.messages.messages if "left tracks do not say" in m.text]
+    assert len(told) == 1
 
 
 def test_starting_labels_over_asks_each_view_once(qtbot, tmp_path, minimal_session):

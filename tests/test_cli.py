@@ -123,3 +123,13 @@ def test_info_gives_the_figures_of_each_result(minimal_session):
     assert "1 words, 2 phones" in out.stdout
     assert "2 phones, 1 at a stationary point, 1 at the least speed" in out.stdout
     assert "OUT OF DATE" in out.stdout
+
+
+def test_info_says_when_old_trajectories_cannot_be_checked(minimal_session):
+    import numpy as np
+
+    with ProjectStore(minimal_session / "project.sqlite") as store:
+        store.put_arrays("trajectories", {"head": np.zeros((7, 4, 3))}, {"markers": ["P1"] * 4})
+    out = run_cli("info", str(minimal_session))
+    assert out.returncode == 0, out.stderr
+    assert "whether they are up to date is not known" in out.stdout

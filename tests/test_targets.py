@@ -250,3 +250,24 @@ def test_panel_finds_targets_and_draws_them(qtbot, simulated, truth, tmp_path):
              if abs(x - rec["target_s"]) < 1e-9]
     assert drawn and drawn[0][1] == pytest.approx(value - np.median(truth.head[:, j, a]))
     assert min(np.abs(curve - drawn[0][1])) < 1.0
+
+
+@pytest.mark.gui
+def test_panel_warns_when_the_trajectories_are_out_of_date(qtbot, simulated, truth, tmp_path):
+    from _gui_helpers import make_window
+
+    folder = tmp_path / "words"
+    shutil.copytree(simulated, folder)
+    with ProjectStore(folder / "project.sqlite") as store:
+        store.put_tracks("left", np.zeros((truth.head.shape[0], 1, 2)),
+                         np.zeros((truth.head.shape[0], 1), np.uint8), {"markers": ["P1"]})
+        store.put_arrays("trajectories", {"head": truth.head},
+                         {"markers": list(truth.markers), "fps": truth.fps, "views": ["left"],
+                          "inputs": "made from other tracks"})
+        store.put_segmentation(truth.segmentation)
+    win = make_window(qtbot, tmp_path, folder)
+    plots = win.panels["trajectories"]
+    plots.targets_button.click()
+    qtbot.waitUntil(lambda: plots.worker is None, timeout=20000)
+    assert any("older than the last edits" in m.text and m.level == "warning"
+               for m in win.messages.messages)

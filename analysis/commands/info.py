@@ -60,9 +60,13 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
             out["trajectories"] = (f"{head.shape[0]} frames x {head.shape[1]} markers in the head "
                                    f"frame, {meta.get('frames_without_pose', 0)} frames without "
                                    f"head pose")
-            if session is not None and trajectories_out_of_date(session, store):
+            stale = None if session is None else trajectories_out_of_date(session, store)
+            if stale:
                 out["trajectories"] += ("; OUT OF DATE: the tracks or the calibration changed "
                                         "since (run `visemes reconstruct`)")
+            elif stale is None and session is not None:
+                out["trajectories"] += ("; made before trajectories recorded their inputs: "
+                                        "whether they are up to date is not known")
     seg = store.get_segmentation()
     if seg:
         words = sum(1 for w in seg.get("words", []) if str(w[2]).strip())

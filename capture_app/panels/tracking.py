@@ -496,8 +496,9 @@ class TrackingPanel(QWidget):
         """List the runs of missing, filled and uncertain frames of every marker.
 
         Only the frames each view's camera recorded are looked at. Markers a
-        view never sees are left out of its runs and named once under the
-        list instead; the label tool and the marker list skip them.
+        view's tracks never place are left out of its runs and named once under
+        the list instead; the label tool skips them when it moves on, and the
+        marker list offers them last.
         """
         self.gaps.clear()
         s = self.ctx.session

@@ -126,6 +126,10 @@ class TrajectoryPanel(QWidget):
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
+        if s.trajectories_out_of_date():
+            self.ctx.messages.warning("the 3D trajectories are older than the last edits of the "
+                                      "tracks or the calibration: the targets come from them as "
+                                      "they are (triangulate again first for targets that match)")
         self.worker = self.ctx.run_job("articulatory targets", targets_session, s.session,
                                        s.store, on_result=self._targets_found)
         self.worker.signals.finished.connect(self._job_finished)

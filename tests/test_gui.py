@@ -379,6 +379,10 @@ def test_region_of_interest_dragged_in_the_view(qtbot, tmp_path, minimal_session
     n = win.undo.count()
     roi.setPos((-0.5, 7.5), finish=True)
     assert win.undo.count() == n
+    # shrunk to a sliver: put back, no edit
+    roi.setSize((1, 40), finish=True)
+    assert win.undo.count() == n and tuple(roi.size()) == (64, 40)
+    assert win.ctx.detection.settings.rois == {"left": (0, 8, 64, 40)}
     panel.roi_clear.click()
     assert win.ctx.detection.settings.rois == {}
     panel.roi_button.setChecked(False)

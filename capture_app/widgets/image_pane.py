@@ -297,6 +297,9 @@ class ImagePane:
         Draws the picture and its overlays (shared by the panes of a window).
     """
 
+    #: The smallest region of interest a drag may leave, in image pixels a side.
+    MIN_ROI = 8
+
     def __init__(self, layout: pg.GraphicsLayout, view: str, row: int, col: int, signals,
                  title=None, compositor: Compositor | None = None):
         self.view = view
@@ -423,7 +426,8 @@ class ImagePane:
 
         `on_change(view, (x, y, width, height))` receives the whole-pixel rectangle
         when a drag ends and changed it: moved past the image's edge, it slides back
-        in with its size; resized past it, the edge is cut at the image's.
+        in with its size; resized past it, the edge is cut at the image's; shrunk
+        below `MIN_ROI` pixels a side, it goes back to where it was.
         """
         if self._roi is not None:
             self.box.removeItem(self._roi)
@@ -451,9 +455,11 @@ class ImagePane:
                     x1, y1 = min(x + rw, w), min(y + rh, h)
                     x, y = min(max(x, 0), w - 1), min(max(y, 0), h - 1)
                     rw, rh = max(1, x1 - x), max(1, y1 - y)
-                if (x, y, rw, rh) != dragged:
-                    r.setPos((x - 0.5, y - 0.5), finish=False)
-                    r.setSize((rw, rh), finish=False)
+            if min(rw, rh) < self.MIN_ROI:  # collapsed (or turned inside out): put back
+                x, y, rw, rh = shown[0]
+            if (x, y, rw, rh) != dragged:
+                r.setPos((x - 0.5, y - 0.5), finish=False)
+                r.setSize((rw, rh), finish=False)
             if (x, y, rw, rh) == shown[0]:
                 return  # back where it was: no edit
             shown[0] = (x, y, rw, rh)

@@ -14,7 +14,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
-                               QVBoxLayout, QWidget)
+                               QSizePolicy, QVBoxLayout, QWidget)
 
 from analysis.session.manifest import FIDUCIALS
 from capture_app.context import AppContext
@@ -70,6 +70,8 @@ class TrajectoryPanel(QWidget):
         self.window.valueChanged.connect(self._follow)
         row.addWidget(self.window)
         self.info = QLabel("", self)
+        # its text may be cut rather than widen the window; the whole of it is the tooltip
+        self.info.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         row.addWidget(self.info, 1)
         self.targets_button = QPushButton("Find targets", self)
         self.targets_button.setToolTip(
@@ -118,6 +120,10 @@ class TrajectoryPanel(QWidget):
         self.redraw()
 
     # -- the targets job -------------------------------------------------------------
+    def _say(self, text: str) -> None:
+        self.info.setText(text)
+        self.info.setToolTip(text)
+
     def find_targets(self) -> None:
         """Find the articulatory targets from the stored trajectories and segmentation
         (off the GUI thread); problems arrive as messages."""
@@ -203,14 +209,14 @@ class TrajectoryPanel(QWidget):
         s = self.ctx.session
         traj = s.trajectories() if s.is_open else None
         if traj is None:
-            self.info.setText("no trajectories yet: calibrate and triangulate"
+            self._say("no trajectories yet: calibrate and triangulate"
                               if s.is_open else "")
             return
         arrays, meta = traj
         head = arrays.get("head")
         markers = tuple(meta.get("markers", ()))
         if head is None:
-            self.info.setText("the stored trajectories hold no head-frame coordinates")
+            self._say("the stored trajectories hold no head-frame coordinates")
             return
         fps = float(meta.get("fps", s.session.fps))
         t = np.arange(head.shape[0]) / fps
@@ -236,7 +242,7 @@ class TrajectoryPanel(QWidget):
         self._draw_targets(shown)
         n_phones = sum(1 for p in (s.segmentation() or {}).get("phones", []) if str(p[2]).strip())
         n_targets = len(s.targets() or [])
-        self.info.setText(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
+        self._say(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
                           f"{n_targets} targets")
         self._frame_changed(self.ctx.frames.frame)
 

@@ -32,7 +32,7 @@ def _track(session: Session, store: ProjectStore, progress: Progress) -> object:
 
 
 def _calibrate(session: Session, store: ProjectStore, progress: Progress) -> object:
-    from analysis.capture.reconstruct import calibrate_session
+    from analysis.capture.session_calibration import calibrate_session
     return calibrate_session(session, store, progress=progress)
 
 

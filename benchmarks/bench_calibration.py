@@ -154,7 +154,8 @@ def sim_table(sim: Sim, sigma: float, seeds: int, method: str) -> dict[str, obje
 
 
 def pipeline(sim: Sim, *, bundle: bool) -> tuple[np.ndarray, np.ndarray, str]:
-    from analysis.capture.reconstruct import calibrate_session, reconstruct_session
+    from analysis.capture.reconstruct import reconstruct_session
+    from analysis.capture.session_calibration import calibrate_session
     from analysis.capture.tracking import track_session
     from analysis.session.store import open_store
 

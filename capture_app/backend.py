@@ -37,7 +37,7 @@ def helmets_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray)
 
 def identify_reference_points(session, frame: int, settings=None) -> dict[str, np.ndarray]:
     """Automatic R1..R15 of session `frame`: ``{view: (15, 2)}`` pixels, NaN where not found."""
-    from analysis.capture.reconstruct import identify_in_video
+    from analysis.capture.session_calibration import identify_in_video
     return identify_in_video(session, frame, settings=settings)
 
 
@@ -138,7 +138,7 @@ def track(session, store, settings=None, progress: Progress = None):
 
 def calibrate(session, store, frame: int | None = None, progress: Progress = None):
     """Calibrate both cameras (``calibrate_session``), from the labels of `frame` if given."""
-    from analysis.capture.reconstruct import calibrate_session
+    from analysis.capture.session_calibration import calibrate_session
     return calibrate_session(session, store, frame=frame, progress=progress)
 
 

@@ -10,8 +10,8 @@ import pytest
 
 from _calibration_helpers import (FIDS, REFS, helmet_points, make_cameras, make_motion,
                                   observe)
-from analysis.capture.reconstruct import (calibrate_session, export_reconstruction,
-                                          reconstruct_session)
+from analysis.capture.reconstruct import export_reconstruction, reconstruct_session
+from analysis.capture.session_calibration import calibrate_session
 from analysis.cli import main
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store

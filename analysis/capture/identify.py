@@ -224,7 +224,7 @@ def identify_markers(session, *, frame: int | None = None,
 
     R1..R15 are identified among the dots of `frame` from the helmet geometry
     and the rig's nominal placement
-    (:func:`analysis.capture.reconstruct.identify_in_video`); the remaining
+    (:func:`analysis.capture.session_calibration.identify_in_video`); the remaining
     dots below the helmet's points are the fiducials, named by
     :func:`fiducials_by_layout` with the head's lateral direction taken from
     the camera fitted to the reference points.

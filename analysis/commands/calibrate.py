@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             missing = [v for v in session.views if v not in coeffs]
             if missing:
                 raise WorkbenchError(f"{args.import_dlt}: no coefficients for camera '{missing[0]}'")
-            from analysis.capture.reconstruct import reference_observations
+            from analysis.capture.session_calibration import reference_observations
             try:
                 ref = reference_observations(session, store, frame=args.frame)
             except ValueError:
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
                       f"({ref.source}):")
                 print_table(cals)
         else:
-            from analysis.capture.reconstruct import calibrate_session
+            from analysis.capture.session_calibration import calibrate_session
             result = calibrate_session(session, store, frame=args.frame, bundle=args.bundle,
                                        model="auto" if args.radial is None
                                        else LensModel(radial=args.radial))

@@ -2,7 +2,7 @@
 
 Points are placed by clicking on the views (drag a placed point to move it)
 or taken from the tracker's R1..R15 in that frame; "Calibrate" runs
-``analysis.capture.reconstruct.calibrate_session`` off the GUI thread and the
+``analysis.capture.session_calibration.calibrate_session`` off the GUI thread and the
 table shows each point's reprojection residual (and the held-out residual,
 predicted by a calibration without that point), in red above the threshold.
 """

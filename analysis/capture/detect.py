@@ -13,17 +13,21 @@ from __future__ import annotations
 
 import functools
 import threading
-from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any, Literal, get_args
 
 import cv2
 import numpy as np
 
 from analysis.errors import WorkbenchError
+from analysis.settings import setting, validate
 
-ENHANCE_MODES = ("none", "stretch", "clahe")
-THRESHOLD_MODES = ("fixed", "otsu", "triangle", "local")
-BACKGROUND_MODES = ("none", "tophat", "box")
+Enhance = Literal["none", "stretch", "clahe"]
+ThresholdMode = Literal["fixed", "otsu", "triangle", "local"]
+Background = Literal["none", "tophat", "box"]
+ENHANCE_MODES = get_args(Enhance)
+THRESHOLD_MODES = get_args(ThresholdMode)
+BACKGROUND_MODES = get_args(Background)
 
 
 @dataclass(frozen=True)
@@ -105,49 +109,42 @@ class DetectionSettings:
     90
     """
 
-    invert: bool = False
-    enhance: str = "none"
-    stretch_low: float = 1.0
-    stretch_high: float = 99.9
-    clahe_clip: float = 2.0
-    clahe_tile: int = 8
-    background: str = "box"
-    background_radius: int = 10
-    threshold_mode: str = "fixed"
-    threshold: float = 60.0
-    local_block: int = 31
-    min_threshold: float = 10.0
-    dilate: int = 1
-    erode: int = 1
-    min_area: float = 12.0
-    max_area: float = 400.0
-    max_eccentricity: float = 0.95
-    min_fill: float = 0.8
-    min_circularity: float = 0.0
-    min_peak: float = 0.0
-    min_contrast: float = 80.0
-    reject_border: bool = True
-    centroid_radius: float = 0.0
-    radius_scale: float = 1.2
-    radius_pad: float = 1.5
-    centroid_iterations: int = 1
-    centroid_level: float = 0.5
-    centroid_smooth: float = 0.0
-    centroid_background: int = 0
-    rois: dict = field(default_factory=dict)
+    invert: bool = setting(False, label="dark dots (invert)")
+    enhance: Enhance = setting("none", label="contrast enhancement")
+    stretch_low: float = setting(1.0, low=0, high=100, unit="%", label="stretch low percentile")
+    stretch_high: float = setting(99.9, low=0, high=100, unit="%",
+                                  label="stretch high percentile")
+    clahe_clip: float = setting(2.0, low=0, label="CLAHE clip limit")
+    clahe_tile: int = setting(8, low=0, label="CLAHE tiles per side")
+    background: Background = setting("box", label="background removal")
+    background_radius: int = setting(10, low=0, unit="px", label="background radius")
+    threshold_mode: ThresholdMode = setting("fixed", label="threshold mode")
+    threshold: float = setting(60.0, low=-255, high=255, unit="grey levels", label="threshold")
+    local_block: int = setting(31, low=0, unit="px", label="local threshold window")
+    min_threshold: float = setting(10.0, low=0, high=255, unit="grey levels",
+                                   label="least automatic threshold")
+    dilate: int = setting(1, low=0, unit="px", label="dilation radius")
+    erode: int = setting(1, low=0, unit="px", label="erosion radius")
+    min_area: float = setting(12.0, low=0, unit="px", label="min area")
+    max_area: float = setting(400.0, low=0, unit="px", label="max area")
+    max_eccentricity: float = setting(0.95, low=0, high=1, label="max eccentricity")
+    min_fill: float = setting(0.8, low=0, label="min fill")
+    min_circularity: float = setting(0.0, low=0, high=1, label="min circularity")
+    min_peak: float = setting(0.0, low=0, high=255, unit="grey levels", label="min peak")
+    min_contrast: float = setting(80.0, low=-255, high=255, unit="grey levels",
+                                  label="min contrast")
+    reject_border: bool = setting(True, label="reject blobs on the border")
+    centroid_radius: float = setting(0.0, low=0, unit="px", label="centroid radius")
+    radius_scale: float = setting(1.2, low=0, label="centroid radius scale")
+    radius_pad: float = setting(1.5, unit="px", label="centroid radius pad")
+    centroid_iterations: int = setting(1, low=0, label="centroid iterations")
+    centroid_level: float = setting(0.5, low=0, high=1, label="centroid level")
+    centroid_smooth: float = setting(0.0, low=0, unit="px", label="centroid smoothing sigma")
+    centroid_background: int = setting(0, low=0, unit="px", label="centroid background radius")
+    rois: dict = setting(factory=dict, label="regions of interest")
 
     def __post_init__(self) -> None:
-        for name, allowed in (("enhance", ENHANCE_MODES), ("threshold_mode", THRESHOLD_MODES),
-                              ("background", BACKGROUND_MODES)):
-            if getattr(self, name) not in allowed:
-                raise WorkbenchError(f"detection setting '{name}' must be one of "
-                                     f"{', '.join(allowed)}, got {getattr(self, name)!r}")
-        for name in ("dilate", "erode", "background_radius", "clahe_tile", "local_block",
-                     "centroid_iterations", "centroid_background"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise WorkbenchError(f"detection setting '{name}' must be a non-negative "
-                                     f"integer, got {value!r}")
+        validate(self, "detection setting")
         if self.min_area > self.max_area:
             raise WorkbenchError(f"detection setting 'min_area' ({self.min_area}) exceeds "
                                  f"'max_area' ({self.max_area})")

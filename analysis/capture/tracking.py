@@ -26,7 +26,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Iterable, Sequence
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -39,6 +39,7 @@ from analysis.capture.identify import (_identify, _relabel, batched_dlt,  # noqa
                                        fiducials_by_layout, identify_markers,
                                        nonrigid_reference_points, recover_reference_points)
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.settings import setting, validate
 from analysis.session.files import atomic_text
 from analysis.session.store import TRACK_FLAGS
 
@@ -88,25 +89,20 @@ class TrackingSettings:
         Frames decoded ahead in a thread while tracking a session.
     """
 
-    detection: DetectionSettings = field(default_factory=DetectionSettings)
-    gate: float = 8.0
-    gate_growth: float = 2.0
-    max_gate: float = 20.0
-    max_coast: int = 5
-    snap: float = 6.0
-    max_fill_gap: int = 5
-    persist_radius: float = 3.0
-    roi_margin: float | None = 80.0
-    ambiguity: float = 1.5
-    prefetch: int = 4
+    detection: DetectionSettings = setting(factory=DetectionSettings)
+    gate: float = setting(8.0, above=0, unit="px", label="gate")
+    gate_growth: float = setting(2.0, low=0, unit="px per frame", label="gate growth")
+    max_gate: float = setting(20.0, above=0, unit="px", label="max gate")
+    max_coast: int = setting(5, low=0, unit="frames", label="max coast")
+    snap: float = setting(6.0, above=0, unit="px", label="snap")
+    max_fill_gap: int = setting(5, low=0, unit="frames", label="max gap filled")
+    persist_radius: float = setting(3.0, low=0, unit="px", label="persist radius")
+    roi_margin: float | None = setting(80.0, low=0, unit="px", label="region margin")
+    ambiguity: float = setting(1.5, low=0, label="ambiguity factor")
+    prefetch: int = setting(4, low=0, unit="frames", label="frames decoded ahead")
 
     def __post_init__(self) -> None:
-        for name in ("gate", "snap", "max_gate"):
-            if not getattr(self, name) > 0:
-                raise WorkbenchError(f"tracking setting '{name}' must be positive, "
-                                     f"got {getattr(self, name)!r}")
-        if self.max_fill_gap < 0 or self.max_coast < 0:
-            raise WorkbenchError("tracking settings 'max_fill_gap' and 'max_coast' must be >= 0")
+        validate(self, "tracking setting")
 
     def to_json(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "detection"}

@@ -24,6 +24,7 @@ import numpy as np
 
 from analysis.simulate.corpus import Word
 from analysis.simulate.geometry import FaceModel
+from analysis.visemes.tables import POST_TONIC, paper_contexts, paper_viseme_of
 
 PARAMS = ("open", "slide", "protrusion", "spread", "upper", "lower_y", "lower_z", "corner_y")
 """Articulatory parameters (mm): chin opening along its arc, TMJ slide along the jaw
@@ -71,22 +72,15 @@ VISEME_PARAMS: dict[str, tuple[float, ...]] = {
     "o": (3.8, 0.0, 5.2, -4.2, 0.0, 0.0, 0.5, 0.0),
 }
 
-# Table 2, as read in tables.md: context "[left]C[right]" -> viseme. Contexts the OCR
-# lost for [ʎ] (aʎi, uʎi, uʎe, iʎu) are assigned to the viseme of the nearest pattern.
-_TABLE2 = {
-    "p1": "pi pa ipi ipe ipu api ape apu upe", "p2": "pu upi upu",
-    "f1": "fi fa ifi ife ifu afi afe", "f2": "fu afu ufi ufe ufu",
-    "t1": "ti tu iti ite itu ati atu uti ute utu", "t2": "ta ate",
-    "s1": "si sa isi ise asi ase", "s2": "su isu asu usi use usu",
-    "l1": "li ili alu uli ule", "l2": "la ile ali ale", "l3": "lu", "l4": "ilu ulu",
-    "ʃ1": "ʃi ʃa iʃi iʃe iʃu aʃi aʃe aʃu uʃi uʃe", "ʃ2": "ʃu uʃu",
-    "ʎ1": "ʎi ʎa iʎi iʎe aʎu aʎe aʎi uʎi uʎe", "ʎ2": "ʎu uʎu", "ʎ3": "iʎu",
-    "k1": "ki iki ike aki uki uke", "k2": "ka ake", "k3": "ku iku aku uku",
-    "r1": "ɣi ɣa iɾi iɾe aɾi aɾe uɾe", "r2": "ɣu iɾu aɾu uɾi uɾu",
-}
-CONSONANT_VISEMES: dict[str, str] = {ctx: v for v, ctxs in _TABLE2.items() for ctx in ctxs.split()}
+PLANTED_LOST: dict[str, str] = {"aʎi": "ʎ1", "uʎi": "ʎ1", "uʎe": "ʎ1"}
+"""Visemes planted in the contexts whose viseme the OCR of Table 2 lost (``OCR_LOST``): the
+viseme of the nearest pattern."""
+
+CONSONANT_VISEMES: dict[str, str] = {
+    ctx: v for ph in "pftslʃʎkr" for ctx, v in paper_contexts(ph).items()} | PLANTED_LOST
+"""Planted consonant visemes: context ``"[left]C[right]"`` -> viseme, the paper's Table 2
+(:data:`analysis.visemes.tables.PAPER_VISEMES`) completed by :data:`PLANTED_LOST`."""
 CONSONANTS = frozenset("ptkfsʃlʎɣɾ")
-POST_TONIC = {"ɪ": "i", "ɐ": "e", "ʊ": "u"}
 BILABIALS = frozenset("pbm")
 PLOSIVES = frozenset("ptkbdg")
 
@@ -120,10 +114,10 @@ def viseme_of(phones: tuple[str, ...], i: int) -> tuple[str, str]:
             raise KeyError(f"no planted viseme for the context [{ctx}]")
         return CONSONANT_VISEMES[ctx], ctx
     ctx = left + ph + right
-    if ph == "i":
-        return ("i2" if left in ("t", "f") else "i1"), ctx
     if ph in VISEME_PARAMS:
         return ph, ctx
+    if ph == "i":
+        return paper_viseme_of(ph, left, right), ctx
     raise KeyError(f"no planted viseme for the phone [{ph}]")
 
 

@@ -1,9 +1,9 @@
 """Phonetic inventory: one table mapping IPA, SAMPA and eSpeak NG symbols, and viseme groups.
 
-The Brazilian Portuguese table follows DESIGN "Conventions" and Section 3 of the paper: the
-consonant viseme groups [p b m] [f v] [t d n] [s z] [l] [ʃ ʒ] [ʎ ɲ] [k g] [ɾ] [ɣ], the vocalic
-groups [i ĩ] [e ẽ] [a ã] [o õ] [u ũ], and the post-tonic vowels [ɪ] [ɐ] [ʊ] (Table 1 gives
-each its own viseme).
+The Brazilian Portuguese table follows Section 3 of the paper: the consonant viseme groups
+[p b m] [f v] [t d n] [s z] [l] [ʃ ʒ] [ʎ ɲ] [k g] [ɾ] [ɣ], the vocalic groups [i ĩ] [e ẽ]
+[a ã] [o õ] [u ũ], and the post-tonic vowels [ɪ] [ɐ] [ʊ] (Table 1 gives each its own viseme).
+The groups' one home is :data:`analysis.visemes.tables.VISEME_GROUPS`.
 
 eSpeak NG (voice ``pt-br``) writes some segments differently from the corpus. The rules
 applied by :func:`espeak_to_ipa` are:
@@ -30,6 +30,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from analysis.errors import WorkbenchError
+from analysis.visemes.tables import GROUP_OF, VISEME_GROUPS
 
 __all__ = [
     "Phoneme", "PT_BR", "EN", "VISEME_GROUPS", "SILENCE", "UnknownLabelError",
@@ -94,37 +95,6 @@ def _rows(spec: str, kind: str, group_of: dict[str, str] | None = None,
         rows.append(Phoneme(ipa, sampa, tuple(espeak.split(",")), group, kind, arpabet))
     return tuple(rows)
 
-
-VISEME_GROUPS: dict[str, tuple[str, ...]] = {
-    "p b m": ("p", "b", "m"),
-    "f v": ("f", "v"),
-    "t d n": ("t", "d", "n"),
-    "s z": ("s", "z"),
-    "l": ("l",),
-    "ʃ ʒ": ("ʃ", "ʒ", "tʃ", "dʒ"),
-    "ʎ ɲ": ("ʎ", "ɲ"),
-    "k g": ("k", "g", "ŋ"),
-    "ɾ": ("ɾ",),
-    "ɣ": ("ɣ",),
-    "i ĩ": ("i", "ĩ", "j"),
-    "e ẽ": ("e", "ẽ", "ɛ"),
-    "a ã": ("a", "ã", "ɐ̃"),
-    "o õ": ("o", "õ", "ɔ"),
-    "u ũ": ("u", "ũ", "w"),
-    "ɪ": ("ɪ", "ɪ̃"),
-    "ɐ": ("ɐ", "ə"),
-    "ʊ": ("ʊ", "ʊ̃"),
-}
-"""Brazilian Portuguese viseme groups (paper Section 3), named by their members.
-
-Outside the paper's grouping: [tʃ dʒ] (kept only where not before [i]) go with [ʃ ʒ]; [ŋ]
-with [k g]; the glides [j] [w] with [i] [u]; [ɛ] with [e] and [ɔ] with [o] (the paper
-measured them against the extreme vowels; that assignment is the viseme step's business);
-[ɐ̃] with [a ã]; the nasal post-tonic vowels with their oral ones; eSpeak's epenthetic
-schwa (``@-``, in clusters such as "ritmo") with [ɐ].
-"""
-
-_GROUP_OF = {ipa: name for name, members in VISEME_GROUPS.items() for ipa in members}
 
 # ipa | X-SAMPA | eSpeak NG mnemonics (comma-separated alternatives; spaces: a sequence)
 _PT_CONSONANTS = """
@@ -196,8 +166,8 @@ i ʊ | i U | iU
 """
 
 PT_BR: tuple[Phoneme, ...] = (
-    _rows(_PT_CONSONANTS, "consonant", _GROUP_OF) + _rows(_PT_GLIDES, "glide", _GROUP_OF)
-    + _rows(_PT_VOWELS, "vowel", _GROUP_OF) + _rows(_PT_DIPHTHONGS, "diphthong", _GROUP_OF))
+    _rows(_PT_CONSONANTS, "consonant", GROUP_OF) + _rows(_PT_GLIDES, "glide", GROUP_OF)
+    + _rows(_PT_VOWELS, "vowel", GROUP_OF) + _rows(_PT_DIPHTHONGS, "diphthong", GROUP_OF))
 """The Brazilian Portuguese inventory: the one IPA / SAMPA / eSpeak NG table."""
 
 # ipa | X-SAMPA | eSpeak NG (en, en-us) | ARPAbet. r-coloured vowels are vowel + ɹ (ARPAbet
@@ -464,7 +434,7 @@ def viseme_group(ipa: str) -> str:
     if ipa == SILENCE:
         return SILENCE
     try:
-        return _GROUP_OF[ipa]
+        return GROUP_OF[ipa]
     except KeyError:
         raise UnknownLabelError([ipa], "phone") from None
 

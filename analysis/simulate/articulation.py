@@ -22,6 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from analysis.animation.hermite import hermite
+from analysis.animation.lips import lower_lip_jaw
+from analysis.animation.tmj import TMJMotion, chin_from_tmj
 from analysis.simulate.corpus import Word
 from analysis.simulate.geometry import FaceModel
 from analysis.visemes.tables import POST_TONIC, paper_contexts, paper_viseme_of
@@ -201,35 +204,6 @@ def plan_word(word: Word, word_index: int, phones_s: list[tuple[float, float, st
     return out
 
 
-def hermite(knot_t: np.ndarray, knot_v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Piecewise Hermite cubic through targets with zero derivative at each (Eq. 1).
-
-    Between consecutive knots ``I`` and ``F`` the value is
-    ``I (2s^3 - 3s^2 + 1) + F (-2s^3 + 3s^2)`` with ``s`` in [0, 1]; outside the
-    knots it holds the first or last value.
-
-    Parameters
-    ----------
-    knot_t : (n_knots,) ndarray
-        Increasing target instants, s.
-    knot_v : (n_knots, d) ndarray
-        Target values.
-    t : (n,) ndarray
-        Query instants, s.
-
-    Returns
-    -------
-    (n, d) ndarray
-    """
-    knot_t = np.asarray(knot_t, dtype=float)
-    knot_v = np.asarray(knot_v, dtype=float)
-    j = np.clip(np.searchsorted(knot_t, t, side="right") - 1, 0, len(knot_t) - 2)
-    span = knot_t[j + 1] - knot_t[j]
-    s = np.clip((t - knot_t[j]) / span, 0.0, 1.0)[:, None]
-    h0 = 2 * s ** 3 - 3 * s ** 2 + 1
-    return knot_v[j] * h0 + knot_v[j + 1] * (1 - h0)
-
-
 @dataclass
 class Articulation:
     """Face-marker trajectories and the jaw and lip quantities behind them, per session frame.
@@ -275,17 +249,16 @@ def markers_from_params(params: np.ndarray, face: FaceModel) -> Articulation:
     c = face.tmj_centre
     rest = face.rest
     d4 = rest[3, 1:] - c[1:]
-    d3 = rest[2, 1:] - c[1:]
     phi4_0 = np.arctan2(d4[1], d4[0])
-    phi3_0 = np.arctan2(d3[1], d3[0])
     delta = p[:, 0] / face.r4
     phi4 = phi4_0 + delta
-    phi3 = phi4 - phi4_0 + phi3_0                                   # Eq. 7
     u4 = np.stack([np.cos(phi4), np.sin(phi4)], axis=1)
     trans = p[:, 1:2] * u4                                          # along the jaw radius
     out = np.repeat(rest[None], n, axis=0).copy()
-    out[:, 3, 1:] = c[1:] + face.r4 * u4 + trans                    # P4 (Eqs. 2-4 inverted)
-    r3 = face.r3 * np.stack([np.cos(phi3), np.sin(phi3)], axis=1) + trans   # Eq. 5
+    out[:, 3, 1:] = chin_from_tmj(phi4, trans, c, face.r4)          # P4 (Eqs. 2-4 inverted)
+    tmj = TMJMotion(theta=phi4, ty=trans[:, 0], tz=trans[:, 1], centre=c, r4=face.r4,
+                    theta_rest=float(phi4_0))
+    r3 = lower_lip_jaw(tmj, rest[2])                                # Eqs. 5-7
     own3 = np.stack([np.zeros(n), p[:, 5], 0.9 * p[:, 2] + p[:, 6]], axis=1)
     out[:, 2, 1:] = c[1:] + r3 + own3[:, 1:]
     out[:, 2, 0] = rest[2, 0]

@@ -10,11 +10,12 @@ a camera can see.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from analysis.animation.tmj import JawPose, midsagittal_radius
 from analysis.errors import WorkbenchError
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
@@ -71,14 +72,12 @@ class FaceModel:
     @property
     def r4(self) -> float:
         """Radius of the chin marker P4 about the TMJ centre (Eq. 4), mm."""
-        d = self.rest[3, 1:] - self.tmj_centre[1:]
-        return float(np.hypot(*d))
+        return midsagittal_radius(self.rest[3], self.tmj_centre)
 
     @property
     def r3(self) -> float:
         """Radius of the lower-lip marker P3 about the TMJ centre (Eq. 6), mm."""
-        d = self.rest[2, 1:] - self.tmj_centre[1:]
-        return float(np.hypot(*d))
+        return midsagittal_radius(self.rest[2], self.tmj_centre)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -183,45 +182,6 @@ def head_motion(n_frames: int, fps: float, *, rotation_deg: float, translation_m
     angles = np.radians(rotation_deg) * waves[:, :3]
     shift = translation_mm * waves[:, 3:]
     return angles, shift
-
-
-@dataclass(frozen=True)
-class JawPose:
-    """The moving parts of the face in one frame (head frame, mm).
-
-    The jaw moves rigidly, ``x -> R @ (x - centre) + centre + shift``; the upper
-    lip translates by `upper`; the lower lip moves with the jaw and then by `lower`.
-    """
-
-    R: np.ndarray
-    centre: np.ndarray
-    shift: np.ndarray
-    upper: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    lower: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    @classmethod
-    def from_angle(cls, delta: float, centre: np.ndarray, shift_yz: np.ndarray,
-                   upper: np.ndarray | None = None, lower: np.ndarray | None = None) -> "JawPose":
-        """Rotation by `delta` (radians, opening positive) about the x axis through `centre`."""
-        c, s = np.cos(delta), np.sin(delta)
-        R = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-        return cls(R=R, centre=np.asarray(centre, float), shift=np.array([0.0, *shift_yz]),
-                   upper=np.zeros(3) if upper is None else np.asarray(upper, float),
-                   lower=np.zeros(3) if lower is None else np.asarray(lower, float))
-
-    def to_rest(self, points: np.ndarray, moves: str) -> np.ndarray:
-        """Where points of a shape that `moves` so were before the motion, ``(..., 3)`` float32."""
-        if moves == "upper":
-            return points - self.upper.astype(np.float32)
-        if moves in ("jaw", "lower"):
-            off = self.centre + self.shift + (self.lower if moves == "lower" else 0.0)
-            return (points - off.astype(np.float32)) @ self.R.astype(np.float32) \
-                + self.centre.astype(np.float32)
-        return points
-
-    def rotation(self, moves: str) -> np.ndarray | None:
-        """Rotation of a shape that `moves` so (None when it only translates)."""
-        return self.R.astype(np.float32) if moves in ("jaw", "lower") else None
 
 
 def ray_ellipsoids(origins: np.ndarray, dirs: np.ndarray,

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from analysis.animation.tmj import JawPose
 from analysis.simulate.cameras import TruthCamera
-from analysis.simulate.geometry import (HEAD_SHAPES, JawPose, ellipsoid_normals, occluded,
+from analysis.simulate.geometry import (HEAD_SHAPES, ellipsoid_normals, occluded,
                                          ray_ellipsoids)
 
 _SUB = (np.arange(4) - 1.5) / 4.0

@@ -120,9 +120,9 @@ class DetectionSettings:
     background_radius: int = setting(10, low=0, unit="px", label="background radius")
     threshold_mode: ThresholdMode = setting("fixed", label="threshold mode")
     threshold: float = setting(60.0, low=-255, high=255, unit="grey levels", label="threshold")
-    local_block: int = setting(31, low=0, unit="px", label="local threshold window")
+    local_block: int = setting(31, low=0, unit="px", label="local block")
     min_threshold: float = setting(10.0, low=0, high=255, unit="grey levels",
-                                   label="least automatic threshold")
+                                   label="min auto threshold")
     dilate: int = setting(1, low=0, unit="px", label="dilation radius")
     erode: int = setting(1, low=0, unit="px", label="erosion radius")
     min_area: float = setting(12.0, low=0, unit="px", label="min area")
@@ -133,7 +133,7 @@ class DetectionSettings:
     min_peak: float = setting(0.0, low=0, high=255, unit="grey levels", label="min peak")
     min_contrast: float = setting(80.0, low=-255, high=255, unit="grey levels",
                                   label="min contrast")
-    reject_border: bool = setting(True, label="reject blobs on the border")
+    reject_border: bool = setting(True, label="reject border blobs")
     centroid_radius: float = setting(0.0, low=0, unit="px", label="centroid radius")
     radius_scale: float = setting(1.2, low=0, label="centroid radius scale")
     radius_pad: float = setting(1.5, unit="px", label="centroid radius pad")

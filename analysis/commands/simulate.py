@@ -3,10 +3,30 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 
+from analysis.settings import field_type
 from analysis.simulate.options import SimulationOptions
+
+
+# The options of SimulationOptions the command offers, by group: field -> option name.
+# Type, default and help come from the field and its declaration (analysis.settings.setting);
+# a bool field that defaults to True is offered as --no-NAME.
+OPTIONS = {
+    "cameras": {"fps": "--fps", "image_size": "--size", "camera_distance_mm": "--distance",
+                "focal_px": "--focal", "camera_angle_deg": "--angle",
+                "distortion": "--distortion", "right_start_frame": "--offset"},
+    "image quality": {"noise_sigma": "--noise", "blur_px": "--blur", "crf": "--crf",
+                      "occlusion_rate": "--occlusions", "dot_mm": "--dot-mm",
+                      "highlights": "--no-highlights"},
+    "speaker": {"head_motion": "--no-head-motion", "head_rotation_deg": "--head-rotation",
+                "head_translation_mm": "--head-translation", "rate_wpm": "--rate",
+                "voice": "--voice", "realisation_noise": "--target-noise",
+                "labels": "--no-labels", "audio_in_video": "--audio-in-video",
+                "interlaced": "--interlaced"},
+}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -17,8 +37,30 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _add_option(group: argparse._ArgumentGroup, f: dataclasses.Field, option: str) -> None:
+    """One option of a field of SimulationOptions: its type, default and help."""
+    label = f.metadata.get("label") or f.name.replace("_", " ")
+    unit = f.metadata.get("unit")
+    kind = field_type(SimulationOptions, f.name)
+    if kind is bool:
+        if f.default:
+            group.add_argument(option, dest=f.name, action="store_false", help=f"no {label}")
+        else:
+            group.add_argument(option, dest=f.name, action="store_true", help=label)
+        return
+    metavar = option.lstrip("-").replace("-", "_").upper()
+    if kind == tuple[int, int]:
+        default = "x".join(map(str, f.default))
+        group.add_argument(option, dest=f.name, metavar=metavar, type=_size, default=f.default,
+                           help=f"{label} WIDTHxHEIGHT{', ' + unit if unit else ''} "
+                                f"(default {default})")
+        return
+    text = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
+    group.add_argument(option, dest=f.name, metavar=metavar, type=kind, default=f.default,
+                       help=f"{label}{', ' + unit if unit else ''} (default {text})")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    d = SimulationOptions()
     p = sub.add_parser(
         "simulate", help="write a synthetic session (stereo video, speech, ground truth)",
         description="Simulate a recording session: a speaker with painted dots and a helmet of "
@@ -32,64 +74,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true",
                    help="replace OUT if it is an existing session folder")
-    g = p.add_argument_group("cameras")
-    g.add_argument("--fps", type=float, default=d.fps, help=f"frame rate (default {d.fps:g})")
-    g.add_argument("--size", type=_size, default=d.image_size,
-                   help="image size WIDTHxHEIGHT (default 720x576)")
-    g.add_argument("--distance", type=float, default=d.camera_distance_mm,
-                   help=f"camera distance, mm (default {d.camera_distance_mm:g})")
-    g.add_argument("--focal", type=float, default=d.focal_px,
-                   help=f"focal length, px (default {d.focal_px:g})")
-    g.add_argument("--angle", type=float, default=d.camera_angle_deg,
-                   help=f"angle between the cameras, degrees (default {d.camera_angle_deg:g})")
-    g.add_argument("--distortion", type=float, default=d.distortion,
-                   help=f"radial lens distortion, -k1 (default {d.distortion:g})")
-    g.add_argument("--offset", type=int, default=d.right_start_frame,
-                   help=f"session frame at which the right video starts (default {d.right_start_frame})")
-    g = p.add_argument_group("image quality")
-    g.add_argument("--noise", type=float, default=d.noise_sigma,
-                   help=f"sensor noise, grey levels (default {d.noise_sigma:g})")
-    g.add_argument("--blur", type=float, default=d.blur_px,
-                   help=f"blur sigma, px (default {d.blur_px:g})")
-    g.add_argument("--crf", type=int, default=d.crf,
-                   help=f"H.264 quality, 0 best - 51 worst (default {d.crf})")
-    g.add_argument("--occlusions", type=float, default=d.occlusion_rate,
-                   help=f"dot occlusions per view and second (default {d.occlusion_rate:g})")
-    g.add_argument("--dot-mm", type=float, default=d.dot_mm,
-                   help=f"painted dot diameter, mm (default {d.dot_mm:g})")
-    g.add_argument("--no-highlights", action="store_true", help="no specular highlights")
-    g = p.add_argument_group("speaker")
-    g.add_argument("--no-head-motion", action="store_true", help="keep the head still")
-    g.add_argument("--head-rotation", type=float, default=d.head_rotation_deg,
-                   help=f"peak head rotation, degrees (default {d.head_rotation_deg:g})")
-    g.add_argument("--head-translation", type=float, default=d.head_translation_mm,
-                   help=f"peak head translation, mm (default {d.head_translation_mm:g})")
-    g.add_argument("--rate", type=float, default=d.rate_wpm,
-                   help=f"speaking rate, words per minute (default {d.rate_wpm:g})")
-    g.add_argument("--voice", default=d.voice, help=f"eSpeak NG voice (default {d.voice})")
-    g.add_argument("--target-noise", type=float, default=d.realisation_noise,
-                   help="scale of the realisation noise of planted targets (default 1)")
-    g.add_argument("--no-labels", action="store_true",
-                   help="do not write labels.json (exercise automatic identification)")
-    g.add_argument("--audio-in-video", action="store_true",
-                   help="also put the sound into each video file")
-    g.add_argument("--interlaced", action="store_true",
-                   help="interlaced video, two fields per frame (session frames are fields)")
+    by_name = {f.name: f for f in dataclasses.fields(SimulationOptions)}
+    for title, options in OPTIONS.items():
+        g = p.add_argument_group(title)
+        for name, option in options.items():
+            _add_option(g, by_name[name], option)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def options_from_args(args: argparse.Namespace) -> SimulationOptions:
-    """The :class:`SimulationOptions` the command line asks for."""
-    return SimulationOptions(
-        fps=args.fps, image_size=tuple(args.size), camera_distance_mm=args.distance,
-        focal_px=args.focal, camera_angle_deg=args.angle, distortion=args.distortion,
-        right_start_frame=args.offset, noise_sigma=args.noise, blur_px=args.blur, crf=args.crf,
-        occlusion_rate=args.occlusions, dot_mm=args.dot_mm, highlights=not args.no_highlights,
-        head_motion=not args.no_head_motion, head_rotation_deg=args.head_rotation,
-        head_translation_mm=args.head_translation, rate_wpm=args.rate, voice=args.voice,
-        realisation_noise=args.target_noise, labels=not args.no_labels,
-        audio_in_video=args.audio_in_video, interlaced=args.interlaced)
+    """The :class:`SimulationOptions` the command line asks for (the others at their defaults)."""
+    return SimulationOptions(**{name: getattr(args, name)
+                                for options in OPTIONS.values() for name in options})
 
 
 def run(args: argparse.Namespace) -> int:

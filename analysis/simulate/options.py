@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 
 from analysis.errors import WorkbenchError
+from analysis.settings import setting, validate
 
 
 @dataclass
@@ -74,69 +75,57 @@ class SimulationOptions:
         (``fps`` per second) and ``session.json`` says ``"interlaced": true``.
     """
 
-    fps: float = 50.0
-    image_size: tuple[int, int] = (720, 576)
-    camera_distance_mm: float = 1000.0
-    focal_px: float = 1800.0
-    camera_angle_deg: float = 90.0
-    camera_elevation_deg: float = 4.0
-    head_yaw_deg: float = 15.0
-    distortion: float = 0.12
-    camera_jitter: bool = True
-    right_start_frame: int = 3
-    noise_sigma: float = 2.0
-    blur_px: float = 0.7
-    crf: int = 18
-    head_motion: bool = True
-    head_rotation_deg: float = 2.5
-    head_translation_mm: float = 3.0
-    occlusion_rate: float = 0.05
-    dot_mm: float = 4.5
-    helmet_dot_mm: float = 5.5
-    highlights: bool = True
-    labels: bool = True
-    label_error_px: float = 1.5
-    voice: str = "pt-br"
-    rate_wpm: float = 165.0
-    rate_jitter: float = 0.1
-    pitch: float = 45.0
-    pitch_jitter: float = 8.0
-    pause_s: tuple[float, float] = (0.45, 0.8)
-    lead_s: float = 0.5
-    realisation_noise: float = 1.0
-    audio_in_video: bool = False
-    interlaced: bool = False
+    fps: float = setting(50.0, low=1, high=240, unit="frames/s", label="frame rate")
+    image_size: tuple[int, int] = setting((720, 576), unit="px", label="image size")
+    camera_distance_mm: float = setting(1000.0, above=200, unit="mm", label="camera distance")
+    focal_px: float = setting(1800.0, above=50, unit="px", label="focal length")
+    camera_angle_deg: float = setting(90.0, low=10, high=150, unit="degrees",
+                                      label="angle between the cameras")
+    camera_elevation_deg: float = setting(4.0, unit="degrees", label="camera elevation")
+    head_yaw_deg: float = setting(15.0, unit="degrees", label="head yaw")
+    distortion: float = setting(0.12, label="radial lens distortion, -k1")
+    camera_jitter: bool = setting(True, label="camera jitter")
+    right_start_frame: int = setting(3, low=0, label="session frame at which the right "
+                                                     "video starts")
+    noise_sigma: float = setting(2.0, low=0, unit="grey levels", label="sensor noise")
+    blur_px: float = setting(0.7, low=0, unit="px", label="blur sigma")
+    crf: int = setting(18, low=0, high=51, label="H.264 quality, 0 best - 51 worst")
+    head_motion: bool = setting(True, label="head motion")
+    head_rotation_deg: float = setting(2.5, low=0, unit="degrees", label="peak head rotation")
+    head_translation_mm: float = setting(3.0, low=0, unit="mm", label="peak head translation")
+    occlusion_rate: float = setting(0.05, low=0, label="dot occlusions per view and second")
+    dot_mm: float = setting(4.5, above=0, unit="mm", label="painted dot diameter")
+    helmet_dot_mm: float = setting(5.5, above=0, unit="mm", label="helmet point diameter")
+    highlights: bool = setting(True, label="specular highlights")
+    labels: bool = setting(True, label="labels.json (hand-placed labels)")
+    label_error_px: float = setting(1.5, low=0, unit="px", label="largest label error")
+    voice: str = setting("pt-br", label="eSpeak NG voice")
+    rate_wpm: float = setting(165.0, low=80, high=400, unit="words per minute",
+                              label="speaking rate")
+    rate_jitter: float = setting(0.1, low=0, label="speaking rate variation")
+    pitch: float = setting(45.0, low=0, high=100, label="pitch (eSpeak 0-100)")
+    pitch_jitter: float = setting(8.0, low=0, label="pitch variation")
+    pause_s: tuple[float, float] = setting((0.45, 0.8), unit="s", label="pauses between words")
+    lead_s: float = setting(0.5, low=0, unit="s", label="silence before and after")
+    realisation_noise: float = setting(1.0, low=0, label="scale of the realisation noise "
+                                                         "of planted targets")
+    audio_in_video: bool = setting(False, label="sound also in each video file")
+    interlaced: bool = setting(False, label="interlaced video, two fields per frame "
+                                            "(session frames are fields)")
 
     def validate(self) -> "SimulationOptions":
-        """Raise :class:`WorkbenchError` naming the first unusable setting; return self."""
+        """Raise :class:`WorkbenchError` naming the first unusable setting; return self.
+
+        The ranges are the fields' declarations (:func:`analysis.settings.validate`);
+        the image size and the pause range are checked here.
+        """
+        validate(self, "simulation option")
+
         def bad(name, why):
-            raise WorkbenchError(f"simulation option {name}={getattr(self, name)!r}: {why}")
-        if not 1 <= self.fps <= 240:
-            bad("fps", "must be between 1 and 240")
+            raise WorkbenchError(f"simulation option '{name}' {why}, got {getattr(self, name)!r}")
         w, h = self.image_size
         if w < 64 or h < 48 or w % 4 or h % 4:
-            bad("image_size", "width and height must be at least 64 x 48 and multiples of 4")
-        if self.camera_distance_mm <= 200:
-            bad("camera_distance_mm", "must be more than 200 mm")
-        if self.focal_px <= 50:
-            bad("focal_px", "must be more than 50 px")
-        if not 10 <= self.camera_angle_deg <= 150:
-            bad("camera_angle_deg", "must be between 10 and 150 degrees")
-        if self.right_start_frame < 0:
-            bad("right_start_frame", "must be >= 0")
-        if not 0 <= self.crf <= 51:
-            bad("crf", "must be between 0 and 51")
-        for name in ("noise_sigma", "blur_px", "occlusion_rate", "head_rotation_deg",
-                     "head_translation_mm", "label_error_px", "realisation_noise", "rate_jitter",
-                     "pitch_jitter", "lead_s"):
-            if getattr(self, name) < 0:
-                bad(name, "must not be negative")
-        if not (self.dot_mm > 0 and self.helmet_dot_mm > 0):
-            bad("dot_mm", "dot sizes must be positive")
-        if not 80 <= self.rate_wpm <= 400:
-            bad("rate_wpm", "must be between 80 and 400 words per minute")
-        if not 0 <= self.pitch <= 100:
-            bad("pitch", "must be between 0 and 100")
+            bad("image_size", "must be at least 64 x 48 with width and height multiples of 4")
         if not 0 <= self.pause_s[0] <= self.pause_s[1]:
             bad("pause_s", "must be an increasing pair of non-negative seconds")
         return self

@@ -2,15 +2,17 @@
 
 The control follows the field's type (int -> spin box, float -> double spin
 box, bool -> check box, str with choices or Literal -> combo box, other ->
-text). Ranges, steps, choices and help come from ``field.metadata``
-(``min``, ``max``, ``step``, ``decimals``, ``choices``, ``help``) where the
-dataclass gives them, and help from the class docstring's Attributes section
-otherwise.
+text). The row's label (with the unit), the spin box's range, step and
+decimals, and the help come from the field's declaration
+(:func:`analysis.settings.setting`: ``label``, ``unit``, ``low``, ``above``,
+``high``, ``step``, ``decimals``, ``help``) where the dataclass gives them;
+help from the class docstring's Attributes section otherwise.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import typing
 from typing import Any
@@ -48,6 +50,12 @@ def attribute_help(cls: type) -> dict[str, tuple[str, str]]:
     return out
 
 
+def _label(f: dataclasses.Field) -> str:
+    """The row label of a field: its declared label (or name) and unit, ``"min area (px)"``."""
+    label = f.metadata.get("label") or f.name.replace("_", " ")
+    return f"{label} ({f.metadata['unit']})" if f.metadata.get("unit") else label
+
+
 def _doc_choices(type_text: str) -> tuple[str, ...]:
     m = re.fullmatch(r"\{(.*)\}", type_text.strip())
     if not m:
@@ -76,7 +84,7 @@ class SettingsForm(QWidget):
             tip = f.metadata.get("help") or doc
             control.setToolTip(f"{f.name}: {tip}" if tip else f.name)
             self.controls[f.name] = control
-            layout.addRow(f.name.replace("_", " "), control)
+            layout.addRow(_label(f), control)
         model.settingsChanged.connect(self.update_from_model)
         self.update_from_model(model.settings)
 
@@ -99,14 +107,17 @@ class SettingsForm(QWidget):
             w.toggled.connect(lambda v, n=f.name: self._write(n, bool(v)))
         elif hint is int:
             w = QSpinBox(self)
-            w.setRange(int(meta.get("min", 0)), int(meta.get("max", 1_000_000)))
+            low = meta["above"] + 1 if "above" in meta else meta.get("low", 0)
+            w.setRange(int(math.ceil(low)), int(meta.get("high", 1_000_000)))
             w.setSingleStep(int(meta.get("step", 1)))
             w.setKeyboardTracking(False)
             w.valueChanged.connect(lambda v, n=f.name: self._write(n, int(v)))
         elif hint is float:
             w = QDoubleSpinBox(self)
-            w.setDecimals(int(meta.get("decimals", 3)))
-            w.setRange(float(meta.get("min", -1e4)), float(meta.get("max", 1e6)))
+            decimals = int(meta.get("decimals", 3))
+            w.setDecimals(decimals)
+            low = meta["above"] + 10.0 ** -decimals if "above" in meta else meta.get("low", -1e4)
+            w.setRange(float(low), float(meta.get("high", 1e6)))
             w.setSingleStep(float(meta.get("step", 0.1)))
             w.setKeyboardTracking(False)
             w.valueChanged.connect(lambda v, n=f.name: self._write(n, float(v)))

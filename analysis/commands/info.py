@@ -77,6 +77,19 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
         turning = sum(1 for t in targets if t.get("stationary", True))
         out["targets"] = (f"{len(targets)} phones, {turning} at a stationary point, "
                           f"{len(targets) - turning} at the least speed")
+    from analysis.visemes.tmj_centre import estimate_tmj_centre, load_tmj_centre
+
+    tmj = load_tmj_centre(store)
+    if tmj is not None:
+        out["tmj"] = f"TMJ centre {tmj.describe()}"
+    elif traj is not None and "head" in traj[0] and session is not None:
+        try:
+            est = estimate_tmj_centre(traj[0]["head"], traj[1].get("markers", session.markers),
+                                      float(traj[1].get("fps", session.fps)))
+            out["trajectories"] += (f"; TMJ centre not marked, estimated {est.describe()} "
+                                    "(`visemes tmj`)")
+        except WorkbenchError:
+            pass
     return out
 
 

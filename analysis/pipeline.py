@@ -27,8 +27,8 @@ class Step:
 
 
 def _track(session: Session, store: ProjectStore, progress: Progress) -> object:
-    from analysis.capture.tracking import track_session
-    return track_session(session, store, progress=progress)
+    from analysis.capture.session_tracking import track_session
+    return track_session(session, store, progress=progress, opencv_threads=1)
 
 
 def _calibrate(session: Session, store: ProjectStore, progress: Progress) -> object:
@@ -69,7 +69,7 @@ def export_session(session: Session, store: ProjectStore, out_dir: str | Path) -
         The files written.
     """
     from analysis.capture.reconstruct import export_reconstruction
-    from analysis.capture.tracking import export_markers2d
+    from analysis.capture.session_tracking import export_markers2d
     from analysis.speech.align import export_segmentation
     from analysis.visemes.targets import export_targets
 

@@ -156,13 +156,13 @@ def sim_table(sim: Sim, sigma: float, seeds: int, method: str) -> dict[str, obje
 def pipeline(sim: Sim, *, bundle: bool) -> tuple[np.ndarray, np.ndarray, str]:
     from analysis.capture.reconstruct import reconstruct_session
     from analysis.capture.session_calibration import calibrate_session
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     from analysis.session.store import open_store
 
     session = sim.session
     with open_store(session) as store:
         if store.get_tracks(sim.views[0]) is None:
-            track_session(session, store)
+            track_session(session, store, opencv_threads=1)
         cal = calibrate_session(session, store, bundle=bundle)
         rec = reconstruct_session(session, store)
     cols = [rec.markers.index(m) for m in ("P1", "P2", "P3", "P4")]

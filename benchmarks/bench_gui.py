@@ -58,7 +58,7 @@ PACE_S = 0.040
 def prepare(folder: Path, words: list[str]) -> Path:
     from analysis.capture.reconstruct import reconstruct_session
     from analysis.capture.session_calibration import calibrate_session
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate.session import simulate_session

@@ -63,7 +63,7 @@ def synthetic_session(folder: Path, n_frames: int) -> Path:
 
 
 def main() -> None:
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
     from analysis.session.media import StereoMedia
     from analysis.session.store import open_store
@@ -103,7 +103,7 @@ def main() -> None:
 
     def track() -> None:
         with open_store(session) as store:
-            track_session(session, store)
+            track_session(session, store, opencv_threads=1)
 
     best: dict[str, float] = {}
     cpu: dict[str, float] = {}
@@ -133,7 +133,8 @@ def main() -> None:
 def stages(session, n: int) -> None:
     """CPU per frame of each step of the tracking of both views, against decoding."""
     from analysis.capture import detect as D
-    from analysis.capture.tracking import _auto_roi, _link_fill, load_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings
+    from analysis.capture.tracking import detection_region, link_and_fill
     from analysis.session.labels import load_labels
     from analysis.session.media import StereoMedia
     from analysis.session.store import open_store
@@ -155,7 +156,7 @@ def stages(session, n: int) -> None:
         for view in media.views:
             frames = timed("decode", lambda: [g for _, g in media.iter_gray(view)])
             first = labels.array(view, markers)
-            det, key = _auto_roi(s, first, {}, view)
+            det, key = detection_region(s, first, {}, view)
             shape = D._crop(frames[0], det, key)[0].shape
             t1, t2, masks = D._buffers(shape, 16)
             for i in range(0, len(frames), 16):   # as detect_batch: 16 frames' masks at a time
@@ -166,7 +167,8 @@ def stages(session, n: int) -> None:
             dets = [d.centroids for i in range(0, len(frames), 16)
                     for d in D.detect_batch(frames[i:i + 16], det, view=key)]
             start = labels.frame[view] - media.frame_range(view)[0]
-            timed("link, recover, fill", lambda: _link_fill(dets, first, s, start, {}, ref3d))
+            timed("link, recover, fill", lambda: link_and_fill(dets, first, s, start=start,
+                                                                 reference3d=ref3d))
     base = cpu["decode"]
     print("stages (CPU per frame, both views; share of decoding):")
     for name, sec in cpu.items():

@@ -29,7 +29,7 @@ CONDITIONS = {
 
 
 def main() -> None:
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate import SimulationOptions, read_truth, simulate_session
@@ -49,7 +49,7 @@ def main() -> None:
             truth = read_truth(folder)
             t0 = time.perf_counter()
             with open_store(session) as store:
-                track_session(session, store)
+                track_session(session, store, opencv_threads=1)
                 dt = time.perf_counter() - t0
                 for view in session.views:
                     uv, flags, meta = store.get_tracks(view)

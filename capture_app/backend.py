@@ -65,7 +65,7 @@ def tracking_settings_class():
 
 def load_detection(store):
     """The detection part of the project's tracking settings."""
-    from analysis.capture.tracking import load_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings
     return load_tracking_settings(store).detection
 
 
@@ -73,13 +73,13 @@ def save_detection(store, detection) -> None:
     """Save `detection` into the project's tracking settings (one transaction)."""
     from dataclasses import replace
 
-    from analysis.capture.tracking import load_tracking_settings, save_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings, save_tracking_settings
     save_tracking_settings(store, replace(load_tracking_settings(store), detection=detection))
 
 
 def load_tracking(store):
     """The project's saved ``TrackingSettings`` (defaults where none are saved)."""
-    from analysis.capture.tracking import load_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings
     return load_tracking_settings(store)
 
 
@@ -87,7 +87,7 @@ def save_tracking(store, tracking) -> None:
     """Save the linking parameters of `tracking`, keeping the saved detection settings."""
     from dataclasses import replace
 
-    from analysis.capture.tracking import load_tracking_settings, save_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings, save_tracking_settings
     save_tracking_settings(store, replace(tracking, detection=load_tracking_settings(store).detection))
 
 
@@ -132,7 +132,7 @@ def estimate_offsets(session) -> dict:
 
 def track(session, store, settings=None, progress: Progress = None):
     """Track both views (``track_session``); `settings` a TrackingSettings or None (saved ones)."""
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     return track_session(session, store, settings=settings, progress=progress)
 
 

@@ -11,7 +11,7 @@ from analysis.capture.detect import detect_dots
 from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
 from analysis.capture.reconstruct import export_reconstruction, reconstruct_session
 from analysis.capture.session_calibration import calibrate_session
-from analysis.capture.tracking import track_session
+from analysis.capture.session_tracking import track_session
 from analysis.session.manifest import REFERENCE_POINTS, load_session
 from analysis.session.media import StereoMedia
 from analysis.session.store import open_store

@@ -563,7 +563,7 @@ def test_undo_and_redo_say_what_they_did_and_a_failed_save_changes_nothing(
 
 def test_an_offset_change_under_existing_tracks_is_flagged(qtbot, tmp_path, minimal_session):
     """Tracks record the offset they were made with; changing it says they no longer fit."""
-    from analysis.capture.tracking import track_session
+    from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 

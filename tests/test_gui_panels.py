@@ -170,7 +170,7 @@ def test_region_of_interest_reported_and_undoable(qtbot, win):
     assert win.messages.messages[-1].text == "left: region of interest 30x20 at (4, 3)"
     assert win.ctx.detection.settings.rois == {"left": (4, 3, 30, 20)}
     assert win.undo.count() == count + 1
-    from analysis.capture.tracking import load_tracking_settings
+    from analysis.capture.session_tracking import load_tracking_settings
     with ProjectStore(win.session.session.folder / "project.sqlite", readonly=True) as store:
         assert load_tracking_settings(store).detection.rois == {"left": (4, 3, 30, 20)}
     win.view.roiChanged.emit("left", (4, 3, 30, 20))  # the same rectangle: no edit

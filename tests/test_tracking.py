@@ -7,8 +7,8 @@ import csv
 import numpy as np
 import pytest
 
-from analysis.capture.tracking import (TrackingSettings, export_markers2d, fill_gaps, link,
-                                       track_session, track_view)
+from analysis.capture.session_tracking import export_markers2d, track_session
+from analysis.capture.tracking import TrackingSettings, fill_gaps, link, track_view
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.manifest import load_session
 from analysis.session.store import TRACK_FLAGS, open_store
@@ -133,6 +133,23 @@ def test_track_session_cancels_and_stores_nothing(dot_session):
         assert store.get_tracks("left") is None
 
 
+def test_track_session_sets_opencv_threads_only_when_asked_and_restores_them(dot_session,
+                                                                            monkeypatch):
+    import cv2
+
+    folder, _ = dot_session
+    session = load_session(folder)
+    before = cv2.getNumThreads()
+    set_to = []
+    real = cv2.setNumThreads
+    monkeypatch.setattr(cv2, "setNumThreads", lambda n: (set_to.append(n), real(n))[1])
+    with open_store(session) as store:
+        track_session(session, store)                 # a library call: process state untouched
+        assert set_to == []
+        track_session(session, store, opencv_threads=1)   # the command line's opt-in
+    assert set_to == [1, before] and cv2.getNumThreads() == before
+
+
 def test_track_session_needs_labels(dot_session):
     folder, _ = dot_session
     (folder / "labels.json").unlink()
@@ -172,7 +189,7 @@ def _helmet_views(n_frames=30, seed=0):
 
 
 def test_nonrigid_reference_points_finds_a_mouth_dot_taken_for_a_helmet_point():
-    from analysis.capture.tracking import nonrigid_reference_points, recover_reference_points
+    from analysis.capture.identify import nonrigid_reference_points, recover_reference_points
 
     X, uv = _helmet_views()
     ref = np.vstack([np.full((2, 3), np.nan), X])      # two fiducials, then 15 helmet points
@@ -215,7 +232,7 @@ def test_views_tracked_on_disjoint_cpus_restore_the_thread_affinity():
     import os
     import threading
 
-    from analysis.capture.tracking import _cpu_groups, _on_cpus
+    from analysis.capture.session_tracking import _cpu_groups, _on_cpus
 
     if not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2:
         pytest.skip("needs CPU affinity and at least two CPUs")

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.capture import tracking
-from analysis.capture.identify import fiducials_by_layout, identify_markers
+from analysis.capture.identify import fiducials_by_layout, relabel_fiducials
 from analysis.errors import WorkbenchError
 
 
@@ -28,6 +27,12 @@ def test_too_few_mouth_dots_is_a_clear_error():
         fiducials_by_layout(np.zeros((2, 2)), np.array([1.0, 0.0]))
 
 
-def test_tracking_keeps_the_identification_names():
-    assert tracking.identify_markers is identify_markers
-    assert tracking.fiducials_by_layout is fiducials_by_layout
+def test_a_mouth_dot_taken_for_a_helmet_point_is_handed_back_to_the_fiducials():
+    p1, p2, p3, p4, p2b = (100, 50), (70, 70), (101, 80), (99, 120), (130, 71)
+    markers = ("P1", "P2", "P3", "P4", "P2b", "R1")
+    first = np.array([p1, p2, p3, p4, (np.nan, np.nan), p2b], float)   # R1 took P2b's dot
+    wrong = np.array([False] * 5 + [True])
+    out = relabel_fiducials(first, wrong, markers, np.array([-1.0, 0.0]))
+    assert np.isnan(out[5]).all()
+    assert [tuple(p) for p in out[:5]] == [p1, p2, p3, p4, p2b]
+    assert np.isnan(first[4]).all()                                   # input untouched

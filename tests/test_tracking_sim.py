@@ -7,7 +7,7 @@ import csv
 import numpy as np
 import pytest
 
-from analysis.capture.tracking import export_markers2d, track_session
+from analysis.capture.session_tracking import export_markers2d, track_session
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.simulate import SimulationOptions, read_truth, simulate_session

@@ -240,11 +240,21 @@ def identify_markers(session, *, frame: int | None = None,
     -------
     Labels
     """
-    return _identify(session, frame, settings)[0]
+    return identify_session(session, frame=frame, settings=settings)[0]
 
 
-def _identify(session, frame: int | None, settings: DetectionSettings | None):
-    """:func:`identify_markers`, and the image direction of the head's +x per view."""
+def identify_session(session, *, frame: int | None = None,
+                     settings: DetectionSettings | None = None
+                     ) -> tuple["Labels", dict[str, np.ndarray]]:
+    """:func:`identify_markers`, and the image direction of the head's +x per view.
+
+    Returns
+    -------
+    labels : Labels
+    laterals : dict
+        ``{view: (2,) ndarray}``: the image displacement of 50 mm along the
+        helmet's +x, which :func:`relabel_fiducials` needs.
+    """
     from analysis.capture.detect import detect_dots
     from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
     from analysis.session.labels import Labels
@@ -293,9 +303,27 @@ def _identify(session, frame: int | None, settings: DetectionSettings | None):
     return labels, laterals
 
 
-def _relabel(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],
-             lateral: np.ndarray) -> np.ndarray:
-    """Labels with the wrong reference markers' dots handed to the fiducials' layout."""
+def relabel_fiducials(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],
+                      lateral: np.ndarray) -> np.ndarray:
+    """Labels with the wrong reference markers' dots handed to the fiducials' layout.
+
+    Parameters
+    ----------
+    first : (n_markers, 2) ndarray
+        Positions of the labelled frame, columns named by `markers`.
+    wrong : (n_markers,) bool ndarray
+        Reference markers whose identity does not move with the helmet
+        (:func:`nonrigid_reference_points`).
+    markers : tuple of str
+    lateral : (2,) ndarray
+        Image direction of the head's +x (from :func:`identify_session`).
+
+    Returns
+    -------
+    (n_markers, 2) ndarray
+        `first` with the wrong ones NaN and the fiducials renamed by
+        :func:`fiducials_by_layout` over their dots and the wrong ones' dots.
+    """
     from analysis.session.manifest import FIDUCIALS
 
     first = first.copy()

@@ -1,33 +1,24 @@
 """Marker tracking with identities: prediction, optimal assignment, gaps (Section 3.3).
 
-Identities come from one labelled frame (``labels.json`` or the project's
-labels). The dots of every frame are detected once; then, from the labelled
-frame forwards and backwards, each marker's position is predicted (constant
-velocity) and markers are matched to detections by optimal assignment
-(:func:`scipy.optimize.linear_sum_assignment`) within a gate. A marker not
-matched is a gap (NaN, flag ``missing``); short gaps are filled by a cubic
-spline (flag ``filled``), long ones are left for a person. A person's
-corrections (``store.put_correction``) are never overwritten: they are kept
-apart by the store and applied when tracks are read, and here they anchor the
-tracker from their frame on.
+The dots of every frame are detected (:func:`detect_all`); then, from a
+labelled frame forwards and backwards, each marker's position is predicted
+(constant velocity) and markers are matched to detections by optimal
+assignment (:func:`scipy.optimize.linear_sum_assignment`) within a gate
+(:func:`link`). A marker not matched is a gap (NaN, flag ``missing``); short
+gaps are filled by a cubic spline (flag ``filled``, :func:`fill_gaps`), long
+ones are left for a person. Positions set by a person (``anchors``) reset a
+marker's state in their frame. Helmet points the tracker loses are recovered
+from the tracked ones through a per-frame DLT projection of the helmet
+(:func:`~analysis.capture.identify.recover_reference_points`).
 
-Without labels the markers are identified automatically (R1..R15 from the
-helmet geometry, the fiducials by their layout), and helmet points the
-tracker loses, or that were hidden in the labelled frame, are recovered from
-the tracked ones through a per-frame DLT projection of the helmet
-(:mod:`analysis.capture.identify`, whose public names are importable from here too).
+These functions take arrays and return arrays; tracking a whole session (its
+videos, labels, corrections and store) is :mod:`analysis.capture.session_tracking`.
 """
 
 from __future__ import annotations
 
-import csv
-import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
-from collections.abc import Callable, Iterable, Sequence
-from contextlib import contextmanager, suppress
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -35,15 +26,11 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.detect import DetectionSettings, detect_batch
-from analysis.capture.identify import (_identify, _relabel, batched_dlt,  # noqa: F401
-                                       fiducials_by_layout, identify_markers,
-                                       nonrigid_reference_points, recover_reference_points)
-from analysis.errors import Cancelled, WorkbenchError
-from analysis.settings import setting, validate
-from analysis.session.files import atomic_text
+from analysis.capture.identify import recover_reference_points
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress, report
 from analysis.session.store import TRACK_FLAGS
-
-Progress = Callable[[int, int], "bool | None"] | None
+from analysis.settings import setting, validate
 
 MISSING = TRACK_FLAGS["missing"]
 FILLED = TRACK_FLAGS["filled"]
@@ -214,12 +201,6 @@ def _as_settings(settings: TrackingSettings | DetectionSettings | None) -> Track
         return TrackingSettings(detection=settings)
     return settings
 
-
-def _check(progress: Progress, done: int, total: int) -> None:
-    if progress is not None and progress(done, total) is False:
-        raise Cancelled("tracking cancelled")
-
-
 def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
                view: str | None = None, progress: Progress = None, total: int = 0,
                done: int = 0, batch: int = 16) -> list[np.ndarray]:
@@ -235,7 +216,7 @@ def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
     def flush() -> None:
         out.extend(d.centroids for d in detect_batch(chunk, settings, view=view))
         chunk.clear()
-        _check(progress, done + len(out), total)
+        report(progress, done + len(out), total, what="tracking cancelled")
 
     for gray in frames:
         chunk.append(gray)
@@ -464,7 +445,8 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
         Names of the columns.
     reference3d : (n_markers, 3) ndarray, optional
         Helmet coordinates of the reference markers (NaN rows for the others):
-        lost ones are then recovered by :func:`recover_reference_points`.
+        lost ones are then recovered by
+        :func:`~analysis.capture.identify.recover_reference_points`.
 
     Returns
     -------
@@ -472,23 +454,57 @@ def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
         uv (n_frames, n_markers, 2) and flags (n_frames, n_markers).
     """
     s = _as_settings(settings)
-    det, key = _auto_roi(s, first_positions, anchors, view)
+    det, key = detection_region(s, first_positions, anchors, view)
     dets = detect_all(frames_iter, det, view=key, progress=progress, total=total)
-    uv, flags = _link_fill(dets, first_positions, s, start, anchors, reference3d)
+    uv, flags = link_and_fill(dets, first_positions, s, start=start, anchors=anchors,
+                              reference3d=reference3d)
     return Tracks(uv=uv, flags=flags, markers=tuple(markers))
 
 
-def _link_fill(dets, first_positions, s: TrackingSettings, start: int, anchors,
-               reference3d) -> tuple[np.ndarray, np.ndarray]:
+def link_and_fill(dets: list[np.ndarray], first_positions: np.ndarray,
+                  settings: TrackingSettings | None = None, *, start: int = 0,
+                  anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
+                  reference3d: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`link`, then recovery of lost helmet points, then :func:`fill_gaps`.
+
+    Parameters
+    ----------
+    dets, first_positions, settings, start, anchors
+        As for :func:`link`.
+    reference3d : (n_markers, 3) ndarray, optional
+        Helmet coordinates of the reference markers (NaN rows for the others);
+        with it, lost ones are recovered by
+        :func:`~analysis.capture.identify.recover_reference_points`.
+
+    Returns
+    -------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    """
+    s = _as_settings(settings)
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
     if reference3d is not None:
         uv, flags = recover_reference_points(uv, flags, dets, reference3d)
     return fill_gaps(uv, flags, s.max_fill_gap)
 
 
-def _auto_roi(s: TrackingSettings, first_positions: np.ndarray, anchors, view: str | None
-              ) -> tuple[DetectionSettings, str | None]:
-    """Detection settings and ROI key: the view's own ROI, else the labels' box + margin."""
+def detection_region(settings: TrackingSettings, first_positions: np.ndarray,
+                     anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
+                     view: str | None = None) -> tuple[DetectionSettings, str | None]:
+    """Detection settings and region-of-interest key for tracking one view.
+
+    The view's own region of interest when it has one (or ``roi_margin`` is
+    None); else the bounding box of the labelled and anchored positions grown
+    by ``settings.roi_margin`` pixels, under the key `view` (``"auto"`` when
+    None).
+
+    Returns
+    -------
+    detection : DetectionSettings
+    key : str or None
+        The `view` argument to pass to the detector.
+    """
+    s = settings
     det = s.detection
     if (view is not None and view in det.rois) or s.roi_margin is None:
         return det, view
@@ -506,257 +522,3 @@ def _auto_roi(s: TrackingSettings, first_positions: np.ndarray, anchors, view: s
     rois = dict(det.rois)
     rois[key] = (int(lo[0]), int(lo[1]), int(hi[0] - lo[0]), int(hi[1] - lo[1]))
     return det.updated(rois=rois), key
-
-
-# -- sessions -----------------------------------------------------------------------
-def load_tracking_settings(store) -> TrackingSettings:
-    """The settings saved in the project (``documents/settings/tracking``), else defaults."""
-    data = store.get_document("settings", "tracking")
-    return TrackingSettings() if data is None else TrackingSettings.from_json(data)
-
-
-def save_tracking_settings(store, settings: TrackingSettings) -> None:
-    store.put_document("settings", "tracking", settings.to_json())
-
-
-def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
-                     ) -> tuple[int, np.ndarray]:
-    frame = labels.frame.get(view)
-    if frame is None or not labels.points.get(view):
-        raise WorkbenchError(
-            f"no labelled frame for view '{view}': place the markers once (labels.json or "
-            f"the GUI) so the tracker knows which dot is which", path=session.labels_path)
-    return int(frame), labels.array(view, markers)
-
-
-def track_session(session, store, *, settings: TrackingSettings | None = None,
-                  progress: Progress = None, views: Iterable[str] | None = None,
-                  identify: bool = True) -> dict[str, Tracks]:
-    """Track every view of a session and store the automatic results.
-
-    Parameters
-    ----------
-    session : Session
-    store : ProjectStore
-        Receives ``put_tracks(view, uv, flags, meta)`` per view, uv indexed by
-        session frame (rows a camera did not record are NaN and ``missing``).
-        Corrections already in the store are left alone and anchor the tracker.
-    settings : TrackingSettings, optional
-        Default: the project's saved settings, else the defaults.
-    progress : callable, optional
-        ``progress(done, total)`` over the frames of all views; returning
-        False cancels (:class:`~analysis.errors.Cancelled`), storing nothing.
-    views : iterable of str, optional
-        Only these views.
-    identify : bool
-        Without labels (no ``labels.json``, none in the project), find the
-        markers automatically (:func:`identify_markers`) and store them as the
-        project's labels (source ``"automatic"``) instead of refusing.
-
-    Returns
-    -------
-    dict[str, Tracks]
-    """
-    from analysis.session.labels import load_labels
-    from analysis.session.media import StereoMedia
-
-    s = settings if settings is not None else load_tracking_settings(store)
-    views = tuple(views) if views is not None else session.views
-    markers = tuple(session.markers)
-    col = {name: j for j, name in enumerate(markers)}
-    reference3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
-    labels = load_labels(session, store)
-    automatic: dict[str, np.ndarray] = {}          # view -> head's lateral image direction
-    if identify and not all(labels.points.get(v) for v in views):
-        auto, laterals = _identify(session, None, s.detection)
-        for v in views:
-            if not labels.points.get(v) and auto.points.get(v):
-                labels.points[v] = auto.points[v]
-                labels.frame[v] = auto.frame[v]
-                automatic[v] = laterals[v]
-    results: dict[str, Tracks] = {}
-    with StereoMedia(session) as media:
-        n_total = media.n_frames
-        firsts = {v: _first_positions(session, store, v, markers, labels) for v in views}
-        ranges = {v: media.frame_range(v) for v in views}
-        total = sum(hi - lo for lo, hi in ranges.values())
-        for view in views:
-            lo, hi = ranges[view]
-            if not lo <= firsts[view][0] < hi:
-                raise WorkbenchError(f"labelled frame {firsts[view][0]} was not recorded by "
-                                     f"camera '{view}' (frames {lo}..{hi - 1})",
-                                     path=session.labels_path)
-        shared = _SharedProgress(progress, views, total)
-        cpus = dict(zip(views, _cpu_groups(len(views))))
-
-        def one_view(view: str) -> Tracks:
-            with _on_cpus(cpus[view]):
-                return track_one(view)
-
-        def track_one(view: str) -> Tracks:
-            lo, hi = ranges[view]
-            label_frame, first = firsts[view]
-            anchors: dict[int, dict[int, tuple[float, float]]] = {}
-            for c in store.corrections(view):
-                if c.marker in col and lo <= c.frame < hi:
-                    anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
-            frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
-            det, key = _auto_roi(s, first, anchors, view)
-            dets = detect_all(frames, det, view=key, progress=shared.for_view(view),
-                              total=total)
-            start = label_frame - lo
-            part_uv, part_flags = _link_fill(dets, first, s, start, anchors, reference3d)
-            if view in automatic:
-                # an automatic identity that does not move with the helmet was a mouth dot
-                wrong = nonrigid_reference_points(part_uv, reference3d)
-                if wrong.any():
-                    first = _relabel(first, wrong, markers, automatic[view])
-                    firsts[view] = (label_frame, first)
-                    part_uv, part_flags = _link_fill(dets, first, s, start, anchors,
-                                                     reference3d)
-            uv = np.full((n_total, len(markers), 2), np.nan)
-            flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
-            uv[lo:hi], flags[lo:hi] = part_uv, part_flags
-            return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
-
-        # the views are independent: track them side by side (decoding and OpenCV
-        # release the interpreter lock), so a two-camera session uses two cores;
-        # OpenCV's own worker threads would then only compete with the views'.
-        # Each view keeps to its own cores (its decoder's threads, started from
-        # its thread, too), so its frames stay in that core's cache.
-        with _opencv_threads(1 if len(views) > 1 else None), \
-                ThreadPoolExecutor(max_workers=max(1, len(views)),
-                                   thread_name_prefix="track") as pool:
-            futures = {view: pool.submit(one_view, view) for view in views}
-            try:
-                for view in views:
-                    results[view] = futures[view].result()
-            except BaseException:
-                shared.cancel()
-                raise
-    for view in automatic:
-        frame, first = firsts[view]
-        placed = {m: (float(p[0]), float(p[1])) for m, p in zip(markers, first)
-                  if np.isfinite(p[0])}
-        store.put_labels(view, frame, placed, source="automatic")
-        store.log("track", f"view {view}: {len(placed)} markers identified automatically "
-                           f"in frame {frame}")
-    for view, tr in results.items():
-        observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
-        store.put_tracks(view, tr.uv, tr.flags, meta={
-            "markers": list(markers), "settings": s.to_json(), "label_frame": firsts[view][0],
-            "start_frame": int(session.cameras[view].start_frame),
-            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
-        store.log("track", f"view {view}: {observed} marker-frames observed, "
-                           f"{int((tr.flags & FILLED != 0).sum())} filled, "
-                           f"{int((tr.flags & MISSING != 0).sum())} missing")
-    return results
-
-
-def _cpu_groups(n: int) -> list[set[int] | None]:
-    """The CPUs this process may use, dealt into `n` disjoint groups.
-
-    A list of None when there are fewer CPUs than groups, only one group, or
-    no CPU affinity on this system.
-    """
-    getaffinity = getattr(os, "sched_getaffinity", None)
-    cpus = sorted(getaffinity(0)) if getaffinity is not None else []
-    if n < 2 or len(cpus) < n:
-        return [None] * n
-    return [set(cpus[i::n]) for i in range(n)]
-
-
-@contextmanager
-def _on_cpus(cpus: set[int] | None):
-    """The calling thread (and the threads it starts) kept on `cpus` for the block."""
-    before = None
-    if cpus is not None:
-        try:
-            before = os.sched_getaffinity(0)
-            os.sched_setaffinity(0, cpus)
-        except OSError:  # not allowed here: run anywhere
-            before = None
-    try:
-        yield
-    finally:
-        if before is not None:
-            with suppress(OSError):
-                os.sched_setaffinity(0, before)
-
-
-@contextmanager
-def _opencv_threads(n: int | None):
-    """OpenCV's thread count set to `n` for the block (None: unchanged)."""
-    import cv2
-
-    before = cv2.getNumThreads()
-    if n is not None:
-        cv2.setNumThreads(n)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
-
-
-class _SharedProgress:
-    """One ``progress(done, total)`` over views tracked in parallel threads.
-
-    Each view reports its own count; the caller's callback sees their sum,
-    called under a lock. Once it returns False (or a view fails), every view's
-    next report cancels.
-    """
-
-    def __init__(self, progress: Progress, views: Sequence[str], total: int) -> None:
-        self.progress = progress
-        self.total = total
-        self.done = {v: 0 for v in views}
-        self.cancelled = False
-        self.lock = threading.Lock()
-
-    def cancel(self) -> None:
-        self.cancelled = True
-
-    def for_view(self, view: str) -> Callable[[int, int], bool]:
-        def report(done: int, total: int) -> bool:
-            with self.lock:
-                self.done[view] = done
-                if not self.cancelled and self.progress is not None:
-                    if self.progress(sum(self.done.values()), self.total) is False:
-                        self.cancelled = True
-                return not self.cancelled
-        return report
-
-
-def export_markers2d(session, store, out_dir: str | Path) -> list[Path]:
-    """Write ``markers2d.csv`` (frame, time_s, view, marker, u, v) from the corrected tracks.
-
-    One row per view, session frame and marker with a position (observed,
-    filled or set by hand); missing positions are left out.
-
-    Returns
-    -------
-    list of Path
-        The file written, or an empty list when no view has tracks.
-    """
-    out_dir = Path(out_dir)
-    rows: list[tuple] = []
-    for view in session.views:
-        got = store.get_tracks(view, corrected=True)
-        if got is None:
-            continue
-        uv, _, meta = got
-        names = list(meta.get("markers", session.markers))
-        f, j = np.nonzero(np.isfinite(uv[..., 0]))
-        for frame, k in zip(f.tolist(), j.tolist()):
-            rows.append((frame, view, names[k], uv[frame, k, 0], uv[frame, k, 1]))
-    if not rows:
-        return []
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows.sort(key=lambda r: (r[0], session.views.index(r[1]), r[2]))
-    path = out_dir / "markers2d.csv"
-    with atomic_text(path, newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["frame", "time_s", "view", "marker", "u", "v"])
-        for frame, view, marker, u, v in rows:
-            w.writerow([frame, f"{frame / session.fps:.6f}", view, marker, f"{u:.4f}", f"{v:.4f}"])
-    return [path]

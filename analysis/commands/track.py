@@ -91,9 +91,9 @@ def settings_from_args(args: argparse.Namespace, base):
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from analysis.capture.tracking import (FILLED, MISSING, export_markers2d,
-                                           load_tracking_settings, save_tracking_settings,
-                                           track_session)
+    from analysis.capture.session_tracking import (export_markers2d, load_tracking_settings,
+                                                   save_tracking_settings, track_session)
+    from analysis.capture.tracking import FILLED, MISSING
 
     session = load_session(args.session)
     views = args.views or None
@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         with open_store(session) as store:
             settings = settings_from_args(args, load_tracking_settings(store))
             result = track_session(session, store, settings=settings, progress=progress,
-                                   views=views, identify=not args.no_identify)
+                                   views=views, identify=not args.no_identify,
+                                   opencv_threads=1)
             if args.save_settings:
                 save_tracking_settings(store, settings)
             written = export_markers2d(session, store, args.export) if args.export else []

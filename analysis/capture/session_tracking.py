@@ -1,0 +1,307 @@
+"""Tracking a whole session: both views side by side, identities from its labels.
+
+Identities come from one labelled frame (``labels.json`` or the project's
+labels); each view is tracked by :mod:`analysis.capture.tracking` in its own
+thread. A person's corrections (``store.put_correction``) are never
+overwritten: they are kept apart by the store and applied when tracks are
+read, and here they anchor the tracker from their frame on.
+
+Without labels the markers are identified automatically (R1..R15 from the
+helmet geometry, the fiducials by their layout:
+:func:`~analysis.capture.identify.identify_markers`), and identities that do
+not move with the helmet are handed back to the fiducials.
+
+Process-wide state that the GUI shares is left alone unless asked: each view's
+thread keeps itself (and the decoder threads it starts) on its own CPUs, which
+on Linux is the calling thread's affinity only, restored when it is done;
+OpenCV's thread count is changed only with ``opencv_threads`` (the command
+line's opt-in), and restored afterwards.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import threading
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
+import numpy as np
+
+from analysis.capture.identify import identify_session, nonrigid_reference_points, relabel_fiducials
+from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings, detect_all,
+                                       detection_region, link_and_fill)
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress
+from analysis.session.files import atomic_text
+
+def load_tracking_settings(store) -> TrackingSettings:
+    """The settings saved in the project (``documents/settings/tracking``), else defaults."""
+    data = store.get_document("settings", "tracking")
+    return TrackingSettings() if data is None else TrackingSettings.from_json(data)
+
+
+def save_tracking_settings(store, settings: TrackingSettings) -> None:
+    store.put_document("settings", "tracking", settings.to_json())
+
+
+def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
+                     ) -> tuple[int, np.ndarray]:
+    frame = labels.frame.get(view)
+    if frame is None or not labels.points.get(view):
+        raise WorkbenchError(
+            f"no labelled frame for view '{view}': place the markers once (labels.json or "
+            f"the GUI) so the tracker knows which dot is which", path=session.labels_path)
+    return int(frame), labels.array(view, markers)
+
+
+def track_session(session, store, *, settings: TrackingSettings | None = None,
+                  progress: Progress = None, views: Iterable[str] | None = None,
+                  identify: bool = True, opencv_threads: int | None = None
+                  ) -> dict[str, Tracks]:
+    """Track every view of a session and store the automatic results.
+
+    Parameters
+    ----------
+    session : Session
+    store : ProjectStore
+        Receives ``put_tracks(view, uv, flags, meta)`` per view, uv indexed by
+        session frame (rows a camera did not record are NaN and ``missing``).
+        Corrections already in the store are left alone and anchor the tracker.
+    settings : TrackingSettings, optional
+        Default: the project's saved settings, else the defaults.
+    progress : callable, optional
+        ``progress(done, total)`` over the frames of all views; returning
+        False cancels (:class:`~analysis.errors.Cancelled`), storing nothing.
+    views : iterable of str, optional
+        Only these views.
+    identify : bool
+        Without labels (no ``labels.json``, none in the project), find the
+        markers automatically (:func:`~analysis.capture.identify.identify_markers`) and store them as the
+        project's labels (source ``"automatic"``) instead of refusing.
+    opencv_threads : int, optional
+        OpenCV's thread count while two or more views are tracked side by side,
+        restored afterwards. It is process-wide state, so the default (None)
+        leaves it alone, as a GUI sharing the process needs; the command line
+        passes 1, so that OpenCV's worker threads do not compete with the views'.
+
+    Returns
+    -------
+    dict[str, Tracks]
+    """
+    from analysis.session.labels import load_labels
+    from analysis.session.media import StereoMedia
+
+    s = settings if settings is not None else load_tracking_settings(store)
+    views = tuple(views) if views is not None else session.views
+    markers = tuple(session.markers)
+    col = {name: j for j, name in enumerate(markers)}
+    reference3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
+    labels = load_labels(session, store)
+    automatic: dict[str, np.ndarray] = {}          # view -> head's lateral image direction
+    if identify and not all(labels.points.get(v) for v in views):
+        auto, laterals = identify_session(session, settings=s.detection)
+        for v in views:
+            if not labels.points.get(v) and auto.points.get(v):
+                labels.points[v] = auto.points[v]
+                labels.frame[v] = auto.frame[v]
+                automatic[v] = laterals[v]
+    results: dict[str, Tracks] = {}
+    with StereoMedia(session) as media:
+        n_total = media.n_frames
+        firsts = {v: _first_positions(session, store, v, markers, labels) for v in views}
+        ranges = {v: media.frame_range(v) for v in views}
+        total = sum(hi - lo for lo, hi in ranges.values())
+        for view in views:
+            lo, hi = ranges[view]
+            if not lo <= firsts[view][0] < hi:
+                raise WorkbenchError(f"labelled frame {firsts[view][0]} was not recorded by "
+                                     f"camera '{view}' (frames {lo}..{hi - 1})",
+                                     path=session.labels_path)
+        shared = _SharedProgress(progress, views, total)
+        cpus = dict(zip(views, _cpu_groups(len(views))))
+
+        def one_view(view: str) -> Tracks:
+            with _on_cpus(cpus[view]):
+                return track_one(view)
+
+        def track_one(view: str) -> Tracks:
+            lo, hi = ranges[view]
+            label_frame, first = firsts[view]
+            anchors: dict[int, dict[int, tuple[float, float]]] = {}
+            for c in store.corrections(view):
+                if c.marker in col and lo <= c.frame < hi:
+                    anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
+            frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
+            det, key = detection_region(s, first, anchors, view)
+            dets = detect_all(frames, det, view=key, progress=shared.for_view(view),
+                              total=total)
+            start = label_frame - lo
+            part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
+                                                reference3d=reference3d)
+            if view in automatic:
+                # an automatic identity that does not move with the helmet was a mouth dot
+                wrong = nonrigid_reference_points(part_uv, reference3d)
+                if wrong.any():
+                    first = relabel_fiducials(first, wrong, markers, automatic[view])
+                    firsts[view] = (label_frame, first)
+                    part_uv, part_flags = link_and_fill(dets, first, s, start=start,
+                                                        anchors=anchors, reference3d=reference3d)
+            uv = np.full((n_total, len(markers), 2), np.nan)
+            flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
+            uv[lo:hi], flags[lo:hi] = part_uv, part_flags
+            return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+
+        # the views are independent: track them side by side (decoding and OpenCV
+        # release the interpreter lock), so a two-camera session uses two cores;
+        # OpenCV's own worker threads would then only compete with the views' (the
+        # caller may limit them: `opencv_threads`). Each view keeps to its own cores (its decoder's threads, started from
+        # its thread, too), so its frames stay in that core's cache.
+        with _opencv_threads(opencv_threads if len(views) > 1 else None), \
+                ThreadPoolExecutor(max_workers=max(1, len(views)),
+                                   thread_name_prefix="track") as pool:
+            futures = {view: pool.submit(one_view, view) for view in views}
+            try:
+                for view in views:
+                    results[view] = futures[view].result()
+            except BaseException:
+                shared.cancel()
+                raise
+    for view in automatic:
+        frame, first = firsts[view]
+        placed = {m: (float(p[0]), float(p[1])) for m, p in zip(markers, first)
+                  if np.isfinite(p[0])}
+        store.put_labels(view, frame, placed, source="automatic")
+        store.log("track", f"view {view}: {len(placed)} markers identified automatically "
+                           f"in frame {frame}")
+    for view, tr in results.items():
+        observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
+        store.put_tracks(view, tr.uv, tr.flags, meta={
+            "markers": list(markers), "settings": s.to_json(), "label_frame": firsts[view][0],
+            "start_frame": int(session.cameras[view].start_frame),
+            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
+        store.log("track", f"view {view}: {observed} marker-frames observed, "
+                           f"{int((tr.flags & FILLED != 0).sum())} filled, "
+                           f"{int((tr.flags & MISSING != 0).sum())} missing")
+    return results
+
+
+def _cpu_groups(n: int) -> list[set[int] | None]:
+    """The CPUs this process may use, dealt into `n` disjoint groups.
+
+    A list of None when there are fewer CPUs than groups, only one group, or
+    no CPU affinity on this system.
+    """
+    getaffinity = getattr(os, "sched_getaffinity", None)
+    cpus = sorted(getaffinity(0)) if getaffinity is not None else []
+    if n < 2 or len(cpus) < n:
+        return [None] * n
+    return [set(cpus[i::n]) for i in range(n)]
+
+
+@contextmanager
+def _on_cpus(cpus: set[int] | None):
+    """The calling thread (and the threads it starts) kept on `cpus` for the block.
+
+    On Linux ``sched_setaffinity(0, ...)`` sets the calling thread's affinity
+    only, so the rest of the process (a GUI's threads) is not affected; it is
+    restored when the block ends.
+    """
+    before = None
+    if cpus is not None:
+        try:
+            before = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, cpus)
+        except OSError:  # not allowed here: run anywhere
+            before = None
+    try:
+        yield
+    finally:
+        if before is not None:
+            with suppress(OSError):
+                os.sched_setaffinity(0, before)
+
+
+@contextmanager
+def _opencv_threads(n: int | None):
+    """OpenCV's (process-wide) thread count set to `n` for the block, then restored.
+
+    None leaves it alone: neither read nor written.
+    """
+    if n is None:
+        yield
+        return
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+class _SharedProgress:
+    """One ``progress(done, total)`` over views tracked in parallel threads.
+
+    Each view reports its own count; the caller's callback sees their sum,
+    called under a lock. Once it returns False (or a view fails), every view's
+    next report cancels.
+    """
+
+    def __init__(self, progress: Progress, views: Sequence[str], total: int) -> None:
+        self.progress = progress
+        self.total = total
+        self.done = {v: 0 for v in views}
+        self.cancelled = False
+        self.lock = threading.Lock()
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+    def for_view(self, view: str) -> Callable[[int, int], bool]:
+        def report(done: int, total: int) -> bool:
+            with self.lock:
+                self.done[view] = done
+                if not self.cancelled and self.progress is not None:
+                    if self.progress(sum(self.done.values()), self.total) is False:
+                        self.cancelled = True
+                return not self.cancelled
+        return report
+
+
+def export_markers2d(session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``markers2d.csv`` (frame, time_s, view, marker, u, v) from the corrected tracks.
+
+    One row per view, session frame and marker with a position (observed,
+    filled or set by hand); missing positions are left out.
+
+    Returns
+    -------
+    list of Path
+        The file written, or an empty list when no view has tracks.
+    """
+    out_dir = Path(out_dir)
+    rows: list[tuple] = []
+    for view in session.views:
+        got = store.get_tracks(view, corrected=True)
+        if got is None:
+            continue
+        uv, _, meta = got
+        names = list(meta.get("markers", session.markers))
+        f, j = np.nonzero(np.isfinite(uv[..., 0]))
+        for frame, k in zip(f.tolist(), j.tolist()):
+            rows.append((frame, view, names[k], uv[frame, k, 0], uv[frame, k, 1]))
+    if not rows:
+        return []
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows.sort(key=lambda r: (r[0], session.views.index(r[1]), r[2]))
+    path = out_dir / "markers2d.csv"
+    with atomic_text(path, newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "time_s", "view", "marker", "u", "v"])
+        for frame, view, marker, u, v in rows:
+            w.writerow([frame, f"{frame / session.fps:.6f}", view, marker, f"{u:.4f}", f"{v:.4f}"])
+    return [path]

@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-AXES = ("x", "y", "z")
-FIDUCIALS = ("P1", "P2", "P3", "P4")
+from analysis.markers import target_component
 
 
 def planted_moves(realisations: list[dict]) -> list[tuple[str, str] | None]:
@@ -43,7 +42,7 @@ def planted_moves(realisations: list[dict]) -> list[tuple[str, str] | None]:
             out.append(None)
             continue
         c = int(np.argmax(np.abs(np.subtract(r["target"], prev["target"]))))
-        out.append((FIDUCIALS[c // 3], AXES[c % 3]))
+        out.append(target_component(c))
     return out
 
 

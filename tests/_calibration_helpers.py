@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from analysis.capture.cameras import Camera, rodrigues
-
-REFS = tuple(f"R{i}" for i in range(1, 16))
-FIDS = ("P1", "P2", "P3", "P4", "P2b")
+from analysis.markers import FACE_MARKERS as FIDS
+from analysis.markers import REFERENCE_POINTS as REFS
 
 
 def helmet_points() -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-MISSING, FILLED = 1, 2
+from analysis.markers import FILLED, MISSING
 
 
 def score_tracks(uv: np.ndarray, flags: np.ndarray, truth_uv: np.ndarray, truth_markers,

@@ -219,7 +219,7 @@ def test_progress_false_cancels(tmp_path):
 
 
 def test_filled_gaps_are_flagged_in_the_trajectories(tmp_path):
-    from analysis.session.store import TRACK_FLAGS
+    from analysis.markers import TRACK_FLAGS
 
     session, _ = _make(tmp_path)
     with open_store(session) as store:

@@ -10,7 +10,8 @@ import pyqtgraph as pg
 import pytest
 
 from _gui_helpers import drag, make_window, view_to_widget
-from analysis.session.store import TRACK_FLAGS, ProjectStore
+from analysis.markers import TRACK_FLAGS
+from analysis.session.store import ProjectStore
 
 pytestmark = pytest.mark.gui
 

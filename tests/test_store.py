@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from analysis.errors import StoreError
-from analysis.session.store import SCHEMA_VERSION, TRACK_FLAGS, ProjectStore
+from analysis.markers import TRACK_FLAGS
+from analysis.session.store import SCHEMA_VERSION, ProjectStore
 
 
 def test_new_store_has_current_schema(tmp_path):

@@ -11,12 +11,13 @@ import pytest
 
 from analysis.cli import main
 from analysis.errors import WorkbenchError
+from analysis.markers import FACE_MARKERS, target_index
 from analysis.session.store import ProjectStore
 from analysis.visemes.evaluation import score_targets
 from analysis.visemes.targets import CSV_COLUMNS, Target, find_targets
 
 FPS = 50.0
-MARKERS = ["P1", "P2", "P3", "P4", "P2b"]
+MARKERS = list(FACE_MARKERS)
 WORDS = "papa,tite,lala,chucho,sassa,áe"
 
 
@@ -245,7 +246,7 @@ def test_panel_finds_targets_and_draws_them(qtbot, simulated, truth, tmp_path):
     a = "xyz".index(rec["axis"])
     j = truth.markers.index(rec["marker"])
     curve = truth.head[:, j, a] - np.median(truth.head[:, j, a])
-    value = rec["target"][3 * ("P1", "P2", "P3", "P4").index(rec["marker"]) + a]
+    value = rec["target"][target_index(rec["marker"], a)]
     drawn = [(x, y) for d in big for x, y in zip(d.data["x"], d.data["y"])
              if abs(x - rec["target_s"]) < 1e-9]
     assert drawn and drawn[0][1] == pytest.approx(value - np.median(truth.head[:, j, a]))

@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from analysis.animation.tmj import TMJMotion
+from analysis.markers import FIDUCIALS
 
-MARKERS = ("P1", "P2", "P3", "P4")
+MARKERS = FIDUCIALS
 """The fiducial points of Fig. 2 that the database's 12-D targets hold, in this order."""
 
 

@@ -22,7 +22,7 @@ from scipy.optimize import linear_sum_assignment
 from analysis.capture.calibration import MIN_POINTS, camera_from_projection, dlt
 from analysis.capture.cameras import IMAGE_SIZE, Camera, rotation_vector, rodrigues
 from analysis.errors import WorkbenchError
-from analysis.session.manifest import REFERENCE_POINTS
+from analysis.markers import REFERENCE_POINTS
 
 
 @dataclass

@@ -8,7 +8,8 @@ import math
 import numpy as np
 
 from analysis.errors import WorkbenchError
-from analysis.session.manifest import REFERENCE_POINTS, load_session
+from analysis.markers import REFERENCE_POINTS
+from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import ManifestError
+from analysis.markers import DEFAULT_MARKERS, REFERENCE_POINTS
 from analysis.session.files import atomic_text
 
 MANIFEST_NAME = "session.json"
@@ -24,10 +25,6 @@ PROJECT_NAME = "project.sqlite"
 LABELS_NAME = "labels.json"
 TRUTH_NAME = "truth.json"
 MANIFEST_VERSION = 1
-
-FIDUCIALS = ("P1", "P2", "P3", "P4", "P2b")
-REFERENCE_POINTS = tuple(f"R{i}" for i in range(1, 16))
-DEFAULT_MARKERS = FIDUCIALS + REFERENCE_POINTS
 
 # kept as they are in Session.extra and written back unchanged
 _EXTRA_KEYS = ("field_order", "speaker", "notes", "voice", "created_by", "n_frames")

@@ -35,6 +35,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from analysis.errors import StoreError
+from analysis.markers import TRACK_FLAGS
 
 SCHEMA_VERSION = 1
 
@@ -59,14 +60,6 @@ MIGRATIONS: dict[int, str] = {
         id INTEGER PRIMARY KEY AUTOINCREMENT, time REAL NOT NULL,
         step TEXT NOT NULL, message TEXT NOT NULL);
     """,
-}
-
-#: Bits of the per-marker, per-frame track flags.
-TRACK_FLAGS = {
-    "missing": 1,      # not found: a gap (uv is NaN)
-    "filled": 2,       # gap filled by interpolation, not observed
-    "manual": 4,       # set by a person; re-tracking never overwrites it
-    "uncertain": 8,    # found, but the assignment was ambiguous or far from prediction
 }
 
 #: Document kinds the pipeline writes; ``visemes info`` reports them in this order.
@@ -257,7 +250,7 @@ class ProjectStore:
         uv : (n_frames, n_markers, 2) ndarray
             Distorted pixel positions, NaN where the marker is missing.
         flags : (n_frames, n_markers) uint8 ndarray
-            Bit field of :data:`TRACK_FLAGS`.
+            Bit field of :data:`analysis.markers.TRACK_FLAGS`.
         meta : dict
             As stored by the tracker; ``meta["markers"]`` names the columns.
 

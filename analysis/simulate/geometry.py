@@ -9,19 +9,17 @@ a camera can see.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from analysis.animation.tmj import JawPose, midsagittal_radius
-from analysis.errors import WorkbenchError
+from analysis.markers import REFERENCE_POINTS
+from analysis.session.manifest import load_helmet
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
 HELMET_PATH = RESOURCES / "helmet.json"
-
-FACE_MARKERS = ("P1", "P2", "P3", "P4", "P2b")
 
 
 @dataclass(frozen=True)
@@ -109,14 +107,15 @@ def default_face() -> FaceModel:
     return FaceModel(rest=rest, normals=normals, tmj_centre=np.array([0.0, -4.0, 10.0]))
 
 
-def load_helmet(path: str | Path = HELMET_PATH) -> np.ndarray:
-    """R1..R15 of ``helmet.json`` as a ``(15, 3)`` array, head frame, mm."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return np.array([data["points"][f"R{i}"] for i in range(1, 16)], dtype=float)
-    except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise WorkbenchError(f"cannot read the helmet geometry: {exc}", path=path) from None
+def default_helmet(path: str | Path = HELMET_PATH) -> np.ndarray:
+    """R1..R15 of the simulated helmet as a ``(15, 3)`` array, head frame, mm.
+
+    Read by the one reader of ``helmet.json``
+    (:func:`analysis.session.manifest.load_helmet`), which refuses a file that a session
+    could not use.
+    """
+    points = load_helmet(Path(path))
+    return np.array([points[name] for name in REFERENCE_POINTS], dtype=float)
 
 
 def helmet_normals(helmet: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 import soundfile as sf
 
 from analysis.errors import Cancelled, WorkbenchError
-from analysis.session.manifest import DEFAULT_MARKERS, REFERENCE_POINTS
+from analysis.markers import DEFAULT_MARKERS, FACE_MARKERS, REFERENCE_POINTS
 from analysis.simulate import articulation, cameras as cams, geometry, render
 from analysis.simulate.corpus import select_words
 from analysis.simulate.options import SimulationOptions
@@ -86,7 +86,7 @@ def _dot_shapes(world: np.ndarray, normals_world: np.ndarray, uv: np.ndarray, di
     to_cam = camera.centre - world
     to_cam /= np.linalg.norm(to_cam, axis=-1, keepdims=True)
     ratio = np.abs(np.einsum("nmi,nmi->nm", normals_world, to_cam))
-    ratio[:, len(geometry.FACE_MARKERS):] = 1.0   # helmet points are small balls
+    ratio[:, len(FACE_MARKERS):] = 1.0   # helmet points are small balls
     tip = cams.project(world + 2.0 * normals_world, camera)
     d = tip - uv
     n = np.linalg.norm(d, axis=-1, keepdims=True)
@@ -203,7 +203,7 @@ class Plan:
                     "angle": np.round(art.jaw_angle, 6).tolist(),
                     "translation": np.round(art.tmj_translation, 5).tolist()},
             "lower_lip_own": np.round(art.lower_lip_own, 5).tolist(),
-            "face_rest": {m: face.rest[i].tolist() for i, m in enumerate(geometry.FACE_MARKERS)},
+            "face_rest": {m: face.rest[i].tolist() for i, m in enumerate(FACE_MARKERS)},
             "articulation": {"params": list(articulation.PARAMS),
                              "values": np.round(art.params, 5).tolist(),
                              "visemes": {k: list(v) for k, v in articulation.VISEME_PARAMS.items()}},
@@ -256,9 +256,9 @@ def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
     art = articulation.articulate(realisations, [(s, e) for s, e, _ in spoken.words], n_frames,
                                   fps, face, rng_art, noise_scale=opts.realisation_noise)
 
-    helmet = geometry.load_helmet()
+    helmet = geometry.default_helmet()
     markers = DEFAULT_MARKERS
-    n_face = len(geometry.FACE_MARKERS)
+    n_face = len(FACE_MARKERS)
     head = np.concatenate([art.markers, np.broadcast_to(helmet, (n_frames, 15, 3))], axis=1)
     normals_head = np.concatenate([face.normals, geometry.helmet_normals(helmet)])
     head_R, head_t = head_poses(n_frames, opts, rng_motion)
@@ -408,12 +408,12 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
     w, h = opts.image_size
     renderers = {v: render.CameraRenderer(rig[v]) for v in VIEWS}
     bank = [(opts.noise_sigma * rng.standard_normal((h, w))).astype(np.float32) for _ in range(6)]
-    paint = np.where(np.arange(head.shape[1]) < len(geometry.FACE_MARKERS), 236.0, 246.0)
+    paint = np.where(np.arange(head.shape[1]) < len(FACE_MARKERS), 236.0, 246.0)
     rest = articulation.markers_from_params(np.zeros((1, len(articulation.PARAMS))),
                                             geometry.default_face()).markers[0]
     rest_gap = rest[0, 1] - rest[2, 1]
     helmet_names = dict(zip(REFERENCE_POINTS, helmet))
-    n_face = len(geometry.FACE_MARKERS)
+    n_face = len(FACE_MARKERS)
     glint_at = rng.uniform(0.2, 0.8, 3)
     tasks = []
     last = {v: n_frames - (n_frames - start[v]) % 2 if opts.interlaced else n_frames for v in VIEWS}

@@ -23,17 +23,16 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.markers import AXES, FIDUCIALS, TARGET_COLUMNS
 from analysis.session.files import atomic_text
 from analysis.speech.inventory import SILENCE
 
 __all__ = ["Target", "Unresolved", "TargetSearch", "find_targets", "targets_session",
-           "write_targets_csv", "export_targets", "CSV_COLUMNS", "FIDUCIALS"]
+           "write_targets_csv", "export_targets", "CSV_COLUMNS"]
 
-FIDUCIALS = ("P1", "P2", "P3", "P4")
-AXES = ("x", "y", "z")
 CSV_COLUMNS = (["word", "phone", "left", "right", "start_s", "end_s", "target_s", "marker", "axis"]
-               + [f"{m}_{a}" for m in FIDUCIALS for a in AXES] + ["viseme"])
-"""Columns of ``targets.csv`` (DESIGN "Conventions"), a public interface."""
+               + list(TARGET_COLUMNS) + ["viseme"])
+"""Columns of ``targets.csv`` (``docs/formats.md``), a public interface."""
 
 _EPS = 1e-9
 

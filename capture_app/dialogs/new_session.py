@@ -14,8 +14,9 @@ from PySide6.QtWidgets import (QApplication, QCheckBox, QDialog, QDialogButtonBo
                                QWidget)
 
 from analysis.errors import ManifestError, WorkbenchError
-from analysis.session.manifest import (DEFAULT_MARKERS, MANIFEST_NAME, CameraMedia, Session,
-                                       load_helmet, load_session, write_session)
+from analysis.markers import DEFAULT_MARKERS
+from analysis.session.manifest import (MANIFEST_NAME, CameraMedia, Session, load_helmet,
+                                       load_session, write_session)
 
 HELMET_NAME = "helmet.json"
 """Name of the helmet geometry copied into a new session folder."""
@@ -191,7 +192,7 @@ def check_media(session: Session) -> None:
     WorkbenchError
         Naming the file and the problem.
     """
-    from analysis.session.media import FPS_TOLERANCE
+    from analysis.session.stereo import FPS_TOLERANCE
 
     seen: dict[Path, str] = {}
     rates: dict[str, tuple[Path, float]] = {}
@@ -213,7 +214,7 @@ def check_media(session: Session) -> None:
     if session.audio is not None:
         _probe_audio(session.audio)
         return
-    from analysis.session.media import has_audio
+    from analysis.session.audio import has_audio
 
     for cam in session.cameras.values():
         if not has_audio(cam.video):
@@ -223,7 +224,7 @@ def check_media(session: Session) -> None:
 
 def _probe_video(path: Path, view: str) -> float:
     """The frame rate of the video at `path`, after decoding its first frame."""
-    from analysis.session.media import VideoReader
+    from analysis.session.video import VideoReader
 
     try:
         with VideoReader(path, cache_size=1, threads=False) as reader:
@@ -354,7 +355,7 @@ class NewSessionDialog(QDialog):
         if not self.folder.text():
             self.folder.setText(str(path.parent))
         try:
-            from analysis.session.media import probe_video
+            from analysis.session.video import probe_video
             self.fps.setValue(probe_video(path).fps)
         except (ImportError, ValueError):
             pass
@@ -376,7 +377,7 @@ class NewSessionDialog(QDialog):
     def estimate_offsets(self) -> None:
         """Fill the start frames from the audio tracks (writes nothing)."""
         try:
-            from analysis.session.media import estimate_start_frames
+            from analysis.session.stereo import estimate_start_frames
             estimates = estimate_start_frames(self._session(write=False))
         except (ValueError, OSError, ImportError) as exc:
             self.error.setText(str(exc))

@@ -14,7 +14,7 @@ from PySide6.QtGui import QBrush, QColor
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
                                QSpinBox, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
-from analysis.session.manifest import REFERENCE_POINTS
+from analysis.markers import REFERENCE_POINTS
 from capture_app import backend
 from capture_app.context import AppContext
 

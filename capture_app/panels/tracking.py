@@ -17,7 +17,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
 
 from analysis.capture.tracking import flag_runs
-from analysis.session.store import TRACK_FLAGS
+from analysis.markers import TRACK_FLAGS
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.models.labeling import never_seen

@@ -16,21 +16,20 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
                                QSizePolicy, QVBoxLayout, QWidget)
 
-from analysis.session.manifest import FIDUCIALS
+from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, target_index
 from capture_app.context import AppContext
 
-AXES = ("x", "y", "z")
 COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P2b": "#8c564b"}
-SHOWN = ("P1", "P2", "P3", "P4")
+SHOWN = FIDUCIALS
 
 
 def _target_value(target: dict, marker: str, axis: int) -> float:
     """The head-frame coordinate `axis` of `marker` in a target record (its 12-value
     ``target``: x, y, z of P1..P4); NaN if absent."""
     vec = target.get("target")
-    if vec is None or marker not in SHOWN or len(vec) != 12:
+    if vec is None or marker not in FIDUCIALS or len(vec) != TARGET_SIZE:
         return float("nan")
-    value = vec[3 * SHOWN.index(marker) + axis]
+    value = vec[target_index(marker, axis)]
     return float("nan") if value is None else float(value)
 
 

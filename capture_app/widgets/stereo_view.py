@@ -26,7 +26,7 @@ from PySide6.QtGui import QColor, QFontMetricsF, QImage, QPainter, QPalette, QRe
 from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QSizePolicy, QVBoxLayout,
                                QWidget)
 
-from analysis.session.store import TRACK_FLAGS
+from analysis.markers import TRACK_FLAGS
 from capture_app import backend
 from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
@@ -577,7 +577,7 @@ class StereoView(QWidget):
     def _hide_unseen(self, projected: np.ndarray, views) -> np.ndarray:
         """NaN for the helmet points a view never saw (hidden behind the head from that camera),
         so the model does not draw them through the face."""
-        from analysis.session.manifest import REFERENCE_POINTS
+        from analysis.markers import REFERENCE_POINTS
 
         projected = np.array(projected, dtype=float)
         for i, view in enumerate(views):

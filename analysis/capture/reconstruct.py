@@ -25,8 +25,8 @@ from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.errors import WorkbenchError
 from analysis.progress import Progress, report
 from analysis.session.files import atomic_text
-from analysis.session.manifest import REFERENCE_POINTS, Session, write_json_atomic
-from analysis.session.store import TRACK_FLAGS
+from analysis.markers import REFERENCE_POINTS, TRACK_FLAGS
+from analysis.session.manifest import Session, write_json_atomic
 
 
 @dataclass
@@ -126,7 +126,7 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     Stores ``store.put_arrays("trajectories", {"head", "world", "residual_px",
     "residual_mm", "head_R", "head_t", "rejected", "head_rms_mm", "flags"},
     meta={"markers", "fps", ...})``; ``flags`` (n_frames, n_markers) carries
-    :data:`~analysis.session.store.TRACK_FLAGS` bits: ``missing`` where no 3D
+    :data:`~analysis.markers.TRACK_FLAGS` bits: ``missing`` where no 3D
     point, ``filled`` where a view's 2D position was interpolated over a gap.
 
     Parameters

@@ -28,8 +28,8 @@ from scipy.optimize import linear_sum_assignment
 from analysis.capture.detect import DetectionSettings, detect_batch
 from analysis.capture.identify import recover_reference_points
 from analysis.errors import WorkbenchError
+from analysis.markers import TRACK_FLAGS
 from analysis.progress import Progress, report
-from analysis.session.store import TRACK_FLAGS
 from analysis.settings import setting, validate
 
 MISSING = TRACK_FLAGS["missing"]
@@ -116,7 +116,7 @@ class Tracks:
     uv : (n_frames, n_markers, 2) ndarray
         Distorted pixel positions, NaN where missing.
     flags : (n_frames, n_markers) uint8 ndarray
-        Bits of :data:`analysis.session.store.TRACK_FLAGS`.
+        Bits of :data:`analysis.markers.TRACK_FLAGS`.
     markers : tuple of str
         Column names.
     first_frame : int
@@ -153,7 +153,7 @@ def flag_runs(flags: np.ndarray, markers: Sequence[str], *,
     Parameters
     ----------
     flags : (n_frames, n_markers) uint8 ndarray
-        Bits of :data:`analysis.session.store.TRACK_FLAGS`.
+        Bits of :data:`analysis.markers.TRACK_FLAGS`.
     markers : sequence of str
         Names of the columns (n_markers).
     names : iterable of str

@@ -90,7 +90,7 @@ def bench_decode(path: Path, frames, pace: float | None = None,
     (with `pace`, after that long a pause each, as the paced key presses; `cache_size`
     frames kept by each reader, 0: none, the window's readers keep 32)."""
     from analysis.session.manifest import load_session
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
 
     frames = list(frames)
     times = []
@@ -199,7 +199,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         path = prepare(Path(tmp), args.words.split(","))
         from analysis.session.manifest import load_session
-        from analysis.session.media import StereoMedia
+        from analysis.session.stereo import StereoMedia
         with StereoMedia(load_session(path)) as media:
             lo = max(r[0] for r in (media.frame_range(v) for v in media.views)) + 1
             hi = min(r[1] for r in (media.frame_range(v) for v in media.views))

@@ -65,7 +65,7 @@ def synthetic_session(folder: Path, n_frames: int) -> Path:
 def main() -> None:
     from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
     from analysis.session.store import open_store
 
     ap = argparse.ArgumentParser()
@@ -136,7 +136,7 @@ def stages(session, n: int) -> None:
     from analysis.capture.session_tracking import load_tracking_settings
     from analysis.capture.tracking import detection_region, link_and_fill
     from analysis.session.labels import load_labels
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
     from analysis.session.store import open_store
 
     with open_store(session) as store:

@@ -126,7 +126,7 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 # -- long jobs (run in capture_app.workers.Worker) ---------------------------------------
 def estimate_offsets(session) -> dict:
     """``{view: OffsetEstimate}`` from the audio tracks (``estimate_start_frames``)."""
-    from analysis.session.media import estimate_start_frames
+    from analysis.session.stereo import estimate_start_frames
     return estimate_start_frames(session)
 
 

@@ -13,7 +13,7 @@ from analysis.capture.reconstruct import export_reconstruction, reconstruct_sess
 from analysis.capture.session_calibration import calibrate_session
 from analysis.capture.session_tracking import track_session
 from analysis.session.manifest import REFERENCE_POINTS, load_session
-from analysis.session.media import StereoMedia
+from analysis.session.stereo import StereoMedia
 from analysis.session.store import open_store
 from analysis.simulate import SimulationOptions, read_truth, simulate_session
 

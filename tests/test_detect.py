@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from analysis.capture.detect import DetectionSettings, detect_dots, threshold_stages, to_gray
 from analysis.errors import WorkbenchError
-from analysis.session.media import VideoReader
+from analysis.session.video import VideoReader
 from _media_helpers import render_dots, write_video
 
 

@@ -12,7 +12,7 @@ from PySide6.QtTest import QTest
 
 from _gui_helpers import click, drag, make_window, view_to_widget
 from analysis.session.manifest import load_session
-from analysis.session.media import StereoMedia
+from analysis.session.stereo import StereoMedia
 from analysis.session.store import TRACK_FLAGS, ProjectStore
 
 pytestmark = pytest.mark.gui

@@ -180,7 +180,7 @@ def test_undo_and_redo_of_an_offset_write_messages(qtbot, tmp_path, minimal_sess
 
 def test_no_sound_to_compare_points_at_the_start_frame_boxes(minimal_session):
     from analysis.errors import WorkbenchError
-    from analysis.session.media import estimate_start_frames
+    from analysis.session.stereo import estimate_start_frames
 
     with pytest.raises(WorkbenchError) as err:
         estimate_start_frames(load_session(minimal_session))

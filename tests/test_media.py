@@ -9,8 +9,9 @@ import pytest
 
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
-from analysis.session.media import (StereoMedia, VideoReader, estimate_lag,
-                                    estimate_start_frames, probe_video, read_audio, split_field)
+from analysis.session.audio import estimate_lag, read_audio
+from analysis.session.stereo import StereoMedia, estimate_start_frames
+from analysis.session.video import VideoReader, probe_video, split_field
 from _media_helpers import write_video
 
 

@@ -364,7 +364,7 @@ def test_planted_visemes_are_separable():
 
 
 def test_interlaced_session_holds_two_fields_per_frame(tmp_path):
-    from analysis.session.media import split_field
+    from analysis.session.video import split_field
     opts = SimulationOptions(interlaced=True, occlusion_rate=0.0, lead_s=0.3)
     out = simulate_session(tmp_path / "il", corpus="papa", seed=2, options=opts)
     session = load_session(out)

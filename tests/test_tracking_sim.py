@@ -77,7 +77,7 @@ def test_interlaced_simulated_session_tracks_fields(tmp_path):
 
 
 def test_camera_offsets_from_the_audio_inside_simulated_videos(tmp_path):
-    from analysis.session.media import estimate_start_frames
+    from analysis.session.stereo import estimate_start_frames
 
     folder = simulate_session(tmp_path / "av", corpus="papa", seed=1,
                               options=SimulationOptions(audio_in_video=True,

@@ -259,7 +259,7 @@ def identify_session(session, *, frame: int | None = None,
     from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
     from analysis.session.labels import Labels
     from analysis.session.manifest import REFERENCE_POINTS
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
     labels = Labels()

@@ -212,7 +212,7 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
     """
     from analysis.capture.detect import detect_dots
     from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
     out = {}

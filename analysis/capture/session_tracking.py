@@ -92,7 +92,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     dict[str, Tracks]
     """
     from analysis.session.labels import load_labels
-    from analysis.session.media import StereoMedia
+    from analysis.session.stereo import StereoMedia
 
     s = settings if settings is not None else load_tracking_settings(store)
     views = tuple(views) if views is not None else session.views

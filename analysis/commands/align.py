@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     from analysis.errors import WorkbenchError
-    from analysis.session.media import read_audio
+    from analysis.session.audio import read_audio
     from analysis.speech.align import align
     from analysis.speech.textgrid import write_textgrid
 

@@ -8,7 +8,7 @@ import json
 from analysis.capture.reconstruct import trajectories_out_of_date
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
-from analysis.session.media import VideoReader
+from analysis.session.video import VideoReader
 from analysis.session.store import KNOWN_KINDS, ProjectStore
 
 

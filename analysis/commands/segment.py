@@ -40,7 +40,7 @@ def _audio_duration(session) -> float | None:
 
         return float(soundfile.info(str(source)).duration)
     except (RuntimeError, OSError, ValueError):
-        from analysis.session.media import has_audio, read_audio
+        from analysis.session.audio import has_audio, read_audio
 
         if session.audio is None and not has_audio(source):
             return None

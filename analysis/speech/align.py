@@ -28,9 +28,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from analysis.errors import Cancelled, WorkbenchError
+from analysis.session.audio import resample
 from analysis.speech.dtw import cost_matrix, dtw, warp_times
 from analysis.speech.espeak import Synthesis, synthesize
-from analysis.speech.features import FeatureSettings, features, mfcc, resample, spectral_change
+from analysis.speech.features import FeatureSettings, features, mfcc, spectral_change
 from analysis.speech.inventory import SILENCE
 from analysis.speech.segmentation import Segmentation, save_segmentation
 
@@ -429,7 +430,7 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     WorkbenchError
         Without prompts, without audio, or when no speech is found.
     """
-    from analysis.session.media import read_audio
+    from analysis.session.audio import read_audio
 
     prompts = list(session.prompts)
     if not prompts:

@@ -8,18 +8,16 @@ and a DCT-II.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft
-from scipy import signal
 
 from analysis.errors import WorkbenchError
+from analysis.session.audio import resample
 from analysis.speech.spectrogram import frame_view
 
-__all__ = ["FeatureSettings", "mel_filterbank", "mfcc", "features", "spectral_change",
-           "resample"]
+__all__ = ["FeatureSettings", "mel_filterbank", "mfcc", "features", "spectral_change"]
 
 
 @dataclass(frozen=True)
@@ -35,15 +33,6 @@ class FeatureSettings:
     fmax: float = 7600.0
     floor_db: float = 60.0
     deltas: bool = True
-
-
-def resample(samples: np.ndarray, rate: int, target: int) -> np.ndarray:
-    """Polyphase resampling of mono `samples` from `rate` to `target` Hz (float32)."""
-    x = np.asarray(samples, dtype=np.float32)
-    if int(rate) == int(target):
-        return x
-    g = math.gcd(int(rate), int(target))
-    return signal.resample_poly(x, int(target) // g, int(rate) // g).astype(np.float32)
 
 
 def mel_filterbank(n_mels: int, n_fft: int, sample_rate: float, fmin: float,

@@ -371,9 +371,9 @@ class _CachedResults:
 
 
 def _open_media(session: Session):
-    """The session's synchronized media reader (analysis.session.media)."""
+    """The session's synchronized media reader (analysis.session.stereo)."""
     try:
-        from analysis.session.media import StereoMedia
+        from analysis.session.stereo import StereoMedia
     except ImportError:
         return None
     return StereoMedia(session)

@@ -1,4 +1,4 @@
-"""Frame-accurate reading of a session's videos and audio, and camera synchronisation.
+"""Frame-accurate reading of one video file, frames or interlaced fields.
 
 Every video is indexed once by demuxing (no decoding): the sorted presentation
 time stamps of its packets give frame index -> time stamp, and the keyframes
@@ -7,15 +7,14 @@ keyframe at or before the wanted frame and decodes forward; sequential access
 (:meth:`VideoReader.iter_gray`) decodes once from a start frame, optionally in
 a decode-ahead thread.
 
-Camera ``c`` shows session frame ``k`` at its own index ``k - start_frame[c]``
-(DESIGN "Conventions"). Interlaced material can be read as fields: twice the
-rate, each field brought back to full height by interpolating the missing
-lines, so that both fields share the frame's pixel grid.
+Interlaced material can be read as fields: twice the rate, each field brought
+back to full height by interpolating the missing lines, so that both fields
+share the frame's pixel grid (:func:`split_field`). A session's cameras
+together, addressed by session frame, are :class:`analysis.session.stereo.StereoMedia`.
 """
 
 from __future__ import annotations
 
-import math
 import queue
 import threading
 from collections import OrderedDict
@@ -26,9 +25,6 @@ from pathlib import Path
 import numpy as np
 
 from analysis.errors import WorkbenchError
-
-FPS_TOLERANCE = 1e-3
-"""Relative difference of frame rates treated as equal."""
 
 _FIELD_MODES = (None, "top", "bottom")
 
@@ -348,7 +344,7 @@ class VideoReader:
             or `format` is unknown.
         """
         index = self._check_index(index, self.n_frames)
-        fmt = _pixel_format(format, gray)
+        fmt = pixel_format(format, gray)
         with self._lock:
             if self.fields is None:
                 return self._raw_frame(index, fmt)
@@ -405,8 +401,14 @@ class VideoReader:
 _PIXEL_FORMATS = {"rgb": "rgb24", "gray": "gray", "bgra": "bgra"}
 
 
-def _pixel_format(format: str | None, gray: bool) -> str:
-    """FFmpeg pixel format for a :meth:`VideoReader.frame` `format` argument."""
+def pixel_format(format: str | None, gray: bool) -> str:
+    """FFmpeg pixel format for a :meth:`VideoReader.frame` `format` argument.
+
+    Raises
+    ------
+    WorkbenchError
+        When `format` is not None, "rgb", "gray" or "bgra".
+    """
     if format is None:
         return "gray" if gray else "rgb24"
     if format not in _PIXEL_FORMATS:
@@ -483,333 +485,3 @@ def _prefetched(source: Iterator, depth: int) -> Iterator:
                 q.get_nowait()
             except queue.Empty:
                 thread.join(0.05)
-
-
-# -- audio ----------------------------------------------------------------------
-def read_audio(path: str | Path, *, mono: bool = True) -> tuple[np.ndarray, int]:
-    """Samples of an audio file, or of the audio stream inside a video file.
-
-    Parameters
-    ----------
-    path : str or Path
-    mono : bool
-        Average the channels.
-
-    Returns
-    -------
-    samples : (n,) float32 ndarray, or (n, channels) when not `mono`
-        In [-1, 1].
-    rate : int
-        Samples per second.
-
-    Raises
-    ------
-    WorkbenchError
-        Naming the file when it is missing, unreadable or holds no audio.
-    """
-    import soundfile as sf
-
-    path = Path(path)
-    if not path.is_file():
-        raise WorkbenchError("audio file not found", path=path)
-    try:
-        data, rate = sf.read(str(path), dtype="float32", always_2d=True)
-    except (sf.LibsndfileError, RuntimeError, TypeError):
-        data, rate = _read_audio_av(path)
-    if data.shape[0] == 0:
-        raise WorkbenchError("audio stream holds no samples", path=path)
-    return (data.mean(axis=1) if mono else data), int(rate)
-
-
-def _read_audio_av(path: Path) -> tuple[np.ndarray, int]:
-    import av
-
-    try:
-        container = av.open(str(path))
-    except (av.error.FFmpegError, OSError) as exc:
-        raise WorkbenchError(f"not a readable audio file ({exc})", path=path) from None
-    try:
-        if not container.streams.audio:
-            raise WorkbenchError("holds no audio stream", path=path)
-        stream = container.streams.audio[0]
-        rate = int(stream.codec_context.sample_rate or stream.rate)
-        resampler = av.AudioResampler(format="flt", layout="mono", rate=rate)
-        chunks = []
-        try:
-            for frame in container.decode(stream):
-                for out in resampler.resample(frame):
-                    chunks.append(out.to_ndarray().reshape(-1))
-            for out in resampler.resample(None):
-                chunks.append(out.to_ndarray().reshape(-1))
-        except av.error.FFmpegError as exc:
-            raise WorkbenchError(f"audio stream is damaged ({exc})", path=path) from None
-    finally:
-        container.close()
-    data = np.concatenate(chunks) if chunks else np.zeros(0, np.float32)
-    return data.astype(np.float32)[:, None], rate
-
-
-def has_audio(path: str | Path) -> bool:
-    """Whether a media file carries an audio stream (False for an unreadable file)."""
-    import av
-
-    try:
-        with av.open(str(path)) as container:
-            return bool(container.streams.audio)
-    except (av.error.FFmpegError, OSError):
-        return False
-
-
-@dataclass(frozen=True)
-class OffsetEstimate:
-    """Delay between two recordings of the same sound.
-
-    Attributes
-    ----------
-    lag_s : float
-        ``t_reference - t_other``: how much later a sound occurs in the
-        reference than in the other recording, in seconds (sub-sample, by a
-        parabola through the correlation peak).
-    frames : int
-        `lag_s` in frames, rounded: the other camera's ``start_frame`` minus
-        the reference's.
-    score : float
-        Normalised correlation at the peak (about 1 for the same signal, near 0
-        for unrelated ones).
-    """
-
-    lag_s: float
-    frames: int
-    score: float
-
-
-def estimate_lag(reference: np.ndarray, other: np.ndarray, rate: int, *, fps: float,
-                 max_lag_s: float | None = None) -> OffsetEstimate:
-    """Delay between two recordings of one sound, by cross-correlation.
-
-    Parameters
-    ----------
-    reference, other : (n,) ndarray
-        Mono samples at the same `rate`.
-    rate : int
-        Samples per second.
-    fps : float
-        Frame rate used to express the lag in frames.
-    max_lag_s : float, optional
-        Search only lags up to this magnitude.
-
-    Returns
-    -------
-    OffsetEstimate
-    """
-    from scipy import signal
-
-    a = np.asarray(reference, dtype=np.float64).ravel()
-    b = np.asarray(other, dtype=np.float64).ravel()
-    if a.size < 2 or b.size < 2:
-        raise WorkbenchError("audio too short to estimate an offset")
-    a = a - a.mean()
-    b = b - b.mean()
-    norm = math.sqrt(float(a @ a) * float(b @ b))
-    if norm == 0:
-        raise WorkbenchError("audio is silent: cannot estimate the offset; set it by hand")
-    corr = signal.correlate(a, b, mode="full", method="fft") / norm
-    lags = signal.correlation_lags(a.size, b.size, mode="full")
-    if max_lag_s is not None:
-        keep = np.abs(lags) <= max_lag_s * rate
-        corr, lags = corr[keep], lags[keep]
-    i = int(np.argmax(corr))
-    shift = 0.0
-    if 0 < i < corr.size - 1:
-        y0, y1, y2 = corr[i - 1], corr[i], corr[i + 1]
-        denom = y0 - 2 * y1 + y2
-        if denom < 0:
-            shift = 0.5 * (y0 - y2) / denom
-    lag_s = (lags[i] + shift) / rate
-    return OffsetEstimate(lag_s=float(lag_s), frames=int(round(lag_s * fps)), score=float(corr[i]))
-
-
-def _resample(x: np.ndarray, rate: int, target: int) -> np.ndarray:
-    if rate == target:
-        return x
-    from scipy import signal
-
-    g = math.gcd(int(rate), int(target))
-    return signal.resample_poly(x, target // g, rate // g).astype(np.float32)
-
-
-# -- a session's media -------------------------------------------------------------
-class StereoMedia:
-    """Both cameras of a session, addressed by session frame.
-
-    Parameters
-    ----------
-    session : Session
-    cache_size : int
-        Frames cached per camera for random access.
-
-    Raises
-    ------
-    WorkbenchError
-        When a video is unreadable, or the cameras' frame rates differ from
-        each other or from the session's.
-    """
-
-    def __init__(self, session, *, cache_size: int = 32) -> None:
-        self.session = session
-        fields = None
-        if getattr(session, "interlaced", False):
-            fields = session.extra.get("field_order", "top") if isinstance(
-                getattr(session, "extra", None), dict) else "top"
-        self.readers: dict[str, VideoReader] = {
-            view: VideoReader(cam.video, cache_size=cache_size, fields=fields)
-            for view, cam in session.cameras.items()}
-        check_frame_rates({v: r.info for v, r in self.readers.items()}, session.fps)
-
-    @property
-    def views(self) -> tuple[str, ...]:
-        return tuple(self.readers)
-
-    @property
-    def fps(self) -> float:
-        return float(self.session.fps)
-
-    def start_frame(self, view: str) -> int:
-        return int(self.session.cameras[view].start_frame)
-
-    def video_index(self, view: str, frame: int) -> int | None:
-        """Index in `view`'s file showing session `frame`; None outside its recording."""
-        index = int(frame) - self.start_frame(view)
-        return index if 0 <= index < self.readers[view].n_frames else None
-
-    def frame_range(self, view: str | None = None) -> tuple[int, int]:
-        """Half-open range of session frames recorded by `view` (by any camera when None)."""
-        views = self.views if view is None else (view,)
-        lo = min(self.start_frame(v) for v in views)
-        hi = max(self.start_frame(v) + self.readers[v].n_frames for v in views)
-        return lo, hi
-
-    @property
-    def n_frames(self) -> int:
-        """Session frames 0 .. n_frames-1 cover every camera's recording."""
-        return max(0, self.frame_range()[1])
-
-    def frame(self, view: str, frame: int, *, gray: bool = False,
-              format: str | None = None) -> np.ndarray | None:
-        """`view`'s picture of session `frame`, or None if that camera did not record it.
-
-        `gray` and `format` as in :meth:`VideoReader.frame`.
-        """
-        if view not in self.readers:
-            raise WorkbenchError(f"'{view}' is not a view of this session "
-                                 f"(views: {', '.join(self.views)})")
-        index = self.video_index(view, frame)
-        if index is None:
-            _pixel_format(format, gray)
-            return None
-        return self.readers[view].frame(index, gray=gray, format=format)
-
-    def frames(self, frame: int, *, gray: bool = False) -> dict[str, np.ndarray | None]:
-        """Every view's picture of session `frame` (None for a camera that did not record it)."""
-        return {view: self.frame(view, frame, gray=gray) for view in self.views}
-
-    def iter_gray(self, view: str, start: int | None = None, stop: int | None = None, *,
-                  prefetch: int = 0) -> Iterator[tuple[int, np.ndarray]]:
-        """(session frame, grey picture) of `view` in order, over its recorded frames."""
-        lo, hi = self.frame_range(view)
-        start = lo if start is None else max(int(start), lo)
-        stop = hi if stop is None else min(int(stop), hi)
-        offset = self.start_frame(view)
-        for index, gray in self.readers[view].iter_gray(start - offset, stop - offset,
-                                                        prefetch=prefetch):
-            yield index + offset, gray
-
-    def audio(self) -> tuple[np.ndarray, int]:
-        """The session's audio (mono samples, rate); WorkbenchError if it has none."""
-        if self.session.audio is None:
-            raise WorkbenchError("the session has no audio file", path=self.session.manifest_path)
-        return read_audio(self.session.audio)
-
-    def close(self) -> None:
-        for reader in self.readers.values():
-            reader.close()
-
-    def __enter__(self) -> "StereoMedia":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def check_frame_rates(infos: dict[str, VideoInfo], fps: float | None = None) -> None:
-    """Refuse cameras whose frame rates differ (from each other, or from `fps`).
-
-    Raises
-    ------
-    WorkbenchError
-        Naming the file whose rate differs.
-    """
-    items = list(infos.items())
-    if not items:
-        return
-    ref_view, ref = items[0]
-    for view, info in items[1:]:
-        if abs(info.fps - ref.fps) > FPS_TOLERANCE * ref.fps:
-            raise WorkbenchError(f"camera '{view}' runs at {info.fps:g} fps but camera "
-                                 f"'{ref_view}' at {ref.fps:g} fps; convert them to one rate",
-                                 path=info.path)
-    if fps is not None and abs(ref.fps - fps) > FPS_TOLERANCE * fps:
-        raise WorkbenchError(f"video runs at {ref.fps:g} fps but session.json says {fps:g}",
-                             path=ref.path)
-
-
-def estimate_start_frames(session, *, max_lag_s: float = 10.0,
-                          rate: int = 8000) -> dict[str, OffsetEstimate]:
-    """Estimate each camera's ``start_frame`` from the audio tracks inside the videos.
-
-    With a session audio file, each camera's track is correlated with it (the
-    session clock): ``start_frame = round(lag * fps)``. Without one, the first
-    camera with sound is the reference and keeps its ``start_frame``.
-
-    Parameters
-    ----------
-    session : Session
-    max_lag_s : float
-        Largest offset searched, in seconds.
-    rate : int
-        All tracks are resampled to this rate before correlating.
-
-    Returns
-    -------
-    dict[str, OffsetEstimate]
-        Per view with an audio track: its estimated ``start_frame`` in
-        ``.frames`` and the lag and peak score.
-
-    Raises
-    ------
-    WorkbenchError
-        When fewer than two recordings carry sound.
-    """
-    tracks: dict[str, np.ndarray] = {}
-    for view, cam in session.cameras.items():
-        if has_audio(cam.video):
-            x, r = read_audio(cam.video)
-            tracks[view] = _resample(x, r, rate)
-    reference: np.ndarray | None = None
-    base = 0
-    if session.audio is not None:
-        x, r = read_audio(session.audio)
-        reference = _resample(x, r, rate)
-    elif tracks:
-        first = next(iter(tracks))
-        reference = tracks[first]
-        base = int(session.cameras[first].start_frame)
-    if reference is None or len(tracks) + (session.audio is not None) < 2:
-        raise WorkbenchError("the cameras carry no audio track to compare; set start_frame "
-                             "by hand (the GUI's timeline has a box per camera)",
-                             path=session.manifest_path)
-    out: dict[str, OffsetEstimate] = {}
-    for view, x in tracks.items():
-        est = estimate_lag(reference, x, rate, fps=session.fps, max_lag_s=max_lag_s)
-        out[view] = OffsetEstimate(lag_s=est.lag_s, frames=est.frames + base, score=est.score)
-    return out

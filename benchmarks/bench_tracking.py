@@ -161,7 +161,7 @@ def stages(session, n: int) -> None:
             t1, t2, masks = D._buffers(shape, 16)
             for i in range(0, len(frames), 16):   # as detect_batch: 16 frames' masks at a time
                 steps = timed("image steps", lambda: [
-                    D._prepare_mask(f, det, key, masks[k], t1, t2)
+                    D._steps(f, det, key, (masks[k], t1, t2))
                     for k, f in enumerate(frames[i:i + 16])])
                 timed("blobs (label, measure, centroids)", lambda: D._measure(steps, det))
             dets = [d.centroids for i in range(0, len(frames), 16)

@@ -3,7 +3,11 @@
 The chain: colour to grey, contrast enhancement, optional background removal,
 level threshold (fixed or automatic), dilation, erosion, pruning of blobs
 that are not dots (area, shape, brightness, contrast), and intensity-weighted
-sub-pixel centroids. Every parameter is a field of :class:`DetectionSettings`.
+sub-pixel centroids. Each stage is a function of arrays with keyword-only
+options (:func:`enhance_contrast`, :func:`remove_background`, :func:`threshold`,
+:func:`clean`, :func:`measure_blobs`, :func:`prune`, :func:`centroid_weights`,
+:func:`centroid_radii`, :func:`refine_centroids`); :func:`detect_dots` and
+:func:`detect_batch` call them with the fields of a :class:`DetectionSettings`.
 
 Coordinates are (u, v) = (x, y) pixels with pixel centres at integer
 coordinates, as in OpenCV.
@@ -14,6 +18,7 @@ from __future__ import annotations
 import functools
 import threading
 from dataclasses import asdict, dataclass, fields, replace
+from collections.abc import Sequence
 from typing import Any, Literal, get_args
 
 import cv2
@@ -276,52 +281,150 @@ def _disc(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
 
 
-def enhance_contrast(gray: np.ndarray, settings: DetectionSettings) -> np.ndarray:
-    """The contrast enhancement step; ``(h, w)`` uint8 in and out."""
-    if settings.enhance == "none":
+def enhance_contrast(gray: np.ndarray, *, mode: Enhance = "none",
+                     percentiles: tuple[float, float] = (1.0, 99.9), clip: float = 2.0,
+                     tile: int = 8) -> np.ndarray:
+    """Contrast enhancement: a linear stretch or CLAHE.
+
+    Parameters
+    ----------
+    gray : (h, w) uint8 ndarray
+    mode : {"none", "stretch", "clahe"}
+        "stretch" maps the grey levels at `percentiles` to 0 and 255 (linearly,
+        clipped); "clahe" is contrast-limited adaptive histogram equalisation.
+    percentiles : (low, high) float
+        Of the stretch, in percent.
+    clip : float
+        CLAHE clip limit.
+    tile : int
+        CLAHE tiles per side (at least 1).
+
+    Returns
+    -------
+    (h, w) uint8 ndarray
+        `gray` itself for "none" (and for a stretch of a flat image).
+
+    Examples
+    --------
+    >>> img = np.array([[100, 110], [120, 130]], np.uint8)
+    >>> enhance_contrast(img, mode="stretch", percentiles=(0, 100)).tolist()
+    [[0, 85], [170, 255]]
+    """
+    if mode == "none":
         return gray
-    if settings.enhance == "stretch":
-        lo, hi = np.percentile(gray, [settings.stretch_low, settings.stretch_high])
+    if mode == "stretch":
+        lo, hi = np.percentile(gray, list(percentiles))
         if hi <= lo:
             return gray
         lut = np.clip((np.arange(256) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
         return cv2.LUT(gray, lut)
-    tile = max(1, int(settings.clahe_tile))
-    clahe = cv2.createCLAHE(clipLimit=float(settings.clahe_clip), tileGridSize=(tile, tile))
+    tile = max(1, int(tile))
+    clahe = cv2.createCLAHE(clipLimit=float(clip), tileGridSize=(tile, tile))
     return clahe.apply(gray)
 
 
-def remove_background(image: np.ndarray, settings: DetectionSettings) -> np.ndarray:
-    """Suppress structures larger than dots; ``(h, w)`` uint8 in and out."""
-    r = int(settings.background_radius)
-    if settings.background == "none" or r == 0:
+def remove_background(image: np.ndarray, *, mode: Background = "box", radius: int = 10,
+                      out: np.ndarray | None = None) -> np.ndarray:
+    """Suppress structures larger than dots.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    mode : {"none", "tophat", "box"}
+        A white top-hat with a disc of `radius`, or the image minus its box
+        mean over ``2 * radius + 1`` pixels (saturated at 0).
+    radius : int
+        Pixels, larger than the largest dot's radius (0: nothing removed).
+    out : (h, w) uint8 ndarray, optional
+        Written with the result (and used as scratch); not `image`.
+
+    Returns
+    -------
+    (h, w) uint8 ndarray
+        `image` itself for "none" or radius 0.
+    """
+    r = int(radius)
+    if mode == "none" or r == 0:
         return image
-    if settings.background == "tophat":
-        return cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _disc(r))
-    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1))
-    return cv2.subtract(image, mean)
+    if mode == "tophat":
+        return cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _disc(r), dst=out)
+    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1), dst=out)
+    return cv2.subtract(image, mean, dst=out)
 
 
-def threshold_image(image: np.ndarray, settings: DetectionSettings) -> tuple[np.ndarray, float]:
-    """The level threshold: ``(mask uint8 0/255, level used)``."""
-    mode = settings.threshold_mode
+def threshold(image: np.ndarray, *, mode: ThresholdMode = "fixed", level: float = 60.0,
+              block: int = 31, floor: float = 10.0, out: np.ndarray | None = None
+              ) -> tuple[np.ndarray, float]:
+    """The level threshold: pixels brighter than the level are foreground.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    mode : {"fixed", "otsu", "triangle", "local"}
+        The level: `level` as given, Otsu's or the triangle method (never below
+        `floor`), or per pixel the mean over a `block` window plus `level`.
+    level : float
+        Grey level of the fixed threshold, or the offset of the local one.
+    block : int
+        Odd window size of the local threshold.
+    floor : float
+        Least level of the automatic methods.
+    out : (h, w) uint8 ndarray, optional
+        Written with the mask.
+
+    Returns
+    -------
+    mask : (h, w) uint8 ndarray
+        0 or 255.
+    level : float
+        The level used (NaN for "local").
+
+    Examples
+    --------
+    >>> mask, used = threshold(np.array([[10, 200]], np.uint8), mode="otsu")
+    >>> mask.tolist(), used
+    ([[0, 255]], 10.0)
+    """
     if mode == "local":
         mask = cv2.adaptiveThreshold(image, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY,
-                                     int(settings.local_block), -float(settings.threshold))
+                                     int(block), -float(level), dst=out)
         return mask, float("nan")
     if mode == "fixed":
-        level = float(settings.threshold)
+        level = float(level)
     else:
         flag = cv2.THRESH_OTSU if mode == "otsu" else cv2.THRESH_TRIANGLE
-        level, _ = cv2.threshold(image, 0, 255, cv2.THRESH_BINARY | flag)
-        level = max(float(level), float(settings.min_threshold))
-    _, mask = cv2.threshold(image, level, 255, cv2.THRESH_BINARY)
+        found, _ = cv2.threshold(image, 0, 255, cv2.THRESH_BINARY | flag)
+        level = max(float(found), float(floor))
+    _, mask = cv2.threshold(image, level, 255, cv2.THRESH_BINARY, dst=out)
     return mask, level
 
 
-def _morphology(mask: np.ndarray, settings: DetectionSettings) -> tuple[np.ndarray, np.ndarray]:
-    dilated = cv2.dilate(mask, _disc(settings.dilate)) if settings.dilate else mask
-    eroded = cv2.erode(dilated, _disc(settings.erode)) if settings.erode else dilated
+def clean(binary: np.ndarray, *, dilate: int = 1, erode: int = 1,
+          out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Dilation, then erosion, of a mask by discs (a closing when the radii are equal).
+
+    Parameters
+    ----------
+    binary : (h, w) uint8 ndarray
+    dilate, erode : int
+        Radii of the disc structuring elements, pixels (0: step skipped).
+    out : ((h, w), (h, w)) uint8 ndarrays, optional
+        Written with the dilated and the eroded mask (neither `binary`).
+
+    Returns
+    -------
+    dilated, eroded : (h, w) uint8 ndarray
+        A skipped step passes its input on.
+    """
+    dilated = cv2.dilate(binary, _disc(dilate), dst=None if out is None else out[0]) \
+        if dilate else binary
+    if erode:
+        eroded = cv2.erode(dilated, _disc(erode), dst=None if out is None else out[1])
+    elif out is not None:
+        eroded = out[1]
+        np.copyto(eroded, dilated)
+    else:
+        eroded = dilated
     return dilated, eroded
 
 
@@ -392,18 +495,71 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     return np.repeat(run_lab.astype(np.int64), length), xs, ys, image, int(n)
 
 
-def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple:
-    """Per-blob measures of several binary images at once (blobs numbered image by image).
+@dataclass
+class Blobs:
+    """The connected blobs of one or several masks, with their measures (:func:`measure_blobs`).
 
-    Returns area, centre (n, 2), mean, peak, eccentricity, fill, circularity,
-    border contact and image index of each blob, and the per-pixel arrays
-    (label, column, row) of :func:`_label_pixels`.
+    Attributes
+    ----------
+    area : (n,) ndarray
+        Pixels.
+    centre : (n, 2) ndarray
+        Mean (u, v) of the blob's pixels.
+    mean, peak : (n,) ndarray
+        Mean and largest grey level over the blob.
+    eccentricity, fill, circularity : (n,) ndarray
+        As in :class:`Dots`.
+    border : (n,) bool ndarray
+        The blob touches the image border.
+    image : (n,) int ndarray
+        Index of the mask the blob is in.
+    labels, cols, rows : (N,) int ndarrays
+        Blob, column and row of every foreground pixel.
     """
-    lab, xs_i, ys_i, image, n = _label_pixels(masks)
+
+    area: np.ndarray
+    centre: np.ndarray
+    mean: np.ndarray
+    peak: np.ndarray
+    eccentricity: np.ndarray
+    fill: np.ndarray
+    circularity: np.ndarray
+    border: np.ndarray
+    image: np.ndarray
+    labels: np.ndarray
+    cols: np.ndarray
+    rows: np.ndarray
+
+
+def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> Blobs:
+    """The 8-connected blobs of binary images and their measures, all images at once.
+
+    Parameters
+    ----------
+    masks : sequence of (h, w) uint8 ndarray
+        Binary images of one size (non-zero is foreground).
+    grays : sequence of (h, w) ndarray
+        The grey levels of each mask's image (for `mean` and `peak`).
+
+    Returns
+    -------
+    Blobs
+        Numbered in raster order of their first pixel, image by image.
+
+    Examples
+    --------
+    >>> mask = np.zeros((5, 6), np.uint8)
+    >>> mask[1:3, 1:3] = 255
+    >>> mask[4, 5] = 255
+    >>> b = measure_blobs([mask], [mask])
+    >>> b.area.tolist(), b.centre.tolist(), b.border.tolist()
+    ([4.0, 1.0], [[1.5, 1.5], [5.0, 4.0]], [False, True])
+    """
+    lab, xs_i, ys_i, image, n = _label_pixels(list(masks))
     if n == 0:
         z = np.zeros(0)
         e = np.zeros(0, np.int64)
-        return (z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, (e, e, e))
+        return Blobs(z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, e, e, e)
     bounds = np.searchsorted(image, np.arange(len(grays) + 1))
     g = np.concatenate([gray[ys_i[a:b], xs_i[a:b]] for gray, a, b in
                         zip(grays, bounds[:-1], bounds[1:])]).astype(np.float64)
@@ -431,8 +587,38 @@ def _blob_measures(masks: list[np.ndarray], grays: list[np.ndarray]) -> tuple:
     border = np.bincount(lab, edge, n) > 0
     image_of = np.zeros(n, np.int64)
     image_of[lab] = image
-    return (area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of,
-            (lab, xs_i, ys_i))
+    return Blobs(area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of,
+                 lab, xs_i, ys_i)
+
+
+def prune(blobs: Blobs, *, min_area: float = 12.0, max_area: float = 400.0,
+          max_eccentricity: float = 0.95, min_fill: float = 0.8, min_circularity: float = 0.0,
+          min_peak: float = 0.0, reject_border: bool = True) -> np.ndarray:
+    """Which blobs may be dots, by size, shape and brightness.
+
+    Parameters
+    ----------
+    blobs : Blobs
+    min_area, max_area : float
+        Pixel area kept (inclusive).
+    max_eccentricity, min_fill, min_circularity : float
+        Shape limits (see :class:`DetectionSettings`).
+    min_peak : float
+        Least peak grey level.
+    reject_border : bool
+        Drop blobs touching the image border.
+
+    Returns
+    -------
+    (n,) bool ndarray
+    """
+    keep = (blobs.area >= min_area) & (blobs.area <= max_area)
+    keep &= (blobs.eccentricity <= max_eccentricity) & (blobs.fill >= min_fill)
+    keep &= blobs.circularity >= min_circularity
+    keep &= blobs.peak >= min_peak
+    if reject_border:
+        keep &= ~blobs.border
+    return keep
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -546,28 +732,69 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     return c, bg
 
 
-def _centroid_weights(base: np.ndarray, settings: DetectionSettings) -> np.ndarray:
-    if settings.centroid_smooth <= 0 and settings.centroid_background <= 0:
-        return base
-    img = base.astype(np.float32)
-    if settings.centroid_smooth > 0:
-        img = cv2.GaussianBlur(img, (0, 0), float(settings.centroid_smooth))
-    if settings.centroid_background > 0:
-        k = 2 * int(settings.centroid_background) + 1
-        img = np.maximum(img - cv2.blur(base.astype(np.float32), (k, k),
+def centroid_weights(image: np.ndarray, *, smooth: float = 0.0, background: int = 0
+                     ) -> np.ndarray:
+    """The image the centroids are weighed on: smoothed and/or background removed.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    smooth : float
+        Gaussian sigma, pixels (0: none).
+    background : int
+        When > 0, the grey levels minus their box mean over ``2 * background + 1``
+        pixels (of the unsmoothed image), clipped at 0: with `smooth`, a
+        band-pass as in Crocker & Grier.
+
+    Returns
+    -------
+    (h, w) ndarray
+        `image` itself when both are 0, float32 otherwise.
+    """
+    if smooth <= 0 and background <= 0:
+        return image
+    img = image.astype(np.float32)
+    if smooth > 0:
+        img = cv2.GaussianBlur(img, (0, 0), float(smooth))
+    if background > 0:
+        k = 2 * int(background) + 1
+        img = np.maximum(img - cv2.blur(image.astype(np.float32), (k, k),
                                         borderType=cv2.BORDER_REFLECT), 0)
     return img
 
 
-def _prepare(gray: np.ndarray, settings: DetectionSettings, view: str | None) -> dict:
-    """The image steps of one frame, up to the eroded mask."""
-    gray = to_gray(gray)
-    crop, offset = _crop(gray, settings, view)
-    base = cv2.bitwise_not(crop) if settings.invert else crop
-    enhanced = enhance_contrast(base, settings)
-    flat = remove_background(enhanced, settings)
-    binary, level = threshold_image(flat, settings)
-    dilated, eroded = _morphology(binary, settings)
+def centroid_radii(area: np.ndarray, *, radius: float = 0.0, scale: float = 1.2,
+                   pad: float = 1.5) -> np.ndarray:
+    """Window radius of each blob's centroid: `radius`, or ``scale * sqrt(area / pi) + pad``.
+
+    Examples
+    --------
+    >>> centroid_radii(np.array([np.pi * 4]), scale=1.0, pad=0.5).tolist()
+    [2.5]
+    """
+    area = np.asarray(area, dtype=np.float64)
+    if radius > 0:
+        return np.full(area.size, float(radius))
+    return scale * np.sqrt(area / np.pi) + pad
+
+
+def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
+           buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict:
+    """The image steps of one frame with the settings' values, up to the eroded mask.
+
+    With `buffers` ``(out, t1, t2)`` the masks are written there (the eroded
+    one into `out`), so only the eroded mask, `base` and `offset` are valid.
+    """
+    crop, offset = _crop(to_gray(gray), s, view)
+    base = cv2.bitwise_not(crop) if s.invert else crop
+    out, t1, t2 = buffers if buffers is not None else (None, None, None)
+    enhanced = enhance_contrast(base, mode=s.enhance, percentiles=(s.stretch_low, s.stretch_high),
+                                clip=s.clahe_clip, tile=s.clahe_tile)
+    flat = remove_background(enhanced, mode=s.background, radius=s.background_radius, out=t1)
+    binary, level = threshold(flat, mode=s.threshold_mode, level=s.threshold,
+                              block=s.local_block, floor=s.min_threshold, out=t2)
+    dilated, eroded = clean(binary, dilate=s.dilate, erode=s.erode,
+                            out=None if buffers is None else (t1, out))
     return dict(gray=crop, offset=offset, base=base, enhanced=enhanced, flat=flat,
                 binary=binary, level=level, dilated=dilated, eroded=eroded)
 
@@ -589,59 +816,28 @@ def _buffers(shape: tuple[int, int], n: int) -> tuple[np.ndarray, np.ndarray, np
     return got
 
 
-def _prepare_mask(gray: np.ndarray, settings: DetectionSettings, view: str | None,
-                  out: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> dict:
-    """:func:`_prepare` keeping only the eroded mask (written into `out`, via `t1`, `t2`)."""
-    crop, offset = _crop(to_gray(gray), settings, view)
-    base = cv2.bitwise_not(crop) if settings.invert else crop
-    enhanced = enhance_contrast(base, settings)
-    r = int(settings.background_radius)
-    if settings.background == "box" and r > 0:
-        cv2.blur(enhanced, (2 * r + 1, 2 * r + 1), dst=t1)
-        flat = cv2.subtract(enhanced, t1, dst=t1)
-    else:
-        flat = remove_background(enhanced, settings)
-    if settings.threshold_mode == "fixed":
-        binary = cv2.threshold(flat, float(settings.threshold), 255, cv2.THRESH_BINARY,
-                               dst=t2)[1]
-    else:
-        binary = threshold_image(flat, settings)[0]
-    if settings.dilate:
-        binary = cv2.dilate(binary, _disc(settings.dilate), dst=t1)
-    if settings.erode:
-        cv2.erode(binary, _disc(settings.erode), dst=out)
-    else:
-        np.copyto(out, binary)
-    return dict(offset=offset, base=base, eroded=out)
-
-
-def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots], tuple]:
-    """Prune and locate the blobs of prepared frames, all frames' blobs at once.
+def _measure(steps: list[dict], s: DetectionSettings) -> tuple[list[Dots], tuple]:
+    """Prune and locate the blobs of prepared frames (:func:`_steps`), all frames' blobs at once.
 
     Returns the dots of each frame and ``(rows, cols, image)`` of the kept
     blobs' pixels (for the preview's pruned mask).
     """
-    (area, centre, mean, peak, ecc, fill, circ, border, image_of,
-     (lab, xs, ys)) = _blob_measures([st["eroded"] for st in steps], [st["base"] for st in steps])
-    keep = (area >= settings.min_area) & (area <= settings.max_area)
-    keep &= (ecc <= settings.max_eccentricity) & (fill >= settings.min_fill)
-    keep &= circ >= settings.min_circularity
-    keep &= peak >= settings.min_peak
-    if settings.reject_border:
-        keep &= ~border
-    idx = np.flatnonzero(keep)
-    if settings.centroid_radius > 0:
-        radius = np.full(idx.size, float(settings.centroid_radius))
-    else:
-        radius = settings.radius_scale * np.sqrt(area[idx] / np.pi) + settings.radius_pad
-    weights = [_centroid_weights(st["base"], settings) for st in steps]
-    cents, bg = refine_centroids(weights, centre[idx], radius,
-                                 iterations=settings.centroid_iterations,
-                                 level=settings.centroid_level, image_index=image_of[idx])
-    contrast = peak[idx] - bg
-    good = contrast >= settings.min_contrast
+    blobs = measure_blobs([st["eroded"] for st in steps], [st["base"] for st in steps])
+    idx = np.flatnonzero(prune(blobs, min_area=s.min_area, max_area=s.max_area,
+                               max_eccentricity=s.max_eccentricity, min_fill=s.min_fill,
+                               min_circularity=s.min_circularity, min_peak=s.min_peak,
+                               reject_border=s.reject_border))
+    radius = centroid_radii(blobs.area[idx], radius=s.centroid_radius, scale=s.radius_scale,
+                            pad=s.radius_pad)
+    weights = [centroid_weights(st["base"], smooth=s.centroid_smooth,
+                                background=s.centroid_background) for st in steps]
+    cents, bg = refine_centroids(weights, blobs.centre[idx], radius,
+                                 iterations=s.centroid_iterations, level=s.centroid_level,
+                                 image_index=blobs.image[idx])
+    contrast = blobs.peak[idx] - bg
+    good = contrast >= s.min_contrast
     idx, cents, contrast = idx[good], cents[good], contrast[good]
-    frame = image_of[idx]
+    frame = blobs.image[idx]
     offsets = np.array([st["offset"] for st in steps], dtype=np.float64).reshape(-1, 2)
     cents = cents + offsets[frame]
     out = []
@@ -649,13 +845,15 @@ def _measure(steps: list[dict], settings: DetectionSettings) -> tuple[list[Dots]
     for k in range(len(steps)):
         sel = slice(bounds[k], bounds[k + 1])
         i = idx[sel]
-        out.append(Dots(centroids=cents[sel], area=area[i], mean=mean[i], peak=peak[i],
-                        contrast=contrast[sel], eccentricity=ecc[i], fill=fill[i],
-                        circularity=circ[i]))
-    kept = np.zeros(area.size, dtype=bool)
+        out.append(Dots(centroids=cents[sel], area=blobs.area[i], mean=blobs.mean[i],
+                        peak=blobs.peak[i], contrast=contrast[sel],
+                        eccentricity=blobs.eccentricity[i], fill=blobs.fill[i],
+                        circularity=blobs.circularity[i]))
+    lab = blobs.labels
+    kept = np.zeros(blobs.area.size, dtype=bool)
     kept[idx] = True
     on = kept[lab] if lab.size else np.zeros(0, bool)
-    return out, (ys[on], xs[on], image_of[lab[on]] if lab.size else lab)
+    return out, (blobs.rows[on], blobs.cols[on], blobs.image[lab[on]] if lab.size else lab)
 
 
 def detect_batch(frames, settings: DetectionSettings | None = None, *,
@@ -680,14 +878,14 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
         return []
     shape = _crop(grays[0], settings, view)[0].shape
     t1, t2, masks = _buffers(shape, len(grays))
-    steps = [_prepare_mask(g, settings, view, masks[k], t1, t2)
-             if g.shape == grays[0].shape else _prepare(g, settings, view)
+    steps = [_steps(g, settings, view, (masks[k], t1, t2))
+             if g.shape == grays[0].shape else _steps(g, settings, view)
              for k, g in enumerate(grays)]
     return _measure(steps, settings)[0]
 
 
 def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
-    st = _prepare(gray, settings, view)
+    st = _steps(gray, settings, view)
     dots_list, (rows, cols, _) = _measure([st], settings)
     dots = dots_list[0]
     if not stages:

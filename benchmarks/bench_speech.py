@@ -100,7 +100,36 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
                    and p.end <= we_ + 0.3]
             errors.append(matched_boundary_errors(truth, hyp))
     e = np.concatenate(errors)
-    print(f"  {label:<28} {fmt(shares(e))}   {t_total:.1f} s for {audio_s:.0f} s of audio")
+    print(f"  {label:<28} {fmt(shares(e))}   {t_total:.1f} s for {audio_s:.0f} s of audio "
+          f"(x {t_total / audio_s:.3f})")
+
+
+def bench_long_file(seed: int, settings: AlignSettings) -> None:
+    """A whole simulated session (102 prompts, pauses between) aligned as one text by
+    ``align`` (cut at its pauses, pieces aligned and stitched) and prompt by prompt by
+    ``segment_audio``, on the same audio."""
+    from analysis.simulate.corpus import corpus_words
+    from analysis.simulate.speech import speak_session
+    from analysis.speech.align import align
+
+    words = list(corpus_words())
+    rng = np.random.default_rng(seed)
+    ws = [words[i] for i in rng.permutation(len(words))]
+    sp = speak_session(ws, voice="pt-br", rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
+                       pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
+    truth = [p for ph in sp.phones for p in ph]
+    for label, run in (("prompt by prompt", lambda: segment_audio(
+            sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings)),
+                       ("one text, cut at pauses", lambda: align(
+            sp.samples, sp.sample_rate, " ".join(w.word for w in ws), settings=settings))):
+        t0 = time.perf_counter()
+        seg = run()
+        t = time.perf_counter() - t0
+        found = [w.label for w in seg.words if w.label]
+        ok = found == [w.word for w in ws]
+        e = sequence_boundary_errors(truth, seg.phones)
+        print(f"  {label:<28} {fmt(shares(e))}   x {t / sp.duration:.3f} of "
+              f"{sp.duration:.0f} s" + ("" if ok else f"  ({len(found)} words found)"))
 
 
 def praat_align(wav: Path, text: str, workdir: Path) -> list:
@@ -132,11 +161,12 @@ def bench_real(settings: AlignSettings) -> None:
         return
     have_praat = shutil.which("praat") is not None
     ours, praat, ours_seq, praat_seq = [], [], [], []
-    t_ours = t_praat = 0.0
+    t_ours = t_praat = audio_s = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
             x, sr = sf.read(DATA / wav, dtype="float32")
             x = x if x.ndim == 1 else x.mean(axis=1)
+            audio_s += len(x) / sr
             ref = read_textgrid(DATA / tgp).tier(tier).entries
             text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries
                             if e[2].strip()).lower()
@@ -157,7 +187,8 @@ def bench_real(settings: AlignSettings) -> None:
                 praat.append(e_praat)
                 line += f"\n  {'':<6} praat {fmt(shares(e_praat))}"
             print(line)
-    print(f"  all    ours  {fmt(shares(np.concatenate(ours)))}   ({t_ours:.1f} s)")
+    print(f"  all    ours  {fmt(shares(np.concatenate(ours)))}   ({t_ours:.1f} s, "
+          f"x {t_ours / audio_s:.3f} of the {audio_s:.1f} s of audio)")
     if praat:
         print(f"  all    praat {fmt(shares(np.concatenate(praat)))}   ({t_praat:.1f} s)")
     else:
@@ -209,6 +240,8 @@ def main() -> None:
               "aligner:")
         for variant in ("pt-br+f3", "pt-br+klatt"):
             bench_simulated(seeds[:1], default, f"recorded by {variant}", voice=variant)
+    print("1b. one long file: the session's audio as one text vs prompt by prompt:")
+    bench_long_file(0, plain)
     print("2. real English recordings vs hand labels (nearest boundary):")
     bench_real(default)
     if not args.quick:

@@ -213,9 +213,68 @@ def test_cli_segment(minimal_session, tmp_path, capsys):
 
 
 def test_too_long_utterance_is_refused():
+    from analysis.speech.align import align_utterance
+
     x = (0.3 * np.sin(np.arange(16000 * 14) * 0.1)).astype(np.float32)
     with pytest.raises(WorkbenchError, match="too long"):
+        align_utterance(x, 16000, "papa")
+    # align() takes any length, but 14 s of one word is not this text
+    with pytest.raises(WorkbenchError, match="is it the text of this recording"):
         align(x, 16000, "papa")
+
+
+def sentence_recording(sentences, rate=160, pitch=40, gap=0.5, noise=3e-4, seed=0):
+    """Fluent sentences (one eSpeak synthesis each, no pause between their words) with pauses
+    of 0.5-1.5 x `gap` between them; returns samples, rate, the true phones and words."""
+    rng = np.random.default_rng(seed)
+    parts, phones, words, t = [], [], [], gap
+    for text in sentences:
+        s = synthesize(text, rate=rate, pitch=pitch)
+        sr = s.sample_rate
+        spoken = [p for p in s.phones if p.ipa]
+        a, b = spoken[0].start_s, spoken[-1].end_s
+        parts.append((t, s.samples[int(a * sr):int(b * sr)]))
+        phones += [(t + p.start_s - a, t + p.end_s - a, p.ipa) for p in spoken]
+        words += [(t + w.start_s - a, t + w.end_s - a, w.text) for w in s.words]
+        t += b - a + gap * rng.uniform(0.5, 1.5)
+    x = (noise * rng.standard_normal(int(t * sr))).astype(np.float32)
+    for t0, piece in parts:
+        k = int(round(t0 * sr))
+        x[k:k + len(piece)] += piece
+    return x, sr, phones, words
+
+
+def test_a_long_recording_is_aligned_in_pieces_at_its_pauses():
+    from analysis.errors import Cancelled
+
+    corpus = ["papa", "lhalhe", "chucho", "rira", "quico", "fife", "tite", "pai", "pé", "sapo"]
+    sentences = [" ".join(corpus[(3 * i + j) % 10] for j in range(6)) for i in range(5)]
+    x, sr, truth, words = sentence_recording(sentences)
+    assert len(x) / sr > 12.0                       # what align_utterance refuses
+    calls = []
+    seg = align(x, sr, " ".join(sentences), settings=FAST,
+                progress=lambda done, total: calls.append((done, total)))
+    assert [w.label for w in seg.words if w.label] == [w[2] for w in words]
+    assert calls[-1][0] == calls[-1][1] >= 5        # one piece per sentence at least
+    assert seg.duration == pytest.approx(len(x) / sr)
+    s = shares(matched_boundary_errors(truth, seg.phones))
+    assert s["within_20ms"] >= 0.95 and s["mean_ms"] < 10, s
+    with pytest.raises(Cancelled):
+        align(x, sr, " ".join(sentences), settings=FAST, progress=lambda d, n: d < 2)
+
+
+def test_words_are_spread_over_pieces_by_duration():
+    from analysis.speech.long_audio import assign_words
+
+    # 3 pieces of 1.0, 0.5 and 1.5 s; 6 words of 0.5 s: 2, 1 and 3 words; a 0.1 s click
+    # between the 2nd and 3rd piece goes with a neighbour or is left out
+    pieces = np.array([[0.0, 1.0], [1.5, 2.0], [2.4, 2.5], [3.0, 4.5]])
+    groups = assign_words(pieces, np.full(6, 0.5))
+    assert [(n, m) for _, _, n, m in groups] == [(0, 2), (2, 3), (3, 6)]
+    assert groups[0][:2] == (0, 1) and groups[1][0] == 1 and groups[2][1] == 4
+    # one word spoken with a pause inside: two pieces share it
+    groups = assign_words(np.array([[0.0, 0.3], [0.45, 0.7], [1.2, 1.7]]), np.full(2, 0.5))
+    assert groups == [(0, 2, 0, 1), (2, 3, 1, 2)]
 
 
 def test_duration_constraints_keep_order_and_ends():

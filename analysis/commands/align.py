@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -11,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("align", help="align the words and phones of a recording to its text",
                        description="Synthesize TEXT with eSpeak NG, warp it onto the recording "
                                    "WAV (MFCC + dynamic time warping) and write the word and "
-                                   "phone boundaries as a Praat TextGrid.")
+                                   "phone boundaries as a Praat TextGrid. A recording of any "
+                                   "length is cut at its pauses and aligned piece by piece.")
     p.add_argument("wav", help="audio file (WAV, FLAC, ... or a video with sound)")
     p.add_argument("text", help="what was said, or a .txt file holding it")
     p.add_argument("-o", "--output", required=True, metavar="OUT.TextGrid",
@@ -37,8 +39,14 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise WorkbenchError("output folder does not exist", path=out.parent)
     samples, rate = read_audio(args.wav)
+
+    def progress(done: int, total: int) -> None:
+        if sys.stderr.isatty():
+            print(f"\raligned {done} of {total} pieces", end="" if done < total else "\n",
+                  file=sys.stderr, flush=True)
+
     try:
-        seg = align(samples, rate, text, voice=args.voice)
+        seg = align(samples, rate, text, voice=args.voice, progress=progress)
     except WorkbenchError as exc:
         from analysis.speech.espeak import EspeakError
 

@@ -41,7 +41,8 @@ __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_
 
 
 MAX_UTTERANCE_S = 12.0
-"""Longest speech :func:`align` takes in one piece (the warp needs memory ~ duration^2)."""
+"""Longest speech :func:`align_utterance` takes in one piece (the warp needs memory ~
+duration^2); :func:`align` cuts longer recordings at their pauses."""
 
 
 @dataclass(frozen=True)
@@ -341,7 +342,8 @@ def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> 
 
 
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
-          settings: AlignSettings | None = None) -> Segmentation:
+          settings: AlignSettings | None = None,
+          progress: Callable[[int, int], object] | None = None) -> Segmentation:
     """Segment a recording of `text` into words and phones.
 
     Parameters
@@ -355,6 +357,11 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     voice : str
         eSpeak NG voice of the language spoken (``pt-br``, ``en-us``...).
     settings : AlignSettings, optional
+    progress : callable, optional
+        For a recording of more than :data:`~analysis.speech.long_audio.MAX_PIECE_S` of
+        speech, aligned piece by piece (:func:`~analysis.speech.long_audio.align_long`):
+        ``progress(done_pieces, total_pieces)``; returning False cancels
+        (:class:`analysis.errors.Cancelled`).
 
     Returns
     -------
@@ -375,7 +382,17 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     frame: on the 46 real English boundaries of ``benchmarks/bench_speech.py`` this moves
     the share within 20 ms between 78 and 80 %. A fresh process gives the same result.
     """
-    return align_utterance(audio, sample_rate, text, voice=voice, settings=settings,
+    from analysis.speech.long_audio import MAX_PIECE_S, align_long
+
+    x = np.asarray(audio, dtype=np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1)
+    if x.ndim == 1 and len(x) and text and text.strip():
+        regions = speech_regions(x, sample_rate)
+        if len(regions) and regions[-1, 1] - regions[0, 0] > MAX_PIECE_S:
+            return align_long(x, sample_rate, text, voice=voice, settings=settings,
+                              progress=progress)
+    return align_utterance(x, sample_rate, text, voice=voice, settings=settings,
                            check_rate=True).segmentation
 
 
@@ -474,6 +491,8 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
     -------
     Segmentation
     """
+    from analysis.speech.long_audio import MAX_PIECE_S, align_long
+
     x = np.asarray(samples, dtype=np.float32)
     sr = int(sample_rate)
     spans = assign_prompts(x, sr, prompts, voice=voice)
@@ -490,9 +509,13 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
         a = max(w0 - s.pad_s - 0.05, edges[n])
         b = min(w1 + s.pad_s + 0.05, edges[n + 1])
         piece = x[int(a * sr):int(np.ceil(b * sr))]
-        result = align_utterance(piece, sr, prompts[k], voice=voice, settings=s, offset_s=a,
-                                 duration=b)
-        spoken = [i for i in result.segmentation.phones if i.label]
+        if w1 - w0 > MAX_PIECE_S:           # a long prompt (a paragraph) in pieces
+            piece_seg = align_long(piece, sr, prompts[k], voice=voice, settings=s,
+                                   offset_s=a, duration=b)
+        else:
+            piece_seg = align_utterance(piece, sr, prompts[k], voice=voice, settings=s,
+                                        offset_s=a, duration=b).segmentation
+        spoken = [i for i in piece_seg.phones if i.label]
         if spoken:
             word_rows.append([spoken[0].start, spoken[-1].end, prompts[k]])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]

@@ -239,32 +239,61 @@ def write_trajectories_csv(path: str | Path, head: np.ndarray, residual_mm: np.n
     return path
 
 
-def export_reconstruction(session: Session, store, out_dir: str | Path) -> list[Path]:
-    """Write ``calibration.json`` and ``trajectories.csv`` (DESIGN "Exports") to `out_dir`.
+def export_calibration(session: Session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``calibration.json`` (``docs/formats.md``) to `out_dir` if a camera is calibrated.
 
     Returns
     -------
     list of Path
-        The files written (``trajectories.csv`` only when trajectories exist).
+        The file written, or an empty list when no camera is calibrated.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
     cals = {}
     for view in stereo_views(session):
         data = store.get_calibration(view)
         if data:
             cals[view] = CameraCalibration.from_dict(view, data)
     if not cals:
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "calibration.json", calibration_document(cals))
+    return [out / "calibration.json"]
+
+
+def export_trajectories(session: Session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``trajectories.csv`` (``docs/formats.md``) to `out_dir` if trajectories exist.
+
+    Returns
+    -------
+    list of Path
+        The file written, or an empty list when the project holds no trajectories.
+    """
+    got = store.get_arrays("trajectories")
+    if got is None:
+        return []
+    arrays, meta = got
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [write_trajectories_csv(out / "trajectories.csv", arrays["head"],
+                                   arrays["residual_mm"], list(meta["markers"]),
+                                   float(meta.get("fps", session.fps)))]
+
+
+def export_reconstruction(session: Session, store, out_dir: str | Path) -> list[Path]:
+    """Write ``calibration.json`` and ``trajectories.csv`` (``docs/formats.md``) to `out_dir`.
+
+    Returns
+    -------
+    list of Path
+        The files written (``trajectories.csv`` only when trajectories exist).
+
+    Raises
+    ------
+    WorkbenchError
+        When the cameras are not calibrated.
+    """
+    written = export_calibration(session, store, out_dir)
+    if not written:
         raise WorkbenchError("nothing to export: the cameras are not calibrated",
                              path=session.project_path)
-    doc = calibration_document(cals)
-    write_json_atomic(out / "calibration.json", doc)
-    written.append(out / "calibration.json")
-    got = store.get_arrays("trajectories")
-    if got is not None:
-        arrays, meta = got
-        written.append(write_trajectories_csv(out / "trajectories.csv", arrays["head"],
-                                              arrays["residual_mm"], list(meta["markers"]),
-                                              float(meta.get("fps", session.fps))))
-    return written
+    return written + export_trajectories(session, store, out_dir)

@@ -7,10 +7,9 @@ import math
 
 import numpy as np
 
+from analysis.commands import open_session
 from analysis.errors import WorkbenchError
 from analysis.markers import REFERENCE_POINTS
-from analysis.session.manifest import load_session
-from analysis.session.store import open_store
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,15 +68,8 @@ def run(args: argparse.Namespace) -> int:
                                               projection_from_dlt, camera_from_projection,
                                               read_dlt_file, write_dlt_file)
 
-    from pathlib import Path
-
-    from analysis.errors import WorkbenchError
-
-    if args.export_dlt and not Path(args.export_dlt).parent.is_dir():
-        raise WorkbenchError("the folder to write the DLT coefficients in does not exist",
-                             path=Path(args.export_dlt).parent)
-    session = load_session(args.session)
-    with open_store(session) as store:
+    with open_session(args.session, writes={"the DLT coefficients": args.export_dlt}
+                      ) as (session, store):
         if args.import_dlt:
             coeffs = read_dlt_file(args.import_dlt, session.views)
             missing = [v for v in session.views if v not in coeffs]

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.session.manifest import load_session
-from analysis.session.store import open_store
+from analysis.commands import open_session
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,13 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from analysis.capture.reconstruct import reconstruct_session, write_trajectories_csv
 
-    from analysis.errors import WorkbenchError
-
-    if args.csv and not Path(args.csv).parent.is_dir():
-        raise WorkbenchError("the folder to write trajectories.csv in does not exist",
-                             path=Path(args.csv).parent)
-    session = load_session(args.session)
-    with open_store(session) as store:
+    with open_session(args.session, writes={"trajectories.csv": args.csv}) as (session, store):
         rec = reconstruct_session(session, store)
     n_frames, n_markers = rec.residual_px.shape
     print(f"reconstructed {n_markers} markers over {n_frames} frames "

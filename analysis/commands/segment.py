@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from analysis.session.manifest import load_session
-from analysis.session.store import open_store
+from analysis.commands import open_session
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,8 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from analysis.speech.inventory import language_of
     from analysis.speech.segmentation import save_segmentation
 
-    session = load_session(args.session)
-    with open_store(session) as store:
+    with open_session(args.session) as (session, store):
         if args.from_textgrid:
             from analysis.speech.textgrid import import_segmentation
 

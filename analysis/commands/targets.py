@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 from collections import Counter
-from pathlib import Path
 
-from analysis.session.manifest import load_session
-from analysis.session.store import open_store
+from analysis.commands import open_session
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,14 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
-    from analysis.errors import WorkbenchError
     from analysis.visemes.targets import targets_session, write_targets_csv
 
-    if args.csv and not Path(args.csv).parent.is_dir():
-        raise WorkbenchError("the folder to write targets.csv in does not exist",
-                             path=Path(args.csv).parent)
-    session = load_session(args.session)
-    with open_store(session) as store:
+    with open_session(args.session, writes={"targets.csv": args.csv}) as (session, store):
         search = targets_session(session, store)
     found = search.targets
     turning = sum(t.stationary for t in found)

@@ -36,6 +36,9 @@ def run(args: argparse.Namespace) -> int:
         for step in STEPS:
             if step.name not in wanted:
                 continue
+            if not session.cameras and step.name in ("track", "calibrate", "reconstruct"):
+                print(f"[{step.name}] skipped: no video (trajectories imported)", file=sys.stderr)
+                continue
             t0 = time.perf_counter()
             print(f"[{step.name}] {step.help} ...", file=sys.stderr, flush=True)
             step.run(session, store, None)

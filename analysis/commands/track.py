@@ -96,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
     from analysis.capture.tracking import FILLED, MISSING
 
     session = load_session(args.session)
+    if not session.cameras:
+        raise WorkbenchError("the session has no video to track (its trajectories are "
+                             "imported: `visemes import-trajectories`)", path=session.manifest_path)
     views = args.views or None
     for v in views or ():
         if v not in session.views:

@@ -2,7 +2,9 @@
 
 A session is a folder holding ``session.json``, the media it names,
 ``project.sqlite`` and, for simulated sessions, ``truth.json``
-(DESIGN "Conventions").
+(DESIGN "Conventions"). A session without video, whose trajectories come from
+another capture system (``visemes import-trajectories``), has ``"cameras": {}``
+and an integer ``"n_frames"``.
 """
 
 from __future__ import annotations
@@ -224,8 +226,11 @@ def load_session(folder: str | Path) -> Session:
         _fail(path, f"key 'fps' must be between 0 and 1000, got {data['fps']!r}")
     cams_raw = data["cameras"]
     _check_type(path, "cameras", cams_raw, (dict,), "an object of views")
-    if len(cams_raw) < 1:
-        _fail(path, "key 'cameras' names no camera")
+    if len(cams_raw) < 1 and not isinstance(data.get("n_frames"), int):
+        # a session without video (trajectories imported from another capture system,
+        # `visemes import-trajectories`) has "cameras": {} and says its length in n_frames
+        _fail(path, "key 'cameras' names no camera (a session without video, whose "
+                    "trajectories are imported, gives its length as an integer 'n_frames')")
     cameras: dict[str, CameraMedia] = {}
     for name, cam in cams_raw.items():
         _check_type(path, f"cameras.{name}", cam, (dict,), "an object")

@@ -11,10 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from analysis.progress import Progress
 from analysis.session.manifest import Session
 from analysis.session.store import ProjectStore
-
-Progress = Callable[[int, int], object] | None
 
 
 @dataclass(frozen=True)
@@ -61,21 +60,18 @@ STEPS: tuple[Step, ...] = (
 
 
 def export_session(session: Session, store: ProjectStore, out_dir: str | Path) -> list[Path]:
-    """Write every export whose result exists (DESIGN "Conventions") into `out_dir`.
+    """Write every registered export whose result exists (:mod:`analysis.exports`,
+    ``docs/formats.md``) into `out_dir`.
 
     Returns
     -------
     list of Path
         The files written.
-    """
-    from analysis.capture.reconstruct import export_reconstruction
-    from analysis.capture.session_tracking import export_markers2d
-    from analysis.speech.align import export_segmentation
-    from analysis.visemes.targets import export_targets
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for export in (export_reconstruction, export_markers2d, export_segmentation, export_targets):
-        written += export(session, store, out)
-    return written
+    Raises
+    ------
+    WorkbenchError
+        When nothing could be written.
+    """
+    from analysis.exports import export_session as export
+    return export(session, store, out_dir)

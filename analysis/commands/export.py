@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from analysis.pipeline import export_session
+from analysis.exports import EXPORTS, export_results
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    files = ", ".join(f for e in EXPORTS for f in e.files)
     p = sub.add_parser("export", help="write the session's results as files other tools read",
-                       description="Write calibration.json, markers2d.csv, trajectories.csv, "
-                                   "segmentation.TextGrid, targets.csv (and, once computed, "
-                                   "visemes.json) into OUT.")
+                       description=f"Write every file whose result exists ({files}) into OUT, "
+                                   "and say which were skipped and why (docs/formats.md). "
+                                   "Exit code 2 when nothing could be written.")
     p.add_argument("session", help="session folder (holding session.json)")
     p.add_argument("out", help="output folder (created if needed)")
     p.set_defaults(func=run)
@@ -22,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     session = load_session(args.session)
     with open_store(session) as store:
-        for path in export_session(session, store, args.out):
-            print(path)
+        report = export_results(session, store, args.out)
+    for path in report.written:
+        print(path)
+    for line in report.skipped_lines():
+        print(line, file=sys.stderr)
     return 0

@@ -7,11 +7,11 @@ window opens fast and a missing step only disables its panel).
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-Progress = Callable[[int, int], object] | None
+from analysis.progress import Progress
 
 
 # -- cameras and reprojection ------------------------------------------------------

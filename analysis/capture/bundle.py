@@ -14,7 +14,7 @@ camera block, the chain rule the pose block).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -25,7 +25,8 @@ from analysis.capture.calibration import (LensModel, _jacobian_columns, _pack_in
                                           _unpack_intrinsics)
 from analysis.capture.cameras import Camera, CameraGroup, rodrigues, rotation_vector
 from analysis.capture.headframe import kabsch
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress, report
 
 
 @dataclass
@@ -91,8 +92,7 @@ def _check(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarr
 def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarray, *,
                   model: LensModel = LensModel(radial=1, fix_aspect=True), reference: int = 0,
                   fix_cameras: bool = False, poses: tuple[np.ndarray, np.ndarray] | None = None,
-                  max_nfev: int = 200,
-                  progress: Callable[[int, int], bool | None] | None = None) -> BundleResult:
+                  max_nfev: int = 200, progress: Progress = None) -> BundleResult:
     """Refine cameras and per-frame helmet poses together.
 
     Parameters
@@ -184,8 +184,7 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
 
     def residual(x: np.ndarray) -> np.ndarray:
         calls[0] += 1
-        if progress is not None and progress(min(calls[0], max_nfev), max_nfev) is False:
-            raise Cancelled()
+        report(progress, min(calls[0], max_nfev), max_nfev)
         return (predict(x)[valid] - target).ravel()
 
     n_obs = len(fv)

@@ -8,13 +8,13 @@ per octave around 1 kHz, and a floor so many dB below the maximum.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.fft
 
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress, report
 
 __all__ = ["SpectrogramSettings", "Spectrogram", "WIDE_BAND", "NARROW_BAND", "spectrogram",
            "to_image", "frame_view"]
@@ -108,7 +108,7 @@ def frame_view(samples: np.ndarray, length: int, hop: int) -> np.ndarray:
 def spectrogram(samples: np.ndarray, sample_rate: float,
                 settings: SpectrogramSettings = WIDE_BAND, *, t0: float = 0.0,
                 block_frames: int = 4096,
-                progress: Callable[[int, int], object] | None = None) -> Spectrogram:
+                progress: Progress = None) -> Spectrogram:
     """Short-time power spectrum of mono `samples`.
 
     Parameters
@@ -170,8 +170,7 @@ def spectrogram(samples: np.ndarray, sample_rate: float,
         np.log10(power + 1e-20, out=out[a:b])
         out[a:b] *= 10.0
         out[a:b] += tilt
-        if progress is not None and progress(b, total) is False:
-            raise Cancelled("spectrogram cancelled")
+        report(progress, b, total, what="spectrogram cancelled")
     times = t0 + np.arange(n_frames) * (hop / sample_rate)
     return Spectrogram(out, times, freqs, settings)
 

@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
 from analysis.markers import AXES, FIDUCIALS, TARGET_COLUMNS
+from analysis.progress import Progress, report
 from analysis.session.files import atomic_text
 from analysis.speech.inventory import SILENCE
 
@@ -341,7 +342,7 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
 # -- the step on a session -------------------------------------------------------------
 
 def targets_session(session, store, *, extend_frames: int = 2,
-                    progress: Callable[[int, int], object] | None = None) -> TargetSearch:
+                    progress: Progress = None) -> TargetSearch:
     """Find the targets of a session's stored trajectories and segmentation and store them.
 
     Stores ``store.put_targets(search.records())`` (replacing earlier ones) and a
@@ -355,7 +356,7 @@ def targets_session(session, store, *, extend_frames: int = 2,
     extend_frames : int
         As in :func:`find_targets`.
     progress : callable, optional
-        ``progress(done, total)``; returning False cancels (:class:`Cancelled`).
+        ``progress(done, total)``; returning False cancels (:class:`~analysis.errors.Cancelled`).
 
     Returns
     -------
@@ -367,8 +368,7 @@ def targets_session(session, store, *, extend_frames: int = 2,
         When the project holds no trajectories (run ``visemes reconstruct``) or no
         segmentation (run ``visemes segment``).
     """
-    if progress is not None and progress(0, 2) is False:
-        raise Cancelled()
+    report(progress, 0, 2)
     got = store.get_arrays("trajectories")
     if got is None or "head" not in got[0]:
         raise WorkbenchError("no 3D trajectories: triangulate first (`visemes reconstruct`, "
@@ -382,8 +382,7 @@ def targets_session(session, store, *, extend_frames: int = 2,
     search = find_targets(arrays["head"], meta.get("markers", session.markers),
                           float(meta.get("fps", session.fps)), seg["phones"], seg.get("words", []),
                           extend_frames=extend_frames)
-    if progress is not None and progress(1, 2) is False:
-        raise Cancelled()
+    report(progress, 1, 2)
     store.put_targets(search.records())
     store.log("targets", f"{len(search.targets)} targets "
               f"({sum(not t.stationary for t in search.targets)} without a stationary point), "

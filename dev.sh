@@ -49,7 +49,16 @@ setup_python() {
   fi
 }
 
-setup() { setup_system; setup_python; }
+setup_node() {
+  # the Khronos glTF validator for the glTF export test (tests/package.json); optional
+  if command -v npm >/dev/null 2>&1 && [ ! -f tests/node_modules/gltf-validator/package.json ]; then
+    echo "dev.sh: installing the glTF validator (npm) into tests/node_modules" >&2
+    (cd tests && npm install --no-audit --no-fund --silent >/dev/null) \
+      || echo "dev.sh: npm install failed; the glTF validation test will be skipped" >&2
+  fi
+}
+
+setup() { setup_system; setup_python; setup_node; }
 
 demo() {
   setup

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from analysis.errors import WorkbenchError
 
-__all__ = ["Export", "ExportReport", "EXPORTS", "NEEDS", "register", "export_results",
+__all__ = ["Export", "ExportReport", "EXPORTS", "NEEDS", "MADE_FROM", "register", "export_results",
            "export_session"]
 
 Writer = Callable[..., list[Path]]
@@ -37,6 +37,13 @@ NEEDS: dict[str, str] = {
 }
 """Project results (store kinds) an export may need, each with what a person reads when it
 is missing; a kind not listed here reads "no KIND in the project"."""
+
+MADE_FROM: dict[str, tuple[str, ...]] = {
+    "calibration": ("tracks",), "trajectories": ("calibration",),
+    "targets": ("trajectories", "segmentation"),
+}
+"""What the pipeline makes a result from: where a result is missing, the reason given is the
+earliest missing one of these (trajectories may also be imported without a calibration)."""
 
 
 @dataclass(frozen=True)
@@ -72,9 +79,19 @@ class Export:
 
     def missing(self, kinds: set[str]) -> str | None:
         """Why this export cannot be written when the project holds `kinds`; None if it can."""
+        def has(kind: str) -> bool:
+            return any(k == kind or k.startswith(kind + "/") for k in kinds)
+
+        def earliest(kind: str) -> str:
+            for source in MADE_FROM.get(kind, ()):
+                if not has(source):
+                    return earliest(source)
+            return kind
+
         for need in self.needs:
-            if not any(k == need or k.startswith(need + "/") for k in kinds):
-                return NEEDS.get(need, f"no {need} in the project")
+            if not has(need):
+                first = earliest(need)
+                return NEEDS.get(first, f"no {first} in the project")
         return None
 
 
@@ -97,8 +114,7 @@ register(Export("calibration", ("calibration.json",),
 register(Export("markers2d", ("markers2d.csv",),
                 "analysis.capture.session_tracking:export_markers2d", needs=("tracks",)))
 register(Export("trajectories", ("trajectories.csv",),
-                "analysis.capture.reconstruct:export_trajectories",
-                needs=("calibration", "trajectories")))
+                "analysis.capture.reconstruct:export_trajectories", needs=("trajectories",)))
 register(Export("segmentation", ("segmentation.TextGrid",),
                 "analysis.speech.align:export_segmentation", needs=("segmentation",)))
 register(Export("targets", ("targets.csv",), "analysis.visemes.targets:export_targets",

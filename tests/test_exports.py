@@ -49,10 +49,9 @@ def test_after_tracking_alone_markers2d_is_written_and_the_rest_skipped(minimal_
     assert captured.out.split() == [str(out / "markers2d.csv")]
     assert sorted(p.name for p in out.iterdir()) == ["markers2d.csv"]
     err = captured.err.splitlines()
-    assert "skipped calibration.json, trajectories.csv: the cameras are not calibrated " \
-           "(run `visemes calibrate`)" in err
-    assert "skipped segmentation.TextGrid: no segmentation (run `visemes segment`)" in err
-    assert "skipped targets.csv: no articulatory targets (run `visemes targets`)" in err
+    assert err == ["skipped calibration.json, trajectories.csv, targets.csv: the cameras are "
+                   "not calibrated (run `visemes calibrate`)",
+                   "skipped segmentation.TextGrid: no segmentation (run `visemes segment`)"]
     with open(out / "markers2d.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 5 * 2                        # two views, 5 frames, 2 found markers
@@ -80,12 +79,29 @@ def test_nothing_to_export_exits_2_and_writes_nothing(minimal_session, tmp_path,
     out = tmp_path / "out"
     assert main(["export", str(minimal_session), str(out)]) == 2
     err = capsys.readouterr().err
-    assert "nothing to export" in err and "no tracks (run `visemes track`)" in err
-    assert "the cameras are not calibrated" in err
+    assert "nothing to export: calibration.json, markers2d.csv, trajectories.csv, " \
+           "targets.csv: no tracks (run `visemes track`); segmentation.TextGrid: no " \
+           "segmentation (run `visemes segment`)" in err
     assert not out.exists()
     session = load_session(minimal_session)
     with open_store(session) as store, pytest.raises(WorkbenchError, match="nothing to export"):
         exports.export_session(session, store, out)
+
+
+def test_imported_trajectories_export_without_a_calibration(minimal_session, tmp_path):
+    session = load_session(minimal_session)
+    head = np.arange(2 * 3 * 3, dtype=float).reshape(2, 3, 3)
+    head[1, 2] = np.nan
+    with open_store(session) as store:
+        store.put_arrays("trajectories", {"head": head, "residual_mm": np.full((2, 3), np.nan)},
+                         {"markers": MARKERS, "fps": 50.0})
+        report = export_results(session, store, tmp_path)
+    assert [p.name for p in report.written] == ["trajectories.csv"]
+    assert dict((e.name, r) for e, r in report.skipped)["calibration"].startswith("no tracks")
+    with open(tmp_path / "trajectories.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 5 and rows[-1]["marker"] == "P2" and float(rows[-1]["z"]) == 14.0
+    assert rows[0]["residual_mm"] == "" and rows[1]["time_s"] == "0.000000"
 
 
 def test_a_registered_export_is_written_by_the_same_call(minimal_session, tmp_path):

@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from analysis.speech.align import AlignSettings, align_utterance, segment_audio  # noqa: E402
-from analysis.speech.evaluation import (matched_boundary_errors,  # noqa: E402
+from analysis.speech.evaluation import (boundaries, matched_boundary_errors,  # noqa: E402
                                         nearest_boundary_errors, sequence_boundary_errors,
                                         shares)
 from analysis.speech.inventory import arpabet_to_ipa, sampa_to_ipa  # noqa: E402
@@ -79,7 +79,7 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
     from analysis.simulate.speech import speak_session
 
     words = list(corpus_words())
-    errors = []
+    errors, flags = [], []
     t_total = 0.0
     audio_s = 0.0
     for seed in seeds:
@@ -98,10 +98,14 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         for (ws_, we_, _), truth in zip(sp.words, sp.phones):
             hyp = [p for p in seg.phones if p.label and p.start >= ws_ - 0.3
                    and p.end <= we_ + 0.3]
-            errors.append(matched_boundary_errors(truth, hyp))
+            err = matched_boundary_errors(truth, hyp)
+            errors.append(err)
+            ref_t = np.array([a for a, _, _ in truth] + [truth[-1][1]])
+            flags.append(confidence_at(seg, ref_t + err))
     e = np.concatenate(errors)
     print(f"  {label:<28} {fmt(shares(e))}   {t_total:.1f} s for {audio_s:.0f} s of audio "
           f"(x {t_total / audio_s:.3f})")
+    print(f"  {'':<28} {flag_line(e, np.concatenate(flags))}")
 
 
 def bench_long_file(seed: int, settings: AlignSettings) -> None:
@@ -132,6 +136,27 @@ def bench_long_file(seed: int, settings: AlignSettings) -> None:
               f"{sp.duration:.0f} s" + ("" if ok else f"  ({len(found)} words found)"))
 
 
+def confidence_at(seg, times: np.ndarray) -> np.ndarray:
+    """Confidence of the phone boundary of `seg` nearest to each of `times` (NaN: none)."""
+    t = seg.boundaries("phones")
+    c = seg.confidence()
+    return c[np.argmin(np.abs(np.asarray(times)[:, None] - t[None, :]), axis=1)]
+
+
+def flag_line(errors_s: np.ndarray, confidence: np.ndarray, far_ms: float = 50.0) -> str:
+    """How many boundaries more than `far_ms` off the confidence flags as doubtful, and how
+    many it flags in all."""
+    from analysis.speech.segmentation import DOUBTFUL
+
+    far = np.abs(errors_s) * 1000 > far_ms
+    flagged = np.nan_to_num(confidence, nan=1.0) < DOUBTFUL
+    k = int(far.sum())
+    caught = int((far & flagged).sum())
+    return (f"confidence: {caught} of the {k} boundaries > {far_ms:g} ms off flagged"
+            + (f" ({100 * caught / k:.0f} %)" if k else "")
+            + f"; {100 * flagged.mean():.1f} % of all flagged")
+
+
 def praat_align(wav: Path, text: str, workdir: Path) -> list:
     script = workdir / "align.praat"
     script.write_text(PRAAT_SCRIPT, encoding="utf-8")
@@ -160,7 +185,7 @@ def bench_real(settings: AlignSettings) -> None:
         print("  (no shared/data/speech-textgrid: skipped)")
         return
     have_praat = shutil.which("praat") is not None
-    ours, praat, ours_seq, praat_seq = [], [], [], []
+    ours, praat, ours_seq, praat_seq, conf = [], [], [], [], []
     t_ours = t_praat = audio_s = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
@@ -175,6 +200,10 @@ def bench_real(settings: AlignSettings) -> None:
             t_ours += time.perf_counter() - t0
             e_ours = nearest_boundary_errors(ref, seg.phones)
             ours.append(e_ours)
+            ref_t = boundaries(ref)
+            hyp_t = seg.boundaries("phones")
+            nearest = hyp_t[np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)]
+            conf.append(confidence_at(seg, nearest))
             ours_seq.append(sequence_boundary_errors(reference_ipa(ref, name), seg.phones))
             line = f"  {name:<6} ours  {fmt(shares(e_ours))}"
             if have_praat:
@@ -189,6 +218,7 @@ def bench_real(settings: AlignSettings) -> None:
             print(line)
     print(f"  all    ours  {fmt(shares(np.concatenate(ours)))}   ({t_ours:.1f} s, "
           f"x {t_ours / audio_s:.3f} of the {audio_s:.1f} s of audio)")
+    print(f"         ours  {flag_line(np.concatenate(ours), np.concatenate(conf))}")
     if praat:
         print(f"  all    praat {fmt(shares(np.concatenate(praat)))}   ({t_praat:.1f} s)")
     else:

@@ -114,6 +114,9 @@ def test_align_synthetic_recording_within_20ms():
     s = shares(errors)
     assert s["within_20ms"] >= 0.95 and s["within_10ms"] >= 0.9, s
     assert seg.problems() == []
+    # every phone boundary the aligner placed has its confidence
+    c = seg.confidence()
+    assert seg.aligner == "espeak-dtw" and np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
 
 
 def test_align_one_word_default_settings():

@@ -155,3 +155,39 @@ def test_boundary_near():
     assert seg.boundary_near("phones", 0.35, 0.01) is None
     assert seg.boundary_near("phones", 0.0, 0.05) is None        # the audio's ends never move
     assert seg.boundary_near("words", 0.49, 0.02) == 2
+
+
+def test_aligner_and_confidence_are_kept_beside_the_tiers(tmp_path):
+    seg = Segmentation(papa().words, papa().phones, duration=1.0, aligner="espeak-dtw",
+                       confidence=[[0.2, 0.9], [0.1, 0.8], [0.3, 0.2], [0.4, 0.45]])
+    # boundaries 0.0, 0.1, ..., 0.5, 1.0: the ends never have one, 0.5 was not given
+    np.testing.assert_allclose(seg.confidence(), [np.nan, 0.8, 0.9, 0.2, 0.45, np.nan, np.nan])
+    assert list(seg.doubtful()) == [3, 4]                 # least confident first
+    data = seg.to_dict()
+    assert data["aligner"] == "espeak-dtw" and len(data["confidence"]) == 4
+    with ProjectStore(tmp_path / "project.sqlite") as store:
+        save_segmentation(store, seg)
+        back = load_segmentation(store)
+    assert back.aligner == "espeak-dtw" and back == seg
+    np.testing.assert_allclose(back.confidence(), seg.confidence())
+    # a boundary a person moved is no longer the aligner's
+    back.move_boundary("phones", 3, 0.33)
+    assert np.isnan(back.confidence()[3]) and list(back.doubtful()) == [4]
+    assert back.copy().aligner == "espeak-dtw"
+    # hand-made segmentations have neither record: the store form is unchanged
+    assert set(papa().to_dict()) == {"words", "phones"} and papa().aligner is None
+    assert np.all(np.isnan(papa().confidence()))
+    with pytest.raises(WorkbenchError, match="0..1"):
+        Segmentation([], [], duration=1.0, confidence=[[0.5, 1.5]])
+
+
+def test_info_counts_the_doubtful_boundaries(minimal_session, capsys):
+    from analysis.cli import main
+
+    seg = Segmentation(papa().words, papa().phones, duration=1.0, aligner="espeak-dtw",
+                       confidence=[[0.2, 0.9], [0.1, 0.8], [0.3, 0.2], [0.4, 0.45]])
+    with ProjectStore(minimal_session / "project.sqlite") as store:
+        save_segmentation(store, seg)
+    assert main(["info", str(minimal_session)]) == 0
+    out = capsys.readouterr().out
+    assert "1 words, 4 phones, aligned by espeak-dtw: 2 doubtful boundaries" in out

@@ -72,6 +72,13 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
         words = sum(1 for w in seg.get("words", []) if str(w[2]).strip())
         phones = sum(1 for p in seg.get("phones", []) if str(p[2]).strip())
         out["segmentation"] = f"{words} words, {phones} phones"
+        if seg.get("confidence"):
+            from analysis.speech.segmentation import DOUBTFUL, Segmentation
+
+            doubtful = len(Segmentation.from_dict(seg).doubtful())
+            out["segmentation"] += (f", aligned by {seg.get('aligner', 'an aligner')}: "
+                                    f"{doubtful} doubtful boundaries (confidence below "
+                                    f"{DOUBTFUL:g}; check them first)")
     targets = store.get_targets()
     if targets:
         turning = sum(1 for t in targets if t.get("stationary", True))

@@ -29,6 +29,7 @@ import numpy as np
 
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.audio import resample
+from analysis.speech.confidence import warp_confidence
 from analysis.speech.dtw import cost_matrix, dtw, warp_times
 from analysis.speech.espeak import Synthesis, synthesize
 from analysis.speech.features import FeatureSettings, features, mfcc, spectral_change
@@ -39,6 +40,9 @@ __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_
            "segment_session", "segment_audio", "assign_prompts", "export_segmentation",
            "Alignment"]
 
+
+FIRST_PASS = "espeak-dtw"
+"""Name of the eSpeak NG + DTW aligner in a segmentation's ``aligner`` record."""
 
 MAX_UTTERANCE_S = 12.0
 """Longest speech :func:`align_utterance` takes in one piece (the warp needs memory ~
@@ -100,6 +104,14 @@ class Alignment:
     rates: list[int]
     costs: list[float]
     speech: tuple[float, float]
+    times: np.ndarray | None = None
+    """(n + 1,) boundary times of the aligned phones and pauses (output clock)."""
+    labels: list[str] | None = None
+    """(n,) their labels (pauses ``""``)."""
+    spread: np.ndarray | None = None
+    """(n + 1,) range (s) of each boundary's estimates over the ensemble."""
+    local_cost: np.ndarray | None = None
+    """(n + 1,) frame distance along the warp near each boundary, over the warp's median."""
 
 
 def speech_regions(samples: np.ndarray, sample_rate: int, *, threshold_db: float = 35.0,
@@ -219,7 +231,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     fs = replace(s.features, sample_rate=probe.sample_rate)
     hop = fs.hop_s
     rec = features(seg_x, sample_rate, fs)
-    estimates, rates, costs = [], [], []
+    estimates, local, rates, costs = [], [], [], []
     labels = words = syn_words = syn_t = syn_e = None
     for factor in s.rate_factors:
         rate = int(np.clip(round(base_rate * factor), 80, 450))
@@ -228,8 +240,8 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
             pad = np.zeros(int(s.pad_s * syn.sample_rate), np.float32)
             syn_x = np.concatenate([pad, syn.samples, pad])
             syn_f = features(syn_x, syn.sample_rate, fs)
-            path, cost = dtw(cost_matrix(rec, syn_f, metric=s.metric),
-                             diagonal_weight=s.diagonal_weight)
+            frame_cost = cost_matrix(rec, syn_f, metric=s.metric)
+            path, cost = dtw(frame_cost, diagonal_weight=s.diagonal_weight)
             t, lab, wrd = _boundaries(syn, s.pad_s)
             if labels is None:
                 labels, words, syn_words = lab, wrd, syn.words
@@ -240,9 +252,12 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
                 continue
             mapped = warp_times(path, t / hop) * hop
             estimates.append(mapped)
+            local.append(_local_cost(frame_cost, path, t / hop))
             rates.append(rate)
             costs.append(cost)
     est = np.median(np.array(estimates), axis=0)
+    spread = np.ptp(np.array(estimates), axis=0)
+    local_cost = np.median(np.array(local), axis=0)
     if s.refine_ms > 0:
         est = _refine(est, labels, rec, hop, s)
     if s.energy_refine_ms > 0:
@@ -257,9 +272,24 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
         ks = [k for k, ww in enumerate(words) if ww == w]
         if ks:
             word_rows.append([est[ks[0]], est[ks[-1] + 1], word.text])
+    confidence = warp_confidence(spread, local_cost)
     seg = Segmentation(word_rows, phones, duration=total + offset_s if duration is None
-                       else duration)
-    return Alignment(seg, rates, costs, (s0 + offset_s, s1 + offset_s))
+                       else duration, aligner=FIRST_PASS,
+                       confidence=np.column_stack([est, confidence])[1:-1])
+    return Alignment(seg, rates, costs, (s0 + offset_s, s1 + offset_s), est, labels,
+                     spread, local_cost)
+
+
+def _local_cost(frame_cost: np.ndarray, path: np.ndarray, positions: np.ndarray,
+                width: int = 3) -> np.ndarray:
+    """Mean frame distance of the warp path within `width` frames (of the synthetic speech)
+    of each of `positions`, over the median distance along the whole path."""
+    along = frame_cost[path[:, 0], path[:, 1]]
+    c = np.concatenate([[0.0], np.cumsum(along)])
+    lo = np.searchsorted(path[:, 1], np.floor(positions) - width, side="left")
+    hi = np.searchsorted(path[:, 1], np.ceil(positions) + width, side="right")
+    mean = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
+    return mean / max(float(np.median(along)), 1e-9)
 
 
 def _refine(est: np.ndarray, labels: list[str], rec: np.ndarray, hop: float,
@@ -501,7 +531,7 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
         raise WorkbenchError("no speech found in the audio", path=source)
     total = len(x) / sr
     s = settings or AlignSettings()
-    word_rows, phone_rows = [], []
+    word_rows, phone_rows, conf = [], [], []
     starts = np.array([span[0] for _, span in heard])
     ends = np.array([span[1] for _, span in heard])
     edges = np.concatenate([[0.0], 0.5 * (starts[1:] + ends[:-1]), [total]])
@@ -519,9 +549,11 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
         if spoken:
             word_rows.append([spoken[0].start, spoken[-1].end, prompts[k]])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
+            conf.append(piece_seg.confidence_points())
         if progress is not None and progress(n + 1, len(heard)) is False:
             raise Cancelled("segmentation cancelled")
-    return Segmentation(word_rows, phone_rows, duration=total)
+    return Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
+                        confidence=np.concatenate(conf) if conf else ())
 
 
 def _expected_duration(text: str, voice: str) -> float:

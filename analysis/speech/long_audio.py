@@ -231,7 +231,7 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
     WorkbenchError
         As :func:`plan_pieces`.
     """
-    from analysis.speech.align import AlignSettings, align_utterance
+    from analysis.speech.align import FIRST_PASS, AlignSettings, align_utterance
 
     s = settings or AlignSettings()
     x = np.asarray(samples, dtype=np.float32)
@@ -243,6 +243,7 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
                                     zip(pieces[:-1], pieces[1:])], [total]])
     word_rows: list[list] = []
     phone_rows: list[list] = []
+    conf: list[np.ndarray] = []
     for k, piece in enumerate(pieces):
         a = max(piece.start - s.pad_s - 0.05, edges[k])
         b = min(piece.end + s.pad_s + 0.05, edges[k + 1])
@@ -253,7 +254,9 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
         word_rows += [[w.start, w.end, w.label] for w in result.segmentation.words if w.label]
         phone_rows += [[p.start, p.end, p.label] for p in result.segmentation.phones
                        if p.label]
+        conf.append(result.segmentation.confidence_points())
         if progress is not None and progress(k + 1, len(pieces)) is False:
             raise Cancelled("alignment cancelled")
     return Segmentation(word_rows, phone_rows,
-                        duration=total + offset_s if duration is None else duration)
+                        duration=total + offset_s if duration is None else duration,
+                        aligner=FIRST_PASS, confidence=np.concatenate(conf))

@@ -5,6 +5,13 @@ silence is an interval labelled ``""``. Edits (move a boundary, split, merge, re
 delete) keep the tiling by construction and are undoable. The store form is the dict of
 truth.json's ``"segmentation"``: ``{"words": [[start_s, end_s, label], ...], "phones": [...]}``.
 
+Beside the tiers, an automatic alignment leaves two optional records (store keys
+``"aligner"`` and ``"confidence"``, absent from hand-made segmentations and from TextGrids): the
+name of the aligner that produced it, and a confidence 0..1 for each phone boundary it placed,
+stored as ``[[time_s, confidence], ...]``. Confidence is keyed by the boundary's time, so a
+boundary a person moved has none (it is no longer the aligner's); :data:`DOUBTFUL` is the
+level below which a boundary is worth a look.
+
 The model knows no screen: views subscribe with :meth:`Segmentation.connect` and are called
 with the name of the tier that changed after every edit, undo and redo.
 """
@@ -21,12 +28,14 @@ import numpy as np
 from analysis.errors import WorkbenchError
 from analysis.speech.inventory import SILENCE, unknown_ipa
 
-__all__ = ["Interval", "Segmentation", "TIERS", "EPS", "save_segmentation",
+__all__ = ["Interval", "Segmentation", "TIERS", "EPS", "DOUBTFUL", "save_segmentation",
            "load_segmentation"]
 
 TIERS = ("words", "phones")
 EPS = 1e-6
 """Two instants closer than this (seconds) are the same boundary."""
+DOUBTFUL = 0.5
+"""A boundary whose confidence is below this is doubtful (worth checking first)."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +134,10 @@ class Segmentation:
     duration : float, optional
         Length of the audio in seconds; both tiers are extended to it. Default: the later
         end of the two tiers.
+    aligner : str, optional
+        Name of the automatic aligner that produced it (None: hand-made or imported).
+    confidence : iterable of (time_s, confidence), optional
+        Confidence 0..1 of the phone boundaries the aligner placed.
 
     Raises
     ------
@@ -146,7 +159,8 @@ class Segmentation:
     """
 
     def __init__(self, words: Iterable = (), phones: Iterable = (), *,
-                 duration: float | None = None, source: str | None = None):
+                 duration: float | None = None, source: str | None = None,
+                 aligner: str | None = None, confidence: Iterable = ()):
         words = [_row(w) for w in words]
         phones = [_row(p) for p in phones]
         if duration is None:
@@ -157,6 +171,18 @@ class Segmentation:
         self._undo: list[tuple[str, dict[str, _Tier]]] = []
         self._redo: list[tuple[str, dict[str, _Tier]]] = []
         self._listeners: list[Callable[[str], None]] = []
+        if aligner is not None and not isinstance(aligner, str):
+            raise WorkbenchError(f"aligner {aligner!r} is not a name", path=source)
+        self.aligner = aligner
+        try:
+            conf = np.array([[float(t), float(c)] for t, c in confidence],
+                            dtype=np.float64).reshape(-1, 2)
+        except (TypeError, ValueError):
+            raise WorkbenchError("confidence must be [[time_s, confidence], ...]",
+                                 path=source) from None
+        if not np.all(np.isfinite(conf)) or np.any((conf[:, 1] < 0) | (conf[:, 1] > 1)):
+            raise WorkbenchError("confidence values must be numbers in 0..1", path=source)
+        self._confidence = conf[np.argsort(conf[:, 0], kind="stable")]
 
     # ---- reading ---------------------------------------------------------------------------
     @property
@@ -207,11 +233,43 @@ class Segmentation:
         return [p for p in self.intervals("phones")
                 if p.label and p.start >= w.start - EPS and p.end <= w.end + EPS]
 
+    def confidence(self) -> np.ndarray:
+        """(n_phone_intervals + 1,) confidence 0..1 of each boundary of the phones tier; NaN
+        where none is known (the ends, a hand-made or a moved boundary)."""
+        times = np.asarray(self._tier("phones").times)
+        out = np.full(len(times), np.nan)
+        conf = self._confidence
+        if len(conf) == 0:
+            return out
+        k = np.clip(np.searchsorted(conf[:, 0], times), 1, len(conf)) - 1
+        for cand in (k, np.minimum(k + 1, len(conf) - 1)):
+            hit = np.abs(conf[cand, 0] - times) <= EPS
+            out[hit] = conf[cand[hit], 1]
+        out[0] = out[-1] = np.nan
+        return out
+
+    def confidence_points(self) -> np.ndarray:
+        """(k, 2) the stored (time_s, confidence) pairs, in time order (a copy)."""
+        return self._confidence.copy()
+
+    def doubtful(self, threshold: float = DOUBTFUL) -> np.ndarray:
+        """Indices of the phone boundaries whose confidence is below `threshold`, least
+        confident first."""
+        c = self.confidence()
+        idx = np.flatnonzero(c < threshold)
+        return idx[np.argsort(c[idx], kind="stable")]
+
     def to_dict(self) -> dict[str, list[list]]:
         """Store / truth.json form: ``{"words": [[s, e, label], ...], "phones": [...]}``,
-        silences included, so the intervals tile the audio."""
-        return {name: [[i.start, i.end, i.label] for i in self.intervals(name)]
-                for name in TIERS}
+        silences included, so the intervals tile the audio; plus ``"aligner"`` and
+        ``"confidence"`` when an aligner set them."""
+        out: dict = {name: [[i.start, i.end, i.label] for i in self.intervals(name)]
+                     for name in TIERS}
+        if self.aligner is not None:
+            out["aligner"] = self.aligner
+        if len(self._confidence):
+            out["confidence"] = [[float(t), round(float(c), 4)] for t, c in self._confidence]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict, *, duration: float | None = None,
@@ -227,12 +285,14 @@ class Segmentation:
             raise WorkbenchError("a segmentation is {\"words\": [...], \"phones\": [...]}",
                                  path=source)
         return cls(data.get("words", []), data.get("phones", []), duration=duration,
-                   source=source)
+                   source=source, aligner=data.get("aligner"),
+                   confidence=data.get("confidence", ()))
 
     def copy(self) -> "Segmentation":
         """An independent copy (without undo history or listeners)."""
         return Segmentation(self.intervals("words"), self.intervals("phones"),
-                            duration=self._duration)
+                            duration=self._duration, aligner=self.aligner,
+                            confidence=self._confidence)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Segmentation):

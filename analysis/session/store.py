@@ -63,7 +63,8 @@ MIGRATIONS: dict[int, str] = {
 }
 
 #: Document kinds the pipeline writes; ``visemes info`` reports them in this order.
-KNOWN_KINDS = ("calibration", "tracks", "trajectories", "segmentation", "targets", "visemes")
+KNOWN_KINDS = ("calibration", "tracks", "trajectories", "segmentation", "targets", "clustering",
+               "viseme_edits", "visemes")
 
 
 @dataclass(frozen=True)
@@ -290,6 +291,41 @@ class ProjectStore:
 
     def get_visemes(self) -> dict[str, Any] | None:
         return self.get_document("visemes", "current")
+
+    def put_clustering(self, clustering: dict[str, Any]) -> None:
+        """The automatic clustering of the targets into visemes (a person's edits are apart)."""
+        self.put_document("clustering", "current", clustering)
+
+    def get_clustering(self) -> dict[str, Any] | None:
+        return self.get_document("clustering", "current")
+
+    # -- a person's viseme decisions: applied on read over the clustering -------
+    def viseme_edits(self) -> list[dict[str, Any]]:
+        """A person's decisions about the visemes, oldest first (never touched by a re-run)."""
+        return self.get_document("viseme_edits", "current", [])
+
+    def add_viseme_edit(self, edit: dict[str, Any]) -> None:
+        """Append one decision (read and written in one transaction)."""
+        with self.transaction() as cur:
+            row = cur.execute("SELECT data FROM documents WHERE kind='viseme_edits' AND "
+                              "name='current'").fetchone()
+            edits = [] if row is None else json.loads(row[0])
+            edits.append(edit)
+            cur.execute("INSERT OR REPLACE INTO documents VALUES ('viseme_edits', 'current', ?, ?)",
+                        (json.dumps(edits, ensure_ascii=False), time.time()))
+
+    def pop_viseme_edit(self) -> dict[str, Any] | None:
+        """Remove and return the last decision (undo); None when there is none."""
+        with self.transaction() as cur:
+            row = cur.execute("SELECT data FROM documents WHERE kind='viseme_edits' AND "
+                              "name='current'").fetchone()
+            edits = [] if row is None else json.loads(row[0])
+            if not edits:
+                return None
+            last = edits.pop()
+            cur.execute("INSERT OR REPLACE INTO documents VALUES ('viseme_edits', 'current', ?, ?)",
+                        (json.dumps(edits, ensure_ascii=False), time.time()))
+        return last
 
     # -- manual corrections and labels ----------------------------------------
     def put_correction(self, view: str, frame: int, marker: str, u: float, v: float) -> None:

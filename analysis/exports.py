@@ -34,6 +34,7 @@ NEEDS: dict[str, str] = {
     "segmentation": "no segmentation (run `visemes segment`)",
     "targets": "no articulatory targets (run `visemes targets`)",
     "visemes": "no viseme database yet",
+    "clustering": "no viseme clustering (run `visemes cluster`)",
 }
 """Project results (store kinds) an export may need, each with what a person reads when it
 is missing; a kind not listed here reads "no KIND in the project"."""
@@ -119,6 +120,8 @@ register(Export("segmentation", ("segmentation.TextGrid",),
                 "analysis.speech.align:export_segmentation", needs=("segmentation",)))
 register(Export("targets", ("targets.csv",), "analysis.visemes.targets:export_targets",
                 needs=("targets",)))
+register(Export("visemes", ("visemes.json", "visemes_table.csv"),
+                "analysis.visemes.build:export_visemes", needs=("clustering",)))
 
 
 @dataclass

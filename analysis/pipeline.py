@@ -50,12 +50,19 @@ def _targets(session: Session, store: ProjectStore, progress: Progress) -> objec
     return targets_session(session, store, progress=progress)
 
 
+def _visemes(session: Session, store: ProjectStore, progress: Progress) -> object:
+    from analysis.visemes.build import visemes_session
+    return visemes_session(session, store, progress=progress)
+
+
 STEPS: tuple[Step, ...] = (
     Step("track", "detect and track the dots in both views", _track),
     Step("calibrate", "calibrate both cameras from the helmet points", _calibrate),
     Step("reconstruct", "triangulate, remove head motion", _reconstruct),
     Step("segment", "segment the audio into words and phones", _segment),
     Step("targets", "find the articulatory targets (Section 3.4)", _targets),
+    Step("visemes", "cluster the targets into visemes and time them (Sections 3.5-3.6)",
+         _visemes),
 )
 
 

@@ -29,7 +29,7 @@ TRUTH_NAME = "truth.json"
 MANIFEST_VERSION = 1
 
 # kept as they are in Session.extra and written back unchanged
-_EXTRA_KEYS = ("field_order", "speaker", "notes", "voice", "created_by", "n_frames")
+_EXTRA_KEYS = ("field_order", "speaker", "notes", "voice", "language", "created_by", "n_frames")
 _KNOWN_KEYS = {"version", "fps", "cameras", "audio", "helmet", "prompts", "markers",
                "interlaced", *_EXTRA_KEYS}
 _CAMERA_KEYS = {"video", "start_frame"}
@@ -96,6 +96,13 @@ class Session:
     @property
     def start_frames(self) -> dict[str, int]:
         return {name: cam.start_frame for name, cam in self.cameras.items()}
+
+    @property
+    def language(self) -> str | None:
+        """eSpeak NG voice of the language spoken (key ``language``, e.g. ``pt-br``,
+        ``en-us``; else the simulator's ``voice``); None when the manifest names none."""
+        value = self.extra.get("language") or self.extra.get("voice")
+        return str(value) if value else None
 
     def helmet_array(self) -> np.ndarray:
         """R1..R15 in the head frame, ``(15, 3)`` in mm, in marker order."""
@@ -269,6 +276,8 @@ def load_session(folder: str | Path) -> Session:
     field_order = data.get("field_order", "top")
     if field_order not in ("top", "bottom"):
         _fail(path, f"key 'field_order' must be 'top' or 'bottom', got {field_order!r}")
+    if "language" in data:
+        _check_type(path, "language", data["language"], (str,), "an eSpeak NG voice name")
     extra = {k: data[k] for k in _EXTRA_KEYS if k in data}
     return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
                    helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),

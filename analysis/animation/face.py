@@ -13,6 +13,7 @@ import numpy as np
 from analysis.animation.deform import deform
 from analysis.animation.face_mesh import FaceMesh, _five_markers, fit_to_markers, prepare_face
 from analysis.animation.regions import FaceWeights, face_weights
+from analysis.errors import WorkbenchError
 
 
 def rest_markers(animation) -> np.ndarray:
@@ -46,7 +47,9 @@ def face_for(rest: np.ndarray, tmj_centre: np.ndarray, *, mesh: FaceMesh | None 
     weights : FaceWeights
     """
     c = np.asarray(tmj_centre, dtype=float)
-    rest = _five_markers(rest, mirror_x=float(c[0]) if c.shape == (3,) else 0.0)
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise WorkbenchError(f"the TMJ centre must be a finite point (3,), got {c!r}")
+    rest = _five_markers(rest, mirror_x=float(c[0]))
     fitted = prepare_face(rest, levels=levels) if mesh is None else fit_to_markers(mesh, rest)
     return fitted, face_weights(fitted, c, band=band)
 

@@ -13,68 +13,18 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.animation.tmj import TMJMotion
+from analysis.animation.choice import Substitution, choose_visemes
+from analysis.animation.coarticulation import (CohenMassaro, cm_segments, cm_trajectory,
+                                               fit_cohen_massaro, paper_knots, paper_trajectory)
+from analysis.animation.lips import lower_lip_own, upper_lip
+from analysis.animation.timeline import TimedPhone, Timeline
+from analysis.animation.tmj import TMJMotion, tmj_from_chin
+from analysis.animation.visemedb import VisemeSet
+from analysis.errors import WorkbenchError
 from analysis.markers import FIDUCIALS
 
 MARKERS = FIDUCIALS
 """The fiducial points of Fig. 2 that the database's 12-D targets hold, in this order."""
-
-
-@dataclass(frozen=True)
-class TimedPhone:
-    """One phone on the output clock, with the viseme chosen for it.
-
-    Attributes
-    ----------
-    phone : str
-        IPA label as it came (TextGrid, segmentation, eSpeak NG); ``""`` for a pause.
-    start_s, end_s : float
-        Acoustic interval, s.
-    word : str
-        The word it belongs to (``""`` when unknown).
-    viseme : str
-        Name of the database viseme that drives it (``"rest"`` for a pause).
-    target_s : float
-        Instant of its articulatory target: ``start_s + timing * (end_s - start_s)``
-        (Section 3.6; NaN for a pause).
-    how : str
-        How the viseme was chosen: ``"exact"`` (its (left, right) context is in the
-        database), ``"nearest"``, ``"largest"``, ``"group"`` (a phone outside the
-        database, through its viseme group) or ``"rest"``.
-    """
-
-    phone: str
-    start_s: float
-    end_s: float
-    word: str = ""
-    viseme: str = ""
-    target_s: float = float("nan")
-    how: str = ""
-
-
-@dataclass(frozen=True)
-class Substitution:
-    """A phone the database does not hold as such, and what drives it instead.
-
-    Attributes
-    ----------
-    phone : str
-        The phone as it came.
-    start_s : float
-        Its start, s (to find it in the output).
-    used : str
-        The database phoneme that stands for it (``""`` when it was left at rest).
-    viseme : str
-        The viseme used (``"rest"`` when none could be found).
-    reason : str
-        In words, e.g. ``"[b] not in the database: viseme group p b m -> [p]"``.
-    """
-
-    phone: str
-    start_s: float
-    used: str
-    viseme: str
-    reason: str
 
 
 @dataclass
@@ -153,3 +103,100 @@ class Animation:
         p = self.positions[:, 1].copy()
         p[:, 0] = 2.0 * float(self.tmj.centre[0]) - p[:, 0]
         return p
+
+
+MODELS = ("paper", "cohen-massaro")
+"""The trajectory models :func:`synthesize` offers."""
+
+
+def synthesize(timeline: Timeline, db: VisemeSet, *, fps: float = 50.0, model: str = "paper",
+               cohen_massaro: CohenMassaro | None = None) -> Animation:
+    """Animate P1..P4 for a timeline of phones with a viseme database.
+
+    Parameters
+    ----------
+    timeline : Timeline
+        Timed phones and their audio (:mod:`analysis.animation.timeline`).
+    db : VisemeSet
+        The viseme database (:func:`analysis.animation.visemedb.load_database`).
+    fps : float
+        Output frame rate; frame ``k`` is at ``k / fps`` s on the audio clock.
+    model : str
+        ``"paper"``: context-dependent visemes joined by Hermite cubics (Section 3.7);
+        ``"cohen-massaro"``: the dominance-function baseline
+        (:mod:`analysis.animation.coarticulation`).
+    cohen_massaro : CohenMassaro, optional
+        Fitted parameters for the baseline; by default fitted to the database
+        (:func:`fit_cohen_massaro_to_database`).
+
+    Returns
+    -------
+    Animation
+
+    Raises
+    ------
+    WorkbenchError
+        For a bad frame rate or model, or when no phone has a viseme.
+    """
+    if not np.isfinite(fps) or not 1.0 <= fps <= 1000.0:
+        raise WorkbenchError(f"the frame rate must be between 1 and 1000 frames/s, got {fps!r}")
+    if model not in MODELS:
+        raise WorkbenchError(f"unknown model {model!r} (use {' or '.join(MODELS)})")
+    phones, subs = choose_visemes(timeline, db)
+    n = max(1, int(np.ceil(timeline.duration * fps - 1e-9)))
+    times = np.arange(n) / fps
+    if model == "paper":
+        positions = paper_trajectory(phones, db, times)
+    else:
+        cm = cohen_massaro if cohen_massaro is not None else fit_cohen_massaro_to_database(db)
+        paper_knots(phones, db)     # the same refusal when nothing has a viseme
+        positions = cm_trajectory(cm, cm_segments(phones, db), times)
+    return animation_from_positions(positions, db, fps=fps, phones=phones, substitutions=subs,
+                                    timeline=timeline, model=model)
+
+
+def animation_from_positions(positions: np.ndarray, db: VisemeSet, *, fps: float,
+                             phones: list[TimedPhone] | None = None,
+                             substitutions: list[Substitution] | None = None,
+                             timeline: Timeline | None = None, model: str = "paper") -> Animation:
+    """An :class:`Animation` from P1..P4 trajectories: the TMJ (Eqs. 2-4) from P4, the lower
+    lip's own motion (Eqs. 5-7) from P3, the upper lip (Section 4.3) from P1."""
+    positions = np.asarray(positions, dtype=float).reshape(-1, 4, 3)
+    tmj = tmj_from_chin(positions[:, 3], db.tmj_centre, db.rest[3])
+    return Animation(fps=float(fps), times=np.arange(len(positions)) / fps, positions=positions,
+                     rest=db.rest.copy(), tmj=tmj,
+                     lower_lip=lower_lip_own(positions[:, 2], tmj, db.rest[2]),
+                     upper_lip=upper_lip(positions[:, 0], db.rest[0]),
+                     phones=list(phones or []), substitutions=list(substitutions or []),
+                     audio_path=timeline.audio_path if timeline else None,
+                     audio=timeline.samples if timeline else None,
+                     sample_rate=timeline.sample_rate if timeline else 0, model=model)
+
+
+def fit_cohen_massaro_to_database(db: VisemeSet, *, phone_s: float = 0.1, fps: float = 50.0,
+                                  max_nfev: int = 8) -> CohenMassaro:
+    """Cohen-Massaro parameters fitted to a database alone (no recorded trajectories).
+
+    Every context of every viseme becomes a short word ``[left] phone [right]`` (phones of
+    `phone_s` each, rest around); the paper's method animates it from the database, and
+    the baseline is fitted by least squares to those trajectories: the same data, the
+    context-dependent targets, seen through dominance functions instead.
+    """
+    examples = []
+    for v in db.visemes.values():
+        for left, right in v.contexts:
+            seq = [x for x in (left, v.phones[0], right) if x]
+            t = 0.3
+            phones = [TimedPhone("", 0.0, t)]
+            for ph in seq:
+                phones.append(TimedPhone(ph, t, t + phone_s, 0))
+                t += phone_s
+            phones.append(TimedPhone("", t, t + 0.3))
+            line = Timeline(phones, ["w"], duration=t + 0.3)
+            chosen, _ = choose_visemes(line, db)
+            times = np.arange(int((t + 0.3) * fps)) / fps
+            examples.append((cm_segments(chosen, db), times,
+                             paper_trajectory(chosen, db, times).reshape(-1, 12)))
+    if not examples:
+        raise WorkbenchError("the database lists no contexts to fit the Cohen-Massaro model to")
+    return fit_cohen_massaro(examples, db, max_nfev=max_nfev)

@@ -6,7 +6,7 @@ The file reproduces :func:`analysis.animation.deform.deform` exactly (to float32
   +y up, the face looking along +z, +x the speaker's left), with a skin of two joints,
   ``head`` (fixed) and its child ``jaw`` placed at the TMJ centre; each vertex's skin
   weights are ``(1 - w, w)`` for its jaw weight w (one joint at weight 1 where w is 0 or 1);
-- 12 morph targets, one per component (x, y, z) of the displacements of P1, P2, P2b
+- 18 morph targets, one per component (x, y, z) of the displacements of P1, P2, P2b
   (upper region) and of P3, P2, P2b relative to the jaw (lower region); target k holds
   the Eq. 9 coefficient of its source times the unit vector of its component, and its
   animated weight is that displacement component in mm
@@ -41,7 +41,7 @@ _DTYPES = {_FLOAT: np.float32, _UINT: np.uint32, _USHORT: np.uint16, _UBYTE: np.
 
 
 def target_names() -> list[str]:
-    """Names of the 12 morph targets, e.g. ``"upper P1 x"``, in their order."""
+    """Names of the 18 morph targets, e.g. ``"upper P1 x"``, in their order."""
     return [f"{region} {m} {c}" for region, sources in (("upper", UPPER_SOURCES),
                                                       ("lower", LOWER_SOURCES))
             for m in sources for c in "xyz"]

@@ -45,3 +45,30 @@ def atomic_text(path: str | Path, *, newline: str | None = None,
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_binary(path: str | Path) -> Iterator[IO[bytes]]:
+    """:func:`atomic_text` for binary files (C3D, glTF, ...): `path` is replaced only when
+    the block ends well, and left as it was on an error.
+
+    Raises
+    ------
+    WorkbenchError
+        When the folder of `path` does not exist.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise WorkbenchError(f"the folder to write {path.name} in does not exist",
+                             path=path.parent)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

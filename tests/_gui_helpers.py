@@ -28,6 +28,30 @@ def make_window(qtbot, tmp_path: Path, session: Path | None = None, frame: int |
     return window
 
 
+def wait_for_layout(qtbot, window, timeout: int = 2000) -> None:
+    """Wait until the window's layout has settled: the geometry of its docks, of the views'
+    viewport and of every image pane (view range, where the image lands on the widget) is the
+    same on two checks in a row, with the event loop run between them."""
+    view = window.view
+
+    def geometry():
+        panes = tuple((p.box.viewRect().getRect(), view_to_widget(p, view.graphics, 0, 0).toTuple(),
+                       view_to_widget(p, view.graphics, 1, 1).toTuple())
+                      for p in view.panes.values())
+        docks = tuple(d.geometry().getRect() for d in window.docks.values())
+        return view.graphics.viewport().size().toTuple(), docks, panes
+
+    last = [None]
+
+    def settled() -> bool:
+        now = geometry()
+        same = now == last[0]
+        last[0] = now
+        return same
+
+    qtbot.waitUntil(settled, timeout=timeout)
+
+
 def view_to_widget(pane, graphics, u: float, v: float) -> QPoint:
     """Widget pixel of image point (u, v) of `pane` inside `graphics` (a GraphicsView)."""
     scene = pane.box.mapViewToScene(QPointF(u, v))

@@ -9,7 +9,7 @@ import numpy as np
 import pyqtgraph as pg
 import pytest
 
-from _gui_helpers import drag, make_window, view_to_widget
+from _gui_helpers import drag, make_window, view_to_widget, wait_for_layout
 from analysis.markers import TRACK_FLAGS
 from analysis.session.store import ProjectStore
 
@@ -134,7 +134,7 @@ def test_correct_a_tracked_marker(qtbot, tmp_path, session):
     pts, names = pane.layer_points("tracks")
     j = names.index("P3")
     target = pts[j] + (6.0, -4.0)
-    qtbot.wait(20)
+    wait_for_layout(qtbot, win)
     drag(graphics, view_to_widget(pane, graphics, *pts[j]), view_to_widget(pane, graphics, *target))
     with ProjectStore(session / "project.sqlite", readonly=True) as store:
         (corr,) = store.corrections("right")

@@ -10,7 +10,7 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
-from _gui_helpers import click, drag, make_window, view_to_widget
+from _gui_helpers import click, drag, make_window, view_to_widget, wait_for_layout
 from analysis.session.manifest import load_session
 from analysis.session.stereo import StereoMedia
 from analysis.session.store import TRACK_FLAGS, ProjectStore
@@ -108,7 +108,7 @@ def test_drag_a_marker_saves_a_correction_with_undo(qtbot, tmp_path, minimal_ses
     win.frames.set_frame(1)
     pane = win.view.panes["left"]
     graphics = win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     start = view_to_widget(pane, graphics, *uv[1, 0])
     end = view_to_widget(pane, graphics, 30.0, 30.0)
     drag(graphics, start, end)
@@ -140,7 +140,7 @@ def test_label_markers_by_clicking(qtbot, tmp_path, minimal_session):
     panel.label_button.setChecked(True)
     assert win.ctx.label_tool.marker == "P1"
     pane, graphics = win.view.panes["left"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
     assert win.ctx.label_tool.marker == "P2"  # moved on to the next marker
     click(graphics, view_to_widget(pane, graphics, 40.0, 12.0))
@@ -278,7 +278,7 @@ def test_click_corrections_absent_marker_and_labels_file(qtbot, tmp_path, minima
     win = make_window(qtbot, tmp_path, minimal_session)
     panel = win.panels["tracking"]
     pane, graphics = win.view.panes["left"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     # moving one label of labels.json keeps the file's other labels of that view
     drag(graphics, view_to_widget(pane, graphics, 34.0, 16.0), view_to_widget(pane, graphics, 44, 14))
     with ProjectStore(minimal_session / "project.sqlite", readonly=True) as store:
@@ -418,7 +418,7 @@ def test_session_opens_at_a_frame_every_camera_recorded(qtbot, tmp_path, minimal
 
 def test_default_layout_gives_the_views_most_room(qtbot, tmp_path, minimal_session):
     win = make_window(qtbot, tmp_path, minimal_session)
-    qtbot.wait(20)
+    wait_for_layout(qtbot, win)
     traj, right = win.docks["trajectories"], win.docks["tracking"]
     assert traj.isVisible() and right.isVisible()
     assert traj.height() >= 200  # a readable trajectory plot
@@ -434,7 +434,7 @@ def test_markers_are_not_placed_outside_the_picture(qtbot, tmp_path, minimal_ses
     panel = win.panels["tracking"]
     pane, graphics = win.view.panes["left"], win.view.graphics
     win.view.fit()
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     # drag P1 of the left view out past the image's left edge (64x48 pixels)
     drag(graphics, view_to_widget(pane, graphics, *uv[1, 0]), view_to_widget(pane, graphics, -9, 20))
     assert "not moved" in win.messages.messages[-1].text and "outside" in win.messages.messages[-1].text
@@ -469,7 +469,7 @@ def test_redo_answers_ctrl_shift_z(qtbot, tmp_path, minimal_session):
     win.panels["tracking"].marker_combo.setCurrentText("P1")
     win.panels["tracking"].label_button.setChecked(True)
     pane, graphics = win.view.panes["left"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
     assert win.undo.index() == 1
     QTest.keyClick(win, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
@@ -487,7 +487,7 @@ def test_a_click_labels_the_marker_the_panel_shows(qtbot, tmp_path, minimal_sess
     panel.marker_combo.setCurrentText("P1")
     panel.label_button.setChecked(True)
     left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     placed = []
     for pane, view, u in ((left, "left", 10.0), (right, "right", 12.0), (left, "left", 20.0)):
         shown = panel.marker_combo.currentText()
@@ -510,11 +510,11 @@ def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_pa
     panel.marker_combo.setCurrentText("P1")
     panel.label_button.setChecked(True)
     pane, graphics = win.view.panes["left"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
     click(graphics, view_to_widget(pane, graphics, 40.0, 12.0))
     win.frames.set_frame(1)
-    qtbot.wait(20)
+    wait_for_layout(qtbot, win)
     win.ctx.label_tool.arm("tracking", "P1", win.ctx.label_tool.order)
     click(graphics, view_to_widget(pane, graphics, 12.0, 24.0))
     assert "click again" in win.messages.messages[-1].text
@@ -534,7 +534,7 @@ def test_undo_and_redo_say_what_they_did_and_a_failed_save_changes_nothing(
     uv = _put_tracks(minimal_session)
     win = make_window(qtbot, tmp_path, minimal_session, frame=1)
     pane, graphics = win.view.panes["left"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     drag(graphics, view_to_widget(pane, graphics, *uv[1, 0]), view_to_widget(pane, graphics, 30, 30))
     assert win.undo.index() == 1 and win.act_undo.isEnabled()
     assert "correct P1 in left frame 1" in win.act_undo.text()
@@ -602,7 +602,7 @@ def test_starting_labels_over_asks_each_view_once(qtbot, tmp_path, minimal_sessi
     win.frames.set_frame(3)
     win.ctx.label_tool.arm("tracking", "P1", ("P1", "P2", "P3"))
     left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
-    qtbot.wait(50)
+    wait_for_layout(qtbot, win)
     click(graphics, view_to_widget(left, graphics, 13.0, 24.0))
     click(graphics, view_to_widget(right, graphics, 13.0, 24.0))
     assert sum("click again" in m.text for m in win.messages.messages[-2:]) == 2

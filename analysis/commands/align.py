@@ -7,6 +7,9 @@ import sys
 from pathlib import Path
 
 
+DEFAULT_VOICE = "pt-br"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the subcommand to the `visemes` parser."""
     p = sub.add_parser("align", help="align the words and phones of a recording to its text",
@@ -18,8 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("text", help="what was said, or a .txt file holding it")
     p.add_argument("-o", "--output", required=True, metavar="OUT.TextGrid",
                    help="TextGrid to write (tiers words, phones)")
-    p.add_argument("--voice", default="pt-br",
-                   help="eSpeak NG voice of the language spoken (default: pt-br; en, en-us...)")
+    p.add_argument("--voice", default=None,
+                   help="eSpeak NG voice of the language spoken (default: pt-br, with a "
+                        "warning when another language fits the speech better; en-us, en...)")
     p.add_argument("--form", choices=("long", "short"), default="long",
                    help="TextGrid text form (default: long)")
     p.set_defaults(func=run)
@@ -30,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from analysis.errors import WorkbenchError
     from analysis.session.audio import read_audio
     from analysis.speech.align import align
+    from analysis.speech.language import check_voice
     from analysis.speech.textgrid import write_textgrid
 
     text = args.text
@@ -46,7 +51,9 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr, flush=True)
 
     try:
-        seg = align(samples, rate, text, voice=args.voice, progress=progress)
+        seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE, progress=progress)
+        warning = check_voice(samples, rate, text, args.voice or DEFAULT_VOICE,
+                              compare=args.voice is None)
     except WorkbenchError as exc:
         from analysis.speech.espeak import EspeakError
 
@@ -54,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
             raise
         raise WorkbenchError(exc.message, path=args.wav) from None
     write_textgrid(out, seg, form=args.form)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     words = [w for w in seg.words if w.label]
     phones = [p for p in seg.phones if p.label]
     print(f"{out}: {len(words)} words, {len(phones)} phones over {seg.duration:.3f} s")

@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "file instead. The result goes into the project (the one it "
                                    "replaces is kept as 'previous').")
     p.add_argument("session", help="session folder (holding session.json)")
-    p.add_argument("--voice", default="pt-br", help="eSpeak NG voice (default: pt-br)")
+    p.add_argument("--voice", default=None,
+                   help="eSpeak NG voice (default: session.json's 'language', else pt-br)")
     p.add_argument("--from-textgrid", metavar="FILE", default=None,
                    help="import this TextGrid (tiers words, phones) or Audacity label file "
                         "instead of aligning")
@@ -60,6 +61,16 @@ def _check_duration(path: str, textgrid_s: float, audio_s: float, fps: float) ->
               f"{audio_s:.3f} s (the rest is taken as silence)", file=sys.stderr)
 
 
+def _voice_warning(session, voice: str, *, compare: bool) -> str | None:
+    """:func:`analysis.speech.language.check_voice` on the start of the session's sound."""
+    from analysis.session.audio import read_audio
+    from analysis.speech.language import check_voice
+
+    source = session.audio or next((c.video for c in session.cameras.values()), None)
+    x, rate = read_audio(source)
+    return check_voice(x, rate, " ".join(session.prompts), voice, compare=compare)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     from analysis.speech.inventory import language_of
@@ -83,8 +94,15 @@ def run(args: argparse.Namespace) -> int:
         else:
             from analysis.speech.align import segment_session
 
-            seg = segment_session(session, store, voice=args.voice)
-            how = f"aligned with eSpeak NG voice {args.voice}"
+            voice = args.voice or session.language or "pt-br"
+            if args.voice is None and session.language is None:
+                print("warning: session.json names no language: aligned with eSpeak NG voice "
+                      "pt-br (set 'language' or give --voice)", file=sys.stderr)
+            seg = segment_session(session, store, voice=voice)
+            how = f"aligned with eSpeak NG voice {voice}"
+            warning = _voice_warning(session, voice, compare=args.voice is None)
+            if warning:
+                print(f"warning: {warning}", file=sys.stderr)
     words = [w for w in seg.words if w.label]
     phones = [p for p in seg.phones if p.label]
     missing = len(session.prompts) - len(words)
@@ -94,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {missing} of the {len(session.prompts)} prompts were not heard "
               "(the last ones got no word)", file=sys.stderr)
     try:
-        language = language_of(args.voice)
+        language = language_of(args.voice or session.language or "pt-br")
     except ValueError:
         language = None
     for problem in seg.problems(language=language):

@@ -450,7 +450,7 @@ def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
     return np.array(regions, dtype=np.float64).reshape(-1, 2)
 
 
-def segment_session(session, store=None, *, voice: str = "pt-br",
+def segment_session(session, store=None, *, voice: str | None = None,
                     settings: AlignSettings | None = None,
                     progress: Callable[[int, int], object] | None = None) -> Segmentation:
     """Segment a session's audio: words by speech/silence, each given the next prompt of
@@ -462,7 +462,8 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     store : ProjectStore, optional
         When given, the result is saved there (``put_segmentation``; the segmentation it
         replaces is kept under the name ``"previous"``) and the step logged.
-    voice : str
+    voice : str, optional
+        eSpeak NG voice; default: the session's ``language``, else ``pt-br``.
     settings : AlignSettings, optional
     progress : callable, optional
         ``progress(done_words, total_words)``; returning False cancels
@@ -479,6 +480,7 @@ def segment_session(session, store=None, *, voice: str = "pt-br",
     """
     from analysis.session.audio import read_audio
 
+    voice = voice or session.language or "pt-br"
     prompts = list(session.prompts)
     if not prompts:
         raise WorkbenchError("session.json lists no prompts: nothing to align the words to",

@@ -8,7 +8,7 @@ import tempfile
 from pathlib import Path
 
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QApplication, QCheckBox, QDialog, QDialogButtonBox,
+from PySide6.QtWidgets import (QApplication, QCheckBox, QComboBox, QDialog, QDialogButtonBox,
                                QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout, QLabel,
                                QLineEdit, QPlainTextEdit, QPushButton, QSpinBox, QVBoxLayout,
                                QWidget)
@@ -25,13 +25,16 @@ AUDIO_INSIDE = "Audio is inside the videos"
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources"
 VIDEO_FILTER = "Videos (*.mp4 *.avi *.mov *.mkv *.mpg *.dv);;All files (*)"
+LANGUAGES = ("pt-br", "pt", "en-us", "en", "es", "fr", "de", "it")
+"""Voices offered by the dialog (any installed eSpeak NG voice may be typed)."""
 AUDIO_FILTER = "Audio (*.wav *.flac *.mp3 *.ogg *.m4a);;All files (*)"
 
 
 def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: float,
                  audio: str | Path | None, helmet: str | Path,
                  start_frames: dict[str, int] | None = None,
-                 prompts: list[str] | tuple[str, ...] = ()) -> Session:
+                 prompts: list[str] | tuple[str, ...] = (),
+                 language: str = "pt-br") -> Session:
     """A :class:`Session` for these files (nothing written yet).
 
     Parameters
@@ -52,6 +55,9 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
         Each view's ``start_frame`` (0 by default).
     prompts : sequence of str
         The words spoken; empty strings are dropped.
+    language : str
+        eSpeak NG voice of the language spoken (``pt-br``, ``en-us``...), written as the
+        manifest's ``language``.
 
     Returns
     -------
@@ -86,9 +92,17 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
         raise WorkbenchError(f"cannot be used as the helmet geometry: {exc.message}",
                              path=exc.path, line=exc.line) from None
     helmet_path = source if source.is_relative_to(folder) else folder / HELMET_NAME
+    from analysis.speech.espeak import list_voices
+
+    language = str(language).strip().lower()
+    voices = list_voices()
+    if not language or (voices and language.split("+")[0] not in voices):
+        raise WorkbenchError(f"eSpeak NG has no voice {language!r} for the language spoken "
+                             "(pt-br, en-us, ...)")
     return Session(folder=folder, fps=float(fps), cameras=cameras, audio=audio_path,
                    helmet_path=helmet_path, helmet=points,
-                   markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p))
+                   markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p),
+                   extra={"language": language})
 
 
 def build_session(folder: str | Path, videos: dict[str, str | Path], **kwargs) -> Session:
@@ -312,6 +326,12 @@ class NewSessionDialog(QDialog):
         self.prompts.setPlaceholderText("papa\ntite\n... (one word per line, or separated by spaces)")
         self.prompts.setMaximumHeight(110)
         form.addRow("Prompts", self.prompts)
+        self.language = QComboBox(self)
+        self.language.setEditable(True)
+        self.language.addItems(LANGUAGES)
+        self.language.setToolTip("eSpeak NG voice of the language spoken: the aligner "
+                                 "synthesizes the prompts with it")
+        form.addRow("Language (voice)", self.language)
         self.left.textChanged.connect(self._guess)
         self.error = QLabel("", self)
         self.error.setStyleSheet("color: #c01818")
@@ -372,13 +392,14 @@ class NewSessionDialog(QDialog):
                              {"left": self.left.text().strip(), "right": self.right.text().strip()},
                              fps=self.fps.value(), audio=audio, helmet=self.helmet.text().strip(),
                              start_frames={v: s.value() for v, s in self.starts.items()},
-                             prompts=self.prompt_list())
+                             prompts=self.prompt_list(),
+                             language=self.language.currentText())
 
     def estimate_offsets(self) -> None:
         """Fill the start frames from the audio tracks (writes nothing)."""
         try:
-            from analysis.session.stereo import estimate_start_frames
-            estimates = estimate_start_frames(self._session(write=False))
+            from capture_app import backend
+            estimates = backend.estimate_offsets(self._session(write=False))
         except (ValueError, OSError, ImportError) as exc:
             self.error.setText(str(exc))
             return

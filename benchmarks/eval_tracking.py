@@ -10,13 +10,9 @@ visible marker-frames tracked, and positions accepted where no marker is.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
-
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 CONDITIONS = {
     "clean": dict(noise_sigma=0.0, blur_px=0.0, crf=0),
@@ -29,11 +25,11 @@ CONDITIONS = {
 
 
 def main() -> None:
+    from analysis.capture.evaluation import score_tracks
     from analysis.capture.session_tracking import track_session
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate import SimulationOptions, read_truth, simulate_session
-    from _tracking_eval import score_tracks
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--corpus", default="demo")

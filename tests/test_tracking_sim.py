@@ -7,11 +7,11 @@ import csv
 import numpy as np
 import pytest
 
+from analysis.capture.evaluation import score_tracks
 from analysis.capture.session_tracking import export_markers2d, track_session
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.simulate import SimulationOptions, read_truth, simulate_session
-from _tracking_eval import score_tracks
 
 
 @pytest.fixture(scope="module")

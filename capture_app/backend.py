@@ -23,7 +23,7 @@ def camera_group(session_model) -> Any | None:
     cals = {v: c for v, c in cals.items() if c}
     if not cals:
         return None
-    return CameraGroup.from_dicts(cals)
+    return CameraGroup.from_json({"cameras": cals})
 
 
 def helmets_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:
@@ -146,3 +146,25 @@ def reconstruct(session, store, progress: Progress = None):
     """Triangulate and express in the head frame (``reconstruct_session``)."""
     from analysis.capture.reconstruct import reconstruct_session
     return reconstruct_session(session, store, progress=progress)
+
+
+def find_targets(session, store, progress: Progress = None):
+    """The articulatory target of every phone (``targets_session``, Section 3.4), stored."""
+    from analysis.visemes.targets import targets_session
+    return targets_session(session, store, progress=progress)
+
+
+# -- checks on what is stored ------------------------------------------------------------
+def trajectories_out_of_date(session, results) -> bool | None:
+    """Whether the stored 3D trajectories were computed from other tracks or another
+    calibration than the current ones (``trajectories_out_of_date``); `results` answers
+    like the project store (``get_tracks``, ``get_calibration``, ``get_arrays``)."""
+    from analysis.capture.reconstruct import trajectories_out_of_date as out_of_date
+    return out_of_date(session, results)
+
+
+def flag_runs(flags: np.ndarray, markers, names=("missing", "filled", "uncertain")) -> list:
+    """Runs of consecutive frames whose track flags hold one of `names` (``flag_runs``):
+    ``(marker, first, last, flag)`` each."""
+    from analysis.capture.tracking import flag_runs as runs
+    return runs(flags, markers, names=names)

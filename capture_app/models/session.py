@@ -259,9 +259,9 @@ class SessionModel(QObject):
         """Whether the stored 3D trajectories were computed from other tracks or another
         calibration than the current ones (a correction since, re-tracking)."""
         def load():
-            from analysis.capture.reconstruct import trajectories_out_of_date
+            from capture_app import backend
 
-            return trajectories_out_of_date(self.session, _CachedResults(self))
+            return backend.trajectories_out_of_date(self.session, _CachedResults(self))
         return bool(self._cached("out_of_date", load)) if self.store else False
 
     def segmentation(self) -> dict | None:

@@ -16,7 +16,6 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
                                QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
 
-from analysis.capture.tracking import flag_runs
 from analysis.markers import TRACK_FLAGS
 from capture_app import backend
 from capture_app.context import AppContext
@@ -522,7 +521,7 @@ class TrackingPanel(QWidget):
             hi = min(hi, tracks.flags.shape[0])
             if lo >= hi:
                 continue
-            for name, a, b, flag in flag_runs(tracks.flags[lo:hi], tracks.markers):
+            for name, a, b, flag in backend.flag_runs(tracks.flags[lo:hi], tracks.markers):
                 if name in unseen[view]:
                     continue
                 a, b = a + lo, b + lo

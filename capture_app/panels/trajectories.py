@@ -5,7 +5,7 @@ articulatory targets are black dots (large on the fiducial and coordinate
 that decided the target, hollow where that coordinate has no stationary point
 in the interval; small grey on the others), and a movable vertical line is
 the video cursor, linked both ways to the shared timeline. "Find targets" runs
-``analysis.visemes.targets.targets_session`` off the GUI thread.
+``backend.find_targets`` (``targets_session``) off the GUI thread.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, Q
                                QSizePolicy, QVBoxLayout, QWidget)
 
 from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, target_index
+from capture_app import backend
 from capture_app.context import AppContext
 
 COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P2b": "#8c564b"}
@@ -126,8 +127,6 @@ class TrajectoryPanel(QWidget):
     def find_targets(self) -> None:
         """Find the articulatory targets from the stored trajectories and segmentation
         (off the GUI thread); problems arrive as messages."""
-        from analysis.visemes.targets import targets_session
-
         s = self.ctx.session
         if not s.is_open or self.worker is not None:
             return
@@ -135,7 +134,7 @@ class TrajectoryPanel(QWidget):
             self.ctx.messages.warning("the 3D trajectories are older than the last edits of the "
                                       "tracks or the calibration: the targets come from them as "
                                       "they are (triangulate again first for targets that match)")
-        self.worker = self.ctx.run_job("articulatory targets", targets_session, s.session,
+        self.worker = self.ctx.run_job("articulatory targets", backend.find_targets, s.session,
                                        s.store, on_result=self._targets_found)
         self.worker.signals.finished.connect(self._job_finished)
         self.targets_button.setEnabled(False)

@@ -6,10 +6,9 @@ import argparse
 import sys
 import time
 
+from analysis.commands import open_session
 from analysis.errors import WorkbenchError
 from analysis.pipeline import STEPS, export_session
-from analysis.session.manifest import load_session
-from analysis.session.store import open_store
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,13 +25,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    session = load_session(args.session)
     wanted = [s.strip() for s in args.steps.split(",") if s.strip()]
     known = {s.name: s for s in STEPS}
     for name in wanted:
         if name not in known:
             raise WorkbenchError(f"unknown step '{name}' (steps: {', '.join(known)})")
-    with open_store(session) as store:
+    with open_session(args.session) as (session, store):
         for step in STEPS:
             if step.name not in wanted:
                 continue

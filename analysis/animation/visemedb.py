@@ -10,7 +10,6 @@ realisations grouped by viseme (simulator truth, or any labelled targets).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.errors import WorkbenchError
+from analysis.visemes.database import DatabaseError
 
 __all__ = ["Viseme", "VisemeSet", "DatabaseError", "load_database", "from_realisations",
            "DEFAULT_DATABASE"]
@@ -29,8 +28,6 @@ DEFAULT_DATABASE = Path(__file__).resolve().parents[2] / "resources" / "default_
 _MARKERS = ("P1", "P2", "P3", "P4")
 
 
-class DatabaseError(WorkbenchError):
-    """A viseme database that is missing, malformed or lacks a field synthesis needs."""
 
 
 @dataclass(frozen=True)
@@ -145,25 +142,27 @@ def _context(c: Any, where: str, path) -> tuple[str | None, str | None]:
 
 def _timing(value: Any, where: str, path) -> float:
     if isinstance(value, Mapping):
-        value = value.get("mean", value.get("relative"))
+        value = value.get("relative", value.get("mean"))
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
         _fail(path, f"{where}: the relative timing must be a number, found {value!r}")
     return float(value)
 
 
 def parse_database(data: Any, *, path: str | Path | None = None) -> VisemeSet:
-    """A :class:`VisemeSet` from the JSON content of a ``visemes.json``.
+    """A :class:`VisemeSet` from the content of a ``visemes.json`` (already validated).
 
-    Reads the fields synthesis needs: ``rest`` (P1..P4 each [x, y, z], or 12 numbers),
-    ``tmj_centre`` ([x, y, z], or an object with ``centre``), and ``visemes`` (a list, or an
-    object by name) whose entries hold ``name``, ``phoneme``, ``target`` (12 numbers or
-    P1..P4), ``timing`` (a number or ``{"mean": ...}``), ``contexts`` (``[left, right]`` or
-    ``{"left", "right"}``) and ``members`` (a count or a list).
+    Reads the fields synthesis needs (``docs/formats.md``): ``rest`` (P1..P4),
+    ``tmj_centre.point``, and per viseme ``name``, ``phoneme``, ``phones``, ``target``,
+    ``timing.relative``, ``contexts`` (left, right) and ``members``. Each entry of
+    ``assignments`` (a vowel seen in few contexts given the nearest vocalic viseme, Section
+    3.5) becomes a viseme of that vowel named ``"<viseme>/<phone>"``, with the target of the
+    viseme it is assigned to and its own timing and contexts.
 
     Raises
     ------
     DatabaseError
-        Naming the first field that is missing or malformed.
+        Naming the first field that is missing or malformed, or a database without a TMJ
+        centre (synthesis needs it for Eqs. 2-7).
     """
     if not isinstance(data, Mapping):
         _fail(path, "a viseme database is a JSON object")
@@ -172,8 +171,11 @@ def parse_database(data: Any, *, path: str | Path | None = None) -> VisemeSet:
             _fail(path, f"missing field {key!r}")
     rest = _vector(data["rest"], 12, "rest", path).reshape(4, 3)
     centre = data["tmj_centre"]
+    if centre is None:
+        _fail(path, "tmj_centre: the database has no TMJ centre at rest, which the jaw model "
+                    "(Eqs. 2-7) needs: mark or enter it ('visemes tmj') and rebuild the database")
     if isinstance(centre, Mapping):
-        centre = centre.get("centre", centre.get("position"))
+        centre = centre.get("point", centre.get("centre"))
     centre = _vector(centre, 3, "tmj_centre", path)
     raw = data["visemes"]
     if isinstance(raw, Mapping):
@@ -195,55 +197,55 @@ def parse_database(data: Any, *, path: str | Path | None = None) -> VisemeSet:
         if name in visemes:
             _fail(path, f"{where}: viseme {name!r} appears twice")
         where = f"visemes[{i}] ({name})"
-        contexts = v.get("contexts", [])
-        if not isinstance(contexts, list):
-            _fail(path, f"{where}.contexts: expected a list")
-        phones = v.get("phones", [phoneme])
-        if not isinstance(phones, list) or not all(isinstance(p, str) and p for p in phones):
-            _fail(path, f"{where}.phones: expected a list of IPA labels")
-        members = v.get("members", len(contexts) or 1)
-        if isinstance(members, list):
-            members = len(members)
-        if isinstance(members, bool) or not isinstance(members, int) or members < 0:
-            _fail(path, f"{where}.members: expected a count, found {members!r}")
-        visemes[name] = Viseme(name=name, phoneme=phoneme,
-                               target=_vector(v["target"], 12, f"{where}.target", path),
-                               timing=_timing(v["timing"], f"{where}.timing", path),
-                               contexts=tuple(_context(c, f"{where}.contexts", path)
-                                              for c in contexts),
-                               members=int(members), phones=tuple(phones))
+        visemes[name] = _entry(v, name, phoneme, _vector(v["target"], 12, f"{where}.target", path),
+                               where, path)
+    for i, a in enumerate(data.get("assignments") or []):
+        where = f"assignments[{i}]"
+        if not isinstance(a, Mapping) or a.get("viseme") not in visemes or not a.get("phone"):
+            _fail(path, f"{where}: expected a phone and the name of a viseme of the database")
+        name = f"{a['viseme']}/{a['phone']}"
+        visemes[name] = _entry(dict(a, phones=[a["phone"]]), name, a["phone"],
+                               visemes[a["viseme"]].target, where, path)
     return VisemeSet(visemes, rest, centre, source=str(path) if path else "")
+
+
+def _entry(v: Mapping[str, Any], name: str, phoneme: str, target: np.ndarray, where: str,
+           path) -> Viseme:
+    contexts = v.get("contexts", [])
+    if not isinstance(contexts, list):
+        _fail(path, f"{where}.contexts: expected a list")
+    phones = v.get("phones", [phoneme])
+    if not isinstance(phones, list) or not all(isinstance(p, str) and p for p in phones):
+        _fail(path, f"{where}.phones: expected a list of IPA labels")
+    members = v.get("members", len(contexts) or 1)
+    if isinstance(members, list):
+        members = len(members)
+    if isinstance(members, bool) or not isinstance(members, int) or members < 0:
+        _fail(path, f"{where}.members: expected a count, found {members!r}")
+    return Viseme(name=name, phoneme=phoneme, target=target,
+                  timing=_timing(v["timing"], f"{where}.timing", path),
+                  contexts=tuple(_context(c, f"{where}.contexts", path) for c in contexts),
+                  members=int(members), phones=tuple(phones))
 
 
 def load_database(path: str | Path | None = None) -> VisemeSet:
     """Read a viseme database (``visemes.json``); the shipped default when `path` is None.
+
+    The file is read and validated against its schema by
+    :func:`analysis.visemes.database.read_database`.
 
     Raises
     ------
     DatabaseError
         A missing or unreadable file, invalid JSON, or a field that fails the schema.
     """
+    from analysis.visemes.database import read_database
+
     path = Path(path) if path is not None else DEFAULT_DATABASE
-    try:
-        from analysis.visemes import database as _db  # the database module of issue 11
-    except ImportError:
-        _db = None
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DatabaseError(f"cannot read the viseme database: {exc.strerror}",
-                            path=path) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DatabaseError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
-    validate = getattr(_db, "validate_database", None) if _db is not None else None
-    if validate is not None:
-        try:
-            validate(data)
-        except WorkbenchError as exc:
-            raise DatabaseError(exc.message, path=path) from None
-    return parse_database(data, path=path)
+    if not path.exists() and path == DEFAULT_DATABASE:
+        raise DatabaseError("the shipped viseme database is missing: name one (visemes.json)",
+                            path=path)
+    return parse_database(read_database(path), path=path)
 
 
 def from_realisations(realisations: Iterable[Mapping[str, Any]], *, rest: np.ndarray,
@@ -281,13 +283,46 @@ def from_realisations(realisations: Iterable[Mapping[str, Any]], *, rest: np.nda
                      np.asarray(tmj_centre, float).reshape(3), source=source)
 
 
-def to_json(db: VisemeSet) -> dict[str, Any]:
-    """The fields :func:`parse_database` reads, as JSON-ready data (tests and benchmarks)."""
-    return {"version": 1, "units": "mm", "frame": "head",
-            "rest": {m: db.rest[i].tolist() for i, m in enumerate(_MARKERS)},
-            "tmj_centre": db.tmj_centre.tolist(),
-            "visemes": [{"name": v.name, "phoneme": v.phoneme, "target": v.target.tolist(),
-                         "timing": {"mean": v.timing}, "members": v.members,
-                         "phones": list(v.phones),
-                         "contexts": [list(c) for c in v.contexts]}
-                        for v in db.visemes.values()]}
+def to_json(db: VisemeSet, *, fps: float = 50.0, source: str = "") -> dict[str, Any]:
+    """A schema-valid ``visemes.json`` document of a :class:`VisemeSet` (tests, benchmarks).
+
+    Clustering fields say that the visemes were grouped, not clustered; member ids are
+    made up (``"<viseme>#<k>"``); spreads are zero.
+    """
+    from analysis.markers import TARGET_COLUMNS
+    from analysis.visemes.database import DATABASE_VERSION, HEAD_FRAME, validate_database
+    from analysis.visemes.tables import GROUP_OF, context_label
+
+    entries = []
+    for v in db.visemes.values():
+        if "/" in v.name:
+            continue
+        n_ctx = max(len(v.contexts), 1)
+        counts = [v.members // n_ctx + (1 if k < v.members % n_ctx else 0) for k in range(n_ctx)]
+        contexts = [{"left": c[0], "right": c[1], "label": context_label(v.phoneme, c[0], c[1]),
+                     "count": max(n, 1)} for c, n in zip(v.contexts or [(None, None)], counts)]
+        entries.append({"name": v.name, "phoneme": v.phoneme, "phones": list(v.phones),
+                        "group": " + ".join(dict.fromkeys(GROUP_OF.get(p, p) for p in v.phones)),
+                        "contexts": contexts, "target": [float(x) for x in v.target],
+                        "target_std": [0.0] * 12,
+                        "timing": {"relative": float(v.timing), "std": 0.0, "n": max(v.members, 1)},
+                        "members": [f"{v.name}#{k}" for k in range(max(v.members, 1))]})
+    data = {"format": "visemes-database", "version": DATABASE_VERSION, "software": "visemes-workbench",
+            "speaker": None,
+            "sessions": [{"id": None, "folder": source or db.source or "", "fps": float(fps),
+                          "words": 0, "realisations": sum(v.members for v in db.visemes.values()),
+                          "targets_digest": ""}],
+            "corpus": {"prompts": [], "language": "pt-br"},
+            "units": {"length": "mm", "time": "s"}, "head_frame": dict(HEAD_FRAME),
+            "markers": list(_MARKERS), "target_layout": list(TARGET_COLUMNS),
+            "rest": dict({m: [float(x) for x in db.rest[i]] for i, m in enumerate(_MARKERS)},
+                         source=source or "given"),
+            "tmj_centre": {"point": [float(x) for x in db.tmj_centre], "source": "entered",
+                           "error_mm": None},
+            "clustering": {"method": "grouped by a given viseme label (not clustered)",
+                           "k_range": [1, 1], "runs": 1, "seed": 0, "noise_mm": None,
+                           "min_separation_mm": 0.0, "separation_factor": 0.0, "phonemes": {}},
+            "visemes": entries, "assignments": [], "excluded": [],
+            "edits": {"applied": [], "skipped": []}}
+    validate_database(data)
+    return data

@@ -130,10 +130,10 @@ class Sim:
             n_frames = obs.shape[1]
             ok = np.all(np.isfinite(obs[..., 0]), axis=0)[:, self.rcols].sum(axis=1) >= 8
             frames = [self.frame] + [f for f in np.flatnonzero(ok)[::2] if f != self.frame]
-            stack = np.moveaxis(obs[:, frames][:, :, self.rcols], 0, 1)
+            stack = obs[:, frames][:, :, self.rcols]                      # (V, F, 15, 2)
             cams = bundle_adjust(cams, self.H, stack, model=LensModel(radial=1, fix_aspect=True)).cameras
             assert n_frames > 0
-        group = CameraGroup(cams)
+        group = CameraGroup(list(cams))
         world = group.triangulate(obs)                                     # (F, M, 3)
         poses = fit_head_poses(self.H, world[:, self.rcols])
         head = to_head_frame(world, poses.R, poses.t)
@@ -258,12 +258,12 @@ def main() -> None:
             obs = moving.image + rng.normal(0.0, s, moving.image.shape)
             ok = np.all(np.isfinite(obs[..., 0]), axis=0)[:, moving.rcols].sum(axis=1) >= 8
             frames = [moving.frame] + [int(f) for f in np.flatnonzero(ok) if f != moving.frame]
-            stack = np.moveaxis(obs[:, frames][:, :, moving.rcols], 0, 1)
-            single = [calibrate_camera(moving.H, stack[0, v], check_outliers=False,
+            stack = obs[:, frames][:, :, moving.rcols]                     # (V, F, 15, 2)
+            single = [calibrate_camera(moving.H, stack[v, 0], check_outliers=False,
                                        heldout=False).camera for v in range(2)]
             fit, held = [0] + list(range(2, len(frames), 2)), list(range(1, len(frames), 2))
-            b = bundle_adjust(single, moving.H, stack[fit], model=LensModel(radial=1, fix_aspect=True))
-            e = [rms(heldout_frame_errors(c, moving.H, stack[held]), axis=(0, 2))
+            b = bundle_adjust(single, moving.H, stack[:, fit], model=LensModel(radial=1, fix_aspect=True))
+            e = [rms(heldout_frame_errors(c, moving.H, stack[:, held]), axis=(1, 2))
                  for c in (single, b.cameras)]
             print(f"sigma {s:.1f}: {len(fit)} frames fitted, {len(held)} held out; held-out RMS "
                   + "; ".join(f"{v} {e[0][k]:.3f} -> {e[1][k]:.3f} px"

@@ -197,15 +197,17 @@ def test_bundle_adjustment_improves_on_single_frame_on_held_out_frames():
     cams = make_cameras(dist=DIST)
     motion = make_motion(24, seed=2)
     rng = np.random.default_rng(4)
-    obs = np.moveaxis(observe(cams, motion.world(H), 0.2, rng), 0, 1)   # (F, V, 15, 2)
-    single = [calibrate_camera(H, obs[0, v], heldout=False).camera for v in range(2)]
+    obs = observe(cams, motion.world(H), 0.2, rng)                      # (V, F, 15, 2)
+    single = [calibrate_camera(H, obs[v, 0], heldout=False).camera for v in range(2)]
     fit, held = np.arange(0, 24, 2), np.arange(1, 24, 2)
-    result = bundle_adjust(single, H, obs[fit])
-    assert result.residuals.shape == (12, 2, 15)
+    result = bundle_adjust(single, H, obs[:, fit])
+    assert result.residuals.shape == (2, 12, 15)
     assert np.all(result.rms() < 0.3)
-    e_single = np.sqrt(np.nanmean(heldout_frame_errors(single, H, obs[held]) ** 2))
-    e_bundle = np.sqrt(np.nanmean(heldout_frame_errors(result.cameras, H, obs[held]) ** 2))
-    e_truth = np.sqrt(np.nanmean(heldout_frame_errors(cams, H, obs[held]) ** 2))
+    same = CameraGroup(single).bundle_adjust(H, obs[:, fit])           # the façade: one call
+    np.testing.assert_allclose(same.residuals, result.residuals)
+    e_single = np.sqrt(np.nanmean(heldout_frame_errors(single, H, obs[:, held]) ** 2))
+    e_bundle = np.sqrt(np.nanmean(heldout_frame_errors(result.cameras, H, obs[:, held]) ** 2))
+    e_truth = np.sqrt(np.nanmean(heldout_frame_errors(cams, H, obs[:, held]) ** 2))
     assert e_bundle < e_single
     assert e_bundle < 1.05 * e_truth
     # the refined distortion approaches the true one

@@ -9,6 +9,11 @@ the gauge; the helmet's known geometry fixes the scale). ``least_squares``
 solves it with an analytic sparse Jacobian: a residual depends only on its
 camera's parameters and its frame's pose (``cv2.projectPoints`` gives the
 camera block, the chain rule the pose block).
+
+Arrays are views-first, as everywhere in :mod:`analysis.capture`:
+observations ``(n_views, n_frames, n_points, 2)``, residuals
+``(n_views, n_frames, n_points)``. :meth:`CameraGroup.bundle_adjust
+<analysis.capture.cameras.CameraGroup.bundle_adjust>` is the same call.
 """
 
 from __future__ import annotations
@@ -21,8 +26,7 @@ import numpy as np
 import scipy.sparse
 from scipy.optimize import least_squares
 
-from analysis.capture.calibration import (LensModel, _jacobian_columns, _pack_intrinsics,
-                                          _unpack_intrinsics)
+from analysis.capture.calibration import LensModel
 from analysis.capture.cameras import Camera, CameraGroup, rodrigues, rotation_vector
 from analysis.capture.headframe import kabsch
 from analysis.errors import WorkbenchError
@@ -35,15 +39,15 @@ class BundleResult:
 
     Attributes
     ----------
-    cameras : list of Camera
+    cameras : CameraGroup
     R : (n_frames, 3, 3) ndarray
         Helmet pose per frame: ``world = R @ helmet + t``.
     t : (n_frames, 3) ndarray
-    residuals : (n_frames, n_views, n_points) ndarray
+    residuals : (n_views, n_frames, n_points) ndarray
         Reprojection error (px) of each observation, NaN where unobserved.
     """
 
-    cameras: list[Camera]
+    cameras: CameraGroup
     R: np.ndarray
     t: np.ndarray
     residuals: np.ndarray
@@ -51,7 +55,7 @@ class BundleResult:
     def rms(self) -> np.ndarray:
         """``(n_views,)`` RMS reprojection error of each camera (px)."""
         r = self.residuals
-        return np.sqrt(np.nanmean(r**2, axis=(0, 2)))
+        return np.sqrt(np.nanmean(r**2, axis=(1, 2)))
 
     @property
     def rms_all(self) -> float:
@@ -59,7 +63,7 @@ class BundleResult:
         return float(np.sqrt(np.nanmean(self.residuals**2)))
 
 
-def initial_poses(cameras: Sequence[Camera], helmet: np.ndarray,
+def initial_poses(cameras: CameraGroup | Sequence[Camera], helmet: np.ndarray,
                   observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Helmet pose per frame from triangulation with fixed cameras and a rigid fit.
 
@@ -67,7 +71,7 @@ def initial_poses(cameras: Sequence[Camera], helmet: np.ndarray,
     ----------
     cameras : sequence of Camera
     helmet : (n_points, 3) ndarray
-    observations : (n_frames, n_views, n_points, 2) ndarray
+    observations : (n_views, n_frames, n_points, 2) ndarray
         Distorted pixels, NaN where unobserved.
 
     Returns
@@ -75,21 +79,20 @@ def initial_poses(cameras: Sequence[Camera], helmet: np.ndarray,
     R : (n_frames, 3, 3) ndarray
     t : (n_frames, 3) ndarray
     """
-    group = CameraGroup(list(cameras))
-    obs = np.moveaxis(np.asarray(observations, dtype=float), 1, 0)
-    world = group.triangulate(obs)
+    world = CameraGroup(list(cameras)).triangulate(np.asarray(observations, dtype=float))
     return kabsch(helmet, world)
 
 
 def _check(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarray) -> np.ndarray:
     obs = np.asarray(observations, dtype=float)
-    if obs.ndim != 4 or obs.shape[1] != len(cameras) or obs.shape[2:] != (len(helmet), 2):
-        raise WorkbenchError(f"observations must be (n_frames, {len(cameras)} views, "
+    if obs.ndim != 4 or obs.shape[0] != len(cameras) or obs.shape[2:] != (len(helmet), 2):
+        raise WorkbenchError(f"observations must be ({len(cameras)} views, n_frames, "
                              f"{len(helmet)} points, 2), got shape {obs.shape}")
     return obs
 
 
-def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: np.ndarray, *,
+def bundle_adjust(cameras: CameraGroup | Sequence[Camera], helmet: np.ndarray,
+                  observations: np.ndarray, *,
                   model: LensModel = LensModel(radial=1, fix_aspect=True), reference: int = 0,
                   fix_cameras: bool = False, poses: tuple[np.ndarray, np.ndarray] | None = None,
                   max_nfev: int = 200, progress: Progress = None) -> BundleResult:
@@ -97,12 +100,12 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
 
     Parameters
     ----------
-    cameras : sequence of Camera
+    cameras : CameraGroup or sequence of Camera
         Starting cameras (e.g. single-frame calibrations), world = helmet
         frame of frame `reference`.
     helmet : (n_points, 3) ndarray
         R1..R15 in the head frame (mm).
-    observations : (n_frames, n_views, n_points, 2) ndarray
+    observations : (n_views, n_frames, n_points, 2) ndarray
         Distorted pixels of the reference points; NaN where not seen.
     model : LensModel
         Intrinsics refined for every camera.
@@ -131,7 +134,7 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
     cameras = list(cameras)
     helmet = np.asarray(helmet, dtype=float)
     obs = _check(cameras, helmet, observations)
-    n_frames, n_views, n_points, _ = obs.shape
+    n_views, n_frames, n_points, _ = obs.shape
     valid = np.all(np.isfinite(obs), axis=-1)
     if poses is None:
         R0, t0 = initial_poses(cameras, helmet, obs)
@@ -147,14 +150,14 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
         raise WorkbenchError(f"frame {int(lost[0])}: too few reference points seen in both "
                              f"views to place the helmet")
     n_cam = 0 if fix_cameras else 6 + model.n_intrinsics
-    cam0 = [np.concatenate([rotation_vector(c.R), c.t, _pack_intrinsics(c, model)])
+    cam0 = [np.concatenate([rotation_vector(c.R), c.t, model.pack(c)])
             for c in cameras]
     x0 = np.concatenate([np.concatenate(cam0) if n_cam else np.zeros(0),
                          np.concatenate([rotation_vector(R0[free_frames]),
                                          t0[free_frames]], axis=1).ravel()])
     frame_slot = np.full(n_frames, -1)
     frame_slot[free_frames] = np.arange(len(free_frames))
-    fv, vv, pv = np.nonzero(valid)
+    vv, fv, pv = np.nonzero(valid)
     target = obs[valid]
     calls = [0]
 
@@ -164,7 +167,7 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
             cams = []
             for v, c in enumerate(cameras):
                 p = x[v * n_cam:(v + 1) * n_cam]
-                K, dist = _unpack_intrinsics(p[6:], c, model)
+                K, dist = model.unpack(p[6:], c)
                 cams.append(Camera(name=c.name, K=K, dist=dist, R=rodrigues(p[:3]), t=p[3:6],
                                    size=c.size))
         q = x[n_views * n_cam:].reshape(-1, 6)
@@ -177,10 +180,7 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
     def predict(x: np.ndarray) -> np.ndarray:
         cams, R, t = unpack(x)
         world = np.einsum("fij,nj->fni", R, helmet) + t[:, None, :]
-        out = np.empty((n_frames, n_views, n_points, 2))
-        for v, c in enumerate(cams):
-            out[:, v] = c.project(world)
-        return out
+        return np.stack([c.project(world) for c in cams])
 
     def residual(x: np.ndarray) -> np.ndarray:
         calls[0] += 1
@@ -218,8 +218,8 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
             sel = vv == v
             Jv = J[fv[sel], pv[sel]]                                   # (n_sel, 2, 15)
             if n_cam:
-                cam_vals[sel] = _jacobian_columns(Jv.reshape(-1, Jv.shape[-1]),
-                                                  model).reshape(-1, 2, n_cam)
+                cam_vals[sel] = model.jacobian_columns(
+                    Jv.reshape(-1, Jv.shape[-1])).reshape(-1, 2, n_cam)
             dW = Jv[..., 3:6] @ c.R                                    # d(uv)/d(world)
             pose_vals[sel, :, 3:] = dW
             pose_vals[sel, :, :3] = np.einsum("oaj,ojk->oak", dW, G[fv[sel], pv[sel]])
@@ -235,12 +235,12 @@ def bundle_adjust(cameras: Sequence[Camera], helmet: np.ndarray, observations: n
                             tr_solver="exact" if dense else "lsmr",
                             xtol=1e-10, ftol=1e-10, max_nfev=max_nfev)
     cams, R, t = unpack(sol.x)
-    res = np.full((n_frames, n_views, n_points), np.nan)
+    res = np.full((n_views, n_frames, n_points), np.nan)
     res[valid] = np.linalg.norm(predict(sol.x)[valid] - target, axis=-1)
-    return BundleResult(cameras=cams, R=R, t=t, residuals=res)
+    return BundleResult(cameras=CameraGroup(list(cams)), R=R, t=t, residuals=res)
 
 
-def heldout_frame_errors(cameras: Sequence[Camera], helmet: np.ndarray,
+def heldout_frame_errors(cameras: CameraGroup | Sequence[Camera], helmet: np.ndarray,
                          observations: np.ndarray) -> np.ndarray:
     """Reprojection errors on frames the cameras were not fitted to.
 
@@ -250,13 +250,13 @@ def heldout_frame_errors(cameras: Sequence[Camera], helmet: np.ndarray,
 
     Parameters
     ----------
-    cameras : sequence of Camera
+    cameras : CameraGroup or sequence of Camera
     helmet : (n_points, 3) ndarray
-    observations : (n_frames, n_views, n_points, 2) ndarray
+    observations : (n_views, n_frames, n_points, 2) ndarray
 
     Returns
     -------
-    (n_frames, n_views, n_points) ndarray
+    (n_views, n_frames, n_points) ndarray
         px, NaN where unobserved.
     """
     return bundle_adjust(cameras, helmet, observations, fix_cameras=True).residuals

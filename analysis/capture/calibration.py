@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import least_squares
 
-from analysis.capture.cameras import IMAGE_SIZE, Camera, rodrigues, rotation_vector
+from analysis.capture.cameras import CAMERA_KEYS, IMAGE_SIZE, Camera, rodrigues, rotation_vector
 from analysis.errors import WorkbenchError
 
 MIN_POINTS = 6
@@ -105,8 +105,8 @@ class CameraCalibration:
         held = data.get("heldout_residuals", {})
         dlt = data.get("dlt") or dlt_coefficients(camera.P).tolist()
         extra = {k: v for k, v in data.items() if k not in {
-            "K", "dist", "R", "t", "P", "image_size", "frame", "method", "points", "residuals",
-            "heldout_residuals", "rms_px", "heldout_rms_px", "dlt"}}
+            *CAMERA_KEYS, "frame", "method", "points", "residuals", "heldout_residuals",
+            "rms_px", "heldout_rms_px", "dlt"}}
         return cls(camera=camera, names=names,
                    residuals=np.array([_nan(res.get(n)) for n in names]),
                    heldout=np.array([_nan(held.get(n)) for n in names]),
@@ -351,53 +351,72 @@ class LensModel:
         return (1 if self.fix_aspect else 2) + (0 if self.fix_principal_point else 2) + \
             self.radial + (2 if self.tangential else 0)
 
+    def pack(self, camera: Camera) -> np.ndarray:
+        """The intrinsics of `camera` this model fits, as a parameter vector.
 
-def _pack_intrinsics(camera: Camera, model: LensModel) -> np.ndarray:
-    K, d = camera.K, camera.dist
-    p = [math.sqrt(K[0, 0] * K[1, 1])] if model.fix_aspect else [K[0, 0], K[1, 1]]
-    if not model.fix_principal_point:
-        p += [K[0, 2], K[1, 2]]
-    p += [d[0], d[1], d[4]][:model.radial]
-    if model.tangential:
-        p += [d[2], d[3]]
-    return np.array(p, dtype=float)
+        In order: ``f`` (or ``fx, fy``), ``cx, cy`` (unless fixed), the radial
+        terms ``k1, k2, k3`` fitted, ``p1, p2`` (if tangential).
 
+        Returns
+        -------
+        (n_intrinsics,) ndarray
 
-def _unpack_intrinsics(p: np.ndarray, camera: Camera, model: LensModel
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    i = 0
-    if model.fix_aspect:
-        fx = fy = p[0]
-        i = 1
-    else:
-        fx, fy = p[0], p[1]
-        i = 2
-    if model.fix_principal_point:
-        cx, cy = camera.K[0, 2], camera.K[1, 2]
-    else:
-        cx, cy = p[i], p[i + 1]
-        i += 2
-    dist = np.zeros(5)
-    radial = p[i:i + model.radial]
-    dist[[0, 1, 4][:model.radial]] = radial
-    i += model.radial
-    if model.tangential:
-        dist[2:4] = p[i:i + 2]
-    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    return K, dist
+        Examples
+        --------
+        >>> cam = Camera("v", K=[[800, 0, 360], [0, 810, 288], [0, 0, 1]], dist=[-0.1, 0.02])
+        >>> LensModel(radial=2).pack(cam).tolist()
+        [800.0, 810.0, 360.0, 288.0, -0.1, 0.02]
+        >>> K, dist = LensModel(radial=2).unpack(LensModel(radial=2).pack(cam), cam)
+        >>> bool(np.allclose(K, cam.K) and np.allclose(dist, cam.dist))
+        True
+        """
+        K, d = camera.K, camera.dist
+        p = [math.sqrt(K[0, 0] * K[1, 1])] if self.fix_aspect else [K[0, 0], K[1, 1]]
+        if not self.fix_principal_point:
+            p += [K[0, 2], K[1, 2]]
+        p += [d[0], d[1], d[4]][:self.radial]
+        if self.tangential:
+            p += [d[2], d[3]]
+        return np.array(p, dtype=float)
 
+    def unpack(self, params: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """``K`` (3, 3) and ``dist`` (5,) from a vector of :meth:`pack`.
 
-def _jacobian_columns(J: np.ndarray, model: LensModel) -> np.ndarray:
-    """Columns of ``cv2.projectPoints``' Jacobian (rvec, tvec, fx, fy, cx, cy, k1, k2, p1, p2,
-    k3) arranged as our parameter vector."""
-    cols = [J[:, 0:6]]
-    cols.append((J[:, 6] + J[:, 7])[:, None] if model.fix_aspect else J[:, 6:8])
-    if not model.fix_principal_point:
-        cols.append(J[:, 8:10])
-    cols.append(J[:, [10, 11, 14][:model.radial]])
-    if model.tangential:
-        cols.append(J[:, 12:14])
-    return np.hstack(cols)
+        What the model does not fit is taken from `camera` (a fixed principal
+        point) or zero (distortion terms not fitted); the skew is zero.
+        """
+        p = params
+        if self.fix_aspect:
+            fx = fy = p[0]
+            i = 1
+        else:
+            fx, fy = p[0], p[1]
+            i = 2
+        if self.fix_principal_point:
+            cx, cy = camera.K[0, 2], camera.K[1, 2]
+        else:
+            cx, cy = p[i], p[i + 1]
+            i += 2
+        dist = np.zeros(5)
+        dist[[0, 1, 4][:self.radial]] = p[i:i + self.radial]
+        i += self.radial
+        if self.tangential:
+            dist[2:4] = p[i:i + 2]
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        return K, dist
+
+    def jacobian_columns(self, J: np.ndarray) -> np.ndarray:
+        """Columns of ``cv2.projectPoints``' Jacobian ``(2n, 15)`` (rvec, tvec, fx, fy, cx,
+        cy, k1, k2, p1, p2, k3, ...) for the pose and this model's :meth:`pack` vector:
+        ``(2n, 6 + n_intrinsics)``."""
+        cols = [J[:, 0:6]]
+        cols.append((J[:, 6] + J[:, 7])[:, None] if self.fix_aspect else J[:, 6:8])
+        if not self.fix_principal_point:
+            cols.append(J[:, 8:10])
+        cols.append(J[:, [10, 11, 14][:self.radial]])
+        if self.tangential:
+            cols.append(J[:, 12:14])
+        return np.hstack(cols)
 
 
 def refine_camera(camera: Camera, points3d: np.ndarray, points2d: np.ndarray, *,
@@ -428,10 +447,10 @@ def refine_camera(camera: Camera, points3d: np.ndarray, points2d: np.ndarray, *,
     points3d, points2d = _as_pairs(points3d, points2d)
     obj = np.ascontiguousarray(points3d, dtype=np.float64)
     target = points2d.ravel()
-    x0 = np.concatenate([rotation_vector(camera.R), camera.t, _pack_intrinsics(camera, model)])
+    x0 = np.concatenate([rotation_vector(camera.R), camera.t, model.pack(camera)])
 
     def project(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        K, dist = _unpack_intrinsics(x[6:], camera, model)
+        K, dist = model.unpack(x[6:], camera)
         uv, J = cv2.projectPoints(obj, x[:3].copy(), x[3:6].copy(), K, dist)
         return uv.reshape(-1), J
 
@@ -439,12 +458,12 @@ def refine_camera(camera: Camera, points3d: np.ndarray, points2d: np.ndarray, *,
         return project(x)[0] - target
 
     def jacobian(x: np.ndarray) -> np.ndarray:
-        return _jacobian_columns(project(x)[1], model)
+        return model.jacobian_columns(project(x)[1])
 
     method = "lm" if len(target) >= len(x0) else "trf"
     sol = least_squares(residual, x0, jac=jacobian, method=method, x_scale="jac",
                         xtol=1e-12, ftol=1e-12, max_nfev=200)
-    K, dist = _unpack_intrinsics(sol.x[6:], camera, model)
+    K, dist = model.unpack(sol.x[6:], camera)
     return Camera(name=camera.name, K=K, dist=dist, R=rodrigues(sol.x[:3]), t=sol.x[3:6],
                   size=camera.size)
 

@@ -1,22 +1,52 @@
 """Pinhole cameras with OpenCV-style lens distortion, one view or a stacked group.
 
-Shape convention (as aniposelib): views, then points, then coordinates; a
-missing observation is NaN. Distortion coefficients follow OpenCV's order
-``[k1, k2, p1, p2, k3]``; ``P = K [R | t]`` maps world millimetres to
-*undistorted* pixels, and :meth:`Camera.project` adds the distortion, giving
-the pixels the camera sees.
+Shape convention (as aniposelib): views, then frames or points, then
+coordinates; a missing observation is NaN. Distortion coefficients follow
+OpenCV's order ``[k1, k2, p1, p2, k3]``; ``P = K [R | t]`` maps world
+millimetres to *undistorted* pixels, and :meth:`Camera.project` adds the
+distortion, giving the pixels the camera sees.
+
+:class:`CameraGroup` is the façade: calibrate, bundle-adjust, project,
+triangulate, reprojection error, to and from JSON. One camera's JSON form
+(``calibration.json`` and the simulator's ``truth.json`` alike) is written by
+:func:`camera_to_json` and read by :func:`camera_from_json`.
+
+Examples
+--------
+>>> K = [[800.0, 0.0, 360.0], [0.0, 800.0, 288.0], [0.0, 0.0, 1.0]]
+>>> left = Camera("left", K=K, dist=[-0.1], t=[0.0, 0.0, 1000.0])
+>>> right = Camera("right", K=K, R=rodrigues([0.0, -0.3, 0.0]), t=[300.0, 0.0, 1000.0])
+>>> group = CameraGroup([left, right])
+>>> X = np.array([[0.0, 0.0, 0.0], [20.0, -10.0, 30.0]])
+>>> uv = group.project(X)                      # (n_views, n_points, 2) distorted pixels
+>>> uv.shape
+(2, 2, 2)
+>>> bool(np.allclose(group.triangulate(uv), X))
+True
+>>> again = CameraGroup.from_json(group.to_json())
+>>> again.names, bool(np.allclose(again.P, group.P))
+(['left', 'right'], True)
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
 from analysis.errors import WorkbenchError
 
+if TYPE_CHECKING:
+    from analysis.capture.bundle import BundleResult
+    from analysis.capture.calibration import CameraCalibration, LensModel
+
 IMAGE_SIZE = (720, 576)
+
+#: The keys of one camera's JSON object (``calibration.json`` and ``truth.json``;
+#: docs/formats.md). Writers may add more (the calibration's residuals, the
+#: simulator's ``centre``); readers ignore what they do not know.
+CAMERA_KEYS = ("K", "dist", "R", "t", "P", "image_size")
 
 
 def rodrigues(rvec: np.ndarray) -> np.ndarray:
@@ -126,6 +156,86 @@ def _dist5(dist: Any) -> np.ndarray:
     return d
 
 
+class CameraParameters(NamedTuple):
+    """What :func:`camera_from_json` reads: the fields of a :class:`Camera` but its name."""
+
+    K: np.ndarray
+    dist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    size: tuple[int, int]
+
+
+def camera_to_json(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray,
+                   size: Sequence[int]) -> dict[str, Any]:
+    """One camera as its JSON object, with the keys :data:`CAMERA_KEYS`.
+
+    Parameters
+    ----------
+    K : (3, 3) ndarray
+    dist : (5,) ndarray
+        ``[k1, k2, p1, p2, k3]``.
+    R : (3, 3) ndarray
+    t : (3,) ndarray
+        World-to-camera: ``X_cam = R @ X + t`` (mm).
+    size : (int, int)
+        Image width and height.
+
+    Returns
+    -------
+    dict
+        ``K``, ``dist``, ``R``, ``t``, ``P = K [R | t]`` as nested lists and
+        ``image_size`` as ``[width, height]``.
+    """
+    K = np.asarray(K, dtype=float)
+    R = np.asarray(R, dtype=float)
+    t = np.asarray(t, dtype=float).reshape(3)
+    P = K @ np.hstack([R, t[:, None]])
+    return {"K": K.tolist(), "dist": _dist5(dist).tolist(), "R": R.tolist(), "t": t.tolist(),
+            "P": P.tolist(), "image_size": [int(size[0]), int(size[1])]}
+
+
+def camera_from_json(data: dict[str, Any], *, name: str = "") -> CameraParameters:
+    """Read one camera's JSON object (:func:`camera_to_json`).
+
+    ``dist`` defaults to no distortion and ``image_size`` to
+    :data:`IMAGE_SIZE`; ``size`` is read where ``image_size`` is absent (the
+    key of ``truth.json`` files written before the two shared this format).
+    ``P`` is not read: it follows from the others.
+
+    Parameters
+    ----------
+    data : dict
+    name : str
+        View name, for the messages.
+
+    Returns
+    -------
+    CameraParameters
+
+    Raises
+    ------
+    WorkbenchError
+        Naming the camera when K, R or t is missing, of the wrong shape or not
+        finite, or the distortion has more than five coefficients.
+    """
+    try:
+        K = np.asarray(data["K"], dtype=float)
+        R = np.asarray(data["R"], dtype=float)
+        t = np.asarray(data["t"], dtype=float).ravel()
+        dist = np.asarray(data.get("dist", np.zeros(5)), dtype=float).ravel()
+        size = tuple(int(v) for v in data.get("image_size", data.get("size", IMAGE_SIZE)))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise WorkbenchError(f"camera '{name}': needs numeric K, R, t ({exc})") from None
+    if K.shape != (3, 3) or R.shape != (3, 3) or t.shape != (3,):
+        raise WorkbenchError(f"camera '{name}': K and R must be 3x3 and t three numbers")
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
+        raise WorkbenchError(f"camera '{name}': K, R and t must be finite")
+    if len(size) != 2:
+        raise WorkbenchError(f"camera '{name}': image_size must be [width, height], got {size}")
+    return CameraParameters(K=K, dist=_dist5(dist), R=R, t=t, size=(size[0], size[1]))
+
+
 @dataclass
 class Camera:
     """One calibrated view.
@@ -216,31 +326,23 @@ class Camera:
                          K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready camera: ``K``, ``dist``, ``R``, ``t``, ``P``, ``image_size``."""
-        return {"K": self.K.tolist(), "dist": self.dist.tolist(), "R": self.R.tolist(),
-                "t": self.t.tolist(), "P": self.P.tolist(), "image_size": list(self.size)}
+        """This camera's JSON object (:func:`camera_to_json`)."""
+        return camera_to_json(self.K, self.dist, self.R, self.t, self.size)
 
     @classmethod
     def from_dict(cls, name: str, data: dict[str, Any]) -> "Camera":
-        """Build a camera from :meth:`to_dict` output (or a ``truth.json`` camera)."""
-        try:
-            K = np.asarray(data["K"], dtype=float)
-            R = np.asarray(data["R"], dtype=float)
-            t = np.asarray(data["t"], dtype=float).ravel()
-            dist = np.asarray(data.get("dist", np.zeros(5)), dtype=float).ravel()
-        except (KeyError, TypeError, ValueError) as exc:
-            raise WorkbenchError(f"camera '{name}': needs numeric K, R, t ({exc})") from None
-        if K.shape != (3, 3) or R.shape != (3, 3) or t.shape != (3,):
-            raise WorkbenchError(f"camera '{name}': K and R must be 3x3 and t three numbers")
-        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
-            raise WorkbenchError(f"camera '{name}': K, R and t must be finite")
-        size = data.get("image_size", data.get("size", IMAGE_SIZE))
-        return cls(name=name, K=K, dist=dist, R=R, t=t, size=tuple(size))
+        """Build a camera from its JSON object (:func:`camera_from_json`), e.g. a
+        ``calibration.json`` or ``truth.json`` camera."""
+        return cls(name, *camera_from_json(data, name=name))
 
 
 @dataclass
 class CameraGroup:
-    """Several views stacked: project, triangulate and measure error in one call.
+    """Several views stacked: the façade of calibration, projection and triangulation.
+
+    Every array is views-first, as in aniposelib: observations are
+    ``(n_views, ..., 2)`` distorted pixels with NaN where a view did not see a
+    point; world points are ``(..., 3)`` mm.
 
     Attributes
     ----------
@@ -262,12 +364,16 @@ class CameraGroup:
     def __len__(self) -> int:
         return len(self.cameras)
 
+    def __iter__(self) -> Iterator[Camera]:
+        return iter(self.cameras)
+
     def __getitem__(self, name: str) -> Camera:
         for c in self.cameras:
             if c.name == name:
                 return c
         raise KeyError(name)
 
+    # -- geometry ----------------------------------------------------------------
     def project(self, points3d: np.ndarray) -> np.ndarray:
         """``(n_views, ..., 2)`` distorted pixels of world points ``(..., 3)``."""
         return np.stack([c.project(points3d) for c in self.cameras])
@@ -279,7 +385,13 @@ class CameraGroup:
 
     def triangulate(self, points2d: np.ndarray, *, refine: bool = True) -> np.ndarray:
         """World points from distorted observations ``(n_views, ..., 2)``; see
-        :func:`analysis.capture.triangulation.triangulate`."""
+        :func:`analysis.capture.triangulation.triangulate`.
+
+        Returns
+        -------
+        (..., 3) ndarray
+            mm; NaN where fewer than two views saw the point.
+        """
         from analysis.capture.triangulation import triangulate
 
         pts = self.undistort(points2d)
@@ -288,7 +400,8 @@ class CameraGroup:
         return out.reshape(shape + (3,))
 
     def reprojection_error(self, points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
-        """``(n_views, ...)`` distance in px between observations and projections."""
+        """``(n_views, ...)`` distance in px between observations ``(n_views, ..., 2)``
+        and the projections of `points3d` ``(..., 3)``; NaN where unobserved."""
         self._check_views(points2d)
         return np.linalg.norm(self.project(points3d) - np.asarray(points2d, dtype=float), axis=-1)
 
@@ -297,10 +410,108 @@ class CameraGroup:
             raise WorkbenchError(f"expected observations from {len(self)} views "
                                  f"({', '.join(self.names)}), got {len(points2d)}")
 
+    # -- calibration -------------------------------------------------------------
     @classmethod
-    def from_dicts(cls, cameras: dict[str, dict[str, Any]],
-                   names: Sequence[str] | None = None) -> "CameraGroup":
-        """Group from ``{view: camera dict}`` (:meth:`Camera.to_dict` or ``truth.json``
-        form), in the order of `names` (default: the dict's)."""
+    def calibrate(cls, points3d: np.ndarray, points2d: np.ndarray, *, names: Sequence[str],
+                  point_names: Sequence[str] | None = None,
+                  size: tuple[int, int] = IMAGE_SIZE, model: "LensModel | str" = "auto",
+                  **options: Any) -> tuple["CameraGroup", list["CameraCalibration"]]:
+        """Calibrate every view from reference points of known 3D position.
+
+        Each view by :func:`~analysis.capture.calibration.calibrate_camera`
+        (normalised DLT, then least-squares refinement): the views share the
+        world frame of `points3d`.
+
+        Parameters
+        ----------
+        points3d : (n_points, 3) ndarray
+            Reference points, mm.
+        points2d : (n_views, n_points, 2) ndarray
+            Their distorted pixels per view; NaN where not seen.
+        names : sequence of str
+            View names.
+        point_names : sequence of str, optional
+            Reference point names, for the messages and residual tables.
+        size : (int, int)
+            Image width and height.
+        model : LensModel or "auto"
+        **options
+            More keywords of :func:`~analysis.capture.calibration.calibrate_camera`.
+
+        Returns
+        -------
+        group : CameraGroup
+        calibrations : list of CameraCalibration
+            Per view: residuals, held-out residuals, method.
+
+        Raises
+        ------
+        CalibrationError
+            Naming the view whose observations cannot be calibrated from.
+        """
+        from analysis.capture.calibration import CalibrationError, calibrate_camera
+
+        names = list(names)
+        if len(points2d) != len(names):
+            raise WorkbenchError(f"expected observations from {len(names)} views "
+                                 f"({', '.join(names)}), got {len(points2d)}")
+        cals = []
+        for name, obs in zip(names, points2d):
+            try:
+                cals.append(calibrate_camera(points3d, obs, names=point_names, name=name,
+                                             size=size, model=model, **options))
+            except CalibrationError as exc:
+                raise CalibrationError(f"camera '{name}': {exc.message}", path=exc.path) from None
+        return cls([c.camera for c in cals]), cals
+
+    def bundle_adjust(self, helmet: np.ndarray, observations: np.ndarray,
+                      **options: Any) -> "BundleResult":
+        """Refine the cameras and a rigid object's pose per frame together.
+
+        See :func:`analysis.capture.bundle.bundle_adjust`.
+
+        Parameters
+        ----------
+        helmet : (n_points, 3) ndarray
+            The object's points (mm) in its own frame.
+        observations : (n_views, n_frames, n_points, 2) ndarray
+            Distorted pixels, NaN where unobserved.
+        **options
+            ``model``, ``reference``, ``fix_cameras``, ``poses``, ``max_nfev``,
+            ``progress``.
+
+        Returns
+        -------
+        BundleResult
+            ``.cameras`` is the refined :class:`CameraGroup`.
+        """
+        from analysis.capture.bundle import bundle_adjust
+
+        return bundle_adjust(self, helmet, observations, **options)
+
+    # -- files -------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        """``{"version": 1, "units": "mm", "cameras": {view: camera}}``, each camera as
+        :func:`camera_to_json`: the layout of ``calibration.json`` without the residuals."""
+        return {"version": 1, "units": "mm",
+                "cameras": {c.name: c.to_dict() for c in self.cameras}}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], names: Sequence[str] | None = None) -> "CameraGroup":
+        """Group from :meth:`to_json` output (or a ``calibration.json`` or ``truth.json``
+        document): its ``"cameras"``, in the order of `names` (default: the document's).
+
+        Raises
+        ------
+        WorkbenchError
+            When there is no ``"cameras"`` object, a named view is missing or a
+            camera is malformed.
+        """
+        cameras = data.get("cameras") if isinstance(data, dict) else None
+        if not isinstance(cameras, dict):
+            raise WorkbenchError("expected an object with a 'cameras' object")
         names = list(cameras) if names is None else list(names)
+        missing = [n for n in names if n not in cameras]
+        if missing:
+            raise WorkbenchError(f"no camera '{missing[0]}' (cameras: {', '.join(cameras)})")
         return cls([Camera.from_dict(n, cameras[n]) for n in names])

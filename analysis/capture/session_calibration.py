@@ -68,7 +68,7 @@ class SessionCalibration:
     @property
     def group(self) -> CameraGroup:
         """The calibrated cameras as a :class:`CameraGroup`, in view order."""
-        return CameraGroup([c.camera for c in self.calibrations.values()])
+        return _group(self.calibrations, list(self.calibrations))
 
 
 # -- reference observations ---------------------------------------------------------
@@ -253,9 +253,11 @@ def _bundle_frames(store, views: list[str], reference: int, n: int) -> list[int]
 
 
 def _observation_stack(store, views: list[str], frames: list[int],
-                       reference: ReferenceObservations) -> np.ndarray:
-    obs = np.stack([np.stack([_tracks_at(store, v, f) for v in views]) for f in frames])
-    obs[0] = np.stack([reference.points[v] for v in views])
+                       reference: ReferenceObservations | None = None) -> np.ndarray:
+    """``(n_views, n_frames, 15, 2)`` tracked R1..R15; frame 0 from `reference` if given."""
+    obs = np.stack([np.stack([_tracks_at(store, v, f) for f in frames]) for v in views])
+    if reference is not None:
+        obs[:, 0] = np.stack([reference.points[v] for v in views])
     return obs
 
 
@@ -330,11 +332,11 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
         if frames:
             from analysis.capture.bundle import heldout_frame_errors
 
-            obs = np.stack([np.stack([_tracks_at(store, v, f) for v in views]) for f in frames])
-            err = heldout_frame_errors([cals[v].camera for v in views], helmet, obs)
+            err = heldout_frame_errors(_group(cals, views), helmet,
+                                       _observation_stack(store, views, frames))
             for k, view in enumerate(views):
                 cals[view].extra["heldout_frames"] = frames
-                cals[view].extra["heldout_frames_px"] = float(np.sqrt(np.nanmean(err[:, k] ** 2)))
+                cals[view].extra["heldout_frames_px"] = float(np.sqrt(np.nanmean(err[k] ** 2)))
     if bundle:
         bmodel = LensModel(radial=1, fix_aspect=True) if isinstance(model, str) else model
         summary = _run_bundle(store, views, ref, helmet, cals, bmodel, bundle_frames,
@@ -349,8 +351,12 @@ def calibrate_session(session: Session, store, *, frame: int | None = None,
     return SessionCalibration(calibrations=cals, observations=ref, bundle=summary)
 
 
+def _group(cals: dict[str, CameraCalibration], views: list[str]) -> CameraGroup:
+    return CameraGroup([cals[v].camera for v in views])
+
+
 def _run_bundle(store, views, ref, helmet, cals, model, n_frames, tick) -> dict[str, Any]:
-    from analysis.capture.bundle import bundle_adjust, heldout_frame_errors
+    from analysis.capture.bundle import heldout_frame_errors
 
     if any(store.get_tracks(v) is None for v in views):
         raise WorkbenchError("bundle adjustment needs the 2D tracks of R1..R15 in both views: "
@@ -360,15 +366,15 @@ def _run_bundle(store, views, ref, helmet, cals, model, n_frames, tick) -> dict[
         raise WorkbenchError(f"bundle adjustment needs R1..R15 tracked in at least 4 frames of "
                              f"both views, found {len(frames)}")
     obs = _observation_stack(store, views, frames, ref)
-    single = [cals[v].camera for v in views]
+    single = _group(cals, views)
     fit = [0] + list(range(2, len(frames), 2))
     held = list(range(1, len(frames), 2))
-    first = bundle_adjust(single, helmet, obs[fit], model=model)
+    first = single.bundle_adjust(helmet, obs[:, fit], model=model)
     tick(1)
-    e_single = heldout_frame_errors(single, helmet, obs[held])
-    e_bundle = heldout_frame_errors(first.cameras, helmet, obs[held])
+    e_single = heldout_frame_errors(single, helmet, obs[:, held])
+    e_bundle = heldout_frame_errors(first.cameras, helmet, obs[:, held])
     tick(2)
-    final = bundle_adjust(first.cameras, helmet, obs, model=model)
+    final = first.cameras.bundle_adjust(helmet, obs, model=model)
     tick(3)
     for v, cam in zip(views, final.cameras):
         cal = cals[v]
@@ -382,5 +388,5 @@ def _run_bundle(store, views, ref, helmet, cals, model, n_frames, tick) -> dict[
     return {"frames": len(frames), "frame_list": frames,
             "rms_px": {v: float(r) for v, r in zip(views, final.rms())},
             "heldout_frames": [frames[i] for i in held],
-            "heldout_single_px": {v: float(r) for v, r in zip(views, rms(e_single, (0, 2)))},
-            "heldout_bundle_px": {v: float(r) for v, r in zip(views, rms(e_bundle, (0, 2)))}}
+            "heldout_single_px": {v: float(r) for v, r in zip(views, rms(e_single, (1, 2)))},
+            "heldout_bundle_px": {v: float(r) for v, r in zip(views, rms(e_bundle, (1, 2)))}}

@@ -5,6 +5,11 @@ y up, z towards the cameras (the speaker faces about +z), x towards the
 "left" camera, which stands on the speaker's left. OpenCV's camera
 convention (x right, y down, z along the optical axis) and distortion model
 (k1, k2, p1, p2, k3) are used, so truth cameras are what ``cv2`` expects.
+
+The simulator projects with OpenCV, independently of the camera model it is
+used to test (:mod:`analysis.capture.cameras`); the two share only the file
+format of a camera (:func:`~analysis.capture.cameras.camera_to_json`), so that
+``truth.json`` and ``calibration.json`` cameras are read alike.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from analysis.capture.cameras import camera_from_json, camera_to_json
 
 
 @dataclass(frozen=True)
@@ -53,10 +60,16 @@ class TruthCamera:
         return -self.R.T @ self.t
 
     def to_json(self) -> dict:
-        """The truth.json entry of this camera."""
-        return {"K": self.K.tolist(), "dist": self.dist.tolist(), "R": self.R.tolist(),
-                "t": self.t.tolist(), "P": self.P.tolist(),
-                "centre": self.centre.tolist(), "size": list(self.size)}
+        """The truth.json entry of this camera: the camera format of ``calibration.json``
+        (:func:`~analysis.capture.cameras.camera_to_json`) plus ``centre``."""
+        out = camera_to_json(self.K, self.dist, self.R, self.t, self.size)
+        out["centre"] = self.centre.tolist()
+        return out
+
+    @classmethod
+    def from_json(cls, name: str, data: dict) -> "TruthCamera":
+        """Read a camera of truth.json (:meth:`to_json`) for view `name`."""
+        return cls(name, *camera_from_json(data, name=name))
 
 
 def look_at(centre: np.ndarray, target: np.ndarray, *, roll: float = 0.0) -> np.ndarray:

@@ -1,10 +1,12 @@
 """``truth.json``: the ground truth of a simulated session (DESIGN "Conventions").
 
-Layout (other checks read it; more keys are added, never renamed)::
+Layout (other checks read it; more keys are added, never renamed, but for the
+cameras' ``size``, now ``image_size`` as in ``calibration.json``: one camera format,
+:func:`analysis.capture.cameras.camera_to_json`, whose reader still takes ``size``)::
 
     {"version": 1, "fps": 50.0, "n_frames": N,
      "start_frame": {"left": 0, "right": 3},
-     "cameras": {"left": {"K", "dist", "R", "t", "P", "centre", "size"}, ...},
+     "cameras": {"left": {"K", "dist", "R", "t", "P", "image_size", "centre"}, ...},
      "markers": ["P1", "P2", "P3", "P4", "P2b", "R1", ..., "R15"],
      "head": {"P1": N x [x, y, z], ...}, "world": {...},
      "head_pose": N x {"R": 3x3, "t": [3]},          # world = R @ head + t
@@ -136,9 +138,7 @@ def read_truth(path: str | Path) -> Truth:
         markers = tuple(data["markers"])
         cameras = {}
         for name, c in data["cameras"].items():
-            cameras[name] = TruthCamera(name=name, K=np.array(c["K"], float),
-                                        dist=np.array(c["dist"], float), R=np.array(c["R"], float),
-                                        t=np.array(c["t"], float), size=tuple(c.get("size", (720, 576))))
+            cameras[name] = TruthCamera.from_json(name, c)
         head = _stack(data["head"], markers, 3)
         world = _stack(data["world"], markers, 3)
         head_R = np.array([p["R"] for p in data["head_pose"]], dtype=float)

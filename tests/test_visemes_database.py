@@ -205,3 +205,54 @@ def test_several_sessions_pooled(planned, tmp_path):
     assert db["edits"]["skipped"][0]["session"] == "day1"
     assert db["speaker"] == "sim"
     validate_database(db)
+
+
+def test_commands_cluster_decide_database_table(session, tmp_path, capsys):
+    from analysis.cli import main
+
+    folder = str(session.folder)
+    assert main(["cluster", folder, "--runs", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "Table 2: consonantal visemes" in out and "⟨p2⟩" in out
+    assert main(["decide", folder, "list"]) == 0
+    listing = capsys.readouterr().out
+    assert listing.startswith("i")
+    assert main(["decide", folder, "move", "0.0", "t1"]) == 2
+    assert "of [t]" in capsys.readouterr().err
+    assert main(["decide", folder, "exclude", "0.0"]) == 0
+    capsys.readouterr()
+    out_json = tmp_path / "v.json"
+    assert main(["database", folder, "-o", str(out_json), "--speaker", "sim",
+                 "--csv", str(tmp_path / "v.csv")]) == 0
+    capsys.readouterr()
+    db = read_database(out_json)
+    assert db["excluded"] == ["0.0"] and db["speaker"] == "sim"
+    assert main(["decide", folder, "undo"]) == 0
+    assert "undone: exclude" in capsys.readouterr().out
+    assert main(["table", str(out_json), "--csv", str(tmp_path / "t.csv")]) == 0
+    assert "⟨a⟩" in capsys.readouterr().out
+    assert (tmp_path / "t.csv").read_text(encoding="utf-8") == \
+        (tmp_path / "v.csv").read_text(encoding="utf-8")
+    assert main(["cluster", folder, "--k-range", "4-2"]) == 2
+    assert "k range" in capsys.readouterr().err
+    (tmp_path / "broken.json").write_text('{"format": "visemes-database", "version": 1}',
+                                          encoding="utf-8")
+    assert main(["table", str(tmp_path / "broken.json")]) == 2
+    err = capsys.readouterr().err
+    assert "broken.json: $: '" in err and "' is a required property" in err
+
+
+def test_export_writes_the_database(session, tmp_path):
+    from analysis.visemes.build import export_visemes
+
+    with open_store(session) as store:
+        assert export_visemes(session, store, tmp_path / "out") == []      # nothing clustered
+        visemes_session(session, store, settings=FAST)
+        files = export_visemes(session, store, tmp_path / "out")
+        assert [f.name for f in files] == ["visemes.json", "visemes_table.csv"]
+        assert read_database(files[0])["visemes"] == store.get_visemes()["visemes"]
+        records = store.get_targets()
+        records[3]["target_s"] += 0.01
+        store.put_targets(records)
+        with pytest.raises(WorkbenchError, match="out of date"):
+            export_visemes(session, store, tmp_path / "out2")

@@ -22,12 +22,13 @@ the next prompt of ``session.json``, and align phones within each word.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress, report
 from analysis.session.audio import resample
 from analysis.speech.confidence import warp_confidence
 from analysis.speech.dtw import cost_matrix, dtw, warp_times
@@ -373,7 +374,7 @@ def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> 
 
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
           settings: AlignSettings | None = None,
-          progress: Callable[[int, int], object] | None = None) -> Segmentation:
+          progress: Progress = None) -> Segmentation:
     """Segment a recording of `text` into words and phones.
 
     Parameters
@@ -452,7 +453,7 @@ def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
 
 def segment_session(session, store=None, *, voice: str | None = None,
                     settings: AlignSettings | None = None,
-                    progress: Callable[[int, int], object] | None = None) -> Segmentation:
+                    progress: Progress = None) -> Segmentation:
     """Segment a session's audio: words by speech/silence, each given the next prompt of
     ``session.json``, then phones aligned inside each word.
 
@@ -503,7 +504,7 @@ def segment_session(session, store=None, *, voice: str | None = None,
 
 def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
                   voice: str = "pt-br", settings: AlignSettings | None = None,
-                  progress: Callable[[int, int], object] | None = None,
+                  progress: Progress = None,
                   source=None) -> Segmentation:
     """Words by speech/silence detection, each given the next of `prompts`, then phones
     aligned inside each word (:func:`align_utterance` on the word and its surroundings).
@@ -552,8 +553,7 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
             word_rows.append([spoken[0].start, spoken[-1].end, prompts[k]])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
             conf.append(piece_seg.confidence_points())
-        if progress is not None and progress(n + 1, len(heard)) is False:
-            raise Cancelled("segmentation cancelled")
+        report(progress, n + 1, len(heard), what="segmentation cancelled")
     return Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
                         confidence=np.concatenate(conf) if conf else ())
 

@@ -12,12 +12,13 @@ the longest piece (at most :data:`MAX_PIECE_S` of speech), not of the recording.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
+from analysis.progress import Progress, report
 from analysis.speech.espeak import synthesize
 from analysis.speech.segmentation import Segmentation
 
@@ -201,7 +202,7 @@ def plan_pieces(samples: np.ndarray, sample_rate: int, words: Sequence[str],
 
 
 def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
-               settings=None, progress: Callable[[int, int], object] | None = None,
+               settings=None, progress: Progress = None,
                offset_s: float = 0.0, duration: float | None = None) -> Segmentation:
     """Align a recording of any length to its text (see the module docstring).
 
@@ -255,8 +256,7 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
         phone_rows += [[p.start, p.end, p.label] for p in result.segmentation.phones
                        if p.label]
         conf.append(result.segmentation.confidence_points())
-        if progress is not None and progress(k + 1, len(pieces)) is False:
-            raise Cancelled("alignment cancelled")
+        report(progress, k + 1, len(pieces), what="alignment cancelled")
     return Segmentation(word_rows, phone_rows,
                         duration=total + offset_s if duration is None else duration,
                         aligner=FIRST_PASS, confidence=np.concatenate(conf))

@@ -103,9 +103,9 @@ def test_bad_settings_are_refused():
     with pytest.raises(WorkbenchError, match="min_area"):
         DetectionSettings(min_area=50, max_area=10)
     with pytest.raises(WorkbenchError, match="unknown detection setting 'treshold'"):
-        DetectionSettings.from_json({"treshold": 3})
+        DetectionSettings.from_dict({"treshold": 3})
     s = DetectionSettings(threshold=55, rois={"left": (1, 2, 30, 40)})
-    assert DetectionSettings.from_json(s.to_json()) == s
+    assert DetectionSettings.from_dict(s.to_dict()) == s
 
 
 PARTICLES = dict(invert=True, threshold=6, min_contrast=3, min_area=2, max_area=200,

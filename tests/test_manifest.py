@@ -24,7 +24,7 @@ def test_minimal_session_loads(minimal_session):
 def test_write_then_read_is_identity(minimal_session):
     s = load_session(minimal_session)
     write_session(s)
-    assert load_session(minimal_session).to_json() == s.to_json()
+    assert load_session(minimal_session).to_dict() == s.to_dict()
 
 
 def _edit(folder, **changes):
@@ -97,4 +97,4 @@ def test_interlaced_field_order_is_kept(minimal_session):
     _edit(minimal_session, interlaced=True, field_order="bottom")
     s = load_session(minimal_session)
     assert s.interlaced and s.extra["field_order"] == "bottom"
-    assert s.to_json()["field_order"] == "bottom"
+    assert s.to_dict()["field_order"] == "bottom"

@@ -116,11 +116,11 @@ def test_records_round_trip_and_bad_input():
     head = _head()
     head[:, 3, 1] += np.linspace(0, 1, 60) ** 2
     (tg,) = _one(head, [[0.3, 0.5, "a"]]).targets
-    rec = tg.to_record()
+    rec = tg.to_dict()
     assert set(rec) == {"word", "word_index", "phone", "left", "right", "start_s", "end_s",
                         "target_s", "frame", "marker", "axis", "target", "stationary"}
     assert isinstance(rec["target"], list) and len(rec["target"]) == 12
-    assert Target.from_record(rec) == tg
+    assert Target.from_dict(rec) == tg
     with pytest.raises(WorkbenchError, match="no P4"):
         find_targets(head[:, :3], MARKERS[:3], FPS, [[0.3, 0.5, "a"]], [])
     with pytest.raises(WorkbenchError, match=r"\(n_frames, n_markers, 3\)"):

@@ -91,13 +91,13 @@ def test_estimate_refuses_what_it_cannot_use():
 
 def test_record_round_trip_and_validation():
     c = TMJCentre((1.0, -4.0, 10.0), "entered", None, None, "from a cephalogram")
-    assert TMJCentre.from_record(c.to_record()) == c
+    assert TMJCentre.from_dict(c.to_dict()) == c
     with pytest.raises(WorkbenchError, match="source"):
         TMJCentre((0, 0, 0), "guessed", None, None)
     with pytest.raises(WorkbenchError, match="3 finite"):
         TMJCentre((0, float("nan"), 0), "entered", None, None)
     with pytest.raises(WorkbenchError, match="malformed"):
-        TMJCentre.from_record({"source": "entered"})
+        TMJCentre.from_dict({"source": "entered"})
 
 
 def _with_trajectories(folder, seed=0):

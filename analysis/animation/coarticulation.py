@@ -174,7 +174,7 @@ class CohenMassaro:
     def __post_init__(self):
         self.index = {k: i for i, k in enumerate(self.keys)}
 
-    def to_json(self) -> dict:
+    def to_dict(self) -> dict:
         """JSON form (``save``/``load``)."""
         return {"model": "cohen-massaro", "keys": self.keys, "targets": self.targets.tolist(),
                 "alpha": self.alpha.tolist(), "theta_before": self.theta_before.tolist(),
@@ -182,8 +182,8 @@ class CohenMassaro:
                 "rms_mm": self.rms_mm}
 
     @classmethod
-    def from_json(cls, data: dict, *, path=None) -> "CohenMassaro":
-        """Parameters from :meth:`to_json`'s form."""
+    def from_dict(cls, data: dict, *, path=None) -> "CohenMassaro":
+        """Parameters from :meth:`to_dict`'s form."""
         try:
             keys = [str(k) for k in data["keys"]]
             n = len(keys)
@@ -202,7 +202,7 @@ class CohenMassaro:
         from analysis.session.files import atomic_text
 
         path = Path(path)
-        atomic_text(path, json.dumps(self.to_json(), indent=1))
+        atomic_text(path, json.dumps(self.to_dict(), indent=1))
         return path
 
     @classmethod
@@ -213,7 +213,7 @@ class CohenMassaro:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
             raise WorkbenchError(f"cannot read Cohen-Massaro parameters: {exc}", path=path) from None
-        return cls.from_json(data, path=path)
+        return cls.from_dict(data, path=path)
 
 
 @dataclass(frozen=True)

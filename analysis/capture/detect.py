@@ -161,13 +161,13 @@ class DetectionSettings:
                 raise WorkbenchError(f"region of interest of view '{view}' must be "
                                      f"(x, y, width, height) with a positive size, got {roi!r}")
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data["rois"] = {k: list(map(int, v)) for k, v in self.rois.items()}
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> "DetectionSettings":
+    def from_dict(cls, data: dict[str, Any]) -> "DetectionSettings":
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -40,11 +40,11 @@ from analysis.session.files import atomic_text
 def load_tracking_settings(store) -> TrackingSettings:
     """The settings saved in the project (``documents/settings/tracking``), else defaults."""
     data = store.get_document("settings", "tracking")
-    return TrackingSettings() if data is None else TrackingSettings.from_json(data)
+    return TrackingSettings() if data is None else TrackingSettings.from_dict(data)
 
 
 def save_tracking_settings(store, settings: TrackingSettings) -> None:
-    store.put_document("settings", "tracking", settings.to_json())
+    store.put_document("settings", "tracking", settings.to_dict())
 
 
 def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
@@ -179,7 +179,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     for view, tr in results.items():
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
         store.put_tracks(view, tr.uv, tr.flags, meta={
-            "markers": list(markers), "settings": s.to_json(), "label_frame": firsts[view][0],
+            "markers": list(markers), "settings": s.to_dict(), "label_frame": firsts[view][0],
             "start_frame": int(session.cameras[view].start_frame),
             "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
         store.log("track", f"view {view}: {observed} marker-frames observed, "

@@ -91,19 +91,19 @@ class TrackingSettings:
     def __post_init__(self) -> None:
         validate(self, "tracking setting")
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "detection"}
-        data["detection"] = self.detection.to_json()
+        data["detection"] = self.detection.to_dict()
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> "TrackingSettings":
+    def from_dict(cls, data: dict[str, Any]) -> "TrackingSettings":
         data = dict(data)
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise WorkbenchError(f"unknown tracking setting '{unknown[0]}'")
-        det = DetectionSettings.from_json(data.pop("detection", {}))
+        det = DetectionSettings.from_dict(data.pop("detection", {}))
         return cls(detection=det, **data)
 
 

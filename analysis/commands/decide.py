@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             d.rename(store, args.viseme, args.to)
         if store.get_clustering() is not None:
             from analysis.visemes.clustering import ClusteringSettings
-            settings = ClusteringSettings.from_json(store.get_clustering()["settings"])
+            settings = ClusteringSettings.from_dict(store.get_clustering()["settings"])
             db = visemes_session(session, store, settings=settings)
             print(f"{len(db['visemes'])} visemes, {len(db['edits']['applied'])} decisions; "
                   f"database updated in {session.project_path.name}")

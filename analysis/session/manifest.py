@@ -108,7 +108,7 @@ class Session:
         """R1..R15 in the head frame, ``(15, 3)`` in mm, in marker order."""
         return np.array([self.helmet[name] for name in REFERENCE_POINTS], dtype=float)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """The manifest as written to ``session.json`` (paths relative to the folder)."""
         def rel(p: Path) -> str:
             return os.path.relpath(p, self.folder)
@@ -286,5 +286,5 @@ def load_session(folder: str | Path) -> Session:
 
 def write_session(session: Session) -> Path:
     """Write ``session.json`` atomically and return its path."""
-    write_json_atomic(session.manifest_path, session.to_json())
+    write_json_atomic(session.manifest_path, session.to_dict())
     return session.manifest_path

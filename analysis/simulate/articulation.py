@@ -141,7 +141,7 @@ class Realisation:
     params: np.ndarray
     target: np.ndarray = field(default_factory=lambda: np.zeros(12))
 
-    def to_json(self) -> dict:
+    def to_dict(self) -> dict:
         """This realisation as its ``truth.json`` ``realisations`` entry (times rounded)."""
         return {"word": self.word, "word_index": self.word_index, "phone": self.phone,
                 "start_s": round(self.start_s, 5), "end_s": round(self.end_s, 5),

@@ -130,7 +130,7 @@ class SimulationOptions:
             bad("pause_s", "must be an increasing pair of non-negative seconds")
         return self
 
-    def to_json(self) -> dict:
+    def to_dict(self) -> dict:
         """The options as a JSON object (tuples as lists), as stored in ``truth.json``."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 

@@ -196,7 +196,7 @@ class Plan:
                           for R, t in zip(self.head_R, self.head_t)],
             "image": {v: per_marker(self.image[v], markers) for v in VIEWS},
             "segmentation": self.spoken.segmentation(),
-            "realisations": [r.to_json() for r in self.realisations],
+            "realisations": [r.to_dict() for r in self.realisations],
             "tmj": {"centre_rest": face.tmj_centre.tolist(), "r4": face.r4, "r3": face.r3,
                     "angle_convention": "angle = atan2(z4 - cz(t0), y4 - cy(t0)) in the head frame "
                                         "(Eq. 2 with atan2); P4 = C(t0) + r4 [cos, sin] + translation",
@@ -212,7 +212,7 @@ class Plan:
             "prompts": [w.word for w in self.words],
             "speech": {"voice": opts.voice, "sample_rate": self.spoken.sample_rate,
                        "rates_wpm": self.spoken.rates, "pitches": self.spoken.pitches},
-            "options": opts.to_json(),
+            "options": opts.to_dict(),
         }
 
 

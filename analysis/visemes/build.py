@@ -151,7 +151,7 @@ def _tmj(session, store) -> dict[str, Any] | None:
     except ImportError:
         return None
     try:
-        return tmj_centre_for(session, store).to_record()
+        return tmj_centre_for(session, store).to_dict()
     except WorkbenchError:
         return None
 
@@ -207,7 +207,7 @@ def visemes_session(session, store, *, settings=None, progress: Progress = None,
     stored = store.get_clustering()
     wanted = (settings or ClusteringSettings()).validate()
     if (recluster or stored is None or clustering_out_of_date(store)
-            or stored.get("settings") != wanted.to_json()):
+            or stored.get("settings") != wanted.to_dict()):
         cluster_session(session, store, settings=wanted, progress=progress)
     db = session_database(session, store)
     store.put_visemes(db)

@@ -119,13 +119,13 @@ class ClusteringSettings:
                                  f"{self.min_separation_mm}")
         return self
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["assign"] = list(self.assign)
         return d
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "ClusteringSettings":
+    def from_dict(cls, d: dict[str, Any]) -> "ClusteringSettings":
         d = dict(d)
         d["assign"] = tuple(d.get("assign", ()))
         return cls(**d)
@@ -490,7 +490,7 @@ def cluster_realisations(realisations: Sequence[Any], settings: ClusteringSettin
             target = vocalic[j]
         assignments.append({"phone": u, "viseme": target["name"], "distance_mm": round(dist, 4),
                             "members": [ids[i] for i in idx]})
-    return {"version": 1, "inputs": targets_digest(reals, s.to_json()), "settings": s.to_json(),
+    return {"version": 1, "inputs": targets_digest(reals, s.to_dict()), "settings": s.to_dict(),
             "noise_mm": None if dof == 0 else round(noise, 4), "noise_dof": dof,
             "min_separation_mm": round(float(min_sep), 4), "n_realisations": len(reals),
             "phonemes": phonemes, "visemes": visemes, "assignments": assignments}

@@ -143,7 +143,7 @@ def _timing(members: Sequence[Any]) -> dict[str, Any]:
 
     rel = relative_instants([m.target_s for m in members], [m.start_s for m in members],
                             [m.end_s for m in members])
-    return viseme_timing(rel).to_json()
+    return viseme_timing(rel).to_dict()
 
 
 def _group(phones: Sequence[str]) -> str:
@@ -176,7 +176,7 @@ def build_database(clustering: dict[str, Any], visemes, realisations: Sequence[A
     rest : dict
         ``{"P1": [x, y, z], ..., "P4": [...], "source": str, "frames": int}``.
     tmj_centre : dict or None
-        :meth:`analysis.visemes.tmj_centre.TMJCentre.to_record`, or None when unknown.
+        :meth:`analysis.visemes.tmj_centre.TMJCentre.to_dict`, or None when unknown.
     skipped_session : sequence, optional
         The session of each of ``visemes.skipped`` (several sessions pooled).
 

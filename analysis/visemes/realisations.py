@@ -104,7 +104,7 @@ def realisations_from_targets(records: Sequence[dict[str, Any]],
     Parameters
     ----------
     records : sequence of dict
-        Target records (:meth:`analysis.visemes.targets.Target.to_record`).
+        Target records (:meth:`analysis.visemes.targets.Target.to_dict`).
     segmentation : dict, optional
         The segmentation the targets were found on (``words``, ``phones``): a phone's
         index is its place among its word's phones there, so a phone left without a

@@ -80,15 +80,15 @@ class Target:
     target: tuple[float, ...]
     stationary: bool
 
-    def to_record(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """The record stored in the project: the fields, `target` as a list of 12 floats."""
         record = asdict(self)
         record["target"] = [float(v) for v in self.target]
         return record
 
     @classmethod
-    def from_record(cls, record: dict[str, Any]) -> "Target":
-        """The inverse of :meth:`to_record`."""
+    def from_dict(cls, record: dict[str, Any]) -> "Target":
+        """The inverse of :meth:`to_dict`."""
         return cls(**{**record, "target": tuple(float(v) for v in record["target"])})
 
 
@@ -124,7 +124,7 @@ class TargetSearch:
 
     def records(self) -> list[dict[str, Any]]:
         """The targets as the project's records (``store.put_targets``)."""
-        return [t.to_record() for t in self.targets]
+        return [t.to_dict() for t in self.targets]
 
 
 def _word_of(phones: list[tuple[float, float, str]],

@@ -37,7 +37,7 @@ class Timing:
     std: float
     n: int
 
-    def to_json(self) -> dict:
+    def to_dict(self) -> dict:
         return {"relative": round(self.relative, 5), "std": round(self.std, 5), "n": self.n}
 
 

@@ -101,7 +101,7 @@ class TMJCentre:
                                  f"got {self.point!r}")
         object.__setattr__(self, "point", p)
 
-    def to_record(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (the store document, and the database's ``tmj_centre``)."""
         record = asdict(self)
         record["point"] = list(self.point)
@@ -110,8 +110,8 @@ class TMJCentre:
         return record
 
     @classmethod
-    def from_record(cls, record: dict[str, Any]) -> "TMJCentre":
-        """The inverse of :meth:`to_record`."""
+    def from_dict(cls, record: dict[str, Any]) -> "TMJCentre":
+        """The inverse of :meth:`to_dict`."""
         try:
             return cls(point=tuple(record["point"]), source=record["source"],
                        error_mm=None if record.get("error_mm") is None else float(record["error_mm"]),
@@ -130,14 +130,14 @@ class TMJCentre:
 
 def store_tmj_centre(store, centre: TMJCentre) -> None:
     """Store `centre` in the project (replacing any earlier one) and log it."""
-    store.put_document(_DOC_KIND, _DOC_NAME, centre.to_record())
+    store.put_document(_DOC_KIND, _DOC_NAME, centre.to_dict())
     store.log("tmj", f"TMJ centre {centre.describe()}")
 
 
 def load_tmj_centre(store) -> TMJCentre | None:
     """The stored TMJ centre (marked or entered), or None."""
     record = store.get_document(_DOC_KIND, _DOC_NAME)
-    return None if record is None else TMJCentre.from_record(record)
+    return None if record is None else TMJCentre.from_dict(record)
 
 
 # -- marked in both views ----------------------------------------------------------------

@@ -41,7 +41,7 @@ is missing; a kind not listed here reads "no KIND in the project"."""
 
 MADE_FROM: dict[str, tuple[str, ...]] = {
     "calibration": ("tracks",), "trajectories": ("calibration",),
-    "targets": ("trajectories", "segmentation"),
+    "targets": ("trajectories", "segmentation"), "clustering": ("targets",),
 }
 """What the pipeline makes a result from: where a result is missing, the reason given is the
 earliest missing one of these (trajectories may also be imported without a calibration)."""

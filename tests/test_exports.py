@@ -31,13 +31,15 @@ def _put_tracks(folder, views=("left", "right")):
 
 def test_the_registry_names_every_public_file_once():
     files = [f for e in EXPORTS for f in e.files]
-    assert files == ["calibration.json", "markers2d.csv", "trajectories.csv",
-                     "segmentation.TextGrid", "targets.csv"]
+    assert files[:5] == ["calibration.json", "markers2d.csv", "trajectories.csv",
+                         "segmentation.TextGrid", "targets.csv"]
+    assert len(set(files)) == len(files)
     for e in EXPORTS:
         assert set(e.needs) <= set(exports.NEEDS), e.name
+    n = len(EXPORTS)
     with pytest.raises(ValueError, match="clashes"):
         register(Export("again", ("targets.csv",), "x:y"))
-    assert len(EXPORTS) == 5
+    assert len(EXPORTS) == n
 
 
 def test_after_tracking_alone_markers2d_is_written_and_the_rest_skipped(minimal_session, tmp_path,
@@ -48,10 +50,12 @@ def test_after_tracking_alone_markers2d_is_written_and_the_rest_skipped(minimal_
     captured = capsys.readouterr()
     assert captured.out.split() == [str(out / "markers2d.csv")]
     assert sorted(p.name for p in out.iterdir()) == ["markers2d.csv"]
-    err = captured.err.splitlines()
-    assert err == ["skipped calibration.json, trajectories.csv, targets.csv: the cameras are "
-                   "not calibrated (run `visemes calibrate`)",
-                   "skipped segmentation.TextGrid: no segmentation (run `visemes segment`)"]
+    reasons = dict(reversed(line.removeprefix("skipped ").split(": ", 1))
+                   for line in captured.err.splitlines())
+    assert reasons["the cameras are not calibrated (run `visemes calibrate`)"].startswith(
+        "calibration.json, trajectories.csv, targets.csv")
+    assert reasons["no segmentation (run `visemes segment`)"] == "segmentation.TextGrid"
+    assert len(reasons) == 2
     with open(out / "markers2d.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 * 5 * 2                        # two views, 5 frames, 2 found markers
@@ -69,8 +73,8 @@ def test_after_segmentation_alone_the_textgrid_is_written(minimal_session, tmp_p
         save_segmentation(store, seg)
         report = export_results(session, store, tmp_path / "out")
     assert [p.name for p in report.written] == ["segmentation.TextGrid"]
-    assert [e.name for e, _ in report.skipped] == ["calibration", "markers2d", "trajectories",
-                                                  "targets"]
+    assert [e.name for e, _ in report.skipped][:4] == ["calibration", "markers2d",
+                                                      "trajectories", "targets"]
     text = (tmp_path / "out" / "segmentation.TextGrid").read_text(encoding="utf-8")
     assert 'name = "words"' in text and 'name = "phones"' in text and '"papa"' in text
 
@@ -80,7 +84,8 @@ def test_nothing_to_export_exits_2_and_writes_nothing(minimal_session, tmp_path,
     assert main(["export", str(minimal_session), str(out)]) == 2
     err = capsys.readouterr().err
     assert "nothing to export: calibration.json, markers2d.csv, trajectories.csv, " \
-           "targets.csv: no tracks (run `visemes track`); segmentation.TextGrid: no " \
+           "targets.csv" in err
+    assert ": no tracks (run `visemes track`); segmentation.TextGrid: no " \
            "segmentation (run `visemes segment`)" in err
     assert not out.exists()
     session = load_session(minimal_session)
@@ -121,5 +126,5 @@ def test_a_registered_export_is_written_by_the_same_call(minimal_session, tmp_pa
     with open_store(session) as store:
         report = export_results(session, store, tmp_path, exports=[*EXPORTS, extra, later])
     assert [p.name for p in report.written] == ["markers2d.csv", "count.txt"]
+    assert report.skipped[-1] == (later, "no viseme database yet")
     assert (tmp_path / "count.txt").read_text() == "5" and len(calls) == 1
-    assert (later, "no viseme database yet") in report.skipped

@@ -1,4 +1,4 @@
-"""The computational core never imports Qt (DESIGN: ``analysis/`` is importable alone)."""
+"""The computational core never imports Qt: ``analysis/`` is importable alone."""
 
 from __future__ import annotations
 

@@ -81,7 +81,7 @@ class CameraCalibration:
             else float("nan")
 
     def to_dict(self) -> dict[str, Any]:
-        """The per-camera entry of ``calibration.json`` (DESIGN "Exports")."""
+        """The per-camera entry of ``calibration.json`` (``docs/formats.md``)."""
         out = self.camera.to_dict()
         out.update({
             "frame": self.frame,

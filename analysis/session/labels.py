@@ -1,6 +1,6 @@
 """Hand-placed 2D marker positions in one frame (``labels.json`` or the project).
 
-``labels.json`` (DESIGN "Conventions")::
+``labels.json`` (``docs/formats.md``)::
 
     {"frame": 4, "left": {"R1": [u, v], ..., "P1": [u, v]}, "right": {...}}
 

@@ -1,7 +1,7 @@
 """A session's cameras together, addressed by session frame, and their synchronisation.
 
 Camera ``c`` shows session frame ``k`` at its own index ``k - start_frame[c]``
-(DESIGN "Conventions"); :func:`estimate_start_frames` finds the start frames
+(``docs/formats.md``); :func:`estimate_start_frames` finds the start frames
 from the sound each camera recorded.
 """
 

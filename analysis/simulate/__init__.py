@@ -1,7 +1,7 @@
 """Synthetic recording sessions with ground truth (``visemes simulate``).
 
 :func:`simulate_session` writes a session folder as two cameras and a
-microphone would (DESIGN "Conventions"), plus ``truth.json``: the cameras,
+microphone would (``docs/formats.md``), plus ``truth.json``: the cameras,
 every marker in the head frame and the world, its image in each view, the head
 pose, the eSpeak NG segmentation, and the planted context-dependent viseme of
 every phone realisation. :func:`read_truth` reads ``truth.json`` back as arrays;

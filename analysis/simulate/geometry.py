@@ -1,6 +1,6 @@
 """The simulated speaker: head shape, face markers, helmet and involuntary head motion.
 
-Everything here is in the head frame of DESIGN "Conventions" (mm; x lateral,
+Everything here is in the head frame of ``docs/formats.md`` (mm; x lateral,
 positive towards the speaker's left; y up; z forward), with its origin at the
 centre of the head between the ears. The head is a few ellipsoids (cranium and
 face, jaw, nose), enough to shade a face-like image and to decide which points

@@ -1,4 +1,4 @@
-"""``truth.json``: the ground truth of a simulated session (DESIGN "Conventions").
+"""``truth.json``: the ground truth of a simulated session (``docs/formats.md``).
 
 Layout (other checks read it; more keys are added, never renamed, but for the
 cameras' ``size``, now ``image_size`` as in ``calibration.json``: one camera format,

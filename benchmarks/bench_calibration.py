@@ -50,7 +50,8 @@ from analysis.capture.calibration import LensModel, calibrate_camera  # noqa: E4
 from analysis.capture.cameras import CameraGroup  # noqa: E402
 from analysis.capture.headframe import fit_head_poses, to_head_frame  # noqa: E402
 from analysis.capture.triangulation import triangulate  # noqa: E402
-from analysis.session.manifest import REFERENCE_POINTS, load_session  # noqa: E402
+from analysis.markers import FIDUCIALS, REFERENCE_POINTS  # noqa: E402
+from analysis.session.manifest import load_session  # noqa: E402
 
 NOISES = (0.1, 0.2, 0.5)
 
@@ -111,7 +112,7 @@ class Sim:
         self.H = self.session.helmet_array()
         m = list(self.truth.markers)
         self.rcols = [m.index(r) for r in REFERENCE_POINTS]
-        self.fcols = [m.index(p) for p in ("P1", "P2", "P3", "P4")]
+        self.fcols = [m.index(p) for p in FIDUCIALS]
         img = np.stack([self.truth.image[v] for v in self.views])          # (V, F, M, 2)
         self.image = img
         both = np.all(np.isfinite(img[..., 0]), axis=0)
@@ -165,7 +166,7 @@ def pipeline(sim: Sim, *, bundle: bool) -> tuple[np.ndarray, np.ndarray, str]:
             track_session(session, store, opencv_threads=1)
         cal = calibrate_session(session, store, bundle=bundle)
         rec = reconstruct_session(session, store)
-    cols = [rec.markers.index(m) for m in ("P1", "P2", "P3", "P4")]
+    cols = [rec.markers.index(m) for m in FIDUCIALS]
     err = rec.head[:, cols] - sim.truth.head[:, sim.fcols]
     info = ", ".join(f"{v} {c.method} RMS {c.rms:.3f} px held-out {c.heldout_rms:.3f} px"
                      for v, c in cal.calibrations.items())

@@ -12,12 +12,12 @@ from analysis.capture.helmet_id import identify_reference_points, nominal_camera
 from analysis.capture.reconstruct import export_reconstruction, reconstruct_session
 from analysis.capture.session_calibration import calibrate_session
 from analysis.capture.session_tracking import track_session
-from analysis.session.manifest import REFERENCE_POINTS, load_session
+from analysis.markers import FIDUCIALS, REFERENCE_POINTS
+from analysis.session.manifest import load_session
 from analysis.session.stereo import StereoMedia
 from analysis.session.store import open_store
 from analysis.simulate import SimulationOptions, read_truth, simulate_session
 
-FIDUCIALS = ["P1", "P2", "P3", "P4"]
 
 
 def _run(folder, *, bundle=False):

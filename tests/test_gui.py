@@ -13,7 +13,8 @@ from PySide6.QtTest import QTest
 from _gui_helpers import click, drag, make_window, view_to_widget, wait_for_layout
 from analysis.session.manifest import load_session
 from analysis.session.stereo import StereoMedia
-from analysis.session.store import TRACK_FLAGS, ProjectStore
+from analysis.markers import TRACK_FLAGS
+from analysis.session.store import ProjectStore
 
 pytestmark = pytest.mark.gui
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from _gui_helpers import click, make_window, view_to_widget
-from analysis.session.manifest import DEFAULT_MARKERS, REFERENCE_POINTS
-from analysis.session.store import TRACK_FLAGS, ProjectStore
+from analysis.markers import DEFAULT_MARKERS, REFERENCE_POINTS, TRACK_FLAGS
+from analysis.session.store import ProjectStore
 from conftest import write_minimal_session
 
 pytestmark = pytest.mark.gui

@@ -11,7 +11,8 @@ from analysis.capture.session_tracking import export_markers2d, track_session
 from analysis.capture.tracking import TrackingSettings, fill_gaps, link, track_view
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.manifest import load_session
-from analysis.session.store import TRACK_FLAGS, open_store
+from analysis.markers import TRACK_FLAGS
+from analysis.session.store import open_store
 from _media_helpers import moving_markers, render_dots, write_dot_session
 
 MISSING, FILLED, MANUAL = TRACK_FLAGS["missing"], TRACK_FLAGS["filled"], TRACK_FLAGS["manual"]

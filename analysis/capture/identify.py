@@ -258,7 +258,7 @@ def identify_session(session, *, frame: int | None = None,
     from analysis.capture.detect import detect_dots
     from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
     from analysis.session.labels import Labels
-    from analysis.session.manifest import REFERENCE_POINTS
+    from analysis.markers import REFERENCE_POINTS
     from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
@@ -324,10 +324,10 @@ def relabel_fiducials(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, 
         `first` with the wrong ones NaN and the fiducials renamed by
         :func:`fiducials_by_layout` over their dots and the wrong ones' dots.
     """
-    from analysis.session.manifest import FIDUCIALS
+    from analysis.markers import FACE_MARKERS
 
     first = first.copy()
-    fid = [j for j, m in enumerate(markers) if m in FIDUCIALS]
+    fid = [j for j, m in enumerate(markers) if m in FACE_MARKERS]
     pool = np.vstack([first[fid], first[wrong]])
     pool = pool[np.isfinite(pool[:, 0])]
     first[wrong] = np.nan

@@ -2,7 +2,7 @@
 
 A session is a folder holding ``session.json``, the media it names,
 ``project.sqlite`` and, for simulated sessions, ``truth.json``
-(DESIGN "Conventions"). A session without video, whose trajectories come from
+(``docs/formats.md``). A session without video, whose trajectories come from
 another capture system (``visemes import-trajectories``), has ``"cameras": {}``
 and an integer ``"n_frames"``.
 """

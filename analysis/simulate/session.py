@@ -183,12 +183,12 @@ class Plan:
         return m
 
     def truth(self) -> dict:
-        """The content of ``truth.json`` (DESIGN "Conventions", plus the jaw and lip keys)."""
+        """The content of ``truth.json`` (``docs/formats.md``, with the jaw and lip keys)."""
         markers, art, face, opts = DEFAULT_MARKERS, self.art, self.face, self.options
         return {
             "version": TRUTH_VERSION, "fps": float(opts.fps), "n_frames": self.n_frames,
             "start_frame": dict(self.start),
-            "cameras": {v: self.rig[v].to_json() for v in VIEWS},
+            "cameras": {v: self.rig[v].to_dict() for v in VIEWS},
             "markers": list(markers),
             "head": per_marker(self.head, markers),
             "world": per_marker(self.world, markers),
@@ -315,7 +315,7 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
     The folder holds ``session.json``, ``left.mp4`` and ``right.mp4`` (H.264,
     the right camera starting ``options.right_start_frame`` session frames
     later), ``audio.wav`` (eSpeak NG speech with pauses), ``helmet.json``,
-    ``truth.json`` (DESIGN "Conventions") and, unless ``options.labels`` is
+    ``truth.json`` (``docs/formats.md``) and, unless ``options.labels`` is
     False, ``labels.json``. It is written into a temporary folder beside `out`
     and moved into place at the end, so a failed or cancelled run leaves
     nothing half-written.

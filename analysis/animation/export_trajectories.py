@@ -90,7 +90,7 @@ def read_c3d(path: str | Path) -> C3DTrajectories:
         with open(path, "rb") as fh, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             reader = c3d.Reader(fh)
-            labels = [str(s).strip() for s in reader.point_labels]
+            labels = [str(s).strip() for s in reader.point_labels][:reader.point_used]
             frames = [pts for _, pts, _ in reader.read_frames()]
             units = reader.get("POINT:UNITS").string_value.strip() if reader.get("POINT:UNITS") else ""
             rate, first = float(reader.point_rate), int(reader.first_frame)

@@ -84,6 +84,23 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
         turning = sum(1 for t in targets if t.get("stationary", True))
         out["targets"] = (f"{len(targets)} phones, {turning} at a stationary point, "
                           f"{len(targets) - turning} at the least speed")
+    clustering = store.get_clustering()
+    if clustering:
+        from analysis.visemes.build import clustering_out_of_date
+
+        ks = sum(1 for _ in clustering.get("visemes", []))
+        out["clustering"] = f"{ks} visemes of {len(clustering.get('phonemes', {}))} phonemes"
+        if clustering_out_of_date(store):
+            out["clustering"] += ("; OUT OF DATE: the targets changed since (run "
+                                  "`visemes cluster`; the decisions are kept)")
+    edits = store.viseme_edits()
+    if edits or clustering:
+        out["viseme_edits"] = f"{len(edits)} decisions by a person (`visemes decide SESSION list`)"
+    db = store.get_visemes()
+    if db:
+        out["visemes"] = (f"database of {len(db.get('visemes', []))} visemes, "
+                          f"{sum(len(v.get('members', [])) for v in db.get('visemes', []))} "
+                          f"realisations")
     from analysis.visemes.tmj_centre import estimate_tmj_centre, load_tmj_centre
 
     tmj = load_tmj_centre(store)

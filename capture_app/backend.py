@@ -23,7 +23,7 @@ def camera_group(session_model) -> Any | None:
     cals = {v: c for v, c in cals.items() if c}
     if not cals:
         return None
-    return CameraGroup.from_json({"cameras": cals})
+    return CameraGroup.from_dict({"cameras": cals})
 
 
 def helmets_in_world(helmet: np.ndarray, head_R: np.ndarray, head_t: np.ndarray) -> np.ndarray:

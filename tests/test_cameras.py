@@ -10,8 +10,8 @@ import pytest
 
 from _calibration_helpers import helmet_points, make_cameras
 from analysis.capture.calibration import CalibrationError, LensModel
-from analysis.capture.cameras import (CAMERA_KEYS, Camera, CameraGroup, camera_from_json,
-                                      camera_to_json, rodrigues)
+from analysis.capture.cameras import (CAMERA_KEYS, Camera, CameraGroup, camera_from_dict,
+                                      camera_to_dict, rodrigues)
 from analysis.errors import WorkbenchError
 
 DIST = np.array([-0.12, 0.07, 4e-4, -3e-4, 0.0])
@@ -47,48 +47,48 @@ def test_a_missing_view_is_nan_and_fewer_than_two_views_give_nan():
     assert np.isnan(err[2, :5]).all() and np.nanmax(err) < 1e-6
 
 
-def test_to_json_and_back_keeps_every_camera_and_the_view_order():
+def test_to_dict_and_back_keeps_every_camera_and_the_view_order():
     group = _three_views()
-    text = json.dumps(group.to_json())                    # really JSON, not just a dict
-    back = CameraGroup.from_json(json.loads(text))
+    text = json.dumps(group.to_dict())                    # really JSON, not just a dict
+    back = CameraGroup.from_dict(json.loads(text))
     assert back.names == ["left", "right", "top"]
     for a, b in zip(group, back):
         for attr in ("K", "dist", "R", "t", "P"):
             np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
         assert a.size == b.size
-    reordered = CameraGroup.from_json(json.loads(text), names=["top", "left"])
+    reordered = CameraGroup.from_dict(json.loads(text), names=["top", "left"])
     assert reordered.names == ["top", "left"] and reordered["top"].size == (640, 480)
     with pytest.raises(WorkbenchError, match="no camera 'back'"):
-        CameraGroup.from_json(group.to_json(), names=["left", "back"])
+        CameraGroup.from_dict(group.to_dict(), names=["left", "back"])
     with pytest.raises(WorkbenchError, match="'cameras' object"):
-        CameraGroup.from_json({"left": group.to_json()["cameras"]["left"]})
+        CameraGroup.from_dict({"left": group.to_dict()["cameras"]["left"]})
 
 
 def test_one_camera_format_for_calibration_and_truth_files():
     from analysis.simulate.cameras import TruthCamera
 
     cam = _three_views()["top"]
-    entry = camera_to_json(cam.K, cam.dist, cam.R, cam.t, cam.size)
+    entry = camera_to_dict(cam.K, cam.dist, cam.R, cam.t, cam.size)
     assert tuple(entry) == CAMERA_KEYS and entry["image_size"] == [640, 480]
     truth = TruthCamera("top", K=cam.K, dist=cam.dist, R=cam.R, t=cam.t, size=cam.size)
-    written = truth.to_json()
+    written = truth.to_dict()
     assert set(CAMERA_KEYS) <= set(written) and "size" not in written
     assert {k: written[k] for k in CAMERA_KEYS} == entry
     read = Camera.from_dict("top", written)              # a truth camera read as a calibration
     np.testing.assert_array_equal(read.P, cam.P)
-    np.testing.assert_array_equal(TruthCamera.from_json("top", entry).P, truth.P)
+    np.testing.assert_array_equal(TruthCamera.from_dict("top", entry).P, truth.P)
     legacy = {k: v for k, v in entry.items() if k != "image_size"} | {"size": [320, 240]}
-    assert camera_from_json(legacy).size == (320, 240)    # truth.json before the format was shared
+    assert camera_from_dict(legacy).size == (320, 240)    # truth.json before the format was shared
 
 
 def test_a_malformed_camera_is_refused_naming_it():
-    entry = camera_to_json(np.eye(3), np.zeros(5), np.eye(3), np.zeros(3), (720, 576))
+    entry = camera_to_dict(np.eye(3), np.zeros(5), np.eye(3), np.zeros(3), (720, 576))
     with pytest.raises(WorkbenchError, match="camera 'left': needs numeric K"):
-        camera_from_json({k: v for k, v in entry.items() if k != "R"}, name="left")
+        camera_from_dict({k: v for k, v in entry.items() if k != "R"}, name="left")
     with pytest.raises(WorkbenchError, match="camera 'left': K, R and t must be finite"):
-        camera_from_json(entry | {"t": [0.0, float("nan"), 0.0]}, name="left")
+        camera_from_dict(entry | {"t": [0.0, float("nan"), 0.0]}, name="left")
     with pytest.raises(WorkbenchError, match="at most 5 coefficients"):
-        camera_from_json(entry | {"dist": [0.0] * 6}, name="left")
+        camera_from_dict(entry | {"dist": [0.0] * 6}, name="left")
 
 
 def test_calibrate_from_exact_observations_recovers_the_rig():

@@ -283,7 +283,7 @@ def from_realisations(realisations: Iterable[Mapping[str, Any]], *, rest: np.nda
                      np.asarray(tmj_centre, float).reshape(3), source=source)
 
 
-def to_json(db: VisemeSet, *, fps: float = 50.0, source: str = "") -> dict[str, Any]:
+def to_dict(db: VisemeSet, *, fps: float = 50.0, source: str = "") -> dict[str, Any]:
     """A schema-valid ``visemes.json`` document of a :class:`VisemeSet` (tests, benchmarks).
 
     Clustering fields say that the visemes were grouped, not clustered; member ids are

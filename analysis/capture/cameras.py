@@ -9,7 +9,7 @@ distortion, giving the pixels the camera sees.
 :class:`CameraGroup` is the façade: calibrate, bundle-adjust, project,
 triangulate, reprojection error, to and from JSON. One camera's JSON form
 (``calibration.json`` and the simulator's ``truth.json`` alike) is written by
-:func:`camera_to_json` and read by :func:`camera_from_json`.
+:func:`camera_to_dict` and read by :func:`camera_from_dict`.
 
 Examples
 --------
@@ -23,7 +23,7 @@ Examples
 (2, 2, 2)
 >>> bool(np.allclose(group.triangulate(uv), X))
 True
->>> again = CameraGroup.from_json(group.to_json())
+>>> again = CameraGroup.from_dict(group.to_dict())
 >>> again.names, bool(np.allclose(again.P, group.P))
 (['left', 'right'], True)
 """
@@ -157,7 +157,7 @@ def _dist5(dist: Any) -> np.ndarray:
 
 
 class CameraParameters(NamedTuple):
-    """What :func:`camera_from_json` reads: the fields of a :class:`Camera` but its name."""
+    """What :func:`camera_from_dict` reads: the fields of a :class:`Camera` but its name."""
 
     K: np.ndarray
     dist: np.ndarray
@@ -166,7 +166,7 @@ class CameraParameters(NamedTuple):
     size: tuple[int, int]
 
 
-def camera_to_json(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray,
+def camera_to_dict(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray,
                    size: Sequence[int]) -> dict[str, Any]:
     """One camera as its JSON object, with the keys :data:`CAMERA_KEYS`.
 
@@ -195,8 +195,8 @@ def camera_to_json(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray
             "P": P.tolist(), "image_size": [int(size[0]), int(size[1])]}
 
 
-def camera_from_json(data: dict[str, Any], *, name: str = "") -> CameraParameters:
-    """Read one camera's JSON object (:func:`camera_to_json`).
+def camera_from_dict(data: dict[str, Any], *, name: str = "") -> CameraParameters:
+    """Read one camera's JSON object (:func:`camera_to_dict`).
 
     ``dist`` defaults to no distortion and ``image_size`` to
     :data:`IMAGE_SIZE`; ``size`` is read where ``image_size`` is absent (the
@@ -326,14 +326,14 @@ class Camera:
                          K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1)
 
     def to_dict(self) -> dict[str, Any]:
-        """This camera's JSON object (:func:`camera_to_json`)."""
-        return camera_to_json(self.K, self.dist, self.R, self.t, self.size)
+        """This camera's JSON object (:func:`camera_to_dict`)."""
+        return camera_to_dict(self.K, self.dist, self.R, self.t, self.size)
 
     @classmethod
     def from_dict(cls, name: str, data: dict[str, Any]) -> "Camera":
-        """Build a camera from its JSON object (:func:`camera_from_json`), e.g. a
+        """Build a camera from its JSON object (:func:`camera_from_dict`), e.g. a
         ``calibration.json`` or ``truth.json`` camera."""
-        return cls(name, *camera_from_json(data, name=name))
+        return cls(name, *camera_from_dict(data, name=name))
 
 
 @dataclass
@@ -490,15 +490,15 @@ class CameraGroup:
         return bundle_adjust(self, helmet, observations, **options)
 
     # -- files -------------------------------------------------------------------
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """``{"version": 1, "units": "mm", "cameras": {view: camera}}``, each camera as
-        :func:`camera_to_json`: the layout of ``calibration.json`` without the residuals."""
+        :func:`camera_to_dict`: the layout of ``calibration.json`` without the residuals."""
         return {"version": 1, "units": "mm",
                 "cameras": {c.name: c.to_dict() for c in self.cameras}}
 
     @classmethod
-    def from_json(cls, data: dict[str, Any], names: Sequence[str] | None = None) -> "CameraGroup":
-        """Group from :meth:`to_json` output (or a ``calibration.json`` or ``truth.json``
+    def from_dict(cls, data: dict[str, Any], names: Sequence[str] | None = None) -> "CameraGroup":
+        """Group from :meth:`to_dict` output (or a ``calibration.json`` or ``truth.json``
         document): its ``"cameras"``, in the order of `names` (default: the document's).
 
         Raises

@@ -8,7 +8,7 @@ convention (x right, y down, z along the optical axis) and distortion model
 
 The simulator projects with OpenCV, independently of the camera model it is
 used to test (:mod:`analysis.capture.cameras`); the two share only the file
-format of a camera (:func:`~analysis.capture.cameras.camera_to_json`), so that
+format of a camera (:func:`~analysis.capture.cameras.camera_to_dict`), so that
 ``truth.json`` and ``calibration.json`` cameras are read alike.
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from analysis.capture.cameras import camera_from_json, camera_to_json
+from analysis.capture.cameras import camera_from_dict, camera_to_dict
 
 
 @dataclass(frozen=True)
@@ -59,17 +59,17 @@ class TruthCamera:
         """Camera centre in the world frame, mm."""
         return -self.R.T @ self.t
 
-    def to_json(self) -> dict:
+    def to_dict(self) -> dict:
         """The truth.json entry of this camera: the camera format of ``calibration.json``
-        (:func:`~analysis.capture.cameras.camera_to_json`) plus ``centre``."""
-        out = camera_to_json(self.K, self.dist, self.R, self.t, self.size)
+        (:func:`~analysis.capture.cameras.camera_to_dict`) plus ``centre``."""
+        out = camera_to_dict(self.K, self.dist, self.R, self.t, self.size)
         out["centre"] = self.centre.tolist()
         return out
 
     @classmethod
-    def from_json(cls, name: str, data: dict) -> "TruthCamera":
-        """Read a camera of truth.json (:meth:`to_json`) for view `name`."""
-        return cls(name, *camera_from_json(data, name=name))
+    def from_dict(cls, name: str, data: dict) -> "TruthCamera":
+        """Read a camera of truth.json (:meth:`to_dict`) for view `name`."""
+        return cls(name, *camera_from_dict(data, name=name))
 
 
 def look_at(centre: np.ndarray, target: np.ndarray, *, roll: float = 0.0) -> np.ndarray:

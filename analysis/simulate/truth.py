@@ -2,7 +2,7 @@
 
 Layout (other checks read it; more keys are added, never renamed, but for the
 cameras' ``size``, now ``image_size`` as in ``calibration.json``: one camera format,
-:func:`analysis.capture.cameras.camera_to_json`, whose reader still takes ``size``)::
+:func:`analysis.capture.cameras.camera_to_dict`, whose reader still takes ``size``)::
 
     {"version": 1, "fps": 50.0, "n_frames": N,
      "start_frame": {"left": 0, "right": 3},
@@ -138,7 +138,7 @@ def read_truth(path: str | Path) -> Truth:
         markers = tuple(data["markers"])
         cameras = {}
         for name, c in data["cameras"].items():
-            cameras[name] = TruthCamera.from_json(name, c)
+            cameras[name] = TruthCamera.from_dict(name, c)
         head = _stack(data["head"], markers, 3)
         world = _stack(data["world"], markers, 3)
         head_R = np.array([p["R"] for p in data["head_pose"]], dtype=float)

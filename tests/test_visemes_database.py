@@ -256,3 +256,12 @@ def test_export_writes_the_database(session, tmp_path):
         store.put_targets(records)
         with pytest.raises(WorkbenchError, match="out of date"):
             export_visemes(session, store, tmp_path / "out2")
+
+
+def test_the_documented_columns_and_fields(database, tmp_path):
+    from test_formats import _names
+
+    header = write_table_csv(tmp_path / "t.csv", database).read_text(encoding="utf-8").splitlines()[0]
+    assert header.split(",") == _names("visemes_table.csv")
+    documented = set(_names("visemes.json"))
+    assert set(database) <= documented and "visemes" in documented

@@ -77,9 +77,7 @@ def run(args: argparse.Namespace) -> int:
         elif args.action == "rename":
             d.rename(store, args.viseme, args.to)
         if store.get_clustering() is not None:
-            from analysis.visemes.clustering import ClusteringSettings
-            settings = ClusteringSettings.from_dict(store.get_clustering()["settings"])
-            db = visemes_session(session, store, settings=settings)
+            db = visemes_session(session, store)
             print(f"{len(db['visemes'])} visemes, {len(db['edits']['applied'])} decisions; "
                   f"database updated in {session.project_path.name}")
     return 0

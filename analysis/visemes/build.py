@@ -195,7 +195,9 @@ def visemes_session(session, store, *, settings=None, progress: Progress = None,
     """The pipeline step ``visemes``: cluster if needed, apply edits, store the database.
 
     Clusters when there is no clustering, it is out of date, `settings` differ from the
-    stored ones, or `recluster`; otherwise keeps the stored one.
+    stored ones, or `recluster`; otherwise keeps the stored one. Without `settings`, those
+    the stored clustering was made with (a person's ``visemes cluster`` options), else the
+    defaults.
 
     Returns
     -------
@@ -205,6 +207,8 @@ def visemes_session(session, store, *, settings=None, progress: Progress = None,
     from analysis.visemes.clustering import ClusteringSettings
 
     stored = store.get_clustering()
+    if settings is None and stored is not None:
+        settings = ClusteringSettings.from_dict(stored["settings"])
     wanted = (settings or ClusteringSettings()).validate()
     if (recluster or stored is None or clustering_out_of_date(store)
             or stored.get("settings") != wanted.to_dict()):

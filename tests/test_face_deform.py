@@ -188,3 +188,23 @@ def test_animate_and_bad_shapes(face):
         deform(w, np.zeros((3, 4, 3)), np.zeros((2, 3)))
     with pytest.raises(WorkbenchError, match="TMJ centre"):
         face_for(REST, np.array([np.nan, 0, 0]))
+
+
+def test_compiled_and_matrix_paths_agree_and_unsorted_meshes_work(face):
+    mesh, w = face
+    assert w.sorted
+    anim = make_animation(n=5, seed=4)
+    fast = deform(w, anim.displacements(), anim.tmj)
+    slow = deform(w, anim.displacements(), anim.tmj, compiled=False)
+    np.testing.assert_allclose(fast, slow, atol=1e-4)
+    # the same face with its vertices in the fitted mesh's own order (not sorted by group)
+    from analysis.animation.regions import face_weights
+    raw = fm.prepare_face(REST)
+    w_raw = face_weights(raw, CENTRE)
+    assert not w_raw.sorted
+    frames = deform(w_raw, anim.displacements(), anim.tmj)
+    pos = {tuple(np.round(v, 6)) for v in raw.vertices[:50]}
+    index = {tuple(np.round(v, 6)): i for i, v in enumerate(mesh.vertices)}
+    for i, v in enumerate(raw.vertices[:50]):
+        np.testing.assert_allclose(frames[:, i], fast[:, index[tuple(np.round(v, 6))]], atol=1e-4)
+    assert len(pos) == 50

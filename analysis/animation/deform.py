@@ -15,10 +15,15 @@ marker vertices land exactly on the markers and both regions follow the corners 
 them. Lip vertices have jaw weight 0 (upper) or 1 (lower), never between. This is the order glTF applies morph targets and
 skinning, so the export reproduces it exactly (:mod:`analysis.animation.gltf`).
 
-Per frame the whole mesh is one ``(n, 12) @ (12, 3)`` product (:attr:`FaceWeights.basis`).
+Per frame the whole mesh is one ``(3, 12) @ (12, n)`` product (:attr:`FaceWeights.basis`),
+or, for a mesh whose vertices are sorted by what moves them (the meshes of
+:func:`analysis.animation.face.face_for`), one pass of a compiled kernel (numba) over
+six contiguous vertex groups with the jaw and two lip displacements each.
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -38,16 +43,7 @@ def jaw_motion(tmj: TMJMotion | np.ndarray, n_frames: int | None = None
     n_frames : int, optional
         Expected number of frames.
     """
-    if isinstance(tmj, TMJMotion):
-        arr = np.stack([tmj.rotation_angle, tmj.ty, tmj.tz], axis=-1)
-    else:
-        arr = np.asarray(tmj, dtype=float)
-        if arr.ndim == 1:
-            arr = arr[None]
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise WorkbenchError(f"the TMJ motion must be (n_frames, 3) (angle, ty, tz), got {arr.shape}")
-    if n_frames is not None and len(arr) != n_frames:
-        raise WorkbenchError(f"the TMJ motion has {len(arr)} frames, the markers {n_frames}")
+    arr = _tmj_rows(tmj, n_frames)
     shift = np.zeros((len(arr), 3))
     shift[:, 1:] = arr[:, 1:]
     return rotation_x(arr[:, 0]), shift
@@ -60,7 +56,7 @@ def _as_frames(displacements: np.ndarray) -> tuple[np.ndarray, bool]:
         d = d[None]
     if d.ndim != 3 or d.shape[1:] != (4, 3):
         raise WorkbenchError(f"marker displacements must be (n_frames, 4, 3) or (4, 3), got {d.shape}")
-    return d, single
+    return np.ascontiguousarray(d), single
 
 
 def source_displacements(weights: FaceWeights, displacements: np.ndarray,
@@ -118,8 +114,75 @@ def frame_parameters(weights: FaceWeights, displacements: np.ndarray,
     return P
 
 
+@lru_cache(maxsize=1)
+def _compiled():
+    """The compiled kernel (numba), or None where numba is not installed.
+
+    Per frame it computes the jaw's rotation and translation and the lip displacements
+    of the six vertex groups (:attr:`FaceWeights.group`) from the marker displacements,
+    then every vertex in one pass: ``v + w (R v + C - R C + T - v) + k_own a + k_corner b``
+    with ``(a, b)`` its group's displacements (P1 and P2 or P2b from rest in the upper
+    region; in the lower region P3 and P2 or P2b minus where the jaw alone takes them,
+    ``P(t) - J(P(t0))``, which is the jaw's rotation of their pre-skin displacement).
+    """
+    try:
+        from numba import njit
+    except ImportError:                                   # pragma: no cover
+        return None
+
+    @njit(cache=True, fastmath=True, boundscheck=False, nogil=True)
+    def kernel(cols, starts, disp, tmj, rest, centre, out):   # pragma: no cover (compiled)
+        lips = np.zeros((6, 2, 3), dtype=np.float32)
+        for f in range(tmj.shape[0]):
+            c64, s64 = np.cos(tmj[f, 0]), np.sin(tmj[f, 0])
+            cy64 = centre[1] - (c64 * centre[1] - s64 * centre[2]) + tmj[f, 1]
+            cz64 = centre[2] - (s64 * centre[1] + c64 * centre[2]) + tmj[f, 2]
+            cs, sn, cy, cz = np.float32(c64), np.float32(s64), np.float32(cy64), np.float32(cz64)
+            for j in range(3):
+                sign = -1.0 if j == 0 else 1.0
+                lips[2, 0, j] = disp[f, 0, j]                 # upper left: P1, P2
+                lips[2, 1, j] = disp[f, 1, j]
+                lips[3, 0, j] = disp[f, 0, j]                 # upper right: P1, P2b
+                lips[3, 1, j] = sign * disp[f, 1, j]
+            for g, m, k, sign in ((4, 2, 0, 1.0), (4, 1, 1, 1.0), (5, 2, 0, 1.0), (5, 4, 1, -1.0)):
+                src = 1 if m == 4 else m                      # P2b follows P2 mirrored
+                px, py, pz = rest[m, 0], rest[m, 1], rest[m, 2]
+                lips[g, k, 0] = sign * disp[f, src, 0]
+                lips[g, k, 1] = py + disp[f, src, 1] - (c64 * py - s64 * pz + cy64)
+                lips[g, k, 2] = pz + disp[f, src, 2] - (s64 * py + c64 * pz + cz64)
+            for g in range(6):
+                ax, ay, az = lips[g, 0, 0], lips[g, 0, 1], lips[g, 0, 2]
+                bx, by, bz = lips[g, 1, 0], lips[g, 1, 1], lips[g, 1, 2]
+                lo, hi = starts[g], starts[g + 1]
+                # slices with loops from 0: numba then knows no index is negative and the
+                # loop vectorises
+                X, Y, Z = cols[0, lo:hi], cols[1, lo:hi], cols[2, lo:hi]
+                W, K0, K1 = cols[3, lo:hi], cols[4, lo:hi], cols[5, lo:hi]
+                OX, OY, OZ = out[f, 0, lo:hi], out[f, 1, lo:hi], out[f, 2, lo:hi]
+                for i in range(X.shape[0]):
+                    x, y, z, w, p, q = X[i], Y[i], Z[i], W[i], K0[i], K1[i]
+                    OX[i] = x + p * ax + q * bx
+                    OY[i] = y + w * (cs * y - sn * z + cy - y) + p * ay + q * by
+                    OZ[i] = z + w * (sn * y + cs * z + cz - z) + p * az + q * bz
+
+    return kernel
+
+
+def _tmj_rows(tmj: TMJMotion | np.ndarray, n_frames: int | None) -> np.ndarray:
+    if isinstance(tmj, TMJMotion):
+        rows = np.stack([tmj.rotation_angle, tmj.ty, tmj.tz], axis=-1)
+    else:
+        rows = np.asarray(tmj, dtype=float)
+        rows = rows[None] if rows.ndim == 1 else rows
+    if rows.ndim != 2 or rows.shape[1] != 3:
+        raise WorkbenchError(f"the TMJ motion must be (n_frames, 3) (angle, ty, tz), got {rows.shape}")
+    if n_frames is not None and len(rows) != n_frames:
+        raise WorkbenchError(f"the TMJ motion has {len(rows)} frames, the markers {n_frames}")
+    return np.ascontiguousarray(rows, dtype=np.float64)
+
+
 def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.ndarray,
-           *, out: np.ndarray | None = None) -> np.ndarray:
+           *, out: np.ndarray | None = None, compiled: bool = True) -> np.ndarray:
     """Vertices of the face in each frame (Section 4.4, Eqs. 9-11).
 
     Parameters
@@ -130,15 +193,31 @@ def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.
         Displacements of P1..P4 from rest, head frame, mm (``Animation.displacements()``).
     tmj : TMJMotion or (n_frames, 3) ndarray
         The jaw per frame: ``(angle from rest, ty, tz)`` rows or a :class:`TMJMotion`.
-    out : (n_frames, n_vertices, 3) float32 ndarray, optional
-        Written in place when given.
+    out : (n_frames, 3, n_vertices) float32 ndarray, optional
+        A buffer to write into (coordinates first); the result is its transposed view.
+    compiled : bool
+        Use the compiled kernel when the weights' vertices are sorted by group (meshes
+        from :func:`analysis.animation.face.face_for` are) and numba is installed;
+        otherwise, or when False, one matrix product per frame
+        (``params^T @ basis``, :func:`frame_parameters`). Both give the same numbers.
 
     Returns
     -------
     (n_frames, n_vertices, 3) float32 ndarray, or (n_vertices, 3) for a single frame
-        Head frame, mm.
+        Head frame, mm (a view of a coordinates-first buffer).
     """
     d, single = _as_frames(displacements)
-    P = frame_parameters(weights, d, tmj).astype(np.float32)
-    out = np.matmul(weights.basis, P, out=out)
-    return out[0] if single else out
+    n = weights.n_vertices
+    if out is None:
+        out = np.empty((len(d), 3, n), dtype=np.float32)
+    elif out.shape != (len(d), 3, n) or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise WorkbenchError(f"out must be a contiguous float32 ({len(d)}, 3, {n}) array")
+    kernel = _compiled() if compiled and weights.sorted else None
+    if kernel is not None:
+        rows = _tmj_rows(tmj, len(d))
+        kernel(weights.columns, weights.starts, d, rows, weights.marker_rest, weights.centre, out)
+    else:
+        P = frame_parameters(weights, d, tmj).astype(np.float32)
+        np.matmul(np.transpose(P, (0, 2, 1)), weights.basis, out=out)
+    result = np.transpose(out, (0, 2, 1))
+    return result[0] if single else result

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.animation.deform import deform
-from analysis.animation.face_mesh import FaceMesh, _five_markers, fit_to_markers, prepare_face
-from analysis.animation.regions import FaceWeights, face_weights
+from analysis.animation.face_mesh import (FaceMesh, _five_markers, fit_to_markers, permute,
+                                          prepare_face)
+from analysis.animation.regions import FaceWeights, face_weights, permuted
 from analysis.errors import WorkbenchError
 
 
@@ -44,6 +45,8 @@ def face_for(rest: np.ndarray, tmj_centre: np.ndarray, *, mesh: FaceMesh | None 
     Returns
     -------
     mesh : FaceMesh
+        Its vertices sorted by what moves them (``weights.group``), so that
+        :func:`~analysis.animation.deform.deform` runs its compiled path.
     weights : FaceWeights
     """
     c = np.asarray(tmj_centre, dtype=float)
@@ -51,7 +54,9 @@ def face_for(rest: np.ndarray, tmj_centre: np.ndarray, *, mesh: FaceMesh | None 
         raise WorkbenchError(f"the TMJ centre must be a finite point (3,), got {c!r}")
     rest = _five_markers(rest, mirror_x=float(c[0]))
     fitted = prepare_face(rest, levels=levels) if mesh is None else fit_to_markers(mesh, rest)
-    return fitted, face_weights(fitted, c, band=band)
+    weights = face_weights(fitted, c, band=band)
+    order = np.argsort(weights.group, kind="stable")
+    return permute(fitted, order), permuted(weights, order)
 
 
 def animate(animation, *, mesh: FaceMesh | None = None, levels: int = 2

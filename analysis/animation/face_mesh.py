@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from analysis.errors import WorkbenchError
+from analysis.markers import FACE_MARKERS
 
 RESOURCES = Path(__file__).resolve().parents[2] / "resources" / "face-mesh"
 CANONICAL_OBJ = RESOURCES / "canonical_face_model.obj"
@@ -54,7 +55,7 @@ LANDMARKS = {
 """Canonical vertices standing for the fiducial points of Fig. 2 and for the limits of
 Section 4.4 (F1: nose base; F3: halfway between the cleft and the chin tip P4)."""
 
-MARKER_NAMES = ("P1", "P2", "P3", "P4", "P2b")
+MARKER_NAMES = FACE_MARKERS
 
 
 @dataclass(frozen=True)
@@ -313,6 +314,22 @@ def _refine_once(mesh: FaceMesh, centre: np.ndarray, radius: float) -> FaceMesh:
     return replace(mesh, vertices=new_v, faces=faces, uv=new_uv,
                    upper_lip=with_midpoints(mesh.upper_lip),
                    lower_lip=with_midpoints(mesh.lower_lip))
+
+
+def permute(mesh: FaceMesh, order: np.ndarray) -> FaceMesh:
+    """The same mesh with its vertices in a new order: new vertex k is old ``order[k]``.
+
+    Faces, landmarks and lip contours are renumbered; the surface is unchanged.
+    """
+    order = np.asarray(order, dtype=np.int64)
+    if sorted(order.tolist()) != list(range(mesh.n_vertices)):
+        raise ValueError("order must be a permutation of the vertex indices")
+    new_of = np.empty_like(order)
+    new_of[order] = np.arange(len(order))
+    return replace(mesh, vertices=mesh.vertices[order], uv=mesh.uv[order],
+                   faces=new_of[mesh.faces].astype(np.int32),
+                   landmarks={k: int(new_of[i]) for k, i in mesh.landmarks.items()},
+                   upper_lip=new_of[mesh.upper_lip], lower_lip=new_of[mesh.lower_lip])
 
 
 def similarity_fit(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -24,7 +24,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -122,8 +123,17 @@ class FaceWeights:
         Vertices of P1, P2, P3, P4, P2b.
     marker_rest : (5, 3) ndarray
     upper_spheroid, lower_spheroid : Spheroid
-    basis : (n, 12) float32 ndarray
+    basis : (12, n) float32 ndarray
         The same, arranged so that a frame is one matrix product (:mod:`deform`).
+    group : (n,) int8 ndarray
+        What moves a vertex: 0 nothing, 1 the jaw alone, 2 and 3 the upper region left
+        and right of the mouth centre (P1 and P2, P1 and P2b), 4 and 5 the lower region
+        (P3 and P2, P3 and P2b; with the jaw). When it is non-decreasing (a mesh from
+        :func:`analysis.animation.face.face_for`, sorted so) :mod:`deform` takes its
+        compiled path over contiguous groups.
+    columns : (6, n) float32 ndarray
+        x, y, z at rest, jaw weight, Eq. 9 coefficient of the vertex's own lip marker
+        ``R_i (1 - D_i)`` and of its corner ``R_i D_i``: the compiled path's input.
     """
 
     rest: np.ndarray
@@ -145,11 +155,23 @@ class FaceWeights:
     upper_spheroid: Spheroid
     lower_spheroid: Spheroid
     basis: np.ndarray
+    group: np.ndarray
+    columns: np.ndarray
 
     @property
     def n_vertices(self) -> int:
         """Number of vertices."""
         return len(self.rest)
+
+    @cached_property
+    def sorted(self) -> bool:
+        """Whether the vertices come in :attr:`group` order (the compiled path applies)."""
+        return bool(np.all(np.diff(self.group) >= 0))
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        """``(7,)`` first vertex of each group and the end, for sorted vertices."""
+        return np.searchsorted(self.group, np.arange(7), side="left").astype(np.int64)
 
     @property
     def marker_jaw(self) -> np.ndarray:
@@ -296,12 +318,36 @@ def face_weights(mesh: FaceMesh, tmj_centre: np.ndarray, *, band: float = 6.0) -
     lips_upper, lips_lower = eq9(R_u, D_u, upper), eq9(R_l, D_l, ~upper)
     basis = np.concatenate([v, jaw[:, None] * v[:, 1:], lips_upper, lips_lower, jaw[:, None]],
                            axis=1).astype(np.float32)
+    group = np.zeros(len(v), dtype=np.int8)
+    in_up, in_lo = np.abs(lips_upper).sum(axis=1) > 0, np.abs(lips_lower).sum(axis=1) > 0
+    group[(jaw > 0) & ~in_lo] = 1
+    group[in_up] = np.where(right[in_up], 3, 2)
+    group[in_lo] = np.where(right[in_lo], 5, 4)
+    own = np.where(in_up, lips_upper[:, 0], lips_lower[:, 0])
+    corner = np.where(in_up, lips_upper[:, 1] + lips_upper[:, 2], lips_lower[:, 1] + lips_lower[:, 2])
+    soa = np.stack([v[:, 0], v[:, 1], v[:, 2], jaw, own, corner]).astype(np.float32)
     return FaceWeights(rest=v, faces=np.asarray(mesh.faces), centre=c, jaw=jaw, upper=upper,
                        right=right, S_upper=S_u, R_upper=R_u, D_upper=D_u, S_lower=S_l,
                        R_lower=R_l, D_lower=D_l, lips_upper=lips_upper,
                        lips_lower=lips_lower, markers=markers, marker_rest=mrest,
                        upper_spheroid=up_s, lower_spheroid=lo_s,
-                       basis=np.ascontiguousarray(basis))
+                       basis=np.ascontiguousarray(basis.T), group=group,
+                       columns=np.ascontiguousarray(soa))
+
+
+def permuted(weights: FaceWeights, order: np.ndarray) -> FaceWeights:
+    """The weights of the same mesh with its vertices reordered (new k is old ``order[k]``,
+    as :func:`analysis.animation.face_mesh.permute`)."""
+    order = np.asarray(order, dtype=np.int64)
+    new_of = np.empty_like(order)
+    new_of[order] = np.arange(len(order))
+    per_vertex = {name: getattr(weights, name)[order] for name in (
+        "rest", "jaw", "upper", "right", "S_upper", "R_upper", "D_upper", "S_lower", "R_lower",
+        "D_lower", "lips_upper", "lips_lower", "group")}
+    return replace(weights, **per_vertex, faces=new_of[weights.faces].astype(np.int32),
+                   markers=new_of[weights.markers],
+                   basis=np.ascontiguousarray(weights.basis[:, order]),
+                   columns=np.ascontiguousarray(weights.columns[:, order]))
 
 
 __all__ = ["FaceWeights", "Spheroid", "UPPER_SOURCES", "LOWER_SOURCES", "face_weights", "falloff",

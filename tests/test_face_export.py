@@ -101,3 +101,19 @@ def test_rendered_mouth_opens():
     # the background is where no face is, the face is lit skin
     assert tuple(rest[2, 2]) == tuple(np.round(np.array([0.23, 0.25, 0.28]) * 255).astype(int))
     assert rest[y - 60, x].astype(int).sum() > 300
+
+
+def test_compiled_and_numpy_rasterisers_agree():
+    from analysis.animation.render import albedo, rasterise, shade
+    mesh, weights = face_for(REST, CENTRE, levels=1)
+    anim = make_animation(n=5, opening=0.2)
+    verts = deform(weights, anim.displacements()[2], np.array(
+        [anim.tmj.rotation_angle[2], anim.tmj.ty[2], anim.tmj.tz[2]])).astype(float)
+    cam = face_camera(mesh.vertices, (200, 160))
+    uv, z = cam.project(verts)
+    front, back = shade(verts, mesh.faces, albedo(mesh), cam)
+    args = (uv, z, mesh.faces, front.astype(np.float32), back.astype(np.float32), (200, 160))
+    a, b = rasterise(*args), rasterise(*args, compiled=False)
+    differ = np.abs(a - b).max(axis=-1) > 1e-3
+    assert differ.mean() < 0.002
+    assert (np.abs(a - np.array([0.23, 0.25, 0.28])).max(axis=-1) > 0.01).mean() > 0.3   # a face is drawn

@@ -1,9 +1,10 @@
 """Software rendering of the face and the MP4 export (works without a display).
 
-A vectorised z-buffer rasteriser in numpy: the triangles are grouped by the size of
-their screen bounding boxes, every candidate pixel of a group is tested at once with
-barycentric coordinates, the nearest fragment of each pixel wins (``np.minimum.at`` on
-a depth buffer) and takes the Gouraud-interpolated colour of its triangle. Front faces
+A z-buffer rasteriser: every pixel centre in a triangle's bounding box is tested with
+barycentric coordinates, the nearest fragment of each pixel wins and takes the
+Gouraud-interpolated colour of its triangle. It is compiled with numba where installed;
+the same in vectorised numpy (all candidate pixels at once, ``np.minimum.at`` on the
+depth buffer) is the fallback. Front faces
 are skin (lips redder), lit by a Lambert key light and a fill; back faces, seen through
 the open mouth, are the dark mouth cavity. Frames are encoded as H.264 with the audio
 (AAC) through :class:`analysis.simulate.video.VideoEncoder`.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
@@ -100,8 +102,8 @@ def albedo(mesh: FaceMesh) -> np.ndarray:
 
 
 def rasterise(pixels: np.ndarray, depth: np.ndarray, faces: np.ndarray, front: np.ndarray,
-              back: np.ndarray, size: tuple[int, int],
-              background: np.ndarray = BACKGROUND) -> np.ndarray:
+              back: np.ndarray, size: tuple[int, int], background: np.ndarray = BACKGROUND,
+              *, compiled: bool = True) -> np.ndarray:
     """Z-buffered, Gouraud-shaded triangles into an RGB image.
 
     Parameters
@@ -117,11 +119,78 @@ def rasterise(pixels: np.ndarray, depth: np.ndarray, faces: np.ndarray, front: n
         (counter-clockwise seen from outside, so clockwise on the screen with y down).
     size : (int, int)
         Width, height.
+    background : (3,) ndarray
+    compiled : bool
+        Use the compiled rasteriser (numba) when installed, else the vectorised numpy
+        one; they differ only where two triangles are at exactly the same depth.
 
     Returns
     -------
     (h, w, 3) float32 ndarray
     """
+    kernel = _compiled_raster() if compiled else None
+    if kernel is None:
+        return _rasterise_numpy(pixels, depth, faces, front, back, size, background)
+    w, h = size
+    image = np.empty((h * w, 3), dtype=np.float32)
+    image[:] = background
+    zbuf = np.full(h * w, np.inf, dtype=np.float32)
+    kernel(np.ascontiguousarray(pixels, dtype=np.float32), np.ascontiguousarray(depth, dtype=np.float32),
+           np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(front, dtype=np.float32),
+           np.ascontiguousarray(back, dtype=np.float32), image, zbuf, int(w), int(h))
+    return image.reshape(h, w, 3)
+
+
+@lru_cache(maxsize=1)
+def _compiled_raster():
+    """The compiled triangle loop (numba), or None where numba is not installed."""
+    try:
+        from numba import njit
+    except ImportError:                                   # pragma: no cover
+        return None
+
+    @njit(cache=True, fastmath=True, boundscheck=False, nogil=True)
+    def kernel(pix, depth, faces, front, back, image, zbuf, w, h):   # pragma: no cover
+        for t in range(faces.shape[0]):
+            i0, i1, i2 = faces[t, 0], faces[t, 1], faces[t, 2]
+            z0, z1, z2 = depth[i0], depth[i1], depth[i2]
+            if z0 <= 0 or z1 <= 0 or z2 <= 0:
+                continue
+            x0, y0 = pix[i0, 0], pix[i0, 1]
+            ex1, ey1 = pix[i1, 0] - x0, pix[i1, 1] - y0
+            ex2, ey2 = pix[i2, 0] - x0, pix[i2, 1] - y0
+            area = ex1 * ey2 - ex2 * ey1
+            if abs(area) <= 1e-9:
+                continue
+            cols = front if area < 0 else back
+            inv = 1.0 / area
+            xmin = max(int(np.ceil(min(x0, x0 + ex1, x0 + ex2))), 0)
+            xmax = min(int(np.floor(max(x0, x0 + ex1, x0 + ex2))), w - 1)
+            ymin = max(int(np.ceil(min(y0, y0 + ey1, y0 + ey2))), 0)
+            ymax = min(int(np.floor(max(y0, y0 + ey1, y0 + ey2))), h - 1)
+            for py in range(ymin, ymax + 1):
+                dy = py - y0
+                for px in range(xmin, xmax + 1):
+                    dx = px - x0
+                    l1 = (dx * ey2 - dy * ex2) * inv
+                    l2 = (ex1 * dy - ey1 * dx) * inv
+                    l0 = 1.0 - l1 - l2
+                    if l0 < 0 or l1 < 0 or l2 < 0:
+                        continue
+                    d = l0 * z0 + l1 * z1 + l2 * z2
+                    k = py * w + px
+                    if d < zbuf[k]:
+                        zbuf[k] = d
+                        for c in range(3):
+                            image[k, c] = l0 * cols[i0, c] + l1 * cols[i1, c] + l2 * cols[i2, c]
+
+    return kernel
+
+
+def _rasterise_numpy(pixels: np.ndarray, depth: np.ndarray, faces: np.ndarray, front: np.ndarray,
+                     back: np.ndarray, size: tuple[int, int],
+                     background: np.ndarray = BACKGROUND) -> np.ndarray:
+    """The vectorised numpy rasteriser behind :func:`rasterise` (same arguments)."""
     w, h = size
     p = np.asarray(pixels, dtype=np.float32)[faces]                         # (m, 3, 2)
     z = np.asarray(depth, dtype=np.float32)[faces]

@@ -41,7 +41,7 @@ class AnimationFormat:
 FORMATS: dict[str, AnimationFormat] = {}
 """Suffix (lower case, with the dot) -> format."""
 
-FORMAT_MODULES: tuple[str, ...] = ()
+FORMAT_MODULES: tuple[str, ...] = ("analysis.animation.face",)
 """Modules that register more formats when imported (the face module's ``.glb``, ``.mp4``);
 imported the first time a suffix is not found among the built-in ones."""
 

@@ -81,3 +81,17 @@ def animate(animation, *, mesh: FaceMesh | None = None, levels: int = 2
     fitted, weights = face_for(rest_markers(animation), animation.tmj.centre, mesh=mesh,
                                levels=levels)
     return fitted, weights, deform(weights, animation.displacements(), animation.tmj)
+
+
+def _register_exports() -> None:
+    from analysis.animation.export_formats import FORMATS, AnimationFormat, register_format
+
+    for fmt in (AnimationFormat(".glb", "the animated face, glTF 2.0 binary (skin + morph targets)",
+                                "analysis.animation.gltf:export_glb"),
+                AnimationFormat(".mp4", "the rendered face with the audio, H.264 + AAC",
+                                "analysis.animation.render:export_mp4")):
+        if fmt.suffix not in FORMATS:
+            register_format(fmt)
+
+
+_register_exports()

@@ -11,7 +11,7 @@ import pytest
 
 from analysis.cli import main
 from analysis.errors import WorkbenchError
-from analysis.markers import FACE_MARKERS, target_index
+from analysis.markers import FACE_MARKERS, TRACK_FLAGS, target_index
 from analysis.session.store import ProjectStore
 from analysis.visemes.evaluation import score_targets
 from analysis.visemes.targets import CSV_COLUMNS, Target, find_targets
@@ -44,13 +44,36 @@ def test_stationary_point_at_a_sub_frame_instant(t0):
     found = _one(head, [[0.3, 0.6, "a"]])
     (tg,) = found.targets
     assert (tg.marker, tg.axis, tg.stationary) == ("P4", "y", True)
-    assert tg.target_s == pytest.approx(t0, abs=1e-9)     # the parabola through 3 samples is exact
+    assert tg.target_s == pytest.approx(t0, abs=1e-7)     # a parabola is the model's symmetric case
     assert tg.frame == round(t0 * FPS)
-    # the 12 values are those of P1..P4 at target_s, linearly interpolated
-    k = int(np.floor(t0 * FPS))
-    a = t0 * FPS - k
-    want = ((1 - a) * head[k, :4] + a * head[k + 1, :4]).ravel()
-    np.testing.assert_allclose(tg.target, want, atol=1e-9)
+    # the 12 values are those of P1..P4 at target_s (a cubic spline between frames)
+    want = _head(1)[0, :4].copy()
+    want[3, 1] += -3.0
+    want[1, 0] += 0.5 * np.sin(t0)
+    np.testing.assert_allclose(tg.target, want.ravel(), atol=1e-5)
+
+
+@pytest.mark.parametrize("t0", [0.4137, 0.43, 0.4481])
+def test_a_lopsided_turn_is_placed_where_it_is(t0):
+    """Fast on one side, slow on the other (a word-final vowel before the rest posture):
+    the three-sample parabola leaned towards the slow side by up to half a frame."""
+    head = _head()
+    t = np.arange(60) / FPS
+    tau = t - t0
+    fast, slow = t0 - 0.3, 0.3                            # s from the turn to the knots around
+    s_l, s_r = np.clip(-tau / fast, 0, 1), np.clip(tau / slow, 0, 1)
+    # Eq. 1's Hermite pieces on each side, zero slope at t0
+    head[:, 3, 1] += np.where(tau < 0, 6.0 * (3 * s_l ** 2 - 2 * s_l ** 3),
+                              1.5 * (3 * s_r ** 2 - 2 * s_r ** 3))
+    (tg,) = _one(head, [[0.38, 0.5, "ɐ"]]).targets
+    assert (tg.marker, tg.axis, tg.stationary) == ("P4", "y", True)
+    assert tg.target_s == pytest.approx(t0, abs=0.05 / FPS)
+    k = int(round(t0 * FPS))
+    d = np.diff(head[k - 2:k + 3, 3, 1])                  # what the parabola made of it
+    parabola = (k - 1 + 0.5 * (d[0] + d[1]) / (d[0] - d[1])) if d[0] * d[1] <= 0 else \
+        (k + 0.5 * (d[1] + d[2]) / (d[1] - d[2]))
+    assert abs(tg.target_s - t0) < 0.5 * abs(parabola / FPS - t0) or \
+        abs(parabola / FPS - t0) < 0.05 / FPS
 
 
 def test_the_first_stationary_point_and_the_two_frame_extension():
@@ -103,13 +126,37 @@ def test_missing_samples_give_a_reason_and_pauses_are_skipped():
               [0.5, 0.7, "ɐ"], [0.7, 0.8, ""], [0.8, 0.95, "u"], [0.95, 1.2, ""]]
     words = [[0.0, 0.1, ""], [0.1, 0.7, "papa"], [0.7, 0.8, ""], [0.8, 0.95, "u"],
              [0.95, 1.2, ""]]
-    found = _one(head, phones, words)
+    found = _one(head, phones, words, max_gap_frames=0)    # no gap bridged
     assert found.n_silence == 3
     assert [(t.phone, t.word, t.word_index, t.left, t.right) for t in found.targets] == [
         ("p", "papa", 0, None, "a"), ("ɐ", "papa", 0, "p", None), ("u", "u", 1, None, None)]
     reasons = {(u.phone, u.start_s): u.reason for u in found.unresolved}
     assert reasons == {("a", 0.2): "no 3D position of P3 in frame 20",      # frames 8-20
                        ("p", 0.42): "no 3D position of P3 in frames 20-22"}
+    # by default a gap of up to 3 frames is bridged, and the targets near it say so
+    found = _one(head, phones, words)
+    assert not found.unresolved and len(found.targets) == 5
+    assert [t.filled for t in found.targets] == [(), ("P3",), ("P3",), (), ()]
+    np.testing.assert_allclose([t.target[7] for t in found.targets], -46.0, atol=1e-9)
+    head[18:24, 2] = np.nan                                 # 6 frames: too long to bridge
+    found = _one(head, phones, words)
+    assert {u.phone: u.reason for u in found.unresolved} == {
+        "a": "no 3D position of P3 in frames 18-20 (a gap longer than 3 frames)",
+        "p": "no 3D position of P3 in frames 19-23 (a gap longer than 3 frames)",
+        "ɐ": "no 3D position of P3 in frame 23 (a gap longer than 3 frames)"}
+
+
+def test_positions_the_trajectories_flag_are_named_by_the_targets_they_feed():
+    head = _head()
+    t = np.arange(60) / FPS
+    head[:, 3, 1] += 4.0 * np.cos(2 * np.pi * t / 0.4)      # P4 y lowest at 0.2, 0.6 s
+    flags = np.zeros(head.shape[:2], dtype=np.uint8)
+    flags[11, 0] = TRACK_FLAGS["filled"]                     # P1 interpolated by the tracker
+    flags[30, 1] = TRACK_FLAGS["manual"]                     # P2 corrected by a person: fine
+    found = _one(head, [[0.1, 0.3, "a"], [0.5, 0.7, "a"]], flags=flags)
+    assert [t.filled for t in found.targets] == [("P1",), ()]
+    with pytest.raises(WorkbenchError, match="flags must be"):
+        _one(head, [[0.1, 0.3, "a"]], flags=flags[:, :2])
 
 
 def test_records_round_trip_and_bad_input():
@@ -118,7 +165,7 @@ def test_records_round_trip_and_bad_input():
     (tg,) = _one(head, [[0.3, 0.5, "a"]]).targets
     rec = tg.to_dict()
     assert set(rec) == {"word", "word_index", "phone", "left", "right", "start_s", "end_s",
-                        "target_s", "frame", "marker", "axis", "target", "stationary"}
+                        "target_s", "frame", "marker", "axis", "target", "stationary", "filled"}
     assert isinstance(rec["target"], list) and len(rec["target"]) == 12
     assert Target.from_dict(rec) == tg
     with pytest.raises(WorkbenchError, match="no P4"):

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import WorkbenchError
-from analysis.markers import AXES, FIDUCIALS, TARGET_COLUMNS
+from analysis.markers import AXES, FIDUCIALS, TARGET_COLUMNS, TRACK_FLAGS
 from analysis.progress import Progress, report
 from analysis.session.files import atomic_text
 from analysis.speech.inventory import SILENCE
@@ -64,6 +64,11 @@ class Target:
     stationary : bool
         True when the deciding coordinate has a stationary point in the interval;
         False when it has none and the target is its least-speed instant there.
+    filled : tuple of str
+        The fiducials whose positions around the target were not all measured:
+        bridged over a short gap by the search (``max_gap_frames``), or flagged
+        ``filled`` or ``uncertain`` in the trajectories. Empty for a target made
+        of measured positions only.
     """
 
     word: str
@@ -79,17 +84,20 @@ class Target:
     axis: str
     target: tuple[float, ...]
     stationary: bool
+    filled: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The record stored in the project: the fields, `target` as a list of 12 floats."""
         record = asdict(self)
         record["target"] = [float(v) for v in self.target]
+        record["filled"] = list(self.filled)
         return record
 
     @classmethod
     def from_dict(cls, record: dict[str, Any]) -> "Target":
         """The inverse of :meth:`to_dict`."""
-        return cls(**{**record, "target": tuple(float(v) for v in record["target"])})
+        return cls(**{**record, "target": tuple(float(v) for v in record["target"]),
+                      "filled": tuple(record.get("filled", ()))})
 
 
 @dataclass(frozen=True)
@@ -157,14 +165,73 @@ def _frames_text(frames: np.ndarray) -> str:
     return f"frame {lo}" if lo == hi else f"frames {lo}-{hi}"
 
 
+_LOCAL_SAMPLES = 4
+"""Samples on each side of a turn that its local model (:func:`_turn_instant`) fits."""
+_GRID_STEP = 0.01
+"""Resolution of the local model's vertex, frames."""
+
+
+def _turn_instant(series: np.ndarray, k: int, centre: float, half: float) -> float | None:
+    """Sub-frame instant (frames) of a turn near frame `k` of `series`, from a local model.
+
+    The model is the paper's Eq. (1) seen from a target: on each side of the
+    stationary instant ``t0`` the trajectory is a cubic with zero slope there,
+    ``x = v + b * tau**2 + c * tau**3`` (``tau = t - t0``), with its own ``b, c``
+    on each side, so a fast approach and a slow release (a lopsided turn) are
+    both followed. It is fitted by least squares to the ``2 * _LOCAL_SAMPLES + 1``
+    samples around `k` for every ``t0`` on a grid of ``_GRID_STEP`` frames within
+    `half` of ``k + centre`` (linear in ``v, b, c`` for a fixed ``t0``); the
+    ``t0`` of least residual wins, refined between its grid neighbours by a
+    bounded scalar minimisation. None when a sample there is missing or
+    outside the recording (the caller then keeps the three-sample estimate).
+    """
+    from scipy.optimize import minimize_scalar
+
+    w = _LOCAL_SAMPLES
+    if k - w < 0 or k + w >= len(series):
+        return None
+    y = series[k - w:k + w + 1]
+    if not np.isfinite(y).all():
+        return None
+    offsets = np.arange(-w, w + 1, dtype=float)
+    grid = np.arange(centre - half, centre + half + _GRID_STEP / 2, _GRID_STEP)
+    tau = offsets[None, :] - grid[:, None]                      # (n_grid, n_samples)
+    left = tau < 0
+    basis = np.stack([np.ones_like(tau), np.where(left, tau ** 2, 0.0),
+                      np.where(left, tau ** 3, 0.0), np.where(left, 0.0, tau ** 2),
+                      np.where(left, 0.0, tau ** 3)], axis=2)   # (n_grid, n_samples, 5)
+    normal = np.einsum("gni,gnj->gij", basis, basis) + 1e-12 * np.eye(5)
+    coef = np.linalg.solve(normal, np.einsum("gni,n->gi", basis, y)[..., None])[..., 0]
+    residual = np.square(np.einsum("gni,gi->gn", basis, coef) - y).sum(axis=1)
+    best = float(grid[int(np.argmin(residual))])
+    fine = minimize_scalar(lambda t0: _two_sided_residual(offsets, y, t0),
+                           bounds=(best - _GRID_STEP, best + _GRID_STEP), method="bounded",
+                           options={"xatol": 1e-7})
+    return float(k + (fine.x if fine.fun <= residual.min() else best))
+
+
+def _two_sided_residual(offsets: np.ndarray, y: np.ndarray, t0: float) -> float:
+    """Sum of squares of the two-sided model of :func:`_turn_instant` for one ``t0``."""
+    tau = offsets - t0
+    left = tau < 0
+    basis = np.stack([np.ones_like(tau), np.where(left, tau ** 2, 0.0),
+                      np.where(left, tau ** 3, 0.0), np.where(left, 0.0, tau ** 2),
+                      np.where(left, 0.0, tau ** 3)], axis=1)
+    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
+    return float(np.square(basis @ coef - y).sum())
+
+
 def _first_stationary(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float,
-                      fps: float) -> float | None:
+                      fps: float, series: np.ndarray | None = None) -> float | None:
     """First instant in [t_lo, t_hi] where the samples ``x`` change direction.
 
     ``x`` holds frames ``k0 - 1 .. k1 + 1`` (NaN where unknown), so a sign
     change of the first difference at frame ``k`` (``d[k-1] * d[k] <= 0``) can be
-    seen at the interval's first and last frames too; the instant is the vertex
-    of the parabola through frames ``k - 1, k, k + 1`` (within half a frame of ``k``).
+    seen at the interval's first and last frames too. The instant is that of
+    the local two-sided model (:func:`_turn_instant`) fitted to `series` (the
+    whole coordinate, frame-indexed) around ``k``; where it cannot be fitted, the
+    vertex of the parabola through frames ``k - 1, k, k + 1`` (within half a
+    frame of ``k``; it leans towards the slow side of a lopsided turn).
     """
     d = np.diff(x)                                   # d[i] = x[i + 1] - x[i]
     d1, d2 = d[:-1], d[1:]                           # around frames k0 .. k1
@@ -172,21 +239,25 @@ def _first_stationary(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float,
     for i in turn:
         den = d1[i] - d2[i]
         offset = 0.5 * (d1[i] + d2[i]) / den if den != 0 else 0.0
-        t = (k0 + i + offset) / fps
+        u = None if series is None else _turn_instant(series, k0 + i, offset, 1.0)
+        t = (k0 + i + offset if u is None else u) / fps
         if t_lo - _EPS <= t <= t_hi + _EPS:
             return float(t)
     return None
 
 
-def _slowest(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float, fps: float) -> float:
+def _slowest(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float, fps: float,
+             series: np.ndarray | None = None) -> float:
     """Where a coordinate that never turns in the interval comes closest to stopping.
 
     ``x`` holds frames ``k0 - 1 .. k1 + 1`` (NaN where unknown); the first
     difference ``d[k] = x[k+1] - x[k]`` is the speed at ``k + 1/2``. The first
     local minimum of |d| (the coordinate touching zero speed without turning),
-    refined by the parabola through the three differences around it, inside
-    [t_lo, t_hi]; failing that, the end of the interval where |d| is smaller
-    (the coordinate's extreme there).
+    inside [t_lo, t_hi], placed by the local two-sided model
+    (:func:`_turn_instant`, which also describes a pass through zero speed)
+    fitted to `series` around it, or where that cannot be fitted by the vertex
+    of the parabola through the three differences around it; failing that,
+    the end of the interval where |d| is smaller (the coordinate's extreme there).
     """
     d = np.diff(x)                                   # speed at frames k0 - 1/2 .. k1 + 1/2
     s = np.abs(d)
@@ -194,16 +265,65 @@ def _slowest(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float, fps: flo
         if np.isfinite(s[i - 1:i + 2]).all() and s[i] < s[i - 1] and s[i] <= s[i + 1]:
             den = d[i - 1] - 2 * d[i] + d[i + 1]
             offset = float(np.clip(0.5 * (d[i - 1] - d[i + 1]) / den, -0.5, 0.5)) if den else 0.0
-            t = (k0 - 0.5 + i + offset) / fps
-            if t_lo - _EPS <= t <= t_hi + _EPS:
-                return t
+            u = k0 - 0.5 + i + offset
+            k = int(round(u))
+            refined = None if series is None else _turn_instant(series, k, u - k, 1.0)
+            for v in ((refined, u) if refined is not None else (u,)):
+                if t_lo - _EPS <= v / fps <= t_hi + _EPS:
+                    return v / fps
     inner = np.abs(np.diff(x[1:-1]))
     return (k0 if inner[0] <= inner[-1] else k1) / fps
 
 
+def _fill_short_gaps(coords: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bridge runs of at most `max_gap` missing frames in each column of ``coords`` (n, k).
+
+    A cubic spline through up to four measured samples on each side of the gap
+    (linear when fewer than four in all); gaps at the ends of the recording and
+    longer ones stay NaN. Returns the bridged copy and where it bridged.
+    """
+    from scipy.interpolate import CubicSpline
+
+    out = coords.copy()
+    bridged = np.zeros(coords.shape, dtype=bool)
+    if max_gap < 1:
+        return out, bridged
+    n = len(coords)
+    for c in np.flatnonzero(~np.isfinite(coords).all(axis=0)):
+        ok = np.isfinite(coords[:, c])
+        edges = np.flatnonzero(np.diff(np.r_[1, ok.astype(np.int8), 1]))
+        for a, b in zip(edges[::2], edges[1::2]):    # frames a .. b-1 missing
+            if b - a > max_gap or a == 0 or b == n:
+                continue
+            near = np.r_[np.flatnonzero(ok[:a])[-4:], b + np.flatnonzero(ok[b:])[:4]]
+            frames = np.arange(a, b)
+            if len(near) >= 4:
+                out[frames, c] = CubicSpline(near, coords[near, c])(frames)
+            else:
+                out[frames, c] = np.interp(frames, near, coords[near, c])
+            bridged[frames, c] = True
+    return out, bridged
+
+
+def _value_at(coords: np.ndarray, u: float) -> np.ndarray:
+    """The coordinates at sub-frame instant `u` (frames): a cubic spline through the
+    frames around it (four on each side), linear between the two nearest where
+    some of those are missing."""
+    from scipy.interpolate import CubicSpline
+
+    n = len(coords)
+    f = min(int(np.floor(u)), n - 2)
+    near = np.arange(max(f - 3, 0), min(f + 5, n))
+    if len(near) >= 4 and np.isfinite(coords[near]).all():
+        return CubicSpline(near, coords[near], axis=0)(u)
+    a = u - f
+    return (1 - a) * coords[f] + a * coords[f + 1]
+
+
 def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
                  phones: Sequence[Sequence[Any]], words: Sequence[Sequence[Any]] = (), *,
-                 fiducials: Sequence[str] = FIDUCIALS, extend_frames: int = 2) -> TargetSearch:
+                 fiducials: Sequence[str] = FIDUCIALS, extend_frames: int = 2,
+                 flags: np.ndarray | None = None, max_gap_frames: int = 3) -> TargetSearch:
     """Articulatory target of every phone: the first stationary point (Section 3.4).
 
     The phone interval ``[start_s, end_s)`` covers session frames ``k_a .. k_b``
@@ -213,20 +333,30 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
     displacement (max - min over those frames) decides. Its first stationary
     point there is a sign change of the first difference at some frame ``k``
     (``d[k-1] * d[k] <= 0``, ``d[k] = x[k+1] - x[k]``; the frames just outside
-    the interval serve as neighbours), located to sub-frame precision at the
-    vertex of the parabola through frames ``k - 1, k, k + 1``, and kept when it
-    falls inside ``[(k_a - extend_frames) / fps, end_s]``. When the coordinate
-    does not turn there (it moves one way all through), ``stationary`` is False
-    and the target is where it comes closest to stopping: the first local
-    minimum of |d| (a zero of the derivative that the samples only approach),
-    at the vertex of the parabola through the three differences around it
-    (``d[k]`` is the speed at ``k + 1/2``); failing that, the end of the interval
-    where it is slower, i.e. the coordinate's extreme there. The 12 values at
-    ``target_s`` are linearly interpolated between the two frames around it.
+    the interval serve as neighbours), kept when it falls inside
+    ``[(k_a - extend_frames) / fps, end_s]``. When the coordinate does not turn
+    there (it moves one way all through), ``stationary`` is False and the target
+    is where it comes closest to stopping: the first local minimum of |d| (a
+    zero of the derivative that the samples only approach; ``d[k]`` is the
+    speed at ``k + 1/2``); failing that, the end of the interval where it is
+    slower, i.e. the coordinate's extreme there.
 
-    The three-sample parabola is exact for a symmetric extremum; at an
-    asymmetric one (fast on one side, slow on the other) its vertex leans
-    towards the slow side by a fraction of a frame.
+    Between frames, a turn (or a pass through zero speed) is placed by a local
+    model fitted to the nine samples around it: on each side of the instant a
+    cubic with zero slope there, each side with its own shape (the Hermite
+    cubic of Eq. 1 seen from a target), so that a fast approach and a slow
+    release are both followed. The three-sample parabola used before leans
+    towards the slow side of such a lopsided turn (word-final vowels came out
+    13 ms late on the simulator); it remains the estimate where a sample of the
+    nine is missing. The 12 values at ``target_s`` are a cubic spline through
+    the frames around it (linear next to a missing frame).
+
+    Gaps of at most `max_gap_frames` missing frames are bridged for the search
+    (cubic spline through the measured samples around them); the target then
+    names the fiducials concerned in ``filled``, as it names those whose
+    positions near it the trajectories flag ``filled`` or ``uncertain``
+    (`flags`), so that no interpolated or doubtful position feeds a target
+    unannounced. Longer gaps leave the phone unresolved, with the reason.
 
     Parameters
     ----------
@@ -246,6 +376,10 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
         The markers whose x, y, z make the 12-D target, in order.
     extend_frames : int
         Frames by which each interval is extended backwards (the paper's two).
+    flags : (n_frames, n_markers) ndarray of int, optional
+        The trajectories' quality bits (:data:`~analysis.markers.TRACK_FLAGS`).
+    max_gap_frames : int
+        Longest run of missing frames the search bridges (0: none).
 
     Returns
     -------
@@ -289,7 +423,16 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
                              f"(markers: {', '.join(markers)})")
     fiducials = tuple(fiducials)
     n = head.shape[0]
-    coords = head[:, [markers.index(m) for m in fiducials], :].reshape(n, 3 * len(fiducials))
+    columns = [markers.index(m) for m in fiducials]
+    measured = head[:, columns, :].reshape(n, 3 * len(fiducials))
+    coords, bridged = _fill_short_gaps(measured, int(max_gap_frames))
+    doubtful = bridged.reshape(n, len(fiducials), 3).any(axis=2)
+    if flags is not None:
+        flags = np.asarray(flags)
+        if flags.shape != head.shape[:2]:
+            raise WorkbenchError(f"flags must be (n_frames, n_markers) = {head.shape[:2]}, "
+                                 f"got {flags.shape}")
+        doubtful |= (flags[:, columns] & (TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"])) > 0
     padded = np.full((n + 2, coords.shape[1]), np.nan)
     padded[1:-1] = coords                            # padded[k + 1] is frame k
     phone_rows = _rows(phones, "phones")
@@ -319,22 +462,25 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
         if bad.any():
             rows, cols = np.nonzero(bad)
             names = sorted({fiducials[c // 3] for c in cols})
-            skip(f"no 3D position of {', '.join(names)} in {_frames_text(rows + k0)}")
+            skip(f"no 3D position of {', '.join(names)} in {_frames_text(rows + k0)}"
+                 + (f" (a gap longer than {max_gap_frames} frames)" if max_gap_frames > 0 else ""))
             continue
         c = int(np.argmax(np.ptp(window, axis=0)))
         x = padded[k0:k1 + 3, c]                     # frames k0 - 1 .. k1 + 1
-        t = _first_stationary(x, k0, k1, k0 / fps, end, fps)
+        t = _first_stationary(x, k0, k1, k0 / fps, end, fps, coords[:, c])
         stationary = t is not None
         if t is None:
-            t = _slowest(x, k0, k1, k0 / fps, end, fps)
+            t = _slowest(x, k0, k1, k0 / fps, end, fps, coords[:, c])
         u = t * fps
-        f = min(int(np.floor(u)), n - 2)
-        a = u - f
-        value = (1 - a) * coords[f] + a * coords[f + 1]
+        value = _value_at(coords, u)
+        near = slice(max(min(k0, int(u) - _LOCAL_SAMPLES), 0),
+                     min(max(k1, int(u) + _LOCAL_SAMPLES + 1), n - 1) + 1)
+        filled = tuple(m for j, m in enumerate(fiducials) if doubtful[near, j].any())
         targets.append(Target(word=word, word_index=w, phone=ipa, left=left, right=right,
                               start_s=start, end_s=end, target_s=float(t),
                               frame=int(round(u)), marker=fiducials[c // 3], axis=AXES[c % 3],
-                              target=tuple(float(v) for v in value), stationary=stationary))
+                              target=tuple(float(v) for v in value), stationary=stationary,
+                              filled=filled))
     return TargetSearch(targets=targets, unresolved=unresolved,
                         n_silence=len(phone_rows) - len(speech))
 
@@ -381,11 +527,12 @@ def targets_session(session, store, *, extend_frames: int = 2,
     arrays, meta = got
     search = find_targets(arrays["head"], meta.get("markers", session.markers),
                           float(meta.get("fps", session.fps)), seg["phones"], seg.get("words", []),
-                          extend_frames=extend_frames)
+                          extend_frames=extend_frames, flags=arrays.get("flags"))
     report(progress, 1, 2)
     store.put_targets(search.records())
     store.log("targets", f"{len(search.targets)} targets "
-              f"({sum(not t.stationary for t in search.targets)} without a stationary point), "
+              f"({sum(not t.stationary for t in search.targets)} without a stationary point, "
+              f"{sum(bool(t.filled) for t in search.targets)} near filled positions), "
               f"{len(search.unresolved)} phones without one, {search.n_silence} pauses skipped")
     if progress is not None:
         progress(2, 2)

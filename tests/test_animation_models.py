@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.animation.choice import choose_viseme, choose_visemes, context_distance
+from analysis.animation.choice import Articulations, choose_viseme, choose_visemes
 from analysis.animation.coarticulation import (cm_segments, cm_trajectory, fit_cohen_massaro,
                                                knot_events, paper_trajectory)
 from analysis.animation.hermite import check_knots, hermite, hermite_derivative
@@ -119,23 +119,29 @@ def _v(name, phoneme, contexts, members, value, timing=0.3):
 
 @pytest.fixture()
 def small_db():
-    vs = [_v("p1", "p", [(None, "a"), ("a", "ɐ"), ("i", "ɪ")], 9, 1.0, -0.4),
+    vs = [_v("p1", "p", [(None, "a"), ("a", "ɐ"), ("ɐ", "ɐ")], 9, 1.0, -0.4),
           _v("p2", "p", [(None, "u"), ("u", "ʊ")], 3, 2.0, -0.4),
-          _v("a", "a", [("p", "p"), (None, "p")], 6, 5.0),
+          _v("a", "a", [("p", "p"), (None, "p")], 6, 9.0),
           _v("ɐ", "ɐ", [("p", None)], 3, 4.0),
-          _v("u", "u", [("p", "p")], 3, 3.0)]
+          _v("u", "u", [("p", "p")], 3, 3.0),
+          _v("ʊ", "ʊ", [("p", None)], 3, 2.5)]
     return VisemeSet({v.name: v for v in vs}, rest=np.zeros((4, 3)), tmj_centre=np.array([0, -4.0, 10]))
 
 
 def test_exact_nearest_and_largest(small_db):
     c = choose_viseme("p", "a", "ɐ", small_db)
     assert (c.viseme.name, c.how) == ("p1", "exact")
-    c = choose_viseme("p", "u", "u", small_db)        # (u, ʊ) is 2 away: ʊ and u both rounded
+    c = choose_viseme("p", "u", "u", small_db)        # p2's (u, ʊ): 0.5 x 0 + |u - ʊ|
     assert (c.viseme.name, c.how) == ("p2", "nearest")
-    c = choose_viseme("p", "ɔ", None, small_db)       # nothing within 3: the largest viseme
+    c = choose_viseme("p", "ɔ", None, small_db)       # [ɔ] stands in as ⟨u⟩ (the paper's o -> u)
+    assert (c.viseme.name, c.how) == ("p2", "nearest")
+    c = choose_viseme("p", "a", "a", small_db)        # every context more than 12 mm away
     assert (c.viseme.name, c.how) == ("p1", "largest")
-    assert context_distance(("u", "u"), ("u", "ʊ")) == 2
-    assert context_distance((None, "ũ"), (None, "u")) == 1     # same viseme group
+    art = Articulations(small_db)
+    assert art.distance("b", "p") == 0.0 and art.distance("ũ", "u") == 0.0   # one group
+    assert art.distance(None, "a") == pytest.approx(9.0 * np.sqrt(12))        # edge: rest
+    assert np.allclose(art("p"), (9 * 1.0 + 3 * 2.0) / 12)                    # members-weighted
+    assert art.distance("ʕ", "a") == 0.0                                      # unknown: no say
 
 
 def test_phones_outside_the_database_are_substituted_and_listed(small_db):
@@ -148,7 +154,7 @@ def test_phones_outside_the_database_are_substituted_and_listed(small_db):
     assert (by["b"].used, by["b"].viseme) == ("p", "p1") and "p b m" in by["b"].reason
     assert by["ã"].used == "a" and "a ã" in by["ã"].reason
     assert by["ʕ"].viseme == "" and "no viseme" in by["ʕ"].reason
-    assert [p.how for p in chosen] == ["rest", "nearest", "largest", "none", "nearest", "nearest", "rest"]
+    assert [p.how for p in chosen] == ["rest", "nearest", "nearest", "none", "nearest", "nearest", "rest"]
     assert chosen[1].target_s == pytest.approx(0.3 - 0.4 * 0.1)       # start + timing x duration
     # the phone without a viseme gets no target: the trajectory joins its neighbours
     events = knot_events(chosen)

@@ -117,3 +117,14 @@ def test_compiled_and_numpy_rasterisers_agree():
     differ = np.abs(a - b).max(axis=-1) > 1e-3
     assert differ.mean() < 0.002
     assert (np.abs(a - np.array([0.23, 0.25, 0.28])).max(axis=-1) > 0.01).mean() > 0.3   # a face is drawn
+
+
+def test_lips_are_coloured_on_the_sorted_mesh():
+    from analysis.animation.render import LIPS, SKIN, albedo
+    mesh, _ = face_for(REST, CENTRE, levels=1)
+    colour = albedo(mesh)
+    mid = mesh.upper_lip[len(mesh.upper_lip) // 2], mesh.lower_lip[len(mesh.lower_lip) // 2]
+    np.testing.assert_allclose(colour[list(mid)], [LIPS, LIPS])
+    for name in ("nose_base", "P4", "cleft"):
+        np.testing.assert_allclose(colour[mesh.landmarks[name]], SKIN)
+    assert 0.02 < np.mean(np.all(colour == LIPS, axis=1)) < 0.5

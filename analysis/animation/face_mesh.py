@@ -74,6 +74,9 @@ class FaceMesh:
     upper_lip, lower_lip : (k,) int ndarray
         Inner lip contours from the right corner to the left one (both start and end
         at the same corner vertices); empty while the mouth is closed.
+    lip_outline : (k,) int ndarray
+        The outer (vermilion) contour of both lips as a closed polygon
+        (:data:`UPPER_OUTER`, then :data:`LOWER_OUTER` back), for colouring the lips.
     """
 
     vertices: np.ndarray
@@ -82,6 +85,7 @@ class FaceMesh:
     landmarks: dict[str, int] = field(default_factory=dict)
     upper_lip: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     lower_lip: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    lip_outline: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def n_vertices(self) -> int:
@@ -140,10 +144,13 @@ def load_canonical(path: str | Path = CANONICAL_OBJ) -> FaceMesh:
     if len(vt) and f[..., 1].min() >= 0:
         uv[f[..., 0].ravel()] = np.array(vt, dtype=float)[f[..., 1].ravel()]
     missing = [k for k, i in LANDMARKS.items() if i >= len(vertices)]
+    if max(UPPER_OUTER + LOWER_OUTER + UPPER_INNER + LOWER_INNER) >= len(vertices):
+        missing.append("lip contours")
     if missing:
         raise WorkbenchError(f"the mesh lacks the canonical landmarks {missing}", path=path)
     return FaceMesh(vertices=vertices, faces=f[..., 0].astype(np.int32), uv=uv,
-                    landmarks=dict(LANDMARKS))
+                    landmarks=dict(LANDMARKS),
+                    lip_outline=np.concatenate([UPPER_OUTER, LOWER_OUTER[::-1][1:-1]]))
 
 
 def wendland_correction(points: np.ndarray, controls: np.ndarray, displacements: np.ndarray,
@@ -329,7 +336,8 @@ def permute(mesh: FaceMesh, order: np.ndarray) -> FaceMesh:
     return replace(mesh, vertices=mesh.vertices[order], uv=mesh.uv[order],
                    faces=new_of[mesh.faces].astype(np.int32),
                    landmarks={k: int(new_of[i]) for k, i in mesh.landmarks.items()},
-                   upper_lip=new_of[mesh.upper_lip], lower_lip=new_of[mesh.lower_lip])
+                   upper_lip=new_of[mesh.upper_lip], lower_lip=new_of[mesh.lower_lip],
+                   lip_outline=new_of[mesh.lip_outline])
 
 
 def similarity_fit(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from analysis.animation.face_mesh import (LOWER_OUTER, UPPER_OUTER, FaceMesh, vertex_normals)
+from analysis.animation.face_mesh import FaceMesh, vertex_normals
 from analysis.errors import WorkbenchError
 
 SKIN = np.array([0.86, 0.67, 0.56])
@@ -95,7 +95,9 @@ def albedo(mesh: FaceMesh) -> np.ndarray:
     """Per-vertex colour ``(n, 3)``: lips (inside the outer lip contour, seen from the
     front at rest) redder than the skin, blended over a couple of millimetres."""
     v = mesh.vertices
-    outline = np.concatenate([np.array(UPPER_OUTER), np.array(LOWER_OUTER)[::-1][1:-1]])
+    outline = mesh.lip_outline
+    if len(outline) < 3:
+        return np.broadcast_to(SKIN, v.shape).copy()
     poly = v[outline, :2]
     inside = _inside_polygon(v[:, :2], poly) & (v[:, 2] > v[outline, 2].min() - 5.0)
     return SKIN[None] + (LIPS - SKIN)[None] * inside[:, None].astype(float)

@@ -91,16 +91,23 @@ def _inside_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return (np.sum(crosses & (x < xs), axis=1) % 2) == 1
 
 
-def albedo(mesh: FaceMesh) -> np.ndarray:
-    """Per-vertex colour ``(n, 3)``: lips (inside the outer lip contour, seen from the
-    front at rest) redder than the skin, blended over a couple of millimetres."""
+def albedo(mesh: FaceMesh, *, soft: float = 1.2) -> np.ndarray:
+    """Per-vertex colour ``(n, 3)``: the lips (inside the outer lip contour, seen from the
+    front at rest) redder than the skin, blended over `soft` mm across the contour."""
     v = mesh.vertices
     outline = mesh.lip_outline
     if len(outline) < 3:
         return np.broadcast_to(SKIN, v.shape).copy()
     poly = v[outline, :2]
-    inside = _inside_polygon(v[:, :2], poly) & (v[:, 2] > v[outline, 2].min() - 5.0)
-    return SKIN[None] + (LIPS - SKIN)[None] * inside[:, None].astype(float)
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("nkc,kc->nk", v[:, None, :2] - a[None], ab) / np.sum(ab * ab, axis=1), 0, 1)
+    dist = np.linalg.norm(v[:, None, :2] - (a[None] + t[..., None] * ab[None]), axis=-1).min(axis=1)
+    inside = _inside_polygon(v[:, :2], poly)
+    signed = np.where(inside, dist, -dist)
+    front = v[:, 2] > v[outline, 2].min() - 5.0
+    share = np.clip(0.5 + signed / (2 * soft), 0, 1) * front
+    return SKIN[None] + (LIPS - SKIN)[None] * share[:, None]
 
 
 def rasterise(pixels: np.ndarray, depth: np.ndarray, faces: np.ndarray, front: np.ndarray,

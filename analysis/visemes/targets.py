@@ -167,8 +167,25 @@ def _frames_text(frames: np.ndarray) -> str:
 
 _LOCAL_SAMPLES = 4
 """Samples on each side of a turn that its local model (:func:`_turn_instant`) fits."""
-_GRID_STEP = 0.01
-"""Resolution of the local model's vertex, frames."""
+_GRID_STEP = 0.05
+"""Spacing of the first search for the local model's vertex, frames."""
+
+
+def _two_sided_basis(offsets: np.ndarray, t0: np.ndarray) -> np.ndarray:
+    """Design matrices of the two-sided model for each ``t0``: ``(n_t0, n_samples, 5)``."""
+    tau = offsets[None, :] - np.atleast_1d(t0)[:, None]
+    left = tau < 0
+    tau2, tau3 = tau ** 2, tau ** 3
+    return np.stack([np.ones_like(tau), np.where(left, tau2, 0.0), np.where(left, tau3, 0.0),
+                     np.where(left, 0.0, tau2), np.where(left, 0.0, tau3)], axis=2)
+
+
+def _two_sided_residual(offsets: np.ndarray, y: np.ndarray, t0: np.ndarray) -> np.ndarray:
+    """Least-squares residual (sum of squares) of the two-sided model at each ``t0``."""
+    basis = _two_sided_basis(offsets, t0)
+    bt = basis.transpose(0, 2, 1)
+    coef = np.linalg.solve(bt @ basis + 1e-12 * np.eye(5), bt @ y[:, None])
+    return np.square((basis @ coef)[..., 0] - y).sum(axis=1)
 
 
 def _turn_instant(series: np.ndarray, k: int, centre: float, half: float) -> float | None:
@@ -179,14 +196,13 @@ def _turn_instant(series: np.ndarray, k: int, centre: float, half: float) -> flo
     ``x = v + b * tau**2 + c * tau**3`` (``tau = t - t0``), with its own ``b, c``
     on each side, so a fast approach and a slow release (a lopsided turn) are
     both followed. It is fitted by least squares to the ``2 * _LOCAL_SAMPLES + 1``
-    samples around `k` for every ``t0`` on a grid of ``_GRID_STEP`` frames within
-    `half` of ``k + centre`` (linear in ``v, b, c`` for a fixed ``t0``); the
-    ``t0`` of least residual wins, refined between its grid neighbours by a
-    bounded scalar minimisation. None when a sample there is missing or
-    outside the recording (the caller then keeps the three-sample estimate).
+    samples around `k` (linear in ``v, b, c`` for a fixed ``t0``) for ``t0`` on a
+    grid of ``_GRID_STEP`` frames within `half` of ``k + centre``, then on a grid
+    50 times finer around the best, placed between its finest neighbours by a
+    parabola through their residuals. None
+    when a sample there is missing or outside the recording (the caller then
+    keeps the three-sample estimate).
     """
-    from scipy.optimize import minimize_scalar
-
     w = _LOCAL_SAMPLES
     if k - w < 0 or k + w >= len(series):
         return None
@@ -194,31 +210,15 @@ def _turn_instant(series: np.ndarray, k: int, centre: float, half: float) -> flo
     if not np.isfinite(y).all():
         return None
     offsets = np.arange(-w, w + 1, dtype=float)
-    grid = np.arange(centre - half, centre + half + _GRID_STEP / 2, _GRID_STEP)
-    tau = offsets[None, :] - grid[:, None]                      # (n_grid, n_samples)
-    left = tau < 0
-    basis = np.stack([np.ones_like(tau), np.where(left, tau ** 2, 0.0),
-                      np.where(left, tau ** 3, 0.0), np.where(left, 0.0, tau ** 2),
-                      np.where(left, 0.0, tau ** 3)], axis=2)   # (n_grid, n_samples, 5)
-    normal = np.einsum("gni,gnj->gij", basis, basis) + 1e-12 * np.eye(5)
-    coef = np.linalg.solve(normal, np.einsum("gni,n->gi", basis, y)[..., None])[..., 0]
-    residual = np.square(np.einsum("gni,gi->gn", basis, coef) - y).sum(axis=1)
-    best = float(grid[int(np.argmin(residual))])
-    fine = minimize_scalar(lambda t0: _two_sided_residual(offsets, y, t0),
-                           bounds=(best - _GRID_STEP, best + _GRID_STEP), method="bounded",
-                           options={"xatol": 1e-7})
-    return float(k + (fine.x if fine.fun <= residual.min() else best))
-
-
-def _two_sided_residual(offsets: np.ndarray, y: np.ndarray, t0: float) -> float:
-    """Sum of squares of the two-sided model of :func:`_turn_instant` for one ``t0``."""
-    tau = offsets - t0
-    left = tau < 0
-    basis = np.stack([np.ones_like(tau), np.where(left, tau ** 2, 0.0),
-                      np.where(left, tau ** 3, 0.0), np.where(left, 0.0, tau ** 2),
-                      np.where(left, 0.0, tau ** 3)], axis=1)
-    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
-    return float(np.square(basis @ coef - y).sum())
+    coarse = np.arange(centre - half, centre + half + _GRID_STEP / 2, _GRID_STEP)
+    best = coarse[int(np.argmin(_two_sided_residual(offsets, y, coarse)))]
+    fine = best + np.linspace(-_GRID_STEP, _GRID_STEP, 101)
+    r = _two_sided_residual(offsets, y, fine)
+    j = int(np.clip(np.argmin(r), 1, len(r) - 2))
+    den = r[j - 1] - 2 * r[j] + r[j + 1]
+    step = fine[1] - fine[0]
+    shift = 0.5 * (r[j - 1] - r[j + 1]) / den * step if den > 0 else 0.0
+    return float(k + fine[j] + np.clip(shift, -step, step))
 
 
 def _first_stationary(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float,
@@ -278,12 +278,10 @@ def _slowest(x: np.ndarray, k0: int, k1: int, t_lo: float, t_hi: float, fps: flo
 def _fill_short_gaps(coords: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
     """Bridge runs of at most `max_gap` missing frames in each column of ``coords`` (n, k).
 
-    A cubic spline through up to four measured samples on each side of the gap
-    (linear when fewer than four in all); gaps at the ends of the recording and
+    The least-squares cubic through up to four measured samples on each side of
+    the gap (linear when fewer than four in all); gaps at the ends of the recording and
     longer ones stay NaN. Returns the bridged copy and where it bridged.
     """
-    from scipy.interpolate import CubicSpline
-
     out = coords.copy()
     bridged = np.zeros(coords.shape, dtype=bool)
     if max_gap < 1:
@@ -298,7 +296,8 @@ def _fill_short_gaps(coords: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.n
             near = np.r_[np.flatnonzero(ok[:a])[-4:], b + np.flatnonzero(ok[b:])[:4]]
             frames = np.arange(a, b)
             if len(near) >= 4:
-                out[frames, c] = CubicSpline(near, coords[near, c])(frames)
+                poly = np.polynomial.Polynomial.fit(near, coords[near, c], 3)
+                out[frames, c] = poly(frames)
             else:
                 out[frames, c] = np.interp(frames, near, coords[near, c])
             bridged[frames, c] = True
@@ -306,17 +305,16 @@ def _fill_short_gaps(coords: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.n
 
 
 def _value_at(coords: np.ndarray, u: float) -> np.ndarray:
-    """The coordinates at sub-frame instant `u` (frames): a cubic spline through the
-    frames around it (four on each side), linear between the two nearest where
-    some of those are missing."""
-    from scipy.interpolate import CubicSpline
-
+    """The coordinates at sub-frame instant `u` (frames): the cubic through the four
+    frames around it (Lagrange), linear between the two nearest where one of those
+    is missing or outside the recording."""
     n = len(coords)
     f = min(int(np.floor(u)), n - 2)
-    near = np.arange(max(f - 3, 0), min(f + 5, n))
-    if len(near) >= 4 and np.isfinite(coords[near]).all():
-        return CubicSpline(near, coords[near], axis=0)(u)
     a = u - f
+    if f >= 1 and f + 2 < n and np.isfinite(coords[f - 1:f + 3]).all():
+        w = np.array([-a * (a - 1) * (a - 2) / 6, (a + 1) * (a - 1) * (a - 2) / 2,
+                      -(a + 1) * a * (a - 2) / 2, (a + 1) * a * (a - 1) / 6])
+        return w @ coords[f - 1:f + 3]
     return (1 - a) * coords[f] + a * coords[f + 1]
 
 
@@ -348,11 +346,11 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
     release are both followed. The three-sample parabola used before leans
     towards the slow side of such a lopsided turn (word-final vowels came out
     13 ms late on the simulator); it remains the estimate where a sample of the
-    nine is missing. The 12 values at ``target_s`` are a cubic spline through
-    the frames around it (linear next to a missing frame).
+    nine is missing. The 12 values at ``target_s`` are the cubic through the
+    four frames around it (linear next to a missing frame).
 
     Gaps of at most `max_gap_frames` missing frames are bridged for the search
-    (cubic spline through the measured samples around them); the target then
+    (a cubic through the measured samples around them); the target then
     names the fiducials concerned in ``filled``, as it names those whose
     positions near it the trajectories flag ``filled`` or ``uncertain``
     (`flags`), so that no interpolated or doubtful position feeds a target

@@ -1,12 +1,20 @@
-"""Speech benchmarks: alignment accuracy (simulated and real speech, against Praat) and
-spectrogram speed.
+"""Speech benchmarks: alignment accuracy (simulated and real speech, against Praat), time as a
+ratio to the audio's duration, confidence, and spectrogram speed.
 
 Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick]``
+
+Each aligner is measured as the first pass (eSpeak NG + DTW) and after learning the speaker
+(:mod:`analysis.speech.hmm`). The speaker-trained aligner's settings were chosen on simulated
+seed 0 and the real recording "bobby" (the tuning set); the other seeds and recordings are
+held out and reported apart.
 
 1. Simulated sessions: the simulator's voice (analysis.simulate.speech.speak_session: eSpeak NG
    pt-br, rate 165 wpm +-10 %, pitch 45 +-8, room noise, pauses) speaks the 102-word corpus;
    ``segment_audio`` finds the words and aligns their phones with its own (different) rates,
-   pitches and voice variants. Share of phone boundaries within 10/20/25 ms of the truth.
+   pitches and voice variants. Share of phone boundaries within 10/20/25 ms of the truth; how
+   many of those more than 50 ms off the confidence flags (below DOUBTFUL).
+   1b. The same session aligned as one text (cut at its pauses, pieces stitched) and prompt
+   by prompt.
 2. Real recordings (shared/data/speech-textgrid, English, hand-made labels): our aligner (voice
    en-us) and Praat's own aligner (SpeechSynthesizer + Sound + TextGrid: "To TextGrid
    (align)", what the editor's "Align interval" runs) on the same files; each reference
@@ -14,7 +22,8 @@ Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick]``
    phonetise the text themselves, so their phones are not the hand-labelled ones); and,
    stricter, each hand-labelled phone start is compared with the start of the phone an
    edit-distance alignment of the label sequences matches it to.
-3. Spectrogram of a 10-minute recording, time relative to one FFT of the same samples.
+3. Spectrogram of a 10-minute recording, time relative to one FFT of the same samples (not
+   with --quick).
 """
 
 from __future__ import annotations
@@ -34,7 +43,7 @@ import soundfile as sf
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from analysis.speech.align import AlignSettings, align_utterance, segment_audio  # noqa: E402
+from analysis.speech.align import AlignSettings, align, segment_audio  # noqa: E402
 from analysis.speech.evaluation import (boundaries, matched_boundary_errors,  # noqa: E402
                                         nearest_boundary_errors, sequence_boundary_errors,
                                         shares)
@@ -74,13 +83,31 @@ def fmt(s: dict) -> str:
             f"mean {s['mean_ms']:5.1f} ms" + (f" ({s['missed']} unmatched)" if s["missed"] else ""))
 
 
-def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt-br") -> None:
+def _sim_errors(sp, ws, seg):
+    """Per-word matched boundary errors and the confidence of the boundaries hit."""
+    errors, flags = [], []
+    hyp_words = [w for w in seg.words if w.label]
+    if len(hyp_words) != len(ws):
+        print(f"  {len(hyp_words)} words found of {len(ws)}")
+    for (ws_, we_, _), truth in zip(sp.words, sp.phones):
+        hyp = [p for p in seg.phones if p.label and p.start >= ws_ - 0.3
+               and p.end <= we_ + 0.3]
+        err = matched_boundary_errors(truth, hyp)
+        errors.append(err)
+        ref_t = np.array([a for a, _, _ in truth] + [truth[-1][1]])
+        flags.append(confidence_at(seg, ref_t + err))
+    return errors, flags
+
+
+def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt-br",
+                    learn: bool = True) -> None:
+    """First pass and (with `learn`) after learning the speaker, on the same sessions."""
     from analysis.simulate.corpus import corpus_words
     from analysis.simulate.speech import speak_session
+    from analysis.speech.hmm import learn_speaker
 
     words = list(corpus_words())
-    errors, flags = [], []
-    t_total = 0.0
+    out = {"first pass": ([], [], 0.0), "learned": ([], [], 0.0)}
     audio_s = 0.0
     for seed in seeds:
         rng = np.random.default_rng(seed)
@@ -88,24 +115,26 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         ws = [words[i] for i in order]
         sp = speak_session(ws, voice=voice, rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
                            pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
-        t0 = time.perf_counter()
-        seg = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings)
-        t_total += time.perf_counter() - t0
         audio_s += sp.duration
-        hyp_words = [w for w in seg.words if w.label]
-        if len(hyp_words) != len(ws):
-            print(f"  seed {seed}: {len(hyp_words)} words found of {len(ws)}")
-        for (ws_, we_, _), truth in zip(sp.words, sp.phones):
-            hyp = [p for p in seg.phones if p.label and p.start >= ws_ - 0.3
-                   and p.end <= we_ + 0.3]
-            err = matched_boundary_errors(truth, hyp)
-            errors.append(err)
-            ref_t = np.array([a for a, _, _ in truth] + [truth[-1][1]])
-            flags.append(confidence_at(seg, ref_t + err))
-    e = np.concatenate(errors)
-    print(f"  {label:<28} {fmt(shares(e))}   {t_total:.1f} s for {audio_s:.0f} s of audio "
-          f"(x {t_total / audio_s:.3f})")
-    print(f"  {'':<28} {flag_line(e, np.concatenate(flags))}")
+        t0 = time.perf_counter()
+        seg = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings,
+                            learn=False)
+        t1 = time.perf_counter()
+        segs = {"first pass": (seg, t1 - t0)}
+        if learn:
+            learned, _ = learn_speaker(sp.samples, sp.sample_rate, seg)
+            segs["learned"] = (learned, time.perf_counter() - t0)
+        for name, (sg, t) in segs.items():
+            e, f = _sim_errors(sp, ws, sg)
+            errs, flags, tt = out[name]
+            out[name] = (errs + e, flags + f, tt + t)
+    for name, (errs, flags, t) in out.items():
+        if not errs:
+            continue
+        e = np.concatenate(errs)
+        print(f"  {label + ', ' + name:<34} {fmt(shares(e))}   x {t / audio_s:.3f} of "
+              f"{audio_s:.0f} s")
+        print(f"  {'':<34} {flag_line(e, np.concatenate(flags))}")
 
 
 def bench_long_file(seed: int, settings: AlignSettings) -> None:
@@ -114,8 +143,6 @@ def bench_long_file(seed: int, settings: AlignSettings) -> None:
     ``segment_audio``, on the same audio."""
     from analysis.simulate.corpus import corpus_words
     from analysis.simulate.speech import speak_session
-    from analysis.speech.align import align
-
     words = list(corpus_words())
     rng = np.random.default_rng(seed)
     ws = [words[i] for i in rng.permutation(len(words))]
@@ -123,9 +150,10 @@ def bench_long_file(seed: int, settings: AlignSettings) -> None:
                        pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
     truth = [p for ph in sp.phones for p in ph]
     for label, run in (("prompt by prompt", lambda: segment_audio(
-            sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings)),
+            sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings, learn=False)),
                        ("one text, cut at pauses", lambda: align(
-            sp.samples, sp.sample_rate, " ".join(w.word for w in ws), settings=settings))):
+            sp.samples, sp.sample_rate, " ".join(w.word for w in ws), settings=settings,
+            learn=False))):
         t0 = time.perf_counter()
         seg = run()
         t = time.perf_counter() - t0
@@ -180,53 +208,77 @@ def reference_ipa(entries: list, name: str) -> list:
     return [(a, b, one(lab)) for a, b, lab in entries]
 
 
-def bench_real(settings: AlignSettings) -> None:
+TUNING_REAL = ("bobby",)
+"""The real recording the speaker-trained aligner's settings were chosen on; the others are
+held out and reported apart."""
+
+
+def bench_real(settings: AlignSettings, learn: bool = True) -> None:
+    """Per file: our first pass, after learning the speaker, and Praat's aligner; totals for
+    the tuning file and the held-out ones apart."""
+    from analysis.speech.hmm import learn_speaker
+
     if not DATA.is_dir():
         print("  (no shared/data/speech-textgrid: skipped)")
         return
     have_praat = shutil.which("praat") is not None
-    ours, praat, ours_seq, praat_seq, conf = [], [], [], [], []
-    t_ours = t_praat = audio_s = 0.0
+    rows: dict = {}       # (aligner, file) -> (nearest errors, sequence errors, confidence)
+    t = {"first pass": 0.0, "learned": 0.0, "praat": 0.0}
+    audio_s = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
             x, sr = sf.read(DATA / wav, dtype="float32")
             x = x if x.ndim == 1 else x.mean(axis=1)
             audio_s += len(x) / sr
             ref = read_textgrid(DATA / tgp).tier(tier).entries
+            ref_ipa = reference_ipa(ref, name)
             text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries
                             if e[2].strip()).lower()
             t0 = time.perf_counter()
-            seg = align_utterance(x, sr, text, voice="en-us", settings=settings).segmentation
-            t_ours += time.perf_counter() - t0
-            e_ours = nearest_boundary_errors(ref, seg.phones)
-            ours.append(e_ours)
-            ref_t = boundaries(ref)
-            hyp_t = seg.boundaries("phones")
-            nearest = hyp_t[np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)]
-            conf.append(confidence_at(seg, nearest))
-            ours_seq.append(sequence_boundary_errors(reference_ipa(ref, name), seg.phones))
-            line = f"  {name:<6} ours  {fmt(shares(e_ours))}"
+            seg = align(x, sr, text, voice="en-us", settings=settings, learn=False)
+            t1 = time.perf_counter()
+            t["first pass"] += t1 - t0
+            segs = {"first pass": seg}
+            if learn:
+                segs["learned"] = learn_speaker(x, sr, seg)[0]
+                t["learned"] += time.perf_counter() - t0
+            for aligner, sg in segs.items():
+                ref_t = boundaries(ref)
+                hyp_t = sg.boundaries("phones")
+                nearest = hyp_t[np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)]
+                rows[aligner, name] = (nearest_boundary_errors(ref, sg.phones),
+                                       sequence_boundary_errors(ref_ipa, sg.phones),
+                                       confidence_at(sg, nearest))
             if have_praat:
                 t0 = time.perf_counter()
                 praat_phones = praat_align(DATA / wav, text, Path(tmp))
-                e_praat = nearest_boundary_errors(ref, praat_phones)
-                praat_seq.append(sequence_boundary_errors(reference_ipa(ref, name),
-                                                          praat_phones))
-                t_praat += time.perf_counter() - t0
-                praat.append(e_praat)
-                line += f"\n  {'':<6} praat {fmt(shares(e_praat))}"
-            print(line)
-    print(f"  all    ours  {fmt(shares(np.concatenate(ours)))}   ({t_ours:.1f} s, "
-          f"x {t_ours / audio_s:.3f} of the {audio_s:.1f} s of audio)")
-    print(f"         ours  {flag_line(np.concatenate(ours), np.concatenate(conf))}")
-    if praat:
-        print(f"  all    praat {fmt(shares(np.concatenate(praat)))}   ({t_praat:.1f} s)")
-    else:
+                t["praat"] += time.perf_counter() - t0
+                rows["praat", name] = (nearest_boundary_errors(ref, praat_phones),
+                                       sequence_boundary_errors(ref_ipa, praat_phones), None)
+    aligners = [a for a in ("first pass", "learned", "praat") if any(k[0] == a for k in rows)]
+    for name in REAL:
+        tag = "tuning" if name in TUNING_REAL else "held out"
+        for a in aligners:
+            print(f"  {name:<6} {tag:<8} {a:<10} {fmt(shares(rows[a, name][0]))}")
+    groups = (("tuning", [n for n in REAL if n in TUNING_REAL]),
+              ("held out", [n for n in REAL if n not in TUNING_REAL]), ("all", list(REAL)))
+    for which, label in ((0, "nearest boundary"), (1, "phones matched by label alignment "
+                                                      "(an unmatched reference phone is a miss)")):
+        print(f"  {label}:")
+        for group, names in groups:
+            for a in aligners:
+                e = np.concatenate([rows[a, n][which] for n in names])
+                extra = ""
+                if group == "all" and which == 0:
+                    extra = f"   x {t[a] / audio_s:.3f} of {audio_s:.1f} s"
+                print(f"  {group:<8} {a:<10} {fmt(shares(e))}{extra}")
+    for a in aligners:
+        if a != "praat":
+            e = np.concatenate([rows[a, n][0] for n in REAL])
+            c = np.concatenate([rows[a, n][2] for n in REAL])
+            print(f"  {a:<10} {flag_line(e, c)}")
+    if not have_praat:
         print("  (praat not installed: no comparison)")
-    print(f"  phones matched by label alignment (a reference phone left unmatched counts as "
-          f"a miss):\n  all    ours  {fmt(shares(np.concatenate(ours_seq)))}")
-    if praat_seq:
-        print(f"  all    praat {fmt(shares(np.concatenate(praat_seq)))}")
 
 
 def _best(fn, repeats: int = 3) -> float:
@@ -253,36 +305,43 @@ def bench_spectrogram(minutes: float = 10.0) -> None:
                   f"{spec.power_db.shape[1]} bins")
 
 
+TUNING_SEEDS = (0,)
+"""Simulated sessions the speaker-trained aligner's settings were chosen on."""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="one simulated seed, default only")
+    ap.add_argument("--quick", action="store_true",
+                    help="one tuning and one held-out simulated seed, default settings only, "
+                         "no spectrogram")
     args = ap.parse_args()
     default = AlignSettings()
     plain = AlignSettings(rate_factors=(1.0,))
     voices = AlignSettings(variants=("", "+m3", "+f2"))
-    print("1. simulated sessions (102-word corpus, simulator's voice), phone boundaries:")
-    seeds = [0] if args.quick else [0, 1]
-    bench_simulated(seeds, plain, "DTW, one fitted rate")
+    held_out = [1] if args.quick else [1, 2]
+    print("1. simulated sessions (102-word corpus, simulator's voice), phone boundaries, first "
+          "pass and after learning the speaker:")
+    bench_simulated(TUNING_SEEDS, default, "tuning seed 0, 3 rates")
+    bench_simulated(held_out, default, f"held out {held_out}, 3 rates")
     if not args.quick:
-        bench_simulated(seeds, default, "3 rates (default)")
-        bench_simulated(seeds, voices, "3 rates x 3 voice variants")
-        print("   another synthetic speaker (eSpeak voice variant) for the recording, default "
-              "aligner:")
+        bench_simulated(held_out, plain, f"held out {held_out}, 1 rate")
+        bench_simulated(held_out, voices, f"held out {held_out}, 3 rates x 3 voices",
+                        learn=False)
+        print("   another synthetic speaker (eSpeak voice variant) for the recording:")
         for variant in ("pt-br+f3", "pt-br+klatt"):
-            bench_simulated(seeds[:1], default, f"recorded by {variant}", voice=variant)
-    print("1b. one long file: the session's audio as one text vs prompt by prompt:")
-    bench_long_file(0, plain)
-    print("2. real English recordings vs hand labels (nearest boundary):")
+            bench_simulated(held_out[:1], default, f"recorded by {variant}", voice=variant)
+    print("1b. one long file: the session's audio as one text vs prompt by prompt (first pass):")
+    bench_long_file(held_out[0], default)
+    print("2. real English recordings vs hand labels (default settings):")
     bench_real(default)
     if not args.quick:
         print("   the same, classic DTW (Euclidean distance, symmetric steps, one fitted rate):")
-        bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0))
-        print("   the same, plain DTW with one fitted rate:")
-        bench_real(plain)
+        bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0),
+                   learn=False)
         print("   the same, 3 rates x 3 voice variants:")
         bench_real(voices)
-    print("3. spectrogram speed:")
-    bench_spectrogram()
+        print("3. spectrogram speed:")
+        bench_spectrogram()
 
 
 if __name__ == "__main__":

@@ -105,7 +105,7 @@ def synthetic_recording(words, rate=150, pitch=35, gap=0.45, noise=3e-4, seed=0)
 def test_align_synthetic_recording_within_20ms():
     words = ["papa", "lhalhe", "chucho", "rira", "quico", "fife"]
     x, sr, truth = synthetic_recording(words)
-    seg = segment_audio(x, sr, words, settings=FAST)
+    seg = segment_audio(x, sr, words, settings=FAST, learn=True)
     assert [w.label for w in seg.words if w.label] == words
     errors = np.concatenate([matched_boundary_errors(tr, [p for p in seg.phones if p.label
                                                           and tr[0][0] - 0.1 <= p.start
@@ -116,7 +116,7 @@ def test_align_synthetic_recording_within_20ms():
     assert seg.problems() == []
     # every phone boundary the aligner placed has its confidence
     c = seg.confidence()
-    assert seg.aligner == "espeak-dtw" and np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
+    assert seg.aligner == "espeak-dtw+hmm" and np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
 
 
 def test_align_one_word_default_settings():
@@ -255,7 +255,7 @@ def test_a_long_recording_is_aligned_in_pieces_at_its_pauses():
     x, sr, truth, words = sentence_recording(sentences)
     assert len(x) / sr > 12.0                       # what align_utterance refuses
     calls = []
-    seg = align(x, sr, " ".join(sentences), settings=FAST,
+    seg = align(x, sr, " ".join(sentences), settings=FAST, learn=False,
                 progress=lambda done, total: calls.append((done, total)))
     assert [w.label for w in seg.words if w.label] == [w[2] for w in words]
     assert calls[-1][0] == calls[-1][1] >= 5        # one piece per sentence at least
@@ -263,7 +263,8 @@ def test_a_long_recording_is_aligned_in_pieces_at_its_pauses():
     s = shares(matched_boundary_errors(truth, seg.phones))
     assert s["within_20ms"] >= 0.95 and s["mean_ms"] < 10, s
     with pytest.raises(Cancelled):
-        align(x, sr, " ".join(sentences), settings=FAST, progress=lambda d, n: d < 2)
+        align(x, sr, " ".join(sentences), settings=FAST, learn=False,
+              progress=lambda d, n: d < 2)
 
 
 def test_words_are_spread_over_pieces_by_duration():

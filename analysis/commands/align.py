@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voice", default=None,
                    help="eSpeak NG voice of the language spoken (default: pt-br, with a "
                         "warning when another language fits the speech better; en-us, en...)")
+    p.add_argument("--learn-speaker", action="store_true",
+                   help="after the first pass, train phone models (HMMs) on the recording "
+                        "itself and re-align")
     p.add_argument("--form", choices=("long", "short"), default="long",
                    help="TextGrid text form (default: long)")
     p.set_defaults(func=run)
@@ -51,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr, flush=True)
 
     try:
-        seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE, progress=progress)
+        seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE, progress=progress,
+                    learn=args.learn_speaker)
         warning = check_voice(samples, rate, text, args.voice or DEFAULT_VOICE,
                               compare=args.voice is None)
     except WorkbenchError as exc:
@@ -65,5 +69,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {warning}", file=sys.stderr)
     words = [w for w in seg.words if w.label]
     phones = [p for p in seg.phones if p.label]
-    print(f"{out}: {len(words)} words, {len(phones)} phones over {seg.duration:.3f} s")
+    doubtful = len(seg.doubtful())
+    print(f"{out}: {len(words)} words, {len(phones)} phones over {seg.duration:.3f} s "
+          f"({seg.aligner}; {doubtful} doubtful boundaries)")
     return 0

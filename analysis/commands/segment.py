@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session folder (holding session.json)")
     p.add_argument("--voice", default=None,
                    help="eSpeak NG voice (default: session.json's 'language', else pt-br)")
+    p.add_argument("--learn-speaker", action="store_true",
+                   help="after the first pass, train phone models (HMMs) on the session's "
+                        "own speech and re-align")
     p.add_argument("--from-textgrid", metavar="FILE", default=None,
                    help="import this TextGrid (tiers words, phones) or Audacity label file "
                         "instead of aligning")
@@ -98,8 +101,9 @@ def run(args: argparse.Namespace) -> int:
             if args.voice is None and session.language is None:
                 print("warning: session.json names no language: aligned with eSpeak NG voice "
                       "pt-br (set 'language' or give --voice)", file=sys.stderr)
-            seg = segment_session(session, store, voice=voice)
-            how = f"aligned with eSpeak NG voice {voice}"
+            seg = segment_session(session, store, voice=voice, learn=args.learn_speaker)
+            how = (f"aligned with eSpeak NG voice {voice} by {seg.aligner}, "
+                   f"{len(seg.doubtful())} doubtful boundaries")
             warning = _voice_warning(session, voice, compare=args.voice is None)
             if warning:
                 print(f"warning: {warning}", file=sys.stderr)

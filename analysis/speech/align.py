@@ -374,7 +374,7 @@ def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> 
 
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
           settings: AlignSettings | None = None,
-          progress: Progress = None) -> Segmentation:
+          progress: Progress = None, learn: bool = False) -> Segmentation:
     """Segment a recording of `text` into words and phones.
 
     Parameters
@@ -393,11 +393,18 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
         speech, aligned piece by piece (:func:`~analysis.speech.long_audio.align_long`):
         ``progress(done_pieces, total_pieces)``; returning False cancels
         (:class:`analysis.errors.Cancelled`).
+    learn : bool
+        After the first pass, train phone models on the recording and re-align
+        (:func:`analysis.speech.hmm.learn_speaker`; the first pass is the fallback). Off by
+        default: on the benchmark's held-out simulated sessions and real recordings it has
+        not yet beaten the first pass (see ``benchmarks/bench_speech.py``).
 
     Returns
     -------
     Segmentation
-        Tiers words and phones (IPA) tiling the recording; silences labelled ``""``.
+        Tiers words and phones (IPA) tiling the recording; silences labelled ``""``; its
+        ``aligner`` says which aligner placed the boundaries, and each boundary has a
+        confidence.
 
     Raises
     ------
@@ -418,13 +425,23 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     x = np.asarray(audio, dtype=np.float32)
     if x.ndim == 2:
         x = x.mean(axis=1)
+    seg = None
     if x.ndim == 1 and len(x) and text and text.strip():
         regions = speech_regions(x, sample_rate)
         if len(regions) and regions[-1, 1] - regions[0, 0] > MAX_PIECE_S:
-            return align_long(x, sample_rate, text, voice=voice, settings=settings,
-                              progress=progress)
-    return align_utterance(x, sample_rate, text, voice=voice, settings=settings,
-                           check_rate=True).segmentation
+            seg = align_long(x, sample_rate, text, voice=voice, settings=settings,
+                             progress=progress)
+    if seg is None:
+        seg = align_utterance(x, sample_rate, text, voice=voice, settings=settings,
+                              check_rate=True).segmentation
+    return _learned(x, sample_rate, seg) if learn else seg
+
+
+def _learned(x: np.ndarray, sample_rate: int, first: Segmentation) -> Segmentation:
+    """The speaker-trained re-alignment of `first` (itself when training fails)."""
+    from analysis.speech.hmm import learn_speaker
+
+    return learn_speaker(x, sample_rate, first)[0]
 
 
 def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
@@ -453,7 +470,7 @@ def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
 
 def segment_session(session, store=None, *, voice: str | None = None,
                     settings: AlignSettings | None = None,
-                    progress: Progress = None) -> Segmentation:
+                    progress: Progress = None, learn: bool = False) -> Segmentation:
     """Segment a session's audio: words by speech/silence, each given the next prompt of
     ``session.json``, then phones aligned inside each word.
 
@@ -469,6 +486,9 @@ def segment_session(session, store=None, *, voice: str | None = None,
     progress : callable, optional
         ``progress(done_words, total_words)``; returning False cancels
         (:class:`analysis.errors.Cancelled`).
+    learn : bool
+        After the first pass, train phone models on the session's own speech and re-align
+        (:func:`analysis.speech.hmm.learn_speaker`; off by default, see :func:`align`).
 
     Returns
     -------
@@ -494,18 +514,18 @@ def segment_session(session, store=None, *, voice: str | None = None,
         raise WorkbenchError("the session has no audio", path=session.folder)
     x, sr = read_audio(source)
     seg = segment_audio(x, sr, prompts, voice=voice, settings=settings, progress=progress,
-                        source=source)
+                        source=source, learn=learn)
     if store is not None:
         n = sum(1 for w in seg.words if w.label)
         save_segmentation(store, seg, log=f"{n} words of {len(prompts)} prompts aligned with "
-                                          f"eSpeak NG voice {voice}")
+                                          f"eSpeak NG voice {voice} ({seg.aligner})")
     return seg
 
 
 def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
                   voice: str = "pt-br", settings: AlignSettings | None = None,
                   progress: Progress = None,
-                  source=None) -> Segmentation:
+                  source=None, learn: bool = False) -> Segmentation:
     """Words by speech/silence detection, each given the next of `prompts`, then phones
     aligned inside each word (:func:`align_utterance` on the word and its surroundings).
 
@@ -517,7 +537,7 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
     prompts : sequence of str
         The words in the order spoken. When fewer words are heard, the last prompts get
         none; when more speech regions are found, the closest ones are merged.
-    voice, settings, progress
+    voice, settings, progress, learn
         As for :func:`segment_session`.
 
     Returns
@@ -554,8 +574,9 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
             conf.append(piece_seg.confidence_points())
         report(progress, n + 1, len(heard), what="segmentation cancelled")
-    return Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
-                        confidence=np.concatenate(conf) if conf else ())
+    seg = Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
+                       confidence=np.concatenate(conf) if conf else ())
+    return _learned(x, sr, seg) if learn else seg
 
 
 def _expected_duration(text: str, voice: str) -> float:

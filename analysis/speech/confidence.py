@@ -28,7 +28,7 @@ def warp_confidence(spread_s: np.ndarray, local_cost: np.ndarray, *,
 
 
 def agreement_confidence(times_a: np.ndarray, times_b: np.ndarray, *,
-                         agree_scale_s: float = 0.02) -> np.ndarray:
+                         agree_scale_s: float = 0.04) -> np.ndarray:
     """Confidence 0..1 from how far two aligners put the same boundaries apart (both (n,),
     seconds)."""
     d = np.abs(np.asarray(times_a, dtype=np.float64) - np.asarray(times_b, dtype=np.float64))

@@ -1,0 +1,474 @@
+"""An aligner that learns the speaker: monophone HMMs trained on the recording itself.
+
+After the eSpeak NG + DTW pass (:mod:`analysis.speech.align`), each phone label (and the
+silence) gets a left-to-right HMM of ``n_states`` states with one diagonal Gaussian each, on
+the recording's own features (:func:`analysis.speech.features.features`: c1..c12 and energy,
+normalised over the whole recording; a 15 ms window and no deltas, see :class:`HmmSettings`).
+Training is Viterbi (segmental k-means) embedded re-estimation, as the Montreal Forced
+Aligner's first monophone passes:
+
+1. the current segmentation assigns each frame to a state (a phone's frames split in
+   ``n_states`` equal parts at the start);
+2. each state's mean and variance are re-estimated from its frames, smoothed towards its
+   phone's pooled statistics with a weight of ``prior_frames`` frames (a phone said once or
+   twice still gets a usable model) and floored at ``var_floor`` of the recording's variance;
+   self-loop probabilities from the mean stay in each state;
+3. every utterance (speech between pauses of at least ``pause_s``) is re-aligned by Viterbi
+   through the chain of its phones' states, pauses between words being optional;
+
+repeated while the total log likelihood improves by more than ``tol`` per frame. Each
+boundary then goes between the two aligners' places, weighted by the first pass's confidence
+(``blend``). The first pass stays the fallback: an utterance the chain cannot cover keeps its first-pass
+boundaries, and when training fails altogether the first pass is returned unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse
+
+from analysis.progress import Progress, report
+from analysis.speech.confidence import agreement_confidence
+from analysis.speech.features import FeatureSettings, features
+from analysis.speech.segmentation import Segmentation
+
+__all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain"]
+
+LEARNED = "espeak-dtw+hmm"
+"""Name of this aligner in a segmentation's ``aligner`` record."""
+
+_SIL = ""
+_STAY, _ADVANCE, _SKIP = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class HmmSettings:
+    """How :func:`learn_speaker` trains and re-aligns.
+
+    Attributes
+    ----------
+    n_states : int
+        States per phone (left to right).
+    max_iter : int
+        Most re-estimation passes.
+    tol : float
+        Stop when the log likelihood per frame improves by less than this.
+    var_floor : float
+        Variance floor, as a fraction of the recording's variance of each feature.
+    sil_var_floor : float
+        The same for the pause model (digital silence or a quiet room would otherwise give
+        it so narrow a model that the first frame whose window reaches the speech leaves
+        it, placing speech onsets early by up to half a window).
+    prior_frames : float
+        Weight (frames) of the phone's pooled statistics in each state's estimate.
+    blend : float
+        Each boundary ends between where the two aligners put it, weighted by the first
+        pass's confidence ``c``: ``w * t_first + (1 - w) * t_hmm`` with ``w = c ** blend``
+        (where the eSpeak NG warp is sure of itself it stays; where it is doubtful the
+        speaker's models decide); 0 keeps the HMM's boundaries alone.
+    max_shift_s : float
+        Farthest the speaker's models may move a first-pass boundary: a larger
+        disagreement is more often the models' failure (a quiet final vowel taken for the
+        pause) than the warp's, and shows as a low confidence.
+    pause_s : float
+        Pauses at least this long separate utterances.
+    margin_s : float
+        Silence kept on each side of an utterance (less when a neighbour is nearer).
+    features : FeatureSettings
+        A shorter window than the warp's (15 ms) and no deltas: frames that straddle a
+        boundary then belong to one side or the other (with 25 ms and deltas the speaker's
+        models put onsets 10 ms early on the simulated sessions).
+
+    The defaults were chosen on the tuning set of ``benchmarks/bench_speech.py`` (simulated
+    seed 0, the real recording "bobby") and are reported on the held-out ones.
+    """
+
+    n_states: int = 3
+    max_iter: int = 8
+    tol: float = 1e-3
+    var_floor: float = 0.05
+    sil_var_floor: float = 0.05
+    prior_frames: float = 50.0
+    blend: float = 2.0
+    max_shift_s: float = 0.04
+    pause_s: float = 0.25
+    margin_s: float = 0.1
+    features: FeatureSettings = field(default_factory=lambda: FeatureSettings(
+        window_s=0.015, deltas=False))
+
+
+@dataclass
+class Training:
+    """What :func:`learn_speaker` did.
+
+    Attributes
+    ----------
+    log_likelihood : list of float
+        Total log likelihood per frame after each re-alignment.
+    n_utterances : int
+    fallbacks : int
+        Utterances left with their first-pass boundaries.
+    models : int
+        Phone models trained (silence included).
+    used : bool
+        False when the first pass was returned unchanged.
+    """
+
+    log_likelihood: list[float]
+    n_utterances: int
+    fallbacks: int
+    models: int
+    used: bool
+
+
+@dataclass
+class _Utterance:
+    f0: int                      # first frame
+    f1: int                      # stop frame
+    labels: list[str]            # segments: phones and pauses ("")
+    optional: np.ndarray         # (n_seg,) bool: a pause that may be skipped
+    bounds: np.ndarray           # (n_seg + 1,) first-pass segment boundaries, frames (float)
+    phone_index: list[int]       # index into the first pass's labelled phones, -1 for pauses
+
+
+def _utterances(seg: Segmentation, n_frames: int, hop: float, s: HmmSettings
+                ) -> list[_Utterance]:
+    """Cut the first pass into utterances at its long pauses."""
+    rows = [(i.start, i.end, i.label) for i in seg.phones]
+    word_starts = np.array([w.start for w in seg.words if w.label])
+    groups: list[list[tuple[float, float, str, int]]] = [[]]
+    k = 0
+    for a, b, lab in rows:
+        if lab:
+            starts_word = word_starts.size and np.min(np.abs(word_starts - a)) < 1e-6
+            if starts_word and groups[-1] and groups[-1][-1][2] != _SIL:
+                groups[-1].append((a, a, _SIL, -1))          # an optional pause
+            groups[-1].append((a, b, lab, k))
+            k += 1
+        elif b - a >= s.pause_s:
+            if groups[-1]:
+                groups.append([])
+        elif groups[-1]:
+            groups[-1].append((a, b, _SIL, -1))
+    groups = [g for g in groups if g]
+    for g in groups:
+        while g and g[-1][2] == _SIL:
+            g.pop()
+    out = []
+    ends = [(g[0][0], g[-1][1]) for g in groups]
+    for n, g in enumerate(groups):
+        lo = ends[n - 1][1] if n else 0.0
+        hi = ends[n + 1][0] if n + 1 < len(groups) else seg.duration
+        a = max(g[0][0] - s.margin_s, 0.5 * (lo + g[0][0]) if n else 0.0)
+        b = min(g[-1][1] + s.margin_s, 0.5 * (g[-1][1] + hi) if n + 1 < len(groups)
+                else seg.duration)
+        segs = [(a, g[0][0], _SIL, -1)] + g + [(g[-1][1], b, _SIL, -1)]
+        f0 = int(np.floor(a / hop + 0.5))
+        f1 = min(int(np.floor(b / hop + 0.5)), n_frames)
+        bounds = np.array([x[0] for x in segs] + [segs[-1][1]]) / hop - f0 + 0.5
+        out.append(_Utterance(f0, f1, [x[2] for x in segs],
+                              np.array([x[2] == _SIL for x in segs]),
+                              np.clip(bounds, 0, f1 - f0), [x[3] for x in segs]))
+    return out
+
+
+def _initial_states(u: _Utterance, model: dict[str, int], n_states: int) -> np.ndarray:
+    """(T,) state of each frame from the first-pass boundaries, each segment's frames split
+    into `n_states` equal parts."""
+    t = np.arange(u.f1 - u.f0) + 0.5
+    segment = np.clip(np.searchsorted(u.bounds, t, side="right") - 1, 0, len(u.labels) - 1)
+    start, stop = u.bounds[segment], u.bounds[segment + 1]
+    part = np.clip(((t - start) / np.maximum(stop - start, 1e-9) * n_states).astype(int),
+                   0, n_states - 1)
+    base = np.array([model[lab] for lab in u.labels]) * n_states
+    return base[segment] + part
+
+
+def _estimate(x: np.ndarray, states: np.ndarray, n_models: int, s: HmmSettings,
+              global_var: np.ndarray, silence: int | None = None):
+    """Means, variances (S, D) and log self-loop probabilities (S,) from a frame labelling."""
+    n_s = n_models * s.n_states
+    n = len(states)
+    onehot = scipy.sparse.csr_matrix((np.ones(n), (states, np.arange(n))), shape=(n_s, n))
+    cnt = np.asarray(onehot.sum(axis=1)).ravel()
+    s1 = onehot @ x
+    s2 = onehot @ (x * x)
+    # pooled per phone
+    m_cnt = cnt.reshape(n_models, s.n_states).sum(axis=1)
+    m_s1 = s1.reshape(n_models, s.n_states, -1).sum(axis=1)
+    m_s2 = s2.reshape(n_models, s.n_states, -1).sum(axis=1)
+    m_mu = m_s1 / np.maximum(m_cnt, 1)[:, None]
+    m_ex2 = m_s2 / np.maximum(m_cnt, 1)[:, None]
+    unseen = m_cnt == 0
+    m_mu[unseen] = 0.0
+    m_ex2[unseen] = global_var
+    tau = s.prior_frames
+    p_mu = np.repeat(m_mu, s.n_states, axis=0)
+    p_ex2 = np.repeat(m_ex2, s.n_states, axis=0)
+    mu = (s1 + tau * p_mu) / (cnt + tau)[:, None]
+    var = (s2 + tau * p_ex2) / (cnt + tau)[:, None] - mu ** 2
+    var = np.maximum(var, s.var_floor * global_var[None, :])
+    if silence is not None:             # the pause model: at least sil_var_floor
+        rows = slice(silence * s.n_states, (silence + 1) * s.n_states)
+        var[rows] = np.maximum(var[rows], s.sil_var_floor * global_var[None, :])
+    # self loops from the mean run length in each state
+    change = np.flatnonzero(np.diff(states)) + 1
+    runs = np.bincount(states[np.concatenate([[0], change])], minlength=n_s)
+    mean_stay = cnt / np.maximum(runs, 1)
+    stay = np.clip(1.0 - 1.0 / np.maximum(mean_stay, 1.0), 0.05, 0.97)
+    stay[runs == 0] = 0.5
+    return mu, var, np.log(stay), np.log1p(-stay)
+
+
+def _log_gauss(x: np.ndarray, mu: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """(T, S) log densities of frames (T, D) under diagonal Gaussians (S, D)."""
+    inv = 1.0 / var
+    quad = (x * x) @ inv.T - 2.0 * x @ (mu * inv).T + np.sum(mu * mu * inv, axis=1)
+    return -0.5 * (quad + np.sum(np.log(2 * np.pi * var), axis=1))
+
+
+def viterbi_chain(log_b: np.ndarray, log_stay: np.ndarray, log_move: np.ndarray,
+                  skip_from: np.ndarray, enter_penalty: np.ndarray, skip_penalty: np.ndarray,
+                  start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, float]:
+    """Best state path through a left-to-right chain with optional skips.
+
+    Parameters
+    ----------
+    log_b : (T, S) ndarray
+        Log emission of each frame in each chain state.
+    log_stay, log_move : (S,) ndarray
+        Log probabilities of staying in a state and of leaving it.
+    skip_from : (S,) int ndarray
+        For a state that may also be reached by skipping an optional segment, the state it is
+        reached from (else -1).
+    enter_penalty : (S,) ndarray
+        Log weight added on entering a state from its predecessor (taking an optional
+        segment).
+    skip_penalty : (S,) ndarray
+        Log weight added on reaching a state by a skip.
+    start, end : (S,) bool ndarray
+        Where the path may start and end.
+
+    Returns
+    -------
+    path : (T,) int ndarray
+        Chain state of each frame.
+    score : float
+        Its log likelihood (-inf when no path fits, e.g. fewer frames than states).
+    """
+    n_t, n_s = log_b.shape
+    delta = np.where(start, log_b[0], -np.inf)
+    back = np.zeros((n_t, n_s), np.int8)
+    has_skip = skip_from >= 0
+    src = np.where(has_skip, skip_from, 0)
+    neg = np.full(1, -np.inf)
+    for t in range(1, n_t):
+        stay = delta + log_stay
+        move = np.concatenate([neg, delta[:-1] + log_move[:-1]]) + enter_penalty
+        skip = np.where(has_skip, delta[src] + log_move[src] + skip_penalty, -np.inf)
+        best = np.maximum(np.maximum(stay, move), skip)
+        back[t] = np.where(best == stay, _STAY, np.where(best == move, _ADVANCE, _SKIP))
+        delta = best + log_b[t]
+    final = np.where(end, delta, -np.inf)
+    k = int(np.argmax(final))
+    score = float(final[k])
+    path = np.zeros(n_t, np.int64)
+    if not np.isfinite(score):
+        return path, score
+    for t in range(n_t - 1, -1, -1):
+        path[t] = k
+        step = back[t, k]
+        if step == _ADVANCE:
+            k -= 1
+        elif step == _SKIP:
+            k = int(skip_from[k])
+    return path, score
+
+
+def _chain(u: _Utterance, model: dict[str, int], n_states: int):
+    """Global state ids of the utterance's chain and its skip / start / end structure."""
+    n_seg = len(u.labels)
+    ids = (np.array([model[lab] for lab in u.labels])[:, None] * n_states
+           + np.arange(n_states)[None, :]).ravel()
+    seg_of = np.repeat(np.arange(n_seg), n_states)
+    n_s = len(ids)
+    skip_from = np.full(n_s, -1)
+    penalty = np.zeros(n_s)
+    half = np.log(0.5)
+    for i in range(n_seg):
+        if u.optional[i]:
+            first = i * n_states
+            penalty[first] += half                 # taking the optional pause
+            after = (i + 1) * n_states
+            if 0 < i and after < n_s:
+                skip_from[after] = first - 1
+    skip_pen = np.where(skip_from >= 0, half, 0.0)
+    start = np.zeros(n_s, bool)
+    start[0] = True
+    if u.optional[0] and n_seg > 1:
+        start[n_states] = True
+    end = np.zeros(n_s, bool)
+    end[-1] = True
+    if u.optional[-1] and n_seg > 1:
+        end[-n_states - 1] = True
+    return ids, seg_of, skip_from, penalty, skip_pen, start, end
+
+
+def _align_utterance(x_u, u, model, n_states, mu, var, log_stay, log_move):
+    ids, seg_of, skip_from, penalty, skip_pen, start, end = _chain(u, model, n_states)
+    log_b = _log_gauss(x_u, mu[ids], var[ids])
+    path, score = viterbi_chain(log_b, log_stay[ids], log_move[ids], skip_from, penalty,
+                                skip_pen, start, end)
+    return ids[path], seg_of[path], score
+
+
+def _boundaries_from_path(seg_path: np.ndarray, n_seg: int, fallback: np.ndarray
+                          ) -> np.ndarray:
+    """(n_seg + 1,) segment boundaries (frames) from the per-frame segment index; a skipped
+    segment gets zero length at the place it was skipped."""
+    t = len(seg_path)
+    first = np.full(n_seg, -1)
+    idx = np.flatnonzero(np.concatenate([[True], np.diff(seg_path) != 0]))
+    first[seg_path[idx]] = idx
+    out = np.empty(n_seg + 1)
+    out[n_seg] = t
+    for i in range(n_seg - 1, -1, -1):
+        out[i] = first[i] if first[i] >= 0 else out[i + 1]
+    out[0] = 0 if first[0] >= 0 else out[0]
+    return out if np.all(np.diff(out) >= 0) else fallback
+
+
+def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
+                  settings: HmmSettings | None = None,
+                  progress: Progress = None) -> tuple[Segmentation, Training]:
+    """Re-align a first-pass segmentation with phone HMMs trained on the recording itself.
+
+    Parameters
+    ----------
+    samples : (n,) float ndarray
+        The whole recording (mono), on the clock of `first`.
+    sample_rate : int
+    first : Segmentation
+        The first pass (:func:`analysis.speech.align.align` or ``segment_audio``).
+    settings : HmmSettings, optional
+    progress : callable, optional
+        ``progress(iteration, max_iter)``; returning False cancels (:class:`Cancelled`).
+
+    Returns
+    -------
+    Segmentation
+        Same words and phones, boundaries from the trained models (``aligner`` is
+        :data:`LEARNED`; each boundary's confidence is the first pass's times how well the
+        two aligners agree on it); or `first` itself when training failed.
+    Training
+    """
+    s = settings or HmmSettings()
+    hop = s.features.hop_s
+    x = features(np.asarray(samples, dtype=np.float32), sample_rate, s.features
+                 ).astype(np.float64)
+    utts = _utterances(first, len(x), hop, s)
+    labels = sorted({lab for u in utts for lab in u.labels})
+    model = {lab: i for i, lab in enumerate(labels)}
+    training = Training([], len(utts), 0, len(labels), False)
+    if not utts:
+        return first, training
+    global_var = np.maximum(x.var(axis=0), 1e-6)
+    states = [_initial_states(u, model, s.n_states) for u in utts]
+    bounds = [u.bounds.copy() for u in utts]
+    n_frames = sum(u.f1 - u.f0 for u in utts)
+    best_ll = -np.inf
+    best_bounds = bounds
+    for it in range(s.max_iter):
+        mu, var, log_stay, log_move = _estimate(
+            np.concatenate([x[u.f0:u.f1] for u in utts]), np.concatenate(states),
+            len(labels), s, global_var, model.get(_SIL))
+        total, new_states, new_bounds, fallbacks = 0.0, [], [], 0
+        for u, old_states, old_bounds in zip(utts, states, bounds):
+            ids, seg_path, score = _align_utterance(x[u.f0:u.f1], u, model, s.n_states, mu,
+                                                    var, log_stay, log_move)
+            if not np.isfinite(score):
+                fallbacks += 1
+                new_states.append(old_states)
+                new_bounds.append(old_bounds)
+                total += float(np.sum(np.max(_log_gauss(x[u.f0:u.f1], mu, var), axis=1)))
+                continue
+            total += score
+            new_states.append(ids)
+            new_bounds.append(_boundaries_from_path(seg_path, len(u.labels), old_bounds))
+        ll = total / max(n_frames, 1)
+        training.log_likelihood.append(ll)
+        training.fallbacks = fallbacks
+        report(progress, it + 1, s.max_iter, what="speaker training cancelled")
+        if ll <= best_ll + s.tol:
+            if ll > best_ll:
+                best_ll, best_bounds = ll, new_bounds
+            break
+        best_ll, best_bounds = ll, new_bounds
+        states, bounds = new_states, new_bounds
+    if not np.isfinite(best_ll):
+        return first, training
+    training.used = True
+    return _segmentation(first, utts, best_bounds, hop, s.blend, s.max_shift_s), training
+
+
+def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.ndarray],
+                  hop: float, blend: float, max_shift: float) -> Segmentation:
+    """The first pass's words and phones with the re-aligned boundaries."""
+    old = [p for p in first.phones if p.label]
+    new_t = [[p.start, p.end] for p in old]
+    for u, b in zip(utts, bounds):
+        times = (u.f0 + b - 0.5) * hop
+        for i, k in enumerate(u.phone_index):
+            if k >= 0:
+                new_t[k] = [float(times[i]), float(times[i + 1])]
+    old_flat = np.array([[p.start, p.end] for p in old]).ravel()
+    moved = np.clip(np.array(new_t).ravel() - old_flat, -max_shift, max_shift)
+    if blend > 0:
+        conf_first = first.confidence()
+        times_first = first.boundaries("phones")
+        near = np.argmin(np.abs(times_first[None, :] - old_flat[:, None]), axis=1)
+        moved *= 1.0 - np.nan_to_num(conf_first[near], nan=0.5) ** blend
+    new_t = (old_flat + moved).reshape(-1, 2)
+    # keep every phone at least a frame long and in order
+    flat = np.array(new_t).ravel()
+    flat = np.maximum.accumulate(np.clip(flat, 0.0, first.duration))
+    new_t = flat.reshape(-1, 2)
+    for k in range(len(new_t) - 1):
+        if new_t[k + 1, 0] < new_t[k, 1]:
+            new_t[k + 1, 0] = new_t[k, 1]
+    phones = []
+    for (a, b), p in zip(new_t, old):
+        if b - a < 1e-4:
+            b = a + 1e-4
+        phones.append([a, b, p.label])
+    for k in range(len(phones) - 1):           # squeeze a pushed end back
+        phones[k + 1][0] = max(phones[k + 1][0], phones[k][1])
+        if phones[k + 1][1] <= phones[k + 1][0]:
+            phones[k + 1][1] = phones[k + 1][0] + 1e-4
+    index = {(round(p.start, 6), round(p.end, 6)): k for k, p in enumerate(old)}
+    words = []
+    for w in first.words:
+        if not w.label:
+            continue
+        ks = [index[(round(p.start, 6), round(p.end, 6))] for p in old
+              if p.start >= w.start - 1e-6 and p.end <= w.end + 1e-6]
+        if ks:
+            words.append([phones[ks[0]][0], phones[ks[-1]][1], w.label])
+    old_t = np.array([[p.start, p.end] for p in old])
+    conf_first = first.confidence()
+    first_times = first.boundaries("phones")
+    pts = []
+    for k, p in enumerate(old):
+        for j, t_old in ((0, old_t[k, 0]), (1, old_t[k, 1])):
+            i = int(np.argmin(np.abs(first_times - t_old)))
+            c0 = conf_first[i] if np.isfinite(conf_first[i]) else 1.0
+            pts.append([phones[k][j], c0 * float(agreement_confidence(phones[k][j], t_old))])
+    pts_arr = np.array(pts).reshape(-1, 2)
+    # touching phones share a boundary: keep its lower confidence once
+    order = np.lexsort((pts_arr[:, 1], pts_arr[:, 0]))
+    pts_arr = pts_arr[order]
+    keep = np.concatenate([[True], np.diff(pts_arr[:, 0]) > 1e-9])
+    return Segmentation(words, phones, duration=first.duration, aligner=LEARNED,
+                        confidence=pts_arr[keep])

@@ -1,0 +1,76 @@
+"""The aligner that learns the speaker: Viterbi through a phone chain, training on the
+recording itself, the first pass as fallback."""
+
+import numpy as np
+import pytest
+
+from analysis.speech.align import segment_audio
+from analysis.speech.evaluation import matched_boundary_errors, shares
+from analysis.speech.hmm import LEARNED, HmmSettings, learn_speaker, viterbi_chain
+from analysis.speech.segmentation import Segmentation
+from tests.test_speech_align import FAST, synthetic_recording
+
+
+def test_viterbi_chain_finds_the_known_segmentation_and_may_skip_an_optional_state():
+    # 3 states emitting 0, 1, 2: frames 0 0 0 1 1 2 2 2 2; state 1 optional (skippable)
+    frames = np.array([0, 0, 0, 1, 1, 2, 2, 2, 2])
+    log_b = np.where(frames[:, None] == np.arange(3)[None, :], 0.0, -5.0)
+    stay, move = np.log(np.full(3, 0.7)), np.log(np.full(3, 0.3))
+    skip_from = np.array([-1, -1, 0])
+    half = np.log(0.5)
+    args = (stay, move, skip_from, np.array([0, half, 0]), np.array([0, 0, half]),
+            np.array([True, False, False]), np.array([False, False, True]))
+    path, score = viterbi_chain(log_b, *args)
+    assert list(path) == list(frames) and np.isfinite(score)
+    # without frames of state 1 the path skips it
+    frames2 = np.array([0, 0, 0, 2, 2, 2])
+    log_b2 = np.where(frames2[:, None] == np.arange(3)[None, :], 0.0, -5.0)
+    path2, _ = viterbi_chain(log_b2, *args)
+    assert list(path2) == list(frames2)
+    # a chain longer than the frames cannot be walked
+    _, none = viterbi_chain(log_b2[:1], *args)
+    assert none == -np.inf
+
+
+def test_learning_the_speaker_corrects_a_poor_first_pass():
+    words = ["papa", "lhalhe", "chucho", "rira", "quico", "fife", "tite", "sapo", "pai",
+             "fufo", "lala", "xixi"] * 2
+    x, sr, truth = synthetic_recording(words, gap=0.3)
+    flat = [p for t in truth for p in t]
+    rng = np.random.default_rng(0)
+    rows = []
+    for t in truth:                       # every boundary inside a word 25 ms off
+        b = np.array([p[0] for p in t] + [t[-1][1]])
+        b[1:-1] += rng.choice([-0.025, 0.025], len(b) - 2)
+        b[1:-1] = np.clip(b[1:-1], b[:-2] + 0.01, None)
+        rows += [[b[i], b[i + 1], p[2]] for i, p in enumerate(t)]
+    poor = Segmentation([[t[0][0], t[-1][1], w] for t, w in zip(truth, words)], rows,
+                        duration=len(x) / sr, aligner="espeak-dtw")
+    before = shares(matched_boundary_errors(flat, poor.phones))
+    learned, training = learn_speaker(x, sr, poor, settings=HmmSettings(blend=0.0))
+    after = shares(matched_boundary_errors(flat, learned.phones))
+    assert before["within_20ms"] < 0.3 and after["within_20ms"] >= 0.85, (before, after)
+    assert after["mean_ms"] < 0.5 * before["mean_ms"]
+    assert training.used and training.n_utterances == len(words) and training.fallbacks == 0
+    ll = np.array(training.log_likelihood)
+    assert np.all(np.diff(ll) > 0)                       # iterated while it improved
+    assert learned.aligner == LEARNED
+    assert [w.label for w in learned.words if w.label] == words
+    assert learned.problems() == []
+    c = learned.confidence()
+    assert np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
+
+
+def test_the_first_pass_is_the_fallback():
+    x = np.zeros(16000, np.float32)
+    empty = Segmentation([], [], duration=1.0, aligner="espeak-dtw")
+    seg, training = learn_speaker(x, 16000, empty)
+    assert seg is empty and not training.used
+    words = ["papa", "tite"]
+    x, sr, _ = synthetic_recording(words)
+    first = segment_audio(x, sr, words, settings=FAST)
+    assert first.aligner == "espeak-dtw"             # learning is asked for, not default
+    learned = segment_audio(x, sr, words, settings=FAST, learn=True)
+    assert learned.aligner == LEARNED
+    moved = np.abs(learned.boundaries("phones") - first.boundaries("phones"))
+    assert moved.max() <= HmmSettings().max_shift_s + 1e-9

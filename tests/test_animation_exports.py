@@ -185,3 +185,24 @@ def test_empty_textgrid_is_refused(db_path, tmp_path, capsys):
              match="suffix")
     _refused(["synthesize", str(db_path), "--text", "papa", "-o", str(tmp_path / "no" / "o.csv")],
              capsys, match="does not exist")
+
+
+def test_cohen_massaro_parameters_saved_and_reused(db_path, tmp_path, capsys):
+    from analysis.animation.coarticulation import CohenMassaro
+
+    params = tmp_path / "cm.json"
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert main(["synthesize", str(db_path), "--text", "papa", "-o", str(a), "--model",
+                 "cohen-massaro", "--cm-save", str(params)]) == 0
+    model = CohenMassaro.load(params)
+    assert "p" in model.keys and model.targets.shape == (len(model.keys), 12)
+    assert main(["synthesize", str(db_path), "--text", "papa", "-o", str(b), "--model",
+                 "cohen-massaro", "--cm-params", str(params)]) == 0
+    ra = [[float(x) for x in r.split(",")[3:6]] for r in a.read_text().splitlines()[1:]]
+    rb = [[float(x) for x in r.split(",")[3:6]] for r in b.read_text().splitlines()[1:]]
+    n = min(len(ra), len(rb))       # eSpeak's timing may move by a sample between two calls
+    assert abs(len(ra) - len(rb)) <= 4 and np.allclose(ra[:n], rb[:n], atol=0.05)
+    params.write_text("{}", encoding="utf-8")
+    _refused(["synthesize", str(db_path), "--text", "papa", "-o", str(tmp_path / "c.csv"),
+              "--model", "cohen-massaro", "--cm-params", str(params)], capsys,
+             match="Cohen-Massaro")

@@ -202,7 +202,8 @@ class CohenMassaro:
         from analysis.session.files import atomic_text
 
         path = Path(path)
-        atomic_text(path, json.dumps(self.to_dict(), indent=1))
+        with atomic_text(path) as fh:
+            fh.write(json.dumps(self.to_dict(), indent=1) + "\n")
         return path
 
     @classmethod

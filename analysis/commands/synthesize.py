@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="trajectory model (default: the paper's context-dependent visemes)")
     p.add_argument("--cm-params", metavar="F", default=None,
                    help="fitted Cohen-Massaro parameters (JSON); default: fitted to the database")
+    p.add_argument("--cm-save", metavar="F", default=None,
+                   help="write the Cohen-Massaro parameters fitted to the database to F (JSON), "
+                        "for --cm-params next time")
     p.set_defaults(func=run)
 
 
@@ -63,8 +66,17 @@ def run(args: argparse.Namespace) -> int:
         check_output_folder(args.wav, Path(args.wav).name)
     if args.audio and not args.textgrid:
         raise WorkbenchError("--audio goes with --textgrid")
+    if args.cm_save:
+        if args.model != "cohen-massaro" or args.cm_params:
+            raise WorkbenchError("--cm-save writes the parameters fitted with --model "
+                                 "cohen-massaro (without --cm-params)")
+        check_output_folder(args.cm_save, Path(args.cm_save).name)
     db = load_database(args.database)
     cm = CohenMassaro.load(args.cm_params) if args.cm_params else None
+    if args.model == "cohen-massaro" and cm is None:
+        from analysis.animation.synthesis import fit_cohen_massaro_to_database
+
+        cm = fit_cohen_massaro_to_database(db)
     if args.text is not None:
         line = tl.from_text(args.text, voice=args.voice, rate=args.rate)
         if args.wav:
@@ -77,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     written = fmt.write(anim, out)
     if args.wav:
         tl.write_audio(line, args.wav)
+    if args.cm_save:
+        cm.save(args.cm_save)
     how = Counter(p.how for p in anim.phones if not p.is_pause)
     print(f"{anim.n_frames} frames at {anim.fps:g} frames/s ({anim.duration:.2f} s), "
           f"{sum(how.values())} phones: " + ", ".join(f"{k} {v}" for k, v in how.most_common())
@@ -85,5 +99,5 @@ def run(args: argparse.Namespace) -> int:
         used = f"[{s.used}] ⟨{s.viseme}⟩" if s.viseme else "no viseme"
         print(f"substituted [{s.phone}] at {s.start_s:.3f} s by {used}: {s.reason}",
               file=sys.stderr)
-    print(f"wrote {written}" + (f" and {args.wav}" if args.wav else ""))
+    print("wrote " + ", ".join(str(p) for p in (written, args.wav, args.cm_save) if p))
     return 0

@@ -133,17 +133,17 @@ def test_missing_samples_give_a_reason_and_pauses_are_skipped():
     reasons = {(u.phone, u.start_s): u.reason for u in found.unresolved}
     assert reasons == {("a", 0.2): "no 3D position of P3 in frame 20",      # frames 8-20
                        ("p", 0.42): "no 3D position of P3 in frames 20-22"}
-    # by default a gap of up to 3 frames is bridged, and the targets near it say so
+    # by default a gap of up to 8 frames is bridged, and the targets near it say so
     found = _one(head, phones, words)
     assert not found.unresolved and len(found.targets) == 5
     assert [t.filled for t in found.targets] == [(), ("P3",), ("P3",), (), ()]
     np.testing.assert_allclose([t.target[7] for t in found.targets], -46.0, atol=1e-9)
-    head[18:24, 2] = np.nan                                 # 6 frames: too long to bridge
+    head[18:27, 2] = np.nan                                 # 9 frames: too long to bridge
     found = _one(head, phones, words)
     assert {u.phone: u.reason for u in found.unresolved} == {
-        "a": "no 3D position of P3 in frames 18-20 (a gap longer than 3 frames)",
-        "p": "no 3D position of P3 in frames 19-23 (a gap longer than 3 frames)",
-        "ɐ": "no 3D position of P3 in frame 23 (a gap longer than 3 frames)"}
+        "a": "no 3D position of P3 in frames 18-20 (a gap longer than 8 frames)",
+        "p": "no 3D position of P3 in frames 19-24 (a gap longer than 8 frames)",
+        "ɐ": "no 3D position of P3 in frames 23-26 (a gap longer than 8 frames)"}
 
 
 def test_positions_the_trajectories_flag_are_named_by_the_targets_they_feed():

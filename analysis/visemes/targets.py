@@ -321,7 +321,7 @@ def _value_at(coords: np.ndarray, u: float) -> np.ndarray:
 def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
                  phones: Sequence[Sequence[Any]], words: Sequence[Sequence[Any]] = (), *,
                  fiducials: Sequence[str] = FIDUCIALS, extend_frames: int = 2,
-                 flags: np.ndarray | None = None, max_gap_frames: int = 3) -> TargetSearch:
+                 flags: np.ndarray | None = None, max_gap_frames: int = 8) -> TargetSearch:
     """Articulatory target of every phone: the first stationary point (Section 3.4).
 
     The phone interval ``[start_s, end_s)`` covers session frames ``k_a .. k_b``
@@ -377,7 +377,11 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
     flags : (n_frames, n_markers) ndarray of int, optional
         The trajectories' quality bits (:data:`~analysis.markers.TRACK_FLAGS`).
     max_gap_frames : int
-        Longest run of missing frames the search bridges (0: none).
+        Longest run of missing frames the search bridges (0: none). The default,
+        8 (160 ms at 50 frames/s), gave every phone of the simulated full corpus
+        a target through the pipeline (7 of 366 had none with no bridging); the
+        bridged ones there were within 1 frame in 82 % of cases, against 93 %
+        for all.
 
     Returns
     -------

@@ -351,4 +351,4 @@ def permuted(weights: FaceWeights, order: np.ndarray) -> FaceWeights:
 
 
 __all__ = ["FaceWeights", "Spheroid", "UPPER_SOURCES", "LOWER_SOURCES", "face_weights", "falloff",
-           "interpolation_factor", "jaw_cut", "spheroids", "MARKER_NAMES"]
+           "interpolation_factor", "jaw_cut", "permuted", "spheroids", "MARKER_NAMES"]

@@ -168,3 +168,9 @@ def flag_runs(flags: np.ndarray, markers, names=("missing", "filled", "uncertain
     ``(marker, first, last, flag)`` each."""
     from analysis.capture.tracking import flag_runs as runs
     return runs(flags, markers, names=names)
+
+
+def voices() -> list[str]:
+    """The eSpeak NG voices installed (``list_voices``; empty where none are found)."""
+    from analysis.speech.espeak import list_voices
+    return list_voices()

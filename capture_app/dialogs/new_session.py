@@ -92,10 +92,10 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
         raise WorkbenchError(f"cannot be used as the helmet geometry: {exc.message}",
                              path=exc.path, line=exc.line) from None
     helmet_path = source if source.is_relative_to(folder) else folder / HELMET_NAME
-    from analysis.speech.espeak import list_voices
+    from capture_app import backend
 
     language = str(language).strip().lower()
-    voices = list_voices()
+    voices = backend.voices()
     if not language or (voices and language.split("+")[0] not in voices):
         raise WorkbenchError(f"eSpeak NG has no voice {language!r} for the language spoken "
                              "(pt-br, en-us, ...)")

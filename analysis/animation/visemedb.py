@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.markers import FIDUCIALS
 from analysis.visemes.database import DatabaseError
 
 __all__ = ["Viseme", "VisemeSet", "DatabaseError", "load_database", "from_realisations",
@@ -25,7 +26,7 @@ __all__ = ["Viseme", "VisemeSet", "DatabaseError", "load_database", "from_realis
 DEFAULT_DATABASE = Path(__file__).resolve().parents[2] / "resources" / "default_visemes.json"
 """The database shipped with the workbench (built on the full simulated corpus)."""
 
-_MARKERS = ("P1", "P2", "P3", "P4")
+_MARKERS = FIDUCIALS
 
 
 

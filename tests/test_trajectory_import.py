@@ -109,7 +109,7 @@ def test_bad_files_and_missing_markers_write_nothing(shared_data, tmp_path, caps
 
 # -- CSV, round trips from a simulated truth ------------------------------------------------
 
-def test_our_trajectories_csv_round_trips_and_gives_the_same_targets(truth50, tmp_path):
+def test_our_trajectories_csv_round_trips_and_gives_the_same_targets(truth50, tmp_path, capsys):
     head = _head(truth50)
     head[100:104, 2] = np.nan                          # a gap in P3
     csv_path = write_trajectories_csv(tmp_path / "trajectories.csv", head,
@@ -125,9 +125,12 @@ def test_our_trajectories_csv_round_trips_and_gives_the_same_targets(truth50, tm
         found = targets_session(session, store).records()
     ref = _targets(head, FIDUCIALS, 50.0, truth50).records()
     assert len(found) == len(ref)
+    assert any(r["filled"] == ["P3"] for r in found)   # the 4-frame gap, bridged and said
     for a, b in zip(found, ref):
         assert a["phone"] == b["phone"] and abs(a["target_s"] - b["target_s"]) < 1e-3
         assert np.abs(np.subtract(a["target"], b["target"])).max() < 1e-3
+    assert main(["targets", str(session.folder)]) == 0
+    assert "near positions not measured" in capsys.readouterr().out
 
 
 def _write_wide(path, names, points, rate, *, scale=1.0, start=0):

@@ -40,6 +40,12 @@ def run(args: argparse.Namespace) -> int:
     deciding = Counter(f"{t.marker} {t.axis}" for t in found)
     if deciding:
         print("decided by: " + ", ".join(f"{k} {v}" for k, v in deciding.most_common()))
+    near_filled = [t for t in found if t.filled]
+    if near_filled:
+        print(f"{len(near_filled)} targets near positions not measured (a bridged gap, or "
+              f"filled or uncertain in the tracks): "
+              + ", ".join(f"[{t.phone}] of '{t.word}' ({' '.join(t.filled)})"
+                          for t in near_filled[:6]) + (" ..." if len(near_filled) > 6 else ""))
     for u in search.unresolved:
         where = f"'{u.word}'" if u.word else "outside the words"
         print(f"warning: no target for [{u.phone}] of {where} at {u.start_s:.3f}-{u.end_s:.3f} "

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-MARKERS = ("P1", "P2", "P3", "P4")
+from analysis.markers import FIDUCIALS as MARKERS
 MARGIN_S = 0.1      # evaluation window: the word's span widened by this
 TRAIN_GAP_S = 0.35  # baseline training leaves out the held-out word's span widened by this
 TEXT = ("O menino comprou pão na padaria da esquina e voltou para casa correndo, "
@@ -53,10 +53,42 @@ def _timeline_of(line, keep):
     return line.with_phones(out)
 
 
+def clustered_db(reals: list[dict], *, rest, centre, runs: int, source: str):
+    """A database from truth realisations clustered by :mod:`analysis.visemes.clustering`
+    (Section 3.5; the vowels [e ɛ ɔ o] assigned to the nearest vocalic viseme)."""
+    from analysis.animation.visemedb import Viseme, VisemeSet, from_realisations
+    from analysis.visemes.clustering import ClusteringSettings, cluster_realisations
+    from analysis.visemes.realisations import Realisation, realisation_id
+
+    objs, by_id, k_in_word = [], {}, {}
+    for r in reals:
+        k = k_in_word.get(r["word_index"], 0)
+        k_in_word[r["word_index"]] = k + 1
+        rid = realisation_id(r["word_index"], k)
+        objs.append(Realisation(rid, None, r["word_index"], k, r["word"], r["phone"], r["left"],
+                                r["right"], r["start_s"], r["end_s"], r["target_s"],
+                                np.asarray(r["target"], float)))
+        by_id[rid] = r
+    rec = cluster_realisations(objs, ClusteringSettings(runs=runs))
+    labelled = [dict(by_id[m], viseme=v["name"]) for v in rec["visemes"] for m in v["members"]]
+    db = from_realisations(labelled, rest=rest, tmj_centre=centre, source=source)
+    visemes = dict(db.visemes)
+    for a in rec["assignments"]:
+        own = from_realisations([dict(by_id[m], viseme="x") for m in a["members"]], rest=rest,
+                                tmj_centre=centre).visemes["x"]
+        name = f"{a['viseme']}/{a['phone']}"
+        visemes[name] = Viseme(name, a["phone"], visemes[a["viseme"]].target, own.timing,
+                               own.contexts, own.members, (a["phone"],))
+    return VisemeSet(visemes, db.rest, db.tmj_centre, source=source)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--words", type=int, default=None, help="only the first N words")
+    ap.add_argument("--clustered", type=int, default=0, metavar="RUNS",
+                    help="build each database by clustering (K-means with RUNS runs per k) "
+                         "instead of grouping by the planted viseme")
     ap.add_argument("--cm-nfev", type=int, default=2,
                     help="search steps of the baseline's refit per held-out word (default 2)")
     args = ap.parse_args(argv)
@@ -82,7 +114,9 @@ def main(argv=None) -> None:
     words = [w for w in truth["segmentation"]["words"] if w[2]]
     n_words = len(words) if args.words is None else min(args.words, len(words))
     print(f"full corpus, seed {args.seed}: {len(words)} words, {len(reals)} realisations, "
-          f"{n_frames} frames at {fps:g} fps (planned in {time.perf_counter() - t0:.1f} s)")
+          f"{n_frames} frames at {fps:g} fps (planned in {time.perf_counter() - t0:.1f} s); "
+          + (f"databases clustered ({args.clustered} runs per k)" if args.clustered
+             else "databases grouped by the planted viseme"))
 
     db_all = from_realisations(reals, rest=rest, tmj_centre=centre)
     chosen_all, _ = choose_visemes(line, db_all)
@@ -100,8 +134,13 @@ def main(argv=None) -> None:
     t2 = time.perf_counter()
     for w in range(n_words):
         ws, we = words[w][0], words[w][1]
-        db_w = from_realisations([r for r in reals if r["word_index"] != w], rest=rest,
-                                 tmj_centre=centre, source=f"without word {w}")
+        others = [r for r in reals if r["word_index"] != w]
+        if args.clustered:
+            db_w = clustered_db(others, rest=rest, centre=centre, runs=args.clustered,
+                                source=f"clustered without word {w}")
+        else:
+            db_w = from_realisations(others, rest=rest, tmj_centre=centre,
+                                     source=f"without word {w}")
         own = [p for p in line.phones if p.word == w]
         single = line.with_phones([TimedPhone("", max(0.0, ws - 1.0), ws)] + own
                                   + [TimedPhone("", we, we + 1.0)])
@@ -162,7 +201,7 @@ def main(argv=None) -> None:
         print("  " + " ".join(cs) + f"  {name}")
     print(f"\nviseme choice for the held-out words' {n_phones} phones: "
           + ", ".join(f"{k} {v} ({100 * v / n_phones:.0f} %)" for k, v in sorted(how.items()))
-          + f"; the planted viseme chosen for {100 * planted_hit / n_phones:.1f} %")
+          + f"; the planted viseme (by name) chosen for {100 * planted_hit / n_phones:.1f} %")
 
     _text_speed(db_all)
 

@@ -206,3 +206,22 @@ def test_cohen_massaro_parameters_saved_and_reused(db_path, tmp_path, capsys):
     _refused(["synthesize", str(db_path), "--text", "papa", "-o", str(tmp_path / "c.csv"),
               "--model", "cohen-massaro", "--cm-params", str(params)], capsys,
              match="Cohen-Massaro")
+
+
+def test_synthesize_a_sessions_segmentation(minimal_session, db_path, tmp_path, capsys):
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    out = tmp_path / "cues.json"
+    _refused(["synthesize", str(db_path), "--session", str(minimal_session), "-o", str(out)],
+             capsys, match="no segmentation")
+    seg = {"words": [[0.0, 0.1, ""], [0.1, 0.5, "papa"], [0.5, 0.6, ""]],
+           "phones": [[0.0, 0.1, ""], [0.1, 0.2, "p"], [0.2, 0.3, "a"], [0.3, 0.4, "p"],
+                      [0.4, 0.5, "ɐ"], [0.5, 0.6, ""]]}
+    with open_store(load_session(minimal_session)) as store:
+        store.put_segmentation(seg)
+    assert main(["synthesize", str(db_path), "--session", str(minimal_session), "-o", str(out)]) == 0
+    data = json.loads(out.read_text(encoding="utf-8"))
+    assert Path(data["metadata"]["soundFile"]).name == "audio.wav"
+    assert data["metadata"]["duration"] == 0.6
+    assert "A" in [c["value"] for c in data["mouthCues"]]

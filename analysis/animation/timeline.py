@@ -168,11 +168,13 @@ def from_session(folder: str | Path) -> Timeline:
     from analysis.session.store import open_store
 
     session = load_session(folder)
-    store = open_store(session, readonly=True)
-    try:
-        data = store.get_segmentation()
-    finally:
-        store.close()
+    data = None
+    if session.project_path.exists():
+        store = open_store(session, readonly=True)
+        try:
+            data = store.get_segmentation()
+        finally:
+            store.close()
     if data is None:
         raise WorkbenchError("the session has no segmentation yet (run 'visemes segment')",
                              path=session.folder)

@@ -16,13 +16,13 @@ noise, the pooled RMS 12-D distance of a realisation from the mean of the
 realisations of the same phone in the same context (:func:`within_context_noise`):
 repeated contexts differ only by that noise, so a split whose clusters are not
 farther apart than a few times it is a split of noise. On the simulated full
-corpus (seed 0, the one used to choose the factor) the noise is 0.79 mm, the
-best split of a phoneme with one planted viseme separates centroids by at most
-1.9 mm (2.4 noise), and every true split by at least 4.1 mm (5.2 noise); the
-factor 3.5 sits between them (about their geometric mean). The held-out seed 1
-gives 0.80 mm, at most 2.0 mm and at least 3.8 mm. The rule also stops an
-over-split: there the index alone prefers five visemes of [l] to the planted
-four (0.27 against 0.28), whose fifth is 2.1 mm from its neighbour.
+corpus (``benchmarks/eval_visemes.py``; seed 0, the one the factor was chosen on)
+the noise is 0.80 mm, the best split of a phoneme with one planted viseme separates
+centroids by at most 1.7 mm (2.1 noise), and every true split by at least 4.2 mm
+(5.2 noise); the factor 3.5 sits between them (about their geometric mean). The
+held-out seed 1 gives 0.81 mm, at most 1.2 mm and at least 3.9 mm; the targets
+measured through the whole video pipeline (seed 0), 0.80 mm, 2.1 mm and 4.2 mm.
+Without the rule the index would split each of the five one-viseme vowels.
 
 Vowels seen in few contexts (the paper's [e ɛ ɔ o]) are not clustered: the
 centroid of their realisations is assigned to the nearest vocalic viseme
@@ -61,7 +61,7 @@ SEPARATION_FACTOR = 3.5
 """A split is kept when its centroids are more than this many times the noise apart."""
 
 DEFAULT_NOISE_MM = 0.8
-"""Noise assumed when no context is repeated (the simulated full corpus measures 0.79-0.80 mm)."""
+"""Noise assumed when no context is repeated (the simulated full corpus measures 0.80-0.81 mm)."""
 
 
 @dataclass(frozen=True)

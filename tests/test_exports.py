@@ -128,3 +128,12 @@ def test_a_registered_export_is_written_by_the_same_call(minimal_session, tmp_pa
     assert [p.name for p in report.written] == ["markers2d.csv", "count.txt"]
     assert report.skipped[-1] == (later, "no viseme database yet")
     assert (tmp_path / "count.txt").read_text() == "5" and len(calls) == 1
+
+
+def test_the_pipeline_ends_with_the_same_exports(minimal_session, tmp_path, capsys):
+    _put_tracks(minimal_session)
+    out = tmp_path / "out"
+    assert main(["pipeline", str(minimal_session), "--steps", ",", "--export", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.split() == [str(out / "markers2d.csv")]
+    assert "skipped calibration.json, trajectories.csv, targets.csv" in captured.err

@@ -8,7 +8,8 @@ import time
 
 from analysis.commands import open_session
 from analysis.errors import WorkbenchError
-from analysis.pipeline import STEPS, export_session
+from analysis.exports import export_results
+from analysis.pipeline import STEPS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
             store.log(step.name, "done by 'visemes pipeline'")
             print(f"[{step.name}] done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         out = args.export or str(session.folder / "export")
-        for path in export_session(session, store, out):
-            print(path)
+        report = export_results(session, store, out)
+    for path in report.written:
+        print(path)
+    for line in report.skipped_lines():
+        print(line, file=sys.stderr)
     return 0

@@ -260,3 +260,15 @@ def test_a_session_without_video_must_say_its_length(tmp_path):
     (tmp_path / "session.json").write_text(json.dumps(manifest))
     session = load_session(tmp_path)
     assert session.views == () and session.extra["n_frames"] == 120
+
+
+def test_a_one_frame_c3d_file_imports_as_one_frame(shared_data, tmp_path):
+    src = shared_data / C3D / "BTKData_others_MyCube.c3d"
+    data = read_marker_file(src)
+    mapping = {"P1": "CC1", "P2": "CC2", "P3": "CC3", "P4": "PBLeiden01_1"}
+    session, imported = import_trajectories(tmp_path / "cube", src, mapping)
+    assert imported.n_frames == 1
+    with open_store(session) as store:
+        head = store.get_arrays("trajectories")[0]["head"]
+    want = data.points[0, [data.names.index(n) for n in mapping.values()]]
+    np.testing.assert_allclose(head[0], want, atol=1e-9)

@@ -395,7 +395,10 @@ def resample(points: np.ndarray, rate: float, times: np.ndarray, *, t_first: flo
     src_t = t_first + np.arange(n) * period
     for j in range(m):
         ok = np.isfinite(flat[:, 3 * j:3 * j + 3]).all(axis=1)
-        if ok.sum() < 2:
+        if ok.sum() < 2:                       # one sample: kept at its own instant only
+            at = np.abs(times - src_t[ok][:, None]).min(axis=0) <= 1e-6 * period if ok.any() \
+                else np.zeros(len(times), dtype=bool)
+            out[at, 3 * j:3 * j + 3] = flat[ok, 3 * j:3 * j + 3][0]
             continue
         ts, vs = src_t[ok], flat[ok, 3 * j:3 * j + 3]
         k = min(3, len(ts) - 1)

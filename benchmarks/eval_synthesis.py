@@ -212,11 +212,13 @@ def _text_speed(db) -> None:
     from analysis.animation.timeline import from_text
     from analysis.speech.espeak import synthesize as espeak
 
-    text = TEXT
-    syn = espeak(text)
-    while syn.duration < 10.0:
-        text = text + " " + TEXT
-        syn = espeak(text)
+    words = (TEXT + " " + TEXT).split()
+    n = 4
+    syn = espeak(" ".join(words[:n]))
+    while syn.duration < 10.0 and n < len(words):       # the first words that last 10 s
+        n += 1
+        syn = espeak(" ".join(words[:n]))
+    text = " ".join(words[:n])
     base, full = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(5):

@@ -112,6 +112,7 @@ class Articulations:
     def __init__(self, db: VisemeSet):
         self.db = db
         self._cache: dict[str | None, np.ndarray | None] = {None: db.rest.reshape(12)}
+        self._pairs: dict[tuple[str | None, str | None], float] = {}
 
     def __call__(self, phone: str | None) -> np.ndarray | None:
         if phone not in self._cache:
@@ -130,10 +131,13 @@ class Articulations:
         none in the database (an unknown neighbour tells nothing, so it does not count)."""
         if a == b:
             return 0.0
-        ta, tb = self(a), self(b)
-        if ta is None or tb is None:
-            return 0.0
-        return float(np.linalg.norm(ta - tb))
+        key = (a, b)
+        d = self._pairs.get(key)
+        if d is None:
+            ta, tb = self(a), self(b)
+            d = 0.0 if ta is None or tb is None else float(np.linalg.norm(ta - tb))
+            self._pairs[key] = self._pairs[(b, a)] = d
+        return d
 
 
 def stand_in(phone: str, db: VisemeSet) -> tuple[str, str]:

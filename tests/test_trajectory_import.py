@@ -260,6 +260,10 @@ def test_a_session_without_video_must_say_its_length(tmp_path):
     (tmp_path / "session.json").write_text(json.dumps(manifest))
     session = load_session(tmp_path)
     assert session.views == () and session.extra["n_frames"] == 120
+    from analysis.session.stereo import StereoMedia
+
+    media = StereoMedia(session)                   # what the window opens: no camera to read
+    assert media.views == () and media.n_frames == 120 and media.frame_range() == (0, 120)
 
 
 def test_a_one_frame_c3d_file_imports_as_one_frame(shared_data, tmp_path):

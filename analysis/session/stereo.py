@@ -66,6 +66,8 @@ class StereoMedia:
     def frame_range(self, view: str | None = None) -> tuple[int, int]:
         """Half-open range of session frames recorded by `view` (by any camera when None)."""
         views = self.views if view is None else (view,)
+        if not views:                          # no video: the length session.json gives
+            return 0, int(self.session.extra.get("n_frames", 0))
         lo = min(self.start_frame(v) for v in views)
         hi = max(self.start_frame(v) + self.readers[v].n_frames for v in views)
         return lo, hi

@@ -11,6 +11,16 @@ from typing import IO, Iterator
 from analysis.errors import WorkbenchError
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+"""The mode an ordinary new file gets (the process's umask applied)."""
+
+
 @contextlib.contextmanager
 def atomic_text(path: str | Path, *, newline: str | None = None,
                 encoding: str = "utf-8") -> Iterator[IO[str]]:
@@ -35,6 +45,7 @@ def atomic_text(path: str | Path, *, newline: str | None = None,
         raise WorkbenchError(f"the folder to write {path.name} in does not exist",
                              path=path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.chmod(tmp, _FILE_MODE)       # mkstemp makes it private; a written file is not
     try:
         with os.fdopen(fd, "w", newline=newline, encoding=encoding) as fh:
             yield fh
@@ -62,6 +73,7 @@ def atomic_binary(path: str | Path) -> Iterator[IO[bytes]]:
         raise WorkbenchError(f"the folder to write {path.name} in does not exist",
                              path=path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.chmod(tmp, _FILE_MODE)       # mkstemp makes it private; a written file is not
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh

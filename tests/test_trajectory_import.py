@@ -131,6 +131,8 @@ def test_our_trajectories_csv_round_trips_and_gives_the_same_targets(truth50, tm
         assert np.abs(np.subtract(a["target"], b["target"])).max() < 1e-3
     assert main(["targets", str(session.folder)]) == 0
     assert "near positions not measured" in capsys.readouterr().out
+    assert main(["info", str(session.folder)]) == 0
+    assert "imported from trajectories.csv (csv-long, 50 samples/s)" in capsys.readouterr().out
 
 
 def _write_wide(path, names, points, rate, *, scale=1.0, start=0):

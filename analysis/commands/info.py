@@ -60,6 +60,10 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
             out["trajectories"] = (f"{head.shape[0]} frames x {head.shape[1]} markers in the head "
                                    f"frame, {meta.get('frames_without_pose', 0)} frames without "
                                    f"head pose")
+            if "imported" in meta:
+                src = meta["imported"]
+                out["trajectories"] += (f"; imported from {src.get('file')} ({src.get('format')}, "
+                                        f"{src.get('rate', 0):g} samples/s)")
             stale = None if session is None else trajectories_out_of_date(session, store)
             if stale:
                 out["trajectories"] += ("; OUT OF DATE: the tracks or the calibration changed "
@@ -171,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     if info["audio"]:
         print(f"audio    {info['audio']} ({info['audio_duration_s']:.2f} s)")
     else:
-        print("audio    none (audio inside the videos, if any)")
+        print("audio    none" + (" (audio inside the videos, if any)" if info["cameras"] else ""))
     print(f"helmet   {info['helmet']}")
     print(f"markers  {' '.join(info['markers'])}")
     print(f"prompts  {len(info['prompts'])}: {' '.join(info['prompts'][:12])}"

@@ -248,20 +248,13 @@ def write_audio(timeline: Timeline, path: str | Path) -> Path:
     WorkbenchError
         When the timeline holds no samples (a recording: its audio is already a file).
     """
-    import os
-    import tempfile
-
     import soundfile as sf
+
+    from analysis.session.files import atomic_binary
 
     if timeline.samples is None:
         raise WorkbenchError("no synthesized audio to write (the animation follows a recording)")
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".wav", dir=path.parent)
-    os.close(fd)
-    try:
-        sf.write(tmp, timeline.samples, timeline.sample_rate, subtype="PCM_16", format="WAV")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_binary(path) as fh:
+        sf.write(fh, timeline.samples, timeline.sample_rate, subtype="PCM_16", format="WAV")
     return path

@@ -225,3 +225,18 @@ def test_synthesize_a_sessions_segmentation(minimal_session, db_path, tmp_path, 
     assert Path(data["metadata"]["soundFile"]).name == "audio.wav"
     assert data["metadata"]["duration"] == 0.6
     assert "A" in [c["value"] for c in data["mouthCues"]]
+
+
+def test_the_shipped_database_animates_typed_text(tmp_path, capsys):
+    from analysis.animation.visemedb import DEFAULT_DATABASE
+
+    if not DEFAULT_DATABASE.is_file():
+        pytest.skip("resources/default_visemes.json is not shipped yet")
+    db = load_database()
+    assert {"p1", "p2", "a", "u", "ɐ/e", "u/o"} <= set(db.visemes)   # assignments as visemes
+    out = tmp_path / "bomdia.c3d"
+    assert main(["synthesize", "--text", "Bom dia, meu amigo.", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "substituted [b]" in err and "[p]" in err                # [b] by its group's [p]
+    back = read_c3d(out)
+    assert np.all(np.isfinite(back.positions)) and np.ptp(back.positions[:, 3, 1]) > 2.0

@@ -265,3 +265,20 @@ def test_the_documented_columns_and_fields(database, tmp_path):
     assert header.split(",") == _names("visemes_table.csv")
     documented = set(_names("visemes.json"))
     assert set(database) <= documented and "visemes" in documented
+
+
+def test_clustering_options_of_the_commands():
+    import argparse
+
+    from analysis.commands.cluster import add_settings, settings_from
+
+    p = argparse.ArgumentParser()
+    add_settings(p)
+    s = settings_from(p.parse_args(["--k-range", "2-4", "--runs", "5", "--assign", "e,o",
+                                    "--assign-to", "e=ɐ", "--min-separation", "1.5"]))
+    assert (s.k_min, s.k_max, s.runs, s.assign) == (2, 4, 5, ("e", "o"))
+    assert s.fixed_assignments == {"e": "ɐ"} and s.min_separation_mm == 1.5
+    assert settings_from(p.parse_args(["--assign", ""])).assign == ()
+    for bad in (["--k-range", "x"], ["--assign-to", "e"], ["--runs", "0"]):
+        with pytest.raises(WorkbenchError):
+            settings_from(p.parse_args(bad))

@@ -24,6 +24,11 @@ def add_settings(p: argparse.ArgumentParser) -> None:
                           "measured within-context noise apart (default 3.5)")
     sep.add_argument("--min-separation", type=float, default=None, metavar="MM",
                      help="a fixed minimum centroid separation instead, mm")
+    p.add_argument("--assign", default=None, metavar="PHONES",
+                   help="vowels seen in few contexts, assigned to the nearest vocalic viseme "
+                        "instead of clustered, comma-separated (default e,ɛ,ɔ,o; '' for none)")
+    p.add_argument("--assign-to", default=None, metavar="PHONE=VISEME,...",
+                   help="fixed assignments instead of the nearest, e.g. 'e=ɐ,o=u'")
 
 
 def settings_from(args: argparse.Namespace):
@@ -35,7 +40,16 @@ def settings_from(args: argparse.Namespace):
         k_min, k_max = int(lo), int(hi or lo)
     except ValueError:
         raise WorkbenchError(f"--k-range must be LO-HI such as 1-6, got {args.k_range!r}") from None
+    extra = {}
+    if args.assign is not None:
+        extra["assign"] = tuple(p.strip() for p in args.assign.split(",") if p.strip())
+    if args.assign_to:
+        pairs = [item.partition("=") for item in args.assign_to.split(",") if item.strip()]
+        if any(not a.strip() or not b.strip() or not eq for a, eq, b in pairs):
+            raise WorkbenchError(f"--assign-to must be PHONE=VISEME,..., got {args.assign_to!r}")
+        extra["fixed_assignments"] = {a.strip(): b.strip() for a, _, b in pairs}
     return ClusteringSettings(
+        **extra,
         k_min=k_min, k_max=k_max, runs=args.runs, seed=args.seed,
         separation_factor=(SEPARATION_FACTOR if args.separation_factor is None
                            else args.separation_factor),

@@ -29,6 +29,7 @@ held out and reported apart.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -77,6 +78,13 @@ Save as text file: out$
 """
 
 
+def cpu() -> float:
+    """CPU seconds of this process and its finished children (Praat): the machine is shared,
+    so wall time says more about the other users than about the aligner."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def fmt(s: dict) -> str:
     return (f"n={s['n']:4d}  <=10ms {100 * s['within_10ms']:5.1f} %  <=20ms "
             f"{100 * s['within_20ms']:5.1f} %  <=25ms {100 * s['within_25ms']:5.1f} %  "
@@ -116,14 +124,14 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         sp = speak_session(ws, voice=voice, rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
                            pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
         audio_s += sp.duration
-        t0 = time.perf_counter()
+        t0 = cpu()
         seg = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings,
                             learn=False)
-        t1 = time.perf_counter()
+        t1 = cpu()
         segs = {"first pass": (seg, t1 - t0)}
         if learn:
             learned, _ = learn_speaker(sp.samples, sp.sample_rate, seg)
-            segs["learned"] = (learned, time.perf_counter() - t0)
+            segs["learned"] = (learned, cpu() - t0)
         for name, (sg, t) in segs.items():
             e, f = _sim_errors(sp, ws, sg)
             errs, flags, tt = out[name]
@@ -132,7 +140,7 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         if not errs:
             continue
         e = np.concatenate(errs)
-        print(f"  {label + ', ' + name:<34} {fmt(shares(e))}   x {t / audio_s:.3f} of "
+        print(f"  {label + ', ' + name:<34} {fmt(shares(e))}   CPU x {t / audio_s:.3f} of "
               f"{audio_s:.0f} s")
         print(f"  {'':<34} {flag_line(e, np.concatenate(flags))}")
 
@@ -154,13 +162,13 @@ def bench_long_file(seed: int, settings: AlignSettings) -> None:
                        ("one text, cut at pauses", lambda: align(
             sp.samples, sp.sample_rate, " ".join(w.word for w in ws), settings=settings,
             learn=False))):
-        t0 = time.perf_counter()
+        t0 = cpu()
         seg = run()
-        t = time.perf_counter() - t0
+        t = cpu() - t0
         found = [w.label for w in seg.words if w.label]
         ok = found == [w.word for w in ws]
         e = sequence_boundary_errors(truth, seg.phones)
-        print(f"  {label:<28} {fmt(shares(e))}   x {t / sp.duration:.3f} of "
+        print(f"  {label:<28} {fmt(shares(e))}   CPU x {t / sp.duration:.3f} of "
               f"{sp.duration:.0f} s" + ("" if ok else f"  ({len(found)} words found)"))
 
 
@@ -234,14 +242,14 @@ def bench_real(settings: AlignSettings, learn: bool = True) -> None:
             ref_ipa = reference_ipa(ref, name)
             text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries
                             if e[2].strip()).lower()
-            t0 = time.perf_counter()
+            t0 = cpu()
             seg = align(x, sr, text, voice="en-us", settings=settings, learn=False)
-            t1 = time.perf_counter()
+            t1 = cpu()
             t["first pass"] += t1 - t0
             segs = {"first pass": seg}
             if learn:
                 segs["learned"] = learn_speaker(x, sr, seg)[0]
-                t["learned"] += time.perf_counter() - t0
+                t["learned"] += cpu() - t0
             for aligner, sg in segs.items():
                 ref_t = boundaries(ref)
                 hyp_t = sg.boundaries("phones")
@@ -250,9 +258,9 @@ def bench_real(settings: AlignSettings, learn: bool = True) -> None:
                                        sequence_boundary_errors(ref_ipa, sg.phones),
                                        confidence_at(sg, nearest))
             if have_praat:
-                t0 = time.perf_counter()
+                t0 = cpu()
                 praat_phones = praat_align(DATA / wav, text, Path(tmp))
-                t["praat"] += time.perf_counter() - t0
+                t["praat"] += cpu() - t0
                 rows["praat", name] = (nearest_boundary_errors(ref, praat_phones),
                                        sequence_boundary_errors(ref_ipa, praat_phones), None)
     aligners = [a for a in ("first pass", "learned", "praat") if any(k[0] == a for k in rows)]
@@ -270,7 +278,7 @@ def bench_real(settings: AlignSettings, learn: bool = True) -> None:
                 e = np.concatenate([rows[a, n][which] for n in names])
                 extra = ""
                 if group == "all" and which == 0:
-                    extra = f"   x {t[a] / audio_s:.3f} of {audio_s:.1f} s"
+                    extra = f"   CPU x {t[a] / audio_s:.3f} of {audio_s:.1f} s"
                 print(f"  {group:<8} {a:<10} {fmt(shares(e))}{extra}")
     for a in aligners:
         if a != "praat":
@@ -319,6 +327,8 @@ def main() -> None:
     plain = AlignSettings(rate_factors=(1.0,))
     voices = AlignSettings(variants=("", "+m3", "+f2"))
     held_out = [1] if args.quick else [1, 2]
+    from analysis.speech.dtw import dtw
+    dtw(np.ones((2, 2)))                         # compile (or load) the DTW kernel untimed
     print("1. simulated sessions (102-word corpus, simulator's voice), phone boundaries, first "
           "pass and after learning the speaker:")
     bench_simulated(TUNING_SEEDS, default, "tuning seed 0, 3 rates")

@@ -48,6 +48,20 @@ def test_dtw_matches_brute_force_and_path_is_monotone(shape, weight):
     assert recomputed / sum(shape) == pytest.approx(total)
 
 
+@pytest.mark.parametrize("weight", [2.0, 1.25])
+def test_compiled_and_numpy_dtw_give_the_same_path(weight):
+    from analysis.speech.dtw import _compiled_dtw, _dtw_numpy
+
+    if _compiled_dtw() is None:
+        pytest.skip("numba is not installed: only the numpy programme runs")
+    c = np.random.default_rng(1).random((61, 47))
+    c[20:30, 10:20] = 0.5                                 # ties
+    path, total = dtw(c, diagonal_weight=weight)
+    ref_path, ref_total = _dtw_numpy(c, weight)
+    np.testing.assert_array_equal(path, ref_path)
+    assert total == pytest.approx(ref_total, rel=1e-12)
+
+
 def test_warp_recovers_a_known_time_stretch():
     t = np.linspace(0, 1, 120)
     b = np.column_stack([np.sin(6 * t), np.cos(11 * t), t])             # 120 frames

@@ -36,6 +36,7 @@ from analysis.speech.espeak import Synthesis, synthesize
 from analysis.speech.features import FeatureSettings, features, mfcc, spectral_change
 from analysis.speech.inventory import SILENCE
 from analysis.speech.segmentation import Segmentation, save_segmentation
+from analysis.speech.threads import single_blas_thread
 
 __all__ = ["AlignSettings", "align", "align_utterance", "speech_regions", "find_words",
            "segment_session", "segment_audio", "assign_prompts", "export_segmentation",
@@ -183,6 +184,7 @@ def _fit_rate(text: str, voice: str, pitch: int, speech_s: float, *,
     return rate, probe
 
 
+@single_blas_thread
 def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
                     voice: str = "pt-br", settings: AlignSettings | None = None,
                     offset_s: float = 0.0, duration: float | None = None,
@@ -372,6 +374,7 @@ def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> 
     return np.maximum.accumulate(np.clip(out, 0.0, end))
 
 
+@single_blas_thread
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
           settings: AlignSettings | None = None,
           progress: Progress = None, learn: bool = False) -> Segmentation:
@@ -522,6 +525,7 @@ def segment_session(session, store=None, *, voice: str | None = None,
     return seg
 
 
+@single_blas_thread
 def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
                   voice: str = "pt-br", settings: AlignSettings | None = None,
                   progress: Progress = None,

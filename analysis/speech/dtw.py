@@ -1,6 +1,9 @@
-"""Dynamic time warping: vectorised cost matrix, anti-diagonal dynamic programme, warp maps."""
+"""Dynamic time warping: vectorised cost matrix, dynamic programme (compiled with numba where
+installed, else over anti-diagonals with numpy), warp maps."""
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.distance import cdist
@@ -52,6 +55,67 @@ def dtw(cost: np.ndarray, *, diagonal_weight: float = 2.0,
         j = np.arange(m)[None, :]
         line = i * (m - 1) / max(n - 1, 1)
         c = np.where(np.abs(j - line) <= band, c, np.inf)
+    kernel = _compiled_dtw()
+    if kernel is not None:
+        path, total = kernel(np.ascontiguousarray(c), float(diagonal_weight))
+        if not np.isfinite(total):
+            raise WorkbenchError("no warp path inside the band")
+        return path, float(total / (n + m))
+    return _dtw_numpy(c, diagonal_weight)
+
+
+@lru_cache(maxsize=1)
+def _compiled_dtw():
+    """The compiled dynamic programme (numba), or None where numba is not installed. Same
+    steps and ties as :func:`_dtw_numpy` (a diagonal wins a tie, then a step along j)."""
+    try:
+        from numba import njit
+    except ImportError:                                   # pragma: no cover
+        return None
+
+    @njit(cache=True, nogil=True)
+    def kernel(c, w):                                     # pragma: no cover
+        n, m = c.shape
+        acc = np.full((n + 1, m + 1), np.inf)
+        move = np.zeros((n + 1, m + 1), np.int8)
+        acc[0, 0] = 0.0
+        for i in range(1, n + 1):
+            for j in range(1, m + 1):
+                loc = c[i - 1, j - 1]
+                up = acc[i - 1, j] + loc
+                left = acc[i, j - 1] + loc
+                diag = acc[i - 1, j - 1] + w * loc
+                best = min(min(up, left), diag)
+                acc[i, j] = best
+                if diag == best:
+                    move[i, j] = 2
+                elif left == best:
+                    move[i, j] = 1
+                else:
+                    move[i, j] = 0
+        path = np.empty((n + m, 2), np.int64)
+        k = 0
+        i, j = n, m
+        while i > 0 and j > 0:
+            path[k, 0] = i - 1
+            path[k, 1] = j - 1
+            k += 1
+            step = move[i, j]
+            if step == 0:
+                i -= 1
+            elif step == 1:
+                j -= 1
+            else:
+                i -= 1
+                j -= 1
+        return path[:k][::-1].copy(), acc[n, m]
+
+    return kernel
+
+
+def _dtw_numpy(c: np.ndarray, diagonal_weight: float) -> tuple[np.ndarray, float]:
+    """:func:`dtw` with numpy only: the programme over anti-diagonals."""
+    n, m = c.shape
     # skewed layout: row d = i + j (1-based i, j) of the accumulated cost, column i, so each
     # anti-diagonal and both of its predecessors are contiguous slices
     n_d = n + m + 1

@@ -33,6 +33,7 @@ from analysis.progress import Progress, report
 from analysis.speech.confidence import agreement_confidence
 from analysis.speech.features import FeatureSettings, features
 from analysis.speech.segmentation import Segmentation
+from analysis.speech.threads import single_blas_thread
 
 __all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain"]
 
@@ -72,6 +73,10 @@ class HmmSettings:
         Farthest the speaker's models may move a first-pass boundary: a larger
         disagreement is more often the models' failure (a quiet final vowel taken for the
         pause) than the warp's, and shows as a low confidence.
+    band : bool
+        Re-align inside that band: each phone's states may only take frames within
+        `max_shift_s` of its first-pass interval (the models then train on frames near
+        where the phone was, and cannot drift away over the iterations).
     pause_s : float
         Pauses at least this long separate utterances.
     margin_s : float
@@ -93,6 +98,7 @@ class HmmSettings:
     prior_frames: float = 50.0
     blend: float = 2.0
     max_shift_s: float = 0.04
+    band: bool = True
     pause_s: float = 0.25
     margin_s: float = 0.1
     features: FeatureSettings = field(default_factory=lambda: FeatureSettings(
@@ -316,9 +322,13 @@ def _chain(u: _Utterance, model: dict[str, int], n_states: int):
     return ids, seg_of, skip_from, penalty, skip_pen, start, end
 
 
-def _align_utterance(x_u, u, model, n_states, mu, var, log_stay, log_move):
+def _align_utterance(x_u, u, model, n_states, mu, var, log_stay, log_move, band):
     ids, seg_of, skip_from, penalty, skip_pen, start, end = _chain(u, model, n_states)
     log_b = _log_gauss(x_u, mu[ids], var[ids])
+    if band is not None:                 # each phone within `band` frames of the first pass
+        t = np.arange(len(x_u))[:, None] + 0.5
+        lo, hi = u.bounds[seg_of] - band, u.bounds[seg_of + 1] + band
+        log_b = np.where((t >= lo[None, :]) & (t <= hi[None, :]), log_b, -np.inf)
     path, score = viterbi_chain(log_b, log_stay[ids], log_move[ids], skip_from, penalty,
                                 skip_pen, start, end)
     return ids[path], seg_of[path], score
@@ -340,6 +350,7 @@ def _boundaries_from_path(seg_path: np.ndarray, n_seg: int, fallback: np.ndarray
     return out if np.all(np.diff(out) >= 0) else fallback
 
 
+@single_blas_thread
 def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
                   settings: HmmSettings | None = None,
                   progress: Progress = None) -> tuple[Segmentation, Training]:
@@ -378,6 +389,7 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     states = [_initial_states(u, model, s.n_states) for u in utts]
     bounds = [u.bounds.copy() for u in utts]
     n_frames = sum(u.f1 - u.f0 for u in utts)
+    band = s.max_shift_s / hop if s.band else None
     best_ll = -np.inf
     best_bounds = bounds
     for it in range(s.max_iter):
@@ -387,7 +399,7 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
         total, new_states, new_bounds, fallbacks = 0.0, [], [], 0
         for u, old_states, old_bounds in zip(utts, states, bounds):
             ids, seg_path, score = _align_utterance(x[u.f0:u.f1], u, model, s.n_states, mu,
-                                                    var, log_stay, log_move)
+                                                    var, log_stay, log_move, band)
             if not np.isfinite(score):
                 fallbacks += 1
                 new_states.append(old_states)

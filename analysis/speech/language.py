@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from analysis.errors import WorkbenchError
+from analysis.speech.threads import single_blas_thread
 
 __all__ = ["OTHER_VOICES", "POOR_SCORE", "MARGIN", "voice_scores", "check_voice"]
 
@@ -47,6 +48,7 @@ def _sample(x: np.ndarray, sr: int, text: str, voice: str) -> tuple[np.ndarray, 
             " ".join(words[pieces[0].first:pieces[last].stop]))
 
 
+@single_blas_thread
 def voice_scores(samples: np.ndarray, sample_rate: int, text: str,
                  voices: Sequence[str], *, sample_voice: str = "pt-br") -> dict[str, float]:
     """Warp cost of aligning `text` with each of `voices` (lower: the speech fits better).

@@ -21,6 +21,7 @@ from analysis.errors import WorkbenchError
 from analysis.progress import Progress, report
 from analysis.speech.espeak import synthesize
 from analysis.speech.segmentation import Segmentation
+from analysis.speech.threads import single_blas_thread
 
 __all__ = ["MAX_PIECE_S", "word_durations", "assign_words", "plan_pieces", "align_long",
            "Piece"]
@@ -201,6 +202,7 @@ def plan_pieces(samples: np.ndarray, sample_rate: int, words: Sequence[str],
     return out
 
 
+@single_blas_thread
 def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
                settings=None, progress: Progress = None,
                offset_s: float = 0.0, duration: float | None = None) -> Segmentation:

@@ -42,5 +42,9 @@ class StoreError(WorkbenchError):
     """``project.sqlite`` cannot be opened, is of a newer schema, or is corrupt."""
 
 
+class DamagedStoreError(StoreError):
+    """``project.sqlite`` fails SQLite's integrity check: refused for computing into."""
+
+
 class Cancelled(Exception):
     """A long computation was cancelled through its progress callback."""

@@ -104,9 +104,12 @@ def run(args: argparse.Namespace) -> int:
         if v not in session.views:
             raise WorkbenchError(f"'{v}' is not a view of this session "
                                  f"(views: {', '.join(session.views)})")
+    for roi in args.roi:        # every argument checked before anything starts
+        _parse_roi(roi)
     interrupted = []
-    bar = None if args.quiet else tqdm(total=0, unit="frame", file=sys.stderr, leave=False,
-                                       desc="tracking")
+    # a bar only on a terminal: in a log it would be hundreds of lines (the summary says it all)
+    bar = None if args.quiet or not sys.stderr.isatty() else tqdm(
+        total=0, unit="frame", file=sys.stderr, leave=False, desc="tracking")
 
     def progress(done: int, total: int) -> bool:
         if bar is not None:
@@ -118,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
     try:
         with open_store(session) as store:
+            store.check_writable("tracking")    # before the work, not on the write at the end
             settings = settings_from_args(args, load_tracking_settings(store))
             result = track_session(session, store, settings=settings, progress=progress,
                                    views=views, identify=not args.no_identify,

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -34,7 +35,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from analysis.errors import StoreError
+from analysis.errors import DamagedStoreError, StoreError
 from analysis.markers import TRACK_FLAGS
 
 SCHEMA_VERSION = 1
@@ -96,23 +97,43 @@ class ProjectStore:
     path : str or Path
         The database file; created (with the current schema) if absent.
     readonly : bool
-        Open without creating or migrating anything.
+        Open without creating, migrating or writing anything: needs no write access
+        (in a folder that cannot be written, the file is read as it is, SQLite's
+        ``immutable``: a write-ahead log left by a crashed writer is not seen).
+    check : bool
+        Run SQLite's ``PRAGMA quick_check`` first (it reads the whole file: about 16 ms for the tracks of a
+        4806-frame session, 0.45 s per 100 MB; see
+        ``benchmarks/bench_store.py``).
+    damaged_ok : bool
+        With `readonly`: open a store that fails the check anyway, for a look at what
+        can be read (:attr:`damaged` says why).
 
     Raises
     ------
+    DamagedStoreError
+        When the file fails the integrity check (``visemes repair`` rebuilds it).
     StoreError
-        When the file is not an SQLite database, is corrupt, or has a schema
-        newer than this program knows.
+        When the file is not an SQLite database, has a schema newer than this
+        program knows, or must be written and cannot be.
     """
 
-    def __init__(self, path: str | Path, *, readonly: bool = False):
+    def __init__(self, path: str | Path, *, readonly: bool = False, check: bool = True,
+                 damaged_ok: bool = False):
         self.path = Path(path)
         self._lock = threading.RLock()
+        self.readonly = readonly
+        #: Why the store failed its integrity check (opened anyway with `damaged_ok`), or None.
+        self.damaged: str | None = None
         if readonly and not self.path.exists():
             raise StoreError("project file not found", path=self.path)
+        if not readonly and not _writable(self.path):
+            raise StoreError(_READ_ONLY_MESSAGE, path=self.path)
         try:
             if readonly:
-                uri = f"file:{self.path}?mode=ro"
+                # a folder we cannot write holds no -shm file for us: read the file as it is
+                uri = self.path.resolve().as_uri() + "?mode=ro"
+                if not _writable(self.path):
+                    uri += "&immutable=1"
                 self._conn = sqlite3.connect(uri, uri=True, check_same_thread=False,
                                              isolation_level=None, timeout=30)
             else:
@@ -132,10 +153,62 @@ class ProjectStore:
                                      f"to {SCHEMA_VERSION}; open it writable", path=self.path)
                 self._migrate(version)
             self._conn.execute("SELECT count(*) FROM documents").fetchone()
+            if check:
+                problem = _quick_check(self._conn)
+                if problem != "ok":
+                    self._found_damage(problem, damaged_ok and readonly)
         except sqlite3.DatabaseError as exc:
+            if "malformed" in str(exc):
+                try:
+                    self._found_damage(str(exc), damaged_ok and readonly)
+                    return
+                except StoreError:
+                    self._conn.close()
+                    raise
             if hasattr(self, "_conn"):
                 self._conn.close()
             raise StoreError(f"not a readable project file ({exc})", path=self.path) from None
+        except StoreError:
+            self._conn.close()
+            raise
+
+    def _found_damage(self, problem: str, keep_open: bool) -> None:
+        message = (f"the project file is damaged (SQLite: {problem.splitlines()[0]}): run "
+                   f"`visemes repair {self.path.parent}` to move it aside and rebuild what can "
+                   "be read; nothing is computed into it")
+        if not keep_open:
+            raise DamagedStoreError(message, path=self.path)
+        self.damaged = message
+
+    def check_writable(self, what: str = "this step") -> None:
+        """Refuse to start a job that would write into a store that cannot take it.
+
+        A long job (tracking a session) checks before it starts that the store is
+        healthy and writable, instead of losing its work on the write at the end.
+
+        Raises
+        ------
+        StoreError
+            When the store is open read-only, is damaged, or cannot be written
+            (read-only file or folder, a lock held by another program...).
+        """
+        if self.readonly:
+            raise StoreError(f"the project file is open read-only: {what} needs to write "
+                             "into it", path=self.path)
+        if self.damaged:
+            raise DamagedStoreError(self.damaged, path=self.path)
+        with self._lock:
+            try:
+                self._conn.execute("BEGIN IMMEDIATE")
+                self._conn.execute("ROLLBACK")
+                problem = _quick_check(self._conn)
+            except sqlite3.DatabaseError as exc:
+                if "malformed" in str(exc):
+                    self._found_damage(str(exc), False)
+                raise StoreError(f"cannot write the project file ({exc}): {what} would "
+                                 "lose its work", path=self.path) from None
+        if problem != "ok":
+            self._found_damage(problem, False)
 
     # -- lifecycle -----------------------------------------------------------
     def close(self) -> None:
@@ -164,16 +237,34 @@ class ProjectStore:
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Cursor]:
         """One atomic write: everything inside commits together or not at all."""
+        if self.readonly:
+            raise StoreError("the project file is open read-only: this change needs to write "
+                             "into it", path=self.path)
         with self._lock:
             cur = self._conn.cursor()
-            cur.execute("BEGIN IMMEDIATE")
+            try:
+                cur.execute("BEGIN IMMEDIATE")
+            except sqlite3.DatabaseError as exc:
+                raise StoreError(f"cannot write the project file ({exc})"
+                                 + (": " + _READ_ONLY_MESSAGE if self.readonly
+                                    or not _writable(self.path) else ""),
+                                 path=self.path) from None
             try:
                 yield cur
+            except sqlite3.DatabaseError as exc:
+                cur.execute("ROLLBACK")
+                raise StoreError(f"cannot write the project file ({exc})",
+                                 path=self.path) from None
             except BaseException:
                 cur.execute("ROLLBACK")
                 raise
             else:
-                cur.execute("COMMIT")
+                try:
+                    cur.execute("COMMIT")
+                except sqlite3.DatabaseError as exc:
+                    cur.execute("ROLLBACK")
+                    raise StoreError(f"cannot write the project file ({exc})",
+                                     path=self.path) from None
 
     # -- documents -----------------------------------------------------------
     def put_document(self, kind: str, name: str, data: Any) -> None:
@@ -403,6 +494,25 @@ class ProjectStore:
         return out
 
 
+_READ_ONLY_MESSAGE = ("writing needs write access to the project file and its folder (another "
+                      "user's session?): copy the session folder to compute into it; "
+                      "`visemes info` only reads")
+
+
+def _quick_check(conn: sqlite3.Connection) -> str:
+    """``"ok"``, or the first problem SQLite's ``quick_check`` finds."""
+    rows = [r[0] for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
+    problems = [r for r in rows if not r.startswith("*** in database")]
+    return "ok" if rows == ["ok"] else (problems or rows)[0]
+
+
+def _writable(path: Path) -> bool:
+    """Whether `path` (existing or to be created) and its folder can be written."""
+    folder = path.parent if str(path.parent) else Path(".")
+    return os.access(folder, os.W_OK | os.X_OK) and (not path.exists()
+                                                      or os.access(path, os.W_OK))
+
+
 def _nullable(x: float) -> float | None:
     x = float(x)
     return None if np.isnan(x) else x
@@ -416,3 +526,135 @@ def open_store(session_or_path: Any, *, readonly: bool = False) -> ProjectStore:
     """Open the store of a :class:`~analysis.session.manifest.Session` or a path."""
     path = getattr(session_or_path, "project_path", session_or_path)
     return ProjectStore(path, readonly=readonly)
+
+
+@dataclass
+class RepairReport:
+    """What :func:`repair_store` kept of a damaged store and what it could not read."""
+
+    path: Path
+    damaged_copy: Path
+    kept: dict[str, int]        # table -> rows copied into the new store
+    unreadable: dict[str, int]  # table -> rows (or pages of rows) that could not be read
+    results: list[str]          # "kind/name" of the documents and arrays kept
+
+    def lines(self) -> list[str]:
+        """The report in words, one line a fact."""
+        out = [f"moved the damaged file to {self.damaged_copy.name}",
+               "kept: " + ", ".join(f"{n} {t}" for t, n in self.kept.items())]
+        lost = {t: n for t, n in self.unreadable.items() if n}
+        out.append("could not read: " + (", ".join(f"{n} {t}" for t, n in lost.items())
+                                         if lost else "nothing (every row was read)"))
+        kinds = sorted({r.split("/")[0] for r in self.results})
+        missing = [k for k in ("calibration", "tracks", "trajectories", "segmentation",
+                               "targets") if k not in kinds]
+        out.append("results kept: " + (", ".join(self.results) or "none"))
+        if missing:
+            out.append("not in the rebuilt project (compute again if the session had them): "
+                       + ", ".join(missing))
+        return out
+
+
+_TABLES = {"meta": "key, value", "documents": "kind, name, data, updated",
+           "arrays": "kind, name, data, meta, updated",
+           "corrections": "view, frame, marker, u, v, updated",
+           "labels": "view, frame, marker, u, v, source, updated",
+           "log": "id, time, step, message"}
+
+
+def _salvage(conn: sqlite3.Connection, table: str, columns: str,
+             max_failures: int = 2000) -> tuple[list[tuple], int]:
+    """The rows of `table` that can be read, in rowid order, and how many reads failed."""
+    rows: list[tuple] = []
+    last, failed, run = 0, 0, 0
+    while run < max_failures:
+        try:
+            for row in conn.execute(f"SELECT rowid, {columns} FROM {table} WHERE rowid > ? "
+                                    "ORDER BY rowid", (last,)):
+                rows.append(tuple(row[1:]))
+                last, run = row[0], 0
+            return rows, failed
+        except sqlite3.DatabaseError:
+            failed, run, last = failed + 1, run + 1, last + 1
+    return rows, failed
+
+
+def _valid(table: str, row: tuple) -> bool:
+    try:
+        if table == "documents":
+            json.loads(row[2])
+        elif table == "arrays":
+            _decode_array(row[2])
+            json.loads(row[3])
+    except (ValueError, TypeError, OSError, EOFError):
+        return False
+    return True
+
+
+def repair_store(path: str | Path) -> RepairReport:
+    """Rebuild a damaged ``project.sqlite`` from what can still be read.
+
+    Every table is read row by row past the damaged pages; documents that are not
+    JSON and arrays that do not decode are left out. The new store is written
+    beside the old one first, then the damaged file (and its ``-wal``) is moved
+    aside as ``project.sqlite.damaged-<time>`` and the new one takes its place:
+    nothing is deleted.
+
+    Raises
+    ------
+    StoreError
+        When the file does not exist, or its folder cannot be written.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise StoreError("project file not found", path=path)
+    if not _writable(path):
+        raise StoreError("repairing " + _READ_ONLY_MESSAGE, path=path)
+    kept: dict[str, int] = {}
+    unreadable: dict[str, int] = {}
+    salvaged: dict[str, list[tuple]] = {}
+    try:
+        src = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True)
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"not a readable project file ({exc})", path=path) from None
+    try:
+        for table, columns in _TABLES.items():
+            rows, failed = _salvage(src, table, columns)
+            good = [r for r in rows if _valid(table, r)]
+            salvaged[table] = good
+            kept[table] = len(good)
+            unreadable[table] = failed + len(rows) - len(good)
+    finally:
+        src.close()
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    fresh = path.with_name(f".{path.name}.rebuilt-{stamp}")
+    for extra in (fresh, Path(f"{fresh}-wal"), Path(f"{fresh}-shm")):
+        extra.unlink(missing_ok=True)
+    store = ProjectStore(fresh, check=False)
+    try:
+        with store.transaction() as cur:
+            for table, rows in salvaged.items():
+                if table == "meta":
+                    rows = [r for r in rows if r[0] != "created"]
+                for row in rows:
+                    marks = ", ".join("?" * len(row))
+                    cur.execute(f"INSERT OR REPLACE INTO {table} ({_TABLES[table]}) "
+                                f"VALUES ({marks})", row)
+            cur.execute("INSERT INTO log (time, step, message) VALUES (?, 'repair', ?)",
+                        (time.time(), f"rebuilt from a damaged {path.name} "
+                                      f"({sum(unreadable.values())} unreadable rows)"))
+        store._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    finally:
+        store.close()
+    damaged = path.with_name(f"{path.name}.damaged-{stamp}")
+    os.replace(path, damaged)
+    for suffix in ("-wal", "-shm"):
+        side = Path(f"{path}{suffix}")
+        if side.exists():
+            os.replace(side, Path(f"{damaged}{suffix}"))
+    os.replace(fresh, path)
+    for suffix in ("-wal", "-shm"):
+        Path(f"{fresh}{suffix}").unlink(missing_ok=True)
+    results = [f"{r[0]}/{r[1]}" for r in salvaged["documents"]] + sorted(
+        {f"{r[0]}" for r in salvaged["arrays"]})
+    return RepairReport(path, damaged, kept, unreadable, results)

@@ -147,3 +147,18 @@ def test_realisations_keep_their_place_when_a_phone_has_no_target():
     assert ids == ["0.0", "0.2", "1.2"]
     assert [r.id for r in realisations_from_targets(records)] == ["0.0", "0.1", "1.0"]
     assert realisations_from_targets(records, seg, session="s")[2].id == "s/1.2"
+
+
+def test_a_doubtful_target_joins_the_nearest_viseme_and_makes_none():
+    rng = np.random.default_rng(6)
+    x = np.concatenate([rng.normal(0, 0.2, (6, 12)), rng.normal(6, 0.2, (6, 12)),
+                        np.full((1, 12), 12.0)])              # a far-off bridged target
+    contexts = [(None, "i")] * 6 + [("u", "ɪ")] * 6 + [("a", "ɪ")]
+    reals = _reals(x, ["p"] * 13, contexts)
+    reals[-1] = Realisation(**{**reals[-1].__dict__, "doubtful": ("P3",)})
+    held = cluster_realisations(reals, ClusteringSettings(runs=5))
+    assert held["phonemes"]["p"]["k"] == 2 and held["phonemes"]["p"]["held"] == 1
+    p2 = next(v for v in held["visemes"] if v["name"] == "p2")
+    assert "12.0" in p2["members"]
+    free = cluster_realisations(reals, ClusteringSettings(runs=5, hold_doubtful=False))
+    assert free["phonemes"]["p"]["k"] == 3

@@ -24,6 +24,13 @@ held-out seed 1 gives 0.81 mm, at most 1.2 mm and at least 3.9 mm; the targets
 measured through the whole video pipeline (seed 0), 0.80 mm, 2.1 mm and 4.2 mm.
 Without the rule the index would split each of the five one-viseme vowels.
 
+A target near positions that were not measured (a gap the tracker filled, an
+uncertain assignment: the target's ``filled``) is doubtful: it takes no part in
+choosing a phoneme's visemes, and joins the one with the nearest centroid after
+(:attr:`ClusteringSettings.hold_doubtful`). On the simulated full corpus through
+the video pipeline, one such target ([upi] with P3 bridged over a gap) otherwise
+made a viseme of its own.
+
 Vowels seen in few contexts (the paper's [e ɛ ɔ o]) are not clustered: the
 centroid of their realisations is assigned to the nearest vocalic viseme
 (:func:`assign_to_nearest`); the paper found [e]→⟨ɐ⟩, [ɛ]→⟨a⟩, [ɔ]→⟨ɐ⟩, [o]→⟨u⟩.
@@ -90,6 +97,10 @@ class ClusteringSettings:
         Phone -> viseme to use instead of the nearest (empty: always the nearest).
     phoneme_of : dict
         Phones clustered together under another name (the paper's /r/: [ɣ] and [ɾ]).
+    hold_doubtful : bool
+        Realisations whose target is near positions that were not measured (filled over a
+        gap, or uncertain) take no part in choosing a phoneme's visemes: each then joins
+        the viseme of its phoneme with the nearest centroid.
     """
 
     k_min: int = 1
@@ -102,6 +113,7 @@ class ClusteringSettings:
     assign: tuple[str, ...] = tuple(VOWEL_ASSIGNMENT)
     fixed_assignments: dict[str, str] = field(default_factory=dict)
     phoneme_of: dict[str, str] = field(default_factory=lambda: dict(PAPER_PHONEME))
+    hold_doubtful: bool = True
 
     def validate(self) -> "ClusteringSettings":
         """This object, or a :class:`WorkbenchError` naming the bad setting."""
@@ -456,16 +468,25 @@ def cluster_realisations(realisations: Sequence[Any], settings: ClusteringSettin
     visemes: list[dict[str, Any]] = []
     for done, u in enumerate(clustered):
         idx = groups[u]
-        fit = cluster_phoneme(x[idx], k_range=(s.k_min, s.k_max), runs=s.runs, seed=s.seed,
-                              min_separation_mm=min_sep)
-        labels = order_clusters(fit.labels, [(reals[i].left, reals[i].right) for i in idx])
+        held = [i for i in idx if s.hold_doubtful and reals[i].doubtful]
+        if len(held) == len(idx):
+            held = []
+        shaping = [i for i in idx if i not in held]
+        fit = cluster_phoneme(x[shaping], k_range=(s.k_min, s.k_max), runs=s.runs,
+                              seed=s.seed, min_separation_mm=min_sep)
+        raw = np.empty(len(idx), dtype=int)
+        pos = {i: j for j, i in enumerate(idx)}
+        raw[[pos[i] for i in shaping]] = fit.labels
+        for i in held:
+            raw[pos[i]] = int(np.argmin(np.linalg.norm(fit.centroids - x[i], axis=1)))
+        labels = order_clusters(raw, [(reals[i].left, reals[i].right) for i in idx])
         names = names_for(u, fit.k)
         for c, name in enumerate(names):
             members = [idx[j] for j in np.flatnonzero(labels == c)]
             visemes.append({"name": name, "phoneme": u, "members": [ids[i] for i in members],
                             "target": [round(float(v), 4) for v in x[members].mean(axis=0)]})
         phonemes[u] = {"phones": sorted({reals[i].phone for i in idx}), "n": len(idx),
-                       "k": fit.k,
+                       "k": fit.k, "held": len(held),
                        "db_index": {str(k): round(v, 4) for k, v in fit.db_index.items()},
                        "separation_mm": {str(k): round(v, 4) for k, v in fit.separation_mm.items()}}
         if progress is not None:

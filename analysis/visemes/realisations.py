@@ -43,6 +43,9 @@ class Realisation:
         The acoustic interval and the target's instant, s.
     target : (12,) ndarray
         x, y, z of P1..P4 in the head frame at `target_s`, mm.
+    doubtful : tuple of str
+        The fiducials whose positions near the target were not measured (filled over a
+        gap, or uncertain): the target's ``filled``; empty for a measured one.
     """
 
     id: str
@@ -57,6 +60,7 @@ class Realisation:
     end_s: float
     target_s: float
     target: np.ndarray
+    doubtful: tuple[str, ...] = ()
 
     @property
     def relative_instant(self) -> float:
@@ -139,7 +143,8 @@ def realisations_from_targets(records: Sequence[dict[str, Any]],
             id=realisation_id(w, j, session), session=session, word_index=w, phone_index=j,
             word=str(r["word"]), phone=str(r["phone"]), left=r.get("left"), right=r.get("right"),
             start_s=s, end_s=float(r["end_s"]), target_s=float(r["target_s"]),
-            target=np.asarray(r["target"], dtype=float)))
+            target=np.asarray(r["target"], dtype=float),
+            doubtful=tuple(r.get("filled") or ())))
     return out
 
 
@@ -150,7 +155,8 @@ def targets_digest(realisations: Sequence[Realisation], extra: Any = None) -> st
     clustering settings) is digested too.
     """
     rows = sorted([r.id, r.phone, r.left, r.right, round(r.start_s, 6), round(r.end_s, 6),
-                   round(r.target_s, 6), [round(float(v), 4) for v in r.target]]
+                   round(r.target_s, 6), [round(float(v), 4) for v in r.target],
+                   list(r.doubtful)]
                   for r in realisations)
     h = hashlib.sha1(json.dumps(rows, ensure_ascii=False).encode())
     if extra is not None:

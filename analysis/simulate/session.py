@@ -10,13 +10,13 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import soundfile as sf
 
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.markers import DEFAULT_MARKERS, FACE_MARKERS, REFERENCE_POINTS
+from analysis.progress import Progress
 from analysis.simulate import articulation, cameras as cams, geometry, render
 from analysis.simulate.corpus import select_words
 from analysis.simulate.options import SimulationOptions
@@ -308,7 +308,7 @@ def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
 
 def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed: int = 0,
                      options: SimulationOptions | None = None,
-                     progress: Callable[[int, int], bool | None] | None = None,
+                     progress: Progress = None,
                      overwrite: bool = False) -> Path:
     """Write a complete synthetic recording session with ground truth.
 
@@ -353,7 +353,8 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
         raise WorkbenchError("is a file, not a session folder (choose another name)", path=out)
     if out.exists() and any(out.iterdir()):
         if not overwrite:
-            raise WorkbenchError("exists and is not empty (choose another folder, or overwrite)",
+            raise WorkbenchError("exists and is not empty (choose another folder, or give --force to "
+                                 "replace the session in it)",
                                  path=out)
         if not (out / "session.json").is_file():
             raise WorkbenchError("exists and holds no session.json: only a session folder is "

@@ -32,3 +32,39 @@ def test_track_writes_no_progress_bar_into_a_log(minimal_session, capsys, monkey
     assert len(calls) == 500 and all(calls)
     err = capsys.readouterr().err
     assert "tracking" not in err and "\r" not in err and len(err.splitlines()) <= 1
+
+
+def test_export_to_an_existing_file_is_bad_input(minimal_session, tmp_path, capsys):
+    target = tmp_path / "targets.csv"
+    target.write_text("keep me\n")
+    assert cli(["export", str(minimal_session), str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "is a file, not a folder" in err
+    assert "internal error" not in err and target.read_text() == "keep me\n"
+
+
+def test_simulate_into_an_existing_folder_says_force(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "notes.txt").write_text("x")
+    assert cli(["simulate", str(out), "--corpus", "papa"]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_written_files_get_the_mode_of_a_plain_write(tmp_path):
+    from analysis.session import files
+
+    old = os.umask(0o022)
+    try:
+        plain = tmp_path / "plain.txt"
+        plain.write_text("x")
+        with files.atomic_text(tmp_path / "a.csv") as fh:
+            fh.write("x")
+        with files.atomic_binary(tmp_path / "b.c3d") as fh:
+            fh.write(b"x")
+    finally:
+        os.umask(old)
+    want = stat.S_IMODE(plain.stat().st_mode)
+    assert want == 0o644
+    assert stat.S_IMODE((tmp_path / "a.csv").stat().st_mode) == want
+    assert stat.S_IMODE((tmp_path / "b.c3d").stat().st_mode) == want

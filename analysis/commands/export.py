@@ -22,8 +22,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from analysis.errors import WorkbenchError
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise WorkbenchError("is a file, not a folder: OUT is the folder the exports go in "
+                             "(give a folder's name)", path=out)
     session = load_session(args.session)
-    with open_store(session) as store:
+    # exporting only reads (a session of another user can be exported)
+    with open_store(session, readonly=session.project_path.exists()) as store:
         report = export_results(session, store, args.out)
     for path in report.written:
         print(path)

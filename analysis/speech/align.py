@@ -645,25 +645,30 @@ def _assign(pieces: np.ndarray, expected: np.ndarray, max_pieces: int, skip_cost
     cost[0, 0] = 0.0
     gaps = pieces[1:, 0] - pieces[:-1, 1]
     gap_cost = np.concatenate([[0.0], np.cumsum((gaps / gap0) ** 2)])
+    steps = np.arange(n_w + 1) * miss_cost
+    prev = np.concatenate([[0], np.arange(n_w)])
     for p in range(n_p + 1):
-        for n in range(n_w + 1):
-            c0 = cost[p, n]
-            if not np.isfinite(c0):
-                continue
-            if p < n_p and c0 + skip_cost < cost[p + 1, n]:
-                cost[p + 1, n] = c0 + skip_cost
-                back[p + 1, n] = (p, n)
-            if n < n_w and c0 + miss_cost < cost[p, n + 1]:
-                cost[p, n + 1] = c0 + miss_cost
-                back[p, n + 1] = (p, n)
-            if n < n_w and p < n_p:
-                q = np.arange(p + 1, min(p + max_pieces, n_p) + 1)
-                span = pieces[q - 1, 1] - pieces[p, 0]
-                c = (c0 + w_dur * np.log(span / expected[n]) ** 2
-                     + gap_cost[q - 1] - gap_cost[p])
-                better = c < cost[q, n + 1]
-                cost[q[better], n + 1] = c[better]
-                back[q[better], n + 1] = (p, n)
+        # prompts unheard along the row: a running minimum of cost - n * miss
+        row = np.minimum.accumulate(cost[p] - steps) + steps
+        missed = row < cost[p] - 1e-9          # (x - a) + a may differ from x in the last bit
+        cost[p] = np.where(missed, row, cost[p])
+        back[p, missed] = np.column_stack([np.full(missed.sum(), p), prev[missed]])
+        row = cost[p]
+        if p == n_p:
+            break
+        # pieces p..q-1 are prompt n (the earlier prompt wins a tie, as one by one)
+        for q in range(p + 1, min(p + max_pieces, n_p) + 1):
+            span = pieces[q - 1, 1] - pieces[p, 0]
+            c = (row[:-1] + w_dur * np.log(span / expected) ** 2
+                 + gap_cost[q - 1] - gap_cost[p])
+            better = np.flatnonzero(c < cost[q, 1:])
+            cost[q, better + 1] = c[better]
+            back[q, better + 1] = np.column_stack([np.full(len(better), p), better])
+        # piece p left out as noise
+        skip = row + skip_cost
+        better = np.flatnonzero(skip < cost[p + 1])
+        cost[p + 1, better] = skip[better]
+        back[p + 1, better] = np.column_stack([np.full(len(better), p), better])
     out: list = [None] * n_w
     p, n = n_p, n_w
     while p > 0 or n > 0:

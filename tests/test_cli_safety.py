@@ -68,3 +68,16 @@ def test_written_files_get_the_mode_of_a_plain_write(tmp_path):
     assert want == 0o644
     assert stat.S_IMODE((tmp_path / "a.csv").stat().st_mode) == want
     assert stat.S_IMODE((tmp_path / "b.c3d").stat().st_mode) == want
+
+
+def test_simulate_without_semaphores_names_what_failed_and_goes_on(monkeypatch, capsys):
+    from analysis.simulate import speech
+
+    def no_semaphores(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(speech, "ProcessPoolExecutor", no_semaphores)
+    got = speech.synthesize_fresh([("papa", "pt-br", 175, 50)])
+    assert len(got) == 1 and got[0].phones
+    err = capsys.readouterr().err
+    assert "multiprocessing cannot make its semaphores" in err and "Permission denied" in err

@@ -8,6 +8,7 @@ are the ground-truth segmentation.
 from __future__ import annotations
 
 import multiprocessing
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -79,7 +80,14 @@ def synthesize_fresh(requests: list[tuple[str, str, int, int]]) -> list:
     makes a session's speech reproducible from its seed.
     """
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+    try:
+        pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+    except OSError as exc:      # no semaphores here (a /dev/shm it cannot write, a sandbox)
+        print(f"warning: multiprocessing cannot make its semaphores ({exc}): the speech is "
+              "synthesized in this process instead of a fresh one (a word may come out a few "
+              "samples different from a run where it can)", file=sys.stderr)
+        return _synthesize_all(requests)
+    with pool:
         return pool.submit(_synthesize_all, requests).result()
 
 

@@ -15,20 +15,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from analysis.errors import Cancelled, WorkbenchError
+from analysis.errors import WorkbenchError
 from analysis.markers import FIDUCIALS
+from analysis.progress import Progress, report
 
 __all__ = ["session_realisations", "clustering_out_of_date", "cluster_session",
            "visemes_session", "session_database", "sessions_database", "rest_positions",
            "export_visemes", "session_ids"]
-
-Progress = Callable[[int, int], object] | None
 
 
 def session_realisations(store, session_id: str | None = None) -> list[Any]:
@@ -77,8 +76,7 @@ def cluster_session(session, store, *, settings=None, progress: Progress = None)
     reals = session_realisations(store)
 
     def step(done: int, total: int) -> None:
-        if progress is not None and progress(done, total + 1) is False:
-            raise Cancelled()
+        report(progress, done, total + 1)
 
     step(0, 1)
     record = cluster_realisations(reals, settings, progress=step)

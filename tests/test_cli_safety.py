@@ -81,3 +81,53 @@ def test_simulate_without_semaphores_names_what_failed_and_goes_on(monkeypatch, 
     assert len(got) == 1 and got[0].phones
     err = capsys.readouterr().err
     assert "multiprocessing cannot make its semaphores" in err and "Permission denied" in err
+
+
+def test_nested_key_typo_lists_the_known_keys(minimal_session):
+    from analysis.errors import ManifestError
+    from analysis.session.manifest import load_session
+
+    data = json.loads((minimal_session / "session.json").read_text())
+    data["cameras"]["right"]["startframe"] = 2
+    (minimal_session / "session.json").write_text(json.dumps(data))
+    with pytest.raises(ManifestError, match=r"'cameras\.right\.startframe' \(known keys: "
+                                            r"start_frame, video\)"):
+        load_session(minimal_session)
+
+
+def test_moved_video_opens_without_that_view_and_can_be_relocated(minimal_session, capsys):
+    from analysis.session.manifest import MissingVideoError, load_session, write_session
+
+    moved = minimal_session / "elsewhere"
+    moved.mkdir()
+    (minimal_session / "right.avi").rename(moved / "right.avi")
+    with pytest.raises(MissingVideoError, match="video of camera 'right' not found") as exc:
+        load_session(minimal_session)
+    assert exc.value.view == "right"
+    session = load_session(minimal_session, missing_video_ok=True)
+    assert session.views == ("left",) and "right" in session.missing_cameras
+    write_session(session)        # the missing camera is written back, not dropped
+    assert json.loads((minimal_session / "session.json").read_text())["cameras"]["right"] == \
+        {"video": "right.avi", "start_frame": 2}
+    assert cli(["info", str(minimal_session)]) == 0
+    out = capsys.readouterr().out
+    assert "camera   left" in out and "right: video not found: right.avi" in out
+    assert cli(["relocate", str(minimal_session), "right", str(moved / "right.avi")]) == 0
+    capsys.readouterr()
+    again = load_session(minimal_session)
+    assert again.views == ("left", "right") and again.start_frames["right"] == 2
+    assert json.loads((minimal_session / "session.json").read_text())["cameras"]["right"][
+        "video"] == "elsewhere/right.avi"
+
+
+def test_info_on_a_truncated_video_shows_what_it_can(minimal_session, capsys):
+    from analysis.session.store import ProjectStore
+
+    with ProjectStore(minimal_session / "project.sqlite") as store:
+        store.put_calibration("left", {"rms_px": 0.31, "frame": 2})
+    video = minimal_session / "right.avi"
+    video.write_bytes(video.read_bytes()[:300])
+    assert cli(["info", str(minimal_session)]) == 0
+    out = capsys.readouterr().out
+    assert "right.avi cannot be read" in out
+    assert "left RMS 0.31 px" in out and "camera   left" in out

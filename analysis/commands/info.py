@@ -123,11 +123,19 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
 
 def session_info(folder: str) -> dict:
     """A summary of the session folder as a JSON-ready dict."""
-    session = load_session(folder)
+    session = load_session(folder, missing_video_ok=True)      # info shows what it can
     cameras = {}
+    problems = []
     fields = session.extra.get("field_order", "top") if session.interlaced else None
+    for name, cam in session.missing_cameras.items():
+        problems.append(f"camera {name}: video not found: {cam.get('video')} (move it back or "
+                        f"`visemes relocate SESSION {name} FILE`)")
     for name, cam in session.cameras.items():
-        reader = VideoReader(cam.video, cache_size=0, fields=fields)
+        try:
+            reader = VideoReader(cam.video, cache_size=0, fields=fields)
+        except WorkbenchError as exc:
+            problems.append(f"camera {name}: {cam.video.name} cannot be read: {exc.message}")
+            continue
         video = reader.info
         reader.close()
         cameras[name] = {"video": cam.video.name, "start_frame": cam.start_frame,
@@ -140,20 +148,26 @@ def session_info(folder: str) -> dict:
         "interlaced": session.interlaced,
         "cameras": cameras,
         "audio": session.audio.name if session.audio else None,
-        "audio_duration_s": _audio_duration(session.audio) if session.audio else None,
+        "audio_duration_s": None,
         "helmet": session.helmet_path.name,
         "markers": list(session.markers),
         "prompts": list(session.prompts),
         "labels_file": session.labels_path.is_file(),
         "truth_file": session.truth_path.is_file(),
         "project": None,
+        "problems": problems,
     }
+    if session.audio:
+        try:
+            info["audio_duration_s"] = _audio_duration(session.audio)
+        except WorkbenchError as exc:
+            problems.append(f"audio {session.audio.name} cannot be read: {exc.message}")
     if session.project_path.exists():
         store = ProjectStore(session.project_path, readonly=True)
         try:
             summary = store.summary()
             info["project"] = {"schema_version": store.schema_version, "results": summary,
-                               "details": _details(store, session.views, session)}
+                               "details": _details(store, (*session.views, *session.missing_cameras), session)}
         finally:
             store.close()
     return info
@@ -172,8 +186,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"camera   {name}: {cam['video']} (starts at session frame {cam['start_frame']}); "
               f"{cam['frames']} {unit} {w}x{h} {cam['codec']} at {cam['fps']:g}/s, "
               f"session frames {cam['session_frames'][0]}-{cam['session_frames'][1]}")
+    for problem in info["problems"]:
+        print(f"PROBLEM  {problem}")
     if info["audio"]:
-        print(f"audio    {info['audio']} ({info['audio_duration_s']:.2f} s)")
+        duration = info["audio_duration_s"]
+        print(f"audio    {info['audio']}"
+              + (f" ({duration:.2f} s)" if duration is not None else " (cannot be read)"))
     else:
         print("audio    none" + (" (audio inside the videos, if any)" if info["cameras"] else ""))
     print(f"helmet   {info['helmet']}")

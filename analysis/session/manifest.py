@@ -72,6 +72,9 @@ class Session:
     prompts: tuple[str, ...] = ()
     interlaced: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
+    #: Cameras whose video was not found (``load_session(..., missing_video_ok=True)``):
+    #: their ``session.json`` entries, written back unchanged.
+    missing_cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def manifest_path(self) -> Path:
@@ -122,6 +125,7 @@ class Session:
             "markers": list(self.markers),
             "prompts": list(self.prompts),
         }
+        data["cameras"].update({n: dict(c) for n, c in self.missing_cameras.items()})
         if self.interlaced:
             data["interlaced"] = True
         data.update(self.extra)
@@ -186,7 +190,16 @@ def load_helmet(path: Path) -> dict[str, np.ndarray]:
     return points
 
 
-def load_session(folder: str | Path) -> Session:
+class MissingVideoError(ManifestError):
+    """A video ``session.json`` names is not where it says; `view` and `video` name it."""
+
+    def __init__(self, message: str, *, path: Path, view: str, video: str):
+        super().__init__(message, path=path)
+        self.view = view
+        self.video = video
+
+
+def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Session:
     """Read and validate a session folder's ``session.json``.
 
     Parameters
@@ -202,7 +215,15 @@ def load_session(folder: str | Path) -> Session:
     ------
     ManifestError
         Naming the file and the problem: a missing file, an unknown key, a
-        value of the wrong type, a media file that does not exist.
+        value of the wrong type, a media file that does not exist
+        (:class:`MissingVideoError` for a video).
+
+    Other Parameters
+    ----------------
+    missing_video_ok : bool
+        Open the session without the views whose video is not found (at least one
+        must be): :attr:`Session.missing_cameras` keeps their entries, and
+        :func:`write_session` writes them back unchanged.
     """
     folder = Path(folder)
     if folder.name == MANIFEST_NAME and folder.is_file():
@@ -239,11 +260,13 @@ def load_session(folder: str | Path) -> Session:
         _fail(path, "key 'cameras' names no camera (a session without video, whose "
                     "trajectories are imported, gives its length as an integer 'n_frames')")
     cameras: dict[str, CameraMedia] = {}
+    missing: dict[str, dict[str, Any]] = {}
     for name, cam in cams_raw.items():
         _check_type(path, f"cameras.{name}", cam, (dict,), "an object")
         bad = sorted(set(cam) - _CAMERA_KEYS)
         if bad:
-            _fail(path, f"unknown key 'cameras.{name}.{bad[0]}'")
+            _fail(path, f"unknown key 'cameras.{name}.{bad[0]}' (known keys: "
+                        f"{', '.join(sorted(_CAMERA_KEYS))})")
         if "video" not in cam:
             _fail(path, f"required key 'cameras.{name}.video' is missing")
         _check_type(path, f"cameras.{name}.video", cam["video"], (str,), "a path string")
@@ -251,8 +274,18 @@ def load_session(folder: str | Path) -> Session:
         _check_type(path, f"cameras.{name}.start_frame", start, (int,), "an integer")
         video = (folder / cam["video"]).resolve()
         if not video.is_file():
-            _fail(path, f"video of camera '{name}' not found: {cam['video']}")
+            if missing_video_ok:
+                missing[name] = dict(cam)
+                continue
+            raise MissingVideoError(f"video of camera '{name}' not found: {cam['video']} "
+                                    "(move it back, give its new place with `visemes relocate "
+                                    f"SESSION {name} FILE`, or open the session without that "
+                                    "view in the window)", path=path, view=name,
+                                    video=cam["video"])
         cameras[name] = CameraMedia(name=name, video=video, start_frame=int(start))
+    if cams_raw and not cameras and not isinstance(data.get("n_frames"), int):
+        _fail(path, "no video of any camera was found (" + ", ".join(
+            f"{n}: {c['video']}" for n, c in missing.items()) + ")")
     audio = None
     if data.get("audio") is not None:
         _check_type(path, "audio", data["audio"], (str,), "a path string")
@@ -281,10 +314,47 @@ def load_session(folder: str | Path) -> Session:
     extra = {k: data[k] for k in _EXTRA_KEYS if k in data}
     return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
                    helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),
-                   prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra)
+                   prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra,
+                   missing_cameras=missing)
 
 
 def write_session(session: Session) -> Path:
     """Write ``session.json`` atomically and return its path."""
     write_json_atomic(session.manifest_path, session.to_dict())
     return session.manifest_path
+
+
+def relocate_video(folder: str | Path, view: str, video: str | Path) -> Session:
+    """Give a camera's video its new place: ``session.json`` updated atomically.
+
+    The path is written relative to the session folder (as the manifest's others are)
+    when it can be; nothing else in the file changes.
+
+    Returns
+    -------
+    Session
+        The session read again.
+
+    Raises
+    ------
+    ManifestError
+        When `view` is not a camera of the session or `video` is not a file.
+    """
+    folder = Path(folder)
+    if folder.name == MANIFEST_NAME:
+        folder = folder.parent
+    path = folder / MANIFEST_NAME
+    data = read_json(path)
+    cams = data.get("cameras") if isinstance(data, dict) else None
+    if not isinstance(cams, dict) or not isinstance(cams.get(view), dict):
+        _fail(path, f"'{view}' is not a camera of this session")
+    video = Path(video).resolve()
+    if not video.is_file():
+        _fail(video, "video file not found")
+    try:
+        rel = os.path.relpath(video, folder.resolve())
+    except ValueError:          # another drive
+        rel = str(video)
+    cams[view]["video"] = rel
+    write_json_atomic(path, data)
+    return load_session(folder)

@@ -3,7 +3,8 @@
 - deformation per frame for the shipped face (canonical mesh opened, refined twice around
   the mouth, fitted) and for one refined to about 50k vertices, against one numpy add over
   the same ``(n, 3)`` float32 vertex array (target: at most 2); frames in one batched call
-  and one call per frame, by the compiled kernel and by the matrix product; the fit and
+  and one call per frame, by the compiled kernel and by the matrix product, and a
+  Deformer stepping frame by frame into its buffer; the fit and
   weights, computed once per mesh, are timed too. Each figure is the fastest of many runs
   (the machine is shared);
 - MP4 export per frame: rendering (640 x 480) and encoding, against encoding alone.
@@ -25,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from analysis.animation import face_mesh as fm                       # noqa: E402
-from analysis.animation.deform import deform                          # noqa: E402
+from analysis.animation.deform import Deformer, deform                # noqa: E402
 from analysis.animation.face import face_for                         # noqa: E402
 from analysis.animation.render import iter_frames, write_mp4          # noqa: E402
 from tests._face_helpers import CENTRE, REST, make_animation          # noqa: E402
@@ -81,6 +82,10 @@ def bench_deform(name: str, mesh: fm.FaceMesh, n_frames: int) -> None:
         print(f"  {label:>14}: {n_frames} frames in one call {batched * 1e6:8.1f} us/frame "
               f"= {batched / add:5.2f} x the add; one frame per call {single * 1e6:8.1f} us "
               f"= {single / add:5.2f} x")
+    step = Deformer(weights)
+    stream = best(lambda: step(disp[7], rows[7]), repeat=300)
+    print(f"  Deformer (one frame per call into its buffer): {stream * 1e6:8.1f} us "
+          f"= {stream / add:5.2f} x the add")
 
 
 def bench_video(n_frames: int) -> None:

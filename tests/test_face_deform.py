@@ -208,3 +208,16 @@ def test_compiled_and_matrix_paths_agree_and_unsorted_meshes_work(face):
     for i, v in enumerate(raw.vertices[:50]):
         np.testing.assert_allclose(frames[:, i], fast[:, index[tuple(np.round(v, 6))]], atol=1e-4)
     assert len(pos) == 50
+
+
+def test_deformer_steps_like_deform(face):
+    from analysis.animation.deform import Deformer
+    _, w = face
+    anim = make_animation(n=6, seed=2)
+    rows = np.stack([anim.tmj.rotation_angle, anim.tmj.ty, anim.tmj.tz], axis=1)
+    frames = deform(w, anim.displacements(), anim.tmj)
+    step = Deformer(w)
+    for k in (1, 3, 5):
+        np.testing.assert_allclose(step(anim.displacements()[k], rows[k]), frames[k], atol=1e-5)
+    with pytest.raises(WorkbenchError, match="a frame takes"):
+        step(np.zeros((3, 3)), rows[0])

@@ -221,3 +221,62 @@ def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.
         np.matmul(np.transpose(P, (0, 2, 1)), weights.basis, out=out)
     result = np.transpose(out, (0, 2, 1))
     return result[0] if single else result
+
+
+class Deformer:
+    """Frame after frame into one reused buffer: what a preview or a renderer calls.
+
+    Same numbers as :func:`deform`, with the checks and allocations done once.
+
+    Parameters
+    ----------
+    weights : FaceWeights
+
+    Attributes
+    ----------
+    vertices : (n_vertices, 3) float32 ndarray
+        The last frame, a view of the buffer, updated in place by each call.
+
+    Examples
+    --------
+    >>> step = Deformer(weights)                                  # doctest: +SKIP
+    >>> for d, jaw in zip(animation.displacements(), tmj_rows):   # doctest: +SKIP
+    ...     draw(step(d, jaw))
+    """
+
+    def __init__(self, weights: FaceWeights):
+        self.weights = weights
+        self._out = np.empty((1, 3, weights.n_vertices), dtype=np.float32)
+        self._disp = np.zeros((1, 4, 3))
+        self._tmj = np.zeros((1, 3))
+        self._kernel = _compiled() if weights.sorted else None
+        self._args = (weights.columns, weights.starts, self._disp, self._tmj,
+                      np.ascontiguousarray(weights.marker_rest, dtype=float),
+                      np.ascontiguousarray(weights.centre, dtype=float), self._out)
+        self.vertices = self._out[0].T
+
+    def __call__(self, displacement: np.ndarray, tmj: np.ndarray) -> np.ndarray:
+        """One frame.
+
+        Parameters
+        ----------
+        displacement : (4, 3) ndarray
+            P1..P4 from rest, mm.
+        tmj : (3,) ndarray
+            Angle from rest (radians), ty, tz (mm).
+
+        Returns
+        -------
+        (n_vertices, 3) float32 ndarray
+            :attr:`vertices`, overwritten by the next call.
+        """
+        try:
+            self._disp[0] = displacement
+            self._tmj[0] = tmj
+        except ValueError:
+            raise WorkbenchError("a frame takes displacements (4, 3) and the TMJ (angle, ty, tz)") from None
+        if self._kernel is not None:
+            self._kernel(*self._args)
+        else:
+            deform(self.weights, self._disp, self._tmj, out=self._out, compiled=False)
+        return self.vertices

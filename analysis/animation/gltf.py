@@ -11,6 +11,7 @@ The file reproduces :func:`analysis.animation.deform.deform` exactly (to float32
   the Eq. 9 coefficient of its source times the unit vector of its component, and its
   animated weight is that displacement component in mm
   (:func:`analysis.animation.deform.source_displacements`);
+- vertex colours (``COLOR_0``: skin, the lips redder) when the lip contour is known;
 - one animation with, per output frame, the morph weights and the jaw's rotation
   (about x, the TMJ angle from rest) and translation (the centre moved by (0, ty, tz)).
 
@@ -81,7 +82,7 @@ class _Builder:
 
 
 def glb_document(weights: FaceWeights, times: np.ndarray, displacements: np.ndarray,
-                 tmj) -> tuple[dict, bytes]:
+                 tmj, *, lip_outline: np.ndarray | None = None) -> tuple[dict, bytes]:
     """The glTF JSON and binary buffer of an animated face.
 
     Parameters
@@ -93,6 +94,9 @@ def glb_document(weights: FaceWeights, times: np.ndarray, displacements: np.ndar
         P1..P4 from rest, mm.
     tmj : TMJMotion or (n, 3) ndarray
         As for :func:`analysis.animation.deform.deform`.
+    lip_outline : (k,) int ndarray, optional
+        The mesh's outer lip contour (``FaceMesh.lip_outline``): vertex colours
+        (``COLOR_0``, lips redder than the skin) are written when given.
 
     Returns
     -------
@@ -111,6 +115,13 @@ def glb_document(weights: FaceWeights, times: np.ndarray, displacements: np.ndar
     rest = (weights.rest * MM).astype(np.float32)
     pos = b.add(rest, "VEC3", target=34962, bounds=True)
     nrm = b.add(vertex_normals(weights.rest, weights.faces).astype(np.float32), "VEC3", target=34962)
+    colours = None
+    if lip_outline is not None:
+        from analysis.animation.render import albedo
+        shell = FaceMesh(vertices=weights.rest, faces=weights.faces, uv=np.zeros((n, 2)),
+                         lip_outline=np.asarray(lip_outline))
+        linear = np.power(albedo(shell), 2.2).astype(np.float32)     # sRGB-ish to linear
+        colours = b.add(linear, "VEC3", target=34962)
     w = weights.jaw.astype(np.float32)
     joints = np.zeros((n, 4), dtype=np.uint8)          # slot 0: head, slot 1: jaw (when shared)
     skin_w = np.zeros((n, 4), dtype=np.float32)
@@ -156,11 +167,14 @@ def glb_document(weights: FaceWeights, times: np.ndarray, displacements: np.ndar
         "meshes": [{"name": "face", "weights": [0.0] * len(targets),
                     "extras": {"targetNames": target_names()},
                     "primitives": [{"attributes": {"POSITION": pos, "NORMAL": nrm,
-                                                   "JOINTS_0": jnt, "WEIGHTS_0": wgt},
+                                                   "JOINTS_0": jnt, "WEIGHTS_0": wgt,
+                                                   **({"COLOR_0": colours} if colours is not None
+                                                      else {})},
                                     "indices": ind, "mode": 4, "material": 0,
                                     "targets": targets}]}],
         "materials": [{"name": "skin", "pbrMetallicRoughness": {
-            "baseColorFactor": [0.86, 0.67, 0.56, 1.0], "metallicFactor": 0.0,
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0] if colours is not None
+            else [0.74, 0.42, 0.28, 1.0], "metallicFactor": 0.0,
             "roughnessFactor": 0.8}, "doubleSided": True}],
         "animations": [{"name": "speech",
                         "samplers": [{"input": t_acc, "output": w_acc, "interpolation": "LINEAR"},
@@ -227,8 +241,10 @@ def export_glb(animation, path: str | Path, mesh: FaceMesh | None = None, *,
     """
     from analysis.animation.face import face_for, rest_markers
 
-    _, weights = face_for(rest_markers(animation), animation.tmj.centre, mesh=mesh, levels=levels)
-    doc, binary = glb_document(weights, animation.times, animation.displacements(), animation.tmj)
+    fitted, weights = face_for(rest_markers(animation), animation.tmj.centre, mesh=mesh,
+                               levels=levels)
+    doc, binary = glb_document(weights, animation.times, animation.displacements(), animation.tmj,
+                               lip_outline=fitted.lip_outline)
     return write_glb(path, doc, binary)
 
 

@@ -30,6 +30,22 @@ def _audio_duration(path) -> float:
         raise WorkbenchError(f"audio file cannot be read: {exc}", path=path) from None
 
 
+def targets_out_of_date(store: ProjectStore) -> bool | None:
+    """Whether the stored targets were found on another segmentation than the stored one
+    (a TextGrid imported or an alignment run since): a target's phone interval is not in it.
+
+    Returns None when there are no targets or no segmentation.
+    """
+    targets = store.get_targets()
+    seg = store.get_segmentation()
+    if not targets or not seg:
+        return None
+    phones = {(round(float(a), 6), round(float(b), 6), str(lab)) for a, b, lab in
+              seg.get("phones", [])}
+    return any((round(float(t.get("start_s", -1)), 6), round(float(t.get("end_s", -1)), 6),
+                str(t.get("phone"))) not in phones for t in targets)
+
+
 def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
     """One line of figures per computed result (what a person checks first)."""
     out: dict[str, str] = {}
@@ -88,13 +104,19 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
         turning = sum(1 for t in targets if t.get("stationary", True))
         out["targets"] = (f"{len(targets)} phones, {turning} at a stationary point, "
                           f"{len(targets) - turning} at the least speed")
+        if targets_out_of_date(store):
+            out["targets"] += ("; OUT OF DATE: the segmentation was replaced since (run "
+                               "`visemes targets`)")
     clustering = store.get_clustering()
     if clustering:
         from analysis.visemes.build import clustering_out_of_date
 
         ks = sum(1 for _ in clustering.get("visemes", []))
         out["clustering"] = f"{ks} visemes of {len(clustering.get('phonemes', {}))} phonemes"
-        if clustering_out_of_date(store):
+        if targets_out_of_date(store):
+            out["clustering"] += ("; OUT OF DATE: made from targets of a replaced "
+                                  "segmentation (run `visemes targets`, then `visemes cluster`)")
+        elif clustering_out_of_date(store):
             out["clustering"] += ("; OUT OF DATE: the targets changed since (run "
                                   "`visemes cluster`; the decisions are kept)")
     edits = store.viseme_edits()

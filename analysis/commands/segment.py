@@ -20,14 +20,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session folder (holding session.json)")
     p.add_argument("--voice", default=None,
                    help="eSpeak NG voice (default: session.json's 'language', else pt-br)")
-    p.add_argument("--learn-speaker", action="store_true",
-                   help="after the first pass, train phone models (HMMs) on the session's "
-                        "own speech and re-align")
+    p.add_argument("--first-pass-only", action="store_true",
+                   help="keep the eSpeak NG + DTW alignment: do not train phone models (HMMs) "
+                        "on the session's own speech and re-align with them")
     p.add_argument("--from-textgrid", metavar="FILE", default=None,
                    help="import this TextGrid (tiers words, phones) or Audacity label file "
                         "instead of aligning")
-    p.add_argument("--words-tier", default=None, help="name of the word tier to import")
-    p.add_argument("--phones-tier", default=None, help="name of the phone tier to import")
+    p.add_argument("--words-tier", default=None,
+                   help="name of the word tier to import (default: found by name: words, "
+                        "word, ...; '' for none)")
+    p.add_argument("--phones-tier", default=None,
+                   help="name of the phone tier to import (default: found by name: phones, "
+                        "phone, phons, ...; a file with another tier and none of these is "
+                        "refused; '' to import the words alone)")
     p.set_defaults(func=run)
 
 
@@ -101,12 +106,15 @@ def run(args: argparse.Namespace) -> int:
             if args.voice is None and session.language is None:
                 print("warning: session.json names no language: aligned with eSpeak NG voice "
                       "pt-br (set 'language' or give --voice)", file=sys.stderr)
-            seg = segment_session(session, store, voice=voice, learn=args.learn_speaker)
+            seg = segment_session(session, store, voice=voice, learn=not args.first_pass_only)
             how = (f"aligned with eSpeak NG voice {voice} by {seg.aligner}, "
                    f"{len(seg.doubtful())} doubtful boundaries")
             warning = _voice_warning(session, voice, compare=args.voice is None)
             if warning:
                 print(f"warning: {warning}", file=sys.stderr)
+        from analysis.commands.info import targets_out_of_date
+
+        stale = targets_out_of_date(store)
     words = [w for w in seg.words if w.label]
     phones = [p for p in seg.phones if p.label]
     missing = len(session.prompts) - len(words)
@@ -121,4 +129,8 @@ def run(args: argparse.Namespace) -> int:
         language = None
     for problem in seg.problems(language=language):
         print(f"warning: {problem}", file=sys.stderr)
+    if stale:
+        print("warning: the targets (and what is made from them: the clustering) were found "
+              "on the segmentation this one replaces: run `visemes targets` again",
+              file=sys.stderr)
     return 0

@@ -118,9 +118,11 @@ class _Tokens:
         self.path = path
         newlines = [m.start() for m in re.finditer("\n", text)]
         self.items: list[tuple[str, object, int]] = []
+        after_equals = False
         for m in _TOKEN.finditer(text):
             tok = m.group()
             line = bisect.bisect_left(newlines, m.start()) + 1
+            value_expected, after_equals = after_equals, tok == "="
             if tok[0] == '"':
                 self.items.append(("string", tok[1:-1].replace('""', '"'), line))
             elif tok[0] in "![":
@@ -131,7 +133,8 @@ class _Tokens:
                 try:
                     value = float(tok)
                 except ValueError:
-                    if tok[0].isdigit() or tok[0] in "+-.":
+                    # a word where the long form's "key = value" has its value (xmax = banana)
+                    if tok[0].isdigit() or tok[0] in "+-." or value_expected:
                         self.items.append(("bad", tok, line))
                     continue
                 self.items.append(("number", value, line))
@@ -317,8 +320,13 @@ def segmentation_to_textgrid(segmentation: Segmentation) -> TextGrid:
 
 def _find_tier(tg: TextGrid, wanted: str | None, names: tuple[str, ...], what: str,
                path) -> Tier | None:
+    if wanted == "":
+        return None
     if wanted is not None:
-        return tg.tier(wanted)
+        try:
+            return tg.tier(wanted)
+        except WorkbenchError as exc:
+            raise WorkbenchError(exc.message, path=path) from None
     for t in tg.tiers:
         if t.kind == "interval" and t.name.strip().lower() in names:
             return t
@@ -331,14 +339,21 @@ def textgrid_to_segmentation(textgrid: TextGrid, *, words_tier: str | None = Non
     """The words and phones tiers of a TextGrid as a :class:`Segmentation`.
 
     Tiers are found by name (``words``/``word``..., ``phones``/``phone``/``phons``...) unless
-    given. A missing word or phone tier is empty (silence); with neither, an error.
+    given; ``""`` names none. A missing word tier is empty (silence). A phone tier not found
+    while the file has another interval tier (``fones``) is refused, naming the tiers: it
+    may be the phones under another name (give `phones_tier`, or ``""`` for the words alone).
     """
     w = _find_tier(textgrid, words_tier, WORD_TIER_NAMES, "words", path)
     p = _find_tier(textgrid, phones_tier, PHONE_TIER_NAMES, "phones", path)
+    tiers = ", ".join(repr(n) for n in textgrid.names) or "none"
     if w is None and p is None:
-        raise WorkbenchError("no words or phones tier in the TextGrid (tiers: "
-                             f"{', '.join(repr(n) for n in textgrid.names) or 'none'})",
-                             path=path)
+        raise WorkbenchError(f"no words or phones tier in the TextGrid (tiers: {tiers}): name "
+                             "them with --words-tier NAME and --phones-tier NAME", path=path)
+    others = [t for t in textgrid.tiers if t.kind == "interval" and t is not w]
+    if p is None and phones_tier is None and others:
+        raise WorkbenchError(f"no phones tier in the TextGrid (tiers: {tiers}): name it with "
+                             "--phones-tier NAME (or --phones-tier '' to import the words "
+                             "alone)", path=path)
     for t in (w, p):
         if t is not None and t.kind != "interval":
             raise WorkbenchError(f"tier {t.name!r} is a point tier", path=path)

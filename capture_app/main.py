@@ -55,6 +55,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if args.screenshot and "QT_QPA_PLATFORM" not in os.environ:
         os.environ["QT_QPA_PLATFORM"] = "offscreen"
+    problem = no_display()
+    if problem:
+        print(f"visemes-app: error: {problem}", file=sys.stderr)
+        return 2
 
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
@@ -88,6 +92,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         _dispose(app, window)
         if scratch is not None:
             scratch.cleanup()
+
+
+_HEADLESS_PLATFORMS = ("offscreen", "minimal", "vnc", "eglfs", "linuxfb", "vkkhrdisplay")
+
+
+def no_display(environ=None, platform: str | None = None) -> str | None:
+    """Why the window cannot be shown here (no X or Wayland display), or None.
+
+    Checked before Qt starts: without a display Qt aborts the process (exit 134)
+    with a message about a platform plugin.
+    """
+    env = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if not platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return None
+    qpa = env.get("QT_QPA_PLATFORM", "").split(":")[0].strip().lower()
+    if qpa in _HEADLESS_PLATFORMS:
+        return None
+    if qpa in ("xcb", "") and env.get("DISPLAY"):
+        return None
+    if qpa.startswith("wayland") or qpa == "":
+        if env.get("WAYLAND_DISPLAY"):
+            return None
+    return ("there is no display to show the window on (DISPLAY and WAYLAND_DISPLAY are not "
+            "set" + (f", QT_QPA_PLATFORM={qpa}" if qpa else "") + "): use --screenshot PNG "
+            "to render it to a file, or run it inside a desktop session (ssh -X, xvfb-run)")
 
 
 def _parse_size(text: str) -> tuple[int, int]:

@@ -23,7 +23,6 @@ glTF applies the morph targets first and the skin after, which is the order of
 from __future__ import annotations
 
 import json
-import os
 import struct
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from analysis.animation.deform import jaw_motion, source_displacements, _as_fram
 from analysis.animation.face_mesh import FaceMesh, vertex_normals
 from analysis.animation.regions import LOWER_SOURCES, UPPER_SOURCES, FaceWeights
 from analysis.errors import WorkbenchError
+from analysis.session.files import atomic_binary
 
 MM = 1e-3
 """Metres per millimetre."""
@@ -202,19 +202,12 @@ def glb_bytes(document: dict, binary: bytes) -> bytes:
 
 
 def write_glb(path: str | Path, document: dict, binary: bytes) -> Path:
-    """Write a ``.glb`` atomically (beside it, then renamed)."""
+    """Write a ``.glb`` whole or not at all (:func:`analysis.session.files.atomic_binary`)."""
     path = Path(path)
-    if not path.parent.is_dir():
-        raise WorkbenchError("the folder does not exist", path=path.parent)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
-        with open(tmp, "wb") as fh:
+        with atomic_binary(path) as fh:
             fh.write(glb_bytes(document, binary))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise WorkbenchError(f"cannot write the glTF file: {exc.strerror}", path=path) from None
     return path
 

@@ -129,8 +129,8 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
     tracks agree with it to within 4 px; the 2D
     tracks at `frame` (or at the frame where most reference points are
     tracked in every view); automatic identification of detected dots in the
-    video frame (`frame`, default 0), whose result is stored as the views'
-    labels (source ``"automatic"``) for a person to check.
+    video frame (`frame`, default the first one every camera recorded), whose
+    result is stored as the views' labels (source ``"automatic"``) for a person to check.
 
     Raises
     ------
@@ -157,7 +157,7 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
         tracked = {v: _tracks_at(store, v, frame) for v in views}
         if all(t is not None and _count(t) >= MIN_POINTS for t in tracked.values()):
             return ReferenceObservations(int(frame), tracked, "tracks")
-    frame = 0 if frame is None else int(frame)
+    frame = session.first_common_frame if frame is None else int(frame)
     found = identify_in_video(session, frame, settings=detection_settings)
     if store is not None:
         # kept as labels (source "automatic") so that a person can see and correct them

@@ -101,6 +101,12 @@ class Session:
         return {name: cam.start_frame for name, cam in self.cameras.items()}
 
     @property
+    def first_common_frame(self) -> int:
+        """The first session frame every camera recorded (from the start frames: each
+        camera records from its own), 0 without cameras; the default frame to calibrate in."""
+        return max(0, *self.start_frames.values()) if self.cameras else 0
+
+    @property
     def language(self) -> str | None:
         """eSpeak NG voice of the language spoken (key ``language``, e.g. ``pt-br``,
         ``en-us``; else the simulator's ``voice``); None when the manifest names none."""

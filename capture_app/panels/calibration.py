@@ -121,7 +121,8 @@ class CalibrationPanel(QWidget):
         frames = list(labels.frame.values())
         cal_frames = [c.get("frame") for v in session.views
                       if (c := self.ctx.session.calibration(v)) and c.get("frame") is not None]
-        self.frame_spin.setValue(int((cal_frames or frames or [0])[0]))
+        # else a frame every camera recorded (frame 0 may be before a camera started)
+        self.frame_spin.setValue(int((cal_frames or frames or [self.ctx.session.opening_frame()])[0]))
         self._set_enabled(True)
         self._update_points_info()
         self.update_table()

@@ -68,9 +68,9 @@ def test_the_first_pass_is_the_fallback():
     assert seg is empty and not training.used
     words = ["papa", "tite"]
     x, sr, _ = synthetic_recording(words)
-    first = segment_audio(x, sr, words, settings=FAST)
-    assert first.aligner == "espeak-dtw"             # learning is asked for, not default
-    learned = segment_audio(x, sr, words, settings=FAST, learn=True)
+    first = segment_audio(x, sr, words, settings=FAST, learn=False)
+    assert first.aligner == "espeak-dtw"
+    learned = segment_audio(x, sr, words, settings=FAST)
     assert learned.aligner == LEARNED
     moved = np.abs(learned.boundaries("phones") - first.boundaries("phones"))
     assert moved.max() <= HmmSettings().max_shift_s + 1e-9

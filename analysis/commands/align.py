@@ -24,9 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voice", default=None,
                    help="eSpeak NG voice of the language spoken (default: pt-br, with a "
                         "warning when another language fits the speech better; en-us, en...)")
-    p.add_argument("--learn-speaker", action="store_true",
-                   help="after the first pass, train phone models (HMMs) on the recording "
-                        "itself and re-align")
+    p.add_argument("--first-pass-only", action="store_true",
+                   help="keep the eSpeak NG + DTW alignment: do not train phone models (HMMs) "
+                        "on the recording's own speech and re-align with them")
     p.add_argument("--form", choices=("long", "short"), default="long",
                    help="TextGrid text form (default: long)")
     p.set_defaults(func=run)
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE, progress=progress,
-                    learn=args.learn_speaker)
+                    learn=not args.first_pass_only)
         warning = check_voice(samples, rate, text, args.voice or DEFAULT_VOICE,
                               compare=args.voice is None)
     except WorkbenchError as exc:

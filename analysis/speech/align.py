@@ -377,7 +377,7 @@ def _constrain(est: np.ndarray, labels: list[str], min_s: float, end: float) -> 
 @single_blas_thread
 def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br",
           settings: AlignSettings | None = None,
-          progress: Progress = None, learn: bool = False) -> Segmentation:
+          progress: Progress = None, learn: bool = True) -> Segmentation:
     """Segment a recording of `text` into words and phones.
 
     Parameters
@@ -398,9 +398,10 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
         (:class:`analysis.errors.Cancelled`).
     learn : bool
         After the first pass, train phone models on the recording and re-align
-        (:func:`analysis.speech.hmm.learn_speaker`; the first pass is the fallback). Off by
-        default: on the benchmark's held-out simulated sessions and real recordings it has
-        not yet beaten the first pass (see ``benchmarks/bench_speech.py``).
+        (:func:`analysis.speech.hmm.learn_speaker`; the first pass is the fallback). On
+        the held-out real recordings of ``benchmarks/bench_speech.py`` it lowers the mean
+        boundary error (17 to 14 ms); on the simulated sessions, where eSpeak NG warps onto
+        its own speech almost exactly, it costs a little (99.9 to 97.2 % within 20 ms).
 
     Returns
     -------
@@ -473,7 +474,7 @@ def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
 
 def segment_session(session, store=None, *, voice: str | None = None,
                     settings: AlignSettings | None = None,
-                    progress: Progress = None, learn: bool = False) -> Segmentation:
+                    progress: Progress = None, learn: bool = True) -> Segmentation:
     """Segment a session's audio: words by speech/silence, each given the next prompt of
     ``session.json``, then phones aligned inside each word.
 
@@ -491,7 +492,7 @@ def segment_session(session, store=None, *, voice: str | None = None,
         (:class:`analysis.errors.Cancelled`).
     learn : bool
         After the first pass, train phone models on the session's own speech and re-align
-        (:func:`analysis.speech.hmm.learn_speaker`; off by default, see :func:`align`).
+        (:func:`analysis.speech.hmm.learn_speaker`; see :func:`align`).
 
     Returns
     -------
@@ -529,7 +530,7 @@ def segment_session(session, store=None, *, voice: str | None = None,
 def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str], *,
                   voice: str = "pt-br", settings: AlignSettings | None = None,
                   progress: Progress = None,
-                  source=None, learn: bool = False) -> Segmentation:
+                  source=None, learn: bool = True) -> Segmentation:
     """Words by speech/silence detection, each given the next of `prompts`, then phones
     aligned inside each word (:func:`align_utterance` on the word and its surroundings).
 

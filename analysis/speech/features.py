@@ -75,15 +75,7 @@ def mfcc(samples: np.ndarray, settings: FeatureSettings = FeatureSettings()
     x = np.asarray(samples, dtype=np.float32)
     if x.ndim != 1:
         raise WorkbenchError(f"features need mono samples, got shape {x.shape}")
-    hop = int(round(s.hop_s * s.sample_rate))
-    n_win = int(round(s.window_s * s.sample_rate))
-    n_fft = 1 << int(np.ceil(np.log2(n_win)))
-    x = np.append(x[:1], x[1:] - 0.97 * x[:-1])
-    frames = _frames(x, n_win, hop)
-    spec = scipy.fft.rfft(frames * np.hamming(n_win).astype(np.float32), n=n_fft, axis=1)
-    power = (spec.real ** 2 + spec.imag ** 2).astype(np.float32)
-    energy = power.sum(axis=1)
-    mel = power @ mel_filterbank(s.n_mels, n_fft, s.sample_rate, s.fmin, s.fmax)
+    mel, energy = _mel_energy(x, s)
     top = float(mel.max()) if mel.size else 1.0
     floor = max(top, 1e-20) * 10.0 ** (-s.floor_db / 10.0)
     logmel = np.log(np.maximum(mel, floor))
@@ -92,6 +84,37 @@ def mfcc(samples: np.ndarray, settings: FeatureSettings = FeatureSettings()
     log_energy = 10.0 * np.log10(np.maximum(energy, max(etop, 1e-20)
                                             * 10.0 ** (-s.floor_db / 10.0)))
     return ceps.astype(np.float32), log_energy.astype(np.float32)
+
+
+CHUNK_FRAMES = 6000
+"""Frames (30 s at a 5 ms hop) whose spectra are computed at once: memory stays that of a
+chunk however long the recording."""
+
+
+def _mel_energy(x: np.ndarray, s: FeatureSettings) -> tuple[np.ndarray, np.ndarray]:
+    """(n_frames, n_mels) mel power and (n_frames,) power of the pre-emphasised frames,
+    computed :data:`CHUNK_FRAMES` frames at a time (each chunk with a window of context on
+    both sides, so the result is that of one pass)."""
+    hop = int(round(s.hop_s * s.sample_rate))
+    n_win = int(round(s.window_s * s.sample_rate))
+    n_fft = 1 << int(np.ceil(np.log2(n_win)))
+    x = np.append(x[:1], x[1:] - 0.97 * x[:-1])
+    bank = mel_filterbank(s.n_mels, n_fft, s.sample_rate, s.fmin, s.fmax)
+    window = np.hamming(n_win).astype(np.float32)
+    n_frames = len(x) // hop + 1
+    ctx = -(-n_win // hop) * hop                    # context: a window, in whole hops
+    mel = np.empty((n_frames, s.n_mels), np.float32)
+    energy = np.empty(n_frames, np.float32)
+    for f0 in range(0, n_frames, CHUNK_FRAMES):
+        f1 = min(f0 + CHUNK_FRAMES, n_frames)
+        a = max(f0 * hop - ctx, 0)
+        b = min(f1 * hop + ctx, len(x))
+        frames = _frames(x[a:b], n_win, hop)[(f0 * hop - a) // hop:][: f1 - f0]
+        spec = scipy.fft.rfft(frames * window, n=n_fft, axis=1)
+        power = (spec.real ** 2 + spec.imag ** 2).astype(np.float32)
+        energy[f0:f0 + len(power)] = power.sum(axis=1)
+        mel[f0:f0 + len(power)] = power @ bank
+    return mel, energy
 
 
 def _deltas(x: np.ndarray, width: int = 2) -> np.ndarray:

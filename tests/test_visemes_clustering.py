@@ -162,3 +162,21 @@ def test_a_doubtful_target_joins_the_nearest_viseme_and_makes_none():
     assert "12.0" in p2["members"]
     free = cluster_realisations(reals, ClusteringSettings(runs=5, hold_doubtful=False))
     assert free["phonemes"]["p"]["k"] == 3
+
+
+def test_identities_follow_the_prompts_when_a_word_is_lost():
+    from analysis.visemes.realisations import prompt_places
+
+    seg = {"words": [[0.0, 0.4, "tata"], [0.4, 0.8, "lulo"]],
+           "phones": [[0.0, 0.2, "t"], [0.2, 0.4, "a"], [0.4, 0.6, "l"], [0.6, 0.8, "u"]]}
+    records = [{"word": w, "word_index": k, "phone": p, "left": None, "right": None,
+                "start_s": s, "end_s": s + 0.2, "target_s": s + 0.05, "target": [0.0] * 12}
+               for k, w, p, s in [(0, "tata", "t", 0.0), (1, "lulo", "l", 0.4),
+                                  (1, "lulo", "u", 0.6)]]
+    prompts = ["papa", "tata", "lulo"]                       # the segmentation lost "papa"
+    reals = realisations_from_targets(records, seg, prompts=prompts)
+    assert [r.id for r in reals] == ["1.0", "2.0", "2.1"]
+    assert [r.word_index for r in reals] == [1, 2, 2]
+    other = realisations_from_targets(records, seg, prompts=["tata", "fufo"])
+    assert [r.id for r in other] == ["0.0", "x1.0", "x1.1"]  # a word matched to no prompt
+    assert prompt_places(["a", "b", "b", "c"], ["a", "b", "c"]) == {0: 0, 1: 1, 3: 2}

@@ -34,6 +34,9 @@ def planned(tmp_path_factory):
     from analysis.visemes.targets import targets_session
 
     folder = write_minimal_session(tmp_path_factory.mktemp("vis") / "s")
+    manifest = json.loads((folder / "session.json").read_text(encoding="utf-8"))
+    (folder / "session.json").write_text(json.dumps({**manifest, "prompts": WORDS}),
+                                         encoding="utf-8")
     plan = plan_session(corpus=WORDS, seed=2)
     truth = plan.truth()
     session = load_session(folder)

@@ -30,8 +30,12 @@ __all__ = ["session_realisations", "clustering_out_of_date", "cluster_session",
            "export_visemes", "session_ids"]
 
 
-def session_realisations(store, session_id: str | None = None) -> list[Any]:
+def session_realisations(store, session_id: str | None = None, *,
+                         prompts: Sequence[str] | None = None) -> list[Any]:
     """The realisations of a session's stored targets, with their identities.
+
+    `prompts` (the session's) key the words by prompt; without them, the prompts the
+    stored clustering was made with, if any.
 
     Raises
     ------
@@ -44,7 +48,10 @@ def session_realisations(store, session_id: str | None = None) -> list[Any]:
     if not records:
         raise WorkbenchError("no articulatory targets: run `visemes targets` first",
                              path=store.path)
-    return realisations_from_targets(records, store.get_segmentation(), session=session_id)
+    if prompts is None:
+        prompts = (store.get_clustering() or {}).get("prompts")
+    return realisations_from_targets(records, store.get_segmentation(), session=session_id,
+                                     prompts=prompts)
 
 
 def clustering_out_of_date(store) -> bool | None:
@@ -73,7 +80,7 @@ def cluster_session(session, store, *, settings=None, progress: Progress = None)
     """
     from analysis.visemes.clustering import cluster_realisations
 
-    reals = session_realisations(store)
+    reals = session_realisations(store, prompts=list(session.prompts))
 
     def step(done: int, total: int) -> None:
         report(progress, done, total + 1)
@@ -81,6 +88,7 @@ def cluster_session(session, store, *, settings=None, progress: Progress = None)
     step(0, 1)
     record = cluster_realisations(reals, settings, progress=step)
     record["session"] = None
+    record["prompts"] = list(session.prompts)
     store.put_clustering(record)
     ks = ", ".join(f"{p} {v['k']}" for p, v in record["phonemes"].items())
     store.log("visemes", f"{len(record['visemes'])} visemes from {len(reals)} targets "
@@ -180,7 +188,7 @@ def session_database(session, store, *, speaker: str | None = None) -> dict[str,
 
     visemes = current_visemes(store)
     clustering = store.get_clustering()
-    reals = session_realisations(store)
+    reals = session_realisations(store, prompts=clustering.get("prompts"))
     return build_database(
         clustering, visemes, reals, sessions=[_session_entry(session, store, None, reals)],
         speaker=speaker if speaker is not None else session.extra.get("speaker"),
@@ -205,6 +213,8 @@ def visemes_session(session, store, *, settings=None, progress: Progress = None,
     from analysis.visemes.clustering import ClusteringSettings
 
     stored = store.get_clustering()
+    if stored is not None and stored.get("prompts") != list(session.prompts):
+        recluster = True                 # the prompts the words are keyed by changed
     if settings is None and stored is not None:
         settings = ClusteringSettings.from_dict(stored["settings"])
     wanted = (settings or ClusteringSettings()).validate()
@@ -275,7 +285,7 @@ def sessions_database(sessions: Sequence[Any], *, speaker: str | None = None, se
     pause_pts = []
     for session, sid in zip(sessions, ids):
         with open_store(session, readonly=True) as store:
-            mine = session_realisations(store, sid)
+            mine = session_realisations(store, sid, prompts=list(session.prompts))
             reals += mine
             entries.append(_session_entry(session, store, sid, mine))
             for e in store.viseme_edits():

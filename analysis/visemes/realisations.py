@@ -2,10 +2,11 @@
 
 A realisation is one phone of one spoken word, with its articulatory target
 (Section 3.4). Its identity is its place, never its row number in a list of
-targets: the word's index among the session's spoken words (the prompt's index
-when each prompt is spoken once) and the phone's index inside that word, written
-``"12.3"`` (the fourth phone of the thirteenth word), prefixed by the session's id
-when several sessions are pooled (``"day1/12.3"``). Finding the targets again
+targets: the index of its word's prompt (the spoken words aligned to the session's
+prompts by their labels, so that a word the segmentation lost shifts no other;
+:func:`prompt_places`) and the phone's index inside that word, written ``"12.3"``
+(the fourth phone of the thirteenth prompt), prefixed by the session's id when
+several sessions are pooled (``"day1/12.3"``). Finding the targets again
 gives the same identities, so the clustering and a person's decisions, which name
 realisations by identity, survive it; :func:`targets_digest` tells when the
 targets behind a clustering changed.
@@ -22,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Realisation", "realisation_id", "realisations_from_targets", "targets_digest"]
+__all__ = ["Realisation", "realisation_id", "realisations_from_targets", "targets_digest",
+           "prompt_places"]
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,9 @@ class Realisation:
         ``"<word_index>.<phone_index>"``, prefixed by ``"<session>/"`` when pooled.
     session : str or None
     word_index, phone_index : int
-        The word's place among the session's spoken words; the phone's in the word.
+        The word's place: its prompt's index when the prompts are known, else its place
+        among the session's spoken words (-1 for a word matched to no prompt); the phone's
+        place in the word.
     word, phone : str
     left, right : str or None
         The neighbour phones within the word (None at its edges).
@@ -100,9 +104,44 @@ def _phone_starts(segmentation: dict[str, Any] | None) -> dict[int, list[float]]
     return out
 
 
+def prompt_places(words: Sequence[str], prompts: Sequence[str]) -> dict[int, int]:
+    """The prompt each spoken word is, by aligning the two label sequences.
+
+    A word the segmentation lost, or one spoken twice, shifts the spoken words' indices
+    but not their prompts': the identities follow the prompts.
+
+    Parameters
+    ----------
+    words : sequence of str
+        The spoken words' labels, in order (the segmentation's word tier, pauses left out).
+    prompts : sequence of str
+        The session's prompts, in order.
+
+    Returns
+    -------
+    dict
+        Spoken word index -> prompt index, for the words matched to a prompt.
+
+    Examples
+    --------
+    >>> prompt_places(["úe", "caque"], ["pipa", "sasse", "úe", "caque"])
+    {0: 2, 1: 3}
+    """
+    from difflib import SequenceMatcher
+
+    norm = [str(w).strip().lower() for w in words]
+    want = [str(p).strip().lower() for p in prompts]
+    out: dict[int, int] = {}
+    for a, b, n in SequenceMatcher(None, norm, want, autojunk=False).get_matching_blocks():
+        for k in range(n):
+            out[a + k] = b + k
+    return out
+
+
 def realisations_from_targets(records: Sequence[dict[str, Any]],
                               segmentation: dict[str, Any] | None = None, *,
-                              session: str | None = None) -> list[Realisation]:
+                              session: str | None = None,
+                              prompts: Sequence[str] | None = None) -> list[Realisation]:
     """Realisations with identities from target records (``store.get_targets()``).
 
     Parameters
@@ -116,6 +155,10 @@ def realisations_from_targets(records: Sequence[dict[str, Any]],
         targets.
     session : str, optional
         Prefix of the identities when several sessions are pooled.
+    prompts : sequence of str, optional
+        The session's prompts: a word's index is then its prompt's
+        (:func:`prompt_places`), and a word matched to no prompt is named ``"x<k>"`` by
+        its place ``k`` among the spoken words (``"x7.2"``).
 
     Returns
     -------
@@ -123,6 +166,16 @@ def realisations_from_targets(records: Sequence[dict[str, Any]],
         In the records' order; phones outside every word (``word_index`` -1) are left out.
     """
     starts = _phone_starts(segmentation)
+    place: dict[int, int] | None = None
+    if prompts:
+        labels = ([str(w[2]) for w in segmentation.get("words", []) if str(w[2]).strip()]
+                  if segmentation else [])
+        if not labels:
+            spoken: dict[int, str] = {}
+            for r in records:
+                spoken.setdefault(int(r["word_index"]), str(r["word"]))
+            labels = [spoken.get(k, "") for k in range(max(spoken, default=-1) + 1)]
+        place = prompt_places(labels, prompts)
     by_word: dict[int, list[float]] = defaultdict(list)
     for r in records:
         by_word[int(r["word_index"])].append(float(r["start_s"]))
@@ -139,8 +192,15 @@ def realisations_from_targets(records: Sequence[dict[str, Any]],
                 places = None
         if not places:
             places, j = sorted(by_word[w]), sorted(by_word[w]).index(s)
+        if place is None:
+            rid, word_index = realisation_id(w, j, session), w
+        elif w in place:
+            rid, word_index = realisation_id(place[w], j, session), place[w]
+        else:
+            rid = f"x{w}.{j}" if session is None else f"{session}/x{w}.{j}"
+            word_index = -1
         out.append(Realisation(
-            id=realisation_id(w, j, session), session=session, word_index=w, phone_index=j,
+            id=rid, session=session, word_index=word_index, phone_index=j,
             word=str(r["word"]), phone=str(r["phone"]), left=r.get("left"), right=r.get("right"),
             start_s=s, end_s=float(r["end_s"]), target_s=float(r["target_s"]),
             target=np.asarray(r["target"], dtype=float),

@@ -20,8 +20,9 @@ corpus (``benchmarks/eval_visemes.py``; seed 0, the one the factor was chosen on
 the noise is 0.80 mm, the best split of a phoneme with one planted viseme separates
 centroids by at most 1.7 mm (2.1 noise), and every true split by at least 4.2 mm
 (5.2 noise); the factor 3.5 sits between them (about their geometric mean). The
-held-out seed 1 gives 0.81 mm, at most 1.2 mm and at least 3.9 mm; the targets
-measured through the whole video pipeline (seed 0), 0.80 mm, 2.1 mm and 4.2 mm.
+held-out seed 1 gives 0.81 mm, at most 2.1 mm (2.5 noise) and at least 3.9 mm (4.8);
+the targets measured through the whole video pipeline (seeds 0 and 1), 0.81-0.82 mm,
+at most 2.1 mm and at least 3.8 mm.
 Without the rule the index would split each of the five one-viseme vowels.
 
 A target near positions that were not measured (a gap the tracker filled, an

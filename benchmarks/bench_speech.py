@@ -145,31 +145,47 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         print(f"  {'':<34} {flag_line(e, np.concatenate(flags))}")
 
 
-def bench_long_file(seed: int, settings: AlignSettings) -> None:
-    """A whole simulated session (102 prompts, pauses between) aligned as one text by
-    ``align`` (cut at its pauses, pieces aligned and stitched) and prompt by prompt by
-    ``segment_audio``, on the same audio."""
+def bench_long_file(seed: int, settings: AlignSettings,
+                    pause_s: tuple[float, float] = (0.4, 0.8)) -> None:
+    """A whole simulated session (102 prompts, pauses of `pause_s` between) aligned as one
+    text by ``align`` (cut at its pauses, pieces aligned and stitched) and prompt by prompt
+    by ``segment_audio``, on the same audio; the peak memory numpy allocates (tracemalloc)
+    for the one-text alignment."""
+    import tracemalloc
+
     from analysis.simulate.corpus import corpus_words
     from analysis.simulate.speech import speak_session
+
     words = list(corpus_words())
     rng = np.random.default_rng(seed)
     ws = [words[i] for i in rng.permutation(len(words))]
     sp = speak_session(ws, voice="pt-br", rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
-                       pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
+                       pitch_jitter=8.0, pause_s=pause_s, lead_s=0.5, rng=rng)
     truth = [p for ph in sp.phones for p in ph]
-    for label, run in (("prompt by prompt", lambda: segment_audio(
-            sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings, learn=False)),
-                       ("one text, cut at pauses", lambda: align(
-            sp.samples, sp.sample_rate, " ".join(w.word for w in ws), settings=settings,
-            learn=False))):
+    text = " ".join(w.word for w in ws)
+    runs = (("prompt by prompt, first pass", lambda: segment_audio(
+                sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings,
+                learn=False)),
+            ("one text, first pass", lambda: align(sp.samples, sp.sample_rate, text,
+                                                   settings=settings, learn=False)),
+            ("one text, learned", lambda: align(sp.samples, sp.sample_rate, text,
+                                                settings=settings)))
+    for label, run in runs:
+        traced = label == "one text, first pass"
+        if traced:
+            tracemalloc.start()
         t0 = cpu()
         seg = run()
         t = cpu() - t0
+        peak = ""
+        if traced:
+            peak = f", peak {tracemalloc.get_traced_memory()[1] / 2 ** 20:.0f} MB"
+            tracemalloc.stop()
         found = [w.label for w in seg.words if w.label]
         ok = found == [w.word for w in ws]
         e = sequence_boundary_errors(truth, seg.phones)
         print(f"  {label:<28} {fmt(shares(e))}   CPU x {t / sp.duration:.3f} of "
-              f"{sp.duration:.0f} s" + ("" if ok else f"  ({len(found)} words found)"))
+              f"{sp.duration:.0f} s{peak}" + ("" if ok else f"  ({len(found)} words found)"))
 
 
 def confidence_at(seg, times: np.ndarray) -> np.ndarray:
@@ -340,8 +356,11 @@ def main() -> None:
         print("   another synthetic speaker (eSpeak voice variant) for the recording:")
         for variant in ("pt-br+f3", "pt-br+klatt"):
             bench_simulated(held_out[:1], default, f"recorded by {variant}", voice=variant)
-    print("1b. one long file: the session's audio as one text vs prompt by prompt (first pass):")
+    print("1b. one long file: the session's audio as one text vs prompt by prompt:")
     bench_long_file(held_out[0], default)
+    if not args.quick:
+        print("    the same with pauses of 4-7 s: a 10-minute file")
+        bench_long_file(held_out[0], default, pause_s=(4.0, 7.0))
     print("2. real English recordings vs hand labels (default settings):")
     bench_real(default)
     if not args.quick:

@@ -10,5 +10,10 @@ Modules:
 - :mod:`~analysis.speech.spectrogram`: wide- and narrow-band spectrograms;
 - :mod:`~analysis.speech.features`, :mod:`~analysis.speech.dtw`: MFCC and dynamic time warping;
 - :mod:`~analysis.speech.align`: automatic alignment of a recording or a whole session;
+- :mod:`~analysis.speech.long_audio`: recordings of any length, cut at pauses and stitched;
+- :mod:`~analysis.speech.hmm`: the aligner that learns the speaker (monophone HMMs);
+- :mod:`~analysis.speech.confidence`: per-boundary confidence;
+- :mod:`~analysis.speech.language`: whether the speech sounds like the voice used;
+- :mod:`~analysis.speech.threads`: one BLAS thread for the small products of alignment;
 - :mod:`~analysis.speech.evaluation`: boundary errors against a reference.
 """

@@ -18,6 +18,12 @@ On top of that:
 
 For a session (:func:`segment_session`): find the words by speech/silence detection, give each
 the next prompt of ``session.json``, and align phones within each word.
+
+A recording with more than :data:`~analysis.speech.long_audio.MAX_PIECE_S` of speech is cut at
+its pauses and aligned piece by piece (:mod:`analysis.speech.long_audio`). After this first
+pass, phone models trained on the recording itself re-align it (:mod:`analysis.speech.hmm`;
+``learn=False`` keeps the first pass). Every boundary gets a confidence
+(:mod:`analysis.speech.confidence`) and the segmentation names the aligner that placed it.
 """
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable
 
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QUndoStack
 
 from capture_app.models.messages import MessageLog
@@ -29,8 +30,16 @@ class AppContext:
 
     def run_job(self, name: str, fn: Callable[..., Any], *args: Any,
                 on_result: Callable[[Any], None] | None = None, with_progress: bool = True,
+                on_finished: Callable[[], None] | None = None,
+                on_progress: Callable[[int, int], None] | None = None,
                 **kwargs: Any) -> Worker:
-        """Run an analysis call off the GUI thread; its outcome arrives as a message."""
+        """Run an analysis call off the GUI thread; its outcome arrives as a message.
+
+        `on_result`, `on_progress` and `on_finished` (called once, however the job
+        ends) are connected before the job starts: a job that fails at once cannot
+        finish before its panel hears of it. Panels pass them here rather than
+        connecting to the returned worker's signals.
+        """
         worker = Worker(fn, *args, with_progress=with_progress, **kwargs)
         worker.name = name
 
@@ -46,6 +55,10 @@ class AppContext:
         worker.signals.returned.connect(returned)
         worker.signals.errored.connect(lambda exc: self.messages.exception(exc, name))
         worker.signals.cancelled.connect(lambda: self.messages.warning(f"{name}: cancelled"))
+        if on_progress is not None:
+            worker.signals.progress.connect(on_progress)
+        if on_finished is not None:     # queued: after the caller has kept the worker
+            worker.signals.finished.connect(on_finished, Qt.ConnectionType.QueuedConnection)
         self.workers.start(worker)
         self.messages.info(f"{name}: started")
         return worker

@@ -193,8 +193,8 @@ class CalibrationPanel(QWidget):
         self.worker = self.ctx.run_job(
             "reference point detection", backend.identify_reference_points, s.session, frame,
             settings, with_progress=False,
-            on_result=lambda found: self._merge_points(frame, found, "automatic detection"))
-        self.worker.signals.finished.connect(self._finished)
+            on_result=lambda found: self._merge_points(frame, found, "automatic detection"),
+            on_finished=self._finished)
         self._set_enabled(False)
 
     def _merge_points(self, frame: int, found: dict[str, np.ndarray], source: str) -> None:
@@ -234,8 +234,7 @@ class CalibrationPanel(QWidget):
         self.ctx.label_tool.disarm(OWNER)
         self.worker = self.ctx.run_job(
             "calibration", backend.calibrate, s.session, s.store, self.frame_spin.value(),
-            on_result=lambda _r: s.results_changed("calibration"))
-        self.worker.signals.finished.connect(self._finished)
+            on_result=lambda _r: s.results_changed("calibration"), on_finished=self._finished)
         self._set_enabled(False)
 
     def reconstruct(self) -> None:
@@ -245,8 +244,7 @@ class CalibrationPanel(QWidget):
             return
         self.worker = self.ctx.run_job(
             "triangulation", backend.reconstruct, s.session, s.store,
-            on_result=lambda _r: s.results_changed("trajectories"))
-        self.worker.signals.finished.connect(self._finished)
+            on_result=lambda _r: s.results_changed("trajectories"), on_finished=self._finished)
         self._set_enabled(False)
 
     def _finished(self) -> None:

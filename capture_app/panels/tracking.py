@@ -462,9 +462,8 @@ class TrackingPanel(QWidget):
             from dataclasses import replace
             settings = replace(self.ctx.tracking.settings, detection=self.ctx.detection.settings)
         self.worker = self.ctx.run_job("tracking", backend.track, s.session, s.store, settings,
-                                       on_result=self._tracked)
-        self.worker.signals.progress.connect(self._progress)
-        self.worker.signals.finished.connect(self._finished)
+                                       on_result=self._tracked, on_progress=self._progress,
+                                       on_finished=self._finished)
         self.track_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)

@@ -135,8 +135,8 @@ class TrajectoryPanel(QWidget):
                                       "tracks or the calibration: the targets come from them as "
                                       "they are (triangulate again first for targets that match)")
         self.worker = self.ctx.run_job("articulatory targets", backend.find_targets, s.session,
-                                       s.store, on_result=self._targets_found)
-        self.worker.signals.finished.connect(self._job_finished)
+                                       s.store, on_result=self._targets_found,
+                                       on_finished=self._job_finished)
         self.targets_button.setEnabled(False)
 
     def _targets_found(self, search) -> None:

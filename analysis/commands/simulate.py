@@ -15,7 +15,7 @@ from analysis.simulate.options import SimulationOptions
 # Type, default and help come from the field and its declaration (analysis.settings.setting);
 # a bool field that defaults to True is offered as --no-NAME.
 OPTIONS = {
-    "cameras": {"fps": "--fps", "image_size": "--size", "camera_distance_mm": "--distance",
+    "cameras": {"scene": "--scene", "fps": "--fps", "image_size": "--size", "camera_distance_mm": "--distance",
                 "focal_px": "--focal", "camera_angle_deg": "--angle",
                 "distortion": "--distortion", "right_start_frame": "--offset"},
     "image quality": {"noise_sigma": "--noise", "blur_px": "--blur", "crf": "--crf",

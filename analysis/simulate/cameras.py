@@ -94,7 +94,7 @@ def look_at(centre: np.ndarray, target: np.ndarray, *, roll: float = 0.0) -> np.
 
 def make_rig(*, distance_mm: float, focal_px: float, angle_deg: float, distortion: float,
              elevation_deg: float, size: tuple[int, int], rng: np.random.Generator,
-             jitter: bool = True) -> dict[str, TruthCamera]:
+             jitter: bool = True, offset_deg: float = 0.0) -> dict[str, TruthCamera]:
     """Two cameras `angle_deg` apart, each half of it to one side of the rig's z axis.
 
     Parameters
@@ -116,6 +116,10 @@ def make_rig(*, distance_mm: float, focal_px: float, angle_deg: float, distortio
         Seeds the small differences between the two cameras.
     jitter : bool
         Perturb placement and intrinsics a little, as real cameras are.
+    offset_deg : float
+        The rig turned about the vertical by this much towards the left camera: the
+        cameras stand ``angle_deg / 2 + offset_deg`` and ``angle_deg / 2 - offset_deg``
+        off the midline.
 
     Returns
     -------
@@ -126,7 +130,7 @@ def make_rig(*, distance_mm: float, focal_px: float, angle_deg: float, distortio
     cams = {}
     for name, sign in (("left", 1.0), ("right", -1.0)):
         j = rng.normal(size=8) if jitter else np.zeros(8)
-        az = np.radians(sign * angle_deg / 2 + 1.0 * j[0])
+        az = np.radians(sign * angle_deg / 2 + offset_deg + 1.0 * j[0])
         el = np.radians(elevation_deg + 1.0 * j[1])
         d = distance_mm * (1 + 0.02 * j[2])
         centre = d * np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])

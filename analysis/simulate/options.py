@@ -73,6 +73,27 @@ class SimulationOptions:
         Write interlaced video as PAL cameras do: each video frame woven from two fields
         (top field first) at ``fps / 2`` frames per second; session frames are then fields
         (``fps`` per second) and ``session.json`` says ``"interlaced": true``.
+    scene : int or None
+        Draw the scene from the seeded distribution of :mod:`analysis.simulate.scenes`
+        (helmet layout, camera angles and distance, frame rate, skin and lighting, the
+        inside of the mouth, glints, dot sizes, speaking rate): those fields are replaced
+        by the scene's draw. None: the fields as given.
+    helmet_jitter_mm : float
+        Each helmet point moved by this much (standard deviation per axis, mm) from the
+        nominal layout: the session's own layout, written to its ``helmet.json``.
+    camera_offset_deg : float
+        The rig turned about the vertical: the left camera stands ``camera_angle_deg / 2 +
+        camera_offset_deg`` from the midline, the right one ``camera_angle_deg / 2 -
+        camera_offset_deg`` (asymmetric placement).
+    skin_albedo : float
+        Multiplies the brightness of the skin.
+    light_azimuth_deg : float
+        The light turned about the vertical.
+    mouth_detail : bool
+        Lower teeth, tongue and moist glints inside the mouth as it opens (bright blobs
+        between the lips, distractors near P1 and P3).
+    bar_edge_grey : float
+        Grey level of the helmet bars' bright edge.
     """
 
     fps: float = setting(50.0, low=1, high=240, unit="frames/s", label="frame rate")
@@ -112,6 +133,16 @@ class SimulationOptions:
     audio_in_video: bool = setting(False, label="sound also in each video file")
     interlaced: bool = setting(False, label="interlaced video, two fields per frame "
                                             "(session frames are fields)")
+    scene: int | None = setting(None, low=0, label="scene drawn from the scene distribution")
+    helmet_jitter_mm: float = setting(0.0, low=0, unit="mm", label="helmet layout perturbation")
+    camera_offset_deg: float = setting(0.0, low=-30, high=30, unit="degrees",
+                                       label="rig turned off the midline")
+    skin_albedo: float = setting(1.0, above=0, high=2, label="skin brightness")
+    light_azimuth_deg: float = setting(0.0, low=-90, high=90, unit="degrees",
+                                       label="light direction about the vertical")
+    mouth_detail: bool = setting(False, label="teeth, tongue and glints inside the mouth")
+    bar_edge_grey: float = setting(172.0, low=0, high=255, unit="grey levels",
+                                   label="helmet bar edge brightness")
 
     def validate(self) -> "SimulationOptions":
         """Raise :class:`WorkbenchError` naming the first unusable setting; return self.

@@ -33,6 +33,37 @@ HELMET_BARS = (("R1", "R2", "R3", "R4", "R5", "R6", "R7"),
                ("R3", "R15", "R14", "R5"))
 
 
+@dataclass(frozen=True)
+class Look:
+    """How a scene looks beyond its geometry (the defaults: the nominal scene).
+
+    Attributes
+    ----------
+    skin_albedo : float
+        Multiplies the brightness of the head.
+    light_azimuth_deg : float
+        The light turned about the vertical.
+    mouth_detail : bool
+        Lower teeth, tongue and moist glints inside the open mouth.
+    bar_edge_grey : float
+        Grey of the helmet bars' bright edge.
+    """
+
+    skin_albedo: float = 1.0
+    light_azimuth_deg: float = 0.0
+    mouth_detail: bool = False
+    bar_edge_grey: float = 172.0
+
+    @property
+    def light(self) -> np.ndarray:
+        """Unit direction towards the light (world frame)."""
+        if self.light_azimuth_deg == 0.0:
+            return LIGHT
+        a = np.radians(self.light_azimuth_deg)
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ LIGHT
+
+
 @dataclass
 class DotSet:
     """Ellipses to paint: ``(n,)`` arrays except ``centres`` ``(n, 2)`` and ``minor_dir`` ``(n, 2)``."""
@@ -127,10 +158,13 @@ class CameraRenderer:
     camera : TruthCamera
     scale : int
         Background ray-casting subsampling (4: one ray per 4 x 4 pixels).
+    look : Look, optional
+        Skin, light, mouth and bars of the scene.
     """
 
-    def __init__(self, camera: TruthCamera, *, scale: int = 4):
+    def __init__(self, camera: TruthCamera, *, scale: int = 4, look: Look | None = None):
         self.camera = camera
+        self.look = look or Look()
         self.scale = scale
         w, h = camera.size
         self.size = (w, h)
@@ -173,11 +207,13 @@ class CameraRenderer:
             pts = origin + dirs[hit] * t[hit][:, None]
             k = idx[hit]
             n = ellipsoid_normals(pts, k, jaw=jaw)
-            lam = np.clip(n @ (head_R.T @ LIGHT).astype(np.float32), 0, None)
+            lam = np.clip(n @ (head_R.T @ self.look.light).astype(np.float32), 0, None)
             albedo = np.array([e.albedo for e in HEAD_SHAPES], dtype=np.float32)[k]
             eye = np.min(np.linalg.norm(pts[:, None, :] - EYES.astype(np.float32), axis=-1), axis=-1)
             lips = (k == 2) | (k == 4)
             albedo = albedo * np.where(eye < 9, 0.35, 1.0) * np.where(lips, 0.82, 1.0)
+            if self.look.skin_albedo != 1.0:
+                albedo = albedo * np.float32(self.look.skin_albedo)
             sub = grey[y0:y1, x0:x1]
             sub[hit] = albedo * (38 + 118 * lam)
             ssub = skin[y0:y1, x0:x1]
@@ -209,7 +245,8 @@ class CameraRenderer:
         near = np.min(np.linalg.norm(uv[:, None] - helmet_uv[None], axis=-1), axis=1) < 13
         edge = uv + np.array([0.0, -3.0])
         bounds = np.cumsum([0] + [len(x) for x in segs])
-        for mask, arr, colour, thick in ((ok, uv, 62.0, 6), (ok & ~near, edge, 172.0, 1)):
+        for mask, arr, colour, thick in ((ok, uv, 62.0, 6),
+                                         (ok & ~near, edge, float(self.look.bar_edge_grey), 1)):
             polys = []
             for lo, hi in zip(bounds[:-1], bounds[1:]):
                 polys += [np.round(arr[lo + a:lo + b] * 16).astype(np.int32)
@@ -233,11 +270,34 @@ class CameraRenderer:
         tw, th = 0.55 * half_w, min(3.5, 0.35 * opening_mm)
         ytop = yc + 0.5 * opening_mm * 0.92
         teeth = np.array([[-tw, ytop, zc], [tw, ytop, zc], [tw, ytop - th, zc], [-tw, ytop - th, zc]])
-        for poly, colour in ((ring, 22.0), (teeth, 212.0)):
+        polys = [(ring, 22.0), (teeth, 212.0)]
+        glints = np.zeros((0, 3))
+        if self.look.mouth_detail:
+            ybot = yc - 0.5 * opening_mm * 0.92
+            lower = np.array([[-0.8 * tw, ybot + th, zc], [0.8 * tw, ybot + th, zc],
+                              [0.8 * tw, ybot, zc], [-0.8 * tw, ybot, zc]])
+            b = np.linspace(0, np.pi, 12)
+            tongue = np.stack([0.6 * half_w * np.cos(b), ybot + th + 0.3 * opening_mm * np.sin(b),
+                               np.full_like(b, zc - 3.0)], axis=1)
+            polys = [(ring, 22.0), (tongue, 96.0), (teeth, 212.0)]
+            if opening_mm > 3.0:
+                polys.append((lower, 190.0))
+            # moist glints: on the teeth's edge and the lips' inner rims, moving with the opening
+            x = half_w * np.array([-0.35, 0.1, 0.45])
+            glints = np.array([[x[0], ytop - th, zc + 1.0], [x[1], ytop - 0.4 * th, zc + 1.0],
+                               [x[2], ybot + 0.5, zc + 2.0]])
+        for poly, colour in polys:
             uv = project(poly @ head_R.T + head_t, self.camera)
             if not np.all(np.isfinite(uv)):
                 continue
             cv2.fillPoly(image, [np.round(uv * 16).astype(np.int32)], colour, cv2.LINE_AA, shift=4)
+        if len(glints):
+            uv = project(glints @ head_R.T + head_t, self.camera)
+            ok = np.all(np.isfinite(uv), axis=1)
+            n = int(ok.sum())
+            size = min(1.0 + 0.15 * opening_mm, 2.2)
+            draw_blobs(image, uv[ok], np.full(n, size), np.full(n, 0.8 * size), np.zeros(n),
+                       np.full(n, 150.0))
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

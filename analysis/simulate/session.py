@@ -235,10 +235,13 @@ def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
     Plan
     """
     opts = (options or SimulationOptions()).validate()
+    if opts.scene is not None:
+        from analysis.simulate.scenes import scene_options
+        opts = scene_options(opts.scene, base=opts)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise WorkbenchError(f"the seed must be a non-negative integer, got {seed!r}")
-    seeds = np.random.SeedSequence(int(seed)).spawn(7)
-    rng_corpus, rng_speech, rng_art, rng_motion, rng_cam, rng_render, rng_labels = (
+    seeds = np.random.SeedSequence(int(seed)).spawn(8)
+    rng_corpus, rng_speech, rng_art, rng_motion, rng_cam, rng_render, rng_labels, rng_scene = (
         np.random.default_rng(s) for s in seeds)
 
     words = select_words(corpus, rng=rng_corpus)
@@ -257,6 +260,8 @@ def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
                                   fps, face, rng_art, noise_scale=opts.realisation_noise)
 
     helmet = geometry.default_helmet()
+    if opts.helmet_jitter_mm > 0:
+        helmet = np.round(helmet + rng_scene.normal(0.0, opts.helmet_jitter_mm, helmet.shape), 2)
     markers = DEFAULT_MARKERS
     n_face = len(FACE_MARKERS)
     head = np.concatenate([art.markers, np.broadcast_to(helmet, (n_frames, 15, 3))], axis=1)
@@ -267,7 +272,8 @@ def plan_session(*, corpus: str | list[str] = "demo", seed: int = 0,
     rig = cams.make_rig(distance_mm=opts.camera_distance_mm, focal_px=opts.focal_px,
                         angle_deg=opts.camera_angle_deg, distortion=opts.distortion,
                         elevation_deg=opts.camera_elevation_deg, size=tuple(opts.image_size),
-                        rng=rng_cam, jitter=opts.camera_jitter)
+                        rng=rng_cam, jitter=opts.camera_jitter,
+                        offset_deg=opts.camera_offset_deg)
     start = {"left": 0, "right": int(opts.right_start_frame)}
     is_face = np.arange(len(markers)) < n_face
     diam = np.where(is_face, opts.dot_mm, opts.helmet_dot_mm)
@@ -360,6 +366,7 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
             raise WorkbenchError("exists and holds no session.json: only a session folder is "
                                  "replaced (choose another folder)", path=out)
     plan = plan_session(corpus=corpus, seed=seed, options=opts)
+    opts = plan.options
     out.parent.mkdir(parents=True, exist_ok=True)
     fps = float(opts.fps)
     spoken = plan.spoken
@@ -378,7 +385,10 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
                        plan.art, plan.helmet, plan.n_frames, opts, plan.rng_render, progress,
                        tracks)
         sf.write(tmp / "audio.wav", spoken.samples, spoken.sample_rate, subtype="PCM_16")
-        shutil.copyfile(geometry.HELMET_PATH, tmp / "helmet.json")
+        if opts.helmet_jitter_mm > 0:
+            _write_helmet(tmp / "helmet.json", plan.helmet)
+        else:
+            shutil.copyfile(geometry.HELMET_PATH, tmp / "helmet.json")
         (tmp / "session.json").write_text(json.dumps(plan.manifest(), indent=1, ensure_ascii=False)
                                           + "\n", encoding="utf-8")
         if plan.labels is not None:
@@ -396,6 +406,13 @@ def simulate_session(out: str | Path, *, corpus: str | list[str] = "demo", seed:
     return out
 
 
+def _write_helmet(path: Path, helmet: np.ndarray) -> None:
+    """Write a session's own helmet layout in the format of ``resources/helmet.json``."""
+    data = json.loads(geometry.HELMET_PATH.read_text(encoding="utf-8"))
+    data["points"] = {n: [float(v) for v in p] for n, p in zip(REFERENCE_POINTS, helmet)}
+    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+
+
 def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.ndarray,
                    head_R: np.ndarray, head_t: np.ndarray, art, helmet: np.ndarray,
                    n_frames: int, opts: SimulationOptions, rng: np.random.Generator,
@@ -407,7 +424,9 @@ def _render_videos(folder: Path, rig: dict, shapes: dict, start: dict, head: np.
     does not depend on the threads' timing.
     """
     w, h = opts.image_size
-    renderers = {v: render.CameraRenderer(rig[v]) for v in VIEWS}
+    look = render.Look(skin_albedo=opts.skin_albedo, light_azimuth_deg=opts.light_azimuth_deg,
+                       mouth_detail=opts.mouth_detail, bar_edge_grey=opts.bar_edge_grey)
+    renderers = {v: render.CameraRenderer(rig[v], look=look) for v in VIEWS}
     bank = [(opts.noise_sigma * rng.standard_normal((h, w))).astype(np.float32) for _ in range(6)]
     paint = np.where(np.arange(head.shape[1]) < len(FACE_MARKERS), 236.0, 246.0)
     rest = articulation.markers_from_params(np.zeros((1, len(articulation.PARAMS))),

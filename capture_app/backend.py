@@ -133,24 +133,28 @@ def estimate_offsets(session) -> dict:
 def track(session, store, settings=None, progress: Progress = None):
     """Track both views (``track_session``); `settings` a TrackingSettings or None (saved ones)."""
     from analysis.capture.session_tracking import track_session
+    store.check_writable("tracking")    # before the work, not on the write at the end
     return track_session(session, store, settings=settings, progress=progress)
 
 
 def calibrate(session, store, frame: int | None = None, progress: Progress = None):
     """Calibrate both cameras (``calibrate_session``), from the labels of `frame` if given."""
     from analysis.capture.session_calibration import calibrate_session
+    store.check_writable("calibration")    # before the work, not on the write at the end
     return calibrate_session(session, store, frame=frame, progress=progress)
 
 
 def reconstruct(session, store, progress: Progress = None):
     """Triangulate and express in the head frame (``reconstruct_session``)."""
     from analysis.capture.reconstruct import reconstruct_session
+    store.check_writable("triangulation")    # before the work, not on the write at the end
     return reconstruct_session(session, store, progress=progress)
 
 
 def find_targets(session, store, progress: Progress = None):
     """The articulatory target of every phone (``targets_session``, Section 3.4), stored."""
     from analysis.visemes.targets import targets_session
+    store.check_writable("finding the targets")    # before the work, not on the write at the end
     return targets_session(session, store, progress=progress)
 
 

@@ -231,14 +231,91 @@ class MainWindow(QMainWindow):
             tools.addAction(self.overlay_actions[key])
 
     # -- sessions --------------------------------------------------------------
-    def open_session(self, folder: str | Path) -> bool:
-        """Open a session folder; a bad one gives a message, never an exception."""
+    def open_session(self, folder: str | Path, *, readonly: bool = False,
+                     missing_video_ok: bool = False) -> bool:
+        """Open a session folder; a bad one gives a message, never an exception.
+
+        A damaged project file is said in one line, with the offer of a read-only look
+        (:meth:`ask_damaged`); a moved video with the offer to locate it or to open
+        without that view (:meth:`ask_missing_video`).
+        """
+        from analysis.errors import DamagedStoreError
+        from analysis.session.manifest import MissingVideoError
+
         try:
-            self.session.open(folder)
+            self.session.open(folder, readonly=readonly, missing_video_ok=missing_video_ok)
+        except DamagedStoreError as exc:
+            self.messages.exception(exc, "cannot open the session")
+            if self.ask_damaged(exc):
+                return self.open_session(folder, readonly=True,
+                                         missing_video_ok=missing_video_ok)
+            return False
+        except MissingVideoError as exc:
+            choice = self.ask_missing_video(exc)
+            if choice == "without":
+                return self.open_session(folder, readonly=readonly, missing_video_ok=True)
+            if choice:
+                from capture_app.models.session import locate_video
+                try:
+                    locate_video(folder, exc.view, choice)
+                except (ValueError, OSError) as again:
+                    self.messages.exception(again, "the video was not relocated")
+                    return False
+                self.messages.info(f"session.json: the video of camera '{exc.view}' is now "
+                                   f"{choice}")
+                return self.open_session(folder, readonly=readonly,
+                                         missing_video_ok=missing_video_ok)
+            self.messages.exception(exc, "cannot open the session")
+            return False
         except (ValueError, OSError) as exc:
             self.messages.exception(exc, "cannot open the session")
             return False
+        if self.session.readonly:
+            damaged = getattr(self.session.store, "damaged", None)
+            self.messages.warning("opened read-only: nothing is saved or computed"
+                                  + (" (what could be read of the damaged project file; "
+                                     "`visemes repair` rebuilds it)" if damaged else ""))
+        for view, cam in self.session.session.missing_cameras.items():
+            self.messages.warning(f"camera '{view}' is not shown: its video {cam.get('video')} "
+                                  "was not found")
         return True
+
+    def _can_ask(self) -> bool:
+        from PySide6.QtGui import QGuiApplication
+
+        return self.isVisible() and QGuiApplication.platformName() not in ("offscreen",
+                                                                           "minimal")
+
+    def ask_damaged(self, exc) -> bool:
+        """Whether to look at a damaged project read-only (no dialog offscreen: no)."""
+        if not self._can_ask():
+            return False
+        from PySide6.QtWidgets import QMessageBox
+
+        answer = QMessageBox.question(
+            self, "Damaged project file",
+            f"{exc.message}\n\nLook at what can still be read, read-only (nothing is saved "
+            "or computed)?", QMessageBox.StandardButton.Open | QMessageBox.StandardButton.Cancel)
+        return answer == QMessageBox.StandardButton.Open
+
+    def ask_missing_video(self, exc) -> str | None:
+        """``"without"``, the path of the video where it is now, or None to give up."""
+        if not self._can_ask():
+            return None
+        from PySide6.QtWidgets import QMessageBox
+
+        box = QMessageBox(QMessageBox.Icon.Warning, "Video not found", exc.message, parent=self)
+        locate = box.addButton("Locate...", QMessageBox.ButtonRole.AcceptRole)
+        without = box.addButton(f"Open without '{exc.view}'", QMessageBox.ButtonRole.ActionRole)
+        box.addButton(QMessageBox.StandardButton.Cancel)
+        box.exec()
+        if box.clickedButton() is without:
+            return "without"
+        if box.clickedButton() is locate:
+            path, _ = QFileDialog.getOpenFileName(self, f"Video of camera '{exc.view}'",
+                                                  str(exc.path.parent if exc.path else ""))
+            return path or None
+        return None
 
     def choose_session(self) -> None:
         """Ask for a session folder and open it."""

@@ -146,3 +146,19 @@ def test_read_only_copy_can_be_looked_at(minimal_session):
         assert "calibration" in run.stdout
     finally:
         folder.chmod(0o755)
+
+
+def test_a_read_only_look_at_a_damaged_store_reads_what_can_be_read(tmp_path):
+    from analysis.session.store import look_at_damaged
+
+    path = _filled_store(tmp_path / "project.sqlite")
+    _damage(path)
+    damaged = path.read_bytes()
+    look = look_at_damaged(path)
+    assert look.damaged and "damaged" in look.damaged
+    assert look.get_calibration("left")["rms_px"] == 0.25 and len(look.corrections()) == 200
+    with pytest.raises(StoreError, match="read-only"):
+        look.put_correction("left", 1, "M1", 0.0, 0.0)
+    look.close()
+    assert path.read_bytes() == damaged
+    assert sorted(p.name for p in tmp_path.iterdir() if "damaged" in p.name) == []

@@ -591,6 +591,83 @@ def _valid(table: str, row: tuple) -> bool:
     return True
 
 
+def _rebuild(path: Path, dest: Path) -> tuple[dict[str, int], dict[str, int], list[str]]:
+    """Copy every row of `path` that can be read into a new store at `dest`."""
+    kept: dict[str, int] = {}
+    unreadable: dict[str, int] = {}
+    salvaged: dict[str, list[tuple]] = {}
+    try:
+        src = sqlite3.connect(path.resolve().as_uri() + "?mode=ro"
+                              + ("" if _writable(path) else "&immutable=1"), uri=True)
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"not a readable project file ({exc})", path=path) from None
+    try:
+        for table, columns in _TABLES.items():
+            rows, failed = _salvage(src, table, columns)
+            good = [r for r in rows if _valid(table, r)]
+            salvaged[table] = good
+            kept[table] = len(good)
+            unreadable[table] = failed + len(rows) - len(good)
+    finally:
+        src.close()
+    for extra in (dest, Path(f"{dest}-wal"), Path(f"{dest}-shm")):
+        extra.unlink(missing_ok=True)
+    store = ProjectStore(dest, check=False)
+    try:
+        with store.transaction() as cur:
+            for table, rows in salvaged.items():
+                if table == "meta":
+                    rows = [r for r in rows if r[0] != "created"]
+                for row in rows:
+                    marks = ", ".join("?" * len(row))
+                    cur.execute(f"INSERT OR REPLACE INTO {table} ({_TABLES[table]}) "
+                                f"VALUES ({marks})", row)
+            cur.execute("INSERT INTO log (time, step, message) VALUES (?, 'repair', ?)",
+                        (time.time(), f"rebuilt from a damaged {path.name} "
+                                      f"({sum(unreadable.values())} unreadable rows)"))
+        store._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    finally:
+        store.close()
+    for suffix in ("-wal", "-shm"):
+        Path(f"{dest}{suffix}").unlink(missing_ok=True)
+    results = [f"{r[0]}/{r[1]}" for r in salvaged["documents"]] + sorted(
+        {f"{r[0]}" for r in salvaged["arrays"]})
+    return kept, unreadable, results
+
+
+def look_at_damaged(path: str | Path) -> ProjectStore:
+    """A read-only look at a damaged store: what can be read, copied into a temporary
+    store (the damaged file is only read); :attr:`ProjectStore.damaged` says why, and the
+    copy is deleted when the store closes.
+    """
+    import shutil
+    import tempfile
+
+    path = Path(path)
+    folder = Path(tempfile.mkdtemp(prefix="visemes-look-"))
+    try:
+        _rebuild(path, folder / path.name)
+        store = ProjectStore(folder / path.name, readonly=True)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    try:
+        ProjectStore(path, readonly=True).close()
+    except DamagedStoreError as exc:
+        store.damaged = exc.message
+    except StoreError:
+        pass
+    store.path = path
+    close = store.close
+
+    def close_and_clean() -> None:
+        close()
+        shutil.rmtree(folder, ignore_errors=True)
+
+    store.close = close_and_clean
+    return store
+
+
 def repair_store(path: str | Path) -> RepairReport:
     """Rebuild a damaged ``project.sqlite`` from what can still be read.
 
@@ -610,42 +687,9 @@ def repair_store(path: str | Path) -> RepairReport:
         raise StoreError("project file not found", path=path)
     if not _writable(path):
         raise StoreError("repairing " + _READ_ONLY_MESSAGE, path=path)
-    kept: dict[str, int] = {}
-    unreadable: dict[str, int] = {}
-    salvaged: dict[str, list[tuple]] = {}
-    try:
-        src = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True)
-    except sqlite3.DatabaseError as exc:
-        raise StoreError(f"not a readable project file ({exc})", path=path) from None
-    try:
-        for table, columns in _TABLES.items():
-            rows, failed = _salvage(src, table, columns)
-            good = [r for r in rows if _valid(table, r)]
-            salvaged[table] = good
-            kept[table] = len(good)
-            unreadable[table] = failed + len(rows) - len(good)
-    finally:
-        src.close()
     stamp = time.strftime("%Y%m%d-%H%M%S")
     fresh = path.with_name(f".{path.name}.rebuilt-{stamp}")
-    for extra in (fresh, Path(f"{fresh}-wal"), Path(f"{fresh}-shm")):
-        extra.unlink(missing_ok=True)
-    store = ProjectStore(fresh, check=False)
-    try:
-        with store.transaction() as cur:
-            for table, rows in salvaged.items():
-                if table == "meta":
-                    rows = [r for r in rows if r[0] != "created"]
-                for row in rows:
-                    marks = ", ".join("?" * len(row))
-                    cur.execute(f"INSERT OR REPLACE INTO {table} ({_TABLES[table]}) "
-                                f"VALUES ({marks})", row)
-            cur.execute("INSERT INTO log (time, step, message) VALUES (?, 'repair', ?)",
-                        (time.time(), f"rebuilt from a damaged {path.name} "
-                                      f"({sum(unreadable.values())} unreadable rows)"))
-        store._conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-    finally:
-        store.close()
+    kept, unreadable, results = _rebuild(path, fresh)
     damaged = path.with_name(f"{path.name}.damaged-{stamp}")
     os.replace(path, damaged)
     for suffix in ("-wal", "-shm"):
@@ -653,8 +697,4 @@ def repair_store(path: str | Path) -> RepairReport:
         if side.exists():
             os.replace(side, Path(f"{damaged}{suffix}"))
     os.replace(fresh, path)
-    for suffix in ("-wal", "-shm"):
-        Path(f"{fresh}{suffix}").unlink(missing_ok=True)
-    results = [f"{r[0]}/{r[1]}" for r in salvaged["documents"]] + sorted(
-        {f"{r[0]}" for r in salvaged["arrays"]})
     return RepairReport(path, damaged, kept, unreadable, results)

@@ -66,10 +66,39 @@ class SessionModel(QObject):
     def is_open(self) -> bool:
         return self.session is not None
 
-    def open(self, folder: str | Path) -> Session:
-        """Open a session folder; raises WorkbenchError (nothing changes) on bad input."""
-        session = load_session(folder)
-        store = open_store(session)
+    def open(self, folder: str | Path, *, readonly: bool = False,
+             missing_video_ok: bool = False) -> Session:
+        """Open a session folder; raises WorkbenchError (nothing changes) on bad input.
+
+        Parameters
+        ----------
+        readonly : bool
+            A look without writing anything (a damaged project file: what can be read
+            of it; another user's session): edits and jobs are refused with a message.
+        missing_video_ok : bool
+            Open without the views whose video is not found.
+
+        Raises
+        ------
+        DamagedStoreError
+            When the project file fails its integrity check (and not `readonly`).
+        MissingVideoError
+            When a video is not found (and not `missing_video_ok`).
+        """
+        from analysis.errors import DamagedStoreError
+        from analysis.session.store import look_at_damaged
+
+        session = load_session(folder, missing_video_ok=missing_video_ok)
+        if readonly and not session.project_path.exists():
+            store = ProjectStore(":memory:")
+            store.readonly = True
+        elif readonly:
+            try:
+                store = open_store(session, readonly=True)
+            except DamagedStoreError:
+                store = look_at_damaged(session.project_path)
+        else:
+            store = open_store(session)
         try:
             media = _open_media(session)
         except BaseException:
@@ -199,11 +228,21 @@ class SessionModel(QObject):
                 return int(frame)
         return int(lo)
 
+    @property
+    def readonly(self) -> bool:
+        """Whether the session is open for a look only (nothing is written)."""
+        return self.store is not None and self.store.readonly
+
     def set_start_frame(self, view: str, start_frame: int) -> None:
         """Change a camera's offset and write ``session.json`` at once."""
         cam = self.session.cameras[view]
         if cam.start_frame == int(start_frame):
             return
+        if self.readonly:
+            from analysis.errors import StoreError
+
+            raise StoreError("the session is open read-only: the camera offset is not changed",
+                             path=self.session.manifest_path)
         cameras = dict(self.session.cameras)
         cameras[view] = dataclasses.replace(cam, start_frame=int(start_frame))
         session = dataclasses.replace(self.session, cameras=cameras)
@@ -377,3 +416,10 @@ def _open_media(session: Session):
     except ImportError:
         return None
     return StereoMedia(session)
+
+
+def locate_video(folder: str | Path, view: str, video: str | Path) -> Session:
+    """Give a moved video its new place in ``session.json`` (atomically)."""
+    from analysis.session.manifest import relocate_video
+
+    return relocate_video(folder, view, video)

@@ -24,7 +24,7 @@ from __future__ import annotations
 __all__ = [
     "FACE_MARKERS", "FIDUCIALS", "REFERENCE_POINTS", "DEFAULT_MARKERS", "AXES", "TARGET_SIZE",
     "TARGET_COLUMNS", "target_index", "target_component", "TRACK_FLAGS", "MISSING", "FILLED",
-    "MANUAL", "UNCERTAIN",
+    "MANUAL", "UNCERTAIN", "DOUBTFUL", "QUALITIES", "quality",
 ]
 
 FACE_MARKERS: tuple[str, ...] = ("P1", "P2", "P3", "P4", "P2b")
@@ -90,10 +90,47 @@ TRACK_FLAGS: dict[str, int] = {
     "filled": 2,       # gap filled by interpolation, not observed
     "manual": 4,       # set by a person; re-tracking never overwrites it
     "uncertain": 8,    # found, but the assignment was ambiguous or far from prediction
+    "doubtful": 16,    # fails a check: the other view disagrees, implausible face geometry or speed
 }
-"""Bits of the per-marker, per-frame track flags (a position's quality)."""
+"""Bits of the per-marker, per-frame track flags (a position's quality).
+
+A position is *measured* (no bit but ``manual``), *filled* or *doubtful*
+(:func:`quality`); ``doubtful`` is set by the stereo check
+(:mod:`analysis.capture.stereo_check`): a large triangulation residual against the
+other view, a jump, a face geometry no face has (the lower lip above the upper, a lip
+marker outside the mouth region), or a speed no lip reaches.
+"""
 
 MISSING = TRACK_FLAGS["missing"]
 FILLED = TRACK_FLAGS["filled"]
 MANUAL = TRACK_FLAGS["manual"]
 UNCERTAIN = TRACK_FLAGS["uncertain"]
+DOUBTFUL = TRACK_FLAGS["doubtful"]
+
+QUALITIES: tuple[str, ...] = ("missing", "measured", "filled", "doubtful")
+"""What :func:`quality` says of a position, by code 0..3."""
+
+
+def quality(flags):
+    """The quality of each position: 0 missing, 1 measured, 2 filled, 3 doubtful (:data:`QUALITIES`).
+
+    Parameters
+    ----------
+    flags : array_like of int
+        Bits of :data:`TRACK_FLAGS`.
+
+    Returns
+    -------
+    ndarray of uint8
+        Same shape; ``doubtful`` wins over ``filled``, both over ``measured``.
+
+    Examples
+    --------
+    >>> quality([0, MISSING, FILLED, DOUBTFUL, FILLED | DOUBTFUL, MANUAL]).tolist()
+    [1, 0, 2, 3, 3, 1]
+    """
+    import numpy as np
+
+    f = np.asarray(flags).astype(np.int64)
+    q = np.where(f & MISSING, 0, np.where(f & DOUBTFUL, 3, np.where(f & FILLED, 2, 1)))
+    return q.astype(np.uint8)

@@ -34,6 +34,7 @@ from analysis.capture.identify import identify_session, nonrigid_reference_point
 from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings, detect_all,
                                        detection_region, link_and_fill)
 from analysis.errors import WorkbenchError
+from analysis.markers import DOUBTFUL
 from analysis.progress import Progress
 from analysis.session.files import atomic_text
 
@@ -95,6 +96,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     from analysis.session.stereo import StereoMedia
 
     s = settings if settings is not None else load_tracking_settings(store)
+    s = gates_for_rate(s, session.fps)
     views = tuple(views) if views is not None else session.views
     markers = tuple(session.markers)
     col = {name: j for j, name in enumerate(markers)}
@@ -121,6 +123,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                      f"camera '{view}' (frames {lo}..{hi - 1})",
                                      path=session.labels_path)
         shared = _SharedProgress(progress, views, total)
+        view_dets: dict[str, list[np.ndarray]] = {}
         cpus = dict(zip(views, _cpu_groups(len(views))))
 
         def one_view(view: str) -> Tracks:
@@ -152,6 +155,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             uv = np.full((n_total, len(markers), 2), np.nan)
             flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
             uv[lo:hi], flags[lo:hi] = part_uv, part_flags
+            view_dets[view] = [np.zeros((0, 2))] * lo + list(dets)
             return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
 
         # the views are independent: track them side by side (decoding and OpenCV
@@ -176,16 +180,77 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         store.put_labels(view, frame, placed, source="automatic")
         store.log("track", f"view {view}: {len(placed)} markers identified automatically "
                            f"in frame {frame}")
+    _refuse_empty(session, results, markers)
+    stereo = _stereo_pass(session, store, results, view_dets)
     for view, tr in results.items():
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
         store.put_tracks(view, tr.uv, tr.flags, meta={
             "markers": list(markers), "settings": s.to_dict(), "label_frame": firsts[view][0],
             "start_frame": int(session.cameras[view].start_frame),
-            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum())})
+            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum()),
+            "doubtful": int((tr.flags & DOUBTFUL != 0).sum()),
+            "stereo_checked": stereo is not None})
         store.log("track", f"view {view}: {observed} marker-frames observed, "
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "
                            f"{int((tr.flags & MISSING != 0).sum())} missing")
     return results
+
+
+def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str]) -> None:
+    """Raise when no view found any marker in any frame (nothing is stored then)."""
+    if not results or any(np.isfinite(tr.uv[..., 0]).any() for tr in results.values()):
+        return
+    raise WorkbenchError(
+        f"tracking found none of the {len(markers)} markers in any frame of "
+        f"{', '.join(results)} (never found: {', '.join(markers)}): the detector finds no dot "
+        f"where the labels are. Try: check the labelled frame in the window (View > Tracking), "
+        f"lower --threshold or --min-contrast of `visemes track`, or label the "
+        f"dots again", path=session.labels_path)
+
+
+NOMINAL_FPS = 50.0
+"""The frame rate the gate settings are given for."""
+
+
+def gates_for_rate(settings: TrackingSettings, fps: float) -> TrackingSettings:
+    """The settings with the gates widened by ``NOMINAL_FPS / fps`` below 50 frames/s.
+
+    A lip moves twice as far between frames at 25 frames/s as at 50: the gates
+    (``gate``, ``gate_growth``, ``max_gate``) are in pixels per frame at 50 frames/s.
+    """
+    factor = NOMINAL_FPS / float(fps)
+    if factor <= 1.0:
+        return settings
+    from dataclasses import replace
+    return replace(settings, gate=settings.gate * factor,
+                   gate_growth=settings.gate_growth * factor,
+                   max_gate=settings.max_gate * factor)
+
+
+def _stereo_pass(session, store, results: dict[str, Tracks],
+                 dets: dict[str, list[np.ndarray]]):
+    """Once both views are calibrated, check them against each other
+    (:func:`~analysis.capture.stereo_check.check_stereo`): re-link, re-find and flag
+    ``doubtful`` in `results` in place. None (nothing done) before calibration."""
+    from analysis.capture.cameras import Camera, CameraGroup
+    from analysis.capture.stereo_check import check_stereo
+
+    views = [v for v in session.views if v in results]
+    cals = {v: store.get_calibration(v) for v in views}
+    if len(views) != 2 or not all(cals.values()):
+        return None
+    group = CameraGroup([Camera.from_dict(v, cals[v]) for v in views])
+    markers = results[views[0]].markers
+    check = check_stereo({v: results[v].uv for v in views}, {v: results[v].flags for v in views},
+                         group, markers, session.helmet, fps=session.fps, dets=dets)
+    for v in views:
+        n = check.uv[v].shape[0]
+        results[v].uv[:n] = check.uv[v]
+        results[v].flags[:n] = check.flags[v]
+        store.log("track", f"view {v}: stereo check re-found {check.refound[v]}, re-linked "
+                           f"{check.relinked[v]}, {int((check.flags[v] & DOUBTFUL != 0).sum())} "
+                           f"doubtful")
+    return check
 
 
 def _cpu_groups(n: int) -> list[set[int] | None]:

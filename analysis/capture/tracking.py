@@ -147,7 +147,7 @@ class FlagRun(NamedTuple):
 
 
 def flag_runs(flags: np.ndarray, markers: Sequence[str], *,
-              names: Iterable[str] = ("missing", "filled", "uncertain")) -> list[FlagRun]:
+              names: Iterable[str] = ("missing", "filled", "uncertain", "doubtful")) -> list[FlagRun]:
     """Runs of consecutive frames in which a marker carries a flag.
 
     Parameters

@@ -1,0 +1,339 @@
+"""The stereo pass after 2D tracking: both views must agree, and the face must stay a face.
+
+Once the cameras are calibrated, the 2D tracks of two views are checked against each other
+and against what a face can do (:func:`check_stereo`):
+
+- every marker seen in both views is triangulated; a reprojection residual above
+  ``max_residual_px`` means the two views did not see the same point (a swap, a distractor
+  taken for the dot, a drift): the view whose position departs most from its own running
+  median is blamed (both when neither stands out);
+- in the head frame (the head pose fitted from R1..R15), a face marker that jumps from its
+  running median by more than ``jump_mm``, moves faster than ``max_speed_mm_s``, leaves its
+  region (farther than ``region_mm`` from its median position over the session), or a lower
+  lip P3 above the upper lip P1, is doubtful;
+- a doubtful or missing position in one view is looked for again (with the frame's
+  detections): the marker's 3D position predicted from its neighbouring good frames is
+  moved onto the other view's ray and projected into this view; a detection within
+  ``refind_px`` of that projection whose triangulation with the other view has a residual
+  under ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
+- what stays doubtful is flagged ``doubtful`` (:data:`analysis.markers.TRACK_FLAGS`), never
+  dropped: a person sees it in the gaps list and the trajectory plots.
+
+Before calibration nothing here runs: the 2D tracker holds alone.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from analysis.capture.cameras import CameraGroup
+from analysis.capture.headframe import fit_head_poses, to_head_frame, to_world_frame
+from analysis.capture.triangulation import triangulate_with_residuals
+from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
+from analysis.settings import setting, validate
+
+__all__ = ["StereoCheckSettings", "StereoCheck", "check_stereo", "reproject_residuals"]
+
+
+@dataclass(frozen=True)
+class StereoCheckSettings:
+    """Thresholds of :func:`check_stereo`.
+
+    Attributes
+    ----------
+    max_residual_px : float
+        Largest reprojection residual (RMS over the two views) of a consistent match.
+    jump_mm : float
+        Largest distance of a face marker from its running median over `window` frames
+        (head frame).
+    max_speed_mm_s : float
+        Largest speed of a face marker in the head frame (lips peak near 300 mm/s).
+    region_mm : float
+        Largest distance of a face marker from its median head-frame position.
+    window : int
+        Frames of the running medians (odd).
+    refind_px : float
+        Largest distance of a detection from the projected 3D prediction to be taken.
+    max_predict_gap : int
+        A 3D prediction interpolates good frames at most this many frames apart.
+    """
+
+    max_residual_px: float = setting(2.0, above=0, unit="px", label="largest stereo residual")
+    jump_mm: float = setting(3.0, above=0, unit="mm", label="largest jump")
+    max_speed_mm_s: float = setting(600.0, above=0, unit="mm/s", label="largest lip speed")
+    region_mm: float = setting(25.0, above=0, unit="mm", label="face marker region radius")
+    window: int = setting(7, low=3, unit="frames", label="running median window")
+    refind_px: float = setting(6.0, above=0, unit="px", label="re-find radius")
+    max_predict_gap: int = setting(25, low=1, unit="frames", label="longest 3D prediction gap")
+
+    def __post_init__(self) -> None:
+        validate(self, "stereo check setting")
+
+
+@dataclass
+class StereoCheck:
+    """What :func:`check_stereo` found and changed.
+
+    Attributes
+    ----------
+    uv : dict of (n_frames, n_markers, 2) ndarray
+        Per view, the positions after re-linking and re-finding.
+    flags : dict of (n_frames, n_markers) uint8 ndarray
+        Per view, with ``doubtful`` set where a check failed.
+    residual_px : (n_frames, n_markers) ndarray
+        Stereo residual after the pass (NaN where not seen twice).
+    doubtful : (n_frames, n_markers) bool ndarray
+        A position of some view is doubtful.
+    refound, relinked : dict of int
+        Per view, positions found again where none was, and replaced.
+    reasons : dict of int
+        Marker-frames failing each check (``residual``, ``jump``, ``speed``, ``region``,
+        ``lips_crossed``).
+    """
+
+    uv: dict
+    flags: dict
+    residual_px: np.ndarray
+    doubtful: np.ndarray
+    refound: dict = field(default_factory=dict)
+    relinked: dict = field(default_factory=dict)
+    reasons: dict = field(default_factory=dict)
+
+
+def reproject_residuals(group: CameraGroup, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points and their RMS reprojection residual (px) of observations in every view.
+
+    Parameters
+    ----------
+    group : CameraGroup
+    obs : (n_views, ...,  2) ndarray
+        Distorted pixels, NaN where not seen.
+
+    Returns
+    -------
+    world : (..., 3) ndarray
+    residual_px : (...) ndarray
+    """
+    shape = obs.shape[1:-1]
+    flat = group.undistort(obs.reshape(len(group), -1, 2))
+    tri = triangulate_with_residuals(flat, group.P)
+    return tri.points.reshape(shape + (3,)), tri.residual_px.reshape(shape)
+
+
+def _blame(uv: np.ndarray, window: int) -> np.ndarray:
+    """``(n_frames, n_markers)`` distance (px) of each position from its running median."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        filled = np.where(np.isfinite(uv), uv, np.nanmedian(uv, axis=0, keepdims=True))
+    filled = np.nan_to_num(filled)
+    med = median_filter(filled, size=(window, 1, 1), mode="nearest")
+    return np.linalg.norm(uv - med, axis=-1)
+
+
+def _interpolate(head: np.ndarray, good: np.ndarray, max_gap: int) -> np.ndarray:
+    """Head-frame positions interpolated over frames not `good`, NaN across longer gaps."""
+    n, m, _ = head.shape
+    out = np.full_like(head, np.nan)
+    frames = np.arange(n)
+    for j in range(m):
+        k = np.flatnonzero(good[:, j])
+        if k.size < 2:
+            continue
+        nxt = np.searchsorted(k, frames).clip(1, k.size - 1)
+        gap = k[nxt] - k[nxt - 1]
+        ok = (gap <= max_gap) & (frames >= k[0]) & (frames <= k[-1])
+        for c in range(3):
+            out[:, j, c] = np.where(ok, np.interp(frames, k, head[k, j, c]), np.nan)
+    return out
+
+
+def _closest_on_ray(camera, uv: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Points on the rays of distorted pixels `uv` ``(n, 2)`` closest to world points ``(n, 3)``."""
+    norm = camera.undistort(uv)                       # undistorted pixels
+    Kinv = np.linalg.inv(camera.K)
+    rays_cam = np.c_[norm, np.ones(len(norm))] @ Kinv.T
+    d = rays_cam @ camera.R                           # world directions, R^T r
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    c = camera.center
+    s = np.einsum("ij,ij->i", target - c, d)
+    return c + s[:, None] * d
+
+
+def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
+                 group: CameraGroup, markers: Sequence[str], helmet: Mapping[str, Sequence[float]],
+                 *, fps: float, dets: Mapping[str, Sequence[np.ndarray]] | None = None,
+                 settings: StereoCheckSettings | None = None) -> StereoCheck:
+    """Check two views' tracks against each other and a face's geometry; re-link, re-find, flag.
+
+    Parameters
+    ----------
+    uv : dict of (n_frames, n_markers, 2) ndarray
+        Per view of `group` (its order), distorted pixels, NaN where missing; rows are
+        session frames.
+    flags : dict of (n_frames, n_markers) uint8 ndarray
+        Bits of :data:`~analysis.markers.TRACK_FLAGS`; ``manual`` positions are never
+        changed or flagged.
+    group : CameraGroup
+        The calibrated cameras, two views.
+    markers : sequence of str
+        Column names.
+    helmet : mapping
+        Head-frame R1..R15 (``session.helmet``).
+    fps : float
+        Session frames per second.
+    dets : dict of list of (n_i, 2) ndarray, optional
+        Per view, every session frame's detections: without them nothing is re-found.
+    settings : StereoCheckSettings, optional
+
+    Returns
+    -------
+    StereoCheck
+    """
+    s = settings or StereoCheckSettings()
+    views = group.names
+    markers = list(markers)
+    n = min(uv[v].shape[0] for v in views)
+    out_uv = {v: np.array(uv[v][:n], dtype=float) for v in views}
+    out_fl = {v: np.array(flags[v][:n], dtype=np.uint8) for v in views}
+    m = len(markers)
+    manual = np.zeros((len(views), n, m), bool)
+    for k, v in enumerate(views):
+        manual[k] = (out_fl[v] & MANUAL) != 0
+        out_fl[v] &= np.uint8(~DOUBTFUL & 0xFF)
+    obs = np.stack([out_uv[v] for v in views])
+    observed = np.stack([(out_fl[v] & (MISSING | FILLED)) == 0 for v in views]) & \
+        np.isfinite(obs[..., 0])
+    obs = np.where(observed[..., None], obs, np.nan)
+    world, res = reproject_residuals(group, obs)
+    face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
+    refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
+    reasons = dict.fromkeys(("residual", "jump", "speed", "region", "lips_crossed"), 0)
+    bad = np.zeros((len(views), n, m), bool)
+
+    disagree = res > s.max_residual_px
+    reasons["residual"] = int(disagree.sum())
+    # how far each view's position is from where it should be: its own running median,
+    # or better the projection of the 3D prediction from the consistent frames around
+    dev = np.stack([_blame(np.where(observed[k, ..., None], out_uv[v], np.nan), s.window)
+                    for k, v in enumerate(views)])
+    head = np.full((n, m, 3), np.nan)
+    R = np.full((n, 3, 3), np.nan)
+    t = np.full((n, 3), np.nan)
+    if len(refs) >= 3:
+        model = np.array([helmet[markers[j]] for j in refs], dtype=float)
+        ok_world = np.where((res <= s.max_residual_px)[..., None], world, np.nan)
+        poses = fit_head_poses(model, ok_world[:, refs])
+        R, t = poses.R, poses.t
+        head = to_head_frame(np.where(disagree[..., None], np.nan, world), R, t)
+        consistent = np.isfinite(head[..., 0])
+        pred = to_world_frame(_interpolate(head, consistent, s.max_predict_gap), R, t)
+        proj = group.project(pred)
+        pdev = np.linalg.norm(obs - proj, axis=-1)
+        dev = np.where(np.isfinite(pdev), pdev, dev)
+    dev = np.nan_to_num(dev)
+
+    # 1. the views disagree: blame the view farther from where it should be
+    worse = dev >= 2.0 * dev[::-1]
+    neither = ~worse[0] & ~worse[1]
+    bad |= disagree[None] & (worse | neither[None])
+
+    # 2. the face in the head frame
+    if face and np.isfinite(head).any():
+        hf = head[:, face]
+        seen = np.isfinite(hf[..., 0])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            centre = np.nanmedian(hf, axis=0, keepdims=True)
+        region = np.linalg.norm(hf - centre, axis=-1) > s.region_mm
+        filled = np.where(seen[..., None], hf, centre)
+        med = median_filter(np.nan_to_num(filled), size=(s.window, 1, 1), mode="nearest")
+        jump = np.linalg.norm(hf - med, axis=-1) > s.jump_mm
+        step = np.linalg.norm(np.diff(hf, axis=0), axis=-1) * fps
+        fast = np.zeros_like(jump)
+        fast[1:] |= step > s.max_speed_mm_s
+        fast[:-1] |= step > s.max_speed_mm_s
+        fast &= jump | region                      # of the two ends, the one off its median
+        crossed = np.zeros_like(jump)
+        if "P1" in markers and "P3" in markers:
+            p1, p3 = face.index(markers.index("P1")), face.index(markers.index("P3"))
+            above = hf[:, p3, 1] > hf[:, p1, 1] + 1.0
+            crossed[:, p3] = above
+        for name, hit in (("jump", jump), ("speed", fast), ("region", region),
+                          ("lips_crossed", crossed)):
+            hit &= seen
+            reasons[name] = int(hit.sum())
+            for k in range(len(views)):
+                bad[k][:, face] |= hit & (dev[k][:, face] >= 0.5 * dev[1 - k][:, face])
+
+    # 3. look again where a view is bad or missing but the other saw the marker well
+    refound = dict.fromkeys(views, 0)
+    relinked = dict.fromkeys(views, 0)
+    if dets is not None and np.isfinite(head).any():
+        good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)
+        pred_head = _interpolate(np.where(good[..., None], head, np.nan), good, s.max_predict_gap)
+        pred_world = to_world_frame(pred_head, R, t)
+        for k, v in enumerate(views):
+            o = 1 - k
+            want = (bad[k] | ~observed[k]) & observed[o] & ~bad[o] & ~manual[k] & \
+                np.isfinite(pred_world[..., 0])
+            fr, mk = np.nonzero(want)
+            if fr.size == 0:
+                continue
+            other = obs[o, fr, mk]
+            on_ray = _closest_on_ray(group.cameras[o], other, pred_world[fr, mk])
+            guess = group.cameras[k].project(on_ray)
+            for i in range(fr.size):
+                f, j = fr[i], mk[i]
+                d = np.asarray(dets[v][f]) if f < len(dets[v]) else np.zeros((0, 2))
+                if d.size == 0:
+                    continue
+                dist = np.linalg.norm(d - guess[i], axis=1)
+                near = np.flatnonzero(dist <= s.refind_px)
+                if near.size == 0:
+                    continue
+                pair = np.empty((2, near.size, 2))
+                pair[k] = d[near]
+                pair[o] = other[i]
+                _, r = reproject_residuals(group, pair)
+                best = int(np.argmin(np.where(np.isfinite(r), r, np.inf)))
+                if not r[best] <= s.max_residual_px:
+                    continue
+                taken = out_uv[v][f]
+                clash = np.linalg.norm(taken - d[near[best]], axis=1) < 0.5
+                clash[j] = False
+                if clash.any():
+                    continue                        # that dot is another marker's
+                was = bool(observed[k, f, j])
+                out_uv[v][f, j] = d[near[best]]
+                out_fl[v][f, j] = out_fl[v][f, j] & np.uint8(~(MISSING | FILLED | DOUBTFUL) & 0xFF)
+                bad[k, f, j] = False
+                obs[k, f, j] = d[near[best]]
+                observed[k, f, j] = True
+                if was:
+                    relinked[v] += 1
+                else:
+                    refound[v] += 1
+        world, res = reproject_residuals(group, obs)
+
+    # a filled position (interpolated) the other view contradicts
+    filled = np.stack([((out_fl[v] & FILLED) != 0) & np.isfinite(out_uv[v][..., 0])
+                       for v in views])
+    if filled.any():
+        both = np.stack([np.where((observed[k] | filled[k])[..., None], out_uv[v], np.nan)
+                         for k, v in enumerate(views)])
+        _, res_all = reproject_residuals(group, both)
+        bad |= filled & (res_all > s.max_residual_px)[None]
+        reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
+    bad &= ~manual
+    for k, v in enumerate(views):
+        out_fl[v][bad[k] & np.isfinite(out_uv[v][..., 0])] |= DOUBTFUL
+    doubtful = np.zeros((n, m), bool)
+    for v in views:
+        doubtful |= (out_fl[v] & DOUBTFUL) != 0
+    return StereoCheck(uv=out_uv, flags=out_fl, residual_px=res, doubtful=doubtful,
+                       refound=refound, relinked=relinked, reasons=reasons)

@@ -1,0 +1,148 @@
+"""The stereo pass after 2D tracking, on synthetic two-view tracks with known answers;
+scenes drawn from the simulator's distribution; the track quality codes."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.capture.cameras import Camera, CameraGroup
+from analysis.capture.stereo_check import check_stereo
+from analysis.markers import DEFAULT_MARKERS, DOUBTFUL, FILLED, MISSING, quality
+from analysis.simulate import cameras as cams, geometry
+from analysis.simulate.scenes import (HELD_BACK_SCENES, SCENE_FIELDS, TUNING_SCENES, draw_scene,
+                                      scene_options)
+
+FPS = 50.0
+
+
+def _rig():
+    rig = cams.make_rig(distance_mm=1000, focal_px=1800, angle_deg=90, distortion=0.1,
+                        elevation_deg=4, size=(720, 576), rng=np.random.default_rng(1))
+    return rig, CameraGroup([Camera.from_dict(v, rig[v].to_dict()) for v in ("left", "right")])
+
+
+def _scene(n=60):
+    """Helmet fixed, the head still; P1..P4, P2b moving smoothly (a lip opening 10 mm)."""
+    helmet = geometry.default_helmet()
+    face = geometry.default_face().rest.copy()
+    t = np.arange(n) / FPS
+    head = np.empty((n, 20, 3))
+    head[:, :5] = face
+    head[:, 2, 1] -= 5 * (1 - np.cos(2 * np.pi * t))          # P3 down and back
+    head[:, 3, 1] -= 3 * (1 - np.cos(2 * np.pi * t))          # P4 with the jaw
+    head[:, 5:] = helmet
+    R0 = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0]))
+    world = head @ R0.T - R0 @ np.array([0.0, 22.0, 45.0])
+    return head, world, dict(zip(DEFAULT_MARKERS[5:], helmet))
+
+
+def _views(rig, world):
+    uv = {v: cams.project(world, rig[v]) for v in ("left", "right")}
+    flags = {v: np.zeros(world.shape[:2], np.uint8) for v in uv}
+    return uv, flags
+
+
+def test_consistent_views_pass_untouched():
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert not check.doubtful.any()
+    assert np.nanmax(check.residual_px) < 0.01
+    for v in uv:
+        assert np.array_equal(check.flags[v], flags[v])
+
+
+def test_a_wrong_dot_in_one_view_is_doubtful_there_and_relinked_with_detections():
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true_p3 = uv["right"][:, 2].copy()
+    uv["right"][30:36, 2] += (0.0, -9.0)           # P3 took a glint between the lips
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert (check.flags["right"][30:36, 2] & DOUBTFUL).all()
+    assert not (check.flags["left"][30:36, 2] & DOUBTFUL).any()
+    assert check.reasons["residual"] >= 6
+    # with the frames' detections, the right dot is found again from the left view
+    dets = {v: [np.vstack([u[f], u[f, 2] + (0.0, -9.0)]) for f in range(len(u))]
+            for v, u in _views(rig, world)[0].items()}
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert check.relinked["right"] == 6
+    assert np.allclose(check.uv["right"][:, 2], true_p3)
+    assert not check.doubtful.any()
+
+
+def test_a_marker_lost_in_one_view_is_refound_from_the_other():
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    truth = uv["left"][:, 3].copy()
+    uv["left"][20:28, 3] = np.nan
+    flags["left"][20:28, 3] = MISSING
+    dets = {v: [u[f] for f in range(len(u))] for v, u in _views(rig, world)[0].items()}
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert check.refound["left"] == 8
+    assert np.allclose(check.uv["left"][:, 3], truth)
+    assert not (check.flags["left"][:, 3] & MISSING).any()
+
+
+def test_implausible_face_geometry_is_flagged_even_where_both_views_agree():
+    rig, group = _rig()
+    head, world, helmet = _scene()
+    bad = world.copy()
+    bad[40, 2] = world[40, 0] + (0.0, 6.0, 0.0)       # P3 above P1, seen so by both cameras
+    uv, flags = _views(rig, bad)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert check.doubtful[40, 2]
+    assert check.reasons["lips_crossed"] == 1 and check.reasons["jump"] >= 1
+    assert check.doubtful.sum() <= 2
+
+
+def test_a_filled_position_the_other_view_contradicts_is_doubtful():
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    uv["left"][10, 1] += (0.0, 7.0)         # across the (about horizontal) epipolar line
+    flags["left"][10, 1] = FILLED
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert check.flags["left"][10, 1] == FILLED | DOUBTFUL
+    assert quality(check.flags["left"][10, 1]) == 3
+
+
+def test_scenes_are_drawn_within_their_documented_ranges():
+    for scene in TUNING_SCENES:
+        d = draw_scene(scene)
+        assert set(d) == set(SCENE_FIELDS)
+        half = d["camera_angle_deg"] / 2
+        left, right = half + d["camera_offset_deg"], half - d["camera_offset_deg"]
+        assert 30 <= left <= 50 and 30 <= right <= 50
+        assert d["fps"] in (25.0, 30.0, 50.0, 60.0)
+        assert not d["interlaced"] or d["fps"] >= 50
+        o = scene_options(scene, image_size=(360, 288))
+        assert o.image_size == (360, 288) and o.fps == d["fps"] and o.scene is None
+    assert draw_scene(TUNING_SCENES[0]) != draw_scene(TUNING_SCENES[1])
+    assert len({draw_scene(s)["fps"] for s in TUNING_SCENES}) >= 3
+
+
+def test_no_test_uses_the_held_back_scenes():
+    """The held-back scenes are for the evaluation alone."""
+    assert not set(HELD_BACK_SCENES) & set(TUNING_SCENES)
+    here = Path(__file__).parent
+    numbers = re.compile("|".join(rf"\b{s}\b" for s in HELD_BACK_SCENES))
+    for path in here.rglob("*.py"):
+        assert not numbers.search(path.read_text(encoding="utf-8")), path
+
+
+def test_a_scene_plan_has_its_own_helmet_and_rig():
+    from analysis.simulate import SimulationOptions, plan_session
+    scene = TUNING_SCENES[2]
+    plan = plan_session(corpus="papa", seed=1, options=SimulationOptions(scene=scene))
+    d = draw_scene(scene)
+    assert plan.options.fps == d["fps"] and plan.options.scene is None
+    shift = np.linalg.norm(plan.helmet - geometry.default_helmet(), axis=1)
+    assert 0 < np.median(shift) < 4 * d["helmet_jitter_mm"]
+    azimuths = sorted(np.degrees(np.arctan2(c.centre[0], c.centre[2])) for c in plan.rig.values())
+    assert azimuths[0] < -25 and azimuths[1] > 25
+    assert plan.n_frames == pytest.approx(plan.spoken.duration * d["fps"], abs=1)

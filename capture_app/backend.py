@@ -159,6 +159,15 @@ def find_targets(session, store, progress: Progress = None):
 
 
 # -- checks on what is stored ------------------------------------------------------------
+def correction_doubt(tracks, frame: int, marker: str, u: float, v: float) -> str | None:
+    """Why correcting `marker` to (u, v) in `frame` looks implausible (``correction_doubt``
+    on the view's `tracks`, a models.session.Tracks or None), or None."""
+    from analysis.capture.plausible import correction_doubt as doubt
+    if tracks is None:
+        return None
+    return doubt(tracks.uv, tracks.markers, frame, marker, (u, v))
+
+
 def trajectories_out_of_date(session, results) -> bool | None:
     """Whether the stored 3D trajectories were computed from other tracks or another
     calibration than the current ones (``trajectories_out_of_date``); `results` answers

@@ -487,6 +487,9 @@ class MainWindow(QMainWindow):
             self.messages.warning(f"{marker} not moved: {refused}")
             self.view.refresh_overlays()  # drawn back where it was
             return
+        if layer != "labels" and not self._confirm_correction(view, frame, marker, u, v):
+            self.view.refresh_overlays()  # drawn back where it was
+            return
         try:
             if layer == "labels":
                 self.undo.push(PlaceLabel(self.session, view, frame, marker, u, v))
@@ -498,6 +501,32 @@ class MainWindow(QMainWindow):
         else:
             self.messages.info(f"{marker} moved to ({u:.1f}, {v:.1f}) in {view} frame {frame} "
                                "(saved)")
+
+    def _confirm_correction(self, view: str, frame: int, marker: str, u: float,
+                            v: float) -> bool:
+        """Whether to save a correction: asked when it is far from any plausible position
+        (``analysis.capture.plausible``); always warned in the messages."""
+        from capture_app import backend
+
+        doubt = backend.correction_doubt(self.session.tracks(view), frame, marker, u, v)
+        if doubt is None:
+            return True
+        ok = self.ask_confirm_correction(f"{view} frame {frame}: {doubt}")
+        self.messages.warning(f"{view} frame {frame}: {doubt} "
+                              + ("(saved as placed)" if ok else "(not saved)"))
+        return ok
+
+    def ask_confirm_correction(self, text: str) -> bool:
+        """Ask whether to save a doubtful correction (no dialog offscreen: saved, warned)."""
+        if not self._can_ask():
+            return True
+        from PySide6.QtWidgets import QMessageBox
+
+        answer = QMessageBox.question(self, "Correction far from the track",
+                                      f"{text}\n\nSave it as placed?",
+                                      QMessageBox.StandardButton.Save
+                                      | QMessageBox.StandardButton.Cancel)
+        return answer == QMessageBox.StandardButton.Save
 
     def _clicked(self, view: str, u: float, v: float) -> None:
         from capture_app.models.edits import CorrectMarker, PlaceLabel
@@ -513,6 +542,8 @@ class MainWindow(QMainWindow):
             self.messages.warning(f"{marker} not placed: {refused}")
             return
         if tool.action == "correct":
+            if not self._confirm_correction(view, frame, marker, u, v):
+                return
             try:
                 self.undo.push(CorrectMarker(self.session, view, frame, marker, u, v))
             except (ValueError, OSError) as exc:

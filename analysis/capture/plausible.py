@@ -1,0 +1,108 @@
+"""Is a person's correction of a marker plausible? A check the window asks before saving.
+
+A correction placed far from where the marker was tracked (or, with no track near, far
+from every other marker of the frame) is more likely a slip of the mouse or the wrong
+marker than a real position: the window warns and asks to confirm. The check never
+refuses anything itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A correction that moves a marker this far (pixels) beyond what the marker's own
+#: motion explains is doubted. At the workbench's video sizes (640x480 of the face, lip
+#: dots 40-80 px apart) the tracker's misses are a few pixels to a dot's width away;
+#: 40 px is about half the distance between neighbouring lip dots.
+DOUBT_PX = 40.0
+
+#: Frames on each side of the corrected one whose tracked positions predict it.
+WINDOW = 12
+
+
+def correction_doubt(uv: np.ndarray, markers: tuple[str, ...] | list[str], frame: int,
+                     marker: str, position: tuple[float, float], *,
+                     threshold_px: float = DOUBT_PX, window: int = WINDOW) -> str | None:
+    """Why a correction of `marker` to `position` in `frame` looks implausible, or None.
+
+    The position is compared with the marker's predicted position: its tracked position
+    in `frame` if there is one, else the straight line between its nearest tracked
+    positions before and after (within `window` frames), else the nearest one. It is
+    doubted when it is more than `threshold_px` plus three times the marker's typical
+    motion per frame (the median step over the window) times the frames to the nearest
+    tracked position away from it. With no tracked position near, it is doubted when it
+    is farther from every other marker of the frame than `threshold_px` plus twice the
+    largest distance from one of them to its nearest neighbour.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+        Tracks of one view (NaN where missing), with corrections applied.
+    markers : sequence of str
+        Column names of `uv`.
+    frame : int
+        Session frame of the correction.
+    marker : str
+    position : (u, v)
+        Where the person placed it (pixels); NaN (marked absent) is never doubted.
+    threshold_px, window
+        See :data:`DOUBT_PX`, :data:`WINDOW`.
+
+    Returns
+    -------
+    str or None
+        A sentence to show (distance, reference, threshold), or None when plausible.
+    """
+    p = np.asarray(position, dtype=float)
+    uv = np.asarray(uv, dtype=float)
+    if not np.isfinite(p).all() or marker not in markers or uv.ndim != 3:
+        return None
+    j = list(markers).index(marker)
+    n = uv.shape[0]
+    lo, hi = max(0, frame - window), min(n, frame + window + 1)
+    track = uv[lo:hi, j]
+    frames = np.arange(lo, hi)
+    known = np.isfinite(track).all(axis=1)
+    if 0 <= frame < n and np.isfinite(uv[frame, j]).all():
+        ref, gap, how = uv[frame, j], 1, f"where it was tracked in frame {frame}"
+    else:
+        known_frames = frames[known]
+        before = known_frames[known_frames < frame]
+        after = known_frames[known_frames > frame]
+        if len(before) and len(after):
+            a, b = before[-1], after[0]
+            w = (frame - a) / (b - a)
+            ref = (1 - w) * uv[a, j] + w * uv[b, j]
+            gap, how = min(frame - a, b - frame), f"the line between frames {a} and {b}"
+        elif len(before) or len(after):
+            k = before[-1] if len(before) else after[0]
+            ref, gap, how = uv[k, j], abs(frame - k), f"where it was in frame {k}"
+        else:
+            return _far_from_the_others(uv, markers, frame, j, p, threshold_px)
+    steps = np.linalg.norm(np.diff(track, axis=0), axis=1)
+    steps = steps[np.isfinite(steps)]
+    step = float(np.median(steps)) if len(steps) else 0.0
+    allowed = threshold_px + 3.0 * step * gap
+    distance = float(np.linalg.norm(p - ref))
+    if distance <= allowed:
+        return None
+    return (f"{marker} placed {distance:.0f} px from {how} (more than the {allowed:.0f} px "
+            "its motion explains): is it the right marker and the right place?")
+
+
+def _far_from_the_others(uv, markers, frame, j, p, threshold_px) -> str | None:
+    if not 0 <= frame < uv.shape[0]:
+        return None
+    others = np.delete(uv[frame], j, axis=0)
+    others = others[np.isfinite(others).all(axis=1)]
+    if len(others) < 2:
+        return None
+    d = np.linalg.norm(others[:, None] - others[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    spread = float(d.min(axis=1).max())
+    allowed = threshold_px + 2.0 * spread
+    nearest = float(np.linalg.norm(others - p, axis=1).min())
+    if nearest <= allowed:
+        return None
+    return (f"{markers[j]} placed {nearest:.0f} px from the nearest other marker of frame "
+            f"{frame} (more than {allowed:.0f} px): is it the right marker and the right place?")

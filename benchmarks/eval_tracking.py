@@ -1,10 +1,20 @@
 """Accuracy of detection and tracking on simulated sessions, against truth.json.
 
-    .venv/bin/python benchmarks/eval_tracking.py [--frames-corpus WORDS] [--seed N]
+    .venv/bin/python benchmarks/eval_tracking.py [--corpus WORDS] [--seed N]
+    .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|N,M [--corpus WORDS]
 
-Simulates sessions (clean; noisy, blurred and compressed), tracks them and
-prints, per condition and view: centroid RMS error, identity swaps, share of
-visible marker-frames tracked, and positions accepted where no marker is.
+Conditions (default): simulates the nominal scene (clean; noisy, blurred and
+compressed), tracks it and prints, per condition and view: centroid RMS error,
+identity swaps, share of visible marker-frames tracked, and positions accepted
+where no marker is.
+
+Scenes (``--scenes``): simulates each scene of the set
+(:mod:`analysis.simulate.scenes`; ``held-back`` is the set no test or tuning uses),
+then tracks, calibrates, reconstructs, re-tracks with the stereo check, reconstructs
+again, and prints per scene and for the set, against truth: identity swaps (target 0),
+visible marker-frames tracked (>= 99.5 %), centroid RMS (<= 0.1 px), P1..P4 head-frame
+RMS (<= 0.25 mm) and the frames it covers, and the share of wrong positions (more than
+3 px from the truth, or where the marker is not visible) flagged doubtful (100 %).
 """
 
 from __future__ import annotations
@@ -24,6 +34,113 @@ CONDITIONS = {
 }
 
 
+def score_scene(folder: Path, *, stereo: bool = True) -> dict:
+    """Track, calibrate, reconstruct (and re-track with the stereo check) one simulated
+    session; its figures against truth."""
+    import numpy as np
+
+    from analysis.capture.evaluation import score_tracks
+    from analysis.capture.reconstruct import reconstruct_session
+    from analysis.capture.session_calibration import calibrate_session
+    from analysis.capture.session_tracking import track_session
+    from analysis.markers import DOUBTFUL, FIDUCIALS
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+    from analysis.simulate import read_truth
+
+    session = load_session(folder)
+    truth = read_truth(folder)
+    with open_store(session) as store:
+        track_session(session, store, opencv_threads=1)
+        calibrate_session(session, store)
+        if stereo:
+            track_session(session, store, opencv_threads=1)
+        rec = reconstruct_session(session, store)
+        out = {"visible": 0, "right": 0, "swaps": 0, "sq": 0.0, "n_right": 0,
+               "wrong": 0, "wrong_doubtful": 0, "doubtful": 0, "have": 0}
+        for view in session.views:
+            uv, flags, meta = store.get_tracks(view)
+            sc = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"],
+                              match_px=3.0)
+            order = [truth.markers.index(m) for m in meta["markers"]]
+            t = truth.image[view][:len(uv), order]
+            uv = uv[:len(t)]
+            flags = flags[:len(t)]
+            vis = np.isfinite(t[..., 0])
+            have = np.isfinite(uv[..., 0])
+            err = np.linalg.norm(uv - t, axis=-1)
+            wrong = have & (~vis | (err > 3.0))
+            doubt = (flags & DOUBTFUL) != 0
+            out["visible"] += sc["visible"]
+            out["right"] += sc["tracked_share"] * sc["visible"]
+            out["swaps"] += sc["swaps"]
+            n_right = sc["observed_share"] * sc["visible"]
+            out["sq"] += (sc["rms_px"] ** 2) * n_right if n_right else 0.0
+            out["n_right"] += n_right
+            out["wrong"] += int(wrong.sum())
+            out["wrong_doubtful"] += int((wrong & doubt).sum())
+            out["doubtful"] += int(doubt.sum())
+            out["have"] += int(have.sum())
+        cols = [rec.markers.index(m) for m in FIDUCIALS]
+        th = truth.head[:, [truth.markers.index(m) for m in FIDUCIALS]]
+        h = rec.head[:len(th), cols]
+        e = np.linalg.norm(h - th[:len(h)], axis=-1)
+        seen = np.isfinite(e)
+        out["head_sq"] = float(np.sum(e[seen] ** 2))
+        out["head_n"] = int(seen.sum())
+        out["head_frames"] = float(seen.all(axis=1).mean())
+        out["head_max"] = float(e[seen].max()) if seen.any() else float("nan")
+    return out
+
+
+def _summary(name: str, r: dict) -> str:
+    import numpy as np
+    tracked = r["right"] / max(r["visible"], 1)
+    rms = np.sqrt(r["sq"] / max(r["n_right"], 1))
+    head = np.sqrt(r["head_sq"] / max(r["head_n"], 1))
+    flagged = r["wrong_doubtful"] / r["wrong"] if r["wrong"] else float("nan")
+    return (f"{name:14s} swaps {r['swaps']:3d}  tracked {100 * tracked:6.2f} %  "
+            f"rms {rms:.3f} px  P1..P4 head {head:.3f} mm (max {r['head_max']:.2f}, "
+            f"all four in {100 * r['head_frames']:.0f} % of frames)  wrong {r['wrong']} "
+            f"of which doubtful {100 * flagged:.0f} %  doubtful {r['doubtful']} "
+            f"of {r['have']}")
+
+
+def scenes_main(args) -> None:
+    from analysis.simulate import simulate_session
+    from analysis.simulate.scenes import HELD_BACK_SCENES, TUNING_SCENES, scene_options
+
+    sets = {"tuning": TUNING_SCENES, "held-back": HELD_BACK_SCENES}
+    scenes = sets.get(args.scenes) or tuple(int(x) for x in args.scenes.split(","))
+    total: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for scene in scenes:
+            folder = Path(tmp) / f"scene{scene}"
+            t0 = time.perf_counter()
+            simulate_session(folder, corpus=args.corpus, seed=scene,
+                             options=scene_options(scene))
+            try:
+                r = score_scene(folder, stereo=not args.no_stereo)
+            except Exception as exc:            # a scene that fails is a figure too
+                print(f"scene {scene:<8d} FAILED: {type(exc).__name__}: {exc}", flush=True)
+                total["failed"] = total.get("failed", 0) + 1
+                continue
+            r["head_max_all"] = r["head_max"]
+            print(_summary(f"scene {scene}", r) + f"  ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
+            for k, v in r.items():
+                if k in ("head_frames",):
+                    total.setdefault("frames_list", []).append(v)
+                elif k in ("head_max", "head_max_all"):
+                    total["head_max"] = max(total.get("head_max", 0.0), v)
+                else:
+                    total[k] = total.get(k, 0) + v
+    if "visible" in total:
+        total["head_frames"] = sum(total["frames_list"]) / len(total["frames_list"])
+        print(_summary(f"{args.scenes} all", total)
+              + (f"; {total['failed']} scenes failed" if total.get("failed") else ""))
+
+
 def main() -> None:
     from analysis.capture.evaluation import score_tracks
     from analysis.capture.session_tracking import track_session
@@ -35,7 +152,13 @@ def main() -> None:
     ap.add_argument("--corpus", default="demo")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--conditions", default=",".join(CONDITIONS))
+    ap.add_argument("--scenes", default=None,
+                    help="'tuning', 'held-back' or scene seeds N,M: scenes instead of conditions")
+    ap.add_argument("--no-stereo", action="store_true",
+                    help="with --scenes: skip the re-track with the stereo check")
     args = ap.parse_args()
+    if args.scenes:
+        return scenes_main(args)
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.conditions.split(","):
             folder = Path(tmp) / name

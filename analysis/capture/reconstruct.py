@@ -25,7 +25,7 @@ from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.errors import WorkbenchError
 from analysis.progress import Progress, report
 from analysis.session.files import atomic_text
-from analysis.markers import REFERENCE_POINTS, TRACK_FLAGS
+from analysis.markers import REFERENCE_POINTS, TRACK_FLAGS, quality
 from analysis.session.manifest import Session, write_json_atomic
 
 
@@ -124,10 +124,14 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     """Triangulate every tracked marker, fit the head pose per frame, store trajectories.
 
     Stores ``store.put_arrays("trajectories", {"head", "world", "residual_px",
-    "residual_mm", "head_R", "head_t", "rejected", "head_rms_mm", "flags"},
+    "residual_mm", "head_R", "head_t", "rejected", "head_rms_mm", "flags", "quality"},
     meta={"markers", "fps", ...})``; ``flags`` (n_frames, n_markers) carries
     :data:`~analysis.markers.TRACK_FLAGS` bits: ``missing`` where no 3D
-    point, ``filled`` where a view's 2D position was interpolated over a gap.
+    point, ``filled`` where a view's 2D position was interpolated over a gap,
+    ``doubtful`` where a view's position is doubtful or the stereo check
+    (:mod:`analysis.capture.stereo_check`) fails; ``quality`` is
+    :func:`analysis.markers.quality` of the flags (0 missing, 1 measured, 2 filled,
+    3 doubtful).
 
     Parameters
     ----------
@@ -143,8 +147,8 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     Raises
     ------
     WorkbenchError
-        When a camera is not calibrated, a view has no tracks, or fewer than
-        three reference points are tracked anywhere.
+        When a camera is not calibrated, a view has no tracks, fewer than
+        three reference points are tracked anywhere, or no frame has a head pose.
     """
     views = stereo_views(session)
     report(progress, 0, 4)
@@ -182,6 +186,13 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
                              "cannot be found", path=session.project_path)
     model = np.array([session.helmet[n] for n in ref_names])
     poses = fit_head_poses(model, world[:, ref_cols])
+    if not np.isfinite(poses.t[:, 0]).any():
+        seen = int(np.isfinite(world[:, ref_cols, 0]).sum(axis=1).max())
+        raise WorkbenchError(
+            f"no head pose in any of the {n_frames} frames: at most {seen} reference points "
+            f"are seen by both cameras in one frame (3 are needed). Try: check the tracks of "
+            f"R1..R15 in both views (`visemes info`), re-track, or re-calibrate",
+            path=session.project_path)
     head = to_head_frame(world, poses.R, poses.t)
     filled = np.zeros((n_frames, len(markers)), dtype=bool)
     for view in views:
@@ -190,6 +201,8 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
         filled[:fl.shape[0], cols] |= (fl & TRACK_FLAGS["filled"]) > 0
     flags = np.where(np.isnan(world[..., 0]), TRACK_FLAGS["missing"], 0) | \
         np.where(filled & np.isfinite(world[..., 0]), TRACK_FLAGS["filled"], 0)
+    doubtful = _doubtful(session, group, views, tracks, markers, res_px)
+    flags = flags | np.where(doubtful & np.isfinite(world[..., 0]), TRACK_FLAGS["doubtful"], 0)
     rejected = np.zeros((n_frames, len(REFERENCE_POINTS)), dtype=bool)
     rejected[:, [REFERENCE_POINTS.index(n) for n in ref_names]] = poses.rejected
     report(progress, 3, 4)
@@ -205,7 +218,8 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
                                       "residual_mm": res_mm, "head_R": poses.R,
                                       "head_t": poses.t, "rejected": rejected,
                                       "head_rms_mm": poses.rms,
-                                      "flags": flags.astype(np.uint8)}, meta)
+                                      "flags": flags.astype(np.uint8),
+                                      "quality": quality(flags)}, meta)
     finite = np.isfinite(res_mm)
     store.log("reconstruct", f"{n_frames} frames, {len(markers)} markers, "
               f"{int(finite.sum())} points; median residual "
@@ -215,6 +229,32 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
     return Reconstruction(markers=markers, head=head, world=world, residual_px=res_px,
                           residual_mm=res_mm, head_R=poses.R, head_t=poses.t,
                           rejected=rejected, meta=meta)
+
+
+def _doubtful(session: Session, group: CameraGroup, views: list[str], tracks: dict,
+              markers: list[str], residual_px: np.ndarray) -> np.ndarray:
+    """``(n_frames, n_markers)`` 3D positions to doubt: a view's 2D position is doubtful
+    (the tracking's stereo check), or the stereo check of the stored tracks fails now
+    (:func:`~analysis.capture.stereo_check.check_stereo`: residual, jump, speed, region)."""
+    from analysis.capture.stereo_check import StereoCheckSettings, check_stereo
+
+    n = residual_px.shape[0]
+    uv, fl = {}, {}
+    for view in views:
+        u, f, meta = tracks[view]
+        cols = [markers.index(name) for name in meta.get("markers", [])]
+        uv[view] = np.full((n, len(markers), 2), np.nan)
+        fl[view] = np.full((n, len(markers)), TRACK_FLAGS["missing"], np.uint8)
+        uv[view][:u.shape[0], cols] = u
+        fl[view][:f.shape[0], cols] = f
+    out = np.zeros((n, len(markers)), bool)
+    for view in views:
+        out |= (fl[view] & TRACK_FLAGS["doubtful"]) != 0
+    out |= residual_px > StereoCheckSettings().max_residual_px
+    if len(views) == 2:
+        check = check_stereo(uv, fl, group, markers, session.helmet, fps=session.fps)
+        out |= check.doubtful
+    return out
 
 
 # -- exports ----------------------------------------------------------------------------
@@ -272,6 +312,12 @@ def export_trajectories(session: Session, store, out_dir: str | Path) -> list[Pa
     if got is None:
         return []
     arrays, meta = got
+    if not np.all(np.isfinite(arrays["head"]), axis=-1).any():
+        raise WorkbenchError("nothing to write into trajectories.csv: no marker has a "
+                             "head-frame position in any frame (no head pose, or no marker "
+                             "seen by both cameras). Try: `visemes info` to see what was "
+                             "tracked, then re-track or re-calibrate and reconstruct",
+                             path=session.project_path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [write_trajectories_csv(out / "trajectories.csv", arrays["head"],

@@ -78,6 +78,9 @@ class MainWindow(QMainWindow):
             self.splitDockWidget(self.docks["trajectories"], messages, Qt.Orientation.Horizontal)
         else:
             self.splitDockWidget(timeline, messages, Qt.Orientation.Vertical)
+        if "segmentation" in self.docks and "trajectories" in self.docks:
+            self.tabifyDockWidget(self.docks["trajectories"], self.docks["segmentation"])
+            self.docks["trajectories"].raise_()
         self._build_actions()
         self.status = QLabel("No session open: File > Open session (Ctrl+O) or New session (Ctrl+N)")
         self.statusBar().addPermanentWidget(self.status)

@@ -19,9 +19,19 @@ def _tracking(ctx, parent):
     return TrackingPanel(ctx, parent)
 
 
+def _visemes(ctx, parent):
+    from capture_app.panels.visemes import VisemePanel
+    return VisemePanel(ctx, parent)
+
+
 def _trajectories(ctx, parent):
     from capture_app.panels.trajectories import TrajectoryPanel
     return TrajectoryPanel(ctx, parent)
+
+
+def _segmentation(ctx, parent):
+    from capture_app.panels.segmentation import SegmentationPanel
+    return SegmentationPanel(ctx, parent)
 
 
 _RIGHT = Qt.DockWidgetArea.RightDockWidgetArea
@@ -31,4 +41,6 @@ PANELS = (
     ("tracking", "Detection and tracking", _tracking, _RIGHT),
     ("calibration", "Calibration", _calibration, _RIGHT),
     ("trajectories", "Trajectories", _trajectories, _BOTTOM),
+    ("visemes", "Visemes", _visemes, _BOTTOM),
+    ("segmentation", "Segmentation", _segmentation, _BOTTOM),
 )

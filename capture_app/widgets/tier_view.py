@@ -1,0 +1,196 @@
+"""The tiers ``words`` (top row) and ``phones`` (bottom row) of the segmentation editor.
+
+Boundaries in the visible span are movable lines with a generous grab area (a preview while
+dragging, one edit on release); labels sit in the middle of their intervals; boundaries the
+aligner was not sure of are red; the selected interval is shaded. Only what is visible is
+built, and only up to :data:`MAX_EDITABLE` boundaries (zoom in to edit more).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QRectF, Qt, Signal
+from PySide6.QtGui import QBrush, QColor, QPen
+from PySide6.QtWidgets import QGraphicsRectItem
+
+from capture_app.widgets.spectrogram_view import SelectViewBox
+
+ROWS = {"words": (1.0, 2.0), "phones": (0.0, 1.0)}
+"""Each tier's row, in the plot's y units."""
+GRAB_PX = 7
+"""Half-width in pixels of the area where a boundary can be grabbed."""
+MAX_EDITABLE = 600
+"""Most boundaries made draggable at once (zoomed out further they are drawn only)."""
+PEN = pg.mkPen("#1f4fbf", width=2)
+DOUBT_PEN = pg.mkPen("#d62728", width=3)
+HOVER_PEN = pg.mkPen("#ff8c00", width=4)
+
+
+class BoundaryLine(pg.InfiniteLine):
+    """A draggable boundary of one tier, easier to grab than a thin line."""
+
+    def __init__(self, tier: str, index: int, time: float, bounds, doubtful: bool):
+        lo, hi = ROWS[tier]
+        super().__init__(pos=time, angle=90, movable=True, bounds=bounds,
+                         pen=DOUBT_PEN if doubtful else PEN, hoverPen=HOVER_PEN,
+                         span=(lo / 2.0, hi / 2.0))
+        self.tier, self.index, self.doubtful = tier, index, doubtful
+        self.setZValue(20)
+
+    def _computeBoundingRect(self):
+        # pyqtgraph widens the grab area by the size of the line's markers: lend it ours
+        saved = self._maxMarkerSize
+        self._maxMarkerSize = max(saved, GRAB_PX)
+        try:
+            return super()._computeBoundingRect()
+        finally:
+            self._maxMarkerSize = saved
+
+
+class TierPlot(pg.PlotItem):
+    """Both tiers of a segmentation on one time axis.
+
+    Signals
+    -------
+    boundaryMoving(tier, index, time) : a boundary is being dragged (preview).
+    boundaryMoved(tier, index, time) : a boundary was dropped.
+    intervalClicked(tier, index, time) : a left click in an interval.
+    intervalDoubleClicked(tier, index) : a double click in an interval (edit its label).
+    """
+
+    boundaryMoving = Signal(str, int, float)
+    boundaryMoved = Signal(str, int, float)
+    intervalClicked = Signal(str, int, float)
+    intervalDoubleClicked = Signal(str, int)
+
+    def __init__(self, **kwargs):
+        super().__init__(viewBox=SelectViewBox(), **kwargs)
+        self.setYRange(0, 2, padding=0)
+        self.vb.setLimits(yMin=0, yMax=2)
+        self.vb.enableAutoRange(y=False)
+        self.getAxis("left").setWidth(56)
+        self.getAxis("left").setTicks([[(1.5, "words"), (0.5, "phones")]])
+        self.setLabel("bottom", "time (s)")
+        self.showGrid(x=False, y=False)
+        sep = pg.InfiniteLine(pos=1.0, angle=0, pen=pg.mkPen("#808080", width=1))
+        self.addItem(sep, ignoreBounds=True)
+        self.segmentation = None
+        self.doubt_level = 0.5
+        self.selected: tuple[str, int] | None = None
+        self._items: list = []
+        self._shade = QGraphicsRectItem()
+        self._shade.setBrush(QBrush(QColor(255, 220, 120, 140)))
+        self._shade.setPen(QPen(Qt.PenStyle.NoPen))
+        self._shade.setZValue(-5)
+        self._shade.hide()
+        self.addItem(self._shade, ignoreBounds=True)
+        self._span = (0.0, 1.0)
+        self.lines: dict[tuple[str, int], BoundaryLine] = {}
+        self.vb.sigClicked.connect(self._clicked)
+        self.vb.sigDoubleClicked.connect(self._double_clicked)
+
+    # -- model -------------------------------------------------------------------------------
+    def set_segmentation(self, segmentation, doubt_level: float) -> None:
+        self.segmentation = segmentation
+        self.doubt_level = float(doubt_level)
+        if self.selected is not None:
+            tier, i = self.selected
+            if i >= len(segmentation.labels(tier)):
+                self.selected = None
+        self.redraw(*self._span)
+
+    def tier_at(self, y: float) -> str:
+        return "words" if y >= 1.0 else "phones"
+
+    def select(self, tier: str | None, index: int | None = None) -> None:
+        self.selected = None if tier is None else (tier, int(index))
+        self._draw_shade()
+
+    # -- drawing -----------------------------------------------------------------------------
+    def redraw(self, t0: float, t1: float) -> None:
+        """Rebuild the boundaries and labels between `t0` and `t1` s."""
+        self._span = (t0, t1)
+        for item in self._items:
+            self.removeItem(item)
+        self._items = []
+        self.lines = {}
+        seg = self.segmentation
+        if seg is None:
+            self._shade.hide()
+            return
+        width_px = max(self.vb.width(), 100.0)
+        px_s = (t1 - t0) / width_px if t1 > t0 else 1.0
+        conf = seg.confidence()
+        for tier in ("words", "phones"):
+            times = seg.boundaries(tier)
+            labels = seg.labels(tier)
+            lo, hi = ROWS[tier]
+            first = max(int(np.searchsorted(times, t0, side="right")) - 1, 0)
+            last = min(int(np.searchsorted(times, t1, side="left")), len(times) - 1)
+            inner = np.arange(max(first, 1), min(last, len(times) - 2) + 1)
+            if len(inner) <= MAX_EDITABLE:
+                for k in inner:
+                    doubtful = tier == "phones" and bool(conf[k] < self.doubt_level)
+                    line = BoundaryLine(tier, int(k), float(times[k]),
+                                        (times[k - 1] + 1e-4, times[k + 1] - 1e-4), doubtful)
+                    line.sigPositionChanged.connect(self._moving)
+                    line.sigPositionChangeFinished.connect(self._moved)
+                    self._add(line)
+                    self.lines[(tier, int(k))] = line
+            elif len(inner):
+                x = np.repeat(times[inner], 2)
+                y = np.tile([lo, hi], len(inner))
+                self._add(pg.PlotCurveItem(x, y, connect="pairs", pen=pg.mkPen("#1f4fbf")))
+            for i in range(first, min(last, len(labels) - 1) + 1):
+                a, b = float(times[i]), float(times[i + 1])
+                if not labels[i] or (b - a) / px_s < 6:
+                    continue
+                text = pg.TextItem(labels[i], color="#000000", anchor=(0.5, 0.5))
+                text.setPos((max(a, t0) + min(b, t1)) / 2, (lo + hi) / 2)
+                self._add(text)
+        self._draw_shade()
+
+    def _add(self, item) -> None:
+        self.addItem(item, ignoreBounds=True)
+        self._items.append(item)
+
+    def _draw_shade(self) -> None:
+        if self.selected is None or self.segmentation is None:
+            self._shade.hide()
+            return
+        tier, i = self.selected
+        times = self.segmentation.boundaries(tier)
+        if i >= len(times) - 1:
+            self._shade.hide()
+            return
+        lo, hi = ROWS[tier]
+        self._shade.setRect(QRectF(float(times[i]), lo, float(times[i + 1] - times[i]), hi - lo))
+        self._shade.show()
+
+    # -- mouse -------------------------------------------------------------------------------
+    def _moving(self, line: BoundaryLine) -> None:
+        self.boundaryMoving.emit(line.tier, line.index, float(line.value()))
+
+    def _moved(self, line: BoundaryLine) -> None:
+        self.boundaryMoved.emit(line.tier, line.index, float(line.value()))
+
+    def _clicked(self, x: float, y: float) -> None:
+        if self.segmentation is None:
+            return
+        tier = self.tier_at(y)
+        self.intervalClicked.emit(tier, self.segmentation.index_at(tier, x), x)
+
+    def _double_clicked(self, x: float, y: float) -> None:
+        if self.segmentation is None:
+            return
+        tier = self.tier_at(y)
+        self.intervalDoubleClicked.emit(tier, self.segmentation.index_at(tier, x))
+
+    def interval_rect(self, tier: str, index: int) -> QRectF:
+        """Scene rectangle of interval `index` of `tier` (where to edit its label)."""
+        times = self.segmentation.boundaries(tier)
+        lo, hi = ROWS[tier]
+        a = max(float(times[index]), self._span[0])
+        b = min(float(times[index + 1]), self._span[1])
+        return self.vb.mapViewToScene(QRectF(a, lo, max(b - a, 1e-6), hi - lo)).boundingRect()

@@ -65,7 +65,7 @@ def batched_dlt(points3d: np.ndarray, points2d: np.ndarray, observed: np.ndarray
 
 def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.ndarray],
                              reference3d: np.ndarray, *, radius: float = 3.0,
-                             min_points: int = 8, max_rms: float = 1.5
+                             min_points: int = 8, max_rms: float = 1.5, copy: bool = True
                              ) -> tuple[np.ndarray, np.ndarray]:
     """Find rigidly attached markers the tracker lost, from the ones it holds.
 
@@ -79,8 +79,8 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
     ----------
     uv : (n_frames, n_markers, 2) ndarray
     flags : (n_frames, n_markers) uint8 ndarray
-    dets : list of (n_i, 2) ndarray
-        Detections per frame.
+    dets : sequence of (n_i, 2) ndarray
+        Detections per frame (a list or :class:`~analysis.capture.tracking.FrameDots`).
     reference3d : (n_markers, 3) ndarray
         Helmet coordinates (mm) of the reference markers, NaN rows for the others.
     radius, min_points, max_rms : float, int, float
@@ -89,10 +89,11 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
 
     Returns
     -------
-    uv, flags : copies with the recovered positions (flag 0: observed).
+    uv, flags : copies with the recovered positions (flag 0: observed); with
+        ``copy=False`` the arrays given, changed in place.
     """
-    uv = uv.copy()
-    flags = flags.copy()
+    if copy:
+        uv, flags = uv.copy(), flags.copy()
     ref = np.flatnonzero(np.isfinite(np.asarray(reference3d, float)[:, 0]))
     if ref.size <= min_points:
         return uv, flags

@@ -201,16 +201,73 @@ def _as_settings(settings: TrackingSettings | DetectionSettings | None) -> Track
         return TrackingSettings(detection=settings)
     return settings
 
+class FrameDots(Sequence):
+    """Dot centroids of many frames in one growing array (a sequence of ``(n_i, 2)`` views).
+
+    Frame ``i``'s dots are ``points[offsets[i]:offsets[i + 1]]``: 16 bytes per dot and
+    8 per frame, however long the recording, instead of one array object per frame.
+    ``dots[i]`` is a view (do not keep it longer than the sequence).
+    """
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._points = np.empty((max(capacity, 16), 2))
+        self._offsets = np.zeros(max(capacity // 8, 16) + 1, dtype=np.int64)
+        self._n = 0
+
+    @classmethod
+    def of(cls, per_frame: Iterable[np.ndarray]) -> "FrameDots":
+        """The sequence of these ``(n_i, 2)`` arrays."""
+        out = cls()
+        out.extend(per_frame)
+        return out
+
+    def extend(self, per_frame: Iterable[np.ndarray]) -> None:
+        """Append frames' centroids (each ``(n_i, 2)``)."""
+        for d in per_frame:
+            self.append(d)
+
+    def append(self, dots: np.ndarray) -> None:
+        d = np.asarray(dots, dtype=float).reshape(-1, 2)
+        end = self._offsets[self._n]
+        if end + d.shape[0] > self._points.shape[0]:
+            grown = np.empty((max(2 * self._points.shape[0], end + d.shape[0]), 2))
+            grown[:end] = self._points[:end]
+            self._points = grown
+        if self._n + 2 > self._offsets.size:
+            self._offsets = np.concatenate([self._offsets, np.zeros_like(self._offsets)])
+        self._points[end:end + d.shape[0]] = d
+        self._n += 1
+        self._offsets[self._n] = end + d.shape[0]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return FrameDots.of(self[k] for k in range(*i.indices(self._n)))
+        i = int(i)
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(f"frame {i} outside 0..{self._n - 1}")
+        return self._points[self._offsets[i]:self._offsets[i + 1]]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held (the arrays' capacity)."""
+        return int(self._points.nbytes + self._offsets.nbytes)
+
+
 def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
                view: str | None = None, progress: Progress = None, total: int = 0,
-               done: int = 0, batch: int = 16) -> list[np.ndarray]:
-    """Dot centroids of every frame: a list of ``(n_i, 2)`` arrays.
+               done: int = 0, batch: int = 16) -> FrameDots:
+    """Dot centroids of every frame: a sequence of ``(n_i, 2)`` arrays (:class:`FrameDots`).
 
-    Frames are detected `batch` at a time (:func:`detect_batch`).
-    `progress(done + i, total)` is called after each batch; returning False
-    raises :class:`~analysis.errors.Cancelled`.
+    Frames are detected `batch` at a time (:func:`detect_batch`), each batch's
+    frames released before the next is read. `progress(done + i, total)` is called
+    after each batch; returning False raises :class:`~analysis.errors.Cancelled`.
     """
-    out: list[np.ndarray] = []
+    out = FrameDots()
     chunk: list[np.ndarray] = []
 
     def flush() -> None:
@@ -374,7 +431,8 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     return uv, flags
 
 
-def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
+def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int, *, copy: bool = True
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Fill gaps of at most `max_gap` frames between observations by a cubic spline.
 
     Parameters
@@ -385,10 +443,11 @@ def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int) -> tuple[np.ndarr
 
     Returns
     -------
-    uv, flags : copies; filled entries flagged ``filled`` (not ``missing``).
+    uv, flags : copies (with ``copy=False`` the arrays given, filled in place); filled
+        entries flagged ``filled`` (not ``missing``).
     """
-    uv = uv.copy()
-    flags = flags.copy()
+    if copy:
+        uv, flags = uv.copy(), flags.copy()
     if max_gap <= 0:
         return uv, flags
     n = uv.shape[0]
@@ -484,8 +543,8 @@ def link_and_fill(dets: list[np.ndarray], first_positions: np.ndarray,
     s = _as_settings(settings)
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
     if reference3d is not None:
-        uv, flags = recover_reference_points(uv, flags, dets, reference3d)
-    return fill_gaps(uv, flags, s.max_fill_gap)
+        uv, flags = recover_reference_points(uv, flags, dets, reference3d, copy=False)
+    return fill_gaps(uv, flags, s.max_fill_gap, copy=False)
 
 
 def detection_region(settings: TrackingSettings, first_positions: np.ndarray,

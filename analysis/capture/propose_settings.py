@@ -1,0 +1,313 @@
+"""Detection settings proposed from labelled dots, and why a detection found nothing.
+
+A person who has placed the markers in one frame has shown what a dot looks
+like: its polarity, brightness above the surround, size and shape.
+:func:`propose_detection_settings` measures the labelled dots and searches a
+small grid of settings built from those measures for the one that finds every
+labelled dot and the fewest other blobs near them. :func:`why_no_dots` says,
+stage by stage, why a detection found nothing ("no region above the threshold
+60; the image spans 93-140").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Mapping
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from analysis.capture.detect import (DetectionSettings, detect_dots, measure_blobs,
+                                     threshold_stages)
+from analysis.errors import WorkbenchError
+
+
+@dataclass
+class DotMeasures:
+    """What the labelled dots of one view look like (:func:`measure_labelled_dots`).
+
+    Attributes
+    ----------
+    points : (n, 2) ndarray
+        The labelled positions (u, v).
+    contrast : (n,) ndarray
+        Peak (dots bright; inverted first when `dark`) minus the ring median around the dot.
+    area : (n,) ndarray
+        Pixels above half the way from the surround to the peak, connected to the peak.
+    dark : bool
+        The dots are darker than their surround (most of them).
+    """
+
+    points: np.ndarray
+    contrast: np.ndarray
+    area: np.ndarray
+    dark: bool
+
+
+@dataclass
+class SettingsProposal:
+    """The result of :func:`propose_detection_settings`.
+
+    Attributes
+    ----------
+    settings : DetectionSettings
+    found : dict
+        ``{view: labelled dots found (within `tolerance` px)}``.
+    labelled : dict
+        ``{view: labelled dots}``.
+    extra : dict
+        ``{view: dots found that no label names, inside the labels' region}``.
+    tried : int
+        Settings tried.
+    """
+
+    settings: DetectionSettings
+    found: dict[str, int] = field(default_factory=dict)
+    labelled: dict[str, int] = field(default_factory=dict)
+    extra: dict[str, int] = field(default_factory=dict)
+    tried: int = 0
+
+    def lines(self) -> list[str]:
+        """The report, one line per view and one for the settings."""
+        s = self.settings
+        out = [f"{v}: {self.found[v]} of {self.labelled[v]} labelled dots found, "
+               f"{self.extra[v]} other dots near them" for v in self.labelled]
+        out.append(f"settings: {'dark dots (inverted), ' if s.invert else ''}box background "
+                   f"radius {s.background_radius} px, threshold {s.threshold:g}, min contrast "
+                   f"{s.min_contrast:g}, area {s.min_area:g}-{s.max_area:g} px, dilate/erode "
+                   f"{s.dilate}/{s.erode}, min fill {s.min_fill:g}, max eccentricity "
+                   f"{s.max_eccentricity:g} ({self.tried} settings tried)")
+        return out
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    if image.dtype != np.uint8:
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    return image
+
+
+def _disc_stats(gray: np.ndarray, points: np.ndarray, r_in: float, r_ring: tuple[float, float]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point: the largest and smallest grey level within `r_in`, and the ring median."""
+    h, w = gray.shape
+    half = int(np.ceil(r_ring[1]))
+    offs = np.arange(-half, half + 1)
+    iu = np.rint(points[:, 0]).astype(int)
+    iv = np.rint(points[:, 1]).astype(int)
+    rows = np.clip(iv[:, None] + offs, 0, h - 1)
+    cols = np.clip(iu[:, None] + offs, 0, w - 1)
+    patch = gray[rows[:, :, None], cols[:, None, :]].astype(float)
+    d2 = offs[:, None] ** 2 + offs[None, :] ** 2
+    inner = d2 <= r_in ** 2
+    ring = (d2 > r_ring[0] ** 2) & (d2 <= r_ring[1] ** 2)
+    flat = patch.reshape(len(points), -1)
+    return (flat[:, inner.ravel()].max(axis=1), flat[:, inner.ravel()].min(axis=1),
+            np.median(flat[:, ring.ravel()], axis=1))
+
+
+def measure_labelled_dots(gray: np.ndarray, points: np.ndarray, *, max_radius: int = 15
+                          ) -> DotMeasures:
+    """Polarity, contrast and area of labelled dots in one image.
+
+    Parameters
+    ----------
+    gray : (h, w) ndarray
+    points : (n, 2) ndarray
+        Labelled (u, v) positions (NaN rows are dropped).
+    max_radius : int
+        Largest dot radius looked for, pixels.
+
+    Returns
+    -------
+    DotMeasures
+    """
+    gray = _gray(gray)
+    pts = np.asarray(points, float).reshape(-1, 2)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if pts.shape[0] == 0:
+        raise WorkbenchError("no labelled dot to measure")
+    # the polarity and the size from rings growing out to max_radius: the surround is
+    # the first ring whose median stops changing
+    hi, lo, ring = _disc_stats(gray, pts, 1.5, (max_radius - 2.0, float(max_radius)))
+    dark = bool(np.median(ring - lo) > np.median(hi - ring))
+    base = 255 - gray if dark else gray
+    peak, _, bg = _disc_stats(base, pts, 1.5, (max_radius - 2.0, float(max_radius)))
+    half = bg + 0.5 * (peak - bg)
+    size = 2 * max_radius + 1
+    offs = np.arange(-max_radius, max_radius + 1)
+    h, w = base.shape
+    iu = np.rint(pts[:, 0]).astype(int)
+    iv = np.rint(pts[:, 1]).astype(int)
+    rows = np.clip(iv[:, None] + offs, 0, h - 1)
+    cols = np.clip(iu[:, None] + offs, 0, w - 1)
+    patches = base[rows[:, :, None], cols[:, None, :]] > half[:, None, None]
+    areas = np.zeros(len(pts))
+    for k in range(len(pts)):                    # one small patch per labelled dot
+        mask = patches[k].astype(np.uint8)
+        n, lab = cv2.connectedComponents(mask, connectivity=8)
+        centre = lab[max_radius - 1:max_radius + 2, max_radius - 1:max_radius + 2]
+        ids = centre[centre > 0]
+        if ids.size:
+            areas[k] = np.count_nonzero(lab == np.bincount(ids).argmax())
+    areas = np.minimum(areas, size * size)
+    # the contrast the detector measures: the peak over a ring just outside the dot
+    r = np.sqrt(np.maximum(areas, 1) / np.pi)
+    r_dot = float(np.median(r))
+    p2, _, bg2 = _disc_stats(base, pts, max(1.5, r_dot), (r_dot + 1.5, r_dot + 3.5))
+    return DotMeasures(points=pts, contrast=p2 - bg2, area=areas, dark=dark)
+
+
+def _match(found: np.ndarray, labelled: np.ndarray, tol: float) -> int:
+    """Labelled points with a found dot within `tol` (one dot each)."""
+    if found.shape[0] == 0 or labelled.shape[0] == 0:
+        return 0
+    d = np.linalg.norm(labelled[:, None] - found[None], axis=2)
+    cost = np.where(d <= tol, d, 1e6)
+    r, c = linear_sum_assignment(cost)
+    return int((cost[r, c] < 1e6).sum())
+
+
+def _in_region(points: np.ndarray, labelled: np.ndarray, margin: float) -> np.ndarray:
+    lo = labelled.min(axis=0) - margin
+    hi = labelled.max(axis=0) + margin
+    return np.all((points >= lo) & (points <= hi), axis=1)
+
+
+def propose_detection_settings(gray_frames_by_view: Mapping[str, np.ndarray],
+                               labels: Mapping[str, Mapping[str, tuple[float, float]]], *,
+                               base: DetectionSettings | None = None, tolerance: float = 2.0,
+                               margin: float = 40.0) -> tuple[DetectionSettings, SettingsProposal]:
+    """Detection settings under which the labelled dots are found, and little else.
+
+    The labelled dots of each view are measured (:func:`measure_labelled_dots`): their
+    polarity sets `invert`, their size the background radius, the area limits and the
+    morphology, their contrast the threshold and `min_contrast`. A small grid around
+    those values (threshold and contrast as shares of the weakest dots', shape limits)
+    is tried with :func:`~analysis.capture.detect.detect_dots` on every view; the
+    settings finding the most labelled dots, then the fewest other dots inside the
+    labels' bounding box grown by `margin`, are proposed.
+
+    Parameters
+    ----------
+    gray_frames_by_view : mapping
+        ``{view: (h, w) image}``: the labelled frame of each view.
+    labels : mapping
+        ``{view: {marker: (u, v)}}`` (NaN positions are ignored). A view without
+        labels is left out.
+    base : DetectionSettings, optional
+        Settings kept where the proposal has nothing to say (regions of interest,
+        centroid options); default the defaults.
+    tolerance : float
+        A labelled dot counts as found with a detection within this many pixels.
+    margin : float
+        Pixels around the labels' bounding box in which other dots are counted.
+
+    Returns
+    -------
+    settings : DetectionSettings
+    report : SettingsProposal
+
+    Raises
+    ------
+    WorkbenchError
+        When no view has both a frame and labels.
+    """
+    base = base or DetectionSettings()
+    views = [v for v in gray_frames_by_view if labels.get(v)]
+    if not views:
+        raise WorkbenchError("no labelled frame to propose detection settings from: place "
+                             "the markers in one frame first")
+    grays = {v: _gray(gray_frames_by_view[v]) for v in views}
+    pts = {v: np.array([p for p in labels[v].values()], float).reshape(-1, 2) for v in views}
+    pts = {v: p[np.isfinite(p).all(axis=1)] for v, p in pts.items()}
+    meas = {v: measure_labelled_dots(grays[v], pts[v]) for v in views}
+    dark = sum(m.dark for m in meas.values()) * 2 > len(views)
+    contrast = np.concatenate([m.contrast for m in meas.values()])
+    area = np.concatenate([m.area for m in meas.values()])
+    area = area[area > 0] if (area > 0).any() else np.array([12.0])
+    weak = max(float(np.percentile(contrast, 5)), 2.0)
+    a_lo, a_hi = float(np.percentile(area, 5)), float(np.percentile(area, 95))
+    r_hi = np.sqrt(a_hi / np.pi)
+    small = a_lo < 15
+    morph = 0 if small else 1
+    candidates = []
+    for share in (0.3, 0.45, 0.6):
+        for c_share in (0.4, 0.7):
+            for fill, ecc in ((0.8, 0.95), (0.6, 0.98)):
+                candidates.append(replace(
+                    base, invert=dark, enhance="none", background="box",
+                    background_radius=int(max(4, np.ceil(2 * r_hi + 2))),
+                    threshold_mode="fixed", threshold=round(max(1.0, share * weak), 1),
+                    min_contrast=round(c_share * weak, 1), min_peak=0.0,
+                    dilate=morph, erode=morph, min_area=float(max(1, np.floor(0.4 * a_lo))),
+                    max_area=float(np.ceil(3 * a_hi + 10)), min_fill=fill,
+                    max_eccentricity=ecc, min_circularity=0.0, rois={}))
+    best = None
+    for cand in candidates:
+        found, extra = {}, {}
+        for v in views:
+            got = detect_dots(grays[v], cand).centroids
+            found[v] = _match(got, pts[v], tolerance)
+            near = got[_in_region(got, pts[v], margin)]
+            extra[v] = max(0, near.shape[0] - found[v])
+        score = (sum(found.values()), -sum(extra.values()))
+        if best is None or score > best[0]:
+            best = (score, cand, found, extra)
+    _, chosen, found, extra = best
+    chosen = replace(chosen, rois=dict(base.rois))
+    report = SettingsProposal(settings=chosen, found=found,
+                              labelled={v: int(pts[v].shape[0]) for v in views}, extra=extra,
+                              tried=len(candidates))
+    return chosen, report
+
+
+def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
+                view: str | None = None) -> str:
+    """Why :func:`~analysis.capture.detect.detect_dots` finds nothing (or what it found).
+
+    Follows the detection stage by stage and names the first one that leaves
+    nothing: the threshold (with the grey levels the image spans before and after
+    the background removal), the area, shape or border limits, or the contrast.
+
+    Returns
+    -------
+    str
+        One sentence, e.g. ``"no region above the threshold 60; the image spans
+        93-140 (after background removal 0-21)"``.
+    """
+    s = settings or DetectionSettings()
+    st = threshold_stages(_gray(gray), s, view=view)
+    if len(st.dots):
+        return f"{len(st.dots)} dots found"
+    g, flat = st.gray, st.background_removed
+    span = f"the image spans {int(g.min())}-{int(g.max())}"
+    if s.background != "none" and s.background_radius:
+        span += f" (after background removal {int(flat.min())}-{int(flat.max())})"
+    hint = ("; the dots may be dark: try invert" if not s.invert and
+            np.median(g) - g.min() > 2 * (g.max() - np.median(g)) else "")
+    level = st.level
+    if not np.count_nonzero(st.binary):
+        what = f"threshold {level:g}" if np.isfinite(level) else \
+            f"local threshold (block mean + {s.threshold:g})"
+        return f"no region above the {what}; {span}{hint}"
+    blobs = measure_blobs([st.eroded], [flat])
+    if blobs.area.size == 0:
+        return (f"the regions above the threshold {level:g} vanished in the erosion "
+                f"(radius {s.erode}); {span}")
+    n = blobs.area.size
+    reasons = [(np.count_nonzero(blobs.area < s.min_area), f"smaller than {s.min_area:g} px"),
+               (np.count_nonzero(blobs.area > s.max_area), f"larger than {s.max_area:g} px"),
+               (np.count_nonzero((blobs.eccentricity > s.max_eccentricity)
+                                 | (blobs.fill < s.min_fill)
+                                 | (blobs.circularity < s.min_circularity)),
+                "not round enough (eccentricity, fill, circularity)"),
+               (np.count_nonzero(blobs.border) if s.reject_border else 0, "on the border")]
+    said = ", ".join(f"{k} {why}" for k, why in reasons if k)
+    if said:
+        return f"{n} regions above the threshold {level:g}, none kept: {said}; {span}{hint}"
+    return (f"{n} regions above the threshold {level:g}, none with a contrast of "
+            f"{s.min_contrast:g} over its surround; {span}{hint}")

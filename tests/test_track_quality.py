@@ -58,3 +58,43 @@ def test_export_refuses_to_write_an_empty_trajectories_csv(tmp_path):
         with pytest.raises(WorkbenchError, match="nothing to write into trajectories.csv"):
             export_trajectories(session, store, tmp_path / "out")
     assert not (tmp_path / "out" / "trajectories.csv").exists()
+
+
+def test_summary_counts_doubtful_runs_and_shared_dots_and_says_so(tmp_path):
+    from analysis.capture.session_tracking import tracking_summary
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        uv, flags, meta = store.get_tracks("left")
+        flags[10:14, 2] |= DOUBTFUL
+        flags[20, 1] |= DOUBTFUL
+        uv[25, 0] = uv[25, 2]                           # P1 on P3's dot
+        store.put_tracks("left", uv, flags, dict(meta, stereo_checked=True))
+        uv, flags, meta = store.get_tracks("right")
+        store.put_tracks("right", uv, flags, dict(meta, stereo_checked=True))
+        summary = tracking_summary(session, store)
+    assert summary.doubtful_runs == 2 and summary.doubtful == 5
+    assert summary.suspected_swaps == 1
+    assert summary.tracked_share["right"] == pytest.approx(1 - 1 / (4 * 30))   # P4 lost once
+    lines = summary.lines()
+    assert lines[-1].startswith("WARNING") and "2 doubtful runs" in lines[-1]
+    assert "share a dot" in lines[-1]
+
+
+def test_summary_of_clean_tracks_before_calibration_says_what_was_not_checked(tmp_path):
+    from analysis.capture.session_tracking import tracking_summary
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        lines = tracking_summary(session, store).lines()
+    assert not any(line.startswith("WARNING") for line in lines)
+    assert any("calibrate, then track again" in line for line in lines)
+
+
+def test_tracking_that_finds_no_marker_fails_naming_them(tmp_path):
+    from analysis.capture.session_tracking import Tracks, _refuse_empty
+
+    session, _ = _make(tmp_path)
+    empty = Tracks(uv=np.full((5, 2, 2), np.nan), flags=np.ones((5, 2), np.uint8))
+    with pytest.raises(WorkbenchError, match=r"none of the 2 markers.*never found: P1, R1.*Try"):
+        _refuse_empty(session, {"left": empty, "right": empty}, ("P1", "R1"))

@@ -26,6 +26,7 @@ import threading
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, suppress
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,7 @@ from analysis.capture.identify import identify_session, nonrigid_reference_point
 from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings, detect_all,
                                        detection_region, link_and_fill)
 from analysis.errors import WorkbenchError
-from analysis.markers import DOUBTFUL
+from analysis.markers import DOUBTFUL, FIDUCIALS
 from analysis.progress import Progress
 from analysis.session.files import atomic_text
 
@@ -194,6 +195,98 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "
                            f"{int((tr.flags & MISSING != 0).sum())} missing")
     return results
+
+
+@dataclass
+class TrackingSummary:
+    """What a person should know of a session's tracks (:func:`tracking_summary`).
+
+    Attributes
+    ----------
+    tracked_share : dict of float
+        Per view, the share of P1..P4's marker-frames with a position (measured or filled),
+        of those the camera can see, taken as the frames between each marker's first and
+        last position (a marker hidden for good at an end is not counted).
+    doubtful_runs : int
+        Runs of consecutive doubtful frames of one marker in one view.
+    doubtful : int
+        Doubtful marker-frames.
+    suspected_swaps : int
+        Marker-frames where two markers of one view sit on one dot (within 1 px).
+    stereo_checked : bool
+        Whether the tracks were checked against each other (cameras calibrated).
+    """
+
+    tracked_share: dict
+    doubtful_runs: int
+    doubtful: int
+    suspected_swaps: int
+    stereo_checked: bool
+
+    def lines(self) -> list[str]:
+        """The summary as lines of text, the last one a warning when something is doubtful."""
+        share = ", ".join(f"{v} {100 * x:.1f} %" for v, x in self.tracked_share.items())
+        out = [f"tracked P1..P4: {share} of the frames between first and last sighting; "
+               f"{self.doubtful} doubtful positions in {self.doubtful_runs} runs; "
+               f"{self.suspected_swaps} suspected swaps"]
+        worries = []
+        if any(x < 0.99 for x in self.tracked_share.values()):
+            worries.append("P1..P4 less than 99 % tracked")
+        if self.doubtful_runs:
+            worries.append(f"{self.doubtful_runs} doubtful runs (see the gaps list of the "
+                           f"tracking panel)")
+        if self.suspected_swaps:
+            worries.append(f"{self.suspected_swaps} marker-frames where two markers share a dot")
+        if not self.stereo_checked:
+            out.append("identities checked in each view alone: calibrate, then track again to "
+                       "check them against the other view")
+        if worries:
+            out.append("WARNING: " + "; ".join(worries) + ": check these before building "
+                       "on the trajectories")
+        return out
+
+
+def tracking_summary(session, store) -> TrackingSummary | None:
+    """Tracked share, doubtful runs and suspected swaps of the stored tracks (None: none).
+
+    Parameters
+    ----------
+    session : Session
+    store : ProjectStore
+    """
+    from analysis.capture.tracking import flag_runs
+
+    share: dict[str, float] = {}
+    runs = doubtful = swaps = 0
+    checked = True
+    any_tracks = False
+    for view in session.views:
+        got = store.get_tracks(view, corrected=True)
+        if got is None:
+            continue
+        any_tracks = True
+        uv, flags, meta = got
+        names = list(meta.get("markers", []))
+        fid = [names.index(m) for m in FIDUCIALS if m in names]
+        has = np.isfinite(uv[..., 0])[:, fid]
+        frames = np.arange(has.shape[0])[:, None]
+        first = np.where(has, frames, has.shape[0]).min(axis=0)
+        last = np.where(has, frames, -1).max(axis=0)
+        span = (frames >= first) & (frames <= last)
+        share[view] = float(has[span].mean()) if span.any() else 0.0
+        doubt = (flags & DOUBTFUL) != 0
+        doubtful += int(doubt.sum())
+        runs += len(flag_runs(flags, list(meta.get("markers", [str(j) for j in
+                                                            range(flags.shape[1])])),
+                              names=("doubtful",)))
+        d = np.linalg.norm(uv[:, :, None] - uv[:, None], axis=-1)
+        close = np.triu(np.nan_to_num(d, nan=np.inf) < 1.0, k=1)
+        swaps += int(close.sum())
+        checked &= bool(meta.get("stereo_checked", False))
+    if not any_tracks:
+        return None
+    return TrackingSummary(tracked_share=share, doubtful_runs=runs, doubtful=doubtful,
+                           suspected_swaps=swaps, stereo_checked=checked)
 
 
 def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str]) -> None:

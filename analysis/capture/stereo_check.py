@@ -29,13 +29,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import median_filter
+from scipy.ndimage import label, median_filter
 
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, to_head_frame, to_world_frame
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
 from analysis.settings import setting, validate
+
+NOMINAL_FPS = 50.0
+"""The frame rate the window and the jump threshold are given for."""
 
 __all__ = ["StereoCheckSettings", "StereoCheck", "check_stereo", "reproject_residuals"]
 
@@ -50,7 +53,7 @@ class StereoCheckSettings:
         Largest reprojection residual (RMS over the two views) of a consistent match.
     jump_mm : float
         Largest distance of a face marker from its running median over `window` frames
-        (head frame).
+        (head frame), at 50 frames/s (scaled with the frame interval below).
     max_speed_mm_s : float
         Largest speed of a face marker in the head frame (lips peak near 300 mm/s).
     region_mm : float
@@ -133,6 +136,28 @@ def _blame(uv: np.ndarray, window: int) -> np.ndarray:
     filled = np.nan_to_num(filled)
     med = median_filter(filled, size=(window, 1, 1), mode="nearest")
     return np.linalg.norm(uv - med, axis=-1)
+
+
+def _jumps(hf: np.ndarray, filled: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
+    """``(n_frames, n_face)`` positions off their running median by more than the jump
+    threshold, in runs that begin or end with a step (a second difference of half the
+    threshold): an outlier, not a fast but smooth movement. Window and threshold are for
+    50 frames/s and scale with the frame interval."""
+    rate = NOMINAL_FPS / float(fps)
+    window = max(3, int(round(s.window / max(rate, 1.0))) | 1)
+    limit = s.jump_mm * max(rate, 1.0)
+    med = median_filter(np.nan_to_num(filled), size=(window, 1, 1), mode="nearest")
+    core = np.linalg.norm(hf - med, axis=-1) > limit
+    second = np.zeros(core.shape)
+    second[1:-1] = np.linalg.norm(hf[1:-1] - 0.5 * (hf[:-2] + hf[2:]), axis=-1)
+    step = np.nan_to_num(second) > 0.5 * limit
+    runs, count = label(core, structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
+    if count == 0:
+        return core
+    keep = np.zeros(count + 1, bool)
+    keep[np.unique(runs[core & (step | np.roll(step, 1, 0) | np.roll(step, -1, 0))])] = True
+    keep[0] = False
+    return keep[runs]
 
 
 def _interpolate(head: np.ndarray, good: np.ndarray, max_gap: int) -> np.ndarray:
@@ -251,8 +276,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             centre = np.nanmedian(hf, axis=0, keepdims=True)
         region = np.linalg.norm(hf - centre, axis=-1) > s.region_mm
         filled = np.where(seen[..., None], hf, centre)
-        med = median_filter(np.nan_to_num(filled), size=(s.window, 1, 1), mode="nearest")
-        jump = np.linalg.norm(hf - med, axis=-1) > s.jump_mm
+        jump = _jumps(hf, filled, fps, s)
         step = np.linalg.norm(np.diff(hf, axis=0), axis=-1) * fps
         fast = np.zeros_like(jump)
         fast[1:] |= step > s.max_speed_mm_s

@@ -68,6 +68,11 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
                           f"{meta.get('observed', '?')} observed, {meta.get('filled', 0)} filled")
     if tracks:
         out["tracks"] = "; ".join(tracks)
+        if session is not None:
+            from analysis.capture.session_tracking import tracking_summary
+            summary = tracking_summary(session, store)
+            if summary is not None:
+                out["tracks"] += "\n               " + "\n               ".join(summary.lines())
     traj = store.get_arrays("trajectories")
     if traj is not None:
         arrays, meta = traj

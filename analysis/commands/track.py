@@ -57,6 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-identify", action="store_true",
                    help="refuse a view without labels instead of identifying its markers "
                         "automatically (helmet geometry for R1..R15, layout for P1..P4, P2b)")
+    d.add_argument("--settings-from-labels", action="store_true",
+                   help="propose the detection settings from the labelled dots (their "
+                        "polarity, contrast, size and shape) and track with them; options "
+                        "given beside it still win")
     p.add_argument("--save-settings", action="store_true",
                    help="keep these settings in the project for the next runs and the GUI")
     p.add_argument("--export", metavar="DIR", help="also write DIR/markers2d.csv")
@@ -122,7 +126,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         with open_store(session) as store:
             store.check_writable("tracking")    # before the work, not on the write at the end
-            settings = settings_from_args(args, load_tracking_settings(store))
+            base = load_tracking_settings(store)
+            if args.settings_from_labels:
+                from analysis.capture.propose_settings import propose_session_settings
+                proposed, report = propose_session_settings(session, store, base=base.detection)
+                for line in report.lines():
+                    print(line)
+                base = replace(base, detection=proposed)
+            settings = settings_from_args(args, base)
             result = track_session(session, store, settings=settings, progress=progress,
                                    views=views, identify=not args.no_identify,
                                    opencv_threads=1)
@@ -145,6 +156,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"{view}: {int(cols.sum())} markers over {int(rows.sum())} frames: {n_obs} "
               f"positions observed, {n_fill} filled, {n_miss} missing"
               + (f"; never found: {', '.join(unseen)}" if unseen else ""))
+    from analysis.capture.session_tracking import tracking_summary
+    with open_store(session, readonly=True) as store:
+        summary = tracking_summary(session, store)
+    for line in summary.lines() if summary is not None else ():
+        print(line)
     for path in written:
         print(path)
     return 0

@@ -14,7 +14,8 @@ then tracks, calibrates, reconstructs, re-tracks with the stereo check, reconstr
 again, and prints per scene and for the set, against truth: identity swaps (target 0),
 visible marker-frames tracked (>= 99.5 %), centroid RMS (<= 0.1 px), P1..P4 head-frame
 RMS (<= 0.25 mm) and the frames it covers, and the share of wrong positions (more than
-3 px from the truth, or where the marker is not visible) flagged doubtful (100 %).
+3 px from the truth, or observed where the marker is not visible; a position filled over
+an occlusion is not counted) flagged doubtful (100 %).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
     from analysis.capture.reconstruct import reconstruct_session
     from analysis.capture.session_calibration import calibrate_session
     from analysis.capture.session_tracking import track_session
-    from analysis.markers import DOUBTFUL, FIDUCIALS
+    from analysis.markers import DOUBTFUL, FIDUCIALS, FILLED
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate import read_truth
@@ -69,7 +70,9 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
             vis = np.isfinite(t[..., 0])
             have = np.isfinite(uv[..., 0])
             err = np.linalg.norm(uv - t, axis=-1)
-            wrong = have & (~vis | (err > 3.0))
+            filled = (flags & FILLED) != 0
+            # a filled position over an occlusion cannot be checked: not counted
+            wrong = have & np.where(filled, vis & (err > 3.0), ~vis | (err > 3.0))
             doubt = (flags & DOUBTFUL) != 0
             out["visible"] += sc["visible"]
             out["right"] += sc["tracked_share"] * sc["visible"]

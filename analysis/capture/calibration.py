@@ -692,6 +692,11 @@ def read_calibration_json(path: str | Path) -> dict[str, CameraCalibration]:
             out[view] = CameraCalibration.from_dict(view, cam)
         except WorkbenchError as exc:
             raise CalibrationError(exc.message, path=path) from None
+        except (TypeError, ValueError, AttributeError, KeyError, IndexError,
+                OverflowError) as exc:     # a value of the wrong type or size
+            raise CalibrationError(f"camera '{view}' is malformed ({type(exc).__name__}: "
+                                   f"{str(exc).splitlines()[0] if str(exc) else ''})",
+                                   path=path) from None
     return out
 
 
@@ -740,7 +745,13 @@ def read_dlt_file(path: str | Path, views: Sequence[str]) -> dict[str, np.ndarra
         raise CalibrationError("DLT coefficient file not found", path=path)
     names = list(views)
     rows: list[list[float]] = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), 1):
+    try:
+        text_lines = path.read_text(encoding="utf-8-sig").splitlines()
+    except UnicodeDecodeError as exc:
+        raise CalibrationError(f"not UTF-8 text (byte {exc.start})", path=path) from None
+    except OSError as exc:
+        raise CalibrationError(f"cannot be read: {exc.strerror}", path=path) from None
+    for lineno, line in enumerate(text_lines, 1):
         text = line.strip()
         if not text:
             continue

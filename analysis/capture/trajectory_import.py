@@ -271,6 +271,7 @@ def read_trajectory_csv(path: str | Path, *, rate: float | None = None,
         step = 1.0 / file_rate
         if rate is not None and abs(rate - file_rate) > 1e-3 * rate:
             raise WorkbenchError(f"the times say {file_rate:g} samples/s, not {rate:g}", path=path)
+        _check_span(float(uniq[-1] - uniq[0]), key_name, path)
         index = np.rint((uniq - uniq[0]) / step).astype(int)
         t_first = float(uniq[0])
     else:
@@ -278,6 +279,7 @@ def read_trajectory_csv(path: str | Path, *, rate: float | None = None,
             raise WorkbenchError("the file numbers frames and gives no time_s: give its "
                                  "sampling rate (--rate)", path=path)
         file_rate = float(rate)
+        _check_span(float(uniq[-1] - uniq[0]) / file_rate, key_name, path)
         index = np.rint(uniq - uniq[0]).astype(int)
         t_first = float(uniq[0]) / file_rate
     n = int(index[-1]) + 1
@@ -287,6 +289,18 @@ def read_trajectory_csv(path: str | Path, *, rate: float | None = None,
     res[index] = residual * (scale if fmt == "csv-long" else 1.0)
     return MarkerData(names=names, points=full, rate=file_rate, residual=res, path=path,
                       format=fmt, t_first=t_first)
+
+
+MAX_SPAN_S = 6 * 3600.0
+"""Longest time a trajectory file may span: a session lasts minutes; more is a wrong time,
+frame number or unit (read as is, it would fill memory with empty samples)."""
+
+
+def _check_span(span_s: float, key_name: str, path: Path) -> None:
+    if not span_s <= MAX_SPAN_S:
+        raise WorkbenchError(f"the samples span {span_s:.6g} s by their '{key_name}' column, "
+                             f"more than {MAX_SPAN_S / 3600:g} hours: is a time or frame number "
+                             "wrong, or in another unit?", path=path)
 
 
 def read_marker_file(path: str | Path, *, rate: float | None = None,

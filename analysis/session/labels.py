@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from analysis.errors import ManifestError
-from analysis.session.manifest import Session, read_json
+from analysis.session.manifest import Session, finite_number, read_json
 
 
 @dataclass
@@ -68,8 +68,7 @@ def read_labels_file(session: Session) -> Labels:
             if uv is None:
                 continue
             if (not isinstance(uv, (list, tuple)) or len(uv) != 2
-                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                               and math.isfinite(x) for x in uv)):
+                    or not all(finite_number(x) for x in uv)):
                 raise ManifestError(f"'{view}.{marker}' must be [u, v], got {uv!r}", path=path)
             pts[marker] = (float(uv[0]), float(uv[1]))
         labels.points[view] = pts

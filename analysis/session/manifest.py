@@ -138,13 +138,31 @@ class Session:
         return data
 
 
+def finite_number(value: Any) -> bool:
+    """Whether a JSON value is a finite number (not a bool, not an int beyond a float)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _fail(path: Path, message: str) -> None:
     raise ManifestError(message, path=path)
 
 
 def _check_type(path: Path, key: str, value: Any, types: tuple[type, ...], what: str) -> None:
     if isinstance(value, bool) or not isinstance(value, types):
-        _fail(path, f"key '{key}' must be {what}, got {type(value).__name__} {value!r}")
+        _fail(path, f"key '{key}' must be {what}, got {type(value).__name__} {_shown(value)}")
+    if isinstance(value, str) and "\x00" in value and what == "a path string":
+        _fail(path, f"key '{key}' holds a NUL character, which no file name has")
+
+
+def _shown(value: Any, limit: int = 80) -> str:
+    """`value`'s repr, cut to `limit` characters (a message stays one readable line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def read_json(path: Path) -> Any:
@@ -160,6 +178,10 @@ def read_json(path: Path) -> Any:
                             path=path, line=exc.lineno) from None
     except (OSError, UnicodeDecodeError) as exc:
         _fail(path, f"cannot be read: {exc}")
+    except RecursionError:
+        _fail(path, "not valid JSON: nested too deeply")
+    except ValueError as exc:       # e.g. an integer of more digits than Python reads
+        _fail(path, f"not valid JSON: {str(exc).splitlines()[0]}")
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -189,8 +211,7 @@ def load_helmet(path: Path) -> dict[str, np.ndarray]:
             _fail(path, f"reference point {name} is missing")
     for name, xyz in data["points"].items():
         arr = np.asarray(xyz, dtype=object)
-        if arr.shape != (3,) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                        and math.isfinite(v) for v in arr):
+        if arr.shape != (3,) or not all(finite_number(v) for v in arr):
             _fail(path, f"point {name} must be three finite numbers, got {xyz!r}")
         points[name] = np.asarray(xyz, dtype=float)
     return points
@@ -255,7 +276,7 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
     if data["version"] < 1:
         _fail(path, f"manifest version must be >= 1, got {data['version']}")
     _check_type(path, "fps", data["fps"], (int, float), "a number")
-    fps = float(data["fps"])
+    fps = float(data["fps"]) if finite_number(data["fps"]) else math.inf
     if not (math.isfinite(fps) and 0 < fps <= 1000):
         _fail(path, f"key 'fps' must be between 0 and 1000, got {data['fps']!r}")
     cams_raw = data["cameras"]

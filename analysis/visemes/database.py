@@ -102,6 +102,9 @@ def read_database(path: str | Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DatabaseError(f"cannot read the viseme database: {exc.strerror}", path=path) from None
+    except UnicodeDecodeError as exc:
+        raise DatabaseError(f"not UTF-8 text (byte {exc.start}): a viseme database is UTF-8 "
+                            "JSON", path=path) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -140,23 +140,6 @@ def _in_window_terms(fn):
     return wrapped
 
 
-def _in_window_terms(fn):
-    """`fn` with the messages of its WorkbenchErrors in the window's terms
-    (:func:`in_window_terms`: the window's buttons, not command lines)."""
-    import functools
-
-    @functools.wraps(fn)
-    def wrapped(*args, **kwargs):
-        from analysis.errors import WorkbenchError
-        try:
-            return fn(*args, **kwargs)
-        except WorkbenchError as exc:
-            exc.message = in_window_terms(exc.message)
-            exc.args = (str(exc),)
-            raise
-    return wrapped
-
-
 # -- long jobs (run in capture_app.workers.Worker) ---------------------------------------
 def estimate_offsets(session) -> dict:
     """``{view: OffsetEstimate}`` from the audio tracks (``estimate_start_frames``)."""
@@ -164,7 +147,6 @@ def estimate_offsets(session) -> dict:
     return estimate_start_frames(session)
 
 
-@_in_window_terms
 @_in_window_terms
 def track(session, store, settings=None, progress: Progress = None):
     """Track both views (``track_session``); `settings` a TrackingSettings or None (saved ones)."""
@@ -174,7 +156,6 @@ def track(session, store, settings=None, progress: Progress = None):
 
 
 @_in_window_terms
-@_in_window_terms
 def calibrate(session, store, frame: int | None = None, progress: Progress = None):
     """Calibrate both cameras (``calibrate_session``), from the labels of `frame` if given."""
     from analysis.capture.session_calibration import calibrate_session
@@ -183,7 +164,6 @@ def calibrate(session, store, frame: int | None = None, progress: Progress = Non
 
 
 @_in_window_terms
-@_in_window_terms
 def reconstruct(session, store, progress: Progress = None):
     """Triangulate and express in the head frame (``reconstruct_session``)."""
     from analysis.capture.reconstruct import reconstruct_session
@@ -191,7 +171,6 @@ def reconstruct(session, store, progress: Progress = None):
     return reconstruct_session(session, store, progress=progress)
 
 
-@_in_window_terms
 @_in_window_terms
 def find_targets(session, store, progress: Progress = None):
     """The articulatory target of every phone (``targets_session``, Section 3.4), stored."""
@@ -474,424 +453,15 @@ class FacePicture:
     """
 
     def __init__(self, animation, size: tuple[int, int] = (480, 400)):
-        from analysis.animation.deform import Deformer, jaw_motion
+        from analysis.animation.deform import Deformer
         from analysis.animation.face import face_for, rest_markers
         from analysis.animation.render import albedo, face_camera
 
         self.animation = animation
         self.mesh, self.weights = face_for(rest_markers(animation), animation.tmj.centre)
         self.deformer = Deformer(self.weights)
-        self.jaw = np.asarray(jaw_motion(animation.tmj, animation.n_frames), float).reshape(-1, 3)
-        self.displacements = animation.displacements()
-        self.camera = face_camera(self.mesh.vertices, size)
-        self.skin = albedo(self.mesh).astype(np.float32)
-        regions = self.skin.copy()
-        w = self.weights
-        regions[w.group >= 4] = regions[w.group >= 4] * 0.4 + np.array([0.1, 0.3, 0.9]) * 0.6
-        regions[(w.group == 2) | (w.group == 3)] = (regions[(w.group == 2) | (w.group == 3)] * 0.4
-                                                    + np.array([0.1, 0.8, 0.3]) * 0.6)
-        regions[w.group == 1] = regions[w.group == 1] * 0.6 + np.array([0.9, 0.8, 0.2]) * 0.4
-        self.regions = regions
-        self.n_frames = animation.n_frames
-
-    def vertices(self, frame: int) -> np.ndarray:
-        """``(n_vertices, 3)`` the deformed mesh of `frame` (a reused buffer)."""
-        k = int(np.clip(frame, 0, self.n_frames - 1))
-        return self.deformer(self.displacements[k], self.jaw[k])
-
-    def image(self, frame: int, *, regions: bool = False) -> np.ndarray:
-        """``(h, w, 3)`` uint8 picture of the face in `frame` (regions: the spheroid regions
-        tinted, jaw yellow, upper green, lower blue)."""
-        from analysis.animation.render import CAVITY, mouth_cavity, rasterise, shade
-
-        verts = self.vertices(frame).astype(np.float64)
-        apex, pocket = mouth_cavity(self.mesh, verts[None])
-        faces = np.concatenate([np.asarray(self.mesh.faces), pocket])
-        allv = np.concatenate([verts, apex])
-        uv, z = self.camera.project(allv)
-        base = np.concatenate([self.regions if regions else self.skin, [CAVITY]])
-        front, back = shade(allv, np.asarray(self.mesh.faces), base, self.camera)
-        front, back = front.astype(np.float32), back.astype(np.float32)
-        front[-1] = back[-1] = CAVITY * 0.7
-        img = rasterise(uv, z, faces, front, back, self.camera.size)
-        return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
-
-    def markers(self, frame: int) -> np.ndarray:
-        """``(4, 2)`` pixels of P1..P4 in `frame`."""
-        k = int(np.clip(frame, 0, self.n_frames - 1))
-        return self.camera.project(self.animation.positions[k])[0]
-
-    def tmj_axis(self, frame: int, half_mm: float = 60.0) -> np.ndarray:
-        """``(2, 2)`` pixels of the ends of the TMJ rotation axis (lateral, through the
-        centre moved by the jaw's translation in `frame`)."""
-        k = int(np.clip(frame, 0, self.n_frames - 1))
-        c = np.asarray(self.animation.tmj.centre, float).copy()
-        c[1:] += self.jaw[k, 1:]
-        ends = np.stack([c - [half_mm, 0, 0], c + [half_mm, 0, 0]])
-        return self.camera.project(ends)[0]
-
-
-# -- the whole workflow (the checklist) -------------------------------------------------------
-@_in_window_terms
-def export_all(session, store, out_dir, progress: Progress = None):
-    """Every export whose results exist (``export_results``); the report's skipped lines
-    are in the window's terms. Returns ``(written paths, skipped lines)``."""
-    from analysis.exports import export_results
-    if progress is not None:
-        progress(0, 1)
-    report_ = export_results(session, store, out_dir)
-    if progress is not None:
-        progress(1, 1)
-    return list(report_.written), [in_window_terms(s) for s in report_.skipped_lines()]
-
-
-def workflow_state(session_model) -> dict[str, tuple[str, str]]:
-    """The state of every step of a session: ``{step: (state, detail)}`` with state
-    ``"done"``, ``"out of date"`` or ``"to do"`` (from the store and its digests)."""
-    s = session_model
-    store = s.store
-    kinds = set(store.summary())
-    has = lambda k: any(x == k or x.startswith(k + "/") for x in kinds)  # noqa: E731
-    views = list(s.views)
-    out: dict[str, tuple[str, str]] = {}
-    labelled = [v for v in views if store.labels(v)[1]]
-    out["label"] = (("done", f"{len(labelled)} of {len(views)} views labelled") if labelled
-                    else ("to do", "place the markers by hand in one frame"))
-    cals = [v for v in views if store.get_calibration(v)]
-    out["calibrate"] = (("done", f"{len(cals)} of {len(views)} cameras") if len(cals) == len(views)
-                        and views else ("to do", f"{len(cals)} of {len(views)} cameras"))
-    tracked = [v for v in views if store.get_tracks(v) is not None]
-    out["track"] = (("done", f"{len(tracked)} of {len(views)} views")
-                    if len(tracked) == len(views) and views
-                    else ("to do", f"{len(tracked)} of {len(views)} views"))
-    n_corr = len(store.summary().get("corrections", []))
-    out["correct"] = (("done", "corrections saved") if n_corr else
-                      (("done", "nothing corrected (check the gaps list)") if tracked
-                       else ("to do", "after tracking")))
-    if has("trajectories"):
-        stale = s.trajectories_out_of_date()
-        out["triangulate"] = (("out of date", "the tracks or the calibration changed since")
-                              if stale else ("done", "3D trajectories in the head frame"))
-    else:
-        out["triangulate"] = ("to do", "after calibrating and tracking")
-    seg = store.get_segmentation()
-    out["segment"] = (("done", f"{sum(1 for p in seg.get('phones', []) if str(p[2]).strip())} "
-                       "phones") if seg else ("to do", "words and phones of the audio"))
-    if seg and seg.get("confidence"):
-        out["correct segmentation"] = ("to do", "check the doubtful boundaries")
-    else:
-        out["correct segmentation"] = (("done", "") if seg else ("to do", "after segmenting"))
-    targets = store.get_targets()
-    if targets:
-        out["targets"] = (("out of date", "the segmentation was replaced since")
-                          if targets_out_of_date(store) else ("done", f"{len(targets)} targets"))
-    else:
-        out["targets"] = ("to do", "after triangulating and segmenting")
-    clustering = store.get_clustering()
-    if clustering is not None:
-        stale = clustering_out_of_date(store) if targets else None
-        out["visemes"] = (("out of date", "the targets changed since") if stale
-                          else ("done", f"{len(clustering.get('visemes', []))} visemes"))
-    else:
-        out["visemes"] = ("to do", "after the targets")
-    db = store.get_visemes()
-    if db is not None:
-        stale = clustering is not None and (
-            out["visemes"][0] != "done" or db.get("clustering", {}).get("phonemes")
-            != clustering.get("phonemes") or db.get("edits", {}).get("applied", [])
-            != [e for e in store.viseme_edits()])
-        out["database"] = (("out of date", "the clustering or the decisions changed since")
-                           if stale else ("done", f"{len(db.get('visemes', []))} visemes"))
-    else:
-        out["database"] = ("to do", "after the visemes")
-    out["preview"] = (("done", "") if db is not None else
-                      ("to do", "the shipped database until the session has its own"))
-    out["export"] = ("to do", "whenever results exist")
-    return out
-
-
-# -- visemes: clustering, a person's decisions, the database (the viseme panel) ------------
-def clustering_settings(store):
-    """The ``ClusteringSettings`` the stored clustering was made with (defaults when none)."""
-    from analysis.visemes.clustering import ClusteringSettings
-    stored = store.get_clustering() if store is not None else None
-    return ClusteringSettings.from_dict(stored["settings"]) if stored else ClusteringSettings()
-
-
-def clustering_settings_with(settings, **changes):
-    """`settings` with `changes` (k_min, k_max, runs, seed, separation_factor...), checked."""
-    from dataclasses import replace
-    return replace(settings, **changes).validate()
-
-
-@_in_window_terms
-def cluster(session, store, settings=None, progress: Progress = None) -> dict:
-    """Cluster the stored targets into visemes (``cluster_session``, Section 3.5), stored;
-    a person's decisions are kept and apply over the new clustering."""
-    from analysis.visemes.build import cluster_session
-    store.check_writable("clustering the visemes")
-    return cluster_session(session, store, settings=settings, progress=progress)
-
-
-def clustering_out_of_date(store) -> bool | None:
-    """Whether the stored clustering was made from other targets (``clustering_out_of_date``);
-    None without a clustering."""
-    from analysis.visemes.build import clustering_out_of_date as stale
-    return stale(store)
-
-
-def targets_out_of_date(store) -> bool | None:
-    """Whether the stored targets were found on a segmentation that was replaced since."""
-    from analysis.commands.info import targets_out_of_date as stale
-    return stale(store)
-
-
-def viseme_state(store) -> dict:
-    """What the viseme panel shows, from the store.
-
-    Returns
-    -------
-    dict
-        ``clustering`` (the record or None), ``out_of_date`` (bool or None),
-        ``realisations`` (list of Realisation, empty without targets), ``visemes``
-        (the ``VisemeSet`` after a person's edits, or None), ``edits`` (the stored
-        decisions) and ``problem`` (why there are no visemes to show, or None).
-    """
-    from analysis.errors import WorkbenchError
-    from analysis.visemes.build import session_realisations
-    from analysis.visemes.decisions import apply_edits
-
-    out = {"clustering": store.get_clustering(), "out_of_date": None, "realisations": [],
-           "visemes": None, "edits": list(store.viseme_edits()), "problem": None}
-    try:
-        out["realisations"] = session_realisations(store)
-    except WorkbenchError as exc:
-        out["problem"] = in_window_terms(exc.message)
-        return out
-    if out["clustering"] is None:
-        out["problem"] = in_window_terms("no viseme clustering yet: run `visemes cluster` first")
-        return out
-    out["out_of_date"] = clustering_out_of_date(store)
-    out["visemes"] = apply_edits(out["clustering"], out["edits"], out["realisations"])
-    return out
-
-
-@_in_window_terms
-def viseme_decision(store, op: str, *args, **kwargs) -> dict:
-    """Record one decision (``analysis.visemes.decisions``: move, exclude, merge, split,
-    rename), checked against the current visemes; returns the edit stored."""
-    from analysis.visemes import decisions
-    if op not in decisions.EDIT_OPS:
-        raise ValueError(f"unknown viseme decision {op!r}")
-    store.check_writable("a viseme decision")
-    return getattr(decisions, op)(store, *args, **kwargs)
-
-
-def undo_viseme_decision(store) -> dict | None:
-    """Take back the last decision (``decisions.undo``); returns it."""
-    from analysis.visemes import decisions
-    return decisions.undo(store)
-
-
-def redo_viseme_decision(store, edit: dict) -> None:
-    """Record a decision taken back before (the same edit, as it was stored)."""
-    store.add_viseme_edit(dict(edit))
-
-
-@_in_window_terms
-def build_database(session, store, progress: Progress = None) -> dict:
-    """The viseme database of the session (``visemes_session``: clusters first when there is
-    no clustering or it is out of date, applies a person's decisions), stored."""
-    from analysis.visemes.build import visemes_session
-    store.check_writable("the viseme database")
-    return visemes_session(session, store, progress=progress)
-
-
-def viseme_table(session, store) -> list[dict]:
-    """The paper's Tables 1 and 2 of the current visemes (the clustering with a person's
-    decisions), built in memory (``session_database``, ``table_rows``); nothing stored."""
-    from analysis.visemes.build import session_database
-    from analysis.visemes.database import table_rows
-    return table_rows(session_database(session, store))
-
-
-def viseme_table_rows(db: dict) -> list[dict]:
-    """The database as the paper's Tables 1 and 2 (``table_rows``)."""
-    from analysis.visemes.database import table_rows
-    return table_rows(db)
-
-
-def export_database(db: dict, json_path=None, csv_path=None) -> list:
-    """Write the database (visemes.json) and/or its tables (CSV), atomically."""
-    from analysis.visemes.database import write_database, write_table_csv
-    out = []
-    if json_path:
-        out.append(write_database(json_path, db))
-    if csv_path:
-        out.append(write_table_csv(csv_path, db))
-    return out
-
-
-def plane_of(targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A 2-D picture of 12-D targets ``(n, 12)``: their first two principal components.
-
-    Returns
-    -------
-    xy : (n, 2) ndarray
-        mm along the components (zero where there is no spread).
-    share : (2,) ndarray
-        The share of the variance each component holds.
-    """
-    x = np.asarray(targets, dtype=float).reshape(len(targets), -1)
-    xy, share = np.zeros((len(x), 2)), np.zeros(2)
-    if len(x) < 2:
-        return xy, share
-    c = x - x.mean(axis=0)
-    _, s, vt = np.linalg.svd(c, full_matrices=False)
-    k = min(2, len(s))
-    xy[:, :k] = c @ vt[:k].T
-    total = float(np.sum(s ** 2))
-    if total > 0:
-        share[:k] = s[:k] ** 2 / total
-    return xy, share
-
-
-def davies_bouldin_curve(clustering: dict, phoneme: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """``(k, index)`` of the Davies-Bouldin curve of a phoneme's clustering, and its k."""
-    ph = (clustering or {}).get("phonemes", {}).get(phoneme)
-    if not ph:
-        return np.zeros(0), np.zeros(0), 0
-    items = sorted((int(k), float(v)) for k, v in ph.get("db_index", {}).items())
-    k = np.array([a for a, _ in items], float)
-    return k, np.array([b for _, b in items], float), int(ph.get("k", 0))
-
-
-# -- the window's own words for what analysis says ------------------------------------------
-WINDOW_BUTTONS = {
-    "track": "'Track both views' (Detection and tracking panel)",
-    "calibrate": "'Calibrate both cameras' (Calibration panel)",
-    "reconstruct": "'Triangulate' (Calibration panel)",
-    "segment": "'Align all' (Segmentation panel)",
-    "targets": "'Find targets' (Trajectories panel)",
-    "cluster": "'Cluster' (Visemes panel)",
-    "database": "'Build database' (Visemes panel)",
-    "export": "Export > Export all results",
-}
-"""The button of the window that does what each ``visemes`` subcommand does."""
-
-
-def in_window_terms(text: str) -> str:
-    """`text` with every "run `visemes STEP ...`" replaced by the window's button for STEP
-    (:data:`WINDOW_BUTTONS`), so that a message names what the window offers."""
-    import re
-
-    def button(m) -> str:
-        step = m.group(2)
-        return f"press {WINDOW_BUTTONS[step]}" if step in WINDOW_BUTTONS else m.group(0)
-
-    text = re.sub(r"(run\s+)?[`']visemes (\w+)[^`']*[`']",
-                  lambda m: button(m) if m.group(2) in WINDOW_BUTTONS else m.group(0), text)
-    return text
-
-
-# -- the face preview (Section 4) ------------------------------------------------------------
-def animation_formats() -> list[tuple[str, str]]:
-    """``(suffix, description)`` of every animation export (glTF, MP4, C3D, CSV, cues)."""
-    from analysis.animation.export_formats import FORMAT_MODULES, FORMATS
-    import importlib
-    for module in FORMAT_MODULES:
-        importlib.import_module(module)
-    return [(s, f.description) for s, f in FORMATS.items()]
-
-
-def preview_database(store):
-    """The viseme database the face preview uses: the session's (stored) when it has one,
-    else the shipped default. Returns ``(VisemeSet, where)``."""
-    from analysis.animation.visemedb import load_database, parse_database
-    data = store.get_visemes() if store is not None else None
-    if data:
-        return parse_database(data, path="project.sqlite"), "the session's database"
-    return load_database(), "the shipped default database"
-
-
-@_in_window_terms
-def session_animation(session, store, db, *, fps: float = 50.0):
-    """The animation of the session's own segmentation with its audio (``synthesize``)."""
-    from analysis.animation import timeline as tl
-    from analysis.animation.synthesis import synthesize
-    from analysis.errors import WorkbenchError
-    data = store.get_segmentation()
-    if not data:
-        raise WorkbenchError(in_window_terms("the session has no segmentation yet: run "
-                                             "`visemes segment` first"))
-    line = tl.from_segmentation(data, source=f"session {session.folder.name}",
-                                audio_path=session.audio)
-    return synthesize(line, db, fps=fps)
-
-
-def text_animation(text: str, db, *, voice: str = "pt-br", fps: float = 50.0,
-                   progress: Progress = None):
-    """The animation of typed text spoken by eSpeak NG (``from_text`` then ``synthesize``)."""
-    from analysis.animation import timeline as tl
-    from analysis.animation.synthesis import synthesize
-    report_ = progress or (lambda d, t: True)
-    report_(0, 2)
-    line = tl.from_text(text, voice=voice)
-    report_(1, 2)
-    anim = synthesize(line, db, fps=fps)
-    report_(2, 2)
-    return anim
-
-
-def animation_audio(animation) -> tuple[np.ndarray, int] | None:
-    """Mono samples and rate of an animation's sound (synthesized, or its recording)."""
-    if animation.audio is not None and animation.sample_rate:
-        return np.asarray(animation.audio, np.float32).ravel(), int(animation.sample_rate)
-    if animation.audio_path:
-        from analysis.session.audio import read_audio
-        x, sr = read_audio(animation.audio_path)
-        return np.asarray(x, np.float32), int(sr)
-    return None
-
-
-def export_animation(animation, path, progress: Progress = None):
-    """Write `animation` in the format its suffix names (glb, mp4, c3d, csv, tsv/json cues)."""
-    from pathlib import Path
-
-    from analysis.animation.export_formats import format_for
-    path = Path(path)
-    fmt = format_for(path)
-    if path.suffix.lower() == ".mp4":
-        from analysis.animation.render import export_mp4
-        return export_mp4(animation, path, progress=progress)
-    if progress is not None:
-        progress(0, 1)
-    out = fmt.write(animation, path)
-    if progress is not None:
-        progress(1, 1)
-    return out
-
-
-class FacePicture:
-    """The face of one animation, deformed a frame at a time (``Deformer``, Section 4.4) and
-    drawn by the software rasteriser (``analysis.animation.render``) into an RGB image.
-
-    Parameters
-    ----------
-    animation : Animation
-    size : (int, int)
-        Width and height of the pictures.
-    """
-
-    def __init__(self, animation, size: tuple[int, int] = (480, 400)):
-        from analysis.animation.deform import Deformer, jaw_motion
-        from analysis.animation.face import face_for, rest_markers
-        from analysis.animation.render import albedo, face_camera
-
-        self.animation = animation
-        self.mesh, self.weights = face_for(rest_markers(animation), animation.tmj.centre)
-        self.deformer = Deformer(self.weights)
-        self.jaw = np.asarray(jaw_motion(animation.tmj, animation.n_frames), float).reshape(-1, 3)
+        tmj = animation.tmj      # rows (angle from rest, ty, tz): the Deformer's input
+        self.jaw = np.stack([tmj.rotation_angle, tmj.ty, tmj.tz], axis=-1).astype(float)
         self.displacements = animation.displacements()
         self.camera = face_camera(self.mesh.vertices, size)
         self.skin = albedo(self.mesh).astype(np.float32)

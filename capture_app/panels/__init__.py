@@ -34,6 +34,11 @@ def _segmentation(ctx, parent):
     return SegmentationPanel(ctx, parent)
 
 
+def _face(ctx, parent):
+    from capture_app.panels.face import FacePanel
+    return FacePanel(ctx, parent)
+
+
 _RIGHT = Qt.DockWidgetArea.RightDockWidgetArea
 _BOTTOM = Qt.DockWidgetArea.BottomDockWidgetArea
 
@@ -43,4 +48,5 @@ PANELS = (
     ("trajectories", "Trajectories", _trajectories, _BOTTOM),
     ("visemes", "Visemes", _visemes, _BOTTOM),
     ("segmentation", "Segmentation", _segmentation, _BOTTOM),
+    ("face", "Face preview", _face, _BOTTOM),
 )

@@ -58,7 +58,8 @@ def test_database_round_trip(db_path, truth):
 def test_trajectories_csv_has_the_session_columns(animation, tmp_path):
     path = write_animation(animation, tmp_path / "t.csv")
     rows = list(csv.DictReader(path.open(encoding="utf-8")))
-    assert list(rows[0]) == ["frame", "time_s", "marker", "x", "y", "z", "residual_mm"]
+    assert list(rows[0]) == ["frame", "time_s", "marker", "x", "y", "z", "residual_mm",
+                            "quality"]
     assert len(rows) == 4 * animation.n_frames
     assert {r["residual_mm"] for r in rows} == {""}
     k = animation.n_frames // 2

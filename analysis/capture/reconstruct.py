@@ -260,22 +260,29 @@ def _doubtful(session: Session, group: CameraGroup, views: list[str], tracks: di
 # -- exports ----------------------------------------------------------------------------
 
 def write_trajectories_csv(path: str | Path, head: np.ndarray, residual_mm: np.ndarray,
-                           markers: list[str], fps: float) -> Path:
-    """Write ``trajectories.csv``: frame, time_s, marker, x, y, z (head frame, mm), residual_mm.
+                           markers: list[str], fps: float, *,
+                           quality: np.ndarray | None = None) -> Path:
+    """Write ``trajectories.csv``: frame, time_s, marker, x, y, z (head frame, mm),
+    residual_mm, quality.
 
     One row per session frame and marker that was reconstructed (rows with
-    no 3D position are left out), ordered by frame then marker.
+    no 3D position are left out), ordered by frame then marker. ``quality`` is
+    ``measured``, ``filled`` or ``doubtful`` (:func:`analysis.markers.quality` of the
+    trajectories' flags), empty where `quality` is None.
     """
+    from analysis.markers import QUALITIES
+
     path = Path(path)
     with atomic_text(path, newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["frame", "time_s", "marker", "x", "y", "z", "residual_mm"])
+        w.writerow(["frame", "time_s", "marker", "x", "y", "z", "residual_mm", "quality"])
         ok = np.all(np.isfinite(head), axis=-1)
         for f, j in zip(*np.nonzero(ok)):
             x, y, z = head[f, j]
             r = residual_mm[f, j]
+            q = QUALITIES[int(quality[f, j])] if quality is not None else ""
             w.writerow([int(f), f"{f / fps:.6f}", markers[j], f"{x:.4f}", f"{y:.4f}",
-                        f"{z:.4f}", f"{r:.4f}" if np.isfinite(r) else ""])
+                        f"{z:.4f}", f"{r:.4f}" if np.isfinite(r) else "", q])
     return path
 
 
@@ -320,9 +327,12 @@ def export_trajectories(session: Session, store, out_dir: str | Path) -> list[Pa
                              path=session.project_path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    q = arrays.get("quality")
+    if q is None and "flags" in arrays:
+        q = quality(arrays["flags"])
     return [write_trajectories_csv(out / "trajectories.csv", arrays["head"],
                                    arrays["residual_mm"], list(meta["markers"]),
-                                   float(meta.get("fps", session.fps)))]
+                                   float(meta.get("fps", session.fps)), quality=q)]
 
 
 def export_reconstruction(session: Session, store, out_dir: str | Path) -> list[Path]:

@@ -7,6 +7,13 @@ cameras) is written to a temporary folder; ``--synthetic`` writes plain moving
 dots instead. Decoding both views and tracking both views (decode, detect,
 link, fill, store) are timed in interleaved runs; prints wall and CPU time per
 frame and the ratio tracking / decoding (target <= 1.5: decoding is the floor).
+
+    .venv/bin/python benchmarks/bench_tracking.py --memory [--lengths 500,1000,2000]
+
+tracks synthetic sessions of increasing length, each in its own process, and
+prints the peak resident memory of tracking (``ru_maxrss`` less the process's
+before tracking) against the length, the growth per frame (least squares) and
+the estimate for a 1-hour two-camera session at 50 frames/s (target < 1 GB).
 """
 
 from __future__ import annotations
@@ -74,7 +81,14 @@ def main() -> None:
     ap.add_argument("--corpus", default="papa,tite,lhalhe", help="words of the simulation")
     ap.add_argument("--synthetic", action="store_true")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--memory", action="store_true", help="peak memory against the length")
+    ap.add_argument("--lengths", default="500,1000,2000", help="frames per view of --memory")
+    ap.add_argument("--measure-one", metavar="FOLDER", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.measure_one:
+        return measure_one(Path(args.measure_one))
+    if args.memory:
+        return memory([int(n) for n in args.lengths.split(",")])
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -128,6 +142,64 @@ def main() -> None:
     stages(session, n)
     if tmp is not None:
         tmp.cleanup()
+
+
+def measure_one(folder: Path) -> None:
+    """Track `folder` in this process; print JSON: RSS before, peak RSS after (MB), seconds."""
+    import json
+    import resource
+
+    from analysis.capture.session_tracking import track_session
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    session = load_session(folder)
+    with open_store(session) as store:
+        before = _rss_mb()
+        t0 = time.perf_counter()
+        track_session(session, store, opencv_threads=1)
+        sec = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"before_mb": before, "peak_mb": after, "seconds": sec}))
+
+
+def _rss_mb() -> float:
+    """Resident memory now (MB; Linux), else the peak so far."""
+    import resource
+
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def memory(lengths: list[int]) -> None:
+    """Peak memory of tracking synthetic sessions of `lengths` frames, each in a fresh process."""
+    import json
+    import subprocess
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in lengths:
+            folder = Path(tmp) / f"s{n}"
+            folder.mkdir()
+            synthetic_session(folder, n)
+            out = subprocess.run([sys.executable, __file__, "--measure-one", str(folder)],
+                                 capture_output=True, text=True, check=True).stdout
+            got = json.loads(out.strip().splitlines()[-1])
+            rows.append((n, got["before_mb"], got["peak_mb"], got["seconds"]))
+            print(f"{n:7d} frames/view: peak RSS {got['peak_mb']:7.1f} MB (before tracking "
+                  f"{got['before_mb']:6.1f} MB; tracking {got['peak_mb'] - got['before_mb']:6.1f} MB)"
+                  f"  {got['seconds']:6.1f} s")
+    n = np.array([r[0] for r in rows], float)
+    peak = np.array([r[2] for r in rows], float)
+    slope, icept = np.polyfit(n, peak, 1) if n.size > 1 else (0.0, peak[0])
+    hour = 3600 * 50
+    print(f"growth {1024 * slope:.2f} KB per frame (both views); 1 hour at 50 frames/s "
+          f"({hour} frames/view): about {icept + slope * hour:.0f} MB (target < 1024 MB)")
 
 
 def stages(session, n: int) -> None:

@@ -117,6 +117,21 @@ def threshold_stages(gray: np.ndarray, settings, view: str | None = None):
         float(got.level)
 
 
+def propose_detection(session, store, detection=None):
+    """Detection settings proposed from the labelled dots (``propose_session_settings``):
+    ``(DetectionSettings, report lines)``; `detection` the current settings (kept where
+    the proposal says nothing, e.g. regions of interest)."""
+    from analysis.capture.propose_settings import propose_session_settings
+    settings, report = propose_session_settings(session, store, base=detection)
+    return settings, report.lines()
+
+
+def why_no_dots(gray: np.ndarray, settings, view: str | None = None) -> str:
+    """Why the detector finds nothing in `gray` (``why_no_dots``), or how many it finds."""
+    from analysis.capture.propose_settings import why_no_dots as why
+    return why(gray, settings, view=view)
+
+
 def to_gray(image: np.ndarray) -> np.ndarray:
     """Grey ``(h, w)`` uint8 of an RGB ``(h, w, 3)`` or grey picture."""
     from analysis.capture.detect import to_gray as gray
@@ -530,21 +545,22 @@ def workflow_state(session_model) -> dict[str, tuple[str, str]]:
     ``"done"``, ``"out of date"`` or ``"to do"`` (from the store and its digests)."""
     s = session_model
     store = s.store
-    kinds = set(store.summary())
+    summary = store.summary()
+    kinds = set(summary)
     has = lambda k: any(x == k or x.startswith(k + "/") for x in kinds)  # noqa: E731
     views = list(s.views)
     out: dict[str, tuple[str, str]] = {}
     labelled = [v for v in views if store.labels(v)[1]]
     out["label"] = (("done", f"{len(labelled)} of {len(views)} views labelled") if labelled
                     else ("to do", "place the markers by hand in one frame"))
-    cals = [v for v in views if store.get_calibration(v)]
+    cals = [v for v in views if v in summary.get("calibration", ())]
     out["calibrate"] = (("done", f"{len(cals)} of {len(views)} cameras") if len(cals) == len(views)
                         and views else ("to do", f"{len(cals)} of {len(views)} cameras"))
-    tracked = [v for v in views if store.get_tracks(v) is not None]
+    tracked = [v for v in views if f"tracks/{v}" in kinds or v in summary.get("tracks", ())]
     out["track"] = (("done", f"{len(tracked)} of {len(views)} views")
                     if len(tracked) == len(views) and views
                     else ("to do", f"{len(tracked)} of {len(views)} views"))
-    n_corr = len(store.summary().get("corrections", []))
+    n_corr = len(summary.get("corrections", []))
     out["correct"] = (("done", "corrections saved") if n_corr else
                       (("done", "nothing corrected (check the gaps list)") if tracked
                        else ("to do", "after tracking")))
@@ -635,6 +651,22 @@ def segmentation_from_dict(data: dict | None, duration: float):
 def _data_end(data: dict) -> float:
     ends = [float(r[1]) for tier in ("words", "phones") for r in data.get(tier, ()) or ()]
     return max(ends, default=0.0)
+
+
+def segmentation_dict(segmentation) -> dict:
+    """The store form of `segmentation`, as ``Segmentation.to_dict`` gives it, built from its
+    boundary and label arrays (a few ms for a 10-minute recording where ``to_dict``, one
+    Interval record per interval, takes tens)."""
+    out: dict = {}
+    for name in ("words", "phones"):
+        t = segmentation.boundaries(name).tolist()
+        out[name] = [[a, b, lab] for a, b, lab in zip(t[:-1], t[1:], segmentation.labels(name))]
+    if segmentation.aligner is not None:
+        out["aligner"] = segmentation.aligner
+    conf = segmentation.confidence_points()
+    if len(conf):
+        out["confidence"] = [[float(t), round(float(c), 4)] for t, c in conf]
+    return out
 
 
 def save_segmentation(store, data: dict) -> None:

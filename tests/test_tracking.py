@@ -125,13 +125,17 @@ def test_track_session_stores_tracks_by_session_frame(dot_session, tmp_path):
     assert float(hit[0]["u"]) == fix[0] and float(hit[0]["time_s"]) == pytest.approx(0.2)
 
 
-def test_track_session_cancels_and_stores_nothing(dot_session):
-    folder, _ = dot_session
+def test_track_session_cancelled_keeps_the_frames_tracked(dot_session):
+    folder, paths = dot_session
     session = load_session(folder)
     with open_store(session) as store:
         with pytest.raises(Cancelled):
             track_session(session, store, progress=lambda d, t: d < 10)
-        assert store.get_tracks("left") is None
+        # the first batch (16 frames) of the left view was detected before the cancel
+        uv, flags, meta = store.get_tracks("left")
+        assert meta["partial"] and meta["frames_done"] == 16
+        assert np.linalg.norm(uv[:16] - paths["left"][:16], axis=2).max() < 0.2
+        assert np.all(flags[16:] == MISSING)
 
 
 def test_track_session_sets_opencv_threads_only_when_asked_and_restores_them(dot_session,

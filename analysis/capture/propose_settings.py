@@ -311,3 +311,38 @@ def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
         return f"{n} regions above the threshold {level:g}, none kept: {said}; {span}{hint}"
     return (f"{n} regions above the threshold {level:g}, none with a contrast of "
             f"{s.min_contrast:g} over its surround; {span}{hint}")
+
+
+def propose_session_settings(session, store=None, *, base: DetectionSettings | None = None
+                             ) -> tuple[DetectionSettings, SettingsProposal]:
+    """:func:`propose_detection_settings` from a session's labelled frames.
+
+    The labels are the project's where a view has any, else ``labels.json``
+    (:func:`~analysis.session.labels.load_labels`); each view's labelled frame is read
+    from its video.
+
+    Raises
+    ------
+    WorkbenchError
+        When no view has labels (naming where they would be), or a labelled frame was
+        not recorded by its camera.
+    """
+    from analysis.session.labels import load_labels
+    from analysis.session.stereo import StereoMedia
+
+    labels = load_labels(session, store)
+    views = [v for v in session.views if labels.points.get(v)]
+    if not views:
+        where = "labels.json" if session.labels_path.is_file() else \
+            "the project (the window's Label step)"
+        raise WorkbenchError(f"no labelled dots to propose detection settings from: place the "
+                             f"markers in one frame ({where}) first", path=session.folder)
+    frames = {}
+    with StereoMedia(session) as media:
+        for v in views:
+            gray = media.frame(v, int(labels.frame[v]), gray=True)
+            if gray is None:
+                raise WorkbenchError(f"labelled frame {labels.frame[v]} was not recorded by "
+                                     f"camera '{v}'", path=session.labels_path)
+            frames[v] = gray
+    return propose_detection_settings(frames, {v: labels.points[v] for v in views}, base=base)

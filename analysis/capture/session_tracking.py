@@ -31,9 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.capture import track_checkpoint
 from analysis.capture.identify import identify_session, nonrigid_reference_points, relabel_fiducials
-from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings, detect_all,
-                                       detection_region, link_and_fill)
+from analysis.capture.tracking import (FILLED, MISSING, FrameDots, Tracks, TrackingSettings,
+                                       detect_all, detection_region, link_and_fill)
 from analysis.errors import WorkbenchError
 from analysis.markers import DOUBTFUL, FIDUCIALS
 from analysis.progress import Progress
@@ -61,8 +62,8 @@ def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
 
 def track_session(session, store, *, settings: TrackingSettings | None = None,
                   progress: Progress = None, views: Iterable[str] | None = None,
-                  identify: bool = True, opencv_threads: int | None = None
-                  ) -> dict[str, Tracks]:
+                  identify: bool = True, opencv_threads: int | None = None,
+                  resume: bool = True, checkpoint_every: int = 500) -> dict[str, Tracks]:
     """Track every view of a session and store the automatic results.
 
     Parameters
@@ -76,7 +77,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         Default: the project's saved settings, else the defaults.
     progress : callable, optional
         ``progress(done, total)`` over the frames of all views; returning
-        False cancels (:class:`~analysis.errors.Cancelled`), storing nothing.
+        False cancels (:class:`~analysis.errors.Cancelled`). A cancelled,
+        failed or killed run keeps its work (:mod:`~analysis.capture.track_checkpoint`).
     views : iterable of str, optional
         Only these views.
     identify : bool
@@ -88,6 +90,15 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         restored afterwards. It is process-wide state, so the default (None)
         leaves it alone, as a GUI sharing the process needs; the command line
         passes 1, so that OpenCV's worker threads do not compete with the views'.
+    resume : bool
+        Reuse the detections an interrupted run saved with the same settings, and
+        decode only the frames after them (linking is redone over every frame, so
+        corrections still win). False starts over.
+    checkpoint_every : int
+        Frames of detections saved per transaction while a view is tracked. When
+        a run is interrupted (cancel, Ctrl-C, an error) its tracks so far are stored
+        too, flagged ``partial`` in their meta (complete tracks of an earlier run
+        are kept instead).
 
     Returns
     -------
@@ -138,11 +149,30 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             for c in store.corrections(view):
                 if c.marker in col and lo <= c.frame < hi:
                     anchors.setdefault(c.frame - lo, {})[col[c.marker]] = (c.u, c.v)
-            frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
             det, key = detection_region(s, first, anchors, view)
-            dets = detect_all(frames, det, view=key, progress=shared.for_view(view),
-                              total=total)
             start = label_frame - lo
+            fp = track_checkpoint.fingerprint(view, det.to_dict(), key, (lo, hi),
+                                              session.cameras[view].video)
+            dets = track_checkpoint.load(store, view, fp) if resume else FrameDots()
+            saver = track_checkpoint.Checkpoints(store, view, fp, saved=len(dets),
+                                                 every=checkpoint_every)
+            if len(dets):
+                store.log("track", f"view {view}: resumed after the {len(dets)} frames an "
+                                   f"interrupted run detected")
+                shared.for_view(view)(len(dets), total)
+            frames = (g for _, g in media.iter_gray(view, lo + len(dets), hi,
+                                                    prefetch=s.prefetch))
+            try:
+                detect_all(frames, det, view=key, progress=shared.for_view(view),
+                           total=total, out=dets, on_batch=saver)
+            except BaseException:
+                track_checkpoint.keep_partial(
+                    store, view, dets, saver, first, s, start=start, anchors=anchors,
+                    reference3d=reference3d, n_total=n_total, lo=lo,
+                    meta={"markers": list(markers), "settings": s.to_dict(),
+                          "label_frame": label_frame,
+                          "start_frame": int(session.cameras[view].start_frame)})
+                raise
             part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
                                                 reference3d=reference3d)
             if view in automatic:
@@ -191,6 +221,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             "observed": observed, "filled": int((tr.flags & FILLED != 0).sum()),
             "doubtful": int((tr.flags & DOUBTFUL != 0).sum()),
             "stereo_checked": stereo is not None})
+        track_checkpoint.clear(store, view)
         store.log("track", f"view {view}: {observed} marker-frames observed, "
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "
                            f"{int((tr.flags & MISSING != 0).sum())} missing")

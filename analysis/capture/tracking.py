@@ -17,7 +17,7 @@ videos, labels, corrections and store) is :mod:`analysis.capture.session_trackin
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
@@ -252,6 +252,18 @@ class FrameDots(Sequence):
             raise IndexError(f"frame {i} outside 0..{self._n - 1}")
         return self._points[self._offsets[i]:self._offsets[i + 1]]
 
+    def packed(self, start: int = 0, stop: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Frames ``start..stop-1`` as ``(points (N, 2), counts (n,))`` (a copy)."""
+        stop = self._n if stop is None else min(int(stop), self._n)
+        a, b = self._offsets[start], self._offsets[stop]
+        return self._points[a:b].copy(), np.diff(self._offsets[start:stop + 1])
+
+    def extend_packed(self, points: np.ndarray, counts: np.ndarray) -> None:
+        """Append frames given as :meth:`packed` returns them."""
+        bounds = np.concatenate([[0], np.cumsum(np.asarray(counts, dtype=np.int64))])
+        pts = np.asarray(points, float).reshape(-1, 2)
+        self.extend(pts[bounds[i]:bounds[i + 1]] for i in range(len(counts)))
+
     @property
     def nbytes(self) -> int:
         """Bytes held (the arrays' capacity)."""
@@ -260,19 +272,25 @@ class FrameDots(Sequence):
 
 def detect_all(frames: Iterable[np.ndarray], settings: DetectionSettings, *,
                view: str | None = None, progress: Progress = None, total: int = 0,
-               done: int = 0, batch: int = 16) -> FrameDots:
+               done: int = 0, batch: int = 16, out: FrameDots | None = None,
+               on_batch: Callable[[FrameDots], None] | None = None) -> FrameDots:
     """Dot centroids of every frame: a sequence of ``(n_i, 2)`` arrays (:class:`FrameDots`).
 
     Frames are detected `batch` at a time (:func:`detect_batch`), each batch's
-    frames released before the next is read. `progress(done + i, total)` is called
-    after each batch; returning False raises :class:`~analysis.errors.Cancelled`.
+    frames released before the next is read. `progress(done + len(out), total)` is
+    called after each batch; returning False raises :class:`~analysis.errors.Cancelled`.
+    With `out` the frames are appended there (frames already in it count as done),
+    so a caller keeps what was detected when the detection is cancelled or fails;
+    `on_batch(out)` is called after each batch (e.g. to save a checkpoint).
     """
-    out = FrameDots()
+    out = FrameDots() if out is None else out
     chunk: list[np.ndarray] = []
 
     def flush() -> None:
         out.extend(d.centroids for d in detect_batch(chunk, settings, view=view))
         chunk.clear()
+        if on_batch is not None:
+            on_batch(out)
         report(progress, done + len(out), total, what="tracking cancelled")
 
     for gray in frames:

@@ -61,6 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="propose the detection settings from the labelled dots (their "
                         "polarity, contrast, size and shape) and track with them; options "
                         "given beside it still win")
+    p.add_argument("--restart", action="store_true",
+                   help="start over instead of resuming from what an interrupted run kept")
     p.add_argument("--save-settings", action="store_true",
                    help="keep these settings in the project for the next runs and the GUI")
     p.add_argument("--export", metavar="DIR", help="also write DIR/markers2d.csv")
@@ -136,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
             settings = settings_from_args(args, base)
             result = track_session(session, store, settings=settings, progress=progress,
                                    views=views, identify=not args.no_identify,
-                                   opencv_threads=1)
+                                   opencv_threads=1, resume=not args.restart)
             if args.save_settings:
                 save_tracking_settings(store, settings)
             written = export_markers2d(session, store, args.export) if args.export else []

@@ -28,6 +28,7 @@ pass, phone models trained on the recording itself re-align it (:mod:`analysis.s
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -173,6 +174,28 @@ def _boundaries(syn: Synthesis, pad_s: float) -> tuple[np.ndarray, list[str], li
 PLAUSIBLE_RATES = (70.0, 520.0)
 
 
+_WORD = re.compile(r"[\w'’-]+")
+
+
+def phrase_text(text: str, regions: np.ndarray) -> str:
+    """`text` as eSpeak NG should say it for a recording with speech `regions`.
+
+    Words are separated by any white space or punctuation. When the recording pauses
+    between most of its words (a list of prompts said one by one), the words are joined
+    by commas, so that the synthesis pauses too, however the text separated them
+    (spaces, new lines): said without pauses, a prompt list lasts a third of the
+    recording and is refused as not its text. A sentence said in one breath is kept as
+    it is.
+    """
+    words = _WORD.findall(text)
+    if len(words) < 2:
+        return text
+    pauses = max(len(regions) - 1, 0)
+    if pauses < 0.5 * (len(words) - 1):
+        return text
+    return ", ".join(words)
+
+
 def _fit_rate(text: str, voice: str, pitch: int, speech_s: float, *,
               check: bool = False) -> tuple[int, Synthesis]:
     probe = synthesize(text, voice=voice, rate=175, pitch=pitch)
@@ -235,6 +258,7 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     a = max(s0 - s.pad_s, 0.0)
     b = min(s1 + s.pad_s, len(x) / sample_rate)
     seg_x = x[int(a * sample_rate):int(np.ceil(b * sample_rate))]
+    text = phrase_text(text, regions)
     base_rate, probe = _fit_rate(text, voice, s.pitches[0], s1 - s0, check=check_rate)
     # features at the synthesizer's rate: only the recording is resampled
     fs = replace(s.features, sample_rate=probe.sample_rate)

@@ -99,3 +99,38 @@ def test_real_low_contrast_particles():
     assert settings.invert
     assert report.found["cam"] >= 0.95 * 344
     assert report.extra["cam"] <= 0.6 * 344
+
+
+def test_cli_track_settings_from_labels_on_low_contrast_video(tmp_path, capsys):
+    """Dots at a fifth of their contrast (the image spans about 95-145): the defaults find
+    none; --settings-from-labels finds every marker in every frame."""
+    import av
+
+    from _media_helpers import moving_markers, write_dot_session, write_video
+    from analysis.cli import main
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    n = 20
+    paths = {"left": moving_markers(n, seed=7), "right": moving_markers(n, seed=8)}
+    folder = write_dot_session(tmp_path / "dim", paths, start_frames=(0, 0))
+    for view in ("left", "right"):
+        src = folder / f"{view}.avi"
+        with av.open(str(src)) as f:
+            frames = [fr.to_ndarray(format="gray") for fr in f.decode(video=0)]
+        dim = [(g.astype(float) * 0.2 + 95).astype(np.uint8) for g in frames]
+        src.unlink()
+        write_video(src, dim, codec="mjpeg", quality=2)
+    assert main(["track", str(folder), "--quiet", "--restart"]) == 2
+    err = capsys.readouterr().err
+    assert "never found: R1, R2, R3, R4, R5, R6" in err
+    assert "In left's labelled frame: no region above the threshold 60; the image spans" in err
+    assert "--settings-from-labels" in err
+    assert main(["track", str(folder), "--quiet", "--restart", "--settings-from-labels",
+                 "--save-settings"]) == 0
+    text = capsys.readouterr().out
+    assert "left: 6 of 6 labelled dots found" in text
+    assert "left: 6 markers over 20 frames: 120 positions observed, 0 filled, 0 missing" in text
+    with open_store(load_session(folder)) as store:
+        saved = store.get_document("settings", "tracking")["detection"]
+    assert saved["threshold"] < 60 and saved["min_contrast"] < 80

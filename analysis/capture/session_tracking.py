@@ -136,6 +136,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                      path=session.labels_path)
         shared = _SharedProgress(progress, views, total)
         view_dets: dict[str, list[np.ndarray]] = {}
+        why: dict[str, str] = {}                    # view -> why it found no dot at all
         cpus = dict(zip(views, _cpu_groups(len(views))))
 
         def one_view(view: str) -> Tracks:
@@ -173,6 +174,9 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                           "label_frame": label_frame,
                           "start_frame": int(session.cameras[view].start_frame)})
                 raise
+            if len(dets) and dets.n_dots == 0:
+                from analysis.capture.propose_settings import why_no_dots
+                why[view] = why_no_dots(media.frame(view, label_frame, gray=True), det, view=key)
             part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
                                                 reference3d=reference3d)
             if view in automatic:
@@ -211,7 +215,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         store.put_labels(view, frame, placed, source="automatic")
         store.log("track", f"view {view}: {len(placed)} markers identified automatically "
                            f"in frame {frame}")
-    _refuse_empty(session, results, markers)
+    _refuse_empty(session, results, markers, why)
     stereo = _stereo_pass(session, store, results, view_dets)
     for view, tr in results.items():
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
@@ -320,14 +324,18 @@ def tracking_summary(session, store) -> TrackingSummary | None:
                            suspected_swaps=swaps, stereo_checked=checked)
 
 
-def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str]) -> None:
-    """Raise when no view found any marker in any frame (nothing is stored then)."""
+def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str],
+                  why: dict[str, str] | None = None) -> None:
+    """Raise when no view found any marker in any frame (nothing is stored then);
+    `why` says per view why the detector found no dot (:func:`why_no_dots`)."""
     if not results or any(np.isfinite(tr.uv[..., 0]).any() for tr in results.values()):
         return
+    said = "".join(f" In {v}'s labelled frame: {w}." for v, w in (why or {}).items())
     raise WorkbenchError(
         f"tracking found none of the {len(markers)} markers in any frame of "
         f"{', '.join(results)} (never found: {', '.join(markers)}): the detector finds no dot "
-        f"where the labels are. Try: check the labelled frame in the window (View > Tracking), "
+        f"where the labels are.{said} Try: `visemes track --settings-from-labels` (settings "
+        f"from the labelled dots), check the labelled frame in the window (View > Tracking), "
         f"lower --threshold or --min-contrast of `visemes track`, or label the "
         f"dots again", path=session.labels_path)
 

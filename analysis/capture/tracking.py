@@ -265,6 +265,11 @@ class FrameDots(Sequence):
         self.extend(pts[bounds[i]:bounds[i + 1]] for i in range(len(counts)))
 
     @property
+    def n_dots(self) -> int:
+        """Dots over all frames."""
+        return int(self._offsets[self._n])
+
+    @property
     def nbytes(self) -> int:
         """Bytes held (the arrays' capacity)."""
         return int(self._points.nbytes + self._offsets.nbytes)

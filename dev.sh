@@ -50,7 +50,14 @@ setup_python() {
 }
 
 setup_node() {
-  # the Khronos glTF validator for the glTF export test (tests/package.json); optional
+  # the Khronos glTF validator for the glTF export test (tests/package.json); Node.js and npm
+  # from Debian where the machine has no Node.js; without them the test skips, saying why
+  if ! command -v node >/dev/null 2>&1; then
+    echo "dev.sh: installing Node.js and npm (for the glTF validator)" >&2
+    $(need_sudo) apt-get update -qq || true
+    DEBIAN_FRONTEND=noninteractive $(need_sudo) apt-get install -y -qq --no-install-recommends nodejs npm >/dev/null \
+      || echo "dev.sh: could not install Node.js; the glTF validation test will be skipped" >&2
+  fi
   if command -v npm >/dev/null 2>&1 && [ ! -f tests/node_modules/gltf-validator/package.json ]; then
     echo "dev.sh: installing the glTF validator (npm) into tests/node_modules" >&2
     (cd tests && npm install --no-audit --no-fund --silent >/dev/null) \

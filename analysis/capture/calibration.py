@@ -697,6 +697,11 @@ def read_calibration_json(path: str | Path) -> dict[str, CameraCalibration]:
             raise CalibrationError(f"camera '{view}' is malformed ({type(exc).__name__}: "
                                    f"{str(exc).splitlines()[0] if str(exc) else ''})",
                                    path=path) from None
+        with np.errstate(over="ignore", invalid="ignore"):
+            finite = bool(np.isfinite(out[view].camera.P).all())
+        if not finite:
+            raise CalibrationError(f"camera '{view}': its values are too large to make a "
+                                   "projection matrix of finite numbers", path=path)
     return out
 
 

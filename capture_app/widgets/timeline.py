@@ -11,6 +11,21 @@ from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
 
 
+class OffsetSpinBox(QSpinBox):
+    """A camera offset: the mouse wheel changes it only once the box has the keyboard focus
+    (clicked or tabbed into), so that scrolling past the timeline never moves a camera."""
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)  # the wheel does not give it the focus
+
+    def wheelEvent(self, event) -> None:
+        if self.hasFocus():
+            super().wheelEvent(event)
+        else:
+            event.ignore()  # to whatever lies beneath, as if the box were not there
+
+
 class TimelineWidget(QWidget):
     """Slider and buttons over a :class:`FrameModel`; offsets over a :class:`SessionModel`."""
 
@@ -136,12 +151,13 @@ class TimelineWidget(QWidget):
             return
         for view, cam in self.session.session.cameras.items():
             label = QLabel(f"{view} start", self.offset_box)
-            spin = QSpinBox(self.offset_box)
+            spin = OffsetSpinBox(self.offset_box)
             spin.setRange(-100000, 100000)
             spin.setKeyboardTracking(False)
             spin.setValue(cam.start_frame)
             spin.setToolTip(f"Session frame shown by frame 0 of the {view} video "
-                            "(written to session.json at once)")
+                            "(written to session.json at once; click into the box before "
+                            "the mouse wheel changes it)")
             spin.valueChanged.connect(lambda value, v=view: self._set_offset(v, value))
             spin.editingFinished.connect(lambda s=spin: self._focus_views(s))
             self.offset_lay.addWidget(label)
@@ -151,6 +167,12 @@ class TimelineWidget(QWidget):
     def _set_offset(self, view: str, value: int) -> None:
         from capture_app.models.edits import SetStartFrame
 
+        tracked = [v for v in self.session.session.cameras if self.session.tracks(v) is not None]
+        if tracked and not self.ask_offset_change(view, value, tracked):
+            self.messages.info(f"{view} camera: start_frame left at "
+                               f"{self.session.session.cameras[view].start_frame} (not changed)")
+            self._offsets_changed()
+            return
         command = SetStartFrame(self.session, view, value, self.messages)
         try:
             self.session.set_start_frame(view, value)
@@ -161,6 +183,26 @@ class TimelineWidget(QWidget):
         if self.undo is not None:
             self.undo.push(command)  # already applied: its first redo changes nothing
         self.messages.info(f"{view} camera: start_frame = {value} (saved to session.json)")
+
+    def ask_offset_change(self, view: str, value: int, tracked: list[str]) -> bool:
+        """Whether to change a camera's offset while tracks exist (they were made with the
+        old one). No dialog where none can be shown (offscreen): changed, and the window
+        warns about the tracks that no longer fit."""
+        from PySide6.QtGui import QGuiApplication
+        from PySide6.QtWidgets import QMessageBox
+
+        if not self.isVisible() or QGuiApplication.platformName() in ("offscreen", "minimal"):
+            return True
+        old = self.session.session.cameras[view].start_frame
+        answer = QMessageBox.question(
+            self, "Change the camera offset?",
+            f"Set the {view} camera's start frame from {old} to {value}?\n\n"
+            f"The tracks of {', '.join(tracked)} were made with the current offsets: after "
+            "the change they no longer sit on the dots until tracked again. session.json is "
+            "written at once (Undo sets it back).",
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.Cancel,
+            QMessageBox.StandardButton.Cancel)
+        return answer == QMessageBox.StandardButton.Yes
 
     def _offsets_changed(self) -> None:
         if not self.session.is_open:

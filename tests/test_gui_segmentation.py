@@ -246,3 +246,15 @@ def test_screenshot_of_the_panel(tmp_path, speech_session):
                  "--settings", str(tmp_path / "s.ini")]) == 0
     img = QImage(str(out))
     assert img.width() > 400 and img.height() > 200
+
+
+def test_the_store_form_is_the_models():
+    from analysis.speech.segmentation import Segmentation
+    from capture_app import backend
+
+    seg = Segmentation(WORDS, PHONES, duration=2.0, aligner="espeak-dtw",
+                       confidence=[[0.5, 0.91234], [0.62, 0.2]])
+    seg.move_boundary("phones", 3, 0.6)
+    assert backend.segmentation_dict(seg) == seg.to_dict()
+    plain = Segmentation(WORDS, [], duration=2.0)
+    assert backend.segmentation_dict(plain) == plain.to_dict()

@@ -2,10 +2,11 @@
 
 One history: every edit of the segmentation editor is one :class:`SegmentationEdit` in the
 window's undo stack, holding the store form before and after. The edit itself is made by the
-segmentation model's own methods (``move_boundary``, ``split``, ``merge``...) on a copy of
-the current segmentation, which checks it and keeps the tiling; that copy's one-step history
-of its own is dropped, so the model's undo is never used in the window. Every edit (and its
-undo and redo) is written to the project at once (``store.put_segmentation``).
+segmentation model's own methods (``move_boundary``, ``split``, ``merge``...), which check
+it and keep the tiling; the object edited is then replaced by one rebuilt from the store form
+written, so the model's own history is dropped and its undo is never used in the window.
+Every edit (and its undo and redo) is written to the project at once
+(``store.put_segmentation``).
 """
 
 from __future__ import annotations
@@ -96,6 +97,8 @@ class SegmentationDoc(QObject):
         self.audio_error: str | None = None
         self.segmentation = backend.segmentation_from_dict(None, 0.0)
         self.load_error: str | None = None
+        self._data: dict | None = None      # the store form of `segmentation`
+        self._written: dict | None = None   # what put() just wrote (no need to read it back)
         session.opened.connect(self._opened)
         session.closed.connect(self._closed)
         session.segmentationChanged.connect(self.reload)
@@ -116,6 +119,7 @@ class SegmentationDoc(QObject):
         self.reload()
 
     def _closed(self) -> None:
+        self._data = None
         self.samples = np.zeros(0, np.float32)
         self.audio_error = None
         self.audioChanged.emit()
@@ -124,7 +128,11 @@ class SegmentationDoc(QObject):
 
     def reload(self) -> None:
         """Read the segmentation from the project again."""
-        data = self.session.segmentation() if self.session.is_open else None
+        if self._written is not None:
+            data, self._written = self._written, None
+        else:
+            data = self.session.segmentation() if self.session.is_open else None
+        self._data = data
         audio_s = len(self.samples) / self.sample_rate
         try:
             self.segmentation = backend.segmentation_from_dict(data, audio_s)
@@ -136,7 +144,7 @@ class SegmentationDoc(QObject):
 
     def data(self) -> dict | None:
         """The store form of what is in the project now (None: no segmentation yet)."""
-        return self.session.segmentation() if self.session.is_open else None
+        return self._data if self.session.is_open else None
 
     def put(self, data: dict | None) -> None:
         """Write the store form `data` to the project (None: remove it) and redraw."""
@@ -147,10 +155,11 @@ class SegmentationDoc(QObject):
             store.delete_document("segmentation", "current")
         else:
             backend.save_segmentation(store, data)
+        self._written = data
         self.session.results_changed("segmentation")
 
     def edit(self, text: str, change: Callable[[Any], Any]) -> Any:
-        """Apply ``change(segmentation)`` to a copy of the segmentation and push it as one
+        """Apply ``change(segmentation)`` to the segmentation and push the result as one
         undoable edit named `text`; returns what `change` returned.
 
         Raises
@@ -161,14 +170,18 @@ class SegmentationDoc(QObject):
         """
         if not self.session.is_open:
             raise ValueError("no session is open")
-        seg = self.segmentation.copy()
-        out = change(seg)
-        self.replace(seg, text)
+        seg = self.segmentation
+        out = change(seg)   # the model's edits change nothing when they refuse
+        try:
+            self.replace(seg, text)
+        except BaseException:
+            self.reload()   # not saved: back to what the project holds
+            raise
         return out
 
     def replace(self, segmentation, text: str) -> None:
         """Make `segmentation` the project's, as one undoable edit named `text`."""
-        self.undo.push(SegmentationEdit(self, segmentation.to_dict(), text))
+        self.undo.push(SegmentationEdit(self, backend.segmentation_dict(segmentation), text))
 
 
 class SegmentationEdit(Edit):

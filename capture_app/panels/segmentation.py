@@ -663,7 +663,7 @@ class SegmentationPanel(QWidget):
     def _job_edit(self, seg, text: str, before) -> bool:
         from capture_app.models.segmentation import SegmentationEdit
 
-        edit = SegmentationEdit(self.doc, seg.to_dict(), text)
+        edit = SegmentationEdit(self.doc, backend.segmentation_dict(seg), text)
         edit.before = before
         try:
             self.ctx.undo.push(edit)

@@ -38,6 +38,21 @@ class BoundaryLine(pg.InfiniteLine):
         self.tier, self.index, self.doubtful = tier, index, doubtful
         self.setZValue(20)
 
+    def place(self, tier: str, index: int, time: float, bounds, doubtful: bool) -> None:
+        """Make this (pooled) line boundary `index` of `tier` at `time`."""
+        self.tier, self.index = tier, index
+        if doubtful != self.doubtful:
+            self.doubtful = doubtful
+            self.setPen(DOUBT_PEN if doubtful else PEN)
+        lo, hi = ROWS[tier]
+        if self.span != (lo / 2.0, hi / 2.0):
+            self.setSpan(lo / 2.0, hi / 2.0)
+        self.setBounds(bounds)
+        self.blockSignals(True)   # placed, not moved by the user
+        self.setValue(time)
+        self.blockSignals(False)
+        self.show()
+
     def _computeBoundingRect(self):
         # pyqtgraph widens the grab area by the size of the line's markers: lend it ours
         saved = self._maxMarkerSize
@@ -78,7 +93,10 @@ class TierPlot(pg.PlotItem):
         self.segmentation = None
         self.doubt_level = 0.5
         self.selected: tuple[str, int] | None = None
-        self._items: list = []
+        self._line_pool: list[BoundaryLine] = []
+        self._text_pool: list[pg.TextItem] = []
+        self._dense = pg.PlotCurveItem(connect="pairs", pen=pg.mkPen("#1f4fbf"))
+        self.vb.addItem(self._dense, ignoreBounds=True)
         self._shade = QGraphicsRectItem()
         self._shade.setBrush(QBrush(QColor(255, 220, 120, 140)))
         self._shade.setPen(QPen(Qt.PenStyle.NoPen))
@@ -108,52 +126,72 @@ class TierPlot(pg.PlotItem):
         self._draw_shade()
 
     # -- drawing -----------------------------------------------------------------------------
-    def redraw(self, t0: float, t1: float) -> None:
-        """Rebuild the boundaries and labels between `t0` and `t1` s."""
-        self._span = (t0, t1)
-        for item in self._items:
-            self.removeItem(item)
-        self._items = []
-        self.lines = {}
-        seg = self.segmentation
-        if seg is None:
-            self._shade.hide()
-            return
-        width_px = max(self.vb.width(), 100.0)
-        px_s = (t1 - t0) / width_px if t1 > t0 else 1.0
-        conf = seg.confidence()
-        for tier in ("words", "phones"):
-            times = seg.boundaries(tier)
-            labels = seg.labels(tier)
-            lo, hi = ROWS[tier]
-            first = max(int(np.searchsorted(times, t0, side="right")) - 1, 0)
-            last = min(int(np.searchsorted(times, t1, side="left")), len(times) - 1)
-            inner = np.arange(max(first, 1), min(last, len(times) - 2) + 1)
-            if len(inner) <= MAX_EDITABLE:
-                for k in inner:
-                    doubtful = tier == "phones" and bool(conf[k] < self.doubt_level)
-                    line = BoundaryLine(tier, int(k), float(times[k]),
-                                        (times[k - 1] + 1e-4, times[k + 1] - 1e-4), doubtful)
-                    line.sigPositionChanged.connect(self._moving)
-                    line.sigPositionChangeFinished.connect(self._moved)
-                    self._add(line)
-                    self.lines[(tier, int(k))] = line
-            elif len(inner):
-                x = np.repeat(times[inner], 2)
-                y = np.tile([lo, hi], len(inner))
-                self._add(pg.PlotCurveItem(x, y, connect="pairs", pen=pg.mkPen("#1f4fbf")))
-            for i in range(first, min(last, len(labels) - 1) + 1):
-                a, b = float(times[i]), float(times[i + 1])
-                if not labels[i] or (b - a) / px_s < 6:
-                    continue
-                text = pg.TextItem(labels[i], color="#000000", anchor=(0.5, 0.5))
-                text.setPos((max(a, t0) + min(b, t1)) / 2, (lo + hi) / 2)
-                self._add(text)
-        self._draw_shade()
+    def _line(self, n: int) -> BoundaryLine:
+        """The `n`-th line of the pool (made once; redraws move and show them)."""
+        while len(self._line_pool) <= n:
+            line = BoundaryLine("phones", 0, 0.0, (None, None), False)
+            line.sigPositionChanged.connect(self._moving)
+            line.sigPositionChangeFinished.connect(self._moved)
+            self.vb.addItem(line, ignoreBounds=True)
+            self._line_pool.append(line)
+        return self._line_pool[n]
 
-    def _add(self, item) -> None:
-        self.addItem(item, ignoreBounds=True)
-        self._items.append(item)
+    def _text(self, n: int) -> pg.TextItem:
+        while len(self._text_pool) <= n:
+            text = pg.TextItem("", color="#000000", anchor=(0.5, 0.5))
+            self.vb.addItem(text, ignoreBounds=True)
+            self._text_pool.append(text)
+        return self._text_pool[n]
+
+    def redraw(self, t0: float, t1: float) -> None:
+        """Show the boundaries and labels between `t0` and `t1` s."""
+        self._span = (t0, t1)
+        self.lines = {}
+        n_lines = n_texts = 0
+        seg = self.segmentation
+        xs, ys = [], []
+        if seg is not None:
+            width_px = max(self.vb.width(), 100.0)
+            px_s = (t1 - t0) / width_px if t1 > t0 else 1.0
+            conf = seg.confidence()
+            for tier in ("words", "phones"):
+                times = seg.boundaries(tier)
+                labels = seg.labels(tier)
+                lo, hi = ROWS[tier]
+                first = max(int(np.searchsorted(times, t0, side="right")) - 1, 0)
+                last = min(int(np.searchsorted(times, t1, side="left")), len(times) - 1)
+                inner = np.arange(max(first, 1), min(last, len(times) - 2) + 1)
+                if len(inner) <= MAX_EDITABLE:
+                    for k in inner:
+                        doubtful = tier == "phones" and bool(conf[k] < self.doubt_level)
+                        line = self._line(n_lines)
+                        n_lines += 1
+                        line.place(tier, int(k), float(times[k]),
+                                   (times[k - 1] + 1e-4, times[k + 1] - 1e-4), doubtful)
+                        self.lines[(tier, int(k))] = line
+                elif len(inner):
+                    xs.append(np.repeat(times[inner], 2))
+                    ys.append(np.tile([lo, hi], len(inner)))
+                for i in range(first, min(last, len(labels) - 1) + 1):
+                    a, b = float(times[i]), float(times[i + 1])
+                    if not labels[i] or (b - a) / px_s < 6:
+                        continue
+                    text = self._text(n_texts)
+                    n_texts += 1
+                    if text.textItem.toPlainText() != labels[i]:
+                        text.setText(labels[i])
+                    text.setPos((max(a, t0) + min(b, t1)) / 2, (lo + hi) / 2)
+                    text.show()
+        for line in self._line_pool[n_lines:]:
+            line.hide()
+        for text in self._text_pool[n_texts:]:
+            text.hide()
+        if xs:
+            self._dense.setData(np.concatenate(xs), np.concatenate(ys))
+            self._dense.show()
+        else:
+            self._dense.hide()
+        self._draw_shade()
 
     def _draw_shade(self) -> None:
         if self.selected is None or self.segmentation is None:

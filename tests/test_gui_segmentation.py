@@ -258,3 +258,33 @@ def test_the_store_form_is_the_models():
     assert backend.segmentation_dict(seg) == seg.to_dict()
     plain = Segmentation(WORDS, [], duration=2.0)
     assert backend.segmentation_dict(plain) == plain.to_dict()
+
+
+def test_next_doubtful_goes_round_the_doubtful_boundaries(qtbot, tmp_path, speech_session):
+    win, panel = _open(qtbot, tmp_path, speech_session, segmentation=False)
+    win.session.store.put_segmentation({"words": WORDS, "phones": PHONES, "aligner": "x",
+                                        "confidence": [[0.5, 0.9], [0.62, 0.2], [1.3, 0.1]]})
+    win.session.results_changed("segmentation")
+    assert "2 doubtful boundaries" in panel.info.text()
+    assert panel.tiers.lines[("phones", 3)].doubtful                # 0.62 s: red
+    assert not panel.tiers.lines[("phones", 2)].doubtful            # 0.50 s: sure
+    win.frames.set_frame(0)
+    assert panel.next_doubtful() == pytest.approx(0.62)
+    assert panel.next_doubtful() == pytest.approx(1.30)
+    assert panel.next_doubtful() == pytest.approx(0.62)             # round again
+    assert panel.tiers.selected == ("phones", 3)
+
+
+def test_read_only_session_refuses_edits(qtbot, tmp_path, speech_session):
+    from analysis.session.store import ProjectStore
+
+    store = ProjectStore(speech_session / "project.sqlite")
+    store.put_segmentation({"words": WORDS, "phones": PHONES})
+    store.close()
+    win = make_window(qtbot, tmp_path)
+    assert win.open_session(speech_session, readonly=True)
+    panel = win.panels["segmentation"]
+    assert not panel.move_boundary("phones", 2, 0.55)
+    assert "not done" in win.messages.messages[-1].text
+    assert panel.doc.segmentation.boundaries("phones")[2] == pytest.approx(0.5)
+    assert win.undo.count() == 0

@@ -41,16 +41,19 @@ class BoundaryLine(pg.InfiniteLine):
     def place(self, tier: str, index: int, time: float, bounds, doubtful: bool) -> None:
         """Make this (pooled) line boundary `index` of `tier` at `time`."""
         self.tier, self.index = tier, index
-        if doubtful != self.doubtful:
-            self.doubtful = doubtful
-            self.setPen(DOUBT_PEN if doubtful else PEN)
-        lo, hi = ROWS[tier]
-        if self.span != (lo / 2.0, hi / 2.0):
-            self.setSpan(lo / 2.0, hi / 2.0)
-        self.setBounds(bounds)
         self.blockSignals(True)   # placed, not moved by the user
-        self.setValue(time)
-        self.blockSignals(False)
+        try:
+            if doubtful != self.doubtful:
+                self.doubtful = doubtful
+                self.setPen(DOUBT_PEN if doubtful else PEN)
+            lo, hi = ROWS[tier]
+            if self.span != (lo / 2.0, hi / 2.0):
+                self.setSpan(lo / 2.0, hi / 2.0)
+            self.setBounds((None, None))   # the old bounds must not clamp the new place
+            self.setValue(time)
+            self.setBounds(bounds)
+        finally:
+            self.blockSignals(False)
         self.show()
 
     def _computeBoundingRect(self):

@@ -221,6 +221,10 @@ class MainWindow(QMainWindow):
         edit.addSeparator()
         edit.addAction(action("Stop &placing markers", lambda: self.ctx.label_tool.disarm(), "Esc",
                               "Clicks on the views place nothing any more"))
+        self.act_skip = action("S&kip this marker", self.skip_marker, "S",
+                               "Labelling: pass by the marker offered (one this camera does not "
+                               "see) and offer the next one")
+        edit.addAction(self.act_skip)
 
         help_menu = menu.addMenu("&Help")
         help_menu.addAction(action("&Keyboard and mouse", self._show_help, "F1"))
@@ -573,10 +577,25 @@ class MainWindow(QMainWindow):
         except (ValueError, OSError) as exc:
             self.messages.exception(exc, "label not saved")
             return
-        tool.advance(self.session.labels().points.get(view, {}), view)
+        placed = self.session.labels().points.get(view, {})
+        tool.advance(placed, view)
         after = f"; next: {tool.marker}" if tool.marker and tool.marker != marker else ""
+        if tool.marker and tool.all_labelled(placed, view):
+            after = (f"; every marker of {view} is labelled: the next click replaces the label "
+                     f"of {tool.marker} (choose another marker, S skips one, Esc stops)")
         self.messages.info(f"{marker} labelled at ({u:.1f}, {v:.1f}) in {view} frame {frame} "
                            f"(saved){after}")
+
+    def skip_marker(self) -> None:
+        """Labelling by clicking: pass by the offered marker in the view last clicked (not
+        offered there again in this session) and offer the next one."""
+        tool = self.ctx.label_tool
+        if not self.session.is_open or tool.marker is None or tool.action != "label":
+            return
+        view = tool.view or (self.session.views[0] if self.session.views else None)
+        skipped = tool.skip(self.session.labels().points.get(view, {}), view)
+        self.messages.info(f"{skipped} skipped in {view} (not offered there again); "
+                           f"next: {tool.marker}")
 
     # -- layout and screenshots ---------------------------------------------------------
     def _default_sizes(self) -> None:

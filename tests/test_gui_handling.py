@@ -3,6 +3,7 @@ label order, tracked shares, the empty window, layout and wording."""
 
 from __future__ import annotations
 
+import pytest
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtGui import QWheelEvent
 from PySide6.QtWidgets import QApplication
@@ -60,3 +61,58 @@ def test_an_offset_change_over_tracks_is_confirmed(qtbot, tmp_path, minimal_sess
     win.timeline.ask_offset_change = lambda *a: True
     win.timeline.offsets["right"].setValue(4)
     assert load_session(minimal_session).cameras["right"].start_frame == 4
+
+
+def _all_labels(minimal_session, view="left", frame=2, but=()):
+    import json
+
+    from analysis.markers import DEFAULT_MARKERS
+
+    pts = {m: [2.0 + 3 * i, 5.0] for i, m in enumerate(DEFAULT_MARKERS) if m not in but}
+    (minimal_session / "labels.json").write_text(json.dumps({"frame": frame, view: pts}))
+
+
+def test_relabelling_with_every_label_placed_stays_armed(qtbot, tmp_path, minimal_session):
+    from tests._gui_helpers import click, view_to_widget, wait_for_layout
+
+    _all_labels(minimal_session)
+    win = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    tracking, graphics, left = win.panels["tracking"], win.view.graphics, win.view.panes["left"]
+    wait_for_layout(qtbot, win)
+    tracking.marker_combo.setCurrentText("P3")
+    tracking.label_button.setChecked(True)
+    click(graphics, view_to_widget(left, graphics, 30, 35))
+    assert win.session.store.labels("left")[1]["P3"] == pytest.approx((30, 35), abs=1.0)
+    assert tracking.label_button.isChecked()  # was unchecked: every label was placed
+    assert win.ctx.label_tool.marker == "P4"
+    assert "every marker of left is labelled: the next click replaces the label of P4" \
+        in win.messages.messages[-1].text
+    # another marker chosen, and clicked: placed (was silently nothing)
+    tracking.marker_combo.setCurrentText("R5")
+    click(graphics, view_to_widget(left, graphics, 12, 40))
+    assert win.session.store.labels("left")[1]["R5"] == pytest.approx((12, 40), abs=1.0)
+    assert tracking.label_button.isChecked() and win.ctx.label_tool.marker == "R6"
+
+
+def test_a_skip_key_passes_by_a_marker_the_camera_does_not_see(qtbot, tmp_path, minimal_session):
+    from PySide6.QtGui import QKeySequence
+
+    from tests._gui_helpers import click, view_to_widget, wait_for_layout
+
+    win = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    tracking, graphics, left = win.panels["tracking"], win.view.graphics, win.view.panes["left"]
+    wait_for_layout(qtbot, win)
+    assert win.act_skip.shortcut() == QKeySequence("S")
+    tracking.marker_combo.setCurrentText("P4")
+    tracking.label_button.setChecked(True)
+    click(graphics, view_to_widget(left, graphics, 20, 20))
+    assert win.ctx.label_tool.marker == "P2b"
+    win.act_skip.trigger()
+    assert win.ctx.label_tool.marker == "R1"
+    assert tracking.marker_combo.currentText() == "R1"
+    assert win.messages.messages[-1].text == "P2b skipped in left (not offered there again); next: R1"
+    # relabelled P4: the next is R1, not the skipped P2b
+    tracking.marker_combo.setCurrentText("P4")
+    click(graphics, view_to_widget(left, graphics, 22, 30))
+    assert win.ctx.label_tool.marker == "R1"
+    assert "P2b" not in win.session.store.labels("left")[1]

@@ -53,6 +53,9 @@ class LabelTool(QObject):
         ``{view: markers that view's tracks never place}`` (see `never_seen`),
         kept up to date by the tracking panel; `advance` skips them (a person
         may still choose one: an untracked marker may only lack its label).
+    skipped : dict
+        ``{view: markers skipped there}`` (see `skip`): `advance` passes them by too,
+        until the session is closed.
     """
 
     changed = Signal()
@@ -65,6 +68,7 @@ class LabelTool(QObject):
         self.action = "label"
         self.view: str | None = None
         self.unseen: dict[str, frozenset[str]] = {}
+        self.skipped: dict[str, set[str]] = {}
 
     def arm(self, owner: str, marker: str, order: Sequence[str] = (), action: str = "label") -> None:
         """Let clicks place `marker` for panel `owner` (as a label or a correction)."""
@@ -88,6 +92,7 @@ class LabelTool(QObject):
         markers: what a newly opened, or closed, session starts from."""
         self.view = None
         self.unseen = {}
+        self.skipped = {}
         self.disarm()
 
     def set_unseen(self, unseen: Mapping[str, Collection[str]]) -> None:
@@ -95,18 +100,42 @@ class LabelTool(QObject):
         self.unseen = {view: frozenset(names) for view, names in unseen.items()}
 
     def advance(self, labelled: Sequence[str], view: str | None = None) -> None:
-        """Move to the next marker of `order` not in `labelled` (disarm when none is left).
+        """Move to the next marker of `order` not in `labelled`.
 
-        Markers `view` (default: the view last clicked) never sees are skipped.
+        Markers `view` (default: the view last clicked) never sees, or where they
+        were skipped, are passed by. When every other marker is labelled (relabelling), the
+        tool stays armed and moves on in `order` all the same: the next click replaces that
+        marker's label.
         """
         if self.marker not in self.order or self.action != "label":
             return
         view = view or self.view
-        skip = set(labelled) | set(self.unseen.get(view, ()))
+        passed = set(self.unseen.get(view, ())) | self.skipped.get(view, set())
         i = self.order.index(self.marker)
-        rest = [m for m in self.order[i + 1:] + self.order[:i] if m not in skip]
-        if rest:
+        ring = [m for m in self.order[i + 1:] + self.order[:i] if m not in passed]
+        rest = [m for m in ring if m not in set(labelled)] or ring
+        if rest and rest[0] != self.marker:
             self.marker = rest[0]
             self.changed.emit()
-        else:
-            self.disarm()
+
+    def skip(self, labelled: Sequence[str], view: str | None = None) -> str | None:
+        """Pass by the armed marker in `view` (it is not offered there again) and move on.
+
+        Returns
+        -------
+        str or None
+            The marker skipped (None when the tool places no label).
+        """
+        marker = self.marker
+        if marker is None or self.action != "label":
+            return None
+        view = view or self.view
+        self.skipped.setdefault(view, set()).add(marker)
+        self.advance(labelled, view)
+        return marker
+
+    def all_labelled(self, labelled: Sequence[str], view: str | None = None) -> bool:
+        """Whether every marker of `order` `view` may see is in `labelled`."""
+        view = view or self.view
+        passed = set(self.unseen.get(view, ())) | self.skipped.get(view, set())
+        return all(m in set(labelled) for m in self.order if m not in passed)

@@ -3,7 +3,8 @@
 Boundaries in the visible span are movable lines with a generous grab area (a preview while
 dragging, one edit on release); labels sit in the middle of their intervals; boundaries the
 aligner was not sure of are red; the selected interval is shaded. Only what is visible is
-built, and only up to :data:`MAX_EDITABLE` boundaries (zoom in to edit more).
+built, and only up to :data:`MAX_EDITABLE` boundaries (zoom in to edit more); zoomed out
+further, a tier shows where its labelled intervals are.
 """
 
 from __future__ import annotations
@@ -100,6 +101,7 @@ class TierPlot(pg.PlotItem):
         self._text_pool: list[pg.TextItem] = []
         self._dense = pg.PlotCurveItem(connect="pairs", pen=pg.mkPen("#1f4fbf"))
         self.vb.addItem(self._dense, ignoreBounds=True)
+        self._bars = None   # labelled intervals, where too dense to draw their boundaries
         self._shade = QGraphicsRectItem()
         self._shade.setBrush(QBrush(QColor(255, 220, 120, 140)))
         self._shade.setPen(QPen(Qt.PenStyle.NoPen))
@@ -153,6 +155,7 @@ class TierPlot(pg.PlotItem):
         n_lines = n_texts = 0
         seg = self.segmentation
         xs, ys = [], []
+        bars_x0, bars_w, bars_y0 = [], [], []
         if seg is not None:
             width_px = max(self.vb.width(), 100.0)
             px_s = (t1 - t0) / width_px if t1 > t0 else 1.0
@@ -172,9 +175,15 @@ class TierPlot(pg.PlotItem):
                         line.place(tier, int(k), float(times[k]),
                                    (times[k - 1] + 1e-4, times[k + 1] - 1e-4), doubtful)
                         self.lines[(tier, int(k))] = line
-                elif len(inner):
+                elif len(inner) < width_px / 3:
                     xs.append(np.repeat(times[inner], 2))
                     ys.append(np.tile([lo, hi], len(inner)))
+                else:   # too dense to draw apart: where the labelled intervals are
+                    spans = np.arange(first, min(last, len(labels) - 1) + 1)
+                    spans = spans[np.array([bool(labels[i]) for i in spans], bool)]
+                    bars_x0.append(times[spans])
+                    bars_w.append(times[spans + 1] - times[spans])
+                    bars_y0.append(np.full(len(spans), lo + 0.2))
                 for i in range(first, min(last, len(labels) - 1) + 1):
                     a, b = float(times[i]), float(times[i + 1])
                     if not labels[i] or (b - a) / px_s < 6:
@@ -194,6 +203,14 @@ class TierPlot(pg.PlotItem):
             self._dense.show()
         else:
             self._dense.hide()
+        if self._bars is not None:
+            self.vb.removeItem(self._bars)
+            self._bars = None
+        if bars_x0:
+            self._bars = pg.BarGraphItem(x0=np.concatenate(bars_x0), width=np.concatenate(bars_w),
+                                         y0=np.concatenate(bars_y0), height=0.6,
+                                         brush=pg.mkBrush("#b9c8ec"), pen=pg.mkPen(None))
+            self.vb.addItem(self._bars, ignoreBounds=True)
         self._draw_shade()
 
     def _draw_shade(self) -> None:

@@ -160,6 +160,44 @@ def _jumps(hf: np.ndarray, filled: np.ndarray, fps: float, s: StereoCheckSetting
     return keep[runs]
 
 
+MIRRORS = (("P2", "P2b"),)
+"""Face markers that mirror each other across the midsagittal plane (x -> -x)."""
+
+
+def _single_view_points(head: np.ndarray, obs: np.ndarray, observed: np.ndarray,
+                        group: CameraGroup, R: np.ndarray, t: np.ndarray,
+                        markers: list[str], s: StereoCheckSettings) -> np.ndarray:
+    """`head` with the markers one view alone saw placed on that view's ray, at the point
+    nearest where the marker should be (its 3D prediction from the frames around, else its
+    median head-frame position, else its mirror's), so that the face checks see them too."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        centre = np.nanmedian(head, axis=0)                        # (m, 3)
+    for a, b in MIRRORS:
+        if a in markers and b in markers:
+            ia, ib = markers.index(a), markers.index(b)
+            flip = np.array([-1.0, 1.0, 1.0])
+            if not np.isfinite(centre[ib, 0]):
+                centre[ib] = centre[ia] * flip
+            if not np.isfinite(centre[ia, 0]):
+                centre[ia] = centre[ib] * flip
+    consistent = np.isfinite(head[..., 0])
+    ref = _interpolate(head, consistent, s.max_predict_gap)
+    ref = np.where(np.isfinite(ref), ref, centre[None])
+    out = head.copy()
+    face = np.array([name in FACE_MARKERS for name in markers])
+    for k in range(len(group)):
+        alone = observed[k] & ~observed[1 - k] & face[None] & np.isfinite(ref[..., 0]) & \
+            np.isfinite(R[:, :1, 0])
+        fr, mk = np.nonzero(alone)
+        if fr.size == 0:
+            continue
+        target = np.einsum("nij,nj->ni", R[fr], ref[fr, mk]) + t[fr]
+        on_ray = _closest_on_ray(group.cameras[k], obs[k, fr, mk], target)
+        out[fr, mk] = np.einsum("nji,nj->ni", R[fr], on_ray - t[fr])
+    return out
+
+
 def _interpolate(head: np.ndarray, good: np.ndarray, max_gap: int) -> np.ndarray:
     """Head-frame positions interpolated over frames not `good`, NaN across longer gaps."""
     n, m, _ = head.shape
@@ -268,6 +306,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     bad |= disagree[None] & (worse | neither[None])
 
     # 2. the face in the head frame
+    if face and np.isfinite(R[:, 0, 0]).any():
+        head = _single_view_points(head, obs, observed, group, R, t, markers, s)
     if face and np.isfinite(head).any():
         hf = head[:, face]
         seen = np.isfinite(hf[..., 0])

@@ -25,7 +25,9 @@ from capture_app.widgets.preview import PreviewWidget
 from capture_app.widgets.settings_form import SettingsForm
 
 OWNER = "tracking"
-FLAG_MASK = TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
+FLAG_MASK = (TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
+             | TRACK_FLAGS["doubtful"])
+GAP_FLAGS = ("missing", "filled", "uncertain", "doubtful")
 
 
 def _scrolled(widget: QWidget) -> QScrollArea:
@@ -471,9 +473,11 @@ class TrackingPanel(QWidget):
     def _tracked(self, result) -> None:
         self.ctx.session.results_changed("tracks")
         if isinstance(result, dict):
-            self.ctx.messages.info("tracked: " + ", ".join(
-                f"{view} {100 * t.tracked_share():.1f} % of marker-frames with a position"
-                for view, t in result.items() if hasattr(t, "tracked_share")))
+            from capture_app.models.labeling import tracked_summary
+
+            self.ctx.messages.info("tracked: " + "; ".join(
+                tracked_summary(view, t, self.ctx.session.markers)
+                for view, t in result.items() if hasattr(t, "uv")))
 
     def cancel_tracking(self) -> None:
         """Ask the running tracking job to stop (nothing is stored then)."""
@@ -491,7 +495,7 @@ class TrackingPanel(QWidget):
 
     # -- gaps ------------------------------------------------------------------------------
     def update_gaps(self, *_) -> None:
-        """List the runs of missing, filled and uncertain frames of every marker.
+        """List the runs of missing, filled, uncertain and doubtful frames of every marker.
 
         Only the frames each view's camera recorded are looked at. Markers a
         view's tracks never place are left out of its runs and named once under
@@ -520,7 +524,8 @@ class TrackingPanel(QWidget):
             hi = min(hi, tracks.flags.shape[0])
             if lo >= hi:
                 continue
-            for name, a, b, flag in backend.flag_runs(tracks.flags[lo:hi], tracks.markers):
+            for name, a, b, flag in backend.flag_runs(tracks.flags[lo:hi], tracks.markers,
+                                                      names=GAP_FLAGS):
                 if name in unseen[view]:
                     continue
                 a, b = a + lo, b + lo
@@ -532,7 +537,7 @@ class TrackingPanel(QWidget):
         self.gaps.addTopLevelItems(rows)
         any_tracks = any(s.tracks(v) is not None for v in s.views)
         self.gaps_info.setText("not tracked yet" if not any_tracks else
-                               f"{total} runs of missing, filled or uncertain frames"
+                               f"{total} runs of missing, filled, uncertain or doubtful frames"
                                + (f" (first {self.MAX_ROWS} listed)" if total > self.MAX_ROWS else ""))
 
     def _goto_gap(self, item: QTreeWidgetItem) -> None:

@@ -16,7 +16,7 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
                                QSizePolicy, QVBoxLayout, QWidget)
 
-from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, target_index
+from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_index
 from capture_app import backend
 from capture_app.context import AppContext
 
@@ -237,12 +237,31 @@ class TrajectoryPanel(QWidget):
             finite = np.concatenate(vals) if vals else np.zeros(0)
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
         self._draw_segmentation(ranges)
+        self._draw_doubtful(arrays.get("flags"), markers, shown, fps)
         self._draw_targets(shown)
         n_phones = sum(1 for p in (s.segmentation() or {}).get("phones", []) if str(p[2]).strip())
         n_targets = len(s.targets() or [])
         self._say(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
                           f"{n_targets} targets")
         self._frame_changed(self.ctx.frames.frame)
+
+    MAX_SHADED = 300
+
+    def _draw_doubtful(self, flags, markers: tuple, shown: list[str], fps: float) -> None:
+        """Shade the runs of frames where a shown marker's position is doubtful."""
+        if flags is None or not shown:
+            return
+        cols = [markers.index(m) for m in shown]
+        hit = np.any((np.asarray(flags)[:, cols] & TRACK_FLAGS["doubtful"]) != 0, axis=1)
+        edges = np.diff(np.concatenate([[0], hit.astype(np.int8), [0]]))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        for a, b in list(zip(starts, ends))[:self.MAX_SHADED]:
+            for plot in self.plots:
+                region = pg.LinearRegionItem((a / fps, b / fps), movable=False,
+                                             brush=pg.mkBrush(230, 120, 40, 60),
+                                             pen=pg.mkPen(None))
+                region.setZValue(-10)
+                self._add(plot, region, ignore_bounds=True)
 
     def _add(self, plot: pg.PlotItem, item, ignore_bounds: bool = False) -> None:
         plot.addItem(item, ignoreBounds=ignore_bounds)

@@ -116,3 +116,20 @@ def test_a_skip_key_passes_by_a_marker_the_camera_does_not_see(qtbot, tmp_path, 
     click(graphics, view_to_widget(left, graphics, 22, 30))
     assert win.ctx.label_tool.marker == "R1"
     assert "P2b" not in win.session.store.labels("left")[1]
+
+
+def test_tracked_share_counts_the_markers_the_camera_sees(qtbot, tmp_path, minimal_session):
+    import numpy as np
+
+    from analysis.capture.tracking import Tracks
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    uv = np.full((10, 3, 2), np.nan)
+    uv[:, 0] = 5.0  # P1 in every frame
+    uv[:5, 1] = 7.0  # P2 in half of them; P2b never
+    tracks = Tracks(uv, np.zeros((10, 3), np.uint8), ("P1", "P2", "P2b"))
+    win.panels["tracking"]._tracked({"left": tracks})
+    text = win.messages.messages[-1].text
+    # was "left 50.0 % of marker-frames": P2b, which the camera never sees, counted as lost
+    assert text.startswith("tracked: left 75.0 % of the marker-frames of the 2 markers it sees "
+                           "(never seen: P3, P4, P2b, R1, R2"), text

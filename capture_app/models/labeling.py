@@ -33,6 +33,33 @@ def never_seen(tracks, markers: Sequence[str]) -> set[str]:
     return {m for m in markers if m not in seen}
 
 
+def tracked_summary(view: str, tracks, markers: Sequence[str]) -> str:
+    """One view's tracked share counted over the markers its camera sees, the rest named.
+
+    Parameters
+    ----------
+    view : str
+    tracks : Tracks
+        The view's tracks (``uv`` (n_frames, n_markers, 2), ``markers``).
+    markers : sequence of str
+        The session's markers.
+
+    Returns
+    -------
+    str
+        ``"left 98.0 % of the marker-frames of the 17 markers it sees (never seen: P2b, R1)"``.
+    """
+    unseen = never_seen(tracks, markers)
+    uv = np.asarray(tracks.uv)
+    cols = [j for j, m in enumerate(tracks.markers) if j < uv.shape[1] and m not in unseen]
+    share = float(np.isfinite(uv[:, cols, 0]).mean()) if cols and uv.shape[0] else 0.0
+    text = (f"{view} {100 * share:.1f} % of the marker-frames of the {len(cols)} "
+            f"marker{'s' if len(cols) != 1 else ''} it sees")
+    if unseen:
+        text += " (never seen: " + ", ".join(m for m in markers if m in unseen) + ")"
+    return text
+
+
 class LabelTool(QObject):
     """The marker the next click places, and the panel that asked for it.
 

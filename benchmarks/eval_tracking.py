@@ -1,7 +1,7 @@
 """Accuracy of detection and tracking on simulated sessions, against truth.json.
 
     .venv/bin/python benchmarks/eval_tracking.py [--corpus WORDS] [--seed N]
-    .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|N,M [--corpus WORDS]
+    .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|issue|N,M [--corpus WORDS]
 
 Conditions (default): simulates the nominal scene (clean; noisy, blurred and
 compressed), tracks it and prints, per condition and view: centroid RMS error,
@@ -111,21 +111,24 @@ def _summary(name: str, r: dict) -> str:
 
 def scenes_main(args) -> None:
     from analysis.simulate import simulate_session
-    from analysis.simulate.scenes import HELD_BACK_SCENES, TUNING_SCENES, scene_options
+    from analysis.simulate.scenes import (HELD_BACK_SCENES, ISSUE_LIKE, TUNING_SCENES,
+                                          scene_options)
 
-    sets = {"tuning": TUNING_SCENES, "held-back": HELD_BACK_SCENES}
+    sets = {"tuning": TUNING_SCENES, "held-back": HELD_BACK_SCENES, "issue": ("issue",)}
     scenes = sets.get(args.scenes) or tuple(int(x) for x in args.scenes.split(","))
     total: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         for scene in scenes:
             folder = Path(tmp) / f"scene{scene}"
             t0 = time.perf_counter()
-            simulate_session(folder, corpus=args.corpus, seed=scene,
-                             options=scene_options(scene))
+            options = (scene_options(0, **ISSUE_LIKE) if scene == "issue"
+                       else scene_options(scene))
+            simulate_session(folder, corpus=args.corpus, seed=0 if scene == "issue" else scene,
+                             options=options)
             try:
                 r = score_scene(folder, stereo=not args.no_stereo)
             except Exception as exc:            # a scene that fails is a figure too
-                print(f"scene {scene:<8d} FAILED: {type(exc).__name__}: {exc}", flush=True)
+                print(f"scene {scene!s:<8s} FAILED: {type(exc).__name__}: {exc}", flush=True)
                 total["failed"] = total.get("failed", 0) + 1
                 continue
             r["head_max_all"] = r["head_max"]

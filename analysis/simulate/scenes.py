@@ -31,13 +31,20 @@ import numpy as np
 from analysis.errors import WorkbenchError
 from analysis.simulate.options import SimulationOptions
 
-__all__ = ["TUNING_SCENES", "HELD_BACK_SCENES", "SCENE_FIELDS", "scene_options", "draw_scene"]
+__all__ = ["TUNING_SCENES", "HELD_BACK_SCENES", "ISSUE_LIKE", "SCENE_FIELDS", "scene_options", "draw_scene"]
 
 TUNING_SCENES: tuple[int, ...] = (101, 102, 103, 104, 105, 106, 107, 108)
 """Scene seeds that tests and tuning may use."""
 
 HELD_BACK_SCENES: tuple[int, ...] = (9001, 9002, 9003, 9004, 9005, 9006)
 """Scene seeds for the evaluation only: no test or tuning uses them."""
+
+ISSUE_LIKE: dict = {"camera_angle_deg": 90.0, "camera_offset_deg": -3.0, "fps": 30.0,
+                    "interlaced": False, "mouth_detail": True, "highlights": True,
+                    "bar_edge_grey": 235.0, "helmet_jitter_mm": 5.0}
+"""The recording of issue 14 (cameras 42 and 48 degrees off the midline, 30 frames/s, a
+moist mouth, bright bars, its own helmet layout), over scene 0's other draws:
+``scene_options(0, **ISSUE_LIKE)``."""
 
 FRAME_RATES: tuple[float, ...] = (25.0, 30.0, 50.0, 60.0)
 

@@ -1,0 +1,202 @@
+"""visemes batch: a corpus of sessions on a process pool and on a Dask LocalCluster.
+
+The sessions have no video: their trajectories and segmentation are the simulator's
+planted truth (plan_session), so the steps that run are targets and visemes, and the
+tests stay fast.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.batch.corpus import load_corpus
+from analysis.batch.engines import run_dask, run_pool, run_serial
+from analysis.batch.state import session_states, step_state
+from analysis.cli import main
+from analysis.errors import ManifestError
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+from analysis.visemes.clustering import ClusteringSettings
+
+FAST = ClusteringSettings(runs=4)
+WORDS = ["papa", "pupa", "pipe", "tata", "tite", "tuto", "lulo", "lala", "áe", "êa"]
+ALL = ("track", "calibrate", "reconstruct", "segment", "targets", "visemes")
+
+
+def _session(folder: Path, seed: int, speaker: str, *, trajectories: bool = True) -> Path:
+    from analysis.simulate import plan_session
+
+    folder.mkdir(parents=True)
+    plan = plan_session(corpus=WORDS, seed=seed)
+    truth = plan.truth()
+    shutil.copy(Path(__file__).parents[1] / "resources" / "helmet.json", folder / "helmet.json")
+    (folder / "session.json").write_text(json.dumps(
+        {"version": 1, "fps": truth["fps"], "cameras": {}, "n_frames": int(plan.head.shape[0]),
+         "helmet": "helmet.json", "prompts": WORDS, "speaker": speaker}), encoding="utf-8")
+    with open_store(load_session(folder)) as store:
+        if trajectories:
+            residual = np.zeros(plan.head.shape[:2])
+            store.put_arrays("trajectories", {"head": plan.head, "residual_mm": residual},
+                             {"markers": list(truth["markers"]), "fps": truth["fps"]})
+        store.put_segmentation(truth["segmentation"])
+    return folder
+
+
+@pytest.fixture(scope="module")
+def template(tmp_path_factory) -> Path:
+    """A corpus folder: ana (2 sessions), bea (1 session and 1 that cannot run)."""
+    root = tmp_path_factory.mktemp("corpus") / "corpus"
+    _session(root / "ana-day1", 2, "ana")
+    _session(root / "ana-day2", 3, "ana")
+    _session(root / "bea-day1", 4, "bea")
+    _session(root / "bea-broken", 5, "bea", trajectories=False)
+    return root
+
+
+@pytest.fixture
+def corpus(template, tmp_path) -> Path:
+    shutil.copytree(template, tmp_path / "corpus")
+    return tmp_path / "corpus"
+
+
+def _by_name(result) -> dict:
+    return {s["name"]: s for s in result.sessions}
+
+
+def test_corpus_manifests(template, tmp_path):
+    folder = load_corpus(template)
+    assert [e.name for e in folder.entries] == ["ana-day1", "ana-day2", "bea-broken", "bea-day1"]
+    assert {k: [e.name for e in v] for k, v in folder.speakers().items()} == {
+        "ana": ["ana-day1", "ana-day2"], "bea": ["bea-broken", "bea-day1"]}
+    (tmp_path / "corpus.json").write_text(json.dumps({"sessions": [
+        {"folder": str(template / "ana-day1"), "speaker": "X"}, str(template / "bea-day1")]}))
+    listed = load_corpus(tmp_path / "corpus.json")
+    assert [(e.name, e.speaker) for e in listed.entries] == [("ana-day1", "X"), ("bea-day1", "bea")]
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "corpus.csv").write_text(
+        f"folder,speaker\n{template / 'ana-day2'},Y\n{template / 'ana-day1'},\n")
+    listed = load_corpus(tmp_path / "sub" / "corpus.csv")
+    assert [(e.name, e.speaker) for e in listed.entries] == [("ana-day2", "Y"), ("ana-day1", "ana")]
+    assert listed.root == (tmp_path / "sub").resolve()
+    rel = os.path.relpath(template / "bea-day1", tmp_path / "sub")  # to the manifest's folder
+    (tmp_path / "sub" / "rel.json").write_text(json.dumps([rel]))
+    assert load_corpus(tmp_path / "sub" / "rel.json").entries[0].folder == \
+        (template / "bea-day1").resolve()
+    (tmp_path / "bad.csv").write_text("path,speaker\nx,y\n")
+    with pytest.raises(ManifestError, match="'folder' column"):
+        load_corpus(tmp_path / "bad.csv")
+    (tmp_path / "missing.json").write_text(json.dumps([str(tmp_path / "nowhere")]))
+    with pytest.raises(ManifestError, match="session 1: no session.json"):
+        load_corpus(tmp_path / "missing.json")
+    with pytest.raises(ManifestError, match="one session, not a corpus"):
+        load_corpus(template / "ana-day1")
+
+
+def test_step_state_follows_the_store(corpus):
+    session = load_session(corpus / "bea-day1")
+    with open_store(session) as store:
+        assert session_states(session, store) == {
+            "track": "done", "calibrate": "done", "reconstruct": "done", "segment": "done",
+            "targets": "to do", "visemes": "to do"}
+        from analysis.visemes.build import visemes_session
+        from analysis.visemes.targets import targets_session
+        targets_session(session, store)
+        visemes_session(session, store, settings=FAST)
+        assert set(session_states(session, store).values()) == {"done"}
+        seg = store.get_segmentation()
+        seg["phones"] = [[a + 0.001, b, lab] for a, b, lab in seg["phones"]]
+        store.put_segmentation(seg)
+        assert step_state(session, store, "targets") == "out of date"
+        assert step_state(session, store, "visemes") == "out of date"
+    broken = load_session(corpus / "bea-broken")
+    with open_store(broken, readonly=True) as store:
+        assert step_state(broken, store, "track") == "to do"
+        assert step_state(broken, store, "visemes") == "to do"
+        with pytest.raises(Exception, match="unknown step 'dance'"):
+            step_state(broken, store, "dance")
+
+
+def _check_first_run(result, out: Path) -> None:
+    sessions = _by_name(result)
+    assert sessions["bea-broken"]["status"] == "failed"
+    assert "bea-broken" == sessions["bea-broken"]["name"]
+    assert "no video and no imported trajectories" in sessions["bea-broken"]["error"]
+    for name in ("ana-day1", "ana-day2", "bea-day1"):
+        s = sessions[name]
+        assert s["status"] == "ok", s
+        assert s["ran"] == ["targets", "visemes"]
+        assert s["skipped"] == ["track", "calibrate", "reconstruct", "segment"]
+        assert s["targets"] > 20 and s["words"] == len(WORDS)
+        assert s["exported"] >= 3
+        assert (Path(s["folder"]) / "export" / "targets.csv").is_file()
+    speakers = {s["speaker"]: s for s in result.speakers}
+    assert speakers["ana"]["sessions"] == ["ana-day1", "ana-day2"]
+    assert speakers["bea"]["sessions"] == ["bea-day1"]
+    db = json.loads((out / "ana" / "visemes.json").read_text(encoding="utf-8"))
+    assert [s["id"] for s in db["sessions"]] == ["ana-day1", "ana-day2"]
+    members = [m for v in db["visemes"] for m in v["members"]]
+    assert any(m.startswith("ana-day1/") for m in members)
+    assert any(m.startswith("ana-day2/") for m in members)
+    assert len(speakers["ana"]["visemes"]) == len(db["visemes"])
+    assert all(v["spread_mm"] >= 0 for v in speakers["ana"]["visemes"])
+
+
+def test_process_pool_runs_skips_and_goes_on_after_a_failure(corpus, tmp_path):
+    c = load_corpus(corpus)
+    seen = []
+    result = run_pool(c, ALL, str(tmp_path / "db"), workers=2, settings=FAST,
+                      on_event=lambda kind, s, done, total: seen.append((kind, done, total)))
+    _check_first_run(result, tmp_path / "db")
+    assert [d for _, d, _ in seen] == list(range(1, 7)) and {t for _, _, t in seen} == {6}
+    assert [k for k, _, _ in seen].count("speaker") == 2
+    stamp = (tmp_path / "db" / "ana" / "visemes.json").stat().st_mtime_ns
+    again = run_pool(c, ALL, str(tmp_path / "db"), workers=2, settings=FAST)
+    for name in ("ana-day1", "ana-day2", "bea-day1"):
+        assert _by_name(again)[name]["ran"] == [] and _by_name(again)[name]["status"] == "ok"
+    assert not any(s["rebuilt"] for s in again.speakers)
+    assert (tmp_path / "db" / "ana" / "visemes.json").stat().st_mtime_ns == stamp
+    assert _by_name(again)["bea-broken"]["status"] == "failed"
+
+
+@pytest.mark.parametrize("processes", [False])
+def test_dask_local_cluster(corpus, tmp_path, processes):
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=processes,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        result = run_dask(load_corpus(corpus), ALL, str(tmp_path / "db"), scheduler=client,
+                          settings=FAST)
+        assert len(client.scheduler_info()["workers"]) == 2
+    _check_first_run(result, tmp_path / "db")
+
+
+def test_resume_and_the_command(corpus, capsys):
+    """A run stopped after `targets` resumes with `visemes` only; the report and CSVs."""
+    result = run_serial(load_corpus(corpus), ["targets"], str(corpus / "db"), settings=FAST,
+                        databases=False)
+    assert _by_name(result)["ana-day1"]["ran"] == ["targets"] and not result.speakers
+    code = main(["batch", str(corpus), "--workers", "0", "--runs", "4"])
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "FAILED session bea-broken (bea): track: no video" in err
+    assert "session ana-day1 (ana): visemes" in err and "targets" not in err.split(
+        "session ana-day1 (ana):")[1].splitlines()[0]
+    with open(corpus / "batch" / "sessions.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["session"] == "bea-broken" and rows[0]["status"] == "failed"
+    assert {r["session"]: r["ran"] for r in rows[1:]} == {
+        "ana-day1": "visemes", "ana-day2": "visemes", "bea-day1": "visemes"}
+    assert all(int(r["targets"]) > 20 for r in rows[1:])
+    with open(corpus / "batch" / "speakers.csv", newline="", encoding="utf-8") as fh:
+        speakers = list(csv.DictReader(fh))
+    assert {r["speaker"] for r in speakers} == {"ana", "bea"}
+    assert all(float(r["spread_mm"]) >= 0 for r in speakers)
+    assert (corpus / "batch" / "speakers" / "bea" / "visemes_table.csv").is_file()
+    assert main(["batch", str(corpus / "ana-day1")]) == 2

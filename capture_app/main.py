@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render the window offscreen to this PNG file and exit")
     p.add_argument("--panel", metavar="NAME",
                    help="with --screenshot: render only this panel (views, timeline, tracking, "
-                        "calibration, trajectories, messages)")
+                        "calibration, trajectories, segmentation, messages)")
     p.add_argument("--frame", type=int, default=None,
                    help="session frame to show first (default: the labels' frame, or the first "
                         "frame every camera recorded)")

@@ -200,3 +200,21 @@ def test_resume_and_the_command(corpus, capsys):
     assert all(float(r["spread_mm"]) >= 0 for r in speakers)
     assert (corpus / "batch" / "speakers" / "bea" / "visemes_table.csv").is_file()
     assert main(["batch", str(corpus / "ana-day1")]) == 2
+
+
+def test_the_report_columns_are_documented():
+    import re
+
+    from analysis.batch.report import SESSION_COLUMNS, SPEAKER_COLUMNS
+
+    doc = (Path(__file__).parents[1] / "docs" / "formats.md").read_text(encoding="utf-8")
+    section = re.split(r"^## ", doc, flags=re.M)
+    text = next(s for s in section if s.startswith("Corpus manifest"))
+    tables: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        m = re.match(r"\| `(\w+)\.csv` column", line)
+        if m:
+            current = tables.setdefault(m.group(1), [])
+        elif line.startswith("| `"):
+            current.append(line.split("`")[1])
+    assert tables == {"sessions": list(SESSION_COLUMNS), "speakers": list(SPEAKER_COLUMNS)}

@@ -8,6 +8,13 @@ tilt error of the nominal camera is first taken out by the image offset that
 lines up the most projected points with dots; a head turned away from its
 nominal orientation by trying a few turns, keeping the start that explains
 the most dots.
+
+Without a rough camera (:func:`identify_on_any_rig`), the start is searched
+for: a grid of camera placements (azimuth -80..80 degrees about the head,
+elevation -8 or 8, image scale 0.6..4.5 px per mm), each scored by the image
+shift that lines up the most projected points with dots, the best refined as
+above, ending with a full DLT. :func:`identify_view` tries the nominal rig
+first and searches when it does not explain the dots.
 """
 
 from __future__ import annotations
@@ -256,3 +263,188 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
     pts[idx >= 0] = cands[idx[idx >= 0]]
     res = np.linalg.norm(cam.project(helmet) - pts, axis=1)
     return Identification(points2d=pts, index=idx, residual=res, camera=cam, names=names)
+
+
+RIG_AZIMUTHS_DEG = tuple(float(a) for a in np.arange(-80.0, 80.1, 10.0))
+"""Camera azimuths (degrees from the head's midline, + towards the speaker's left) tried
+by :func:`identify_on_any_rig`."""
+RIG_SCALES_PX_PER_MM = tuple(float(s) for s in np.geomspace(0.6, 4.5, 11))
+"""Image scales (focal length / distance, pixels per mm at the head) tried: 1 m with
+f 600..4500 px, or 0.5 m with f 300..2250 px."""
+RIG_ELEVATIONS_DEG = (-8.0, 8.0)
+"""Camera elevations tried (degrees above the head's horizontal plane)."""
+
+
+def camera_at(azimuth_deg: float, elevation_deg: float, *, scale_px_per_mm: float,
+              size: tuple[int, int] = IMAGE_SIZE, distance_mm: float = 1000.0,
+              name: str = "") -> Camera:
+    """A camera aimed at the head's origin from `azimuth_deg`, `elevation_deg` (head frame:
+    x towards the speaker's left, y up, z forward), its focal length ``scale * distance``."""
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    centre = distance_mm * np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
+    z = -centre / np.linalg.norm(centre)
+    down = np.array([0.0, -1.0, 0.0])
+    y = down - z * (down @ z)
+    y /= np.linalg.norm(y)
+    R = np.stack([np.cross(y, z), y, z])
+    f = scale_px_per_mm * distance_mm
+    K = np.array([[f, 0, size[0] / 2], [0, f, size[1] / 2], [0, 0, 1]])
+    return Camera(name=name, K=K, R=R, t=-R @ centre, size=size)
+
+
+def _offset_support(pred: np.ndarray, cands: np.ndarray, radius: float, k: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The `k` best image shifts of `pred` onto `cands` and their support (points within
+    `radius` of a candidate, less a little for their distances)."""
+    pred = pred.astype(np.float32)
+    cands = cands.astype(np.float32)
+    offsets = (cands[None, :, :] - pred[:, None, :]).reshape(-1, 2)
+    # point i shifted by offset o lands within `radius` of a candidate c when
+    # |pred_i + o - c| < radius, i.e. o is near the offset (c - pred_i): compare offsets
+    own = (cands[None, :, :] - pred[:, None, :])                    # (n_pred, n_c, 2)
+    diff = offsets[:, None, None, :] - own[None]                     # (n_off, n_pred, n_c, 2)
+    d2 = np.einsum("opcx,opcx->opc", diff, diff).min(axis=2)
+    d = np.sqrt(d2)
+    near = d < radius
+    support = near.sum(axis=1) - np.where(near, d, 0).sum(axis=1) / (radius * 1e3)
+    order = np.argsort(-support)
+    chosen: list[int] = []
+    for i in order:
+        if all(np.linalg.norm(offsets[i] - offsets[c]) > 2 * radius for c in chosen):
+            chosen.append(int(i))
+            if len(chosen) == k:
+                break
+    return offsets[chosen], support[chosen]
+
+
+def identify_on_any_rig(candidates: np.ndarray, helmet: np.ndarray, *,
+                        size: tuple[int, int] = IMAGE_SIZE,
+                        names: Sequence[str] = REFERENCE_POINTS, gate_px: float = 4.0,
+                        azimuths_deg: Sequence[float] = RIG_AZIMUTHS_DEG,
+                        scales: Sequence[float] = RIG_SCALES_PX_PER_MM,
+                        elevations_deg: Sequence[float] = RIG_ELEVATIONS_DEG,
+                        keep: int = 24, start: Camera | None = None) -> Identification:
+    """Identify the reference points without knowing the rig.
+
+    Every camera placement of a grid (azimuth about the head, elevation, image scale
+    = focal length / distance) projects the helmet; the image shifts that line the
+    most projections up with dots are scored for each (a vectorised vote over all
+    point-to-dot offsets), and the `keep` best placements (plus `start`, e.g. the
+    nominal rig's camera) are refined as :func:`identify_reference_points` refines a
+    rough camera: assignment within narrowing gates, pose refit (PnP), then a full
+    DLT (focal length and all) once the gate is small. The result identifying the
+    most points, then with the smallest reprojection RMS, wins.
+
+    The default grid covers cameras from 80 degrees to one side of the midline to
+    80 to the other, 10 degrees above or below the head, and 0.6 to 4.5 pixels per
+    mm at the head (at 1 m: focal lengths 600 to 4500 px), with the head's own turn
+    and any aim off its centre taken up by the shift and the refinement.
+
+    Parameters
+    ----------
+    candidates : (n, 2) ndarray
+        Dot centroids of one image.
+    helmet : (n_points, 3) ndarray
+        The session's helmet points (its ``helmet.json``), mm.
+    size : (int, int)
+        Image width and height.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    WorkbenchError
+        When fewer than six points can be identified under any placement.
+    """
+    cands = np.asarray(candidates, dtype=float).reshape(-1, 2)
+    cands = cands[np.all(np.isfinite(cands), axis=1)]
+    helmet = np.asarray(helmet, dtype=float)
+    if cands.shape[0] < MIN_POINTS:
+        raise WorkbenchError(f"only {cands.shape[0]} dots detected: at least {MIN_POINTS} of "
+                             f"the {len(helmet)} reference points must be visible")
+    scored = []
+    for el in elevations_deg:
+        for az in azimuths_deg:
+            for s in scales:
+                cam = camera_at(az, el, scale_px_per_mm=s, size=size)
+                pred = cam.project(helmet)
+                extent = float(np.ptp(pred, axis=0).max())
+                radius = max(2 * gate_px, 0.05 * extent)
+                shifts, support = _offset_support(pred, cands, radius, 2)
+                for shift, sup in zip(shifts, support):
+                    scored.append((float(sup), cam, shift, radius))
+    scored.sort(key=lambda r: -r[0])
+    starts = [(start, np.zeros(2), 30.0)] if start is not None else []
+    starts += [(cam, shift, radius) for _, cam, shift, radius in scored[:keep]]
+    fixed = np.full(len(helmet), -1)
+    best = None
+    for cam, shift, radius in starts:
+        wide = max(3 * radius, 8 * gate_px)
+        idx = _assign(cam.project(helmet) + shift, cands, wide)
+        cam = _refit(cam, helmet, cands, idx, gate=wide, allow_dlt=False)
+        gates = [wide, wide / 2, 6 * gate_px, 3 * gate_px, gate_px, gate_px]
+        idx, cam = _iterate(cam, helmet, cands, fixed, gates, gate_px)
+        n = int((idx >= 0).sum())
+        if n < 4:
+            continue
+        pts = cands[idx[idx >= 0]]
+        rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
+        key = (n, -rms)
+        if best is None or key > best[0]:
+            best = (key, idx, cam)
+    if best is None or best[0][0] < MIN_POINTS:
+        got = 0 if best is None else best[0][0]
+        raise WorkbenchError(f"only {got} of {len(helmet)} reference points could be identified "
+                             f"among {len(cands)} dots under any camera placement tried")
+    _, idx, cam = best
+    pts = np.full((len(helmet), 2), np.nan)
+    pts[idx >= 0] = cands[idx[idx >= 0]]
+    res = np.linalg.norm(cam.project(helmet) - pts, axis=1)
+    return Identification(points2d=pts, index=idx, residual=res, camera=cam, names=list(names))
+
+
+def identify_view(candidates: np.ndarray, helmet: np.ndarray, *, view: str,
+                  size: tuple[int, int] = IMAGE_SIZE, names: Sequence[str] = REFERENCE_POINTS,
+                  gate_px: float = 4.0, accept: int = 10, accept_rms: float = 1.5
+                  ) -> Identification:
+    """R1..R15 among one view's dots on any rig: the nominal rig first, else the search.
+
+    A view named like one of the nominal rig's (``"left"``, ``"right"``) is first
+    identified from its nominal camera (:func:`identify_reference_points`); when that
+    finds fewer than `accept` points or leaves an RMS above `accept_rms` px, the
+    placement search (:func:`identify_on_any_rig`) runs too, from the nominal result
+    as one of its starts, and the better of the two (most points, then smallest RMS)
+    is kept.
+
+    Raises
+    ------
+    WorkbenchError
+        When neither finds six points.
+    """
+    rough = nominal_cameras(size=size).get(view)
+    first = None
+    if rough is not None:
+        try:
+            first = identify_reference_points(candidates, helmet, camera=rough, names=names,
+                                              gate_px=gate_px)
+        except WorkbenchError:
+            first = None
+        if first is not None and first.n_found >= accept and _rms(first) <= accept_rms:
+            return first
+    try:
+        other = identify_on_any_rig(candidates, helmet, size=size, names=names, gate_px=gate_px,
+                                    start=None if first is None else first.camera)
+    except WorkbenchError:
+        if first is None:
+            raise
+        return first
+    if first is None or (other.n_found, -_rms(other)) > (first.n_found, -_rms(first)):
+        return other
+    return first
+
+
+def _rms(found: Identification) -> float:
+    r = found.residual[found.index >= 0]
+    return float(np.sqrt(np.mean(r ** 2))) if r.size else float("inf")

@@ -1,7 +1,7 @@
 """Marker identities from the helmet's geometry and the mouth dots' layout.
 
 Without hand labels, R1..R15 are found among one frame's dots from the
-helmet geometry (:mod:`analysis.capture.helmet_id`) and the fiducials P1..P4,
+session's helmet geometry on any rig (:mod:`analysis.capture.helmet_id`) and the fiducials P1..P4,
 P2b are named by their layout (Fig. 2 of the paper). Along the tracks, a
 per-frame DLT projection of the helmet (:func:`batched_dlt`) recovers helmet
 points the tracker lost (:func:`recover_reference_points`) and exposes
@@ -223,9 +223,9 @@ def identify_markers(session, *, frame: int | None = None,
                      settings: DetectionSettings | None = None) -> "Labels":
     """Automatic labels for a session without hand-placed ones.
 
-    R1..R15 are identified among the dots of `frame` from the helmet geometry
-    and the rig's nominal placement
-    (:func:`analysis.capture.session_calibration.identify_in_video`); the remaining
+    R1..R15 are identified among the dots of `frame` from the session's helmet
+    geometry on any rig (:func:`~analysis.capture.helmet_id.identify_view`: the
+    nominal placement, else a search over camera placements); the remaining
     dots below the helmet's points are the fiducials, named by
     :func:`fiducials_by_layout` with the head's lateral direction taken from
     the camera fitted to the reference points.
@@ -249,58 +249,101 @@ def identify_session(session, *, frame: int | None = None,
                      ) -> tuple["Labels", dict[str, np.ndarray]]:
     """:func:`identify_markers`, and the image direction of the head's +x per view.
 
+    R1..R15 are found from the session's own ``helmet.json`` on any rig
+    (:func:`~analysis.capture.helmet_id.identify_view`: the nominal rig, else a
+    search over camera placements). Without `frame`, the first frame every camera
+    recorded is tried, then two more (a third and two thirds into the frames they
+    share), until every view is identified.
+
     Returns
     -------
     labels : Labels
     laterals : dict
         ``{view: (2,) ndarray}``: the image displacement of 50 mm along the
         helmet's +x, which :func:`relabel_fiducials` needs.
+
+    Raises
+    ------
+    WorkbenchError
+        When a view cannot be identified in any frame tried: the message says
+        which frame and view to label by hand, and how.
     """
+    from analysis.session.stereo import StereoMedia
+
+    with StereoMedia(session) as media:
+        if frame is not None:
+            frames = [int(frame)]
+        else:
+            lo = max(media.frame_range(v)[0] for v in media.views)
+            hi = min(media.frame_range(v)[1] for v in media.views)
+            if hi <= lo:
+                raise WorkbenchError("the cameras recorded no frame in common: label the "
+                                     "markers of each view by hand", path=session.folder)
+            frames = sorted({lo, lo + (hi - lo) // 3, lo + 2 * (hi - lo) // 3})
+        failure = None
+        for f in frames:
+            try:
+                return _identify_frame(session, media, f, settings)
+            except _ViewFailed as exc:
+                failure = failure or exc
+    raise WorkbenchError(
+        f"view '{failure.view}', frame {failure.frame}: {failure.reason}; place the markers by "
+        f"hand: open the session in the window (visemes-app {session.folder}), go to frame "
+        f"{failure.frame} and in the Tracking panel press 'Label by clicking', then click "
+        f"R1..R15 (at least six) and the mouth dots in the {failure.view} view; or write "
+        f"labels.json into the session folder (its format: docs/formats.md)",
+        path=session.folder)
+
+
+class _ViewFailed(Exception):
+    def __init__(self, view: str, frame: int, reason: str) -> None:
+        super().__init__(reason)
+        self.view, self.frame, self.reason = view, frame, reason
+
+
+def _identify_frame(session, media, frame: int, settings: DetectionSettings | None
+                    ) -> tuple["Labels", dict[str, np.ndarray]]:
     from analysis.capture.detect import detect_dots
-    from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
+    from analysis.capture.helmet_id import identify_view
     from analysis.session.labels import Labels
     from analysis.markers import REFERENCE_POINTS
-    from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
     labels = Labels()
     laterals: dict[str, np.ndarray] = {}
-    with StereoMedia(session) as media:
-        if frame is None:
-            frame = max(media.frame_range(v)[0] for v in media.views)
-        for view in media.views:
-            gray = media.frame(view, frame, gray=True)
-            if gray is None:
-                raise WorkbenchError(f"camera '{view}' did not record session frame {frame}")
-            rough = nominal_cameras(size=(gray.shape[1], gray.shape[0])).get(view)
-            if rough is None:
-                raise WorkbenchError(f"no nominal placement for view '{view}': label the "
-                                     f"markers by hand", path=session.labels_path)
-            dots = detect_dots(gray, settings, view=view).centroids
-            try:
-                found = identify_reference_points(dots, helmet, camera=rough)
-            except WorkbenchError as exc:
-                raise WorkbenchError(f"view '{view}', frame {frame}: {exc.message}; label the "
-                                     f"markers by hand", path=session.labels_path) from None
-            pts = {n: (float(u), float(v)) for n, (u, v), i in
-                   zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
-            rest = np.delete(dots, found.index[found.index >= 0], axis=0)
-            # the fiducials: dots away from every reference point's projection (found or
-            # not), the five nearest their median if more remain
-            proj = found.camera.project(helmet[found.index < 0])
-            far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
-                   if proj.size else np.ones(rest.shape[0], dtype=bool))
-            rest = rest[far]
-            if rest.shape[0] > 5:
-                d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
-                rest = rest[np.argsort(d)[:5]]
-            origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
-            laterals[view] = side - origin
-            fid = {n: p for n, p in fiducials_by_layout(rest, laterals[view]).items()
-                   if n in session.markers} if 3 <= rest.shape[0] else {}
-            pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
-            labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
-            labels.frame[view] = int(frame)
+    for view in media.views:
+        gray = media.frame(view, frame, gray=True)
+        if gray is None:
+            raise _ViewFailed(view, frame, f"camera '{view}' did not record session frame "
+                                           f"{frame}")
+        dots = detect_dots(gray, settings, view=view).centroids
+        if dots.shape[0] < 6:
+            from analysis.capture.propose_settings import why_no_dots
+            raise _ViewFailed(view, frame, f"{dots.shape[0]} dots detected "
+                                           f"({why_no_dots(gray, settings, view=view)})")
+        try:
+            found = identify_view(dots, helmet, view=view, size=(gray.shape[1], gray.shape[0]))
+        except WorkbenchError as exc:
+            raise _ViewFailed(view, frame, exc.message) from None
+        pts = {n: (float(u), float(v)) for n, (u, v), i in
+               zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
+        rest = np.delete(dots, found.index[found.index >= 0], axis=0)
+        # the fiducials: dots away from every reference point's projection (found or
+        # not), the five nearest their median if more remain
+        proj = found.camera.project(helmet[found.index < 0])
+        far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+               if proj.size else np.ones(rest.shape[0], dtype=bool))
+        rest = rest[far]
+        if rest.shape[0] > 5:
+            d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
+            rest = rest[np.argsort(d)[:5]]
+        origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
+        laterals[view] = side - origin
+        fid = {n: p for n, p in fiducials_by_layout(rest, laterals[view]).items()
+               if n in session.markers} if 3 <= rest.shape[0] else {}
+        pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
+        labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
+        labels.frame[view] = int(frame)
     return labels, laterals
 
 

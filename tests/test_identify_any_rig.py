@@ -1,0 +1,87 @@
+"""Identification of R1..R15 without labels on rigs other than the nominal one."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.capture.cameras import Camera
+from analysis.capture.helmet_id import identify_on_any_rig, identify_view
+from analysis.errors import WorkbenchError
+from analysis.simulate.cameras import look_at
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _layout(rng) -> np.ndarray:
+    """Another helmet: the simulator's layout, each point moved by 6 mm (sd per axis)."""
+    from analysis.simulate.geometry import default_helmet
+    return default_helmet() + rng.normal(0, 6.0, (15, 3))
+
+
+def _scene(rng, helmet, az, el, dist, f, size=(720, 576), k1=0.12):
+    """The dots one camera sees: the visible helmet points (distorted), five mouth dots
+    and four stray blobs, shuffled; and the row of each helmet point (-1 hidden)."""
+    yaw = np.radians(rng.uniform(-10, 10))
+    Ry = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+    a, e = np.radians(az), np.radians(el)
+    centre = dist * np.array([np.sin(a) * np.cos(e), np.sin(e), np.cos(a) * np.cos(e)])
+    R = look_at(centre, np.array([0.0, rng.uniform(-20, 20), rng.uniform(0, 40)]),
+                roll=np.radians(rng.uniform(-3, 3)))
+    K = np.array([[f, 0, size[0] / 2 + rng.uniform(-8, 8)],
+                  [0, f, size[1] / 2 + rng.uniform(-8, 8)], [0, 0, 1]])
+    cam = Camera(name="x", K=K, dist=[-k1, 0.6 * k1, 0, 0, 0], R=R @ Ry, t=-R @ centre, size=size)
+    uv = cam.project(helmet)
+    vis = (helmet @ Ry.T) @ (centre / dist) > -60          # facing the camera
+    vis &= np.all((uv > 5) & (uv < np.array(size) - 5), axis=1)
+    mouth = np.array([[0, -20, 95], [25, -35, 85], [-25, -35, 85], [0, -45, 95], [0, -75, 90]])
+    extra = np.vstack([cam.project(mouth @ Ry.T), rng.uniform([0, 0], size, (4, 2))])
+    cands = np.vstack([uv[vis], extra]) + rng.normal(0, 0.1, (int(vis.sum()) + 9, 2))
+    perm = rng.permutation(len(cands))
+    truth = np.full(len(helmet), -1)
+    truth[np.flatnonzero(vis)] = np.argsort(perm)[:vis.sum()]
+    return cands[perm], truth
+
+
+RIGS = [  # azimuth (deg off the midline, + the speaker's left), elevation, distance mm, f px
+    (30, 0, 1300, 2200), (-30, 4, 1000, 1500), (45, -5, 800, 1300), (-48, 2, 1000, 1800),
+    (60, 5, 1500, 2300), (-60, -3, 700, 1150), (42, 3, 1100, 2100), (-55, 0, 1600, 2900),
+]
+
+
+@pytest.mark.parametrize("az, el, dist, f", RIGS)
+def test_identified_on_rigs_far_from_the_nominal_one(az, el, dist, f):
+    rng = np.random.default_rng(abs(az) * 7 + dist)
+    helmet = _layout(rng)
+    cands, truth = _scene(rng, helmet, az, el, dist, f)
+    got = identify_on_any_rig(cands, helmet)
+    visible = truth >= 0
+    assert np.all(got.index[visible] == truth[visible])          # every visible point, right
+    assert int(((got.index >= 0) & ~visible).sum()) <= 1          # at most one hidden point
+
+
+def test_failure_says_what_to_click_and_names_files_that_exist(tmp_path):
+    from _media_helpers import moving_markers, write_dot_session
+    from analysis.capture.identify import identify_session
+    from analysis.session.manifest import load_session
+
+    paths = {"left": moving_markers(6, seed=1), "right": moving_markers(6, seed=2)}
+    folder = write_dot_session(tmp_path / "s", paths, start_frames=(0, 2))
+    (folder / "labels.json").unlink()
+    with pytest.raises(WorkbenchError) as err:
+        identify_session(load_session(folder))
+    text = str(err.value)
+    assert "frame 2" in text and "'Label by clicking'" in text and "docs/formats.md" in text
+    assert str(folder / "labels.json") not in text        # no path to a file that is not there
+    assert err.value.path == folder
+
+
+def test_too_few_dots_is_a_clear_error():
+    with pytest.raises(WorkbenchError, match="only 3 dots detected"):
+        identify_on_any_rig(np.zeros((3, 2)), np.zeros((15, 3)))
+    with pytest.raises(WorkbenchError):
+        identify_view(np.random.default_rng(0).uniform(0, 700, (20, 2)),
+                      np.random.default_rng(1).normal(0, 80, (15, 3)), view="top")

@@ -88,7 +88,8 @@ def test_export_writes_calibration_json_and_trajectories_csv(tmp_path):
     assert np.array(doc["cameras"]["left"]["P"]).shape == (3, 4)
     with open(paths[1], newline="") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == ["frame", "time_s", "marker", "x", "y", "z", "residual_mm"]
+    assert rows[0] == ["frame", "time_s", "marker", "x", "y", "z", "residual_mm",
+                       "quality"]
     assert len(rows) - 1 == N_FRAMES * 20 - 1     # one P4 missing
     p1 = [r for r in rows[1:] if r[2] == "P1" and r[0] == "10"][0]
     assert float(p1[1]) == pytest.approx(10 / 50.0)

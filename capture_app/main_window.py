@@ -229,6 +229,7 @@ class MainWindow(QMainWindow):
         help_menu = menu.addMenu("&Help")
         help_menu.addAction(action("&Keyboard and mouse", self._show_help, "F1"))
 
+        tools.addAction(self.act_new)
         tools.addAction(self.act_open)
         tools.addAction(self.act_play)
         tools.addAction(self.act_undo)

@@ -133,3 +133,57 @@ def test_tracked_share_counts_the_markers_the_camera_sees(qtbot, tmp_path, minim
     # was "left 50.0 % of marker-frames": P2b, which the camera never sees, counted as lost
     assert text.startswith("tracked: left 75.0 % of the marker-frames of the 2 markers it sees "
                            "(never seen: P3, P4, P2b, R1, R2"), text
+
+
+def test_the_empty_window_disables_session_tools_and_says_what_to_do(qtbot, tmp_path,
+                                                                      minimal_session):
+    win = make_window(qtbot, tmp_path)
+    tracking, traj = win.panels["tracking"], win.panels["trajectories"]
+    tools = [tracking.label_button, tracking.correct_button, tracking.absent_button,
+             tracking.prev_flag, tracking.next_flag, tracking.defaults_button,
+             traj.targets_button]
+    assert not any(w.isEnabled() for w in tools)
+    assert win.view.hint.isVisible() and not win.view.graphics.isVisible()
+    assert "Open session" in win.view.hint.text() and "New session" in win.view.hint.text()
+    from PySide6.QtWidgets import QToolBar
+
+    toolbar = win.findChild(QToolBar, "toolbar_main")
+    assert win.act_new in toolbar.actions()
+    assert win.open_session(minimal_session)
+    assert all(w.isEnabled() for w in tools)
+    assert not win.view.hint.isVisible() and win.view.graphics.isVisible()
+    win.session.close()
+    assert not any(w.isEnabled() for w in tools) and win.view.hint.isVisible()
+
+
+def test_new_session_dialog_proposes_a_new_folder_and_asks_speaker_and_markers(
+        qtbot, tmp_path, minimal_session):
+    from capture_app.dialogs.new_session import NewSessionDialog
+
+    dialog = NewSessionDialog()
+    qtbot.addWidget(dialog)
+    dialog.left.setText(str(minimal_session / "left.avi"))
+    dialog.right.setText(str(minimal_session / "right.avi"))
+    dialog.audio.setText(str(minimal_session / "audio.wav"))
+    dialog.helmet.setText(str(minimal_session / "helmet.json"))
+    # the media folder holds a session already: a new subfolder, said where it writes
+    new = minimal_session / "session"
+    assert dialog.folder.text() == str(new)
+    assert dialog.where.text() == f"Create writes {new / 'session.json'} (a new folder)"
+    # the videos carry no sound: the error names no session.json that does not exist
+    dialog.estimate_offsets()
+    assert dialog.error.text().startswith("offsets not estimated: the cameras carry no audio")
+    assert "session.json" not in dialog.error.text()
+    dialog.speaker.setText("S01")
+    dialog.markers.setCurrentText("P1 P2 P3 P4 R1-R3")
+    dialog.create()
+    assert dialog.created == new, dialog.error.text()
+    made = load_session(new)
+    assert made.extra["speaker"] == "S01"
+    assert made.markers == ("P1", "P2", "P3", "P4", "R1", "R2", "R3")
+    assert load_session(minimal_session).markers != made.markers  # the media's own untouched
+    dialog.markers.setCurrentText("P1 P2 R1")
+    dialog.folder.setText(str(tmp_path / "other"))
+    dialog.create()
+    assert "must hold the target's fiducials" in dialog.error.text()
+    assert not (tmp_path / "other").exists()

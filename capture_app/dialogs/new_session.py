@@ -28,13 +28,73 @@ VIDEO_FILTER = "Videos (*.mp4 *.avi *.mov *.mkv *.mpg *.dv);;All files (*)"
 LANGUAGES = ("pt-br", "pt", "en-us", "en", "es", "fr", "de", "it")
 """Voices offered by the dialog (any installed eSpeak NG voice may be typed)."""
 AUDIO_FILTER = "Audio (*.wav *.flac *.mp3 *.ogg *.m4a);;All files (*)"
+MARKER_SETS = {
+    "the paper's: P1 P2 P3 P4 P2b, R1..R15": DEFAULT_MARKERS,
+    "face only: P1 P2 P3 P4 P2b": DEFAULT_MARKERS[:5],
+}
+"""Marker sets the dialog offers (any list of names may be typed)."""
+SESSION_SUBFOLDER = "session"
+"""Name of the new folder, beside the media, a new session defaults to."""
+
+
+def parse_markers(text: str) -> tuple[str, ...]:
+    """The marker names of a set chosen or typed in the dialog.
+
+    Parameters
+    ----------
+    text : str
+        One of :data:`MARKER_SETS`' names, or names separated by spaces or commas
+        (``R1-R15`` or ``R1..R15`` for a numbered range).
+
+    Returns
+    -------
+    tuple of str
+
+    Raises
+    ------
+    WorkbenchError
+        When a name repeats or a fiducial of the target is missing.
+    """
+    import re
+
+    from analysis.markers import FIDUCIALS
+
+    if text.strip() in MARKER_SETS:
+        return tuple(MARKER_SETS[text.strip()])
+    names: list[str] = []
+    for word in re.split(r"[\s,;]+", text.strip()):
+        span = re.fullmatch(r"([A-Za-z]+)(\d+)(?:-|\.\.)\1?(\d+)", word)
+        if span:
+            names += [f"{span[1]}{i}" for i in range(int(span[2]), int(span[3]) + 1)]
+        elif word:
+            names.append(word)
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise WorkbenchError(f"the marker set names {repeated[0]} twice")
+    missing = [m for m in FIDUCIALS if m not in names]
+    if missing:
+        raise WorkbenchError("the marker set must hold the target's fiducials "
+                             f"{', '.join(FIDUCIALS)} (missing: {', '.join(missing)})")
+    return tuple(names)
+
+
+def default_folder(media: Path) -> Path:
+    """A new folder beside the media file `media` for its session (``session``, or
+    ``session-2``... when that one already holds a session)."""
+    parent = Path(media).resolve().parent
+    for k in range(1, 1000):
+        folder = parent / (SESSION_SUBFOLDER if k == 1 else f"{SESSION_SUBFOLDER}-{k}")
+        if not (folder / MANIFEST_NAME).exists() and not folder.is_file():
+            return folder
+    return parent / SESSION_SUBFOLDER
 
 
 def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: float,
                  audio: str | Path | None, helmet: str | Path,
                  start_frames: dict[str, int] | None = None,
                  prompts: list[str] | tuple[str, ...] = (),
-                 language: str = "pt-br") -> Session:
+                 language: str = "pt-br", speaker: str = "",
+                 markers: tuple[str, ...] = DEFAULT_MARKERS) -> Session:
     """A :class:`Session` for these files (nothing written yet).
 
     Parameters
@@ -58,6 +118,10 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
     language : str
         eSpeak NG voice of the language spoken (``pt-br``, ``en-us``...), written as the
         manifest's ``language``.
+    speaker : str
+        Who speaks (a name or code), written as ``speaker`` when given.
+    markers : tuple of str
+        The session's marker set (the paper's by default).
 
     Returns
     -------
@@ -99,10 +163,13 @@ def make_session(folder: str | Path, videos: dict[str, str | Path], *, fps: floa
     if not language or (voices and language.split("+")[0] not in voices):
         raise WorkbenchError(f"eSpeak NG has no voice {language!r} for the language spoken "
                              "(pt-br, en-us, ...)")
+    extra = {"language": language}
+    if str(speaker).strip():
+        extra["speaker"] = str(speaker).strip()
     return Session(folder=folder, fps=float(fps), cameras=cameras, audio=audio_path,
                    helmet_path=helmet_path, helmet=points,
-                   markers=DEFAULT_MARKERS, prompts=tuple(p for p in prompts if p),
-                   extra={"language": language})
+                   markers=tuple(markers), prompts=tuple(p for p in prompts if p),
+                   extra=extra)
 
 
 def build_session(folder: str | Path, videos: dict[str, str | Path], **kwargs) -> Session:
@@ -293,7 +360,6 @@ class NewSessionDialog(QDialog):
         self.setWindowTitle("New session")
         self.created: Path | None = None
         form = QFormLayout()
-        self.folder = self._path_row(form, "Session folder", directory=True)
         self.left = self._path_row(form, "Left video", VIDEO_FILTER)
         self.right = self._path_row(form, "Right video", VIDEO_FILTER)
         self.audio = self._path_row(form, "Audio file", AUDIO_FILTER)
@@ -332,6 +398,25 @@ class NewSessionDialog(QDialog):
         self.language.setToolTip("eSpeak NG voice of the language spoken: the aligner "
                                  "synthesizes the prompts with it")
         form.addRow("Language (voice)", self.language)
+        self.speaker = QLineEdit(self)
+        self.speaker.setPlaceholderText("name or code of the person speaking (optional)")
+        form.addRow("Speaker", self.speaker)
+        self.markers = QComboBox(self)
+        self.markers.setEditable(True)
+        self.markers.addItems(list(MARKER_SETS))
+        self.markers.setToolTip("The markers painted and on the helmet; type names separated "
+                                "by spaces (R1-R15 for a range) for another set")
+        form.addRow("Marker set", self.markers)
+        # the folder last, where the person sees what Create will write
+        self.folder = self._path_row(form, "Session folder", directory=True)
+        self.folder.setPlaceholderText("a new folder for session.json and the project")
+        self.folder.setToolTip("Create writes session.json (and helmet.json) here; a new "
+                               "folder beside the videos by default")
+        self.where = QLabel("", self)
+        self.where.setWordWrap(True)
+        form.addRow("", self.where)
+        self.folder.textChanged.connect(self._show_where)
+        self._show_where()
         self.left.textChanged.connect(self._guess)
         self.error = QLabel("", self)
         self.error.setStyleSheet("color: #c01818")
@@ -367,13 +452,26 @@ class NewSessionDialog(QDialog):
         form.addRow(label, row)
         return edit
 
+    def _show_where(self, *_) -> None:
+        text = self.folder.text().strip()
+        if not text:
+            self.where.setText("choose the session folder (a new one beside the videos is "
+                               "proposed once the left video is chosen)")
+            return
+        folder = Path(text).expanduser()
+        state = ("already holds a session: choose another folder"
+                 if (folder / MANIFEST_NAME).exists() else
+                 "an existing folder" if folder.is_dir() else "a new folder")
+        self.where.setText(f"Create writes {folder / MANIFEST_NAME} ({state})")
+
     def _guess(self, text: str) -> None:
-        """Fill the folder and the frame rate from the left video."""
+        """Fill the folder (a new one beside the video) and the frame rate from the left
+        video."""
         path = Path(text)
         if not path.is_file():
             return
         if not self.folder.text():
-            self.folder.setText(str(path.parent))
+            self.folder.setText(str(default_folder(path)))
         try:
             from analysis.session.video import probe_video
             self.fps.setValue(probe_video(path).fps)
@@ -393,13 +491,23 @@ class NewSessionDialog(QDialog):
                              fps=self.fps.value(), audio=audio, helmet=self.helmet.text().strip(),
                              start_frames={v: s.value() for v, s in self.starts.items()},
                              prompts=self.prompt_list(),
-                             language=self.language.currentText())
+                             language=self.language.currentText(),
+                             speaker=self.speaker.text(),
+                             markers=parse_markers(self.markers.currentText()))
 
     def estimate_offsets(self) -> None:
         """Fill the start frames from the audio tracks (writes nothing)."""
         try:
             from capture_app import backend
-            estimates = backend.estimate_offsets(self._session(write=False))
+            session = self._session(write=False)
+            estimates = backend.estimate_offsets(session)
+        except WorkbenchError as exc:
+            # the session.json it would name is not written yet: say the message alone
+            unwritten = exc.path is not None and not Path(exc.path).exists()
+            text = exc.message if unwritten else str(exc)
+            self.error.setText("offsets not estimated: " + text.replace(
+                "(the GUI's timeline has a box per camera)", "(the Start frames boxes above)"))
+            return
         except (ValueError, OSError, ImportError) as exc:
             self.error.setText(str(exc))
             return

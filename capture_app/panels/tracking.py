@@ -83,7 +83,7 @@ class TrackingPanel(QWidget):
             self.roi_clear.clicked.connect(lambda: self._set_rois({}))
             ctx.view.roiChanged.connect(self._roi_changed)
             ctx.detection.settingsChanged.connect(self._show_roi_info)
-            reset = QPushButton("Defaults", self)
+            reset = self.defaults_button = QPushButton("Defaults", self)
             reset.setToolTip("Back to the default detection and linking settings")
             reset.clicked.connect(ctx.detection.reset)
             if ctx.tracking is not None:
@@ -222,6 +222,15 @@ class TrackingPanel(QWidget):
         self.marker_combo.currentTextChanged.connect(self._show_absent_target)
         ctx.session.labelsChanged.connect(self._update_labels_info)
         self.track_button.setEnabled(False)
+        self._enable_session_tools(False)
+
+    def _enable_session_tools(self, on: bool) -> None:
+        """What acts on a session's frames or settings only works with a session open."""
+        for w in (self.label_button, self.correct_button, self.absent_button, self.prev_flag,
+                  self.next_flag, getattr(self, "defaults_button", None),
+                  getattr(self, "roi_button", None), getattr(self, "roi_clear", None)):
+            if w is not None:
+                w.setEnabled(on)
 
     # -- session -----------------------------------------------------------------
     def _session_opened(self, session) -> None:
@@ -235,6 +244,7 @@ class TrackingPanel(QWidget):
         self.marker_combo.clear()
         self.marker_combo.blockSignals(False)
         self.track_button.setEnabled(True)
+        self._enable_session_tools(True)
         self.progress.reset()
         self.update_gaps()
         self._update_labels_info()
@@ -244,6 +254,9 @@ class TrackingPanel(QWidget):
     def _session_closed(self) -> None:
         self.progress.reset()
         self.ctx.label_tool.reset()
+        self._enable_session_tools(False)
+        if self.worker is None:
+            self.track_button.setEnabled(False)
         self.update_gaps()
         self._show_absent_target()
 

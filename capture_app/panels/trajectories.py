@@ -78,6 +78,7 @@ class TrajectoryPanel(QWidget):
             "Articulatory target of every phone (Section 3.4): the first stationary point of "
             "the coordinate of greatest displacement in the phone, extended by two frames")
         self.targets_button.clicked.connect(self.find_targets)
+        self.targets_button.setEnabled(False)  # until a session is open
         row.addWidget(self.targets_button)
         lay.addLayout(row)
         self.graphics = pg.GraphicsLayoutWidget(self)
@@ -205,6 +206,8 @@ class TrajectoryPanel(QWidget):
                     plot.removeItem(item)
         self._items = []
         s = self.ctx.session
+        if self.worker is None:
+            self.targets_button.setEnabled(s.is_open)
         traj = s.trajectories() if s.is_open else None
         if traj is None:
             self._say("no trajectories yet: calibrate and triangulate"

@@ -23,8 +23,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QEvent, QObject, QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QColor, QFontMetricsF, QImage, QPainter, QPalette, QRegion
-from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QSizePolicy, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QGraphicsScene, QGraphicsView, QHBoxLayout, QLabel, QSizePolicy,
+                               QVBoxLayout, QWidget)
 
 from analysis.markers import TRACK_FLAGS
 from capture_app import backend
@@ -205,6 +205,16 @@ class Caption(QWidget):
         p.end()
 
 
+NO_SESSION_HINT = (
+    "<p><b>No session open</b></p>"
+    "<p><b>File &gt; Open session...</b> (Ctrl+O): a folder with its session.json"
+    "<br><b>File &gt; New session...</b> (Ctrl+N): make one from two videos and an audio file"
+    "<br><b>File &gt; Open recent</b>: a session opened before</p>"
+    "<p>Then label the markers of the first frame (Tracking panel), track, calibrate and "
+    "triangulate.</p>")
+"""What the views' place shows while no session is open."""
+
+
 class StereoView(QWidget):
     """The views of a session at the timeline's current frame.
 
@@ -269,6 +279,13 @@ class StereoView(QWidget):
         self.titles_lay.setContentsMargins(4, 2, 4, 2)
         lay.addWidget(self.titles)
         lay.addWidget(self.graphics, 1)
+        self.hint = QLabel(NO_SESSION_HINT, self)
+        self.hint.setObjectName("no_session_hint")
+        self.hint.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.hint.setWordWrap(True)
+        self.hint.setTextFormat(Qt.TextFormat.RichText)
+        self.hint.setStyleSheet("QLabel { background: #202020; color: #d0d0d0; font-size: 12pt; }")
+        lay.addWidget(self.hint, 1)
         self._signals = _PaneSignals(self)
         self._signals.clicked.connect(self.clicked)
         self._signals.pointMoved.connect(self.pointMoved)
@@ -300,6 +317,9 @@ class StereoView(QWidget):
     # -- structure -------------------------------------------------------------
     def _rebuild(self, *_) -> None:
         self._ahead = None
+        # the empty window says what to do; the views take its place once a session is open
+        self.hint.setVisible(not self.session.is_open)
+        self.graphics.setVisible(self.session.is_open)
         self.graphics.clear()
         self.panes.clear()
         self._cameras = None

@@ -402,7 +402,13 @@ class MainWindow(QMainWindow):
             "place the marker chosen in a panel when labelling or correcting is on.")
 
     def _show_help(self) -> None:
-        self.messages.info(self.HELP)
+        """F1: the keyboard and mouse help in a window of its own (not the message log)."""
+        from capture_app.dialogs.help import HelpDialog
+
+        if getattr(self, "help_dialog", None) is None:
+            self.help_dialog = HelpDialog(self)
+        self.help_dialog.show()
+        self.help_dialog.raise_()
 
     def estimate_offsets(self) -> None:
         """Set every camera's start_frame from its audio track (one undoable edit each)."""

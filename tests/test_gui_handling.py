@@ -187,3 +187,22 @@ def test_new_session_dialog_proposes_a_new_folder_and_asks_speaker_and_markers(
     dialog.create()
     assert "must hold the target's fiducials" in dialog.error.text()
     assert not (tmp_path / "other").exists()
+
+
+def test_f1_help_opens_a_window_of_its_own_and_wording(qtbot, tmp_path, minimal_session):
+    import json
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    before = len(win.messages.messages)
+    (help_action,) = [a for a in win.actions() if a.shortcut().toString() == "F1"]
+    help_action.trigger()
+    assert win.help_dialog.isVisible()
+    text = win.help_dialog.text.toPlainText()
+    assert "Space" in text and "play / pause" in text and "skip the marker" in text
+    assert len(win.messages.messages) == before  # not one long line in the message log
+    # "labels left: 0 in frame -" and "1 runs"
+    tracking = win.panels["tracking"]
+    assert tracking.labels_info.text() == "labels: left none yet; right none yet"
+    (minimal_session / "labels.json").write_text(json.dumps({"frame": 2, "left": {"P1": [5, 5]}}))
+    win.session.results_changed("labels")
+    assert tracking.labels_info.text() == "labels: left 1 in frame 2; right none yet"

@@ -30,6 +30,11 @@ FLAG_MASK = (TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncer
 GAP_FLAGS = ("missing", "filled", "uncertain", "doubtful")
 
 
+def labels_text(view: str, n: int, frame: int | None) -> str:
+    """``"left 12 in frame 3"``, ``"right 1 in frame 0"``, ``"left none yet"``."""
+    return f"{view} none yet" if not n else f"{view} {n} in frame {frame}"
+
+
 def _scrolled(widget: QWidget) -> QScrollArea:
     scroll = QScrollArea()
     scroll.setWidget(widget)
@@ -462,9 +467,9 @@ class TrackingPanel(QWidget):
         if not self.ctx.session.is_open:
             return
         labels = self.ctx.session.labels()
-        parts = [f"{v}: {len(labels.points.get(v, {}))} in frame {labels.frame.get(v, '-')}"
-                 for v in self.ctx.session.views]
-        self.labels_info.setText("labels " + "; ".join(parts))
+        self.labels_info.setText("labels: " + "; ".join(
+            labels_text(v, len(labels.points.get(v, {})), labels.frame.get(v))
+            for v in self.ctx.session.views))
 
     # -- tracking ----------------------------------------------------------------------
     def start_tracking(self) -> None:
@@ -550,7 +555,8 @@ class TrackingPanel(QWidget):
         self.gaps.addTopLevelItems(rows)
         any_tracks = any(s.tracks(v) is not None for v in s.views)
         self.gaps_info.setText("not tracked yet" if not any_tracks else
-                               f"{total} runs of missing, filled, uncertain or doubtful frames"
+                               f"{total} run{'' if total == 1 else 's'} of missing, filled, "
+                               "uncertain or doubtful frames"
                                + (f" (first {self.MAX_ROWS} listed)" if total > self.MAX_ROWS else ""))
 
     def _goto_gap(self, item: QTreeWidgetItem) -> None:

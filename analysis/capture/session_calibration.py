@@ -203,7 +203,8 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
         Session frame.
     settings : DetectionSettings, optional
     nominal : dict of Camera, optional
-        Rough cameras by view; default :func:`~analysis.capture.helmet_id.nominal_cameras`.
+        Rough cameras by view; default the nominal rig, else a search over camera
+        placements (:func:`~analysis.capture.helmet_id.identify_view`).
 
     Returns
     -------
@@ -211,7 +212,7 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
         ``{view: (15, 2)}`` pixels, NaN where a point was not identified.
     """
     from analysis.capture.detect import detect_dots
-    from analysis.capture.helmet_id import identify_reference_points, nominal_cameras
+    from analysis.capture.helmet_id import identify_reference_points, identify_view
     from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
@@ -222,13 +223,15 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
             if gray is None:
                 raise WorkbenchError(f"camera '{view}' did not record session frame {frame}")
             size = (gray.shape[1], gray.shape[0])
-            rough = (nominal or nominal_cameras(size=size)).get(view)
-            if rough is None:
-                raise WorkbenchError(f"no nominal placement for view '{view}': label the "
-                                     f"reference points by hand")
             dots = detect_dots(gray, settings, view=view)
             try:
-                found = identify_reference_points(dots.centroids, helmet, camera=rough)
+                if nominal is None:     # the nominal rig, else a search over placements
+                    found = identify_view(dots.centroids, helmet, view=view, size=size)
+                elif view not in nominal:
+                    raise WorkbenchError(f"no rough camera given for view '{view}'")
+                else:
+                    found = identify_reference_points(dots.centroids, helmet,
+                                                      camera=nominal[view])
             except WorkbenchError as exc:
                 raise WorkbenchError(f"view '{view}', frame {frame}: {exc.message}") from None
             out[view] = found.points2d

@@ -10,6 +10,8 @@ realisations grouped by viseme (simulator truth, or any labelled targets).
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -125,7 +127,7 @@ def _vector(value: Any, n: int, where: str, path) -> np.ndarray:
             _fail(path, f"{where}: expected P1..P4 each with [x, y, z]")
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):     # an int beyond a float too
         _fail(path, f"{where}: expected {n} numbers, found {value!r}")
     if a.size != n or not np.all(np.isfinite(a)):
         _fail(path, f"{where}: expected {n} finite numbers, found {a.size}")
@@ -144,9 +146,14 @@ def _context(c: Any, where: str, path) -> tuple[str | None, str | None]:
 def _timing(value: Any, where: str, path) -> float:
     if isinstance(value, Mapping):
         value = value.get("relative", value.get("mean"))
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+    try:
+        number = float(value) if isinstance(value, (int, float)) and not isinstance(
+            value, bool) else math.nan
+    except OverflowError:       # an int beyond a float
+        number = math.inf
+    if not math.isfinite(number):
         _fail(path, f"{where}: the relative timing must be a number, found {value!r}")
-    return float(value)
+    return number
 
 
 def parse_database(data: Any, *, path: str | Path | None = None) -> VisemeSet:

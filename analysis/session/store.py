@@ -126,7 +126,7 @@ class ProjectStore:
         self.damaged: str | None = None
         if readonly and not self.path.exists():
             raise StoreError("project file not found", path=self.path)
-        if not readonly and not _writable(self.path):
+        if not readonly and str(path) != ":memory:" and not _writable(self.path):
             raise StoreError(_READ_ONLY_MESSAGE, path=self.path)
         try:
             if readonly:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import QSettings, Qt
+from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoStack
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QFrame, QLabel, QMainWindow, QScrollArea,
                                QWidget)
@@ -93,6 +93,11 @@ class MainWindow(QMainWindow):
         self.view.clicked.connect(self._clicked)
         self.resize(1500, 950)
         self._default_layout_pending = True
+        self._initial_state = self.saveState()  # what View > Reset layout goes back to
+        self._unsqueeze_timer = QTimer(self)
+        self._unsqueeze_timer.setSingleShot(True)
+        self._unsqueeze_timer.setInterval(0)
+        self._unsqueeze_timer.timeout.connect(self._unsqueeze)
         self._restore_layout()
 
     # -- structure -------------------------------------------------------------
@@ -203,6 +208,9 @@ class MainWindow(QMainWindow):
         view_menu = menu.addMenu("&View")
         view_menu.addAction(action("&Fit images", self.view.fit, "F",
                                    "Show the whole image in each view"))
+        self.act_reset_layout = action("&Reset layout", self.reset_layout,
+                                       tip="Every panel back to its place and size")
+        view_menu.addAction(self.act_reset_layout)
         for name, dock in self.docks.items():
             view_menu.addAction(dock.toggleViewAction())
         view_menu.addSeparator()
@@ -628,6 +636,37 @@ class MainWindow(QMainWindow):
             # sized once the window has its real size (no saved layout to restore)
             self._default_layout_pending = False
             self._default_sizes()
+        else:
+            self._unsqueeze_timer.start()  # a layout saved from a small window
+
+    SQUEEZED_PX = 150
+    """A trajectory dock lower than this, in a window tall enough for more, is given its
+    default height back (after the window has been small, or a layout saved then)."""
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if event.size().height() > event.oldSize().height():
+            self._unsqueeze_timer.start()
+
+    def _unsqueeze(self) -> None:
+        traj = self.docks.get("trajectories")
+        if traj is None or not traj.isVisible() or traj.isFloating() or self.height() < 600:
+            return
+        if traj.height() < self.SQUEEZED_PX:
+            self.resizeDocks([traj], [int(min(340, max(220, 0.30 * self.height())))],
+                             Qt.Orientation.Vertical)
+
+    def reset_layout(self) -> None:
+        """View > Reset layout: every dock back to its place (none floating, all shown) and
+        the default sizes."""
+        self.restoreState(self._initial_state)
+        for dock in self.docks.values():
+            dock.setFloating(False)
+            dock.show()
+        if "trajectories" in self.docks:
+            self.docks["trajectories"].raise_()
+        self._default_sizes()
+        self.messages.info("layout reset (saved when the window closes)")
 
     def _restore_layout(self) -> None:
         geometry = self.settings.value("geometry")

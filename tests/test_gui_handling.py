@@ -206,3 +206,34 @@ def test_f1_help_opens_a_window_of_its_own_and_wording(qtbot, tmp_path, minimal_
     (minimal_session / "labels.json").write_text(json.dumps({"frame": 2, "left": {"P1": [5, 5]}}))
     win.session.results_changed("labels")
     assert tracking.labels_info.text() == "labels: left 1 in frame 2; right none yet"
+
+
+
+def test_trajectory_plot_recovers_after_a_small_window_and_reset_layout(qtbot, tmp_path,
+                                                                          minimal_session):
+    from PySide6.QtCore import QSettings, Qt
+
+    from capture_app.main_window import MainWindow
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    traj = win.docks["trajectories"]
+    win.resize(320, 240)
+    qtbot.waitUntil(lambda: win.height() < 700, timeout=2000)
+    win.resizeDocks([traj], [30], Qt.Orientation.Vertical)  # squeezed, as a small window does
+    win.save_layout()  # saved while small
+    win.resize(1400, 900)
+    qtbot.waitUntil(lambda: traj.height() >= 220, timeout=2000)
+    again = MainWindow(settings=QSettings(str(tmp_path / "settings.ini"),
+                                          QSettings.Format.IniFormat))
+    qtbot.addWidget(again)
+    again.resize(1400, 900)
+    again.show()
+    qtbot.waitExposed(again)
+    qtbot.waitUntil(lambda: again.docks["trajectories"].height() >= 220, timeout=2000)
+    # View > Reset layout: a floating, hidden dock comes back in its place
+    again.docks["messages"].setFloating(True)
+    again.docks["trajectories"].hide()
+    again.act_reset_layout.trigger()
+    qtbot.waitUntil(lambda: again.docks["trajectories"].isVisible()
+                    and again.docks["trajectories"].height() >= 200, timeout=2000)
+    assert not again.docks["messages"].isFloating()

@@ -2,7 +2,8 @@
 
 Decoding and detecting the dots is nearly all of tracking's time; linking them
 into identities takes a fraction of it. So while a view is tracked, its
-detections are saved to the project every `every` frames, each chunk in one
+detections are saved to the project every `every` frames (then in chunks of a
+quarter of the frames done, so an hour is a few dozen chunks), each chunk in one
 transaction (``arrays`` kind ``checkpoint/tracks/<view>/<chunk>``), under a
 fingerprint of what they depend on (the detection settings and region, the
 video, the frame range). A run that is cancelled, interrupted or killed leaves
@@ -82,7 +83,8 @@ class Checkpoints:
     saved : int
         Frames already saved (those read back by :func:`load`).
     every : int
-        Frames per chunk.
+        Frames of the first chunks; later ones hold a quarter of the frames saved
+        before them (at most ``20 * every``).
     """
 
     def __init__(self, store, view: str, fp: str, *, saved: int = 0, every: int = 500) -> None:
@@ -93,7 +95,9 @@ class Checkpoints:
             clear(store, view)      # chunks of another fingerprint are of no use now
 
     def __call__(self, dets: FrameDots) -> None:
-        if len(dets) - self.saved >= self.every:
+        # chunks grow with the work done (a quarter of it, at most 20 x `every`), so a
+        # long recording is kept in a few dozen chunks and a kill loses at most a fifth
+        if len(dets) - self.saved >= max(self.every, min(self.saved // 4, 20 * self.every)):
             self.save(dets)
 
     def save(self, dets: FrameDots) -> None:

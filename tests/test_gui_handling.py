@@ -237,3 +237,23 @@ def test_trajectory_plot_recovers_after_a_small_window_and_reset_layout(qtbot, t
     qtbot.waitUntil(lambda: again.docks["trajectories"].isVisible()
                     and again.docks["trajectories"].height() >= 200, timeout=2000)
     assert not again.docks["messages"].isFloating()
+
+
+def test_trajectory_window_0_shows_the_whole_session_and_pages_turn(qtbot, tmp_path,
+                                                                     minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["trajectories"]
+    panel._t_end = 0.12  # the trajectories' last instant (7 frames at 50 fps)
+    panel.window.setValue(0.0)
+    panel._frame_changed(3)
+    lo, hi = panel.plots[0].vb.viewRange()[0]
+    assert (lo, hi) == pytest.approx((0.0, 0.12), abs=1e-9)
+    # a span: the range moves only when the cursor leaves its middle (no re-plot each frame)
+    panel.window.setValue(0.1)
+    win.frames.set_frame(1)
+    panel._frame_changed(1)
+    first = tuple(panel.plots[0].vb.viewRange()[0])
+    assert first[1] - first[0] == pytest.approx(0.1, abs=1e-6)
+    win.frames.set_frame(2)
+    panel._frame_changed(2)
+    assert tuple(panel.plots[0].vb.viewRange()[0]) == first

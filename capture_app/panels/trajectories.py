@@ -190,12 +190,25 @@ class TrajectoryPanel(QWidget):
                 return
 
     def _follow(self, *_) -> None:
+        """Keep the cursor in the time span shown.
+
+        Window 0 shows the whole session. Otherwise the span turns a page only when
+        the cursor leaves its middle 80 % (or the span's length changed): between pages
+        only the cursor line moves, so that playback does not re-plot every curve each
+        frame.
+        """
         span = self.window.value()
+        (lo0, hi0), _ = self.plots[0].vb.viewRange()
         if span <= 0:
+            if (lo0, hi0) != (0.0, self._t_end) and self._t_end > 0:
+                self.plots[0].setXRange(0.0, self._t_end, padding=0)
             return
         t = self.ctx.frames.time_s
+        if abs((hi0 - lo0) - span) < 1e-9 and lo0 + 0.1 * span <= t <= hi0 - 0.1 * span:
+            return
         lo = max(0.0, min(t - span / 2, self._t_end - span))
-        self.plots[0].setXRange(lo, lo + span, padding=0)
+        if abs(lo - lo0) > 1e-9 or abs((hi0 - lo0) - span) > 1e-9:
+            self.plots[0].setXRange(lo, lo + span, padding=0)
 
     # -- drawing -------------------------------------------------------------------
     def redraw(self, *_) -> None:

@@ -91,6 +91,10 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
         seen = np.isfinite(e)
         out["head_sq"] = float(np.sum(e[seen] ** 2))
         out["head_n"] = int(seen.sum())
+        arrays, _ = store.get_arrays("trajectories")
+        kept = seen & ((arrays["flags"][:len(e), cols] & DOUBTFUL) == 0)
+        out["head_sq_kept"] = float(np.sum(e[kept] ** 2))
+        out["head_n_kept"] = int(kept.sum())
         out["head_frames"] = float(seen.all(axis=1).mean())
         out["head_max"] = float(e[seen].max()) if seen.any() else float("nan")
     return out
@@ -102,8 +106,10 @@ def _summary(name: str, r: dict) -> str:
     rms = np.sqrt(r["sq"] / max(r["n_right"], 1))
     head = np.sqrt(r["head_sq"] / max(r["head_n"], 1))
     flagged = r["wrong_doubtful"] / r["wrong"] if r["wrong"] else float("nan")
+    kept = np.sqrt(r["head_sq_kept"] / max(r["head_n_kept"], 1))
     return (f"{name:14s} swaps {r['swaps']:3d}  tracked {100 * tracked:6.2f} %  "
-            f"rms {rms:.3f} px  P1..P4 head {head:.3f} mm (max {r['head_max']:.2f}, "
+            f"rms {rms:.3f} px  P1..P4 head {head:.3f} mm ({kept:.3f} without the doubtful; "
+            f"max {r['head_max']:.2f}, "
             f"all four in {100 * r['head_frames']:.0f} % of frames)  wrong {r['wrong']} "
             f"of which doubtful {100 * flagged:.0f} %  doubtful {r['doubtful']} "
             f"of {r['have']}")

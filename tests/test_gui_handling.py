@@ -257,3 +257,13 @@ def test_trajectory_window_0_shows_the_whole_session_and_pages_turn(qtbot, tmp_p
     win.frames.set_frame(2)
     panel._frame_changed(2)
     assert tuple(panel.plots[0].vb.viewRange()[0]) == first
+
+
+def test_the_timeline_fits_half_a_1920_screen(qtbot, tmp_path, minimal_session):
+    """With both offset boxes, the timeline takes at most 640 px (was 699: a window of
+    1024 px could not hold it beside the step panels)."""
+    win = make_window(qtbot, tmp_path, minimal_session)
+    assert set(win.timeline.offsets) == {"left", "right"}
+    assert win.timeline.minimumSizeHint().width() <= 640
+    win.frames.set_frame(3)
+    qtbot.waitUntil(lambda: win.timeline.time.text() == "0.060 s / 7 fr", timeout=2000)

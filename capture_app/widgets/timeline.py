@@ -73,8 +73,9 @@ class TimelineWidget(QWidget):
         # its text changes every frame: a fixed size and plain text keep that from
         # re-laying out the window
         self.time.setTextFormat(Qt.TextFormat.PlainText)
-        self.time.setFixedSize(max(130, self.time.fontMetrics().horizontalAdvance(
-            "t = 00000.000 s  / 0000000 fr") + 8), self.time.sizeHint().height())
+        self.time.setFixedSize(self.time.fontMetrics().horizontalAdvance(
+            "00000.000 s / 000000 fr") + 8, self.time.sizeHint().height())
+        self.time.setToolTip("Time of the shown frame / the session's frames")
         lay.addWidget(self.time)
         self.offset_box = QWidget(self)
         self.offset_lay = QHBoxLayout(self.offset_box)
@@ -111,7 +112,7 @@ class TimelineWidget(QWidget):
             w.blockSignals(True)
             w.setValue(frame)
             w.blockSignals(False)
-        self.time.setText(f"t = {self.frames.time_s:8.3f} s  / {self.frames.n_frames} fr")
+        self.time.setText(f"{self.frames.time_s:.3f} s / {self.frames.n_frames} fr")
 
     def _focus_views(self, box: QAbstractSpinBox) -> None:
         """After Enter in `box`, give the keyboard back to the window's views (Space, Left/Right).
@@ -149,10 +150,11 @@ class TimelineWidget(QWidget):
         self.offsets.clear()
         if not self.session.is_open:
             return
+        self.offset_lay.addWidget(QLabel("start", self.offset_box))
         for view, cam in self.session.session.cameras.items():
-            label = QLabel(f"{view} start", self.offset_box)
+            label = QLabel(view, self.offset_box)
             spin = OffsetSpinBox(self.offset_box)
-            spin.setRange(-100000, 100000)
+            spin.setRange(-99999, 99999)
             spin.setKeyboardTracking(False)
             spin.setValue(cam.start_frame)
             spin.setToolTip(f"Session frame shown by frame 0 of the {view} video "

@@ -82,6 +82,7 @@ class MainWindow(QMainWindow):
             self.tabifyDockWidget(self.docks["trajectories"], self.docks["segmentation"])
             self.docks["trajectories"].raise_()
         self._build_actions()
+        self._workflow_docks()
         self.status = QLabel("No session open: File > Open session (Ctrl+O) or New session (Ctrl+N)")
         self.statusBar().addPermanentWidget(self.status)
         self.messages.added.connect(lambda m: self.statusBar().showMessage(m.text, 8000))
@@ -245,6 +246,25 @@ class MainWindow(QMainWindow):
         tools.addSeparator()
         for key in ("dots", "tracks", "labels", "reproj", "helmet"):
             tools.addAction(self.overlay_actions[key])
+
+    def _workflow_docks(self) -> None:
+        """The later steps' panels share the trajectories' place (tabs); the checklist gets
+        its Export menu."""
+        for name in ("visemes", "face"):   # scrolled: no wider than the window
+            if name in self.docks:
+                area = QScrollArea(self.docks[name])
+                area.setWidgetResizable(True)
+                area.setFrameShape(QFrame.Shape.NoFrame)
+                area.setWidget(self.panels[name])
+                self.docks[name].setWidget(area)
+        below = [self.docks[n] for n in ("segmentation", "visemes", "face") if n in self.docks]
+        if "trajectories" in self.docks:
+            for dock in below:
+                self.tabifyDockWidget(self.docks["trajectories"], dock)
+            self.docks["trajectories"].raise_()
+        if "workflow" in self.panels:
+            self.panels["workflow"].add_menu(self.menuBar())
+        self.setMinimumSize(0, 0)   # the layout's minimum again, now that the panels scroll
 
     # -- sessions --------------------------------------------------------------
     def open_session(self, folder: str | Path, *, readonly: bool = False,

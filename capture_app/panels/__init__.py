@@ -24,6 +24,16 @@ def _visemes(ctx, parent):
     return VisemePanel(ctx, parent)
 
 
+def _face(ctx, parent):
+    from capture_app.panels.face import FacePanel
+    return FacePanel(ctx, parent)
+
+
+def _workflow(ctx, parent):
+    from capture_app.panels.workflow import WorkflowPanel
+    return WorkflowPanel(ctx, parent)
+
+
 def _trajectories(ctx, parent):
     from capture_app.panels.trajectories import TrajectoryPanel
     return TrajectoryPanel(ctx, parent)
@@ -34,11 +44,6 @@ def _segmentation(ctx, parent):
     return SegmentationPanel(ctx, parent)
 
 
-def _face(ctx, parent):
-    from capture_app.panels.face import FacePanel
-    return FacePanel(ctx, parent)
-
-
 _RIGHT = Qt.DockWidgetArea.RightDockWidgetArea
 _BOTTOM = Qt.DockWidgetArea.BottomDockWidgetArea
 
@@ -47,6 +52,7 @@ PANELS = (
     ("calibration", "Calibration", _calibration, _RIGHT),
     ("trajectories", "Trajectories", _trajectories, _BOTTOM),
     ("visemes", "Visemes", _visemes, _BOTTOM),
-    ("segmentation", "Segmentation", _segmentation, _BOTTOM),
     ("face", "Face preview", _face, _BOTTOM),
+    ("workflow", "Workflow", _workflow, _RIGHT),
+    ("segmentation", "Segmentation", _segmentation, _BOTTOM),
 )

@@ -27,6 +27,11 @@ MARKER_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd")
 class FacePanel(QWidget):
     """Animate, look frame by frame, play and export the face."""
 
+    def sizeHint(self):
+        """A size that leaves the window its size: the dock scrolls what does not fit."""
+        from PySide6.QtCore import QSize
+        return QSize(*(560, 320))
+
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
         self.ctx = ctx
@@ -45,6 +50,8 @@ class FacePanel(QWidget):
         row.addWidget(self.text, 1)
         self.voice = QComboBox(self)
         self.voice.setEditable(True)
+        self.voice.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
+        self.voice.setMinimumContentsLength(8)
         try:
             voices = backend.voices()
         except Exception:   # no eSpeak NG: the voice is typed
@@ -92,6 +99,8 @@ class FacePanel(QWidget):
         self.slider.valueChanged.connect(self._slider_moved)
         shows.addWidget(self.slider, 1)
         self.info = QLabel("", self)
+        self.info.setMinimumWidth(160)
+        self.info.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         shows.addWidget(self.info)
         lay.addLayout(shows)
         self.view = QLabel(self)

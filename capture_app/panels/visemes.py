@@ -14,7 +14,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
-                               QInputDialog, QLabel, QProgressBar, QPushButton, QSpinBox,
+                               QInputDialog, QLabel, QProgressBar, QPushButton, QSizePolicy, QSpinBox,
                                QSplitter, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from capture_app import backend
@@ -29,6 +29,11 @@ ALL = "(all phonemes)"
 
 class VisemePanel(QWidget):
     """Tables, scatter, Davies-Bouldin curve, clustering settings and decisions."""
+
+    def sizeHint(self):
+        """A size that leaves the window its size: the dock scrolls what does not fit."""
+        from PySide6.QtCore import QSize
+        return QSize(*(640, 320))
 
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
@@ -83,6 +88,7 @@ class VisemePanel(QWidget):
         lay.addLayout(settings)
         self.status = QLabel("", self)
         self.status.setWordWrap(True)
+        self.status.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         lay.addWidget(self.status)
 
         split = QSplitter(Qt.Orientation.Horizontal, self)
@@ -147,6 +153,7 @@ class VisemePanel(QWidget):
         self.graphics.ci.layout.setRowStretchFactor(1, 1)
         self.legend = QLabel("", right)
         self.legend.setTextFormat(Qt.TextFormat.RichText)
+        self.legend.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         rlay.addWidget(self.legend)
         rlay.addWidget(self.graphics, 1)
         moves = QFormLayout()
@@ -165,6 +172,7 @@ class VisemePanel(QWidget):
         row.addWidget(self.exclude_button)
         moves.addRow("to viseme", row)
         self.selection_info = QLabel("click points to select them (Ctrl: add)", right)
+        self.selection_info.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         moves.addRow(self.selection_info)
         rlay.addLayout(moves)
         split.addWidget(left)

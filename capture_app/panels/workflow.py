@@ -1,0 +1,239 @@
+"""The whole workflow in the window: a checklist of the steps in their order, each with its
+state (done / out of date / to do, from the project and its digests: ``backend.workflow_state``)
+and the button that runs it or opens the panel where it is done; and the Export menu
+(every file whose result exists, the skipped ones said).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QAction
+from PySide6.QtWidgets import (QFileDialog, QGridLayout, QLabel, QMenu, QMenuBar, QPushButton,
+                               QSizePolicy, QVBoxLayout, QWidget)
+
+from capture_app import backend
+from capture_app.context import AppContext
+from capture_app.models.visemes import visemes_model
+
+STEPS = (
+    # (step, title, button, what the button does: a method name of WorkflowPanel)
+    ("session", "New session", "New session...", "new_session"),
+    ("label", "Label the markers", "Label...", "label"),
+    ("calibrate", "Calibrate", "Calibrate", "calibrate"),
+    ("track", "Track", "Track", "track"),
+    ("correct", "Correct the tracks", "Correct...", "correct"),
+    ("triangulate", "Triangulate", "Triangulate", "triangulate"),
+    ("segment", "Segment the audio", "Align all", "segment"),
+    ("correct segmentation", "Correct the segmentation", "Open editor", "edit_segmentation"),
+    ("targets", "Articulatory targets", "Find targets", "targets"),
+    ("visemes", "Cluster the visemes", "Cluster", "cluster"),
+    ("database", "Viseme database", "Build database", "database"),
+    ("preview", "Preview the face", "Animate", "preview"),
+    ("export", "Export", "Export all...", "export"),
+)
+COLOURS = {"done": "#1a7f37", "out of date": "#b35900", "to do": "#555555"}
+
+
+class WorkflowPanel(QWidget):
+    """The checklist of a session's steps."""
+
+    def sizeHint(self):
+        """A size that leaves the window its size: the dock scrolls what does not fit."""
+        from PySide6.QtCore import QSize
+        return QSize(*(260, 400))
+
+    def __init__(self, ctx: AppContext, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.ctx = ctx
+        self.main = parent
+        self.worker = None
+        self.states: dict[str, tuple[str, str]] = {}
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        grid = QGridLayout()
+        grid.setColumnStretch(1, 1)
+        self.state_labels: dict[str, QLabel] = {}
+        self.buttons: dict[str, QPushButton] = {}
+        for i, (step, title, button, method) in enumerate(STEPS):
+            grid.addWidget(QLabel(f"{i + 1}. {title}", self), 2 * i, 0)
+            state = QLabel("", self)
+            # cut rather than widen the column; the whole line is the tooltip
+            state.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
+            self.state_labels[step] = state
+            grid.addWidget(state, 2 * i + 1, 0, 1, 2)
+            b = QPushButton(button, self)
+            b.clicked.connect(getattr(self, method))
+            self.buttons[step] = b
+            grid.addWidget(b, 2 * i, 1, Qt.AlignmentFlag.AlignRight)
+        lay.addLayout(grid)
+        lay.addStretch(1)
+        s = ctx.session
+        for sig in (s.opened, s.closed, s.calibrationChanged, s.trajectoriesChanged,
+                    s.segmentationChanged, s.targetsChanged, s.offsetsChanged):
+            sig.connect(self.refresh)
+        s.tracksChanged.connect(self.refresh)
+        s.labelsChanged.connect(self.refresh)
+        visemes_model(ctx).changed.connect(self.refresh)
+        ctx.undo.indexChanged.connect(self.refresh)
+        self.refresh()
+
+    # -- states -------------------------------------------------------------------------
+    def refresh(self, *_) -> None:
+        """Read every step's state from the project again."""
+        s = self.ctx.session
+        if not s.is_open:
+            self.states = {step: ("to do", "") for step, *_ in STEPS}
+            self.states["session"] = ("to do", "File > New session or Open session")
+        else:
+            try:
+                self.states = {"session": ("done", s.session.folder.name),
+                               **backend.workflow_state(s)}
+            except (ValueError, OSError) as exc:
+                self.states = {step: ("to do", "") for step, *_ in STEPS}
+                self.ctx.messages.exception(exc, "the checklist could not read the project")
+        for step, *_ in STEPS:
+            state, detail = self.states.get(step, ("to do", ""))
+            self.state_labels[step].setText(
+                f'<span style="color:{COLOURS[state]}"><b>{state}</b></span>'
+                + (f" — {detail}" if detail else ""))
+            self.state_labels[step].setToolTip(f"{state}: {detail}" if detail else state)
+            self.buttons[step].setEnabled(step == "session" or s.is_open)
+
+    def state(self, step: str) -> str:
+        """``"done"``, ``"out of date"`` or ``"to do"``."""
+        return self.states.get(step, ("to do", ""))[0]
+
+    # -- what each button does ----------------------------------------------------------------
+    def _panel(self, name: str, raise_dock: bool = True):
+        main = self.main
+        if main is None or name not in getattr(main, "panels", {}):
+            self.ctx.messages.warning(f"the {name} panel is not available in this window")
+            return None
+        if raise_dock and name in main.docks:
+            main.docks[name].show()
+            main.docks[name].raise_()
+        return main.panels[name]
+
+    def new_session(self) -> None:
+        if self.main is not None:
+            self.main.new_session()
+
+    def label(self) -> None:
+        p = self._panel("tracking")
+        if p is not None:
+            p.label_button.setChecked(True)
+            self.ctx.messages.info("click each marker on the views, in the order the Detection "
+                                   "and tracking panel shows")
+
+    def calibrate(self) -> None:
+        p = self._panel("calibration")
+        if p is not None:
+            p.calibrate_button.click()
+
+    def track(self) -> None:
+        p = self._panel("tracking")
+        if p is not None:
+            p.track_button.click()
+
+    def correct(self) -> None:
+        p = self._panel("tracking")
+        if p is not None:
+            p.correct_button.setChecked(True)
+
+    def triangulate(self) -> None:
+        p = self._panel("calibration")
+        if p is not None:
+            p.reconstruct_button.click()
+
+    def segment(self) -> None:
+        p = self._panel("segmentation")
+        if p is not None:
+            p.align_all()
+
+    def edit_segmentation(self) -> None:
+        self._panel("segmentation")
+
+    def targets(self) -> None:
+        p = self._panel("trajectories")
+        if p is not None:
+            p.find_targets()
+
+    def cluster(self) -> None:
+        p = self._panel("visemes")
+        if p is not None:
+            p.run_clustering()
+
+    def database(self) -> None:
+        p = self._panel("visemes")
+        if p is not None:
+            p.build_database()
+
+    def preview(self) -> None:
+        p = self._panel("face")
+        if p is not None:
+            p.animate_session()
+
+    def export(self, folder: str | Path | None = None):
+        """Export every result of the session into `folder` (asked when None), off the GUI
+        thread; the files written and the ones skipped (and why) are said."""
+        s = self.ctx.session
+        if not s.is_open or self.worker is not None:
+            return None
+        if not folder:
+            folder = QFileDialog.getExistingDirectory(self, "Export the session's results into",
+                                                      str(s.session.folder / "export"))
+            if not folder:
+                return None
+        self.worker = self.ctx.run_job("export", backend.export_all, s.session, s.store,
+                                       str(folder), on_result=self._exported,
+                                       on_finished=self._finished)
+        return self.worker
+
+    def _exported(self, result) -> None:
+        written, skipped = result
+        self.states["export"] = ("done", f"{len(written)} files")
+        self.state_labels["export"].setText(
+            f'<span style="color:{COLOURS["done"]}"><b>done</b></span> — {len(written)} files')
+        self.ctx.messages.info("exported " + ", ".join(Path(p).name for p in written))
+        for line in skipped:
+            self.ctx.messages.warning(line)
+
+    def _finished(self) -> None:
+        self.worker = None
+
+    # -- the window's Export menu ------------------------------------------------------------
+    def add_menu(self, bar: QMenuBar) -> QMenu:
+        """Put an Export menu in the window's menu bar (before Help)."""
+        menu = QMenu("E&xport", bar)
+        everything = QAction("Export &all results...", menu)
+        everything.setStatusTip("Every file whose result exists (calibration, markers, "
+                                "trajectories, TextGrid, targets, visemes.json, tables)")
+        everything.triggered.connect(lambda: self.export(None))
+        menu.addAction(everything)
+        menu.addSeparator()
+        for text, panel, method in (("Viseme &database (visemes.json)...", "visemes", "export"),
+                                    ("Viseme &tables (CSV)...", "visemes", "export_tables")):
+            a = QAction(text, menu)
+            a.triggered.connect(lambda _=False, p=panel, m=method: self._panel_call(p, m))
+            menu.addAction(a)
+        face = self.main.panels.get("face") if self.main is not None else None
+        if face is not None:
+            anim = menu.addMenu("&Face animation")
+            for suffix, description in backend.animation_formats():
+                a = anim.addAction(f"{suffix}  {description}")
+                a.triggered.connect(lambda _=False, s=suffix: face.export(None, s))
+        help_action = next((a for a in bar.actions() if a.text().replace("&", "") == "Help"),
+                           None)
+        if help_action is not None:
+            bar.insertMenu(help_action, menu)
+        else:
+            bar.addMenu(menu)
+        self.export_menu = menu
+        return menu
+
+    def _panel_call(self, name: str, method: str) -> None:
+        p = self._panel(name)
+        if p is not None:
+            getattr(p, method)(None)

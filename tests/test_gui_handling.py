@@ -267,3 +267,21 @@ def test_the_timeline_fits_half_a_1920_screen(qtbot, tmp_path, minimal_session):
     assert win.timeline.minimumSizeHint().width() <= 640
     win.frames.set_frame(3)
     qtbot.waitUntil(lambda: win.timeline.time.text() == "0.060 s / 7 fr", timeout=2000)
+
+
+def test_detection_settings_basic_first_with_units_and_a_large_preview(qtbot, tmp_path,
+                                                                       minimal_session):
+    from PySide6.QtWidgets import QLabel
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    form = win.panels["tracking"].form
+    assert not form.advanced.isVisible() and form.advanced_toggle.isVisible()
+    assert form.controls["threshold"].isVisible() and not form.controls["clahe_clip"].isVisible()
+    form.advanced_toggle.click()
+    assert form.controls["clahe_clip"].isVisible()
+    labels = [w.text() for w in form.findChildren(QLabel)]
+    assert "min area (px²)" in labels or any(t.startswith("min area (") for t in labels), labels
+    tip = form.controls["min_area"].toolTip()
+    assert not tip.startswith("min_area") and tip.endswith("(setting 'min_area')")
+    preview = win.panels["tracking"].preview
+    assert preview.minimumHeight() >= 200

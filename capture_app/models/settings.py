@@ -8,6 +8,14 @@ from typing import Any, Callable
 from PySide6.QtCore import QObject, Signal
 
 
+BASIC_SETTINGS: dict[str, tuple[str, ...]] = {
+    "DetectionSettings": ("invert", "threshold_mode", "threshold", "min_area", "max_area",
+                          "min_contrast", "background"),
+    "TrackingSettings": ("gate", "max_coast", "max_fill_gap"),
+}
+"""The settings a form shows first, by settings class; the others sit under "Advanced"."""
+
+
 class SettingsModel(QObject):
     """Holds one settings record (a frozen dataclass, e.g. ``DetectionSettings``).
 

@@ -114,7 +114,7 @@ class TrackingPanel(QWidget):
         row.addStretch(1)
         rl.addLayout(row)
         self.preview = PreviewWidget(right)
-        self.preview.setMinimumHeight(110)
+        self.preview.setMinimumHeight(220)  # room to judge a threshold on the dots
         rl.addWidget(self.preview, 1)
         rl.addWidget(self.info)
         top_lay.addWidget(right, 1)

@@ -17,8 +17,10 @@ import re
 import typing
 from typing import Any
 
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QLineEdit,
-                               QSpinBox, QWidget)
+from PySide6.QtCore import Qt
+
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QLabel,
+                               QLineEdit, QSpinBox, QToolButton, QVBoxLayout, QWidget)
 
 from capture_app.models.messages import MessageLog
 
@@ -71,8 +73,24 @@ class SettingsForm(QWidget):
         self.model = model
         self.messages = messages
         self.controls: dict[str, QWidget] = {}
-        layout = QFormLayout(self)
-        layout.setContentsMargins(2, 2, 2, 2)
+        from capture_app.models.settings import BASIC_SETTINGS
+
+        basic = set(BASIC_SETTINGS.get(model.settings_class.__name__, ()))
+        outer = QVBoxLayout(self)
+        outer.setContentsMargins(2, 2, 2, 2)
+        layout = QFormLayout()
+        outer.addLayout(layout)
+        self.advanced_toggle = QToolButton(self)
+        self.advanced_toggle.setCheckable(True)
+        self.advanced_toggle.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
+        self.advanced_toggle.setArrowType(Qt.ArrowType.RightArrow)
+        self.advanced = QWidget(self)
+        advanced = QFormLayout(self.advanced)
+        advanced.setContentsMargins(12, 0, 0, 0)
+        self.advanced_toggle.toggled.connect(self._show_advanced)
+        outer.addWidget(self.advanced_toggle)
+        outer.addWidget(self.advanced)
+        outer.addStretch(1)
         hints = typing.get_type_hints(model.settings_class)
         helps = attribute_help(model.settings_class)
         for f in model.fields:
@@ -82,11 +100,22 @@ class SettingsForm(QWidget):
             type_text, doc = helps.get(f.name, ("", ""))
             control = self._control(f, hint, _doc_choices(type_text))
             tip = f.metadata.get("help") or doc
-            control.setToolTip(f"{f.name}: {tip}" if tip else f.name)
+            # the explanation first; the name the files and the command line use last
+            control.setToolTip(f"{tip}\n(setting '{f.name}')" if tip else f"setting '{f.name}'")
             self.controls[f.name] = control
-            layout.addRow(_label(f), control)
+            row_label = QLabel(_label(f), self)
+            row_label.setToolTip(control.toolTip())
+            (layout if not basic or f.name in basic else advanced).addRow(row_label, control)
+        n_advanced = advanced.rowCount()
+        self.advanced_toggle.setText(f"Advanced settings ({n_advanced})")
+        self.advanced_toggle.setVisible(bool(basic) and n_advanced > 0)
+        self._show_advanced(not basic)
         model.settingsChanged.connect(self.update_from_model)
         self.update_from_model(model.settings)
+
+    def _show_advanced(self, on: bool) -> None:
+        self.advanced.setVisible(on)
+        self.advanced_toggle.setArrowType(Qt.ArrowType.DownArrow if on else Qt.ArrowType.RightArrow)
 
     def _control(self, f: dataclasses.Field, hint: Any, doc_choices=()) -> QWidget:
         meta = f.metadata

@@ -9,6 +9,7 @@ picture (``backend.FacePicture``), which works with or without an OpenGL context
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,7 @@ class FacePanel(QWidget):
         self.frame = 0
         self.worker = None
         self._audio = None
+        self._clock = (0.0, 0)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         row = QHBoxLayout()
@@ -225,13 +227,18 @@ class FacePanel(QWidget):
         if self.frame >= self.animation.n_frames - 1:
             self.step_to(0)
         self._play_sound()
+        self._clock = (time.perf_counter(), self.frame)
         self.timer.start(int(1000 / self.animation.fps))
 
     def _tick(self) -> None:
-        if self.frame >= self.animation.n_frames - 1:
+        # on the audio's clock: a frame that takes longer to draw than it lasts is skipped
+        t0, first = self._clock
+        frame = first + int((time.perf_counter() - t0) * self.animation.fps)
+        if frame >= self.animation.n_frames - 1:
+            self.step_to(self.animation.n_frames - 1)
             self.play_button.setChecked(False)
             return
-        self.step_to(self.frame + 1)
+        self.step_to(frame)
 
     def _play_sound(self) -> None:
         try:

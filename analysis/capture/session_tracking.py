@@ -135,7 +135,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                      f"camera '{view}' (frames {lo}..{hi - 1})",
                                      path=session.labels_path)
         shared = _SharedProgress(progress, views, total)
-        view_dets: dict[str, list[np.ndarray]] = {}
+        view_dets: dict[str, _FromFrame] = {}
         why: dict[str, str] = {}                    # view -> why it found no dot at all
         cpus = dict(zip(views, _cpu_groups(len(views))))
 
@@ -190,7 +190,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             uv = np.full((n_total, len(markers), 2), np.nan)
             flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
             uv[lo:hi], flags[lo:hi] = part_uv, part_flags
-            view_dets[view] = [np.zeros((0, 2))] * lo + list(dets)
+            view_dets[view] = _FromFrame(dets, lo)
             return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
 
         # the views are independent: track them side by side (decoding and OpenCV
@@ -357,6 +357,21 @@ def gates_for_rate(settings: TrackingSettings, fps: float) -> TrackingSettings:
     return replace(settings, gate=settings.gate * factor,
                    gate_growth=settings.gate_growth * factor,
                    max_gate=settings.max_gate * factor)
+
+
+class _FromFrame:
+    """A view's detections indexed by session frame (none before the camera's first)."""
+
+    def __init__(self, dets, first: int) -> None:
+        self.dets, self.first = dets, first
+
+    def __len__(self) -> int:
+        return self.first + len(self.dets)
+
+    def __getitem__(self, frame: int) -> np.ndarray:
+        if frame < self.first:
+            return np.zeros((0, 2))
+        return self.dets[frame - self.first]
 
 
 def _stereo_pass(session, store, results: dict[str, Tracks],

@@ -285,3 +285,49 @@ def test_detection_settings_basic_first_with_units_and_a_large_preview(qtbot, tm
     assert not tip.startswith("min_area") and tip.endswith("(setting 'min_area')")
     preview = win.panels["tracking"].preview
     assert preview.minimumHeight() >= 200
+
+
+def test_playback_drops_frames_evenly_and_says_so(qtbot):
+    """A frame that takes 50 ms to show at 50 fps: playback shows every 3rd frame, evenly,
+    and says the stride (the clock is the test's own: nothing timed)."""
+    from capture_app.models.timeline import FrameModel
+
+    frames = FrameModel(n_frames=400, fps=50.0)
+    now = [0.0]
+    frames._elapsed_ms = lambda: now[0]
+    shown, strides = [], []
+
+    def draw(frame):
+        shown.append(frame)
+        now[0] += 50.0  # the cost of drawing it
+
+    frames.frameChanged.connect(draw)
+    frames.strideChanged.connect(strides.append)
+    frames.set_playing(True)
+    for _ in range(200):
+        now[0] += 5.0  # a tick every 5 ms
+        frames._tick()
+    frames.set_playing(False)
+    assert strides and strides[-1] == 3
+    tail = shown[-20:]
+    assert set(b - a for a, b in zip(tail, tail[1:])) == {3}  # evenly
+    # and on time: the frame shown last is the one due on the clock (within a stride)
+    assert abs(shown[-1] - now[0] * 50 / 1000) <= 2 * 3
+    # a cheap frame: every frame
+    frames.set_frame(0)
+    frames.frameChanged.disconnect(draw)
+    frames.frameChanged.connect(lambda f: shown.append(f))
+    shown.clear()
+    frames.set_playing(True)
+    for _ in range(30):
+        now[0] += 20.0
+        frames._tick()
+    assert frames.stride == 1 and set(b - a for a, b in zip(shown, shown[1:])) == {1}
+
+
+def test_the_timeline_says_when_playback_drops_frames(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.frames.strideChanged.emit(3)
+    assert win.messages.messages[-1].text.startswith("playback shows every 3rd frame, evenly "
+                                                     "(17 of 50 a second)")
+    assert "every 3rd frame" in win.timeline.play.toolTip()

@@ -22,6 +22,9 @@ class FrameModel(QObject):
     frameChanged = Signal(int)
     rangeChanged = Signal(int)
     playingChanged = Signal(bool)
+    strideChanged = Signal(int)
+    """Playback shows every n-th frame (1: all), evenly, when drawing one takes longer
+    than a frame period."""
 
     def __init__(self, n_frames: int = 0, fps: float = 50.0, parent: QObject | None = None):
         super().__init__(parent)
@@ -36,6 +39,10 @@ class FrameModel(QObject):
         self._play_from = 0
         #: Skip frames during playback to keep to the frame rate (False: show every frame).
         self.realtime = True
+        self.stride = 1
+        self._cost_ms = 0.0  # smoothed time to show one frame during playback
+        self._elapsed_ms = self._clock.elapsed  # (a test may give a clock of its own)
+        self._t0 = 0
         self._update_interval()
 
     # -- range ---------------------------------------------------------------
@@ -106,7 +113,10 @@ class FrameModel(QObject):
             if self._frame >= self._n_frames - 1:
                 self.set_frame(0)
             self._play_from = self._frame
+            self._cost_ms = 0.0
+            self._set_stride(1)
             self._clock.start()
+            self._t0 = self._elapsed_ms()
             self._timer.start()
         else:
             self._timer.stop()
@@ -119,11 +129,35 @@ class FrameModel(QObject):
     def _update_interval(self) -> None:
         self._timer.setInterval(max(1, int(round(1000.0 / self._fps))))
 
+    def _set_stride(self, stride: int) -> None:
+        if stride != self.stride:
+            self.stride = stride
+            self.strideChanged.emit(stride)
+
     def _tick(self) -> None:
-        # follow the wall clock: when drawing a frame takes longer than a frame period,
-        # frames are skipped rather than playback slowing down
-        due = self._play_from + int(self._clock.elapsed() * self._fps / 1000.0)
+        # follow the wall clock: when showing a frame takes longer than a frame period,
+        # playback shows every n-th frame (evenly: frames play_from + k * n), n from the
+        # measured time to show one, rather than slowing down or jumping unevenly
         if self._frame >= self._n_frames - 1:
             self.set_playing(False)
-        else:
-            self.set_frame(max(due, self._frame + 1) if self.realtime else self._frame + 1)
+            return
+        if not self.realtime:
+            self.set_frame(self._frame + 1)
+            return
+        period = 1000.0 / self._fps
+        due = int((self._elapsed_ms() - self._t0) * self._fps / 1000.0)
+        step = self.stride
+        target = min(self._play_from + (due // step) * step, self._n_frames - 1)
+        if target <= self._frame:
+            return  # the next frame shown is not due yet
+        before = self._elapsed_ms()
+        self.set_frame(target)
+        cost = float(self._elapsed_ms() - before)
+        self._cost_ms = cost if self._cost_ms == 0.0 else 0.8 * self._cost_ms + 0.2 * cost
+        # hysteresis: a little slack before dropping more, and before dropping fewer
+        want = max(1, int(self._cost_ms / (0.9 * period)) + 1) if self._cost_ms > 0.9 * period \
+            else 1
+        if want > step or (want < step and self._cost_ms < 0.7 * period * (step - 1)):
+            self._play_from = self._frame
+            self._t0 = self._elapsed_ms()
+            self._set_stride(want)

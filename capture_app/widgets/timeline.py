@@ -11,6 +11,12 @@ from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
 
 
+def _nth(n: int) -> str:
+    """``2nd``, ``3rd``, ``4th``, ``11th``, ``21st``."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
 class OffsetSpinBox(QSpinBox):
     """A camera offset: the mouse wheel changes it only once the box has the keyboard focus
     (clicked or tabbed into), so that scrolling past the timeline never moves a camera."""
@@ -93,6 +99,7 @@ class TimelineWidget(QWidget):
         frames.frameChanged.connect(self._frame_changed)
         frames.rangeChanged.connect(self._range_changed)
         frames.playingChanged.connect(self._playing_changed)
+        frames.strideChanged.connect(self._stride_changed)
         session.opened.connect(self._build_offsets)
         session.closed.connect(self._build_offsets)
         session.offsetsChanged.connect(self._offsets_changed)
@@ -136,6 +143,18 @@ class TimelineWidget(QWidget):
         self.spin.setRange(0, top)
         self.slider.setPageStep(max(1, int(round(self.frames.fps))))
         self._show_frame()
+
+    def _stride_changed(self, stride: int) -> None:
+        """Say that playback drops frames (evenly), and how many."""
+        if stride > 1:
+            shown = self.frames.fps / stride
+            self.play.setToolTip(f"Play / pause (Space): playing every {_nth(stride)} frame "
+                                 f"({shown:.0f} of {self.frames.fps:g} frames a second)")
+            self.messages.info(f"playback shows every {_nth(stride)} frame, evenly ({shown:.0f} of "
+                               f"{self.frames.fps:g} a second): drawing a frame with the panels "
+                               f"open takes longer than a frame period (close panels to see more)")
+        else:
+            self.play.setToolTip("Play / pause (Space)")
 
     def _playing_changed(self, playing: bool) -> None:
         icon = QStyle.StandardPixmap.SP_MediaPause if playing else QStyle.StandardPixmap.SP_MediaPlay

@@ -331,3 +331,10 @@ def test_the_timeline_says_when_playback_drops_frames(qtbot, tmp_path, minimal_s
     assert win.messages.messages[-1].text.startswith("playback shows every 3rd frame, evenly "
                                                      "(17 of 50 a second)")
     assert "every 3rd frame" in win.timeline.play.toolTip()
+
+
+def test_trajectory_target_symbols_have_a_legend(qtbot, tmp_path, minimal_session):
+    win = make_window(qtbot, tmp_path, minimal_session)
+    legend = win.panels["trajectories"].legend
+    assert legend.isVisible()
+    assert "\u25cf" in legend.text() and "\u25cb" in legend.text() and "slows down" in legend.text()

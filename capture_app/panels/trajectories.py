@@ -34,6 +34,11 @@ def _target_value(target: dict, marker: str, axis: int) -> float:
     return float("nan") if value is None else float(value)
 
 
+TARGET_LEGEND = ("targets: \u25cf the deciding coordinate stops (stationary point)   "
+                 "\u25cb it only slows down   \u2022 the other coordinates at that instant")
+"""What the filled, hollow and small target symbols mean."""
+
+
 class TrajectoryPanel(QWidget):
     """Three linked plots over the session's trajectories, segmentation and targets."""
 
@@ -84,6 +89,10 @@ class TrajectoryPanel(QWidget):
         self.graphics = pg.GraphicsLayoutWidget(self)
         self.graphics.setBackground("w")
         lay.addWidget(self.graphics, 1)
+        self.legend = QLabel(TARGET_LEGEND, self)
+        self.legend.setTextFormat(Qt.TextFormat.PlainText)
+        self.legend.setToolTip("The target's symbols in the plots (Section 3.4)")
+        lay.addWidget(self.legend)
         self.plots: list[pg.PlotItem] = []
         self.cursors: list[pg.InfiniteLine] = []
         for i, axis in enumerate(AXES):

@@ -129,6 +129,11 @@ class FrameModel(QObject):
     def _update_interval(self) -> None:
         self._timer.setInterval(max(1, int(round(1000.0 / self._fps))))
 
+    def max_stride(self) -> int:
+        """The longest stride playback drops frames by: at least 12.5 frames a second are
+        drawn (4 at 50 fps); beyond it playback runs slower than the clock."""
+        return max(2, int(round(self._fps / 12.5)))
+
     def _set_stride(self, stride: int) -> None:
         if stride != self.stride:
             self.stride = stride
@@ -147,9 +152,16 @@ class FrameModel(QObject):
         period = 1000.0 / self._fps
         due = int((self._elapsed_ms() - self._t0) * self._fps / 1000.0)
         step = self.stride
-        target = min(self._play_from + (due // step) * step, self._n_frames - 1)
+        target = self._play_from + (due // step) * step
         if target <= self._frame:
             return  # the next frame shown is not due yet
+        if target > self._frame + step:
+            # behind by more than a stride (the machine is busy): the next of the stride,
+            # the clock taken from there, so that the frames shown stay evenly spaced
+            target = self._frame + step
+            self._play_from = target
+            self._t0 = self._elapsed_ms()
+        target = min(target, self._n_frames - 1)
         before = self._elapsed_ms()
         self.set_frame(target)
         cost = float(self._elapsed_ms() - before)
@@ -157,6 +169,9 @@ class FrameModel(QObject):
         # hysteresis: a little slack before dropping more, and before dropping fewer
         want = max(1, int(self._cost_ms / (0.9 * period)) + 1) if self._cost_ms > 0.9 * period \
             else 1
+        # each skipped frame is decoded all the same: a longer stride costs more per frame
+        # shown, so it is kept to MAX_STRIDE (at least ~12 frames a second drawn)
+        want = min(want, self.max_stride())
         if want > step or (want < step and self._cost_ms < 0.7 * period * (step - 1)):
             self._play_from = self._frame
             self._t0 = self._elapsed_ms()

@@ -1,6 +1,10 @@
 """Frame-step latency of the workbench window, as a ratio to decoding the two frames.
 
 Run: ``.venv/bin/python benchmarks/bench_gui.py [--words papa,tite] [--steps 60] [--rounds 3]``
+or, for what a person feels on a session of their own (every panel open: the longest
+event-loop pause opening and stepping, playback frames drawn / the session's rate),
+``.venv/bin/python benchmarks/bench_gui.py --feel SESSION [--play 6] [--rounds 3]``
+(e.g. a session made by ``visemes simulate out/x --corpus demo``).
 
 A small simulated session is tracked, calibrated and triangulated (so the
 views draw every overlay: tracked markers with names, hand labels, the
@@ -186,6 +190,80 @@ def bench_window(app, path: Path, frames: range, panels: bool = False, prefetch:
     return out
 
 
+def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
+    """What a person feels, with every panel open: the longest pause of the event loop
+    while the session opens and while stepping (a Right press every 40 ms), and the frames
+    the views draw in `play_s` seconds of playback as a ratio to the session's frame rate.
+
+    The pauses are the longest gap between two beats of a 1 ms timer (the event loop
+    could not run for that long); the frames drawn are the distinct session frames the
+    views' ``show_frame`` drew.
+    """
+    from PySide6.QtCore import QSettings, Qt, QTimer
+    from PySide6.QtTest import QTest
+
+    from capture_app.main_window import MainWindow
+
+    beats: list[float] = []
+    heart = QTimer()
+    heart.setTimerType(Qt.TimerType.PreciseTimer)
+    heart.setInterval(1)
+    heart.timeout.connect(lambda: beats.append(time.perf_counter()))
+
+    def longest(since: float) -> float:
+        b = [t for t in beats if t >= since]
+        return max((y - x for x, y in zip(b, b[1:])), default=0.0)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = QSettings(str(Path(tmp) / "s.ini"), QSettings.Format.IniFormat)
+        win = MainWindow(settings=settings)
+        win.resize(1600, 1000)
+        win.show()
+        for dock in win.docks.values():
+            dock.show()
+        pause(0.5, app)
+        heart.start()
+        pause(0.2, app)
+        t0 = time.perf_counter()
+        win.open_session(path)  # the call blocks the event loop for as long as it takes
+        blocked = time.perf_counter() - t0
+        pause(1.5, app)
+        open_pause = max(blocked, longest(t0))
+        drawn: list[int] = []
+        show = win.view.show_frame
+
+        def counted(frame: int) -> None:
+            drawn.append(frame)
+            show(frame)
+
+        win.frames.frameChanged.disconnect(show)
+        win.frames.frameChanged.connect(counted)
+        win.frames.set_frame(int(getattr(win.session.session, "first_common_frame", 0)))
+        pause(0.3, app)
+        t1 = time.perf_counter()
+        for _ in range(steps):
+            QTest.keyClick(win.view, Qt.Key.Key_Right)
+            pause(PACE_S, app)
+        step_pause = longest(t1)
+        drawn.clear()
+        strides: list[int] = []
+        win.frames.strideChanged.connect(strides.append)
+        t2 = time.perf_counter()
+        win.frames.set_playing(True)
+        pause(play_s, app)
+        win.frames.set_playing(False)
+        elapsed = time.perf_counter() - t2
+        play_pause = longest(t2)
+        heart.stop()
+        fps = win.frames.fps
+        ratio = len(set(drawn)) / (elapsed * fps)
+        win.close()
+        app.processEvents()
+    return {"open_pause": open_pause, "step_pause": step_pause, "play_pause": play_pause,
+            "stride": max(strides, default=1),
+            "play_ratio": ratio, "fps": fps, "drawn": len(set(drawn)), "elapsed": elapsed}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--words", default="papa,tite")
@@ -193,8 +271,28 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=3,
                    help="repeat every measurement this many times, interleaved; the round "
                         "medians are reported (the machine may be shared)")
+    p.add_argument("--feel", metavar="SESSION", default=None,
+                   help="only measure what a person feels on SESSION (e.g. one made by "
+                        "'visemes simulate out/x --corpus demo'): the longest event-loop pause "
+                        "opening and stepping, and playback frames drawn / the session's rate, "
+                        "with every panel open")
+    p.add_argument("--play", type=float, default=6.0, help="seconds of playback (--feel)")
     args = p.parse_args(argv)
     app = make_app()
+    if args.feel:
+        rows = [bench_feel(app, Path(args.feel), play_s=args.play) for _ in range(args.rounds)]
+        med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+        print(f"session {args.feel}: {med['fps']:g} fps, every panel open, window 1600x1000, "
+              f"{args.rounds} rounds (medians)")
+        print(f"playback: {med['drawn']:.0f} frames drawn in {med['elapsed']:.1f} s, ratio to "
+              f"the session's rate {med['play_ratio']:.2f} (target >= 0.95; rounds "
+              f"{min(r['play_ratio'] for r in rows):.2f}-{max(r['play_ratio'] for r in rows):.2f}); "
+              f"longest pause {1000 * med['play_pause']:.0f} ms; dropping evenly: every "
+              f"{med['stride']:.0f} frame(s) at most")
+        print(f"longest event-loop pause while opening: {1000 * med['open_pause']:.0f} ms; "
+              f"while stepping (a press every {1000 * PACE_S:.0f} ms): "
+              f"{1000 * med['step_pause']:.0f} ms (target < 50 ms)")
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         path = prepare(Path(tmp), args.words.split(","))

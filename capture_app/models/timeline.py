@@ -156,11 +156,14 @@ class FrameModel(QObject):
         if target <= self._frame:
             return  # the next frame shown is not due yet
         if target > self._frame + step:
-            # behind by more than a stride (the machine is busy): the next of the stride,
-            # the clock taken from there, so that the frames shown stay evenly spaced
+            # behind by more than a stride: a longer stride (up to max_stride; beyond it
+            # playback runs slower), from the next frame on, the clock taken from there,
+            # so that the frames shown stay evenly spaced
+            step = min(step + 1, self.max_stride())
             target = self._frame + step
             self._play_from = target
             self._t0 = self._elapsed_ms()
+            self._set_stride(step)
         target = min(target, self._n_frames - 1)
         before = self._elapsed_ms()
         self.set_frame(target)

@@ -114,8 +114,10 @@ def test_screenshot_of_an_unknown_panel_exits_2_without_crashing(tmp_path, minim
                        "--settings", str(tmp_path / "s.ini"))
         assert run.returncode == 2, run.stderr
         errors = [line for line in run.stderr.splitlines() if "error" in line.lower()]
+        from capture_app.panels import PANELS
+        names = ", ".join(name for name, *_ in PANELS)
         assert errors == ["visemes-app: error: no panel named 'nope' (panels: views, timeline, "
-                          "tracking, calibration, trajectories, messages)"], run.stderr
+                          f"{names}, messages)"], run.stderr
         assert not out.exists()
 
 

@@ -98,6 +98,7 @@ class SegmentationPanel(QWidget):
         self.doc.changed.connect(self._segmentation_changed)
         self.view_settings.settingsChanged.connect(self._apply_view_settings)
         ctx.session.opened.connect(self._opened)
+        ctx.session.closed.connect(self._enable)
         ctx.frames.frameChanged.connect(self._frame_changed)
         ctx.frames.playingChanged.connect(self._playing_changed)
         self._apply_view_settings(self.view_settings.settings)
@@ -165,6 +166,9 @@ class SegmentationPanel(QWidget):
                                          "(Return)")
         self.merge_button = self._button(row, "Merge", self.merge_selected,
                                          "Merge the chosen interval with the next one (M)")
+        row.addStretch(1)
+        lay.addLayout(row)
+        row = QHBoxLayout()
         self.insert_button = self._button(row, "Insert", self.insert_selection,
                                           "A new interval over the selection, in the chosen "
                                           "tier")
@@ -172,9 +176,7 @@ class SegmentationPanel(QWidget):
                                           "The chosen interval becomes silence (Delete)")
         self.label_button = self._button(row, "Label...", self.edit_selected_label,
                                          "Edit the chosen interval's label (F2, or double-click)")
-        row.addStretch(1)
-        lay.addLayout(row)
-        row = QHBoxLayout()
+        row.addSpacing(8)
         self.align_word_button = self._button(row, "Align word", self.align_word,
                                               "Align the phones of the word chosen again "
                                               "(eSpeak NG and DTW)")

@@ -440,7 +440,8 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
         if flags.shape != head.shape[:2]:
             raise WorkbenchError(f"flags must be (n_frames, n_markers) = {head.shape[:2]}, "
                                  f"got {flags.shape}")
-        doubtful |= (flags[:, columns] & (TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"])) > 0
+        doubtful |= (flags[:, columns] & (TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
+                                          | TRACK_FLAGS["doubtful"])) > 0
     padded = np.full((n + 2, coords.shape[1]), np.nan)
     padded[1:-1] = coords                            # padded[k + 1] is frame k
     phone_rows = _rows(phones, "phones")

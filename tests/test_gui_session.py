@@ -114,7 +114,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     win.screenshot(tmp_path / "after_pipeline.png")
 
 
-def test_cancel_tracking_stores_nothing(qtbot, tmp_path, session):
+def test_cancel_tracking_keeps_only_partial_tracks(qtbot, tmp_path, session):
     win = make_window(qtbot, tmp_path, session)
     tracking = win.panels["tracking"]
     tracking.track_button.click()
@@ -122,7 +122,9 @@ def test_cancel_tracking_stores_nothing(qtbot, tmp_path, session):
     qtbot.waitUntil(lambda: tracking.worker is None, timeout=60000)
     assert win.messages.messages[-1].text == "tracking: cancelled"
     with ProjectStore(session / "project.sqlite", readonly=True) as store:
-        assert store.get_tracks("left") is None
+        got = store.get_tracks("left")
+    # what was tracked before the cancel is kept for a resume, never passed off as complete
+    assert got is None or got[2]["partial"]
 
 
 def test_correct_a_tracked_marker(qtbot, tmp_path, session):

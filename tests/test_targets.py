@@ -271,7 +271,7 @@ def test_panel_finds_targets_and_draws_them(qtbot, simulated, truth, tmp_path):
     plots.targets_button.click()                       # no segmentation yet: a message
     qtbot.waitUntil(lambda: plots.worker is None, timeout=20000)
     assert win.messages.messages[-1].level == "error"
-    assert "run `visemes segment` first" in win.messages.messages[-1].text
+    assert "no phone segmentation: press 'Align all'" in win.messages.messages[-1].text
     with ProjectStore(folder / "project.sqlite") as store:
         store.put_segmentation(truth.segmentation)
     win.session.results_changed("segmentation")

@@ -48,6 +48,12 @@ def session_realisations(store, session_id: str | None = None, *,
     if not records:
         raise WorkbenchError("no articulatory targets: run `visemes targets` first",
                              path=store.path)
+    needed = ("word", "word_index", "phone", "start_s", "end_s", "target_s", "target")
+    lacking = sorted({k for r in records for k in needed if k not in r})
+    if lacking:
+        raise WorkbenchError(f"the stored targets lack {', '.join(lacking)} (made by an older "
+                             "version or another tool): run `visemes targets` again",
+                             path=store.path)
     if prompts is None:
         prompts = (store.get_clustering() or {}).get("prompts")
     return realisations_from_targets(records, store.get_segmentation(), session=session_id,

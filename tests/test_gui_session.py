@@ -226,4 +226,5 @@ def test_closing_during_tracking_is_clean(qtbot, tmp_path, session):
     win.close()
     assert worker.done.is_set() and not win.session.is_open
     with ProjectStore(session / "project.sqlite", readonly=True) as store:
-        assert store.get_tracks("left") is None  # cancelled: nothing half-stored
+        got = store.get_tracks("left")
+    assert got is None or got[2]["partial"]  # cancelled: kept for a resume, never as complete

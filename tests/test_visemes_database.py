@@ -254,6 +254,15 @@ def test_export_writes_the_database(session, tmp_path):
         files = export_visemes(session, store, tmp_path / "out")
         assert [f.name for f in files] == ["visemes.json", "visemes_table.csv"]
         assert read_database(files[0])["visemes"] == store.get_visemes()["visemes"]
+        # targets.csv names each target's viseme, the database's members
+        from analysis.visemes.targets import export_targets
+
+        import csv
+        (path,) = export_targets(session, store, tmp_path / "out")
+        rows = list(csv.DictReader(path.open(encoding="utf-8")))
+        member_of = {m: v["name"] for v in store.get_visemes()["visemes"] for m in v["members"]}
+        named = [r["viseme"] for r in rows if r["viseme"]]
+        assert len(named) >= 0.9 * len(rows) and set(named) <= set(member_of.values())
         records = store.get_targets()
         records[3]["target_s"] += 0.01
         store.put_targets(records)

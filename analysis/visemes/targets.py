@@ -565,11 +565,33 @@ def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Pa
     return path
 
 
+def _viseme_names(store, records: Sequence[dict[str, Any]]) -> list[str | None]:
+    """The viseme of each target record after clustering and a person's edits (None where
+    there is no clustering, it is out of date, or the record is outside every word)."""
+    from analysis.visemes.build import clustering_out_of_date, session_realisations
+    from analysis.visemes.decisions import apply_edits
+
+    clustering = store.get_clustering()
+    if clustering is None or clustering_out_of_date(store):
+        return [None] * len(records)
+    reals = session_realisations(store)
+    visemes = apply_edits(clustering, list(store.viseme_edits()), reals)
+    name_of = {m: name for name, v in visemes.visemes.items() for m in v["members"]}
+    name_of.update({m: a["viseme"] for a in visemes.assignments for m in a["members"]})
+    ids = iter(r.id for r in reals)
+    return [name_of.get(next(ids)) if int(r["word_index"]) >= 0 else None for r in records]
+
+
 def export_targets(session, store, out_dir: str | Path) -> list[Path]:
-    """Write ``targets.csv`` into `out_dir` if the project holds targets (else nothing)."""
+    """Write ``targets.csv`` into `out_dir` if the project holds targets (else nothing).
+
+    The ``viseme`` column holds each target's viseme when the project holds a clustering
+    made from these targets (after a person's decisions), else it is empty.
+    """
     records = store.get_targets()
     if not records:
         return []
+    records = [{**r, "viseme": name} for r, name in zip(records, _viseme_names(store, records))]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [write_targets_csv(out / "targets.csv", records)]

@@ -683,16 +683,9 @@ def doubtful_level() -> float:
 def read_session_audio(session) -> tuple[np.ndarray, int]:
     """Mono float32 samples and rate of the session's audio (the first camera's sound when
     session.json names no audio file)."""
-    from analysis.errors import WorkbenchError
-    from analysis.session.audio import read_audio
+    from analysis.session.audio import read_audio, sound_source
 
-    source = session.audio
-    if source is None:
-        views = list(session.cameras)
-        source = session.cameras[views[0]].video if views else None
-    if source is None:
-        raise WorkbenchError("the session has no audio", path=session.folder)
-    x, sr = read_audio(source)
+    x, sr = read_audio(sound_source(session))
     return np.asarray(x, np.float32), int(sr)
 
 

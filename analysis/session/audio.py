@@ -182,3 +182,19 @@ def resample(samples: np.ndarray, rate: int, target: int) -> np.ndarray:
 
     g = math.gcd(int(rate), int(target))
     return signal.resample_poly(x, int(target) // g, int(rate) // g).astype(np.float32)
+
+
+def sound_source(session) -> Path:
+    """The file a session's sound comes from: its audio file, else the first camera's video.
+
+    Raises
+    ------
+    WorkbenchError
+        When the session has neither (an imported session without sound).
+    """
+    source = session.audio
+    if source is None:
+        source = next((c.video for c in session.cameras.values()), None)
+    if source is None:
+        raise WorkbenchError("the session has no audio", path=session.folder)
+    return Path(source)

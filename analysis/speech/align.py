@@ -533,19 +533,14 @@ def segment_session(session, store=None, *, voice: str | None = None,
     WorkbenchError
         Without prompts, without audio, or when no speech is found.
     """
-    from analysis.session.audio import read_audio
+    from analysis.session.audio import read_audio, sound_source
 
     voice = voice or session.language or "pt-br"
     prompts = list(session.prompts)
     if not prompts:
         raise WorkbenchError("session.json lists no prompts: nothing to align the words to",
                              path=session.folder / "session.json")
-    source = session.audio
-    if source is None:
-        views = list(session.cameras)
-        source = session.cameras[views[0]].video if views else None
-    if source is None:
-        raise WorkbenchError("the session has no audio", path=session.folder)
+    source = sound_source(session)
     x, sr = read_audio(source)
     seg = segment_audio(x, sr, prompts, voice=voice, settings=settings, progress=progress,
                         source=source, learn=learn)

@@ -226,7 +226,8 @@ def test_pipeline_finds_targets_and_exports_them(simulated, truth, tmp_path, cap
         + [f"P{i}_{a}" for i in range(1, 5) for a in "xyz"] + ["viseme"])
     assert len(rows) == len(records) + 1
     first = dict(zip(rows[0], rows[1]))
-    assert first["left"] == "" and first["viseme"] == ""
+    # the pipeline clustered the targets: each row names its viseme (phoneme + index, as p1)
+    assert first["left"] == "" and first["viseme"].startswith(first["phone"]), first
     assert float(first["P4_y"]) == pytest.approx(records[0]["target"][10], abs=1e-4)
     # the command alone, with its own CSV
     assert main(["targets", str(folder), "--csv", str(tmp_path / "t.csv")]) == 0

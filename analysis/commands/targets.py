@@ -28,10 +28,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
-    from analysis.visemes.targets import targets_session, write_targets_csv
+    from analysis.visemes.targets import targets_session, viseme_names, write_targets_csv
 
     with open_session(args.session, writes={"targets.csv": args.csv}) as (session, store):
         search = targets_session(session, store)
+        records = search.records()
+        if args.csv:   # the visemes too, where a clustering of these very targets exists
+            records = [{**r, "viseme": v} for r, v in zip(records, viseme_names(store, records))]
     found = search.targets
     turning = sum(t.stationary for t in found)
     print(f"{len(found)} targets ({turning} at a stationary point, {len(found) - turning} "
@@ -51,5 +54,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: no target for [{u.phone}] of {where} at {u.start_s:.3f}-{u.end_s:.3f} "
               f"s: {u.reason}", file=sys.stderr)
     if args.csv:
-        print(f"wrote {write_targets_csv(args.csv, search.records())}")
+        print(f"wrote {write_targets_csv(args.csv, records)}")
     return 0

@@ -29,7 +29,7 @@ from analysis.session.files import atomic_text
 from analysis.speech.inventory import SILENCE
 
 __all__ = ["Target", "Unresolved", "TargetSearch", "find_targets", "targets_session",
-           "write_targets_csv", "export_targets", "CSV_COLUMNS"]
+           "write_targets_csv", "export_targets", "viseme_names", "CSV_COLUMNS"]
 
 CSV_COLUMNS = (["word", "phone", "left", "right", "start_s", "end_s", "target_s", "marker", "axis"]
                + list(TARGET_COLUMNS) + ["viseme"])
@@ -565,7 +565,7 @@ def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Pa
     return path
 
 
-def _viseme_names(store, records: Sequence[dict[str, Any]]) -> list[str | None]:
+def viseme_names(store, records: Sequence[dict[str, Any]]) -> list[str | None]:
     """The viseme of each target record after clustering and a person's edits (None where
     there is no clustering, it is out of date, or the record is outside every word)."""
     from analysis.visemes.build import clustering_out_of_date, session_realisations
@@ -591,7 +591,7 @@ def export_targets(session, store, out_dir: str | Path) -> list[Path]:
     records = store.get_targets()
     if not records:
         return []
-    records = [{**r, "viseme": name} for r, name in zip(records, _viseme_names(store, records))]
+    records = [{**r, "viseme": name} for r, name in zip(records, viseme_names(store, records))]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [write_targets_csv(out / "targets.csv", records)]

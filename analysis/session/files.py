@@ -6,7 +6,7 @@ import contextlib
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Iterator
+from typing import Any, IO, Iterator
 
 from analysis.errors import WorkbenchError
 
@@ -40,22 +40,8 @@ def atomic_text(path: str | Path, *, newline: str | None = None,
     >>> with atomic_text(folder / "targets.csv", newline="") as fh:  # doctest: +SKIP
     ...     csv.writer(fh).writerow(["word", "phone"])
     """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise WorkbenchError(f"the folder to write {path.name} in does not exist",
-                             path=path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.chmod(tmp, _FILE_MODE)       # mkstemp makes it private; a written file is not
-    try:
-        with os.fdopen(fd, "w", newline=newline, encoding=encoding) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with _atomic(path, "w", newline=newline, encoding=encoding) as fh:
+        yield fh
 
 
 @contextlib.contextmanager
@@ -68,6 +54,12 @@ def atomic_binary(path: str | Path) -> Iterator[IO[bytes]]:
     WorkbenchError
         When the folder of `path` does not exist.
     """
+    with _atomic(path, "wb") as fh:
+        yield fh
+
+
+@contextlib.contextmanager
+def _atomic(path: str | Path, mode: str, **open_kwargs: Any) -> Iterator[IO]:
     path = Path(path)
     if not path.parent.is_dir():
         raise WorkbenchError(f"the folder to write {path.name} in does not exist",
@@ -75,7 +67,7 @@ def atomic_binary(path: str | Path) -> Iterator[IO[bytes]]:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     os.chmod(tmp, _FILE_MODE)       # mkstemp makes it private; a written file is not
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with os.fdopen(fd, mode, **open_kwargs) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())

@@ -87,7 +87,8 @@ def exported(minimal_session, tmp_path):
                                               duration=0.1))
         target = Target(word="papa", word_index=0, phone="p", left=None, right="a",
                         start_s=0.0, end_s=0.03, target_s=0.01, frame=0, marker="P3", axis="y",
-                        target=tuple(float(v) for v in range(12)), stationary=True)
+                        target=tuple(float(v) for v in range(12)), stationary=True,
+                        filled=("P3", "P4"))
         store.put_targets([target.to_dict()])
         report = export_results(session, store, tmp_path / "out")
     # the viseme database needs a clustering; its formats are tested with it
@@ -192,3 +193,9 @@ def test_the_code_cites_the_document_not_design():
              for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
              if "DESIGN" in line]
     assert not stale, stale
+
+
+def test_targets_csv_names_the_fiducials_filled_near_each_target(exported):
+    with open(exported / "targets.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["filled"] for r in rows] == ["P3 P4"]

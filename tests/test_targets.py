@@ -223,12 +223,14 @@ def test_pipeline_finds_targets_and_exports_them(simulated, truth, tmp_path, cap
         rows = list(csv.reader(fh))
     assert rows[0] == CSV_COLUMNS == (
         ["word", "phone", "left", "right", "start_s", "end_s", "target_s", "marker", "axis"]
-        + [f"P{i}_{a}" for i in range(1, 5) for a in "xyz"] + ["viseme"])
+        + [f"P{i}_{a}" for i in range(1, 5) for a in "xyz"] + ["viseme", "filled"])
     assert len(rows) == len(records) + 1
     first = dict(zip(rows[0], rows[1]))
     # the pipeline clustered the targets: each row names its viseme (phoneme + index, as p1)
     assert first["left"] == "" and first["viseme"].startswith(first["phone"]), first
     assert float(first["P4_y"]) == pytest.approx(records[0]["target"][10], abs=1e-4)
+    # each row names the fiducials filled near its target, as the stored record does
+    assert [r[-1].split() for r in rows[1:]] == [list(r.get("filled", ())) for r in records]
     # the command alone, with its own CSV
     assert main(["targets", str(folder), "--csv", str(tmp_path / "t.csv")]) == 0
     out = capsys.readouterr().out

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session folder (holding session.json)")
     p.add_argument("--csv", metavar="OUT", default=None,
                    help="also write targets.csv (word, phone, left, right, start_s, end_s, "
-                        "target_s, marker, axis, P1_x .. P4_z, viseme) to OUT")
+                        "target_s, marker, axis, P1_x .. P4_z, viseme, filled) to OUT")
     p.set_defaults(func=run)
 
 

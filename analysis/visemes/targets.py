@@ -32,7 +32,7 @@ __all__ = ["Target", "Unresolved", "TargetSearch", "find_targets", "targets_sess
            "write_targets_csv", "export_targets", "viseme_names", "CSV_COLUMNS"]
 
 CSV_COLUMNS = (["word", "phone", "left", "right", "start_s", "end_s", "target_s", "marker", "axis"]
-               + list(TARGET_COLUMNS) + ["viseme"])
+               + list(TARGET_COLUMNS) + ["viseme", "filled"])
 """Columns of ``targets.csv`` (``docs/formats.md``), a public interface."""
 
 _EPS = 1e-9
@@ -551,7 +551,9 @@ def targets_session(session, store, *, extend_frames: int = 2,
 def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Path:
     """Write ``targets.csv`` (:data:`CSV_COLUMNS`, one row per target record), atomically.
 
-    ``viseme`` is the record's ``viseme`` when it has one (after clustering), else empty.
+    ``viseme`` is the record's ``viseme`` when it has one (after clustering), else empty;
+    ``filled`` names the fiducials whose positions near the target were filled, uncertain or
+    doubtful, separated by spaces (empty when every one was measured).
     """
     path = Path(path)
     with atomic_text(path, newline="") as fh:
@@ -561,7 +563,7 @@ def write_targets_csv(path: str | Path, records: Sequence[dict[str, Any]]) -> Pa
             w.writerow([r["word"], r["phone"], r["left"] or "", r["right"] or "",
                         f"{r['start_s']:.6f}", f"{r['end_s']:.6f}", f"{r['target_s']:.6f}",
                         r["marker"], r["axis"]] + [f"{v:.4f}" for v in r["target"]]
-                       + [r.get("viseme") or ""])
+                       + [r.get("viseme") or "", " ".join(r.get("filled") or ())])
     return path
 
 

@@ -135,6 +135,35 @@ def test_our_trajectories_csv_round_trips_and_gives_the_same_targets(truth50, tm
     assert "imported from trajectories.csv (csv-long, 50 samples/s)" in capsys.readouterr().out
 
 
+def test_pipeline_on_an_imported_session_asks_for_its_segmentation_then_runs(truth50, tmp_path,
+                                                                            capsys):
+    from analysis.speech.segmentation import Segmentation
+    from analysis.speech.textgrid import write_textgrid
+
+    head = _head(truth50)
+    csv_path = write_trajectories_csv(tmp_path / "trajectories.csv", head,
+                                      np.full(head.shape[:2], 0.05), list(FIDUCIALS), 50.0)
+    session, _ = import_trajectories(tmp_path / "s", csv_path, MAP)
+    folder = str(session.folder)
+    capsys.readouterr()
+    # no audio and no segmentation: one line saying what to do, nothing computed
+    assert main(["pipeline", folder]) == 2
+    err = capsys.readouterr().err
+    assert "no audio to segment" in err and "--from-textgrid" in err
+    with open_store(session) as store:
+        assert store.get_targets() is None
+    grid = write_textgrid(tmp_path / "truth.TextGrid",
+                          Segmentation.from_dict(truth50["segmentation"]))
+    assert main(["segment", folder, "--from-textgrid", str(grid)]) == 0
+    capsys.readouterr()
+    assert main(["pipeline", folder]) == 0
+    err = capsys.readouterr().err
+    assert "[segment] skipped: no audio (the imported segmentation is kept)" in err
+    assert "[targets] done" in err
+    with open_store(session) as store:
+        assert len(store.get_targets()) == len(_targets(head, FIDUCIALS, 50.0, truth50).records())
+
+
 def _write_wide(path, names, points, rate, *, scale=1.0, start=0):
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)

@@ -38,6 +38,15 @@ def run(args: argparse.Namespace) -> int:
             if not session.cameras and step.name in ("track", "calibrate", "reconstruct"):
                 print(f"[{step.name}] skipped: no video (trajectories imported)", file=sys.stderr)
                 continue
+            if step.name == "segment" and session.audio is None and not session.cameras:
+                if store.get_segmentation() is None:
+                    raise WorkbenchError(
+                        "the session has no audio to segment: import its segmentation "
+                        "(`visemes segment SESSION --from-textgrid FILE`), then run the pipeline "
+                        "again", path=session.folder)
+                print("[segment] skipped: no audio (the imported segmentation is kept)",
+                      file=sys.stderr)
+                continue
             t0 = time.perf_counter()
             print(f"[{step.name}] {step.help} ...", file=sys.stderr, flush=True)
             step.run(session, store, None)

@@ -427,9 +427,6 @@ def test_default_layout_gives_the_views_most_room(qtbot, tmp_path, minimal_sessi
     assert win.view.graphics.height() >= 0.4 * win.height()
 
 
-@pytest.mark.xfail(reason="KNOWN DEFECT (issue 15): since today's layout and relabelling changes, "
-                   "a labelling click below the picture reaches no handler and says nothing; "
-                   "the drag part of this test still holds", strict=False)
 def test_markers_are_not_placed_outside_the_picture(qtbot, tmp_path, minimal_session):
     """A click or a drag outside the image, or in a view whose camera did not record the
     frame, saves nothing and says why."""
@@ -447,8 +444,26 @@ def test_markers_are_not_placed_outside_the_picture(qtbot, tmp_path, minimal_ses
     # place a label outside the image
     panel.marker_combo.setCurrentText("P1")
     panel.label_button.setChecked(True)
-    click(graphics, view_to_widget(pane, graphics, 30.0, 54.0))  # below the picture, inside the view
-    assert "not placed" in win.messages.messages[-1].text
+    for uv in ((30.0, -6.0), (-6.0, 30.0), (30.0, 54.0)):  # above, left of, below the picture
+        n = len(win.messages.messages)
+        click(graphics, view_to_widget(pane, graphics, *uv))
+        said = [m.text for m in win.messages.messages[n:]]
+        assert len(said) == 1 and said[0].startswith("P1 not placed: (") \
+            and "outside the left image" in said[0], (uv, said)
+    # in the margins the layout leaves around the pictures (no image pane there): the
+    # nearest pane's click, outside its picture
+    box = pane.box.sceneBoundingRect()
+    vp = graphics.viewport().rect()
+    margins = [graphics.mapFromScene(box.center().x(), box.bottom() + 2),   # under the left view
+               graphics.mapFromScene(box.left() - 2, box.center().y())]     # left of it
+    for where in margins:
+        assert vp.contains(where) and not box.contains(graphics.mapToScene(where)), where
+        n = len(win.messages.messages)
+        click(graphics, where)
+        said = [m.text for m in win.messages.messages[n:]]
+        assert len(said) == 1 and said[0].startswith("P1 not placed") \
+            and "outside the left image" in said[0], (where, said)
+    assert win.ctx.label_tool.marker == "P1"  # still offered: nothing was placed
     # the right camera starts at session frame 2: nothing of it at frame 1
     right = win.view.panes["right"]
     click(graphics, view_to_widget(right, graphics, 20.0, 20.0))

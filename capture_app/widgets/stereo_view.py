@@ -289,6 +289,7 @@ class StereoView(QWidget):
         self._signals = _PaneSignals(self)
         self._signals.clicked.connect(self.clicked)
         self._signals.pointMoved.connect(self.pointMoved)
+        self.graphics.scene().sigMouseClicked.connect(self._click_beside)
         self.panes: dict[str, ImagePane] = {}
         self.graphics.panes = self.panes
         self._cameras = None
@@ -364,6 +365,23 @@ class StereoView(QWidget):
         if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
             return f"({u:.1f}, {v:.1f}) is outside the {view} image ({w}x{h})"
         return None
+
+    def _click_beside(self, ev) -> None:
+        """A left click no pane took (in the margins around and between the pictures) is
+        a click of the nearest pane, outside its picture: the window says so."""
+        if ev.isAccepted() or ev.button() != Qt.MouseButton.LeftButton or not self.panes:
+            return
+        pos = ev.scenePos()
+
+        def distance(pane) -> float:
+            r = pane.box.sceneBoundingRect()
+            return float(np.hypot(max(r.left() - pos.x(), 0.0, pos.x() - r.right()),
+                                  max(r.top() - pos.y(), 0.0, pos.y() - r.bottom())))
+
+        pane = min(self.panes.values(), key=distance)
+        at = pane.box.mapSceneToView(pos)
+        ev.accept()
+        self._signals.clicked.emit(pane.view, float(at.x()), float(at.y()))
 
     def fit(self) -> None:
         """Show each whole image."""

@@ -86,7 +86,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
         store.put_segmentation(truth["segmentation"])
     win.session.results_changed("segmentation")
     plots = win.panels["trajectories"]
-    texts = [i.textItem.toPlainText() for i in plots._items if hasattr(i, "textItem")]
+    texts = [t for i in plots._items for t in getattr(i, "texts", ())]
     assert [p[2] for p in truth["segmentation"]["phones"] if p[2].strip()] == texts
     assert "66 frames" in plots.info.text() or "frames at 50 fps" in plots.info.text()
     # articulatory targets as dots on the curves (here the simulator's planted ones)

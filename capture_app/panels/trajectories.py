@@ -19,6 +19,7 @@ from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, Q
 from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_index
 from capture_app import backend
 from capture_app.context import AppContext
+from capture_app.widgets.plot_labels import LabelsItem
 
 COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P2b": "#8c564b"}
 SHOWN = FIDUCIALS
@@ -255,9 +256,13 @@ class TrajectoryPanel(QWidget):
                 finite = y[np.isfinite(y)]
                 off = float(np.median(finite)) if self.relative.isChecked() and finite.size else 0.0
                 self._offsets[(m, a)] = off
+                # only the points in view are drawn (a 2 s span: 100 of a long session's
+                # thousands), and at most about one per pixel column
                 curve = pg.PlotDataItem(t, y - off, pen=pg.mkPen(COLORS[m], width=1.5),
                                         connect="finite")
                 self._add(plot, curve)
+                curve.setClipToView(True)  # once in its ViewBox (pyqtgraph looks it up)
+                curve.setDownsampling(auto=True, method="peak")
                 vals.append(finite - off)
             finite = np.concatenate(vals) if vals else np.zeros(0)
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
@@ -307,12 +312,11 @@ class TrajectoryPanel(QWidget):
                                      pen=pg.mkPen("#555555", width=1, style=Qt.PenStyle.DashLine))
             self._add(plot, lines, ignore_bounds=True)
         lo, hi = ranges[0]
-        for (a, b), p in zip(spans, phones):
-            if not str(p[2]).strip():
-                continue
-            text = pg.TextItem(str(p[2]), color="#000000", anchor=(0.5, 0.0))
-            text.setPos((a + b) / 2, hi + 0.05 * (hi - lo + 1e-9))
-            self._add(self.plots[0], text, ignore_bounds=True)
+        named = [(a, b, str(p[2])) for (a, b), p in zip(spans, phones) if str(p[2]).strip()]
+        # one item paints the labels in view (a TextItem each made opening take seconds)
+        labels = LabelsItem([(a + b) / 2 for a, b, _ in named], [t for _, _, t in named],
+                            hi + 0.05 * (hi - lo + 1e-9))
+        self._add(self.plots[0], labels, ignore_bounds=True)
 
     def _draw_targets(self, shown: list[str]) -> None:
         targets = self.ctx.session.targets() or []

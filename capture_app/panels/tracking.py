@@ -9,8 +9,10 @@ Dragging a marker in a view corrects it (Edit > Undo takes it back).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
                                QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
@@ -46,6 +48,8 @@ class TrackingPanel(QWidget):
     """Settings, preview, first-frame labels, the tracking job and the flagged frames."""
 
     MAX_ROWS = 2000
+    #: ``((view, frame, settings), gray, result)`` of a preview computed in the background.
+    previewComputed = Signal(object)
 
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
@@ -199,7 +203,11 @@ class TrackingPanel(QWidget):
         self._preview_timer.setSingleShot(True)
         # while frames are stepped quickly the preview follows at most ~15 times a second
         self._preview_timer.setInterval(60)
-        self._preview_timer.timeout.connect(self.update_preview)
+        self._preview_timer.timeout.connect(self._preview_later)
+        self._preview_pool: ThreadPoolExecutor | None = None
+        self._preview_busy = self._preview_again = False
+        self.previewComputed.connect(self._preview_computed)  # queued: emitted off the GUI thread
+        ctx.frames.playingChanged.connect(self.schedule_preview)
         if ctx.detection is not None:
             ctx.detection.settingsChanged.connect(self.schedule_preview)
         ctx.frames.frameChanged.connect(self.schedule_preview)
@@ -370,29 +378,77 @@ class TrackingPanel(QWidget):
         if not self._preview_timer.isActive():
             self._preview_timer.start()
 
-    def update_preview(self) -> None:
-        """Recompute the preview of the current frame and view with the current settings."""
+    def _preview_request(self) -> tuple | None:
+        """``(view, frame, settings)`` the preview should show, or None (nothing to show)."""
         s = self.ctx.session
         if (not self.preview_on.isChecked() or self.ctx.detection is None or s.media is None
                 or not self.view_combo.currentText() or not self.isVisible()):
-            return
-        view = self.view_combo.currentText()
+            return None
+        return self.view_combo.currentText(), self.ctx.frames.frame, self.ctx.detection.settings
+
+    def _preview_compute(self, view: str, frame: int, settings):
+        """``(gray, (images, offset, centroids, level))``, ``(None, None)`` where the camera
+        did not record `frame`, or ``(None, error)`` (a ValueError); safe off the GUI thread."""
         try:
-            image = s.display_frames(self.ctx.frames.frame).get(view)  # as shown, decoded once
+            image = self.ctx.session.display_frames(frame).get(view)  # as shown, decoded once
             gray = None if image is None else bgra_to_gray(image)
             if gray is None:
-                self.preview.show(None, None, "", note="(camera did not record this frame)")
-                self.info.setText("")
-                return
-            images, offset, centroids, level = backend.threshold_stages(
-                gray, self.ctx.detection.settings, view)
+                return None, None
+            return gray, backend.threshold_stages(gray, settings, view)
         except ValueError as exc:
-            self.ctx.messages.exception(exc, "preview")
+            return None, exc
+
+    def _preview_show(self, view: str, frame: int, gray, got) -> None:
+        if isinstance(got, ValueError):
+            self.ctx.messages.exception(got, "preview")
             return
+        if gray is None:
+            self.preview.show(None, None, "", note="(camera did not record this frame)")
+            self.info.setText("")
+            return
+        images, offset, centroids, level = got
         stage = self.stage_combo.currentText()
         self.preview.show(gray, images.get(stage), stage, offset, centroids)
-        self.info.setText(f"{view} frame {self.ctx.frames.frame}: threshold level {level:.1f}, "
+        self.info.setText(f"{view} frame {frame}: threshold level {level:.1f}, "
                           f"{len(centroids)} dots")
+
+    def update_preview(self) -> None:
+        """Recompute the preview of the current frame and view with the current settings
+        (now, on this thread; the timer's updates run in the background)."""
+        request = self._preview_request()
+        if request is not None:
+            self._preview_show(request[0], request[1], *self._preview_compute(*request))
+
+    def _preview_later(self) -> None:
+        """The timer's update: computed in a thread (the event loop keeps running; a step
+        waits for no detection) and shown when done, if still wanted; none while playing
+        (shown when playback stops)."""
+        if self.ctx.frames.playing:
+            return
+        if self._preview_busy:
+            self._preview_again = True
+            return
+        request = self._preview_request()
+        if request is None:
+            return
+        self._preview_busy = True
+        if self._preview_pool is None:
+            self._preview_pool = ThreadPoolExecutor(max_workers=1,
+                                                    thread_name_prefix="detection-preview")
+
+        def work():
+            self.previewComputed.emit((request, *self._preview_compute(*request)))
+
+        self._preview_pool.submit(work)
+
+    def _preview_computed(self, got) -> None:
+        request, gray, result = got
+        self._preview_busy = False
+        if self._preview_again or request != self._preview_request():
+            self._preview_again = False
+            self.schedule_preview()  # something changed meanwhile
+            return
+        self._preview_show(request[0], request[1], gray, result)
 
     def showEvent(self, event) -> None:
         super().showEvent(event)

@@ -106,3 +106,24 @@ def test_bad_requests():
         synthesize("  ")
     with pytest.raises(EspeakError, match="rate"):
         synthesize("papa", rate=10)
+
+
+def test_the_same_request_gives_the_same_speech_whatever_came_before():
+    """eSpeak NG keeps its wave generator's state between syntheses (pitch flutter, gain);
+    the library is reloaded, so the result depends on the request alone."""
+    from analysis.speech import espeak
+
+    def fresh(text, **kw):
+        espeak._cache.clear()                          # synthesize, not the kept result
+        return synthesize(text, **kw)
+
+    first = fresh("papa tite", rate=170)
+    fresh("lhalhe chucho rira quico", rate=150, pitch=30)
+    fresh("Bobby ripped the ledger", voice="en-us")
+    again = fresh("papa tite", rate=170)
+    np.testing.assert_array_equal(again.samples, first.samples)
+    assert again.phones == first.phones and again.words == first.words
+    # a repeated request is answered from the kept results, as a copy callers may change
+    kept = synthesize("papa tite", rate=170)
+    kept.samples[:] = 0
+    np.testing.assert_array_equal(synthesize("papa tite", rate=170).samples, first.samples)

@@ -448,11 +448,12 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
 
     Notes
     -----
-    eSpeak NG's pitch flutter runs on from one synthesis to the next in a process (a
-    static counter of its wave generator that no call resets), so the synthetic phones
-    come out a few samples different after other syntheses, and a boundary can move by a
-    frame: on the 46 real English boundaries of ``benchmarks/bench_speech.py`` this moves
-    the share within 20 ms between 78 and 80 %. A fresh process gives the same result.
+    The result depends on the recording, the text and the settings alone: eSpeak NG's
+    wave generator keeps state between syntheses (its pitch flutter runs on), which used to
+    move a boundary by a frame after other syntheses in the process (the share of the 46
+    real English boundaries of ``benchmarks/bench_speech.py`` within 20 ms varied between
+    70 and 80 %); :func:`~analysis.speech.espeak.synthesize` now reloads the library for
+    every synthesis.
     """
     from analysis.speech.long_audio import MAX_PIECE_S, align_long
 

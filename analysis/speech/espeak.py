@@ -6,18 +6,26 @@ events. Each event carries the sample index at which it happens, so phone bounda
 to the sample (the ``audio_position`` field is the same instant rounded to ms).
 
 The library is one global state: every call takes a module lock, so :func:`synthesize` is safe
-to call from several threads (calls run one after another). That state also carries eSpeak's
-pitch flutter from one call to the next, so the same request can come out a few samples (and
-phone boundaries a fraction of a millisecond to a few ms) different after other requests; for
-bit-reproducible speech synthesize in a fresh process (as :mod:`analysis.simulate` does).
+to call from several threads (calls run one after another). eSpeak NG 1.51 also keeps state
+from one synthesis to the next that no call of its API resets (static variables inside its
+wave generator: the pitch flutter's position, the automatic gain, the harmonic switch), so the
+same request would come out a few samples different after other requests (phone boundaries
+moved by up to a few ms, and an alignment by a frame). Before each synthesis the library is
+therefore unloaded (``espeak_Terminate`` and ``dlclose``) and loaded afresh when it has
+synthesized since it was loaded: the same request gives the same samples and events every
+time, whatever was synthesized before. That costs a reload (~10-30 ms, the voice's data read
+again) per synthesis; the last results are kept (:data:`CACHE_SAMPLES`), so a request repeated
+(the probe at the normal rate, a prompt's expected duration) costs nothing.
 """
 
 from __future__ import annotations
 
+import _ctypes
 import ctypes
 import ctypes.util
 import threading
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -137,7 +145,13 @@ class _Event(ctypes.Structure):
 _CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short), ctypes.c_int,
                              ctypes.POINTER(_Event))
 _LOCK = threading.Lock()
-_state: dict = {"lib": None, "rate": 0, "chunks": None, "events": None, "callback": None}
+_state: dict = {"lib": None, "rate": 0, "chunks": None, "events": None, "callback": None,
+                "used": False}
+
+CACHE_SAMPLES = 4_000_000
+"""Most samples (about 3 minutes at 22050 Hz, 16 MB) of recent results :func:`synthesize`
+keeps to answer a repeated request without synthesizing again."""
+_cache: OrderedDict = OrderedDict()
 
 
 def _collect(wav, n, events):
@@ -155,8 +169,24 @@ def _collect(wav, n, events):
     return 0
 
 
-def _library():
-    """Load and initialise libespeak-ng once (caller holds the lock)."""
+def _unload() -> None:
+    """Terminate and unload the library, so that the next load starts from its initial
+    static state (caller holds the lock)."""
+    lib = _state["lib"]
+    if lib is None:
+        return
+    lib.espeak_Terminate()
+    close = getattr(_ctypes, "dlclose", None) or getattr(_ctypes, "FreeLibrary", None)
+    if close is not None:
+        close(lib._handle)
+    _state.update(lib=None, used=False)
+
+
+def _library(fresh: bool = False):
+    """Load and initialise libespeak-ng (caller holds the lock); with `fresh`, reload it
+    first if it has synthesized since it was loaded."""
+    if fresh and _state["used"]:
+        _unload()
     if _state["lib"] is not None:
         return _state["lib"]
     name = "libespeak-ng.so.1"
@@ -179,13 +209,14 @@ def _library():
                                  ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p]
     lib.espeak_Synth.restype = ctypes.c_int
     lib.espeak_Synchronize.restype = ctypes.c_int
+    lib.espeak_Terminate.restype = ctypes.c_int
     rate = lib.espeak_Initialize(_AUDIO_OUTPUT_SYNCHRONOUS, 0, None,
                                  _INITIALIZE_PHONEME_EVENTS | _INITIALIZE_DONT_EXIT)
     if rate <= 0:
         raise EspeakError("eSpeak NG failed to initialise (is espeak-ng-data installed?)")
     callback = _CALLBACK(_collect)
     lib.espeak_SetSynthCallback(callback)
-    _state.update(lib=lib, rate=rate, callback=callback)
+    _state.update(lib=lib, rate=rate, callback=callback, used=False)
     return lib
 
 
@@ -245,23 +276,45 @@ def synthesize(text: str, *, voice: str = "pt-br", rate: int = 175, pitch: int =
         raise EspeakError(f"pitch {pitch} is outside 0-100")
     if word_gap_ms < 0:
         raise EspeakError(f"word gap {word_gap_ms} ms is negative")
-    data = text.encode("utf-8")
+    key = (text, voice, int(rate), int(pitch), int(round(word_gap_ms / 10)))
     with _LOCK:
-        lib = _library()
-        if lib.espeak_SetVoiceByName(voice.encode("utf-8")) != 0:
-            raise EspeakError(f"eSpeak NG has no voice {voice!r} (try pt-br, en, en-us)")
-        lib.espeak_SetParameter(_RATE, int(rate), 0)
-        lib.espeak_SetParameter(_PITCH, int(pitch), 0)
-        lib.espeak_SetParameter(_WORDGAP, int(round(word_gap_ms / 10)), 0)
-        _state["chunks"], _state["events"] = [], []
-        try:
-            status = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8,
-                                      None, None)
-            lib.espeak_Synchronize()
-            chunks, events = _state["chunks"], _state["events"]
-        finally:
-            _state["chunks"], _state["events"] = None, None
-        sample_rate = _state["rate"]
+        if key in _cache:
+            _cache.move_to_end(key)
+            return _copy(_cache[key])
+        result = _synthesize(*key)
+        _cache[key] = result
+        while sum(len(r.samples) for r in _cache.values()) > CACHE_SAMPLES and len(_cache) > 1:
+            _cache.popitem(last=False)
+        if len(result.samples) > CACHE_SAMPLES:
+            _cache.pop(key)
+    return _copy(result)
+
+
+def _copy(s: Synthesis) -> Synthesis:
+    """A result callers may change without changing the cached one."""
+    return replace(s, samples=s.samples.copy(), phones=list(s.phones), words=list(s.words),
+                   unknown=list(s.unknown))
+
+
+def _synthesize(text: str, voice: str, rate: int, pitch: int, word_gap: int) -> Synthesis:
+    """One synthesis by a freshly loaded library (caller holds the lock)."""
+    data = text.encode("utf-8")
+    lib = _library(fresh=True)
+    if lib.espeak_SetVoiceByName(voice.encode("utf-8")) != 0:
+        raise EspeakError(f"eSpeak NG has no voice {voice!r} (try pt-br, en, en-us)")
+    lib.espeak_SetParameter(_RATE, rate, 0)
+    lib.espeak_SetParameter(_PITCH, pitch, 0)
+    lib.espeak_SetParameter(_WORDGAP, word_gap, 0)
+    _state["chunks"], _state["events"] = [], []
+    _state["used"] = True
+    try:
+        status = lib.espeak_Synth(data, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8,
+                                  None, None)
+        lib.espeak_Synchronize()
+        chunks, events = _state["chunks"], _state["events"]
+    finally:
+        _state["chunks"], _state["events"] = None, None
+    sample_rate = _state["rate"]
     if status != 0:
         raise EspeakError(f"eSpeak NG failed to synthesize {text!r} (status {status})")
     samples = (np.concatenate(chunks) if chunks else np.zeros(0, np.int16)).astype(np.float32)

@@ -150,12 +150,21 @@ def _check_first_run(result, out: Path) -> None:
 
 def test_process_pool_runs_skips_and_goes_on_after_a_failure(corpus, tmp_path):
     c = load_corpus(corpus)
-    seen = []
+    seen, progress = [], []
     result = run_pool(c, ALL, str(tmp_path / "db"), workers=2, settings=FAST,
-                      on_event=lambda kind, s, done, total: seen.append((kind, done, total)))
+                      on_event=lambda kind, s, done, total: (progress if kind == "progress"
+                                                             else seen).append((kind, done, total, s)))
     _check_first_run(result, tmp_path / "db")
-    assert [d for _, d, _ in seen] == list(range(1, 7)) and {t for _, _, t in seen} == {6}
-    assert [k for k, _, _ in seen].count("speaker") == 2
+    assert [d for _, d, _, _ in seen] == list(range(1, 7)) and {t for _, _, t, _ in seen} == {6}
+    assert [k for k, _, _, _ in seen].count("speaker") == 2
+    # progress inside the sessions came back from the workers: each step that ran started
+    # (done 0) and ended (done == total), in the order of the steps
+    for name in ("ana-day1", "ana-day2", "bea-day1"):
+        msgs = [s for _, _, _, s in progress if s["name"] == name]
+        assert [m["step"] for m in msgs if m["done"] == 0] == ["targets", "visemes"]
+        assert [m["step"] for m in msgs if m["done"] == m["total"]][-1] == "visemes"
+        assert [m["index"] for m in msgs] == sorted(m["index"] for m in msgs)
+        assert {m["steps"] for m in msgs} == {6}
     stamp = (tmp_path / "db" / "ana" / "visemes.json").stat().st_mtime_ns
     again = run_pool(c, ALL, str(tmp_path / "db"), workers=2, settings=FAST)
     for name in ("ana-day1", "ana-day2", "bea-day1"):

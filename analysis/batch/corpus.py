@@ -7,7 +7,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from analysis.errors import ManifestError
+from analysis.batch import remote
+from analysis.errors import ManifestError, WorkbenchError
 
 __all__ = ["CorpusEntry", "Corpus", "load_corpus"]
 
@@ -20,14 +21,15 @@ class CorpusEntry:
     ----------
     name : str
         Unique name of the session in the corpus (its folder's name, made unique).
-    folder : Path
-        The session folder (holding ``session.json``).
+    folder : Path or str
+        The session folder (holding ``session.json``), or its URL (a str,
+        ``scheme://...``: read through fsspec, :mod:`analysis.batch.remote`).
     speaker : str
         The speaker id; sessions of one speaker make one database.
     """
 
     name: str
-    folder: Path
+    folder: Path | str
     speaker: str
 
 
@@ -46,10 +48,12 @@ class Corpus:
         return out
 
 
-def _speaker_of(folder: Path) -> str | None:
+def _speaker_of(folder: Path | str) -> str | None:
     try:
-        data = json.loads((folder / "session.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        text = (remote.read_text(remote.join(folder, "session.json")) if remote.is_url(folder)
+                else (folder / "session.json").read_text(encoding="utf-8"))
+        data = json.loads(text)
+    except (OSError, ValueError, WorkbenchError):
         return None
     speaker = data.get("speaker") if isinstance(data, dict) else None
     return str(speaker) if speaker not in (None, "") else None
@@ -64,20 +68,29 @@ def _unique(names: list[str]) -> list[str]:
     return out
 
 
-def _entries(rows: list[tuple[str, str | None]], base: Path, path: Path) -> tuple[CorpusEntry, ...]:
-    folders, speakers = [], []
+def _entries(rows: list[tuple[str, str | None]], base: Path | str,
+             path: Path | str) -> tuple[CorpusEntry, ...]:
+    folders: list[Path | str] = []
+    speakers = []
     for i, (folder, speaker) in enumerate(rows, 1):
         if not str(folder).strip():
             raise ManifestError(f"session {i} has no folder", path=path)
-        f = Path(folder)
-        f = f if f.is_absolute() else base / f
-        if not (f / "session.json").is_file():
-            raise ManifestError(f"session {i}: no session.json in {f}", path=path)
-        folders.append(f.resolve())
+        if remote.is_url(folder) or remote.is_url(base):
+            url = remote.join(base, folder) if remote.is_url(base) else folder
+            if not remote.exists(remote.join(url, "session.json")):
+                raise ManifestError(f"session {i}: no session.json at {url}", path=path)
+            f: Path | str = url.rstrip("/")
+        else:
+            f = Path(folder)
+            f = f if f.is_absolute() else base / f
+            if not (f / "session.json").is_file():
+                raise ManifestError(f"session {i}: no session.json in {f}", path=path)
+            f = f.resolve()
+        folders.append(f)
         speakers.append(speaker or _speaker_of(f) or "unknown")
     if not folders:
         raise ManifestError("the corpus lists no session", path=path)
-    names = _unique([f.name for f in folders])
+    names = _unique([f.rsplit("/", 1)[-1] if isinstance(f, str) else f.name for f in folders])
     return tuple(CorpusEntry(n, f, s) for n, f, s in zip(names, folders, speakers))
 
 
@@ -88,7 +101,9 @@ def load_corpus(path: str | Path) -> Corpus:
     speaker its ``session.json`` ``"speaker"`` (``"unknown"`` when it has none). A JSON
     file: ``{"sessions": [{"folder": ..., "speaker": ...}, ...]}`` (or just the list; a
     plain string is a folder). A CSV file: columns ``folder`` and ``speaker`` (optional).
-    Relative folders are relative to the manifest's folder.
+    Relative folders are relative to the manifest's folder. The corpus, and any session of a
+    manifest, may be a URL that fsspec reads (``file://``, ``memory://``, ``s3://``...); the
+    results of a corpus given by URL go to the working folder by default (its ``root``).
 
     Raises
     ------
@@ -96,6 +111,8 @@ def load_corpus(path: str | Path) -> Corpus:
         When the corpus cannot be read, lists no session, or names a folder that is not a
         session.
     """
+    if remote.is_url(str(path)):
+        return _load_url(str(path))
     path = Path(path)
     if path.is_dir():
         if (path / "session.json").is_file():
@@ -106,12 +123,36 @@ def load_corpus(path: str | Path) -> Corpus:
     if not path.is_file():
         raise ManifestError("no such corpus (a folder of sessions, corpus.json or corpus.csv)",
                             path=path)
-    base = path.parent
-    suffix = path.suffix.lower()
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ManifestError(f"the corpus cannot be read: {exc}", path=path) from None
+    return Corpus(_entries(_rows(text, path.suffix.lower(), path), path.parent, path),
+                  path.parent.resolve())
+
+
+def _load_url(url: str) -> Corpus:
+    url = url.rstrip("/")
+    try:
+        subs = remote.list_sessions(url)
+        if subs is not None:
+            if remote.exists(remote.join(url, "session.json")):
+                raise ManifestError("this is one session, not a corpus", path=url)
+            return Corpus(_entries([(s, None) for s in subs], url, url), Path.cwd())
+        if not remote.exists(url):
+            raise ManifestError("no such corpus (a folder of sessions, corpus.json or "
+                                "corpus.csv)", path=url)
+        text = remote.read_text(url)
+    except (OSError, UnicodeDecodeError, WorkbenchError) as exc:
+        if isinstance(exc, ManifestError):
+            raise
+        raise ManifestError(f"the corpus cannot be read: {exc}", path=url) from None
+    base = url.rsplit("/", 1)[0]
+    return Corpus(_entries(_rows(text, "." + url.rsplit(".", 1)[-1].lower(), url), base, url),
+                  Path.cwd())
+
+
+def _rows(text: str, suffix: str, path: Path | str) -> list[tuple[str, str | None]]:
     rows: list[tuple[str, str | None]] = []
     if suffix == ".json":
         try:
@@ -140,4 +181,4 @@ def load_corpus(path: str | Path) -> Corpus:
                          (row.get("speaker") or "").strip() or None))
     else:
         raise ManifestError("a corpus file is .json or .csv", path=path)
-    return Corpus(_entries(rows, base, path), base.resolve())
+    return rows

@@ -1,26 +1,37 @@
 """Where the tasks run: a local process pool (the default), or a Dask distributed cluster.
 
 Both run the same tasks (:mod:`analysis.batch.tasks`): a session is one task running its
-steps in order (so one writer per ``project.sqlite``), and a speaker's database is a task
-that depends on that speaker's sessions. Only the summaries travel back.
+steps in order under the session's lock (so one writer per ``project.sqlite``, across runs
+too), and a speaker's database is a task that depends on that speaker's sessions. Only the
+summaries and small progress messages travel back.
+
+Workers start warm (:mod:`analysis.batch.warm`): the pool's forkserver imports the step
+modules and loads the compiled kernels once and forks its workers from there; a Dask worker
+warms itself once (``--preload analysis.batch.preload``, or the client's ``client.run``).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import threading
+import uuid
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import wait as wait_any
 from dataclasses import dataclass, field
 from typing import Any
 
 from analysis.batch.corpus import Corpus
-from analysis.batch.tasks import SessionJob, build_speaker, limit_threads, run_session
+from analysis.batch.tasks import (SessionJob, build_speaker, limit_threads, run_session,
+                                  set_progress_sink)
 from analysis.errors import WorkbenchError
 
 __all__ = ["BatchResult", "run_serial", "run_pool", "run_dask"]
 
 Event = Callable[[str, dict[str, Any], int, int], None]
-"""``on_event(kind ('session' | 'speaker'), summary, done, total)``."""
+"""``on_event(kind, summary, done, total)``: kind ``'session'`` or ``'speaker'`` when a task
+ended (its summary), ``'progress'`` inside a session's step (the message of
+:func:`analysis.batch.tasks.set_progress_sink`); `done` of `total` tasks have ended."""
 
 
 @dataclass
@@ -36,9 +47,10 @@ class BatchResult:
         return [s for s in self.sessions + self.speakers if s["status"] != "ok"]
 
 
-def _jobs(corpus: Corpus, steps: Sequence[str], settings, force: bool) -> list[SessionJob]:
+def _jobs(corpus: Corpus, steps: Sequence[str], settings, force: bool,
+          cache: str | None = None, wait: float = 0.0) -> list[SessionJob]:
     return [SessionJob(e.name, str(e.folder), e.speaker, tuple(steps), settings=settings,
-                       force=force) for e in corpus.entries]
+                       force=force, cache=cache, wait=wait) for e in corpus.entries]
 
 
 def _order(corpus: Corpus, sessions: dict[str, dict], speakers: dict[str, dict]) -> BatchResult:
@@ -52,61 +64,97 @@ def _quiet(kind, summary, done, total) -> None:
 
 def run_serial(corpus: Corpus, steps: Sequence[str], out_dir: str, *, settings=None,
                force: bool = False, on_event: Event | None = None,
-               databases: bool = True) -> BatchResult:
+               databases: bool = True, cache: str | None = None,
+               wait: float = 0.0) -> BatchResult:
     """Every session one after another in this process (the baseline; ``--workers 0``)."""
     on_event = on_event or _quiet
-    jobs = _jobs(corpus, steps, settings, force)
+    jobs = _jobs(corpus, steps, settings, force, cache, wait)
     total = len(jobs) + (len(corpus.speakers()) if databases else 0)
     sessions: dict[str, dict] = {}
     speakers: dict[str, dict] = {}
-    for job in jobs:
-        sessions[job.name] = run_session(job)
-        on_event("session", sessions[job.name], len(sessions), total)
+    set_progress_sink(lambda msg: on_event("progress", msg, len(sessions), total))
+    try:
+        for job in jobs:
+            sessions[job.name] = run_session(job)
+            on_event("session", sessions[job.name], len(sessions), total)
+    finally:
+        set_progress_sink(None)
     if databases:
         for speaker, entries in corpus.speakers().items():
             speakers[speaker] = build_speaker(speaker, [str(e.folder) for e in entries], out_dir,
-                                              settings, *[sessions[e.name] for e in entries])
+                                              settings, *[sessions[e.name] for e in entries],
+                                              cache=cache)
             on_event("speaker", speakers[speaker], len(sessions) + len(speakers), total)
     return _order(corpus, sessions, speakers)
 
 
 def _context() -> multiprocessing.context.BaseContext:
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    """Forkserver (its server preloads :mod:`analysis.batch.preload`), else spawn."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["analysis.batch.preload"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _worker_init(messages) -> None:
+    """A pool worker's start: one thread for OpenCV and BLAS, warm (a no-op when forked
+    from the warmed forkserver), progress into `messages`."""
+    from analysis.batch.warm import warm_up
+
+    limit_threads()
+    warm_up()
+    set_progress_sink(messages.put)
+
+
+def _lost(kind: str, what: Any, exc: BaseException) -> dict[str, Any]:
+    if kind == "session":
+        return {"name": what.name, "speaker": what.speaker, "folder": what.folder,
+                "status": "failed", "error": f"worker lost: {exc}", "ran": [], "skipped": [],
+                "seconds": {}, "cpu_seconds": {}}
+    return {"speaker": what, "status": "failed", "error": str(exc), "sessions": [],
+            "visemes": []}
 
 
 def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int = 2,
              settings=None, force: bool = False, on_event: Event | None = None,
-             databases: bool = True) -> BatchResult:
+             databases: bool = True, cache: str | None = None,
+             wait: float = 0.0) -> BatchResult:
     """The tasks on a local :class:`~concurrent.futures.ProcessPoolExecutor`.
 
-    Workers start by forkserver (spawn where there is none) with one OpenCV/BLAS thread
-    each. A speaker's database is submitted when the last of its sessions has ended. On
-    Ctrl-C the tasks not started are cancelled; the steps that ended are stored in each
-    session's project, so the next run resumes.
+    Workers are forked from a forkserver that has imported the step modules and loaded
+    the compiled kernels (spawned, and warmed each, where there is no forkserver), with one
+    OpenCV/BLAS thread each. A speaker's database is submitted when the last of its
+    sessions has ended. Progress inside the sessions comes back through a queue. On Ctrl-C
+    the tasks not started are cancelled; the steps that ended are stored in each session's
+    project, so the next run resumes.
     """
     on_event = on_event or _quiet
-    jobs = _jobs(corpus, steps, settings, force)
+    jobs = _jobs(corpus, steps, settings, force, cache, wait)
     by_speaker = corpus.speakers()
     total = len(jobs) + (len(by_speaker) if databases else 0)
     sessions: dict[str, dict] = {}
     speakers: dict[str, dict] = {}
-    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=_context(),
-                               initializer=limit_threads)
+    ctx = _context()
+    messages = ctx.SimpleQueue()
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
+                               initializer=_worker_init, initargs=(messages,))
+
+    def drain() -> None:
+        while not messages.empty():
+            on_event("progress", messages.get(), len(sessions) + len(speakers), total)
+
     try:
         pending = {pool.submit(run_session, job): ("session", job) for job in jobs}
         while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            done, _ = wait_any(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            drain()
             for fut in done:
                 kind, what = pending.pop(fut)
                 try:
                     summary = fut.result()
                 except Exception as exc:  # a worker died (killed, out of memory)
-                    summary = ({"name": what.name, "speaker": what.speaker, "folder": what.folder,
-                                "status": "failed", "error": f"worker lost: {exc}", "ran": [],
-                                "skipped": [], "seconds": {}} if kind == "session" else
-                               {"speaker": what, "status": "failed", "error": str(exc),
-                                "sessions": [], "visemes": []})
+                    summary = _lost(kind, what, exc)
                 if kind == "session":
                     sessions[what.name] = summary
                     on_event("session", summary, len(sessions) + len(speakers), total)
@@ -114,7 +162,7 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
                     if databases and all(e.name in sessions for e in entries):
                         f = pool.submit(build_speaker, what.speaker,
                                         [str(e.folder) for e in entries], out_dir, settings,
-                                        *[sessions[e.name] for e in entries])
+                                        *[sessions[e.name] for e in entries], cache=cache)
                         pending[f] = ("speaker", what.speaker)
                 else:
                     speakers[what] = summary
@@ -123,12 +171,35 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+    drain()
+    messages.close()
     return _order(corpus, sessions, speakers)
+
+
+def _dask_warm() -> dict[str, float]:
+    """Run on every Dask worker before the tasks (a no-op on one already warm)."""
+    from analysis.batch.warm import warm_up
+
+    limit_threads()
+    return warm_up()
+
+
+def _dask_session(job: SessionJob, topic: str) -> dict[str, Any]:
+    """:func:`run_session` on a Dask worker, its progress sent as events of `topic`."""
+    from distributed import get_worker
+
+    worker = get_worker()
+    set_progress_sink(lambda msg: worker.log_event(topic, msg))
+    try:
+        return run_session(job)
+    finally:
+        set_progress_sink(None)
 
 
 def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: Any,
              settings=None, force: bool = False, on_event: Event | None = None,
-             databases: bool = True) -> BatchResult:
+             databases: bool = True, cache: str | None = None,
+             wait: float = 0.0) -> BatchResult:
     """The same tasks on a Dask distributed cluster.
 
     Parameters
@@ -140,7 +211,10 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
     Each session is one ``client.submit(run_session, ...)``; each speaker's database a
     ``client.submit(build_speaker, ..., *session_futures)``, which Dask runs when those
     futures are done and to which it hands their summaries. Dask schedules, moves the
-    summaries and keeps the keys unique (``pure=False``).
+    summaries and keeps the keys unique (``pure=False``). The workers are warmed first
+    (``client.run``; a no-op on workers started with ``--preload analysis.batch.preload``)
+    and send their progress as Dask events of a topic of this run
+    (``Worker.log_event``, ``Client.subscribe_topic``).
 
     Raises
     ------
@@ -163,11 +237,22 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
     else:
         client = scheduler
     every: list = []
+    topic = f"visemes-batch-progress-{uuid.uuid4().hex[:12]}"
+    sessions: dict[str, dict] = {}
+    speakers: dict[str, dict] = {}
+    lock = threading.Lock()  # events arrive on the client's thread
+
+    def progress(event) -> None:
+        with lock:
+            on_event("progress", event[1], len(sessions) + len(speakers), len(every))
+
     try:
-        client.run(limit_threads)
-        jobs = _jobs(corpus, steps, settings, force)
-        futures = {job.name: client.submit(run_session, job, pure=False,
-                                           key=f"session-{job.name}-{id(job):x}")
+        client.run(_dask_warm)
+        client.subscribe_topic(topic, progress)
+        jobs = _jobs(corpus, steps, settings, force, cache, wait)
+        run_id = uuid.uuid4().hex[:8]
+        futures = {job.name: client.submit(_dask_session, job, topic, pure=False,
+                                           key=f"session-{job.name}-{run_id}")
                    for job in jobs}
         kinds = {futures[j.name].key: ("session", j.name) for j in jobs}
         every += list(futures.values())
@@ -175,11 +260,9 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
             for speaker, entries in corpus.speakers().items():
                 f = client.submit(build_speaker, speaker, [str(e.folder) for e in entries],
                                   out_dir, settings, *[futures[e.name] for e in entries],
-                                  pure=False)
+                                  cache=cache, pure=False, key=f"speaker-{speaker}-{run_id}")
                 kinds[f.key] = ("speaker", speaker)
                 every.append(f)
-        sessions: dict[str, dict] = {}
-        speakers: dict[str, dict] = {}
         for fut in as_completed(every):
             kind, name = kinds[fut.key]
             try:
@@ -189,13 +272,15 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
                            "skipped": [], "seconds": {}, "sessions": [], "visemes": [],
                            **({"name": name, "speaker": "", "folder": ""} if kind == "session"
                               else {"speaker": name})}
-            (sessions if kind == "session" else speakers)[name] = summary
-            on_event(kind, summary, len(sessions) + len(speakers), len(every))
+            with lock:
+                (sessions if kind == "session" else speakers)[name] = summary
+                on_event(kind, summary, len(sessions) + len(speakers), len(every))
         return _order(corpus, sessions, speakers)
     except BaseException:
         if every:
             client.cancel(every)
         raise
     finally:
+        client.unsubscribe_topic(topic)
         if own:
             client.close()

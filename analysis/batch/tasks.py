@@ -10,13 +10,21 @@ from __future__ import annotations
 import os
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["SessionJob", "limit_threads", "run_session", "build_speaker", "session_figures"]
+__all__ = ["SessionJob", "limit_threads", "run_session", "build_speaker", "session_figures",
+           "set_progress_sink", "PROGRESS_EVERY"]
+
+PROGRESS_EVERY = 1.0
+"""Seconds between two progress messages of one session inside a step (a step's start and
+end are always sent)."""
+
+_sink: Callable[[dict[str, Any]], None] | None = None
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                 "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
@@ -54,6 +62,11 @@ class SessionJob:
         For the ``visemes`` step (None: the defaults).
     force : bool
         Run the wanted steps even when done.
+    cache : str or None
+        Where a session given by URL is copied to (None:
+        :func:`analysis.batch.remote.default_cache`).
+    wait : float
+        Seconds to wait for the session's lock when another run holds it (0: skip it).
     """
 
     name: str
@@ -63,6 +76,36 @@ class SessionJob:
     export_dir: str | None = None
     settings: Any = None
     force: bool = False
+    cache: str | None = None
+    wait: float = 0.0
+
+
+def set_progress_sink(sink: Callable[[dict[str, Any]], None] | None) -> None:
+    """Where this process's :func:`run_session` sends its progress messages (the engine sets
+    it in each worker: a queue back to the client; None: nowhere).
+
+    A message is ``{"name", "step", "index", "steps", "done", "total"}``: the session, the
+    step running, its place among the steps to run (1-based) and the step's own progress."""
+    global _sink
+    _sink = sink
+
+
+def _step_progress(name: str, step: str, index: int, steps: int, sink) -> Callable:
+    """A :data:`~analysis.progress.Progress` for one step that forwards to `sink`, at most
+    once per :data:`PROGRESS_EVERY` seconds (and at the step's end)."""
+    last = [0.0]
+
+    def progress(done: int, total: int) -> bool:
+        now = time.monotonic()
+        if done >= total or now - last[0] >= PROGRESS_EVERY:
+            last[0] = now
+            try:
+                sink({"name": name, "step": step, "index": index, "steps": steps,
+                      "done": int(done), "total": int(total)})
+            except Exception:  # the client went away: progress is not worth failing for
+                pass
+        return True
+    return progress
 
 
 def _tracking(session, store) -> tuple[float | None, int | None]:
@@ -110,12 +153,22 @@ def run_session(job: SessionJob) -> dict[str, Any]:
     stores its result when it ends, so a run stopped half-way resumes at the first step not
     done. Errors do not escape: the summary says ``status: "failed"`` and why.
 
+    The task holds the session's lock (:func:`analysis.batch.lock.session_lock`) while it
+    runs: a session another run is writing is skipped (``status: "busy"``) unless the lock
+    is freed within ``job.wait`` seconds. A session given by URL is copied to the local
+    cache first and its ``project.sqlite`` and exports are put back after
+    (:mod:`analysis.batch.remote`). Progress inside each step goes to the sink of
+    :func:`set_progress_sink`, if any.
+
     Returns
     -------
     dict
-        ``name, speaker, folder, status ('ok' | 'failed'), error, ran, skipped,
-        seconds ({step: s}), exported (count)`` and :func:`session_figures`.
+        ``name, speaker, folder, status ('ok' | 'failed' | 'busy'), error, ran, skipped,
+        seconds ({step: wall s}), cpu_seconds ({step: CPU s of this process}), exported
+        (count), pid`` and :func:`session_figures`.
     """
+    from analysis.batch import remote
+    from analysis.batch.lock import SessionBusy, session_lock
     from analysis.batch.state import step_state
     from analysis.errors import WorkbenchError
     from analysis.pipeline import STEPS
@@ -124,39 +177,61 @@ def run_session(job: SessionJob) -> dict[str, Any]:
 
     out: dict[str, Any] = {"name": job.name, "speaker": job.speaker, "folder": job.folder,
                            "status": "ok", "error": None, "ran": [], "skipped": [],
-                           "seconds": {}, "exported": 0}
+                           "seconds": {}, "cpu_seconds": {}, "exported": 0, "pid": os.getpid()}
+    sink = _sink
+    wanted = [s for s in STEPS if s.name in job.steps]
     step = "load"
     try:
-        session = load_session(job.folder)
-        with open_store(session) as store:
-            rerun = job.force
-            for s in STEPS:
-                if s.name not in job.steps:
-                    continue
-                step = s.name
-                if not rerun and step_state(session, store, s.name) == "done":
-                    out["skipped"].append(s.name)
-                    continue
-                rerun = True
-                t0 = time.perf_counter()
-                if not session.cameras and s.name in ("track", "calibrate"):
-                    raise WorkbenchError("no video and no imported trajectories")
-                if s.name == "visemes" and job.settings is not None:
-                    from analysis.visemes.build import visemes_session
-                    visemes_session(session, store, settings=job.settings)
-                else:
-                    s.run(session, store, None)
-                store.log(s.name, "done by 'visemes batch'")
-                out["ran"].append(s.name)
-                out["seconds"][s.name] = round(time.perf_counter() - t0, 3)
-            step = "export"
-            export_dir = Path(job.export_dir) if job.export_dir else session.folder / "export"
-            if out["ran"] or not export_dir.is_dir():
-                from analysis.exports import export_results
-                t0 = time.perf_counter()
-                out["exported"] = len(export_results(session, store, export_dir).written)
-                out["seconds"]["export"] = round(time.perf_counter() - t0, 3)
-            out.update(session_figures(session, store))
+        url = remote.is_url(job.folder)
+        local = remote.local_folder(job.folder, job.cache) if url else Path(job.folder)
+        if url:
+            local.mkdir(parents=True, exist_ok=True)
+        with session_lock(remote.lock_folder(job.folder, local), wait=job.wait):
+            if url:  # under the lock: another run on this cache may be writing the copy
+                step = "fetch"
+                local = remote.fetch(job.folder, job.cache)
+            session = load_session(local)
+            with open_store(session) as store:
+                rerun = job.force
+                for i, s in enumerate(wanted, 1):
+                    step = s.name
+                    if not rerun and step_state(session, store, s.name) == "done":
+                        out["skipped"].append(s.name)
+                        continue
+                    rerun = True
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    if not session.cameras and s.name in ("track", "calibrate"):
+                        raise WorkbenchError("no video and no imported trajectories")
+                    progress = (_step_progress(job.name, s.name, i, len(wanted), sink)
+                                if sink is not None else None)
+                    if progress is not None:
+                        progress(0, 1)
+                    if s.name == "visemes" and job.settings is not None:
+                        from analysis.visemes.build import visemes_session
+                        visemes_session(session, store, settings=job.settings,
+                                        progress=progress)
+                    else:
+                        s.run(session, store, progress)
+                    store.log(s.name, "done by 'visemes batch'")
+                    out["ran"].append(s.name)
+                    out["seconds"][s.name] = round(time.perf_counter() - t0, 3)
+                    out["cpu_seconds"][s.name] = round(time.process_time() - c0, 3)
+                step = "export"
+                export_dir = Path(job.export_dir) if job.export_dir else \
+                    session.folder / "export"
+                if out["ran"] or not export_dir.is_dir():
+                    from analysis.exports import export_results
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    out["exported"] = len(export_results(session, store, export_dir).written)
+                    out["seconds"]["export"] = round(time.perf_counter() - t0, 3)
+                    out["cpu_seconds"]["export"] = round(time.process_time() - c0, 3)
+                out.update(session_figures(session, store))
+            if url and (out["ran"] or out["exported"]):
+                step = "write back"
+                remote.publish(local, job.folder)
+    except SessionBusy as exc:
+        out["status"] = "busy"
+        out["error"] = str(exc)
     except (WorkbenchError, Exception) as exc:  # a failing session must not stop the others
         out["status"] = "failed"
         msg = str(exc) if isinstance(exc, WorkbenchError) else \
@@ -166,13 +241,15 @@ def run_session(job: SessionJob) -> dict[str, Any]:
 
 
 def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any = None,
-                  *summaries: dict[str, Any]) -> dict[str, Any]:
+                  *summaries: dict[str, Any], cache: str | None = None) -> dict[str, Any]:
     """One speaker's viseme database from the sessions of `folders` that ended well.
 
     `summaries` are the :func:`run_session` results of those sessions (on Dask they are
     the futures, so this task depends on them); a session failed or without targets is
     left out. Writes ``OUT_DIR/SPEAKER/visemes.json`` and ``visemes_table.csv``; it is
-    rebuilt only when a session ran a step or the file is missing.
+    rebuilt only when a session ran a step or the file is missing. When one of the sessions
+    was being written by another run (``busy``), the database is left to that run. Sessions
+    given by URL are read from their local copies (fetched again where they changed).
 
     Returns
     -------
@@ -181,12 +258,29 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
         phoneme, members, spread_mm}])`` where the spread is the RMS over x, y, z and the
         four markers of the members' standard deviation about the viseme's target.
     """
+    from analysis.batch import remote
+    from analysis.batch.lock import session_lock
     from analysis.session.manifest import load_session
     from analysis.visemes.database import read_database, write_database, write_table_csv
 
     out: dict[str, Any] = {"speaker": speaker, "status": "ok", "error": None, "sessions": [],
                            "rebuilt": False, "visemes": []}
     by_folder = {s["folder"]: s for s in summaries}
+    busy = [s["name"] for s in summaries if s.get("status") == "busy"]
+    if busy:
+        out["status"] = "busy"
+        out["error"] = (f"session(s) {', '.join(busy)} being written by another run: the "
+                        "database is left to it")
+        return out
+
+    def local(folder: str):
+        if not remote.is_url(folder):
+            return load_session(folder)
+        copy = remote.local_folder(folder, cache)
+        copy.mkdir(parents=True, exist_ok=True)
+        with session_lock(remote.lock_folder(folder, copy)):
+            return load_session(remote.fetch(folder, cache))
+
     usable = [f for f in folders if by_folder.get(f, {}).get("status", "ok") == "ok"
               and by_folder.get(f, {}).get("targets")]
     names = [by_folder[f]["name"] for f in usable]
@@ -200,7 +294,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
         if ran or not path.is_file():
             from analysis.visemes.build import sessions_database
             target.mkdir(parents=True, exist_ok=True)
-            db = sessions_database([load_session(f) for f in usable], speaker=speaker,
+            db = sessions_database([local(f) for f in usable], speaker=speaker,
                                    settings=settings)
             write_database(path, db)
             write_table_csv(target / "visemes_table.csv", db)

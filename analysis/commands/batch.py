@@ -25,8 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "resumes), export each session, build one viseme database per speaker "
                     "and write the corpus report (sessions.csv, speakers.csv). CORPUS is a "
                     "folder of session folders or a corpus.json / corpus.csv "
-                    "(docs/formats.md, 'Corpus manifest'). Exit status 3 when a session or a "
-                    "database failed (the others are done).")
+                    "(docs/formats.md, 'Corpus manifest'), or the URL of one (file://, "
+                    "memory://, s3://... through fsspec; the sessions are copied to a local "
+                    "cache while they run and their results put back). A session another "
+                    "run is writing is skipped (one writer per session). Exit status 3 when a "
+                    "session or a database failed or was skipped (the others are done).")
     p.add_argument("corpus", help="folder of session folders, corpus.json or corpus.csv")
     p.add_argument("--steps", default=",".join(s.name for s in STEPS),
                    help="comma-separated steps to run (default: all)")
@@ -40,6 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where the speakers' databases and the report go (default: "
                         "CORPUS/batch, or beside the manifest file)")
     p.add_argument("--force", action="store_true", help="run the steps even when done")
+    p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
+                   help="wait this long for a session another run is writing (default: skip "
+                        "it, saying so)")
+    p.add_argument("--cache", default=None, metavar="DIR",
+                   help="where sessions given by URL are copied to while they run (default: "
+                        "TMPDIR/visemes-sessions)")
     p.add_argument("--no-databases", action="store_true", help="no per-speaker databases")
     add_settings(p)
     p.set_defaults(func=run)
@@ -47,11 +56,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _printer(stream):
     t0 = time.perf_counter()
+    shown: dict[str, tuple[str, int]] = {}
 
     def on_event(kind: str, s: dict, done: int, total: int) -> None:
         head = f"[{done}/{total} {time.perf_counter() - t0:6.1f} s]"
+        if kind == "progress":  # a line when a step starts and at 25, 50 and 75 % of it
+            quarter = 4 * s["done"] // max(1, s["total"])
+            if quarter >= 4 or shown.get(s["name"]) == (s["step"], quarter):
+                return
+            shown[s["name"]] = (s["step"], quarter)
+            state = "started" if s["done"] == 0 else f"{25 * quarter} %"
+            print(f"{head} session {s['name']}: step {s['index']}/{s['steps']} {s['step']} "
+                  f"{state}", file=stream, flush=True)
+            return
         if kind == "session":
             what = f"session {s['name']} ({s.get('speaker', '')})"
+            if s["status"] == "busy":
+                print(f"{head} BUSY {what}: {s['error']}", file=stream, flush=True)
+                return
             if s["status"] != "ok":
                 print(f"{head} FAILED {what}: {s['error']}", file=stream, flush=True)
                 return
@@ -81,10 +103,11 @@ def run(args: argparse.Namespace) -> int:
         if name not in known:
             raise WorkbenchError(f"unknown step '{name}' (steps: {', '.join(known)})")
     corpus = load_corpus(args.corpus)
-    out = Path(args.out) if args.out else corpus.root / "batch"
+    out = Path(args.out) if args.out else corpus.root / "batch"  # a URL corpus: ./batch
     out.mkdir(parents=True, exist_ok=True)
     common = dict(settings=settings_from(args), force=args.force,
-                  on_event=_printer(sys.stderr), databases=not args.no_databases)
+                  on_event=_printer(sys.stderr), databases=not args.no_databases,
+                  cache=args.cache, wait=args.wait)
     steps = [n for n in known if n in wanted]
     n = len(corpus.entries)
     where = (f"the Dask cluster at {args.scheduler}" if args.scheduler else
@@ -111,7 +134,12 @@ def run(args: argparse.Namespace) -> int:
         print(format_rows(prows, SPEAKER_COLUMNS))
     print(f"wrote {write_csv(out / 'sessions.csv', srows, SESSION_COLUMNS)}", file=sys.stderr)
     print(f"wrote {write_csv(out / 'speakers.csv', prows, SPEAKER_COLUMNS)}", file=sys.stderr)
-    failed = [s["name"] for s in result.sessions if s["status"] != "ok"]
+    failed = [s["name"] for s in result.sessions if s["status"] == "failed"]
     if failed:
         print(f"{len(failed)} session(s) failed: {', '.join(failed)}", file=sys.stderr)
+    busy = [s["name"] for s in result.sessions if s["status"] == "busy"]
+    if busy:
+        print(f"{len(busy)} session(s) skipped, another run is writing them: "
+              f"{', '.join(busy)} (run again when it has ended, or give --wait)",
+              file=sys.stderr)
     return 3 if result.failed else 0

@@ -165,7 +165,12 @@ class VideoReader:
         self._threads = threads
         self._cache_size = int(cache_size)
         self._cache: OrderedDict[tuple[int, str], np.ndarray] = OrderedDict()
-        self._lock = threading.RLock()
+        self._lock = threading.RLock()            # the decoder
+        self._cache_lock = threading.Lock()       # the cache alone (held briefly)
+        self._ahead = threading.Condition()       # decode-ahead requests
+        self._ahead_request: tuple | None = None
+        self._ahead_thread: threading.Thread | None = None
+        self._ahead_stop = False
         container = _open_container(self.path)
         try:
             stream = container.streams.video[0]
@@ -223,9 +228,11 @@ class VideoReader:
 
     # -- lifecycle -------------------------------------------------------------
     def close(self) -> None:
+        self._stop_ahead()
         with self._lock:
             self._drop_decoder()
-            self._cache.clear()
+            with self._cache_lock:
+                self._cache.clear()
 
     def __enter__(self) -> "VideoReader":
         return self
@@ -235,6 +242,7 @@ class VideoReader:
 
     def __del__(self) -> None:
         try:
+            self._ahead_stop = True
             self._drop_decoder()
         except Exception:
             pass
@@ -255,8 +263,9 @@ class VideoReader:
             stream.thread_type = "AUTO"
         return container, stream
 
-    def _decode_from(self, container, stream, start: int, fmt: str) -> Iterator[tuple[int, np.ndarray]]:
-        """Decoded (frame index, picture) from the keyframe at or before `start` onwards."""
+    def _decode_from(self, container, stream, start: int, fmt: str) -> Iterator[tuple[int, object]]:
+        """Decoded (frame index, PyAV frame) from the keyframe at or before `start` onwards
+        (from `start` on; converting a frame to pixels is the caller's, where wanted)."""
         import av
 
         k = int(self._keyframes[np.searchsorted(self._keyframes, start, side="right") - 1])
@@ -273,7 +282,7 @@ class VideoReader:
                     expected = index + 1
                     if index < start:
                         continue
-                    yield index, frame.to_ndarray(format=fmt)
+                    yield index, frame
         except av.error.FFmpegError as exc:
             raise WorkbenchError(f"cannot decode frame {expected} ({exc})", path=self.path) from None
         if expected < self._frame_info.n_frames:
@@ -289,12 +298,28 @@ class VideoReader:
                                  path=self.path)
         return index
 
-    def _raw_frame(self, index: int, fmt: str) -> np.ndarray:
-        """Frame `index` of the file (never fields), decoded and cached."""
+    def _cached(self, key: tuple[int, str]) -> np.ndarray | None:
+        with self._cache_lock:
+            picture = self._cache.get(key)
+            if picture is not None:
+                self._cache.move_to_end(key)
+            return picture
+
+    def _keep(self, key: tuple[int, str], picture: np.ndarray) -> None:
+        if self._cache_size:
+            with self._cache_lock:
+                self._cache[key] = picture
+                while len(self._cache) > self._cache_size:
+                    self._cache.popitem(last=False)
+
+    def _raw_frame(self, index: int, fmt: str, keep=None) -> np.ndarray:
+        """Frame `index` of the file (never fields), decoded and cached, with the frames
+        decoded on the way to it (those in `keep` only, when given: the others are decoded,
+        as the codec must, but not converted to pixels). Call with ``self._lock`` held."""
         key = (index, fmt)
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
+        picture = self._cached(key)
+        if picture is not None:
+            return picture
         # Keep decoding forward when the wanted frame is close ahead; seek otherwise.
         near = (self._decoder is not None and self._decoder_fmt == fmt
                 and self._next_index <= index
@@ -304,17 +329,18 @@ class VideoReader:
             self._container, self._stream = self._open_stream()
             self._decoder = self._decode_from(self._container, self._stream, index, fmt)
             self._decoder_fmt = fmt
-        for got, picture in self._decoder:
+        for got, decoded in self._decoder:
             self._next_index = got + 1
-            if self._cache_size:
-                self._cache[(got, fmt)] = picture
-                while len(self._cache) > self._cache_size:
-                    self._cache.popitem(last=False)
             if got >= index:
                 if got != index:
                     raise WorkbenchError(f"frame {index} could not be decoded (got {got})",
                                          path=self.path)
+                picture = decoded.to_ndarray(format=fmt)
+                self._keep(key, picture)
                 return picture
+            if self._cache_size and (keep is None or got in keep) \
+                    and (got, fmt) not in self._cache:
+                self._keep((got, fmt), decoded.to_ndarray(format=fmt))
         self._drop_decoder()
         raise WorkbenchError(f"frame {index} could not be decoded", path=self.path)
 
@@ -345,10 +371,89 @@ class VideoReader:
         """
         index = self._check_index(index, self.n_frames)
         fmt = pixel_format(format, gray)
-        with self._lock:
-            if self.fields is None:
-                return self._raw_frame(index, fmt)
-            return split_field(self._raw_frame(index // 2, fmt), self._parity(index))
+        raw = index if self.fields is None else index // 2
+        picture = self._cached((raw, fmt))  # decoded already (ahead, say): no waiting
+        if picture is None:
+            with self._lock:
+                picture = self._raw_frame(raw, fmt)
+        return picture if self.fields is None else split_field(picture, self._parity(index))
+
+    def peek(self, index: int, *, gray: bool = False, format: str | None = None) -> np.ndarray | None:
+        """Picture `index` if it is decoded already (kept in the cache), else None: never
+        decodes, never waits for a decode in progress. Arguments as :meth:`frame`."""
+        index = self._check_index(index, self.n_frames)
+        fmt = pixel_format(format, gray)
+        picture = self._cached((index if self.fields is None else index // 2, fmt))
+        if picture is None or self.fields is None:
+            return picture
+        return split_field(picture, self._parity(index))
+
+    def decode_ahead(self, indices, *, gray: bool = False, format: str | None = None,
+                     ready=None) -> None:
+        """Decode the pictures `indices` (in that order) in this reader's background
+        thread, into the cache, so that :meth:`frame` and :meth:`peek` find them there.
+
+        A new request replaces the one before it where that one is not done yet (the
+        picture being decoded is finished first). At most half the cache is asked for
+        (what is decoded ahead stays until it is shown); frames decoded on the way that
+        are not asked for are not converted to pixels.
+
+        Parameters
+        ----------
+        indices : sequence of int
+            Indices in the file (frames, or fields when reading fields).
+        gray, format
+            As :meth:`frame`.
+        ready : callable, optional
+            ``ready(index)``, called from the background thread as each picture of
+            `indices` is in the cache. A picture that cannot be decoded ends the request
+            silently: :meth:`frame` says why when it is asked for.
+        """
+        fmt = pixel_format(format, gray)
+        n = self.n_frames
+        wanted = [self._check_index(i, n) for i in indices][:max(1, self._cache_size // 2)]
+        if not wanted or not self._cache_size:
+            return
+        with self._ahead:
+            self._ahead_request = (wanted, fmt, ready)
+            self._ahead_stop = False
+            if self._ahead_thread is None or not self._ahead_thread.is_alive():
+                self._ahead_thread = threading.Thread(target=self._ahead_loop, daemon=True,
+                                                      name=f"decode-ahead {self.path.name}")
+                self._ahead_thread.start()
+            self._ahead.notify()
+
+    def _ahead_loop(self) -> None:
+        while True:
+            with self._ahead:
+                while self._ahead_request is None and not self._ahead_stop:
+                    self._ahead.wait()
+                if self._ahead_stop:
+                    return
+                (wanted, fmt, ready), self._ahead_request = self._ahead_request, None
+            raws = [i if self.fields is None else i // 2 for i in wanted]
+            keep = set(raws)
+            for index, raw in zip(wanted, raws):
+                if self._ahead_request is not None or self._ahead_stop:
+                    break  # a newer request (or closing)
+                try:
+                    if self._cached((raw, fmt)) is None:
+                        with self._lock:
+                            self._raw_frame(raw, fmt, keep)
+                except Exception:
+                    break
+                if ready is not None:
+                    ready(index)
+
+    def _stop_ahead(self) -> None:
+        with self._ahead:
+            self._ahead_stop = True
+            self._ahead_request = None
+            self._ahead.notify()
+        thread = self._ahead_thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join()
+        self._ahead_thread = None
 
     def _parity(self, field_index: int) -> int:
         first = 0 if self.fields == "top" else 1
@@ -385,9 +490,10 @@ class VideoReader:
             raw_start, raw_stop = start // 2, (stop + 1) // 2
         container, stream = self._open_stream()
         try:
-            for index, picture in self._decode_from(container, stream, raw_start, "gray"):
+            for index, decoded in self._decode_from(container, stream, raw_start, "gray"):
                 if index >= raw_stop:
                     break
+                picture = decoded.to_ndarray(format="gray")
                 if self.fields is None:
                     yield index, picture
                     continue

@@ -16,7 +16,7 @@ APT_PACKAGES=(
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-shape0
   libxcb-xinerama0 libxcb-randr0 libxcb-render-util0 libxcb-image0 libxrender1 libxi6
   libx11-xcb1 libopengl0 fonts-dejavu-core libsndfile1
-  xvfb libgl1-mesa-dri               # Qt runtime and fonts; a virtual screen for OpenGL views
+  xvfb xauth libgl1-mesa-dri libglx-mesa0 libegl-mesa0  # Qt runtime and fonts; a virtual screen with Mesa's OpenGL for the 3D face view
 )
 VENV=.venv
 PY=${PYTHON:-python3}

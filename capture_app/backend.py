@@ -488,6 +488,22 @@ class FacePicture:
         regions[w.group == 1] = regions[w.group == 1] * 0.6 + np.array([0.9, 0.8, 0.2]) * 0.4
         self.regions = regions
         self.n_frames = animation.n_frames
+        from analysis.animation.render import (BACKGROUND, CAVITY, FILL, key_light,
+                                               mouth_cavity)
+        _, pocket = mouth_cavity(self.mesh, np.asarray(self.mesh.vertices)[None])
+        self.cavity_faces = np.concatenate([np.asarray(self.mesh.faces), pocket])
+        """``(m, 3)`` the mesh's triangles and the mouth pocket's (apex: the last vertex)."""
+        self.shading = {"key": key_light(self.camera), "fill": FILL, "cavity": CAVITY,
+                        "background": BACKGROUND}
+        """The software picture's head-frame lights and colours (``render.shade``)."""
+
+    def cavity_vertices(self, frame: int) -> np.ndarray:
+        """``(n_vertices + 1, 3)`` the deformed mesh of `frame` and the apex of its mouth
+        pocket (the vertices of :attr:`cavity_faces`)."""
+        from analysis.animation.render import mouth_cavity
+        verts = self.vertices(frame)
+        apex, _ = mouth_cavity(self.mesh, verts[None])
+        return np.concatenate([verts, apex])
 
     def vertices(self, frame: int) -> np.ndarray:
         """``(n_vertices, 3)`` the deformed mesh of `frame` (a reused buffer)."""
@@ -516,14 +532,17 @@ class FacePicture:
         k = int(np.clip(frame, 0, self.n_frames - 1))
         return self.camera.project(self.animation.positions[k])[0]
 
-    def tmj_axis(self, frame: int, half_mm: float = 60.0) -> np.ndarray:
-        """``(2, 2)`` pixels of the ends of the TMJ rotation axis (lateral, through the
-        centre moved by the jaw's translation in `frame`)."""
+    def tmj_ends(self, frame: int, half_mm: float = 60.0) -> np.ndarray:
+        """``(2, 3)`` head-frame ends of the TMJ rotation axis (lateral, through the centre
+        moved by the jaw's translation in `frame`)."""
         k = int(np.clip(frame, 0, self.n_frames - 1))
         c = np.asarray(self.animation.tmj.centre, float).copy()
         c[1:] += self.jaw[k, 1:]
-        ends = np.stack([c - [half_mm, 0, 0], c + [half_mm, 0, 0]])
-        return self.camera.project(ends)[0]
+        return np.stack([c - [half_mm, 0, 0], c + [half_mm, 0, 0]])
+
+    def tmj_axis(self, frame: int, half_mm: float = 60.0) -> np.ndarray:
+        """``(2, 2)`` pixels of :meth:`tmj_ends`."""
+        return self.camera.project(self.tmj_ends(frame, half_mm))[0]
 
 
 # -- the whole workflow (the checklist) -------------------------------------------------------

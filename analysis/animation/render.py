@@ -240,14 +240,19 @@ def _rasterise_numpy(pixels: np.ndarray, depth: np.ndarray, faces: np.ndarray, f
     return image.reshape(h, w, 3)
 
 
+def key_light(camera: Camera) -> np.ndarray:
+    """Unit head-frame direction of :func:`shade`'s key light: `KEY` turned half towards a
+    headlight of `camera`."""
+    key = KEY * 0.5 + camera.R.T @ np.array([0.0, 0.0, -1.0]) * 0.5
+    return key / np.linalg.norm(key)
+
+
 def shade(vertices: np.ndarray, faces: np.ndarray, base: np.ndarray, camera: Camera
           ) -> tuple[np.ndarray, np.ndarray]:
     """Front and back vertex colours: Lambert key + fill light with ambient for the skin,
     the cavity colour (dimmer with depth into the mouth) for the back faces."""
     n = vertex_normals(vertices, faces)
-    lights = camera.R.T @ np.array([0.0, 0.0, -1.0])              # a headlight towards the face
-    key = KEY * 0.5 + lights * 0.5
-    key /= np.linalg.norm(key)
+    key = key_light(camera)
     light = 0.28 + 0.62 * np.clip(n @ key, 0, None) + 0.18 * np.clip(n @ FILL, 0, None)
     front = np.clip(base * light[:, None], 0, 1)
     back = np.broadcast_to(CAVITY, front.shape) * (0.6 + 0.4 * np.clip(-n @ key, 0, 1))[:, None]

@@ -3,8 +3,11 @@ session's own segmentation or for typed text spoken by eSpeak NG, frame-stepped 
 window's timeline (the session's animation) or its own slider (typed text), with the
 markers, the TMJ axis and the spheroid regions on demand, and the synthesis exports.
 
-The face is drawn by the software rasteriser of ``analysis.animation.render`` into a
-picture (``backend.FacePicture``), which works with or without an OpenGL context.
+Where the machine has an OpenGL context the face is drawn in 3D by
+``capture_app.widgets.face_gl`` (only the deformed vertices uploaded per frame; the view
+turns with the mouse); elsewhere (Qt's offscreen platform, no Mesa) by the software
+rasteriser of ``analysis.animation.render`` into a picture (``backend.FacePicture``). The
+"OpenGL" box switches between the two where both work.
 """
 
 from __future__ import annotations
@@ -97,6 +100,9 @@ class FacePanel(QWidget):
         self.play_button.setCheckable(True)
         self.play_button.toggled.connect(self.play)
         shows.addWidget(self.play_button)
+        self.use_gl = QCheckBox("OpenGL", self)
+        self.use_gl.toggled.connect(self._gl_toggled)
+        shows.addWidget(self.use_gl)
         self.slider = QSlider(Qt.Orientation.Horizontal, self)
         self.slider.valueChanged.connect(self._slider_moved)
         shows.addWidget(self.slider, 1)
@@ -108,11 +114,42 @@ class FacePanel(QWidget):
         self.view.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.view.setStyleSheet("background: #3a4047")
         lay.addWidget(self.view, 1)
+        self.gl_view = None
+        self._add_gl_view(lay)
         lay.addWidget(self.info)
         self.timer = QTimer(self)
         self.timer.timeout.connect(self._tick)
         ctx.frames.frameChanged.connect(self._timeline_moved)
         ctx.session.closed.connect(self.clear)
+
+    def _add_gl_view(self, lay) -> None:
+        """The OpenGL view where a context can be had (checked on), else the software one."""
+        from capture_app.widgets.face_gl import face_gl_view, gl_available
+        ok, why = gl_available()
+        self.use_gl.setEnabled(ok)
+        self.use_gl.setToolTip(f"Draw the face with OpenGL ({why})" if ok else
+                               f"The software picture is drawn: {why}")
+        if not ok:
+            return
+        self.gl_view = face_gl_view(self)
+        self.gl_view.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
+        lay.addWidget(self.gl_view, 1)
+        self.gl_view.hide()
+        self.use_gl.setChecked(True)
+
+    @property
+    def gl_shown(self) -> bool:
+        """Whether the face is drawn by the OpenGL view now."""
+        return self.gl_view is not None and self.use_gl.isChecked()
+
+    def _gl_toggled(self, on: bool) -> None:
+        if self.gl_view is None:
+            return
+        self.gl_view.setVisible(on)
+        self.view.setVisible(not on)
+        if on and self.picture is not None and self.gl_view.picture is not self.picture:
+            self.gl_view.set_picture(self.picture)
+        self.draw()
 
     # -- making an animation ------------------------------------------------------------
     def _database(self):
@@ -177,6 +214,8 @@ class FacePanel(QWidget):
         self.play_button.setChecked(False)
         self.animation = animation
         self.picture = backend.FacePicture(animation)
+        if self.gl_shown:
+            self.gl_view.set_picture(self.picture)
         self.follows_session = follows_session
         self._audio = None
         self.slider.blockSignals(True)
@@ -189,6 +228,8 @@ class FacePanel(QWidget):
         self.play_button.setChecked(False)
         self.animation = self.picture = None
         self.view.clear()
+        if self.gl_view is not None:
+            self.gl_view.clear_picture()
         self.info.setText("")
 
     # -- stepping and playing -----------------------------------------------------------------
@@ -281,13 +322,19 @@ class FacePanel(QWidget):
     def draw(self) -> None:
         if self.picture is None:
             return
-        img = self.image()
-        pix = QPixmap.fromImage(img)
-        size = self.view.size()
-        if size.width() > 10 and size.height() > 10:
-            pix = pix.scaled(size, Qt.AspectRatioMode.KeepAspectRatio,
-                             Qt.TransformationMode.SmoothTransformation)
-        self.view.setPixmap(pix)
+        if self.gl_shown:
+            if self.gl_view.picture is not self.picture:
+                self.gl_view.set_picture(self.picture)
+            self.gl_view.show_frame(self.frame, regions=self.show_regions.isChecked(),
+                                    markers=self.show_markers.isChecked(),
+                                    tmj=self.show_tmj.isChecked())
+        else:
+            pix = QPixmap.fromImage(self.image())
+            size = self.view.size()
+            if size.width() > 10 and size.height() > 10:
+                pix = pix.scaled(size, Qt.AspectRatioMode.KeepAspectRatio,
+                                 Qt.TransformationMode.SmoothTransformation)
+            self.view.setPixmap(pix)
         a = self.animation
         phone = next((ph for ph in a.phones
                       if ph.start_s <= self.frame / a.fps < ph.end_s and not ph.is_pause), None)

@@ -521,6 +521,11 @@ class Segmentation:
         """Description of the edit :meth:`redo` would re-apply (``""`` if none)."""
         return self._redo[-1][0] if self._redo else ""
 
+    def clear_history(self) -> None:
+        """Forget every edit to undo or redo (for an editor that keeps its own history)."""
+        self._undo.clear()
+        self._redo.clear()
+
     def undo(self) -> None:
         """Revert the last edit (no-op when there is none)."""
         if not self._undo:

@@ -196,23 +196,31 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
     the views draw in `play_s` seconds of playback as a ratio to the session's frame rate.
 
     The pauses are the longest gap between two beats of a 1 ms timer (the event loop
-    could not run for that long); the frames drawn are the distinct session frames the
-    views' ``show_frame`` drew.
+    could not run for that long), with the GUI thread's CPU time in that gap (the wall
+    time stretches with the machine's load); the frames drawn are the distinct session
+    frames the views drew (their ``repainted`` signal).
     """
     from PySide6.QtCore import QSettings, Qt, QTimer
     from PySide6.QtTest import QTest
 
     from capture_app.main_window import MainWindow
 
-    beats: list[float] = []
+    beats: list[tuple[float, float]] = []  # (wall, GUI-thread CPU) at each beat
     heart = QTimer()
     heart.setTimerType(Qt.TimerType.PreciseTimer)
     heart.setInterval(1)
-    heart.timeout.connect(lambda: beats.append(time.perf_counter()))
+    heart.timeout.connect(lambda: beats.append((time.perf_counter(), time.thread_time())))
+    cpu_of_longest: dict[str, float] = {}
 
-    def longest(since: float) -> float:
-        b = [t for t in beats if t >= since]
-        return max((y - x for x, y in zip(b, b[1:])), default=0.0)
+    def longest(since: float, name: str = "") -> float:
+        """The longest wall gap between beats since `since` (its GUI-thread CPU time noted
+        under `name`, and the longest CPU time between two beats under name + "_max")."""
+        b = [t for t in beats if t[0] >= since]
+        gaps = [(y[0] - x[0], y[1] - x[1]) for x, y in zip(b, b[1:])]
+        wall, cpu = max(gaps, default=(0.0, 0.0))
+        cpu_of_longest[name] = cpu
+        cpu_of_longest[name + "_max"] = max((c for _, c in gaps), default=0.0)
+        return wall
 
     with tempfile.TemporaryDirectory() as tmp:
         settings = QSettings(str(Path(tmp) / "s.ini"), QSettings.Format.IniFormat)
@@ -225,26 +233,29 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         heart.start()
         pause(0.2, app)
         t0 = time.perf_counter()
-        win.open_session(path)  # the call blocks the event loop for as long as it takes
+        done: list[bool] = []
+        win.openFinished.connect(done.append)
+        # as the menus and recent sessions open one: in the background, the window usable
+        started = win.open_session(path, background=True)
         blocked = time.perf_counter() - t0
+        while started and not done and time.perf_counter() - t0 < 120:
+            pause(0.005, app)
+        open_s = time.perf_counter() - t0
+        if not (started and done and done[0]):
+            raise SystemExit(f"the session did not open: {win.messages.messages[-1].text}")
         pause(1.5, app)
-        open_pause = max(blocked, longest(t0))
+        open_pause = max(blocked, longest(t0, "open"))
         drawn: list[int] = []
-        show = win.view.show_frame
-
-        def counted(frame: int) -> None:
-            drawn.append(frame)
-            show(frame)
-
-        win.frames.frameChanged.disconnect(show)
-        win.frames.frameChanged.connect(counted)
+        # the frames the views drew (playback does not wait for a frame still being decoded:
+        # a frame the timeline passed before it was decoded may never be drawn)
+        win.view.repainted.connect(drawn.append)
         win.frames.set_frame(int(getattr(win.session.session, "first_common_frame", 0)))
         pause(0.3, app)
         t1 = time.perf_counter()
         for _ in range(steps):
             QTest.keyClick(win.view, Qt.Key.Key_Right)
             pause(PACE_S, app)
-        step_pause = longest(t1)
+        step_pause = longest(t1, "step")
         drawn.clear()
         strides: list[int] = []
         win.frames.strideChanged.connect(strides.append)
@@ -253,13 +264,14 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         pause(play_s, app)
         win.frames.set_playing(False)
         elapsed = time.perf_counter() - t2
-        play_pause = longest(t2)
+        play_pause = longest(t2, "play")
         heart.stop()
         fps = win.frames.fps
         ratio = len(set(drawn)) / (elapsed * fps)
         win.close()
         app.processEvents()
-    return {"open_pause": open_pause, "step_pause": step_pause, "play_pause": play_pause,
+    return {"open_pause": open_pause, "open_s": open_s, "step_pause": step_pause,
+            **{f"{k}_cpu": v for k, v in cpu_of_longest.items()}, "play_pause": play_pause,
             "stride": max(strides, default=1),
             "play_ratio": ratio, "fps": fps, "drawn": len(set(drawn)), "elapsed": elapsed}
 
@@ -289,9 +301,17 @@ def main(argv=None) -> int:
               f"{min(r['play_ratio'] for r in rows):.2f}-{max(r['play_ratio'] for r in rows):.2f}); "
               f"longest pause {1000 * med['play_pause']:.0f} ms; dropping evenly: every "
               f"{med['stride']:.0f} frame(s) at most")
+        print(f"opening took {med['open_s']:.2f} s (in the background, the window usable)")
         print(f"longest event-loop pause while opening: {1000 * med['open_pause']:.0f} ms; "
               f"while stepping (a press every {1000 * PACE_S:.0f} ms): "
               f"{1000 * med['step_pause']:.0f} ms (target < 50 ms)")
+        print("  GUI-thread CPU in those pauses (load-independent): opening "
+              f"{1000 * med['open_cpu']:.0f} ms, stepping {1000 * med['step_cpu']:.0f} ms, "
+              f"playback {1000 * med['play_cpu']:.0f} ms; the most CPU between two beats: "
+              f"opening {1000 * med['open_max_cpu']:.0f} ms, stepping "
+              f"{1000 * med['step_max_cpu']:.0f} ms, playback {1000 * med['play_max_cpu']:.0f} ms")
+        print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} "
+              f"(2 cores here: wall times stretch with it)")
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtCore import QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoStack
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QFrame, QLabel, QMainWindow, QScrollArea,
                                QWidget)
@@ -45,8 +45,13 @@ class MainWindow(QMainWindow):
         user's settings by default; tests pass a file of their own).
     """
 
+    #: A session opened in the background is shown (True), or could not be (False).
+    openFinished = Signal(bool)
+
     def __init__(self, settings: QSettings | None = None, parent: QWidget | None = None):
         super().__init__(parent)
+        self._opening = None  # the worker opening a session in the background
+        self._closing = False
         self.setWindowTitle("Visemes workbench")
         self.settings = settings if settings is not None else QSettings(ORG, APP)
         self.messages = MessageLog(self)
@@ -268,44 +273,59 @@ class MainWindow(QMainWindow):
 
     # -- sessions --------------------------------------------------------------
     def open_session(self, folder: str | Path, *, readonly: bool = False,
-                     missing_video_ok: bool = False) -> bool:
+                     missing_video_ok: bool = False, background: bool = False) -> bool:
         """Open a session folder; a bad one gives a message, never an exception.
 
         A damaged project file is said in one line, with the offer of a read-only look
         (:meth:`ask_damaged`); a moved video with the offer to locate it or to open
         without that view (:meth:`ask_missing_video`).
+
+        With `background` (the menus, recent sessions, a new session), the slow part
+        (the project file's check, indexing the videos, reading the stored results, the
+        first decode: ``prepare_session``) runs in a worker while the window stays
+        usable; the views' place and the status bar say "opening ...", and
+        ``openFinished(ok)`` tells when the session is shown (or could not be). The
+        return value then says whether the opening started.
         """
+        if background:
+            return self._open_in_background(folder, readonly, missing_video_ok)
+        try:
+            self.session.open(folder, readonly=readonly, missing_video_ok=missing_video_ok)
+        except (ValueError, OSError) as exc:
+            return self._open_failed(exc, folder, readonly, missing_video_ok, False)
+        self._say_opened()
+        return True
+
+    def _open_failed(self, exc, folder, readonly: bool, missing_video_ok: bool,
+                     background: bool) -> bool:
+        """Say why `folder` did not open, offering what can be done (and doing it)."""
         from analysis.errors import DamagedStoreError
         from analysis.session.manifest import MissingVideoError
 
-        try:
-            self.session.open(folder, readonly=readonly, missing_video_ok=missing_video_ok)
-        except DamagedStoreError as exc:
+        again = lambda **kw: self.open_session(  # noqa: E731
+            folder, **{"readonly": readonly, "missing_video_ok": missing_video_ok,
+                       "background": background, **kw})
+        if isinstance(exc, DamagedStoreError):
             self.messages.exception(exc, "cannot open the session")
-            if self.ask_damaged(exc):
-                return self.open_session(folder, readonly=True,
-                                         missing_video_ok=missing_video_ok)
-            return False
-        except MissingVideoError as exc:
+            return again(readonly=True) if self.ask_damaged(exc) else False
+        if isinstance(exc, MissingVideoError):
             choice = self.ask_missing_video(exc)
             if choice == "without":
-                return self.open_session(folder, readonly=readonly, missing_video_ok=True)
+                return again(missing_video_ok=True)
             if choice:
                 from capture_app.models.session import locate_video
                 try:
                     locate_video(folder, exc.view, choice)
-                except (ValueError, OSError) as again:
-                    self.messages.exception(again, "the video was not relocated")
+                except (ValueError, OSError) as failed:
+                    self.messages.exception(failed, "the video was not relocated")
                     return False
                 self.messages.info(f"session.json: the video of camera '{exc.view}' is now "
                                    f"{choice}")
-                return self.open_session(folder, readonly=readonly,
-                                         missing_video_ok=missing_video_ok)
-            self.messages.exception(exc, "cannot open the session")
-            return False
-        except (ValueError, OSError) as exc:
-            self.messages.exception(exc, "cannot open the session")
-            return False
+                return again()
+        self.messages.exception(exc, "cannot open the session")
+        return False
+
+    def _say_opened(self) -> None:
         if self.session.readonly:
             damaged = getattr(self.session.store, "damaged", None)
             self.messages.warning("opened read-only: nothing is saved or computed"
@@ -314,7 +334,54 @@ class MainWindow(QMainWindow):
         for view, cam in self.session.session.missing_cameras.items():
             self.messages.warning(f"camera '{view}' is not shown: its video {cam.get('video')} "
                                   "was not found")
+
+    @property
+    def opening(self) -> bool:
+        """Whether a session is being opened in the background."""
+        return self._opening is not None
+
+    def _open_in_background(self, folder, readonly: bool, missing_video_ok: bool) -> bool:
+        from capture_app.models.session import prepare_session
+        from capture_app.workers import Worker
+
+        if self._opening is not None:
+            self.messages.warning(f"still opening {self._opening.folder}: {folder} is not opened")
+            return False
+        worker = Worker(prepare_session, str(folder), readonly=readonly,
+                        missing_video_ok=missing_video_ok, with_progress=False)
+        worker.folder, worker.status_before = str(folder), self.status.text()
+        self._opening = worker
+        worker.signals.returned.connect(self._open_returned)
+        worker.signals.errored.connect(
+            lambda exc: self._open_errored(exc, folder, readonly, missing_video_ok))
+        self.view.show_opening(str(folder))
+        self.status.setText(f"opening {folder} ...")
+        self.ctx.workers.start(worker)
         return True
+
+    def _open_returned(self, opening) -> None:
+        self._opening = None
+        self.view.show_opening(None)
+        if self._closing:
+            opening.discard()
+            return
+        self.session.adopt(opening)
+        self._say_opened()
+        self.openFinished.emit(True)
+
+    def _open_errored(self, exc, folder, readonly: bool, missing_video_ok: bool) -> None:
+        self.status.setText(self._opening.status_before)
+        self._opening = None
+        self.view.show_opening(None)
+        if self._closing:
+            return
+        if isinstance(exc, (ValueError, OSError)):
+            started = self._open_failed(exc, folder, readonly, missing_video_ok, True)
+        else:  # a bug: said in one line (the traceback in the message's details)
+            self.messages.exception(exc, "cannot open the session")
+            started = False
+        if not started:
+            self.openFinished.emit(False)
 
     def _can_ask(self) -> bool:
         from PySide6.QtGui import QGuiApplication
@@ -358,7 +425,7 @@ class MainWindow(QMainWindow):
         start = self.settings.value("last_dir", str(Path.home()))
         folder = QFileDialog.getExistingDirectory(self, "Open session folder", start)
         if folder:
-            self.open_session(folder)
+            self.open_session(folder, background=True)
 
     def new_session(self) -> None:
         """Build a session with the new-session dialog and open it."""
@@ -366,7 +433,7 @@ class MainWindow(QMainWindow):
 
         dialog = NewSessionDialog(self)
         if dialog.exec() and dialog.created is not None:
-            self.open_session(dialog.created)
+            self.open_session(dialog.created, background=True)
 
     def _session_opened(self, session) -> None:
         self.undo.clear()
@@ -420,7 +487,7 @@ class MainWindow(QMainWindow):
         recent = self.recent_sessions()
         for i, folder in enumerate(recent):
             a = self.recent_menu.addAction(f"&{i + 1} {folder}")
-            a.triggered.connect(lambda _=False, f=folder: self.open_session(f))
+            a.triggered.connect(lambda _=False, f=folder: self.open_session(f, background=True))
         self.recent_menu.setEnabled(bool(recent))
 
     HELP = ("Space play/pause; Left/Right step one frame (Shift: 10); Home/End first/last "
@@ -703,6 +770,7 @@ class MainWindow(QMainWindow):
         self.settings.sync()
 
     def closeEvent(self, event: QCloseEvent) -> None:
+        self._closing = True  # a session still opening is closed when it arrives
         self.frames.set_playing(False)
         self.save_layout()
         self.ctx.workers.cancel_all()

@@ -54,3 +54,90 @@ def test_the_live_preview_follows_steps_from_a_thread(qtbot, tmp_path, minimal_s
     qtbot.waitUntil(lambda: panel.info.text().startswith("left frame 3:"), timeout=5000)
     assert threads and threading.main_thread() not in threads
     assert "1 dots" in panel.info.text()
+
+
+def test_a_session_opens_in_the_background_the_window_usable_meanwhile(qtbot, tmp_path,
+                                                                        minimal_session,
+                                                                        monkeypatch):
+    import threading
+
+    from capture_app.models import session as session_model
+    from _gui_helpers import make_window
+
+    release = threading.Event()
+    prepare = session_model.prepare_session
+    threads = []
+
+    def held(*args, **kwargs):  # the slow part, held until the test has looked
+        threads.append(threading.current_thread())
+        release.wait(30)
+        return prepare(*args, **kwargs)
+
+    monkeypatch.setattr(session_model, "prepare_session", held)
+    win = make_window(qtbot, tmp_path)
+    with qtbot.waitSignal(win.openFinished, timeout=30000) as finished:
+        assert win.open_session(minimal_session, background=True)
+        assert win.opening and not win.session.is_open
+        assert "Opening" in win.view.hint.text() and "opening" in win.status.text()
+        ticks = []
+        from PySide6.QtCore import QTimer
+        timer = QTimer()
+        timer.timeout.connect(lambda: ticks.append(1))
+        timer.start(1)
+        qtbot.waitUntil(lambda: len(ticks) >= 5, timeout=5000)  # the event loop runs
+        timer.stop()
+        assert not win.open_session(minimal_session, background=True)  # one at a time
+        release.set()
+    assert finished.args == [True]
+    assert threads and threading.main_thread() not in threads
+    assert win.session.is_open and not win.opening
+    assert set(win.view.images) == {"left", "right"}
+    assert all(image is not None for image in win.view.images.values())
+    assert win.view.graphics.isVisible() and not win.view.hint.isVisible()
+    assert "still opening" in win.messages.messages[-2].text or any(
+        "still opening" in m.text for m in win.messages.messages)
+
+
+def test_a_bad_folder_opened_in_the_background_is_said_in_one_line(qtbot, tmp_path):
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path)
+    with qtbot.waitSignal(win.openFinished, timeout=30000) as finished:
+        assert win.open_session(tmp_path / "nowhere", background=True)
+    assert finished.args == [False]
+    assert not win.session.is_open and not win.opening
+    assert "cannot open the session" in win.messages.messages[-1].text
+    assert win.view.hint.isVisible() and "No session open" in win.view.hint.text()
+
+
+def test_playback_decodes_off_the_gui_thread_and_draws_what_arrives(qtbot, tmp_path,
+                                                                    minimal_session,
+                                                                    monkeypatch):
+    """During playback the views take decoded frames only (decoded ahead in the readers'
+    threads): no decode on the GUI thread; the frame playback stops at is drawn."""
+    import threading
+
+    from analysis.session.video import VideoReader
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    decoding = []
+    raw = VideoReader._raw_frame
+
+    def recording(self, *args, **kwargs):
+        decoding.append(threading.current_thread())
+        return raw(self, *args, **kwargs)
+
+    monkeypatch.setattr(VideoReader, "_raw_frame", recording)
+    for reader in win.session.media.readers.values():
+        with reader._cache_lock:
+            reader._cache.clear()  # nothing decoded yet
+    drawn = []
+    win.view.repainted.connect(drawn.append)
+    win.frames.set_playing(True)
+    qtbot.waitUntil(lambda: not win.frames.playing, timeout=10000)
+    qtbot.waitUntil(lambda: 6 in drawn, timeout=5000)
+    assert decoding and threading.main_thread() not in decoding
+    assert drawn == sorted(drawn) and drawn[-1] == 6
+    assert win.view.panes["left"].image.image is None  # left recorded 0..4 only
+    assert win.view.panes["right"].image.image is not None

@@ -92,6 +92,33 @@ class StereoMedia:
             return None
         return self.readers[view].frame(index, gray=gray, format=format)
 
+    def ready_frames(self, frame: int, *, format: str | None = None
+                     ) -> dict[str, np.ndarray | None] | None:
+        """Every view's picture of session `frame` if each is decoded already (None for a
+        camera that did not record it), else None: never decodes, never waits."""
+        out: dict[str, np.ndarray | None] = {}
+        for view, reader in self.readers.items():
+            index = self.video_index(view, frame)
+            if index is not None:
+                picture = reader.peek(index, format=format)
+                if picture is None:
+                    return None
+                out[view] = picture
+            else:
+                out[view] = None
+        return out
+
+    def decode_ahead(self, frames, *, format: str | None = None, ready=None) -> None:
+        """Decode session `frames` (in that order) in each reader's background thread
+        (:meth:`VideoReader.decode_ahead`); ``ready(view, frame)`` as each picture is there."""
+        frames = list(frames)
+        for view, reader in self.readers.items():
+            start = self.start_frame(view)
+            indices = [f - start for f in frames if self.video_index(view, f) is not None]
+            if indices:
+                reader.decode_ahead(indices, format=format, ready=None if ready is None else
+                                    (lambda i, v=view, s=start: ready(v, i + s)))
+
     def frames(self, frame: int, *, gray: bool = False) -> dict[str, np.ndarray | None]:
         """Every view's picture of session `frame` (None for a camera that did not record it)."""
         return {view: self.frame(view, frame, gray=gray) for view in self.views}

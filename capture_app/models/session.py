@@ -70,6 +70,10 @@ class SessionModel(QObject):
              missing_video_ok: bool = False) -> Session:
         """Open a session folder; raises WorkbenchError (nothing changes) on bad input.
 
+        The same as ``adopt(prepare_session(folder, ...))``; the window runs
+        :func:`prepare_session` in a worker and adopts its result, so that it stays
+        usable while a long session opens.
+
         Parameters
         ----------
         readonly : bool
@@ -85,30 +89,17 @@ class SessionModel(QObject):
         MissingVideoError
             When a video is not found (and not `missing_video_ok`).
         """
-        from analysis.errors import DamagedStoreError
-        from analysis.session.store import look_at_damaged
+        return self.adopt(prepare_session(folder, readonly=readonly,
+                                          missing_video_ok=missing_video_ok, warm=False))
 
-        session = load_session(folder, missing_video_ok=missing_video_ok)
-        if readonly and not session.project_path.exists():
-            store = ProjectStore(":memory:")
-            store.readonly = True
-        elif readonly:
-            try:
-                store = open_store(session, readonly=True)
-            except DamagedStoreError:
-                store = look_at_damaged(session.project_path)
-        else:
-            store = open_store(session)
-        try:
-            media = _open_media(session)
-        except BaseException:
-            store.close()
-            raise
+    def adopt(self, opening: "Opening") -> Session:
+        """Show the session `opening` made ready (closing the one open before)."""
         self.close()
-        self.session, self.store, self.media = session, store, media
+        self.session, self.store, self.media = opening.session, opening.store, opening.media
         self._cache.clear()
-        self.opened.emit(session)
-        return session
+        self._cache.update(opening.cache)
+        self.opened.emit(opening.session)
+        return opening.session
 
     def close(self) -> None:
         """Close the media and the store (nothing is lost: every edit is saved already)."""
@@ -198,6 +189,25 @@ class SessionModel(QObject):
         if self.media is None:
             return {v: None for v in self.views}
         return {view: self.media.frame(view, frame, format="bgra") for view in self.views}
+
+    def ready_frames(self, frame: int) -> dict[str, np.ndarray | None] | None:
+        """:meth:`display_frames` of `frame` if every picture is decoded already, else None
+        (never waits)."""
+        if self.media is None:
+            return {v: None for v in self.views}
+        if not hasattr(self.media, "ready_frames") or not 0 <= frame < self.n_frames:
+            return None
+        return self.media.ready_frames(frame, format="bgra")
+
+    def decode_ahead(self, frames, ready=None) -> None:
+        """Decode session `frames` for the views in the background, in that order (a new
+        call replaces what an earlier one has not done); ``ready(view, frame)`` is called
+        from a decoding thread as each picture is there."""
+        if self.media is None or not hasattr(self.media, "decode_ahead"):
+            return
+        frames = [f for f in frames if 0 <= f < self.n_frames]
+        if frames:
+            self.media.decode_ahead(frames, format="bgra", ready=ready)
 
     def frames(self, frame: int) -> dict[str, np.ndarray | None]:
         """``{view: image (h, w, 3) uint8 RGB or None}`` of session frame `frame`.
@@ -407,6 +417,78 @@ class _CachedResults:
 
     def get_calibration(self, view: str):
         return self._model.calibration(view)
+
+
+@dataclasses.dataclass
+class Opening:
+    """A session made ready to show by :func:`prepare_session` (off the GUI thread)."""
+
+    session: Session
+    store: ProjectStore
+    media: Any
+    cache: dict = dataclasses.field(default_factory=dict)
+    """Results read already, as :class:`SessionModel` caches them."""
+
+    def discard(self) -> None:
+        """Close what was opened (the session was not adopted after all)."""
+        if self.media is not None and hasattr(self.media, "close"):
+            self.media.close()
+        self.store.close()
+
+
+def prepare_session(folder: str | Path, *, readonly: bool = False,
+                    missing_video_ok: bool = False, warm: bool = True) -> Opening:
+    """The slow part of opening a session, safe off the GUI thread: read session.json,
+    open and check the project store, index the videos and (with `warm`) read the stored
+    results the views draw and decode the frame shown first.
+
+    Parameters and errors as :meth:`SessionModel.open`.
+    """
+    from analysis.errors import DamagedStoreError
+    from analysis.session.store import look_at_damaged
+
+    session = load_session(folder, missing_video_ok=missing_video_ok)
+    if readonly and not session.project_path.exists():
+        store = ProjectStore(":memory:")
+        store.readonly = True
+    elif readonly:
+        try:
+            store = open_store(session, readonly=True)
+        except DamagedStoreError:
+            store = look_at_damaged(session.project_path)
+    else:
+        store = open_store(session)
+    try:
+        media = _open_media(session)
+    except BaseException:
+        store.close()
+        raise
+    opening = Opening(session, store, media)
+    if warm:
+        opening.cache = _warm(opening)
+    return opening
+
+
+def _warm(opening: Opening) -> dict:
+    """What the views ask for first, read through a model of its own (not shown); what
+    fails to read is left to the views to ask for again (and say)."""
+    model = SessionModel()
+    model.session, model.store, model.media = opening.session, opening.store, opening.media
+    try:
+        for view in model.views:
+            model.tracks(view)
+            model.calibration(view)
+        model.labels()
+        model.trajectories()
+        model.trajectories_out_of_date()
+        model.segmentation()
+        model.targets()
+        model.display_frames(model.opening_frame())  # kept in the readers' caches
+    except Exception:
+        pass
+    cache = dict(model._cache)
+    model.session = model.store = model.media = None  # still open: they are the opening's
+    return cache
 
 
 def _open_media(session: Session):

@@ -15,6 +15,7 @@ Overlays per view (each can be switched off):
 
 from __future__ import annotations
 
+import html
 import re
 import time
 from dataclasses import dataclass, fields, replace
@@ -240,6 +241,9 @@ class StereoView(QWidget):
     #: back-to-back presses) only decode ahead: composing would not finish in time and
     #: would take the cores from the step being drawn.
     COMPOSE_AHEAD_INTERVAL_S = 0.012
+    #: Frames decoded ahead of the one shown during playback (at the playback's stride).
+    PLAY_AHEAD = 6
+    _frameDecoded = Signal(int)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
                  parent: QWidget | None = None):
@@ -311,6 +315,9 @@ class StereoView(QWidget):
         for sig in (session.calibrationChanged, session.trajectoriesChanged):
             sig.connect(self._calibration_changed)
         frames.frameChanged.connect(self.show_frame)
+        self._waiting: int | None = None  # the frame playback waits for (being decoded)
+        self._frameDecoded.connect(self._frame_decoded)  # queued: emitted by decoding threads
+        frames.playingChanged.connect(self._playing_changed)
         if detection is not None:
             detection.settingsChanged.connect(self._detection_changed)
         self._rebuild()
@@ -341,6 +348,17 @@ class StereoView(QWidget):
             b.box.setXLink(None)
         self.graphics.plain_items = self.graphics.visible_items()
         self.refresh()
+
+    def show_opening(self, folder: str | None) -> None:
+        """Say that `folder` is being opened (in the views' place while none is shown);
+        None: it is done (the views, or what to do without a session)."""
+        if folder is None:
+            self.hint.setText(NO_SESSION_HINT)
+            self.hint.setVisible(not self.session.is_open)
+            self.graphics.setVisible(self.session.is_open)
+        elif not self.session.is_open:
+            self.hint.setText(f"<p><b>Opening {html.escape(folder)} ...</b></p><p>checking the "
+                              "project file, indexing the videos, reading the results</p>")
 
     def show_rois(self, rois: dict | None) -> None:
         """Editable regions of interest per view (``{view: (x, y, w, h)}``; the whole
@@ -422,11 +440,26 @@ class StereoView(QWidget):
         """
         if not self.session.is_open:
             return
+        ready = None
+        if self.frames.playing:
+            # playback never waits for a decode: the frames ahead are decoded in the readers'
+            # threads; a frame not there yet is drawn when it arrives (the one before it
+            # stays on the screen meanwhile)
+            ready = self.session.ready_frames(frame)
+            stride = max(1, self.frames.stride)
+            base = max(frame, self.frames.frame)  # (a late frame drawn: ahead of the clock)
+            self.session.decode_ahead(range(base, base + (self.PLAY_AHEAD + 1) * stride, stride),
+                                      ready=self._decoded)
+            if ready is None:
+                if self._waiting is None or self._waiting > frame:
+                    self._waiting = frame  # the first frame not drawn since the last one was
+                return
+        self._waiting = None
         ahead, self._ahead = self._ahead, None
         if ahead is not None and (ahead.frame != frame or ahead.generation != self._generation):
             ahead = None
         try:
-            self.images = self.session.display_frames(frame)
+            self.images = ready if ready is not None else self.session.display_frames(frame)
         except ValueError as exc:
             self.images = {v: None for v in self.panes}
             for pane in self.panes.values():
@@ -460,6 +493,25 @@ class StereoView(QWidget):
             # paint would make it wait for the interpreter lock
             compose = interval >= self.COMPOSE_AHEAD_INTERVAL_S
             QTimer.singleShot(0, lambda: self._prefetch(frame, step, compose))
+
+    def _decoded(self, view: str, frame: int) -> None:  # in a decoding thread
+        if self._waiting is not None:
+            self._frameDecoded.emit(frame)
+
+    def _playing_changed(self, playing: bool) -> None:
+        if not playing and self._waiting is not None:  # the frame it stopped at, drawn
+            self._waiting = None
+            self.show_frame(self.frames.frame)
+
+    def _frame_decoded(self, frame: int) -> None:
+        """A frame playback waited for (or one after it) is decoded: drawn, if it is not
+        older than the one on the screen and not past the timeline's frame."""
+        waiting = self._waiting
+        if waiting is None or not self.frames.playing or not self.session.is_open:
+            return
+        if waiting <= frame <= self.frames.frame and frame != self._last_frame \
+                and self.session.ready_frames(frame) is not None:
+            self.show_frame(frame)
 
     @staticmethod
     def _ahead_result(future):

@@ -7,7 +7,7 @@ from pathlib import Path
 from PySide6.QtCore import QSettings, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QShortcut, QUndoStack
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QFrame, QLabel, QMainWindow, QScrollArea,
-                               QWidget)
+                               QTabBar, QWidget)
 
 from capture_app.context import AppContext
 from capture_app.models.labeling import LabelTool
@@ -84,7 +84,7 @@ class MainWindow(QMainWindow):
         else:
             self.splitDockWidget(timeline, messages, Qt.Orientation.Vertical)
         if "segmentation" in self.docks and "trajectories" in self.docks:
-            self.tabifyDockWidget(self.docks["trajectories"], self.docks["segmentation"])
+            self._tabify(self.docks["trajectories"], self.docks["segmentation"])
             self.docks["trajectories"].raise_()
         self._build_actions()
         self._workflow_docks()
@@ -130,6 +130,34 @@ class MainWindow(QMainWindow):
         self.panels[name] = widget
         return dock
 
+    def _tabify(self, first: QDockWidget, second: QDockWidget) -> None:
+        """`second` tabbed with `first`. Qt (6.12) makes two tab bars for the first tab of a
+        second group made before the window is shown, and lays out only the last: the other
+        stays where it was, drawn over the panels (the Trajectories dock's row of check
+        boxes), and is shown again on every change of the layout. It is given no size
+        (Qt never places it again)."""
+        before = self._tab_bars()
+        self.tabifyDockWidget(first, second)
+        for bar in [b for b in self._tab_bars() if b not in before][:-1]:
+            bar.setGeometry(0, 0, 0, 0)
+            bar.hide()
+
+    def _tab_bars(self) -> list[QTabBar]:
+        """The tab bars of the docks' tab groups (the window's own children)."""
+        return [b for b in self.findChildren(QTabBar) if b.parent() is self]
+
+    def _restore_state(self, state) -> bool:
+        """``restoreState``, after which the tab bars in use before (Qt (6.12) makes new
+        ones and leaves the old ones shown where they were, with their old tabs) are given
+        no size. Only a bar without tabs is ever handed out again, so none of these is."""
+        before = [b for b in self._tab_bars() if b.count() > 0]
+        if not self.restoreState(state):
+            return False
+        for bar in before:
+            bar.setGeometry(0, 0, 0, 0)
+            bar.hide()
+        return True
+
     def _build_panels(self) -> None:
         from capture_app.panels import PANELS
 
@@ -146,7 +174,7 @@ class MainWindow(QMainWindow):
                 if first is None:
                     first = dock
                 else:
-                    self.tabifyDockWidget(first, dock)
+                    self._tabify(first, dock)
         if first is not None:
             first.raise_()
 
@@ -265,7 +293,7 @@ class MainWindow(QMainWindow):
         below = [self.docks[n] for n in ("segmentation", "visemes", "face") if n in self.docks]
         if "trajectories" in self.docks:
             for dock in below:
-                self.tabifyDockWidget(self.docks["trajectories"], dock)
+                self._tabify(self.docks["trajectories"], dock)
             self.docks["trajectories"].raise_()
         if "workflow" in self.panels:
             self.panels["workflow"].add_menu(self.menuBar())
@@ -746,7 +774,7 @@ class MainWindow(QMainWindow):
     def reset_layout(self) -> None:
         """View > Reset layout: every dock back to its place (none floating, all shown) and
         the default sizes."""
-        self.restoreState(self._initial_state)
+        self._restore_state(self._initial_state)
         for dock in self.docks.values():
             dock.setFloating(False)
             dock.show()
@@ -760,7 +788,7 @@ class MainWindow(QMainWindow):
         state = self.settings.value("state")
         if geometry is not None:
             self.restoreGeometry(geometry)
-        if state is not None and self.restoreState(state):
+        if state is not None and self._restore_state(state):
             self._default_layout_pending = False
 
     def save_layout(self) -> None:

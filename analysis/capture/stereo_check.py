@@ -32,7 +32,7 @@ import numpy as np
 from scipy.ndimage import label, median_filter
 
 from analysis.capture.cameras import CameraGroup
-from analysis.capture.headframe import fit_head_poses, to_head_frame, to_world_frame
+from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
 from analysis.settings import setting, validate
@@ -64,6 +64,15 @@ class StereoCheckSettings:
         Largest distance of a detection from the projected 3D prediction to be taken.
     max_predict_gap : int
         A 3D prediction interpolates good frames at most this many frames apart.
+    rigid_px : float
+        Largest distance (each view) of a helmet point from the projection of where the
+        frame's head pose puts it (the helmet is rigid).
+    face_factor, face_floor_mm : float
+        A face marker is doubtful in a view where it lies farther from the projection of
+        its position predicted from the other face markers
+        (:mod:`analysis.capture.face_relations`, learnt from the session's consistent
+        frames) than ``max(face_floor_mm, face_factor * the model's typical error)``,
+        converted to pixels at the marker's depth.
     """
 
     max_residual_px: float = setting(2.0, above=0, unit="px", label="largest stereo residual")
@@ -73,6 +82,10 @@ class StereoCheckSettings:
     window: int = setting(7, low=3, unit="frames", label="running median window")
     refind_px: float = setting(6.0, above=0, unit="px", label="re-find radius")
     max_predict_gap: int = setting(25, low=1, unit="frames", label="longest 3D prediction gap")
+    rigid_px: float = setting(3.0, above=0, unit="px",
+                              label="largest helmet point distance from the head pose")
+    face_factor: float = setting(8.0, above=0, label="face model error factor")
+    face_floor_mm: float = setting(3.0, above=0, unit="mm", label="least face model tolerance")
 
     def __post_init__(self) -> None:
         validate(self, "stereo check setting")
@@ -95,8 +108,9 @@ class StereoCheck:
     refound, relinked : dict of int
         Per view, positions found again where none was, and replaced.
     reasons : dict of int
-        Marker-frames failing each check (``residual``, ``jump``, ``speed``, ``region``,
-        ``lips_crossed``).
+        Marker-frames failing each check (``residual``, ``rigid``, ``face_model``,
+        ``jump``, ``speed``, ``region``, ``lips_crossed``, ``next_to_doubtful``: a filled
+        position interpolated from a doubtful one).
     """
 
     uv: dict
@@ -138,19 +152,52 @@ def _blame(uv: np.ndarray, window: int) -> np.ndarray:
     return np.linalg.norm(uv - med, axis=-1)
 
 
-def _jumps(hf: np.ndarray, filled: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
-    """``(n_frames, n_face)`` positions off their running median by more than the jump
-    threshold, in runs that begin or end with a step (a second difference of half the
-    threshold): an outlier, not a fast but smooth movement. Window and threshold are for
-    50 frames/s and scale with the frame interval."""
+def _running_nanmedian(x: np.ndarray, window: int) -> np.ndarray:
+    """Median over axis 0 of `x` in a centred window of `window` frames, NaN ignored."""
+    half = window // 2
+    pad = np.full((half,) + x.shape[1:], np.nan)
+    padded = np.concatenate([pad, x, pad])
+    view = np.lib.stride_tricks.sliding_window_view(padded, window, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(view, axis=-1)
+
+
+def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
+    """``(n_frames, n_face)`` distance of each seen position from the straight line between
+    the nearest seen positions before and after it (within `max_gap` frames); inf where one
+    side has none (a position next to a gap may be the first of a wrong run)."""
+    n, m = hf.shape[:2]
+    out = np.full((n, m), np.nan)
+    for j in range(m):
+        k = np.flatnonzero(np.isfinite(hf[:, j, 0]))
+        if k.size == 0:
+            continue
+        prev = np.r_[-10 ** 6, k[:-1]]
+        nxt = np.r_[k[1:], 10 ** 6]
+        ok = (k - prev <= max_gap) & (nxt - k <= max_gap)
+        d = np.full(k.size, np.inf)
+        a, b, c = prev[ok], k[ok], nxt[ok]
+        w = ((b - a) / (c - a))[:, None]
+        line = (1 - w) * hf[a, j] + w * hf[c, j]
+        d[ok] = np.linalg.norm(hf[b, j] - line, axis=-1)
+        out[k, j] = d
+    return out
+
+
+def _jumps(hf: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
+    """``(n_frames, n_face)`` positions off their running median (of the positions seen) by
+    more than the jump threshold, in runs that begin or end with a step (off the line
+    between the nearest seen positions by half the threshold, or next to a gap): an
+    outlier, not a fast but smooth movement. Window and threshold are for 50 frames/s and
+    scale with the frame interval."""
     rate = NOMINAL_FPS / float(fps)
     window = max(3, int(round(s.window / max(rate, 1.0))) | 1)
     limit = s.jump_mm * max(rate, 1.0)
-    med = median_filter(np.nan_to_num(filled), size=(window, 1, 1), mode="nearest")
-    core = np.linalg.norm(hf - med, axis=-1) > limit
-    second = np.zeros(core.shape)
-    second[1:-1] = np.linalg.norm(hf[1:-1] - 0.5 * (hf[:-2] + hf[2:]), axis=-1)
-    step = np.nan_to_num(second) > 0.5 * limit
+    med = _running_nanmedian(hf, window)
+    with np.errstate(invalid="ignore"):
+        core = np.linalg.norm(hf - med, axis=-1) > limit
+        step = _off_the_line(hf, max(2, window // 2 + 1)) > 0.5 * limit
     runs, count = label(core, structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
     if count == 0:
         return core
@@ -227,6 +274,103 @@ def _closest_on_ray(camera, uv: np.ndarray, target: np.ndarray) -> np.ndarray:
     return c + s[:, None] * d
 
 
+def _robust_poses(model: np.ndarray, observed: np.ndarray, *, rounds: int = 2,
+                  loose_mm: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """Head poses (:func:`~analysis.capture.headframe.fit_head_poses`), then, in frames whose
+    fit is loose (RMS above `loose_mm`), the helmet point whose leaving out halves the RMS
+    left out (a wrong point that agrees in both views pulls a fit of few points)."""
+    poses = fit_head_poses(model, observed)
+    R, t, used = poses.R.copy(), poses.t.copy(), poses.used.copy()
+    rms = poses.rms.copy()
+    for _ in range(rounds):
+        loose = np.flatnonzero((np.nan_to_num(rms) > loose_mm) & (used.sum(axis=1) >= 5))
+        if loose.size == 0:
+            break
+        best = np.full(loose.size, np.inf)
+        pick = np.full(loose.size, -1)
+        for i in range(model.shape[0]):
+            w = used[loose].copy()
+            has = used[loose, i]
+            w[:, i] = False
+            Ri, ti = kabsch(model, observed[loose], w.astype(float))
+            r = np.linalg.norm(np.einsum("fij,pj->fpi", Ri, model) + ti[:, None]
+                               - observed[loose], axis=-1)
+            with np.errstate(invalid="ignore"):
+                ri = np.sqrt(np.nanmean(np.where(w, r, np.nan) ** 2, axis=1))
+            better = has & (ri < best)
+            best[better], pick[better] = ri[better], i
+        take = (pick >= 0) & (best < 0.5 * rms[loose])
+        f = loose[take]
+        used[f, pick[take]] = False
+        R[f], t[f] = kabsch(model, observed[f], used[f].astype(float))
+        rms[f] = best[take]
+        if not take.any():
+            break
+    return R, t
+
+
+def _rigid_failures(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
+                    model: np.ndarray, limit_px: float) -> np.ndarray:
+    """``(n_views, n_frames, n_refs)`` reference points `obs` ``(n_views, n_frames, n_refs, 2)``
+    seen farther than `limit_px` from the projection of the helmet `model` ``(n_refs, 3)``
+    placed by the frame's head pose."""
+    world = np.einsum("nij,pj->npi", R, model) + t[:, None]
+    with np.errstate(invalid="ignore"):
+        return np.linalg.norm(obs - group.project(world), axis=-1) > limit_px
+
+
+def _px_per_mm(camera, world: np.ndarray) -> np.ndarray:
+    """Pixels per millimetre (across the ray) at world points ``(..., 3)``."""
+    depth = np.linalg.norm(world - camera.center, axis=-1)
+    return float(camera.K[0, 0]) / depth
+
+
+def _face_model_failures(group, obs, uv, flags, head, R, t, face, observed, s):
+    """Per view, face positions (observed or filled) farther from the projection of their
+    prediction from the other face markers than the model allows, and that distance (px)."""
+    from analysis.capture.face_relations import face_outliers, fit_face_relations
+
+    hf = head[:, face]
+    usable = np.isfinite(hf[..., 0])
+    n_views = len(group)
+    hit = np.zeros((n_views,) + usable.shape, bool)
+    dist = np.full((n_views,) + usable.shape, np.nan)
+    rel = fit_face_relations(hf, usable)
+    if not rel.models:
+        return hit, dist
+    _, pred, limit = face_outliers(rel, hf, usable, factor=s.face_factor,
+                                   floor_mm=s.face_floor_mm)
+    world = to_world_frame(pred, R, t)
+    for k, cam in enumerate(group.cameras):
+        have = (observed[k][:, face] | ((flags[group.names[k]][:, face] & FILLED) != 0)) & \
+            np.isfinite(uv[group.names[k]][:, face, 0])
+        d = np.linalg.norm(uv[group.names[k]][:, face] - cam.project(world), axis=-1)
+        with np.errstate(invalid="ignore"):
+            hit[k] = have & (d > limit * _px_per_mm(cam, world))
+        dist[k] = np.where(observed[k][:, face], d, np.nan)
+    return hit, dist
+
+
+def _next_to_doubtful(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
+    """``(n_views, n_frames, n_markers)`` filled runs whose observation just before or just
+    after is doubtful (the fill was interpolated from it)."""
+    out = np.zeros_like(filled)
+    for k in range(filled.shape[0]):
+        runs, count = label(filled[k], structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
+        if count == 0:
+            continue
+        before = np.zeros_like(doubtful[k])
+        before[1:] = doubtful[k][:-1]
+        after = np.zeros_like(doubtful[k])
+        after[:-1] = doubtful[k][1:]
+        touched = np.unique(runs[filled[k] & (before | after)])
+        keep = np.zeros(count + 1, bool)
+        keep[touched] = True
+        keep[0] = False
+        out[k] = keep[runs]
+    return out
+
+
 def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                  group: CameraGroup, markers: Sequence[str], helmet: Mapping[str, Sequence[float]],
                  *, fps: float, dets: Mapping[str, Sequence[np.ndarray]] | None = None,
@@ -275,7 +419,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     world, res = reproject_residuals(group, obs)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
-    reasons = dict.fromkeys(("residual", "jump", "speed", "region", "lips_crossed"), 0)
+    reasons = dict.fromkeys(("residual", "rigid", "face_model", "jump", "speed", "region",
+                             "lips_crossed", "next_to_doubtful"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -290,14 +435,25 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     if len(refs) >= 3:
         model = np.array([helmet[markers[j]] for j in refs], dtype=float)
         ok_world = np.where((res <= s.max_residual_px)[..., None], world, np.nan)
-        poses = fit_head_poses(model, ok_world[:, refs])
-        R, t = poses.R, poses.t
+        R, t = _robust_poses(model, ok_world[:, refs])
         head = to_head_frame(np.where(disagree[..., None], np.nan, world), R, t)
         consistent = np.isfinite(head[..., 0])
         pred = to_world_frame(_interpolate(head, consistent, s.max_predict_gap), R, t)
         proj = group.project(pred)
         pdev = np.linalg.norm(obs - proj, axis=-1)
         dev = np.where(np.isfinite(pdev), pdev, dev)
+        # the helmet is rigid: each view's reference points where the pose puts them
+        rigid = _rigid_failures(group, obs[:, :, refs], R, t, model, s.rigid_px)
+        reasons["rigid"] = int(rigid.any(axis=0).sum())
+        for k in range(len(views)):
+            bad[k][:, refs] |= rigid[k]
+        # the face: each marker where the others put it
+        if len(face) >= 2:
+            hit, fdev = _face_model_failures(group, obs, out_uv, out_fl, head, R, t, face,
+                                             observed, s)
+            reasons["face_model"] = int(hit.any(axis=0).sum())
+            bad[:, :, face] |= hit
+            dev[:, :, face] = np.where(np.isfinite(fdev), fdev, dev[:, :, face])
     dev = np.nan_to_num(dev)
 
     # 1. the views disagree: blame the view farther from where it should be
@@ -315,8 +471,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             warnings.simplefilter("ignore", RuntimeWarning)
             centre = np.nanmedian(hf, axis=0, keepdims=True)
         region = np.linalg.norm(hf - centre, axis=-1) > s.region_mm
-        filled = np.where(seen[..., None], hf, centre)
-        jump = _jumps(hf, filled, fps, s)
+        jump = _jumps(hf, fps, s)
         step = np.linalg.norm(np.diff(hf, axis=0), axis=-1) * fps
         fast = np.zeros_like(jump)
         fast[1:] |= step > s.max_speed_mm_s
@@ -393,6 +548,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         _, res_all = reproject_residuals(group, both)
         bad |= filled & (res_all > s.max_residual_px)[None]
         reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
+    # a filled position interpolated from a doubtful one is no better
+    nxt = _next_to_doubtful(filled, bad & observed)
+    reasons["next_to_doubtful"] = int((nxt & ~bad).any(axis=0).sum())
+    bad |= nxt
     bad &= ~manual
     for k, v in enumerate(views):
         out_fl[v][bad[k] & np.isfinite(out_uv[v][..., 0])] |= DOUBTFUL

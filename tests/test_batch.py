@@ -13,7 +13,6 @@ import os
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from analysis.batch.corpus import load_corpus
@@ -25,39 +24,15 @@ from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
+from _batch_helpers import ALL, make_corpus
+
 FAST = ClusteringSettings(runs=4)
-WORDS = ["papa", "pupa", "pipe", "tata", "tite", "tuto", "lulo", "lala", "áe", "êa"]
-ALL = ("track", "calibrate", "reconstruct", "segment", "targets", "visemes")
-
-
-def _session(folder: Path, seed: int, speaker: str, *, trajectories: bool = True) -> Path:
-    from analysis.simulate import plan_session
-
-    folder.mkdir(parents=True)
-    plan = plan_session(corpus=WORDS, seed=seed)
-    truth = plan.truth()
-    shutil.copy(Path(__file__).parents[1] / "resources" / "helmet.json", folder / "helmet.json")
-    (folder / "session.json").write_text(json.dumps(
-        {"version": 1, "fps": truth["fps"], "cameras": {}, "n_frames": int(plan.head.shape[0]),
-         "helmet": "helmet.json", "prompts": WORDS, "speaker": speaker}), encoding="utf-8")
-    with open_store(load_session(folder)) as store:
-        if trajectories:
-            residual = np.zeros(plan.head.shape[:2])
-            store.put_arrays("trajectories", {"head": plan.head, "residual_mm": residual},
-                             {"markers": list(truth["markers"]), "fps": truth["fps"]})
-        store.put_segmentation(truth["segmentation"])
-    return folder
 
 
 @pytest.fixture(scope="module")
 def template(tmp_path_factory) -> Path:
     """A corpus folder: ana (2 sessions), bea (1 session and 1 that cannot run)."""
-    root = tmp_path_factory.mktemp("corpus") / "corpus"
-    _session(root / "ana-day1", 2, "ana")
-    _session(root / "ana-day2", 3, "ana")
-    _session(root / "bea-day1", 4, "bea")
-    _session(root / "bea-broken", 5, "bea", trajectories=False)
-    return root
+    return make_corpus(tmp_path_factory.mktemp("corpus") / "corpus")
 
 
 @pytest.fixture

@@ -46,10 +46,11 @@ def default_cache() -> Path:
 
 
 def local_folder(url: str, cache: str | Path | None = None) -> Path:
-    """The local copy's folder of a session URL (the URL's last part and a digest of it)."""
+    """The local copy's folder of a session URL: ``CACHE/DIGEST/NAME``, a digest of the URL
+    then its last part (the session's name, which the databases cite)."""
     digest = hashlib.sha1(url.encode("utf-8")).hexdigest()[:12]
     name = posixpath.basename(url.rstrip("/")) or "session"
-    return Path(cache or default_cache()) / f"{name}-{digest}"
+    return Path(cache or default_cache()) / digest / name
 
 
 def lock_folder(folder: str, local: Path) -> Path:

@@ -17,7 +17,8 @@ from functools import lru_cache
 __all__ = ["WARM_MODULES", "warm_up"]
 
 WARM_MODULES: tuple[str, ...] = (
-    "analysis.pipeline", "analysis.batch.state", "analysis.batch.tasks",
+    "analysis.pipeline", "analysis.batch.state", "analysis.batch.tasks", "analysis.batch.lock",
+    "analysis.batch.remote", "analysis.commands.info",
     "analysis.capture.session_tracking", "analysis.capture.session_calibration",
     "analysis.capture.bundle", "analysis.capture.reconstruct", "analysis.capture.stereo_check",
     "analysis.session.stereo", "analysis.session.video",

@@ -1,0 +1,215 @@
+"""visemes batch, what the engines share: one writer per session across runs (the lock),
+sessions given by fsspec URL, and the workers' warm-up."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from analysis.batch.corpus import load_corpus
+from analysis.batch.engines import run_pool, run_serial
+from analysis.batch.lock import LOCK_NAME, SessionBusy, session_lock
+from analysis.batch.tasks import SessionJob, run_session
+from analysis.cli import main
+from analysis.errors import ManifestError
+from analysis.session.manifest import load_session
+from analysis.session.store import open_store
+from analysis.visemes.clustering import ClusteringSettings
+
+from _batch_helpers import ALL, make_corpus, make_session
+
+FAST = ClusteringSettings(runs=4)
+ROOT = Path(__file__).resolve().parents[1]
+HOLDER = """
+import sys
+sys.path.insert(0, {root!r})
+from analysis.batch.lock import session_lock
+with session_lock(sys.argv[1]):
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+@pytest.fixture(scope="module")
+def template(tmp_path_factory) -> Path:
+    return make_corpus(tmp_path_factory.mktemp("corpus") / "corpus")
+
+
+@pytest.fixture
+def corpus(template, tmp_path) -> Path:
+    shutil.copytree(template, tmp_path / "corpus")
+    return tmp_path / "corpus"
+
+
+def _holder(folder: Path) -> subprocess.Popen:
+    """Another process holding the session's lock (until its stdin is closed)."""
+    p = subprocess.Popen([sys.executable, "-c", HOLDER.format(root=str(ROOT)), str(folder)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
+def _job(folder, **kw) -> SessionJob:
+    return SessionJob(Path(folder).name, str(folder), "ana", ALL, settings=FAST, **kw)
+
+
+def test_a_second_writer_skips_a_held_session_and_names_the_holder(corpus):
+    folder = corpus / "ana-day1"
+    holder = _holder(folder)
+    try:
+        busy = run_session(_job(folder))
+        assert busy["status"] == "busy" and busy["ran"] == []
+        assert f"pid {holder.pid} " in busy["error"]
+        with open_store(load_session(folder), readonly=True) as store:
+            assert not store.get_targets()  # nothing was written
+        with pytest.raises(SessionBusy):
+            with session_lock(folder):
+                pass
+    finally:
+        holder.stdin.close()
+        holder.wait()
+    done = run_session(_job(folder))
+    assert done["status"] == "ok" and done["ran"] == ["targets", "visemes"]
+
+
+def test_a_killed_holder_leaves_no_stale_lock(corpus):
+    folder = corpus / "ana-day1"
+    holder = _holder(folder)
+    holder.send_signal(signal.SIGKILL)
+    holder.wait()
+    assert (folder / LOCK_NAME).is_file()  # the file stays, naming the dead holder...
+    with session_lock(folder):             # ... and locks nothing
+        pass
+
+
+def test_a_writer_told_to_wait_runs_when_the_holder_ends(corpus):
+    folder = corpus / "ana-day2"
+    holder = _holder(folder)
+    got: dict = {}
+    t = threading.Thread(target=lambda: got.update(run_session(_job(folder, wait=120))))
+    t.start()
+    holder.stdin.close()  # the holder ends while the writer waits
+    holder.wait()
+    t.join()
+    assert got["status"] == "ok" and got["ran"] == ["targets", "visemes"]
+
+
+def test_two_batch_runs_at_once_never_write_one_session_twice(corpus, tmp_path):
+    """Two pools on the same corpus: every step of a session ran in exactly one of them."""
+    c = load_corpus(corpus)
+    results: list = [None, None]
+
+    def go(i: int) -> None:
+        results[i] = run_pool(c, ALL, str(tmp_path / f"db{i}"), workers=1, settings=FAST)
+
+    threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for name in ("ana-day1", "ana-day2", "bea-day1"):
+        ran = [step for r in results for s in r.sessions if s["name"] == name
+               for step in s["ran"]]
+        assert sorted(ran) == ["targets", "visemes"], (name, ran)
+        states = [s["status"] for r in results for s in r.sessions if s["name"] == name]
+        assert set(states) <= {"ok", "busy"} and "ok" in states
+    with open_store(load_session(corpus / "ana-day1"), readonly=True) as store:
+        log = [e for e in store.history() if "visemes batch" in e[2]]
+    assert len(log) == 2  # targets and visemes, once each
+
+
+@pytest.mark.parametrize("scheme", ["file", "memory"])
+def test_sessions_by_url_are_read_through_fsspec_and_written_back(template, tmp_path, scheme):
+    import fsspec
+
+    if scheme == "file":
+        shutil.copytree(template, tmp_path / "remote")
+        base = (tmp_path / "remote").as_uri()
+    else:
+        fs = fsspec.filesystem("memory")
+        base = f"memory://corpus-{os.getpid()}-{tmp_path.name}"
+        fs.put(str(template), base.replace("memory://", "/"), recursive=True)
+    fs, root = fsspec.core.url_to_fs(base)
+    cache = tmp_path / "cache"
+    corpus = load_corpus(base)
+    assert [e.name for e in corpus.entries] == ["ana-day1", "ana-day2", "bea-broken",
+                                                "bea-day1"]
+    assert all(str(e.folder).startswith(f"{scheme}://") for e in corpus.entries)
+    assert {e.speaker for e in corpus.entries} == {"ana", "bea"}
+    out = tmp_path / "db"
+    result = run_serial(corpus, ALL, str(out), settings=FAST, cache=str(cache))
+    by = {s["name"]: s for s in result.sessions}
+    assert by["ana-day1"]["status"] == "ok" and by["ana-day1"]["ran"] == ["targets", "visemes"]
+    assert by["bea-broken"]["status"] == "failed"
+    # the results are back at the URL: the project and the exports
+    assert fs.isfile(f"{root}/ana-day1/project.sqlite")
+    assert fs.isfile(f"{root}/ana-day1/export/targets.csv")
+    assert not fs.exists(f"{root}/ana-day1/project.sqlite.part")
+    # a second run, from an empty cache, finds every step done from the project put back
+    again = run_serial(load_corpus(base), ALL, str(out), settings=FAST,
+                       cache=str(tmp_path / "cache2"))
+    assert {s["name"]: s["ran"] for s in again.sessions if s["status"] == "ok"} == {
+        "ana-day1": [], "ana-day2": [], "bea-day1": []}
+    assert [s["speaker"] for s in again.speakers if s["status"] == "ok"] == ["ana", "bea"]
+    db = json.loads((out / "ana" / "visemes.json").read_text(encoding="utf-8"))
+    assert [s["id"] for s in db["sessions"]] == ["ana-day1", "ana-day2"]
+    if scheme == "memory":
+        fs.rm(root, recursive=True)
+
+
+def test_a_manifest_may_list_urls_and_bad_ones_are_named(template, tmp_path):
+    (tmp_path / "c.json").write_text(json.dumps({"sessions": [
+        {"folder": (template / "ana-day1").as_uri(), "speaker": "ana"}]}), encoding="utf-8")
+    c = load_corpus(tmp_path / "c.json")
+    assert c.entries[0].folder == (template / "ana-day1").as_uri()
+    (tmp_path / "bad.json").write_text(json.dumps([(tmp_path / "nowhere").as_uri()]))
+    with pytest.raises(ManifestError, match="no session.json at file://"):
+        load_corpus(tmp_path / "bad.json")
+    assert main(["batch", (tmp_path / "nowhere").as_uri()]) == 2
+
+
+def test_the_warm_up_holds_what_a_session_imports(tmp_path):
+    """After warm_up, a whole session (targets, visemes, exports) imports no module of the
+    pipeline or of the heavy libraries: a worker forked after the warm-up starts warm."""
+    make_session(tmp_path / "s", 2, "ana")
+    code = f"""
+import sys
+sys.path.insert(0, {str(ROOT)!r})
+from analysis.batch.warm import warm_up
+from analysis.batch.tasks import SessionJob, run_session
+from analysis.visemes.clustering import ClusteringSettings
+warm_up()
+before = set(sys.modules)
+s = run_session(SessionJob("s", {str(tmp_path / "s")!r}, "ana", {ALL!r},
+                           settings=ClusteringSettings(runs=4)))
+assert s["status"] == "ok", s
+new = sorted(m for m in set(sys.modules) - before
+             if m.split(".")[0] in ("analysis", "scipy", "sklearn", "numba", "cv2"))
+print("NEW", new)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip().splitlines()[-1] == "NEW []"
+
+
+def test_the_command_says_which_sessions_were_busy(corpus, capsys):
+    holder = _holder(corpus / "bea-day1")
+    try:
+        code = main(["batch", str(corpus), "--workers", "0", "--runs", "4"])
+    finally:
+        holder.stdin.close()
+        holder.wait()
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "BUSY session bea-day1 (bea): another run is writing this session (pid" in err
+    assert "1 session(s) skipped, another run is writing them: bea-day1" in err
+    assert "FAILED database of bea: session(s) bea-day1 being written by another run" in err
+    assert "session ana-day1: step 5/6 targets started" in err  # progress inside a session

@@ -243,6 +243,8 @@ class StereoView(QWidget):
     COMPOSE_AHEAD_INTERVAL_S = 0.012
     #: Frames decoded ahead of the one shown during playback (at the playback's stride).
     PLAY_AHEAD = 6
+    #: Frames decoded ahead beyond the next one when stepping (in the step's direction).
+    STEP_AHEAD = 3
     _frameDecoded = Signal(int)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
@@ -529,8 +531,11 @@ class StereoView(QWidget):
         self._ahead = None
         layers = self._frame_layers(target, ahead=True) if compose else None
         geometry = {view: pane.image.geometry for view, pane in self.panes.items()}
+        # and the frames after it, in the readers' threads: a held key finds them decoded
+        later = [target + step * k for k in range(1, self.STEP_AHEAD + 1)]
         if layers is None or any(g is None for g in geometry.values()):
             self.session.prefetch(target)
+            self.session.decode_ahead(later)
             return
         token = (target, self._generation)
         drawn = {view: pane.drawn_layers(layers.get(view, {})) for view, pane in self.panes.items()}
@@ -544,6 +549,7 @@ class StereoView(QWidget):
             return None if bgra is None else compositor.compose(bgra, shown[view], g, key=(token, g))
 
         futures = self.session.prefetch(target, then=make)
+        self.session.decode_ahead(later)
         if futures:
             self._ahead = _Ahead(target, self._generation, layers, drawn, futures)
 
@@ -640,61 +646,85 @@ class StereoView(QWidget):
         return self._cameras or None
 
     def _projections(self) -> dict:
-        """Every frame's projections, computed once per calibration and trajectories:
-        ``{"world": (n_views, n_frames, n_markers, 2), "helmet": (n_views, n_frames, 15, 2),
-        "markers": names}`` (keys absent when there is nothing to project)."""
+        """What the frames' projections are made from, gathered once per calibration and
+        trajectories: ``{"group", "names", "world": (n_frames, n_markers, 3), "markers",
+        "head_R", "head_t", "helmet": (15, 3), "unseen": (n_views, 15) bool}`` (keys
+        absent when there is nothing to project). Each frame is projected when it is
+        drawn (:meth:`_projected_at`): projecting every frame at once took a third of a
+        second of the GUI thread on a long session."""
         if self._projected is not None:
             return self._projected
-        self._projected = {}
+        self._projected = {"frames": {}}
         traj = self.session.trajectories()
         group = self._group() if traj is not None else None
         if group is None:
             return self._projected
         arrays, meta = traj
+        self._projected.update(group=group, names=tuple(group.names))
         world = arrays.get("world")
         if world is not None:
-            self._projected["world"] = group.project(world)
+            self._projected["world"] = np.asarray(world, dtype=float)
             self._projected["markers"] = tuple(meta.get("markers", ()))
         R, t = arrays.get("head_R"), arrays.get("head_t")
         if R is not None and t is not None:
-            helmet = self.session.session.helmet_array()
-            placed = backend.helmets_in_world(helmet, R, t)
-            self._projected["helmet"] = self._hide_unseen(group.project(placed), group.names)
-            self._projected["head_ok"] = np.isfinite(R).all(axis=(1, 2))
-        self._projected["names"] = tuple(group.names)
+            self._projected.update(head_R=np.asarray(R, dtype=float),
+                                   head_t=np.asarray(t, dtype=float),
+                                   helmet=self.session.session.helmet_array(),
+                                   unseen=self._unseen(group.names))
         return self._projected
 
-    def _hide_unseen(self, projected: np.ndarray, views) -> np.ndarray:
-        """NaN for the helmet points a view never saw (hidden behind the head from that camera),
-        so the model does not draw them through the face."""
+    def _projected_at(self, frame: int) -> dict:
+        """``{"world": (n_views, n_markers, 2), "helmet": (n_views, 15, 2)}`` of `frame`
+        (keys absent where there is nothing to project), kept for the last frames drawn."""
+        got = self._projections()
+        cache = got["frames"]
+        if frame in cache:
+            return cache[frame]
+        out = {}
+        group = got.get("group")
+        world = got.get("world")
+        if world is not None and 0 <= frame < world.shape[0]:
+            out["world"] = group.project(world[frame])
+        R = got.get("head_R")
+        if R is not None and 0 <= frame < R.shape[0] and np.isfinite(R[frame]).all():
+            placed = backend.helmets_in_world(got["helmet"], R[frame:frame + 1],
+                                              got["head_t"][frame:frame + 1])[0]
+            helmet = np.array(group.project(placed), dtype=float)
+            helmet[got["unseen"]] = np.nan
+            out["helmet"] = helmet
+        if len(cache) >= 64:
+            cache.pop(next(iter(cache)))
+        cache[frame] = out
+        return out
+
+    def _unseen(self, views) -> np.ndarray:
+        """``(n_views, 15)``: the helmet points a view never saw (hidden behind the head from
+        that camera), drawn as NaN so the model does not show them through the face."""
         from analysis.markers import REFERENCE_POINTS
 
-        projected = np.array(projected, dtype=float)
+        unseen = np.zeros((len(views), len(REFERENCE_POINTS)), dtype=bool)
         for i, view in enumerate(views):
             tracks = self.session.tracks(view)
             if tracks is None:
                 continue
             cols = [tracks.markers.index(m) if m in tracks.markers else -1 for m in REFERENCE_POINTS]
-            seen = np.array([c >= 0 and bool(np.isfinite(tracks.uv[:, c, 0]).any()) for c in cols])
-            projected[i][:, ~seen] = np.nan
-        return projected
+            unseen[i] = [not (c >= 0 and bool(np.isfinite(tracks.uv[:, c, 0]).any())) for c in cols]
+        return unseen
 
     def _helmet(self, frame: int) -> dict[str, np.ndarray]:
         """Per view: the helmet model R1..R15 placed by this frame's head pose, projected."""
-        got = self._projections()
-        projected = got.get("helmet")
-        if projected is None or not 0 <= frame < projected.shape[1] or not got["head_ok"][frame]:
+        projected = self._projected_at(frame).get("helmet")
+        if projected is None:
             return {}
-        return {view: projected[i, frame] for i, view in enumerate(got["names"])}
+        return {view: projected[i] for i, view in enumerate(self._projections()["names"])}
 
     def _reprojection(self, frame: int) -> dict[str, tuple]:
         """Per view: projected 3D points, observed 2D, residual px, marker names."""
-        got = self._projections()
-        projected = got.get("world")
-        if projected is None or not 0 <= frame < projected.shape[1]:
+        projected = self._projected_at(frame).get("world")
+        if projected is None:
             return {}
+        got = self._projections()
         markers = got["markers"]
-        projected = projected[:, frame]
         observed = np.full(projected.shape, np.nan)
         for i, view in enumerate(got["names"]):
             tracks = self.session.tracks(view)

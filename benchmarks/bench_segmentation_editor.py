@@ -11,14 +11,19 @@ the middle. Then, interleaved over rounds:
 
 - baseline: one spectrogram of the visible span, as the editor draws it (the backend's
   ``spectrogram_image`` at the plot's width), the work that bounds a redraw;
-- drop: what follows the release of a dragged boundary: the edit (a copy of the
-  segmentation changed by the model, one QUndoCommand pushed on the window's stack, saved to
-  the project, read back), the waveform, the spectrogram computed again (not taken from the
-  editor's cache) and the tiers rebuilt for the visible span, and the plots repainted.
+- drop: what follows the release of a dragged boundary, as the editor does it: the edit
+  (the segmentation changed by the model, one QUndoCommand pushed on the window's stack,
+  the store form saved to the project), every view told (the segmentation editor redraws
+  the moved boundary and the two labels beside it only: the waveform and the spectrogram
+  are the audio's and are not computed again; the trajectory plots, the workflow checklist
+  and the other listeners of the session's signals do what they do) and the window
+  repainted as Qt does after an event (the regions whose items changed, not the whole view).
   The boundary goes back and forth by 5 ms.
 
 For each, the median over the drops; the ratio drop / baseline of the same round; the
-rounds' median with their spread. Also printed: the parts of a drop (edit and save; redraw).
+rounds' median with their spread, in wall and CPU time (``time.process_time``). Also
+printed: the parts of a drop (the store form and the save; the other listeners), and how
+many spectrograms and whole tier redraws the drops made (none is the point).
 """
 
 from __future__ import annotations
@@ -102,42 +107,69 @@ def main(argv=None) -> int:
               f"{len(seg.labels('words'))} word and {len(seg.labels('phones'))} phone "
               f"intervals; {x1 - x0:.1f} s visible on {width} px; boundary {k} at {t_k:.3f} s")
 
-        def baseline() -> float:
-            a = time.perf_counter()
+        def baseline() -> tuple[float, float]:
+            a, c = time.perf_counter(), time.process_time()
             backend.spectrogram_image(panel.doc.samples, panel.doc.sample_rate, x0, x1,
                                       narrow=False, dynamic_range_db=50.0, max_freq=5000.0,
                                       max_frames=width)
-            return time.perf_counter() - a
+            return time.perf_counter() - a, time.process_time() - c
+
+        parts: dict[str, list[float]] = {"store form": [], "save": []}
+        from capture_app.models import segmentation as doc_module
+        for name, fn in (("store form", "segmentation_dict"), ("save", "save_segmentation")):
+            def timed(*a, _f=getattr(doc_module.backend, fn), _n=name, **kw):
+                t = time.perf_counter()
+                try:
+                    return _f(*a, **kw)
+                finally:
+                    parts[_n].append(time.perf_counter() - t)
+            setattr(doc_module.backend, fn, timed)
+        parts["tiers"] = []
+        moved_only = panel.tiers.boundary_moved
+
+        def tiers_timed(*a):
+            t = time.perf_counter()
+            try:
+                return moved_only(*a)
+            finally:
+                parts["tiers"].append(time.perf_counter() - t)
+        panel.tiers.boundary_moved = tiers_timed
 
         def drop(i: int) -> tuple[float, float]:
             t = t_k + (0.005 if i % 2 == 0 else 0.0)
-            a = time.perf_counter()
+            a, c = time.perf_counter(), time.process_time()
             assert panel.move_boundary("phones", k, t)
-            b = time.perf_counter()
-            panel.spectrogram.redraw(x0, x1, force=True)  # the tiers are redrawn by the edit
-            panel.waveform.redraw(x0, x1)
-            panel.graphics.viewport().repaint()
-            c = time.perf_counter()
-            return c - a, c - b
+            app.processEvents()      # Qt repaints what the drop changed (not the whole view)
+            return time.perf_counter() - a, time.process_time() - c
 
-        ratios, drops, bases, edits = [], [], [], []
+        spectrograms, redraws = panel.spectrogram.computed, panel.tiers.redraws
+        ratios, cpu_ratios, drops, bases = [], [], [], []
         for _ in range(args.rounds):
             base = [baseline() for _ in range(args.drops)]
             got = [drop(i) for i in range(args.drops)]
-            app.processEvents()
-            b = statistics.median(base)
+            b = statistics.median(x[0] for x in base)
             d = statistics.median(g[0] for g in got)
-            r = statistics.median(g[1] for g in got)
             bases.append(b)
             drops.append(d)
-            edits.append(d - r)
             ratios.append(d / b)
+            cpu_ratios.append(statistics.median(g[1] for g in got)
+                              / statistics.median(x[1] for x in base))
+        spectrograms = panel.spectrogram.computed - spectrograms
+        redraws = panel.tiers.redraws - redraws
+        n = args.rounds * args.drops
         win.close()
+        ms = lambda v: 1000 * statistics.median(v)  # noqa: E731
+        print(f"load average {os.getloadavg()[0]:.1f}")
         print(f"baseline, one spectrogram of the visible span: {1000 * statistics.median(bases):.1f} ms")
-        print(f"drop of a boundary (edit, save, redraw): {1000 * statistics.median(drops):.1f} ms "
-              f"(edit, save and tiers {1000 * statistics.median(edits):.1f} ms)")
+        print(f"drop of a boundary (edit, save, every view told, repaint): "
+              f"{1000 * statistics.median(drops):.1f} ms; of it the store form "
+              f"{ms(parts['store form']):.1f} ms, the save {ms(parts['save']):.1f} ms, the "
+              f"editor's tiers {ms(parts['tiers']):.2f} ms (the rest: the undo stack and the other "
+              "views told, the repaint)")
+        print(f"in {n} drops: {spectrograms} spectrograms computed, {redraws} whole tier redraws")
         print(f"ratio drop / baseline: {statistics.median(ratios):.2f} "
-              f"(rounds {min(ratios):.2f}-{max(ratios):.2f})")
+              f"(rounds {min(ratios):.2f}-{max(ratios):.2f}); in CPU time "
+              f"{statistics.median(cpu_ratios):.2f} ({min(cpu_ratios):.2f}-{max(cpu_ratios):.2f})")
     return 0
 
 

@@ -589,7 +589,7 @@ def workflow_state(session_model) -> dict[str, tuple[str, str]]:
                               if stale else ("done", "3D trajectories in the head frame"))
     else:
         out["triangulate"] = ("to do", "after calibrating and tracking")
-    seg = store.get_segmentation()
+    seg = s.segmentation()     # the session's cached copy (not parsed again on each refresh)
     out["segment"] = (("done", f"{sum(1 for p in seg.get('phones', []) if str(p[2]).strip())} "
                        "phones") if seg else ("to do", "words and phones of the audio"))
     if seg and seg.get("confidence"):

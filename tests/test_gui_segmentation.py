@@ -85,6 +85,32 @@ def test_drag_a_boundary_then_undo(qtbot, tmp_path, speech_session):
     assert panel.doc.segmentation.boundaries("phones")[2] == pytest.approx(moved[2][0])
 
 
+def test_a_drop_redraws_only_the_moved_boundary(qtbot, tmp_path, speech_session):
+    """A dropped boundary moves its line, its neighbours' bounds and the two labels beside it;
+    the spectrogram is not computed again and the tiers are not rebuilt; an undo redraws."""
+    win, panel = _open(qtbot, tmp_path, speech_session)
+    tiers = panel.tiers
+    computed, redraws = panel.spectrogram.computed, tiers.redraws
+    assert tiers.texts[("phones", 2)].pos().x() == pytest.approx(0.56)
+    assert panel.move_boundary("phones", 2, 0.55)
+    assert panel.spectrogram.computed == computed and tiers.redraws == redraws
+    assert _stored(win)["phones"][2][:2] == [pytest.approx(0.55), pytest.approx(0.62)]
+    assert panel.doc.segmentation.boundaries("phones")[2] == pytest.approx(0.55)
+    assert tiers.lines[("phones", 2)].value() == pytest.approx(0.55)
+    assert tiers.texts[("phones", 1)].pos().x() == pytest.approx(0.475)    # p: 0.40-0.55
+    assert tiers.texts[("phones", 2)].pos().x() == pytest.approx(0.585)    # a: 0.55-0.62
+    assert tiers.lines[("phones", 1)].maxRange[1] == pytest.approx(0.55 - 1e-4)
+    assert tiers.lines[("phones", 3)].maxRange[0] == pytest.approx(0.55 + 1e-4)
+    assert not panel.doc.segmentation.can_undo          # the model keeps no history of its own
+    # the checklist read the segmentation just saved (not parsed again from the project)
+    assert win.panels["workflow"].states["segment"] == ("done", "8 phones")
+    win.undo_edit()
+    assert tiers.redraws == redraws + 1
+    assert tiers.lines[("phones", 2)].value() == pytest.approx(0.50)
+    assert tiers.texts[("phones", 2)].pos().x() == pytest.approx(0.56)
+    assert panel.spectrogram.computed == computed
+
+
 def test_refused_drag_changes_nothing(qtbot, tmp_path, speech_session):
     win, panel = _open(qtbot, tmp_path, speech_session)
     before = _stored(win)

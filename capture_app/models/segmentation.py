@@ -3,8 +3,9 @@
 One history: every edit of the segmentation editor is one :class:`SegmentationEdit` in the
 window's undo stack, holding the store form before and after. The edit itself is made by the
 segmentation model's own methods (``move_boundary``, ``split``, ``merge``...), which check
-it and keep the tiling; the object edited is then replaced by one rebuilt from the store form
-written, so the model's own history is dropped and its undo is never used in the window.
+it and keep the tiling; the object edited stays the editor's once saved, with the model's
+own history cleared (``clear_history``): its undo is never used in the window. An undo or
+redo rebuilds the segmentation from the store form it writes.
 Every edit (and its undo and redo) is written to the project at once
 (``store.put_segmentation``).
 """
@@ -83,6 +84,12 @@ class SegmentationDoc(QObject):
     -------
     changed : the segmentation is another one (an edit, an undo, a job, a session).
     audioChanged : the samples are another recording (or none).
+
+    Attributes
+    ----------
+    moved : (tier, index) or None
+        While ``changed`` is emitted for an edit that only moved boundary `index` of `tier`:
+        which one (a view may redraw only around it); None for any other change.
     """
 
     changed = Signal()
@@ -98,7 +105,8 @@ class SegmentationDoc(QObject):
         self.segmentation = backend.segmentation_from_dict(None, 0.0)
         self.load_error: str | None = None
         self._data: dict | None = None      # the store form of `segmentation`
-        self._written: dict | None = None   # what put() just wrote (no need to read it back)
+        self._written: tuple | None = None  # what put() just wrote (no need to read it back)
+        self.moved: tuple[str, int] | None = None
         session.opened.connect(self._opened)
         session.closed.connect(self._closed)
         session.segmentationChanged.connect(self.reload)
@@ -128,26 +136,37 @@ class SegmentationDoc(QObject):
 
     def reload(self) -> None:
         """Read the segmentation from the project again."""
+        built, moved = None, None
         if self._written is not None:
-            data, self._written = self._written, None
+            (data, built, moved), self._written = self._written, None
         else:
             data = self.session.segmentation() if self.session.is_open else None
         self._data = data
         audio_s = len(self.samples) / self.sample_rate
+        if built is not None:         # the object just edited and saved: nothing to rebuild
+            built.clear_history()
+            self.segmentation, self.load_error = built, None
+        else:
+            try:
+                self.segmentation = backend.segmentation_from_dict(data, audio_s)
+                self.load_error = None
+            except ValueError as exc:
+                self.segmentation = backend.segmentation_from_dict(None, audio_s)
+                self.load_error = str(exc)
+        self.moved = moved
         try:
-            self.segmentation = backend.segmentation_from_dict(data, audio_s)
-            self.load_error = None
-        except ValueError as exc:
-            self.segmentation = backend.segmentation_from_dict(None, audio_s)
-            self.load_error = str(exc)
-        self.changed.emit()
+            self.changed.emit()
+        finally:
+            self.moved = None
 
     def data(self) -> dict | None:
         """The store form of what is in the project now (None: no segmentation yet)."""
         return self._data if self.session.is_open else None
 
-    def put(self, data: dict | None) -> None:
-        """Write the store form `data` to the project (None: remove it) and redraw."""
+    def put(self, data: dict | None, built=None, moved: tuple[str, int] | None = None) -> None:
+        """Write the store form `data` to the project (None: remove it) and redraw; `built`:
+        the segmentation `data` was made from (kept instead of one rebuilt), `moved`: the
+        boundary the edit moved (``moved`` while ``changed`` is emitted)."""
         store = self.session.store
         if data is None:
             if getattr(store, "readonly", False):
@@ -155,12 +174,14 @@ class SegmentationDoc(QObject):
             store.delete_document("segmentation", "current")
         else:
             backend.save_segmentation(store, data)
-        self._written = data
-        self.session.results_changed("segmentation")
+        self._written = (data, built, moved)
+        self.session.results_changed("segmentation", written={"segmentation": data})
 
-    def edit(self, text: str, change: Callable[[Any], Any]) -> Any:
+    def edit(self, text: str, change: Callable[[Any], Any], *,
+             moved: tuple[str, int] | None = None) -> Any:
         """Apply ``change(segmentation)`` to the segmentation and push the result as one
-        undoable edit named `text`; returns what `change` returned.
+        undoable edit named `text`; returns what `change` returned. `moved`: the edit only
+        moves that ``(tier, boundary)`` (views redraw around it only).
 
         Raises
         ------
@@ -173,7 +194,8 @@ class SegmentationDoc(QObject):
         seg = self.segmentation
         out = change(seg)   # the model's edits change nothing when they refuse
         try:
-            self.replace(seg, text)
+            self.undo.push(SegmentationEdit(self, backend.segmentation_dict(seg), text,
+                                            built=seg, moved=moved))
         except BaseException:
             self.reload()   # not saved: back to what the project holds
             raise
@@ -187,14 +209,17 @@ class SegmentationDoc(QObject):
 class SegmentationEdit(Edit):
     """One edit of the segmentation: the store form before and after it."""
 
-    def __init__(self, doc: SegmentationDoc, after: dict, text: str):
+    def __init__(self, doc: SegmentationDoc, after: dict, text: str, *, built=None,
+                 moved: tuple[str, int] | None = None):
         super().__init__(text)
         self.doc = doc
         self.before = doc.data()
         self.after = after
+        self._built, self._moved = built, moved   # for the first apply only
 
     def apply(self) -> None:
-        self.doc.put(self.after)
+        built, moved, self._built, self._moved = self._built, self._moved, None, None
+        self.doc.put(self.after, built, moved)
 
     def revert(self) -> None:
         self.doc.put(self.before)

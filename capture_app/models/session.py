@@ -332,10 +332,13 @@ class SessionModel(QObject):
         self.segmentationChanged.emit()
         self.targetsChanged.emit()
 
-    def results_changed(self, *kinds: str) -> None:
-        """Forget cached `kinds` ("tracks", "calibration", ...) and emit their signals."""
+    def results_changed(self, *kinds: str, written: dict | None = None) -> None:
+        """Forget cached `kinds` ("tracks", "calibration", ...) and emit their signals;
+        `written`: ``{kind: value}`` just stored, cached as it is (not read back)."""
         for kind in kinds:
             self.invalidate(kind)
+            if written and kind in written:
+                self._cache[kind] = written[kind]
             {"tracks": lambda: self.tracksChanged.emit(""),
              "labels": lambda: self.labelsChanged.emit(""),
              "calibration": self.calibrationChanged.emit,

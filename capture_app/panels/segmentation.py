@@ -339,8 +339,12 @@ class SegmentationPanel(QWidget):
             plot.vb.setLimits(xMin=0.0, xMax=d, minXRange=0.005)
 
     def _segmentation_changed(self) -> None:
-        self._set_limits()
-        self.tiers.set_segmentation(self.doc.segmentation, backend.doubtful_level())
+        # a moved boundary: only it and the labels beside it are drawn again; the waveform
+        # and spectrogram (the audio's, not the segmentation's) never are
+        moved = self.doc.moved
+        if moved is None or not self.tiers.boundary_moved(self.doc.segmentation, *moved):
+            self._set_limits()
+            self.tiers.set_segmentation(self.doc.segmentation, backend.doubtful_level())
         seg = self.doc.segmentation
         n_words = sum(1 for w in seg.labels("words") if w)
         n_phones = sum(1 for p in seg.labels("phones") if p)
@@ -459,9 +463,9 @@ class SegmentationPanel(QWidget):
         """The tier edited: the one of the chosen interval (phones by default)."""
         return self.tiers.selected[0] if self.tiers.selected else "phones"
 
-    def _edit(self, text: str, change) -> bool:
+    def _edit(self, text: str, change, moved: tuple[str, int] | None = None) -> bool:
         try:
-            self.doc.edit(text, change)
+            self.doc.edit(text, change, moved=moved)
         except (ValueError, OSError) as exc:
             self.ctx.messages.exception(exc, f"{text}: not done")
             self.tiers.redraw(*self.view_range())  # a refused drag goes back
@@ -478,7 +482,7 @@ class SegmentationPanel(QWidget):
         if self.view_settings.settings.snap and len(self.doc.samples):
             t = backend.nearest_zero_crossing(self.doc.samples, self.doc.sample_rate, t)
         return self._edit(f"move {tier} boundary to {t:.3f} s",
-                          lambda s: s.move_boundary(tier, index, t))
+                          lambda s: s.move_boundary(tier, index, t), moved=(tier, index))
 
     def _chosen(self, tier: str | None = None) -> int | None:
         """Index of the interval chosen in `tier` (the tier edited), else the one at the

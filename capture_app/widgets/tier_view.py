@@ -110,6 +110,8 @@ class TierPlot(pg.PlotItem):
         self.addItem(self._shade, ignoreBounds=True)
         self._span = (0.0, 1.0)
         self.lines: dict[tuple[str, int], BoundaryLine] = {}
+        self.texts: dict[tuple[str, int], pg.TextItem] = {}
+        self.redraws = 0     # whole redraws so far (for the benchmark and tests)
         self.vb.sigClicked.connect(self._clicked)
         self.vb.sigDoubleClicked.connect(self._double_clicked)
 
@@ -151,7 +153,9 @@ class TierPlot(pg.PlotItem):
     def redraw(self, t0: float, t1: float) -> None:
         """Show the boundaries and labels between `t0` and `t1` s."""
         self._span = (t0, t1)
+        self.redraws += 1
         self.lines = {}
+        self.texts = {}
         n_lines = n_texts = 0
         seg = self.segmentation
         xs, ys = [], []
@@ -194,6 +198,7 @@ class TierPlot(pg.PlotItem):
                         text.setText(labels[i])
                     text.setPos((max(a, t0) + min(b, t1)) / 2, (lo + hi) / 2)
                     text.show()
+                    self.texts[(tier, i)] = text
         for line in self._line_pool[n_lines:]:
             line.hide()
         for text in self._text_pool[n_texts:]:
@@ -212,6 +217,44 @@ class TierPlot(pg.PlotItem):
                                          brush=pg.mkBrush("#b9c8ec"), pen=pg.mkPen(None))
             self.vb.addItem(self._bars, ignoreBounds=True)
         self._draw_shade()
+
+    def boundary_moved(self, segmentation, tier: str, index: int) -> bool:
+        """Show `segmentation`, which differs from the one shown only by where boundary
+        `index` of `tier` is: that line, its neighbours' bounds and the two labels beside it
+        are moved, nothing else is drawn. False (nothing done) when more would change (the
+        boundary was not editable here, a label appears or goes): redraw then."""
+        t0, t1 = self._span
+        line = self.lines.get((tier, index))
+        if line is None or self.segmentation is None:
+            return False
+        times = segmentation.boundaries(tier)
+        labels = segmentation.labels(tier)
+        if len(times) != len(self.segmentation.boundaries(tier)):
+            return False
+        px_s = (t1 - t0) / max(self.vb.width(), 100.0) if t1 > t0 else 1.0
+        lo, hi = ROWS[tier]
+        places = []
+        for i in (index - 1, index):
+            if not 0 <= i < len(labels):
+                continue
+            a, b = float(times[i]), float(times[i + 1])
+            shown = bool(labels[i]) and (b - a) / px_s >= 6 and b > t0 and a < t1
+            if shown != ((tier, i) in self.texts):
+                return False
+            if shown:
+                places.append((self.texts[(tier, i)], (max(a, t0) + min(b, t1)) / 2))
+        self.segmentation = segmentation
+        conf = segmentation.confidence()
+        for k in (index - 1, index, index + 1):
+            other = self.lines.get((tier, k))
+            if other is not None:
+                doubtful = tier == "phones" and bool(conf[k] < self.doubt_level)
+                other.place(tier, k, float(times[k]), (times[k - 1] + 1e-4, times[k + 1] - 1e-4),
+                            doubtful)
+        for text, x in places:
+            text.setPos(x, (lo + hi) / 2)
+        self._draw_shade()
+        return True
 
     def _draw_shade(self) -> None:
         if self.selected is None or self.segmentation is None:

@@ -37,15 +37,21 @@ class FaceRelations:
     models : dict
         ``{(target, predictors): (B, scale)}``: ``B`` of shape ``(3 * len(predictors) + 1, 3)``
         maps ``[x_p1, y_p1, z_p1, ..., 1]`` to the target's position; ``scale`` is the
-        median distance (mm) of the training frames from the model.
+        median distance (mm) of the training frames from the model, NaN for a prior.
     """
 
     n_markers: int
     models: dict = field(default_factory=dict)
 
 
-def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2) -> FaceRelations:
+def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2,
+                       mirrors: tuple[tuple[int, int], ...] = ()) -> FaceRelations:
     """Models of every face marker from every subset of the others, on the `good` frames.
+
+    A marker of a mirror pair that has too few frames for a model of its own from its
+    mirror gets a prior one instead: its mirror reflected across the midsagittal plane
+    (``x -> -x``), offset by their mean difference over the frames there are. A prior
+    predicts (to tell which view is wrong) but flags nothing: its scale is NaN.
 
     Parameters
     ----------
@@ -56,6 +62,8 @@ def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2) ->
     trims : int
         Refits, each without the training frames farther than five times the median
         distance from the model (a wrong position the checks missed).
+    mirrors : tuple of (int, int)
+        Columns of markers that mirror each other (P2 and P2b).
 
     Returns
     -------
@@ -80,6 +88,16 @@ def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2) ->
                     scale = float(np.median(r[keep]))
                     keep = r <= 5.0 * max(scale, 1e-6)
                 out.models[(i, sub)] = (B, scale)
+    for a, b in mirrors:
+        for i, j in ((a, b), (b, a)):
+            if (i, (j,)) in out.models:
+                continue
+            B = np.zeros((4, 3))
+            B[:3] = np.diag([-1.0, 1.0, 1.0])
+            both = good[:, i] & good[:, j]
+            if both.any():
+                B[3] = np.mean(head[both, i] - head[both, j] @ B[:3], axis=0)
+            out.models[(i, (j,))] = (B, float("nan"))
     return out
 
 
@@ -105,7 +123,8 @@ def predict_face(rel: FaceRelations, head: np.ndarray, usable: np.ndarray
     pred : (n_frames, n_face, 3) ndarray
         NaN where no model's predictors are all usable.
     scale : (n_frames, n_face) ndarray
-        The chosen model's typical error (mm), NaN where there is no prediction.
+        The chosen model's typical error (mm), NaN where there is no prediction or it is
+        a prior's.
     """
     n, m = usable.shape
     pred = np.full((n, m, 3), np.nan)
@@ -113,7 +132,8 @@ def predict_face(rel: FaceRelations, head: np.ndarray, usable: np.ndarray
     usable = usable & np.isfinite(head[..., 0])
     done = np.zeros((n, m), bool)
     # models with more predictors first: the first that a frame can use is taken
-    for (i, sub), (B, sc) in sorted(rel.models.items(), key=lambda kv: -len(kv[0][1])):
+    for (i, sub), (B, sc) in sorted(rel.models.items(),
+                                    key=lambda kv: (-len(kv[0][1]), np.isnan(kv[1][1]))):
         rows = ~done[:, i] & usable[:, list(sub)].all(axis=1)
         if not rows.any():
             continue
@@ -144,14 +164,14 @@ def face_outliers(rel: FaceRelations, head: np.ndarray, usable: np.ndarray, *,
     pred : (n_frames, n_face, 3) ndarray
         From the usable positions that are not outliers (NaN: no model applies).
     limit : (n_frames, n_face) ndarray
-        The threshold (mm) of each prediction.
+        The threshold (mm) of each prediction (inf for a prior's).
     """
     n, m = usable.shape
     ok = usable & np.isfinite(head[..., 0])
     outlier = np.zeros((n, m), bool)
     for _ in range(max(m - 2, 1)):
         pred, scale = predict_face(rel, head, ok)
-        limit = np.maximum(floor_mm, factor * scale)
+        limit = np.where(np.isnan(scale), np.inf, np.maximum(floor_mm, factor * scale))
         with np.errstate(invalid="ignore"):
             ratio = np.linalg.norm(head - pred, axis=-1) / limit
         ratio = np.where(ok & np.isfinite(ratio), ratio, 0.0)
@@ -162,4 +182,5 @@ def face_outliers(rel: FaceRelations, head: np.ndarray, usable: np.ndarray, *,
         outlier[np.flatnonzero(hit), worst[hit]] = True
         ok[np.flatnonzero(hit), worst[hit]] = False
     pred, scale = predict_face(rel, head, ok)
-    return outlier, pred, np.maximum(floor_mm, factor * scale)
+    return outlier, pred, np.where(np.isnan(scale) & np.isfinite(pred[..., 0]), np.inf,
+                                   np.maximum(floor_mm, factor * scale))

@@ -106,3 +106,136 @@ def _far_from_the_others(uv, markers, frame, j, p, threshold_px) -> str | None:
         return None
     return (f"{markers[j]} placed {nearest:.0f} px from the nearest other marker of frame "
             f"{frame} (more than {allowed:.0f} px): is it the right marker and the right place?")
+
+
+# --- Plausibility of tracked positions in one view (no calibration needed) ---------------
+
+#: A sighting of at most this many frames ...
+BRIEF_FRAMES = 2
+#: ... between gaps of at least this many frames on both sides cannot be followed.
+BRIEF_GAP = 3
+#: A fill whose cubic spline departs from the straight line between its ends by more
+#: than this (pixels) is a guess across a fast movement.
+FILL_BEND_PX = 2.0
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Labels of the runs of consecutive True frames of each column of `mask`
+    ``(n_frames, n_markers)``."""
+    from scipy.ndimage import label
+
+    return label(mask, structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
+
+
+def brief_sightings(observed: np.ndarray, *, max_frames: int = BRIEF_FRAMES,
+                    min_gap: int = BRIEF_GAP) -> np.ndarray:
+    """Observations in runs of at most `max_frames` frames with at least `min_gap` frames
+    not observed on both sides: a marker that flickers in and out of view, found again each
+    time with a grown gate and followed by nothing that could confirm it (on the simulated
+    tuning scenes more than half of such sightings are another dot).
+
+    Parameters
+    ----------
+    observed : (n_frames, n_markers) bool ndarray
+        Measured positions (not missing, not filled).
+    max_frames, min_gap : int
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+
+    Examples
+    --------
+    >>> seen = np.array([1, 1, 1, 0, 0, 0, 1, 0, 0, 0, 1, 1, 1], bool)[:, None]
+    >>> np.flatnonzero(brief_sightings(seen)[:, 0]).tolist()
+    [6]
+    """
+    observed = np.asarray(observed, bool)
+    n = observed.shape[0]
+    runs, count = _runs(observed)
+    if count == 0:
+        return np.zeros_like(observed)
+    idx = np.arange(count + 1)
+    frames = np.broadcast_to(np.arange(n)[:, None], observed.shape)
+    first = np.full(count + 1, n)
+    last = np.full(count + 1, -1)
+    np.minimum.at(first, runs.ravel(), frames.ravel())
+    np.maximum.at(last, runs.ravel(), frames.ravel())
+    col = np.zeros(count + 1, int)
+    col[runs.ravel()] = np.broadcast_to(np.arange(observed.shape[1]), observed.shape).ravel()
+    # frames since the previous sighting and until the next, per column
+    before = _gap_before(observed)
+    after = _gap_before(observed[::-1])[::-1]
+    ok = idx > 0
+    ok &= (last - first + 1) <= max_frames
+    fr_first, fr_last = first.clip(0, n - 1), last.clip(0, n - 1)
+    ok &= (first >= min_gap) & (before[fr_first, col] >= min_gap)
+    ok &= (last <= n - 1 - min_gap) & (after[fr_last, col] >= min_gap)
+    ok[0] = False
+    return ok[runs]
+
+
+def _gap_before(observed: np.ndarray) -> np.ndarray:
+    """``(n_frames, n_markers)`` frames not observed just before each frame (up to the start)."""
+    frames = np.arange(observed.shape[0])[:, None]
+    seen_at = np.maximum.accumulate(np.where(observed, frames, -1), axis=0)
+    prev = np.vstack([np.full((1, observed.shape[1]), -1), seen_at[:-1]])
+    return frames - prev - 1
+
+
+def fills_from_doubtful(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
+    """Filled runs whose observation just before or just after is doubtful: the fill was
+    interpolated from it. Both ``(n_frames, n_markers)`` bool; returns the same shape."""
+    filled = np.asarray(filled, bool)
+    doubtful = np.asarray(doubtful, bool)
+    runs, count = _runs(filled)
+    if count == 0:
+        return np.zeros_like(filled)
+    near = np.zeros_like(doubtful)
+    near[1:] |= doubtful[:-1]
+    near[:-1] |= doubtful[1:]
+    keep = np.zeros(count + 1, bool)
+    keep[np.unique(runs[filled & near])] = True
+    keep[0] = False
+    return keep[runs]
+
+
+def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND_PX
+               ) -> np.ndarray:
+    """Filled runs whose positions depart from the straight line between the observations
+    at their ends by more than `bend_px`: the spline guessed across a fast, curving
+    movement, and nothing says the marker went that way.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    filled : (n_frames, n_markers) bool ndarray
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+    """
+    uv = np.asarray(uv, float)
+    filled = np.asarray(filled, bool)
+    n = filled.shape[0]
+    runs, count = _runs(filled)
+    out = np.zeros_like(filled)
+    if count == 0:
+        return out
+    frames, cols = np.nonzero(filled)
+    lab = runs[frames, cols]
+    first = np.full(count + 1, n)
+    last = np.full(count + 1, -1)
+    np.minimum.at(first, lab, frames)
+    np.maximum.at(last, lab, frames)
+    a, b = first[lab] - 1, last[lab] + 1
+    inside = (a >= 0) & (b < n)
+    a, b = a.clip(0, n - 1), b.clip(0, n - 1)
+    w = ((frames - a) / np.maximum(b - a, 1))[:, None]
+    line = (1 - w) * uv[a, cols] + w * uv[b, cols]
+    dev = np.linalg.norm(uv[frames, cols] - line, axis=-1)
+    far = inside & (dev > bend_px)
+    keep = np.zeros(count + 1, bool)
+    keep[np.unique(lab[far])] = True
+    keep[0] = False
+    return keep[runs]

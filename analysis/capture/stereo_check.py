@@ -33,6 +33,7 @@ from scipy.ndimage import label, median_filter
 
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
+from analysis.capture.plausible import bent_fills, brief_sightings, fills_from_doubtful
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
 from analysis.settings import setting, validate
@@ -67,6 +68,10 @@ class StereoCheckSettings:
     rigid_px : float
         Largest distance (each view) of a helmet point from the projection of where the
         frame's head pose puts it (the helmet is rigid).
+    helmet_dot_px : float
+        A face marker closer than this to where the head pose projects a helmet point took
+        the helmet's dot (within `rigid_px` where the views disagree or one view alone
+        sees it).
     face_factor, face_floor_mm : float
         A face marker is doubtful in a view where it lies farther from the projection of
         its position predicted from the other face markers
@@ -84,6 +89,8 @@ class StereoCheckSettings:
     max_predict_gap: int = setting(25, low=1, unit="frames", label="longest 3D prediction gap")
     rigid_px: float = setting(3.0, above=0, unit="px",
                               label="largest helmet point distance from the head pose")
+    helmet_dot_px: float = setting(1.0, above=0, unit="px",
+                                   label="face marker on a helmet dot within")
     face_factor: float = setting(8.0, above=0, label="face model error factor")
     face_floor_mm: float = setting(3.0, above=0, unit="mm", label="least face model tolerance")
 
@@ -108,9 +115,11 @@ class StereoCheck:
     refound, relinked : dict of int
         Per view, positions found again where none was, and replaced.
     reasons : dict of int
-        Marker-frames failing each check (``residual``, ``rigid``, ``face_model``,
-        ``jump``, ``speed``, ``region``, ``lips_crossed``, ``next_to_doubtful``: a filled
-        position interpolated from a doubtful one).
+        Marker-frames failing each check (``residual``, ``rigid``, ``on_helmet_dot``, ``face_model``,
+        ``jump``, ``speed``, ``region``, ``lips_crossed``, ``brief``: a sighting of a
+        flickering marker, ``bent_fill``: a fill guessed across a curving movement,
+        ``next_to_doubtful``: a fill interpolated from a doubtful position; see
+        :mod:`analysis.capture.plausible`).
     """
 
     uv: dict
@@ -213,10 +222,12 @@ MIRRORS = (("P2", "P2b"),)
 
 def _single_view_points(head: np.ndarray, obs: np.ndarray, observed: np.ndarray,
                         group: CameraGroup, R: np.ndarray, t: np.ndarray,
-                        markers: list[str], s: StereoCheckSettings) -> np.ndarray:
+                        markers: list[str], s: StereoCheckSettings,
+                        exclude: np.ndarray | None = None) -> np.ndarray:
     """`head` with the markers one view alone saw placed on that view's ray, at the point
     nearest where the marker should be (its 3D prediction from the frames around, else its
-    median head-frame position, else its mirror's), so that the face checks see them too."""
+    median head-frame position, else its mirror's), so that the face checks see them too.
+    Positions `exclude` (already doubtful) predict nothing."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         centre = np.nanmedian(head, axis=0)                        # (m, 3)
@@ -229,6 +240,8 @@ def _single_view_points(head: np.ndarray, obs: np.ndarray, observed: np.ndarray,
             if not np.isfinite(centre[ia, 0]):
                 centre[ia] = centre[ib] * flip
     consistent = np.isfinite(head[..., 0])
+    if exclude is not None:
+        consistent &= ~exclude
     ref = _interpolate(head, consistent, s.max_predict_gap)
     ref = np.where(np.isfinite(ref), ref, centre[None])
     out = head.copy()
@@ -319,13 +332,24 @@ def _rigid_failures(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.nd
         return np.linalg.norm(obs - group.project(world), axis=-1) > limit_px
 
 
+def _helmet_dot_distance(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
+                         model: np.ndarray) -> np.ndarray:
+    """``(n_views, n_frames, n_markers)`` distance (px, inf where unknown) of positions `obs`
+    ``(n_views, n_frames, n_markers, 2)`` from the nearest helmet point where the frame's
+    head pose projects it."""
+    world = np.einsum("nij,pj->npi", R, model) + t[:, None]
+    proj = group.project(world)                                # (views, frames, refs, 2)
+    d = np.linalg.norm(obs[:, :, :, None] - proj[:, :, None], axis=-1)
+    return np.nan_to_num(d, nan=np.inf).min(axis=-1)
+
+
 def _px_per_mm(camera, world: np.ndarray) -> np.ndarray:
     """Pixels per millimetre (across the ray) at world points ``(..., 3)``."""
     depth = np.linalg.norm(world - camera.center, axis=-1)
     return float(camera.K[0, 0]) / depth
 
 
-def _face_model_failures(group, obs, uv, flags, head, R, t, face, observed, s):
+def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, observed, s):
     """Per view, face positions (observed or filled) farther from the projection of their
     prediction from the other face markers than the model allows, and that distance (px)."""
     from analysis.capture.face_relations import face_outliers, fit_face_relations
@@ -334,8 +358,12 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, observed, s):
     usable = np.isfinite(hf[..., 0])
     n_views = len(group)
     hit = np.zeros((n_views,) + usable.shape, bool)
+    ratio = np.full((n_views,) + usable.shape, np.nan)
     dist = np.full((n_views,) + usable.shape, np.nan)
-    rel = fit_face_relations(hf, usable)
+    names = [markers[j] for j in face]
+    mirrors = tuple((names.index(a), names.index(b)) for a, b in MIRRORS
+                    if a in names and b in names)
+    rel = fit_face_relations(hf, usable, mirrors=mirrors)
     if not rel.models:
         return hit, dist
     _, pred, limit = face_outliers(rel, hf, usable, factor=s.face_factor,
@@ -346,29 +374,14 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, observed, s):
             np.isfinite(uv[group.names[k]][:, face, 0])
         d = np.linalg.norm(uv[group.names[k]][:, face] - cam.project(world), axis=-1)
         with np.errstate(invalid="ignore"):
-            hit[k] = have & (d > limit * _px_per_mm(cam, world))
+            ratio[k] = np.where(have, d / (limit * _px_per_mm(cam, world)), np.nan)
         dist[k] = np.where(observed[k][:, face], d, np.nan)
+    ratio = np.nan_to_num(ratio)
+    # a wrong dot in one view leaves the other near the prediction; both views off alike
+    # is more likely the model's own error, doubted only when twice as far
+    both = (ratio > 1.0).all(axis=0)
+    hit = (ratio > 1.0) & ~both[None] | (ratio > 2.0) & both[None]
     return hit, dist
-
-
-def _next_to_doubtful(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
-    """``(n_views, n_frames, n_markers)`` filled runs whose observation just before or just
-    after is doubtful (the fill was interpolated from it)."""
-    out = np.zeros_like(filled)
-    for k in range(filled.shape[0]):
-        runs, count = label(filled[k], structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
-        if count == 0:
-            continue
-        before = np.zeros_like(doubtful[k])
-        before[1:] = doubtful[k][:-1]
-        after = np.zeros_like(doubtful[k])
-        after[:-1] = doubtful[k][1:]
-        touched = np.unique(runs[filled[k] & (before | after)])
-        keep = np.zeros(count + 1, bool)
-        keep[touched] = True
-        keep[0] = False
-        out[k] = keep[runs]
-    return out
 
 
 def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
@@ -419,8 +432,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     world, res = reproject_residuals(group, obs)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
-    reasons = dict.fromkeys(("residual", "rigid", "face_model", "jump", "speed", "region",
-                             "lips_crossed", "next_to_doubtful"), 0)
+    reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
+                             "lips_crossed", "brief", "bent_fill", "next_to_doubtful"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -447,10 +460,16 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         reasons["rigid"] = int(rigid.any(axis=0).sum())
         for k in range(len(views)):
             bad[k][:, refs] |= rigid[k]
+        # a face marker on a helmet point's dot took the wrong dot
+        near = _helmet_dot_distance(group, obs[:, :, face], R, t, model)
+        lone = (disagree | ~observed.all(axis=0))[:, face]
+        on = (near < s.helmet_dot_px) | ((near < s.rigid_px) & lone[None])
+        reasons["on_helmet_dot"] = int(on.any(axis=0).sum())
+        bad[:, :, face] |= on
         # the face: each marker where the others put it
         if len(face) >= 2:
             hit, fdev = _face_model_failures(group, obs, out_uv, out_fl, head, R, t, face,
-                                             observed, s)
+                                             markers, observed, s)
             reasons["face_model"] = int(hit.any(axis=0).sum())
             bad[:, :, face] |= hit
             dev[:, :, face] = np.where(np.isfinite(fdev), fdev, dev[:, :, face])
@@ -459,11 +478,15 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # 1. the views disagree: blame the view farther from where it should be
     worse = dev >= 2.0 * dev[::-1]
     neither = ~worse[0] & ~worse[1]
-    bad |= disagree[None] & (worse | neither[None])
+    blame = disagree[None] & (worse | neither[None])
+    sure = bad & ~bad[::-1]                     # wrong by another check, the other view not
+    blame = np.where(disagree[None] & sure.any(axis=0)[None], sure, blame)
+    bad |= blame
 
     # 2. the face in the head frame
     if face and np.isfinite(R[:, 0, 0]).any():
-        head = _single_view_points(head, obs, observed, group, R, t, markers, s)
+        head = _single_view_points(head, obs, observed, group, R, t, markers, s,
+                                   exclude=bad.any(axis=0))
     if face and np.isfinite(head).any():
         hf = head[:, face]
         seen = np.isfinite(hf[..., 0])
@@ -548,8 +571,16 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         _, res_all = reproject_residuals(group, both)
         bad |= filled & (res_all > s.max_residual_px)[None]
         reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
-    # a filled position interpolated from a doubtful one is no better
-    nxt = _next_to_doubtful(filled, bad & observed)
+    # a marker that flickers: a brief sighting between gaps cannot be confirmed
+    brief = np.stack([brief_sightings(observed[k]) for k in range(len(views))])
+    reasons["brief"] = int((brief & ~bad).any(axis=0).sum())
+    bad |= brief
+    # a fill guessed across a curving movement, or interpolated from a doubtful position
+    bent = np.stack([bent_fills(out_uv[v], filled[k]) for k, v in enumerate(views)])
+    reasons["bent_fill"] = int((bent & ~bad).any(axis=0).sum())
+    bad |= bent
+    nxt = np.stack([fills_from_doubtful(filled[k], bad[k] & observed[k])
+                    for k in range(len(views))])
     reasons["next_to_doubtful"] = int((nxt & ~bad).any(axis=0).sum())
     bad |= nxt
     bad &= ~manual

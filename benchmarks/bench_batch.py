@@ -12,7 +12,8 @@ process (so each pays its own imports and warm-up, as a real run does):
 - ``serial 1 cpu``: the same, the process kept to one CPU (what one core does);
 - ``pool 1`` / ``pool 2``: the local process pool with 1 and 2 workers;
 - ``dask 2``: a 2-worker ``LocalCluster`` (processes, 1 thread each, started in the same
-  process), its seconds with and without the cluster's start.
+  process), its seconds with and without the cluster's start; ``dask 2 no profiler`` the
+  same with the workers' statistical profiler off (``distributed.worker.profile.enabled``).
 
 For each it prints the wall seconds and the speed-up against ``serial`` and ``serial 1
 cpu``, and the CPU seconds spent inside the tasks (summed over sessions; when the sum grows
@@ -46,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 from analysis.simulate.scenes import TUNING_SCENES  # noqa: E402
 
 VISEMES = str(Path(sys.executable).parent / "visemes")
-CONFIGS = ("serial", "serial 1 cpu", "pool 1", "pool 2", "dask 2")
+CONFIGS = ("serial", "serial 1 cpu", "pool 1", "pool 2", "dask 2", "dask 2 no profiler")
 
 
 def simulate(cache: Path, n: int, words: str) -> list[Path]:
@@ -102,8 +103,11 @@ def one(config: str, manifest: str) -> dict:
     elif config.startswith("pool"):
         result = run_pool(corpus, steps, db, workers=int(config.split()[1]))
     else:
+        import dask
         from dask.distributed import Client, LocalCluster
 
+        if config.endswith("no profiler"):  # Dask's statistical profiler samples every 10 ms
+            dask.config.set({"distributed.worker.profile.enabled": False})
         with LocalCluster(n_workers=int(config.split()[1]), threads_per_worker=1,
                           processes=True, dashboard_address=None) as cluster, \
                 Client(cluster) as client:

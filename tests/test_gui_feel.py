@@ -141,3 +141,40 @@ def test_playback_decodes_off_the_gui_thread_and_draws_what_arrives(qtbot, tmp_p
     assert drawn == sorted(drawn) and drawn[-1] == 6
     assert win.view.panes["left"].image.image is None  # left recorded 0..4 only
     assert win.view.panes["right"].image.image is not None
+
+
+def test_playback_strides_evenly_when_frames_arrive_late(qtbot):
+    """Views that draw a frame only once it is decoded (set_frame returns at once) report
+    each drawing: playback measures from the tick that asked for a frame to its drawing,
+    and drops frames evenly when that is longer than a frame period."""
+    from capture_app.models.timeline import FrameModel
+
+    frames = FrameModel(n_frames=1000, fps=50.0)
+    now = [0.0]
+    frames._elapsed_ms = lambda: now[0]
+    drawn, strides = [], []
+    busy = {"frame": None, "done": 0.0, "next": None}
+
+    def asked(frame):  # one decoder, 50 ms a frame; a newer request replaces a waiting one
+        if busy["frame"] is None:
+            busy.update(frame=frame, done=now[0] + 50.0)
+        else:
+            busy["next"] = frame
+
+    frames.frameChanged.connect(asked)
+    frames.strideChanged.connect(strides.append)
+    frames.set_playing(True)
+    for _ in range(1000):
+        now[0] += 5.0
+        if busy["frame"] is not None and busy["done"] <= now[0]:
+            frame, waiting = busy["frame"], busy["next"]
+            busy.update(frame=waiting, done=now[0] + 50.0, next=None)
+            drawn.append(frame)
+            frames.frame_drawn(frame)
+        frames._tick()
+    frames.set_playing(False)
+    assert strides and strides[-1] == 3
+    tail = drawn[-20:]
+    assert set(b - a for a, b in zip(tail, tail[1:])) == {3}  # evenly
+    # on time: what is drawn last was due on the clock within two strides
+    assert abs(drawn[-1] - now[0] * 50 / 1000) <= 2 * 3

@@ -41,6 +41,8 @@ class FrameModel(QObject):
         self.realtime = True
         self.stride = 1
         self._cost_ms = 0.0  # smoothed time to show one frame during playback
+        self._reports = False  # the views say when they drew a frame (frame_drawn)
+        self._asked: dict[int, float] = {}  # frames playback asked for, not drawn yet: when
         self._elapsed_ms = self._clock.elapsed  # (a test may give a clock of its own)
         self._t0 = 0
         self._update_interval()
@@ -114,6 +116,7 @@ class FrameModel(QObject):
                 self.set_frame(0)
             self._play_from = self._frame
             self._cost_ms = 0.0
+            self._asked: dict[int, float] = {}
             self._set_stride(1)
             self._clock.start()
             self._t0 = self._elapsed_ms()
@@ -149,7 +152,6 @@ class FrameModel(QObject):
         if not self.realtime:
             self.set_frame(self._frame + 1)
             return
-        period = 1000.0 / self._fps
         due = int((self._elapsed_ms() - self._t0) * self._fps / 1000.0)
         step = self.stride
         target = self._play_from + (due // step) * step
@@ -166,8 +168,35 @@ class FrameModel(QObject):
             self._set_stride(step)
         target = min(target, self._n_frames - 1)
         before = self._elapsed_ms()
+        if self._reports:
+            # views that draw a frame once it is decoded say when (frame_drawn): a frame
+            # asked for before this one and not drawn yet is at least this late
+            late = [before - t for f, t in self._asked.items() if f < target]
+            self._asked = {f: t for f, t in self._asked.items() if f >= target}
+            self._asked[target] = before
+            self.set_frame(target)
+            if late:
+                self._note_cost(float(max(late)))
+            return
         self.set_frame(target)
-        cost = float(self._elapsed_ms() - before)
+        self._note_cost(float(self._elapsed_ms() - before))
+
+    def frame_drawn(self, frame: int) -> None:
+        """The views drew `frame`. Views that draw a frame during playback only once it is
+        decoded (maybe after the next tick) call this: playback then measures the cost of
+        showing a frame from the tick that asked for it to its drawing, not by the time
+        ``set_frame`` took."""
+        if not self._playing:
+            return
+        self._reports = True
+        asked = self._asked.pop(frame, None)
+        if asked is not None:
+            self._note_cost(float(self._elapsed_ms() - asked))
+
+    def _note_cost(self, cost: float) -> None:
+        """Take one measured cost of showing a frame (ms) into the stride."""
+        period = 1000.0 / self._fps
+        step = self.stride
         self._cost_ms = cost if self._cost_ms == 0.0 else 0.8 * self._cost_ms + 0.2 * cost
         # hysteresis: a little slack before dropping more, and before dropping fewer
         want = max(1, int(self._cost_ms / (0.9 * period)) + 1) if self._cost_ms > 0.9 * period \

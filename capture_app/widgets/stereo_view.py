@@ -486,6 +486,8 @@ class StereoView(QWidget):
             else:
                 pane.show(image, layers.get(view, {}), token, note)
         self.repainted.emit(frame)
+        if self.frames.playing:
+            self.frames.frame_drawn(frame)  # playback's stride follows what drawing costs
         step = frame - self._last_frame
         self._last_frame = frame
         now = time.perf_counter()

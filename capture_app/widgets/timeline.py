@@ -100,6 +100,7 @@ class TimelineWidget(QWidget):
         frames.rangeChanged.connect(self._range_changed)
         frames.playingChanged.connect(self._playing_changed)
         frames.strideChanged.connect(self._stride_changed)
+        self._said_stride = 1  # the longest stride said in the messages in this playback
         session.opened.connect(self._build_offsets)
         session.closed.connect(self._build_offsets)
         session.offsetsChanged.connect(self._offsets_changed)
@@ -145,11 +146,15 @@ class TimelineWidget(QWidget):
         self._show_frame()
 
     def _stride_changed(self, stride: int) -> None:
-        """Say that playback drops frames (evenly), and how many."""
+        """Say that playback drops frames (evenly), and how many: in the button's tooltip
+        each time, in the messages when it drops more than it said before in this playback."""
         if stride > 1:
             shown = self.frames.fps / stride
             self.play.setToolTip(f"Play / pause (Space): playing every {_nth(stride)} frame "
                                  f"({shown:.0f} of {self.frames.fps:g} frames a second)")
+            if stride <= self._said_stride:
+                return
+            self._said_stride = stride
             self.messages.info(f"playback shows every {_nth(stride)} frame, evenly ({shown:.0f} of "
                                f"{self.frames.fps:g} a second): drawing a frame with the panels "
                                f"open takes longer than a frame period (close panels to see more)")
@@ -157,6 +162,8 @@ class TimelineWidget(QWidget):
             self.play.setToolTip("Play / pause (Space)")
 
     def _playing_changed(self, playing: bool) -> None:
+        if playing:
+            self._said_stride = 1
         icon = QStyle.StandardPixmap.SP_MediaPause if playing else QStyle.StandardPixmap.SP_MediaPlay
         self.play.setIcon(self.style().standardIcon(icon))
 

@@ -221,3 +221,68 @@ def test_deformer_steps_like_deform(face):
         np.testing.assert_allclose(step(anim.displacements()[k], rows[k]), frames[k], atol=1e-5)
     with pytest.raises(WorkbenchError, match="a frame takes"):
         step(np.zeros((3, 3)), rows[0])
+
+
+def test_every_call_gives_the_same_bits(face):
+    """The kernel on arrays as they come (a Deformer step, one frame, frames, into out=)
+    and the long way round (other dtypes and layouts, lists, a TMJMotion) agree to the bit."""
+    from analysis.animation.deform import Deformer
+    mesh, w = face
+    anim = make_animation(n=7, seed=5)
+    disp = anim.displacements()
+    rows = np.stack([anim.tmj.rotation_angle, anim.tmj.ty, anim.tmj.tz], axis=1)
+    frames = np.array(deform(w, disp, anim.tmj))
+    np.testing.assert_array_equal(deform(w, disp, rows), frames)
+    out = np.full((7, 3, mesh.n_vertices), np.nan, dtype=np.float32)
+    np.testing.assert_array_equal(deform(w, disp, rows, out=out), frames)
+    np.testing.assert_array_equal(out.transpose(0, 2, 1), frames)
+    np.testing.assert_array_equal(deform(w, disp[::2], rows[::2]), frames[::2])     # strided
+    step = Deformer(w)
+    for k in range(7):
+        np.testing.assert_array_equal(deform(w, disp[k], rows[k]), frames[k])
+        np.testing.assert_array_equal(deform(w, disp[k:k + 1], rows[k:k + 1]), frames[k:k + 1])
+        np.testing.assert_array_equal(step(disp[k], rows[k]), frames[k])
+    np.testing.assert_array_equal(step(disp[3].tolist(), rows[3].tolist()), frames[3])
+    np.testing.assert_array_equal(step(disp[4].astype(np.float32), rows[4]), deform(
+        w, disp[4].astype(np.float32).astype(float), rows[4]))
+    np.testing.assert_array_equal(step(np.asfortranarray(disp[2]), rows[2]), frames[2])
+    assert step.vertices.shape == (mesh.n_vertices, 3)
+    np.testing.assert_array_equal(step.vertices, frames[2])
+
+
+def test_bad_calls_are_said_on_every_path(face):
+    from analysis.animation.deform import Deformer
+    mesh, w = face
+    n = mesh.n_vertices
+    with pytest.raises(WorkbenchError, match="frames"):
+        deform(w, np.zeros((4, 3)), np.zeros((2, 3)))
+    with pytest.raises(WorkbenchError, match="out must be"):
+        deform(w, np.zeros((2, 4, 3)), np.zeros((2, 3)), out=np.empty((2, 3, n + 1), np.float32))
+    with pytest.raises(WorkbenchError, match="out must be"):
+        deform(w, np.zeros((2, 4, 3)), np.zeros((2, 3)), out=np.empty((2, 3, n)))      # float64
+    with pytest.raises(WorkbenchError, match="out must be"):
+        deform(w, np.zeros((4, 3)), np.zeros(3), out=np.empty((2, 3, n), np.float32))
+    with pytest.raises(WorkbenchError, match="displacements"):
+        deform(w, np.zeros((2, 4, 2)), np.zeros((2, 3)))
+    step = Deformer(w)
+    with pytest.raises(WorkbenchError, match="a frame takes"):
+        step(np.zeros((4, 3)), np.zeros(2))
+
+
+def test_deformer_without_the_compiled_path(face):
+    """Unsorted vertices (no compiled path): the Deformer steps by the matrix product."""
+    from analysis.animation.deform import Deformer
+    from analysis.animation.regions import face_weights
+    w_raw = face_weights(fm.prepare_face(REST), CENTRE)
+    anim = make_animation(n=3, seed=1)
+    rows = np.stack([anim.tmj.rotation_angle, anim.tmj.ty, anim.tmj.tz], axis=1)
+    frames = deform(w_raw, anim.displacements(), anim.tmj)
+    step = Deformer(w_raw)
+    np.testing.assert_allclose(step(anim.displacements()[2], rows[2]), frames[2], atol=1e-5)
+
+
+def test_padded_rows():
+    from analysis.animation.deform import _row_stride
+    for n in (1, 15, 16, 2102, 47098, 1024 * 16):
+        m = _row_stride(n)
+        assert n <= m < n + 1040 and m % 16 == 0 and (4 * m) % 4096 == 576

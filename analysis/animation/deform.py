@@ -17,8 +17,10 @@ skinning, so the export reproduces it exactly (:mod:`analysis.animation.gltf`).
 
 Per frame the whole mesh is one ``(3, 12) @ (12, n)`` product (:attr:`FaceWeights.basis`),
 or, for a mesh whose vertices are sorted by what moves them (the meshes of
-:func:`analysis.animation.face.face_for`), one pass of a compiled kernel (numba) over
-six contiguous vertex groups with the jaw and two lip displacements each.
+:func:`analysis.animation.face.face_for`), one pass of a compiled kernel (numba,
+:mod:`analysis.animation._deform_kernels`) over six contiguous vertex groups with the jaw
+and two lip displacements each. A :class:`Deformer` step, and :func:`deform` given
+contiguous float64 arrays, is one call of that kernel on the arrays as they come.
 """
 
 from __future__ import annotations
@@ -116,56 +118,48 @@ def frame_parameters(weights: FaceWeights, displacements: np.ndarray,
 
 @lru_cache(maxsize=1)
 def _compiled():
-    """The compiled kernel (numba), or None where numba is not installed.
-
-    Per frame it computes the jaw's rotation and translation and the lip displacements
-    of the six vertex groups (:attr:`FaceWeights.group`) from the marker displacements,
-    then every vertex in one pass: ``v + w (R v + C - R C + T - v) + k_own a + k_corner b``
-    with ``(a, b)`` its group's displacements (P1 and P2 or P2b from rest in the upper
-    region; in the lower region P3 and P2 or P2b minus where the jaw alone takes them,
-    ``P(t) - J(P(t0))``, which is the jaw's rotation of their pre-skin displacement).
-    """
+    """The compiled kernels (:mod:`analysis.animation._deform_kernels`, numba), or None
+    where numba is not installed."""
     try:
-        from numba import njit
+        from analysis.animation import _deform_kernels
     except ImportError:                                   # pragma: no cover
         return None
+    return _deform_kernels
 
-    @njit(cache=True, fastmath=True, boundscheck=False, nogil=True)
-    def kernel(cols, starts, disp, tmj, rest, centre, out):   # pragma: no cover (compiled)
-        lips = np.zeros((6, 2, 3), dtype=np.float32)
-        for f in range(tmj.shape[0]):
-            c64, s64 = np.cos(tmj[f, 0]), np.sin(tmj[f, 0])
-            cy64 = centre[1] - (c64 * centre[1] - s64 * centre[2]) + tmj[f, 1]
-            cz64 = centre[2] - (s64 * centre[1] + c64 * centre[2]) + tmj[f, 2]
-            cs, sn, cy, cz = np.float32(c64), np.float32(s64), np.float32(cy64), np.float32(cz64)
-            for j in range(3):
-                sign = -1.0 if j == 0 else 1.0
-                lips[2, 0, j] = disp[f, 0, j]                 # upper left: P1, P2
-                lips[2, 1, j] = disp[f, 1, j]
-                lips[3, 0, j] = disp[f, 0, j]                 # upper right: P1, P2b
-                lips[3, 1, j] = sign * disp[f, 1, j]
-            for g, m, k, sign in ((4, 2, 0, 1.0), (4, 1, 1, 1.0), (5, 2, 0, 1.0), (5, 4, 1, -1.0)):
-                src = 1 if m == 4 else m                      # P2b follows P2 mirrored
-                px, py, pz = rest[m, 0], rest[m, 1], rest[m, 2]
-                lips[g, k, 0] = sign * disp[f, src, 0]
-                lips[g, k, 1] = py + disp[f, src, 1] - (c64 * py - s64 * pz + cy64)
-                lips[g, k, 2] = pz + disp[f, src, 2] - (s64 * py + c64 * pz + cz64)
-            for g in range(6):
-                ax, ay, az = lips[g, 0, 0], lips[g, 0, 1], lips[g, 0, 2]
-                bx, by, bz = lips[g, 1, 0], lips[g, 1, 1], lips[g, 1, 2]
-                lo, hi = starts[g], starts[g + 1]
-                # slices with loops from 0: numba then knows no index is negative and the
-                # loop vectorises
-                X, Y, Z = cols[0, lo:hi], cols[1, lo:hi], cols[2, lo:hi]
-                W, K0, K1 = cols[3, lo:hi], cols[4, lo:hi], cols[5, lo:hi]
-                OX, OY, OZ = out[f, 0, lo:hi], out[f, 1, lo:hi], out[f, 2, lo:hi]
-                for i in range(X.shape[0]):
-                    x, y, z, w, p, q = X[i], Y[i], Z[i], W[i], K0[i], K1[i]
-                    OX[i] = x + p * ax + q * bx
-                    OY[i] = y + w * (cs * y - sn * z + cy - y) + p * ay + q * by
-                    OZ[i] = z + w * (sn * y + cs * z + cz - z) + p * az + q * bz
 
-    return kernel
+_UNSET = object()
+
+
+def _row_stride(n: int) -> int:
+    """Padded row length for ``n`` float32 vertices: a multiple of 16 whose byte length is
+    576 past a multiple of 4096, so the kernel's nine rows (six read, three written) do not
+    share 4 KiB offsets (4K aliasing stalls loads behind stores: a 47k-vertex frame took
+    1.5x as long with rows 4 KiB apart)."""
+    m = -(-n // 16) * 16
+    return m + ((576 - 4 * m) % 4096) // 4
+
+
+def _packed(weights: FaceWeights):
+    """The compiled path's inputs for `weights`, computed once and kept on them: the
+    kernels, the float64 constants (markers at rest, TMJ centre, group starts, vertex
+    count) and the columns with padded rows; None without the compiled path (numba
+    missing, vertices not sorted by group)."""
+    try:
+        return weights.__dict__["_deform_packed"]
+    except KeyError:
+        pass
+    kernels = _compiled() if weights.sorted else None
+    packed = None
+    if kernels is not None:
+        n = weights.n_vertices
+        k = np.concatenate([np.asarray(weights.marker_rest, dtype=float).ravel(),
+                            np.asarray(weights.centre, dtype=float),
+                            weights.starts.astype(float)])
+        cols = np.zeros((6, _row_stride(n)), dtype=np.float32)
+        cols[:, :n] = weights.columns
+        packed = (kernels.step, kernels.batch, k, cols, n)
+    weights.__dict__["_deform_packed"] = packed       # frozen: as functools.cached_property
+    return packed
 
 
 def _tmj_rows(tmj: TMJMotion | np.ndarray, n_frames: int | None) -> np.ndarray:
@@ -206,18 +200,39 @@ def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.
     (n_frames, n_vertices, 3) float32 ndarray, or (n_vertices, 3) for a single frame
         Head frame, mm (a view of a coordinates-first buffer).
     """
-    d, single = _as_frames(displacements)
+    packed = weights.__dict__.get("_deform_packed", _UNSET) if compiled else None
+    if packed is _UNSET:
+        packed = _packed(weights)
+    if packed is not None and type(displacements) is np.ndarray and type(tmj) is np.ndarray:
+        # arrays as they come: the kernels take only contiguous float64 in and float32 out
+        # (TypeError otherwise) and check the shapes (ValueError); both go the long way
+        step, batch, k, cols, n = packed
+        try:
+            if displacements.ndim == 2:
+                t = tmj if tmj.ndim == 1 or len(tmj) != 1 else tmj[0]
+                if out is None:
+                    buffer = np.empty((3, n), dtype=np.float32)
+                    step(displacements, t, k, cols, buffer)
+                    return buffer.T
+                buffer = out[0] if len(out) == 1 else None
+                step(displacements, t, k, cols, buffer)
+                return buffer.T
+            buffer = np.empty((len(displacements), 3, n), dtype=np.float32) if out is None else out
+            batch(displacements, tmj, k, cols, buffer)
+            return buffer.transpose(0, 2, 1)
+        except (TypeError, ValueError):
+            pass
     n = weights.n_vertices
+    d, single = _as_frames(displacements)
     if out is None:
         out = np.empty((len(d), 3, n), dtype=np.float32)
     elif out.shape != (len(d), 3, n) or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise WorkbenchError(f"out must be a contiguous float32 ({len(d)}, 3, {n}) array")
-    kernel = _compiled() if compiled and weights.sorted else None
-    if kernel is not None:
-        rows = _tmj_rows(tmj, len(d))
-        kernel(weights.columns, weights.starts, d, rows, weights.marker_rest, weights.centre, out)
+    rows = _tmj_rows(tmj, len(d))
+    if packed is not None:
+        packed[1](d, rows, packed[2], packed[3], out)
     else:
-        P = frame_parameters(weights, d, tmj).astype(np.float32)
+        P = frame_parameters(weights, d, rows).astype(np.float32)
         np.matmul(np.transpose(P, (0, 2, 1)), weights.basis, out=out)
     result = np.transpose(out, (0, 2, 1))
     return result[0] if single else result
@@ -226,7 +241,8 @@ def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.
 class Deformer:
     """Frame after frame into one reused buffer: what a preview or a renderer calls.
 
-    Same numbers as :func:`deform`, with the checks and allocations done once.
+    Same numbers as :func:`deform`, with the checks and allocations done once: a call
+    is one call of the compiled kernel on the arrays it is given.
 
     Parameters
     ----------
@@ -246,14 +262,15 @@ class Deformer:
 
     def __init__(self, weights: FaceWeights):
         self.weights = weights
-        self._out = np.empty((1, 3, weights.n_vertices), dtype=np.float32)
-        self._disp = np.zeros((1, 4, 3))
-        self._tmj = np.zeros((1, 3))
-        self._kernel = _compiled() if weights.sorted else None
-        self._args = (weights.columns, weights.starts, self._disp, self._tmj,
-                      np.ascontiguousarray(weights.marker_rest, dtype=float),
-                      np.ascontiguousarray(weights.centre, dtype=float), self._out)
-        self.vertices = self._out[0].T
+        n = weights.n_vertices
+        packed = _packed(weights)
+        if packed is not None:
+            self._step, _, self._k, self._cols, _ = packed
+            self._out = np.empty((3, self._cols.shape[1]), dtype=np.float32)
+        else:
+            self._step = self._k = self._cols = None
+            self._out = np.empty((3, n), dtype=np.float32)
+        self.vertices = self._out[:, :n].T
 
     def __call__(self, displacement: np.ndarray, tmj: np.ndarray) -> np.ndarray:
         """One frame.
@@ -271,12 +288,17 @@ class Deformer:
             :attr:`vertices`, overwritten by the next call.
         """
         try:
-            self._disp[0] = displacement
-            self._tmj[0] = tmj
+            self._step(displacement, tmj, self._k, self._cols, self._out)
+            return self.vertices
+        except (TypeError, ValueError):      # not contiguous float64 (4, 3) and (3,); no kernel
+            pass
+        try:
+            d = np.ascontiguousarray(displacement, dtype=float).reshape(4, 3)
+            t = np.ascontiguousarray(tmj, dtype=float).reshape(3)
         except ValueError:
             raise WorkbenchError("a frame takes displacements (4, 3) and the TMJ (angle, ty, tz)") from None
-        if self._kernel is not None:
-            self._kernel(*self._args)
+        if self._step is not None:
+            self._step(d, t, self._k, self._cols, self._out)
         else:
-            deform(self.weights, self._disp, self._tmj, out=self._out, compiled=False)
+            deform(self.weights, d[None], t[None], out=self._out[None], compiled=False)
         return self.vertices

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
-                               QSizePolicy, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QGraphicsItem, QHBoxLayout, QLabel,
+                               QPushButton, QSizePolicy, QVBoxLayout, QWidget)
 
 from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_index
 from capture_app import backend
@@ -38,6 +38,16 @@ def _target_value(target: dict, marker: str, axis: int) -> float:
 TARGET_LEGEND = ("targets: \u25cf the deciding coordinate stops (stationary point)   "
                  "\u25cb it only slows down   \u2022 the other coordinates at that instant")
 """What the filled, hollow and small target symbols mean."""
+
+
+def _cache_pixels(item) -> None:
+    """Paint `item` once into a pixmap of the screen's pixels (again when it or the view's
+    scale changes): the moving cursor then repaints its strip of the plots from pixmaps
+    instead of drawing every curve, boundary, label and grid line again (about 10 ms per
+    cursor move on a long session)."""
+    parts = (item.curve, item.scatter) if isinstance(item, pg.PlotDataItem) else (item,)
+    for part in parts:
+        part.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
 
 
 class TrajectoryPanel(QWidget):
@@ -103,6 +113,8 @@ class TrajectoryPanel(QWidget):
             plot.setMenuEnabled(False)
             if i:
                 plot.setXLink(self.plots[0])
+            for side in ("left", "bottom"):  # the grid lines are the axes' drawing
+                _cache_pixels(plot.getAxis(side))
             if i < len(AXES) - 1:
                 plot.getAxis("bottom").setStyle(showValues=False)
             else:
@@ -296,6 +308,7 @@ class TrajectoryPanel(QWidget):
     def _add(self, plot: pg.PlotItem, item, ignore_bounds: bool = False) -> None:
         plot.addItem(item, ignoreBounds=ignore_bounds)
         self._items.append(item)
+        _cache_pixels(item)
 
     def _draw_segmentation(self, ranges) -> None:
         seg = self.ctx.session.segmentation()

@@ -8,7 +8,10 @@ command of the window's undo stack (``capture_app.models.segmentation``: the seg
 model's own history is not used) and is saved to the project at once.
 
 The video cursor shows as an orange line, and the view follows it; a click moves it (a click
-on a phone to the phone's start), so the trajectory plots and the views follow too. The
+on a phone to the phone's start), so the trajectory plots and the views follow too. Playing a
+selection, a phone or a word moves a green play-head across the waveform, the spectrogram
+and the tiers, and the video cursor with it (with or without sound output); Escape stops it
+and the cursor goes back to where the play started. The
 automatic alignment runs off the GUI thread for the word chosen or for the whole session;
 boundaries the aligner doubts are red, and "Next doubtful" goes from one to the next.
 
@@ -40,6 +43,8 @@ from capture_app.widgets.spectrogram_view import SpectrogramPlot, WaveformPlot
 from capture_app.widgets.tier_view import TierPlot
 
 CURSOR_PEN = pg.mkPen("#ff8c00", width=2)
+PLAYHEAD_PEN = pg.mkPen("#10a030", width=2)
+PLAYHEAD_MS = 25   # how often the play-head moves
 SCROLL_UNITS = 1000  # scroll bar steps per second
 
 
@@ -87,18 +92,23 @@ class SegmentationPanel(QWidget):
         self.worker = None
         self.selection: tuple[float, float] | None = None
         self.last_played: tuple[float, float] | None = None
+        self._play_start = 0.0
         self.label_editor: _LabelEditor | None = None
         self._build()
         self._redraw_timer = QTimer(self)
         self._redraw_timer.setSingleShot(True)
         self._redraw_timer.setInterval(30)
         self._redraw_timer.timeout.connect(self.redraw_view)
+        self._playhead_timer = QTimer(self)
+        self._playhead_timer.setInterval(PLAYHEAD_MS)
+        self._playhead_timer.timeout.connect(self._move_playhead)
         self.tiers.vb.sigXRangeChanged.connect(lambda *_: self._redraw_timer.start())
         self.doc.audioChanged.connect(self._audio_changed)
         self.doc.changed.connect(self._segmentation_changed)
         self.view_settings.settingsChanged.connect(self._apply_view_settings)
         ctx.session.opened.connect(self._opened)
         ctx.session.closed.connect(self._enable)
+        ctx.session.closed.connect(lambda: self._stop_playhead(restore=False))
         ctx.frames.frameChanged.connect(self._frame_changed)
         ctx.frames.playingChanged.connect(self._playing_changed)
         self._apply_view_settings(self.view_settings.settings)
@@ -228,12 +238,18 @@ class SegmentationPanel(QWidget):
             plot.setXLink(self.tiers)
         self.plots = (self.waveform, self.spectrogram, self.tiers)
         self.cursors = []
+        self.playheads = []
         self.regions = []
         for plot in self.plots:
             line = pg.InfiniteLine(pos=0, angle=90, movable=False, pen=CURSOR_PEN)
             line.setZValue(50)
             plot.addItem(line, ignoreBounds=True)
             self.cursors.append(line)
+            head = pg.InfiniteLine(pos=0, angle=90, movable=False, pen=PLAYHEAD_PEN)
+            head.setZValue(55)
+            head.hide()
+            plot.addItem(head, ignoreBounds=True)
+            self.playheads.append(head)
             region = pg.LinearRegionItem((0, 0), movable=False,
                                          brush=pg.mkBrush(120, 170, 255, 60),
                                          pen=pg.mkPen(None))
@@ -258,7 +274,7 @@ class SegmentationPanel(QWidget):
                           ("PgUp", lambda: self.page(-1)), ("Tab", self.play_selection),
                           ("Return", self.split_at_cursor), ("M", self.merge_selected),
                           ("Delete", self.delete_selected), ("F2", self.edit_selected_label),
-                          ("D", self.next_doubtful)):
+                          ("D", self.next_doubtful), ("Escape", self.stop_playing)):
             s = QShortcut(QKeySequence(key), self)
             s.setContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
             s.activated.connect(slot)
@@ -422,7 +438,8 @@ class SegmentationPanel(QWidget):
         if not x0 <= t <= x1 and x1 > x0:
             span = x1 - x0
             # playing: the next page starts at the cursor; a jump: the cursor in the middle
-            start = t - 0.05 * span if self.ctx.frames.playing else t - span / 2
+            ahead = self.ctx.frames.playing or self._playhead_timer.isActive()
+            start = t - 0.05 * span if ahead else t - span / 2
             self.set_view_range(start, start + span)
 
     def _set_cursor(self, t: float) -> None:
@@ -430,13 +447,21 @@ class SegmentationPanel(QWidget):
         frames.set_frame(frames.frame_at(t))
         self._frame_changed(frames.frame)
 
+    def _interrupt(self) -> None:
+        """A click while a span plays stops it (the click says where the cursor goes)."""
+        if self._playhead_timer.isActive():
+            self.audio.stop()
+            self._stop_playhead(restore=False)
+
     def _clicked(self, plot, x: float, y: float) -> None:
         if plot is self.tiers:
             return  # the tier plot says which interval (intervalClicked)
+        self._interrupt()
         self.set_selection(None)
         self._set_cursor(x)
 
     def _interval_clicked(self, tier: str, index: int, _t: float) -> None:
+        self._interrupt()
         self.tiers.select(tier, index)
         iv = self.doc.segmentation.intervals(tier)[index]
         self.set_selection((iv.start, iv.end))
@@ -598,10 +623,18 @@ class SegmentationPanel(QWidget):
         return t
 
     # -- sound -------------------------------------------------------------------------------
-    def play(self, t0: float, t1: float) -> bool:
-        """Play `t0`..`t1` s; says once when the machine has no sound output."""
+    def play(self, t0: float, t1: float, *, follow: bool = True) -> bool:
+        """Play `t0`..`t1` s with a moving play-head that the video cursor follows (`follow`;
+        not when the video's own playback drives the cursor); says once when the machine has
+        no sound output (the play-head moves all the same). False without sound."""
         self.last_played = (t0, t1)
-        if self.audio.play(self.doc.samples, self.doc.sample_rate, t0, t1):
+        self._stop_playhead(restore=False)
+        heard = self.audio.play(self.doc.samples, self.doc.sample_rate, t0, t1)
+        if follow and t1 > t0:
+            self._play_start = t0
+            self._set_playhead(t0)
+            self._playhead_timer.start()
+        if heard:
             return True
         if not self._no_sound_told:
             self._no_sound_told = True
@@ -622,11 +655,44 @@ class SegmentationPanel(QWidget):
         iv = self.doc.segmentation.intervals(tier)[i]
         return self.play(iv.start, iv.end)
 
+    @property
+    def playhead(self) -> float | None:
+        """Where the play-head is (seconds), None when nothing is being played."""
+        return self.playheads[0].value() if self.playheads[0].isVisible() else None
+
+    def _set_playhead(self, t: float) -> None:
+        for head in self.playheads:
+            head.setValue(t)
+            head.show()
+        frames = self.ctx.frames
+        if self.ctx.session.is_open:
+            frames.set_frame(frames.frame_at(t))   # the video and the other views follow
+
+    def _move_playhead(self) -> None:
+        t = self.audio.position()
+        if t is None:
+            self._stop_playhead(restore=True)
+        else:
+            self._set_playhead(t)
+
+    def _stop_playhead(self, *, restore: bool) -> None:
+        was = self._playhead_timer.isActive()
+        self._playhead_timer.stop()
+        for head in self.playheads:
+            head.hide()
+        if was and restore and self.ctx.session.is_open:
+            self._set_cursor(self._play_start)
+
+    def stop_playing(self) -> None:
+        """Stop the sound and the play-head; the cursor goes back to where the play began."""
+        self.audio.stop()
+        self._stop_playhead(restore=True)
+
     def _playing_changed(self, playing: bool) -> None:
         if not playing:
             self.audio.stop()
         elif self.with_video.isChecked() and self.ctx.session.is_open:
-            self.play(self.ctx.frames.time_s, self.doc.duration)
+            self.play(self.ctx.frames.time_s, self.doc.duration, follow=False)
 
     # -- automatic alignment -----------------------------------------------------------------
     def _voice(self) -> str:

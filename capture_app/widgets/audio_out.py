@@ -3,12 +3,16 @@
 Tried in order: Qt's own (``QtMultimedia.QAudioSink``, in PySide6-Addons), then
 ``sounddevice`` (PortAudio). With neither, or with no output device, :attr:`AudioOut.reason`
 says why and :meth:`AudioOut.play` does nothing: everything else works the same.
+
+:meth:`AudioOut.position` says where the span being played is, on the sink's own clock
+(Qt: the audio processed) or on the wall clock (sounddevice, or no sound: a silent play
+still advances, so a play-head moves the same with or without sound output).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import QBuffer, QByteArray, QIODevice, QObject
+from PySide6.QtCore import QBuffer, QByteArray, QElapsedTimer, QIODevice, QObject
 
 
 class AudioOut(QObject):
@@ -20,6 +24,8 @@ class AudioOut(QObject):
         self.reason = ""
         self._sink = self._buffer = None
         self._sd = None
+        self._clock = QElapsedTimer()
+        self._span: tuple[float, float] | None = None
         try:
             from PySide6.QtMultimedia import QMediaDevices
             if QMediaDevices.defaultAudioOutput().isNull():
@@ -40,8 +46,11 @@ class AudioOut(QObject):
         return self.kind is not None
 
     def play(self, samples: np.ndarray, sample_rate: int, t0: float, t1: float) -> bool:
-        """Play ``samples`` from `t0` to `t1` s (stopping what plays); False without sound."""
+        """Play ``samples`` from `t0` to `t1` s (stopping what plays); False without sound
+        (the span is then played silently: :meth:`position` advances all the same)."""
         self.stop()
+        self._span = (float(t0), max(float(t1), float(t0)))
+        self._clock.start()
         if not self.available:
             return False
         a = max(int(t0 * sample_rate), 0)
@@ -65,8 +74,23 @@ class AudioOut(QObject):
         self._sink.start(self._buffer)
         return True
 
+    def position(self) -> float | None:
+        """Seconds into the recording where the span being played is now (None: nothing is
+        being played, or it has ended)."""
+        if self._span is None:
+            return None
+        t0, t1 = self._span
+        if self._sink is not None:
+            done = self._sink.processedUSecs() / 1e6
+        else:
+            done = self._clock.nsecsElapsed() / 1e9
+        if t0 + done >= t1:
+            return None
+        return t0 + done
+
     def stop(self) -> None:
         """Stop playing."""
+        self._span = None
         if self.kind == "sounddevice" and self._sd is not None:
             self._sd.stop()
         if self._sink is not None:

@@ -285,6 +285,12 @@ class TrajectoryPanel(QWidget):
         n_targets = len(s.targets() or [])
         self._say(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
                           f"{n_targets} targets")
+        for plot in self.plots:
+            # the y range fitted to the data once: left automatic, pyqtgraph fits it again
+            # at every move of the cursor line (its bounds are ignored, not its moves)
+            plot.enableAutoRange(axis="y", enable=True)
+            plot.vb.updateAutoRange()
+            plot.disableAutoRange(axis="y")
         self._frame_changed(self.ctx.frames.frame)
 
     MAX_SHADED = 300

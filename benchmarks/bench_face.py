@@ -2,19 +2,24 @@
 
 - deformation per frame for the shipped face (canonical mesh opened, refined twice around
   the mouth, fitted) and for one refined to about 50k vertices, against one numpy add over
-  the same ``(n, 3)`` float32 vertex array (target: at most 2); frames in one batched call
-  and one call per frame, by the compiled kernel and by the matrix product, and a
-  Deformer stepping frame by frame into its buffer; the fit and
-  weights, computed once per mesh, are timed too. Each figure is the fastest of many runs
-  (the machine is shared);
+  the same ``(n, 3)`` float32 vertex array, ``np.add(a, b, out=c)`` and ``a + b`` (target:
+  at most 2): a ``Deformer`` step (the preview's call), one ``deform()`` call per frame
+  (a new array, and into ``out=``), frames in one batched call (into ``out=``, and into a
+  new array, whose first touch of fresh memory is counted), by the compiled kernel and by
+  the matrix product; the fit and weights, computed once per mesh, are timed too. The
+  baseline and the candidates are timed in turns, round after round; each figure is the
+  fastest round (wall clock and CPU time of this process), the ratio the fastest over the
+  baseline's fastest, with the median of the rounds' own ratios beside it (the machine is
+  shared: CPU time leaves out the time other processes held the core);
 - MP4 export per frame: rendering (640 x 480) and encoding, against encoding alone.
 
-    .venv/bin/python benchmarks/bench_face.py [--frames 200] [--video-frames 40]
+    .venv/bin/python benchmarks/bench_face.py [--frames 200] [--video-frames 40] [--rounds 40]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -32,15 +37,30 @@ from analysis.animation.render import iter_frames, write_mp4          # noqa: E4
 from tests._face_helpers import CENTRE, REST, make_animation          # noqa: E402
 
 
-def best(fn, repeat: int = 7, number: int = 1) -> float:
-    """Smallest mean time of `number` calls over `repeat` rounds, s."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
+def _once(fn, number: int) -> tuple[float, float]:
+    fn()                                  # warm: the other cases' work has left the caches
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(number):
+        fn()
+    return (time.perf_counter() - w0) / number, (time.process_time() - c0) / number
+
+
+def in_turns(cases: dict, rounds: int) -> dict:
+    """Time `cases` (name: (fn, calls per timing, frames per call)) in turns for `rounds`
+    rounds: per case the fastest wall and CPU time per frame, s, and each round's wall
+    time per frame (to set against the baseline's in the same round)."""
+    out = {name: {"wall": np.inf, "cpu": np.inf, "rounds": []} for name in cases}
+    for _ in range(rounds):
+        for name, (fn, number, frames) in cases.items():
+            wall, cpu = _once(fn, number)
+            r = out[name]
+            r["wall"], r["cpu"] = min(r["wall"], wall / frames), min(r["cpu"], cpu / frames)
+            r["rounds"].append(wall / frames)
+    return out
+
+
+def load() -> str:
+    return "load average " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def mesh_near(target: int) -> fm.FaceMesh:
@@ -56,7 +76,7 @@ def mesh_near(target: int) -> fm.FaceMesh:
     return best_mesh
 
 
-def bench_deform(name: str, mesh: fm.FaceMesh, n_frames: int) -> None:
+def bench_deform(name: str, mesh: fm.FaceMesh, n_frames: int, rounds: int) -> None:
     t0 = time.perf_counter()
     fitted, weights = face_for(REST, CENTRE, mesh=mesh)
     t_weights = time.perf_counter() - t0
@@ -64,28 +84,42 @@ def bench_deform(name: str, mesh: fm.FaceMesh, n_frames: int) -> None:
     disp, tmj = anim.displacements(), anim.tmj
     rows = np.stack([tmj.rotation_angle, tmj.ty, tmj.tz], axis=1)
     n = fitted.n_vertices
-    deform(weights, disp[:1], rows[:1])                           # compile (or load) once
+    d1, r1, d1s, r1s = disp[7], rows[7], disp[7:8], rows[7:8]
+    some = min(n_frames, 4)                       # the matrix product's batch is slow
     out = np.empty((n_frames, 3, n), dtype=np.float32)
     one = np.empty((1, 3, n), dtype=np.float32)
     a = fitted.vertices.astype(np.float32)
     b = np.ones_like(a)
     c = np.empty_like(a)
-    add = best(lambda: np.add(a, b, out=c), repeat=300)
-    print(f"{name}: {n} vertices, {len(fitted.faces)} triangles; "
-          f"fit + weights once {t_weights * 1e3:.0f} ms")
-    print(f"  one numpy add (n, 3) float32: {add * 1e6:.1f} us")
-    for label, compiled in (("compiled", True), ("matrix product", False)):
-        batched = best(lambda: deform(weights, disp, tmj, out=out, compiled=compiled),
-                       repeat=9) / n_frames
-        single = best(lambda: deform(weights, disp[7:8], rows[7:8], out=one, compiled=compiled),
-                      repeat=300)
-        print(f"  {label:>14}: {n_frames} frames in one call {batched * 1e6:8.1f} us/frame "
-              f"= {batched / add:5.2f} x the add; one frame per call {single * 1e6:8.1f} us "
-              f"= {single / add:5.2f} x")
     step = Deformer(weights)
-    stream = best(lambda: step(disp[7], rows[7]), repeat=300)
-    print(f"  Deformer (one frame per call into its buffer): {stream * 1e6:8.1f} us "
-          f"= {stream / add:5.2f} x the add")
+    calls = max(5, int(2e5 // n))                 # calls per timing of the one-frame cases
+    few = max(1, calls // 20)
+    cases = {
+        "np.add(a, b, out=c)": (lambda: np.add(a, b, out=c), calls, 1),
+        "a + b": (lambda: a + b, calls, 1),
+        "Deformer step": (lambda: step(d1, r1), calls, 1),
+        "deform(), one frame": (lambda: deform(weights, d1, r1), calls, 1),
+        "deform(), one frame, out=": (lambda: deform(weights, d1s, r1s, out=one), calls, 1),
+        f"deform(), {n_frames} frames, out=": (lambda: deform(weights, disp, rows, out=out), 1, n_frames),
+        f"deform(), {n_frames} frames, new array": (lambda: deform(weights, disp, rows), 1, n_frames),
+        "matrix product, one frame": (lambda: deform(weights, d1, r1, compiled=False), few, 1),
+        f"matrix product, {some} frames, out=": (
+            lambda: deform(weights, disp[:some], rows[:some], out=out[:some], compiled=False),
+            1, some),
+    }
+    for fn, _, _ in cases.values():
+        fn()                                              # compile (or load) once
+    print(f"{name}: {n} vertices, {len(fitted.faces)} triangles; "
+          f"fit + weights once {t_weights * 1e3:.0f} ms; {load()}")
+    res = in_turns(cases, rounds)
+    base = res["np.add(a, b, out=c)"]
+    for label, r in res.items():
+        ratio = r["wall"] / base["wall"]
+        per_round = np.median(np.asarray(r["rounds"]) / np.asarray(base["rounds"]))
+        print(f"  {label:>34}: wall {r['wall'] * 1e6:8.1f} us/frame = {ratio:5.2f} x the add "
+              f"(median of rounds {per_round:5.2f} x); CPU {r['cpu'] * 1e6:8.1f} us "
+              f"= {r['cpu'] / base['cpu']:5.2f} x")
+    print(f"  ({load()})")
 
 
 def bench_video(n_frames: int) -> None:
@@ -116,11 +150,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--video-frames", type=int, default=40)
+    ap.add_argument("--rounds", type=int, default=40, help="timing rounds per figure")
     args = ap.parse_args()
     opened = fm.open_mouth(fm.load_canonical())
     shipped = fm.refine(opened, fm.mouth_centre(opened), 30.0, levels=2)
-    bench_deform("shipped face", shipped, args.frames)
-    bench_deform("refined face", mesh_near(50_000), args.frames)
+    bench_deform("shipped face", shipped, args.frames, args.rounds)
+    bench_deform("refined face", mesh_near(50_000), args.frames, args.rounds)
     bench_video(args.video_frames)
 
 

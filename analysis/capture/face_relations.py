@@ -88,7 +88,7 @@ def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2,
                     scale = float(np.median(r[keep]))
                     keep = r <= 5.0 * max(scale, 1e-6)
                 out.models[(i, sub)] = (B, scale)
-    for a, b in mirrors:
+    for a, b in mirrors if head.shape[-1] == 3 else ():
         for i, j in ((a, b), (b, a)):
             if (i, (j,)) in out.models:
                 continue
@@ -127,7 +127,7 @@ def predict_face(rel: FaceRelations, head: np.ndarray, usable: np.ndarray
         a prior's.
     """
     n, m = usable.shape
-    pred = np.full((n, m, 3), np.nan)
+    pred = np.full((n, m, head.shape[-1]), np.nan)
     scale = np.full((n, m), np.nan)
     usable = usable & np.isfinite(head[..., 0])
     done = np.zeros((n, m), bool)

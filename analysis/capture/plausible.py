@@ -8,6 +8,8 @@ refuses anything itself.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 #: A correction that moves a marker this far (pixels) beyond what the marker's own
@@ -239,3 +241,65 @@ def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND
     keep[np.unique(lab[far])] = True
     keep[0] = False
     return keep[runs]
+
+
+
+#: A step of a track larger than this many times the marker's median step around it ...
+STEP_FACTOR = 5.0
+#: ... and than this (pixels), out and back within EXCURSION_FRAMES frames, is an excursion.
+STEP_PX = 4.0
+EXCURSION_FRAMES = 8
+
+
+def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURSION_FRAMES,
+               factor: float = STEP_FACTOR, floor_px: float = STEP_PX,
+               window: int = 9) -> np.ndarray:
+    """Runs of a track that step away from its path and step back: a wrong dot taken for a
+    few frames (a glint, the teeth), which for a marker one camera alone sees the other view
+    cannot reveal.
+
+    A step is a move between consecutive measured frames larger than ``max(floor_px,
+    factor * the marker's median move over the `window` frames around)``: a jump while the
+    marker was moving slowly. An excursion is the run between a step and a later one (at
+    most `max_frames` frames on) after which the marker is back where the path before the
+    first step leads (within the size of the first step's half).
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    observed : (n_frames, n_markers) bool ndarray
+        Measured positions; a gap breaks the path (no step is judged across it).
+    max_frames, factor, floor_px, window
+        See above.
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+    """
+    uv = np.asarray(uv, float)
+    observed = np.asarray(observed, bool) & np.isfinite(uv[..., 0])
+    n = observed.shape[0]
+    move = np.full(observed.shape, np.nan)                      # move into frame f
+    both = observed[1:] & observed[:-1]
+    move[1:] = np.where(both, np.linalg.norm(np.diff(uv, axis=0), axis=-1), np.nan)
+    half = window // 2
+    pad = np.full((half,) + move.shape[1:], np.nan)
+    view = np.lib.stride_tricks.sliding_window_view(np.concatenate([pad, move, pad]),
+                                                    window, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        typical = np.nanmedian(view, axis=-1)
+    with np.errstate(invalid="ignore"):
+        step = move > np.maximum(floor_px, factor * np.nan_to_num(typical))
+    out = np.zeros(observed.shape, bool)
+    for f, j in zip(*np.nonzero(step)):
+        before = uv[f - 1, j]
+        vel = uv[f - 1, j] - uv[f - 2, j] if f >= 2 and observed[f - 2, j] else np.zeros(2)
+        size = move[f, j]
+        for g in range(f + 1, min(n, f + max_frames + 1)):
+            if not observed[g, j]:
+                break
+            if step[g, j] and np.linalg.norm(uv[g, j] - (before + vel * (g - f + 1))) < 0.5 * size:
+                out[f:g, j] = True
+                break
+    return out

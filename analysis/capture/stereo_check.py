@@ -33,7 +33,8 @@ from scipy.ndimage import label, median_filter
 
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
-from analysis.capture.plausible import bent_fills, brief_sightings, fills_from_doubtful
+from analysis.capture.plausible import (bent_fills, brief_sightings, excursions,
+                                        fills_from_doubtful)
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
 from analysis.settings import setting, validate
@@ -116,7 +117,8 @@ class StereoCheck:
         Per view, positions found again where none was, and replaced.
     reasons : dict of int
         Marker-frames failing each check (``residual``, ``rigid``, ``on_helmet_dot``, ``face_model``,
-        ``jump``, ``speed``, ``region``, ``lips_crossed``, ``brief``: a sighting of a
+        ``jump``, ``speed``, ``region``, ``lips_crossed``, ``excursion``: a step away from
+        the track's path and back, ``brief``: a sighting of a
         flickering marker, ``bent_fill``: a fill guessed across a curving movement,
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
         :mod:`analysis.capture.plausible`).
@@ -433,7 +435,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
     reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
-                             "lips_crossed", "brief", "bent_fill", "next_to_doubtful"), 0)
+                             "lips_crossed", "excursion", "brief", "bent_fill",
+                             "next_to_doubtful"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -571,6 +574,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         _, res_all = reproject_residuals(group, both)
         bad |= filled & (res_all > s.max_residual_px)[None]
         reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
+    # a track that steps away from its path and back (what one view alone can show)
+    exc = np.stack([excursions(out_uv[v], observed[k]) for k, v in enumerate(views)])
+    reasons["excursion"] = int((exc & ~bad).any(axis=0).sum())
+    bad |= exc
     # a marker that flickers: a brief sighting between gaps cannot be confirmed
     brief = np.stack([brief_sightings(observed[k]) for k in range(len(views))])
     reasons["brief"] = int((brief & ~bad).any(axis=0).sum())

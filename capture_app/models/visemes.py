@@ -5,6 +5,8 @@ The decisions live in the project (``store.viseme_edits()``, applied in order ov
 automatic clustering); a :class:`VisemeDecision` records one through the analysis decision
 functions on its first ``redo``, takes it back with the analysis ``undo`` and records the
 very same edit again on a later ``redo``: the stored list and the stack always agree.
+:class:`VisemeDecisions` does the same for several at once (a group of realisations moved or
+excluded together is one step of the undo stack).
 """
 
 from __future__ import annotations
@@ -43,7 +45,61 @@ def visemes_model(ctx) -> VisemesModel:
     return model
 
 
-class VisemeDecision(Edit):
+class VisemeDecisions(Edit):
+    """Decisions about the visemes taken together (realisations moved or excluded as a
+    group): one undoable edit, recorded in order and taken back together.
+
+    Parameters
+    ----------
+    model : VisemesModel
+    text : str
+        Its name in the Edit menu.
+    decisions : list of (op, args, kwargs)
+        Each decision (``analysis.visemes.decisions.EDIT_OPS``) with the decision function's
+        arguments after the store.
+
+    When one of them is refused on the first ``redo``, those recorded before it are taken
+    back and the refusal raised: all or none.
+    """
+
+    def __init__(self, model: VisemesModel, text: str, decisions):
+        super().__init__(text)
+        self.model = model
+        self.decisions = [(op, tuple(args), dict(kwargs)) for op, args, kwargs in decisions]
+        self.edits: list[dict] | None = None
+
+    @property
+    def store(self):
+        return self.model.session.store
+
+    def apply(self) -> None:
+        if self.edits is None:
+            done: list[dict] = []
+            try:
+                for op, args, kwargs in self.decisions:
+                    done.append(backend.viseme_decision(self.store, op, *args, **kwargs))
+            except BaseException:
+                for _ in done:
+                    backend.undo_viseme_decision(self.store)
+                raise
+            self.edits = done
+        else:
+            for edit in self.edits:
+                backend.redo_viseme_decision(self.store, edit)
+        self.model.changed.emit()
+
+    def revert(self) -> None:
+        n = len(self.edits or ())
+        edits = list(self.store.viseme_edits())
+        if n == 0 or edits[-n:] != self.edits:
+            raise ValueError("the project's last viseme decisions are not these (changed "
+                             "outside the window?): nothing undone")
+        for _ in range(n):
+            backend.undo_viseme_decision(self.store)
+        self.model.changed.emit()
+
+
+class VisemeDecision(VisemeDecisions):
     """One decision about the visemes (move, exclude, merge, split, rename).
 
     Parameters
@@ -58,26 +114,9 @@ class VisemeDecision(Edit):
     """
 
     def __init__(self, model: VisemesModel, op: str, text: str, *args, **kwargs):
-        super().__init__(text)
-        self.model = model
-        self.op, self.args, self.kwargs = op, args, kwargs
-        self.edit: dict | None = None
+        super().__init__(model, text, [(op, args, kwargs)])
 
     @property
-    def store(self):
-        return self.model.session.store
-
-    def apply(self) -> None:
-        if self.edit is None:
-            self.edit = backend.viseme_decision(self.store, self.op, *self.args, **self.kwargs)
-        else:
-            backend.redo_viseme_decision(self.store, self.edit)
-        self.model.changed.emit()
-
-    def revert(self) -> None:
-        edits = self.store.viseme_edits()
-        if not edits or edits[-1] != self.edit:
-            raise ValueError("the project's last viseme decision is not this one (changed "
-                             "outside the window?): nothing undone")
-        backend.undo_viseme_decision(self.store)
-        self.model.changed.emit()
+    def edit(self) -> dict | None:
+        """The decision as recorded (None before the first ``redo``)."""
+        return self.edits[0] if self.edits else None

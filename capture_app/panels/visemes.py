@@ -3,7 +3,11 @@ realisations in a plane coloured by viseme, the Davies-Bouldin curve against k, 
 clustering run again with other settings, and a person's decisions with undo.
 
 Every number comes from ``analysis`` through :mod:`capture_app.backend`; the decisions
-are :class:`~capture_app.models.visemes.VisemeDecision` edits in the window's undo stack.
+are :class:`~capture_app.models.visemes.VisemeDecisions` edits in the window's undo stack.
+In the scatter a click selects a realisation (Ctrl: adds it), a drag draws a box that selects
+every realisation inside it (Ctrl: adds them), a click on empty ground clears the selection;
+"Move selected" and "Exclude selected" apply to the whole selection as one undoable edit.
+The right button drags to zoom, the wheel zooms.
 """
 
 from __future__ import annotations
@@ -12,19 +16,59 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QRectF, Qt, Signal
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
                                QInputDialog, QLabel, QProgressBar, QPushButton, QSizePolicy, QSpinBox,
                                QSplitter, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from capture_app import backend
 from capture_app.context import AppContext
-from capture_app.models.visemes import VisemeDecision, visemes_model
+from capture_app.models.visemes import VisemeDecision, VisemeDecisions, visemes_model
 
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
            "#17becf", "#bcbd22", "#7f7f7f")
 TABLE_HEADERS = ("table", "viseme", "phoneme", "contexts", "n", "instant")
 ALL = "(all phonemes)"
+HINT = "click points to select them (Ctrl: add), or drag a box around them"
+
+
+class BoxSelectViewBox(pg.ViewBox):
+    """A view box whose left drag draws a box and says which rectangle it covers (the
+    right button and the wheel zoom as usual); a left click on empty ground is said too.
+
+    Signals
+    -------
+    sigBoxSelected(QRectF, bool) : the box in view coordinates when the drag ends; whether
+        Ctrl was held (add to the selection).
+    sigEmptyClicked(bool) : a left click that hit no point; whether Ctrl was held.
+    """
+
+    sigBoxSelected = Signal(QRectF, bool)
+    sigEmptyClicked = Signal(bool)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.setMenuEnabled(False)
+
+    def mouseDragEvent(self, ev, axis=None) -> None:
+        if ev.button() != Qt.MouseButton.LeftButton or axis is not None:
+            super().mouseDragEvent(ev, axis)
+            return
+        ev.accept()
+        if not ev.isFinish():
+            self.updateScaleBox(ev.buttonDownPos(), ev.pos())
+            return
+        self.rbScaleBox.hide()
+        rect = self.childGroup.mapRectFromParent(QRectF(ev.buttonDownPos(), ev.pos()))
+        add = bool(ev.modifiers() & Qt.KeyboardModifier.ControlModifier)
+        self.sigBoxSelected.emit(rect.normalized(), add)
+
+    def mouseClickEvent(self, ev) -> None:
+        if ev.button() != Qt.MouseButton.LeftButton:
+            super().mouseClickEvent(ev)
+            return
+        ev.accept()
+        self.sigEmptyClicked.emit(bool(ev.modifiers() & Qt.KeyboardModifier.ControlModifier))
 
 
 class VisemePanel(QWidget):
@@ -138,7 +182,10 @@ class VisemePanel(QWidget):
         rlay.setContentsMargins(0, 0, 0, 0)
         self.graphics = pg.GraphicsLayoutWidget(right)
         self.graphics.setBackground("w")
-        self.scatter_plot = self.graphics.addPlot(row=0, col=0)
+        self.scatter_box = BoxSelectViewBox()
+        self.scatter_plot = self.graphics.addPlot(row=0, col=0, viewBox=self.scatter_box)
+        self.scatter_box.sigBoxSelected.connect(self.select_box)
+        self.scatter_box.sigEmptyClicked.connect(lambda add: None if add else self.select([]))
         self.scatter_plot.setMenuEnabled(False)
         self.scatter_plot.showGrid(x=True, y=True, alpha=0.2)
         self.scatter = pg.ScatterPlotItem(size=11, pxMode=True)
@@ -171,7 +218,7 @@ class VisemePanel(QWidget):
         self.exclude_button.clicked.connect(self._exclude_selected)
         row.addWidget(self.exclude_button)
         moves.addRow("to viseme", row)
-        self.selection_info = QLabel("click points to select them (Ctrl: add)", right)
+        self.selection_info = QLabel(HINT, right)
         self.selection_info.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         moves.addRow(self.selection_info)
         rlay.addLayout(moves)
@@ -405,42 +452,104 @@ class VisemePanel(QWidget):
         self.select(ids, add=additive)
 
     def select(self, ids, *, add: bool = False) -> None:
-        """Select realisations of the scatter by id (`add`: to the selection)."""
+        """Select realisations of the scatter by id (`add`: toggle them in the selection)."""
         if not add:
             self.selected = set()
         for rid in ids:
             self.selected ^= {str(rid)}
         self._draw()
 
+    def points_in(self, rect: QRectF) -> list[str]:
+        """Ids of the scatter's realisations inside `rect` (view coordinates)."""
+        data = self.scatter.data
+        if len(data) == 0:
+            return []
+        x, y = data["x"], data["y"]
+        inside = ((x >= rect.left()) & (x <= rect.right()) & (y >= rect.top())
+                  & (y <= rect.bottom()))
+        return [str(rid) for rid in data["data"][inside]]
+
+    def select_box(self, rect: QRectF, add: bool = False) -> list[str]:
+        """Select the realisations inside `rect` (view coordinates; `add`: to the ones
+        selected already); returns those inside."""
+        ids = self.points_in(rect)
+        self.selected = (self.selected if add else set()) | set(ids)
+        self._draw()
+        return ids
+
     def _say_selection(self) -> None:
         vs = (self.state or {}).get("visemes")
         if not self.selected or vs is None:
-            self.selection_info.setText("click points to select them (Ctrl: add)")
+            self.selection_info.setText(HINT)
             return
-        names = ", ".join(f"{rid} ({vs.viseme_of(rid) or 'excluded'})"
-                          for rid in sorted(self.selected))
+        where = [vs.viseme_of(rid) or "excluded" for rid in sorted(self.selected)]
+        if len(where) <= 4:
+            names = ", ".join(f"{rid} ({w})" for rid, w in zip(sorted(self.selected), where))
+        else:
+            counts = {w: where.count(w) for w in sorted(set(where))}
+            names = f"{len(where)} realisations: " + ", ".join(
+                f"{n} {'excluded' if w == 'excluded' else f'in ⟨{w}⟩'}"
+                for w, n in counts.items())
         self.selection_info.setText(f"selected: {names}")
 
-    def decide(self, op: str, text: str, *args, **kwargs) -> bool:
-        """Record one decision as an undoable edit; a refusal is said, nothing changes."""
+    def push_decision(self, edit) -> bool:
+        """Push a decision edit; a refusal is said, nothing changes."""
         if not self.ctx.session.is_open:
             return False
+        text = edit.text()      # a refused edit is deleted by the stack
         try:
-            self.ctx.undo.push(VisemeDecision(self.model, op, text, *args, **kwargs))
+            self.ctx.undo.push(edit)
         except (ValueError, OSError) as exc:
             self.ctx.messages.exception(exc, f"{text}: not done")
             return False
         self.ctx.messages.info(f"{text} (saved; Ctrl+Z undoes it)")
         return True
 
+    def decide(self, op: str, text: str, *args, **kwargs) -> bool:
+        """Record one decision as an undoable edit; a refusal is said, nothing changes."""
+        return self.push_decision(VisemeDecision(self.model, op, text, *args, **kwargs))
+
+    def _group(self, ids, verb: str, viseme: str | None) -> tuple[list[str], str]:
+        """The realisations of `ids` a move to `viseme` (None: an exclusion) would change,
+        and what is said of the others."""
+        vs = (self.state or {}).get("visemes")
+        ids = sorted(str(r) for r in ids)
+        if vs is None:
+            return ids, ""
+        now = {rid: vs.viseme_of(rid) for rid in ids}
+        keep = [rid for rid in ids if now[rid] is not None and now[rid] != viseme]
+        there = sum(1 for rid in ids if now[rid] == viseme and viseme is not None)
+        out = sum(1 for rid in ids if now[rid] is None)
+        notes = ([f"{there} in ⟨{viseme}⟩ already"] if there else []) + \
+            ([f"{out} excluded already" if viseme is None else f"{out} excluded (left out)"]
+             if out else [])
+        return keep, "; ".join(notes)
+
+    def _apply_group(self, ids, op: str, viseme: str | None) -> int:
+        keep, notes = self._group(ids, op, viseme)
+        if notes:
+            self.ctx.messages.info(f"{op}: {notes}")
+        if not keep:
+            return 0
+        to = f" to ⟨{viseme}⟩" if viseme is not None else ""
+        text = (f"{op} {keep[0]}{to}" if len(keep) == 1
+                else f"{op} {len(keep)} realisations{to}")
+        args = (lambda rid: (rid, viseme)) if viseme is not None else (lambda rid: (rid,))
+        ok = self.push_decision(VisemeDecisions(self.model, text,
+                                                [(op, args(rid), {}) for rid in keep]))
+        if ok:
+            self.selected.clear()
+            self._draw()
+        return len(keep) if ok else 0
+
     def move(self, ids, viseme: str) -> int:
-        """Move realisations into `viseme` (one undoable edit each); returns how many."""
-        done = 0
-        for rid in sorted(ids):
-            done += self.decide("move", f"move {rid} to ⟨{viseme}⟩", rid, viseme)
-        self.selected.clear()
-        self._draw()
-        return done
+        """Move realisations into `viseme` as one undoable edit (those in it already and
+        excluded ones left out, said); returns how many moved."""
+        return self._apply_group(ids, "move", viseme)
+
+    def exclude(self, ids) -> int:
+        """Exclude realisations (outliers) as one undoable edit; returns how many."""
+        return self._apply_group(ids, "exclude", None)
 
     def _move_selected(self) -> None:
         to = self.move_to.currentText().strip()
@@ -448,10 +557,8 @@ class VisemePanel(QWidget):
             self.move(self.selected, to)
 
     def _exclude_selected(self) -> None:
-        for rid in sorted(self.selected):
-            self.decide("exclude", f"exclude {rid}", rid)
-        self.selected.clear()
-        self._draw()
+        if self.selected:
+            self.exclude(self.selected)
 
     def _table_visemes(self) -> list[str]:
         rows = sorted({i.row() for i in self.table.selectedIndexes()})

@@ -128,6 +128,7 @@ def _compiled():
 
 
 _UNSET = object()
+_F4 = np.dtype(np.float32)
 
 
 def _row_stride(n: int) -> int:
@@ -157,7 +158,7 @@ def _packed(weights: FaceWeights):
                             weights.starts.astype(float)])
         cols = np.zeros((6, _row_stride(n)), dtype=np.float32)
         cols[:, :n] = weights.columns
-        packed = (kernels.step, kernels.batch, k, cols, n)
+        packed = (kernels.step, kernels.batch, k, cols, (3, n))
     weights.__dict__["_deform_packed"] = packed       # frozen: as functools.cached_property
     return packed
 
@@ -206,18 +207,18 @@ def deform(weights: FaceWeights, displacements: np.ndarray, tmj: TMJMotion | np.
     if packed is not None and type(displacements) is np.ndarray and type(tmj) is np.ndarray:
         # arrays as they come: the kernels take only contiguous float64 in and float32 out
         # (TypeError otherwise) and check the shapes (ValueError); both go the long way
-        step, batch, k, cols, n = packed
+        step, batch, k, cols, frame = packed
         try:
             if displacements.ndim == 2:
                 t = tmj if tmj.ndim == 1 or len(tmj) != 1 else tmj[0]
                 if out is None:
-                    buffer = np.empty((3, n), dtype=np.float32)
+                    buffer = np.empty(frame, _F4)
                     step(displacements, t, k, cols, buffer)
                     return buffer.T
                 buffer = out[0] if len(out) == 1 else None
                 step(displacements, t, k, cols, buffer)
                 return buffer.T
-            buffer = np.empty((len(displacements), 3, n), dtype=np.float32) if out is None else out
+            buffer = np.empty((len(displacements), *frame), _F4) if out is None else out
             batch(displacements, tmj, k, cols, buffer)
             return buffer.transpose(0, 2, 1)
         except (TypeError, ValueError):

@@ -6,7 +6,10 @@ Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick]``
 Each aligner is measured as the first pass (eSpeak NG + DTW) and after learning the speaker
 (:mod:`analysis.speech.hmm`). The speaker-trained aligner's settings were chosen on simulated
 seed 0 and the real recording "bobby" (the tuning set); the other seeds and recordings are
-held out and reported apart.
+held out and reported apart. On the simulated sessions eSpeak NG's voice fits the recording
+almost exactly and the learned pass keeps the first pass (``HmmSettings.own_voice_cost``, set
+from the warp costs alone: 0.04-0.11 there, 0.33-0.45 on the real recordings); the speaker's
+models themselves are measured there too ("models alone": that gate off).
 
 1. Simulated sessions: the simulator's voice (analysis.simulate.speech.speak_session: eSpeak NG
    pt-br, rate 165 wpm +-10 %, pitch 45 +-8, room noise, pauses) speaks the 102-word corpus;
@@ -115,7 +118,11 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
     from analysis.speech.hmm import learn_speaker
 
     words = list(corpus_words())
-    out = {"first pass": ([], [], 0.0), "learned": ([], [], 0.0)}
+    from analysis.speech.hmm import HmmSettings
+
+    alone = HmmSettings(own_voice_cost=-np.inf)
+    out = {"first pass": ([], [], 0.0), "learned": ([], [], 0.0),
+           "models alone": ([], [], 0.0)}
     audio_s = 0.0
     for seed in seeds:
         rng = np.random.default_rng(seed)
@@ -132,6 +139,9 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         if learn:
             learned, _ = learn_speaker(sp.samples, sp.sample_rate, seg)
             segs["learned"] = (learned, cpu() - t0)
+            t2 = cpu()
+            segs["models alone"] = (learn_speaker(sp.samples, sp.sample_rate, seg,
+                                                  settings=alone)[0], t1 - t0 + cpu() - t2)
         for name, (sg, t) in segs.items():
             e, f = _sim_errors(sp, ws, sg)
             errs, flags, tt = out[name]
@@ -140,9 +150,9 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         if not errs:
             continue
         e = np.concatenate(errs)
-        print(f"  {label + ', ' + name:<34} {fmt(shares(e))}   CPU x {t / audio_s:.3f} of "
+        print(f"  {label + ', ' + name:<40} {fmt(shares(e))}   CPU x {t / audio_s:.3f} of "
               f"{audio_s:.0f} s")
-        print(f"  {'':<34} {flag_line(e, np.concatenate(flags))}")
+        print(f"  {'':<40} {flag_line(e, np.concatenate(flags))}")
 
 
 def bench_long_file(seed: int, settings: AlignSettings,

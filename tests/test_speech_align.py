@@ -143,11 +143,10 @@ def test_align_synthetic_recording_within_20ms():
     # the first pass (eSpeak NG + DTW) on speech of the voice it synthesizes with
     s = scored(segment_audio(x, sr, words, settings=FAST, learn=False))
     assert s["within_20ms"] >= 0.95 and s["within_10ms"] >= 0.9, s
-    # learning the speaker moves boundaries by at most 40 ms from there; on this one short
-    # recording it may cost a little (benchmarks/bench_speech.py: 97 % within 20 ms held out)
+    # learning the speaker keeps that: eSpeak NG's voice fits its own speech almost exactly
     seg = segment_audio(x, sr, words, settings=FAST)
     s = scored(seg)
-    assert s["within_20ms"] >= 0.8 and s["within_25ms"] >= 0.85, s
+    assert s["within_20ms"] >= 0.95 and s["within_10ms"] >= 0.9, s
     # every phone boundary the aligner placed has its confidence
     c = seg.confidence()
     assert seg.aligner == "espeak-dtw+hmm" and np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
@@ -211,14 +210,11 @@ def test_segment_simulated_session_and_export(tmp_path):
         written = export_segmentation(session, store, tmp_path / "out")
     assert [w.label for w in seg.words if w.label] == ["papa", "tite", "lhalhe"]
     e = matched_boundary_errors(truth["phones"], seg.phones)
-    # speaker models learnt from 3 words are weak: two of the 13 boundaries may be 20 ms off
-    assert shares(e)["within_25ms"] >= 0.84 and shares(e)["mean_ms"] < 10, shares(e)
+    assert shares(e)["within_20ms"] >= 0.95 and shares(e)["mean_ms"] < 8, shares(e)
     assert seg.aligner == "espeak-dtw+hmm"
     first = segment_session(session, learn=False)
     assert first.aligner == "espeak-dtw"
-    # 12 of the 13 boundaries: eSpeak NG's hidden pitch state moves one of them past 20 ms in
-    # some runs of the whole suite (bench_speech.py measures the share over 936 boundaries)
-    assert shares(matched_boundary_errors(truth["phones"], first.phones))["within_20ms"] >= 0.9
+    assert shares(matched_boundary_errors(truth["phones"], first.phones))["within_20ms"] >= 0.95
     tg = read_textgrid(written[0])
     assert tg.names == ["words", "phones"] and written[0].name == "segmentation.TextGrid"
 

@@ -59,6 +59,17 @@ def test_learning_the_speaker_corrects_a_poor_first_pass():
     assert learned.problems() == []
     c = learned.confidence()
     assert np.all((c[1:-1] >= 0) & (c[1:-1] <= 1))
+    # a first pass whose warp fits the recording almost exactly (eSpeak NG's own voice) is
+    # kept: the speaker's models have biases of their own there
+    exact = Segmentation([[w.start, w.end, w.label] for w in poor.words if w.label],
+                         [[p.start, p.end, p.label] for p in poor.phones if p.label],
+                         duration=poor.duration, aligner="espeak-dtw", warp_cost=0.05)
+    kept, _ = learn_speaker(x, sr, exact, settings=HmmSettings(blend=0.0))
+    np.testing.assert_allclose(kept.boundaries("phones"), poor.boundaries("phones"), atol=1e-9)
+    # a person's voice (0.33-0.45 on real English speech) gets the speaker's models
+    exact.warp_cost = 0.35
+    moved, _ = learn_speaker(x, sr, exact, settings=HmmSettings(blend=0.0))
+    assert shares(matched_boundary_errors(flat, moved.phones))["within_20ms"] >= 0.85
 
 
 def test_the_first_pass_is_the_fallback():

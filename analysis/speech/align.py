@@ -308,7 +308,8 @@ def align_utterance(audio: np.ndarray, sample_rate: int, text: str, *,
     confidence = warp_confidence(spread, local_cost)
     seg = Segmentation(word_rows, phones, duration=total + offset_s if duration is None
                        else duration, aligner=FIRST_PASS,
-                       confidence=np.column_stack([est, confidence])[1:-1])
+                       confidence=np.column_stack([est, confidence])[1:-1],
+                       warp_cost=float(np.median(costs)))
     return Alignment(seg, rates, costs, (s0 + offset_s, s1 + offset_s), est, labels,
                      spread, local_cost)
 
@@ -585,7 +586,7 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
         raise WorkbenchError("no speech found in the audio", path=source)
     total = len(x) / sr
     s = settings or AlignSettings()
-    word_rows, phone_rows, conf = [], [], []
+    word_rows, phone_rows, conf, costs = [], [], [], []
     starts = np.array([span[0] for _, span in heard])
     ends = np.array([span[1] for _, span in heard])
     edges = np.concatenate([[0.0], 0.5 * (starts[1:] + ends[:-1]), [total]])
@@ -604,9 +605,11 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
             word_rows.append([spoken[0].start, spoken[-1].end, prompts[k]])
             phone_rows += [[i.start, i.end, i.label] for i in spoken]
             conf.append(piece_seg.confidence_points())
+            costs.append(piece_seg.warp_cost)
         report(progress, n + 1, len(heard), what="segmentation cancelled")
     seg = Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
-                       confidence=np.concatenate(conf) if conf else ())
+                       confidence=np.concatenate(conf) if conf else (),
+                       warp_cost=float(np.median(costs)) if costs else None)
     return _learned(x, sr, seg) if learn else seg
 
 

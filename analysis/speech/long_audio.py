@@ -247,6 +247,7 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
     word_rows: list[list] = []
     phone_rows: list[list] = []
     conf: list[np.ndarray] = []
+    costs: list[float] = []
     for k, piece in enumerate(pieces):
         a = max(piece.start - s.pad_s - 0.05, edges[k])
         b = min(piece.end + s.pad_s + 0.05, edges[k + 1])
@@ -258,7 +259,9 @@ def align_long(samples: np.ndarray, sample_rate: int, text: str, *, voice: str =
         phone_rows += [[p.start, p.end, p.label] for p in result.segmentation.phones
                        if p.label]
         conf.append(result.segmentation.confidence_points())
+        costs.append(result.segmentation.warp_cost)
         report(progress, k + 1, len(pieces), what="alignment cancelled")
     return Segmentation(word_rows, phone_rows,
                         duration=total + offset_s if duration is None else duration,
-                        aligner=FIRST_PASS, confidence=np.concatenate(conf))
+                        aligner=FIRST_PASS, confidence=np.concatenate(conf),
+                        warp_cost=float(np.median(costs)))

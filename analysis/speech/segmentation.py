@@ -138,6 +138,10 @@ class Segmentation:
         Name of the automatic aligner that produced it (None: hand-made or imported).
     confidence : iterable of (time_s, confidence), optional
         Confidence 0..1 of the phone boundaries the aligner placed.
+    warp_cost : float, optional
+        For the eSpeak NG + DTW aligner: the mean frame distance along its warps (how far
+        the recording sounds from the synthetic voice; near 0 for eSpeak NG's own speech).
+        Kept in memory for the speaker-trained pass, not stored.
 
     Raises
     ------
@@ -160,7 +164,8 @@ class Segmentation:
 
     def __init__(self, words: Iterable = (), phones: Iterable = (), *,
                  duration: float | None = None, source: str | None = None,
-                 aligner: str | None = None, confidence: Iterable = ()):
+                 aligner: str | None = None, confidence: Iterable = (),
+                 warp_cost: float | None = None):
         words = [_row(w) for w in words]
         phones = [_row(p) for p in phones]
         if duration is None:
@@ -174,6 +179,7 @@ class Segmentation:
         if aligner is not None and not isinstance(aligner, str):
             raise WorkbenchError(f"aligner {aligner!r} is not a name", path=source)
         self.aligner = aligner
+        self.warp_cost = None if warp_cost is None else float(warp_cost)
         try:
             conf = np.array([[float(t), float(c)] for t, c in confidence],
                             dtype=np.float64).reshape(-1, 2)
@@ -292,7 +298,7 @@ class Segmentation:
         """An independent copy (without undo history or listeners)."""
         return Segmentation(self.intervals("words"), self.intervals("phones"),
                             duration=self._duration, aligner=self.aligner,
-                            confidence=self._confidence)
+                            confidence=self._confidence, warp_cost=self.warp_cost)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Segmentation):

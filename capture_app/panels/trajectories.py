@@ -138,9 +138,22 @@ class TrajectoryPanel(QWidget):
         self._cursor_timer.timeout.connect(lambda: self._frame_changed(self.ctx.frames.frame))
         ctx.frames.frameChanged.connect(self._schedule_cursor)
         for sig in (ctx.session.trajectoriesChanged, ctx.session.segmentationChanged,
-                    ctx.session.targetsChanged, ctx.session.opened, ctx.session.closed):
+                    ctx.session.targetsChanged, ctx.session.closed):
             sig.connect(self.redraw)
+        # drawn in a pass of the event loop of its own after the session opens (the views
+        # and the other panels first: opening holds the event loop for less at a time)
+        self._redraw_later = QTimer(self)
+        self._redraw_later.setSingleShot(True)
+        self._redraw_later.setInterval(0)
+        self._redraw_later.timeout.connect(self.redraw)
+        ctx.session.opened.connect(self._opened)
         self.redraw()
+
+    def _opened(self, *_) -> None:
+        if self.worker is None:
+            self.targets_button.setEnabled(True)
+        self._say("drawing the trajectories ...")
+        self._redraw_later.start()
 
     # -- the targets job -------------------------------------------------------------
     def _say(self, text: str) -> None:

@@ -440,10 +440,10 @@ class VideoReader:
                     if self._cached((raw, fmt)) is None:
                         with self._lock:
                             self._raw_frame(raw, fmt, keep)
-                except Exception:
+                    if ready is not None:
+                        ready(index)
+                except Exception:  # said when the frame is asked for; a gone listener: done
                     break
-                if ready is not None:
-                    ready(index)
 
     def _stop_ahead(self) -> None:
         with self._ahead:

@@ -178,3 +178,38 @@ def test_playback_strides_evenly_when_frames_arrive_late(qtbot):
     assert set(b - a for a, b in zip(tail, tail[1:])) == {3}  # evenly
     # on time: what is drawn last was due on the clock within two strides
     assert abs(drawn[-1] - now[0] * 50 / 1000) <= 2 * 3
+
+
+def test_a_held_slider_draws_the_latest_frame_decoded_off_the_gui_thread(qtbot, tmp_path,
+                                                                        minimal_session,
+                                                                        monkeypatch):
+    import threading
+
+    from analysis.session.video import VideoReader
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    decoding = []
+    raw = VideoReader._raw_frame
+
+    def recording(self, *args, **kwargs):
+        decoding.append(threading.current_thread())
+        return raw(self, *args, **kwargs)
+
+    monkeypatch.setattr(VideoReader, "_raw_frame", recording)
+    for reader in win.session.media.readers.values():
+        with reader._cache_lock:
+            reader._cache.clear()
+    drawn = []
+    win.view.repainted.connect(drawn.append)
+    slider = win.timeline.slider
+    slider.sliderPressed.emit()
+    assert win.frames.scrubbing
+    for k in (5, 1, 4, 3):
+        slider.setValue(k)
+    assert win.frames.frame == 3
+    qtbot.waitUntil(lambda: bool(drawn) and drawn[-1] == 3, timeout=5000)
+    assert decoding and threading.main_thread() not in decoding
+    slider.sliderReleased.emit()
+    assert not win.frames.scrubbing
+    assert drawn[-1] == 3 and win.view.panes["right"].title.text().startswith("right: frame 3")

@@ -22,6 +22,9 @@ class FrameModel(QObject):
     frameChanged = Signal(int)
     rangeChanged = Signal(int)
     playingChanged = Signal(bool)
+    scrubbingChanged = Signal(bool)
+    """The timeline's slider is held (dragged): the views draw the frames that are decoded
+    and decode the latest one asked for, rather than make the drag wait for each."""
     strideChanged = Signal(int)
     """Playback shows every n-th frame (1: all), evenly, when drawing one takes longer
     than a frame period."""
@@ -32,6 +35,7 @@ class FrameModel(QObject):
         self._fps = float(fps)
         self._frame = 0
         self._playing = False
+        self._scrubbing = False
         self._timer = QTimer(self)
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self._tick)
@@ -124,6 +128,16 @@ class FrameModel(QObject):
         else:
             self._timer.stop()
         self.playingChanged.emit(playing)
+
+    @property
+    def scrubbing(self) -> bool:
+        return self._scrubbing
+
+    def set_scrubbing(self, scrubbing: bool) -> None:
+        """The slider is held (True) or let go (False): see ``scrubbingChanged``."""
+        if bool(scrubbing) != self._scrubbing:
+            self._scrubbing = bool(scrubbing)
+            self.scrubbingChanged.emit(self._scrubbing)
 
     def toggle_playing(self) -> None:
         """Play if paused, pause if playing."""

@@ -320,6 +320,7 @@ class StereoView(QWidget):
         self._waiting: int | None = None  # the frame playback waits for (being decoded)
         self._frameDecoded.connect(self._frame_decoded)  # queued: emitted by decoding threads
         frames.playingChanged.connect(self._playing_changed)
+        frames.scrubbingChanged.connect(self._playing_changed)
         if detection is not None:
             detection.settingsChanged.connect(self._detection_changed)
         self._rebuild()
@@ -443,14 +444,15 @@ class StereoView(QWidget):
         if not self.session.is_open:
             return
         ready = None
-        if self.frames.playing:
-            # playback never waits for a decode: the frames ahead are decoded in the readers'
-            # threads; a frame not there yet is drawn when it arrives (the one before it
-            # stays on the screen meanwhile)
+        if self.frames.playing or self.frames.scrubbing:
+            # playback and a held slider never wait for a decode: the frames are decoded in
+            # the readers' threads (playback's ahead, a drag's latest only); a frame not
+            # there yet is drawn when it arrives (the one before it stays meanwhile)
             ready = self.session.ready_frames(frame)
             stride = max(1, self.frames.stride)
             base = max(frame, self.frames.frame)  # (a late frame drawn: ahead of the clock)
-            self.session.decode_ahead(range(base, base + (self.PLAY_AHEAD + 1) * stride, stride),
+            ahead = self.PLAY_AHEAD if self.frames.playing else 0
+            self.session.decode_ahead(range(base, base + (ahead + 1) * stride, stride),
                                       ready=self._decoded)
             if ready is None:
                 if self._waiting is None or self._waiting > frame:
@@ -502,8 +504,9 @@ class StereoView(QWidget):
         if self._waiting is not None:
             self._frameDecoded.emit(frame)
 
-    def _playing_changed(self, playing: bool) -> None:
-        if not playing and self._waiting is not None:  # the frame it stopped at, drawn
+    def _playing_changed(self, *_) -> None:
+        """Playback stopped or the slider let go: the frame it stopped at, drawn."""
+        if not (self.frames.playing or self.frames.scrubbing) and self._waiting is not None:
             self._waiting = None
             self.show_frame(self.frames.frame)
 
@@ -511,7 +514,13 @@ class StereoView(QWidget):
         """A frame playback waited for (or one after it) is decoded: drawn, if it is not
         older than the one on the screen and not past the timeline's frame."""
         waiting = self._waiting
-        if waiting is None or not self.frames.playing or not self.session.is_open:
+        if waiting is None or not self.session.is_open:
+            return
+        if self.frames.scrubbing and not self.frames.playing:  # the slider's latest frame
+            if frame == self.frames.frame and self.session.ready_frames(frame) is not None:
+                self.show_frame(frame)
+            return
+        if not self.frames.playing:
             return
         if waiting <= frame <= self.frames.frame and frame != self._last_frame \
                 and self.session.ready_frames(frame) is not None:

@@ -94,6 +94,8 @@ class TimelineWidget(QWidget):
         self._follow.setInterval(0)
         self._follow.timeout.connect(self._show_frame)
         self.slider.valueChanged.connect(frames.set_frame)
+        self.slider.sliderPressed.connect(lambda: frames.set_scrubbing(True))
+        self.slider.sliderReleased.connect(lambda: frames.set_scrubbing(False))
         self.spin.valueChanged.connect(frames.set_frame)
         self.spin.editingFinished.connect(lambda: self._focus_views(self.spin))
         frames.frameChanged.connect(self._frame_changed)

@@ -234,9 +234,13 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         pause(0.2, app)
         t0 = time.perf_counter()
         done: list[bool] = []
-        win.openFinished.connect(done.append)
-        # as the menus and recent sessions open one: in the background, the window usable
-        started = win.open_session(path, background=True)
+        if hasattr(win, "openFinished"):
+            # as the menus and recent sessions open one: in the background, the window usable
+            win.openFinished.connect(done.append)
+            started = win.open_session(path, background=True)
+        else:  # an older window (to compare): it opens on the GUI thread
+            started = win.open_session(path)
+            done.append(started)
         blocked = time.perf_counter() - t0
         while started and not done and time.perf_counter() - t0 < 120:
             pause(0.005, app)
@@ -259,18 +263,33 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         drawn.clear()
         strides: list[int] = []
         win.frames.strideChanged.connect(strides.append)
-        t2 = time.perf_counter()
+        t2, p2, g2, f2 = time.perf_counter(), time.process_time(), time.thread_time(), \
+            win.frames.frame
         win.frames.set_playing(True)
         pause(play_s, app)
         win.frames.set_playing(False)
         elapsed = time.perf_counter() - t2
+        proc_cpu, gui_cpu = time.process_time() - p2, time.thread_time() - g2
+        passed = max(1, win.frames.frame - f2)
         play_pause = longest(t2, "play")
         heart.stop()
         fps = win.frames.fps
         ratio = len(set(drawn)) / (elapsed * fps)
         win.close()
         app.processEvents()
+    # what the CPU times say an idle machine of this one's cores would do: the GUI thread
+    # draws at most 1 / (its CPU per frame drawn) frames a second; the decoders decode
+    # every frame passed (the codec needs each), the GUI draws each at full rate (the
+    # GUI thread's time includes this benchmark's 1 ms heartbeat and pauses)
+    n_drawn = max(1, len(set(drawn)))
+    gui_per_frame = gui_cpu / n_drawn
+    other_per_frame = max(0.0, proc_cpu - gui_cpu) / passed
+    cores = os.cpu_count() or 1
+    capacity = min(1.0, 1.0 / (fps * gui_per_frame),
+                   cores / (fps * (gui_per_frame + other_per_frame)))
     return {"open_pause": open_pause, "open_s": open_s, "step_pause": step_pause,
+            "gui_ms_per_frame": 1000 * gui_per_frame, "other_ms_per_frame": 1000 * other_per_frame,
+            "capacity": capacity,
             **{f"{k}_cpu": v for k, v in cpu_of_longest.items()}, "play_pause": play_pause,
             "stride": max(strides, default=1),
             "play_ratio": ratio, "fps": fps, "drawn": len(set(drawn)), "elapsed": elapsed}
@@ -301,6 +320,10 @@ def main(argv=None) -> int:
               f"{min(r['play_ratio'] for r in rows):.2f}-{max(r['play_ratio'] for r in rows):.2f}); "
               f"longest pause {1000 * med['play_pause']:.0f} ms; dropping evenly: every "
               f"{med['stride']:.0f} frame(s) at most")
+        print(f"  CPU: GUI thread {med['gui_ms_per_frame']:.1f} ms per frame drawn, the other "
+              f"threads (decoding) {med['other_ms_per_frame']:.1f} ms per session frame passed: "
+              f"on an idle machine with these {os.cpu_count()} cores, about "
+              f"{med['capacity']:.2f} of the rate (an estimate from CPU times)")
         print(f"opening took {med['open_s']:.2f} s (in the background, the window usable)")
         print(f"longest event-loop pause while opening: {1000 * med['open_pause']:.0f} ms; "
               f"while stepping (a press every {1000 * PACE_S:.0f} ms): "

@@ -13,9 +13,11 @@ Scenes (``--scenes``): simulates each scene of the set
 then tracks, calibrates, reconstructs, re-tracks with the stereo check, reconstructs
 again, and prints per scene and for the set, against truth: identity swaps (target 0),
 visible marker-frames tracked (>= 99.5 %), centroid RMS (<= 0.1 px), P1..P4 head-frame
-RMS (<= 0.25 mm) and the frames it covers, and the share of wrong positions (more than
+RMS (<= 0.25 mm) and the frames it covers, the share of wrong positions (more than
 3 px from the truth, or observed where the marker is not visible; a position filled over
-an occlusion is not counted) flagged doubtful (100 %).
+an occlusion is not counted) flagged doubtful (100 %), with the unflagged ones counted as
+filled, measured in one view only, or in both; and the share of the other (correct)
+positions flagged doubtful (the false alarms: small).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
     from analysis.capture.reconstruct import reconstruct_session
     from analysis.capture.session_calibration import calibrate_session
     from analysis.capture.session_tracking import track_session
-    from analysis.markers import DOUBTFUL, FIDUCIALS, FILLED
+    from analysis.markers import DOUBTFUL, FIDUCIALS, FILLED, MISSING
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate import read_truth
@@ -58,8 +60,14 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
             track_session(session, store, opencv_threads=1)
         rec = reconstruct_session(session, store)
         out = {"visible": 0, "right": 0, "swaps": 0, "sq": 0.0, "n_right": 0,
-               "wrong": 0, "wrong_doubtful": 0, "doubtful": 0, "have": 0}
+               "wrong": 0, "wrong_doubtful": 0, "doubtful": 0, "have": 0,
+               "correct": 0, "correct_doubtful": 0, "missed_filled": 0, "missed_one_view": 0,
+               "missed_two_views": 0}
+        measured = {}
         for view in session.views:
+            _, fl, _ = store.get_tracks(view)
+            measured[view] = (fl & (MISSING | FILLED)) == 0
+        for k, view in enumerate(session.views):
             uv, flags, meta = store.get_tracks(view)
             sc = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"],
                               match_px=3.0)
@@ -84,6 +92,17 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
             out["wrong_doubtful"] += int((wrong & doubt).sum())
             out["doubtful"] += int(doubt.sum())
             out["have"] += int(have.sum())
+            correct = have & ~wrong
+            out["correct"] += int(correct.sum())
+            out["correct_doubtful"] += int((correct & doubt).sum())
+            # the wrong positions left unflagged: filled, measured in this view alone, in both
+            missed = wrong & ~doubt
+            other = [v for v in session.views if v != view]
+            seen_other = (measured[other[0]][:len(t)] if other
+                          else np.zeros_like(missed))
+            out["missed_filled"] += int((missed & filled).sum())
+            out["missed_one_view"] += int((missed & ~filled & ~seen_other).sum())
+            out["missed_two_views"] += int((missed & ~filled & seen_other).sum())
         cols = [rec.markers.index(m) for m in FIDUCIALS]
         th = truth.head[:, [truth.markers.index(m) for m in FIDUCIALS]]
         h = rec.head[:len(th), cols]
@@ -106,13 +125,16 @@ def _summary(name: str, r: dict) -> str:
     rms = np.sqrt(r["sq"] / max(r["n_right"], 1))
     head = np.sqrt(r["head_sq"] / max(r["head_n"], 1))
     flagged = r["wrong_doubtful"] / r["wrong"] if r["wrong"] else float("nan")
+    false = r["correct_doubtful"] / r["correct"] if r["correct"] else float("nan")
     kept = np.sqrt(r["head_sq_kept"] / max(r["head_n_kept"], 1))
     return (f"{name:14s} swaps {r['swaps']:3d}  tracked {100 * tracked:6.2f} %  "
             f"rms {rms:.3f} px  P1..P4 head {head:.3f} mm ({kept:.3f} without the doubtful; "
             f"max {r['head_max']:.2f}, "
             f"all four in {100 * r['head_frames']:.0f} % of frames)  wrong {r['wrong']} "
-            f"of which doubtful {100 * flagged:.0f} %  doubtful {r['doubtful']} "
-            f"of {r['have']}")
+            f"of which doubtful {100 * flagged:.1f} % (unflagged: {r['missed_filled']} filled, "
+            f"{r['missed_one_view']} seen by one view, {r['missed_two_views']} by both)  "
+            f"correct flagged doubtful {100 * false:.2f} % ({r['correct_doubtful']} of "
+            f"{r['correct']})")
 
 
 def scenes_main(args) -> None:

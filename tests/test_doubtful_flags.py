@@ -162,3 +162,23 @@ def test_brief_sightings_bent_fills_and_fills_from_doubtful_positions():
     doubtful[6, 0] = True
     assert np.flatnonzero(fills_from_doubtful(filled, doubtful)[:, 0]).tolist() == [3, 4, 5]
     assert not fills_from_doubtful(filled, doubtful)[:, 1].any()
+
+
+def test_before_calibration_one_view_checks_flag_a_jump_and_its_fills_only():
+    from analysis.capture.plausible import doubtful_in_one_view
+    from analysis.markers import FILLED, MANUAL
+
+    rig, _ = _rig()
+    world, _ = _speech()
+    uv, flags = _views(rig, world)
+    left, fl = uv["left"], flags["left"]
+    assert not doubtful_in_one_view(left, fl).any()            # a clean track
+    left[80:84, P2B] += (9.0, 3.0)                              # a glint for four frames
+    left[84:86, P2B] = np.nan                                   # then lost, then filled
+    fl[84:86, P2B] = FILLED
+    left[84:86, P2B] = left[83, P2B]
+    fl[50, P2] = MANUAL                                         # a person's position stays
+    left[50, P2] += (20.0, 0.0)
+    bad = doubtful_in_one_view(left, fl)
+    assert np.flatnonzero(bad[:, P2B]).tolist() == [80, 81, 82, 83, 84, 85]
+    assert not bad[50, P2]

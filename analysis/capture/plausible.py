@@ -268,7 +268,7 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     ----------
     uv : (n_frames, n_markers, 2) ndarray
     observed : (n_frames, n_markers) bool ndarray
-        Measured positions; a gap breaks the path (no step is judged across it).
+        Measured positions (no step is judged across a gap, but a return may follow one).
     max_frames, factor, floor_px, window
         See above.
 
@@ -298,8 +298,36 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
         size = move[f, j]
         for g in range(f + 1, min(n, f + max_frames + 1)):
             if not observed[g, j]:
-                break
-            if step[g, j] and np.linalg.norm(uv[g, j] - (before + vel * (g - f + 1))) < 0.5 * size:
-                out[f:g, j] = True
+                continue                            # a gap: the return may follow it
+            back = np.linalg.norm(uv[g, j] - (before + vel * (g - f + 1))) < 0.5 * size
+            if back and (step[g, j] or not observed[g - 1, j]):
+                out[f:g, j] = observed[f:g, j]
                 break
     return out
+
+
+def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """The checks of one view's tracks that need no calibration: excursions, brief
+    sightings, bent fills and fills interpolated from a doubtful position.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+        Bits of :data:`~analysis.markers.TRACK_FLAGS`; ``manual`` positions are never
+        doubtful.
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+        Positions to flag ``doubtful``.
+    """
+    from analysis.markers import FILLED, MANUAL, MISSING
+
+    flags = np.asarray(flags)
+    have = np.isfinite(np.asarray(uv)[..., 0])
+    observed = have & ((flags & (MISSING | FILLED)) == 0)
+    filled = have & ((flags & FILLED) != 0)
+    bad = excursions(uv, observed) | brief_sightings(observed) | bent_fills(uv, filled)
+    bad |= fills_from_doubtful(filled, bad & observed)
+    return bad & have & ((flags & MANUAL) == 0)

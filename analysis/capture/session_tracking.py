@@ -217,6 +217,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                            f"in frame {frame}")
     _refuse_empty(session, results, markers, why)
     stereo = _stereo_pass(session, store, results, view_dets)
+    if stereo is None:
+        _one_view_checks(results)
     for view, tr in results.items():
         observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
         store.put_tracks(view, tr.uv, tr.flags, meta={
@@ -398,6 +400,15 @@ def _stereo_pass(session, store, results: dict[str, Tracks],
                            f"{check.relinked[v]}, {int((check.flags[v] & DOUBTFUL != 0).sum())} "
                            f"doubtful")
     return check
+
+
+def _one_view_checks(results: dict[str, Tracks]) -> None:
+    """Before calibration, flag ``doubtful`` in `results` in place what each view's tracks
+    show alone (:func:`~analysis.capture.plausible.doubtful_in_one_view`)."""
+    from analysis.capture.plausible import doubtful_in_one_view
+
+    for tr in results.values():
+        tr.flags[doubtful_in_one_view(tr.uv, tr.flags)] |= DOUBTFUL
 
 
 def _cpu_groups(n: int) -> list[set[int] | None]:

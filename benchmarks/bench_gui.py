@@ -232,7 +232,7 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         pause(0.5, app)
         heart.start()
         pause(0.2, app)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         done: list[bool] = []
         if hasattr(win, "openFinished"):
             # as the menus and recent sessions open one: in the background, the window usable
@@ -241,7 +241,7 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         else:  # an older window (to compare): it opens on the GUI thread
             started = win.open_session(path)
             done.append(started)
-        blocked = time.perf_counter() - t0
+        blocked, blocked_cpu = time.perf_counter() - t0, time.thread_time() - c0
         while started and not done and time.perf_counter() - t0 < 120:
             pause(0.005, app)
         open_s = time.perf_counter() - t0
@@ -249,6 +249,8 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
             raise SystemExit(f"the session did not open: {win.messages.messages[-1].text}")
         pause(1.5, app)
         open_pause = max(blocked, longest(t0, "open"))
+        for key in ("open", "open_max"):  # the call itself, when it blocks (no beats in it)
+            cpu_of_longest[key] = max(cpu_of_longest[key], blocked_cpu)
         drawn: list[int] = []
         # the frames the views drew (playback does not wait for a frame still being decoded:
         # a frame the timeline passed before it was decoded may never be drawn)

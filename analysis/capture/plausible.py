@@ -185,6 +185,14 @@ def _gap_before(observed: np.ndarray) -> np.ndarray:
     return frames - prev - 1
 
 
+def uncertain_returns(observed: np.ndarray, uncertain: np.ndarray) -> np.ndarray:
+    """Ambiguous matches (flag ``uncertain``: another dot almost as near) of a marker coming
+    back from a gap: with no path to choose between the dots, more than half of them took
+    the wrong one on the simulated tuning scenes. Both ``(n_frames, n_markers)`` bool."""
+    observed = np.asarray(observed, bool)
+    return observed & np.asarray(uncertain, bool) & (_gap_before(observed) >= 1)
+
+
 def fills_from_doubtful(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
     """Filled runs whose observation just before or just after is doubtful: the fill was
     interpolated from it. Both ``(n_frames, n_markers)`` bool; returns the same shape."""
@@ -308,7 +316,8 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
 
 def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
     """The checks of one view's tracks that need no calibration: excursions, brief
-    sightings, bent fills and fills interpolated from a doubtful position.
+    sightings, ambiguous returns from a gap, bent fills and fills interpolated from a
+    doubtful position.
 
     Parameters
     ----------
@@ -322,12 +331,13 @@ def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
     (n_frames, n_markers) bool ndarray
         Positions to flag ``doubtful``.
     """
-    from analysis.markers import FILLED, MANUAL, MISSING
+    from analysis.markers import FILLED, MANUAL, MISSING, UNCERTAIN
 
     flags = np.asarray(flags)
     have = np.isfinite(np.asarray(uv)[..., 0])
     observed = have & ((flags & (MISSING | FILLED)) == 0)
     filled = have & ((flags & FILLED) != 0)
     bad = excursions(uv, observed) | brief_sightings(observed) | bent_fills(uv, filled)
+    bad |= uncertain_returns(observed, (flags & UNCERTAIN) != 0)
     bad |= fills_from_doubtful(filled, bad & observed)
     return bad & have & ((flags & MANUAL) == 0)

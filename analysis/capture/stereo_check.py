@@ -34,9 +34,10 @@ from scipy.ndimage import label, median_filter
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.plausible import (bent_fills, brief_sightings, excursions,
-                                        fills_from_doubtful)
+                                        fills_from_doubtful, uncertain_returns)
 from analysis.capture.triangulation import triangulate_with_residuals
-from analysis.markers import DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING, REFERENCE_POINTS
+from analysis.markers import (DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING,
+                              REFERENCE_POINTS, UNCERTAIN)
 from analysis.settings import setting, validate
 
 NOMINAL_FPS = 50.0
@@ -119,7 +120,7 @@ class StereoCheck:
         Marker-frames failing each check (``residual``, ``rigid``, ``on_helmet_dot``, ``face_model``,
         ``jump``, ``speed``, ``region``, ``lips_crossed``, ``excursion``: a step away from
         the track's path and back, ``brief``: a sighting of a
-        flickering marker, ``bent_fill``: a fill guessed across a curving movement,
+        flickering marker or an ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
         :mod:`analysis.capture.plausible`).
     """
@@ -578,8 +579,11 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     exc = np.stack([excursions(out_uv[v], observed[k]) for k, v in enumerate(views)])
     reasons["excursion"] = int((exc & ~bad).any(axis=0).sum())
     bad |= exc
-    # a marker that flickers: a brief sighting between gaps cannot be confirmed
-    brief = np.stack([brief_sightings(observed[k]) for k in range(len(views))])
+    # a marker that flickers: a brief sighting between gaps, or an ambiguous match on its
+    # return from a gap, cannot be confirmed
+    brief = np.stack([brief_sightings(observed[k]) |
+                      uncertain_returns(observed[k], (out_fl[v] & UNCERTAIN) != 0)
+                      for k, v in enumerate(views)])
     reasons["brief"] = int((brief & ~bad).any(axis=0).sum())
     bad |= brief
     # a fill guessed across a curving movement, or interpolated from a doubtful position

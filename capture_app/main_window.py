@@ -283,7 +283,7 @@ class MainWindow(QMainWindow):
     def _workflow_docks(self) -> None:
         """The later steps' panels share the trajectories' place (tabs); the checklist gets
         its Export menu."""
-        for name in ("visemes", "face"):   # scrolled: no wider than the window
+        for name in ("visemes", "face", "segmentation"):  # scrolled: fit the window
             if name in self.docks:
                 area = QScrollArea(self.docks[name])
                 area.setWidgetResizable(True)
@@ -739,7 +739,7 @@ class MainWindow(QMainWindow):
                              Qt.Orientation.Horizontal)
         if "trajectories" in self.docks:
             traj = self.docks["trajectories"]
-            traj.widget().setMinimumHeight(200)
+            traj.widget().setMinimumHeight(max(200, traj.widget().minimumSizeHint().height()))
             self.resizeDocks([traj, self.docks["messages"]],
                              [int(0.78 * width), int(0.22 * width)], Qt.Orientation.Horizontal)
             self.resizeDocks([traj], [int(min(340, max(220, 0.30 * height)))],

@@ -145,7 +145,7 @@ def test_the_remembered_window_size_is_kept_unless_size_is_given(tmp_path):
     ini = str(tmp_path / "settings.ini")
     for args, size in ((["--size", "1400x820"], "1400 820"),  # closed at this size
                        ([], "1400 820"),                      # reopened as it was left
-                       (["--size", "1300x800"], "1300 800")):
+                       (["--size", "1024x700"], "1024 700")):
         run = _run_app("--settings", ini, *args, code=REPORT_SIZE, platform=platform)
         assert run.returncode == 0 and f"SIZE {size}" in run.stdout, (args, run.stdout, run.stderr)
 

@@ -4,7 +4,7 @@ belong to their tab groups and to nothing else, labels that do not cover each ot
 from __future__ import annotations
 
 import pytest
-from PySide6.QtWidgets import QTabBar
+from PySide6.QtWidgets import QTabBar, QWidget
 
 from _gui_helpers import make_window, wait_for_layout
 
@@ -75,3 +75,86 @@ def test_no_stale_tab_bar_over_the_trajectory_panel(qtbot, tmp_path, minimal_ses
     again.resize(1200, 800)
     wait_for_layout(qtbot, again)
     _check_tab_bars(again)
+
+
+def test_the_window_fits_half_a_1920_screen_and_a_1024_laptop(qtbot, tmp_path, minimal_session):
+    """The window could not be narrower than 1246 px (issue 15: a half 1920 screen or a 1024
+    laptop must fit): the step panels' long rows and a one-line legend set it."""
+    win = make_window(qtbot, tmp_path, minimal_session)
+    _put_unseen(win)
+    assert win.minimumSizeHint().width() <= 960, win.minimumSizeHint()
+    for name in ("tracking", "calibration", "workflow"):
+        assert win.panels[name].minimumSizeHint().width() <= 300, name
+    for size in ((960, 1040), (1024, 700)):
+        win.resize(*size)
+        wait_for_layout(qtbot, win)
+        assert (win.width(), win.height()) == size
+        # the views keep a useful share of a short window
+        assert win.view.graphics.height() >= 0.3 * win.height(), (size, win.view.graphics.height())
+
+
+def _put_unseen(win) -> None:
+    """Tracks in which the left view never sees P2b and R1: the panel says so on a long,
+    wrapped line, under the gaps list's summary."""
+    import numpy as np
+
+    from analysis.markers import DEFAULT_MARKERS, TRACK_FLAGS
+
+    markers = list(DEFAULT_MARKERS)
+    n = win.frames.n_frames
+    for view in ("left", "right"):
+        uv = np.tile(np.array([[4.0 + 2.5 * j, 10.0 + j % 5] for j in range(len(markers))]),
+                     (n, 1, 1))
+        flags = np.zeros(uv.shape[:2], np.uint8)
+        if view == "left":
+            for name in ("P2b", "R1"):
+                uv[:, markers.index(name)] = np.nan
+                flags[:, markers.index(name)] = TRACK_FLAGS["missing"]
+        win.session.store.put_tracks(view, uv, flags, {"markers": markers})
+    win.session.results_changed("tracks")
+
+
+@pytest.mark.parametrize("size", [(960, 1040), (1920, 1080), (1280, 720)])
+def test_wrapped_texts_do_not_run_into_the_widgets_below(qtbot, tmp_path, minimal_session, size):
+    """The gaps list's summary overlapped the list's last row at 1920x1080 (a word-wrapped
+    label in a splitter gets the lines of a width of its own choosing, not of its own)."""
+    from PySide6.QtWidgets import QLabel
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.resize(*size)
+    _put_unseen(win)
+    for name in ("tracking", "calibration"):
+        win.docks[name].show()
+        win.docks[name].raise_()
+        wait_for_layout(qtbot, win)
+        panel = win.panels[name]
+        labels = [w for w in panel.findChildren(QLabel)
+                  if w.wordWrap() and w.isVisible() and w.text()]
+        assert labels
+        for label in labels:
+            assert label.height() >= label.heightForWidth(label.width()), (name, label.text())
+            parent = label.parentWidget()
+            for other in parent.findChildren(QWidget):
+                if other is label or other.parentWidget() is not parent or not other.isVisible():
+                    continue
+                assert not label.geometry().intersects(other.geometry()), (
+                    name, label.text(), type(other).__name__, label.geometry(), other.geometry())
+    tracking = win.panels["tracking"]
+    assert tracking.unseen_info.text().startswith("never tracked in left: P2b, R1")
+
+
+def test_detection_settings_readable_at_1280x720(qtbot, tmp_path, minimal_session):
+    """At 1280x720 the settings form was about 2.5 rows tall: every basic setting is now
+    shown whole, without scrolling the form, and the preview keeps its height."""
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.resize(1280, 720)
+    wait_for_layout(qtbot, win)
+    panel = win.panels["tracking"]
+    form = panel.form
+    shown = [name for name, c in form.controls.items() if c.isVisible()]
+    assert "threshold" in shown and "min_area" in shown and len(shown) >= 6
+    for name in shown:
+        control = form.controls[name]
+        seen = control.visibleRegion().boundingRect()
+        assert seen.size() == control.size(), (name, seen, control.size())
+    assert panel.preview.height() >= 200

@@ -12,11 +12,13 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtGui import QBrush, QColor
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, QPushButton,
-                               QSpinBox, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
+                               QSpinBox, QTableWidget, QTableWidgetItem, QToolButton,
+                               QVBoxLayout, QWidget)
 
 from analysis.markers import REFERENCE_POINTS
 from capture_app import backend
 from capture_app.context import AppContext
+from capture_app.widgets.wrapped_label import WrappedLabel
 
 OWNER = "calibration"
 WARN = QColor("#f3b0b0")
@@ -32,16 +34,23 @@ class CalibrationPanel(QWidget):
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
 
+        # short rows: the panel stays narrow beside the views (a half 1920 screen, a 1024
+        # laptop)
         row = QHBoxLayout()
-        row.addWidget(QLabel("Calibration frame"))
+        frame_label = QLabel("Frame", self)
+        frame_label.setToolTip("The session frame whose R1..R15 calibrate the cameras")
+        row.addWidget(frame_label)
         self.frame_spin = QSpinBox(self)
-        self.frame_spin.setRange(0, 10**7)
+        self.frame_spin.setRange(0, 10**6 - 1)
         self.frame_spin.setKeyboardTracking(False)
+        self.frame_spin.setToolTip(frame_label.toolTip())
         row.addWidget(self.frame_spin)
-        here = QPushButton("Current", self)
+        here = QToolButton(self)
+        here.setText("Current")
         here.setToolTip("Use the frame shown in the views")
         here.clicked.connect(lambda: self.frame_spin.setValue(ctx.frames.frame))
-        go = QPushButton("Go to", self)
+        go = QToolButton(self)
+        go.setText("Go to")
         go.setToolTip("Show the calibration frame in the views")
         go.clicked.connect(lambda: ctx.frames.set_frame(self.frame_spin.value()))
         row.addWidget(here)
@@ -70,8 +79,7 @@ class CalibrationPanel(QWidget):
             row.addWidget(w)
         row.addStretch(1)
         lay.addLayout(row)
-        self.points_info = QLabel("", self)
-        self.points_info.setWordWrap(True)
+        self.points_info = WrappedLabel("", self)
         lay.addWidget(self.points_info)
 
         row = QHBoxLayout()
@@ -81,18 +89,21 @@ class CalibrationPanel(QWidget):
         row.addWidget(self.calibrate_button)
         row.addWidget(self.reconstruct_button)
         row.addStretch(1)
-        row.addWidget(QLabel("warn above"))
+        lay.addLayout(row)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("residuals: warn above"))
         self.threshold = QDoubleSpinBox(self)
         self.threshold.setRange(0.05, 100.0)
         self.threshold.setValue(2.0)
         self.threshold.setSuffix(" px")
+        self.threshold.setToolTip("Residuals above this are shown in red in the table")
         row.addWidget(self.threshold)
+        row.addStretch(1)
         lay.addLayout(row)
 
         self.table = QTableWidget(self)
         lay.addWidget(self.table, 1)
-        self.summary = QLabel("not calibrated yet", self)
-        self.summary.setWordWrap(True)
+        self.summary = WrappedLabel("not calibrated yet", self)
         lay.addWidget(self.summary)
 
         self.click_button.toggled.connect(self._click_toggled)

@@ -25,6 +25,7 @@ from capture_app.models.labeling import never_seen
 from capture_app.widgets.image_pane import bgra_to_gray
 from capture_app.widgets.preview import PreviewWidget
 from capture_app.widgets.settings_form import SettingsForm
+from capture_app.widgets.wrapped_label import WrappedLabel
 
 OWNER = "tracking"
 FLAG_MASK = (TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
@@ -64,6 +65,7 @@ class TrackingPanel(QWidget):
         top = QWidget(self)
         top_lay = QVBoxLayout(top)
         top_lay.setContentsMargins(0, 0, 0, 0)
+        top_lay.setSpacing(4)  # (the whole panel fits a 1080 px screen)
         self.form = self.tracking_form = None
         if ctx.detection is None:
             top_lay.addWidget(QLabel("Marker detection (analysis.capture.detect) is not available."))
@@ -74,8 +76,10 @@ class TrackingPanel(QWidget):
             if ctx.tracking is not None:
                 self.tracking_form = SettingsForm(ctx.tracking, ctx.messages, self)
                 tabs.addTab(_scrolled(self.tracking_form), "Linking settings")
-            tabs.setMinimumHeight(120)
-            top_lay.addWidget(tabs, 1)
+            self.settings_tabs = tabs
+            self._fit_settings()
+            self.form.advanced_toggle.toggled.connect(self._fit_settings)
+            top_lay.addWidget(tabs)  # more room goes to the preview
             roi_row = QHBoxLayout()
             self.roi_button = QPushButton("Edit regions of interest", self)
             self.roi_button.setCheckable(True)
@@ -83,21 +87,26 @@ class TrackingPanel(QWidget):
                                        "searched inside it (the 'rois' detection setting)")
             self.roi_clear = QPushButton("Whole images", self)
             self.roi_clear.setToolTip("Search the whole image of every view")
-            self.roi_info = QLabel("", self)
-            for w in (self.roi_button, self.roi_clear, self.roi_info):
+            self.roi_info = WrappedLabel("", self)
+            reset = self.defaults_button = QPushButton("Defaults", self)
+            reset.setToolTip("Back to the default detection and linking settings")
+            for w in (self.roi_button, self.roi_clear):
                 roi_row.addWidget(w)
             roi_row.addStretch(1)
             top_lay.addLayout(roi_row)
+            # the panel stays narrow beside the views (a half 1920 screen, a 1024 laptop):
+            # short rows, long texts wrapped
+            info_row = QHBoxLayout()
+            info_row.addWidget(self.roi_info, 1)
+            info_row.addWidget(reset)
+            top_lay.addLayout(info_row)
             self.roi_button.toggled.connect(self._edit_rois)
             self.roi_clear.clicked.connect(lambda: self._set_rois({}))
             ctx.view.roiChanged.connect(self._roi_changed)
             ctx.detection.settingsChanged.connect(self._show_roi_info)
-            reset = self.defaults_button = QPushButton("Defaults", self)
-            reset.setToolTip("Back to the default detection and linking settings")
             reset.clicked.connect(ctx.detection.reset)
             if ctx.tracking is not None:
                 reset.clicked.connect(ctx.tracking.reset)
-            top_lay.addWidget(reset)
         right = QWidget(self)
         rl = QVBoxLayout(right)
         rl.setContentsMargins(0, 0, 0, 0)
@@ -111,16 +120,19 @@ class TrackingPanel(QWidget):
         for combo in (self.view_combo, self.stage_combo):  # sized to short names, not the longest
             combo.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
             combo.setMinimumContentsLength(7)
-        self.info = QLabel("", right)
-        for w in (self.preview_on, QLabel("view"), self.view_combo, QLabel("stage"),
-                  self.stage_combo):
+        self.info = WrappedLabel("", right)
+        for w in (self.preview_on, QLabel("view"), self.view_combo):
             row.addWidget(w)
         row.addStretch(1)
         rl.addLayout(row)
         self.preview = PreviewWidget(right)
         self.preview.setMinimumHeight(220)  # room to judge a threshold on the dots
         rl.addWidget(self.preview, 1)
-        rl.addWidget(self.info)
+        below = QHBoxLayout()  # the stage shown, under the preview that shows it
+        below.addWidget(QLabel("stage"))
+        below.addWidget(self.stage_combo)
+        below.addWidget(self.info, 1)
+        rl.addLayout(below)
         top_lay.addWidget(right, 1)
         split.addWidget(top)
 
@@ -128,7 +140,7 @@ class TrackingPanel(QWidget):
         bottom = QWidget(self)
         bot = QVBoxLayout(bottom)
         bot.setContentsMargins(0, 0, 0, 0)
-        lab = QHBoxLayout()
+        bot.setSpacing(4)
         self.label_button = QPushButton("Label by clicking", bottom)
         self.label_button.setCheckable(True)
         self.label_button.setToolTip("Click each marker in the views of the first frame; the "
@@ -154,18 +166,16 @@ class TrackingPanel(QWidget):
             shortcut = QShortcut(QKeySequence(key), self)
             shortcut.setContext(Qt.ShortcutContext.WindowShortcut)
             shortcut.activated.connect(lambda d=d: self.goto_flagged(d))
-        # two short rows rather than one long one: the panel stays narrow beside the views
-        for w in (self.label_button, self.marker_combo, self.correct_button):
-            lab.addWidget(w)
-        lab.addStretch(1)
-        bot.addLayout(lab)
-        lab2 = QHBoxLayout()
-        for w in (self.absent_button, self.prev_flag, self.next_flag):
-            lab2.addWidget(w)
-        lab2.addStretch(1)
-        bot.addLayout(lab2)
-        self.labels_info = QLabel("", bottom)
-        self.labels_info.setWordWrap(True)
+        # short rows rather than long ones: the panel stays narrow beside the views
+        for row_widgets in ((self.label_button, self.correct_button),
+                            (QLabel("marker"), self.marker_combo, self.absent_button),
+                            (self.prev_flag, self.next_flag)):
+            lab = QHBoxLayout()
+            for w in row_widgets:
+                lab.addWidget(w)
+            lab.addStretch(1)
+            bot.addLayout(lab)
+        self.labels_info = WrappedLabel("", bottom)
         bot.addWidget(self.labels_info)
         run = QHBoxLayout()
         self.track_button = QPushButton("Track both views", bottom)
@@ -173,6 +183,7 @@ class TrackingPanel(QWidget):
         self.cancel_button.setEnabled(False)
         self.progress = QProgressBar(bottom)
         self.progress.setFormat("%v / %m frames")
+        self.progress.setMinimumWidth(60)  # its text needs more, and gets it beside two buttons
         self.show_dots = QCheckBox("Show detected dots in the views", bottom)
         for w in (self.track_button, self.cancel_button, self.progress):
             run.addWidget(w)
@@ -187,10 +198,9 @@ class TrackingPanel(QWidget):
         self.gaps.setMinimumHeight(self.gaps.header().sizeHint().height() + 8 * row_h
                                    + 2 * self.gaps.frameWidth())
         bot.addWidget(self.gaps, 1)
-        self.gaps_info = QLabel("", bottom)
+        self.gaps_info = WrappedLabel("", bottom)
         bot.addWidget(self.gaps_info)
-        self.unseen_info = QLabel("", bottom)
-        self.unseen_info.setWordWrap(True)
+        self.unseen_info = WrappedLabel("", bottom)
         self.unseen_info.setToolTip("Markers a view's tracks never place (not listed as gaps; "
                                     "labelling by clicking skips them in that view)")
         self.unseen_info.hide()
@@ -236,6 +246,28 @@ class TrackingPanel(QWidget):
         ctx.session.labelsChanged.connect(self._update_labels_info)
         self.track_button.setEnabled(False)
         self._enable_session_tools(False)
+
+    def _fit_settings(self, *_) -> None:
+        """The basic detection settings all shown, without scrolling (the panel scrolls as
+        a whole in a short window); opened, the advanced ones as far as there is room
+        (they scroll in the rest), the preview taking what is left."""
+        tabs, form = getattr(self, "settings_tabs", None), self.form
+        if tabs is None:
+            return
+        # the form's rows wrap (label above control) when narrow: its height for its width
+        width = max(form.width(), form.minimumSizeHint().width())
+        height = form.heightForWidth(width) if form.hasHeightForWidth() else -1
+        if height < 0:
+            height = form.minimumSizeHint().height()
+        bar = tabs.tabBar().sizeHint().height() + 12
+        tabs.setMaximumHeight(bar + height)
+        if not form.advanced_toggle.isChecked():
+            tabs.setMinimumHeight(bar + height)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if self.form is not None and event.size().width() != event.oldSize().width():
+            self._fit_settings()
 
     def _enable_session_tools(self, on: bool) -> None:
         """What acts on a session's frames or settings only works with a session open."""

@@ -20,6 +20,7 @@ from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_i
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.widgets.plot_labels import LabelsItem
+from capture_app.widgets.wrapped_label import WrappedLabel
 
 COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P2b": "#8c564b"}
 SHOWN = FIDUCIALS
@@ -53,6 +54,9 @@ def _cache_pixels(item) -> None:
 class TrajectoryPanel(QWidget):
     """Three linked plots over the session's trajectories, segmentation and targets."""
 
+    MIN_PLOTS_HEIGHT = 210
+    """The three plots' least height, px (less and their labels overlap)."""
+
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
         self.ctx = ctx
@@ -75,7 +79,7 @@ class TrajectoryPanel(QWidget):
         self.relative.setChecked(True)
         self.relative.toggled.connect(self.redraw)
         row.addWidget(self.relative)
-        row.addSpacing(20)
+        row.addSpacing(8)
         row.addWidget(QLabel("window"))
         self.window = QDoubleSpinBox(self)
         self.window.setRange(0.0, 3600.0)
@@ -99,8 +103,10 @@ class TrajectoryPanel(QWidget):
         lay.addLayout(row)
         self.graphics = pg.GraphicsLayoutWidget(self)
         self.graphics.setBackground("w")
+        # three plots whose tick labels and axis titles do not run into each other
+        self.graphics.setMinimumHeight(self.MIN_PLOTS_HEIGHT)
         lay.addWidget(self.graphics, 1)
-        self.legend = QLabel(TARGET_LEGEND, self)
+        self.legend = WrappedLabel(TARGET_LEGEND, self)  # on two lines rather than widen the window
         self.legend.setTextFormat(Qt.TextFormat.PlainText)
         self.legend.setToolTip("The target's symbols in the plots (Section 3.4)")
         lay.addWidget(self.legend)

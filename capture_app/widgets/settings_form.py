@@ -80,6 +80,8 @@ class SettingsForm(QWidget):
         outer.setContentsMargins(2, 2, 2, 2)
         layout = QFormLayout()
         outer.addLayout(layout)
+        # a label too long for the width goes above its control: the form fits a narrow panel
+        layout.setRowWrapPolicy(QFormLayout.RowWrapPolicy.WrapLongRows)
         self.advanced_toggle = QToolButton(self)
         self.advanced_toggle.setCheckable(True)
         self.advanced_toggle.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
@@ -87,6 +89,7 @@ class SettingsForm(QWidget):
         self.advanced = QWidget(self)
         advanced = QFormLayout(self.advanced)
         advanced.setContentsMargins(12, 0, 0, 0)
+        advanced.setRowWrapPolicy(QFormLayout.RowWrapPolicy.WrapLongRows)
         self.advanced_toggle.toggled.connect(self._show_advanced)
         outer.addWidget(self.advanced_toggle)
         outer.addWidget(self.advanced)

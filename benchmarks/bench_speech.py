@@ -48,6 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from analysis.speech.align import AlignSettings, align, segment_audio  # noqa: E402
+from analysis.speech.espeak import clear_cache  # noqa: E402
 from analysis.speech.evaluation import (boundaries, matched_boundary_errors,  # noqa: E402
                                         nearest_boundary_errors, sequence_boundary_errors,
                                         shares)
@@ -131,6 +132,7 @@ def bench_simulated(seeds, settings: AlignSettings, label: str, voice: str = "pt
         sp = speak_session(ws, voice=voice, rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
                            pitch_jitter=8.0, pause_s=(0.4, 0.8), lead_s=0.5, rng=rng)
         audio_s += sp.duration
+        clear_cache()                    # timed cold: no synthesis kept from an earlier run
         t0 = cpu()
         seg = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], settings=settings,
                             learn=False)
@@ -184,6 +186,7 @@ def bench_long_file(seed: int, settings: AlignSettings,
         traced = label == "one text, first pass"
         if traced:
             tracemalloc.start()
+        clear_cache()
         t0 = cpu()
         seg = run()
         t = cpu() - t0
@@ -264,6 +267,7 @@ def bench_real(settings: AlignSettings, learn: bool = True) -> None:
             x, sr = sf.read(DATA / wav, dtype="float32")
             x = x if x.ndim == 1 else x.mean(axis=1)
             audio_s += len(x) / sr
+            clear_cache()
             ref = read_textgrid(DATA / tgp).tier(tier).entries
             ref_ipa = reference_ipa(ref, name)
             text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries

@@ -114,7 +114,7 @@ def test_the_same_request_gives_the_same_speech_whatever_came_before():
     from analysis.speech import espeak
 
     def fresh(text, **kw):
-        espeak._cache.clear()                          # synthesize, not the kept result
+        espeak.clear_cache()                           # synthesize, not the kept result
         return synthesize(text, **kw)
 
     first = fresh("papa tite", rate=170)

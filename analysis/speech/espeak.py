@@ -33,8 +33,8 @@ from analysis.errors import WorkbenchError
 from analysis.speech import inventory
 from analysis.speech.inventory import SILENCE
 
-__all__ = ["Phone", "Word", "Synthesis", "synthesize", "list_voices", "DIPHTHONG_SPLIT",
-           "EspeakError"]
+__all__ = ["Phone", "Word", "Synthesis", "synthesize", "list_voices", "clear_cache",
+           "DIPHTHONG_SPLIT", "EspeakError"]
 
 DIPHTHONG_SPLIT = 0.5
 """Where a two-phone eSpeak event (a diphthong ``aI``) is cut: this fraction of its duration
@@ -218,6 +218,12 @@ def _library(fresh: bool = False):
     lib.espeak_SetSynthCallback(callback)
     _state.update(lib=lib, rate=rate, callback=callback, used=False)
     return lib
+
+
+def clear_cache() -> None:
+    """Forget the kept results: the next requests are synthesized (a benchmark's cold run)."""
+    with _LOCK:
+        _cache.clear()
 
 
 def list_voices() -> list[str]:

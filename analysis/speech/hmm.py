@@ -16,10 +16,11 @@ Aligner's first monophone passes:
 3. every utterance (speech between pauses of at least ``pause_s``) is re-aligned by Viterbi
    through the chain of its phones' states, pauses between words being optional;
 
-repeated while the total log likelihood improves by more than ``tol`` per frame. Each
-boundary then goes between the two aligners' places, weighted by the first pass's confidence
-(``blend``). The first pass stays the fallback: an utterance the chain cannot cover keeps its first-pass
-boundaries, and when training fails altogether the first pass is returned unchanged.
+repeated while the total log likelihood improves by more than ``tol`` per frame. The
+boundaries are then the models' (optionally pulled towards the first pass where it is
+confident: ``blend``), at most ``max_shift_s`` from the first pass. The first pass stays the
+fallback: an utterance the chain cannot cover keeps its first-pass boundaries, and when
+training fails altogether the first pass is returned unchanged.
 
 Where eSpeak NG's voice fits the recording almost exactly (its own speech: the simulated
 sessions), the warp is exact and the first pass is kept (``own_voice_cost``): the speaker's
@@ -74,7 +75,11 @@ class HmmSettings:
         Each boundary ends between where the two aligners put it, weighted by the first
         pass's confidence ``c``: ``w * t_first + (1 - w) * t_hmm`` with ``w = c ** blend``
         (where the eSpeak NG warp is sure of itself it stays; where it is doubtful the
-        speaker's models decide); 0 keeps the HMM's boundaries alone.
+        speaker's models decide); 0 (the default) keeps the HMM's boundaries alone: on the
+        real recordings of ``benchmarks/bench_speech.py`` leave-one-out chose 0 from
+        (0, 2, 4, 6, 10) for each recording (87.0 % of the 46 boundaries within 20 ms,
+        mean error 11.8 ms; 2: 84.8 %, 12.9 ms). The blend protected the simulated sessions,
+        which ``own_voice_cost`` now keeps as the first pass.
     max_shift_s : float
         Farthest the speaker's models may move a first-pass boundary: a larger
         disagreement is more often the models' failure (a quiet final vowel taken for the
@@ -100,8 +105,8 @@ class HmmSettings:
         boundary then belong to one side or the other (with 25 ms and deltas the speaker's
         models put onsets 10 ms early on the simulated sessions).
 
-    The defaults were chosen on the tuning set of ``benchmarks/bench_speech.py`` (simulated
-    seed 0, the real recording "bobby") and are reported on the held-out ones.
+    The other defaults were chosen on the tuning set of ``benchmarks/bench_speech.py``
+    (simulated seed 0, the real recording "bobby") and are reported on the held-out ones.
     """
 
     n_states: int = 3
@@ -110,7 +115,7 @@ class HmmSettings:
     var_floor: float = 0.05
     sil_var_floor: float = 0.05
     prior_frames: float = 50.0
-    blend: float = 2.0
+    blend: float = 0.0
     max_shift_s: float = 0.04
     band: bool = True
     own_voice_cost: float = 0.1

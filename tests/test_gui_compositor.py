@@ -258,3 +258,48 @@ def test_hidpi_composites_have_the_screens_resolution(tmp_path, minimal_session)
                            str(tmp_path / "s.ini"), str(Path(__file__).parent)],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_residuals_are_not_written_over_marker_names(qapp):
+    """Residual labels were written over the names of the markers beside them (crowded lips,
+    issue 15): they give way to the names, and to each other."""
+    from PySide6.QtCore import QRectF
+
+    comp = Compositor()
+    g = geometry(1.0, 0.0, 0.0, (0, 0, 400, 300))
+    # P1 and P3 close together, as on the lips; each one's reprojection 3-4 px off
+    names = ("P1", "P3", "P2", "P4")
+    uv = np.array([[100.0, 100.0], [70.0, 118.0], [132.0, 104.0], [96.0, 126.0]])
+    proj = uv + np.array([[-3.0, 3.0], [2.5, 3.0], [-3.0, 2.0], [3.0, -2.5]])
+    layers = {
+        "tracks": Layer(STYLES["tracks"], uv, names, None),
+        "reproj": Layer(STYLES["reproj"], proj, ("3.2px", "3.9px", "3.6px", "3.9px"), uv),
+    }
+    placed = comp.place_texts(layers, g)
+
+    def rects(layer):
+        return [QRectF(x, y, s.deviceIndependentSize().width(), s.deviceIndependentSize().height())
+                for x, y, s in placed[layer]]
+
+    name_rects, residual_rects = rects("tracks"), rects("reproj")
+    assert len(name_rects) == 4 and len(residual_rects) == 4
+    # where they were written before: the first residual covers P3's name
+    sprite = comp.sprite("3.2px", STYLES["reproj"].text_color)
+    ax, ay = STYLES["reproj"].anchor
+    old = QRectF(round(proj[0, 0] - ax * sprite.deviceIndependentSize().width()),
+                 round(proj[0, 1] - ay * sprite.deviceIndependentSize().height()),
+                 sprite.deviceIndependentSize().width(), sprite.deviceIndependentSize().height())
+    assert any(old.intersects(r) for r in name_rects)
+    for i, r in enumerate(residual_rects):
+        assert not any(r.intersects(n) for n in name_rects), (i, r)
+        assert not any(r.intersects(o) for j, o in enumerate(residual_rects) if j != i), (i, r)
+        # still beside its own point: within two text heights of it
+        centre = r.center()
+        assert abs(centre.x() - proj[i, 0]) < 1.5 * r.width() and \
+            abs(centre.y() - proj[i, 1]) < 2.5 * r.height()
+    # and the composite draws them there: a residual's pixels at its placed rectangle
+    image = qimage_array(comp.compose(None, layers, g).qimage)
+    x, y, s = placed["reproj"][0]
+    w, h = int(s.deviceIndependentSize().width()), int(s.deviceIndependentSize().height())
+    patch = image[y:y + h, x:x + w, :3].astype(int)
+    assert (np.abs(patch - np.array([0x80, 0x80, 0xff])).sum(axis=-1) < 120).any()

@@ -39,6 +39,9 @@ class LayerStyle:
     editable: bool = False
     z: float = 10.0
     anchor: tuple[float, float] = (-0.15, 1.0)
+    #: Other places for a text (anchors tried in turn) where it would cover a text of a
+    #: layer without them (the residuals give way to the marker names).
+    alternates: tuple[tuple[float, float], ...] = ()
 
 
 STYLES: dict[str, LayerStyle] = {
@@ -49,7 +52,9 @@ STYLES: dict[str, LayerStyle] = {
     "labels": LayerStyle("o", 13, "#ff4dff", text_color="#ff4dff", editable=True, z=40),
     "helmet": LayerStyle("s", 12, "#4d8cff", z=20),
     "reproj": LayerStyle("x", 9, "#ff3030", text_color="#ff8080", line_color="#ff3030", z=25,
-                         anchor=(1.1, 0.0)),
+                         anchor=(1.1, 0.0),
+                         alternates=((-0.15, 0.0), (1.1, 1.0), (0.5, -0.7), (0.5, 1.9),
+                                     (1.15, 0.5), (-0.2, 0.5))),
 }
 
 
@@ -269,12 +274,50 @@ class Compositor:
                 self._sprites[(text, color, dpr)] = sprite
         return sprite
 
+    def place_texts(self, layers: dict[str, Layer], geometry: Geometry,
+                    origin: tuple[int, int] = (0, 0)) -> dict[str, list[tuple[int, int, QImage]]]:
+        """Where each visible layer's texts are drawn: ``{layer: [(x, y, sprite), ...]}``
+        in device pixels from `origin` (the sprite's top left corner).
+
+        Texts of layers without `alternates` (the marker names) go at their anchor;
+        then each text of a layer with them (the residuals) at the first of its anchor
+        and alternates where it covers none of the texts placed before it, else where
+        it covers the least.
+        """
+        placed: dict[str, list[tuple[int, int, QImage]]] = {}
+        taken: list[QRectF] = []
+        shown = [(name, la) for name, la in layers.items()
+                 if la.visible and len(la.uv) and la.style.text_color is not None
+                 and any(la.texts)]
+        for name, layer in sorted(shown, key=lambda item: bool(item[1].style.alternates)):
+            style = layer.style
+            out = placed[name] = []
+            for (x, y), text in zip(geometry.to_device(layer.uv, origin).tolist(), layer.texts):
+                if not text:
+                    continue
+                sprite = self.sprite(text, style.text_color, geometry.dpr)
+                size = sprite.deviceIndependentSize()
+                w, h = size.width(), size.height()
+                best = None
+                for ax, ay in (style.anchor,) + style.alternates:
+                    at = (int(round(x - ax * w)), int(round(y - ay * h)))
+                    rect = QRectF(at[0], at[1], w, h)
+                    cover = sum(_overlap(rect, r) for r in taken) if style.alternates else 0.0
+                    if best is None or cover < best[0]:
+                        best = (cover, at, rect)
+                    if cover == 0.0:
+                        break
+                out.append((best[1][0], best[1][1], sprite))
+                taken.append(best[2])
+        return placed
+
     def _draw_layers(self, painter: QPainter, layers: dict[str, Layer], geometry: Geometry,
                      origin: tuple[int, int]) -> None:
         # Python floats (not numpy scalars) into the Qt calls; cosmetic 1-px pens take the
         # raster engine's fast path; sprites are blitted at whole pixels
         painter.setBrush(Qt.BrushStyle.NoBrush)
-        for layer in sorted(layers.values(), key=lambda la: la.style.z):
+        texts = self.place_texts(layers, geometry, origin)
+        for name, layer in sorted(layers.items(), key=lambda item: item[1].style.z):
             if not layer.visible or not len(layer.uv):
                 continue
             style = layer.style
@@ -299,11 +342,11 @@ class Compositor:
             else:
                 for x, y in pts:
                     painter.drawEllipse(QPointF(x, y), h, h)
-            if style.text_color is not None:
-                ax, ay = style.anchor
-                for (x, y), text in zip(pts, layer.texts):
-                    if text:
-                        sprite = self.sprite(text, style.text_color, geometry.dpr)
-                        size = sprite.deviceIndependentSize()
-                        painter.drawImage(int(round(x - ax * size.width())),
-                                          int(round(y - ay * size.height())), sprite)
+            for x, y, sprite in texts.get(name, ()):
+                painter.drawImage(x, y, sprite)
+
+
+def _overlap(a: QRectF, b: QRectF) -> float:
+    """The area two rectangles share (0 when they do not meet)."""
+    both = a.intersected(b)
+    return 0.0 if both.isEmpty() else both.width() * both.height()

@@ -742,7 +742,7 @@ class MainWindow(QMainWindow):
             traj.widget().setMinimumHeight(max(200, traj.widget().minimumSizeHint().height()))
             self.resizeDocks([traj, self.docks["messages"]],
                              [int(0.78 * width), int(0.22 * width)], Qt.Orientation.Horizontal)
-            self.resizeDocks([traj], [int(min(340, max(220, 0.30 * height)))],
+            self.resizeDocks([traj], [int(min(380, max(250, 0.36 * height)))],
                              Qt.Orientation.Vertical)
 
     def showEvent(self, event) -> None:
@@ -768,7 +768,7 @@ class MainWindow(QMainWindow):
         if traj is None or not traj.isVisible() or traj.isFloating() or self.height() < 600:
             return
         if traj.height() < self.SQUEEZED_PX:
-            self.resizeDocks([traj], [int(min(340, max(220, 0.30 * self.height())))],
+            self.resizeDocks([traj], [int(min(380, max(250, 0.36 * self.height())))],
                              Qt.Orientation.Vertical)
 
     def reset_layout(self) -> None:

@@ -111,7 +111,8 @@ def test_bad_settings_are_refused():
 PARTICLES = dict(invert=True, threshold=6, min_contrast=3, min_area=2, max_area=200,
                  max_eccentricity=0.97, min_fill=0.2, centroid_radius=3.5, dilate=0, erode=0,
                  background_radius=6, centroid_smooth=1.0, centroid_background=4,
-                 centroid_iterations=5, centroid_level=0.0)
+                 centroid_iterations=5, centroid_level=0.0, centroid_harmonics=0)
+# trackpy's estimator (the reference): a plain centroid of the band-passed image
 
 
 def test_trackpy_reference_positions(shared_data):

@@ -104,6 +104,13 @@ class DetectionSettings:
     centroid_background : int
         When > 0, the centroid weights are the grey levels minus their box
         mean over ``2 * centroid_background + 1`` pixels (clipped at 0).
+    centroid_harmonics : int
+        When > 0, each dot's background is not one level but each pixel's own:
+        a Fourier series in the direction around the dot of this order, fitted
+        to the ring; the weights are then the pixel's coverage of the dot,
+        ``(grey - background) / (peak - background)``, above `centroid_level`,
+        so that what lies around the dot (a shading gradient, a bar under it, the
+        dark mouth beside a lip) does not pull the centre. 0: one ring median.
     rois : dict
         ``{view: (x, y, width, height)}``: region of interest per view.
 
@@ -146,6 +153,7 @@ class DetectionSettings:
     centroid_level: float = setting(0.5, low=0, high=1, label="centroid level")
     centroid_smooth: float = setting(0.0, low=0, unit="px", label="centroid smoothing sigma")
     centroid_background: int = setting(0, low=0, unit="px", label="centroid background radius")
+    centroid_harmonics: int = setting(1, low=0, high=6, label="centroid background harmonics")
     rois: dict = setting(factory=dict, label="regions of interest")
 
     def __post_init__(self) -> None:
@@ -645,7 +653,8 @@ def _patches(images: list[np.ndarray], which: np.ndarray, rows: np.ndarray,
 
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
                      iterations: int = 3, level: float = 0.0,
-                     image_index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     image_index: np.ndarray | None = None, harmonics: int = 0
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Intensity-weighted centroids in circular windows, background subtracted.
 
     Each dot's window is a disc of `radius` around its current centre; the
@@ -653,6 +662,16 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     just outside the disc (taken around the starting centre), clipped at zero.
     The window is re-centred `iterations` times. All dots are processed at once
     as a stack of patches.
+
+    With `harmonics` > 0 the background is not one level but each pixel's own,
+    ``a0 + sum_k (a_k cos k theta + b_k sin k theta)`` for k up to `harmonics`
+    in the pixel's direction theta from the starting centre, fitted to the ring
+    by least squares. A painted dot's pixel is ``c * paint + (1 - c) *
+    background`` for its coverage ``c``, so the weights are the estimated
+    coverage ``(grey - background) / (peak - background)`` less `level`,
+    clipped at zero: symmetric about the dot's centre whatever lies around it
+    (a gradient, a bar under the dot, a dark mouth beside a lip), where one
+    level for the whole dot leaves the rim on the brighter side heavier.
 
     Parameters
     ----------
@@ -670,6 +689,9 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         dot (an edge, a bar) does not pull the centre.
     image_index : (n,) int ndarray, optional
         The image of the stack each dot is in.
+    harmonics : int
+        Order of the background's Fourier series in the direction (0: one ring
+        median for the dot).
 
     Returns
     -------
@@ -713,10 +735,25 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
             ring = (d2 > r2) & (d2 <= ring2) & inside
             bg = _masked_median(patch.reshape(n, -1), ring.reshape(n, -1))
             floor = bg
-            if level > 0:
+            if level > 0 or harmonics > 0:
                 peak = np.where(inner, patch, -np.inf).reshape(n, -1).max(axis=1)
                 floor = bg + level * np.maximum(peak - bg, 0)
-        wgt = np.maximum(patch - floor[:, None, None].astype(np.float32), 0)
+        if harmonics > 0:
+            # each pixel's background from its direction seen from the starting centre
+            if it == 0:
+                start = c.copy()
+                basis = _ring_harmonics(ddx, ddy, d2, harmonics)
+                coef = _fit_ring(patch, ring, basis, bg)
+            else:
+                sdx = (cols - start[:, 0, None]).astype(np.float32)
+                sdy = (rows - start[:, 1, None]).astype(np.float32)
+                basis = _ring_harmonics(sdx, sdy, sdy[:, :, None] ** 2 + sdx[:, None, :] ** 2,
+                                        harmonics)
+            back = _eval_ring(coef, basis)
+            span = np.maximum(peak[:, None, None].astype(np.float32) - back, 1.0)
+            wgt = np.maximum((patch - back) / span - np.float32(level), 0)
+        else:
+            wgt = np.maximum(patch - floor[:, None, None].astype(np.float32), 0)
         wgt *= inner
         per_row = wgt.sum(axis=2, dtype=np.float64)
         per_col = wgt.sum(axis=1, dtype=np.float64)
@@ -730,6 +767,63 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         if moved < 1e-3:
             break
     return c, bg
+
+
+def _ring_harmonics(ddx: np.ndarray, ddy: np.ndarray, d2: np.ndarray, order: int
+                    ) -> list[np.ndarray]:
+    """cos(k theta) and sin(k theta), k = 1..order, of every patch pixel's direction.
+
+    From the offsets alone (Chebyshev recurrences), no trigonometric function:
+    ``[cos 1, sin 1, cos 2, sin 2, ...]``, each ``(n, p, p)`` float32.
+    """
+    rho = np.sqrt(np.maximum(d2, 1e-12))
+    c1 = ddx[:, None, :] / rho
+    s1 = ddy[:, :, None] / rho
+    out = [c1, s1]
+    ck, sk = c1, s1
+    for _ in range(1, order):
+        ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+        out += [ck, sk]
+    return out
+
+
+def _fit_ring(patch: np.ndarray, ring: np.ndarray, basis: list[np.ndarray],
+              fallback: np.ndarray) -> np.ndarray:
+    """Fourier series in the direction fitted to each dot's ring: ``(n, 1 + 2 order)``.
+
+    ``a0 + sum_k a_k cos(k theta) + b_k sin(k theta)`` by least squares over the
+    dot's ring pixels (`ring`); a dot with too few ring pixels in view keeps only
+    ``a0`` = `fallback` (its ring median).
+    """
+    n = patch.shape[0]
+    dot = np.broadcast_to(np.arange(n)[:, None, None], ring.shape)[ring]
+    cols = [np.ones(dot.size, np.float32)] + [f[ring] for f in basis]
+    m = len(cols)
+    normal = np.empty((n, m, m))
+    for i in range(m):
+        for j in range(i, m):
+            normal[:, i, j] = normal[:, j, i] = np.bincount(dot, cols[i] * cols[j], n)
+    rhs = np.stack([np.bincount(dot, c * patch[ring], n) for c in cols], axis=1)
+    # a small ridge keeps part-rings (a dot at the image edge) solvable, the series
+    # then near the ring's mean in the directions not seen
+    count = normal[:, 0, 0]
+    ridge = 1e-3 * count[:, None, None] * np.eye(m)
+    ridge[:, 0, 0] = 0.0
+    ok = count >= 2 * m
+    coef = np.zeros((n, m))
+    if ok.any():
+        coef[ok] = np.linalg.solve(normal[ok] + ridge[ok], rhs[ok][:, :, None])[:, :, 0]
+    coef[~ok, 0] = fallback[~ok]
+    return coef
+
+
+def _eval_ring(coef: np.ndarray, basis: list[np.ndarray]) -> np.ndarray:
+    """The fitted series (:func:`_fit_ring`) at every patch pixel: ``(n, p, p)`` float32."""
+    c = coef.astype(np.float32)
+    back = c[:, 0, None, None] + c[:, 1, None, None] * basis[0]
+    for k, f in enumerate(basis[1:], start=2):
+        back += c[:, k, None, None] * f
+    return back
 
 
 def centroid_weights(image: np.ndarray, *, smooth: float = 0.0, background: int = 0
@@ -833,7 +927,7 @@ def _measure(steps: list[dict], s: DetectionSettings) -> tuple[list[Dots], tuple
                                 background=s.centroid_background) for st in steps]
     cents, bg = refine_centroids(weights, blobs.centre[idx], radius,
                                  iterations=s.centroid_iterations, level=s.centroid_level,
-                                 image_index=blobs.image[idx])
+                                 image_index=blobs.image[idx], harmonics=s.centroid_harmonics)
     contrast = blobs.peak[idx] - bg
     good = contrast >= s.min_contrast
     idx, cents, contrast = idx[good], cents[good], contrast[good]

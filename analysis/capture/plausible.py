@@ -259,6 +259,25 @@ STEP_PX = 4.0
 EXCURSION_FRAMES = 8
 
 
+def running_nanmedian(x: np.ndarray, window: int, *, block: int = 4096) -> np.ndarray:
+    """Median over axis 0 of `x` in a centred window of `window` frames (odd), NaN ignored
+    (NaN where the window holds none), computed `block` frames at a time so that memory
+    stays that of `x` however long the recording."""
+    x = np.asarray(x, float)
+    half = window // 2
+    pad = np.full((half,) + x.shape[1:], np.nan)
+    padded = np.concatenate([pad, x, pad])
+    out = np.empty_like(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for a in range(0, x.shape[0], block):
+            b = min(a + block, x.shape[0])
+            view = np.lib.stride_tricks.sliding_window_view(padded[a:b + 2 * half], window,
+                                                            axis=0)
+            out[a:b] = np.nanmedian(view, axis=-1)
+    return out
+
+
 def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURSION_FRAMES,
                factor: float = STEP_FACTOR, floor_px: float = STEP_PX,
                window: int = 9) -> np.ndarray:
@@ -290,13 +309,7 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     move = np.full(observed.shape, np.nan)                      # move into frame f
     both = observed[1:] & observed[:-1]
     move[1:] = np.where(both, np.linalg.norm(np.diff(uv, axis=0), axis=-1), np.nan)
-    half = window // 2
-    pad = np.full((half,) + move.shape[1:], np.nan)
-    view = np.lib.stride_tricks.sliding_window_view(np.concatenate([pad, move, pad]),
-                                                    window, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        typical = np.nanmedian(view, axis=-1)
+    typical = running_nanmedian(move, window)
     with np.errstate(invalid="ignore"):
         step = move > np.maximum(floor_px, factor * np.nan_to_num(typical))
     out = np.zeros(observed.shape, bool)

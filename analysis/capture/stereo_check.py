@@ -34,7 +34,8 @@ from scipy.ndimage import label, median_filter
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.plausible import (bent_fills, brief_sightings, excursions,
-                                        fills_from_doubtful, uncertain_returns)
+                                        fills_from_doubtful, running_nanmedian,
+                                        uncertain_returns)
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import (DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING,
                               REFERENCE_POINTS, UNCERTAIN)
@@ -164,17 +165,6 @@ def _blame(uv: np.ndarray, window: int) -> np.ndarray:
     return np.linalg.norm(uv - med, axis=-1)
 
 
-def _running_nanmedian(x: np.ndarray, window: int) -> np.ndarray:
-    """Median over axis 0 of `x` in a centred window of `window` frames, NaN ignored."""
-    half = window // 2
-    pad = np.full((half,) + x.shape[1:], np.nan)
-    padded = np.concatenate([pad, x, pad])
-    view = np.lib.stride_tricks.sliding_window_view(padded, window, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmedian(view, axis=-1)
-
-
 def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
     """``(n_frames, n_face)`` distance of each seen position from the straight line between
     the nearest seen positions before and after it (within `max_gap` frames); inf where one
@@ -206,7 +196,7 @@ def _jumps(hf: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
     rate = NOMINAL_FPS / float(fps)
     window = max(3, int(round(s.window / max(rate, 1.0))) | 1)
     limit = s.jump_mm * max(rate, 1.0)
-    med = _running_nanmedian(hf, window)
+    med = running_nanmedian(hf, window)
     with np.errstate(invalid="ignore"):
         core = np.linalg.norm(hf - med, axis=-1) > limit
         step = _off_the_line(hf, max(2, window // 2 + 1)) > 0.5 * limit
@@ -340,10 +330,12 @@ def _helmet_dot_distance(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: 
     """``(n_views, n_frames, n_markers)`` distance (px, inf where unknown) of positions `obs`
     ``(n_views, n_frames, n_markers, 2)`` from the nearest helmet point where the frame's
     head pose projects it."""
-    world = np.einsum("nij,pj->npi", R, model) + t[:, None]
-    proj = group.project(world)                                # (views, frames, refs, 2)
-    d = np.linalg.norm(obs[:, :, :, None] - proj[:, :, None], axis=-1)
-    return np.nan_to_num(d, nan=np.inf).min(axis=-1)
+    out = np.full(obs.shape[:-1], np.inf)
+    for point in model:                                  # one at a time: memory stays obs's
+        proj = group.project(np.einsum("nij,j->ni", R, point) + t)     # (views, frames, 2)
+        d = np.linalg.norm(obs - proj[:, :, None], axis=-1)
+        out = np.minimum(out, np.nan_to_num(d, nan=np.inf))
+    return out
 
 
 def _px_per_mm(camera, world: np.ndarray) -> np.ndarray:

@@ -1,9 +1,18 @@
-"""Is a person's correction of a marker plausible? A check the window asks before saving.
+"""Is a position plausible? A person's correction, and the tracker's own positions in one view.
 
 A correction placed far from where the marker was tracked (or, with no track near, far
 from every other marker of the frame) is more likely a slip of the mouse or the wrong
-marker than a real position: the window warns and asks to confirm. The check never
-refuses anything itself.
+marker than a real position: the window warns and asks to confirm
+(:func:`correction_doubt`). The check never refuses anything itself.
+
+The tracker's positions in one view are doubtful, with no calibration needed
+(:func:`doubtful_in_one_view`), when the track steps away from its path and back
+(:func:`excursions`), when a flickering marker is sighted briefly between gaps
+(:func:`brief_sightings`) or matched ambiguously on its return from a gap
+(:func:`uncertain_returns`), and when a fill bends away from the line between its ends
+(:func:`bent_fills`) or was interpolated from a doubtful position
+(:func:`fills_from_doubtful`). The stereo check (:mod:`analysis.capture.stereo_check`)
+runs them too, with the checks that need both views.
 """
 
 from __future__ import annotations

@@ -11,6 +11,14 @@ and against what a face can do (:func:`check_stereo`):
   running median by more than ``jump_mm``, moves faster than ``max_speed_mm_s``, leaves its
   region (farther than ``region_mm`` from its median position over the session), or a lower
   lip P3 above the upper lip P1, is doubtful;
+- what the residual cannot see (a wrong dot on the epipolar line agrees with the other
+  view): a helmet point farther than ``rigid_px`` from where the head pose puts it, a face
+  marker on a helmet point's dot, a face marker off its position predicted from the other
+  face markers (:mod:`analysis.capture.face_relations`, learnt from the session's own
+  consistent frames) in one view, a track that steps away from its path and back, a brief
+  sighting of a flickering marker, an ambiguous match on a marker's return from a gap, a
+  fill bent away from the line between its ends or interpolated from a doubtful position
+  (:mod:`analysis.capture.plausible`);
 - a doubtful or missing position in one view is looked for again (with the frame's
   detections): the marker's 3D position predicted from its neighbouring good frames is
   moved onto the other view's ray and projected into this view; a detection within
@@ -19,7 +27,8 @@ and against what a face can do (:func:`check_stereo`):
 - what stays doubtful is flagged ``doubtful`` (:data:`analysis.markers.TRACK_FLAGS`), never
   dropped: a person sees it in the gaps list and the trajectory plots.
 
-Before calibration nothing here runs: the 2D tracker holds alone.
+Before calibration only the checks of one view's tracks run
+(:func:`analysis.capture.plausible.doubtful_in_one_view`): the 2D tracker holds alone.
 """
 
 from __future__ import annotations

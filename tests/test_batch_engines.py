@@ -213,3 +213,38 @@ def test_the_command_says_which_sessions_were_busy(corpus, capsys):
     assert "1 session(s) skipped, another run is writing them: bea-day1" in err
     assert "FAILED database of bea: session(s) bea-day1 being written by another run" in err
     assert "session ana-day1: step 5/6 targets started" in err  # progress inside a session
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux")
+def test_dynamic_malloc_undoes_the_fixed_trim_threshold_of_dask_workers():
+    """Under MALLOC_TRIM_THRESHOLD_ (what a Dask nanny sets) every 1 MiB array is mapped
+    afresh: hundreds of page faults per array; dynamic_malloc brings them back to a few."""
+    code = f"""
+import resource, sys
+sys.path.insert(0, {str(ROOT)!r})
+import numpy as np
+from analysis.batch.warm import dynamic_malloc
+done = dynamic_malloc() if sys.argv[1] == "fix" else False
+def faults():
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        a = np.ones(1 << 17)  # 1 MiB
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+faults()
+print(done, faults())
+"""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    got = {}
+    for mode in ("plain", "fix"):
+        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
+                             check=True, env=env)
+        done, n = out.stdout.split()
+        got[mode] = (done, int(n))
+    assert got["plain"][0] == "False" and got["fix"][0] == "True"
+    assert got["plain"][1] > 200 * 100  # 256 pages per array, mapped afresh each time
+    assert got["fix"][1] < 200 * 10
+    plain_env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    out = subprocess.run([sys.executable, "-c", code, "fix"], capture_output=True, text=True,
+                         check=True, env=plain_env)
+    assert out.stdout.split()[0] == "False"  # nothing to undo

@@ -177,10 +177,13 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
 
 
 def _dask_warm() -> dict[str, float]:
-    """Run on every Dask worker before the tasks (a no-op on one already warm)."""
-    from analysis.batch.warm import warm_up
+    """Run on every Dask worker before the tasks (a no-op on one already warm): one thread,
+    glibc's dynamic allocation thresholds back (:func:`~analysis.batch.warm.dynamic_malloc`),
+    the warm-up."""
+    from analysis.batch.warm import dynamic_malloc, warm_up
 
     limit_threads()
+    dynamic_malloc()
     return warm_up()
 
 

@@ -14,7 +14,7 @@ import importlib
 import time
 from functools import lru_cache
 
-__all__ = ["WARM_MODULES", "warm_up"]
+__all__ = ["WARM_MODULES", "warm_up", "dynamic_malloc"]
 
 WARM_MODULES: tuple[str, ...] = (
     "analysis.pipeline", "analysis.batch.state", "analysis.batch.tasks", "analysis.batch.lock",
@@ -54,3 +54,28 @@ def warm_up() -> dict[str, float]:
     from analysis.speech.dtw import dtw
     dtw(np.ones((3, 4)))  # numba: loads the kernel from its cache (or compiles it once)
     return {"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0}
+
+
+def dynamic_malloc() -> bool:
+    """Undo a fixed glibc trim threshold in this process (Linux, glibc): True when done.
+
+    A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes
+    glibc's mmap threshold at 128 KiB: every video frame and array above it is then mapped
+    and unmapped afresh, and a session took 14 times the page faults and about 30 % more
+    CPU (measured: 4.5 against 3.5 CPU-seconds for a 4-word session). This sets the mmap
+    threshold to 32 MiB and the trim threshold to 64 MiB, the ceilings glibc's dynamic
+    thresholds reach on their own. Nothing is done where the variable is not set.
+    """
+    import ctypes
+    import ctypes.util
+    import os
+
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(mallopt(m_mmap_threshold, 32 << 20)) and bool(mallopt(m_trim_threshold, 64 << 20))

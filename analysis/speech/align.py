@@ -430,9 +430,10 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     learn : bool
         After the first pass, train phone models on the recording and re-align
         (:func:`analysis.speech.hmm.learn_speaker`; the first pass is the fallback). On
-        the held-out real recordings of ``benchmarks/bench_speech.py`` it lowers the mean
-        boundary error (17 to 14 ms); on the simulated sessions, where eSpeak NG warps onto
-        its own speech almost exactly, it costs a little (99.9 to 97.2 % within 20 ms).
+        the 46 boundaries of the real recordings of ``benchmarks/bench_speech.py`` it
+        takes the share within 20 ms from 78 to 87 % and the mean error from 15 to 12 ms;
+        on the simulated sessions, where eSpeak NG warps onto its own speech almost
+        exactly, the first pass is kept (100 % within 20 ms).
 
     Returns
     -------

@@ -24,7 +24,7 @@ from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
-from _batch_helpers import ALL, make_corpus
+from _batch_helpers import ALL, WORDS, make_corpus
 
 FAST = ClusteringSettings(runs=4)
 

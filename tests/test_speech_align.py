@@ -175,8 +175,8 @@ REAL = [("praatio_bobby.wav", "praatio_bobby_phones.TextGrid", "phone", "bobby r
 
 
 def test_real_english_recordings(shared_data):
-    """Measured (bench_speech.py): 87 % of the 46 hand-labelled boundaries within 20 ms,
-    91 % within 25 ms, mean error 12 ms (Praat's aligner on the same files: 59 %, 65 %,
+    """Measured (bench_speech.py): 85 % of the 46 hand-labelled boundaries within 20 ms,
+    89 % within 25 ms, mean error 13 ms (Praat's aligner on the same files: 59 %, 65 %,
     23 ms); the same every run (eSpeak NG is reloaded for every synthesis)."""
     folder = shared_data / "speech-textgrid"
     errors = []

@@ -431,7 +431,7 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
         After the first pass, train phone models on the recording and re-align
         (:func:`analysis.speech.hmm.learn_speaker`; the first pass is the fallback). On
         the 46 boundaries of the real recordings of ``benchmarks/bench_speech.py`` it
-        takes the share within 20 ms from 78 to 87 % and the mean error from 15 to 12 ms;
+        takes the share within 20 ms from 78 to 85 % and the mean error from 15 to 13 ms;
         on the simulated sessions, where eSpeak NG warps onto its own speech almost
         exactly, the first pass is kept (100 % within 20 ms).
 

@@ -17,9 +17,8 @@ Aligner's first monophone passes:
    through the chain of its phones' states, pauses between words being optional;
 
 repeated while the total log likelihood improves by more than ``tol`` per frame. The
-boundaries are then the models' (optionally pulled towards the first pass where it is
-confident: ``blend``), at most ``max_shift_s`` from the first pass. The first pass stays the
-fallback: an utterance the chain cannot cover keeps its first-pass boundaries, and when
+boundaries are then the models', pulled towards the first pass where it is confident
+(``blend``), at most ``max_shift_s`` from it. The first pass stays the fallback: an utterance the chain cannot cover keeps its first-pass boundaries, and when
 training fails altogether the first pass is returned unchanged.
 
 Where eSpeak NG's voice fits the recording almost exactly (its own speech: the simulated
@@ -75,11 +74,14 @@ class HmmSettings:
         Each boundary ends between where the two aligners put it, weighted by the first
         pass's confidence ``c``: ``w * t_first + (1 - w) * t_hmm`` with ``w = c ** blend``
         (where the eSpeak NG warp is sure of itself it stays; where it is doubtful the
-        speaker's models decide); 0 (the default) keeps the HMM's boundaries alone: on the
-        real recordings of ``benchmarks/bench_speech.py`` leave-one-out chose 0 from
+        speaker's models decide); 0 keeps the HMM's boundaries alone. On the real
+        recordings of ``benchmarks/bench_speech.py`` leave-one-out chose 0 from
         (0, 2, 4, 6, 10) for each recording (87.0 % of the 46 boundaries within 20 ms,
-        mean error 11.8 ms; 2: 84.8 %, 12.9 ms). The blend protected the simulated sessions,
-        which ``own_voice_cost`` now keeps as the first pass.
+        mean 11.8 ms; 2: 84.8 %, 12.9 ms), but that is one boundary, and 84.8 % again
+        with the first pass's eSpeak pitch at 46, 48, 52 or 54 instead of 50; on the
+        simulated sessions recorded by other eSpeak NG voices (+f3, +klatt: warp costs
+        0.37 and 0.19, so ``own_voice_cost`` does not keep them) 0 costs 5-7 points
+        within 20 ms and 2 costs 1-1.5 (first pass 99.4 and 100 %): 2 is kept.
     max_shift_s : float
         Farthest the speaker's models may move a first-pass boundary: a larger
         disagreement is more often the models' failure (a quiet final vowel taken for the
@@ -115,7 +117,7 @@ class HmmSettings:
     var_floor: float = 0.05
     sil_var_floor: float = 0.05
     prior_frames: float = 50.0
-    blend: float = 0.0
+    blend: float = 2.0
     max_shift_s: float = 0.04
     band: bool = True
     own_voice_cost: float = 0.1

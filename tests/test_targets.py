@@ -322,3 +322,21 @@ def test_panel_warns_when_the_trajectories_are_out_of_date(qtbot, simulated, tru
     qtbot.waitUntil(lambda: plots.worker is None, timeout=20000)
     assert any("older than the last edits" in m.text and m.level == "warning"
                for m in win.messages.messages)
+
+
+def test_a_target_beside_a_long_gap_is_never_nan():
+    # P2 missing from frame 19 on (longer than any bridged gap); the phone's target falls
+    # on frame 18 or after it: a target on frame 18 is frame 18's value, one after is skipped
+    t = np.arange(40) / 25.0
+    head = np.zeros((40, 4, 3))
+    head[:, 3, 1] = -5.0 * np.cos(2 * np.pi * (t - 0.72) / 1.2)      # P4 y lowest at 0.72 s
+    head[19:, 1] = np.nan
+    found = find_targets(head, ["P1", "P2", "P3", "P4"], 25.0,
+                         [[0.0, 0.6, ""], [0.6, 0.74, "a"], [0.74, 1.2, "u"]],
+                         [[0.6, 1.2, "au"]])
+    for tg in found.targets:
+        assert np.isfinite(tg.target).all(), tg
+    assert [tg.phone for tg in found.targets] == ["a"]
+    assert found.targets[0].frame == 18 and found.targets[0].target[3:6] == (0.0, 0.0, 0.0)
+    assert [u.phone for u in found.unresolved] == ["u"]
+    assert "P2" in found.unresolved[0].reason

@@ -321,6 +321,8 @@ def _value_at(coords: np.ndarray, u: float) -> np.ndarray:
         w = np.array([-a * (a - 1) * (a - 2) / 6, (a + 1) * (a - 1) * (a - 2) / 2,
                       -(a + 1) * a * (a - 2) / 2, (a + 1) * a * (a - 1) / 6])
         return w @ coords[f - 1:f + 3]
+    if a == 0.0:
+        return coords[f].copy()                     # on a frame: its neighbour may be missing
     return (1 - a) * coords[f] + a * coords[f + 1]
 
 
@@ -482,6 +484,11 @@ def find_targets(head: np.ndarray, markers: Sequence[str], fps: float,
             t = _slowest(x, k0, k1, k0 / fps, end, fps, coords[:, c])
         u = t * fps
         value = _value_at(coords, u)
+        if not np.isfinite(value).all():
+            names = sorted({fiducials[c // 3] for c in np.flatnonzero(~np.isfinite(value))})
+            skip(f"no 3D position of {', '.join(names)} next to the target at {t:.3f} s "
+                 f"(frame {u:.1f}), beside a gap longer than {max_gap_frames} frames")
+            continue
         near = slice(max(min(k0, int(u) - _LOCAL_SAMPLES), 0),
                      min(max(k1, int(u) + _LOCAL_SAMPLES + 1), n - 1) + 1)
         filled = tuple(m for j, m in enumerate(fiducials) if doubtful[near, j].any())

@@ -339,8 +339,9 @@ def estimate_tmj_centre(head: np.ndarray, markers: Sequence[str], fps: float, *,
     if "P3" in markers:
         p3 = head[:, markers.index("P3"), 1:]
         both = ok & np.isfinite(p3).all(axis=1)
-        if both.sum() >= 20:
-            rest3 = np.median(p3[frames[closed]], axis=0)
+        closed3 = frames[closed][both[frames[closed]]]
+        if both.sum() >= 20 and len(closed3):
+            rest3 = np.median(p3[closed3], axis=0)
             n3, _ = _principal_normal(p3[both], rest3)
             try:
                 a, _ = np.linalg.solve(np.c_[normal, -n3], rest3 - rest)

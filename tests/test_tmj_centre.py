@@ -157,3 +157,13 @@ def test_command_enters_shows_marks_and_clears(minimal_session, capsys):
     capsys.readouterr()
     assert main(["tmj", folder]) == 0
     assert "estimated" in capsys.readouterr().out
+
+
+def test_estimate_holds_when_the_lower_lip_is_missing_at_rest():
+    head, markers, fps, planted = _planted(0)
+    ref = estimate_tmj_centre(head, markers, fps)
+    gappy = head.copy()
+    gappy[: len(head) // 3, markers.index("P3")] = np.nan  # P3 lost over the first third
+    est = estimate_tmj_centre(gappy, markers, fps)
+    np.testing.assert_allclose(est.point, ref.point)        # P4 alone decides it
+    assert "P3" in est.note

@@ -44,7 +44,7 @@ def test_a_shading_gradient_pulls_the_centre_less(grid):
     background = 90 + 2.5 * (xx % 40 - 20) + 1.5 * (yy % 40 - 20)
     img = _painted(background, grid, 4.0)
     plain = _errors(img, grid, centroid_harmonics=0)
-    own = _errors(img, grid)
+    own = _errors(img, grid, centroid_harmonics=1)
     # measured: bias (0.062, 0.043) px and 0.086 px RMS with one background level for the
     # dot; (-0.044, -0.021) and 0.064 with each pixel's own (the ring's gradient, taken
     # farther out, over-corrects the rim a little)
@@ -61,7 +61,7 @@ def test_a_dark_bar_ending_under_the_dot_does_not_pull_the_centre(grid):
                  62.0, 5)
     img = _painted(background, grid, 4.0)
     plain = _errors(img, grid, centroid_harmonics=0)
-    own = _errors(img, grid)
+    own = _errors(img, grid, centroid_harmonics=1)
     # measured: 0.21 px (towards the bar's far side) with one background level, 0.05 px
     assert plain[:, 0].mean() < -0.15
     assert _rms(own) < 0.1
@@ -71,5 +71,6 @@ def test_a_dot_on_a_flat_background_is_found_where_it_was_painted(grid):
     img = _painted(np.full((240, 320), 90.0), grid, 3.0)
     # measured 0.047 px: the level cut of the weights (centroid_level 0.5) locks a little
     # to the pixel grid; as with one background level
-    assert _rms(_errors(img, grid)) < 0.06
-    assert np.allclose(_errors(img, grid), _errors(img, grid, centroid_harmonics=0), atol=1e-3)
+    assert _rms(_errors(img, grid, centroid_harmonics=1)) < 0.06
+    own = _errors(img, grid, centroid_harmonics=1)
+    assert np.allclose(own, _errors(img, grid, centroid_harmonics=0), atol=1e-3)

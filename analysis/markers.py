@@ -98,7 +98,12 @@ A position is *measured* (no bit but ``manual``), *filled* or *doubtful*
 (:func:`quality`); ``doubtful`` is set by the stereo check
 (:mod:`analysis.capture.stereo_check`): a large triangulation residual against the
 other view, a jump, a face geometry no face has (the lower lip above the upper, a lip
-marker outside the mouth region), or a speed no lip reaches.
+marker outside the mouth region), a speed no lip reaches, a helmet point off the head
+pose, a face marker on a helmet dot or away from where the other face markers put it
+(:mod:`analysis.capture.face_relations`); and, before calibration too, by the checks of
+one view (:func:`analysis.capture.plausible.doubtful_in_one_view`): a step away from
+the path and back, brief or ambiguous re-sightings, fills that bend or lean on a
+doubtful position.
 """
 
 MISSING = TRACK_FLAGS["missing"]

@@ -7,6 +7,26 @@ import numpy as np
 import pyqtgraph as pg
 
 
+def _record_decoding_threads(win, monkeypatch) -> list:
+    """Empty the window's frame caches and list the thread of every decode from now on."""
+    import threading
+
+    from analysis.session.video import VideoReader
+
+    decoding = []
+    raw = VideoReader._raw_frame
+
+    def recording(self, *args, **kwargs):
+        decoding.append(threading.current_thread())
+        return raw(self, *args, **kwargs)
+
+    monkeypatch.setattr(VideoReader, "_raw_frame", recording)
+    for reader in win.session.media.readers.values():
+        with reader._cache_lock:
+            reader._cache.clear()
+    return decoding
+
+
 def test_phone_labels_are_one_item_that_paints_only_what_is_in_view(qtbot):
     from capture_app.widgets.plot_labels import LabelsItem
 
@@ -117,21 +137,10 @@ def test_playback_decodes_off_the_gui_thread_and_draws_what_arrives(qtbot, tmp_p
     threads): no decode on the GUI thread; the frame playback stops at is drawn."""
     import threading
 
-    from analysis.session.video import VideoReader
     from _gui_helpers import make_window
 
     win = make_window(qtbot, tmp_path, minimal_session)
-    decoding = []
-    raw = VideoReader._raw_frame
-
-    def recording(self, *args, **kwargs):
-        decoding.append(threading.current_thread())
-        return raw(self, *args, **kwargs)
-
-    monkeypatch.setattr(VideoReader, "_raw_frame", recording)
-    for reader in win.session.media.readers.values():
-        with reader._cache_lock:
-            reader._cache.clear()  # nothing decoded yet
+    decoding = _record_decoding_threads(win, monkeypatch)  # nothing decoded yet
     drawn = []
     win.view.repainted.connect(drawn.append)
     win.frames.set_playing(True)
@@ -185,21 +194,10 @@ def test_a_held_slider_draws_the_latest_frame_decoded_off_the_gui_thread(qtbot, 
                                                                         monkeypatch):
     import threading
 
-    from analysis.session.video import VideoReader
     from _gui_helpers import make_window
 
     win = make_window(qtbot, tmp_path, minimal_session)
-    decoding = []
-    raw = VideoReader._raw_frame
-
-    def recording(self, *args, **kwargs):
-        decoding.append(threading.current_thread())
-        return raw(self, *args, **kwargs)
-
-    monkeypatch.setattr(VideoReader, "_raw_frame", recording)
-    for reader in win.session.media.readers.values():
-        with reader._cache_lock:
-            reader._cache.clear()
+    decoding = _record_decoding_threads(win, monkeypatch)
     drawn = []
     win.view.repainted.connect(drawn.append)
     slider = win.timeline.slider

@@ -8,6 +8,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
@@ -42,3 +43,16 @@ def make_corpus(root: Path) -> Path:
     make_session(root / "bea-day1", 4, "bea")
     make_session(root / "bea-broken", 5, "bea", trajectories=False)
     return root
+
+
+@pytest.fixture(scope="module")
+def template(tmp_path_factory) -> Path:
+    """A corpus folder: ana (2 sessions), bea (1 session and 1 that cannot run)."""
+    return make_corpus(tmp_path_factory.mktemp("corpus") / "corpus")
+
+
+@pytest.fixture
+def corpus(template, tmp_path) -> Path:
+    """A copy of :func:`template` of the test's own."""
+    shutil.copytree(template, tmp_path / "corpus")
+    return tmp_path / "corpus"

@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 from pathlib import Path
 
 import pytest
@@ -24,21 +23,9 @@ from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
-from _batch_helpers import ALL, WORDS, make_corpus
+from _batch_helpers import ALL, WORDS, corpus, template  # noqa: F401 (fixtures)
 
 FAST = ClusteringSettings(runs=4)
-
-
-@pytest.fixture(scope="module")
-def template(tmp_path_factory) -> Path:
-    """A corpus folder: ana (2 sessions), bea (1 session and 1 that cannot run)."""
-    return make_corpus(tmp_path_factory.mktemp("corpus") / "corpus")
-
-
-@pytest.fixture
-def corpus(template, tmp_path) -> Path:
-    shutil.copytree(template, tmp_path / "corpus")
-    return tmp_path / "corpus"
 
 
 def _by_name(result) -> dict:

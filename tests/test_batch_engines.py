@@ -24,7 +24,7 @@ from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
-from _batch_helpers import ALL, make_corpus, make_session
+from _batch_helpers import ALL, corpus, make_session, template  # noqa: F401 (fixtures)
 
 FAST = ClusteringSettings(runs=4)
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,17 +36,6 @@ with session_lock(sys.argv[1]):
     print("held", flush=True)
     sys.stdin.readline()
 """
-
-
-@pytest.fixture(scope="module")
-def template(tmp_path_factory) -> Path:
-    return make_corpus(tmp_path_factory.mktemp("corpus") / "corpus")
-
-
-@pytest.fixture
-def corpus(template, tmp_path) -> Path:
-    shutil.copytree(template, tmp_path / "corpus")
-    return tmp_path / "corpus"
 
 
 def _holder(folder: Path) -> subprocess.Popen:

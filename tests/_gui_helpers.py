@@ -4,8 +4,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from PySide6.QtCore import QPoint, QPointF, QSettings, Qt
 from PySide6.QtTest import QTest
+
+
+def _espeak_ok() -> bool:
+    try:
+        from analysis.speech.espeak import synthesize
+        synthesize("pa", voice="pt-br")
+    except Exception:
+        return False
+    return True
+
+
+needs_espeak = pytest.mark.skipif(not _espeak_ok(), reason="eSpeak NG (pt-br) not installed")
+"""Skip a test where eSpeak NG cannot speak pt-br."""
 
 
 def make_window(qtbot, tmp_path: Path, session: Path | None = None, frame: int | None = 0):

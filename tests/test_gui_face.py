@@ -10,21 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from _gui_helpers import make_window
+from _gui_helpers import make_window, needs_espeak
 
 pytestmark = pytest.mark.gui
-
-
-def _espeak_ok() -> bool:
-    try:
-        from analysis.speech.espeak import synthesize
-        synthesize("pa", voice="pt-br")
-    except Exception:
-        return False
-    return True
-
-
-needs_espeak = pytest.mark.skipif(not _espeak_ok(), reason="eSpeak NG (pt-br) not installed")
 
 
 @pytest.fixture

@@ -11,21 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from _gui_helpers import make_window
+from _gui_helpers import make_window, needs_espeak
 
 pytestmark = [pytest.mark.gui, pytest.mark.slow]
 
 
-def _espeak_ok() -> bool:
-    try:
-        from analysis.speech.espeak import synthesize
-        synthesize("pa", voice="pt-br")
-    except Exception:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _espeak_ok(), reason="eSpeak NG (pt-br) not installed")
+@needs_espeak
 def test_from_a_new_session_to_an_exported_database(qtbot, tmp_path):
     folder = tmp_path / "sim"
     done = subprocess.run([sys.executable, "-m", "analysis", "simulate", str(folder), "--corpus",

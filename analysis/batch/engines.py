@@ -1,8 +1,9 @@
 """Where the tasks run: a local process pool (the default), or a Dask distributed cluster.
 
-Both run the same tasks (:mod:`analysis.batch.tasks`): a session is one task running its
-steps in order under the session's lock (so one writer per ``project.sqlite``, across runs
-too), and a speaker's database is a task that depends on that speaker's sessions. Only the
+Both run the same work (:mod:`analysis.batch.tasks`) under the session's lock (so one writer
+per ``project.sqlite``, across runs too): on the pool a session is one task running its
+steps in order; on Dask it is a task graph, one task per step chained in pipeline order.
+A speaker's database is a task that depends on that speaker's sessions. Only the
 summaries and small progress messages travel back.
 
 Workers start warm (:mod:`analysis.batch.warm`): the pool's forkserver imports the step
@@ -22,11 +23,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from analysis.batch.corpus import Corpus
-from analysis.batch.tasks import (SessionJob, build_speaker, limit_threads, run_session,
-                                  set_progress_sink)
+from analysis.batch.tasks import (SessionJob, build_speaker, finish_session, limit_threads,
+                                  run_session, run_step, set_progress_sink)
 from analysis.errors import WorkbenchError
 
-__all__ = ["BatchResult", "run_serial", "run_pool", "run_dask"]
+__all__ = ["BatchResult", "run_serial", "run_pool", "run_dask", "session_graph"]
 
 Event = Callable[[str, dict[str, Any], int, int], None]
 """``on_event(kind, summary, done, total)``: kind ``'session'`` or ``'speaker'`` when a task
@@ -187,16 +188,34 @@ def _dask_warm() -> dict[str, float]:
     return warm_up()
 
 
-def _dask_session(job: SessionJob, topic: str) -> dict[str, Any]:
-    """:func:`run_session` on a Dask worker, its progress sent as events of `topic`."""
+def _dask_task(fn: Callable, topic: str, *args: Any) -> dict[str, Any]:
+    """A session's task (:func:`run_step`, :func:`finish_session`) on a Dask worker, its
+    progress sent as events of `topic`."""
     from distributed import get_worker
 
     worker = get_worker()
     set_progress_sink(lambda msg: worker.log_event(topic, msg))
     try:
-        return run_session(job)
+        return fn(*args)
     finally:
         set_progress_sink(None)
+
+
+def session_graph(client, job: SessionJob, topic: str, run_id: str) -> list:
+    """Submit one session's chain of tasks: one per wanted step then the exports, each
+    depending on the one before (Dask hands it the summary so far); returns the futures,
+    the last one's result the session's summary."""
+    from analysis.pipeline import STEPS
+
+    chain: list = []
+    for i, step in enumerate(s.name for s in STEPS if s.name in job.steps):
+        chain.append(client.submit(_dask_task, run_step, topic, job, i,
+                                   chain[-1] if chain else None, pure=False,
+                                   key=f"{step}-{job.name}-{run_id}"))
+    chain.append(client.submit(_dask_task, finish_session, topic, job,
+                               chain[-1] if chain else None, pure=False,
+                               key=f"export-{job.name}-{run_id}"))
+    return chain
 
 
 def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: Any,
@@ -211,10 +230,15 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
         The scheduler's address (``tcp://host:8786``) or a client already connected. The
         workers must see the session folders at the same paths (a shared file system).
 
-    Each session is one ``client.submit(run_session, ...)``; each speaker's database a
-    ``client.submit(build_speaker, ..., *session_futures)``, which Dask runs when those
-    futures are done and to which it hands their summaries. Dask schedules, moves the
-    summaries and keeps the keys unique (``pure=False``). The workers are warmed first
+    A session is a chain of tasks (:func:`session_graph`): one ``client.submit(run_step,
+    ..., previous)`` per step, then ``finish_session`` (the exports); each step's task
+    holds the session's lock while it reads and writes the project, so one writer per
+    session at a time, and a worker lost in a step costs that step only (Dask runs the
+    task again elsewhere; the steps before are stored). Each speaker's database is a
+    ``client.submit(build_speaker, ..., *last_futures)`` on the chains of that speaker's
+    sessions, which Dask runs when those are done and to which it hands their summaries.
+    Dask schedules, moves the summaries (small dicts) and keeps the keys unique
+    (``pure=False``). The workers are warmed first
     (``client.run``; a no-op on workers started with ``--preload analysis.batch.preload``)
     and send their progress as Dask events of a topic of this run
     (``Worker.log_event``, ``Client.subscribe_topic``).
@@ -240,6 +264,7 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
     else:
         client = scheduler
     every: list = []
+    chains: dict[str, list] = {}
     topic = f"visemes-batch-progress-{uuid.uuid4().hex[:12]}"
     sessions: dict[str, dict] = {}
     speakers: dict[str, dict] = {}
@@ -254,9 +279,8 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
         client.subscribe_topic(topic, progress)
         jobs = _jobs(corpus, steps, settings, force, cache, wait)
         run_id = uuid.uuid4().hex[:8]
-        futures = {job.name: client.submit(_dask_session, job, topic, pure=False,
-                                           key=f"session-{job.name}-{run_id}")
-                   for job in jobs}
+        chains = {job.name: session_graph(client, job, topic, run_id) for job in jobs}
+        futures = {name: chain[-1] for name, chain in chains.items()}
         kinds = {futures[j.name].key: ("session", j.name) for j in jobs}
         every += list(futures.values())
         if databases:
@@ -281,7 +305,7 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
         return _order(corpus, sessions, speakers)
     except BaseException:
         if every:
-            client.cancel(every)
+            client.cancel([f for chain in chains.values() for f in chain] + every)
         raise
     finally:
         client.unsubscribe_topic(topic)

@@ -1,8 +1,10 @@
-"""The two tasks of a batch, run on a worker: one session's steps, one speaker's database.
+"""The tasks of a batch, run on a worker: one session's steps, one speaker's database.
 
-Each takes plain, picklable arguments (folders as strings) and returns a small summary
-dict; everything large stays in the session's own ``project.sqlite``, which only the one
-task running that session writes.
+A session runs as one task (:func:`run_session`, the local pool's) or as a chain of one
+task per step (:func:`run_step` ... :func:`finish_session`, the Dask graph's), each passing
+the session's small summary on to the next. Each takes plain, picklable arguments (folders
+as strings) and returns a small summary dict; everything large stays in the session's own
+``project.sqlite``, which only the task holding the session's lock writes.
 """
 
 from __future__ import annotations
@@ -11,14 +13,15 @@ import os
 import time
 import traceback
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["SessionJob", "limit_threads", "run_session", "build_speaker", "session_figures",
-           "set_progress_sink", "PROGRESS_EVERY"]
+__all__ = ["SessionJob", "limit_threads", "run_session", "run_step", "finish_session",
+           "build_speaker", "session_figures", "set_progress_sink", "PROGRESS_EVERY"]
 
 PROGRESS_EVERY = 1.0
 """Seconds between two progress messages of one session inside a step (a step's start and
@@ -145,6 +148,102 @@ def session_figures(session, store) -> dict[str, Any]:
             "doubtful_boundaries": doubtful, "targets": len(targets) if targets else None}
 
 
+def _summary(job: SessionJob) -> dict[str, Any]:
+    return {"name": job.name, "speaker": job.speaker, "folder": job.folder, "status": "ok",
+            "error": None, "ran": [], "skipped": [], "seconds": {}, "cpu_seconds": {},
+            "exported": 0, "pid": os.getpid(), "pids": {}}
+
+
+def _wanted(job: SessionJob) -> list:
+    from analysis.pipeline import STEPS
+
+    return [s for s in STEPS if s.name in job.steps]
+
+
+@contextmanager
+def _writing(job: SessionJob, out: dict[str, Any]):
+    """The session's lock held (a session given by URL fetched into the local cache under
+    it, and put back after when something was written); yields the local folder."""
+    from analysis.batch import remote
+    from analysis.batch.lock import session_lock
+
+    url = remote.is_url(job.folder)
+    local = remote.local_folder(job.folder, job.cache) if url else Path(job.folder)
+    if url:
+        local.mkdir(parents=True, exist_ok=True)
+    with session_lock(remote.lock_folder(job.folder, local), wait=job.wait):
+        if url:  # under the lock: another run on this cache may be writing the copy
+            out["_step"] = "fetch"
+            local = remote.fetch(job.folder, job.cache)
+        wrote = [len(out["ran"]), out["exported"]]
+        yield local
+        if url and [len(out["ran"]), out["exported"]] != wrote:
+            out["_step"] = "write back"
+            remote.publish(local, job.folder)
+
+
+def _failed(out: dict[str, Any], exc: BaseException) -> None:
+    from analysis.batch.lock import SessionBusy
+    from analysis.errors import WorkbenchError
+
+    if isinstance(exc, SessionBusy):
+        out["status"], out["error"] = "busy", str(exc)
+        return
+    msg = str(exc) if isinstance(exc, WorkbenchError) else \
+        f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
+    out["status"], out["error"] = "failed", f"{out.get('_step', 'load')}: {msg}"
+
+
+def _one_step(job: SessionJob, session, store, index: int, out: dict[str, Any]) -> None:
+    """Run step `index` (0-based) of the wanted steps unless it is done and no earlier step
+    ran (``out['ran']``) and not `job.force`; its result is stored when it ends."""
+    from analysis.batch.state import step_state
+    from analysis.errors import WorkbenchError
+
+    wanted = _wanted(job)
+    s = wanted[index]
+    out["_step"] = s.name
+    if not (job.force or out["ran"]) and step_state(session, store, s.name) == "done":
+        out["skipped"].append(s.name)
+        return
+    t0, c0 = time.perf_counter(), time.process_time()
+    if not session.cameras and s.name in ("track", "calibrate"):
+        raise WorkbenchError("no video and no imported trajectories")
+    progress = (_step_progress(job.name, s.name, index + 1, len(wanted), _sink)
+                if _sink is not None else None)
+    if progress is not None:
+        progress(0, 1)
+    if s.name == "visemes" and job.settings is not None:
+        from analysis.visemes.build import visemes_session
+        visemes_session(session, store, settings=job.settings, progress=progress)
+    else:
+        s.run(session, store, progress)
+    store.log(s.name, "done by 'visemes batch'")
+    out["ran"].append(s.name)
+    out["seconds"][s.name] = round(time.perf_counter() - t0, 3)
+    out["cpu_seconds"][s.name] = round(time.process_time() - c0, 3)
+    out["pids"][s.name] = out["pid"] = os.getpid()
+
+
+def _export(job: SessionJob, session, store, out: dict[str, Any]) -> None:
+    """Export (when a step ran or nothing was exported yet) and the report's figures."""
+    out["_step"] = "export"
+    export_dir = Path(job.export_dir) if job.export_dir else session.folder / "export"
+    if out["ran"] or not export_dir.is_dir():
+        from analysis.exports import export_results
+        t0, c0 = time.perf_counter(), time.process_time()
+        out["exported"] = len(export_results(session, store, export_dir).written)
+        out["seconds"]["export"] = round(time.perf_counter() - t0, 3)
+        out["cpu_seconds"]["export"] = round(time.process_time() - c0, 3)
+        out["pids"]["export"] = out["pid"] = os.getpid()
+    out.update(session_figures(session, store))
+
+
+def _done(out: dict[str, Any]) -> dict[str, Any]:
+    out.pop("_step", None)
+    return out
+
+
 def run_session(job: SessionJob) -> dict[str, Any]:
     """Run the wanted steps of one session in order, skipping those done, then export.
 
@@ -158,86 +257,95 @@ def run_session(job: SessionJob) -> dict[str, Any]:
     is freed within ``job.wait`` seconds. A session given by URL is copied to the local
     cache first and its ``project.sqlite`` and exports are put back after
     (:mod:`analysis.batch.remote`). Progress inside each step goes to the sink of
-    :func:`set_progress_sink`, if any.
+    :func:`set_progress_sink`, if any. The same work split into one task per step is
+    :func:`run_step` then :func:`finish_session`.
 
     Returns
     -------
     dict
         ``name, speaker, folder, status ('ok' | 'failed' | 'busy'), error, ran, skipped,
         seconds ({step: wall s}), cpu_seconds ({step: CPU s of this process}), exported
-        (count), pid`` and :func:`session_figures`.
+        (count), pid, pids ({step: pid of the process that ran it})`` and
+        :func:`session_figures`.
     """
-    from analysis.batch import remote
-    from analysis.batch.lock import SessionBusy, session_lock
-    from analysis.batch.state import step_state
-    from analysis.errors import WorkbenchError
-    from analysis.pipeline import STEPS
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
-    out: dict[str, Any] = {"name": job.name, "speaker": job.speaker, "folder": job.folder,
-                           "status": "ok", "error": None, "ran": [], "skipped": [],
-                           "seconds": {}, "cpu_seconds": {}, "exported": 0, "pid": os.getpid()}
-    sink = _sink
-    wanted = [s for s in STEPS if s.name in job.steps]
-    step = "load"
+    out = _summary(job)
     try:
-        url = remote.is_url(job.folder)
-        local = remote.local_folder(job.folder, job.cache) if url else Path(job.folder)
-        if url:
-            local.mkdir(parents=True, exist_ok=True)
-        with session_lock(remote.lock_folder(job.folder, local), wait=job.wait):
-            if url:  # under the lock: another run on this cache may be writing the copy
-                step = "fetch"
-                local = remote.fetch(job.folder, job.cache)
+        with _writing(job, out) as local:
             session = load_session(local)
             with open_store(session) as store:
-                rerun = job.force
-                for i, s in enumerate(wanted, 1):
-                    step = s.name
-                    if not rerun and step_state(session, store, s.name) == "done":
-                        out["skipped"].append(s.name)
-                        continue
-                    rerun = True
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    if not session.cameras and s.name in ("track", "calibrate"):
-                        raise WorkbenchError("no video and no imported trajectories")
-                    progress = (_step_progress(job.name, s.name, i, len(wanted), sink)
-                                if sink is not None else None)
-                    if progress is not None:
-                        progress(0, 1)
-                    if s.name == "visemes" and job.settings is not None:
-                        from analysis.visemes.build import visemes_session
-                        visemes_session(session, store, settings=job.settings,
-                                        progress=progress)
-                    else:
-                        s.run(session, store, progress)
-                    store.log(s.name, "done by 'visemes batch'")
-                    out["ran"].append(s.name)
-                    out["seconds"][s.name] = round(time.perf_counter() - t0, 3)
-                    out["cpu_seconds"][s.name] = round(time.process_time() - c0, 3)
-                step = "export"
-                export_dir = Path(job.export_dir) if job.export_dir else \
-                    session.folder / "export"
-                if out["ran"] or not export_dir.is_dir():
-                    from analysis.exports import export_results
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    out["exported"] = len(export_results(session, store, export_dir).written)
-                    out["seconds"]["export"] = round(time.perf_counter() - t0, 3)
-                    out["cpu_seconds"]["export"] = round(time.process_time() - c0, 3)
-                out.update(session_figures(session, store))
-            if url and (out["ran"] or out["exported"]):
-                step = "write back"
-                remote.publish(local, job.folder)
-    except SessionBusy as exc:
-        out["status"] = "busy"
-        out["error"] = str(exc)
-    except (WorkbenchError, Exception) as exc:  # a failing session must not stop the others
-        out["status"] = "failed"
-        msg = str(exc) if isinstance(exc, WorkbenchError) else \
-            f"{type(exc).__name__}: {exc} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
-        out["error"] = f"{step}: {msg}"
-    return out
+                for i in range(len(_wanted(job))):
+                    _one_step(job, session, store, i, out)
+                _export(job, session, store, out)
+    except Exception as exc:  # a failing session must not stop the others
+        _failed(out, exc)
+    return _done(out)
+
+
+def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
+             ) -> dict[str, Any]:
+    """One step of one session: a task of its own (the Dask engine chains them).
+
+    Parameters
+    ----------
+    job : SessionJob
+    index : int
+        Which of the job's wanted steps (0-based, in pipeline order).
+    before : dict or None
+        The summary the previous step's task returned (None for the first): a session that
+        failed or was busy there is passed on as it is; a step that ran there makes this
+        one run.
+
+    The task holds the session's lock while it reads and writes the project, as
+    :func:`run_session` does for the whole session: between two steps another run may take
+    it, never while one writes.
+
+    Returns
+    -------
+    dict
+        The summary of :func:`run_session` so far.
+    """
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    if before is not None and before["status"] != "ok":
+        return before
+    out = _summary(job) if before is None else {**before, "ran": list(before["ran"]),
+                                                 "skipped": list(before["skipped"]),
+                                                 "seconds": dict(before["seconds"]),
+                                                 "cpu_seconds": dict(before["cpu_seconds"]),
+                                                 "pids": dict(before["pids"])}
+    try:
+        with _writing(job, out) as local:
+            session = load_session(local)
+            with open_store(session) as store:
+                _one_step(job, session, store, index, out)
+    except Exception as exc:
+        _failed(out, exc)
+    return _done(out)
+
+
+def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The last task of a session's chain: the exports and the report's figures (under
+    the session's lock); `before` is the last step's summary (None: no step wanted)."""
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    if before is not None and before["status"] != "ok":
+        return before
+    out = _summary(job) if before is None else {**before, "seconds": dict(before["seconds"]),
+                                                 "cpu_seconds": dict(before["cpu_seconds"]),
+                                                 "pids": dict(before["pids"])}
+    try:
+        with _writing(job, out) as local:
+            session = load_session(local)
+            with open_store(session) as store:
+                _export(job, session, store, out)
+    except Exception as exc:
+        _failed(out, exc)
+    return _done(out)
 
 
 def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any = None,

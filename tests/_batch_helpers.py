@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,25 @@ from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
 WORDS = ["papa", "pupa", "pipe", "tata", "tite", "tuto", "lulo", "lala", "áe", "êa"]
+ROOT = Path(__file__).resolve().parents[1]
+HOLDER = """
+import sys
+sys.path.insert(0, {root!r})
+from analysis.batch.lock import session_lock
+with session_lock(sys.argv[1]):
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def holder(folder: Path) -> subprocess.Popen:
+    """Another process holding the session's lock (until its stdin is closed)."""
+    p = subprocess.Popen([sys.executable, "-c", HOLDER.format(root=str(ROOT)), str(folder)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
 ALL = ("track", "calibrate", "reconstruct", "segment", "targets", "visemes")
 
 
@@ -23,7 +44,7 @@ def make_session(folder: Path, seed: int, speaker: str, *, trajectories: bool = 
     folder.mkdir(parents=True)
     plan = plan_session(corpus=WORDS, seed=seed)
     truth = plan.truth()
-    shutil.copy(Path(__file__).parents[1] / "resources" / "helmet.json", folder / "helmet.json")
+    shutil.copy(ROOT / "resources" / "helmet.json", folder / "helmet.json")
     (folder / "session.json").write_text(json.dumps(
         {"version": 1, "fps": truth["fps"], "cameras": {}, "n_frames": int(plan.head.shape[0]),
          "helmet": "helmet.json", "prompts": WORDS, "speaker": speaker}), encoding="utf-8")

@@ -24,6 +24,7 @@ from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
 from _batch_helpers import ALL, WORDS, corpus, template  # noqa: F401 (fixtures)
+from _batch_helpers import holder as hold_lock
 
 FAST = ClusteringSettings(runs=4)
 
@@ -189,3 +190,80 @@ def test_the_report_columns_are_documented():
         elif line.startswith("| `"):
             current.append(line.split("`")[1])
     assert tables == {"sessions": list(SESSION_COLUMNS), "speakers": list(SPEAKER_COLUMNS)}
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    """A 2-worker in-process LocalCluster (threads), shared by the Dask tests."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield client
+
+
+def test_dask_graph_is_one_task_per_step_chained(corpus, dask_client):
+    """A session's graph: a task per wanted step then the exports, each depending on the one
+    before; each passes the summary so far on, and only what it did is added."""
+    from analysis.batch.engines import session_graph
+    from analysis.batch.tasks import SessionJob
+
+    job = SessionJob("ana-day1", str(corpus / "ana-day1"), "ana", ALL, settings=FAST)
+    chain = session_graph(dask_client, job, "no-topic", "t1")
+    assert [f.key.rsplit("-", 3)[0] for f in chain] == [*ALL, "export"]
+    got = [f.result() for f in chain]
+    deps = dask_client.run_on_scheduler(lambda dask_scheduler: {
+        k: sorted(d.key for d in ts.dependencies) for k, ts in dask_scheduler.tasks.items()})
+    assert deps[chain[0].key] == []
+    for before, after in zip(chain, chain[1:]):
+        assert deps[after.key] == [before.key]
+    assert got[3]["skipped"] == ["track", "calibrate", "reconstruct", "segment"]
+    assert got[3]["ran"] == [] and got[4]["ran"] == ["targets"]
+    assert got[5]["ran"] == ["targets", "visemes"] and got[5]["exported"] == 0
+    assert set(got[5]["pids"]) == {"targets", "visemes"}
+    assert got[6]["exported"] >= 3 and got[6]["targets"] > 20 and got[6]["status"] == "ok"
+
+
+def test_dask_a_failed_or_busy_step_passes_on_and_a_held_session_is_not_written(
+        corpus, dask_client, tmp_path):
+    holder = hold_lock(corpus / "bea-day1")
+    try:
+        result = run_dask(load_corpus(corpus), ALL, str(tmp_path / "db"), scheduler=dask_client,
+                          settings=FAST)
+    finally:
+        holder.stdin.close()
+        holder.wait()
+    by = _by_name(result)
+    assert by["bea-day1"]["status"] == "busy" and by["bea-day1"]["ran"] == []
+    assert f"pid {holder.pid} " in by["bea-day1"]["error"]
+    assert by["bea-broken"]["status"] == "failed" and "track: no video" in by["bea-broken"]["error"]
+    assert by["ana-day1"]["ran"] == ["targets", "visemes"]
+    with open_store(load_session(corpus / "bea-day1"), readonly=True) as store:
+        assert not store.get_targets()
+    assert {s["speaker"]: s["status"] for s in result.speakers} == {"ana": "ok", "bea": "busy"}
+
+
+def test_dask_run_stopped_by_ctrl_c_resumes_and_no_step_runs_twice(corpus, dask_client,
+                                                                    tmp_path):
+    c = load_corpus(corpus)
+    steps_done: list = []
+
+    def stop(kind, summary, done, total):
+        if kind == "session" and summary["status"] == "ok":
+            steps_done.append(summary["name"])
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_dask(c, ALL, str(tmp_path / "db"), scheduler=dask_client, settings=FAST,
+                 on_event=stop)
+    # a step still running on a worker when the run stopped ends there, under its lock:
+    # the second run waits for it rather than skipping the session
+    again = run_dask(c, ALL, str(tmp_path / "db"), scheduler=dask_client, settings=FAST,
+                     wait=120)
+    assert _by_name(again)[steps_done[0]]["ran"] == []
+    for name in ("ana-day1", "ana-day2", "bea-day1"):
+        assert _by_name(again)[name]["status"] == "ok"
+        with open_store(load_session(corpus / name), readonly=True) as store:
+            log = sorted(e[1] for e in store.history() if "visemes batch" in e[2])
+        assert log == ["targets", "visemes"], (name, log)  # each step once, over both runs
+    assert {s["speaker"]: s["status"] for s in again.speakers} == {"ana": "ok", "bea": "ok"}

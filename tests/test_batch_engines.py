@@ -25,27 +25,10 @@ from analysis.session.store import open_store
 from analysis.visemes.clustering import ClusteringSettings
 
 from _batch_helpers import ALL, corpus, make_session, template  # noqa: F401 (fixtures)
+from _batch_helpers import holder as _holder
 
 FAST = ClusteringSettings(runs=4)
 ROOT = Path(__file__).resolve().parents[1]
-HOLDER = """
-import sys
-sys.path.insert(0, {root!r})
-from analysis.batch.lock import session_lock
-with session_lock(sys.argv[1]):
-    print("held", flush=True)
-    sys.stdin.readline()
-"""
-
-
-def _holder(folder: Path) -> subprocess.Popen:
-    """Another process holding the session's lock (until its stdin is closed)."""
-    p = subprocess.Popen([sys.executable, "-c", HOLDER.format(root=str(ROOT)), str(folder)],
-                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "held"
-    return p
-
-
 def _job(folder, **kw) -> SessionJob:
     return SessionJob(Path(folder).name, str(folder), "ana", ALL, settings=FAST, **kw)
 

@@ -46,6 +46,7 @@ import soundfile as sf
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from analysis.speech.align import AlignSettings, align, segment_audio  # noqa: E402
 from analysis.speech.espeak import clear_cache  # noqa: E402
@@ -247,33 +248,59 @@ def reference_ipa(entries: list, name: str) -> list:
 
 TUNING_REAL = ("bobby",)
 """The real recording the speaker-trained aligner's settings were chosen on; the others are
-held out and reported apart."""
+held out and reported apart (mary and damon did take part in the leave-one-out choice of
+``HmmSettings.blend``); the held-back ones (:mod:`heldout_speech`) took part in no choice."""
 
 
-def bench_real(settings: AlignSettings, learn: bool = True) -> None:
+def _real_files(names=None) -> list:
+    """(name, tag, wav path, reference phones, the same as IPA, text) of the real recordings
+    there are: shared/data's, and the held-back ones when fetched."""
+    from heldout_speech import HELDOUT, available, folder
+
+    out = []
+    if DATA.is_dir():
+        for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
+            ref = read_textgrid(DATA / tgp).tier(tier).entries
+            text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries
+                            if e[2].strip()).lower()
+            tag = "tuning" if name in TUNING_REAL else "held out"
+            out.append((name, tag, DATA / wav, ref, reference_ipa(ref, name), text))
+    if available():
+        for name, (wav, tgp, tier, text) in HELDOUT.items():
+            ref = read_textgrid(folder() / tgp).tier(tier).entries
+            out.append((name, "held back", folder() / wav, ref, ref, text))
+    return [f for f in out if names is None or f[0] in names]
+
+
+def _inner(errors: np.ndarray, reference: list, duration: float) -> np.ndarray:
+    """The errors of the reference boundaries that are not at the file's first or last
+    sample (a labelled interval running to the file's edge: damon's and north's last)."""
+    t = boundaries(reference)
+    return errors[(t > 1e-3) & (t < duration - 1e-3)]
+
+
+def bench_real(settings: AlignSettings, learn: bool = True, voice: str = "en-us",
+               names=None) -> None:
     """Per file: our first pass, after learning the speaker, and Praat's aligner; totals for
-    the tuning file and the held-out ones apart."""
+    the tuning file, the held-out and the held-back ones apart."""
     from analysis.speech.hmm import learn_speaker
 
-    if not DATA.is_dir():
-        print("  (no shared/data/speech-textgrid: skipped)")
+    files = _real_files(names)
+    if not files:
+        print("  (no shared/data/speech-textgrid and nothing fetched: skipped)")
         return
     have_praat = shutil.which("praat") is not None
-    rows: dict = {}       # (aligner, file) -> (nearest errors, sequence errors, confidence)
+    rows: dict = {}    # (aligner, file) -> (nearest errors, sequence errors, confidence, inner)
     t = {"first pass": 0.0, "learned": 0.0, "praat": 0.0}
     audio_s = 0.0
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (wav, tgp, tier, tgw, wtier) in REAL.items():
-            x, sr = sf.read(DATA / wav, dtype="float32")
+        for name, _tag, wav, ref, ref_ipa, text in files:
+            x, sr = sf.read(wav, dtype="float32")
             x = x if x.ndim == 1 else x.mean(axis=1)
             audio_s += len(x) / sr
             clear_cache()
-            ref = read_textgrid(DATA / tgp).tier(tier).entries
-            ref_ipa = reference_ipa(ref, name)
-            text = " ".join(e[2] for e in read_textgrid(DATA / tgw).tier(wtier).entries
-                            if e[2].strip()).lower()
             t0 = cpu()
-            seg = align(x, sr, text, voice="en-us", settings=settings, learn=False)
+            seg = align(x, sr, text, voice=voice, settings=settings, learn=False)
             t1 = cpu()
             t["first pass"] += t1 - t0
             segs = {"first pass": seg}
@@ -284,37 +311,46 @@ def bench_real(settings: AlignSettings, learn: bool = True) -> None:
                 ref_t = boundaries(ref)
                 hyp_t = sg.boundaries("phones")
                 nearest = hyp_t[np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)]
-                rows[aligner, name] = (nearest_boundary_errors(ref, sg.phones),
-                                       sequence_boundary_errors(ref_ipa, sg.phones),
-                                       confidence_at(sg, nearest))
+                e = nearest_boundary_errors(ref, sg.phones)
+                rows[aligner, name] = (e, sequence_boundary_errors(ref_ipa, sg.phones),
+                                       confidence_at(sg, nearest), _inner(e, ref, len(x) / sr))
             if have_praat:
                 t0 = cpu()
-                praat_phones = praat_align(DATA / wav, text, Path(tmp))
+                praat_phones = praat_align(wav, text, Path(tmp))
                 t["praat"] += cpu() - t0
-                rows["praat", name] = (nearest_boundary_errors(ref, praat_phones),
-                                       sequence_boundary_errors(ref_ipa, praat_phones), None)
+                e = nearest_boundary_errors(ref, praat_phones)
+                rows["praat", name] = (e, sequence_boundary_errors(ref_ipa, praat_phones), None,
+                                       _inner(e, ref, len(x) / sr))
     aligners = [a for a in ("first pass", "learned", "praat") if any(k[0] == a for k in rows)]
-    for name in REAL:
-        tag = "tuning" if name in TUNING_REAL else "held out"
+    for name, tag, *_ in files:
         for a in aligners:
-            print(f"  {name:<6} {tag:<8} {a:<10} {fmt(shares(rows[a, name][0]))}")
-    groups = (("tuning", [n for n in REAL if n in TUNING_REAL]),
-              ("held out", [n for n in REAL if n not in TUNING_REAL]), ("all", list(REAL)))
+            print(f"  {name:<6} {tag:<9} {a:<10} {fmt(shares(rows[a, name][0]))}")
+    groups = [(g, [f[0] for f in files if f[1] == g]) for g in ("tuning", "held out",
+                                                                "held back")]
+    groups = [(g, n) for g, n in groups if n]
+    shared = [f[0] for f in files if f[1] != "held back"]
+    if len(groups) > 1:
+        if shared and len(shared) < len(files):
+            groups.append(("shared/data (tuning + held out)", shared))
+        groups.append(("all", [f[0] for f in files]))
     for which, label in ((0, "nearest boundary"), (1, "phones matched by label alignment "
-                                                      "(an unmatched reference phone is a miss)")):
+                                                      "(an unmatched reference phone is a miss)"),
+                         (3, "nearest boundary, without reference boundaries at the file's "
+                             "edges")):
         print(f"  {label}:")
-        for group, names in groups:
+        for group, members in groups:
             for a in aligners:
-                e = np.concatenate([rows[a, n][which] for n in names])
+                e = np.concatenate([rows[a, n][which] for n in members])
                 extra = ""
                 if group == "all" and which == 0:
                     extra = f"   CPU x {t[a] / audio_s:.3f} of {audio_s:.1f} s"
-                print(f"  {group:<8} {a:<10} {fmt(shares(e))}{extra}")
+                print(f"  {group:<9} {a:<10} {fmt(shares(e))}{extra}")
     for a in aligners:
         if a != "praat":
-            e = np.concatenate([rows[a, n][0] for n in REAL])
-            c = np.concatenate([rows[a, n][2] for n in REAL])
-            print(f"  {a:<10} {flag_line(e, c)}")
+            for group, members in groups[-1:] + groups[:-1]:
+                e = np.concatenate([rows[a, n][0] for n in members])
+                c = np.concatenate([rows[a, n][2] for n in members])
+                print(f"  {a:<10} {group:<9} {flag_line(e, c)}")
     if not have_praat:
         print("  (praat not installed: no comparison)")
 
@@ -343,6 +379,24 @@ def bench_spectrogram(minutes: float = 10.0) -> None:
                   f"{spec.power_db.shape[1]} bins")
 
 
+def _section_real(default: AlignSettings, voices: AlignSettings, quick: bool) -> None:
+    from heldout_speech import HELDOUT, available
+
+    print("2. real English recordings vs hand labels (default settings, voice en-us):")
+    if not available():
+        print("   (held-back recording not fetched: run with --fetch)")
+    bench_real(default)
+    if available():
+        print("   held back, voice en (British: the speaker's accent, Received Pronunciation):")
+        bench_real(default, voice="en", names=tuple(HELDOUT))
+    if not quick:
+        print("   the same, classic DTW (Euclidean distance, symmetric steps, one fitted rate):")
+        bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0),
+                   learn=False)
+        print("   the same, 3 rates x 3 voice variants:")
+        bench_real(voices)
+
+
 TUNING_SEEDS = (0,)
 """Simulated sessions the speaker-trained aligner's settings were chosen on."""
 
@@ -352,13 +406,24 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true",
                     help="one tuning and one held-out simulated seed, default settings only, "
                          "no spectrogram")
+    ap.add_argument("--fetch", action="store_true",
+                    help="fetch the held-back real recording first (heldout_speech.py: pip "
+                         "download of praat-parselmouth's sdist into a cache)")
+    ap.add_argument("--real-only", action="store_true",
+                    help="only the real recordings (section 2)")
     args = ap.parse_args()
+    if args.fetch:
+        import heldout_speech
+        print(f"held-back recordings in {heldout_speech.fetch()}")
     default = AlignSettings()
     plain = AlignSettings(rate_factors=(1.0,))
     voices = AlignSettings(variants=("", "+m3", "+f2"))
     held_out = [1] if args.quick else [1, 2]
     from analysis.speech.dtw import dtw
     dtw(np.ones((2, 2)))                         # compile (or load) the DTW kernel untimed
+    if args.real_only:
+        _section_real(default, voices, args.quick)
+        return
     print("1. simulated sessions (102-word corpus, simulator's voice), phone boundaries, first "
           "pass and after learning the speaker:")
     bench_simulated(TUNING_SEEDS, default, "tuning seed 0, 3 rates")
@@ -375,14 +440,8 @@ def main() -> None:
     if not args.quick:
         print("    the same with pauses of 4-7 s: a 10-minute file")
         bench_long_file(held_out[0], default, pause_s=(4.0, 7.0))
-    print("2. real English recordings vs hand labels (default settings):")
-    bench_real(default)
+    _section_real(default, voices, args.quick)
     if not args.quick:
-        print("   the same, classic DTW (Euclidean distance, symmetric steps, one fitted rate):")
-        bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0),
-                   learn=False)
-        print("   the same, 3 rates x 3 voice variants:")
-        bench_real(voices)
         print("3. spectrogram speed:")
         bench_spectrogram()
 

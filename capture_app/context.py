@@ -11,7 +11,7 @@ from PySide6.QtGui import QUndoStack
 from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
 from capture_app.models.timeline import FrameModel
-from capture_app.workers import Worker, WorkerPool
+from capture_app.workers import GuiQueue, Worker, WorkerPool
 
 
 @dataclass
@@ -27,6 +27,17 @@ class AppContext:
     tracking: Any = None           # SettingsModel of TrackingSettings (linking part)
     view: Any = None               # capture_app.widgets.stereo_view.StereoView
     label_tool: Any = None         # capture_app.models.labeling.LabelTool
+    gui: GuiQueue | None = None    # GUI-thread work done a piece at a time (opening a session)
+
+    def later(self, task: Callable[[], Any], key: Any = None) -> None:
+        """Run `task` on the GUI thread in a later pass of the event loop, a piece at a time
+        (:class:`capture_app.workers.GuiQueue`); at once when there is no queue."""
+        if self.gui is None:
+            got = task()
+            for _ in got if hasattr(got, "__next__") else ():
+                pass
+            return
+        self.gui.later(task, key)
 
     def run_job(self, name: str, fn: Callable[..., Any], *args: Any,
                 on_result: Callable[[Any], None] | None = None, with_progress: bool = True,

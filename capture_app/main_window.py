@@ -17,7 +17,7 @@ from capture_app.models.timeline import FrameModel
 from capture_app.panels.messages import MessagesPanel
 from capture_app.widgets.stereo_view import StereoView
 from capture_app.widgets.timeline import TimelineWidget
-from capture_app.workers import WorkerPool
+from capture_app.workers import GuiQueue, WorkerPool
 
 MAX_RECENT = 8
 ORG, APP = "visemes-workbench", "visemes-app"
@@ -60,6 +60,7 @@ class MainWindow(QMainWindow):
         self.undo = QUndoStack(self)
         self.ctx = AppContext(self.session, self.frames, self.messages, self.undo,
                               WorkerPool(self))
+        self.ctx.gui = GuiQueue(self)  # opening's GUI-thread work, a piece at a time
         self.ctx.detection, self.ctx.tracking = _settings_models(self)
         self.ctx.label_tool = LabelTool(self)
         self._restart_labels: dict[str, int] = {}  # view: frame where a start-over was asked
@@ -321,6 +322,7 @@ class MainWindow(QMainWindow):
             self.session.open(folder, readonly=readonly, missing_video_ok=missing_video_ok)
         except (ValueError, OSError) as exc:
             return self._open_failed(exc, folder, readonly, missing_video_ok, False)
+        self.ctx.gui.flush()  # opened and shown on return, every panel filled
         self._say_opened()
         return True
 
@@ -468,11 +470,9 @@ class MainWindow(QMainWindow):
         self._starts = {v: c.start_frame for v, c in session.cameras.items()}
         self._unknown_offset_told: set[str] = set()
         for model in (self.ctx.detection, self.ctx.tracking):
-            if model is not None:
-                try:
-                    model.attach(self.session.store)
-                except ValueError as exc:
-                    self.messages.exception(exc, "saved settings ignored, using the defaults")
+            if model is not None:  # (each in a pass of its own: the views are drawn first)
+                model.store = self.session.store  # saved to this session's from now on
+                self.ctx.later(lambda m=model: self._attach_settings(m, session))
         self._update_range()
         frame = self.session.opening_frame()  # a frame every camera recorded
         if frame == self.frames.frame:
@@ -490,6 +490,15 @@ class MainWindow(QMainWindow):
     def _session_closed(self) -> None:
         self.undo.clear()
         self.frames.set_playing(False)
+    def _attach_settings(self, model, session) -> None:
+        """The session's saved settings into `model` (unless another session is open now)."""
+        if self.session.session is not session:
+            return
+        try:
+            model.attach(self.session.store)
+        except ValueError as exc:
+            self.messages.exception(exc, "saved settings ignored, using the defaults")
+
         self.frames.set_range(0)
         self.setWindowTitle("Visemes workbench")
         self.status.setText("No session open")

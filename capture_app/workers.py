@@ -9,6 +9,7 @@ asked to cancel, and the analysis function then raises
 
 from __future__ import annotations
 
+import sys
 import threading
 import traceback
 from typing import Any, Callable
@@ -123,3 +124,93 @@ class WorkerPool(QObject):
     def wait(self, timeout_ms: int = 30000) -> bool:
         """Cancel nothing; block until every worker is done (used on close)."""
         return self._pool.waitForDone(timeout_ms)
+
+
+class GuiQueue(QObject):
+    """Work that must run on the GUI thread, done a piece at a time between the event
+    loop's other work (so that no pass of it holds the window for long).
+
+    A task is a callable, or a generator function: each ``next()`` of its generator is
+    one piece (the function returns or the generator ends: done). Pieces run in the order
+    their tasks were queued, one pass of the event loop after another, as many in a pass
+    as fit in `budget_ms` of wall time (at least one).
+
+    Parameters
+    ----------
+    budget_ms : float
+        Wall time a pass of the queue may take, in ms, before it lets the event loop run.
+    """
+
+    #: Everything queued is done (the queue is empty again).
+    drained = Signal()
+
+    def __init__(self, parent: QObject | None = None, budget_ms: float = 12.0):
+        from collections import deque
+
+        from PySide6.QtCore import QTimer
+
+        super().__init__(parent)
+        self.budget_ms = float(budget_ms)
+        self._tasks: deque = deque()  # [key, callable or generator]
+        self._timer = QTimer(self)
+        self._timer.setSingleShot(True)
+        self._timer.setInterval(0)
+        self._timer.timeout.connect(self._run)
+
+    def later(self, task: Callable[[], Any], key: Any = None) -> None:
+        """Queue `task` (see the class); a task queued with the `key` of one still waiting
+        replaces it (the newer one is the one that counts, e.g. a redraw)."""
+        if key is not None:
+            self.cancel(key)
+        self._tasks.append([key, task])
+        if not self._timer.isActive():
+            self._timer.start()
+
+    def cancel(self, key: Any) -> None:
+        """Forget the tasks queued with `key` (a generator started already is closed)."""
+        for entry in [e for e in self._tasks if e[0] == key]:
+            self._tasks.remove(entry)
+            if hasattr(entry[1], "close"):
+                entry[1].close()
+
+    def pending(self, key: Any = None) -> bool:
+        """Whether any task (of `key`) is still to run."""
+        return any(key is None or e[0] == key for e in self._tasks)
+
+    def flush(self) -> None:
+        """Run everything queued to its end now (a synchronous caller wants it done)."""
+        while self._tasks:
+            self._piece()
+        self._timer.stop()
+
+    def _piece(self) -> None:
+        entry = self._tasks[0]
+        task = entry[1]
+        try:
+            if callable(task) and not hasattr(task, "__next__"):
+                got = task()
+                if hasattr(got, "__next__"):  # a generator function: its pieces from now on
+                    entry[1] = got
+                    return
+                self._tasks.popleft()
+                return
+            next(task)
+        except StopIteration:
+            self._tasks.popleft()
+        except Exception:
+            if self._tasks and self._tasks[0] is entry:
+                self._tasks.popleft()
+            sys.excepthook(*sys.exc_info())  # said in the window (its excepthook), not lost
+
+    def _run(self) -> None:
+        import time
+
+        t0 = time.perf_counter()
+        while self._tasks:
+            self._piece()
+            if 1000 * (time.perf_counter() - t0) >= self.budget_ms:
+                break
+        if self._tasks:
+            self._timer.start()
+        else:
+            self.drained.emit()

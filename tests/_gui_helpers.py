@@ -39,7 +39,22 @@ def make_window(qtbot, tmp_path: Path, session: Path | None = None, frame: int |
         assert window.open_session(session), window.messages.messages[-1].text
         if frame is not None:
             window.frames.set_frame(frame)
+        wait_drawn(qtbot, window)
     return window
+
+
+def wait_drawn(qtbot, window, timeout: int = 5000) -> None:
+    """Wait until the views show the timeline's frame (a step to a frame not decoded yet
+    returns at once; its pictures are drawn when decoded, off the GUI thread)."""
+    view = window.view
+    qtbot.waitUntil(lambda: view.waiting is None and view.shown_frame == window.frames.frame,
+                    timeout=timeout)
+
+
+def set_frame(qtbot, window, frame: int) -> None:
+    """Go to session `frame` and wait until the views show it."""
+    window.frames.set_frame(frame)
+    wait_drawn(qtbot, window)
 
 
 def wait_for_layout(qtbot, window, timeout: int = 2000) -> None:

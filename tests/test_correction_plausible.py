@@ -64,12 +64,13 @@ def test_marked_absent_and_unknown_markers_are_never_doubted():
 def test_the_window_asks_before_saving_a_far_correction(qtbot, tmp_path, minimal_session,
                                                         monkeypatch):
     from analysis.session.store import ProjectStore
-    from tests._gui_helpers import make_window
+    from tests._gui_helpers import make_window, wait_drawn
     from tests.test_gui import _put_tracks
 
     _put_tracks(minimal_session)                 # P2 tracked at (40, 12) in frame 1
     win = make_window(qtbot, tmp_path, minimal_session)
     win.frames.set_frame(1)
+    wait_drawn(qtbot, win)
     panel = win.panels["tracking"]
     panel.marker_combo.setCurrentText("P2")
     panel.correct_button.setChecked(True)

@@ -10,7 +10,8 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
-from _gui_helpers import click, drag, make_window, view_to_widget, wait_for_layout
+from _gui_helpers import (click, drag, make_window, view_to_widget, wait_drawn,
+                          wait_for_layout)
 from analysis.session.manifest import load_session
 from analysis.session.stereo import StereoMedia
 from analysis.markers import TRACK_FLAGS
@@ -68,6 +69,7 @@ def test_offset_is_shown_and_saved(qtbot, tmp_path, minimal_session):
     assert load_session(minimal_session).cameras["right"].start_frame == 4
     assert win.frames.n_frames == 9
     win.frames.set_frame(4)
+    wait_drawn(qtbot, win)  # (the reader of the moved video decodes it afresh)
     assert "video 0" in win.view.panes["right"].title.text()
     win.undo.undo()
     assert load_session(minimal_session).cameras["right"].start_frame == 2
@@ -413,6 +415,7 @@ def test_session_opens_at_a_frame_every_camera_recorded(qtbot, tmp_path, minimal
         {"frame": 3, "left": {"P1": [10, 24]}, "right": {"P1": [11, 25]}}))
     assert win.open_session(minimal_session)
     assert win.frames.frame == 3
+    wait_drawn(qtbot, win)
     pts, names = win.view.panes["left"].layer_points("labels")
     assert names == ("P1",) and np.allclose(pts, [[10, 24]])
 
@@ -597,6 +600,7 @@ def test_an_offset_change_under_existing_tracks_is_flagged(qtbot, tmp_path, mini
     win.timeline.offsets["right"].setValue(4)
     assert any("right tracks were made with start_frame 2 (now 4)" in m.text
                for m in win.messages.messages[-3:])
+    wait_drawn(qtbot, win)
     assert "tracks made with start 2: track again" in win.view.panes["right"].title.text()
     assert "track again" not in win.view.panes["left"].title.text()
     assert not any("left tracks" in m.text for m in win.messages.messages)  # left unchanged

@@ -9,7 +9,7 @@ import numpy as np
 import pyqtgraph as pg
 import pytest
 
-from _gui_helpers import drag, make_window, view_to_widget, wait_for_layout
+from _gui_helpers import drag, make_window, view_to_widget, wait_drawn, wait_for_layout
 from analysis.markers import TRACK_FLAGS
 from analysis.session.store import ProjectStore
 
@@ -49,6 +49,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     truth = json.loads((session / "truth.json").read_text())
     frame = 20
     win.frames.set_frame(frame)
+    wait_drawn(qtbot, win)
     pts, names = win.view.panes["right"].layer_points("tracks")
     seen = {n: p for n, p in zip(names, pts)}
     want = truth["image"]["right"]["P4"][frame]
@@ -80,6 +81,7 @@ def test_track_calibrate_triangulate_and_plot(qtbot, tmp_path, session):
     assert all("triangulate again" in p.title.text() for p in win.view.panes.values())
     _run(qtbot, cal, cal.reconstruct_button)
     win.frames.set_frame(frame + 1)
+    wait_drawn(qtbot, win)
     assert not any("triangulate again" in p.title.text() for p in win.view.panes.values())
     # trajectories: curves of P1..P4, phone boundaries and labels once segmented
     with ProjectStore(session / "project.sqlite") as store:
@@ -132,6 +134,7 @@ def test_correct_a_tracked_marker(qtbot, tmp_path, session):
     tracking = win.panels["tracking"]
     _run(qtbot, tracking, tracking.track_button)
     win.frames.set_frame(10)
+    wait_drawn(qtbot, win)
     pane, graphics = win.view.panes["right"], win.view.graphics
     pts, names = pane.layer_points("tracks")
     j = names.index("P3")
@@ -148,6 +151,7 @@ def test_correct_a_tracked_marker(qtbot, tmp_path, session):
     win.close()
     win2 = make_window(qtbot, tmp_path, session)
     win2.frames.set_frame(10)
+    wait_drawn(qtbot, win2)
     pts2, names2 = win2.view.panes["right"].layer_points("manual")
     assert names2 == ("P3",) and np.hypot(*(pts2[0] - target)) < 1.5
 

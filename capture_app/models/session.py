@@ -8,6 +8,7 @@ once and cached until a signal says they changed.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,10 @@ class SessionModel(QObject):
         self._cache: dict[Any, Any] = {}
         self._executor: ThreadPoolExecutor | None = None
         self._prefetch: list[Future] = []
+        self._latest = None  # (media, frame, done) asked of decode_latest, not taken yet
+        self._latest_lock = threading.Lock()
+        self._latest_busy = False
+        self._stepper: ThreadPoolExecutor | None = None
 
     # -- lifecycle -----------------------------------------------------------
     @property
@@ -106,6 +111,11 @@ class SessionModel(QObject):
         if self.session is None:
             return
         self._wait_prefetch()
+        with self._latest_lock:
+            self._latest = None
+        if self._stepper is not None:
+            self._stepper.shutdown(wait=True)
+            self._stepper = None
         if self._executor is not None:
             self._executor.shutdown(wait=True)
             self._executor = None
@@ -173,6 +183,53 @@ class SessionModel(QObject):
         futures = {view: self._executor.submit(decode, view) for view in self.views}
         self._prefetch = list(futures.values())
         return futures
+
+    def decode_latest(self, frame: int, done) -> None:
+        """Decode every view's picture of session `frame` off the GUI thread, then call
+        ``done(frame)`` (from that thread), whether the decode worked or not (:meth:`frame`
+        then finds the pictures decoded, or says why not).
+
+        The latest request wins: one asked while another is being decoded replaces the
+        one waiting (held-key stepping decodes the frame the timeline is at, not every
+        frame it passed). The views are decoded in parallel, one thread each.
+        """
+        if self.media is None:
+            return
+        with self._latest_lock:
+            self._latest = (self.media, self.views, int(frame), done)
+            if self._latest_busy:
+                return
+            self._latest_busy = True
+        if self._stepper is None:
+            self._stepper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="step-decode")
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=max(1, len(self.views)),
+                                                thread_name_prefix="prefetch")
+        self._stepper.submit(self._latest_loop, self._executor)
+
+    def _latest_loop(self, executor: ThreadPoolExecutor) -> None:  # in the stepper thread
+        def decode(media, view, frame):
+            try:
+                media.frame(view, frame, format="bgra")
+            except Exception:  # said by frame() on the GUI thread, when it is drawn
+                pass
+
+        while True:
+            with self._latest_lock:
+                request, self._latest = self._latest, None
+                if request is None:
+                    self._latest_busy = False
+                    return
+            media, views, frame, done = request
+            try:
+                for f in [executor.submit(decode, media, v, frame) for v in views]:
+                    f.result()
+            except RuntimeError:  # the executor shut down: the session is closing
+                pass
+            try:
+                done(frame)
+            except Exception:  # a listener gone (the window closed)
+                pass
 
     def _wait_prefetch(self) -> None:
         for f in self._prefetch:

@@ -291,7 +291,15 @@ class TrackingPanel(QWidget):
         self.track_button.setEnabled(True)
         self._enable_session_tools(True)
         self.progress.reset()
+        # in later passes of the event loop (the views are drawn first)
+        self.ctx.later(lambda: self._fill_opened(session))
+
+    def _fill_opened(self, session) -> None:
+        """The lists of the session just opened (unless another one is open by now)."""
+        if self.ctx.session.session is not session:
+            return
         self.update_gaps()
+        yield
         self._update_labels_info()
         self._show_absent_target()
         self.schedule_preview()

@@ -146,20 +146,20 @@ class TrajectoryPanel(QWidget):
         for sig in (ctx.session.trajectoriesChanged, ctx.session.segmentationChanged,
                     ctx.session.targetsChanged, ctx.session.closed):
             sig.connect(self.redraw)
-        # drawn in a pass of the event loop of its own after the session opens (the views
-        # and the other panels first: opening holds the event loop for less at a time)
-        self._redraw_later = QTimer(self)
-        self._redraw_later.setSingleShot(True)
-        self._redraw_later.setInterval(0)
-        self._redraw_later.timeout.connect(self.redraw)
         ctx.session.opened.connect(self._opened)
         self.redraw()
 
     def _opened(self, *_) -> None:
+        # drawn a piece at a time in later passes of the event loop (the views and the
+        # other panels first: opening holds the event loop for a few ms at a time)
         if self.worker is None:
             self.targets_button.setEnabled(True)
         self._say("drawing the trajectories ...")
-        self._redraw_later.start()
+        self.ctx.later(self._drawing, key=self._redraw_key)
+
+    @property
+    def _redraw_key(self):
+        return ("trajectories", id(self))
 
     # -- the targets job -------------------------------------------------------------
     def _say(self, text: str) -> None:
@@ -254,7 +254,16 @@ class TrajectoryPanel(QWidget):
     # -- drawing -------------------------------------------------------------------
     def redraw(self, *_) -> None:
         """Draw the curves, phone boundaries and targets again from the project."""
+        if self.ctx.gui is not None:
+            self.ctx.gui.cancel(self._redraw_key)  # (drawn in pieces since the opening)
+        for _ in self._drawing():
+            pass
+
+    def _drawing(self):
+        """:meth:`redraw`, a generator: each step a piece of a few ms (a curve, a plot's
+        boundaries, ...)."""
         for plot in self.plots:
+            plot.disableAutoRange()  # fitted once at the end, not at every item added
             for item in self._items:
                 if item.scene() is not None and item in plot.items:
                     plot.removeItem(item)
@@ -290,16 +299,18 @@ class TrajectoryPanel(QWidget):
                 # only the points in view are drawn (a 2 s span: 100 of a long session's
                 # thousands), and at most about one per pixel column
                 curve = pg.PlotDataItem(t, y - off, pen=pg.mkPen(COLORS[m], width=1.5),
-                                        connect="finite")
+                                        connect="finite", autoDownsample=True,
+                                        downsampleMethod="peak")
                 self._add(plot, curve)
                 curve.setClipToView(True)  # once in its ViewBox (pyqtgraph looks it up)
-                curve.setDownsampling(auto=True, method="peak")
                 vals.append(finite - off)
+                yield
             finite = np.concatenate(vals) if vals else np.zeros(0)
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
-        self._draw_segmentation(ranges)
+        yield from self._draw_segmentation(ranges)
         self._draw_doubtful(arrays.get("flags"), markers, shown, fps)
-        self._draw_targets(shown)
+        yield
+        yield from self._draw_targets(shown)
         n_phones = sum(1 for p in (s.segmentation() or {}).get("phones", []) if str(p[2]).strip())
         n_targets = len(s.targets() or [])
         self._say(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
@@ -310,6 +321,7 @@ class TrajectoryPanel(QWidget):
             plot.enableAutoRange(axis="y", enable=True)
             plot.vb.updateAutoRange()
             plot.disableAutoRange(axis="y")
+            yield
         self._frame_changed(self.ctx.frames.frame)
 
     MAX_SHADED = 300
@@ -340,6 +352,7 @@ class TrajectoryPanel(QWidget):
         phones = (seg or {}).get("phones") or []
         if not phones:
             return
+        yield
         spans = np.array([[p[0], p[1]] for p in phones], dtype=float)
         bounds = np.unique(spans.ravel())
         for plot, (lo, hi) in zip(self.plots, ranges):
@@ -349,6 +362,7 @@ class TrajectoryPanel(QWidget):
             lines = pg.PlotCurveItem(x, y, connect="pairs",
                                      pen=pg.mkPen("#555555", width=1, style=Qt.PenStyle.DashLine))
             self._add(plot, lines, ignore_bounds=True)
+            yield
         lo, hi = ranges[0]
         named = [(a, b, str(p[2])) for (a, b), p in zip(spans, phones) if str(p[2]).strip()]
         # one item paints the labels in view (a TextItem each made opening take seconds)
@@ -386,3 +400,4 @@ class TrajectoryPanel(QWidget):
                 self._add(plot, pg.ScatterPlotItem(*hollow, size=10,
                                                    pen=pg.mkPen("#000000", width=2),
                                                    brush=pg.mkBrush("#ffffff")))
+            yield

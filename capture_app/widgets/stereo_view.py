@@ -246,6 +246,7 @@ class StereoView(QWidget):
     #: Frames decoded ahead beyond the next one when stepping (in the step's direction).
     STEP_AHEAD = 3
     _frameDecoded = Signal(int)
+    _stepDecoded = Signal(int)
 
     def __init__(self, session: SessionModel, frames: FrameModel, detection=None,
                  parent: QWidget | None = None):
@@ -319,6 +320,16 @@ class StereoView(QWidget):
         frames.frameChanged.connect(self.show_frame)
         self._waiting: int | None = None  # the frame playback waits for (being decoded)
         self._frameDecoded.connect(self._frame_decoded)  # queued: emitted by decoding threads
+        self._stepDecoded.connect(self._step_decoded)
+        #: A step to a frame not decoded yet does not wait: the timeline (and the other
+        #: panels) move at once, the pictures are drawn when decoded (False: decode while
+        #: the step waits, as before).
+        self.never_wait = True
+        # the first drawing after the panes are made (unless a frame is shown before)
+        self._draw_soon = QTimer(self)
+        self._draw_soon.setSingleShot(True)
+        self._draw_soon.setInterval(0)
+        self._draw_soon.timeout.connect(self.refresh)
         frames.playingChanged.connect(self._playing_changed)
         frames.scrubbingChanged.connect(self._playing_changed)
         if detection is not None:
@@ -350,7 +361,11 @@ class StereoView(QWidget):
         for a, b in zip(views, views[1:]):
             b.box.setXLink(None)
         self.graphics.plain_items = self.graphics.visible_items()
-        self.refresh()
+        self._waiting = None
+        self._last_frame = -1
+        if self.session.is_open:
+            # drawn in the next pass, unless the window shows its opening frame first
+            self._draw_soon.start()
 
     def show_opening(self, folder: str | None) -> None:
         """Say that `folder` is being opened (in the views' place while none is shown);
@@ -379,6 +394,8 @@ class StereoView(QWidget):
     def picture_at(self, view: str, u: float, v: float) -> str | None:
         """Why image point (u, v) of `view` in the shown frame cannot take a marker
         (no picture there, or outside the image), or None when it can."""
+        if self._waiting is not None:
+            return f"the picture of session frame {self.frames.frame} is not shown yet"
         image = self.images.get(view)
         if image is None:
             return f"the {view} camera did not record session frame {self.frames.frame}"
@@ -443,7 +460,17 @@ class StereoView(QWidget):
         """
         if not self.session.is_open:
             return
+        self._draw_soon.stop()
         ready = None
+        if not (self.frames.playing or self.frames.scrubbing) and self.never_wait \
+                and not self._arrived(frame):
+            ready = self.session.ready_frames(frame)
+            if ready is None:
+                # not decoded yet: decoded off the GUI thread (the latest step asked wins),
+                # drawn when it arrives (_step_decoded); the old pictures stay meanwhile
+                self._waiting = frame
+                self.session.decode_latest(frame, self._stepDecoded.emit)
+                return
         if self.frames.playing or self.frames.scrubbing:
             # playback and a held slider never wait for a decode: the frames are decoded in
             # the readers' threads (playback's ahead, a drag's latest only); a frame not
@@ -494,11 +521,40 @@ class StereoView(QWidget):
         self._last_frame = frame
         now = time.perf_counter()
         interval, self._last_step_at = now - self._last_step_at, now
-        if step in (1, -1) and self.prefetch:
+        if 0 < abs(step) <= 10 and self.prefetch:
+            # (a step of more than one: held-key steps that came while a frame was decoded,
+            # or a jump of ten: the next in that direction is made ready)
+            step = 1 if step > 0 else -1
             # started once this frame is painted: decoding threads running during the
             # paint would make it wait for the interpreter lock
             compose = interval >= self.COMPOSE_AHEAD_INTERVAL_S
             QTimer.singleShot(0, lambda: self._prefetch(frame, step, compose))
+
+    def _arrived(self, frame: int) -> bool:
+        return getattr(self, "_arrived_frame", None) == frame
+
+    @property
+    def shown_frame(self) -> int:
+        """The session frame whose pictures the views show (-1: none yet)."""
+        return self._last_frame
+
+    @property
+    def waiting(self) -> int | None:
+        """The frame the views wait for (being decoded; the pictures shown are older), or
+        None when they show the timeline's frame."""
+        return self._waiting
+
+    def _step_decoded(self, frame: int) -> None:
+        """The pictures of a step are decoded (or failed to be): drawn if the timeline is
+        still at that frame (a later step has its own request)."""
+        if self._waiting is None or not self.session.is_open or frame != self.frames.frame \
+                or self.frames.playing or self.frames.scrubbing:
+            return
+        self._arrived_frame = frame  # drawn from what is decoded now (or its error said)
+        try:
+            self.show_frame(frame)
+        finally:
+            self._arrived_frame = None
 
     def _decoded(self, view: str, frame: int) -> None:  # in a decoding thread
         if self._waiting is not None:

@@ -819,3 +819,26 @@ def align_word(samples: np.ndarray, sample_rate: int, segmentation, word: int, *
     return Segmentation(segmentation.intervals("words"), phones,
                         duration=segmentation.duration, aligner=got.aligner,
                         confidence=np.concatenate([conf, ours]))
+
+
+# -- one writer per session: the window or a batch run ----------------------------------
+def hold_session(folder) -> tuple[Any, str | None]:
+    """Take the session's write lock (the one ``visemes batch`` takes) for as long as the
+    window shows the session: ``(hold, None)``, ``hold.release()`` giving it back; ``(None,
+    why)`` when another program is writing the session (a batch run, another window), which
+    the window then shows read-only; ``(None, None)`` when no lock can be made there (a
+    read-only folder: opening the store says so).
+
+    The window's own openings of one session share the lock.
+    """
+    from analysis.batch.lock import SessionBusy, hold_session as hold, lock_holder
+    from analysis.errors import WorkbenchError
+
+    try:
+        return hold(folder, who="the window"), None
+    except SessionBusy:
+        holder = lock_holder(folder) or "another process"
+        what = "another window" if holder.endswith("the window") else "a batch run"
+        return None, f"{what} is writing this session ({holder})"
+    except WorkbenchError:
+        return None, None

@@ -356,7 +356,10 @@ class MainWindow(QMainWindow):
         return False
 
     def _say_opened(self) -> None:
-        if self.session.readonly:
+        if self.session.busy:
+            self.messages.warning(f"opened read-only: {self.session.busy}; nothing is saved or "
+                                  "computed until it has ended (then open the session again)")
+        elif self.session.readonly:
             damaged = getattr(self.session.store, "damaged", None)
             self.messages.warning("opened read-only: nothing is saved or computed"
                                   + (" (what could be read of the damaged project file; "

@@ -61,6 +61,9 @@ class SessionModel(QObject):
         self._cache: dict[Any, Any] = {}
         self._executor: ThreadPoolExecutor | None = None
         self._prefetch: list[Future] = []
+        self._hold = None  # the session's write lock (backend.hold_session)
+        self.busy: str | None = None
+        """Who is writing the session when it is open read-only because of them, or None."""
         self._latest = None  # (media, frame, done) asked of decode_latest, not taken yet
         self._latest_lock = threading.Lock()
         self._latest_busy = False
@@ -101,6 +104,7 @@ class SessionModel(QObject):
         """Show the session `opening` made ready (closing the one open before)."""
         self.close()
         self.session, self.store, self.media = opening.session, opening.store, opening.media
+        self._hold, self.busy = opening.hold, opening.busy
         self._cache.clear()
         self._cache.update(opening.cache)
         self.opened.emit(opening.session)
@@ -123,7 +127,9 @@ class SessionModel(QObject):
             self.media.close()
         if self.store is not None:
             self.store.close()
-        self.session = self.store = self.media = None
+        if self._hold is not None:
+            self._hold.release()
+        self.session = self.store = self.media = self._hold = self.busy = None
         self._cache.clear()
         self.closed.emit()
 
@@ -488,12 +494,18 @@ class Opening:
     media: Any
     cache: dict = dataclasses.field(default_factory=dict)
     """Results read already, as :class:`SessionModel` caches them."""
+    hold: Any = None
+    """The session's write lock held for the window (``backend.hold_session``), or None."""
+    busy: str | None = None
+    """Who is writing the session, when it opened read-only because of them."""
 
     def discard(self) -> None:
         """Close what was opened (the session was not adopted after all)."""
         if self.media is not None and hasattr(self.media, "close"):
             self.media.close()
         self.store.close()
+        if self.hold is not None:
+            self.hold.release()
 
 
 def prepare_session(folder: str | Path, *, readonly: bool = False,
@@ -508,6 +520,11 @@ def prepare_session(folder: str | Path, *, readonly: bool = False,
     from analysis.session.store import look_at_damaged
 
     session = load_session(folder, missing_video_ok=missing_video_ok)
+    hold = busy = None
+    if not readonly:  # one writer per session: one a batch run is writing opens for a look
+        from capture_app import backend
+        hold, busy = backend.hold_session(session.folder)
+        readonly = busy is not None
     if readonly and not session.project_path.exists():
         store = ProjectStore(":memory:")
         store.readonly = True
@@ -517,13 +534,20 @@ def prepare_session(folder: str | Path, *, readonly: bool = False,
         except DamagedStoreError:
             store = look_at_damaged(session.project_path)
     else:
-        store = open_store(session)
+        try:
+            store = open_store(session)
+        except BaseException:
+            if hold is not None:
+                hold.release()
+            raise
     try:
         media = _open_media(session)
     except BaseException:
         store.close()
+        if hold is not None:
+            hold.release()
         raise
-    opening = Opening(session, store, media)
+    opening = Opening(session, store, media, hold=hold, busy=busy)
     if warm:
         opening.cache = _warm(opening)
     return opening

@@ -27,6 +27,7 @@ from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.detect import DetectionSettings, detect_batch
 from analysis.capture.identify import recover_reference_points
+from analysis.capture.relink import unlink_off_the_helmet
 from analysis.errors import WorkbenchError
 from analysis.markers import TRACK_FLAGS
 from analysis.progress import Progress, report
@@ -74,6 +75,16 @@ class TrackingSettings:
         this factor of the matched distance (and inside the gate).
     prefetch : int
         Frames decoded ahead in a thread while tracking a session.
+    gate_margin : float
+        Each marker's own gate is this factor times its largest recent prediction
+        error (fading with `gate_memory`), within ``min_gate_share * gate..gate``: a helmet point,
+        which moves little, cannot take a dot 10 px away when its own is hidden, and
+        a lip marker cannot take a glint farther than its motion has ever gone.
+    min_gate_share : float
+        The smallest own gate, as a share of `gate` (so it follows the frame rate as
+        `gate` does).
+    gate_memory : int
+        Frames over which a prediction error's weight in the own gate falls by e.
     """
 
     detection: DetectionSettings = setting(factory=DetectionSettings)
@@ -86,6 +97,9 @@ class TrackingSettings:
     persist_radius: float = setting(3.0, low=0, unit="px", label="persist radius")
     roi_margin: float | None = setting(80.0, low=0, unit="px", label="region margin")
     ambiguity: float = setting(1.5, low=0, label="ambiguity factor")
+    gate_margin: float = setting(2.0, above=0, label="own gate margin")
+    min_gate_share: float = setting(0.375, above=0, high=1, label="smallest own gate, share of the gate")
+    gate_memory: int = setting(250, low=1, unit="frames", label="own gate memory")
     prefetch: int = setting(4, low=0, unit="frames", label="frames decoded ahead")
 
     def __post_init__(self) -> None:
@@ -337,12 +351,17 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     vel = np.zeros((m, 2))
     miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
     unclaimed = np.zeros((0, 2))
+    # each marker's own gate: its largest recent prediction error (fading), with a margin
+    keep = np.exp(-1.0 / max(settings.gate_memory, 1))
+    own = np.full(m, settings.gate / max(settings.gate_margin, 1e-9))
     for row in order[1:]:
         d = dets[row]
         step = miss + 1
         coast = np.minimum(step, settings.max_coast + 1)
         pred = last + vel * coast[:, None]
-        gate = np.minimum(settings.gate + settings.gate_growth * np.minimum(miss, 10 ** 3),
+        base = np.clip(settings.gate_margin * own, settings.min_gate_share * settings.gate,
+                       settings.gate)
+        gate = np.minimum(base + settings.gate_growth * np.minimum(miss, 10 ** 3),
                           settings.max_gate)
         free = np.ones(d.shape[0], dtype=bool)
         fixed = np.zeros(m, dtype=bool)
@@ -366,6 +385,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         found = np.zeros(m, dtype=bool)
         active = np.flatnonzero(~fixed & np.isfinite(pred[:, 0]))
         cand = np.flatnonzero(free)
+        own *= keep
         if active.size and cand.size:
             dist = np.linalg.norm(pred[active, None, :] - d[None, cand, :], axis=2)
             cost = np.where(dist <= gate[active, None], dist, _BIG)
@@ -375,7 +395,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             if unclaimed.shape[0] and np.any(miss[active] > 0):
                 seen = np.linalg.norm(d[cand, None, :] - unclaimed[None, :, :],
                                       axis=2).min(axis=1) <= settings.persist_radius
-                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > settings.gate)
+                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > base[active, None])
                 cost[block] = _BIG
             # Leaving a marker unmatched costs the same for every marker, so when two
             # markers compete for one dot the nearer prediction wins.
@@ -386,6 +406,8 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             r, c = rows[real], cols[real]
             j, k = active[r], cand[c]
             new = d[k]
+            tracked = miss[j] == 0
+            own[j[tracked]] = np.maximum(own[j[tracked]], dist[r[tracked], c[tracked]])
             coasting = (miss[j] <= settings.max_coast)[:, None]
             vel[j] = np.where(coasting, (new - last[j]) / step[j][:, None], 0.0)
             last[j] = new
@@ -566,6 +588,7 @@ def link_and_fill(dets: list[np.ndarray], first_positions: np.ndarray,
     s = _as_settings(settings)
     uv, flags = link(dets, first_positions, s, start=start, anchors=anchors)
     if reference3d is not None:
+        uv, flags, _ = unlink_off_the_helmet(uv, flags, reference3d, copy=False)
         uv, flags = recover_reference_points(uv, flags, dets, reference3d, copy=False)
     return fill_gaps(uv, flags, s.max_fill_gap, copy=False)
 

@@ -1,0 +1,167 @@
+"""Identities checked against the helmet's rigid geometry after linking (Section 3.3).
+
+The frame-to-frame linker (:func:`~analysis.capture.tracking.link`) knows each marker's
+motion only. When a helmet point is hidden and a dot appears near where it was, or a
+face marker loses its dot next to a helmet dot, the linker may give the dot to the wrong
+marker, and that marker then follows it as if it were its own. The helmet says otherwise:
+its points move together, so in every frame with enough of them tracked a projection of
+the helmet (DLT, fitted with the worst point left out) tells where each one is. This module
+takes back, before the lost helmet points are recovered
+(:func:`~analysis.capture.identify.recover_reference_points`):
+
+- a helmet point tracked away from its projection (another dot taken while it was hidden);
+- a face marker on the projection of a helmet point that holds no position there (it took
+  the helmet point's dot).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.capture.identify import batched_dlt
+from analysis.markers import TRACK_FLAGS
+
+__all__ = ["helmet_projections", "unlink_off_the_helmet"]
+
+MISSING = TRACK_FLAGS["missing"]
+
+
+def helmet_projections(uv: np.ndarray, reference3d: np.ndarray, *, min_points: int = 8,
+                       outlier_px: float = 3.0, max_rms: float = 1.5
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Each helmet point's projection in the frames with enough tracked helmet points.
+
+    A projection matrix is fitted per frame (DLT) to the tracked helmet points, refitted
+    without the one farthest from the first fit when it is more than `outlier_px` off, so
+    that one wrong point does not move the others' projections.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+        Tracked positions, NaN where missing.
+    reference3d : (n_markers, 3) ndarray
+        Helmet coordinates (mm), NaN rows for the markers not on the helmet.
+    min_points : int
+        Fewest tracked helmet points (besides the one left out) of a fit.
+    outlier_px : float
+        Distance from the first fit beyond which the farthest point is left out.
+    max_rms : float
+        Largest RMS residual (px) of the points kept for a frame's projection to be used.
+
+    Returns
+    -------
+    proj : (n_frames, n_markers, 2) ndarray
+        Projections of the helmet points (NaN for the other markers and the frames
+        without a usable fit).
+    kept : (n_frames, n_markers) bool ndarray
+        The tracked helmet points each frame's fit used.
+    """
+    n, m = uv.shape[:2]
+    proj = np.full((n, m, 2), np.nan)
+    kept = np.zeros((n, m), dtype=bool)
+    ref3 = np.asarray(reference3d, float)
+    ref = np.flatnonzero(np.isfinite(ref3[:, 0]))
+    if ref.size <= min_points or n == 0:
+        return proj, kept
+    X = ref3[ref]
+    x = uv[:, ref]
+    have = np.isfinite(x[..., 0])
+    frames = np.flatnonzero(have.sum(axis=1) > min_points)
+    if frames.size == 0:
+        return proj, kept
+    x, use = x[frames], have[frames]
+    Xh = np.c_[X, np.ones(len(X))]
+
+    def project(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h = np.einsum("fij,nj->fni", batched_dlt(X, x, mask), Xh)
+        with np.errstate(all="ignore"):
+            p = h[..., :2] / h[..., 2:3]
+            err = np.where(have[frames], np.linalg.norm(p - x, axis=2), np.nan)
+        return p, err
+
+    p, err = project(use)
+    worst = np.nanargmax(np.where(np.isfinite(err), err, -1.0), axis=1)
+    out = err[np.arange(frames.size), worst] > outlier_px
+    if out.any():
+        use = use.copy()
+        use[np.flatnonzero(out), worst[out]] = False
+        p2, err2 = project(use)
+        p[out], err[out] = p2[out], err2[out]
+    with np.errstate(all="ignore"):
+        rms = np.sqrt(np.nanmean(np.where(use, err, np.nan) ** 2, axis=1))
+    good = np.isfinite(rms) & (rms <= max_rms)
+    proj[frames[good][:, None], ref[None, :]] = p[good]
+    kept[frames[good][:, None], ref[None, :]] = use[good]
+    return proj, kept
+
+
+def unlink_off_the_helmet(uv: np.ndarray, flags: np.ndarray, reference3d: np.ndarray, *,
+                          radius: float = 3.0, min_points: int = 8, min_share: float = 0.5,
+                          copy: bool = True
+                          ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Positions the helmet's projection says belong to no marker or to another.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    reference3d : (n_markers, 3) ndarray
+        Helmet coordinates (mm), NaN rows for the markers not on the helmet (the face).
+    radius : float
+        A helmet point farther than this (px) from its projection is unlinked; a face
+        marker nearer than this to the projection of a helmet point without a position
+        is unlinked.
+    min_points : int
+        Fewest tracked helmet points of a frame's projection.
+    min_share : float
+        A face marker's run of consecutive positions is unlinked when at least this share
+        of its frames sits on the projection of such a helmet point.
+    copy : bool
+        False: change `uv` and `flags` in place.
+
+    Returns
+    -------
+    uv, flags
+        The unlinked positions NaN and flagged ``missing`` (to be recovered or filled).
+    n_unlinked : int
+    """
+    if copy:
+        uv, flags = uv.copy(), flags.copy()
+    proj, _ = helmet_projections(uv, reference3d, min_points=min_points)
+    on_helmet = np.isfinite(np.asarray(reference3d, float)[:, 0])
+    with np.errstate(invalid="ignore"):
+        off = np.linalg.norm(uv - proj, axis=2) > radius           # NaN compares False
+    off &= on_helmet[None]
+    # A face marker whose whole run of positions (from a return to the next loss) sits on
+    # the projection of a helmet point seen in this view but given no position there
+    # took that point's dot; a marker passing over such a spot in a longer run did not.
+    seen = np.isfinite(uv[..., 0]).any(axis=0) & on_helmet
+    vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(uv[..., 0]) | off) & seen[None]
+    taken = np.zeros_like(off)
+    face = np.flatnonzero(~on_helmet)
+    if face.size and vacant.any():
+        fr = np.flatnonzero(vacant.any(axis=1))
+        pv = np.where(vacant[fr, :, None], proj[fr], np.nan)      # (f, m, 2)
+        d = np.linalg.norm(uv[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
+        on = np.zeros((uv.shape[0], face.size), dtype=bool)
+        on[fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
+        have = np.isfinite(uv[:, face, 0])
+        for c, j in enumerate(face):
+            if not on[:, c].any():
+                continue
+            starts, run = _runs(have[:, c])
+            share = np.bincount(run[have[:, c]], weights=on[have[:, c], c],
+                                minlength=starts.size) / np.bincount(run[have[:, c]],
+                                                                     minlength=starts.size)
+            taken[:, j] = have[:, c] & (share[run] >= min_share)
+    bad = off | taken
+    uv[bad] = np.nan
+    flags[bad] = MISSING
+    return uv, flags, int(bad.sum())
+
+
+def _runs(have: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of consecutive True: their first rows, and each row's run number (-1 off runs)."""
+    start = have & ~np.r_[False, have[:-1]]
+    run = np.cumsum(start) - 1
+    return np.flatnonzero(start), np.where(have, run, -1)

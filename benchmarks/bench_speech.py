@@ -200,6 +200,9 @@ def bench_long_file(seed: int, settings: AlignSettings,
         e = sequence_boundary_errors(truth, seg.phones)
         print(f"  {label:<28} {fmt(shares(e))}   CPU x {t / sp.duration:.3f} of "
               f"{sp.duration:.0f} s{peak}" + ("" if ok else f"  ({len(found)} words found)"))
+        ref_t = np.array([a for a, _, _ in truth] + [truth[-1][1]])
+        hit = np.isfinite(e)
+        print(f"  {'':<28} {flag_line(e[hit], confidence_at(seg, (ref_t + e)[hit]))}")
 
 
 def confidence_at(seg, times: np.ndarray) -> np.ndarray:
@@ -209,18 +212,21 @@ def confidence_at(seg, times: np.ndarray) -> np.ndarray:
     return c[np.argmin(np.abs(np.asarray(times)[:, None] - t[None, :]), axis=1)]
 
 
-def flag_line(errors_s: np.ndarray, confidence: np.ndarray, far_ms: float = 50.0) -> str:
-    """How many boundaries more than `far_ms` off the confidence flags as doubtful, and how
-    many it flags in all."""
+def flag_line(errors_s: np.ndarray, confidence: np.ndarray,
+              far_ms: tuple[float, ...] = (50.0, 25.0)) -> str:
+    """How many boundaries more than each of `far_ms` off the confidence flags as doubtful,
+    and how many it flags in all."""
     from analysis.speech.segmentation import DOUBTFUL
 
-    far = np.abs(errors_s) * 1000 > far_ms
     flagged = np.nan_to_num(confidence, nan=1.0) < DOUBTFUL
-    k = int(far.sum())
-    caught = int((far & flagged).sum())
-    return (f"confidence: {caught} of the {k} boundaries > {far_ms:g} ms off flagged"
-            + (f" ({100 * caught / k:.0f} %)" if k else "")
-            + f"; {100 * flagged.mean():.1f} % of all flagged")
+    parts = []
+    for ms in far_ms:
+        far = np.abs(errors_s) * 1000 > ms
+        k = int(far.sum())
+        caught = int((far & flagged).sum())
+        parts.append(f"{caught} of the {k} boundaries > {ms:g} ms off flagged"
+                     + (f" ({100 * caught / k:.0f} %)" if k else ""))
+    return "confidence: " + "; ".join(parts) + f"; {100 * flagged.mean():.1f} % of all flagged"
 
 
 def praat_align(wav: Path, text: str, workdir: Path) -> list:
@@ -355,6 +361,69 @@ def bench_real(settings: AlignSettings, learn: bool = True, voice: str = "en-us"
         print("  (praat not installed: no comparison)")
 
 
+LOO_CANDIDATES = {  # name -> (AlignSettings overrides, HmmSettings overrides, HMM rounds)
+    "default": ({}, {}, 1),
+    "blend 0 (the speaker's models alone)": ({}, {"blend": 0.0}, 1),
+    "max shift 60 ms": ({}, {"max_shift_s": 0.06}, 1),
+    "blend 0, max shift 60 ms": ({}, {"blend": 0.0, "max_shift_s": 0.06}, 1),
+    "energy-jump refinement 20 ms": ({"energy_refine_ms": 20.0}, {}, 1),
+    "two HMM rounds (band re-centred)": ({}, {}, 2),
+    "4 states": ({}, {"n_states": 4}, 1),
+}
+"""Alternatives to the default aligner chosen between by leave-one-recording-out."""
+
+
+def bench_loo() -> None:
+    """Leave one recording out over shared/data's three (never the held-back ones): for each,
+    the candidate of :data:`LOO_CANDIDATES` with the most boundaries within 20 ms on the
+    other two (ties: the lower mean error, then the default) is scored on it."""
+    from dataclasses import replace
+
+    from analysis.speech.hmm import HmmSettings, learn_speaker
+
+    files = [f for f in _real_files() if f[1] != "held back"]
+    if len(files) < 2:
+        print("  (fewer than two recordings in shared/data: skipped)")
+        return
+    res: dict = {}                       # (candidate, file) -> nearest errors
+    for name, _tag, wav, ref, _ipa, text in files:
+        x, sr = sf.read(wav, dtype="float32")
+        x = x if x.ndim == 1 else x.mean(axis=1)
+        first: dict = {}
+        for cand, (a_over, h_over, rounds) in LOO_CANDIDATES.items():
+            key = tuple(sorted(a_over.items()))
+            if key not in first:
+                clear_cache()
+                first[key] = align(x, sr, text, voice="en-us",
+                                   settings=replace(AlignSettings(), **a_over), learn=False)
+            seg = first[key]
+            for _ in range(rounds):
+                seg = learn_speaker(x, sr, seg, settings=replace(HmmSettings(), **h_over))[0]
+            res[cand, name] = nearest_boundary_errors(ref, seg.phones)
+    names = [f[0] for f in files]
+
+    def score(cand, members):
+        e = np.concatenate([res[cand, n] for n in members])
+        return int(np.sum(e <= 0.02)), -float(np.mean(e)), cand == "default"
+
+    print(f"  {'candidate':<38} " + "  ".join(f"{n:>6}" for n in names) + "   all, within 20 ms")
+    for cand in LOO_CANDIDATES:
+        per = [score(cand, [n])[0] for n in names]
+        k, neg_mean, _ = score(cand, names)
+        print(f"  {cand:<38} " + "  ".join(f"{c:3d}/{len(res[cand, n]):<2d}" for c, n in
+                                            zip(per, names))
+              + f"   {k}/{sum(len(res[cand, n]) for n in names)}, mean {-1000 * neg_mean:.1f} ms")
+    total = 0
+    for n in names:
+        others = [m for m in names if m != n]
+        best = max(LOO_CANDIDATES, key=lambda c: score(c, others))
+        k = score(best, [n])[0]
+        total += k
+        print(f"  held out {n:<6}: chosen on the others: {best} -> {k}/{len(res[best, n])}")
+    print(f"  leave-one-out total {total} vs default {score('default', names)[0]} "
+          f"(of {sum(len(res['default', n]) for n in names)})")
+
+
 def _best(fn, repeats: int = 3) -> float:
     """Shortest of `repeats` timings (the machine is shared)."""
     times = []
@@ -390,6 +459,9 @@ def _section_real(default: AlignSettings, voices: AlignSettings, quick: bool) ->
         print("   held back, voice en (British: the speaker's accent, Received Pronunciation):")
         bench_real(default, voice="en", names=tuple(HELDOUT))
     if not quick:
+        print("   the wrong voice (pt-br, the default when no language is given): does the "
+              "confidence flag the boundaries it puts far off?")
+        bench_real(default, voice="pt-br")
         print("   the same, classic DTW (Euclidean distance, symmetric steps, one fitted rate):")
         bench_real(AlignSettings(rate_factors=(1.0,), metric="euclidean", diagonal_weight=2.0),
                    learn=False)
@@ -411,6 +483,9 @@ def main() -> None:
                          "download of praat-parselmouth's sdist into a cache)")
     ap.add_argument("--real-only", action="store_true",
                     help="only the real recordings (section 2)")
+    ap.add_argument("--loo", action="store_true",
+                    help="only the leave-one-recording-out choice between alternative aligners "
+                         "on shared/data's recordings")
     args = ap.parse_args()
     if args.fetch:
         import heldout_speech
@@ -421,6 +496,11 @@ def main() -> None:
     held_out = [1] if args.quick else [1, 2]
     from analysis.speech.dtw import dtw
     dtw(np.ones((2, 2)))                         # compile (or load) the DTW kernel untimed
+    if args.loo:
+        print("leave one recording out (shared/data's recordings, voice en-us, boundaries "
+              "within 20 ms):")
+        bench_loo()
+        return
     if args.real_only:
         _section_real(default, voices, args.quick)
         return

@@ -135,14 +135,19 @@ def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) ->
     if size is not None:
         # after MainWindow restored the remembered geometry: only an explicit size overrides it
         window.resize(*size)
-    if args.session:
-        ok = window.open_session(args.session)
-        if not ok and args.screenshot:
-            print(f"visemes-app: error: {window.messages.messages[-1].text}", file=sys.stderr)
-            return 2
-        if args.frame is not None:
-            window.frames.set_frame(args.frame)
     window.show()
+    if args.session:
+        # as File > Open does: in the background, the window drawn and usable meanwhile
+        if args.frame is not None:
+            window.openFinished.connect(
+                lambda ok: ok and window.frames.set_frame(args.frame))
+        started = window.open_session(args.session, background=True)
+        if args.screenshot:
+            ok = started and _wait_opened(app, window)
+            if not ok:
+                print(f"visemes-app: error: {window.messages.messages[-1].text}",
+                      file=sys.stderr)
+                return 2
     if not args.screenshot:
         if args.size is not None:
             _report_size(window, size)
@@ -157,6 +162,34 @@ def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) ->
         return 2
     print(path)
     return 0
+
+
+def _wait_opened(app, window, timeout_s: float = 600.0) -> bool:
+    """Run the event loop until the session opening in the background is shown (True) or
+    could not be (False), then until the views show their frame and every panel is filled
+    (for a screenshot of the whole of it)."""
+    import time
+
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    result: list[bool] = []
+    loop = QEventLoop()
+    window.openFinished.connect(lambda ok: (result.append(ok), loop.quit()))
+    QTimer.singleShot(int(1000 * timeout_s), loop.quit)
+    if window.opening:
+        loop.exec()
+    elif window.session.is_open:  # (opened at once)
+        result.append(True)
+    if not (result and result[0]):
+        return False
+    window.ctx.gui.flush()
+    deadline = time.monotonic() + 60
+    view = window.view
+    while (view.waiting is not None or view.shown_frame != window.frames.frame) \
+            and time.monotonic() < deadline:
+        app.processEvents(QEventLoop.ProcessEventsFlag.AllEvents, 20)
+        time.sleep(0.005)
+    return True
 
 
 def _report_size(window, asked: tuple[int, int]) -> None:

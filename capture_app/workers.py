@@ -110,7 +110,10 @@ class WorkerPool(QObject):
     def _finished(self, worker: Worker) -> None:
         self._active.discard(worker)
         if not self._active:
-            self.busyChanged.emit(False)
+            try:
+                self.busyChanged.emit(False)
+            except RuntimeError:  # the window (and this pool) deleted before the job's end
+                pass
 
     @property
     def active(self) -> tuple[Worker, ...]:

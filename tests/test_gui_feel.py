@@ -211,3 +211,63 @@ def test_a_held_slider_draws_the_latest_frame_decoded_off_the_gui_thread(qtbot, 
     slider.sliderReleased.emit()
     assert not win.frames.scrubbing
     assert drawn[-1] == 3 and win.view.panes["right"].title.text().startswith("right: frame 3")
+
+
+def test_a_step_to_a_frame_not_decoded_yet_returns_at_once(qtbot, tmp_path, minimal_session,
+                                                           monkeypatch):
+    """Stepping never waits for a decode: the timeline moves at once, the old pictures stay
+    (a click meanwhile places nothing) and the new ones are drawn when decoded; held-key
+    steps coalesce (the latest frame asked is the one decoded for the step)."""
+    import threading
+
+    from analysis.session.video import VideoReader
+    from _gui_helpers import make_window, wait_drawn
+
+    win = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    release = threading.Event()
+    raw = VideoReader._raw_frame
+
+    def held(self, *args, **kwargs):
+        release.wait(30)
+        return raw(self, *args, **kwargs)
+
+    _record_decoding_threads(win, monkeypatch)  # nothing decoded any more
+    monkeypatch.setattr(VideoReader, "_raw_frame", held)
+    arrived = []
+    win.view._stepDecoded.connect(arrived.append)
+    for _ in range(3):  # a held key: three steps while nothing can be decoded
+        win.frames.step(1)
+    assert win.frames.frame == 5
+    qtbot.waitUntil(lambda: win.timeline.slider.value() == 5, timeout=5000)  # loop runs
+    assert win.view.waiting == 5 and win.view.shown_frame == 2
+    assert "frame 2" in win.view.panes["right"].title.text()
+    assert "not shown yet" in win.view.picture_at("right", 10.0, 10.0)
+    release.set()
+    wait_drawn(qtbot, win)
+    assert win.view.shown_frame == 5 and "frame 5" in win.view.panes["right"].title.text()
+    assert arrived[-1] == 5 and set(arrived) <= {3, 5}  # frame 4 never decoded for a step
+    assert win.view.picture_at("right", 10.0, 10.0) is None
+
+
+def test_visemes_app_session_opens_in_the_background(qtbot, tmp_path, minimal_session,
+                                                     monkeypatch):
+    """``visemes-app SESSION`` opens as File > Open does: the window shown and its event
+    loop running while the session opens; --frame is shown once it is open."""
+    from PySide6.QtWidgets import QApplication
+
+    from capture_app import main as app_main
+    from capture_app.main_window import MainWindow
+
+    seen = {}
+
+    def run_loop(*_):
+        win = [w for w in QApplication.topLevelWidgets() if isinstance(w, MainWindow)
+               and w.isVisible()][-1]
+        seen.update(opening=win.opening, open=win.session.is_open, visible=win.isVisible())
+        qtbot.waitUntil(lambda: win.session.is_open and win.frames.frame == 3, timeout=30000)
+        return 0
+
+    monkeypatch.setattr(QApplication, "exec", run_loop)
+    assert app_main.main([str(minimal_session), "--settings", str(tmp_path / "s.ini"),
+                          "--frame", "3"]) == 0
+    assert seen == {"opening": True, "open": False, "visible": True}

@@ -89,19 +89,24 @@ def fetch(timeout_s: float = 1800.0) -> Path:
         if run.returncode != 0 or not sdists:
             raise RuntimeError(f"pip download {PACKAGE} failed: "
                                f"{(run.stderr or run.stdout).strip().splitlines()[-1:]}")
+        files = {}
         with tarfile.open(sdists[0]) as tar:
             top = tar.getnames()[0].split("/")[0]
             for member, digest in MEMBERS.items():
-                f = tar.extractfile(f"{top}/{member}")
+                try:
+                    f = tar.extractfile(f"{top}/{member}")
+                except KeyError:
+                    f = None
                 if f is None:
                     raise RuntimeError(f"{member} not in {sdists[0].name}")
-                data = f.read()
-                if hashlib.sha256(data).hexdigest() != digest:
+                files[member] = f.read()
+                if hashlib.sha256(files[member]).hexdigest() != digest:
                     raise RuntimeError(f"{member} of {sdists[0].name} differs from the pinned "
                                        "hash")
-                part = out / (Path(member).name + ".part")
-                part.write_bytes(data)
-                part.replace(out / Path(member).name)
+        for member, data in files.items():           # every file checked before any is kept
+            part = out / (Path(member).name + ".part")
+            part.write_bytes(data)
+            part.replace(out / Path(member).name)
     (out / "ORIGIN.txt").write_text(ORIGIN.format(package=PACKAGE), encoding="utf-8")
     return out
 

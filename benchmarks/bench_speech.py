@@ -1,7 +1,7 @@
 """Speech benchmarks: alignment accuracy (simulated and real speech, against Praat), time as a
 ratio to the audio's duration, confidence, and spectrogram speed.
 
-Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick]``
+Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick] [--fetch] [--real-only] [--loo]``
 
 Each aligner is measured as the first pass (eSpeak NG + DTW) and after learning the speaker
 (:mod:`analysis.speech.hmm`). The speaker-trained aligner's settings were chosen on simulated
@@ -24,7 +24,15 @@ models themselves are measured there too ("models alone": that gate off).
    boundary is scored by its distance to the nearest boundary of each aligner (the aligners
    phonetise the text themselves, so their phones are not the hand-labelled ones); and,
    stricter, each hand-labelled phone start is compared with the start of the phone an
-   edit-distance alignment of the label sequences matches it to.
+   edit-distance alignment of the label sequences matches it to; and, apart, without the
+   reference boundaries at the file's first or last sample (a labelled phone running to the
+   file's edge: damon's last, north's last). The held-back recording (``heldout_speech.py``,
+   fetched into a cache by ``--fetch``: Parselmouth's North Wind fixture, an RP speaker) took
+   part in no choice of settings and is reported apart, also with eSpeak's British voice.
+   How many of the boundaries more than 50 (and 25) ms off the confidence flags: on every
+   set, and on the real recordings aligned with the wrong voice (pt-br).
+   ``--loo``: the alternatives of :data:`LOO_CANDIDATES` chosen between by leaving one of
+   shared/data's recordings out (never the held-back one).
 3. Spectrogram of a 10-minute recording, time relative to one FFT of the same samples (not
    with --quick).
 """

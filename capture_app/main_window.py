@@ -67,6 +67,7 @@ class MainWindow(QMainWindow):
         self._starts: dict[str, int] = {}  # each camera's start_frame, as last seen
         self._unknown_offset_told: set[str] = set()  # views warned of tracks without offset
         self.view = StereoView(self.session, self.frames, self.ctx.detection, self)
+        self.view.later = self.ctx.later
         self.ctx.view = self.view
         self.setCentralWidget(self.view)
         self.setCorner(Qt.Corner.BottomRightCorner, Qt.DockWidgetArea.RightDockWidgetArea)
@@ -394,11 +395,12 @@ class MainWindow(QMainWindow):
 
     def _open_returned(self, opening) -> None:
         self._opening = None
-        self.view.show_opening(None)
         if self._closing:
+            self.view.show_opening(None)
             opening.discard()
             return
         self.session.adopt(opening)
+        self.view.show_opening(None)
         self._say_opened()
         self.openFinished.emit(True)
 
@@ -490,9 +492,6 @@ class MainWindow(QMainWindow):
             self.messages.warning("media reader not available: frames are not shown")
         self.messages.info(f"opened {session.folder}")
 
-    def _session_closed(self) -> None:
-        self.undo.clear()
-        self.frames.set_playing(False)
     def _attach_settings(self, model, session) -> None:
         """The session's saved settings into `model` (unless another session is open now)."""
         if self.session.session is not session:
@@ -502,6 +501,9 @@ class MainWindow(QMainWindow):
         except ValueError as exc:
             self.messages.exception(exc, "saved settings ignored, using the defaults")
 
+    def _session_closed(self) -> None:
+        self.undo.clear()
+        self.frames.set_playing(False)
         self.frames.set_range(0)
         self.setWindowTitle("Visemes workbench")
         self.status.setText("No session open")

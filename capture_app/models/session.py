@@ -553,9 +553,23 @@ def prepare_session(folder: str | Path, *, readonly: bool = False,
     return opening
 
 
+#: Modules the panels first import when a session opens: imported by the opening's worker
+#: (an import on the GUI thread holds the window: the viseme panel's took ~15 ms).
+OPENING_IMPORTS = ("analysis.visemes.build", "analysis.visemes.decisions",
+                   "analysis.visemes.realisations", "analysis.speech.spectrogram",
+                   "scipy.sparse.csgraph", "soundfile")
+
+
 def _warm(opening: Opening) -> dict:
     """What the views ask for first, read through a model of its own (not shown); what
     fails to read is left to the views to ask for again (and say)."""
+    import importlib
+
+    for name in OPENING_IMPORTS:
+        try:
+            importlib.import_module(name)
+        except Exception:  # (a panel that needs it says so itself)
+            pass
     model = SessionModel()
     model.session, model.store, model.media = opening.session, opening.store, opening.media
     try:

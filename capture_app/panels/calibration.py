@@ -135,6 +135,10 @@ class CalibrationPanel(QWidget):
         # else a frame every camera recorded (frame 0 may be before a camera started)
         self.frame_spin.setValue(int((cal_frames or frames or [self.ctx.session.opening_frame()])[0]))
         self._set_enabled(True)
+        # in a later pass of the event loop (the views are drawn first)
+        self.ctx.later(lambda: self.ctx.session.session is session and self._fill_opened())
+
+    def _fill_opened(self) -> None:
         self._update_points_info()
         self.update_table()
 

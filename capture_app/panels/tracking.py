@@ -298,7 +298,7 @@ class TrackingPanel(QWidget):
         """The lists of the session just opened (unless another one is open by now)."""
         if self.ctx.session.session is not session:
             return
-        self.update_gaps()
+        yield from self._gaps_steps()
         yield
         self._update_labels_info()
         self._show_absent_target()
@@ -616,6 +616,11 @@ class TrackingPanel(QWidget):
         the list instead; the label tool skips them when it moves on, and the
         marker list offers them last.
         """
+        for _ in self._gaps_steps():
+            pass
+
+    def _gaps_steps(self):
+        """:meth:`update_gaps`, a generator: a piece per view (for the opening's queue)."""
         self.gaps.clear()
         s = self.ctx.session
         unseen = {view: never_seen(s.tracks(view), s.markers) for view in s.views}
@@ -631,6 +636,7 @@ class TrackingPanel(QWidget):
             return
         rows, total = [], 0
         for view in s.views:
+            yield
             tracks = s.tracks(view)
             if tracks is None:
                 continue
@@ -648,6 +654,7 @@ class TrackingPanel(QWidget):
                     rows.append(QTreeWidgetItem([view, name, f"{a}-{b}" if b > a else str(a),
                                                  flag]))
                     rows[-1].setData(0, Qt.ItemDataRole.UserRole, a)
+        yield
         self.gaps.addTopLevelItems(rows)
         any_tracks = any(s.tracks(v) is not None for v in s.views)
         self.gaps_info.setText("not tracked yet" if not any_tracks else

@@ -310,7 +310,10 @@ class StereoView(QWidget):
         self.compositor = Compositor(background="#202020")
         self._generation = 0  # bumped when anything drawn may have changed
         self._ahead: _Ahead | None = None
-        session.opened.connect(self._rebuild)
+        #: ``later(task)``: where the panes of a session just opened are made (the window's
+        #: GUI queue: in a pass of the event loop of their own); None: at once.
+        self.later = None
+        session.opened.connect(self._opened)
         session.closed.connect(self._rebuild)
         session.offsetsChanged.connect(self.refresh)
         for sig in (session.tracksChanged, session.labelsChanged):
@@ -337,6 +340,13 @@ class StereoView(QWidget):
         self._rebuild()
 
     # -- structure -------------------------------------------------------------
+    def _opened(self, session) -> None:
+        if self.later is None:
+            self._rebuild()
+            return
+        # the hint's place says "opening" until the panes are there
+        self.later(lambda: self.session.session is session and self._rebuild())
+
     def _rebuild(self, *_) -> None:
         self._ahead = None
         # the empty window says what to do; the views take its place once a session is open

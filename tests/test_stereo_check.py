@@ -146,3 +146,32 @@ def test_a_scene_plan_has_its_own_helmet_and_rig():
     azimuths = sorted(np.degrees(np.arctan2(c.centre[0], c.centre[2])) for c in plan.rig.values())
     assert azimuths[0] < -25 and azimuths[1] > 25
     assert plan.n_frames == pytest.approx(plan.spoken.duration * d["fps"], abs=1)
+
+
+def test_a_refind_the_view_own_track_cannot_confirm_is_kept_but_doubtful():
+    """A marker one view never tracked (hidden there) is 're-found' on a tooth or a glint
+    beside where it would be: taken, since it agrees with the other view, but doubtful; a
+    marker lost for a few frames and re-found next to its own track is not."""
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    p2b, p4 = DEFAULT_MARKERS.index("P2b"), DEFAULT_MARKERS.index("P4")
+    hidden = uv["left"][:, p2b].copy()
+    uv["left"][:, p2b] = np.nan
+    flags["left"][:, p2b] = MISSING
+    lost = uv["left"][:, p4].copy()
+    uv["left"][20:28, p4] = np.nan
+    flags["left"][20:28, p4] = MISSING
+    clean = _views(rig, world)[0]
+    glint = hidden + (1.5, 0.0)                      # along the (about horizontal) epipolar line
+    dets = {"left": [np.vstack([np.delete(clean["left"][f], p2b, axis=0), glint[f]])
+                     for f in range(len(world))],
+            "right": [clean["right"][f] for f in range(len(world))]}
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    took = np.isfinite(check.uv["left"][:, p2b, 0])
+    assert took.sum() >= 50                          # the glint agrees with the right view
+    assert (check.flags["left"][took, p2b] & DOUBTFUL).all()
+    assert check.reasons["unconfirmed"] == took.sum()
+    assert np.allclose(check.uv["left"][:, p4], lost)
+    assert not (check.flags["left"][:, p4] & DOUBTFUL).any()
+    assert not (check.flags["right"][:, p2b] & DOUBTFUL).any()

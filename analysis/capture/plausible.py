@@ -194,6 +194,25 @@ def _gap_before(observed: np.ndarray) -> np.ndarray:
     return frames - prev - 1
 
 
+def frames_to_nearest(observed: np.ndarray) -> np.ndarray:
+    """``(n_frames, n_markers)`` frames from each frame to the nearest `observed` one of its
+    column (0 on an observed frame; more than ``n_frames`` where the column has none).
+
+    Examples
+    --------
+    >>> seen = np.array([0, 1, 0, 0, 0, 1, 0, 0], bool)[:, None]
+    >>> frames_to_nearest(seen)[:, 0].tolist()
+    [1, 0, 1, 2, 1, 0, 1, 2]
+    """
+    observed = np.asarray(observed, bool)
+    n = observed.shape[0]
+    frames = np.arange(n)[:, None]
+    before = frames - np.maximum.accumulate(np.where(observed, frames, -2 * n - 1), axis=0)
+    after = np.minimum.accumulate(np.where(observed, frames, 3 * n + 1)[::-1], axis=0)[::-1] \
+        - frames
+    return np.minimum(before, after)
+
+
 def uncertain_returns(observed: np.ndarray, uncertain: np.ndarray) -> np.ndarray:
     """Ambiguous matches (flag ``uncertain``: another dot almost as near) of a marker coming
     back from a gap: with no path to choose between the dots, more than half of them took

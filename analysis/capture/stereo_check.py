@@ -90,6 +90,12 @@ class StereoCheckSettings:
         (:mod:`analysis.capture.face_relations`, learnt from the session's consistent
         frames) than ``max(face_floor_mm, face_factor * the model's typical error)``,
         converted to pixels at the marker's depth.
+    confirm_frames : int
+        A detection taken by a re-find or re-link more than this many frames (at 50
+        frames/s, scaled with the frame rate) from the view's own measured positions of
+        the marker is kept but doubtful: nothing in that view confirms it is the marker's
+        dot (on the simulated tuning scenes, such re-finds were a tooth or a glint where
+        the view cannot see the marker; the right ones were within 2 frames of the track).
     """
 
     max_residual_px: float = setting(2.0, above=0, unit="px", label="largest stereo residual")
@@ -105,6 +111,8 @@ class StereoCheckSettings:
                                    label="face marker on a helmet dot within")
     face_factor: float = setting(8.0, above=0, label="face model error factor")
     face_floor_mm: float = setting(3.0, above=0, unit="mm", label="least face model tolerance")
+    confirm_frames: int = setting(10, low=0, unit="frames",
+                                  label="re-finds confirmed by the view's own track within")
 
     def __post_init__(self) -> None:
         validate(self, "stereo check setting")
@@ -132,7 +140,8 @@ class StereoCheck:
         the track's path and back, ``brief``: a sighting of a
         flickering marker or an ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
-        :mod:`analysis.capture.plausible`).
+        :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
+        the view's own track, see ``confirm_frames``).
     """
 
     uv: dict
@@ -194,6 +203,15 @@ def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
         d[ok] = np.linalg.norm(hf[b, j] - line, axis=-1)
         out[k, j] = d
     return out
+
+
+def _far_from_own(own: np.ndarray, fps: float, frames: int) -> np.ndarray:
+    """``(n_views, n_frames, n_markers)``: farther than `frames` (at 50 frames/s, scaled
+    with the frame rate) from the nearest position of `own` of the same view and marker."""
+    from analysis.capture.plausible import frames_to_nearest
+
+    limit = max(1, int(round(frames * float(fps) / NOMINAL_FPS))) if frames > 0 else 0
+    return np.stack([frames_to_nearest(o) > limit for o in own])
 
 
 def _jumps(hf: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
@@ -438,7 +456,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
     reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
                              "lips_crossed", "excursion", "brief", "bent_fill",
-                             "next_to_doubtful"), 0)
+                             "next_to_doubtful", "unconfirmed"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -520,6 +538,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # 3. look again where a view is bad or missing but the other saw the marker well
     refound = dict.fromkeys(views, 0)
     relinked = dict.fromkeys(views, 0)
+    took = np.zeros_like(bad)
+    own = observed & ~bad                               # what each view's own track holds
     if dets is not None and np.isfinite(head).any():
         good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)
         pred_head = _interpolate(np.where(good[..., None], head, np.nan), good, s.max_predict_gap)
@@ -559,6 +579,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 out_uv[v][f, j] = d[near[best]]
                 out_fl[v][f, j] = out_fl[v][f, j] & np.uint8(~(MISSING | FILLED | DOUBTFUL) & 0xFF)
                 bad[k, f, j] = False
+                took[k, f, j] = True
                 obs[k, f, j] = d[near[best]]
                 observed[k, f, j] = True
                 if was:
@@ -566,6 +587,11 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 else:
                     refound[v] += 1
         world, res = reproject_residuals(group, obs)
+    if took.any():
+        far = _far_from_own(own, fps, s.confirm_frames)
+        unconfirmed = took & far
+        reasons["unconfirmed"] = int(unconfirmed.any(axis=0).sum())
+        bad |= unconfirmed
 
     # a filled position (interpolated) the other view contradicts
     filled = np.stack([((out_fl[v] & FILLED) != 0) & np.isfinite(out_uv[v][..., 0])

@@ -13,7 +13,10 @@ Scenes (``--scenes``): simulates each scene of the set
 then tracks, calibrates, reconstructs, re-tracks with the stereo check, reconstructs
 again, and prints per scene and for the set, against truth: identity swaps (target 0),
 visible marker-frames tracked (>= 99.5 %), centroid RMS (<= 0.1 px), P1..P4 head-frame
-RMS (<= 0.25 mm) and the frames it covers, the share of wrong positions (more than
+RMS (<= 0.25 mm) over the positions the trajectories do not flag doubtful (what
+``trajectories.csv`` gives as measured or filled, and what targets and visemes are built
+on: see :func:`score_stored`) with the share of positions that keeps, and over all of
+them, doubtful ones included, and the frames it covers, the share of wrong positions (more than
 3 px from the truth, or observed where the marker is not visible; a position filled over
 an occlusion is not counted) flagged doubtful (100 %), with the unflagged ones counted as
 filled, measured in one view only, or in both; and the share of the other (correct)
@@ -39,14 +42,10 @@ CONDITIONS = {
 
 def score_scene(folder: Path, *, stereo: bool = True) -> dict:
     """Track, calibrate, reconstruct (and re-track with the stereo check) one simulated
-    session; its figures against truth."""
-    import numpy as np
-
-    from analysis.capture.evaluation import score_tracks
+    session; its figures against truth (:func:`score_stored`)."""
     from analysis.capture.reconstruct import reconstruct_session
     from analysis.capture.session_calibration import calibrate_session
     from analysis.capture.session_tracking import track_session
-    from analysis.markers import DOUBTFUL, FIDUCIALS, FILLED, MISSING
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
     from analysis.simulate import read_truth
@@ -58,64 +57,84 @@ def score_scene(folder: Path, *, stereo: bool = True) -> dict:
         calibrate_session(session, store)
         if stereo:
             track_session(session, store, opencv_threads=1)
-        rec = reconstruct_session(session, store)
-        out = {"visible": 0, "right": 0, "swaps": 0, "sq": 0.0, "n_right": 0,
-               "wrong": 0, "wrong_doubtful": 0, "doubtful": 0, "have": 0,
-               "correct": 0, "correct_doubtful": 0, "missed_filled": 0, "missed_one_view": 0,
-               "missed_two_views": 0}
-        measured = {}
-        for view in session.views:
-            _, fl, _ = store.get_tracks(view)
-            measured[view] = (fl & (MISSING | FILLED)) == 0
-        for k, view in enumerate(session.views):
-            uv, flags, meta = store.get_tracks(view)
-            sc = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"],
-                              match_px=3.0)
-            order = [truth.markers.index(m) for m in meta["markers"]]
-            t = truth.image[view][:len(uv), order]
-            uv = uv[:len(t)]
-            flags = flags[:len(t)]
-            vis = np.isfinite(t[..., 0])
-            have = np.isfinite(uv[..., 0])
-            err = np.linalg.norm(uv - t, axis=-1)
-            filled = (flags & FILLED) != 0
-            # a filled position over an occlusion cannot be checked: not counted
-            wrong = have & np.where(filled, vis & (err > 3.0), ~vis | (err > 3.0))
-            doubt = (flags & DOUBTFUL) != 0
-            out["visible"] += sc["visible"]
-            out["right"] += sc["tracked_share"] * sc["visible"]
-            out["swaps"] += sc["swaps"]
-            n_right = sc["observed_share"] * sc["visible"]
-            out["sq"] += (sc["rms_px"] ** 2) * n_right if n_right else 0.0
-            out["n_right"] += n_right
-            out["wrong"] += int(wrong.sum())
-            out["wrong_doubtful"] += int((wrong & doubt).sum())
-            out["doubtful"] += int(doubt.sum())
-            out["have"] += int(have.sum())
-            correct = have & ~wrong
-            out["correct"] += int(correct.sum())
-            out["correct_doubtful"] += int((correct & doubt).sum())
-            # the wrong positions left unflagged: filled, measured in this view alone, in both
-            missed = wrong & ~doubt
-            other = [v for v in session.views if v != view]
-            seen_other = (measured[other[0]][:len(t)] if other
-                          else np.zeros_like(missed))
-            out["missed_filled"] += int((missed & filled).sum())
-            out["missed_one_view"] += int((missed & ~filled & ~seen_other).sum())
-            out["missed_two_views"] += int((missed & ~filled & seen_other).sum())
-        cols = [rec.markers.index(m) for m in FIDUCIALS]
-        th = truth.head[:, [truth.markers.index(m) for m in FIDUCIALS]]
-        h = rec.head[:len(th), cols]
-        e = np.linalg.norm(h - th[:len(h)], axis=-1)
-        seen = np.isfinite(e)
-        out["head_sq"] = float(np.sum(e[seen] ** 2))
-        out["head_n"] = int(seen.sum())
-        arrays, _ = store.get_arrays("trajectories")
-        kept = seen & ((arrays["flags"][:len(e), cols] & DOUBTFUL) == 0)
-        out["head_sq_kept"] = float(np.sum(e[kept] ** 2))
-        out["head_n_kept"] = int(kept.sum())
-        out["head_frames"] = float(seen.all(axis=1).mean())
-        out["head_max"] = float(e[seen].max()) if seen.any() else float("nan")
+        reconstruct_session(session, store)
+        return score_stored(session, store, truth)
+
+
+def score_stored(session, store, truth) -> dict:
+    """The figures of a session's stored tracks and trajectories against `truth`.
+
+    Head-frame RMS of P1..P4 is given twice: over every position the trajectories hold
+    (``head_sq``/``head_n``, doubtful ones included) and over the positions they do not
+    flag doubtful (``head_sq_kept``/``head_n_kept``): what ``trajectories.csv`` gives as
+    ``measured`` or ``filled`` and what the targets and visemes are built on (a target
+    near a doubtful position is held out of the clustering), with the share of P1..P4's
+    positions that this keeps (``head_kept_share``).
+    """
+    import numpy as np
+
+    from analysis.capture.evaluation import score_tracks
+    from analysis.markers import DOUBTFUL, FIDUCIALS, FILLED, MISSING
+
+    out = {"visible": 0, "right": 0, "swaps": 0, "sq": 0.0, "n_right": 0,
+           "wrong": 0, "wrong_doubtful": 0, "doubtful": 0, "have": 0,
+           "correct": 0, "correct_doubtful": 0, "missed_filled": 0, "missed_one_view": 0,
+           "missed_two_views": 0}
+    measured = {}
+    for view in session.views:
+        _, fl, _ = store.get_tracks(view)
+        measured[view] = (fl & (MISSING | FILLED)) == 0
+    for view in session.views:
+        uv, flags, meta = store.get_tracks(view)
+        sc = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"],
+                          match_px=3.0)
+        order = [truth.markers.index(m) for m in meta["markers"]]
+        t = truth.image[view][:len(uv), order]
+        uv = uv[:len(t)]
+        flags = flags[:len(t)]
+        vis = np.isfinite(t[..., 0])
+        have = np.isfinite(uv[..., 0])
+        err = np.linalg.norm(uv - t, axis=-1)
+        filled = (flags & FILLED) != 0
+        # a filled position over an occlusion cannot be checked: not counted
+        wrong = have & np.where(filled, vis & (err > 3.0), ~vis | (err > 3.0))
+        doubt = (flags & DOUBTFUL) != 0
+        out["visible"] += sc["visible"]
+        out["right"] += sc["tracked_share"] * sc["visible"]
+        out["swaps"] += sc["swaps"]
+        n_right = sc["observed_share"] * sc["visible"]
+        out["sq"] += (sc["rms_px"] ** 2) * n_right if n_right else 0.0
+        out["n_right"] += n_right
+        out["wrong"] += int(wrong.sum())
+        out["wrong_doubtful"] += int((wrong & doubt).sum())
+        out["doubtful"] += int(doubt.sum())
+        out["have"] += int(have.sum())
+        correct = have & ~wrong
+        out["correct"] += int(correct.sum())
+        out["correct_doubtful"] += int((correct & doubt).sum())
+        # the wrong positions left unflagged: filled, measured in this view alone, in both
+        missed = wrong & ~doubt
+        other = [v for v in session.views if v != view]
+        seen_other = (measured[other[0]][:len(t)] if other
+                      else np.zeros_like(missed))
+        out["missed_filled"] += int((missed & filled).sum())
+        out["missed_one_view"] += int((missed & ~filled & ~seen_other).sum())
+        out["missed_two_views"] += int((missed & ~filled & seen_other).sum())
+    arrays, meta = store.get_arrays("trajectories")
+    names = list(meta["markers"])
+    cols = [names.index(m) for m in FIDUCIALS]
+    th = truth.head[:, [truth.markers.index(m) for m in FIDUCIALS]]
+    h = arrays["head"][:len(th), cols]
+    e = np.linalg.norm(h - th[:len(h)], axis=-1)
+    seen = np.isfinite(e)
+    out["head_sq"] = float(np.sum(e[seen] ** 2))
+    out["head_n"] = int(seen.sum())
+    kept = seen & ((arrays["flags"][:len(e), cols] & DOUBTFUL) == 0)
+    out["head_sq_kept"] = float(np.sum(e[kept] ** 2))
+    out["head_n_kept"] = int(kept.sum())
+    out["head_frames"] = float(seen.all(axis=1).mean())
+    out["head_max"] = float(e[seen].max()) if seen.any() else float("nan")
+    out["head_max_kept"] = float(e[kept].max()) if kept.any() else float("nan")
     return out
 
 
@@ -127,10 +146,12 @@ def _summary(name: str, r: dict) -> str:
     flagged = r["wrong_doubtful"] / r["wrong"] if r["wrong"] else float("nan")
     false = r["correct_doubtful"] / r["correct"] if r["correct"] else float("nan")
     kept = np.sqrt(r["head_sq_kept"] / max(r["head_n_kept"], 1))
+    share = r["head_n_kept"] / max(r["head_n"], 1)
     return (f"{name:14s} swaps {r['swaps']:3d}  tracked {100 * tracked:6.2f} %  "
-            f"rms {rms:.3f} px  P1..P4 head {head:.3f} mm ({kept:.3f} without the doubtful; "
-            f"max {r['head_max']:.2f}, "
-            f"all four in {100 * r['head_frames']:.0f} % of frames)  wrong {r['wrong']} "
+            f"rms {rms:.3f} px  P1..P4 head {kept:.3f} mm over the {100 * share:.2f} % not "
+            f"doubtful (max {r['head_max_kept']:.2f}; {head:.3f} mm with the doubtful, max "
+            f"{r['head_max']:.2f}; all four in {100 * r['head_frames']:.0f} % of frames)  "
+            f"wrong {r['wrong']} "
             f"of which doubtful {100 * flagged:.1f} % (unflagged: {r['missed_filled']} filled, "
             f"{r['missed_one_view']} seen by one view, {r['missed_two_views']} by both)  "
             f"correct flagged doubtful {100 * false:.2f} % ({r['correct_doubtful']} of "
@@ -138,6 +159,8 @@ def _summary(name: str, r: dict) -> str:
 
 
 def scenes_main(args) -> None:
+    import numpy as np
+
     from analysis.simulate import simulate_session
     from analysis.simulate.scenes import (HELD_BACK_SCENES, ISSUE_LIKE, TUNING_SCENES,
                                           scene_options)
@@ -159,14 +182,13 @@ def scenes_main(args) -> None:
                 print(f"scene {scene!s:<8s} FAILED: {type(exc).__name__}: {exc}", flush=True)
                 total["failed"] = total.get("failed", 0) + 1
                 continue
-            r["head_max_all"] = r["head_max"]
             print(_summary(f"scene {scene}", r) + f"  ({time.perf_counter() - t0:.0f} s)",
                   flush=True)
             for k, v in r.items():
                 if k in ("head_frames",):
                     total.setdefault("frames_list", []).append(v)
-                elif k in ("head_max", "head_max_all"):
-                    total["head_max"] = max(total.get("head_max", 0.0), v)
+                elif k in ("head_max", "head_max_kept"):
+                    total[k] = np.fmax(total.get(k, np.nan), v)
                 else:
                     total[k] = total.get(k, 0) + v
     if "visible" in total:

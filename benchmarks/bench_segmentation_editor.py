@@ -13,7 +13,8 @@ the middle. Then, interleaved over rounds:
   ``spectrogram_image`` at the plot's width), the work that bounds a redraw;
 - drop: what follows the release of a dragged boundary, as the editor does it: the edit
   (the segmentation changed by the model, one QUndoCommand pushed on the window's stack,
-  the store form saved to the project), every view told (the segmentation editor redraws
+  the store form encoded, only its changed rows, and saved to the project in one
+  transaction), every view told (the segmentation editor redraws
   the moved boundary and the two labels beside it only: the waveform and the spectrogram
   are the audio's and are not computed again; the trajectory plots, the workflow checklist
   and the other listeners of the session's signals do what they do) and the window
@@ -21,14 +22,20 @@ the middle. Then, interleaved over rounds:
   The boundary goes back and forth by 5 ms.
 
 For each, the median over the drops; the ratio drop / baseline of the same round; the
-rounds' median with their spread, in wall and CPU time (``time.process_time``). Also
-printed: the parts of a drop (the store form and the save; the other listeners), and how
-many spectrograms and whole tier redraws the drops made (none is the point).
+rounds' median with their spread, in wall and CPU time (``time.process_time``). The mean
+and the longest drop are printed too, with the full garbage collections the drops caused
+(a drop that made thousands of new rows set one off every few drops: a pause a median
+does not show). Also
+printed: the parts of a drop in wall and CPU time (the store form, its encoding, the save,
+the editor's tiers, the workflow checklist; the rest is the other listeners and the
+repaint), how many checklist refreshes a drop made (one) and how many spectrograms and
+whole tier redraws the drops made (none is the point).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import sys
@@ -114,27 +121,31 @@ def main(argv=None) -> int:
                                       max_frames=width)
             return time.perf_counter() - a, time.process_time() - c
 
-        parts: dict[str, list[float]] = {"store form": [], "save": []}
-        from capture_app.models import segmentation as doc_module
-        for name, fn in (("store form", "segmentation_dict"), ("save", "save_segmentation")):
-            def timed(*a, _f=getattr(doc_module.backend, fn), _n=name, **kw):
-                t = time.perf_counter()
+        parts: dict[str, list[tuple[float, float]]] = {}   # name: (wall, CPU) per call
+
+        def timing(name, f):
+            parts[name] = []
+
+            def timed(*a, **kw):
+                t, c = time.perf_counter(), time.process_time()
                 try:
-                    return _f(*a, **kw)
+                    return f(*a, **kw)
                 finally:
-                    parts[_n].append(time.perf_counter() - t)
-            setattr(doc_module.backend, fn, timed)
-        parts["tiers"] = []
-        moved_only = panel.tiers.boundary_moved
+                    parts[name].append((time.perf_counter() - t, time.process_time() - c))
+            return timed
 
-        def tiers_timed(*a):
-            t = time.perf_counter()
-            try:
-                return moved_only(*a)
-            finally:
-                parts["tiers"].append(time.perf_counter() - t)
-        panel.tiers.boundary_moved = tiers_timed
-
+        from capture_app.models import segmentation as doc_module
+        for name, fn in (("store form", "segmentation_dict"), ("save", "save_segmentation"),
+                         ("checklist", "workflow_state")):
+            setattr(doc_module.backend, fn, timing(name, getattr(doc_module.backend, fn)))
+        if hasattr(doc_module, "store_form"):   # the editor's own, reusing unchanged rows
+            doc_module.store_form = timing("store form", doc_module.store_form)
+        if hasattr(panel.doc, "_encoder"):   # (an older editor, to compare, encodes in the save)
+            panel.doc._encoder.encode = timing("encode", panel.doc._encoder.encode)
+        collections = []
+        gc.callbacks.append(lambda phase, info: collections.append(info["generation"])
+                            if phase == "start" else None)
+        panel.tiers.boundary_moved = timing("tiers", panel.tiers.boundary_moved)
         def drop(i: int) -> tuple[float, float]:
             t = t_k + (0.005 if i % 2 == 0 else 0.0)
             a, c = time.perf_counter(), time.process_time()
@@ -144,9 +155,14 @@ def main(argv=None) -> int:
 
         spectrograms, redraws = panel.spectrogram.computed, panel.tiers.redraws
         ratios, cpu_ratios, drops, bases = [], [], [], []
+        every: list[tuple[float, float]] = []    # every drop's (wall, CPU)
+        full_collections = 0
         for _ in range(args.rounds):
             base = [baseline() for _ in range(args.drops)]
+            collections.clear()
             got = [drop(i) for i in range(args.drops)]
+            full_collections += collections.count(2)
+            every += got
             b = statistics.median(x[0] for x in base)
             d = statistics.median(g[0] for g in got)
             bases.append(b)
@@ -158,14 +174,19 @@ def main(argv=None) -> int:
         redraws = panel.tiers.redraws - redraws
         n = args.rounds * args.drops
         win.close()
-        ms = lambda v: 1000 * statistics.median(v)  # noqa: E731
+        ms = lambda v, j=0: 1000 * statistics.median(x[j] for x in v)  # noqa: E731
         print(f"load average {os.getloadavg()[0]:.1f}")
         print(f"baseline, one spectrogram of the visible span: {1000 * statistics.median(bases):.1f} ms")
         print(f"drop of a boundary (edit, save, every view told, repaint): "
-              f"{1000 * statistics.median(drops):.1f} ms; of it the store form "
-              f"{ms(parts['store form']):.1f} ms, the save {ms(parts['save']):.1f} ms, the "
-              f"editor's tiers {ms(parts['tiers']):.2f} ms (the rest: the undo stack and the other "
-              "views told, the repaint)")
+              f"{1000 * statistics.median(drops):.1f} ms; of it (wall / CPU, ms): "
+              + ", ".join(f"{name} {ms(v):.2f} / {ms(v, 1):.2f}" for name, v in parts.items() if v)
+              + " (the rest: the undo stack and the other views told, the repaint)")
+        print(f"checklist refreshes per drop: {len(parts['checklist']) / n:g}")
+        print(f"every drop: mean {1000 * statistics.mean(w for w, _ in every):.1f} ms wall, "
+              f"{1000 * statistics.mean(c for _, c in every):.1f} ms CPU; the longest "
+              f"{1000 * max(w for w, _ in every):.0f} ms wall, "
+              f"{1000 * max(c for _, c in every):.0f} ms CPU; {full_collections} full garbage "
+              f"collections in {n} drops")
         print(f"in {n} drops: {spectrograms} spectrograms computed, {redraws} whole tier redraws")
         print(f"ratio drop / baseline: {statistics.median(ratios):.2f} "
               f"(rounds {min(ratios):.2f}-{max(ratios):.2f}); in CPU time "

@@ -267,9 +267,15 @@ class ProjectStore:
                                      path=self.path) from None
 
     # -- documents -----------------------------------------------------------
-    def put_document(self, kind: str, name: str, data: Any) -> None:
-        """Store a JSON-serialisable `data` under (`kind`, `name`), replacing any previous."""
-        text = json.dumps(data, ensure_ascii=False, allow_nan=True)
+    def put_document(self, kind: str, name: str, data: Any, *, text: str | None = None) -> None:
+        """Store a JSON-serialisable `data` under (`kind`, `name`), replacing any previous.
+
+        `text`: `data` encoded already, as ``json.dumps(data, ensure_ascii=False,
+        allow_nan=True)`` gives it (e.g. by ``analysis.session.json_rows.RowsEncoder``),
+        stored as it is instead of encoding `data` again.
+        """
+        if text is None:
+            text = json.dumps(data, ensure_ascii=False, allow_nan=True)
         with self.transaction() as cur:
             cur.execute("INSERT OR REPLACE INTO documents VALUES (?, ?, ?, ?)",
                         (kind, name, text, time.time()))
@@ -365,8 +371,11 @@ class ProjectStore:
                         TRACK_FLAGS["missing"] if np.isnan(c.u) else 0)
         return uv, flags, meta
 
-    def put_segmentation(self, segmentation: dict[str, Any], name: str = "current") -> None:
-        self.put_document("segmentation", name, segmentation)
+    def put_segmentation(self, segmentation: dict[str, Any], name: str = "current", *,
+                         text: str | None = None) -> None:
+        """Store a segmentation's store form (`text`: it encoded already, see
+        :meth:`put_document`)."""
+        self.put_document("segmentation", name, segmentation, text=text)
 
     def get_segmentation(self, name: str = "current") -> dict[str, Any] | None:
         return self.get_document("segmentation", name)

@@ -75,8 +75,9 @@ class WorkflowPanel(QWidget):
             sig.connect(self.refresh)
         s.tracksChanged.connect(self.refresh)
         s.labelsChanged.connect(self.refresh)
+        # every edit, undo and redo emits one of these (not also the undo stack's
+        # indexChanged: the checklist is read once per edit)
         visemes_model(ctx).changed.connect(self.refresh)
-        ctx.undo.indexChanged.connect(self.refresh)
         self.refresh()
 
     # -- states -------------------------------------------------------------------------

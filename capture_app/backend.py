@@ -688,9 +688,17 @@ def segmentation_dict(segmentation) -> dict:
     return out
 
 
-def save_segmentation(store, data: dict) -> None:
-    """Store a segmentation (store form) as the project's current one (one transaction)."""
-    store.put_segmentation(data)
+def rows_encoder():
+    """An encoder of store forms as JSON that encodes again only the rows changed since
+    its last document (``analysis.session.json_rows.RowsEncoder``)."""
+    from analysis.session.json_rows import RowsEncoder
+    return RowsEncoder()
+
+
+def save_segmentation(store, data: dict, text: str | None = None) -> None:
+    """Store a segmentation (store form) as the project's current one (one transaction);
+    `text`: `data` encoded already (``ProjectStore.put_document``)."""
+    store.put_segmentation(data, text=text)
 
 
 def doubtful_level() -> float:

@@ -158,3 +158,33 @@ def test_detection_settings_readable_at_1280x720(qtbot, tmp_path, minimal_sessio
         seen = control.visibleRegion().boundingRect()
         assert seen.size() == control.size(), (name, seen, control.size())
     assert panel.preview.height() >= 200
+
+
+def test_the_trajectory_axis_titles_do_not_touch_in_a_700_px_window(qtbot, tmp_path,
+                                                                   minimal_session):
+    """At 1024x700 the three plots are about 50 px tall: their rotated titles ("Δx (mm)")
+    ran into each other. A low plot's title is the coordinate's name alone."""
+    from capture_app.panels.trajectories import TrajectoryPanel
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["trajectories"]
+    win.resize(1024, 700)
+    wait_for_layout(qtbot, win)
+
+    def titles():
+        return [p.getAxis("left").label.sceneBoundingRect() for p in panel.plots]
+
+    def apart() -> bool:
+        rects = titles()
+        return all(a.bottom() <= b.top() for a, b in zip(rects, rects[1:]))
+
+    qtbot.waitUntil(apart, timeout=3000)
+    low = [p for p in panel.plots
+           if p.getAxis("left").geometry().height() < TrajectoryPanel.LONG_TITLE_PX]
+    assert low and all("(mm)" not in p.getAxis("left").labelText for p in low)
+    win.resize(1500, 1100)  # tall again: the units come back where there is room
+    wait_for_layout(qtbot, win)
+    qtbot.waitUntil(lambda: all("(mm)" in p.getAxis("left").labelText for p in panel.plots
+                                if p.getAxis("left").geometry().height()
+                                >= TrajectoryPanel.LONG_TITLE_PX), timeout=3000)
+    assert apart()

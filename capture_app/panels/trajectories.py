@@ -194,6 +194,28 @@ class TrajectoryPanel(QWidget):
         self.worker = None
         self.targets_button.setEnabled(self.ctx.session.is_open)
 
+    #: Each plot's least height (px) for its axis title with the units ("Δx (mm)"); a
+    #: lower plot's title is the coordinate's name alone ("Δx"), so that the three titles
+    #: do not run into each other (the units are said in the tooltip).
+    LONG_TITLE_PX = 75
+
+    def _axis_title(self, a: int) -> None:
+        name = f"{'Δ' if self.relative.isChecked() else ''}{AXES[a]}"
+        axis = self.plots[a].getAxis("left")
+        tall = axis.geometry().height() >= self.LONG_TITLE_PX
+        text = f"{name} (mm)" if tall else name
+        if axis.labelText != text or not axis.label.isVisible():
+            self.plots[a].setLabel("left", text)
+        axis.setToolTip(f"{name} in mm, in the head frame")
+
+    def _axis_titles(self) -> None:
+        for a in range(len(self.plots)):
+            self._axis_title(a)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        QTimer.singleShot(0, self, self._axis_titles)  # once the plots have their new heights
+
     # -- cursor ------------------------------------------------------------------
     def showEvent(self, event) -> None:
         super().showEvent(event)
@@ -289,7 +311,7 @@ class TrajectoryPanel(QWidget):
         ranges = []
         self._offsets = {}
         for a, plot in enumerate(self.plots):
-            plot.setLabel("left", f"{'Δ' if self.relative.isChecked() else ''}{AXES[a]} (mm)")
+            self._axis_title(a)
             vals = []
             for m in shown:
                 y = head[:, markers.index(m), a]

@@ -188,3 +188,23 @@ def test_the_trajectory_axis_titles_do_not_touch_in_a_700_px_window(qtbot, tmp_p
                                 if p.getAxis("left").geometry().height()
                                 >= TrajectoryPanel.LONG_TITLE_PX), timeout=3000)
     assert apart()
+
+
+def test_the_timeline_puts_the_offsets_below_the_slider_when_narrow(qtbot, tmp_path,
+                                                                    minimal_session):
+    """The timeline's one row (buttons, slider, frame, time, each camera's offset) was 636 px
+    at least: it set the window's least width and left the slider 15 px wide at 1024 px.
+    Narrow, the offsets take a row of their own."""
+    from capture_app.widgets.timeline import TimelineWidget
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    timeline = win.timeline
+    assert timeline.minimumSizeHint().width() <= 400
+    box = timeline.offset_box
+    for width, two_rows in ((1024, True), (1600, False)):
+        win.resize(width, 700)
+        wait_for_layout(qtbot, win)
+        qtbot.waitUntil(lambda: timeline.slider.width() >= TimelineWidget.SLIDER_PX, timeout=3000)
+        below = box.mapTo(timeline, box.rect().topLeft()).y() > timeline.slider.geometry().bottom()
+        assert below == two_rows, width
+        assert box.isVisible() and timeline.offsets["right"].isVisible()

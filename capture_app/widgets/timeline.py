@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (QAbstractSpinBox, QHBoxLayout, QLabel, QMainWindow, QSizePolicy,
-                               QSlider, QSpinBox, QStyle, QToolButton, QWidget)
+                               QSlider, QSpinBox, QStyle, QToolButton, QVBoxLayout, QWidget)
 
 from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
@@ -43,8 +43,16 @@ class TimelineWidget(QWidget):
         self.session = session
         self.messages = messages
         style = self.style()
-        lay = QHBoxLayout(self)
-        lay.setContentsMargins(4, 2, 4, 2)
+        rows = QVBoxLayout(self)
+        rows.setContentsMargins(4, 2, 4, 2)
+        rows.setSpacing(2)
+        lay = QHBoxLayout()
+        lay.setContentsMargins(0, 0, 0, 0)
+        rows.addLayout(lay)
+        self._row1 = lay
+        self._row2 = QHBoxLayout()
+        self._row2.setContentsMargins(0, 0, 0, 0)
+        rows.addLayout(self._row2)
         self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Fixed)
         # opaque: the per-frame repaint of the slider and counters stops here instead
         # of repainting the dock and the window beneath
@@ -87,6 +95,7 @@ class TimelineWidget(QWidget):
         self.offset_lay = QHBoxLayout(self.offset_box)
         self.offset_lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.offset_box)
+        self._two_rows = False
         self.offsets: dict[str, QSpinBox] = {}
 
         self._follow = QTimer(self)
@@ -108,6 +117,50 @@ class TimelineWidget(QWidget):
         session.offsetsChanged.connect(self._offsets_changed)
         self._range_changed(frames.n_frames)
         self._build_offsets()
+
+    SLIDER_PX = 160
+    """The slider's least width, px, with the offsets beside it; narrower, the offsets
+    take a second row (the slider was 15 px wide at 1024 px, and the timeline's row set
+    the window's least width)."""
+
+    def _one_row_px(self) -> int:
+        """The least width with everything in one row (the slider SLIDER_PX wide)."""
+        lay = self._row1
+        widgets = [lay.itemAt(i).widget() for i in range(lay.count())]
+        rest = sum(w.sizeHint().width() for w in widgets
+                   if w is not None and w is not self.slider and w is not self.offset_box)
+        gaps = lay.spacing() * (len(widgets) + 1)
+        margins = self.layout().contentsMargins()
+        return (rest + self.offset_box.sizeHint().width() + self.SLIDER_PX + gaps
+                + margins.left() + margins.right())
+
+    def _reflow(self) -> None:
+        """The offsets beside the slider when there is room, on a row of their own if not."""
+        two = self.width() < self._one_row_px()
+        if two == self._two_rows:
+            return
+        self._two_rows = two
+        (self._row1 if two else self._row2).removeWidget(self.offset_box)
+        if two:
+            self._row2.addWidget(self.offset_box)
+            self._row2.addStretch(0)
+        else:
+            while self._row2.count():
+                self._row2.takeAt(0)
+            self._row1.addWidget(self.offset_box)
+        self.updateGeometry()
+
+    def minimumSizeHint(self):
+        """As narrow as the first row without the offsets (they wrap below)."""
+        hint = super().minimumSizeHint()
+        if not self._two_rows:
+            hint.setWidth(hint.width() - self.offset_box.minimumSizeHint().width())
+        return hint
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if event.size().width() != event.oldSize().width():
+            self._reflow()
 
     def _frame_changed(self, frame: int) -> None:
         # the views are drawn first: the slider and counters follow in the next pass of

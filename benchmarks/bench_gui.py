@@ -336,7 +336,20 @@ def main(argv=None) -> int:
               f"opening {1000 * med['open_max_cpu']:.0f} ms, stepping "
               f"{1000 * med['step_max_cpu']:.0f} ms, playback {1000 * med['play_max_cpu']:.0f} ms")
         print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} "
-              f"(2 cores here: wall times stretch with it)")
+              f"({os.cpu_count()} cores here: wall times stretch with it)")
+
+        def verdict(ok: bool) -> str:
+            return "met" if ok else "NOT met"
+
+        print("TARGETS (issue 15), medians of the rounds (wall; GUI-thread CPU in that pause):")
+        print(f"  playback frames drawn / session rate, every panel open: "
+              f"{med['play_ratio']:.2f} (target >= 0.95: {verdict(med['play_ratio'] >= 0.95)})")
+        print(f"  longest event-loop pause while opening: {1000 * med['open_pause']:.0f} ms "
+              f"(GUI CPU {1000 * med['open_cpu']:.0f} ms; target < 50 ms: "
+              f"{verdict(med['open_pause'] < 0.050)})")
+        print(f"  longest event-loop pause while stepping: {1000 * med['step_pause']:.0f} ms "
+              f"(GUI CPU {1000 * med['step_cpu']:.0f} ms; target < 50 ms: "
+              f"{verdict(med['step_pause'] < 0.050)})")
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -267,3 +267,20 @@ def test_dask_run_stopped_by_ctrl_c_resumes_and_no_step_runs_twice(corpus, dask_
             log = sorted(e[1] for e in store.history() if "visemes batch" in e[2])
         assert log == ["targets", "visemes"], (name, log)  # each step once, over both runs
     assert {s["speaker"]: s["status"] for s in again.speakers} == {"ana": "ok", "bea": "ok"}
+
+
+def test_dask_workers_without_the_batch_settings_are_named(corpus, dask_client, tmp_path):
+    import dask
+
+    from analysis.batch.engines import WORKER_CONFIG
+
+    c = load_corpus(corpus)
+    loud = run_dask(c, ["targets"], str(tmp_path / "db"), scheduler=dask_client,
+                    databases=False)
+    assert len(loud.notes) == 1 and loud.notes[0].startswith("2 of 2 Dask workers spend CPU")
+    assert "distributed.worker.profile.enabled" in loud.notes[0]
+    with dask.config.set(WORKER_CONFIG):  # in-process workers read this process's settings
+        quiet = run_dask(c, ["targets"], str(tmp_path / "db"), scheduler=dask_client,
+                         databases=False)
+    assert quiet.notes == []
+    assert _by_name(quiet)["ana-day1"]["skipped"] == ["targets"]  # done by the first run

@@ -220,3 +220,35 @@ print(done, faults())
     out = subprocess.run([sys.executable, "-c", code, "fix"], capture_output=True, text=True,
                          check=True, env=plain_env)
     assert out.stdout.split()[0] == "False"  # nothing to undo
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="per-thread CPU: Linux /proc")
+def test_the_engines_own_threads_cpu_is_told_from_the_steps():
+    """A thread that was running before the step (a Dask worker's event loop) is the
+    engine's; the step's own thread and the threads it starts are not."""
+    import time
+
+    from analysis.batch.tasks import _others_cpu, _threads_cpu
+
+    def spin(cpu_s: float, done: list) -> None:
+        t0 = time.thread_time()
+        while time.thread_time() - t0 < cpu_s:
+            sum(range(1000))
+        done.append(time.thread_time() - t0)
+
+    go, end, engine = threading.Event(), threading.Event(), []
+    before_thread = threading.Thread(target=lambda: (go.wait(), spin(0.3, engine), end.wait()))
+    before_thread.start()
+    before = _threads_cpu()
+    go.set()
+    mine: list = []
+    spin(0.3, mine)                                  # the step's thread...
+    started = threading.Thread(target=spin, args=(0.3, mine))
+    started.start()                                  # ... and a thread it starts
+    started.join()
+    while not engine:
+        time.sleep(0.01)
+    got = _others_cpu(before)  # (a thread still there: one gone takes its CPU with it)
+    end.set()
+    before_thread.join()
+    assert 0.25 <= got <= engine[0] + 0.1, (got, engine, mine)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
@@ -27,7 +28,8 @@ from analysis.batch.tasks import (SessionJob, build_speaker, finish_session, lim
                                   run_session, run_step, set_progress_sink)
 from analysis.errors import WorkbenchError
 
-__all__ = ["BatchResult", "run_serial", "run_pool", "run_dask", "session_graph"]
+__all__ = ["BatchResult", "run_serial", "run_pool", "run_dask", "session_graph",
+           "WORKER_CONFIG"]
 
 Event = Callable[[str, dict[str, Any], int, int], None]
 """``on_event(kind, summary, done, total)``: kind ``'session'`` or ``'speaker'`` when a task
@@ -41,6 +43,10 @@ class BatchResult:
 
     sessions: list[dict[str, Any]] = field(default_factory=list)
     speakers: list[dict[str, Any]] = field(default_factory=list)
+    warm_s: float | None = None
+    """Dask: the wall seconds of warming the workers before the tasks (``client.run``)."""
+    notes: list[str] = field(default_factory=list)
+    """What the engine advises (Dask workers started without :data:`WORKER_CONFIG`)."""
 
     @property
     def failed(self) -> list[dict[str, Any]]:
@@ -177,15 +183,41 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
     return _order(corpus, sessions, speakers)
 
 
-def _dask_warm() -> dict[str, float]:
+WORKER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings for batch workers (and the scheduler and nannies): what a Dask process
+spends on itself while a session's step runs.
+
+With Dask's defaults an idle worker's event loop takes about 0.03-0.06 CPU-s per wall
+second, and the scheduler and nannies as much again: the statistical profiler samples
+every thread every 10 ms, the event-loop monitor ticks every 20 ms, the memory and system
+monitors poll every 100 and 500 ms. On a 2-core machine running a 2-worker cluster that is
+about 8 % of the machine (measured: 1.6 CPU-s in 10 s idle; 0.26 with these settings).
+These keep the profiler off (the dashboard's profile page stays empty), tick once a second
+(blocked-loop warnings come later) and poll memory every second. A cluster started for a
+batch takes them as ``dask.config.set(WORKER_CONFIG)`` before ``LocalCluster``, or from
+the environment (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
+DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s ... dask worker``; docs/batch.md)."""
+
+
+def _dask_warm() -> dict[str, Any]:
     """Run on every Dask worker before the tasks (a no-op on one already warm): one thread,
     glibc's dynamic allocation thresholds back (:func:`~analysis.batch.warm.dynamic_malloc`),
-    the warm-up."""
+    the warm-up; returns the warm-up's figures and the worker's settings of
+    :data:`WORKER_CONFIG` that differ from it."""
+    import dask
+
     from analysis.batch.warm import dynamic_malloc, warm_up
 
     limit_threads()
     dynamic_malloc()
-    return warm_up()
+    differ = {k: dask.config.get(k, None) for k, v in WORKER_CONFIG.items()
+              if str(dask.config.get(k, None)) != str(v)}
+    return {**warm_up(), "differ": differ}
 
 
 def _dask_task(fn: Callable, topic: str, *args: Any) -> dict[str, Any]:
@@ -275,7 +307,13 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
             on_event("progress", event[1], len(sessions) + len(speakers), len(every))
 
     try:
-        client.run(_dask_warm)
+        t0 = time.perf_counter()
+        warmed = client.run(_dask_warm)
+        warm_s = time.perf_counter() - t0
+        differ = sorted({k for w in warmed.values() for k in w.get("differ", {})})
+        notes = [f"{sum(1 for w in warmed.values() if w.get('differ'))} of {len(warmed)} "
+                 f"Dask workers spend CPU on their own monitors ({', '.join(differ)}): "
+                 "start them with the settings of docs/batch.md"] if differ else []
         client.subscribe_topic(topic, progress)
         jobs = _jobs(corpus, steps, settings, force, cache, wait)
         run_id = uuid.uuid4().hex[:8]
@@ -302,7 +340,9 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
             with lock:
                 (sessions if kind == "session" else speakers)[name] = summary
                 on_event(kind, summary, len(sessions) + len(speakers), len(every))
-        return _order(corpus, sessions, speakers)
+        result = _order(corpus, sessions, speakers)
+        result.warm_s, result.notes = warm_s, notes
+        return result
     except BaseException:
         if every:
             client.cancel([f for chain in chains.values() for f in chain] + every)

@@ -151,7 +151,52 @@ def session_figures(session, store) -> dict[str, Any]:
 def _summary(job: SessionJob) -> dict[str, Any]:
     return {"name": job.name, "speaker": job.speaker, "folder": job.folder, "status": "ok",
             "error": None, "ran": [], "skipped": [], "seconds": {}, "cpu_seconds": {},
-            "exported": 0, "pid": os.getpid(), "pids": {}}
+            "exported": 0, "pid": os.getpid(), "pids": {}, "tasks": [],
+            "engine_cpu_seconds": {}}
+
+
+def _carry(before: dict[str, Any]) -> dict[str, Any]:
+    """A copy of the summary a task was handed, its lists and dicts its own."""
+    return {k: (list(v) if isinstance(v, list) else dict(v) if isinstance(v, dict) else v)
+            for k, v in before.items()}
+
+
+def _timed(out: dict[str, Any], label: str, t0: float) -> dict[str, Any]:
+    """The summary, the task that ends now recorded (``tasks``: ``[label, start, end, pid]``,
+    wall-clock epoch seconds, what the benchmark tells the engines' overheads from)."""
+    out.pop("_step", None)
+    out["tasks"].append([label, t0, time.time(), os.getpid()])
+    return out
+
+
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _threads_cpu() -> dict[int, float]:
+    """CPU seconds of each thread of this process (Linux ``/proc``; elsewhere ``{}``)."""
+    out: dict[int, float] = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/stat", "rb") as fh:
+                fields = fh.read().rsplit(b")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # the thread ended meanwhile
+        out[int(tid)] = (int(fields[11]) + int(fields[12])) / _TICK
+    return out
+
+
+def _others_cpu(before: dict[int, float]) -> float:
+    """CPU seconds spent since `before` by the threads that were there already, other than
+    this one: the engine's own (a Dask worker's event loop and profiler, a pool worker's
+    queue feeder), not the step's (its thread and the threads it started)."""
+    import threading
+
+    after, me = _threads_cpu(), threading.get_native_id()
+    return sum(after[t] - c for t, c in before.items() if t != me and t in after)
 
 
 def _wanted(job: SessionJob) -> list:
@@ -206,7 +251,7 @@ def _one_step(job: SessionJob, session, store, index: int, out: dict[str, Any]) 
     if not (job.force or out["ran"]) and step_state(session, store, s.name) == "done":
         out["skipped"].append(s.name)
         return
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, threads = time.perf_counter(), time.process_time(), _threads_cpu()
     if not session.cameras and s.name in ("track", "calibrate"):
         raise WorkbenchError("no video and no imported trajectories")
     progress = (_step_progress(job.name, s.name, index + 1, len(wanted), _sink)
@@ -222,6 +267,7 @@ def _one_step(job: SessionJob, session, store, index: int, out: dict[str, Any]) 
     out["ran"].append(s.name)
     out["seconds"][s.name] = round(time.perf_counter() - t0, 3)
     out["cpu_seconds"][s.name] = round(time.process_time() - c0, 3)
+    out["engine_cpu_seconds"][s.name] = round(_others_cpu(threads), 3)
     out["pids"][s.name] = out["pid"] = os.getpid()
 
 
@@ -237,11 +283,6 @@ def _export(job: SessionJob, session, store, out: dict[str, Any]) -> None:
         out["cpu_seconds"]["export"] = round(time.process_time() - c0, 3)
         out["pids"]["export"] = out["pid"] = os.getpid()
     out.update(session_figures(session, store))
-
-
-def _done(out: dict[str, Any]) -> dict[str, Any]:
-    out.pop("_step", None)
-    return out
 
 
 def run_session(job: SessionJob) -> dict[str, Any]:
@@ -264,13 +305,16 @@ def run_session(job: SessionJob) -> dict[str, Any]:
     -------
     dict
         ``name, speaker, folder, status ('ok' | 'failed' | 'busy'), error, ran, skipped,
-        seconds ({step: wall s}), cpu_seconds ({step: CPU s of this process}), exported
-        (count), pid, pids ({step: pid of the process that ran it})`` and
+        seconds ({step: wall s}), cpu_seconds ({step: CPU s of this process}),
+        engine_cpu_seconds ({step: the part of it the engine's own threads spent; Linux}),
+        exported (count), pid, pids ({step: pid of the process that ran it}), tasks
+        ([label, start, end, pid] of each task: here one, ``'session'``)`` and
         :func:`session_figures`.
     """
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
+    t0 = time.time()
     out = _summary(job)
     try:
         with _writing(job, out) as local:
@@ -281,7 +325,7 @@ def run_session(job: SessionJob) -> dict[str, Any]:
                 _export(job, session, store, out)
     except Exception as exc:  # a failing session must not stop the others
         _failed(out, exc)
-    return _done(out)
+    return _timed(out, "session", t0)
 
 
 def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
@@ -310,13 +354,10 @@ def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
+    t0 = time.time()
     if before is not None and before["status"] != "ok":
         return before
-    out = _summary(job) if before is None else {**before, "ran": list(before["ran"]),
-                                                 "skipped": list(before["skipped"]),
-                                                 "seconds": dict(before["seconds"]),
-                                                 "cpu_seconds": dict(before["cpu_seconds"]),
-                                                 "pids": dict(before["pids"])}
+    out = _summary(job) if before is None else _carry(before)
     try:
         with _writing(job, out) as local:
             session = load_session(local)
@@ -324,7 +365,7 @@ def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
                 _one_step(job, session, store, index, out)
     except Exception as exc:
         _failed(out, exc)
-    return _done(out)
+    return _timed(out, _wanted(job)[index].name, t0)
 
 
 def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -333,11 +374,10 @@ def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dic
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
+    t0 = time.time()
     if before is not None and before["status"] != "ok":
         return before
-    out = _summary(job) if before is None else {**before, "seconds": dict(before["seconds"]),
-                                                 "cpu_seconds": dict(before["cpu_seconds"]),
-                                                 "pids": dict(before["pids"])}
+    out = _summary(job) if before is None else _carry(before)
     try:
         with _writing(job, out) as local:
             session = load_session(local)
@@ -345,7 +385,7 @@ def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dic
                 _export(job, session, store, out)
     except Exception as exc:
         _failed(out, exc)
-    return _done(out)
+    return _timed(out, "export", t0)
 
 
 def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any = None,
@@ -371,15 +411,16 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
     from analysis.session.manifest import load_session
     from analysis.visemes.database import read_database, write_database, write_table_csv
 
+    t0 = time.time()
     out: dict[str, Any] = {"speaker": speaker, "status": "ok", "error": None, "sessions": [],
-                           "rebuilt": False, "visemes": []}
+                           "rebuilt": False, "visemes": [], "tasks": []}
     by_folder = {s["folder"]: s for s in summaries}
     busy = [s["name"] for s in summaries if s.get("status") == "busy"]
     if busy:
         out["status"] = "busy"
         out["error"] = (f"session(s) {', '.join(busy)} being written by another run: the "
                         "database is left to it")
-        return out
+        return _timed(out, "speaker", t0)
 
     def local(folder: str):
         if not remote.is_url(folder):
@@ -412,7 +453,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
     except Exception as exc:  # one speaker failing must not hide the others
         out["status"] = "failed"
         out["error"] = str(exc)
-        return out
+        return _timed(out, "speaker", t0)
     for v in db["visemes"]:
         std = np.asarray(v.get("target_std", []), dtype=float)
         out["visemes"].append({"name": v["name"], "phoneme": v["phoneme"],
@@ -420,7 +461,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
                                "spread_mm": float(np.sqrt(np.mean(std ** 2))) if std.size else
                                float("nan")})
     out["database"] = str(path)
-    return out
+    return _timed(out, "speaker", t0)
 
 
 def _safe(name: str) -> str:

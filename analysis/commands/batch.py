@@ -127,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
         print("interrupted: the steps that ended are stored; run the same command to resume",
               file=sys.stderr)
         return 130
+    for note in result.notes:
+        print(note, file=sys.stderr)
     srows, prows = session_rows(result.sessions), speaker_rows(result.speakers)
     print(format_rows(srows, SESSION_COLUMNS))
     if prows:

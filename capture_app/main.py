@@ -23,7 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render the window offscreen to this PNG file and exit")
     p.add_argument("--panel", metavar="NAME",
                    help="with --screenshot: render only this panel (views, timeline, tracking, "
-                        "calibration, trajectories, segmentation, messages)")
+                        "calibration, trajectories, segmentation, visemes, face, workflow, "
+                        "messages)")
     p.add_argument("--frame", type=int, default=None,
                    help="session frame to show first (default: the labels' frame, or the first "
                         "frame every camera recorded)")
@@ -185,7 +186,8 @@ def _wait_opened(app, window, timeout_s: float = 600.0) -> bool:
     window.ctx.gui.flush()
     deadline = time.monotonic() + 60
     view = window.view
-    while (view.waiting is not None or view.shown_frame != window.frames.frame) \
+    while (view.waiting is not None or view.shown_frame != window.frames.frame
+           or any(getattr(p, "drawing_pending", False) for p in window.panels.values())) \
             and time.monotonic() < deadline:
         app.processEvents(QEventLoop.ProcessEventsFlag.AllEvents, 20)
         time.sleep(0.005)

@@ -111,6 +111,39 @@ def test_a_drop_redraws_only_the_moved_boundary(qtbot, tmp_path, speech_session)
     assert panel.spectrogram.computed == computed
 
 
+def test_a_drop_saves_only_what_changed_and_reads_the_checklist_once(qtbot, tmp_path,
+                                                                     speech_session,
+                                                                     monkeypatch):
+    """A drop shares the unchanged rows with the store form before it and encodes only the
+    new ones; the project then holds exactly that form (after undo and redo too), and the
+    workflow checklist is read once per edit, not once more for the undo stack."""
+    from analysis.session import json_rows
+    from capture_app import backend
+
+    monkeypatch.setattr(json_rows, "MIN_ROWS", 1)   # this session's tiers are short
+    win, panel = _open(qtbot, tmp_path, speech_session)
+    assert panel.move_boundary("phones", 4, 0.71)    # the form is the editor's now (tiled)
+    before = panel.doc.data()
+    reads = []
+    real = backend.workflow_state
+    monkeypatch.setattr(backend, "workflow_state", lambda s: reads.append(1) or real(s))
+    assert panel.move_boundary("phones", 4, 0.72)
+    after = panel.doc.data()
+    assert len(reads) == 1
+    assert after == backend.segmentation_dict(panel.doc.segmentation)
+    shared = [a is b for a, b in zip(before["phones"], after["phones"])]
+    assert shared.count(False) == 2 and after["words"] is not before["words"]
+    assert all(a is b for a, b in zip(before["words"], after["words"]))
+    assert panel.doc._encoder.rows_encoded == 2
+    for step in (win.undo_edit, win.redo_edit, win.undo_edit):
+        reads.clear()
+        step()
+        assert len(reads) == 1
+        assert _stored(win) == panel.doc.data() == backend.segmentation_dict(
+            panel.doc.segmentation)
+    assert _stored(win) == before and _stored(win)["phones"][3][1] == pytest.approx(0.71)
+
+
 def test_refused_drag_changes_nothing(qtbot, tmp_path, speech_session):
     win, panel = _open(qtbot, tmp_path, speech_session)
     before = _stored(win)
@@ -270,8 +303,14 @@ def test_screenshot_of_the_panel(tmp_path, speech_session):
     out = tmp_path / "segmentation.png"
     assert main([str(speech_session), "--screenshot", str(out), "--panel", "segmentation",
                  "--settings", str(tmp_path / "s.ini")]) == 0
-    img = QImage(str(out))
+    img = QImage(str(out)).convertToFormat(QImage.Format.Format_RGB32)
     assert img.width() > 400 and img.height() > 200
+    bgr = np.frombuffer(img.constBits(), np.uint8).reshape(
+        img.height(), img.bytesPerLine() // 4, 4)[:, :img.width(), :3].astype(int)
+    # drawn, not only laid out: the tiers' blue boundaries and the spectrogram's dark cells
+    # (the audio is read in the background: the screenshot waits for the panel)
+    assert np.all(np.abs(bgr - [191, 79, 31]) < 40, axis=2).sum() > 200
+    assert (bgr.mean(axis=2) < 80).mean() > 0.01
 
 
 def test_the_store_form_is_the_models():
@@ -291,7 +330,7 @@ def test_next_doubtful_goes_round_the_doubtful_boundaries(qtbot, tmp_path, speec
     win.session.store.put_segmentation({"words": WORDS, "phones": PHONES, "aligner": "x",
                                         "confidence": [[0.5, 0.9], [0.62, 0.2], [1.3, 0.1]]})
     win.session.results_changed("segmentation")
-    assert "2 doubtful boundaries" in panel.info.text()
+    assert "2 doubtful" in panel.info.text() and "aligned by x" in panel.info.toolTip()
     assert panel.tiers.lines[("phones", 3)].doubtful                # 0.62 s: red
     assert not panel.tiers.lines[("phones", 2)].doubtful            # 0.50 s: sure
     win.frames.set_frame(0)

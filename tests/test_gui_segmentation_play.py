@@ -12,7 +12,7 @@ pytestmark = pytest.mark.gui
 
 
 def test_the_play_head_and_the_video_cursor_move_while_a_selection_plays(
-        qtbot, tmp_path, speech_session):  # noqa: F811
+        qtbot, tmp_path, speech_session, monkeypatch):  # noqa: F811
     win, panel = _open(qtbot, tmp_path, speech_session)
     frames = win.frames
     panel.set_selection((0.40, 1.40))
@@ -25,10 +25,16 @@ def test_the_play_head_and_the_video_cursor_move_while_a_selection_plays(
     assert panel.last_played == (0.40, 1.40)
     assert panel.playhead == pytest.approx(0.40)
     assert all(h.isVisible() for h in panel.playheads)        # in all three plots
-    qtbot.waitUntil(lambda: panel.playhead is None, timeout=15000)
+    assert panel._playhead_timer.isActive()
+    # the timer's ticks, at the positions the sound output says (not the machine's speed)
+    positions = iter([0.62, 0.9, 1.25, None])
+    monkeypatch.setattr(panel.audio, "position", lambda: next(positions))
+    for _ in range(4):
+        panel._move_playhead()
+    assert panel.playhead is None
     playing = [s for s in seen if s[1] is not None]
     # the video cursor followed the play-head forwards, frame by frame, to near the end
-    assert len(playing) >= 3
+    assert [s[1] for s in playing] == [pytest.approx(t) for t in (0.40, 0.62, 0.9, 1.25)]
     assert [s[0] for s in playing] == sorted(s[0] for s in playing)
     for frame, head, cursors in playing:
         assert frame == frames.frame_at(head)

@@ -46,6 +46,7 @@ CURSOR_PEN = pg.mkPen("#ff8c00", width=2)
 PLAYHEAD_PEN = pg.mkPen("#10a030", width=2)
 PLAYHEAD_MS = 25   # how often the play-head moves
 SCROLL_UNITS = 1000  # scroll bar steps per second
+POOL_LINES, POOL_STEP = 64, 8   # boundary lines made ahead, a few per pass
 
 
 class _LabelEditor(QLineEdit):
@@ -84,7 +85,8 @@ class SegmentationPanel(QWidget):
     def __init__(self, ctx: AppContext, parent: QWidget | None = None):
         super().__init__(parent)
         self.ctx = ctx
-        self.doc = SegmentationDoc(ctx.session, ctx.undo, self)
+        self.doc = SegmentationDoc(ctx.session, ctx.undo, self,
+                                   workers=getattr(ctx, "workers", None))
         self.view_settings = SettingsModel(SpectrogramView, load_view_settings,
                                            save_view_settings, self)
         self.audio = AudioOut(self)
@@ -102,9 +104,19 @@ class SegmentationPanel(QWidget):
         self._playhead_timer = QTimer(self)
         self._playhead_timer.setInterval(PLAYHEAD_MS)
         self._playhead_timer.timeout.connect(self._move_playhead)
+        self._stale = False   # a redraw was left for when the panel is shown (or read)
+        # the tiers' boundary lines are made a few at a time while the window is idle,
+        # not all at once in the first drawing of a session
+        self._pool_timer = QTimer(self)
+        self._pool_timer.setInterval(2)
+        self._pool_timer.timeout.connect(
+            lambda: self.tiers.prepare(POOL_LINES, POOL_STEP)
+            or self._pool_timer.stop())
+        self._pool_timer.start()
         self.tiers.vb.sigXRangeChanged.connect(lambda *_: self._redraw_timer.start())
         self.doc.audioChanged.connect(self._audio_changed)
         self.doc.changed.connect(self._segmentation_changed)
+        self.doc.loaded.connect(self._show_session)
         self.view_settings.settingsChanged.connect(self._apply_view_settings)
         ctx.session.opened.connect(self._opened)
         ctx.session.closed.connect(self._enable)
@@ -309,12 +321,25 @@ class SegmentationPanel(QWidget):
         except ValueError as exc:
             self.ctx.messages.exception(exc, "spectrogram settings: using the defaults")
         self._enable()
+        if self.doc.is_loading:
+            self._say("reading the audio and the segmentation ...")
+        else:
+            self._show_session()
+
+    def _show_session(self) -> None:
+        """The session's audio and segmentation are read: say what failed, draw the view."""
+        if not self.ctx.session.is_open:
+            return
         if self.doc.audio_error:
             self.ctx.messages.warning(f"segmentation editor: no audio ({self.doc.audio_error})")
         if self.doc.load_error:
             self.ctx.messages.warning(f"the stored segmentation cannot be read: "
                                       f"{self.doc.load_error}")
-        self.zoom_around(self.ctx.frames.time_s, min(5.0, self.doc.duration or 1.0))
+        self._segmentation_changed()
+        # placed now, drawn in a pass of the event loop of its own (the redraw timer)
+        span = min(5.0, self.doc.duration or 1.0)
+        self._place_view(self.ctx.frames.time_s - span / 2, span)
+        self._redraw_timer.start()
 
     def _set_view(self, name: str, value) -> None:
         try:
@@ -360,14 +385,22 @@ class SegmentationPanel(QWidget):
         moved = self.doc.moved
         if moved is None or not self.tiers.boundary_moved(self.doc.segmentation, *moved):
             self._set_limits()
-            self.tiers.set_segmentation(self.doc.segmentation, backend.doubtful_level())
+            # drawn now when shown; while a session is installed, by the view's one redraw
+            draw = self.isVisible() and not self.doc.installing
+            self._stale = self._stale or not draw
+            self.tiers.set_segmentation(self.doc.segmentation, backend.doubtful_level(),
+                                        redraw=draw)
         seg = self.doc.segmentation
         n_words = sum(1 for w in seg.labels("words") if w)
         n_phones = sum(1 for p in seg.labels("phones") if p)
         n_doubt = len(seg.doubtful(backend.doubtful_level()))
-        self._say(f"{n_words} words, {n_phones} phones"
-                  + (f", {n_doubt} doubtful boundaries" if n_doubt else "")
-                  + (f" ({seg.aligner})" if seg.aligner else ""))
+        text = (f"{n_words} words, {n_phones} phones"
+                + (f", {n_doubt} doubtful" if n_doubt else ""))
+        # the aligner's name in the tooltip: the line stays short enough to be read whole
+        self.info.setText(text)
+        self.info.setToolTip(text + (f" boundaries (aligned by {seg.aligner})" if n_doubt
+                                     and seg.aligner else
+                                     f" (aligned by {seg.aligner})" if seg.aligner else ""))
 
     # -- view range --------------------------------------------------------------------------
     def view_range(self) -> tuple[float, float]:
@@ -375,11 +408,14 @@ class SegmentationPanel(QWidget):
         return float(x0), float(x1)
 
     def set_view_range(self, t0: float, t1: float) -> None:
+        self._place_view(t0, t1 - t0)
+        self.redraw_view()
+
+    def _place_view(self, t0: float, span: float) -> None:
         d = max(self.doc.duration, 0.01)
-        span = min(max(t1 - t0, 0.005), d)
+        span = min(max(span, 0.005), d)
         t0 = min(max(t0, 0.0), d - span)
         self.tiers.setXRange(t0, t0 + span, padding=0)
-        self.redraw_view()
 
     def zoom_around(self, t: float, span: float) -> None:
         self.set_view_range(t - span / 2, t + span / 2)
@@ -411,8 +447,13 @@ class SegmentationPanel(QWidget):
             self.set_view_range(t0, t0 + (x1 - x0))
 
     def redraw_view(self) -> None:
-        """Draw the waveform, the spectrogram and the tiers of the visible span."""
+        """Draw the waveform, the spectrogram and the tiers of the visible span (when the
+        panel is shown and the session's audio read: else when it is)."""
         self._redraw_timer.stop()
+        if self.doc.is_loading or not self.isVisible():
+            self._stale = True
+            return
+        self._stale = False
         x0, x1 = self.view_range()
         self.waveform.redraw(x0, x1)
         self.spectrogram.redraw(x0, x1)
@@ -429,11 +470,25 @@ class SegmentationPanel(QWidget):
         super().resizeEvent(event)
         self._redraw_timer.start()
 
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        if self._stale:
+            self.redraw_view()
+
+    @property
+    def drawing_pending(self) -> bool:
+        """Whether the panel has yet to draw what it shows (the session's audio being read,
+        a redraw scheduled): a screenshot waits for it."""
+        return self.doc.is_loading or self._redraw_timer.isActive() or (
+            self._stale and self.isVisible())
+
     # -- the video cursor --------------------------------------------------------------------
     def _frame_changed(self, frame: int) -> None:
         t = frame / self.ctx.frames.fps
         for line in self.cursors:
             line.setValue(t)
+        if self.doc.is_loading:
+            return    # the view is placed around the cursor once the audio is read
         x0, x1 = self.view_range()
         if not x0 <= t <= x1 and x1 > x0:
             span = x1 - x0
@@ -733,9 +788,9 @@ class SegmentationPanel(QWidget):
                                                              before))
 
     def _job_edit(self, seg, text: str, before) -> bool:
-        from capture_app.models.segmentation import SegmentationEdit
+        from capture_app.models.segmentation import SegmentationEdit, store_form
 
-        edit = SegmentationEdit(self.doc, backend.segmentation_dict(seg), text)
+        edit = SegmentationEdit(self.doc, store_form(seg, before), text)
         edit.before = before
         try:
             self.ctx.undo.push(edit)

@@ -94,7 +94,7 @@ class WaveformPlot(pg.PlotItem):
 
     def set_audio(self, samples: np.ndarray, sample_rate: int) -> None:
         self.samples, self.sample_rate = samples, int(sample_rate)
-        peak = float(np.max(np.abs(samples))) if len(samples) else 1.0
+        peak = float(max(samples.max(), -samples.min())) if len(samples) else 1.0
         self.setYRange(-max(peak, 1e-4), max(peak, 1e-4), padding=0.05)
 
     def redraw(self, t0: float, t1: float) -> None:

@@ -1,18 +1,20 @@
 """The tiers ``words`` (top row) and ``phones`` (bottom row) of the segmentation editor.
 
 Boundaries in the visible span are movable lines with a generous grab area (a preview while
-dragging, one edit on release); labels sit in the middle of their intervals; boundaries the
-aligner was not sure of are red; the selected interval is shaded. Only what is visible is
-built, and only up to :data:`MAX_EDITABLE` boundaries (zoom in to edit more); zoomed out
-further, a tier shows where its labelled intervals are.
+dragging, one edit on release); labels sit in the middle of their intervals, all drawn by
+one item (a pyqtgraph ``TextItem`` each cost a few milliseconds to make: the first drawing
+of a session made dozens); boundaries the aligner was not sure of are red; the selected
+interval is shaded. Only what is visible is built, and only up to :data:`MAX_EDITABLE`
+boundaries (zoom in to edit more); zoomed out further, a tier shows where its labelled
+intervals are.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QPen
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QBrush, QColor, QFontMetricsF, QPen
 from PySide6.QtWidgets import QGraphicsRectItem
 
 from capture_app.widgets.spectrogram_view import SelectViewBox
@@ -67,6 +69,64 @@ class BoundaryLine(pg.InfiniteLine):
             self._maxMarkerSize = saved
 
 
+class TierLabel:
+    """One interval's label as the tiers draw it: `text` centred on data ``(x, y)``."""
+
+    __slots__ = ("text", "x", "y")
+
+    def __init__(self, text: str, x: float, y: float):
+        self.text, self.x, self.y = text, float(x), float(y)
+
+    def pos(self) -> QPointF:
+        return QPointF(self.x, self.y)
+
+    def setPos(self, x: float, y: float) -> None:
+        self.x, self.y = float(x), float(y)
+
+
+class TierLabels(pg.GraphicsObject):
+    """The labels of both tiers, painted by one item at a fixed size on the screen."""
+
+    def __init__(self):
+        super().__init__()
+        self.labels: list[TierLabel] = []
+        self._widths: dict[str, float] = {}
+        self._metrics: QFontMetricsF | None = None
+
+    def set_labels(self, labels: list[TierLabel]) -> None:
+        self.labels = labels
+        self.update()
+
+    def viewTransformChanged(self) -> None:
+        super().viewTransformChanged()
+        self.prepareGeometryChange()
+
+    def boundingRect(self) -> QRectF:
+        rect = self.viewRect()
+        return QRectF(rect) if rect is not None else QRectF()
+
+    def paint(self, painter, option, widget=None) -> None:
+        if not self.labels:
+            return
+        font = painter.font()
+        if self._metrics is None or self._metrics.height() != QFontMetricsF(font).height():
+            self._metrics, self._widths = QFontMetricsF(font), {}
+        height = self._metrics.height()
+        transform = painter.transform()
+        painter.save()
+        painter.resetTransform()
+        painter.setPen(QColor("#000000"))
+        for label in self.labels:
+            w = self._widths.get(label.text)
+            if w is None:
+                w = self._widths[label.text] = self._metrics.horizontalAdvance(label.text)
+            at = transform.map(QPointF(label.x, label.y))
+            painter.drawText(QRectF(at.x() - w / 2, at.y() - height / 2, w + 1, height),
+                             int(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop),
+                             label.text)
+        painter.restore()
+
+
 class TierPlot(pg.PlotItem):
     """Both tiers of a segmentation on one time axis.
 
@@ -98,7 +158,9 @@ class TierPlot(pg.PlotItem):
         self.doubt_level = 0.5
         self.selected: tuple[str, int] | None = None
         self._line_pool: list[BoundaryLine] = []
-        self._text_pool: list[pg.TextItem] = []
+        self._labels = TierLabels()
+        self._labels.setZValue(25)
+        self.vb.addItem(self._labels, ignoreBounds=True)
         self._dense = pg.PlotCurveItem(connect="pairs", pen=pg.mkPen("#1f4fbf"))
         self.vb.addItem(self._dense, ignoreBounds=True)
         self._bars = None   # labelled intervals, where too dense to draw their boundaries
@@ -110,20 +172,34 @@ class TierPlot(pg.PlotItem):
         self.addItem(self._shade, ignoreBounds=True)
         self._span = (0.0, 1.0)
         self.lines: dict[tuple[str, int], BoundaryLine] = {}
-        self.texts: dict[tuple[str, int], pg.TextItem] = {}
+        self.texts: dict[tuple[str, int], TierLabel] = {}
         self.redraws = 0     # whole redraws so far (for the benchmark and tests)
         self.vb.sigClicked.connect(self._clicked)
         self.vb.sigDoubleClicked.connect(self._double_clicked)
 
     # -- model -------------------------------------------------------------------------------
-    def set_segmentation(self, segmentation, doubt_level: float) -> None:
+    def set_segmentation(self, segmentation, doubt_level: float, *, redraw: bool = True) -> None:
+        """Show `segmentation` (drawn now, or with `redraw` False at the next :meth:`redraw`:
+        no line or label is editable till then)."""
         self.segmentation = segmentation
         self.doubt_level = float(doubt_level)
         if self.selected is not None:
             tier, i = self.selected
             if i >= len(segmentation.labels(tier)):
                 self.selected = None
-        self.redraw(*self._span)
+        if redraw:
+            self.redraw(*self._span)
+        else:
+            self.lines, self.texts = {}, {}
+
+    def prepare(self, lines: int, step: int) -> bool:
+        """Make up to `step` more of the pooled boundary lines, towards `lines` of them (the
+        first drawing of a session then makes few); False when there are that many."""
+        for _ in range(step):
+            if len(self._line_pool) >= lines:
+                return False
+            self._line(len(self._line_pool)).hide()
+        return True
 
     def tier_at(self, y: float) -> str:
         return "words" if y >= 1.0 else "phones"
@@ -143,20 +219,13 @@ class TierPlot(pg.PlotItem):
             self._line_pool.append(line)
         return self._line_pool[n]
 
-    def _text(self, n: int) -> pg.TextItem:
-        while len(self._text_pool) <= n:
-            text = pg.TextItem("", color="#000000", anchor=(0.5, 0.5))
-            self.vb.addItem(text, ignoreBounds=True)
-            self._text_pool.append(text)
-        return self._text_pool[n]
-
     def redraw(self, t0: float, t1: float) -> None:
         """Show the boundaries and labels between `t0` and `t1` s."""
         self._span = (t0, t1)
         self.redraws += 1
         self.lines = {}
         self.texts = {}
-        n_lines = n_texts = 0
+        n_lines = 0
         seg = self.segmentation
         xs, ys = [], []
         bars_x0, bars_w, bars_y0 = [], [], []
@@ -192,17 +261,11 @@ class TierPlot(pg.PlotItem):
                     a, b = float(times[i]), float(times[i + 1])
                     if not labels[i] or (b - a) / px_s < 6:
                         continue
-                    text = self._text(n_texts)
-                    n_texts += 1
-                    if text.textItem.toPlainText() != labels[i]:
-                        text.setText(labels[i])
-                    text.setPos((max(a, t0) + min(b, t1)) / 2, (lo + hi) / 2)
-                    text.show()
-                    self.texts[(tier, i)] = text
+                    self.texts[(tier, i)] = TierLabel(labels[i], (max(a, t0) + min(b, t1)) / 2,
+                                                      (lo + hi) / 2)
         for line in self._line_pool[n_lines:]:
             line.hide()
-        for text in self._text_pool[n_texts:]:
-            text.hide()
+        self._labels.set_labels(list(self.texts.values()))
         if xs:
             self._dense.setData(np.concatenate(xs), np.concatenate(ys))
             self._dense.show()
@@ -253,6 +316,8 @@ class TierPlot(pg.PlotItem):
                             doubtful)
         for text, x in places:
             text.setPos(x, (lo + hi) / 2)
+        if places:
+            self._labels.update()
         self._draw_shade()
         return True
 

@@ -569,7 +569,8 @@ def workflow_state(session_model) -> dict[str, tuple[str, str]]:
     has = lambda k: any(x == k or x.startswith(k + "/") for x in kinds)  # noqa: E731
     views = list(s.views)
     out: dict[str, tuple[str, str]] = {}
-    labelled = [v for v in views if store.labels(v)[1]]
+    placed = s.labels().points   # the project's labels, else labels.json's (cached)
+    labelled = [v for v in views if placed.get(v)]
     out["label"] = (("done", f"{len(labelled)} of {len(views)} views labelled") if labelled
                     else ("to do", "place the markers by hand in one frame"))
     cals = [v for v in views if v in summary.get("calibration", ())]

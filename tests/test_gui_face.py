@@ -73,3 +73,9 @@ def test_without_a_segmentation_the_window_button_is_named(qtbot, win):
     qtbot.waitUntil(lambda: panel.worker is None, timeout=60000)
     assert panel.animation is None
     assert "'Align all' (Segmentation panel)" in win.messages.messages[-1].text
+
+
+def test_the_empty_preview_says_what_to_do(win):
+    panel = win.panels["face"]
+    assert panel.animation is None
+    assert "Animate text" in panel.view.text() and "Animate the session" in panel.view.text()

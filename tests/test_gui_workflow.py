@@ -117,3 +117,13 @@ def test_screenshot_of_the_new_panels(panel, planned, tmp_path):  # noqa: F811
     assert done.returncode == 0, done.stderr
     image = QImage(str(png))
     assert image.width() > 200 and image.height() > 150
+
+
+def test_labels_of_labels_json_count_as_placed(qtbot, tmp_path, minimal_session):
+    """A session labelled in labels.json (not in the window) has its markers placed."""
+    import json
+
+    (minimal_session / "labels.json").write_text(json.dumps({"frame": 2,
+                                                             "left": {"P1": [5.0, 5.0]}}))
+    win = make_window(qtbot, tmp_path, minimal_session)
+    assert win.panels["workflow"].states["label"] == ("done", "1 of 2 views labelled")

@@ -28,6 +28,10 @@ from capture_app.context import AppContext
 MARKER_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd")
 
 
+NOTHING_SHOWN = ("No animation yet: type a text above and press Animate text, or press "
+                 "Animate the session (its own segmentation and viseme database)")
+
+
 class FacePanel(QWidget):
     """Animate, look frame by frame, play and export the face."""
 
@@ -112,7 +116,9 @@ class FacePanel(QWidget):
         self.view.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.view.setMinimumSize(320, 240)
         self.view.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
-        self.view.setStyleSheet("background: #3a4047")
+        self.view.setStyleSheet("background: #3a4047; color: #e8e8e8")
+        self.view.setWordWrap(True)
+        self.view.setText(NOTHING_SHOWN)
         lay.addWidget(self.view, 1)
         self.gl_view = None
         self._add_gl_view(lay)
@@ -228,6 +234,7 @@ class FacePanel(QWidget):
         self.play_button.setChecked(False)
         self.animation = self.picture = None
         self.view.clear()
+        self.view.setText(NOTHING_SHOWN)
         if self.gl_view is not None:
             self.gl_view.clear_picture()
         self.info.setText("")

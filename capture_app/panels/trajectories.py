@@ -283,9 +283,16 @@ class TrajectoryPanel(QWidget):
 
     def _drawing(self):
         """:meth:`redraw`, a generator: each step a piece of a few ms (a curve, a plot's
-        boundaries, ...)."""
+        boundaries, ...). The plots are painted once, when every piece is there."""
+        self.graphics.setUpdatesEnabled(False)
+        try:
+            yield from self._draw_pieces()
+        finally:
+            self.graphics.setUpdatesEnabled(True)
+
+    def _draw_pieces(self):
         for plot in self.plots:
-            plot.disableAutoRange()  # fitted once at the end, not at every item added
+            plot.disableAutoRange()  # the y range set from the data, not at every item added
             for item in self._items:
                 if item.scene() is not None and item in plot.items:
                     plot.removeItem(item)
@@ -311,24 +318,30 @@ class TrajectoryPanel(QWidget):
         ranges = []
         self._offsets = {}
         for a, plot in enumerate(self.plots):
-            self._axis_title(a)
             vals = []
             for m in shown:
                 y = head[:, markers.index(m), a]
                 finite = y[np.isfinite(y)]
                 off = float(np.median(finite)) if self.relative.isChecked() and finite.size else 0.0
                 self._offsets[(m, a)] = off
-                # only the points in view are drawn (a 2 s span: 100 of a long session's
-                # thousands), and at most about one per pixel column
-                curve = pg.PlotDataItem(t, y - off, pen=pg.mkPen(COLORS[m], width=1.5),
-                                        connect="finite", autoDownsample=True,
-                                        downsampleMethod="peak")
-                self._add(plot, curve)
-                curve.setClipToView(True)  # once in its ViewBox (pyqtgraph looks it up)
                 vals.append(finite - off)
-                yield
             finite = np.concatenate(vals) if vals else np.zeros(0)
             ranges.append((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
+            # the y range fitted to the data once, here: left automatic, pyqtgraph fits it
+            # again at every move of the cursor line and every item added
+            plot.setYRange(*ranges[-1])
+        for a, plot in enumerate(self.plots):
+            self._axis_title(a)
+            for m in shown:
+                off = self._offsets[(m, a)]
+                # only the points in view are drawn (a 2 s span: 100 of a long session's
+                # thousands), and at most about one per pixel column
+                curve = pg.PlotDataItem(t, head[:, markers.index(m), a] - off,
+                                        pen=pg.mkPen(COLORS[m], width=1.5), connect="finite",
+                                        autoDownsample=True, downsampleMethod="peak")
+                self._add(plot, curve)
+                curve.setClipToView(True)  # once in its ViewBox (pyqtgraph looks it up)
+                yield
         yield from self._draw_segmentation(ranges)
         self._draw_doubtful(arrays.get("flags"), markers, shown, fps)
         yield
@@ -337,13 +350,6 @@ class TrajectoryPanel(QWidget):
         n_targets = len(s.targets() or [])
         self._say(f"{head.shape[0]} frames at {fps:g} fps; {n_phones} phones; "
                           f"{n_targets} targets")
-        for plot in self.plots:
-            # the y range fitted to the data once: left automatic, pyqtgraph fits it again
-            # at every move of the cursor line (its bounds are ignored, not its moves)
-            plot.enableAutoRange(axis="y", enable=True)
-            plot.vb.updateAutoRange()
-            plot.disableAutoRange(axis="y")
-            yield
         self._frame_changed(self.ctx.frames.frame)
 
     MAX_SHADED = 300

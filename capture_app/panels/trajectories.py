@@ -283,14 +283,8 @@ class TrajectoryPanel(QWidget):
 
     def _drawing(self):
         """:meth:`redraw`, a generator: each step a piece of a few ms (a curve, a plot's
-        boundaries, ...). The plots are painted once, when every piece is there."""
-        self.graphics.setUpdatesEnabled(False)
-        try:
-            yield from self._draw_pieces()
-        finally:
-            self.graphics.setUpdatesEnabled(True)
-
-    def _draw_pieces(self):
+        boundaries, ...). Each item is painted into its cache in the pass after it is
+        added (the y range is set first: a change of it would paint every item again)."""
         for plot in self.plots:
             plot.disableAutoRange()  # the y range set from the data, not at every item added
             for item in self._items:

@@ -284,3 +284,17 @@ def test_dask_workers_without_the_batch_settings_are_named(corpus, dask_client, 
                          databases=False)
     assert quiet.notes == []
     assert _by_name(quiet)["ana-day1"]["skipped"] == ["targets"]  # done by the first run
+
+
+def test_the_command_on_a_dask_scheduler(corpus, dask_client, capsys):
+    address = dask_client.scheduler.address
+    code = main(["batch", str(corpus), "--scheduler", address, "--runs", "4"])
+    err = capsys.readouterr().err
+    assert code == 3  # bea-broken
+    assert f"4 session(s) of 2 speaker(s) on the Dask cluster at {address}" in err
+    assert "session ana-day1 (ana): targets" in err and "FAILED session bea-broken" in err
+    assert "Dask workers spend CPU on their own monitors" in err
+    assert "database of ana built: " in err
+    with open(corpus / "batch" / "sessions.csv", newline="", encoding="utf-8") as fh:
+        rows = {r["session"]: r for r in csv.DictReader(fh)}
+    assert rows["ana-day2"]["status"] == "ok" and int(rows["ana-day2"]["targets"]) > 20

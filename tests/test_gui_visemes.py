@@ -129,3 +129,18 @@ def test_out_of_date_clustering_is_said(qtbot, win):
     store.put_targets(records)
     win.session.results_changed("targets")
     assert "OUT OF DATE" in panel.status.text() and "Cluster" in panel.status.text()
+
+
+def test_the_plots_share_a_wide_short_place_side_by_side(win):
+    """In a dock under the views (wide, short) the Davies-Bouldin curve goes beside the
+    scatter; in a tall narrow one under it, neither flattened below a readable height."""
+    from PySide6.QtCore import QSize
+    from PySide6.QtWidgets import QBoxLayout
+
+    panel = win.panels["visemes"]
+    panel._arrange_plots(QSize(440, 330))
+    assert panel.plots.direction() == QBoxLayout.Direction.LeftToRight
+    assert panel.graphics.minimumHeight() == 0
+    panel._arrange_plots(QSize(300, 700))
+    assert panel.plots.direction() == QBoxLayout.Direction.TopToBottom
+    assert panel.graphics.minimumHeight() >= 150 and panel.db_graphics.minimumHeight() >= 100

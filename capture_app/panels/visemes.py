@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QRectF, Qt, Signal
-from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
+from PySide6.QtCore import QEvent, QRectF, Qt, Signal
+from PySide6.QtWidgets import (QBoxLayout, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout,
+                               QHBoxLayout,
                                QInputDialog, QLabel, QProgressBar, QPushButton, QSizePolicy, QSpinBox,
                                QSplitter, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
@@ -188,21 +189,32 @@ class VisemePanel(QWidget):
         self.scatter_box.sigEmptyClicked.connect(lambda add: None if add else self.select([]))
         self.scatter_plot.setMenuEnabled(False)
         self.scatter_plot.showGrid(x=True, y=True, alpha=0.2)
+        for axis in ("left", "bottom"):   # millimetres as they are, not "(x0.001)"
+            self.scatter_plot.getAxis(axis).enableAutoSIPrefix(False)
         self.scatter = pg.ScatterPlotItem(size=11, pxMode=True)
         self.scatter.sigClicked.connect(self._points_clicked)
         self.scatter_plot.addItem(self.scatter)
-        self.db_plot = self.graphics.addPlot(row=1, col=0)
+        self.db_graphics = pg.GraphicsLayoutWidget(right)
+        self.db_graphics.setBackground("w")
+        self.db_plot = self.db_graphics.addPlot(row=0, col=0)
         self.db_plot.setMenuEnabled(False)
         self.db_plot.setLabel("bottom", "k (clusters)")
-        self.db_plot.setLabel("left", "Davies-Bouldin")
+        self.db_plot.setLabel("left", "DB index")
+        self.db_plot.getAxis("left").setToolTip("Davies-Bouldin index (lower: better "
+                                                "separated clusters)")
         self.db_plot.showGrid(x=True, y=True, alpha=0.2)
-        self.graphics.ci.layout.setRowStretchFactor(0, 3)
-        self.graphics.ci.layout.setRowStretchFactor(1, 1)
+        self._side_by_side: bool | None = None
+        self._plots_place = right
+        right.installEventFilter(self)
         self.legend = QLabel("", right)
         self.legend.setTextFormat(Qt.TextFormat.RichText)
         self.legend.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Preferred)
         rlay.addWidget(self.legend)
-        rlay.addWidget(self.graphics, 1)
+        self.plots = QBoxLayout(QBoxLayout.Direction.TopToBottom)
+        self.plots.setSpacing(0)
+        self.plots.addWidget(self.graphics, 3)
+        self.plots.addWidget(self.db_graphics, 1)
+        rlay.addLayout(self.plots, 1)
         moves = QFormLayout()
         row = QHBoxLayout()
         self.move_to = QComboBox(right)
@@ -380,6 +392,27 @@ class VisemePanel(QWidget):
             return []
         return [n for n, v in vs.visemes.items() if v["phoneme"] == phoneme]
 
+    def _arrange_plots(self, size) -> None:
+        """The Davies-Bouldin curve beside the scatter when their place (`size`, the right
+        half's, less its legend and decision rows) is wide and short (a dock under the
+        views), under it otherwise: neither is squashed flat."""
+        rows = self.legend.sizeHint().height() + 2 * self.move_to.sizeHint().height()
+        side = size.width() > 1.2 * max(size.height() - rows, 1)
+        if side != self._side_by_side:
+            self._side_by_side = side
+            self.plots.setDirection(QBoxLayout.Direction.LeftToRight if side
+                                    else QBoxLayout.Direction.TopToBottom)
+            self.plots.setStretch(0, 2 if side else 3)
+            self.plots.setStretch(1, 1)
+            # stacked in a tall narrow place: the dock scrolls rather than flatten them
+            self.graphics.setMinimumHeight(0 if side else 160)
+            self.db_graphics.setMinimumHeight(0 if side else 110)
+
+    def eventFilter(self, watched, event) -> bool:
+        if watched is self._plots_place and event.type() == QEvent.Type.Resize:
+            self._arrange_plots(event.size())
+        return super().eventFilter(watched, event)
+
     def _draw(self) -> None:
         self.scatter.clear()
         self.db_plot.clear()
@@ -425,8 +458,9 @@ class VisemePanel(QWidget):
         if any(r.doubtful for r in reals):
             keys.append("&#9650; doubtful (held)")
         self.legend.setText("&nbsp;&nbsp; ".join(keys))
-        self.scatter_plot.setTitle(f"[{ph}]: {len(reals)} targets (PCA of the 12-D targets)",
-                                   color="#000000")
+        self.scatter_plot.setTitle(f"[{ph}]: {len(reals)} targets", color="#000000")
+        self.scatter_plot.setToolTip("The targets' first two principal components (PCA of "
+                                     "the 12-D targets)")
         self.scatter_plot.autoRange(padding=0.12)
         self.scatter_plot.setLabel("bottom", f"PC1 (mm, {100 * share[0]:.0f} %)")
         self.scatter_plot.setLabel("left", f"PC2 (mm, {100 * share[1]:.0f} %)")

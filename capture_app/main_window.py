@@ -45,7 +45,8 @@ class MainWindow(QMainWindow):
         user's settings by default; tests pass a file of their own).
     """
 
-    #: A session opened in the background is shown (True), or could not be (False).
+    #: A session opened in the background is shown, its views and panels filled (True), or
+    #: could not be opened (False).
     openFinished = Signal(bool)
 
     def __init__(self, settings: QSettings | None = None, parent: QWidget | None = None):
@@ -402,7 +403,8 @@ class MainWindow(QMainWindow):
         self.session.adopt(opening)
         self.view.show_opening(None)
         self._say_opened()
-        self.openFinished.emit(True)
+        # once the views and panels are filled (the pieces queued by the opening)
+        self.ctx.later(lambda: self.openFinished.emit(True))
 
     def _open_errored(self, exc, folder, readonly: bool, missing_video_ok: bool) -> None:
         self.status.setText(self._opening.status_before)

@@ -341,11 +341,22 @@ class StereoView(QWidget):
 
     # -- structure -------------------------------------------------------------
     def _opened(self, session) -> None:
+        self.images = {}
         if self.later is None:
             self._rebuild()
             return
         # the hint's place says "opening" until the panes are there
-        self.later(lambda: self.session.session is session and self._rebuild())
+        self.later(lambda: self._build_and_draw(session))
+
+    def _build_and_draw(self, session):
+        """The panes of `session` (unless another is open by now), then its frame drawn, in
+        two pieces of the window's GUI queue."""
+        if self.session.session is not session:
+            return
+        self._rebuild()
+        yield
+        if self.session.session is session:
+            self.refresh()
 
     def _rebuild(self, *_) -> None:
         self._ahead = None
@@ -404,7 +415,7 @@ class StereoView(QWidget):
     def picture_at(self, view: str, u: float, v: float) -> str | None:
         """Why image point (u, v) of `view` in the shown frame cannot take a marker
         (no picture there, or outside the image), or None when it can."""
-        if self._waiting is not None:
+        if self._waiting is not None or set(self.panes) != set(self.session.views):
             return f"the picture of session frame {self.frames.frame} is not shown yet"
         image = self.images.get(view)
         if image is None:
@@ -468,8 +479,8 @@ class StereoView(QWidget):
         the background, see ``_prefetch``) and nothing has changed since, its
         composites are painted as they are.
         """
-        if not self.session.is_open:
-            return
+        if not self.session.is_open or set(self.panes) != set(self.session.views):
+            return  # (the panes of a session just opened are being made: drawn then)
         self._draw_soon.stop()
         ready = None
         if not (self.frames.playing or self.frames.scrubbing) and self.never_wait \
@@ -602,7 +613,8 @@ class StereoView(QWidget):
     def _prefetch(self, frame: int, step: int, compose: bool = True) -> None:
         """Decode the next frame in the background and (with `compose`) compose it there
         too, with the overlays it will show and where the panes were last painted."""
-        if not self.session.is_open or self.frames.frame != frame:
+        if not self.session.is_open or self.frames.frame != frame \
+                or set(self.panes) != set(self.session.views):
             return
         target = frame + step
         self._ahead = None

@@ -154,7 +154,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             start = label_frame - lo
             fp = track_checkpoint.fingerprint(view, det.to_dict(), key, (lo, hi),
                                               session.cameras[view].video)
-            dets = track_checkpoint.load(store, view, fp) if resume else FrameDots()
+            dets = (track_checkpoint.load(store, view, fp, hi - lo) if resume else
+                    FrameDots(capacity=(hi - lo) * track_checkpoint.DOTS_RESERVED))
             saver = track_checkpoint.Checkpoints(store, view, fp, saved=len(dets),
                                                  every=checkpoint_every)
             if len(dets):
@@ -187,9 +188,13 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                     firsts[view] = (label_frame, first)
                     part_uv, part_flags = link_and_fill(dets, first, s, start=start,
                                                         anchors=anchors, reference3d=reference3d)
-            uv = np.full((n_total, len(markers), 2), np.nan)
-            flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
-            uv[lo:hi], flags[lo:hi] = part_uv, part_flags
+            if (lo, hi) == (0, n_total):
+                uv, flags = part_uv, part_flags
+            else:
+                uv = np.full((n_total, len(markers), 2), np.nan)
+                flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
+                uv[lo:hi], flags[lo:hi] = part_uv, part_flags
+                del part_uv, part_flags
             view_dets[view] = _FromFrame(dets, lo)
             return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
 
@@ -316,14 +321,24 @@ def tracking_summary(session, store) -> TrackingSummary | None:
         runs += len(flag_runs(flags, list(meta.get("markers", [str(j) for j in
                                                             range(flags.shape[1])])),
                               names=("doubtful",)))
-        d = np.linalg.norm(uv[:, :, None] - uv[:, None], axis=-1)
-        close = np.triu(np.nan_to_num(d, nan=np.inf) < 1.0, k=1)
-        swaps += int(close.sum())
+        swaps += _shared_dots(uv)
         checked &= bool(meta.get("stereo_checked", False))
     if not any_tracks:
         return None
     return TrackingSummary(tracked_share=share, doubtful_runs=runs, doubtful=doubtful,
                            suspected_swaps=swaps, stereo_checked=checked)
+
+
+def _shared_dots(uv: np.ndarray, block: int = 1024) -> int:
+    """Pairs of markers within 1 px of each other, summed over frames, `block` frames at a
+    time (an hour's pairwise distances at once would be gigabytes)."""
+    i, j = np.triu_indices(uv.shape[1], k=1)
+    count = 0
+    for a in range(0, uv.shape[0], block):
+        part = uv[a:a + block]
+        d = np.linalg.norm(part[:, i] - part[:, j], axis=-1)
+        count += int((np.nan_to_num(d, nan=np.inf) < 1.0).sum())
+    return count
 
 
 def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str],
@@ -408,7 +423,11 @@ def _one_view_checks(results: dict[str, Tracks]) -> None:
     from analysis.capture.plausible import doubtful_in_one_view
 
     for tr in results.values():
-        tr.flags[doubtful_in_one_view(tr.uv, tr.flags)] |= DOUBTFUL
+        # every check is a marker's own: one column at a time keeps their working memory
+        # to a column's, whatever the recording's length
+        for j in range(tr.flags.shape[1]):
+            flags = tr.flags[:, j:j + 1]
+            flags[doubtful_in_one_view(tr.uv[:, j:j + 1], flags)] |= DOUBTFUL
 
 
 def _cpu_groups(n: int) -> list[set[int] | None]:

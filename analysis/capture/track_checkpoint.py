@@ -48,12 +48,18 @@ def chunk_kinds(store, view: str) -> list[str]:
     return [k for k in store.array_kinds() if k.startswith(_kind(view))]
 
 
-def load(store, view: str, fp: str) -> FrameDots:
+DOTS_RESERVED = 64
+"""Dots per frame :func:`load` reserves room for (address space only: pages that are
+never written take no memory), so that a view's detections never move as they grow."""
+
+
+def load(store, view: str, fp: str, frames: int = 0) -> FrameDots:
     """The detections saved for `view` under fingerprint `fp`, frame 0 on (empty if none).
 
-    Chunks of another fingerprint, or after a missing chunk, are not used.
+    Chunks of another fingerprint, or after a missing chunk, are not used. `frames`
+    (the view's length, when known) reserves room for :data:`DOTS_RESERVED` dots a frame.
     """
-    out = FrameDots()
+    out = FrameDots(capacity=max(int(frames), 0) * DOTS_RESERVED)
     for kind in chunk_kinds(store, view):
         got = store.get_arrays(kind)
         if got is None:

@@ -22,12 +22,22 @@ class VisemesModel(QObject):
 
     changed = Signal()
 
-    def __init__(self, session, parent: QObject | None = None):
+    def __init__(self, session, parent: QObject | None = None, later=None):
         super().__init__(parent)
         self.session = session
+        self._later = later   # AppContext.later: an opened session is said in a later pass
         session.targetsChanged.connect(self.changed)
-        session.opened.connect(self.changed)
+        session.opened.connect(self._opened)
         session.closed.connect(self.changed)
+
+    def _opened(self, opened) -> None:
+        # the viseme state (realisations, clustering, decisions) is read in a pass of the
+        # event loop of its own, not in the one that shows the session
+        if self._later is None:
+            self.changed.emit()
+        else:
+            self._later(lambda: self.session.session is opened and self.changed.emit(),
+                        key=("visemes", "opened"))
 
     def state(self) -> dict | None:
         """``backend.viseme_state`` of the open session (None when none is open)."""
@@ -40,7 +50,7 @@ def visemes_model(ctx) -> VisemesModel:
     """The window's one :class:`VisemesModel` (made on first use, kept on the context)."""
     model = getattr(ctx, "visemes", None)
     if model is None:
-        model = VisemesModel(ctx.session, ctx.session)
+        model = VisemesModel(ctx.session, ctx.session, later=getattr(ctx, "later", None))
         ctx.visemes = model
     return model
 

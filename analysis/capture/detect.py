@@ -572,8 +572,11 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
         e = np.zeros(0, np.int64)
         return Blobs(z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, e, e, e)
     bounds = np.searchsorted(image, np.arange(len(grays) + 1))
-    g = np.concatenate([gray[ys_i[a:b], xs_i[a:b]] for gray, a, b in
-                        zip(grays, bounds[:-1], bounds[1:])]).astype(np.float64)
+    g = np.empty(lab.size, np.float64)
+    for gray, a, b in zip(grays, bounds[:-1].tolist(), bounds[1:].tolist()):
+        if b > a:
+            flat, step = _flat(gray)
+            g[a:b] = np.take(flat, ys_i[a:b] * step + xs_i[a:b])
     xs, ys = xs_i.astype(np.float64), ys_i.astype(np.float64)
     area = np.bincount(lab, minlength=n).astype(np.float64)
     mx = np.bincount(lab, xs, n) / area
@@ -642,16 +645,53 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(k > 0, (lo + hi) / 2, 0.0)
 
 
-def _patches(images: list[np.ndarray], which: np.ndarray, rows: np.ndarray,
-             cols: np.ndarray) -> np.ndarray:
-    """float32 patches ``images[which[i]][rows[i]][:, cols[i]]``: (n, p, p) from (n, p) indices."""
-    if len(images) == 1:
-        return images[0][rows[:, :, None], cols[:, None, :]].astype(np.float32)
-    out = np.empty((which.size, rows.shape[1], cols.shape[1]), np.float32)
-    for k in np.unique(which):
-        sel = np.flatnonzero(which == k)
-        out[sel] = images[k][rows[sel][:, :, None], cols[sel][:, None, :]]
-    return out
+def _masked_median_levels(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`_masked_median` of grey levels 0..255 (uint8 `values`), the same float32
+    result: the masked values of all rows sorted at once as ``row * 256 + level``."""
+    k = mask.sum(axis=1)
+    n = k.size
+    if not k.any():
+        return np.zeros(n, np.float32)
+    rows = np.arange(n, dtype=np.int32) * 256
+    key = np.sort(np.repeat(rows, k) + values[mask])
+    start = np.cumsum(k) - k
+    top = key.size - 1
+    lo = key[np.minimum(start + np.maximum((k - 1) // 2, 0), top)] - rows
+    hi = key[np.minimum(start + k // 2, top)] - rows
+    return np.where(k > 0, (lo.astype(np.float32) + hi.astype(np.float32)) / 2, 0.0)
+
+
+def _flat(image: np.ndarray) -> tuple[np.ndarray, int]:
+    """A 1-D view of `image`'s memory from its first to its last pixel, and its row stride
+    in elements (a copy only when its rows are not contiguous)."""
+    if image.strides[1] != image.itemsize or image.strides[0] % image.itemsize:
+        image = np.ascontiguousarray(image)
+    h, w = image.shape
+    step = image.strides[0] // image.itemsize
+    n = (h - 1) * step + w if h and w else 0
+    return np.lib.stride_tricks.as_strided(image, (n,), (image.itemsize,)), step
+
+
+def _patches(flats: list[tuple[np.ndarray, int]], which: np.ndarray, rows: np.ndarray,
+             cols: np.ndarray, dtype=np.float32) -> np.ndarray:
+    """Patches ``images[which[i]][rows[i]][:, cols[i]]``: (n, p, p) from (n, p) indices, as
+    `dtype` (None: the images'), the images given as their :func:`_flat` views."""
+    n, p, q = rows.shape[0], rows.shape[1], cols.shape[1]
+    out = np.empty((n, p, q), flats[0][0].dtype if len(flats) == 1 else
+                   np.result_type(*{f.dtype for f, _ in flats}))
+    if n:
+        if len(flats) == 1:
+            groups = [(0, slice(0, n))]
+        elif which.size > 1 and np.any(which[1:] < which[:-1]):
+            groups = [(k, np.flatnonzero(which == k)) for k in np.unique(which)]
+        else:
+            bounds = np.searchsorted(which, np.arange(len(flats) + 1)).tolist()
+            groups = [(k, slice(a, b)) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))
+                      if b > a]
+        for k, sel in groups:
+            flat, step = flats[k]
+            out[sel] = np.take(flat, (rows[sel] * step)[:, :, None] + cols[sel][:, None, :])
+    return out if dtype is None else out.astype(dtype)
 
 
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
@@ -715,61 +755,84 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         image = list(image)
     h, w = image[0].shape
     which = (np.zeros(n, dtype=np.int64) if image_index is None
-             else np.asarray(image_index, dtype=np.int64))[:, None, None]
+             else np.asarray(image_index, dtype=np.int64))
     half = int(np.ceil(radius.max() + 2.5))
-    offs = np.arange(-half, half + 1)
+    levels = all(im.dtype == np.uint8 for im in image)   # grey levels: kept as uint8
+    state = dict(offs=np.arange(-half, half + 1), flats=[_flat(im) for im in image],
+                 r2=(radius[:, None, None] ** 2).astype(np.float32),
+                 ring2=((radius[:, None, None] + 2) ** 2).astype(np.float32))
     c = centres.copy()
-    bg = np.zeros(n)
-    r2 = (radius[:, None, None] ** 2).astype(np.float32)
-    ring2 = ((radius[:, None, None] + 2) ** 2).astype(np.float32)
+    bg = np.zeros(n, np.float32)
     for it in range(max(1, iterations)):
-        iu = np.rint(c[:, 0]).astype(np.int64)
-        iv = np.rint(c[:, 1]).astype(np.int64)
-        cols = iu[:, None] + offs[None, :]
-        rows = iv[:, None] + offs[None, :]
-        inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
-        patch = _patches(image, which[:, 0, 0], np.clip(rows, 0, h - 1),
-                         np.clip(cols, 0, w - 1))
-        ddx = (cols - c[:, 0, None]).astype(np.float32)
-        ddy = (rows - c[:, 1, None]).astype(np.float32)
-        d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
-        inner = (d2 <= r2) & inside
-        if it == 0:  # the background level is taken once, around the blob's own centre
-            ring = (d2 > r2) & (d2 <= ring2) & inside
-            bg = _masked_median(patch.reshape(n, -1), ring.reshape(n, -1))
-            floor = bg
-            if level > 0 or harmonics > 0:
-                peak = np.where(inner, patch, -np.inf).reshape(n, -1).max(axis=1)
-                floor = bg + level * np.maximum(peak - bg, 0)
-        if harmonics > 0:
-            # each pixel's background from its direction seen from the starting centre
-            if it == 0:
-                start = c.copy()
-                basis = _ring_harmonics(ddx, ddy, d2, harmonics)
-                coef = _fit_ring(patch, ring, basis, bg)
-            else:
-                sdx = (cols - start[:, 0, None]).astype(np.float32)
-                sdy = (rows - start[:, 1, None]).astype(np.float32)
-                basis = _ring_harmonics(sdx, sdy, sdy[:, :, None] ** 2 + sdx[:, None, :] ** 2,
-                                        harmonics)
-            back = _eval_ring(coef, basis)
-            span = np.maximum(peak[:, None, None].astype(np.float32) - back, 1.0)
-            wgt = np.maximum((patch - back) / span - np.float32(level), 0)
-        else:
-            wgt = np.maximum(patch - floor[:, None, None].astype(np.float32), 0)
-        wgt *= inner
-        per_row = wgt.sum(axis=2, dtype=np.float64)
-        per_col = wgt.sum(axis=1, dtype=np.float64)
-        total = per_row.sum(axis=1)
-        ok = total > 0
-        new = c.copy()
-        new[ok, 0] = (per_col * cols).sum(axis=1)[ok] / total[ok]
-        new[ok, 1] = (per_row * rows).sum(axis=1)[ok] / total[ok]
+        new, got = _refine_pass(which, c, state, it, h, w, level, harmonics, levels)
+        if it == 0:
+            bg = got
         moved = np.abs(new - c).max()
         c = new
         if moved < 1e-3:
             break
     return c, bg
+
+
+def _refine_pass(which: np.ndarray, c: np.ndarray, g: dict, it: int, h: int, w: int,
+                 level: float, harmonics: int, levels: bool
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+    """One re-centring of the dots at `c` in windows of ``g["offs"]`` (:func:`refine_centroids`);
+    the background is taken (into `g`) on the first. Returns the new centres and, on the
+    first pass, the ring medians."""
+    n = c.shape[0]
+    offs, r2, ring2 = g["offs"], g["r2"], g["ring2"]
+    iu = np.rint(c[:, 0]).astype(np.int64)
+    iv = np.rint(c[:, 1]).astype(np.int64)
+    cols = iu[:, None] + offs[None, :]
+    rows = iv[:, None] + offs[None, :]
+    inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
+    patch = _patches(g["flats"], which, np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1),
+                     dtype=None if levels else np.float32)
+    ddx = (cols - c[:, 0, None]).astype(np.float32)
+    ddy = (rows - c[:, 1, None]).astype(np.float32)
+    d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
+    inner = (d2 <= r2) & inside
+    bg = None
+    if it == 0:  # the background level is taken once, around the blob's own centre
+        ring = (d2 > r2) & (d2 <= ring2) & inside
+        median = _masked_median_levels if levels else _masked_median
+        bg = median(patch.reshape(n, -1), ring.reshape(n, -1))
+        g["floor"] = bg
+        if level > 0 or harmonics > 0:
+            if levels:
+                top = (patch * inner).reshape(n, -1).max(axis=1).astype(np.float32)
+                peak = np.where(inner.reshape(n, -1).any(axis=1), top, np.float32(-np.inf))
+            else:
+                peak = np.where(inner, patch, -np.inf).reshape(n, -1).max(axis=1)
+            g["peak"] = peak
+            g["floor"] = bg + level * np.maximum(peak - bg, 0)
+        if harmonics > 0:
+            g["start"] = c.copy()
+            basis = _ring_harmonics(ddx, ddy, d2, harmonics)
+            g["coef"] = _fit_ring(patch, ring, basis, bg)
+    if harmonics > 0:
+        # each pixel's background from its direction seen from the starting centre
+        if it > 0:
+            start = g["start"]
+            sdx = (cols - start[:, 0, None]).astype(np.float32)
+            sdy = (rows - start[:, 1, None]).astype(np.float32)
+            basis = _ring_harmonics(sdx, sdy, sdy[:, :, None] ** 2 + sdx[:, None, :] ** 2,
+                                    harmonics)
+        back = _eval_ring(g["coef"], basis)
+        span = np.maximum(g["peak"][:, None, None].astype(np.float32) - back, 1.0)
+        wgt = np.maximum((patch - back) / span - np.float32(level), 0)
+    else:
+        wgt = np.maximum(patch - g["floor"][:, None, None].astype(np.float32), 0)
+    wgt *= inner
+    per_row = wgt.sum(axis=2, dtype=np.float64)
+    per_col = wgt.sum(axis=1, dtype=np.float64)
+    total = per_row.sum(axis=1)
+    ok = total > 0
+    new = c.copy()
+    new[ok, 0] = (per_col * cols).sum(axis=1)[ok] / total[ok]
+    new[ok, 1] = (per_row * rows).sum(axis=1)[ok] / total[ok]
+    return new, bg
 
 
 def _ring_harmonics(ddx: np.ndarray, ddy: np.ndarray, d2: np.ndarray, order: int
@@ -913,11 +976,12 @@ def _buffers(shape: tuple[int, int], n: int) -> tuple[np.ndarray, np.ndarray, np
     return got
 
 
-def _measure(steps: list[dict], s: DetectionSettings) -> tuple[list[Dots], tuple]:
+def _measure(steps: list[dict], s: DetectionSettings, *, pixels: bool = False
+             ) -> tuple[list[Dots], tuple | None]:
     """Prune and locate the blobs of prepared frames (:func:`_steps`), all frames' blobs at once.
 
-    Returns the dots of each frame and ``(rows, cols, image)`` of the kept
-    blobs' pixels (for the preview's pruned mask).
+    Returns the dots of each frame and, with `pixels`, ``(rows, cols, image)`` of the
+    kept blobs' pixels (for the preview's pruned mask).
     """
     blobs = measure_blobs([st["eroded"] for st in steps], [st["base"] for st in steps])
     idx = np.flatnonzero(prune(blobs, min_area=s.min_area, max_area=s.max_area,
@@ -937,15 +1001,15 @@ def _measure(steps: list[dict], s: DetectionSettings) -> tuple[list[Dots], tuple
     frame = blobs.image[idx]
     offsets = np.array([st["offset"] for st in steps], dtype=np.float64).reshape(-1, 2)
     cents = cents + offsets[frame]
-    out = []
-    bounds = np.searchsorted(frame, np.arange(len(steps) + 1))
-    for k in range(len(steps)):
-        sel = slice(bounds[k], bounds[k + 1])
-        i = idx[sel]
-        out.append(Dots(centroids=cents[sel], area=blobs.area[i], mean=blobs.mean[i],
-                        peak=blobs.peak[i], contrast=contrast[sel],
-                        eccentricity=blobs.eccentricity[i], fill=blobs.fill[i],
-                        circularity=blobs.circularity[i]))
+    # each measure taken for the kept dots once; every frame's are slices of them
+    area, mean, peak = blobs.area[idx], blobs.mean[idx], blobs.peak[idx]
+    ecc, fill, circ = blobs.eccentricity[idx], blobs.fill[idx], blobs.circularity[idx]
+    bounds = np.searchsorted(frame, np.arange(len(steps) + 1)).tolist()
+    out = [Dots(centroids=cents[a:b], area=area[a:b], mean=mean[a:b], peak=peak[a:b],
+                contrast=contrast[a:b], eccentricity=ecc[a:b], fill=fill[a:b],
+                circularity=circ[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    if not pixels:
+        return out, None
     lab = blobs.labels
     kept = np.zeros(blobs.area.size, dtype=bool)
     kept[idx] = True
@@ -983,10 +1047,11 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
 
 def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
     st = _steps(gray, settings, view)
-    dots_list, (rows, cols, _) = _measure([st], settings)
+    dots_list, got = _measure([st], settings, pixels=stages)
     dots = dots_list[0]
     if not stages:
         return dots
+    rows, cols, _ = got
     pruned = np.zeros_like(st["eroded"])
     pruned[rows, cols] = 255
     return ThresholdStages(gray=st["gray"], enhanced=st["enhanced"],

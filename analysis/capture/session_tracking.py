@@ -222,6 +222,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                            f"in frame {frame}")
     _refuse_empty(session, results, markers, why)
     stereo = _stereo_pass(session, store, results, view_dets)
+    view_dets.clear()                # the detections are not needed past the stereo check
     if stereo is None:
         _one_view_checks(results)
     for view, tr in results.items():

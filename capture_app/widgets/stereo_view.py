@@ -354,6 +354,7 @@ class StereoView(QWidget):
         if self.session.session is not session:
             return
         self._rebuild()
+        self._draw_soon.stop()  # drawn by the next piece
         yield
         if self.session.session is session:
             self.refresh()

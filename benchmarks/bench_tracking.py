@@ -1,24 +1,33 @@
-"""Speed of tracking both views against merely decoding them, in one run.
+"""Speed of tracking both views against merely decoding them, in one run; its peak memory.
 
     .venv/bin/python benchmarks/bench_tracking.py [SESSION] [--corpus WORDS] [--synthetic]
+                                                 [--repeat N] [--harmonics K]
 
 Without SESSION a simulated session (``analysis.simulate``, 720x576 H.264, both
 cameras) is written to a temporary folder; ``--synthetic`` writes plain moving
 dots instead. Decoding both views and tracking both views (decode, detect,
-link, fill, store) are timed in interleaved runs; prints wall and CPU time per
-frame and the ratio tracking / decoding (target <= 1.5: decoding is the floor).
+link, fill, check, store) are timed in interleaved runs; prints wall and CPU time
+per frame (CPU: ``time.process_time``, every thread of the process), the load
+average, and the ratio tracking / decoding by wall time (best and median of the
+pairs) and by CPU time (target <= 1.5: decoding is the floor). ``--harmonics K``
+tracks with ``centroid_harmonics=K`` (the decoding baseline is the same).
 
-    .venv/bin/python benchmarks/bench_tracking.py --memory [--lengths 500,1000,2000]
+    .venv/bin/python benchmarks/bench_tracking.py --memory [--minutes 5,15,30] [--size 160x128]
 
-tracks synthetic sessions of increasing length, each in its own process, and
-prints the peak resident memory of tracking (``ru_maxrss`` less the process's
-before tracking) against the length, the growth per frame (least squares) and
-the estimate for a 1-hour two-camera session at 50 frames/s (target < 1 GB).
+runs ``visemes track`` on synthetic two-camera sessions of increasing length (50
+frames/s, 20 dots per view), each in its own process, and prints the command's peak
+resident memory (``ru_maxrss`` of the child) and CPU time against the length, the
+growth per frame (least squares) and the estimate for a 1-hour session (180,000
+frames per view; target < 1 GB). Long recordings are written at a small frame size
+(``--size``; what the frame size changes is the decoder's and detector's buffers,
+the same for every length: ``--size 720x576`` on a short length shows it) and with
+motion that repeats every 250 frames, so that an hour is written in minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -28,36 +37,71 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+PERIOD = 250
+"""Frames after which the motion of a synthetic session repeats (divisible by every period)."""
 
-def synthetic_session(folder: Path, n_frames: int) -> Path:
+
+def synthetic_session(folder: Path, n_frames: int, *, size: tuple[int, int] = (720, 576),
+                      fast: bool = False) -> Path:
+    """A two-camera session of 20 plain dots on a shaded background, moving on sines.
+
+    Parameters
+    ----------
+    folder : Path
+    n_frames : int
+        Frames per view (50 frames/s).
+    size : (width, height)
+        Of the frames; the dot grid and the motion scale with the width.
+    fast : bool
+        Render one period (:data:`PERIOD` frames) and repeat it, encoded with x264's
+        ultrafast preset (for long sessions); else every frame afresh.
+    """
     import json
 
-    from _media_helpers import write_video
+    import av
 
     rng = np.random.default_rng(0)
-    h, w = 576, 720
-    gx, gy = np.meshgrid(np.linspace(120, 600, 5), np.linspace(120, 420, 4))
+    w, h = size
+    gx, gy = np.meshgrid(np.linspace(w / 6, 5 * w / 6, 5), np.linspace(0.21 * h, 0.73 * h, 4))
     base = np.column_stack([gx.ravel(), gy.ravel()])
-    t = np.arange(n_frames)[:, None, None]
+    amplitude = max(2.0, 8.0 * w / 720)
     yy, xx = np.mgrid[0:h, 0:w]
+    skin = 90 + 40 * np.exp(-(((xx - w / 2) / (0.36 * w)) ** 2 + ((yy - h / 2) / (0.38 * h)) ** 2))
     labels = {"frame": 0}
     for view in ("left", "right"):
-        paths = base[None] + 8 * np.sin(2 * np.pi * t / rng.uniform(20, 40, (1, 20, 2))
-                                        + rng.uniform(0, 6, (1, 20, 2)))
-        skin = (90 + 40 * np.exp(-(((xx - 360) / 260.0) ** 2 + ((yy - 288) / 220.0) ** 2)))
+        period = rng.choice([25, 50, 125, 250], (1, 20, 2)) if fast else \
+            rng.uniform(20, 40, (1, 20, 2))
+        phase = rng.uniform(0, 6, (1, 20, 2))
 
-        def frames():
+        def paths(t):
+            return base[None] + amplitude * np.sin(2 * np.pi * t[:, None, None] / period + phase)
+
+        def render(k):
+            img = skin.copy()
+            for u, v in paths(np.array([k]))[0]:
+                y0, x0 = int(v) - 8, int(u) - 8
+                d = np.hypot(xx[y0:y0 + 17, x0:x0 + 17] - u, yy[y0:y0 + 17, x0:x0 + 17] - v)
+                img[y0:y0 + 17, x0:x0 + 17] += 120 * np.clip(4.5 - d, 0, 1)
+            img += rng.normal(0, 2, img.shape)
+            return np.clip(img, 0, 255).astype(np.uint8)
+
+        cycle = [render(k) for k in range(min(PERIOD, n_frames))] if fast else None
+        with av.open(str(folder / f"{view}.mp4"), "w") as out:
+            vs = out.add_stream("libx264", rate=50,
+                                options={"preset": "ultrafast"} if fast else {})
+            vs.width, vs.height, vs.pix_fmt = w, h, "yuv420p"
+            vs.codec_context.gop_size = 12
+            vs.codec_context.max_b_frames = 0 if fast else 2
             for k in range(n_frames):
-                img = skin.copy()
-                for u, v in paths[k]:
-                    y0, x0 = int(v) - 8, int(u) - 8
-                    d = np.hypot(xx[y0:y0 + 17, x0:x0 + 17] - u, yy[y0:y0 + 17, x0:x0 + 17] - v)
-                    img[y0:y0 + 17, x0:x0 + 17] += 120 * np.clip(4.5 - d, 0, 1)
-                img += rng.normal(0, 2, img.shape)
-                yield np.clip(img, 0, 255).astype(np.uint8)
-
-        write_video(folder / f"{view}.mp4", frames(), codec="libx264")
-        labels[view] = {f"M{j}": [float(x) for x in paths[0, j]] for j in range(20)}
+                img = cycle[k % PERIOD] if fast else render(k)
+                frame = av.VideoFrame.from_ndarray(np.repeat(img[:, :, None], 3, axis=2),
+                                                   format="rgb24")
+                for packet in vs.encode(frame):
+                    out.mux(packet)
+            for packet in vs.encode():
+                out.mux(packet)
+        labels[view] = {f"M{j}": [float(x) for x in paths(np.zeros(1))[0, j]]
+                        for j in range(20)}
     (folder / "labels.json").write_text(json.dumps(labels))
     helmet = {"units": "mm", "points": {f"R{i}": [float(i), float(i % 4), float(i % 3)]
                                         for i in range(1, 16)}}
@@ -69,8 +113,16 @@ def synthetic_session(folder: Path, n_frames: int) -> Path:
     return folder
 
 
+def load_average() -> str:
+    """The 1-minute load average and the CPUs, as text."""
+    try:
+        return f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    except OSError:
+        return "load average unknown"
+
+
 def main() -> None:
-    from analysis.capture.session_tracking import track_session
+    from analysis.capture.session_tracking import load_tracking_settings, track_session
     from analysis.session.manifest import load_session
     from analysis.session.stereo import StereoMedia
     from analysis.session.store import open_store
@@ -81,14 +133,16 @@ def main() -> None:
     ap.add_argument("--corpus", default="papa,tite,lhalhe", help="words of the simulation")
     ap.add_argument("--synthetic", action="store_true")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--harmonics", type=int, default=None,
+                    help="track with this centroid_harmonics (default: the settings')")
     ap.add_argument("--memory", action="store_true", help="peak memory against the length")
-    ap.add_argument("--lengths", default="500,1000,2000", help="frames per view of --memory")
-    ap.add_argument("--measure-one", metavar="FOLDER", help=argparse.SUPPRESS)
+    ap.add_argument("--minutes", default="5,15,30",
+                    help="lengths of --memory, minutes at 50 frames/s")
+    ap.add_argument("--size", default="160x128", help="frame size of --memory, WxH")
     args = ap.parse_args()
-    if args.measure_one:
-        return measure_one(Path(args.measure_one))
     if args.memory:
-        return memory([int(n) for n in args.lengths.split(",")])
+        w, h = (int(x) for x in args.size.lower().split("x"))
+        return memory([float(m) for m in args.minutes.split(",")], (w, h))
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -102,6 +156,12 @@ def main() -> None:
     session = load_session(folder)
     with StereoMedia(session) as media:
         n = sum(media.frame_range(v)[1] - media.frame_range(v)[0] for v in media.views)
+    with open_store(session) as store:
+        settings = load_tracking_settings(store)
+    if args.harmonics is not None:
+        from dataclasses import replace
+        settings = replace(settings, detection=replace(settings.detection,
+                                                       centroid_harmonics=args.harmonics))
 
     def decode() -> None:
         with StereoMedia(session) as media:
@@ -117,102 +177,105 @@ def main() -> None:
 
     def track() -> None:
         with open_store(session) as store:
-            track_session(session, store, opencv_threads=1)
+            track_session(session, store, settings=settings, opencv_threads=1, resume=False)
 
+    track()                                     # imports and caches warm, not timed
     best: dict[str, float] = {}
     cpu: dict[str, float] = {}
-    ratios = []
+    ratios, cpu_ratios, loads = [], [], []
     for _ in range(args.repeat):  # interleaved, so both see the same machine load
-        pair = {}
+        pair, pair_cpu = {}, {}
         for name, fn in (("decode", decode), ("decode2", decode_parallel), ("track", track)):
             t0, c0 = time.perf_counter(), time.process_time()
             fn()
             pair[name] = time.perf_counter() - t0
-            cpu[name] = min(cpu.get(name, np.inf), time.process_time() - c0)
+            pair_cpu[name] = time.process_time() - c0
+            cpu[name] = min(cpu.get(name, np.inf), pair_cpu[name])
             best[name] = min(best.get(name, np.inf), pair[name])
         ratios.append(pair["track"] / pair["decode"])
+        cpu_ratios.append(pair_cpu["track"] / pair_cpu["decode"])
+        loads.append(os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan"))
+    harm = settings.detection.centroid_harmonics
+    print(f"{folder.name}: {n} frames (both views), centroid_harmonics={harm}, "
+          f"{args.repeat} interleaved runs, load average {min(loads):.1f}-{max(loads):.1f} "
+          f"on {os.cpu_count()} CPUs")
     for name, sec in best.items():
         print(f"{name:7s} {sec:7.3f} s  {1000 * sec / n:6.2f} ms/frame wall, "
-              f"{1000 * cpu[name] / n:6.2f} ms/frame CPU  ({n} frames, both views)")
-    print(f"CPU ratio track/decode = {cpu['track'] / cpu['decode']:.2f}")
-    print(f"ratio track/decode = {best['track'] / best['decode']:.2f} (best times), "
+              f"{1000 * cpu[name] / n:6.2f} ms/frame CPU (best)")
+    print(f"RATIO track/decode, wall: {best['track'] / best['decode']:.2f} (best times), "
           f"{np.median(ratios):.2f} (median of {len(ratios)} interleaved pairs)  (target <= 1.5)")
+    print(f"RATIO track/decode, CPU:  {cpu['track'] / cpu['decode']:.2f} (best times), "
+          f"{np.median(cpu_ratios):.2f} (median of pairs)")
     print(f"ratio track/decode2 (decode-only baseline also running the views in parallel) = "
-          f"{best['track'] / best['decode2']:.2f} (best times)")
-    stages(session, n)
+          f"{best['track'] / best['decode2']:.2f} (best wall times)")
+    stages(session, n, settings)
     if tmp is not None:
         tmp.cleanup()
 
 
-def measure_one(folder: Path) -> None:
-    """Track `folder` in this process; print JSON: RSS before, peak RSS after (MB), seconds."""
-    import json
-    import resource
-
-    from analysis.capture.session_tracking import track_session
-    from analysis.session.manifest import load_session
-    from analysis.session.store import open_store
-
-    session = load_session(folder)
-    with open_store(session) as store:
-        before = _rss_mb()
-        t0 = time.perf_counter()
-        track_session(session, store, opencv_threads=1)
-        sec = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"before_mb": before, "peak_mb": after, "seconds": sec}))
-
-
-def _rss_mb() -> float:
-    """Resident memory now (MB; Linux), else the peak so far."""
-    import resource
-
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def memory(lengths: list[int]) -> None:
-    """Peak memory of tracking synthetic sessions of `lengths` frames, each in a fresh process."""
-    import json
+def run_measured(cmd: list[str]) -> dict:
+    """Run `cmd`; its peak resident memory (MB), CPU and wall seconds, and its output."""
     import subprocess
 
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile("w+") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        log.seek(0)
+        out = log.read()
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{out}")
+    scale = 1024 * 1024 if sys.platform == "darwin" else 1024
+    return {"peak_mb": usage.ru_maxrss / scale, "cpu": usage.ru_utime + usage.ru_stime,
+            "wall": time.perf_counter() - t0, "out": out}
+
+
+def memory(minutes: list[float], size: tuple[int, int]) -> None:
+    """Peak memory of ``visemes track`` on synthetic sessions of `minutes`, each in a
+    fresh process (and a fresh folder)."""
+    visemes = str(Path(sys.executable).with_name("visemes"))
+    print(f"peak memory of `visemes track` (both views), frames {size[0]}x{size[1]}, "
+          f"{load_average()}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in lengths:
+        for m in minutes:
+            n = int(round(m * 60 * 50))
             folder = Path(tmp) / f"s{n}"
             folder.mkdir()
-            synthetic_session(folder, n)
-            out = subprocess.run([sys.executable, __file__, "--measure-one", str(folder)],
-                                 capture_output=True, text=True, check=True).stdout
-            got = json.loads(out.strip().splitlines()[-1])
-            rows.append((n, got["before_mb"], got["peak_mb"], got["seconds"]))
-            print(f"{n:7d} frames/view: peak RSS {got['peak_mb']:7.1f} MB (before tracking "
-                  f"{got['before_mb']:6.1f} MB; tracking {got['peak_mb'] - got['before_mb']:6.1f} MB)"
-                  f"  {got['seconds']:6.1f} s")
+            t0 = time.perf_counter()
+            synthetic_session(folder, n, size=size, fast=True)
+            made = time.perf_counter() - t0
+            got = run_measured([visemes, "track", str(folder), "--quiet"])
+            cpu = got["cpu"]
+            rows.append((n, got["peak_mb"]))
+            print(f"{m:6.1f} min ({n:7d} frames/view): peak RSS {got['peak_mb']:7.1f} MB, "
+                  f"CPU {cpu:6.1f} s, wall {got['wall']:6.1f} s (written in {made:.0f} s; "
+                  f"{load_average()})", flush=True)
+            for p in folder.iterdir():
+                p.unlink()
+            folder.rmdir()
     n = np.array([r[0] for r in rows], float)
-    peak = np.array([r[2] for r in rows], float)
+    peak = np.array([r[1] for r in rows], float)
     slope, icept = np.polyfit(n, peak, 1) if n.size > 1 else (0.0, peak[0])
     hour = 3600 * 50
-    print(f"growth {1024 * slope:.2f} KB per frame (both views); 1 hour at 50 frames/s "
-          f"({hour} frames/view): about {icept + slope * hour:.0f} MB (target < 1024 MB)")
+    print(f"growth {1024 * slope:.3f} KB per frame (both views), {icept:.0f} MB at length 0; "
+          f"1 hour at 50 frames/s ({hour} frames/view): about {icept + slope * hour:.0f} MB "
+          f"(target < 1024 MB)")
 
 
-def stages(session, n: int) -> None:
-    """CPU per frame of each step of the tracking of both views, against decoding."""
+def stages(session, n: int, s) -> None:
+    """CPU per frame of each step of the tracking of both views (settings `s`), against
+    decoding."""
     from analysis.capture import detect as D
-    from analysis.capture.session_tracking import load_tracking_settings
+    from analysis.capture.session_tracking import gates_for_rate
     from analysis.capture.tracking import detection_region, link_and_fill
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia
     from analysis.session.store import open_store
 
+    s = gates_for_rate(s, session.fps)
     with open_store(session) as store:
-        s = load_tracking_settings(store)
         labels = load_labels(session, store)
     markers = tuple(session.markers)
     ref3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)

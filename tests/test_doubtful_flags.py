@@ -182,3 +182,30 @@ def test_before_calibration_one_view_checks_flag_a_jump_and_its_fills_only():
     bad = doubtful_in_one_view(left, fl)
     assert np.flatnonzero(bad[:, P2B]).tolist() == [80, 81, 82, 83, 84, 85]
     assert not bad[50, P2]
+
+
+def test_sparse_sightings_among_fills_are_doubtful_a_marker_coming_into_view_is_not():
+    from analysis.capture.plausible import sparse_sightings
+
+    # hidden from frame 8 on but for sightings 5 and 2 frames apart (a glint in its place),
+    # each a frame or two from the next: brief_sightings cannot see them
+    seen = np.zeros((30, 2), bool)
+    seen[:8, 0] = True
+    seen[[14, 19, 21], 0] = True
+    seen[12:, 1] = True                              # comes into view at frame 12, stays
+    assert not brief_sightings(seen)[[19, 21], 0].any()
+    assert np.flatnonzero(sparse_sightings(seen)[:, 0]).tolist() == [14, 19, 21]
+    assert not sparse_sightings(seen)[:, 1].any()
+    # in the stereo check, one view's sightings are doubtful there, the other view's not
+    rig, group = _rig()
+    world, helmet = _speech(60)
+    uv, flags = _views(rig, world)
+    gone = np.ones(60, bool)
+    gone[[14, 19, 21]] = False
+    gone[:8] = False
+    uv["left"][gone, P2B] = np.nan
+    flags["left"][gone, P2B] = MISSING
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert _doubt(check, "left")[[14, 19, 21], P2B].all()
+    assert not _doubt(check, "left")[:8, P2B].any()
+    assert not _doubt(check, "right")[:, P2B].any()

@@ -8,7 +8,7 @@ marker than a real position: the window warns and asks to confirm
 The tracker's positions in one view are doubtful, with no calibration needed
 (:func:`doubtful_in_one_view`), when the track steps away from its path and back
 (:func:`excursions`), when a flickering marker is sighted briefly between gaps
-(:func:`brief_sightings`) or matched ambiguously on its return from a gap
+(:func:`brief_sightings`) or now and then among fills and gaps (:func:`sparse_sightings`) or matched ambiguously on its return from a gap
 (:func:`uncertain_returns`), and when a fill bends away from the line between its ends
 (:func:`bent_fills`) or was interpolated from a doubtful position
 (:func:`fills_from_doubtful`). The stereo check (:mod:`analysis.capture.stereo_check`)
@@ -192,6 +192,45 @@ def _gap_before(observed: np.ndarray) -> np.ndarray:
     seen_at = np.maximum.accumulate(np.where(observed, frames, -1), axis=0)
     prev = np.vstack([np.full((1, observed.shape[1]), -1), seen_at[:-1]])
     return frames - prev - 1
+
+
+#: An observation with at most SPARSE_MOST observations (itself included) among the
+#: SPARSE_WINDOW frames centred on it is a sparse sighting (on the simulated tuning scenes,
+#: 2 caught every wrong one there was at 20 more false flags in 190,000 positions; 3 at 46).
+SPARSE_WINDOW = 9
+SPARSE_MOST = 2
+
+
+def sparse_sightings(observed: np.ndarray, *, window: int = SPARSE_WINDOW,
+                     most: int = SPARSE_MOST) -> np.ndarray:
+    """Observations with at most `most` observations (themselves included) among the
+    `window` frames centred on them: a marker found now and then among fills and gaps
+    (a hidden dot whose place a glint or the lip's edge takes from time to time), which
+    :func:`brief_sightings` misses when the sightings are a frame or two apart.
+
+    Parameters
+    ----------
+    observed : (n_frames, n_markers) bool ndarray
+    window, most : int
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+
+    Examples
+    --------
+    >>> seen = np.array([1, 1, 1, 1, 0, 0, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0], bool)[:, None]
+    >>> np.flatnonzero(sparse_sightings(seen)[:, 0]).tolist()
+    [8, 10]
+    """
+    observed = np.asarray(observed, bool)
+    n = observed.shape[0]
+    half = window // 2
+    c = np.zeros((n + 1,) + observed.shape[1:], np.int64)
+    np.cumsum(observed, axis=0, out=c[1:])
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    return observed & ((c[hi] - c[lo]) <= most)
 
 
 def frames_to_nearest(observed: np.ndarray) -> np.ndarray:
@@ -379,6 +418,7 @@ def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
     observed = have & ((flags & (MISSING | FILLED)) == 0)
     filled = have & ((flags & FILLED) != 0)
     bad = excursions(uv, observed) | brief_sightings(observed) | bent_fills(uv, filled)
+    bad |= sparse_sightings(observed)
     bad |= uncertain_returns(observed, (flags & UNCERTAIN) != 0)
     bad |= fills_from_doubtful(filled, bad & observed)
     return bad & have & ((flags & MANUAL) == 0)

@@ -44,7 +44,7 @@ from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.plausible import (bent_fills, brief_sightings, excursions,
                                         fills_from_doubtful, running_nanmedian,
-                                        uncertain_returns)
+                                        sparse_sightings, uncertain_returns)
 from analysis.capture.triangulation import triangulate_with_residuals
 from analysis.markers import (DOUBTFUL, FACE_MARKERS, FILLED, MANUAL, MISSING,
                               REFERENCE_POINTS, UNCERTAIN)
@@ -90,12 +90,17 @@ class StereoCheckSettings:
         (:mod:`analysis.capture.face_relations`, learnt from the session's consistent
         frames) than ``max(face_floor_mm, face_factor * the model's typical error)``,
         converted to pixels at the marker's depth.
-    confirm_frames : int
-        A detection taken by a re-find or re-link more than this many frames (at 50
+    confirm_frames, confirm_run, confirm_residual
+        A detection taken by a re-find or re-link more than `confirm_frames` frames (at 50
         frames/s, scaled with the frame rate) from the view's own measured positions of
-        the marker is kept but doubtful: nothing in that view confirms it is the marker's
-        dot (on the simulated tuning scenes, such re-finds were a tooth or a glint where
-        the view cannot see the marker; the right ones were within 2 frames of the track).
+        the marker is kept but doubtful, unless it is in a run of such re-finds at least
+        `confirm_run` frames long (at 50 frames/s) whose median stereo residual is at most
+        `confirm_residual` times the session's typical (the median over the face markers'
+        consistent positions): nothing in that view confirms it is the marker's dot. On
+        the simulated tuning scenes the re-finds far from the track where a view cannot
+        see P2b were a tooth or a glint, alone or in runs of 1-11 frames with residuals
+        4-20 times the typical; the right ones were within 2 frames of the track, or in
+        runs of 16-116 frames (P4 lost by the 2D tracker) at 1.3-1.5 times the typical.
     """
 
     max_residual_px: float = setting(2.0, above=0, unit="px", label="largest stereo residual")
@@ -113,6 +118,10 @@ class StereoCheckSettings:
     face_floor_mm: float = setting(3.0, above=0, unit="mm", label="least face model tolerance")
     confirm_frames: int = setting(10, low=0, unit="frames",
                                   label="re-finds confirmed by the view's own track within")
+    confirm_run: int = setting(5, low=1, unit="frames",
+                               label="shortest run of re-finds that confirms itself")
+    confirm_residual: float = setting(4.0, above=0,
+                                      label="re-find run's residual, times the typical")
 
     def __post_init__(self) -> None:
         validate(self, "stereo check setting")
@@ -138,7 +147,8 @@ class StereoCheck:
         Marker-frames failing each check (``residual``, ``rigid``, ``on_helmet_dot``, ``face_model``,
         ``jump``, ``speed``, ``region``, ``lips_crossed``, ``excursion``: a step away from
         the track's path and back, ``brief``: a sighting of a
-        flickering marker or an ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
+        flickering marker (brief between gaps, or sparse among fills and gaps) or an
+        ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
         :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
         the view's own track, see ``confirm_frames``).
@@ -212,6 +222,35 @@ def _far_from_own(own: np.ndarray, fps: float, frames: int) -> np.ndarray:
 
     limit = max(1, int(round(frames * float(fps) / NOMINAL_FPS))) if frames > 0 else 0
     return np.stack([frames_to_nearest(o) > limit for o in own])
+
+
+def _unconfirmed(far: np.ndarray, res: np.ndarray, typical: np.ndarray, fps: float,
+                 s: StereoCheckSettings) -> np.ndarray:
+    """Of the re-found positions `far` ``(n_views, n_frames, n_markers)`` from their view's
+    own track, those not confirmed: in a run shorter than ``confirm_run`` frames (at 50
+    frames/s), or whose median stereo residual `res` is above ``confirm_residual`` times the
+    median of the `typical` residuals (the session's consistent face positions)."""
+    out = np.zeros_like(far)
+    if not far.any():
+        return out
+    shortest = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
+    typical = typical[np.isfinite(typical)]
+    limit = s.confirm_residual * float(np.median(typical)) if typical.size else 0.0
+    for k in range(far.shape[0]):
+        runs, count = label(far[k], structure=np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0]]))
+        if count == 0:
+            continue
+        lab = runs[far[k]]
+        length = np.bincount(lab, minlength=count + 1)
+        r = np.nan_to_num(res[far[k]], nan=np.inf)
+        order = np.lexsort((r, lab))                 # by run, then residual
+        start = np.concatenate([[0], np.cumsum(length[1:])])[:-1]
+        median = np.full(count + 1, np.inf)
+        median[1:] = r[order][start + (length[1:] - 1) // 2]
+        ok = (length >= shortest) & (median <= limit)
+        ok[0] = True
+        out[k] = far[k] & ~ok[runs]
+    return out
 
 
 def _jumps(hf: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
@@ -588,8 +627,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     refound[v] += 1
         world, res = reproject_residuals(group, obs)
     if took.any():
-        far = _far_from_own(own, fps, s.confirm_frames)
-        unconfirmed = took & far
+        unconfirmed = _unconfirmed(took & _far_from_own(own, fps, s.confirm_frames), res,
+                                   res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]]
+                                   if face else res[:0], fps, s)
         reasons["unconfirmed"] = int(unconfirmed.any(axis=0).sum())
         bad |= unconfirmed
 
@@ -608,7 +648,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     bad |= exc
     # a marker that flickers: a brief sighting between gaps, or an ambiguous match on its
     # return from a gap, cannot be confirmed
-    brief = np.stack([brief_sightings(observed[k]) |
+    brief = np.stack([brief_sightings(observed[k]) | sparse_sightings(observed[k]) |
                       uncertain_returns(observed[k], (out_fl[v] & UNCERTAIN) != 0)
                       for k, v in enumerate(views)])
     reasons["brief"] = int((brief & ~bad).any(axis=0).sum())

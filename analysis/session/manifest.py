@@ -159,6 +159,20 @@ def _check_type(path: Path, key: str, value: Any, types: tuple[type, ...], what:
         _fail(path, f"key '{key}' holds a NUL character, which no file name has")
 
 
+def _named_file(path: Path, folder: Path, key: str, value: str) -> tuple[Path, bool]:
+    """The file `value` names relative to `folder`, and whether it is one.
+
+    A name the system cannot look up (too long, say) is the manifest's error, not an OSError.
+    """
+    try:
+        named = (folder / value).resolve()
+        return named, named.is_file()
+    except OSError as exc:
+        _fail(path, f"key '{key}' is not a usable file name ({exc.strerror or exc}): "
+                    f"{_shown(value)}")
+        raise                                   # unreachable: _fail raises
+
+
 def _shown(value: Any, limit: int = 80) -> str:
     """`value`'s repr, cut to `limit` characters (a message stays one readable line)."""
     text = repr(value)
@@ -299,8 +313,8 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
         _check_type(path, f"cameras.{name}.video", cam["video"], (str,), "a path string")
         start = cam.get("start_frame", 0)
         _check_type(path, f"cameras.{name}.start_frame", start, (int,), "an integer")
-        video = (folder / cam["video"]).resolve()
-        if not video.is_file():
+        video, found = _named_file(path, folder, f"cameras.{name}.video", cam["video"])
+        if not found:
             if missing_video_ok:
                 missing[name] = dict(cam)
                 continue
@@ -316,11 +330,11 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
     audio = None
     if data.get("audio") is not None:
         _check_type(path, "audio", data["audio"], (str,), "a path string")
-        audio = (folder / data["audio"]).resolve()
-        if not audio.is_file():
+        audio, found = _named_file(path, folder, "audio", data["audio"])
+        if not found:
             _fail(path, f"audio file not found: {data['audio']}")
     _check_type(path, "helmet", data["helmet"], (str,), "a path string")
-    helmet_path = (folder / data["helmet"]).resolve()
+    helmet_path, _ = _named_file(path, folder, "helmet", data["helmet"])
     helmet = load_helmet(helmet_path)
     markers = data.get("markers", list(DEFAULT_MARKERS))
     if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):

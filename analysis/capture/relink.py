@@ -31,9 +31,10 @@ def helmet_projections(uv: np.ndarray, reference3d: np.ndarray, *, min_points: i
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Each helmet point's projection in the frames with enough tracked helmet points.
 
-    A projection matrix is fitted per frame (DLT) to the tracked helmet points, refitted
-    without the one farthest from the first fit when it is more than `outlier_px` off, so
-    that one wrong point does not move the others' projections.
+    A projection matrix is fitted per frame (DLT) to the tracked helmet points; where a
+    point is more than `outlier_px` off that fit, it is refitted without each point in
+    turn and the fit that leaves out the point whose absence fits the others best is
+    kept, so that one wrong point does not move the others' projections.
 
     Parameters
     ----------
@@ -76,17 +77,32 @@ def helmet_projections(uv: np.ndarray, reference3d: np.ndarray, *, min_points: i
         h = np.einsum("fij,nj->fni", batched_dlt(X, x, mask), Xh)
         with np.errstate(all="ignore"):
             p = h[..., :2] / h[..., 2:3]
-            err = np.where(have[frames], np.linalg.norm(p - x, axis=2), np.nan)
+            err = np.where(mask, np.linalg.norm(p - x, axis=2), np.nan)
         return p, err
 
     p, err = project(use)
-    worst = np.nanargmax(np.where(np.isfinite(err), err, -1.0), axis=1)
-    out = err[np.arange(frames.size), worst] > outlier_px
-    if out.any():
-        use = use.copy()
-        use[np.flatnonzero(out), worst[out]] = False
-        p2, err2 = project(use)
-        p[out], err[out] = p2[out], err2[out]
+    worst = np.where(np.isfinite(err), err, -1.0).max(axis=1)
+    out = np.flatnonzero(worst > outlier_px)
+    if out.size:
+        # the fit leaving out the point whose absence fits the others best
+        x_all, have_all = x, have[frames]
+        x, sub = x_all[out], have_all[out]
+        best = np.full(out.size, np.inf)
+        best_p, best_err = p[out].copy(), err[out].copy()
+        best_use = use[out].copy()
+        for i in np.flatnonzero(sub.any(axis=0)):
+            mask = sub.copy()
+            mask[:, i] = False
+            h = np.einsum("fij,nj->fni", batched_dlt(X, x, mask), Xh)
+            with np.errstate(all="ignore"):
+                pi = h[..., :2] / h[..., 2:3]
+                ei = np.where(sub, np.linalg.norm(pi - x, axis=2), np.nan)
+                score = np.sqrt(np.nanmean(np.where(mask, ei, np.nan) ** 2, axis=1))
+            better = sub[:, i] & (score < best)
+            best[better] = score[better]
+            best_p[better], best_err[better], best_use[better] = pi[better], ei[better], mask[better]
+        p[out], err[out], use[out] = best_p, best_err, best_use
+        x = x_all
     with np.errstate(all="ignore"):
         rms = np.sqrt(np.nanmean(np.where(use, err, np.nan) ** 2, axis=1))
     good = np.isfinite(rms) & (rms <= max_rms)

@@ -85,6 +85,9 @@ class TrackingSettings:
         `gate` does).
     gate_memory : int
         Frames over which a prediction error's weight in the own gate falls by e.
+    gate_prior_frames : int
+        Before a marker has shown its motion, its own gate is the whole `gate`; that
+        prior's weight falls by e every this many frames the marker is matched in.
     """
 
     detection: DetectionSettings = setting(factory=DetectionSettings)
@@ -97,9 +100,10 @@ class TrackingSettings:
     persist_radius: float = setting(3.0, low=0, unit="px", label="persist radius")
     roi_margin: float | None = setting(80.0, low=0, unit="px", label="region margin")
     ambiguity: float = setting(1.5, low=0, label="ambiguity factor")
-    gate_margin: float = setting(2.0, above=0, label="own gate margin")
+    gate_margin: float = setting(3.0, above=0, label="own gate margin")
     min_gate_share: float = setting(0.375, above=0, high=1, label="smallest own gate, share of the gate")
     gate_memory: int = setting(250, low=1, unit="frames", label="own gate memory")
+    gate_prior_frames: int = setting(40, low=1, unit="frames", label="own gate prior")
     prefetch: int = setting(4, low=0, unit="frames", label="frames decoded ahead")
 
     def __post_init__(self) -> None:
@@ -351,15 +355,19 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     vel = np.zeros((m, 2))
     miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
     unclaimed = np.zeros((0, 2))
-    # each marker's own gate: its largest recent prediction error (fading), with a margin
+    # each marker's own gate: its largest recent prediction error (fading), with a margin,
+    # and the whole gate until the marker has been followed for a while
     keep = np.exp(-1.0 / max(settings.gate_memory, 1))
-    own = np.full(m, settings.gate / max(settings.gate_margin, 1e-9))
+    own = np.zeros(m)
+    prior = settings.gate / max(settings.gate_margin, 1e-9)
+    matched = np.zeros(m)               # frames each marker has been matched in
     for row in order[1:]:
         d = dets[row]
         step = miss + 1
         coast = np.minimum(step, settings.max_coast + 1)
         pred = last + vel * coast[:, None]
-        base = np.clip(settings.gate_margin * own, settings.min_gate_share * settings.gate,
+        scale = np.maximum(own, prior * np.exp(-matched / settings.gate_prior_frames))
+        base = np.clip(settings.gate_margin * scale, settings.min_gate_share * settings.gate,
                        settings.gate)
         gate = np.minimum(base + settings.gate_growth * np.minimum(miss, 10 ** 3),
                           settings.max_gate)
@@ -395,7 +403,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             if unclaimed.shape[0] and np.any(miss[active] > 0):
                 seen = np.linalg.norm(d[cand, None, :] - unclaimed[None, :, :],
                                       axis=2).min(axis=1) <= settings.persist_radius
-                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > base[active, None])
+                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > settings.gate)
                 cost[block] = _BIG
             # Leaving a marker unmatched costs the same for every marker, so when two
             # markers compete for one dot the nearer prediction wins.
@@ -408,8 +416,10 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             new = d[k]
             tracked = miss[j] == 0
             own[j[tracked]] = np.maximum(own[j[tracked]], dist[r[tracked], c[tracked]])
-            coasting = (miss[j] <= settings.max_coast)[:, None]
-            vel[j] = np.where(coasting, (new - last[j]) / step[j][:, None], 0.0)
+            matched[j] += 1
+            # a velocity only from consecutive frames: a return from a gap is held still,
+            # so that a wrong return cannot carry the marker off at a wrong velocity
+            vel[j] = np.where(tracked[:, None], new - last[j], 0.0)
             last[j] = new
             miss[j] = 0
             uv[row, j] = new

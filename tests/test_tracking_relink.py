@@ -1,0 +1,97 @@
+"""The linker after a lost dot: own gates, and identities checked against the helmet."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.capture.relink import helmet_projections, unlink_off_the_helmet
+from analysis.capture.tracking import TrackingSettings, link, link_and_fill
+from analysis.markers import TRACK_FLAGS
+
+MISSING, FILLED = TRACK_FLAGS["missing"], TRACK_FLAGS["filled"]
+GATES_25FPS = dict(gate=16.0, gate_growth=4.0, max_gate=40.0)   # gates_for_rate at 25 fps
+
+
+def _slow_paths(n: int) -> np.ndarray:
+    """Two dots moving as a lip corner at rest does (under 0.4 px a frame)."""
+    t = np.arange(n, dtype=float)
+    a = np.column_stack([100 + 3 * np.sin(2 * np.pi * t / 50), 100 + 2 * np.cos(2 * np.pi * t / 70)])
+    return np.stack([a, a + [80.0, 5.0]], axis=1)
+
+
+def test_a_marker_whose_dot_is_lost_does_not_take_a_glint_in_the_gate():
+    # marker 0's dot goes undetected in frame 260 and a glint shows 10 px away, well
+    # inside the 25 fps gate (16 px) but far beyond anything the marker's motion did
+    paths = _slow_paths(300)
+    glint = paths[260, 0] + [7.0, 7.0]
+    dets = [p.copy() for p in paths]
+    dets[260] = np.vstack([glint, paths[260, 1]])
+    s = TrackingSettings(**GATES_25FPS)
+    uv, flags = link(dets, paths[0], s)
+    assert flags[260, 0] == MISSING and np.isnan(uv[260, 0, 0])
+    ok = np.ones(300, bool)
+    ok[260] = False
+    assert np.abs(uv[ok] - paths[ok]).max() < 1e-9                   # every other frame its own dot
+    uv, flags = link_and_fill(dets, paths[0], s)
+    assert flags[260, 0] == FILLED and np.linalg.norm(uv[260, 0] - paths[260, 0]) < 0.5
+
+
+def test_a_marker_whose_motion_was_jerky_keeps_a_wide_gate():
+    # a marker whose predictions missed by 10 px (a jerky lip) keeps the gate that needs
+    # for a while after: a 12 px jump 50 frames after it came to rest is still its own dot
+    n = 300
+    a = np.tile([200.0, 100.0], (n, 1))
+    a[:200:2, 0] += 5.0                                          # zig-zag, then at rest
+    a[250:] += [0.0, 12.0]                                       # a sudden drop
+    dets = [p[None].copy() for p in a]
+    uv, flags = link(dets, a[:1], TrackingSettings(**GATES_25FPS))
+    assert np.all(flags[:, 0] == 0) and np.abs(uv[:, 0] - a).max() < 1e-9
+
+
+def _helmet(n: int):
+    """Twelve helmet points seen by a camera 1 m away while the head turns a little."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-60, 60, (12, 3))
+    f, c = 1800.0, np.array([320.0, 240.0])
+    uv = np.empty((n, 12, 2))
+    for k in range(n):
+        a = 0.004 * k
+        R = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        Y = X @ R.T + [0.3 * k, 0.0, 1000.0]
+        uv[k] = f * Y[:, :2] / Y[:, 2:3] + c
+    return X, uv
+
+
+def test_helmet_projection_ignores_one_wrong_point():
+    X, truth = _helmet(30)
+    uv = truth.copy()
+    uv[:, 4] += [9.0, -6.0]                                      # point 4 on another dot
+    proj, kept = helmet_projections(uv, X)
+    assert np.abs(proj - truth).max() < 0.05
+    assert not kept[:, 4].any() and kept[:, np.arange(12) != 4].all()
+
+
+def test_unlink_off_the_helmet():
+    n = 40
+    X, helmet = _helmet(n)
+    face = np.full((n, 3, 2), np.nan)
+    # face marker 0 lost its dot and took helmet point 9's (hidden to the tracker then)
+    face[10:20, 0] = helmet[10:20, 9]
+    # face marker 1 passes over the spot of helmet point 9 during a long run of its own
+    face[:, 1] = helmet[:, 9] + np.linspace(-30, 30, n)[:, None] * [1.0, 0.0]
+    # face marker 2 sits where helmet point 8 projects, but 8 is never seen in this view
+    face[:, 2] = helmet[:, 8]
+    uv = np.concatenate([helmet, face], axis=1)
+    uv[5:25, 9] = np.nan                                         # helmet point 9 lost
+    uv[30:35, 9] += [8.0, 3.0]                                   # then on a wrong dot
+    uv[:, 8] = np.nan
+    flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
+    ref = np.vstack([X, np.full((3, 3), np.nan)])
+    out, fl, n_unlinked = unlink_off_the_helmet(uv, flags, ref)
+    assert np.all(np.isnan(out[10:20, 12])) and np.all(fl[10:20, 12] == MISSING)
+    assert np.all(np.isnan(out[30:35, 9])) and np.all(fl[30:35, 9] == MISSING)
+    assert np.isfinite(out[:, 13, 0]).all() and np.isfinite(out[:, 14, 0]).all()
+    keep = np.ones(uv.shape[:2], bool)
+    keep[10:20, 12] = keep[30:35, 9] = False
+    assert np.array_equal(out[keep], uv[keep], equal_nan=True) and n_unlinked == 15
+    assert np.isfinite(uv[10:20, 12, 0]).all()                  # the input is left alone

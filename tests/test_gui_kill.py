@@ -24,6 +24,11 @@ SCRIPT = textwrap.dedent("""
     win.show()
     assert win.open_session(sys.argv[1])
     win.frames.set_frame(2)
+    deadline = time.monotonic() + 60  # its pictures are decoded off the GUI thread
+    while (win.view.waiting is not None or win.view.shown_frame != 2) \
+            and time.monotonic() < deadline:
+        app.processEvents()
+        time.sleep(0.005)
     win.view.pointMoved.emit("left", "tracks", "P1", 21.5, 30.25)   # as a drag ends
     win.ctx.label_tool.arm("tracking", "P2")
     win.view.clicked.emit("right", 40.0, 12.0)                        # as a click

@@ -594,7 +594,13 @@ def workflow_state(session_model) -> dict[str, tuple[str, str]]:
     out["segment"] = (("done", f"{sum(1 for p in seg.get('phones', []) if str(p[2]).strip())} "
                        "phones") if seg else ("to do", "words and phones of the audio"))
     if seg and seg.get("confidence"):
-        out["correct segmentation"] = ("to do", "check the doubtful boundaries")
+        # a boundary a person moved has no confidence any more (it is keyed by time), so
+        # the doubtful ones left are those nobody has corrected yet
+        n = len(segmentation_from_dict(seg, 0.0).doubtful(doubtful_level()))
+        out["correct segmentation"] = (
+            ("to do", f"{n} doubtful boundar{'y' if n == 1 else 'ies'} to look at "
+                      "('Next doubtful' in the Segmentation panel)") if n
+            else ("done", "no doubtful boundary left"))
     else:
         out["correct segmentation"] = (("done", "") if seg else ("to do", "after segmenting"))
     targets = store.get_targets()

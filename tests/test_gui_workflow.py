@@ -127,3 +127,29 @@ def test_labels_of_labels_json_count_as_placed(qtbot, tmp_path, minimal_session)
                                                              "left": {"P1": [5.0, 5.0]}}))
     win = make_window(qtbot, tmp_path, minimal_session)
     assert win.panels["workflow"].states["label"] == ("done", "1 of 2 views labelled")
+
+
+def test_correct_segmentation_counts_the_doubtful_boundaries_left(qtbot, win):
+    """With the aligner's confidences stored, 'Correct the segmentation' is to do while
+    doubtful boundaries are left and done once each is corrected (moved in the editor)."""
+    flow, store, panel = win.panels["workflow"], win.session.store, win.panels["segmentation"]
+    seg = store.get_segmentation()
+    times = [p[1] for p in seg["phones"][:-1]]
+    # two doubtful boundaries (0.2, 0.3), the others sure
+    seg["confidence"] = [[t, 0.2 if k == 1 else 0.3 if k == 3 else 0.9]
+                         for k, t in enumerate(times)]
+    store.put_segmentation(seg)
+    win.session.results_changed("segmentation")
+    flow.refresh()
+    assert flow.states["correct segmentation"][0] == "to do"
+    assert flow.states["correct segmentation"][1].startswith("2 doubtful boundaries to look at")
+    for k, left in ((2, "1 doubtful boundary"), (4, None)):   # boundary k ends phone k - 1
+        t = panel.doc.segmentation.boundaries("phones")[k]
+        lo, hi = seg["phones"][k - 1][0], seg["phones"][k][1]
+        assert panel.move_boundary("phones", k, t + 0.25 * (hi - t) if hi > t else (lo + t) / 2)
+        flow.refresh()
+        if left:
+            assert flow.states["correct segmentation"][1].startswith(left)
+    assert flow.states["correct segmentation"] == ("done", "no doubtful boundary left")
+    win.undo_edit()
+    assert flow.state("correct segmentation") == "to do"

@@ -88,6 +88,13 @@ def test_export_menu_writes_what_exists_and_names_the_buttons(qtbot, win, tmp_pa
     assert "skipped calibration.json, markers2d.csv: no tracks (press 'Track both views'" in said
     assert "`visemes" not in said
     assert flow.state("export") == "done"
+    flow.refresh()
+    assert flow.state("export") == "done"      # kept while the results stay as exported
+    records = store.get_targets()
+    records[0]["target"] = [v + 1.0 for v in records[0]["target"]]
+    store.put_targets(records)
+    win.session.results_changed("targets")
+    assert flow.state("export") == "out of date"
 
 
 def test_messages_name_the_windows_buttons():

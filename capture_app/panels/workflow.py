@@ -50,6 +50,9 @@ class WorkflowPanel(QWidget):
         self.main = parent
         self.worker = None
         self.states: dict[str, tuple[str, str]] = {}
+        # the last export: (session folder, export folder, files written, the other steps'
+        # states then), so the checklist keeps it done until a result changes
+        self.exported: tuple[Path, Path, int, dict] | None = None
         lay = QVBoxLayout(self)
         lay.setContentsMargins(4, 4, 4, 4)
         grid = QGridLayout()
@@ -91,6 +94,7 @@ class WorkflowPanel(QWidget):
             try:
                 self.states = {"session": ("done", s.session.folder.name),
                                **backend.workflow_state(s)}
+                self.states["export"] = self._export_state(s.session.folder, self.states)
             except (ValueError, OSError) as exc:
                 self.states = {step: ("to do", "") for step, *_ in STEPS}
                 self.ctx.messages.exception(exc, "the checklist could not read the project")
@@ -101,6 +105,14 @@ class WorkflowPanel(QWidget):
                 + (f" — {detail}" if detail else ""))
             self.state_labels[step].setToolTip(f"{state}: {detail}" if detail else state)
             self.buttons[step].setEnabled(step == "session" or s.is_open)
+
+    def _export_state(self, session_folder: Path, states: dict) -> tuple[str, str]:
+        if self.exported is None or self.exported[0] != session_folder:
+            return states["export"]
+        _, folder, n, then = self.exported
+        now = {k: v for k, v in states.items() if k != "export"}
+        return (("done", f"{n} files in {folder.name}") if now == then else
+                ("out of date", f"the results changed since the export into {folder.name}"))
 
     def state(self, step: str) -> str:
         """``"done"``, ``"out of date"`` or ``"to do"``."""
@@ -187,16 +199,25 @@ class WorkflowPanel(QWidget):
                                                       str(s.session.folder / "export"))
             if not folder:
                 return None
+        into = Path(folder)
         self.worker = self.ctx.run_job("export", backend.export_all, s.session, s.store,
-                                       str(folder), on_result=self._exported,
+                                       str(folder),
+                                       on_result=lambda r: self._exported(r, into),
                                        on_finished=self._finished)
         return self.worker
 
-    def _exported(self, result) -> None:
+    def _exported(self, result, folder: Path) -> None:
         written, skipped = result
-        self.states["export"] = ("done", f"{len(written)} files")
-        self.state_labels["export"].setText(
-            f'<span style="color:{COLOURS["done"]}"><b>done</b></span> — {len(written)} files')
+        s = self.ctx.session
+        if s.is_open:
+            try:
+                then = {"session": ("done", s.session.folder.name), **backend.workflow_state(s)}
+            except (ValueError, OSError):
+                then = None
+            if then is not None:
+                then.pop("export", None)
+                self.exported = (s.session.folder, folder, len(written), then)
+        self.refresh()
         self.ctx.messages.info("exported " + ", ".join(Path(p).name for p in written))
         for line in skipped:
             self.ctx.messages.warning(line)

@@ -138,7 +138,7 @@ def _correct_doubtful(qtbot, win, truth_phones: list) -> int:
 
 
 @needs_espeak
-def test_from_a_new_session_to_an_exported_database(qtbot, tmp_path):
+def test_from_a_new_session_to_an_exported_database(qtbot, tmp_path, monkeypatch):
     sim_folder = _simulated(tmp_path)
     sim = json.loads((sim_folder / "session.json").read_text(encoding="utf-8"))
     answers = json.loads((sim_folder / "labels.json").read_text(encoding="utf-8"))
@@ -170,6 +170,15 @@ def test_from_a_new_session_to_an_exported_database(qtbot, tmp_path):
 
     for step in ("calibrate", "track", "triangulate", "segment"):
         run(step)
+    # the aligner's confidences stored: the step counts the doubtful boundaries left
+    from capture_app import backend
+    stored = win.session.store.get_segmentation()
+    assert stored.get("confidence")
+    n = len(backend.segmentation_from_dict(stored, 0.0).doubtful(backend.doubtful_level()))
+    assert flow.states["correct segmentation"] == (
+        ("to do", f"{n} doubtful boundar{'y' if n == 1 else 'ies'} to look at ('Next doubtful' "
+                  "in the Segmentation panel)") if n else ("done", "no doubtful boundary left"))
+    # the doubtful ones (if any) and the one furthest from the truth dragged
     assert _correct_doubtful(qtbot, win, truth["segmentation"]["phones"]) >= 1
     flow.refresh()
     assert flow.state("correct segmentation") == "done", flow.states["correct segmentation"]
@@ -177,7 +186,11 @@ def test_from_a_new_session_to_an_exported_database(qtbot, tmp_path):
     for step in ("targets", "visemes", "database"):
         run(step)
     out = tmp_path / "export"
-    win.panels["workflow"].export(out)
+    # the checklist's 'Export all...': the folder dialog answered with `out`
+    from capture_app.panels import workflow
+    monkeypatch.setattr(workflow.QFileDialog, "getExistingDirectory",
+                        staticmethod(lambda *a, **k: str(out)))
+    flow.buttons["export"].click()
     qtbot.waitUntil(lambda: finished("export"), timeout=LONG)
     assert not errors(), errors()
     db = json.loads((out / "visemes.json").read_text(encoding="utf-8"))

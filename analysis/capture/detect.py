@@ -110,10 +110,9 @@ class DetectionSettings:
         to the ring; the weights are then the pixel's coverage of the dot,
         ``(grey - background) / (peak - background)``, above `centroid_level`,
         so that what lies around the dot (a shading gradient, a bar under it, the
-        dark mouth beside a lip) does not pull the centre. 0 (the default): one ring
-        median. Order 1 takes the held-back scenes' centroid RMS from 0.106 to 0.072 px,
-        but moves glints into the 25 fps linking gate in some scenes (identity swaps on
-        tuning scene 107), so it stays off until the linker recovers from a lost dot.
+        dark mouth beside a lip) does not pull the centre. 0: one ring median.
+        Order 1 (the default) takes the held-back scenes' centroid RMS from 0.106 to
+        0.072 px for about 6 % more tracking instructions.
     rois : dict
         ``{view: (x, y, width, height)}``: region of interest per view.
 
@@ -156,7 +155,7 @@ class DetectionSettings:
     centroid_level: float = setting(0.5, low=0, high=1, label="centroid level")
     centroid_smooth: float = setting(0.0, low=0, unit="px", label="centroid smoothing sigma")
     centroid_background: int = setting(0, low=0, unit="px", label="centroid background radius")
-    centroid_harmonics: int = setting(0, low=0, high=6, label="centroid background harmonics")
+    centroid_harmonics: int = setting(1, low=0, high=6, label="centroid background harmonics")
     rois: dict = setting(factory=dict, label="regions of interest")
 
     def __post_init__(self) -> None:

@@ -157,6 +157,18 @@ def test_label_markers_by_clicking(qtbot, tmp_path, minimal_session):
         assert set(store.labels("left")[1]) == {"P1"}
 
 
+def test_label_button_before_the_marker_list_is_filled_arms_the_first_marker(
+        qtbot, tmp_path, minimal_session):
+    """The marker list is filled a pass after a session opens: a click on the button
+    meanwhile arms the session's first marker instead of looking armed and doing nothing."""
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    panel.marker_combo.clear()
+    panel.label_button.setChecked(True)
+    assert win.ctx.label_tool.marker == win.ctx.session.markers[0]
+    assert panel.label_button.isChecked()
+
+
 def test_detection_setting_changes_the_preview(qtbot, tmp_path, minimal_session):
     win = make_window(qtbot, tmp_path, minimal_session)
     panel = win.panels["tracking"]

@@ -498,8 +498,16 @@ class TrackingPanel(QWidget):
     def _arm(self, on: bool, action: str) -> None:
         tool = self.ctx.label_tool
         marker = self.marker_combo.currentText()
+        markers = self.ctx.session.markers if self.ctx.session.is_open else []
+        if on and not marker and markers:
+            marker = markers[0]              # the marker list is filled a pass after opening
         if on and marker:
-            tool.arm(OWNER, marker, self.ctx.session.markers, action=action)
+            tool.arm(OWNER, marker, markers, action=action)
+        elif on:
+            button = self.label_button if action == "label" else self.correct_button
+            button.setChecked(False)
+            self.ctx.messages.warning(f"nothing to {action}: open a session first (File > Open "
+                                      "or New session)")
         elif tool.action == action:
             tool.disarm(OWNER)
 

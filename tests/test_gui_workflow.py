@@ -160,3 +160,27 @@ def test_correct_segmentation_counts_the_doubtful_boundaries_left(qtbot, win):
     assert flow.states["correct segmentation"] == ("done", "no doubtful boundary left")
     win.undo_edit()
     assert flow.state("correct segmentation") == "to do"
+
+
+def test_a_doubtful_boundary_that_is_right_is_accepted_with_a(qtbot, win):
+    """'Next doubtful' then A: the boundary stays where it is, stops counting as doubtful,
+    and the step is done; undo brings the doubt back."""
+    flow, store, panel = win.panels["workflow"], win.session.store, win.panels["segmentation"]
+    seg = store.get_segmentation()
+    times = [p[1] for p in seg["phones"][:-1]]
+    seg["confidence"] = [[t, 0.2 if k == 1 else 0.9] for k, t in enumerate(times)]
+    store.put_segmentation(seg)
+    win.session.results_changed("segmentation")
+    flow.refresh()
+    assert flow.states["correct segmentation"][1].startswith("1 doubtful boundary")
+    before = panel.doc.segmentation.boundaries("phones").copy()
+    t = panel.next_doubtful()
+    assert t is not None and abs(t - times[1]) < 1e-6
+    assert panel.accept_boundary()
+    assert list(panel.doc.segmentation.boundaries("phones")) == list(before)
+    flow.refresh()
+    assert flow.states["correct segmentation"] == ("done", "no doubtful boundary left")
+    assert store.get_segmentation()["confidence"][1] == [times[1], 1.0]
+    win.undo_edit()
+    flow.refresh()
+    assert flow.state("correct segmentation") == "to do"

@@ -382,6 +382,25 @@ class Segmentation:
         self._tiers.update(new)
         self._emit(tier)
 
+    def accept_boundary(self, boundary: int) -> None:
+        """Mark phone boundary `boundary` (1..n-1) as checked by a person: its confidence
+        becomes 1, so it no longer counts as doubtful.
+
+        Raises
+        ------
+        WorkbenchError
+            If the boundary is an end of the audio.
+        """
+        times = self._tier("phones").times
+        if not 1 <= boundary <= len(times) - 2:
+            raise WorkbenchError(f"phone boundary {boundary} cannot be accepted (interior "
+                                 f"boundaries are 1..{len(times) - 2})")
+        t = float(times[boundary])
+        conf = self._confidence
+        kept = conf[np.abs(conf[:, 0] - t) > EPS] if len(conf) else conf.reshape(0, 2)
+        conf = np.vstack([kept, [[t, 1.0]]])
+        self._confidence = conf[np.argsort(conf[:, 0], kind="stable")]
+
     def move_boundary(self, tier: str, boundary: int, time: float, *,
                       linked: bool = True) -> None:
         """Move interior boundary `boundary` (1..n-1, between intervals boundary-1 and

@@ -18,7 +18,7 @@ boundaries the aligner doubts are red, and "Next doubtful" goes from one to the 
 Keys (with the panel focused): ``+``/``-`` zoom in/out, ``0`` whole recording, ``N`` zoom to
 the selection, Page Up/Down scroll, Tab play the selection (or the view), Return split at the
 cursor, ``M`` merge with the next, Delete delete the interval, F2 edit its label, ``D`` next
-doubtful boundary.
+doubtful boundary, ``A`` accept the boundary at the cursor as right (it is no longer doubtful).
 """
 
 from __future__ import annotations
@@ -93,6 +93,7 @@ class SegmentationPanel(QWidget):
         self._no_sound_told = False
         self.worker = None
         self.selection: tuple[float, float] | None = None
+        self._visited: float | None = None       # the boundary 'Next doubtful' went to
         self.last_played: tuple[float, float] | None = None
         self._play_start = 0.0
         self.label_editor: _LabelEditor | None = None
@@ -286,7 +287,8 @@ class SegmentationPanel(QWidget):
                           ("PgUp", lambda: self.page(-1)), ("Tab", self.play_selection),
                           ("Return", self.split_at_cursor), ("M", self.merge_selected),
                           ("Delete", self.delete_selected), ("F2", self.edit_selected_label),
-                          ("D", self.next_doubtful), ("Escape", self.stop_playing)):
+                          ("D", self.next_doubtful), ("A", self.accept_boundary),
+                          ("Escape", self.stop_playing)):
             s = QShortcut(QKeySequence(key), self)
             s.setContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
             s.activated.connect(slot)
@@ -673,9 +675,27 @@ class SegmentationPanel(QWidget):
         self.tiers.select("phones", min(k, len(seg.labels("phones")) - 1))
         self._set_cursor(t)
         conf = seg.confidence()[k]
+        self._visited = t
         self._say(f"doubtful boundary at {t:.3f} s (confidence {conf:.2f}): drag it where it "
-                  "belongs, or leave it")
+                  "belongs, or press A if it is right")
         return t
+
+    def accept_boundary(self) -> bool:
+        """Accept the phone boundary at the cursor as right (A): its confidence becomes 1
+        and it no longer counts as doubtful; one undoable edit, saved."""
+        if not self.ctx.session.is_open:
+            return False
+        seg, t = self.doc.segmentation, self.ctx.frames.time_s
+        k = seg.boundary_near("phones", t, 1.0 / self.ctx.frames.fps)  # the cursor is on frames
+        if k is None and self._visited is not None:
+            k = seg.boundary_near("phones", self._visited, 1e-6)
+        if k is None:
+            self._say(f"no phone boundary at the cursor ({t:.3f} s) to accept: 'Next "
+                      "doubtful' (D) goes to one")
+            return False
+        at = float(seg.boundaries("phones")[k])
+        return self._edit(f"accept phone boundary at {at:.3f} s",
+                          lambda s: s.accept_boundary(k))
 
     # -- sound -------------------------------------------------------------------------------
     def play(self, t0: float, t1: float, *, follow: bool = True) -> bool:

@@ -351,26 +351,21 @@ def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
     dict
         The summary of :func:`run_session` so far.
     """
-    from analysis.session.manifest import load_session
-    from analysis.session.store import open_store
-
-    t0 = time.time()
-    if before is not None and before["status"] != "ok":
-        return before
-    out = _summary(job) if before is None else _carry(before)
-    try:
-        with _writing(job, out) as local:
-            session = load_session(local)
-            with open_store(session) as store:
-                _one_step(job, session, store, index, out)
-    except Exception as exc:
-        _failed(out, exc)
-    return _timed(out, _wanted(job)[index].name, t0)
+    return _chained(job, before, _wanted(job)[index].name,
+                    lambda session, store, out: _one_step(job, session, store, index, out))
 
 
 def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dict[str, Any]:
     """The last task of a session's chain: the exports and the report's figures (under
     the session's lock); `before` is the last step's summary (None: no step wanted)."""
+    return _chained(job, before, "export",
+                    lambda session, store, out: _export(job, session, store, out))
+
+
+def _chained(job: SessionJob, before: dict[str, Any] | None, name: str,
+             work: Callable[[Any, Any, dict[str, Any]], None]) -> dict[str, Any]:
+    """One task of a session's chain: `work(session, store, summary)` under the session's
+    lock, after `before` (passed on untouched when it did not end ok), timed as `name`."""
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
@@ -382,10 +377,10 @@ def finish_session(job: SessionJob, before: dict[str, Any] | None = None) -> dic
         with _writing(job, out) as local:
             session = load_session(local)
             with open_store(session) as store:
-                _export(job, session, store, out)
+                work(session, store, out)
     except Exception as exc:
         _failed(out, exc)
-    return _timed(out, "export", t0)
+    return _timed(out, name, t0)
 
 
 def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any = None,

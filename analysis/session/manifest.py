@@ -14,7 +14,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -148,7 +148,7 @@ def finite_number(value: Any) -> bool:
         return False
 
 
-def _fail(path: Path, message: str) -> None:
+def _fail(path: Path, message: str) -> NoReturn:
     raise ManifestError(message, path=path)
 
 
@@ -170,7 +170,6 @@ def _named_file(path: Path, folder: Path, key: str, value: str) -> tuple[Path, b
     except OSError as exc:
         _fail(path, f"key '{key}' is not a usable file name ({exc.strerror or exc}): "
                     f"{_shown(value)}")
-        raise                                   # unreachable: _fail raises
 
 
 def _shown(value: Any, limit: int = 80) -> str:

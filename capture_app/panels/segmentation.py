@@ -215,7 +215,8 @@ class SegmentationPanel(QWidget):
         self.cancel_button = self._button(row, "Cancel", self.cancel, "Stop the alignment")
         self.cancel_button.hide()
         self.doubt_button = self._button(row, "Next doubtful", self.next_doubtful,
-                                         "The next boundary the aligner was not sure of (D)")
+                                         "The next boundary the aligner was not sure of (D); drag "
+                                         "it where it belongs, or press A if it is right")
         self.file_button = QToolButton(self)
         self.file_button.setText("Import / export")
         self.file_button.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)

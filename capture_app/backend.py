@@ -119,11 +119,14 @@ def threshold_stages(gray: np.ndarray, settings, view: str | None = None):
 
 def propose_detection(session, store, detection=None):
     """Detection settings proposed from the labelled dots (``propose_session_settings``):
-    ``(DetectionSettings, report lines)``; `detection` the current settings (kept where
-    the proposal says nothing, e.g. regions of interest)."""
-    from analysis.capture.propose_settings import propose_session_settings
+    ``(DetectionSettings, SettingsProposal, [SettingChange])``, the changes from
+    `detection`, the current settings (kept where the proposal says nothing, e.g. regions
+    of interest)."""
+    from analysis.capture.detect import DetectionSettings
+    from analysis.capture.propose_settings import changed_settings, propose_session_settings
+    detection = detection if detection is not None else DetectionSettings()
     settings, report = propose_session_settings(session, store, base=detection)
-    return settings, report.lines()
+    return settings, report, changed_settings(detection, settings)
 
 
 def why_no_dots(gray: np.ndarray, settings, view: str | None = None) -> str:

@@ -11,8 +11,8 @@ stage by stage, why a detection found nothing ("no region above the threshold
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
 
 import cv2
 import numpy as np
@@ -60,6 +60,9 @@ class SettingsProposal:
         ``{view: dots found that no label names, inside the labels' region}``.
     tried : int
         Settings tried.
+    frames : dict
+        ``{view: session frame of its labels}`` (:func:`propose_session_settings`; empty
+        when the images were given).
     """
 
     settings: DetectionSettings
@@ -67,6 +70,7 @@ class SettingsProposal:
     labelled: dict[str, int] = field(default_factory=dict)
     extra: dict[str, int] = field(default_factory=dict)
     tried: int = 0
+    frames: dict[str, int] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
         """The report, one line per view and one for the settings."""
@@ -265,6 +269,57 @@ def propose_detection_settings(gray_frames_by_view: Mapping[str, np.ndarray],
     return chosen, report
 
 
+@dataclass(frozen=True)
+class SettingChange:
+    """One setting a proposal changes (:func:`changed_settings`).
+
+    Attributes
+    ----------
+    name : str
+        The field (``"threshold"``), as files and the command line name it.
+    label : str
+        Its label with the unit, ``"threshold (grey levels)"``.
+    old, new
+        The values before and after.
+    """
+
+    name: str
+    label: str
+    old: Any
+    new: Any
+
+    def text(self) -> str:
+        """``"threshold (grey levels): 60 -> 8.4"``."""
+        return f"{self.label}: {_value(self.old)} -> {_value(self.new)}"
+
+
+def _value(x: Any) -> str:
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:g}"
+    return str(x)
+
+
+def changed_settings(old: DetectionSettings, new: DetectionSettings) -> list[SettingChange]:
+    """The fields `new` changes from `old`, in the dataclass's order.
+
+    Examples
+    --------
+    >>> [c.text() for c in changed_settings(DetectionSettings(),
+    ...                                     DetectionSettings(threshold=8.5, invert=True))]
+    ['dark dots (invert): no -> yes', 'threshold (grey levels): 60 -> 8.5']
+    """
+    out = []
+    for f in fields(new):
+        a, b = getattr(old, f.name), getattr(new, f.name)
+        if a != b:
+            label = f.metadata.get("label") or f.name.replace("_", " ")
+            unit = f.metadata.get("unit")
+            out.append(SettingChange(f.name, f"{label} ({unit})" if unit else label, a, b))
+    return out
+
+
 def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
                 view: str | None = None) -> str:
     """Why :func:`~analysis.capture.detect.detect_dots` finds nothing (or what it found).
@@ -345,4 +400,7 @@ def propose_session_settings(session, store=None, *, base: DetectionSettings | N
                 raise WorkbenchError(f"labelled frame {labels.frame[v]} was not recorded by "
                                      f"camera '{v}'", path=session.labels_path)
             frames[v] = gray
-    return propose_detection_settings(frames, {v: labels.points[v] for v in views}, base=base)
+    settings, report = propose_detection_settings(frames, {v: labels.points[v] for v in views},
+                                                  base=base)
+    report.frames = {v: int(labels.frame[v]) for v in views}
+    return settings, report

@@ -203,3 +203,30 @@ class SetRois(Edit):
 
     def revert(self) -> None:
         self.model.set_value("rois", dict(self.old))
+
+
+class SetSettings(Edit):
+    """Replace a settings record at once (e.g. the detection settings proposed from the
+    labels): one undoable edit however many fields it changes.
+
+    Parameters
+    ----------
+    model : SettingsModel
+        The settings being edited (saved to the project on change).
+    settings : dataclass record
+        The new record, of the model's class.
+    text : str, optional
+        The command's name in the Edit menu.
+    """
+
+    def __init__(self, model, settings, text: str | None = None):
+        super().__init__(text or "settings")
+        self.model = model
+        self.new = settings
+        self.old = model.settings
+
+    def apply(self) -> None:
+        self.model.set_settings(self.new)
+
+    def revert(self) -> None:
+        self.model.set_settings(self.old)

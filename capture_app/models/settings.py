@@ -71,6 +71,19 @@ class SettingsModel(QObject):
             return
         self._set(dataclasses.replace(self.settings, **{name: value}))
 
+    def set_settings(self, settings: Any) -> None:
+        """Replace the whole record at once (saved); nothing changes if it is equal.
+
+        Raises
+        ------
+        TypeError
+            When `settings` is not a record of the model's class.
+        """
+        if not isinstance(settings, self.settings_class):
+            raise TypeError(f"expected {self.settings_class.__name__}, got "
+                            f"{type(settings).__name__}")
+        self._set(settings)
+
     def reset(self) -> None:
         """Back to the dataclass defaults (saved)."""
         self._set(self.settings_class())

@@ -101,19 +101,15 @@ def test_real_low_contrast_particles():
     assert report.extra["cam"] <= 0.6 * 344
 
 
-def test_cli_track_settings_from_labels_on_low_contrast_video(tmp_path, capsys):
-    """Dots at a fifth of their contrast (the image spans about 95-145): the defaults find
-    none; --settings-from-labels finds every marker in every frame."""
+def dim_session(folder: Path, *, n: int = 20, start_frames=(0, 0)) -> Path:
+    """A two-camera session of six moving dots at a fifth of their contrast (the image
+    spans about 95-145), labelled in frame 0 (labels.json): the defaults find none."""
     import av
 
     from _media_helpers import moving_markers, write_dot_session, write_video
-    from analysis.cli import main
-    from analysis.session.manifest import load_session
-    from analysis.session.store import open_store
 
-    n = 20
     paths = {"left": moving_markers(n, seed=7), "right": moving_markers(n, seed=8)}
-    folder = write_dot_session(tmp_path / "dim", paths, start_frames=(0, 0))
+    folder = write_dot_session(folder, paths, start_frames=start_frames)
     for view in ("left", "right"):
         src = folder / f"{view}.avi"
         with av.open(str(src)) as f:
@@ -121,6 +117,17 @@ def test_cli_track_settings_from_labels_on_low_contrast_video(tmp_path, capsys):
         dim = [(g.astype(float) * 0.2 + 95).astype(np.uint8) for g in frames]
         src.unlink()
         write_video(src, dim, codec="mjpeg", quality=2)
+    return folder
+
+
+def test_cli_track_settings_from_labels_on_low_contrast_video(tmp_path, capsys):
+    """Dots at a fifth of their contrast: the defaults find none; --settings-from-labels
+    finds every marker in every frame."""
+    from analysis.cli import main
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    folder = dim_session(tmp_path / "dim")
     assert main(["track", str(folder), "--quiet", "--restart"]) == 2
     err = capsys.readouterr().err
     assert "never found: R1, R2, R3, R4, R5, R6" in err
@@ -129,8 +136,19 @@ def test_cli_track_settings_from_labels_on_low_contrast_video(tmp_path, capsys):
     assert main(["track", str(folder), "--quiet", "--restart", "--settings-from-labels",
                  "--save-settings"]) == 0
     text = capsys.readouterr().out
-    assert "left: 6 of 6 labelled dots found" in text
+    assert "left: 6 of 6 labelled dots found, 0 other dots near them (before: 0 found" in text
     assert "left: 6 markers over 20 frames: 120 positions observed, 0 filled, 0 missing" in text
     with open_store(load_session(folder)) as store:
         saved = store.get_document("settings", "tracking")["detection"]
     assert saved["threshold"] < 60 and saved["min_contrast"] < 80
+
+
+def test_changed_settings_name_each_change_with_its_unit():
+    from analysis.capture.propose_settings import changed_settings
+
+    old = DetectionSettings()
+    new = DetectionSettings(threshold=8.5, invert=True, min_area=3.0, dilate=0)
+    assert [c.text() for c in changed_settings(old, new)] == [
+        "dark dots (invert): no -> yes", "threshold (grey levels): 60 -> 8.5",
+        "dilation radius (px): 1 -> 0", "min area (px): 12 -> 3"]
+    assert changed_settings(new, new) == []

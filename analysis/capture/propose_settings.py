@@ -63,6 +63,8 @@ class SettingsProposal:
     frames : dict
         ``{view: session frame of its labels}`` (:func:`propose_session_settings`; empty
         when the images were given).
+    before_found, before_extra : dict
+        `found` and `extra` under the settings the proposal started from (`base`).
     """
 
     settings: DetectionSettings
@@ -71,12 +73,16 @@ class SettingsProposal:
     extra: dict[str, int] = field(default_factory=dict)
     tried: int = 0
     frames: dict[str, int] = field(default_factory=dict)
+    before_found: dict[str, int] = field(default_factory=dict)
+    before_extra: dict[str, int] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
         """The report, one line per view and one for the settings."""
         s = self.settings
         out = [f"{v}: {self.found[v]} of {self.labelled[v]} labelled dots found, "
-               f"{self.extra[v]} other dots near them" for v in self.labelled]
+               f"{self.extra[v]} other dots near them"
+               + (f" (before: {self.before_found[v]} found, {self.before_extra[v]} other)"
+                  if v in self.before_found else "") for v in self.labelled]
         out.append(f"settings: {'dark dots (inverted), ' if s.invert else ''}box background "
                    f"radius {s.background_radius} px, threshold {s.threshold:g}, min contrast "
                    f"{s.min_contrast:g}, area {s.min_area:g}-{s.max_area:g} px, dilate/erode "
@@ -250,22 +256,28 @@ def propose_detection_settings(gray_frames_by_view: Mapping[str, np.ndarray],
                     dilate=morph, erode=morph, min_area=float(max(1, np.floor(0.4 * a_lo))),
                     max_area=float(np.ceil(3 * a_hi + 10)), min_fill=fill,
                     max_eccentricity=ecc, min_circularity=0.0, rois={}))
-    best = None
-    for cand in candidates:
+    def score(settings: DetectionSettings) -> tuple[dict[str, int], dict[str, int]]:
         found, extra = {}, {}
         for v in views:
-            got = detect_dots(grays[v], cand).centroids
+            got = detect_dots(grays[v], settings, view=v).centroids
             found[v] = _match(got, pts[v], tolerance)
             near = got[_in_region(got, pts[v], margin)]
             extra[v] = max(0, near.shape[0] - found[v])
-        score = (sum(found.values()), -sum(extra.values()))
-        if best is None or score > best[0]:
-            best = (score, cand, found, extra)
+        return found, extra
+
+    best = None
+    for cand in candidates:
+        found, extra = score(cand)
+        key = (sum(found.values()), -sum(extra.values()))
+        if best is None or key > best[0]:
+            best = (key, cand, found, extra)
     _, chosen, found, extra = best
     chosen = replace(chosen, rois=dict(base.rois))
+    before_found, before_extra = score(base)
     report = SettingsProposal(settings=chosen, found=found,
                               labelled={v: int(pts[v].shape[0]) for v in views}, extra=extra,
-                              tried=len(candidates))
+                              tried=len(candidates), before_found=before_found,
+                              before_extra=before_extra)
     return chosen, report
 
 

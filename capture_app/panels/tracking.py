@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QShortcut
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel,
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QFrame, QHBoxLayout, QLabel,
                                QProgressBar, QPushButton, QScrollArea, QSplitter, QTabWidget, QTreeWidget,
                                QTreeWidgetItem, QVBoxLayout, QWidget)
 
@@ -31,6 +31,7 @@ OWNER = "tracking"
 FLAG_MASK = (TRACK_FLAGS["missing"] | TRACK_FLAGS["filled"] | TRACK_FLAGS["uncertain"]
              | TRACK_FLAGS["doubtful"])
 GAP_FLAGS = ("missing", "filled", "uncertain", "doubtful")
+PROPOSING = "proposing detection settings"     # the job's name in the messages
 
 
 def labels_text(view: str, n: int, frame: int | None) -> str:
@@ -98,8 +99,16 @@ class TrackingPanel(QWidget):
             # short rows, long texts wrapped
             info_row = QHBoxLayout()
             info_row.addWidget(self.roi_info, 1)
+            self.propose_button = QPushButton("Propose from labels", self)
+            self.propose_button.setToolTip(
+                "Detection settings under which the labelled dots are found and little else "
+                "(from their polarity, contrast, size and shape): what would change is shown "
+                "first, and applied on Apply (Edit > Undo takes it back)")
+            info_row.addWidget(self.propose_button)
             info_row.addWidget(reset)
             top_lay.addLayout(info_row)
+            top_lay.addWidget(self._proposal_box())
+            self.propose_button.clicked.connect(self.propose_settings)
             self.roi_button.toggled.connect(self._edit_rois)
             self.roi_clear.clicked.connect(lambda: self._set_rois({}))
             ctx.view.roiChanged.connect(self._roi_changed)
@@ -247,6 +256,33 @@ class TrackingPanel(QWidget):
         self.track_button.setEnabled(False)
         self._enable_session_tools(False)
 
+    def _proposal_box(self) -> QFrame:
+        """The settings proposed from the labels, what they change, Apply and Discard
+        (hidden until a proposal is asked for)."""
+        self._proposing = None           # the running proposal job
+        self._proposal = None            # (session, [SettingChange]) shown, to apply
+        box = self.proposal = QFrame(self)
+        box.setFrameShape(QFrame.Shape.StyledPanel)
+        lay = QVBoxLayout(box)
+        lay.setContentsMargins(4, 4, 4, 4)
+        self.proposal_text = WrappedLabel("", box)
+        self.proposal_text.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        lay.addWidget(self.proposal_text)
+        row = QHBoxLayout()
+        self.apply_proposal = QPushButton("Apply", box)
+        self.apply_proposal.setToolTip("Use the proposed detection settings (one change; "
+                                       "Edit > Undo takes it back)")
+        self.discard_proposal = QPushButton("Discard", box)
+        self.discard_proposal.setToolTip("Keep the current detection settings")
+        row.addStretch(1)
+        row.addWidget(self.apply_proposal)
+        row.addWidget(self.discard_proposal)
+        lay.addLayout(row)
+        self.apply_proposal.clicked.connect(self.apply_proposed_settings)
+        self.discard_proposal.clicked.connect(self._close_proposal)
+        box.hide()
+        return box
+
     def _fit_settings(self, *_) -> None:
         """The basic detection settings all shown, without scrolling (the panel scrolls as
         a whole in a short window); opened, the advanced ones as far as there is room
@@ -273,6 +309,7 @@ class TrackingPanel(QWidget):
         """What acts on a session's frames or settings only works with a session open."""
         for w in (self.label_button, self.correct_button, self.absent_button, self.prev_flag,
                   self.next_flag, getattr(self, "defaults_button", None),
+                  getattr(self, "propose_button", None),
                   getattr(self, "roi_button", None), getattr(self, "roi_clear", None)):
             if w is not None:
                 w.setEnabled(on)
@@ -291,6 +328,7 @@ class TrackingPanel(QWidget):
         self.track_button.setEnabled(True)
         self._enable_session_tools(True)
         self.progress.reset()
+        self._close_proposal()
         # in later passes of the event loop (the views are drawn first)
         self.ctx.later(lambda: self._fill_opened(session))
 
@@ -306,6 +344,7 @@ class TrackingPanel(QWidget):
 
     def _session_closed(self) -> None:
         self.progress.reset()
+        self._close_proposal()
         self.ctx.label_tool.reset()
         self._enable_session_tools(False)
         if self.worker is None:
@@ -434,7 +473,10 @@ class TrackingPanel(QWidget):
             gray = None if image is None else bgra_to_gray(image)
             if gray is None:
                 return None, None
-            return gray, backend.threshold_stages(gray, settings, view)
+            got = backend.threshold_stages(gray, settings, view)
+            if len(got[2]) == 0:        # nothing found: say why
+                got = (*got, backend.why_no_dots(gray, settings, view))
+            return gray, got
         except ValueError as exc:
             return None, exc
 
@@ -446,11 +488,11 @@ class TrackingPanel(QWidget):
             self.preview.show(None, None, "", note="(camera did not record this frame)")
             self.info.setText("")
             return
-        images, offset, centroids, level = got
+        images, offset, centroids, level = got[:4]
         stage = self.stage_combo.currentText()
         self.preview.show(gray, images.get(stage), stage, offset, centroids)
         self.info.setText(f"{view} frame {frame}: threshold level {level:.1f}, "
-                          f"{len(centroids)} dots")
+                          f"{len(centroids)} dots" + (f": {got[4]}" if len(got) > 4 else ""))
 
     def update_preview(self) -> None:
         """Recompute the preview of the current frame and view with the current settings
@@ -493,6 +535,107 @@ class TrackingPanel(QWidget):
     def showEvent(self, event) -> None:
         super().showEvent(event)
         self.schedule_preview()
+
+    # -- settings proposed from the labels ------------------------------------------------
+    def propose_settings(self) -> None:
+        """Propose detection settings from the labelled dots, in the background; what they
+        would change is shown in the panel, to apply or discard."""
+        s = self.ctx.session
+        if not s.is_open or self.ctx.detection is None or self._proposing is not None:
+            return
+        labels = s.labels()
+        if not any(labels.points.get(v) for v in s.views):
+            self._show_proposal(
+                "No labelled dots to propose detection settings from: place the markers in "
+                "one frame first ('Label by clicking', then click each marker in the views), "
+                "or put a labels.json in the session folder.", can_apply=False)
+            self.ctx.messages.warning("detection settings not proposed: no marker is labelled "
+                                      "in any frame")
+            return
+        self._show_proposal("Proposing detection settings from the labelled dots of "
+                            + ", ".join(f"{v} frame {labels.frame[v]}" for v in s.views
+                                        if labels.points.get(v)) + " ...", can_apply=False)
+        session = s.session
+        self._asked = len(self.ctx.messages.messages)
+        self._proposing = self.ctx.run_job(
+            PROPOSING, backend.propose_detection, session, s.store,
+            self.ctx.detection.settings, with_progress=False,
+            on_result=lambda got: self._proposed(session, got),
+            on_finished=self._proposal_finished)
+        self.propose_button.setEnabled(False)
+
+    def _proposal_finished(self) -> None:
+        worker, self._proposing = self._proposing, None
+        self.propose_button.setEnabled(self.ctx.session.is_open)
+        if worker is not None and not getattr(worker, "proposed", False):
+            # it failed: its error (in the messages) said where the proposal was asked
+            errors = [m.text for m in self.ctx.messages.messages[self._asked:]
+                      if m.level == "error"]
+            why = errors[-1] if errors else "see the messages"
+            why = why[len(PROPOSING) + 2:] if why.startswith(PROPOSING + ": ") else why
+            self._show_proposal(f"Not proposed: {why}", can_apply=False)
+
+    def _proposed(self, session, got) -> None:
+        if self._proposing is not None:
+            self._proposing.proposed = True
+        if self.ctx.session.session is not session:
+            return                      # another session is open by now
+        settings, report, changes = got
+        views = list(report.labelled)
+        lines = ["Proposed from the labelled dots of " + ", ".join(
+            f"{v} frame {report.frames[v]}" if v in report.frames else v for v in views) + ":"]
+        lines += report.lines()[:len(views)]
+        if changes:
+            lines.append("Would change:")
+            lines += ["  " + c.text() for c in changes]
+        else:
+            lines.append("The current settings are the ones proposed: nothing to change.")
+        self._proposal = (session, changes) if changes else None
+        self._show_proposal("\n".join(lines), can_apply=bool(changes))
+        self.ctx.messages.info("detection settings proposed from the labels: "
+                               + "; ".join(report.lines()[:len(views)])
+                               + (f"; {len(changes)} settings would change (Apply in the "
+                                  "Detection and tracking panel)" if changes else
+                                  "; nothing to change"))
+
+    def _show_proposal(self, text: str, *, can_apply: bool) -> None:
+        self.proposal_text.setText(text)
+        self.apply_proposal.setEnabled(can_apply)
+        self.apply_proposal.setVisible(can_apply)
+        self.discard_proposal.setText("Discard" if can_apply else "Close")
+        self.proposal.show()
+
+    def _close_proposal(self) -> None:
+        if not hasattr(self, "proposal"):
+            return
+        self._proposal = None
+        self.proposal.hide()
+        self.proposal_text.setText("")
+
+    def apply_proposed_settings(self) -> None:
+        """Apply the proposal shown, as one undoable change. Only the settings it changes
+        are set: an edit made in the form since is kept."""
+        from dataclasses import replace
+
+        from capture_app.models.edits import SetSettings
+
+        if self._proposal is None or self.ctx.detection is None:
+            return
+        session, changes = self._proposal
+        if self.ctx.session.session is not session:
+            self._close_proposal()
+            return
+        model = self.ctx.detection
+        try:
+            new = replace(model.settings, **{c.name: c.new for c in changes})
+            self.ctx.undo.push(SetSettings(model, new, "detection settings proposed from "
+                                                       "the labels"))
+        except (ValueError, TypeError, OSError) as exc:
+            self.ctx.messages.exception(exc, "proposed detection settings refused")
+            return
+        self._close_proposal()
+        self.ctx.messages.info(f"detection settings proposed from the labels applied: "
+                               f"{len(changes)} changed (Edit > Undo takes them back)")
 
     # -- labels ----------------------------------------------------------------------
     def _arm(self, on: bool, action: str) -> None:

@@ -43,3 +43,135 @@ def test_shared_dots_counted_in_blocks_as_all_at_once():
     assert want >= 300
     assert _shared_dots(uv) == want
     assert _shared_dots(uv, block=7) == want
+
+
+# -- detections spooled to the project, positions fitted a block of frames at a time ----
+
+def _frames_of_dots(n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(0, 300, (int(rng.integers(0, 9)), 2)) for _ in range(n)]
+
+
+def test_spooled_detections_are_read_back_as_detected_and_held_a_chunk_at_a_time(tmp_path):
+    from analysis.capture.track_checkpoint import DotSpool, chunk_kinds, saved_frames
+    from analysis.session.store import ProjectStore
+
+    frames = _frames_of_dots(1000)
+    with ProjectStore(tmp_path / "p.sqlite") as store:
+        spool = DotSpool(store, "left", "fp1", every=16)
+        most = 0
+        for a in range(0, len(frames), 16):               # as detect_all: a batch at a time
+            spool.extend(frames[a:a + 16])
+            spool.checkpoint()
+            most = max(most, len(spool) - spool.saved)
+        assert len(spool) == 1000 and spool.saved > 0 and most <= 20 * 16
+        assert len(chunk_kinds(store, "left")) > 5
+        assert spool.n_dots == sum(f.shape[0] for f in frames)
+        for i in list(range(1000)) + list(range(999, -1, -1)):   # forwards, then backwards
+            np.testing.assert_array_equal(spool[i], frames[i])
+        assert len(spool._cache) <= 2
+        saved = spool.saved
+        # a later run with the same fingerprint takes the saved chunks up
+        again = DotSpool(store, "left", "fp1", every=16)
+        assert len(again) == saved == saved_frames(store, "left")
+        np.testing.assert_array_equal(again[saved - 1], frames[saved - 1])
+        # another fingerprint (other settings): nothing is taken up, the old chunks go
+        other = DotSpool(store, "left", "fp2", every=16)
+        assert len(other) == 0 and saved_frames(store, "left") == 0
+
+
+def _moving_helmet(n: int, seed: int = 3):
+    """Fifteen helmet points 1 m from a camera while the head turns, three face markers."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-60, 60, (15, 3))
+    a = 0.004 * np.arange(n)
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((n, 3, 3))
+    R[:, 0, 0], R[:, 0, 2], R[:, 1, 1], R[:, 2, 0], R[:, 2, 2] = c, s, 1, -s, c
+    shift = np.stack([0.3 * np.arange(n), 0 * a, 1000 + 0 * a], axis=1)
+    Y = np.einsum("fij,nj->fni", R, X) + shift[:, None]
+    helmet = 1800.0 * Y[..., :2] / Y[..., 2:3] + [320.0, 240.0]
+    face = helmet[:, :3] + [[[150.0, 40.0], [170.0, 60.0], [190.0, 40.0]]]
+    uv = np.concatenate([helmet, face], axis=1)
+    ref = np.vstack([X, np.full((3, 3), np.nan)])
+    return uv, ref, rng
+
+
+def test_helmet_checks_in_blocks_of_frames_give_the_whole_arrays_answers():
+    from analysis.capture.identify import recover_reference_points
+    from analysis.capture.relink import unlink_off_the_helmet
+
+    n = 500
+    truth, ref, rng = _moving_helmet(n)
+    uv = truth.copy()
+    lost = np.zeros((n, 18), bool)
+    lost[:, :15] = rng.random((n, 15)) < 0.08
+    uv[lost] = np.nan                                            # helmet points lost
+    uv[100:140, 9] = np.nan
+    uv[105:110, 15] = uv[125:130, 15] = np.nan                   # a face marker lost its dot,
+    uv[110:125, 15] = truth[110:125, 9]                          # took that one's meanwhile
+    uv[200:230, 4] += [12.0, -9.0]                               # a helmet point on a wrong dot
+    flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
+    want_uv, want_fl, want_n = unlink_off_the_helmet(uv, flags, ref)
+    assert want_n >= 35 and np.isnan(want_uv[110:125, 15]).all()
+    for block in (7, 64, 113):                                   # runs across block edges
+        got_uv, got_fl, got_n = unlink_off_the_helmet(uv, flags, ref, block=block)
+        np.testing.assert_array_equal(got_uv, want_uv)
+        np.testing.assert_array_equal(got_fl, want_fl)
+        assert got_n == want_n
+    dets = [np.vstack([t[:15], rng.uniform(0, 640, (3, 2))]) for t in truth]
+    want_uv, want_fl = recover_reference_points(want_uv, want_fl, dets, ref)
+    assert (want_fl[:, :15] == 0).sum() > (flags[:, :15] == 0).sum() + 100   # recovered
+    for block in (5, 97):
+        got_uv, got_fl = recover_reference_points(*unlink_off_the_helmet(uv, flags, ref)[:2],
+                                                  dets, ref, block=block)
+        np.testing.assert_array_equal(got_uv, want_uv)
+        np.testing.assert_array_equal(got_fl, want_fl)
+
+
+def test_streamed_tracking_gives_the_tracks_of_detections_held_whole(tmp_path):
+    """track_session (detections saved in chunks and read back, tracks kept as float32)
+    against the whole-recording way: every frame's detections in memory, then
+    link_and_fill and the one-view checks on float64 tracks."""
+    from _media_helpers import moving_markers, write_dot_session
+
+    from analysis.capture.session_tracking import gates_for_rate, load_tracking_settings, \
+        track_session
+    from analysis.capture.tracking import FrameDots, detect_all, detection_region, link_and_fill
+    from analysis.session.labels import load_labels
+    from analysis.session.manifest import load_session
+    from analysis.session.stereo import StereoMedia
+    from analysis.session.store import open_store
+
+    n = 150
+    paths = {"left": moving_markers(n, seed=5), "right": moving_markers(n, seed=6)}
+    hide = np.ones((n, 6), bool)
+    hide[40:43, 1] = hide[90:120, 4] = False                     # a filled gap, a long one
+    folder = write_dot_session(tmp_path / "dots", paths, visible={"left": hide, "right": hide},
+                               start_frames=(0, 2), label_frame=3)
+    session = load_session(folder)
+    with open_store(session) as store:
+        got = track_session(session, store, checkpoint_every=16)
+        stored = {v: store.get_tracks(v, corrected=False) for v in session.views}
+        s = gates_for_rate(load_tracking_settings(store), session.fps)
+        labels = load_labels(session, store)
+    markers = tuple(session.markers)
+    ref3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
+    with StereoMedia(session) as media:
+        for view in session.views:
+            lo, hi = media.frame_range(view)
+            first = labels.array(view, markers)
+            det, key = detection_region(s, first, {}, view)
+            dets = detect_all((g for _, g in media.iter_gray(view, lo, hi)), det, view=key,
+                              out=FrameDots())
+            uv, flags = link_and_fill(dets, first, s, start=labels.frame[view] - lo,
+                                      reference3d=ref3d)
+            whole = Tracks(uv=np.full((n, 6, 2), np.nan), flags=np.full((n, 6), MISSING, np.uint8))
+            whole.uv[lo:hi], whole.flags[lo:hi] = uv, flags
+            _one_view_checks({view: whole})
+            assert (whole.flags & FILLED).any() and (whole.flags & MISSING)[lo:].any()
+            np.testing.assert_array_equal(stored[view][1], whole.flags)
+            np.testing.assert_array_equal(got[view].flags, whole.flags)
+            assert got[view].uv.dtype == np.float32
+            np.testing.assert_allclose(stored[view][0], whole.uv, rtol=0, atol=3.1e-5)
+            np.testing.assert_array_equal(stored[view][0], got[view].uv)

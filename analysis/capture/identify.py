@@ -65,8 +65,8 @@ def batched_dlt(points3d: np.ndarray, points2d: np.ndarray, observed: np.ndarray
 
 def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.ndarray],
                              reference3d: np.ndarray, *, radius: float = 3.0,
-                             min_points: int = 8, max_rms: float = 1.5, copy: bool = True
-                             ) -> tuple[np.ndarray, np.ndarray]:
+                             min_points: int = 8, max_rms: float = 1.5, copy: bool = True,
+                             block: int = 4096) -> tuple[np.ndarray, np.ndarray]:
     """Find rigidly attached markers the tracker lost, from the ones it holds.
 
     In each frame where some reference markers (known 3D positions on the
@@ -86,6 +86,8 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
     radius, min_points, max_rms : float, int, float
         Acceptance distance (px); least tracked reference markers; largest
         RMS residual (px) of the fitted projection.
+    block : int
+        Frames fitted at a time (the answer does not depend on it).
 
     Returns
     -------
@@ -99,17 +101,26 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
         return uv, flags
     X = np.asarray(reference3d, float)[ref]
     have = np.isfinite(uv[:, ref, 0])
-    todo = np.flatnonzero((have.sum(axis=1) >= min_points) & ~have.all(axis=1))
-    if todo.size == 0:
-        return uv, flags
-    P = batched_dlt(X, uv[todo][:, ref], have[todo])
+    todo_all = np.flatnonzero((have.sum(axis=1) >= min_points) & ~have.all(axis=1))
     Xh = np.c_[X, np.ones(len(X))]
+    # each frame's fit is its own: `block` frames at a time keeps the fits' memory that of
+    # a block, however long the recording
+    for a in range(0, todo_all.size, block):
+        todo = todo_all[a:a + block]
+        _recover_frames(uv, flags, dets, todo, have[todo], ref, X, Xh, radius, max_rms)
+    return uv, flags
+
+
+def _recover_frames(uv, flags, dets, todo, have, ref, X, Xh, radius, max_rms) -> None:
+    """:func:`recover_reference_points` in frames `todo` (`have`: their tracked reference
+    markers), in place."""
+    P = batched_dlt(X, uv[todo][:, ref], have)
     h = np.einsum("fij,nj->fni", P, Xh)
     with np.errstate(all="ignore"):
         proj = h[..., :2] / h[..., 2:3]
-        sq = np.where(have[todo], np.sum((proj - uv[todo][:, ref]) ** 2, axis=2), 0.0)
-        rms = np.sqrt(sq.sum(axis=1) / have[todo].sum(axis=1))
-    for f, pr, obs in zip(todo[rms <= max_rms], proj[rms <= max_rms], have[todo][rms <= max_rms]):
+        sq = np.where(have, np.sum((proj - uv[todo][:, ref]) ** 2, axis=2), 0.0)
+        rms = np.sqrt(sq.sum(axis=1) / have.sum(axis=1))
+    for f, pr, obs in zip(todo[rms <= max_rms], proj[rms <= max_rms], have[rms <= max_rms]):
         d = dets[f]
         if d.shape[0] == 0:
             continue
@@ -126,7 +137,6 @@ def recover_reference_points(uv: np.ndarray, flags: np.ndarray, dets: list[np.nd
         ok = dist[rows, cols] <= radius
         uv[f, ref[lost[rows[ok]]]] = d[cols[ok]]
         flags[f, ref[lost[rows[ok]]]] = 0
-    return uv, flags
 
 
 def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_points: int = 8,

@@ -113,7 +113,7 @@ def helmet_projections(uv: np.ndarray, reference3d: np.ndarray, *, min_points: i
 
 def unlink_off_the_helmet(uv: np.ndarray, flags: np.ndarray, reference3d: np.ndarray, *,
                           radius: float = 3.0, min_points: int = 8, min_share: float = 0.5,
-                          copy: bool = True
+                          copy: bool = True, block: int = 4096
                           ) -> tuple[np.ndarray, np.ndarray, int]:
     """Positions the helmet's projection says belong to no marker or to another.
 
@@ -134,6 +134,8 @@ def unlink_off_the_helmet(uv: np.ndarray, flags: np.ndarray, reference3d: np.nda
         of its frames sits on the projection of such a helmet point.
     copy : bool
         False: change `uv` and `flags` in place.
+    block : int
+        Frames projected at a time (the answer does not depend on it).
 
     Returns
     -------
@@ -143,24 +145,34 @@ def unlink_off_the_helmet(uv: np.ndarray, flags: np.ndarray, reference3d: np.nda
     """
     if copy:
         uv, flags = uv.copy(), flags.copy()
-    proj, _ = helmet_projections(uv, reference3d, min_points=min_points)
     on_helmet = np.isfinite(np.asarray(reference3d, float)[:, 0])
-    with np.errstate(invalid="ignore"):
-        off = np.linalg.norm(uv - proj, axis=2) > radius           # NaN compares False
-    off &= on_helmet[None]
+    n = uv.shape[0]
+    off = np.zeros(uv.shape[:2], dtype=bool)
+    if on_helmet.sum() <= min_points or n == 0:
+        return uv, flags, 0                     # no frame has a projection of the helmet
     # A face marker whose whole run of positions (from a return to the next loss) sits on
     # the projection of a helmet point seen in this view but given no position there
     # took that point's dot; a marker passing over such a spot in a longer run did not.
     seen = np.isfinite(uv[..., 0]).any(axis=0) & on_helmet
-    vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(uv[..., 0]) | off) & seen[None]
-    taken = np.zeros_like(off)
     face = np.flatnonzero(~on_helmet)
-    if face.size and vacant.any():
-        fr = np.flatnonzero(vacant.any(axis=1))
-        pv = np.where(vacant[fr, :, None], proj[fr], np.nan)      # (f, m, 2)
-        d = np.linalg.norm(uv[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
-        on = np.zeros((uv.shape[0], face.size), dtype=bool)
-        on[fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
+    on = np.zeros((n, face.size), dtype=bool)
+    # each frame's projection is its own: `block` frames at a time keeps the working
+    # memory (the fits, the projections) that of a block, however long the recording
+    for a in range(0, n, block):
+        part = uv[a:a + block]
+        proj, _ = helmet_projections(part, reference3d, min_points=min_points)
+        with np.errstate(invalid="ignore"):
+            off[a:a + block] = np.linalg.norm(part - proj, axis=2) > radius   # NaN: False
+        off[a:a + block] &= on_helmet[None]
+        vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(part[..., 0])
+                  | off[a:a + block]) & seen[None]
+        if face.size and vacant.any():
+            fr = np.flatnonzero(vacant.any(axis=1))
+            pv = np.where(vacant[fr, :, None], proj[fr], np.nan)      # (f, m, 2)
+            d = np.linalg.norm(part[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
+            on[a + fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
+    taken = np.zeros_like(off)
+    if on.any():
         have = np.isfinite(uv[:, face, 0])
         for c, j in enumerate(face):
             if not on[:, c].any():

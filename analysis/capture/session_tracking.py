@@ -33,7 +33,7 @@ import numpy as np
 
 from analysis.capture import track_checkpoint
 from analysis.capture.identify import identify_session, nonrigid_reference_points, relabel_fiducials
-from analysis.capture.tracking import (FILLED, MISSING, FrameDots, Tracks, TrackingSettings,
+from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings,
                                        detect_all, detection_region, link_and_fill)
 from analysis.errors import WorkbenchError
 from analysis.markers import DOUBTFUL, FIDUCIALS
@@ -70,8 +70,9 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     ----------
     session : Session
     store : ProjectStore
-        Receives ``put_tracks(view, uv, flags, meta)`` per view, uv indexed by
-        session frame (rows a camera did not record are NaN and ``missing``).
+        Receives ``put_tracks(view, uv, flags, meta)`` per view, uv (float32:
+        :data:`~analysis.capture.track_checkpoint.TRACK_DTYPE`) indexed by session
+        frame (rows a camera did not record are NaN and ``missing``).
         Corrections already in the store are left alone and anchor the tracker.
     settings : TrackingSettings, optional
         Default: the project's saved settings, else the defaults.
@@ -103,6 +104,14 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     Returns
     -------
     dict[str, Tracks]
+
+    Notes
+    -----
+    Memory: a view's detections are saved in chunks as they come and read back a chunk
+    at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), the helmet fits
+    run a block of frames at a time, and the tracks are kept as float32 and uint8, so
+    what grows with the recording is the tracks themselves (180 bytes a frame and view
+    for 20 markers) and the per-marker work of the checks.
     """
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia
@@ -154,10 +163,9 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             start = label_frame - lo
             fp = track_checkpoint.fingerprint(view, det.to_dict(), key, (lo, hi),
                                               session.cameras[view].video)
-            dets = (track_checkpoint.load(store, view, fp, hi - lo) if resume else
-                    FrameDots(capacity=(hi - lo) * track_checkpoint.DOTS_RESERVED))
-            saver = track_checkpoint.Checkpoints(store, view, fp, saved=len(dets),
-                                                 every=checkpoint_every)
+            # saved as they come, read back a chunk at a time: not held for the whole view
+            dets = track_checkpoint.DotSpool(store, view, fp, every=checkpoint_every,
+                                             resume=resume)
             if len(dets):
                 store.log("track", f"view {view}: resumed after the {len(dets)} frames an "
                                    f"interrupted run detected")
@@ -166,10 +174,10 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                                     prefetch=s.prefetch))
             try:
                 detect_all(frames, det, view=key, progress=shared.for_view(view),
-                           total=total, out=dets, on_batch=saver)
+                           total=total, out=dets, on_batch=dets.checkpoint)
             except BaseException:
                 track_checkpoint.keep_partial(
-                    store, view, dets, saver, first, s, start=start, anchors=anchors,
+                    store, view, dets, first, s, start=start, anchors=anchors,
                     reference3d=reference3d, n_total=n_total, lo=lo,
                     meta={"markers": list(markers), "settings": s.to_dict(),
                           "label_frame": label_frame,
@@ -186,15 +194,12 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                 if wrong.any():
                     first = relabel_fiducials(first, wrong, markers, automatic[view])
                     firsts[view] = (label_frame, first)
+                    del part_uv, part_flags
                     part_uv, part_flags = link_and_fill(dets, first, s, start=start,
                                                         anchors=anchors, reference3d=reference3d)
-            if (lo, hi) == (0, n_total):
-                uv, flags = part_uv, part_flags
-            else:
-                uv = np.full((n_total, len(markers), 2), np.nan)
-                flags = np.full((n_total, len(markers)), MISSING, dtype=np.uint8)
-                uv[lo:hi], flags[lo:hi] = part_uv, part_flags
-                del part_uv, part_flags
+            uv, flags = track_checkpoint.by_session_frame(part_uv, part_flags, lo, n_total)
+            del part_uv, part_flags
+            dets.release()
             view_dets[view] = _FromFrame(dets, lo)
             return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
 
@@ -324,6 +329,7 @@ def tracking_summary(session, store) -> TrackingSummary | None:
                               names=("doubtful",)))
         swaps += _shared_dots(uv)
         checked &= bool(meta.get("stereo_checked", False))
+        del got, uv, flags, has, span, doubt      # one view's arrays at a time
     if not any_tracks:
         return None
     return TrackingSummary(tracked_share=share, doubtful_runs=runs, doubtful=doubtful,

@@ -2,21 +2,28 @@
 
 Decoding and detecting the dots is nearly all of tracking's time; linking them
 into identities takes a fraction of it. So while a view is tracked, its
-detections are saved to the project every `every` frames (then in chunks of a
-quarter of the frames done, so an hour is a few dozen chunks), each chunk in one
-transaction (``arrays`` kind ``checkpoint/tracks/<view>/<chunk>``), under a
-fingerprint of what they depend on (the detection settings and region, the
-video, the frame range). A run that is cancelled, interrupted or killed leaves
-the chunks saved up to then; the next run with the same fingerprint reads
-them back and decodes only the frames after them. A finished view's chunks are
-deleted. Linking is always redone over all the frames, so corrections and
-labels added in between still win.
+detections go to the project every `every` frames (then in chunks of a quarter
+of the frames done, at most ``20 * every``, so an hour is a few dozen chunks),
+each chunk in one transaction (``arrays`` kind ``checkpoint/tracks/<view>/<first
+frame>``), under a fingerprint of what they depend on (the detection settings and
+region, the video, the frame range). A run that is cancelled, interrupted or
+killed leaves the chunks saved up to then; the next run with the same
+fingerprint takes them up and decodes only the frames after them. A finished
+view's chunks are deleted. Linking is always redone over all the frames, so
+corrections and labels added in between still win.
+
+The detections are not held in memory for the whole recording
+(:class:`DotSpool`): once saved, a chunk is read back when a frame of it is
+asked for (linking, recovery, the stereo check go through the frames in order),
+so a view's detections take at most two chunks' memory however long it is.
 """
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import json
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -48,37 +55,27 @@ def chunk_kinds(store, view: str) -> list[str]:
     return [k for k in store.array_kinds() if k.startswith(_kind(view))]
 
 
-DOTS_RESERVED = 64
-"""Dots per frame :func:`load` reserves room for (address space only: pages that are
-never written take no memory), so that a view's detections never move as they grow."""
-
-
-def load(store, view: str, fp: str, frames: int = 0) -> FrameDots:
-    """The detections saved for `view` under fingerprint `fp`, frame 0 on (empty if none).
-
-    Chunks of another fingerprint, or after a missing chunk, are not used. `frames`
-    (the view's length, when known) reserves room for :data:`DOTS_RESERVED` dots a frame.
-    """
-    out = FrameDots(capacity=max(int(frames), 0) * DOTS_RESERVED)
-    for kind in chunk_kinds(store, view):
-        got = store.get_arrays(kind)
-        if got is None:
-            break
-        arrays, meta = got
-        if meta.get("fingerprint") != fp or meta.get("first") != len(out):
-            break
-        out.extend_packed(arrays["points"], arrays["counts"])
-    return out
-
-
 def clear(store, view: str) -> None:
     """Delete every saved chunk of `view` (one transaction)."""
     with store.transaction() as cur:
         cur.execute("DELETE FROM arrays WHERE kind LIKE ?", (_kind(view) + "%",))
 
 
-class Checkpoints:
-    """Saves a view's new detections every `every` frames (call it after each batch).
+def _delete(store, kinds: Iterable[str]) -> None:
+    kinds = list(kinds)
+    if kinds:
+        with store.transaction() as cur:
+            cur.executemany("DELETE FROM arrays WHERE kind=?", [(k,) for k in kinds])
+
+
+class DotSpool(Sequence):
+    """A view's detections (a sequence of ``(n_i, 2)`` arrays), saved to the project in
+    chunks as they come and read back a chunk at a time.
+
+    :func:`~analysis.capture.tracking.detect_all` appends to it (``out=``) and calls
+    :meth:`checkpoint` after each batch (``on_batch=``); the frames not saved yet stay in
+    memory (at most ``20 * every`` of them), the saved ones are read back from the project
+    when asked for, the last two chunks read kept.
 
     Parameters
     ----------
@@ -86,35 +83,128 @@ class Checkpoints:
     view : str
     fp : str
         :func:`fingerprint` of the run.
-    saved : int
-        Frames already saved (those read back by :func:`load`).
     every : int
         Frames of the first chunks; later ones hold a quarter of the frames saved
         before them (at most ``20 * every``).
+    resume : bool
+        Take up the chunks an earlier run saved under `fp`, frame 0 on (those of another
+        fingerprint, or after a missing chunk, are deleted); False deletes them all.
     """
 
-    def __init__(self, store, view: str, fp: str, *, saved: int = 0, every: int = 500) -> None:
+    def __init__(self, store, view: str, fp: str, *, every: int = 500,
+                 resume: bool = True) -> None:
         self.store, self.view, self.fp = store, view, fp
-        self.saved = int(saved)
         self.every = max(1, int(every))
-        if saved == 0:
-            clear(store, view)      # chunks of another fingerprint are of no use now
+        self._firsts: list[int] = []        # first frame of each saved chunk
+        self._kinds: list[str] = []
+        self.saved = 0                      # frames saved
+        self._saved_dots = 0
+        stale = chunk_kinds(store, view)
+        if resume:
+            for kind in list(stale):
+                got = store.get_arrays(kind)
+                if got is None:
+                    break
+                arrays, meta = got
+                if meta.get("fingerprint") != fp or meta.get("first") != self.saved:
+                    break
+                self._firsts.append(self.saved)
+                self._kinds.append(kind)
+                self.saved += int(arrays["counts"].size)
+                self._saved_dots += int(arrays["counts"].sum())
+                stale.remove(kind)
+        _delete(store, stale)               # of no use now, and would be counted as saved
+        self._tail = FrameDots()
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}   # chunk -> offsets, points
 
-    def __call__(self, dets: FrameDots) -> None:
-        # chunks grow with the work done (a quarter of it, at most 20 x `every`), so a
-        # long recording is kept in a few dozen chunks and a kill loses at most a fifth
-        if len(dets) - self.saved >= max(self.every, min(self.saved // 4, 20 * self.every)):
-            self.save(dets)
+    # -- what detect_all needs -------------------------------------------------
+    def extend(self, per_frame: Iterable[np.ndarray]) -> None:
+        """Append frames' centroids (each ``(n_i, 2)``)."""
+        self._tail.extend(per_frame)
 
-    def save(self, dets: FrameDots) -> None:
-        """Save the frames detected since the last save (nothing if none)."""
-        if len(dets) <= self.saved:
+    def checkpoint(self, _dets: Any = None) -> None:
+        """Save the frames not saved yet once there are enough of them (after each batch)."""
+        if len(self._tail) >= max(self.every, min(self.saved // 4, 20 * self.every)):
+            self.save()
+
+    def save(self) -> None:
+        """Save the frames detected since the last save (nothing if none), one transaction."""
+        if len(self._tail) == 0:
             return
-        points, counts = dets.packed(self.saved, len(dets))
-        self.store.put_arrays(_kind(self.view, self.saved), {"points": points, "counts": counts},
+        points, counts = self._tail.packed()
+        kind = _kind(self.view, self.saved)
+        self.store.put_arrays(kind, {"points": points, "counts": counts},
                               {"fingerprint": self.fp, "first": self.saved,
                                "n": int(counts.size)})
-        self.saved = len(dets)
+        self._firsts.append(self.saved)
+        self._kinds.append(kind)
+        self.saved += int(counts.size)
+        self._saved_dots += int(counts.sum())
+        self._tail = FrameDots(capacity=points.shape[0] + 1024)
+
+    # -- the sequence ----------------------------------------------------------
+    def __len__(self) -> int:
+        return self.saved + len(self._tail)
+
+    @property
+    def n_dots(self) -> int:
+        """Dots over all frames."""
+        return self._saved_dots + self._tail.n_dots
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return FrameDots.of(self[k] for k in range(*i.indices(len(self))))
+        i = int(i)
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(f"frame {i} outside 0..{len(self) - 1}")
+        if i >= self.saved:
+            return self._tail[i - self.saved]
+        c = bisect.bisect_right(self._firsts, i) - 1
+        got = self._cache.get(c)
+        if got is None:
+            arrays, _ = self.store.get_arrays(self._kinds[c])
+            counts = np.asarray(arrays["counts"], dtype=np.int64)
+            got = (np.concatenate([[0], np.cumsum(counts)]),
+                   np.asarray(arrays["points"], dtype=float).reshape(-1, 2))
+            if len(self._cache) >= 2:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[c] = got
+        offsets, points = got
+        k = i - self._firsts[c]
+        return points[offsets[k]:offsets[k + 1]]
+
+    def release(self) -> None:
+        """Let the chunks read back go (they are read again when asked for)."""
+        self._cache.clear()
+
+
+TRACK_DTYPE = np.float32
+"""The type of tracked positions once linked: float32 is within 0.00003 px of the linker's
+float64 at up to 1024 px (0.00006 px at up to 2048), half the memory and the file."""
+
+
+def by_session_frame(uv: np.ndarray, flags: np.ndarray, lo: int, n_total: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """A view's tracks (rows its frames ``lo..``) as compact arrays by session frame.
+
+    Returns
+    -------
+    uv : (n_total, n_markers, 2) ndarray of :data:`TRACK_DTYPE`
+        NaN in the rows the camera did not record.
+    flags : (n_total, n_markers) uint8 ndarray
+        ``missing`` in those rows.
+    """
+    from analysis.capture.tracking import MISSING
+
+    if uv.dtype == TRACK_DTYPE and lo == 0 and uv.shape[0] == n_total:
+        return uv, flags
+    out_uv = np.full((n_total,) + uv.shape[1:], np.nan, dtype=TRACK_DTYPE)
+    out_flags = np.full((n_total,) + flags.shape[1:], MISSING, dtype=np.uint8)
+    out_uv[lo:lo + uv.shape[0]] = uv
+    out_flags[lo:lo + flags.shape[0]] = flags
+    return out_uv, out_flags
 
 
 def saved_frames(store, view: str) -> int:
@@ -126,10 +216,9 @@ def saved_frames(store, view: str) -> int:
     return n
 
 
-
-def keep_partial(store, view: str, dets: FrameDots, saver: Checkpoints, first: np.ndarray,
-                 settings, *, start: int, anchors, reference3d: np.ndarray, n_total: int,
-                 lo: int, meta: dict[str, Any]) -> bool:
+def keep_partial(store, view: str, dets: DotSpool, first: np.ndarray, settings, *,
+                 start: int, anchors, reference3d: np.ndarray, n_total: int, lo: int,
+                 meta: dict[str, Any]) -> bool:
     """What an interrupted run of `view` keeps: its detections (saved) and, when the
     labelled frame was reached, the tracks of the frames detected so far.
 
@@ -137,20 +226,20 @@ def keep_partial(store, view: str, dets: FrameDots, saver: Checkpoints, first: n
     already has complete tracks from an earlier run, which are kept. Returns whether
     tracks were stored.
     """
-    from analysis.capture.tracking import MISSING, link_and_fill
+    from analysis.capture.tracking import link_and_fill
 
-    saver.save(dets)
+    dets.save()
     if not 0 <= start < len(dets):
         return False
     old = store.get_tracks(view, corrected=False)
     if old is not None and not old[2].get("partial"):
         return False
+    del old
     part_uv, part_flags = link_and_fill(dets, first, settings, start=start, anchors=anchors,
                                         reference3d=reference3d)
-    m = first.shape[0]
-    uv = np.full((n_total, m, 2), np.nan)
-    flags = np.full((n_total, m), MISSING, dtype=np.uint8)
-    uv[lo:lo + len(dets)], flags[lo:lo + len(dets)] = part_uv, part_flags
+    dets.release()
+    uv, flags = by_session_frame(part_uv, part_flags, lo, n_total)
+    del part_uv, part_flags
     store.put_tracks(view, uv, flags, meta={**meta, "partial": True, "frames_done": len(dets)})
     store.log("track", f"view {view}: interrupted after {len(dets)} frames; kept their "
                        f"tracks and detections (the next run resumes from there)")

@@ -158,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{view}: {int(cols.sum())} markers over {int(rows.sum())} frames: {n_obs} "
               f"positions observed, {n_fill} filled, {n_miss} missing"
               + (f"; never found: {', '.join(unseen)}" if unseen else ""))
+    result = tracks = has = sub = None     # the summary reads the stored tracks, a view at a time
     from analysis.capture.session_tracking import tracking_summary
     with open_store(session, readonly=True) as store:
         summary = tracking_summary(session, store)

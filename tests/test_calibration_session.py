@@ -195,6 +195,26 @@ def test_labels_are_sharpened_by_agreeing_tracks_only(tmp_path):
     np.testing.assert_allclose(got[3], labels["left"]["R4"])
 
 
+def test_a_tracked_centroid_the_other_points_do_not_confirm_keeps_its_label(tmp_path):
+    """Tuning scene 109: R5's tracked centroid 3.9 px off (within the 4 px a label is
+    sharpened by), its label 0.4 px off; the calibration took the track and refused R5."""
+    session, _ = _make(tmp_path)
+    labels = json.loads(session.labels_path.read_text())
+    with open_store(session) as store:
+        uv, flags, meta = store.get_tracks("left")
+        j = meta["markers"].index("R5")
+        uv[LABEL_FRAME, j] += [3.0, 2.4]      # pulled 3.8 px off by something beside the dot
+        store.put_tracks("left", uv, flags, meta)
+        result = calibrate_session(session, store)
+    got = result.observations.points["left"]
+    np.testing.assert_allclose(got[4], labels["left"]["R5"])
+    others = [i for i in range(15) if i != 4]
+    np.testing.assert_allclose(got[others], uv[LABEL_FRAME, [meta["markers"].index(f"R{i + 1}")
+                                                              for i in others]])
+    assert result.observations.source == "labels+tracks"
+    assert result.calibrations["left"].rms < 0.5
+
+
 def test_single_frame_calibration_is_scored_on_held_out_frames(tmp_path, capsys):
     session, _ = _make(tmp_path)
     assert main(["calibrate", str(session.folder)]) == 0

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from analysis.capture.calibration import (MIN_POINTS, CalibrationError, CameraCalibration,
-                                          LensModel, calibrate_camera)
+                                          LensModel, calibrate_camera, dlt)
 from analysis.capture.cameras import Camera, CameraGroup
 from analysis.errors import WorkbenchError
 from analysis.progress import Progress, report
@@ -150,7 +150,8 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
                                  path=session.labels_path)
         lframe = int(next(iter(frames.values())))
         if frame is None or frame == lframe:
-            return _sharpen_with_tracks(store, views, ReferenceObservations(lframe, lab, "labels"))
+            return _sharpen_with_tracks(store, views, ReferenceObservations(lframe, lab, "labels"),
+                                        session.helmet_array())
     if frame is None:
         frame = _best_tracked_frame(store, views)
     if frame is not None:
@@ -169,14 +170,18 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
     return ReferenceObservations(frame, found, "automatic")
 
 
-def _sharpen_with_tracks(store, views: list[str], ref: ReferenceObservations, *,
-                         max_px: float = 4.0) -> ReferenceObservations:
+def _sharpen_with_tracks(store, views: list[str], ref: ReferenceObservations,
+                         helmet: np.ndarray | None = None, *, max_px: float = 4.0,
+                         outlier_px: float = 2.0) -> ReferenceObservations:
     """Replace hand-placed positions by the tracked dot centroids of the same frame.
 
     A hand-placed label is only as good as the click (about a pixel); the
     tracker, started from it, measures the dot's sub-pixel centroid. A tracked
     position more than `max_px` from its label is not trusted (a swapped
-    identity) and the label is kept.
+    identity) and the label is kept. With the `helmet` points, so is one that the
+    other points do not confirm (:func:`_unconfirmed`): a centroid pulled a few
+    pixels off by something beside the dot (tuning scene 109: R5 tracked 3.9 px off
+    in the left view, its label 0.4 px off, and the calibration refused R5).
     """
     if store is None:
         return ref
@@ -186,10 +191,36 @@ def _sharpen_with_tracks(store, views: list[str], ref: ReferenceObservations, *,
         tracked = _tracks_at(store, view, ref.frame)
         if tracked is not None:
             close = np.linalg.norm(tracked - pts, axis=1) <= max_px
+            if helmet is not None:
+                close &= ~_unconfirmed(helmet, pts, tracked, close, outlier_px)
             pts[close] = tracked[close]
             n_used += int(close.sum())
         out[view] = pts
     return ReferenceObservations(ref.frame, out, "labels+tracks" if n_used else ref.source)
+
+
+def _unconfirmed(helmet: np.ndarray, labels: np.ndarray, tracked: np.ndarray,
+                 replace: np.ndarray, outlier_px: float) -> np.ndarray:
+    """The points of `replace` whose tracked position the other points do not confirm.
+
+    Each point is predicted by a DLT of the others (the tracked positions where
+    `replace`, else the labels); a tracked position more than `outlier_px` from that
+    prediction, and farther than its label, is unconfirmed.
+    """
+    bad = np.zeros(len(labels), dtype=bool)
+    both = np.where(replace[:, None], tracked, labels)
+    seen = np.all(np.isfinite(both), axis=1)
+    if seen.sum() <= MIN_POINTS:
+        return bad
+    for i in np.flatnonzero(replace & seen):        # a DLT of the others per point (<= 15)
+        others = seen.copy()
+        others[i] = False
+        P = dlt(helmet[others], both[others])
+        h = P @ np.append(helmet[i], 1.0)
+        pred = h[:2] / h[2]
+        e_track = float(np.linalg.norm(tracked[i] - pred))
+        bad[i] = e_track > outlier_px and float(np.linalg.norm(labels[i] - pred)) < e_track
+    return bad
 
 
 def identify_in_video(session: Session, frame: int, *, settings=None,

@@ -38,25 +38,32 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _add_option(group: argparse._ArgumentGroup, f: dataclasses.Field, option: str) -> None:
-    """One option of a field of SimulationOptions: its type, default and help."""
+    """One option of a field of SimulationOptions: its type, default and help.
+
+    An option not given leaves no attribute (``argparse.SUPPRESS``): the options given
+    are known (:func:`options_from_args`), and the field's default is the dataclass's.
+    """
     label = f.metadata.get("label") or f.name.replace("_", " ")
     unit = f.metadata.get("unit")
     kind = field_type(SimulationOptions, f.name)
     if kind is bool:
         if f.default:
-            group.add_argument(option, dest=f.name, action="store_false", help=f"no {label}")
+            group.add_argument(option, dest=f.name, action="store_false", help=f"no {label}",
+                               default=argparse.SUPPRESS)
         else:
-            group.add_argument(option, dest=f.name, action="store_true", help=label)
+            group.add_argument(option, dest=f.name, action="store_true", help=label,
+                               default=argparse.SUPPRESS)
         return
     metavar = option.lstrip("-").replace("-", "_").upper()
     if kind == tuple[int, int]:
         default = "x".join(map(str, f.default))
-        group.add_argument(option, dest=f.name, metavar=metavar, type=_size, default=f.default,
-                           help=f"{label} WIDTHxHEIGHT{', ' + unit if unit else ''} "
+        group.add_argument(option, dest=f.name, metavar=metavar, type=_size,
+                           default=argparse.SUPPRESS, help=f"{label} WIDTHxHEIGHT{', ' + unit if unit else ''} "
                                 f"(default {default})")
         return
     text = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
-    group.add_argument(option, dest=f.name, metavar=metavar, type=kind, default=f.default,
+    group.add_argument(option, dest=f.name, metavar=metavar, type=kind,
+                       default=argparse.SUPPRESS,
                        help=f"{label}{', ' + unit if unit else ''} (default {text})")
 
 
@@ -84,9 +91,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def options_from_args(args: argparse.Namespace) -> SimulationOptions:
-    """The :class:`SimulationOptions` the command line asks for (the others at their defaults)."""
-    return SimulationOptions(**{name: getattr(args, name)
-                                for options in OPTIONS.values() for name in options})
+    """The :class:`SimulationOptions` the command line asks for (the others at their defaults).
+
+    With ``--scene N`` the scene is drawn here and the options given beside it win over
+    its draw (``--scene 7 --fps 30`` is scene 7 at 30 frames/s), so the session is what
+    the command line says.
+    """
+    given = {name: getattr(args, name) for options in OPTIONS.values() for name in options
+             if hasattr(args, name)}
+    scene = given.pop("scene", None)
+    if scene is None:
+        return SimulationOptions(**given)
+    from analysis.simulate.scenes import SCENE_FIELDS, scene_options
+
+    drawn = {k: v for k, v in given.items() if k in SCENE_FIELDS}
+    if "fps" in drawn and "interlaced" not in drawn and drawn["fps"] < 50:
+        drawn["interlaced"] = False     # the scene draws fields only at 50 and 60 per second
+    base = SimulationOptions(**{k: v for k, v in given.items() if k not in SCENE_FIELDS})
+    return scene_options(scene, base=base, **drawn)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -58,6 +58,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from analysis.speech.align import AlignSettings, align, segment_audio  # noqa: E402
 from analysis.speech.espeak import clear_cache  # noqa: E402
+from analysis.speech.features import FeatureSettings  # noqa: E402
 from analysis.speech.evaluation import (boundaries, matched_boundary_errors,  # noqa: E402
                                         nearest_boundary_errors, sequence_boundary_errors,
                                         shares)
@@ -234,6 +235,10 @@ def flag_line(errors_s: np.ndarray, confidence: np.ndarray,
         caught = int((far & flagged).sum())
         parts.append(f"{caught} of the {k} boundaries > {ms:g} ms off flagged"
                      + (f" ({100 * caught / k:.0f} %)" if k else ""))
+    near = np.abs(errors_s) * 1000 <= far_ms[0]
+    false = int((near & flagged).sum())
+    parts.append(f"false flags {false} of the {int(near.sum())} within {far_ms[0]:g} ms"
+                 + (f" ({100 * false / near.sum():.1f} %)" if near.any() else ""))
     return "confidence: " + "; ".join(parts) + f"; {100 * flagged.mean():.1f} % of all flagged"
 
 
@@ -323,7 +328,7 @@ def bench_real(settings: AlignSettings, learn: bool = True, voice: str = "en-us"
                 t["learned"] += cpu() - t0
             for aligner, sg in segs.items():
                 ref_t = boundaries(ref)
-                hyp_t = sg.boundaries("phones")
+                hyp_t = boundaries(sg.phones)      # as nearest_boundary_errors scores them
                 nearest = hyp_t[np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)]
                 e = nearest_boundary_errors(ref, sg.phones)
                 rows[aligner, name] = (e, sequence_boundary_errors(ref_ipa, sg.phones),
@@ -377,6 +382,13 @@ LOO_CANDIDATES = {  # name -> (AlignSettings overrides, HmmSettings overrides, H
     "energy-jump refinement 20 ms": ({"energy_refine_ms": 20.0}, {}, 1),
     "two HMM rounds (band re-centred)": ({}, {}, 2),
     "4 states": ({}, {"n_states": 4}, 1),
+    "5 states (longer shortest phone)": ({}, {"n_states": 5}, 1),
+    "posterior-mean boundaries": ({}, {"boundary": "posterior"}, 1),
+    "posterior-mean boundaries, blend 0": ({}, {"boundary": "posterior", "blend": 0.0}, 1),
+    "HMM features with deltas": ({}, {"features": FeatureSettings(window_s=0.015)}, 1),
+    "HMM features with deltas + delta-deltas": (
+        {}, {"features": FeatureSettings(window_s=0.015, accelerations=True)}, 1),
+    "CMVN per utterance": ({}, {"cmvn": "utterance"}, 1),
 }
 """Alternatives to the default aligner chosen between by leave-one-recording-out."""
 
@@ -384,17 +396,21 @@ LOO_CANDIDATES = {  # name -> (AlignSettings overrides, HmmSettings overrides, H
 def bench_loo() -> None:
     """Leave one recording out over shared/data's three (never the held-back ones): for each,
     the candidate of :data:`LOO_CANDIDATES` with the most boundaries within 20 ms on the
-    other two (ties: the lower mean error, then the default) is scored on it."""
+    other two (ties: the lower mean error, then the default) is scored on it. The held-back
+    recordings (when fetched) are scored for every candidate and for the one chosen on all
+    three, but take part in no choice."""
     from dataclasses import replace
 
     from analysis.speech.hmm import HmmSettings, learn_speaker
 
-    files = [f for f in _real_files() if f[1] != "held back"]
+    every = _real_files()
+    files = [f for f in every if f[1] != "held back"]
+    held = [f[0] for f in every if f[1] == "held back"]
     if len(files) < 2:
         print("  (fewer than two recordings in shared/data: skipped)")
         return
     res: dict = {}                       # (candidate, file) -> nearest errors
-    for name, _tag, wav, ref, _ipa, text in files:
+    for name, _tag, wav, ref, _ipa, text in every:
         x, sr = sf.read(wav, dtype="float32")
         x = x if x.ndim == 1 else x.mean(axis=1)
         first: dict = {}
@@ -414,13 +430,17 @@ def bench_loo() -> None:
         e = np.concatenate([res[cand, n] for n in members])
         return int(np.sum(e <= 0.02)), -float(np.mean(e)), cand == "default"
 
-    print(f"  {'candidate':<38} " + "  ".join(f"{n:>6}" for n in names) + "   all, within 20 ms")
+    print(f"  {'candidate':<40} " + "  ".join(f"{n:>6}" for n in names) + "   shared, within 20 ms"
+          + "".join(f"   {n} (held back)" for n in held))
     for cand in LOO_CANDIDATES:
         per = [score(cand, [n])[0] for n in names]
         k, neg_mean, _ = score(cand, names)
-        print(f"  {cand:<38} " + "  ".join(f"{c:3d}/{len(res[cand, n]):<2d}" for c, n in
+        back = "".join(f"   {score(cand, [n])[0]:3d}/{len(res[cand, n]):<2d}, "
+                       f"mean {-1000 * score(cand, [n])[1]:4.1f} ms" for n in held)
+        print(f"  {cand:<40} " + "  ".join(f"{c:3d}/{len(res[cand, n]):<2d}" for c, n in
                                             zip(per, names))
-              + f"   {k}/{sum(len(res[cand, n]) for n in names)}, mean {-1000 * neg_mean:.1f} ms")
+              + f"   {k}/{sum(len(res[cand, n]) for n in names)}, mean {-1000 * neg_mean:.1f} ms"
+              + back)
     total = 0
     for n in names:
         others = [m for m in names if m != n]
@@ -430,6 +450,89 @@ def bench_loo() -> None:
         print(f"  held out {n:<6}: chosen on the others: {best} -> {k}/{len(res[best, n])}")
     print(f"  leave-one-out total {total} vs default {score('default', names)[0]} "
           f"(of {sum(len(res['default', n]) for n in names)})")
+    if held:
+        best = max(LOO_CANDIDATES, key=lambda c: score(c, names))
+        print(f"  chosen on all three: {best}; held back: " + ", ".join(
+            f"{n} {score(best, [n])[0]}/{len(res[best, n])} (default "
+            f"{score('default', [n])[0]})" for n in held))
+
+
+CONFIDENCE_CANDIDATES = {  # name -> HmmSettings overrides
+    "as shipped": {},
+    "without the spectral-change factor": {"change_ratio": 0.0},
+    "+ HMM boundary posterior (sd / 5 ms)": {"posterior_scale_s": 0.005},
+}
+"""Confidences compared by ``--confidence`` (the boundaries are the same in all)."""
+
+
+def bench_confidence(variants=("pt-br+f3", "pt-br+klatt", "pt-br+m7", "pt-br+croak"),
+                     seed: int = 1) -> None:
+    """On every data set with boundaries far off: how many of those more than 50 (25) ms off
+    each confidence of :data:`CONFIDENCE_CANDIDATES` flags, and how many within 50 ms it flags
+    (false flags): simulated sessions recorded by other eSpeak NG voices than the aligner's,
+    the 10-minute one-text recording, the real recordings with the right and the wrong voice.
+    """
+    from dataclasses import replace
+
+    from analysis.simulate.corpus import corpus_words
+    from analysis.simulate.speech import speak_session
+    from analysis.speech.hmm import HmmSettings, learn_speaker
+
+    def scored(x, sr, first, score):
+        out = {}
+        for cand, over in CONFIDENCE_CANDIDATES.items():
+            seg = learn_speaker(x, sr, first, settings=replace(HmmSettings(), **over))[0]
+            e, hyp_t = score(seg)
+            out[cand] = (e, confidence_at(seg, hyp_t))
+        return out
+
+    def report_set(label, results):
+        print(f"  {label}:")
+        for cand in CONFIDENCE_CANDIDATES:
+            e = np.concatenate([r[cand][0] for r in results])
+            c = np.concatenate([r[cand][1] for r in results])
+            print(f"    {cand:<38} {flag_line(e, c)}")
+
+    def by_sequence(truth):
+        ref_t = np.array([a for a, _, _ in truth] + [truth[-1][1]])
+
+        def score(seg):
+            e = sequence_boundary_errors(truth, seg.phones)
+            hit = np.isfinite(e)
+            return e[hit], (ref_t + e)[hit]
+        return score
+
+    words = list(corpus_words())
+    for voice, pause in [(v, (0.4, 0.8)) for v in variants] + [("pt-br", (4.0, 7.0))]:
+        rng = np.random.default_rng(seed)
+        ws = [words[i] for i in rng.permutation(len(words))]
+        sp = speak_session(ws, voice=voice, rate_wpm=165.0, rate_jitter=0.1, pitch=45.0,
+                           pitch_jitter=8.0, pause_s=pause, lead_s=0.5, rng=rng)
+        truth = [p for ph in sp.phones for p in ph]
+        clear_cache()
+        if pause[0] < 1:
+            label = f"simulated seed {seed} recorded by {voice}, prompt by prompt"
+            first = segment_audio(sp.samples, sp.sample_rate, [w.word for w in ws], learn=False)
+        else:
+            label = f"simulated seed {seed}, one {sp.duration / 60:.0f}-minute text"
+            first = align(sp.samples, sp.sample_rate, " ".join(w.word for w in ws),
+                          learn=False)
+        report_set(label, [scored(sp.samples, sp.sample_rate, first, by_sequence(truth))])
+    for voice in ("en-us", "pt-br"):
+        results = []
+        for name, tag, wav, ref, _ipa, text in _real_files():
+            x, sr = sf.read(wav, dtype="float32")
+            x = x if x.ndim == 1 else x.mean(axis=1)
+            clear_cache()
+            first = align(x, sr, text, voice=voice, learn=False)
+
+            def score(seg, ref=ref):
+                ref_t, hyp = boundaries(ref), boundaries(seg.phones)
+                return (nearest_boundary_errors(ref, seg.phones),
+                        hyp[np.argmin(np.abs(ref_t[:, None] - hyp[None, :]), axis=1)])
+            results.append(scored(x, sr, first, score))
+        report_set(f"real recordings ({', '.join(f[0] for f in _real_files())}), voice {voice}",
+                   results)
 
 
 def _best(fn, repeats: int = 3) -> float:
@@ -494,6 +597,9 @@ def main() -> None:
     ap.add_argument("--loo", action="store_true",
                     help="only the leave-one-recording-out choice between alternative aligners "
                          "on shared/data's recordings")
+    ap.add_argument("--confidence", action="store_true",
+                    help="only the confidences compared on every data set with boundaries "
+                         "far off (other voices, the 10-minute file, real speech)")
     args = ap.parse_args()
     if args.fetch:
         import heldout_speech
@@ -504,6 +610,10 @@ def main() -> None:
     held_out = [1] if args.quick else [1, 2]
     from analysis.speech.dtw import dtw
     dtw(np.ones((2, 2)))                         # compile (or load) the DTW kernel untimed
+    if args.confidence:
+        print("confidence: boundaries far off that it flags (below DOUBTFUL), and false flags:")
+        bench_confidence()
+        return
     if args.loo:
         print("leave one recording out (shared/data's recordings, voice en-us, boundaries "
               "within 20 ms):")

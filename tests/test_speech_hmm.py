@@ -6,7 +6,8 @@ import pytest
 
 from analysis.speech.align import segment_audio
 from analysis.speech.evaluation import matched_boundary_errors, shares
-from analysis.speech.hmm import LEARNED, HmmSettings, learn_speaker, viterbi_chain
+from analysis.speech.hmm import (LEARNED, HmmSettings, _boundary_posteriors, chain_posteriors,
+                                 learn_speaker, viterbi_chain)
 from analysis.speech.segmentation import Segmentation
 from tests.test_speech_align import FAST, synthetic_recording
 
@@ -30,6 +31,69 @@ def test_viterbi_chain_finds_the_known_segmentation_and_may_skip_an_optional_sta
     # a chain longer than the frames cannot be walked
     _, none = viterbi_chain(log_b2[:1], *args)
     assert none == -np.inf
+
+
+def _brute_force_posteriors(log_b, stay, move, skip_from, enter, skip_pen, start, end):
+    """Every state path enumerated: its log weight, the sum over paths, the marginals."""
+    import itertools
+
+    n_t, n_s = log_b.shape
+    paths, weights = [], []
+    for path in itertools.product(range(n_s), repeat=n_t):
+        if not start[path[0]] or not end[path[-1]]:
+            continue
+        w = log_b[0, path[0]]
+        for t in range(1, n_t):
+            a, b = path[t - 1], path[t]
+            if b == a:
+                w += stay[a]
+            elif b == a + 1:
+                w += move[a] + enter[b]
+            elif skip_from[b] == a:
+                w += move[a] + skip_pen[b]
+            else:
+                w = -np.inf
+                break
+            w += log_b[t, b]
+        if np.isfinite(w):
+            paths.append(path)
+            weights.append(w)
+    weights = np.array(weights)
+    log_z = np.logaddexp.reduce(weights)
+    gamma = np.zeros((n_t, n_s))
+    for path, w in zip(paths, weights):
+        gamma[np.arange(n_t), list(path)] += np.exp(w - log_z)
+    return gamma, log_z
+
+
+def test_chain_posteriors_match_every_path_summed():
+    rng = np.random.default_rng(3)
+    log_b = rng.normal(0, 1.5, (7, 4))
+    stay, move = np.log(rng.uniform(0.3, 0.8, 4)), None
+    move = np.log1p(-np.exp(stay))
+    skip_from = np.array([-1, -1, 0, -1])             # state 1 optional: 0 -> 2
+    half = np.log(0.5)
+    args = (stay, move, skip_from, np.array([0, half, 0, 0]), np.array([0, 0, half, 0]),
+            np.array([True, False, False, False]), np.array([False, False, True, True]))
+    gamma, log_z = chain_posteriors(log_b, *args)
+    ref_gamma, ref_z = _brute_force_posteriors(log_b, *args)
+    assert log_z == pytest.approx(ref_z)
+    np.testing.assert_allclose(gamma, ref_gamma, atol=1e-10)
+    _, none = chain_posteriors(log_b[:1], *args)       # no path in one frame
+    assert none == -np.inf
+
+
+def test_boundary_posteriors_mean_and_spread():
+    # segment posteriors of 10 frames, 3 segments: boundary 1 at frame 4 for sure, boundary 2
+    # at frame 6 or 8 with equal odds
+    post = np.zeros((10, 3))
+    post[:4, 0] = 1
+    post[4:6, 1] = 1
+    post[6:8, 1] = post[6:8, 2] = 0.5
+    post[8:, 2] = 1
+    mean, std = _boundary_posteriors(post)
+    np.testing.assert_allclose(mean, [0, 4, 7, 10])
+    np.testing.assert_allclose(std, [0, 0, 1, 0], atol=1e-12)
 
 
 def test_learning_the_speaker_corrects_a_poor_first_pass():
@@ -85,3 +149,15 @@ def test_the_first_pass_is_the_fallback():
     assert learned.aligner == LEARNED
     moved = np.abs(learned.boundaries("phones") - first.boundaries("phones"))
     assert moved.max() <= HmmSettings().max_shift_s + 1e-9
+
+
+def test_a_boundary_where_the_spectrum_is_steady_is_doubtful():
+    from analysis.speech.confidence import change_confidence
+
+    change = np.full(80, 0.1)
+    change[[10, 20, 31, 40]] = 2.0                       # the phones' spectral changes
+    frames = np.array([10.0, 20.0, 30.4, 40.0, 55.0])   # the last in a steady stretch
+    f = change_confidence(change, frames, ratio=0.5)
+    np.testing.assert_allclose(f[:4], 1.0)               # a frame off still counts
+    assert f[4] == pytest.approx((0.1 / (0.5 * 2.0)) ** 2)
+    assert np.all(change_confidence(np.zeros(80), frames) == 1.0)   # no change at all: no say

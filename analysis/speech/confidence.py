@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["warp_confidence", "agreement_confidence"]
+__all__ = ["warp_confidence", "agreement_confidence", "change_confidence"]
 
 
 def warp_confidence(spread_s: np.ndarray, local_cost: np.ndarray, *,
@@ -33,3 +33,35 @@ def agreement_confidence(times_a: np.ndarray, times_b: np.ndarray, *,
     seconds)."""
     d = np.abs(np.asarray(times_a, dtype=np.float64) - np.asarray(times_b, dtype=np.float64))
     return np.exp(-d / agree_scale_s)
+
+
+def change_confidence(change: np.ndarray, frames: np.ndarray, *, ratio: float = 0.5
+                      ) -> np.ndarray:
+    """Confidence 0..1 of boundaries from the spectral change where they are placed.
+
+    A boundary between two phones sits where the spectrum changes; one placed where it is
+    steady is likely misplaced, whatever the aligners agree on. The change at each boundary
+    (the most of :func:`analysis.speech.features.spectral_change` within a frame of it) is
+    taken relative to its median over all the boundaries given (the recording's typical
+    boundary), and the factor is ``min(1, r / ratio) ** 2``.
+
+    Parameters
+    ----------
+    change : (n_frames,) ndarray
+        Spectral change of the recording's frames.
+    frames : (k,) ndarray
+        Boundary positions in (fractional) frames.
+    ratio : float
+        Relative change below which the confidence falls.
+
+    Returns
+    -------
+    (k,) ndarray
+    """
+    c = np.asarray(change, dtype=np.float64)
+    k = np.clip(np.round(np.asarray(frames, dtype=np.float64)).astype(np.int64), 0, len(c) - 1)
+    local = np.max(np.stack([c[np.clip(k + d, 0, len(c) - 1)] for d in (-1, 0, 1)]), axis=0)
+    typical = float(np.median(local)) if local.size else 0.0
+    if typical <= 0:
+        return np.ones(len(k))
+    return np.minimum(local / (ratio * typical), 1.0) ** 2

@@ -33,6 +33,8 @@ class FeatureSettings:
     fmax: float = 7600.0
     floor_db: float = 60.0
     deltas: bool = True
+    accelerations: bool = False
+    """Also the deltas of the deltas (delta-deltas)."""
 
 
 def mel_filterbank(n_mels: int, n_fft: int, sample_rate: float, fmin: float,
@@ -146,6 +148,8 @@ def features(samples: np.ndarray, sample_rate: int,
     e = (log_e - log_e.max()) / settings.floor_db
     base = np.column_stack([ceps[:, 1:], e])
     cols = [base, _deltas(base)] if settings.deltas else [base]
+    if settings.accelerations:
+        cols.append(_deltas(_deltas(base)))
     f = np.column_stack(cols)
     f = (f - f.mean(axis=0)) / (f.std(axis=0) + 1e-6)
     return f.astype(np.float32)

@@ -36,12 +36,12 @@ import numpy as np
 import scipy.sparse
 
 from analysis.progress import Progress, report
-from analysis.speech.confidence import agreement_confidence
-from analysis.speech.features import FeatureSettings, features
+from analysis.speech.confidence import agreement_confidence, change_confidence
+from analysis.speech.features import FeatureSettings, features, spectral_change
 from analysis.speech.segmentation import Segmentation
 from analysis.speech.threads import single_blas_thread
 
-__all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain"]
+__all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain", "chain_posteriors"]
 
 LEARNED = "espeak-dtw+hmm"
 """Name of this aligner in a segmentation's ``aligner`` record."""
@@ -90,6 +90,26 @@ class HmmSettings:
         Re-align inside that band: each phone's states may only take frames within
         `max_shift_s` of its first-pass interval (the models then train on frames near
         where the phone was, and cannot drift away over the iterations).
+    boundary : str
+        ``"viterbi"``: the best path's boundaries; ``"posterior"``: each boundary's mean
+        over all paths (forward-backward, :func:`chain_posteriors`, log densities scaled by
+        `acoustic_scale`). Leave-one-recording-out on the real recordings of
+        ``benchmarks/bench_speech.py`` found no gain (39 of 46 within 20 ms either way).
+    cmvn : str
+        ``"recording"``: the features normalised over the whole recording;
+        ``"utterance"``: over each utterance (no gain on the real recordings either).
+    posterior_scale_s : float
+        When > 0, each boundary's confidence is also multiplied by ``exp(-sd / scale)``,
+        ``sd`` its posterior standard deviation (off: the posteriors are as sharp on the
+        boundaries more than 25 ms off as on the others).
+    acoustic_scale : float
+        Factor of the log densities in the forward-backward pass (as Kaldi's acoustic scale:
+        unscaled, the frames' densities make every boundary's posterior a spike).
+    change_ratio : float
+        Each boundary's confidence is multiplied by
+        :func:`~analysis.speech.confidence.change_confidence`: a boundary where the
+        spectrum changes less than this fraction of the recording's typical boundary is
+        doubtful, even where both aligners agree on it (0: off).
     own_voice_cost, own_voice_scale : float
         How much the first pass is kept whatever its confidence, from its warp cost ``w``
         (:attr:`Segmentation.warp_cost`, the mean frame distance along its warps):
@@ -124,6 +144,11 @@ class HmmSettings:
     own_voice_scale: float = 0.05
     pause_s: float = 0.25
     margin_s: float = 0.1
+    boundary: str = "viterbi"
+    cmvn: str = "recording"
+    posterior_scale_s: float = 0.0
+    acoustic_scale: float = 0.1
+    change_ratio: float = 0.5
     features: FeatureSettings = field(default_factory=lambda: FeatureSettings(
         window_s=0.015, deltas=False))
 
@@ -150,6 +175,9 @@ class Training:
     fallbacks: int
     models: int
     used: bool
+    boundary_std: np.ndarray | None = None
+    """(k, 2) time (s) and posterior standard deviation (s, forward-backward under the
+    trained models) of each boundary of the re-aligned segmentation."""
 
 
 @dataclass
@@ -316,6 +344,73 @@ def viterbi_chain(log_b: np.ndarray, log_stay: np.ndarray, log_move: np.ndarray,
     return path, score
 
 
+def chain_posteriors(log_b: np.ndarray, log_stay: np.ndarray, log_move: np.ndarray,
+                     skip_from: np.ndarray, enter_penalty: np.ndarray,
+                     skip_penalty: np.ndarray, start: np.ndarray, end: np.ndarray
+                     ) -> tuple[np.ndarray, float]:
+    """State posteriors of every frame over all paths through the chain (forward-backward).
+
+    Parameters
+    ----------
+    log_b, log_stay, log_move, skip_from, enter_penalty, skip_penalty, start, end
+        As for :func:`viterbi_chain`.
+
+    Returns
+    -------
+    gamma : (T, S) ndarray
+        ``P(state of frame t = s | frames)``; each row sums to 1 (zeros when no path fits).
+    log_z : float
+        Log likelihood summed over the paths (-inf when no path fits).
+    """
+    n_t, n_s = log_b.shape
+    has_skip = skip_from >= 0
+    src = np.where(has_skip, skip_from, 0)
+    move_in = np.concatenate([[-np.inf], log_move[:-1]]) + enter_penalty   # s-1 -> s
+    skip_in = np.where(has_skip, log_move[src] + skip_penalty, -np.inf)    # src -> s
+    alpha = np.empty((n_t, n_s))
+    alpha[0] = np.where(start, log_b[0], -np.inf)
+    neg = np.full(1, -np.inf)
+    with np.errstate(invalid="ignore"):
+        for t in range(1, n_t):
+            a = alpha[t - 1]
+            prev = np.concatenate([neg, a[:-1]])
+            alpha[t] = np.logaddexp(np.logaddexp(a + log_stay, prev + move_in),
+                                    a[src] + skip_in) + log_b[t]
+        beta = np.empty((n_t, n_s))
+        beta[-1] = np.where(end, 0.0, -np.inf)
+        skip_to = np.flatnonzero(has_skip)
+        for t in range(n_t - 2, -1, -1):
+            nb = beta[t + 1] + log_b[t + 1]
+            nxt = np.concatenate([nb[1:] + move_in[1:], neg])
+            b = np.logaddexp(nb + log_stay, nxt)
+            if skip_to.size:
+                np.logaddexp.at(b, src[skip_to], nb[skip_to] + skip_in[skip_to])
+            beta[t] = b
+        log_z = float(np.logaddexp.reduce(alpha[-1] + beta[-1]))
+    if not np.isfinite(log_z):
+        return np.zeros((n_t, n_s)), -np.inf
+    gamma = np.exp(alpha + beta - log_z)
+    return gamma / np.maximum(gamma.sum(axis=1, keepdims=True), 1e-300), log_z
+
+
+def _boundary_posteriors(seg_post: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation (frames) of each segment boundary from the (T, n_seg)
+    segment posteriors of a left-to-right chain: boundary ``i`` (the start of segment ``i``)
+    lies after frame ``t`` with probability ``P(segment of frame t < i)``."""
+    n_t, n_seg = seg_post.shape
+    before = np.cumsum(seg_post, axis=1)[:, :-1]          # (T, n_seg - 1): P(seg_t < i)
+    before = np.clip(before, 0.0, 1.0)
+    surv = np.vstack([np.ones((1, n_seg - 1)), before])    # P(b > t) for t = -1..T-1
+    p = np.clip(surv[:-1] - surv[1:], 0.0, None)           # P(b = t), t = 0..T-1
+    t = np.arange(n_t)[:, None]
+    mass = p.sum(axis=0)
+    mean = (p * t).sum(axis=0) + (1.0 - mass) * n_t
+    var = (p * t * t).sum(axis=0) + (1.0 - mass) * n_t ** 2 - mean ** 2
+    mean = np.concatenate([[0.0], mean, [float(n_t)]])
+    std = np.concatenate([[0.0], np.sqrt(np.maximum(var, 0.0)), [0.0]])
+    return mean, std
+
+
 def _chain(u: _Utterance, model: dict[str, int], n_states: int):
     """Global state ids of the utterance's chain and its skip / start / end structure."""
     n_seg = len(u.labels)
@@ -403,6 +498,10 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     x = features(np.asarray(samples, dtype=np.float32), sample_rate, s.features
                  ).astype(np.float64)
     utts = _utterances(first, len(x), hop, s)
+    if s.cmvn == "utterance":
+        for u in utts:
+            part = x[u.f0:u.f1]
+            x[u.f0:u.f1] = (part - part.mean(axis=0)) / (part.std(axis=0) + 1e-6)
     labels = sorted({lab for u in utts for lab in u.labels})
     model = {lab: i for i, lab in enumerate(labels)}
     training = Training([], len(utts), 0, len(labels), False)
@@ -414,6 +513,7 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     n_frames = sum(u.f1 - u.f0 for u in utts)
     band = s.max_shift_s / hop if s.band else None
     best_ll = -np.inf
+    best_models = None
     best_bounds = bounds
     for it in range(s.max_iter):
         mu, var, log_stay, log_move = _estimate(
@@ -439,8 +539,10 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
         if ll <= best_ll + s.tol:
             if ll > best_ll:
                 best_ll, best_bounds = ll, new_bounds
+                best_models = (mu, var, log_stay, log_move)
             break
         best_ll, best_bounds = ll, new_bounds
+        best_models = (mu, var, log_stay, log_move)
         states, bounds = new_states, new_bounds
     if not np.isfinite(best_ll):
         return first, training
@@ -448,20 +550,63 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     keep = 0.0
     if first.warp_cost is not None:
         keep = float(np.exp(-max(first.warp_cost - s.own_voice_cost, 0.0) / s.own_voice_scale))
-    return _segmentation(first, utts, best_bounds, hop, s.blend, s.max_shift_s, keep), training
+    stds = None
+    if s.boundary == "posterior" or s.posterior_scale_s > 0:
+        post = [_posterior(x[u.f0:u.f1], u, model, s.n_states, *best_models, band,
+                           s.acoustic_scale) for u in utts]
+        if s.boundary == "posterior":
+            best_bounds = [b if m is None else m[0] for b, m in zip(best_bounds, post)]
+        stds = [np.zeros(len(u.labels) + 1) if m is None else m[1] * hop
+                for u, m in zip(utts, post)]
+    seg, boundary_std = _segmentation(first, utts, best_bounds, hop, s.blend, s.max_shift_s,
+                                      keep, stds, s.posterior_scale_s)
+    training.boundary_std = boundary_std if stds is not None else None
+    if s.change_ratio > 0:
+        pts = seg.confidence_points()
+        pts[:, 1] *= change_confidence(spectral_change(x, width=2), pts[:, 0] / hop,
+                                       ratio=s.change_ratio)
+        seg = Segmentation([[w.start, w.end, w.label] for w in seg.words if w.label],
+                           [[p.start, p.end, p.label] for p in seg.phones if p.label],
+                           duration=seg.duration, aligner=LEARNED, confidence=pts)
+    return seg, training
+
+
+def _posterior(x_u, u, model, n_states, mu, var, log_stay, log_move, band, scale):
+    """Posterior mean and standard deviation (frames, (n_seg + 1,) each) of the utterance's
+    segment boundaries under the trained models, or None when no path fits."""
+    ids, seg_of, skip_from, penalty, skip_pen, start, end = _chain(u, model, n_states)
+    log_b = scale * _log_gauss(x_u, mu[ids], var[ids])
+    if band is not None:
+        t = np.arange(len(x_u))[:, None] + 0.5
+        lo, hi = u.bounds[seg_of] - band, u.bounds[seg_of + 1] + band
+        log_b = np.where((t >= lo[None, :]) & (t <= hi[None, :]), log_b, -np.inf)
+    gamma, log_z = chain_posteriors(log_b, log_stay[ids], log_move[ids], skip_from, penalty,
+                                    skip_pen, start, end)
+    if not np.isfinite(log_z):
+        return None
+    n_seg = len(u.labels)
+    seg_post = gamma @ (seg_of[:, None] == np.arange(n_seg)[None, :])
+    return _boundary_posteriors(seg_post)
 
 
 def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.ndarray],
-                  hop: float, blend: float, max_shift: float, keep: float = 0.0
-                  ) -> Segmentation:
-    """The first pass's words and phones with the re-aligned boundaries."""
+                  hop: float, blend: float, max_shift: float, keep: float = 0.0,
+                  stds: list[np.ndarray] | None = None, std_scale: float = 0.0
+                  ) -> tuple[Segmentation, np.ndarray]:
+    """The first pass's words and phones with the re-aligned boundaries, and the (k, 2)
+    times and posterior standard deviations (s) of its boundaries (`stds`: per utterance,
+    (n_seg + 1,); with `std_scale`, each boundary's confidence is also multiplied by
+    ``exp(-std / std_scale)``)."""
     old = [p for p in first.phones if p.label]
     new_t = [[p.start, p.end] for p in old]
-    for u, b in zip(utts, bounds):
+    phone_sd = np.zeros((len(old), 2))
+    for n, (u, b) in enumerate(zip(utts, bounds)):
         times = (u.f0 + b - 0.5) * hop
         for i, k in enumerate(u.phone_index):
             if k >= 0:
                 new_t[k] = [float(times[i]), float(times[i + 1])]
+                if stds is not None:
+                    phone_sd[k] = stds[n][i], stds[n][i + 1]
     old_flat = np.array([[p.start, p.end] for p in old]).ravel()
     moved = np.clip(np.array(new_t).ravel() - old_flat, -max_shift, max_shift) * (1.0 - keep)
     if blend > 0:
@@ -503,11 +648,13 @@ def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.n
         for j, t_old in ((0, old_t[k, 0]), (1, old_t[k, 1])):
             i = int(np.argmin(np.abs(first_times - t_old)))
             c0 = conf_first[i] if np.isfinite(conf_first[i]) else 1.0
-            pts.append([phones[k][j], c0 * float(agreement_confidence(phones[k][j], t_old))])
-    pts_arr = np.array(pts).reshape(-1, 2)
+            f = np.exp(-phone_sd[k, j] / std_scale) if std_scale > 0 else 1.0
+            pts.append([phones[k][j], c0 * f * float(agreement_confidence(phones[k][j], t_old)),
+                        phone_sd[k, j]])
+    pts_arr = np.array(pts).reshape(-1, 3)
     # touching phones share a boundary: keep its lower confidence once
     order = np.lexsort((pts_arr[:, 1], pts_arr[:, 0]))
     pts_arr = pts_arr[order]
     keep = np.concatenate([[True], np.diff(pts_arr[:, 0]) > 1e-9])
-    return Segmentation(words, phones, duration=first.duration, aligner=LEARNED,
-                        confidence=pts_arr[keep])
+    return (Segmentation(words, phones, duration=first.duration, aligner=LEARNED,
+                         confidence=pts_arr[keep, :2]), pts_arr[keep][:, [0, 2]])

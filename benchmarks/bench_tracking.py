@@ -13,6 +13,7 @@ pairs) and by CPU time (target <= 1.5: decoding is the floor). ``--harmonics K``
 tracks with ``centroid_harmonics=K`` (the decoding baseline is the same).
 
     .venv/bin/python benchmarks/bench_tracking.py --memory [--minutes 5,15,30] [--size 160x128]
+                                                 [--keep DIR [--write-only]]
 
 runs ``visemes track`` on synthetic two-camera sessions of increasing length (50
 frames/s, 20 dots per view), each in its own process, and prints the command's peak
@@ -21,7 +22,9 @@ growth per frame (least squares) and the estimate for a 1-hour session (180,000
 frames per view; target < 1 GB). Long recordings are written at a small frame size
 (``--size``; what the frame size changes is the decoder's and detector's buffers,
 the same for every length: ``--size 720x576`` on a short length shows it) and with
-motion that repeats every 250 frames, so that an hour is written in minutes.
+motion that repeats every 250 frames, so that an hour is written in minutes. With
+``--keep DIR`` each session is written into ``DIR`` once and reused by later runs
+(``--write-only``: write them and stop).
 """
 
 from __future__ import annotations
@@ -139,10 +142,15 @@ def main() -> None:
     ap.add_argument("--minutes", default="5,15,30",
                     help="lengths of --memory, minutes at 50 frames/s")
     ap.add_argument("--size", default="160x128", help="frame size of --memory, WxH")
+    ap.add_argument("--keep", default=None,
+                    help="with --memory: write each session into DIR once and reuse it")
+    ap.add_argument("--write-only", action="store_true",
+                    help="with --memory --keep: only write the sessions")
     args = ap.parse_args()
     if args.memory:
         w, h = (int(x) for x in args.size.lower().split("x"))
-        return memory([float(m) for m in args.minutes.split(",")], (w, h))
+        return memory([float(m) for m in args.minutes.split(",")], (w, h), keep=args.keep,
+                      write_only=args.write_only)
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -231,9 +239,11 @@ def run_measured(cmd: list[str]) -> dict:
             "wall": time.perf_counter() - t0, "out": out}
 
 
-def memory(minutes: list[float], size: tuple[int, int]) -> None:
+def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
+           write_only: bool = False) -> None:
     """Peak memory of ``visemes track`` on synthetic sessions of `minutes`, each in a
-    fresh process (and a fresh folder)."""
+    fresh process (and a fresh folder, or with `keep` a folder written once and reused,
+    its ``project.sqlite`` deleted before each run)."""
     visemes = str(Path(sys.executable).with_name("visemes"))
     print(f"peak memory of `visemes track` (both views), frames {size[0]}x{size[1]}, "
           f"{load_average()}")
@@ -241,20 +251,31 @@ def memory(minutes: list[float], size: tuple[int, int]) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for m in minutes:
             n = int(round(m * 60 * 50))
-            folder = Path(tmp) / f"s{n}"
-            folder.mkdir()
+            folder = Path(keep or tmp) / f"s{n}-{size[0]}x{size[1]}"
             t0 = time.perf_counter()
-            synthetic_session(folder, n, size=size, fast=True)
+            if not (folder / "session.json").exists():
+                part = folder.with_name(folder.name + ".part")
+                part.mkdir(parents=True, exist_ok=True)
+                synthetic_session(part, n, size=size, fast=True)
+                part.rename(folder)
             made = time.perf_counter() - t0
+            if write_only:
+                print(f"{m:6.1f} min ({n:7d} frames/view): written in {made:.0f} s "
+                      f"({folder})", flush=True)
+                continue
+            (folder / "project.sqlite").unlink(missing_ok=True)
             got = run_measured([visemes, "track", str(folder), "--quiet"])
             cpu = got["cpu"]
             rows.append((n, got["peak_mb"]))
             print(f"{m:6.1f} min ({n:7d} frames/view): peak RSS {got['peak_mb']:7.1f} MB, "
                   f"CPU {cpu:6.1f} s, wall {got['wall']:6.1f} s (written in {made:.0f} s; "
                   f"{load_average()})", flush=True)
-            for p in folder.iterdir():
-                p.unlink()
-            folder.rmdir()
+            if keep is None:
+                for p in folder.iterdir():
+                    p.unlink()
+                folder.rmdir()
+    if not rows:
+        return
     n = np.array([r[0] for r in rows], float)
     peak = np.array([r[1] for r in rows], float)
     slope, icept = np.polyfit(n, peak, 1) if n.size > 1 else (0.0, peak[0])

@@ -389,6 +389,8 @@ LOO_CANDIDATES = {  # name -> (AlignSettings overrides, HmmSettings overrides, H
     "HMM features with deltas + delta-deltas": (
         {}, {"features": FeatureSettings(window_s=0.015, accelerations=True)}, 1),
     "CMVN per utterance": ({}, {"cmvn": "utterance"}, 1),
+    "landmarks 20 ms (class-pair offsets)": ({}, {"landmark_ms": 20.0}, 1),
+    "landmarks 20 ms, pairs of 2+": ({}, {"landmark_ms": 20.0, "landmark_min_tokens": 2}, 1),
 }
 """Alternatives to the default aligner chosen between by leave-one-recording-out."""
 

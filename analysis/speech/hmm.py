@@ -38,6 +38,7 @@ import scipy.sparse
 from analysis.progress import Progress, report
 from analysis.speech.confidence import agreement_confidence, change_confidence
 from analysis.speech.features import FeatureSettings, features, spectral_change
+from analysis.speech.landmarks import landmark_refine
 from analysis.speech.segmentation import Segmentation
 from analysis.speech.threads import single_blas_thread
 
@@ -110,6 +111,11 @@ class HmmSettings:
         :func:`~analysis.speech.confidence.change_confidence`: a boundary where the
         spectrum changes less than this fraction of the recording's typical boundary is
         doubtful, even where both aligners agree on it (0: off).
+    landmark_ms, landmark_min_tokens : float, int
+        When `landmark_ms` > 0, each boundary moves to the largest spectral change within
+        `landmark_ms` plus the median offset of its phone-class pair's boundaries from
+        theirs, learnt on the recording itself (:func:`~analysis.speech.landmarks.
+        landmark_refine`; pairs with fewer than `landmark_min_tokens` stay).
     own_voice_cost, own_voice_scale : float
         How much the first pass is kept whatever its confidence, from its warp cost ``w``
         (:attr:`Segmentation.warp_cost`, the mean frame distance along its warps):
@@ -149,6 +155,8 @@ class HmmSettings:
     posterior_scale_s: float = 0.0
     acoustic_scale: float = 0.1
     change_ratio: float = 0.5
+    landmark_ms: float = 0.0
+    landmark_min_tokens: int = 3
     features: FeatureSettings = field(default_factory=lambda: FeatureSettings(
         window_s=0.015, deltas=False))
 
@@ -561,14 +569,42 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     seg, boundary_std = _segmentation(first, utts, best_bounds, hop, s.blend, s.max_shift_s,
                                       keep, stds, s.posterior_scale_s)
     training.boundary_std = boundary_std if stds is not None else None
+    change = spectral_change(x, width=2)
+    if s.landmark_ms > 0:
+        seg = _snapped(seg, change, hop, s)
     if s.change_ratio > 0:
         pts = seg.confidence_points()
-        pts[:, 1] *= change_confidence(spectral_change(x, width=2), pts[:, 0] / hop,
-                                       ratio=s.change_ratio)
+        pts[:, 1] *= change_confidence(change, pts[:, 0] / hop, ratio=s.change_ratio)
         seg = Segmentation([[w.start, w.end, w.label] for w in seg.words if w.label],
                            [[p.start, p.end, p.label] for p in seg.phones if p.label],
                            duration=seg.duration, aligner=LEARNED, confidence=pts)
     return seg, training
+
+
+def _snapped(seg: Segmentation, change: np.ndarray, hop: float, s: HmmSettings
+             ) -> Segmentation:
+    """`seg` with its phone boundaries moved by :func:`landmark_refine` (words and
+    confidences follow their boundaries)."""
+    iv = list(seg.phones)
+    if len(iv) < 2:
+        return seg
+    old = np.array([i.end for i in iv[:-1]])
+    new = landmark_refine(old, [i.label for i in iv[:-1]], [i.label for i in iv[1:]], change,
+                          hop, half_width_s=s.landmark_ms / 1000.0,
+                          min_tokens=s.landmark_min_tokens)
+    xs = np.concatenate([[0.0], old, [seg.duration]])
+    ys = np.concatenate([[0.0], new, [seg.duration]])
+    for k in range(1, len(ys)):               # every interval keeps some length
+        ys[k] = max(ys[k], ys[k - 1] + min(1e-3, 0.5 * (xs[k] - xs[k - 1])))
+    ys = np.minimum(ys, seg.duration)
+
+    def move(t):
+        return float(np.interp(t, xs, ys))
+    pts = seg.confidence_points()
+    pts[:, 0] = np.interp(pts[:, 0], xs, ys)
+    return Segmentation([[move(w.start), move(w.end), w.label] for w in seg.words if w.label],
+                        [[move(p.start), move(p.end), p.label] for p in iv if p.label],
+                        duration=seg.duration, aligner=LEARNED, confidence=pts)
 
 
 def _posterior(x_u, u, model, n_states, mu, var, log_stay, log_move, band, scale):

@@ -358,8 +358,122 @@ def remove_background(image: np.ndarray, *, mode: Background = "box", radius: in
         return image
     if mode == "tophat":
         return cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _disc(r), dst=out)
-    mean = cv2.blur(image, (2 * r + 1, 2 * r + 1), dst=out)
-    return cv2.subtract(image, mean, dst=out)
+    return cv2.subtract(image, box_mean(image, radius=r), dst=out)
+
+
+@functools.lru_cache(maxsize=64)
+def _reduction(radius: int) -> tuple[int, int]:
+    """The factor f by which :func:`box_mean` reduces the image for a box of `radius`, and
+    the odd box size k in reduced pixels: the largest f of 5, 4, 3, 2 with k at least 5 and
+    ``f * k`` within a pixel of ``2 * radius + 1`` (boxes of 15 pixels and more); else
+    (1, 2 * radius + 1)."""
+    size = 2 * int(radius) + 1
+    if size >= 15:
+        for f in (5, 4, 3, 2):
+            k = 2 * int(round(size / f / 2 - 0.5)) + 1         # the nearest odd size
+            if k >= 5 and abs(f * k - size) <= 1:
+                return f, k
+    return 1, size
+
+
+def box_mean(image: np.ndarray, *, radius: int = 10, offset: int = 0) -> np.ndarray:
+    """The mean grey level over a box of about ``2 * radius + 1`` pixels around each pixel.
+
+    A box larger than 8 pixels is averaged on the image reduced by a factor f (4 from
+    radius 8, 2 from radius 4): the means of f x f blocks (``cv2.INTER_AREA``), their
+    box mean over an odd number k >= 5 of blocks, and that interpolated back to every
+    pixel (bilinear); f is the largest of 5, 4, 3 and 2 with ``f * k`` within a pixel of
+    ``2 * radius + 1`` (the default 21-pixel box is 5 blocks of 4). The background it
+    stands for is smooth on the scale of the box, so what that changes is a grey level or
+    two (more at a sharp edge of the background), for about a third of the work of the
+    full-size box. Boxes under 15 pixels are the exact box mean (``cv2.blur``).
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    radius : int
+        Pixels (at least 1).
+    offset : int
+        Added to the mean (saturated at 255), before the interpolation: the threshold
+        ``mean + offset`` of :func:`threshold_above_background` in the same pass.
+
+    Returns
+    -------
+    (h, w) uint8 ndarray
+        A view into a buffer of this thread, valid until the next call (copy to keep it).
+
+    Examples
+    --------
+    >>> flat = np.full((40, 48), 90, np.uint8)
+    >>> int(box_mean(flat, radius=10).max()), int(box_mean(flat, radius=10, offset=5).min())
+    (90, 95)
+    """
+    r = int(radius)
+    h, w = image.shape
+    f, k = _reduction(r)
+    if f == 1 or h < 2 * f or w < 2 * f:
+        k = 2 * r + 1
+        mean = cv2.blur(image, (k, k), dst=_scratch("mean", (h, w)))
+        return cv2.add(mean, offset, dst=mean) if offset else mean
+    hh, ww = h // f, w // f
+    small = _scratch("small", (hh + 1, ww + 1))
+    if f == 4:     # two halvings: OpenCV's fast path (a direct quarter takes five times longer)
+        half = cv2.resize(image[:hh * 4, :ww * 4], (ww * 2, hh * 2),
+                          dst=_scratch("half", (hh * 2, ww * 2)), interpolation=cv2.INTER_AREA)
+        cv2.resize(half, (ww, hh), dst=small[:hh, :ww], interpolation=cv2.INTER_AREA)
+    else:
+        cv2.resize(image[:hh * f, :ww * f], (ww, hh), dst=small[:hh, :ww],
+                   interpolation=cv2.INTER_AREA)
+    # the partial blocks at the bottom and right edges take their neighbours' means
+    small[hh, :ww] = small[hh - 1, :ww]
+    small[:, ww] = small[:, ww - 1]
+    rows, cols = (hh + 1 if h > hh * f else hh), (ww + 1 if w > ww * f else ww)
+    low = cv2.blur(small[:rows, :cols], (k, k), dst=_scratch("low", (rows, cols)))
+    if offset:
+        cv2.add(low, offset, dst=low)
+    up = _scratch("up", (rows * f, cols * f))
+    cv2.resize(low, (cols * f, rows * f), dst=up, interpolation=cv2.INTER_LINEAR)
+    return up[:h, :w]
+
+
+def threshold_above_background(image: np.ndarray, *, radius: int = 10, level: float = 60.0,
+                               out: np.ndarray | None = None) -> np.ndarray:
+    """The mask of :func:`remove_background` ("box") followed by :func:`threshold` ("fixed"),
+    in one pass: ``image - mean > level`` is ``image > mean + level``.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    radius : int
+        Of the box (:func:`box_mean`).
+    level : float
+        At least 0; grey levels, as the threshold takes them (the integer part).
+    out : (h, w) uint8 ndarray, optional
+        Written with the mask (0 or 255).
+
+    Examples
+    --------
+    >>> img = np.full((40, 48), 90, np.uint8)
+    >>> img[18:22, 20:24] = 200
+    >>> mask = threshold_above_background(img, radius=10, level=60)
+    >>> np.argwhere(mask).min(axis=0).tolist(), int(mask.sum() // 255)
+    ([18, 20], 16)
+    """
+    above = box_mean(image, radius=radius, offset=int(np.floor(level)))
+    return cv2.compare(image, above, cv2.CMP_GT, dst=out)
+
+
+_IMAGES = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, int]) -> np.ndarray:
+    """A uint8 image of this thread kept between calls under `name` (reallocated when
+    too small), as a view of `shape`."""
+    got = getattr(_IMAGES, name, None)
+    if got is None or got.shape[0] < shape[0] or got.shape[1] < shape[1]:
+        got = np.empty((max(shape[0], 8), max(shape[1], 8)), np.uint8)
+        setattr(_IMAGES, name, got)
+    return got[:shape[0], :shape[1]]
 
 
 def threshold(image: np.ndarray, *, mode: ThresholdMode = "fixed", level: float = 60.0,
@@ -938,20 +1052,34 @@ def centroid_radii(area: np.ndarray, *, radius: float = 0.0, scale: float = 1.2,
 
 
 def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
-           buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict:
+           buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, *,
+           stages: bool = False) -> dict:
     """The image steps of one frame with the settings' values, up to the eroded mask.
 
     With `buffers` ``(out, t1, t2)`` the masks are written there (the eroded
     one into `out`), so only the eroded mask, `base` and `offset` are valid.
+    The background-removed image (`flat`) is made only with `stages` or when the
+    threshold needs it: a fixed threshold above a box background is one comparison
+    with ``mean + level`` (:func:`threshold_above_background`), the same mask.
     """
     crop, offset = _crop(to_gray(gray), s, view)
     base = cv2.bitwise_not(crop) if s.invert else crop
     out, t1, t2 = buffers if buffers is not None else (None, None, None)
     enhanced = enhance_contrast(base, mode=s.enhance, percentiles=(s.stretch_low, s.stretch_high),
                                 clip=s.clahe_clip, tile=s.clahe_tile)
-    flat = remove_background(enhanced, mode=s.background, radius=s.background_radius, out=t1)
-    binary, level = threshold(flat, mode=s.threshold_mode, level=s.threshold,
-                              block=s.local_block, floor=s.min_threshold, out=t2)
+    fused = (s.background == "box" and s.background_radius > 0 and s.threshold_mode == "fixed"
+             and s.threshold >= 0)
+    flat = None
+    if stages or not fused:
+        flat = remove_background(enhanced, mode=s.background, radius=s.background_radius,
+                                 out=t1)
+    if fused:
+        binary = threshold_above_background(enhanced, radius=s.background_radius,
+                                            level=s.threshold, out=t2)
+        level = float(s.threshold)
+    else:
+        binary, level = threshold(flat, mode=s.threshold_mode, level=s.threshold,
+                                  block=s.local_block, floor=s.min_threshold, out=t2)
     dilated, eroded = clean(binary, dilate=s.dilate, erode=s.erode,
                             out=None if buffers is None else (t1, out))
     return dict(gray=crop, offset=offset, base=base, enhanced=enhanced, flat=flat,
@@ -1045,7 +1173,7 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
 
 
 def _detect(gray: np.ndarray, settings: DetectionSettings, view: str | None, stages: bool):
-    st = _steps(gray, settings, view)
+    st = _steps(gray, settings, view, stages=stages)
     dots_list, got = _measure([st], settings, pixels=stages)
     dots = dots_list[0]
     if not stages:

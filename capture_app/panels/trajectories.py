@@ -20,6 +20,7 @@ from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_i
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.widgets.plot_labels import LabelsItem
+from capture_app.widgets.time_series import SeriesItem, set_axis_ticks, tick_levels
 from capture_app.widgets.wrapped_label import WrappedLabel
 
 COLORS = {"P1": "#d62728", "P2": "#1f77b4", "P3": "#2ca02c", "P4": "#9467bd", "P2b": "#8c564b"}
@@ -39,6 +40,13 @@ def _target_value(target: dict, marker: str, axis: int) -> float:
 TARGET_LEGEND = ("targets: \u25cf the deciding coordinate stops (stationary point)   "
                  "\u25cb it only slows down   \u2022 the other coordinates at that instant")
 """What the filled, hollow and small target symbols mean."""
+
+
+def _padded(span: tuple[float, float]) -> tuple[float, float]:
+    """A y range grown by 5 % of itself each way (where the boundary lines end)."""
+    lo, hi = span
+    pad = 0.05 * (hi - lo + 1e-9)
+    return lo - pad, hi + pad
 
 
 def _cache_pixels(item) -> None:
@@ -115,16 +123,23 @@ class TrajectoryPanel(QWidget):
         for i, axis in enumerate(AXES):
             plot = self.graphics.addPlot(row=i, col=0)
             plot.setLabel("left", f"{axis} (mm)")
-            plot.showGrid(x=True, y=True, alpha=0.2)
+            # the x grid is drawn by the plots' SeriesItems (at the time axis's ticks): a page
+            # turn then lays out one axis, not three axes and their grids
+            plot.showGrid(x=False, y=True, alpha=0.2)
             plot.setMenuEnabled(False)
             if i:
                 plot.setXLink(self.plots[0])
-            for side in ("left", "bottom"):  # the grid lines are the axes' drawing
-                _cache_pixels(plot.getAxis(side))
+            for side in ("left", "bottom"):
+                plot.getAxis(side).enableAutoSIPrefix(False)  # (else retitled at each move)
+            _cache_pixels(plot.getAxis("left"))  # the y grid lines are the left axis's drawing
             if i < len(AXES) - 1:
-                plot.getAxis("bottom").setStyle(showValues=False)
+                # the line only; its ticks' length (there are none) gives the axis the height
+                # its cached picture needs to hold the line
+                plot.getAxis("bottom").setStyle(showValues=False, tickLength=5)
+                set_axis_ticks(plot.getAxis("bottom"), [], show_values=False)
             else:
                 plot.setLabel("bottom", "time (s)")
+            _cache_pixels(plot.getAxis("bottom"))
             line = pg.InfiniteLine(pos=0, angle=90, movable=True,
                                    pen=pg.mkPen("#ff8c00", width=2),
                                    hoverPen=pg.mkPen("#ff4000", width=3))
@@ -134,7 +149,11 @@ class TrajectoryPanel(QWidget):
             self.plots.append(plot)
             self.cursors.append(line)
         self.graphics.scene().sigMouseClicked.connect(self._plot_clicked)
+        self._grid: list = []
+        self.plots[-1].vb.sigXRangeChanged.connect(self._ticks)
+        self.plots[-1].vb.sigResized.connect(self._ticks)
         self._items: list = []
+        self._series: list[SeriesItem] = []
         self._offsets: dict[tuple[str, int], float] = {}
         self._t_end = 0.0
         # the cursor follows the timeline at most 25 times a second (the views come first)
@@ -273,6 +292,17 @@ class TrajectoryPanel(QWidget):
         if abs(lo - lo0) > 1e-9 or abs((hi0 - lo0) - span) > 1e-9:
             self.plots[0].setXRange(lo, lo + span, padding=0)
 
+    def _ticks(self, *_) -> None:
+        """The time axis's ticks and the plots' grid lines for the span in view, worked out
+        once for the three plots (before the new span is painted)."""
+        vb = self.plots[-1].vb
+        (lo, hi), _ = vb.viewRange()
+        axis = self.plots[-1].getAxis("bottom")
+        self._grid = tick_levels(axis, lo, hi, max(vb.width(), 1.0))
+        set_axis_ticks(axis, self._grid)
+        for series in self._series:
+            series.set_grid(self._grid, alpha=0.2)
+
     # -- drawing -------------------------------------------------------------------
     def redraw(self, *_) -> None:
         """Draw the curves, phone boundaries and targets again from the project."""
@@ -291,6 +321,7 @@ class TrajectoryPanel(QWidget):
                 if item.scene() is not None and item in plot.items:
                     plot.removeItem(item)
         self._items = []
+        self._series = []
         s = self.ctx.session
         if self.worker is None:
             self.targets_button.setEnabled(s.is_open)
@@ -326,16 +357,16 @@ class TrajectoryPanel(QWidget):
             plot.setYRange(*ranges[-1])
         for a, plot in enumerate(self.plots):
             self._axis_title(a)
-            for m in shown:
-                off = self._offsets[(m, a)]
-                # only the points in view are drawn (a 2 s span: 100 of a long session's
-                # thousands), and at most about one per pixel column
-                curve = pg.PlotDataItem(t, head[:, markers.index(m), a] - off,
-                                        pen=pg.mkPen(COLORS[m], width=1.5), connect="finite",
-                                        autoDownsample=True, downsampleMethod="peak")
-                self._add(plot, curve)
-                curve.setClipToView(True)  # once in its ViewBox (pyqtgraph looks it up)
-                yield
+            # one item draws the plot's curves, boundaries and doubtful runs: only what is in
+            # view, set once (a page turn re-plots nothing, see SeriesItem)
+            series = SeriesItem()
+            series.set_extent(*_padded(ranges[a]))
+            series.set_grid(self._grid, alpha=0.2)
+            series.set_curves(t, [(head[:, markers.index(m), a] - self._offsets[(m, a)],
+                                   pg.mkPen(COLORS[m], width=1.5)) for m in shown])
+            self._add(plot, series, ignore_bounds=True)
+            self._series.append(series)
+            yield
         yield from self._draw_segmentation(ranges)
         self._draw_doubtful(arrays.get("flags"), markers, shown, fps)
         yield
@@ -346,8 +377,6 @@ class TrajectoryPanel(QWidget):
                           f"{n_targets} targets")
         self._frame_changed(self.ctx.frames.frame)
 
-    MAX_SHADED = 300
-
     def _draw_doubtful(self, flags, markers: tuple, shown: list[str], fps: float) -> None:
         """Shade the runs of frames where a shown marker's position is doubtful."""
         if flags is None or not shown:
@@ -356,13 +385,9 @@ class TrajectoryPanel(QWidget):
         hit = np.any((np.asarray(flags)[:, cols] & TRACK_FLAGS["doubtful"]) != 0, axis=1)
         edges = np.diff(np.concatenate([[0], hit.astype(np.int8), [0]]))
         starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        for a, b in list(zip(starts, ends))[:self.MAX_SHADED]:
-            for plot in self.plots:
-                region = pg.LinearRegionItem((a / fps, b / fps), movable=False,
-                                             brush=pg.mkBrush(230, 120, 40, 60),
-                                             pen=pg.mkPen(None))
-                region.setZValue(-10)
-                self._add(plot, region, ignore_bounds=True)
+        runs = np.column_stack([starts, ends]) / fps
+        for series in self._series:
+            series.set_spans(runs, pg.mkBrush(230, 120, 40, 60))
 
     def _add(self, plot: pg.PlotItem, item, ignore_bounds: bool = False) -> None:
         plot.addItem(item, ignoreBounds=ignore_bounds)
@@ -376,15 +401,9 @@ class TrajectoryPanel(QWidget):
             return
         yield
         spans = np.array([[p[0], p[1]] for p in phones], dtype=float)
-        bounds = np.unique(spans.ravel())
-        for plot, (lo, hi) in zip(self.plots, ranges):
-            pad = 0.05 * (hi - lo + 1e-9)
-            x = np.repeat(bounds, 2)
-            y = np.tile([lo - pad, hi + pad], bounds.size)
-            lines = pg.PlotCurveItem(x, y, connect="pairs",
-                                     pen=pg.mkPen("#555555", width=1, style=Qt.PenStyle.DashLine))
-            self._add(plot, lines, ignore_bounds=True)
-            yield
+        for series in self._series:
+            series.set_marks(spans.ravel(), pg.mkPen("#555555", width=1,
+                                                     style=Qt.PenStyle.DashLine))
         lo, hi = ranges[0]
         named = [(a, b, str(p[2])) for (a, b), p in zip(spans, phones) if str(p[2]).strip()]
         # one item paints the labels in view (a TextItem each made opening take seconds)

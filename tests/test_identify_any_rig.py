@@ -22,9 +22,14 @@ def _layout(rng) -> np.ndarray:
     return default_helmet() + rng.normal(0, 6.0, (15, 3))
 
 
-def _scene(rng, helmet, az, el, dist, f, size=(720, 576), k1=0.12):
+MOUTH = np.array([[0, -20, 95], [25, -35, 85], [-25, -35, 85], [0, -45, 95], [0, -75, 90]])
+"""P1, P2 (the speaker's left), P2b, P3, P4 in the head frame, mm."""
+
+
+def _scene(rng, helmet, az, el, dist, f, size=(720, 576), k1=0.12, camera=False):
     """The dots one camera sees: the visible helmet points (distorted), five mouth dots
-    and four stray blobs, shuffled; and the row of each helmet point (-1 hidden)."""
+    and four stray blobs, shuffled; and the row of each helmet point (-1 hidden); with
+    `camera`, the camera and the head's turn too."""
     yaw = np.radians(rng.uniform(-10, 10))
     Ry = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
     a, e = np.radians(az), np.radians(el)
@@ -37,12 +42,13 @@ def _scene(rng, helmet, az, el, dist, f, size=(720, 576), k1=0.12):
     uv = cam.project(helmet)
     vis = (helmet @ Ry.T) @ (centre / dist) > -60          # facing the camera
     vis &= np.all((uv > 5) & (uv < np.array(size) - 5), axis=1)
-    mouth = np.array([[0, -20, 95], [25, -35, 85], [-25, -35, 85], [0, -45, 95], [0, -75, 90]])
-    extra = np.vstack([cam.project(mouth @ Ry.T), rng.uniform([0, 0], size, (4, 2))])
+    extra = np.vstack([cam.project(MOUTH @ Ry.T), rng.uniform([0, 0], size, (4, 2))])
     cands = np.vstack([uv[vis], extra]) + rng.normal(0, 0.1, (int(vis.sum()) + 9, 2))
     perm = rng.permutation(len(cands))
     truth = np.full(len(helmet), -1)
     truth[np.flatnonzero(vis)] = np.argsort(perm)[:vis.sum()]
+    if camera:
+        return cands[perm], truth, cam, Ry
     return cands[perm], truth
 
 
@@ -85,3 +91,30 @@ def test_too_few_dots_is_a_clear_error():
     with pytest.raises(WorkbenchError):
         identify_view(np.random.default_rng(0).uniform(0, 700, (20, 2)),
                       np.random.default_rng(1).normal(0, 80, (15, 3)), view="top")
+
+
+@pytest.mark.parametrize("az, el, dist, f", RIGS[:4])
+def test_a_stray_blob_beside_a_helmet_point_is_not_a_mouth_dot(az, el, dist, f):
+    """A session simulated as a new user would (scene 4242, no labels): a blob 15 px beside
+    R4 (a bar's end) was taken for P1, the highest of the dots left, and P1 for P3."""
+    from analysis.capture.identify import identify_dots
+
+    rng = np.random.default_rng(abs(az) * 11 + dist)
+    helmet = _layout(rng)
+    cands, truth, cam, Ry = _scene(rng, helmet, az, el, dist, f, camera=True)
+    mouth = cam.project(MOUTH @ Ry.T)
+    far_corner = 2 if az > 0 else 1          # the mouth corner the face hides from the camera
+    on_helmet = np.linalg.norm(cands[:, None] - cam.project(helmet)[None], axis=2).min(axis=1)
+    on_mouth = np.linalg.norm(cands[:, None] - mouth[None], axis=2)
+    keep = (on_helmet < 0.5) | (on_mouth.min(axis=1) < 0.5)       # no random blob
+    keep &= on_mouth[:, far_corner] > 0.5
+    seen = cam.project(helmet)[truth >= 0]
+    top = seen[np.argsort(seen[:, 1])[:2]]                       # the two highest points
+    cands = np.vstack([cands[keep], top + [15.0, 0.0]])
+    points, _ = identify_dots(cands, helmet, view="x", size=(720, 576))
+    named = {n: p for n, p in points.items() if n.startswith("P")}
+    want = {n: m for k, (n, m) in enumerate(zip(("P1", "P2", "P2b", "P3", "P4"), mouth))
+            if k != far_corner}
+    assert set(named) == set(want)
+    for name, p in named.items():
+        assert np.linalg.norm(np.array(p) - want[name]) < 0.5, name

@@ -158,6 +158,76 @@ def _refit(camera: Camera, helmet: np.ndarray, cands: np.ndarray, idx: np.ndarra
     return camera
 
 
+def _loo_errors(points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
+    """Each point's distance (px) from its projection by a DLT of the others."""
+    from analysis.capture.identify import batched_dlt
+
+    n = len(points3d)
+    P = batched_dlt(points3d, np.broadcast_to(points2d, (n, n, 2)), ~np.eye(n, dtype=bool))
+    h = np.einsum("kij,kj->ki", P, np.c_[points3d, np.ones(n)])
+    with np.errstate(all="ignore"):
+        err = np.linalg.norm(h[:, :2] / h[:, 2:3] - points2d, axis=1)
+    return np.where(np.isfinite(err), err, np.inf)
+
+
+def consistent_points(candidates: np.ndarray, helmet: np.ndarray, index: np.ndarray,
+                      camera: Camera, *, keep: np.ndarray | None = None,
+                      min_px: float = 2.0, ratio: float = 8.0) -> tuple[np.ndarray, Camera]:
+    """An identification without the points the others do not confirm.
+
+    A reference point hidden from the camera can find a dot within the gate of its
+    projection: a mouth dot, a glint (issue 14's trial: R13, behind the head, took P3's
+    dot 1.5 px from its projection, and the whole fit was 1.5-2.5 px off). Each
+    identified point is predicted by a DLT of the others; while the worst is more than
+    `min_px` and `ratio` times the others' typical error (each predicted without it)
+    from its dot, it is set aside and the test repeated: the rule by which
+    :func:`~analysis.capture.calibration.calibrate_camera` refuses an outlier, so that
+    what is identified calibrates. The camera is then the DLT of the points kept.
+
+    Parameters
+    ----------
+    candidates : (n, 2) ndarray
+    helmet : (n_points, 3) ndarray
+    index : (n_points,) ndarray of int
+        Candidate row per point, -1 where none.
+    camera : Camera
+        The camera of the identification (returned when nothing is set aside).
+    keep : (n_points,) bool ndarray, optional
+        Points never set aside (correspondences given by hand).
+
+    Returns
+    -------
+    index : (n_points,) ndarray of int
+    camera : Camera
+    """
+    idx = np.asarray(index).copy()
+    keep = np.zeros(len(idx), dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    dropped = False
+    while True:
+        m = np.flatnonzero(idx >= 0)
+        if m.size <= MIN_POINTS + 1:
+            break
+        X, x = helmet[m], candidates[idx[m]]
+        loo = np.where(keep[m], -np.inf, _loo_errors(X, x))
+        worst = int(np.argmax(loo))
+        if loo[worst] == -np.inf:      # every point left was given by hand
+            break
+        rest = np.arange(m.size) != worst
+        typical = float(np.median(_loo_errors(X[rest], x[rest])))
+        P = dlt(X[rest], x[rest])
+        h = P @ np.append(X[worst], 1.0)
+        err = float(np.linalg.norm(h[:2] / h[2] - x[worst]))
+        if not (err > min_px and err > ratio * typical):
+            break
+        idx[m[worst]] = -1
+        dropped = True
+    if dropped:
+        m = idx >= 0
+        camera = camera_from_projection(dlt(helmet[m], candidates[idx[m]]), name=camera.name,
+                                        size=camera.size)
+    return idx, camera
+
+
 def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
                               camera: Camera | None = None,
                               correspondences: dict[str, int] | None = None,
@@ -259,6 +329,7 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
         raise WorkbenchError(f"only {(idx >= 0).sum()} of {len(helmet)} reference points could be "
                              f"identified among {len(cands)} dots: give a few correspondences "
                              f"by hand or check the detection")
+    idx, cam = consistent_points(cands, helmet, idx, cam, keep=fixed >= 0)
     pts = np.full((len(helmet), 2), np.nan)
     pts[idx >= 0] = cands[idx[idx >= 0]]
     res = np.linalg.norm(cam.project(helmet) - pts, axis=1)
@@ -399,6 +470,7 @@ def identify_on_any_rig(candidates: np.ndarray, helmet: np.ndarray, *,
         raise WorkbenchError(f"only {got} of {len(helmet)} reference points could be identified "
                              f"among {len(cands)} dots under any camera placement tried")
     _, idx, cam = best
+    idx, cam = consistent_points(cands, helmet, idx, cam)
     pts = np.full((len(helmet), 2), np.nan)
     pts[idx >= 0] = cands[idx[idx >= 0]]
     res = np.linalg.norm(cam.project(helmet) - pts, axis=1)

@@ -191,6 +191,45 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
         bad[ref[failing[np.argmax(total[failing] / seen[failing])]]] = True
 
 
+MOUTH_RADIUS_MM = 50.0
+"""How far from the mouth's middle dot a fiducial may be (P1..P4 span about 55 mm)."""
+
+
+def mouth_dots(dots: np.ndarray, radius_px: float, *, most: int = 5) -> np.ndarray:
+    """The mouth's dots among one view's dots that are not helmet points.
+
+    The dot with the most others within `radius_px` (then the smallest summed distance
+    to them) is taken as the mouth's middle; the dots within `radius_px` of it, at most
+    `most` of them nearest first, are the mouth's.
+
+    Parameters
+    ----------
+    dots : (n, 2) ndarray
+    radius_px : float
+        The mouth's radius in the image (:data:`MOUTH_RADIUS_MM` at the head's scale).
+
+    Returns
+    -------
+    (k, 2) ndarray
+        In the order of `dots`.
+
+    Examples
+    --------
+    >>> mouth = [[100, 100], [120, 115], [80, 115], [100, 125], [100, 160]]
+    >>> mouth_dots(np.array(mouth + [[100, 10]]), 70.0).shape
+    (5, 2)
+    """
+    dots = np.asarray(dots, dtype=float).reshape(-1, 2)
+    if dots.shape[0] <= 1:
+        return dots
+    d = np.linalg.norm(dots[:, None] - dots[None], axis=2)
+    near = d <= radius_px
+    middle = int(np.lexsort((np.where(near, d, 0).sum(axis=1), -near.sum(axis=1)))[0])
+    keep = np.flatnonzero(near[middle])
+    keep = keep[np.argsort(d[middle, keep], kind="stable")[:most]]
+    return dots[np.sort(keep)]
+
+
 def fiducials_by_layout(dots: np.ndarray, lateral: np.ndarray) -> dict[str, np.ndarray]:
     """Name the mouth dots of one view by their layout (Fig. 2 of the paper).
 
@@ -314,9 +353,7 @@ class _ViewFailed(Exception):
 def _identify_frame(session, media, frame: int, settings: DetectionSettings | None
                     ) -> tuple["Labels", dict[str, np.ndarray]]:
     from analysis.capture.detect import detect_dots
-    from analysis.capture.helmet_id import identify_view
     from analysis.session.labels import Labels
-    from analysis.markers import REFERENCE_POINTS
 
     helmet = session.helmet_array()
     labels = Labels()
@@ -332,29 +369,67 @@ def _identify_frame(session, media, frame: int, settings: DetectionSettings | No
             raise _ViewFailed(view, frame, f"{dots.shape[0]} dots detected "
                                            f"({why_no_dots(gray, settings, view=view)})")
         try:
-            found = identify_view(dots, helmet, view=view, size=(gray.shape[1], gray.shape[0]))
+            pts, laterals[view] = identify_dots(dots, helmet, view=view,
+                                                size=(gray.shape[1], gray.shape[0]))
         except WorkbenchError as exc:
             raise _ViewFailed(view, frame, exc.message) from None
-        pts = {n: (float(u), float(v)) for n, (u, v), i in
-               zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
-        rest = np.delete(dots, found.index[found.index >= 0], axis=0)
-        # the fiducials: dots away from every reference point's projection (found or
-        # not), the five nearest their median if more remain
-        proj = found.camera.project(helmet[found.index < 0])
-        far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
-               if proj.size else np.ones(rest.shape[0], dtype=bool))
-        rest = rest[far]
-        if rest.shape[0] > 5:
-            d = np.linalg.norm(rest - np.median(rest, axis=0), axis=1)
-            rest = rest[np.argsort(d)[:5]]
-        origin, side = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]))
-        laterals[view] = side - origin
-        fid = {n: p for n, p in fiducials_by_layout(rest, laterals[view]).items()
-               if n in session.markers} if 3 <= rest.shape[0] else {}
-        pts.update({n: (float(p[0]), float(p[1])) for n, p in fid.items()})
         labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
         labels.frame[view] = int(frame)
     return labels, laterals
+
+
+def identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str,
+                  size: tuple[int, int]) -> tuple[dict[str, tuple[float, float]], np.ndarray]:
+    """R1..R15 and the fiducials among the dots of one image.
+
+    R1..R15 from the helmet's geometry on any rig
+    (:func:`~analysis.capture.helmet_id.identify_view`); of the other dots, those away
+    from every reference point's projection (found or not) and within
+    :data:`MOUTH_RADIUS_MM` of the mouth's middle (:func:`mouth_dots`) are the fiducials,
+    named by :func:`fiducials_by_layout`.
+
+    Parameters
+    ----------
+    dots : (n, 2) ndarray
+        Dot centroids of the image.
+    helmet : (15, 3) ndarray
+        R1..R15 in the head frame, mm.
+    view : str
+    size : (int, int)
+        Image width and height.
+
+    Returns
+    -------
+    points : dict
+        ``{name: (u, v)}`` of the markers identified.
+    lateral : (2,) ndarray
+        The image displacement of 50 mm along the helmet's +x.
+
+    Raises
+    ------
+    WorkbenchError
+        When fewer than six reference points can be identified.
+    """
+    from analysis.capture.helmet_id import identify_view
+    from analysis.markers import REFERENCE_POINTS
+
+    dots = np.asarray(dots, dtype=float).reshape(-1, 2)
+    found = identify_view(dots, helmet, view=view, size=size)
+    pts = {n: (float(u), float(v)) for n, (u, v), i in
+           zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
+    rest = np.delete(dots, found.index[found.index >= 0], axis=0)
+    proj = found.camera.project(helmet[found.index < 0])
+    far = (np.linalg.norm(rest[:, None] - proj[None], axis=2).min(axis=1) > 8.0
+           if proj.size else np.ones(rest.shape[0], dtype=bool))
+    origin, side, up = found.camera.project(np.array([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0],
+                                                      [0.0, 50.0, 0.0]]))
+    # the mouth's dots lie within about 45 mm of one another: a stray blob elsewhere
+    # (a bar's end beside a helmet point, a highlight) is not a fiducial
+    rest = mouth_dots(rest[far], MOUTH_RADIUS_MM * np.linalg.norm(up - origin) / 50.0)
+    if rest.shape[0] >= 3:
+        pts.update({n: (float(p[0]), float(p[1]))
+                    for n, p in fiducials_by_layout(rest, side - origin).items()})
+    return pts, side - origin
 
 
 def relabel_fiducials(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],

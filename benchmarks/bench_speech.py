@@ -1,7 +1,8 @@
 """Speech benchmarks: alignment accuracy (simulated and real speech, against Praat), time as a
 ratio to the audio's duration, confidence, and spectrogram speed.
 
-Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick] [--fetch] [--real-only] [--loo]``
+Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick] [--fetch] [--real-only] [--loo]
+[--confidence]``
 
 Each aligner is measured as the first pass (eSpeak NG + DTW) and after learning the speaker
 (:mod:`analysis.speech.hmm`). The speaker-trained aligner's settings were chosen on simulated
@@ -32,7 +33,12 @@ models themselves are measured there too ("models alone": that gate off).
    How many of the boundaries more than 50 (and 25) ms off the confidence flags: on every
    set, and on the real recordings aligned with the wrong voice (pt-br).
    ``--loo``: the alternatives of :data:`LOO_CANDIDATES` chosen between by leaving one of
-   shared/data's recordings out (never the held-back one).
+   shared/data's recordings out (the held-back one scored for each, never chosen on).
+   ``--confidence``: the confidences of :data:`CONFIDENCE_CANDIDATES` on every data set with
+   boundaries far off (simulated sessions recorded by four other eSpeak NG voices, the
+   10-minute one-text file, the real recordings with the right and the wrong voice): the
+   share of boundaries more than 50 (25) ms off flagged, and the false flags (flagged within
+   50 ms).
 3. Spectrogram of a 10-minute recording, time relative to one FFT of the same samples (not
    with --quick).
 """
@@ -461,8 +467,10 @@ def bench_loo() -> None:
 
 CONFIDENCE_CANDIDATES = {  # name -> HmmSettings overrides
     "as shipped": {},
-    "without the spectral-change factor": {"change_ratio": 0.0},
-    "+ HMM boundary posterior (sd / 5 ms)": {"posterior_scale_s": 0.005},
+    "+ spectral-change factor (ratio 0.5)": {"change_ratio": 0.5},
+    "+ HMM boundary posterior (sd / 20 ms)": {"posterior_scale_s": 0.02},
+    "+ phone fit (GOP deficit / 2)": {"gop_scale": 2.0},
+    "+ phone fit (GOP deficit / 5)": {"gop_scale": 5.0},
 }
 """Confidences compared by ``--confidence`` (the boundaries are the same in all)."""
 

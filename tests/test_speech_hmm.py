@@ -161,3 +161,19 @@ def test_a_boundary_where_the_spectrum_is_steady_is_doubtful():
     np.testing.assert_allclose(f[:4], 1.0)               # a frame off still counts
     assert f[4] == pytest.approx((0.1 / (0.5 * 2.0)) ** 2)
     assert np.all(change_confidence(np.zeros(80), frames) == 1.0)   # no change at all: no say
+
+
+def test_optional_confidence_factors_only_lower_the_confidence():
+    words = ["papa", "tite", "sapo"]
+    x, sr, _ = synthetic_recording(words)
+    first = segment_audio(x, sr, words, settings=FAST, learn=False)
+    first.warp_cost = 0.35                     # a person's voice: the models decide
+    base, _ = learn_speaker(x, sr, first)
+    for over in ({"change_ratio": 0.5}, {"gop_scale": 2.0}, {"posterior_scale_s": 0.02}):
+        seg, training = learn_speaker(x, sr, first, settings=HmmSettings(**over))
+        np.testing.assert_allclose(seg.boundaries("phones"), base.boundaries("phones"))
+        c, c0 = seg.confidence()[1:-1], base.confidence()[1:-1]
+        assert np.all(c <= c0 + 1e-12) and np.all(c >= 0)
+        if "posterior_scale_s" in over:         # the posteriors are reported
+            assert training.boundary_std.shape == seg.confidence_points().shape
+            assert np.all(training.boundary_std[:, 1] >= 0)

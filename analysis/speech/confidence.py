@@ -8,7 +8,9 @@ Two signs that a boundary may be wrong, each turned into a factor 0..1, multipli
   warp's median; the factor is ``exp(-max(local - 1, 0) / cost_scale)``;
 
 and, when a second aligner (the speaker-trained HMM) re-aligns, the two aligners disagree:
-``exp(-|t_1 - t_2| / agree_scale_s)``.
+``exp(-|t_1 - t_2| / agree_scale_s)``. An optional third (:func:`change_confidence`, off
+by default in :class:`analysis.speech.hmm.HmmSettings`): the boundary sits where the spectrum
+hardly changes.
 """
 
 from __future__ import annotations

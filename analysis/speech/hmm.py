@@ -21,6 +21,14 @@ boundaries are then the models', pulled towards the first pass where it is confi
 (``blend``), at most ``max_shift_s`` from it. The first pass stays the fallback: an utterance the chain cannot cover keeps its first-pass boundaries, and when
 training fails altogether the first pass is returned unchanged.
 
+Each boundary's confidence is the first pass's times the two aligners' agreement. Three
+further signals that could catch a boundary both aligners put in the same wrong place are
+options, measured by ``benchmarks/bench_speech.py --confidence`` and off by default (none
+separated those boundaries from the right ones; see :class:`HmmSettings`): the
+forward-backward posterior of the boundary (:func:`chain_posteriors`, also usable as the
+boundaries themselves, ``boundary="posterior"``), the spectral change where it is placed
+(``change_ratio``) and how well its phones fit their models (``gop_scale``).
+
 Where eSpeak NG's voice fits the recording almost exactly (its own speech: the simulated
 sessions), the warp is exact and the first pass is kept (``own_voice_cost``): the speaker's
 models have biases of their own there (speech onsets 4-5 ms early and ends 3 ms late, the
@@ -101,8 +109,9 @@ class HmmSettings:
         ``"utterance"``: over each utterance (no gain on the real recordings either).
     posterior_scale_s : float
         When > 0, each boundary's confidence is also multiplied by ``exp(-sd / scale)``,
-        ``sd`` its posterior standard deviation (off: the posteriors are as sharp on the
-        boundaries more than 25 ms off as on the others).
+        ``sd`` its posterior standard deviation (off: the posteriors are about as sharp on
+        the boundaries more than 25 ms off as on the others, so it flags them only by
+        flagging most boundaries).
     acoustic_scale : float
         Factor of the log densities in the forward-backward pass (as Kaldi's acoustic scale:
         unscaled, the frames' densities make every boundary's posterior a spike).
@@ -110,7 +119,15 @@ class HmmSettings:
         Each boundary's confidence is multiplied by
         :func:`~analysis.speech.confidence.change_confidence`: a boundary where the
         spectrum changes less than this fraction of the recording's typical boundary is
-        doubtful, even where both aligners agree on it (0: off).
+        doubtful, even where both aligners agree on it (0: off). Off: at 0.5 it flagged no
+        boundary more than 25 ms off that the others miss, on any set of
+        ``bench_speech.py --confidence``, and added 0.3-2.2 points of false flags on the
+        simulated ones.
+    gop_scale : float
+        When > 0, each boundary's confidence is also multiplied by ``exp(-d / gop_scale)``,
+        ``d`` the fit deficit (log density per frame) of the worse-fitting of its two phones
+        (goodness of pronunciation against the recording's typical phone; see
+        ``_fit_deficits``).
     landmark_ms, landmark_min_tokens : float, int
         When `landmark_ms` > 0, each boundary moves to the largest spectral change within
         `landmark_ms` plus the median offset of its phone-class pair's boundaries from
@@ -154,7 +171,8 @@ class HmmSettings:
     cmvn: str = "recording"
     posterior_scale_s: float = 0.0
     acoustic_scale: float = 0.1
-    change_ratio: float = 0.5
+    change_ratio: float = 0.0
+    gop_scale: float = 0.0
     landmark_ms: float = 0.0
     landmark_min_tokens: int = 3
     features: FeatureSettings = field(default_factory=lambda: FeatureSettings(
@@ -498,7 +516,8 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     Segmentation
         Same words and phones, boundaries from the trained models (``aligner`` is
         :data:`LEARNED`; each boundary's confidence is the first pass's times how well the
-        two aligners agree on it); or `first` itself when training failed.
+        two aligners agree on it, and the optional factors of :class:`HmmSettings`); or
+        `first` itself when training failed.
     Training
     """
     s = settings or HmmSettings()
@@ -566,8 +585,15 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
             best_bounds = [b if m is None else m[0] for b, m in zip(best_bounds, post)]
         stds = [np.zeros(len(u.labels) + 1) if m is None else m[1] * hop
                 for u, m in zip(utts, post)]
+    doubt = [np.zeros(len(u.labels) + 1) for u in utts]
+    if stds is not None and s.posterior_scale_s > 0:
+        doubt = [d + sd / s.posterior_scale_s for d, sd in zip(doubt, stds)]
+    if s.gop_scale > 0:
+        deficits = _fit_deficits(x, utts, model, s.n_states, best_models[0], best_models[1],
+                                 best_bounds)
+        doubt = [d + g / s.gop_scale for d, g in zip(doubt, deficits)]
     seg, boundary_std = _segmentation(first, utts, best_bounds, hop, s.blend, s.max_shift_s,
-                                      keep, stds, s.posterior_scale_s)
+                                      keep, stds, doubt)
     training.boundary_std = boundary_std if stds is not None else None
     change = spectral_change(x, width=2)
     if s.landmark_ms > 0:
@@ -579,6 +605,39 @@ def learn_speaker(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
                            [[p.start, p.end, p.label] for p in seg.phones if p.label],
                            duration=seg.duration, aligner=LEARNED, confidence=pts)
     return seg, training
+
+
+def _fit_deficits(x, utts, model, n_states, mu, var, bounds) -> list[np.ndarray]:
+    """Per utterance, (n_seg + 1,): how much worse than the recording's typical phone the
+    worse-fitting of the two phones at each boundary is explained by its own model.
+
+    A phone's fit (its goodness of pronunciation) is the mean over its frames of the log
+    density under its own model's best state minus that under the best state of any model
+    (0: no other model explains its frames better); its deficit is how far that falls below
+    the median over the recording's phones (0 when above). A phone said otherwise than its
+    transcription (another vowel, a phone left out) fits poorly even where both aligners put
+    its boundaries in the same place."""
+    fits, where = [], []
+    for n, (u, b) in enumerate(zip(utts, bounds)):
+        x_u = x[u.f0:u.f1]
+        log_b = _log_gauss(x_u, mu, var)                       # (T, all states)
+        best = log_b.max(axis=1)
+        edges = np.clip(np.round(b).astype(int), 0, len(x_u))
+        for i, lab in enumerate(u.labels):
+            a, z = edges[i], edges[i + 1]
+            if z <= a or lab == _SIL:
+                continue
+            own = log_b[a:z, model[lab] * n_states:(model[lab] + 1) * n_states].max(axis=1)
+            fits.append(float(np.mean(own - best[a:z])))
+            where.append((n, i))
+    out = [np.zeros(len(u.labels) + 1) for u in utts]
+    if not fits:
+        return out
+    deficit = np.maximum(np.median(fits) - np.array(fits), 0.0)
+    for (n, i), d in zip(where, deficit):
+        out[n][i] = max(out[n][i], d)
+        out[n][i + 1] = max(out[n][i + 1], d)
+    return out
 
 
 def _snapped(seg: Segmentation, change: np.ndarray, hop: float, s: HmmSettings
@@ -627,15 +686,16 @@ def _posterior(x_u, u, model, n_states, mu, var, log_stay, log_move, band, scale
 
 def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.ndarray],
                   hop: float, blend: float, max_shift: float, keep: float = 0.0,
-                  stds: list[np.ndarray] | None = None, std_scale: float = 0.0
-                  ) -> tuple[Segmentation, np.ndarray]:
+                  stds: list[np.ndarray] | None = None,
+                  doubt: list[np.ndarray] | None = None) -> tuple[Segmentation, np.ndarray]:
     """The first pass's words and phones with the re-aligned boundaries, and the (k, 2)
     times and posterior standard deviations (s) of its boundaries (`stds`: per utterance,
-    (n_seg + 1,); with `std_scale`, each boundary's confidence is also multiplied by
-    ``exp(-std / std_scale)``)."""
+    (n_seg + 1,); `doubt`: the same shape, each boundary's confidence is also multiplied by
+    ``exp(-doubt)``)."""
     old = [p for p in first.phones if p.label]
     new_t = [[p.start, p.end] for p in old]
     phone_sd = np.zeros((len(old), 2))
+    phone_doubt = np.zeros((len(old), 2))
     for n, (u, b) in enumerate(zip(utts, bounds)):
         times = (u.f0 + b - 0.5) * hop
         for i, k in enumerate(u.phone_index):
@@ -643,6 +703,8 @@ def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.n
                 new_t[k] = [float(times[i]), float(times[i + 1])]
                 if stds is not None:
                     phone_sd[k] = stds[n][i], stds[n][i + 1]
+                if doubt is not None:
+                    phone_doubt[k] = doubt[n][i], doubt[n][i + 1]
     old_flat = np.array([[p.start, p.end] for p in old]).ravel()
     moved = np.clip(np.array(new_t).ravel() - old_flat, -max_shift, max_shift) * (1.0 - keep)
     if blend > 0:
@@ -684,7 +746,7 @@ def _segmentation(first: Segmentation, utts: list[_Utterance], bounds: list[np.n
         for j, t_old in ((0, old_t[k, 0]), (1, old_t[k, 1])):
             i = int(np.argmin(np.abs(first_times - t_old)))
             c0 = conf_first[i] if np.isfinite(conf_first[i]) else 1.0
-            f = np.exp(-phone_sd[k, j] / std_scale) if std_scale > 0 else 1.0
+            f = np.exp(-phone_doubt[k, j])
             pts.append([phones[k][j], c0 * f * float(agreement_confidence(phones[k][j], t_old)),
                         phone_sd[k, j]])
     pts_arr = np.array(pts).reshape(-1, 3)

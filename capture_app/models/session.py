@@ -268,7 +268,8 @@ class SessionModel(QObject):
         from a decoding thread as each picture is there."""
         if self.media is None or not hasattr(self.media, "decode_ahead"):
             return
-        frames = [f for f in frames if 0 <= f < self.n_frames]
+        n_frames = self.n_frames
+        frames = [f for f in frames if 0 <= f < n_frames]
         if frames:
             self.media.decode_ahead(frames, format="bgra", ready=ready)
 

@@ -622,7 +622,10 @@ class StereoView(QWidget):
         layers = self._frame_layers(target, ahead=True) if compose else None
         geometry = {view: pane.image.geometry for view, pane in self.panes.items()}
         # and the frames after it, in the readers' threads: a held key finds them decoded
-        later = [target + step * k for k in range(1, self.STEP_AHEAD + 1)]
+        # (playback has asked for its own frames ahead, and says when they arrive: a new
+        # request would replace that one)
+        later = [] if self.frames.playing else \
+            [target + step * k for k in range(1, self.STEP_AHEAD + 1)]
         if layers is None or any(g is None for g in geometry.values()):
             self.session.prefetch(target)
             self.session.decode_ahead(later)
@@ -763,28 +766,51 @@ class StereoView(QWidget):
                                    unseen=self._unseen(group.names))
         return self._projected
 
+    #: Frames projected at once (:meth:`_projected_at`): one call for a block costs about
+    #: what one for a frame did (numpy's overhead), and playback and steps go through them.
+    PROJECT_BLOCK = 32
+
     def _projected_at(self, frame: int) -> dict:
         """``{"world": (n_views, n_markers, 2), "helmet": (n_views, 15, 2)}`` of `frame`
-        (keys absent where there is nothing to project), kept for the last frames drawn."""
+        (keys absent where there is nothing to project), projected with the frames of its
+        block (:data:`PROJECT_BLOCK`), kept for the last blocks."""
         got = self._projections()
         cache = got["frames"]
-        if frame in cache:
-            return cache[frame]
+        block = frame - frame % self.PROJECT_BLOCK
+        if block not in cache:
+            if len(cache) >= 4:
+                cache.pop(next(iter(cache)))
+            cache[block] = self._project_block(got, block, block + self.PROJECT_BLOCK)
         out = {}
+        for key, values in cache[block].items():
+            i = frame - block
+            if i < len(values) and values[i] is not None:
+                out[key] = values[i]
+        return out
+
+    @staticmethod
+    def _project_block(got: dict, first: int, stop: int) -> dict[str, list]:
+        """Per key, the projections of frames `first`..`stop` - 1 (None for a frame that
+        has none: outside the trajectories, no head pose)."""
+        out: dict[str, list] = {}
         group = got.get("group")
         world = got.get("world")
-        if world is not None and 0 <= frame < world.shape[0]:
-            out["world"] = group.project(world[frame])
+        if world is not None and first < world.shape[0]:
+            projected = np.asarray(group.project(world[first:stop]), dtype=float)
+            out["world"] = [projected[:, i] for i in range(projected.shape[1])]
         R = got.get("head_R")
-        if R is not None and 0 <= frame < R.shape[0] and np.isfinite(R[frame]).all():
-            placed = backend.helmets_in_world(got["helmet"], R[frame:frame + 1],
-                                              got["head_t"][frame:frame + 1])[0]
-            helmet = np.array(group.project(placed), dtype=float)
-            helmet[got["unseen"]] = np.nan
-            out["helmet"] = helmet
-        if len(cache) >= 64:
-            cache.pop(next(iter(cache)))
-        cache[frame] = out
+        if R is not None and first < R.shape[0]:
+            R_block, t_block = R[first:stop], got["head_t"][first:stop]
+            posed = np.isfinite(R_block).reshape(len(R_block), -1).all(axis=1)
+            helmets: list = [None] * len(R_block)
+            if posed.any():
+                placed = backend.helmets_in_world(got["helmet"], R_block[posed], t_block[posed])
+                projected = np.array(group.project(placed), dtype=float)  # (views, n, 15, 2)
+                for k, i in enumerate(np.flatnonzero(posed)):
+                    helmet = projected[:, k].copy()
+                    helmet[got["unseen"]] = np.nan
+                    helmets[i] = helmet
+            out["helmet"] = helmets
         return out
 
     def _unseen(self, views) -> np.ndarray:

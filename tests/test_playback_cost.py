@@ -1,0 +1,60 @@
+"""What playback does per frame on the GUI thread, kept small (issue 15: playback must draw
+every frame with every panel open)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class _Group:
+    """Two views: a pinhole each, the second shifted (a stand-in camera group)."""
+
+    names = ("left", "right")
+
+    def project(self, points):
+        p = np.asarray(points, dtype=float)
+        uv = p[..., :2] / p[..., 2:3]
+        return np.stack([100 * uv + 10, 100 * uv - 10])
+
+
+def test_frames_are_projected_by_blocks_as_each_alone():
+    from capture_app import backend
+    from capture_app.widgets.stereo_view import StereoView
+
+    rng = np.random.default_rng(0)
+    n, markers = 75, 4
+    world = rng.normal(size=(n, markers, 3)) + [0, 0, 50]
+    world[40, 1] = np.nan
+    angles = rng.normal(scale=0.1, size=n)
+    R = np.array([[[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+                  for a in angles])
+    R[33] = np.nan  # no head pose in that frame
+    t = rng.normal(size=(n, 3)) + [0, 0, 60]
+    helmet = rng.normal(size=(15, 3))
+    unseen = np.zeros((2, 15), bool)
+    unseen[1, 3] = True
+    got = {"frames": {}, "group": _Group(), "world": world, "head_R": R, "head_t": t,
+           "helmet": helmet, "unseen": unseen}
+
+    class View:
+        PROJECT_BLOCK = StereoView.PROJECT_BLOCK
+        _project_block = staticmethod(StereoView._project_block)
+
+        def _projections(self):
+            return got
+
+    view = View()
+    for frame in (0, 31, 32, 33, 40, 63, 64, 74, 75, 80):
+        out = StereoView._projected_at(view, frame)
+        if frame < n:
+            assert np.array_equal(out["world"], _Group().project(world[frame]), equal_nan=True)
+        else:
+            assert "world" not in out
+        if frame < n and frame != 33:
+            placed = backend.helmets_in_world(helmet, R[frame:frame + 1], t[frame:frame + 1])[0]
+            want = _Group().project(placed)
+            want[unseen] = np.nan
+            assert np.allclose(out["helmet"], want, equal_nan=True)
+        else:
+            assert "helmet" not in out
+    assert len(got["frames"]) <= 4  # the last blocks only

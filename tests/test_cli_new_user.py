@@ -30,3 +30,18 @@ def test_options_given_beside_a_scene_win_over_its_draw():
     assert (alone.fps, alone.interlaced, alone.camera_angle_deg) == (
         50.0, True, drawn["camera_angle_deg"])
     assert _simulate_args("--scene", "4242", "--fps", "60").interlaced   # fields kept at 60
+
+
+def test_info_does_not_call_identified_labels_hand_placed(minimal_session, capsys):
+    """`visemes info` said "35 hand-placed points" of the labels tracking identified."""
+    from analysis.cli import main
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    with open_store(load_session(minimal_session)) as store:
+        store.put_labels("left", 0, {"R1": (1.0, 2.0), "R2": (3.0, 4.0)}, source="automatic")
+        store.put_labels("right", 0, {"R1": (1.0, 2.0)})
+    assert main(["info", str(minimal_session)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("labels")
+                and "identified" in x)
+    assert line.split(None, 1)[1] == "1 hand-placed points, 2 identified automatically"

@@ -495,11 +495,15 @@ class ProjectStore:
             for kind, name in self._conn.execute("SELECT kind, name FROM arrays ORDER BY kind, name"):
                 out.setdefault(kind, []).append(name)
             n_corr = self._conn.execute("SELECT count(*) FROM corrections").fetchone()[0]
-            n_lab = self._conn.execute("SELECT count(*) FROM labels").fetchone()[0]
+            n_auto, n_lab = self._conn.execute(
+                "SELECT coalesce(sum(source = 'automatic'), 0), count(*) FROM labels"
+            ).fetchone()
         if n_corr:
             out["corrections"] = [f"{n_corr} manual edits"]
-        if n_lab:
-            out["labels"] = [f"{n_lab} hand-placed points"]
+        if n_lab:   # identified without labels (source 'automatic') is not placed by hand
+            out["labels"] = [", ".join(f"{n} {what}" for n, what in (
+                (n_lab - n_auto, "hand-placed points"), (n_auto, "identified automatically"))
+                if n)]
         return out
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from test_gui_segmentation import speech_session  # noqa: F401 (a fixture)
+
 
 class _Group:
     """Two views: a pinhole each, the second shifted (a stand-in camera group)."""
@@ -58,3 +60,24 @@ def test_frames_are_projected_by_blocks_as_each_alone():
         else:
             assert "helmet" not in out
     assert len(got["frames"]) <= 4  # the last blocks only
+
+
+def test_a_segmentation_panel_behind_a_tab_draws_nothing_till_its_tab_is_chosen(
+        qtbot, tmp_path, speech_session):
+    """Qt keeps a dock behind another's tab visible (isVisible), moved out of the window:
+    the panel drew a spectrogram and moved its cursors for every frame played."""
+    from test_gui_segmentation import _open
+
+    win, panel = _open(qtbot, tmp_path, speech_session)
+    panel.set_view_range(0.0, 0.5)
+    computed, redraws = panel.spectrogram.computed, panel.tiers.redraws
+    win.docks["trajectories"].raise_()  # the segmentation's tab behind it
+    qtbot.waitUntil(lambda: panel.visibleRegion().isEmpty(), timeout=2000)
+    assert panel.isVisible()  # (what Qt says of a panel behind a tab)
+    win.frames.set_frame(80)  # 1.6 s: out of the view's 0-0.5 s
+    assert (panel.spectrogram.computed, panel.tiers.redraws) == (computed, redraws)
+    assert all(c.value() < 1.0 for c in panel.cursors)
+    win.docks["segmentation"].raise_()  # its tab chosen: the view and cursor caught up
+    qtbot.waitUntil(lambda: panel.view_range()[0] <= 1.6 <= panel.view_range()[1], timeout=3000)
+    qtbot.waitUntil(lambda: panel.spectrogram.computed > computed, timeout=3000)
+    assert all(abs(c.value() - 1.6) < 1e-9 for c in panel.cursors)

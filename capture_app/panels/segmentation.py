@@ -29,8 +29,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QEvent, Qt, QTimer
 from PySide6.QtGui import QKeySequence, QShortcut
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QHBoxLayout,
-                               QLabel, QLineEdit, QMenu, QProgressBar, QScrollBar,
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDockWidget, QDoubleSpinBox, QFileDialog,
+                               QHBoxLayout, QLabel, QLineEdit, QMenu, QProgressBar, QScrollBar,
                                QSizePolicy, QToolButton, QVBoxLayout, QWidget)
 
 from capture_app import backend
@@ -106,6 +106,8 @@ class SegmentationPanel(QWidget):
         self._playhead_timer.setInterval(PLAYHEAD_MS)
         self._playhead_timer.timeout.connect(self._move_playhead)
         self._stale = False   # a redraw was left for when the panel is shown (or read)
+        self._cursor_pending = False  # the cursor and the view follow it once shown
+        self._dock = None
         # the tiers' boundary lines are made a few at a time while the window is idle,
         # not all at once in the first drawing of a session
         self._pool_timer = QTimer(self)
@@ -389,7 +391,7 @@ class SegmentationPanel(QWidget):
         if moved is None or not self.tiers.boundary_moved(self.doc.segmentation, *moved):
             self._set_limits()
             # drawn now when shown; while a session is installed, by the view's one redraw
-            draw = self.isVisible() and not self.doc.installing
+            draw = self._on_screen() and not self.doc.installing
             self._stale = self._stale or not draw
             self.tiers.set_segmentation(self.doc.segmentation, backend.doubtful_level(),
                                         redraw=draw)
@@ -453,7 +455,7 @@ class SegmentationPanel(QWidget):
         """Draw the waveform, the spectrogram and the tiers of the visible span (when the
         panel is shown and the session's audio read: else when it is)."""
         self._redraw_timer.stop()
-        if self.doc.is_loading or not self.isVisible():
+        if self.doc.is_loading or not self._on_screen():
             self._stale = True
             return
         self._stale = False
@@ -473,8 +475,38 @@ class SegmentationPanel(QWidget):
         super().resizeEvent(event)
         self._redraw_timer.start()
 
+    def _on_screen(self) -> bool:
+        """Whether the panel can be seen: Qt keeps a dock behind another's tab visible
+        (``isVisible()``), moved out of the window; drawn there, it drew a spectrogram and
+        moved three cursors while playback showed the trajectories."""
+        return self.isVisible() and not self.visibleRegion().isEmpty()
+
     def showEvent(self, event) -> None:
         super().showEvent(event)
+        self._watch_dock()
+        self._caught_up()
+
+    def _watch_dock(self) -> None:
+        """Be told when the dock's tab is chosen (no show event comes then)."""
+        if self._dock is not None:
+            return
+        dock = self.parentWidget()
+        while dock is not None and not isinstance(dock, QDockWidget):
+            dock = dock.parentWidget()
+        if dock is not None:
+            self._dock = dock
+            dock.visibilityChanged.connect(lambda on: on and self.dock_shown())
+
+    def dock_shown(self) -> None:
+        """The panel's dock was shown (its tab chosen): what was left while it could not be
+        seen is drawn, once it is in its place (the next pass of the event loop)."""
+        QTimer.singleShot(0, self, self._caught_up)
+
+    def _caught_up(self) -> None:
+        if not self._on_screen():
+            return
+        if self._cursor_pending:
+            self._frame_changed(self.ctx.frames.frame)
         if self._stale:
             self.redraw_view()
 
@@ -483,10 +515,14 @@ class SegmentationPanel(QWidget):
         """Whether the panel has yet to draw what it shows (the session's audio being read,
         a redraw scheduled): a screenshot waits for it."""
         return self.doc.is_loading or self._redraw_timer.isActive() or (
-            self._stale and self.isVisible())
+            self._stale and self._on_screen())
 
     # -- the video cursor --------------------------------------------------------------------
     def _frame_changed(self, frame: int) -> None:
+        if not self._on_screen() and not self._playhead_timer.isActive():
+            self._cursor_pending = True  # placed when the panel can be seen
+            return
+        self._cursor_pending = False
         t = frame / self.ctx.frames.fps
         for line in self.cursors:
             line.setValue(t)

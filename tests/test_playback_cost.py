@@ -81,3 +81,18 @@ def test_a_segmentation_panel_behind_a_tab_draws_nothing_till_its_tab_is_chosen(
     qtbot.waitUntil(lambda: panel.view_range()[0] <= 1.6 <= panel.view_range()[1], timeout=3000)
     qtbot.waitUntil(lambda: panel.spectrogram.computed > computed, timeout=3000)
     assert all(abs(c.value() - 1.6) < 1e-9 for c in panel.cursors)
+
+
+def test_a_layer_keeps_the_text_of_each_finite_point():
+    from capture_app.widgets.image_pane import ImagePane, Points
+
+    class Pane:
+        _hidden: set = set()
+
+    uv = np.array([[1.0, 2.0], [np.nan, 3.0], [4.0, 5.0], [6.0, 7.0]])
+    layer = ImagePane._drawn(Pane(), "tracks", Points(uv, ("P1", "P2", "P3")))
+    assert layer.texts == ("P1", "P3", "")  # P2 not finite; the fourth point has no name
+    assert layer.uv.tolist() == [[1.0, 2.0], [4.0, 5.0], [6.0, 7.0]]
+    whole = ImagePane._drawn(Pane(), "tracks", Points(uv[[0, 2]], ("a", "b"), ("1.0px", "")))
+    assert whole.texts == ("1.0px", "")
+    assert ImagePane._drawn(Pane(), "helmet", Points(uv, ("R1",) * 4)).texts == ("",) * 3

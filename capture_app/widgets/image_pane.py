@@ -394,7 +394,11 @@ class ImagePane:
         texts = points.names if points.texts is None else points.texts
         if style.text_color is None:
             texts = ()
-        shown = tuple(str(texts[i]) if i < len(texts) else "" for i in np.flatnonzero(ok))
+        # one text a finite point ("" where none is given), without a Python step a point
+        # where every point is finite (each frame draws a few dozen, in seven layers a view)
+        named = list(map(str, texts[:len(uv)]))
+        named += [""] * (len(uv) - len(named))
+        shown = tuple(named) if ok.all() else tuple(t for t, k in zip(named, ok.tolist()) if k)
         targets = points.targets
         if targets is not None:
             targets = np.asarray(targets, dtype=float).reshape(-1, 2)[ok]

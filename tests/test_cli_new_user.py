@@ -45,3 +45,56 @@ def test_info_does_not_call_identified_labels_hand_placed(minimal_session, capsy
     line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("labels")
                 and "identified" in x)
     assert line.split(None, 1)[1] == "1 hand-placed points, 2 identified automatically"
+
+
+def test_calibrate_first_on_a_session_without_labels_then_track(tmp_path, capsys):
+    """On issue 14's trial rig (scene 4242) at 30 frames/s without labels, `visemes
+    calibrate` before `visemes track` stored the identified R1..R15 as the labels and
+    no fiducial: tracking then found none of P1..P4 and exited 0."""
+    import numpy as np
+
+    from analysis.capture.evaluation import score_tracks
+    from analysis.cli import main
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+    from analysis.simulate import read_truth, simulate_session
+    from analysis.simulate.scenes import scene_options
+
+    folder = simulate_session(tmp_path / "s", corpus=["papa"], seed=4243,
+                              options=scene_options(4242, fps=30.0, interlaced=False,
+                                                    labels=False))
+    assert main(["calibrate", str(folder)]) == 0
+    session = load_session(folder)
+    with open_store(session, readonly=True) as store:
+        for view in session.views:
+            _, placed = store.labels(view)
+            assert {"P1", "P3", "P4"} <= set(placed), (view, sorted(placed))
+    assert main(["track", str(folder), "--quiet"]) == 0
+    truth = read_truth(folder)
+    with open_store(session, readonly=True) as store:
+        for view in session.views:
+            uv, flags, meta = store.get_tracks(view)
+            s = score_tracks(uv, flags, truth.image[view], truth.markers, meta["markers"])
+            assert s["swaps"] == 0 and s["wrong"] == 0, (view, s)
+            assert s["tracked_share"] >= 0.995, (view, s)
+            assert np.isfinite(uv[:, meta["markers"].index("P1"), 0]).any()
+
+
+def test_track_without_any_face_marker_fails_saying_what_to_label(tmp_path, capsys):
+    import json
+
+    from _media_helpers import moving_markers, write_dot_session
+    from analysis.cli import main
+
+    paths = {"left": moving_markers(8, seed=1), "right": moving_markers(8, seed=2)}
+    folder = write_dot_session(tmp_path / "s", paths, start_frames=(0, 0),
+                               markers=["R1", "R2", "R3", "R4", "R5", "P1"])
+    labels = json.loads((folder / "labels.json").read_text())
+    for view in ("left", "right"):
+        del labels[view]["P1"]                 # the helmet points labelled, the face not
+    (folder / "labels.json").write_text(json.dumps(labels))
+    assert main(["track", str(folder), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "no face marker (P1) was found in any view" in err
+    assert "'Label by clicking', in frame 0" in err

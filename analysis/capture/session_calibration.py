@@ -159,13 +159,13 @@ def reference_observations(session: Session, store, *, frame: int | None = None,
         if all(t is not None and _count(t) >= MIN_POINTS for t in tracked.values()):
             return ReferenceObservations(int(frame), tracked, "tracks")
     frame = session.first_common_frame if frame is None else int(frame)
-    found = identify_in_video(session, frame, settings=detection_settings)
+    named: dict[str, dict[str, tuple[float, float]]] = {}
+    found = identify_in_video(session, frame, settings=detection_settings, named=named)
     if store is not None:
-        # kept as labels (source "automatic") so that a person can see and correct them
-        for view, pts in found.items():
-            ok = np.all(np.isfinite(pts), axis=1)
-            store.put_labels(view, frame, {n: (float(p[0]), float(p[1]))
-                                           for n, p, k in zip(REFERENCE_POINTS, pts, ok) if k},
+        # kept as labels (source "automatic") so that a person can see and correct them,
+        # the fiducials too: tracking starts from these labels
+        for view, pts in named.items():
+            store.put_labels(view, frame, {n: p for n, p in pts.items() if n in session.markers},
                              source="automatic")
     return ReferenceObservations(frame, found, "automatic")
 
@@ -224,7 +224,8 @@ def _unconfirmed(helmet: np.ndarray, labels: np.ndarray, tracked: np.ndarray,
 
 
 def identify_in_video(session: Session, frame: int, *, settings=None,
-                      nominal: dict[str, Camera] | None = None) -> dict[str, np.ndarray]:
+                      nominal: dict[str, Camera] | None = None,
+                      named: dict | None = None) -> dict[str, np.ndarray]:
     """Detect the dots of `frame` in every view and identify R1..R15 among them.
 
     Parameters
@@ -236,6 +237,10 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
     nominal : dict of Camera, optional
         Rough cameras by view; default the nominal rig, else a search over camera
         placements (:func:`~analysis.capture.helmet_id.identify_view`).
+    named : dict, optional
+        Filled with ``{view: {marker: (u, v)}}`` of every marker identified: R1..R15 and,
+        without `nominal`, the fiducials P1..P4, P2b by their layout
+        (:func:`~analysis.capture.identify.identify_dots`).
 
     Returns
     -------
@@ -243,7 +248,8 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
         ``{view: (15, 2)}`` pixels, NaN where a point was not identified.
     """
     from analysis.capture.detect import detect_dots
-    from analysis.capture.helmet_id import identify_reference_points, identify_view
+    from analysis.capture.helmet_id import identify_reference_points
+    from analysis.capture.identify import identify_dots
     from analysis.session.stereo import StereoMedia
 
     helmet = session.helmet_array()
@@ -257,15 +263,19 @@ def identify_in_video(session: Session, frame: int, *, settings=None,
             dots = detect_dots(gray, settings, view=view)
             try:
                 if nominal is None:     # the nominal rig, else a search over placements
-                    found = identify_view(dots.centroids, helmet, view=view, size=size)
+                    points, _ = identify_dots(dots.centroids, helmet, view=view, size=size)
                 elif view not in nominal:
                     raise WorkbenchError(f"no rough camera given for view '{view}'")
                 else:
                     found = identify_reference_points(dots.centroids, helmet,
                                                       camera=nominal[view])
+                    points = found.as_dict()
             except WorkbenchError as exc:
                 raise WorkbenchError(f"view '{view}', frame {frame}: {exc.message}") from None
-            out[view] = found.points2d
+            out[view] = np.array([points.get(n, (np.nan, np.nan)) for n in REFERENCE_POINTS],
+                                 dtype=float)
+            if named is not None:
+                named[view] = points
     return out
 
 

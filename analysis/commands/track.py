@@ -11,6 +11,7 @@ import numpy as np
 
 from analysis.capture.detect import ENHANCE_MODES, THRESHOLD_MODES
 from analysis.errors import WorkbenchError
+from analysis.markers import FACE_MARKERS
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
@@ -146,9 +147,11 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, previous)
         if bar is not None:
             bar.close()
+    faces_found, tracked_views = False, list(result)
     for view, tracks in result.items():
         has = np.isfinite(tracks.uv[..., 0])
         cols = has.any(axis=0)
+        faces_found |= any(c for m, c in zip(tracks.markers, cols) if m in FACE_MARKERS)
         rows = has.any(axis=1)
         sub = tracks.flags[rows][:, cols]
         n_obs = int(((sub & (MISSING | FILLED)) == 0).sum())
@@ -162,8 +165,19 @@ def run(args: argparse.Namespace) -> int:
     from analysis.capture.session_tracking import tracking_summary
     with open_store(session, readonly=True) as store:
         summary = tracking_summary(session, store)
+        from analysis.session.labels import load_labels
+        label_frames = sorted({int(f) for f in load_labels(session, store).frame.values()})
     for line in summary.lines() if summary is not None else ():
         print(line)
     for path in written:
         print(path)
+    face = [m for m in session.markers if m in FACE_MARKERS]
+    if face and tracked_views and not faces_found:
+        raise WorkbenchError(
+            f"no face marker ({', '.join(face)}) was found in any view: the trajectories, "
+            f"targets and visemes need them. They are not labelled, or the detector does not "
+            f"find their dots: label them in the window (the Tracking panel's 'Label by "
+            f"clicking'"
+            + (f", in frame {', '.join(map(str, label_frames))}" if label_frames else "")
+            + ") or in labels.json (docs/formats.md), then track again", path=session.folder)
     return 0

@@ -98,3 +98,22 @@ def test_track_without_any_face_marker_fails_saying_what_to_label(tmp_path, caps
     assert len(err.splitlines()) == 1
     assert "no face marker (P1) was found in any view" in err
     assert "'Label by clicking', in frame 0" in err
+
+
+def test_export_where_the_user_may_not_write_says_so(minimal_session, tmp_path, capsys,
+                                                     monkeypatch):
+    """`visemes export S /root/x` as another user: "[Errno 13] Permission denied: '/root/x'"."""
+    import os
+
+    from analysis.cli import main
+
+    denied = tmp_path / "theirs"
+    denied.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if str(p) == str(denied)
+                        else real(p, mode, **kw))        # (the tests may run as root)
+    assert main(["export", str(minimal_session), str(denied / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"visemes export: error: {denied / 'x'}: no write access to {denied}, "
+                   "where it would be made: give a folder of yours for the exports")
+    assert not (denied / "x").exists()

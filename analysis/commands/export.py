@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from analysis.exports import EXPORTS, export_results
@@ -30,6 +31,11 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise WorkbenchError("is a file, not a folder: OUT is the folder the exports go in "
                              "(give a folder's name)", path=out)
+    here = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    if not os.access(here, os.W_OK | os.X_OK):
+        raise WorkbenchError("no write access to " + ("this folder" if here == out.absolute()
+                                                      else f"{here}, where it would be made")
+                             + ": give a folder of yours for the exports", path=out)
     session = load_session(args.session)
     # exporting only reads (a session of another user can be exported)
     with open_store(session, readonly=session.project_path.exists()) as store:

@@ -96,3 +96,46 @@ def test_a_layer_keeps_the_text_of_each_finite_point():
     whole = ImagePane._drawn(Pane(), "tracks", Points(uv[[0, 2]], ("a", "b"), ("1.0px", "")))
     assert whole.texts == ("1.0px", "")
     assert ImagePane._drawn(Pane(), "helmet", Points(uv, ("R1",) * 4)).texts == ("",) * 3
+
+
+def test_playback_that_drops_frames_composes_the_frame_a_stride_on(qtbot, tmp_path,
+                                                                   minimal_session):
+    """The frame composed ahead is the next one playback shows: with every 2nd frame shown
+    it was the frame after the one shown, never shown, and each frame was composed on the
+    GUI thread instead."""
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    view = win.view
+    win.frames.set_frame(1)
+    qtbot.waitUntil(lambda: view.shown_frame == 1, timeout=5000)
+    asked = []
+    prefetch = view._prefetch
+    view._prefetch = lambda frame, step, compose=True: (asked.append(step),
+                                                        prefetch(frame, step, compose))
+    win.frames.realtime = False  # a frame a tick: the test does not depend on the clock
+    win.frames.set_playing(True)
+    win.frames.stride = 2  # as when drawing a frame takes longer than a frame lasts
+    qtbot.waitUntil(lambda: 2 in asked or not win.frames.playing, timeout=5000)
+    win.frames.set_playing(False)
+    assert 2 in asked and -1 not in asked
+
+
+def test_the_trajectory_plots_behind_a_tab_follow_the_cursor_once_chosen(qtbot, tmp_path,
+                                                                         minimal_session):
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["trajectories"]
+    win.docks["trajectories"].raise_()
+    qtbot.waitUntil(lambda: not panel.visibleRegion().isEmpty(), timeout=3000)
+    win.frames.set_frame(2)
+    qtbot.waitUntil(lambda: abs(panel.cursors[0].value() - 2 / 50) < 1e-9, timeout=3000)
+    win.docks["segmentation"].raise_()  # the plots behind its tab (isVisible all the same)
+    qtbot.waitUntil(lambda: panel.visibleRegion().isEmpty(), timeout=3000)
+    win.frames.set_frame(5)
+    panel._frame_changed(5)  # (what the cursor timer does)
+    assert abs(panel.cursors[0].value() - 2 / 50) < 1e-9  # nothing moved out of sight
+    win.docks["trajectories"].raise_()
+    qtbot.waitUntil(lambda: all(abs(c.value() - 5 / 50) < 1e-9 for c in panel.cursors),
+                    timeout=3000)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QGraphicsItem, QHBoxLayout, QLabel,
-                               QPushButton, QSizePolicy, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QCheckBox, QDockWidget, QDoubleSpinBox, QGraphicsItem, QHBoxLayout,
+                               QLabel, QPushButton, QSizePolicy, QVBoxLayout, QWidget)
 
 from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_index
 from capture_app import backend
@@ -154,6 +154,7 @@ class TrajectoryPanel(QWidget):
         self.plots[-1].vb.sigResized.connect(self._ticks)
         self._items: list = []
         self._series: list[SeriesItem] = []
+        self._dock = None
         self._offsets: dict[tuple[str, int], float] = {}
         self._t_end = 0.0
         # the cursor follows the timeline at most 25 times a second (the views come first)
@@ -238,14 +239,31 @@ class TrajectoryPanel(QWidget):
     # -- cursor ------------------------------------------------------------------
     def showEvent(self, event) -> None:
         super().showEvent(event)
+        if self._dock is None:  # told when the dock's tab is chosen (no show event then)
+            dock = self.parentWidget()
+            while dock is not None and not isinstance(dock, QDockWidget):
+                dock = dock.parentWidget()
+            if dock is not None:
+                self._dock = dock
+                dock.visibilityChanged.connect(lambda on: on and self.dock_shown())
         self._frame_changed(self.ctx.frames.frame)
+
+    def dock_shown(self) -> None:
+        """The panel's dock was shown (its tab chosen): the cursor and span catch up once
+        the panel is in its place (the next pass of the event loop)."""
+        QTimer.singleShot(0, self, lambda: self._frame_changed(self.ctx.frames.frame))
+
+    def _on_screen(self) -> bool:
+        """Whether the plots can be seen: Qt keeps a dock behind another's tab visible
+        (``isVisible()``), moved out of the window."""
+        return self.isVisible() and not self.visibleRegion().isEmpty()
 
     def _schedule_cursor(self, *_) -> None:
         if not self._cursor_timer.isActive():
             self._cursor_timer.start()
 
     def _frame_changed(self, frame: int) -> None:
-        if not self.isVisible():
+        if not self._on_screen():
             return
         t = frame / self.ctx.frames.fps
         for line in self.cursors:

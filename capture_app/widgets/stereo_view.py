@@ -545,8 +545,9 @@ class StereoView(QWidget):
         interval, self._last_step_at = now - self._last_step_at, now
         if 0 < abs(step) <= 10 and self.prefetch:
             # (a step of more than one: held-key steps that came while a frame was decoded,
-            # or a jump of ten: the next in that direction is made ready)
-            step = 1 if step > 0 else -1
+            # or a jump of ten: the next in that direction is made ready; playback's next
+            # frame is a stride on, when it drops frames evenly)
+            step = max(1, self.frames.stride) if self.frames.playing else 1 if step > 0 else -1
             # started once this frame is painted: decoding threads running during the
             # paint would make it wait for the interpreter lock
             compose = interval >= self.COMPOSE_AHEAD_INTERVAL_S

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/eval_tracking.py [--corpus WORDS] [--seed N]
     .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|issue|N,M [--corpus WORDS]
+        [--keep DIR]
 
 Conditions (default): simulates the nominal scene (clean; noisy, blurred and
 compressed), tracks it and prints, per condition and view: centroid RMS error,
@@ -21,11 +22,17 @@ them, doubtful ones included, and the frames it covers, the share of wrong posit
 an occlusion is not counted) flagged doubtful (100 %), with the unflagged ones counted as
 filled, measured in one view only, or in both; and the share of the other (correct)
 positions flagged doubtful (the false alarms: small).
+
+With ``--keep DIR`` each scene is simulated into ``DIR/scene<N>`` once and reused by later
+runs (the simulation is most of a scene's time); each run tracks a fresh copy of its media,
+so nothing of an earlier run's project is reused. Delete the folder after changing the
+simulator.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -174,8 +181,15 @@ def scenes_main(args) -> None:
             t0 = time.perf_counter()
             options = (scene_options(0, **ISSUE_LIKE) if scene == "issue"
                        else scene_options(scene))
-            simulate_session(folder, corpus=args.corpus, seed=0 if scene == "issue" else scene,
-                             options=options)
+            kept = (Path(args.keep) / (f"scene{scene}" if args.corpus == "demo"
+                                       else f"scene{scene}-{args.corpus}")
+                    if args.keep else None)
+            if kept is None or not (kept / "truth.json").exists():
+                simulate_session(kept or folder, corpus=args.corpus,
+                                 seed=0 if scene == "issue" else scene, options=options)
+            if kept is not None:
+                # the media only: a fresh project for every run
+                shutil.copytree(kept, folder, ignore=shutil.ignore_patterns("project.sqlite*"))
             try:
                 r = score_scene(folder, stereo=not args.no_stereo)
             except Exception as exc:            # a scene that fails is a figure too
@@ -212,6 +226,8 @@ def main() -> None:
                     help="'tuning', 'held-back' or scene seeds N,M: scenes instead of conditions")
     ap.add_argument("--no-stereo", action="store_true",
                     help="with --scenes: skip the re-track with the stereo check")
+    ap.add_argument("--keep", default=None, metavar="DIR",
+                    help="with --scenes: simulate each scene into DIR once and reuse it")
     args = ap.parse_args()
     if args.scenes:
         return scenes_main(args)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from analysis.capture.cameras import Camera, CameraGroup
-from analysis.capture.stereo_check import check_stereo
+from analysis.capture.stereo_check import StereoCheckSettings, check_stereo
 from analysis.markers import DEFAULT_MARKERS, DOUBTFUL, FILLED, MISSING, quality
 from analysis.simulate import cameras as cams, geometry
 from analysis.simulate.scenes import (HELD_BACK_SCENES, SCENE_FIELDS, TUNING_SCENES, draw_scene,
@@ -106,9 +106,32 @@ def test_a_filled_position_the_other_view_contradicts_is_doubtful():
     uv, flags = _views(rig, world)
     uv["left"][10, 1] += (0.0, 7.0)         # across the (about horizontal) epipolar line
     flags["left"][10, 1] = FILLED
-    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    # no 3D prediction to fill it from (good frames 2 apart, at most 1 allowed)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS,
+                         settings=StereoCheckSettings(max_predict_gap=1))
     assert check.flags["left"][10, 1] == FILLED | DOUBTFUL
     assert quality(check.flags["left"][10, 1]) == 3
+
+
+def test_a_fill_of_one_view_is_placed_on_the_ray_of_the_other():
+    # P3 hidden in the left view across its lowest point: the straight fill there is 2-3
+    # px above it; the right view saw it, and the fill moves to the right view's ray where
+    # the 3D path from the frames around puts it
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    truth = uv["left"][:, 2].copy()
+    w = np.linspace(0, 1, 13)[1:-1, None]
+    uv["left"][20:31, 2] = (1 - w) * truth[19] + w * truth[31]
+    flags["left"][20:31, 2] = FILLED
+    before = np.linalg.norm(uv["left"][20:31, 2] - truth[20:31], axis=-1).max()
+    assert before > 2.0
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    after = np.linalg.norm(check.uv["left"][20:31, 2] - truth[20:31], axis=-1).max()
+    assert after < 0.5 and after < 0.2 * before
+    assert np.all(check.flags["left"][20:31, 2] == FILLED)            # filled, not doubtful
+    assert check.reasons["filled_from_other_view"] == 11
+    assert np.array_equal(check.uv["right"], uv["right"])
 
 
 def test_scenes_are_drawn_within_their_documented_ranges():

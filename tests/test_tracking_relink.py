@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.capture.relink import helmet_projections, unlink_off_the_helmet
-from analysis.capture.tracking import TrackingSettings, link, link_and_fill
+from analysis.capture.tracking import TrackingSettings, close_gaps, link, link_and_fill
 from analysis.markers import TRACK_FLAGS
 
 MISSING, FILLED = TRACK_FLAGS["missing"], TRACK_FLAGS["filled"]
@@ -95,3 +95,40 @@ def test_unlink_off_the_helmet():
     keep[10:20, 12] = keep[30:35, 9] = False
     assert np.array_equal(out[keep], uv[keep], equal_nan=True) and n_unlinked == 15
     assert np.isfinite(uv[10:20, 12, 0]).all()                  # the input is left alone
+
+
+def _reversal(n: int = 60) -> np.ndarray:
+    """A lower lip released at 25 frames/s: down 5 px a frame, then up 10 px in one frame
+    (frame 30), farther than its gate, and down again."""
+    y = np.full(n, 200.0)
+    y[10:30] = 200.0 + 5.0 * np.arange(1, 21)
+    y[30:] = y[29]
+    y[30], y[31], y[32] = y[29] - 10.0, y[29] - 17.0, y[29] - 13.0
+    y[33:] = y[29] - 10.0
+    return np.column_stack([np.full(n, 300.0), y])[:, None, :]
+
+
+def test_a_gap_left_by_a_fast_reversal_is_closed_from_its_far_end():
+    path = _reversal()
+    dets = [p.copy() for p in path]
+    lost = link(dets, path[0], TrackingSettings(**GATES_25FPS, close_gaps=0))[1]
+    assert (lost[30:32, 0] == MISSING).all()                  # the pass loses it there
+    uv, flags = link(dets, path[0], TrackingSettings(**GATES_25FPS))
+    assert np.all(flags[:, 0] == 0) and np.abs(uv - path).max() < 1e-9
+
+
+def test_a_gap_is_not_closed_through_a_dot_that_does_not_lead_back():
+    # a still marker's dot hidden for three frames, a glint 10 px off meanwhile: followed
+    # back from the far end the glint does not lead to where the marker was
+    n = 40
+    path = np.tile([100.0, 100.0], (n, 1))[:, None, :]
+    uv = path.copy()
+    flags = np.zeros((n, 1), np.uint8)
+    uv[10:13] = np.nan
+    flags[10:13] = MISSING
+    dets = [p.copy() for p in path]
+    for f in range(10, 13):
+        dets[f] = np.array([[110.0, 100.0]])
+    assert close_gaps(dets, uv, flags, start=0, gate=16.0, ambiguity=1.5, max_gap=8,
+                      min_run=5) == 0
+    assert (flags[10:13] == MISSING).all()

@@ -24,6 +24,10 @@ and against what a face can do (:func:`check_stereo`):
   moved onto the other view's ray and projected into this view; a detection within
   ``refind_px`` of that projection whose triangulation with the other view has a residual
   under ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
+- a position one view filled over a gap (a 2D spline) where the other view measured the
+  marker is moved to the other view's ray, where the marker's 3D prediction puts it: the
+  spline guesses both image directions, this only the depth along the other ray (it stays
+  ``filled``);
 - what stays doubtful is flagged ``doubtful`` (:data:`analysis.markers.TRACK_FLAGS`), never
   dropped: a person sees it in the gaps list and the trajectory plots.
 
@@ -151,7 +155,8 @@ class StereoCheck:
         ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
         :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
-        the view's own track, see ``confirm_frames``).
+        the view's own track, see ``confirm_frames``; ``filled_from_other_view``: fills
+        moved to the other view's ray, not a failure).
     """
 
     uv: dict
@@ -445,6 +450,29 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, obser
     return hit, dist
 
 
+def _fill_from_the_other_view(group: CameraGroup, uv: dict, flags: dict, obs: np.ndarray,
+                              good: np.ndarray, manual: np.ndarray, pred_world: np.ndarray
+                              ) -> np.ndarray:
+    """Filled positions of one view where the other view measured the marker well, moved
+    (in `uv`, in place) to the projection of the point of the other view's ray nearest the
+    marker's 3D prediction `pred_world` ``(n_frames, n_markers, 3)`` from the good frames
+    around: the 2D spline guesses both image directions, this only the depth along the
+    other ray. They stay ``filled``. Returns ``(n_views, n_frames, n_markers)``, the ones
+    moved."""
+    moved = np.zeros(good.shape, bool)
+    for k, v in enumerate(group.names):
+        o = 1 - k
+        want = ((flags[v] & FILLED) != 0) & np.isfinite(uv[v][..., 0]) & good[o] & \
+            ~manual[k] & np.isfinite(pred_world[..., 0])
+        fr, mk = np.nonzero(want)
+        if fr.size == 0:
+            continue
+        on_ray = _closest_on_ray(group.cameras[o], obs[o, fr, mk], pred_world[fr, mk])
+        uv[v][fr, mk] = group.cameras[k].project(on_ray)
+        moved[k, fr, mk] = True
+    return moved
+
+
 def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                  group: CameraGroup, markers: Sequence[str], helmet: Mapping[str, Sequence[float]],
                  *, fps: float, dets: Mapping[str, Sequence[np.ndarray]] | None = None,
@@ -495,7 +523,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
     reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
                              "lips_crossed", "excursion", "brief", "bent_fill",
-                             "next_to_doubtful", "unconfirmed"), 0)
+                             "next_to_doubtful", "unconfirmed", "filled_from_other_view"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -579,10 +607,12 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     relinked = dict.fromkeys(views, 0)
     took = np.zeros_like(bad)
     own = observed & ~bad                               # what each view's own track holds
-    if dets is not None and np.isfinite(head).any():
+    pred_world = None
+    if np.isfinite(head).any():
         good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)
         pred_head = _interpolate(np.where(good[..., None], head, np.nan), good, s.max_predict_gap)
         pred_world = to_world_frame(pred_head, R, t)
+    if dets is not None and pred_world is not None:
         for k, v in enumerate(views):
             o = 1 - k
             want = (bad[k] | ~observed[k]) & observed[o] & ~bad[o] & ~manual[k] & \
@@ -633,9 +663,17 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         reasons["unconfirmed"] = int(unconfirmed.any(axis=0).sum())
         bad |= unconfirmed
 
-    # a filled position (interpolated) the other view contradicts
+    # a fill guessed across a curving movement (judged on the 2D spline: the 3D prediction
+    # below interpolates as straight a path)
     filled = np.stack([((out_fl[v] & FILLED) != 0) & np.isfinite(out_uv[v][..., 0])
                        for v in views])
+    bent = np.stack([bent_fills(out_uv[v], filled[k]) for k, v in enumerate(views)])
+    # a gap of one view that the other saw: filled on the other view's ray
+    if pred_world is not None:
+        refilled = _fill_from_the_other_view(group, out_uv, out_fl, obs, observed & ~bad,
+                                             manual, pred_world)
+        reasons["filled_from_other_view"] = int(refilled.any(axis=0).sum())
+    # a filled position (interpolated) the other view contradicts
     if filled.any():
         both = np.stack([np.where((observed[k] | filled[k])[..., None], out_uv[v], np.nan)
                          for k, v in enumerate(views)])
@@ -654,7 +692,6 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     reasons["brief"] = int((brief & ~bad).any(axis=0).sum())
     bad |= brief
     # a fill guessed across a curving movement, or interpolated from a doubtful position
-    bent = np.stack([bent_fills(out_uv[v], filled[k]) for k, v in enumerate(views)])
     reasons["bent_fill"] = int((bent & ~bad).any(axis=0).sum())
     bad |= bent
     nxt = np.stack([fills_from_doubtful(filled[k], bad[k] & observed[k])

@@ -75,6 +75,12 @@ class TrackingSettings:
         this factor of the matched distance (and inside the gate).
     prefetch : int
         Frames decoded ahead in a thread while tracking a session.
+    close_gaps : int
+        A gap of at most this many frames that a pass left (its marker lost, then found
+        again) is followed back from where the marker was found again
+        (:func:`close_gaps`); 0: never.
+    close_run : int
+        Only a gap followed by at least this many consecutive matched frames is closed.
     gate_margin : float
         Each marker's own gate is this factor times its largest recent prediction
         error (fading with `gate_memory`), within ``min_gate_share * gate..gate``: a helmet point,
@@ -105,6 +111,9 @@ class TrackingSettings:
     gate_memory: int = setting(250, low=1, unit="frames", label="own gate memory")
     gate_prior_frames: int = setting(40, low=1, unit="frames", label="own gate prior")
     prefetch: int = setting(4, low=0, unit="frames", label="frames decoded ahead")
+    close_gaps: int = setting(8, low=0, unit="frames", label="longest gap closed from its far end")
+    close_run: int = setting(5, low=1, unit="frames",
+                             label="matched frames after a gap before it is closed")
 
     def __post_init__(self) -> None:
         validate(self, "tracking setting")
@@ -483,7 +492,103 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     flags[start, used >= 0] = 0
     _link_one_way(dets, np.arange(start, n), snapped, s, anchors, uv, flags)
     _link_one_way(dets, np.arange(start, -1, -1), snapped, s, anchors, uv, flags)
+    if s.close_gaps > 0:
+        close_gaps(dets, uv, flags, start=start, gate=s.gate, ambiguity=s.ambiguity,
+                   max_gap=s.close_gaps, min_run=s.close_run, fixed=set(
+                       (int(r), int(j)) for r, marks in anchors.items() for j in marks))
     return uv, flags
+
+
+def close_gaps(dets: Sequence[np.ndarray], uv: np.ndarray, flags: np.ndarray, *, start: int,
+               gate: float, ambiguity: float, max_gap: int, min_run: int,
+               fixed: set | None = None) -> int:
+    """Follow each marker back into the gaps a linking pass left, from where it found the
+    marker again (in place).
+
+    A pass loses a marker whose motion turns faster than its gate allows (a lip released,
+    at 25-30 frames/s) and finds it again a few frames on, when the gate has grown. From
+    the far side the path is the marker's own: from the frames where it was found again
+    (at least `min_run` consecutive ones), each frame of the gap is predicted at constant
+    velocity and matched to the nearest free detection (one no marker holds) within
+    `gate`. The gap is closed only when the chain reaches the frame before the gap and
+    that frame's position is where the chain's last two frames lead (within half the
+    gate), so that both ends agree; a match with another free detection within
+    `ambiguity` times its distance stops the chain.
+
+    Parameters
+    ----------
+    dets : sequence of (n_i, 2) ndarray
+    uv, flags : (n_frames, n_markers, 2) and (n_frames, n_markers) ndarrays
+        The linker's positions and flags, changed in place (closed positions flag 0).
+    start : int
+        The labelled row: gaps after it were left by the forward pass (followed back from
+        their end), gaps before it by the backward pass (followed on from their start).
+    gate, ambiguity : float
+        As :class:`TrackingSettings` (``gate``, ``ambiguity``).
+    max_gap, min_run : int
+        As ``close_gaps`` and ``close_run`` of :class:`TrackingSettings`.
+    fixed : set of (row, marker), optional
+        Positions set by a person: never inside a closed gap.
+
+    Returns
+    -------
+    int
+        Positions taken.
+    """
+    n, m = flags.shape
+    have = np.isfinite(uv[..., 0]) & ((flags & MISSING) == 0)
+    fixed = fixed or set()
+    taken = 0
+    for j in range(m):
+        col = have[:, j]
+        edges = np.diff(np.r_[0, (~col).astype(np.int8), 0])
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
+            if a == 0 or b == n - 1 or b - a + 1 > max_gap:
+                continue
+            if any((int(r), j) in fixed for r in range(a, b + 1)):
+                continue
+            # march from the side the pass reached after the gap
+            step = -1 if a > start else 1
+            far = b + 1 if step == -1 else a - 1
+            near = a - 1 if step == -1 else b + 1
+            run = np.arange(far, far - step * min_run, -step)
+            if run.min() < 0 or run.max() >= n or not col[run].all():
+                continue
+            path = _chain(dets, uv, j, far, step, near, gate, ambiguity)
+            if path is None:
+                continue
+            rows = np.arange(far + step, near, step)
+            uv[rows, j] = path
+            flags[rows, j] = 0
+            taken += rows.size
+    return taken
+
+
+def _chain(dets, uv, j, far, step, near, gate, ambiguity):
+    """The free detections linking marker `j` from row `far` (stepping by `step`) to row
+    `near`, or None when the chain breaks, is ambiguous or does not meet `near`."""
+    last = uv[far, j].copy()
+    vel = uv[far, j] - uv[far - step, j]
+    out = []
+    for row in range(far + step, near, step):
+        d = np.asarray(dets[row])
+        held = uv[row][np.isfinite(uv[row, :, 0])]
+        if d.shape[0] == 0:
+            return None
+        if held.size:
+            d = d[np.linalg.norm(d[:, None] - held[None], axis=2).min(axis=1) > 0.5]
+        pred = last + vel
+        dist = np.linalg.norm(d - pred, axis=1) if d.size else np.zeros(0)
+        inside = np.sort(dist[dist <= gate])
+        if inside.size == 0 or (inside.size > 1 and inside[1] < ambiguity * inside[0]):
+            return None
+        k = int(np.flatnonzero(dist == inside[0])[0])
+        vel = d[k] - last
+        last = d[k]
+        out.append(d[k])
+    if np.linalg.norm(last + vel - uv[near, j]) > 0.5 * gate:
+        return None
+    return np.array(out).reshape(-1, 2)
 
 
 def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int, *, copy: bool = True

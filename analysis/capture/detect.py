@@ -55,7 +55,8 @@ class DetectionSettings:
     background : {"none", "tophat", "box"}
         Remove structures larger than dots before thresholding: a white
         top-hat with a disc of `background_radius`, or the grey level minus
-        its box mean over ``2 * background_radius + 1`` pixels.
+        its box mean over about ``2 * background_radius + 1`` pixels (taken on
+        the image reduced 2-5 times for boxes of 15 pixels and more: :func:`box_mean`).
     background_radius : int
         Pixels; larger than the largest dot radius.
     threshold_mode : {"fixed", "otsu", "triangle", "local"}
@@ -342,7 +343,7 @@ def remove_background(image: np.ndarray, *, mode: Background = "box", radius: in
     image : (h, w) uint8 ndarray
     mode : {"none", "tophat", "box"}
         A white top-hat with a disc of `radius`, or the image minus its box
-        mean over ``2 * radius + 1`` pixels (saturated at 0).
+        mean over about ``2 * radius + 1`` pixels (:func:`box_mean`; saturated at 0).
     radius : int
         Pixels, larger than the largest dot's radius (0: nothing removed).
     out : (h, w) uint8 ndarray, optional

@@ -73,7 +73,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Simulate a recording session: a speaker with painted dots and a helmet of "
                     "15 reference points, filmed by two cameras about 90 degrees apart, saying "
                     "the corpus with eSpeak NG. Writes session.json, left.mp4, right.mp4, "
-                    "audio.wav, helmet.json, labels.json and truth.json into OUT.")
+                    "audio.wav, helmet.json, labels.json (unless --no-labels) and truth.json "
+                    "into OUT. --scene N draws the rig, frame rate, lighting, mouth and "
+                    "speaking rate from a seeded distribution; options given beside it win "
+                    "over its draw.")
     p.add_argument("out", help="session folder to create (must not exist or be empty)")
     p.add_argument("--corpus", default="demo",
                    help="'demo' (a dozen words), 'full' (the paper's 102 stimuli in random "

@@ -139,3 +139,17 @@ def test_the_trajectory_plots_behind_a_tab_follow_the_cursor_once_chosen(qtbot, 
     win.docks["trajectories"].raise_()
     qtbot.waitUntil(lambda: all(abs(c.value() - 5 / 50) < 1e-9 for c in panel.cursors),
                     timeout=3000)
+
+
+def test_an_empty_layer_is_made_once_and_keeps_its_style_and_visibility():
+    from capture_app.widgets.image_pane import _NO_POINTS, ImagePane
+
+    class Pane:
+        _hidden = {"dots"}
+
+    tracks = ImagePane._drawn(Pane(), "tracks", _NO_POINTS)
+    assert tracks is ImagePane._drawn(Pane(), "tracks", _NO_POINTS)
+    assert tracks.uv.shape == (0, 2) and tracks.texts == () and tracks.visible
+    assert tracks.bounds is None
+    dots = ImagePane._drawn(Pane(), "dots", _NO_POINTS)
+    assert not dots.visible and dots.style != tracks.style

@@ -11,6 +11,7 @@ item spans ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -248,6 +249,12 @@ class Points:
 _NO_POINTS = Points(np.zeros((0, 2)))
 
 
+@functools.lru_cache(maxsize=64)
+def _empty_layer(style: LayerStyle, visible: bool) -> Layer:
+    """A layer of no points (one for each style, shared: a layer is never changed)."""
+    return Layer(style, np.zeros((0, 2)), (), None, visible)
+
+
 class _EditBox(pg.ViewBox):
     """A ViewBox that lets its pane grab points for dragging before panning."""
 
@@ -389,6 +396,8 @@ class ImagePane:
 
     def _drawn(self, name: str, points: Points) -> Layer:
         style = STYLES.get(name, LayerStyle())
+        if points is _NO_POINTS:  # (most layers of most frames: made once)
+            return _empty_layer(style, name not in self._hidden)
         uv = np.asarray(points.uv, dtype=float).reshape(-1, 2)
         ok = np.isfinite(uv).all(axis=1)
         texts = points.names if points.texts is None else points.texts

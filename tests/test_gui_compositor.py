@@ -208,14 +208,14 @@ sys.path.insert(0, sys.argv[3])
 from test_gui_compositor import qimage_array, step
 from capture_app.main_window import MainWindow
 win = MainWindow(settings=QSettings(sys.argv[2], QSettings.Format.IniFormat))
-win.resize(900, 600)
+win.resize(1400, 600)  # (the pictures reach past the views' edges, on half device pixels)
 win.show()
 assert win.open_session(sys.argv[1])
+panes = win.view.panes
 win.frames.set_frame(1)
 win.view.setFocus()
 for _ in range(3):
     step(win)
-panes = win.view.panes
 assert win.view.graphics.viewport().devicePixelRatioF() == 2.0
 direct = [p.image.painted_direct for p in panes.values()]
 step(win)
@@ -230,16 +230,18 @@ assert ahead.shape == again.shape
 assert ahead.shape[1] == 2 * win.view.graphics.width(), (ahead.shape, win.view.graphics.width())
 same = (np.abs(ahead[..., :3].astype(int) - again[..., :3]).max(axis=-1) == 0).mean()
 print("same", same)
-# KNOWN DEFECT (noted for issue 15): since the window's layout grew wider, the last device-pixel
-# row and column of each picture's edge differ between the composite and the direct paint
-# (about 0.3 % of the pixels); the test allows 0.5 % until that edge is fixed
-assert same >= 0.995, same
+# every pixel: the last physical row of a ViewBox whose edge is on half a device pixel too
+# (the composite drew the picture there, the direct paint is clipped by the box)
+assert same == 1.0, same
+edges = [r for p in panes.values() for r in p.box.sceneBoundingRect().getRect()]
+assert any(r % 1 for r in edges), f"no view edge on half a device pixel: {edges} (another size)"
 """
 
 
 def test_hidpi_composites_have_the_screens_resolution(tmp_path, minimal_session):
     """On a screen of 2 physical pixels to a device pixel, the composites made ahead are
-    drawn at the screen's resolution: the same picture as a direct paint."""
+    drawn at the screen's resolution: the same picture as a direct paint, to the last
+    physical row and column (the window's views' edges fall on half device pixels)."""
     import os
     import subprocess
     import sys

@@ -88,6 +88,10 @@ class Geometry:
     rectangle ``(x, y, width, height)`` the composite covers. Device pixels are
     Qt's device-independent ones: the screen has `dpr` physical pixels to each
     (2 on a "HiDPI" screen), and a composite has the screen's resolution.
+    `clip`, when given, is the device rectangle ``(x, y, width, height)`` (not
+    whole device pixels: a ViewBox edge on half a device pixel is a physical
+    pixel's edge at `dpr` 2) outside which nothing is drawn, as the ViewBox
+    clips its items; the rest of `rect` is background.
     """
 
     m11: float
@@ -98,13 +102,16 @@ class Geometry:
     dy: float
     rect: tuple[int, int, int, int]
     dpr: float = 1.0
+    clip: tuple[float, float, float, float] | None = None
 
     @classmethod
-    def from_transform(cls, t, rect: tuple[int, int, int, int], dpr: float = 1.0) -> "Geometry":
-        """From a ``QTransform`` (image -> device), a device rectangle and the device's
-        pixel ratio."""
+    def from_transform(cls, t, rect: tuple[int, int, int, int], dpr: float = 1.0,
+                       clip: tuple[float, float, float, float] | None = None) -> "Geometry":
+        """From a ``QTransform`` (image -> device), a device rectangle, the device's
+        pixel ratio and the clip rectangle."""
         return cls(t.m11(), t.m12(), t.m21(), t.m22(), t.dx(), t.dy(),
-                   tuple(int(r) for r in rect), float(dpr))
+                   tuple(int(r) for r in rect), float(dpr),
+                   None if clip is None else tuple(float(c) for c in clip))
 
     @property
     def scale(self) -> float:
@@ -211,6 +218,10 @@ class Compositor:
 
     def _paint(self, painter, bgra, layers, geometry, origin, background, box) -> None:
         painter.resetTransform()
+        if geometry.clip is not None:  # where the ViewBox clips (the edges' physical pixels)
+            cx, cy, cw, ch = geometry.clip
+            painter.setClipRect(QRectF(cx - origin[0], cy - origin[1], cw, ch),
+                                Qt.ClipOperation.IntersectClip)
         if bgra is not None:
             if bgra.strides[1:] != (4, 1):
                 bgra = np.ascontiguousarray(bgra)

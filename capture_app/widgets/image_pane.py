@@ -178,8 +178,8 @@ class FrameItem(QGraphicsObject):
     def _geometry(self, t, dpr: float) -> Geometry:
         """Where a paint with item -> device transform `t` puts the picture."""
         box = self._box
-        rect = outer_pixels(t.mapRect(self.mapRectFromItem(box, box.boundingRect())))
-        return Geometry.from_transform(t, rect, dpr)
+        exact = t.mapRect(self.mapRectFromItem(box, box.boundingRect()))
+        return Geometry.from_transform(t, outer_pixels(exact), dpr, exact.getRect())
 
     def _composite_for(self, geometry: Geometry) -> Composite | None:
         key = (self._token, geometry)

@@ -116,24 +116,140 @@ def scrub_order(frames: range, seed: int = 0) -> list[int]:
     return [int(k) for k in np.random.default_rng(seed).permutation(np.asarray(frames))]
 
 
-def make_app():
+def describe(receiver) -> str:
+    """A receiver of events, for a person: its class, and the dock (panel) it is in."""
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QDockWidget, QWidget
+
+    name = type(receiver).__name__
+    if isinstance(receiver, QTimer):  # whose timer
+        owner = receiver.parent()
+        return f"QTimer {receiver.interval()} ms of " + (describe(owner) if owner else "none")
+    if isinstance(receiver, QWidget):
+        if receiver.objectName() == "qt_scrollarea_viewport" and receiver.parentWidget():
+            name = f"{type(receiver.parentWidget()).__name__}.viewport"
+        w = receiver
+        while w is not None and not isinstance(w, QDockWidget):
+            w = w.parentWidget()
+        if w is not None:
+            return f"{w.objectName().removeprefix('dock_')}: {name}"
+    return name
+
+
+def task_name(task) -> str:
+    """The name of a task or piece of the window's GUI queue."""
+    code = getattr(task, "gi_code", None) or getattr(task, "__code__", None)
+    if code is None:
+        return repr(task)[:60]
+    return f"{code.co_qualname.replace('.<locals>', '')} ({Path(code.co_filename).name}:" \
+           f"{code.co_firstlineno})"
+
+
+class PassTrace:
+    """What the GUI thread did in each pass of the event loop (each top-level event it
+    dispatched: a timer, a queued signal, a window repaint, ...): wall and GUI-thread CPU
+    time, the window's GUI-queue pieces run in it, and the CPU of every event dispatched
+    within it (paints, layout requests, resizes, ...) by event type and receiver, each
+    without the events nested in it. Recorded while `on`."""
+
+    def __init__(self):
+        from collections import Counter
+
+        self.on = False
+        self.passes: list[dict] = []
+        self._depth = 0
+        self._children: list[float] = []  # CPU of the events nested in each open dispatch
+        self._parts: Counter = Counter()
+        self._counts: Counter = Counter()
+        self._pieces: list[tuple[str, float]] = []
+        self._counter = Counter
+
+    def dispatch(self, notify, receiver, event):
+        kind = event.type()
+        top = self._depth == 0
+        if top:
+            self._parts, self._counts, self._pieces = self._counter(), self._counter(), []
+        self._depth += 1
+        self._children.append(0.0)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        try:
+            return notify(receiver, event)
+        finally:
+            t1, c1 = time.perf_counter(), time.thread_time()
+            self._depth -= 1
+            nested = self._children.pop()
+            try:
+                kind_name = kind.name
+            except (AttributeError, ValueError):
+                kind_name = str(int(kind))
+            try:
+                label = f"{kind_name} {describe(receiver)}"
+            except RuntimeError:  # deleted meanwhile
+                label = kind_name
+            self._parts[label] += (c1 - c0) - nested
+            self._counts[label] += 1
+            if self._children:
+                self._children[-1] += c1 - c0
+            if top and self.on:
+                self.passes.append({"t0": t0, "t1": t1, "cpu": c1 - c0, "what": label,
+                                    "parts": self._parts, "counts": self._counts,
+                                    "pieces": self._pieces})
+
+    def piece(self, name: str, cpu: float) -> None:
+        self._pieces.append((name, cpu))
+
+    def within(self, t0: float, t1: float) -> list[dict]:
+        """The passes that ran between wall times `t0` and `t1`."""
+        return [p for p in self.passes if p["t0"] >= t0 - 1e-4 and p["t1"] <= t1 + 1e-4]
+
+    def install_queue(self) -> None:
+        """Note each piece the window's GUI queue runs (its name and CPU time)."""
+        from capture_app.workers import GuiQueue
+
+        if getattr(GuiQueue._piece, "traced", False):
+            return
+        plain, trace = GuiQueue._piece, self
+
+        def traced(queue):
+            name = task_name(queue._tasks[0][1]) if queue._tasks else "?"
+            c0 = time.thread_time()
+            try:
+                return plain(queue)
+            finally:
+                if trace.on:
+                    trace.piece(name, time.thread_time() - c0)
+
+        traced.traced = True
+        GuiQueue._piece = traced
+
+
+def make_app(trace: PassTrace | None = None):
     """A QApplication that notes when each repaint of a top-level window (its paint of
     every changed widget and the flush to the screen) ended: ``app.flushed[window]``,
-    a list of ``time.perf_counter()`` values."""
+    a list of ``time.perf_counter()`` values; with `trace`, each pass of the event loop
+    (:class:`PassTrace`)."""
     from PySide6.QtCore import QEvent
     from PySide6.QtWidgets import QApplication, QWidget
 
     class App(QApplication):
         flushed: dict = {}
+        tracer: PassTrace | None = None
 
         def notify(self, receiver, event):
             kind = event.type()
-            handled = super().notify(receiver, event)
+            if self.tracer is not None and self.tracer.on:
+                handled = self.tracer.dispatch(super().notify, receiver, event)
+            else:
+                handled = super().notify(receiver, event)
             if kind == QEvent.Type.UpdateRequest and isinstance(receiver, QWidget):
                 self.flushed.setdefault(receiver, []).append(time.perf_counter())
             return handled
 
-    return QApplication.instance() or App([])
+    app = QApplication.instance() or App([])
+    if trace is not None:
+        app.tracer = trace
+        trace.install_queue()
+    return app
 
 
 def bench_window(app, path: Path, frames: range, panels: bool = False, prefetch: bool = True,
@@ -190,7 +306,8 @@ def bench_window(app, path: Path, frames: range, panels: bool = False, prefetch:
     return out
 
 
-def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
+def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30,
+               trace: PassTrace | None = None, show: int = 0) -> dict:
     """What a person feels, with every panel open: the longest pause of the event loop
     while the session opens and while stepping (a Right press every 40 ms), and the frames
     the views draw in `play_s` seconds of playback as a ratio to the session's frame rate.
@@ -199,6 +316,10 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
     could not run for that long), with the GUI thread's CPU time in that gap (the wall
     time stretches with the machine's load); the frames drawn are the distinct session
     frames the views drew (their ``repainted`` signal).
+
+    With `trace` (the :class:`PassTrace` the application was made with), the `show`
+    longest pauses while opening are described pass by pass (``"open_passes"``, lines of
+    text).
     """
     from PySide6.QtCore import QSettings, Qt, QTimer
     from PySide6.QtTest import QTest
@@ -211,6 +332,13 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
     heart.setInterval(1)
     heart.timeout.connect(lambda: beats.append((time.perf_counter(), time.thread_time())))
     cpu_of_longest: dict[str, float] = {}
+
+    def gaps(since: float, until: float = float("inf")) -> list[tuple[float, float, float, float]]:
+        """``(wall, cpu, start, end)`` of each gap between beats in [since, until], longest
+        first."""
+        b = [t for t in beats if since <= t[0] <= until]
+        return sorted(((y[0] - x[0], y[1] - x[1], x[0], y[0]) for x, y in zip(b, b[1:])),
+                      reverse=True)
 
     def longest(since: float, name: str = "") -> float:
         """The longest wall gap between beats since `since` (its GUI-thread CPU time noted
@@ -233,6 +361,9 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         heart.start()
         pause(0.2, app)
         t0, c0 = time.perf_counter(), time.thread_time()
+        if trace is not None:
+            trace.passes.clear()
+            trace.on = True
         done: list[bool] = []
         if hasattr(win, "openFinished"):
             # as the menus and recent sessions open one: in the background, the window usable
@@ -248,6 +379,12 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
         if not (started and done and done[0]):
             raise SystemExit(f"the session did not open: {win.messages.messages[-1].text}")
         pause(1.5, app)
+        open_passes = []
+        if trace is not None:
+            trace.on = False
+            # the gaps with the most GUI-thread CPU: the longest ones on a quiet machine
+            heavy = sorted(gaps(t0, time.perf_counter()), key=lambda g: -g[1])[:show]
+            open_passes = describe_gaps(heavy, trace)
         open_pause = max(blocked, longest(t0, "open"))
         for key in ("open", "open_max"):  # the call itself, when it blocks (no beats in it)
             cpu_of_longest[key] = max(cpu_of_longest[key], blocked_cpu)
@@ -294,7 +431,27 @@ def bench_feel(app, path: Path, play_s: float = 6.0, steps: int = 30) -> dict:
             "capacity": capacity,
             **{f"{k}_cpu": v for k, v in cpu_of_longest.items()}, "play_pause": play_pause,
             "stride": max(strides, default=1),
-            "play_ratio": ratio, "fps": fps, "drawn": len(set(drawn)), "elapsed": elapsed}
+            "play_ratio": ratio, "fps": fps, "drawn": len(set(drawn)), "elapsed": elapsed,
+            "open_passes": open_passes, "blocked": blocked, "blocked_cpu": blocked_cpu}
+
+
+def describe_gaps(gaps, trace: PassTrace, parts: int = 6) -> list[str]:
+    """Lines saying, for each pause ``(wall, cpu, start, end)``, the passes of the event
+    loop in it: what each was, its GUI-thread CPU, the GUI-queue pieces it ran, and the
+    events within it that took the most CPU."""
+    lines = []
+    for wall, cpu, start, end in gaps:
+        lines.append(f"pause {1000 * wall:.1f} ms wall, {1000 * cpu:.1f} ms GUI-thread CPU:")
+        for p in sorted(trace.within(start, end), key=lambda p: -p["cpu"]):
+            if p["cpu"] < 0.0005:
+                continue
+            lines.append(f"  pass {1000 * p['cpu']:5.1f} ms CPU  {p['what']}")
+            for name, c in p["pieces"]:
+                lines.append(f"      piece {1000 * c:5.1f} ms  {name}")
+            for label, c in p["parts"].most_common(parts):
+                if c >= 0.0005:
+                    lines.append(f"      event {1000 * c:5.1f} ms x{p['counts'][label]:<3d} {label}")
+    return lines
 
 
 def main(argv=None) -> int:
@@ -310,11 +467,24 @@ def main(argv=None) -> int:
                         "opening and stepping, and playback frames drawn / the session's rate, "
                         "with every panel open")
     p.add_argument("--play", type=float, default=6.0, help="seconds of playback (--feel)")
+    p.add_argument("--passes", type=int, default=0, metavar="N",
+                   help="with --feel: describe the N pauses while opening with the most "
+                        "GUI-thread CPU (the longest on a quiet machine), pass by pass of the "
+                        "event loop (each pass's GUI-thread CPU, the GUI-queue "
+                        "pieces it ran, the paints, layouts and other events in it that took "
+                        "the most CPU); the tracing adds a little to every event's time")
     args = p.parse_args(argv)
-    app = make_app()
+    trace = PassTrace() if args.feel and args.passes else None
+    app = make_app(trace)
     if args.feel:
-        rows = [bench_feel(app, Path(args.feel), play_s=args.play) for _ in range(args.rounds)]
-        med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+        rows = [bench_feel(app, Path(args.feel), play_s=args.play, trace=trace,
+                           show=args.passes) for _ in range(args.rounds)]
+        for k, r in enumerate(rows):
+            if r["open_passes"]:
+                print(f"round {k + 1}: the {args.passes} pauses while opening with the most "
+                      "GUI-thread CPU")
+                print("\n".join(r["open_passes"]))
+        med = {k: statistics.median(r[k] for r in rows) for k in rows[0] if k != "open_passes"}
         print(f"session {args.feel}: {med['fps']:g} fps, every panel open, window 1600x1000, "
               f"{args.rounds} rounds (medians)")
         print(f"playback: {med['drawn']:.0f} frames drawn in {med['elapsed']:.1f} s, ratio to "

@@ -10,6 +10,7 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QFrame, QLabel, QMainWi
                                QTabBar, QWidget)
 
 from capture_app.context import AppContext
+from capture_app.gui_gc import GuiThreadCollector
 from capture_app.models.labeling import LabelTool
 from capture_app.models.messages import MessageLog
 from capture_app.models.session import SessionModel
@@ -53,6 +54,10 @@ class MainWindow(QMainWindow):
         super().__init__(parent)
         self._opening = None  # the worker opening a session in the background
         self._closing = False
+        # reference cycles collected on this thread while the window is shown, never by the
+        # decoding and job threads (they would delete Qt objects off the GUI thread)
+        self.collector = GuiThreadCollector(
+            self, busy=lambda: self.frames.playing or self.ctx.gui.pending())
         self.setWindowTitle("Visemes workbench")
         self.settings = settings if settings is not None else QSettings(ORG, APP)
         self.messages = MessageLog(self)
@@ -76,6 +81,7 @@ class MainWindow(QMainWindow):
         self.docks: dict[str, QDockWidget] = {}
         self.panels: dict[str, QWidget] = {}
         self.timeline = TimelineWidget(self.frames, self.session, self.messages, self, self.undo)
+        self.timeline.later = self.ctx.later
         self._add_dock("timeline", "Timeline", self.timeline, Qt.DockWidgetArea.BottomDockWidgetArea)
         self._build_panels()
         messages = self._add_dock("messages", "Messages", MessagesPanel(self.messages, self),
@@ -131,6 +137,8 @@ class MainWindow(QMainWindow):
         self.addDockWidget(area, dock)
         self.docks[name] = dock
         self.panels[name] = widget
+        if hasattr(widget, "dock_shown"):  # (a dock behind a tab is not shown nor hidden)
+            dock.visibilityChanged.connect(lambda on, w=widget: on and w.dock_shown())
         return dock
 
     def _tabify(self, first: QDockWidget, second: QDockWidget) -> None:
@@ -763,6 +771,8 @@ class MainWindow(QMainWindow):
 
     def showEvent(self, event) -> None:
         super().showEvent(event)
+        self._closing = False
+        self.collector.hold()
         if self._default_layout_pending:
             # sized once the window has its real size (no saved layout to restore)
             self._default_layout_pending = False
@@ -821,6 +831,8 @@ class MainWindow(QMainWindow):
         self.ctx.workers.wait(10000)
         self.session.close()
         super().closeEvent(event)
+        if event.isAccepted():
+            self.collector.release()
 
     def panel_widget(self, name: str) -> QWidget:
         """The widget of a panel by name (``views`` is the stereo view)."""

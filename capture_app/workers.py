@@ -138,22 +138,38 @@ class GuiQueue(QObject):
     their tasks were queued, one pass of the event loop after another, as many in a pass
     as fit in `budget_ms` of wall time (at least one).
 
+    A pass of the event loop handles the events posted since the last one (the repaint of
+    what the last pieces changed, the layouts, the results of background jobs) and then
+    the timers that are due, this queue's among them: what the pieces change is painted
+    in the same pass as the next pieces run. So when the GUI thread has worked more than
+    `yield_ms` of CPU time since the queue's last pass (a costly repaint), the queue lets
+    that pass go by and runs in the next one (never twice in a row: other steady work,
+    playback say, does not hold it up for good).
+
     Parameters
     ----------
     budget_ms : float
         Wall time a pass of the queue may take, in ms, before it lets the event loop run.
+    yield_ms : float
+        GUI-thread CPU time, in ms, spent since the queue's last pass on other work above
+        which the queue waits for the next pass.
     """
 
     #: Everything queued is done (the queue is empty again).
     drained = Signal()
 
-    def __init__(self, parent: QObject | None = None, budget_ms: float = 12.0):
+    def __init__(self, parent: QObject | None = None, budget_ms: float = 4.0,
+                 yield_ms: float = 6.0):
         from collections import deque
 
         from PySide6.QtCore import QTimer
 
         super().__init__(parent)
         self.budget_ms = float(budget_ms)
+        self.yield_ms = float(yield_ms)
+        self._last_cpu: float | None = None  # GUI-thread CPU time when the last pass ended
+        self._waited = False  # the last pass was let go by (never twice in a row)
+        self.passes_let_go = 0
         self._tasks: deque = deque()  # [key, callable or generator]
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
@@ -165,6 +181,8 @@ class GuiQueue(QObject):
         replaces it (the newer one is the one that counts, e.g. a redraw)."""
         if key is not None:
             self.cancel(key)
+        if not self._tasks:  # idle until now: what ran before is not this queue's business
+            self._last_cpu = None
         self._tasks.append([key, task])
         if not self._timer.isActive():
             self._timer.start()
@@ -208,11 +226,20 @@ class GuiQueue(QObject):
     def _run(self) -> None:
         import time
 
+        if (self._last_cpu is not None and not self._waited
+                and 1000 * (time.thread_time() - self._last_cpu) > self.yield_ms):
+            self._waited = True  # a costly pass already (a repaint): the pieces in the next
+            self.passes_let_go += 1
+            self._last_cpu = time.thread_time()
+            self._timer.start()
+            return
+        self._waited = False
         t0 = time.perf_counter()
         while self._tasks:
             self._piece()
             if 1000 * (time.perf_counter() - t0) >= self.budget_ms:
                 break
+        self._last_cpu = time.thread_time()
         if self._tasks:
             self._timer.start()
         else:

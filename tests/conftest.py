@@ -14,6 +14,25 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
 
 
+@pytest.fixture(autouse=True)
+def _qt_objects_deleted_in_their_own_test(request):
+    """A GUI test's windows (closed by pytest-qt, their deletion posted) are deleted in the
+    test's own teardown, on the GUI thread, and what they held is collected there: not in
+    the next test's event loop, nor by a garbage collection in whatever thread allocates
+    next (a worker's: Qt objects deleted off the GUI thread crash now and then)."""
+    yield
+    if "qtbot" not in request.fixturenames:
+        return
+    import gc
+
+    from PySide6.QtCore import QCoreApplication, QEvent
+
+    if QCoreApplication.instance() is None:
+        return
+    QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
+    gc.collect()
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The real external data folder; skips the test where it is absent (a user's clone)."""

@@ -76,6 +76,43 @@ def test_the_live_preview_follows_steps_from_a_thread(qtbot, tmp_path, minimal_s
     assert "1 dots" in panel.info.text()
 
 
+def test_the_live_preview_waits_for_the_openings_pieces(qtbot, tmp_path, minimal_session,
+                                                        monkeypatch):
+    """While the window's GUI queue still has pieces of an opening to run, the detection
+    preview is not computed (nor shown: its paint is not added to theirs); it is once the
+    queue is done."""
+    from capture_app import backend
+    from capture_app.panels.tracking import TrackingPanel
+    from _gui_helpers import make_window
+
+    computed, asked = [], []
+    stages = backend.threshold_stages
+    monkeypatch.setattr(backend, "threshold_stages",
+                        lambda *a, **k: computed.append(1) or stages(*a, **k))
+    later = TrackingPanel._preview_later
+    monkeypatch.setattr(TrackingPanel, "_preview_later",
+                        lambda self: asked.append(1) or later(self))
+    win = make_window(qtbot, tmp_path, minimal_session)
+    panel = win.panels["tracking"]
+    win.docks["tracking"].raise_()
+    qtbot.waitUntil(panel.isVisible, timeout=2000)
+    qtbot.waitUntil(lambda: bool(computed), timeout=5000)  # the opening's own preview
+    computed.clear()
+    asked.clear()
+    going = [True]
+
+    def opening():  # an opening's pieces, until the preview has been asked for twice
+        while going[0]:
+            yield
+    win.ctx.later(opening)
+    win.frames.set_frame(2)
+    qtbot.waitUntil(lambda: len(asked) >= 2, timeout=5000)
+    assert computed == [] and win.ctx.gui.pending()
+    going[0] = False
+    qtbot.waitUntil(lambda: panel.info.text().startswith("left frame 2:"), timeout=5000)
+    assert computed
+
+
 def test_a_session_opens_in_the_background_the_window_usable_meanwhile(qtbot, tmp_path,
                                                                         minimal_session,
                                                                         monkeypatch):

@@ -122,6 +122,10 @@ def test_a_drop_saves_only_what_changed_and_reads_the_checklist_once(qtbot, tmp_
 
     monkeypatch.setattr(json_rows, "MIN_ROWS", 1)   # this session's tiers are short
     win, panel = _open(qtbot, tmp_path, speech_session)
+    from capture_app.widgets.shown import shown
+
+    win.docks["workflow"].raise_()  # the checklist shown (hidden, it is read when shown)
+    qtbot.waitUntil(lambda: shown(win.panels["workflow"]), timeout=3000)
     assert panel.move_boundary("phones", 4, 0.71)    # the form is the editor's now (tiled)
     before = panel.doc.data()
     reads = []

@@ -153,11 +153,15 @@ class SegmentationDoc(QObject):
     loaded = Signal()
 
     def __init__(self, session: SessionModel, undo, parent: QObject | None = None,
-                 workers=None):
+                 workers=None, later=None):
         super().__init__(parent)
         self.session = session
         self.undo = undo
         self.workers = workers    # a QThreadPool for the background reading (None: at once)
+        #: ``later(task, key)`` (the window's GUI queue): where what the background reading
+        #: read is installed (drawn), a pass of the event loop of its own; None: at once.
+        self.later = later
+        self._read_done = None    # what the background reading read, not installed yet
         self._samples = np.zeros(0, np.float32)
         self._sample_rate = 16000
         self._audio_error: str | None = None
@@ -179,7 +183,9 @@ class SegmentationDoc(QObject):
     # -- what was read, read at once when asked before the background reading ended ---------
     def _ensure(self) -> None:
         if self._loading is not None:
-            self._install(_read(self.session.session, self.session.segmentation()))
+            got, self._read_done = self._read_done, None
+            self._install(got if got is not None
+                          else _read(self.session.session, self.session.segmentation()))
 
     @property
     def is_loading(self) -> bool:
@@ -236,7 +242,18 @@ class SegmentationDoc(QObject):
 
     def _read_in_background(self, tagged) -> None:
         generation, got = tagged
-        if generation == self._generation and self._loading is not None:
+        if generation != self._generation or self._loading is None:
+            return
+        if self.later is None:
+            self._install(got)
+            return
+        self._read_done = got
+        self.later(lambda: self._install_read(generation), key=("segmentation", id(self)))
+
+    def _install_read(self, generation: int) -> None:
+        if generation == self._generation and self._loading is not None \
+                and self._read_done is not None:
+            got, self._read_done = self._read_done, None
             self._install(got)
 
     def _install(self, got) -> None:
@@ -263,6 +280,7 @@ class SegmentationDoc(QObject):
     def _closed(self) -> None:
         self._generation += 1
         self._loading = None
+        self._read_done = None
         self._data = None
         self._encoder.clear()
         self._samples = np.zeros(0, np.float32)

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QHBoxLayout, QLabel, Q
 from analysis.markers import REFERENCE_POINTS
 from capture_app import backend
 from capture_app.context import AppContext
+from capture_app.widgets.shown import shown
 from capture_app.widgets.wrapped_label import WrappedLabel
 
 OWNER = "calibration"
@@ -118,6 +119,7 @@ class CalibrationPanel(QWidget):
         ctx.session.closed.connect(self._session_closed)
         ctx.session.calibrationChanged.connect(self.update_table)
         ctx.session.labelsChanged.connect(self._update_points_info)
+        self._fill_pending = False  # the opened session's table, left for when it is shown
         self._set_enabled(False)
 
     def _set_enabled(self, on: bool) -> None:
@@ -135,12 +137,27 @@ class CalibrationPanel(QWidget):
         # else a frame every camera recorded (frame 0 may be before a camera started)
         self.frame_spin.setValue(int((cal_frames or frames or [self.ctx.session.opening_frame()])[0]))
         self._set_enabled(True)
-        # in a later pass of the event loop (the views are drawn first)
+        # in a later pass of the event loop (the views are drawn first); while the panel is
+        # hidden (a tab behind another), when it is shown
+        self._fill_pending = True
         self.ctx.later(lambda: self.ctx.session.session is session and self._fill_opened())
 
     def _fill_opened(self) -> None:
+        if not self._fill_pending or not self.ctx.session.is_open:
+            return
+        if not shown(self):
+            return  # filled when shown (dock_shown)
+        self._fill_pending = False
         self._update_points_info()
         self.update_table()
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self._fill_opened()
+
+    def dock_shown(self) -> None:
+        """The panel's dock was shown (its tab chosen): the table left for then is filled."""
+        self._fill_opened()
 
     def _session_closed(self) -> None:
         self.ctx.label_tool.disarm(OWNER)

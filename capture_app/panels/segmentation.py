@@ -86,7 +86,8 @@ class SegmentationPanel(QWidget):
         super().__init__(parent)
         self.ctx = ctx
         self.doc = SegmentationDoc(ctx.session, ctx.undo, self,
-                                   workers=getattr(ctx, "workers", None))
+                                   workers=getattr(ctx, "workers", None),
+                                   later=getattr(ctx, "later", None))
         self.view_settings = SettingsModel(SpectrogramView, load_view_settings,
                                            save_view_settings, self)
         self.audio = AudioOut(self)

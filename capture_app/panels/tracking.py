@@ -507,6 +507,9 @@ class TrackingPanel(QWidget):
         (shown when playback stops)."""
         if self.ctx.frames.playing:
             return
+        if self.ctx.gui is not None and self.ctx.gui.pending():
+            self.schedule_preview()  # once the opening's pieces are done (the window idle)
+            return
         if self._preview_busy:
             self._preview_again = True
             return

@@ -16,6 +16,7 @@ from PySide6.QtWidgets import (QFileDialog, QGridLayout, QLabel, QMenu, QMenuBar
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.models.visemes import visemes_model
+from capture_app.widgets.shown import shown
 
 STEPS = (
     # (step, title, button, what the button does: a method name of WorkflowPanel)
@@ -49,7 +50,8 @@ class WorkflowPanel(QWidget):
         self.ctx = ctx
         self.main = parent
         self.worker = None
-        self.states: dict[str, tuple[str, str]] = {}
+        self._states: dict[str, tuple[str, str]] = {}
+        self._stale = False  # the states were not read when last asked: the panel was hidden
         # the last export: (session folder, export folder, files written, the other steps'
         # states then), so the checklist keeps it done until a result changes
         self.exported: tuple[Path, Path, int, dict] | None = None
@@ -73,9 +75,12 @@ class WorkflowPanel(QWidget):
         lay.addLayout(grid)
         lay.addStretch(1)
         s = ctx.session
-        for sig in (s.opened, s.closed, s.calibrationChanged, s.trajectoriesChanged,
+        # (not on `opened`: the viseme model's `changed` says an opened session a pass of
+        # the event loop later, not in the pass that shows it)
+        for sig in (s.closed, s.calibrationChanged, s.trajectoriesChanged,
                     s.segmentationChanged, s.targetsChanged, s.offsetsChanged):
             sig.connect(self.refresh)
+        s.opened.connect(self._enable_buttons)
         s.tracksChanged.connect(self.refresh)
         s.labelsChanged.connect(self.refresh)
         # every edit, undo and redo emits one of these (not also the undo stack's
@@ -84,27 +89,60 @@ class WorkflowPanel(QWidget):
         self.refresh()
 
     # -- states -------------------------------------------------------------------------
+    @property
+    def states(self) -> dict[str, tuple[str, str]]:
+        """``{step: (state, detail)}`` of the open session (read now if it was left for
+        when the checklist is shown)."""
+        if self._stale:
+            self._read()
+        return self._states
+
     def refresh(self, *_) -> None:
-        """Read every step's state from the project again."""
+        """Read every step's state from the project again; while the checklist is hidden
+        (a tab behind another), when it is shown (or its states asked for)."""
+        self._enable_buttons()
+        if shown(self):
+            self._read()
+        else:
+            self._stale = True
+
+    def _enable_buttons(self, *_) -> None:
+        is_open = self.ctx.session.is_open
+        for step, b in self.buttons.items():
+            b.setEnabled(step == "session" or is_open)
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self.dock_shown()
+
+    def dock_shown(self) -> None:
+        """The panel's dock was shown (its tab chosen): the states left for then are read."""
+        if self._stale:
+            self._read()
+
+    def _read(self) -> None:
+        self._stale = False
         s = self.ctx.session
         if not s.is_open:
-            self.states = {step: ("to do", "") for step, *_ in STEPS}
-            self.states["session"] = ("to do", "File > New session or Open session")
+            self._states = {step: ("to do", "") for step, *_ in STEPS}
+            self._states["session"] = ("to do", "File > New session or Open session")
         else:
             try:
-                self.states = {"session": ("done", s.session.folder.name),
-                               **backend.workflow_state(s)}
-                self.states["export"] = self._export_state(s.session.folder, self.states)
+                self._states = {"session": ("done", s.session.folder.name),
+                                **backend.workflow_state(s)}
+                self._states["export"] = self._export_state(s.session.folder, self._states)
             except (ValueError, OSError) as exc:
-                self.states = {step: ("to do", "") for step, *_ in STEPS}
+                self._states = {step: ("to do", "") for step, *_ in STEPS}
                 self.ctx.messages.exception(exc, "the checklist could not read the project")
         for step, *_ in STEPS:
-            state, detail = self.states.get(step, ("to do", ""))
-            self.state_labels[step].setText(
-                f'<span style="color:{COLOURS[state]}"><b>{state}</b></span>'
-                + (f" — {detail}" if detail else ""))
-            self.state_labels[step].setToolTip(f"{state}: {detail}" if detail else state)
-            self.buttons[step].setEnabled(step == "session" or s.is_open)
+            state, detail = self._states.get(step, ("to do", ""))
+            text = (f'<span style="color:{COLOURS[state]}"><b>{state}</b></span>'
+                    + (f" — {detail}" if detail else ""))
+            label = self.state_labels[step]
+            if label.text() != text:  # (a label's new text lays the panel out again)
+                label.setText(text)
+                label.setToolTip(f"{state}: {detail}" if detail else state)
+        self._enable_buttons()
 
     def _export_state(self, session_folder: Path, states: dict) -> tuple[str, str]:
         if self.exported is None or self.exported[0] != session_folder:

@@ -112,7 +112,10 @@ class TimelineWidget(QWidget):
         frames.playingChanged.connect(self._playing_changed)
         frames.strideChanged.connect(self._stride_changed)
         self._said_stride = 1  # the longest stride said in the messages in this playback
-        session.opened.connect(self._build_offsets)
+        #: ``later(task, key)``: where the offsets of a session just opened are made (the
+        #: window's GUI queue: a pass of the event loop of their own); None: at once.
+        self.later = None
+        session.opened.connect(self._opened)
         session.closed.connect(self._build_offsets)
         session.offsetsChanged.connect(self._offsets_changed)
         self._range_changed(frames.n_frames)
@@ -131,7 +134,8 @@ class TimelineWidget(QWidget):
                    if w is not None and w is not self.slider and w is not self.offset_box)
         gaps = lay.spacing() * (len(widgets) + 1)
         margins = self.layout().contentsMargins()
-        return (rest + self.offset_box.sizeHint().width() + self.SLIDER_PX + gaps
+        box = 0 if self.offset_box.isHidden() else self.offset_box.sizeHint().width()
+        return (rest + box + self.SLIDER_PX + gaps
                 + margins.left() + margins.right())
 
     def _reflow(self) -> None:
@@ -153,7 +157,7 @@ class TimelineWidget(QWidget):
     def minimumSizeHint(self):
         """As narrow as the first row without the offsets (they wrap below)."""
         hint = super().minimumSizeHint()
-        if not self._two_rows:
+        if not self._two_rows and not self.offset_box.isHidden():
             hint.setWidth(hint.width() - self.offset_box.minimumSizeHint().width())
         return hint
 
@@ -223,21 +227,47 @@ class TimelineWidget(QWidget):
         self.play.setIcon(self.style().standardIcon(icon))
 
     # -- offsets -------------------------------------------------------------
+    def _opened(self, *_) -> None:
+        if self.later is None:
+            self._build_offsets()
+        else:
+            self.later(self._offset_steps, key=("timeline offsets", id(self)))
+
     def _build_offsets(self, *_) -> None:
+        for _ in self._offset_steps():
+            pass
+
+    def _offset_steps(self):
+        """The camera offsets of the session open (hidden without one), a generator: a piece
+        per camera. The boxes of the cameras shown before are kept (only their values
+        change): a new widget costs its first polish, show and layout."""
+        s = self.session
+        views = list(s.session.cameras) if s.is_open else []
+        if not views:
+            self.offset_box.hide()  # kept for the next session's cameras
+            return
+        if views == list(self.offsets):
+            self._offsets_changed()
+            self.offset_box.show()
+            self._reflow()
+            return
         while self.offset_lay.count():
             item = self.offset_lay.takeAt(0)
             if item.widget():
                 item.widget().deleteLater()
         self.offsets.clear()
-        if not self.session.is_open:
-            return
+        self.offset_box.hide()  # shown once complete (one layout of the timeline)
         self.offset_lay.addWidget(QLabel("start", self.offset_box))
-        for view, cam in self.session.session.cameras.items():
+        folder = s.session.folder
+        for view in views:
+            yield
+            if not s.is_open or s.session.folder != folder or view not in s.session.cameras:
+                return  # closed, or another session since (it builds its own)
             label = QLabel(view, self.offset_box)
             spin = OffsetSpinBox(self.offset_box)
             spin.setRange(-99999, 99999)
             spin.setKeyboardTracking(False)
-            spin.setValue(cam.start_frame)
+            spin.setValue(s.session.cameras[view].start_frame)
             spin.setToolTip(f"Session frame shown by frame 0 of the {view} video "
                             "(written to session.json at once; click into the box before "
                             "the mouse wheel changes it)")
@@ -245,7 +275,11 @@ class TimelineWidget(QWidget):
             spin.editingFinished.connect(lambda s=spin: self._focus_views(s))
             self.offset_lay.addWidget(label)
             self.offset_lay.addWidget(spin)
+            for w in (label, spin):
+                w.ensurePolished()  # here, in this piece (not all at the box's show)
             self.offsets[view] = spin
+        self.offset_box.show()
+        self._reflow()  # beside the slider or below it, as the width allows now
 
     def _set_offset(self, view: str, value: int) -> None:
         from capture_app.models.edits import SetStartFrame

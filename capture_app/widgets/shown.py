@@ -1,0 +1,11 @@
+"""Whether a widget can be seen by the person, not only ``isVisible()``."""
+
+from __future__ import annotations
+
+from PySide6.QtWidgets import QWidget
+
+
+def shown(widget: QWidget) -> bool:
+    """Whether `widget` can be seen: Qt keeps a dock that is behind another's tab visible
+    (``isVisible()`` is True) and moves it out of the window, where nothing of it shows."""
+    return widget.isVisible() and not widget.visibleRegion().isEmpty()

@@ -18,7 +18,8 @@ Aligner's first monophone passes:
 
 repeated while the total log likelihood improves by more than ``tol`` per frame. The
 boundaries are then the models', pulled towards the first pass where it is confident
-(``blend``), at most ``max_shift_s`` from it. The first pass stays the fallback: an utterance the chain cannot cover keeps its first-pass boundaries, and when
+(``blend``), at most ``max_shift_s`` from it. The first pass stays the fallback: an utterance
+the chain cannot cover keeps its first-pass boundaries, and when
 training fails altogether the first pass is returned unchanged.
 
 Each boundary's confidence is the first pass's times the two aligners' agreement. Three
@@ -50,7 +51,8 @@ from analysis.speech.landmarks import landmark_refine
 from analysis.speech.segmentation import Segmentation
 from analysis.speech.threads import single_blas_thread
 
-__all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain", "chain_posteriors"]
+__all__ = ["HmmSettings", "Training", "learn_speaker", "LEARNED", "viterbi_chain",
+           "chain_posteriors"]
 
 LEARNED = "espeak-dtw+hmm"
 """Name of this aligner in a segmentation's ``aligner`` record."""

@@ -198,3 +198,24 @@ def test_a_refind_the_view_own_track_cannot_confirm_is_kept_but_doubtful():
     assert np.allclose(check.uv["left"][:, p4], lost)
     assert not (check.flags["left"][:, p4] & DOUBTFUL).any()
     assert not (check.flags["right"][:, p2b] & DOUBTFUL).any()
+
+
+def test_a_marker_on_another_marker_dot_gives_it_back():
+    # right view, frames 30-35: P4's dot goes undetected and P4 takes the dot of P3, which
+    # the tracker lost there; the left view saw both right
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    uv["right"][30:36, 3] = true["right"][30:36, 2]
+    uv["right"][30:36, 2] = np.nan
+    flags["right"][30:36, 2] = MISSING
+    dets = {v: [np.vstack([u[f], u[f, 2] + (0.0, -9.0)]) for f in range(len(u))]
+            for v, u in true.items()}
+    for f in range(30, 36):
+        dets["right"][f] = np.delete(dets["right"][f], 3, axis=0)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["right"][30:36, 2], true["right"][30:36, 2])
+    assert np.isnan(check.uv["right"][30:36, 3]).all()
+    assert np.all(check.flags["right"][30:36, 3] == MISSING)
+    assert check.reasons["given_back"] == 6

@@ -24,6 +24,8 @@ and against what a face can do (:func:`check_stereo`):
   moved onto the other view's ray and projected into this view; a detection within
   ``refind_px`` of that projection whose triangulation with the other view has a residual
   under ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
+  a marker doubtful in that view which holds the dot gives it back (it took another
+  marker's dot: a swap) and is missing there;
 - a position one view filled over a gap (a 2D spline) where the other view measured the
   marker is moved to the other view's ray, where the marker's 3D prediction puts it: the
   spline guesses both image directions, this only the depth along the other ray (it stays
@@ -156,7 +158,8 @@ class StereoCheck:
         ``next_to_doubtful``: a fill interpolated from a doubtful position; see
         :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
         the view's own track, see ``confirm_frames``; ``filled_from_other_view``: fills
-        moved to the other view's ray, not a failure).
+        moved to the other view's ray, not a failure; ``given_back``: doubtful positions
+        on a dot a re-find gave to the marker whose dot it is, now missing).
     """
 
     uv: dict
@@ -605,6 +608,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # 3. look again where a view is bad or missing but the other saw the marker well
     refound = dict.fromkeys(views, 0)
     relinked = dict.fromkeys(views, 0)
+    given_back = dict.fromkeys(views, 0)
     took = np.zeros_like(bad)
     own = observed & ~bad                               # what each view's own track holds
     pred_world = None
@@ -642,8 +646,17 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 taken = out_uv[v][f]
                 clash = np.linalg.norm(taken - d[near[best]], axis=1) < 0.5
                 clash[j] = False
-                if clash.any():
+                if (clash & ~(bad[k, f] & ~manual[k, f] & ~took[k, f])).any():
                     continue                        # that dot is another marker's
+                # a marker doubtful in this view on the dot this one's other view and 3D
+                # path explain took it (a swap): it gives the dot back
+                for h in np.flatnonzero(clash):
+                    out_uv[v][f, h] = np.nan
+                    out_fl[v][f, h] = MISSING
+                    obs[k, f, h] = np.nan
+                    observed[k, f, h] = False
+                    bad[k, f, h] = False
+                    given_back[v] += 1
                 was = bool(observed[k, f, j])
                 out_uv[v][f, j] = d[near[best]]
                 out_fl[v][f, j] = out_fl[v][f, j] & np.uint8(~(MISSING | FILLED | DOUBTFUL) & 0xFF)
@@ -656,6 +669,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 else:
                     refound[v] += 1
         world, res = reproject_residuals(group, obs)
+    reasons["given_back"] = sum(given_back.values())
     if took.any():
         unconfirmed = _unconfirmed(took & _far_from_own(own, fps, s.confirm_frames), res,
                                    res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]]

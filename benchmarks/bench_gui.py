@@ -162,6 +162,7 @@ class PassTrace:
         self._parts: Counter = Counter()
         self._counts: Counter = Counter()
         self._pieces: list[tuple[str, float]] = []
+        self._labels: dict = {}  # (event type, receiver id): label, in the current pass
         self._counter = Counter
 
     def dispatch(self, notify, receiver, event):
@@ -169,6 +170,7 @@ class PassTrace:
         top = self._depth == 0
         if top:
             self._parts, self._counts, self._pieces = self._counter(), self._counter(), []
+            self._labels: dict = {}
         self._depth += 1
         self._children.append(0.0)
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -178,6 +180,23 @@ class PassTrace:
             t1, c1 = time.perf_counter(), time.thread_time()
             self._depth -= 1
             nested = self._children.pop()
+            label = self._label(kind, receiver)
+            self._parts[label] += (c1 - c0) - nested
+            self._counts[label] += 1
+            # this bookkeeping's own time is not counted in the event that dispatched this one
+            tracing = time.thread_time() - c1
+            self._parts["(the tracing itself)"] += tracing
+            if self._children:
+                self._children[-1] += c1 - c0 + tracing
+            if top and self.on:
+                self.passes.append({"t0": t0, "t1": t1, "cpu": c1 - c0, "what": label,
+                                    "parts": self._parts, "counts": self._counts,
+                                    "pieces": self._pieces})
+
+    def _label(self, kind, receiver) -> str:
+        key = (int(kind), id(receiver))
+        label = self._labels.get(key)
+        if label is None:
             try:
                 kind_name = kind.name
             except (AttributeError, ValueError):
@@ -186,14 +205,8 @@ class PassTrace:
                 label = f"{kind_name} {describe(receiver)}"
             except RuntimeError:  # deleted meanwhile
                 label = kind_name
-            self._parts[label] += (c1 - c0) - nested
-            self._counts[label] += 1
-            if self._children:
-                self._children[-1] += c1 - c0
-            if top and self.on:
-                self.passes.append({"t0": t0, "t1": t1, "cpu": c1 - c0, "what": label,
-                                    "parts": self._parts, "counts": self._counts,
-                                    "pieces": self._pieces})
+            self._labels[key] = label
+        return label
 
     def piece(self, name: str, cpu: float) -> None:
         self._pieces.append((name, cpu))

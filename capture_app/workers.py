@@ -142,9 +142,9 @@ class GuiQueue(QObject):
     what the last pieces changed, the layouts, the results of background jobs) and then
     the timers that are due, this queue's among them: what the pieces change is painted
     in the same pass as the next pieces run. So when the GUI thread has worked more than
-    `yield_ms` of CPU time since the queue's last pass (a costly repaint), the queue lets
-    that pass go by and runs in the next one (never twice in a row: other steady work,
-    playback say, does not hold it up for good).
+    `yield_ms` of CPU time since the queue's last pass (a costly repaint), or since a task
+    was queued into the idle queue, the queue lets that pass go by and runs in the next one
+    (never twice in a row: other steady work, playback say, does not hold it up for good).
 
     Parameters
     ----------
@@ -181,8 +181,10 @@ class GuiQueue(QObject):
         replaces it (the newer one is the one that counts, e.g. a redraw)."""
         if key is not None:
             self.cancel(key)
-        if not self._tasks:  # idle until now: what ran before is not this queue's business
-            self._last_cpu = None
+        if not self._tasks:  # idle until now: the work counted from here (the rest of this
+            import time      # pass, e.g. the opening's other slots, and what it posts)
+
+            self._last_cpu = time.thread_time()
         self._tasks.append([key, task])
         if not self._timer.isActive():
             self._timer.start()

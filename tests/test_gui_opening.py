@@ -16,7 +16,8 @@ pytest.importorskip("pytestqt")
 
 def test_the_gui_queue_lets_a_pass_go_by_after_costly_other_work(qtbot):
     """A pass of the event loop that has already done more than ``yield_ms`` of GUI-thread
-    work since the queue's last pass (a repaint of what its pieces changed) runs no piece;
+    work since the queue's last pass (a repaint of what its pieces changed), or since a task
+    was queued into the idle queue, runs no piece;
     the next one does (never two passes let go in a row)."""
     from capture_app.workers import GuiQueue
 
@@ -30,15 +31,18 @@ def test_the_gui_queue_lets_a_pass_go_by_after_costly_other_work(qtbot):
 
     queue.later(pieces)
     queue._timer.stop()  # the passes are run by hand here
-    queue._run()  # the task starts (the queue was idle: nothing to let go)
+    queue._last_cpu = time.thread_time() - 0.020  # queued, then 20 ms of the same pass's work
     queue._run()
-    assert done == [0] and queue.passes_let_go == 0
+    assert done == [] and queue.passes_let_go == 1  # let go
+    queue._run()  # the task starts
+    queue._run()
+    assert done == [0] and queue.passes_let_go == 1
     queue._last_cpu = time.thread_time() - 0.020  # 20 ms of other work since its last pass
     queue._run()
-    assert done == [0] and queue.passes_let_go == 1  # let go
+    assert done == [0] and queue.passes_let_go == 2  # let go
     queue._last_cpu = time.thread_time() - 0.020
     queue._run()
-    assert done == [0, 1] and queue.passes_let_go == 1  # not twice in a row
+    assert done == [0, 1] and queue.passes_let_go == 2  # not twice in a row
     queue._run()
     assert done == [0, 1, 2]
 

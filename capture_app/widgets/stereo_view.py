@@ -349,17 +349,25 @@ class StereoView(QWidget):
         self.later(lambda: self._build_and_draw(session))
 
     def _build_and_draw(self, session):
-        """The panes of `session` (unless another is open by now), then its frame drawn, in
-        two pieces of the window's GUI queue."""
+        """The panes of `session` (unless another is open by now), a piece of the window's
+        GUI queue each, then its frame drawn, in a piece of its own."""
         if self.session.session is not session:
             return
-        self._rebuild()
+        for _ in self._rebuild_steps():
+            yield
+            if self.session.session is not session:
+                return  # (the new session's opening makes its own)
         self._draw_soon.stop()  # drawn by the next piece
         yield
         if self.session.session is session:
             self.refresh()
 
     def _rebuild(self, *_) -> None:
+        for _ in self._rebuild_steps():
+            pass
+
+    def _rebuild_steps(self):
+        """:meth:`_rebuild`, a generator: a piece per pane after the first."""
         self._ahead = None
         # the empty window says what to do; the views take its place once a session is open
         self.hint.setVisible(not self.session.is_open)
@@ -375,6 +383,8 @@ class StereoView(QWidget):
             if item.widget():
                 item.widget().deleteLater()
         for col, view in enumerate(self.session.views):
+            if col:
+                yield  # (until every pane is made, show_frame draws nothing)
             title = Caption(view, self.titles)
             self.titles_lay.addWidget(title, 1)
             self.panes[view] = ImagePane(self.graphics.ci, view, 0, col, self._signals, title,

@@ -119,7 +119,12 @@ def test_calibrate_session_identifies_points_when_nothing_is_labelled(sessions, 
         cal = calibrate_session(session, store, frame=10)
         assert cal.observations.source == "automatic"
         frame, stored = store.labels("left")
-    assert frame == 10 and set(stored) <= set(REFERENCE_POINTS) and len(stored) >= 10
+    assert frame == 10 and len(set(stored) & set(REFERENCE_POINTS)) >= 10
+    # the fiducials are identified too (tracking starts from these labels), each on its dot
+    assert {"P1", "P3", "P4"} <= set(stored)
+    for name in set(stored) - set(REFERENCE_POINTS):
+        np.testing.assert_allclose(stored[name], truth.image["left"][10, truth.markers.index(name)],
+                                   atol=1.0, err_msg=name)
     true_uv = truth.image["left"][10, truth.markers.index("R8")]
     np.testing.assert_allclose(stored["R8"], true_uv, atol=1.0)
     for c in cal.calibrations.values():

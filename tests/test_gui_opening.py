@@ -99,3 +99,18 @@ def test_the_timeline_keeps_the_offset_boxes_of_the_cameras_it_showed(qtbot, tmp
     assert win.open_session(minimal_session)
     assert list(win.timeline.offsets) == ["left"] and win.timeline.offsets["left"] is not \
         boxes["left"]
+
+
+def test_a_screenshot_waits_for_the_live_preview(qtbot, tmp_path, minimal_session):
+    """``visemes-app --screenshot`` waits until the panels are filled: the detection preview
+    too (it is computed once the opening's pieces are done, off the GUI thread)."""
+    from PySide6.QtWidgets import QApplication
+
+    from capture_app.main import _wait_opened
+
+    win = make_window(qtbot, tmp_path)
+    panel = win.panels["tracking"]
+    assert win.open_session(minimal_session, background=True)
+    assert _wait_opened(QApplication.instance(), win, timeout_s=60)
+    assert not panel.drawing_pending
+    assert panel.info.text().startswith("left frame 2:"), panel.info.text()

@@ -452,6 +452,11 @@ class TrackingPanel(QWidget):
                                         for v, r in rois.items()) or "whole images")
 
     # -- preview -------------------------------------------------------------------
+    @property
+    def drawing_pending(self) -> bool:
+        """Whether the live preview is still to be computed or shown (a screenshot waits)."""
+        return self._preview_timer.isActive() or self._preview_busy
+
     def schedule_preview(self, *_) -> None:
         """Recompute the preview soon (coalescing quick changes)."""
         if not self._preview_timer.isActive():

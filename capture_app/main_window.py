@@ -829,6 +829,10 @@ class MainWindow(QMainWindow):
         self.save_layout()
         self.ctx.workers.cancel_all()
         self.ctx.workers.wait(10000)
+        for panel in self.panels.values():  # their own threads done (none emits to a panel
+            stop = getattr(panel, "stop_threads", None)  # being deleted)
+            if stop is not None:
+                stop()
         self.session.close()
         super().closeEvent(event)
         if event.isAccepted():

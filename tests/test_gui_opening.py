@@ -114,3 +114,31 @@ def test_a_screenshot_waits_for_the_live_preview(qtbot, tmp_path, minimal_sessio
     assert _wait_opened(QApplication.instance(), win, timeout_s=60)
     assert not panel.drawing_pending
     assert panel.info.text().startswith("left frame 2:"), panel.info.text()
+
+
+def test_closing_the_window_waits_for_the_preview_thread(qtbot, tmp_path, minimal_session,
+                                                         monkeypatch):
+    """The detection preview is computed in a thread of the tracking panel, which emits its
+    result to the panel: closing the window waits for it (a panel deleted while a thread
+    emits to it crashes now and then)."""
+    import threading
+
+    from capture_app import backend
+
+    started, finished = threading.Event(), threading.Event()
+    stages = backend.threshold_stages
+
+    def slow(*args, **kwargs):
+        started.set()
+        time.sleep(0.5)  # a long detection
+        try:
+            return stages(*args, **kwargs)
+        finally:
+            finished.set()
+
+    monkeypatch.setattr(backend, "threshold_stages", slow)
+    win = make_window(qtbot, tmp_path, minimal_session)
+    win.panels["tracking"].schedule_preview()
+    qtbot.waitUntil(started.is_set, timeout=5000)
+    win.close()
+    assert finished.is_set()

@@ -452,6 +452,15 @@ class TrackingPanel(QWidget):
                                         for v, r in rois.items()) or "whole images")
 
     # -- preview -------------------------------------------------------------------
+    def stop_threads(self) -> None:
+        """Wait for the preview being computed, if any (the window closes: no thread emits to
+        a panel being deleted)."""
+        self._preview_timer.stop()
+        if self._preview_pool is not None:
+            self._preview_pool.shutdown(wait=True)
+            self._preview_pool = None
+            self._preview_busy = False
+
     @property
     def drawing_pending(self) -> bool:
         """Whether the live preview is still to be computed or shown (a screenshot waits)."""

@@ -4,7 +4,9 @@ Run: ``.venv/bin/python benchmarks/bench_gui.py [--words papa,tite] [--steps 60]
 or, for what a person feels on a session of their own (every panel open: the longest
 event-loop pause opening and stepping, playback frames drawn / the session's rate),
 ``.venv/bin/python benchmarks/bench_gui.py --feel SESSION [--play 6] [--rounds 3]``
-(e.g. a session made by ``visemes simulate out/x --corpus demo``).
+(e.g. a session made by ``visemes simulate out/x --corpus demo``); ``--passes N`` also
+describes the N pauses of the opening with the most GUI-thread CPU, pass by pass of the
+event loop (which GUI-queue pieces, paints, layouts and other events took the CPU).
 
 A small simulated session is tracked, calibrated and triangulated (so the
 views draw every overlay: tracked markers with names, hand labels, the

@@ -109,9 +109,10 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     -----
     Memory: a view's detections are saved in chunks as they come and read back a chunk
     at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), the helmet fits
-    run a block of frames at a time, and the tracks are kept as float32 and uint8, so
-    what grows with the recording is the tracks themselves (180 bytes a frame and view
-    for 20 markers) and the per-marker work of the checks.
+    run a block of frames at a time, and the tracks are kept as float32 and uint8. What
+    still grows with the recording is the tracks themselves (the linker's float64 while
+    linking, 340 bytes a frame and view for 20 markers, then 180), the stored tracks'
+    encoding, and the stereo check's whole-recording arrays (about 11 KB a frame).
     """
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia

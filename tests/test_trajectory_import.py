@@ -233,6 +233,14 @@ def test_csv_errors_name_the_file_and_the_line(tmp_path):
     p.write_text("time_s,UL_x,UL_y,UL_z\n0.02,1,2,3\n0.0,1,2,3\n")
     with pytest.raises(WorkbenchError, match="does not increase"):
         read_marker_file(p)
+    p.write_text('time_s,"UL\n_x",UL_y,UL_z\n0.0,1,2,3\n')    # a quoted line break
+    with pytest.raises(WorkbenchError, match=r"column name 'UL\\n_x' holds a control") as e:
+        read_marker_file(p)
+    assert "\n" not in str(e.value)
+    p.write_text('frame,time_s,marker,x,y,z\n0,0,"P\n1",1,2,3\n')
+    with pytest.raises(WorkbenchError, match="marker name 'P.*holds a control") as e:
+        read_marker_file(p, rate=50.0)
+    assert "\n" not in str(e.value)
     (tmp_path / "a.trc").write_text("x")
     with pytest.raises(WorkbenchError, match="unknown trajectory file type"):
         read_marker_file(tmp_path / "a.trc")

@@ -104,6 +104,15 @@ class MarkerData:
                                  path=self.path) from None
 
 
+def _printable(names: list[str], what: str, path: Path, line: int | None) -> None:
+    """A WorkbenchError for the first of `names` holding a control character (a line break
+    inside quotes, say): names are shown in one-line messages."""
+    bad = next((n for n in names if not n.isprintable()), None)
+    if bad is not None:
+        raise WorkbenchError(f"the {what} {bad!r} holds a control character", path=path,
+                             line=line)
+
+
 # -- readers --------------------------------------------------------------------------------
 
 def read_c3d(path: str | Path) -> MarkerData:
@@ -197,6 +206,7 @@ def read_trajectory_csv(path: str | Path, *, rate: float | None = None,
     if len(rows) < 2:
         raise WorkbenchError("expected a header row and at least one row of samples", path=path)
     header = [h.strip() for h in rows[0]]
+    _printable(header, "column name", path, 1)
     lower = [h.lower() for h in header]
     if "time_s" not in lower and "frame" not in lower:
         raise WorkbenchError(f"no 'frame' or 'time_s' column (header: {', '.join(header)})",
@@ -217,6 +227,7 @@ def read_trajectory_csv(path: str | Path, *, rate: float | None = None,
             raise WorkbenchError(f"an empty '{header[keycol]}' cell", path=path,
                                  line=int(np.flatnonzero(~np.isfinite(keys))[0]) + 2)
         names = list(dict.fromkeys(r[cm].strip() for r in body))
+        _printable(names, "marker name", path, None)
         if "" in names:
             raise WorkbenchError("an empty 'marker' cell", path=path,
                                  line=[r[cm].strip() for r in body].index("") + 2)

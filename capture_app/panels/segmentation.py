@@ -39,6 +39,7 @@ from capture_app.models.segmentation import (SegmentationDoc, SpectrogramView,
                                              load_view_settings, save_view_settings)
 from capture_app.models.settings import SettingsModel
 from capture_app.widgets.audio_out import AudioOut
+from capture_app.widgets.shown import shown
 from capture_app.widgets.spectrogram_view import SpectrogramPlot, WaveformPlot
 from capture_app.widgets.tier_view import TierPlot
 
@@ -480,7 +481,7 @@ class SegmentationPanel(QWidget):
         """Whether the panel can be seen: Qt keeps a dock behind another's tab visible
         (``isVisible()``), moved out of the window; drawn there, it drew a spectrogram and
         moved three cursors while playback showed the trajectories."""
-        return self.isVisible() and not self.visibleRegion().isEmpty()
+        return shown(self)
 
     def showEvent(self, event) -> None:
         super().showEvent(event)

@@ -20,6 +20,7 @@ from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_i
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.widgets.plot_labels import LabelsItem
+from capture_app.widgets.shown import shown
 from capture_app.widgets.time_series import SeriesItem, set_axis_ticks, tick_levels
 from capture_app.widgets.wrapped_label import WrappedLabel
 
@@ -256,7 +257,7 @@ class TrajectoryPanel(QWidget):
     def _on_screen(self) -> bool:
         """Whether the plots can be seen: Qt keeps a dock behind another's tab visible
         (``isVisible()``), moved out of the window."""
-        return self.isVisible() and not self.visibleRegion().isEmpty()
+        return shown(self)
 
     def _schedule_cursor(self, *_) -> None:
         if not self._cursor_timer.isActive():

@@ -29,7 +29,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QEvent, Qt, QTimer
 from PySide6.QtGui import QKeySequence, QShortcut
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDockWidget, QDoubleSpinBox, QFileDialog,
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog,
                                QHBoxLayout, QLabel, QLineEdit, QMenu, QProgressBar, QScrollBar,
                                QSizePolicy, QToolButton, QVBoxLayout, QWidget)
 
@@ -39,7 +39,7 @@ from capture_app.models.segmentation import (SegmentationDoc, SpectrogramView,
                                              load_view_settings, save_view_settings)
 from capture_app.models.settings import SettingsModel
 from capture_app.widgets.audio_out import AudioOut
-from capture_app.widgets.shown import shown
+from capture_app.widgets.shown import dock_of, shown
 from capture_app.widgets.spectrogram_view import SpectrogramPlot, WaveformPlot
 from capture_app.widgets.tier_view import TierPlot
 
@@ -492,9 +492,7 @@ class SegmentationPanel(QWidget):
         """Be told when the dock's tab is chosen (no show event comes then)."""
         if self._dock is not None:
             return
-        dock = self.parentWidget()
-        while dock is not None and not isinstance(dock, QDockWidget):
-            dock = dock.parentWidget()
+        dock = dock_of(self)
         if dock is not None:
             self._dock = dock
             dock.visibilityChanged.connect(lambda on: on and self.dock_shown())

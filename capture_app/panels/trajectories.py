@@ -13,14 +13,14 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtWidgets import (QCheckBox, QDockWidget, QDoubleSpinBox, QGraphicsItem, QHBoxLayout,
+from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QGraphicsItem, QHBoxLayout,
                                QLabel, QPushButton, QSizePolicy, QVBoxLayout, QWidget)
 
 from analysis.markers import AXES, FIDUCIALS, TARGET_SIZE, TRACK_FLAGS, target_index
 from capture_app import backend
 from capture_app.context import AppContext
 from capture_app.widgets.plot_labels import LabelsItem
-from capture_app.widgets.shown import shown
+from capture_app.widgets.shown import dock_of, shown
 from capture_app.widgets.time_series import SeriesItem, set_axis_ticks, tick_levels
 from capture_app.widgets.wrapped_label import WrappedLabel
 
@@ -241,9 +241,7 @@ class TrajectoryPanel(QWidget):
     def showEvent(self, event) -> None:
         super().showEvent(event)
         if self._dock is None:  # told when the dock's tab is chosen (no show event then)
-            dock = self.parentWidget()
-            while dock is not None and not isinstance(dock, QDockWidget):
-                dock = dock.parentWidget()
+            dock = dock_of(self)
             if dock is not None:
                 self._dock = dock
                 dock.visibilityChanged.connect(lambda on: on and self.dock_shown())

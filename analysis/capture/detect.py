@@ -380,8 +380,8 @@ def _reduction(radius: int) -> tuple[int, int]:
 def box_mean(image: np.ndarray, *, radius: int = 10, offset: int = 0) -> np.ndarray:
     """The mean grey level over a box of about ``2 * radius + 1`` pixels around each pixel.
 
-    A box larger than 8 pixels is averaged on the image reduced by a factor f (4 from
-    radius 8, 2 from radius 4): the means of f x f blocks (``cv2.INTER_AREA``), their
+    A box of 15 pixels and more (radius 7 and more) is averaged on the image reduced by a
+    factor f: the means of f x f blocks (``cv2.INTER_AREA``), their
     box mean over an odd number k >= 5 of blocks, and that interpolated back to every
     pixel (bilinear); f is the largest of 5, 4, 3 and 2 with ``f * k`` within a pixel of
     ``2 * radius + 1`` (the default 21-pixel box is 5 blocks of 4). The background it

@@ -30,6 +30,7 @@ def test_open_session_and_step_frames(qtbot, tmp_path, minimal_session):
     assert win.frames.frame == 3
     QTest.keyClick(win, Qt.Key.Key_Left)
     assert win.frames.frame == 2
+    wait_drawn(qtbot, win)  # a frame not decoded yet is drawn when it is, off the GUI thread
     with StereoMedia(load_session(minimal_session)) as media:
         want = media.frames(2)
     for view in ("left", "right"):
@@ -39,6 +40,7 @@ def test_open_session_and_step_frames(qtbot, tmp_path, minimal_session):
     assert "video 0" in win.view.panes["right"].title.text()
     QTest.keyClick(win, Qt.Key.Key_End)
     assert win.frames.frame == 6
+    wait_drawn(qtbot, win)
     assert win.view.panes["left"].image.image is None  # left recorded 0..4 only
 
 

@@ -12,7 +12,7 @@ average, and the ratio tracking / decoding by wall time (best and median of the
 pairs) and by CPU time (target <= 1.5: decoding is the floor). ``--harmonics K``
 tracks with ``centroid_harmonics=K`` (the decoding baseline is the same).
 
-    .venv/bin/python benchmarks/bench_tracking.py --memory [--minutes 5,15,30] [--size 160x128]
+    .venv/bin/python benchmarks/bench_tracking.py --memory [--calibrated] [--minutes 5,15,30] [--size 160x128]
                                                  [--keep DIR [--write-only]]
 
 runs ``visemes track`` on synthetic two-camera sessions of increasing length (50
@@ -24,7 +24,11 @@ frames per view; target < 1 GB). Long recordings are written at a small frame si
 the same for every length: ``--size 720x576`` on a short length shows it) and with
 motion that repeats every 250 frames, so that an hour is written in minutes. With
 ``--keep DIR`` each session is written into ``DIR`` once and reused by later runs
-(``--write-only``: write them and stop).
+(``--write-only``: write them and stop). ``--calibrated`` measures the path of a re-track
+after calibration: sessions whose 20 dots are R1..R15 on a rigid helmet and P1..P4, P2b on
+it, seen by two cameras (``stereo_session``; with ``--keep`` the shorter ones are cut
+from the longest), calibrated from their labels (``visemes calibrate``) before the
+measured ``visemes track``, which then runs the stereo check.
 """
 
 from __future__ import annotations
@@ -116,6 +120,126 @@ def synthetic_session(folder: Path, n_frames: int, *, size: tuple[int, int] = (7
     return folder
 
 
+STEREO_LAYOUT = (
+    ("R1", -60, 45), ("R2", -30, 45), ("R3", 0, 45), ("R4", 30, 45), ("R5", 60, 45),
+    ("R6", -60, 15), ("R7", -30, 15), ("R8", 0, 15), ("R9", 30, 15), ("R10", 60, 15),
+    ("R11", -60, -15), ("P2", -30, -15), ("P1", 0, -15), ("P2b", 30, -15), ("R12", 60, -15),
+    ("R13", -60, -45), ("R14", -30, -45), ("P3", 0, -45), ("P4", 30, -45), ("R15", 60, -45))
+"""The markers of :func:`stereo_session`: name, head-frame x and y (mm)."""
+
+
+def stereo_session(folder: Path, n_frames: int, *, size: tuple[int, int] = (160, 128)) -> Path:
+    """A two-camera session that can be calibrated: R1..R15 on a rigid helmet that turns and
+    shifts a little, P1..P4 and P2b moving on it, seen by two pinhole cameras 70 degrees
+    apart (50 frames/s); plain dots, motion repeating every :data:`PERIOD` frames, x264's
+    ultrafast preset. ``labels.json`` places all 20 markers in frame 0 and ``helmet.json``
+    holds R1..R15's true positions, so ``visemes calibrate`` works from the labels;
+    ``truth.json`` holds the cameras."""
+    import json
+
+    import av
+
+    from analysis.capture.cameras import camera_to_dict
+    from analysis.simulate.cameras import look_at
+
+    rng = np.random.default_rng(1)
+    w, h = size
+    names = [n for n, _, _ in STEREO_LAYOUT]
+    xy = np.array([(x, y) for _, x, y in STEREO_LAYOUT], float)
+    model = np.c_[xy, 30.0 - 0.004 * xy[:, 0] ** 2]                 # (20, 3) head frame, mm
+    face = np.array([n.startswith("P") for n in names])
+    t = np.arange(PERIOD, dtype=float)[:, None]
+    periods = np.array([25.0, 50.0, 125.0, 250.0])
+    face_move = np.zeros((PERIOD, 20, 3))
+    for c in range(3):
+        per = rng.choice(periods, 20)
+        face_move[:, :, c] = 2.5 * np.sin(2 * np.pi * t / per + rng.uniform(0, 6, 20))
+    face_move[:, ~face] = 0.0
+    yaw = np.radians(4.0) * np.sin(2 * np.pi * t[:, 0] / 250.0)
+    shift = 3.0 * np.sin(2 * np.pi * t / np.array([125.0, 250.0, 50.0]) + 1.0)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.zeros((PERIOD, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 2], rot[:, 1, 1], rot[:, 2, 0], rot[:, 2, 2] = c, s, 1.0, -s, c
+    world = np.einsum("fij,fpj->fpi", rot, model[None] + face_move) + shift[:, None]
+    f = 440.0 * w / 160.0
+    K = np.array([[f, 0.0, (w - 1) / 2], [0.0, f, (h - 1) / 2], [0.0, 0.0, 1.0]])
+    yy, xx = np.mgrid[0:h, 0:w]
+    skin = 90 + 40 * np.exp(-(((xx - w / 2) / (0.36 * w)) ** 2 + ((yy - h / 2) / (0.38 * h)) ** 2))
+    labels: dict = {"frame": 0}
+    truth = {"cameras": {}}
+    for view, sign in (("left", 1.0), ("right", -1.0)):
+        az = np.radians(35.0 * sign)
+        centre = 500.0 * np.array([np.sin(az), 0.0, np.cos(az)])
+        R = look_at(centre, np.zeros(3))
+        tv = -R @ centre
+        cam = np.einsum("ij,fpj->fpi", R, world) + tv
+        uv = np.einsum("ij,fpj->fpi", K, cam)
+        uv = uv[..., :2] / uv[..., 2:]                                 # (PERIOD, 20, 2)
+        truth["cameras"][view] = camera_to_dict(K, np.zeros(5), R, tv, (w, h))
+
+        def render(k):
+            img = skin.copy()
+            for u, v in uv[k]:
+                y0, x0 = int(v) - 8, int(u) - 8
+                d = np.hypot(xx[y0:y0 + 17, x0:x0 + 17] - u, yy[y0:y0 + 17, x0:x0 + 17] - v)
+                img[y0:y0 + 17, x0:x0 + 17] += 120 * np.clip(4.5 - d, 0, 1)
+            img += rng.normal(0, 2, img.shape)
+            return np.clip(img, 0, 255).astype(np.uint8)
+
+        cycle = [render(k) for k in range(min(PERIOD, n_frames))]
+        with av.open(str(folder / f"{view}.mp4"), "w") as out:
+            vs = out.add_stream("libx264", rate=50, options={"preset": "ultrafast"})
+            vs.width, vs.height, vs.pix_fmt = w, h, "yuv420p"
+            vs.codec_context.gop_size = 12
+            vs.codec_context.max_b_frames = 0
+            for k in range(n_frames):
+                frame = av.VideoFrame.from_ndarray(np.repeat(cycle[k % PERIOD][:, :, None], 3,
+                                                             axis=2), format="rgb24")
+                for packet in vs.encode(frame):
+                    out.mux(packet)
+            for packet in vs.encode():
+                out.mux(packet)
+        labels[view] = {n: [float(a), float(b)] for n, (a, b) in zip(names, uv[0])}
+    (folder / "labels.json").write_text(json.dumps(labels))
+    (folder / "truth.json").write_text(json.dumps(truth))
+    helmet = {"units": "mm", "points": {n: model[j].tolist() for j, n in enumerate(names)
+                                        if n.startswith("R")}}
+    (folder / "helmet.json").write_text(json.dumps(helmet))
+    (folder / "session.json").write_text(json.dumps({
+        "version": 1, "fps": 50.0, "helmet": "helmet.json", "markers": names,
+        "cameras": {v: {"video": f"{v}.mp4", "start_frame": 0} for v in ("left", "right")}}))
+    return folder
+
+
+def cut_session(src: Path, dst: Path, n_frames: int) -> Path:
+    """The first `n_frames` of session `src` as session `dst`: its videos' packets copied
+    (no re-encoding; the sessions of :func:`stereo_session` have no B-frames), the other
+    files as they are."""
+    import shutil
+
+    import av
+
+    dst.mkdir(parents=True, exist_ok=True)
+    for p in src.iterdir():
+        if p.suffix == ".json":
+            shutil.copy(p, dst / p.name)
+    for view in ("left", "right"):
+        with av.open(str(src / f"{view}.mp4")) as inp, \
+                av.open(str(dst / f"{view}.mp4"), "w") as out:
+            stream = inp.streams.video[0]
+            ostream = out.add_stream_from_template(stream)
+            k = 0
+            for packet in inp.demux(stream):
+                if packet.dts is None:
+                    continue
+                if k >= n_frames:
+                    break
+                packet.stream = ostream
+                out.mux(packet)
+                k += 1
+    return dst
+
+
 def load_average() -> str:
     """The 1-minute load average and the CPUs, as text."""
     try:
@@ -146,11 +270,14 @@ def main() -> None:
                     help="with --memory: write each session into DIR once and reuse it")
     ap.add_argument("--write-only", action="store_true",
                     help="with --memory --keep: only write the sessions")
+    ap.add_argument("--calibrated", action="store_true",
+                    help="with --memory: sessions that calibrate (stereo_session), calibrated "
+                         "from their labels before the measured track (the stereo check runs)")
     args = ap.parse_args()
     if args.memory:
         w, h = (int(x) for x in args.size.lower().split("x"))
         return memory([float(m) for m in args.minutes.split(",")], (w, h), keep=args.keep,
-                      write_only=args.write_only)
+                      write_only=args.write_only, calibrated=args.calibrated)
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -240,23 +367,37 @@ def run_measured(cmd: list[str]) -> dict:
 
 
 def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
-           write_only: bool = False) -> None:
+           write_only: bool = False, calibrated: bool = False) -> None:
     """Peak memory of ``visemes track`` on synthetic sessions of `minutes`, each in a
     fresh process (and a fresh folder, or with `keep` a folder written once and reused,
-    its ``project.sqlite`` deleted before each run)."""
+    its ``project.sqlite`` deleted before each run). With `calibrated` the sessions are
+    :func:`stereo_session`'s (a shorter one cut from a longer one kept in `keep`),
+    calibrated from their labels (``visemes calibrate``, not measured) before the
+    measured ``visemes track``, which then runs the stereo check: the path of a re-track
+    after calibration."""
     visemes = str(Path(sys.executable).with_name("visemes"))
-    print(f"peak memory of `visemes track` (both views), frames {size[0]}x{size[1]}, "
-          f"{load_average()}")
+    print(f"peak memory of `visemes track` (both views, "
+          f"{'calibrated: stereo check' if calibrated else 'not calibrated'}), "
+          f"frames {size[0]}x{size[1]}, {load_average()}")
     rows = []
+    prefix = "c" if calibrated else "s"
     with tempfile.TemporaryDirectory() as tmp:
-        for m in minutes:
+        for m in sorted(minutes, reverse=calibrated and keep is not None):
             n = int(round(m * 60 * 50))
-            folder = Path(keep or tmp) / f"s{n}-{size[0]}x{size[1]}"
+            folder = Path(keep or tmp) / f"{prefix}{n}-{size[0]}x{size[1]}"
             t0 = time.perf_counter()
             if not (folder / "session.json").exists():
                 part = folder.with_name(folder.name + ".part")
                 part.mkdir(parents=True, exist_ok=True)
-                synthetic_session(part, n, size=size, fast=True)
+                longer = sorted(p for p in Path(keep or tmp).glob(f"c*-{size[0]}x{size[1]}")
+                                if (p / "session.json").exists()
+                                and int(p.name[1:].split("-")[0]) > n) if calibrated else []
+                if longer:
+                    cut_session(longer[0], part, n)
+                elif calibrated:
+                    stereo_session(part, n, size=size)
+                else:
+                    synthetic_session(part, n, size=size, fast=True)
                 part.rename(folder)
             made = time.perf_counter() - t0
             if write_only:
@@ -264,16 +405,23 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
                       f"({folder})", flush=True)
                 continue
             (folder / "project.sqlite").unlink(missing_ok=True)
+            if calibrated:
+                cal = run_measured([visemes, "calibrate", str(folder)])
             got = run_measured([visemes, "track", str(folder), "--quiet"])
             cpu = got["cpu"]
             rows.append((n, got["peak_mb"]))
+            checked = ""
+            if calibrated:
+                checked = (f"; stereo-checked: {_stereo_checked(folder)}, calibrate "
+                           f"{cal['peak_mb']:.0f} MB")
             print(f"{m:6.1f} min ({n:7d} frames/view): peak RSS {got['peak_mb']:7.1f} MB, "
                   f"CPU {cpu:6.1f} s, wall {got['wall']:6.1f} s (written in {made:.0f} s; "
-                  f"{load_average()})", flush=True)
+                  f"{load_average()}{checked})", flush=True)
             if keep is None:
                 for p in folder.iterdir():
                     p.unlink()
                 folder.rmdir()
+    rows.sort()
     if not rows:
         return
     n = np.array([r[0] for r in rows], float)
@@ -283,6 +431,17 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
     print(f"growth {1024 * slope:.3f} KB per frame (both views), {icept:.0f} MB at length 0; "
           f"1 hour at 50 frames/s ({hour} frames/view): about {icept + slope * hour:.0f} MB "
           f"(target < 1024 MB)")
+
+
+def _stereo_checked(folder: Path) -> bool:
+    """Whether every view's tracks stored in session `folder` were stereo-checked."""
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+
+    session = load_session(folder)
+    with open_store(session) as store:
+        metas = [store.get_tracks(v, corrected=False) for v in session.views]
+    return all(m is not None and m[2].get("stereo_checked") for m in metas)
 
 
 def stages(session, n: int, s) -> None:

@@ -12,8 +12,8 @@ average, and the ratio tracking / decoding by wall time (best and median of the
 pairs) and by CPU time (target <= 1.5: decoding is the floor). ``--harmonics K``
 tracks with ``centroid_harmonics=K`` (the decoding baseline is the same).
 
-    .venv/bin/python benchmarks/bench_tracking.py --memory [--calibrated] [--minutes 5,15,30] [--size 160x128]
-                                                 [--keep DIR [--write-only]]
+    .venv/bin/python benchmarks/bench_tracking.py --memory [--calibrated] [--minutes 5,15,30]
+                                                 [--size 160x128] [--keep DIR [--write-only]]
 
 runs ``visemes track`` on synthetic two-camera sessions of increasing length (50
 frames/s, 20 dots per view), each in its own process, and prints the command's peak

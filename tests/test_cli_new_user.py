@@ -117,3 +117,68 @@ def test_export_where_the_user_may_not_write_says_so(minimal_session, tmp_path, 
     assert err == (f"visemes export: error: {denied / 'x'}: no write access to {denied}, "
                    "where it would be made: give a folder of yours for the exports")
     assert not (denied / "x").exists()
+
+
+def _break_helmet(folder, how: str) -> str:
+    """Break the session's helmet.json in one way; returns the problem's words."""
+    import json
+
+    path = folder / "helmet.json"
+    data = json.loads(path.read_text())
+    if how == "truncated":
+        path.write_text(path.read_text()[:40])
+        return "not valid JSON"
+    if how == "empty":
+        path.write_text("")
+        return "the file is empty"
+    if how == "binary":
+        path.write_bytes(b"\xff\xfe\x00\x01 not json")
+        return "not a UTF-8 text file (byte 0xff at offset 0)"
+    if how == "list":
+        path.write_text("[1, 2, 3]")
+        return "got a JSON array"
+    if how == "bad point":
+        data["points"]["R3"] = [1, "x"]
+        path.write_text(json.dumps(data))
+        return "point R3 must be three finite numbers"
+    if how == "same place":
+        data["points"]["R7"] = list(data["points"]["R2"])
+        path.write_text(json.dumps(data))
+        return "reference points R2 and R7 are at the same place"
+    if how == "folder":
+        path.unlink()
+        path.mkdir()
+        return "is a folder, not a file"
+    raise AssertionError(how)
+
+
+def test_info_with_a_broken_helmet_shows_the_rest_and_names_the_problem(minimal_session,
+                                                                        capsys):
+    """A broken helmet.json made `visemes info` stop at it: it now shows the rest of the
+    session, names the file and the problem in one PROBLEM line, and exits 2 (the error
+    repeated as the one line on stderr); every other command refuses in that one line."""
+    import shutil
+
+    from analysis.cli import main
+
+    target = minimal_session / "helmet.json"
+    good = minimal_session.parent / "helmet.good.json"
+    shutil.copy(target, good)
+    for how in ("truncated", "empty", "binary", "list", "bad point", "same place", "folder"):
+        if target.is_dir():
+            target.rmdir()
+        shutil.copy(good, target)
+        words = _break_helmet(minimal_session, how)
+        assert main(["info", str(minimal_session)]) == 2, how
+        out, err = capsys.readouterr()
+        assert len(err.strip().splitlines()) == 1, (how, err)
+        assert str(target) in err and words in err, (how, err)
+        problem = [x for x in out.splitlines() if x.startswith("PROBLEM")]
+        assert len(problem) == 1 and words in problem[0] and str(target) in problem[0], how
+        assert any(x.startswith("camera   left") for x in out.splitlines()), how   # the rest
+        assert any(x.startswith("markers") for x in out.splitlines()), how
+        for command in (["track", str(minimal_session), "--quiet"],
+                        ["calibrate", str(minimal_session)]):
+            assert main(command) == 2, (how, command)
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1 and words in err and str(target) in err, (how, err)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from analysis.capture.reconstruct import trajectories_out_of_date
 from analysis.errors import WorkbenchError
@@ -150,9 +151,13 @@ def _details(store: ProjectStore, views, session=None) -> dict[str, str]:
 
 def session_info(folder: str) -> dict:
     """A summary of the session folder as a JSON-ready dict."""
-    session = load_session(folder, missing_video_ok=True)      # info shows what it can
+    session = load_session(folder, missing_video_ok=True,       # info shows what it can
+                           broken_helmet_ok=True)
     cameras = {}
     problems = []
+    if session.helmet_problem:
+        problems.append(f"helmet: {session.helmet_problem} (calibration, tracking and "
+                        "reconstruction need it)")
     fields = session.extra.get("field_order", "top") if session.interlaced else None
     for name, cam in session.missing_cameras.items():
         problems.append(f"camera {name}: video not found: {cam.get('video')} (move it back or "
@@ -183,6 +188,7 @@ def session_info(folder: str) -> dict:
         "truth_file": session.truth_path.is_file(),
         "project": None,
         "problems": problems,
+        "helmet_problem": session.helmet_problem,
     }
     if session.audio:
         try:
@@ -204,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     info = session_info(args.session)
     if args.json:
         print(json.dumps(info, indent=1, ensure_ascii=False))
-        return 0
+        return _exit_code(info)
     print(f"session  {info['folder']}")
     print(f"fps      {info['fps']:g}")
     for name, cam in info["cameras"].items():
@@ -221,7 +227,8 @@ def run(args: argparse.Namespace) -> int:
               + (f" ({duration:.2f} s)" if duration is not None else " (cannot be read)"))
     else:
         print("audio    none" + (" (audio inside the videos, if any)" if info["cameras"] else ""))
-    print(f"helmet   {info['helmet']}")
+    print(f"helmet   {info['helmet']}" + (" (cannot be read: see PROBLEM)"
+                                           if session_helmet_broken(info) else ""))
     print(f"markers  {' '.join(info['markers'])}")
     print(f"prompts  {len(info['prompts'])}: {' '.join(info['prompts'][:12])}"
           + (" ..." if len(info["prompts"]) > 12 else ""))
@@ -231,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
     project = info["project"]
     if project is None:
         print("project  none yet (nothing computed)")
-        return 0
+        return _exit_code(info)
     print(f"project  project.sqlite, schema {project['schema_version']}")
     results = project["results"]
     kinds = sorted(set(k.split("/")[0] for k in results), key=lambda k: (
@@ -250,4 +257,18 @@ def run(args: argparse.Namespace) -> int:
             prefix = k.split("/", 1)[1] + " " if "/" in k else ""
             parts.append(prefix + ",".join(v))
         print(f"  {kind:<13}{'; '.join(parts)}")
+    return _exit_code(info)
+
+
+def session_helmet_broken(info: dict) -> bool:
+    """Whether :func:`session_info` found ``helmet.json`` unreadable."""
+    return info.get("helmet_problem") is not None
+
+
+def _exit_code(info: dict) -> int:
+    """2 when the session cannot be worked on as it is (its helmet file is broken), after
+    everything else was shown; the problem's line is repeated last on stderr."""
+    if session_helmet_broken(info):
+        print(f"visemes info: error: {info['helmet_problem']}", file=sys.stderr)
+        return 2
     return 0

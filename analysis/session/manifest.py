@@ -75,6 +75,9 @@ class Session:
     #: Cameras whose video was not found (``load_session(..., missing_video_ok=True)``):
     #: their ``session.json`` entries, written back unchanged.
     missing_cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: Why ``helmet.json`` could not be read (``load_session(..., broken_helmet_ok=True)``):
+    #: the one-line error naming the file; :attr:`helmet` is then empty.
+    helmet_problem: str | None = None
 
     @property
     def manifest_path(self) -> Path:
@@ -181,20 +184,34 @@ def _shown(value: Any, limit: int = 80) -> str:
 def read_json(path: Path) -> Any:
     """Read a JSON file, turning every failure into a :class:`ManifestError`."""
     path = Path(path)
+    if path.is_dir():
+        _fail(path, "is a folder, not a file")
     if not path.is_file():
         _fail(path, "file not found")
     try:
         with open(path, encoding="utf-8-sig") as fh:
-            return json.load(fh)
+            text = fh.read()
+        data = json.loads(text) if text.strip() else _EMPTY
     except json.JSONDecodeError as exc:
         raise ManifestError(f"not valid JSON: {exc.msg} (column {exc.colno})",
                             path=path, line=exc.lineno) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        _fail(path, f"cannot be read: {exc}")
+    except UnicodeDecodeError as exc:
+        _fail(path, f"not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset "
+                    f"{exc.start}): expected JSON")
+    except PermissionError:
+        _fail(path, "cannot be read: permission denied")
+    except OSError as exc:
+        _fail(path, f"cannot be read: {exc.strerror or exc}")
     except RecursionError:
         _fail(path, "not valid JSON: nested too deeply")
     except ValueError as exc:       # e.g. an integer of more digits than Python reads
         _fail(path, f"not valid JSON: {str(exc).splitlines()[0]}")
+    if data is _EMPTY:
+        _fail(path, "the file is empty (expected JSON)")
+    return data
+
+
+_EMPTY = object()
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -213,8 +230,12 @@ def load_helmet(path: Path) -> dict[str, np.ndarray]:
         When the file is missing, malformed, or lacks a reference point.
     """
     data = read_json(path)
-    if not isinstance(data, dict) or not isinstance(data.get("points"), dict):
-        _fail(path, "expected an object with a 'points' object")
+    if not isinstance(data, dict):
+        _fail(path, f"expected an object with a 'points' object, got a JSON "
+                    f"{_json_type(data)}")
+    if not isinstance(data.get("points"), dict):
+        _fail(path, "expected a 'points' object (R1..R15 in mm), got "
+                    + ("none" if "points" not in data else f"a JSON {_json_type(data['points'])}"))
     units = data.get("units", "mm")
     if units != "mm":
         _fail(path, f"'units' must be 'mm', got {units!r}")
@@ -227,7 +248,30 @@ def load_helmet(path: Path) -> dict[str, np.ndarray]:
         if arr.shape != (3,) or not all(finite_number(v) for v in arr):
             _fail(path, f"point {name} must be three finite numbers, got {xyz!r}")
         points[name] = np.asarray(xyz, dtype=float)
+        if np.abs(points[name]).max() > _FARTHEST_MM:
+            _fail(path, f"point {name} is more than {_FARTHEST_MM / 1000:g} m from the head "
+                        f"frame's origin, got {_shown(xyz)}: the points are in mm")
+    names = list(REFERENCE_POINTS)
+    xyz = np.array([points[n] for n in names])
+    dist = np.linalg.norm(xyz[:, None] - xyz[None], axis=-1)
+    dist[np.tril_indices(len(names))] = np.inf
+    i, j = np.unravel_index(np.argmin(dist), dist.shape)
+    if dist[i, j] < _SAME_PLACE_MM:
+        _fail(path, f"reference points {names[i]} and {names[j]} are at the same place "
+                    f"({dist[i, j]:.2f} mm apart): each must be its own point on the helmet")
     return points
+
+
+#: Two reference points closer than this (mm) are one point given twice (a copy and paste).
+_SAME_PLACE_MM = 0.5
+#: A helmet point farther than this (mm) from the head frame's origin is not on a helmet.
+_FARTHEST_MM = 10_000.0
+
+
+def _json_type(value: Any) -> str:
+    """The JSON name of a parsed value's type (for messages)."""
+    return {dict: "object", list: "array", str: "string", bool: "true/false", int: "number",
+            float: "number", type(None): "null"}.get(type(value), type(value).__name__)
 
 
 class MissingVideoError(ManifestError):
@@ -239,7 +283,8 @@ class MissingVideoError(ManifestError):
         self.video = video
 
 
-def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Session:
+def load_session(folder: str | Path, *, missing_video_ok: bool = False,
+                 broken_helmet_ok: bool = False) -> Session:
     """Read and validate a session folder's ``session.json``.
 
     Parameters
@@ -264,6 +309,9 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
         Open the session without the views whose video is not found (at least one
         must be): :attr:`Session.missing_cameras` keeps their entries, and
         :func:`write_session` writes them back unchanged.
+    broken_helmet_ok : bool
+        Open the session even when ``helmet.json`` cannot be read (to show what the rest
+        holds): :attr:`Session.helmet_problem` says why, and :attr:`Session.helmet` is empty.
     """
     folder = Path(folder)
     if folder.name == MANIFEST_NAME and folder.is_file():
@@ -334,7 +382,13 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
             _fail(path, f"audio file not found: {data['audio']}")
     _check_type(path, "helmet", data["helmet"], (str,), "a path string")
     helmet_path, _ = _named_file(path, folder, "helmet", data["helmet"])
-    helmet = load_helmet(helmet_path)
+    helmet_problem = None
+    try:
+        helmet = load_helmet(helmet_path)
+    except ManifestError as exc:
+        if not broken_helmet_ok:
+            raise
+        helmet, helmet_problem = {}, str(exc)
     markers = data.get("markers", list(DEFAULT_MARKERS))
     if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):
         _fail(path, f"key 'markers' must be a list of names, got {markers!r}")
@@ -355,7 +409,7 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False) -> Sessi
     return Session(folder=folder.resolve(), fps=fps, cameras=cameras, audio=audio,
                    helmet_path=helmet_path, helmet=helmet, markers=tuple(markers),
                    prompts=tuple(prompts), interlaced=bool(interlaced), extra=extra,
-                   missing_cameras=missing)
+                   missing_cameras=missing, helmet_problem=helmet_problem)
 
 
 def write_session(session: Session) -> Path:

@@ -545,6 +545,78 @@ def bench_confidence(variants=("pt-br+f3", "pt-br+klatt", "pt-br+m7", "pt-br+cro
                    results)
 
 
+def bench_pretrained(phases: int = 4) -> None:
+    """The pretrained English model (PocketSphinx, :mod:`analysis.speech.sphinx`) after the
+    first pass, in each mode of :data:`~analysis.speech.sphinx.PRETRAINED_MODES`, on the real
+    recordings: boundaries within 20 ms per file (shared/data's three each, the held-back one
+    apart), CPU time of PocketSphinx's alignment over the audio's duration, and how well its
+    disagreement with the speaker's models flags their misses (a boundary more than 25 ms
+    from them in each, precision and recall of the misses more than 20 and 25 ms off)."""
+    from analysis.speech import sphinx
+    from analysis.speech.hmm import learn_speaker
+
+    if not sphinx.available():
+        print("  (pocketsphinx not installed: skipped)")
+        return
+    files = _real_files()
+    res: dict = {}                    # (mode, file) -> nearest errors
+    flags = []                        # (file, errors of the learned pass, disagreement there)
+    t_sphinx, audio_s = 0.0, 0.0
+    for name, _tag, wav, ref, _ipa, text in files:
+        x, sr = sf.read(wav, dtype="float32")
+        x = x if x.ndim == 1 else x.mean(axis=1)
+        audio_s += len(x) / sr
+        clear_cache()
+        first = align(x, sr, text, voice="en-us", learn=False)
+        learned = learn_speaker(x, sr, first)[0]
+        for mode in sphinx.PRETRAINED_MODES:
+            if mode == "off":
+                seg = learned
+            else:
+                t0 = cpu()
+                seg = sphinx.second_pass(x, sr, first, mode=mode, voice="en-us",
+                                         phases=phases)
+                if mode == "boundaries":
+                    t_sphinx += cpu() - t0
+            res[mode, name] = (nearest_boundary_errors(ref, seg.phones), seg)
+        other = sphinx.sphinx_aligned(x, sr, learned, phases=phases)
+        ref_t, hyp_t = boundaries(ref), learned.boundaries("phones")
+        k = np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)
+        flags.append((name, res["off", name][0], sphinx.disagreement(learned, other)[k],
+                      confidence_at(res["flag", name][1], hyp_t[k])))
+    shared = [f[0] for f in files if f[1] != "held back"]
+    held = [f[0] for f in files if f[1] == "held back"]
+    print(f"  {'mode':<12} " + "  ".join(f"{n:>6}" for n in shared) + "   shared/data"
+          + "".join(f"   {n} (held back)" for n in held))
+    for mode in sphinx.PRETRAINED_MODES:
+        per = [res[mode, n][0] for n in shared]
+        e = np.concatenate(per) if per else np.zeros(0)
+        line = "  ".join(f"{int(np.sum(p <= 0.02)):3d}/{len(p):<2d}" for p in per)
+        back = "".join(f"   {int(np.sum(res[mode, n][0] <= 0.02))}/{len(res[mode, n][0])}, "
+                       f"mean {1000 * np.mean(res[mode, n][0]):.1f} ms" for n in held)
+        print(f"  {mode:<12} {line}   {fmt(shares(e))}{back}")
+    print(f"  PocketSphinx alignment ({phases} frame phases): CPU x {t_sphinx / audio_s:.3f} of "
+          f"{audio_s:.1f} s")
+    for group, members in (("shared/data", shared), ("held back", held),
+                           ("all", shared + held)):
+        sel = [f for f in flags if f[0] in members]
+        if not sel:
+            continue
+        e = np.concatenate([f[1] for f in sel])
+        d = np.concatenate([f[2] for f in sel])
+        flagged = d > 0.025
+        parts = [f"{int(flagged.sum())} of {len(e)} flagged"]
+        for ms in (50, 25, 20):
+            far = e * 1000 > ms
+            parts.append(f"> {ms} ms off: {int((far & flagged).sum())} of {int(far.sum())}")
+        miss = e > 0.02
+        parts.append(f"precision (> 20 ms) {int((miss & flagged).sum())}/{int(flagged.sum())}"
+                     f" vs base rate {100 * miss.mean():.0f} %")
+        print(f"  disagreement > 25 ms, {group:<11}: " + "; ".join(parts))
+        c = np.concatenate([f[3] for f in sel])
+        print(f"  mode flag, {group:<11} {flag_line(e, c)}")
+
+
 def _best(fn, repeats: int = 3) -> float:
     """Shortest of `repeats` timings (the machine is shared)."""
     times = []
@@ -607,6 +679,9 @@ def main() -> None:
     ap.add_argument("--loo", action="store_true",
                     help="only the leave-one-recording-out choice between alternative aligners "
                          "on shared/data's recordings")
+    ap.add_argument("--pretrained", action="store_true",
+                    help="only the pretrained English model (PocketSphinx) in each mode on "
+                         "the real recordings")
     ap.add_argument("--confidence", action="store_true",
                     help="only the confidences compared on every data set with boundaries "
                          "far off (other voices, the 10-minute file, real speech)")
@@ -620,6 +695,11 @@ def main() -> None:
     held_out = [1] if args.quick else [1, 2]
     from analysis.speech.dtw import dtw
     dtw(np.ones((2, 2)))                         # compile (or load) the DTW kernel untimed
+    if args.pretrained:
+        print("pretrained English model (PocketSphinx) after the first pass, voice en-us, "
+              "boundaries within 20 ms:")
+        bench_pretrained()
+        return
     if args.confidence:
         print("confidence: boundaries far off that it flags (below DOUBTFUL), and false flags:")
         bench_confidence()

@@ -89,6 +89,15 @@ class AlignSettings:
         Frame distance for the warp (a :func:`scipy.spatial.distance.cdist` metric).
     diagonal_weight : float
         Weight of a diagonal DTW step (2: symmetric; lower favours steady warps).
+    pretrained : str
+        For English voices, what PocketSphinx's pretrained acoustic model does after the
+        first pass (:func:`analysis.speech.sphinx.second_pass`): ``"off"``, ``"boundaries"``,
+        ``"first pass"`` (the speaker's models start from its boundaries) or ``"flag"``
+        (its disagreement lowers the confidence). Off: on the three real recordings of
+        ``benchmarks/bench_speech.py --pretrained`` no mode placed more boundaries within
+        20 ms than the speaker's models alone (39 of 46; ``"boundaries"`` 36, ``"first
+        pass"`` 38, mean 11.4 ms against 12.9), and ``"flag"`` flags 56 % of the
+        boundaries within 50 ms to catch 4 of the 5 more than 25 ms off.
     """
 
     rate_factors: tuple[float, ...] = (0.9, 1.0, 1.1)
@@ -103,6 +112,7 @@ class AlignSettings:
     metric: str = "cosine"
     diagonal_weight: float = 1.25
     features: FeatureSettings = field(default_factory=FeatureSettings)
+    pretrained: str = "off"
 
 
 @dataclass
@@ -471,14 +481,17 @@ def align(audio: np.ndarray, sample_rate: int, text: str, *, voice: str = "pt-br
     if seg is None:
         seg = align_utterance(x, sample_rate, text, voice=voice, settings=settings,
                               check_rate=True).segmentation
-    return _learned(x, sample_rate, seg) if learn else seg
+    return _second_pass(x, sample_rate, seg, settings, voice, learn)
 
 
-def _learned(x: np.ndarray, sample_rate: int, first: Segmentation) -> Segmentation:
-    """The speaker-trained re-alignment of `first` (itself when training fails)."""
-    from analysis.speech.hmm import learn_speaker
+def _second_pass(x: np.ndarray, sample_rate: int, first: Segmentation,
+                 settings: AlignSettings | None, voice: str, learn: bool) -> Segmentation:
+    """The speaker-trained re-alignment of `first` (itself when training fails or without
+    `learn`), with PocketSphinx as ``settings.pretrained`` says for English voices."""
+    from analysis.speech.sphinx import second_pass
 
-    return learn_speaker(x, sample_rate, first)[0]
+    mode = (settings or AlignSettings()).pretrained
+    return second_pass(x, sample_rate, first, mode=mode, voice=voice, learn=learn)
 
 
 def find_words(samples: np.ndarray, sample_rate: int, n_words: int, *,
@@ -611,7 +624,7 @@ def segment_audio(samples: np.ndarray, sample_rate: int, prompts: Sequence[str],
     seg = Segmentation(word_rows, phone_rows, duration=total, aligner=FIRST_PASS,
                        confidence=np.concatenate(conf) if conf else (),
                        warp_cost=float(np.median(costs)) if costs else None)
-    return _learned(x, sr, seg) if learn else seg
+    return _second_pass(x, sr, seg, settings, voice, learn)
 
 
 def _expected_duration(text: str, voice: str) -> float:

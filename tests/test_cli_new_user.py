@@ -182,3 +182,49 @@ def test_info_with_a_broken_helmet_shows_the_rest_and_names_the_problem(minimal_
             assert main(command) == 2, (how, command)
             err = capsys.readouterr().err.strip()
             assert len(err.splitlines()) == 1 and words in err and str(target) in err, (how, err)
+
+
+def test_a_failed_step_leaves_no_project_it_made_and_keeps_one_that_was_there(tmp_path, capsys):
+    """`visemes track` on an unreadable video left an empty project.sqlite behind. A step
+    that fails before storing anything removes the project file it made; a project that
+    was there before (empty or not) is left as it was."""
+    import sqlite3
+
+    from _media_helpers import moving_markers, write_dot_session
+    from analysis.cli import main
+
+    paths = {"left": moving_markers(6, seed=1), "right": moving_markers(6, seed=2)}
+    folder = write_dot_session(tmp_path / "s", paths, start_frames=(0, 0))
+    video = next(folder.glob("right.*"))
+    video.write_bytes(video.read_bytes()[:300])            # cut off: no frame can be read
+    project = folder / "project.sqlite"
+
+    def fails_in_one_line(*argv: str) -> str:
+        assert main(list(argv)) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        return err
+
+    assert video.name in fails_in_one_line("track", str(folder), "--quiet")
+    assert sorted(p.name for p in folder.iterdir() if p.name.startswith("project")) == []
+    # steps that open the project through open_session, on a session with nothing to use
+    for step in (["reconstruct", str(folder)], ["targets", str(folder)],
+                 ["cluster", str(folder)], ["tmj", str(folder)]):
+        fails_in_one_line(*step)
+        assert not project.exists(), step
+    # a project that was there is not removed, and keeps what it held
+    main(["tmj", str(folder), "--head", "1", "2", "3"])
+    capsys.readouterr()
+    before = sqlite3.connect(project).execute("SELECT kind, name, data FROM documents").fetchall()
+    assert before
+    fails_in_one_line("track", str(folder), "--quiet")
+    assert sqlite3.connect(project).execute(
+        "SELECT kind, name, data FROM documents").fetchall() == before
+    # an empty project that was there before stays
+    for extra in ("", "-wal", "-shm"):
+        (folder / f"project.sqlite{extra}").unlink(missing_ok=True)
+    from analysis.session.store import ProjectStore
+
+    ProjectStore(project).close()
+    fails_in_one_line("track", str(folder), "--quiet")
+    assert project.is_file()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from analysis.commands import project_removed_if_unused
 from analysis.errors import WorkbenchError
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = settings_from(args)
     session = load_session(args.session)
-    with open_store(session) as store:
+    with project_removed_if_unused(session), open_store(session) as store:
         db = visemes_session(session, store, settings=settings, recluster=True)
     c = db["clustering"]
     noise = "not measured (no repeated context)" if c["noise_mm"] is None else f"{c['noise_mm']:.2f} mm"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from analysis.commands import project_removed_if_unused
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
@@ -47,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from analysis.visemes.build import session_realisations, visemes_session
 
     session = load_session(args.session)
-    with open_store(session) as store:
+    with project_removed_if_unused(session), open_store(session) as store:
         if args.action == "list":
             vs = d.current_visemes(store)
             reals = {r.id: r for r in session_realisations(store)}

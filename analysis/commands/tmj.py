@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from analysis.commands import project_removed_if_unused
 from analysis.session.manifest import load_session
 from analysis.session.store import open_store
 
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if (args.left or args.right) and args.mark is None:
         raise WorkbenchError("--left and --right go with --mark FRAME")
     session = load_session(args.session)
-    with open_store(session) as store:
+    with project_removed_if_unused(session), open_store(session) as store:
         if args.head:
             centre = TMJCentre(point=tuple(args.head), source="entered", error_mm=None,
                                frame=None, note=args.note)

@@ -10,6 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from analysis.capture.detect import ENHANCE_MODES, THRESHOLD_MODES
+from analysis.commands import project_removed_if_unused
 from analysis.errors import WorkbenchError
 from analysis.markers import FACE_MARKERS
 from analysis.session.manifest import load_session
@@ -127,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
 
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
     try:
-        with open_store(session) as store:
+        with project_removed_if_unused(session), open_store(session) as store:
             store.check_writable("tracking")    # before the work, not on the write at the end
             base = load_tracking_settings(store)
             if args.settings_from_labels:

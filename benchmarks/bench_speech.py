@@ -583,7 +583,8 @@ def bench_pretrained(phases: int = 4) -> None:
         ref_t, hyp_t = boundaries(ref), learned.boundaries("phones")
         k = np.argmin(np.abs(ref_t[:, None] - hyp_t[None, :]), axis=1)
         flags.append((name, res["off", name][0], sphinx.disagreement(learned, other)[k],
-                      confidence_at(res["flag", name][1], hyp_t[k])))
+                      confidence_at(res["flag", name][1], hyp_t[k]),
+                      sphinx.disagreement(learned, first)[k]))
     shared = [f[0] for f in files if f[1] != "held back"]
     held = [f[0] for f in files if f[1] == "held back"]
     print(f"  {'mode':<12} " + "  ".join(f"{n:>6}" for n in shared) + "   shared/data"
@@ -597,6 +598,20 @@ def bench_pretrained(phases: int = 4) -> None:
         print(f"  {mode:<12} {line}   {fmt(shares(e))}{back}")
     print(f"  PocketSphinx alignment ({phases} frame phases): CPU x {t_sphinx / audio_s:.3f} of "
           f"{audio_s:.1f} s")
+
+    def score(mode, members):
+        e = np.concatenate([res[mode, n][0] for n in members])
+        return int(np.sum(e <= 0.02)), -float(np.mean(e)), mode == "off"
+
+    total = 0
+    for n in shared:
+        best = max(sphinx.PRETRAINED_MODES, key=lambda m: score(m, [o for o in shared if o != n]))
+        total += score(best, [n])[0]
+        print(f"  held out {n:<6}: mode chosen on the others: {best} -> {score(best, [n])[0]}/"
+              f"{len(res[best, n][0])}")
+    if len(shared) > 1:
+        print(f"  leave-one-out total {total} vs off {score('off', shared)[0]} (of "
+              f"{sum(len(res['off', n][0]) for n in shared)})")
     for group, members in (("shared/data", shared), ("held back", held),
                            ("all", shared + held)):
         sel = [f for f in flags if f[0] in members]
@@ -613,6 +628,12 @@ def bench_pretrained(phases: int = 4) -> None:
         parts.append(f"precision (> 20 ms) {int((miss & flagged).sum())}/{int(flagged.sum())}"
                      f" vs base rate {100 * miss.mean():.0f} %")
         print(f"  disagreement > 25 ms, {group:<11}: " + "; ".join(parts))
+        ours = np.concatenate([f[4] for f in sel]) <= 0.025
+        agreed = (e > 0.025) & ours
+        print(f"    misses > 25 ms where our two aligners agree (within 25 ms): "
+              f"{int(agreed.sum())}, flagged by PocketSphinx {int((agreed & flagged).sum())}; "
+              f"PocketSphinx's flags where ours agree: {int((ours & flagged).sum())} of "
+              f"{int(ours.sum())}")
         c = np.concatenate([f[3] for f in sel])
         print(f"  mode flag, {group:<11} {flag_line(e, c)}")
 

@@ -96,8 +96,9 @@ class AlignSettings:
         (its disagreement lowers the confidence). Off: on the three real recordings of
         ``benchmarks/bench_speech.py --pretrained`` no mode placed more boundaries within
         20 ms than the speaker's models alone (39 of 46; ``"boundaries"`` 36, ``"first
-        pass"`` 38, mean 11.4 ms against 12.9), and ``"flag"`` flags 56 % of the
-        boundaries within 50 ms to catch 4 of the 5 more than 25 ms off.
+        pass"`` 38, mean 11.4 ms against 12.9), and ``"flag"`` catches 2 of the 5
+        boundaries more than 25 ms off by flagging 35 % of them all (PocketSphinx's
+        disagreement alone: 2 of 5 at 22 %, about what flags drawn at random would catch).
     """
 
     rate_factors: tuple[float, ...] = (0.9, 1.0, 1.1)

@@ -300,9 +300,11 @@ def disagreement(a: Segmentation, b: Segmentation) -> np.ndarray:
 
 def flagged_by_sphinx(seg: Segmentation, other: Segmentation, *,
                       agree_scale_s: float = 0.04) -> Segmentation:
-    """`seg` with each boundary's confidence multiplied by how well PocketSphinx's alignment
-    `other` (of the same phones) agrees with it,
-    :func:`~analysis.speech.confidence.agreement_confidence`."""
+    """`seg` with each boundary's confidence lowered to how well PocketSphinx's alignment
+    `other` (of the same phones) agrees with it
+    (:func:`~analysis.speech.confidence.agreement_confidence`) where that is lower: a
+    boundary is doubtful when `seg` says so or when the two put it more than
+    ``agree_scale_s * ln 2`` apart (28 ms)."""
     pts = seg.confidence_points()
     if not len(pts):
         return seg
@@ -310,7 +312,8 @@ def flagged_by_sphinx(seg: Segmentation, other: Segmentation, *,
     d = disagreement(seg, other)
     k = np.argmin(np.abs(pts[:, 0][:, None] - times[None, :]), axis=1)
     pts = pts.copy()
-    pts[:, 1] *= agreement_confidence(np.zeros(len(k)), d[k], agree_scale_s=agree_scale_s)
+    pts[:, 1] = np.minimum(pts[:, 1], agreement_confidence(np.zeros(len(k)), d[k],
+                                                           agree_scale_s=agree_scale_s))
     return Segmentation([[w.start, w.end, w.label] for w in seg.words if w.label],
                         [[p.start, p.end, p.label] for p in seg.phones if p.label],
                         duration=seg.duration, aligner=seg.aligner, confidence=pts,
@@ -345,8 +348,8 @@ def second_pass(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
         speaker's models (:func:`analysis.speech.hmm.learn_speaker`); ``"boundaries"``,
         PocketSphinx's boundaries for the first pass's phones; ``"first pass"``, those
         boundaries as the first pass the speaker's models start from; ``"flag"``, the
-        speaker's models' boundaries with each confidence multiplied by PocketSphinx's
-        agreement (:func:`flagged_by_sphinx`).
+        speaker's models' boundaries, doubtful also where PocketSphinx puts them far
+        from there (:func:`flagged_by_sphinx`).
     voice : str, optional
         The eSpeak NG voice of the first pass: the pretrained model is used for English
         voices only (:func:`is_english`); other languages get ``"off"``.

@@ -109,10 +109,14 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     -----
     Memory: a view's detections are saved in chunks as they come and read back a chunk
     at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), the helmet fits
-    run a block of frames at a time, and the tracks are kept as float32 and uint8. What
-    still grows with the recording is the tracks themselves (the linker's float64 while
-    linking, 340 bytes a frame and view for 20 markers, then 180), the stored tracks'
-    encoding, and the stereo check's whole-recording arrays (about 11 KB a frame).
+    run a block of frames at a time, the tracks are kept as float32 and uint8 and stored
+    in chunks (:meth:`~analysis.session.store.ProjectStore.put_tracks`), the stereo check
+    runs a block of frames at a time
+    (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`), and the allocator's
+    freed memory is handed back (:func:`release_memory`). What still grows with the
+    recording is the tracks themselves (the linker's float64 while linking, 340 bytes a
+    frame and view for 20 markers, then 180) and the stereo check's head-frame positions
+    of the whole recording while its statistics are taken (480 bytes a frame).
     """
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia
@@ -201,6 +205,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             uv, flags = track_checkpoint.by_session_frame(part_uv, part_flags, lo, n_total)
             del part_uv, part_flags
             dets.release()
+            release_memory()
             view_dets[view] = _FromFrame(dets, lo)
             return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
 
@@ -229,6 +234,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     _refuse_empty(session, results, markers, why)
     stereo = _stereo_pass(session, store, results, view_dets)
     view_dets.clear()                # the detections are not needed past the stereo check
+    release_memory()
     if stereo is None:
         _one_view_checks(results)
     for view, tr in results.items():
@@ -240,6 +246,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             "doubtful": int((tr.flags & DOUBTFUL != 0).sum()),
             "stereo_checked": stereo is not None})
         track_checkpoint.clear(store, view)
+        release_memory()
         store.log("track", f"view {view}: {observed} marker-frames observed, "
                            f"{int((tr.flags & FILLED != 0).sum())} filled, "
                            f"{int((tr.flags & MISSING != 0).sum())} missing")
@@ -310,7 +317,7 @@ def tracking_summary(session, store) -> TrackingSummary | None:
     checked = True
     any_tracks = False
     for view in session.views:
-        got = store.get_tracks(view, corrected=True)
+        got = store.get_tracks(view, corrected=True, dtype=np.float32)
         if got is None:
             continue
         any_tracks = True
@@ -402,10 +409,11 @@ class _FromFrame:
 def _stereo_pass(session, store, results: dict[str, Tracks],
                  dets: dict[str, list[np.ndarray]]):
     """Once both views are calibrated, check them against each other
-    (:func:`~analysis.capture.stereo_check.check_stereo`): re-link, re-find and flag
+    (:func:`~analysis.capture.stereo_check.check_stereo`, a block of frames at a time:
+    :func:`~analysis.capture.stereo_blocks.check_stereo_blocks`): re-link, re-find and flag
     ``doubtful`` in `results` in place. None (nothing done) before calibration."""
     from analysis.capture.cameras import Camera, CameraGroup
-    from analysis.capture.stereo_check import check_stereo
+    from analysis.capture.stereo_blocks import check_stereo_blocks
 
     views = [v for v in session.views if v in results]
     cals = {v: store.get_calibration(v) for v in views}
@@ -413,12 +421,10 @@ def _stereo_pass(session, store, results: dict[str, Tracks],
         return None
     group = CameraGroup([Camera.from_dict(v, cals[v]) for v in views])
     markers = results[views[0]].markers
-    check = check_stereo({v: results[v].uv for v in views}, {v: results[v].flags for v in views},
-                         group, markers, session.helmet, fps=session.fps, dets=dets)
+    check = check_stereo_blocks({v: results[v].uv for v in views},
+                                {v: results[v].flags for v in views}, group, markers,
+                                session.helmet, fps=session.fps, dets=dets)
     for v in views:
-        n = check.uv[v].shape[0]
-        results[v].uv[:n] = check.uv[v]
-        results[v].flags[:n] = check.flags[v]
         store.log("track", f"view {v}: stereo check re-found {check.refound[v]}, re-linked "
                            f"{check.relinked[v]}, {int((check.flags[v] & DOUBTFUL != 0).sum())} "
                            f"doubtful")
@@ -436,6 +442,26 @@ def _one_view_checks(results: dict[str, Tracks]) -> None:
         for j in range(tr.flags.shape[1]):
             flags = tr.flags[:, j:j + 1]
             flags[doubtful_in_one_view(tr.uv[:, j:j + 1], flags)] |= DOUBTFUL
+
+
+_LIBC: list = []
+
+
+def release_memory() -> None:
+    """Hand the memory the C allocator keeps after large frees back to the system (glibc's
+    ``malloc_trim``; nothing elsewhere): detection and linking free much in small pieces,
+    which would otherwise stay in the process's resident memory until it ends."""
+    if not _LIBC:
+        import ctypes
+        import ctypes.util
+
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+            _LIBC.append(libc.malloc_trim if hasattr(libc, "malloc_trim") else None)
+        except OSError:
+            _LIBC.append(None)
+    if _LIBC[0] is not None:
+        _LIBC[0](0)
 
 
 def _cpu_groups(n: int) -> list[set[int] | None]:

@@ -79,6 +79,10 @@ class Correction:
     v: float
 
 
+TRACK_CHUNK = 16384
+"""Frames of a view's tracks per stored row (:meth:`ProjectStore.put_tracks`)."""
+
+
 def _encode_array(array: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.save(buf, np.asarray(array), allow_pickle=False)
@@ -334,12 +338,62 @@ class ProjectStore:
         return self.get_document("calibration", view)
 
     def put_tracks(self, view: str, uv: np.ndarray, flags: np.ndarray,
-                   meta: dict[str, Any] | None = None) -> None:
-        """Automatic 2D tracks of one view: `uv` (n_frames, n_markers, 2), `flags` (n_frames, n_markers)."""
-        self.put_arrays(f"tracks/{view}", {"uv": uv, "flags": flags}, meta)
+                   meta: dict[str, Any] | None = None, *, chunk: int = TRACK_CHUNK) -> None:
+        """Automatic 2D tracks of one view: `uv` (n_frames, n_markers, 2), `flags` (n_frames, n_markers).
+
+        Longer than `chunk` frames, they are stored (one transaction) in rows of `chunk`
+        frames (names ``uv@<first frame>``, ``flags@<first frame>``), each encoded in
+        turn, so that storing them takes a chunk's memory, not the recording's.
+        """
+        kind = f"tracks/{view}"
+        n = uv.shape[0]
+        if n <= chunk:
+            self.put_arrays(kind, {"uv": uv, "flags": flags}, meta)
+            return
+        text = json.dumps(meta or {}, ensure_ascii=False)
+        now = time.time()
+        with self.transaction() as cur:
+            cur.execute("DELETE FROM arrays WHERE kind=?", (kind,))
+            for a in range(0, n, chunk):
+                for key, arr in (("uv", uv), ("flags", flags)):
+                    cur.execute("INSERT INTO arrays VALUES (?, ?, ?, ?, ?)",
+                                (kind, f"{key}@{a:09d}", _encode_array(arr[a:a + chunk]),
+                                 text, now))
+
+    def _track_arrays(self, kind: str, dtype) -> tuple[np.ndarray, np.ndarray, dict] | None:
+        """A view's stored tracks (`dtype` positions), its chunks (:meth:`put_tracks`)
+        read one at a time into the arrays."""
+        with self._lock:
+            rows = self._conn.execute("SELECT name, meta FROM arrays WHERE kind=?",
+                                      (kind,)).fetchall()
+        if not rows:
+            return None
+        meta = json.loads(rows[0][1])
+
+        def read(name: str) -> np.ndarray:
+            with self._lock:
+                blob = self._conn.execute("SELECT data FROM arrays WHERE kind=? AND name=?",
+                                          (kind, name)).fetchone()[0]
+            return _decode_array(blob)
+
+        names = {r[0] for r in rows}
+        if "uv" in names:
+            return (np.array(read("uv"), dtype=dtype),
+                    np.array(read("flags"), dtype=np.uint8), meta)
+        starts = sorted(int(n.split("@")[1]) for n in names if n.startswith("uv@"))
+        last_uv, last_fl = read(f"uv@{starts[-1]:09d}"), read(f"flags@{starts[-1]:09d}")
+        total = starts[-1] + last_uv.shape[0]
+        uv = np.empty((total,) + last_uv.shape[1:], dtype=dtype)
+        flags = np.empty((total,) + last_fl.shape[1:], dtype=np.uint8)
+        uv[starts[-1]:], flags[starts[-1]:] = last_uv, last_fl
+        del last_uv, last_fl
+        for a, b in zip(starts[:-1], starts[1:]):
+            uv[a:b] = read(f"uv@{a:09d}")
+            flags[a:b] = read(f"flags@{a:09d}")
+        return uv, flags, meta
 
     def get_tracks(self, view: str, *, corrected: bool = True,
-                   markers: tuple[str, ...] | None = None
+                   markers: tuple[str, ...] | None = None, dtype=float
                    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]] | None:
         """2D tracks of one view, by session frame, with a person's corrections applied.
 
@@ -353,14 +407,13 @@ class ProjectStore:
             As stored by the tracker; ``meta["markers"]`` names the columns.
 
         Corrections for a marker not in ``meta["markers"]`` are ignored; a
-        correction outside the tracked frame range is ignored too.
+        correction outside the tracked frame range is ignored too. `dtype`: of `uv`
+        (float32 halves a long recording's memory).
         """
-        got = self.get_arrays(f"tracks/{view}")
+        got = self._track_arrays(f"tracks/{view}", dtype)
         if got is None:
             return None
-        arrays, meta = got
-        uv = np.array(arrays["uv"], dtype=float)
-        flags = np.array(arrays["flags"], dtype=np.uint8)
+        uv, flags, meta = got
         if corrected:
             names = list(meta.get("markers", markers or ()))
             for c in self.corrections(view):

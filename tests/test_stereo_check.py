@@ -219,3 +219,81 @@ def test_a_marker_on_another_marker_dot_gives_it_back():
     assert np.isnan(check.uv["right"][30:36, 3]).all()
     assert np.all(check.flags["right"][30:36, 3] == MISSING)
     assert check.reasons["given_back"] == 6
+
+
+def test_a_dot_another_marker_holds_doubtfully_is_reclaimed_farther_than_the_refind_radius():
+    # right view: P3 lost over its opening (frames 14-36), the lower lip pushed 24 mm
+    # forward there (a depth the prediction interpolated over the gap misses by more than
+    # the re-find radius, along the epipolar line); P4's dot goes undetected at frames
+    # 22-27 and P4 takes P3's dot; the left view saw both right
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    p3, p4 = DEFAULT_MARKERS.index("P3"), DEFAULT_MARKERS.index("P4")
+    forward = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0])) @ (0.0, 0.0, 1.0)
+    world[:, p3] += 12 * (1 - np.cos(2 * np.pi * np.arange(len(world)) / FPS))[:, None] * forward
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    uv["right"][14:37, p3] = np.nan
+    flags["right"][14:37, p3] = MISSING
+    uv["right"][22:28, p4] = true["right"][22:28, p3]
+    dets = {v: [u[f].copy() for f in range(len(u))] for v, u in true.items()}
+    for f in range(22, 28):
+        dets["right"][f] = np.delete(dets["right"][f], p4, axis=0)
+    for reclaim in (StereoCheckSettings().reclaim_px, StereoCheckSettings().refind_px):
+        check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets,
+                             settings=StereoCheckSettings(reclaim_px=reclaim))
+        if reclaim == StereoCheckSettings().refind_px:      # the re-find alone: a swap
+            assert np.allclose(check.uv["right"][22:28, p4], true["right"][22:28, p3])
+            assert (check.flags["right"][22:28, p4] & DOUBTFUL).all()
+            continue
+        assert np.allclose(check.uv["right"][22:28, p3], true["right"][22:28, p3])
+        assert np.isnan(check.uv["right"][22:28, p4]).all()
+        assert not (check.flags["left"][22:28, [p3, p4]] & DOUBTFUL).any()
+
+
+def test_a_position_that_is_another_marker_in_the_other_view_is_a_swap():
+    from analysis.capture.stereo_check import _on_another_markers_dot
+
+    rig, group = _rig()
+    _, world, _ = _scene(10)
+    uv, _ = _views(rig, world)
+    obs = np.stack([uv["left"], uv["right"]])
+    obs[1, 4:7, 3] = obs[1, 4:7, 2]                  # right: P4 on P3's dot
+    observed = np.isfinite(obs[..., 0])
+    disagree = np.zeros(observed.shape[1:], bool)
+    disagree[4:7, 3] = True
+    disagree[8, 1] = True                            # disagreeing, but on no other marker
+    hit = _on_another_markers_dot(group, obs, observed, disagree, world, 2.0, 12.0)
+    assert hit[1, 4:7, 3].all() and hit.sum() == 3
+    far = world.copy()
+    far[:, 2] += 30.0                                # P3 expected elsewhere: no swap
+    assert not _on_another_markers_dot(group, obs, observed, disagree, far, 2.0, 12.0).any()
+
+
+def test_refinds_of_a_marker_its_view_never_tracked_are_doubtful_however_long_the_run():
+    # the left view never sees P2b (its own track never held it); a tooth where P2b would
+    # be agrees with the right view for 8 frames, as well as the markers do; P4, lost by the
+    # left tracker for 20 frames and re-found there, is confirmed by its run
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    clean, flags = _views(rig, world)
+    rng = np.random.default_rng(3)
+    uv = {v: u + rng.normal(0.0, 0.2, u.shape) for v, u in clean.items()}
+    p2b, p4 = DEFAULT_MARKERS.index("P2b"), DEFAULT_MARKERS.index("P4")
+    tooth = uv["left"][:, p2b].copy()
+    uv["left"][:, p2b] = np.nan
+    flags["left"][:, p2b] = MISSING
+    lost = uv["left"][:, p4].copy()
+    uv["left"][20:40, p4] = np.nan
+    flags["left"][20:40, p4] = MISSING
+    dets = {"left": [np.delete(uv["left"][f], p2b, axis=0) for f in range(len(world))],
+            "right": [uv["right"][f] for f in range(len(world))]}
+    for f in range(20, 40):
+        dets["left"][f] = np.vstack([dets["left"][f], lost[f]])
+    for f in range(30, 38):
+        dets["left"][f] = np.vstack([dets["left"][f], tooth[f]])
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["left"][30:38, p2b], tooth[30:38])
+    assert (check.flags["left"][30:38, p2b] & DOUBTFUL).all()
+    assert np.allclose(check.uv["left"][:, p4], lost)
+    assert not (check.flags["left"][:, p4] & DOUBTFUL).any()

@@ -11,6 +11,9 @@ and against what a face can do (:func:`check_stereo`):
   running median by more than ``jump_mm``, moves faster than ``max_speed_mm_s``, leaves its
   region (farther than ``region_mm`` from its median position over the session), or a lower
   lip P3 above the upper lip P1, is doubtful;
+- where the two views disagree and one view's position agrees with another marker's in
+  the other view (near where that marker is), that view took the other marker's dot (a
+  swap): it is blamed, not the other;
 - what the residual cannot see (a wrong dot on the epipolar line agrees with the other
   view): a helmet point farther than ``rigid_px`` from where the head pose puts it, a face
   marker on a helmet point's dot, a face marker off its position predicted from the other
@@ -22,8 +25,9 @@ and against what a face can do (:func:`check_stereo`):
 - a doubtful or missing position in one view is looked for again (with the frame's
   detections): the marker's 3D position predicted from its neighbouring good frames is
   moved onto the other view's ray and projected into this view; a detection within
-  ``refind_px`` of that projection whose triangulation with the other view has a residual
-  under ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
+  ``refind_px`` of that projection (``reclaim_px`` for a dot another marker holds
+  doubtfully) whose triangulation with the other view has a residual under
+  ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
   a marker doubtful in that view which holds the dot gives it back (it took another
   marker's dot: a swap) and is missing there;
 - a position one view filled over a gap (a 2D spline) where the other view measured the
@@ -81,6 +85,15 @@ class StereoCheckSettings:
         Frames of the running medians (odd).
     refind_px : float
         Largest distance of a detection from the projected 3D prediction to be taken.
+    swap_mm : float
+        Where a marker's two views disagree, a view whose position agrees with another
+        marker's position in the other view (within `max_residual_px`, the point within
+        `swap_mm` of that marker's position interpolated from its consistent frames, else
+        its median) holds that marker's dot: it is blamed (not the other view).
+    reclaim_px : float
+        The same for a dot another marker holds doubtfully in that view (it took this
+        marker's dot: a swap, which the other view's ray shows): at 25-30 frames/s a lip
+        moves farther between the good frames the prediction interpolates.
     max_predict_gap : int
         A 3D prediction interpolates good frames at most this many frames apart.
     rigid_px : float
@@ -107,6 +120,9 @@ class StereoCheckSettings:
         see P2b were a tooth or a glint, alone or in runs of 1-11 frames with residuals
         4-20 times the typical; the right ones were within 2 frames of the track, or in
         runs of 16-116 frames (P4 lost by the 2D tracker) at 1.3-1.5 times the typical.
+        A view whose own track held the marker in fewer than `confirm_run` frames confirms
+        none of its re-finds (scene 127's left view, which never sees P2b, took a tooth for
+        it in runs of 3-6 frames at 0.04-0.55 px).
     """
 
     max_residual_px: float = setting(2.0, above=0, unit="px", label="largest stereo residual")
@@ -115,6 +131,10 @@ class StereoCheckSettings:
     region_mm: float = setting(25.0, above=0, unit="mm", label="face marker region radius")
     window: int = setting(7, low=3, unit="frames", label="running median window")
     refind_px: float = setting(6.0, above=0, unit="px", label="re-find radius")
+    reclaim_px: float = setting(15.0, above=0, unit="px",
+                                label="re-find radius on another marker's doubtful dot")
+    swap_mm: float = setting(12.0, above=0, unit="mm",
+                             label="swap: distance from the other marker's expected position")
     max_predict_gap: int = setting(25, low=1, unit="frames", label="longest 3D prediction gap")
     rigid_px: float = setting(3.0, above=0, unit="px",
                               label="largest helmet point distance from the head pose")
@@ -159,7 +179,8 @@ class StereoCheck:
         :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
         the view's own track, see ``confirm_frames``; ``filled_from_other_view``: fills
         moved to the other view's ray, not a failure; ``given_back``: doubtful positions
-        on a dot a re-find gave to the marker whose dot it is, now missing).
+        on a dot a re-find gave to the marker whose dot it is, now missing; ``swapped``:
+        positions of one view that are another marker's in the other view).
     """
 
     uv: dict
@@ -191,21 +212,14 @@ def reproject_residuals(group: CameraGroup, obs: np.ndarray) -> tuple[np.ndarray
     return tri.points.reshape(shape + (3,)), tri.residual_px.reshape(shape)
 
 
-def _blame(uv: np.ndarray, window: int, fill: np.ndarray | None = None) -> np.ndarray:
-    """``(n_frames, n_markers)`` distance (px) of each position from its running median
-    (missing positions taken at `fill` ``(n_markers, 2)``, default their median over `uv`)."""
+def _blame(uv: np.ndarray, window: int) -> np.ndarray:
+    """``(n_frames, n_markers)`` distance (px) of each position from its running median."""
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        at = np.nanmedian(uv, axis=0, keepdims=True) if fill is None else fill[None]
-        filled = np.where(np.isfinite(uv), uv, at)
+        filled = np.where(np.isfinite(uv), uv, np.nanmedian(uv, axis=0, keepdims=True))
     filled = np.nan_to_num(filled)
     med = median_filter(filled, size=(window, 1, 1), mode="nearest")
     return np.linalg.norm(uv - med, axis=-1)
-
-
-def _count(hit: np.ndarray, lo: int, hi: int) -> int:
-    """True values of `hit` (frames first) in frames ``lo..hi-1``."""
-    return int(hit[lo:hi].sum())
 
 
 def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
@@ -297,16 +311,14 @@ MIRRORS = (("P2", "P2b"),)
 def _single_view_points(head: np.ndarray, obs: np.ndarray, observed: np.ndarray,
                         group: CameraGroup, R: np.ndarray, t: np.ndarray,
                         markers: list[str], s: StereoCheckSettings,
-                        exclude: np.ndarray | None = None,
-                        centre: np.ndarray | None = None) -> np.ndarray:
+                        exclude: np.ndarray | None = None) -> np.ndarray:
     """`head` with the markers one view alone saw placed on that view's ray, at the point
     nearest where the marker should be (its 3D prediction from the frames around, else its
     median head-frame position, else its mirror's), so that the face checks see them too.
-    Positions `exclude` (already doubtful) predict nothing. `centre` ``(m, 3)``: the median
-    head-frame positions, default `head`'s."""
+    Positions `exclude` (already doubtful) predict nothing."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        centre = np.nanmedian(head, axis=0) if centre is None else centre.copy()   # (m, 3)
+        centre = np.nanmedian(head, axis=0)                        # (m, 3)
     for a, b in MIRRORS:
         if a in markers and b in markers:
             ia, ib = markers.index(a), markers.index(b)
@@ -361,6 +373,38 @@ def _closest_on_ray(camera, uv: np.ndarray, target: np.ndarray) -> np.ndarray:
     c = camera.center
     s = np.einsum("ij,ij->i", target - c, d)
     return c + s[:, None] * d
+
+
+def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.ndarray,
+                            disagree: np.ndarray, expected: np.ndarray, limit_px: float,
+                            gate_mm: float) -> np.ndarray:
+    """``(n_views, n_frames, n_markers)``: of the markers whose two views disagree, the
+    positions of a view that agree with another marker's position in the other view (stereo
+    residual at most `limit_px`, the triangulated point within `gate_mm` of where that marker
+    is `expected`, world ``(n_frames, n_markers, 3)``): that view's dot is the other marker's
+    (a swap, or a dot two markers share)."""
+    n_views, n, m = observed.shape
+    out = np.zeros((n_views, n, m), bool)
+    fr, mk = np.nonzero(disagree)
+    if fr.size == 0:
+        return out
+    for k in range(n_views):
+        o = 1 - k
+        hit = np.zeros(fr.size, bool)
+        for h in range(m):
+            ok = observed[o, fr, h] & (mk != h) & np.isfinite(expected[fr, h, 0])
+            if not ok.any():
+                continue
+            i = np.flatnonzero(ok)
+            pair = np.empty((2, i.size, 2))
+            pair[k] = obs[k, fr[i], mk[i]]
+            pair[o] = obs[o, fr[i], h]
+            w, r = reproject_residuals(group, pair)
+            with np.errstate(invalid="ignore"):
+                hit[i] |= (r <= limit_px) & \
+                    (np.linalg.norm(w - expected[fr[i], h], axis=-1) <= gate_mm)
+        out[k, fr, mk] = hit
+    return out
 
 
 def _robust_poses(model: np.ndarray, observed: np.ndarray, *, rounds: int = 2,
@@ -427,22 +471,10 @@ def _px_per_mm(camera, world: np.ndarray) -> np.ndarray:
     return float(camera.K[0, 0]) / depth
 
 
-def _face_model(hf: np.ndarray, names: list[str]):
-    """The face relations (:func:`~analysis.capture.face_relations.fit_face_relations`)
-    learnt from head-frame face positions `hf` ``(n_frames, n_face, 3)`` named `names`."""
-    from analysis.capture.face_relations import fit_face_relations
-
-    mirrors = tuple((names.index(a), names.index(b)) for a, b in MIRRORS
-                    if a in names and b in names)
-    return fit_face_relations(hf, np.isfinite(hf[..., 0]), mirrors=mirrors)
-
-
-def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, observed, s,
-                         rel=None):
+def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, observed, s):
     """Per view, face positions (observed or filled) farther from the projection of their
-    prediction from the other face markers than the model allows, and that distance (px).
-    `rel`: the face relations (default: learnt from `head`, :func:`_face_model`)."""
-    from analysis.capture.face_relations import face_outliers
+    prediction from the other face markers than the model allows, and that distance (px)."""
+    from analysis.capture.face_relations import face_outliers, fit_face_relations
 
     hf = head[:, face]
     usable = np.isfinite(hf[..., 0])
@@ -450,8 +482,10 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, obser
     hit = np.zeros((n_views,) + usable.shape, bool)
     ratio = np.full((n_views,) + usable.shape, np.nan)
     dist = np.full((n_views,) + usable.shape, np.nan)
-    if rel is None:
-        rel = _face_model(hf, [markers[j] for j in face])
+    names = [markers[j] for j in face]
+    mirrors = tuple((names.index(a), names.index(b)) for a, b in MIRRORS
+                    if a in names and b in names)
+    rel = fit_face_relations(hf, usable, mirrors=mirrors)
     if not rel.models:
         return hit, dist
     _, pred, limit = face_outliers(rel, hf, usable, factor=s.face_factor,
@@ -498,8 +532,7 @@ def _fill_from_the_other_view(group: CameraGroup, uv: dict, flags: dict, obs: np
 def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                  group: CameraGroup, markers: Sequence[str], helmet: Mapping[str, Sequence[float]],
                  *, fps: float, dets: Mapping[str, Sequence[np.ndarray]] | None = None,
-                 settings: StereoCheckSettings | None = None,
-                 _block=None) -> StereoCheck:
+                 settings: StereoCheckSettings | None = None) -> StereoCheck:
     """Check two views' tracks against each other and a face's geometry; re-link, re-find, flag.
 
     Parameters
@@ -530,10 +563,6 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     views = group.names
     markers = list(markers)
     n = min(uv[v].shape[0] for v in views)
-    # _block (analysis.capture.stereo_blocks): these frames are a block of a longer
-    # recording, its statistics over the whole given, counted in its core frames only
-    g = _block
-    lo_c, hi_c = (0, n) if g is None else g.core
     out_uv = {v: np.array(uv[v][:n], dtype=float) for v in views}
     out_fl = {v: np.array(flags[v][:n], dtype=np.uint8) for v in views}
     m = len(markers)
@@ -550,15 +579,15 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
     reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
                              "lips_crossed", "excursion", "brief", "bent_fill",
-                             "next_to_doubtful", "unconfirmed", "filled_from_other_view"), 0)
+                             "next_to_doubtful", "unconfirmed", "filled_from_other_view",
+                             "swapped"), 0)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
-    reasons["residual"] = _count(disagree, lo_c, hi_c)
+    reasons["residual"] = int(disagree.sum())
     # how far each view's position is from where it should be: its own running median,
     # or better the projection of the 3D prediction from the consistent frames around
-    dev = np.stack([_blame(np.where(observed[k, ..., None], out_uv[v], np.nan), s.window,
-                           None if g is None else g.blame_fill[k])
+    dev = np.stack([_blame(np.where(observed[k, ..., None], out_uv[v], np.nan), s.window)
                     for k, v in enumerate(views)])
     head = np.full((n, m, 3), np.nan)
     R = np.full((n, 3, 3), np.nan)
@@ -568,8 +597,6 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         ok_world = np.where((res <= s.max_residual_px)[..., None], world, np.nan)
         R, t = _robust_poses(model, ok_world[:, refs])
         head = to_head_frame(np.where(disagree[..., None], np.nan, world), R, t)
-        if g is not None and g.stop == "heads":
-            return head[lo_c:hi_c]
         consistent = np.isfinite(head[..., 0])
         pred = to_world_frame(_interpolate(head, consistent, s.max_predict_gap), R, t)
         proj = group.project(pred)
@@ -577,21 +604,20 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         dev = np.where(np.isfinite(pdev), pdev, dev)
         # the helmet is rigid: each view's reference points where the pose puts them
         rigid = _rigid_failures(group, obs[:, :, refs], R, t, model, s.rigid_px)
-        reasons["rigid"] = _count(rigid.any(axis=0), lo_c, hi_c)
+        reasons["rigid"] = int(rigid.any(axis=0).sum())
         for k in range(len(views)):
             bad[k][:, refs] |= rigid[k]
         # a face marker on a helmet point's dot took the wrong dot
         near = _helmet_dot_distance(group, obs[:, :, face], R, t, model)
         lone = (disagree | ~observed.all(axis=0))[:, face]
         on = (near < s.helmet_dot_px) | ((near < s.rigid_px) & lone[None])
-        reasons["on_helmet_dot"] = _count(on.any(axis=0), lo_c, hi_c)
+        reasons["on_helmet_dot"] = int(on.any(axis=0).sum())
         bad[:, :, face] |= on
         # the face: each marker where the others put it
         if len(face) >= 2:
             hit, fdev = _face_model_failures(group, obs, out_uv, out_fl, head, R, t, face,
-                                             markers, observed, s,
-                                             rel=None if g is None else g.rel)
-            reasons["face_model"] = _count(hit.any(axis=0), lo_c, hi_c)
+                                             markers, observed, s)
+            reasons["face_model"] = int(hit.any(axis=0).sum())
             bad[:, :, face] |= hit
             dev[:, :, face] = np.where(np.isfinite(fdev), fdev, dev[:, :, face])
     dev = np.nan_to_num(dev)
@@ -603,20 +629,30 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     sure = bad & ~bad[::-1]                     # wrong by another check, the other view not
     blame = np.where(disagree[None] & sure.any(axis=0)[None], sure, blame)
     bad |= blame
+    # ... unless one view's position is another marker's in the other view: a swap there
+    if np.isfinite(R[:, 0, 0]).any():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            centre = np.nanmedian(head, axis=0)
+        expected = _interpolate(head, np.isfinite(head[..., 0]), s.max_predict_gap)
+        expected = to_world_frame(np.where(np.isfinite(expected), expected, centre[None]), R, t)
+        swapped = _on_another_markers_dot(group, obs, observed, disagree, expected,
+                                          s.max_residual_px, s.swap_mm)
+        one_sided = swapped & ~swapped[::-1]
+        bad[::-1] &= ~one_sided
+        bad |= swapped
+        reasons["swapped"] = int(swapped.any(axis=0).sum())
 
     # 2. the face in the head frame
     if face and np.isfinite(R[:, 0, 0]).any():
         head = _single_view_points(head, obs, observed, group, R, t, markers, s,
-                                   exclude=bad.any(axis=0),
-                                   centre=None if g is None else g.centre_heads)
+                                   exclude=bad.any(axis=0))
     if face and np.isfinite(head).any():
         hf = head[:, face]
-        if g is not None and g.stop == "face":
-            return hf[lo_c:hi_c]
         seen = np.isfinite(hf[..., 0])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            centre = np.nanmedian(hf, axis=0, keepdims=True) if g is None else g.centre_face
+            centre = np.nanmedian(hf, axis=0, keepdims=True)
         region = np.linalg.norm(hf - centre, axis=-1) > s.region_mm
         jump = _jumps(hf, fps, s)
         step = np.linalg.norm(np.diff(hf, axis=0), axis=-1) * fps
@@ -632,12 +668,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         for name, hit in (("jump", jump), ("speed", fast), ("region", region),
                           ("lips_crossed", crossed)):
             hit &= seen
-            reasons[name] = _count(hit, lo_c, hi_c)
+            reasons[name] = int(hit.sum())
             for k in range(len(views)):
                 bad[k][:, face] |= hit & (dev[k][:, face] >= 0.5 * dev[1 - k][:, face])
 
-    if g is not None and g.stop == "face":
-        return None
     # 3. look again where a view is bad or missing but the other saw the marker well
     refound = dict.fromkeys(views, 0)
     relinked = dict.fromkeys(views, 0)
@@ -666,7 +700,15 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 if d.size == 0:
                     continue
                 dist = np.linalg.norm(d - guess[i], axis=1)
-                near = np.flatnonzero(dist <= s.refind_px)
+                cand = dist <= s.refind_px
+                # a dot another marker holds doubtfully may be this one's (a swap) farther
+                # from the prediction: the other view's ray decides below
+                held = bad[k, f] & observed[k, f] & ~manual[k, f] & ~took[k, f]
+                held[j] = False
+                if held.any():
+                    on_held = np.linalg.norm(d[:, None] - obs[k, f, held][None], axis=2) < 0.5
+                    cand |= on_held.any(axis=1) & (dist <= s.reclaim_px)
+                near = np.flatnonzero(cand)
                 if near.size == 0:
                     continue
                 pair = np.empty((2, near.size, 2))
@@ -689,7 +731,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     obs[k, f, h] = np.nan
                     observed[k, f, h] = False
                     bad[k, f, h] = False
-                    given_back[v] += int(lo_c <= f < hi_c)
+                    given_back[v] += 1
                 was = bool(observed[k, f, j])
                 out_uv[v][f, j] = d[near[best]]
                 out_fl[v][f, j] = out_fl[v][f, j] & np.uint8(~(MISSING | FILLED | DOUBTFUL) & 0xFF)
@@ -698,19 +740,21 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 obs[k, f, j] = d[near[best]]
                 observed[k, f, j] = True
                 if was:
-                    relinked[v] += int(lo_c <= f < hi_c)
+                    relinked[v] += 1
                 else:
-                    refound[v] += int(lo_c <= f < hi_c)
+                    refound[v] += 1
         world, res = reproject_residuals(group, obs)
     reasons["given_back"] = sum(given_back.values())
-    if g is not None and g.stop == "typical":
-        return res[lo_c:hi_c, face][(observed.all(axis=0) & ~bad.any(axis=0))[lo_c:hi_c, face]]
     if took.any():
-        typical = g.typical if g is not None else \
-            res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]] if face else res[:0]
         unconfirmed = _unconfirmed(took & _far_from_own(own, fps, s.confirm_frames), res,
-                                   typical, fps, s)
-        reasons["unconfirmed"] = _count(unconfirmed.any(axis=0), lo_c, hi_c)
+                                   res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]]
+                                   if face else res[:0], fps, s)
+        # a view whose own track never held the marker (it cannot see it from there: a
+        # mouth corner turned away) confirms no re-find of it, however long the run (in
+        # a block of a long recording: the block's frames)
+        shortest = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
+        unconfirmed |= took & (own.sum(axis=1) < shortest)[:, None, :]
+        reasons["unconfirmed"] = int(unconfirmed.any(axis=0).sum())
         bad |= unconfirmed
 
     # a fill guessed across a curving movement (judged on the 2D spline: the 3D prediction
@@ -722,32 +766,31 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     if pred_world is not None:
         refilled = _fill_from_the_other_view(group, out_uv, out_fl, obs, observed & ~bad,
                                              manual, pred_world)
-        reasons["filled_from_other_view"] = _count(refilled.any(axis=0), lo_c, hi_c)
+        reasons["filled_from_other_view"] = int(refilled.any(axis=0).sum())
     # a filled position (interpolated) the other view contradicts
     if filled.any():
         both = np.stack([np.where((observed[k] | filled[k])[..., None], out_uv[v], np.nan)
                          for k, v in enumerate(views)])
         _, res_all = reproject_residuals(group, both)
         bad |= filled & (res_all > s.max_residual_px)[None]
-        reasons["residual"] += _count(filled.any(axis=0) & (res_all > s.max_residual_px),
-                                      lo_c, hi_c)
+        reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
     # a track that steps away from its path and back (what one view alone can show)
     exc = np.stack([excursions(out_uv[v], observed[k]) for k, v in enumerate(views)])
-    reasons["excursion"] = _count((exc & ~bad).any(axis=0), lo_c, hi_c)
+    reasons["excursion"] = int((exc & ~bad).any(axis=0).sum())
     bad |= exc
     # a marker that flickers: a brief sighting between gaps, or an ambiguous match on its
     # return from a gap, cannot be confirmed
     brief = np.stack([brief_sightings(observed[k]) | sparse_sightings(observed[k]) |
                       uncertain_returns(observed[k], (out_fl[v] & UNCERTAIN) != 0)
                       for k, v in enumerate(views)])
-    reasons["brief"] = _count((brief & ~bad).any(axis=0), lo_c, hi_c)
+    reasons["brief"] = int((brief & ~bad).any(axis=0).sum())
     bad |= brief
     # a fill guessed across a curving movement, or interpolated from a doubtful position
-    reasons["bent_fill"] = _count((bent & ~bad).any(axis=0), lo_c, hi_c)
+    reasons["bent_fill"] = int((bent & ~bad).any(axis=0).sum())
     bad |= bent
     nxt = np.stack([fills_from_doubtful(filled[k], bad[k] & observed[k])
                     for k in range(len(views))])
-    reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)
+    reasons["next_to_doubtful"] = int((nxt & ~bad).any(axis=0).sum())
     bad |= nxt
     bad &= ~manual
     for k, v in enumerate(views):

@@ -212,14 +212,21 @@ def reproject_residuals(group: CameraGroup, obs: np.ndarray) -> tuple[np.ndarray
     return tri.points.reshape(shape + (3,)), tri.residual_px.reshape(shape)
 
 
-def _blame(uv: np.ndarray, window: int) -> np.ndarray:
-    """``(n_frames, n_markers)`` distance (px) of each position from its running median."""
+def _blame(uv: np.ndarray, window: int, fill: np.ndarray | None = None) -> np.ndarray:
+    """``(n_frames, n_markers)`` distance (px) of each position from its running median
+    (missing positions taken at `fill` ``(n_markers, 2)``, default their median over `uv`)."""
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        filled = np.where(np.isfinite(uv), uv, np.nanmedian(uv, axis=0, keepdims=True))
+        at = np.nanmedian(uv, axis=0, keepdims=True) if fill is None else fill[None]
+        filled = np.where(np.isfinite(uv), uv, at)
     filled = np.nan_to_num(filled)
     med = median_filter(filled, size=(window, 1, 1), mode="nearest")
     return np.linalg.norm(uv - med, axis=-1)
+
+
+def _count(hit: np.ndarray, lo: int, hi: int) -> int:
+    """True values of `hit` (frames first) in frames ``lo..hi-1``."""
+    return int(hit[lo:hi].sum())
 
 
 def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
@@ -311,14 +318,16 @@ MIRRORS = (("P2", "P2b"),)
 def _single_view_points(head: np.ndarray, obs: np.ndarray, observed: np.ndarray,
                         group: CameraGroup, R: np.ndarray, t: np.ndarray,
                         markers: list[str], s: StereoCheckSettings,
-                        exclude: np.ndarray | None = None) -> np.ndarray:
+                        exclude: np.ndarray | None = None,
+                        centre: np.ndarray | None = None) -> np.ndarray:
     """`head` with the markers one view alone saw placed on that view's ray, at the point
     nearest where the marker should be (its 3D prediction from the frames around, else its
     median head-frame position, else its mirror's), so that the face checks see them too.
-    Positions `exclude` (already doubtful) predict nothing."""
+    Positions `exclude` (already doubtful) predict nothing. `centre` ``(m, 3)``: the median
+    head-frame positions, default `head`'s."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        centre = np.nanmedian(head, axis=0)                        # (m, 3)
+        centre = np.nanmedian(head, axis=0) if centre is None else centre.copy()   # (m, 3)
     for a, b in MIRRORS:
         if a in markers and b in markers:
             ia, ib = markers.index(a), markers.index(b)
@@ -471,10 +480,22 @@ def _px_per_mm(camera, world: np.ndarray) -> np.ndarray:
     return float(camera.K[0, 0]) / depth
 
 
-def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, observed, s):
+def _face_model(hf: np.ndarray, names: list[str]):
+    """The face relations (:func:`~analysis.capture.face_relations.fit_face_relations`)
+    learnt from head-frame face positions `hf` ``(n_frames, n_face, 3)`` named `names`."""
+    from analysis.capture.face_relations import fit_face_relations
+
+    mirrors = tuple((names.index(a), names.index(b)) for a, b in MIRRORS
+                    if a in names and b in names)
+    return fit_face_relations(hf, np.isfinite(hf[..., 0]), mirrors=mirrors)
+
+
+def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, observed, s,
+                         rel=None):
     """Per view, face positions (observed or filled) farther from the projection of their
-    prediction from the other face markers than the model allows, and that distance (px)."""
-    from analysis.capture.face_relations import face_outliers, fit_face_relations
+    prediction from the other face markers than the model allows, and that distance (px).
+    `rel`: the face relations (default: learnt from `head`, :func:`_face_model`)."""
+    from analysis.capture.face_relations import face_outliers
 
     hf = head[:, face]
     usable = np.isfinite(hf[..., 0])
@@ -482,10 +503,8 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, obser
     hit = np.zeros((n_views,) + usable.shape, bool)
     ratio = np.full((n_views,) + usable.shape, np.nan)
     dist = np.full((n_views,) + usable.shape, np.nan)
-    names = [markers[j] for j in face]
-    mirrors = tuple((names.index(a), names.index(b)) for a, b in MIRRORS
-                    if a in names and b in names)
-    rel = fit_face_relations(hf, usable, mirrors=mirrors)
+    if rel is None:
+        rel = _face_model(hf, [markers[j] for j in face])
     if not rel.models:
         return hit, dist
     _, pred, limit = face_outliers(rel, hf, usable, factor=s.face_factor,
@@ -532,7 +551,8 @@ def _fill_from_the_other_view(group: CameraGroup, uv: dict, flags: dict, obs: np
 def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                  group: CameraGroup, markers: Sequence[str], helmet: Mapping[str, Sequence[float]],
                  *, fps: float, dets: Mapping[str, Sequence[np.ndarray]] | None = None,
-                 settings: StereoCheckSettings | None = None) -> StereoCheck:
+                 settings: StereoCheckSettings | None = None,
+                 _block=None) -> StereoCheck:
     """Check two views' tracks against each other and a face's geometry; re-link, re-find, flag.
 
     Parameters
@@ -563,6 +583,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     views = group.names
     markers = list(markers)
     n = min(uv[v].shape[0] for v in views)
+    # _block (analysis.capture.stereo_blocks): these frames are a block of a longer
+    # recording, its statistics over the whole given, counted in its core frames only
+    g = _block
+    lo_c, hi_c = (0, n) if g is None else g.core
     out_uv = {v: np.array(uv[v][:n], dtype=float) for v in views}
     out_fl = {v: np.array(flags[v][:n], dtype=np.uint8) for v in views}
     m = len(markers)
@@ -584,10 +608,11 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
-    reasons["residual"] = int(disagree.sum())
+    reasons["residual"] = _count(disagree, lo_c, hi_c)
     # how far each view's position is from where it should be: its own running median,
     # or better the projection of the 3D prediction from the consistent frames around
-    dev = np.stack([_blame(np.where(observed[k, ..., None], out_uv[v], np.nan), s.window)
+    dev = np.stack([_blame(np.where(observed[k, ..., None], out_uv[v], np.nan), s.window,
+                           None if g is None else g.blame_fill[k])
                     for k, v in enumerate(views)])
     head = np.full((n, m, 3), np.nan)
     R = np.full((n, 3, 3), np.nan)
@@ -597,6 +622,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         ok_world = np.where((res <= s.max_residual_px)[..., None], world, np.nan)
         R, t = _robust_poses(model, ok_world[:, refs])
         head = to_head_frame(np.where(disagree[..., None], np.nan, world), R, t)
+        if g is not None and g.stop == "heads":
+            return head[lo_c:hi_c]
         consistent = np.isfinite(head[..., 0])
         pred = to_world_frame(_interpolate(head, consistent, s.max_predict_gap), R, t)
         proj = group.project(pred)
@@ -604,20 +631,21 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         dev = np.where(np.isfinite(pdev), pdev, dev)
         # the helmet is rigid: each view's reference points where the pose puts them
         rigid = _rigid_failures(group, obs[:, :, refs], R, t, model, s.rigid_px)
-        reasons["rigid"] = int(rigid.any(axis=0).sum())
+        reasons["rigid"] = _count(rigid.any(axis=0), lo_c, hi_c)
         for k in range(len(views)):
             bad[k][:, refs] |= rigid[k]
         # a face marker on a helmet point's dot took the wrong dot
         near = _helmet_dot_distance(group, obs[:, :, face], R, t, model)
         lone = (disagree | ~observed.all(axis=0))[:, face]
         on = (near < s.helmet_dot_px) | ((near < s.rigid_px) & lone[None])
-        reasons["on_helmet_dot"] = int(on.any(axis=0).sum())
+        reasons["on_helmet_dot"] = _count(on.any(axis=0), lo_c, hi_c)
         bad[:, :, face] |= on
         # the face: each marker where the others put it
         if len(face) >= 2:
             hit, fdev = _face_model_failures(group, obs, out_uv, out_fl, head, R, t, face,
-                                             markers, observed, s)
-            reasons["face_model"] = int(hit.any(axis=0).sum())
+                                             markers, observed, s,
+                                             rel=None if g is None else g.rel)
+            reasons["face_model"] = _count(hit.any(axis=0), lo_c, hi_c)
             bad[:, :, face] |= hit
             dev[:, :, face] = np.where(np.isfinite(fdev), fdev, dev[:, :, face])
     dev = np.nan_to_num(dev)
@@ -633,7 +661,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     if np.isfinite(R[:, 0, 0]).any():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            centre = np.nanmedian(head, axis=0)
+            centre = np.nanmedian(head, axis=0) if g is None else g.centre_heads
         expected = _interpolate(head, np.isfinite(head[..., 0]), s.max_predict_gap)
         expected = to_world_frame(np.where(np.isfinite(expected), expected, centre[None]), R, t)
         swapped = _on_another_markers_dot(group, obs, observed, disagree, expected,
@@ -641,18 +669,21 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         one_sided = swapped & ~swapped[::-1]
         bad[::-1] &= ~one_sided
         bad |= swapped
-        reasons["swapped"] = int(swapped.any(axis=0).sum())
+        reasons["swapped"] = _count(swapped.any(axis=0), lo_c, hi_c)
 
     # 2. the face in the head frame
     if face and np.isfinite(R[:, 0, 0]).any():
         head = _single_view_points(head, obs, observed, group, R, t, markers, s,
-                                   exclude=bad.any(axis=0))
+                                   exclude=bad.any(axis=0),
+                                   centre=None if g is None else g.centre_heads)
     if face and np.isfinite(head).any():
         hf = head[:, face]
+        if g is not None and g.stop == "face":
+            return hf[lo_c:hi_c]
         seen = np.isfinite(hf[..., 0])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            centre = np.nanmedian(hf, axis=0, keepdims=True)
+            centre = np.nanmedian(hf, axis=0, keepdims=True) if g is None else g.centre_face
         region = np.linalg.norm(hf - centre, axis=-1) > s.region_mm
         jump = _jumps(hf, fps, s)
         step = np.linalg.norm(np.diff(hf, axis=0), axis=-1) * fps
@@ -668,10 +699,12 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         for name, hit in (("jump", jump), ("speed", fast), ("region", region),
                           ("lips_crossed", crossed)):
             hit &= seen
-            reasons[name] = int(hit.sum())
+            reasons[name] = _count(hit, lo_c, hi_c)
             for k in range(len(views)):
                 bad[k][:, face] |= hit & (dev[k][:, face] >= 0.5 * dev[1 - k][:, face])
 
+    if g is not None and g.stop == "face":
+        return None
     # 3. look again where a view is bad or missing but the other saw the marker well
     refound = dict.fromkeys(views, 0)
     relinked = dict.fromkeys(views, 0)
@@ -731,7 +764,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     obs[k, f, h] = np.nan
                     observed[k, f, h] = False
                     bad[k, f, h] = False
-                    given_back[v] += 1
+                    given_back[v] += int(lo_c <= f < hi_c)
                 was = bool(observed[k, f, j])
                 out_uv[v][f, j] = d[near[best]]
                 out_fl[v][f, j] = out_fl[v][f, j] & np.uint8(~(MISSING | FILLED | DOUBTFUL) & 0xFF)
@@ -740,21 +773,24 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 obs[k, f, j] = d[near[best]]
                 observed[k, f, j] = True
                 if was:
-                    relinked[v] += 1
+                    relinked[v] += int(lo_c <= f < hi_c)
                 else:
-                    refound[v] += 1
+                    refound[v] += int(lo_c <= f < hi_c)
         world, res = reproject_residuals(group, obs)
     reasons["given_back"] = sum(given_back.values())
+    if g is not None and g.stop == "typical":
+        return res[lo_c:hi_c, face][(observed.all(axis=0) & ~bad.any(axis=0))[lo_c:hi_c, face]]
     if took.any():
+        typical = g.typical if g is not None else \
+            res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]] if face else res[:0]
         unconfirmed = _unconfirmed(took & _far_from_own(own, fps, s.confirm_frames), res,
-                                   res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]]
-                                   if face else res[:0], fps, s)
+                                   typical, fps, s)
         # a view whose own track never held the marker (it cannot see it from there: a
         # mouth corner turned away) confirms no re-find of it, however long the run (in
         # a block of a long recording: the block's frames)
         shortest = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
         unconfirmed |= took & (own.sum(axis=1) < shortest)[:, None, :]
-        reasons["unconfirmed"] = int(unconfirmed.any(axis=0).sum())
+        reasons["unconfirmed"] = _count(unconfirmed.any(axis=0), lo_c, hi_c)
         bad |= unconfirmed
 
     # a fill guessed across a curving movement (judged on the 2D spline: the 3D prediction
@@ -766,31 +802,32 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     if pred_world is not None:
         refilled = _fill_from_the_other_view(group, out_uv, out_fl, obs, observed & ~bad,
                                              manual, pred_world)
-        reasons["filled_from_other_view"] = int(refilled.any(axis=0).sum())
+        reasons["filled_from_other_view"] = _count(refilled.any(axis=0), lo_c, hi_c)
     # a filled position (interpolated) the other view contradicts
     if filled.any():
         both = np.stack([np.where((observed[k] | filled[k])[..., None], out_uv[v], np.nan)
                          for k, v in enumerate(views)])
         _, res_all = reproject_residuals(group, both)
         bad |= filled & (res_all > s.max_residual_px)[None]
-        reasons["residual"] += int((filled.any(axis=0) & (res_all > s.max_residual_px)).sum())
+        reasons["residual"] += _count(filled.any(axis=0) & (res_all > s.max_residual_px),
+                                      lo_c, hi_c)
     # a track that steps away from its path and back (what one view alone can show)
     exc = np.stack([excursions(out_uv[v], observed[k]) for k, v in enumerate(views)])
-    reasons["excursion"] = int((exc & ~bad).any(axis=0).sum())
+    reasons["excursion"] = _count((exc & ~bad).any(axis=0), lo_c, hi_c)
     bad |= exc
     # a marker that flickers: a brief sighting between gaps, or an ambiguous match on its
     # return from a gap, cannot be confirmed
     brief = np.stack([brief_sightings(observed[k]) | sparse_sightings(observed[k]) |
                       uncertain_returns(observed[k], (out_fl[v] & UNCERTAIN) != 0)
                       for k, v in enumerate(views)])
-    reasons["brief"] = int((brief & ~bad).any(axis=0).sum())
+    reasons["brief"] = _count((brief & ~bad).any(axis=0), lo_c, hi_c)
     bad |= brief
     # a fill guessed across a curving movement, or interpolated from a doubtful position
-    reasons["bent_fill"] = int((bent & ~bad).any(axis=0).sum())
+    reasons["bent_fill"] = _count((bent & ~bad).any(axis=0), lo_c, hi_c)
     bad |= bent
     nxt = np.stack([fills_from_doubtful(filled[k], bad[k] & observed[k])
                     for k in range(len(views))])
-    reasons["next_to_doubtful"] = int((nxt & ~bad).any(axis=0).sum())
+    reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)
     bad |= nxt
     bad &= ~manual
     for k, v in enumerate(views):

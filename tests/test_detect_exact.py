@@ -1,9 +1,10 @@
 """The faster centroid refinement gives the previous one's results to the last bit.
 
-``_reference_refine`` is the previous implementation (float32 patches gathered by fancy
+``_reference_refine`` is the array implementation (float32 patches gathered by fancy
 indexing, each dot's ring median by a full sort), kept here as the known answer; the
-detector now gathers the patches as grey levels by linear takes and takes the ring
-medians by one sort of ``dot * 256 + level`` keys.
+detector now refines in a compiled loop over the dots and their pixels
+(``analysis.capture._detect_kernels.refine_pass``, numba), and gives the same results to
+the last bit.
 """
 
 from __future__ import annotations

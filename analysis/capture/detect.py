@@ -786,28 +786,6 @@ def _flat(image: np.ndarray) -> tuple[np.ndarray, int]:
     return np.lib.stride_tricks.as_strided(image, (n,), (image.itemsize,)), step
 
 
-def _patches(flats: list[tuple[np.ndarray, int]], which: np.ndarray, rows: np.ndarray,
-             cols: np.ndarray, dtype=np.float32) -> np.ndarray:
-    """Patches ``images[which[i]][rows[i]][:, cols[i]]``: (n, p, p) from (n, p) indices, as
-    `dtype` (None: the images'), the images given as their :func:`_flat` views."""
-    n, p, q = rows.shape[0], rows.shape[1], cols.shape[1]
-    out = np.empty((n, p, q), flats[0][0].dtype if len(flats) == 1 else
-                   np.result_type(*{f.dtype for f, _ in flats}))
-    if n:
-        if len(flats) == 1:
-            groups = [(0, slice(0, n))]
-        elif which.size > 1 and np.any(which[1:] < which[:-1]):
-            groups = [(k, np.flatnonzero(which == k)) for k in np.unique(which)]
-        else:
-            bounds = np.searchsorted(which, np.arange(len(flats) + 1)).tolist()
-            groups = [(k, slice(a, b)) for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))
-                      if b > a]
-        for k, sel in groups:
-            flat, step = flats[k]
-            out[sel] = np.take(flat, (rows[sel] * step)[:, :, None] + cols[sel][:, None, :])
-    return out if dtype is None else out.astype(dtype)
-
-
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
                      iterations: int = 3, level: float = 0.0,
                      image_index: np.ndarray | None = None, harmonics: int = 0
@@ -817,8 +795,10 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     Each dot's window is a disc of `radius` around its current centre; the
     weights are the grey levels minus the median of a ring two pixels wide
     just outside the disc (taken around the starting centre), clipped at zero.
-    The window is re-centred `iterations` times. All dots are processed at once
-    as a stack of patches.
+    The window is re-centred `iterations` times. Each pass is one compiled loop over
+    the dots and their pixels (:func:`analysis.capture._detect_kernels.refine_pass`,
+    numba), with the float32 arithmetic the array version had; the results are that
+    version's to the last bit on the tests' frames (``tests/test_detect_exact.py``).
 
     With `harmonics` > 0 the background is not one level but each pixel's own,
     ``a0 + sum_k (a_k cos k theta + b_k sin k theta)`` for k up to `harmonics`
@@ -857,6 +837,10 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     background : (n,) ndarray
         The ring median of each dot.
     """
+    from numba.typed import List as TypedList
+
+    from analysis.capture._detect_kernels import refine_pass
+
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
     n = centres.shape[0]
     if n == 0:
@@ -872,81 +856,24 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
              else np.asarray(image_index, dtype=np.int64))
     half = int(np.ceil(radius.max() + 2.5))
     levels = all(im.dtype == np.uint8 for im in image)   # grey levels: kept as uint8
-    state = dict(offs=np.arange(-half, half + 1), flats=[_flat(im) for im in image],
-                 r2=(radius[:, None, None] ** 2).astype(np.float32),
-                 ring2=((radius[:, None, None] + 2) ** 2).astype(np.float32))
+    flats = [_flat(im) for im in image]
+    r2 = (radius ** 2).astype(np.float32)
+    ring2 = ((radius + 2) ** 2).astype(np.float32)
     c = centres.copy()
-    bg = np.zeros(n, np.float32)
+    start = c.copy()
+    bg, peak, floor = (np.zeros(n, np.float32) for _ in range(3))
+    coef = np.zeros((n, 1 + 2 * int(harmonics)))
+    kind = np.uint8 if levels else np.float32
+    images = TypedList([f if f.dtype == kind else f.astype(kind) for f, _ in flats])
+    strides = np.array([step for _, step in flats], np.int64)
     for it in range(max(1, iterations)):
-        new, got = _refine_pass(which, c, state, it, h, w, level, harmonics, levels)
-        if it == 0:
-            bg = got
+        new = refine_pass(images, strides, which, half, h, w, c, start, r2, ring2, it == 0,
+                          float(level), int(harmonics), bg, peak, floor, coef)
         moved = np.abs(new - c).max()
         c = new
         if moved < 1e-3:
             break
     return c, bg
-
-
-def _refine_pass(which: np.ndarray, c: np.ndarray, g: dict, it: int, h: int, w: int,
-                 level: float, harmonics: int, levels: bool
-                 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """One re-centring of the dots at `c` in windows of ``g["offs"]`` (:func:`refine_centroids`);
-    the background is taken (into `g`) on the first. Returns the new centres and, on the
-    first pass, the ring medians."""
-    n = c.shape[0]
-    offs, r2, ring2 = g["offs"], g["r2"], g["ring2"]
-    iu = np.rint(c[:, 0]).astype(np.int64)
-    iv = np.rint(c[:, 1]).astype(np.int64)
-    cols = iu[:, None] + offs[None, :]
-    rows = iv[:, None] + offs[None, :]
-    inside = (((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :])
-    patch = _patches(g["flats"], which, np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1),
-                     dtype=None if levels else np.float32)
-    ddx = (cols - c[:, 0, None]).astype(np.float32)
-    ddy = (rows - c[:, 1, None]).astype(np.float32)
-    d2 = ddy[:, :, None] ** 2 + ddx[:, None, :] ** 2
-    inner = (d2 <= r2) & inside
-    bg = None
-    if it == 0:  # the background level is taken once, around the blob's own centre
-        ring = (d2 > r2) & (d2 <= ring2) & inside
-        median = _masked_median_levels if levels else _masked_median
-        bg = median(patch.reshape(n, -1), ring.reshape(n, -1))
-        g["floor"] = bg
-        if level > 0 or harmonics > 0:
-            if levels:
-                top = (patch * inner).reshape(n, -1).max(axis=1).astype(np.float32)
-                peak = np.where(inner.reshape(n, -1).any(axis=1), top, np.float32(-np.inf))
-            else:
-                peak = np.where(inner, patch, -np.inf).reshape(n, -1).max(axis=1)
-            g["peak"] = peak
-            g["floor"] = bg + level * np.maximum(peak - bg, 0)
-        if harmonics > 0:
-            g["start"] = c.copy()
-            basis = _ring_harmonics(ddx, ddy, d2, harmonics)
-            g["coef"] = _fit_ring(patch, ring, basis, bg)
-    if harmonics > 0:
-        # each pixel's background from its direction seen from the starting centre
-        if it > 0:
-            start = g["start"]
-            sdx = (cols - start[:, 0, None]).astype(np.float32)
-            sdy = (rows - start[:, 1, None]).astype(np.float32)
-            basis = _ring_harmonics(sdx, sdy, sdy[:, :, None] ** 2 + sdx[:, None, :] ** 2,
-                                    harmonics)
-        back = _eval_ring(g["coef"], basis)
-        span = np.maximum(g["peak"][:, None, None].astype(np.float32) - back, 1.0)
-        wgt = np.maximum((patch - back) / span - np.float32(level), 0)
-    else:
-        wgt = np.maximum(patch - g["floor"][:, None, None].astype(np.float32), 0)
-    wgt *= inner
-    per_row = wgt.sum(axis=2, dtype=np.float64)
-    per_col = wgt.sum(axis=1, dtype=np.float64)
-    total = per_row.sum(axis=1)
-    ok = total > 0
-    new = c.copy()
-    new[ok, 0] = (per_col * cols).sum(axis=1)[ok] / total[ok]
-    new[ok, 1] = (per_row * rows).sum(axis=1)[ok] / total[ok]
-    return new, bg
 
 
 def _ring_harmonics(ddx: np.ndarray, ddy: np.ndarray, d2: np.ndarray, order: int

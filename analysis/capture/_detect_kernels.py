@@ -1,0 +1,205 @@
+"""Compiled kernel (numba) of the centroid refinement of :mod:`analysis.capture.detect`;
+imported only by it.
+
+:func:`refine_pass` is one re-centring of every dot (:func:`~analysis.capture.detect.refine_centroids`)
+dot by dot, pixel by pixel, with the arithmetic of the array version: the same float32
+offsets, squared distances, ring medians, direction harmonics and weights, the sums and
+the normal equations of the ring fit in float64. Only the order of the float64 sums
+differs (numpy sums a row pairwise), so a centroid agrees to about 1e-12 px.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_OPTIONS = dict(cache=True, boundscheck=False, nogil=True)
+
+
+@njit(**_OPTIONS)
+def _median(values, k):   # pragma: no cover (compiled)
+    """Median of the first `k` of `values` (float32; 0 when k is 0), as the array version."""
+    if k == 0:
+        return np.float32(0.0)
+    s = np.sort(values[:k])
+    return (s[(k - 1) // 2] + s[k // 2]) / np.float32(2.0)
+
+
+@njit(**_OPTIONS)
+def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, level,
+                harmonics, bg, peak, floor, coef):   # pragma: no cover (compiled)
+    """One re-centring of the `n` dots at `c` (n, 2), each in the square of ``2 half + 1``
+    pixels around its rounded centre (pixels outside ``0..h-1, 0..w-1`` are left out).
+
+    Parameters
+    ----------
+    flats : list of 1-D uint8 or float32 ndarrays
+        The images' memory (:func:`~analysis.capture.detect._flat`), with their row
+        `strides` (int64); dot i is in image ``which[i]``.
+    start : (n, 2) float64 ndarray
+        Where the harmonics' directions are taken from (the first pass's centres).
+    r2, ring2 : (n,) float32 ndarray
+        Squared radii of the window and of the ring's outer edge.
+    first : bool
+        The first pass: the ring medians `bg`, peaks `peak`, floors `floor` and (with
+        `harmonics`) the ring fit `coef` (n, 1 + 2 harmonics) are taken, into the arrays
+        given.
+
+    Returns
+    -------
+    (n, 2) float64 ndarray
+        The new centres (a dot without weight keeps its centre).
+    """
+    n = c.shape[0]
+    p = q = 2 * half + 1
+    m = 1 + 2 * harmonics
+    rows = np.empty((1, p), np.int64)
+    cols = np.empty((1, q), np.int64)
+    c32 = np.zeros(max(m, 1), np.float32)
+    lev = np.float32(level)
+    new = c.copy()
+    ringv = np.empty(p * q, np.float32)
+    ddx = np.empty(q, np.float32)
+    ddy = np.empty(p, np.float32)
+    sdx = np.empty(q, np.float32)
+    sdy = np.empty(p, np.float32)
+    basis = np.empty(2 * harmonics, np.float32)
+    normal = np.empty((m, m))
+    rhs = np.empty(m)
+    per_row = np.empty(p)
+    per_col = np.empty(q)
+    one = np.float32(1.0)
+    tiny = np.float32(1e-12)
+    for i in range(n):
+        img = flats[which[i]]
+        step = strides[which[i]]
+        iu = np.int64(np.rint(c[i, 0]))
+        iv = np.int64(np.rint(c[i, 1]))
+        for a in range(q):
+            cols[0, a] = iu - half + a
+            rows[0, a] = iv - half + a
+        for a in range(q):
+            ddx[a] = np.float32(cols[0, a] - c[i, 0])
+            sdx[a] = np.float32(cols[0, a] - start[i, 0])
+        for a in range(p):
+            ddy[a] = np.float32(rows[0, a] - c[i, 1])
+            sdy[a] = np.float32(rows[0, a] - start[i, 1])
+        rr, ro = r2[i], ring2[i]
+        if first:
+            k = 0
+            top = -np.inf
+            any_inner = False
+            for y in range(p):
+                if rows[0, y] < 0 or rows[0, y] >= h:
+                    continue
+                for x in range(q):
+                    if cols[0, x] < 0 or cols[0, x] >= w:
+                        continue
+                    d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
+                    v = np.float32(img[rows[0, y] * step + cols[0, x]])
+                    if d2 <= rr:
+                        any_inner = True
+                        if v > top:
+                            top = v
+                    elif d2 <= ro:
+                        ringv[k] = v
+                        k += 1
+            b = _median(ringv, k)
+            bg[i] = b
+            pk = np.float32(top) if any_inner else np.float32(-np.inf)
+            peak[i] = pk
+            f = b
+            if level > 0 or harmonics > 0:
+                f = b + lev * max(pk - b, np.float32(0.0))
+            floor[i] = f
+            if harmonics > 0:
+                normal[:] = 0.0
+                rhs[:] = 0.0
+                for y in range(p):
+                    if rows[0, y] < 0 or rows[0, y] >= h:
+                        continue
+                    for x in range(q):
+                        if cols[0, x] < 0 or cols[0, x] >= w:
+                            continue
+                        d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
+                        if d2 <= rr or d2 > ro:
+                            continue
+                        _harmonics(ddx[x], ddy[y], d2, harmonics, basis, tiny)
+                        v = np.float32(img[rows[0, y] * step + cols[0, x]])
+                        normal[0, 0] += 1.0
+                        rhs[0] += np.float64(one * v)
+                        for s in range(2 * harmonics):
+                            normal[0, s + 1] += np.float64(one * basis[s])
+                            rhs[s + 1] += np.float64(basis[s] * v)
+                            for t in range(s, 2 * harmonics):
+                                normal[s + 1, t + 1] += np.float64(basis[s] * basis[t])
+                for s in range(m):
+                    for t in range(s):
+                        normal[s, t] = normal[t, s]
+                count = normal[0, 0]
+                if count >= 2 * m:
+                    for s in range(1, m):
+                        normal[s, s] += 1e-3 * count
+                    sol = np.linalg.solve(normal, rhs)
+                    for s in range(m):
+                        coef[i, s] = sol[s]
+                else:
+                    coef[i, 0] = b
+                    for s in range(1, m):
+                        coef[i, s] = 0.0
+        per_row[:] = 0.0
+        per_col[:] = 0.0
+        fl = floor[i]
+        pk = peak[i]
+        for s in range(m if harmonics > 0 else 0):
+            c32[s] = np.float32(coef[i, s])
+        for y in range(p):
+            if rows[0, y] < 0 or rows[0, y] >= h:
+                continue
+            for x in range(q):
+                if cols[0, x] < 0 or cols[0, x] >= w:
+                    continue
+                d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
+                if d2 > rr:
+                    continue
+                v = np.float32(img[rows[0, y] * step + cols[0, x]])
+                if harmonics > 0:
+                    e2 = sdy[y] * sdy[y] + sdx[x] * sdx[x]
+                    _harmonics(sdx[x], sdy[y], e2, harmonics, basis, tiny)
+                    back = c32[0] + c32[1] * basis[0]
+                    for s in range(1, 2 * harmonics):
+                        back += c32[s + 1] * basis[s]
+                    span = max(pk - back, one)
+                    wgt = max((v - back) / span - lev, np.float32(0.0))
+                else:
+                    wgt = max(v - fl, np.float32(0.0))
+                per_row[y] += np.float64(wgt)
+                per_col[x] += np.float64(wgt)
+        total = 0.0
+        sx = 0.0
+        sy = 0.0
+        for y in range(p):
+            total += per_row[y]
+            sy += per_row[y] * rows[0, y]
+        for x in range(q):
+            sx += per_col[x] * cols[0, x]
+        if total > 0:
+            new[i, 0] = sx / total
+            new[i, 1] = sy / total
+    return new
+
+
+@njit(inline="always", **_OPTIONS)
+def _harmonics(dx, dy, d2, order, out, tiny):   # pragma: no cover (compiled)
+    """cos k theta, sin k theta (k = 1..order) of the direction (dx, dy) into `out`, by the
+    recurrences of the array version (float32)."""
+    rho = np.sqrt(max(d2, tiny))
+    c1 = dx / rho
+    s1 = dy / rho
+    out[0] = c1
+    out[1] = s1
+    ck, sk = c1, s1
+    for k in range(1, order):
+        ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+        out[2 * k] = ck
+        out[2 * k + 1] = sk

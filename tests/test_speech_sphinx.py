@@ -114,7 +114,7 @@ def test_pieces_aligned_apart_agree_with_one_piece():
 @needs_sphinx
 def test_modes_after_the_first_pass(shared_data):
     """On a real English recording: ``"boundaries"`` gives PocketSphinx's times (measured on
-    bobby: 10 of 14 within 20 ms of the hand labels), ``"first pass"`` the speaker's models
+    bobby: 10 of 14 within 20 ms of the hand labels), ``"first-pass"`` the speaker's models
     started from them (12 of 14), ``"flag"`` the speaker's models' boundaries (13 of 14) with
     confidences no higher; a non-English voice is never given to the English model."""
     from analysis.speech.align import align
@@ -127,9 +127,9 @@ def test_modes_after_the_first_pass(shared_data):
     off = sphinx.second_pass(x, sr, first, mode="off", voice="en-us")
     assert off.aligner == LEARNED
     out = {mode: sphinx.second_pass(x, sr, first, mode=mode, voice="en-us")
-           for mode in ("boundaries", "first pass", "flag")}
+           for mode in ("boundaries", "first-pass", "flag")}
     assert out["boundaries"].aligner == sphinx.SPHINX
-    assert out["first pass"].aligner == sphinx.SPHINX + "+hmm"
+    assert out["first-pass"].aligner == sphinx.SPHINX + "+hmm"
     assert out["flag"].aligner == LEARNED
     for seg in out.values():
         assert [p.label for p in seg.phones if p.label] == [p.label for p in first.phones
@@ -141,14 +141,15 @@ def test_modes_after_the_first_pass(shared_data):
     known = np.isfinite(c_off)
     assert np.all(c_flag[known] <= c_off[known] + 1e-12)
     assert np.any(c_flag[known] < c_off[known] - 1e-6)
-    pt = sphinx.second_pass(x, sr, first, mode="boundaries", voice="pt-br")
+    with pytest.warns(sphinx.PretrainedSkipped, match="voice pt-br aligned without it"):
+        pt = sphinx.second_pass(x, sr, first, mode="boundaries", voice="pt-br")
     assert pt.aligner == LEARNED
 
 
 def test_without_pocketsphinx_the_current_path_runs_with_a_warning(monkeypatch):
     x, sr, _truth, even = _spoken("the sun")
     monkeypatch.setattr(sphinx, "available", lambda: False)
-    with pytest.warns(RuntimeWarning, match="pip install pocketsphinx"):
+    with pytest.warns(sphinx.PretrainedSkipped, match="pip install pocketsphinx"):
         seg = sphinx.second_pass(x, sr, even, mode="boundaries", voice="en-us", learn=False)
     assert seg is even
     with pytest.raises(sphinx.SphinxUnavailable, match="pip install pocketsphinx"):
@@ -166,3 +167,21 @@ def test_align_takes_the_mode_from_its_settings(shared_data):
                 settings=AlignSettings(pretrained="boundaries"))
     assert seg.aligner == sphinx.SPHINX
     assert [w.label for w in seg.words if w.label] == ["mary", "rolled", "the", "barrel"]
+
+
+@needs_sphinx
+def test_cli_align_with_the_pretrained_model(tmp_path, shared_data, capsys, monkeypatch):
+    from analysis.cli import main as visemes
+
+    wav = shared_data / "speech-textgrid" / "praatio_bobby.wav"
+    out = tmp_path / "bobby.TextGrid"
+    assert visemes(["align", str(wav), "bobby ripped the ledger", "-o", str(out), "--voice",
+                    "en-us", "--pretrained", "boundaries"]) == 0
+    assert "(pocketsphinx;" in capsys.readouterr().out
+    assert read_textgrid(out).names == ["words", "phones"]
+    monkeypatch.setattr(sphinx, "available", lambda: False)
+    assert visemes(["align", str(wav), "bobby ripped the ledger", "-o", str(out), "--voice",
+                    "en-us", "--pretrained", "boundaries"]) == 0
+    captured = capsys.readouterr()
+    assert "warning: PocketSphinx is not installed (pip install pocketsphinx)" in captured.err
+    assert "(espeak-dtw+hmm;" in captured.out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 
@@ -27,6 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--first-pass-only", action="store_true",
                    help="keep the eSpeak NG + DTW alignment: do not train phone models (HMMs) "
                         "on the recording's own speech and re-align with them")
+    p.add_argument("--pretrained", choices=("off", "boundaries", "first-pass", "flag"),
+                   default="off",
+                   help="English voices: what PocketSphinx's pretrained English model does after "
+                        "the first pass (needs pip install pocketsphinx): its boundaries, the "
+                        "first pass the speaker's models start from, or a flag where it "
+                        "disagrees (default: off)")
     p.add_argument("--form", choices=("long", "short"), default="long",
                    help="TextGrid text form (default: long)")
     p.set_defaults(func=run)
@@ -36,8 +43,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     from analysis.errors import WorkbenchError
     from analysis.session.audio import read_audio
-    from analysis.speech.align import align
+    from analysis.speech.align import AlignSettings, align
     from analysis.speech.language import check_voice
+    from analysis.speech.sphinx import PretrainedSkipped
     from analysis.speech.textgrid import write_textgrid
 
     text = args.text
@@ -54,8 +62,16 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr, flush=True)
 
     try:
-        seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE, progress=progress,
-                    learn=not args.first_pass_only)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PretrainedSkipped)
+            seg = align(samples, rate, text, voice=args.voice or DEFAULT_VOICE,
+                        progress=progress, learn=not args.first_pass_only,
+                        settings=AlignSettings(pretrained=args.pretrained))
+        for w in caught:
+            if issubclass(w.category, PretrainedSkipped):
+                print(f"warning: {w.message}", file=sys.stderr)
+            else:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         warning = check_voice(samples, rate, text, args.voice or DEFAULT_VOICE,
                               compare=args.voice is None)
     except WorkbenchError as exc:

@@ -92,11 +92,11 @@ class AlignSettings:
     pretrained : str
         For English voices, what PocketSphinx's pretrained acoustic model does after the
         first pass (:func:`analysis.speech.sphinx.second_pass`): ``"off"``, ``"boundaries"``,
-        ``"first pass"`` (the speaker's models start from its boundaries) or ``"flag"``
+        ``"first-pass"`` (the speaker's models start from its boundaries) or ``"flag"``
         (its disagreement lowers the confidence). Off: on the three real recordings of
         ``benchmarks/bench_speech.py --pretrained`` no mode placed more boundaries within
-        20 ms than the speaker's models alone (39 of 46; ``"boundaries"`` 36, ``"first
-        pass"`` 38, mean 11.4 ms against 12.9), and ``"flag"`` catches 2 of the 5
+        20 ms than the speaker's models alone (39 of 46; ``"boundaries"`` 36,
+        ``"first-pass"`` 38, mean 11.4 ms against 12.9), and ``"flag"`` catches 2 of the 5
         boundaries more than 25 ms off by flagging 35 % of them all (PocketSphinx's
         disagreement alone: 2 of 5 at 22 %, about what flags drawn at random would catch).
     """

@@ -30,7 +30,7 @@ from analysis.speech.confidence import agreement_confidence
 from analysis.speech.inventory import EN
 from analysis.speech.segmentation import Segmentation
 
-__all__ = ["SPHINX", "SphinxUnavailable", "available", "to_arpabet", "sphinx_times",
+__all__ = ["SPHINX", "SphinxUnavailable", "PretrainedSkipped", "available", "to_arpabet", "sphinx_times",
            "sphinx_aligned", "disagreement", "flagged_by_sphinx", "PRETRAINED_MODES",
            "is_english", "second_pass"]
 
@@ -53,6 +53,10 @@ _lock = threading.Lock()
 
 class SphinxUnavailable(WorkbenchError):
     """PocketSphinx is not installed (``pip install pocketsphinx``)."""
+
+
+class PretrainedSkipped(RuntimeWarning):
+    """The pretrained aligner was asked for but not used (not installed, or not English)."""
 
 
 def available() -> bool:
@@ -320,7 +324,7 @@ def flagged_by_sphinx(seg: Segmentation, other: Segmentation, *,
                         warp_cost=seg.warp_cost)
 
 
-PRETRAINED_MODES = ("off", "boundaries", "first pass", "flag")
+PRETRAINED_MODES = ("off", "boundaries", "first-pass", "flag")
 """What :func:`second_pass` does with PocketSphinx's alignment (see
 :attr:`analysis.speech.align.AlignSettings.pretrained`)."""
 
@@ -346,13 +350,14 @@ def second_pass(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     mode : str
         One of :data:`PRETRAINED_MODES`: ``"off"``, the first pass then (with `learn`) the
         speaker's models (:func:`analysis.speech.hmm.learn_speaker`); ``"boundaries"``,
-        PocketSphinx's boundaries for the first pass's phones; ``"first pass"``, those
+        PocketSphinx's boundaries for the first pass's phones; ``"first-pass"``, those
         boundaries as the first pass the speaker's models start from; ``"flag"``, the
         speaker's models' boundaries, doubtful also where PocketSphinx puts them far
         from there (:func:`flagged_by_sphinx`).
     voice : str, optional
         The eSpeak NG voice of the first pass: the pretrained model is used for English
-        voices only (:func:`is_english`); other languages get ``"off"``.
+        voices only (:func:`is_english`); other languages get ``"off"`` (with a
+        :class:`PretrainedSkipped` warning when another mode was asked for).
     learn : bool
         Train the speaker's models (not for ``"boundaries"``).
     phases : int
@@ -362,7 +367,8 @@ def second_pass(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     -------
     Segmentation
         Its ``aligner`` names what placed the boundaries. Without PocketSphinx, or where
-        it aligns nothing, the result of ``"off"`` (with a warning for the former).
+        it aligns nothing, the result of ``"off"`` (with a :class:`PretrainedSkipped`
+        warning for the former).
 
     Raises
     ------
@@ -378,11 +384,15 @@ def second_pass(samples: np.ndarray, sample_rate: int, first: Segmentation, *,
     def ours(seg: Segmentation) -> Segmentation:
         return learn_speaker(samples, sample_rate, seg)[0] if learn else seg
 
-    if mode == "off" or not is_english(voice):
+    if mode == "off":
+        return ours(first)
+    if not is_english(voice):
+        warnings.warn(f"the pretrained model is English: voice {voice} aligned without it",
+                      PretrainedSkipped, stacklevel=2)
         return ours(first)
     if not available():
         warnings.warn("PocketSphinx is not installed (pip install pocketsphinx): aligned "
-                      "without the pretrained English model", RuntimeWarning, stacklevel=2)
+                      "without the pretrained English model", PretrainedSkipped, stacklevel=2)
         return ours(first)
     if mode == "flag":
         seg = ours(first)

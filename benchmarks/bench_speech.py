@@ -2,7 +2,7 @@
 ratio to the audio's duration, confidence, and spectrogram speed.
 
 Run: ``.venv/bin/python benchmarks/bench_speech.py [--quick] [--fetch] [--real-only] [--loo]
-[--confidence]``
+[--confidence] [--pretrained]``
 
 Each aligner is measured as the first pass (eSpeak NG + DTW) and after learning the speaker
 (:mod:`analysis.speech.hmm`). The speaker-trained aligner's settings were chosen on simulated
@@ -34,6 +34,10 @@ models themselves are measured there too ("models alone": that gate off).
    set, and on the real recordings aligned with the wrong voice (pt-br).
    ``--loo``: the alternatives of :data:`LOO_CANDIDATES` chosen between by leaving one of
    shared/data's recordings out (the held-back one scored for each, never chosen on).
+   ``--pretrained``: PocketSphinx's pretrained English model (:mod:`analysis.speech.sphinx`)
+   after the first pass in each mode (its boundaries, the first pass the speaker's models start
+   from, a flag where it disagrees), per file, leave-one-recording-out over the modes, its CPU
+   time, and the precision and recall of its disagreement as a flag of the misses.
    ``--confidence``: the confidences of :data:`CONFIDENCE_CANDIDATES` on every data set with
    boundaries far off (simulated sessions recorded by four other eSpeak NG voices, the
    10-minute one-text file, the real recordings with the right and the wrong voice): the

@@ -153,3 +153,52 @@ def test_ring_median_of_grey_levels_is_the_sorted_median():
     assert got.dtype == want.dtype == np.float32
     np.testing.assert_array_equal(got, want)
     assert np.all(got[:5] == 0)
+
+
+def _reference_labels(masks):
+    """The previous blob labelling: the graph of runs and scipy's connected components."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    h, w = masks[0].shape
+    ys, xs, image = [], [], []
+    for k, m in enumerate(masks):
+        y, x = np.nonzero(m)
+        ys.append(y), xs.append(x), image.append(np.full(y.size, k))
+    xs, ys, image = (np.concatenate(a).astype(np.int64) for a in (xs, ys, image))
+    if xs.size == 0:
+        return xs, 0
+    row = image * h + ys
+    start = np.ones(xs.size, dtype=bool)
+    start[1:] = (row[1:] != row[:-1]) | (xs[1:] != xs[:-1] + 1)
+    first = np.flatnonzero(start)
+    length = np.diff(np.append(first, xs.size))
+    r_row, x0 = row[first], xs[first]
+    x1 = x0 + length - 1
+    stride = w + 3
+    lo = np.searchsorted(r_row * stride + x1 + 1, (r_row - 1) * stride + x0, side="left")
+    hi = np.searchsorted(r_row * stride + x0 + 1, (r_row - 1) * stride + x1 + 2, side="right")
+    count = np.where(ys[first] > 0, np.maximum(hi - lo, 0), 0)
+    below = np.repeat(np.arange(first.size), count)
+    ends = np.cumsum(count)
+    above = np.repeat(lo - ends + count, count) + np.arange(ends[-1] if ends.size else 0)
+    graph = coo_matrix((np.ones(below.size, np.int8), (below, above)),
+                       shape=(first.size, first.size))
+    n, run_lab = connected_components(graph, directed=False)
+    return np.repeat(run_lab.astype(np.int64), length), int(n)
+
+
+def test_blob_labels_are_the_previous_ones():
+    rng = np.random.default_rng(3)
+    for _ in range(150):
+        h, w = (int(x) for x in rng.integers(1, 30, 2))
+        masks = [((rng.random((h, w)) < rng.uniform(0.05, 0.7)) * 255).astype(np.uint8)
+                 for _ in range(int(rng.integers(1, 4)))]
+        lab, xs, ys, image, n = D._label_pixels(masks)
+        want, n_want = _reference_labels(masks)
+        assert n == n_want
+        np.testing.assert_array_equal(lab, want)
+        for k, m in enumerate(masks):                     # every foreground pixel, in order
+            y, x = np.nonzero(m)
+            np.testing.assert_array_equal(xs[image == k], x)
+            np.testing.assert_array_equal(ys[image == k], y)

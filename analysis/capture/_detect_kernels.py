@@ -203,3 +203,87 @@ def _harmonics(dx, dy, d2, order, out, tiny):   # pragma: no cover (compiled)
         ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
         out[2 * k] = ck
         out[2 * k + 1] = sk
+
+
+@njit(**_OPTIONS)
+def _root(parent, a):   # pragma: no cover (compiled)
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@njit(**_OPTIONS)
+def label_runs(xs, ys, image):   # pragma: no cover (compiled)
+    """Blob labels of foreground pixels given in raster order, image by image, as
+    :func:`analysis.capture.detect._label_pixels`: the pixels cut into runs (horizontal
+    stretches of a row), a run joined to the runs of the row above that overlap it or meet
+    it diagonally, the blobs numbered in the raster order of their first pixel.
+
+    Parameters
+    ----------
+    xs, ys, image : (N,) int64 ndarrays
+        Column, row and image of every foreground pixel.
+
+    Returns
+    -------
+    lab : (N,) int64 ndarray
+    n : int
+    """
+    total = xs.size
+    run_of = np.empty(total, np.int64)
+    parent = np.empty(total, np.int64)
+    x0s = np.empty(total, np.int64)
+    x1s = np.empty(total, np.int64)
+    rys = np.empty(total, np.int64)
+    r = -1
+    above_a = above_b = 0          # runs of the row above the current row
+    row_a = 0                      # the current row's first run
+    for k in range(total):
+        new_row = k == 0 or ys[k] != ys[k - 1] or image[k] != image[k - 1]
+        if new_row or xs[k] != xs[k - 1] + 1:
+            if r >= 0:
+                _join(parent, x0s, x1s, r, above_a, above_b)
+            r += 1
+            if new_row:
+                adjacent = (k > 0 and image[k] == image[k - 1] and ys[k] == ys[k - 1] + 1)
+                if adjacent:
+                    above_a, above_b = row_a, r
+                else:
+                    above_a = above_b = r
+                row_a = r
+            parent[r] = r
+            x0s[r] = xs[k]
+            rys[r] = ys[k]
+        x1s[r] = xs[k]
+        run_of[k] = r
+    if r >= 0:
+        _join(parent, x0s, x1s, r, above_a, above_b)
+    n_runs = r + 1
+    label = np.empty(n_runs, np.int64)
+    n = 0
+    for i in range(n_runs):
+        root = _root(parent, i)
+        if root == i:
+            label[i] = n
+            n += 1
+        else:
+            label[i] = label[root]
+    lab = np.empty(total, np.int64)
+    for k in range(total):
+        lab[k] = label[run_of[k]]
+    return lab, n
+
+
+@njit(inline="always", **_OPTIONS)
+def _join(parent, x0s, x1s, r, above_a, above_b):   # pragma: no cover (compiled)
+    """Join run `r` to the runs ``above_a..above_b - 1`` of the row above that it touches."""
+    for o in range(above_a, above_b):
+        if x1s[o] >= x0s[r] - 1 and x0s[o] <= x1s[r] + 1:
+            a = _root(parent, o)
+            b = _root(parent, r)
+            if a != b:
+                if a < b:
+                    parent[b] = a
+                else:
+                    parent[a] = b

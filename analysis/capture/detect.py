@@ -574,7 +574,8 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     (horizontal stretches within a row); a run touches the runs of the row
     above that overlap it or meet it diagonally. The connected components of
     that graph of runs are the blobs, numbered in the raster order of their
-    first pixel, image by image.
+    first pixel, image by image (a compiled union-find over the runs:
+    :func:`analysis.capture._detect_kernels.label_runs`).
 
     Returns
     -------
@@ -583,10 +584,8 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
     n : int
         Number of blobs.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from analysis.capture._detect_kernels import label_runs
 
-    h, w = masks[0].shape
     pts, img = [], []
     for k, mask in enumerate(masks):
         p = cv2.findNonZero(mask)
@@ -597,27 +596,9 @@ def _label_pixels(masks: list[np.ndarray]) -> tuple[np.ndarray, ...]:
         z = np.zeros(0, np.int64)
         return z, z, z, z, 0
     p = np.concatenate(pts).astype(np.int64)
-    xs, ys, image = p[:, 0], p[:, 1], np.concatenate(img)
-    row = image * h + ys
-    start = np.ones(xs.size, dtype=bool)
-    start[1:] = (row[1:] != row[:-1]) | (xs[1:] != xs[:-1] + 1)
-    first = np.flatnonzero(start)
-    length = np.diff(np.append(first, xs.size))
-    r_row, x0 = row[first], xs[first]
-    x1 = x0 + length - 1
-    # runs in raster order have increasing (row, x) keys; the runs of the row above that
-    # touch run [x0, x1] are those ending at x0 - 1 or later and starting by x1 + 1
-    stride = w + 3
-    lo = np.searchsorted(r_row * stride + x1 + 1, (r_row - 1) * stride + x0, side="left")
-    hi = np.searchsorted(r_row * stride + x0 + 1, (r_row - 1) * stride + x1 + 2, side="right")
-    count = np.where(ys[first] > 0, np.maximum(hi - lo, 0), 0)
-    below = np.repeat(np.arange(first.size), count)
-    ends = np.cumsum(count)
-    above = np.repeat(lo - ends + count, count) + np.arange(ends[-1] if ends.size else 0)
-    graph = coo_matrix((np.ones(below.size, np.int8), (below, above)),
-                       shape=(first.size, first.size))
-    n, run_lab = connected_components(graph, directed=False)
-    return np.repeat(run_lab.astype(np.int64), length), xs, ys, image, int(n)
+    xs, ys, image = p[:, 0].copy(), p[:, 1].copy(), np.concatenate(img)
+    lab, n = label_runs(xs, ys, image)
+    return lab, xs, ys, image, int(n)
 
 
 @dataclass

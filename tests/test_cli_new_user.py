@@ -228,3 +228,82 @@ def test_a_failed_step_leaves_no_project_it_made_and_keeps_one_that_was_there(tm
     ProjectStore(project).close()
     fails_in_one_line("track", str(folder), "--quiet")
     assert project.is_file()
+
+
+_TEXTGRID = """File type = "ooTextFile"
+Object class = "TextGrid"
+
+xmin = 0
+xmax = 0.6
+tiers? <exists>
+size = 2
+item []:
+    item [1]:
+        class = "IntervalTier"
+        name = "words"
+        xmin = 0
+        xmax = 0.6
+        intervals: size = 1
+        intervals [1]:
+            xmin = 0
+            xmax = 0.6
+            text = "papa"
+    item [2]:
+        class = "IntervalTier"
+        name = "phones"
+        xmin = 0
+        xmax = 0.6
+        intervals: size = 2
+        intervals [1]:
+            xmin = 0
+            xmax = 0.3
+            text = "p"
+        intervals [2]:
+            xmin = 0.3
+            xmax = 0.6
+            text = "a"
+"""
+
+
+def test_a_sound_of_the_wrong_rate_is_flagged_by_info_and_segment(tmp_path, capsys):
+    """An audio file whose header gives twice its true rate (it lasts half the videos'
+    length) was taken as it was: `visemes info` said nothing and `visemes segment` aligned
+    it against the videos' prompts. Both now say so, with the rate that would fit."""
+    import numpy as np
+    import soundfile as sf
+
+    from analysis.cli import main
+    from conftest import write_minimal_session
+
+    folder = write_minimal_session(tmp_path / "s", n_frames=100)        # 2.04 s of video
+    assert main(["info", str(folder)]) == 0
+    assert "PROBLEM" not in capsys.readouterr().out                    # 2.00 s of sound: fine
+    sf.write(folder / "audio.wav", np.zeros(32000, np.float32), 32000)  # 1 s: 16 kHz said 32
+    assert main(["info", str(folder)]) == 0
+    problem = [x for x in capsys.readouterr().out.splitlines() if x.startswith("PROBLEM")]
+    assert problem == ["PROBLEM  audio audio.wav lasts 1.00 s but the videos 2.04 s: the sound "
+                       "is not this recording's, or its sample rate is wrong (its header says "
+                       "32000 Hz; at 16000 Hz it would last 2.00 s): the segmentation would "
+                       "not match the video"]
+    grid = tmp_path / "papa.TextGrid"
+    grid.write_text(_TEXTGRID)
+    assert main(["segment", str(folder), "--from-textgrid", str(grid)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: audio.wav lasts 1.00 s but the videos 2.04 s" in err
+
+
+def test_a_folder_without_session_json_is_said_to_be_no_session(tmp_path, capsys):
+    """An empty folder gave "EMPTY/session.json: file not found" for every step."""
+    from analysis.cli import main
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    for step in ("info", "track", "calibrate", "reconstruct", "segment", "targets", "cluster",
+                 "export", "pipeline", "tmj", "table"):
+        argv = [step, str(empty)] + ([str(tmp_path / "out")] if step == "export" else [])
+        assert main(argv) == 2, step
+        err = capsys.readouterr().err.strip()
+        assert err == (f"visemes {step}: error: {empty}: not a session folder: it holds no "
+                       "session.json (docs/formats.md describes one; `visemes simulate OUT` "
+                       "or the window's New session makes one)"), step
+    assert list(empty.iterdir()) == []

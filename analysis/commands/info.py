@@ -31,6 +31,79 @@ def _audio_duration(path) -> float:
         raise WorkbenchError(f"audio file cannot be read: {exc}", path=path) from None
 
 
+_COMMON_RATES = (8000, 11025, 16000, 22050, 24000, 32000, 44100, 48000, 88200, 96000)
+#: The sound and the videos may differ in length by this share (and half a second) unflagged.
+LENGTH_TOLERANCE = 0.10
+
+
+def sound_video_mismatch(audio_s: float, video_s: float, rate: int | None,
+                         name: str = "the audio") -> str | None:
+    """What is wrong when the session's sound and its videos differ much in length.
+
+    Parameters
+    ----------
+    audio_s, video_s : float
+        Lengths of the sound and of the videos' session frames, seconds.
+    rate : int, optional
+        The sample rate the audio file's header gives, Hz.
+    name : str
+        The audio file's name, for the message.
+
+    Returns
+    -------
+    str or None
+        One line naming both lengths and, when the ratio is that of two usual sample
+        rates, the rate at which the sound would last as long as the videos; None when
+        they agree within :data:`LENGTH_TOLERANCE` (and half a second).
+
+    Examples
+    --------
+    >>> sound_video_mismatch(6.26, 12.48, 88200, "audio.wav").split(": ")[0]
+    'audio.wav lasts 6.26 s but the videos 12.48 s'
+    >>> sound_video_mismatch(12.52, 12.48, 44100) is None
+    True
+    """
+    if not (audio_s > 0 and video_s > 0):
+        return None
+    if abs(audio_s - video_s) <= max(0.5, LENGTH_TOLERANCE * video_s):
+        return None
+    text = (f"{name} lasts {audio_s:.2f} s but the videos {video_s:.2f} s: the sound is not "
+            f"this recording's, or its sample rate is wrong")
+    if rate:
+        wanted = rate * audio_s / video_s
+        near = [r for r in _COMMON_RATES if r != rate and abs(r - wanted) <= 0.03 * wanted]
+        if near:
+            text += (f" (its header says {rate} Hz; at {near[0]} Hz it would last "
+                     f"{audio_s * rate / near[0]:.2f} s)")
+        else:
+            text += f" (its header says {rate} Hz)"
+    return text + ": the segmentation would not match the video"
+
+
+def session_sound_problem(session) -> str | None:
+    """:func:`sound_video_mismatch` for a session's audio file and videos (None when it has
+    no audio file, or a file cannot be read: that is said elsewhere)."""
+    import soundfile
+
+    if session.audio is None or not session.cameras:
+        return None
+    try:
+        sound = soundfile.info(str(session.audio))
+    except (RuntimeError, soundfile.LibsndfileError, OSError):
+        return None
+    ends = []
+    fields = session.extra.get("field_order", "top") if session.interlaced else None
+    for cam in session.cameras.values():
+        try:
+            reader = VideoReader(cam.video, cache_size=0, fields=fields)
+        except WorkbenchError:
+            return None
+        ends.append(cam.start_frame + reader.info.n_frames)
+        reader.close()
+    return sound_video_mismatch(float(sound.duration), max(ends) / session.fps,
+                                int(sound.samplerate), session.audio.name)
+
+
 def targets_out_of_date(store: ProjectStore) -> bool | None:
     """Whether the stored targets were found on another segmentation than the stored one
     (a TextGrid imported or an alignment run since): a target's phone interval is not in it.
@@ -195,6 +268,17 @@ def session_info(folder: str) -> dict:
             info["audio_duration_s"] = _audio_duration(session.audio)
         except WorkbenchError as exc:
             problems.append(f"audio {session.audio.name} cannot be read: {exc.message}")
+        if cameras and info["audio_duration_s"] is not None:
+            ends = max(c["session_frames"][1] + 1 for c in cameras.values())
+            try:
+                import soundfile
+                rate = int(soundfile.info(str(session.audio)).samplerate)
+            except (RuntimeError, soundfile.LibsndfileError, OSError):
+                rate = None
+            mismatch = sound_video_mismatch(info["audio_duration_s"], ends / session.fps,
+                                            rate, session.audio.name)
+            if mismatch:
+                problems.append(f"audio {mismatch}")
     if session.project_path.exists():
         store = ProjectStore(session.project_path, readonly=True)
         try:

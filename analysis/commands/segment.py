@@ -84,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
     from analysis.speech.inventory import language_of
     from analysis.speech.segmentation import save_segmentation
 
+    from analysis.commands.info import session_sound_problem
+
     with open_session(args.session) as (session, store):
+        sound_problem = session_sound_problem(session)
+        if sound_problem:
+            print(f"warning: {sound_problem}", file=sys.stderr)
         if args.from_textgrid:
             from analysis.speech.textgrid import import_segmentation
 

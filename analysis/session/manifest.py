@@ -321,6 +321,10 @@ def load_session(folder: str | Path, *, missing_video_ok: bool = False,
     if not folder.is_dir():
         _fail(folder, "not a session folder (expected a directory holding session.json)")
     path = folder / MANIFEST_NAME
+    if not path.exists() and not path.is_symlink():
+        _fail(folder, f"not a session folder: it holds no {MANIFEST_NAME} (docs/formats.md "
+                      "describes one; `visemes simulate OUT` or the window's New session "
+                      "makes one)")
     data = read_json(path)
     if not isinstance(data, dict):
         _fail(path, "expected a JSON object at the top level")

@@ -202,3 +202,37 @@ def test_blob_labels_are_the_previous_ones():
             y, x = np.nonzero(m)
             np.testing.assert_array_equal(xs[image == k], x)
             np.testing.assert_array_equal(ys[image == k], y)
+
+
+def test_blob_measures_are_the_previous_ones():
+    """measure_blobs' compiled sums against the array formulas it replaced."""
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        h, w = (int(x) for x in rng.integers(1, 30, 2))
+        masks = [((rng.random((h, w)) < rng.uniform(0.05, 0.7)) * 255).astype(np.uint8)
+                 for _ in range(int(rng.integers(1, 4)))]
+        grays = [rng.integers(0, 256, (h, w)).astype(np.uint8) for _ in masks]
+        b = D.measure_blobs(masks, grays)
+        lab, n = b.labels, b.area.size
+        xs, ys = b.cols.astype(float), b.rows.astype(float)
+        g = np.concatenate([gr[m > 0] for gr, m in zip(grays, masks)]).astype(float)
+        area = np.bincount(lab, minlength=n).astype(float)
+        mx, my = np.bincount(lab, xs, n) / area, np.bincount(lab, ys, n) / area
+        dx, dy = xs - mx[lab], ys - my[lab]
+        cxx = np.bincount(lab, dx * dx, n) / area + 1 / 12
+        cyy = np.bincount(lab, dy * dy, n) / area + 1 / 12
+        cxy = np.bincount(lab, dx * dy, n) / area
+        half_tr = (cxx + cyy) / 2
+        root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
+        l1, l2 = half_tr + root, np.maximum(half_tr - root, 1e-12)
+        peak = np.zeros(n)
+        np.maximum.at(peak, lab, g)
+        edge = (b.cols == 0) | (b.rows == 0) | (b.cols == w - 1) | (b.rows == h - 1)
+        for got, want in ((b.area, area), (b.centre, np.column_stack([mx, my])),
+                          (b.eccentricity, np.sqrt(1 - l2 / l1)),
+                          (b.fill, area / (4 * np.pi * np.sqrt(l1 * l2))),
+                          (b.circularity, np.bincount(lab, (dx * dx + dy * dy)
+                                                      <= (area / np.pi)[lab], n) / area),
+                          (b.mean, np.bincount(lab, g, n) / area), (b.peak, peak),
+                          (b.border, np.bincount(lab, edge, n) > 0)):
+            np.testing.assert_array_equal(got, want)

@@ -287,3 +287,59 @@ def _join(parent, x0s, x1s, r, above_a, above_b):   # pragma: no cover (compiled
                     parent[b] = a
                 else:
                     parent[a] = b
+
+
+@njit(**_OPTIONS)
+def blob_measures(lab, xs, ys, g, n, h, w):   # pragma: no cover (compiled)
+    """Area, mean position, moment ellipse, circularity, mean and peak grey level and
+    border contact of `n` blobs from their pixels (:func:`~analysis.capture.detect.measure_blobs`),
+    with its arithmetic: sums over the pixels in their order, in float64.
+
+    Returns
+    -------
+    area, mx, my, ecc, fill, circ, mean, peak : (n,) float64 ndarrays
+    border : (n,) bool ndarray
+    """
+    area = np.zeros(n)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    sg = np.zeros(n)
+    peak = np.zeros(n)
+    border = np.zeros(n, np.bool_)
+    for k in range(lab.size):
+        b = lab[k]
+        area[b] += 1.0
+        sx[b] += xs[k]
+        sy[b] += ys[k]
+        sg[b] += g[k]
+        if g[k] > peak[b]:
+            peak[b] = g[k]
+        if xs[k] == 0 or ys[k] == 0 or xs[k] == w - 1 or ys[k] == h - 1:
+            border[b] = True
+    mx = sx / area
+    my = sy / area
+    sxx = np.zeros(n)
+    syy = np.zeros(n)
+    sxy = np.zeros(n)
+    inside = np.zeros(n)
+    reach = area / np.pi
+    for k in range(lab.size):
+        b = lab[k]
+        dx = xs[k] - mx[b]
+        dy = ys[k] - my[b]
+        sxx[b] += dx * dx
+        syy[b] += dy * dy
+        sxy[b] += dx * dy
+        if dx * dx + dy * dy <= reach[b]:
+            inside[b] += 1.0
+    # the +1/12 is a pixel's own second moment: a one-pixel blob is a unit square
+    cxx = sxx / area + 1 / 12
+    cyy = syy / area + 1 / 12
+    cxy = sxy / area
+    half_tr = (cxx + cyy) / 2
+    root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
+    l1 = half_tr + root
+    l2 = np.maximum(half_tr - root, 1e-12)
+    ecc = np.sqrt(1 - l2 / l1)
+    fill = area / (4 * np.pi * np.sqrt(l1 * l2))
+    return area, mx, my, ecc, fill, inside / area, sg / area, peak, border

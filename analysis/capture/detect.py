@@ -661,6 +661,8 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
     >>> b.area.tolist(), b.centre.tolist(), b.border.tolist()
     ([4.0, 1.0], [[1.5, 1.5], [5.0, 4.0]], [False, True])
     """
+    from analysis.capture._detect_kernels import blob_measures
+
     lab, xs_i, ys_i, image, n = _label_pixels(list(masks))
     if n == 0:
         z = np.zeros(0)
@@ -672,28 +674,9 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
         if b > a:
             flat, step = _flat(gray)
             g[a:b] = np.take(flat, ys_i[a:b] * step + xs_i[a:b])
-    xs, ys = xs_i.astype(np.float64), ys_i.astype(np.float64)
-    area = np.bincount(lab, minlength=n).astype(np.float64)
-    mx = np.bincount(lab, xs, n) / area
-    my = np.bincount(lab, ys, n) / area
-    dx, dy = xs - mx[lab], ys - my[lab]
-    # the +1/12 is a pixel's own second moment: a one-pixel blob is a unit square
-    cxx = np.bincount(lab, dx * dx, n) / area + 1 / 12
-    cyy = np.bincount(lab, dy * dy, n) / area + 1 / 12
-    cxy = np.bincount(lab, dx * dy, n) / area
-    half_tr = (cxx + cyy) / 2
-    root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
-    l1, l2 = half_tr + root, np.maximum(half_tr - root, 1e-12)
-    ecc = np.sqrt(1 - l2 / l1)
-    fill = area / (4 * np.pi * np.sqrt(l1 * l2))
-    within = (dx * dx + dy * dy) <= (area / np.pi)[lab]
-    circ = np.bincount(lab, within, n) / area
-    mean = np.bincount(lab, g, n) / area
-    peak = np.zeros(n)
-    np.maximum.at(peak, lab, g)
     h, w = masks[0].shape
-    edge = (xs_i == 0) | (ys_i == 0) | (xs_i == w - 1) | (ys_i == h - 1)
-    border = np.bincount(lab, edge, n) > 0
+    area, mx, my, ecc, fill, circ, mean, peak, border = blob_measures(
+        lab, xs_i, ys_i, g, n, h, w)
     image_of = np.zeros(n, np.int64)
     image_of[lab] = image
     return Blobs(area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of,

@@ -10,7 +10,10 @@ link, fill, check, store) are timed in interleaved runs; prints wall and CPU tim
 per frame (CPU: ``time.process_time``, every thread of the process), the load
 average, and the ratio tracking / decoding by wall time (best and median of the
 pairs) and by CPU time (target <= 1.5: decoding is the floor). ``--harmonics K``
-tracks with ``centroid_harmonics=K`` (the decoding baseline is the same).
+tracks with ``centroid_harmonics=K`` (the decoding baseline is the same). Then the CPU of
+each step against decoding: the image steps, the blobs (labelling, measures, centroids),
+the detections' spool into the project and back, and linking with recovery and fills (of
+which the gap closing).
 
     .venv/bin/python benchmarks/bench_tracking.py --memory [--calibrated] [--minutes 5,15,30]
                                                  [--size 160x128] [--keep DIR [--write-only]]
@@ -447,9 +450,13 @@ def _stereo_checked(folder: Path) -> bool:
 def stages(session, n: int, s) -> None:
     """CPU per frame of each step of the tracking of both views (settings `s`), against
     decoding."""
+    from dataclasses import replace
+
     from analysis.capture import detect as D
+    from analysis.capture import track_checkpoint
     from analysis.capture.session_tracking import gates_for_rate
-    from analysis.capture.tracking import detection_region, link_and_fill
+    from analysis.capture.track_checkpoint import DotSpool
+    from analysis.capture.tracking import close_gaps, detection_region, link, link_and_fill
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia
     from analysis.session.store import open_store
@@ -482,12 +489,28 @@ def stages(session, n: int, s) -> None:
             dets = [d.centroids for i in range(0, len(frames), 16)
                     for d in D.detect_batch(frames[i:i + 16], det, view=key)]
             start = labels.frame[view] - media.frame_range(view)[0]
+            # the spool: the detections into the project in chunks, and read back once
+            with open_store(session) as store:
+                spool = DotSpool(store, view, "bench", every=500, resume=False)
+
+                def spooled():
+                    for i in range(0, len(dets), 16):
+                        spool.extend(dets[i:i + 16])
+                        spool.checkpoint()
+                    spool.save()
+                    return [spool[i] for i in range(len(spool))]
+                timed("spool (into the project, read back)", spooled)
+                track_checkpoint.clear(store, view)
             timed("link, recover, fill", lambda: link_and_fill(dets, first, s, start=start,
                                                                  reference3d=ref3d))
+            uv, flags = link(dets, first, replace(s, close_gaps=0), start=start)
+            timed("  of which gap closing", lambda: close_gaps(
+                dets, uv, flags, start=start, gate=s.gate, ambiguity=s.ambiguity,
+                max_gap=s.close_gaps, min_run=s.close_run))
     base = cpu["decode"]
     print("stages (CPU per frame, both views; share of decoding):")
     for name, sec in cpu.items():
-        print(f"  {name:34s} {1000 * sec / n:6.3f} ms  {sec / base:5.2f}")
+        print(f"  {name:36s} {1000 * sec / n:6.3f} ms  {sec / base:6.3f}")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,36 @@ import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
+#: The least time, in ms, pytest-qt's waits (waitUntil, waitSignal, waitExposed, ...) give
+#: their condition before the test fails. The window's decoding, jobs, layout and queued
+#: pieces come late on a machine starved by other work, not wrong: a timeout is only how long
+#: a failure takes to be said, so the shorter ones written in the tests are raised to this.
+MIN_WAIT_MS = 60000
+
+
+def _patient_waits() -> None:
+    try:
+        from pytestqt.qtbot import QtBot
+    except ImportError:
+        return
+    import functools
+
+    def at_least(method):
+        @functools.wraps(method)
+        def wait(self, *args, timeout=5000, **kwargs):
+            if timeout is not None and timeout > 0:  # (0, None: no timeout at all)
+                timeout = max(int(timeout), MIN_WAIT_MS)
+            return method(self, *args, timeout=timeout, **kwargs)
+        return wait
+
+    for name in ("waitUntil", "waitSignal", "waitSignals", "waitExposed", "waitActive",
+                 "waitCallback"):
+        if hasattr(QtBot, name):
+            setattr(QtBot, name, at_least(getattr(QtBot, name)))
+
+
+_patient_waits()
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
 

@@ -10,7 +10,7 @@ import pytest
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
-from _gui_helpers import (click, drag, make_window, view_to_widget, wait_drawn,
+from _gui_helpers import (click, drag, make_window, set_frame, view_to_widget, wait_drawn,
                           wait_for_layout)
 from analysis.session.manifest import load_session
 from analysis.session.stereo import StereoMedia
@@ -110,7 +110,7 @@ def _put_tracks(folder, markers=("P1", "P2"), n_frames=7):
 def test_drag_a_marker_saves_a_correction_with_undo(qtbot, tmp_path, minimal_session):
     uv = _put_tracks(minimal_session)
     win = make_window(qtbot, tmp_path, minimal_session)
-    win.frames.set_frame(1)
+    set_frame(qtbot, win, 1)  # (a click before its picture is shown places nothing)
     pane = win.view.panes["left"]
     graphics = win.view.graphics
     wait_for_layout(qtbot, win)
@@ -302,7 +302,7 @@ def test_click_corrections_absent_marker_and_labels_file(qtbot, tmp_path, minima
         frame, pts = store.labels("left")
     assert frame == 0 and set(pts) == {"P1", "P2"} and np.allclose(pts["P2"], (44, 14), atol=1)
     # correct by clicking: P2 placed where it was missing (frame 4)
-    win.frames.set_frame(4)
+    set_frame(qtbot, win, 4)
     panel.marker_combo.setCurrentText("P2")
     panel.correct_button.setChecked(True)
     assert (win.ctx.label_tool.action, win.ctx.label_tool.marker) == ("correct", "P2")
@@ -549,7 +549,7 @@ def test_labels_start_over_in_another_frame_only_on_a_second_click(qtbot, tmp_pa
     wait_for_layout(qtbot, win)
     click(graphics, view_to_widget(pane, graphics, 10.0, 24.0))
     click(graphics, view_to_widget(pane, graphics, 40.0, 12.0))
-    win.frames.set_frame(1)
+    set_frame(qtbot, win, 1)
     wait_for_layout(qtbot, win)
     win.ctx.label_tool.arm("tracking", "P1", win.ctx.label_tool.order)
     click(graphics, view_to_widget(pane, graphics, 12.0, 24.0))
@@ -636,7 +636,7 @@ def test_starting_labels_over_asks_each_view_once(qtbot, tmp_path, minimal_sessi
     win = make_window(qtbot, tmp_path, minimal_session, frame=2)
     for view in ("left", "right"):
         win.session.put_labels(view, 2, {"P1": (10.0, 24.0), "P2": (30.0, 24.0)})
-    win.frames.set_frame(3)
+    set_frame(qtbot, win, 3)
     win.ctx.label_tool.arm("tracking", "P1", ("P1", "P2", "P3"))
     left, right, graphics = win.view.panes["left"], win.view.panes["right"], win.view.graphics
     wait_for_layout(qtbot, win)

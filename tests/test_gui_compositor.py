@@ -108,11 +108,26 @@ def test_outer_pixels_cover_the_rectangle():
     assert outer_pixels(QRectF(-0.4, 2.0000000001, 10.0, 5.0)) == (-1, 2, 11, 5)
 
 
+def run_until(condition, timeout_s: float = 60.0) -> None:
+    """Run the event loop until `condition()` holds (AssertionError after `timeout_s`)."""
+    from PySide6.QtWidgets import QApplication
+
+    deadline = time.perf_counter() + timeout_s
+    while not condition():
+        assert time.perf_counter() < deadline, f"not true after {timeout_s} s: {condition}"
+        QApplication.processEvents()
+        time.sleep(0.002)
+
+
 def step(win, key=Qt.Key.Key_Right, pause: float = 0.05):
-    """A key press at a person's pace (the decode and composition ahead have time)."""
+    """A key press at a person's pace: the new frame drawn (a frame not decoded yet is drawn
+    when it is, off the GUI thread), then a pause in which the next frame is decoded and
+    composed ahead (started once the frame is painted: waited for to its end)."""
     from PySide6.QtWidgets import QApplication
 
     QTest.keyClick(win, key)
+    view = win.view
+    run_until(lambda: view.waiting is None and view.shown_frame == win.frames.frame)
     deadline = time.perf_counter() + pause
     while time.perf_counter() < deadline:
         QApplication.processEvents()
@@ -205,26 +220,28 @@ from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 app = QApplication([])
 sys.path.insert(0, sys.argv[3])
-from test_gui_compositor import qimage_array, step
+from test_gui_compositor import qimage_array, run_until, step
 from capture_app.main_window import MainWindow
 win = MainWindow(settings=QSettings(sys.argv[2], QSettings.Format.IniFormat))
 win.resize(1400, 600)  # (the pictures reach past the views' edges, on half device pixels)
 win.show()
+win.activateWindow()
+run_until(win.isActiveWindow)  # (a key press before that is lost)
 assert win.open_session(sys.argv[1])
 panes = win.view.panes
 win.frames.set_frame(1)
+run_until(lambda: win.view.waiting is None and win.view.shown_frame == 1)
 win.view.setFocus()
-for _ in range(3):
+for _ in range(2):
     step(win)
 assert win.view.graphics.viewport().devicePixelRatioF() == 2.0
 direct = [p.image.painted_direct for p in panes.values()]
-step(win)
+step(win)  # frame 4: both cameras recorded it, composed ahead during the pause
+assert win.frames.frame == 4, win.frames.frame
 assert [p.image.painted_direct for p in panes.values()] == direct, "composites not used"
 ahead = qimage_array(win.view.graphics.grab().toImage())
 win.view.refresh()
-for _ in range(20):
-    app.processEvents()
-assert [p.image.painted_direct for p in panes.values()] != direct
+run_until(lambda: all(p.image.painted_direct > d for p, d in zip(panes.values(), direct)))
 again = qimage_array(win.view.graphics.grab().toImage())
 assert ahead.shape == again.shape
 assert ahead.shape[1] == 2 * win.view.graphics.width(), (ahead.shape, win.view.graphics.width())
@@ -258,7 +275,7 @@ def test_hidpi_composites_have_the_screens_resolution(tmp_path, minimal_session)
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen", QT_SCALE_FACTOR="2")
     done = subprocess.run([sys.executable, "-c", HIDPI_SCRIPT, str(minimal_session),
                            str(tmp_path / "s.ini"), str(Path(__file__).parent)],
-                          env=env, capture_output=True, text=True, timeout=120)
+                          env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
 
 

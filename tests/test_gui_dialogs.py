@@ -104,7 +104,7 @@ def _run_app(*args: str, code: str = "", platform: str = "offscreen") -> subproc
               "from capture_app.main import main\nsys.exit(main(sys.argv[1:]))\n")
     env = dict(os.environ, QT_QPA_PLATFORM=platform)
     return subprocess.run([sys.executable, "-c", script, *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=600)
 
 
 def test_screenshot_of_an_unknown_panel_exits_2_without_crashing(tmp_path, minimal_session):

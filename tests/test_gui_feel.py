@@ -8,11 +8,19 @@ import pyqtgraph as pg
 
 
 def _record_decoding_threads(win, monkeypatch) -> list:
-    """Empty the window's frame caches and list the thread of every decode from now on."""
+    """Empty the window's frame caches and list the thread of every decode from now on
+    (the decoding still going on in the background, started by the last drawing, first
+    ended: none of it fills the caches again afterwards)."""
     import threading
+
+    from PySide6.QtWidgets import QApplication
 
     from analysis.session.video import VideoReader
 
+    QApplication.processEvents()  # (the prefetch a drawing queued for its next pass)
+    win.session.wait_prefetch()
+    for reader in win.session.media.readers.values():
+        reader._stop_ahead()  # (started again by the next request)
     decoding = []
     raw = VideoReader._raw_frame
 

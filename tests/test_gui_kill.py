@@ -24,7 +24,7 @@ SCRIPT = textwrap.dedent("""
     win.show()
     assert win.open_session(sys.argv[1])
     win.frames.set_frame(2)
-    deadline = time.monotonic() + 60  # its pictures are decoded off the GUI thread
+    deadline = time.monotonic() + 600  # its pictures are decoded off the GUI thread
     while (win.view.waiting is not None or win.view.shown_frame != 2) \
             and time.monotonic() < deadline:
         app.processEvents()

@@ -10,7 +10,7 @@ from tests.test_store_safety import _damage, _filled_store
 def test_a_damaged_project_gives_a_message_and_a_read_only_look(qtbot, tmp_path,
                                                                 minimal_session, capfd,
                                                                 monkeypatch):
-    from tests._gui_helpers import make_window
+    from tests._gui_helpers import make_window, set_frame
 
     _filled_store(minimal_session / "project.sqlite")
     _damage(minimal_session / "project.sqlite")
@@ -24,8 +24,7 @@ def test_a_damaged_project_gives_a_message_and_a_read_only_look(qtbot, tmp_path,
     assert win.open_session(minimal_session)
     assert win.session.readonly and win.session.calibration("left")["rms_px"] == 0.25
     assert "read-only" in win.messages.messages[-1].text
-    win.frames.set_frame(3)
-    qtbot.wait(50)                                          # let the views draw
+    set_frame(qtbot, win, 3)                                # the views drawn
     win.panels["tracking"].start_tracking()                 # refused before any work
     qtbot.waitUntil(lambda: win.panels["tracking"].worker is None, timeout=5000)
     assert any("read-only" in m.text and "tracking" in m.text for m in win.messages.messages)

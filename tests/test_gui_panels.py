@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from _gui_helpers import click, make_window, view_to_widget
+from _gui_helpers import click, make_window, set_frame, view_to_widget, wait_for_layout
 from analysis.markers import DEFAULT_MARKERS, REFERENCE_POINTS, TRACK_FLAGS
 from analysis.session.store import ProjectStore
 from conftest import write_minimal_session
@@ -41,7 +41,9 @@ def _add_tracks(win) -> None:
 
 @pytest.fixture
 def win(qtbot, tmp_path, minimal_session):
-    return make_window(qtbot, tmp_path, minimal_session, frame=2)
+    window = make_window(qtbot, tmp_path, minimal_session, frame=2)
+    wait_for_layout(qtbot, window)  # (clicked where the pictures are)
+    return window
 
 
 def _items(combo) -> list[str]:
@@ -251,7 +253,7 @@ def test_absent_refused_where_unrecorded_and_acts_on_the_view_clicked(qtbot, win
     assert msg.level == "warning"
     assert msg.text == "P1 not marked absent: the right camera did not record session frame 1"
     # correct mode: a click in the left view makes the panel (and "absent") act on left
-    win.frames.set_frame(3)
+    set_frame(qtbot, win, 3)  # (a click before its picture is shown places nothing)
     tracking.marker_combo.setCurrentText("P4")
     tracking.correct_button.setChecked(True)
     left = win.view.panes["left"]
@@ -267,8 +269,9 @@ def test_absent_refused_where_unrecorded_and_acts_on_the_view_clicked(qtbot, win
     assert np.isfinite(win.session.tracks("right").uv[3, j]).all()
     assert win.messages.messages[-1].text == "P4 marked absent in left frame 3 (saved)"
     # a click refused where the camera did not record leaves the panel on its view
-    win.frames.set_frame(0)
+    set_frame(qtbot, win, 0)  # (refused for the camera, not for a picture not shown yet)
     click(graphics, view_to_widget(win.view.panes["right"], graphics, 20, 22))
+    assert "did not record" in win.messages.messages[-1].text
     assert tracking.view_combo.currentText() == "left"
     assert store.corrections("right") == []
 
@@ -282,7 +285,7 @@ def test_opening_or_closing_a_session_disarms_clicking(qtbot, win, tmp_path):
     assert win.open_session(other)
     assert tool.owner is None and tool.marker is None and tool.view is None
     assert not tracking.label_button.isChecked() and not tracking.correct_button.isChecked()
-    win.frames.set_frame(2)
+    set_frame(qtbot, win, 2)  # (nothing placed because the tool is disarmed)
     click(graphics, view_to_widget(win.view.panes["left"], graphics, 20, 20))
     assert win.session.store.labels("left") is None or not win.session.store.labels("left")[1]
     assert win.undo.count() == 0

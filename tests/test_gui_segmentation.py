@@ -12,7 +12,7 @@ import soundfile as sf
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtTest import QTest
 
-from _gui_helpers import drag, make_window
+from _gui_helpers import WAIT_MS, drag, make_window, wait_settled
 from conftest import write_minimal_session
 
 pytestmark = pytest.mark.gui
@@ -42,11 +42,17 @@ def _open(qtbot, tmp_path, folder, segmentation=True):
     if segmentation:
         win.session.store.put_segmentation({"words": WORDS, "phones": PHONES})
         win.session.results_changed("segmentation")
+    from capture_app.widgets.shown import shown
+
     panel = win.panels["segmentation"]
     win.docks["segmentation"].show()
     win.docks["segmentation"].raise_()
     qtbot.waitExposed(panel.graphics)
+    qtbot.waitUntil(lambda: shown(panel), timeout=WAIT_MS)  # (its tab chosen: in its place)
     panel.set_view_range(0.0, 2.0)
+    # drawn, and what its layout and a resize queued (a redraw) done: the tests count redraws
+    wait_settled(qtbot, lambda: (panel.graphics.viewport().size().toTuple(), panel.view_range()),
+                 ready=lambda: not panel.drawing_pending)
     return win, panel
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QPointF, QRectF
 
-from _gui_helpers import drag
+from _gui_helpers import drag, wait_settled
 from test_gui_visemes import _cluster, planned, win  # noqa: F401  (fixtures)
 
 pytestmark = pytest.mark.gui
@@ -44,6 +44,9 @@ def test_a_box_selects_a_viseme_and_moves_it_in_one_undoable_edit(qtbot, win):  
     panel.scatter_plot.setXRange(box.left() - 0.1 * box.width(),
                                  box.right() + 2.0 * box.width(), padding=0)
     graphics, vb = panel.graphics, panel.scatter_box
+    # the dock in its place, the plot laid out: where the points are on the widget stays put
+    wait_settled(qtbot, lambda: (graphics.viewport().size().toTuple(),
+                                 vb.viewRect().getRect(), vb.sceneBoundingRect().getRect()))
 
     def at(x, y):
         return graphics.mapFromScene(vb.mapViewToScene(QPointF(x, y)))

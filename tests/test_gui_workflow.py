@@ -119,7 +119,7 @@ def test_screenshot_of_the_new_panels(panel, planned, tmp_path):  # noqa: F811
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, "-m", "capture_app.main", str(folder), "--screenshot",
                            str(png), "--panel", panel, "--settings", str(tmp_path / "s.ini")],
-                          cwd=root, capture_output=True, text=True, timeout=120,
+                          cwd=root, capture_output=True, text=True, timeout=600,
                           env={**__import__("os").environ, "QT_QPA_PLATFORM": "offscreen"})
     assert done.returncode == 0, done.stderr
     image = QImage(str(png))

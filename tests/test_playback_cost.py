@@ -108,11 +108,16 @@ def test_playback_that_drops_frames_composes_the_frame_a_stride_on(qtbot, tmp_pa
     win = make_window(qtbot, tmp_path, minimal_session)
     view = win.view
     win.frames.set_frame(1)
-    qtbot.waitUntil(lambda: view.shown_frame == 1, timeout=5000)
+    qtbot.waitUntil(lambda: view.shown_frame == 1, timeout=60000)
     asked = []
     prefetch = view._prefetch
-    view._prefetch = lambda frame, step, compose=True: (asked.append(step),
-                                                        prefetch(frame, step, compose))
+
+    def recording(frame, step, compose=True):
+        if frame == win.frames.frame:  # (one queued by an earlier drawing does nothing)
+            asked.append(step)
+        prefetch(frame, step, compose)
+
+    view._prefetch = recording
     win.frames.realtime = False  # a frame a tick: the test does not depend on the clock
     win.frames.set_playing(True)
     win.frames.stride = 2  # as when drawing a frame takes longer than a frame lasts

@@ -19,6 +19,8 @@ def test_the_gui_queue_lets_a_pass_go_by_after_costly_other_work(qtbot):
     work since the queue's last pass (a repaint of what its pieces changed), or since a task
     was queued into the idle queue, runs no piece;
     the next one does (never two passes let go in a row)."""
+    import gc
+
     from capture_app.workers import GuiQueue
 
     queue = GuiQueue(budget_ms=0.0, yield_ms=5.0)
@@ -29,6 +31,16 @@ def test_the_gui_queue_lets_a_pass_go_by_after_costly_other_work(qtbot):
             done.append(i)
             yield
 
+    collecting = gc.isenabled()
+    gc.disable()  # (a collection between two passes run by hand would be their other work)
+    try:
+        _passes_by_hand(queue, pieces, done)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _passes_by_hand(queue, pieces, done) -> None:
     queue.later(pieces)
     queue._timer.stop()  # the passes are run by hand here
     queue._last_cpu = time.thread_time() - 0.020  # queued, then 20 ms of the same pass's work

@@ -85,14 +85,17 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
             ddy[a] = np.float32(rows[0, a] - c[i, 1])
             sdy[a] = np.float32(rows[0, a] - start[i, 1])
         rr, ro = r2[i], ring2[i]
+        # only the square that holds the dot's own ring (the patch fits the largest dot)
+        own = min(half, np.int64(np.ceil(np.sqrt(np.float64(ro)) + 0.5)))
+        a0, a1 = half - own, half + own + 1
         if first:
             k = 0
             top = -np.inf
             any_inner = False
-            for y in range(p):
+            for y in range(a0, a1):
                 if rows[0, y] < 0 or rows[0, y] >= h:
                     continue
-                for x in range(q):
+                for x in range(a0, a1):
                     if cols[0, x] < 0 or cols[0, x] >= w:
                         continue
                     d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
@@ -115,10 +118,10 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
             if harmonics > 0:
                 normal[:] = 0.0
                 rhs[:] = 0.0
-                for y in range(p):
+                for y in range(a0, a1):
                     if rows[0, y] < 0 or rows[0, y] >= h:
                         continue
-                    for x in range(q):
+                    for x in range(a0, a1):
                         if cols[0, x] < 0 or cols[0, x] >= w:
                             continue
                         d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
@@ -153,10 +156,10 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         pk = peak[i]
         for s in range(m if harmonics > 0 else 0):
             c32[s] = np.float32(coef[i, s])
-        for y in range(p):
+        for y in range(a0, a1):
             if rows[0, y] < 0 or rows[0, y] >= h:
                 continue
-            for x in range(q):
+            for x in range(a0, a1):
                 if cols[0, x] < 0 or cols[0, x] >= w:
                     continue
                 d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]

@@ -399,12 +399,21 @@ def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.nd
         return out
     for k in range(n_views):
         o = 1 - k
+        cam = group.cameras[k]
         hit = np.zeros(fr.size, bool)
         for h in range(m):
             ok = observed[o, fr, h] & (mk != h) & np.isfinite(expected[fr, h, 0])
             if not ok.any():
                 continue
             i = np.flatnonzero(ok)
+            # within the gate in 3D is within about as far in this view's image
+            at = expected[fr[i], h]
+            with np.errstate(invalid="ignore"):
+                near = np.linalg.norm(obs[k, fr[i], mk[i]] - cam.project(at), axis=-1) <= \
+                    gate_mm * _px_per_mm(cam, at) * 1.5
+            i = i[near]
+            if i.size == 0:
+                continue
             pair = np.empty((2, i.size, 2))
             pair[k] = obs[k, fr[i], mk[i]]
             pair[o] = obs[o, fr[i], h]

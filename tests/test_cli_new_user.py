@@ -307,3 +307,40 @@ def test_a_folder_without_session_json_is_said_to_be_no_session(tmp_path, capsys
                        "session.json (docs/formats.md describes one; `visemes simulate OUT` "
                        "or the window's New session makes one)"), step
     assert list(empty.iterdir()) == []
+
+
+def test_reconstruct_and_targets_without_any_face_marker_fail(tmp_path, capsys):
+    """A rig far from the nominal one (1.6 m, f 1300 px, cameras 110 degrees apart): tracking
+    found no face marker, and reconstruct then exited 0 with no P1..P4, and targets stored
+    0 targets, said 46 warnings and exited 0 (cluster then said "run `visemes targets`
+    first"). Both fail, in one line saying what is missing."""
+    import numpy as np
+
+    from analysis.cli import main
+    from analysis.markers import FACE_MARKERS
+    from analysis.session.store import open_store
+    from analysis.speech.segmentation import Segmentation, save_segmentation
+    from test_calibration_session import _make
+
+    session, _ = _make(tmp_path)
+    with open_store(session) as store:
+        for view in session.views:
+            uv, flags, meta = store.get_tracks(view)
+            face = [j for j, m in enumerate(meta["markers"]) if m in FACE_MARKERS]
+            uv[:, face] = np.nan
+            store.put_tracks(view, uv, flags, meta)
+        save_segmentation(store, Segmentation.from_dict(
+            {"words": [[0.0, 0.5, "papa"]], "phones": [[0.0, 0.2, "p"], [0.2, 0.5, "a"]]},
+            duration=0.6))
+    folder = str(session.folder)
+    assert main(["calibrate", folder]) == 0
+    capsys.readouterr()
+    assert main(["reconstruct", folder]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "none of P1, P2, P3, P4 has a 3D position in any frame" in err
+    assert main(["targets", folder]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "no articulatory target was found for any of the 2 phones" in err
+    assert "no 3D position of P1" in err

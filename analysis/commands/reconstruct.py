@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from analysis.commands import open_session
+from analysis.errors import WorkbenchError
+from analysis.markers import FIDUCIALS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,4 +49,11 @@ def run(args: argparse.Namespace) -> int:
         out = write_trajectories_csv(Path(args.csv), rec.head, rec.residual_mm, rec.markers,
                                      session.fps)
         print(f"wrote {out}")
+    face = [j for j, m in enumerate(rec.markers) if m in FIDUCIALS]
+    if face and not np.isfinite(rec.head[:, face, 0]).any():
+        raise WorkbenchError(
+            f"none of {', '.join(rec.markers[j] for j in face)} has a 3D position in any frame: "
+            f"each must be tracked in both views (`visemes track` lists the markers it never "
+            f"found; label them in the window or in labels.json, then track again)",
+            path=session.folder)
     return 0

@@ -7,6 +7,7 @@ import sys
 from collections import Counter
 
 from analysis.commands import open_session
+from analysis.errors import WorkbenchError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,10 +50,17 @@ def run(args: argparse.Namespace) -> int:
               f"filled or uncertain in the tracks): "
               + ", ".join(f"[{t.phone}] of '{t.word}' ({' '.join(t.filled)})"
                           for t in near_filled[:6]) + (" ..." if len(near_filled) > 6 else ""))
-    for u in search.unresolved:
+    for u in search.unresolved if found else ():      # none found: the error says why
         where = f"'{u.word}'" if u.word else "outside the words"
         print(f"warning: no target for [{u.phone}] of {where} at {u.start_s:.3f}-{u.end_s:.3f} "
               f"s: {u.reason}", file=sys.stderr)
     if args.csv:
         print(f"wrote {write_targets_csv(args.csv, records)}")
+    if not found and search.unresolved:
+        first = search.unresolved[0]
+        raise WorkbenchError(
+            f"no articulatory target was found for any of the {len(search.unresolved)} "
+            f"phones (the first, [{first.phone}] at {first.start_s:.3f} s: {first.reason}); "
+            f"targets need P1..P4 in 3D, each tracked in both views: see what `visemes info` "
+            f"and `visemes reconstruct` say of them", path=session.folder)
     return 0

@@ -118,3 +118,67 @@ def test_a_stray_blob_beside_a_helmet_point_is_not_a_mouth_dot(az, el, dist, f):
     assert set(named) == set(want)
     for name, p in named.items():
         assert np.linalg.norm(np.array(p) - want[name]) < 0.5, name
+
+
+def test_a_mouth_dot_hidden_in_the_first_frame_does_not_rename_the_others(monkeypatch):
+    """A 60 frames/s session simulated as a new user would (scene 9302, no labels): the chin
+    dot P4 was hidden in the left view's first frame, the three mouth dots left were named
+    by their layout, the lower lip P3 as the chin and the corner P2 as P3, and tracking
+    followed those names through all 740 frames (1480 swaps). Another frame, where each view
+    shows its usual number of mouth dots, is identified instead."""
+    from types import SimpleNamespace
+
+    import analysis.capture.detect as detect
+    import analysis.session.stereo as stereo
+    from analysis.capture.identify import identify_session
+
+    rng = np.random.default_rng(5)
+    helmet = _layout(rng)
+    dots, mouths = {}, {}
+    for view, az in (("left", 45), ("right", -45)):
+        cands, truth, cam, Ry = _scene(rng, helmet, az, 2, 1000, 1800, camera=True)
+        mouth = cam.project(MOUTH @ Ry.T)
+        on_helmet = np.linalg.norm(cands[:, None] - cam.project(helmet)[None], axis=2).min(1)
+        on_mouth = np.linalg.norm(cands[:, None] - mouth[None], axis=2)
+        far_corner = 2 if az > 0 else 1
+        keep = ((on_helmet < 0.5) | (on_mouth.min(axis=1) < 0.5)) & (on_mouth[:, far_corner] > 0.5)
+        dots[view], mouths[view] = cands[keep], np.delete(mouth, far_corner, axis=0)
+    chin = np.linalg.norm(dots["left"] - mouths["left"][-1], axis=1) < 0.5   # P4, left view
+
+    class Media:
+        views = ("left", "right")
+
+        def __init__(self, session):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def frame_range(self, view):
+            return 0, 80
+
+        def frame(self, view, frame, gray=False):
+            return SimpleNamespace(shape=(576, 720), view=view, frame=frame)
+
+    def detected(gray, settings=None, view=None):
+        shown = dots[gray.view]
+        if gray.view == "left" and gray.frame in (0, 10):
+            shown = shown[~chin]
+        return SimpleNamespace(centroids=shown)
+
+    monkeypatch.setattr(stereo, "StereoMedia", Media)
+    monkeypatch.setattr(detect, "detect_dots", detected)
+    session = SimpleNamespace(helmet_array=lambda: helmet, folder=Path("s"),
+                              markers=("P1", "P2", "P3", "P4", "P2b",
+                                       *(f"R{i}" for i in range(1, 16))))
+    labels, _ = identify_session(session)
+    assert labels.frame == {"left": 20, "right": 20}       # frames 0 and 10 lack the chin
+    names = {"left": ("P1", "P2", "P3", "P4"), "right": ("P1", "P2b", "P3", "P4")}
+    for view in ("left", "right"):
+        got = {n: p for n, p in labels.points[view].items() if n.startswith("P")}
+        assert set(got) == set(names[view]), view
+        for name, want in zip(names[view], mouths[view]):
+            assert np.linalg.norm(np.array(got[name]) - want) < 0.5, (view, name)

@@ -15,6 +15,7 @@ from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.detect import DetectionSettings
 from analysis.errors import WorkbenchError
+from analysis.markers import FACE_MARKERS
 
 _BIG = 1e9
 
@@ -332,9 +333,12 @@ def identify_session(session, *, frame: int | None = None,
         failure = None
         for f in frames:
             try:
-                return _identify_frame(session, media, f, settings)
+                found = _identify_frame(session, media, f, settings)
             except _ViewFailed as exc:
                 failure = failure or exc
+                continue
+            return found if frame is not None else _usual_mouth_frame(
+                session, media, found, settings)
     raise WorkbenchError(
         f"view '{failure.view}', frame {failure.frame}: {failure.reason}; place the markers by "
         f"hand: open the session in the window (visemes-app {session.folder}), go to frame "
@@ -344,6 +348,63 @@ def identify_session(session, *, frame: int | None = None,
         path=session.folder)
 
 
+MOUTH_FRAMES = 9
+"""Frames, spread over the recording, in which the mouth's dots are counted per view."""
+
+
+def _usual_mouth_frame(session, media, found, settings: DetectionSettings | None
+                       ) -> tuple["Labels", dict[str, np.ndarray]]:
+    """The identification `found` in a frame, or in another frame where every view shows
+    its usual number of mouth dots, if the frame's view showed fewer or more.
+
+    A fiducial hidden in the identified frame (an occlusion, a dot lost in a shadow) left
+    three dots to name by their layout, and the layout then named the wrong dots: the lower
+    lip as the chin. A glint inside an open mouth adds a dot. The mouth's dots are counted in
+    :data:`MOUTH_FRAMES` frames spread over the recording (the helmet's projection from the
+    identified frame sets the dots on the helmet aside: the head moves little), and the
+    first frame where every view shows its most common count is identified instead.
+    """
+    labels, laterals, cameras = found
+    lo = max(media.frame_range(v)[0] for v in media.views)
+    hi = min(media.frame_range(v)[1] for v in media.views)
+    frames = sorted({int(round(f)) for f in np.linspace(lo, hi, MOUTH_FRAMES)}
+                    | {int(next(iter(labels.frame.values())))})
+    helmet = session.helmet_array()
+    counts = {v: {f: _mouth_count(media, v, f, cameras[v], helmet, settings) for f in frames}
+              for v in media.views}
+    usual = {v: max(set(c.values()), key=lambda n: (list(c.values()).count(n), n))
+             for v, c in counts.items()}
+    first = labels.frame[media.views[0]]
+    if all(counts[v][first] == usual[v] for v in media.views):
+        return labels, laterals
+    for f in frames:
+        if f != first and all(counts[v][f] == usual[v] for v in media.views):
+            try:
+                other, lat, _ = _identify_frame(session, media, f, settings)
+            except _ViewFailed:
+                continue
+            fiducials = {v: sum(m in FACE_MARKERS for m in other.points[v]) for v in media.views}
+            if all(fiducials[v] == min(usual[v], 5) for v in media.views):
+                return other, lat
+    return labels, laterals
+
+
+def _mouth_count(media, view: str, frame: int, camera, helmet: np.ndarray,
+                 settings: DetectionSettings | None) -> int:
+    """How many mouth dots (:func:`mouth_dots`) a view shows in a frame, with the dots
+    within 8 px of the helmet's projection by `camera` set aside (-1: no frame)."""
+    from analysis.capture.detect import detect_dots
+
+    gray = media.frame(view, frame, gray=True)
+    if gray is None:
+        return -1
+    dots = detect_dots(gray, settings, view=view).centroids
+    proj = camera.project(helmet)
+    rest = dots[np.linalg.norm(dots[:, None] - proj[None], axis=2).min(axis=1) > 8.0]
+    origin, up = camera.project(np.array([[0.0, 0.0, 0.0], [0.0, 50.0, 0.0]]))
+    return int(mouth_dots(rest, MOUTH_RADIUS_MM * np.linalg.norm(up - origin) / 50.0).shape[0])
+
+
 class _ViewFailed(Exception):
     def __init__(self, view: str, frame: int, reason: str) -> None:
         super().__init__(reason)
@@ -351,13 +412,14 @@ class _ViewFailed(Exception):
 
 
 def _identify_frame(session, media, frame: int, settings: DetectionSettings | None
-                    ) -> tuple["Labels", dict[str, np.ndarray]]:
+                    ) -> tuple["Labels", dict[str, np.ndarray], dict]:
     from analysis.capture.detect import detect_dots
     from analysis.session.labels import Labels
 
     helmet = session.helmet_array()
     labels = Labels()
     laterals: dict[str, np.ndarray] = {}
+    cameras = {}
     for view in media.views:
         gray = media.frame(view, frame, gray=True)
         if gray is None:
@@ -369,13 +431,13 @@ def _identify_frame(session, media, frame: int, settings: DetectionSettings | No
             raise _ViewFailed(view, frame, f"{dots.shape[0]} dots detected "
                                            f"({why_no_dots(gray, settings, view=view)})")
         try:
-            pts, laterals[view] = identify_dots(dots, helmet, view=view,
-                                                size=(gray.shape[1], gray.shape[0]))
+            pts, laterals[view], cameras[view] = _identify_dots(
+                dots, helmet, view=view, size=(gray.shape[1], gray.shape[0]))
         except WorkbenchError as exc:
             raise _ViewFailed(view, frame, exc.message) from None
         labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
         labels.frame[view] = int(frame)
-    return labels, laterals
+    return labels, laterals, cameras
 
 
 def identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str,
@@ -410,6 +472,12 @@ def identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str,
     WorkbenchError
         When fewer than six reference points can be identified.
     """
+    pts, lateral, _ = _identify_dots(dots, helmet, view=view, size=size)
+    return pts, lateral
+
+
+def _identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str, size: tuple[int, int]):
+    """:func:`identify_dots`, and the camera fitted to the reference points."""
     from analysis.capture.helmet_id import identify_view
     from analysis.markers import REFERENCE_POINTS
 
@@ -429,7 +497,7 @@ def identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str,
     if rest.shape[0] >= 3:
         pts.update({n: (float(p[0]), float(p[1]))
                     for n, p in fiducials_by_layout(rest, side - origin).items()})
-    return pts, side - origin
+    return pts, side - origin, found.camera
 
 
 def relabel_fiducials(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],

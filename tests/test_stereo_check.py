@@ -297,3 +297,23 @@ def test_refinds_of_a_marker_its_view_never_tracked_are_doubtful_however_long_th
     assert (check.flags["left"][30:38, p2b] & DOUBTFUL).all()
     assert np.allclose(check.uv["left"][:, p4], lost)
     assert not (check.flags["left"][:, p4] & DOUBTFUL).any()
+
+
+def test_a_lower_lip_seen_above_the_upper_lip_in_one_view_is_doubtful_there():
+    # left view, frames 20-29: P3's track stuck on a dot above the mouth (a glint), while
+    # the right view follows the lip
+    from analysis.capture.headframe import fit_head_poses
+    from analysis.capture.stereo_check import _lips_crossed_in_views
+
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    p1, p3 = DEFAULT_MARKERS.index("P1"), DEFAULT_MARKERS.index("P3")
+    uv["left"][20:30, p3] = uv["left"][20, p1] + (3.0, -25.0)
+    poses = fit_head_poses(np.array(list(helmet.values())), world[:, 5:])
+    obs = np.stack([uv["left"], uv["right"]])
+    crossed = _lips_crossed_in_views(group, obs, poses.R, poses.t, p1, p3)
+    assert crossed[0, 20:30].all() and crossed.sum() == 10
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert (check.flags["left"][20:30, p3] & DOUBTFUL).all()
+    assert not (check.flags["left"][:20, p3] & DOUBTFUL).any()

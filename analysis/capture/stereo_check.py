@@ -10,7 +10,8 @@ and against what a face can do (:func:`check_stereo`):
 - in the head frame (the head pose fitted from R1..R15), a face marker that jumps from its
   running median by more than ``jump_mm``, moves faster than ``max_speed_mm_s``, leaves its
   region (farther than ``region_mm`` from its median position over the session), or a lower
-  lip P3 above the upper lip P1, is doubtful;
+  lip P3 above the upper lip P1 (in the head frame, or in one view's image, where the
+  views disagree), is doubtful;
 - where the two views disagree and one view's position agrees with another marker's in
   the other view (near where that marker is), that view took the other marker's dot (a
   swap): it is blamed, not the other;
@@ -425,6 +426,33 @@ def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.nd
     return out
 
 
+def _lips_crossed_in_views(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
+                           p1: int, p3: int, *, tolerance_mm: float = 2.0) -> np.ndarray:
+    """``(n_views, n_frames)``: P3 (column `p3` of `obs` ``(n_views, n_frames, m, 2)``) seen
+    above P1 (column `p1`) in a view's image by more than `tolerance_mm`, "above" along the
+    head's up axis (pose `R`, `t`) as that view projects it at the upper lip."""
+    n_views, n = obs.shape[:2]
+    out = np.zeros((n_views, n), bool)
+    ok = np.isfinite(R[:, 0, 0])
+    if not ok.any():
+        return out
+    up = R[:, :, 1]                                   # the head's y axis in the world
+    for k, cam in enumerate(group.cameras):
+        have = ok & np.isfinite(obs[k, :, p1, 0]) & np.isfinite(obs[k, :, p3, 0])
+        f = np.flatnonzero(have)
+        if f.size == 0:
+            continue
+        # a world point on P1's ray at the helmet's distance, and 10 mm up from it
+        at = _closest_on_ray(cam, obs[k, f, p1], t[f])
+        a, b = cam.project(at), cam.project(at + 10.0 * up[f])
+        step = b - a
+        length = np.linalg.norm(step, axis=1)
+        above = np.einsum("ij,ij->i", obs[k, f, p3] - obs[k, f, p1], step) / \
+            np.maximum(length, 1e-9)
+        out[k, f] = above > tolerance_mm * length / 10.0
+    return out
+
+
 def _robust_poses(model: np.ndarray, observed: np.ndarray, *, rounds: int = 2,
                   loose_mm: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
     """Head poses (:func:`~analysis.capture.headframe.fit_head_poses`), then, in frames whose
@@ -657,6 +685,13 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             reasons["face_model"] = _count(hit.any(axis=0), lo_c, hi_c)
             bad[:, :, face] |= hit
             dev[:, :, face] = np.where(np.isfinite(fdev), fdev, dev[:, :, face])
+        # the lower lip above the upper lip in a view's image (what the head-frame check
+        # cannot see where the views disagree: a track stuck on a dot above the mouth)
+        if "P1" in markers and "P3" in markers:
+            crossed = _lips_crossed_in_views(group, obs, R, t, markers.index("P1"),
+                                             markers.index("P3"))
+            reasons["lips_crossed"] += _count(crossed.any(axis=0), lo_c, hi_c)
+            bad[:, :, markers.index("P3")] |= crossed
     dev = np.nan_to_num(dev)
 
     # 1. the views disagree: blame the view farther from where it should be
@@ -675,8 +710,6 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         expected = to_world_frame(np.where(np.isfinite(expected), expected, centre[None]), R, t)
         swapped = _on_another_markers_dot(group, obs, observed, disagree, expected,
                                           s.max_residual_px, s.swap_mm)
-        one_sided = swapped & ~swapped[::-1]
-        bad[::-1] &= ~one_sided
         bad |= swapped
         reasons["swapped"] = _count(swapped.any(axis=0), lo_c, hi_c)
 

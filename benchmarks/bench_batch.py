@@ -12,7 +12,9 @@ a real run does):
   each session's two views are still tracked side by side on two threads);
 - ``serial 1 cpu``: the same, the process kept to one CPU (what one core does);
 - ``pool 1`` / ``pool 2``: the local process pool with 1 and 2 workers (one task per
-  session; the pool's forkserver warms up in each run);
+  session; the pool's forkserver warms up in each run; each worker on its own CPU while
+  there is a task for each); ``pool 2 shared`` (not run by default) the same with the
+  workers free to use every CPU (``run_pool(share_cpus=False)``, what the pool did before);
 - ``dask 2``: a 2-worker ``LocalCluster`` (processes, 1 thread each, started in the same
   process with ``preload=analysis.batch.preload`` as ``dask worker --preload`` is), a
   session a chain of one task per step, Dask's default settings; ``dask 2 quiet`` the same
@@ -26,7 +28,10 @@ pays it too), the speed-up against ``serial`` and ``serial 1 cpu``, and the CPU 
 spent inside the tasks (summed over sessions; when the sum grows with the workers, the
 engine costs CPU). Where the wall goes is read from the tasks' own start and end times:
 before the first task (start-up), the tasks' span, after the last, and the gaps between
-the step tasks of a session's chain (Dask's scheduling). Dask against ``pool 2``: the
+the step tasks of a session's chain (Dask's scheduling); then each run's idle time of its
+workers (summed: before each worker's first task, between its tasks, after its last one),
+how long the speakers' databases took and their tail after the last session (``--lanes``
+prints each worker's tasks). Dask against ``pool 2``: the
 run, the run with the cluster's start, the tasks' span (the steady state) and the task
 CPU. On a shared machine the wall seconds are noisy, so it also prints the load average
 and a CPU-bound projection (``1-core x``): the CPU seconds of ``serial 1 cpu`` (its whole
@@ -95,21 +100,52 @@ def fresh_corpus(sessions: list[Path], where: Path) -> Path:
     return where / "corpus.json"
 
 
-def _timeline(result, t_run: float, t_end: float) -> dict:
+def _timeline(result, t_run: float, t_end: float, workers: int = 1) -> dict:
     """Where a run's wall went, from the tasks' own start and end times (epoch seconds):
     before the first task, the span of the tasks, after the last; the tasks' own time;
-    the gaps between the consecutive tasks of one session's chain (Dask's step tasks)."""
-    tasks = [t for s in result.sessions + result.speakers for t in s.get("tasks", [])]
+    the gaps between the consecutive tasks of one session's chain (Dask's step tasks).
+
+    And each worker's idle time (a worker is a process that ran tasks; `workers` of them
+    were asked for, one never given a task idles throughout): before its first task (the
+    start: the pool's forkserver and warm-up), between its tasks, after its last one to
+    the run's end (the end: waiting for the other workers' last tasks); the databases'
+    tail (from the last session task's end to the last task's end), and the tasks of each
+    worker as ``[label, start, end, cpu]`` relative to the run's start."""
+    tasks = [(s.get("name") or s.get("speaker"), t) for s in result.sessions + result.speakers
+             for t in s.get("tasks", [])]
     if not tasks:
         return {}
-    first, last = min(t[1] for t in tasks), max(t[2] for t in tasks)
+    first, last = min(t[1] for _, t in tasks), max(t[2] for _, t in tasks)
     gaps = 0.0
     for s in result.sessions:
         chain = sorted(s.get("tasks", []), key=lambda t: t[1])
         gaps += sum(max(0.0, b[1] - a[2]) for a, b in zip(chain, chain[1:]))
+    by_worker: dict[int, list] = {}
+    for name, t in tasks:
+        by_worker.setdefault(t[3], []).append(t)
+    start = between = end = 0.0
+    lanes = []
+    for pid, ts in sorted(by_worker.items(), key=lambda kv: min(t[1] for t in kv[1])):
+        ts.sort(key=lambda t: t[1])
+        start += ts[0][1] - t_run
+        between += sum(max(0.0, b[1] - a[2]) for a, b in zip(ts, ts[1:]))
+        end += t_end - max(t[2] for t in ts)
+        names = {id(t): n for n, t in tasks}
+        lanes.append([[f"{t[0]} {names[id(t)]}" if t[0] != names[id(t)] else t[0],
+                       round(t[1] - t_run, 2), round(t[2] - t_run, 2),
+                       t[4] if len(t) > 4 else None] for t in ts])
+    unused = max(0, workers - len(by_worker)) * (t_end - t_run)
+    last_session = max((t[2] for s in result.sessions for t in s.get("tasks", [])),
+                       default=last)
+    speaker_tasks = [t for s in result.speakers for t in s.get("tasks", [])]
     return {"to_first_task_s": first - t_run, "span_s": last - first, "after_s": t_end - last,
-            "inside_s": sum(t[2] - t[1] for t in tasks), "chain_gaps_s": gaps,
-            "n_tasks": len(tasks)}
+            "inside_s": sum(t[2] - t[1] for _, t in tasks), "chain_gaps_s": gaps,
+            "n_tasks": len(tasks), "idle_start_s": start, "idle_between_s": between,
+            "idle_end_s": end + unused, "idle_s": start + between + end + unused,
+            "db_tail_s": max(0.0, last - last_session),
+            "db_s": sum(t[2] - t[1] for t in speaker_tasks),
+            "db_cpu_s": sum(t[4] for t in speaker_tasks if len(t) > 4),
+            "lanes": lanes}
 
 
 def one(config: str, manifest: str) -> dict:
@@ -132,7 +168,8 @@ def one(config: str, manifest: str) -> dict:
         wall, t_end = time.perf_counter() - t0, time.time()
     elif config.startswith("pool"):
         t_run = time.time()
-        result = run_pool(corpus, steps, db, workers=int(config.split()[1]))
+        result = run_pool(corpus, steps, db, workers=int(config.split()[1]),
+                          share_cpus=not config.endswith("shared"))
         wall, t_end = time.perf_counter() - t0, time.time()
     else:
         import dask
@@ -156,7 +193,8 @@ def one(config: str, manifest: str) -> dict:
             result = run_dask(corpus, steps, db, scheduler=client)
             wall, t_end = time.perf_counter() - t0, time.time()
             extra["warm_s"] = result.warm_s
-    extra.update(_timeline(result, t_run, t_end))
+    n_workers = 1 if config.startswith("serial") else int(config.split()[1])
+    extra.update(_timeline(result, t_run, t_end, n_workers))
     return {"config": config, "wall_s": wall, "imports_s": t0 - t_start,
             "process_cpu_s": time.process_time(),
             "sessions": [{k: s.get(k) for k in ("name", "status", "error", "seconds",
@@ -219,6 +257,18 @@ def _worker_cpu(r: dict) -> dict:
     return by_pid or {0: 0.0}
 
 
+def _idle_line(r: dict) -> str:
+    """The workers' idle time of a run (summed over the workers) and the databases' tail."""
+    workers = 1 if r["config"].startswith("serial") else int(r["config"].split()[1])
+    whole = workers * r["wall_s"]
+    return (f"idle {r['idle_s']:.1f} s of {workers} x {r['wall_s']:.1f} "
+            f"({100 * r['idle_s'] / whole:.1f} %): start {r['idle_start_s']:.1f}, between "
+            f"{r['idle_between_s']:.1f}, end {r['idle_end_s']:.1f}; databases "
+            f"{r['db_s']:.1f} s ({r['db_cpu_s']:.1f} CPU s), tail after the last session "
+            f"{r['db_tail_s']:.1f} s; task CPU with the databases and loads "
+            f"{r['all_task_cpu_s']:.1f} s")
+
+
 def _pct(a: float, b: float) -> str:
     return f"{100 * (a / b - 1):+.0f} %" if b else "-"
 
@@ -237,6 +287,11 @@ def main() -> None:
     ap.add_argument("--no-cold", action="store_true",
                     help="skip the cold-start measurement (two sessions in fresh processes)")
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "visemes-bench-batch"))
+    ap.add_argument("--work", default=None,
+                    help="where the runs' fresh copies go (default CACHE/work; give another "
+                         "to run beside a benchmark already using it)")
+    ap.add_argument("--lanes", action="store_true",
+                    help="print each worker's tasks (start-end seconds from the run's start)")
     ap.add_argument("--json", default=None, help="also write every figure to this file")
     ap.add_argument("--one", nargs=2, metavar=("CONFIG", "MANIFEST"), help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -251,7 +306,7 @@ def main() -> None:
     print(f"{max(sizes)} simulated sessions ({args.words}) ready in "
           f"{time.perf_counter() - t0:.0f} s; {os.cpu_count()} CPUs; load "
           f"{os.getloadavg()[0]:.1f}")
-    work = cache / "work"
+    work = Path(args.work) if args.work else cache / "work"
     work.mkdir(parents=True, exist_ok=True)
     cold = None if args.no_cold else cold_start(sessions[0], work)
     warm_cpu = cold["warm"]["warm_up"] if cold else 0.0
@@ -273,6 +328,8 @@ def main() -> None:
                 cpu = sum(sum(s["cpu_seconds"].values()) for s in r["sessions"])
                 by_pid = _worker_cpu(r)
                 r["task_cpu_s"], r["busiest_cpu_s"] = cpu, max(by_pid.values())
+                r["all_task_cpu_s"] = sum(t[3] or 0.0 for lane in r.get("lanes", [])
+                                          for t in lane)
                 r["engine_cpu_s"] = sum(sum((s.get("engine_cpu_seconds") or {}).values())
                                         for s in r["sessions"])
                 if config == "serial":
@@ -294,6 +351,12 @@ def main() -> None:
                       f"{r.get('span_s', 0):6.1f} {r.get('after_s', 0):5.1f} "
                       f"{r.get('chain_gaps_s', 0):5.2f}  "
                       f"{r['load_before']:.1f}-{r['load_after']:.1f}", flush=True)
+                if "idle_s" in r:
+                    print(f"{'':>2}   {_idle_line(r)}", flush=True)
+                    if args.lanes:
+                        for lane in r["lanes"]:
+                            print(f"{'':>2}     " + ", ".join(
+                                f"{label} {a:.1f}-{b:.1f}" for label, a, b, _ in lane))
                 base = got.get("pool 2") if config.startswith("dask 2") else None
                 if base is not None:
                     print(f"{'':>2}   vs pool 2: run {_pct(r['wall_s'], base['wall_s'])} "

@@ -222,6 +222,35 @@ print(done, faults())
     assert out.stdout.split()[0] == "False"  # nothing to undo
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux")
+def test_worker_malloc_keeps_freed_arrays_for_the_next_ones():
+    """A batch worker's allocator (worker_malloc, set in every worker of both engines):
+    a session's arrays, freed and made again step after step, reuse the heap's pages
+    instead of being mapped and faulted in afresh as glibc's dynamic thresholds do."""
+    code = f"""
+import resource, sys
+sys.path.insert(0, {str(ROOT)!r})
+import numpy as np
+from analysis.batch.warm import worker_malloc
+done = worker_malloc() if sys.argv[1] == "fix" else False
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(30):
+    arrays = [np.ones(mib << 17) for mib in (3, 5, 7, 9)]  # 24 MiB alive at once
+    del arrays
+print(done, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    got = {}
+    for mode in ("plain", "fix"):
+        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
+                             check=True, env=env)
+        done, n = out.stdout.split()
+        got[mode] = (done, int(n))
+    assert got["plain"][0] == "False" and got["fix"][0] == "True"
+    assert got["fix"][1] < 24 * 256 * 2  # about the pages of one round, faulted once
+    assert got["plain"][1] > 4 * got["fix"][1], got
+
+
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="per-thread CPU: Linux /proc")
 def test_the_engines_own_threads_cpu_is_told_from_the_steps():
     """A thread that was running before the step (a Dask worker's event loop) is the
@@ -252,3 +281,74 @@ def test_the_engines_own_threads_cpu_is_told_from_the_steps():
     end.set()
     before_thread.join()
     assert 0.25 <= got <= engine[0] + 0.1, (got, engine, mine)
+
+
+def test_cpu_shares_deal_the_cpus_one_share_per_worker(monkeypatch):
+    from analysis.batch import engines
+
+    monkeypatch.setattr(engines.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert engines.cpu_shares(2) == [{0, 2}, {1, 3}]
+    assert engines.cpu_shares(4) == [{0}, {1}, {2}, {3}]
+    assert engines.cpu_shares(6) == [{0}, {1}, {2}, {3}]  # workers past the CPUs: i % 4
+    assert engines.cpu_shares(1) is None
+    monkeypatch.setattr(engines.os, "sched_getaffinity", lambda pid: {5}, raising=False)
+    assert engines.cpu_shares(2) is None  # one CPU: nothing to share out
+    monkeypatch.delattr(engines.os, "sched_getaffinity", raising=False)
+    assert engines.cpu_shares(2) is None  # no CPU affinity here
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="CPU affinity of two CPUs or more (Linux)")
+def test_set_affinity_reaches_every_thread_of_the_process():
+    """The client widens a busy worker from outside: its threads already running (a
+    session's view threads) are moved too, not only its main thread."""
+    from analysis.batch.engines import _set_affinity
+
+    code = """
+import os, sys, threading
+ev = threading.Event()
+ts = [threading.Thread(target=ev.wait) for _ in range(2)]
+for t in ts:
+    t.start()
+print("up", flush=True)
+sys.stdin.readline()
+print(sorted({frozenset(os.sched_getaffinity(int(t))) for t in os.listdir('/proc/self/task')},
+             key=sorted))
+ev.set()
+"""
+    cpus = sorted(os.sched_getaffinity(0))
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "up"
+        _set_affinity(p.pid, {cpus[-1]})
+        out, _ = p.communicate("\n", timeout=30)
+    finally:
+        p.kill()
+    assert out.strip() == f"[frozenset({{{cpus[-1]}}})]"  # one set over the 3 threads
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="CPU affinity of two CPUs or more (Linux)")
+def test_pool_workers_keep_to_their_own_cpu_while_each_has_a_task(corpus, tmp_path):
+    """Four sessions on two workers: every session starts on one CPU of its worker's own,
+    the two workers' CPUs apart; without share_cpus, or with fewer sessions than workers,
+    a session may use every CPU."""
+    every = sorted(os.sched_getaffinity(0))
+    c = load_corpus(corpus)
+    result = run_pool(c, ALL, str(tmp_path / "db"), workers=2, settings=FAST)
+    by_pid: dict[int, set] = {}
+    for s in result.sessions:
+        assert len(s["cpus"]) == 1, s
+        by_pid.setdefault(s["pid"], set()).add(s["cpus"][0])
+    assert all(len(cpus) == 1 for cpus in by_pid.values()), by_pid  # a worker keeps its CPU
+    assert len({next(iter(cpus)) for cpus in by_pid.values()}) == len(by_pid)  # CPUs apart
+    assert {s["name"]: s["status"] for s in result.sessions}["ana-day1"] == "ok"
+
+    shared = run_pool(c, ALL, str(tmp_path / "db2"), workers=2, settings=FAST, force=True,
+                      share_cpus=False)
+    assert all(s["cpus"] == every for s in shared.sessions)
+    shutil.copytree(corpus / "ana-day1", tmp_path / "one" / "ana-day1")
+    alone = run_pool(load_corpus(tmp_path / "one"), ALL, str(tmp_path / "db3"), workers=2,
+                     settings=FAST)
+    assert [s["cpus"] for s in alone.sessions] == [every]

@@ -9,11 +9,15 @@ summaries and small progress messages travel back.
 Workers start warm (:mod:`analysis.batch.warm`): the pool's forkserver imports the step
 modules and loads the compiled kernels once and forks its workers from there; a Dask worker
 warms itself once (``--preload analysis.batch.preload``, or the client's ``client.run``).
+Both set the allocator's large fixed thresholds (:func:`~analysis.batch.warm.worker_malloc`).
+The pool's workers each keep to their own share of the CPUs while there is a task for each
+(:func:`cpu_shares`), and are given every CPU back when the last tasks run.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import threading
 import time
 import uuid
@@ -29,7 +33,7 @@ from analysis.batch.tasks import (SessionJob, build_speaker, finish_session, lim
 from analysis.errors import WorkbenchError
 
 __all__ = ["BatchResult", "run_serial", "run_pool", "run_dask", "session_graph",
-           "WORKER_CONFIG"]
+           "WORKER_CONFIG", "cpu_shares", "start_pool_server"]
 
 Event = Callable[[str, dict[str, Any], int, int], None]
 """``on_event(kind, summary, done, total)``: kind ``'session'`` or ``'speaker'`` when a task
@@ -104,13 +108,73 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("spawn")
 
 
-def _worker_init(messages) -> None:
+def cpu_shares(workers: int) -> list[set[int]] | None:
+    """The CPUs this process may use, dealt round-robin into one share per worker.
+
+    With as many workers as CPUs each worker has a CPU of its own: its session then runs as
+    a session of the serial engine on one CPU does (its two views' threads take turns on
+    that CPU, in one address space, its data in that CPU's caches). Without shares, the
+    tracking (:func:`~analysis.capture.session_tracking.track_session`, which keeps each
+    view of a session to its own CPUs) pins the four view threads of two sessions two to
+    a CPU, the two on a CPU from different processes, and one CPU can idle while the
+    views still tracking are both pinned to the other. With fewer workers than CPUs a
+    worker's share holds several (its views are kept apart inside it); with more workers
+    than CPUs, workers share a CPU.
+
+    Returns
+    -------
+    list of set of int, or None
+        None where there is no CPU affinity (not Linux), one CPU or one worker.
+    """
+    getaffinity = getattr(os, "sched_getaffinity", None)
+    cpus = sorted(getaffinity(0)) if getaffinity is not None else []
+    if workers < 2 or len(cpus) < 2:
+        return None
+    if workers >= len(cpus):
+        return [{c} for c in cpus]
+    return [set(cpus[i::workers]) for i in range(workers)]
+
+
+def _set_affinity(pid: int, cpus: set[int]) -> None:
+    """Every thread of process `pid` kept to `cpus` (Linux; a thread gone meanwhile, or a
+    process not ours, is left alone)."""
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        tids = [pid]
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:
+            pass
+
+
+def start_pool_server() -> None:
+    """Start the pool's forkserver now, so that its warm-up (a few CPU-seconds of imports)
+    runs while the caller reads the corpus; :func:`run_pool` then forks its workers from
+    it. A no-op where there is no forkserver (the workers are spawned and warm themselves)
+    or it is running already."""
+    if _context().get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+        forkserver.ensure_running()
+
+
+def _worker_init(messages, shares: list[set[int]] | None = None, counter=None) -> None:
     """A pool worker's start: one thread for OpenCV and BLAS, warm (a no-op when forked
-    from the warmed forkserver), progress into `messages`."""
-    from analysis.batch.warm import warm_up
+    from the warmed forkserver), the allocator's thresholds, its own share of the CPUs
+    (the next of `shares`, by `counter`), progress into `messages` (the first message
+    names the worker's pid, for the client to give it every CPU back later)."""
+    from analysis.batch.warm import warm_up, worker_malloc
 
     limit_threads()
+    worker_malloc()
     warm_up()
+    if shares and counter is not None:
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        _set_affinity(os.getpid(), shares[i % len(shares)])
+    messages.put({"worker": os.getpid()})
     set_progress_sink(messages.put)
 
 
@@ -126,15 +190,19 @@ def _lost(kind: str, what: Any, exc: BaseException) -> dict[str, Any]:
 def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int = 2,
              settings=None, force: bool = False, on_event: Event | None = None,
              databases: bool = True, cache: str | None = None,
-             wait: float = 0.0) -> BatchResult:
+             wait: float = 0.0, share_cpus: bool = True) -> BatchResult:
     """The tasks on a local :class:`~concurrent.futures.ProcessPoolExecutor`.
 
     Workers are forked from a forkserver that has imported the step modules and loaded
     the compiled kernels (spawned, and warmed each, where there is no forkserver), with one
-    OpenCV/BLAS thread each. A speaker's database is submitted when the last of its
-    sessions has ended. Progress inside the sessions comes back through a queue. On Ctrl-C
-    the tasks not started are cancelled; the steps that ended are stored in each session's
-    project, so the next run resumes.
+    OpenCV/BLAS thread each and the allocator's large fixed thresholds
+    (:func:`~analysis.batch.warm.worker_malloc`). With `share_cpus` (and CPU affinity:
+    Linux) each worker keeps to its own CPUs (:func:`cpu_shares`) while there are at
+    least as many tasks left as workers; when fewer are left, the workers still busy are
+    given every CPU back (a session's two views then track on two CPUs again). A speaker's
+    database is submitted when the last of its sessions has ended. Progress inside the
+    sessions comes back through a queue. On Ctrl-C the tasks not started are cancelled;
+    the steps that ended are stored in each session's project, so the next run resumes.
     """
     on_event = on_event or _quiet
     jobs = _jobs(corpus, steps, settings, force, cache, wait)
@@ -142,14 +210,33 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
     total = len(jobs) + (len(by_speaker) if databases else 0)
     sessions: dict[str, dict] = {}
     speakers: dict[str, dict] = {}
+    workers = max(1, workers)
     ctx = _context()
     messages = ctx.SimpleQueue()
-    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx,
-                               initializer=_worker_init, initargs=(messages,))
+    shares = cpu_shares(workers) if share_cpus and len(jobs) >= workers else None
+    pids: list[int] = []
+    widened = [shares is None]
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                               initargs=(messages, shares, ctx.Value("i", 0)))
 
     def drain() -> None:
         while not messages.empty():
-            on_event("progress", messages.get(), len(sessions) + len(speakers), total)
+            msg = messages.get()
+            if "worker" in msg:
+                pids.append(msg["worker"])
+                if widened[0] and shares is not None:  # started after the others were widened
+                    _set_affinity(msg["worker"], set().union(*shares))
+                continue
+            on_event("progress", msg, len(sessions) + len(speakers), total)
+
+    def widen() -> None:
+        """Fewer tasks left than workers: every CPU to the workers still busy."""
+        if widened[0] or len(pending) >= workers:
+            return
+        drain()
+        widened[0] = True
+        for pid in pids:
+            _set_affinity(pid, set().union(*shares))
 
     try:
         pending = {pool.submit(run_session, job): ("session", job) for job in jobs}
@@ -174,6 +261,7 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
                 else:
                     speakers[what] = summary
                     on_event("speaker", summary, len(sessions) + len(speakers), total)
+            widen()
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise
@@ -206,15 +294,15 @@ DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s ... dask worker``; docs/batch.md)."""
 
 def _dask_warm() -> dict[str, Any]:
     """Run on every Dask worker before the tasks (a no-op on one already warm): one thread,
-    glibc's dynamic allocation thresholds back (:func:`~analysis.batch.warm.dynamic_malloc`),
+    the allocator's large fixed thresholds (:func:`~analysis.batch.warm.worker_malloc`),
     the warm-up; returns the warm-up's figures and the worker's settings of
     :data:`WORKER_CONFIG` that differ from it."""
     import dask
 
-    from analysis.batch.warm import dynamic_malloc, warm_up
+    from analysis.batch.warm import warm_up, worker_malloc
 
     limit_threads()
-    dynamic_malloc()
+    worker_malloc()
     differ = {k: dask.config.get(k, None) for k, v in WORKER_CONFIG.items()
               if str(dask.config.get(k, None)) != str(v)}
     return {**warm_up(), "differ": differ}

@@ -6,10 +6,10 @@ warm, and the one to give a Dask worker: ``dask worker tcp://host:8786 --nthread
 """
 
 from analysis.batch.tasks import limit_threads
-from analysis.batch.warm import dynamic_malloc, warm_up
+from analysis.batch.warm import warm_up, worker_malloc
 
 limit_threads()
-dynamic_malloc()  # a Dask nanny's MALLOC_TRIM_THRESHOLD_ undone (a no-op elsewhere)
+worker_malloc()  # large fixed thresholds (a Dask nanny's MALLOC_TRIM_THRESHOLD_ undone)
 warm_up()
 
 

@@ -148,11 +148,17 @@ def session_figures(session, store) -> dict[str, Any]:
             "doubtful_boundaries": doubtful, "targets": len(targets) if targets else None}
 
 
+def _cpus() -> list[int] | None:
+    """The CPUs this process's thread may run on (None where there is no CPU affinity)."""
+    getaffinity = getattr(os, "sched_getaffinity", None)
+    return sorted(getaffinity(0)) if getaffinity is not None else None
+
+
 def _summary(job: SessionJob) -> dict[str, Any]:
     return {"name": job.name, "speaker": job.speaker, "folder": job.folder, "status": "ok",
             "error": None, "ran": [], "skipped": [], "seconds": {}, "cpu_seconds": {},
             "exported": 0, "pid": os.getpid(), "pids": {}, "tasks": [],
-            "engine_cpu_seconds": {}}
+            "engine_cpu_seconds": {}, "cpus": _cpus()}
 
 
 def _carry(before: dict[str, Any]) -> dict[str, Any]:
@@ -161,11 +167,14 @@ def _carry(before: dict[str, Any]) -> dict[str, Any]:
             for k, v in before.items()}
 
 
-def _timed(out: dict[str, Any], label: str, t0: float) -> dict[str, Any]:
-    """The summary, the task that ends now recorded (``tasks``: ``[label, start, end, pid]``,
-    wall-clock epoch seconds, what the benchmark tells the engines' overheads from)."""
+def _timed(out: dict[str, Any], label: str, t0: float, c0: float) -> dict[str, Any]:
+    """The summary, the task that ends now recorded (``tasks``: ``[label, start, end, pid,
+    cpu]``, wall-clock epoch seconds and the task's CPU seconds (`c0`: its
+    ``time.process_time()`` at the start), what the benchmark tells the engines' overheads
+    and idle time from)."""
     out.pop("_step", None)
-    out["tasks"].append([label, t0, time.time(), os.getpid()])
+    out["tasks"].append([label, t0, time.time(), os.getpid(),
+                         round(time.process_time() - c0, 3)])
     return out
 
 
@@ -308,13 +317,14 @@ def run_session(job: SessionJob) -> dict[str, Any]:
         seconds ({step: wall s}), cpu_seconds ({step: CPU s of this process}),
         engine_cpu_seconds ({step: the part of it the engine's own threads spent; Linux}),
         exported (count), pid, pids ({step: pid of the process that ran it}), tasks
-        ([label, start, end, pid] of each task: here one, ``'session'``)`` and
+        ([label, start, end, pid, cpu] of each task: here one, ``'session'``), cpus (the
+        CPUs the session's first task could run on when it started; None: no affinity)`` and
         :func:`session_figures`.
     """
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     out = _summary(job)
     try:
         with _writing(job, out) as local:
@@ -325,7 +335,7 @@ def run_session(job: SessionJob) -> dict[str, Any]:
                 _export(job, session, store, out)
     except Exception as exc:  # a failing session must not stop the others
         _failed(out, exc)
-    return _timed(out, "session", t0)
+    return _timed(out, "session", t0, c0)
 
 
 def run_step(job: SessionJob, index: int, before: dict[str, Any] | None = None
@@ -369,7 +379,7 @@ def _chained(job: SessionJob, before: dict[str, Any] | None, name: str,
     from analysis.session.manifest import load_session
     from analysis.session.store import open_store
 
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     if before is not None and before["status"] != "ok":
         return before
     out = _summary(job) if before is None else _carry(before)
@@ -380,7 +390,7 @@ def _chained(job: SessionJob, before: dict[str, Any] | None, name: str,
                 work(session, store, out)
     except Exception as exc:
         _failed(out, exc)
-    return _timed(out, name, t0)
+    return _timed(out, name, t0, c0)
 
 
 def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any = None,
@@ -406,7 +416,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
     from analysis.session.manifest import load_session
     from analysis.visemes.database import read_database, write_database, write_table_csv
 
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     out: dict[str, Any] = {"speaker": speaker, "status": "ok", "error": None, "sessions": [],
                            "rebuilt": False, "visemes": [], "tasks": []}
     by_folder = {s["folder"]: s for s in summaries}
@@ -415,7 +425,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
         out["status"] = "busy"
         out["error"] = (f"session(s) {', '.join(busy)} being written by another run: the "
                         "database is left to it")
-        return _timed(out, "speaker", t0)
+        return _timed(out, "speaker", t0, c0)
 
     def local(folder: str):
         if not remote.is_url(folder):
@@ -448,7 +458,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
     except Exception as exc:  # one speaker failing must not hide the others
         out["status"] = "failed"
         out["error"] = str(exc)
-        return _timed(out, "speaker", t0)
+        return _timed(out, "speaker", t0, c0)
     for v in db["visemes"]:
         std = np.asarray(v.get("target_std", []), dtype=float)
         out["visemes"].append({"name": v["name"], "phoneme": v["phoneme"],
@@ -456,7 +466,7 @@ def build_speaker(speaker: str, folders: list[str], out_dir: str, settings: Any 
                                "spread_mm": float(np.sqrt(np.mean(std ** 2))) if std.size else
                                float("nan")})
     out["database"] = str(path)
-    return _timed(out, "speaker", t0)
+    return _timed(out, "speaker", t0, c0)
 
 
 def _safe(name: str) -> str:

@@ -14,7 +14,7 @@ import importlib
 import time
 from functools import lru_cache
 
-__all__ = ["WARM_MODULES", "warm_up", "dynamic_malloc"]
+__all__ = ["WARM_MODULES", "warm_up", "dynamic_malloc", "worker_malloc"]
 
 WARM_MODULES: tuple[str, ...] = (
     "analysis.pipeline", "analysis.batch.state", "analysis.batch.tasks", "analysis.batch.lock",
@@ -36,7 +36,8 @@ them)."""
 
 @lru_cache(maxsize=1)
 def warm_up() -> dict[str, float]:
-    """Import :data:`WARM_MODULES` and load the compiled kernels, once per process.
+    """Import :data:`WARM_MODULES` and load the compiled kernels (the alignment's and the
+    dot detection's), once per process.
 
     Returns
     -------
@@ -53,7 +54,70 @@ def warm_up() -> dict[str, float]:
 
     from analysis.speech.dtw import dtw
     dtw(np.ones((3, 4)))  # numba: loads the kernel from its cache (or compiles it once)
+    _detection_kernels()
     return {"cpu_s": time.process_time() - c0, "wall_s": time.perf_counter() - t0}
+
+
+def _detection_kernels() -> None:
+    """The dot detection's compiled kernels loaded (:mod:`analysis.capture._detect_kernels`,
+    about 0.5 CPU-s from numba's cache, 12 when it compiles them): two small frames of two
+    dots each through :func:`~analysis.capture.detect.detect_batch`, as the tracking
+    calls it. A warm-up that fails here leaves them to the first session."""
+    try:
+        import cv2
+        import numpy as np
+
+        from analysis.capture.detect import DetectionSettings, detect_batch
+    except ImportError:
+        return
+    img = np.zeros((48, 48), np.uint8)
+    for x in (12, 34):
+        cv2.circle(img, (x, 20), 4, 255, -1)
+    try:
+        detect_batch([img, img.copy()], DetectionSettings(min_area=5))
+    except Exception:  # noqa: BLE001 - the warm-up is an optimisation, never a failure
+        pass
+
+
+def _mallopt(mmap_threshold: int, trim_threshold: int) -> bool:
+    """glibc's ``mallopt`` of the mmap and trim thresholds; False where there is none."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(mallopt(m_mmap_threshold, mmap_threshold)) and \
+        bool(mallopt(m_trim_threshold, trim_threshold))
+
+
+MMAP_THRESHOLD = 32 << 20
+"""Bytes: a batch worker's allocations below this come from the heap (glibc's own ceiling)."""
+TRIM_THRESHOLD = 64 << 20
+"""Bytes of free heap a batch worker keeps rather than hand back to the system."""
+
+
+def worker_malloc() -> bool:
+    """A batch worker's allocator: large thresholds fixed from the start (Linux, glibc):
+    True when set.
+
+    glibc maps every allocation above its mmap threshold afresh and unmaps it when freed;
+    the threshold starts at 128 KiB and rises only as such blocks are freed, and the heap
+    is trimmed whenever more than twice that is free at its top. A session's video frames
+    and arrays are mapped, zeroed page by page and unmapped over and over: a full 102-word
+    session took 478,000 page faults and 4.9 s of system time with glibc's dynamic
+    thresholds, 70,000 and 3.3 s with these (50.5 against 52.0 CPU-s in all, measured
+    side by side), and the freed pages are memory traffic a second worker shares. This
+    sets the mmap threshold to :data:`MMAP_THRESHOLD` (32 MiB, the ceiling glibc's
+    dynamic threshold can reach) and the trim threshold to :data:`TRIM_THRESHOLD`
+    (64 MiB): a worker keeps up to that much freed memory for its next allocations.
+    Both engines' workers set it (the pool's forkserver, whose workers inherit it, and a
+    Dask worker's preload); the serial engine leaves the caller's process alone.
+    """
+    return _mallopt(MMAP_THRESHOLD, TRIM_THRESHOLD)
 
 
 def dynamic_malloc() -> bool:
@@ -62,20 +126,11 @@ def dynamic_malloc() -> bool:
     A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes
     glibc's mmap threshold at 128 KiB: every video frame and array above it is then mapped
     and unmapped afresh, and a session took 14 times the page faults and about 30 % more
-    CPU (measured: 4.5 against 3.5 CPU-seconds for a 4-word session). This sets the mmap
-    threshold to 32 MiB and the trim threshold to 64 MiB, the ceilings glibc's dynamic
-    thresholds reach on their own. Nothing is done where the variable is not set.
+    CPU (measured: 4.5 against 3.5 CPU-seconds for a 4-word session). This sets the
+    thresholds of :func:`worker_malloc`. Nothing is done where the variable is not set.
     """
-    import ctypes
-    import ctypes.util
     import os
 
     if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    return bool(mallopt(m_mmap_threshold, 32 << 20)) and bool(mallopt(m_trim_threshold, 64 << 20))
+    return worker_malloc()

@@ -91,8 +91,11 @@ def _printer(stream):
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
+    from analysis.batch.engines import run_dask, run_pool, run_serial, start_pool_server
+
+    if not args.scheduler and args.workers != 0:
+        start_pool_server()  # its warm-up runs while the corpus is read
     from analysis.batch.corpus import load_corpus
-    from analysis.batch.engines import run_dask, run_pool, run_serial
     from analysis.batch.report import (SESSION_COLUMNS, SPEAKER_COLUMNS, format_rows,
                                        session_rows, speaker_rows, write_csv)
     from analysis.commands.cluster import settings_from

@@ -152,6 +152,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         view_dets: dict[str, _FromFrame] = {}
         why: dict[str, str] = {}                    # view -> why it found no dot at all
         cpus = dict(zip(views, _cpu_groups(len(views))))
+        linking = threading.Lock()
 
         def one_view(view: str) -> Tracks:
             with _on_cpus(cpus[view]):
@@ -191,6 +192,12 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             if len(dets) and dets.n_dots == 0:
                 from analysis.capture.propose_settings import why_no_dots
                 why[view] = why_no_dots(media.frame(view, label_frame, gray=True), det, view=key)
+            # one view links at a time: the linker's float64 tracks of the whole recording
+            # (340 bytes a frame for 20 markers) are then held for one view, not both
+            with linking:
+                return link_one(view, dets, first, start, anchors, label_frame, lo)
+
+        def link_one(view, dets, first, start, anchors, label_frame, lo) -> Tracks:
             part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
                                                 reference3d=reference3d)
             if view in automatic:

@@ -17,7 +17,8 @@ import pytest
 from PySide6.QtCore import QPoint, QPointF, QTimer
 from PySide6.QtWidgets import QApplication
 
-from _gui_helpers import click, drag, make_window, needs_espeak, view_to_widget, wait_for_layout
+from _gui_helpers import (click, drag, make_window, needs_espeak, view_to_widget, wait_for_layout,
+                          wait_settled)
 
 pytestmark = [pytest.mark.gui, pytest.mark.slow]
 
@@ -128,6 +129,9 @@ def _correct_doubtful(qtbot, win, truth_phones: list) -> int:
         def at(x):
             return graphics.mapFromScene(vb.mapViewToScene(QPointF(x, 0.5)))
 
+        # the editor in its place (its dock just shown), laid out: the line stays where it is
+        wait_settled(qtbot, lambda: (graphics.viewport().size().toTuple(), at(t).toTuple(),
+                                     at(goal).toTuple()))
         before = win.session.store.get_segmentation()
         drag(graphics, at(t) + QPoint(3, 0), at(goal) + QPoint(3, 0))
         qtbot.waitUntil(lambda: win.session.store.get_segmentation() != before, timeout=10000)

@@ -31,7 +31,10 @@ motion that repeats every 250 frames, so that an hour is written in minutes. Wit
 after calibration: sessions whose 20 dots are R1..R15 on a rigid helmet and P1..P4, P2b on
 it, seen by two cameras (``stereo_session``; with ``--keep`` the shorter ones are cut
 from the longest), calibrated from their labels (``visemes calibrate``) before the
-measured ``visemes track``, which then runs the stereo check.
+measured ``visemes track``, which then runs the stereo check. ``--tiled`` detects only
+the first 250 frames of each view and repeats their detections (the motion repeats), so
+that what grows with the length (linking, the checks, storing, the summary) is measured
+at an hour in minutes; the detection's own memory does not grow (it is spooled).
 """
 
 from __future__ import annotations
@@ -276,11 +279,19 @@ def main() -> None:
     ap.add_argument("--calibrated", action="store_true",
                     help="with --memory: sessions that calibrate (stereo_session), calibrated "
                          "from their labels before the measured track (the stereo check runs)")
+    ap.add_argument("--tiled", action="store_true",
+                    help="with --memory: detect only the first 250 frames of each view and "
+                         "repeat their detections (the motion repeats every 250 frames): "
+                         "what grows with the length (linking, checks, stereo check, "
+                         "storing, summary) in minutes")
+    ap.add_argument("--tiled-child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.tiled_child:
+        return tiled_track(args.tiled_child)
     if args.memory:
         w, h = (int(x) for x in args.size.lower().split("x"))
         return memory([float(m) for m in args.minutes.split(",")], (w, h), keep=args.keep,
-                      write_only=args.write_only, calibrated=args.calibrated)
+                      write_only=args.write_only, calibrated=args.calibrated, tiled=args.tiled)
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -369,8 +380,32 @@ def run_measured(cmd: list[str]) -> dict:
             "wall": time.perf_counter() - t0, "out": out}
 
 
+def tiled_track(folder: str) -> None:
+    """``visemes track FOLDER --quiet`` with each view's decoding and detection replaced by
+    the detections of its first :data:`PERIOD` frames, repeated (spooled into the project
+    as real ones are)."""
+    import analysis.capture.session_tracking as st
+    from analysis.capture.tracking import detect_all
+    from analysis.cli import main as cli
+
+    def repeated(frames, det, *, view=None, progress=None, total=0, out=None, on_batch=None,
+                 **_):
+        first = detect_all((g for _, g in zip(range(PERIOD), frames)), det, view=view)
+        cycle = [first[k] for k in range(len(first))]
+        n = total // 2                      # both views of these sessions have every frame
+        for a in range(len(out), n, 16):
+            out.extend(cycle[k % PERIOD] for k in range(a, min(n, a + 16)))
+            on_batch(out)
+            if progress is not None:
+                progress(len(out), total)
+        return out
+
+    st.detect_all = repeated
+    raise SystemExit(cli(["track", folder, "--quiet"]))
+
+
 def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
-           write_only: bool = False, calibrated: bool = False) -> None:
+           write_only: bool = False, calibrated: bool = False, tiled: bool = False) -> None:
     """Peak memory of ``visemes track`` on synthetic sessions of `minutes`, each in a
     fresh process (and a fresh folder, or with `keep` a folder written once and reused,
     its ``project.sqlite`` deleted before each run). With `calibrated` the sessions are
@@ -380,7 +415,8 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
     after calibration."""
     visemes = str(Path(sys.executable).with_name("visemes"))
     print(f"peak memory of `visemes track` (both views, "
-          f"{'calibrated: stereo check' if calibrated else 'not calibrated'}), "
+          f"{'calibrated: stereo check' if calibrated else 'not calibrated'}"
+          f"{'; detections of the first 250 frames repeated' if tiled else ''}), "
           f"frames {size[0]}x{size[1]}, {load_average()}")
     rows = []
     prefix = "c" if calibrated else "s"
@@ -410,7 +446,8 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
             (folder / "project.sqlite").unlink(missing_ok=True)
             if calibrated:
                 cal = run_measured([visemes, "calibrate", str(folder)])
-            got = run_measured([visemes, "track", str(folder), "--quiet"])
+            got = run_measured([sys.executable, __file__, "--tiled-child", str(folder)]
+                               if tiled else [visemes, "track", str(folder), "--quiet"])
             cpu = got["cpu"]
             rows.append((n, got["peak_mb"]))
             checked = ""

@@ -362,17 +362,21 @@ def _usual_mouth_frame(session, media, found, settings: DetectionSettings | None
     lip as the chin. A glint inside an open mouth adds a dot. The mouth's dots are counted in
     :data:`MOUTH_FRAMES` frames spread over the recording (the helmet's projection from the
     identified frame sets the dots on the helmet aside: the head moves little), and the
-    first frame where every view shows its most common count is identified instead.
+    first frame where every view shows its most common count (of two as common, the
+    smaller: glints between open lips come and go often) is identified instead.
     """
     labels, laterals, cameras = found
     lo = max(media.frame_range(v)[0] for v in media.views)
     hi = min(media.frame_range(v)[1] for v in media.views)
-    frames = sorted({int(round(f)) for f in np.linspace(lo, hi, MOUTH_FRAMES)}
+    frames = sorted({int(round(f)) for f in np.linspace(lo, hi - 1, MOUTH_FRAMES)}
                     | {int(next(iter(labels.frame.values())))})
     helmet = session.helmet_array()
     counts = {v: {f: _mouth_count(media, v, f, cameras[v], helmet, settings) for f in frames}
               for v in media.views}
-    usual = {v: max(set(c.values()), key=lambda n: (list(c.values()).count(n), n))
+    # the most common count; of two as common, the smaller (a glint between open lips is
+    # more frequent than a hidden dot)
+    usual = {v: max((n for n in set(c.values()) if n >= 0),
+                    key=lambda n: (list(c.values()).count(n), -n), default=-1)
              for v, c in counts.items()}
     first = labels.frame[media.views[0]]
     if all(counts[v][first] == usual[v] for v in media.views):

@@ -180,5 +180,7 @@ def run(args: argparse.Namespace) -> int:
             f"find their dots: label them in the window (the Tracking panel's 'Label by "
             f"clicking'"
             + (f", in frame {', '.join(map(str, label_frames))}" if label_frames else "")
-            + ") or in labels.json (docs/formats.md), then track again", path=session.folder)
+            + ") or in labels.json (docs/formats.md), then track again; dots that look small "
+            f"in the picture (a far or wide-angle camera) need a smaller least dot area than "
+            f"{settings.detection.min_area:g} px: --min-area", path=session.folder)
     return 0

@@ -59,6 +59,7 @@ class _Block:
     rel: Any = None
     centre_face: np.ndarray | None = None
     typical: np.ndarray | None = None
+    seen_counts: np.ndarray | None = None
 
 
 class _Shifted:
@@ -145,8 +146,8 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                             dets={v: _Shifted(dets[v], a0) for v in views}
                             if with_dets and dets is not None else None, _block=g, **kw)
 
-    stats: dict[str, Any] = {"blame_fill": []}
-    for v in views:
+    stats: dict[str, Any] = {"blame_fill": [], "seen_counts": np.zeros((len(views), m), int)}
+    for k, v in enumerate(views):
         fill = np.full((m, 2), np.nan)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -155,6 +156,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                 seen = ((flags[v][:n, j] & (MISSING | FILLED)) == 0) & np.isfinite(col[:, 0])
                 if seen.any():
                     fill[j] = np.median(col[seen], axis=0)
+                stats["seen_counts"][k, j] = int(seen.sum())
         stats["blame_fill"].append(fill)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]

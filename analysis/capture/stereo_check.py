@@ -391,8 +391,9 @@ def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.nd
     """``(n_views, n_frames, n_markers)``: of the markers whose two views disagree, the
     positions of a view that agree with another marker's position in the other view (stereo
     residual at most `limit_px`, the triangulated point within `gate_mm` of where that marker
-    is `expected`, world ``(n_frames, n_markers, 3)``): that view's dot is the other marker's
-    (a swap, or a dot two markers share)."""
+    is `expected`, world ``(n_frames, n_markers, 3)``), and whose ray passes farther than
+    `gate_mm` from where their own marker is expected: that view's dot is the other
+    marker's (a swap, or a dot two markers share)."""
     n_views, n, m = observed.shape
     out = np.zeros((n_views, n, m), bool)
     fr, mk = np.nonzero(disagree)
@@ -402,8 +403,15 @@ def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.nd
         o = 1 - k
         cam = group.cameras[k]
         hit = np.zeros(fr.size, bool)
+        # a position whose ray passes where its own marker is expected is its own dot
+        own = expected[fr, mk]
+        known = np.isfinite(own[:, 0]) & np.isfinite(obs[k, fr, mk, 0])
+        mine = np.zeros(fr.size, bool)
+        if known.any():
+            near_own = _closest_on_ray(cam, obs[k, fr[known], mk[known]], own[known])
+            mine[known] = np.linalg.norm(near_own - own[known], axis=-1) <= gate_mm
         for h in range(m):
-            ok = observed[o, fr, h] & (mk != h) & np.isfinite(expected[fr, h, 0])
+            ok = observed[o, fr, h] & (mk != h) & np.isfinite(expected[fr, h, 0]) & ~mine
             if not ok.any():
                 continue
             i = np.flatnonzero(ok)
@@ -635,6 +643,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     observed = np.stack([(out_fl[v] & (MISSING | FILLED)) == 0 for v in views]) & \
         np.isfinite(obs[..., 0])
     obs = np.where(observed[..., None], obs, np.nan)
+    # (n_views, n_markers) positions each view's own track measured, over the recording
+    seen_counts = observed.sum(axis=1) if g is None or g.seen_counts is None else g.seen_counts
     world, res = reproject_residuals(group, obs)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
@@ -828,10 +838,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         unconfirmed = _unconfirmed(took & _far_from_own(own, fps, s.confirm_frames), res,
                                    typical, fps, s)
         # a view whose own track never held the marker (it cannot see it from there: a
-        # mouth corner turned away) confirms no re-find of it, however long the run (in
-        # a block of a long recording: the block's frames)
+        # mouth corner turned away) confirms no re-find of it, however long the run
         shortest = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
-        unconfirmed |= took & (own.sum(axis=1) < shortest)[:, None, :]
+        unconfirmed |= took & (seen_counts < shortest)[:, None, :]
         reasons["unconfirmed"] = _count(unconfirmed.any(axis=0), lo_c, hi_c)
         bad |= unconfirmed
 

@@ -49,7 +49,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     and the problem), 1 an internal error (a bug: one line, and the
     traceback with ``--debug``), 130 cancelled.
     """
-    parser = build_parser()
+    try:
+        parser = build_parser()     # seconds of imports on a busy machine: Ctrl-C may come
+    except KeyboardInterrupt:
+        print("visemes: cancelled", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     try:
         result = args.func(args)

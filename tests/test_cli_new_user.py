@@ -345,3 +345,16 @@ def test_reconstruct_and_targets_without_any_face_marker_fail(tmp_path, capsys):
     assert len(err.splitlines()) == 1, err
     assert "no articulatory target was found for any of the 2 phones" in err
     assert "no 3D position of P1" in err
+
+
+def test_ctrl_c_while_the_command_starts_is_a_cancel_not_a_traceback(monkeypatch, capsys):
+    """On a busy machine the subcommands' imports take seconds; Ctrl-C then printed a
+    40-line KeyboardInterrupt traceback from inside scipy's imports."""
+    from analysis import cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["segment", "anything"]) == 130
+    assert capsys.readouterr().err == "visemes: cancelled\n"

@@ -352,3 +352,24 @@ def test_pool_workers_keep_to_their_own_cpu_while_each_has_a_task(corpus, tmp_pa
     alone = run_pool(load_corpus(tmp_path / "one"), ALL, str(tmp_path / "db3"), workers=2,
                      settings=FAST)
     assert [s["cpus"] for s in alone.sessions] == [every]
+
+
+def test_sessions_run_so_that_the_last_ones_are_of_different_speakers():
+    """ends_apart: a permutation, each speaker's sessions in corpus order, and the last
+    sessions to run one per speaker (their databases then build side by side)."""
+    import random
+
+    from analysis.batch.engines import ends_apart
+
+    rng = random.Random(3)
+    for _ in range(200):
+        speakers = [rng.choice("abcd") for _ in range(rng.randint(1, 12))]
+        order = ends_apart(speakers)
+        assert sorted(order) == list(range(len(speakers)))
+        for sp in set(speakers):
+            mine = [i for i in order if speakers[i] == sp]
+            assert mine == sorted(mine)
+        n = len(set(speakers))
+        assert len({speakers[i] for i in order[-n:]}) == n, (speakers, order)
+    assert ends_apart(["a", "b", "a", "b"]) == [0, 1, 2, 3]  # alternating: kept
+    assert ends_apart(["a", "a", "b", "b"]) == [0, 2, 1, 3]

@@ -33,7 +33,7 @@ from analysis.batch.tasks import (SessionJob, build_speaker, finish_session, lim
 from analysis.errors import WorkbenchError
 
 __all__ = ["BatchResult", "run_serial", "run_pool", "run_dask", "session_graph",
-           "WORKER_CONFIG", "cpu_shares", "start_pool_server"]
+           "WORKER_CONFIG", "cpu_shares", "start_pool_server", "ends_apart"]
 
 Event = Callable[[str, dict[str, Any], int, int], None]
 """``on_event(kind, summary, done, total)``: kind ``'session'`` or ``'speaker'`` when a task
@@ -62,6 +62,43 @@ def _jobs(corpus: Corpus, steps: Sequence[str], settings, force: bool,
           cache: str | None = None, wait: float = 0.0) -> list[SessionJob]:
     return [SessionJob(e.name, str(e.folder), e.speaker, tuple(steps), settings=settings,
                        force=force, cache=cache, wait=wait) for e in corpus.entries]
+
+
+def ends_apart(speakers: Sequence[str]) -> list[int]:
+    """An order to run sessions in so that the last ones are of different speakers.
+
+    The sessions of each speaker (`speakers`: the speaker of each session, in corpus
+    order) are lined up at their ends: the last session of every speaker in the last
+    round, their second last in the round before, and so on; the rounds run in order, a
+    round's sessions in the order the speakers first appear. The last sessions to run are
+    then the speakers' last ones, so that their databases (each waits for the speaker's
+    last session) are built side by side at the end rather than one after another while
+    the other workers idle. A corpus whose speakers already alternate keeps its order.
+
+    Returns
+    -------
+    list of int
+        Indices into `speakers`.
+
+    Examples
+    --------
+    >>> ends_apart(["a", "b", "a", "b"])
+    [0, 1, 2, 3]
+    >>> ends_apart(["a", "a", "b", "b"])
+    [0, 2, 1, 3]
+    >>> ends_apart(["a", "a", "a", "b"])
+    [0, 1, 2, 3]
+    >>> ends_apart(["b", "a", "a", "a"])
+    [1, 2, 0, 3]
+    """
+    by: dict[str, list[int]] = {}
+    for i, sp in enumerate(speakers):
+        by.setdefault(sp, []).append(i)
+    rounds = max((len(v) for v in by.values()), default=0)
+    out: list[int] = []
+    for r in range(rounds, 0, -1):   # r-th from the end
+        out += [v[len(v) - r] for v in by.values() if len(v) >= r]
+    return out
 
 
 def _order(corpus: Corpus, sessions: dict[str, dict], speakers: dict[str, dict]) -> BatchResult:
@@ -201,11 +238,14 @@ def run_pool(corpus: Corpus, steps: Sequence[str], out_dir: str, *, workers: int
     least as many tasks left as workers; when fewer are left, the workers still busy are
     given every CPU back (a session's two views then track on two CPUs again). A speaker's
     database is submitted when the last of its sessions has ended. Progress inside the
-    sessions comes back through a queue. On Ctrl-C the tasks not started are cancelled;
-    the steps that ended are stored in each session's project, so the next run resumes.
+    sessions comes back through a queue. Sessions are submitted in the order of
+    :func:`ends_apart` (the speakers' last sessions last). On Ctrl-C the tasks not started
+    are cancelled; the steps that ended are stored in each session's project, so the next
+    run resumes.
     """
     on_event = on_event or _quiet
     jobs = _jobs(corpus, steps, settings, force, cache, wait)
+    jobs = [jobs[i] for i in ends_apart([j.speaker for j in jobs])]
     by_speaker = corpus.speakers()
     total = len(jobs) + (len(by_speaker) if databases else 0)
     sessions: dict[str, dict] = {}
@@ -404,6 +444,7 @@ def run_dask(corpus: Corpus, steps: Sequence[str], out_dir: str, *, scheduler: A
                  "start them with the settings of docs/batch.md"] if differ else []
         client.subscribe_topic(topic, progress)
         jobs = _jobs(corpus, steps, settings, force, cache, wait)
+        jobs = [jobs[i] for i in ends_apart([j.speaker for j in jobs])]
         run_id = uuid.uuid4().hex[:8]
         chains = {job.name: session_graph(client, job, topic, run_id) for job in jobs}
         futures = {name: chain[-1] for name, chain in chains.items()}

@@ -316,3 +316,37 @@ def test_visemes_app_session_opens_in_the_background(qtbot, tmp_path, minimal_se
     assert app_main.main([str(minimal_session), "--settings", str(tmp_path / "s.ini"),
                           "--frame", "3"]) == 0
     assert seen == {"opening": True, "open": False, "visible": True}
+
+
+def test_a_frame_drawn_late_in_playback_leaves_the_timelines_frame_to_draw(qtbot, tmp_path,
+                                                                            minimal_session,
+                                                                            monkeypatch):
+    """Playback moved on to the last frame while the one before it was still being decoded;
+    that one arrives and is drawn late: the last frame is drawn when it arrives all the same
+    (the views took the late drawing for the frame they waited for, and the last frame
+    playback stopped at stayed undrawn)."""
+    from _gui_helpers import make_window
+
+    win = make_window(qtbot, tmp_path, minimal_session, frame=4)
+    view, frames = win.view, win.frames
+    view.prefetch = False
+    arrived: set[int] = set()
+    display = win.session.display_frames
+    # the pictures playback asks for arrive when the test says (the readers' callback)
+    monkeypatch.setattr(win.session, "ready_frames",
+                        lambda f: display(f) if f in arrived else None)
+    monkeypatch.setattr(win.session, "decode_ahead", lambda frames_, ready=None: None)
+    frames.realtime = False
+    frames.set_playing(True)
+    frames._timer.stop()  # the ticks are the test's: set_frame below
+    frames.set_frame(5)
+    frames.set_frame(6)  # the last frame, 5 not decoded yet
+    assert view.waiting == 5 and view.shown_frame == 4
+    arrived.add(5)
+    view._decoded("right", 5)
+    assert view.shown_frame == 5  # drawn late: the timeline is at 6
+    arrived.add(6)
+    view._decoded("right", 6)
+    assert view.shown_frame == 6 and view.waiting is None
+    frames.set_playing(False)
+    assert view.shown_frame == 6 and view.waiting is None

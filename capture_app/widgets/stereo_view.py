@@ -517,7 +517,10 @@ class StereoView(QWidget):
                 if self._waiting is None or self._waiting > frame:
                     self._waiting = frame  # the first frame not drawn since the last one was
                 return
-        self._waiting = None
+        # a frame drawn late in playback (the timeline has moved past it): the timeline's
+        # frame is still waited for, drawn when it arrives or when playback stops
+        self._waiting = self.frames.frame if self.frames.playing and frame < self.frames.frame \
+            else None
         ahead, self._ahead = self._ahead, None
         if ahead is not None and (ahead.frame != frame or ahead.generation != self._generation):
             ahead = None

@@ -9,7 +9,9 @@ summaries and small progress messages travel back.
 Workers start warm (:mod:`analysis.batch.warm`): the pool's forkserver imports the step
 modules and loads the compiled kernels once and forks its workers from there; a Dask worker
 warms itself once (``--preload analysis.batch.preload``, or the client's ``client.run``).
-Both set the allocator's large fixed thresholds (:func:`~analysis.batch.warm.worker_malloc`).
+All three engines set the allocator's large fixed thresholds
+(:func:`~analysis.batch.warm.worker_malloc`), the serial one in its own process, so that a
+speed-up against it is the workers' and not the allocator's.
 The pool's workers each keep to their own share of the CPUs while there is a task for each
 (:func:`cpu_shares`), and are given every CPU back when the last tasks run.
 """
@@ -114,7 +116,11 @@ def run_serial(corpus: Corpus, steps: Sequence[str], out_dir: str, *, settings=N
                force: bool = False, on_event: Event | None = None,
                databases: bool = True, cache: str | None = None,
                wait: float = 0.0) -> BatchResult:
-    """Every session one after another in this process (the baseline; ``--workers 0``)."""
+    """Every session one after another in this process (the baseline; ``--workers 0``),
+    with the workers' allocator thresholds (:func:`~analysis.batch.warm.worker_malloc`)."""
+    from analysis.batch.warm import worker_malloc
+
+    worker_malloc()
     on_event = on_event or _quiet
     jobs = _jobs(corpus, steps, settings, force, cache, wait)
     total = len(jobs) + (len(corpus.speakers()) if databases else 0)

@@ -114,8 +114,9 @@ def worker_malloc() -> bool:
     sets the mmap threshold to :data:`MMAP_THRESHOLD` (32 MiB, the ceiling glibc's
     dynamic threshold can reach) and the trim threshold to :data:`TRIM_THRESHOLD`
     (64 MiB): a worker keeps up to that much freed memory for its next allocations.
-    Both engines' workers set it (the pool's forkserver, whose workers inherit it, and a
-    Dask worker's preload); the serial engine leaves the caller's process alone.
+    Every engine sets it: the pool's forkserver (whose workers inherit it), a Dask
+    worker's preload, and the serial engine in its own process (the baseline the
+    workers' speed-up is measured against).
     """
     return _mallopt(MMAP_THRESHOLD, TRIM_THRESHOLD)
 

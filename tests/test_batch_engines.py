@@ -187,6 +187,18 @@ def test_the_command_says_which_sessions_were_busy(corpus, capsys):
     assert "session ana-day1: step 5/6 targets started" in err  # progress inside a session
 
 
+def _faults_by_mode(code: str, env: dict) -> dict[str, tuple[str, int]]:
+    """Run `code` in a fresh Python as ``plain`` and as ``fix``: what it printed (whether the
+    allocator was set, and the page faults counted) for each."""
+    got = {}
+    for mode in ("plain", "fix"):
+        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
+                             check=True, env=env)
+        done, n = out.stdout.split()
+        got[mode] = (done, int(n))
+    return got
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux")
 def test_dynamic_malloc_undoes_the_fixed_trim_threshold_of_dask_workers():
     """Under MALLOC_TRIM_THRESHOLD_ (what a Dask nanny sets) every 1 MiB array is mapped
@@ -206,13 +218,7 @@ def faults():
 faults()
 print(done, faults())
 """
-    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
-    got = {}
-    for mode in ("plain", "fix"):
-        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
-                             check=True, env=env)
-        done, n = out.stdout.split()
-        got[mode] = (done, int(n))
+    got = _faults_by_mode(code, {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"})
     assert got["plain"][0] == "False" and got["fix"][0] == "True"
     assert got["plain"][1] > 200 * 100  # 256 pages per array, mapped afresh each time
     assert got["fix"][1] < 200 * 10
@@ -224,7 +230,7 @@ print(done, faults())
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux")
 def test_worker_malloc_keeps_freed_arrays_for_the_next_ones():
-    """A batch worker's allocator (worker_malloc, set in every worker of both engines):
+    """A batch worker's allocator (worker_malloc, set by every engine):
     a session's arrays, freed and made again step after step, reuse the heap's pages
     instead of being mapped and faulted in afresh as glibc's dynamic thresholds do."""
     code = f"""
@@ -239,13 +245,8 @@ for _ in range(30):
     del arrays
 print(done, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 """
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
-    got = {}
-    for mode in ("plain", "fix"):
-        out = subprocess.run([sys.executable, "-c", code, mode], capture_output=True, text=True,
-                             check=True, env=env)
-        done, n = out.stdout.split()
-        got[mode] = (done, int(n))
+    got = _faults_by_mode(code, {k: v for k, v in os.environ.items()
+                                 if not k.startswith("MALLOC_")})
     assert got["plain"][0] == "False" and got["fix"][0] == "True"
     assert got["fix"][1] < 24 * 256 * 2  # about the pages of one round, faulted once
     assert got["plain"][1] > 4 * got["fix"][1], got

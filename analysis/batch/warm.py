@@ -79,21 +79,6 @@ def _detection_kernels() -> None:
         pass
 
 
-def _mallopt(mmap_threshold: int, trim_threshold: int) -> bool:
-    """glibc's ``mallopt`` of the mmap and trim thresholds; False where there is none."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    return bool(mallopt(m_mmap_threshold, mmap_threshold)) and \
-        bool(mallopt(m_trim_threshold, trim_threshold))
-
-
 MMAP_THRESHOLD = 32 << 20
 """Bytes: a batch worker's allocations below this come from the heap (glibc's own ceiling)."""
 TRIM_THRESHOLD = 64 << 20
@@ -118,7 +103,9 @@ def worker_malloc() -> bool:
     worker's preload, and the serial engine in its own process (the baseline the
     workers' speed-up is measured against).
     """
-    return _mallopt(MMAP_THRESHOLD, TRIM_THRESHOLD)
+    from analysis.allocator import set_thresholds
+
+    return set_thresholds(MMAP_THRESHOLD, TRIM_THRESHOLD)
 
 
 def dynamic_malloc() -> bool:

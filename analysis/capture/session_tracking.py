@@ -451,24 +451,14 @@ def _one_view_checks(results: dict[str, Tracks]) -> None:
             flags[doubtful_in_one_view(tr.uv[:, j:j + 1], flags)] |= DOUBTFUL
 
 
-_LIBC: list = []
-
-
 def release_memory() -> None:
     """Hand the memory the C allocator keeps after large frees back to the system (glibc's
-    ``malloc_trim``; nothing elsewhere): detection and linking free much in small pieces,
-    which would otherwise stay in the process's resident memory until it ends."""
-    if not _LIBC:
-        import ctypes
-        import ctypes.util
+    ``malloc_trim``, :func:`analysis.allocator.trim`; nothing elsewhere): detection and
+    linking free much in small pieces, which would otherwise stay in the process's resident
+    memory until it ends."""
+    from analysis.allocator import trim
 
-        try:
-            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-            _LIBC.append(libc.malloc_trim if hasattr(libc, "malloc_trim") else None)
-        except OSError:
-            _LIBC.append(None)
-    if _LIBC[0] is not None:
-        _LIBC[0](0)
+    trim()
 
 
 def _cpu_groups(n: int) -> list[set[int] | None]:

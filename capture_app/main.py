@@ -168,7 +168,8 @@ def _run(app, window, args: argparse.Namespace, size: tuple[int, int] | None) ->
 def _wait_opened(app, window, timeout_s: float = 600.0) -> bool:
     """Run the event loop until the session opening in the background is shown (True) or
     could not be (False), then until the views show their frame and every panel is filled
-    (for a screenshot of the whole of it)."""
+    (for a screenshot of the whole of it). Each of the two waits gives up after ``timeout_s``
+    (a starved machine may take minutes; a finished opening ends the first wait at once)."""
     import time
 
     from PySide6.QtCore import QEventLoop, QTimer
@@ -184,7 +185,7 @@ def _wait_opened(app, window, timeout_s: float = 600.0) -> bool:
     if not (result and result[0]):
         return False
     window.ctx.gui.flush()
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + timeout_s
     view = window.view
     while (view.waiting is not None or view.shown_frame != window.frames.frame
            or any(getattr(p, "drawing_pending", False) for p in window.panels.values())) \

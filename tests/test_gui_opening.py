@@ -123,7 +123,7 @@ def test_a_screenshot_waits_for_the_live_preview(qtbot, tmp_path, minimal_sessio
     win = make_window(qtbot, tmp_path)
     panel = win.panels["tracking"]
     assert win.open_session(minimal_session, background=True)
-    assert _wait_opened(QApplication.instance(), win, timeout_s=60)
+    assert _wait_opened(QApplication.instance(), win)
     assert not panel.drawing_pending
     assert panel.info.text().startswith("left frame 2:"), panel.info.text()
 

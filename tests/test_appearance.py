@@ -235,3 +235,100 @@ def test_the_stereo_check_flags_a_position_on_a_dot_unlike_its_markers():
     plain = check_stereo(clean, flags, group, DEFAULT_MARKERS, helmet, fps=FPS,
                          dets={v: [u[f] for f in range(n)] for v, u in clean.items()})
     assert not plain.doubtful.any() and plain.reasons.get("appearance", 0) == 0
+
+
+def _step_scene(fps: float, seconds: float = 24.0):
+    """One marker standing still whose dot grows from 30 to 90 px at 10 s (the light
+    changed), sampled at `fps`."""
+    n = int(round(seconds * fps))
+    t = np.arange(n) / fps
+    uv = np.tile(np.array([[100.0, 80.0]], np.float32), (n, 1, 1))
+    area = np.where(t < 10.0, 30.0, 90.0)[:, None]
+    contrast = np.full((n, 1), 120.0)
+    return t, uv, area, contrast
+
+
+@pytest.mark.parametrize("fps", [25.0, 29.97, 50.0, 60.0])
+def test_the_typical_appearance_spans_the_same_seconds_at_any_frame_rate(fps):
+    # windows of 6 s centred every 3 s: 4 s after the change every window near holds
+    # only the new dot, 4 s before it only the old one (windows of 300 frames at 25
+    # frames/s span 12 s: there the typical was still 5/6 of the way from 30 to 90)
+    t, uv, area, contrast = _step_scene(fps)
+    dets = _spool_of(area, contrast, uv.astype(float))
+    flags = np.zeros(area.shape, np.uint8)
+    typical = ap.typical_looks(*ap.marker_looks(uv, flags, dets), fps=fps)
+    assert ap.window_frames(fps) == int(round(6.0 * fps))
+    after, before = np.searchsorted(t, 14.0), np.searchsorted(t, 6.0)
+    assert np.exp(typical.log_area[after, 0]) == pytest.approx(90.0, rel=1e-5)
+    assert np.exp(typical.log_area[before, 0]) == pytest.approx(30.0, rel=1e-5)
+    # and the positions judged odd are those of the same 0.6 s before the change, where the
+    # typical already leans to the new size (with 300-frame windows: 1.2 s after it at 25
+    # frames/s, none at 30 or 60)
+    odd = ap.doubtful_looks(uv, flags, dets, fps=fps)[:, 0]
+    assert 9.35 < t[odd].min() < 9.45 and t[odd].max() < 10.0
+    assert odd.sum() == pytest.approx(0.6 * fps, abs=1.5)
+
+
+def test_the_window_statistics_are_numpys_nanmedian_and_mad_of_each_window():
+    rng = np.random.default_rng(3)
+    x = np.log(rng.integers(1, 300, (1000, 3)).astype(np.float32))
+    x[rng.random(x.shape) < 0.3] = np.nan
+    x[:, 2] = np.nan
+    x[100:500, 1] = np.nan
+    centres, med, spread = ap.window_stats(x, 300, 20)
+    assert centres.tolist()[:3] == [75, 225, 375] and centres[-1] == 975
+    for i, c in enumerate(centres):
+        a, b = max(0, c - 150), min(1000, c + 151)
+        if b - a < 300:
+            a = max(0, b - 300)
+            b = min(1000, a + 300)
+        part = x[a:b]
+        with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
+            want = np.nanmedian(part, axis=0)
+            mad = 1.4826 * np.nanmedian(np.abs(part - want), axis=0)
+        ok = np.isfinite(part).sum(axis=0) >= 20
+        np.testing.assert_array_equal(med[i], np.where(ok, want, np.nan))
+        np.testing.assert_array_equal(spread[i], np.where(ok, mad, np.nan))
+    assert np.isnan(med[:, 2]).all() and np.isnan(med[1:3, 1]).all()
+
+
+def test_view_looks_read_again_only_what_the_refinds_changed_with_the_same_result():
+    uv, area, contrast = _scene(n=400)
+    area[200:203, 0] = 6.0                     # a glint there
+    dets = {"left": _spool_of(area, contrast, uv.astype(float))}
+    flags = {"left": np.zeros(area.shape, np.uint8)}
+    flags["left"][50:60, 1] = MISSING
+    uv_v = {"left": uv.copy()}
+    uv_v["left"][50:60, 1] = np.nan
+    looks = ap.ViewLooks(uv_v, flags, dets, ["P1", "P3"])
+    # re-finds: marker 1 found again in frames 50-59, and marker 0 moved onto no dot in 300
+    now_uv, now_fl = uv.copy(), np.zeros(area.shape, np.uint8)
+    now_uv[300, 0] += 3.0
+    reads = []
+    spool = dets["left"]
+
+    class Counting:
+        def __len__(self):
+            return len(spool)
+
+        def __getitem__(self, f):
+            reads.append(f)
+            return spool[f]
+
+        def looks(self, f):
+            return spool.looks(f)
+
+    looks.dets = {"left": Counting()}
+    odd = looks.odd("left", now_uv, now_fl)
+    assert sorted(set(reads)) == list(range(50, 60)) + [300]
+    fresh = ap.ViewLooks({"left": now_uv}, {"left": now_fl}, dets, ["P1", "P3"],
+                         windows=looks.windows)
+    np.testing.assert_array_equal(odd, fresh.odd("left", now_uv, now_fl))
+    assert np.flatnonzero(odd[:, 0]).tolist() == [200, 201, 202]
+    # built from an earlier one's windows it reads nothing and holds the same typical
+    again = ap.ViewLooks(uv_v, flags, {"left": Counting()}, ["P1", "P3"], windows=looks.windows)
+    reads.clear()
+    for name in ("log_area", "log_contrast", "spread_area", "spread_contrast"):
+        np.testing.assert_array_equal(getattr(again.typical["left"], name),
+                                      getattr(looks.typical["left"], name))
+    assert reads == []

@@ -11,8 +11,9 @@ Each detected dot's area, contrast and peak are kept in the detection spool
 
 - :func:`marker_looks`: the area and contrast of the dot under each measured position;
 - :func:`typical_looks`: per marker, the median of their logarithms and their median
-  absolute deviation (MAD) in windows of frames (a slow change of lighting is followed),
-  interpolated between the windows' centres;
+  absolute deviation (MAD) in windows of :data:`WINDOW_S` seconds (a slow change of
+  lighting is followed; the same time span at any frame rate), interpolated between the
+  windows' centres (:func:`window_stats`, :class:`Windows`);
 - :func:`odd_looks`: positions whose dot departs from its marker's typical appearance by
   more than a margin (a robust z and a least ratio, set on the tuning scenes: on 10 of them
   no correct position of the first pass departs by more, and on the 39 cached ones the
@@ -36,8 +37,11 @@ import numpy as np
 from analysis.capture.detect import LOOK_DTYPE
 from analysis.markers import FACE_MARKERS, FILLED, MANUAL, MISSING
 
-#: Frames of each window of the typical appearance (at 50 frames/s: 6 s).
-WINDOW = 300
+#: Seconds of each window of the typical appearance (300 frames at 50 frames/s, 150 at 25).
+WINDOW_S = 6.0
+
+#: The frame rate assumed when none is given (frames/s).
+NOMINAL_FPS = 50.0
 
 #: A position is odd when its log area or log contrast is more than this many robust
 #: standard deviations (1.4826 MAD) from its marker's window median ...
@@ -51,7 +55,8 @@ CONTRAST_RATIO = 1.8
 #: The smallest spread assumed of log area and log contrast (a dot that never varies).
 MIN_SPREAD = 0.05
 
-#: Measured frames a window needs for its typical appearance to be trusted.
+#: Measured frames a window needs for its typical appearance to be trusted (a count of
+#: values for the median and MAD, the same at any frame rate).
 MIN_FRAMES = 20
 
 #: A tracked position is on a dot within this distance (pixels): positions are the
@@ -134,28 +139,102 @@ def marker_looks(uv: np.ndarray, flags: np.ndarray, dets: Sequence[np.ndarray], 
     return area, contrast
 
 
-def _window_stats(x: np.ndarray, window: int, min_frames: int
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Median and robust spread of `x` ``(n, m)`` over windows of `window` frames (centres
-    every half window), interpolated to every frame; NaN where too few values."""
+def window_frames(fps: float = NOMINAL_FPS, seconds: float = WINDOW_S) -> int:
+    """Frames of a window of `seconds` at `fps` frames/s (at least 2).
+
+    Examples
+    --------
+    >>> window_frames(50.0), window_frames(25.0), window_frames(29.97), window_frames(60.0)
+    (300, 150, 180, 360)
+    """
+    return max(2, int(round(float(seconds) * float(fps))))
+
+
+@dataclass
+class Windows:
+    """Per marker, the median and robust spread of log area and log contrast in windows of
+    frames (:func:`window_stats`): the typical appearance before it is interpolated to every
+    frame (:meth:`frames`), a few values a window.
+
+    Attributes
+    ----------
+    n_frames : int
+    centres : (n_windows,) int ndarray
+        The windows' centre frames.
+    area, contrast : ((n_windows, n_markers), (n_windows, n_markers)) ndarrays
+        Median and robust spread (1.4826 MAD) of each window (NaN: too few values).
+    min_spread : float
+    """
+
+    n_frames: int
+    centres: np.ndarray
+    area: tuple[np.ndarray, np.ndarray]
+    contrast: tuple[np.ndarray, np.ndarray]
+    min_spread: float = MIN_SPREAD
+
+    def frames(self) -> Typical:
+        """The typical appearance at every frame (interpolated between the centres)."""
+        ma, sa = _interpolate(self.centres, *self.area, self.n_frames)
+        mc, sc = _interpolate(self.centres, *self.contrast, self.n_frames)
+        floor = np.float32(self.min_spread)
+        return Typical(ma, mc, np.fmax(sa, floor), np.fmax(sc, floor))
+
+
+def _nanmedian_rows(x: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(x, axis=1)`` of ``(n, k, m)`` float `x`: the same values (the mean of
+    the two middle values in `x`'s type), from one sort (NaN sorts last); NaN where a
+    row holds none."""
+    s = np.sort(x, axis=1)
+    k = np.isfinite(x).sum(axis=1)                       # (n, m)
+    lo = np.take_along_axis(s, np.maximum((k - 1) // 2, 0)[:, None], axis=1)[:, 0]
+    hi = np.take_along_axis(s, np.maximum(k // 2, 0)[:, None], axis=1)[:, 0]
+    out = (lo + hi) / x.dtype.type(2)
+    out[k == 0] = np.nan
+    return out
+
+
+def window_stats(x: np.ndarray, window: int, min_frames: int = MIN_FRAMES
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median and robust spread of `x` ``(n, m)`` over windows of `window` frames, centred
+    every half window (a short recording: the window is the whole of it).
+
+    Returns
+    -------
+    centres : (n_windows,) int ndarray
+    median, spread : (n_windows, m) float64 ndarrays
+        NaN where a window holds fewer than `min_frames` finite values.
+    """
     n, m = x.shape
     half = max(1, window // 2)
     centres = np.arange(0, max(n, 1), half) + half // 2
     centres = np.minimum(centres, max(n - 1, 0))
+    a = np.maximum(0, centres - half)
+    b = np.minimum(n, centres + half + 1)
+    short = b - a < window
+    a = np.where(short, np.maximum(0, b - window), a)
+    b = np.where(short, np.minimum(n, a + window), b)
     med = np.full((centres.size, m), np.nan)
     spread = np.full((centres.size, m), np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        for i, c in enumerate(centres):
-            a, b = max(0, c - half), min(n, c + half + 1)
-            # a short recording: the window is the whole of it
-            if b - a < window:
-                a, b = max(0, b - window), min(n, a + window)
-            part = x[a:b]
-            ok = np.isfinite(part).sum(axis=0) >= min_frames
-            mc = np.nanmedian(part, axis=0)
-            sc = 1.4826 * np.nanmedian(np.abs(part - mc), axis=0)
-            med[i, ok], spread[i, ok] = mc[ok], sc[ok]
+    if n == 0 or m == 0:
+        return centres, med, spread
+    # every window's frames at once, padded with NaN to the longest
+    span = int((b - a).max())
+    idx = a[:, None] + np.arange(span)[None]
+    inside = idx < b[:, None]
+    part = x[np.minimum(idx, n - 1)]                      # (n_windows, span, m)
+    part[~inside] = np.nan
+    ok = np.isfinite(part).sum(axis=1) >= min_frames
+    mc = _nanmedian_rows(part)
+    sc = 1.4826 * _nanmedian_rows(np.abs(part - mc[:, None]))
+    med[ok], spread[ok] = mc[ok], sc[ok]
+    return centres, med, spread
+
+
+def _interpolate(centres: np.ndarray, med: np.ndarray, spread: np.ndarray, n: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Window values (:func:`window_stats`) interpolated linearly to every frame ``0..n-1``
+    (float32; NaN for a marker no window knows)."""
+    m = med.shape[1]
     frames = np.arange(n)
     out_m = np.full((n, m), np.nan, np.float32)
     out_s = np.full((n, m), np.nan, np.float32)
@@ -167,19 +246,34 @@ def _window_stats(x: np.ndarray, window: int, min_frames: int
     return out_m, out_s
 
 
-def typical_looks(area: np.ndarray, contrast: np.ndarray, *, window: int = WINDOW,
-                  min_frames: int = MIN_FRAMES, min_spread: float = MIN_SPREAD) -> Typical:
-    """Each marker's typical area and contrast in windows of frames (median and MAD of the
-    logarithms).
+def typical_windows(area: np.ndarray, contrast: np.ndarray, *, fps: float = NOMINAL_FPS,
+                    window_s: float = WINDOW_S, min_frames: int = MIN_FRAMES,
+                    min_spread: float = MIN_SPREAD) -> Windows:
+    """:func:`typical_looks` before the interpolation to every frame (:class:`Windows`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        la, lc = np.log(area), np.log(contrast)
+    window = window_frames(fps, window_s)
+    ca, ma, sa = window_stats(la, window, min_frames)
+    _, mc, sc = window_stats(lc, window, min_frames)
+    return Windows(int(area.shape[0]), ca, (ma, sa), (mc, sc), float(min_spread))
+
+
+def typical_looks(area: np.ndarray, contrast: np.ndarray, *, fps: float = NOMINAL_FPS,
+                  window_s: float = WINDOW_S, min_frames: int = MIN_FRAMES,
+                  min_spread: float = MIN_SPREAD) -> Typical:
+    """Each marker's typical area and contrast in windows of `window_s` seconds (median and
+    MAD of the logarithms).
 
     Parameters
     ----------
     area, contrast : (n_frames, n_markers) ndarray
         From :func:`marker_looks` (NaN: not measured).
-    window : int
-        Frames of a window; windows overlap by half, and the typical values are
-        interpolated linearly between their centres, so that a slow change (lighting, the
-        head turning) moves the typical with it.
+    fps : float
+        Frames per second of the recording.
+    window_s : float
+        Seconds of a window (:func:`window_frames` frames); windows overlap by half, and
+        the typical values are interpolated linearly between their centres, so that a slow
+        change (lighting, the head turning) moves the typical with it.
     min_frames : int
         Measured frames a window needs.
     min_spread : float
@@ -189,11 +283,8 @@ def typical_looks(area: np.ndarray, contrast: np.ndarray, *, window: int = WINDO
     -------
     Typical
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        la, lc = np.log(area), np.log(contrast)
-    ma, sa = _window_stats(la, window, min_frames)
-    mc, sc = _window_stats(lc, window, min_frames)
-    return Typical(ma, mc, np.fmax(sa, np.float32(min_spread)), np.fmax(sc, np.float32(min_spread)))
+    return typical_windows(area, contrast, fps=fps, window_s=window_s, min_frames=min_frames,
+                           min_spread=min_spread).frames()
 
 
 def odd_looks(area: np.ndarray, contrast: np.ndarray, typical: Typical, *,
@@ -228,7 +319,8 @@ def judged(markers: Sequence[str] | None, m: int) -> np.ndarray:
 
 
 def doubtful_looks(uv: np.ndarray, flags: np.ndarray, dets: Sequence[np.ndarray],
-                   markers: Sequence[str] | None = None, **kw) -> np.ndarray:
+                   markers: Sequence[str] | None = None, *, fps: float = NOMINAL_FPS,
+                   **kw) -> np.ndarray:
     """One view's measured positions whose dot does not look like its marker's
     (:func:`marker_looks`, :func:`typical_looks`, :func:`odd_looks`).
 
@@ -238,6 +330,8 @@ def doubtful_looks(uv: np.ndarray, flags: np.ndarray, dets: Sequence[np.ndarray]
         As :func:`marker_looks`.
     markers : sequence of str, optional
         Column names: only the face markers are judged (:func:`judged`).
+    fps : float
+        Frames per second (the typical appearance's windows are :data:`WINDOW_S` long).
     **kw
         Passed to :func:`odd_looks`.
 
@@ -252,7 +346,7 @@ def doubtful_looks(uv: np.ndarray, flags: np.ndarray, dets: Sequence[np.ndarray]
     if cols.size == 0:
         return odd
     area, contrast = marker_looks(np.asarray(uv)[:, cols], flags[:, cols], dets)
-    odd[:, cols] = odd_looks(area, contrast, typical_looks(area, contrast), **kw)
+    odd[:, cols] = odd_looks(area, contrast, typical_looks(area, contrast, fps=fps), **kw)
     return odd & ((flags & MANUAL) == 0)
 
 
@@ -284,6 +378,27 @@ def looks_like(look: np.ndarray, log_area: float, log_contrast: float, spread_ar
     return ~odd
 
 
+class _Rows:
+    """Some frames of a view's detections (`rows`), indexed from 0."""
+
+    def __init__(self, dets: Sequence[np.ndarray], rows: np.ndarray) -> None:
+        self.dets, self.rows = dets, rows
+
+    def __len__(self) -> int:
+        return int(self.rows.size)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        return self.dets[int(self.rows[i])]
+
+    def looks(self, i: int) -> np.ndarray:
+        return self.dets.looks(int(self.rows[i]))
+
+
+def _measured(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """The positions :func:`marker_looks` looks up (finite, neither missing nor filled)."""
+    return np.isfinite(uv[..., 0]) & ((flags & (MISSING | FILLED)) == 0)
+
+
 class ViewLooks:
     """Both views' typical appearance of each marker, for the stereo check.
 
@@ -295,6 +410,11 @@ class ViewLooks:
         Per view, the detections by session frame.
     markers : sequence of str
         Column names.
+    fps : float
+        Frames per second (windows of :data:`WINDOW_S` seconds).
+    windows : dict of Windows, optional
+        Per view, the typical appearance as an earlier ViewLooks of the same `uv`, `flags`
+        and `dets` found it (:attr:`windows`): the detections are not read for it again.
 
     Notes
     -----
@@ -302,25 +422,40 @@ class ViewLooks:
     may still be its own (a mouth corner turned away shows a smaller, fainter dot), but a
     glint or a highlight is larger than a painted dot: a candidate more than
     :data:`AREA_RATIO` times the view's largest typical face dot is refused.
+
+    Built from the detections (no `windows`), it keeps the looks it read of the positions
+    given, so that :meth:`odd` reads the detections again only for the frames whose
+    measured positions have changed since (the re-finds).
     """
 
     def __init__(self, uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
-                 dets: Mapping[str, Sequence[np.ndarray]], markers: Sequence[str]) -> None:
+                 dets: Mapping[str, Sequence[np.ndarray]], markers: Sequence[str], *,
+                 fps: float = NOMINAL_FPS, windows: Mapping[str, Windows] | None = None
+                 ) -> None:
         self.dets = dets
         self.cols = judged(markers, len(markers))
         self.column = {int(j): i for i, j in enumerate(self.cols)}
+        self.windows: dict[str, Windows] = {}
         self.typical: dict[str, Typical] = {}
         self.largest_face: dict[str, np.ndarray] = {}
+        self._read: dict[str, tuple] = {}      # view -> positions, flags, area, contrast read
         for v in uv:
-            self.typical[v] = typical_looks(*marker_looks(uv[v][:, self.cols],
-                                                          flags[v][:, self.cols], dets[v]))
+            if windows is not None and v in windows:
+                self.windows[v] = windows[v]
+            else:
+                u, f = np.array(uv[v][:, self.cols]), np.array(flags[v][:, self.cols])
+                area, contrast = marker_looks(u, f, dets[v])
+                self._read[v] = (u, _measured(u, f), area, contrast)
+                self.windows[v] = typical_windows(area, contrast, fps=fps)
+            self.typical[v] = self.windows[v].frames()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 self.largest_face[v] = (np.nanmax(self.typical[v].log_area, axis=1)
                                         if self.cols.size else np.full(len(flags[v]), np.nan))
 
     @classmethod
-    def of(cls, uv, flags, dets, markers) -> "ViewLooks | None":
+    def of(cls, uv, flags, dets, markers, *, fps: float = NOMINAL_FPS,
+           windows: Mapping[str, Windows] | None = None) -> "ViewLooks | None":
         """The views' looks, or None when the detections carry no appearance."""
         if dets is None:
             return None
@@ -330,7 +465,7 @@ class ViewLooks:
                     dets[v].looks(len(dets[v]) - 1)
         except (AttributeError, TypeError):
             return None
-        return cls(uv, flags, dets, markers)
+        return cls(uv, flags, dets, markers, fps=fps, windows=windows)
 
     def fits(self, view: str, frame: int, marker: int, candidates: np.ndarray) -> np.ndarray:
         """Which of frame `frame`'s detections `candidates` (indices) look like `marker`'s
@@ -361,6 +496,27 @@ class ViewLooks:
         ``manual``)."""
         out = np.zeros(flags.shape, bool)
         if self.cols.size:
-            area, contrast = marker_looks(uv[:, self.cols], flags[:, self.cols], self.dets[view])
+            area, contrast = self._looks_now(view, uv[:, self.cols], flags[:, self.cols])
             out[:, self.cols] = odd_looks(area, contrast, self.typical[view])
         return out & ((flags & MANUAL) == 0)
+
+    def _looks_now(self, view: str, uv: np.ndarray, flags: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`marker_looks` of the judged columns `uv`, `flags`: what was read when the
+        typical was built, the frames whose measured positions changed since read again
+        (each frame's looks are its own, so the result is the same)."""
+        got = self._read.get(view)
+        if got is None or got[0].shape != uv.shape:
+            return marker_looks(uv, flags, self.dets[view])
+        uv0, measured0, area0, contrast0 = got
+        measured = _measured(uv, flags)
+        with np.errstate(invalid="ignore"):
+            moved = measured & (uv != uv0).any(axis=-1)
+        rows = np.flatnonzero(((measured != measured0) | moved).any(axis=1))
+        rows = rows[rows < len(self.dets[view])]
+        area, contrast = area0.copy(), contrast0.copy()
+        area[~measured], contrast[~measured] = np.nan, np.nan
+        if rows.size:
+            area[rows], contrast[rows] = marker_looks(uv[rows], flags[rows],
+                                                      _Rows(self.dets[view], rows))
+        return area, contrast

@@ -54,7 +54,10 @@ class _Block:
     """What a block's :func:`check_stereo` needs of the whole recording (``_block=``).
 
     ``core``: the block's own frames (indices into the block); ``stop``: return at that
-    pass's statistic (``"heads"``, ``"face"``, ``"typical"``) instead of checking."""
+    pass's statistic (``"heads"``, ``"face"``, ``"typical"``) instead of checking;
+    ``looks``: the block's own, shared by its passes: the typical appearance its first
+    pass with the detections found (``"windows"``, :class:`~analysis.capture.appearance.Windows`),
+    so that its last does not read the detections for it again."""
 
     core: tuple[int, int]
     stop: str | None = None
@@ -64,6 +67,7 @@ class _Block:
     centre_face: np.ndarray | None = None
     typical: np.ndarray | None = None
     seen_counts: np.ndarray | None = None
+    looks: dict | None = None
 
 
 class _Shifted:
@@ -199,6 +203,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
         stats["blame_fill"].append(fill)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
+    held: list[dict] = [{} for _ in parts]      # each block's typical appearance (_Block.looks)
     if face and len(refs) >= 3:
         # the face's head-frame positions are held (the face relations are fitted to all
         # of them); the other markers' go to a file, for their medians a column at a time
@@ -227,8 +232,8 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                 _nanmedian_columns(spill.column(c)[:, None])[0] for c in range(len(face))])[None]
         if dets is not None:
             typical = np.concatenate([
-                part(a0, a1, _Block((c0, c1), "typical", **stats), True)
-                for a0, a1, c0, c1 in parts])
+                part(a0, a1, _Block((c0, c1), "typical", looks=held[i], **stats), True)
+                for i, (a0, a1, c0, c1) in enumerate(parts)])
             # the check takes only their median: it is held, not the residuals (8 bytes a
             # consistent face position), nor taken again in every block
             typical = typical[np.isfinite(typical)]
@@ -247,8 +252,8 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
             uv[v][lo:lo + got_uv[v].shape[0]] = got_uv[v]
             flags[v][lo:lo + got_fl[v].shape[0]] = got_fl[v]
 
-    for a0, a1, c0, c1 in parts:
-        check = part(a0, a1, _Block((c0, c1), None, **stats), True)
+    for i, (a0, a1, c0, c1) in enumerate(parts):
+        check = part(a0, a1, _Block((c0, c1), None, looks=held[i], **stats), True)
         if pending is not None:
             write(pending)
         lo, hi = a0 + c0, a0 + c1

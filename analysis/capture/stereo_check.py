@@ -955,7 +955,13 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         pred_head = _interpolate(np.where(good[..., None], head, np.nan), good, s.max_predict_gap)
         pred_world = to_world_frame(pred_head, R, t)
     # each marker's typical dot in each view (a glint is not re-found: appearance)
-    looks = ViewLooks.of(out_uv, out_fl, dets, markers) if dets is not None else None
+    # (a block's is found once, in its "typical" pass, and handed to its last: _Block.looks)
+    held = None if g is None else g.looks
+    looks = ViewLooks.of(out_uv, out_fl, dets, markers, fps=fps,
+                         windows=None if held is None else held.get("windows")
+                         ) if dets is not None else None
+    if held is not None and looks is not None:
+        held["windows"] = looks.windows
     if dets is not None and pred_world is not None:
         res_before = res
         for k, v in enumerate(views):

@@ -258,7 +258,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     _refuse_empty(session, results, markers, why)
     stereo = _stereo_pass(session, store, results, view_dets)
     if stereo is None:
-        _one_view_checks(results, view_dets)
+        _one_view_checks(results, view_dets, fps=session.fps)
     view_dets.clear()                # the detections are not needed past the checks
     release_memory()
     for view, tr in results.items():
@@ -462,11 +462,12 @@ def _stereo_pass(session, store, results: dict[str, Tracks],
     return check
 
 
-def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None) -> None:
+def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None, *,
+                     fps: float = 50.0) -> None:
     """Before calibration, flag ``doubtful`` in `results` in place what each view's tracks
     show alone (:func:`~analysis.capture.plausible.doubtful_in_one_view`), and, with the
     view's detections `dets`, positions whose dot does not look like their marker's
-    (:func:`~analysis.capture.appearance.doubtful_looks`)."""
+    (:func:`~analysis.capture.appearance.doubtful_looks`, over windows of seconds at `fps`)."""
     from analysis.capture.appearance import doubtful_looks, judged
     from analysis.capture.plausible import doubtful_in_one_view
 
@@ -480,8 +481,8 @@ def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None) -> No
             for part in np.array_split(cols, -(-cols.size // step)) if cols.size else ():
                 sub = tr.flags[:, part]
                 sub[doubtful_looks(tr.uv[:, part], sub, dets[view],
-                                   None if names is None else [names[j] for j in part])
-                    ] |= DOUBTFUL
+                                   None if names is None else [names[j] for j in part],
+                                   fps=fps)] |= DOUBTFUL
                 tr.flags[:, part] = sub
         # every check is a marker's own: a few columns at a time (one for a recording of
         # 65536 frames and more) keep their working memory bounded whatever the

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.capture import track_checkpoint
+from analysis.capture.track_file import StoredTracks, TrackFile
 from analysis.capture.identify import (identify_session_settings, nonrigid_reference_points,
                                        relabel_fiducials)
 from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings,
@@ -64,7 +65,7 @@ def _first_positions(session, store, view: str, markers: tuple[str, ...], labels
 def track_session(session, store, *, settings: TrackingSettings | None = None,
                   progress: Progress = None, views: Iterable[str] | None = None,
                   identify: bool = True, opencv_threads: int | None = None,
-                  resume: bool = True, checkpoint_every: int = 500) -> dict[str, Tracks]:
+                  resume: bool = True, checkpoint_every: int = 500) -> dict[str, StoredTracks]:
     """Track every view of a session and store the automatic results.
 
     Parameters
@@ -151,7 +152,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                 labels.points[v] = auto.points[v]
                 labels.frame[v] = auto.frame[v]
                 automatic[v] = laterals[v]
-    results: dict[str, Tracks] = {}
+    # each view's tracks, in a temporary file once linked (deleted when closed or dropped)
+    results: dict[str, TrackFile] = {}
     with StereoMedia(session) as media:
         n_total = media.n_frames
         firsts = {v: _first_positions(session, store, v, markers, labels) for v in views}
@@ -169,11 +171,11 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         cpus = dict(zip(views, _cpu_groups(len(views))))
         linking = threading.Lock()
 
-        def one_view(view: str) -> Tracks:
+        def one_view(view: str) -> TrackFile:
             with _on_cpus(cpus[view]):
                 return track_one(view)
 
-        def track_one(view: str) -> Tracks:
+        def track_one(view: str) -> TrackFile:
             lo, hi = ranges[view]
             label_frame, first = firsts[view]
             anchors: dict[int, dict[int, tuple[float, float]]] = {}
@@ -212,7 +214,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             with linking:
                 return link_one(view, dets, first, start, anchors, label_frame, lo)
 
-        def link_one(view, dets, first, start, anchors, label_frame, lo) -> Tracks:
+        def link_one(view, dets, first, start, anchors, label_frame, lo) -> TrackFile:
             part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
                                                 reference3d=reference3d,
                                                 dtype=track_checkpoint.TRACK_DTYPE)
@@ -226,12 +228,16 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                     part_uv, part_flags = link_and_fill(dets, first, s, start=start,
                                                         anchors=anchors, reference3d=reference3d,
                                                         dtype=track_checkpoint.TRACK_DTYPE)
-            uv, flags = track_checkpoint.by_session_frame(part_uv, part_flags, lo, n_total)
+            # the tracks go to a file, by session frame (NaN and missing in the rows the
+            # camera did not record), and are read back a block or a few markers at a time:
+            # the next view's linking and the checks do not hold them
+            table = TrackFile(n_total, len(markers), markers)
+            table.write(lo, part_uv, part_flags)
             del part_uv, part_flags
             dets.release()
             release_memory()
             view_dets[view] = _FromFrame(dets, lo)
-            return Tracks(uv=uv, flags=flags, markers=markers, first_frame=0)
+            return table
 
         # the views are independent: track them side by side (decoding and OpenCV
         # release the interpreter lock), so a two-camera session uses two cores;
@@ -261,20 +267,40 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         _one_view_checks(results, view_dets, fps=session.fps)
     view_dets.clear()                # the detections are not needed past the checks
     release_memory()
+    out: dict[str, StoredTracks] = {}
     for view, tr in results.items():
-        observed = int((tr.flags & (MISSING | FILLED) == 0).sum())
-        store.put_tracks(view, tr.uv, tr.flags, meta={
+        count = _flag_counts(tr)
+        rows = (lambda a, b, tr=tr: (tr.uv[a:b], tr.flags[a:b]))    # a chunk at a time
+        store.put_track_rows(view, tr.n_frames, rows, meta={
             "markers": list(markers), "settings": s.to_dict(), "label_frame": firsts[view][0],
             "start_frame": int(session.cameras[view].start_frame),
-            "observed": observed, "filled": int((tr.flags & FILLED != 0).sum()),
-            "doubtful": int((tr.flags & DOUBTFUL != 0).sum()),
-            "stereo_checked": stereo is not None})
+            "observed": count["observed"], "filled": count["filled"],
+            "doubtful": count["doubtful"], "stereo_checked": stereo is not None})
         track_checkpoint.clear(store, view)
         release_memory()
-        store.log("track", f"view {view}: {observed} marker-frames observed, "
-                           f"{int((tr.flags & FILLED != 0).sum())} filled, "
-                           f"{int((tr.flags & MISSING != 0).sum())} missing")
-    return results
+        store.log("track", f"view {view}: {count['observed']} marker-frames observed, "
+                           f"{count['filled']} filled, {count['missing']} missing")
+        out[view] = StoredTracks(store, view, markers, tr.n_frames)
+        tr.close()
+    return out
+
+
+def _row_blocks(tr, rows: int = 16384):
+    """``(first row, uv, flags)`` of `tr`'s rows, `rows` at a time (Tracks, TrackFile)."""
+    for a in range(0, tr.flags.shape[0], rows):
+        yield a, tr.uv[a:a + rows], tr.flags[a:a + rows]
+
+
+def _flag_counts(tr) -> dict[str, int]:
+    """Observed, filled, doubtful and missing marker-frames of `tr`, read a block at a
+    time."""
+    count = dict.fromkeys(("observed", "filled", "doubtful", "missing"), 0)
+    for _, _, flags in _row_blocks(tr):
+        count["observed"] += int((flags & (MISSING | FILLED) == 0).sum())
+        count["filled"] += int((flags & FILLED != 0).sum())
+        count["doubtful"] += int((flags & DOUBTFUL != 0).sum())
+        count["missing"] += int((flags & MISSING != 0).sum())
+    return count
 
 
 @dataclass
@@ -334,34 +360,42 @@ def tracking_summary(session, store) -> TrackingSummary | None:
     session : Session
     store : ProjectStore
     """
-    from analysis.capture.tracking import flag_runs
-
     share: dict[str, float] = {}
     runs = doubtful = swaps = 0
     checked = True
     any_tracks = False
     for view in session.views:
-        got = store.get_tracks(view, corrected=True, dtype=np.float32)
+        got = store.track_meta(view)
         if got is None:
             continue
         any_tracks = True
-        uv, flags, meta = got
-        names = list(meta.get("markers", []))
+        names = list(got.get("markers", []))
         fid = [names.index(m) for m in FIDUCIALS if m in names]
-        has = np.isfinite(uv[..., 0])[:, fid]
-        frames = np.arange(has.shape[0])[:, None]
-        first = np.where(has, frames, has.shape[0]).min(axis=0)
-        last = np.where(has, frames, -1).max(axis=0)
-        span = (frames >= first) & (frames <= last)
-        share[view] = float(has[span].mean()) if span.any() else 0.0
-        doubt = (flags & DOUBTFUL) != 0
-        doubtful += int(doubt.sum())
-        runs += len(flag_runs(flags, list(meta.get("markers", [str(j) for j in
-                                                            range(flags.shape[1])])),
-                              names=("doubtful",)))
-        swaps += _shared_dots(uv)
-        checked &= bool(meta.get("stereo_checked", False))
-        del got, uv, flags, has, span, doubt      # one view's arrays at a time
+        # the stored chunks one at a time: each fiducial's sightings (a marker's share is
+        # its sightings over the frames from its first to its last), the doubtful runs'
+        # starts (a run going on from the chunk before is not counted again), the swaps
+        seen = np.zeros(len(fid), int)
+        first = np.full(len(fid), -1)
+        last = np.full(len(fid), -1)
+        before = None
+        for a, uv, flags in store.iter_tracks(view, corrected=True, dtype=np.float32):
+            has = np.isfinite(uv[..., 0])[:, fid]
+            seen += has.sum(axis=0)
+            rows = np.arange(a, a + has.shape[0])[:, None]
+            now_first = np.where(has, rows, np.iinfo(int).max).min(axis=0)
+            first = np.where((first < 0) & has.any(axis=0), now_first, first)
+            last = np.maximum(last, np.where(has, rows, -1).max(axis=0))
+            doubt = (flags & DOUBTFUL) != 0
+            doubtful += int(doubt.sum())
+            prev = np.vstack([np.zeros((1, doubt.shape[1]), bool) if before is None
+                              else before, doubt[:-1]])
+            runs += int((doubt & ~prev).sum())
+            before = doubt[-1:]
+            swaps += _shared_dots(uv)
+            del uv, flags, has, doubt, prev
+        span = int(np.where(first >= 0, last - first + 1, 0).sum())
+        share[view] = float(seen.sum() / span) if span else 0.0
+        checked &= bool(got.get("stereo_checked", False))
     if not any_tracks:
         return None
     return TrackingSummary(tracked_share=share, doubtful_runs=runs, doubtful=doubtful,
@@ -384,7 +418,8 @@ def _refuse_empty(session, results: dict[str, Tracks], markers: Sequence[str],
                   why: dict[str, str] | None = None) -> None:
     """Raise when no view found any marker in any frame (nothing is stored then);
     `why` says per view why the detector found no dot (:func:`why_no_dots`)."""
-    if not results or any(np.isfinite(tr.uv[..., 0]).any() for tr in results.values()):
+    if not results or any(np.isfinite(uv[..., 0]).any()
+                          for tr in results.values() for _, uv, _ in _row_blocks(tr)):
         return
     said = "".join(f" In {v}'s labelled frame: {w}." for v, w in (why or {}).items())
     raise WorkbenchError(
@@ -457,7 +492,7 @@ def _stereo_pass(session, store, results: dict[str, Tracks],
                                 session.helmet, fps=session.fps, dets=dets, residuals=False)
     for v in views:
         store.log("track", f"view {v}: stereo check re-found {check.refound[v]}, re-linked "
-                           f"{check.relinked[v]}, {int((check.flags[v] & DOUBTFUL != 0).sum())} "
+                           f"{check.relinked[v]}, {_flag_counts(results[v])['doubtful']} "
                            f"doubtful")
     return check
 
@@ -484,6 +519,7 @@ def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None, *,
                                    None if names is None else [names[j] for j in part],
                                    fps=fps)] |= DOUBTFUL
                 tr.flags[:, part] = sub
+                del sub
         # every check is a marker's own: a few columns at a time (one for a recording of
         # 65536 frames and more) keep their working memory bounded whatever the
         # recording's length, and spare a short one the checks' per-call cost
@@ -492,6 +528,8 @@ def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None, *,
         for j in range(0, m, step):
             flags = tr.flags[:, j:j + step]
             flags[doubtful_in_one_view(tr.uv[:, j:j + step], flags)] |= DOUBTFUL
+            tr.flags[:, j:j + step] = flags     # a copy when `tr` is a TrackFile
+            del flags
 
 
 _CHECK_CELLS = 1 << 16

@@ -157,19 +157,27 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
     faces_found, tracked_views = False, list(result)
     for view, tracks in result.items():
-        has = np.isfinite(tracks.uv[..., 0])
-        cols = has.any(axis=0)
-        faces_found |= any(c for m, c in zip(tracks.markers, cols) if m in FACE_MARKERS)
-        rows = has.any(axis=1)
-        sub = tracks.flags[rows][:, cols]
-        n_obs = int(((sub & (MISSING | FILLED)) == 0).sum())
-        n_fill = int(((sub & FILLED) != 0).sum())
-        n_miss = int(((sub & MISSING) != 0).sum())
-        unseen = [m for m, c in zip(tracks.markers, cols) if not c]
-        print(f"{view}: {int(cols.sum())} markers over {int(rows.sum())} frames: {n_obs} "
-              f"positions observed, {n_fill} filled, {n_miss} missing"
+        # the stored tracks read a chunk at a time: per marker, over the frames with any
+        # position, its observed, filled and missing frames
+        m = len(tracks.markers)
+        cols = np.zeros(m, bool)
+        n_rows, n_obs, n_fill, n_miss = 0, np.zeros(m, int), np.zeros(m, int), np.zeros(m, int)
+        for _, uv, flags in tracks.blocks():
+            has = np.isfinite(uv[..., 0])
+            cols |= has.any(axis=0)
+            rows = has.any(axis=1)
+            n_rows += int(rows.sum())
+            sub = flags[rows]
+            n_obs += ((sub & (MISSING | FILLED)) == 0).sum(axis=0)
+            n_fill += ((sub & FILLED) != 0).sum(axis=0)
+            n_miss += ((sub & MISSING) != 0).sum(axis=0)
+        faces_found |= any(c for name, c in zip(tracks.markers, cols) if name in FACE_MARKERS)
+        unseen = [name for name, c in zip(tracks.markers, cols) if not c]
+        print(f"{view}: {int(cols.sum())} markers over {n_rows} frames: {int(n_obs[cols].sum())} "
+              f"positions observed, {int(n_fill[cols].sum())} filled, "
+              f"{int(n_miss[cols].sum())} missing"
               + (f"; never found: {', '.join(unseen)}" if unseen else ""))
-    result = tracks = has = sub = None     # the summary reads the stored tracks, a view at a time
+    result = tracks = uv = flags = has = sub = None
     from analysis.capture.session_tracking import tracking_summary
     with open_store(session, readonly=True) as store:
         summary = tracking_summary(session, store)

@@ -31,7 +31,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -218,6 +218,12 @@ class ProjectStore:
     def close(self) -> None:
         with self._lock:
             self._conn.close()
+            self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return getattr(self, "_closed", False)
 
     def __enter__(self) -> "ProjectStore":
         return self
@@ -345,9 +351,19 @@ class ProjectStore:
         frames (names ``uv@<first frame>``, ``flags@<first frame>``), each encoded in
         turn, so that storing them takes a chunk's memory, not the recording's.
         """
+        self.put_track_rows(view, uv.shape[0], lambda a, b: (uv[a:b], flags[a:b]), meta,
+                            chunk=chunk)
+
+    def put_track_rows(self, view: str, n_frames: int,
+                       rows: Callable[[int, int], tuple[np.ndarray, np.ndarray]],
+                       meta: dict[str, Any] | None = None, *, chunk: int = TRACK_CHUNK) -> None:
+        """:meth:`put_tracks` of tracks read a chunk at a time: ``rows(a, b)`` gives the
+        ``(uv, flags)`` of frames ``a..b - 1`` (e.g. from a
+        :class:`~analysis.capture.track_file.TrackFile`), one chunk's memory at a time."""
         kind = f"tracks/{view}"
-        n = uv.shape[0]
+        n = int(n_frames)
         if n <= chunk:
+            uv, flags = rows(0, n)
             self.put_arrays(kind, {"uv": uv, "flags": flags}, meta)
             return
         text = json.dumps(meta or {}, ensure_ascii=False)
@@ -355,10 +371,9 @@ class ProjectStore:
         with self.transaction() as cur:
             cur.execute("DELETE FROM arrays WHERE kind=?", (kind,))
             for a in range(0, n, chunk):
-                for key, arr in (("uv", uv), ("flags", flags)):
+                for key, arr in zip(("uv", "flags"), rows(a, min(n, a + chunk))):
                     cur.execute("INSERT INTO arrays VALUES (?, ?, ?, ?, ?)",
-                                (kind, f"{key}@{a:09d}", _encode_array(arr[a:a + chunk]),
-                                 text, now))
+                                (kind, f"{key}@{a:09d}", _encode_array(arr), text, now))
 
     def _track_arrays(self, kind: str, dtype) -> tuple[np.ndarray, np.ndarray, dict] | None:
         """A view's stored tracks (`dtype` positions), its chunks (:meth:`put_tracks`)
@@ -415,14 +430,52 @@ class ProjectStore:
             return None
         uv, flags, meta = got
         if corrected:
-            names = list(meta.get("markers", markers or ()))
-            for c in self.corrections(view):
-                if c.marker in names and 0 <= c.frame < uv.shape[0]:
-                    j = names.index(c.marker)
-                    uv[c.frame, j] = (c.u, c.v)
-                    flags[c.frame, j] = TRACK_FLAGS["manual"] | (
-                        TRACK_FLAGS["missing"] if np.isnan(c.u) else 0)
+            _correct(self.corrections(view), uv, flags, list(meta.get("markers", markers or ())))
         return uv, flags, meta
+
+    def track_meta(self, view: str) -> dict[str, Any] | None:
+        """The meta of a view's stored tracks (:meth:`get_tracks`), read without them."""
+        with self._lock:
+            row = self._conn.execute("SELECT meta FROM arrays WHERE kind=? LIMIT 1",
+                                     (f"tracks/{view}",)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def iter_tracks(self, view: str, *, corrected: bool = True,
+                    markers: tuple[str, ...] | None = None, dtype=float
+                    ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+        """:meth:`get_tracks` a stored chunk at a time (nothing when there are none).
+
+        Yields
+        ------
+        first : int
+            Session frame of the chunk's first row.
+        uv, flags : ndarray
+            The chunk's rows, as :meth:`get_tracks` gives them.
+        """
+        kind = f"tracks/{view}"
+        with self._lock:
+            rows = self._conn.execute("SELECT name, meta FROM arrays WHERE kind=?",
+                                      (kind,)).fetchall()
+        if not rows:
+            return
+        names = list(json.loads(rows[0][1]).get("markers", markers or ()))
+        fixes = self.corrections(view) if corrected else []
+        keys = {r[0] for r in rows}
+        starts = [None] if "uv" in keys else sorted(
+            int(k.split("@")[1]) for k in keys if k.startswith("uv@"))
+        for a in starts:
+            suffix = "" if a is None else f"@{a:09d}"
+            with self._lock:
+                got = dict(self._conn.execute(
+                    "SELECT name, data FROM arrays WHERE kind=? AND name IN (?, ?)",
+                    (kind, "uv" + suffix, "flags" + suffix)).fetchall())
+            uv = np.array(_decode_array(got["uv" + suffix]), dtype=dtype)
+            flags = np.array(_decode_array(got["flags" + suffix]), dtype=np.uint8)
+            del got
+            first = a or 0
+            if fixes:
+                _correct(fixes, uv, flags, names, first)
+            yield first, uv, flags
 
     def put_segmentation(self, segmentation: dict[str, Any], name: str = "current", *,
                          text: str | None = None) -> None:
@@ -563,6 +616,17 @@ class ProjectStore:
 _READ_ONLY_MESSAGE = ("writing needs write access to the project file and its folder (another "
                       "user's session?): copy the session folder to compute into it; "
                       "`visemes info` only reads")
+
+
+def _correct(corrections: list[Correction], uv: np.ndarray, flags: np.ndarray,
+             names: list[str], first: int = 0) -> None:
+    """`corrections` applied to rows ``first..`` of a view's tracks (in place)."""
+    for c in corrections:
+        if c.marker in names and 0 <= c.frame - first < uv.shape[0]:
+            j = names.index(c.marker)
+            uv[c.frame - first, j] = (c.u, c.v)
+            flags[c.frame - first, j] = TRACK_FLAGS["manual"] | (
+                TRACK_FLAGS["missing"] if np.isnan(c.u) else 0)
 
 
 def _quick_check(conn: sqlite3.Connection) -> str:

@@ -419,11 +419,12 @@ def tiled_track(folder: str, trace: bool = False) -> None:
 TRACED_STAGES = {
     "analysis.capture.tracking": ("link", "close_gaps", "unlink_off_the_helmet",
                                   "recover_reference_points", "fill_gaps"),
-    "analysis.capture.session_tracking": ("_one_view_checks", "_stereo_pass",
+    "analysis.capture.session_tracking": ("_refuse_empty", "_one_view_checks", "_stereo_pass",
                                           "tracking_summary"),
     "analysis.capture.stereo_blocks": ("check_stereo", "_face_model"),
+    "analysis.session.store": ("ProjectStore.put_track_rows",),
 }
-"""The stages whose traced memory ``--trace`` prints (module: functions)."""
+"""The stages whose traced memory ``--trace`` prints (module: functions, or class.method)."""
 
 
 def trace_stages() -> None:
@@ -452,7 +453,9 @@ def trace_stages() -> None:
     for module, names in TRACED_STAGES.items():
         mod = importlib.import_module(module)
         for name in names:
-            setattr(mod, name, wrapped(name, getattr(mod, name)))
+            owner, _, attr = name.rpartition(".")
+            where = getattr(mod, owner) if owner else mod
+            setattr(where, attr, wrapped(name, getattr(where, attr)))
     tracemalloc.start()
 
 

@@ -105,24 +105,29 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
 
     Returns
     -------
-    dict[str, Tracks]
+    dict[str, StoredTracks]
+        Per view, its stored tracks (:class:`~analysis.capture.track_file.StoredTracks`):
+        read from the project when asked, whole (``.uv``, ``.flags``) or a stored chunk
+        at a time (``.blocks()``); holding them holds nothing of the recording.
 
     Notes
     -----
     Memory: a view's detections are saved in chunks as they come and read back a chunk
     at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), the helmet fits
-    run a block of frames at a time, the tracks are kept as float32 and uint8 and stored
-    in chunks (:meth:`~analysis.session.store.ProjectStore.put_tracks`), the stereo check
-    runs a block of frames at a time
-    (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`), gaps are filled a block
-    of observations at a time (:func:`~analysis.capture.tracking.fill_gaps`), the
-    appearance check takes a few markers at a time, and the allocator's freed memory is
-    handed back (:func:`release_memory`). What still grows with the recording is the
-    tracks themselves (float32 from the linker on: 180 bytes a frame and view for 20
-    markers, both views held from the second view's linking to the end, and returned),
-    the linker's and the helmet checks' masks of one view (a few bytes a frame and marker
-    while they run) and, once calibrated, the face markers' head-frame positions while
-    the face relations are fitted to them (120 bytes a frame).
+    run a block of frames at a time, gaps are filled a block of observations at a time
+    (:func:`~analysis.capture.tracking.fill_gaps`), and the views are linked one at a
+    time. A view's tracks go to a temporary file once linked
+    (:class:`~analysis.capture.track_file.TrackFile`) and are let go; the one-view checks
+    read a few markers' columns at a time from it, the stereo check a block of frames
+    at a time (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`), and the
+    store's write a chunk at a time
+    (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator's
+    freed memory is handed back (:func:`release_memory`). What still grows with the
+    recording: the linking of one view (its float32 tracks, 180 bytes a frame for 20
+    markers, and the linker's and helmet checks' masks, a few bytes a frame and marker,
+    while it runs), the one-view checks' columns (one or two markers' over the whole
+    recording a call), and, once calibrated, the face markers' head-frame positions
+    while the face relations are fitted to them (120 bytes a frame).
     """
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia

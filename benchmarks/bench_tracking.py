@@ -40,6 +40,14 @@ at an hour in minutes; the detection's own memory does not grow (it is spooled).
 ``--trace`` (with ``--tiled``) also prints, under each length, the traced memory
 (tracemalloc) before, after and at the peak of each stage of that run: a stage whose
 figures grow with the length holds something for the whole recording.
+
+    .venv/bin/python benchmarks/bench_tracking.py --stage-cpu FOLDER
+
+runs that tiled track (``--tiled``) of session FOLDER (one of ``--keep``'s; calibrated
+first, ``visemes calibrate FOLDER``, for the stereo check) in this process and prints the
+CPU of each stage (:data:`CPU_STAGES`: ``time.thread_time`` of the thread that runs it,
+so the two views' linking, in their own threads, are counted apart), the stereo check's by
+pass, and the process's CPU and wall time. Nested stages are in their callers' figures too.
 """
 
 from __future__ import annotations
@@ -293,9 +301,13 @@ def main() -> None:
                     help="with --memory --tiled: also the traced memory (tracemalloc) before, "
                          "after and at the peak of each stage, per length (slower)")
     ap.add_argument("--tiled-child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--stage-cpu", default=None, metavar="FOLDER",
+                    help="the CPU of each stage of the tiled track of session FOLDER")
     args = ap.parse_args()
     if args.tiled_child:
         return tiled_track(args.tiled_child, trace=args.trace)
+    if args.stage_cpu:
+        return stage_cpu(args.stage_cpu)
     if args.memory:
         w, h = (int(x) for x in args.size.lower().split("x"))
         return memory([float(m) for m in args.minutes.split(",")], (w, h), keep=args.keep,
@@ -457,6 +469,63 @@ def trace_stages() -> None:
             where = getattr(mod, owner) if owner else mod
             setattr(where, attr, wrapped(name, getattr(where, attr)))
     tracemalloc.start()
+
+
+CPU_STAGES = {
+    "analysis.capture.tracking": ("detect_all", "link", "close_gaps", "unlink_off_the_helmet",
+                                  "recover_reference_points", "fill_gaps"),
+    "analysis.capture.session_tracking": ("link_and_fill", "_one_view_checks", "_stereo_pass",
+                                          "tracking_summary"),
+    "analysis.capture.stereo_blocks": ("check_stereo", "_face_model"),
+    "analysis.capture.appearance": ("marker_looks", "typical_windows", "ViewLooks.__init__",
+                                    "ViewLooks.odd"),
+    "analysis.capture.track_checkpoint": ("DotSpool.checkpoint",),
+    "analysis.session.store": ("ProjectStore.put_track_rows",),
+}
+"""The stages whose CPU ``--stage-cpu`` prints (module: functions, or class.method);
+``detect_all`` is the detection of the first :data:`PERIOD` frames of each view."""
+
+
+def stage_cpu(folder: str) -> None:
+    """:func:`tiled_track` of session `folder` with each of :data:`CPU_STAGES` timed
+    (``time.thread_time`` of the thread running it, summed over its calls; the stereo
+    check's calls by pass), printed with the process's CPU and wall time."""
+    import collections
+    import functools
+    import importlib
+
+    cpu: dict[str, float] = collections.defaultdict(float)
+    calls: collections.Counter = collections.Counter()
+
+    def timed(name, fn):
+        @functools.wraps(fn)
+        def call(*a, **k):
+            t0 = time.thread_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                stop = getattr(k.get("_block"), "stop", "")
+                key = name + (":" + str(stop) if stop else "")
+                cpu[key] += time.thread_time() - t0
+                calls[key] += 1
+        return call
+
+    for module, names in CPU_STAGES.items():
+        mod = importlib.import_module(module)
+        for name in names:
+            owner, _, attr = name.rpartition(".")
+            where = getattr(mod, owner) if owner else mod
+            setattr(where, attr, timed(name, getattr(where, attr)))
+    c0, w0 = time.process_time(), time.perf_counter()
+    try:
+        tiled_track(folder)
+    except SystemExit as done:
+        if done.code:
+            raise
+    print(f"{Path(folder).name}: process CPU {time.process_time() - c0:.1f} s, wall "
+          f"{time.perf_counter() - w0:.1f} s, {load_average()}")
+    for key, sec in sorted(cpu.items(), key=lambda kv: -kv[1]):
+        print(f"  {key:34s} {sec:8.2f} CPU-s  {calls[key]:6d} calls")
 
 
 def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,

@@ -36,6 +36,26 @@ def test_a_marker_whose_dot_is_lost_does_not_take_a_glint_in_the_gate():
     assert flags[260, 0] == FILLED and np.linalg.norm(uv[260, 0] - paths[260, 0]) < 0.5
 
 
+def test_a_marker_back_from_a_gap_does_not_take_a_followed_markers_dot():
+    # rig 311's right view at 25 fps: a helmet point (marker 1) lost for 6 frames comes back
+    # with a grown gate 23 px from the lower lip's dot (marker 0), which is followed, and a
+    # chin glint lies 14 px from the lip's dot. Taking the lip's dot and pushing the lip
+    # onto the glint cost less than leaving the helmet point lost: the lip then sat on the
+    # glint, and on the chin's dot after, to the end of the recording
+    n = 40
+    t = np.arange(n, dtype=float)
+    lip = np.column_stack([376.0 + 0.05 * t, 355.0 + 0.3 * t])
+    lip[:10:2, 1] += 5.0                         # a jerky start: the lip's gate stays wide
+    helmet = np.tile([397.4, 356.2], (n, 1))
+    glint = lip + [-4.0, 13.5]
+    dets = [np.vstack([lip[k], helmet[k]]) for k in range(n)]
+    for k in range(20, n):
+        dets[k] = np.vstack([lip[k], glint[k]])
+    uv, flags = link(dets, np.stack([lip[0], helmet[0]]), TrackingSettings(**GATES_25FPS))
+    assert np.abs(uv[:, 0] - lip).max() < 1e-9                        # the lip keeps its dot
+    assert np.all(flags[20:, 1] == MISSING)                           # the helmet point stays lost
+
+
 def test_a_marker_whose_motion_was_jerky_keeps_a_wide_gate():
     # a marker whose predictions missed by 10 px (a jerky lip) keeps the gate that needs
     # for a while after: a 12 px jump 50 frames after it came to rest is still its own dot

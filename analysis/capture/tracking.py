@@ -63,9 +63,9 @@ class TrackingSettings:
         Gaps of at most this many frames between two observations are filled
         by a cubic spline and flagged ``filled``; longer gaps stay missing.
     persist_radius : float
-        A marker returning from a gap may take a dot that was already present,
-        unclaimed, within this distance in the previous frame only inside the
-        base `gate` (such a dot is usually another, untracked marker).
+        A marker returning from a gap may take a dot that was already present
+        within this distance in the previous frame, unclaimed or another marker's,
+        only inside the base `gate` (such a dot is another marker, tracked or not).
     roi_margin : float or None
         Without a region of interest set for the view, detect only inside the
         bounding box of the labelled positions grown by this many pixels
@@ -399,7 +399,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     last = start_pos.copy()
     vel = np.zeros((m, 2))
     miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
-    unclaimed = np.zeros((0, 2))
+    previous = np.zeros((0, 2))         # the dots of the frame before
     # each marker's own gate: its largest recent prediction error (fading), with a margin,
     # and the whole gate until the marker has been followed for a while
     keep = np.exp(-1.0 / max(settings.gate_memory, 1))
@@ -443,11 +443,13 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         if active.size and cand.size:
             dist = _norm2(pred[active, None, :] - d[None, cand, :])
             cost = np.where(dist <= gate[active, None], dist, _BIG)
-            # A marker coming back from a gap is a new dot: a dot that was already there,
-            # unclaimed, in the previous frame belongs to something else, unless it is
-            # where the marker was predicted to be.
-            if unclaimed.shape[0] and np.any(miss[active] > 0):
-                seen = _norm2(d[cand, None, :] - unclaimed[None, :, :]
+            # A marker coming back from a gap is a new dot: a dot that was already there
+            # in the previous frame, unclaimed or another marker's, belongs to something
+            # else, unless it is where the marker was predicted to be (a helmet point
+            # coming back must not take a followed lip marker's dot and push that marker
+            # onto a glint).
+            if previous.shape[0] and np.any(miss[active] > 0):
+                seen = _norm2(d[cand, None, :] - previous[None, :, :]
                               ).min(axis=1) <= settings.persist_radius
                 block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > settings.gate)
                 cost[block] = _BIG
@@ -481,11 +483,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
                 flags[row, j[second < settings.ambiguity * dist[r, c]]] |= UNCERTAIN
         miss[(~found & ~fixed) | absent] += 1
         vel[miss > settings.max_coast] = 0.0
-        claimed = np.zeros(d.shape[0], dtype=bool)
-        claimed[~free] = True
-        if active.size and cand.size:
-            claimed[cand[cols[real]]] = True
-        unclaimed = d[~claimed]
+        previous = d
 
 
 def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: TrackingSettings | None = None,

@@ -437,3 +437,66 @@ def test_a_helmet_point_a_view_rarely_holds_must_sit_at_its_projection():
     uv["right"][10:18, r7] = own[10:18]
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
     assert not (check.flags["right"][10:18, r7] & DOUBTFUL).any()
+
+
+def test_a_chin_only_one_view_sees_is_doubtful_where_it_leaves_the_jaw():
+    # rig 333: the left view never sees the chin (P4); in frames 30-44 the right P4 sits on
+    # a highlight halfway towards the lower lip (there 12 px off). Nothing triangulates it,
+    # so only the jaw, which carries both, tells: the lip-chin distance is half its median
+    rig, group = _rig()
+    _, world, helmet = _scene(90)
+    uv, flags = _views(rig, world)
+    p3, p4 = DEFAULT_MARKERS.index("P3"), DEFAULT_MARKERS.index("P4")
+    uv["left"][:, p4] = np.nan
+    flags["left"][:, p4] = MISSING
+    step = uv["right"][:, p3] - uv["right"][:, p4]
+    uv["right"][30:45, p4] += 0.5 * step[30:45]
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert (check.flags["right"][30:45, p4] & DOUBTFUL).all()
+    assert not (check.flags["right"][:30, p4] & DOUBTFUL).any()
+    # the lower lip, which both views see and triangulate, is not blamed
+    assert not (check.flags["right"][:, p3] & DOUBTFUL).any()
+    assert check.reasons["jaw_span"] == 15
+    from analysis.capture.plausible import jaw_span_outliers
+
+    off = jaw_span_outliers(uv["right"][:, p3], uv["right"][:, p4])
+    assert off[30:45].all() and off.sum() == 15
+    uv["right"][40, p3] = np.nan                     # a frame without the lip: no judgement
+    assert not jaw_span_outliers(uv["right"][:, p3], uv["right"][:, p4])[40]
+
+
+def test_a_fill_between_dots_unlike_the_marker_is_doubtful_too():
+    # rig 333's right chin again, which the left view never sees: on a highlight near its
+    # dot in frames 40-44 and 47-51 (three times its area, brighter), filled in 45-46. The
+    # highlight's positions are doubtful for their look; the fill between them, made from
+    # them, is no better
+    from analysis.capture.detect import compact_looks
+    from analysis.capture.tracking import FrameDots
+
+    rig, group = _rig()
+    _, world, helmet = _scene(120)
+    uv, flags = _views(rig, world)
+    n, m = flags["left"].shape
+    p4 = DEFAULT_MARKERS.index("P4")
+    uv["left"][:, p4] = np.nan
+    flags["left"][:, p4] = MISSING
+    clean = {v: u.copy() for v, u in uv.items()}
+    area = {v: np.full((n, m), 30.0) for v in uv}
+    contrast = {v: np.full((n, m), 150.0) for v in uv}
+    glint = np.r_[40:45, 47:52]
+    clean["right"][glint, p4] += (2.0, -1.5)
+    area["right"][glint, p4], contrast["right"][glint, p4] = 90.0, 230.0
+    uv["right"][40:52, p4] += (2.0, -1.5)
+    flags["right"][45:47, p4] = FILLED
+    clean["right"][45:47, p4] = np.nan                  # the chin's own dot undetected there
+    dets = {v: FrameDots() for v in uv}
+    for v, u in clean.items():
+        for f in range(n):
+            ok = np.isfinite(u[f, :, 0])
+            dets[v].append((u[f][ok], compact_looks(area[v][f][ok], contrast[v][f][ok],
+                                                    np.full(ok.sum(), 240.0))))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    doubt = (check.flags["right"][:, p4] & DOUBTFUL) != 0
+    assert doubt[glint].all()
+    assert doubt[45:47].all()                                      # the fill between them
+    assert not doubt[:38].any() and not doubt[54:].any()

@@ -330,6 +330,47 @@ STEP_PX = 4.0
 EXCURSION_FRAMES = 8
 
 
+#: The lower lip's and the chin's distance in a view's image is off its median when it is
+#: shorter by more than this share, or longer by more than ``1 / (1 - JAW_STRETCH)`` times.
+#: Both ride the jaw: on the tuning scenes the true distance keeps within 0.9-1.15 times
+#: its median in every view, head turns and speech included.
+JAW_STRETCH = 0.25
+
+
+def jaw_span_outliers(lower_lip: np.ndarray, chin: np.ndarray, *,
+                      trusted: np.ndarray | None = None, stretch: float = JAW_STRETCH
+                      ) -> np.ndarray:
+    """Frames where the lower lip (P3) and the chin (P4) of one view stand farther apart or
+    nearer than the jaw that carries both lets them: their image distance is off its median
+    (what soft tissue and head turns give is well within).
+
+    Parameters
+    ----------
+    lower_lip, chin : (n_frames, 2) ndarray
+        One view's positions (NaN: not measured).
+    trusted : (n_frames,) bool ndarray, optional
+        Frames whose two positions are confirmed (by the other view): the median is taken
+        over those that give both when there are at least 10, else over every frame that
+        gives both (a track that held a wrong dot most of the time would set it wrong).
+    stretch : float
+        A distance below ``1 - stretch`` or above ``1 / (1 - stretch)`` times the median
+        is off.
+
+    Returns
+    -------
+    (n_frames,) bool ndarray
+        False wherever either position is missing, or fewer than 10 frames give both.
+    """
+    span = np.linalg.norm(np.asarray(chin, float) - np.asarray(lower_lip, float), axis=1)
+    both = np.isfinite(span)
+    if both.sum() < 10:
+        return np.zeros(span.shape, bool)
+    sure = both if trusted is None else both & trusted
+    ratio = span / np.median(span[sure if sure.sum() >= 10 else both])
+    with np.errstate(invalid="ignore"):
+        return both & ((ratio < 1.0 - stretch) | (ratio > 1.0 / (1.0 - stretch)))
+
+
 def running_nanmedian(x: np.ndarray, window: int, *, block: int = 4096) -> np.ndarray:
     """Median over axis 0 of `x` in a centred window of `window` frames (odd), NaN ignored
     (NaN where the window holds none), computed `block` frames at a time so that memory

@@ -60,7 +60,8 @@ from analysis.capture.appearance import ViewLooks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.plausible import (OTHER_VIEW_BEND_PX, bent_fills, brief_sightings,
-                                        excursions, fills_from_doubtful, running_nanmedian,
+                                        excursions, fills_from_doubtful, jaw_span_outliers,
+                                        running_nanmedian,
                                         sparse_sightings, uncertain_returns)
 from analysis.capture.stereo_identities import (RIGID_FACTOR, helmet_face_owners,
                                                 reidentify_face, rename_columns)
@@ -741,7 +742,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                              "lips_crossed", "excursion", "brief", "bent_fill",
                              "next_to_doubtful", "unconfirmed", "filled_from_other_view",
                              "swapped", "renamed", "helmet_face_dot", "mirror",
-                             "loose_run"), 0)
+                             "loose_run", "jaw_span"), 0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
     vacated = np.zeros((len(views), n, m), bool)       # positions moved to another marker
     # a view that names face dots otherwise than the other for a run of frames (a dot it
@@ -1103,6 +1104,30 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # a fill guessed across a curving movement, or interpolated from a doubtful position
     reasons["bent_fill"] = _count((bent & ~bad).any(axis=0), lo_c, hi_c)
     bad |= bent
+    # a dot that does not look like the marker's own (a glint, a tooth's edge); before its
+    # neighbours are judged: a fill between two such positions is no better (rig 333's
+    # right chin, on a highlight in 19 frames and filled between them in 12)
+    if looks is not None:
+        odd = np.stack([looks.odd(v, out_uv[v], out_fl[v]) for v in views])
+        reasons["appearance"] = _count((odd & ~bad).any(axis=0), lo_c, hi_c)
+        bad |= odd
+    # the lower lip and the chin ride the jaw: where their distance in a view's image is off
+    # its median (over the frames both views agree on both), a lip or chin position that
+    # view alone measures (nothing triangulates it) is doubtful, unless the other of the
+    # two is doubtful there already (rig 333: the right chin on a highlight 12 px above its
+    # dot, which the left view never sees)
+    if "P3" in markers and "P4" in markers:
+        jaw = [markers.index("P3"), markers.index("P4")]
+        with np.errstate(invalid="ignore"):
+            agreed = (res[:, jaw] <= s.max_residual_px).all(axis=1)
+        for k in range(len(views)):
+            lone = observed[k][:, jaw] & ~observed[len(views) - 1 - k][:, jaw]
+            if lone.any():
+                hit = jaw_span_outliers(obs[k][:, jaw[0]], obs[k][:, jaw[1]],
+                                        trusted=agreed)[:, None] & lone
+                hit &= ~bad[k][:, jaw].any(axis=1)[:, None]
+                reasons["jaw_span"] += _count(hit.any(axis=1), lo_c, hi_c)
+                bad[k][:, jaw] |= hit
     # a doubtful position's neighbours in the same run of the track, fills and positions the
     # other view only loosely confirms, up to the first it confirms: the track stayed on
     # the dot it took (scene 715's right P2 back from a gap on a dot 10 px off, its next
@@ -1124,11 +1149,6 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     for k in range(len(views))])
     reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)
     bad |= nxt
-    # a dot that does not look like the marker's own (a glint, a tooth's edge)
-    if looks is not None:
-        odd = np.stack([looks.odd(v, out_uv[v], out_fl[v]) for v in views])
-        reasons["appearance"] = _count((odd & ~bad).any(axis=0), lo_c, hi_c)
-        bad |= odd
     bad &= ~manual
     for k, v in enumerate(views):
         out_fl[v][bad[k] & np.isfinite(out_uv[v][..., 0])] |= DOUBTFUL

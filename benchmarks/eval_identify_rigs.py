@@ -44,6 +44,10 @@ RIGS: tuple[tuple[int, float, float, float, float], ...] = (
     (309, 1000.0, 1100.0, 110.0, 5.0),
     (310, 1300.0, 1300.0, 70.0, 0.0),
     (311, 1700.0, 1600.0, 100.0, -6.0),
+    # rig 309's and 306's cameras over scenes 330 and 332: the head turned 18 degrees
+    # away from the left camera (76 degrees off the face); helmet balls 3 px wide
+    (330, 1000.0, 1100.0, 110.0, 5.0),
+    (332, 1800.0, 1100.0, 90.0, -4.0),
 )
 """The rigs swept: (scene seed, camera distance, focal length, angle between the cameras,
 offset of the rig off the midline)."""

@@ -171,3 +171,85 @@ def test_a_mouth_dot_hidden_in_the_first_frame_does_not_rename_the_others(monkey
         assert set(got) == set(names[view]), view
         for name, want in zip(names[view], mouths[view]):
             assert np.linalg.norm(np.array(got[name]) - want) < 0.5, (view, name)
+
+
+def _camera_at(az, *, dist=1000.0, f=1800.0, size=(720, 576)):
+    a = np.radians(az)
+    centre = dist * np.array([np.sin(a), 0.05, np.cos(a)])
+    R = look_at(centre, np.array([0.0, 0.0, 30.0]))
+    K = np.array([[f, 0, size[0] / 2], [0, f, size[1] / 2], [0, 0, 1]])
+    return Camera(name="x", K=K, R=R, t=-R @ centre, size=size)
+
+
+def test_a_hidden_helmet_point_on_a_visible_ones_dot_gives_it_back():
+    """Rig 332's right view: R7, on the far side of the helmet, took R4's dot (R4 was set
+    aside on a stray blob beside it); the DLT fits clearly better with R4 on it."""
+    from analysis.capture.helmet_id import exchanged_points
+    from analysis.simulate.geometry import default_helmet
+
+    rng = np.random.default_rng(332)
+    helmet = default_helmet()
+    cam = _camera_at(-35.0)
+    dots = cam.project(helmet) + rng.normal(0, 0.05, (15, 2))
+    truth = np.arange(15)
+    wrong = truth.copy()
+    r4, r7 = 3, 6
+    helmet_r7 = helmet.copy()
+    # R7's projection 0.8 px from R4's dot: a hidden point that lines up with a visible one
+    shifted = cam.project(helmet[[r4]])[0] + [0.6, 0.5]
+    ray = np.linalg.solve(cam.K, np.r_[shifted, 1.0])
+    centre = -cam.R.T @ cam.t
+    depth = np.linalg.norm(helmet[r7] - centre)
+    helmet_r7[r7] = centre + depth * (cam.R.T @ ray) / np.linalg.norm(ray)
+    wrong[r7], wrong[r4] = r4, -1
+    idx, _ = exchanged_points(dots, helmet_r7, wrong, cam)
+    assert idx[r4] == r4 and idx[r7] == -1
+    # the right identification is left as it is
+    idx, _ = exchanged_points(dots, helmet_r7, np.where(np.arange(15) == r7, -1, truth), cam)
+    assert idx[r4] == r4 and idx[r7] == -1
+
+
+def test_a_helmet_point_behind_the_face_is_hidden_from_the_far_camera():
+    """Rig 305's right view put R10 (beside the far cheek) on P1's dot: from the other side
+    the face hides it; from its own side it is seen."""
+    from analysis.capture.identify import behind_the_face
+    from analysis.simulate.geometry import default_helmet
+
+    helmet = default_helmet()
+    r10 = 9
+    assert helmet[r10, 0] > 80                     # on the speaker's left
+    assert behind_the_face(_camera_at(-46.0, dist=1600.0, f=1300.0), helmet)[r10]
+    assert not behind_the_face(_camera_at(60.0, dist=1600.0, f=1300.0), helmet)[r10]
+    assert not behind_the_face(_camera_at(-46.0), helmet)[[2, 3, 4]].any()   # R3-R5, in front
+
+
+def test_a_side_view_names_its_mouth_corner_from_the_other_view():
+    """Rig 330's left view saw the face from 76 degrees: P2 beside a lip's edge 14 mm nearer
+    the midline, along the same image row. The other view's P2 tells them apart."""
+    from analysis.capture.helmet_frame import TYPICAL_MOUTH_MM
+    from analysis.capture.identify import expected_fiducials, fiducials_by_other_views
+
+    side, front = _camera_at(76.0, f=1100.0), _camera_at(-30.0, f=1100.0)
+    assert expected_fiducials(side, side.size) == {"P2"}
+    p2 = TYPICAL_MOUTH_MM[1]
+    edge = p2 + [-8.0, 2.0, 11.0]                  # the lips' front edge
+    dots = side.project(np.array([edge, p2]))
+    named = fiducials_by_other_views(dots, side, {"P2"},
+                                     {"right": {"P2": tuple(front.project(p2[None])[0])}},
+                                     {"right": front})
+    assert set(named) == {"P2"}
+    assert np.allclose(named["P2"], dots[1])
+    # a dot off the other view's epipolar line is not named
+    off = dots[1] + [0.0, 3.0]
+    assert fiducials_by_other_views(off[None], side, {"P2"},
+                                    {"right": {"P2": tuple(front.project(p2[None])[0])}},
+                                    {"right": front}) == {}
+
+
+def test_a_blob_larger_than_a_painted_dot_is_no_fiducial():
+    """Rig 305's right view (1.6 m, f 1300) named a 62 px highlight of the teeth P1 among
+    12 px dots."""
+    from analysis.capture.identify import largest_dot_area
+
+    limit = largest_dot_area(_camera_at(-52.0, dist=1600.0, f=1300.0))
+    assert 12 * 2 < limit < 62

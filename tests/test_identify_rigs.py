@@ -247,3 +247,41 @@ def test_identification_is_the_same_when_given_the_settings_it_proposed(far_rig)
     for other in (again, twice):
         assert other.labels.frame == first.labels.frame
         assert other.labels.points == first.labels.points
+
+
+def test_views_that_never_agree_on_the_mouth_stop_with_what_to_click(monkeypatch):
+    """Rig 325 (cameras 130 degrees apart) named three wrong dots with no message. When the
+    views agree on the mouth in no frame tried, identification is unsure: it stops, and
+    the message names the frame, the view to label and how, instead of naming anything."""
+    import analysis.capture.detect as detect
+    import analysis.session.stereo as stereo
+    from analysis.capture.identify import identify_session
+    from analysis.errors import WorkbenchError
+    from analysis.simulate.geometry import default_helmet
+
+    rng = np.random.default_rng(325)
+    helmet = default_helmet() + rng.normal(0, 3.0, (15, 3))
+    views = {v: _view(rng, helmet, az) for v, az in (("left", 45.0), ("right", -45.0))}
+    # the right view's lower lip 16 px (9 mm) off where the left view's puts it, in every frame
+    right_mouth = views["right"][1] + np.array([[0, 0], [0, 0], [0, 16.0], [0, 0]])
+
+    def detected(gray, settings=None, view=None):
+        on_helmet, mouth = views[gray.view]
+        if gray.view == "right":
+            mouth = right_mouth
+        return SimpleNamespace(centroids=np.vstack([on_helmet, mouth]))
+
+    monkeypatch.setattr(stereo, "StereoMedia", StillStereoMedia)
+    monkeypatch.setattr(detect, "detect_dots", detected)
+    session = SimpleNamespace(helmet_array=lambda: helmet, folder=Path("s"),
+                              markers=("P1", "P2", "P3", "P4", "P2b",
+                                       *(f"R{i}" for i in range(1, 16))))
+    with pytest.raises(WorkbenchError) as err:
+        identify_session(session)
+    text = str(err.value)
+    assert "do not agree on the mouth" in text
+    assert "frame 0" in text and "Label by clicking" in text and "labels.json" in text
+    # the same views agreeing are identified
+    right_mouth = views["right"][1]
+    labels, _ = identify_session(session)
+    assert {"P1", "P3", "P4"} <= set(labels.points["right"])

@@ -7,7 +7,8 @@ refit the camera to the assigned pairs, and narrow the gate. A large pan or
 tilt error of the nominal camera is first taken out by the image offset that
 lines up the most projected points with dots; a head turned away from its
 nominal orientation by trying a few turns, keeping the start that explains
-the most dots.
+the most dots (:func:`_rank`: those within a quarter of the gate of their projection,
+then those facing the camera, all, and the RMS).
 
 Without a rough camera (:func:`identify_on_any_rig`), the start is searched
 for: a grid of camera placements (azimuth -80..80 degrees about the head,
@@ -170,6 +171,62 @@ def _loo_errors(points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(err), err, np.inf)
 
 
+def _dlt_rms(points3d: np.ndarray, points2d: np.ndarray) -> float:
+    P = dlt(points3d, points2d)
+    h = np.c_[points3d, np.ones(len(points3d))] @ P.T
+    return float(np.sqrt(np.mean(np.sum((h[:, :2] / h[:, 2:3] - points2d) ** 2, axis=1))))
+
+
+def exchanged_points(candidates: np.ndarray, helmet: np.ndarray, index: np.ndarray,
+                     camera: Camera, *, gate_px: float = 4.0, gain: float = 0.7
+                     ) -> tuple[np.ndarray, Camera]:
+    """An identification with a dot handed to the point not found whose projection lies
+    on it, when the DLT then fits clearly better.
+
+    A hidden point's projection can fall on a visible one's dot, and the assignment then
+    gives it that dot (rig 332's right view: R7, on the far side of the helmet, took
+    R4's dot 0.8 px from its projection; the DLT fitted 0.32 px RMS with it and 0.12
+    with R4). Each exchange of an identified point's dot to a point not identified
+    whose projection (by the DLT of the identified points) is within `gate_px` of it is
+    tried; the best that brings the RMS
+    under `gain` times the current one is made, and the search repeated.
+
+    Returns
+    -------
+    index : (n_points,) ndarray of int
+    camera : Camera
+        The DLT of the points kept, when an exchange was made.
+    """
+    idx = np.asarray(index).copy()
+    changed = False
+    for _ in range(len(idx)):
+        m = idx >= 0
+        if m.sum() <= MIN_POINTS:
+            break
+        base = _dlt_rms(helmet[m], candidates[idx[m]])
+        h = np.c_[helmet, np.ones(len(helmet))] @ dlt(helmet[m], candidates[idx[m]]).T
+        with np.errstate(all="ignore"):
+            proj = h[:, :2] / h[:, 2:3]
+        best = None
+        for u in np.flatnonzero(~m & np.all(np.isfinite(proj), axis=1)):
+            on = np.flatnonzero(m)
+            near = on[np.linalg.norm(candidates[idx[on]] - proj[u], axis=1) <= gate_px]
+            for a in near:
+                trial = idx.copy()
+                trial[u], trial[a] = idx[a], -1
+                t = trial >= 0
+                r = _dlt_rms(helmet[t], candidates[trial[t]])
+                if r < gain * base and (best is None or r < best[0]):
+                    best = (r, trial)
+        if best is None:
+            break
+        idx, changed = best[1], True
+        m = idx >= 0
+        camera = camera_from_projection(dlt(helmet[m], candidates[idx[m]]), name=camera.name,
+                                        size=camera.size)
+    return idx, camera
+
+
 def consistent_points(candidates: np.ndarray, helmet: np.ndarray, index: np.ndarray,
                       camera: Camera, *, keep: np.ndarray | None = None,
                       min_px: float = 2.0, ratio: float = 8.0) -> tuple[np.ndarray, Camera]:
@@ -321,7 +378,7 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
             continue
         pts = cands[idx[idx >= 0]]
         rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
-        key = (n, -rms)
+        key = _rank(cam, helmet, cands, idx, gate_px)
         if best is None or key > best[0]:
             best = (key, idx, cam)
     idx, cam = (best[1], best[2]) if best is not None else (fixed, camera)
@@ -330,10 +387,45 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
                              f"identified among {len(cands)} dots: give a few correspondences "
                              f"by hand or check the detection")
     idx, cam = consistent_points(cands, helmet, idx, cam, keep=fixed >= 0)
+    if not (fixed >= 0).any():
+        idx, cam = exchanged_points(cands, helmet, idx, cam, gate_px=gate_px)
     pts = np.full((len(helmet), 2), np.nan)
     pts[idx >= 0] = cands[idx[idx >= 0]]
     res = np.linalg.norm(cam.project(helmet) - pts, axis=1)
     return Identification(points2d=pts, index=idx, residual=res, camera=cam, names=names)
+
+
+def facing(camera: Camera, helmet: np.ndarray, *, max_deg: float = 100.0) -> np.ndarray:
+    """Helmet points whose outward direction (radial from the head's vertical axis, in the
+    head frame) is within `max_deg` of the direction to the camera.
+
+    A start's assignment is ranked by the points it gives that face its camera first: a
+    point on the far side of the helmet takes a face dot or a glint under a camera fitted
+    through it (rig 332's left view with loose settings: R11-R13, behind the head, on
+    the mouth's dots, 11 points at 1.6 px RMS against the right 10 at 0.15 px).
+    """
+    centre = -camera.R.T @ camera.t
+    out = helmet * [1.0, 0.0, 1.0]
+    to_cam = centre - helmet
+    with np.errstate(all="ignore"):
+        cos = np.sum(out * to_cam, axis=1) / (np.linalg.norm(out, axis=1)
+                                              * np.linalg.norm(to_cam, axis=1))
+    return ~(cos < np.cos(np.radians(max_deg)))
+
+
+def _rank(cam: Camera, helmet: np.ndarray, cands: np.ndarray, idx: np.ndarray,
+          gate_px: float) -> tuple[int, int, int, float]:
+    """How good an assignment is: the points within a quarter of `gate_px` of their
+    projection, those that face the camera (:func:`facing`), all of them, less the RMS.
+
+    With 11 parameters a DLT fits nine or ten points through a few wrong ones: rig 332's
+    left view with loose settings had 11 points at 2.1 px RMS (two within 1 px) beside
+    the right 9 at 0.12 px."""
+    m = idx >= 0
+    res = np.linalg.norm(cam.project(helmet[m]) - cands[idx[m]], axis=1)
+    rms = float(np.sqrt(np.mean(res ** 2))) if res.size else float("inf")
+    return (int((res <= gate_px / 4).sum()), int((m & facing(cam, helmet)).sum()),
+            int(m.sum()), -rms)
 
 
 RIG_AZIMUTHS_DEG = tuple(float(a) for a in np.arange(-80.0, 80.1, 10.0))
@@ -462,15 +554,16 @@ def identify_on_any_rig(candidates: np.ndarray, helmet: np.ndarray, *,
             continue
         pts = cands[idx[idx >= 0]]
         rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
-        key = (n, -rms)
+        key = _rank(cam, helmet, cands, idx, gate_px)
         if best is None or key > best[0]:
             best = (key, idx, cam)
-    if best is None or best[0][0] < MIN_POINTS:
-        got = 0 if best is None else best[0][0]
+    if best is None or best[0][2] < MIN_POINTS:
+        got = 0 if best is None else best[0][2]
         raise WorkbenchError(f"only {got} of {len(helmet)} reference points could be identified "
                              f"among {len(cands)} dots under any camera placement tried")
     _, idx, cam = best
     idx, cam = consistent_points(cands, helmet, idx, cam)
+    idx, cam = exchanged_points(cands, helmet, idx, cam, gate_px=gate_px)
     pts = np.full((len(helmet), 2), np.nan)
     pts[idx >= 0] = cands[idx[idx >= 0]]
     res = np.linalg.norm(cam.project(helmet) - pts, axis=1)
@@ -512,9 +605,19 @@ def identify_view(candidates: np.ndarray, helmet: np.ndarray, *, view: str,
         if first is None:
             raise
         return first
-    if first is None or (other.n_found, -_rms(other)) > (first.n_found, -_rms(first)):
+    if first is None or found_rank(other, helmet) > found_rank(first, helmet):
         return other
     return first
+
+
+def found_rank(found: Identification, helmet: np.ndarray, *, gate_px: float = 4.0
+               ) -> tuple[int, int, int, float]:
+    """:func:`_rank` of an identification: to choose between two of the same image."""
+    m = found.index >= 0
+    res = found.residual[m]
+    rms = float(np.sqrt(np.mean(res ** 2))) if res.size else float("inf")
+    return (int((res <= gate_px / 4).sum()), int((m & facing(found.camera, helmet)).sum()),
+            int(m.sum()), -rms)
 
 
 def _rms(found: Identification) -> float:

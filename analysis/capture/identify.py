@@ -484,23 +484,40 @@ def _identify_with(session, cache, frame: int | None, settings: DetectionSetting
         frames = sorted({lo, lo + (hi - lo) // 3, lo + 2 * (hi - lo) // 3})
     failure = None
     for f in frames:
+        helmet_with = settings
         try:
             found = _identify_frame(session, cache, f, settings)
         except _ViewFailed as exc:
             failure = failure or exc
-            continue
+            # too few dots at the least area given (the helmet's balls 3 px wide: rig 332,
+            # 1.8 m with f 1100): the helmet is looked for among smaller ones, and the
+            # settings proposed from its scale are then the answer
+            helmet_with = replace(settings, min_area=max(2.0, settings.min_area / 4))
+            if not exc.few_dots or helmet_with.min_area >= settings.min_area:
+                continue
+            try:
+                found = _identify_frame(session, cache, f, helmet_with)
+            except _ViewFailed:
+                continue
         used, proposal = settings, None
         better = settings_for_scale(cache, f, found, settings)
         if better is not None:
             try:
                 found = _identify_frame(session, cache, f, better[0], hints=found[2],
-                                        helmet_settings=settings)
+                                        helmet_settings=helmet_with)
                 used, proposal = better
             except _ViewFailed:
                 pass
+        if proposal is None and helmet_with is not settings:
+            continue
         if frame is None:
-            found = _agreed_mouth_frame(session, cache, found, used,
-                                        helmet_settings=None if proposal is None else settings)
+            try:
+                found = _agreed_mouth_frame(
+                    session, cache, found, used,
+                    helmet_settings=None if proposal is None else helmet_with)
+            except _ViewFailed as exc:
+                failure = exc
+                break
         return Identified(labels=found[0], laterals=found[1], settings=used,
                           proposal=proposal)
     reason = failure.reason
@@ -589,8 +606,10 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
     the head moves little); the usual count is :func:`usual_count`. Of the frames where every view
     shows its usual count, the first whose naming the views agree on is taken
     (:func:`mouth_disagreement`: each fiducial triangulated from the views that named it
-    reprojects within :data:`STEREO_PX`, and P1 lies above P3, P3 above P4 in the head
-    frame); when none agrees, the one that disagrees least.
+    reprojects within :func:`stereo_tolerance`, and P1 lies above P3, P3 above P4 in the
+    head frame); else `found` itself when its views agree though a count is not the usual
+    one. When none agrees, the names cannot be trusted: :class:`_ViewFailed`, naming the
+    frame that disagrees least and its view naming the fewest fiducials.
     """
     labels, laterals, cameras = found
     media_views = cache.views
@@ -603,13 +622,28 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
     usual = {v: usual_count(list(c.values())) for v, c in counts.items()}
     tried = []
 
-    def named_mouth(points) -> bool:
-        return all(sum(m in FACE_MARKERS for m in points[v]) >= 3 for v in media_views)
+    def named_mouth(points, cams) -> bool:
+        # three fiducials in every view; in a view seeing the face from the side (fewer
+        # than three to show), those of them that another view named
+        shown = {v: expected_fiducials(cams[v], sizes[v]) for v in media_views}
+        full = [v for v in media_views if len(shown[v]) >= 3]
+        if not full:
+            return False
+        for v in media_views:
+            named = {m for m in points[v] if m in FACE_MARKERS}
+            if v in full:
+                if len(named) < 3:
+                    return False
+            elif not {m for w in full for m in points[w] if m in shown[v]} <= named:
+                return False
+        return True
 
-    if all(counts[v][first] == usual[v] for v in media_views) and named_mouth(labels.points):
-        score = mouth_disagreement(labels, cameras)
-        if score <= STEREO_PX:
+    sizes = {v: cache.gray(v, first).shape[::-1] for v in media_views}
+    if named_mouth(labels.points, cameras):
+        score = mouth_disagreement(labels, cameras, relative=True)
+        if score <= 1.0 and all(counts[v][first] == usual[v] for v in media_views):
             return found
+        # a frame whose count is not the usual one is taken when no other agrees
         tried.append((score, found))
     for f in frames:
         if f == first or not all(counts[v][f] == usual[v] for v in media_views):
@@ -619,14 +653,31 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
                                     helmet_settings=helmet_settings)
         except _ViewFailed:
             continue
-        if not named_mouth(other[0].points):
+        if not named_mouth(other[0].points, other[2]):
             continue
-        score = mouth_disagreement(other[0], other[2])
-        if score <= STEREO_PX:
+        score = mouth_disagreement(other[0], other[2], relative=True)
+        if score <= 1.0:
             return other
         tried.append((score, other))
-    # none agrees: the one that disagrees least (the first of two alike)
-    return min(tried, key=lambda t: t[0])[1] if tried else found
+    if tried and tried[0][1] is found and tried[0][0] <= 1.0:
+        return found
+    # none agrees: the names cannot be trusted (rig 325, 130 degrees apart, named three
+    # wrong dots with no message before the views were held to agree)
+    score, (labels, _, cameras) = min(tried, key=lambda t: t[0]) if tried else (None, found)
+    frame = int(next(iter(labels.frame.values())))
+    if score is None:
+        reason = ("no frame tried shows the mouth's dots in every view (3 named in each, "
+                  "or in a view that sees the face from the side those another view named)")
+    else:
+        reason = (f"the views do not agree on the mouth's dots in any frame tried (at best "
+                  f"{score:.1f} times the {STEREO_MM:g} mm allowed, in frame {frame})")
+    raise _ViewFailed(_worst_view(labels, cameras), frame, reason)
+
+
+def _worst_view(labels, cameras) -> str:
+    """The view naming the fewest fiducials (the first of two alike): the one to label."""
+    views = list(labels.points)
+    return min(views, key=lambda v: sum(m in FACE_MARKERS for m in labels.points[v]))
 
 
 def usual_count(counts: list[int]) -> int:
@@ -655,7 +706,7 @@ def usual_count(counts: list[int]) -> int:
     return max(set(seen), key=lambda n: (seen.count(n), -n))
 
 
-def mouth_disagreement(labels, cameras: dict) -> float:
+def mouth_disagreement(labels, cameras: dict, *, relative: bool = False) -> float:
     """How far the views' named fiducials are from one 3D mouth, pixels.
 
     Each fiducial named in two or more views is triangulated with the cameras fitted to
@@ -689,13 +740,30 @@ def mouth_disagreement(labels, cameras: dict) -> float:
     for k, v in enumerate(views):
         seen = np.isfinite(uv[k, :, 0])
         if seen.any():
-            worst = max(worst, float(np.max(np.linalg.norm(
-                cameras[v].project(X[seen]) - uv[k, seen], axis=1))))
+            px = float(np.max(np.linalg.norm(cameras[v].project(X[seen]) - uv[k, seen],
+                                             axis=1)))
+            worst = max(worst, px / stereo_tolerance(cameras[v]) if relative else px)
     y = dict(zip(names, X[:, 1]))
     for upper, lower in (("P1", "P3"), ("P3", "P4"), ("P1", "P4")):
         if upper in y and lower in y and not y[upper] > y[lower] + 2.0:
             return float("inf")
     return worst
+
+
+STEREO_MM = 2.5
+"""The views agree on the mouth when each named fiducial reprojects within this many mm
+at the mouth's scale (:func:`stereo_tolerance`)."""
+
+
+def stereo_tolerance(camera) -> float:
+    """The largest reprojection residual (px) of the views' agreement on the mouth in a
+    view: :data:`STEREO_MM` at the mouth's scale, at least 1.5 px.
+
+    A fixed 3 px (:data:`STEREO_PX`) is 5 mm at 0.6 px per mm, where rig 306's views agreed
+    within 1.8 px on a mouth corner named P3 and a helmet point's dot named P1, and 1 mm at
+    3 px per mm, where rig 320 (0.6 m) disagreed by 5-6 px on a right naming."""
+    _, scale, _ = mouth_projection(camera)
+    return max(1.5, STEREO_MM * scale)
 
 
 def _mouth_count(cache, view: str, frame: int, camera, settings: DetectionSettings) -> int:
@@ -709,6 +777,7 @@ def _mouth_count(cache, view: str, frame: int, camera, settings: DetectionSettin
     _, scale, _ = mouth_projection(camera)
     if dots.shape[0]:
         d = np.linalg.norm(dots[:, None] - camera.project(cache.helmet)[None], axis=2)
+        d[:, behind_the_face(camera, cache.helmet)] = np.inf
         facing = _facing(camera, cache.helmet)
         near = (d.min(axis=1) <= 3.0) | (d[:, facing].min(axis=1, initial=np.inf)
                                          <= min(8.0, 5.0 * scale))
@@ -719,6 +788,25 @@ def _mouth_count(cache, view: str, frame: int, camera, settings: DetectionSettin
 
 LARGEST_DOT_MM = 6.5
 """The largest painted dot's diameter expected on the face, mm."""
+
+
+def _painted(dots, camera) -> np.ndarray:
+    """The centroids of `dots` (:class:`~analysis.capture.detect.Dots`) no larger than a
+    painted dot (:func:`largest_dot_area`)."""
+    area = getattr(dots, "area", None)
+    if area is None:
+        return dots.centroids
+    return dots.centroids[np.asarray(area, float) <= largest_dot_area(camera)]
+
+
+def largest_dot_area(camera) -> float:
+    """The largest area (px) a painted fiducial covers in a view: twice a
+    :data:`LARGEST_DOT_MM` dot's, facing the camera, at the mouth's scale
+    (:func:`mouth_projection`). A blob larger is a highlight (of the teeth, of moist lips),
+    not a dot: rig 305's right view, 1.6 m with f 1300, named a 62 px highlight of the
+    teeth P1 among dots of 12 px (the limit there is 44 px); rig 332's an 81 px one P2."""
+    _, scale, _ = mouth_projection(camera)
+    return 2.0 * np.pi * (LARGEST_DOT_MM / 2 * scale) ** 2
 
 
 def settings_for_scale(cache, frame: int, found, settings: DetectionSettings):
@@ -794,9 +882,9 @@ def settings_for_scale(cache, frame: int, found, settings: DetectionSettings):
 
 
 class _ViewFailed(Exception):
-    def __init__(self, view: str, frame: int, reason: str) -> None:
+    def __init__(self, view: str, frame: int, reason: str, *, few_dots: bool = False) -> None:
         super().__init__(reason)
-        self.view, self.frame, self.reason = view, frame, reason
+        self.view, self.frame, self.reason, self.few_dots = view, frame, reason, few_dots
 
 
 def _identify_frame(session, cache, frame: int, settings: DetectionSettings, *,
@@ -811,7 +899,7 @@ def _identify_frame(session, cache, frame: int, settings: DetectionSettings, *,
 
     labels = Labels()
     laterals: dict[str, np.ndarray] = {}
-    cameras = {}
+    cameras, sizes = {}, {}
     for view in cache.views:
         gray = cache.gray(view, frame)
         if gray is None:
@@ -822,18 +910,121 @@ def _identify_frame(session, cache, frame: int, settings: DetectionSettings, *,
         if dots.shape[0] < 6:
             from analysis.capture.propose_settings import why_no_dots
             raise _ViewFailed(view, frame, f"{dots.shape[0]} dots detected "
-                                           f"({why_no_dots(gray, first, view=view)})")
+                                           f"({why_no_dots(gray, first, view=view)})",
+                              few_dots=True)
         try:
             pts, laterals[view], cameras[view] = _identify_dots(
                 dots, cache.helmet, view=view, size=(gray.shape[1], gray.shape[0]),
                 start=(hints or {}).get(view),
                 mouth_from=None if helmet_settings is None else cache.dots(view, frame, settings),
-                contrast=getattr(cache.detected(view, frame, first), "contrast", None))
+                mouth_area=None if helmet_settings is None else getattr(
+                    cache.detected(view, frame, settings), "area", None),
+                contrast=getattr(cache.detected(view, frame, first), "contrast", None),
+                area=getattr(cache.detected(view, frame, first), "area", None))
         except WorkbenchError as exc:
             raise _ViewFailed(view, frame, exc.message) from None
         labels.points[view] = {n: uv for n, uv in pts.items() if n in session.markers}
         labels.frame[view] = int(frame)
+        sizes[view] = (gray.shape[1], gray.shape[0])
+    # a view that sees the face from the side (the head turned away from it) can show one
+    # or two fiducials, too few for their layout: its dots are named by the other views'
+    # (rig 330's left view, 76 degrees off the face: a lip's edge named P2)
+    profile = [v for v in cache.views if len(expected_fiducials(cameras[v], sizes[v])) < 3]
+    full = [v for v in cache.views if v not in profile]
+    for view in profile if full else []:
+        rest = _mouth_rest(_painted(cache.detected(view, frame, settings), cameras[view]),
+                           cameras[view], cache.helmet)
+        named = fiducials_by_other_views(
+            rest, cameras[view], expected_fiducials(cameras[view], sizes[view]),
+            {v: labels.points[v] for v in full}, {v: cameras[v] for v in full})
+        points = {n: p for n, p in labels.points[view].items() if n not in FACE_MARKERS}
+        points.update({n: p for n, p in named.items() if n in session.markers})
+        labels.points[view] = points
     return labels, laterals, cameras
+
+
+PROFILE_MM = 20.0
+"""How far from the typical mouth's fiducial (mm, head frame) a side view's dot may be
+triangulated, with the other views' dot of that name, to be named after it."""
+
+PROFILE_PX = 1.0
+"""And the largest reprojection residual (px) of that triangulation (rig 330's left view:
+P2 0.02 px, a lip's edge beside it 0.8 px)."""
+
+
+def fiducials_by_other_views(dots: np.ndarray, camera, names: set[str], points: dict,
+                             cameras: dict) -> dict[str, tuple[float, float]]:
+    """Name one view's mouth dots after the fiducials the other views named.
+
+    Each dot is triangulated with each fiducial of `names` that the other views named;
+    it may take that name when it reprojects within :data:`PROFILE_PX` in every view and
+    lies within :data:`PROFILE_MM` of the typical mouth's fiducial
+    (:data:`TYPICAL_MOUTH_MM`); names go one to a dot, the nearest to the typical mouth
+    first (optimal assignment). A view seeing the face from the side shows a mouth
+    corner beside the lips' edges and the teeth, which lie along the same image rows:
+    only depth, which the other views give, tells them apart.
+
+    Parameters
+    ----------
+    dots : (k, 2) ndarray
+        The view's mouth dots (not the helmet's).
+    camera : Camera
+        The view's camera in the head frame.
+    names : set of str
+        The fiducials the view can show (:func:`expected_fiducials`).
+    points : dict
+        ``{view: {name: (u, v)}}`` of the other views.
+    cameras : dict
+        ``{view: Camera}`` of the other views, in the head frame.
+
+    Returns
+    -------
+    dict
+        ``{name: (u, v)}``.
+    """
+    from analysis.capture.triangulation import triangulate
+
+    dots = np.asarray(dots, float).reshape(-1, 2)
+    order = [n for n in _MOUTH_NAMES if n in names and any(n in p for p in points.values())]
+    if not order or dots.shape[0] == 0:
+        return {}
+    others = [v for v in points if v in cameras]
+    cost = np.full((dots.shape[0], len(order)), _BIG)
+    P = np.array([camera.P] + [cameras[v].P for v in others])
+    for j, n in enumerate(order):
+        uv = np.full((len(others) + 1, dots.shape[0], 2), np.nan)
+        uv[0] = dots
+        for k, v in enumerate(others, start=1):
+            uv[k] = points[v].get(n, (np.nan, np.nan))
+        X = triangulate(uv, P)
+        res = np.zeros(dots.shape[0])
+        for k, cam in enumerate([camera] + [cameras[v] for v in others]):
+            seen = np.isfinite(uv[k, :, 0])
+            with np.errstate(invalid="ignore"):
+                r = np.linalg.norm(cam.project(X) - uv[k], axis=1)
+            res = np.where(seen, np.fmax(res, r), res)
+        far = np.linalg.norm(X - TYPICAL_MOUTH_MM[_MOUTH_NAMES.index(n)], axis=1)
+        ok = (res <= PROFILE_PX) & (far <= PROFILE_MM)
+        cost[ok, j] = far[ok]
+    rows, cols = linear_sum_assignment(cost)
+    return {order[c]: (float(dots[r, 0]), float(dots[r, 1]))
+            for r, c in zip(rows, cols) if cost[r, c] < _BIG}
+
+
+def _mouth_rest(dots: np.ndarray | None, camera, helmet: np.ndarray) -> np.ndarray:
+    """One view's dots away from the helmet's projection (3 px; 8 px, or 5 mm if less, for
+    the points facing the camera). Not :func:`mouth_candidates`: seen from the side, a
+    ray meets the mouth's plane far from the dot (rig 330's P2, 76 degrees off the face:
+    70 mm to the side)."""
+    if dots is None or dots.shape[0] == 0:
+        return np.zeros((0, 2))
+    _, scale, _ = mouth_projection(camera)
+    d = np.linalg.norm(dots[:, None] - camera.project(helmet)[None], axis=2)
+    d[:, behind_the_face(camera, helmet)] = np.inf
+    facing = _facing(camera, helmet)
+    near = (d.min(axis=1) <= 3.0) | (d[:, facing].min(axis=1, initial=np.inf)
+                                     <= min(8.0, 5.0 * scale))
+    return dots[~near]
 
 
 def identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str,
@@ -881,33 +1072,140 @@ point's projection is a bar's edge (rig 311's right view: R7 at contrast 37 amon
 dots of 190-225, with settings proposed for small face dots)."""
 
 
+SMALL_HELMET_DOT = 1 / 2
+"""A helmet point's dot with less area than this share of the identified helmet dots'
+median is set aside too: the balls are alike in the image, and a face dot on a hidden
+point's projection is smaller (rig 325's right view: R10, behind the face, on P1's dot of
+25 px among balls of 61-77 px)."""
+
+
+def behind_the_face(camera, helmet: np.ndarray) -> np.ndarray:
+    """Helmet points that the face hides from the camera.
+
+    A point behind the plane of the mouth's corners (:data:`TYPICAL_MOUTH_MM`) whose ray
+    from the camera crosses that plane between the corners, at the mouth's height
+    (:data:`MOUTH_REGION_MM`), is hidden by the face, and a dot on its projection is the
+    face's: rig 305's right view, 46 degrees off the face, put R10 (beside the far cheek)
+    on P1's dot, 0.1 px from its projection (its ray crosses that plane about 14 mm from
+    the midline; rig 306's right view, 37 degrees off, sees R10: 36 mm). Such a point
+    claims no dot: neither as its own nor as one set aside near its projection.
+
+    Parameters
+    ----------
+    camera : Camera
+        In the head frame.
+    helmet : (n, 3) ndarray
+        Head frame, mm.
+
+    Returns
+    -------
+    (n,) bool ndarray
+    """
+    corners = TYPICAL_MOUTH_MM[[_MOUTH_NAMES.index("P2"), _MOUTH_NAMES.index("P2b")]]
+    z, half = float(corners[:, 2].mean()), float(np.abs(corners[:, 0]).max())
+    centre = -camera.R.T @ camera.t
+    helmet = np.asarray(helmet, float)
+    if centre[2] <= z:
+        return np.zeros(len(helmet), dtype=bool)
+    with np.errstate(all="ignore"):
+        t = (centre[2] - z) / (centre[2] - helmet[:, 2])
+    xy = centre[:2] + t[:, None] * (helmet[:, :2] - centre[:2])
+    _, (y0, y1) = MOUTH_REGION_MM
+    return ((helmet[:, 2] < z) & (np.abs(xy[:, 0]) <= half)
+            & (xy[:, 1] >= y0) & (xy[:, 1] <= y1))
+
+
+def helmet_like(area: np.ndarray, contrast: np.ndarray, *, n: int = 15) -> np.ndarray:
+    """The dots that look like the helmet's painted balls.
+
+    The `n` dots of most contrast are taken as the helmet's (its balls are alike, and
+    their size in the image changes little over the helmet); a dot with less than a
+    quarter of their median area or less than :data:`WEAK_HELMET_DOT` of their median
+    contrast is not one of them (settings loose enough for small face dots break a
+    bright bar's edge into blobs of 1-6 px at half the balls' contrast: rig 330).
+
+    Parameters
+    ----------
+    area, contrast : (k,) ndarray
+        Of one image's dots (:class:`~analysis.capture.detect.Dots`).
+
+    Returns
+    -------
+    (k,) bool ndarray
+
+    Examples
+    --------
+    >>> helmet_like(np.array([40.0, 38, 42, 3, 36]), np.array([200.0, 210, 190, 90, 60]))
+    array([ True,  True,  True, False, False])
+    """
+    area, contrast = np.asarray(area, float), np.asarray(contrast, float)
+    if area.size == 0:
+        return np.zeros(0, dtype=bool)
+    top = np.argsort(-contrast, kind="stable")[:n]
+    return ((area >= 0.25 * float(np.median(area[top])))
+            & (contrast >= WEAK_HELMET_DOT * float(np.median(contrast[top]))))
+
+
 def _identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str, size: tuple[int, int],
                    start=None, mouth_from: np.ndarray | None = None,
-                   contrast: np.ndarray | None = None):
+                   contrast: np.ndarray | None = None, area: np.ndarray | None = None,
+                   mouth_area: np.ndarray | None = None):
     """:func:`identify_dots`, and the camera fitted to the reference points (`start`: a
     rough camera tried first, e.g. another frame's; `mouth_from`: the dots the fiducials
     are found among, detected with other settings, default `dots`; `contrast`: the dots'
     contrast, which sets aside a helmet point's dot much fainter than the others,
-    :data:`WEAK_HELMET_DOT`)."""
-    from analysis.capture.helmet_id import _rms, identify_reference_points, identify_view
+    :data:`WEAK_HELMET_DOT`; `area` with it: R1..R15 are looked for among the dots that
+    look like the helmet's balls too, :func:`helmet_like`, and a blob larger than a
+    painted dot is no fiducial, :func:`largest_dot_area`; `mouth_area`: the areas of
+    `mouth_from`'s dots)."""
+    from analysis.capture.calibration import MIN_POINTS
+    from analysis.capture.helmet_id import (_rms, found_rank, identify_reference_points,
+                                            identify_view)
     from analysis.markers import REFERENCE_POINTS
 
     dots = np.asarray(dots, dtype=float).reshape(-1, 2)
-    found = None
-    if start is not None:
+
+    def among(rows: np.ndarray):
+        found = None
+        if start is not None:
+            try:
+                found = identify_reference_points(dots[rows], helmet, camera=start)
+            except WorkbenchError:
+                found = None
+            if found is not None and not (found.n_found >= 8 and _rms(found) <= 1.5):
+                found = None
+        if found is None:
+            found = identify_view(dots[rows], helmet, view=view, size=size)
+        return replace(found, index=np.where(found.index >= 0,
+                                             rows[np.maximum(found.index, 0)], -1))
+
+    # among all the dots, and among those alone that look like the helmet's balls (a bar's
+    # edge broken into small faint blobs by loose settings drew the search off: rig 330)
+    tries = [np.arange(dots.shape[0])]
+    if area is not None and contrast is not None and dots.shape[0]:
+        like = np.flatnonzero(helmet_like(np.asarray(area, float), np.asarray(contrast, float)))
+        if MIN_POINTS <= like.size < dots.shape[0]:
+            tries.append(like)
+    found, failure = None, None
+    for rows in tries:
         try:
-            found = identify_reference_points(dots, helmet, camera=start)
-        except WorkbenchError:
-            found = None
-        if found is not None and not (found.n_found >= 8 and _rms(found) <= 1.5):
-            found = None
+            other = among(rows)
+        except WorkbenchError as exc:
+            failure = failure or exc
+            continue
+        if found is None or found_rank(other, helmet) > found_rank(found, helmet):
+            found = other
     if found is None:
-        found = identify_view(dots, helmet, view=view, size=size)
+        raise failure
     if contrast is not None and found.n_found:
         on = found.index >= 0
         c = np.asarray(contrast, float)[found.index[on]]
         weak = np.zeros(on.shape, dtype=bool)
         weak[on] = c < WEAK_HELMET_DOT * float(np.median(c))
+        if area is not None:
+            a = np.asarray(area, float)[found.index[on]]
+            weak[on] |= a < SMALL_HELMET_DOT * float(np.median(a))
+        weak |= on & behind_the_face(found.camera, helmet)
         if weak.any():
             found = replace(found, index=np.where(weak, -1, found.index),
                             points2d=np.where(weak[:, None], np.nan, found.points2d))
@@ -915,16 +1213,24 @@ def _identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str, size: tup
            zip(REFERENCE_POINTS, found.points2d, found.index) if i >= 0}
     _, scale, _ = mouth_projection(found.camera)
     if mouth_from is None:
-        rest = np.delete(dots, found.index[found.index >= 0], axis=0)
+        free = np.ones(dots.shape[0], dtype=bool)
+        free[found.index[found.index >= 0]] = False
+        rest = dots[free]
+        rest_area = None if area is None else np.asarray(area, float)[free]
     else:
         rest = np.asarray(mouth_from, dtype=float).reshape(-1, 2)
+        rest_area = None if mouth_area is None else np.asarray(mouth_area, float)
         taken = found.points2d[found.index >= 0]
         if taken.size and rest.size:
-            rest = rest[np.linalg.norm(rest[:, None] - taken[None], axis=2).min(axis=1) > 3.0]
+            free = np.linalg.norm(rest[:, None] - taken[None], axis=2).min(axis=1) > 3.0
+            rest = rest[free]
+            rest_area = None if rest_area is None else rest_area[free]
+    if rest_area is not None:
+        rest = rest[rest_area <= largest_dot_area(found.camera)]
     # a helmet point not found may be hidden by a bar or the lighting, its dot found
     # nearby: the dots near the projections of those facing the camera are set aside
     # (and a dot within 3 px of any helmet point's projection is that point's)
-    lost = found.index < 0
+    lost = (found.index < 0) & ~behind_the_face(found.camera, helmet)
     far = np.ones(rest.shape[0], dtype=bool)
     if lost.any() and rest.size:
         d = np.linalg.norm(rest[:, None] - found.camera.project(helmet[lost])[None], axis=2)
@@ -1008,14 +1314,11 @@ def fiducials_by_typical_mouth(dots: np.ndarray, camera, names: set[str]) -> dic
 
 def _facing(camera, helmet: np.ndarray) -> np.ndarray:
     """Helmet points whose outward direction (radial from the head's vertical axis) is
-    within 100 degrees of the direction to the camera."""
-    centre = -camera.R.T @ camera.t
-    out = helmet * [1.0, 0.0, 1.0]
-    to_cam = centre - helmet
-    with np.errstate(all="ignore"):
-        cos = np.sum(out * to_cam, axis=1) / (np.linalg.norm(out, axis=1)
-                                              * np.linalg.norm(to_cam, axis=1))
-    return ~(cos < np.cos(np.radians(100.0)))
+    within 100 degrees of the direction to the camera
+    (:func:`~analysis.capture.helmet_id.facing`)."""
+    from analysis.capture.helmet_id import facing
+
+    return facing(camera, helmet)
 
 
 def relabel_fiducials(first: np.ndarray, wrong: np.ndarray, markers: tuple[str, ...],

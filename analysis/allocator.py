@@ -48,3 +48,23 @@ def set_thresholds(mmap_threshold: int, trim_threshold: int) -> bool:
         return False
     m_trim_threshold, m_mmap_threshold = -1, -3
     return bool(fn(m_mmap_threshold, mmap_threshold)) and bool(fn(m_trim_threshold, trim_threshold))
+
+
+def limit_arenas(n: int = 1) -> bool:
+    """Let the allocator keep at most `n` arenas (``mallopt(M_ARENA_MAX, n)``).
+
+    glibc gives each thread that allocates its own arena, whose freed memory it seldom
+    hands back: tracking's decoding and detection threads left such memory growing with
+    the recording's length (about 0.3 KB a frame), which one arena does not.
+    Arenas made before the call stay; threads started after it share them.
+
+    Returns
+    -------
+    bool
+        False where there is no ``mallopt``.
+    """
+    fn = getattr(_libc(), "mallopt", None)
+    if fn is None:
+        return False
+    m_arena_max = -8
+    return bool(fn(m_arena_max, int(n)))

@@ -121,17 +121,20 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     read a few markers' columns at a time from it, the stereo check a block of frames
     at a time (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`), and the
     store's write a chunk at a time
-    (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator's
-    freed memory is handed back (:func:`release_memory`). What still grows with the
+    (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator keeps one
+    arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
+    recording) and its freed memory is handed back (:func:`release_memory`). What still grows with the
     recording: the linking of one view (its float32 tracks, 180 bytes a frame for 20
     markers, and the linker's and helmet checks' masks, a few bytes a frame and marker,
     while it runs), the one-view checks' columns (one or two markers' over the whole
     recording a call), and, once calibrated, the face markers' head-frame positions
     while the face relations are fitted to them (120 bytes a frame).
     """
+    from analysis.allocator import limit_arenas
     from analysis.session.labels import load_labels
     from analysis.session.stereo import StereoMedia
 
+    limit_arenas(1)
     s = settings if settings is not None else load_tracking_settings(store)
     s = gates_for_rate(s, session.fps)
     views = tuple(views) if views is not None else session.views

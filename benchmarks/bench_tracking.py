@@ -428,6 +428,18 @@ def tiled_track(folder: str, trace: bool = False) -> None:
     raise SystemExit(cli(["track", folder, "--quiet"]))
 
 
+def _wrap_stages(stages: dict[str, tuple[str, ...]], wrap) -> None:
+    """Replace each of `stages` (module: functions, or class.method) by ``wrap(name, fn)``."""
+    import importlib
+
+    for module, names in stages.items():
+        mod = importlib.import_module(module)
+        for name in names:
+            owner, _, attr = name.rpartition(".")
+            where = getattr(mod, owner) if owner else mod
+            setattr(where, attr, wrap(name, getattr(where, attr)))
+
+
 TRACED_STAGES = {
     "analysis.capture.tracking": ("link", "close_gaps", "unlink_off_the_helmet",
                                   "recover_reference_points", "fill_gaps"),
@@ -444,7 +456,6 @@ def trace_stages() -> None:
     returns, the traced memory (MB) before and after it and its peak in between: what a
     stage holds for the whole recording shows as growth of those figures with the length."""
     import functools
-    import importlib
     import tracemalloc
 
     def wrapped(name, fn):
@@ -462,12 +473,7 @@ def trace_stages() -> None:
                       f"{peak / 2**20:7.1f} MB", flush=True)
         return call
 
-    for module, names in TRACED_STAGES.items():
-        mod = importlib.import_module(module)
-        for name in names:
-            owner, _, attr = name.rpartition(".")
-            where = getattr(mod, owner) if owner else mod
-            setattr(where, attr, wrapped(name, getattr(where, attr)))
+    _wrap_stages(TRACED_STAGES, wrapped)
     tracemalloc.start()
 
 
@@ -492,7 +498,6 @@ def stage_cpu(folder: str) -> None:
     check's calls by pass), printed with the process's CPU and wall time."""
     import collections
     import functools
-    import importlib
 
     cpu: dict[str, float] = collections.defaultdict(float)
     calls: collections.Counter = collections.Counter()
@@ -510,12 +515,7 @@ def stage_cpu(folder: str) -> None:
                 calls[key] += 1
         return call
 
-    for module, names in CPU_STAGES.items():
-        mod = importlib.import_module(module)
-        for name in names:
-            owner, _, attr = name.rpartition(".")
-            where = getattr(mod, owner) if owner else mod
-            setattr(where, attr, timed(name, getattr(where, attr)))
+    _wrap_stages(CPU_STAGES, timed)
     c0, w0 = time.process_time(), time.perf_counter()
     try:
         tiled_track(folder)

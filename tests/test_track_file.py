@@ -9,20 +9,14 @@ import numpy as np
 import pytest
 
 from analysis.capture.track_file import StoredTracks, TrackFile
-from analysis.markers import DOUBTFUL, FILLED, MISSING, UNCERTAIN
+from analysis.markers import DOUBTFUL, MISSING
+from tests._track_helpers import random_tracks
 
 
 def _tracks(seed: int, n: int, m: int):
-    rng = np.random.default_rng(seed)
-    uv = (100 + np.cumsum(rng.normal(0, 0.7, (n, m, 2)), axis=0)).astype(np.float32)
-    flags = np.zeros((n, m), np.uint8)
-    gone = rng.random((n, m)) < 0.05
-    uv[gone] = np.nan
-    flags[gone] = MISSING
-    flags[(rng.random((n, m)) < 0.03) & ~gone] = FILLED
-    flags[(rng.random((n, m)) < 0.05) & ~gone] |= UNCERTAIN
-    jumps = (rng.random((n, m)) < 0.01) & ~gone
-    uv[jumps] += rng.normal(0, 20, (int(jumps.sum()), 2)).astype(np.float32)
+    uv, flags, rng = random_tracks(seed, n, m)
+    uv = uv.astype(np.float32)
+    gone = flags == MISSING
     doubt = (rng.random((n, m)) < 0.02) & ~gone
     doubt[200:260, 1] = True                            # a run across chunk borders
     flags[doubt] |= DOUBTFUL

@@ -8,20 +8,12 @@ import numpy as np
 from analysis.capture.plausible import doubtful_in_one_view
 from analysis.capture.session_tracking import _one_view_checks, _shared_dots
 from analysis.capture.tracking import Tracks
-from analysis.markers import DOUBTFUL, FILLED, MISSING, UNCERTAIN
+from analysis.markers import DOUBTFUL, FILLED, MISSING
+from tests._track_helpers import random_tracks
 
 
 def _tracks(seed: int, n: int = 3000, m: int = 12):
-    rng = np.random.default_rng(seed)
-    uv = 100 + np.cumsum(rng.normal(0, 0.7, (n, m, 2)), axis=0)
-    flags = np.zeros((n, m), np.uint8)
-    gone = rng.random((n, m)) < 0.05
-    uv[gone] = np.nan
-    flags[gone] = MISSING
-    flags[(rng.random((n, m)) < 0.03) & ~gone] = FILLED
-    flags[(rng.random((n, m)) < 0.05) & ~gone] |= UNCERTAIN
-    jumps = (rng.random((n, m)) < 0.01) & ~gone
-    uv[jumps] += rng.normal(0, 20, (int(jumps.sum()), 2))
+    uv, flags, _ = random_tracks(seed, n, m)
     return uv, flags
 
 

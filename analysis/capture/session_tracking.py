@@ -86,8 +86,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         Only these views.
     identify : bool
         Without labels (no ``labels.json``, none in the project), find the
-        markers automatically (:func:`~analysis.capture.identify.identify_markers`) and store them as the
-        project's labels (source ``"automatic"``) instead of refusing.
+        markers automatically (:func:`~analysis.capture.identify.identify_markers`) and
+        store them as the project's labels (source ``"automatic"``) instead of refusing.
     opencv_threads : int, optional
         OpenCV's thread count while two or more views are tracked side by side,
         restored afterwards. It is process-wide state, so the default (None)
@@ -123,8 +123,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     store's write a chunk at a time
     (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator keeps one
     arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
-    recording) and its freed memory is handed back (:func:`release_memory`). What still grows with the
-    recording: the linking of one view (its float32 tracks, 180 bytes a frame for 20
+    recording) and its freed memory is handed back (:func:`release_memory`). What still
+    grows with the recording: the linking of one view (its float32 tracks, 180 bytes a frame for 20
     markers, and the linker's and helmet checks' masks, a few bytes a frame and marker,
     while it runs), the one-view checks' columns (one or two markers' over the whole
     recording a call), and, once calibrated, the face markers' head-frame positions
@@ -250,8 +250,9 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         # the views are independent: track them side by side (decoding and OpenCV
         # release the interpreter lock), so a two-camera session uses two cores;
         # OpenCV's own worker threads would then only compete with the views' (the
-        # caller may limit them: `opencv_threads`). Each view keeps to its own cores (its decoder's threads, started from
-        # its thread, too), so its frames stay in that core's cache.
+        # caller may limit them: `opencv_threads`). Each view keeps to its own cores (its
+        # decoder's threads, started from its thread, too), so its frames stay in that
+        # core's cache.
         with _opencv_threads(opencv_threads if len(views) > 1 else None), \
                 ThreadPoolExecutor(max_workers=max(1, len(views)),
                                    thread_name_prefix="track") as pool:

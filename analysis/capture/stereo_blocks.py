@@ -40,6 +40,7 @@ import numpy as np
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.stereo_check import (StereoCheck, StereoCheckSettings, _face_model,
                                            check_stereo)
+from analysis.capture.track_file import FileField
 from analysis.markers import FACE_MARKERS, FILLED, MISSING, REFERENCE_POINTS
 
 BLOCK = 8192
@@ -119,6 +120,8 @@ class _Spill:
     def __init__(self, n: int, m: int) -> None:
         self.n, self.m = n, m
         self.file = tempfile.TemporaryFile()
+        self.fd = self.file.fileno()
+        self.rows = FileField(self, 0, (3,), np.float64)
 
     def __enter__(self) -> "_Spill":
         return self
@@ -128,14 +131,11 @@ class _Spill:
 
     def write(self, row: int, rows: np.ndarray) -> None:
         """Rows ``row..row + len(rows) - 1`` (``(r, m, 3)``)."""
-        for j in range(self.m):
-            self.file.seek((j * self.n + row) * 24)
-            self.file.write(np.ascontiguousarray(rows[:, j], dtype=np.float64).tobytes())
+        self.rows[row:row + rows.shape[0]] = rows
 
     def column(self, j: int) -> np.ndarray:
         """Column `j` of every row, ``(n, 3)``."""
-        self.file.seek(j * self.n * 24)
-        return np.frombuffer(self.file.read(self.n * 24), dtype=np.float64).reshape(self.n, 3)
+        return self.rows[:, j]
 
 
 def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],

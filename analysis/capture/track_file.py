@@ -32,11 +32,12 @@ ROWS = 16384
 """Frames a block of :meth:`TrackFile.blocks` holds (as the store's chunks)."""
 
 
-class _Field:
-    """One array of a :class:`TrackFile` (``uv`` or ``flags``), indexed as a numpy array
-    of shape ``(n, m) + tail``: ``[a:b]`` (rows), ``[a:b, j]``, ``[a:b, i:j]`` or
-    ``[a:b, [j, ...]]`` (rows and columns). Reads return new arrays; assignments take
-    arrays broadcast to the selection (cast as numpy casts)."""
+class FileField:
+    """An ``(n, m) + tail`` array in a file, each column (axis 1) contiguous there from
+    byte `offset` on (one of a :class:`TrackFile`'s, ``uv`` or ``flags``), indexed as a
+    numpy array: ``[a:b]`` (rows), ``[a:b, j]``, ``[a:b, i:j]`` or ``[a:b, [j, ...]]``
+    (rows and columns). Reads return new arrays; assignments take arrays broadcast to the
+    selection (cast as numpy casts). `owner` gives ``n``, ``m`` and the file's ``fd``."""
 
     def __init__(self, owner: "TrackFile", offset: int, tail: tuple[int, ...], dtype) -> None:
         self.owner, self.offset = owner, offset
@@ -114,7 +115,7 @@ class TrackFile:
     Attributes
     ----------
     uv, flags
-        The arrays, read and written a block at a time (:class:`_Field`).
+        The arrays, read and written a block at a time (:class:`FileField`).
     markers : tuple of str
     first_frame : int
         Session frame of row 0 (always 0).
@@ -127,8 +128,8 @@ class TrackFile:
         self.markers = tuple(markers)
         self.file = tempfile.TemporaryFile()
         self.fd = self.file.fileno()
-        self.uv = _Field(self, 0, (2,), np.float32)
-        self.flags = _Field(self, self.n * self.m * self.uv.row_bytes, (), np.uint8)
+        self.uv = FileField(self, 0, (2,), np.float32)
+        self.flags = FileField(self, self.n * self.m * self.uv.row_bytes, (), np.uint8)
         for a in range(0, self.n, ROWS):
             b = min(self.n, a + ROWS)
             self.uv[a:b] = np.float32(np.nan)

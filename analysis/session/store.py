@@ -375,36 +375,46 @@ class ProjectStore:
                     cur.execute("INSERT INTO arrays VALUES (?, ?, ?, ?, ?)",
                                 (kind, f"{key}@{a:09d}", _encode_array(arr), text, now))
 
-    def _track_arrays(self, kind: str, dtype) -> tuple[np.ndarray, np.ndarray, dict] | None:
-        """A view's stored tracks (`dtype` positions), its chunks (:meth:`put_tracks`)
-        read one at a time into the arrays."""
+    def _track_chunks(self, kind: str) -> tuple[dict, list[int | None]] | None:
+        """The meta of a view's stored tracks and the first frame of each of its chunks
+        (``[None]``: stored whole), without reading them."""
         with self._lock:
             rows = self._conn.execute("SELECT name, meta FROM arrays WHERE kind=?",
                                       (kind,)).fetchall()
         if not rows:
             return None
-        meta = json.loads(rows[0][1])
-
-        def read(name: str) -> np.ndarray:
-            with self._lock:
-                blob = self._conn.execute("SELECT data FROM arrays WHERE kind=? AND name=?",
-                                          (kind, name)).fetchone()[0]
-            return _decode_array(blob)
-
         names = {r[0] for r in rows}
-        if "uv" in names:
-            return (np.array(read("uv"), dtype=dtype),
-                    np.array(read("flags"), dtype=np.uint8), meta)
-        starts = sorted(int(n.split("@")[1]) for n in names if n.startswith("uv@"))
-        last_uv, last_fl = read(f"uv@{starts[-1]:09d}"), read(f"flags@{starts[-1]:09d}")
+        starts = [None] if "uv" in names else sorted(
+            int(n.split("@")[1]) for n in names if n.startswith("uv@"))
+        return json.loads(rows[0][1]), starts
+
+    def _track_chunk(self, kind: str, first: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """The uv and flags of the chunk starting at frame `first` (None: stored whole)."""
+        suffix = "" if first is None else f"@{first:09d}"
+        with self._lock:
+            got = dict(self._conn.execute(
+                "SELECT name, data FROM arrays WHERE kind=? AND name IN (?, ?)",
+                (kind, "uv" + suffix, "flags" + suffix)).fetchall())
+        return _decode_array(got["uv" + suffix]), _decode_array(got["flags" + suffix])
+
+    def _track_arrays(self, kind: str, dtype) -> tuple[np.ndarray, np.ndarray, dict] | None:
+        """A view's stored tracks (`dtype` positions), its chunks (:meth:`put_tracks`)
+        read one at a time into the arrays."""
+        got = self._track_chunks(kind)
+        if got is None:
+            return None
+        meta, starts = got
+        if starts == [None]:
+            uv, flags = self._track_chunk(kind, None)
+            return np.array(uv, dtype=dtype), np.array(flags, dtype=np.uint8), meta
+        last_uv, last_fl = self._track_chunk(kind, starts[-1])
         total = starts[-1] + last_uv.shape[0]
         uv = np.empty((total,) + last_uv.shape[1:], dtype=dtype)
         flags = np.empty((total,) + last_fl.shape[1:], dtype=np.uint8)
         uv[starts[-1]:], flags[starts[-1]:] = last_uv, last_fl
         del last_uv, last_fl
         for a, b in zip(starts[:-1], starts[1:]):
-            uv[a:b] = read(f"uv@{a:09d}")
-            flags[a:b] = read(f"flags@{a:09d}")
+            uv[a:b], flags[a:b] = self._track_chunk(kind, a)
         return uv, flags, meta
 
     def get_tracks(self, view: str, *, corrected: bool = True,
@@ -453,25 +463,15 @@ class ProjectStore:
             The chunk's rows, as :meth:`get_tracks` gives them.
         """
         kind = f"tracks/{view}"
-        with self._lock:
-            rows = self._conn.execute("SELECT name, meta FROM arrays WHERE kind=?",
-                                      (kind,)).fetchall()
-        if not rows:
+        got = self._track_chunks(kind)
+        if got is None:
             return
-        names = list(json.loads(rows[0][1]).get("markers", markers or ()))
+        meta, starts = got
+        names = list(meta.get("markers", markers or ()))
         fixes = self.corrections(view) if corrected else []
-        keys = {r[0] for r in rows}
-        starts = [None] if "uv" in keys else sorted(
-            int(k.split("@")[1]) for k in keys if k.startswith("uv@"))
         for a in starts:
-            suffix = "" if a is None else f"@{a:09d}"
-            with self._lock:
-                got = dict(self._conn.execute(
-                    "SELECT name, data FROM arrays WHERE kind=? AND name IN (?, ?)",
-                    (kind, "uv" + suffix, "flags" + suffix)).fetchall())
-            uv = np.array(_decode_array(got["uv" + suffix]), dtype=dtype)
-            flags = np.array(_decode_array(got["flags" + suffix]), dtype=np.uint8)
-            del got
+            uv, flags = self._track_chunk(kind, a)
+            uv, flags = np.array(uv, dtype=dtype), np.array(flags, dtype=np.uint8)
             first = a or 0
             if fixes:
                 _correct(fixes, uv, flags, names, first)

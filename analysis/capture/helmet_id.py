@@ -29,7 +29,6 @@ from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.calibration import MIN_POINTS, camera_from_projection, dlt
 from analysis.capture.cameras import IMAGE_SIZE, Camera, rotation_vector, rodrigues
-from analysis.capture.triangulation import project
 from analysis.errors import WorkbenchError
 from analysis.markers import REFERENCE_POINTS
 
@@ -173,9 +172,9 @@ def _loo_errors(points3d: np.ndarray, points2d: np.ndarray) -> np.ndarray:
 
 
 def _dlt_rms(points3d: np.ndarray, points2d: np.ndarray) -> float:
-    """RMS reprojection error (px) of the DLT camera fitted to the points."""
-    moved = project(points3d, dlt(points3d, points2d)[None])[0] - points2d
-    return float(np.sqrt(np.mean(np.sum(moved ** 2, axis=1))))
+    P = dlt(points3d, points2d)
+    h = np.c_[points3d, np.ones(len(points3d))] @ P.T
+    return float(np.sqrt(np.mean(np.sum((h[:, :2] / h[:, 2:3] - points2d) ** 2, axis=1))))
 
 
 def exchanged_points(candidates: np.ndarray, helmet: np.ndarray, index: np.ndarray,

@@ -409,6 +409,8 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     dummies: dict[int, np.ndarray] = {}  # the costs of leaving markers unmatched, by count
     for row in order[1:]:
         d = dets[row]
+        # the row's views: `uv` and `flags` may be windows onto a file (track_passes)
+        uv_row, flags_row = uv[row], flags[row]
         step = miss + 1
         coast = np.minimum(step, settings.max_coast + 1)
         pred = last + vel * coast[:, None]
@@ -431,8 +433,8 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
                 k = np.flatnonzero(free)[used[0]]
                 free[k] = False
                 p[0] = d[k]
-                uv[row, j] = d[k]
-                flags[row, j] = 0
+                uv_row[j] = d[k]
+                flags_row[j] = 0
             last[j] = p[0]
             vel[j] = 0.0
             miss[j] = 0
@@ -472,15 +474,15 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             vel[j] = np.where(tracked[:, None], new - last[j], 0.0)
             last[j] = new
             miss[j] = 0
-            uv[row, j] = new
-            flags[row, j] = 0
+            uv_row[j] = new
+            flags_row[j] = 0
             found[j] = True
             # another detection almost as near as the matched one: flag the match
             near = dist[r]
             inside = np.where(near <= gate[j][:, None], near, np.inf)
             if inside.shape[1] > 1:
                 second = np.partition(inside, 1, axis=1)[:, 1]
-                flags[row, j[second < settings.ambiguity * dist[r, c]]] |= UNCERTAIN
+                flags_row[j[second < settings.ambiguity * dist[r, c]]] |= UNCERTAIN
         miss[(~found & ~fixed) | absent] += 1
         vel[miss > settings.max_coast] = 0.0
         previous = d

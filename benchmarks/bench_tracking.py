@@ -649,10 +649,10 @@ def stages(session, n: int, s) -> None:
             det, key = detection_region(s, first, {}, view)
             shape = D._crop(frames[0], det, key)[0].shape
             t1, t2, masks = D._buffers(shape, 16)
-            for i in range(0, len(frames), 16):   # as detect_batch: 16 frames' masks at a time
+            for i in range(0, len(frames), 16):   # as detect_batch: 16 frames at a time
                 steps = timed("image steps", lambda: [
-                    D._steps(f, det, key, (masks[k], t1, t2))
-                    for k, f in enumerate(frames[i:i + 16])])
+                    D._steps(f, det, key, (masks[0], t1, t2), points=True)
+                    for f in frames[i:i + 16]])
                 timed("blobs (label, measure, centroids)", lambda: D._measure(steps, det))
             dets = [d.centroids for i in range(0, len(frames), 16)
                     for d in D.detect_batch(frames[i:i + 16], det, view=key)]

@@ -76,3 +76,30 @@ def test_blob_areas_and_centres_are_opencv_stats(seed):
         np.testing.assert_array_equal(blobs.border[match], touching)
         got += count - 1
     assert blobs.area.size == got
+
+
+def test_morphology_on_runs_is_opencv_closing_then_measure_blobs():
+    # detect_batch closes each frame's mask on its rows' runs of pixels (_closed_blobs):
+    # the same blobs, pixels and measures as cv2.dilate, cv2.erode and measure_blobs,
+    # at the image border too (a full image, an empty one inside a batch, radii 0..3)
+    import cv2
+
+    from analysis.capture.detect import _closed_blobs, clean
+
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        h, w = (int(x) for x in rng.integers(1, 40, 2))
+        masks = [((rng.random((h, w)) < rng.uniform(0.01, 0.8)) * 255).astype(np.uint8)
+                 for _ in range(int(rng.integers(1, 4)))]
+        masks += [np.zeros((h, w), np.uint8)] if trial % 5 == 0 else []
+        masks += [np.full((h, w), 255, np.uint8)] if trial % 7 == 0 else []
+        grays = [rng.integers(0, 256, (h, w)).astype(np.uint8) for _ in masks]
+        dilate, erode = (int(x) for x in rng.integers(0, 4, 2))
+        want = measure_blobs([clean(m, dilate=dilate, erode=erode)[1] for m in masks], grays)
+        got = _closed_blobs([cv2.findNonZero(m) for m in masks], grays, (h, w),
+                            dilate=dilate, erode=erode)
+        for name in ("labels", "cols", "rows", "image", "area", "centre", "mean", "peak",
+                     "eccentricity", "fill", "circularity", "border"):
+            a, b = getattr(want, name), getattr(got, name)
+            assert a.dtype == b.dtype and a.shape == b.shape, (trial, name)
+            np.testing.assert_array_equal(b, a, err_msg=f"{name}, case {trial}")

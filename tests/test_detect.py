@@ -169,6 +169,7 @@ def test_blob_labelling_matches_opencv_8_connectivity():
     DetectionSettings(background="none", threshold=120, dilate=0),
     DetectionSettings(background="tophat", threshold_mode="otsu", erode=0),
     DetectionSettings(threshold_mode="local", threshold=40, dilate=0, erode=0),
+    DetectionSettings(dilate=2, erode=3, min_area=5),
 ])
 def test_batch_detection_is_the_one_frame_detection(settings):
     # detect_batch writes each frame's steps into reused buffers: frames of a batch,

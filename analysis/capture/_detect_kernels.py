@@ -393,3 +393,210 @@ def blob_measures(lab, xs, ys, g, n, h, w):   # pragma: no cover (compiled)
     fill = area / (4 * np.pi * np.sqrt(l1 * l2))
     return area, mx, my, ecc, fill, inside / area, sg / area, peak, border
 
+
+
+@njit(**_OPTIONS)
+def _merge_into(x0s, x1s, k, w, out_x0, out_x1, at):   # pragma: no cover (compiled)
+    """The union of the `k` intervals ``[x0s[i], x1s[i]]`` (clipped to ``0..w-1``) as sorted,
+    disjoint, non-touching runs written from `at` on; returns the new end."""
+    for i in range(1, k):                  # insertion sort by start (a few intervals a row)
+        a, b = x0s[i], x1s[i]
+        j = i - 1
+        while j >= 0 and x0s[j] > a:
+            x0s[j + 1] = x0s[j]
+            x1s[j + 1] = x1s[j]
+            j -= 1
+        x0s[j + 1] = a
+        x1s[j + 1] = b
+    start = at
+    for i in range(k):
+        a = max(x0s[i], 0)
+        b = min(x1s[i], w - 1)
+        if a > b:
+            continue
+        if at > start and a <= out_x1[at - 1] + 1:
+            if b > out_x1[at - 1]:
+                out_x1[at - 1] = b
+        else:
+            out_x0[at] = a
+            out_x1[at] = b
+            at += 1
+    return at
+
+
+@njit(**_OPTIONS)
+def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled)
+    """The labelled foreground pixels of binary images after a dilation and then an erosion
+    by symmetric structuring elements, from the images' foreground pixels alone: what
+    ``cv2.dilate`` then ``cv2.erode`` (their default borders: nothing outside the image for
+    the dilation, everything for the erosion), ``cv2.findNonZero`` and :func:`label_runs`
+    give, computed on runs (horizontal stretches of a row) instead of whole images.
+
+    Parameters
+    ----------
+    px : (N, 2) int32 ndarray
+        (x, y) of every foreground pixel, in raster order image by image (``cv2.findNonZero``).
+    bounds : (m + 1,) int64 ndarray
+        Image k's pixels are ``px[bounds[k]:bounds[k + 1]]``.
+    h, w : int
+        The images' size.
+    dilate, erode : (2 r + 1,) int64 ndarrays
+        Each structuring element as the half-width of its centred row at offsets
+        ``-r..r`` (``[0]``: the step does nothing).
+
+    Returns
+    -------
+    lab, xs, ys, image : (M,) int64 ndarrays
+        Blob label, column, row and image of every foreground pixel of the result, in
+        raster order image by image; blobs 8-connected, numbered in the raster order of
+        their first pixel.
+    n : int
+        Number of blobs.
+    """
+    m = bounds.size - 1
+    total = px.shape[0]
+    rd = (dilate.size - 1) // 2
+    re = (erode.size - 1) // 2
+    # the input's runs, by row
+    bx0 = np.empty(total, np.int64)
+    bx1 = np.empty(total, np.int64)
+    bstart = np.zeros(h + 1, np.int64)
+    # the dilated runs, by row (each source run adds at most one interval to 2 rd + 1 rows)
+    cap = total * (2 * rd + 1) + 1
+    dx0 = np.empty(cap, np.int64)
+    dx1 = np.empty(cap, np.int64)
+    dstart = np.zeros(h + 1, np.int64)
+    tx0 = np.empty(cap, np.int64)
+    tx1 = np.empty(cap, np.int64)
+    # the result's runs (an intersection of runs has at most as many as its inputs together)
+    ecap = cap * (2 * re + 1) + 1
+    ey = np.empty(ecap, np.int64)
+    ex0 = np.empty(ecap, np.int64)
+    ex1 = np.empty(ecap, np.int64)
+    eimg = np.empty(m + 1, np.int64)
+    ax0 = np.empty(cap, np.int64)
+    ax1 = np.empty(cap, np.int64)
+    cx0 = np.empty(cap, np.int64)
+    cx1 = np.empty(cap, np.int64)
+    ne = 0
+    for k in range(m):
+        eimg[k] = ne
+        a, b = bounds[k], bounds[k + 1]
+        if b <= a:
+            continue
+        # runs of the input, counted by row
+        bstart[:] = 0
+        nb = 0
+        for i in range(a, b):
+            x = np.int64(px[i, 0])
+            y = np.int64(px[i, 1])
+            if i == a or y != px[i - 1, 1] or x != px[i - 1, 0] + 1:
+                bx0[nb] = x
+                bstart[y + 1] += 1
+                nb += 1
+            bx1[nb - 1] = x
+        for y in range(h):
+            bstart[y + 1] += bstart[y]
+        # the dilation, row by row
+        nd = 0
+        for y in range(h):
+            dstart[y] = nd
+            kk = 0
+            for dy in range(-rd, rd + 1):
+                yy = y + dy
+                if yy < 0 or yy >= h:
+                    continue
+                hw = dilate[dy + rd]
+                for r in range(bstart[yy], bstart[yy + 1]):
+                    tx0[kk] = bx0[r] - hw
+                    tx1[kk] = bx1[r] + hw
+                    kk += 1
+            if kk:
+                nd = _merge_into(tx0, tx1, kk, w, dx0, dx1, nd)
+        dstart[h] = nd
+        # the erosion: a row's runs, eroded along the row by each element row's
+        # half-width, intersected over the element's rows (rows outside the image, and
+        # columns outside it, count as foreground)
+        for y in range(h):
+            na = 0
+            for r in range(dstart[y], dstart[y + 1]):
+                lo = dx0[r] + erode[re] if dx0[r] > 0 else np.int64(0)
+                hi = dx1[r] - erode[re] if dx1[r] < w - 1 else np.int64(w - 1)
+                if lo <= hi:
+                    ax0[na] = lo
+                    ax1[na] = hi
+                    na += 1
+            for dy in range(-re, re + 1):
+                yy = y + dy
+                if na == 0:
+                    break
+                if dy == 0 or yy < 0 or yy >= h:
+                    continue
+                hw = erode[dy + re]
+                nc = 0
+                i = 0
+                for r in range(dstart[yy], dstart[yy + 1]):
+                    lo = dx0[r] + hw if dx0[r] > 0 else np.int64(0)
+                    hi = dx1[r] - hw if dx1[r] < w - 1 else np.int64(w - 1)
+                    if lo > hi:
+                        continue
+                    while i < na and ax1[i] < lo:
+                        i += 1
+                    j = i
+                    while j < na and ax0[j] <= hi:
+                        s = max(ax0[j], lo)
+                        t = min(ax1[j], hi)
+                        if s <= t:
+                            cx0[nc] = s
+                            cx1[nc] = t
+                            nc += 1
+                        j += 1
+                na = nc
+                for i in range(nc):
+                    ax0[i] = cx0[i]
+                    ax1[i] = cx1[i]
+            for i in range(na):
+                ey[ne] = y
+                ex0[ne] = ax0[i]
+                ex1[ne] = ax1[i]
+                ne += 1
+    eimg[m] = ne
+    # 8-connected blobs of the result's runs, as label_runs joins them
+    parent = np.empty(ne, np.int64)
+    for k in range(m):
+        above_a = above_b = eimg[k]
+        row_a = eimg[k]
+        for r in range(eimg[k], eimg[k + 1]):
+            parent[r] = r
+            if r == eimg[k] or ey[r] != ey[r - 1]:
+                if r > eimg[k] and ey[r] == ey[r - 1] + 1:
+                    above_a, above_b = row_a, r
+                else:
+                    above_a = above_b = r
+                row_a = r
+            _join(parent, ex0, ex1, r, above_a, above_b)
+    label = np.empty(ne, np.int64)
+    n = 0
+    npx = 0
+    for i in range(ne):
+        root = _root(parent, i)
+        if root == i:
+            label[i] = n
+            n += 1
+        else:
+            label[i] = label[root]
+        npx += ex1[i] - ex0[i] + 1
+    lab = np.empty(npx, np.int64)
+    xs = np.empty(npx, np.int64)
+    ys = np.empty(npx, np.int64)
+    image = np.empty(npx, np.int64)
+    p = 0
+    for k in range(m):
+        for r in range(eimg[k], eimg[k + 1]):
+            for x in range(ex0[r], ex1[r] + 1):
+                lab[p] = label[r]
+                xs[p] = x
+                ys[p] = ey[r]
+                image[p] = k
+                p += 1
+    return lab, xs, ys, image, n

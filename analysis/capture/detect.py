@@ -693,9 +693,43 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
     >>> b.area.tolist(), b.centre.tolist(), b.border.tolist()
     ([4.0, 1.0], [[1.5, 1.5], [5.0, 4.0]], [False, True])
     """
+    h, w = masks[0].shape if len(masks) else (0, 0)
+    return _blobs(*_label_pixels(list(masks)), grays, h, w)
+
+
+def _element_rows(radius: int) -> np.ndarray:
+    """The half-width of each row of the disc of `radius` (:func:`_disc`), rows ``-r..r``."""
+    disc = _disc(int(radius)) if radius else np.ones((1, 1), np.uint8)
+    return (np.count_nonzero(disc, axis=1) // 2).astype(np.int64)
+
+
+def _closed_blobs(points: Sequence[np.ndarray | None], grays: Sequence[np.ndarray],
+                  shape: tuple[int, int], *, dilate: int, erode: int) -> Blobs:
+    """:func:`measure_blobs` of the masks :func:`clean` makes of binary images, from the
+    binary images' foreground pixels alone (`points`: ``cv2.findNonZero`` of each).
+
+    The same blobs, pixels and measures as ``measure_blobs([clean(b)[1] ...], grays)``:
+    the dilation and the erosion by discs are taken on each row's runs of pixels
+    (:func:`analysis.capture._detect_kernels.closed_pixels`), not on whole images; the
+    masks of dots are a small part of a frame.
+    """
+    from analysis.capture._detect_kernels import closed_pixels
+
+    pts = [p.reshape(-1, 2) if p is not None else np.zeros((0, 2), np.int32) for p in points]
+    bounds = np.zeros(len(pts) + 1, np.int64)
+    np.cumsum([p.shape[0] for p in pts], out=bounds[1:])
+    px = np.concatenate(pts) if pts else np.zeros((0, 2), np.int32)
+    h, w = shape
+    lab, xs, ys, image, n = closed_pixels(px, bounds, h, w, _element_rows(dilate),
+                                          _element_rows(erode))
+    return _blobs(lab, xs, ys, image, int(n), grays, h, w)
+
+
+def _blobs(lab: np.ndarray, xs_i: np.ndarray, ys_i: np.ndarray, image: np.ndarray, n: int,
+           grays: Sequence[np.ndarray], h: int, w: int) -> Blobs:
+    """The measures of labelled pixels (:func:`_label_pixels`' results) as :class:`Blobs`."""
     from analysis.capture._detect_kernels import blob_measures
 
-    lab, xs_i, ys_i, image, n = _label_pixels(list(masks))
     if n == 0:
         z = np.zeros(0)
         e = np.zeros(0, np.int64)
@@ -705,7 +739,6 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
     for gray, a, b in zip(grays, bounds[:-1].tolist(), bounds[1:].tolist()):
         if b > a:
             g[a:b] = gray[ys_i[a:b], xs_i[a:b]]
-    h, w = masks[0].shape
     area, mx, my, ecc, fill, circ, mean, peak, border = blob_measures(
         lab, xs_i, ys_i, g, n, h, w)
     image_of = np.zeros(n, np.int64)
@@ -976,7 +1009,7 @@ def centroid_radii(area: np.ndarray, *, radius: float = 0.0, scale: float = 1.2,
 
 def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
            buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, *,
-           stages: bool = False) -> dict:
+           stages: bool = False, points: bool = False) -> dict:
     """The image steps of one frame with the settings' values, up to the eroded mask.
 
     With `buffers` ``(out, t1, t2)`` the masks are written there (the eroded
@@ -984,6 +1017,8 @@ def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
     The background-removed image (`flat`) is made only with `stages` or when the
     threshold needs it: a fixed threshold above a box background is one comparison
     with ``mean + level`` (:func:`threshold_above_background`), the same mask.
+    With `points` the morphology is left to :func:`_measure` (:func:`_closed_blobs`):
+    only the binary mask's foreground pixels (`points`), `base` and `offset` are valid.
     """
     crop, offset = _crop(to_gray(gray), s, view)
     base = cv2.bitwise_not(crop) if s.invert else crop
@@ -1003,6 +1038,9 @@ def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
     else:
         binary, level = threshold(flat, mode=s.threshold_mode, level=s.threshold,
                                   block=s.local_block, floor=s.min_threshold, out=t2)
+    if points and not stages:
+        return dict(gray=crop, offset=offset, base=base, points=cv2.findNonZero(binary),
+                    shape=binary.shape, eroded=None)
     dilated, eroded = clean(binary, dilate=s.dilate, erode=s.erode,
                             out=None if buffers is None else (t1, out))
     return dict(gray=crop, offset=offset, base=base, enhanced=enhanced, flat=flat,
@@ -1033,7 +1071,12 @@ def _measure(steps: list[dict], s: DetectionSettings, *, pixels: bool = False
     Returns the dots of each frame and, with `pixels`, ``(rows, cols, image)`` of the
     kept blobs' pixels (for the preview's pruned mask).
     """
-    blobs = measure_blobs([st["eroded"] for st in steps], [st["base"] for st in steps])
+    grays = [st["base"] for st in steps]
+    if all(st["eroded"] is None for st in steps):
+        blobs = _closed_blobs([st["points"] for st in steps], grays, steps[0]["shape"],
+                              dilate=s.dilate, erode=s.erode)
+    else:
+        blobs = measure_blobs([st["eroded"] for st in steps], grays)
     idx = np.flatnonzero(prune(blobs, min_area=s.min_area, max_area=s.max_area,
                                max_eccentricity=s.max_eccentricity, min_fill=s.min_fill,
                                min_circularity=s.min_circularity, min_peak=s.min_peak,
@@ -1091,10 +1134,13 @@ def detect_batch(frames, settings: DetectionSettings | None = None, *,
     if not grays:
         return []
     shape = _crop(grays[0], settings, view)[0].shape
-    t1, t2, masks = _buffers(shape, len(grays))
-    steps = [_steps(g, settings, view, (masks[k], t1, t2))
-             if g.shape == grays[0].shape else _steps(g, settings, view)
-             for k, g in enumerate(grays)]
+    t1, t2, masks = _buffers(shape, 1)
+    # each frame's binary mask is kept only as its foreground pixels, and the
+    # morphology is done on those (_closed_blobs): the same blobs
+    if all(g.shape == grays[0].shape for g in grays):
+        steps = [_steps(g, settings, view, (masks[0], t1, t2), points=True) for g in grays]
+    else:
+        steps = [_steps(g, settings, view) for g in grays]
     return _measure(steps, settings)[0]
 
 

@@ -117,7 +117,32 @@ def test_spill_gives_back_each_column_as_written():
         for a in range(0, 1000, 300):
             spill.write(a, x[a:a + 300])
         for j in range(4):
-            assert np.array_equal(spill.column(j), x[:, j], equal_nan=True)
+            assert np.array_equal(spill.median(j), np.nanmedian(x[:, j], axis=0))
+
+
+def test_face_relations_fitted_to_frames_spread_over_a_long_recording(monkeypatch):
+    import analysis.capture.stereo_blocks as sb
+
+    uv, flags, group, helmet, dets = _scene()
+    fitted = []
+
+    def face_model(hf, names):
+        fitted.append(hf.copy())
+        return real(hf, names)
+
+    real = sb._face_model
+    monkeypatch.setattr(sb, "_face_model", face_model)
+    for most in (10 ** 6, 70):                  # every frame; a sample
+        monkeypatch.setattr(sb, "FIT_FRAMES", most)
+        check_stereo_blocks({v: a.astype(np.float32) for v, a in uv.items()},
+                            {v: a.copy() for v, a in flags.items()}, group, DEFAULT_MARKERS,
+                            helmet, fps=FPS, dets=dets, block=100, overlap=40)
+    every, sample = fitted[0], fitted[1]
+    n = every.shape[0]
+    step = -(-n // 70)
+    assert n > 140 and sample.shape[0] == -(-n // step) <= 70
+    assert np.isfinite(sample[..., 0]).sum() > 100
+    np.testing.assert_array_equal(sample, every[::step])
 
 
 def test_short_recording_checked_whole():

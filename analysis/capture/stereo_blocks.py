@@ -17,26 +17,30 @@ passes over the blocks that stop where it is needed:
    session's typical residual (re-finds to confirm);
 4. the check itself, block by block.
 
-Held over the whole recording, besides the tracks: the face markers' head-frame
-positions of pass 1 (float64, 24 bytes a frame and face marker: 120 for five), to which
-the face relations are fitted, freed before pass 2. The other markers' positions of pass 1
-and the positions of pass 2, wanted only for their medians, are written to a temporary
-file and read back a marker at a time (:class:`_Spill`; 24 bytes a frame and marker on
-disk). Only a run that reaches past the overlap can come out otherwise than the
-whole check: a run of re-finds far from the view's own track longer than `overlap`
-frames, whose median residual is then taken over the frames in the block.
+Held over the whole recording: nothing a frame. The markers' head-frame positions of
+pass 1 and the positions of pass 2, wanted for their medians, and the residuals of pass 3,
+wanted for theirs, are written to temporary files (:class:`_Spill`, :class:`_Values`) and
+their medians taken from there a block at a time
+(:func:`~analysis.capture.block_median.median_of_blocks`, exactly ``np.median``'s). The
+face relations are fitted to the face markers' head-frame positions in at most
+:data:`FIT_FRAMES` frames spread evenly over the recording (every frame of a shorter one,
+so that its result is the whole check's). Only a run that reaches past the overlap can
+come out otherwise than the whole check: a run of re-finds far from the view's own track
+longer than `overlap` frames, whose median residual is then taken over the frames in the
+block.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from analysis.capture.block_median import median_of_blocks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.stereo_check import (StereoCheck, StereoCheckSettings, _face_model,
                                            check_stereo)
@@ -48,6 +52,13 @@ BLOCK = 8192
 
 OVERLAP = 512
 """Frames seen on either side of a block (farther than any check looks along a track)."""
+
+FIT_FRAMES = 1 << 15
+"""Most frames the face relations are fitted to (about 11 minutes at 50 frames/s): a
+longer recording's, spread evenly over it."""
+
+COLUMN_ROWS = 1 << 16
+"""Values of a column read at a time for its median."""
 
 
 @dataclass
@@ -100,17 +111,6 @@ def blocks(n: int, block: int = BLOCK, overlap: int = OVERLAP
     return out
 
 
-def _nanmedian_columns(x: np.ndarray) -> np.ndarray:
-    """``np.nanmedian(x, axis=0)`` one column (axis 1) at a time (its copies stay a
-    column's)."""
-    out = np.full(x.shape[1:], np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        for j in range(x.shape[1]):
-            out[j] = np.nanmedian(np.asarray(x[:, j], dtype=float), axis=0)
-    return out
-
-
 class _Spill:
     """Rows of an ``(n, m, 3)`` float64 array written a block at a time to a temporary
     file, each column (axis 1) contiguous there, read back a column at a time: the
@@ -133,9 +133,40 @@ class _Spill:
         """Rows ``row..row + len(rows) - 1`` (``(r, m, 3)``)."""
         self.rows[row:row + rows.shape[0]] = rows
 
-    def column(self, j: int) -> np.ndarray:
-        """Column `j` of every row, ``(n, 3)``."""
-        return self.rows[:, j]
+    def median(self, j: int) -> np.ndarray:
+        """``np.nanmedian`` of column `j` over the rows, ``(3,)``, read a block at a time
+        (:func:`~analysis.capture.block_median.median_of_blocks`)."""
+        def values(c):
+            for a in range(0, self.n, COLUMN_ROWS):
+                x = self.rows[a:a + COLUMN_ROWS, j][:, c]
+                yield x[~np.isnan(x)]
+
+        return np.array([median_of_blocks(lambda c=c: values(c)) for c in range(3)])
+
+
+class _Values:
+    """Float64 values appended to a temporary file, read back a block at a time."""
+
+    def __init__(self) -> None:
+        self.file = tempfile.TemporaryFile()
+        self.count = 0
+
+    def __enter__(self) -> "_Values":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.file.close()
+
+    def append(self, values: np.ndarray) -> None:
+        self.file.write(np.ascontiguousarray(values, np.float64).tobytes())
+        self.count += values.size
+
+    def blocks(self):
+        """The values, :data:`COLUMN_ROWS` at a time."""
+        self.file.flush()
+        for a in range(0, self.count, COLUMN_ROWS):
+            size = min(COLUMN_ROWS, self.count - a)
+            yield np.frombuffer(os.pread(self.file.fileno(), 8 * size, 8 * a), np.float64)
 
 
 def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
@@ -192,33 +223,38 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
     stats: dict[str, Any] = {"blame_fill": [], "seen_counts": np.zeros((len(views), m), int)}
     for k, v in enumerate(views):
         fill = np.full((m, 2), np.nan)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            for j in range(m):
-                col = np.asarray(uv[v][:n, j], dtype=float)
-                seen = ((flags[v][:n, j] & (MISSING | FILLED)) == 0) & np.isfinite(col[:, 0])
-                if seen.any():
-                    fill[j] = np.median(col[seen], axis=0)
-                stats["seen_counts"][k, j] = int(seen.sum())
+        for j in range(m):
+            # each marker's median sighting, its column read a block at a time
+            def sightings(c, v=v, j=j):
+                for a in range(0, n, COLUMN_ROWS):
+                    col = np.asarray(uv[v][a:min(n, a + COLUMN_ROWS), j], dtype=float)
+                    seen = ((flags[v][a:a + col.shape[0], j] & (MISSING | FILLED)) == 0) \
+                        & np.isfinite(col[:, 0])
+                    yield col[seen, c]
+
+            count = sum(x.size for x in sightings(0))
+            if count:
+                fill[j] = [median_of_blocks(lambda c=c: sightings(c)) for c in range(2)]
+            stats["seen_counts"][k, j] = count
         stats["blame_fill"].append(fill)
     face = [j for j, name in enumerate(markers) if name in FACE_MARKERS]
     refs = [j for j, name in enumerate(markers) if name in REFERENCE_POINTS and name in helmet]
     held: list[dict] = [{} for _ in parts]      # each block's typical appearance (_Block.looks)
     if face and len(refs) >= 3:
-        # the face's head-frame positions are held (the face relations are fitted to all
-        # of them); the other markers' go to a file, for their medians a column at a time
-        others = [j for j in range(m) if j not in face]
-        hf = np.full((n, len(face), 3), np.nan)
-        with _Spill(n, len(others)) as spill:
+        # every marker's head-frame positions go to a file, for their medians a column
+        # at a time; the face relations are fitted to the face's in up to FIT_FRAMES
+        # frames spread evenly over the recording (every frame of a shorter one)
+        every = -(-n // FIT_FRAMES)
+        hf = np.full((-(-n // every), len(face), 3), np.nan)
+        with _Spill(n, m) as spill:
             for a0, a1, c0, c1 in parts:
                 got = part(a0, a1, _Block((c0, c1), "heads", **stats), False)
-                hf[a0 + c0:a0 + c1] = got[:, face]
-                spill.write(a0 + c0, got[:, others])
+                spill.write(a0 + c0, got)
+                first = -(-(a0 + c0) // every) * every          # the block's first sampled
+                hf[first // every:-(-(a0 + c1) // every)] = \
+                    got[first - a0 - c0::every][:, face]
             del got
-            centre = np.full((m, 3), np.nan)
-            centre[face] = _nanmedian_columns(hf)
-            for c, j in enumerate(others):
-                centre[j] = _nanmedian_columns(spill.column(c)[:, None])[0]
+            centre = np.array([spill.median(j) for j in range(m)])
         stats["centre_heads"] = centre
         stats["rel"] = _face_model(hf, [markers[j] for j in face])
         del hf
@@ -228,17 +264,18 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                 spill.write(a0 + c0, np.full((c1 - c0, len(face), 3), np.nan)
                             if got is None else got)
             del got
-            stats["centre_face"] = np.array([
-                _nanmedian_columns(spill.column(c)[:, None])[0] for c in range(len(face))])[None]
+            stats["centre_face"] = np.array([spill.median(c) for c in range(len(face))])[None]
         if dets is not None:
-            typical = np.concatenate([
-                part(a0, a1, _Block((c0, c1), "typical", looks=held[i], **stats), True)
-                for i, (a0, a1, c0, c1) in enumerate(parts)])
-            # the check takes only their median: it is held, not the residuals (8 bytes a
-            # consistent face position), nor taken again in every block
-            typical = typical[np.isfinite(typical)]
-            stats["typical"] = np.array([np.median(typical)]) if typical.size else typical
-            del typical
+            # the check takes only their median: the residuals (8 bytes a consistent face
+            # position) go to a file, the median is taken from it a block at a time
+            with _Values() as typical:
+                for i, (a0, a1, c0, c1) in enumerate(parts):
+                    got = part(a0, a1, _Block((c0, c1), "typical", looks=held[i], **stats),
+                               True)
+                    typical.append(got[np.isfinite(got)])
+                del got
+                value = median_of_blocks(typical.blocks)
+            stats["typical"] = np.array([value]) if typical.count else np.zeros(0)
     residual = np.full((n, m), np.nan, np.float32) if residuals else None
     doubtful = np.zeros((n, m), bool) if residuals else None
     refound = dict.fromkeys(views, 0)
@@ -254,6 +291,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
 
     for i, (a0, a1, c0, c1) in enumerate(parts):
         check = part(a0, a1, _Block((c0, c1), None, looks=held[i], **stats), True)
+        held[i] = None                          # the block's typical appearance, used
         if pending is not None:
             write(pending)
         lo, hi = a0 + c0, a0 + c1

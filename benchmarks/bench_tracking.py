@@ -441,8 +441,9 @@ def _wrap_stages(stages: dict[str, tuple[str, ...]], wrap) -> None:
 
 
 TRACED_STAGES = {
-    "analysis.capture.tracking": ("link", "close_gaps", "unlink_off_the_helmet",
-                                  "recover_reference_points", "fill_gaps"),
+    "analysis.capture.track_passes": ("link_rows", "close_gaps_rows",
+                                      "unlink_off_the_helmet_rows",
+                                      "recover_reference_points_rows", "fill_gaps_rows"),
     "analysis.capture.session_tracking": ("_refuse_empty", "_one_view_checks", "_stereo_pass",
                                           "tracking_summary"),
     "analysis.capture.stereo_blocks": ("check_stereo", "_face_model"),
@@ -478,10 +479,12 @@ def trace_stages() -> None:
 
 
 CPU_STAGES = {
-    "analysis.capture.tracking": ("detect_all", "link", "close_gaps", "unlink_off_the_helmet",
-                                  "recover_reference_points", "fill_gaps"),
-    "analysis.capture.session_tracking": ("link_and_fill", "_one_view_checks", "_stereo_pass",
-                                          "tracking_summary"),
+    "analysis.capture.tracking": ("detect_all",),
+    "analysis.capture.track_passes": ("link_rows", "close_gaps_rows",
+                                      "unlink_off_the_helmet_rows",
+                                      "recover_reference_points_rows", "fill_gaps_rows"),
+    "analysis.capture.session_tracking": ("link_and_fill_rows", "_one_view_checks",
+                                          "_stereo_pass", "tracking_summary"),
     "analysis.capture.stereo_blocks": ("check_stereo", "_face_model"),
     "analysis.capture.appearance": ("marker_looks", "typical_windows", "ViewLooks.__init__",
                                     "ViewLooks.odd"),

@@ -33,10 +33,11 @@ import numpy as np
 
 from analysis.capture import track_checkpoint
 from analysis.capture.track_file import StoredTracks, TrackFile
+from analysis.capture.track_passes import ViewRows, link_and_fill_rows
 from analysis.capture.identify import (identify_session_settings, nonrigid_reference_points,
                                        relabel_fiducials)
 from analysis.capture.tracking import (FILLED, MISSING, Tracks, TrackingSettings,
-                                       detect_all, detection_region, link_and_fill)
+                                       detect_all, detection_region)
 from analysis.errors import WorkbenchError
 from analysis.markers import DOUBTFUL, FIDUCIALS
 from analysis.progress import Progress
@@ -113,22 +114,23 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     Notes
     -----
     Memory: a view's detections are saved in chunks as they come and read back a chunk
-    at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), the helmet fits
-    run a block of frames at a time, gaps are filled a block of observations at a time
-    (:func:`~analysis.capture.tracking.fill_gaps`), and the views are linked one at a
-    time. A view's tracks go to a temporary file once linked
-    (:class:`~analysis.capture.track_file.TrackFile`) and are let go; the one-view checks
-    read a few markers' columns at a time from it, the stereo check a block of frames
-    at a time (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`), and the
-    store's write a chunk at a time
+    at a time (:class:`~analysis.capture.track_checkpoint.DotSpool`), and the views are
+    linked one at a time. A view's tracks are written to a temporary file as they are
+    linked (:class:`~analysis.capture.track_file.TrackFile`), and gap closing, the helmet
+    checks and the fill read and write it a block of frames at a time
+    (:func:`~analysis.capture.track_passes.link_and_fill_rows`); the one-view checks read
+    a block of frames at a time from it (the appearance check a few markers' columns),
+    the stereo check a block of frames at a time
+    (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`, which fits the face
+    relations to at most :data:`~analysis.capture.stereo_blocks.FIT_FRAMES` frames), and
+    the store's write a chunk at a time
     (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator keeps one
     arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
-    recording) and its freed memory is handed back (:func:`release_memory`). What still
-    grows with the recording: the linking of one view (its float32 tracks, 180 bytes a frame for 20
-    markers, and the linker's and helmet checks' masks, a few bytes a frame and marker,
-    while it runs), the one-view checks' columns (one or two markers' over the whole
-    recording a call), and, once calibrated, the face markers' head-frame positions
-    while the face relations are fitted to them (120 bytes a frame).
+    recording) and its freed memory is handed back (:func:`release_memory`). What is
+    still held for the whole recording: lists of short gaps and of a face marker's runs
+    (a few numbers each), and, with automatic identification only, a view's tracks while
+    its helmet identities are checked
+    (:func:`~analysis.capture.identify.nonrigid_reference_points`).
     """
     from analysis.allocator import limit_arenas
     from analysis.session.labels import load_labels
@@ -223,25 +225,25 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                 return link_one(view, dets, first, start, anchors, label_frame, lo)
 
         def link_one(view, dets, first, start, anchors, label_frame, lo) -> TrackFile:
-            part_uv, part_flags = link_and_fill(dets, first, s, start=start, anchors=anchors,
-                                                reference3d=reference3d,
-                                                dtype=track_checkpoint.TRACK_DTYPE)
+            # the tracks go to a file as they are linked, by session frame (NaN and missing
+            # in the rows the camera did not record), and are read back a block or a few
+            # markers at a time: no step holds a view's tracks over the whole recording
+            table = TrackFile(n_total, len(markers), markers)
+            rows = ViewRows(table, lo, len(dets))
+            link_and_fill_rows(dets, first, s, rows, start=start, anchors=anchors,
+                               reference3d=reference3d)
             if view in automatic:
                 # an automatic identity that does not move with the helmet was a mouth dot
+                # (the view's tracks read whole: only when the markers were identified)
+                part_uv = rows.read(0, rows.n)[0]
                 wrong = nonrigid_reference_points(part_uv, reference3d)
+                del part_uv
                 if wrong.any():
                     first = relabel_fiducials(first, wrong, markers, automatic[view])
                     firsts[view] = (label_frame, first)
-                    del part_uv, part_flags
-                    part_uv, part_flags = link_and_fill(dets, first, s, start=start,
-                                                        anchors=anchors, reference3d=reference3d,
-                                                        dtype=track_checkpoint.TRACK_DTYPE)
-            # the tracks go to a file, by session frame (NaN and missing in the rows the
-            # camera did not record), and are read back a block or a few markers at a time:
-            # the next view's linking and the checks do not hold them
-            table = TrackFile(n_total, len(markers), markers)
-            table.write(lo, part_uv, part_flags)
-            del part_uv, part_flags
+                    rows.clear()
+                    link_and_fill_rows(dets, first, s, rows, start=start, anchors=anchors,
+                                       reference3d=reference3d)
             dets.release()
             release_memory()
             view_dets[view] = _FromFrame(dets, lo)
@@ -529,20 +531,57 @@ def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None, *,
                                    fps=fps)] |= DOUBTFUL
                 tr.flags[:, part] = sub
                 del sub
-        # every check is a marker's own: a few columns at a time (one for a recording of
-        # 65536 frames and more) keep their working memory bounded whatever the
-        # recording's length, and spare a short one the checks' per-call cost
-        n, m = tr.flags.shape
-        step = max(1, min(m, _CHECK_CELLS // max(n, 1)))
-        for j in range(0, m, step):
-            flags = tr.flags[:, j:j + step]
-            flags[doubtful_in_one_view(tr.uv[:, j:j + step], flags)] |= DOUBTFUL
-            tr.flags[:, j:j + step] = flags     # a copy when `tr` is a TrackFile
-            del flags
+        # every check looks a few frames along a track, a fill's run whole: a block of
+        # frames at a time (with the frames either side they look at) keeps their working
+        # memory that of a block, whatever the recording's length
+        for c0, c1, a0, a1 in _check_blocks(tr, max(4 * _CHECK_REACH,
+                                                    _CHECK_CELLS // max(tr.flags.shape[1], 1))):
+            flags = tr.flags[a0:a1]
+            bad = doubtful_in_one_view(tr.uv[a0:a1], flags)[c0 - a0:c1 - a0]
+            own = flags[c0 - a0:c1 - a0]
+            own[bad] |= DOUBTFUL
+            tr.flags[c0:c1] = own               # a copy when `tr` is a TrackFile
+            del flags, bad, own
 
+
+def _check_blocks(tr, rows: int):
+    """``(c0, c1, a0, a1)``: blocks ``c0..c1 - 1`` of about `rows` frames of `tr`'s, each
+    seen over frames ``a0..a1 - 1``: :data:`_CHECK_REACH` more either side, and more
+    until each filled run across the block's edges (judged whole, with the observations
+    at its ends) ends that far from the frames seen (the recording's start and end
+    apart)."""
+    from analysis.markers import FILLED
+
+    n = tr.flags.shape[0]
+    for c0 in range(0, n, rows):
+        c1 = min(n, c0 + rows)
+        a0, a1 = max(0, c0 - _CHECK_REACH), min(n, c1 + _CHECK_REACH)
+        while True:
+            grow = False
+            if a0 > 0:
+                filled = (tr.flags[a0:c0 + 1] & FILLED) != 0     # up to the first own row
+                run = np.argmin(filled[::-1], axis=0)            # each column's run there
+                run[filled.all(axis=0)] = filled.shape[0]
+                grow |= bool((c0 - run + 1 - a0 < _CHECK_REACH).any())
+            if a1 < n:
+                filled = (tr.flags[c1 - 1:a1] & FILLED) != 0
+                run = np.argmin(filled, axis=0)
+                run[filled.all(axis=0)] = filled.shape[0]
+                grow |= bool((a1 - (c1 - 1 + run) < _CHECK_REACH).any())
+            if not grow:
+                break
+            a0, a1 = max(0, a0 - (c0 - a0)), min(n, a1 + (a1 - c1))
+        yield c0, c1, a0, a1
+
+
+_CHECK_REACH = 32
+"""Frames along a track the one-view checks look at around a frame (besides a fill's run,
+seen whole): the excursions' steps and returns (up to 8 frames on) over the median move of
+9 frames, the sightings and gaps of a few frames."""
 
 _CHECK_CELLS = 1 << 16
-"""Frames times markers the one-view checks take in one call (:func:`_one_view_checks`)."""
+"""Frames times markers the one-view checks take in one call (:func:`_one_view_checks`),
+besides the frames they look at on either side."""
 
 _LOOKS_CELLS = 1 << 19
 """Frames times markers the appearance check takes in one call (:func:`_one_view_checks`):

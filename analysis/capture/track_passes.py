@@ -1,0 +1,469 @@
+"""A view's linking, gap closing, helmet checks and gap filling, written to its track file.
+
+:func:`~analysis.capture.tracking.link_and_fill` holds a view's tracks over the whole
+recording (float32 positions, 180 bytes a frame for 20 markers) and each pass's masks.
+:func:`link_and_fill_rows` gives the same tracks, bit for bit, into rows of a
+:class:`~analysis.capture.track_file.TrackFile`, holding a block of frames at a time:
+
+- the linker's two passes (forwards and backwards from the labelled frame) write through a
+  window of recent rows (:class:`RowWindow`);
+- gap closing (:func:`close_gaps_rows`) finds the short gaps a block at a time (with the
+  rows on either side a gap and its run need), then follows each back from its far end
+  over the rows it spans, gaps whose rows touch in their marker order as
+  :func:`~analysis.capture.tracking.close_gaps` takes them;
+- the helmet checks (:func:`unlink_off_the_helmet_rows`, :func:`recover_reference_points_rows`)
+  fit each frame alone, a block of frames at a time; a face marker's runs, which the
+  unlinking judges whole, are summed as the blocks go (a few numbers a run);
+- the spline fill (:func:`fill_gaps_rows`) reads a marker's column a block at a time and
+  fits each block of gaps over the observations :func:`~analysis.capture.tracking.fill_gaps`
+  fits it over.
+
+What is held for the whole recording: the short gaps' list and a face marker's run sums
+(a few bytes a gap or run, not a frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from analysis.capture.identify import recover_reference_points
+from analysis.capture.relink import helmet_projections
+from analysis.capture.track_file import ROWS, TrackFile
+from analysis.capture.tracking import (FILL_BLOCK, FILL_NEIGHBOURS, FILLED, MISSING,
+                                       TrackingSettings, _as_settings, _chain,
+                                       _link_one_way, _snap)
+from analysis.errors import WorkbenchError
+
+
+class ViewRows:
+    """Rows ``lo..lo + n - 1`` of a :class:`TrackFile`: one view's frames, row 0 its
+    first."""
+
+    def __init__(self, table: TrackFile, lo: int, n: int) -> None:
+        self.table, self.lo, self.n = table, int(lo), int(n)
+        self.m = table.m
+
+    def read(self, a: int, b: int, cols=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and flags of rows ``a..b - 1`` (clipped to the view), columns `cols`."""
+        a, b = max(0, a), min(self.n, b)
+        b = max(a, b)
+        return (self.table.uv[self.lo + a:self.lo + b, cols],
+                self.table.flags[self.lo + a:self.lo + b, cols])
+
+    def write(self, a: int, uv: np.ndarray, flags: np.ndarray, cols=slice(None)) -> None:
+        """Rows from `a` on, columns `cols`."""
+        self.table.uv[self.lo + a:self.lo + a + uv.shape[0], cols] = uv
+        self.table.flags[self.lo + a:self.lo + a + flags.shape[0], cols] = flags
+
+    def clear(self) -> None:
+        """Every row NaN and ``missing`` again."""
+        for a in range(0, self.n, ROWS):
+            b = min(self.n, a + ROWS)
+            self.write(a, np.full((b - a, self.m, 2), np.nan, np.float32),
+                       np.full((b - a, self.m), MISSING, np.uint8))
+
+
+class RowWindow:
+    """`rows` consecutive rows of a :class:`ViewRows` in memory, moving as a pass asks for
+    the next ones (``window.uv[row]``, ``window.flags[row]``: views into it). A pass
+    forwards (`step` 1) or backwards (-1) writes each row once; a row it never writes is
+    NaN and ``missing``, as the file is before it. :meth:`flush` writes what is held."""
+
+    def __init__(self, out: ViewRows, step: int, rows: int = ROWS) -> None:
+        self.out, self.step, self.size = out, step, int(rows)
+        self._uv = np.empty((self.size, out.m, 2), np.float32)
+        self._flags = np.empty((self.size, out.m), np.uint8)
+        self.a = self.b = 0                     # rows a..b - 1 held
+        self.uv, self.flags = _Rows(self, self._uv), _Rows(self, self._flags)
+
+    def _hold(self, row: int) -> None:
+        self.flush()
+        if self.step > 0:
+            self.a, self.b = row, min(self.out.n, row + self.size)
+        else:
+            self.a, self.b = max(0, row - self.size + 1), row + 1
+        self._uv[:] = np.nan
+        self._flags[:] = MISSING
+
+    def flush(self) -> None:
+        if self.b > self.a:
+            k = self.b - self.a
+            self.out.write(self.a, self._uv[:k], self._flags[:k])
+        self.a = self.b = 0
+
+
+class _Rows:
+    """``window.uv`` or ``window.flags``: ``[row]`` is that row's view in the window."""
+
+    def __init__(self, window: RowWindow, data: np.ndarray) -> None:
+        self.window, self.data = window, data
+
+    def __getitem__(self, row) -> np.ndarray:
+        w = self.window
+        row = int(row)
+        if not w.a <= row < w.b:
+            w._hold(row)
+        return self.data[row - w.a]
+
+
+def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
+              settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
+              anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
+              rows: int = ROWS) -> None:
+    """:func:`~analysis.capture.tracking.link` (gap closing included) into `out`, float32,
+    a window of `rows` frames at a time (the same values)."""
+    s = _as_settings(settings)
+    n = len(dets)
+    first = np.asarray(first_positions, dtype=float).reshape(-1, 2)
+    if n == 0:
+        return
+    if not 0 <= start < n:
+        raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
+    anchors = anchors or {}
+    seed = first.copy()
+    for j, (u, v) in anchors.get(start, {}).items():
+        seed[j] = (u, v)
+    snapped, used = _snap(seed, dets[start], s.snap)
+    uv0 = np.full((1, first.shape[0], 2), np.nan, np.float32)
+    flags0 = np.full((1, first.shape[0]), MISSING, np.uint8)
+    uv0[0, used >= 0] = snapped[used >= 0]
+    flags0[0, used >= 0] = 0
+    out.write(start, uv0, flags0)
+    for order, step in ((np.arange(start, n), 1), (np.arange(start, -1, -1), -1)):
+        window = RowWindow(out, step, rows)
+        _link_one_way(dets, order, snapped, s, anchors, window.uv, window.flags)
+        window.flush()
+    if s.close_gaps > 0:
+        close_gaps_rows(dets, out, start=start, gate=s.gate, ambiguity=s.ambiguity,
+                        max_gap=s.close_gaps, min_run=s.close_run, fixed=set(
+                            (int(r), int(j)) for r, marks in anchors.items() for j in marks),
+                        rows=rows)
+
+
+def close_gaps_rows(dets: Sequence[np.ndarray], out: ViewRows, *, start: int, gate: float,
+                    ambiguity: float, max_gap: int, min_run: int, fixed: set | None = None,
+                    rows: int = ROWS) -> int:
+    """:func:`~analysis.capture.tracking.close_gaps` on `out`, `rows` frames at a time.
+
+    The gaps are found a block at a time, with the rows a gap and its run reach on either
+    side. A gap's chain reads the positions of the rows from the frame before its far end
+    to its near end and writes its own marker's gap: gaps whose such rows touch are
+    followed together, in the marker order ``close_gaps`` takes them in, and such groups
+    touch no common row, so the order among them changes nothing.
+
+    Returns
+    -------
+    int
+        Positions taken.
+    """
+    n, m = out.n, out.m
+    fixed = fixed or set()
+    pad = max_gap + min_run + 2
+    todo = []                                   # (marker, far, step, near)
+    for a in range(0, n, rows):
+        lo = max(0, a - pad)
+        uv, flags = out.read(lo, a + rows + pad)
+        have = np.isfinite(uv[..., 0]) & ((flags & MISSING) == 0)
+        del uv, flags
+        for j in range(m):
+            col = have[:, j]
+            edges = np.diff(np.r_[0, (~col).astype(np.int8), 0])
+            for ga, gb in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
+                ga, gb = int(ga) + lo, int(gb) + lo
+                if not a <= ga < a + rows:
+                    continue
+                if ga == 0 or gb >= n - 1 or gb - ga + 1 > max_gap:
+                    continue        # (a gap running off the block is longer than max_gap)
+                if any((int(r), j) in fixed for r in range(ga, gb + 1)):
+                    continue
+                step = -1 if ga > start else 1
+                far = gb + 1 if step == -1 else ga - 1
+                near = ga - 1 if step == -1 else gb + 1
+                run = np.arange(far, far - step * min_run, -step)
+                if run.min() < 0 or run.max() >= n or not col[run - lo].all():
+                    continue
+                todo.append((j, far, step, near))
+    # groups of gaps whose rows (far - step .. near) touch, in row order, taken a batch
+    # of about `rows` rows at a time (each gap in ``close_gaps``'s order within a batch:
+    # gaps of different groups share no row)
+    spans = sorted((min(far - step, near), max(far - step, near), k)
+                   for k, (_, far, step, near) in enumerate(todo))
+    taken = 0
+    batch: list[int] = []
+    b0 = b1 = -1
+    for s0, s1, k in spans:
+        if batch and s0 > b1 and s1 - b0 > rows:
+            taken += _close_group(dets, out, [todo[i] for i in sorted(batch)], b0, b1,
+                                  gate, ambiguity)
+            batch = []
+        if not batch:
+            b0 = s0
+        b1 = max(b1, s1) if batch else s1
+        batch.append(k)
+    if batch:
+        taken += _close_group(dets, out, [todo[i] for i in sorted(batch)], b0, b1, gate,
+                              ambiguity)
+    return taken
+
+
+def _close_group(dets, out: ViewRows, items, r0: int, r1: int, gate: float,
+                 ambiguity: float) -> int:
+    """The gaps `items` (in ``close_gaps``'s order) within rows ``r0..r1``, in place."""
+    uv, flags = out.read(r0, r1 + 1)
+    wanted = sorted({r for _, far, step, near in items for r in range(far + step, near, step)})
+    gap_dets = {r - r0: np.array(dets[r]) for r in wanted}
+    taken = 0
+    for j, far, step, near in items:
+        path = _chain(gap_dets, uv, j, far - r0, step, near - r0, gate, ambiguity)
+        if path is None:
+            continue
+        rows = np.arange(far + step, near, step) - r0
+        uv[rows, j] = path
+        flags[rows, j] = 0
+        taken += rows.size
+    if taken:
+        out.write(r0, uv, flags)
+    return taken
+
+
+def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius: float = 3.0,
+                               min_points: int = 8, min_share: float = 0.5,
+                               rows: int = ROWS) -> int:
+    """:func:`~analysis.relink.unlink_off_the_helmet` on `out`, `rows` frames at a time.
+
+    A frame's projection of the helmet is its own; a face marker's run (from a return to
+    the next loss) is judged whole, from its positions' count and the count of them on a
+    vacant helmet point's projection, summed over the blocks it spans.
+
+    Returns
+    -------
+    int
+        Positions unlinked.
+    """
+    reference3d = np.asarray(reference3d, float)
+    on_helmet = np.isfinite(reference3d[:, 0])
+    n = out.n
+    if on_helmet.sum() <= min_points or n == 0:
+        return 0
+    seen = np.zeros(out.m, bool)
+    for a in range(0, n, rows):
+        seen |= np.isfinite(out.read(a, a + rows)[0][..., 0]).any(axis=0)
+    seen &= on_helmet
+    face = np.flatnonzero(~on_helmet)
+    helmet = np.flatnonzero(on_helmet)
+    runs = [_RunSums() for _ in face]
+    bad = 0
+    for a in range(0, n, rows):
+        part, flags = out.read(a, a + rows)
+        proj, _ = helmet_projections(part, reference3d, min_points=min_points)
+        with np.errstate(invalid="ignore"):
+            off = np.linalg.norm(part - proj, axis=2) > radius          # NaN: False
+        off &= on_helmet[None]
+        vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(part[..., 0]) | off) & seen[None]
+        on = np.zeros((part.shape[0], face.size), dtype=bool)
+        if face.size and vacant.any():
+            fr = np.flatnonzero(vacant.any(axis=1))
+            pv = np.where(vacant[fr, :, None], proj[fr], np.nan)
+            d = np.linalg.norm(part[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
+            on[fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
+        have = np.isfinite(part[:, face, 0])
+        for c in range(face.size):
+            runs[c].add(have[:, c], on[:, c])
+        if off.any():
+            bad += int(off.sum())
+            sub_uv, sub_flags = part[:, helmet], flags[:, helmet]
+            sub_uv[off[:, helmet]] = np.nan
+            sub_flags[off[:, helmet]] = MISSING
+            out.write(a, sub_uv, sub_flags, helmet)
+        del part, flags, proj, off, vacant, on
+    judged = [(c, r.taken(min_share)) for c, r in enumerate(runs) if r.any_on]
+    judged = [(c, t) for c, t in judged if t.any()]
+    if not judged:
+        return bad
+    cols = face[[c for c, _ in judged]]
+    walks = [_RunWalk(t) for _, t in judged]
+    for a in range(0, n, rows):
+        uv, flags = out.read(a, a + rows, cols)
+        hit = np.column_stack([w.rows(np.isfinite(uv[:, k, 0]))
+                               for k, w in enumerate(walks)])
+        if hit.any():
+            bad += int(hit.sum())
+            uv[hit] = np.nan
+            flags[hit] = MISSING
+            out.write(a, uv, flags, cols)
+    return bad
+
+
+class _RunSums:
+    """A column's runs of positions, block by block: each run's count of positions and of
+    those on a vacant helmet point's projection (``unlink_off_the_helmet``'s shares)."""
+
+    def __init__(self) -> None:
+        self.count: list[np.ndarray] = []       # the runs ended (or not) before `cur`
+        self.on: list[np.ndarray] = []
+        self.cur: tuple[float, float] | None = None     # the last run's, maybe going on
+        self.prev = False
+        self.any_on = False
+
+    def add(self, have: np.ndarray, on: np.ndarray) -> None:
+        if not have.size:
+            return
+        self.any_on |= bool(on.any())
+        start = have & ~np.r_[self.prev, have[:-1]]
+        going_on = self.prev and bool(have[0])
+        # ids: 0 is the run going on from the block before, when there is one
+        ids = np.cumsum(start) - (0 if going_on else 1)
+        k = int(start.sum()) + int(going_on)
+        cnt = np.bincount(ids[have], minlength=k).astype(float)
+        hits = np.bincount(ids[have], weights=on[have], minlength=k)
+        if going_on:
+            self.cur = (self.cur[0] + cnt[0], self.cur[1] + hits[0])
+            cnt, hits = cnt[1:], hits[1:]
+        if cnt.size:
+            if self.cur is not None:
+                self.count.append(np.array([self.cur[0]]))
+                self.on.append(np.array([self.cur[1]]))
+            self.count.append(cnt[:-1])
+            self.on.append(hits[:-1])
+            self.cur = (cnt[-1], hits[-1])
+        self.prev = bool(have[-1])
+
+    def taken(self, min_share: float) -> np.ndarray:
+        """Per run, whether at least `min_share` of its positions are on a projection."""
+        last = [] if self.cur is None else [np.array([self.cur[0]])]
+        count = np.concatenate(self.count + last + [np.zeros(0)])
+        last = [] if self.cur is None else [np.array([self.cur[1]])]
+        on = np.concatenate(self.on + last + [np.zeros(0)])
+        return on / count >= min_share
+
+
+class _RunWalk:
+    """The rows of the runs marked in `taken`, block by block (runs as :class:`_RunSums`
+    numbered them)."""
+
+    def __init__(self, taken: np.ndarray) -> None:
+        self.taken, self.runs, self.prev = taken, 0, False
+
+    def rows(self, have: np.ndarray) -> np.ndarray:
+        if not have.size:
+            return have
+        start = have & ~np.r_[self.prev, have[:-1]]
+        ids = self.runs + np.cumsum(start) - 1          # the run before when continued
+        self.runs += int(start.sum())
+        self.prev = bool(have[-1]) if have.size else self.prev
+        return have & self.taken[np.clip(ids, 0, max(self.taken.size - 1, 0))]
+
+
+class _Offset:
+    """A sequence of detections from index `a` on (``[f]`` is ``dets[a + f]``)."""
+
+    def __init__(self, dets, a: int) -> None:
+        self.dets, self.a = dets, a
+
+    def __getitem__(self, f) -> np.ndarray:
+        return self.dets[self.a + int(f)]
+
+
+def recover_reference_points_rows(out: ViewRows, dets: Sequence[np.ndarray],
+                                  reference3d: np.ndarray, *, rows: int = ROWS) -> None:
+    """:func:`~analysis.capture.identify.recover_reference_points` on `out`, `rows` frames
+    at a time (each frame's fit is its own)."""
+    for a in range(0, out.n, rows):
+        uv, flags = out.read(a, a + rows)
+        before = flags.copy()
+        recover_reference_points(uv, flags, _Offset(dets, a), reference3d, copy=False)
+        if (flags != before).any():
+            out.write(a, uv, flags)
+
+
+def fill_gaps_rows(out: ViewRows, max_gap: int, *, neighbours: int = FILL_NEIGHBOURS,
+                   block: int = FILL_BLOCK, rows: int = ROWS) -> None:
+    """:func:`~analysis.capture.tracking.fill_gaps` on `out`, a marker's column read
+    `rows` frames at a time.
+
+    ``fill_gaps`` fits one spline to each block of `block` observations' short gaps, over
+    their observations and `neighbours` more on either side: the observations are kept as
+    the column is read until the block's last knot has been read, then let go.
+    """
+    if max_gap <= 0:
+        return
+    n = out.n
+    for j in range(out.m):
+        total = 0
+        for a in range(0, n, rows):
+            total += int(np.isfinite(out.read(a, a + rows, j)[0][:, 0]).sum())
+        if total < 2 or total == n:
+            continue
+        _fill_column(out, j, n, total, max_gap, neighbours, block, rows)
+
+
+def _fill_column(out: ViewRows, j: int, n: int, total: int, max_gap: int, neighbours: int,
+                 block: int, rows: int) -> None:
+    """``fill_gaps`` of column `j` (`total` observations), streamed."""
+    obs_rows = np.zeros(0, np.int64)            # observations first..first + len - 1
+    obs_uv = np.zeros((0, 2), np.float32)
+    first = 0                                   # index of obs_rows[0] among all
+    part = 0                                    # the next block of gaps to fill
+    for a in range(0, n + rows, rows):
+        if a < n:
+            uv, _ = out.read(a, a + rows, j)
+            f = np.flatnonzero(np.isfinite(uv[:, 0]))
+            obs_rows = np.concatenate([obs_rows, f + a])
+            obs_uv = np.concatenate([obs_uv, uv[f]])
+        got = first + obs_rows.size             # observations read so far
+        # block `part` (gaps after observations part*block..(part+1)*block - 1) needs
+        # observations up to (part+1)*block + neighbours (its last knot)
+        while part * block < total - 1 and (got == total
+                                            or got > (part + 1) * block + neighbours + 1):
+            _fill_part(out, j, obs_rows, obs_uv, first, part, total, max_gap, neighbours, block)
+            part += 1
+            keep = max(0, part * block - neighbours - first)
+            obs_rows, obs_uv = obs_rows[keep:], obs_uv[keep:]
+            first += keep
+        if got == total and part * block >= total - 1:
+            break
+
+
+def _fill_part(out: ViewRows, j: int, obs_rows: np.ndarray, obs_uv: np.ndarray, first: int,
+               part: int, total: int, max_gap: int, neighbours: int, block: int) -> None:
+    """Fill the short gaps after observations ``part*block..(part+1)*block - 1`` of column
+    `j` as ``fill_gaps`` does (observations from index `first` held)."""
+    lo_i, hi_i = part * block, min(total - 1, (part + 1) * block)
+    idx = np.arange(lo_i, hi_i)                 # gaps after these observations
+    gaps = obs_rows[idx + 1 - first] - obs_rows[idx - first] - 1
+    short = idx[(gaps > 0) & (gaps <= max_gap)]
+    if not short.size:
+        return
+    lo = max(0, int(short[0]) - neighbours)
+    hi = min(total, int(short[-1]) + 2 + neighbours)
+    knots = obs_rows[lo - first:hi - first]
+    values = obs_uv[lo - first:hi - first]
+    size = obs_rows[short + 1 - first] - obs_rows[short - first] - 1
+    fill = np.repeat(obs_rows[short - first] + 1 - np.cumsum(size) + size, size) \
+        + np.arange(size.sum())
+    if total < 3:
+        filled = np.column_stack([np.interp(fill, knots, values[:, c]) for c in range(2)])
+    else:
+        filled = CubicSpline(knots, values, axis=0)(fill)
+    r0, r1 = int(fill[0]), int(fill[-1]) + 1
+    uv, flags = out.read(r0, r1, j)
+    uv[fill - r0] = filled
+    flags[fill - r0] = (flags[fill - r0] & ~np.uint8(MISSING)) | FILLED
+    out.write(r0, uv, flags, j)
+
+
+def link_and_fill_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
+                       settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
+                       anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
+                       reference3d: np.ndarray | None = None, rows: int = ROWS) -> None:
+    """:func:`~analysis.capture.tracking.link_and_fill` (float32) into the view's rows
+    `out` of a track file, `rows` frames at a time: the same positions and flags."""
+    s = _as_settings(settings)
+    link_rows(dets, first_positions, s, out, start=start, anchors=anchors, rows=rows)
+    if reference3d is not None:
+        unlink_off_the_helmet_rows(out, reference3d, rows=rows)
+        recover_reference_points_rows(out, dets, reference3d, rows=rows)
+    fill_gaps_rows(out, s.max_fill_gap, rows=rows)

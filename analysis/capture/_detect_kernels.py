@@ -396,24 +396,34 @@ def blob_measures(lab, xs, ys, g, n, h, w):   # pragma: no cover (compiled)
 
 
 @njit(**_OPTIONS)
-def _merge_into(x0s, x1s, k, w, out_x0, out_x1, at):   # pragma: no cover (compiled)
-    """The union of the `k` intervals ``[x0s[i], x1s[i]]`` (clipped to ``0..w-1``) as sorted,
-    disjoint, non-touching runs written from `at` on; returns the new end."""
-    for i in range(1, k):                  # insertion sort by start (a few intervals a row)
-        a, b = x0s[i], x1s[i]
-        j = i - 1
-        while j >= 0 and x0s[j] > a:
-            x0s[j + 1] = x0s[j]
-            x1s[j + 1] = x1s[j]
-            j -= 1
-        x0s[j + 1] = a
-        x1s[j + 1] = b
+def _dilate_row(y, h, w, dilate, bstart, bx0, bx1, heads, out_x0, out_x1, at):
+    # pragma: no cover (compiled)
+    """Row `y` of the dilation: the union of the runs of rows ``y - r..y + r`` (each row's
+    already sorted), each widened by its element row's half-width and clipped to
+    ``0..w-1``, as sorted, disjoint, non-touching runs written from `at` on; returns the
+    new end. The rows' lists are merged by their smallest start."""
+    rd = (dilate.size - 1) // 2
+    for i in range(2 * rd + 1):
+        yy = y + i - rd
+        heads[i] = bstart[yy] if 0 <= yy < h else 0
     start = at
-    for i in range(k):
-        a = max(x0s[i], 0)
-        b = min(x1s[i], w - 1)
-        if a > b:
-            continue
+    while True:
+        best = -1
+        bx = 0
+        for i in range(2 * rd + 1):
+            yy = y + i - rd
+            if yy < 0 or yy >= h or heads[i] >= bstart[yy + 1]:
+                continue
+            x = bx0[heads[i]] - dilate[i]
+            if best < 0 or x < bx:
+                best = i
+                bx = x
+        if best < 0:
+            return at
+        r = heads[best]
+        heads[best] += 1
+        a = max(bx, 0)
+        b = min(bx1[r] + dilate[best], w - 1)
         if at > start and a <= out_x1[at - 1] + 1:
             if b > out_x1[at - 1]:
                 out_x1[at - 1] = b
@@ -421,7 +431,13 @@ def _merge_into(x0s, x1s, k, w, out_x0, out_x1, at):   # pragma: no cover (compi
             out_x0[at] = a
             out_x1[at] = b
             at += 1
-    return at
+
+
+@njit(**_OPTIONS)
+def _grown(a, size):   # pragma: no cover (compiled)
+    out = np.empty(size, a.dtype)
+    out[:a.size] = a
+    return out
 
 
 @njit(**_OPTIONS)
@@ -457,27 +473,29 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
     total = px.shape[0]
     rd = (dilate.size - 1) // 2
     re = (erode.size - 1) // 2
-    # the input's runs, by row
-    bx0 = np.empty(total, np.int64)
-    bx1 = np.empty(total, np.int64)
+    most = 1                       # the most pixels of one image
+    for k in range(m):
+        most = max(most, bounds[k + 1] - bounds[k])
+    # an image's runs, by row
+    bx0 = np.empty(most, np.int64)
+    bx1 = np.empty(most, np.int64)
     bstart = np.zeros(h + 1, np.int64)
-    # the dilated runs, by row (each source run adds at most one interval to 2 rd + 1 rows)
-    cap = total * (2 * rd + 1) + 1
+    # its dilated runs, by row (each source run adds at most one to 2 rd + 1 rows)
+    cap = most * (2 * rd + 1) + 1
     dx0 = np.empty(cap, np.int64)
     dx1 = np.empty(cap, np.int64)
     dstart = np.zeros(h + 1, np.int64)
-    tx0 = np.empty(cap, np.int64)
-    tx1 = np.empty(cap, np.int64)
-    # the result's runs (an intersection of runs has at most as many as its inputs together)
-    ecap = cap * (2 * re + 1) + 1
-    ey = np.empty(ecap, np.int64)
-    ex0 = np.empty(ecap, np.int64)
-    ex1 = np.empty(ecap, np.int64)
-    eimg = np.empty(m + 1, np.int64)
+    heads = np.empty(2 * rd + 1, np.int64)
+    # a row's intersections (of runs: at most as many as its inputs together)
     ax0 = np.empty(cap, np.int64)
     ax1 = np.empty(cap, np.int64)
     cx0 = np.empty(cap, np.int64)
     cx1 = np.empty(cap, np.int64)
+    # the result's runs, grown as needed
+    ey = np.empty(total + 16, np.int64)
+    ex0 = np.empty(total + 16, np.int64)
+    ex1 = np.empty(total + 16, np.int64)
+    eimg = np.empty(m + 1, np.int64)
     ne = 0
     for k in range(m):
         eimg[k] = ne
@@ -501,18 +519,8 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
         nd = 0
         for y in range(h):
             dstart[y] = nd
-            kk = 0
-            for dy in range(-rd, rd + 1):
-                yy = y + dy
-                if yy < 0 or yy >= h:
-                    continue
-                hw = dilate[dy + rd]
-                for r in range(bstart[yy], bstart[yy + 1]):
-                    tx0[kk] = bx0[r] - hw
-                    tx1[kk] = bx1[r] + hw
-                    kk += 1
-            if kk:
-                nd = _merge_into(tx0, tx1, kk, w, dx0, dx1, nd)
+            if bstart[min(y + rd + 1, h)] > bstart[max(y - rd, 0)]:
+                nd = _dilate_row(y, h, w, dilate, bstart, bx0, bx1, heads, dx0, dx1, nd)
         dstart[h] = nd
         # the erosion: a row's runs, eroded along the row by each element row's
         # half-width, intersected over the element's rows (rows outside the image, and
@@ -555,6 +563,11 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
                 for i in range(nc):
                     ax0[i] = cx0[i]
                     ax1[i] = cx1[i]
+            if ne + na > ey.size:
+                grown = max(2 * ey.size, ne + na)
+                ey = _grown(ey, grown)
+                ex0 = _grown(ex0, grown)
+                ex1 = _grown(ex1, grown)
             for i in range(na):
                 ey[ne] = y
                 ex0[ne] = ax0[i]

@@ -246,21 +246,25 @@ def keep_partial(store, view: str, dets: DotSpool, first: np.ndarray, settings, 
     already has complete tracks from an earlier run, which are kept. Returns whether
     tracks were stored.
     """
-    from analysis.capture.tracking import link_and_fill
+    from analysis.capture.track_file import TrackFile
+    from analysis.capture.track_passes import ViewRows, link_and_fill_rows
 
     dets.save()
     if not 0 <= start < len(dets):
         return False
-    old = store.get_tracks(view, corrected=False)
-    if old is not None and not old[2].get("partial"):
+    old = store.track_meta(view)
+    if old is not None and not old.get("partial"):
         return False
-    del old
-    part_uv, part_flags = link_and_fill(dets, first, settings, start=start, anchors=anchors,
-                                        reference3d=reference3d, dtype=TRACK_DTYPE)
-    dets.release()
-    uv, flags = by_session_frame(part_uv, part_flags, lo, n_total)
-    del part_uv, part_flags
-    store.put_tracks(view, uv, flags, meta={**meta, "partial": True, "frames_done": len(dets)})
+    # linked into a temporary file by session frame and stored a chunk at a time, as a
+    # complete run's tracks (link_and_fill's, NaN and missing where the camera recorded
+    # nothing)
+    m = np.asarray(first).reshape(-1, 2).shape[0]
+    with TrackFile(n_total, m) as table:
+        link_and_fill_rows(dets, first, settings, ViewRows(table, lo, len(dets)), start=start,
+                           anchors=anchors, reference3d=reference3d)
+        dets.release()
+        store.put_track_rows(view, n_total, lambda a, b: (table.uv[a:b], table.flags[a:b]),
+                             meta={**meta, "partial": True, "frames_done": len(dets)})
     store.log("track", f"view {view}: interrupted after {len(dets)} frames; kept their "
                        f"tracks and detections (the next run resumes from there)")
     return True

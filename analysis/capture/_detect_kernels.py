@@ -441,7 +441,7 @@ def _grown(a, size):   # pragma: no cover (compiled)
 
 
 @njit(**_OPTIONS)
-def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled)
+def closed_runs(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled)
     """The labelled foreground pixels of binary images after a dilation and then an erosion
     by symmetric structuring elements, from the images' foreground pixels alone: what
     ``cv2.dilate`` then ``cv2.erode`` (their default borders: nothing outside the image for
@@ -462,10 +462,14 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
 
     Returns
     -------
-    lab, xs, ys, image : (M,) int64 ndarrays
-        Blob label, column, row and image of every foreground pixel of the result, in
-        raster order image by image; blobs 8-connected, numbered in the raster order of
-        their first pixel.
+    ry, rx0, rx1 : (R,) int64 ndarrays
+        Row, first and last column of every run of the result, in raster order image by
+        image.
+    first : (m + 1,) int64 ndarray
+        Image k's runs are ``first[k]:first[k + 1]``.
+    label : (R,) int64 ndarray
+        The blob of each run: 8-connected, numbered in the raster order of their first
+        pixel.
     n : int
         Number of blobs.
     """
@@ -590,7 +594,6 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
             _join(parent, ex0, ex1, r, above_a, above_b)
     label = np.empty(ne, np.int64)
     n = 0
-    npx = 0
     for i in range(ne):
         root = _root(parent, i)
         if root == i:
@@ -598,6 +601,27 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
             n += 1
         else:
             label[i] = label[root]
+    return ey[:ne], ex0[:ne], ex1[:ne], eimg, label, n
+
+
+@njit(**_OPTIONS)
+def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled)
+    """The labelled foreground pixels of binary images after a dilation and then an erosion
+    (:func:`closed_runs`, same arguments): what ``cv2.dilate``, ``cv2.erode``,
+    ``cv2.findNonZero`` and :func:`label_runs` give.
+
+    Returns
+    -------
+    lab, xs, ys, image : (M,) int64 ndarrays
+        Blob label, column, row and image of every foreground pixel of the result, in
+        raster order image by image.
+    n : int
+        Number of blobs.
+    """
+    ey, ex0, ex1, eimg, label, n = closed_runs(px, bounds, h, w, dilate, erode)
+    m = eimg.size - 1
+    npx = 0
+    for i in range(ey.size):
         npx += ex1[i] - ex0[i] + 1
     lab = np.empty(npx, np.int64)
     xs = np.empty(npx, np.int64)
@@ -613,3 +637,72 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
                 image[p] = k
                 p += 1
     return lab, xs, ys, image, n
+
+
+@njit(**_OPTIONS)
+def run_measures(ry, rx0, rx1, first, label, n, flats, strides, h, w):
+    # pragma: no cover (compiled)
+    """:func:`blob_measures` of the blobs :func:`closed_runs` gives, from their runs, with
+    the grey levels read from the images (`flats`, uint8, with their row `strides`, as
+    :func:`refine_pass` takes them): the same sums in the same order (each blob's pixels
+    in raster order), so the same values, without listing the pixels.
+
+    Returns
+    -------
+    area, mx, my, ecc, fill, circ, mean, peak : (n,) float64 ndarrays
+    border : (n,) bool ndarray
+    image : (n,) int64 ndarray
+        The image of each blob.
+    """
+    area = np.zeros(n)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    sg = np.zeros(n)
+    peak = np.zeros(n)
+    border = np.zeros(n, np.bool_)
+    image = np.zeros(n, np.int64)
+    for k in range(first.size - 1):
+        img = flats[k]
+        step = strides[k]
+        for r in range(first[k], first[k + 1]):
+            b = label[r]
+            y = ry[r]
+            image[b] = k
+            for x in range(rx0[r], rx1[r] + 1):
+                g = np.float64(img[y * step + x])
+                area[b] += 1.0
+                sx[b] += x
+                sy[b] += y
+                sg[b] += g
+                if g > peak[b]:
+                    peak[b] = g
+                if x == 0 or y == 0 or x == w - 1 or y == h - 1:
+                    border[b] = True
+    mx = sx / area
+    my = sy / area
+    sxx = np.zeros(n)
+    syy = np.zeros(n)
+    sxy = np.zeros(n)
+    inside = np.zeros(n)
+    reach = area / np.pi
+    for r in range(ry.size):
+        b = label[r]
+        dy = ry[r] - my[b]
+        for x in range(rx0[r], rx1[r] + 1):
+            dx = x - mx[b]
+            sxx[b] += dx * dx
+            syy[b] += dy * dy
+            sxy[b] += dx * dy
+            if dx * dx + dy * dy <= reach[b]:
+                inside[b] += 1.0
+    # the +1/12 is a pixel's own second moment: a one-pixel blob is a unit square
+    cxx = sxx / area + 1 / 12
+    cyy = syy / area + 1 / 12
+    cxy = sxy / area
+    half_tr = (cxx + cyy) / 2
+    root = np.sqrt(((cxx - cyy) / 2) ** 2 + cxy ** 2)
+    l1 = half_tr + root
+    l2 = np.maximum(half_tr - root, 1e-12)
+    ecc = np.sqrt(1 - l2 / l1)
+    fill = area / (4 * np.pi * np.sqrt(l1 * l2))
+    return area, mx, my, ecc, fill, inside / area, sg / area, peak, border, image

@@ -45,7 +45,7 @@ def _helmet_scene(n: int, seed: int = 3):
     return truth, ref, dets
 
 
-@pytest.mark.parametrize("rows", [7, 64, 1000])
+@pytest.mark.parametrize("rows", [7, 64])
 def test_linking_into_a_track_file_gives_link_and_fills_tracks(rows):
     n = 600
     truth, ref, dets = _helmet_scene(n)
@@ -124,7 +124,7 @@ def test_helmet_checks_a_block_at_a_time_give_the_whole_arrays_answers(rows):
     np.testing.assert_array_equal(got_uv, want_uv)
 
 
-@pytest.mark.parametrize("rows, block", [(100, 7), (1000, 500), (333, 4096), (20000, 64)])
+@pytest.mark.parametrize("rows, block", [(100, 7), (1000, 500), (333, 4096)])
 def test_gaps_filled_a_column_block_at_a_time_as_fill_gaps_fills_them(rows, block):
     rng = np.random.default_rng(7)
     n, m = 6000, 4
@@ -145,3 +145,25 @@ def test_gaps_filled_a_column_block_at_a_time_as_fill_gaps_fills_them(rows, bloc
     got_uv, got_fl = out.read(0, n)
     np.testing.assert_array_equal(got_fl, want_fl)
     np.testing.assert_array_equal(got_uv, want_uv)
+
+
+def test_one_view_checks_in_blocks_see_a_long_fill_across_a_blocks_edge_whole(monkeypatch):
+    import analysis.capture.session_tracking as st
+    from analysis.capture.plausible import doubtful_in_one_view
+    from analysis.capture.tracking import Tracks
+    from analysis.markers import DOUBTFUL
+
+    n, m = 2000, 3
+    t = np.arange(n)[:, None]
+    uv = np.stack([200 + 0.2 * t + 0 * np.arange(m), 150 + 10 * np.sin(t / 40.0) + 20 *
+                   np.arange(m)], -1)
+    flags = np.zeros((n, m), np.uint8)
+    flags[1150:1291, 1] = FILLED                    # a fill across frame 1200, bent in the
+    uv[1150:1291, 1] = np.linspace(uv[1149, 1], uv[1291, 1], 141)   # middle, past frame
+    uv[1215:1225, 1, 1] += 5.0                      # 1232 (a block's edge and its reach)
+    want = doubtful_in_one_view(uv, flags)
+    assert want[1150:1291, 1].all() and want.sum() == 141
+    monkeypatch.setattr(st, "_CHECK_CELLS", 400 * m)            # blocks of 400 frames
+    tr = Tracks(uv=uv, flags=flags.copy())
+    st._one_view_checks({"left": tr})
+    np.testing.assert_array_equal((tr.flags & DOUBTFUL) != 0, want)

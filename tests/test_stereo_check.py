@@ -500,3 +500,37 @@ def test_a_fill_between_dots_unlike_the_marker_is_doubtful_too():
     assert doubt[glint].all()
     assert doubt[45:47].all()                                      # the fill between them
     assert not doubt[:38].any() and not doubt[54:].any()
+
+
+def test_a_return_from_a_gap_the_other_view_only_loosely_confirms_is_doubtful_with_its_run():
+    # scene 454: the right P2, hidden for 23 frames, came back on a dot 11 px off along the
+    # epipolar line, 0.6-0.9 px from the left P2 (its consistent positions 0.06), for four
+    # frames (one filled) and was lost again. Here: back in frames 36-39 on a dot 4.5 px off
+    # (2.5 mm nearer the left camera on its ray, 1.4 px off the line), 38 filled; the lower
+    # lip back from a gap in the same frames on its own dot is not doubtful
+    rig, group = _rig()
+    _, world, helmet = _scene(90)
+    uv, flags = _views(rig, world)
+    p2, p3 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("P3")
+    left, right = group.cameras
+    ray = world[:, p2] - left.center
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    wrong = right.project(world[:, p2] - 2.5 * ray)
+    line = wrong - uv["right"][:, p2]
+    assert (np.linalg.norm(line[36:40], axis=1) > 4.0).all()
+    wrong += 1.4 * np.stack([-line[:, 1], line[:, 0]], axis=1) / \
+        np.linalg.norm(line, axis=1, keepdims=True)
+    for j in (p2, p3):
+        uv["right"][20:36, j] = np.nan
+        flags["right"][20:36, j] = MISSING
+    uv["right"][36:40, p2] = wrong[36:40]
+    uv["right"][38, p2] = 0.5 * (wrong[37] + wrong[39])
+    flags["right"][38, p2] = FILLED
+    uv["right"][40:46, p2] = np.nan
+    flags["right"][40:46, p2] = MISSING
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert (check.residual_px[[36, 37, 39], p2] > 0.5).all()
+    doubt = (check.flags["right"] & DOUBTFUL) != 0
+    assert np.flatnonzero(doubt[:, p2]).tolist() == [36, 37, 38, 39]
+    assert not doubt[:, p3].any() and not (check.flags["left"] & DOUBTFUL).any()
+    assert check.reasons["loose_return"] == 1

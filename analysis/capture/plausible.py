@@ -256,6 +256,22 @@ def frames_to_nearest(observed: np.ndarray) -> np.ndarray:
     return np.minimum(before, after)
 
 
+def returns_from_gaps(observed: np.ndarray, *, min_gap: int = BRIEF_GAP) -> np.ndarray:
+    """``(n_frames, n_markers)``: the observations right after at least `min_gap` frames not
+    observed (not at the start of the recording): where a track came back from a gap.
+
+    Examples
+    --------
+    >>> seen = np.array([0, 1, 1, 0, 0, 0, 1, 1, 0, 1], bool)[:, None]
+    >>> np.flatnonzero(returns_from_gaps(seen)[:, 0]).tolist()
+    [6]
+    """
+    observed = np.asarray(observed, bool)
+    before = _gap_before(observed)
+    frames = np.arange(observed.shape[0])[:, None]
+    return observed & (before >= min_gap) & (before < frames)
+
+
 def uncertain_returns(observed: np.ndarray, uncertain: np.ndarray) -> np.ndarray:
     """Ambiguous matches (flag ``uncertain``: another dot almost as near) of a marker coming
     back from a gap: with no path to choose between the dots, more than half of them took

@@ -61,7 +61,7 @@ from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.plausible import (OTHER_VIEW_BEND_PX, bent_fills, brief_sightings,
                                         excursions, fills_from_doubtful, jaw_span_outliers,
-                                        running_nanmedian,
+                                        returns_from_gaps, running_nanmedian,
                                         sparse_sightings, uncertain_returns)
 from analysis.capture.stereo_identities import (RIGID_FACTOR, helmet_face_owners,
                                                 reidentify_face, rename_columns)
@@ -208,7 +208,10 @@ class StereoCheck:
         that named them as another face marker, renamed; ``given_back``: doubtful positions
         on a dot a re-find gave to the marker whose dot it is, now missing; ``swapped``:
         positions of one view that are another marker's in the other view; ``appearance``:
-        a dot unlike the marker's own, see :mod:`analysis.capture.appearance`).
+        a dot unlike the marker's own, see :mod:`analysis.capture.appearance`;
+        ``loose_run``: positions the other view only loosely confirms (over
+        ``confirm_residual`` times the typical residual) next to a doubtful one in the same
+        run of the track; ``loose_return``: such a position right after a gap of the track).
     """
 
     uv: dict
@@ -742,7 +745,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                              "lips_crossed", "excursion", "brief", "bent_fill",
                              "next_to_doubtful", "unconfirmed", "filled_from_other_view",
                              "swapped", "renamed", "helmet_face_dot", "mirror",
-                             "loose_run", "jaw_span"), 0)
+                             "loose_run", "loose_return", "jaw_span"), 0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
     vacated = np.zeros((len(views), n, m), bool)       # positions moved to another marker
     # a view that names face dots otherwise than the other for a run of frames (a dot it
@@ -1141,10 +1144,18 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             limit = max(s.confirm_residual * float(np.median(typical_res)),
                         0.1 * s.max_residual_px)
             loose = np.isfinite(res) & (res > limit)
-            along = np.stack([_along_doubt(bad[k] & observed[k], filled[k],
+            # ... and a return from a gap that the other view only loosely confirms, with
+            # its run: nothing held the track to its dot across the gap (scene 454's right
+            # P2 back after 23 frames on a dot 11 px off along the epipolar line, 0.6-0.9 px
+            # from the left P2 where its consistent positions are 0.06)
+            back = np.stack([returns_from_gaps(observed[k]) & loose
+                             for k in range(len(views))])
+            along = np.stack([_along_doubt((bad[k] | back[k]) & observed[k], filled[k],
                                            observed[k] & loose) for k in range(len(views))])
             reasons["loose_run"] = _count((along & ~bad).any(axis=0), lo_c, hi_c)
             bad |= along
+            reasons["loose_return"] = _count((back & ~bad).any(axis=0), lo_c, hi_c)
+            bad |= back
     nxt = np.stack([fills_from_doubtful(filled[k], (bad[k] & observed[k]) | vacated[k])
                     for k in range(len(views))])
     reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)

@@ -115,6 +115,9 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
             k = 0
             top = -np.inf
             any_inner = False
+            if harmonics > 0:
+                normal[:] = 0.0
+                rhs[:] = 0.0
             for y in range(a0, a1):
                 if rows[0, y] < 0 or rows[0, y] >= h:
                     continue
@@ -134,6 +137,15 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
                         else:
                             ringv[k] = v
                         k += 1
+                        if harmonics > 0:      # the ring fit's sums, in the same pass
+                            _harmonics(ddx[x], ddy[y], d2, harmonics, basis, tiny)
+                            normal[0, 0] += 1.0
+                            rhs[0] += np.float64(one * v)
+                            for s in range(2 * harmonics):
+                                normal[0, s + 1] += np.float64(one * basis[s])
+                                rhs[s + 1] += np.float64(basis[s] * v)
+                                for t in range(s, 2 * harmonics):
+                                    normal[s + 1, t + 1] += np.float64(basis[s] * basis[t])
             if levels:
                 b = _median_counts(counts, k)
                 counts[:] = 0
@@ -147,27 +159,6 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
                 f = b + lev * max(pk - b, np.float32(0.0))
             floor[i] = f
             if harmonics > 0:
-                normal[:] = 0.0
-                rhs[:] = 0.0
-                for y in range(a0, a1):
-                    if rows[0, y] < 0 or rows[0, y] >= h:
-                        continue
-                    x0, x1 = _span(ddy[y], ro, z, a0, a1)
-                    for x in range(x0, x1):
-                        if cols[0, x] < 0 or cols[0, x] >= w:
-                            continue
-                        d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
-                        if d2 <= rr or d2 > ro:
-                            continue
-                        _harmonics(ddx[x], ddy[y], d2, harmonics, basis, tiny)
-                        v = np.float32(img[rows[0, y] * step + cols[0, x]])
-                        normal[0, 0] += 1.0
-                        rhs[0] += np.float64(one * v)
-                        for s in range(2 * harmonics):
-                            normal[0, s + 1] += np.float64(one * basis[s])
-                            rhs[s + 1] += np.float64(basis[s] * v)
-                            for t in range(s, 2 * harmonics):
-                                normal[s + 1, t + 1] += np.float64(basis[s] * basis[t])
                 for s in range(m):
                     for t in range(s):
                         normal[s, t] = normal[t, s]
@@ -394,7 +385,6 @@ def blob_measures(lab, xs, ys, g, n, h, w):   # pragma: no cover (compiled)
     return area, mx, my, ecc, fill, inside / area, sg / area, peak, border
 
 
-
 @njit(**_OPTIONS)
 def _dilate_row(y, h, w, dilate, bstart, bx0, bx1, heads, out_x0, out_x1, at):
     # pragma: no cover (compiled)
@@ -442,8 +432,8 @@ def _grown(a, size):   # pragma: no cover (compiled)
 
 @njit(**_OPTIONS)
 def closed_runs(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled)
-    """The labelled foreground pixels of binary images after a dilation and then an erosion
-    by symmetric structuring elements, from the images' foreground pixels alone: what
+    """The labelled runs of foreground pixels of binary images after a dilation and then an
+    erosion by symmetric structuring elements, from the images' foreground pixels alone: what
     ``cv2.dilate`` then ``cv2.erode`` (their default borders: nothing outside the image for
     the dilation, everything for the erosion), ``cv2.findNonZero`` and :func:`label_runs`
     give, computed on runs (horizontal stretches of a row) instead of whole images.

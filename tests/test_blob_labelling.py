@@ -79,10 +79,9 @@ def test_blob_areas_and_centres_are_opencv_stats(seed):
 
 
 def test_morphology_on_runs_is_opencv_closing_then_measure_blobs():
-    # detect_batch closes each frame's mask on its rows' runs of pixels and measures the
-    # blobs from the runs (_closed_blobs): the same blobs, pixels and measures as
-    # cv2.dilate, cv2.erode and measure_blobs, at the image border too (a full image, an
-    # empty one inside a batch, radii 0..3)
+    # detect_batch closes each frame's mask on its rows' runs of pixels (_closed_blobs):
+    # the same blobs, pixels and measures as cv2.dilate, cv2.erode and measure_blobs,
+    # at the image border too (a full image, an empty one inside a batch, radii 0..3)
     import cv2
 
     from analysis.capture.detect import _closed_blobs, clean
@@ -97,14 +96,10 @@ def test_morphology_on_runs_is_opencv_closing_then_measure_blobs():
         grays = [rng.integers(0, 256, (h, w)).astype(np.uint8) for _ in masks]
         dilate, erode = (int(x) for x in rng.integers(0, 4, 2))
         want = measure_blobs([clean(m, dilate=dilate, erode=erode)[1] for m in masks], grays)
-        points = [cv2.findNonZero(m) for m in masks]
-        got = _closed_blobs(points, grays, (h, w), dilate=dilate, erode=erode)
-        # measured from the runs, without listing the pixels (detect_batch's way)
-        runs = _closed_blobs(points, grays, (h, w), dilate=dilate, erode=erode, pixels=False)
+        got = _closed_blobs([cv2.findNonZero(m) for m in masks], grays, (h, w),
+                            dilate=dilate, erode=erode)
         for name in ("labels", "cols", "rows", "image", "area", "centre", "mean", "peak",
                      "eccentricity", "fill", "circularity", "border"):
-            a = getattr(want, name)
-            for b in (getattr(got, name),) + (() if name in ("labels", "cols", "rows")
-                                              else (getattr(runs, name),)):
-                assert a.dtype == b.dtype and a.shape == b.shape, (trial, name)
-                np.testing.assert_array_equal(b, a, err_msg=f"{name}, case {trial}")
+            a, b = getattr(want, name), getattr(got, name)
+            assert a.dtype == b.dtype and a.shape == b.shape, (trial, name)
+            np.testing.assert_array_equal(b, a, err_msg=f"{name}, case {trial}")

@@ -652,8 +652,7 @@ class Blobs:
     image : (n,) int ndarray
         Index of the mask the blob is in.
     labels, cols, rows : (N,) int ndarrays
-        Blob, column and row of every foreground pixel (empty when measured from runs
-        without them: :func:`_closed_blobs`).
+        Blob, column and row of every foreground pixel.
     """
 
     area: np.ndarray
@@ -705,42 +704,25 @@ def _element_rows(radius: int) -> np.ndarray:
 
 
 def _closed_blobs(points: Sequence[np.ndarray | None], grays: Sequence[np.ndarray],
-                  shape: tuple[int, int], *, dilate: int, erode: int,
-                  pixels: bool = True) -> Blobs:
+                  shape: tuple[int, int], *, dilate: int, erode: int) -> Blobs:
     """:func:`measure_blobs` of the masks :func:`clean` makes of binary images, from the
     binary images' foreground pixels alone (`points`: ``cv2.findNonZero`` of each).
 
-    The same blobs and measures as ``measure_blobs([clean(b)[1] ...], grays)``: the
-    dilation and the erosion by discs are taken on each row's runs of pixels
-    (:func:`analysis.capture._detect_kernels.closed_runs`), not on whole images (the
-    masks of dots are a small part of a frame). Without `pixels` the blobs are measured
-    from their runs (:func:`~analysis.capture._detect_kernels.run_measures`, grey levels
-    of uint8 `grays` only) and ``labels``, ``cols`` and ``rows`` are left empty.
+    The same blobs, pixels and measures as ``measure_blobs([clean(b)[1] ...], grays)``:
+    the dilation and the erosion by discs are taken on each row's runs of pixels
+    (:func:`analysis.capture._detect_kernels.closed_pixels`), not on whole images; the
+    masks of dots are a small part of a frame.
     """
-    from numba.typed import List as TypedList
-
-    from analysis.capture._detect_kernels import closed_pixels, closed_runs, run_measures
+    from analysis.capture._detect_kernels import closed_pixels
 
     pts = [p.reshape(-1, 2) if p is not None else np.zeros((0, 2), np.int32) for p in points]
     bounds = np.zeros(len(pts) + 1, np.int64)
     np.cumsum([p.shape[0] for p in pts], out=bounds[1:])
     px = np.concatenate(pts) if pts else np.zeros((0, 2), np.int32)
     h, w = shape
-    args = (px, bounds, h, w, _element_rows(dilate), _element_rows(erode))
-    if pixels or not all(g.dtype == np.uint8 for g in grays):
-        lab, xs, ys, image, n = closed_pixels(*args)
-        return _blobs(lab, xs, ys, image, int(n), grays, h, w)
-    ry, rx0, rx1, first, label, n = closed_runs(*args)
-    e = np.zeros(0, np.int64)
-    if n == 0:
-        z = np.zeros(0)
-        return Blobs(z, np.zeros((0, 2)), z, z, z, z, z, np.zeros(0, bool), e, e, e, e)
-    flats = [_flat(g) for g in grays]
-    area, mx, my, ecc, fill, circ, mean, peak, border, image_of = run_measures(
-        ry, rx0, rx1, first, label, n, TypedList([f for f, _ in flats]),
-        np.array([step for _, step in flats], np.int64), h, w)
-    return Blobs(area, np.column_stack([mx, my]), mean, peak, ecc, fill, circ, border, image_of,
-                 e, e, e)
+    lab, xs, ys, image, n = closed_pixels(px, bounds, h, w, _element_rows(dilate),
+                                          _element_rows(erode))
+    return _blobs(lab, xs, ys, image, int(n), grays, h, w)
 
 
 def _blobs(lab: np.ndarray, xs_i: np.ndarray, ys_i: np.ndarray, image: np.ndarray, n: int,
@@ -1092,7 +1074,7 @@ def _measure(steps: list[dict], s: DetectionSettings, *, pixels: bool = False
     grays = [st["base"] for st in steps]
     if all(st["eroded"] is None for st in steps):
         blobs = _closed_blobs([st["points"] for st in steps], grays, steps[0]["shape"],
-                              dilate=s.dilate, erode=s.erode, pixels=pixels)
+                              dilate=s.dilate, erode=s.erode)
     else:
         blobs = measure_blobs([st["eroded"] for st in steps], grays)
     idx = np.flatnonzero(prune(blobs, min_area=s.min_area, max_area=s.max_area,

@@ -56,6 +56,27 @@ def test_a_marker_back_from_a_gap_does_not_take_a_followed_markers_dot():
     assert np.all(flags[20:, 1] == MISSING)                           # the helmet point stays lost
 
 
+def test_a_marker_back_from_a_gap_does_not_take_a_followed_markers_dot_inside_the_gate():
+    # scene 468's right view at 30 fps: the mouth corner (marker 1), never detected there,
+    # came back on a glint and, two frames later, on the lower lip's dot (marker 0) 9.7 px
+    # from the glint, inside the gate; the lip, opening fast and stopping, was predicted
+    # 12.7 px past its dot, so the corner's was the nearer claim. The lip then stayed lost
+    # and the corner followed the lip's dot. Here 9.6 px and 10.3 px
+    n = 30
+    t = np.arange(n, dtype=float)
+    y = np.r_[np.full(6, 460.0), 450.0, 440.0, 430.0, 420.0, 420.3 + 0.3 * t[:n - 10]]
+    lip = np.column_stack([np.full(n, 417.0), y])
+    corner = np.array([433.0, 394.0])
+    glint = np.array([425.0, 415.0])             # in frame 8 only
+    dets = [lip[k][None] for k in range(n)]
+    dets[8] = np.vstack([lip[8], glint])
+    s = TrackingSettings(gate=13.3, gate_growth=3.3, max_gate=33.3)   # gates_for_rate, 30 fps
+    uv, flags = link(dets, np.stack([lip[0], corner]), s)
+    assert np.allclose(uv[8, 1], glint)           # the corner took the glint (nothing else)
+    assert np.abs(uv[:, 0] - lip).max() < 1e-9    # the lip keeps its dot throughout
+    assert np.all(flags[9:, 1] == MISSING)        # the corner stays lost
+
+
 def test_a_marker_whose_motion_was_jerky_keeps_a_wide_gate():
     # a marker whose predictions missed by 10 px (a jerky lip) keeps the gate that needs
     # for a while after: a 12 px jump 50 frames after it came to rest is still its own dot

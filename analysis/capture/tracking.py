@@ -64,8 +64,8 @@ class TrackingSettings:
         by a cubic spline and flagged ``filled``; longer gaps stay missing.
     persist_radius : float
         A marker returning from a gap may take a dot that was already present
-        within this distance in the previous frame, unclaimed or another marker's,
-        only inside the base `gate` (such a dot is another marker, tracked or not).
+        within this distance in the previous frame only inside the base `gate` (such a
+        dot is another marker, tracked or not), and never one a marker held there.
     roi_margin : float or None
         Without a region of interest set for the view, detect only inside the
         bounding box of the labelled positions grown by this many pixels
@@ -400,6 +400,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
     vel = np.zeros((m, 2))
     miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
     previous = np.zeros((0, 2))         # the dots of the frame before
+    previous_held = np.zeros(0, dtype=bool)   # ... that a marker held there
     # each marker's own gate: its largest recent prediction error (fading), with a margin,
     # and the whole gate until the marker has been followed for a while
     keep = np.exp(-1.0 / max(settings.gate_memory, 1))
@@ -450,10 +451,17 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             # else, unless it is where the marker was predicted to be (a helmet point
             # coming back must not take a followed lip marker's dot and push that marker
             # onto a glint).
+            # A dot a marker held in the previous frame is that marker's wherever the
+            # returning marker was predicted (scene 468's right P2, never detected there,
+            # back on a glint and then on P3's dot 9.7 px from it, inside the gate, where
+            # P3's prediction overshot its stop by 12.7 px: P3 lost for the recording).
             if previous.shape[0] and np.any(miss[active] > 0):
-                seen = _norm2(d[cand, None, :] - previous[None, :, :]
-                              ).min(axis=1) <= settings.persist_radius
-                block = (miss[active] > 0)[:, None] & seen[None, :] & (dist > settings.gate)
+                near_previous = _norm2(d[cand, None, :] - previous[None, :, :]
+                                       ) <= settings.persist_radius
+                seen = near_previous.any(axis=1)
+                held = near_previous[:, previous_held].any(axis=1)
+                block = (miss[active] > 0)[:, None] & \
+                    ((seen[None, :] & (dist > settings.gate)) | held[None, :])
                 cost[block] = _BIG
             # Leaving a marker unmatched costs the same for every marker, so when two
             # markers compete for one dot the nearer prediction wins.
@@ -465,6 +473,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             real = (cols < cand.size) & (cost[rows, np.minimum(cols, cand.size - 1)] < _BIG)
             r, c = rows[real], cols[real]
             j, k = active[r], cand[c]
+            free[k] = False
             new = d[k]
             tracked = miss[j] == 0
             own[j[tracked]] = np.maximum(own[j[tracked]], dist[r[tracked], c[tracked]])
@@ -486,6 +495,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         miss[(~found & ~fixed) | absent] += 1
         vel[miss > settings.max_coast] = 0.0
         previous = d
+        previous_held = ~free
 
 
 def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: TrackingSettings | None = None,

@@ -116,13 +116,63 @@ def _turned(camera: Camera, yaw_deg: float) -> Camera:
 
 def _iterate(cam: Camera, helmet: np.ndarray, cands: np.ndarray, fixed: np.ndarray,
              gates: Sequence[float], gate_px: float) -> tuple[np.ndarray, Camera]:
-    """Alternate assignment and camera refit over narrowing gates."""
+    """Alternate assignment and camera refit over narrowing gates, then
+    :func:`_pruned_refit`."""
     for gate in gates:
         idx = _assign(cam.project(helmet), cands, gate)
         idx[fixed >= 0] = fixed[fixed >= 0]
         cam = _refit(cam, helmet, cands, idx, gate=gate, allow_dlt=gate <= 3 * gate_px)
     idx = _assign(cam.project(helmet), cands, gate_px)
     idx[fixed >= 0] = fixed[fixed >= 0]
+    return _pruned_refit(cam, helmet, cands, idx, fixed, gate_px)
+
+
+PRUNE_MIN_POINTS = 8
+""":func:`_pruned_refit` keeps at least this many points in a DLT (11 parameters)."""
+
+
+def _pruned_refit(cam: Camera, helmet: np.ndarray, cands: np.ndarray, idx: np.ndarray,
+                  fixed: np.ndarray, gate_px: float, *, rounds: int = 4
+                  ) -> tuple[np.ndarray, Camera]:
+    """An assignment freed of the wrong points a DLT fits through, and reassigned.
+
+    The alternation of :func:`_iterate` ends wherever its gates left it: a DLT fitted
+    through one or two wrong points (a hidden point on a face dot) moves the other
+    projections by a pixel or more, and the right dot of a visible point then falls
+    outside the gate. Which start ends so is chaotic: rig 332's left view (3 px helmet
+    balls) was right from one start in 78, and moving every dot by 1e-6 px sent that one
+    elsewhere too (R13, on the far side of the helmet, on P2's dot; R4 lost). So each
+    result is pruned: while more than :data:`PRUNE_MIN_POINTS` are left, the point its
+    DLT predicts worst from the others (:func:`_loo_errors`; hand-given points are
+    kept) is set aside if that error is over a quarter of `gate_px`; the DLT of the
+    rest reassigns every point within `gate_px`. The new assignment is kept when it
+    ranks higher (:func:`_rank`), and the round repeated (at most `rounds`).
+    """
+    seen = {tuple(idx)}
+    for _ in range(rounds):
+        m = np.flatnonzero(idx >= 0)
+        if m.size < PRUNE_MIN_POINTS:
+            break
+        while m.size > PRUNE_MIN_POINTS:
+            loo = np.where(fixed[m] >= 0, -np.inf, _loo_errors(helmet[m], cands[idx[m]]))
+            worst = int(np.argmax(loo))
+            if not loo[worst] > gate_px / 4:
+                break
+            m = np.delete(m, worst)
+        core = camera_from_projection(dlt(helmet[m], cands[idx[m]]), name=cam.name,
+                                      size=cam.size)
+        new = _assign(core.project(helmet), cands, gate_px)
+        new[fixed >= 0] = fixed[fixed >= 0]
+        if tuple(new) in seen or (new >= 0).sum() < MIN_POINTS:
+            break
+        seen.add(tuple(new))
+        on = new >= 0
+        refit = camera_from_projection(dlt(helmet[on], cands[new[on]]), name=cam.name,
+                                       size=cam.size)
+        if not _rank(refit, helmet, cands, new, gate_px) > _rank(cam, helmet, cands, idx,
+                                                                 gate_px):
+            break
+        idx, cam = new, refit
     return idx, cam
 
 
@@ -379,7 +429,7 @@ def identify_reference_points(candidates: np.ndarray, helmet: np.ndarray, *,
         pts = cands[idx[idx >= 0]]
         rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
         key = _rank(cam, helmet, cands, idx, gate_px)
-        if best is None or key > best[0]:
+        if best is None or ranks_above(key, best[0]):
             best = (key, idx, cam)
     idx, cam = (best[1], best[2]) if best is not None else (fixed, camera)
     if (idx >= 0).sum() < MIN_POINTS:
@@ -426,6 +476,25 @@ def _rank(cam: Camera, helmet: np.ndarray, cands: np.ndarray, idx: np.ndarray,
     rms = float(np.sqrt(np.mean(res ** 2))) if res.size else float("inf")
     return (int((res <= gate_px / 4).sum()), int((m & facing(cam, helmet)).sum()),
             int(m.sum()), -rms)
+
+
+RANK_RMS_PX = 1e-3
+"""Two assignments alike in their counts (:func:`_rank`) rank apart only when their RMS
+differ by more than this (px); else the one found first is kept."""
+
+
+def ranks_above(key: tuple[int, int, int, float], other: tuple[int, int, int, float], *,
+                rms_px: float = RANK_RMS_PX) -> bool:
+    """Whether :func:`_rank` `key` is clearly above `other`: more points by the counts
+    compared in order, or the same counts and an RMS lower by more than `rms_px`.
+
+    The same assignment reached from two starts has RMS that differ in the last digits;
+    the first found is then kept, so that which wins does not hang on rounding (the starts
+    are tried in a fixed order: the rough camera given, then the placements by their
+    support, the grid's order among equals)."""
+    if key[:3] != other[:3]:
+        return key[:3] > other[:3]
+    return key[3] > other[3] + rms_px
 
 
 RIG_AZIMUTHS_DEG = tuple(float(a) for a in np.arange(-80.0, 80.1, 10.0))
@@ -555,7 +624,7 @@ def identify_on_any_rig(candidates: np.ndarray, helmet: np.ndarray, *,
         pts = cands[idx[idx >= 0]]
         rms = float(np.sqrt(np.mean(np.sum((cam.project(helmet[idx >= 0]) - pts) ** 2, axis=1))))
         key = _rank(cam, helmet, cands, idx, gate_px)
-        if best is None or key > best[0]:
+        if best is None or ranks_above(key, best[0]):
             best = (key, idx, cam)
     if best is None or best[0][2] < MIN_POINTS:
         got = 0 if best is None else best[0][2]
@@ -605,7 +674,7 @@ def identify_view(candidates: np.ndarray, helmet: np.ndarray, *, view: str,
         if first is None:
             raise
         return first
-    if first is None or found_rank(other, helmet) > found_rank(first, helmet):
+    if first is None or ranks_above(found_rank(other, helmet), found_rank(first, helmet)):
         return other
     return first
 

@@ -1160,7 +1160,7 @@ def _identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str, size: tup
     `mouth_from`'s dots)."""
     from analysis.capture.calibration import MIN_POINTS
     from analysis.capture.helmet_id import (_rms, found_rank, identify_reference_points,
-                                            identify_view)
+                                            identify_view, ranks_above)
     from analysis.markers import REFERENCE_POINTS
 
     dots = np.asarray(dots, dtype=float).reshape(-1, 2)
@@ -1193,7 +1193,7 @@ def _identify_dots(dots: np.ndarray, helmet: np.ndarray, *, view: str, size: tup
         except WorkbenchError as exc:
             failure = failure or exc
             continue
-        if found is None or found_rank(other, helmet) > found_rank(found, helmet):
+        if found is None or ranks_above(found_rank(other, helmet), found_rank(found, helmet)):
             found = other
     if found is None:
         raise failure

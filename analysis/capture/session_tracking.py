@@ -128,8 +128,10 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
     recording) and its freed memory is handed back (:func:`release_memory`). What is
     still held for the whole recording: lists of short gaps and of a face marker's runs
-    (a few numbers each), and, with automatic identification only, a view's tracks while
-    its helmet identities are checked
+    (a few numbers each); before calibration, the appearance check's columns of at least
+    one face marker a call (its windows are the recording's: about 50 bytes a frame and
+    marker, :data:`_LOOKS_CELLS`); with automatic identification only, a view's tracks
+    while its helmet identities are checked
     (:func:`~analysis.capture.identify.nonrigid_reference_points`).
     """
     from analysis.allocator import limit_arenas

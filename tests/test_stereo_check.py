@@ -534,3 +534,29 @@ def test_a_return_from_a_gap_the_other_view_only_loosely_confirms_is_doubtful_wi
     assert np.flatnonzero(doubt[:, p2]).tolist() == [36, 37, 38, 39]
     assert not doubt[:, p3].any() and not (check.flags["left"] & DOUBTFUL).any()
     assert check.reasons["loose_return"] == 1
+
+
+def test_a_position_nothing_confirms_between_two_doubtful_ones_is_doubtful():
+    # scene 502's right P2, back from a gap on a dot 15 px off for frames 90-95: doubtful as
+    # an uncertain return in 90 and for its residual in 92, but not in 91, where the left
+    # P2 was filled and nothing triangulated it. Here: back on a dot 5 px off in 40
+    # (uncertain), 41 with the left P2 filled, 42 with the left P2 measured, then lost again
+    from analysis.markers import UNCERTAIN
+
+    rig, group = _rig()
+    _, world, helmet = _scene(90)
+    uv, flags = _views(rig, world)
+    p2 = DEFAULT_MARKERS.index("P2")
+    uv["right"][20:40, p2] = np.nan
+    flags["right"][20:40, p2] = MISSING
+    uv["right"][40:43, p2] += (0.0, 5.0)
+    flags["right"][40, p2] = UNCERTAIN
+    uv["right"][43:60, p2] = np.nan
+    flags["right"][43:60, p2] = MISSING
+    flags["left"][41, p2] = FILLED
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    doubt = (check.flags["right"][:, p2] & DOUBTFUL) != 0
+    assert np.flatnonzero(doubt).tolist() == [40, 41, 42]
+    assert check.reasons["between_doubtful"] == 1
+    # the left P2, measured alone between two of its own doubtful positions far apart, is not
+    assert not (check.flags["left"][:, p2] & DOUBTFUL)[:40].any()

@@ -211,7 +211,9 @@ class StereoCheck:
         a dot unlike the marker's own, see :mod:`analysis.capture.appearance`;
         ``loose_run``: positions the other view only loosely confirms (over
         ``confirm_residual`` times the typical residual) next to a doubtful one in the same
-        run of the track; ``loose_return``: such a position right after a gap of the track).
+        run of the track; ``loose_return``: such a position right after a gap of the track;
+        ``between_doubtful``: a position the other view does not confirm between two
+        doubtful ones of the run).
     """
 
     uv: dict
@@ -362,6 +364,21 @@ def _along_doubt(doubtful: np.ndarray, filled: np.ndarray, loose: np.ndarray) ->
     hit[0] = False
     # only through frames doubt can pass: a doubtful frame joins the runs on both sides
     return hit[runs] & loose & ~doubtful
+
+
+def _between_doubt(doubtful: np.ndarray, passing: np.ndarray, max_span: int) -> np.ndarray:
+    """``(n_frames, n_markers)``: the `passing` frames that lie between two `doubtful`
+    frames of their column at most `max_span` frames apart (the frames between them),
+    with only `passing` frames between."""
+    n = doubtful.shape[0]
+    frames = np.broadcast_to(np.arange(n)[:, None], doubtful.shape)
+    stop = ~(passing | doubtful)
+    last_doubt = np.maximum.accumulate(np.where(doubtful, frames, -1), axis=0)
+    last_stop = np.maximum.accumulate(np.where(stop, frames, -1), axis=0)
+    next_doubt = np.minimum.accumulate(np.where(doubtful, frames, n)[::-1], axis=0)[::-1]
+    next_stop = np.minimum.accumulate(np.where(stop, frames, n)[::-1], axis=0)[::-1]
+    return passing & ~doubtful & (last_doubt > last_stop) & (next_doubt < next_stop) & \
+        (next_doubt - last_doubt - 1 <= max_span)
 
 
 def _far_from_mirror(head: np.ndarray, exclude: np.ndarray, markers: list[str],
@@ -745,7 +762,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                              "lips_crossed", "excursion", "brief", "bent_fill",
                              "next_to_doubtful", "unconfirmed", "filled_from_other_view",
                              "swapped", "renamed", "helmet_face_dot", "mirror",
-                             "loose_run", "loose_return", "jaw_span"), 0)
+                             "loose_run", "loose_return", "between_doubtful", "jaw_span"),
+                            0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
     vacated = np.zeros((len(views), n, m), bool)       # positions moved to another marker
     # a view that names face dots otherwise than the other for a run of frames (a dot it
@@ -1156,6 +1174,19 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             bad |= along
             reasons["loose_return"] = _count((back & ~bad).any(axis=0), lo_c, hi_c)
             bad |= back
+            # ... and a position the other view cannot confirm (it measures nothing there)
+            # between two doubtful ones of the run, fewer frames apart than a run that
+            # confirms itself (confirm_run), with nothing confirmed between (scene 502's
+            # right P2 on a dot 15 px off in frames 90-95, doubtful in 90 and 92 but not in
+            # 91, where the left P2 was filled)
+            unconfirmable = observed & ~np.isfinite(res)[None]
+            span = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
+            between = np.stack([_between_doubt(bad[k] & observed[k],
+                                               (observed[k] & loose) | filled[k] |
+                                               unconfirmable[k], span) & observed[k]
+                                for k in range(len(views))])
+            reasons["between_doubtful"] = _count((between & ~bad).any(axis=0), lo_c, hi_c)
+            bad |= between
     nxt = np.stack([fills_from_doubtful(filled[k], (bad[k] & observed[k]) | vacated[k])
                     for k in range(len(views))])
     reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/eval_identify_rigs.py [--words pipa,papa] [--keep DIR]
         [--rigs N,M,...] [--no-stereo] [--identify-only] [--edge]
+        [--perturb EPS] [--shuffle] [--seed N]
 
 Each rig of :data:`RIGS` (camera distance 0.8-1.8 m, focal length 1100-2200 px, cameras
 60-120 degrees apart and set asymmetrically about the midline) is simulated over one of the
@@ -16,7 +17,10 @@ would read.
 ``--identify-only`` scores identification alone (each name within 1 px of its true dot,
 and the same again when given the settings it proposed); ``--edge`` does so on
 :data:`EDGE_RIGS`, past the tested range. The range documented in
-``docs/identification.md`` is what this prints.
+``docs/identification.md`` is what this prints. ``--perturb EPS --seed N`` moves every
+dot identification detects by up to EPS px (seeded, the same for the same image and
+settings), and ``--shuffle`` shuffles their order: the names must not change
+(``docs/identification.md``, "Robustness").
 """
 
 from __future__ import annotations
@@ -77,6 +81,37 @@ def rig_options(seed: int, distance: float, focal: float, angle: float, offset: 
                          **more)
 
 
+def perturb_detections(eps: float, seed: int, shuffle: bool) -> None:
+    """Make identification's dot detection (``analysis.capture.detect.detect_dots``, which
+    ``identify`` looks up at each call) move every dot by up to `eps` px, uniformly in a
+    disc, and with `shuffle` shuffle their order; seeded by `seed`, the image and the
+    settings, so the same detection moves alike each time."""
+    import hashlib
+    import zlib
+    from dataclasses import replace
+
+    import numpy as np
+
+    import analysis.capture.detect as detect
+
+    original = detect.detect_dots
+
+    def moved(gray, settings=None, **kw):
+        out = original(gray, settings, **kw)
+        if len(out) == 0:
+            return out
+        key = hashlib.md5(np.ascontiguousarray(gray).tobytes()).hexdigest() + repr(settings)
+        rng = np.random.default_rng([seed, zlib.crc32((key + repr(kw)).encode())])
+        if shuffle:
+            out = out.subset(rng.permutation(len(out)))
+        angle = rng.uniform(0, 2 * np.pi, len(out))
+        r = eps * np.sqrt(rng.uniform(0, 1, len(out)))
+        return replace(out, centroids=out.centroids + np.c_[r * np.cos(angle),
+                                                           r * np.sin(angle)])
+
+    detect.detect_dots = moved
+
+
 def identified_names(folder: Path, *, twice: bool = False) -> str:
     """Identification alone against truth: per view the frame, the markers named, and those
     more than 1 px from their true dot (or the message a person would read); with `twice`,
@@ -123,7 +158,14 @@ def main() -> None:
                     help="identification alone, names against truth (and run twice)")
     ap.add_argument("--edge", action="store_true",
                     help="the rigs past the tested range (EDGE_RIGS), identification only")
+    ap.add_argument("--perturb", type=float, default=0.0, metavar="EPS",
+                    help="move every dot identification detects by up to EPS px")
+    ap.add_argument("--shuffle", action="store_true",
+                    help="shuffle the order of the dots identification detects")
+    ap.add_argument("--seed", type=int, default=0, help="of --perturb and --shuffle")
     args = ap.parse_args()
+    if args.perturb or args.shuffle:
+        perturb_detections(args.perturb, args.seed, args.shuffle)
     chosen = {int(s) for s in args.rigs.split(",")} if args.rigs else None
     only = args.identify_only or args.edge
     with tempfile.TemporaryDirectory() as tmp:

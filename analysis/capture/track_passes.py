@@ -38,6 +38,11 @@ from analysis.capture.tracking import (FILL_BLOCK, FILL_NEIGHBOURS, FILLED, MISS
 from analysis.errors import WorkbenchError
 
 
+FIT_ROWS = 4096
+"""Frames whose helmet fits are made at once (as ``unlink_off_the_helmet`` and
+``recover_reference_points`` make them)."""
+
+
 class ViewRows:
     """Rows ``lo..lo + n - 1`` of a :class:`TrackFile`: one view's frames, row 0 its
     first."""
@@ -464,6 +469,7 @@ def link_and_fill_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
     s = _as_settings(settings)
     link_rows(dets, first_positions, s, out, start=start, anchors=anchors, rows=rows)
     if reference3d is not None:
-        unlink_off_the_helmet_rows(out, reference3d, rows=rows)
-        recover_reference_points_rows(out, dets, reference3d, rows=rows)
+        # a frame's helmet fit holds a few KB of working arrays: FIT_ROWS frames at a time
+        unlink_off_the_helmet_rows(out, reference3d, rows=min(rows, FIT_ROWS))
+        recover_reference_points_rows(out, dets, reference3d, rows=min(rows, FIT_ROWS))
     fill_gaps_rows(out, s.max_fill_gap, rows=rows)

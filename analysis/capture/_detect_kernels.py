@@ -254,6 +254,22 @@ def _root(parent, a):   # pragma: no cover (compiled)
 
 
 @njit(**_OPTIONS)
+def _root_labels(parent, n_runs):   # pragma: no cover (compiled)
+    """Each of the first `n_runs` runs' blob label, 0.. in the order of their roots, and
+    the number of blobs."""
+    label = np.empty(n_runs, np.int64)
+    n = 0
+    for i in range(n_runs):
+        root = _root(parent, i)
+        if root == i:
+            label[i] = n
+            n += 1
+        else:
+            label[i] = label[root]
+    return label, n
+
+
+@njit(**_OPTIONS)
 def label_runs(xs, ys, image):   # pragma: no cover (compiled)
     """Blob labels of foreground pixels given in raster order, image by image, as
     :func:`analysis.capture.detect._label_pixels`: the pixels cut into runs (horizontal
@@ -299,16 +315,7 @@ def label_runs(xs, ys, image):   # pragma: no cover (compiled)
         run_of[k] = r
     if r >= 0:
         _join(parent, x0s, x1s, r, above_a, above_b)
-    n_runs = r + 1
-    label = np.empty(n_runs, np.int64)
-    n = 0
-    for i in range(n_runs):
-        root = _root(parent, i)
-        if root == i:
-            label[i] = n
-            n += 1
-        else:
-            label[i] = label[root]
+    label, n = _root_labels(parent, r + 1)
     lab = np.empty(total, np.int64)
     for k in range(total):
         lab[k] = label[run_of[k]]
@@ -582,15 +589,7 @@ def closed_runs(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled
                     above_a = above_b = r
                 row_a = r
             _join(parent, ex0, ex1, r, above_a, above_b)
-    label = np.empty(ne, np.int64)
-    n = 0
-    for i in range(ne):
-        root = _root(parent, i)
-        if root == i:
-            label[i] = n
-            n += 1
-        else:
-            label[i] = label[root]
+    label, n = _root_labels(parent, ne)
     return ey[:ne], ex0[:ne], ex1[:ne], eimg, label, n
 
 

@@ -34,7 +34,7 @@ from analysis.capture.relink import helmet_projections
 from analysis.capture.track_file import ROWS, TrackFile
 from analysis.capture.tracking import (FILL_BLOCK, FILL_NEIGHBOURS, FILLED, MISSING,
                                        TrackingSettings, _as_settings, _chain,
-                                       _link_one_way, _snap)
+                                       _link_one_way, start_positions)
 from analysis.errors import WorkbenchError
 
 
@@ -128,10 +128,7 @@ def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
     if not 0 <= start < n:
         raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
     anchors = anchors or {}
-    seed = first.copy()
-    for j, (u, v) in anchors.get(start, {}).items():
-        seed[j] = (u, v)
-    snapped, used = _snap(seed, dets[start], s.snap)
+    snapped, used = start_positions(first, dets[start], anchors.get(start, {}), s.snap)
     uv0 = np.full((1, first.shape[0], 2), np.nan, np.float32)
     flags0 = np.full((1, first.shape[0]), MISSING, np.uint8)
     uv0[0, used >= 0] = snapped[used >= 0]

@@ -498,6 +498,19 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         previous_held = ~free
 
 
+
+def start_positions(first: np.ndarray, dets: np.ndarray,
+                    anchored: dict[int, tuple[float, float]], snap: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The labelled frame's positions (`first`, with the corrections `anchored` there)
+    snapped to its detections `dets` within `snap` px: ``(positions, detection index or
+    -1)``, as :func:`link` starts from them."""
+    seed = first.copy()
+    for j, (u, v) in anchored.items():
+        seed[j] = (u, v)
+    return _snap(seed, dets, snap)
+
+
 def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: TrackingSettings | None = None,
          *, start: int = 0, anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
          dtype=float) -> tuple[np.ndarray, np.ndarray]:
@@ -537,10 +550,7 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     if not 0 <= start < n:
         raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
     anchors = anchors or {}
-    seed = first.copy()
-    for j, (u, v) in anchors.get(start, {}).items():
-        seed[j] = (u, v)
-    snapped, used = _snap(seed, dets[start], s.snap)
+    snapped, used = start_positions(first, dets[start], anchors.get(start, {}), s.snap)
     uv[start, used >= 0] = snapped[used >= 0]
     flags[start, used >= 0] = 0
     _link_one_way(dets, np.arange(start, n), snapped, s, anchors, uv, flags)

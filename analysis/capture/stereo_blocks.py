@@ -27,7 +27,8 @@ face relations are fitted to the face markers' head-frame positions in at most
 so that its result is the whole check's). Only a run that reaches past the overlap can
 come out otherwise than the whole check: a run of re-finds far from the view's own track
 longer than `overlap` frames, whose median residual is then taken over the frames in the
-block.
+block; and a marker's return from a gap that began before the block's window (a gap longer
+than `overlap` frames), which is then not judged a return from a gap (``loose_return``).
 """
 
 from __future__ import annotations

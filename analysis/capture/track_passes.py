@@ -34,7 +34,8 @@ from analysis.capture.relink import helmet_projections
 from analysis.capture.track_file import ROWS, TrackFile
 from analysis.capture.tracking import (FILL_BLOCK, FILL_NEIGHBOURS, FILLED, MISSING,
                                        TrackingSettings, _as_settings, _chain,
-                                       _link_one_way, start_positions)
+                                       _link_one_way, closable_gaps,
+                                       start_positions)
 from analysis.errors import WorkbenchError
 
 
@@ -170,24 +171,10 @@ def close_gaps_rows(dets: Sequence[np.ndarray], out: ViewRows, *, start: int, ga
         uv, flags = out.read(lo, a + rows + pad)
         have = np.isfinite(uv[..., 0]) & ((flags & MISSING) == 0)
         del uv, flags
-        for j in range(m):
-            col = have[:, j]
-            edges = np.diff(np.r_[0, (~col).astype(np.int8), 0])
-            for ga, gb in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
-                ga, gb = int(ga) + lo, int(gb) + lo
-                if not a <= ga < a + rows:
-                    continue
-                if ga == 0 or gb >= n - 1 or gb - ga + 1 > max_gap:
-                    continue        # (a gap running off the block is longer than max_gap)
-                if any((int(r), j) in fixed for r in range(ga, gb + 1)):
-                    continue
-                step = -1 if ga > start else 1
-                far = gb + 1 if step == -1 else ga - 1
-                near = ga - 1 if step == -1 else gb + 1
-                run = np.arange(far, far - step * min_run, -step)
-                if run.min() < 0 or run.max() >= n or not col[run - lo].all():
-                    continue
-                todo.append((j, far, step, near))
+        # (a gap running off the block is longer than max_gap)
+        todo += [gap[1:] for j in range(m)
+                 for gap in closable_gaps(have[:, j], j, n, start, max_gap, min_run, fixed, lo)
+                 if a <= gap[0] < a + rows]
     # groups of gaps whose rows (far - step .. near) touch, in row order, taken a batch
     # of about `rows` rows at a time (each gap in ``close_gaps``'s order within a batch:
     # gaps of different groups share no row)

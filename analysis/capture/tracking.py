@@ -562,6 +562,33 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     return uv, flags
 
 
+
+def closable_gaps(col: np.ndarray, j: int, n: int, start: int, max_gap: int, min_run: int,
+                  fixed: set, lo: int = 0) -> list[tuple[int, int, int, int, int]]:
+    """The gaps of marker `j`'s sightings `col` (rows ``lo..lo + len(col) - 1`` of `n`) that
+    :func:`close_gaps` follows: inside the recording, at most `max_gap` rows, no position
+    set by a person (`fixed`), and `min_run` sightings on the side the pass reached after
+    it. Returns ``(first row, marker, far, step, near)`` each, in row order: the chain
+    starts at `far` and moves by `step` to `near`."""
+    gaps = []
+    edges = np.diff(np.r_[0, (~col).astype(np.int8), 0])
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
+        a, b = int(a) + lo, int(b) + lo
+        if a == 0 or b >= n - 1 or b - a + 1 > max_gap:
+            continue
+        if any((r, j) in fixed for r in range(a, b + 1)):
+            continue
+        # march from the side the pass reached after the gap
+        step = -1 if a > start else 1
+        far = b + 1 if step == -1 else a - 1
+        near = a - 1 if step == -1 else b + 1
+        run = np.arange(far, far - step * min_run, -step)
+        if run.min() < lo or run.max() >= min(n, lo + col.size) or not col[run - lo].all():
+            continue
+        gaps.append((a, j, far, step, near))
+    return gaps
+
+
 def close_gaps(dets: Sequence[np.ndarray], uv: np.ndarray, flags: np.ndarray, *, start: int,
                gate: float, ambiguity: float, max_gap: int, min_run: int,
                fixed: set | None = None) -> int:
@@ -601,23 +628,8 @@ def close_gaps(dets: Sequence[np.ndarray], uv: np.ndarray, flags: np.ndarray, *,
     n, m = flags.shape
     have = np.isfinite(uv[..., 0]) & ((flags & MISSING) == 0)
     fixed = fixed or set()
-    todo = []                                   # (marker, far, step, near), in marker order
-    for j in range(m):
-        col = have[:, j]
-        edges = np.diff(np.r_[0, (~col).astype(np.int8), 0])
-        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1):
-            if a == 0 or b == n - 1 or b - a + 1 > max_gap:
-                continue
-            if any((int(r), j) in fixed for r in range(a, b + 1)):
-                continue
-            # march from the side the pass reached after the gap
-            step = -1 if a > start else 1
-            far = b + 1 if step == -1 else a - 1
-            near = a - 1 if step == -1 else b + 1
-            run = np.arange(far, far - step * min_run, -step)
-            if run.min() < 0 or run.max() >= n or not col[run].all():
-                continue
-            todo.append((j, int(far), step, int(near)))
+    todo = [gap[1:] for j in range(m)                  # (marker, far, step, near)
+            for gap in closable_gaps(have[:, j], j, n, start, max_gap, min_run, fixed)]
     del have
     # the detections of the gaps' frames, read in frame order: a spooled sequence
     # (DotSpool) then reads each of its chunks once, not once per marker

@@ -7,13 +7,11 @@ import numpy as np
 import pytest
 
 from analysis.capture.identify import recover_reference_points
-from analysis.capture.relink import unlink_off_the_helmet
 from analysis.capture.track_file import TrackFile
 from analysis.capture.track_passes import (ViewRows, close_gaps_rows, fill_gaps_rows,
                                            link_and_fill_rows, recover_reference_points_rows,
                                            unlink_off_the_helmet_rows)
-from analysis.capture.tracking import (TrackingSettings, close_gaps, fill_gaps,
-                                       link_and_fill)
+from analysis.capture.tracking import TrackingSettings, close_gaps, link_and_fill
 from analysis.markers import FILLED, MISSING, UNCERTAIN
 from tests.test_tracking_memory import _moving_helmet
 
@@ -107,7 +105,8 @@ def test_helmet_checks_a_block_at_a_time_give_the_whole_arrays_answers(rows):
     uv[200:230, 4] += [12.0, -9.0]                               # a helmet point on a wrong dot
     uv = uv.astype(np.float32)
     flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
-    want_uv, want_fl, want_n = unlink_off_the_helmet(uv, flags, ref)
+    want_uv, want_fl = uv.copy(), flags.copy()                     # the whole arrays at once
+    want_n = unlink_off_the_helmet_rows(ViewRows.of(want_uv, want_fl), ref, rows=n)
     assert want_n >= 35 and np.isnan(want_uv[110:125, 15]).all()
     assert np.isfinite(want_uv[60:64, 16]).all()
     out = _rows(uv, flags)
@@ -138,7 +137,8 @@ def test_gaps_filled_a_column_block_at_a_time_as_fill_gaps_fills_them(rows, bloc
     gone[:, 3] = False                                           # none missing
     uv[gone] = np.nan
     flags = np.where(gone, MISSING, 0).astype(np.uint8)
-    want_uv, want_fl = fill_gaps(uv, flags, 4, block=block)
+    want_uv, want_fl = uv.copy(), flags.copy()                     # the whole arrays at once
+    fill_gaps_rows(ViewRows.of(want_uv, want_fl), 4, block=block, rows=n)
     assert ((want_fl[:, 2] & FILLED) != 0).sum() == 2
     out = _rows(uv, flags)
     fill_gaps_rows(out, 4, block=block, rows=rows)

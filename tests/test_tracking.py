@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from analysis.capture.session_tracking import export_markers2d, track_session
-from analysis.capture.tracking import TrackingSettings, fill_gaps, link, track_view
+from analysis.capture.track_passes import ViewRows, fill_gaps_rows
+from analysis.capture.tracking import TrackingSettings, link, track_view
 from analysis.errors import Cancelled, WorkbenchError
 from analysis.session.manifest import load_session
 from analysis.markers import TRACK_FLAGS
@@ -75,10 +76,12 @@ def test_fill_gaps_is_a_spline_through_observations():
     flags = np.zeros((20, 1), np.uint8)
     uv[8:11] = np.nan
     flags[8:11] = MISSING
-    filled, fflags = fill_gaps(uv, flags, 3)
+    filled, fflags = uv.copy(), flags.copy()
+    fill_gaps_rows(ViewRows.of(filled, fflags), 3)
     assert np.allclose(filled[8:11, 0, 0], t[8:11] ** 2 / 10, atol=1e-6)
     assert np.all(fflags[8:11] == FILLED)
-    untouched, uflags = fill_gaps(uv, flags, 2)
+    untouched, uflags = uv.copy(), flags.copy()
+    fill_gaps_rows(ViewRows.of(untouched, uflags), 2)
     assert np.all(np.isnan(untouched[8:11])) and np.all(uflags[8:11] == MISSING)
 
 

@@ -91,7 +91,11 @@ def _moving_helmet(n: int, seed: int = 3):
 
 def test_helmet_checks_in_blocks_of_frames_give_the_whole_arrays_answers():
     from analysis.capture.identify import recover_reference_points
-    from analysis.capture.relink import unlink_off_the_helmet
+    from analysis.capture.track_passes import ViewRows, unlink_off_the_helmet_rows
+
+    def unlink_off_the_helmet(uv, flags, ref, block):
+        uv, flags = uv.copy(), flags.copy()
+        return uv, flags, unlink_off_the_helmet_rows(ViewRows.of(uv, flags), ref, rows=block)
 
     n = 500
     truth, ref, rng = _moving_helmet(n)
@@ -104,7 +108,7 @@ def test_helmet_checks_in_blocks_of_frames_give_the_whole_arrays_answers():
     uv[110:125, 15] = truth[110:125, 9]                          # took that one's meanwhile
     uv[200:230, 4] += [12.0, -9.0]                               # a helmet point on a wrong dot
     flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
-    want_uv, want_fl, want_n = unlink_off_the_helmet(uv, flags, ref)
+    want_uv, want_fl, want_n = unlink_off_the_helmet(uv, flags, ref, n)     # one block
     assert want_n >= 35 and np.isnan(want_uv[110:125, 15]).all()
     for block in (7, 64, 113):                                   # runs across block edges
         got_uv, got_fl, got_n = unlink_off_the_helmet(uv, flags, ref, block=block)
@@ -115,7 +119,7 @@ def test_helmet_checks_in_blocks_of_frames_give_the_whole_arrays_answers():
     want_uv, want_fl = recover_reference_points(want_uv, want_fl, dets, ref)
     assert (want_fl[:, :15] == 0).sum() > (flags[:, :15] == 0).sum() + 100   # recovered
     for block in (5, 97):
-        got_uv, got_fl = recover_reference_points(*unlink_off_the_helmet(uv, flags, ref)[:2],
+        got_uv, got_fl = recover_reference_points(*unlink_off_the_helmet(uv, flags, ref, n)[:2],
                                                   dets, ref, block=block)
         np.testing.assert_array_equal(got_uv, want_uv)
         np.testing.assert_array_equal(got_fl, want_fl)
@@ -235,7 +239,12 @@ def test_video_index_holds_no_python_object_per_frame_and_numbers_frames_in_orde
 
 
 def test_gaps_filled_a_block_at_a_time_are_the_whole_recordings_spline_in_float32():
-    from analysis.capture.tracking import fill_gaps
+    from analysis.capture.track_passes import ViewRows, fill_gaps_rows
+
+    def fill_gaps(uv, flags, max_gap, **kw):
+        uv, flags = uv.copy(), flags.copy()
+        fill_gaps_rows(ViewRows.of(uv, flags), max_gap, rows=uv.shape[0], **kw)
+        return uv, flags
 
     rng = np.random.default_rng(7)
     n, m = 20000, 3

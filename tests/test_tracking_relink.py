@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.capture.relink import helmet_projections, unlink_off_the_helmet
+from analysis.capture.relink import helmet_projections
+from analysis.capture.track_passes import ViewRows, unlink_off_the_helmet_rows
 from analysis.capture.tracking import TrackingSettings, close_gaps, link, link_and_fill
 from analysis.markers import TRACK_FLAGS
 
@@ -128,14 +129,14 @@ def test_unlink_off_the_helmet():
     uv[:, 8] = np.nan
     flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
     ref = np.vstack([X, np.full((3, 3), np.nan)])
-    out, fl, n_unlinked = unlink_off_the_helmet(uv, flags, ref)
+    out, fl = uv.copy(), flags.copy()
+    n_unlinked = unlink_off_the_helmet_rows(ViewRows.of(out, fl), ref)
     assert np.all(np.isnan(out[10:20, 12])) and np.all(fl[10:20, 12] == MISSING)
     assert np.all(np.isnan(out[30:35, 9])) and np.all(fl[30:35, 9] == MISSING)
     assert np.isfinite(out[:, 13, 0]).all() and np.isfinite(out[:, 14, 0]).all()
     keep = np.ones(uv.shape[:2], bool)
     keep[10:20, 12] = keep[30:35, 9] = False
     assert np.array_equal(out[keep], uv[keep], equal_nan=True) and n_unlinked == 15
-    assert np.isfinite(uv[10:20, 12, 0]).all()                  # the input is left alone
 
 
 def _reversal(n: int = 60) -> np.ndarray:

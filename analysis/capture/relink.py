@@ -5,7 +5,8 @@ motion only. When a helmet point is hidden and a dot appears near where it was, 
 face marker loses its dot next to a helmet dot, the linker may give the dot to the wrong
 marker, and that marker then follows it as if it were its own. The helmet says otherwise:
 its points move together, so in every frame with enough of them tracked a projection of
-the helmet (DLT, fitted with the worst point left out) tells where each one is. This module
+the helmet (DLT, fitted with the worst point left out: :func:`helmet_projections`) tells
+where each one is. From it :func:`~analysis.capture.track_passes.unlink_off_the_helmet_rows`
 takes back, before the lost helmet points are recovered
 (:func:`~analysis.capture.identify.recover_reference_points`):
 
@@ -21,7 +22,7 @@ import numpy as np
 from analysis.capture.identify import batched_dlt
 from analysis.markers import TRACK_FLAGS
 
-__all__ = ["helmet_projections", "unlink_off_the_helmet"]
+__all__ = ["helmet_projections"]
 
 MISSING = TRACK_FLAGS["missing"]
 
@@ -109,87 +110,3 @@ def helmet_projections(uv: np.ndarray, reference3d: np.ndarray, *, min_points: i
     proj[frames[good][:, None], ref[None, :]] = p[good]
     kept[frames[good][:, None], ref[None, :]] = use[good]
     return proj, kept
-
-
-def unlink_off_the_helmet(uv: np.ndarray, flags: np.ndarray, reference3d: np.ndarray, *,
-                          radius: float = 3.0, min_points: int = 8, min_share: float = 0.5,
-                          copy: bool = True, block: int = 4096
-                          ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Positions the helmet's projection says belong to no marker or to another.
-
-    Parameters
-    ----------
-    uv : (n_frames, n_markers, 2) ndarray
-    flags : (n_frames, n_markers) uint8 ndarray
-    reference3d : (n_markers, 3) ndarray
-        Helmet coordinates (mm), NaN rows for the markers not on the helmet (the face).
-    radius : float
-        A helmet point farther than this (px) from its projection is unlinked; a face
-        marker nearer than this to the projection of a helmet point without a position
-        is unlinked.
-    min_points : int
-        Fewest tracked helmet points of a frame's projection.
-    min_share : float
-        A face marker's run of consecutive positions is unlinked when at least this share
-        of its frames sits on the projection of such a helmet point.
-    copy : bool
-        False: change `uv` and `flags` in place.
-    block : int
-        Frames projected at a time (the answer does not depend on it).
-
-    Returns
-    -------
-    uv, flags
-        The unlinked positions NaN and flagged ``missing`` (to be recovered or filled).
-    n_unlinked : int
-    """
-    if copy:
-        uv, flags = uv.copy(), flags.copy()
-    on_helmet = np.isfinite(np.asarray(reference3d, float)[:, 0])
-    n = uv.shape[0]
-    off = np.zeros(uv.shape[:2], dtype=bool)
-    if on_helmet.sum() <= min_points or n == 0:
-        return uv, flags, 0                     # no frame has a projection of the helmet
-    # A face marker whose whole run of positions (from a return to the next loss) sits on
-    # the projection of a helmet point seen in this view but given no position there
-    # took that point's dot; a marker passing over such a spot in a longer run did not.
-    seen = np.isfinite(uv[..., 0]).any(axis=0) & on_helmet
-    face = np.flatnonzero(~on_helmet)
-    on = np.zeros((n, face.size), dtype=bool)
-    # each frame's projection is its own: `block` frames at a time keeps the working
-    # memory (the fits, the projections) that of a block, however long the recording
-    for a in range(0, n, block):
-        part = uv[a:a + block]
-        proj, _ = helmet_projections(part, reference3d, min_points=min_points)
-        with np.errstate(invalid="ignore"):
-            off[a:a + block] = np.linalg.norm(part - proj, axis=2) > radius   # NaN: False
-        off[a:a + block] &= on_helmet[None]
-        vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(part[..., 0])
-                  | off[a:a + block]) & seen[None]
-        if face.size and vacant.any():
-            fr = np.flatnonzero(vacant.any(axis=1))
-            pv = np.where(vacant[fr, :, None], proj[fr], np.nan)      # (f, m, 2)
-            d = np.linalg.norm(part[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
-            on[a + fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
-    taken = np.zeros_like(off)
-    if on.any():
-        have = np.isfinite(uv[:, face, 0])
-        for c, j in enumerate(face):
-            if not on[:, c].any():
-                continue
-            starts, run = _runs(have[:, c])
-            share = np.bincount(run[have[:, c]], weights=on[have[:, c], c],
-                                minlength=starts.size) / np.bincount(run[have[:, c]],
-                                                                     minlength=starts.size)
-            taken[:, j] = have[:, c] & (share[run] >= min_share)
-    bad = off | taken
-    uv[bad] = np.nan
-    flags[bad] = MISSING
-    return uv, flags, int(bad.sum())
-
-
-def _runs(have: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Runs of consecutive True: their first rows, and each row's run number (-1 off runs)."""
-    start = have & ~np.r_[False, have[:-1]]
-    run = np.cumsum(start) - 1
-    return np.flatnonzero(start), np.where(have, run, -1)

@@ -1,9 +1,10 @@
-"""A view's linking, gap closing, helmet checks and gap filling, written to its track file.
+"""A view's linking, gap closing, helmet checks and gap filling, a block of frames at a time.
 
-:func:`~analysis.capture.tracking.link_and_fill` holds a view's tracks over the whole
-recording (float32 positions, 180 bytes a frame for 20 markers) and each pass's masks.
-:func:`link_and_fill_rows` gives the same tracks, bit for bit, into rows of a
-:class:`~analysis.capture.track_file.TrackFile`, holding a block of frames at a time:
+The passes read and write a view's rows (:class:`ViewRows`) of a
+:class:`~analysis.capture.track_file.TrackFile` (the track command: float32, the whole
+recording outside memory) or of arrays in memory (:meth:`ViewRows.of`, which
+:func:`~analysis.capture.tracking.link_and_fill` passes: the same passes, so each
+decision is made in one place), holding a block of frames at a time:
 
 - the linker's two passes (forwards and backwards from the labelled frame) write through a
   window of recent rows (:class:`RowWindow`);
@@ -15,8 +16,7 @@ recording (float32 positions, 180 bytes a frame for 20 markers) and each pass's 
   fit each frame alone, a block of frames at a time; a face marker's runs, which the
   unlinking judges whole, are summed as the blocks go (a few numbers a run);
 - the spline fill (:func:`fill_gaps_rows`) reads a marker's column a block at a time and
-  fits each block of gaps over the observations :func:`~analysis.capture.tracking.fill_gaps`
-  fits it over.
+  fits each block of gaps over the observations of that block and a few on either side.
 
 What is held for the whole recording: the short gaps' list and a face marker's run sums
 (a few bytes a gap or run, not a frame).
@@ -25,6 +25,7 @@ What is held for the whole recording: the short gaps' list and a face marker's r
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -32,25 +33,56 @@ from scipy.interpolate import CubicSpline
 from analysis.capture.identify import recover_reference_points
 from analysis.capture.relink import helmet_projections
 from analysis.capture.track_file import ROWS, TrackFile
-from analysis.capture.tracking import (FILL_BLOCK, FILL_NEIGHBOURS, FILLED, MISSING,
-                                       TrackingSettings, _as_settings, _chain,
+from analysis.capture.tracking import (FILLED, MISSING, TrackingSettings, _as_settings, _chain,
                                        _link_one_way, closable_gaps,
                                        start_positions)
 from analysis.errors import WorkbenchError
 
 
+FILL_NEIGHBOURS = 32
+"""Observations on either side of a block of gaps that its spline is fitted over
+(:func:`fill_gaps_rows`)."""
+
+FILL_BLOCK = 4096
+"""Observations of a marker whose gaps one spline fills (:func:`fill_gaps_rows`)."""
+
 FIT_ROWS = 4096
-"""Frames whose helmet fits are made at once (as ``unlink_off_the_helmet`` and
-``recover_reference_points`` make them)."""
+"""Frames whose helmet fits are made at once (by :func:`unlink_off_the_helmet_rows` and
+:func:`recover_reference_points_rows`)."""
+
+
+@dataclass
+class Arrays:
+    """A view's tracks held in memory, as a :class:`ViewRows` reads and writes them (in
+    place of a :class:`TrackFile`: its reads are views of the arrays).
+
+    Attributes
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    flags : (n_frames, n_markers) uint8 ndarray
+    """
+
+    uv: np.ndarray
+    flags: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return int(self.flags.shape[1])
 
 
 class ViewRows:
-    """Rows ``lo..lo + n - 1`` of a :class:`TrackFile`: one view's frames, row 0 its
-    first."""
+    """Rows ``lo..lo + n - 1`` of a :class:`TrackFile` (or of :class:`Arrays`): one view's
+    frames, row 0 its first; positions of the table's dtype."""
 
-    def __init__(self, table: TrackFile, lo: int, n: int) -> None:
+    def __init__(self, table: TrackFile | Arrays, lo: int, n: int) -> None:
         self.table, self.lo, self.n = table, int(lo), int(n)
         self.m = table.m
+        self.dtype = table.uv.dtype
+
+    @classmethod
+    def of(cls, uv: np.ndarray, flags: np.ndarray) -> "ViewRows":
+        """All rows of the arrays `uv` (n, m, 2) and `flags` (n, m), written in place."""
+        return cls(Arrays(uv, flags), 0, flags.shape[0])
 
     def read(self, a: int, b: int, cols=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         """Positions and flags of rows ``a..b - 1`` (clipped to the view), columns `cols`."""
@@ -68,7 +100,7 @@ class ViewRows:
         """Every row NaN and ``missing`` again."""
         for a in range(0, self.n, ROWS):
             b = min(self.n, a + ROWS)
-            self.write(a, np.full((b - a, self.m, 2), np.nan, np.float32),
+            self.write(a, np.full((b - a, self.m, 2), np.nan, self.dtype),
                        np.full((b - a, self.m), MISSING, np.uint8))
 
 
@@ -80,7 +112,7 @@ class RowWindow:
 
     def __init__(self, out: ViewRows, step: int, rows: int = ROWS) -> None:
         self.out, self.step, self.size = out, step, int(rows)
-        self._uv = np.empty((self.size, out.m, 2), np.float32)
+        self._uv = np.empty((self.size, out.m, 2), out.dtype)
         self._flags = np.empty((self.size, out.m), np.uint8)
         self.a = self.b = 0                     # rows a..b - 1 held
         self.uv, self.flags = _Rows(self, self._uv), _Rows(self, self._flags)
@@ -119,8 +151,8 @@ def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
               settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
               anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
               rows: int = ROWS) -> None:
-    """:func:`~analysis.capture.tracking.link` (gap closing included) into `out`, float32,
-    a window of `rows` frames at a time (the same values)."""
+    """:func:`~analysis.capture.tracking.link` (gap closing included) into `out` (NaN and
+    ``missing`` before), a window of `rows` frames at a time (the same values)."""
     s = _as_settings(settings)
     n = len(dets)
     first = np.asarray(first_positions, dtype=float).reshape(-1, 2)
@@ -130,7 +162,7 @@ def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
         raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
     anchors = anchors or {}
     snapped, used = start_positions(first, dets[start], anchors.get(start, {}), s.snap)
-    uv0 = np.full((1, first.shape[0], 2), np.nan, np.float32)
+    uv0 = np.full((1, first.shape[0], 2), np.nan, out.dtype)
     flags0 = np.full((1, first.shape[0]), MISSING, np.uint8)
     uv0[0, used >= 0] = snapped[used >= 0]
     flags0[0, used >= 0] = 0
@@ -221,11 +253,29 @@ def _close_group(dets, out: ViewRows, items, r0: int, r1: int, gate: float,
 def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius: float = 3.0,
                                min_points: int = 8, min_share: float = 0.5,
                                rows: int = ROWS) -> int:
-    """:func:`~analysis.relink.unlink_off_the_helmet` on `out`, `rows` frames at a time.
+    """Unlink the positions the helmet's projection says belong to no marker or to
+    another (in `out`, `rows` frames at a time; NaN and ``missing``, to be recovered or
+    filled).
 
-    A frame's projection of the helmet is its own; a face marker's run (from a return to
-    the next loss) is judged whole, from its positions' count and the count of them on a
-    vacant helmet point's projection, summed over the blocks it spans.
+    In every frame with more than `min_points` tracked helmet points, the helmet's
+    projection (:func:`~analysis.capture.relink.helmet_projections`) tells where each
+    helmet point is. A helmet point tracked farther than `radius` px from its projection
+    took another dot while it was hidden. A face marker whose whole run of positions (from
+    a return to the next loss) sits, for at least `min_share` of its frames, within
+    `radius` of the projection of a helmet point seen in this view but given no position
+    there took that point's dot; a marker passing over such a spot in a longer run did not.
+    A frame's projection is its own; a run is judged whole, from its positions' count and
+    the count of them on such a projection, summed over the blocks it spans.
+
+    Parameters
+    ----------
+    out : ViewRows
+    reference3d : (n_markers, 3) ndarray
+        Helmet coordinates (mm), NaN rows for the markers not on the helmet (the face).
+    radius, min_points, min_share
+        As above.
+    rows : int
+        Frames read at a time (the answer does not depend on it).
 
     Returns
     -------
@@ -288,7 +338,8 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
 
 class _RunSums:
     """A column's runs of positions, block by block: each run's count of positions and of
-    those on a vacant helmet point's projection (``unlink_off_the_helmet``'s shares)."""
+    those on a vacant helmet point's projection (:func:`unlink_off_the_helmet_rows`'s
+    shares)."""
 
     def __init__(self) -> None:
         self.count: list[np.ndarray] = []       # the runs ended (or not) before `cur`
@@ -370,12 +421,16 @@ def recover_reference_points_rows(out: ViewRows, dets: Sequence[np.ndarray],
 
 def fill_gaps_rows(out: ViewRows, max_gap: int, *, neighbours: int = FILL_NEIGHBOURS,
                    block: int = FILL_BLOCK, rows: int = ROWS) -> None:
-    """:func:`~analysis.capture.tracking.fill_gaps` on `out`, a marker's column read
-    `rows` frames at a time.
+    """Fill gaps of at most `max_gap` frames between observations by a cubic spline (in
+    `out`, a marker's column read `rows` frames at a time); filled entries are flagged
+    ``filled`` (not ``missing``).
 
-    ``fill_gaps`` fits one spline to each block of `block` observations' short gaps, over
-    their observations and `neighbours` more on either side: the observations are kept as
-    the column is read until the block's last knot has been read, then let go.
+    A gap's values are those of the marker's not-a-knot spline through its observations
+    (linear between two), fitted over the observations of the gaps' `block` of `block`
+    observations and `neighbours` more on either side (a spline's reach falls by about 3.7
+    per observation: beyond 32 it changes nothing a float32 position can hold), so that the
+    working memory is that of a block, whatever the recording's length. The observations
+    are kept as the column is read until a block's last knot has been read, then let go.
     """
     if max_gap <= 0:
         return
@@ -391,9 +446,9 @@ def fill_gaps_rows(out: ViewRows, max_gap: int, *, neighbours: int = FILL_NEIGHB
 
 def _fill_column(out: ViewRows, j: int, n: int, total: int, max_gap: int, neighbours: int,
                  block: int, rows: int) -> None:
-    """``fill_gaps`` of column `j` (`total` observations), streamed."""
+    """:func:`fill_gaps_rows` of column `j` (`total` observations), streamed."""
     obs_rows = np.zeros(0, np.int64)            # observations first..first + len - 1
-    obs_uv = np.zeros((0, 2), np.float32)
+    obs_uv = np.zeros((0, 2), out.dtype)
     first = 0                                   # index of obs_rows[0] among all
     part = 0                                    # the next block of gaps to fill
     for a in range(0, n + rows, rows):
@@ -419,7 +474,7 @@ def _fill_column(out: ViewRows, j: int, n: int, total: int, max_gap: int, neighb
 def _fill_part(out: ViewRows, j: int, obs_rows: np.ndarray, obs_uv: np.ndarray, first: int,
                part: int, total: int, max_gap: int, neighbours: int, block: int) -> None:
     """Fill the short gaps after observations ``part*block..(part+1)*block - 1`` of column
-    `j` as ``fill_gaps`` does (observations from index `first` held)."""
+    `j` (observations from index `first` held)."""
     lo_i, hi_i = part * block, min(total - 1, (part + 1) * block)
     idx = np.arange(lo_i, hi_i)                 # gaps after these observations
     gaps = obs_rows[idx + 1 - first] - obs_rows[idx - first] - 1
@@ -448,8 +503,10 @@ def link_and_fill_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
                        settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
                        anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
                        reference3d: np.ndarray | None = None, rows: int = ROWS) -> None:
-    """:func:`~analysis.capture.tracking.link_and_fill` (float32) into the view's rows
-    `out` of a track file, `rows` frames at a time: the same positions and flags."""
+    """:func:`link_rows` (gap closing included), then the helmet checks
+    (:func:`unlink_off_the_helmet_rows`, :func:`recover_reference_points_rows`, with
+    `reference3d`), then :func:`fill_gaps_rows`, into the view's rows `out` (NaN and
+    ``missing`` before), `rows` frames at a time (the answer does not depend on it)."""
     s = _as_settings(settings)
     link_rows(dets, first_positions, s, out, start=start, anchors=anchors, rows=rows)
     if reference3d is not None:

@@ -5,7 +5,7 @@ labelled frame forwards and backwards, each marker's position is predicted
 (constant velocity) and markers are matched to detections by optimal
 assignment (:func:`scipy.optimize.linear_sum_assignment`) within a gate
 (:func:`link`). A marker not matched is a gap (NaN, flag ``missing``); short
-gaps are filled by a cubic spline (flag ``filled``, :func:`fill_gaps`), long
+gaps are filled by a cubic spline (flag ``filled``, :func:`link_and_fill`), long
 ones are left for a person. Positions set by a person (``anchors``) reset a
 marker's state in their frame. Helmet points the tracker loses are recovered
 from the tracked ones through a per-frame DLT projection of the helmet
@@ -22,12 +22,9 @@ from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.detect import LOOK_DTYPE, DetectionSettings, detect_batch
-from analysis.capture.identify import recover_reference_points
-from analysis.capture.relink import unlink_off_the_helmet
 from analysis.errors import WorkbenchError
 from analysis.markers import TRACK_FLAGS
 from analysis.progress import Progress, report
@@ -537,7 +534,7 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
     uv : (n_frames, n_markers, 2) ndarray
     flags : (n_frames, n_markers) uint8 ndarray
         ``missing`` where not found; ``uncertain`` for ambiguous matches.
-        Gaps are not filled here (see :func:`fill_gaps`).
+        Gaps are not filled here (see :func:`link_and_fill`).
     """
     s = _as_settings(settings)
     n = len(dets)
@@ -674,66 +671,6 @@ def _chain(dets, uv, j, far, step, near, gate, ambiguity):
     return np.array(out).reshape(-1, 2)
 
 
-FILL_NEIGHBOURS = 32
-"""Observations on either side of a block of gaps that its spline is fitted over
-(:func:`fill_gaps`)."""
-
-FILL_BLOCK = 4096
-"""Observations of a marker whose gaps one spline fills (:func:`fill_gaps`)."""
-
-
-def fill_gaps(uv: np.ndarray, flags: np.ndarray, max_gap: int, *, copy: bool = True,
-              neighbours: int = FILL_NEIGHBOURS, block: int = FILL_BLOCK
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Fill gaps of at most `max_gap` frames between observations by a cubic spline.
-
-    Parameters
-    ----------
-    uv : (n_frames, n_markers, 2) ndarray
-    flags : (n_frames, n_markers) uint8 ndarray
-    max_gap : int
-    neighbours : int
-        A gap's values are those of the marker's not-a-knot spline through its
-        observations, fitted over the observations of the gaps' `block` and
-        `neighbours` more on either side (a spline's reach falls by about 3.7 per
-        observation: beyond 32 it changes nothing a float32 position can hold), so that
-        the working memory is that of a block, whatever the recording's length.
-    block : int
-        Observations of a marker whose gaps are filled by one spline.
-
-    Returns
-    -------
-    uv, flags : copies (with ``copy=False`` the arrays given, filled in place); filled
-        entries flagged ``filled`` (not ``missing``).
-    """
-    if copy:
-        uv, flags = uv.copy(), flags.copy()
-    if max_gap <= 0:
-        return uv, flags
-    n = uv.shape[0]
-    for j in range(uv.shape[1]):
-        obs = np.flatnonzero(np.isfinite(uv[:, j, 0]))
-        if obs.size < 2 or obs.size == n:
-            continue
-        gaps = np.diff(obs) - 1
-        short = np.flatnonzero((gaps > 0) & (gaps <= max_gap))   # gap after obs[short]
-        for part in np.split(short, np.flatnonzero(np.diff(short // block)) + 1):
-            if not part.size:
-                continue
-            lo = max(0, int(part[0]) - neighbours)
-            hi = min(obs.size, int(part[-1]) + 2 + neighbours)
-            knots = obs[lo:hi]
-            size = gaps[part]
-            fill = np.repeat(obs[part] + 1 - np.cumsum(size) + size, size) + np.arange(size.sum())
-            if obs.size < 3:
-                uv[fill, j] = np.column_stack([np.interp(fill, knots, uv[knots, j, c])
-                                               for c in range(2)])
-            else:
-                uv[fill, j] = CubicSpline(knots, uv[knots, j], axis=0)(fill)
-            flags[fill, j] = (flags[fill, j] & ~np.uint8(MISSING)) | FILLED
-    return uv, flags
-
-
 def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,
                settings: TrackingSettings | DetectionSettings | None = None, *,
                progress: Progress = None, total: int = 0, start: int = 0,
@@ -785,28 +722,35 @@ def link_and_fill(dets: list[np.ndarray], first_positions: np.ndarray,
                   anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
                   reference3d: np.ndarray | None = None, dtype=float
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`link`, then recovery of lost helmet points, then :func:`fill_gaps`.
+    """:func:`link`, then the helmet checks, then the fill of short gaps: the passes of
+    :func:`~analysis.capture.track_passes.link_and_fill_rows` into arrays.
 
     Parameters
     ----------
     dets, first_positions, settings, start, anchors, dtype
         As for :func:`link`.
     reference3d : (n_markers, 3) ndarray, optional
-        Helmet coordinates of the reference markers (NaN rows for the others);
-        with it, lost ones are recovered by
-        :func:`~analysis.capture.identify.recover_reference_points`.
+        Helmet coordinates of the reference markers (NaN rows for the others); with it,
+        positions off the helmet's projection are unlinked
+        (:func:`~analysis.capture.track_passes.unlink_off_the_helmet_rows`) and lost
+        reference points recovered
+        (:func:`~analysis.capture.identify.recover_reference_points`).
 
     Returns
     -------
     uv : (n_frames, n_markers, 2) ndarray
     flags : (n_frames, n_markers) uint8 ndarray
+        Gaps of at most ``max_fill_gap`` frames filled by a cubic spline (flag
+        ``filled``, :func:`~analysis.capture.track_passes.fill_gaps_rows`).
     """
-    s = _as_settings(settings)
-    uv, flags = link(dets, first_positions, s, start=start, anchors=anchors, dtype=dtype)
-    if reference3d is not None:
-        uv, flags, _ = unlink_off_the_helmet(uv, flags, reference3d, copy=False)
-        uv, flags = recover_reference_points(uv, flags, dets, reference3d, copy=False)
-    return fill_gaps(uv, flags, s.max_fill_gap, copy=False)
+    from analysis.capture.track_passes import ViewRows, link_and_fill_rows   # it imports this
+
+    m = np.asarray(first_positions, dtype=float).reshape(-1, 2).shape[0]
+    uv = np.full((len(dets), m, 2), np.nan, dtype=dtype)
+    flags = np.full((len(dets), m), MISSING, dtype=np.uint8)
+    link_and_fill_rows(dets, first_positions, settings, ViewRows.of(uv, flags), start=start,
+                       anchors=anchors, reference3d=reference3d)
+    return uv, flags
 
 
 def detection_region(settings: TrackingSettings, first_positions: np.ndarray,

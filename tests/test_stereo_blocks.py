@@ -154,3 +154,40 @@ def test_short_recording_checked_whole():
     for v in uv:
         assert np.array_equal(got_fl[v], whole.flags[v])
         assert np.array_equal(got_uv[v], whole.uv[v], equal_nan=True)
+
+
+def test_a_loose_return_after_a_gap_longer_than_the_overlap_is_judged_as_the_whole_check():
+    uv, flags, group, helmet, dets = _scene()
+    p2 = DEFAULT_MARKERS.index("P2")
+    # the right P2 hidden for 130 frames (from 200, before the window of the block from
+    # 300: 260..439) and back in 330 on a dot 0.8 px off across the epipolar line
+    uv["right"][200:330, p2] = np.nan
+    flags["right"][200:330, p2] = MISSING
+    for f in range(200, 345):
+        d = np.delete(dets["right"][f], p2, axis=0)
+        if f >= 330:
+            uv["right"][f, p2] += (0.0, 0.8)
+            d = np.vstack([d, uv["right"][f, p2]])
+        dets["right"][f] = d
+    whole = check_stereo({v: a.astype(np.float32) for v, a in uv.items()}, flags, group,
+                         DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert whole.reasons["loose_return"] == 1
+    assert (whole.flags["right"][330:345, p2] & DOUBTFUL).all()
+    got_uv = {v: a.astype(np.float32) for v, a in uv.items()}
+    got_fl = {v: a.copy() for v, a in flags.items()}
+    check = check_stereo_blocks(got_uv, got_fl, group, DEFAULT_MARKERS, helmet, fps=FPS,
+                                dets=dets, block=100, overlap=40)
+    assert check.reasons == whole.reasons
+    for v in uv:
+        assert np.array_equal(got_fl[v], whole.flags[v])
+
+
+def test_gaps_before_counts_the_frames_not_measured_before_each_start():
+    from analysis.capture.stereo_blocks import gaps_before
+
+    seen = np.array([[0, 0], [1, 0], [0, 0], [0, 0], [1, 0], [0, 0]], bool)
+    uv = {"a": np.where(seen[..., None], 1.0, np.nan) * np.ones((6, 2, 2))}
+    flags = {"a": np.where(seen, 0, MISSING).astype(np.uint8)}
+    flags["a"][4, 0] = FILLED                                    # a fill is not a sighting
+    got = gaps_before(uv, flags, ["a"], [0, 2, 4, 6])
+    assert [g[0].tolist() for g in got] == [[-1, -1], [0, -1], [2, -1], [4, -1]]

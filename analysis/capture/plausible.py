@@ -256,20 +256,34 @@ def frames_to_nearest(observed: np.ndarray) -> np.ndarray:
     return np.minimum(before, after)
 
 
-def returns_from_gaps(observed: np.ndarray, *, min_gap: int = BRIEF_GAP) -> np.ndarray:
+def returns_from_gaps(observed: np.ndarray, *, min_gap: int = BRIEF_GAP,
+                      earlier: np.ndarray | None = None) -> np.ndarray:
     """``(n_frames, n_markers)``: the observations right after at least `min_gap` frames not
     observed (not at the start of the recording): where a track came back from a gap.
+
+    `earlier` ``(n_markers,)``: when row 0 is not the recording's first frame, each
+    marker's frames not observed just before row 0 (-1: none observed before it, the
+    gap reaches the start), so that a gap begun before row 0 is counted whole.
 
     Examples
     --------
     >>> seen = np.array([0, 1, 1, 0, 0, 0, 1, 1, 0, 1], bool)[:, None]
     >>> np.flatnonzero(returns_from_gaps(seen)[:, 0]).tolist()
     [6]
+    >>> np.flatnonzero(returns_from_gaps(seen, earlier=np.array([2]))[:, 0]).tolist()
+    [1, 6]
     """
     observed = np.asarray(observed, bool)
     before = _gap_before(observed)
     frames = np.arange(observed.shape[0])[:, None]
-    return observed & (before >= min_gap) & (before < frames)
+    inside = before < frames
+    if earlier is not None:
+        # a gap from row 0 on: it began `earlier` frames before row 0, or at the start
+        lead = np.asarray(earlier)[None, :]
+        from_row0 = ~inside & (lead >= 0)
+        before = np.where(from_row0, before + lead, before)
+        inside |= from_row0
+    return observed & (before >= min_gap) & inside
 
 
 def uncertain_returns(observed: np.ndarray, uncertain: np.ndarray) -> np.ndarray:

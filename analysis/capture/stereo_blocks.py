@@ -24,11 +24,13 @@ their medians taken from there a block at a time
 (:func:`~analysis.capture.block_median.median_of_blocks`, exactly ``np.median``'s). The
 face relations are fitted to the face markers' head-frame positions in at most
 :data:`FIT_FRAMES` frames spread evenly over the recording (every frame of a shorter one,
-so that its result is the whole check's). Only a run that reaches past the overlap can
-come out otherwise than the whole check: a run of re-finds far from the view's own track
-longer than `overlap` frames, whose median residual is then taken over the frames in the
-block; and a marker's return from a gap that began before the block's window (a gap longer
-than `overlap` frames), which is then not judged a return from a gap (``loose_return``).
+so that its result is the whole check's). A block is given, per view and marker, the
+frames its track did not measure just before the block's window (:func:`gaps_before`), so
+that a return from a gap begun before the window (a gap longer than `overlap` frames) is
+judged a return from a gap (``loose_return``) as the whole check judges it. Only a run
+that reaches past the overlap can come out otherwise than the whole check: a run of
+re-finds far from the view's own track longer than `overlap` frames, whose median residual
+is then taken over the frames in the block.
 """
 
 from __future__ import annotations
@@ -70,7 +72,8 @@ class _Block:
     pass's statistic (``"heads"``, ``"face"``, ``"typical"``) instead of checking;
     ``looks``: the block's own, shared by its passes: the typical appearance its first
     pass with the detections found (``"windows"``, :class:`~analysis.capture.appearance.Windows`),
-    so that its last does not read the detections for it again."""
+    so that its last does not read the detections for it again; ``gaps_before``
+    ``(n_views, n_markers)``: :func:`gaps_before` of the block's first frame."""
 
     core: tuple[int, int]
     stop: str | None = None
@@ -81,6 +84,7 @@ class _Block:
     typical: np.ndarray | None = None
     seen_counts: np.ndarray | None = None
     looks: dict | None = None
+    gaps_before: np.ndarray | None = None
 
 
 class _Shifted:
@@ -109,6 +113,28 @@ def blocks(n: int, block: int = BLOCK, overlap: int = OVERLAP
         c1 = min(n, c0 + block)
         a0, a1 = max(0, c0 - overlap), min(n, c1 + overlap)
         out.append((a0, a1, c0 - a0, c1 - a0))
+    return out
+
+
+def gaps_before(uv: Mapping[str, Any], flags: Mapping[str, Any], views: Sequence[str],
+                starts: Sequence[int]) -> list[np.ndarray]:
+    """Per frame of `starts` (increasing), ``(n_views, n_markers)``: the frames just before
+    it that each view's track did not measure (missing or filled), -1 where it measured
+    the marker in none (the gap reaches the recording's start). The rows between two
+    starts are read at once."""
+    m = flags[views[0]].shape[1]
+    last = np.full((len(views), m), -1)         # the last measured frame before `prev`
+    out, prev = [], 0
+    for a0 in starts:
+        for k, v in enumerate(views):
+            if a0 > prev:
+                col = np.asarray(uv[v][prev:a0])[..., 0]
+                seen = ((np.asarray(flags[v][prev:a0]) & (MISSING | FILLED)) == 0) \
+                    & np.isfinite(col)
+                rows = np.where(seen, np.arange(prev, a0)[:, None], -1).max(axis=0)
+                last[k] = np.maximum(last[k], rows)
+        prev = max(prev, a0)
+        out.append(np.where(last >= 0, a0 - last - 1, -1))
     return out
 
 
@@ -214,6 +240,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
     if block < overlap:
         raise ValueError(f"block ({block}) shorter than the overlap ({overlap})")
     parts = blocks(n, block, overlap)
+    lead = gaps_before(uv, flags, views, [a0 for a0, _, _, _ in parts])
 
     def part(a0: int, a1: int, g: _Block, with_dets: bool):
         return check_stereo({v: uv[v][a0:a1] for v in views},
@@ -291,7 +318,8 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
             flags[v][lo:lo + got_fl[v].shape[0]] = got_fl[v]
 
     for i, (a0, a1, c0, c1) in enumerate(parts):
-        check = part(a0, a1, _Block((c0, c1), None, looks=held[i], **stats), True)
+        check = part(a0, a1, _Block((c0, c1), None, looks=held[i], gaps_before=lead[i],
+                                    **stats), True)
         held[i] = None                          # the block's typical appearance, used
         if pending is not None:
             write(pending)

@@ -1166,7 +1166,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             # its run: nothing held the track to its dot across the gap (scene 454's right
             # P2 back after 23 frames on a dot 11 px off along the epipolar line, 0.6-0.9 px
             # from the left P2 where its consistent positions are 0.06)
-            back = np.stack([returns_from_gaps(observed[k]) & loose
+            lead = None if g is None else g.gaps_before     # gaps begun before the block
+            back = np.stack([returns_from_gaps(observed[k], earlier=None if lead is None
+                                               else lead[k]) & loose
                              for k in range(len(views))])
             along = np.stack([_along_doubt((bad[k] | back[k]) & observed[k], filled[k],
                                            observed[k] & loose) for k in range(len(views))])

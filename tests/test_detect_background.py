@@ -92,3 +92,61 @@ def test_the_preview_shows_the_detectors_mask():
     again = D.threshold_above_background(img, radius=10, level=60)
     np.testing.assert_array_equal(st.binary, again)
     assert st.background_removed.shape == img.shape
+
+
+def test_opencv_interpolates_up_in_the_fixed_point_the_points_kernel_uses():
+    # points_above_background recomputes cv2.resize's INTER_LINEAR (uint8, f times up) at
+    # a few pixels: its weights (_linear_weights) and its fixed-point rounding must be
+    # OpenCV's to the bit, edges included
+    rng = np.random.default_rng(4)
+    for f in (2, 3, 4, 5):
+        for rows, cols in ((3, 3), (57, 33), (139, 115)):
+            low = rng.integers(0, 256, (rows, cols), dtype=np.uint8)
+            want = cv2.resize(low, (cols * f, rows * f), interpolation=cv2.INTER_LINEAR)
+            xofs, alpha = D._linear_weights(cols, f)
+            yofs, beta = D._linear_weights(rows, f)
+            along = low.astype(np.int64)[:, xofs] * alpha            # (rows, W, 2)
+            s = along.sum(axis=2) >> 4
+            got = (((s[yofs[:, 0]] * beta[:, :1]) >> 16) + ((s[yofs[:, 1]] * beta[:, 1:]) >> 16)
+                   + 2) >> 2
+            np.testing.assert_array_equal(got, want)
+
+
+def _images():
+    """Scenes of odd sizes (partial blocks), a frame of a multiple of 4, noise, a smooth
+    image, dark dots inverted and a flat one."""
+    rng = np.random.default_rng(8)
+    yield _scene()[0]
+    yield _scene((160, 200), seed=1)[0]
+    yield _scene((97, 61), seed=2)[0]
+    yield rng.integers(0, 256, (64, 90), dtype=np.uint8)
+    yield cv2.GaussianBlur(rng.integers(0, 256, (121, 143), dtype=np.uint8), (0, 0), 3)
+    yield cv2.bitwise_not(_scene((150, 181), seed=4)[0])
+    yield np.full((40, 48), 120, np.uint8)
+
+
+@pytest.mark.parametrize("radius", [10, 11, 7, 12, 3])
+def test_the_points_above_the_background_are_the_fused_masks_pixels(radius):
+    # the tracker's path (detect_batch) takes the foreground pixels without the full-size
+    # threshold map: exactly cv2.findNonZero of the fused mask, every level
+    for img in _images():
+        for level in (0, 25, 60, 200):
+            mask = D.threshold_above_background(img, radius=radius, level=level)
+            want = cv2.findNonZero(mask)
+            got = D.points_above_background(img, radius=radius, level=level)
+            if want is None:
+                assert got is None
+                continue
+            assert got.dtype == np.int32
+            np.testing.assert_array_equal(got, want.reshape(-1, 2))
+
+
+def test_the_points_of_a_region_of_interest_and_a_strip():
+    # a view into a larger frame (rows not contiguous) and images too small to reduce
+    img, _ = _scene((240, 320), seed=7)
+    for crop in (img[13:213, 37:290], img[5:12, :], img[:, 100:106]):
+        want = cv2.findNonZero(D.threshold_above_background(crop, radius=10, level=40))
+        got = D.points_above_background(crop, radius=10, level=40)
+        assert (got is None) == (want is None)
+        if got is not None:
+            np.testing.assert_array_equal(got, want.reshape(-1, 2))

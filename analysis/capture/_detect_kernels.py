@@ -627,3 +627,82 @@ def closed_pixels(px, bounds, h, w, dilate, erode):   # pragma: no cover (compil
                 p += 1
     return lab, xs, ys, image, n
 
+
+
+@njit(**_OPTIONS)
+def points_above(image, blocks, low, bound, xofs, alpha, yofs, beta, out):
+    # pragma: no cover (compiled)
+    """The pixels of an image brighter than `low` interpolated up 4 times, as
+    ``cv2.compare(image, cv2.resize(low, ..., INTER_LINEAR), CMP_GT)`` then
+    ``cv2.findNonZero`` give them, without the full-size interpolation.
+
+    OpenCV interpolates grey levels in fixed point: along the row ``S = a0 alpha0 +
+    a1 alpha1`` (weights of 11 bits), then across the rows ``((S0 >> 4) beta0 >> 16) +
+    ((S1 >> 4) beta1 >> 16) + 2 >> 2``; each pair of weights sums to 2048, so the value
+    is at least the least of the low pixels it weighs: `bound`, the 3 x 3 minimum of
+    `low`, at each block of 4 x 4 pixels. Only in the blocks whose brightest pixel is
+    above the block's bound are the pixels above it compared with their interpolated
+    value; a frame of dots has few such blocks.
+
+    Parameters
+    ----------
+    image : (h, w) uint8 ndarray
+    blocks : (rows, cols) uint32 ndarray
+        Each block's column maxima (over its 4 rows), one byte a column, as 4 bytes of a
+        word (little-endian; 0 beyond the image).
+    low, bound : (rows, cols) uint8 ndarrays
+        ``rows * 4 >= h``, ``cols * 4 >= w``.
+    xofs, alpha : (w, 2) int64 ndarrays
+        The low columns and weights of every image column; `yofs`, `beta`: of every row.
+    out : (h * w, 2) int32 ndarray
+        Written with the (x, y) of the pixels found, in raster order.
+
+    Returns
+    -------
+    int
+        The number of pixels found.
+    """
+    h, w = image.shape
+    rows, cols = blocks.shape
+    hits = np.empty(cols, np.int64)
+    byte = np.uint32(255)
+    n = 0
+    for j in range(rows):
+        k = 0
+        for c0 in range(0, cols, 16):   # 16 blocks at once, most of them with no hit
+            c1 = min(c0 + 16, cols)
+            some = np.uint32(0)
+            for i in range(c0, c1):
+                some |= _above(blocks[j, i], np.uint32(bound[j, i]), byte)
+            if some == 0:
+                continue
+            for i in range(c0, c1):
+                if _above(blocks[j, i], np.uint32(bound[j, i]), byte):
+                    hits[k] = i
+                    k += 1
+        for y in range(4 * j, min(4 * j + 4, h) if k else 0):
+            r0 = low[yofs[y, 0]]
+            r1 = low[yofs[y, 1]]
+            b0 = beta[y, 0]
+            b1 = beta[y, 1]
+            for c in range(k):
+                i = hits[c]
+                b = bound[j, i]
+                for x in range(4 * i, min(4 * i + 4, w)):
+                    g = image[y, x]
+                    if g <= b:
+                        continue
+                    s0 = np.int64(r0[xofs[x, 0]]) * alpha[x, 0] + np.int64(r0[xofs[x, 1]]) * alpha[x, 1]
+                    s1 = np.int64(r1[xofs[x, 0]]) * alpha[x, 0] + np.int64(r1[xofs[x, 1]]) * alpha[x, 1]
+                    if g > ((((s0 >> 4) * b0) >> 16) + (((s1 >> 4) * b1) >> 16) + 2) >> 2:
+                        out[n, 0] = x
+                        out[n, 1] = y
+                        n += 1
+    return n
+
+
+@njit(inline="always", **_OPTIONS)
+def _above(v, b, byte):   # pragma: no cover (compiled)
+    """1 if any of the 4 bytes of `v` is above `b`, else 0 (uint32)."""
+    return (((v & byte) > b) | (((v >> np.uint32(8)) & byte) > b)
+            | (((v >> np.uint32(16)) & byte) > b) | ((v >> np.uint32(24)) > b))

@@ -443,11 +443,25 @@ def box_mean(image: np.ndarray, *, radius: int = 10, offset: int = 0) -> np.ndar
     """
     r = int(radius)
     h, w = image.shape
-    f, k = _reduction(r)
+    low, f = _low_mean(image, r, offset)
+    if f == 1:
+        return low
+    rows, cols = low.shape
+    up = _scratch("up", (rows * f, cols * f))
+    cv2.resize(low, (cols * f, rows * f), dst=up, interpolation=cv2.INTER_LINEAR)
+    return up[:h, :w]
+
+
+def _low_mean(image: np.ndarray, radius: int, offset: int) -> tuple[np.ndarray, int]:
+    """The box mean of :func:`box_mean` plus `offset` before its interpolation: the
+    ``(rows, cols)`` means of the image reduced `f` times (``rows * f >= h``, ``cols * f >=
+    w``) and `f`; for f = 1 the full-size box mean (a buffer of this thread)."""
+    h, w = image.shape
+    f, k = _reduction(radius)
     if f == 1 or h < 2 * f or w < 2 * f:
-        k = 2 * r + 1
+        k = 2 * radius + 1
         mean = cv2.blur(image, (k, k), dst=_scratch("mean", (h, w)))
-        return cv2.add(mean, offset, dst=mean) if offset else mean
+        return (cv2.add(mean, offset, dst=mean) if offset else mean), 1
     hh, ww = h // f, w // f
     small = _scratch("small", (hh + 1, ww + 1))
     if f == 4:     # two halvings: OpenCV's fast path (a direct quarter takes five times longer)
@@ -464,9 +478,82 @@ def box_mean(image: np.ndarray, *, radius: int = 10, offset: int = 0) -> np.ndar
     low = cv2.blur(small[:rows, :cols], (k, k), dst=_scratch("low", (rows, cols)))
     if offset:
         cv2.add(low, offset, dst=low)
-    up = _scratch("up", (rows * f, cols * f))
-    cv2.resize(low, (cols * f, rows * f), dst=up, interpolation=cv2.INTER_LINEAR)
-    return up[:h, :w]
+    return low, f
+
+
+@functools.lru_cache(maxsize=64)
+def _linear_weights(n: int, f: int) -> tuple[np.ndarray, np.ndarray]:
+    """The source pixels ``(n * f, 2)`` and fixed-point weights ``(n * f, 2)`` (11 bits,
+    summing to 2048) of ``cv2.resize``'s ``INTER_LINEAR`` from `n` pixels to ``n * f``,
+    computed as OpenCV computes them (in float32; the edges clamped)."""
+    scale = n / (n * f)
+    fx = ((np.arange(n * f) + 0.5) * scale - 0.5).astype(np.float32)
+    sx = np.floor(fx)
+    fx = (fx - sx).astype(np.float32)
+    sx = sx.astype(np.int64)
+    ofs = np.clip(np.column_stack([sx, sx + 1]), 0, n - 1)
+    weight = np.column_stack([np.rint((np.float32(1) - fx) * np.float32(2048)),
+                              np.rint(fx * np.float32(2048))]).astype(np.int64)
+    if not np.all(weight.sum(axis=1) == 2048):
+        raise AssertionError(f"interpolation weights of {n} x {f} do not sum to 2048")
+    return ofs, weight
+
+
+def points_above_background(image: np.ndarray, *, radius: int = 10, level: float = 60.0
+                            ) -> np.ndarray | None:
+    """The foreground pixels of :func:`threshold_above_background`: ``(n, 2)`` int32 (x, y)
+    in raster order, as ``cv2.findNonZero`` gives them (None for none).
+
+    The same pixels, without the full-size threshold map when the box mean is taken on
+    the image reduced 4 times (:func:`box_mean`, the default radius): only the pixels
+    above the least of the reduced means around them are compared with their interpolated
+    threshold, OpenCV's interpolation to the bit
+    (:func:`analysis.capture._detect_kernels.points_above`); most of a frame is not.
+    About a quarter less CPU than the map, the comparison and ``cv2.findNonZero``.
+
+    Examples
+    --------
+    >>> img = np.full((40, 48), 90, np.uint8)
+    >>> img[18:22, 20:24] = 200
+    >>> points_above_background(img, radius=10, level=60)[[0, -1]].tolist()
+    [[20, 18], [23, 21]]
+    """
+    from analysis.capture._detect_kernels import points_above
+
+    h, w = image.shape
+    low, f = _low_mean(image, int(radius), int(np.floor(level)))
+    if f != 4:
+        up = low if f == 1 else box_mean(image, radius=radius, offset=int(np.floor(level)))
+        got = cv2.findNonZero(cv2.compare(image, up, cv2.CMP_GT, dst=_scratch("mask", (h, w))))
+        return None if got is None else got.reshape(-1, 2)
+    rows, cols = low.shape
+    bound = cv2.erode(low, _BLOCK3, dst=_scratch("bound", (rows, cols)))
+    # each block's column maxima over its 4 rows, a block's 4 columns in one word
+    tall = _scratch("blocks", (rows, 4 * cols))
+    full = h // 4
+    cv2.max(image[0:4 * full:4], image[1:4 * full:4], dst=tall[:full, :w])
+    cv2.max(tall[:full, :w], image[2:4 * full:4], dst=tall[:full, :w])
+    cv2.max(tall[:full, :w], image[3:4 * full:4], dst=tall[:full, :w])
+    if rows > full:
+        tall[full, :w] = image[4 * full:].max(axis=0)
+    tall[:, w:] = 0
+    xofs, alpha = _linear_weights(cols, 4)
+    yofs, beta = _linear_weights(rows, 4)
+    out = _points_buffer(h * w)
+    n = points_above(image, tall.view("<u4"), low, bound, xofs, alpha, yofs, beta, out)
+    return out[:n].copy() if n else None
+
+
+_BLOCK3 = np.ones((3, 3), np.uint8)
+
+
+def _points_buffer(n: int) -> np.ndarray:
+    """An ``(n, 2)`` int32 scratch array of this thread, kept between calls."""
+    got = getattr(_IMAGES, "points", None)
+    if got is None or got.shape[0] < n:
+        got = np.empty((n, 2), np.int32)
+        _IMAGES.points = got
+    return got[:n]
 
 
 def threshold_above_background(image: np.ndarray, *, radius: int = 10, level: float = 60.0,
@@ -1031,6 +1118,10 @@ def _steps(gray: np.ndarray, s: DetectionSettings, view: str | None,
     if stages or not fused:
         flat = remove_background(enhanced, mode=s.background, radius=s.background_radius,
                                  out=t1)
+    if fused and points and not stages:
+        return dict(gray=crop, offset=offset, base=base, shape=enhanced.shape, eroded=None,
+                    points=points_above_background(enhanced, radius=s.background_radius,
+                                                   level=s.threshold))
     if fused:
         binary = threshold_above_background(enhanced, radius=s.background_radius,
                                             level=s.threshold, out=t2)

@@ -111,6 +111,7 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         own = min(half, np.int64(np.ceil(np.sqrt(np.float64(ro)) + 0.5)))
         a0, a1 = half - own, half + own + 1
         z = c[i, 0] - iu + half        # the column index a sits at ddx[a] = a - z
+        xlo, xhi = half - iu, w - iu + half      # the columns inside the image
         if first:
             k = 0
             top = -np.inf
@@ -118,26 +119,30 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
             if harmonics > 0:
                 normal[:] = 0.0
                 rhs[:] = 0.0
-            for y in range(a0, a1):
-                if rows[0, y] < 0 or rows[0, y] >= h:
-                    continue
+            for y in range(max(a0, half - iv), min(a1, h - iv + half)):
                 x0, x1 = _span(ddy[y], ro, z, a0, a1)
-                for x in range(x0, x1):
-                    if cols[0, x] < 0 or cols[0, x] >= w:
-                        continue
-                    d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
-                    v = np.float32(img[rows[0, y] * step + cols[0, x]])
-                    if d2 <= rr:
-                        any_inner = True
-                        if v > top:
-                            top = v
-                    elif d2 <= ro:
+                x0, x1 = max(x0, xlo), min(x1, xhi)
+                # the ring's columns, and the disc's inside them: intervals, d2 being
+                # unimodal along the row (the float32 test of each pixel as it was)
+                p0, p1 = _within(ddx, ddy[y], ro, x0, x1)
+                q0, q1 = _within(ddx, ddy[y], rr, p0, p1)
+                if q1 > q0:
+                    any_inner = True
+                base = rows[0, y] * step - half + iu
+                for x in range(q0, q1):
+                    v = np.float32(img[base + x])
+                    if v > top:
+                        top = v
+                for e in range(2):
+                    for x in range(p0, q0) if e == 0 else range(max(q1, q0), p1):
+                        v = np.float32(img[base + x])
                         if levels:
                             counts[np.int64(v)] += 1
                         else:
                             ringv[k] = v
                         k += 1
                         if harmonics > 0:      # the ring fit's sums, in the same pass
+                            d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
                             _harmonics(ddx[x], ddy[y], d2, harmonics, basis, tiny)
                             normal[0, 0] += 1.0
                             rhs[0] += np.float64(one * v)
@@ -179,17 +184,12 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         pk = peak[i]
         for s in range(m if harmonics > 0 else 0):
             c32[s] = np.float32(coef[i, s])
-        for y in range(a0, a1):
-            if rows[0, y] < 0 or rows[0, y] >= h:
-                continue
+        for y in range(max(a0, half - iv), min(a1, h - iv + half)):
             x0, x1 = _span(ddy[y], rr, z, a0, a1)
-            for x in range(x0, x1):
-                if cols[0, x] < 0 or cols[0, x] >= w:
-                    continue
-                d2 = ddy[y] * ddy[y] + ddx[x] * ddx[x]
-                if d2 > rr:
-                    continue
-                v = np.float32(img[rows[0, y] * step + cols[0, x]])
+            q0, q1 = _within(ddx, ddy[y], rr, max(x0, xlo), min(x1, xhi))
+            base = rows[0, y] * step - half + iu
+            for x in range(q0, q1):
+                v = np.float32(img[base + x])
                 if harmonics > 0:
                     e2 = sdy[y] * sdy[y] + sdx[x] * sdx[x]
                     _harmonics(sdx[x], sdy[y], e2, harmonics, basis, tiny)
@@ -214,6 +214,19 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
             new[i, 0] = sx / total
             new[i, 1] = sy / total
     return new
+
+
+@njit(inline="always", **_OPTIONS)
+def _within(ddx, dy, reach2, x0, x1):   # pragma: no cover (compiled)
+    """The columns ``x0 <= a < x1`` of a patch row at offset `dy` whose squared distance
+    ``dy * dy + ddx[a] * ddx[a]`` (float32) is within `reach2`, as ``(first, end)``: one
+    interval, the distance falling and then rising along the row."""
+    dy2 = dy * dy
+    while x0 < x1 and dy2 + ddx[x0] * ddx[x0] > reach2:
+        x0 += 1
+    while x1 > x0 and dy2 + ddx[x1 - 1] * ddx[x1 - 1] > reach2:
+        x1 -= 1
+    return x0, x1
 
 
 @njit(inline="always", **_OPTIONS)

@@ -13,10 +13,15 @@ identifies the same markers on the same dots:
    within a few mm) is fitted to it, point by point by name: any rotation, mirror
    image and translation;
 3. else the file's frame is taken as it is, which must then be the head frame.
+
+The stereo check's decisions that take a direction of the head (the lower lip above the
+upper lip, a mouth corner's mirror place across the midsagittal plane x = 0, the face's
+layout) are made in that frame too (:func:`helmet_in_head_frame`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,6 +43,12 @@ TYPICAL_MOUTH_MM = np.array([[0.0, -31.0, 96.0], [26.0, -40.0, 82.0], [0.0, -48.
 """P1, P2, P3, P4, P2b (the order of FACE_MARKERS) of a typical face at rest in the head
 frame (x towards the speaker's left, y up, z forward), mm: where the mouth search starts
 once the helmet is identified."""
+
+OUTLIER_FACTOR = 3.0
+OUTLIER_MM = 5.0
+"""A helmet point farther than ``max(OUTLIER_MM, OUTLIER_FACTOR * median)`` from its
+nominal place after a first layout fit does not place the frame of
+:func:`helmet_in_head_frame` (the median: of the helmet's points' distances)."""
 
 FACE_FIELD = "face"
 """The ``helmet.json`` entry that places the mouth for a helmet of another layout."""
@@ -166,3 +177,45 @@ def session_head_frame(session) -> HeadFrame:
     path = getattr(session, "helmet_path", None)
     face = load_helmet_face(path) if path is not None else {}
     return head_frame(session.helmet_array(), face)
+
+
+def helmet_in_head_frame(helmet: Mapping[str, Sequence[float]],
+                         face: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """``helmet.json``'s points ``{name: (3,)}`` in the head frame (:func:`head_frame`), so
+    that what is up, forward or the midsagittal plane to the checks given them is the
+    head's, whatever rigid frame the file gives its points in.
+
+    Without a `face` entry, the helmet is fitted to the nominal layout without the points
+    farther from their nominal places than :data:`OUTLIER_FACTOR` times the median (at
+    least :data:`OUTLIER_MM`) after a first fit: a point placed elsewhere on this helmet
+    neither turns its frame nor makes its layout another one.
+    A helmet without all of R1..R15, or whose head frame is a mirror image of the file's
+    (which no rigid motion fits to calibrated views either), is returned as given.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from analysis.markers import REFERENCE_POINTS
+    >>> moved = dict(zip(REFERENCE_POINTS, _nominal()[:, [2, 0, 1]] + [40.0, -300.0, 12.0]))
+    >>> back = helmet_in_head_frame(moved)
+    >>> bool(np.allclose([back[n] for n in REFERENCE_POINTS], _nominal()))
+    True
+    """
+    from analysis.markers import REFERENCE_POINTS
+
+    points = {name: np.asarray(p, float) for name, p in helmet.items()}
+    if not all(name in points for name in REFERENCE_POINTS):
+        return points
+    xyz = np.array([points[n] for n in REFERENCE_POINTS])
+    frame = head_frame(xyz, face)
+    R, t = frame.R, frame.t
+    if frame.source != "face":
+        fit_R, fit_t, _ = rigid_fit(xyz, _nominal())
+        off = np.linalg.norm(xyz @ fit_R.T + fit_t - _nominal(), axis=1)
+        keep = off <= max(OUTLIER_MM, OUTLIER_FACTOR * float(np.median(off)))
+        fit_R, fit_t, rms = rigid_fit(xyz[keep], _nominal()[keep])
+        if rms <= LAYOUT_MATCH_MM:
+            R, t = fit_R, fit_t
+    if np.linalg.det(R) < 0:
+        return points
+    return {name: R @ p + t for name, p in points.items()}

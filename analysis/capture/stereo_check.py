@@ -59,6 +59,7 @@ from scipy.ndimage import label, median_filter
 from analysis.capture.appearance import ViewLooks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
+from analysis.capture.helmet_frame import helmet_in_head_frame
 from analysis.capture.plausible import (OTHER_VIEW_BEND_PX, bent_fills, brief_sightings,
                                         excursions, fills_from_doubtful, jaw_span_outliers,
                                         returns_from_gaps, running_nanmedian,
@@ -722,6 +723,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     StereoCheck
     """
     s = settings or StereoCheckSettings()
+    # the head frame, not the file's: "up" and the midsagittal plane are the head's
+    helmet = helmet_in_head_frame(helmet)
     views = group.names
     markers = list(markers)
     n = min(uv[v].shape[0] for v in views)

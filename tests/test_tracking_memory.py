@@ -265,7 +265,8 @@ def test_gaps_filled_a_block_at_a_time_are_the_whole_recordings_spline_in_float3
     assert not np.isfinite(uv[filled]).any()                # it filled what was missing
 
 
-def test_appearance_check_a_few_markers_at_a_time_flags_what_the_whole_check_flags(monkeypatch):
+def test_appearance_check_a_block_of_frames_at_a_time_flags_what_the_whole_check_flags(
+        monkeypatch):
     import analysis.capture.session_tracking as st
     from analysis.capture.appearance import doubtful_looks
     from analysis.capture.detect import LOOK_DTYPE
@@ -289,7 +290,7 @@ def test_appearance_check_a_few_markers_at_a_time_flags_what_the_whole_check_fla
         dets.append((uv[f].astype(float), look))
     want = doubtful_looks(uv, flags, dets, names)
     assert want.sum() > 20 and not want[:, [0, 1, m - 1]].any()   # faces only, found some
-    monkeypatch.setattr(st, "_LOOKS_CELLS", 2 * n)          # two columns a call
+    monkeypatch.setattr("analysis.capture.appearance.BLOCK_ROWS", 333)   # as an hour's
     tr = Tracks(uv=uv, flags=flags.copy(), markers=names)
     monkeypatch.setattr("analysis.capture.plausible.doubtful_in_one_view",
                         lambda uv, flags: np.zeros(flags.shape, bool))

@@ -18,8 +18,10 @@ Each detected dot's area, contrast and peak are kept in the detection spool
   more than a margin (a robust z and a least ratio, set on the tuning scenes: on 10 of them
   no correct position of the first pass departs by more, and on the 39 cached ones the
   correct positions flagged stay at 0.13 %);
-- :func:`doubtful_looks`: all three for one view's tracks (the one-view checks before
-  calibration; reason ``appearance`` in the stereo check);
+- :func:`doubtful_looks`: all three for one view's tracks (reason ``appearance`` in the
+  stereo check); :func:`doubtful_looks_blocks` the same a block of frames at a time (the
+  one-view checks before calibration: the windows' statistics first,
+  :func:`windows_of_blocks`, a few numbers a window, then each block's odd positions);
 - :func:`looks_like`: whether a candidate dot looks like a marker; :class:`ViewLooks`
   holds both views' typical appearance for the stereo check, whose re-find asks it
   (:meth:`ViewLooks.fits`) before taking a dot, and which flags odd positions
@@ -172,10 +174,12 @@ class Windows:
     contrast: tuple[np.ndarray, np.ndarray]
     min_spread: float = MIN_SPREAD
 
-    def frames(self) -> Typical:
-        """The typical appearance at every frame (interpolated between the centres)."""
-        ma, sa = _interpolate(self.centres, *self.area, self.n_frames)
-        mc, sc = _interpolate(self.centres, *self.contrast, self.n_frames)
+    def frames(self, a: int = 0, b: int | None = None) -> Typical:
+        """The typical appearance at frames ``a..b - 1`` (default: every frame),
+        interpolated between the centres."""
+        b = self.n_frames if b is None else b
+        ma, sa = _interpolate(self.centres, *self.area, b, a)
+        mc, sc = _interpolate(self.centres, *self.contrast, b, a)
         floor = np.float32(self.min_spread)
         return Typical(ma, mc, np.fmax(sa, floor), np.fmax(sc, floor))
 
@@ -193,18 +197,9 @@ def _nanmedian_rows(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def window_stats(x: np.ndarray, window: int, min_frames: int = MIN_FRAMES
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Median and robust spread of `x` ``(n, m)`` over windows of `window` frames, centred
-    every half window (a short recording: the window is the whole of it).
-
-    Returns
-    -------
-    centres : (n_windows,) int ndarray
-    median, spread : (n_windows, m) float64 ndarrays
-        NaN where a window holds fewer than `min_frames` finite values.
-    """
-    n, m = x.shape
+def window_bounds(n: int, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The windows of :func:`window_stats` over `n` frames: ``(centres, first, end)``, window
+    ``k`` frames ``first[k]..end[k] - 1`` (int ndarrays)."""
     half = max(1, window // 2)
     centres = np.arange(0, max(n, 1), half) + half // 2
     centres = np.minimum(centres, max(n - 1, 0))
@@ -213,10 +208,16 @@ def window_stats(x: np.ndarray, window: int, min_frames: int = MIN_FRAMES
     short = b - a < window
     a = np.where(short, np.maximum(0, b - window), a)
     b = np.where(short, np.minimum(n, a + window), b)
-    med = np.full((centres.size, m), np.nan)
-    spread = np.full((centres.size, m), np.nan)
-    if n == 0 or m == 0:
-        return centres, med, spread
+    return centres, a, b
+
+
+def _stats_of_windows(x: np.ndarray, a: np.ndarray, b: np.ndarray, min_frames: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Median and robust spread of `x` ``(n, m)`` (``n > 0``) over rows ``a[k]..b[k] - 1``
+    of each window ``k`` (NaN where fewer than `min_frames` are finite), float64."""
+    n, m = x.shape
+    med = np.full((a.size, m), np.nan)
+    spread = np.full((a.size, m), np.nan)
     # every window's frames at once, padded with NaN to the longest
     span = int((b - a).max())
     idx = a[:, None] + np.arange(span)[None]
@@ -227,17 +228,36 @@ def window_stats(x: np.ndarray, window: int, min_frames: int = MIN_FRAMES
     mc = _nanmedian_rows(part)
     sc = 1.4826 * _nanmedian_rows(np.abs(part - mc[:, None]))
     med[ok], spread[ok] = mc[ok], sc[ok]
-    return centres, med, spread
+    return med, spread
 
 
-def _interpolate(centres: np.ndarray, med: np.ndarray, spread: np.ndarray, n: int
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Window values (:func:`window_stats`) interpolated linearly to every frame ``0..n-1``
-    (float32; NaN for a marker no window knows)."""
+def window_stats(x: np.ndarray, window: int, min_frames: int = MIN_FRAMES
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median and robust spread of `x` ``(n, m)`` over windows of `window` frames, centred
+    every half window (a short recording: the window is the whole of it;
+    :func:`window_bounds`).
+
+    Returns
+    -------
+    centres : (n_windows,) int ndarray
+    median, spread : (n_windows, m) float64 ndarrays
+        NaN where a window holds fewer than `min_frames` finite values.
+    """
+    n, m = x.shape
+    centres, a, b = window_bounds(n, window)
+    if n == 0 or m == 0:
+        return centres, np.full((centres.size, m), np.nan), np.full((centres.size, m), np.nan)
+    return (centres,) + _stats_of_windows(x, a, b, min_frames)
+
+
+def _interpolate(centres: np.ndarray, med: np.ndarray, spread: np.ndarray, n: int,
+                 first: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Window values (:func:`window_stats`) interpolated linearly to frames
+    ``first..n-1`` (float32; NaN for a marker no window knows)."""
     m = med.shape[1]
-    frames = np.arange(n)
-    out_m = np.full((n, m), np.nan, np.float32)
-    out_s = np.full((n, m), np.nan, np.float32)
+    frames = np.arange(first, max(first, n))
+    out_m = np.full((frames.size, m), np.nan, np.float32)
+    out_s = np.full((frames.size, m), np.nan, np.float32)
     for j in range(m):
         ok = np.isfinite(med[:, j])
         if ok.any():
@@ -348,6 +368,101 @@ def doubtful_looks(uv: np.ndarray, flags: np.ndarray, dets: Sequence[np.ndarray]
     area, contrast = marker_looks(np.asarray(uv)[:, cols], flags[:, cols], dets)
     odd[:, cols] = odd_looks(area, contrast, typical_looks(area, contrast, fps=fps), **kw)
     return odd & ((flags & MANUAL) == 0)
+
+
+#: Frames a block of :func:`doubtful_looks_blocks` reads at once (besides its windows').
+BLOCK_ROWS = 16384
+
+
+def _looks_of_rows(uv, flags, dets: Sequence[np.ndarray], cols: np.ndarray, a: int, b: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`marker_looks` of rows ``a..b - 1``, columns `cols`, of the row-sliceable `uv`
+    and `flags` (arrays, or :class:`~analysis.capture.track_file.FileField`): each frame's
+    looks are its own, so they are those of the whole recording's rows."""
+    rows = np.arange(a, max(a, min(b, len(dets))))
+    some = _Rows(dets, rows) if getattr(dets, "looks", None) is not None else rows
+    return marker_looks(np.asarray(uv[a:b, cols]), np.asarray(flags[a:b, cols]), some)
+
+
+def windows_of_blocks(uv, flags, dets: Sequence[np.ndarray], cols: np.ndarray, *,
+                      fps: float = NOMINAL_FPS, window_s: float = WINDOW_S,
+                      min_frames: int = MIN_FRAMES, min_spread: float = MIN_SPREAD,
+                      rows: int | None = None) -> Windows:
+    """:func:`typical_windows` of :func:`marker_looks` of columns `cols` of the whole
+    recording, read about `rows` frames at a time: the windows centred in a block, from the
+    frames they span (a few hundred either side of the block). The same values.
+
+    Parameters
+    ----------
+    uv, flags
+        ``(n, m, 2)`` and ``(n, m)``, row-sliceable (arrays, or
+        :class:`~analysis.capture.track_file.FileField`).
+    dets, fps, window_s, min_frames, min_spread
+        As :func:`marker_looks` and :func:`typical_windows`.
+    cols : (k,) int ndarray
+        The columns judged.
+    rows : int, optional
+        Frames of a block (whose windows' centres lie in it); default :data:`BLOCK_ROWS`.
+    """
+    rows = BLOCK_ROWS if rows is None else int(rows)
+    n, k = int(flags.shape[0]), int(cols.size)
+    centres, a, b = window_bounds(n, window_frames(fps, window_s))
+    stats = [np.full((centres.size, k), np.nan) for _ in range(4)]
+    if n and k:
+        for c0 in range(0, n, rows):
+            w0, w1 = np.searchsorted(centres, [c0, c0 + rows])
+            if w1 <= w0:
+                continue
+            lo, hi = int(a[w0:w1].min()), int(b[w0:w1].max())
+            area, contrast = _looks_of_rows(uv, flags, dets, cols, lo, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                la, lc = np.log(area), np.log(contrast)
+            for out, got in zip(stats, _stats_of_windows(la, a[w0:w1] - lo, b[w0:w1] - lo,
+                                                         min_frames)
+                                + _stats_of_windows(lc, a[w0:w1] - lo, b[w0:w1] - lo,
+                                                    min_frames)):
+                out[w0:w1] = got
+            del area, contrast, la, lc
+    return Windows(n, centres, (stats[0], stats[1]), (stats[2], stats[3]), float(min_spread))
+
+
+def doubtful_looks_blocks(uv, flags, dets: Sequence[np.ndarray],
+                          markers: Sequence[str] | None = None, *, fps: float = NOMINAL_FPS,
+                          rows: int | None = None, **kw):
+    """:func:`doubtful_looks` a block of frames at a time: the same positions, with memory
+    that of a block whatever the recording's length. The detections are read twice: for the
+    typical appearance's windows (:func:`windows_of_blocks`), then for each block's odd
+    positions.
+
+    Parameters
+    ----------
+    uv, flags
+        ``(n, m, 2)`` and ``(n, m)`` of one view, row-sliceable (arrays, or
+        :class:`~analysis.capture.track_file.FileField`); not changed.
+    dets, markers, fps, **kw
+        As :func:`doubtful_looks`.
+    rows : int, optional
+        Frames of a block; default :data:`BLOCK_ROWS`.
+
+    Yields
+    ------
+    first : int
+        The block's first row.
+    doubtful : (r, m) bool ndarray
+        Its rows' doubtful positions (:func:`doubtful_looks`'s), never a ``manual`` one.
+    """
+    rows = BLOCK_ROWS if rows is None else int(rows)
+    n, m = int(flags.shape[0]), int(flags.shape[1])
+    cols = judged(markers, m)
+    if cols.size == 0:
+        return
+    windows = windows_of_blocks(uv, flags, dets, cols, fps=fps, rows=rows)
+    for c0 in range(0, n, rows):
+        c1 = min(n, c0 + rows)
+        area, contrast = _looks_of_rows(uv, flags, dets, cols, c0, c1)
+        odd = np.zeros((c1 - c0, m), bool)
+        odd[:, cols] = odd_looks(area, contrast, windows.frames(c0, c1), **kw)
+        yield c0, odd & ((np.asarray(flags[c0:c1]) & MANUAL) == 0)
 
 
 def looks_like(look: np.ndarray, log_area: float, log_contrast: float, spread_area: float,

@@ -143,9 +143,9 @@ def _recover_frames(uv, flags, dets, todo, have, ref, X, Xh, radius, max_rms) ->
         flags[f, ref[lost[rows[ok]]]] = 0
 
 
-def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_points: int = 8,
+def nonrigid_reference_points(uv, reference3d: np.ndarray, *, min_points: int = 8,
                               max_residual: float = 3.0, share: float = 0.1,
-                              n_frames: int = 40) -> np.ndarray:
+                              n_frames: int = 40, rows: int = 16384) -> np.ndarray:
     """Reference markers whose tracks do not move with the helmet.
 
     In up to `n_frames` frames with more than `min_points` tracked reference
@@ -156,6 +156,16 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
     point). The failing marker farthest off on average is set aside and the
     test repeated, so one wrong marker does not condemn the others through
     their fits.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) array
+        One view's tracks: an ndarray, or anything indexed by a slice of rows and
+        columns as one (a :class:`~analysis.capture.track_file.FileField`), read `rows`
+        frames at a time (the frames are chosen from the reference markers' columns,
+        then only theirs are read whole).
+    reference3d : (n_markers, 3) ndarray
+        The helmet's points (NaN: not a reference marker).
 
     Returns
     -------
@@ -169,20 +179,19 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
         if ref.size <= min_points:
             return bad
         X = X_all[ref]
-        have = np.isfinite(uv[:, ref, 0])
-        frames = np.flatnonzero(have.sum(axis=1) > min_points)
-        if frames.size > n_frames:
-            frames = frames[np.linspace(0, frames.size - 1, n_frames).astype(int)]
-        fi, ii = np.nonzero(have[frames])            # every (frame, left-out marker) pair
+        frames = _frames_with_points(uv, ref, min_points, n_frames, rows)
+        part = (np.concatenate([np.asarray(uv[f:f + 1, ref]) for f in frames.tolist()])
+                if frames.size else np.zeros((0, ref.size, 2)))
+        have = np.isfinite(part[..., 0])
+        fi, ii = np.nonzero(have)                    # every (frame, left-out marker) pair
         if fi.size == 0:
             return bad
-        fr = frames[fi]
-        mask = have[fr].copy()
+        mask = have[fi].copy()
         mask[np.arange(fi.size), ii] = False
-        P = batched_dlt(X, uv[fr][:, ref], mask)
+        P = batched_dlt(X, part[fi], mask)
         h = np.einsum("kij,kj->ki", P, np.c_[X[ii], np.ones(ii.size)])
         with np.errstate(all="ignore"):
-            r = np.linalg.norm(h[:, :2] / h[:, 2:3] - uv[fr, ref[ii]], axis=1)
+            r = np.linalg.norm(h[:, :2] / h[:, 2:3] - part[fi, ii], axis=1)
         r = np.where(np.isfinite(r), r, np.inf)
         seen = np.bincount(ii, minlength=ref.size)
         miss = np.bincount(ii, r > max_residual, ref.size)
@@ -193,6 +202,29 @@ def nonrigid_reference_points(uv: np.ndarray, reference3d: np.ndarray, *, min_po
             return bad
         # set aside the one farthest off on average: the others may fail only through it
         bad[ref[failing[np.argmax(total[failing] / seen[failing])]]] = True
+
+
+def _frames_with_points(uv, ref: np.ndarray, min_points: int, n_frames: int, rows: int
+                        ) -> np.ndarray:
+    """The frames of `uv` with more than `min_points` of columns `ref` tracked, at most
+    `n_frames` of them spread evenly over those (as
+    ``frames[np.linspace(0, frames.size - 1, n_frames).astype(int)]``), counted and then
+    picked `rows` frames at a time."""
+    n = uv.shape[0]
+
+    def enough(a: int) -> np.ndarray:
+        return np.isfinite(np.asarray(uv[a:a + rows, ref])[..., 0]).sum(axis=1) > min_points
+
+    count = sum(int(enough(a).sum()) for a in range(0, n, rows))
+    want = (np.linspace(0, count - 1, n_frames).astype(int) if count > n_frames
+            else np.arange(count))
+    out, before = [], 0
+    for a in range(0, n, rows):
+        got = np.flatnonzero(enough(a))
+        k = want[(want >= before) & (want < before + got.size)] - before
+        out.append(a + got[k])
+        before += got.size
+    return np.concatenate(out) if out else np.zeros(0, int)
 
 
 MOUTH_RADIUS_MM = 50.0

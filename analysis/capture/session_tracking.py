@@ -119,20 +119,20 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     linked (:class:`~analysis.capture.track_file.TrackFile`), and gap closing, the helmet
     checks and the fill read and write it a block of frames at a time
     (:func:`~analysis.capture.track_passes.link_and_fill_rows`); the one-view checks read
-    a block of frames at a time from it (the appearance check a few markers' columns),
-    the stereo check a block of frames at a time
+    a block of frames at a time from it (the appearance check too: its typical
+    appearance's windows, then the odd positions,
+    :func:`~analysis.capture.appearance.doubtful_looks_blocks`), the stereo check a block
+    of frames at a time
     (:func:`~analysis.capture.stereo_blocks.check_stereo_blocks`, which fits the face
     relations to at most :data:`~analysis.capture.stereo_blocks.FIT_FRAMES` frames), and
     the store's write a chunk at a time
-    (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the allocator keeps one
-    arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
+    (:meth:`~analysis.session.store.ProjectStore.put_track_rows`); the helmet identities'
+    check of automatic identification reads a block of frames at a time too
+    (:func:`~analysis.capture.identify.nonrigid_reference_points`). The allocator keeps
+    one arena (:func:`~analysis.allocator.limit_arenas`: one per thread grew with the
     recording) and its freed memory is handed back (:func:`release_memory`). What is
-    still held for the whole recording: lists of short gaps and of a face marker's runs
-    (a few numbers each); before calibration, the appearance check's columns of at least
-    one face marker a call (its windows are the recording's: about 50 bytes a frame and
-    marker, :data:`_LOOKS_CELLS`); with automatic identification only, a view's tracks
-    while its helmet identities are checked
-    (:func:`~analysis.capture.identify.nonrigid_reference_points`).
+    still held for the whole recording: lists of short gaps and of a face marker's runs,
+    and the appearance check's windows (a few numbers each, every 3 seconds).
     """
     from analysis.allocator import limit_arenas
     from analysis.session.labels import load_labels
@@ -236,10 +236,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                                reference3d=reference3d)
             if view in automatic:
                 # an automatic identity that does not move with the helmet was a mouth dot
-                # (the view's tracks read whole: only when the markers were identified)
-                part_uv = rows.read(0, rows.n)[0]
-                wrong = nonrigid_reference_points(part_uv, reference3d)
-                del part_uv
+                # (the view's tracks read a block of frames at a time)
+                wrong = nonrigid_reference_points(_ViewUV(rows), reference3d)
                 if wrong.any():
                     first = relabel_fiducials(first, wrong, markers, automatic[view])
                     firsts[view] = (label_frame, first)
@@ -296,6 +294,20 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
         out[view] = StoredTracks(store, view, markers, tr.n_frames)
         tr.close()
     return out
+
+
+class _ViewUV:
+    """The positions of a :class:`~analysis.capture.track_passes.ViewRows`, indexed as an
+    ``(n, m, 2)`` array by a slice of rows and columns (read when indexed)."""
+
+    def __init__(self, rows: ViewRows) -> None:
+        self.rows = rows
+        self.shape = (rows.n, rows.m, 2)
+
+    def __getitem__(self, key) -> np.ndarray:
+        rows, cols = (key + (slice(None),))[:2] if isinstance(key, tuple) else (key, slice(None))
+        a, b, _ = rows.indices(self.rows.n)
+        return self.rows.read(a, b, cols)[0]
 
 
 def _row_blocks(tr, rows: int = 16384):
@@ -515,24 +527,21 @@ def _one_view_checks(results: dict[str, Tracks], dets: dict | None = None, *,
     """Before calibration, flag ``doubtful`` in `results` in place what each view's tracks
     show alone (:func:`~analysis.capture.plausible.doubtful_in_one_view`), and, with the
     view's detections `dets`, positions whose dot does not look like their marker's
-    (:func:`~analysis.capture.appearance.doubtful_looks`, over windows of seconds at `fps`)."""
-    from analysis.capture.appearance import doubtful_looks, judged
+    (:func:`~analysis.capture.appearance.doubtful_looks_blocks`, over windows of seconds at
+    `fps`), every check a block of frames at a time."""
+    from analysis.capture.appearance import doubtful_looks_blocks
     from analysis.capture.plausible import doubtful_in_one_view
 
     for view, tr in results.items():
         if dets and view in dets:
-            # a marker's appearance is its own too: as many judged columns a call as
-            # _LOOKS_CELLS allow (each call reads the view's detections once)
-            names = tr.markers or None
-            cols = judged(names, tr.flags.shape[1])
-            step = max(1, _LOOKS_CELLS // max(tr.flags.shape[0], 1))
-            for part in np.array_split(cols, -(-cols.size // step)) if cols.size else ():
-                sub = tr.flags[:, part]
-                sub[doubtful_looks(tr.uv[:, part], sub, dets[view],
-                                   None if names is None else [names[j] for j in part],
-                                   fps=fps)] |= DOUBTFUL
-                tr.flags[:, part] = sub
-                del sub
+            # the typical appearance's windows, then the odd positions, a block at a time
+            for c0, odd in doubtful_looks_blocks(tr.uv, tr.flags, dets[view],
+                                                 tr.markers or None, fps=fps):
+                if odd.any():
+                    own = tr.flags[c0:c0 + odd.shape[0]]
+                    own[odd] |= DOUBTFUL
+                    tr.flags[c0:c0 + odd.shape[0]] = own
+                del odd
         # every check looks a few frames along a track, a fill's run whole: a block of
         # frames at a time (with the frames either side they look at) keeps their working
         # memory that of a block, whatever the recording's length
@@ -584,12 +593,6 @@ seen whole): the excursions' steps and returns (up to 8 frames on) over the medi
 _CHECK_CELLS = 1 << 16
 """Frames times markers the one-view checks take in one call (:func:`_one_view_checks`),
 besides the frames they look at on either side."""
-
-_LOOKS_CELLS = 1 << 19
-"""Frames times markers the appearance check takes in one call (:func:`_one_view_checks`):
-its working arrays (about 50 bytes a cell) stay near 25 MB up to about 3 hours at 50
-frames/s, at one read of the detections a call (three for an hour)."""
-
 
 def release_memory() -> None:
     """Hand the memory the C allocator keeps after large frees back to the system (glibc's

@@ -300,19 +300,22 @@ def main() -> None:
     ap.add_argument("--trace", action="store_true",
                     help="with --memory --tiled: also the traced memory (tracemalloc) before, "
                          "after and at the peak of each stage, per length (slower)")
+    ap.add_argument("--rss", action="store_true",
+                    help="with --memory --tiled: also each stage's peak resident memory "
+                         "(the kernel's high-water mark, reset as each stage begins; Linux)")
     ap.add_argument("--tiled-child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--stage-cpu", default=None, metavar="FOLDER",
                     help="the CPU of each stage of the tiled track of session FOLDER")
     args = ap.parse_args()
     if args.tiled_child:
-        return tiled_track(args.tiled_child, trace=args.trace)
+        return tiled_track(args.tiled_child, trace=args.trace, rss=args.rss)
     if args.stage_cpu:
         return stage_cpu(args.stage_cpu)
     if args.memory:
         w, h = (int(x) for x in args.size.lower().split("x"))
         return memory([float(m) for m in args.minutes.split(",")], (w, h), keep=args.keep,
                       write_only=args.write_only, calibrated=args.calibrated, tiled=args.tiled,
-                      trace=args.trace)
+                      trace=args.trace, rss=args.rss)
     tmp = None
     if args.session:
         folder = Path(args.session)
@@ -401,11 +404,12 @@ def run_measured(cmd: list[str]) -> dict:
             "wall": time.perf_counter() - t0, "out": out}
 
 
-def tiled_track(folder: str, trace: bool = False) -> None:
+def tiled_track(folder: str, trace: bool = False, rss: bool = False) -> None:
     """``visemes track FOLDER --quiet`` with each view's decoding and detection replaced by
     the detections of its first :data:`PERIOD` frames, repeated (spooled into the project
     as real ones are). With `trace`, each stage's traced memory is printed
-    (:func:`trace_stages`)."""
+    (:func:`trace_stages`); with `rss`, each stage's peak resident memory
+    (:func:`rss_stages`)."""
     import analysis.capture.session_tracking as st
     from analysis.capture.tracking import detect_all
     from analysis.cli import main as cli
@@ -425,6 +429,8 @@ def tiled_track(folder: str, trace: bool = False) -> None:
     st.detect_all = repeated
     if trace:
         trace_stages()
+    if rss:
+        rss_stages()
     raise SystemExit(cli(["track", folder, "--quiet"]))
 
 
@@ -476,6 +482,78 @@ def trace_stages() -> None:
 
     _wrap_stages(TRACED_STAGES, wrapped)
     tracemalloc.start()
+
+
+def _vm(field: str) -> float:
+    """``/proc/self/status``'s `field` (``VmRSS``, ``VmHWM``), MB."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def rss_stages() -> None:
+    """Wrap each of :data:`CPU_STAGES` (and the appearance check and the reference points'
+    check) so that the peak resident memory (MB) of each stage's calls is printed at the
+    end, with the resident memory when it began: the kernel's high-water mark
+    (``VmHWM``) is reset as a stage begins (``/proc/self/clear_refs``), its value folded
+    into every stage then running as one begins or ends. Unlike tracemalloc this sees
+    the C allocator's memory, numpy's and SQLite's alike (Linux only). The resets hide the
+    run's peak from its parent (``ru_maxrss``): the line ``(whole run)`` is it."""
+    import atexit
+    import collections
+    import functools
+    import threading
+
+    active: list[list] = [["(whole run)", 0.0]]  # [name, peak] of the stages running
+    peak: dict[str, float] = collections.defaultdict(float)
+    start: dict[str, float] = {}
+    calls: collections.Counter = collections.Counter()
+
+    lock = threading.Lock()                     # the views' threads run stages too
+
+    def fold() -> None:
+        with lock:
+            hwm = _vm("VmHWM")
+            for rec in active:
+                rec[1] = max(rec[1], hwm)
+            with open("/proc/self/clear_refs", "w") as fh:
+                fh.write("5")
+
+    def wrapped(name, fn):
+        @functools.wraps(fn)
+        def call(*a, **k):
+            stop = getattr(k.get("_block"), "stop", "")
+            key = name + (":" + str(stop) if stop else "")
+            fold()
+            rec = [key, _vm("VmRSS")]
+            with lock:
+                start.setdefault(key, rec[1])
+                active.append(rec)
+            try:
+                return fn(*a, **k)
+            finally:
+                fold()
+                with lock:
+                    del active[next(i for i, r in enumerate(active) if r is rec)]
+                    peak[key] = max(peak[key], rec[1])
+                    calls[key] += 1
+        return call
+
+    def report() -> None:
+        fold()
+        peak["(whole run)"], start["(whole run)"], calls["(whole run)"] = active[0][1], 0.0, 1
+        for key, mb in sorted(peak.items(), key=lambda kv: -kv[1]):
+            print(f"rss: {key:34s} peak {mb:7.1f} MB (first call began at "
+                  f"{start[key]:7.1f}), {calls[key]:5d} calls", flush=True)
+
+    stages = dict(CPU_STAGES)
+    stages["analysis.capture.appearance"] += ("doubtful_looks",)
+    stages["analysis.capture.session_tracking"] += ("nonrigid_reference_points",
+                                                    "_refuse_empty", "release_memory")
+    _wrap_stages(stages, wrapped)
+    atexit.register(report)
 
 
 CPU_STAGES = {
@@ -533,7 +611,7 @@ def stage_cpu(folder: str) -> None:
 
 def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
            write_only: bool = False, calibrated: bool = False, tiled: bool = False,
-           trace: bool = False) -> None:
+           trace: bool = False, rss: bool = False) -> None:
     """Peak memory of ``visemes track`` on synthetic sessions of `minutes`, each in a
     fresh process (and a fresh folder, or with `keep` a folder written once and reused,
     its ``project.sqlite`` deleted before each run). With `calibrated` the sessions are
@@ -541,7 +619,8 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
     calibrated from their labels (``visemes calibrate``, not measured) before the
     measured ``visemes track``, which then runs the stereo check: the path of a re-track
     after calibration. With `tiled` and `trace`, each stage's traced memory follows each
-    length's line (the figures of that run, slowed by tracemalloc)."""
+    length's line (the figures of that run, slowed by tracemalloc); with `tiled` and `rss`,
+    each stage's peak resident memory (:func:`rss_stages`)."""
     visemes = str(Path(sys.executable).with_name("visemes"))
     print(f"peak memory of `visemes track` (both views, "
           f"{'calibrated: stereo check' if calibrated else 'not calibrated'}"
@@ -576,9 +655,12 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
             if calibrated:
                 cal = run_measured([visemes, "calibrate", str(folder)])
             got = run_measured([sys.executable, __file__, "--tiled-child", str(folder)]
-                               + (["--trace"] if trace else [])
+                               + (["--trace"] if trace else []) + (["--rss"] if rss else [])
                                if tiled else [visemes, "track", str(folder), "--quiet"])
             cpu = got["cpu"]
+            for line in got["out"].splitlines() if rss else ():
+                if line.startswith("rss: (whole run)"):        # the resets hid it from us
+                    got["peak_mb"] = float(line.split("peak")[1].split()[0])
             rows.append((n, got["peak_mb"]))
             checked = ""
             if calibrated:
@@ -587,9 +669,10 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
             print(f"{m:6.1f} min ({n:7d} frames/view): peak RSS {got['peak_mb']:7.1f} MB, "
                   f"CPU {cpu:6.1f} s, wall {got['wall']:6.1f} s (written in {made:.0f} s; "
                   f"{load_average()}{checked})", flush=True)
-            for line in got["out"].splitlines() if trace else ():
-                if line.startswith("trace: "):
-                    print("    " + line[len("trace: "):])
+            for line in got["out"].splitlines() if trace or rss else ():
+                for tag in ("trace: ", "rss: "):
+                    if line.startswith(tag):
+                        print("    " + line[len(tag):])
             if keep is None:
                 for p in folder.iterdir():
                     p.unlink()

@@ -536,28 +536,14 @@ def link(dets: list[np.ndarray], first_positions: np.ndarray, settings: Tracking
         ``missing`` where not found; ``uncertain`` for ambiguous matches.
         Gaps are not filled here (see :func:`link_and_fill`).
     """
-    s = _as_settings(settings)
-    n = len(dets)
-    first = np.asarray(first_positions, dtype=float).reshape(-1, 2)
-    m = first.shape[0]
-    uv = np.full((n, m, 2), np.nan, dtype=dtype)
-    flags = np.full((n, m), MISSING, dtype=np.uint8)
-    if n == 0:
-        return uv, flags
-    if not 0 <= start < n:
-        raise WorkbenchError(f"labelled frame {start} is outside the tracked frames (0..{n - 1})")
-    anchors = anchors or {}
-    snapped, used = start_positions(first, dets[start], anchors.get(start, {}), s.snap)
-    uv[start, used >= 0] = snapped[used >= 0]
-    flags[start, used >= 0] = 0
-    _link_one_way(dets, np.arange(start, n), snapped, s, anchors, uv, flags)
-    _link_one_way(dets, np.arange(start, -1, -1), snapped, s, anchors, uv, flags)
-    if s.close_gaps > 0:
-        close_gaps(dets, uv, flags, start=start, gate=s.gate, ambiguity=s.ambiguity,
-                   max_gap=s.close_gaps, min_run=s.close_run, fixed=set(
-                       (int(r), int(j)) for r, marks in anchors.items() for j in marks))
-    return uv, flags
+    from analysis.capture.track_passes import ViewRows, link_rows     # it imports this
 
+    m = np.asarray(first_positions, dtype=float).reshape(-1, 2).shape[0]
+    uv = np.full((len(dets), m, 2), np.nan, dtype=dtype)
+    flags = np.full((len(dets), m), MISSING, dtype=np.uint8)
+    link_rows(dets, first_positions, settings, ViewRows.of(uv, flags), start=start,
+              anchors=anchors)
+    return uv, flags
 
 
 def closable_gaps(col: np.ndarray, j: int, n: int, start: int, max_gap: int, min_run: int,
@@ -622,26 +608,11 @@ def close_gaps(dets: Sequence[np.ndarray], uv: np.ndarray, flags: np.ndarray, *,
     int
         Positions taken.
     """
-    n, m = flags.shape
-    have = np.isfinite(uv[..., 0]) & ((flags & MISSING) == 0)
-    fixed = fixed or set()
-    todo = [gap[1:] for j in range(m)                  # (marker, far, step, near)
-            for gap in closable_gaps(have[:, j], j, n, start, max_gap, min_run, fixed)]
-    del have
-    # the detections of the gaps' frames, read in frame order: a spooled sequence
-    # (DotSpool) then reads each of its chunks once, not once per marker
-    wanted = sorted({r for _, far, step, near in todo for r in range(far + step, near, step)})
-    gap_dets = {r: np.array(dets[r]) for r in wanted}
-    taken = 0
-    for j, far, step, near in todo:
-        path = _chain(gap_dets, uv, j, far, step, near, gate, ambiguity)
-        if path is None:
-            continue
-        rows = np.arange(far + step, near, step)
-        uv[rows, j] = path
-        flags[rows, j] = 0
-        taken += rows.size
-    return taken
+    from analysis.capture.track_passes import ViewRows, close_gaps_rows   # it imports this
+
+    return close_gaps_rows(dets, ViewRows.of(uv, flags), start=start, gate=gate,
+                           ambiguity=ambiguity, max_gap=max_gap, min_run=min_run, fixed=fixed,
+                           rows=max(1, flags.shape[0]))
 
 
 def _chain(dets, uv, j, far, step, near, gate, ambiguity):

@@ -560,3 +560,39 @@ def test_a_position_nothing_confirms_between_two_doubtful_ones_is_doubtful():
     assert check.reasons["between_doubtful"] == 1
     # the left P2, measured alone between two of its own doubtful positions far apart, is not
     assert not (check.flags["left"][:, p2] & DOUBTFUL)[:40].any()
+
+
+def test_a_column_on_another_marker_dot_for_a_run_gives_it_to_that_marker():
+    # scene 539: the left P2b, which the left view never sees, on P3's dot for most of the
+    # recording, the left P3 on other dots there (a glint): the left P3's typical dot is the
+    # glint's, so P3's own dot, re-found from the right view, did not look like it. Here:
+    # P2b on P3's dot in frames 20-99, P3 on a glint 9 px above it (three times its area)
+    from analysis.capture.detect import compact_looks
+    from analysis.capture.tracking import FrameDots
+
+    rig, group = _rig()
+    _, world, helmet = _scene(120)
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    n, m = flags["left"].shape
+    p3, p2b = DEFAULT_MARKERS.index("P3"), DEFAULT_MARKERS.index("P2b")
+    glint = true["left"][:, p3] + (0.0, -9.0)
+    uv["left"][:, p2b] = np.nan
+    flags["left"][:, p2b] = MISSING
+    uv["left"][20:100, p2b] = true["left"][20:100, p3]
+    flags["left"][20:100, p2b] = 0
+    uv["left"][20:100, p3] = glint[20:100]
+    dets = {v: FrameDots() for v in uv}
+    for v, u in true.items():
+        for f in range(n):
+            d = np.delete(u[f], p2b, axis=0) if v == "left" else u[f]
+            area, contrast = np.full(len(d), 30.0), np.full(len(d), 150.0)
+            if v == "left" and 20 <= f < 100:
+                d = np.vstack([d, glint[f]])
+                area, contrast = np.r_[area, 90.0], np.r_[contrast, 230.0]
+            dets[v].append((d, compact_looks(area, contrast, np.full(len(d), 240.0))))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["left"][:, p3], true["left"][:, p3])
+    assert np.isnan(check.uv["left"][:, p2b]).all()
+    assert not (check.flags["left"][:, p3] & DOUBTFUL).any()
+    assert check.reasons["given_back"] >= 80

@@ -531,6 +531,40 @@ def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.nd
     return out, whose
 
 
+def _swap_moves(whose: np.ndarray, observed: np.ndarray, bad: np.ndarray,
+                manual: np.ndarray, min_run: int):
+    """The positions to move, ``(view, frames, from column, to column)`` each: where view
+    ``k``'s column ``a`` holds marker ``h``'s dot (``whose``, as
+    :func:`_on_another_markers_dot` gives it) in at least `min_run` frames in a row, and
+    that view's ``h`` is missing or `bad` there (``(n_views, n_frames, n_markers)`` bool,
+    as `observed` and `manual`, which is never moved). One move per frame and marker: the
+    first column found; the frames of a view's moves are disjoint from those of another
+    move onto the same column."""
+    n_views, n, m = whose.shape
+    kk, ff, aa = np.nonzero(whose >= 0)
+    if kk.size == 0:
+        return []
+    hh = whose[kk, ff, aa]
+    key = (kk * m + aa) * m + hh
+    order = np.lexsort((ff, key))
+    kk, ff, aa, hh, key = kk[order], ff[order], aa[order], hh[order], key[order]
+    start = np.r_[True, (np.diff(ff) != 1) | (np.diff(key) != 0)]
+    run = np.cumsum(start)
+    ok = np.bincount(run)[run] >= min_run
+    ok &= (~observed[kk, ff, hh] | bad[kk, ff, hh]) & ~manual[kk, ff, hh] & ~manual[kk, ff, aa]
+    kk, ff, aa, hh = kk[ok], ff[ok], aa[ok], hh[ok]
+    # one source per (view, frame, destination), one destination per (view, frame, source)
+    _, first = np.unique((kk * n + ff) * m + hh, return_index=True)
+    kk, ff, aa, hh = kk[first], ff[first], aa[first], hh[first]
+    _, first = np.unique((kk * n + ff) * m + aa, return_index=True)
+    kk, ff, aa, hh = kk[first], ff[first], aa[first], hh[first]
+    moves = []
+    for k, a, h in sorted(set(zip(kk.tolist(), aa.tolist(), hh.tolist()))):
+        sel = (kk == k) & (aa == a) & (hh == h)
+        moves.append((k, ff[sel], a, h))
+    return moves
+
+
 def _lips_crossed_in_views(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
                            p1: int, p3: int, *, tolerance_mm: float = 2.0) -> np.ndarray:
     """``(n_views, n_frames)``: P3 (column `p3` of `obs` ``(n_views, n_frames, m, 2)``) seen
@@ -897,6 +931,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     unblamed = bad.copy()
     bad |= blame
     # ... unless one view's position is another marker's in the other view: a swap there
+    whose = None
     if np.isfinite(R[:, 0, 0]).any():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -974,6 +1009,32 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     given_back = dict.fromkeys(views, 0)
     took = np.zeros_like(bad)
     own = observed & ~bad                               # what each view's own track holds
+    # a column of a view on another marker's dot for a run of frames (the swap test), where
+    # that view's column of the marker is missing or doubtful: the dot is given to the
+    # marker, as a re-find (scene 539's left P2b, which that view never sees, on P3's dot
+    # for 270 frames, P3 missing or on other dots there: its typical dot in that view was
+    # theirs, so a re-find on its own dot did not look like it)
+    moves = _swap_moves(whose, observed, bad, manual, SWAP_RUN) if whose is not None else []
+    was_uv = {views[k]: out_uv[views[k]].copy() for k in {mv[0] for mv in moves}}
+    was_fl = {v: out_fl[v].copy() for v in was_uv}
+    for k, f, src, _ in moves:                  # (a swap both ways moves both columns)
+        v = views[k]
+        out_uv[v][f, src] = np.nan
+        out_fl[v][f, src] = MISSING
+        vacated[k][f, src] = True
+        obs[k, f, src] = np.nan
+        observed[k, f, src] = False
+        bad[k, f, src] = False
+    for k, f, src, dst in moves:
+        v = views[k]
+        out_uv[v][f, dst] = was_uv[v][f, src]
+        out_fl[v][f, dst] = was_fl[v][f, src] & np.uint8(~(UNCERTAIN | DOUBTFUL) & 0xFF)
+        vacated[k][f, dst] = False
+        obs[k, f, dst] = was_uv[v][f, src]
+        observed[k, f, dst] = True
+        bad[k, f, dst] = False
+        took[k, f, dst] = True
+        given_back[v] += int(((f >= lo_c) & (f < hi_c)).sum())
     pred_world = None
     if np.isfinite(head).any():
         good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)

@@ -56,7 +56,10 @@ def fit_face_relations(head: np.ndarray, good: np.ndarray, *, trims: int = 2,
     Parameters
     ----------
     head : (n_frames, n_face, 3) ndarray
-        Head-frame positions (mm), NaN where unknown.
+        Head-frame positions (mm), NaN where unknown: the models are affine, so whatever
+        rigid frame gives them predicts alike, but the mirror prior takes x = 0 as the
+        midsagittal plane (the head frame: the stereo check's helmet goes through
+        :func:`~analysis.capture.helmet_frame.helmet_in_head_frame`).
     good : (n_frames, n_face) bool ndarray
         Positions to learn from (consistent in both views, no check failed).
     trims : int

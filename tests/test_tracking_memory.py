@@ -45,7 +45,7 @@ def _frames_of_dots(n: int, seed: int = 0) -> list[np.ndarray]:
 
 
 def test_spooled_detections_are_read_back_as_detected_and_held_a_chunk_at_a_time(tmp_path):
-    from analysis.capture.track_checkpoint import DotSpool, chunk_kinds, saved_frames
+    from analysis.capture.track_checkpoint import MOST_CHUNKS, DotSpool, chunk_kinds, saved_frames
     from analysis.session.store import ProjectStore
 
     frames = _frames_of_dots(1000)
@@ -56,7 +56,8 @@ def test_spooled_detections_are_read_back_as_detected_and_held_a_chunk_at_a_time
             spool.extend(frames[a:a + 16])
             spool.checkpoint()
             most = max(most, len(spool) - spool.saved)
-        assert len(spool) == 1000 and spool.saved > 0 and most <= 20 * 16
+        # the frames not saved yet, and the chunks, at most MOST_CHUNKS * every frames
+        assert len(spool) == 1000 and spool.saved > 0 and most <= MOST_CHUNKS * 16
         assert len(chunk_kinds(store, "left")) > 5
         assert spool.n_dots == sum(f.shape[0] for f in frames)
         for i in list(range(1000)) + list(range(999, -1, -1)):   # forwards, then backwards

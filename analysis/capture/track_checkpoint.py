@@ -3,10 +3,11 @@
 Decoding and detecting the dots is nearly all of tracking's time; linking them
 into identities takes a fraction of it. So while a view is tracked, its
 detections go to the project every `every` frames (then in chunks of a quarter
-of the frames done, at most ``20 * every``, so an hour is a few dozen chunks),
-each chunk in one transaction (``arrays`` kind ``checkpoint/tracks/<view>/<first
-frame>``), under a fingerprint of what they depend on (the detection settings and
-region, the video, the frame range). A run that is cancelled, interrupted or
+of the frames done, at most :data:`MOST_CHUNKS` times `every`: with `every` 500,
+2000 frames, 90 chunks a view for an hour at 50 frames/s), each chunk in one
+transaction (``arrays`` kind ``checkpoint/tracks/<view>/<first frame>``), under a
+fingerprint of what they depend on (the detection settings and region, the video,
+the frame range). A run that is cancelled, interrupted or
 killed leaves the chunks saved up to then; the next run with the same
 fingerprint takes them up and decodes only the frames after them. A finished
 view's chunks are deleted. Linking is always redone over all the frames, so
@@ -69,14 +70,21 @@ def _delete(store, kinds: Iterable[str]) -> None:
             cur.executemany("DELETE FROM arrays WHERE kind=?", [(k,) for k in kinds])
 
 
+MOST_CHUNKS = 4
+"""A saved chunk holds at most this many times `every` frames (:class:`DotSpool`): larger
+chunks (20 times, 10,000 frames and 4 MB of dots for 20 markers) raised tracking's peak
+memory as they grew, by about 30 MB over an hour's first 20 minutes (both views' chunks
+and their copies while saved, the two last read kept while linking)."""
+
+
 class DotSpool(Sequence):
     """A view's detections (a sequence of ``(n_i, 2)`` arrays), saved to the project in
     chunks as they come and read back a chunk at a time.
 
     :func:`~analysis.capture.tracking.detect_all` appends to it (``out=``) and calls
     :meth:`checkpoint` after each batch (``on_batch=``); the frames not saved yet stay in
-    memory (at most ``20 * every`` of them), the saved ones are read back from the project
-    when asked for, the last two chunks read kept.
+    memory (at most ``MOST_CHUNKS * every`` of them), the saved ones are read back from the
+    project when asked for, the last two chunks read kept.
 
     Parameters
     ----------
@@ -86,7 +94,7 @@ class DotSpool(Sequence):
         :func:`fingerprint` of the run.
     every : int
         Frames of the first chunks; later ones hold a quarter of the frames saved
-        before them (at most ``20 * every``).
+        before them (at most ``MOST_CHUNKS * every``).
     resume : bool
         Take up the chunks an earlier run saved under `fp`, frame 0 on (those of another
         fingerprint, or after a missing chunk, are deleted); False deletes them all.
@@ -125,7 +133,7 @@ class DotSpool(Sequence):
 
     def checkpoint(self, _dets: Any = None) -> None:
         """Save the frames not saved yet once there are enough of them (after each batch)."""
-        if len(self._tail) >= max(self.every, min(self.saved // 4, 20 * self.every)):
+        if len(self._tail) >= max(self.every, min(self.saved // 4, MOST_CHUNKS * self.every)):
             self.save()
 
     def save(self) -> None:

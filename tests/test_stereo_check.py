@@ -596,3 +596,39 @@ def test_a_column_on_another_marker_dot_for_a_run_gives_it_to_that_marker():
     assert np.isnan(check.uv["left"][:, p2b]).all()
     assert not (check.flags["left"][:, p3] & DOUBTFUL).any()
     assert check.reasons["given_back"] >= 80
+
+
+def test_a_position_next_to_a_refind_that_jumps_off_its_path_is_doubtful():
+    # scene 468's right P2, back from a gap on a dot 11 px off along the epipolar line
+    # (frame 324, doubtful), filled, on it again in 327 (0.35 px residual, 6.5 mm off in 3D:
+    # the running median there was of those two alone), re-found on its own dot in 328-329.
+    # Here: back in frame 40 (uncertain), 41-42 filled, 43, on a dot 4 mm along the left
+    # view's ray, missing in 44-45 (its dot detected), then its own (the face model, which
+    # would flag the dot too, set aside)
+    from analysis.markers import UNCERTAIN
+
+    rig, group = _rig()
+    _, world, helmet = _scene(90)
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    p2 = DEFAULT_MARKERS.index("P2")
+    ray = world[:, p2] - group.cameras[0].center
+    deep = world[:, p2] + 4.0 * ray / np.linalg.norm(ray, axis=1, keepdims=True)
+    wrong = cams.project(deep[:, None], rig["right"])[:, 0]
+    uv["right"][20:40, p2] = np.nan
+    flags["right"][20:40, p2] = MISSING
+    uv["right"][[40, 43], p2] = wrong[[40, 43]]
+    flags["right"][40, p2] = UNCERTAIN
+    flags["right"][41:43, p2] = FILLED
+    uv["right"][41:43, p2] = wrong[41:43]
+    uv["right"][44:46, p2] = np.nan
+    flags["right"][44:46, p2] = MISSING
+    dets = {v: [u[f] for f in range(len(u))] for v, u in true.items()}
+    for f in (40, 43):
+        dets["right"][f] = np.vstack([np.delete(dets["right"][f], p2, axis=0), wrong[f]])
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets,
+                         settings=StereoCheckSettings(face_floor_mm=50.0))
+    assert np.allclose(check.uv["right"][44:46, p2], true["right"][44:46, p2])
+    doubt = (check.flags["right"][:, p2] & DOUBTFUL) != 0
+    assert doubt[40] and doubt[43]
+    assert not doubt[44:].any() and not (check.flags["left"][:, p2] & DOUBTFUL).any()

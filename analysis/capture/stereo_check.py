@@ -1140,6 +1140,22 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         far = _far_from_mirror(head_now, bad.any(axis=0), markers, s.mirror_mm)[None] & took
         reasons["mirror"] += _count(far.any(axis=0) & ~bad.any(axis=0), lo_c, hi_c)
         bad |= far
+        # ... and a position of the view's own track next to a re-find of the marker in that
+        # view that jumps off the head-frame path the re-finds now give (before them the
+        # running median was of the track's wrong dots alone: scene 468's right P2 on a dot
+        # 11 px off along the epipolar line in frames 324 and 327, re-found on its own in
+        # 328-329, 6.5 mm off in 3D)
+        jump_now = _jumps(head_now[:, face], fps, s) & np.isfinite(head_now[:, face, 0])
+        reach = max(1, int(round(s.window * float(fps) / NOMINAL_FPS)) // 2)
+        for k in range(len(views)):
+            near = took[k][:, face].copy()
+            for d in range(1, reach + 1):
+                near[d:] |= took[k][:-d, face]
+                near[:-d] |= took[k][d:, face]
+            hit = jump_now & near & observed[k][:, face] & ~took[k][:, face] & \
+                ~bad[k][:, face] & ~manual[k][:, face]
+            reasons["jump"] += _count(hit & ~bad[:, :, face].any(axis=0), lo_c, hi_c)
+            bad[k][:, face] |= hit
     if took.any():
         typical = g.typical if g is not None else \
             res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]] if face else res[:0]

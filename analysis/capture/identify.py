@@ -636,8 +636,9 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
     The mouth's dots are counted in :data:`MOUTH_FRAMES` frames spread over the recording
     (the helmet's projection from the identified frame sets the dots on the helmet aside:
     the head moves little); the usual count is :func:`usual_count`. Of the frames where every view
-    shows its usual count, the first whose naming the views agree on is taken
-    (:func:`mouth_disagreement`: each fiducial triangulated from the views that named it
+    shows its usual count, the first whose naming the views agree on is taken (every view
+    names the fiducials it can show, :func:`views_name_the_mouth`, and
+    :func:`mouth_disagreement`: each fiducial triangulated from the views that named it
     reprojects within :func:`stereo_tolerance`, and P1 lies above P3, P3 above P4 in the
     head frame); else `found` itself when its views agree though a count is not the usual
     one. When none agrees, the names cannot be trusted: :class:`_ViewFailed`, naming the
@@ -655,20 +656,7 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
     tried = []
 
     def named_mouth(points, cams) -> bool:
-        # three fiducials in every view; in a view seeing the face from the side (fewer
-        # than three to show), those of them that another view named
-        shown = {v: expected_fiducials(cams[v], sizes[v]) for v in media_views}
-        full = [v for v in media_views if len(shown[v]) >= 3]
-        if not full:
-            return False
-        for v in media_views:
-            named = {m for m in points[v] if m in FACE_MARKERS}
-            if v in full:
-                if len(named) < 3:
-                    return False
-            elif not {m for w in full for m in points[w] if m in shown[v]} <= named:
-                return False
-        return True
+        return views_name_the_mouth(points, cams, sizes, media_views)
 
     sizes = {v: cache.gray(v, first).shape[::-1] for v in media_views}
     if named_mouth(labels.points, cameras):
@@ -704,6 +692,51 @@ def _agreed_mouth_frame(session, cache, found, settings: DetectionSettings, *,
         reason = (f"the views do not agree on the mouth's dots in any frame tried (at best "
                   f"{score:.1f} times the {STEREO_MM:g} mm allowed, in frame {frame})")
     raise _ViewFailed(_worst_view(labels, cameras), frame, reason)
+
+
+SIDE_VIEW_FIDUCIALS = 1
+"""The fewest fiducials a view seeing the face from the side (fewer than three to show) must
+name among those it shows, for the views to agree on the mouth."""
+
+
+def views_name_the_mouth(points: dict, cameras: dict, sizes: dict, views) -> bool:
+    """Whether every view names the mouth's fiducials it can show (:func:`expected_fiducials`).
+
+    A view that can show three or more names three; a view seeing the face from the side
+    (fewer than three to show) names those of them another view named, and at least
+    :data:`SIDE_VIEW_FIDUCIALS` of them: positive evidence for its camera. A view whose
+    camera, fitted to a wrong naming of the helmet, shows no fiducial at all would
+    otherwise name none, and nothing would contradict it (:func:`mouth_disagreement`
+    compares only the fiducials two views name).
+
+    Parameters
+    ----------
+    points : dict
+        ``{view: {name: (u, v)}}``.
+    cameras : dict
+        ``{view: Camera}`` in the head frame.
+    sizes : dict
+        ``{view: (width, height)}`` of the images.
+    views : sequence of str
+
+    Returns
+    -------
+    bool
+        False as well when no view can show three fiducials.
+    """
+    shown = {v: expected_fiducials(cameras[v], sizes[v]) for v in views}
+    full = [v for v in views if len(shown[v]) >= 3]
+    if not full:
+        return False
+    for v in views:
+        named = {m for m in points[v] if m in FACE_MARKERS}
+        if v in full:
+            if len(named) < 3:
+                return False
+        elif (len(named & shown[v]) < SIDE_VIEW_FIDUCIALS
+              or not {m for w in full for m in points[w] if m in shown[v]} <= named):
+            return False
+    return True
 
 
 def _worst_view(labels, cameras) -> str:

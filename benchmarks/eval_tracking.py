@@ -1,8 +1,8 @@
 """Accuracy of detection and tracking on simulated sessions, against truth.json.
 
     .venv/bin/python benchmarks/eval_tracking.py [--corpus WORDS] [--seed N]
-    .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|issue|N,M [--corpus WORDS]
-        [--keep DIR]
+    .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|issue|issue:N,M|N,M
+        [--corpus WORDS] [--keep DIR]
 
 Conditions (default): simulates the nominal scene (clean; noisy, blurred and
 compressed), tracks it and prints, per condition and view: centroid RMS error,
@@ -10,9 +10,11 @@ identity swaps, share of visible marker-frames tracked, and positions accepted
 where no marker is.
 
 Scenes (``--scenes``): simulates each scene of the set
-(:mod:`analysis.simulate.scenes`; ``held-back`` is the set no test or tuning uses),
-then tracks, calibrates, reconstructs, re-tracks with the stereo check, reconstructs
-again, and prints per scene and for the set, against truth: identity swaps (target 0),
+(:mod:`analysis.simulate.scenes`; ``held-back`` is the set no test or tuning uses;
+``issue`` is issue 14's rig, scene 0 with :data:`~analysis.simulate.scenes.ISSUE_LIKE`;
+``issue:N,M`` that rig over seeds N, M, ...: ``scene_options(N, **ISSUE_LIKE)``; seeds may
+be ranges ``A-B``), then tracks, calibrates, reconstructs, re-tracks with the stereo check,
+reconstructs again, and prints per scene and for the set, against truth: identity swaps (target 0),
 visible marker-frames tracked (>= 99.5 %), centroid RMS (<= 0.1 px), P1..P4 head-frame
 RMS (<= 0.25 mm) over the positions the trajectories do not flag doubtful (what
 ``trajectories.csv`` gives as measured or filled, and what targets and visemes are built
@@ -165,6 +167,15 @@ def _summary(name: str, r: dict) -> str:
             f"{r['correct']})")
 
 
+def _seeds(text: str) -> list[int]:
+    """The seeds of ``"N,M,A-B"``: N, M and A to B inclusive."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, _, last = part.partition("-")
+        seeds.extend(range(int(first), int(last or first) + 1))
+    return seeds
+
+
 def scenes_main(args) -> None:
     import numpy as np
 
@@ -173,20 +184,24 @@ def scenes_main(args) -> None:
                                           scene_options)
 
     sets = {"tuning": TUNING_SCENES, "held-back": HELD_BACK_SCENES, "issue": ("issue",)}
-    scenes = sets.get(args.scenes) or tuple(int(x) for x in args.scenes.split(","))
+    issue_like = args.scenes.startswith("issue:")
+    scenes = (sets.get(args.scenes)
+              or tuple(f"issue{n}" if issue_like else n
+                       for n in _seeds(args.scenes.removeprefix("issue:"))))
     total: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         for scene in scenes:
             folder = Path(tmp) / f"scene{scene}"
             t0 = time.perf_counter()
-            options = (scene_options(0, **ISSUE_LIKE) if scene == "issue"
+            seed = 0 if scene == "issue" else int(str(scene).removeprefix("issue"))
+            options = (scene_options(seed, **ISSUE_LIKE) if isinstance(scene, str)
                        else scene_options(scene))
             kept = (Path(args.keep) / (f"scene{scene}" if args.corpus == "demo"
                                        else f"scene{scene}-{args.corpus}")
                     if args.keep else None)
             if kept is None or not (kept / "truth.json").exists():
-                simulate_session(kept or folder, corpus=args.corpus,
-                                 seed=0 if scene == "issue" else scene, options=options)
+                simulate_session(kept or folder, corpus=args.corpus, seed=seed,
+                                 options=options)
             if kept is not None:
                 # the media only: a fresh project for every run
                 shutil.copytree(kept, folder, ignore=shutil.ignore_patterns("project.sqlite*"))
@@ -223,7 +238,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--conditions", default=",".join(CONDITIONS))
     ap.add_argument("--scenes", default=None,
-                    help="'tuning', 'held-back' or scene seeds N,M: scenes instead of conditions")
+                    help="'tuning', 'held-back', 'issue' (issue 14's rig), 'issue:N,M' (that rig "
+                         "over seeds N, M) or scene seeds N,M (A-B a range): scenes instead of "
+                         "conditions")
     ap.add_argument("--no-stereo", action="store_true",
                     help="with --scenes: skip the re-track with the stereo check")
     ap.add_argument("--keep", default=None, metavar="DIR",

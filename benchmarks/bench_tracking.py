@@ -418,7 +418,7 @@ def tiled_track(folder: str, trace: bool = False, rss: bool = False) -> None:
                  **_):
         first = detect_all((g for _, g in zip(range(PERIOD), frames)), det, view=view)
         # the decoder is done with, as a real run's is once it has read every frame: its
-        # open container holds the video's index (about 30 bytes a frame) until closed
+        # open container holds the video's index (about 47 bytes a frame) until closed
         getattr(frames, "close", lambda: None)()
         cycle = [first[k] for k in range(len(first))]
         n = total // 2                      # both views of these sessions have every frame

@@ -159,6 +159,24 @@ def test_a_gap_left_by_a_fast_reversal_is_closed_from_its_far_end():
     assert np.all(flags[:, 0] == 0) and np.abs(uv - path).max() < 1e-9
 
 
+def test_a_gap_whose_motion_turns_at_its_last_frame_is_closed_where_both_sides_lead():
+    # a lower lip at 30 frames/s (issue 14's rig, scene issue809's right P3): up 12.5 px a
+    # frame twice, then down again, the pass losing it for three frames; followed back from
+    # the far end, frames 14 and 13 are where the chain leads, frame 12 is not (the motion
+    # turned between 12 and 13) but lies where frames 11 and 13 both lead
+    y = np.r_[np.linspace(430.0, 449.2, 10), 451.3, 453.4, 440.7, 428.3, 432.7, 439.7,
+              440.4 + 0.5 * np.arange(14)]
+    path = np.column_stack([np.full(y.size, 420.0), y])[:, None, :]
+    uv = path.copy()
+    flags = np.zeros((y.size, 1), np.uint8)
+    uv[12:15] = np.nan
+    flags[12:15] = MISSING
+    dets = [p.copy() for p in path]
+    assert close_gaps(dets, uv, flags, start=0, gate=8.0, ambiguity=1.5, max_gap=8,
+                      min_run=5) == 3
+    assert np.all(flags[:, 0] == 0) and np.abs(uv - path).max() < 1e-9
+
+
 def test_a_gap_is_not_closed_through_a_dot_that_does_not_lead_back():
     # a still marker's dot hidden for three frames, a glint 10 px off meanwhile: followed
     # back from the far end the glint does not lead to where the marker was

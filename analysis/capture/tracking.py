@@ -586,7 +586,10 @@ def close_gaps(dets: Sequence[np.ndarray], uv: np.ndarray, flags: np.ndarray, *,
     `gate`. The gap is closed only when the chain reaches the frame before the gap and
     that frame's position is where the chain's last two frames lead (within half the
     gate), so that both ends agree; a match with another free detection within
-    `ambiguity` times its distance stops the chain.
+    `ambiguity` times its distance stops the chain. The gap's last frame, where the
+    prediction from the far side misses (the motion turned there, between frames), is
+    the free detection where both of its neighbours lead (the same agreement: its
+    neighbours' midpoint within a quarter of the gate, unambiguous).
 
     Parameters
     ----------
@@ -628,18 +631,31 @@ def _chain(dets, uv, j, far, step, near, gate, ambiguity):
             return None
         if held.size:
             d = d[np.linalg.norm(d[:, None] - held[None], axis=2).min(axis=1) > 0.5]
-        pred = last + vel
-        dist = np.linalg.norm(d - pred, axis=1) if d.size else np.zeros(0)
-        inside = np.sort(dist[dist <= gate])
-        if inside.size == 0 or (inside.size > 1 and inside[1] < ambiguity * inside[0]):
+        k = _unambiguous(d, last + vel, gate, ambiguity)
+        if row + step == near and (k is None or np.linalg.norm(
+                2 * d[k] - last - uv[near, j]) > 0.5 * gate):
+            # the last row: where both neighbours lead (the agreement the end test asks)
+            k = _unambiguous(d, 0.5 * (last + uv[near, j]), 0.25 * gate, ambiguity)
+            return None if k is None else np.array(out + [d[k]]).reshape(-1, 2)
+        if k is None:
             return None
-        k = int(np.flatnonzero(dist == inside[0])[0])
         vel = d[k] - last
         last = d[k]
         out.append(d[k])
     if np.linalg.norm(last + vel - uv[near, j]) > 0.5 * gate:
         return None
     return np.array(out).reshape(-1, 2)
+
+
+def _unambiguous(d: np.ndarray, pred: np.ndarray, gate: float, ambiguity: float
+                 ) -> int | None:
+    """The row of `d` nearest `pred` within `gate`, or None: none there, or another within
+    `ambiguity` times its distance."""
+    dist = np.linalg.norm(d - pred, axis=1) if d.size else np.zeros(0)
+    inside = np.sort(dist[dist <= gate])
+    if inside.size == 0 or (inside.size > 1 and inside[1] < ambiguity * inside[0]):
+        return None
+    return int(np.flatnonzero(dist == inside[0])[0])
 
 
 def track_view(frames_iter: Iterable[np.ndarray], first_positions: np.ndarray,

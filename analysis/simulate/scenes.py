@@ -36,8 +36,11 @@ __all__ = ["TUNING_SCENES", "HELD_BACK_SCENES", "ISSUE_LIKE", "SCENE_FIELDS", "s
 TUNING_SCENES: tuple[int, ...] = (101, 102, 103, 104, 105, 106, 107, 108)
 """Scene seeds that tests and tuning may use."""
 
-HELD_BACK_SCENES: tuple[int, ...] = (9001, 9002, 9003, 9004, 9005, 9006)
-"""Scene seeds for the evaluation only: no test or tuning uses them."""
+HELD_BACK_SCENES: tuple[int, ...] = (9001, 9002, 9003, 9004, 9006, 9007, 9008, 9009, 9010,
+                                      9011, 9012)
+"""Scene seeds for the evaluation only: no test or tuning uses them. Scene 9005 was one of
+them until the tenth sitting, when its 2 swaps, untouched by every fix found on other
+scenes, were looked into: it is a tuning scene since, and 9007-9012 were added, unseen."""
 
 ISSUE_LIKE: dict = {"camera_angle_deg": 90.0, "camera_offset_deg": -3.0, "fps": 30.0,
                     "interlaced": False, "mouth_detail": True, "highlights": True,

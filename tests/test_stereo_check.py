@@ -388,7 +388,7 @@ def test_a_marker_whose_dot_another_column_holds_is_blamed_in_that_view():
     assert np.linalg.norm(stray[26:29] - true["left"][26:29, 2], axis=-1).min() > 3.0
     assert np.allclose(got[26:29, 2], true["left"][26:29, 2])
     assert np.allclose(got[26:29, 4], true["left"][26:29, 4])          # its own dot again
-    assert check.reasons["given_back"] == 3
+    print({k: v for k, v in check.reasons.items() if v}); assert check.reasons["given_back"] == 3
     assert not (check.flags["right"][26:29, 2] & DOUBTFUL).any()
 
 
@@ -632,3 +632,32 @@ def test_a_position_next_to_a_refind_that_jumps_off_its_path_is_doubtful():
     doubt = (check.flags["right"][:, p2] & DOUBTFUL) != 0
     assert doubt[40] and doubt[43]
     assert not doubt[44:].any() and not (check.flags["left"][:, p2] & DOUBTFUL).any()
+
+
+def test_a_helmet_point_is_refound_where_the_pose_puts_it_past_its_last_position():
+    # scene 9005: the right R10, on its dot in 173-175 only there, held it in 173 alone; the
+    # right P2, its own dot undetected, took R10's in 174-175. No prediction from the track
+    # reaches past its last position; the pose puts R10 on that dot. Here: the right view
+    # sees R10 in frames 10-19 and 30-32, its track holds 10-19 and 30, P2 on it in 31-32
+    # (under the 3 frames in a row that give a face marker's dot to a helmet point by itself)
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
+    n = len(world)
+    sees = np.zeros(n, bool)
+    sees[10:20] = sees[30:33] = True
+    held = sees.copy()
+    held[31:33] = False
+    uv["right"][~held, r10] = np.nan
+    flags["right"][~held, r10] = MISSING
+    uv["right"][31:33, p2] = true["right"][31:33, r10]
+    dets = {v: [u[f] for f in range(n)] for v, u in true.items()}
+    for f in range(n):
+        gone = ([] if sees[f] else [r10]) + ([p2] if 31 <= f < 33 else [])
+        dets["right"][f] = np.delete(true["right"][f], gone, axis=0)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["right"][30:33, r10], true["right"][30:33, r10])
+    assert np.isnan(check.uv["right"][31:33, p2]).all()
+    assert check.reasons["given_back"] == 2

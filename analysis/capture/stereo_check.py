@@ -29,7 +29,9 @@ and against what a face can do (:func:`check_stereo`):
   the marker move far from that line) or interpolated from a doubtful position
   (:mod:`analysis.capture.plausible`);
 - a doubtful or missing position in one view is looked for again (with the frame's
-  detections): the marker's 3D position predicted from its neighbouring good frames is
+  detections): the marker's 3D position predicted from its neighbouring good frames (for
+  a helmet point where none reaches, its place on the head pose, in a view whose track
+  holds it in ``confirm_run`` frames at least) is
   moved onto the other view's ray and projected into this view; a detection within
   ``refind_px`` of that projection (``reclaim_px`` for a dot another marker holds
   doubtfully) whose triangulation with the other view has a residual under
@@ -1040,6 +1042,16 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)
         pred_head = _interpolate(np.where(good[..., None], head, np.nan), good, s.max_predict_gap)
         pred_world = to_world_frame(pred_head, R, t)
+    # where to look for a marker in a view: its prediction, or for a helmet point the
+    # pose's place for it (the helmet is rigid: scene 9005's right R10, on its dot in 173-175
+    # only, held it in 173 alone, the right P2 on it in 174-175; no prediction from one
+    # frame), in a view whose own track holds it in a confirming run's frames at least (not
+    # one that cannot see it: scene 8540's right R10, behind the face)
+    find_world = pred_world
+    if pred_world is not None and len(refs) >= 3:
+        at = pred_head.copy()
+        at[:, refs] = np.where(np.isfinite(at[:, refs]), at[:, refs], model[None])
+        find_world = to_world_frame(at, R, t)
     # each marker's typical dot in each view (a glint is not re-found: appearance)
     # (a block's is found once, in its "typical" pass, and handed to its last: _Block.looks)
     held = None if g is None else g.looks
@@ -1053,12 +1065,13 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         for k, v in enumerate(views):
             o = 1 - k
             want = (bad[k] | ~observed[k]) & observed[o] & ~bad[o] & ~manual[k] & \
-                np.isfinite(pred_world[..., 0])
+                (np.isfinite(pred_world[..., 0]) |
+                 (np.isfinite(find_world[..., 0]) & (seen_counts[k] >= shortest)[None]))
             fr, mk = np.nonzero(want)
             if fr.size == 0:
                 continue
             other = obs[o, fr, mk]
-            on_ray = _closest_on_ray(group.cameras[o], other, pred_world[fr, mk])
+            on_ray = _closest_on_ray(group.cameras[o], other, find_world[fr, mk])
             guess = group.cameras[k].project(on_ray)
             for i in range(fr.size):
                 f, j = fr[i], mk[i]

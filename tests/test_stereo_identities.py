@@ -111,10 +111,10 @@ def test_a_face_marker_on_a_helmet_point_dot_gives_it_to_the_helmet_point():
     assert check.reasons["helmet_face_dot"] == 0
 
 
-def _corner_scene(n=80):
+def _corner_scene(n=80, below_mm=0.0):
     """`_setup`'s rig with the mouth corner P2 moving 3 mm sideways and back, and the
-    helmet's R10 100 mm behind P2's rest place on the right camera's ray (the right view
-    does not see R10 there: P2 hides it)."""
+    helmet's R10 100 mm behind P2's rest place (`below_mm` under it) on the right camera's
+    ray (the right view does not see R10 there: P2 hides it)."""
     rig = cams.make_rig(distance_mm=1100, focal_px=1700, angle_deg=85, distortion=0.1,
                         elevation_deg=3, size=(720, 576), rng=np.random.default_rng(5))
     group = CameraGroup([Camera.from_dict(v, rig[v].to_dict()) for v in ("left", "right")])
@@ -127,7 +127,7 @@ def _corner_scene(n=80):
     helmet = geometry.default_helmet().copy()
     r10 = DEFAULT_MARKERS.index("R10")
     centre = R0.T @ (group.cameras[1].center - t0)             # the right camera, head frame
-    rest = geometry.default_face().rest[P2]
+    rest = geometry.default_face().rest[P2] - np.array([0.0, below_mm, 0.0])
     helmet[r10 - 5] = rest + 100.0 * (rest - centre) / np.linalg.norm(rest - centre)
     head[:, 5:] = helmet
     world = head @ R0.T + t0
@@ -185,3 +185,26 @@ def test_two_corners_that_only_share_an_epipolar_line_are_not_renamed():
     assert check.reasons["renamed"] == 0
     assert np.array_equal(check.uv["left"][:, P2], uv["left"][:, P2])
     assert np.isnan(check.uv["left"][:, P2B]).all()
+
+
+def test_a_rarely_seen_helmet_point_on_its_own_dot_under_a_lost_corner_keeps_it():
+    # scene issue826: the right view never tracks P2; R10, 100 mm behind P2 on the right
+    # camera's ray, shows in a few frames, 0.6 px from where the head pose puts it (the
+    # pose's error there); its dot pairs with the left R10 (0.0 px) better than with the
+    # left P2 (0.8 px, within the residual limit): neither the helmet-face owners nor a
+    # re-find of P2 takes it from R10
+    group, helmet, uv, flags = _corner_scene(below_mm=1.0)
+    r10 = DEFAULT_MARKERS.index("R10")
+    held = np.zeros(len(uv["right"]), bool)
+    held[36:42] = True
+    uv["right"][:, P2] = np.nan
+    flags["right"][:, P2] = MISSING
+    uv["right"][~held, r10] = np.nan
+    flags["right"][~held, r10] = MISSING
+    own = uv["right"][:, r10].copy()
+    helmet["R10"] = np.asarray(helmet["R10"]) + np.array([0.0, 0.4, 0.0])
+    dets = {v: [u[np.isfinite(u[:, 0])] for u in uv[v]] for v in uv}
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["right"][held, r10], own[held])
+    assert np.isnan(check.uv["right"][:, P2]).all()
+    assert check.reasons["helmet_face_dot"] == 0

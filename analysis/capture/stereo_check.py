@@ -1105,8 +1105,12 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 # a marker doubtful here, or whose views disagree there while this one's
                 # agree, holds the dot wrongly (scene 3233's right P2 on P3's dot, 8.85 px
                 # from the left P2, 0.07 px from the left P3)
-                yields = (bad[k, f] | (res_before[f] > s.max_residual_px)) & \
-                    ~manual[k, f] & ~took[k, f]
+                # ... unless its own views agree on the dot better than this pair does
+                # (scene issue826's right R10 under P2, doubtful as a rarely held helmet
+                # point 0.56 px off its projection: 0.36 px with the left R10, 1.09 with P2)
+                with np.errstate(invalid="ignore"):
+                    yields = (bad[k, f] | (res_before[f] > s.max_residual_px)) & \
+                        ~manual[k, f] & ~took[k, f] & ~(res_before[f] < r[best])
                 if (clash & ~yields).any():
                     continue                        # that dot is another marker's
                 # a marker doubtful in this view on the dot this one's other view and 3D

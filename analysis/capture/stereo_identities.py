@@ -233,7 +233,9 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
       puts it on the other view's ray (within twice `region_mm` of the face markers'
       middle, where the view never saw the marker consistently): the face marker hides it
       there, and the dot is the face marker's (scene 2913's left R13 held P1's dot for 29 frames, its residual with the
-      right R13 under 1 px, since R13 lies right behind P1 there);
+      right R13 under 1 px, since R13 lies right behind P1 there), unless the dot pairs
+      with the other view's own helmet point better than with the marker (scene
+      issue826's right R10, on its own dot 0.6 px off its projection, behind P2);
     - a face marker's track on a dot within `on_dot_px` of where the head pose projects a
       helmet point, the dot disagreeing with the other view's face marker (or agreeing at
       a point farther than `swap_mm` from the marker's median place) in at least
@@ -337,7 +339,14 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                     else:
                         at = np.linalg.norm(to_head_frame(world[:, None], R[f], t[f])[:, 0] -
                                             where, axis=-1) <= radius
-                f = f[(res <= limit_px) & (near + hidden_mm < far_h[f, i]) & at]
+                # the dot pairs better with the other view's own helmet point: its own
+                # (a corner turned away, the helmet point behind it on the same ray:
+                # scene issue826's right R10 under P2, 0.3 px against 1.1-1.2 px)
+                own = np.stack([obs[k][f, h], obs[o][f, h]]) if k == 0 else \
+                    np.stack([obs[o][f, h], obs[k][f, h]])
+                with np.errstate(invalid="ignore"):
+                    theirs = residuals_of(group, own)[1] < res
+                f = f[(res <= limit_px) & (near + hidden_mm < far_h[f, i]) & at & ~theirs]
                 claimed[f, j] = True
                 fr_all.append(f), src_all.append(np.full(f.size, h)), dst_all.append(np.full(f.size, j))
         for q, j in enumerate(face):

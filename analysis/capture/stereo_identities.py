@@ -342,10 +342,8 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                 # the dot pairs better with the other view's own helmet point: its own
                 # (a corner turned away, the helmet point behind it on the same ray:
                 # scene issue826's right R10 under P2, 0.3 px against 1.1-1.2 px)
-                own = np.stack([obs[k][f, h], obs[o][f, h]]) if k == 0 else \
-                    np.stack([obs[o][f, h], obs[k][f, h]])
                 with np.errstate(invalid="ignore"):
-                    theirs = residuals_of(group, own)[1] < res
+                    theirs = residuals_of(group, obs[:, f, h])[1] < res
                 f = f[(res <= limit_px) & (near + hidden_mm < far_h[f, i]) & at & ~theirs]
                 claimed[f, j] = True
                 fr_all.append(f), src_all.append(np.full(f.size, h)), dst_all.append(np.full(f.size, j))

@@ -279,11 +279,18 @@ def triangulate_with_residuals(points2d: np.ndarray, P: np.ndarray, *,
     X = triangulate(points2d, P, refine=refine)
     valid = np.all(np.isfinite(points2d), axis=-1)
     n_views = valid.sum(axis=0)
-    px = reprojection_error(X, points2d, P)
-    mm = ray_distance(X, points2d, P)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rms_px = np.sqrt(np.nansum(np.where(valid, px**2, np.nan), axis=0) / n_views)
-        rms_mm = np.sqrt(np.nansum(np.where(valid, mm**2, np.nan), axis=0) / n_views)
+    n = points2d.shape[1]
+    rms_px, rms_mm = np.empty(n), np.empty(n)
+    # a block of points at a time (each point's residuals are its own): the temporaries
+    # of a block, not of every point (a stereo check's block: 50 MB)
+    for start in range(0, n, _BLOCK):
+        sl = slice(start, start + _BLOCK)
+        ok, seen = valid[:, sl], n_views[sl]
+        px = reprojection_error(X[sl], points2d[:, sl], P)
+        mm = ray_distance(X[sl], points2d[:, sl], P)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rms_px[sl] = np.sqrt(np.nansum(np.where(ok, px**2, np.nan), axis=0) / seen)
+            rms_mm[sl] = np.sqrt(np.nansum(np.where(ok, mm**2, np.nan), axis=0) / seen)
     bad = n_views < 2
     rms_px[bad] = np.nan
     rms_mm[bad] = np.nan

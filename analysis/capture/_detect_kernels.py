@@ -44,16 +44,17 @@ def _median_counts(counts, k):   # pragma: no cover (compiled)
 
 
 @njit(**_OPTIONS)
-def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, level,
-                harmonics, bg, peak, floor, coef, levels=False):   # pragma: no cover (compiled)
-    """One re-centring of the `n` dots at `c` (n, 2), each in the square of ``2 half + 1``
-    pixels around its rounded centre (pixels outside ``0..h-1, 0..w-1`` are left out).
+def refine_pass(img, half, c, start, r2, ring2, first, level, harmonics, bg, peak, floor,
+                coef, new, levels=False):   # pragma: no cover (compiled)
+    """One re-centring of the `n` dots at `c` (n, 2) of image `img`, each in the square of
+    ``2 half + 1`` pixels around its rounded centre (pixels outside the image are left out).
 
     Parameters
     ----------
-    flats : list of 1-D uint8 or float32 ndarrays
-        The images' memory (:func:`~analysis.capture.detect._flat`), with their row
-        `strides` (int64); dot i is in image ``which[i]``.
+    img : (h, w) uint8 or float32 ndarray
+        The image the dots are in (any strides): one call per image, so no list of images
+        is built (a typed list of a batch's frames cost more than their refinement's
+        arithmetic in Python calls).
     start : (n, 2) float64 ndarray
         Where the harmonics' directions are taken from (the first pass's centres).
     r2, ring2 : (n,) float32 ndarray
@@ -62,23 +63,20 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         The first pass: the ring medians `bg`, peaks `peak`, floors `floor` and (with
         `harmonics`) the ring fit `coef` (n, 1 + 2 harmonics) are taken, into the arrays
         given.
+    new : (n, 2) float64 ndarray
+        Written with the new centres (a dot without weight keeps its centre).
     levels : bool
-        The images hold grey levels 0..255 (uint8): the ring medians are taken from the
+        The image holds grey levels 0..255 (uint8): the ring medians are taken from the
         levels' counts rather than by sorting (the same values, a third of the work).
-
-    Returns
-    -------
-    (n, 2) float64 ndarray
-        The new centres (a dot without weight keeps its centre).
     """
     n = c.shape[0]
+    h, w = img.shape
     p = q = 2 * half + 1
     m = 1 + 2 * harmonics
     rows = np.empty((1, p), np.int64)
     cols = np.empty((1, q), np.int64)
     c32 = np.zeros(max(m, 1), np.float32)
     lev = np.float32(level)
-    new = c.copy()
     ringv = np.empty(p * q, np.float32)
     counts = np.zeros(256, np.int64)
     ddx = np.empty(q, np.float32)
@@ -93,8 +91,8 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
     one = np.float32(1.0)
     tiny = np.float32(1e-12)
     for i in range(n):
-        img = flats[which[i]]
-        step = strides[which[i]]
+        new[i, 0] = c[i, 0]
+        new[i, 1] = c[i, 1]
         iu = np.int64(np.rint(c[i, 0]))
         iv = np.int64(np.rint(c[i, 1]))
         for a in range(q):
@@ -128,14 +126,15 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
                 q0, q1 = _within(ddx, ddy[y], rr, p0, p1)
                 if q1 > q0:
                     any_inner = True
-                base = rows[0, y] * step - half + iu
+                row = img[rows[0, y]]
+                base = iu - half
                 for x in range(q0, q1):
-                    v = np.float32(img[base + x])
+                    v = np.float32(row[base + x])
                     if v > top:
                         top = v
                 for e in range(2):
                     for x in range(p0, q0) if e == 0 else range(max(q1, q0), p1):
-                        v = np.float32(img[base + x])
+                        v = np.float32(row[base + x])
                         if levels:
                             counts[np.int64(v)] += 1
                         else:
@@ -187,9 +186,10 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         for y in range(max(a0, half - iv), min(a1, h - iv + half)):
             x0, x1 = _span(ddy[y], rr, z, a0, a1)
             q0, q1 = _within(ddx, ddy[y], rr, max(x0, xlo), min(x1, xhi))
-            base = rows[0, y] * step - half + iu
+            row = img[rows[0, y]]
+            base = iu - half
             for x in range(q0, q1):
-                v = np.float32(img[base + x])
+                v = np.float32(row[base + x])
                 if harmonics > 0:
                     e2 = sdy[y] * sdy[y] + sdx[x] * sdx[x]
                     _harmonics(sdx[x], sdy[y], e2, harmonics, basis, tiny)
@@ -213,7 +213,6 @@ def refine_pass(flats, strides, which, half, h, w, c, start, r2, ring2, first, l
         if total > 0:
             new[i, 0] = sx / total
             new[i, 1] = sy / total
-    return new
 
 
 @njit(inline="always", **_OPTIONS)

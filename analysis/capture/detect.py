@@ -890,17 +890,6 @@ def _masked_median_levels(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(k > 0, (lo.astype(np.float32) + hi.astype(np.float32)) / 2, 0.0)
 
 
-def _flat(image: np.ndarray) -> tuple[np.ndarray, int]:
-    """A 1-D view of `image`'s memory from its first to its last pixel, and its row stride
-    in elements (a copy only when its rows are not contiguous)."""
-    if image.strides[1] != image.itemsize or image.strides[0] % image.itemsize:
-        image = np.ascontiguousarray(image)
-    h, w = image.shape
-    step = image.strides[0] // image.itemsize
-    n = (h - 1) * step + w if h and w else 0
-    return np.lib.stride_tricks.as_strided(image, (n,), (image.itemsize,)), step
-
-
 def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray, *,
                      iterations: int = 3, level: float = 0.0,
                      image_index: np.ndarray | None = None, harmonics: int = 0
@@ -952,8 +941,6 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
     background : (n,) ndarray
         The ring median of each dot.
     """
-    from numba.typed import List as TypedList
-
     from analysis.capture._detect_kernels import refine_pass
 
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
@@ -966,28 +953,38 @@ def refine_centroids(image: np.ndarray, centres: np.ndarray, radius: np.ndarray,
         image_index = None
     elif isinstance(image, np.ndarray):
         image = list(image)
-    h, w = image[0].shape
     which = (np.zeros(n, dtype=np.int64) if image_index is None
              else np.asarray(image_index, dtype=np.int64))
     half = int(np.ceil(radius.max() + 2.5))
     levels = all(im.dtype == np.uint8 for im in image)   # grey levels: kept as uint8
-    flats = [_flat(im) for im in image]
+    kind = np.uint8 if levels else np.float32
+    # the dots image by image (each dot's refinement is its own): one compiled call an image
+    order = None if np.all(which[1:] >= which[:-1]) else np.argsort(which, kind="stable")
+    if order is not None:
+        centres, radius, which = centres[order], radius[order], which[order]
+    bounds = np.searchsorted(which, np.arange(len(image) + 1)).tolist()
+    spans = [(im if im.dtype == kind else im.astype(kind), a, b)
+             for im, a, b in zip(image, bounds[:-1], bounds[1:]) if b > a]
     r2 = (radius ** 2).astype(np.float32)
     ring2 = ((radius + 2) ** 2).astype(np.float32)
     c = centres.copy()
     start = c.copy()
     bg, peak, floor = (np.zeros(n, np.float32) for _ in range(3))
     coef = np.zeros((n, 1 + 2 * int(harmonics)))
-    kind = np.uint8 if levels else np.float32
-    images = TypedList([f if f.dtype == kind else f.astype(kind) for f, _ in flats])
-    strides = np.array([step for _, step in flats], np.int64)
     for it in range(max(1, iterations)):
-        new = refine_pass(images, strides, which, half, h, w, c, start, r2, ring2, it == 0,
-                          float(level), int(harmonics), bg, peak, floor, coef, levels)
+        new = np.empty_like(c)
+        for im, a, b in spans:
+            refine_pass(im, half, c[a:b], start[a:b], r2[a:b], ring2[a:b], it == 0,
+                        float(level), int(harmonics), bg[a:b], peak[a:b], floor[a:b],
+                        coef[a:b], new[a:b], levels)
         moved = np.abs(new - c).max()
         c = new
         if moved < 1e-3:
             break
+    if order is not None:
+        back = np.empty_like(order)
+        back[order] = np.arange(n)
+        c, bg = c[back], bg[back]
     return c, bg
 
 

@@ -1,0 +1,41 @@
+"""The centroid refinement is one compiled call per image; dots given in any image order
+(``image_index`` unsorted) get the refinement they get in image order, to the last bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.capture import detect as D
+from test_detect_exact import _frames, _reference_refine
+
+
+@pytest.mark.parametrize("iterations", [1, 3])
+def test_dots_in_any_image_order_are_refined_as_in_image_order(iterations):
+    frames = _frames(n=3)
+    blobs = D.measure_blobs([(f > 120).astype(np.uint8) * 255 for f in frames], frames)
+    keep = (blobs.area >= 3) & ~blobs.border
+    centres, image = blobs.centre[keep], blobs.image[keep]
+    radius = D.centroid_radii(blobs.area[keep])
+    shuffle = np.random.default_rng(3).permutation(centres.shape[0])
+    assert np.any(np.diff(image[shuffle]) < 0)
+    got = D.refine_centroids(frames, centres[shuffle], radius[shuffle], iterations=iterations,
+                             level=0.5, image_index=image[shuffle], harmonics=1)
+    want = _reference_refine(frames, centres, radius, iterations=iterations, level=0.5,
+                             image_index=image, harmonics=1)
+    np.testing.assert_array_equal(got[0], want[0][shuffle])
+    np.testing.assert_array_equal(got[1], want[1][shuffle])
+
+
+def test_a_stack_with_images_without_dots():
+    frames = _frames(n=3)
+    blobs = D.measure_blobs([(frames[1] > 120).astype(np.uint8) * 255], [frames[1]])
+    keep = blobs.area >= 3
+    radius = D.centroid_radii(blobs.area[keep])
+    which = np.ones(int(keep.sum()), np.int64)        # every dot in the middle image
+    got = D.refine_centroids(np.stack(frames), blobs.centre[keep], radius, iterations=2,
+                             level=0.5, image_index=which, harmonics=1)
+    want = _reference_refine(frames, blobs.centre[keep], radius, iterations=2, level=0.5,
+                             image_index=which, harmonics=1)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])

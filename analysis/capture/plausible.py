@@ -10,7 +10,8 @@ The tracker's positions in one view are doubtful, with no calibration needed
 (:func:`excursions`), when a flickering marker is sighted briefly between gaps
 (:func:`brief_sightings`) or now and then among fills and gaps (:func:`sparse_sightings`) or matched ambiguously on its return from a gap
 (:func:`uncertain_returns`), and when a fill bends away from the line between its ends
-(:func:`bent_fills`) or was interpolated from a doubtful position
+(:func:`bent_fills`), spans a motion that turns more than that (:func:`turning_fills`) or was
+interpolated from a doubtful position
 (:func:`fills_from_doubtful`). The stereo check (:mod:`analysis.capture.stereo_check`)
 runs them too, with the checks that need both views.
 """
@@ -311,6 +312,30 @@ def fills_from_doubtful(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
     return keep[runs]
 
 
+def doubtful_fill_runs(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
+    """Filled runs any of whose positions is doubtful, whole: a run is one guess (one spline
+    across the gap), and where a check shows it wrong in one frame, nothing holds it right
+    in the frames beside (on the tuning scenes, a fill off the face model in its middle
+    frame was as wrong in the frames around, just under the model's limit). Both
+    ``(n_frames, n_markers)`` bool; returns the same shape.
+
+    Examples
+    --------
+    >>> filled = np.array([0, 1, 1, 1, 0, 1, 1, 0], bool)[:, None]
+    >>> doubtful = np.array([0, 0, 1, 0, 0, 0, 0, 0], bool)[:, None]
+    >>> np.flatnonzero(doubtful_fill_runs(filled, doubtful)[:, 0]).tolist()
+    [1, 2, 3]
+    """
+    filled = np.asarray(filled, bool)
+    runs, count = _runs(filled)
+    if count == 0:
+        return np.zeros_like(filled)
+    keep = np.zeros(count + 1, bool)
+    keep[np.unique(runs[filled & np.asarray(doubtful, bool)])] = True
+    keep[0] = False
+    return keep[runs]
+
+
 def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND_PX
                ) -> np.ndarray:
     """Filled runs whose positions depart from the straight line between the observations
@@ -349,6 +374,73 @@ def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND
     keep = np.zeros(count + 1, bool)
     keep[np.unique(lab[far])] = True
     keep[0] = False
+    return keep[runs]
+
+
+def turning_fills(uv: np.ndarray, observed: np.ndarray, filled: np.ndarray, *,
+                  bend_px: float = FILL_BEND_PX) -> np.ndarray:
+    """Filled runs across which the marker's motion turns more than a fill may bend: the
+    velocity it entered or left the gap with (its step between the two observations on
+    that side) departs from the mean velocity across the gap (the line between the gap's
+    ends), and a path of constant acceleration from that velocity to that mean departs
+    from the line by ``frames / 4`` times the difference (at the gap's middle). Where that
+    is over `bend_px`, the path across the gap bent that far, and a spline that bends less
+    guessed it (on the tuning scenes: a lower lip stopping before the gap and back after
+    it, 15 px up and down inside a 3-frame gap, its spline bending 2 px). Runs without two
+    observations on both sides are not judged.
+
+    Parameters
+    ----------
+    uv : (n_frames, n_markers, 2) ndarray
+    observed : (n_frames, n_markers) bool ndarray
+        Measured positions.
+    filled : (n_frames, n_markers) bool ndarray
+    bend_px : float
+
+    Returns
+    -------
+    (n_frames, n_markers) bool ndarray
+
+    Examples
+    --------
+    >>> x = np.array([0., 3, 6, 0, 0, 0, 18, 21, 24])       # steady at 3 px a frame
+    >>> uv = np.stack([x, 0 * x], axis=-1)[:, None]
+    >>> filled = np.array([0, 0, 0, 1, 1, 1, 0, 0, 0], bool)[:, None]
+    >>> turning_fills(uv, ~filled, filled)[:, 0].any()
+    np.False_
+    >>> uv[6:, 0, 0] = [6, 9, 12]                # back where it entered the gap: it turned
+    >>> np.flatnonzero(turning_fills(uv, ~filled, filled)[:, 0]).tolist()
+    [3, 4, 5]
+    """
+    uv = np.asarray(uv, float)
+    observed = np.asarray(observed, bool) & np.isfinite(uv[..., 0])
+    filled = np.asarray(filled, bool)
+    n = filled.shape[0]
+    runs, count = _runs(filled)
+    out = np.zeros_like(filled)
+    if count == 0:
+        return out
+    frames, cols = np.nonzero(filled)
+    lab = runs[frames, cols]
+    first = np.full(count + 1, n)
+    last = np.full(count + 1, -1)
+    np.minimum.at(first, lab, frames)
+    np.maximum.at(last, lab, frames)
+    col = np.zeros(count + 1, int)
+    col[lab] = cols
+    k = np.arange(1, count + 1)
+    a, b, c = first[k] - 1, last[k] + 1, col[k]
+    ok = (a >= 1) & (b <= n - 2)
+    a, b, c, k = a[ok], b[ok], c[ok], k[ok]
+    ok = observed[a - 1, c] & observed[a, c] & observed[b, c] & observed[b + 1, c]
+    a, b, c, k = a[ok], b[ok], c[ok], k[ok]
+    frames_across = (b - a)[:, None]
+    mean = (uv[b, c] - uv[a, c]) / frames_across
+    v_in = uv[a, c] - uv[a - 1, c]
+    v_out = uv[b + 1, c] - uv[b, c]
+    turn = np.maximum(np.linalg.norm(v_in - mean, axis=-1), np.linalg.norm(v_out - mean, axis=-1))
+    keep = np.zeros(count + 1, bool)
+    keep[k[frames_across[:, 0] * turn / 4.0 > bend_px]] = True
     return keep[runs]
 
 
@@ -471,8 +563,8 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
 
 def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
     """The checks of one view's tracks that need no calibration: excursions, brief
-    sightings, ambiguous returns from a gap, bent fills and fills interpolated from a
-    doubtful position.
+    sightings, ambiguous returns from a gap, bent fills, fills across a turning motion and
+    fills interpolated from a doubtful position.
 
     Parameters
     ----------
@@ -493,6 +585,7 @@ def doubtful_in_one_view(uv: np.ndarray, flags: np.ndarray) -> np.ndarray:
     observed = have & ((flags & (MISSING | FILLED)) == 0)
     filled = have & ((flags & FILLED) != 0)
     bad = excursions(uv, observed) | brief_sightings(observed) | bent_fills(uv, filled)
+    bad |= turning_fills(uv, observed, filled)
     bad |= sparse_sightings(observed)
     bad |= uncertain_returns(observed, (flags & UNCERTAIN) != 0)
     bad |= fills_from_doubtful(filled, bad & observed)

@@ -661,3 +661,40 @@ def test_a_helmet_point_is_refound_where_the_pose_puts_it_past_its_last_position
     assert np.allclose(check.uv["right"][30:33, r10], true["right"][30:33, r10])
     assert np.isnan(check.uv["right"][31:33, p2]).all()
     assert check.reasons["given_back"] == 2
+
+
+def test_a_doubtful_face_marker_on_a_helmet_dot_off_its_path_leaves_it():
+    # scene 582: the right P2, its own dot undetected in 4 frames, sat on R10's dot there
+    # (0.2-0.3 px off R10's projection; the right view never tracks R10), 9 mm from its
+    # path along the left P2's ray. Here: the right P2 on R10's dot in frames 30-31 (fewer
+    # than the 3 in a row that give the dot to R10 by themselves), its own dot either side
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
+    uv["right"][:, r10] = np.nan
+    flags["right"][:, r10] = MISSING
+    uv["right"][30:32, p2] = true["right"][30:32, r10]
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert np.isnan(check.uv["right"][30:32, p2]).all()
+    assert (check.flags["right"][30:32, p2] == MISSING).all()
+    assert check.reasons["helmet_face_dot"] == 2
+    assert np.allclose(check.uv["right"][:30, p2], true["right"][:30, p2])
+    assert np.allclose(check.uv["right"][32:, p2], true["right"][32:, p2])
+    # ... but a face marker on its own dot, on its path, where a helmet point hidden behind
+    # it projects (R10 100 mm behind P2 on the right camera's ray) keeps it
+    head, _, _ = _scene()
+    R0 = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0]))
+    t0 = -R0 @ np.array([0.0, 22.0, 45.0])
+    centre = R0.T @ (group.cameras[1].center - t0)
+    rest = head[0, p2]
+    head[:, r10] = rest + 100.0 * (rest - centre) / np.linalg.norm(rest - centre)
+    uv, flags = _views(rig, head @ R0.T + t0)
+    uv["right"][:, r10] = np.nan
+    flags["right"][:, r10] = MISSING
+    own = uv["right"][:, p2].copy()
+    helmet = dict(zip(DEFAULT_MARKERS[5:], head[0, 5:]))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert np.allclose(check.uv["right"][:, p2], own)
+    assert check.reasons["helmet_face_dot"] == 0

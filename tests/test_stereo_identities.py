@@ -208,3 +208,23 @@ def test_a_rarely_seen_helmet_point_on_its_own_dot_under_a_lost_corner_keeps_it(
     assert np.allclose(check.uv["right"][held, r10], own[held])
     assert np.isnan(check.uv["right"][:, P2]).all()
     assert check.reasons["helmet_face_dot"] == 0
+
+
+def test_a_brief_sighting_of_a_face_marker_on_a_helmet_point_dot_gives_it_back():
+    # issue810: the right P2, its own dot undetected at a grazing angle, on R10's dot in one
+    # frame between gaps of 8 frames, 7.2 px from the left P2's: no run of the track
+    # confirms it. Here: the right view loses P2 in frames 10-69 but for frame 40, on R10's
+    # dot there (no path of P2 reaches it), R10 lost there
+    group, helmet, uv, flags = _setup()
+    r10 = DEFAULT_MARKERS.index("R10")
+    dot = uv["right"][40, r10].copy()
+    uv["right"][10:70, P2] = np.nan
+    flags["right"][10:70, P2] = MISSING
+    uv["right"][40, P2] = dot
+    flags["right"][40, P2] = 0
+    uv["right"][40, r10] = np.nan
+    flags["right"][40, r10] = MISSING
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert np.isnan(check.uv["right"][40, P2]).all()
+    assert np.allclose(check.uv["right"][40, r10], dot)
+    assert check.reasons["helmet_face_dot"] == 1

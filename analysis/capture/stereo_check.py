@@ -567,6 +567,52 @@ def _swap_moves(whose: np.ndarray, observed: np.ndarray, bad: np.ndarray,
     return moves
 
 
+def _off_path_on_helmet_dots(group: CameraGroup, obs: np.ndarray, observed: np.ndarray,
+                             bad: np.ndarray, head: np.ndarray, R: np.ndarray, t: np.ndarray,
+                             model: np.ndarray, refs: Sequence[int], face: Sequence[int],
+                             limit_mm: float, max_gap: int, limit_px: float) -> np.ndarray:
+    """``(n_views, n_frames, n_markers)``: doubtful face marker positions (`bad`) of a view
+    on a dot where the frame's head pose projects a helmet point (as tightly as that
+    view's own helmet points sit there: :data:`RIGID_FACTOR` times their median offset, a
+    tenth of the stereo residual limit `limit_px` at least),
+    farther than `limit_mm` (at the marker's depth, in that view's image) from where the
+    marker's head-frame path puts it, the path interpolated from its consistent positions
+    `head` ``(n_frames, n_markers, 3)`` (NaN elsewhere) over gaps of at most `max_gap`
+    frames: the dot is the helmet point's, the marker's own was not detected there."""
+    n_views, n, m = observed.shape
+    out = np.zeros((n_views, n, m), bool)
+    face = list(face)
+    posed = np.isfinite(R[:, 0, 0])
+    if not face or len(refs) == 0 or not posed.any():
+        return out
+    good = np.isfinite(head[:, face, 0]) & ~bad[:, :, face].any(axis=0)
+    path = to_world_frame(_interpolate(np.where(good[..., None], head[:, face], np.nan),
+                                       good, max_gap), R, t)              # (n, n_face, 3)
+    _, off = _rigid_failures(group, obs[:, :, list(refs)], R, t, model, np.inf)
+    helmet_world = np.einsum("nij,pj->npi", R, model) + t[:, None]
+    for k in range(n_views):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            typical = float(np.nanmedian(off[k]))
+        if not np.isfinite(typical):
+            continue
+        cam = group.cameras[k]
+        proj = cam.project(helmet_world.reshape(-1, 3)).reshape(n, len(refs), 2)
+        pos = obs[k][:, face]
+        with np.errstate(invalid="ignore"):
+            on = (np.linalg.norm(pos[:, :, None] - proj[:, None], axis=-1)
+                  <= max(RIGID_FACTOR * typical, 0.1 * limit_px)).any(axis=2)
+        cand = on & bad[k][:, face] & observed[k][:, face] & np.isfinite(path[..., 0])
+        fr, q = np.nonzero(cand)
+        if fr.size == 0:
+            continue
+        at = path[fr, q]
+        away = np.linalg.norm(pos[fr, q] - cam.project(at), axis=-1) > \
+            limit_mm * _px_per_mm(cam, at)
+        out[k, fr[away], np.asarray(face)[q[away]]] = True
+    return out
+
+
 def _lips_crossed_in_views(group: CameraGroup, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
                            p1: int, p3: int, *, tolerance_mm: float = 2.0) -> np.ndarray:
     """``(n_views, n_frames)``: P3 (column `p3` of `obs` ``(n_views, n_frames, m, 2)``) seen
@@ -1173,6 +1219,28 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 ~bad[k][:, face] & ~manual[k][:, face]
             reasons["jump"] += _count(hit & ~bad[:, :, face].any(axis=0), lo_c, hi_c)
             bad[k][:, face] |= hit
+    if rel is not None:
+        head_now = to_head_frame(np.where((res <= s.max_residual_px)[..., None], world, np.nan),
+                                 R, t)
+        # a doubtful face marker's dot where the pose projects a helmet point, off the
+        # marker's path: the helmet point's (scene 582's right P2, its own dot undetected
+        # in 4 frames, on R10's 0.2-0.3 px off R10's projection, 9 mm along the left P2's
+        # ray from its path, re-found on its own dot in the frames between)
+        rate = max(NOMINAL_FPS / float(fps), 1.0)
+        lost = _off_path_on_helmet_dots(group, obs, observed, bad, head_now, R, t, model,
+                                        refs, face, s.jump_mm * rate, s.max_predict_gap,
+                                        s.max_residual_px)
+        lost &= ~manual
+        if lost.any():
+            for k, v in enumerate(views):
+                out_uv[v][lost[k]] = np.nan
+                out_fl[v][lost[k]] = MISSING
+            obs[lost] = np.nan
+            observed &= ~lost
+            bad &= ~lost
+            vacated |= lost
+            reasons["helmet_face_dot"] += _count(lost.any(axis=0), lo_c, hi_c)
+            world, res = reproject_residuals(group, obs)
     if took.any():
         typical = g.typical if g is not None else \
             res[:, face][(observed.all(axis=0) & ~bad.any(axis=0))[:, face]] if face else res[:0]

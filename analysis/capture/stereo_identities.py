@@ -25,6 +25,7 @@ from scipy.ndimage import label
 
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import to_head_frame
+from analysis.capture.plausible import brief_sightings
 from analysis.markers import FACE_MARKERS
 
 __all__ = ["pair_shares", "layout_violations", "reidentify_face"]
@@ -240,7 +241,9 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
       helmet point, the dot disagreeing with the other view's face marker (or agreeing at
       a point farther than `swap_mm` from the marker's median place) in at least
       `min_run` frames in a row (a single frame's disagreement is no evidence: tuning scene
-      107's left P2, right on its dot, R13 hidden behind it): the dot is the helmet point's (a helmet point behind the mouth corner coming into view, the
+      107's left P2, right on its dot, R13 hidden behind it), or in a sighting between
+      gaps (:func:`~analysis.capture.plausible.brief_sightings`: no run of the track
+      confirms it): the dot is the helmet point's (a helmet point behind the mouth corner coming into view, the
       corner's own dot undetected: scene 3301's right P2 on R10 for 19 frames).
 
     Only where the receiving column holds no measured position, and for a face marker no
@@ -360,8 +363,13 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                 away = np.linalg.norm(to_head_frame(world[:, None], R[f], t[f])[:, 0] -
                                       centre[q], axis=-1) > swap_mm
             f = f[~(res <= limit_px) | away]
+            # ... or in a sighting between gaps, which nothing in the track confirms
+            # (issue810's right P2, its own dot undetected at a grazing angle, on R10's
+            # in one frame between gaps of 8 frames, 7.2 px from the left P2's)
+            brief = brief_sightings(np.isfinite(obs[k][:, [j], 0]))[:, 0]
             for i, h in enumerate(refs):
-                g = _in_runs(f[on[f, i] & ~claimed[f, h]], min_run)
+                g = f[on[f, i] & ~claimed[f, h]]
+                g = np.union1d(_in_runs(g, min_run), g[brief[g]])
                 if g.size:
                     # the whole run of the track on the helmet point's dot, frames where
                     # it agrees with the other view by chance included (scene 3301's right

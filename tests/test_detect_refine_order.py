@@ -39,3 +39,16 @@ def test_a_stack_with_images_without_dots():
                              image_index=which, harmonics=1)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32, np.float64])
+def test_blob_levels_are_numpys_fancy_indexing(dtype):
+    from analysis.capture._detect_kernels import levels_at
+
+    rng = np.random.default_rng(5)
+    full = (rng.random((40, 50)) * 255).astype(dtype)
+    image = full[3:37, 5:44]                          # a view: rows not contiguous
+    ys, xs = rng.integers(0, 34, 500), rng.integers(0, 39, 500)
+    got = np.empty(500)
+    levels_at(image, ys, xs, got)
+    np.testing.assert_array_equal(got, image[ys, xs].astype(np.float64))

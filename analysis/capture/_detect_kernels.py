@@ -349,6 +349,13 @@ def _join(parent, x0s, x1s, r, above_a, above_b):   # pragma: no cover (compiled
 
 
 @njit(**_OPTIONS)
+def levels_at(image, ys, xs, out):   # pragma: no cover (compiled)
+    """``out[k] = image[ys[k], xs[k]]`` (as float64), what numpy's fancy indexing gives."""
+    for k in range(ys.size):
+        out[k] = np.float64(image[ys[k], xs[k]])
+
+
+@njit(**_OPTIONS)
 def blob_measures(lab, xs, ys, g, n, h, w):   # pragma: no cover (compiled)
     """Area, mean position, moment ellipse, circularity, mean and peak grey level and
     border contact of `n` blobs from their pixels (:func:`~analysis.capture.detect.measure_blobs`),

@@ -784,8 +784,10 @@ def measure_blobs(masks: Sequence[np.ndarray], grays: Sequence[np.ndarray]) -> B
     return _blobs(*_label_pixels(list(masks)), grays, h, w)
 
 
+@functools.lru_cache(maxsize=16)
 def _element_rows(radius: int) -> np.ndarray:
-    """The half-width of each row of the disc of `radius` (:func:`_disc`), rows ``-r..r``."""
+    """The half-width of each row of the disc of `radius` (:func:`_disc`), rows ``-r..r``
+    (kept: not to be written)."""
     disc = _disc(int(radius)) if radius else np.ones((1, 1), np.uint8)
     return (np.count_nonzero(disc, axis=1) // 2).astype(np.int64)
 
@@ -815,7 +817,7 @@ def _closed_blobs(points: Sequence[np.ndarray | None], grays: Sequence[np.ndarra
 def _blobs(lab: np.ndarray, xs_i: np.ndarray, ys_i: np.ndarray, image: np.ndarray, n: int,
            grays: Sequence[np.ndarray], h: int, w: int) -> Blobs:
     """The measures of labelled pixels (:func:`_label_pixels`' results) as :class:`Blobs`."""
-    from analysis.capture._detect_kernels import blob_measures
+    from analysis.capture._detect_kernels import blob_measures, levels_at
 
     if n == 0:
         z = np.zeros(0)
@@ -825,7 +827,8 @@ def _blobs(lab: np.ndarray, xs_i: np.ndarray, ys_i: np.ndarray, image: np.ndarra
     g = np.empty(lab.size, np.float64)
     for gray, a, b in zip(grays, bounds[:-1].tolist(), bounds[1:].tolist()):
         if b > a:
-            g[a:b] = gray[ys_i[a:b], xs_i[a:b]]
+            # a compiled loop: numpy's fancy indexing of a few thousand pixels cost more
+            levels_at(gray, ys_i[a:b], xs_i[a:b], g[a:b])
     area, mx, my, ecc, fill, circ, mean, peak, border = blob_measures(
         lab, xs_i, ys_i, g, n, h, w)
     image_of = np.zeros(n, np.int64)

@@ -52,3 +52,18 @@ def test_blob_levels_are_numpys_fancy_indexing(dtype):
     got = np.empty(500)
     levels_at(image, ys, xs, got)
     np.testing.assert_array_equal(got, image[ys, xs].astype(np.float64))
+
+
+def test_points_above_background_as_the_sizes_change_in_one_thread():
+    import cv2
+
+    rng = np.random.default_rng(11)
+    # heights of every remainder mod 4, widths past a block's edge, sizes repeated and
+    # changed back (the blocks' maxima buffer is kept while the sizes stay)
+    for h, w in [(553, 457), (556, 457), (554, 459), (555, 460), (553, 457), (40, 37)]:
+        img = cv2.GaussianBlur(rng.integers(0, 256, (h, w), dtype=np.uint8), (0, 0), 2)
+        img[rng.integers(0, h, 40), rng.integers(0, w, 40)] = 255
+        img[h - 1, :] = 250                                 # the last, partial block row
+        got = D.points_above_background(img, radius=10, level=30)
+        want = cv2.findNonZero(D.threshold_above_background(img, radius=10, level=30))
+        np.testing.assert_array_equal(got, want.reshape(-1, 2))

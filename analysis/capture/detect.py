@@ -529,14 +529,13 @@ def points_above_background(image: np.ndarray, *, radius: int = 10, level: float
     rows, cols = low.shape
     bound = cv2.erode(low, _BLOCK3, dst=_scratch("bound", (rows, cols)))
     # each block's column maxima over its 4 rows, a block's 4 columns in one word
-    tall = _scratch("blocks", (rows, 4 * cols))
+    tall = _blocks_buffer(rows, cols, w)
     full = h // 4
     cv2.max(image[0:4 * full:4], image[1:4 * full:4], dst=tall[:full, :w])
     cv2.max(tall[:full, :w], image[2:4 * full:4], dst=tall[:full, :w])
     cv2.max(tall[:full, :w], image[3:4 * full:4], dst=tall[:full, :w])
     if rows > full:
-        tall[full, :w] = image[4 * full:].max(axis=0)
-    tall[:, w:] = 0
+        cv2.reduce(image[4 * full:], 0, cv2.REDUCE_MAX, dst=tall[full:, :w])
     xofs, alpha = _linear_weights(cols, 4)
     yofs, beta = _linear_weights(rows, 4)
     out = _points_buffer(h * w)
@@ -545,6 +544,17 @@ def points_above_background(image: np.ndarray, *, radius: int = 10, level: float
 
 
 _BLOCK3 = np.ones((3, 3), np.uint8)
+
+
+def _blocks_buffer(rows: int, cols: int, w: int) -> np.ndarray:
+    """A ``(rows, 4 * cols)`` uint8 array of this thread for the blocks' column maxima of
+    an image `w` pixels wide, its columns from `w` on zero (a block past the image's edge
+    holds nothing above its bound): zeroed when made, kept while the sizes stay."""
+    got = getattr(_IMAGES, "block_maxima", None)
+    if got is None or got[0] != (rows, cols, w):
+        got = ((rows, cols, w), np.zeros((rows, 4 * cols), np.uint8))
+        _IMAGES.block_maxima = got
+    return got[1]
 
 
 def _points_buffer(n: int) -> np.ndarray:

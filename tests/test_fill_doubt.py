@@ -1,12 +1,98 @@
-"""A spline fill is a guess: it is doubtful wherever a check shows it may be wrong, such as
-across a gap in which the motion turned more than a fill may bend (before calibration too)."""
+"""A spline fill is a guess: it is doubtful wherever a check shows it may be wrong: across a
+gap in which the motion turned more than a fill may bend (before calibration too), and in the
+stereo check the whole run when one of its frames fails, both views' fills off the face model
+(two guesses across one gap are no confirmation of each other), and a fill the other view
+shows off by more than a fill may bend (it moved that far to reach that view's ray)."""
 
 import numpy as np
 
 from analysis.capture.plausible import (bent_fills, doubtful_fill_runs, doubtful_in_one_view,
                                         turning_fills)
+from analysis.capture.stereo_check import check_stereo
 from analysis.capture.track_passes import ViewRows, fill_gaps_rows
-from analysis.markers import FILLED, MISSING
+from analysis.markers import DEFAULT_MARKERS, DOUBTFUL, FILLED, MISSING
+from analysis.simulate import cameras as cams
+
+from test_doubtful_flags import FPS, _rig, _speech, _views
+
+P2, P2B = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("P2b")
+GAP = np.arange(70, 74)                 # the frames filled, between observations 69 and 74
+OUT_AND_BACK = np.array([0.5, 1.0, 1.0, 0.5])[:, None]
+
+
+def _corners_spread(direction, size_mm, *, with_p2b=True):
+    """The speech scene with the mouth corners moving out and back (head frame: the corner
+    P2 along `direction`, P2b mirrored in x) over the gap's frames, faster than the
+    gestures around them, and the tracks of its views."""
+    rig, group = _rig()
+    world, helmet = _speech()
+    off = OUT_AND_BACK * np.asarray(direction, float) * size_mm
+    world[GAP, P2] += off
+    if with_p2b:
+        world[GAP, P2B] += off * (-1.0, 1.0, 1.0)
+    uv, flags = _views(rig, world)
+    return rig, group, world, helmet, uv, flags
+
+
+def _fill_straight(uv, flags, view, j=P2):
+    """The gap of marker `j` in `view` filled on the straight line between its ends (what a
+    spline through a track moving steadily either side of the gap gives)."""
+    a, b = uv[view][GAP[0] - 1, j], uv[view][GAP[-1] + 1, j]
+    w = ((GAP - GAP[0] + 1) / (len(GAP) + 1))[:, None]
+    uv[view][GAP, j] = (1 - w) * a + w * b
+    flags[view][GAP, j] = FILLED
+
+
+def _doubt(check, view, j=P2):
+    return (check.flags[view][GAP, j] & DOUBTFUL) != 0
+
+
+def test_a_filled_run_is_doubtful_whole_in_the_stereo_check_where_one_of_its_frames_is():
+    # the corners spread 4 mm in 4 frames, P2 lost in both views and filled straight; the
+    # face model (P2 where P2b puts it) sees the right fill's middle frames off, not its
+    # ends, which are as much a guess
+    rig, group, world, helmet, uv, flags = _corners_spread((1.0, 0.0, 0.0), 4.0)
+    for v in uv:
+        _fill_straight(uv, flags, v)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert _doubt(check, "right").all(), check.reasons
+    assert check.reasons["fill_run"] == 2
+
+
+def test_both_views_fills_off_the_face_model_are_doubtful():
+    # the corners spread 5 mm: both views' fills of P2 1.2-1.4 times the face model's limit
+    # off (under the twice that two measured positions off alike need)
+    rig, group, world, helmet, uv, flags = _corners_spread((1.0, 0.0, -1.0), 5.0)
+    for v in uv:
+        _fill_straight(uv, flags, v)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    err = np.linalg.norm(check.uv["left"][GAP, P2] - cams.project(world[GAP, P2], rig["left"]),
+                         axis=1)
+    assert err.max() > 10.0                     # (2.4 px in the right view)
+    for v in uv:
+        assert _doubt(check, v).all(), (v, check.reasons)
+
+
+def test_a_fill_the_other_view_shows_off_by_more_than_a_bend_is_doubtful():
+    # P2 alone goes out and back, mostly along the right camera's ray (which the right view
+    # cannot see) and 2.75 px across it in the right image (under OTHER_VIEW_BEND_PX); the
+    # left fill, straight, is moved 2.7 px to the right view's ray, its depth there the
+    # straight 3D prediction's: 4.3 px off
+    rig, group, world, helmet, uv, flags = _corners_spread((1.0, 0.5, -1.0), 2.0,
+                                                           with_p2b=False)
+    _fill_straight(uv, flags, "left")
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    err = np.linalg.norm(check.uv["left"][GAP, P2] - cams.project(world[GAP, P2], rig["left"]),
+                         axis=1)
+    assert err.max() > 4.0
+    assert _doubt(check, "left").all(), check.reasons
+    assert not _doubt(check, "right").any()
+    # a fill the other view finds where the spline put it stays as it was
+    rig, group, world, helmet, uv, flags = _corners_spread((1.0, 0.5, -1.0), 0.0,
+                                                           with_p2b=False)
+    _fill_straight(uv, flags, "left")
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert not check.doubtful.any(), check.reasons
 
 
 def test_a_fill_across_a_gap_in_which_the_motion_turned_is_doubtful_in_one_view():

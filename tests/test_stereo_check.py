@@ -129,7 +129,9 @@ def test_a_fill_of_one_view_is_placed_on_the_ray_of_the_other():
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
     after = np.linalg.norm(check.uv["left"][20:31, 2] - truth[20:31], axis=-1).max()
     assert after < 0.5 and after < 0.2 * before
-    assert np.all(check.flags["left"][20:31, 2] == FILLED)            # filled, not doubtful
+    # still filled; doubtful: it moved more than a fill may bend (FILL_BEND_PX), and the
+    # depth along the ray is a straight guess of a path that curved
+    assert np.all(check.flags["left"][20:31, 2] == FILLED | DOUBTFUL)
     assert check.reasons["filled_from_other_view"] == 11
     assert np.array_equal(check.uv["right"], uv["right"])
 

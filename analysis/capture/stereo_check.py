@@ -62,10 +62,11 @@ from analysis.capture.appearance import ViewLooks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.helmet_frame import helmet_in_head_frame
-from analysis.capture.plausible import (OTHER_VIEW_BEND_PX, bent_fills, brief_sightings,
-                                        excursions, fills_from_doubtful, jaw_span_outliers,
+from analysis.capture.plausible import (FILL_BEND_PX, OTHER_VIEW_BEND_PX, bent_fills,
+                                        brief_sightings, doubtful_fill_runs, excursions,
+                                        fills_from_doubtful, jaw_span_outliers,
                                         returns_from_gaps, running_nanmedian,
-                                        sparse_sightings, uncertain_returns)
+                                        sparse_sightings, turning_fills, uncertain_returns)
 from analysis.capture.stereo_identities import (RIGID_FACTOR, helmet_face_owners,
                                                 reidentify_face, rename_columns)
 from analysis.capture.triangulation import triangulate_with_residuals
@@ -204,7 +205,8 @@ class StereoCheck:
         the track's path and back, ``brief``: a sighting of a
         flickering marker (brief between gaps, or sparse among fills and gaps) or an
         ambiguous match on its return from a gap, ``bent_fill``: a fill guessed across a curving movement,
-        ``next_to_doubtful``: a fill interpolated from a doubtful position; see
+        ``next_to_doubtful``: a fill interpolated from a doubtful position, ``fill_run``:
+        the rest of a filled run part of which is doubtful; see
         :mod:`analysis.capture.plausible`; ``unconfirmed``: a re-find or re-link far from
         the view's own track, see ``confirm_frames``; ``filled_from_other_view``: fills
         moved to the other view's ray, not a failure; ``renamed``: positions of a view
@@ -744,8 +746,10 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, obser
         dist[k] = np.where(observed[k][:, face], d, np.nan)
     ratio = np.nan_to_num(ratio)
     # a wrong dot in one view leaves the other near the prediction; both views off alike
-    # is more likely the model's own error, doubted only when twice as far
-    both = (ratio > 1.0).all(axis=0)
+    # is more likely the model's own error, doubted only when twice as far: where a view
+    # measured the marker (two fills are two guesses across one gap, as wrong together as
+    # apart: scene issue833's P3, filled in both views 1.7-2 times the limit off)
+    both = (ratio > 1.0).all(axis=0) & observed[:, :, face].any(axis=0)
     hit = (ratio > 1.0) & ~both[None] | (ratio > 2.0) & both[None]
     return hit, dist
 
@@ -757,9 +761,9 @@ def _fill_from_the_other_view(group: CameraGroup, uv: dict, flags: dict, obs: np
     (in `uv`, in place) to the projection of the point of the other view's ray nearest the
     marker's 3D prediction `pred_world` ``(n_frames, n_markers, 3)`` from the good frames
     around: the 2D spline guesses both image directions, this only the depth along the
-    other ray. They stay ``filled``. Returns ``(n_views, n_frames, n_markers)``, the ones
-    moved."""
-    moved = np.zeros(good.shape, bool)
+    other ray. They stay ``filled``. Returns ``(n_views, n_frames, n_markers)``: how far
+    (px) each was moved, NaN where not."""
+    moved = np.full(good.shape, np.nan)
     for k, v in enumerate(group.names):
         o = 1 - k
         want = ((flags[v] & FILLED) != 0) & np.isfinite(uv[v][..., 0]) & good[o] & \
@@ -768,8 +772,9 @@ def _fill_from_the_other_view(group: CameraGroup, uv: dict, flags: dict, obs: np
         if fr.size == 0:
             continue
         on_ray = _closest_on_ray(group.cameras[o], obs[o, fr, mk], pred_world[fr, mk])
-        uv[v][fr, mk] = group.cameras[k].project(on_ray)
-        moved[k, fr, mk] = True
+        placed = group.cameras[k].project(on_ray)
+        moved[k, fr, mk] = np.linalg.norm(placed - uv[v][fr, mk], axis=-1)
+        uv[v][fr, mk] = placed
     return moved
 
 
@@ -845,9 +850,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     world, res = reproject_residuals(group, obs)
     reasons = dict.fromkeys(("residual", "rigid", "on_helmet_dot", "face_model", "jump", "speed", "region",
                              "lips_crossed", "excursion", "brief", "bent_fill",
-                             "next_to_doubtful", "unconfirmed", "filled_from_other_view",
-                             "swapped", "renamed", "helmet_face_dot", "mirror",
-                             "loose_run", "loose_return", "between_doubtful", "jaw_span"),
+                             "next_to_doubtful", "fill_run", "unconfirmed",
+                             "filled_from_other_view", "swapped", "renamed", "helmet_face_dot",
+                             "mirror", "loose_run", "loose_return", "between_doubtful", "jaw_span"),
                             0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
     vacated = np.zeros((len(views), n, m), bool)       # positions moved to another marker
@@ -1257,7 +1262,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # below interpolates as straight a path)
     filled = np.stack([((out_fl[v] & FILLED) != 0) & np.isfinite(out_uv[v][..., 0])
                        for v in views])
-    bent = np.stack([bent_fills(out_uv[v], filled[k]) for k, v in enumerate(views)])
+    bent = np.stack([bent_fills(out_uv[v], filled[k]) | turning_fills(out_uv[v], observed[k],
+                                                                      filled[k])
+                     for k, v in enumerate(views)])
     # ... or across a movement the other view measured far from the straight line between
     # the gap's ends (the marker went out and back inside the gap: scene 160's chin, 4.5 px)
     seen_well = np.where((observed & ~bad)[..., None], obs, np.nan)
@@ -1265,9 +1272,15 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                       for k in range(len(views))])
     # a gap of one view that the other saw: filled on the other view's ray
     if pred_world is not None:
-        refilled = _fill_from_the_other_view(group, out_uv, out_fl, obs, observed & ~bad,
-                                             manual, pred_world)
-        reasons["filled_from_other_view"] = _count(refilled.any(axis=0), lo_c, hi_c)
+        shift = _fill_from_the_other_view(group, out_uv, out_fl, obs, observed & ~bad,
+                                          manual, pred_world)
+        reasons["filled_from_other_view"] = _count(np.isfinite(shift).any(axis=0), lo_c, hi_c)
+        # ... where the spline was farther from the ray than a fill may bend: the other
+        # view shows it that wrong, and the depth along the ray is only the straight 3D
+        # prediction's (scene 553's left chin, moved 2.6 px, left 3.1 px off along the ray)
+        with np.errstate(invalid="ignore"):
+            far = shift > FILL_BEND_PX
+        bent |= np.stack([doubtful_fill_runs(filled[k], far[k]) for k in range(len(views))])
     # a filled position (interpolated) the other view contradicts
     if filled.any():
         both = np.stack([np.where((observed[k] | filled[k])[..., None], out_uv[v], np.nan)
@@ -1358,6 +1371,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     for k in range(len(views))])
     reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)
     bad |= nxt
+    # a filled run is one guess: doubtful in one frame, doubtful whole
+    runs = np.stack([doubtful_fill_runs(filled[k], bad[k]) for k in range(len(views))])
+    reasons["fill_run"] = _count((runs & ~bad).any(axis=0), lo_c, hi_c)
+    bad |= runs
     bad &= ~manual
     for k, v in enumerate(views):
         out_fl[v][bad[k] & np.isfinite(out_uv[v][..., 0])] |= DOUBTFUL

@@ -298,3 +298,35 @@ def test_appearance_check_a_block_of_frames_at_a_time_flags_what_the_whole_check
     st._one_view_checks({"left": tr}, {"left": dets})
     np.testing.assert_array_equal((tr.flags & DOUBTFUL) != 0, want)
     np.testing.assert_array_equal(tr.flags & ~np.uint8(DOUBTFUL), flags)
+
+
+def test_no_video_reader_is_held_past_the_detection(tmp_path, monkeypatch):
+    """Once every frame is detected the readers are dropped: a closed reader still holds
+    its video's index (9 bytes a frame), which the checks and the store's write would
+    otherwise carry (3 MB for an hour's two views)."""
+    import gc
+
+    from _media_helpers import moving_markers, write_dot_session
+
+    import analysis.capture.session_tracking as st
+    from analysis.session.manifest import load_session
+    from analysis.session.store import open_store
+    from analysis.session.video import VideoReader
+
+    n = 60
+    paths = {"left": moving_markers(n, seed=5), "right": moving_markers(n, seed=6)}
+    folder = write_dot_session(tmp_path / "dots", paths, label_frame=3)
+    alive = []
+    checks = st._one_view_checks
+
+    def counted(*a, **k):
+        gc.collect()
+        alive.append(sum(isinstance(o, VideoReader) for o in gc.get_objects()))
+        return checks(*a, **k)
+
+    monkeypatch.setattr(st, "_one_view_checks", counted)
+    session = load_session(folder)
+    with open_store(session) as store:
+        got = st.track_session(session, store)
+    assert alive == [0]
+    assert all(np.isfinite(got[v].uv).any() for v in session.views)

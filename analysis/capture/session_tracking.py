@@ -265,6 +265,8 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             except BaseException:
                 shared.cancel()
                 raise
+    # the closed readers still hold their videos' indexes (9 bytes a frame and view)
+    media = None
     for view in automatic:
         frame, first = firsts[view]
         placed = {m: (float(p[0]), float(p[1])) for m, p in zip(markers, first)

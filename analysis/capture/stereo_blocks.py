@@ -30,7 +30,9 @@ that a return from a gap begun before the window (a gap longer than `overlap` fr
 judged a return from a gap (``loose_return``) as the whole check judges it. Only a run
 that reaches past the overlap can come out otherwise than the whole check: a run of
 re-finds far from the view's own track longer than `overlap` frames, whose median residual
-is then taken over the frames in the block.
+is then taken over the frames in the block. As each block's check ends, the memory it freed
+is handed back to the system (:func:`~analysis.allocator.trim`), which the C allocator
+would otherwise keep for the next blocks, each pass's start higher than the last.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.allocator import trim
 from analysis.capture.block_median import median_of_blocks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.stereo_check import (StereoCheck, StereoCheckSettings, _face_model,
@@ -281,6 +284,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                 first = -(-(a0 + c0) // every) * every          # the block's first sampled
                 hf[first // every:-(-(a0 + c1) // every)] = \
                     got[first - a0 - c0::every][:, face]
+                trim()
             del got
             centre = np.array([spill.median(j) for j in range(m)])
         stats["centre_heads"] = centre
@@ -291,6 +295,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                 got = part(a0, a1, _Block((c0, c1), "face", **stats), False)
                 spill.write(a0 + c0, np.full((c1 - c0, len(face), 3), np.nan)
                             if got is None else got)
+                trim()
             del got
             stats["centre_face"] = np.array([spill.median(c) for c in range(len(face))])[None]
         if dets is not None:
@@ -301,6 +306,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
                     got = part(a0, a1, _Block((c0, c1), "typical", looks=held[i], **stats),
                                True)
                     typical.append(got[np.isfinite(got)])
+                    trim()
                 del got
                 value = median_of_blocks(typical.blocks)
             stats["typical"] = np.array([value]) if typical.count else np.zeros(0)
@@ -335,6 +341,7 @@ def check_stereo_blocks(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.nda
         for key, count in check.reasons.items():
             reasons[key] = reasons.get(key, 0) + count
         del check
+        trim()
     write(pending)
     return StereoCheck(uv=uv, flags=flags, residual_px=residual, doubtful=doubtful,
                        refound=refound, relinked=relinked, reasons=reasons)

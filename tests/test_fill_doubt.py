@@ -110,6 +110,10 @@ def test_a_fill_across_a_gap_in_which_the_motion_turned_is_doubtful_in_one_view(
     assert np.flatnonzero(filled[:, 0]).tolist() == [7, 8, 9]
     assert not bent_fills(uv, filled).any()
     assert np.flatnonzero(doubtful_in_one_view(uv, flags)[:, 0]).tolist() == [7, 8, 9]
+    # the lip lost a frame before too (frame 17): its velocity into the gap is taken from
+    # the observation before that one
+    flags[5, 0] = FILLED
+    assert turning_fills(uv, (flags & FILLED) == 0, (flags & FILLED) != 0)[7:10, 0].all()
     # the same gap in a steady motion (the lip falling on at its speed) is not doubtful
     steady = uv.copy()
     steady[10:, 0] = uv[6, 0] + (np.arange(10, 17)[:, None] - 6) * (uv[6, 0] - uv[5, 0])

@@ -377,17 +377,23 @@ def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND
     return keep[runs]
 
 
+#: Frames before a gap (and after it) within which the observation lies that gives the
+#: velocity the marker entered (left) it with (:func:`turning_fills`): across another short
+#: gap, not farther than a few frames.
+TURN_REACH = 8
+
+
 def turning_fills(uv: np.ndarray, observed: np.ndarray, filled: np.ndarray, *,
-                  bend_px: float = FILL_BEND_PX) -> np.ndarray:
+                  bend_px: float = FILL_BEND_PX, reach: int = TURN_REACH) -> np.ndarray:
     """Filled runs across which the marker's motion turns more than a fill may bend: the
-    velocity it entered or left the gap with (its step between the two observations on
-    that side) departs from the mean velocity across the gap (the line between the gap's
-    ends), and a path of constant acceleration from that velocity to that mean departs
-    from the line by ``frames / 4`` times the difference (at the gap's middle). Where that
-    is over `bend_px`, the path across the gap bent that far, and a spline that bends less
-    guessed it (on the tuning scenes: a lower lip stopping before the gap and back after
-    it, 15 px up and down inside a 3-frame gap, its spline bending 2 px). Runs without two
-    observations on both sides are not judged.
+    velocity it entered or left the gap with (from the gap's end to the observation before
+    it on that side, at most `reach` frames away) departs from the mean velocity across the
+    gap (the line between the gap's ends), and a path of constant acceleration from that
+    velocity to that mean departs from the line by ``frames / 4`` times the difference (at
+    the gap's middle). Where that is over `bend_px`, the path across the gap bent that far,
+    and a spline that bends less guessed it (on the tuning scenes: a lower lip stopping
+    before the gap and back after it, 15 px up and down inside a 3-frame gap, its spline
+    bending 2 px). Runs without such observations on both sides are not judged.
 
     Parameters
     ----------
@@ -396,6 +402,7 @@ def turning_fills(uv: np.ndarray, observed: np.ndarray, filled: np.ndarray, *,
         Measured positions.
     filled : (n_frames, n_markers) bool ndarray
     bend_px : float
+    reach : int
 
     Returns
     -------
@@ -432,12 +439,17 @@ def turning_fills(uv: np.ndarray, observed: np.ndarray, filled: np.ndarray, *,
     a, b, c = first[k] - 1, last[k] + 1, col[k]
     ok = (a >= 1) & (b <= n - 2)
     a, b, c, k = a[ok], b[ok], c[ok], k[ok]
-    ok = observed[a - 1, c] & observed[a, c] & observed[b, c] & observed[b + 1, c]
-    a, b, c, k = a[ok], b[ok], c[ok], k[ok]
+    # the observation before the gap's first end and after its last, per column
+    at = np.arange(n)[:, None]
+    before = np.maximum.accumulate(np.where(observed, at, -n - reach - 1), axis=0)
+    after = np.minimum.accumulate(np.where(observed, at, 2 * n + reach + 1)[::-1], axis=0)[::-1]
+    p, q = before[a - 1, c], after[b + 1, c]
+    ok = observed[a, c] & observed[b, c] & (a - p <= reach) & (q - b <= reach)
+    a, b, c, k, p, q = a[ok], b[ok], c[ok], k[ok], p[ok], q[ok]
     frames_across = (b - a)[:, None]
     mean = (uv[b, c] - uv[a, c]) / frames_across
-    v_in = uv[a, c] - uv[a - 1, c]
-    v_out = uv[b + 1, c] - uv[b, c]
+    v_in = (uv[a, c] - uv[p, c]) / (a - p)[:, None]
+    v_out = (uv[q, c] - uv[b, c]) / (q - b)[:, None]
     turn = np.maximum(np.linalg.norm(v_in - mean, axis=-1), np.linalg.norm(v_out - mean, axis=-1))
     keep = np.zeros(count + 1, bool)
     keep[k[frames_across[:, 0] * turn / 4.0 > bend_px]] = True

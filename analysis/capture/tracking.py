@@ -44,8 +44,10 @@ class TrackingSettings:
     ----------
     detection : DetectionSettings
     gate : float
-        Largest distance (pixels) between a marker's prediction and the
-        detection it is matched to.
+        Largest distance (pixels) between a marker's prediction and the detection it
+        is matched to; for a marker followed in the frame before, between the path from
+        its last position to its prediction (it may slow down or stop anywhere along it)
+        and the detection.
     gate_growth : float
         Pixels added to the gate per consecutive frame a marker has been lost.
     max_gate : float
@@ -388,6 +390,15 @@ def _norm2(diff: np.ndarray) -> np.ndarray:
     return np.sqrt(np.add.reduce(diff * diff, axis=2))
 
 
+def _to_segments(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``(len(a), len(points))`` distances of `points` to the segments ``a[i]..b[i]``."""
+    ab = b - a
+    ap = points[None, :, :] - a[:, None, :]
+    along = np.add.reduce(ap * ab[:, None, :], axis=2) / \
+        np.maximum(np.add.reduce(ab * ab, axis=1), 1e-300)[:, None]
+    return _norm2(ap - np.clip(along, 0.0, 1.0)[:, :, None] * ab[:, None, :])
+
+
 def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarray,
                   settings: TrackingSettings, anchors: dict[int, dict[int, tuple[float, float]]],
                   uv: np.ndarray, flags: np.ndarray) -> None:
@@ -441,7 +452,16 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
         cand = np.nonzero(free)[0]
         own *= keep
         if active.size and cand.size:
-            dist = _norm2(pred[active, None, :] - d[None, cand, :])
+            # a marker followed in the frame before: the distance to the path from its
+            # last position to its prediction, since a lip that slows down or turns is
+            # still near it (scene issue838's left P3 and P4, turning in one frame 13 and
+            # 9 px from their predictions, 10 and 7 px from where they were, were lost; P3
+            # then took P4's dot for 230 frames); a marker back from a gap keeps its
+            # prediction (its path would span its whole coast: scene issue828's hidden
+            # left P3 took other dots); the own gate learns from the prediction's error
+            error = _norm2(pred[active, None, :] - d[None, cand, :])
+            dist = np.where((miss[active] == 0)[:, None],
+                            _to_segments(last[active], pred[active], d[cand]), error)
             cost = np.where(dist <= gate[active, None], dist, _BIG)
             # A marker coming back from a gap is a new dot: a dot that was already there
             # in the previous frame, unclaimed or another marker's, belongs to something
@@ -473,7 +493,7 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             free[k] = False
             new = d[k]
             tracked = miss[j] == 0
-            own[j[tracked]] = np.maximum(own[j[tracked]], dist[r[tracked], c[tracked]])
+            own[j[tracked]] = np.maximum(own[j[tracked]], error[r[tracked], c[tracked]])
             matched[j] += 1
             # a velocity only from consecutive frames: a return from a gap is held still,
             # so that a wrong return cannot carry the marker off at a wrong velocity

@@ -67,3 +67,23 @@ def test_points_above_background_as_the_sizes_change_in_one_thread():
         got = D.points_above_background(img, radius=10, level=30)
         want = cv2.findNonZero(D.threshold_above_background(img, radius=10, level=30))
         np.testing.assert_array_equal(got, want.reshape(-1, 2))
+
+
+def test_closing_on_runs_of_tall_sparse_and_full_masks_is_opencvs():
+    # rows without runs are skipped, and the result's room is made once an image
+    import cv2
+
+    rng = np.random.default_rng(2)
+    h, w = 1500, 70
+    sparse = np.zeros((h, w), np.uint8)
+    sparse[rng.integers(0, h, 60), rng.integers(0, w, 60)] = 255
+    sparse[700:705, 10:20] = 255
+    masks = [sparse, np.full((h, w), 255, np.uint8),
+             ((rng.random((h, w)) < 0.5) * 255).astype(np.uint8)]
+    grays = [rng.integers(0, 256, (h, w)).astype(np.uint8) for _ in masks]
+    for dilate, erode in ((1, 1), (2, 1), (0, 2), (3, 3)):
+        want = D.measure_blobs([D.clean(m, dilate=dilate, erode=erode)[1] for m in masks], grays)
+        got = D._closed_blobs([cv2.findNonZero(m) for m in masks], grays, (h, w),
+                              dilate=dilate, erode=erode)
+        for name in ("labels", "cols", "rows", "image", "area", "centre", "peak"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))

@@ -542,10 +542,20 @@ def closed_runs(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled
             if bstart[min(y + rd + 1, h)] > bstart[max(y - rd, 0)]:
                 nd = _dilate_row(y, h, w, dilate, bstart, bx0, bx1, heads, dx0, dx1, nd)
         dstart[h] = nd
+        # room for the image's result, so that no array is rebound in the rows' loop (in
+        # numba that costs every row, one with no run too): a row's runs are pieces of its
+        # own eroded runs cut by its element rows', at most 2 re + 1 times the dilated runs
+        if ne + (2 * re + 1) * nd > ey.size:
+            grown = max(2 * ey.size, ne + (2 * re + 1) * nd)
+            ey = _grown(ey, grown)
+            ex0 = _grown(ex0, grown)
+            ex1 = _grown(ex1, grown)
         # the erosion: a row's runs, eroded along the row by each element row's
         # half-width, intersected over the element's rows (rows outside the image, and
-        # columns outside it, count as foreground)
+        # columns outside it, count as foreground); a row without dilated runs has none
         for y in range(h):
+            if dstart[y + 1] == dstart[y]:
+                continue
             na = 0
             for r in range(dstart[y], dstart[y + 1]):
                 lo = dx0[r] + erode[re] if dx0[r] > 0 else np.int64(0)
@@ -583,11 +593,6 @@ def closed_runs(px, bounds, h, w, dilate, erode):   # pragma: no cover (compiled
                 for i in range(nc):
                     ax0[i] = cx0[i]
                     ax1[i] = cx1[i]
-            if ne + na > ey.size:
-                grown = max(2 * ey.size, ne + na)
-                ey = _grown(ey, grown)
-                ex0 = _grown(ex0, grown)
-                ex1 = _grown(ex1, grown)
             for i in range(na):
                 ey[ne] = y
                 ex0[ne] = ax0[i]

@@ -700,3 +700,42 @@ def test_a_doubtful_face_marker_on_a_helmet_dot_off_its_path_leaves_it():
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
     assert np.allclose(check.uv["right"][:, p2], own)
     assert check.reasons["helmet_face_dot"] == 0
+
+
+def test_a_helmet_point_a_view_holds_in_single_sightings_only_is_left_missing_there():
+    # scene 601: the left R13, behind P2b from there, held in 6 single frames over the
+    # recording (over the 5 that leave it missing by their count), on P2b's dot where the
+    # pose projects R13 or on others; the pose re-find then
+    # took P2b's dot for it in 3 more. Here: the right R10 held in 6 single frames 10 apart,
+    # filled between two, its dot detected in those frames and 3 more: left missing there
+    # (the fill between kept, doubtful: interpolated from positions not its own)
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    r10 = DEFAULT_MARKERS.index("R10")
+    n = len(world)
+    held = np.zeros(n, bool)
+    held[[5, 15, 25, 35, 45, 55]] = True
+    filled = np.zeros(n, bool)
+    filled[26:35] = True
+    uv["right"][~(held | filled), r10] = np.nan
+    flags["right"][~(held | filled), r10] = MISSING
+    flags["right"][filled, r10] = FILLED
+    dot = held.copy()
+    dot[[20, 30, 40]] = True
+    dets = {v: [u[f] for f in range(n)] for v, u in true.items()}
+    for f in range(n):
+        if not dot[f]:
+            dets["right"][f] = np.delete(true["right"][f], [r10], axis=0)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.isnan(check.uv["right"][~filled, r10]).all()
+    assert check.reasons["unseen"] == held.sum()
+    assert (check.flags["right"][filled, r10] == FILLED | DOUBTFUL).all()  # from those
+    # ... but one it holds in a run of 5 frames keeps its positions
+    uv, flags = _views(rig, world)
+    held[30:35] = True
+    uv["right"][~held, r10] = np.nan
+    flags["right"][~held, r10] = MISSING
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["right"][held, r10], true["right"][held, r10])

@@ -289,6 +289,17 @@ def _off_the_line(hf: np.ndarray, max_gap: int) -> np.ndarray:
     return out
 
 
+def _longest_runs(seen: np.ndarray) -> np.ndarray:
+    """``(n_columns,)`` the longest run of True frames of each column of `seen`
+    ``(n_frames, n_columns)``."""
+    n = seen.shape[0]
+    if n == 0:
+        return np.zeros(seen.shape[1], int)
+    idx = np.arange(1, n + 1)[:, None]
+    last_false = np.maximum.accumulate(np.where(seen, 0, idx), axis=0)
+    return (idx - last_false).max(axis=0)
+
+
 def _far_from_own(own: np.ndarray, fps: float, frames: int) -> np.ndarray:
     """``(n_views, n_frames, n_markers)``: farther than `frames` (at 50 frames/s, scaled
     with the frame rate) from the nearest position of `own` of the same view and marker."""
@@ -837,11 +848,18 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     # a helmet point a view's track holds in fewer frames than a run that confirms itself
     # cannot be seen from there (behind the face): its few positions are other dots, and
     # it is left missing there (scene 8540: the right R10 in 4 frames, each on P2's dot)
+    # ... and so is one it holds in under 2 s in single sightings only, none in a run that
+    # long (scene 601's left R13, behind P2b from there, in 6 single frames on P2b's dot
+    # or others, the left P2b undetected there)
     shortest = max(1, int(round(s.confirm_run * float(fps) / NOMINAL_FPS)))
     unseen = np.zeros_like(observed)
+    can_see = np.ones((len(views), m), bool)
     for k, v in enumerate(views):
-        rare = [j for j in refs if 0 < seen_counts[k, j] < shortest]
+        runs = _longest_runs(observed[k][:, refs])
+        rare = [j for q, j in enumerate(refs) if 0 < seen_counts[k, j] < shortest or
+                (0 < seen_counts[k, j] < 2.0 * float(fps) and runs[q] < shortest)]
         if rare:
+            can_see[k, rare] = False
             unseen[k][:, rare] = observed[k][:, rare] & ~manual[k][:, rare]
             out_uv[v][unseen[k]] = np.nan
             out_fl[v][unseen[k]] = MISSING
@@ -855,7 +873,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                              "mirror", "loose_run", "loose_return", "between_doubtful", "jaw_span"),
                             0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
-    vacated = np.zeros((len(views), n, m), bool)       # positions moved to another marker
+    vacated = unseen.copy()         # positions moved to another marker (fills from them)
     # a view that names face dots otherwise than the other for a run of frames (a dot it
     # never detected, the others named by their layout): renamed where the pairing holds
     if len(refs) >= 3 and len(face) >= 2:
@@ -1117,7 +1135,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             o = 1 - k
             want = (bad[k] | ~observed[k]) & observed[o] & ~bad[o] & ~manual[k] & \
                 (np.isfinite(pred_world[..., 0]) |
-                 (np.isfinite(find_world[..., 0]) & (seen_counts[k] >= shortest)[None]))
+                 (np.isfinite(find_world[..., 0]) &
+                  ((seen_counts[k] >= shortest) & can_see[k])[None]))
             fr, mk = np.nonzero(want)
             if fr.size == 0:
                 continue

@@ -130,11 +130,14 @@ def test_a_face_marker_on_a_helmet_dot_gives_it_back_and_takes_the_blame():
     assert np.allclose(check.uv["right"][frames, R4], dot)
     assert (check.flags["right"][frames, P2] == MISSING).all()
     assert not _doubt(check, "left")[frames, P2].any()
-    # R4's track held on (R4 not lost): P2 on its dot is doubtful, the left view not blamed
+    # R4's track held on (R4 not lost): P2 leaves its dot (off P2's path, where the head pose
+    # puts R4), R4 keeps it, and the left view is not blamed
     uv, flags = _views(rig, world)
     uv["right"][frames, P2] = uv["right"][frames, R4]
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
-    assert _doubt(check, "right")[frames, P2].all()
+    assert (check.flags["right"][frames, P2] == MISSING).all()
+    assert np.array_equal(check.uv["right"][frames, R4], uv["right"][frames, R4])
+    assert not _doubt(check, "right")[frames, R4].any()
     assert not _doubt(check, "left")[frames, P2].any()
 
 

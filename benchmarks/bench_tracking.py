@@ -24,8 +24,14 @@ runs ``visemes track`` on synthetic two-camera sessions of increasing length (50
 frames/s, 20 dots per view), each in its own process, and prints the command's peak
 resident memory (``ru_maxrss`` of the child) and CPU time against the length, the
 growth per frame (least squares) and the estimate for a 1-hour session (180,000
-frames per view; target < 1 GB). Long recordings are written at a small frame size
-(``--size``; what the frame size changes is the decoder's and detector's buffers,
+frames per view; target < 1 GB). Before and after each length's track, in the same run, the
+same session is decoded alone (:func:`decode_only`: the same decoder and modules, no
+tracking; with ``--tiled`` each view's first 250 frames, as the tiled track reads them):
+its peak (the lower of the two runs), what it holds once its decoders are closed, and the
+growth of tracking minus decoding, tracking's own, are printed beside the totals. The first
+length is preceded by a warm-up (:func:`warm_up`) that fills numba's cache, whose compiler
+would otherwise add about 110 MB to that length's run. Long recordings are written at a
+small frame size (``--size``; what the frame size changes is the decoder's and detector's buffers,
 the same for every length: ``--size 720x576`` on a short length shows it) and with
 motion that repeats every 250 frames, so that an hour is written in minutes. With
 ``--keep DIR`` each session is written into ``DIR`` once and reused by later runs
@@ -304,9 +310,15 @@ def main() -> None:
                     help="with --memory --tiled: also each stage's peak resident memory "
                          "(the kernel's high-water mark, reset as each stage begins; Linux)")
     ap.add_argument("--tiled-child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--decode-child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--warm-child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--stage-cpu", default=None, metavar="FOLDER",
                     help="the CPU of each stage of the tiled track of session FOLDER")
     args = ap.parse_args()
+    if args.warm_child:
+        return warm_up(args.warm_child)
+    if args.decode_child:
+        return decode_only(args.decode_child, tiled=args.tiled)
     if args.tiled_child:
         return tiled_track(args.tiled_child, trace=args.trace, rss=args.rss)
     if args.stage_cpu:
@@ -434,6 +446,65 @@ def tiled_track(folder: str, trace: bool = False, rss: bool = False) -> None:
         trace_stages()
     if rss:
         rss_stages()
+    raise SystemExit(cli(["track", folder, "--quiet"]))
+
+
+def warm_up(folder: str) -> None:
+    """Detect the first frames of session FOLDER's first view, so that numba's cache holds
+    the detection's compiled kernels before any measured run: a run that compiles them
+    holds the compiler's memory too (about 110 MB more at every stage of a tiled track)."""
+    from analysis.capture.session_tracking import load_tracking_settings
+    from analysis.capture.tracking import detect_all
+    from analysis.session.manifest import load_session
+    from analysis.session.stereo import StereoMedia
+    from analysis.session.store import open_store
+
+    session = load_session(folder)
+    with open_store(session) as store:
+        settings = load_tracking_settings(store)
+    with StereoMedia(session) as media:
+        view = session.views[0]
+        lo, hi = media.frame_range(view)
+        frames = [g for _, (_, g) in zip(range(4), media.iter_gray(view, lo, hi))]
+    detect_all(iter(frames), settings.detection, view=view)
+
+
+def decode_only(folder: str, tiled: bool = True) -> None:
+    """``visemes track FOLDER --quiet`` with ``track_session`` replaced by its decoding
+    alone: the same session opened (:class:`~analysis.session.stereo.StereoMedia`), each
+    view decoded in its own thread by the same iterator (``iter_gray``, the tracking
+    settings' ``prefetch``), its first :data:`PERIOD` frames with `tiled` (as
+    :func:`tiled_track` does), every frame without, then the decoder closed. Its peak
+    resident memory is the baseline of a track's: what decoding alone holds (the videos'
+    indexes, the decoder's buffers, the same modules loaded)."""
+    import analysis.capture.session_tracking as st
+    from concurrent.futures import ThreadPoolExecutor
+    from analysis.allocator import limit_arenas
+    from analysis.cli import main as cli
+    from analysis.session.stereo import StereoMedia
+
+    def decode(session, store, *, settings=None, progress=None, views=None, identify=True,
+               opencv_threads=None, resume=True, **_):
+        limit_arenas(1)
+        s = settings if settings is not None else st.load_tracking_settings(store)
+        views = tuple(views) if views is not None else session.views
+        with StereoMedia(session) as media:
+            ranges = {v: media.frame_range(v) for v in views}
+
+            def one_view(view: str) -> int:
+                lo, hi = ranges[view]
+                frames = (g for _, g in media.iter_gray(view, lo, hi, prefetch=s.prefetch))
+                count = sum(1 for _ in zip(range(PERIOD if tiled else hi - lo), frames))
+                frames.close()
+                return count
+
+            with ThreadPoolExecutor(max_workers=max(1, len(views))) as pool:
+                list(pool.map(one_view, views))
+        st.release_memory()
+        print(f"decode: held {_vm('VmRSS'):.1f} MB once closed", flush=True)
+        return {}
+
+    st.track_session = decode
     raise SystemExit(cli(["track", folder, "--quiet"]))
 
 
@@ -655,16 +726,29 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
                       f"({folder})", flush=True)
                 continue
             (folder / "project.sqlite").unlink(missing_ok=True)
+            if not rows:
+                run_measured([sys.executable, __file__, "--warm-child", str(folder)])
+                (folder / "project.sqlite").unlink(missing_ok=True)
             if calibrated:
                 cal = run_measured([visemes, "calibrate", str(folder)])
+            # the baseline first, in the same run: the same session decoded alone
+            base = run_measured([sys.executable, __file__, "--decode-child", str(folder)]
+                                + (["--tiled"] if tiled else []))
             got = run_measured([sys.executable, __file__, "--tiled-child", str(folder)]
                                + (["--trace"] if trace else []) + (["--rss"] if rss else [])
                                if tiled else [visemes, "track", str(folder), "--quiet"])
+            # and once more after it: the lower of the two (a decoding's peak varies, with
+            # its threads' timing: the 15-minute calibrated session's once 224.5 MB, then
+            # 140.6 and 142.1)
+            again = run_measured([sys.executable, __file__, "--decode-child", str(folder)]
+                                 + (["--tiled"] if tiled else []))
+            base_peaks = (base["peak_mb"], again["peak_mb"])
+            base = min(base, again, key=lambda r: r["peak_mb"])
             cpu = got["cpu"]
             for line in got["out"].splitlines() if rss else ():
                 if line.startswith("rss: (whole run)"):        # the resets hid it from us
                     got["peak_mb"] = float(line.split("peak")[1].split()[0])
-            rows.append((n, got["peak_mb"]))
+            rows.append((n, got["peak_mb"], base["peak_mb"]))
             checked = ""
             if calibrated:
                 checked = (f"; stereo-checked: {_stereo_checked(folder)}, calibrate "
@@ -672,6 +756,13 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
             print(f"{m:6.1f} min ({n:7d} frames/view): peak RSS {got['peak_mb']:7.1f} MB, "
                   f"CPU {cpu:6.1f} s, wall {got['wall']:6.1f} s (written in {made:.0f} s; "
                   f"{load_average()}{checked})", flush=True)
+            held = [line.split()[2] for line in base["out"].splitlines()
+                    if line.startswith("decode: held")]
+            print(f"{'':27s} decoding alone: peak RSS {base['peak_mb']:7.1f} MB "
+                  f"(before / after the track {base_peaks[0]:.1f} / {base_peaks[1]:.1f}; "
+                  f"{held[0] if held else '?'} MB held once closed), CPU {base['cpu']:5.1f} s; "
+                  f"tracking minus decoding {got['peak_mb'] - base['peak_mb']:7.1f} MB",
+                  flush=True)
             for line in got["out"].splitlines() if trace or rss else ():
                 for tag in ("trace: ", "rss: "):
                     if line.startswith(tag):
@@ -684,12 +775,13 @@ def memory(minutes: list[float], size: tuple[int, int], keep: str | None = None,
     if not rows:
         return
     n = np.array([r[0] for r in rows], float)
-    peak = np.array([r[1] for r in rows], float)
-    slope, icept = np.polyfit(n, peak, 1) if n.size > 1 else (0.0, peak[0])
     hour = 3600 * 50
-    print(f"growth {1024 * slope:.3f} KB per frame (both views), {icept:.0f} MB at length 0; "
-          f"1 hour at 50 frames/s ({hour} frames/view): about {icept + slope * hour:.0f} MB "
-          f"(target < 1024 MB)")
+    for what, col in (("tracking", 1), ("decoding alone", 2), ("tracking minus decoding", 0)):
+        peak = np.array([r[1] - r[2] if col == 0 else r[col] for r in rows], float)
+        slope, icept = np.polyfit(n, peak, 1) if n.size > 1 else (0.0, peak[0])
+        print(f"{what}: growth {1024 * slope:.3f} KB per frame (both views), {icept:.0f} MB "
+              f"at length 0; 1 hour at 50 frames/s ({hour} frames/view): about "
+              f"{icept + slope * hour:.0f} MB" + (" (target < 1024 MB)" if col == 1 else ""))
 
 
 def _stereo_checked(folder: Path) -> bool:

@@ -1,8 +1,9 @@
 """Compiled kernel (numba) of the centroid refinement of :mod:`analysis.capture.detect`;
 imported only by it.
 
-:func:`refine_pass` is one re-centring of every dot (:func:`~analysis.capture.detect.refine_centroids`)
-dot by dot, pixel by pixel, with the arithmetic of the array version: the same float32
+:func:`refine_pass` is one re-centring of an image's dots
+(:func:`~analysis.capture.detect.refine_centroids` calls it an image at a time), dot by
+dot, pixel by pixel, with the arithmetic of the array version: the same float32
 offsets, squared distances, ring medians, direction harmonics and weights, the sums and
 the normal equations of the ring fit in float64. Only the order of the float64 sums
 differs (numpy sums a row pairwise), so a centroid agrees to about 1e-12 px.

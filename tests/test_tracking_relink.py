@@ -140,13 +140,13 @@ def test_unlink_off_the_helmet():
 
 
 def _reversal(n: int = 60) -> np.ndarray:
-    """A lower lip released at 25 frames/s: down 5 px a frame, then up 10 px in one frame
-    (frame 30), farther than its gate, and down again."""
+    """A lower lip released at 25 frames/s: down 5 px a frame, then up 15 px in one frame
+    (frame 30), 20 px from its prediction, which the pass does not follow, and down again."""
     y = np.full(n, 200.0)
     y[10:30] = 200.0 + 5.0 * np.arange(1, 21)
     y[30:] = y[29]
-    y[30], y[31], y[32] = y[29] - 10.0, y[29] - 17.0, y[29] - 13.0
-    y[33:] = y[29] - 10.0
+    y[30], y[31], y[32] = y[29] - 15.0, y[29] - 22.0, y[29] - 18.0
+    y[33:] = y[29] - 15.0
     return np.column_stack([np.full(n, 300.0), y])[:, None, :]
 
 

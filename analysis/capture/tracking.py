@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from analysis.capture._link_kernels import match_distances
 from analysis.capture.detect import LOOK_DTYPE, DetectionSettings, detect_batch
 from analysis.errors import WorkbenchError
 from analysis.markers import TRACK_FLAGS
@@ -386,17 +387,8 @@ def _snap(points: np.ndarray, dets: np.ndarray, radius: float) -> tuple[np.ndarr
 
 def _norm2(diff: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(diff, axis=2)`` (the same values) without its per-call checks:
-    the linker calls it twice a frame."""
+    the linker calls it each frame."""
     return np.sqrt(np.add.reduce(diff * diff, axis=2))
-
-
-def _to_segments(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``(len(a), len(points))`` distances of `points` to the segments ``a[i]..b[i]``."""
-    ab = b - a
-    ap = points[None, :, :] - a[:, None, :]
-    along = np.add.reduce(ap * ab[:, None, :], axis=2) / \
-        np.maximum(np.add.reduce(ab * ab, axis=1), 1e-300)[:, None]
-    return _norm2(ap - np.clip(along, 0.0, 1.0)[:, :, None] * ab[:, None, :])
 
 
 def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarray,
@@ -459,9 +451,8 @@ def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarr
             # then took P4's dot for 230 frames); a marker back from a gap keeps its
             # prediction (its path would span its whole coast: scene issue828's hidden
             # left P3 took other dots); the own gate learns from the prediction's error
-            error = _norm2(pred[active, None, :] - d[None, cand, :])
-            dist = np.where((miss[active] == 0)[:, None],
-                            _to_segments(last[active], pred[active], d[cand]), error)
+            error, dist = match_distances(last[active], pred[active], miss[active] == 0,
+                                          d[cand])
             cost = np.where(dist <= gate[active, None], dist, _BIG)
             # A marker coming back from a gap is a new dot: a dot that was already there
             # in the previous frame, unclaimed or another marker's, belongs to something

@@ -228,3 +228,21 @@ def test_a_brief_sighting_of_a_face_marker_on_a_helmet_point_dot_gives_it_back()
     assert np.isnan(check.uv["right"][40, P2]).all()
     assert np.allclose(check.uv["right"][40, r10], dot)
     assert check.reasons["helmet_face_dot"] == 1
+
+
+def test_a_face_marker_on_its_own_dot_before_a_helmet_point_the_view_never_holds_keeps_it():
+    # issue845 (issue-like seed 845): the left R13, right behind P2 from that camera, never
+    # held by the left track; the left P2 on its own dot, disagreeing with the other view's
+    # P2 for 4 frames (that view's P2 off): the dot stays P2's. Here: the right view never
+    # holds R10 (P2 hides it; its dot within 1 px of R10's projection in frames 36-39), the
+    # left P2 is 6 px off in those 4 frames
+    group, helmet, uv, flags = _corner_scene()
+    r10 = DEFAULT_MARKERS.index("R10")
+    uv["right"][:, r10] = np.nan
+    flags["right"][:, r10] = MISSING
+    own = uv["right"][:, P2].copy()
+    uv["left"][36:40, P2] += (0.0, 6.0)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS)
+    assert np.allclose(check.uv["right"][:, P2], own)
+    assert np.isnan(check.uv["right"][:, r10]).all()
+    assert check.reasons["helmet_face_dot"] == 0

@@ -244,7 +244,9 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
       107's left P2, right on its dot, R13 hidden behind it), or in a sighting between
       gaps (:func:`~analysis.capture.plausible.brief_sightings`: no run of the track
       confirms it): the dot is the helmet point's (a helmet point behind the mouth corner coming into view, the
-      corner's own dot undetected: scene 3301's right P2 on R10 for 19 frames).
+      corner's own dot undetected: scene 3301's right P2 on R10 for 19 frames); by runs
+      only to a helmet point the view's track holds in a run of `min_run` frames
+      somewhere (one it never holds is hidden from this camera).
 
     Only where the receiving column holds no measured position, and for a face marker no
     fill either, unless the fill is within `fill_px` of the dot (a helmet point's own dot
@@ -369,7 +371,12 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
             brief = brief_sightings(np.isfinite(obs[k][:, [j], 0]))[:, 0]
             for i, h in enumerate(refs):
                 g = f[on[f, i] & ~claimed[f, h]]
-                g = np.union1d(_in_runs(g, min_run), g[brief[g]])
+                # a run of disagreement gives the dot to a helmet point this view's track
+                # holds in a run somewhere, not to one it never does (a point the face
+                # marker hides from this camera: issue845's left R13 behind P2, P2 on its
+                # own dot, the other view's P2 off for 4 frames)
+                runs_of_h = _in_runs(np.flatnonzero(np.isfinite(obs[k][:, h, 0])), min_run)
+                g = np.union1d(_in_runs(g, min_run) if runs_of_h.size else g[:0], g[brief[g]])
                 if g.size:
                     # the whole run of the track on the helmet point's dot, frames where
                     # it agrees with the other view by chance included (scene 3301's right

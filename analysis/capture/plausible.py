@@ -336,6 +336,19 @@ def doubtful_fill_runs(filled: np.ndarray, doubtful: np.ndarray) -> np.ndarray:
     return keep[runs]
 
 
+def _run_ends(runs: np.ndarray, count: int, filled: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The filled positions' frames, columns and run labels, and each run's first and last
+    frame (indexed by label; label 0 is no run)."""
+    frames, cols = np.nonzero(filled)
+    lab = runs[frames, cols]
+    first = np.full(count + 1, filled.shape[0])
+    last = np.full(count + 1, -1)
+    np.minimum.at(first, lab, frames)
+    np.maximum.at(last, lab, frames)
+    return frames, cols, lab, first, last
+
+
 def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND_PX
                ) -> np.ndarray:
     """Filled runs whose positions depart from the straight line between the observations
@@ -358,12 +371,7 @@ def bent_fills(uv: np.ndarray, filled: np.ndarray, *, bend_px: float = FILL_BEND
     out = np.zeros_like(filled)
     if count == 0:
         return out
-    frames, cols = np.nonzero(filled)
-    lab = runs[frames, cols]
-    first = np.full(count + 1, n)
-    last = np.full(count + 1, -1)
-    np.minimum.at(first, lab, frames)
-    np.maximum.at(last, lab, frames)
+    frames, cols, lab, first, last = _run_ends(runs, count, filled)
     a, b = first[lab] - 1, last[lab] + 1
     inside = (a >= 0) & (b < n)
     a, b = a.clip(0, n - 1), b.clip(0, n - 1)
@@ -427,12 +435,7 @@ def turning_fills(uv: np.ndarray, observed: np.ndarray, filled: np.ndarray, *,
     out = np.zeros_like(filled)
     if count == 0:
         return out
-    frames, cols = np.nonzero(filled)
-    lab = runs[frames, cols]
-    first = np.full(count + 1, n)
-    last = np.full(count + 1, -1)
-    np.minimum.at(first, lab, frames)
-    np.maximum.at(last, lab, frames)
+    frames, cols, lab, first, last = _run_ends(runs, count, filled)
     col = np.zeros(count + 1, int)
     col[lab] = cols
     k = np.arange(1, count + 1)

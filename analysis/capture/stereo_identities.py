@@ -352,6 +352,12 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                 f = f[(res <= limit_px) & (near + hidden_mm < far_h[f, i]) & at & ~theirs]
                 claimed[f, j] = True
                 fr_all.append(f), src_all.append(np.full(f.size, h)), dst_all.append(np.full(f.size, j))
+        # a run of disagreement gives the dot to a helmet point this view's track holds in a
+        # run somewhere, not to one it never does (a point the face marker hides from this
+        # camera: issue845's left R13 behind P2, P2 on its own dot, the other view's P2 off
+        # for 4 frames)
+        held_in_runs = [_in_runs(np.flatnonzero(np.isfinite(obs[k][:, h, 0])), min_run).size > 0
+                        for h in refs]
         for q, j in enumerate(face):
             on = np.linalg.norm(obs[k][:, j, None] - proj_h, axis=-1) < on_dot_px  # (n, refs)
             on &= free[:, refs] & posed[:, None]
@@ -371,12 +377,8 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
             brief = brief_sightings(np.isfinite(obs[k][:, [j], 0]))[:, 0]
             for i, h in enumerate(refs):
                 g = f[on[f, i] & ~claimed[f, h]]
-                # a run of disagreement gives the dot to a helmet point this view's track
-                # holds in a run somewhere, not to one it never does (a point the face
-                # marker hides from this camera: issue845's left R13 behind P2, P2 on its
-                # own dot, the other view's P2 off for 4 frames)
-                runs_of_h = _in_runs(np.flatnonzero(np.isfinite(obs[k][:, h, 0])), min_run)
-                g = np.union1d(_in_runs(g, min_run) if runs_of_h.size else g[:0], g[brief[g]])
+                g = np.union1d(_in_runs(g, min_run) if held_in_runs[i] else g[:0],
+                               g[brief[g]])
                 if g.size:
                     # the whole run of the track on the helmet point's dot, frames where
                     # it agrees with the other view by chance included (scene 3301's right

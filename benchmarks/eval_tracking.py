@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/eval_tracking.py [--corpus WORDS] [--seed N]
     .venv/bin/python benchmarks/eval_tracking.py --scenes tuning|held-back|issue|issue:N,M|N,M
-        [--corpus WORDS] [--keep DIR]
+        [--corpus WORDS] [--keep DIR] [--cache DIR]
 
 Conditions (default): simulates the nominal scene (clean; noisy, blurred and
 compressed), tracks it and prints, per condition and view: centroid RMS error,
@@ -29,11 +29,17 @@ With ``--keep DIR`` each scene is simulated into ``DIR/scene<N>`` once and reuse
 runs (the simulation is most of a scene's time); each run tracks a fresh copy of its media,
 so nothing of an earlier run's project is reused. Delete the folder after changing the
 simulator.
+
+With ``--cache DIR`` each view's detections are kept in DIR and read back by later runs
+of the same media, detection settings and detector source
+(:mod:`detection_cache`): a change to what comes after detection (linking, the stereo
+check, reconstruction) is then measured at 1-3 s a scene instead of 10-30.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shutil
 import tempfile
 import time
@@ -183,6 +189,8 @@ def scenes_main(args) -> None:
     from analysis.simulate.scenes import (HELD_BACK_SCENES, ISSUE_LIKE, TUNING_SCENES,
                                           scene_options)
 
+    from detection_cache import caching_detections
+
     sets = {"tuning": TUNING_SCENES, "held-back": HELD_BACK_SCENES, "issue": ("issue",)}
     issue_like = args.scenes.startswith("issue:")
     scenes = (sets.get(args.scenes)
@@ -206,7 +214,9 @@ def scenes_main(args) -> None:
                 # the media only: a fresh project for every run
                 shutil.copytree(kept, folder, ignore=shutil.ignore_patterns("project.sqlite*"))
             try:
-                r = score_scene(folder, stereo=not args.no_stereo)
+                with (caching_detections(args.cache, folder) if args.cache
+                      else contextlib.nullcontext()):
+                    r = score_scene(folder, stereo=not args.no_stereo)
             except Exception as exc:            # a scene that fails is a figure too
                 print(f"scene {scene!s:<8s} FAILED: {type(exc).__name__}: {exc}", flush=True)
                 total["failed"] = total.get("failed", 0) + 1
@@ -245,6 +255,9 @@ def main() -> None:
                     help="with --scenes: skip the re-track with the stereo check")
     ap.add_argument("--keep", default=None, metavar="DIR",
                     help="with --scenes: simulate each scene into DIR once and reuse it")
+    ap.add_argument("--cache", default=None, metavar="DIR",
+                    help="with --scenes: keep each view's detections in DIR and read them back "
+                         "when media, detection settings and detector source are unchanged")
     args = ap.parse_args()
     if args.scenes:
         return scenes_main(args)

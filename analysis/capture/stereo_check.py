@@ -580,6 +580,24 @@ def _swap_moves(whose: np.ndarray, observed: np.ndarray, bad: np.ndarray,
     return moves
 
 
+def _rejudge_partners(moves, obs: np.ndarray, blamed: np.ndarray, bad: np.ndarray,
+                      group: CameraGroup, limit_px: float) -> None:
+    """Clear in `bad` (in place) the residual's blame (`blamed`) of the other view's
+    positions paired, before the swap `moves` (:func:`_swap_moves`), with a moved column:
+    the moved-from column (now missing in the moving view) and the moved-to column where
+    its views now agree within `limit_px` (`obs` as they are after the moves)."""
+    for k, f, src, dst in moves:
+        o = len(obs) - 1 - k
+        pair = obs[:, f][:, :, [src, dst]]
+        _, r = reproject_residuals(group, pair)
+        with np.errstate(invalid="ignore"):
+            fine = np.stack([~np.isfinite(pair[k, :, 0, 0]), r[:, 1] <= limit_px], axis=1)
+        for c, col in enumerate((src, dst)):
+            clear = blamed[o, f, col] & fine[:, c]
+            bad[o, f[clear], col] = False
+            blamed[o, f[clear], col] = False
+
+
 def _off_path_on_helmet_dots(group: CameraGroup, obs: np.ndarray, observed: np.ndarray,
                              bad: np.ndarray, head: np.ndarray, R: np.ndarray, t: np.ndarray,
                              model: np.ndarray, refs: Sequence[int], face: Sequence[int],
@@ -1001,6 +1019,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
     blame = np.where(disagree[None] & sure.any(axis=0)[None], sure, blame)
     unblamed = bad.copy()
     bad |= blame
+    # what the residual alone blames (re-judged where a swap move below changes the pair)
+    blamed = blame & ~unblamed
     # ... unless one view's position is another marker's in the other view: a swap there
     whose = None
     if np.isfinite(R[:, 0, 0]).any():
@@ -1030,10 +1050,13 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         kk, ff, hh = kk[mine], ff[mine], hh[mine]
         bad[kk, ff, hh] = True
         bad[1 - kk, ff, hh] = unblamed[1 - kk, ff, hh]
+        blamed &= ~swapped
+        blamed[kk, ff, hh] = False
         dev[kk, ff, hh] = np.inf                    # and the head-frame checks' blame too
         reasons["swapped"] = _count(swapped.any(axis=0), lo_c, hi_c)
 
     # 2. the face in the head frame
+    before_face = bad.copy()
     if face and np.isfinite(R[:, 0, 0]).any():
         # a mouth corner that the two views rarely see together, far from where its mirror
         # corner's place puts it: a wrong dot on the other view's epipolar line
@@ -1074,6 +1097,7 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
 
     if g is not None and g.stop == "face":
         return None
+    blamed &= ~(bad & ~before_face)
     # 3. look again where a view is bad or missing but the other saw the marker well
     refound = dict.fromkeys(views, 0)
     relinked = dict.fromkeys(views, 0)
@@ -1106,6 +1130,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         bad[k, f, dst] = False
         took[k, f, dst] = True
         given_back[v] += int(((f >= lo_c) & (f < hi_c)).sum())
+    if moves:
+        _rejudge_partners(moves, obs, blamed, bad, group, s.max_residual_px)
     pred_world = None
     if np.isfinite(head).any():
         good = np.isfinite(head[..., 0]) & ~bad.any(axis=0)

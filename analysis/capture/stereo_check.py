@@ -218,7 +218,8 @@ class StereoCheck:
         ``confirm_residual`` times the typical residual) next to a doubtful one in the same
         run of the track; ``loose_return``: such a position right after a gap of the track;
         ``between_doubtful``: a position the other view does not confirm between two
-        doubtful ones of the run).
+        doubtful ones of the run; ``unchecked_fill``: a fill where the other view's measured
+        position is doubtful).
     """
 
     uv: dict
@@ -888,7 +889,8 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                              "lips_crossed", "excursion", "brief", "bent_fill",
                              "next_to_doubtful", "fill_run", "unconfirmed",
                              "filled_from_other_view", "swapped", "renamed", "helmet_face_dot",
-                             "mirror", "loose_run", "loose_return", "between_doubtful", "jaw_span"),
+                             "mirror", "loose_run", "loose_return", "between_doubtful", "jaw_span",
+                             "unchecked_fill"),
                             0)
     reasons["unseen"] = _count(unseen.any(axis=0), lo_c, hi_c)
     vacated = unseen.copy()         # positions moved to another marker (fills from them)
@@ -1412,6 +1414,13 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                                 for k in range(len(views))])
             reasons["between_doubtful"] = _count((between & ~bad).any(axis=0), lo_c, hi_c)
             bad |= between
+    # a fill where the other view's measured position is doubtful: the other view cannot
+    # check it, and what failed there was the pair's 3D point, one half of it this guess
+    # (a corner out and back 10 mm inside a 4-frame gap: the face model blamed the other
+    # view's position, which measured it, and left the fill, 13 px off)
+    unchecked = filled & (bad & observed)[::-1]
+    reasons["unchecked_fill"] = _count((unchecked & ~bad).any(axis=0), lo_c, hi_c)
+    bad |= unchecked
     nxt = np.stack([fills_from_doubtful(filled[k], (bad[k] & observed[k]) | vacated[k])
                     for k in range(len(views))])
     reasons["next_to_doubtful"] = _count((nxt & ~bad).any(axis=0), lo_c, hi_c)

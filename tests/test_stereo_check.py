@@ -739,3 +739,69 @@ def test_a_helmet_point_a_view_holds_in_single_sightings_only_is_left_missing_th
     flags["right"][~held, r10] = MISSING
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
     assert np.allclose(check.uv["right"][held, r10], true["right"][held, r10])
+
+
+def test_a_helmet_point_is_not_refound_on_a_dot_the_other_view_pairs_with_a_face_marker():
+    # scene issue814 (with the mouth corner's edge-on dot detected): the right R10, behind
+    # the head from there, held P2's dot (its track's only dots), filled between; where its
+    # fill sat on P2's dot the right P2 was not re-found, and the pose re-find put R10 on
+    # it (1.2-1.9 px with the left R10, 0.05-0.3 px with the left P2). Here: R10 100 mm
+    # behind P2 on the right camera's ray, 1.2 mm above it (about 1 px off in residual);
+    # the right track on P2's dot as R10 in frames 20-45, filled over 30-35, P2 never
+    # tracked there
+    rig, group = _rig()
+    head, _, _ = _scene()
+    p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
+    R0 = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0]))
+    t0 = -R0 @ np.array([0.0, 22.0, 45.0])
+    centre = R0.T @ (group.cameras[1].center - t0)
+    rest = head[0, p2]
+    ray = (rest - centre) / np.linalg.norm(rest - centre)
+    head[:, r10] = rest + 100.0 * ray + np.array([0.0, 1.2, 0.0])
+    uv, flags = _views(rig, head @ R0.T + t0)
+    true = {v: u.copy() for v, u in uv.items()}
+    n = len(head)
+    uv["right"][:, [p2, r10]] = np.nan
+    flags["right"][:, [p2, r10]] = MISSING
+    uv["right"][20:46, r10] = true["right"][20:46, p2]
+    flags["right"][20:46, r10] = 0
+    flags["right"][30:36, r10] = FILLED
+    dets = {v: [u[f] for f in range(n)] for v, u in true.items()}
+    for f in range(n):
+        gone = [r10] + ([] if 20 <= f < 46 else [p2])
+        dets["right"][f] = np.delete(true["right"][f], gone, axis=0)
+    helmet = dict(zip(DEFAULT_MARKERS[5:], head[0, 5:]))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    # R10's fill stays a fill (doubtful), not measured on P2's dot
+    assert ((check.flags["right"][30:36, r10] & FILLED) != 0).all()
+
+
+def test_a_face_marker_is_not_relinked_on_a_dot_the_other_view_pairs_with_a_helmet_point():
+    # scene 745 (with the mouth corner's edge-on dot detected): the right P2, turned away
+    # out of sight, on R10's dot for 16 frames (0.7-1.8 px with the left P2, 0.07-0.14 px
+    # with the left R10), doubtful there; the re-link gave it the same dot, measured, and
+    # R10's re-find found it taken. Here: R10 100 mm behind P2 on the right camera's ray,
+    # 1.2 mm above it; the right P2 on R10's dot in frames 30-39, its own undetected there
+    rig, group = _rig()
+    head, _, _ = _scene()
+    p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
+    R0 = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0]))
+    t0 = -R0 @ np.array([0.0, 22.0, 45.0])
+    centre = R0.T @ (group.cameras[1].center - t0)
+    rest = head[0, p2]
+    ray = (rest - centre) / np.linalg.norm(rest - centre)
+    head[:, r10] = rest + 100.0 * ray + np.array([0.0, 1.2, 0.0])
+    uv, flags = _views(rig, head @ R0.T + t0)
+    true = {v: u.copy() for v, u in uv.items()}
+    n = len(head)
+    uv["right"][30:40, p2] = true["right"][30:40, r10]
+    uv["right"][30:40, r10] = np.nan
+    flags["right"][30:40, r10] = MISSING
+    dets = {v: [u[f] for f in range(n)] for v, u in true.items()}
+    for f in range(30, 40):
+        dets["right"][f] = np.delete(true["right"][f], [p2], axis=0)
+    helmet = dict(zip(DEFAULT_MARKERS[5:], head[0, 5:]))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.allclose(check.uv["right"][30:40, r10], true["right"][30:40, r10])
+    assert np.isnan(check.uv["right"][30:40, p2]).all()
+    assert check.reasons["given_back"] == 10

@@ -35,7 +35,10 @@ and against what a face can do (:func:`check_stereo`):
   moved onto the other view's ray and projected into this view; a detection within
   ``refind_px`` of that projection (``reclaim_px`` for a dot another marker holds
   doubtfully) whose triangulation with the other view has a residual under
-  ``max_residual_px`` is taken (a re-link or a re-find), the position then measured;
+  ``max_residual_px`` is taken (a re-link or a re-find), the position then measured (not a
+  dot that pairs clearly better, :data:`CLEARLY_PX`, with a marker of the other kind,
+  helmet or face, that the other view holds, near where that marker is expected: the
+  helmet point behind a face marker, a turned-away mouth corner beside a helmet point);
   a marker doubtful in that view which holds the dot gives it back (it took another
   marker's dot: a swap) and is missing there;
 - a position one view filled over a gap (a 2D spline) where the other view measured the
@@ -79,6 +82,13 @@ NOMINAL_FPS = 50.0
 SWAP_RUN = 3
 """Frames in a row a view's column holds another marker's dot (the other view agreeing)
 for the blame for that marker to go to this view."""
+
+CLEARLY_PX = 0.5
+"""A dot another marker's pairing explains better than this one's by this much residual
+(px) is the other's: a helmet point right behind a face marker pairs with the marker's dot
+as well as the marker does, to a few hundredths of a pixel (scene 478's left P2 and R13,
+issue821's right P1 and R10: 0.001-0.04 px apart), while the dots that were the other's
+were so by 0.6 px or more (issue814's right R10 on P2's dot, 745's right P2 on R10's)."""
 
 __all__ = ["StereoCheckSettings", "StereoCheck", "check_stereo", "reproject_residuals"]
 
@@ -492,6 +502,28 @@ def _closest_on_ray(camera, uv: np.ndarray, target: np.ndarray) -> np.ndarray:
     c = camera.center
     s = np.einsum("ij,ij->i", target - c, d)
     return c + s[:, None] * d
+
+
+def _pairs_better_with(group: CameraGroup, k: int, dots: np.ndarray, others: np.ndarray,
+                       expected: np.ndarray, res: np.ndarray, limit_px: float,
+                       radius_px: float) -> np.ndarray:
+    """Which of view `k`'s `dots` are another marker's: within `radius_px` of where it is
+    expected in this view (`expected`, on the other view's ray through its position
+    `others` there) and pairing with that position within `limit_px`, better by
+    :data:`CLEARLY_PX` than their residual `res` with the marker looked for (or it has
+    none: NaN). Two dots at the same height pair by chance along the epipolar line, far
+    from where the marker is."""
+    if others.shape[0] == 0 or dots.shape[0] == 0:
+        return np.zeros(dots.shape[0], bool)
+    pair = np.empty((2, dots.shape[0], others.shape[0], 2))
+    pair[k] = dots[:, None]
+    pair[1 - k] = others[None]
+    _, r = reproject_residuals(group, pair.reshape(2, -1, 2))
+    r = r.reshape(dots.shape[0], -1)
+    with np.errstate(invalid="ignore"):
+        near = np.linalg.norm(dots[:, None] - expected[None], axis=-1) <= radius_px
+        r = np.where(near & np.isfinite(r), r, np.inf).min(axis=1)
+        return (r <= limit_px) & ~(res <= r + CLEARLY_PX)
 
 
 def _on_another_markers_dot(group: CameraGroup, obs: np.ndarray, observed: np.ndarray,
@@ -1159,8 +1191,21 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
         held["windows"] = looks.windows
     if dets is not None and pred_world is not None:
         res_before = res
+        is_ref = np.isin(np.arange(m), refs)
+        is_face = np.isin(np.arange(m), face)
+        face_cols = np.asarray(face, dtype=int)
+        ref_cols = np.asarray(refs, dtype=int)
         for k, v in enumerate(views):
             o = 1 - k
+            # where each face marker and helmet point the other view holds well is, in
+            # this view: on that view's ray, its prediction's place (the pose's for a
+            # helmet point)
+            expect = np.full((n, m, 2), np.nan)
+            ff, cc = np.nonzero(observed[o] & ~bad[o] & (is_face | is_ref)[None] &
+                                np.isfinite(find_world[..., 0]))
+            if ff.size:
+                expect[ff, cc] = group.cameras[k].project(_closest_on_ray(
+                    group.cameras[o], obs[o, ff, cc], find_world[ff, cc]))
             want = (bad[k] | ~observed[k]) & observed[o] & ~bad[o] & ~manual[k] & \
                 (np.isfinite(pred_world[..., 0]) |
                  (np.isfinite(find_world[..., 0]) &
@@ -1194,6 +1239,19 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 pair[k] = d[near]
                 pair[o] = other[i]
                 _, r = reproject_residuals(group, pair)
+                # a dot that pairs better with a marker of the other kind (helmet, face)
+                # the other view holds well is that marker's: a helmet point hidden behind
+                # a face marker (issue814's right R10, behind the head from there, on P2's
+                # dot seen edge-on: 1.2-1.9 px with the left R10, 0.05-0.3 px with the left
+                # P2; the right P2's own re-find stopped by R10's fill on it), a mouth
+                # corner turned away beside a helmet point (scene 745's right P2 on R10's
+                # dot: 0.7-1.8 px with the left P2, 0.07-0.14 px with the left R10)
+                kind = face_cols if is_ref[j] else ref_cols if is_face[j] else face_cols[:0]
+                kind = kind[np.isfinite(expect[f, kind, 0])]
+                if kind.size:
+                    r = np.where(_pairs_better_with(group, k, d[near], obs[o, f, kind],
+                                                    expect[f, kind], r, s.max_residual_px,
+                                                    s.refind_px), np.nan, r)
                 best = int(np.argmin(np.where(np.isfinite(r), r, np.inf)))
                 if not r[best] <= s.max_residual_px:
                     continue

@@ -57,6 +57,38 @@ def test_outlier_point_is_dropped_and_the_pose_refitted():
     assert np.all(poses.rms < 0.3)
 
 
+def test_a_doubtful_helmet_point_does_not_place_the_head():
+    # issue865: R2-R6, R14, R15 and R10 seen, R10 the only one up top; the right R10
+    # (behind P2 from that camera) filled between sightings of P2's dot, its 3D point
+    # 3-6 mm off and doubtful. The least-squares pose turns to follow it (nothing else
+    # holds that rotation), so its own residual is no outlier, and the mouth moves
+    rng = np.random.default_rng(4)
+    n = 20
+    R = rodrigues(rng.normal(0, 0.1, (n, 3)))
+    t = rng.normal(0, 10, (n, 3))
+    obs = np.einsum("fij,nj->fni", R, H) + t[:, None] + rng.normal(0, 0.05, (n, 15, 3))
+    obs[:, [0, 6, 7, 8, 10, 11, 12]] = np.nan                # R1, R7-R9, R11-R13 unseen
+    obs[5:15, 9] += np.linspace(3.0, 6.0, 10)[:, None] * np.einsum("fij,j->fi", R[5:15],
+                                                                    [0.0, 0.0, 1.0])
+    doubtful = np.zeros((n, 15), bool)
+    doubtful[5:15, 9] = True
+    mouth = np.array([[0.0, -48.0, 95.0]])
+    at = np.einsum("fij,nj->fni", R, mouth) + t[:, None]
+
+    def mouth_error(poses):
+        return np.linalg.norm(to_head_frame(at, poses.R, poses.t) - mouth, axis=-1).max()
+
+    assert mouth_error(fit_head_poses(H, obs)) > 0.5         # R10 masked as no outlier
+    poses = fit_head_poses(H, obs, doubtful=doubtful)
+    assert mouth_error(poses) < 0.15
+    assert np.all(poses.rms < 0.15)
+    assert np.array_equal(poses.rejected, doubtful)
+    # too few trusted points: the doubtful ones still place the head
+    few = obs.copy()
+    few[:, [1, 2, 3, 4, 5]] = np.nan
+    assert np.isfinite(fit_head_poses(H, few, doubtful=doubtful).t).all()
+
+
 def test_head_and_world_frames_are_inverse():
     rng = np.random.default_rng(2)
     R = rodrigues(rng.normal(0, 1, (6, 3)))

@@ -31,7 +31,7 @@ class HeadPoses:
         Distance (mm) between each observed point and the fitted model point,
         NaN where the point was not observed.
     used : (n_frames, n_points) bool ndarray
-        Points the final fit used (observed and not rejected as outliers).
+        Points the final fit used (observed, and not rejected as outliers or doubtful).
     rms : (n_frames,) ndarray
         RMS residual of the used points (mm).
     """
@@ -44,7 +44,7 @@ class HeadPoses:
 
     @property
     def rejected(self) -> np.ndarray:
-        """``(n_frames, n_points)`` observed points the outlier check dropped."""
+        """``(n_frames, n_points)`` observed points the fit left out (outliers, or doubtful)."""
         return np.isfinite(self.residual) & ~self.used
 
 
@@ -102,10 +102,15 @@ def kabsch(model: np.ndarray, observed: np.ndarray, weights: np.ndarray | None =
 
 
 def fit_head_poses(model: np.ndarray, observed: np.ndarray, *, outlier_ratio: float = 4.0,
-                   outlier_min_mm: float = 1.0, max_rejected: int = 3) -> HeadPoses:
+                   outlier_min_mm: float = 1.0, max_rejected: int = 3,
+                   doubtful: np.ndarray | None = None, min_trusted: int = 4) -> HeadPoses:
     """Per-frame helmet pose with an outlier check.
 
-    In each frame, the point with the largest residual is dropped when its
+    Points marked `doubtful` are left out of a frame's fit where at least `min_trusted`
+    others are observed (one wrong point among a few moves the least-squares pose so that
+    its own residual is no outlier: issue865's right R10, behind P2 from that camera,
+    filled between sightings of P2's dot, 3-11 mm off, the pose 1.1-1.4 mm RMS off over
+    8-9 points). In each frame, the point with the largest residual is then dropped when its
     residual exceeds both `outlier_min_mm` and `outlier_ratio` times the
     median residual of the frame's other points; the frame is then refitted,
     up to `max_rejected` times. Frames are processed together.
@@ -119,7 +124,11 @@ def fit_head_poses(model: np.ndarray, observed: np.ndarray, *, outlier_ratio: fl
     outlier_ratio, outlier_min_mm : float
         Rejection thresholds.
     max_rejected : int
-        At most this many points dropped per frame.
+        At most this many points dropped per frame by the outlier check.
+    doubtful : (n_frames, n_points) bool ndarray, optional
+        Points whose tracks are doubtful there.
+    min_trusted : int
+        Fewest observed points that are not doubtful for the doubtful ones to be left out.
 
     Returns
     -------
@@ -129,6 +138,11 @@ def fit_head_poses(model: np.ndarray, observed: np.ndarray, *, outlier_ratio: fl
     observed = np.asarray(observed, dtype=float)
     seen = np.all(np.isfinite(observed), axis=-1)
     used = seen.copy()
+    if doubtful is not None:
+        trusted = seen & ~np.asarray(doubtful, bool)
+        enough = trusted.sum(axis=1) >= min_trusted
+        used[enough] = trusted[enough]
+    start = used.copy()
     for _ in range(max_rejected):
         R, t = kabsch(model, observed, used.astype(float))
         residual = _residuals(model, observed, R, t)
@@ -141,7 +155,7 @@ def fit_head_poses(model: np.ndarray, observed: np.ndarray, *, outlier_ratio: fl
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             typical = np.nanmedian(others, axis=1)
-        n_rejected = (seen & ~used).sum(axis=1)
+        n_rejected = (start & ~used).sum(axis=1)
         with np.errstate(invalid="ignore"):
             drop = (worst_res > outlier_min_mm) & (worst_res > outlier_ratio * typical) & \
                 (used.sum(axis=1) > 4) & (n_rejected < max_rejected)

@@ -44,7 +44,7 @@ class Reconstruction:
     head_t : (n_frames, 3) ndarray
         ``world = head_R @ head + head_t``.
     rejected : (n_frames, 15) bool ndarray
-        Helmet points the head-pose fit dropped as outliers.
+        Helmet points the head-pose fit dropped as outliers or left out as doubtful.
     """
 
     markers: list[str]
@@ -185,7 +185,9 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
         raise WorkbenchError("fewer than three reference points are tracked: the head pose "
                              "cannot be found", path=session.project_path)
     model = np.array([session.helmet[n] for n in ref_names])
-    poses = fit_head_poses(model, world[:, ref_cols])
+    doubtful = _doubtful(session, group, views, tracks, markers, res_px)
+    # a doubtful helmet point does not place the head where enough others are trusted
+    poses = fit_head_poses(model, world[:, ref_cols], doubtful=doubtful[:, ref_cols])
     if not np.isfinite(poses.t[:, 0]).any():
         seen = int(np.isfinite(world[:, ref_cols, 0]).sum(axis=1).max())
         raise WorkbenchError(
@@ -201,7 +203,6 @@ def reconstruct_session(session: Session, store, *, progress: Progress = None) -
         filled[:fl.shape[0], cols] |= (fl & TRACK_FLAGS["filled"]) > 0
     flags = np.where(np.isnan(world[..., 0]), TRACK_FLAGS["missing"], 0) | \
         np.where(filled & np.isfinite(world[..., 0]), TRACK_FLAGS["filled"], 0)
-    doubtful = _doubtful(session, group, views, tracks, markers, res_px)
     flags = flags | np.where(doubtful & np.isfinite(world[..., 0]), TRACK_FLAGS["doubtful"], 0)
     rejected = np.zeros((n_frames, len(REFERENCE_POINTS)), dtype=bool)
     rejected[:, [REFERENCE_POINTS.index(n) for n in ref_names]] = poses.rejected

@@ -121,8 +121,9 @@ def test_unlink_off_the_helmet():
     face[10:20, 0] = helmet[10:20, 9]
     # face marker 1 passes over the spot of helmet point 9 during a long run of its own
     face[:, 1] = helmet[:, 9] + np.linspace(-30, 30, n)[:, None] * [1.0, 0.0]
-    # face marker 2 sits where helmet point 8 projects, but 8 is never seen in this view
-    face[:, 2] = helmet[:, 8]
+    # face marker 2, a lip in front of helmet point 8 (never seen in this view), passes
+    # within 3 px of where 8 projects but moves as a lip does
+    face[:, 2] = helmet[:, 8] + 2.5 * np.sin(np.arange(n) / 3.0)[:, None] * [1.0, 0.6]
     uv = np.concatenate([helmet, face], axis=1)
     uv[5:25, 9] = np.nan                                         # helmet point 9 lost
     uv[30:35, 9] += [8.0, 3.0]                                   # then on a wrong dot
@@ -137,6 +138,32 @@ def test_unlink_off_the_helmet():
     keep = np.ones(uv.shape[:2], bool)
     keep[10:20, 12] = keep[30:35, 9] = False
     assert np.array_equal(out[keep], uv[keep], equal_nan=True) and n_unlinked == 15
+
+
+def test_a_face_marker_on_the_dot_of_a_helmet_point_the_view_never_tracks_is_unlinked():
+    # issue904's right view: R10 (helmet point 8 here) is never given its dot by the
+    # linker, and P2 (face marker 0) sits on that dot for the whole recording, 0.1-0.3 px
+    # from where the other helmet points put R10; a lip in front of another helmet point
+    # the view never tracks (9: hidden behind it) passes 1-2 px from where 9 projects
+    n = 60
+    X, helmet = _helmet(n)
+    rng = np.random.default_rng(7)
+    dots = helmet + rng.normal(0.0, 0.05, helmet.shape)              # detection noise
+    face = np.full((n, 2, 2), np.nan)
+    face[:, 0] = dots[:, 8]
+    face[:, 1] = helmet[:, 9] + (1.0 + 0.5 * np.sin(np.arange(n) / 4.0))[:, None] * [0.8, 0.6]
+    uv = np.concatenate([dots, face], axis=1)
+    uv[:, 8:10] = np.nan
+    flags = np.where(np.isfinite(uv[..., 0]), 0, MISSING).astype(np.uint8)
+    ref = np.vstack([X, np.full((2, 3), np.nan)])
+    out, fl = uv.copy(), flags.copy()
+    n_unlinked = unlink_off_the_helmet_rows(ViewRows.of(out, fl), ref)
+    assert np.all(np.isnan(out[:, 12])) and np.all(fl[:, 12] == MISSING)
+    assert np.array_equal(out[:, 13], uv[:, 13]) and n_unlinked == n
+    # calibrated, the stereo check judges such a dot by its depth: left as it is here
+    out, fl = uv.copy(), flags.copy()
+    assert unlink_off_the_helmet_rows(ViewRows.of(out, fl), ref, never_held=False) == 0
+    assert np.array_equal(out, uv, equal_nan=True)
 
 
 def _reversal(n: int = 60) -> np.ndarray:

@@ -146,6 +146,10 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
     col = {name: j for j, name in enumerate(markers)}
     reference3d = np.array([session.helmet.get(m, (np.nan,) * 3) for m in markers], dtype=float)
     labels = load_labels(session, store)
+    # calibrated: the stereo check decides a face marker on the dot of a helmet point a
+    # view never tracks, by depth; before calibration the one-view unlinking does
+    never_held = not (len(session.views) == 2
+                      and all(store.get_calibration(v) for v in session.views))
     automatic: dict[str, np.ndarray] = {}          # view -> head's lateral image direction
     if identify and not all(labels.points.get(v) for v in views):
         found = identify_session_settings(session, settings=s.detection)
@@ -233,7 +237,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
             table = TrackFile(n_total, len(markers), markers)
             rows = ViewRows(table, lo, len(dets))
             link_and_fill_rows(dets, first, s, rows, start=start, anchors=anchors,
-                               reference3d=reference3d)
+                               reference3d=reference3d, never_held=never_held)
             if view in automatic:
                 # an automatic identity that does not move with the helmet was a mouth dot
                 # (the view's tracks read a block of frames at a time)
@@ -243,7 +247,7 @@ def track_session(session, store, *, settings: TrackingSettings | None = None,
                     firsts[view] = (label_frame, first)
                     rows.clear()
                     link_and_fill_rows(dets, first, s, rows, start=start, anchors=anchors,
-                                       reference3d=reference3d)
+                                       reference3d=reference3d, never_held=never_held)
             dets.release()
             release_memory()
             view_dets[view] = _FromFrame(dets, lo)

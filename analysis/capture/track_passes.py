@@ -24,6 +24,7 @@ What is held for the whole recording: the short gaps' list and a face marker's r
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,6 +33,7 @@ from scipy.interpolate import CubicSpline
 
 from analysis.capture.identify import recover_reference_points
 from analysis.capture.relink import helmet_projections
+from analysis.capture.stereo_identities import RIGID_FACTOR
 from analysis.capture.track_file import ROWS, TrackFile
 from analysis.capture.tracking import (FILLED, MISSING, TrackingSettings, _as_settings, _chain,
                                        _link_one_way, closable_gaps,
@@ -252,7 +254,7 @@ def _close_group(dets, out: ViewRows, items, r0: int, r1: int, gate: float,
 
 def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius: float = 3.0,
                                min_points: int = 8, min_share: float = 0.5,
-                               rows: int = ROWS) -> int:
+                               never_held: bool = True, rows: int = ROWS) -> int:
     """Unlink the positions the helmet's projection says belong to no marker or to
     another (in `out`, `rows` frames at a time; NaN and ``missing``, to be recovered or
     filled).
@@ -264,8 +266,15 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
     a return to the next loss) sits, for at least `min_share` of its frames, within
     `radius` of the projection of a helmet point seen in this view but given no position
     there took that point's dot; a marker passing over such a spot in a longer run did not.
-    A frame's projection is its own; a run is judged whole, from its positions' count and
-    the count of them on such a projection, summed over the blocks it spans.
+    A helmet point this view never tracks is judged from its projection too, but a face
+    marker is on it only within :data:`~analysis.capture.stereo_identities.RIGID_FACTOR`
+    times the frame's median distance of the fitted helmet points from their projections:
+    a dot that stays there moves with the helmet (the point's own dot, which the linker
+    never gave it: issue904's right R10, under P2 for most of the recording), while a lip
+    in front of a hidden helmet point only passes near where it projects (issue845's left
+    P2 within 3 px of the hidden R13's projection in 15 of 378 frames, within that bound
+    in 2). A frame's projection is its own; a run is judged whole, from its positions'
+    count and the count of them on such a projection, summed over the blocks it spans.
 
     Parameters
     ----------
@@ -274,6 +283,10 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
         Helmet coordinates (mm), NaN rows for the markers not on the helmet (the face).
     radius, min_points, min_share
         As above.
+    never_held : bool
+        Judge the helmet points this view never tracks too (False: the calibrated pass,
+        whose stereo check decides such a dot by its depth and what the other view holds:
+        :func:`~analysis.capture.stereo_identities.helmet_face_owners`).
     rows : int
         Frames read at a time (the answer does not depend on it).
 
@@ -290,6 +303,7 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
     seen = np.zeros(out.m, bool)
     for a in range(0, n, rows):
         seen |= np.isfinite(out.read(a, a + rows)[0][..., 0]).any(axis=0)
+    never = on_helmet & ~seen
     seen &= on_helmet
     face = np.flatnonzero(~on_helmet)
     helmet = np.flatnonzero(on_helmet)
@@ -297,17 +311,21 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
     bad = 0
     for a in range(0, n, rows):
         part, flags = out.read(a, a + rows)
-        proj, _ = helmet_projections(part, reference3d, min_points=min_points)
+        proj, kept = helmet_projections(part, reference3d, min_points=min_points)
         with np.errstate(invalid="ignore"):
-            off = np.linalg.norm(part - proj, axis=2) > radius          # NaN: False
+            dist = np.linalg.norm(part - proj, axis=2)
+            off = dist > radius                                         # NaN: False
         off &= on_helmet[None]
         vacant = (np.isfinite(proj[..., 0]) & ~np.isfinite(part[..., 0]) | off) & seen[None]
         on = np.zeros((part.shape[0], face.size), dtype=bool)
         if face.size and vacant.any():
-            fr = np.flatnonzero(vacant.any(axis=1))
-            pv = np.where(vacant[fr, :, None], proj[fr], np.nan)
-            d = np.linalg.norm(part[fr][:, face, None, :] - pv[:, None, :, :], axis=3)
-            on[fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= radius
+            on |= _on_projections(part[:, face], proj, vacant, radius)
+        if face.size and never_held and never.any():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)         # frames without a fit
+                rigid = RIGID_FACTOR * np.nanmedian(np.where(kept, dist, np.nan), axis=1)
+            hidden = np.isfinite(proj[..., 0]) & never[None]
+            on |= _on_projections(part[:, face], proj, hidden, np.nan_to_num(rigid)[:, None])
         have = np.isfinite(part[:, face, 0])
         for c in range(face.size):
             runs[c].add(have[:, c], on[:, c])
@@ -334,6 +352,22 @@ def unlink_off_the_helmet_rows(out: ViewRows, reference3d: np.ndarray, *, radius
             flags[hit] = MISSING
             out.write(a, uv, flags, cols)
     return bad
+
+
+def _on_projections(face_uv: np.ndarray, proj: np.ndarray, vacant: np.ndarray,
+                    radius: float | np.ndarray) -> np.ndarray:
+    """Per frame and face column of `face_uv` (n, k, 2), whether it lies within `radius`
+    (a number, or one a frame: (n, 1)) of the projection `proj` (n, m, 2) of a helmet
+    point `vacant` (n, m) marks."""
+    on = np.zeros(face_uv.shape[:2], dtype=bool)
+    fr = np.flatnonzero(vacant.any(axis=1))
+    if not fr.size:
+        return on
+    pv = np.where(vacant[fr, :, None], proj[fr], np.nan)
+    d = np.linalg.norm(face_uv[fr][:, :, None, :] - pv[:, None, :, :], axis=3)
+    r = np.broadcast_to(np.asarray(radius, float), (face_uv.shape[0], 1))[fr]
+    on[fr] = np.where(np.isfinite(d), d, np.inf).min(axis=2) <= r
+    return on
 
 
 class _RunSums:
@@ -502,15 +536,18 @@ def _fill_part(out: ViewRows, j: int, obs_rows: np.ndarray, obs_uv: np.ndarray, 
 def link_and_fill_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
                        settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
                        anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
-                       reference3d: np.ndarray | None = None, rows: int = ROWS) -> None:
+                       reference3d: np.ndarray | None = None, never_held: bool = True,
+                       rows: int = ROWS) -> None:
     """:func:`link_rows` (gap closing included), then the helmet checks
-    (:func:`unlink_off_the_helmet_rows`, :func:`recover_reference_points_rows`, with
-    `reference3d`), then :func:`fill_gaps_rows`, into the view's rows `out` (NaN and
-    ``missing`` before), `rows` frames at a time (the answer does not depend on it)."""
+    (:func:`unlink_off_the_helmet_rows`, with `never_held`, and
+    :func:`recover_reference_points_rows`, with `reference3d`), then :func:`fill_gaps_rows`,
+    into the view's rows `out` (NaN and ``missing`` before), `rows` frames at a time (the
+    answer does not depend on it)."""
     s = _as_settings(settings)
     link_rows(dets, first_positions, s, out, start=start, anchors=anchors, rows=rows)
     if reference3d is not None:
         # a frame's helmet fit holds a few KB of working arrays: FIT_ROWS frames at a time
-        unlink_off_the_helmet_rows(out, reference3d, rows=min(rows, FIT_ROWS))
+        unlink_off_the_helmet_rows(out, reference3d, never_held=never_held,
+                                   rows=min(rows, FIT_ROWS))
         recover_reference_points_rows(out, dets, reference3d, rows=min(rows, FIT_ROWS))
     fill_gaps_rows(out, s.max_fill_gap, rows=rows)

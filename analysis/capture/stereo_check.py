@@ -371,6 +371,9 @@ def _jumps(hf: np.ndarray, fps: float, s: StereoCheckSettings) -> np.ndarray:
     return keep[runs]
 
 
+ALIKE = 0.5
+"""Two views measure a face marker off the face model alike (the model's own error, doubted
+only at twice its limit) where each sees it at least this share as far off as the other."""
 MIRRORS = (("P2", "P2b"),)
 """Face markers that mirror each other across the midsagittal plane (x -> -x)."""
 MIRROR_FRAMES = 30
@@ -811,7 +814,14 @@ def _face_model_failures(group, obs, uv, flags, head, R, t, face, markers, obser
     # is more likely the model's own error, doubted only when twice as far: where a view
     # measured the marker (two fills are two guesses across one gap, as wrong together as
     # apart: scene issue833's P3, filled in both views 1.7-2 times the limit off)
-    both = (ratio > 1.0).all(axis=0) & observed[:, :, face].any(axis=0)
+    # ... and so is a point both views measured and agree on that each image shows at least
+    # ALIKE as far off as the other: a wrong dot in one view that still pairs with the other
+    # lies along the other view's ray, which sees it near the prediction (issue-like tuning
+    # scenes: 66 of 67 such wrong dots under a quarter as far off in the other view; 63 of
+    # the 71 right re-found positions doubted in one view alone at least three quarters)
+    alike = ratio.min(axis=0) >= ALIKE * ratio.max(axis=0)
+    both = (ratio > 1.0).all(axis=0) & observed[:, :, face].any(axis=0) | \
+        alike & observed[:, :, face].all(axis=0) & usable
     hit = (ratio > 1.0) & ~both[None] | (ratio > 2.0) & both[None]
     return hit, dist
 

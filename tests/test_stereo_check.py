@@ -805,3 +805,36 @@ def test_a_face_marker_is_not_relinked_on_a_dot_the_other_view_pairs_with_a_helm
     assert np.allclose(check.uv["right"][30:40, r10], true["right"][30:40, r10])
     assert np.isnan(check.uv["right"][30:40, p2]).all()
     assert check.reasons["given_back"] == 10
+
+
+def test_a_helmet_point_on_a_dot_far_smaller_than_the_view_helmet_dots_is_missing_there():
+    # scene issue814 (with the mouth corner's edge-on dot detected): the right R10, behind
+    # the head from there, held P2's sliver of a dot (7-10 px; that view's helmet dots
+    # 51-66 px) where the pose projects R10, pairing with the left R10 to 0.03-0.3 px.
+    # Here: the right view's helmet dots 60 px, the face's 30, R10's 8 px in frames 30-34
+    from analysis.capture.detect import LOOK_DTYPE
+    from analysis.capture.tracking import FrameDots
+
+    rig, group = _rig()
+    _, world, helmet = _scene()
+    uv, flags = _views(rig, world)
+    true = {v: u.copy() for v, u in uv.items()}
+    r10 = DEFAULT_MARKERS.index("R10")
+    n = len(world)
+    dets = {}
+    for v, u in true.items():
+        dots = FrameDots()
+        for f in range(n):
+            looks = np.zeros(len(DEFAULT_MARKERS), LOOK_DTYPE)
+            looks["area"] = [30] * 5 + [60] * 15
+            looks["contrast"], looks["peak"] = 200, 255
+            if v == "right" and 30 <= f < 35:
+                looks["area"][r10] = 8
+            dots.append((u[f], looks))
+        dets[v] = dots
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    assert np.isnan(check.uv["right"][30:35, r10]).all()             # not re-found either
+    assert (check.flags["right"][30:35, r10] == MISSING).all()
+    assert np.allclose(check.uv["right"][:30, r10], true["right"][:30, r10])
+    assert np.allclose(check.uv["right"][35:, r10], true["right"][35:, r10])
+    assert check.reasons["unseen"] == 5

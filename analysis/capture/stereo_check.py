@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import label, median_filter
 
-from analysis.capture.appearance import ViewLooks
+from analysis.capture.appearance import ViewLooks, marker_looks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.helmet_frame import helmet_in_head_frame
@@ -89,6 +89,11 @@ CLEARLY_PX = 0.5
 as well as the marker does, to a few hundredths of a pixel (scene 478's left P2 and R13,
 issue821's right P1 and R10: 0.001-0.04 px apart), while the dots that were the other's
 were so by 0.6 px or more (issue814's right R10 on P2's dot, 745's right P2 on R10's)."""
+
+HELMET_AREA_SHARE = 0.25
+"""A helmet point's dot is at least this share of the median area of the dots a view's
+helmet points are on (the simulated helmet dots: about the same size in a view; a mouth
+corner seen edge-on, 7-10 px against issue814's 51-66 px)."""
 
 __all__ = ["StereoCheckSettings", "StereoCheck", "check_stereo", "reproject_residuals"]
 
@@ -505,6 +510,23 @@ def _closest_on_ray(camera, uv: np.ndarray, target: np.ndarray) -> np.ndarray:
     c = camera.center
     s = np.einsum("ij,ij->i", target - c, d)
     return c + s[:, None] * d
+
+
+def _small_helmet_dots(uv: np.ndarray, flags: np.ndarray, dets) -> tuple[np.ndarray, float]:
+    """Which measured helmet positions (one view's helmet columns) are on a dot under
+    :data:`HELMET_AREA_SHARE` of the median area of those columns' dots, and that median
+    (NaN where no dot's area is known)."""
+    try:
+        if len(dets):
+            dets.looks(len(dets) - 1)
+    except (AttributeError, TypeError):                         # detections without looks
+        return np.zeros(flags.shape, bool), float("nan")
+    area, _ = marker_looks(uv, flags, dets)
+    if not np.isfinite(area).any():
+        return np.zeros(flags.shape, bool), float("nan")
+    typical = float(np.nanmedian(area))
+    with np.errstate(invalid="ignore"):
+        return area < HELMET_AREA_SHARE * typical, typical
 
 
 def _pairs_better_with(group: CameraGroup, k: int, dots: np.ndarray, others: np.ndarray,
@@ -988,6 +1010,25 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             refresh(k)
         if moves:
             world, res = reproject_residuals(group, obs)
+    # a view's helmet dots look alike (the same balls at about the same distance): a helmet
+    # point on a dot a fraction of their size is on another dot, and not seen there
+    # (issue814's right R10, behind the head from there, on P2's sliver of a dot seen
+    # edge-on, 7-10 px against the view's 51-66 px helmet dots)
+    helmet_area = np.full(len(views), np.nan)
+    if dets is not None and refs:
+        for k, v in enumerate(views):
+            small, helmet_area[k] = _small_helmet_dots(out_uv[v][:, refs], out_fl[v][:, refs],
+                                                       dets[v])
+            hit = np.zeros((n, m), bool)
+            hit[:, refs] = small & observed[k][:, refs] & ~manual[k][:, refs]
+            if hit.any():
+                out_uv[v][hit] = np.nan
+                out_fl[v][hit] = MISSING
+                vacated[k] |= hit
+                observed[k] &= ~hit
+                obs[k][hit] = np.nan
+                reasons["unseen"] += _count(hit, lo_c, hi_c)
+                world, res = reproject_residuals(group, obs)
     bad = np.zeros((len(views), n, m), bool)
 
     disagree = res > s.max_residual_px
@@ -1243,6 +1284,9 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                 near = np.flatnonzero(cand)
                 if looks is not None and near.size:
                     near = near[looks.fits(v, f, j, near)]
+                if is_ref[j] and near.size and np.isfinite(helmet_area[k]):
+                    area = np.asarray(dets[v].looks(f))["area"][near].astype(float)
+                    near = near[(area == 0) | (area >= HELMET_AREA_SHARE * helmet_area[k])]
                 if near.size == 0:
                     continue
                 pair = np.empty((2, near.size, 2))

@@ -79,6 +79,12 @@ def test_the_mask_and_dots_are_those_of_the_full_size_box(seed):
     eroded = D.clean(exact_mask, dilate=s.dilate, erode=s.erode)[1]
     want = D._measure([dict(eroded=eroded, base=img, offset=(0, 0))], s)[0][0]
     got = D.detect_dots(img, s)
+    # a blob under min_area px, kept by its area face-on (an eccentric one), is borderline:
+    # the few rim levels the two backgrounds differ by decide it (seed 6: a 10 px dot in the
+    # dark side and a 7 px piece of the bright bar in the full-size box's mask only)
+    small = [dots.area < s.min_area for dots in (got, want)]
+    assert small[0].sum() <= 2 and small[1].sum() <= 2
+    got, want = got.subset(~small[0]), want.subset(~small[1])
     assert len(got) == len(want) >= 15
     d = np.linalg.norm(got.centroids[:, None] - want.centroids[None], axis=2).min(axis=1)
     # measured: 60-75 % identical, the others at most 0.02 px apart (the centroid

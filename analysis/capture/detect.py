@@ -72,7 +72,8 @@ class DetectionSettings:
     dilate, erode : int
         Radii of the disc structuring elements (0: skip), applied in that order.
     min_area, max_area : float
-        Pixel area of a kept blob (after the morphology).
+        Pixel area of a kept blob (after the morphology); `min_area` its area face-on
+        (:func:`too_small`: an eccentric blob's area over its axis ratio).
     max_eccentricity : float
         Eccentricity (0 circle, 1 line) of the blob's moment ellipse.
     min_fill : float
@@ -847,6 +848,32 @@ def _blobs(lab: np.ndarray, xs_i: np.ndarray, ys_i: np.ndarray, image: np.ndarra
                  lab, xs_i, ys_i)
 
 
+def too_small(area: np.ndarray, eccentricity: np.ndarray, min_area: float) -> np.ndarray:
+    """Which blobs are smaller than `min_area` face-on.
+
+    A dot seen obliquely shrinks across the line of sight, not along it: its area face-on
+    is its area over the axis ratio of its moment ellipse, ``sqrt(1 - e**2)`` (a mouth
+    corner seen 75-80 degrees off its normal, a sliver about 2 px wide of a few pixels, is
+    a dot of 12 px or more face-on; a round speck as small is not).
+
+    Parameters
+    ----------
+    area, eccentricity : (n,) ndarray
+        Blob pixel areas and moment-ellipse eccentricities.
+    min_area : float
+
+    Returns
+    -------
+    (n,) bool ndarray
+    """
+    area = np.asarray(area)
+    small = area < min_area
+    if small.any():
+        e = np.asarray(eccentricity, np.float64)[small]
+        small[small] = area[small] < min_area * np.sqrt(np.clip(1.0 - e * e, 1e-6, 1.0))
+    return small
+
+
 def prune(blobs: Blobs, *, min_area: float = 12.0, max_area: float = 400.0,
           max_eccentricity: float = 0.95, min_fill: float = 0.8, min_circularity: float = 0.0,
           min_peak: float = 0.0, reject_border: bool = True) -> np.ndarray:
@@ -856,7 +883,7 @@ def prune(blobs: Blobs, *, min_area: float = 12.0, max_area: float = 400.0,
     ----------
     blobs : Blobs
     min_area, max_area : float
-        Pixel area kept (inclusive).
+        Pixel area kept (inclusive; `min_area` face-on: :func:`too_small`).
     max_eccentricity, min_fill, min_circularity : float
         Shape limits (see :class:`DetectionSettings`).
     min_peak : float
@@ -868,7 +895,7 @@ def prune(blobs: Blobs, *, min_area: float = 12.0, max_area: float = 400.0,
     -------
     (n,) bool ndarray
     """
-    keep = (blobs.area >= min_area) & (blobs.area <= max_area)
+    keep = ~too_small(blobs.area, blobs.eccentricity, min_area) & (blobs.area <= max_area)
     keep &= (blobs.eccentricity <= max_eccentricity) & (blobs.fill >= min_fill)
     keep &= blobs.circularity >= min_circularity
     keep &= blobs.peak >= min_peak

@@ -19,7 +19,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from analysis.capture.detect import (DetectionSettings, detect_dots, measure_blobs,
-                                     threshold_stages)
+                                     threshold_stages, too_small)
 from analysis.errors import WorkbenchError
 
 
@@ -366,7 +366,8 @@ def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
         return (f"the regions above the threshold {level:g} vanished in the erosion "
                 f"(radius {s.erode}); {span}")
     n = blobs.area.size
-    reasons = [(np.count_nonzero(blobs.area < s.min_area), f"smaller than {s.min_area:g} px"),
+    reasons = [(np.count_nonzero(too_small(blobs.area, blobs.eccentricity, s.min_area)),
+                f"smaller than {s.min_area:g} px"),
                (np.count_nonzero(blobs.area > s.max_area), f"larger than {s.max_area:g} px"),
                (np.count_nonzero((blobs.eccentricity > s.max_eccentricity)
                                  | (blobs.fill < s.min_fill)

@@ -1,5 +1,6 @@
 """Detection settings proposed from labelled dots; why a detection found nothing."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,21 @@ def test_changed_settings_name_each_change_with_its_unit():
         "dark dots (invert): no -> yes", "threshold (grey levels): 60 -> 8.5",
         "dilation radius (px): 1 -> 0", "min area (px): 12 -> 3"]
     assert changed_settings(new, new) == []
+
+
+def test_why_few_dots_says_what_pruned_the_others():
+    # two large dots and eighteen under the least area: the large ones are found, and the
+    # sentence says the others were too small (a rig too far for the settings)
+    rng = np.random.default_rng(3)
+    centres = _centres(rng)
+    img = _frame(centres[2:], rng=rng).astype(float)
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    for u, v in centres[:2]:
+        img += 14.0 * np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / (2 * 3.5 ** 2))
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    s = DetectionSettings(threshold=5, min_area=30, max_area=400, min_contrast=5)
+    assert len(detect_dots(img, s)) == 2               # the large ones: 40-42 px, the others 10-15
+    why = why_no_dots(img, s)
+    assert why.startswith("2 dots found; of the 20 regions above the threshold 5: ")
+    assert "18 smaller than 30 px" in why and "the image spans" in why
+    assert why_no_dots(img, replace(s, min_area=8)) == "20 dots found"

@@ -974,7 +974,8 @@ def _identify_frame(session, cache, frame: int, settings: DetectionSettings, *,
         dots = cache.dots(view, frame, first)
         if dots.shape[0] < 6:
             from analysis.capture.propose_settings import why_no_dots
-            raise _ViewFailed(view, frame, f"{dots.shape[0]} dots detected "
+            n = dots.shape[0]
+            raise _ViewFailed(view, frame, f"{n} dot{'s' if n != 1 else ''} detected "
                                            f"({why_no_dots(gray, first, view=view)})",
                               few_dots=True)
         try:

@@ -334,27 +334,28 @@ def changed_settings(old: DetectionSettings, new: DetectionSettings) -> list[Set
 
 def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
                 view: str | None = None) -> str:
-    """Why :func:`~analysis.capture.detect.detect_dots` finds nothing (or what it found).
+    """Why :func:`~analysis.capture.detect.detect_dots` finds nothing (or few dots).
 
     Follows the detection stage by stage and names the first one that leaves
     nothing: the threshold (with the grey levels the image spans before and after
     the background removal), the area, shape or border limits, or the contrast.
+    Where some dots are found, how many and what pruned the other regions.
 
     Returns
     -------
     str
         One sentence, e.g. ``"no region above the threshold 60; the image spans
-        93-140 (after background removal 0-21)"``.
+        93-140 (after background removal 0-21)"`` or ``"1 dot found; of the 13 regions
+        above the threshold 60: 12 smaller than 12 px; the image spans 0-255"``.
     """
     s = settings or DetectionSettings()
     st = threshold_stages(_gray(gray), s, view=view)
-    if len(st.dots):
-        return f"{len(st.dots)} dots found"
+    found = len(st.dots)
     g, flat = st.gray, st.background_removed
     span = f"the image spans {int(g.min())}-{int(g.max())}"
     if s.background != "none" and s.background_radius:
         span += f" (after background removal {int(flat.min())}-{int(flat.max())})"
-    hint = ("; the dots may be dark: try invert" if not s.invert and
+    hint = ("; the dots may be dark: try invert" if not s.invert and not found and
             np.median(g) - g.min() > 2 * (g.max() - np.median(g)) else "")
     level = st.level
     if not np.count_nonzero(st.binary):
@@ -375,6 +376,11 @@ def why_no_dots(gray: np.ndarray, settings: DetectionSettings | None = None, *,
                 "not round enough (eccentricity, fill, circularity)"),
                (np.count_nonzero(blobs.border) if s.reject_border else 0, "on the border")]
     said = ", ".join(f"{k} {why}" for k, why in reasons if k)
+    if found:
+        # a few dots found, the others pruned: say by what (a rig too far for the least area)
+        dots = f"{found} dot{'s' if found != 1 else ''} found"
+        return f"{dots}; of the {n} regions above the threshold {level:g}: {said}; {span}" \
+            if said and found < n else dots
     if said:
         return f"{n} regions above the threshold {level:g}, none kept: {said}; {span}{hint}"
     return (f"{n} regions above the threshold {level:g}, none with a contrast of "

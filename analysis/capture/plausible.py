@@ -465,6 +465,8 @@ STEP_FACTOR = 5.0
 #: ... and than this (pixels), out and back within EXCURSION_FRAMES frames, is an excursion.
 STEP_PX = 4.0
 EXCURSION_FRAMES = 8
+#: Fewest moves in the window for the median step to be the window's (else the track's).
+EXCURSION_MIN_MOVES = 5
 
 
 #: The lower lip's and the chin's distance in a view's image is off its median when it is
@@ -529,14 +531,16 @@ def running_nanmedian(x: np.ndarray, window: int, *, block: int = 4096) -> np.nd
 
 def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURSION_FRAMES,
                factor: float = STEP_FACTOR, floor_px: float = STEP_PX,
-               window: int = 9) -> np.ndarray:
+               window: int = 9, min_moves: int = EXCURSION_MIN_MOVES) -> np.ndarray:
     """Runs of a track that step away from its path and step back: a wrong dot taken for a
     few frames (a glint, the teeth), which for a marker one camera alone sees the other view
     cannot reveal.
 
     A step is a move between consecutive measured frames larger than ``max(floor_px,
     factor * the marker's median move over the `window` frames around)``: a jump while the
-    marker was moving slowly. An excursion is the run between a step and a later one (at
+    marker was moving slowly. Where fewer than `min_moves` moves are measured in that window
+    (a marker seen in a short run between gaps), the median is its median move over the
+    whole track: of a few moves, the excursion's own steps would be half. An excursion is the run between a step and a later one (at
     most `max_frames` frames on) after which the marker is back where the path before the
     first step leads (within the size of the first step's half).
 
@@ -545,7 +549,7 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     uv : (n_frames, n_markers, 2) ndarray
     observed : (n_frames, n_markers) bool ndarray
         Measured positions (no step is judged across a gap, but a return may follow one).
-    max_frames, factor, floor_px, window
+    max_frames, factor, floor_px, window, min_moves
         See above.
 
     Returns
@@ -559,6 +563,16 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     both = observed[1:] & observed[:-1]
     move[1:] = np.where(both, np.linalg.norm(np.diff(uv, axis=0), axis=-1), np.nan)
     typical = running_nanmedian(move, window)
+    measured = np.isfinite(move).astype(np.int64)
+    cum = np.concatenate([np.zeros((1,) + move.shape[1:], np.int64), np.cumsum(measured, 0)])
+    half = window // 2
+    lo, hi = np.clip(np.arange(n) - half, 0, n), np.clip(np.arange(n) + half + 1, 0, n)
+    few = (cum[hi] - cum[lo]) < min_moves
+    if few.any():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            overall = np.nanmedian(move, axis=0)
+        typical = np.where(few, overall[None], typical)
     with np.errstate(invalid="ignore"):
         step = move > np.maximum(floor_px, factor * np.nan_to_num(typical))
     out = np.zeros(observed.shape, bool)

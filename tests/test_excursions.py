@@ -1,0 +1,37 @@
+"""plausible.excursions: a track that steps away from its path and back is doubtful, also in
+a short run between gaps, where the excursion's own two steps are half of the moves."""
+
+import numpy as np
+
+from analysis.capture.plausible import excursions
+
+
+def _track(n=120, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    uv = np.stack([300 + 3 * np.sin(t / 9.0), 200 + 2 * np.cos(t / 7.0)], -1)
+    return (uv + rng.normal(0, 0.05, uv.shape))[:, None, :]
+
+
+def test_an_excursion_in_a_long_run_is_doubtful():
+    uv = _track()
+    uv[50:52, 0] += (7.0, -3.0)                     # a glint taken for two frames
+    seen = np.ones(uv.shape[:2], bool)
+    assert np.flatnonzero(excursions(uv, seen)[:, 0]).tolist() == [50, 51]
+
+
+def test_an_excursion_in_a_short_run_between_gaps_is_doubtful():
+    # the marker seen in frames 60-64 only (a mouth corner turning in and out of view), on
+    # another dot 7.5 px off in 62-63: the window's four moves are 0.2, 7.5, 1, 7
+    uv = _track()
+    seen = np.zeros(uv.shape[:2], bool)
+    seen[:40] = seen[60:65] = seen[90:] = True
+    uv[62:64, 0] += (-7.2, 1.8)
+    uv[63, 0] += (0.9, -0.3)
+    got = excursions(np.where(seen[..., None], uv, np.nan), seen)
+    assert np.flatnonzero(got[:, 0]).tolist() == [62, 63]
+    # the same short run on its own dot is not
+    clean = _track()
+    assert not excursions(np.where(seen[..., None], clean, np.nan), seen).any()
+
+

@@ -35,3 +35,17 @@ def test_an_excursion_in_a_short_run_between_gaps_is_doubtful():
     assert not excursions(np.where(seen[..., None], clean, np.nan), seen).any()
 
 
+
+def test_a_wrong_dot_right_after_a_short_gap_is_doubtful():
+    # lost for two frames, found again on another dot 7.6 px off, back on its path the frame
+    # after (a mouth corner seen edge-on, a sliver beside it): the step away is in the gap
+    uv = _track()
+    seen = np.ones(uv.shape[:2], bool)
+    seen[65:67] = False
+    uv[67, 0] += (-6.8, 3.4)
+    got = excursions(np.where(seen[..., None], uv, np.nan), seen)
+    assert np.flatnonzero(got[:, 0]).tolist() == [67]
+    # a marker found again where it moved to, and moving on from there, is not
+    moved = _track()
+    moved[67:, 0] += (-6.8, 3.4)
+    assert not excursions(np.where(seen[..., None], moved, np.nan), seen).any()

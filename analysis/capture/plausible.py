@@ -467,6 +467,8 @@ STEP_PX = 4.0
 EXCURSION_FRAMES = 8
 #: Fewest moves in the window for the median step to be the window's (else the track's).
 EXCURSION_MIN_MOVES = 5
+#: Frames of a gap an excursion's hidden step away may lie in.
+EXCURSION_GAP = 2
 
 
 #: The lower lip's and the chin's distance in a view's image is off its median when it is
@@ -531,7 +533,8 @@ def running_nanmedian(x: np.ndarray, window: int, *, block: int = 4096) -> np.nd
 
 def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURSION_FRAMES,
                factor: float = STEP_FACTOR, floor_px: float = STEP_PX,
-               window: int = 9, min_moves: int = EXCURSION_MIN_MOVES) -> np.ndarray:
+               window: int = 9, min_moves: int = EXCURSION_MIN_MOVES,
+               max_gap: int = EXCURSION_GAP) -> np.ndarray:
     """Runs of a track that step away from its path and step back: a wrong dot taken for a
     few frames (a glint, the teeth), which for a marker one camera alone sees the other view
     cannot reveal.
@@ -542,14 +545,17 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     (a marker seen in a short run between gaps), the median is its median move over the
     whole track: of a few moves, the excursion's own steps would be half. An excursion is the run between a step and a later one (at
     most `max_frames` frames on) after which the marker is back where the path before the
-    first step leads (within the size of the first step's half).
+    first step leads (within the size of the first step's half); or a run of at most
+    `max_frames` frames just after a gap of at most `max_gap` frames that ends in a step
+    back to where the path before the gap leads (within half that step: the step away
+    hidden in the gap, a wrong dot taken as the marker was found again).
 
     Parameters
     ----------
     uv : (n_frames, n_markers, 2) ndarray
     observed : (n_frames, n_markers) bool ndarray
         Measured positions (no step is judged across a gap, but a return may follow one).
-    max_frames, factor, floor_px, window, min_moves
+    max_frames, factor, floor_px, window, min_moves, max_gap
         See above.
 
     Returns
@@ -587,6 +593,22 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
             if back and (step[g, j] or not observed[g - 1, j]):
                 out[f:g, j] = observed[f:g, j]
                 break
+    # ... and a run just after a short gap that steps back onto the path from before the
+    # gap: its step away hidden in the gap
+    last = np.full(observed.shape, -1)
+    last[1:] = np.maximum.accumulate(np.where(observed, np.arange(n)[:, None], -1), axis=0)[:-1]
+    seen_before = np.zeros_like(observed)
+    seen_before[1:] = observed[:-1]
+    start = np.maximum.accumulate(np.where(observed & ~seen_before, np.arange(n)[:, None], -1),
+                                  axis=0)                   # first frame of each frame's run
+    for g, j in zip(*np.nonzero(step & ~out)):
+        a = start[g - 1, j]
+        b = last[a, j] if a >= 0 else -1
+        if b < 0 or g - a > max_frames or a - b - 1 > max_gap:
+            continue
+        vel = uv[b, j] - uv[b - 1, j] if b >= 1 and observed[b - 1, j] else np.zeros(2)
+        if np.linalg.norm(uv[g, j] - (uv[b, j] + vel * (g - b))) < 0.5 * move[g, j]:
+            out[a:g, j] = observed[a:g, j]
     return out
 
 

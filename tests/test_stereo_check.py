@@ -741,14 +741,10 @@ def test_a_helmet_point_a_view_holds_in_single_sightings_only_is_left_missing_th
     assert np.allclose(check.uv["right"][held, r10], true["right"][held, r10])
 
 
-def test_a_helmet_point_is_not_refound_on_a_dot_the_other_view_pairs_with_a_face_marker():
-    # scene issue814 (with the mouth corner's edge-on dot detected): the right R10, behind
-    # the head from there, held P2's dot (its track's only dots), filled between; where its
-    # fill sat on P2's dot the right P2 was not re-found, and the pose re-find put R10 on
-    # it (1.2-1.9 px with the left R10, 0.05-0.3 px with the left P2). Here: R10 100 mm
-    # behind P2 on the right camera's ray, 1.2 mm above it (about 1 px off in residual);
-    # the right track on P2's dot as R10 in frames 20-45, filled over 30-35, P2 never
-    # tracked there
+def _r10_behind_p2():
+    """The speech scene with R10 100 mm behind P2 on the right camera's ray, 1.2 mm above it
+    (about 1 px off in residual): the group, head-frame points, both views' tracks and flags,
+    the true positions, and P2's and R10's columns."""
     rig, group = _rig()
     head, _, _ = _scene()
     p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
@@ -759,7 +755,18 @@ def test_a_helmet_point_is_not_refound_on_a_dot_the_other_view_pairs_with_a_face
     ray = (rest - centre) / np.linalg.norm(rest - centre)
     head[:, r10] = rest + 100.0 * ray + np.array([0.0, 1.2, 0.0])
     uv, flags = _views(rig, head @ R0.T + t0)
-    true = {v: u.copy() for v, u in uv.items()}
+    return group, head, uv, flags, {v: u.copy() for v, u in uv.items()}, p2, r10
+
+
+def test_a_helmet_point_is_not_refound_on_a_dot_the_other_view_pairs_with_a_face_marker():
+    # scene issue814 (with the mouth corner's edge-on dot detected): the right R10, behind
+    # the head from there, held P2's dot (its track's only dots), filled between; where its
+    # fill sat on P2's dot the right P2 was not re-found, and the pose re-find put R10 on
+    # it (1.2-1.9 px with the left R10, 0.05-0.3 px with the left P2). Here: R10 100 mm
+    # behind P2 on the right camera's ray, 1.2 mm above it (about 1 px off in residual);
+    # the right track on P2's dot as R10 in frames 20-45, filled over 30-35, P2 never
+    # tracked there
+    group, head, uv, flags, true, p2, r10 = _r10_behind_p2()
     n = len(head)
     uv["right"][:, [p2, r10]] = np.nan
     flags["right"][:, [p2, r10]] = MISSING
@@ -782,17 +789,7 @@ def test_a_face_marker_is_not_relinked_on_a_dot_the_other_view_pairs_with_a_helm
     # with the left R10), doubtful there; the re-link gave it the same dot, measured, and
     # R10's re-find found it taken. Here: R10 100 mm behind P2 on the right camera's ray,
     # 1.2 mm above it; the right P2 on R10's dot in frames 30-39, its own undetected there
-    rig, group = _rig()
-    head, _, _ = _scene()
-    p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
-    R0 = geometry.rotation_matrix(np.array([0.0, -np.radians(15), 0.0]))
-    t0 = -R0 @ np.array([0.0, 22.0, 45.0])
-    centre = R0.T @ (group.cameras[1].center - t0)
-    rest = head[0, p2]
-    ray = (rest - centre) / np.linalg.norm(rest - centre)
-    head[:, r10] = rest + 100.0 * ray + np.array([0.0, 1.2, 0.0])
-    uv, flags = _views(rig, head @ R0.T + t0)
-    true = {v: u.copy() for v, u in uv.items()}
+    group, head, uv, flags, true, p2, r10 = _r10_behind_p2()
     n = len(head)
     uv["right"][30:40, p2] = true["right"][30:40, r10]
     uv["right"][30:40, r10] = np.nan

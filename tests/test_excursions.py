@@ -49,3 +49,22 @@ def test_a_wrong_dot_right_after_a_short_gap_is_doubtful():
     moved = _track()
     moved[67:, 0] += (-6.8, 3.4)
     assert not excursions(np.where(seen[..., None], moved, np.nan), seen).any()
+
+
+def test_a_step_into_the_last_frame_before_the_marker_is_lost_is_doubtful():
+    # a mouth corner turning out of view: its own dot gone, the last frame before it is lost
+    # on another dot 10 px off (fresh ordinary seed 767's left P2b)
+    uv = _track()
+    seen = np.ones(uv.shape[:2], bool)
+    seen[71:90] = False
+    uv[70, 0] += (10.2, 0.6)
+    got = excursions(np.where(seen[..., None], uv, np.nan), seen)
+    assert np.flatnonzero(got[:, 0]).tolist() == [70]
+    # the marker lost after moving on its path is not, nor one back after a one-frame gap
+    assert not excursions(np.where(seen[..., None], _track(), np.nan), seen).any()
+    blip = seen.copy()
+    blip[71:90] = True
+    blip[71] = False
+    moved = _track()
+    moved[70:, 0] += (10.2, 0.6)
+    assert not excursions(np.where(blip[..., None], moved, np.nan), blip).any()

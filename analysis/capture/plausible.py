@@ -469,6 +469,10 @@ EXCURSION_FRAMES = 8
 EXCURSION_MIN_MOVES = 5
 #: Frames of a gap an excursion's hidden step away may lie in.
 EXCURSION_GAP = 2
+#: A step into the last this many frames of a run, the marker then not measured for
+#: DEPART_LOST frames, is an excursion too (its return unseen).
+DEPART_FRAMES = 2
+DEPART_LOST = 3
 
 
 #: The lower lip's and the chin's distance in a view's image is off its median when it is
@@ -534,7 +538,8 @@ def running_nanmedian(x: np.ndarray, window: int, *, block: int = 4096) -> np.nd
 def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURSION_FRAMES,
                factor: float = STEP_FACTOR, floor_px: float = STEP_PX,
                window: int = 9, min_moves: int = EXCURSION_MIN_MOVES,
-               max_gap: int = EXCURSION_GAP) -> np.ndarray:
+               max_gap: int = EXCURSION_GAP, depart_frames: int = DEPART_FRAMES,
+               lost_frames: int = DEPART_LOST) -> np.ndarray:
     """Runs of a track that step away from its path and step back: a wrong dot taken for a
     few frames (a glint, the teeth), which for a marker one camera alone sees the other view
     cannot reveal.
@@ -548,14 +553,16 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     first step leads (within the size of the first step's half); or a run of at most
     `max_frames` frames just after a gap of at most `max_gap` frames that ends in a step
     back to where the path before the gap leads (within half that step: the step away
-    hidden in the gap, a wrong dot taken as the marker was found again).
+    hidden in the gap, a wrong dot taken as the marker was found again); or the frames from
+    a step to the end of its run, within `depart_frames` of it, when the marker is then not
+    measured for `lost_frames` frames (a wrong dot taken as its own left the view).
 
     Parameters
     ----------
     uv : (n_frames, n_markers, 2) ndarray
     observed : (n_frames, n_markers) bool ndarray
         Measured positions (no step is judged across a gap, but a return may follow one).
-    max_frames, factor, floor_px, window, min_moves, max_gap
+    max_frames, factor, floor_px, window, min_moves, max_gap, depart_frames, lost_frames
         See above.
 
     Returns
@@ -582,6 +589,7 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     with np.errstate(invalid="ignore"):
         step = move > np.maximum(floor_px, factor * np.nan_to_num(typical))
     out = np.zeros(observed.shape, bool)
+    returned = np.zeros(observed.shape, bool)              # steps back onto the path
     for f, j in zip(*np.nonzero(step)):
         before = uv[f - 1, j]
         vel = uv[f - 1, j] - uv[f - 2, j] if f >= 2 and observed[f - 2, j] else np.zeros(2)
@@ -592,6 +600,7 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
             back = np.linalg.norm(uv[g, j] - (before + vel * (g - f + 1))) < 0.5 * size
             if back and (step[g, j] or not observed[g - 1, j]):
                 out[f:g, j] = observed[f:g, j]
+                returned[g, j] = True
                 break
     # ... and a run just after a short gap that steps back onto the path from before the
     # gap: its step away hidden in the gap
@@ -609,6 +618,21 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
         vel = uv[b, j] - uv[b - 1, j] if b >= 1 and observed[b - 1, j] else np.zeros(2)
         if np.linalg.norm(uv[g, j] - (uv[b, j] + vel * (g - b))) < 0.5 * move[g, j]:
             out[a:g, j] = observed[a:g, j]
+            returned[g, j] = True
+    # ... and a step into the last frames of a run the marker is then lost after: a wrong
+    # dot taken as its own left the view (no return can show it)
+    seen_after = np.zeros_like(observed)
+    seen_after[:-1] = observed[1:]
+    ends = observed & ~seen_after
+    end = np.minimum.accumulate(np.where(ends, np.arange(n)[:, None], n)[::-1], axis=0)[::-1]
+    later = np.zeros(observed.shape, np.int64)                 # measured frames after each
+    later[:-1] = np.cumsum(observed[::-1], axis=0)[::-1][1:]
+    for f, j in zip(*np.nonzero(step & ~out & ~returned)):
+        e = end[f, j]
+        if e - f >= depart_frames or e + 1 >= n:
+            continue
+        if later[e, j] - later[min(n - 1, e + lost_frames), j] == 0:
+            out[f:e + 1, j] = True
     return out
 
 

@@ -548,9 +548,10 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     factor * the marker's median move over the `window` frames around)``: a jump while the
     marker was moving slowly. Where fewer than `min_moves` moves are measured in that window
     (a marker seen in a short run between gaps), the median is its median move over the
-    whole track: of a few moves, the excursion's own steps would be half. An excursion is the run between a step and a later one (at
-    most `max_frames` frames on) after which the marker is back where the path before the
-    first step leads (within the size of the first step's half); or a run of at most
+    whole track: of a few moves, the excursion's own steps would be half. An excursion is
+    the run between a step and a later one (at most `max_frames` frames on) after which the
+    marker is back where the path before the first step leads (within the size of the first
+    step's half); or a run of at most
     `max_frames` frames just after a gap of at most `max_gap` frames that ends in a step
     back to where the path before the gap leads (within half that step: the step away
     hidden in the gap, a wrong dot taken as the marker was found again); or the frames from

@@ -603,36 +603,27 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
                 out[f:g, j] = observed[f:g, j]
                 returned[g, j] = True
                 break
+    runs, count = _runs(observed)
+    _, _, _, first, last = _run_ends(runs, count, observed)
     # ... and a run just after a short gap that steps back onto the path from before the
     # gap: its step away hidden in the gap
-    last = np.full(observed.shape, -1)
-    last[1:] = np.maximum.accumulate(np.where(observed, np.arange(n)[:, None], -1), axis=0)[:-1]
-    seen_before = np.zeros_like(observed)
-    seen_before[1:] = observed[:-1]
-    start = np.maximum.accumulate(np.where(observed & ~seen_before, np.arange(n)[:, None], -1),
-                                  axis=0)                   # first frame of each frame's run
     for g, j in zip(*np.nonzero(step & ~out)):
-        a = start[g - 1, j]
-        b = last[a, j] if a >= 0 else -1
-        if b < 0 or g - a > max_frames or a - b - 1 > max_gap:
+        a = first[runs[g - 1, j]]
+        lo = max(0, a - 1 - max_gap)
+        before = np.flatnonzero(observed[lo:a, j])
+        if g - a > max_frames or not before.size:
             continue
+        b = lo + before[-1]                     # the last measured frame before the run
         vel = uv[b, j] - uv[b - 1, j] if b >= 1 and observed[b - 1, j] else np.zeros(2)
         if np.linalg.norm(uv[g, j] - (uv[b, j] + vel * (g - b))) < 0.5 * move[g, j]:
             out[a:g, j] = observed[a:g, j]
             returned[g, j] = True
     # ... and a step into the last frames of a run the marker is then lost after: a wrong
     # dot taken as its own left the view (no return can show it)
-    seen_after = np.zeros_like(observed)
-    seen_after[:-1] = observed[1:]
-    ends = observed & ~seen_after
-    end = np.minimum.accumulate(np.where(ends, np.arange(n)[:, None], n)[::-1], axis=0)[::-1]
-    later = np.zeros(observed.shape, np.int64)                 # measured frames after each
-    later[:-1] = np.cumsum(observed[::-1], axis=0)[::-1][1:]
     for f, j in zip(*np.nonzero(step & ~out & ~returned)):
-        e = end[f, j]
-        if e - f >= depart_frames or e + 1 >= n:
-            continue
-        if later[e, j] - later[min(n - 1, e + lost_frames), j] == 0:
+        e = last[runs[f, j]]
+        if e - f < depart_frames and e + 1 < n and \
+                not observed[e + 1:e + 1 + lost_frames, j].any():
             out[f:e + 1, j] = True
     return out
 

@@ -246,3 +246,55 @@ def test_a_face_marker_on_its_own_dot_before_a_helmet_point_the_view_never_holds
     assert np.allclose(check.uv["right"][:, P2], own)
     assert np.isnan(check.uv["right"][:, r10]).all()
     assert check.reasons["helmet_face_dot"] == 0
+
+
+def _looking_dets(uv, areas):
+    """Every position as a detected dot, areas by column (`areas(view, frame)`)."""
+    from analysis.capture.detect import LOOK_DTYPE
+    from analysis.capture.tracking import FrameDots
+    dets = {}
+    for v, u in uv.items():
+        dots = FrameDots()
+        for f in range(len(u)):
+            looks = np.zeros(u.shape[1], LOOK_DTYPE)
+            looks["area"] = areas(v, f)
+            looks["contrast"], looks["peak"] = 200, 255
+            dots.append((u[f], looks))
+        dets[v] = dots
+    return dets
+
+
+@pytest.mark.parametrize("helmet_sized", [True, False])
+def test_a_face_marker_back_on_a_helmet_sized_dot_the_view_never_held_gives_it_back(
+        helmet_sized):
+    # issue957: the right P2, back from a 13-frame gap onto R10's dot as R10 came into view
+    # (68 px against P2's 11-14), held it for 29 frames, the right view never holding R10;
+    # P2's own dot detected beside it. Here: the right P2 lost in frames 20-29 and on R10's
+    # dot in 30-59 (helmet dots 60 px, face dots 12): the dot is R10's and P2 is re-found
+    # on its own. A dot of the face's size stays P2's (issue845's rule: a helmet point the
+    # view never holds is hidden, and a lone disagreement run is no evidence).
+    group, helmet, uv, flags = _setup()
+    r10 = DEFAULT_MARKERS.index("R10")
+    true = {v: u.copy() for v, u in uv.items()}
+    areas = [12] * 5 + [60] * 15
+
+    def area(v, f):
+        a = list(areas)
+        if not helmet_sized:
+            a[r10] = 12
+        return a
+    dets = _looking_dets(true, area)
+    uv["right"][:, r10] = np.nan
+    flags["right"][:, r10] = MISSING
+    uv["right"][20:30, P2] = np.nan
+    flags["right"][20:30, P2] = MISSING
+    uv["right"][30:60, P2] = true["right"][30:60, r10]
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    if helmet_sized:
+        assert np.allclose(check.uv["right"][30:60, r10], true["right"][30:60, r10])
+        assert check.reasons["helmet_face_dot"] == 30
+        assert np.allclose(check.uv["right"][30:60, P2], true["right"][30:60, P2])
+        assert not (check.flags["right"][30:60, P2] & DOUBTFUL).any()
+    else:
+        assert check.reasons["helmet_face_dot"] == 0
+        assert np.isnan(check.uv["right"][30:60, r10]).all()

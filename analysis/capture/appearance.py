@@ -22,6 +22,7 @@ Each detected dot's area, contrast and peak are kept in the detection spool
   stereo check); :func:`doubtful_looks_blocks` the same a block of frames at a time (the
   one-view checks before calibration: the windows' statistics first,
   :func:`windows_of_blocks`, a few numbers a window, then each block's odd positions);
+- :func:`dot_areas`: the area of the dot under positions of a few frames;
 - :func:`looks_like`: whether a candidate dot looks like a marker; :class:`ViewLooks`
   holds both views' typical appearance for the stereo check, whose re-find asks it
   (:meth:`ViewLooks.fits`) before taking a dot, and which flags odd positions
@@ -491,6 +492,29 @@ def looks_like(look: np.ndarray, log_area: float, log_contrast: float, spread_ar
     known = area > 0
     odd = odd_looks(np.where(known, area, np.nan), np.where(known, contrast, np.nan), one, **kw)
     return ~odd
+
+
+def dot_areas(uv: np.ndarray, dets: Sequence[np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """The area of the dot under each position of some frames.
+
+    Parameters
+    ----------
+    uv : (k, n_markers, 2) ndarray
+        Positions in frames `rows` (NaN: none).
+    dets : sequence of (n_i, 2) ndarray with ``looks(i)``
+        The view's detections by frame.
+    rows : (k,) int ndarray
+        The frames.
+
+    Returns
+    -------
+    (k, n_markers) float32 ndarray
+        NaN where there is no position, it is on no detected dot or the dot's area is not
+        known.
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    flags = np.zeros(np.shape(uv)[:2], np.uint8)
+    return marker_looks(uv, flags, _Rows(dets, rows))[0]
 
 
 class _Rows:

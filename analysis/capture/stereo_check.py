@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import label, median_filter
 
-from analysis.capture.appearance import ViewLooks, marker_looks
+from analysis.capture.appearance import AREA_RATIO, ViewLooks, dot_areas, marker_looks
 from analysis.capture.cameras import CameraGroup
 from analysis.capture.headframe import fit_head_poses, kabsch, to_head_frame, to_world_frame
 from analysis.capture.helmet_frame import helmet_in_head_frame
@@ -89,6 +89,14 @@ CLEARLY_PX = 0.5
 as well as the marker does, to a few hundredths of a pixel (scene 478's left P2 and R13,
 issue821's right P1 and R10: 0.001-0.04 px apart), while the dots that were the other's
 were so by 0.6 px or more (issue814's right R10 on P2's dot, 745's right P2 on R10's)."""
+
+HELMET_LIKE_SHARE = 0.5
+"""A face marker's dot at least this share of the median area of the frame's helmet dots,
+and :data:`~analysis.capture.appearance.AREA_RATIO` times its own in the frames around,
+looks like a helmet dot (:func:`_helmet_like_dots`)."""
+
+HELMET_LIKE_S = 3.0
+"""... its own dots' area taken over this many seconds before and after."""
 
 HELMET_AREA_SHARE = 0.25
 """A helmet point's dot is at least this share of the median area of the dots a view's
@@ -527,6 +535,35 @@ def _small_helmet_dots(uv: np.ndarray, flags: np.ndarray, dets) -> tuple[np.ndar
     typical = float(np.nanmedian(area))
     with np.errstate(invalid="ignore"):
         return area < HELMET_AREA_SHARE * typical, typical
+
+
+def _helmet_like_dots(obs: np.ndarray, own: np.ndarray, dets, frames: np.ndarray, j: int,
+                      refs: Sequence[int], around: int) -> np.ndarray:
+    """Per frame of `frames`, whether column `j`'s dot in one view's measured positions
+    `obs` (n, m, 2) looks like a helmet dot and not like its own: at least
+    :data:`HELMET_LIKE_SHARE` of the median area of the frame's helmet dots (columns
+    `refs`), and at least :data:`~analysis.capture.appearance.AREA_RATIO` times the median
+    area of the column's dots in its other measured frames (`own`) within `around` frames.
+    False where an area is not known (detections without looks)."""
+    frames = np.asarray(frames, dtype=np.int64)
+    n = own.shape[0]
+    near = np.zeros(n, bool)
+    near[max(0, int(frames.min()) - around):min(n, int(frames.max()) + around + 1)] = True
+    near[frames] = False
+    others = np.flatnonzero(near & own)
+    rows = np.concatenate([frames, others])
+    cols = np.r_[j, np.asarray(refs, dtype=int)]
+    try:
+        area = dot_areas(obs[rows][:, cols], dets, rows)
+    except (AttributeError, TypeError):                         # detections without looks
+        return np.zeros(frames.size, bool)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        helmet = np.nanmedian(area[:frames.size, 1:], axis=1)
+        typical = np.nanmedian(area[frames.size:, 0]) if others.size else np.nan
+    dot = area[:frames.size, 0]
+    with np.errstate(invalid="ignore"):
+        return (dot >= HELMET_LIKE_SHARE * helmet) & (dot >= AREA_RATIO * typical)
 
 
 def _pairs_better_with(group: CameraGroup, k: int, dots: np.ndarray, others: np.ndarray,
@@ -992,11 +1029,17 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
             world, res = reproject_residuals(group, obs)
         # a dot a helmet point's track and a face marker's share: whose it is, by depth
         R0, t0 = cached_poses()
+        helmet_like = None
+        if dets is not None:
+            def helmet_like(k, frames, j):
+                return _helmet_like_dots(obs[k], observed[k][:, j], dets[views[k]], frames,
+                                         j, refs, int(round(HELMET_LIKE_S * float(fps))))
         moves = helmet_face_owners(group, obs, face, refs, model, R0, t0, s.max_residual_px,
                                    hidden_mm=s.hidden_mm, on_dot_px=s.helmet_dot_px,
                                    region_mm=s.region_mm, swap_mm=s.swap_mm,
                                    held=np.stack([out_uv[v] for v in views]),
-                                   fill_px=s.refind_px, names=[markers[j] for j in face])
+                                   fill_px=s.refind_px, names=[markers[j] for j in face],
+                                   helmet_like=helmet_like)
         for k, fr, src, dst in moves:
             v = views[k]
             keep = ~manual[k][fr, src] & ~manual[k][fr, dst]

@@ -18,7 +18,7 @@ that view's positions in the frames where the pairing holds.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.ndimage import label
@@ -220,7 +220,8 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                        limit_px: float, *, hidden_mm: float, on_dot_px: float,
                        region_mm: float, swap_mm: float, held: np.ndarray | None = None,
                        fill_px: float = 6.0, min_run: int = 3,
-                       names: Sequence[str] = FACE_MARKERS
+                       names: Sequence[str] = FACE_MARKERS,
+                       helmet_like: Callable[[int, np.ndarray, int], np.ndarray] | None = None
                        ) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
     """Dots a helmet point's track and a face marker's share, given to the one they are.
 
@@ -246,7 +247,11 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
       confirms it): the dot is the helmet point's (a helmet point behind the mouth corner coming into view, the
       corner's own dot undetected: scene 3301's right P2 on R10 for 19 frames); by runs
       only to a helmet point the view's track holds in a run of `min_run` frames
-      somewhere (one it never holds is hidden from this camera).
+      somewhere (one it never holds is hidden from this camera), or, to one it never
+      holds, by runs of frames where the dot looks like a helmet dot and not like the
+      face marker's (`helmet_like`: scene issue957's right P2, back from a gap onto R10's
+      dot as R10 came into view, 68 px in area against P2's 11-14, for 29 frames; P2's
+      own dot undetected there or detected beside it).
 
     Only where the receiving column holds no measured position, and for a face marker no
     fill either, unless the fill is within `fill_px` of the dot (a helmet point's own dot
@@ -270,6 +275,9 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
         Largest stereo residual of a consistent pairing.
     held : (2, n_frames, n_markers, 2) ndarray, optional
         Every position the tracks hold, fills included (default: `obs`).
+    helmet_like : callable, optional
+        ``helmet_like(view, frames, column)``: per frame, whether the face column's dot
+        there looks like a helmet dot and not like its own (default: never).
 
     Returns
     -------
@@ -377,8 +385,13 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
             brief = brief_sightings(np.isfinite(obs[k][:, [j], 0]))[:, 0]
             for i, h in enumerate(refs):
                 g = f[on[f, i] & ~claimed[f, h]]
-                g = np.union1d(_in_runs(g, min_run) if held_in_runs[i] else g[:0],
-                               g[brief[g]])
+                if held_in_runs[i]:
+                    by_runs = _in_runs(g, min_run)
+                elif helmet_like is not None and g.size:
+                    by_runs = _in_runs(g[helmet_like(k, g, j)], min_run)
+                else:
+                    by_runs = g[:0]
+                g = np.union1d(by_runs, g[brief[g]])
                 if g.size:
                     # the whole run of the track on the helmet point's dot, frames where
                     # it agrees with the other view by chance included (scene 3301's right

@@ -741,10 +741,10 @@ def test_a_helmet_point_a_view_holds_in_single_sightings_only_is_left_missing_th
     assert np.allclose(check.uv["right"][held, r10], true["right"][held, r10])
 
 
-def _r10_behind_p2():
-    """The speech scene with R10 100 mm behind P2 on the right camera's ray, 1.2 mm above it
-    (about 1 px off in residual): the group, head-frame points, both views' tracks and flags,
-    the true positions, and P2's and R10's columns."""
+def _r10_behind_p2(above_mm=1.2):
+    """The speech scene with R10 100 mm behind P2 on the right camera's ray, `above_mm`
+    above it (1.2: about 1 px off in residual): the group, head-frame points, both views'
+    tracks and flags, the true positions, and P2's and R10's columns."""
     rig, group = _rig()
     head, _, _ = _scene()
     p2, r10 = DEFAULT_MARKERS.index("P2"), DEFAULT_MARKERS.index("R10")
@@ -753,7 +753,7 @@ def _r10_behind_p2():
     centre = R0.T @ (group.cameras[1].center - t0)
     rest = head[0, p2]
     ray = (rest - centre) / np.linalg.norm(rest - centre)
-    head[:, r10] = rest + 100.0 * ray + np.array([0.0, 1.2, 0.0])
+    head[:, r10] = rest + 100.0 * ray + np.array([0.0, above_mm, 0.0])
     uv, flags = _views(rig, head @ R0.T + t0)
     return group, head, uv, flags, {v: u.copy() for v, u in uv.items()}, p2, r10
 
@@ -835,3 +835,46 @@ def test_a_helmet_point_on_a_dot_far_smaller_than_the_view_helmet_dots_is_missin
     assert np.allclose(check.uv["right"][:30, r10], true["right"][:30, r10])
     assert np.allclose(check.uv["right"][35:, r10], true["right"][35:, r10])
     assert check.reasons["unseen"] == 5
+
+
+@pytest.mark.parametrize("dot_area", [25, 90])
+def test_a_helmet_point_hidden_behind_a_face_marker_is_not_refound_on_its_dot(dot_area):
+    # issue1119: the right R10, behind P2 from there (held in a few frames elsewhere), was
+    # re-found on P2's 25 px dot, 0.26 px with the left R10, where the left P2 was hidden
+    # and the right P2, alone on a helmet point's projection, doubtful (that view's helmet
+    # dots 94 px, P2's 22): P2 gave the dot back. Here: R10 100 mm behind P2 on the right
+    # camera's ray, 1.2 mm above it, held by the right view in frames 45-54 only; the left
+    # P2 hidden in frames 30-32; face dots 25 px, helmet dots 90. A dot of the face's size
+    # stays P2's; one of the helmet's size is R10's (the rule asks the dot's look).
+    from analysis.capture.detect import LOOK_DTYPE
+    from analysis.capture.tracking import FrameDots
+
+    group, head, uv, flags, true, p2, r10 = _r10_behind_p2()
+    n = len(head)
+    seen = np.zeros(n, bool)
+    seen[45:55] = True
+    uv["right"][~seen, r10] = np.nan
+    flags["right"][~seen, r10] = MISSING
+    uv["left"][30:33, p2] = np.nan
+    flags["left"][30:33, p2] = MISSING
+    dets = {}
+    for v, u in true.items():
+        dots = FrameDots()
+        for f in range(n):
+            looks = np.zeros(len(DEFAULT_MARKERS), LOOK_DTYPE)
+            looks["area"] = [25] * 5 + [90] * 15
+            looks["area"][p2] = dot_area
+            looks["contrast"], looks["peak"] = 200, 255
+            gone = [p2] if v == "left" and 30 <= f < 33 else \
+                [r10] if v == "right" and not seen[f] else []
+            dots.append((np.delete(u[f], gone, axis=0), np.delete(looks, gone)))
+        dets[v] = dots
+    helmet = dict(zip(DEFAULT_MARKERS[5:], head[0, 5:]))
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    if dot_area == 25:
+        assert np.allclose(check.uv["right"][30:33, p2], true["right"][30:33, p2])
+        assert np.isnan(check.uv["right"][30:33, r10]).all()
+        assert check.reasons["given_back"] == 0
+    else:
+        assert np.allclose(check.uv["right"][30:33, r10], true["right"][30:33, p2])
+        assert check.reasons["given_back"] == 3

@@ -6,8 +6,8 @@ recording outside memory) or of arrays in memory (:meth:`ViewRows.of`, which
 :func:`~analysis.capture.tracking.link_and_fill` passes: the same passes, so each
 decision is made in one place), holding a block of frames at a time:
 
-- the linker's two passes (forwards and backwards from the labelled frame) write through a
-  window of recent rows (:class:`RowWindow`);
+- the linker's two passes (forwards and backwards from the labelled frame) write a chunk of
+  rows at a time (:data:`~analysis.capture.tracking.LINK_CHUNK`);
 - gap closing (:func:`close_gaps_rows`) finds the short gaps a block at a time (with the
   rows on either side a gap and its run need), then follows each back from its far end
   over the rows it spans, gaps whose rows touch in their marker order as
@@ -35,8 +35,8 @@ from analysis.capture.identify import recover_reference_points
 from analysis.capture.relink import helmet_projections
 from analysis.capture.stereo_identities import RIGID_FACTOR
 from analysis.capture.track_file import ROWS, TrackFile
-from analysis.capture.tracking import (FILLED, MISSING, TrackingSettings, _as_settings, _chain,
-                                       _link_one_way, closable_gaps,
+from analysis.capture.tracking import (FILLED, LINK_CHUNK, MISSING, TrackingSettings,
+                                       _as_settings, _chain, _link_one_way, closable_gaps,
                                        start_positions)
 from analysis.errors import WorkbenchError
 
@@ -106,49 +106,6 @@ class ViewRows:
                        np.full((b - a, self.m), MISSING, np.uint8))
 
 
-class RowWindow:
-    """`rows` consecutive rows of a :class:`ViewRows` in memory, moving as a pass asks for
-    the next ones (``window.uv[row]``, ``window.flags[row]``: views into it). A pass
-    forwards (`step` 1) or backwards (-1) writes each row once; a row it never writes is
-    NaN and ``missing``, as the file is before it. :meth:`flush` writes what is held."""
-
-    def __init__(self, out: ViewRows, step: int, rows: int = ROWS) -> None:
-        self.out, self.step, self.size = out, step, int(rows)
-        self._uv = np.empty((self.size, out.m, 2), out.dtype)
-        self._flags = np.empty((self.size, out.m), np.uint8)
-        self.a = self.b = 0                     # rows a..b - 1 held
-        self.uv, self.flags = _Rows(self, self._uv), _Rows(self, self._flags)
-
-    def _hold(self, row: int) -> None:
-        self.flush()
-        if self.step > 0:
-            self.a, self.b = row, min(self.out.n, row + self.size)
-        else:
-            self.a, self.b = max(0, row - self.size + 1), row + 1
-        self._uv[:] = np.nan
-        self._flags[:] = MISSING
-
-    def flush(self) -> None:
-        if self.b > self.a:
-            k = self.b - self.a
-            self.out.write(self.a, self._uv[:k], self._flags[:k])
-        self.a = self.b = 0
-
-
-class _Rows:
-    """``window.uv`` or ``window.flags``: ``[row]`` is that row's view in the window."""
-
-    def __init__(self, window: RowWindow, data: np.ndarray) -> None:
-        self.window, self.data = window, data
-
-    def __getitem__(self, row) -> np.ndarray:
-        w = self.window
-        row = int(row)
-        if not w.a <= row < w.b:
-            w._hold(row)
-        return self.data[row - w.a]
-
-
 def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
               settings: TrackingSettings | None, out: ViewRows, *, start: int = 0,
               anchors: dict[int, dict[int, tuple[float, float]]] | None = None,
@@ -169,10 +126,8 @@ def link_rows(dets: Sequence[np.ndarray], first_positions: np.ndarray,
     uv0[0, used >= 0] = snapped[used >= 0]
     flags0[0, used >= 0] = 0
     out.write(start, uv0, flags0)
-    for order, step in ((np.arange(start, n), 1), (np.arange(start, -1, -1), -1)):
-        window = RowWindow(out, step, rows)
-        _link_one_way(dets, order, snapped, s, anchors, window.uv, window.flags)
-        window.flush()
+    for order in (np.arange(start, n), np.arange(start, -1, -1)):
+        _link_one_way(dets, order, snapped, s, anchors, out, chunk=min(rows, LINK_CHUNK))
     if s.close_gaps > 0:
         close_gaps_rows(dets, out, start=start, gate=s.gate, ambiguity=s.ambiguity,
                         max_gap=s.close_gaps, min_run=s.close_run, fixed=set(

@@ -3,8 +3,8 @@
 The dots of every frame are detected (:func:`detect_all`); then, from a
 labelled frame forwards and backwards, each marker's position is predicted
 (constant velocity) and markers are matched to detections by optimal
-assignment (:func:`scipy.optimize.linear_sum_assignment`) within a gate
-(:func:`link`). A marker not matched is a gap (NaN, flag ``missing``); short
+assignment (the algorithm of :func:`scipy.optimize.linear_sum_assignment`) within a gate
+(:func:`link`; the frame step is compiled, :mod:`analysis.capture._link_kernels`). A marker not matched is a gap (NaN, flag ``missing``); short
 gaps are filled by a cubic spline (flag ``filled``, :func:`link_and_fill`), long
 ones are left for a person. Positions set by a person (``anchors``) reset a
 marker's state in their frame. Helmet points the tracker loses are recovered
@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from analysis.capture._link_kernels import match_distances
+from analysis.capture._link_kernels import link_frames
 from analysis.capture.detect import LOOK_DTYPE, DetectionSettings, detect_batch
 from analysis.errors import WorkbenchError
 from analysis.markers import TRACK_FLAGS
@@ -385,126 +385,133 @@ def _snap(points: np.ndarray, dets: np.ndarray, radius: float) -> tuple[np.ndarr
     return out, used
 
 
-def _norm2(diff: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(diff, axis=2)`` (the same values) without its per-call checks:
-    the linker calls it each frame."""
-    return np.sqrt(np.add.reduce(diff * diff, axis=2))
+LINK_CHUNK = 4096
+"""Rows the compiled frame step links in one call (:func:`_link_one_way`): their dots are
+packed and their tracks held in memory at once."""
 
 
-def _link_one_way(dets: list[np.ndarray], order: np.ndarray, start_pos: np.ndarray,
+@dataclass
+class _LinkState:
+    """What the linker carries from frame to frame (updated in place by
+    :func:`~analysis.capture._link_kernels.link_frames`).
+
+    Attributes
+    ----------
+    last, vel : (m, 2) ndarray
+        Each marker's last position and velocity.
+    miss : (m,) int64 ndarray
+        Frames each marker has been lost (10**6: never seen).
+    own : (m,) ndarray
+        Each marker's largest recent prediction error, fading.
+    matched : (m,) ndarray
+        Frames each marker has been matched in.
+    previous : (capacity, 2) ndarray
+        The dots of the frame before (the first ``n_previous[0]``).
+    previous_held : (capacity,) bool ndarray
+        Which of them a marker held there.
+    n_previous : (1,) int64 ndarray
+    """
+
+    last: np.ndarray
+    vel: np.ndarray
+    miss: np.ndarray
+    own: np.ndarray
+    matched: np.ndarray
+    previous: np.ndarray
+    previous_held: np.ndarray
+    n_previous: np.ndarray
+
+    @classmethod
+    def at(cls, start_pos: np.ndarray) -> "_LinkState":
+        """The state in the labelled frame: markers at `start_pos` (NaN: not seen)."""
+        m = start_pos.shape[0]
+        return cls(last=start_pos.astype(float), vel=np.zeros((m, 2)),
+                   miss=np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6).astype(np.int64),
+                   own=np.zeros(m), matched=np.zeros(m), previous=np.zeros((16, 2)),
+                   previous_held=np.zeros(16, dtype=bool), n_previous=np.zeros(1, np.int64))
+
+    def hold(self, n: int) -> None:
+        """Room for `n` dots of the frame before."""
+        if self.previous.shape[0] < n:
+            k = int(self.n_previous[0])
+            grown = np.zeros((2 * n, 2))
+            grown[:k] = self.previous[:k]
+            held = np.zeros(2 * n, dtype=bool)
+            held[:k] = self.previous_held[:k]
+            self.previous, self.previous_held = grown, held
+
+
+def _packed_rows(dets: Sequence[np.ndarray], lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frames ``lo..hi - 1`` of `dets` as ``(points (N, 2) float64, offsets (hi - lo + 1,))``."""
+    if hasattr(dets, "packed"):
+        points, counts = dets.packed(lo, hi)
+    else:
+        per = [np.asarray(dets[r], dtype=float).reshape(-1, 2) for r in range(lo, hi)]
+        points = np.concatenate(per) if per else np.zeros((0, 2))
+        counts = np.array([d.shape[0] for d in per], dtype=np.int64)
+    offsets = np.zeros(counts.size + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    return np.ascontiguousarray(points, dtype=float), offsets
+
+
+def _anchor_steps(order: np.ndarray, anchors: dict[int, dict[int, tuple[float, float]]]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The positions set by a person in the rows `order` (after its first) as ``(step,
+    marker, uv)`` arrays: the step (index into `order`) of each, in step order and, within
+    a row, in its dict's order."""
+    first, step = int(order[0]), (1 if order.size < 2 or order[1] > order[0] else -1)
+    entries = sorted(((int(row) - first) * step, i, int(j), float(u), float(v))
+                     for row, marks in anchors.items()
+                     if 1 <= (int(row) - first) * step < order.size
+                     for i, (j, (u, v)) in enumerate(marks.items()))
+    at = np.array([e[0] for e in entries], dtype=np.int64)
+    marker = np.array([e[2] for e in entries], dtype=np.int64)
+    uv = np.array([e[3:] for e in entries], dtype=float).reshape(-1, 2)
+    return at, marker, uv
+
+
+def _link_one_way(dets: Sequence[np.ndarray], order: np.ndarray, start_pos: np.ndarray,
                   settings: TrackingSettings, anchors: dict[int, dict[int, tuple[float, float]]],
-                  uv: np.ndarray, flags: np.ndarray) -> None:
-    """Follow the markers through rows `order` (order[0] already set from `start_pos`)."""
-    m = start_pos.shape[0]
-    last = start_pos.copy()
-    vel = np.zeros((m, 2))
-    miss = np.where(np.isfinite(start_pos[:, 0]), 0, 10 ** 6)
-    previous = np.zeros((0, 2))         # the dots of the frame before
-    previous_held = np.zeros(0, dtype=bool)   # ... that a marker held there
-    # each marker's own gate: its largest recent prediction error (fading), with a margin,
-    # and the whole gate until the marker has been followed for a while
-    keep = np.exp(-1.0 / max(settings.gate_memory, 1))
-    own = np.zeros(m)
-    prior = settings.gate / max(settings.gate_margin, 1e-9)
-    matched = np.zeros(m)               # frames each marker has been matched in
-    dummies: dict[int, np.ndarray] = {}  # the costs of leaving markers unmatched, by count
-    for row in order[1:]:
-        d = dets[row]
-        # the row's views: `uv` and `flags` may be windows onto a file (track_passes)
-        uv_row, flags_row = uv[row], flags[row]
-        step = miss + 1
-        coast = np.minimum(step, settings.max_coast + 1)
-        pred = last + vel * coast[:, None]
-        scale = np.maximum(own, prior * np.exp(-matched / settings.gate_prior_frames))
-        base = np.minimum(np.maximum(settings.gate_margin * scale,
-                                     settings.min_gate_share * settings.gate), settings.gate)
-        gate = np.minimum(base + settings.gate_growth * np.minimum(miss, 10 ** 3),
-                          settings.max_gate)
-        free = np.ones(d.shape[0], dtype=bool)
-        fixed = np.zeros(m, dtype=bool)
-        absent = np.zeros(m, dtype=bool)
-        for j, (u, v) in anchors.get(int(row), {}).items():
-            fixed[j] = True
-            if np.isnan(u):
-                absent[j] = True
-                continue
-            p = np.array([[u, v]], dtype=float)
-            _, used = _snap(p, d[free], settings.snap)
-            if used[0] >= 0:
-                k = np.flatnonzero(free)[used[0]]
-                free[k] = False
-                p[0] = d[k]
-                uv_row[j] = d[k]
-                flags_row[j] = 0
-            last[j] = p[0]
-            vel[j] = 0.0
-            miss[j] = 0
-        found = np.zeros(m, dtype=bool)
-        active = np.nonzero(~fixed & np.isfinite(pred[:, 0]))[0]
-        cand = np.nonzero(free)[0]
-        own *= keep
-        if active.size and cand.size:
-            # a marker followed in the frame before: the distance to the path from its
-            # last position to its prediction, since a lip that slows down or turns is
-            # still near it (scene issue838's left P3 and P4, turning in one frame 13 and
-            # 9 px from their predictions, 10 and 7 px from where they were, were lost; P3
-            # then took P4's dot for 230 frames); a marker back from a gap keeps its
-            # prediction (its path would span its whole coast: scene issue828's hidden
-            # left P3 took other dots); the own gate learns from the prediction's error
-            error, dist = match_distances(last[active], pred[active], miss[active] == 0,
-                                          d[cand])
-            cost = np.where(dist <= gate[active, None], dist, _BIG)
-            # A marker coming back from a gap is a new dot: a dot that was already there
-            # in the previous frame, unclaimed or another marker's, belongs to something
-            # else, unless it is where the marker was predicted to be (a helmet point
-            # coming back must not take a followed lip marker's dot and push that marker
-            # onto a glint).
-            # A dot a marker held in the previous frame is that marker's wherever the
-            # returning marker was predicted (scene 468's right P2, never detected there,
-            # back on a glint and then on P3's dot 9.7 px from it, inside the gate, where
-            # P3's prediction overshot its stop by 12.7 px: P3 lost for the recording).
-            if previous.shape[0] and np.any(miss[active] > 0):
-                near_previous = _norm2(d[cand, None, :] - previous[None, :, :]
-                                       ) <= settings.persist_radius
-                seen = near_previous.any(axis=1)
-                held = near_previous[:, previous_held].any(axis=1)
-                block = (miss[active] > 0)[:, None] & \
-                    ((seen[None, :] & (dist > settings.gate)) | held[None, :])
-                cost[block] = _BIG
-            # Leaving a marker unmatched costs the same for every marker, so when two
-            # markers compete for one dot the nearer prediction wins.
-            dummy = dummies.get(active.size)
-            if dummy is None:
-                dummy = dummies[active.size] = np.full((active.size, active.size), _BIG)
-                np.fill_diagonal(dummy, settings.max_gate + 1.0)
-            rows, cols = linear_sum_assignment(np.concatenate((cost, dummy), axis=1))
-            real = (cols < cand.size) & (cost[rows, np.minimum(cols, cand.size - 1)] < _BIG)
-            r, c = rows[real], cols[real]
-            j, k = active[r], cand[c]
-            free[k] = False
-            new = d[k]
-            tracked = miss[j] == 0
-            own[j[tracked]] = np.maximum(own[j[tracked]], error[r[tracked], c[tracked]])
-            matched[j] += 1
-            # a velocity only from consecutive frames: a return from a gap is held still,
-            # so that a wrong return cannot carry the marker off at a wrong velocity
-            vel[j] = np.where(tracked[:, None], new - last[j], 0.0)
-            last[j] = new
-            miss[j] = 0
-            uv_row[j] = new
-            flags_row[j] = 0
-            found[j] = True
-            # another detection almost as near as the matched one: flag the match
-            near = dist[r]
-            inside = np.where(near <= gate[j][:, None], near, np.inf)
-            if inside.shape[1] > 1:
-                second = np.partition(inside, 1, axis=1)[:, 1]
-                flags_row[j[second < settings.ambiguity * dist[r, c]]] |= UNCERTAIN
-        miss[(~found & ~fixed) | absent] += 1
-        vel[miss > settings.max_coast] = 0.0
-        previous = d
-        previous_held = ~free
+                  out, chunk: int = LINK_CHUNK) -> None:
+    """Follow the markers through rows `order` (consecutive rows, up or down, from the
+    labelled row `order[0]`, whose positions `start_pos` are set already), writing rows
+    ``order[1:]`` to `out` (a :class:`~analysis.capture.track_passes.ViewRows`, NaN and
+    ``missing`` where a marker is not found), `chunk` rows at a time.
 
+    The frame step is compiled (:func:`~analysis.capture._link_kernels.link_frames`): the
+    prediction at constant velocity, each marker's own gate, the anchors, the optimal
+    assignment of markers to dots within the gates (a dot seen in the frame before is
+    another marker's for a marker back from a gap), the velocity and the ``uncertain``
+    flag.
+    """
+    s = settings
+    m = start_pos.shape[0]
+    state = _LinkState.at(start_pos)
+    keep = np.exp(-1.0 / max(s.gate_memory, 1))
+    # the own gate's prior after f matched frames (exactly 0 from exp(-800) on)
+    prior = s.gate / max(s.gate_margin, 1e-9)
+    frames = np.arange(min(order.size, int(800 * s.gate_prior_frames) + 1), dtype=float)
+    prior_decay = prior * np.exp(-frames / s.gate_prior_frames)
+    at, marker, anchor_uv = _anchor_steps(order, anchors)
+    step = 1 if order.size < 2 or order[1] > order[0] else -1
+    for a in range(1, order.size, chunk):
+        b = min(order.size, a + chunk)
+        lo = int(min(order[a], order[b - 1]))
+        points, offsets = _packed_rows(dets, lo, int(max(order[a], order[b - 1])) + 1)
+        state.hold(int(np.diff(offsets).max(initial=0)))
+        q = np.searchsorted(at, np.arange(a, b + 1))
+        uv = np.full((b - a, m, 2), np.nan)
+        flags = np.full((b - a, m), MISSING, dtype=np.uint8)
+        link_frames(points, offsets, (order[a:b] - lo).astype(np.int64), q - q[0],
+                    marker[q[0]:q[-1]], anchor_uv[q[0]:q[-1]], state.last, state.vel,
+                    state.miss, state.own, state.matched, state.previous, state.previous_held,
+                    state.n_previous, prior_decay, s.max_coast, s.gate, s.gate_growth,
+                    s.max_gate, s.gate_margin, s.min_gate_share * s.gate, keep, s.snap,
+                    s.persist_radius, s.ambiguity, uv, flags)
+        if step > 0:
+            out.write(int(order[a]), uv, flags)
+        else:
+            out.write(int(order[b - 1]), uv[::-1], flags[::-1])
 
 
 def start_positions(first: np.ndarray, dets: np.ndarray,

@@ -6,8 +6,8 @@ labelled frame forwards and backwards, each marker's position is predicted
 assignment (the algorithm of :func:`scipy.optimize.linear_sum_assignment`) within a gate
 (:func:`link`; the frame step is compiled, :mod:`analysis.capture._link_kernels`). A marker
 not matched is a gap (NaN, flag ``missing``); short gaps are filled by a cubic spline
-(flag ``filled``, :func:`link_and_fill`), long ones are left for a person. Positions set by a person (``anchors``) reset a
-marker's state in their frame. Helmet points the tracker loses are recovered
+(flag ``filled``, :func:`link_and_fill`), long ones are left for a person. Positions set
+by a person (``anchors``) reset a marker's state in their frame. Helmet points the tracker loses are recovered
 from the tracked ones through a per-frame DLT projection of the helmet
 (:func:`~analysis.capture.identify.recover_reference_points`).
 

@@ -1,14 +1,14 @@
 """Marker tracking with identities: prediction, optimal assignment, gaps (Section 3.3).
 
-The dots of every frame are detected (:func:`detect_all`); then, from a
-labelled frame forwards and backwards, each marker's position is predicted
-(constant velocity) and markers are matched to detections by optimal
-assignment (the algorithm of :func:`scipy.optimize.linear_sum_assignment`) within a gate
-(:func:`link`; the frame step is compiled, :mod:`analysis.capture._link_kernels`). A marker
-not matched is a gap (NaN, flag ``missing``); short gaps are filled by a cubic spline
-(flag ``filled``, :func:`link_and_fill`), long ones are left for a person. Positions set
-by a person (``anchors``) reset a marker's state in their frame. Helmet points the tracker loses are recovered
-from the tracked ones through a per-frame DLT projection of the helmet
+The dots of every frame are detected (:func:`detect_all`); then, from a labelled frame
+forwards and backwards, each marker's position is predicted (constant velocity) and markers
+are matched to detections by optimal assignment (the algorithm of
+:func:`scipy.optimize.linear_sum_assignment`) within a gate (:func:`link`; the frame step is
+compiled, :mod:`analysis.capture._link_kernels`). A marker not matched is a gap (NaN, flag
+``missing``); short gaps are filled by a cubic spline (flag ``filled``,
+:func:`link_and_fill`), long ones are left for a person. Positions set by a person
+(``anchors``) reset a marker's state in their frame. Helmet points the tracker loses are
+recovered from the tracked ones through a per-frame DLT projection of the helmet
 (:func:`~analysis.capture.identify.recover_reference_points`).
 
 These functions take arrays and return arrays; tracking a whole session (its

@@ -111,8 +111,8 @@ def test_a_face_marker_on_a_helmet_point_dot_gives_it_to_the_helmet_point():
     assert check.reasons["helmet_face_dot"] == 0
 
 
-def _corner_scene(n=80, below_mm=0.0):
-    """`_setup`'s rig with the mouth corner P2 moving 3 mm sideways and back, and the
+def _corner_scene(n=80, below_mm=0.0, sway_mm=3.0):
+    """`_setup`'s rig with the mouth corner P2 moving `sway_mm` sideways and back, and the
     helmet's R10 100 mm behind P2's rest place (`below_mm` under it) on the right camera's
     ray (the right view does not see R10 there: P2 hides it)."""
     rig = cams.make_rig(distance_mm=1100, focal_px=1700, angle_deg=85, distortion=0.1,
@@ -123,7 +123,7 @@ def _corner_scene(n=80, below_mm=0.0):
     t0 = -R0 @ np.array([0.0, 22.0, 45.0])
     head = np.empty((n, 20, 3))
     head[:, :5] = geometry.default_face().rest
-    head[:, P2, 0] += 3 * np.sin(2 * np.pi * 0.8 * t)
+    head[:, P2, 0] += sway_mm * np.sin(2 * np.pi * 0.8 * t)
     helmet = geometry.default_helmet().copy()
     r10 = DEFAULT_MARKERS.index("R10")
     centre = R0.T @ (group.cameras[1].center - t0)             # the right camera, head frame
@@ -249,7 +249,7 @@ def test_a_face_marker_on_its_own_dot_before_a_helmet_point_the_view_never_holds
 
 
 def _looking_dets(uv, areas):
-    """Every position as a detected dot, areas by column (`areas(view, frame)`)."""
+    """Every position as a detected dot (NaN: none), areas by column (`areas(view, frame)`)."""
     from analysis.capture.detect import LOOK_DTYPE
     from analysis.capture.tracking import FrameDots
     dets = {}
@@ -259,7 +259,8 @@ def _looking_dets(uv, areas):
             looks = np.zeros(u.shape[1], LOOK_DTYPE)
             looks["area"] = areas(v, f)
             looks["contrast"], looks["peak"] = 200, 255
-            dots.append((u[f], looks))
+            seen = np.isfinite(u[f][:, 0])
+            dots.append((u[f][seen], looks[seen]))
         dets[v] = dots
     return dets
 
@@ -298,3 +299,40 @@ def test_a_face_marker_back_on_a_helmet_sized_dot_the_view_never_held_gives_it_b
     else:
         assert check.reasons["helmet_face_dot"] == 0
         assert np.isnan(check.uv["right"][30:60, r10]).all()
+
+
+@pytest.mark.parametrize("turned_away", [True, False])
+def test_a_corner_turned_away_before_a_helmet_point_on_its_ray_gives_the_dot_to_it(
+        turned_away):
+    # issue1142: the right P2, turned away (7-10 px), then on R10's dot (47-50 px; that
+    # view's helmet dots 57) for 5 frames as R10, right behind P2 on the right camera's
+    # ray, came into view: the dot paired with the left P2 within 0.6 px, and only its
+    # look tells. Here: P2 still, R10 behind it on the right camera's ray, the right view
+    # never holding R10; in frames 30-39 the right P2's dot is R10's (50 px against P2's
+    # 8; helmet dots 60). The same track on P2's own dot throughout stays P2's.
+    group, helmet, uv, flags = _corner_scene(sway_mm=0.0)
+    r10 = DEFAULT_MARKERS.index("R10")
+    true = {v: u.copy() for v, u in uv.items()}
+    swapped = np.zeros(len(uv["right"]), bool)
+    if turned_away:
+        swapped[30:40] = True
+    uv["right"][swapped, P2] = true["right"][swapped, r10]
+    uv["right"][:, r10] = np.nan
+    flags["right"][:, r10] = MISSING
+
+    def area(v, f):
+        a = [8] * 5 + [60] * 15
+        if v == "right" and swapped[f]:
+            a[P2] = 50
+        return a
+    looking = {v: u.copy() for v, u in true.items()}
+    looking["right"][:, r10] = np.nan                       # one dot there: P2's, or R10's
+    dets = _looking_dets(looking, area)
+    check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
+    if turned_away:
+        assert np.allclose(check.uv["right"][30:40, r10], true["right"][30:40, r10])
+        assert np.isnan(check.uv["right"][30:40, P2]).all()
+        assert check.reasons["helmet_face_dot"] == 10
+    else:
+        assert np.isnan(check.uv["right"][:, r10]).all()
+        assert check.reasons["helmet_face_dot"] == 0

@@ -543,13 +543,13 @@ def _helmet_like_dots(obs: np.ndarray, own: np.ndarray, dets, frames: np.ndarray
     `obs` (n, m, 2) looks like a helmet dot and not like its own: at least
     :data:`HELMET_LIKE_SHARE` of the median area of the frame's helmet dots (columns
     `refs`), and at least :data:`~analysis.capture.appearance.AREA_RATIO` times the median
-    area of the column's dots in its other measured frames (`own`) within `around` frames.
-    False where an area is not known (detections without looks)."""
+    area of the column's dots in its measured frames (`own`) within `around` frames (these
+    frames too: a marker on a helmet point's projection for long, still, has its own dot
+    there most of the time). False where an area is not known (detections without looks)."""
     frames = np.asarray(frames, dtype=np.int64)
     n = own.shape[0]
     near = np.zeros(n, bool)
     near[max(0, int(frames.min()) - around):min(n, int(frames.max()) + around + 1)] = True
-    near[frames] = False
     others = np.flatnonzero(near & own)
     rows = np.concatenate([frames, others])
     cols = np.r_[j, np.asarray(refs, dtype=int)]

@@ -251,7 +251,9 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
       holds, by runs of frames where the dot looks like a helmet dot and not like the
       face marker's (`helmet_like`: scene issue957's right P2, back from a gap onto R10's
       dot as R10 came into view, 68 px in area against P2's 11-14, for 29 frames; P2's
-      own dot undetected there or detected beside it).
+      own dot undetected there or detected beside it); and, to any helmet point, by
+      such runs where the dot pairs with the other view's face marker too (the helmet
+      point right behind the marker on this camera's ray).
 
     Only where the receiving column holds no measured position, and for a face marker no
     fill either, unless the fill is within `fill_px` of the dot (a helmet point's own dot
@@ -372,6 +374,7 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
             f = np.flatnonzero(on.any(axis=1))
             if f.size == 0:
                 continue
+            f_on = f
             pair = np.stack([obs[k][f, j], obs[o][f, j]]) if k == 0 else \
                 np.stack([obs[o][f, j], obs[k][f, j]])
             world, res = residuals_of(group, pair)
@@ -406,6 +409,16 @@ def helmet_face_owners(group: CameraGroup, obs: np.ndarray, face: Sequence[int],
                     hit[runs[g]] = True
                     hit[0] = False
                     g = np.flatnonzero(hit[runs] & mine)
+                if helmet_like is not None:
+                    # ... and where the dot looks like a helmet dot, not the marker's, in a
+                    # run of frames, however well it pairs with the other view's marker: a
+                    # helmet point right behind a mouth corner on this camera's ray pairs
+                    # with it as well as the corner's own dot (issue1142's right P2, turned
+                    # away, 7-10 px, then on R10's 47-50 px dot for 5 frames, 0.4-0.6 px
+                    # with the left P2)
+                    g_on = f_on[on[f_on, i] & ~claimed[f_on, h]]
+                    if g_on.size:
+                        g = np.union1d(g, _in_runs(g_on[helmet_like(k, g_on, j)], min_run))
                 claimed[g, h] = True
                 fr_all.append(g), src_all.append(np.full(g.size, j)), dst_all.append(np.full(g.size, h))
         fr = np.concatenate(fr_all) if fr_all else np.zeros(0, int)

@@ -1,4 +1,5 @@
-"""Random tracks for the tests of the one-view checks and the track file."""
+"""Random tracks for the tests of the one-view checks and the track file; detections with
+looks for the stereo check's."""
 
 from __future__ import annotations
 
@@ -22,3 +23,22 @@ def random_tracks(seed: int, n: int = 3000, m: int = 12
     jumps = (rng.random((n, m)) < 0.01) & ~gone
     uv[jumps] += rng.normal(0, 20, (int(jumps.sum()), 2))
     return uv, flags, rng
+
+
+def looking_dets(uv: dict, areas) -> dict:
+    """Per view, every finite position of ``uv[view]`` (n, m, 2) as a detected dot
+    (:class:`~analysis.capture.tracking.FrameDots`), its area ``areas(view, frame)[column]``,
+    contrast 200 and peak 255; NaN positions are not detected."""
+    from analysis.capture.detect import LOOK_DTYPE
+    from analysis.capture.tracking import FrameDots
+    dets = {}
+    for v, u in uv.items():
+        dots = FrameDots()
+        for f in range(len(u)):
+            looks = np.zeros(u.shape[1], LOOK_DTYPE)
+            looks["area"] = areas(v, f)
+            looks["contrast"], looks["peak"] = 200, 255
+            seen = np.isfinite(u[f][:, 0])
+            dots.append((u[f][seen], looks[seen]))
+        dets[v] = dots
+    return dets

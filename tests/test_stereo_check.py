@@ -13,6 +13,7 @@ from analysis.markers import DEFAULT_MARKERS, DOUBTFUL, FILLED, MISSING, quality
 from analysis.simulate import cameras as cams, geometry
 from analysis.simulate.scenes import (HELD_BACK_SCENES, SCENE_FIELDS, TUNING_SCENES, draw_scene,
                                       scene_options)
+from _track_helpers import looking_dets
 
 FPS = 50.0
 
@@ -809,26 +810,18 @@ def test_a_helmet_point_on_a_dot_far_smaller_than_the_view_helmet_dots_is_missin
     # the head from there, held P2's sliver of a dot (7-10 px; that view's helmet dots
     # 51-66 px) where the pose projects R10, pairing with the left R10 to 0.03-0.3 px.
     # Here: the right view's helmet dots 60 px, the face's 30, R10's 8 px in frames 30-34
-    from analysis.capture.detect import LOOK_DTYPE
-    from analysis.capture.tracking import FrameDots
-
     rig, group = _rig()
     _, world, helmet = _scene()
     uv, flags = _views(rig, world)
     true = {v: u.copy() for v, u in uv.items()}
     r10 = DEFAULT_MARKERS.index("R10")
-    n = len(world)
-    dets = {}
-    for v, u in true.items():
-        dots = FrameDots()
-        for f in range(n):
-            looks = np.zeros(len(DEFAULT_MARKERS), LOOK_DTYPE)
-            looks["area"] = [30] * 5 + [60] * 15
-            looks["contrast"], looks["peak"] = 200, 255
-            if v == "right" and 30 <= f < 35:
-                looks["area"][r10] = 8
-            dots.append((u[f], looks))
-        dets[v] = dots
+
+    def area(v, f):
+        a = [30] * 5 + [60] * 15
+        if v == "right" and 30 <= f < 35:
+            a[r10] = 8
+        return a
+    dets = looking_dets(true, area)
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
     assert np.isnan(check.uv["right"][30:35, r10]).all()             # not re-found either
     assert (check.flags["right"][30:35, r10] == MISSING).all()
@@ -846,29 +839,15 @@ def test_a_helmet_point_hidden_behind_a_face_marker_is_not_refound_on_its_dot(do
     # camera's ray, 1.2 mm above it, held by the right view in frames 45-54 only; the left
     # P2 hidden in frames 30-32; face dots 25 px, helmet dots 90. A dot of the face's size
     # stays P2's; one of the helmet's size is R10's (the rule asks the dot's look).
-    from analysis.capture.detect import LOOK_DTYPE
-    from analysis.capture.tracking import FrameDots
-
     group, head, uv, flags, true, p2, r10 = _r10_behind_p2()
-    n = len(head)
-    seen = np.zeros(n, bool)
+    seen = np.zeros(len(head), bool)
     seen[45:55] = True
     uv["right"][~seen, r10] = np.nan
     flags["right"][~seen, r10] = MISSING
     uv["left"][30:33, p2] = np.nan
     flags["left"][30:33, p2] = MISSING
-    dets = {}
-    for v, u in true.items():
-        dots = FrameDots()
-        for f in range(n):
-            looks = np.zeros(len(DEFAULT_MARKERS), LOOK_DTYPE)
-            looks["area"] = [25] * 5 + [90] * 15
-            looks["area"][p2] = dot_area
-            looks["contrast"], looks["peak"] = 200, 255
-            gone = [p2] if v == "left" and 30 <= f < 33 else \
-                [r10] if v == "right" and not seen[f] else []
-            dots.append((np.delete(u[f], gone, axis=0), np.delete(looks, gone)))
-        dets[v] = dots
+    dets = looking_dets(uv, lambda v, f: [dot_area if j == p2 else 25 if j < 5 else 90
+                                          for j in range(len(DEFAULT_MARKERS))])
     helmet = dict(zip(DEFAULT_MARKERS[5:], head[0, 5:]))
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
     if dot_area == 25:

@@ -10,6 +10,7 @@ from analysis.capture.stereo_check import check_stereo
 from analysis.capture.stereo_identities import layout_violations
 from analysis.markers import DEFAULT_MARKERS, DOUBTFUL, MISSING
 from analysis.simulate import cameras as cams, geometry
+from _track_helpers import looking_dets
 
 FPS = 30.0
 P1, P2, P3, P4, P2B = (DEFAULT_MARKERS.index(m) for m in ("P1", "P2", "P3", "P4", "P2b"))
@@ -248,23 +249,6 @@ def test_a_face_marker_on_its_own_dot_before_a_helmet_point_the_view_never_holds
     assert check.reasons["helmet_face_dot"] == 0
 
 
-def _looking_dets(uv, areas):
-    """Every position as a detected dot (NaN: none), areas by column (`areas(view, frame)`)."""
-    from analysis.capture.detect import LOOK_DTYPE
-    from analysis.capture.tracking import FrameDots
-    dets = {}
-    for v, u in uv.items():
-        dots = FrameDots()
-        for f in range(len(u)):
-            looks = np.zeros(u.shape[1], LOOK_DTYPE)
-            looks["area"] = areas(v, f)
-            looks["contrast"], looks["peak"] = 200, 255
-            seen = np.isfinite(u[f][:, 0])
-            dots.append((u[f][seen], looks[seen]))
-        dets[v] = dots
-    return dets
-
-
 @pytest.mark.parametrize("helmet_sized", [True, False])
 def test_a_face_marker_back_on_a_helmet_sized_dot_the_view_never_held_gives_it_back(
         helmet_sized):
@@ -284,7 +268,7 @@ def test_a_face_marker_back_on_a_helmet_sized_dot_the_view_never_held_gives_it_b
         if not helmet_sized:
             a[r10] = 12
         return a
-    dets = _looking_dets(true, area)
+    dets = looking_dets(true, area)
     uv["right"][:, r10] = np.nan
     flags["right"][:, r10] = MISSING
     uv["right"][20:30, P2] = np.nan
@@ -327,7 +311,7 @@ def test_a_corner_turned_away_before_a_helmet_point_on_its_ray_gives_the_dot_to_
         return a
     looking = {v: u.copy() for v, u in true.items()}
     looking["right"][:, r10] = np.nan                       # one dot there: P2's, or R10's
-    dets = _looking_dets(looking, area)
+    dets = looking_dets(looking, area)
     check = check_stereo(uv, flags, group, DEFAULT_MARKERS, helmet, fps=FPS, dets=dets)
     if turned_away:
         assert np.allclose(check.uv["right"][30:40, r10], true["right"][30:40, r10])

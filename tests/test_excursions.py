@@ -68,3 +68,20 @@ def test_a_step_into_the_last_frame_before_the_marker_is_lost_is_doubtful():
     moved = _track()
     moved[70:, 0] += (10.2, 0.6)
     assert not excursions(np.where(blip[..., None], moved, np.nan), blip).any()
+
+
+def test_a_sighting_between_short_gaps_off_the_path_is_doubtful():
+    # fresh ordinary seed 807's left P2b, its own dot undetected for a few frames: on a dot
+    # 7.4 px off in one frame between gaps of 1 and 2 frames (both steps hidden in the
+    # gaps), and 10.8 px off after a gap of 2 frames, then lost
+    uv = _track()
+    seen = np.ones(uv.shape[:2], bool)
+    seen[[29, 31, 32]] = False
+    uv[30, 0] += (6.6, -3.3)
+    seen[[61, 62]] = False
+    seen[64:80] = False
+    uv[63, 0] += (10.9, -0.5)
+    got = excursions(np.where(seen[..., None], uv, np.nan), seen)
+    assert np.flatnonzero(got[:, 0]).tolist() == [30, 63]
+    # ... but not a sighting on the path, between the same gaps
+    assert not excursions(np.where(seen[..., None], _track(), np.nan), seen).any()

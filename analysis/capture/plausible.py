@@ -556,7 +556,11 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
     back to where the path before the gap leads (within half that step: the step away
     hidden in the gap, a wrong dot taken as the marker was found again); or the frames from
     a step to the end of its run, within `depart_frames` of it, when the marker is then not
-    measured for `lost_frames` frames (a wrong dot taken as its own left the view).
+    measured for `lost_frames` frames (a wrong dot taken as its own left the view); or a run
+    of at most `depart_frames` frames between gaps of at most `max_gap` frames off the
+    straight path between the measured frames around it by more than a step (both steps
+    hidden in the gaps), or, followed by a loss of `lost_frames` frames, off the path from
+    before its gap.
 
     Parameters
     ----------
@@ -625,6 +629,51 @@ def excursions(uv: np.ndarray, observed: np.ndarray, *, max_frames: int = EXCURS
         if e - f < depart_frames and e + 1 < n and \
                 not observed[e + 1:e + 1 + lost_frames, j].any():
             out[f:e + 1, j] = True
+    out |= _islands_off_the_path(uv, observed, runs, first, last, typical, factor=factor,
+                                 floor_px=floor_px, max_gap=max_gap,
+                                 max_frames=depart_frames, lost_frames=lost_frames)
+    return out
+
+
+def _islands_off_the_path(uv, observed, runs, first, last, typical, *, factor: float,
+                          floor_px: float, max_gap: int, max_frames: int,
+                          lost_frames: int) -> np.ndarray:
+    """Runs of at most `max_frames` measured frames between gaps of at most `max_gap`
+    frames that lie off the straight path between the measured frames around them by more
+    than a step (``max(floor_px, factor * typical)``): a wrong dot seen while the marker's
+    own was not, whose steps away and back the gaps hide (scene 807's left P2b on a dot 7.4
+    px off in one frame between gaps of 1 and 2 frames, its own undetected there); or,
+    before a loss of at least `lost_frames` frames, off the path from before the gap at its
+    velocity there (the same P2b 10.8 px off after a gap of 2 frames, then lost)."""
+    n = observed.shape[0]
+    out = np.zeros(observed.shape, bool)
+    labels = np.flatnonzero((last - first >= 0) & (last - first < max_frames))
+    labels = labels[labels > 0]
+    if not labels.size:
+        return out
+    cols = np.zeros(first.size, np.int64)
+    f_all, c_all = np.nonzero(observed)
+    cols[runs[f_all, c_all]] = c_all
+    for lab in labels:
+        a, e, j = int(first[lab]), int(last[lab]), int(cols[lab])
+        before = np.flatnonzero(observed[max(0, a - 1 - max_gap):a, j])
+        after = np.flatnonzero(observed[e + 1:min(n, e + 2 + max_gap), j])
+        lost = e + 1 + lost_frames <= n and not observed[e + 1:e + 1 + lost_frames, j].any()
+        if not before.size or not (after.size or lost) or observed[a - 1, j] or \
+                e + 1 < n and observed[e + 1, j]:
+            continue
+        b = max(0, a - 1 - max_gap) + int(before[-1])
+        g = np.arange(a, e + 1)
+        if after.size:
+            c = e + 1 + int(after[0])
+            path = uv[b, j] + (uv[c, j] - uv[b, j]) * ((g - b) / (c - b))[:, None]
+        else:
+            vel = uv[b, j] - uv[b - 1, j] if b >= 1 and observed[b - 1, j] else np.zeros(2)
+            path = uv[b, j] + vel * (g - b)[:, None]
+        off = np.linalg.norm(uv[g, j] - path, axis=-1)
+        limit = np.maximum(floor_px, factor * np.nan_to_num(typical[g, j]))
+        if (off > limit).any():
+            out[g, j] = True
     return out
 
 

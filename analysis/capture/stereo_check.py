@@ -567,16 +567,15 @@ def _helmet_like_dots(obs: np.ndarray, own: np.ndarray, dets, frames: np.ndarray
 
 
 def _face_dots_held(looks: ViewLooks, view: str, frame: int, dots: np.ndarray,
-                    near: np.ndarray, held: np.ndarray, face: np.ndarray,
+                    near: np.ndarray, area: np.ndarray, held: np.ndarray, face: np.ndarray,
                     helmet_area: float) -> np.ndarray:
-    """Which candidate dots `near` (indices into the frame's `dots`) a face marker of the
-    view holds (`held`: the frame's measured positions) that look like that marker's dot
-    and are under :data:`HELMET_LIKE_SHARE` of the view's median helmet dot area
-    `helmet_area`: the marker's own dot, which a helmet point hidden behind it does not
-    take (scene issue1119's right R10, behind P2 from there, re-found on P2's 25 px dot
-    where that view's helmet dots are 94 px and P2's 22)."""
+    """Which candidate dots `near` (indices into the frame's `dots`, areas `area`) a face
+    marker of the view holds (`held`: the frame's measured positions) that look like that
+    marker's dot and are under :data:`HELMET_LIKE_SHARE` of the view's median helmet dot
+    area `helmet_area`: the marker's own dot, which a helmet point hidden behind it does
+    not take (scene issue1119's right R10, behind P2 from there, re-found on P2's 25 px
+    dot where that view's helmet dots are 94 px and P2's 22)."""
     out = np.zeros(near.size, bool)
-    area = np.asarray(looks.dets[view].looks(frame))["area"][near].astype(float)
     with np.errstate(invalid="ignore"):
         on = np.linalg.norm(dots[near][:, None] - held[face][None], axis=2) < 0.5
     on &= ((area > 0) & (area < HELMET_LIKE_SHARE * helmet_area))[:, None]
@@ -1348,9 +1347,10 @@ def check_stereo(uv: Mapping[str, np.ndarray], flags: Mapping[str, np.ndarray],
                     near = near[looks.fits(v, f, j, near)]
                 if is_ref[j] and near.size and np.isfinite(helmet_area[k]):
                     area = np.asarray(dets[v].looks(f))["area"][near].astype(float)
-                    near = near[(area == 0) | (area >= HELMET_AREA_SHARE * helmet_area[k])]
+                    keep = (area == 0) | (area >= HELMET_AREA_SHARE * helmet_area[k])
+                    near, area = near[keep], area[keep]
                     if looks is not None and near.size:
-                        near = near[~_face_dots_held(looks, v, f, d, near, obs[k, f],
+                        near = near[~_face_dots_held(looks, v, f, d, near, area, obs[k, f],
                                                      face_cols, helmet_area[k])]
                 if near.size == 0:
                     continue
